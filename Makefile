@@ -1,0 +1,32 @@
+# bridge-inspector — the two commands a new user needs are `make demo` and `make test`.
+PY := .venv/bin/python
+export PYTHONHASHSEED := 0
+
+.PHONY: venv demo test test-fast lint format bench clean
+
+venv:
+	@bash scripts/bootstrap.sh
+
+demo: venv
+	$(PY) -m executive.cli run --out out/demo
+
+test: venv
+	$(PY) -m pytest -q -p no:cacheprovider tests
+
+test-fast: venv
+	$(PY) -m pytest -q -p no:cacheprovider -m "not slow and not ros" tests
+
+lint: venv
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+	$(PY) -m mypy behaviors trees perception mapping navigation robots sim executive
+
+format: venv
+	$(PY) -m ruff format .
+	$(PY) -m ruff check --fix .
+
+bench: venv
+	$(PY) benchmarks/run_all.py
+
+clean:
+	rm -rf out .pytest_cache .mypy_cache .ruff_cache

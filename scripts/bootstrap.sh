@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Create .venv with everything bridge-inspector needs, system libraries included.
+# Idempotent: re-running after a change of pyproject.toml reinstalls; otherwise it returns at once.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3.11}
+VENV=.venv
+STAMP=$VENV/.bootstrap-stamp
+
+# System libraries: open3d's wheel links libusb-1.0 and libgomp.
+need=()
+ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || need+=(libusb-1.0-0)
+ldconfig -p 2>/dev/null | grep -q 'libgomp.so.1' || need+=(libgomp1)
+if [ ${#need[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "bootstrap: installing system packages: ${need[*]}"
+    (apt-get install -y -qq "${need[@]}" >/dev/null 2>&1) || { apt-get update -qq >/dev/null && apt-get install -y -qq "${need[@]}" >/dev/null; }
+  else
+    echo "bootstrap: missing system package(s): ${need[*]} — install them (e.g. sudo apt-get install ${need[*]}) and re-run" >&2
+    exit 1
+  fi
+fi
+
+if ! command -v "$PY" >/dev/null; then
+  echo "bootstrap: $PY not found; bridge-inspector needs Python >= 3.11 (set PYTHON=...)" >&2
+  exit 1
+fi
+
+if [ -f "$STAMP" ] && [ "$STAMP" -nt pyproject.toml ]; then
+  exit 0
+fi
+[ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
+"$VENV/bin/python" -m pip install -q --upgrade pip
+"$VENV/bin/python" -m pip install -q -e ".[dev]"
+touch "$STAMP"
+echo "bootstrap: .venv ready"
