@@ -77,21 +77,24 @@ def world_truth_boxes(world: Any) -> list[TruthBox]:
             )
         )
     for i, item in enumerate(_get(world, "clutter", None) or []):
-        label_name = str(_get(item, "label", "nonbridge"))
-        label = int(Label[label_name.upper()]) if label_name.upper() in Label.__members__ else 1
-        if str(_get(item, "type", "box")) == "cylinder":
-            r, h = float(_get(item, "radius")), float(_get(item, "height"))
-            half = (r, r, h / 2)
-        else:
-            size = np.asarray(_get(item, "size"), dtype=float).ravel()
-            half = (size[0] / 2, size[1] / 2, size[2] / 2)
-        out.append(
-            TruthBox(
-                f"clutter_{i}",
-                (float(_get(item, "x")), float(_get(item, "y")), half[2]),
-                half,
-                _yaw(item),
-                label,
-            )
-        )
+        out.append(_clutter_box(i, item))
     return out
+
+
+def _clutter_box(i: int, item: Any) -> TruthBox:
+    label = _get(item, "label", int(Label.NONBRIDGE))
+    if isinstance(label, str):
+        label = Label[label.upper()] if label.upper() in Label.__members__ else Label.NONBRIDGE
+    size = _get(item, "size", None)
+    if size is not None:
+        sx, sy, sz = (float(v) for v in np.asarray(size, dtype=float).ravel()[:3])
+    else:  # cylinder given by radius and height
+        r, sz = float(_get(item, "radius")), float(_get(item, "height"))
+        sx = sy = 2 * r
+    return TruthBox(
+        f"clutter_{i}",
+        (float(_get(item, "x")), float(_get(item, "y")), sz / 2),
+        (sx / 2, sy / 2, sz / 2),
+        _yaw(item),
+        int(label),
+    )

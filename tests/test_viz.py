@@ -254,3 +254,13 @@ def test_serve_mode_starts_grpc_and_web_viewer_and_prints_address(capsys):
     with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=5) as resp:
         assert resp.status == 200
     viz.close()
+
+
+def test_world_truth_boxes_from_a_shipped_world():
+    world_mod = pytest.importorskip("sim.world")
+    world = world_mod.load_world("viaduct_6")
+    boxes = world_truth_boxes(world)
+    names = [b.name for b in boxes]
+    assert names.count("deck") == 1 and sum(n.startswith("beam") for n in names) == 3
+    c1 = next(b for b in boxes if b.name == "C1")
+    assert c1.center == (3.0, -2.5, 2.0) and c1.half_size == (0.5, 0.5, 2.0)
