@@ -1,0 +1,450 @@
+"""``Ros2Robot``: the ``Robot`` port over ROS 2 Jazzy (TurtleBot3 bringup + realsense2_camera).
+
+Subscribes the RealSense colour, aligned depth and camera_info topics and ``/odom``; publishes
+``/cmd_vel`` (``TwistStamped`` by default, plain ``Twist`` with ``twist_stamped=False``) and the
+executive's ``/inspection/*`` outputs. The executor spins in a background thread, so data keeps
+arriving while the mission computes; a separate watchdog thread, on the wall clock, sends zero
+twist when camera or odometry data are older than ``watchdog_timeout_s`` and keeps drive commands
+at zero until data are fresh again. ``close()``, an atexit hook and SIGTERM (turned into
+``KeyboardInterrupt`` when nobody else handles it) all end in a zero twist that is waited for.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import math
+import signal
+import threading
+import time
+import weakref
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from perception.camera import CameraIntrinsics, RgbdFrame
+from robots.port import Odometry, Pose2D, Robot
+from robots.ros2 import check_domain_id, keep_dds_local
+from robots.spec import TurtleBot3Spec
+
+
+class Ros2SetupError(ValueError):
+    """The robot's topics did not appear in time (a one-line message naming the missing topics)."""
+
+
+@dataclass(frozen=True)
+class Ros2Config:
+    """Topic names and timing of the ROS 2 driver; defaults match TurtleBot3 + RealSense on Jazzy."""
+
+    color_topic: str = "/camera/camera/color/image_raw"
+    depth_topic: str = "/camera/camera/aligned_depth_to_color/image_raw"
+    """Depth registered to the colour image, ``16UC1`` millimetres (``32FC1`` metres accepted)."""
+    camera_info_topic: str = "/camera/camera/color/camera_info"
+    odom_topic: str = "/odom"
+    cmd_vel_topic: str = "/cmd_vel"
+    twist_stamped: bool = True
+    """Publish ``geometry_msgs/TwistStamped`` (Jazzy TurtleBot3 default); False for ``Twist``."""
+    base_frame: str = "base_footprint"
+    """``frame_id`` of the stamped twist."""
+    map_frame: str = "map"
+    """Frame of ``/inspection/map`` and ``/inspection/path`` (the SLAM map frame)."""
+    watchdog_timeout_s: float = 0.5
+    """Zero twist when camera or odometry data are older than this (wall clock)."""
+    watchdog_period_s: float = 0.02
+    """How often the watchdog looks."""
+    pair_tolerance_s: float = 0.015
+    """Colour and depth with stamps closer than this form one frame (RealSense aligned depth
+    carries the colour stamp, so 0 in practice)."""
+    use_sim_time: bool | None = None
+    """Follow ``/clock``; None = on if someone publishes ``/clock`` when the robot connects."""
+    setup_timeout_s: float = 15.0
+    """How long ``setup()`` waits for camera_info, the first frame and odometry."""
+    step_timeout_factor: float = 20.0
+    """``step(dt)`` returns after ``dt * factor + 1 s`` of wall time even if the clock stalls."""
+    domain_id: int | None = None
+    """ROS domain id of this node (None = ``ROS_DOMAIN_ID`` from the environment, else 0)."""
+    node_name: str = "bridge_inspector"
+    spec: TurtleBot3Spec = field(default_factory=TurtleBot3Spec.burger)
+
+
+class _Latest:
+    """Thread-safe holder of what the callbacks received (and when, on the wall clock)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.frame: RgbdFrame | None = None
+        self.odom: Odometry | None = None
+        self.intrinsics: CameraIntrinsics | None = None
+        self.colour: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
+        self.depth: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
+        self.rx_colour = -math.inf
+        self.rx_depth = -math.inf
+        self.rx_odom = -math.inf
+        self.rx_frame_wall: dict[float, float] = {}
+        self.frames_paired = 0
+        self.frames_returned = 0
+
+
+_LIVE: weakref.WeakSet[Ros2Robot] = weakref.WeakSet()
+
+
+def _stop_all_at_exit() -> None:
+    for robot in list(_LIVE):
+        robot.close()
+
+
+atexit.register(_stop_all_at_exit)
+
+
+class Ros2Robot(Robot):
+    """A TurtleBot3 with a RealSense, reached over ROS 2. ``__init__`` touches no middleware."""
+
+    def __init__(self, config: Ros2Config | None = None) -> None:
+        self.config = config or Ros2Config()
+        self.spec = self.config.spec
+        self.intrinsics = CameraIntrinsics.from_hfov(640, 480, math.radians(69.0))
+        """RealSense D435 colour defaults until camera_info arrives (``setup`` waits for it)."""
+        self._in = _Latest()
+        self._cmd = (0.0, 0.0)
+        self._tripped = True
+        self._last_zero_wall = -math.inf
+        self.watchdog_trips = 0
+        """How many times the watchdog stopped the robot."""
+        self.cmd_sent: list[tuple[float, float, float]] = []
+        """(wall time, v, w) of the last published commands (bounded), for latency checks."""
+        self._closed = False
+        self._node: Any = None
+        self._context: Any = None
+        self._executor: Any = None
+        self._threads: list[threading.Thread] = []
+        self._stop_evt = threading.Event()
+        self._pub_lock = threading.Lock()
+        self.inspection: Any = None
+        """``robots.ros2.inspection.InspectionPublisher`` once set up."""
+
+    # --- connection ---------------------------------------------------------------------------
+    def setup(self) -> None:
+        """Create the node, start spinning and wait (bounded) for camera_info, a frame and odom."""
+        if self._node is not None:
+            return
+        keep_dds_local()
+        import rclpy
+        from geometry_msgs.msg import Twist, TwistStamped
+        from nav_msgs.msg import Odometry as OdometryMsg
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import CameraInfo, Image
+
+        from robots.ros2.inspection import InspectionPublisher
+
+        cfg = self.config
+        self._context = Context()
+        # a private context: rclpy installs no signal handlers, several robots may coexist
+        rclpy.init(context=self._context, domain_id=check_domain_id(cfg.domain_id))
+        overrides = []
+        if cfg.use_sim_time:
+            overrides.append(Parameter("use_sim_time", Parameter.Type.BOOL, True))
+        node = rclpy.create_node(
+            cfg.node_name, context=self._context, parameter_overrides=overrides
+        )
+        self._node = node
+        self._twist_type = TwistStamped if cfg.twist_stamped else Twist
+        self._cmd_pub = node.create_publisher(self._twist_type, cfg.cmd_vel_topic, 10)
+        node.create_subscription(Image, cfg.color_topic, self._on_colour, qos_profile_sensor_data)
+        node.create_subscription(Image, cfg.depth_topic, self._on_depth, qos_profile_sensor_data)
+        node.create_subscription(CameraInfo, cfg.camera_info_topic, self._on_info, 10)
+        node.create_subscription(OdometryMsg, cfg.odom_topic, self._on_odom, 20)
+        self.inspection = InspectionPublisher(node, cfg.map_frame)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(node)
+        self._start_thread(self._spin, "ros2-spin")
+        self._start_thread(self._watchdog, "ros2-watchdog")
+        _LIVE.add(self)
+        self._install_sigterm()
+        self._wait_for_data()
+        if cfg.use_sim_time is None and node.count_publishers("/clock") > 0:
+            node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+            self._wait(lambda: self.now() > 0.0, 2.0)
+
+    def _start_thread(self, target: Any, name: str) -> None:
+        th = threading.Thread(target=target, name=name, daemon=True)
+        th.start()
+        self._threads.append(th)
+
+    def _spin(self) -> None:
+        while not self._stop_evt.is_set():
+            try:
+                self._executor.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down under us during close()
+                if self._stop_evt.is_set():
+                    return
+                raise
+
+    def _wait(self, predicate: Any, timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            time.sleep(0.01)
+        return bool(predicate())
+
+    def _wait_for_data(self) -> None:
+        cfg = self.config
+
+        def ready() -> bool:
+            return (
+                self._in.intrinsics is not None
+                and self._in.odom is not None
+                and self._in.frame is not None
+            )
+
+        if not self._wait(ready, cfg.setup_timeout_s):
+            missing = [
+                name
+                for name, ok in (
+                    (cfg.camera_info_topic, self._in.intrinsics is not None),
+                    (f"{cfg.color_topic} + {cfg.depth_topic}", self._in.frame is not None),
+                    (cfg.odom_topic, self._in.odom is not None),
+                )
+                if not ok
+            ]
+            self.close()
+            raise Ros2SetupError(
+                f"no data on {', '.join(missing)} within {cfg.setup_timeout_s:g} s "
+                "(robot or `bridge-inspect ros sim` running? same ROS_DOMAIN_ID?)"
+            )
+
+    def _install_sigterm(self) -> None:
+        """SIGTERM → KeyboardInterrupt in the main thread, so every shutdown path runs close()."""
+        if threading.current_thread() is not threading.main_thread():
+            return
+        if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+            return  # the application handles it already
+
+        def on_term(signum: int, frame: Any) -> None:
+            self.stop()
+            raise KeyboardInterrupt("SIGTERM")
+
+        signal.signal(signal.SIGTERM, on_term)
+
+    # --- callbacks (executor thread) ----------------------------------------------------------
+    def _on_info(self, msg: Any) -> None:
+        from robots.ros2.convert import camera_info_to_intrinsics
+
+        K = camera_info_to_intrinsics(msg, self.intrinsics.depth_scale)
+        with self._in.lock:
+            self._in.intrinsics = K
+        self.intrinsics = K
+
+    def _on_colour(self, msg: Any) -> None:
+        from robots.ros2.convert import stamp_to_s
+
+        with self._in.lock:
+            self._in.rx_colour = time.monotonic()
+            self._in.colour.append((stamp_to_s(msg.header.stamp), msg))
+        self._pair()
+
+    def _on_depth(self, msg: Any) -> None:
+        from robots.ros2.convert import stamp_to_s
+
+        with self._in.lock:
+            self._in.rx_depth = time.monotonic()
+            self._in.depth.append((stamp_to_s(msg.header.stamp), msg))
+        self._pair()
+
+    def _pair(self) -> None:
+        """Newest colour/depth pair with matching stamps becomes the pending frame."""
+        from robots.ros2.convert import image_to_depth_m, image_to_rgb
+
+        tol = self.config.pair_tolerance_s
+        with self._in.lock:
+            best = None
+            for tc, cm in self._in.colour:
+                for td, dm in self._in.depth:
+                    if abs(tc - td) <= tol and (best is None or tc > best[0]):
+                        best = (tc, cm, dm)
+            if best is None:
+                return
+            t, cm, dm = best
+            while self._in.colour and self._in.colour[0][0] <= t:
+                self._in.colour.popleft()
+            while self._in.depth and self._in.depth[0][0] <= t + tol:
+                self._in.depth.popleft()
+            K = self._in.intrinsics
+        if K is None:
+            return
+        rgb, depth = image_to_rgb(cm), image_to_depth_m(dm)
+        if rgb.shape[:2] != depth.shape or rgb.shape[:2] != (K.height, K.width):
+            self._node.get_logger().warn(
+                f"dropping frame: colour {rgb.shape[:2]}, depth {depth.shape}, "
+                f"camera_info {K.height}x{K.width}",
+                throttle_duration_sec=5.0,
+            )
+            return
+        frame = RgbdFrame(t=t, rgb=rgb, depth_m=depth, intrinsics=K)
+        with self._in.lock:
+            self._in.frame = frame
+            self._in.frames_paired += 1
+            self._in.rx_frame_wall[t] = time.time()
+            if len(self._in.rx_frame_wall) > 64:
+                self._in.rx_frame_wall.pop(next(iter(self._in.rx_frame_wall)))
+
+    def _on_odom(self, msg: Any) -> None:
+        from robots.ros2.convert import odometry_from_msg
+
+        odom = odometry_from_msg(msg)
+        with self._in.lock:
+            self._in.odom = odom
+            self._in.rx_odom = time.monotonic()
+
+    # --- watchdog (its own thread, wall clock) -------------------------------------------------
+    def data_age_s(self) -> float:
+        """Wall-clock age of the stalest of colour, depth and odometry (inf before any)."""
+        now = time.monotonic()
+        with self._in.lock:
+            return now - min(self._in.rx_colour, self._in.rx_depth, self._in.rx_odom)
+
+    def _watchdog(self) -> None:
+        period = self.config.watchdog_period_s
+        while not self._stop_evt.wait(period):
+            stale = self.data_age_s() > self.config.watchdog_timeout_s
+            if stale:
+                first = not self._tripped
+                self._tripped = True
+                if first:
+                    self.watchdog_trips += 1
+                # zero at once when tripping, then twice a second while data stay away
+                if first or time.monotonic() - self._last_zero_wall > 0.5:
+                    self._publish(0.0, 0.0)
+            elif self._tripped:
+                self._tripped = False
+
+    # --- the port -----------------------------------------------------------------------------
+    def now(self) -> float:
+        if self._node is None:
+            return 0.0
+        return self._node.get_clock().now().nanoseconds * 1e-9
+
+    def step(self, dt_s: float) -> None:
+        """Wait until ``dt_s`` has passed on the node clock (sim time under ``use_sim_time``)."""
+        if self._node is None:
+            raise RuntimeError("Ros2Robot.step() before setup()")
+        target = self.now() + max(0.0, dt_s)
+        deadline = time.monotonic() + dt_s * self.config.step_timeout_factor + 1.0
+        while self.now() < target and time.monotonic() < deadline and not self._closed:
+            time.sleep(min(0.002, max(dt_s, 0.0005)))
+
+    def get_frame(self) -> RgbdFrame | None:
+        with self._in.lock:
+            frame, self._in.frame = self._in.frame, None
+            if frame is not None:
+                self._in.frames_returned += 1
+        return frame
+
+    def frame_receipt_wall(self, t: float) -> float | None:
+        """Wall time (``time.time``) at which the frame stamped ``t`` was complete here."""
+        with self._in.lock:
+            return self._in.rx_frame_wall.get(t)
+
+    def get_odometry(self) -> Odometry:
+        with self._in.lock:
+            odom = self._in.odom
+        if odom is None:
+            return Odometry(self.now(), Pose2D(0.0, 0.0, 0.0), 0.0, 0.0)
+        return odom
+
+    def drive(self, v_mps: float, w_radps: float) -> None:
+        """Clip to the robot's limits and publish; zero while the watchdog holds the robot."""
+        s = self.spec
+        v = float(np.clip(v_mps, -s.max_linear_mps, s.max_linear_mps))
+        w = float(np.clip(w_radps, -s.max_angular_radps, s.max_angular_radps))
+        if not (math.isfinite(v) and math.isfinite(w)):
+            v, w = 0.0, 0.0
+        self._cmd = (v, w)
+        if self._node is None or self._closed:
+            return
+        if self._tripped:
+            v, w = 0.0, 0.0
+        self._publish(v, w)
+
+    def _publish(self, v: float, w: float) -> None:
+        from geometry_msgs.msg import TwistStamped
+
+        with self._pub_lock:
+            if self._node is None or self._context is None or not self._context.ok():
+                return
+            msg = self._twist_type()
+            twist = msg
+            if isinstance(msg, TwistStamped):
+                msg.header.stamp = self._node.get_clock().now().to_msg()
+                msg.header.frame_id = self.config.base_frame
+                twist = msg.twist
+            twist.linear.x, twist.angular.z = float(v), float(w)
+            self._cmd_pub.publish(msg)
+            now = time.time()
+            if v == 0.0 and w == 0.0:
+                self._last_zero_wall = time.monotonic()
+            self.cmd_sent.append((now, v, w))
+            if len(self.cmd_sent) > 2000:
+                del self.cmd_sent[:1000]
+
+    def close(self) -> None:
+        """Zero twist (waited for up to 0.5 s), then stop the threads and the node. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        _LIVE.discard(self)
+        if self._node is None:
+            return
+        from rclpy.duration import Duration
+
+        for _ in range(3):
+            self._publish(0.0, 0.0)
+        try:
+            self._cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
+        except Exception:  # best effort: the zero is already on the wire
+            pass
+        self._stop_evt.set()
+        for th in self._threads:
+            if th is not threading.current_thread():
+                th.join(timeout=1.0)
+        with self._pub_lock:
+            try:
+                self._executor.shutdown(timeout_sec=0.5)
+                self._node.destroy_node()
+            finally:
+                if self._context.ok():
+                    self._context.shutdown()
+                self._node = None
+
+    # --- /inspection/* -------------------------------------------------------------------------
+    def publish_tree(self, json_str: str) -> bool:
+        """The tree snapshot (JSON) on ``/inspection/tree``, only when it changed."""
+        return bool(self.inspection and self.inspection.publish_tree(json_str))
+
+    def publish_map(self, columns: Any, goals: Any) -> None:
+        """Column boxes and face goals on ``/inspection/map`` (MarkerArray)."""
+        if self.inspection:
+            self.inspection.publish_map(columns, goals)
+
+    def publish_path(self, xy: Any) -> None:
+        """The global path (M, 2) on ``/inspection/path``."""
+        if self.inspection:
+            self.inspection.publish_path(xy)
+
+    def publish_capture(self, meta: Any) -> None:
+        """A capture record (JSON) on ``/inspection/captures``."""
+        if self.inspection:
+            self.inspection.publish_capture(meta)
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for the summary: frames paired/returned, watchdog trips."""
+        return {
+            "frames_paired": self._in.frames_paired,
+            "frames_returned": self._in.frames_returned,
+            "watchdog_trips": self.watchdog_trips,
+            "use_sim_time": bool(self._node and self._node.get_parameter("use_sim_time").value),
+        }

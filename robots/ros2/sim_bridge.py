@@ -1,0 +1,284 @@
+"""The simulator as a stand-in TurtleBot3 + RealSense over DDS (``bridge-inspect ros sim``).
+
+``SimBridge`` steps any ``Robot`` (normally ``sim.robot.SimRobot``) on its own clock and publishes
+what the TurtleBot3 bringup and ``realsense2_camera`` publish, with the same names, types,
+encodings and frame ids, plus ``/clock`` so that ``use_sim_time`` nodes follow the simulator:
+
+| topic | type | frame |
+|---|---|---|
+| ``/camera/camera/color/image_raw`` | Image ``rgb8`` | ``camera_color_optical_frame`` |
+| ``/camera/camera/color/camera_info`` | CameraInfo | ``camera_color_optical_frame`` |
+| ``/camera/camera/aligned_depth_to_color/image_raw`` | Image ``16UC1`` mm | ``camera_color_optical_frame`` |
+| ``/camera/camera/aligned_depth_to_color/camera_info`` | CameraInfo | ``camera_color_optical_frame`` |
+| ``/odom`` | Odometry | ``odom`` → ``base_footprint`` |
+| ``/joint_states`` | JointState (wheel angles) | ``base_link`` |
+| ``/imu`` | Imu (yaw, yaw rate) | ``imu_link`` |
+| ``/tf`` | odom → base_footprint (only where ``tf2_msgs`` is importable) | |
+| ``/clock`` | rosgraph_msgs/Clock | |
+
+It obeys ``/cmd_vel`` (``TwistStamped``, or ``Twist`` with ``twist_stamped=False``) and, like the
+TurtleBot3 node, holds the last command until the next one (``cmd_timeout_s`` > 0 adds a base
+timeout). Images go out with sensor-data QoS as the RealSense driver sends them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from robots.port import Robot
+from robots.ros2 import check_domain_id, keep_dds_local
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """How the bridge paces the simulator and what it publishes."""
+
+    step_s: float = 1.0 / 30.0
+    """Simulator step per loop (odometry, joint states, /clock go out every step)."""
+    rtf: float = 1.0
+    """Real-time factor to hold (1 = real time; 0 = as fast as the simulator runs)."""
+    twist_stamped: bool = True
+    """Subscribe ``/cmd_vel`` as ``TwistStamped`` (Jazzy TurtleBot3); False for ``Twist``."""
+    cmd_timeout_s: float = 0.0
+    """Zero the wheels when no command came for this long; 0 holds the last one (TurtleBot3)."""
+    color_encoding: str = "rgb8"
+    """``rgb8`` (RealSense default) or ``bgr8``."""
+    camera_frame: str = "camera_color_optical_frame"
+    duration_s: float | None = None
+    """Stop after this much simulated time (None = until interrupted)."""
+    domain_id: int | None = None
+    node_name: str = "turtlebot3_sim"
+
+
+class SimBridge:
+    """Publishes a simulated robot as ROS topics and applies ``/cmd_vel`` to it."""
+
+    def __init__(self, robot: Robot, config: BridgeConfig | None = None) -> None:
+        self.robot = robot
+        self.config = config or BridgeConfig()
+        self._node: Any = None
+        self._context: Any = None
+        self._stop = threading.Event()
+        self._last_cmd_sim = 0.0
+        self._wheel_rad = [0.0, 0.0]
+        self.counts = {"frames": 0, "odom": 0, "cmd_vel": 0, "clock": 0}
+        self.trail_world: list[list[float]] = []
+        self.has_tf = False
+        self.wall0 = time.monotonic()
+        """When ``run()`` started (monotonic clock)."""
+
+    def setup(self) -> None:
+        """Create the node and its publishers; the robot must already be set up."""
+        keep_dds_local()
+        import rclpy
+        from geometry_msgs.msg import Twist, TwistStamped
+        from nav_msgs.msg import Odometry as OdometryMsg
+        from rclpy.context import Context
+        from rclpy.qos import qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
+
+        self._context = Context()
+        rclpy.init(context=self._context, domain_id=check_domain_id(self.config.domain_id))
+        node = rclpy.create_node(self.config.node_name, context=self._context)
+        self._node = node
+        ns = "/camera/camera"
+        self._pub = {
+            "color": node.create_publisher(Image, f"{ns}/color/image_raw", qos_profile_sensor_data),
+            "color_info": node.create_publisher(CameraInfo, f"{ns}/color/camera_info", 10),
+            "depth": node.create_publisher(
+                Image, f"{ns}/aligned_depth_to_color/image_raw", qos_profile_sensor_data
+            ),
+            "depth_info": node.create_publisher(
+                CameraInfo, f"{ns}/aligned_depth_to_color/camera_info", 10
+            ),
+            "odom": node.create_publisher(OdometryMsg, "/odom", 10),
+            "joints": node.create_publisher(JointState, "/joint_states", 10),
+            "imu": node.create_publisher(Imu, "/imu", 10),
+            "clock": node.create_publisher(Clock, "/clock", 10),
+        }
+        try:  # not among the pip wheels; present with a sourced system Jazzy
+            from tf2_msgs.msg import TFMessage
+
+            self._pub["tf"] = node.create_publisher(TFMessage, "/tf", 10)
+            self.has_tf = True
+        except ImportError:
+            node.get_logger().info("tf2_msgs not importable: /tf is not published")
+        twist_type = TwistStamped if self.config.twist_stamped else Twist
+        node.create_subscription(twist_type, "/cmd_vel", self._on_cmd, 10)
+
+    def _on_cmd(self, msg: Any) -> None:
+        twist = getattr(msg, "twist", msg)
+        self.robot.drive(float(twist.linear.x), float(twist.angular.z))
+        self._last_cmd_sim = self.robot.now()
+        self.counts["cmd_vel"] += 1
+
+    def stop(self) -> None:
+        """Ask ``run()`` to return after the current step (thread-safe)."""
+        self._stop.set()
+
+    def run(self) -> dict[str, Any]:
+        """Step and publish until ``duration_s``, ``stop()`` or Ctrl-C; returns a summary."""
+        if self._node is None:
+            self.setup()
+        cfg = self.config
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor(context=self._context)
+        executor.add_node(self._node)
+        self.wall0 = wall0 = time.monotonic()
+        sim0 = self.robot.now()
+        self.publish_state()
+        try:
+            while not self._stop.is_set():
+                executor.spin_once(timeout_sec=0.0)
+                if (
+                    cfg.cmd_timeout_s > 0
+                    and self.robot.now() - self._last_cmd_sim > cfg.cmd_timeout_s
+                ):
+                    self.robot.drive(0.0, 0.0)
+                self.robot.step(cfg.step_s)
+                self.publish_state()
+                sim = self.robot.now() - sim0
+                if cfg.duration_s is not None and sim >= cfg.duration_s:
+                    break
+                if cfg.rtf > 0:  # hold the real-time factor, serving callbacks while waiting
+                    ahead = sim / cfg.rtf - (time.monotonic() - wall0)
+                    while ahead > 0 and not self._stop.is_set():
+                        executor.spin_once(timeout_sec=min(ahead, 0.01))
+                        ahead = sim / cfg.rtf - (time.monotonic() - wall0)
+        finally:
+            self.robot.stop()
+            executor.shutdown(timeout_sec=0.5)
+        return self.summary(time.monotonic() - wall0)
+
+    def publish_state(self) -> None:
+        """One simulator step's worth of messages: clock, odom, joints, imu, tf, and a new frame."""
+        from rosgraph_msgs.msg import Clock
+
+        from robots.ros2.convert import s_to_stamp
+
+        t = self.robot.now()
+        stamp = s_to_stamp(t)
+        self._pub["clock"].publish(Clock(clock=stamp))
+        self.counts["clock"] += 1
+        odom = self.robot.get_odometry()
+        self._publish_base(odom, stamp)
+        gt = self.robot.ground_truth_pose()
+        if gt is not None:
+            self.trail_world.append([round(t, 3), *(round(v, 4) for v in gt.as_list())])
+        frame = self.robot.get_frame()
+        if frame is not None:
+            self.publish_frame(frame)
+
+    def _publish_base(self, odom: Any, stamp: Any) -> None:
+        from sensor_msgs.msg import Imu, JointState
+
+        from robots.ros2.convert import odometry_to_msg, yaw_to_quat
+
+        self._pub["odom"].publish(odometry_to_msg(odom, stamp))
+        self.counts["odom"] += 1
+        spec = self.robot.spec
+        dt = self.config.step_s
+        half = 0.5 * spec.wheel_separation_m * odom.w_radps
+        for i, v_wheel in enumerate((odom.v_mps - half, odom.v_mps + half)):
+            self._wheel_rad[i] += v_wheel * dt / spec.wheel_radius_m
+        js = JointState()
+        js.header.stamp, js.header.frame_id = stamp, "base_link"
+        js.name = ["wheel_left_joint", "wheel_right_joint"]
+        js.position = [float(a) for a in self._wheel_rad]
+        js.velocity = [float((odom.v_mps + s * half) / spec.wheel_radius_m) for s in (-1, 1)]
+        self._pub["joints"].publish(js)
+        imu = Imu()
+        imu.header.stamp, imu.header.frame_id = stamp, "imu_link"
+        imu.orientation = yaw_to_quat(odom.pose.yaw)
+        imu.angular_velocity.z = float(odom.w_radps)
+        self._pub["imu"].publish(imu)
+        if self.has_tf:
+            from geometry_msgs.msg import TransformStamped
+            from tf2_msgs.msg import TFMessage
+
+            tf = TransformStamped()
+            tf.header.stamp, tf.header.frame_id = stamp, "odom"
+            tf.child_frame_id = "base_footprint"
+            tf.transform.translation.x = float(odom.pose.x)
+            tf.transform.translation.y = float(odom.pose.y)
+            tf.transform.rotation = yaw_to_quat(odom.pose.yaw)
+            self._pub["tf"].publish(TFMessage(transforms=[tf]))
+
+    def publish_frame(self, frame: Any) -> None:
+        """A colour + aligned depth pair with their camera_info, stamped with the frame's time."""
+        from robots.ros2.convert import (
+            depth_to_image,
+            intrinsics_to_camera_info,
+            rgb_to_image,
+            s_to_stamp,
+        )
+
+        stamp = s_to_stamp(frame.t)
+        cam = self.config.camera_frame
+        info = intrinsics_to_camera_info(frame.intrinsics, stamp, cam)
+        self._pub["color_info"].publish(info)
+        self._pub["depth_info"].publish(info)
+        self._pub["depth"].publish(depth_to_image(frame.depth_m, stamp, cam))
+        self._pub["color"].publish(rgb_to_image(frame.rgb, stamp, cam, self.config.color_encoding))
+        self.counts["frames"] += 1
+
+    def summary(self, wall_s: float) -> dict[str, Any]:
+        """What happened in the simulator (ground truth: only evaluation may read it)."""
+        return {
+            "sim_time_s": round(self.robot.now(), 3),
+            "wall_time_s": round(wall_s, 3),
+            "collisions": int(self.robot.collisions()),
+            "counts": dict(self.counts),
+            "tf_published": self.has_tf,
+            "trail_world": self.trail_world,
+        }
+
+    def close(self) -> None:
+        """Zero the wheels, destroy the node and shut the context down. Idempotent."""
+        self.robot.stop()
+        if self._node is not None:
+            self._node.destroy_node()
+            self._node = None
+        if self._context is not None and self._context.ok():
+            self._context.shutdown()
+
+
+def run_bridge(
+    robot: Robot, config: BridgeConfig, out_dir: str | Path | None = None
+) -> dict[str, Any]:
+    """Set up ``robot``, bridge it until done or interrupted, write ``bridge_summary.json``."""
+    bridge = SimBridge(robot, config)
+    interrupted = False
+    prev = None
+    if threading.current_thread() is threading.main_thread():
+        prev = signal.signal(signal.SIGTERM, lambda s, f: bridge.stop())
+    summary: dict[str, Any] = {}
+    try:
+        robot.setup()
+        bridge.setup()
+        summary = bridge.run()
+    except KeyboardInterrupt:
+        interrupted = True
+        summary = bridge.summary(time.monotonic() - bridge.wall0)
+    finally:
+        bridge.close()
+        robot.close()
+        if prev is not None:
+            signal.signal(signal.SIGTERM, prev)
+    summary["outcome"] = "interrupted" if interrupted else "done"
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / "bridge_summary.json.tmp"
+        tmp.write_text(json.dumps(summary))
+        os.replace(tmp, out / "bridge_summary.json")
+    return summary
