@@ -1,0 +1,455 @@
+"""2-D occupancy and cost grid for navigation, from SLAM map points and parametric column boxes.
+
+Cells are indexed ``(i, j)`` = (row along +y, column along +x); cell ``(i, j)`` covers
+``origin + [j, i] * resolution`` to ``origin + [j + 1, i + 1] * resolution``. Occupancy follows
+ROS ``nav_msgs/OccupancyGrid`` (-1 unknown, 0 free, 100 occupied); costs follow Nav2's costmap
+(0 free … 252 inflated, 253 inscribed, 254 lethal). Unknown space is traversable at
+``GridParams.unknown_cost`` so a robot explores into it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+UNKNOWN = -1
+FREE = 0
+OCCUPIED = 100
+
+FREE_COST = 0
+MAX_INFLATED_COST = 252
+INSCRIBED_COST = 253
+LETHAL_COST = 254
+
+_FAR_M = 1.0e3
+
+
+@dataclass(frozen=True)
+class GridParams:
+    """How map points become cells."""
+
+    resolution_m: float = 0.05
+    """Cell side."""
+    z_min_m: float = 0.05
+    """Points below this height are floor (they mark their cell as observed free space)."""
+    z_max_m: float = 2.0
+    """Points above this height (deck, beams, soffit) are ignored."""
+    inflation_m: float = 0.55
+    """Distance beyond the robot radius over which obstacle cost decays to zero (Nav2
+    ``inflation_radius`` minus the footprint radius)."""
+    cost_scaling: float = 3.0
+    """Exponential decay rate of the inflated cost, per metre (Nav2 ``cost_scaling_factor``)."""
+    unknown_cost: int = 40
+    """Cost of an unobserved cell: traversable, but dearer than known free space."""
+    min_hits: int = 1
+    """Points in the height band a cell needs to be occupied (raise it for noisy maps)."""
+    floor_tol_m: float = 0.05
+    """Points with ``-floor_tol_m <= z < z_min_m`` count as floor."""
+    margin_m: float = 2.0
+    """Padding around the data when no ``bounds`` are given."""
+    max_cells: int = 4_000_000
+    """Refuse grids larger than this (a stray far point would otherwise allocate gigabytes)."""
+    max_ray_samples: int = 200_000
+    """Budget of ray samples for free space per build (rays are subsampled evenly to fit)."""
+    max_ray_m: float = 6.0
+    """Free space is marked along at most this length of each ray (depth-camera range)."""
+    assume_free: bool = False
+    """Treat cells with no evidence as free (for grids built from known, complete geometry)."""
+
+    def __post_init__(self) -> None:
+        if not self.resolution_m > 0:
+            raise ValueError(f"GridParams.resolution_m must be > 0, got {self.resolution_m}")
+        if not self.z_max_m > self.z_min_m:
+            raise ValueError("GridParams.z_max_m must be above z_min_m")
+        if not 0 <= self.unknown_cost <= MAX_INFLATED_COST:
+            raise ValueError(
+                f"GridParams.unknown_cost must be in [0, 252], got {self.unknown_cost}"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    """An occupancy grid with its Nav2-style cost layer and clearance field."""
+
+    origin_xy: np.ndarray
+    """(2,) world position of the corner of cell (0, 0)."""
+    resolution_m: float
+    occupancy: np.ndarray
+    """(H, W) int8: -1 unknown, 0 free, 100 occupied."""
+    cost: np.ndarray
+    """(H, W) uint8: 0 free … 252 inflated, 253 inside the robot radius, 254 occupied."""
+    clearance_m: np.ndarray | None = None
+    """(H, W) float32 distance from the cell centre to the nearest occupied cell's edge (large
+    where nothing is occupied)."""
+    robot_radius_m: float = 0.0
+    """The radius the cost layer was inflated with."""
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.occupancy.shape[0]), int(self.occupancy.shape[1]))
+
+    def world_to_cell(self, xy: Any) -> np.ndarray:
+        """(N, 2) or (2,) world xy -> integer (i, j) = (row, col); may lie outside the grid."""
+        p = np.asarray(xy, dtype=float)
+        ij = np.floor((p[..., ::-1] - self.origin_xy[::-1]) / self.resolution_m)
+        return ij.astype(np.int64)
+
+    def cell_to_world(self, ij: Any) -> np.ndarray:
+        """(N, 2) or (2,) cell (i, j) -> world xy of the cell centre."""
+        c = np.asarray(ij, dtype=float)
+        return self.origin_xy + (c[..., ::-1] + 0.5) * self.resolution_m
+
+    def in_bounds(self, ij: np.ndarray) -> np.ndarray:
+        h, w = self.shape
+        ij = np.asarray(ij)
+        return (ij[..., 0] >= 0) & (ij[..., 0] < h) & (ij[..., 1] >= 0) & (ij[..., 1] < w)
+
+    def _lookup(self, layer: np.ndarray, xy: Any, outside: float) -> np.ndarray:
+        p = np.asarray(xy, dtype=float)
+        ij = self.world_to_cell(p.reshape(-1, 2))
+        ok = self.in_bounds(ij)
+        out = np.full(ij.shape[0], outside, dtype=np.float64)
+        out[ok] = layer[ij[ok, 0], ij[ok, 1]]
+        return out.reshape(p.shape[:-1])
+
+    def cost_at(self, xy: Any, outside: int = LETHAL_COST) -> np.ndarray:
+        """Cost of the cells under world points (..., 2); ``outside`` for points off the grid."""
+        return self._lookup(self.cost, xy, outside).astype(np.int32)
+
+    def clearance_at(self, xy: Any, outside: float = 0.0) -> np.ndarray:
+        """Clearance (metres) of the cells under world points (..., 2); ``outside`` off the grid."""
+        if self.clearance_m is None:
+            raise ValueError("OccupancyGrid.clearance_m is None: build the grid with build_grid()")
+        return self._lookup(self.clearance_m, xy, outside)
+
+    def is_free(self, xy: Any) -> np.ndarray | bool:
+        """True where the robot's centre may stand (cost below the inscribed cost, on the grid)."""
+        c = self.cost_at(xy)
+        res = c < INSCRIBED_COST
+        return bool(res) if res.ndim == 0 else res
+
+
+def _box_params(box: Any) -> tuple[np.ndarray, np.ndarray, float]:
+    """(center_xy, size, yaw) from a ``mapping.boxes.Box``-like object or a tuple."""
+    if hasattr(box, "center_xy"):
+        return (
+            np.asarray(box.center_xy, dtype=float)[:2],
+            np.asarray(box.size, dtype=float)[:2],
+            float(box.yaw_rad),
+        )
+    center, size, yaw = box
+    return np.asarray(center, dtype=float)[:2], np.asarray(size, dtype=float)[:2], float(yaw)
+
+
+def _box_corners(center: np.ndarray, size: np.ndarray, yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    half = 0.5 * size
+    local = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=float) * half
+    return center + local @ np.array([[c, s], [-s, c]])
+
+
+def _rasterise_box(
+    occ: np.ndarray,
+    origin: np.ndarray,
+    res: float,
+    center: np.ndarray,
+    size: np.ndarray,
+    yaw: float,
+) -> None:
+    """Mark every cell that the (yawed) box overlaps, conservatively (box grown by half a cell)."""
+    corners = _box_corners(center, size, yaw)
+    lo = np.floor((corners.min(0) - origin) / res - 1).astype(int)
+    hi = np.ceil((corners.max(0) - origin) / res + 1).astype(int)
+    h, w = occ.shape
+    j0, j1 = max(lo[0], 0), min(hi[0], w)
+    i0, i1 = max(lo[1], 0), min(hi[1], h)
+    if j0 >= j1 or i0 >= i1:
+        return
+    xs = origin[0] + (np.arange(j0, j1) + 0.5) * res - center[0]
+    ys = origin[1] + (np.arange(i0, i1) + 0.5) * res - center[1]
+    c, s = np.cos(yaw), np.sin(yaw)
+    u = c * xs[None, :] + s * ys[:, None]
+    v = -s * xs[None, :] + c * ys[:, None]
+    grow = 0.5 * res * (abs(c) + abs(s))
+    inside = (np.abs(u) <= 0.5 * size[0] + grow) & (np.abs(v) <= 0.5 * size[1] + grow)
+    occ[i0:i1, j0:j1] |= inside
+
+
+def _bounds_from_data(
+    xy_sets: Iterable[np.ndarray], boxes: Sequence[Any], margin: float
+) -> tuple[float, float, float, float]:
+    mins, maxs = [], []
+    for xy in xy_sets:
+        if xy.size:
+            mins.append(xy.min(0))
+            maxs.append(xy.max(0))
+    for b in boxes:
+        corners = _box_corners(*_box_params(b))
+        mins.append(corners.min(0))
+        maxs.append(corners.max(0))
+    if not mins:
+        return (-margin, -margin, margin, margin)
+    lo = np.min(mins, axis=0) - margin
+    hi = np.max(maxs, axis=0) + margin
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def _cast_free(
+    free: np.ndarray,
+    origin: np.ndarray,
+    res: float,
+    origins_xy: np.ndarray,
+    ends_xy: np.ndarray,
+    p: GridParams,
+) -> None:
+    """Mark the cells each ray crosses before its end point as observed free space."""
+    if ends_xy.shape[0] == 0:
+        return
+    delta = ends_xy - origins_xy
+    length = np.hypot(delta[:, 0], delta[:, 1])
+    step = 0.5 * res
+    # stop one cell short of the end point: that cell holds the obstacle itself
+    steps = np.floor((np.minimum(length - res, p.max_ray_m)) / step).astype(np.int64)
+    steps = np.maximum(steps, 0)
+    total = int(steps.sum())
+    if total > p.max_ray_samples:
+        keep = max(int(steps.size * p.max_ray_samples / total), 1)
+        pick = np.linspace(0, steps.size - 1, keep).astype(np.int64)
+        origins_xy, delta, length, steps = origins_xy[pick], delta[pick], length[pick], steps[pick]
+        total = int(steps.sum())
+    if total == 0:
+        return
+    ray = np.repeat(np.arange(steps.size), steps)
+    first = np.cumsum(steps) - steps
+    k = np.arange(total) - np.repeat(first, steps)
+    frac = (k * step) / np.maximum(length[ray], 1e-9)
+    pts = origins_xy[ray] + delta[ray] * frac[:, None]
+    ij = np.floor((pts[:, ::-1] - origin[::-1]) / res).astype(np.int64)
+    h, w = free.shape
+    ok = (ij[:, 0] >= 0) & (ij[:, 0] < h) & (ij[:, 1] >= 0) & (ij[:, 1] < w)
+    free[ij[ok, 0], ij[ok, 1]] = True
+
+
+def build_grid(
+    points_xyz: np.ndarray | None,
+    boxes: Sequence[Any] = (),
+    params: GridParams | None = None,
+    robot_radius_m: float = 0.10,
+    bounds: tuple[float, float, float, float] | None = None,
+    *,
+    origins_xyz: np.ndarray | None = None,
+    free_xy: np.ndarray | None = None,
+    free_radius_m: float = 0.0,
+) -> OccupancyGrid:
+    """The occupancy/cost grid of a map.
+
+    ``points_xyz`` (N, 3) are map points (map frame, z up, floor at 0); points in the height band
+    ``[z_min_m, z_max_m]`` mark their cell occupied, floor points mark it free. ``boxes`` are
+    column boxes (``mapping.boxes.Box`` or ``(center_xy, size, yaw_rad)``), rasterised as occupied.
+    ``origins_xyz`` — (3,) or (N, 3) camera positions the points were seen from — enables
+    ray-cast free space; ``free_xy`` (K, 2) are positions known to be free (the robot's
+    trajectory), cleared with ``free_radius_m``. ``bounds`` = (x_min, y_min, x_max, y_max).
+    """
+    p = params or GridParams()
+    res = p.resolution_m
+    pts = np.zeros((0, 3)) if points_xyz is None else np.asarray(points_xyz, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"build_grid: points_xyz must be (N, 3), got {pts.shape}")
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    z = pts[:, 2]
+    band = (z >= p.z_min_m) & (z <= p.z_max_m)
+    floor = (z >= -p.floor_tol_m) & (z < p.z_min_m)
+    free_pts = np.zeros((0, 2)) if free_xy is None else np.asarray(free_xy, float).reshape(-1, 2)
+
+    if bounds is None:
+        bounds = _bounds_from_data([pts[band | floor, :2], free_pts], boxes, p.margin_m)
+    x0, y0, x1, y1 = bounds
+    w = max(int(np.ceil((x1 - x0) / res)), 1)
+    h = max(int(np.ceil((y1 - y0) / res)), 1)
+    if h * w > p.max_cells:
+        raise ValueError(
+            f"build_grid: bounds {bounds} need {h}x{w} cells > GridParams.max_cells={p.max_cells}"
+        )
+    origin = np.array([x0, y0], dtype=float)
+
+    def cells(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ij = np.floor((xy[:, ::-1] - origin[::-1]) / res).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < h) & (ij[:, 1] >= 0) & (ij[:, 1] < w)
+        return ij[ok, 0], ij[ok, 1]
+
+    ii, jj = cells(pts[band, :2])
+    hits = np.bincount(ii * w + jj, minlength=h * w).reshape(h, w)
+    occupied = hits >= max(p.min_hits, 1)
+    for b in boxes:
+        _rasterise_box(occupied, origin, res, *_box_params(b))
+
+    free = np.zeros((h, w), dtype=bool)
+    fi, fj = cells(pts[floor, :2])
+    free[fi, fj] = True
+    if origins_xyz is not None:
+        o = np.asarray(origins_xyz, dtype=float)
+        o_xy = np.broadcast_to(o[..., :2], (pts.shape[0], 2)) if o.ndim == 1 else o[:, :2]
+        if o_xy.shape[0] != pts.shape[0] and o.ndim != 1:
+            raise ValueError("build_grid: origins_xyz must be (3,) or one row per point")
+        keep = band | floor
+        _cast_free(free, origin, res, np.asarray(o_xy)[keep], pts[keep, :2], p)
+    if free_pts.size:
+        if free_radius_m > 0:
+            mask = np.zeros((h, w), dtype=bool)
+            ci, cj = cells(free_pts)
+            mask[ci, cj] = True
+            r_cells = int(np.ceil(free_radius_m / res))
+            yy, xx = np.mgrid[-r_cells : r_cells + 1, -r_cells : r_cells + 1]
+            disk = (xx**2 + yy**2) * res * res <= free_radius_m**2
+            free |= ndimage.binary_dilation(mask, structure=disk)
+        else:
+            ci, cj = cells(free_pts)
+            free[ci, cj] = True
+
+    occupancy = np.full((h, w), FREE if p.assume_free else UNKNOWN, dtype=np.int8)
+    occupancy[free] = FREE
+    occupancy[occupied] = OCCUPIED
+    return _with_costs(origin, res, occupancy, p, robot_radius_m)
+
+
+def _with_costs(
+    origin: np.ndarray, res: float, occupancy: np.ndarray, p: GridParams, robot_radius_m: float
+) -> OccupancyGrid:
+    occupied = occupancy == OCCUPIED
+    if occupied.any():
+        dist_m = ndimage.distance_transform_edt(~occupied).astype(np.float32) * res
+        clearance = np.maximum(dist_m - 0.5 * res, 0.0)
+        clearance[occupied] = 0.0
+    else:
+        clearance = np.full(occupancy.shape, _FAR_M, dtype=np.float32)
+    beyond = clearance - robot_radius_m
+    cost = np.zeros(occupancy.shape, dtype=np.uint8)
+    ramp = (beyond >= 0) & (beyond <= p.inflation_m)
+    cost[ramp] = (MAX_INFLATED_COST * np.exp(-p.cost_scaling * beyond[ramp])).astype(np.uint8)
+    unknown = occupancy == UNKNOWN
+    cost[unknown] = np.maximum(cost[unknown], p.unknown_cost)
+    cost[beyond < 0] = INSCRIBED_COST
+    cost[occupied] = LETHAL_COST
+    return OccupancyGrid(
+        origin_xy=origin,
+        resolution_m=res,
+        occupancy=occupancy,
+        cost=cost,
+        clearance_m=clearance.astype(np.float32),
+        robot_radius_m=float(robot_radius_m),
+    )
+
+
+def with_obstacles(
+    grid: OccupancyGrid,
+    boxes: Sequence[Any],
+    params: GridParams | None = None,
+) -> OccupancyGrid:
+    """A copy of ``grid`` with extra boxes marked occupied (keep-out zones, sensed obstacles)."""
+    occ = grid.occupancy.copy()
+    mask = occ == OCCUPIED
+    for b in boxes:
+        _rasterise_box(mask, grid.origin_xy, grid.resolution_m, *_box_params(b))
+    occ[mask] = OCCUPIED
+    return _with_costs(
+        grid.origin_xy, grid.resolution_m, occ, params or GridParams(), grid.robot_radius_m
+    )
+
+
+class GridBuilder:
+    """Accumulates ray-cast free-space evidence frame by frame; ``build`` makes the grid.
+
+    Occupied cells come from the current map points on every build (SLAM moves and culls points,
+    so they are not accumulated); free space is cheap to add per frame from each frame's observed
+    points and camera position, and only ever grows.
+    """
+
+    def __init__(
+        self,
+        params: GridParams | None = None,
+        robot_radius_m: float = 0.10,
+        extent: tuple[float, float, float, float] = (-40.0, -40.0, 40.0, 40.0),
+    ) -> None:
+        self.params = params or GridParams()
+        self.robot_radius_m = robot_radius_m
+        self.extent = extent
+        res = self.params.resolution_m
+        self._origin = np.array(extent[:2], dtype=float)
+        w = int(np.ceil((extent[2] - extent[0]) / res))
+        h = int(np.ceil((extent[3] - extent[1]) / res))
+        if h * w > 4 * self.params.max_cells:
+            raise ValueError(f"GridBuilder: extent {extent} is too large for the resolution")
+        self._free = np.zeros((h, w), dtype=bool)
+        self._seen_lo = np.array([np.inf, np.inf])
+        self._seen_hi = -self._seen_lo
+
+    def observe(self, points_xyz: np.ndarray, camera_xyz: np.ndarray) -> None:
+        """Add one frame: the map points it observed and the camera position (map frame)."""
+        pts = np.asarray(points_xyz, dtype=float).reshape(-1, 3)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        z = pts[:, 2]
+        keep = (z >= -self.params.floor_tol_m) & (z <= self.params.z_max_m)
+        ends = pts[keep, :2]
+        cam = np.broadcast_to(np.asarray(camera_xyz, dtype=float)[:2], ends.shape)
+        _cast_free(self._free, self._origin, self.params.resolution_m, cam, ends, self.params)
+        if ends.size:
+            self._seen_lo = np.minimum(self._seen_lo, np.minimum(ends.min(0), cam[0]))
+            self._seen_hi = np.maximum(self._seen_hi, np.maximum(ends.max(0), cam[0]))
+
+    def build(
+        self,
+        map_xyz: np.ndarray | None,
+        boxes: Sequence[Any] = (),
+        bounds: tuple[float, float, float, float] | None = None,
+        free_xy: np.ndarray | None = None,
+        free_radius_m: float = 0.0,
+    ) -> OccupancyGrid:
+        """The grid of the current map, with the accumulated free space."""
+        grid = build_grid(
+            map_xyz,
+            boxes,
+            self.params,
+            self.robot_radius_m,
+            bounds if bounds is not None else self._bounds(map_xyz, boxes, free_xy),
+            free_xy=free_xy,
+            free_radius_m=free_radius_m,
+        )
+        res = self.params.resolution_m
+        off = np.round((grid.origin_xy - self._origin) / res).astype(int)
+        h, w = grid.shape
+        H, W = self._free.shape
+        i0, j0 = max(off[1], 0), max(off[0], 0)
+        i1, j1 = min(off[1] + h, H), min(off[0] + w, W)
+        if i0 >= i1 or j0 >= j1:
+            return grid
+        occ = grid.occupancy.copy()
+        sub = occ[i0 - off[1] : i1 - off[1], j0 - off[0] : j1 - off[0]]
+        evidence = self._free[i0:i1, j0:j1] & (sub == UNKNOWN)
+        sub[evidence] = FREE
+        return _with_costs(grid.origin_xy, res, occ, self.params, self.robot_radius_m)
+
+    def _bounds(
+        self, map_xyz: np.ndarray | None, boxes: Sequence[Any], free_xy: np.ndarray | None
+    ) -> tuple[float, float, float, float]:
+        res = self.params.resolution_m
+        sets = [] if map_xyz is None else [np.asarray(map_xyz, float).reshape(-1, 3)[:, :2]]
+        if free_xy is not None:
+            sets.append(np.asarray(free_xy, float).reshape(-1, 2))
+        if np.isfinite(self._seen_lo).all():
+            sets.append(np.stack([self._seen_lo, self._seen_hi]))
+        sets = [s[np.isfinite(s).all(axis=1)] for s in sets]
+        x0, y0, x1, y1 = _bounds_from_data(sets, boxes, self.params.margin_m)
+        # snap to the builder's lattice so evidence cells line up exactly
+        ex0, ey0 = self.extent[0], self.extent[1]
+        x0 = ex0 + np.floor((max(x0, ex0) - ex0) / res) * res
+        y0 = ey0 + np.floor((max(y0, ey0) - ey0) / res) * res
+        return (
+            float(x0),
+            float(y0),
+            float(min(x1, self.extent[2])),
+            float(min(y1, self.extent[3])),
+        )

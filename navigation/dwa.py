@@ -1,0 +1,220 @@
+"""DWA local planner, vectorised: every (v, w) sample of the dynamic window is rolled out at once.
+
+Critics follow the TurtleBot3 DWB configuration (``nav2_params.yaml``): obstacle cost along the
+trajectory, path distance and alignment, goal distance and alignment, oscillation. Distances are
+in costmap cells, as DWB scores them, so DWB's scales carry over.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapping.grid import OccupancyGrid
+from navigation.limits import KinematicLimits
+
+
+@dataclass(frozen=True)
+class DwaParams:
+    """Sampling and critic weights (defaults: TurtleBot3 DWB)."""
+
+    v_samples: int = 20
+    """Linear velocity samples (DWB ``vx_samples``)."""
+    w_samples: int = 40
+    """Angular velocity samples (DWB ``vtheta_samples``)."""
+    sim_time_s: float = 1.5
+    """Rollout horizon (DWB ``sim_time``)."""
+    sim_step_s: float = 0.1
+    """Time between rollout poses that are checked against the grid."""
+    control_period_s: float = 0.1
+    """Period the dynamic window is computed for (velocity reachable within one cycle)."""
+    path_dist_scale: float = 32.0
+    """DWB PathDist.scale: distance of the rollout's end from the path."""
+    goal_dist_scale: float = 24.0
+    """DWB GoalDist.scale: distance of the rollout's end from the local goal."""
+    path_align_scale: float = 32.0
+    """DWB PathAlign.scale: distance of the forward point from the path."""
+    goal_align_scale: float = 24.0
+    """DWB GoalAlign.scale: distance of the forward point from the local goal."""
+    obstacle_scale: float = 0.02
+    """DWB BaseObstacle.scale: sum of grid costs under the rollout."""
+    forward_point_m: float = 0.325
+    """DWB ``forward_point_distance`` for the alignment critics."""
+    align_off_near_goal_m: float = 0.5
+    """Alignment critics are off this close to the goal (the forward point would overshoot)."""
+    safety_margin_m: float = 0.03
+    """Clearance beyond the robot radius a rollout must keep from obstacles."""
+    local_path_m: float = 2.0
+    """Length of path ahead of the robot the critics see; its end is the local goal."""
+    oscillation_reset_m: float = 0.05
+    """DWB Oscillation ``oscillation_reset_dist``: travel that re-allows a turn-direction flip."""
+    oscillation_reset_rad: float = 0.2
+    """Rotation that re-allows a turn-direction flip."""
+    oscillation_penalty: float = 200.0
+    """Cost added to rollouts that flip the turning direction too soon."""
+    min_turn_radps: float = 0.05
+    """Below this |w| a command has no turning direction (for the oscillation critic)."""
+
+
+@dataclass(frozen=True)
+class DwaResult:
+    """One planning step's choice; ``valid`` is False when every rollout collides."""
+
+    v: float
+    w: float
+    valid: bool
+    cost: float
+    rollout: np.ndarray
+    """(K, 2) poses of the chosen rollout (for display)."""
+
+
+class DwaPlanner:
+    """Dynamic Window Approach with the robot's acceleration limits."""
+
+    def __init__(self, limits: KinematicLimits, params: DwaParams | None = None) -> None:
+        self.limits = limits
+        self.params = params or DwaParams()
+        self._last_sign = 0
+        self._flip_pose: np.ndarray | None = None
+        self.last: DwaResult | None = None
+
+    def reset(self) -> None:
+        self._last_sign = 0
+        self._flip_pose = None
+
+    def window(self, vel: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """(v_samples,) and (w_samples,) velocities reachable within one control period."""
+        lim, p = self.limits, self.params
+        v0, w0 = float(vel[0]), float(vel[1])
+        dv, dw = lim.acc_v * p.control_period_s, lim.acc_w * p.control_period_s
+        v_lo, v_hi = max(lim.min_v, v0 - dv), min(lim.max_v, v0 + dv)
+        if v_lo > v_hi:  # current speed above the limits: decelerate as hard as allowed
+            v_lo = v_hi = min(max(v0 - dv, lim.min_v), lim.max_v)
+        w_lo, w_hi = max(-lim.max_w, w0 - dw), min(lim.max_w, w0 + dw)
+        if w_lo > w_hi:
+            w_lo = w_hi = float(np.clip(w0, -lim.max_w, lim.max_w))
+        vs = np.linspace(v_lo, v_hi, p.v_samples)
+        ws = np.linspace(w_lo, w_hi, p.w_samples)
+        if w_lo < 0.0 < w_hi:  # always offer driving straight
+            ws[np.argmin(np.abs(ws))] = 0.0
+        return vs, ws
+
+    def rollouts(
+        self, pose: tuple[float, float, float], vs: np.ndarray, ws: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Constant-velocity arcs: (S,) v, (S,) w and (S, K, 3) poses at sim_step_s intervals."""
+        p = self.params
+        v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
+        t = np.arange(1, int(round(p.sim_time_s / p.sim_step_s)) + 1) * p.sim_step_s
+        x0, y0, th0 = pose
+        th = th0 + w[:, None] * t[None, :]
+        straight = np.abs(w) < 1e-6
+        w_safe = np.where(straight, 1.0, w)[:, None]
+        x_arc = x0 + v[:, None] / w_safe * (np.sin(th) - np.sin(th0))
+        y_arc = y0 - v[:, None] / w_safe * (np.cos(th) - np.cos(th0))
+        x_lin = x0 + v[:, None] * t[None, :] * np.cos(th0)
+        y_lin = y0 + v[:, None] * t[None, :] * np.sin(th0)
+        x = np.where(straight[:, None], x_lin, x_arc)
+        y = np.where(straight[:, None], y_lin, y_arc)
+        return v, w, np.stack([x, y, th], axis=-1)
+
+    def step(
+        self,
+        pose: tuple[float, float, float],
+        vel: tuple[float, float],
+        path: np.ndarray,
+        goal: tuple[float, float, float],
+        grid: OccupancyGrid,
+    ) -> tuple[float, float]:
+        """Best (v, w) for following ``path`` (M, 2) towards ``goal``; (0, 0) if all collide."""
+        r = self.plan(pose, vel, path, goal, grid)
+        return r.v, r.w
+
+    def plan(
+        self,
+        pose: tuple[float, float, float],
+        vel: tuple[float, float],
+        path: np.ndarray,
+        goal: tuple[float, float, float],
+        grid: OccupancyGrid,
+    ) -> DwaResult:
+        """Score every rollout; return the best one (see ``step``)."""
+        p, lim = self.params, self.limits
+        pose_a = np.asarray(pose, dtype=float)
+        vs, ws = self.window(vel)
+        v, w, traj = self.rollouts((pose_a[0], pose_a[1], pose_a[2]), vs, ws)
+        s, k = traj.shape[:2]
+        xy = traj[..., :2]
+
+        # obstacles: reject rollouts that come closer than radius + margin (unless they move
+        # away from an obstacle the robot is already too close to)
+        need = lim.radius_m + p.safety_margin_m
+        clear_now = float(grid.clearance_at(pose_a[:2]))
+        clear = grid.clearance_at(xy).reshape(s, k)
+        min_clear = clear.min(axis=1)
+        collide = (min_clear < need) & (min_clear < clear_now - 1e-6)
+        if clear_now < need:  # too close already: the first step must not get closer either
+            collide |= clear[:, 0] < clear_now - 1e-6
+        costs = grid.cost_at(xy).reshape(s, k).astype(np.float64)
+        score = p.obstacle_scale * costs.sum(axis=1)
+
+        # path and goal critics, in cells
+        res = grid.resolution_m
+        local = _local_path(path, pose_a[:2], p.local_path_m)
+        local_goal = local[-1]
+        end = traj[:, -1, :]
+        fwd = end[:, :2] + p.forward_point_m * np.stack([np.cos(end[:, 2]), np.sin(end[:, 2])], 1)
+        d_path = _dist_to_polyline(end[:, :2], local) / res
+        d_goal = np.hypot(*(end[:, :2] - local_goal).T) / res
+        score += p.path_dist_scale * d_path + p.goal_dist_scale * d_goal
+        goal_xy = np.asarray(goal[:2], dtype=float)
+        if np.hypot(*(pose_a[:2] - goal_xy)) > p.align_off_near_goal_m:
+            a_path = _dist_to_polyline(fwd, local) / res
+            a_goal = np.hypot(*(fwd - local_goal).T) / res
+            score += p.path_align_scale * a_path + p.goal_align_scale * a_goal
+
+        # oscillation: no flip of the turning direction until the robot has moved or turned enough
+        sign = np.where(np.abs(w) < p.min_turn_radps, 0, np.sign(w)).astype(int)
+        if self._last_sign != 0 and self._flip_pose is not None:
+            moved = np.hypot(*(pose_a[:2] - self._flip_pose[:2]))
+            turned = abs(_wrap(pose_a[2] - self._flip_pose[2]))
+            if moved < p.oscillation_reset_m and turned < p.oscillation_reset_rad:
+                score = score + p.oscillation_penalty * (sign == -self._last_sign)
+
+        score = np.where(collide, np.inf, score)
+        best = int(np.argmin(score))
+        if not np.isfinite(score[best]):
+            result = DwaResult(0.0, 0.0, False, float("inf"), xy[0])
+        else:
+            result = DwaResult(float(v[best]), float(w[best]), True, float(score[best]), xy[best])
+            if sign[best] != 0 and sign[best] != self._last_sign:
+                self._last_sign = int(sign[best])
+                self._flip_pose = pose_a.copy()
+        self.last = result
+        return result
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+def _local_path(path: np.ndarray, xy: np.ndarray, length_m: float) -> np.ndarray:
+    """The part of ``path`` from its point nearest ``xy`` onwards, ``length_m`` long."""
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(path) == 1:
+        return path
+    i0 = int(np.argmin(np.hypot(*(path - xy).T)))
+    rest = path[i0:]
+    if len(rest) == 1:
+        return rest
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))])
+    n = int(np.searchsorted(s, length_m, side="right"))
+    return rest[: max(n, 2)]
+
+
+def _dist_to_polyline(pts: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """(N,) distance of each point to the nearest vertex of a densely sampled polyline (M, 2)
+    (the planner's paths are sampled every 5 cm, so this is within 2.5 cm of the true distance)."""
+    d2 = (pts**2).sum(1)[:, None] + (line**2).sum(1)[None, :] - 2.0 * pts @ line.T
+    return np.sqrt(np.maximum(d2.min(axis=1), 0.0))

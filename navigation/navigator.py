@@ -1,0 +1,230 @@
+"""Navigator: global plan + DWA + progress and oscillation checks + final rotation to the goal.
+
+Call ``update`` once per control tick with the robot's pose and velocity and the current grid;
+it returns the command to send and the navigation state. A failure is sticky (the robot stops)
+until the next ``set_goal``, and carries the reason so a behaviour tree can pick a recovery:
+``no_progress``, ``oscillating``, ``no_path``, ``goal_blocked`` (and ``no_goal`` before a goal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mapping.grid import INSCRIBED_COST, OccupancyGrid
+from navigation.dwa import DwaParams, DwaPlanner
+from navigation.limits import KinematicLimits
+from navigation.planner import GlobalPlanner, PlannerParams, path_blocked
+from navigation.progress import OscillationDetector, OscillationParams, ProgressChecker
+from navigation.recovery import rotate_command, wrap_angle
+
+RUNNING, SUCCEEDED, FAILED = "running", "succeeded", "failed"
+
+
+@dataclass(frozen=True)
+class NavParams:
+    """Navigator settings."""
+
+    planner: PlannerParams = field(default_factory=PlannerParams)
+    dwa: DwaParams = field(default_factory=DwaParams)
+    oscillation: OscillationParams = field(default_factory=OscillationParams)
+    required_movement_m: float = 0.1
+    """Progress checker: movement needed within ``time_allowance_s`` (TurtleBot3 Nav2)."""
+    time_allowance_s: float = 10.0
+    replan_period_s: float = 1.0
+    """A new grid triggers a replan at most this often (sooner when the path is blocked)."""
+    use_global_planner: bool = True
+    """False: DWA follows the straight line to the goal (the paper's far-goal set-up)."""
+    xy_latch_fraction: float = 0.5
+    """The robot stops translating once within this fraction of the xy tolerance, then turns;
+    it keeps the latch while it stays within the tolerance (Nav2's stateful goal checker)."""
+    yaw_settle_fraction: float = 0.5
+    """The final turn aims at this fraction of the yaw tolerance."""
+    rotate_shim_rad: float = 1.0
+    """Turn in place first when the path leaves at more than this angle (Nav2 RotationShim)."""
+    shim_lookahead_m: float = 0.4
+    """How far along the path the shim's heading is taken."""
+    rotate_max_w: float = 1.5
+    """Yaw rate cap of the in-place turns (shim and final), rad/s."""
+    slow_radius_m: float = 0.6
+    """Within this distance of the goal, speed is capped to approach it gently."""
+    control_period_s: float = 0.1
+    """Assumed tick when two updates share a timestamp."""
+
+
+@dataclass(frozen=True, eq=False)
+class NavStatus:
+    """What ``Navigator.update`` decided this tick."""
+
+    state: str
+    """``running``, ``succeeded`` or ``failed``."""
+    reason: str
+    """Why it failed (empty otherwise), or the phase while running (``approach``, ``rotate``)."""
+    v: float
+    w: float
+    path: np.ndarray | None
+    """(M, 2) current global path in the grid's frame."""
+
+
+class Navigator:
+    """Drives to one goal pose at a time."""
+
+    def __init__(self, limits: KinematicLimits | None = None, params: NavParams | None = None):
+        self.limits = limits or KinematicLimits()
+        self.params = params or NavParams()
+        self.planner = GlobalPlanner(self.params.planner)
+        self.dwa = DwaPlanner(self.limits, self.params.dwa)
+        self.progress = ProgressChecker(
+            self.params.required_movement_m, self.params.time_allowance_s
+        )
+        self.oscillation = OscillationDetector(self.params.oscillation)
+        self._goal: np.ndarray | None = None
+        self._xy_tol = 0.1
+        self._yaw_tol = math.radians(5.0)
+        self.cancel()
+
+    # -- goal handling -------------------------------------------------------------------------
+    def set_goal(
+        self,
+        goal: tuple[float, float, float],
+        xy_tol_m: float = 0.1,
+        yaw_tol_rad: float = math.radians(5.0),
+    ) -> None:
+        """Start navigating to ``goal`` = (x, y, yaw); resets the checkers and the path."""
+        self._goal = np.asarray(goal, dtype=float)
+        self._xy_tol, self._yaw_tol = float(xy_tol_m), float(yaw_tol_rad)
+        self._reset_run()
+
+    def cancel(self) -> None:
+        """Drop the goal; the next ``update`` commands zero velocity."""
+        self._goal = None
+        self._reset_run()
+
+    def _reset_run(self) -> None:
+        self._path: np.ndarray | None = None
+        self._grid: OccupancyGrid | None = None
+        self._t_plan = -math.inf
+        self._t_last: float | None = None
+        self._latched = False
+        self._failure: str | None = None
+        self._w_cmd = 0.0
+        self.progress.reset()
+        self.oscillation.reset()
+        self.dwa.reset()
+
+    @property
+    def goal(self) -> np.ndarray | None:
+        return None if self._goal is None else self._goal.copy()
+
+    @property
+    def path(self) -> np.ndarray | None:
+        return self._path
+
+    # -- the tick ------------------------------------------------------------------------------
+    def update(
+        self,
+        t: float,
+        pose: tuple[float, float, float],
+        vel: tuple[float, float],
+        grid: OccupancyGrid,
+    ) -> NavStatus:
+        """One control step: returns the command (v, w) and the state."""
+        p = self.params
+        if self._goal is None:
+            return NavStatus(FAILED, "no_goal", 0.0, 0.0, None)
+        if self._failure is not None:
+            return NavStatus(FAILED, self._failure, 0.0, 0.0, self._path)
+        dt = p.control_period_s if self._t_last is None else max(t - self._t_last, 1e-3)
+        self._t_last = t
+        x, y, yaw = (float(c) for c in pose)
+        gx, gy, gyaw = (float(c) for c in self._goal)
+        d_goal = math.hypot(gx - x, gy - y)
+
+        # final phase: within tolerance, turn to face the goal's yaw
+        if d_goal <= self._xy_tol * p.xy_latch_fraction:
+            self._latched = True
+        elif d_goal > self._xy_tol:
+            self._latched = False
+        if self._latched:
+            err = wrap_angle(gyaw - yaw)
+            self.progress.reset(t, (x, y))
+            if abs(err) <= self._yaw_tol * p.yaw_settle_fraction or (
+                abs(err) <= self._yaw_tol and abs(vel[1]) < 0.05
+            ):
+                self._w_cmd = 0.0
+                return NavStatus(SUCCEEDED, "", 0.0, 0.0, self._path)
+            w = rotate_command(err, float(vel[1]), self.limits, dt, p.rotate_max_w)
+            return self._running("rotate", t, pose, 0.0, w)
+
+        if grid.cost_at(self._goal[:2]) >= INSCRIBED_COST:
+            return self._fail("goal_blocked")
+
+        # global plan: on the first tick, on a new grid at most once per replan period, and at
+        # once when a new grid blocks the current path
+        if not self.progress.check(t, (x, y, yaw)):
+            return self._fail("no_progress")
+        fresh_grid = grid is not self._grid
+        blocked = fresh_grid and self._path is not None and path_blocked(grid, self._path)
+        if self._path is None or blocked or (fresh_grid and t - self._t_plan >= p.replan_period_s):
+            path = self._plan(grid, (x, y))
+            if path is None:
+                return self._fail("no_path")
+            self._path, self._grid, self._t_plan = path, grid, t
+        assert self._path is not None
+
+        # rotation shim: face the path before driving along it
+        ahead = _point_along(self._path, np.array([x, y]), p.shim_lookahead_m)
+        head_err = wrap_angle(math.atan2(ahead[1] - y, ahead[0] - x) - yaw)
+        if d_goal > p.shim_lookahead_m and abs(head_err) > p.rotate_shim_rad:
+            w = rotate_command(head_err, float(vel[1]), self.limits, dt, p.rotate_max_w)
+            return self._running("shim", t, pose, 0.0, w)
+
+        r = self.dwa.plan(
+            (x, y, yaw), (float(vel[0]), float(vel[1])), self._path, (gx, gy, gyaw), grid
+        )
+        v, w = r.v, r.w
+        if d_goal < p.slow_radius_m:  # approach gently: brake to reach the goal at rest
+            v = min(v, math.sqrt(2.0 * 0.5 * self.limits.acc_v * d_goal), 0.8 * d_goal + 0.02)
+        if self.oscillation.update(t, (x, y, yaw), w):
+            return self._fail("oscillating")
+        return self._running("approach" if r.valid else "blocked", t, pose, v, w, osc=False)
+
+    def _running(
+        self,
+        phase: str,
+        t: float,
+        pose: tuple[float, float, float],
+        v: float,
+        w: float,
+        osc: bool = True,
+    ) -> NavStatus:
+        if osc and self.oscillation.update(t, pose, w):
+            return self._fail("oscillating")
+        self._w_cmd = w
+        return NavStatus(RUNNING, phase, float(v), float(w), self._path)
+
+    def _fail(self, reason: str) -> NavStatus:
+        self._failure = reason
+        self._w_cmd = 0.0
+        return NavStatus(FAILED, reason, 0.0, 0.0, self._path)
+
+    def _plan(self, grid: OccupancyGrid, start_xy: tuple[float, float]) -> np.ndarray | None:
+        assert self._goal is not None
+        if not self.params.use_global_planner:
+            a, b = np.asarray(start_xy), self._goal[:2]
+            n = max(int(np.hypot(*(b - a)) / 0.05), 1) + 1
+            return a + (b - a) * np.linspace(0, 1, n)[:, None]
+        return self.planner.plan(grid, start_xy, self._goal[:2])
+
+
+def _point_along(path: np.ndarray, xy: np.ndarray, dist_m: float) -> np.ndarray:
+    """The path point ``dist_m`` further along than the point nearest ``xy``."""
+    i0 = int(np.argmin(np.hypot(*(path - xy).T)))
+    rest = path[i0:]
+    if len(rest) == 1:
+        return rest[0]
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))])
+    j = min(int(np.searchsorted(s, dist_m)), len(rest) - 1)
+    return rest[j]

@@ -1,0 +1,200 @@
+"""Global planner: cost-aware 8-connected shortest paths on the occupancy grid, then smoothing.
+
+The search is Dijkstra from the goal (scipy's compiled ``csgraph.dijkstra``) on a planning grid
+``downsample`` times coarser than the costmap, max-pooled so that it never sees an obstacle
+thinner than it is. Searching from the goal yields the cost-to-go of every cell, so while the grid
+and the goal stay the same a new start costs only the walk along the predecessors: replanning
+from a moving robot is nearly free, and a fresh search is only needed when the grid changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from mapping.grid import INSCRIBED_COST, MAX_INFLATED_COST, OccupancyGrid
+
+_BLOCKED = 1.0e9
+_DIRS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Global planner settings."""
+
+    downsample: int = 2
+    """Planning cell = this many costmap cells per side (2 on a 0.05 m grid: 0.10 m)."""
+    cost_weight: float = 3.0
+    """Edge length is multiplied by ``1 + cost_weight * cost / 252``: paths keep off obstacles."""
+    smooth: bool = True
+    """Shortcut the cell path where the straight segment is no costlier (string pulling)."""
+    smooth_lookahead: int = 40
+    """Farthest path vertex a shortcut is tried to, in planning cells."""
+    smooth_cost_slack: int = 10
+    """A shortcut may pass cells up to this much costlier than the path it replaces."""
+    spacing_m: float = 0.05
+    """Spacing of the returned path's points."""
+
+
+def _pool_max(cost: np.ndarray, k: int) -> np.ndarray:
+    if k == 1:
+        return cost
+    h, w = cost.shape
+    hp, wp = -(-h // k) * k, -(-w // k) * k
+    padded = np.full((hp, wp), 255, dtype=cost.dtype)
+    padded[:h, :w] = cost
+    return padded.reshape(hp // k, k, wp // k, k).max(axis=(1, 3))
+
+
+def _reverse_graph(cost: np.ndarray, weight: float) -> csr_matrix:
+    """CSR graph whose row ``n`` lists the moves *into* ``n`` (so Dijkstra from the goal gives
+    the cost of reaching the goal from every cell)."""
+    h, w = cost.shape
+    n = h * w
+    c = cost.astype(np.float32).ravel()
+    blocked = c >= INSCRIBED_COST
+    ii, jj = np.divmod(np.arange(n), w)
+    ind = np.empty((n, 8), dtype=np.int32)
+    dat = np.empty((n, 8), dtype=np.float32)
+    enter = 1.0 + weight * np.minimum(c, MAX_INFLATED_COST) / MAX_INFLATED_COST
+    for k, (di, dj) in enumerate(_DIRS):
+        ni, nj = ii + di, jj + dj
+        ok = (ni >= 0) & (ni < h) & (nj >= 0) & (nj < w)
+        nb = np.where(ok, ni * w + nj, np.arange(n))
+        step = float(np.hypot(di, dj))
+        # the move nb -> n enters n; it is blocked when n is lethal (leaving a lethal cell is fine)
+        dat[:, k] = np.where(ok & ~blocked, step * enter, _BLOCKED)
+        ind[:, k] = nb
+    return csr_matrix((dat.ravel(), ind.ravel(), np.arange(0, 8 * n + 1, 8)), shape=(n, n))
+
+
+class GlobalPlanner:
+    """Plans on a grid and caches the goal's cost-to-go while the grid and goal are unchanged."""
+
+    def __init__(self, params: PlannerParams | None = None) -> None:
+        self.params = params or PlannerParams()
+        self._grid: OccupancyGrid | None = None
+        self._goal_cell: tuple[int, int] | None = None
+        self._pred: np.ndarray | None = None
+        self._dist: np.ndarray | None = None
+        self._coarse: np.ndarray | None = None
+        self.searches = 0
+        """Number of Dijkstra searches run (for tests and benchmarks)."""
+
+    def plan(
+        self, grid: OccupancyGrid, start_xy: ArrayLike, goal_xy: ArrayLike
+    ) -> np.ndarray | None:
+        """(M, 2) path from ``start_xy`` to ``goal_xy`` (world frame), or None if unreachable."""
+        p = self.params
+        k = max(int(p.downsample), 1)
+        res_c = grid.resolution_m * k
+        start = np.asarray(start_xy, dtype=float)[:2]
+        goal = np.asarray(goal_xy, dtype=float)[:2]
+        s_ij = np.floor((start[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
+        g_ij = np.floor((goal[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
+        if grid is not self._grid or self._goal_cell != tuple(g_ij):
+            coarse = _pool_max(grid.cost, k)
+            hc, wc = coarse.shape
+            if not (0 <= g_ij[0] < hc and 0 <= g_ij[1] < wc):
+                return None
+            # the goal cell itself is judged at full resolution (pooling must not hide it)
+            coarse[g_ij[0], g_ij[1]] = min(int(grid.cost_at(goal)), int(coarse[tuple(g_ij)]))
+            graph = _reverse_graph(coarse, p.cost_weight)
+            dist, pred = dijkstra(
+                graph,
+                directed=True,
+                indices=int(g_ij[0] * wc + g_ij[1]),
+                return_predecessors=True,
+                limit=_BLOCKED / 2,
+            )
+            self._grid, self._goal_cell = grid, (int(g_ij[0]), int(g_ij[1]))
+            self._pred, self._dist, self._coarse = pred, dist, coarse
+            self.searches += 1
+        assert self._pred is not None and self._coarse is not None and self._dist is not None
+        hc, wc = self._coarse.shape
+        if not (0 <= s_ij[0] < hc and 0 <= s_ij[1] < wc):
+            return None
+        node = int(s_ij[0] * wc + s_ij[1])
+        if not np.isfinite(self._dist[node]):
+            return None
+        chain = [node]
+        pred = self._pred
+        goal_node = self._goal_cell[0] * wc + self._goal_cell[1]
+        while node != goal_node:
+            node = int(pred[node])
+            if node < 0:
+                return None
+            chain.append(node)
+        ij = np.stack(np.divmod(np.asarray(chain), wc), axis=1)
+        xy = grid.origin_xy + (ij[:, ::-1] + 0.5) * res_c
+        xy[0], xy[-1] = start, goal
+        if len(xy) == 1:
+            xy = np.stack([start, goal])
+        if p.smooth:
+            xy = _shortcut(xy, grid, p)
+        return _resample(xy, p.spacing_m)
+
+    def cost_to_go(self) -> np.ndarray | None:
+        """(Hc, Wc) cost-to-go of the last search on the planning grid (inf: unreachable)."""
+        if self._dist is None or self._coarse is None:
+            return None
+        return self._dist.reshape(self._coarse.shape)
+
+
+def _segment_costs(grid: OccupancyGrid, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
+    """Max cell cost along each straight segment a -> bs[k] (sampled at half a cell)."""
+    lengths = np.hypot(*(bs - a).T)
+    n = max(int(np.ceil(lengths.max() / (0.5 * grid.resolution_m))) + 1, 2)
+    f = np.linspace(0.0, 1.0, n)
+    pts = a + (bs - a)[:, None, :] * f[None, :, None]
+    return grid.cost_at(pts).max(axis=1)
+
+
+def _shortcut(xy: np.ndarray, grid: OccupancyGrid, p: PlannerParams) -> np.ndarray:
+    """Greedy string pulling: jump to the farthest vertex reachable by a no-costlier segment."""
+    vert_cost = grid.cost_at(xy)
+    out = [xy[0]]
+    i, m = 0, len(xy)
+    while i < m - 1:
+        j_hi = min(i + p.smooth_lookahead, m - 1)
+        cand = np.arange(i + 1, j_hi + 1)
+        seg = _segment_costs(grid, xy[i], xy[cand])
+        along = np.maximum.accumulate(vert_cost[i + 1 : j_hi + 1])
+        ok = (seg < INSCRIBED_COST) & (seg <= np.maximum(along, vert_cost[i]) + p.smooth_cost_slack)
+        ok[0] = True
+        j = int(cand[np.nonzero(ok)[0].max()])
+        out.append(xy[j])
+        i = j
+    return np.asarray(out)
+
+
+def _resample(xy: np.ndarray, spacing: float) -> np.ndarray:
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] < 1e-9:
+        return xy[[0, -1]]
+    n = max(int(np.ceil(s[-1] / spacing)), 1) + 1
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
+
+
+def plan_path(
+    grid: OccupancyGrid,
+    start_xy: ArrayLike,
+    goal_xy: ArrayLike,
+    params: PlannerParams | None = None,
+) -> np.ndarray | None:
+    """(M, 2) smoothed path from start to goal on ``grid``, or None when there is none."""
+    return GlobalPlanner(params).plan(grid, start_xy, goal_xy)
+
+
+def path_blocked(grid: OccupancyGrid, path: np.ndarray, from_index: int = 0) -> bool:
+    """True when any remaining path point lies in a cell the robot's centre may not enter."""
+    rest = path[from_index:]
+    if len(rest) == 0:
+        return False
+    return bool((grid.cost_at(rest) >= INSCRIBED_COST).any())

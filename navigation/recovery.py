@@ -1,0 +1,169 @@
+"""Recovery motions (Nav2's spin, back-up and wait), bounded in time and checked against the grid.
+
+Each has ``start(t, pose)`` and ``step(t, pose, grid) -> (v, w, state)`` with state ``"running"``,
+``"succeeded"`` or ``"failed"``; after a failure ``reason`` says why (``timeout``,
+``collision_ahead``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mapping.grid import OccupancyGrid
+from navigation.limits import KinematicLimits
+
+RUNNING, SUCCEEDED, FAILED = "running", "succeeded", "failed"
+
+Pose = tuple[float, float, float]
+
+
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return float((a + math.pi) % (2 * math.pi) - math.pi)
+
+
+def rotate_command(
+    err_rad: float, w_now: float, limits: KinematicLimits, dt_s: float, max_w: float | None = None
+) -> float:
+    """Yaw rate that turns by ``err_rad`` and stops on it: capped by the braking distance
+    (sqrt(2 a |e|)), a proportional term near the target, and the acceleration limit."""
+    w_cap = limits.max_w if max_w is None else min(max_w, limits.max_w)
+    mag = min(w_cap, math.sqrt(2.0 * limits.acc_w * abs(err_rad) * 0.8), 2.0 * abs(err_rad))
+    target = math.copysign(max(mag, 0.1 if abs(err_rad) > 1e-3 else 0.0), err_rad)
+    dw = limits.acc_w * max(dt_s, 1e-3)
+    return float(np.clip(target, w_now - dw, w_now + dw))
+
+
+class _Recovery:
+    def __init__(self, limits: KinematicLimits, time_allowance_s: float) -> None:
+        self.limits = limits
+        self.time_allowance_s = time_allowance_s
+        self.reason = ""
+        self.state = RUNNING
+        self._t0 = 0.0
+        self._t_last = 0.0
+        self._w = 0.0
+        self._v = 0.0
+
+    def start(self, t: float, pose: Pose) -> None:
+        self._t0 = self._t_last = t
+        self.state, self.reason = RUNNING, ""
+        self._v = self._w = 0.0
+
+    def _finish(self, state: str, reason: str = "") -> tuple[float, float, str]:
+        self.state, self.reason = state, reason
+        self._v = self._w = 0.0
+        return 0.0, 0.0, state
+
+    def _dt(self, t: float) -> float:
+        dt = t - self._t_last
+        self._t_last = t
+        return dt if dt > 0 else 0.1
+
+    def _clearance(self, grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
+        return grid.clearance_at(xy)
+
+
+class Spin(_Recovery):
+    """Turn in place by ``angle_rad`` (positive: counter-clockwise)."""
+
+    def __init__(
+        self,
+        angle_rad: float,
+        limits: KinematicLimits | None = None,
+        max_w: float = 1.0,
+        time_allowance_s: float | None = None,
+        tolerance_rad: float = 0.03,
+    ) -> None:
+        lim = limits or KinematicLimits()
+        allowance = (
+            time_allowance_s if time_allowance_s is not None else abs(angle_rad) / (0.5 * max_w) + 5
+        )
+        super().__init__(lim, allowance)
+        self.angle_rad, self.max_w, self.tolerance_rad = angle_rad, max_w, tolerance_rad
+        self._turned = 0.0
+        self._yaw = 0.0
+
+    def start(self, t: float, pose: Pose) -> None:
+        super().start(t, pose)
+        self._turned, self._yaw = 0.0, float(pose[2])
+
+    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, str]:
+        if self.state != RUNNING:
+            return 0.0, 0.0, self.state
+        dt = self._dt(t)
+        self._turned += wrap_angle(pose[2] - self._yaw)
+        self._yaw = float(pose[2])
+        remaining = self.angle_rad - self._turned
+        if abs(remaining) <= self.tolerance_rad:
+            return self._finish(SUCCEEDED)
+        if t - self._t0 > self.time_allowance_s:
+            return self._finish(FAILED, "timeout")
+        # a circular footprint sweeps nothing new when turning in place: only its cell matters
+        if float(self._clearance(grid, np.asarray(pose[:2]))) < self.limits.radius_m * 0.5:
+            return self._finish(FAILED, "collision_ahead")
+        self._w = rotate_command(remaining, self._w, self.limits, dt, self.max_w)
+        return 0.0, self._w, RUNNING
+
+
+class BackUp(_Recovery):
+    """Drive straight backwards ``distance_m`` at ``speed_mps`` (Nav2 BackUp)."""
+
+    def __init__(
+        self,
+        distance_m: float = 0.15,
+        speed_mps: float = 0.05,
+        limits: KinematicLimits | None = None,
+        time_allowance_s: float | None = None,
+        simulate_ahead_s: float = 2.0,
+    ) -> None:
+        lim = limits or KinematicLimits()
+        allowance = (
+            time_allowance_s if time_allowance_s is not None else abs(distance_m) / speed_mps + 5
+        )
+        super().__init__(lim, allowance)
+        self.distance_m, self.speed_mps = abs(distance_m), abs(speed_mps)
+        self.simulate_ahead_s = simulate_ahead_s
+        self._xy0 = np.zeros(2)
+
+    def start(self, t: float, pose: Pose) -> None:
+        super().start(t, pose)
+        self._xy0 = np.asarray(pose[:2], dtype=float)
+
+    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, str]:
+        if self.state != RUNNING:
+            return 0.0, 0.0, self.state
+        dt = self._dt(t)
+        xy = np.asarray(pose[:2], dtype=float)
+        travelled = float(np.hypot(*(xy - self._xy0)))
+        if travelled >= self.distance_m:
+            return self._finish(SUCCEEDED)
+        if t - self._t0 > self.time_allowance_s:
+            return self._finish(FAILED, "timeout")
+        # Nav2 checks the footprint along the motion it will make in the next simulate_ahead_s
+        ahead = min(self.speed_mps * self.simulate_ahead_s, self.distance_m - travelled)
+        s = np.linspace(0.0, ahead, max(int(ahead / 0.02) + 2, 2))
+        back = -np.stack([np.cos(pose[2]), np.sin(pose[2])])
+        pts = xy[None, :] + s[:, None] * back[None, :]
+        clear = self._clearance(grid, pts)
+        if (clear[1:] < self.limits.radius_m).any() and clear[1:].min() < clear[0]:
+            return self._finish(FAILED, "collision_ahead")
+        self._v = max(-self.speed_mps, self._v - self.limits.acc_v * dt)
+        return self._v, 0.0, RUNNING
+
+
+class Wait(_Recovery):
+    """Stand still for ``duration_s``."""
+
+    def __init__(self, duration_s: float = 5.0, limits: KinematicLimits | None = None) -> None:
+        super().__init__(limits or KinematicLimits(), duration_s)
+        self.duration_s = duration_s
+
+    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, str]:
+        if self.state != RUNNING:
+            return 0.0, 0.0, self.state
+        if t - self._t0 >= self.duration_s:
+            return self._finish(SUCCEEDED)
+        return 0.0, 0.0, RUNNING
