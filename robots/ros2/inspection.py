@@ -31,7 +31,11 @@ CAPTURES_TOPIC = "/inspection/captures"
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
-"""Late subscribers (RViz, ``ros2 topic echo``) get the last tree, map and path."""
+"""Late subscribers (RViz, ``ros2 topic echo``) get the last map and path."""
+TREE_QOS = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+"""Tree changes can come in bursts: keep ten so that none is overwritten before delivery."""
 
 
 def _attr(obj: Any, name: str, default: Any = None) -> Any:
@@ -126,7 +130,7 @@ class InspectionPublisher:
         self._node = node
         self.frame_id = frame_id
         """Frame of the map, path and goals (the SLAM map frame)."""
-        self._tree = node.create_publisher(String, TREE_TOPIC, LATCHED)
+        self._tree = node.create_publisher(String, TREE_TOPIC, TREE_QOS)
         self._map = node.create_publisher(MarkerArray, MAP_TOPIC, LATCHED)
         self._path = node.create_publisher(Path, PATH_TOPIC, LATCHED)
         self._captures = node.create_publisher(String, CAPTURES_TOPIC, 50)

@@ -95,7 +95,12 @@ class TopicProbe:
     """The robot's side of the topics, in its own context: publish sensors, record commands."""
 
     def __init__(
-        self, domain_id: int, twist_stamped: bool = True, width: int = 64, height: int = 48
+        self,
+        domain_id: int,
+        twist_stamped: bool = True,
+        width: int = 64,
+        height: int = 48,
+        name: str = "probe",
     ) -> None:
         keep_dds_local()
         import rclpy
@@ -109,7 +114,7 @@ class TopicProbe:
         self.K = CameraIntrinsics.from_hfov(width, height, math.radians(60.0))
         self.context = Context()
         rclpy.init(context=self.context, domain_id=check_domain_id(domain_id))
-        self.node = rclpy.create_node("probe", context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
         ns = "/camera/camera"
         self.pub_color = self.node.create_publisher(
             Image, f"{ns}/color/image_raw", qos_profile_sensor_data

@@ -1,0 +1,139 @@
+"""SimBridge over real DDS: what it publishes (names, types, encodings, frames) and that it obeys
+/cmd_vel; then driver ↔ bridge round trip on sim time. Domain ids 60–69, localhost only."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry as OdometryMsg
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+
+from robots.ros2.convert import image_to_depth_m, image_to_rgb, stamp_to_s
+from robots.ros2.driver import Ros2Config, Ros2Robot
+from robots.ros2.sim_bridge import BridgeConfig, SimBridge
+from robots.ros2.testing import ScriptedRobot, TopicProbe, wait_until
+
+pytestmark = pytest.mark.ros
+CAM = "/camera/camera"
+
+
+@pytest.fixture(autouse=True)
+def _localhost(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+class Running:
+    """A bridge on a scripted robot, run in a thread."""
+
+    def __init__(self, domain: int, **cfg: object) -> None:
+        self.sim = ScriptedRobot()
+        self.bridge = SimBridge(self.sim, BridgeConfig(domain_id=domain, **cfg))  # type: ignore[arg-type]
+        self.bridge.setup()
+        self.thread = threading.Thread(target=self.bridge.run, daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        self.bridge.stop()
+        self.thread.join(timeout=5.0)
+        self.bridge.close()
+
+
+@pytest.fixture
+def bridge60() -> Iterator[Running]:
+    r = Running(60)
+    yield r
+    r.close()
+
+
+def test_bridge_publishes_what_turtlebot3_and_realsense_publish(bridge60: Running) -> None:
+    probe = TopicProbe(domain_id=60)
+    try:
+        probe.listen(Image, f"{CAM}/color/image_raw", qos_profile_sensor_data)
+        probe.listen(Image, f"{CAM}/aligned_depth_to_color/image_raw", qos_profile_sensor_data)
+        probe.listen(CameraInfo, f"{CAM}/color/camera_info")
+        probe.listen(CameraInfo, f"{CAM}/aligned_depth_to_color/camera_info")
+        probe.listen(OdometryMsg, "/odom")
+        probe.listen(JointState, "/joint_states")
+        probe.listen(Clock, "/clock")
+        rx = probe.received
+        assert wait_until(lambda: all(len(v) >= 3 for v in rx.values()), 10.0), {
+            k: len(v) for k, v in rx.items()
+        }
+        colour = rx[f"{CAM}/color/image_raw"][-1]
+        assert (colour.encoding, colour.header.frame_id) == ("rgb8", "camera_color_optical_frame")
+        rgb = image_to_rgb(colour)
+        assert rgb.shape == (48, 64, 3) and rgb[0, 5, 1] == 5  # green = column index
+        depths = rx[f"{CAM}/aligned_depth_to_color/image_raw"]
+        depth = next(d for d in depths if d.header.stamp == colour.header.stamp)
+        assert depth.encoding == "16UC1" and depth.header.frame_id == colour.header.frame_id
+        d = image_to_depth_m(depth)
+        assert d[0, 0] == 0.0 and d[10, 10] == pytest.approx(1.5)
+        assert np.frombuffer(bytes(depth.data), "<u2")[1] == 1500  # millimetres on the wire
+        info = rx[f"{CAM}/color/camera_info"][-1]
+        assert (info.width, info.height, info.k[0]) == pytest.approx(
+            (64, 48, 32.0 / np.tan(np.pi / 6))
+        )
+        odom = rx["/odom"][-1]
+        assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_footprint")
+        assert rx["/joint_states"][-1].name == ["wheel_left_joint", "wheel_right_joint"]
+        clocks = [stamp_to_s(c.clock) for c in rx["/clock"]]
+        assert all(b > a for a, b in zip(clocks, clocks[1:])), "sim time only moves forward"
+        # frames come at 30 Hz of sim time
+        stamps = sorted({stamp_to_s(m.header.stamp) for m in rx[f"{CAM}/color/image_raw"]})
+        assert np.median(np.diff(stamps)) == pytest.approx(1.0 / 30.0, abs=2e-3)
+        # /cmd_vel is obeyed (TwistStamped by default)
+        pub = probe.node.create_publisher(TwistStamped, "/cmd_vel", 10)
+        msg = TwistStamped()
+        msg.twist.linear.x, msg.twist.angular.z = 0.2, -0.4
+        assert wait_until(lambda: pub.publish(msg) or bridge60.sim.cmd == (0.2, -0.4), 5.0, 0.05)
+    finally:
+        probe.close()
+
+
+def test_bridge_with_plain_twist_and_base_timeout() -> None:
+    run = Running(61, twist_stamped=False, cmd_timeout_s=0.3)
+    probe = TopicProbe(domain_id=61, twist_stamped=False)
+    try:
+        pub = probe.node.create_publisher(Twist, "/cmd_vel", 10)
+        msg = Twist()
+        msg.linear.x = 0.1
+        assert wait_until(lambda: pub.publish(msg) or run.sim.cmd == (0.1, 0.0), 5.0, 0.05)
+        # no more commands: after 0.3 s of sim time the base stops by itself
+        assert wait_until(lambda: run.sim.cmd == (0.0, 0.0), 3.0)
+    finally:
+        probe.close()
+        run.close()
+
+
+def test_driver_over_bridge_follows_sim_time_and_moves_the_robot() -> None:
+    run = Running(62, rtf=2.0)
+    robot = Ros2Robot(Ros2Config(domain_id=62, setup_timeout_s=10.0))
+    try:
+        robot.setup()
+        assert robot.stats()["use_sim_time"], "/clock is published, so sim time is used"
+        assert abs(robot.now() - run.sim.now()) < 0.2
+        t0, x0 = robot.now(), robot.get_odometry().pose.x
+        frames = []
+        while robot.now() - t0 < 1.0:
+            robot.step(0.05)
+            robot.drive(0.2, 0.0)
+            if (f := robot.get_frame()) is not None:
+                frames.append(f)
+        robot.stop()
+        assert robot.now() - t0 == pytest.approx(1.0, abs=0.1)
+        # ~0.2 m in 1 s of sim time, minus the first command's trip to the bridge
+        dx = run.sim.pose.x - x0
+        assert 0.12 < dx < 0.23
+        assert len(frames) >= 10 and all(f.rgb.shape == (48, 64, 3) for f in frames)
+        reds = [int(f.rgb[0, 0, 0]) for f in frames]
+        assert reds == sorted(reds), "frames arrive in order, each once"
+    finally:
+        robot.close()
+        run.close()
+    assert run.sim.cmd == (0.0, 0.0)
