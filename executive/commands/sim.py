@@ -1,0 +1,117 @@
+"""``bridge-inspect sim``: record TUM sequences in the simulator, and view world files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("sim", help="simulator tools: record sequences, view worlds")
+    sub = p.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
+    sub.required = True
+
+    rec = sub.add_parser("record", help="drive a path and write a TUM RGB-D folder with labels")
+    rec.add_argument("--world", required=True, help="world file or shipped name (viaduct_6 ...)")
+    rec.add_argument("--out", required=True, type=Path, help="output folder (TUM layout)")
+    rec.add_argument(
+        "--frames", type=int, default=None, help="stop after N frames (default: path end)"
+    )
+    rec.add_argument(
+        "--path", default="auto", help="'auto' (survey of every column) or a waypoint file"
+    )
+    rec.add_argument("--width", type=int, default=None, help="image width (default: world camera)")
+    rec.add_argument(
+        "--height", type=int, default=None, help="image height (default: world camera)"
+    )
+    rec.add_argument("--seed", type=int, default=0, help="simulation seed (odometry, noise)")
+    rec.add_argument(
+        "--standoff", type=float, default=1.5, help="auto path stand-off from faces, m"
+    )
+    rec.add_argument(
+        "--depth-noise", type=float, default=0.0, help="depth sigma per m^2 (0 = exact)"
+    )
+    rec.set_defaults(func=_record)
+
+    view = sub.add_parser("view", help="top-down plan plus one camera view of a world, as PNG")
+    view.add_argument("--world", required=True, help="world file or shipped name")
+    view.add_argument("--out", required=True, type=Path, help="PNG to write")
+    view.add_argument("--standoff", type=float, default=1.5, help="stand-off of the goals drawn, m")
+    view.set_defaults(func=_view)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from executive.tum import TumWriter, write_text_atomic
+    from sim.robot import SimOptions, SimRobot
+    from sim.survey import PathFollower, auto_survey_path, load_path_file
+    from sim.world import load_world
+
+    if args.frames is not None and args.frames < 1:
+        raise ValueError(f"--frames must be >= 1, got {args.frames}")
+    for name in ("width", "height"):
+        value = getattr(args, name)
+        if value is not None and not 16 <= value <= 4096:
+            raise ValueError(f"--{name} must be between 16 and 4096, got {value}")
+    world = load_world(args.world)
+    waypoints = (
+        auto_survey_path(world, args.standoff) if args.path == "auto" else load_path_file(args.path)
+    )
+    width, height = args.width, args.height
+    if (width is None) != (height is None):
+        c = world.camera
+        width = width or round(height * c.width / c.height)
+        height = height or round(width * c.height / c.width)
+    robot = SimRobot(
+        world,
+        seed=args.seed,
+        width=width,
+        height=height,
+        options=SimOptions(depth_noise_per_m2=args.depth_noise),
+    )
+    follower = PathFollower(waypoints)
+    dt = 1.0 / robot.rate_hz
+    limit = args.frames if args.frames is not None else 200_000
+    tail = int(robot.rate_hz)  # one more second of frames after the path ends
+    try:
+        with TumWriter(args.out, robot.intrinsics) as writer:
+            while writer.count < limit:
+                frame = robot.get_frame()
+                if frame is not None:
+                    writer.write(frame, robot.last_frame_T_world_cam())
+                if follower.done:
+                    tail -= 1
+                    if tail <= 0 and args.frames is None:
+                        break
+                v, w = follower.command(robot.ground_truth_pose())
+                robot.drive(v, w)
+                robot.step(dt)
+        s = robot.start_pose_world
+        meta = (
+            f"world: {world.name}\nworld_file: {world.path}\nseed: {args.seed}\n"
+            f"frames: {writer.count}\nsim_time_s: {robot.now():.3f}\n"
+            f"start_pose_world: [{s.x:.6f}, {s.y:.6f}, {s.yaw:.6f}]\n"
+            f"collisions: {robot.collisions()}\nwaypoints_done: {follower.index}/{len(waypoints)}\n"
+        )
+        write_text_atomic(Path(args.out) / "recording.yaml", meta)
+    finally:
+        robot.close()
+    print(
+        f"wrote {writer.count} frames ({robot.now():.1f} s of sim time) to {args.out}, "
+        f"{follower.index}/{len(waypoints)} waypoints, {robot.collisions()} collisions"
+    )
+    return 0
+
+
+def _view(args: argparse.Namespace) -> int:
+    import cv2
+
+    from sim.view import render_view
+    from sim.world import load_world
+
+    world = load_world(args.world)
+    img = render_view(world, standoff_m=args.standoff)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(args.out), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
+        raise ValueError(f"{args.out}: could not write the PNG (is the suffix .png?)")
+    print(f"wrote {args.out} ({img.shape[1]}x{img.shape[0]})")
+    return 0

@@ -1,0 +1,403 @@
+"""The simulated TurtleBot3 with an RGB-D camera: implements the ``Robot`` port.
+
+Motion is differential drive integrated at ``physics_hz`` with the spec's velocity and acceleration
+limits; PyBullet checks the robot's collision cylinder against the static bodies and the obstacles
+after every sub-step (a blocked move is undone, the wheels keep turning, so odometry drifts as on a
+real robot), and counts contact onsets. Wheel odometry integrates noisy encoder increments with
+per-run wheel-radius errors and slip. Camera frames are due every ``1 / rate_hz`` on the sim clock;
+the pose is latched when a frame is due and the image is ray-cast only when ``get_frame()`` asks.
+Everything is deterministic for a given world, seed and command sequence.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pybullet as pb
+
+from perception.camera import CameraIntrinsics, RgbdFrame
+from robots.port import Odometry, Pose2D, Robot
+from robots.spec import TurtleBot3Spec
+from sim.render import RaycastRenderer
+from sim.scene import Primitive, SceneMesh, _Builder, build_scene
+from sim.textures import build_atlas
+from sim.world import Clutter, World, load_world
+
+
+@dataclass(frozen=True)
+class OdometryNoise:
+    """Wheel-odometry error model (fractions of wheel travel)."""
+
+    wheel_radius_sigma: float = 0.004
+    """Per-run relative error of each wheel's radius as odometry believes it (drawn once)."""
+    encoder_sigma: float = 0.02
+    """White relative noise on each encoder increment."""
+    slip: float = 0.01
+    """Mean fraction of wheel travel lost to slip (the robot moves less than the wheels turn)."""
+    slip_sigma: float = 0.01
+    """Spread of the slip, redrawn every second."""
+
+    @staticmethod
+    def none() -> OdometryNoise:
+        return OdometryNoise(0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    physics_hz: float = 240.0
+    """Integration and collision-check rate."""
+    odometry: OdometryNoise = field(default_factory=OdometryNoise)
+    depth_noise_per_m2: float = 0.0
+    """Depth noise sigma = this x depth^2 (RealSense-like; 0.001 is typical), 0 = exact."""
+    rgb_noise_sigma: float = 0.0
+    """Gaussian pixel noise on the colour image, in 8-bit units."""
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _integrate(
+    x: float, y: float, yaw: float, ds: float, dyaw: float
+) -> tuple[float, float, float]:
+    """Exact arc integration of a planar pose."""
+    if abs(dyaw) < 1e-9:
+        return x + ds * math.cos(yaw), y + ds * math.sin(yaw), yaw
+    r = ds / dyaw
+    return (
+        x + r * (math.sin(yaw + dyaw) - math.sin(yaw)),
+        y - r * (math.cos(yaw + dyaw) - math.cos(yaw)),
+        _wrap(yaw + dyaw),
+    )
+
+
+class SimRobot(Robot):
+    """A TurtleBot3 (Burger or Waffle Pi) in a world file, with its RGB-D camera."""
+
+    def __init__(
+        self,
+        world: World | str,
+        seed: int = 0,
+        width: int | None = None,
+        height: int | None = None,
+        spec: TurtleBot3Spec | None = None,
+        options: SimOptions | None = None,
+    ) -> None:
+        self.world = world if isinstance(world, World) else load_world(world)
+        self.seed = seed
+        self.options = options or SimOptions()
+        self.spec = spec or TurtleBot3Spec.by_name(self.world.robot.model)
+        cam = self.world.camera
+        self.rate_hz = cam.rate_hz
+        self.intrinsics = CameraIntrinsics.from_hfov(
+            width or cam.width, height or cam.height, cam.hfov_rad
+        )
+        self._rng_odom = np.random.default_rng([seed, 1])
+        self._rng_cam = np.random.default_rng([seed, 2])
+        self._base_mesh = build_scene(self.world)
+        self._atlas = build_atlas(self.world.seed)
+        self._renderer: RaycastRenderer | None = None
+        self._mesh_dirty = True
+        self._obstacles: dict[int, tuple[Clutter, int]] = {}
+        self._next_obstacle = 0
+        self._client = pb.connect(pb.DIRECT)
+        self._bodies: list[tuple[int, np.ndarray, float]] = []  # (body id, centre xy, radius)
+        for prim in self._base_mesh.primitives:
+            self._add_body(prim)
+        r = self.spec.footprint_radius_m
+        shape = pb.createCollisionShape(
+            pb.GEOM_CYLINDER, radius=r, height=self.spec.height_m, physicsClientId=self._client
+        )
+        self._robot = pb.createMultiBody(0.0, shape, -1, [0, 0, 0], physicsClientId=self._client)
+        start = self.world.robot
+        self._start = Pose2D(start.x, start.y, start.yaw_rad)
+        self._sub_dt = 1.0 / self.options.physics_hz
+        noise = self.options.odometry
+        self._radius_err = 1.0 + self._rng_odom.normal(0.0, noise.wheel_radius_sigma, 2)
+        self._reset_state(self._start)
+        self._odom = (0.0, 0.0, 0.0)
+        self._odom_vel = (0.0, 0.0)
+        self._n_sub = 0
+        self._clock = 0.0
+        self._collisions = 0
+        self._touching: set[int] = set()
+        self._slip = noise.slip
+        self._next_frame = 0
+        self._pending: tuple[float, Pose2D] | None = None
+        self._last_frame_pose = self._start
+        self._closed = False
+        self._latch_frame()
+
+    # ----------------------------------------------------------------------------------------
+    # bodies
+
+    def _add_body(self, prim: Primitive) -> int:
+        c = self._client
+        if prim.kind == "box":
+            shape = pb.createCollisionShape(
+                pb.GEOM_BOX, halfExtents=[s / 2 for s in prim.size], physicsClientId=c
+            )
+        else:
+            shape = pb.createCollisionShape(
+                pb.GEOM_CYLINDER, radius=prim.size[0] / 2, height=prim.size[2], physicsClientId=c
+            )
+        orn = pb.getQuaternionFromEuler([0, 0, prim.yaw_rad])
+        body = pb.createMultiBody(0.0, shape, -1, list(prim.center), orn, physicsClientId=c)
+        radius = 0.5 * math.hypot(prim.size[0], prim.size[1])
+        self._bodies.append((body, np.array(prim.center[:2]), radius))
+        return body
+
+    def _reset_state(self, pose: Pose2D) -> None:
+        self._pose = pose
+        self._v = 0.0
+        self._w = 0.0
+        self._cmd = (0.0, 0.0)
+        self._place(pose)
+
+    def _place(self, pose: Pose2D) -> None:
+        pb.resetBasePositionAndOrientation(
+            self._robot,
+            [pose.x, pose.y, self.spec.height_m / 2 + 0.005],
+            pb.getQuaternionFromEuler([0, 0, pose.yaw]),
+            physicsClientId=self._client,
+        )
+
+    def _contacts(self, pose: Pose2D) -> set[int]:
+        """Bodies the robot's cylinder penetrates at ``pose``."""
+        r = self.spec.footprint_radius_m
+        p = np.array([pose.x, pose.y])
+        near = [b for b, c, rad in self._bodies if np.hypot(*(c - p)) < rad + r + 0.05]
+        if not near:
+            return set()
+        self._place(pose)
+        hits = set()
+        for body in near:
+            pts = pb.getClosestPoints(self._robot, body, 0.0, physicsClientId=self._client)
+            if any(pt[8] < -1e-4 for pt in pts):
+                hits.add(body)
+        return hits
+
+    # ----------------------------------------------------------------------------------------
+    # Robot port
+
+    def now(self) -> float:
+        return self._clock
+
+    def drive(self, v_mps: float, w_radps: float) -> None:
+        s = self.spec
+        self._cmd = (
+            float(np.clip(v_mps, -s.max_linear_mps, s.max_linear_mps)),
+            float(np.clip(w_radps, -s.max_angular_radps, s.max_angular_radps)),
+        )
+
+    def step(self, dt_s: float) -> None:
+        if dt_s < 0:
+            raise ValueError(f"step: dt_s must be >= 0, got {dt_s}")
+        self._clock += dt_s
+        while self._n_sub * self._sub_dt < self._clock - 1e-9:
+            self._substep()
+
+    def _substep(self) -> None:
+        s, dt, noise = self.spec, self._sub_dt, self.options.odometry
+        cv, cw = self._cmd
+        dv = s.max_linear_accel_mps2 * dt
+        dw = s.max_angular_accel_radps2 * dt
+        self._v += float(np.clip(cv - self._v, -dv, dv))
+        self._w += float(np.clip(cw - self._w, -dw, dw))
+        self._n_sub += 1
+        if self._n_sub % int(self.options.physics_hz) == 0 and noise.slip_sigma > 0:
+            self._slip = max(0.0, self._rng_odom.normal(noise.slip, noise.slip_sigma))
+        # wheel travel this sub-step (metres at the rim)
+        half = s.wheel_separation_m / 2
+        dl = (self._v - self._w * half) * dt
+        dr = (self._v + self._w * half) * dt
+        if dl != 0.0 or dr != 0.0:
+            keep = 1.0 - self._slip
+            p = self._pose
+            nx, ny, nyaw = _integrate(
+                p.x, p.y, p.yaw, keep * (dl + dr) / 2, keep * (dr - dl) / (2 * half)
+            )
+            new = Pose2D(nx, ny, nyaw)
+            hits = self._contacts(new)
+            if hits:
+                turned = Pose2D(p.x, p.y, nyaw)
+                new = turned if not self._contacts(turned) else p
+            self._collisions += len(hits - self._touching)
+            self._touching = hits
+            self._pose = new
+            # odometry: what the encoders say, with the wheel-radius belief errors and noise
+            if noise.encoder_sigma > 0:
+                el, er = self._rng_odom.normal(0.0, noise.encoder_sigma, 2)
+            else:
+                el = er = 0.0
+            ml = dl * self._radius_err[0] * (1 + el)
+            mr = dr * self._radius_err[1] * (1 + er)
+            ox, oy, oyaw = self._odom
+            self._odom = _integrate(ox, oy, oyaw, (ml + mr) / 2, (mr - ml) / (2 * half))
+            self._odom_vel = ((ml + mr) / 2 / dt, (mr - ml) / (2 * half) / dt)
+        else:
+            self._odom_vel = (0.0, 0.0)
+            self._touching = set()
+        self._latch_frame()
+
+    def _latch_frame(self) -> None:
+        t = self._n_sub * self._sub_dt
+        due = self._next_frame / self.rate_hz
+        if t >= due - 1e-9:
+            self._pending = (round(due, 9), self._pose)
+            self._next_frame = int(math.floor(t * self.rate_hz + 1e-6)) + 1
+
+    def get_frame(self) -> RgbdFrame | None:
+        if self._pending is None:
+            return None
+        t, pose = self._pending
+        self._pending = None
+        self._last_frame_pose = pose
+        rgb, depth, labels = self.render(pose)
+        return RgbdFrame(t, rgb, depth, self.intrinsics, labels)
+
+    def render(self, pose_world: Pose2D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """RGB, depth (m) and labels seen from a base pose in the world (with the noise model)."""
+        if self._renderer is None or self._mesh_dirty:
+            mesh = self._full_mesh()
+            if self._renderer is None:
+                self._renderer = RaycastRenderer(
+                    mesh, self._atlas, self.intrinsics, self.world.deck
+                )
+            else:
+                self._renderer.rebuild(mesh)
+            self._mesh_dirty = False
+        rgb, depth, labels = self._renderer.render(pose_world.T() @ self.T_base_cam)
+        o = self.options
+        if o.depth_noise_per_m2 > 0:
+            noise = self._rng_cam.standard_normal(depth.shape, dtype=np.float32)
+            depth = np.where(depth > 0, depth + noise * o.depth_noise_per_m2 * depth**2, 0.0)
+            depth = depth.astype(np.float32)
+        if o.rgb_noise_sigma > 0:
+            n = self._rng_cam.normal(0.0, o.rgb_noise_sigma, rgb.shape)
+            rgb = np.clip(rgb + n, 0, 255).astype(np.uint8)
+        return rgb, depth, labels
+
+    def get_odometry(self) -> Odometry:
+        x, y, yaw = self._odom
+        return Odometry(self._clock, Pose2D(x, y, yaw), *self._odom_vel)
+
+    def collisions(self) -> int:
+        return self._collisions
+
+    def ground_truth_pose(self) -> Pose2D:
+        return self._pose
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            pb.disconnect(physicsClientId=self._client)
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ----------------------------------------------------------------------------------------
+    # simulator extras
+
+    @property
+    def start_pose_world(self) -> Pose2D:
+        return self._start
+
+    @property
+    def velocity(self) -> tuple[float, float]:
+        """True (v, w) after acceleration limits (before slip)."""
+        return self._v, self._w
+
+    def T_world_cam(self) -> np.ndarray:
+        """4x4 ground-truth pose of the camera optical frame in the world."""
+        return self._pose.T() @ self.T_base_cam
+
+    def last_frame_T_world_cam(self) -> np.ndarray:
+        """Ground-truth camera pose (4x4, world) of the frame ``get_frame()`` returned last."""
+        return self._last_frame_pose.T() @ self.T_base_cam
+
+    def teleport(self, pose_world: Pose2D) -> None:
+        """Move the robot instantly (fault injection: kidnapping); odometry does not notice."""
+        self._reset_state(pose_world)
+        self._touching = set()
+
+    def add_obstacle(
+        self,
+        kind: str,
+        x: float,
+        y: float,
+        size: tuple[float, float, float],
+        yaw_rad: float = 0.0,
+        label: int = 1,
+    ) -> int:
+        """Add a box (size = extents) or cylinder (size = 2r, 2r, height) on the floor; its id."""
+        if kind not in ("box", "cylinder"):
+            raise ValueError(f"add_obstacle: kind must be box or cylinder, got {kind!r}")
+        cl = Clutter(
+            kind, x, y, (float(size[0]), float(size[1]), float(size[2])), yaw_rad, int(label)
+        )
+        body = self._add_body(self._clutter_prim(cl))
+        oid = self._next_obstacle
+        self._next_obstacle += 1
+        self._obstacles[oid] = (cl, body)
+        self._mesh_dirty = True
+        return oid
+
+    def move_obstacle(
+        self, obstacle_id: int, x: float, y: float, yaw_rad: float | None = None
+    ) -> None:
+        """Move an obstacle added with ``add_obstacle``."""
+        if obstacle_id not in self._obstacles:
+            raise ValueError(f"move_obstacle: unknown obstacle id {obstacle_id}")
+        cl, body = self._obstacles[obstacle_id]
+        cl = replace(cl, x=x, y=y, yaw_rad=cl.yaw_rad if yaw_rad is None else yaw_rad)
+        prim = self._clutter_prim(cl)
+        pb.resetBasePositionAndOrientation(
+            body,
+            list(prim.center),
+            pb.getQuaternionFromEuler([0, 0, cl.yaw_rad]),
+            physicsClientId=self._client,
+        )
+        self._bodies = [(b, np.array([x, y]) if b == body else c, r) for b, c, r in self._bodies]
+        self._obstacles[obstacle_id] = (cl, body)
+        self._mesh_dirty = True
+
+    def remove_obstacle(self, obstacle_id: int) -> None:
+        cl, body = self._obstacles.pop(obstacle_id)
+        pb.removeBody(body, physicsClientId=self._client)
+        self._bodies = [t for t in self._bodies if t[0] != body]
+        self._mesh_dirty = True
+
+    @staticmethod
+    def _clutter_prim(cl: Clutter) -> Primitive:
+        return Primitive(cl.type, (cl.x, cl.y, cl.size[2] / 2), cl.size, cl.yaw_rad, cl.label)
+
+    def _full_mesh(self) -> SceneMesh:
+        if not self._obstacles:
+            return self._base_mesh
+        from sim.scene import add_clutter
+
+        b = _Builder(np.random.default_rng([self.world.seed, 11]))
+        for cl, _ in self._obstacles.values():
+            add_clutter(b, cl)
+        extra = b.finish()
+        base = self._base_mesh
+        return SceneMesh(
+            np.vstack([base.vertices, extra.vertices]),
+            np.vstack([base.triangles, extra.triangles + len(base.vertices)]),
+            np.concatenate([base.labels, extra.labels]),
+            np.concatenate([base.materials, extra.materials]),
+            np.vstack([base.uv_axes, extra.uv_axes]),
+            np.vstack([base.shade, extra.shade]),
+            base.primitives,
+        )
+
+    def scene_mesh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vertices (V,3), triangles (T,3) and per-triangle labels (T,) of the scene, obstacles included."""
+        m = self._full_mesh()
+        return m.vertices.astype(np.float64), m.triangles.astype(np.int64), m.labels.copy()

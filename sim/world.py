@@ -1,0 +1,561 @@
+"""World files (``sim/worlds/*.yaml``): loading, validation and ground-truth face goals.
+
+A world file is validated into frozen dataclasses. Every error is one line of the form
+``file:line: key.path: reason``; impossible worlds (overlapping bodies, a robot inside a column,
+columns outside the deck) are rejected with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from perception.labels import LABEL_NAMES, Label
+
+WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
+"""Where the shipped worlds live; ``load_world("viaduct_6")`` resolves here."""
+
+
+class WorldError(ValueError):
+    """An invalid world file; the message is ``file:line: key: reason``."""
+
+
+# ---------------------------------------------------------------------------------------------
+# dataclasses
+
+
+@dataclass(frozen=True)
+class Deck:
+    """Deck slab: a box whose underside (soffit) is ``soffit`` metres above the floor."""
+
+    x: float
+    y: float
+    length: float
+    """Extent along the deck's own x axis (after ``yaw_rad``)."""
+    width: float
+    thickness: float
+    soffit: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True)
+class Beam:
+    """A beam hanging under the deck: from ``soffit - depth`` up to the soffit."""
+
+    x: float
+    y: float
+    length: float
+    width: float
+    depth: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True)
+class Column:
+    """A rectangular column standing on the floor; ``width`` along its own x, ``depth`` along y."""
+
+    id: str
+    x: float
+    y: float
+    width: float
+    depth: float
+    yaw_rad: float
+    height: float
+
+
+@dataclass(frozen=True)
+class Clutter:
+    """A box or an upright cylinder on the floor, labelled with a Tokaido class."""
+
+    type: str
+    """``box`` or ``cylinder``."""
+    x: float
+    y: float
+    size: tuple[float, float, float]
+    """Box extents (x, y, z); for a cylinder (2r, 2r, height)."""
+    yaw_rad: float
+    label: int
+    """Tokaido id."""
+
+
+@dataclass(frozen=True)
+class RobotStart:
+    model: str
+    x: float
+    y: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    width: int = 640
+    height: int = 480
+    hfov_rad: float = math.radians(60.0)
+    rate_hz: float = 30.0
+
+
+@dataclass(frozen=True)
+class World:
+    name: str
+    seed: int
+    deck: Deck
+    beams: tuple[Beam, ...]
+    columns: tuple[Column, ...]
+    rails: bool
+    clutter: tuple[Clutter, ...]
+    robot: RobotStart
+    camera: CameraConfig
+    low_texture: bool = False
+    """Columns get a nearly uniform concrete texture (the paper's hard case)."""
+    path: Path | None = None
+    """The file this world was loaded from."""
+    faults: dict[str, Any] = field(default_factory=dict)
+    """Raw ``faults:`` mapping, interpreted by ``sim.faults``."""
+
+
+@dataclass(frozen=True)
+class TrueGoal:
+    """Ground-truth imaging goal of one column face (world frame)."""
+
+    column_index: int
+    column_id: str
+    face: int
+    x: float
+    y: float
+    yaw: float
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry helpers
+
+
+def rect_corners(x: float, y: float, sx: float, sy: float, yaw_rad: float) -> np.ndarray:
+    """(4, 2) corners, counter-clockwise, of a rectangle of extents (sx, sy) at (x, y), yawed."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64) * [sx / 2, sy / 2]
+    R = np.array([[c, -s], [s, c]])
+    return local @ R.T + [x, y]
+
+
+def circle_polygon(x: float, y: float, r: float, n: int = 24) -> np.ndarray:
+    """(n, 2) polygon circumscribing a circle of radius ``r`` (conservative for overlaps)."""
+    a = np.arange(n) * 2 * math.pi / n
+    rr = r / math.cos(math.pi / n)
+    return np.stack([x + rr * np.cos(a), y + rr * np.sin(a)], axis=-1)
+
+
+def polygons_overlap(a: np.ndarray, b: np.ndarray, tol_m: float = 1e-6) -> bool:
+    """Separating-axis test for two convex polygons (N, 2), (M, 2); touching is not overlap."""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=-1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12
+        pa, pb = a @ normals.T, b @ normals.T
+        if np.any((pa.max(0) <= pb.min(0) + tol_m) | (pb.max(0) <= pa.min(0) + tol_m)):
+            return False
+    return True
+
+
+def point_in_polygon(p: np.ndarray, poly: np.ndarray, tol_m: float = 1e-6) -> bool:
+    """Whether a point lies inside a convex counter-clockwise polygon (with tolerance)."""
+    edges = np.roll(poly, -1, axis=0) - poly
+    rel = p - poly
+    cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
+    lengths = np.linalg.norm(edges, axis=1)
+    return bool(np.all(cross >= -tol_m * lengths))
+
+
+def column_footprint(col: Column) -> np.ndarray:
+    return rect_corners(col.x, col.y, col.width, col.depth, col.yaw_rad)
+
+
+def clutter_footprint(cl: Clutter) -> np.ndarray:
+    if cl.type == "cylinder":
+        return circle_polygon(cl.x, cl.y, cl.size[0] / 2)
+    return rect_corners(cl.x, cl.y, cl.size[0], cl.size[1], cl.yaw_rad)
+
+
+def deck_footprint(deck: Deck) -> np.ndarray:
+    return rect_corners(deck.x, deck.y, deck.length, deck.width, deck.yaw_rad)
+
+
+def column_faces(column: Column) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """``(face, center_xy (2,), normal_xy (2,))`` for faces 0:+x 1:+y 2:-x 3:-y of the column."""
+    c, s = math.cos(column.yaw_rad), math.sin(column.yaw_rad)
+    ax, ay = np.array([c, s]), np.array([-s, c])
+    center = np.array([column.x, column.y])
+    half = (column.width / 2, column.depth / 2)
+    normals = (ax, ay, -ax, -ay)
+    out = []
+    for face, n in enumerate(normals):
+        out.append((face, center + n * half[face % 2], n.copy()))
+    return out
+
+
+def true_face_goals(world: World, standoff_m: float) -> list[TrueGoal]:
+    """Face centre on the floor pushed out along the normal by ``standoff_m``, facing the face."""
+    goals = []
+    for i, col in enumerate(world.columns):
+        for face, center, n in column_faces(col):
+            g = center + n * standoff_m
+            yaw = math.atan2(-n[1], -n[0])
+            goals.append(TrueGoal(i, col.id, face, float(g[0]), float(g[1]), yaw))
+    return goals
+
+
+# ---------------------------------------------------------------------------------------------
+# parsing with line numbers
+
+
+class _Ctx:
+    """A YAML node plus where it came from, for error messages."""
+
+    def __init__(self, node: yaml.Node, file: str, key: str) -> None:
+        self.node, self.file, self.key = node, file, key
+
+    @property
+    def line(self) -> int:
+        return self.node.start_mark.line + 1
+
+    def error(self, reason: str) -> WorldError:
+        return WorldError(f"{self.file}:{self.line}: {self.key or '<top>'}: {reason}")
+
+
+def _kind(node: yaml.Node) -> str:
+    if isinstance(node, yaml.MappingNode):
+        return "a mapping"
+    if isinstance(node, yaml.SequenceNode):
+        return "a list"
+    tag = node.tag.rsplit(":", 1)[-1]
+    return {"str": "a string", "int": "an integer", "float": "a number", "bool": "a boolean"}.get(
+        tag, tag
+    )
+
+
+class _Map:
+    """A YAML mapping whose keys are checked against the allowed set."""
+
+    def __init__(self, ctx: _Ctx, allowed: tuple[str, ...]) -> None:
+        if not isinstance(ctx.node, yaml.MappingNode):
+            raise ctx.error(f"expected a mapping, got {_kind(ctx.node)}")
+        self.ctx = ctx
+        self.items: dict[str, yaml.Node] = {}
+        for knode, vnode in ctx.node.value:
+            key = str(knode.value)
+            path = f"{ctx.key}.{key}" if ctx.key else key
+            if key not in allowed:
+                raise WorldError(
+                    f"{ctx.file}:{knode.start_mark.line + 1}: {path}: unknown key "
+                    f"(expected one of {', '.join(allowed)})"
+                )
+            if key in self.items:
+                raise WorldError(f"{ctx.file}:{knode.start_mark.line + 1}: {path}: duplicate key")
+            self.items[key] = vnode
+
+    def sub(self, key: str) -> _Ctx:
+        path = f"{self.ctx.key}.{key}" if self.ctx.key else key
+        return _Ctx(self.items[key], self.ctx.file, path)
+
+    def has(self, key: str) -> bool:
+        return key in self.items
+
+    def missing(self, key: str) -> WorldError:
+        path = f"{self.ctx.key}.{key}" if self.ctx.key else key
+        return WorldError(f"{self.ctx.file}:{self.ctx.line}: {path}: required key is missing")
+
+    def number(
+        self, key: str, default: float | None = None, *, positive: bool = False, minimum=None
+    ) -> float:
+        if key not in self.items:
+            if default is None:
+                raise self.missing(key)
+            return float(default)
+        c = self.sub(key)
+        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag not in (
+            "tag:yaml.org,2002:int",
+            "tag:yaml.org,2002:float",
+        ):
+            raise c.error(f"expected a number, got {_kind(c.node)} {_show(c.node)}")
+        value = float(yaml.safe_load(c.node.value))
+        if not math.isfinite(value):
+            raise c.error(f"expected a finite number, got {c.node.value}")
+        if positive and value <= 0:
+            raise c.error(f"must be > 0, got {c.node.value}")
+        if minimum is not None and value < minimum:
+            raise c.error(f"must be >= {minimum}, got {c.node.value}")
+        return value
+
+    def integer(self, key: str, default: int) -> int:
+        if key not in self.items:
+            return default
+        c = self.sub(key)
+        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag != "tag:yaml.org,2002:int":
+            raise c.error(f"expected an integer, got {_kind(c.node)} {_show(c.node)}")
+        return int(yaml.safe_load(c.node.value))
+
+    def boolean(self, key: str, default: bool) -> bool:
+        if key not in self.items:
+            return default
+        c = self.sub(key)
+        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag != "tag:yaml.org,2002:bool":
+            raise c.error(f"expected true or false, got {_kind(c.node)} {_show(c.node)}")
+        return bool(yaml.safe_load(c.node.value))
+
+    def string(self, key: str, default: str | None = None) -> str:
+        if key not in self.items:
+            if default is None:
+                raise self.missing(key)
+            return default
+        c = self.sub(key)
+        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag not in (
+            "tag:yaml.org,2002:str",
+            "tag:yaml.org,2002:int",
+        ):
+            raise c.error(f"expected a string, got {_kind(c.node)} {_show(c.node)}")
+        return str(c.node.value)
+
+    def seq(self, key: str) -> list[_Ctx]:
+        if key not in self.items:
+            return []
+        c = self.sub(key)
+        if isinstance(c.node, yaml.ScalarNode) and c.node.tag == "tag:yaml.org,2002:null":
+            return []
+        if not isinstance(c.node, yaml.SequenceNode):
+            raise c.error(f"expected a list, got {_kind(c.node)}")
+        return [_Ctx(n, c.file, f"{c.key}[{i}]") for i, n in enumerate(c.node.value)]
+
+
+def _show(node: yaml.Node) -> str:
+    return repr(node.value) if isinstance(node, yaml.ScalarNode) else ""
+
+
+_TOP = ("name", "seed", "bridge", "clutter", "robot", "camera", "low_texture", "faults")
+_BRIDGE = ("deck", "beams", "columns", "rails")
+_DECK = ("x", "y", "length", "width", "thickness", "soffit", "yaw_deg")
+_BEAM = ("x", "y", "length", "width", "depth", "yaw_deg")
+_COLUMN = ("id", "x", "y", "width", "depth", "yaw_deg", "height")
+_CLUTTER = ("type", "x", "y", "size", "radius", "height", "yaw_deg", "label")
+_ROBOT = ("model", "x", "y", "yaw_deg")
+_CAMERA = ("width", "height", "hfov_deg", "rate_hz")
+
+
+def resolve_world_path(path_or_name: str | Path) -> Path:
+    """A file path, or a shipped world's name (``viaduct_6`` -> ``sim/worlds/viaduct_6.yaml``)."""
+    p = Path(path_or_name)
+    if p.is_file():
+        return p
+    shipped = WORLDS_DIR / f"{p.name}.yaml" if p.suffix == "" else WORLDS_DIR / p.name
+    if len(p.parts) == 1 and shipped.is_file():
+        return shipped
+    known = ", ".join(sorted(q.stem for q in WORLDS_DIR.glob("*.yaml")))
+    raise FileNotFoundError(f"{path_or_name}: world file not found (shipped worlds: {known})")
+
+
+def load_world(path_or_name: str | Path) -> World:
+    """Load and validate a world file; raises WorldError naming file, line and key."""
+    path = resolve_world_path(path_or_name)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise FileNotFoundError(f"{path}: cannot read ({exc.strerror})") from None
+    return parse_world(text, str(path), path)
+
+
+def parse_world(text: str, file: str = "<string>", path: Path | None = None) -> World:
+    """Validate world-file text into a World (``file`` names it in errors)."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else 1
+        reason = getattr(exc, "problem", None) or str(exc)
+        raise WorldError(f"{file}:{line}: <yaml>: not valid YAML ({reason})") from None
+    if root is None:
+        raise WorldError(f"{file}:1: <top>: empty world file")
+    top = _Map(_Ctx(root, file, ""), _TOP)
+    name = top.string("name", Path(file).stem)
+    seed = top.integer("seed", 0)
+    low_texture = top.boolean("low_texture", False)
+    faults: dict[str, Any] = {}
+    if top.has("faults"):
+        c = top.sub("faults")
+        if not isinstance(c.node, yaml.MappingNode):
+            raise c.error(f"expected a mapping, got {_kind(c.node)}")
+        faults = yaml.safe_load(yaml.serialize(c.node)) or {}
+    if not top.has("bridge"):
+        raise top.missing("bridge")
+    bridge = _Map(top.sub("bridge"), _BRIDGE)
+    if not bridge.has("deck"):
+        raise bridge.missing("deck")
+    dm = _Map(bridge.sub("deck"), _DECK)
+    deck = Deck(
+        dm.number("x", 0.0),
+        dm.number("y", 0.0),
+        dm.number("length", positive=True),
+        dm.number("width", positive=True),
+        dm.number("thickness", 0.8, positive=True),
+        dm.number("soffit", positive=True),
+        math.radians(dm.number("yaw_deg", 0.0)),
+    )
+    if deck.soffit < 0.5:
+        raise dm.sub("soffit").error(f"a soffit of {deck.soffit} m leaves no room for a robot")
+    beams = []
+    for bc in bridge.seq("beams"):
+        bm = _Map(bc, _BEAM)
+        beam = Beam(
+            bm.number("x"),
+            bm.number("y"),
+            bm.number("length", positive=True),
+            bm.number("width", positive=True),
+            bm.number("depth", positive=True),
+            math.radians(bm.number("yaw_deg", 0.0)),
+        )
+        if beam.depth >= deck.soffit - 0.3:
+            raise bm.sub("depth").error(
+                f"beam depth {beam.depth} m reaches within 0.3 m of the floor (soffit {deck.soffit} m)"
+            )
+        beams.append(beam)
+    columns: list[Column] = []
+    column_ctx: list[_Ctx] = []
+    for i, cc in enumerate(bridge.seq("columns")):
+        cm = _Map(cc, _COLUMN)
+        col = Column(
+            cm.string("id", f"C{i + 1}"),
+            cm.number("x"),
+            cm.number("y"),
+            cm.number("width", positive=True),
+            cm.number("depth", positive=True),
+            math.radians(cm.number("yaw_deg", 0.0)),
+            cm.number("height", deck.soffit, positive=True),
+        )
+        if col.height > deck.soffit + 1e-9:
+            raise cm.sub("height").error(
+                f"column height {col.height} m is above the deck soffit ({deck.soffit} m)"
+            )
+        if any(c.id == col.id for c in columns):
+            raise cc.error(f"duplicate column id {col.id!r}")
+        columns.append(col)
+        column_ctx.append(cc)
+    if not columns:
+        raise WorldError(
+            f"{file}:{bridge.ctx.line}: bridge.columns: a world needs at least one column"
+        )
+    rails = bridge.boolean("rails", False)
+
+    clutter: list[Clutter] = []
+    clutter_ctx: list[_Ctx] = []
+    for kc in top.seq("clutter"):
+        km = _Map(kc, _CLUTTER)
+        kind = km.string("type")
+        if kind not in ("box", "cylinder"):
+            raise km.sub("type").error(f"unknown clutter type {kind!r} (expected box or cylinder)")
+        label_name = km.string("label", "nonbridge")
+        if label_name not in LABEL_NAMES or label_name == "unlabeled":
+            raise km.sub("label").error(
+                f"unknown label {label_name!r} (expected one of {', '.join(LABEL_NAMES[1:])})"
+            )
+        if kind == "box":
+            for bad in ("radius", "height"):
+                if km.has(bad):
+                    raise km.sub(bad).error("a box takes size: [x, y, z], not radius/height")
+            if not km.has("size"):
+                raise km.missing("size")
+            sc = km.sub("size")
+            if not isinstance(sc.node, yaml.SequenceNode) or len(sc.node.value) != 3:
+                raise sc.error("expected a list of three positive numbers [x, y, z]")
+            try:
+                size = tuple(float(yaml.safe_load(n.value)) for n in sc.node.value)
+            except (TypeError, ValueError, AttributeError):
+                raise sc.error("expected a list of three positive numbers [x, y, z]") from None
+            if min(size) <= 0:
+                raise sc.error("expected a list of three positive numbers [x, y, z]")
+        else:
+            if km.has("size"):
+                raise km.sub("size").error("a cylinder takes radius and height, not size")
+            r = km.number("radius", positive=True)
+            size = (2 * r, 2 * r, km.number("height", positive=True))
+        clutter.append(
+            Clutter(
+                kind,
+                km.number("x"),
+                km.number("y"),
+                (size[0], size[1], size[2]),
+                math.radians(km.number("yaw_deg", 0.0)),
+                int(Label[label_name.upper()]),
+            )
+        )
+        clutter_ctx.append(kc)
+
+    robot = RobotStart("burger", 0.0, 0.0, 0.0)
+    robot_ctx = top.ctx
+    if top.has("robot"):
+        robot_ctx = top.sub("robot")
+        rm = _Map(robot_ctx, _ROBOT)
+        model = rm.string("model", "burger")
+        if model.lower().replace("-", "_") not in ("burger", "waffle_pi", "waffle"):
+            raise rm.sub("model").error(f"unknown model {model!r} (expected burger or waffle_pi)")
+        robot = RobotStart(
+            model, rm.number("x", 0.0), rm.number("y", 0.0), math.radians(rm.number("yaw_deg", 0.0))
+        )
+    camera = CameraConfig()
+    if top.has("camera"):
+        cm2 = _Map(top.sub("camera"), _CAMERA)
+        w, h = cm2.integer("width", 640), cm2.integer("height", 480)
+        for key, value in (("width", w), ("height", h)):
+            if not 16 <= value <= 4096:
+                raise cm2.sub(key).error(f"must be between 16 and 4096 pixels, got {value}")
+        hfov = cm2.number("hfov_deg", 60.0)
+        if not 10.0 <= hfov <= 150.0:
+            raise cm2.sub("hfov_deg").error(f"must be between 10 and 150 degrees, got {hfov}")
+        camera = CameraConfig(w, h, math.radians(hfov), cm2.number("rate_hz", 30.0, positive=True))
+
+    world = World(
+        name,
+        seed,
+        deck,
+        tuple(beams),
+        tuple(columns),
+        rails,
+        tuple(clutter),
+        robot,
+        camera,
+        low_texture,
+        path,
+        faults,
+    )
+    _check_geometry(world, column_ctx, clutter_ctx, robot_ctx)
+    return world
+
+
+def _check_geometry(
+    world: World, column_ctx: list[_Ctx], clutter_ctx: list[_Ctx], robot_ctx: _Ctx
+) -> None:
+    """Reject impossible worlds: columns off the deck, overlapping bodies, robot inside a body."""
+    deck_poly = deck_footprint(world.deck)
+    bodies: list[tuple[str, np.ndarray, _Ctx]] = []
+    for col, ctx in zip(world.columns, column_ctx):
+        poly = column_footprint(col)
+        if not all(point_in_polygon(p, deck_poly) for p in poly):
+            raise ctx.error(f"column {col.id} at ({col.x}, {col.y}) is not under the deck")
+        bodies.append((f"column {col.id}", poly, ctx))
+    for i, (cl, ctx) in enumerate(zip(world.clutter, clutter_ctx)):
+        bodies.append((f"clutter[{i}] ({cl.type})", clutter_footprint(cl), ctx))
+    for i in range(len(bodies)):
+        for j in range(i):
+            if polygons_overlap(bodies[i][1], bodies[j][1]):
+                raise bodies[i][2].error(f"{bodies[i][0]} overlaps {bodies[j][0]}")
+    from robots.spec import TurtleBot3Spec
+
+    radius = TurtleBot3Spec.by_name(world.robot.model).footprint_radius_m
+    robot_poly = circle_polygon(world.robot.x, world.robot.y, radius)
+    for what, poly, _ in bodies:
+        if polygons_overlap(robot_poly, poly):
+            raise robot_ctx.error(
+                f"robot start ({world.robot.x}, {world.robot.y}) with radius {radius} m is inside "
+                f"or touching {what}"
+            )

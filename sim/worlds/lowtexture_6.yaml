@@ -1,0 +1,20 @@
+# viaduct_6 with nearly uniform column concrete (the paper's hard case: sparse points).
+name: lowtexture-6
+seed: 0
+low_texture: true
+bridge:
+  deck: {x: 9.0, y: 0.0, length: 24.0, width: 7.0, thickness: 0.8, soffit: 4.0, yaw_deg: 0}
+  beams:
+    - {x: 3.0, y: 0.0, length: 7.0, width: 0.8, depth: 0.9, yaw_deg: 90}
+    - {x: 9.0, y: 0.0, length: 7.0, width: 0.8, depth: 0.9, yaw_deg: 90}
+    - {x: 15.0, y: 0.0, length: 7.0, width: 0.8, depth: 0.9, yaw_deg: 90}
+  columns:
+    - {id: C1, x: 3.0, y: -2.5, width: 1.0, depth: 1.0}
+    - {id: C2, x: 3.0, y: 2.5, width: 1.0, depth: 1.0}
+    - {id: C3, x: 9.0, y: -2.5, width: 1.0, depth: 1.0}
+    - {id: C4, x: 9.0, y: 2.5, width: 1.0, depth: 1.0}
+    - {id: C5, x: 15.0, y: -2.5, width: 1.0, depth: 1.0}
+    - {id: C6, x: 15.0, y: 2.5, width: 1.0, depth: 1.0}
+  rails: true
+robot: {model: burger, x: -1.5, y: 0.0, yaw_deg: 0}
+camera: {width: 640, height: 480, hfov_deg: 60, rate_hz: 30}
