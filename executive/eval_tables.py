@@ -142,7 +142,7 @@ def trajectory_errors(
     poses_gt: np.ndarray,
     max_dt: float = 0.02,
     rpe_delta_s: float = 1.0,
-) -> dict[str, float] | None:
+) -> dict[str, Any] | None:
     """ATE after SE(3) alignment (as ``evo_ape tum -a``) and translational RPE over
     ``rpe_delta_s``; metres. None when fewer than 3 poses pair up."""
     ia, ib = associate(stamps_est, stamps_gt, max_dt)
@@ -152,7 +152,7 @@ def trajectory_errors(
     T = umeyama(E[:, :3, 3], G[:, :3, 3])
     aligned = (T[:3, :3] @ E[:, :3, 3].T).T + T[:3, 3]
     err = np.linalg.norm(aligned - G[:, :3, 3], axis=1)
-    out = {
+    out: dict[str, Any] = {
         "ate_rmse_m": float(np.sqrt(np.mean(err**2))),
         "ate_mean_m": float(err.mean()),
         "ate_median_m": float(np.median(err)),

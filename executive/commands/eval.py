@@ -1,0 +1,145 @@
+"""``bridge-inspect eval``: N missions per world, scored as the paper's Tables 1-5."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "eval",
+        help="run N missions per world in parallel and score them (the paper's Tables 1-5)",
+        description=(
+            "Runs --attempts missions per world with seeds SEED+1 .. SEED+N, each into "
+            "OUT/runs/<world>/attempt-<k>/, then writes OUT/results.json and OUT/results.md."
+        ),
+    )
+    p.add_argument("--worlds", nargs="+", default=None, help="world names or files (viaduct_6 ...)")
+    p.add_argument("--attempts", type=int, default=5, help="missions per world (default 5)")
+    p.add_argument("--jobs", type=int, default=1, help="parallel mission processes (default 1)")
+    p.add_argument("--tree", default=None, help="mission tree XML (default: the runner's)")
+    p.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder")
+    p.add_argument("--lab", action="store_true", help="laboratory tolerances 12.5 / 25 cm")
+    p.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        default=None,
+        help="run attempts on this Ray cluster ('auto', 'ray://host:10001', 'local')",
+    )
+    p.add_argument("--seed", type=int, default=0, help="base seed: attempt k uses SEED+k")
+    p.add_argument(
+        "--set",
+        dest="options",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra mission setting for the runner (repeatable), e.g. max_sim_time_s=900",
+    )
+    p.add_argument(
+        "--rescore",
+        action="store_true",
+        help="do not run missions; score the runs already under OUT/runs",
+    )
+    p.add_argument(
+        "--readme",
+        type=Path,
+        metavar="RESULTS_JSON",
+        default=None,
+        help="only regenerate README.md's evaluation section from this results.json",
+    )
+    p.set_defaults(func=_eval)
+
+
+def parse_options(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to a dict; values parse as JSON where they can (numbers, bools)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.isidentifier():
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE with a Python identifier as KEY")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this campaign, for results.md and the README."""
+    parts = ["bridge-inspect", "eval", "--worlds", *args.worlds, "--attempts", str(args.attempts)]
+    parts += ["--jobs", str(args.jobs), "--out", str(args.out)]
+    if args.tree:
+        parts += ["--tree", args.tree]
+    if args.lab:
+        parts.append("--lab")
+    if args.ray:
+        parts += ["--ray", args.ray]
+    if args.seed:
+        parts += ["--seed", str(args.seed)]
+    for item in args.options:
+        parts += ["--set", item]
+    if args.rescore:
+        parts.append("--rescore")
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def _check_mission_options(config: Any) -> None:
+    """Build the first attempt's MissionConfig now, so a bad --set fails before any mission."""
+    from executive.evaluate import mission_kwargs, plan_attempts
+    from executive.runner import MissionConfig
+
+    try:
+        MissionConfig(**mission_kwargs(plan_attempts(config)[0]))
+    except TypeError as exc:
+        raise ValueError(f"--set: {exc}") from None
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from executive.eval_report import update_readme
+
+    if args.readme is not None:
+        if not args.readme.exists():
+            raise FileNotFoundError(f"{args.readme}: no such results.json")
+        readme = Path(__file__).resolve().parents[2] / "README.md"
+        update_readme(readme, args.readme)
+        print(f"updated {readme} from {args.readme}")
+        return 0
+    if not args.worlds:
+        raise ValueError("--worlds: name at least one world (e.g. --worlds viaduct_6)")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs {args.jobs}: need at least 1")
+    from executive.evaluate import EvalConfig, evaluate
+
+    config = EvalConfig(
+        worlds=tuple(args.worlds),
+        attempts=args.attempts,
+        out=args.out,
+        jobs=args.jobs,
+        tree=args.tree,
+        lab=args.lab,
+        ray_address=args.ray,
+        base_seed=args.seed,
+        options=parse_options(args.options),
+    )
+    for world in config.worlds:  # fail on a bad world name before any mission starts
+        from sim.world import load_world
+
+        load_world(world)
+    if not args.rescore and config.ray_address is None:
+        _check_mission_options(config)
+    results = evaluate(config, run=not args.rescore, command=command_line(args))
+    for name, w in results["worlds"].items():
+        lo = ", ".join(f"{100 * r:.0f}" for r in w["table5"]["low"])
+        hi = ", ".join(f"{100 * r:.0f}" for r in w["table5"]["high"])
+        print(f"{name}: Table 5 low [{lo}] %, high [{hi}] % ({w['finished']}/{w['attempts']} runs)")
+    print(f"wrote {args.out / 'results.json'} and {args.out / 'results.md'}")
+    crashed = results["campaign"]["crashed"]
+    return (
+        1
+        if crashed and len(crashed) == sum(w["attempts"] for w in results["worlds"].values())
+        else 0
+    )

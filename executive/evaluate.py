@@ -1,0 +1,407 @@
+"""The evaluation harness: N missions per world in parallel, then the paper's Tables 1-5 (issue 8).
+
+``evaluate(EvalConfig(...))`` plans attempts (world x seed), runs each as
+``executive.runner.run_mission`` in its own process (``ProcessPoolExecutor``; or on a Ray cluster
+with ``ray_address``), each into ``OUT/runs/<world>/attempt-<k>/``, then scores every run against
+the world's ground truth and writes ``OUT/results.json`` and ``OUT/results.md``. Scoring alone
+(``score_runs``) works on any folder of finished runs.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from executive import eval_tables as tables
+from executive.eval_runs import RunRecord, nan_to_none, start_pose
+
+RESULTS_VERSION = 1
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """One evaluation campaign."""
+
+    worlds: tuple[str, ...]
+    """World names or files (``viaduct_6``, ``sim/worlds/skewed_6.yaml``)."""
+    attempts: int = 5
+    """Missions per world, each with its own seed."""
+    out: Path = Path("out/eval")
+    jobs: int = 1
+    """Local worker processes."""
+    tree: str | None = None
+    """Mission tree file (None: the runner's default tree)."""
+    lab: bool = False
+    """Use the laboratory tolerances (12.5 / 25 cm) instead of the synthetic ones (25 / 50 cm)."""
+    ray_address: str | None = None
+    """Spread attempts over this Ray cluster (``auto``, ``ray://host:10001``, or ``local``)."""
+    base_seed: int = 0
+    """Attempt k (1-based) runs with seed ``base_seed + k``."""
+    options: dict[str, Any] = field(default_factory=dict)
+    """Extra mission settings passed to the runner unchanged (e.g. ``max_sim_time_s``)."""
+
+    @property
+    def tolerances_m(self) -> tuple[float, float]:
+        return tables.LAB_TOLERANCES_M if self.lab else tables.PAPER_TOLERANCES_M
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One mission of the campaign; picklable, so it travels to worker processes."""
+
+    world: str
+    index: int
+    seed: int
+    out_dir: str
+    tree: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        return f"{world_label(self.world)} #{self.index}"
+
+
+def world_label(world: str) -> str:
+    """Folder name for a world argument: a file's stem, or the name as given."""
+    return Path(world).stem if world.endswith((".yaml", ".yml")) else world
+
+
+def plan_attempts(config: EvalConfig) -> list[Attempt]:
+    """Every (world, attempt) of ``config``, attempt folders under ``out/runs``."""
+    if config.attempts < 1:
+        raise ValueError(f"--attempts {config.attempts}: need at least 1")
+    if not config.worlds:
+        raise ValueError("--worlds: name at least one world")
+    out = []
+    for world in config.worlds:
+        for k in range(1, config.attempts + 1):
+            d = config.out / "runs" / world_label(world) / f"attempt-{k}"
+            out.append(
+                Attempt(world, k, config.base_seed + k, str(d), config.tree, dict(config.options))
+            )
+    return out
+
+
+def mission_kwargs(attempt: Attempt) -> dict[str, Any]:
+    """``MissionConfig`` keyword arguments of an attempt (its progress lines stay quiet)."""
+    kwargs: dict[str, Any] = {"progress": False, **attempt.options}
+    kwargs.update(world=attempt.world, seed=attempt.seed, out=Path(attempt.out_dir))
+    if attempt.tree:
+        kwargs["tree"] = attempt.tree
+    return kwargs
+
+
+def run_attempt(attempt: Attempt) -> dict[str, Any]:
+    """Run one mission (in a worker process) and return a small status record."""
+    t0 = time.monotonic()
+    try:
+        from executive.runner import MissionConfig, run_mission
+
+        summary = run_mission(MissionConfig(**mission_kwargs(attempt)), stream=io.StringIO())
+        return {
+            "attempt": asdict(attempt),
+            "ok": True,
+            "outcome": (summary or {}).get("outcome"),
+            "wall_s": time.monotonic() - t0,
+        }
+    except Exception as exc:  # a crashed mission is a result, not the end of the campaign
+        Path(attempt.out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(attempt.out_dir) / "error.txt").write_text(traceback.format_exc(), encoding="utf-8")
+        return {
+            "attempt": asdict(attempt),
+            "ok": False,
+            "error": f"{type(exc).__name__}: {exc}",
+            "wall_s": time.monotonic() - t0,
+        }
+
+
+class Progress:
+    """A one-line progress bar on stderr (a line per update when stderr is not a terminal)."""
+
+    def __init__(self, total: int, stream: TextIO | None = None, width: int = 24) -> None:
+        self.total, self.done, self.width = total, 0, width
+        self.stream = stream or sys.stderr
+        self.t0 = time.monotonic()
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def update(self, text: str) -> None:
+        self.done += 1
+        elapsed = time.monotonic() - self.t0
+        eta = elapsed / self.done * (self.total - self.done)
+        filled = round(self.width * self.done / max(self.total, 1))
+        bar = "#" * filled + "-" * (self.width - filled)
+        line = (
+            f"eval [{bar}] {self.done}/{self.total}  {text}  "
+            f"elapsed {elapsed / 60:.1f} min, eta {eta / 60:.1f} min"
+        )
+        end = "\n" if (not self.tty or self.done == self.total) else ""
+        self.stream.write(("\r" if self.tty else "") + line + end)
+        self.stream.flush()
+
+
+def _status_text(record: dict[str, Any]) -> str:
+    a = record["attempt"]
+    what = record.get("outcome") if record.get("ok") else f"crashed ({record.get('error')})"
+    return f"{world_label(a['world'])} #{a['index']}: {what}"
+
+
+def run_all(
+    attempts: Sequence[Attempt],
+    jobs: int = 1,
+    ray_address: str | None = None,
+    runner: Callable[[Attempt], dict[str, Any]] = run_attempt,
+    stream: TextIO | None = None,
+) -> list[dict[str, Any]]:
+    """Run every attempt, ``jobs`` at a time in fresh processes (or on Ray); records in order."""
+    progress = Progress(len(attempts), stream)
+    if ray_address:
+        return _run_ray(attempts, ray_address, runner, progress)
+    results: dict[int, dict[str, Any]] = {}
+    import multiprocessing as mp
+
+    env_before = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    if jobs > 1:  # one core per mission: threaded libraries must not oversubscribe
+        for k in env_before:
+            os.environ.setdefault(k, "1")
+    try:
+        with ProcessPoolExecutor(
+            max_workers=max(1, jobs), mp_context=mp.get_context("spawn"), max_tasks_per_child=1
+        ) as pool:
+            pending: dict[Future[dict[str, Any]], int] = {
+                pool.submit(runner, a): i for i, a in enumerate(attempts)
+            }
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = pending.pop(fut)
+                    try:
+                        rec = fut.result()
+                    except Exception as exc:  # the worker process itself died
+                        rec = {"attempt": asdict(attempts[i]), "ok": False, "error": repr(exc)}
+                    results[i] = rec
+                    progress.update(_status_text(rec))
+    finally:
+        for k, v in env_before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return [results[i] for i in range(len(attempts))]
+
+
+def _run_ray(
+    attempts: Sequence[Attempt],
+    address: str,
+    runner: Callable[[Attempt], dict[str, Any]],
+    progress: Progress,
+) -> list[dict[str, Any]]:
+    """The same campaign on an existing Ray cluster (``local`` starts a private one)."""
+    try:
+        import ray
+    except ModuleNotFoundError:
+        raise ValueError(
+            "--ray needs the optional extra 'cluster' (pip install 'bridge-inspector[cluster]')"
+        ) from None
+    started = not ray.is_initialized()
+    if started:
+        root = str(Path(__file__).resolve().parents[1])
+        kwargs: dict[str, Any] = {"runtime_env": {"env_vars": {"PYTHONPATH": root}}}
+        if address == "local":
+            ray.init(num_cpus=1, include_dashboard=False, **kwargs)
+        else:
+            ray.init(address=address, **kwargs)
+    try:
+        remote = ray.remote(num_cpus=1, max_calls=1)(runner)
+        refs = {remote.remote(a): i for i, a in enumerate(attempts)}
+        results: dict[int, dict[str, Any]] = {}
+        while refs:
+            done, _ = ray.wait(list(refs), num_returns=1)
+            for ref in done:
+                i = refs.pop(ref)
+                try:
+                    rec = ray.get(ref)
+                except Exception as exc:
+                    rec = {"attempt": asdict(attempts[i]), "ok": False, "error": repr(exc)}
+                results[i] = rec
+                progress.update(_status_text(rec))
+        return [results[i] for i in range(len(attempts))]
+    finally:
+        if started:
+            ray.shutdown()
+
+
+# --- scoring ---------------------------------------------------------------------------------
+def score_world(
+    world_arg: str, run_dirs: Sequence[Path], tolerances_m: tuple[float, float]
+) -> dict:
+    """Tables 1-5 and the mission figures of one world over its attempt folders."""
+    from sim.world import load_world, true_face_goals
+
+    world = load_world(world_arg)
+    runs, failed = [], []
+    for d in run_dirs:
+        try:
+            runs.append(RunRecord.load(d))
+        except (FileNotFoundError, json.JSONDecodeError) as exc:
+            failed.append({"run": str(d), "error": str(exc)})
+    # attempts that did not finish still count in Table 5, with nothing captured
+    captures = [r.captures for r in runs] + [[] for _ in failed]
+    standoffs = {float(r.summary.get("standoff_m", 1.0)) for r in runs} or {1.0}
+    if len(standoffs) > 1:
+        raise ValueError(f"{world_arg}: runs used different stand-offs {sorted(standoffs)}")
+    standoff = standoffs.pop()
+    goals = true_face_goals(world, standoff)
+    t5 = tables.table5(captures, goals, len(world.columns), tolerances_m)
+
+    from robots.spec import TurtleBot3Spec
+
+    spec = TurtleBot3Spec.by_name(world.robot.model)
+    per_run: list[dict[str, Any]] = []
+    for r in runs:
+        lb = tables.kinematic_lower_bound(
+            start_pose(world, r), goals, spec.max_linear_mps, spec.max_angular_radps
+        )
+        m = r.mission_figures()
+        m["lower_bound_s"] = lb["time_s"]
+        m["lower_bound_m"] = lb["distance_m"]
+        sim_t = m.get("sim_time_s")
+        m["time_over_bound"] = float(sim_t) / lb["time_s"] if sim_t and lb["time_s"] else None
+        per_run.append(
+            {
+                "run": str(r.path),
+                "mission": m,
+                "table1": r.trajectory_error(),
+                "table2": r.cloud_to_truth(world),
+                "table4": r.timing_ms(),
+                "missing": dict(r.missing),
+            }
+        )
+    confusions = [c for c in (r.confusion() for r in runs) if c is not None]
+    for r, pr in zip(runs, per_run):
+        pr["missing"].update(r.missing)
+    return nan_to_none(
+        {
+            "world_file": str(world.path) if world.path else world_arg,
+            "world_name": world.name,
+            "attempts": len(run_dirs),
+            "finished": len(runs),
+            "failed": failed,
+            "standoff_m": standoff,
+            "n_columns": len(world.columns),
+            "table5": t5,
+            "table1": _mean_of(per_run, "table1", ("ate_rmse_m", "ate_mean_m", "rpe_rmse_m")),
+            "table2": _mean_of(per_run, "table2", ("mean_m", "std_m", "within_5cm")),
+            "table3": _table3(confusions),
+            "table4": _mean_of(
+                per_run, "table4", ("segmentation_ms", "slam_ms", "seg_plus_slam_ms", "tick_ms")
+            ),
+            "mission": _mean_of(
+                per_run,
+                "mission",
+                (
+                    "sim_time_s",
+                    "wall_time_s",
+                    "real_time_factor",
+                    "collisions",
+                    "lower_bound_s",
+                    "time_over_bound",
+                ),
+            ),
+            "runs": per_run,
+        }
+    )
+
+
+def _mean_of(per_run: list[dict], table: str, keys: Sequence[str]) -> dict[str, Any]:
+    """Mean over the runs that recorded each figure, with how many did (``n``)."""
+    out: dict[str, Any] = {}
+    for k in keys:
+        vals = [float(pr[table][k]) for pr in per_run if pr[table] and pr[table].get(k) is not None]
+        out[k] = float(np.mean(vals)) if vals else None
+        out[f"{k}_n"] = len(vals)
+    return out
+
+
+def _table3(confusions: list[np.ndarray]) -> dict[str, Any] | None:
+    if not confusions:
+        return None
+    from perception.segmentation.metrics import scores_from_confusion
+
+    scores = scores_from_confusion(np.sum(confusions, axis=0))
+    return {"runs": len(confusions), **scores.as_dict()}
+
+
+def score_runs(
+    out: Path,
+    worlds: Sequence[str],
+    tolerances_m: tuple[float, float],
+    lab: bool = False,
+    attempts: int | None = None,
+) -> dict[str, Any]:
+    """Score ``out/runs/<world>/attempt-1..attempts`` (every ``attempt-*`` folder when
+    ``attempts`` is None); the ``results.json`` object."""
+    results: dict[str, Any] = {
+        "version": RESULTS_VERSION,
+        "tolerances_m": list(tolerances_m),
+        "lab": lab,
+        "worlds": {},
+    }
+    for w in worlds:
+        base = out / "runs" / world_label(w)
+        if attempts is not None:  # the planned folders: one that is absent counts as failed
+            dirs = [base / f"attempt-{k}" for k in range(1, attempts + 1)]
+        else:
+            dirs = sorted(
+                (p for p in base.glob("attempt-*") if p.is_dir() and p.name[8:].isdigit()),
+                key=lambda p: int(p.name[8:]),
+            )
+        if not dirs:
+            raise FileNotFoundError(f"{base}: no attempt-* folders to score")
+        results["worlds"][world_label(w)] = score_world(w, dirs, tolerances_m)
+    return results
+
+
+def evaluate(
+    config: EvalConfig,
+    runner: Callable[[Attempt], dict[str, Any]] = run_attempt,
+    run: bool = True,
+    stream: TextIO | None = None,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Run the campaign (unless ``run`` is False), score it, write results.json and results.md."""
+    from executive.eval_report import results_markdown
+
+    config.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    records: list[dict[str, Any]] = []
+    if run:
+        records = run_all(plan_attempts(config), config.jobs, config.ray_address, runner, stream)
+    results = score_runs(
+        config.out, config.worlds, config.tolerances_m, config.lab, config.attempts if run else None
+    )
+    results["campaign"] = {
+        "command": command,
+        "attempts_per_world": config.attempts,
+        "jobs": config.jobs,
+        "ray": config.ray_address,
+        "tree": config.tree,
+        "wall_time_s": time.monotonic() - t0 if run else None,
+        "crashed": [r for r in records if not r.get("ok")],
+        "cpu_count": os.cpu_count(),
+    }
+    from executive.tum import write_text_atomic
+
+    write_text_atomic(config.out / "results.json", json.dumps(nan_to_none(results), indent=1))
+    write_text_atomic(config.out / "results.md", results_markdown(results))
+    return results
