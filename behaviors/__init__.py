@@ -1,0 +1,37 @@
+"""py_trees behaviours of the inspection mission, the composites/decorators py_trees lacks, and
+``NODES``: the explicit registry of every tag a tree file may use (see ``trees.loader``)."""
+
+from __future__ import annotations
+
+from behaviors.capture import CaptureImages
+from behaviors.control import CONTROL_NODES
+from behaviors.motion import AdvanceUntilColumnFound, AlignToFace, BackUp, NavigateTo, Spin, Wait
+from behaviors.perception import IsTrackingOk, Perceive, RecoverTracking
+from behaviors.targets import AllColumnsDone, FaceDone, SelectTarget, SkipFace
+from behaviors.world_model import MissionParams, Target, WorldModel
+
+MISSION_NODES: dict[str, type] = {
+    cls.__name__: cls
+    for cls in (
+        Perceive,
+        IsTrackingOk,
+        RecoverTracking,
+        AdvanceUntilColumnFound,
+        SelectTarget,
+        NavigateTo,
+        AlignToFace,
+        CaptureImages,
+        FaceDone,
+        AllColumnsDone,
+        SkipFace,
+        Spin,
+        BackUp,
+        Wait,
+    )
+}
+"""Leaf behaviours by tag."""
+
+NODES: dict[str, type] = {**CONTROL_NODES, **MISSION_NODES}
+"""Every registered tag (BT.CPP's Sequence / Fallback / Parallel / Inverter come from py_trees)."""
+
+__all__ = ["NODES", "MISSION_NODES", "CONTROL_NODES", "MissionParams", "Target", "WorldModel"]

@@ -1,0 +1,184 @@
+"""Image capture at a face goal, with quality checks: sharpness (variance of the Laplacian),
+distance to the surface (depth), view angle to the face normal (plane fit on depth), share of
+column pixels. A failing image is retaken; after ``max_retakes`` the node fails so the tree can
+re-align."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from behaviors.base import MissionBehaviour, Status, port
+from behaviors.world_model import Target
+from perception.labels import Label
+
+
+@dataclass(frozen=True)
+class ImageQuality:
+    """Quality figures of one image."""
+
+    sharpness: float
+    """Variance of the Laplacian of the grey image (higher is sharper)."""
+    distance_m: float
+    """Median depth of the central patch (column pixels where there are enough); nan if none."""
+    view_angle_rad: float
+    """Angle between the optical axis and the normal of the plane fitted to the central patch."""
+    column_share: float
+    """Share of pixels labelled column."""
+
+    def as_dict(self) -> dict[str, float | None]:
+        d = asdict(self)
+        d["view_angle_deg"] = math.degrees(self.view_angle_rad)
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()
+        }
+
+
+@dataclass(frozen=True)
+class QualityLimits:
+    min_sharpness: float = 30.0
+    expected_distance_m: float = 1.0
+    distance_tol_m: float = 0.3
+    max_view_angle_rad: float = math.radians(20.0)
+    min_column_share: float = 0.3
+
+
+def sharpness(rgb: np.ndarray) -> float:
+    """Variance of the Laplacian of the grey image (Pech-Pacheco et al.)."""
+    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    return float(cv2.Laplacian(grey, cv2.CV_64F).var())
+
+
+def image_quality(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> ImageQuality:
+    """Quality figures of ``frame`` (an RgbdFrame) with its label image; ``patch`` is the side of
+    the central window as a share of the image size."""
+    depth = np.asarray(frame.depth_m, dtype=np.float64)
+    h, w = depth.shape
+    share = float(np.mean(labels == int(Label.COLUMN))) if labels is not None else 0.0
+    r0, r1 = int(h * (0.5 - patch / 2)), int(h * (0.5 + patch / 2))
+    c0, c1 = int(w * (0.5 - patch / 2)), int(w * (0.5 + patch / 2))
+    vv, uu = np.mgrid[r0:r1:2, c0:c1:2]
+    d = depth[vv, uu]
+    ok = d > 0
+    if labels is not None:
+        col = ok & (labels[vv, uu] == int(Label.COLUMN))
+        if col.sum() >= 30:
+            ok = col
+    if ok.sum() < 30:
+        return ImageQuality(sharpness(frame.rgb), math.nan, math.nan, share)
+    K = frame.intrinsics
+    z = d[ok]
+    x = (uu[ok] - K.cx) * z / K.fx
+    y = (vv[ok] - K.cy) * z / K.fy
+    pts = np.stack([x, y, z], axis=1)
+    centred = pts - pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    normal = vt[2]
+    angle = math.acos(min(1.0, abs(float(normal[2]))))
+    return ImageQuality(sharpness(frame.rgb), float(np.median(z)), angle, share)
+
+
+def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
+    """Names of the failed checks (empty: the image is good)."""
+    failed = []
+    if not q.sharpness >= limits.min_sharpness:
+        failed.append("sharpness")
+    if not abs(q.distance_m - limits.expected_distance_m) <= limits.distance_tol_m:
+        failed.append("distance")
+    if not q.view_angle_rad <= limits.max_view_angle_rad:
+        failed.append("view_angle")
+    if not q.column_share >= limits.min_column_share:
+        failed.append("column_share")
+    return failed
+
+
+class CaptureImages(MissionBehaviour):
+    """Take ``count`` images of the face of ``target`` with the robot standing still; each must
+    pass the quality checks (``retakes`` tries per image). Stores every accepted image through
+    the world model's capture sink and marks the face done on SUCCESS."""
+
+    INPUT_PORTS = {
+        "target": port(Target, None, "face being photographed"),
+        "count": port(int, 3, "images per face"),
+        "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
+        "settle_s": port(float, 0.3, "wait this long after stopping"),
+        "max_retakes": port(int, 5, "failed images before giving up (re-align)"),
+        "min_sharpness": port(float, 30.0, "variance of the Laplacian"),
+        "distance_tol_m": port(float, 0.35, "allowed error of the camera-to-face distance"),
+        "max_view_angle_deg": port(float, 20.0, "largest angle to the face normal"),
+        "min_column_share": port(float, 0.3, "smallest share of column pixels"),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def initialise(self) -> None:
+        wm = self.wm
+        wm.robot.stop()
+        self._t_stop = wm.now()
+        self._taken = 0
+        self._failed = 0
+        self._last_frame_tick = wm.frame_tick
+
+    def _limits(self) -> QualityLimits:
+        wm = self.wm
+        s = float(self.inp("standoff_m"))
+        s = s if s > 0 else wm.params.standoff_m
+        cam_x = float(wm.robot.T_base_cam[0, 3])
+        return QualityLimits(
+            min_sharpness=self.inp("min_sharpness"),
+            expected_distance_m=s - cam_x,
+            distance_tol_m=self.inp("distance_tol_m"),
+            max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
+            min_column_share=self.inp("min_column_share"),
+        )
+
+    def update(self) -> Status:
+        wm = self.wm
+        target: Target = self.inp("target")
+        wm.robot.stop()
+        if wm.now() - self._t_stop < self.inp("settle_s"):
+            return Status.RUNNING
+        if wm.frame is None or wm.frame_tick == self._last_frame_tick:
+            return Status.RUNNING  # wait for a fresh frame taken while standing still
+        self._last_frame_tick = wm.frame_tick
+        q = image_quality(wm.frame, wm.labels)
+        failed = check_quality(q, self._limits())
+        if failed:
+            self._failed += 1
+            self.feedback_message = f"retake ({', '.join(failed)})"
+            if self._failed > self.inp("max_retakes"):
+                wm.event("capture", f"C{target.column_id} f{target.face}: failed {failed}")
+                return Status.FAILURE
+            return Status.RUNNING
+        goal = wm.goal_for(target, self._limits().expected_distance_m + wm.robot.T_base_cam[0, 3])
+        meta = {
+            "column": int(target.column_id),
+            "face": int(target.face),
+            "t": round(wm.now(), 3),
+            "pose": [round(v, 4) for v in wm.pose.as_list()],
+            "goal": None
+            if goal is None
+            else [round(float(goal.x), 4), round(float(goal.y), 4), round(float(goal.yaw), 4)],
+            "quality": q.as_dict(),
+            "retakes": self._failed,
+        }
+        col = wm.column(target.column_id)
+        if col is not None:
+            meta["column_xy"] = [round(float(v), 4) for v in np.asarray(col.box.center_xy)]
+        if wm.capture_sink is not None:
+            wm.capture_sink(target, wm.frame, wm.labels, meta)
+        if wm.viz is not None:
+            wm.viz.log_capture(wm.now(), wm.frame.rgb, meta)
+        self._taken += 1
+        self._failed = 0
+        if self._taken >= self.inp("count"):
+            wm.mark_done(target)
+            wm.event("capture", f"C{target.column_id} f{target.face}: {self._taken} images")
+            return Status.SUCCESS
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        self.stop_robot()

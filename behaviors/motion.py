@@ -1,0 +1,285 @@
+"""Motion leaves: NavigateTo (planner + DWA through ``navigation.Navigator``), AlignToFace,
+AdvanceUntilColumnFound (the paper's initialisation, plus rotate-and-search), and the Nav2-style
+recoveries Spin / BackUp / Wait. Every one of them stops the robot in ``terminate()``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from behaviors.base import MissionBehaviour, Status, port
+from behaviors.world_model import Target, wrap_angle
+
+
+def _standoff(node: MissionBehaviour) -> float:
+    s = float(node.inp("standoff_m"))
+    return s if s > 0 else node.wm.params.standoff_m
+
+
+def depth_clearance_m(frame: Any, band: tuple[float, float] = (0.25, 0.6)) -> float:
+    """Near distance ahead from the depth image: 5th percentile of valid depth in the central
+    third of the columns, rows ``band`` (fractions of the height). inf when nothing is valid."""
+    if frame is None:
+        return math.inf
+    d = np.asarray(frame.depth_m)
+    h, w = d.shape[:2]
+    patch = d[int(band[0] * h) : int(band[1] * h), w // 3 : 2 * w // 3]
+    valid = patch[patch > 0]
+    if valid.size < 20:
+        return math.inf
+    return float(np.percentile(valid, 5))
+
+
+class NavigateTo(MissionBehaviour):
+    """Drive to the face goal of ``target``; the goal is re-read every tick, so it follows the
+    box when the parametric map moves it. FAILURE with the navigator's reason on deadlock."""
+
+    INPUT_PORTS = {
+        "target": port(Target, None, "face to reach (from SelectTarget)"),
+        "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
+        "xy_tol_m": port(float, -1.0, "position tolerance; <= 0: the mission's"),
+        "yaw_tol_rad": port(float, -1.0, "heading tolerance; <= 0: the mission's"),
+        "follow_m": port(float, 0.05, "re-send the goal when it moved more than this"),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def initialise(self) -> None:
+        self._goal: tuple[float, float, float] | None = None
+        self._t0 = self.wm.now()
+
+    def update(self) -> Status:
+        wm = self.wm
+        target: Target = self.inp("target")
+        goal = wm.goal_for(target, _standoff(self))
+        if goal is None or not bool(getattr(goal, "valid", True)):
+            self.feedback_message = (
+                f"no valid goal for column {target.column_id} face {target.face}"
+            )
+            wm.robot.stop()
+            return Status.FAILURE
+        g = (float(goal.x), float(goal.y), float(goal.yaw))
+        if self._goal is None or (
+            math.hypot(g[0] - self._goal[0], g[1] - self._goal[1]) > self.inp("follow_m")
+            or abs(wrap_angle(g[2] - self._goal[2])) > 0.05
+        ):
+            xy_tol = self.inp("xy_tol_m")
+            yaw_tol = self.inp("yaw_tol_rad")
+            wm.navigator.set_goal(
+                g,
+                xy_tol if xy_tol > 0 else wm.params.goal_xy_tol_m,
+                yaw_tol if yaw_tol > 0 else wm.params.goal_yaw_tol_rad,
+            )
+            self._goal = g
+        if wm.grid is None:
+            wm.robot.stop()
+            self.feedback_message = "waiting for the occupancy grid"
+            return Status.RUNNING
+        p = wm.pose
+        status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
+        state = str(status.state)
+        if state == "succeeded":
+            wm.robot.stop()
+            return Status.SUCCESS
+        if state == "failed":
+            wm.robot.stop()
+            wm.nav_failures += 1
+            self.feedback_message = f"navigation failed: {status.reason}"
+            wm.event("navigation", f"C{target.column_id} f{target.face}: {status.reason}")
+            return Status.FAILURE
+        wm.robot.drive(float(status.v), float(status.w))
+        if wm.viz is not None:
+            wm.viz.log_nav(wm.now(), getattr(status, "path", None), status.v, status.w)
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        self.stop_robot()
+        if new_status == Status.INVALID:
+            try:
+                self.wm.navigator.cancel()
+            except RuntimeError:
+                pass
+
+
+class AlignToFace(MissionBehaviour):
+    """Turn in place until the camera looks straight at the face centre of ``target``.
+    FAILURE if the robot stands more than ``max_offset_m`` from the goal (navigate again) or
+    after ``timeout_s``."""
+
+    INPUT_PORTS = {
+        "target": port(Target, None, "face to look at"),
+        "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
+        "yaw_tol_rad": port(float, 0.04, "heading tolerance"),
+        "max_offset_m": port(float, 0.3, "largest distance from the goal to accept"),
+        "timeout_s": port(float, 15.0, "give up after this long"),
+        "max_w_radps": port(float, 0.5, "turning speed limit"),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def initialise(self) -> None:
+        self._t0 = self.wm.now()
+
+    def update(self) -> Status:
+        wm = self.wm
+        target: Target = self.inp("target")
+        goal = wm.goal_for(target, _standoff(self))
+        if goal is None:
+            wm.robot.stop()
+            return Status.FAILURE
+        p = wm.pose
+        if math.hypot(goal.x - p.x, goal.y - p.y) > self.inp("max_offset_m"):
+            wm.robot.stop()
+            self.feedback_message = "too far from the face goal"
+            return Status.FAILURE
+        cx, cy = (float(c) for c in goal.face_center_xy)
+        desired = math.atan2(cy - p.y, cx - p.x)
+        err = wrap_angle(desired - p.yaw)
+        v_w = abs(wm.velocity()[1])
+        if abs(err) <= self.inp("yaw_tol_rad") and v_w < 0.05:
+            wm.robot.stop()
+            return Status.SUCCESS
+        if wm.now() - self._t0 > self.inp("timeout_s"):
+            wm.robot.stop()
+            self.feedback_message = "alignment timed out"
+            return Status.FAILURE
+        w_max = self.inp("max_w_radps")
+        w = float(np.clip(1.5 * err, -w_max, w_max))
+        if abs(err) <= self.inp("yaw_tol_rad"):
+            w = 0.0
+        elif abs(w) < 0.08:
+            w = math.copysign(0.08, err)
+        wm.robot.drive(0.0, w)
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        self.stop_robot()
+
+
+class AdvanceUntilColumnFound(MissionBehaviour):
+    """The paper's initialisation: drive straight ahead until the map holds a column. Beyond
+    the paper: after ``max_distance_m`` (or an obstacle ahead) turn a full circle to search,
+    then go on; FAILURE after ``max_searches`` circles without a column."""
+
+    INPUT_PORTS = {
+        "speed_mps": port(float, 0.15, "forward speed"),
+        "max_distance_m": port(float, 4.0, "straight distance before a search circle"),
+        "stop_distance_m": port(float, 0.7, "nearest obstacle allowed ahead (depth)"),
+        "search_w_radps": port(float, 0.4, "turning speed while searching"),
+        "max_searches": port(int, 3, "search circles before giving up"),
+        "min_columns": port(int, 1, "columns that end the advance"),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def initialise(self) -> None:
+        wm = self.wm
+        self._phase = "advance"
+        self._searches = 0
+        self._start = wm.robot.get_odometry().pose
+        self._last_yaw = self._start.yaw
+        self._turned = 0.0
+
+    def update(self) -> Status:
+        wm = self.wm
+        if len(wm.columns()) >= self.inp("min_columns"):
+            wm.robot.stop()
+            return Status.SUCCESS
+        odom = wm.robot.get_odometry().pose
+        clear = depth_clearance_m(wm.frame) > self.inp("stop_distance_m")
+        if self._phase == "advance":
+            travelled = math.hypot(odom.x - self._start.x, odom.y - self._start.y)
+            if clear and travelled < self.inp("max_distance_m"):
+                wm.robot.drive(self.inp("speed_mps"), 0.0)
+                return Status.RUNNING
+            if self._searches >= self.inp("max_searches"):
+                wm.robot.stop()
+                self.feedback_message = "no column found"
+                return Status.FAILURE
+            self._phase = "search"
+            self._turned = 0.0
+            self._last_yaw = odom.yaw
+            wm.event("explore", "searching for columns")
+        # search: turn a full circle, then advance again (once the way ahead is clear)
+        self._turned += abs(wrap_angle(odom.yaw - self._last_yaw))
+        self._last_yaw = odom.yaw
+        if self._turned >= 2.0 * math.pi and clear:
+            self._searches += 1
+            self._phase = "advance"
+            self._start = odom
+            wm.robot.drive(self.inp("speed_mps"), 0.0)
+            return Status.RUNNING
+        wm.robot.drive(0.0, self.inp("search_w_radps"))
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        self.stop_robot()
+
+
+class _RecoveryMotion(MissionBehaviour):
+    """Runs one of navigation's bounded, collision-checked recovery motions."""
+
+    KIND = ""
+    INPUT_PORTS: dict = {}
+    OUTPUT_PORTS: dict = {}
+
+    def _params(self) -> dict[str, float]:
+        raise NotImplementedError
+
+    def initialise(self) -> None:
+        wm = self.wm
+        if wm.recovery_factory is None:
+            raise RuntimeError("WorldModel.recovery_factory is not set")
+        self._motion = wm.recovery_factory(self.KIND, **self._params())
+        p = wm.pose
+        self._motion.start(wm.now(), (p.x, p.y, p.yaw))
+        wm.event("recovery", f"{self.KIND.lower()}")
+
+    def update(self) -> Status:
+        wm = self.wm
+        p = wm.pose
+        v, w, state = self._motion.step(wm.now(), (p.x, p.y, p.yaw), wm.grid)
+        state = str(state)
+        if state == "succeeded":
+            wm.robot.stop()
+            return Status.SUCCESS
+        if state == "failed":
+            wm.robot.stop()
+            return Status.FAILURE
+        wm.robot.drive(float(v), float(w))
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        self.stop_robot()
+
+
+class Spin(_RecoveryMotion):
+    """Nav2 Spin: turn in place by ``spin_dist`` radians."""
+
+    KIND = "Spin"
+    INPUT_PORTS = {"spin_dist": port(float, 1.57, "angle to turn (rad)")}
+
+    def _params(self) -> dict[str, float]:
+        return {"angle_rad": self.inp("spin_dist")}
+
+
+class BackUp(_RecoveryMotion):
+    """Nav2 BackUp: reverse ``backup_dist`` metres at ``backup_speed``."""
+
+    KIND = "BackUp"
+    INPUT_PORTS = {
+        "backup_dist": port(float, 0.3, "distance (m)"),
+        "backup_speed": port(float, 0.05, "speed (m/s)"),
+    }
+
+    def _params(self) -> dict[str, float]:
+        return {"distance_m": self.inp("backup_dist"), "speed_mps": self.inp("backup_speed")}
+
+
+class Wait(_RecoveryMotion):
+    """Nav2 Wait: stand still for ``wait_duration`` seconds (mission time)."""
+
+    KIND = "Wait"
+    INPUT_PORTS = {"wait_duration": port(float, 5.0, "duration (s)")}
+
+    def _params(self) -> dict[str, float]:
+        return {"duration_s": self.inp("wait_duration")}

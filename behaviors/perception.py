@@ -1,0 +1,200 @@
+"""Perception leaves: Perceive (SLAM + segmentation + votes + map update, once per tick),
+IsTrackingOk, RecoverTracking (stop, turn back along wheel odometry, relocalise)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from behaviors.base import MissionBehaviour, Status, port
+from behaviors.world_model import (
+    WorldModel,
+    compose,
+    pose_from_T,
+    relative,
+    wrap_angle,
+)
+
+
+def _state_name(state: object) -> str:
+    return str(getattr(state, "name", state)).upper()
+
+
+def perceive_step(wm: WorldModel) -> bool:
+    """One perception step: odometry, newest frame through SLAM and the segmenter, label votes
+    and the parametric map, occupancy grid. Returns True when a new frame was processed."""
+    t = wm.now()
+    odom = wm.robot.get_odometry()
+    prev_odom = wm.odom
+    wm.odom = odom
+    frame = wm.robot.get_frame()
+    if frame is None:
+        # keep the pose fresh between frames by dead reckoning on wheel odometry
+        if prev_odom is not None:
+            wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
+        return False
+    t0 = time.perf_counter()
+    track = wm.slam.track(frame, odom.pose)
+    t1 = time.perf_counter()
+    wm.track = track
+    state = _state_name(track.state)
+    if state == "OK" and track.T_map_cam is not None:
+        T_map_base = np.asarray(track.T_map_cam) @ np.linalg.inv(wm.robot.T_base_cam)
+        wm.pose = pose_from_T(T_map_base)
+        wm.last_ok_pose = wm.pose
+        wm.last_ok_odom = odom.pose
+        if wm.tracking == "LOST":
+            wm.event("tracking", "tracking recovered")
+        wm.lost_since_s = None
+    else:
+        if prev_odom is not None:
+            wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
+        if state == "LOST" and wm.tracking != "LOST":
+            wm.lost_since_s = t
+            wm.event("tracking", "tracking lost")
+    wm.tracking = state
+    t2 = time.perf_counter()
+    labels = wm.segmenter.segment(frame)
+    wm.stats["slam_ms"] = (t1 - t0) * 1e3
+    wm.stats["seg_ms"] = (time.perf_counter() - t2) * 1e3
+    wm.frame = frame
+    wm.labels = labels
+    wm.frame_tick = wm.tick_index
+    wm.path.append((t, wm.pose.x, wm.pose.y, wm.pose.yaw))
+
+    changed = False
+    n = len(track.point_ids) if track.point_ids is not None else 0
+    due = bool(track.is_keyframe) or t - wm.map_t >= wm.params.map_period_s
+    if state == "OK" and n > 0:
+        h, w = labels.shape[:2]
+        uv = np.asarray(track.pixels, dtype=np.float64)
+        u = np.clip(np.round(uv[:, 0]).astype(np.int64), 0, w - 1)
+        v = np.clip(np.round(uv[:, 1]).astype(np.int64), 0, h - 1)
+        observed_labels = labels[v, u]
+        map_ids, map_xyz = wm.slam.map_points()
+        culled = wm.slam.pop_culled_ids()
+        if due:
+            wm.map_t = t
+        n_before = len(wm.mapper.columns())
+        changed = bool(
+            wm.mapper.update(track.point_ids, observed_labels, map_ids, map_xyz, culled_ids=culled)
+        )
+        if changed:
+            wm.map_version += 1
+            n_after = len(wm.mapper.columns())
+            if n_after > n_before:
+                wm.event("map", f"column {n_after} found")
+    if wm.on_frame is not None:
+        wm.on_frame(wm)
+    if wm.grid_builder is not None and (
+        wm.grid is None or (changed or due) and t - wm.grid_t >= wm.params.grid_period_s
+    ):
+        wm.grid = wm.grid_builder(wm)
+        wm.grid_t = t
+    if wm.viz is not None:
+        wm.viz.log_frame(t, frame, labels)
+        wm.viz.log_pose(t, wm.pose)
+    return True
+
+
+class Perceive(MissionBehaviour):
+    """Runs the perception pipeline on the newest frame; at most once per tick, whatever the
+    number of Perceive nodes in the tree. Always SUCCESS (tracking is judged by IsTrackingOk)."""
+
+    INPUT_PORTS: dict = {}
+    OUTPUT_PORTS: dict = {}
+
+    def __init__(self, name: str = "", **kwargs: object) -> None:
+        super().__init__(name=name, **kwargs)
+        self._last_tick = -1
+
+    def update(self) -> Status:
+        wm = self.wm
+        if wm.stats.get("perceived_tick", -1.0) == wm.tick_index:
+            return Status.SUCCESS
+        wm.stats["perceived_tick"] = float(wm.tick_index)
+        perceive_step(wm)
+        return Status.SUCCESS
+
+
+class IsTrackingOk(MissionBehaviour):
+    """SUCCESS unless SLAM reports tracking LOST."""
+
+    INPUT_PORTS: dict = {}
+    OUTPUT_PORTS: dict = {}
+
+    def update(self) -> Status:
+        return Status.FAILURE if self.wm.tracking == "LOST" else Status.SUCCESS
+
+
+class RecoverTracking(MissionBehaviour):
+    """Stop, turn back to the heading at which tracking was last OK (wheel odometry), back up
+    along the way the robot came, then wait for SLAM to relocalise. SUCCESS as soon as tracking
+    is OK; FAILURE after ``timeout_s``."""
+
+    INPUT_PORTS = {
+        "timeout_s": port(float, 20.0, "give up after this long"),
+        "turn_speed_radps": port(float, 0.6, "turning speed"),
+        "back_speed_mps": port(float, 0.08, "reverse speed"),
+        "max_back_m": port(float, 0.4, "longest reverse"),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def initialise(self) -> None:
+        wm = self.wm
+        self._t0 = wm.now()
+        self._phase = "turn"
+        odom = wm.robot.get_odometry().pose
+        ref = wm.last_ok_odom or odom
+        self._target_yaw = ref.yaw
+        self._back_left_m = min(math.hypot(odom.x - ref.x, odom.y - ref.y), self.inp("max_back_m"))
+        self._last_xy = (odom.x, odom.y)
+        wm.robot.stop()
+        wm.event("recovery", "recover tracking")
+
+    def update(self) -> Status:
+        wm = self.wm
+        if wm.tracking == "OK":
+            wm.robot.stop()
+            return Status.SUCCESS
+        if wm.now() - self._t0 > self.inp("timeout_s"):
+            wm.robot.stop()
+            self.feedback_message = "tracking not recovered"
+            return Status.FAILURE
+        odom = wm.robot.get_odometry().pose
+        if self._phase == "turn":
+            err = wrap_angle(self._target_yaw - odom.yaw)
+            if abs(err) > 0.05:
+                w = float(np.clip(2.0 * err, -1.0, 1.0)) * self.inp("turn_speed_radps")
+                wm.robot.drive(0.0, w)
+                return Status.RUNNING
+            self._phase = "back"
+            self._last_xy = (odom.x, odom.y)
+        if self._phase == "back":
+            moved = math.hypot(odom.x - self._last_xy[0], odom.y - self._last_xy[1])
+            self._back_left_m -= moved
+            self._last_xy = (odom.x, odom.y)
+            if self._back_left_m > 0.01 and not _obstacle_behind(wm):
+                wm.robot.drive(-self.inp("back_speed_mps"), 0.0)
+                return Status.RUNNING
+            self._phase = "wait"
+        wm.robot.stop()
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        self.stop_robot()
+
+
+def _obstacle_behind(wm: WorldModel) -> bool:
+    """True when the occupancy grid says the cell 0.3 m behind the robot is not free."""
+    grid = wm.grid
+    if grid is None or not hasattr(grid, "is_free"):
+        return False
+    p = wm.pose
+    xy = np.array([p.x - 0.3 * math.cos(p.yaw), p.y - 0.3 * math.sin(p.yaw)])
+    try:
+        return not bool(grid.is_free(xy))
+    except Exception:  # outside the grid: unknown space, do not reverse into it blindly
+        return True

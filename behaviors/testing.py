@@ -1,0 +1,478 @@
+"""Test kit: a kinematic ``FakeRobot``, scripted SLAM / segmentation, a fake parametric map and
+navigator, and ``tick_until``. Our own tests use it, and so can anyone testing a behaviour of
+their own (README, "Testing a behaviour")::
+
+    from behaviors.testing import FakeColumn, make_world, tick_until
+    wm = make_world(columns=[FakeColumn(0, (3.0, 0.0))])
+    node = MyBehaviour("mine")
+    ticks = tick_until(node, lambda: node.status == Status.SUCCESS, max_ticks=50)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
+
+from behaviors.world_model import MissionParams, WorldModel, install, wrap_angle
+from perception.camera import CameraIntrinsics, RgbdFrame
+from perception.labels import Label
+from robots.port import Odometry, Pose2D, Robot
+from robots.spec import TurtleBot3Spec
+
+
+# --- robot --------------------------------------------------------------------------------------
+class FakeRobot(Robot):
+    """Unicycle on a perfect clock. Frames come from ``frame_fn(robot)`` (default: a textured
+    plane ``wall_depth_m`` ahead, all column pixels); odometry is the true pose plus an optional
+    drift per metre. Circular ``obstacles`` [(x, y, r)] count collisions."""
+
+    def __init__(
+        self,
+        pose: Pose2D | None = None,
+        size: tuple[int, int] = (64, 48),
+        frame_fn: Callable[[FakeRobot], RgbdFrame | None] | None = None,
+        wall_depth_m: float = 0.96,
+        obstacles: Sequence[tuple[float, float, float]] = (),
+        spec: TurtleBot3Spec | None = None,
+    ) -> None:
+        self.spec = spec or TurtleBot3Spec.burger()
+        self.intrinsics = CameraIntrinsics.from_hfov(size[0], size[1], math.radians(60))
+        self.true_pose = pose or Pose2D(0.0, 0.0, 0.0)
+        self.t = 0.0
+        self.cmd = (0.0, 0.0)
+        self.frame_fn = frame_fn
+        self.wall_depth_m = wall_depth_m
+        self.obstacles = list(obstacles)
+        self.n_collisions = 0
+        self._colliding = False
+        self.drive_log: list[tuple[float, float, float]] = []
+        self.closed = False
+        self._rng = np.random.default_rng(0)
+        self._texture = self._rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)
+
+    def now(self) -> float:
+        return self.t
+
+    def step(self, dt_s: float) -> None:
+        v, w = self.cmd
+        p = self.true_pose
+        yaw = p.yaw + 0.5 * w * dt_s
+        nx, ny = p.x + v * dt_s * math.cos(yaw), p.y + v * dt_s * math.sin(yaw)
+        hit = any(
+            math.hypot(nx - ox, ny - oy) < r + self.spec.footprint_radius_m
+            for ox, oy, r in self.obstacles
+        )
+        if hit:
+            if not self._colliding:
+                self.n_collisions += 1
+            self._colliding = True
+            nx, ny = p.x, p.y
+        else:
+            self._colliding = False
+        self.true_pose = Pose2D(nx, ny, wrap_angle(p.yaw + w * dt_s))
+        self.t += dt_s
+
+    def get_frame(self) -> RgbdFrame | None:
+        if self.frame_fn is not None:
+            return self.frame_fn(self)
+        K = self.intrinsics
+        depth = np.full((K.height, K.width), self.wall_depth_m, dtype=np.float32)
+        labels = np.full((K.height, K.width), int(Label.COLUMN), dtype=np.uint8)
+        return RgbdFrame(self.t, self._texture, depth, K, labels)
+
+    def get_odometry(self) -> Odometry:
+        return Odometry(self.t, self.true_pose, self.cmd[0], self.cmd[1])
+
+    def drive(self, v_mps: float, w_radps: float) -> None:
+        v = float(np.clip(v_mps, -self.spec.max_linear_mps, self.spec.max_linear_mps))
+        w = float(np.clip(w_radps, -self.spec.max_angular_radps, self.spec.max_angular_radps))
+        self.cmd = (v, w)
+        self.drive_log.append((self.t, v, w))
+
+    def close(self) -> None:
+        self.stop()
+        self.closed = True
+
+    def collisions(self) -> int:
+        return self.n_collisions
+
+    def ground_truth_pose(self) -> Pose2D | None:
+        return self.true_pose
+
+
+# --- perception ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FakeTrack:
+    """Shape of ``perception.slam.TrackResult``."""
+
+    t: float
+    state: str
+    T_map_cam: np.ndarray | None
+    point_ids: np.ndarray
+    pixels: np.ndarray
+    xyz: np.ndarray
+    is_keyframe: bool = False
+    n_inliers: int = 0
+
+
+class ScriptedSlam:
+    """SLAM whose pose is the odometry pose it is given; ``states`` scripts the tracking state
+    per call (a list, consumed in order, the last one repeating; or ``f(call_index) -> str``).
+    While LOST it returns no pose, like the real SLAM."""
+
+    def __init__(
+        self, robot: Robot, states: Sequence[str] | Callable[[int], str] = ("OK",)
+    ) -> None:
+        self.robot = robot
+        self.states = states
+        self.calls = 0
+
+    def track(self, frame: RgbdFrame, odom: Pose2D | None = None) -> FakeTrack:
+        i = self.calls
+        self.calls += 1
+        if callable(self.states):
+            state = self.states(i)
+        else:
+            state = self.states[min(i, len(self.states) - 1)]
+        pose = odom or Pose2D(0.0, 0.0, 0.0)
+        T = pose.T() @ self.robot.T_base_cam if state == "OK" else None
+        empty = np.zeros((0,), dtype=np.int64)
+        return FakeTrack(frame.t, state, T, empty, np.zeros((0, 2), np.float32), np.zeros((0, 3)))
+
+    def map_points(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros((0,), dtype=np.int64), np.zeros((0, 3))
+
+    def pop_culled_ids(self) -> np.ndarray:
+        return np.zeros((0,), dtype=np.int64)
+
+    def close(self) -> None:
+        pass
+
+
+class FakeSegmenter:
+    """Returns ``frame.gt_labels`` when present, else all ``label``."""
+
+    def __init__(self, label: int = int(Label.COLUMN)) -> None:
+        self.label = label
+
+    def segment(self, frame: RgbdFrame) -> np.ndarray:
+        if frame.gt_labels is not None:
+            return frame.gt_labels
+        return np.full(frame.depth_m.shape, self.label, dtype=np.uint8)
+
+
+# --- parametric map -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FakeBox:
+    center_xy: np.ndarray
+    size: np.ndarray
+    yaw_rad: float = 0.0
+    z_min: float = 0.0
+    z_max: float = 4.0
+
+
+@dataclass(frozen=True)
+class FakeGoal:
+    """Shape of ``mapping.goals.FaceGoal``."""
+
+    column_id: int
+    face: int
+    x: float
+    y: float
+    yaw: float
+    face_center_xy: np.ndarray
+    normal_xy: np.ndarray
+    valid: bool = True
+    note: str = ""
+
+
+@dataclass
+class FakeColumn:
+    """A column the fake map knows; ``found_after_tick`` hides it until the mapper has been
+    updated that many times (a column found while driving)."""
+
+    id: int
+    center_xy: tuple[float, float]
+    size: tuple[float, float] = (1.0, 1.0)
+    yaw_rad: float = 0.0
+    n_points: int = 100
+    found_after_tick: int = 0
+    invalid_faces: frozenset[int] = frozenset()
+    faces_done: set[int] = field(default_factory=set)
+
+    @property
+    def box(self) -> FakeBox:
+        return FakeBox(
+            np.asarray(self.center_xy, dtype=float),
+            np.asarray(self.size, dtype=float),
+            self.yaw_rad,
+        )
+
+
+def box_face_goals(
+    column_id: int, box: Any, standoff_m: float, invalid: Iterable[int] = ()
+) -> list[FakeGoal]:
+    """Face goals of a box as DESIGN.md defines them: face centre (0 +x, 1 +y, 2 -x, 3 -y of the
+    box axes) pushed out along the normal by ``standoff_m``, yaw facing the face."""
+    c, s = math.cos(box.yaw_rad), math.sin(box.yaw_rad)
+    ax, ay = np.array([c, s]), np.array([-s, c])
+    half = np.asarray(box.size, dtype=float) / 2.0
+    normals = [ax, ay, -ax, -ay]
+    halves = [half[0], half[1], half[0], half[1]]
+    goals = []
+    bad = set(invalid)
+    for face, (n, hlen) in enumerate(zip(normals, halves)):
+        centre = np.asarray(box.center_xy, dtype=float) + n * hlen
+        g = centre + n * standoff_m
+        yaw = math.atan2(-n[1], -n[0])
+        goals.append(
+            FakeGoal(column_id, face, float(g[0]), float(g[1]), yaw, centre, n, face not in bad)
+        )
+    return goals
+
+
+class FakeMapper:
+    """The ``mapping.ColumnMapper`` facade over a scripted list of columns."""
+
+    def __init__(self, columns: Sequence[FakeColumn] = ()) -> None:
+        self._columns = list(columns)
+        self.updates = 0
+
+    def update(
+        self,
+        observed_ids: Any,
+        observed_labels: Any,
+        map_ids: Any,
+        map_xyz: Any,
+        culled_ids: Any = None,
+    ) -> bool:
+        before = len(self.columns())
+        self.updates += 1
+        return len(self.columns()) != before
+
+    def columns(self) -> list[FakeColumn]:
+        return [c for c in self._columns if self.updates >= c.found_after_tick]
+
+    def column_point_xyz(self) -> np.ndarray:
+        return np.zeros((0, 3))
+
+    def mark_face_done(self, column_id: int, face: int) -> None:
+        for c in self._columns:
+            if c.id == column_id:
+                c.faces_done.add(int(face))
+
+    def face_goals(self, column_id: int, standoff_m: float) -> list[FakeGoal]:
+        for c in self._columns:
+            if c.id == column_id:
+                return box_face_goals(c.id, c.box, standoff_m, c.invalid_faces)
+        return []
+
+    def move_column(self, column_id: int, dx: float, dy: float) -> None:
+        for c in self._columns:
+            if c.id == column_id:
+                c.center_xy = (c.center_xy[0] + dx, c.center_xy[1] + dy)
+
+    def to_json(self) -> dict:
+        return {
+            "columns": [
+                {
+                    "id": c.id,
+                    "center_xy": list(c.center_xy),
+                    "size": list(c.size),
+                    "yaw_rad": c.yaw_rad,
+                    "n_points": c.n_points,
+                    "faces_done": sorted(c.faces_done),
+                }
+                for c in self.columns()
+            ]
+        }
+
+
+# --- navigation ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FakeNavStatus:
+    state: str
+    reason: str
+    v: float
+    w: float
+    path: Any = None
+
+
+class FakeNavigator:
+    """Turn-then-drive controller with the ``navigation.Navigator`` interface. ``fail_first``
+    makes the first n goals fail with ``reason`` after ``fail_after_s``."""
+
+    def __init__(
+        self,
+        max_v: float = 0.2,
+        max_w: float = 1.0,
+        fail_first: int = 0,
+        reason: str = "no_progress",
+        fail_after_s: float = 1.0,
+    ) -> None:
+        self.max_v, self.max_w = max_v, max_w
+        self.fail_left = fail_first
+        self.reason = reason
+        self.fail_after_s = fail_after_s
+        self.goal: tuple[float, float, float] | None = None
+        self.goals_set: list[tuple[float, float, float]] = []
+        self.t0: float | None = None
+        self.cancelled = 0
+
+    def set_goal(
+        self, goal: tuple[float, float, float], xy_tol_m: float, yaw_tol_rad: float
+    ) -> None:
+        self.goal = tuple(float(v) for v in goal)  # type: ignore[assignment]
+        self.xy_tol, self.yaw_tol = xy_tol_m, yaw_tol_rad
+        self.goals_set.append(self.goal)  # type: ignore[arg-type]
+        self.t0 = None
+
+    def cancel(self) -> None:
+        self.cancelled += 1
+        self.goal = None
+
+    def update(
+        self, t: float, pose: tuple[float, float, float], vel: tuple[float, float], grid: Any
+    ) -> FakeNavStatus:
+        if self.goal is None:
+            return FakeNavStatus("failed", "no_goal", 0.0, 0.0)
+        if self.t0 is None:
+            self.t0 = t
+        if self.fail_left > 0 and t - self.t0 >= self.fail_after_s:
+            self.fail_left -= 1
+            self.t0 = None
+            return FakeNavStatus("failed", self.reason, 0.0, 0.0)
+        x, y, yaw = pose
+        gx, gy, gyaw = self.goal
+        dist = math.hypot(gx - x, gy - y)
+        if dist <= self.xy_tol:
+            err = wrap_angle(gyaw - yaw)
+            if abs(err) <= self.yaw_tol:
+                return FakeNavStatus("succeeded", "", 0.0, 0.0)
+            return FakeNavStatus(
+                "running", "", 0.0, float(np.clip(2.0 * err, -self.max_w, self.max_w))
+            )
+        heading = math.atan2(gy - y, gx - x)
+        err = wrap_angle(heading - yaw)
+        w = float(np.clip(2.0 * err, -self.max_w, self.max_w))
+        v = min(self.max_v, dist) if abs(err) < 0.3 else 0.0
+        return FakeNavStatus("running", "", v, w)
+
+
+class FakeRecovery:
+    """A recovery motion with ``navigation``'s interface: drives (v, w) for ``duration_s``."""
+
+    def __init__(
+        self,
+        kind: str,
+        v: float = 0.0,
+        w: float = 0.0,
+        duration_s: float = 0.5,
+        outcome: str = "succeeded",
+    ) -> None:
+        self.kind, self.v, self.w, self.duration_s, self.outcome = kind, v, w, duration_s, outcome
+        self.t0 = 0.0
+
+    def start(self, t: float, pose: Any) -> None:
+        self.t0 = t
+
+    def step(self, t: float, pose: Any, grid: Any) -> tuple[float, float, str]:
+        if t - self.t0 >= self.duration_s:
+            return 0.0, 0.0, self.outcome
+        return self.v, self.w, "running"
+
+
+def fake_recovery_factory(kind: str, **params: float) -> FakeRecovery:
+    """Spin turns, BackUp reverses, Wait stands still, each for a bounded time."""
+    if kind == "Spin":
+        angle = float(params.get("angle_rad", 1.57))
+        return FakeRecovery(kind, 0.0, math.copysign(1.0, angle), abs(angle))
+    if kind == "BackUp":
+        speed = float(params.get("speed_mps", 0.05))
+        return FakeRecovery(
+            kind, -speed, 0.0, float(params.get("distance_m", 0.3)) / max(speed, 1e-3)
+        )
+    return FakeRecovery(kind, 0.0, 0.0, float(params.get("duration_s", 1.0)))
+
+
+# --- assembling and ticking ---------------------------------------------------------------------
+def make_world(
+    columns: Sequence[FakeColumn] = (),
+    robot: Robot | None = None,
+    slam_states: Sequence[str] | Callable[[int], str] = ("OK",),
+    navigator: Any = None,
+    params: MissionParams | None = None,
+    captures: list | None = None,
+    **robot_kw: Any,
+) -> WorldModel:
+    """A WorldModel of fakes, installed on a fresh blackboard. Accepted images are appended to
+    ``captures`` (a list you pass) as (target, meta)."""
+    py_trees.blackboard.Blackboard.enable_activity_stream(0)
+    py_trees.blackboard.Blackboard.clear()
+    robot = robot or FakeRobot(**robot_kw)
+    sink_list = captures if captures is not None else []
+
+    def sink(target: Any, frame: Any, labels: Any, meta: dict) -> dict:
+        sink_list.append((target, meta))
+        return meta
+
+    wm = WorldModel(
+        robot=robot,
+        slam=ScriptedSlam(robot, slam_states),
+        segmenter=FakeSegmenter(),
+        mapper=FakeMapper(columns),
+        navigator=navigator or FakeNavigator(),
+        params=params or MissionParams(),
+        grid_builder=lambda w: "grid",
+        recovery_factory=fake_recovery_factory,
+        capture_sink=sink,
+    )
+    install(wm)
+    return wm
+
+
+def build(cls: type, name: str | None = None, **ports: Any) -> Any:
+    """Instantiate a ported behaviour outside a tree file: ``"{key}"`` wires a port to the
+    blackboard key ``/key``; any other value is a constant."""
+    node = cls(name=name or cls.__name__)
+    remap = {}
+    for port_name, value in ports.items():
+        if isinstance(value, str) and value.startswith("{") and value.endswith("}"):
+            remap[port_name] = "/" + value[1:-1]
+        else:
+            remap[port_name] = "/" + CONST_PREFIX + str(value).replace(".", DOT_REPLACEMENT)
+    node.setup_ports(port_remappings=remap, subtree_namespace="/")
+    return node
+
+
+def tick_until(
+    tree: py_trees.behaviour.Behaviour | py_trees.trees.BehaviourTree,
+    predicate: Callable[[], bool],
+    max_ticks: int = 1000,
+    dt_s: float = 0.1,
+) -> int:
+    """Tick ``tree`` (and step the installed world model's robot by ``dt_s``) until
+    ``predicate()`` holds; returns the number of ticks. AssertionError after ``max_ticks``."""
+    from behaviors.world_model import current
+
+    wm = current()
+    root = tree.root if isinstance(tree, py_trees.trees.BehaviourTree) else tree
+    for i in range(1, max_ticks + 1):
+        wm.tick_index += 1
+        root.tick_once()
+        if predicate():
+            return i
+        wm.robot.step(dt_s)
+    raise AssertionError(f"predicate not reached in {max_ticks} ticks (root status {root.status})")
+
+
+def status_is(node: py_trees.behaviour.Behaviour, *status: Status) -> Callable[[], bool]:
+    """Predicate: ``node`` has one of ``status``."""
+    return lambda: node.status in status

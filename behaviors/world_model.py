@@ -1,0 +1,225 @@
+"""The object every behaviour shares through the blackboard (key ``/world_model``).
+
+It holds the connections (robot, SLAM, segmenter, mapper, navigator, capture sink, live view) and
+the mission's latest beliefs (map-frame pose, tracking state, frame and labels, occupancy grid,
+faces done or skipped, the timeline). Behaviours read and write it; the runner creates it.
+Nothing here reads ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import py_trees
+
+from robots.port import Odometry, Pose2D, Robot
+
+WORLD_MODEL_KEY = "/world_model"
+"""Blackboard key under which the runner (or the test kit) stores the ``WorldModel``."""
+
+
+@dataclass
+class MissionParams:
+    """Mission-wide settings; the tree's ports override them per node."""
+
+    standoff_m: float = 1.0
+    """Distance from a column face to the image-taking pose (DESIGN: face goal)."""
+    goal_xy_tol_m: float = 0.08
+    """Position tolerance the navigator must reach at a face goal."""
+    goal_yaw_tol_rad: float = 0.10
+    """Heading tolerance at a face goal."""
+    grid_period_s: float = 1.0
+    """Rebuild the occupancy grid at most this often (mission time)."""
+    map_period_s: float = 0.5
+    """Feed SLAM's map points to the column mapper at most this often (and on every keyframe)."""
+    min_column_points: int = 0
+    """Ignore column boxes with fewer points than this when choosing targets."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """A face to inspect: column id in the parametric map and face index 0..3."""
+
+    column_id: int
+    face: int
+
+    def key(self) -> tuple[int, int]:
+        return (int(self.column_id), int(self.face))
+
+
+@dataclass
+class TimelineEvent:
+    t: float
+    kind: str
+    text: str
+
+
+@dataclass
+class WorldModel:
+    """Shared state of one mission. ``robot`` is any ``robots.port.Robot``; the perception,
+    mapping and navigation objects follow docs/INTERFACES.md (duck-typed, so fakes fit)."""
+
+    robot: Robot
+    slam: Any
+    segmenter: Any
+    mapper: Any
+    navigator: Any
+    params: MissionParams = field(default_factory=MissionParams)
+    grid_builder: Callable[[WorldModel], Any] | None = None
+    """``f(world_model) -> OccupancyGrid``; None keeps ``grid`` as it is (tests)."""
+    recovery_factory: Callable[..., Any] | None = None
+    """``f(kind, **params) -> recovery motion`` (``navigation.Spin`` ...)."""
+    capture_sink: Callable[..., Any] | None = None
+    """``f(target, frame, labels, meta) -> record`` stores one image (the capture store)."""
+    viz: Any = None
+    on_frame: Callable[[WorldModel], None] | None = None
+    """Called after each processed frame (the runner records evaluation data and grid evidence)."""
+
+    # beliefs, updated by Perceive
+    tick_index: int = 0
+    pose: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
+    """Pose of base_footprint in the map frame (SLAM, dead-reckoned on wheel odometry while lost)."""
+    tracking: str = "INITIALISING"
+    """``INITIALISING``, ``OK`` or ``LOST`` (the SLAM's TrackingState name)."""
+    frame: Any = None
+    labels: np.ndarray | None = None
+    frame_tick: int = -1
+    """Tick at which ``frame`` arrived (-1: never)."""
+    track: Any = None
+    odom: Odometry | None = None
+    last_ok_pose: Pose2D | None = None
+    last_ok_odom: Pose2D | None = None
+    lost_since_s: float | None = None
+    grid: Any = None
+    grid_t: float = -1e9
+    map_t: float = -1e9
+    map_version: int = 0
+    path: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """(t, x, y, yaw) of the map-frame pose, one entry per processed frame."""
+    faces_skipped: set[tuple[int, int]] = field(default_factory=set)
+    faces_done: set[tuple[int, int]] = field(default_factory=set)
+    current_column: int | None = None
+    visited_columns: list[int] = field(default_factory=list)
+    timeline: list[TimelineEvent] = field(default_factory=list)
+    nav_failures: int = 0
+    stats: dict[str, float] = field(default_factory=dict)
+
+    # --- clock and bookkeeping -------------------------------------------------------------
+    def now(self) -> float:
+        return float(self.robot.now())
+
+    def event(self, kind: str, text: str) -> None:
+        """Add a line to the mission timeline (report, progress)."""
+        self.timeline.append(TimelineEvent(self.now(), kind, text))
+
+    # --- map queries -------------------------------------------------------------------------
+    def columns(self) -> list[Any]:
+        """Known column entries with enough points to be targets."""
+        cols = list(self.mapper.columns())
+        n_min = self.params.min_column_points
+        return [c for c in cols if int(getattr(c, "n_points", 0)) >= n_min]
+
+    def column(self, column_id: int) -> Any | None:
+        for c in self.mapper.columns():
+            if int(c.id) == int(column_id):
+                return c
+        return None
+
+    def face_goals(self, column_id: int, standoff_m: float | None = None) -> list[Any]:
+        s = self.params.standoff_m if standoff_m is None else standoff_m
+        return list(self.mapper.face_goals(int(column_id), float(s)))
+
+    def goal_for(self, target: Target, standoff_m: float | None = None) -> Any | None:
+        """The current face goal of ``target`` (follows the box as the map updates it)."""
+        for g in self.face_goals(target.column_id, standoff_m):
+            if int(g.face) == int(target.face):
+                return g
+        return None
+
+    def face_finished(self, column_id: int, face: int) -> bool:
+        key = (int(column_id), int(face))
+        if key in self.faces_done or key in self.faces_skipped:
+            return True
+        col = self.column(column_id)
+        return col is not None and int(face) in set(getattr(col, "faces_done", ()))
+
+    def open_faces(self, column_id: int, standoff_m: float | None = None) -> list[Any]:
+        """Face goals of a column not yet done or skipped (invalid goals count as skipped)."""
+        out = []
+        for g in self.face_goals(column_id, standoff_m):
+            if self.face_finished(column_id, g.face):
+                continue
+            if not bool(getattr(g, "valid", True)):
+                continue
+            out.append(g)
+        return out
+
+    def mark_done(self, target: Target) -> None:
+        self.faces_done.add(target.key())
+        self.mapper.mark_face_done(int(target.column_id), int(target.face))
+
+    def velocity(self) -> tuple[float, float]:
+        if self.odom is None:
+            return (0.0, 0.0)
+        return (float(self.odom.v_mps), float(self.odom.w_radps))
+
+
+def install(world_model: WorldModel) -> None:
+    """Put ``world_model`` on the blackboard for every behaviour."""
+    py_trees.blackboard.Blackboard.set(WORLD_MODEL_KEY, world_model)
+
+
+def current() -> WorldModel:
+    """The installed world model (raises a clear error when there is none)."""
+    try:
+        wm = py_trees.blackboard.Blackboard.get(WORLD_MODEL_KEY)
+    except KeyError:
+        raise RuntimeError(
+            "no WorldModel on the blackboard: call behaviors.world_model.install(wm) first"
+        ) from None
+    return wm  # type: ignore[no-any-return]
+
+
+def mission_now() -> float:
+    """Mission clock: the robot's clock when a world model is installed, else the monotonic clock."""
+    wm = py_trees.blackboard.Blackboard.storage.get(WORLD_MODEL_KEY)
+    if wm is None:
+        import time
+
+        return time.monotonic()
+    return float(wm.now())
+
+
+# --- small pose helpers (pure functions) --------------------------------------------------------
+def wrap_angle(a_rad: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (a_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def pose_from_T(T_map_base: np.ndarray) -> Pose2D:
+    """Planar pose of a 4x4 transform (x, y and the yaw of its x axis)."""
+    return Pose2D(
+        float(T_map_base[0, 3]),
+        float(T_map_base[1, 3]),
+        math.atan2(float(T_map_base[1, 0]), float(T_map_base[0, 0])),
+    )
+
+
+def compose(a: Pose2D, b: Pose2D) -> Pose2D:
+    """a ∘ b: pose b expressed in a's frame, moved into a's parent frame."""
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    return Pose2D(a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, wrap_angle(a.yaw + b.yaw))
+
+
+def inverse(a: Pose2D) -> Pose2D:
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    return Pose2D(-(c * a.x + s * a.y), -(-s * a.x + c * a.y), wrap_angle(-a.yaw))
+
+
+def relative(a: Pose2D, b: Pose2D) -> Pose2D:
+    """Pose of b in a's frame (a⁻¹ ∘ b)."""
+    return compose(inverse(a), b)

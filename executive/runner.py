@@ -1,0 +1,545 @@
+"""The mission runner: builds the robot, perception, mapping and navigation, loads the tree, ticks
+it at 10 Hz on the robot's clock (``robot.step(0.1)`` per tick) and writes the mission outputs
+(DESIGN.md): ``images/``, ``captures.jsonl``, ``summary.json``, ``map.json``, ``ticks.jsonl`` and
+``report.html``. SIGINT/SIGTERM stop the robot and end the mission with outcome ``interrupted``.
+
+Ground truth (sim only) is read here for the records alone (``pose_world``, ``start_pose_world``,
+``map_to_world``, the segmentation confusion); the tree never sees it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from behaviors.world_model import MissionParams, Target, WorldModel, install
+from executive.captures import CaptureStore, CaptureStoreError, write_json_atomic
+from perception.labels import NUM_CLASSES
+from robots.port import Pose2D, Robot
+
+DEFAULT_TREE = "inspect_columns"
+DEFAULT_WORLD = "viaduct_6"
+TICK_S = 0.1
+"""Tick period on the robot clock (10 Hz)."""
+
+EXIT_CODES = {
+    "completed": 0,
+    "failed": 1,
+    "timeout": 1,
+    "disk_full": 3,
+    "error": 4,
+    "interrupted": 130,
+}
+
+
+@dataclass
+class MissionConfig:
+    """One mission (``bridge-inspect run`` options; ``bridge-inspect eval`` passes the same)."""
+
+    tree: str = DEFAULT_TREE
+    """Tree file or shipped tree name."""
+    world: str = DEFAULT_WORLD
+    """World file or shipped world name (sim)."""
+    robot: str = "sim"
+    """``sim`` or ``ros2``."""
+    out: Path = Path("out/run")
+    seed: int = 0
+    standoff_m: float = 1.0
+    """Distance from a face to the image-taking pose (the tree's ports may override it)."""
+    max_sim_time_s: float = 1800.0
+    """End the mission (outcome ``timeout``) after this much robot time."""
+    viz: str = "off"
+    """``off``, ``serve`` or ``rrd``."""
+    rrd_path: str | None = None
+    segmenter: str = "model"
+    """``model`` (the shipped network) or ``oracle`` (sim ground truth labels)."""
+    resume: bool = False
+    """Continue the mission in ``out`` (skip faces already done)."""
+    width: int | None = None
+    """Camera resolution override (sim), e.g. 320x240 for quick runs."""
+    height: int | None = None
+    images_per_face: int = 3
+    """Faces with this many images count as done when resuming."""
+    progress: bool = True
+    progress_period_s: float = 10.0
+    tick_s: float = TICK_S
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        if self.robot not in ("sim", "ros2"):
+            raise ValueError(f"--robot {self.robot}: expected sim or ros2")
+        if self.segmenter not in ("model", "oracle"):
+            raise ValueError(f"--segmenter {self.segmenter}: expected model or oracle")
+        if not self.standoff_m > 0:
+            raise ValueError(f"--standoff {self.standoff_m}: must be > 0")
+        if not self.max_sim_time_s > 0:
+            raise ValueError(f"--max-sim-time {self.max_sim_time_s}: must be > 0")
+
+
+class _Interrupt:
+    """SIGINT/SIGTERM set a flag; the loop stops the robot and ends cleanly."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Interrupt:
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signal is not None:  # second Ctrl-C: stop at once
+            raise KeyboardInterrupt
+        self.signal = signum
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+class TickLog:
+    """``ticks.jsonl``: per-node status changes, the pose (map and, in sim, world) and timings.
+    A line is written when a status changed, and at least once per ``period_s`` of robot time."""
+
+    def __init__(self, path: Path, period_s: float = 1.0) -> None:
+        self.path = path
+        self._f = open(path, "a", encoding="utf-8")
+        self._last: dict[str, str] = {}
+        self._t_last = -math.inf
+        self.period_s = period_s
+        self.lines = 0
+
+    def log(
+        self, tick: int, t: float, root: py_trees.behaviour.Behaviour, extra: dict[str, Any]
+    ) -> None:
+        changes = {}
+        for node in root.iterate():
+            st = node.status.name
+            if self._last.get(node.name) != st:
+                changes[node.name] = st
+                self._last[node.name] = st
+        if not changes and t - self._t_last < self.period_s:
+            return
+        self._t_last = t
+        rec = {"tick": tick, "t": round(t, 3), "status": changes, **extra}
+        self._f.write(json.dumps(rec, separators=(",", ":")) + "\n")
+        self.lines += 1
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.flush()
+            self._f.close()
+
+
+# --- building the parts ----------------------------------------------------------------------------
+def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
+    """The robot and (sim) its world."""
+    if cfg.robot == "ros2":
+        from robots.ros2.driver import Ros2Robot  # lazy: rclpy only when asked for
+
+        return Ros2Robot(), None
+    from sim.robot import SimRobot
+    from sim.world import load_world
+
+    world = load_world(cfg.world)
+    return SimRobot(world, seed=cfg.seed, width=cfg.width, height=cfg.height), world
+
+
+def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
+    """Real perception, mapping and navigation behind the WorldModel."""
+    from mapping import ColumnMapper
+    from mapping.grid import GridBuilder, GridParams
+    from navigation import recovery
+    from navigation.limits import KinematicLimits
+    from navigation.navigator import Navigator
+    from perception.segmentation import make_segmenter
+    from perception.slam import Slam
+
+    limits = KinematicLimits.from_spec(robot.spec)
+    slam = Slam(robot.intrinsics, T_base_cam=robot.T_base_cam)
+    segmenter = make_segmenter(cfg.segmenter)
+    grid_builder = GridBuilder(GridParams(), robot_radius_m=robot.spec.footprint_radius_m)
+
+    def build_grid(wm: WorldModel) -> Any:
+        _, xyz = wm.slam.map_points()
+        boxes = [c.box for c in wm.mapper.columns()]
+        free = np.array([[p[1], p[2]] for p in wm.path[-2000:]]) if wm.path else None
+        return grid_builder.build(
+            xyz, boxes, free_xy=free, free_radius_m=robot.spec.footprint_radius_m
+        )
+
+    def recovery_factory(kind: str, **params: float) -> Any:
+        if kind == "Spin":
+            return recovery.Spin(params["angle_rad"], limits=limits)
+        if kind == "BackUp":
+            return recovery.BackUp(params["distance_m"], params["speed_mps"], limits=limits)
+        if kind == "Wait":
+            return recovery.Wait(params["duration_s"], limits=limits)
+        raise ValueError(f"unknown recovery {kind!r}")
+
+    wm = WorldModel(
+        robot=robot,
+        slam=slam,
+        segmenter=segmenter,
+        mapper=ColumnMapper(),
+        navigator=Navigator(limits),
+        params=MissionParams(standoff_m=cfg.standoff_m),
+        grid_builder=build_grid,
+        recovery_factory=recovery_factory,
+    )
+    wm.stats["_grid_builder"] = 0.0
+    wm._grid_builder_obj = grid_builder  # type: ignore[attr-defined]
+    return wm
+
+
+# --- the mission ----------------------------------------------------------------------------------
+class MissionRecorder:
+    """Evaluation-side records gathered per processed frame (sim ground truth stays here)."""
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.confusion = np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
+        self.gt_stamps: list[float] = []
+        self.gt_poses: list[np.ndarray] = []
+        self.frames = 0
+        self.seg_ms: list[float] = []
+        self.slam_ms: list[float] = []
+
+    def on_frame(self, wm: WorldModel) -> None:
+        self.frames += 1
+        self.seg_ms.append(wm.stats.get("seg_ms", 0.0))
+        self.slam_ms.append(wm.stats.get("slam_ms", 0.0))
+        builder = getattr(wm, "_grid_builder_obj", None)
+        track = wm.track
+        if builder is not None and track is not None and wm.tracking == "OK" and len(track.xyz):
+            cam = np.asarray(track.T_map_cam)[:3, 3]
+            builder.observe(np.asarray(track.xyz), cam)
+        frame = wm.frame
+        if frame is not None and frame.gt_labels is not None and wm.labels is not None:
+            gt = frame.gt_labels[::4, ::4].astype(np.int64).ravel()
+            pr = np.asarray(wm.labels)[::4, ::4].astype(np.int64).ravel()
+            ok = (gt < NUM_CLASSES) & (pr < NUM_CLASSES)
+            self.confusion += np.bincount(
+                gt[ok] * NUM_CLASSES + pr[ok], minlength=NUM_CLASSES**2
+            ).reshape(NUM_CLASSES, NUM_CLASSES)
+        T_wc = getattr(self.robot, "last_frame_T_world_cam", None)
+        if callable(T_wc):
+            self.gt_stamps.append(float(frame.t) if frame is not None else wm.now())
+            self.gt_poses.append(np.asarray(T_wc()))
+
+
+def _pose_list(p: Pose2D | None) -> list[float] | None:
+    return None if p is None else [round(float(v), 4) for v in p.as_list()]
+
+
+def _resume_faces(
+    wm: WorldModel, done: list[dict[str, Any]], tol_m: float = 0.5
+) -> Callable[[], None]:
+    """Mark faces of the map done when a previous run finished a face with a goal within
+    ``tol_m`` (the map frame of a restarted sim mission is the same start pose)."""
+    goals = [np.asarray(d["goal"][:2], dtype=float) for d in done if d.get("goal")]
+
+    def apply() -> None:
+        if not goals:
+            return
+        for col in wm.mapper.columns():
+            for g in wm.face_goals(int(col.id)):
+                key = (int(col.id), int(g.face))
+                if key in wm.faces_done:
+                    continue
+                if any(np.hypot(*(np.array([g.x, g.y]) - q)) < tol_m for q in goals):
+                    wm.mark_done(Target(*key))
+
+    return apply
+
+
+def run_mission(cfg: MissionConfig, stream: TextIO | None = None) -> dict[str, Any]:
+    """Run one mission; returns the summary (also written to ``cfg.out/summary.json``)."""
+    from executive.report import write_report
+    from trees.loader import load_tree
+
+    out = sys.stdout if stream is None else stream
+    tree = load_tree(cfg.tree)  # bad tree files fail before anything starts
+    store = CaptureStore(cfg.out, resume=cfg.resume)
+    robot, world = make_robot(cfg)
+    wall0 = time.monotonic()
+    summary: dict[str, Any] = {
+        "world": getattr(world, "name", cfg.world) if cfg.robot == "sim" else None,
+        "world_file": str(getattr(world, "path", cfg.world)) if world is not None else None,
+        "tree": str(tree.path),
+        "seed": cfg.seed,
+        "standoff_m": cfg.standoff_m,
+        "robot": cfg.robot,
+        "segmenter": cfg.segmenter,
+        "outcome": "error",
+    }
+    viz = None
+    ticks: TickLog | None = None
+    wm: WorldModel | None = None
+    recorder = MissionRecorder(robot)
+    message = ""
+    try:
+        robot.setup()
+        start_world = robot.ground_truth_pose()
+        summary["start_pose_world"] = _pose_list(start_world)
+        summary["map_to_world"] = _pose_list(start_world)
+        wm = make_world_model(cfg, robot)
+        wm.on_frame = recorder.on_frame
+        from executive.viz import MissionViz
+
+        viz = MissionViz.create(cfg.viz, cfg.rrd_path)
+        wm.viz = viz
+        if world is not None and start_world is not None:
+            viz.log_world_truth(world, start_world.as_list())
+
+        def sink(target: Target, frame: Any, labels: Any, meta: dict[str, Any]) -> dict[str, Any]:
+            meta = dict(meta)
+            meta["pose_world"] = _pose_list(robot.ground_truth_pose())
+            return store.save(frame.rgb, meta).record
+
+        wm.capture_sink = sink
+        install(wm)
+        resume_apply = (
+            _resume_faces(wm, store.done_faces(cfg.images_per_face)) if cfg.resume else None
+        )
+        if cfg.resume:
+            summary["resumed_faces"] = len(store.done_faces(cfg.images_per_face))
+        tree.root.setup_with_descendants()
+        ticks = TickLog(cfg.out / "ticks.jsonl")
+        outcome = None
+        next_progress = 0.0
+        with _Interrupt() as intr:
+            while outcome is None:
+                if intr.signal is not None:
+                    outcome = "interrupted"
+                    message = f"signal {signal.Signals(intr.signal).name}"
+                    break
+                t = robot.now()
+                if t >= cfg.max_sim_time_s:
+                    outcome = "timeout"
+                    break
+                tick_t0 = time.perf_counter()
+                wm.tick_index += 1
+                if resume_apply is not None and wm.map_version:
+                    resume_apply()
+                try:
+                    tree.root.tick_once()
+                except CaptureStoreError:
+                    raise
+                except Exception as exc:
+                    node = tree.root.tip() or tree.root
+                    raise RuntimeError(f"{tree.where(node)}: {type(exc).__name__}: {exc}") from exc
+                tick_ms = (time.perf_counter() - tick_t0) * 1e3
+                extra: dict[str, Any] = {
+                    "pose": _pose_list(wm.pose),
+                    "pose_world": _pose_list(robot.ground_truth_pose()),
+                    "tracking": wm.tracking,
+                    "tick_ms": round(tick_ms, 2),
+                }
+                if wm.frame_tick == wm.tick_index:
+                    extra["seg_ms"] = round(wm.stats.get("seg_ms", 0.0), 2)
+                    extra["slam_ms"] = round(wm.stats.get("slam_ms", 0.0), 2)
+                ticks.log(wm.tick_index, t, tree.root, extra)
+                if tree.root.status == Status.SUCCESS:
+                    outcome = "completed"
+                elif tree.root.status == Status.FAILURE:
+                    outcome = "failed"
+                    tip = tree.root.tip()
+                    message = tip.feedback_message if tip is not None else ""
+                if cfg.progress and t >= next_progress:
+                    next_progress = t + cfg.progress_period_s
+                    print(_progress_line(wm, t, wall0), file=out, flush=True)
+                if viz is not None and wm.tick_index % 10 == 0:
+                    _log_viz(viz, wm, tree.root)
+                if outcome is None:
+                    robot.step(cfg.tick_s)
+    except CaptureStoreError as exc:
+        summary["outcome"] = "disk_full" if getattr(exc, "errno", None) == 28 else "error"
+        message = str(exc)
+        outcome = summary["outcome"]
+    except KeyboardInterrupt:
+        outcome = "interrupted"
+        message = "second interrupt"
+    except BaseException as exc:
+        summary["outcome"] = "error"
+        summary["message"] = f"{type(exc).__name__}: {exc}"
+        _finish(cfg, robot, wm, tree, store, ticks, viz, recorder, summary, wall0)
+        raise
+    summary["outcome"] = outcome
+    if message:
+        summary["message"] = message
+    _finish(cfg, robot, wm, tree, store, ticks, viz, recorder, summary, wall0)
+    try:
+        report = write_report(cfg.out)
+        summary["report"] = str(report)
+    except Exception as exc:  # the report is a view; the data is already safe on disk
+        summary["report_error"] = f"{type(exc).__name__}: {exc}"
+    if cfg.progress:
+        print(_progress_line(wm, robot.now(), wall0) if wm is not None else "", file=out)
+        print(f"mission {summary['outcome']}" + (f" ({message})" if message else ""), file=out)
+        print(f"report: {cfg.out / 'report.html'}", file=out, flush=True)
+    return summary
+
+
+def _progress_line(wm: WorldModel, t: float, wall0: float) -> str:
+    cols = len(wm.mapper.columns())
+    faces = len(wm.faces_done)
+    return (
+        f"[t={t:7.1f} s  wall={time.monotonic() - wall0:6.1f} s]  columns mapped {cols}  "
+        f"faces done {faces}  skipped {len(wm.faces_skipped)}  tracking {wm.tracking}"
+    )
+
+
+def _log_viz(viz: Any, wm: WorldModel, root: py_trees.behaviour.Behaviour) -> None:
+    from executive.viz import tree_snapshot
+
+    t = wm.now()
+    text, statuses = tree_snapshot(root)
+    viz.log_tree(t, text, statuses)
+    try:
+        _, xyz = wm.slam.map_points()
+        goals = [g for c in wm.mapper.columns() for g in wm.face_goals(int(c.id))]
+        viz.log_map(t, xyz, None, wm.mapper.columns(), goals)
+    except Exception:  # the live view must never stop a mission
+        pass
+
+
+def _finish(
+    cfg: MissionConfig,
+    robot: Robot,
+    wm: WorldModel | None,
+    tree: Any,
+    store: CaptureStore,
+    ticks: TickLog | None,
+    viz: Any,
+    recorder: MissionRecorder,
+    summary: dict[str, Any],
+    wall0: float,
+) -> None:
+    """Stop the robot and flush every output, whatever ended the mission."""
+    try:
+        robot.stop()
+    except Exception:
+        pass
+    try:
+        if tree is not None and tree.root.status == Status.RUNNING:
+            tree.root.stop(Status.INVALID)
+    except Exception:
+        pass
+    summary["sim_time_s"] = round(float(robot.now()), 2)
+    summary["wall_time_s"] = round(time.monotonic() - wall0, 2)
+    summary["collisions"] = int(robot.collisions())
+    records = list(store.all_records())
+    faces = sorted({(int(r["column"]), int(r["face"])) for r in records})
+    summary["images"] = len(records)
+    if wm is not None:
+        summary["columns_mapped"] = len(wm.mapper.columns())
+        summary["faces_captured"] = len(wm.faces_done)
+        summary["faces_skipped"] = [list(k) for k in sorted(wm.faces_skipped)]
+        summary["faces_done"] = [list(k) for k in sorted(wm.faces_done)]
+        summary["faces_with_images"] = [list(k) for k in faces]
+        summary["nav_failures"] = wm.nav_failures
+        summary["ticks"] = wm.tick_index
+        summary["timeline"] = [asdict(e) for e in wm.timeline]
+        summary["path"] = [
+            [round(v, 3) for v in p] for p in wm.path[:: max(1, len(wm.path) // 3000)]
+        ]
+        summary["columns"] = [_column_record(wm, c) for c in wm.mapper.columns()]
+        try:
+            write_json_atomic(cfg.out / "map.json", wm.mapper.to_json())
+        except Exception as exc:
+            summary["map_error"] = f"{type(exc).__name__}: {exc}"
+        try:
+            ids, xyz = wm.slam.map_points()
+            np.save(cfg.out / "map_points.npy", np.asarray(xyz, dtype=np.float32))
+            stamps, poses = wm.slam.trajectory()
+            if len(stamps):
+                from executive.tum import write_trajectory
+
+                write_trajectory(
+                    cfg.out / "slam_trajectory.txt", np.asarray(stamps), np.asarray(poses)
+                )
+            if recorder.gt_poses:
+                from executive.tum import write_trajectory
+
+                T_wm = (
+                    Pose2D(*summary["map_to_world"]).T()
+                    if summary.get("map_to_world")
+                    else np.eye(4)
+                )
+                gt = np.linalg.inv(T_wm) @ np.asarray(recorder.gt_poses)
+                write_trajectory(cfg.out / "groundtruth.txt", np.asarray(recorder.gt_stamps), gt)
+        except Exception as exc:
+            summary["trajectory_error"] = f"{type(exc).__name__}: {exc}"
+    else:
+        summary.setdefault("columns_mapped", 0)
+        summary.setdefault("faces_captured", 0)
+    summary["segmentation"] = {"confusion": recorder.confusion.tolist(), "frames": recorder.frames}
+    if recorder.frames:
+        summary["timing_ms"] = {
+            "segmentation_ms": float(np.mean(recorder.seg_ms)),
+            "slam_ms": float(np.mean(recorder.slam_ms)),
+        }
+    world = getattr(robot, "world", None)
+    if world is not None:
+        summary["true_columns"] = [
+            {
+                "id": c.id,
+                "x": c.x,
+                "y": c.y,
+                "width": c.width,
+                "depth": c.depth,
+                "yaw_rad": c.yaw_rad,
+            }
+            for c in world.columns
+        ]
+    if ticks is not None:
+        ticks.close()
+    store.close()
+    try:
+        write_json_atomic(cfg.out / "summary.json", summary)
+    finally:
+        if viz is not None:
+            try:
+                viz.close()
+            except Exception:
+                pass
+        try:
+            robot.close()
+        except Exception:
+            pass
+
+
+def _column_record(wm: WorldModel, col: Any) -> dict[str, Any]:
+    box = col.box
+    return {
+        "id": int(col.id),
+        "center_xy": [float(v) for v in np.asarray(box.center_xy)],
+        "size": [float(v) for v in np.asarray(box.size)],
+        "yaw_rad": float(box.yaw_rad),
+        "n_points": int(col.n_points),
+        "goals": [
+            [int(g.face), float(g.x), float(g.y), float(g.yaw), bool(getattr(g, "valid", True))]
+            for g in wm.face_goals(int(col.id))
+        ],
+    }
+
+
+def exit_code(summary: dict[str, Any]) -> int:
+    return EXIT_CODES.get(str(summary.get("outcome")), 1)
