@@ -1,0 +1,416 @@
+"""Oriented boxes for vertical columns, fitted to the column points of one instance.
+
+The fit follows Meng et al. (2025, section 3.5): point normals by PCA over a kNN (k = 15)
+neighbourhood, or a radius neighbourhood once the instance has more than 200 points; the normals
+are clustered and the mean normal of the largest cluster gives the box orientation; the points are
+rotated into that orientation, an axis-aligned box is fitted, and the box is rotated back.
+
+Columns are vertical, so the box has a yaw, two horizontal extents and a height. Two changes make
+the fit hold up on partial, noisy views:
+
+- Side-face normals are folded modulo 90 degrees before they are clustered, so every visible side
+  face votes for the same orientation (the paper clusters raw normals, where each face is its own
+  cluster and the largest one wins).
+- Extents come from robust quantiles of the points of the faces that actually span them (the
+  points of a +-y face span the x extent), corrected for the quantile's trim. An extent no face
+  spans (only one face seen) is filled with the square assumption; the side of the face the body
+  lies on is then taken from the viewpoint, and without one there is no box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+FACE_NORMALS_LOCAL = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+"""Outward normals of faces 0: +x, 1: +y, 2: -x, 3: -y in the box's own axes."""
+
+
+@dataclass(frozen=True, eq=False)
+class Box:
+    """A vertical column box in the map frame (z up, floor at z = 0)."""
+
+    center_xy: np.ndarray
+    """(2,) centre of the footprint (m)."""
+    size: np.ndarray
+    """(2,) [extent along the yaw direction, extent across it] (m)."""
+    yaw_rad: float
+    """Direction of the box's own x axis."""
+    z_min: float
+    """Lowest point of the column (m)."""
+    z_max: float
+    """Highest observed point of the column (m)."""
+    n_points: int = 0
+    """Points the box was fitted to."""
+    observed: tuple[bool, bool] = (True, True)
+    """Whether each extent was measured (False: filled by the square assumption)."""
+    side_fraction: float = 1.0
+    """Share of the points whose normal is horizontal (a vertical column: most of them)."""
+
+    @property
+    def height(self) -> float:
+        return self.z_max - self.z_min
+
+    def rotation(self) -> np.ndarray:
+        """(2, 2) box axes -> map frame."""
+        c, s = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
+        return np.array([[c, -s], [s, c]])
+
+    def to_local(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) map-frame points -> the box's own axes, origin at the centre."""
+        return (np.asarray(xy, dtype=float).reshape(-1, 2) - self.center_xy) @ self.rotation()
+
+    def contains_xy(self, xy: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+        """(N,) bool: the points lie in the footprint grown by ``margin_m`` on every side."""
+        local = np.abs(self.to_local(xy))
+        half = self.size / 2.0 + margin_m
+        return np.all(local <= half, axis=1)
+
+    def distance_xy(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) distance of the points to the footprint (0 inside)."""
+        local = np.abs(self.to_local(xy)) - self.size / 2.0
+        return np.linalg.norm(np.maximum(local, 0.0), axis=1)
+
+    def corners_xy(self) -> np.ndarray:
+        """(4, 2) footprint corners, counter-clockwise from (+x, +y)."""
+        hx, hy = self.size / 2.0
+        local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+        return local @ self.rotation().T + self.center_xy
+
+    def face_normal(self, face: int) -> np.ndarray:
+        """(2,) outward unit normal of ``face`` (0: +x, 1: +y, 2: -x, 3: -y) in the map frame."""
+        return self.rotation() @ FACE_NORMALS_LOCAL[face]
+
+    def face_center(self, face: int) -> np.ndarray:
+        """(2,) centre of ``face`` on the floor, in the map frame."""
+        half = self.size[face % 2] / 2.0
+        return self.center_xy + self.face_normal(face) * half
+
+    def area(self) -> float:
+        return float(self.size[0] * self.size[1])
+
+    def aligned_to(self, yaw_ref_rad: float) -> Box:
+        """The same box, its yaw shifted by a multiple of 90 degrees to lie nearest ``yaw_ref_rad``.
+
+        Face numbers follow the box's axes, so aligning a refitted box to the stored one keeps
+        each face number on the same physical face.
+        """
+        k = int(np.round(_wrap(yaw_ref_rad - self.yaw_rad) / (np.pi / 2)))
+        if k % 4 == 0:
+            return self
+        size = self.size[::-1].copy() if k % 2 else self.size.copy()
+        observed = self.observed[::-1] if k % 2 else self.observed
+        return Box(
+            center_xy=self.center_xy.copy(),
+            size=size,
+            yaw_rad=float(_wrap(self.yaw_rad + k * np.pi / 2)),
+            z_min=self.z_min,
+            z_max=self.z_max,
+            n_points=self.n_points,
+            observed=(observed[0], observed[1]),
+            side_fraction=self.side_fraction,
+        )
+
+
+@dataclass(frozen=True)
+class BoxParams:
+    """Tuning of :func:`fit_box`."""
+
+    min_points: int = 30
+    """Fewer finite points than this: no box."""
+    knn_k: int = 15
+    """Neighbours for the PCA normal of a point (paper: 15)."""
+    radius_m: float = 0.15
+    """Radius neighbourhood used instead of kNN for large instances."""
+    radius_max_nn: int = 20
+    """Neighbours kept at most inside the radius (the nearest ones)."""
+    radius_min_nn: int = 8
+    """Neighbours used at least, inside the radius or not."""
+    radius_switch_points: int = 200
+    """Instances with more points than this use the radius neighbourhood (paper: 200)."""
+    max_fit_points: int = 800
+    """Instances are subsampled (deterministically) to this many points for the fit."""
+    max_normal_points: int = 300
+    """Normals are estimated at this many points at most (the others take the nearest's)."""
+    horizontal_normal_max_z: float = 0.5
+    """A normal with |n_z| below this (sin 30 deg) belongs to a side face."""
+    normal_bin_deg: float = 2.0
+    """Histogram bin of the folded normal directions (degrees of yaw)."""
+    normal_cluster_deg: float = 10.0
+    """Half-width of the largest normal cluster around the histogram peak (degrees of yaw)."""
+    face_axis_cos: float = 0.85
+    """A side point belongs to an x face when |n . x| exceeds this (about 30 deg)."""
+    min_face_points: int = 12
+    """Points a face needs before it counts as seen."""
+    extent_quantile: float = 0.01
+    """Trim at each end of an extent (outliers); the trim is added back assuming uniform spread."""
+    plane_gap_m: float = 0.10
+    """Two parallel faces are told apart by a gap at least this wide along their normal."""
+    min_extent_m: float = 0.05
+    """A horizontal spread below this is degenerate (collinear or a single vertical line)."""
+    square_below_aspect: float | None = None
+    """The paper's aspect rule: boxes whose aspect is at most this become square (paper: 2.0).
+    Off by default: measured extents are trusted; only unmeasured ones are filled square."""
+
+
+def estimate_normals(
+    points: np.ndarray,
+    params: BoxParams = BoxParams(),
+    query: np.ndarray | None = None,
+    tree: cKDTree | None = None,
+) -> np.ndarray:
+    """(Q, 3) unit normals by PCA over the neighbourhoods of ``points[query]`` (default: all)
+    among ``points`` (sign arbitrary).
+
+    kNN (``knn_k``) for up to ``radius_switch_points`` points, the radius neighbourhood above
+    (at least ``radius_min_nn`` neighbours, at most ``radius_max_nn``).
+    """
+    n = len(points)
+    centers = points if query is None else points[query]
+    if n < 3:
+        return np.full((len(centers), 3), np.nan)
+    tree = tree if tree is not None else cKDTree(points)
+    if n <= params.radius_switch_points:
+        k = min(params.knn_k, n)
+        dist, idx = tree.query(centers, k=k)
+        valid = np.isfinite(dist)
+    else:
+        # Radius neighbourhood, but never fewer than radius_min_nn neighbours (sparse SLAM maps).
+        k = min(params.radius_max_nn, n)
+        dist, idx = tree.query(centers, k=k)
+        valid = (dist <= params.radius_m) | (np.arange(k) < params.radius_min_nn)[None, :]
+    w = valid.astype(float)
+    count = w.sum(axis=1)
+    nb = points[idx]  # (N, k, 3)
+    mean = (nb * w[..., None]).sum(axis=1) / np.maximum(count, 1)[:, None]
+    d = (nb - mean[:, None, :]) * w[..., None]
+    cov = d.transpose(0, 2, 1) @ d  # scale does not change the eigenvectors
+    _, vecs = np.linalg.eigh(cov)
+    normals = vecs[:, :, 0]
+    normals[count < 3] = np.nan
+    return normals
+
+
+def dominant_yaw(normals: np.ndarray, params: BoxParams = BoxParams()) -> float | None:
+    """Yaw of the box axes in [-pi/4, pi/4) from side-face normals, or None without any.
+
+    The horizontal normal directions are folded modulo 90 degrees (each face, and its opposite
+    and perpendicular ones, vote for the same yaw), histogrammed, and the circular mean of the
+    largest cluster (the normals within ``normal_cluster_deg`` of the peak) is the yaw.
+    """
+    ok = np.all(np.isfinite(normals), axis=1) & (
+        np.abs(normals[:, 2]) < params.horizontal_normal_max_z
+    )
+    if ok.sum() < 3:
+        return None
+    nxy = normals[ok, :2]
+    phi = 4.0 * np.arctan2(nxy[:, 1], nxy[:, 0])  # folded: 90 deg of yaw = a full turn
+    nbins = int(round(90.0 / params.normal_bin_deg))
+    hist, edges = np.histogram(np.mod(phi, 2 * np.pi), bins=nbins, range=(0.0, 2 * np.pi))
+    # Smooth circularly over the cluster width so the peak is the densest cluster, not a spike.
+    half = max(1, int(round(params.normal_cluster_deg / params.normal_bin_deg)))
+    kernel = np.ones(2 * half + 1)
+    smooth = np.convolve(np.concatenate([hist[-half:], hist, hist[:half]]), kernel, "valid")
+    peak = 0.5 * (edges[np.argmax(smooth)] + edges[np.argmax(smooth) + 1])
+    width = 4.0 * np.deg2rad(params.normal_cluster_deg)
+    member = np.abs(_wrap(phi - peak)) <= width
+    if not member.any():
+        return None
+    mean_phi = np.arctan2(np.sin(phi[member]).sum(), np.cos(phi[member]).sum())
+    return float(_wrap(mean_phi) / 4.0)
+
+
+def fit_box(
+    points: np.ndarray,
+    params: BoxParams = BoxParams(),
+    viewpoint_xy: np.ndarray | None = None,
+) -> Box | None:
+    """The vertical box of one column instance, or None when the points do not define one.
+
+    ``points`` (N, 3) in the map frame; NaN/inf rows are dropped. ``viewpoint_xy`` (2,), where the
+    points were seen from, decides which side of a lone face the column lies on.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < params.min_points:
+        return None
+    n_input = len(pts)
+    if len(pts) > params.max_fit_points:
+        pick = np.random.default_rng(0).choice(len(pts), params.max_fit_points, replace=False)
+        pts = pts[np.sort(pick)]
+    xy = pts[:, :2]
+    if np.linalg.eigvalsh(np.cov(xy.T))[-1] < (params.min_extent_m / 4.0) ** 2:
+        return None  # collinear or a vertical line: no footprint
+    if len(pts) > params.max_normal_points:
+        # Normals at a subsample only; every point takes the normal of its nearest sample.
+        step = len(pts) / params.max_normal_points
+        sample = (np.arange(params.max_normal_points) * step).astype(int)
+        tree = cKDTree(pts)
+        normals = estimate_normals(pts, params, query=sample, tree=tree)
+        _, nearest = cKDTree(pts[sample]).query(pts)
+        normals = normals[nearest]
+    else:
+        normals = estimate_normals(pts, params)
+    yaw = dominant_yaw(normals, params)
+    if yaw is None:
+        return None
+    good = np.all(np.isfinite(normals), axis=1) & (
+        np.abs(normals[:, 2]) < params.horizontal_normal_max_z
+    )
+    on_x_face, on_y_face = _face_members(xy, normals, good, yaw, params)
+    yaw = _refine_yaw(xy, yaw, on_x_face, on_y_face, params)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, -s], [s, c]])
+    local = xy @ rot  # box axes
+    view_local = None if viewpoint_xy is None else (np.asarray(viewpoint_xy, float) @ rot)
+
+    lo, hi, seen = np.zeros(2), np.zeros(2), [False, False]
+    lone_plane: list[float | None] = [None, None]
+    for axis, spanning, parallel in ((0, on_y_face, on_x_face), (1, on_x_face, on_y_face)):
+        bounds = _axis_bounds(local[:, axis], spanning, parallel, params)
+        if bounds is None:
+            # No face spans this axis: only the plane(s) of the parallel faces are known.
+            planes = _planes(local[parallel, axis], params)
+            if planes is None:
+                return None
+            lone_plane[axis] = planes[0]
+            continue
+        lo[axis], hi[axis] = bounds
+        seen[axis] = True
+    if not any(seen):
+        return None
+    size = hi - lo
+    center_local = (lo + hi) / 2.0
+    for axis in (0, 1):
+        if seen[axis]:
+            continue
+        plane = lone_plane[axis]
+        other = 1 - axis
+        size[axis] = size[other]  # the square assumption
+        if view_local is None or plane is None:
+            return None  # which side of the face the column lies on is unknown
+        side = -1.0 if view_local[axis] > plane else 1.0
+        center_local[axis] = plane + side * size[axis] / 2.0
+    if params.square_below_aspect is not None and all(seen):
+        if max(size) <= params.square_below_aspect * max(min(size), 1e-9):
+            size[:] = max(size)
+    if min(size) < params.min_extent_m:
+        return None
+    q = params.extent_quantile
+    z_lo, z_hi = np.quantile(pts[:, 2], [q, 1.0 - q])
+    box = Box(
+        center_xy=rot @ center_local,
+        size=size,
+        yaw_rad=yaw,
+        z_min=float(z_lo),
+        z_max=float(z_hi),
+        n_points=n_input,
+        observed=(seen[0], seen[1]),
+        side_fraction=float(good.mean()),
+    )
+    return box
+
+
+def _face_members(
+    xy: np.ndarray, normals: np.ndarray, good: np.ndarray, yaw: float, params: BoxParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Side points whose normal is along the box's x axis, and those along its y axis."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    n_local = np.zeros((len(xy), 2))
+    n_local[good] = normals[good, :2] @ np.array([[c, -s], [s, c]])
+    on_x = good & (np.abs(n_local[:, 0]) > params.face_axis_cos)
+    on_y = good & (np.abs(n_local[:, 1]) > params.face_axis_cos)
+    return on_x, on_y
+
+
+def _refine_yaw(
+    xy: np.ndarray, yaw: float, on_x: np.ndarray, on_y: np.ndarray, params: BoxParams
+) -> float:
+    """Yaw from the directions of the faces themselves (the principal axis of each face's
+    points in the floor plane), weighted by points x length^2; far more precise than the
+    per-point normals, which rest on a handful of noisy neighbours."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, -s], [s, c]])
+    angles, weights = [], []
+    for members, axis in ((on_x, 0), (on_y, 1)):
+        if members.sum() < params.min_face_points:
+            continue
+        pts = xy[members]
+        coord = (pts @ rot)[:, axis]
+        srt = np.argsort(coord)
+        gaps = np.diff(coord[srt])
+        groups = [srt]
+        if len(gaps) and gaps.max() >= params.plane_gap_m:
+            cut = int(np.argmax(gaps)) + 1
+            groups = [srt[:cut], srt[cut:]]
+        for g in groups:
+            if len(g) < params.min_face_points:
+                continue
+            d = pts[g] - pts[g].mean(axis=0)
+            w, v = np.linalg.eigh(d.T @ d)
+            if w[1] < 16.0 * max(w[0], 1e-12):
+                continue  # not a line: too short a face for its noise
+            direction = v[:, 1]
+            a = np.arctan2(direction[1], direction[0])
+            angles.append(4.0 * a)  # a face runs along x or y of the box: fold by 90 deg
+            weights.append(w[1])
+    if not angles:
+        return yaw
+    ang, wt = np.array(angles), np.array(weights)
+    mean = np.arctan2((wt * np.sin(ang)).sum(), (wt * np.cos(ang)).sum()) / 4.0
+    # Keep the refinement near the normal-based yaw (a 90-degree fold can wrap).
+    delta = float(_wrap(4.0 * (mean - yaw))) / 4.0
+    if abs(delta) > np.deg2rad(params.normal_cluster_deg):
+        return yaw
+    return float(yaw + delta)
+
+
+def _axis_bounds(
+    coord: np.ndarray, spanning: np.ndarray, parallel: np.ndarray, params: BoxParams
+) -> tuple[float, float] | None:
+    """[lo, hi] of the box along one axis from the faces that span it and the parallel planes."""
+    lows: list[float] = []
+    highs: list[float] = []
+    if spanning.sum() >= params.min_face_points:
+        q = params.extent_quantile
+        a, b = np.quantile(coord[spanning], [q, 1.0 - q])
+        pad = (b - a) * q / (1.0 - 2.0 * q)  # add back the trimmed tails of a uniform spread
+        lows.append(a - pad)
+        highs.append(b + pad)
+    # A seen parallel face is the bound on its side: the median of its plane is more precise
+    # than the noisy ends of the spanning faces.
+    planes = _planes(coord[parallel], params)
+    if planes is not None and len(planes) == 2:
+        return planes[0], planes[1]
+    if not lows:
+        return None
+    lo, hi = lows[0], highs[0]
+    if planes is not None:
+        if planes[0] > (lo + hi) / 2.0:
+            hi = planes[0]
+        else:
+            lo = planes[0]
+    return lo, hi
+
+
+def _planes(coord: np.ndarray, params: BoxParams) -> list[float] | None:
+    """Positions of one or two parallel face planes along their normal (median of each)."""
+    if len(coord) < params.min_face_points:
+        return None
+    srt = np.sort(coord)
+    gaps = np.diff(srt)
+    i = int(np.argmax(gaps)) if len(gaps) else 0
+    if len(gaps) and gaps[i] >= params.plane_gap_m:
+        a, b = srt[: i + 1], srt[i + 1 :]
+        if len(a) >= params.min_face_points and len(b) >= params.min_face_points:
+            return [float(np.median(a)), float(np.median(b))]
+        srt = a if len(a) > len(b) else b
+    return [float(np.median(srt))]
+
+
+def _wrap(a: Any) -> Any:
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (a + np.pi) % (2 * np.pi) - np.pi
