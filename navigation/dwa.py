@@ -147,15 +147,17 @@ class DwaPlanner:
         s, k = traj.shape[:2]
         xy = traj[..., :2]
 
-        # obstacles: reject rollouts that come closer than radius + margin (unless they move
-        # away from an obstacle the robot is already too close to)
+        # obstacles: reject rollouts that come closer than radius + margin
         need = lim.radius_m + p.safety_margin_m
         clear_now = float(grid.clearance_at(pose_a[:2]))
         clear = grid.clearance_at(xy).reshape(s, k)
         min_clear = clear.min(axis=1)
-        collide = (min_clear < need) & (min_clear < clear_now - 1e-6)
-        if clear_now < need:  # too close already: the first step must not get closer either
-            collide |= clear[:, 0] < clear_now - 1e-6
+        collide = min_clear < need
+        if clear_now < need:
+            # already too close: turning in place (a disc sweeps nothing new) or moves that end
+            # farther out without getting closer on the way are still admissible
+            escapes = (min_clear >= clear_now - 1e-6) & (clear[:, -1] > clear_now + 1e-6)
+            collide &= ~(escapes | (v == 0.0))
         costs = grid.cost_at(xy).reshape(s, k).astype(np.float64)
         score = p.obstacle_scale * costs.sum(axis=1)
 

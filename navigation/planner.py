@@ -32,7 +32,7 @@ class PlannerParams:
     """Edge length is multiplied by ``1 + cost_weight * cost / 252``: paths keep off obstacles."""
     smooth: bool = True
     """Shortcut the cell path where the straight segment is no costlier (string pulling)."""
-    smooth_lookahead: int = 40
+    smooth_lookahead: int = 100
     """Farthest path vertex a shortcut is tried to, in planning cells."""
     smooth_cost_slack: int = 10
     """A shortcut may pass cells up to this much costlier than the path it replaces."""

@@ -1,0 +1,139 @@
+"""mapping.grid: height band, box rasterisation, inflation costs, free space, hand-computed cells."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mapping.grid import (
+    FREE,
+    INSCRIBED_COST,
+    LETHAL_COST,
+    OCCUPIED,
+    UNKNOWN,
+    GridBuilder,
+    GridParams,
+    build_grid,
+    with_obstacles,
+)
+
+BOUNDS = (0.0, 0.0, 2.0, 1.0)  # 40 x 20 cells of 5 cm
+
+
+def test_band_points_occupy_their_cell_floor_frees_deck_ignored():
+    pts = np.array(
+        [
+            [1.02, 0.51, 0.50],  # in the band -> cell (10, 20)
+            [0.33, 0.77, 0.01],  # floor -> cell (15, 6) free
+            [1.52, 0.26, 3.00],  # deck -> ignored
+            [np.nan, 0.1, 0.3],  # dropped
+        ]
+    )
+    g = build_grid(pts, [], GridParams(), 0.10, BOUNDS)
+    assert g.shape == (20, 40)
+    assert g.occupancy[10, 20] == OCCUPIED and g.cost[10, 20] == LETHAL_COST
+    assert g.occupancy[15, 6] == FREE
+    assert g.occupancy[5, 30] == UNKNOWN
+    assert (g.occupancy == OCCUPIED).sum() == 1
+    np.testing.assert_array_equal(g.world_to_cell([1.02, 0.51]), [10, 20])
+    np.testing.assert_allclose(g.cell_to_world([10, 20]), [1.025, 0.525])
+
+
+def test_inflation_cost_and_clearance_match_hand_values():
+    g = build_grid(np.array([[1.02, 0.51, 0.5]]), [], GridParams(), 0.10, BOUNDS)
+    # cell (10, 30) is 10 cells from the obstacle cell: clearance 0.5 - 0.025 = 0.475 m
+    assert g.clearance_m[10, 30] == pytest.approx(0.475, abs=1e-6)
+    # beyond the radius by 0.375 m: 252 * exp(-3 * 0.375) = 81.8 -> 81 (unknown cost 40 is lower)
+    assert g.cost[10, 30] == 81
+    # cell (10, 22): clearance 0.075 < radius 0.10 -> inscribed
+    assert g.cost[10, 22] == INSCRIBED_COST
+    # far beyond radius + inflation (0.65 m): just the unknown cost
+    assert g.cost[10, 39] == GridParams().unknown_cost
+    assert not g.is_free([1.1, 0.5]) and g.is_free([1.6, 0.5])
+    assert g.is_free([5.0, 5.0]) is False  # off the grid
+
+
+def test_assume_free_gives_zero_cost_away_from_obstacles():
+    g = build_grid(None, [((1.0, 0.5), (0.2, 0.2), 0.0)], GridParams(assume_free=True), 0.1, BOUNDS)
+    assert g.cost[0, 0] == 0 and g.occupancy[0, 0] == FREE
+
+
+def test_box_rasterisation_axis_aligned_and_yawed():
+    p = GridParams(assume_free=True)
+    # 0.48 x 0.28 box at (1.012, 0.512) spans x 0.772..1.252, y 0.372..0.652: it overlaps
+    # columns 15..25 (0.75..1.30) and rows 7..13 (0.35..0.70) -> 11 x 7 cells
+    g = build_grid(None, [((1.012, 0.512), (0.48, 0.28), 0.0)], p, 0.1, BOUNDS)
+    occ = g.occupancy == OCCUPIED
+    assert occ.sum() == 11 * 7
+    rows, cols = np.nonzero(occ)
+    assert (rows.min(), rows.max(), cols.min(), cols.max()) == (7, 13, 15, 25)
+    # rotating by 90 deg swaps the footprint
+    g90 = build_grid(None, [((1.012, 0.512), (0.48, 0.28), math.pi / 2)], p, 0.1, BOUNDS)
+    r90, c90 = np.nonzero(g90.occupancy == OCCUPIED)
+    assert (r90.max() - r90.min() + 1, c90.max() - c90.min() + 1) == (11, 7)
+    # a 45 deg box covers its centre and not the corner of its axis-aligned bounding box
+    g45 = build_grid(None, [((1.0, 0.5), (0.4, 0.4), math.pi / 4)], p, 0.1, BOUNDS)
+    assert (
+        not g45.is_free([1.0, 0.5])
+        and g45.occupancy[g45.world_to_cell([1.19, 0.69])[0], 23] != OCCUPIED
+    )
+
+
+def test_box_objects_with_attributes_are_accepted():
+    class Box:
+        center_xy = np.array([1.0, 0.5])
+        size = np.array([0.2, 0.2])
+        yaw_rad = 0.0
+
+    g = build_grid(None, [Box()], GridParams(), 0.1, BOUNDS)
+    assert g.occupancy[10, 20] == OCCUPIED
+
+
+def test_ray_casting_frees_cells_between_camera_and_point():
+    pts = np.array([[1.52, 0.52, 0.5]])
+    g = build_grid(pts, [], GridParams(), 0.1, BOUNDS, origins_xyz=np.array([0.02, 0.52, 0.2]))
+    row = g.occupancy[10]
+    assert (row[0:29] == FREE).all()  # cells 0 .. 29 are crossed, the one before the hit is kept
+    assert row[30] == OCCUPIED and row[31] == UNKNOWN
+
+
+def test_grid_builder_accumulates_free_space_and_rebuilds_occupancy():
+    b = GridBuilder(GridParams(), 0.1, extent=(-5, -5, 5, 5))
+    b.observe(np.array([[2.0, 0.0, 0.5]]), np.array([0.0, 0.0, 0.2]))
+    b.observe(np.array([[0.0, 2.0, 0.5]]), np.array([0.0, 0.0, 0.2]))
+    g = b.build(np.array([[2.0, 0.0, 0.5], [0.0, 2.0, 0.5]]))
+    assert g.occupancy[tuple(g.world_to_cell([1.0, 0.02]))] == FREE
+    assert g.occupancy[tuple(g.world_to_cell([0.02, 1.0]))] == FREE
+    assert g.occupancy[tuple(g.world_to_cell([1.0, 1.0]))] == UNKNOWN
+    assert g.occupancy[tuple(g.world_to_cell([2.0, 0.0]))] == OCCUPIED
+    # the map point moved away: its old cell is no longer occupied, the free evidence stays
+    g2 = b.build(np.array([[0.0, 2.0, 0.5]]), bounds=(-3.0, -3.0, 3.0, 3.0))
+    assert g2.occupancy[tuple(g2.world_to_cell([2.0, 0.0]))] != OCCUPIED
+    assert g2.occupancy[tuple(g2.world_to_cell([1.0, 0.02]))] == FREE
+
+
+def test_free_trajectory_clears_a_disc():
+    g = build_grid(
+        None, [], GridParams(), 0.1, BOUNDS, free_xy=np.array([[1.0, 0.5]]), free_radius_m=0.1
+    )
+    assert (g.occupancy == FREE).sum() == 13  # cells whose centre offset is within 2 cells
+
+
+def test_with_obstacles_adds_keep_out_boxes():
+    g = build_grid(None, [], GridParams(assume_free=True), 0.1, BOUNDS)
+    g2 = with_obstacles(g, [((1.0, 0.5), (0.1, 0.1), 0.0)], GridParams(assume_free=True))
+    assert g.is_free([1.0, 0.5]) and not g2.is_free([1.0, 0.5])
+
+
+def test_bad_input_is_rejected_with_a_message():
+    with pytest.raises(ValueError, match="points_xyz"):
+        build_grid(np.zeros((3, 2)), [], GridParams(), 0.1, BOUNDS)
+    with pytest.raises(ValueError, match="max_cells"):
+        build_grid(np.array([[0, 0, 0.5], [1e4, 1e4, 0.5]]), [], GridParams(), 0.1)
+    with pytest.raises(ValueError, match="resolution_m"):
+        GridParams(resolution_m=0.0)
+
+
+def test_empty_map_gives_a_small_unknown_grid():
+    g = build_grid(np.zeros((0, 3)), [], GridParams(), 0.1)
+    assert (g.occupancy == UNKNOWN).all() and g.shape == (80, 80)

@@ -1,0 +1,156 @@
+"""Closed-loop navigation on the unicycle model: the issue's scenes, deadlocks and recoveries."""
+
+import math
+
+import numpy as np
+import pytest
+
+from navigation.limits import KinematicLimits
+from navigation.navigator import Navigator, NavParams
+from navigation.testing import BoxObstacle, UnicycleSim, drive, standard_recovery, yaw_error
+
+LIM = KinematicLimits()  # TurtleBot3 Burger
+XY_TOL, YAW_TOL = 0.10, math.radians(5.0)
+
+# a narrow passage: two 1 m columns 0.5 m apart (0.3 m wider than the robot), walls beside them
+PASSAGE = [
+    BoxObstacle((2.0, 0.75), (1.0, 1.0)),
+    BoxObstacle((2.0, -0.75), (1.0, 1.0)),
+    BoxObstacle((2.0, 3.0), (1.0, 3.0)),
+    BoxObstacle((2.0, -3.0), (1.0, 3.0)),
+]
+# the goal behind a column: face 2 (-x) of a column at the far side, seen from the start
+BEHIND = [BoxObstacle((2.5, 0.0), (1.0, 1.0))]
+# 15 m away, past a row of columns (the paper's far-goal case)
+FAR = [BoxObstacle((float(x), 1.2 * (-1) ** x), (1.0, 1.0)) for x in range(2, 15, 3)]
+
+SCENES = {
+    "narrow_passage": (PASSAGE, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), (-1.5, -4.5, 6.0, 4.5), 60.0),
+    # goal 0.6 m beyond the +x face, facing back at it (camera faces the column face)
+    "goal_behind_column": (BEHIND, (0.0, 0.0, 0.0), (3.6, 0.0, math.pi), (-1.5, -3, 6, 3), 60.0),
+    "goal_15m": (FAR, (0.0, 0.0, 0.0), (15.0, 0.0, math.pi / 2), (-1.5, -4, 17, 4), 150.0),
+    # a crate drops onto the straight line 4 s in; the path must be replanned around it
+    "obstacle_appears": (
+        [BoxObstacle((3.0, 0.0), (0.6, 0.6), appears_at_s=4.0)],
+        (0.0, 0.0, 0.0),
+        (5.0, 0.0, 0.0),
+        (-1.5, -3, 7, 3),
+        60.0,
+    ),
+}
+
+
+def _reached(res, goal) -> bool:
+    d = math.hypot(res.pose[0] - goal[0], res.pose[1] - goal[1])
+    return d <= XY_TOL and yaw_error(res.pose[2], goal[2]) <= YAW_TOL
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_scene_reached_within_tolerance_without_collision(name):
+    obstacles, start, goal, bounds, t_max = SCENES[name]
+    sim = UnicycleSim(LIM, np.array(start), list(obstacles))
+    nav = Navigator(LIM)
+    res = drive(sim, nav, goal, t_max, bounds)
+    assert res.status.state == "succeeded", (res.status.reason, res.pose, res.failures)
+    assert _reached(res, goal)
+    assert res.collisions == 0
+    assert res.failures == []
+
+
+def test_obstacle_on_path_triggers_immediate_replan():
+    obstacles, start, goal, bounds, t_max = SCENES["obstacle_appears"]
+    sim = UnicycleSim(LIM, np.array(start), list(obstacles))
+    nav = Navigator(LIM, NavParams(replan_period_s=1e9))  # only a blocked path may replan
+    res = drive(sim, nav, goal, t_max, bounds)
+    assert res.status.state == "succeeded"
+    assert nav.planner.searches == 2  # the first plan and the replan when the crate appeared
+    assert res.collisions == 0
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_deadlock_detected_within_window_and_recovered(name):
+    """The wheels slip for 14 s from t = 3 s (stuck on a cable): the progress checker must fire
+    within its 10 s window, the Nav2-style recovery runs and the goal is still reached."""
+    obstacles, start, goal, bounds, t_max = SCENES[name]
+    stall = (3.0, 17.0)
+    sim = UnicycleSim(LIM, np.array(start), list(obstacles), stalls=[stall])
+    nav = Navigator(LIM)
+    res = drive(sim, nav, goal, t_max + 30.0, bounds, on_failure=standard_recovery())
+    assert res.failures, "the stall was not detected"
+    t_fail, reason = res.failures[0]
+    assert reason == "no_progress"
+    # the last progress pose is at most 0.1 m (0.5 s at full speed) before the stall starts
+    assert stall[0] + 10.0 - 0.6 <= t_fail <= stall[0] + 10.0 + 0.2
+    assert res.status.state == "succeeded", (res.status.reason, res.failures)
+    assert _reached(res, goal)
+    assert res.collisions == 0
+
+
+def test_straight_line_dwa_deadlocks_at_a_wall_and_is_detected():
+    """The paper's set-up (DWA towards a far goal, no global path) stalls in front of a wall; the
+    navigator reports it within the checker's window, and with the global planner it arrives."""
+    wall = [BoxObstacle((3.0, 0.0), (0.4, 4.0))]
+    goal, bounds = (8.0, 0.0, 0.0), (-1.5, -4, 10, 4)
+    sim = UnicycleSim(LIM, np.array([0.0, 0.0, 0.0]), list(wall))
+    res = drive(sim, Navigator(LIM, NavParams(use_global_planner=False)), goal, 60.0, bounds)
+    assert res.status.state == "failed"
+    assert res.status.reason in ("no_progress", "oscillating")
+    assert res.t < 3.0 / LIM.max_v + 10.0 + 5.0  # reaching the wall + the window + slack
+    assert res.collisions == 0
+    sim = UnicycleSim(LIM, np.array([0.0, 0.0, 0.0]), list(wall))
+    res = drive(sim, Navigator(LIM), goal, 90.0, bounds)
+    assert res.status.state == "succeeded" and _reached(res, goal)
+
+
+def test_unreachable_goal_reports_no_path_and_blocked_goal_reports_goal_blocked():
+    box = [BoxObstacle((3.0, 0.0), (2.0, 2.0))]
+    ring = [
+        BoxObstacle((3.0, 1.0), (2.2, 0.2)),
+        BoxObstacle((3.0, -1.0), (2.2, 0.2)),
+        BoxObstacle((2.0, 0.0), (0.2, 2.2)),
+        BoxObstacle((4.0, 0.0), (0.2, 2.2)),
+    ]
+    bounds = (-1.5, -3, 7, 3)
+    res = drive(UnicycleSim(LIM, np.zeros(3), box), Navigator(LIM), (3.0, 0.0, 0.0), 10, bounds)
+    assert (res.status.state, res.status.reason) == ("failed", "goal_blocked")
+    res = drive(UnicycleSim(LIM, np.zeros(3), ring), Navigator(LIM), (3.0, 0.0, 0.0), 10, bounds)
+    assert (res.status.state, res.status.reason) == ("failed", "no_path")
+    assert res.t == 0.0  # reported on the first tick, the robot never moved
+
+
+def test_rotate_to_goal_in_place_at_the_goal():
+    sim = UnicycleSim(LIM, np.array([1.0, 1.0, 0.0]), [])
+    res = drive(sim, Navigator(LIM), (1.0, 1.0, -2.5), 20, (-1, -1, 3, 3))
+    assert res.status.state == "succeeded"
+    assert yaw_error(res.pose[2], -2.5) <= YAW_TOL
+    assert math.hypot(res.pose[0] - 1.0, res.pose[1] - 1.0) < 1e-9  # it turned in place
+    # 2.5 rad at <= 1.5 rad/s takes at least 1.7 s; braking profile keeps it under 5 s
+    assert 1.6 <= res.t <= 5.0
+
+
+def test_no_goal_and_cancel():
+    nav = Navigator(LIM)
+    sim = UnicycleSim(LIM, np.zeros(3), [])
+    grid = sim.grid(bounds=(-1, -1, 1, 1))
+    st = nav.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0), grid)
+    assert (st.state, st.reason, st.v, st.w) == ("failed", "no_goal", 0.0, 0.0)
+    nav.set_goal((0.5, 0.0, 0.0))
+    assert nav.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0), grid).state == "running"
+    nav.cancel()
+    assert nav.update(0.1, (0.0, 0.0, 0.0), (0.0, 0.0), grid).reason == "no_goal"
+
+
+def test_velocity_commands_respect_limits():
+    obstacles, start, goal, bounds, t_max = SCENES["goal_15m"]
+    sim = UnicycleSim(LIM, np.array(start), list(obstacles))
+    nav = Navigator(LIM)
+    nav.set_goal(goal)
+    grid = sim.grid(bounds=bounds)
+    v_prev, w_prev = 0.0, 0.0
+    for _ in range(150):
+        st = nav.update(sim.t, tuple(sim.pose), sim.velocity(), grid)
+        assert 0.0 <= st.v <= LIM.max_v + 1e-9 and abs(st.w) <= LIM.max_w + 1e-9
+        assert abs(st.v - v_prev) <= LIM.acc_v * 0.1 + 1e-6
+        assert abs(st.w - w_prev) <= LIM.acc_w * 0.1 + 1e-6
+        v_prev, w_prev = sim.velocity()
+        sim.step(st.v, st.w, 0.1)

@@ -1,0 +1,89 @@
+"""navigation.planner: cost-aware shortest paths on the grid, caching, smoothing, blocking."""
+
+import math
+
+import numpy as np
+
+from mapping.grid import INSCRIBED_COST, GridParams, build_grid
+from navigation.planner import GlobalPlanner, PlannerParams, path_blocked, plan_path
+
+FREE_P = GridParams(assume_free=True)
+
+
+def _length(path):
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())
+
+
+def test_open_floor_path_is_the_straight_line():
+    g = build_grid(None, [], FREE_P, 0.1, (0, 0, 6, 4))
+    path = plan_path(g, (0.5, 0.5), (5.5, 3.5))
+    np.testing.assert_allclose(path[0], [0.5, 0.5])
+    np.testing.assert_allclose(path[-1], [5.5, 3.5])
+    assert _length(path) == np.float64(_length(path))
+    assert abs(_length(path) - math.hypot(5.0, 3.0)) < 1e-6  # smoothing pulls it straight
+    assert np.hypot(*np.diff(path, axis=0).T).max() <= 0.05 + 1e-9
+
+
+def test_path_goes_around_a_wall_and_keeps_clear_of_it():
+    wall = [((3.0, 1.5), (0.2, 3.0), 0.0)]  # wall from y = 0 to 3, gap above y = 3
+    g = build_grid(None, wall, FREE_P, 0.1, (0, 0, 6, 5))
+    path = plan_path(g, (1.0, 1.0), (5.0, 1.0))
+    assert path is not None
+    assert (g.cost_at(path) < INSCRIBED_COST).all()
+    # it must pass above the wall's end (y = 3) at x = 3, and is far shorter than a detour
+    near_wall = path[np.abs(path[:, 0] - 3.0) < 0.05]
+    assert near_wall[:, 1].min() > 3.0 + 0.1
+    lower = 2 * math.hypot(2.0, 2.1)
+    assert lower <= _length(path) <= lower + 1.5
+
+
+def test_cost_weight_pushes_the_path_off_obstacles():
+    # two walls leave a 0.8 m gap at y = 1.6 .. 2.4
+    cols = [((3.0, 0.8), (0.4, 1.6), 0.0), ((3.0, 3.2), (0.4, 1.6), 0.0)]
+    g = build_grid(None, cols, FREE_P, 0.1, (0, 0, 6, 4))
+    path = plan_path(g, (1.0, 2.0), (5.0, 2.0), PlannerParams(cost_weight=3.0))
+    at = path[np.argmin(np.abs(path[:, 0] - 3.0))]
+    assert abs(at[1] - 2.0) < 0.1  # through the middle of the 0.8 m gap between the columns
+
+
+def test_no_path_into_an_enclosed_area():
+    ring = [
+        ((3.0, 3.0), (2.2, 0.2), 0.0),
+        ((3.0, 1.0), (2.2, 0.2), 0.0),
+        ((2.0, 2.0), (0.2, 2.2), 0.0),
+        ((4.0, 2.0), (0.2, 2.2), 0.0),
+    ]
+    g = build_grid(None, ring, FREE_P, 0.1, (0, 0, 6, 4))
+    assert plan_path(g, (0.5, 0.5), (3.0, 2.0)) is None
+    assert plan_path(g, (0.5, 0.5), (50.0, 2.0)) is None  # goal off the grid
+
+
+def test_cost_to_go_is_reused_for_new_starts_on_the_same_grid():
+    g = build_grid(None, [((3.0, 2.0), (1.0, 1.0), 0.0)], FREE_P, 0.1, (0, 0, 6, 4))
+    planner = GlobalPlanner()
+    a = planner.plan(g, (0.5, 2.0), (5.5, 2.0))
+    b = planner.plan(g, (1.5, 1.0), (5.5, 2.0))
+    assert a is not None and b is not None and planner.searches == 1
+    g2 = build_grid(None, [], FREE_P, 0.1, (0, 0, 6, 4))
+    planner.plan(g2, (1.5, 1.0), (5.5, 2.0))
+    assert planner.searches == 2
+    ctg = planner.cost_to_go()
+    # the cost-to-go at the goal's planning cell is zero, and grows away from it
+    gi, gj = int(2.0 / 0.1), int(5.5 / 0.1)
+    assert ctg[gi, gj] == 0.0 and ctg[gi, gj - 10] > ctg[gi, gj - 5] > 0
+
+
+def test_start_inside_inflation_still_plans_out():
+    g = build_grid(None, [((1.0, 1.0), (0.4, 0.4), 0.0)], FREE_P, 0.1, (0, 0, 4, 4))
+    start = (1.0, 1.27)  # 7 cm from the box: inside the inscribed radius
+    assert not g.is_free(start)
+    assert plan_path(g, start, (3.5, 3.5)) is not None
+
+
+def test_path_blocked_detects_a_new_obstacle():
+    g = build_grid(None, [], FREE_P, 0.1, (0, 0, 6, 4))
+    path = plan_path(g, (0.5, 2.0), (5.5, 2.0))
+    assert not path_blocked(g, path)
+    g2 = build_grid(None, [((3.0, 2.0), (0.3, 0.3), 0.0)], FREE_P, 0.1, (0, 0, 6, 4))
+    assert path_blocked(g2, path)
+    assert not path_blocked(g2, path, from_index=len(path) - 5)
