@@ -30,7 +30,7 @@ from sim.world import Clutter, World, load_world
 class OdometryNoise:
     """Wheel-odometry error model (fractions of wheel travel)."""
 
-    wheel_radius_sigma: float = 0.004
+    wheel_radius_sigma: float = 0.001
     """Per-run relative error of each wheel's radius as odometry believes it (drawn once)."""
     encoder_sigma: float = 0.02
     """White relative noise on each encoder increment."""
@@ -53,6 +53,10 @@ class SimOptions:
     """Depth noise sigma = this x depth^2 (RealSense-like; 0.001 is typical), 0 = exact."""
     rgb_noise_sigma: float = 0.0
     """Gaussian pixel noise on the colour image, in 8-bit units."""
+
+
+CONTACT_RELEASE_M = 0.01
+"""A contact ends (and a new one may be counted) once the robot is this far from the body."""
 
 
 def _wrap(a: float) -> float:
@@ -164,20 +168,26 @@ class SimRobot(Robot):
             physicsClientId=self._client,
         )
 
-    def _contacts(self, pose: Pose2D) -> set[int]:
-        """Bodies the robot's cylinder penetrates at ``pose``."""
+    def _contacts(self, pose: Pose2D) -> dict[int, float]:
+        """Signed distance (m, < 0 = penetration) to each body within ``CONTACT_RELEASE_M``."""
         r = self.spec.footprint_radius_m
         p = np.array([pose.x, pose.y])
         near = [b for b, c, rad in self._bodies if np.hypot(*(c - p)) < rad + r + 0.05]
         if not near:
-            return set()
+            return {}
         self._place(pose)
-        hits = set()
+        out = {}
         for body in near:
-            pts = pb.getClosestPoints(self._robot, body, 0.0, physicsClientId=self._client)
-            if any(pt[8] < -1e-4 for pt in pts):
-                hits.add(body)
-        return hits
+            pts = pb.getClosestPoints(
+                self._robot, body, CONTACT_RELEASE_M, physicsClientId=self._client
+            )
+            if pts:
+                out[body] = min(pt[8] for pt in pts)
+        return out
+
+    @staticmethod
+    def _hits(dist: dict[int, float]) -> set[int]:
+        return {b for b, d in dist.items() if d < -1e-4}
 
     # ----------------------------------------------------------------------------------------
     # Robot port
@@ -220,12 +230,14 @@ class SimRobot(Robot):
                 p.x, p.y, p.yaw, keep * (dl + dr) / 2, keep * (dr - dl) / (2 * half)
             )
             new = Pose2D(nx, ny, nyaw)
-            hits = self._contacts(new)
+            dist = self._contacts(new)
+            hits = self._hits(dist)
             if hits:
                 turned = Pose2D(p.x, p.y, nyaw)
-                new = turned if not self._contacts(turned) else p
+                new = turned if not self._hits(self._contacts(turned)) else p
+            # a contact's onset counts once; it ends when the robot is CONTACT_RELEASE_M away
             self._collisions += len(hits - self._touching)
-            self._touching = hits
+            self._touching = (self._touching & set(dist)) | hits
             self._pose = new
             # odometry: what the encoders say, with the wheel-radius belief errors and noise
             if noise.encoder_sigma > 0:
@@ -239,7 +251,6 @@ class SimRobot(Robot):
             self._odom_vel = ((ml + mr) / 2 / dt, (mr - ml) / (2 * half) / dt)
         else:
             self._odom_vel = (0.0, 0.0)
-            self._touching = set()
         self._latch_frame()
 
     def _latch_frame(self) -> None:
@@ -282,7 +293,8 @@ class SimRobot(Robot):
 
     def get_odometry(self) -> Odometry:
         x, y, yaw = self._odom
-        return Odometry(self._clock, Pose2D(x, y, yaw), *self._odom_vel)
+        v, w = self._odom_vel
+        return Odometry(self._clock, Pose2D(float(x), float(y), float(yaw)), float(v), float(w))
 
     def collisions(self) -> int:
         return self._collisions

@@ -1,0 +1,205 @@
+"""SimRobot: camera geometry (hand-computed depths), labels, motion limits, odometry, collisions,
+frame timing, determinism and obstacles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from perception.labels import Label
+from robots.port import Pose2D
+from sim.robot import OdometryNoise, SimOptions, SimRobot
+from sim.world import parse_world
+
+WALL = """\
+name: wall
+seed: 0
+bridge:
+  deck: {x: 0.0, y: 0.0, length: 20.0, width: 10.0, soffit: 4.0}
+  columns:
+    - {id: W, x: 3.0, y: 0.0, width: 1.0, depth: 4.0}
+robot: {model: burger, x: 0.0, y: 0.0, yaw_deg: 0}
+camera: {width: 64, height: 48, hfov_deg: 60, rate_hz: 10}
+"""
+EXACT = SimOptions(odometry=OdometryNoise.none())
+
+
+@pytest.fixture(scope="module")
+def wall_world():
+    return parse_world(WALL, "wall.yaml")
+
+
+def test_depth_and_labels_against_geometry(wall_world) -> None:
+    r = SimRobot(wall_world, options=EXACT)
+    try:
+        f = r.get_frame()
+        assert f is not None and f.t == 0.0
+        K = f.intrinsics
+        assert (K.width, K.height) == (64, 48)
+        assert K.fx == pytest.approx(32 / math.tan(math.radians(30)))
+        # the column face at x = 2.5 is square to the optical axis; the camera sits at x = 0.04
+        np.testing.assert_allclose(f.depth_m[20, :], 2.46, atol=1e-4)
+        assert np.all(f.gt_labels[:20, :] == Label.COLUMN)
+        # bottom row sees the floor: depth = h * fy / (v - cy) with h = 0.2
+        expected = 0.2 * K.fy / (47 - K.cy)
+        np.testing.assert_allclose(f.depth_m[47, :], expected, atol=1e-4)
+        assert np.all(f.gt_labels[47, :] == Label.NONBRIDGE)
+        # facing away: the top row meets the soffit (z = 4) at t = 3.8 / ((cy - 0) / fy)
+        rgb, depth, labels = r.render(Pose2D(0.0, 0.0, math.pi))
+        assert labels[0, 32] == Label.SLAB
+        assert depth[0, 32] == pytest.approx(3.8 / (K.cy / K.fy), abs=1e-3)
+        # beyond 10 m the depth is invalid (0) but the colour is still drawn
+        assert np.any((depth == 0) & (labels == Label.NONBRIDGE))
+        assert rgb.dtype == np.uint8 and rgb.shape == (48, 64, 3)
+        # faces differ in brightness: the -x face (seen from the start) vs the +x face
+        rgb_back, _, lab_back = r.render(Pose2D(6.0, 0.0, math.pi))
+        minus_x = f.rgb[f.gt_labels == Label.COLUMN].mean()
+        plus_x = rgb_back[lab_back == Label.COLUMN].mean()
+        assert plus_x > 1.1 * minus_x
+    finally:
+        r.close()
+
+
+def test_camera_pose_is_spec_mount(wall_world) -> None:
+    r = SimRobot(wall_world)
+    try:
+        T = r.T_world_cam()
+        np.testing.assert_allclose(T[:3, 3], [0.04, 0.0, 0.20])
+        np.testing.assert_allclose(T[:3, 2], [1, 0, 0], atol=1e-12)  # optical z = forward
+        assert r.start_pose_world == Pose2D(0.0, 0.0, 0.0)
+    finally:
+        r.close()
+
+
+def test_straight_drive_with_accel_limit_and_exact_odometry(wall_world) -> None:
+    r = SimRobot(wall_world, options=EXACT)
+    try:
+        r.teleport(Pose2D(0.0, -4.0, math.pi))  # open floor behind the start
+        r.drive(1.0, 0.0)  # clipped to 0.22 m/s
+        r.step(5.0)
+        p = r.ground_truth_pose()
+        ramp = 0.22 / 2.5  # seconds to reach top speed
+        expected = 0.22 * 5.0 - 0.22 * ramp / 2
+        assert -p.x == pytest.approx(expected, abs=1e-3)
+        assert p.y == pytest.approx(-4.0, abs=1e-9)
+        odo = r.get_odometry()
+        assert odo.t == pytest.approx(5.0)
+        assert odo.pose.x == pytest.approx(expected, abs=1e-3)  # odom frame starts at identity
+        assert odo.v_mps == pytest.approx(0.22, abs=1e-6)
+        assert r.velocity == pytest.approx((0.22, 0.0))
+    finally:
+        r.close()
+
+
+def test_turn_in_place(wall_world) -> None:
+    r = SimRobot(wall_world, options=EXACT)
+    try:
+        r.drive(0.0, 1.0)
+        r.step(1.0)
+        ramp = 1.0 / 3.2
+        assert r.ground_truth_pose().yaw == pytest.approx(1.0 - ramp / 2, abs=3e-3)
+        assert r.ground_truth_pose().x == pytest.approx(0.0, abs=1e-9)
+        assert r.get_odometry().w_radps == pytest.approx(1.0)
+    finally:
+        r.close()
+
+
+def test_noisy_odometry_drifts_but_truth_is_deterministic(wall_world) -> None:
+    def run(seed: int):
+        r = SimRobot(wall_world, seed=seed)
+        r.teleport(Pose2D(0.0, -4.0, math.pi))
+        r.drive(0.2, 0.1)
+        r.step(6.0)
+        out = (r.ground_truth_pose(), r.get_odometry().pose)
+        r.close()
+        return out
+
+    (t1, o1), (t2, o2), (t3, o3) = run(1), run(1), run(2)
+    assert t1 == t2 and o1 == o2
+    assert o1 != o3
+    assert abs(o1.x - o3.x) < 0.05  # a few centimetres, not metres
+
+
+def test_collision_blocks_and_counts_onsets(wall_world) -> None:
+    r = SimRobot(wall_world, options=EXACT)
+    try:
+        r.drive(0.22, 0.0)
+        r.step(15.0)  # 3.3 m of wheel travel, the face is 2.5 m ahead
+        p = r.ground_truth_pose()
+        assert p.x == pytest.approx(2.5 - 0.10, abs=0.01)  # stopped at the face minus radius
+        assert r.collisions() == 1  # pushing on keeps one contact
+        assert r.get_odometry().pose.x > 3.0  # the wheels kept turning
+        r.drive(-0.22, 0.0)
+        r.step(1.0)
+        assert r.ground_truth_pose().x < 2.3
+        r.drive(0.22, 0.0)
+        r.step(3.0)
+        assert r.collisions() == 2
+    finally:
+        r.close()
+
+
+def test_frames_arrive_at_rate_on_the_sim_clock(wall_world) -> None:
+    r = SimRobot(wall_world)
+    try:
+        assert r.get_frame() is not None  # t = 0
+        assert r.get_frame() is None
+        r.step(0.05)
+        assert r.get_frame() is None  # 10 Hz: next frame at 0.1 s
+        r.step(0.05)
+        f = r.get_frame()
+        assert f is not None and f.t == pytest.approx(0.1)
+        r.step(0.35)  # frames at 0.2, 0.3, 0.4 are due: only the newest is returned
+        f = r.get_frame()
+        assert f is not None and f.t == pytest.approx(0.4)
+        assert r.get_frame() is None
+    finally:
+        r.close()
+
+
+def test_frames_are_deterministic(wall_world) -> None:
+    frames = []
+    for _ in range(2):
+        r = SimRobot(wall_world, seed=5, options=SimOptions(depth_noise_per_m2=0.002))
+        r.drive(0.1, 0.3)
+        r.step(0.5)
+        frames.append(r.get_frame())
+        r.close()
+    a, b = frames
+    assert a is not None and b is not None
+    assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth_m, b.depth_m)
+    assert np.array_equal(a.gt_labels, b.gt_labels)
+
+
+def test_obstacles_render_collide_and_move(wall_world) -> None:
+    r = SimRobot(wall_world, options=EXACT)
+    try:
+        oid = r.add_obstacle("box", 1.0, 0.0, (0.4, 2.0, 1.0), 0.0, int(Label.NONSTRUCTURAL))
+        _, depth, labels = r.render(r.ground_truth_pose())
+        assert labels[20, 32] == Label.NONSTRUCTURAL
+        assert depth[20, 32] == pytest.approx(0.8 - 0.04, abs=1e-4)
+        v, t, lab = r.scene_mesh()
+        assert t.max() < len(v) and len(lab) == len(t) and (lab == Label.NONSTRUCTURAL).sum() == 12
+        r.move_obstacle(oid, 1.5, 0.0)
+        _, depth, _ = r.render(r.ground_truth_pose())
+        assert depth[20, 32] == pytest.approx(1.3 - 0.04, abs=1e-4)
+        r.drive(0.22, 0.0)
+        r.step(10.0)
+        assert r.ground_truth_pose().x == pytest.approx(1.3 - 0.1, abs=0.01)
+        assert r.collisions() == 1
+    finally:
+        r.close()
+
+
+def test_waffle_pi_limits(wall_world) -> None:
+    from robots.spec import TurtleBot3Spec
+
+    r = SimRobot(wall_world, spec=TurtleBot3Spec.waffle_pi(), options=EXACT)
+    try:
+        r.drive(0.0, 5.0)
+        r.step(2.0)
+        assert r.velocity[1] == pytest.approx(1.82)
+    finally:
+        r.close()
