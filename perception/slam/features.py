@@ -1,0 +1,96 @@
+"""ORB keypoints with a scale pyramid, grid bucketing and depth lookup."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from perception.slam.types import SlamParams
+
+
+@dataclass(frozen=True, eq=False)
+class Features:
+    """Keypoints of one frame."""
+
+    uv: np.ndarray
+    """(N, 2) float64 pixel coordinates (u, v)."""
+    octave: np.ndarray
+    """(N,) int pyramid level."""
+    desc: np.ndarray
+    """(N, 32) uint8 ORB descriptors."""
+    depth_m: np.ndarray
+    """(N,) float64 depth at the keypoint, 0 where invalid (missing, out of range, on an edge)."""
+
+    def __len__(self) -> int:
+        return len(self.uv)
+
+
+def make_orb(params: SlamParams) -> cv2.ORB:
+    return cv2.ORB_create(  # type: ignore[attr-defined]
+        nfeatures=params.n_detect,
+        scaleFactor=params.scale_factor,
+        nlevels=params.n_levels,
+        edgeThreshold=19,
+        patchSize=19,
+        fastThreshold=params.fast_threshold,
+    )
+
+
+def bucket(
+    uv: np.ndarray, response: np.ndarray, shape: tuple[int, int], cell_px: int, n_keep: int
+) -> np.ndarray:
+    """Indices of at most ``n_keep`` keypoints spread over a grid: the strongest per cell first.
+
+    Each cell gets the same quota; cells with fewer corners leave their share to the others, so
+    weakly textured regions still contribute while strong ones cannot take every slot.
+    """
+    n = len(uv)
+    if n <= n_keep:
+        return np.arange(n)
+    h, w = shape
+    gw = max(1, int(np.ceil(w / cell_px)))
+    cell = (uv[:, 1] // cell_px).astype(np.int64) * gw + (uv[:, 0] // cell_px).astype(np.int64)
+    order = np.lexsort((-response, cell))
+    cell_sorted = cell[order]
+    starts = np.r_[0, np.flatnonzero(np.diff(cell_sorted)) + 1]
+    rank = np.arange(n) - np.repeat(starts, np.diff(np.r_[starts, n]))
+    # keep ranks round by round: all rank-0 keypoints, then rank-1, ... until n_keep
+    by_rank = np.lexsort((-response[order], rank))
+    return np.sort(order[by_rank[:n_keep]])
+
+
+def lookup_depth(depth_m: np.ndarray, uv: np.ndarray, params: SlamParams) -> np.ndarray:
+    """Depth (N,) at pixels, 0 where missing, out of range or on a depth discontinuity (3x3)."""
+    h, w = depth_m.shape
+    u = np.clip(np.rint(uv[:, 0]).astype(np.int64), 1, w - 2)
+    v = np.clip(np.rint(uv[:, 1]).astype(np.int64), 1, h - 2)
+    offs = np.array([-1, 0, 1])
+    patch = depth_m[v[:, None, None] + offs[None, :, None], u[:, None, None] + offs[None, None, :]]
+    patch = patch.reshape(len(uv), 9).astype(np.float64)
+    d = patch[:, 4]
+    lo, hi = patch.min(axis=1), patch.max(axis=1)
+    ok = (d >= params.depth_min_m) & (d <= params.depth_max_m) & (lo > 0)
+    ok &= (hi - lo) <= params.depth_edge_ratio * d
+    return np.where(ok, d, 0.0)
+
+
+def extract(orb: cv2.ORB, gray: np.ndarray, depth_m: np.ndarray, params: SlamParams) -> Features:
+    """ORB keypoints and descriptors of a grey image, bucketed, with their depths."""
+    kps, desc = orb.detectAndCompute(gray, None)
+    if desc is None or len(kps) == 0:
+        return Features(
+            np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros((0, 32), np.uint8), np.zeros(0)
+        )
+    uv = np.array([k.pt for k in kps], dtype=np.float64)
+    response = np.array([k.response for k in kps], dtype=np.float64)
+    octave = np.array([k.octave for k in kps], dtype=np.int64)
+    keep = bucket(uv, response, gray.shape[:2], params.grid_cell_px, params.n_features)
+    uv, octave, desc = uv[keep], octave[keep], desc[keep]
+    return Features(uv, octave, desc, lookup_depth(depth_m, uv, params))
+
+
+def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise Hamming distance between descriptor arrays of the same shape (..., 32)."""
+    return np.bitwise_count(np.bitwise_xor(a, b)).sum(axis=-1, dtype=np.int64)

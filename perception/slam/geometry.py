@@ -1,0 +1,175 @@
+"""SE(3) helpers and the robust pose-only refinement (Gauss-Newton, Huber) used by tracking."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """(3,) vector to its 3x3 cross-product matrix."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def so3_exp(phi: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) radians to a rotation matrix (Rodrigues)."""
+    theta = float(np.linalg.norm(phi))
+    if theta < 1e-10:
+        return np.eye(3) + skew(phi)
+    k = skew(phi / theta)
+    return np.eye(3) + np.sin(theta) * k + (1.0 - np.cos(theta)) * (k @ k)
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix to its rotation vector (3,) radians."""
+    cos = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
+    theta = float(np.arccos(cos))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-7:
+        return 0.5 * w
+    if np.pi - theta < 1e-4:
+        # near pi: the axis from the symmetric part
+        axis = np.sqrt(np.maximum((np.diag(R) + 1.0) * 0.5, 0.0))
+        i = int(np.argmax(axis))
+        axis = (R[:, i] + R[i, :]) * 0.5
+        axis /= np.linalg.norm(axis)
+        if np.dot(axis, w) < 0:
+            axis = -axis
+        return axis * theta
+    return w * (theta / (2.0 * np.sin(theta)))
+
+
+def se3_exp(xi: np.ndarray) -> np.ndarray:
+    """Twist (rho (3,), phi (3,)) to a 4x4 transform; translation applied as-is (first order)."""
+    T = np.eye(4)
+    T[:3, :3] = so3_exp(xi[3:])
+    T[:3, 3] = xi[:3]
+    return T
+
+
+def inv(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform."""
+    Ti = np.eye(4)
+    R = T[:3, :3]
+    Ti[:3, :3] = R.T
+    Ti[:3, 3] = -R.T @ T[:3, 3]
+    return Ti
+
+
+def rotation_angle(R: np.ndarray) -> float:
+    """Angle of a rotation matrix (radians)."""
+    return float(np.arccos(np.clip((np.trace(R[:3, :3]) - 1.0) * 0.5, -1.0, 1.0)))
+
+
+def pose_delta(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
+    """Translation (m) and rotation (rad) between two 4x4 poses."""
+    D = inv(T_a) @ T_b
+    return float(np.linalg.norm(D[:3, 3])), rotation_angle(D[:3, :3])
+
+
+def transform(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """Apply a 4x4 transform to points (N, 3)."""
+    return xyz @ T[:3, :3].T + T[:3, 3]
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole intrinsics plus the virtual stereo baseline of RGB-D residuals."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    bf: float
+    """Virtual baseline times fx (pixel * metre): the right-image u is ``u - bf / z``."""
+
+
+def refine_pose(
+    T_cam_map: np.ndarray,
+    xyz_map: np.ndarray,
+    uv: np.ndarray,
+    depth_m: np.ndarray,
+    sigma_px: np.ndarray,
+    cam: Camera,
+    huber_px: float,
+    chi2_gate: float,
+    rounds: int = 3,
+    iterations: int = 6,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Robust pose-only refinement of ``T_cam_map`` (map -> camera) against fixed map points.
+
+    Residuals per point: reprojection (u, v) and, where ``depth_m > 0``, the virtual right-image
+    coordinate ``u - bf/z``, each scaled by ``1 / sigma_px`` (the keypoint's pyramid scale). As in
+    ORB-SLAM, ``rounds`` passes re-classify outliers with ``chi2_gate`` and optimise on inliers.
+    Returns the refined pose and the inlier mask (N,).
+    """
+    T = T_cam_map.copy()
+    n = len(xyz_map)
+    inlier = np.ones(n, dtype=bool)
+    has_d = depth_m > 0
+    ur_meas = uv[:, 0] - cam.bf / np.where(has_d, depth_m, 1.0)
+    w_info = 1.0 / sigma_px**2
+    for r in range(rounds):
+        for _ in range(iterations):
+            pc = transform(T, xyz_map)
+            z = pc[:, 2]
+            ok = inlier & (z > 1e-3)
+            if ok.sum() < 6:
+                return T, np.zeros(n, dtype=bool)
+            x, y, zz = pc[ok, 0], pc[ok, 1], z[ok]
+            iz = 1.0 / zz
+            u = cam.fx * x * iz + cam.cx
+            v = cam.fy * y * iz + cam.cy
+            m = int(ok.sum())
+            # rows (u, v, ur) of d(residual)/d(xi), xi = (rho, phi) left-perturbing the pose:
+            # d(pc)/d(xi) = [I, -[pc]x]
+            a, b = cam.fx * iz, cam.fy * iz
+            J = np.zeros((m, 3, 6))
+            J[:, 0, 0] = a
+            J[:, 0, 2] = -a * x * iz
+            J[:, 0, 3] = -a * x * y * iz
+            J[:, 0, 4] = a * (zz + x * x * iz)
+            J[:, 0, 5] = -a * y
+            J[:, 1, 1] = b
+            J[:, 1, 2] = -b * y * iz
+            J[:, 1, 3] = -b * (zz + y * y * iz)
+            J[:, 1, 4] = b * x * y * iz
+            J[:, 1, 5] = b * x
+            c = cam.bf * iz * iz
+            J[:, 2, :] = J[:, 0, :]
+            J[:, 2, 2] += c
+            J[:, 2, 3] += c * y
+            J[:, 2, 4] -= c * x
+            e = np.stack([u - uv[ok, 0], v - uv[ok, 1], (u - cam.bf * iz) - ur_meas[ok]], axis=1)
+            d_ok = has_d[ok]
+            e[~d_ok, 2] = 0.0
+            J[~d_ok, 2, :] = 0.0
+            w = w_info[ok]
+            chi = np.sqrt(np.sum(e * e, axis=1) * w)
+            hub = np.where(chi <= huber_px, 1.0, huber_px / np.maximum(chi, 1e-12))
+            Jf = J.reshape(3 * m, 6)
+            wf = np.repeat(w * hub, 3)
+            Jw = Jf * wf[:, None]
+            H = Jw.T @ Jf
+            g = Jw.T @ e.reshape(-1)
+            try:
+                dx = -np.linalg.solve(H + 1e-9 * np.eye(6), g)
+            except np.linalg.LinAlgError:
+                return T, np.zeros(n, dtype=bool)
+            T = se3_exp(dx) @ T
+            if np.linalg.norm(dx) < 1e-6:
+                break
+        # re-classify every point with the current pose
+        pc = transform(T, xyz_map)
+        z = np.maximum(pc[:, 2], 1e-3)
+        u = cam.fx * pc[:, 0] / z + cam.cx
+        v = cam.fy * pc[:, 1] / z + cam.cy
+        e2 = (u - uv[:, 0]) ** 2 + (v - uv[:, 1]) ** 2
+        e2 = e2 + np.where(has_d, ((u - cam.bf / z) - ur_meas) ** 2, 0.0)
+        chi2 = e2 * w_info
+        gate = np.where(has_d, chi2_gate, chi2_gate * 5.991 / 7.815)
+        inlier = (chi2 < gate) & (pc[:, 2] > 1e-3)
+        if r == rounds - 2:
+            huber_px = 1e9  # last round: plain least squares on the inliers
+    return T, inlier

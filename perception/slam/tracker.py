@@ -1,0 +1,419 @@
+"""The RGB-D SLAM front end: tracking against a local map, keyframes, BA hand-off, relocalisation."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from perception.camera import CameraIntrinsics, RgbdFrame, backproject
+from perception.slam import bundle
+from perception.slam.features import Features, extract, make_orb
+from perception.slam.geometry import (
+    Camera,
+    inv,
+    pose_delta,
+    refine_pose,
+    so3_exp,
+    so3_log,
+    transform,
+)
+from perception.slam.mapstore import Keyframe, KeyframeStore, MapPoints
+from perception.slam.matching import in_frustum, match_descriptors, match_projection, pnp_ransac
+from perception.slam.types import SlamParams, TrackingState, TrackResult
+from robots.port import Pose2D
+
+_Tracked = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""(T_map_cam, keypoint indices, point ids, ids of the points in the frustum)."""
+
+
+class Slam:
+    """Feature-based RGB-D SLAM with persistent map-point ids (ORB-SLAM's RGB-D mode in spirit).
+
+    With ``T_base_cam`` the map frame is base_footprint at the first frame, so
+    ``T_map_cam(0) = T_base_cam``; wheel odometry passed to ``track`` then predicts the motion.
+    """
+
+    def __init__(
+        self,
+        K: CameraIntrinsics,
+        params: SlamParams | None = None,
+        T_base_cam: np.ndarray | None = None,
+    ) -> None:
+        self.K = K
+        self.params = params or SlamParams()
+        self.T_base_cam = None if T_base_cam is None else np.asarray(T_base_cam, dtype=np.float64)
+        p = self.params
+        self.cam = Camera(K.fx, K.fy, K.cx, K.cy, p.virtual_baseline_m * K.fx)
+        self.points = MapPoints()
+        self.keyframes = KeyframeStore()
+        self._orb = make_orb(p)
+        self._sigma = p.scale_factor ** np.arange(p.n_levels, dtype=np.float64)
+        self._ba = bundle.BaRunner(p.ba_async)
+        self._culled: list[np.ndarray] = []
+        self._frames: list[tuple[float, int, np.ndarray]] = []
+        """(t, reference keyframe, T_kf_cam) per tracked frame: poses follow BA corrections."""
+        self._last_t: float | None = None
+        self._last_T: np.ndarray | None = None
+        self._last_ok_t: float | None = None
+        self._vel: tuple[np.ndarray, float] | None = None
+        """(twist (6,) per second as (v, w) in the camera frame, from the last two frames)."""
+        self._odom_at_last: Pose2D | None = None
+        self._lost = False
+        self._ref_kf: Keyframe | None = None
+        self._since_kf = 0
+        self.stats = {"frames": 0, "tracked": 0, "lost": 0, "relocalised": 0, "ba_runs": 0}
+
+    # ------------------------------------------------------------------ public API
+
+    def track(self, frame: RgbdFrame, odom: Pose2D | None = None) -> TrackResult:
+        """Place one frame in the map (and grow the map); never returns a guessed pose."""
+        self._check(frame)
+        self._apply_ba(self._ba.poll())
+        self._last_t = frame.t
+        self.stats["frames"] += 1
+        gray = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY)
+        feats = extract(self._orb, gray, frame.depth_m, self.params)
+        if len(self.keyframes) == 0:
+            return self._initialise(frame.t, feats, odom)
+        pred, good = self._predict(frame.t, odom)
+        tracked = self._track_local_map(feats, pred, good)
+        if tracked is None:
+            tracked = self._relocalise(feats, pred)
+            if tracked is not None:
+                self.stats["relocalised"] += 1
+        if (
+            tracked is not None
+            and good
+            and pose_delta(pred, tracked[0])[0] > self.params.max_jump_m
+        ):
+            tracked = None  # a jump the robot cannot make: a wrong association, not a pose
+        if tracked is None:
+            self._lost = True
+            self._vel = None
+            self.stats["lost"] += 1
+            return self._result(frame.t, TrackingState.LOST, None, feats, None, False)
+        T, kp, pid, seen = tracked
+        self.points.n_visible[seen] += 1
+        self.points.n_found[pid] += 1
+        self._update_motion(frame.t, T, odom)
+        self.stats["tracked"] += 1
+        is_kf = self._need_keyframe(T, len(pid))
+        if is_kf:
+            self._insert_keyframe(frame.t, T, feats, kp, pid)
+        ref = self._ref_kf
+        assert ref is not None
+        self._frames.append((frame.t, ref.index, np.eye(4) if is_kf else inv(ref.T_map_cam) @ T))
+        return self._result(frame.t, TrackingState.OK, T, feats, (kp, pid), is_kf)
+
+    def map_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ids (M,) and map-frame positions (M, 3) of all live map points."""
+        ids = self.points.alive_ids()
+        return ids, self.points.xyz[ids].copy()
+
+    def pop_culled_ids(self) -> np.ndarray:
+        """Ids culled since the last call (the mission drops their votes)."""
+        out = np.concatenate(self._culled) if self._culled else np.zeros(0, np.int64)
+        self._culled = []
+        return out.astype(np.int64)
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stamps (N,) and T_map_cam (N, 4, 4) of every tracked frame, with BA corrections."""
+        if not self._frames:
+            return np.zeros(0), np.zeros((0, 4, 4))
+        stamps = np.array([f[0] for f in self._frames])
+        kfs = self.keyframes.frames
+        poses = np.array([kfs[k].T_map_cam @ T_rel for _, k, T_rel in self._frames])
+        return stamps, poses
+
+    def finish(self) -> None:
+        """Wait for a running BA and apply it (offline use, before reading the trajectory)."""
+        self._apply_ba(self._ba.poll(wait=True))
+
+    def close(self) -> None:
+        """Stop the BA worker; safe to call twice."""
+        self._ba.close()
+
+    # ------------------------------------------------------------------ steps
+
+    def _check(self, frame: RgbdFrame) -> None:
+        h, w = self.K.height, self.K.width
+        if frame.rgb.shape != (h, w, 3) or frame.depth_m.shape != (h, w):
+            raise ValueError(
+                f"frame t={frame.t:.6f}: rgb {frame.rgb.shape} / depth {frame.depth_m.shape} "
+                f"differ from the camera's {w}x{h}"
+            )
+        if self._last_t is not None and frame.t <= self._last_t:
+            raise ValueError(
+                f"frame t={frame.t:.6f}: not after the previous frame ({self._last_t:.6f})"
+            )
+
+    def _initialise(self, t: float, feats: Features, odom: Pose2D | None) -> TrackResult:
+        if int((feats.depth_m > 0).sum()) < self.params.min_init_points:
+            return self._result(t, TrackingState.INITIALISING, None, feats, None, False)
+        T0 = np.eye(4) if self.T_base_cam is None else self.T_base_cam.copy()
+        kf = self._insert_keyframe(
+            t, T0, feats, np.zeros(0, np.int64), np.zeros(0, np.int64), init=True
+        )
+        self._update_motion(t, T0, odom)
+        self._frames.append((t, kf.index, np.eye(4)))
+        self.stats["tracked"] += 1
+        kp = np.flatnonzero(kf.point_ids >= 0)
+        return self._result(t, TrackingState.OK, T0, feats, (kp, kf.point_ids[kp]), True)
+
+    def _predict(self, t: float, odom: Pose2D | None) -> tuple[np.ndarray, bool]:
+        """Predicted T_map_cam and whether it is trustworthy (the previous frame was tracked)."""
+        assert self._last_T is not None and self._last_ok_t is not None
+        T = self._last_T
+        if odom is not None and self._odom_at_last is not None and self.T_base_cam is not None:
+            D_base = inv(self._odom_at_last.T()) @ odom.T()
+            return T @ inv(self.T_base_cam) @ D_base @ self.T_base_cam, not self._lost
+        if self._lost or self._vel is None:
+            return T.copy(), False
+        twist, _ = self._vel
+        dt = t - self._last_ok_t
+        D = np.eye(4)
+        D[:3, :3] = so3_exp(twist[3:] * dt)
+        D[:3, 3] = twist[:3] * dt
+        return T @ D, True
+
+    def _update_motion(self, t: float, T: np.ndarray, odom: Pose2D | None) -> None:
+        if self._last_T is not None and self._last_ok_t is not None and not self._lost:
+            dt = t - self._last_ok_t
+            if dt > 1e-6:
+                D = inv(self._last_T) @ T
+                self._vel = (np.r_[D[:3, 3], so3_log(D[:3, :3])] / dt, dt)
+        self._last_T, self._last_ok_t = T, t
+        self._odom_at_last = odom
+        self._lost = False
+
+    def _track_local_map(self, feats: Features, T_guess: np.ndarray, good: bool) -> _Tracked | None:
+        p = self.params
+        if len(feats) < p.min_inliers:
+            return None
+        tree = cKDTree(feats.uv)
+        radii = [p.search_radius_px, p.wide_radius_px] if good else [p.wide_radius_px]
+        for r in radii:
+            first = self._project_refine(feats, tree, T_guess, r)
+            if first is None:
+                continue
+            # second pass from the refined pose: a tight window picks up the rest of the local map
+            second = self._project_refine(feats, tree, first[0], 0.5 * p.search_radius_px)
+            if second is not None and len(second[2]) >= len(first[2]):
+                return second
+            return first
+        return None
+
+    def _project_refine(
+        self, feats: Features, tree: cKDTree, T_guess: np.ndarray, radius: float
+    ) -> _Tracked | None:
+        p = self.params
+        fr = in_frustum(self.points, inv(T_guess), self.cam, (self.K.width, self.K.height), p)
+        kp, pid = match_projection(fr, feats, self.points, p, radius, tree)
+        if len(kp) < p.min_inliers:
+            return None
+        return self._refine(feats, T_guess, kp, pid, fr.ids)
+
+    def _refine(
+        self,
+        feats: Features,
+        T_guess: np.ndarray,
+        kp: np.ndarray,
+        pid: np.ndarray,
+        seen: np.ndarray,
+    ) -> _Tracked | None:
+        p = self.params
+        T_cm, inl = refine_pose(
+            inv(T_guess),
+            self.points.xyz[pid],
+            feats.uv[kp],
+            feats.depth_m[kp],
+            self._sigma[feats.octave[kp]],
+            self.cam,
+            p.huber_px,
+            p.inlier_chi2,
+        )
+        if int(inl.sum()) < p.min_inliers:
+            return None
+        return inv(T_cm), kp[inl], pid[inl], seen
+
+    def _relocalise(self, feats: Features, T_guess: np.ndarray) -> _Tracked | None:
+        """PnP-RANSAC against the points of the keyframes nearest to the predicted pose."""
+        p = self.params
+        tree = cKDTree(feats.uv) if len(feats) else None
+        for kf in self.keyframes.nearest(T_guess, p.reloc_keyframes):
+            ids = kf.point_ids[kf.point_ids >= 0]
+            ids = ids[self.points.alive[ids]]
+            q, r = match_descriptors(feats, self.points.desc[ids], p)
+            if len(q) < p.reloc_min_inliers:
+                continue
+            sol = pnp_ransac(self.points.xyz[ids[r]], feats.uv[q], self.K.K(), p.reloc_min_inliers)
+            if sol is None or tree is None:
+                continue
+            T = inv(sol[0])
+            first = self._refine(feats, T, q[sol[1]], ids[r][sol[1]], ids)
+            if first is None:
+                continue
+            second = self._project_refine(feats, tree, first[0], p.search_radius_px)
+            if second is not None and len(second[2]) >= p.reloc_min_inliers:
+                return second
+        return None
+
+    # ------------------------------------------------------------------ mapping
+
+    def _need_keyframe(self, T: np.ndarray, n_inliers: int) -> bool:
+        """ORB-SLAM's policy: the view has drifted from the reference keyframe's, and time or
+        tracking weakness (or plain motion) says now."""
+        p = self.params
+        self._since_kf += 1
+        ref = self._ref_kf
+        assert ref is not None
+        ref_ids = ref.point_ids[ref.point_ids >= 0]
+        ref_ids = ref_ids[self.points.alive[ref_ids]]
+        if len(self.keyframes) > 2:
+            ref_ids = ref_ids[self.points.n_obs[ref_ids] >= 2]
+        ref_n = len(ref_ids)
+        dt, dr = pose_delta(ref.T_map_cam, T)
+        drifted = n_inliers < p.kf_tracked_ratio * ref_n or n_inliers < p.kf_min_inliers
+        when = (
+            self._since_kf >= p.kf_max_frames
+            or (self._since_kf >= p.kf_min_frames and not self._ba.busy)
+            or n_inliers < 0.25 * ref_n
+        )
+        moved = dt > p.kf_translation_m or dr > p.kf_rotation_rad
+        return (drifted and when) or (moved and self._since_kf >= p.kf_min_frames)
+
+    def _insert_keyframe(
+        self,
+        t: float,
+        T: np.ndarray,
+        feats: Features,
+        kp: np.ndarray,
+        pid: np.ndarray,
+        init: bool = False,
+    ) -> Keyframe:
+        p = self.params
+        pts = self.points
+        point_ids = np.full(len(feats), -1, np.int64)
+        point_ids[kp] = pid
+        pts.desc[pid] = feats.desc[kp]
+        pts.n_obs[pid] += 1
+        free = np.flatnonzero((point_ids < 0) & (feats.depth_m > 0))
+        limit = len(feats) if init else p.max_new_points
+        free = free[np.argsort(feats.depth_m[free], kind="stable")[:limit]]  # nearest first
+        index = len(self.keyframes)
+        if len(free):
+            xyz_c = backproject(feats.uv[free, 0], feats.uv[free, 1], feats.depth_m[free], self.K)
+            point_ids[free] = pts.add(
+                transform(T, xyz_c), feats.desc[free], T[:3, 3], feats.octave[free], index
+            )
+        kf = Keyframe(index, t, T.copy(), feats, point_ids)
+        self.keyframes.add(kf)
+        self._ref_kf = kf
+        self._since_kf = 0
+        culled = pts.cull(p.cull_min_visible, p.cull_min_found_ratio)
+        if len(culled):
+            self._culled.append(culled)
+        if not init and not self._ba.busy and p.ba_window >= 2:
+            problem = self._ba_problem(kf)
+            if problem is not None and self._ba.submit(problem):
+                self.stats["ba_runs"] += 1
+                self._apply_ba(self._ba.poll())  # inline mode: done already
+        return kf
+
+    def _ba_problem(self, kf: Keyframe) -> bundle.BaProblem | None:
+        p = self.params
+        window = self.keyframes.local_window(kf, p.ba_window)
+        if len(window) < 2:
+            return None
+        win_idx = {f.index for f in window}
+        ids = np.concatenate([f.point_ids[f.point_ids >= 0] for f in window])
+        ids = np.unique(ids)
+        ids = ids[self.points.alive[ids]]
+        if len(ids) == 0:
+            return None
+        covis: dict[int, int] = {}
+        for f in window:
+            for j, c in f.covis.items():
+                if j not in win_idx:
+                    covis[j] = covis.get(j, 0) + c
+        fixed_idx = sorted(covis, key=lambda j: -covis[j])[: p.ba_window]
+        frames = window + [self.keyframes.frames[j] for j in fixed_idx]
+        fixed = np.array([f.index not in win_idx for f in frames])
+        if not fixed.any() or 0 in win_idx:
+            fixed[int(np.argmin([f.index for f in frames]))] = True  # the gauge
+        o_kf, o_pt, o_uv, o_ur, o_sig = [], [], [], [], []
+        for row, f in enumerate(frames):
+            has = f.point_ids >= 0
+            k_idx = np.flatnonzero(has)
+            pos = np.searchsorted(ids, f.point_ids[k_idx])
+            pos = np.minimum(pos, len(ids) - 1)
+            keep = ids[pos] == f.point_ids[k_idx]
+            k_idx, pos = k_idx[keep], pos[keep]
+            d = f.feats.depth_m[k_idx]
+            o_kf.append(np.full(len(k_idx), row))
+            o_pt.append(pos)
+            o_uv.append(f.feats.uv[k_idx])
+            o_ur.append(
+                np.where(
+                    d > 0, f.feats.uv[k_idx, 0] - self.cam.bf / np.where(d > 0, d, 1.0), np.nan
+                )
+            )
+            o_sig.append(self._sigma[f.feats.octave[k_idx]])
+        return bundle.BaProblem(
+            kf_index=np.array([f.index for f in frames]),
+            poses=np.array([f.T_map_cam for f in frames]),
+            fixed=fixed,
+            point_ids=ids,
+            xyz=self.points.xyz[ids].copy(),
+            obs_kf=np.concatenate(o_kf),
+            obs_pt=np.concatenate(o_pt),
+            obs_uv=np.concatenate(o_uv),
+            obs_ur=np.concatenate(o_ur),
+            obs_sigma=np.concatenate(o_sig),
+            cam=(self.cam.fx, self.cam.fy, self.cam.cx, self.cam.cy, self.cam.bf),
+            iterations=p.ba_iterations,
+        )
+
+    def _apply_ba(self, res: bundle.BaResult | None) -> None:
+        if res is None:
+            return
+        kfs = self.keyframes.frames
+        old = np.array([kfs[i].T_map_cam for i in res.kf_index])
+        moves = [pose_delta(a, b) for a, b in zip(old, res.poses)]
+        if res.error_after > res.error_before or max(m[0] for m in moves) > 0.3:
+            return  # diverged: keep the map as it was
+        for i, T in zip(res.kf_index, res.poses):
+            kfs[int(i)].T_map_cam = T
+        alive = self.points.alive[res.point_ids]
+        self.points.xyz[res.point_ids[alive]] = res.xyz[alive]
+        # keep the live pose consistent with its reference keyframe's correction
+        if self._ref_kf is not None and self._last_T is not None:
+            hit = np.flatnonzero(res.kf_index == self._ref_kf.index)
+            if len(hit):
+                corr = res.poses[hit[0]] @ inv(old[hit[0]])
+                self._last_T = corr @ self._last_T
+
+    def _result(
+        self,
+        t: float,
+        state: TrackingState,
+        T: np.ndarray | None,
+        feats: Features,
+        obs: tuple[np.ndarray, np.ndarray] | None,
+        is_kf: bool,
+    ) -> TrackResult:
+        if obs is None:
+            kp, pid = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        else:
+            kp, pid = obs
+        return TrackResult(
+            t=t,
+            state=state,
+            T_map_cam=None if T is None else T.copy(),
+            point_ids=pid.astype(np.int64),
+            pixels=feats.uv[kp].astype(np.float32).reshape(-1, 2),
+            xyz=self.points.xyz[pid].copy().reshape(-1, 3),
+            is_keyframe=is_kf,
+            n_inliers=len(pid),
+        )

@@ -1,0 +1,113 @@
+"""What the SLAM gives the mission every frame, and the knobs that tune it."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class TrackingState(enum.Enum):
+    """Where the tracker stands after a frame."""
+
+    INITIALISING = "initialising"
+    """No map yet (no frame with enough features of valid depth so far)."""
+    OK = "ok"
+    """Pose estimated against the map; ``T_map_cam`` is set."""
+    LOST = "lost"
+    """The frame could not be placed in the map; ``T_map_cam`` is None, never a guess."""
+
+
+@dataclass(frozen=True, eq=False)
+class TrackResult:
+    """The outcome of one ``Slam.track`` call."""
+
+    t: float
+    """Frame timestamp (seconds)."""
+    state: TrackingState
+    T_map_cam: np.ndarray | None
+    """(4, 4) camera optical frame in the map frame; None unless ``state`` is OK."""
+    point_ids: np.ndarray
+    """(N,) int64 ids of the map points observed in this frame (inliers only)."""
+    pixels: np.ndarray
+    """(N, 2) float32 (u, v) where they were observed."""
+    xyz: np.ndarray
+    """(N, 3) float64 their positions in the map frame."""
+    is_keyframe: bool
+    n_inliers: int
+
+
+@dataclass(frozen=True)
+class SlamParams:
+    """Tuning of the RGB-D SLAM; defaults fit a 640x480 camera at 10-30 fps."""
+
+    n_features: int = 1000
+    """ORB keypoints kept per frame after grid bucketing."""
+    n_detect: int = 1500
+    """ORB keypoints detected before bucketing (the strongest per cell are kept)."""
+    scale_factor: float = 1.2
+    """ORB pyramid scale between levels."""
+    n_levels: int = 8
+    """ORB pyramid levels."""
+    fast_threshold: int = 12
+    """FAST corner threshold; low so that weakly textured cells still yield corners."""
+    grid_cell_px: int = 40
+    """Side of the bucketing cells (pixels)."""
+    depth_min_m: float = 0.15
+    """Nearest valid depth."""
+    depth_max_m: float = 8.0
+    """Farthest depth used for new map points (the sensor's useful range)."""
+    depth_edge_ratio: float = 0.05
+    """A keypoint's depth is rejected when its 3x3 neighbourhood spreads more than this fraction."""
+    virtual_baseline_m: float = 0.5
+    """Baseline of the virtual stereo pair that turns depth into a pixel residual (ORB-SLAM RGB-D);
+    wide, so a 1 px disparity sigma means ~z^2/(0.5 fx) of depth, near a Kinect's real noise."""
+    search_radius_px: float = 12.0
+    """Projection-matching window at pyramid level 0 after a good prediction."""
+    wide_radius_px: float = 40.0
+    """Window after a poor prediction (previous frame lost or few matches)."""
+    max_desc_dist: int = 64
+    """Hamming gate for a descriptor match (of 256 bits)."""
+    ratio: float = 0.85
+    """Best / second-best descriptor distance ratio among a point's candidates."""
+    depth_gate_ratio: float = 0.1
+    """A match is rejected when measured and predicted depth differ by more than this fraction."""
+    min_inliers: int = 25
+    """Fewer inliers than this and the frame is LOST."""
+    min_init_points: int = 80
+    """Keypoints with valid depth needed to start the map."""
+    huber_px: float = 2.45
+    """Huber threshold of the pose refinement (sqrt of chi2 5.99 at 1 px sigma)."""
+    inlier_chi2: float = 7.815
+    """Chi-square gate (3 dof) of an inlier after refinement, in level-scaled pixels squared."""
+    max_jump_m: float = 0.5
+    """A pose that jumps farther than this from a good prediction is rejected as wrong."""
+    kf_max_frames: int = 20
+    """A keyframe is due after this many frames once the view has drifted from the last one."""
+    kf_min_frames: int = 3
+    """Frames between keyframes at least (unless tracking is weak)."""
+    kf_tracked_ratio: float = 0.75
+    """Insert a keyframe when inliers fall below this share of the reference keyframe's."""
+    kf_min_inliers: int = 150
+    """Insert a keyframe when inliers fall below this count."""
+    kf_translation_m: float = 0.15
+    """Insert a keyframe after this much motion from the last one."""
+    kf_rotation_rad: float = 0.17
+    """Insert a keyframe after this much rotation from the last one."""
+    max_new_points: int = 400
+    """New map points per keyframe at most."""
+    ba_window: int = 6
+    """Keyframes optimised by local bundle adjustment (older covisible ones held fixed; < 2: no BA)."""
+    ba_iterations: int = 8
+    """Levenberg-Marquardt iterations per local bundle adjustment."""
+    ba_async: bool = True
+    """Run local BA in a worker process so it never holds a frame up (False: inline, for tests)."""
+    cull_min_found_ratio: float = 0.25
+    """Points found in fewer than this share of the frames that should have seen them are culled."""
+    cull_min_visible: int = 10
+    """Visibility count after which the found ratio is judged."""
+    reloc_keyframes: int = 8
+    """Keyframes tried per relocalisation attempt (nearest to the predicted pose first)."""
+    reloc_min_inliers: int = 40
+    """PnP inliers needed to accept a relocalisation."""
