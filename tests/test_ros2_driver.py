@@ -86,7 +86,9 @@ def test_frames_pair_by_stamp_and_commands_are_clipped(probe: TopicProbe) -> Non
         probe.publish_sensors(5.0, rgb=rgb, depth_mm=depth_mm)
         assert wait_until(lambda: robot._in.frame is not None and robot._in.frame.t == 5.0, 3.0)
         frame = robot.get_frame()
-        assert frame is not None and frame.t == pytest.approx(5.0)
+        # wall clock: the mission's clock starts at setup, stamps move with it
+        assert robot.clock_offset_s > 1e9 and 0.0 < robot.now() < 5.0
+        assert frame is not None and frame.t == pytest.approx(5.0 - robot.clock_offset_s)
         np.testing.assert_array_equal(frame.rgb, rgb)
         assert frame.depth_m[0, 0] == 0.0 and frame.depth_m[1, 1] == pytest.approx(2.345)
         assert robot.get_frame() is None  # each frame is returned once

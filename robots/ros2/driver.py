@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import atexit
 import collections
+import dataclasses
 import math
 import signal
 import threading
@@ -114,6 +115,9 @@ class Ros2Robot(Robot):
         self.cmd_sent: list[tuple[float, float, float]] = []
         """(wall time, v, w) of the last published commands (bounded), for latency checks."""
         self._closed = False
+        self.clock_offset_s = 0.0
+        """Subtracted from ROS time in ``now()`` and stamps: the wall time at ``setup()`` (so a
+        mission's clock starts near 0 as in sim), or 0 under ``use_sim_time``."""
         self._node: Any = None
         self._context: Any = None
         self._executor: Any = None
@@ -168,6 +172,8 @@ class Ros2Robot(Robot):
         if cfg.use_sim_time is None and node.count_publishers("/clock") > 0:
             node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
             self._wait(lambda: self.now() > 0.0, 2.0)
+        if not node.get_parameter("use_sim_time").value:
+            self.clock_offset_s = self._ros_now()
 
     def _start_thread(self, target: Any, name: str) -> None:
         th = threading.Thread(target=target, name=name, daemon=True)
@@ -323,10 +329,14 @@ class Ros2Robot(Robot):
                 self._tripped = False
 
     # --- the port -----------------------------------------------------------------------------
+    def _ros_now(self) -> float:
+        return self._node.get_clock().now().nanoseconds * 1e-9
+
     def now(self) -> float:
+        """ROS time (sim time under ``use_sim_time``) minus ``clock_offset_s``."""
         if self._node is None:
             return 0.0
-        return self._node.get_clock().now().nanoseconds * 1e-9
+        return self._ros_now() - self.clock_offset_s
 
     def step(self, dt_s: float) -> None:
         """Wait until ``dt_s`` has passed on the node clock (sim time under ``use_sim_time``)."""
@@ -342,19 +352,24 @@ class Ros2Robot(Robot):
             frame, self._in.frame = self._in.frame, None
             if frame is not None:
                 self._in.frames_returned += 1
-        return frame
+        if frame is None or self.clock_offset_s == 0.0:
+            return frame
+        return dataclasses.replace(frame, t=frame.t - self.clock_offset_s)
 
     def frame_receipt_wall(self, t: float) -> float | None:
-        """Wall time (``time.time``) at which the frame stamped ``t`` was complete here."""
+        """Wall time (``time.time``) at which the frame ``get_frame()`` gave with time ``t`` was
+        complete here."""
         with self._in.lock:
-            return self._in.rx_frame_wall.get(t)
+            return self._in.rx_frame_wall.get(t + self.clock_offset_s)
 
     def get_odometry(self) -> Odometry:
         with self._in.lock:
             odom = self._in.odom
         if odom is None:
             return Odometry(self.now(), Pose2D(0.0, 0.0, 0.0), 0.0, 0.0)
-        return odom
+        if self.clock_offset_s == 0.0:
+            return odom
+        return dataclasses.replace(odom, t=odom.t - self.clock_offset_s)
 
     def drive(self, v_mps: float, w_radps: float) -> None:
         """Clip to the robot's limits and publish; zero while the watchdog holds the robot."""

@@ -198,12 +198,71 @@ class InspectionPublisher:
         """The driver destroys the node; nothing to do here."""
 
 
+class TeeViz:
+    """Sends every live-view call (``executive.viz.MissionViz`` protocol) to several sinks, e.g.
+    the rerun view and the ``/inspection/*`` publishers; a failing sink never stops the others."""
+
+    def __init__(self, *sinks: Any) -> None:
+        self.sinks = [s for s in sinks if s is not None]
+        first = self.sinks[0] if self.sinks else None
+        self.mode = getattr(first, "mode", "off")
+        self.address = getattr(first, "address", None)
+
+    def _call(self, name: str, *args: Any) -> None:
+        for sink in self.sinks:
+            fn = getattr(sink, name, None)
+            if fn is None:
+                continue
+            try:
+                fn(*args)
+            except Exception:  # the live view must never stop a mission
+                pass
+
+    def log_frame(self, t: float, frame: Any, labels: np.ndarray | None = None) -> None:
+        self._call("log_frame", t, frame, labels)
+
+    def log_pose(self, t: float, pose_map: Any) -> None:
+        self._call("log_pose", t, pose_map)
+
+    def log_map(
+        self,
+        t: float,
+        points_xyz: np.ndarray | None,
+        point_labels: np.ndarray | None,
+        columns: Sequence[Any],
+        goals: Sequence[Any],
+    ) -> None:
+        self._call("log_map", t, points_xyz, point_labels, columns, goals)
+
+    def log_nav(self, t: float, path: np.ndarray | None, v: float, w: float) -> None:
+        self._call("log_nav", t, path, v, w)
+
+    def log_tree(self, t: float, unicode_text: str, statuses: Mapping[str, str]) -> None:
+        self._call("log_tree", t, unicode_text, statuses)
+
+    def log_capture(self, t: float, rgb: np.ndarray, meta: Mapping[str, Any]) -> None:
+        self._call("log_capture", t, rgb, meta)
+
+    def log_world_truth(self, world: Any, map_to_world: Any) -> None:
+        self._call("log_world_truth", world, map_to_world)
+
+    def close(self) -> None:
+        self._call("close")
+
+    def __enter__(self) -> TeeViz:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 __all__ = [
     "CAPTURES_TOPIC",
     "MAP_TOPIC",
     "PATH_TOPIC",
     "TREE_TOPIC",
     "InspectionPublisher",
+    "TeeViz",
     "build_map_markers",
     "build_path",
 ]
