@@ -167,11 +167,11 @@ class RateController(PortsMixin, py_trees.decorators.Decorator):
         self._first = True
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
-        if self.status != Status.RUNNING:
+        if self.status == Status.INVALID:  # Nav2: restart the period only when halted (IDLE)
             self.initialise()
         now = mission_now()
         due = self._first or self.decorated.status == Status.RUNNING
-        due = due or now - self._start_s >= self.period_s
+        due = due or now - self._start_s >= self.period_s - 1e-9
         if due:
             self._first = False
             yield from self.decorated.tick()
@@ -327,7 +327,7 @@ class Timeout(PortsMixin, py_trees.decorators.Decorator):
 
     def update(self) -> Status:
         status = self.decorated.status
-        if status == Status.RUNNING and mission_now() - self._start_s >= self.duration_s:
+        if status == Status.RUNNING and mission_now() - self._start_s >= self.duration_s - 1e-9:
             self.feedback_message = f"timed out after {self.duration_s:.1f} s"
             return Status.FAILURE
         return status

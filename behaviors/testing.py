@@ -143,8 +143,11 @@ class ScriptedSlam:
             state = self.states[min(i, len(self.states) - 1)]
         pose = odom or Pose2D(0.0, 0.0, 0.0)
         T = pose.T() @ self.robot.T_base_cam if state == "OK" else None
-        empty = np.zeros((0,), dtype=np.int64)
-        return FakeTrack(frame.t, state, T, empty, np.zeros((0, 2), np.float32), np.zeros((0, 3)))
+        # one map point straight ahead, so the mapper is fed once per frame
+        K = frame.intrinsics
+        uv = np.array([[K.cx, K.cy]], dtype=np.float32)
+        xyz = (pose.T() @ np.array([1.0, 0.0, 0.2, 1.0]))[:3][None]
+        return FakeTrack(frame.t, state, T, np.array([0], dtype=np.int64), uv, xyz)
 
     def map_points(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros((0,), dtype=np.int64), np.zeros((0, 3))

@@ -269,15 +269,21 @@ def _resume_faces(
     return apply
 
 
-def run_mission(cfg: MissionConfig, stream: TextIO | None = None) -> dict[str, Any]:
-    """Run one mission; returns the summary (also written to ``cfg.out/summary.json``)."""
+def run_mission(
+    cfg: MissionConfig,
+    stream: TextIO | None = None,
+    robot_factory: Callable[[MissionConfig], tuple[Robot, Any]] | None = None,
+    world_model_factory: Callable[[MissionConfig, Robot], WorldModel] | None = None,
+) -> dict[str, Any]:
+    """Run one mission; returns the summary (also written to ``cfg.out/summary.json``).
+    The factories replace the real robot / perception stack (tests use ``behaviors.testing``)."""
     from executive.report import write_report
     from trees.loader import load_tree
 
     out = sys.stdout if stream is None else stream
     tree = load_tree(cfg.tree)  # bad tree files fail before anything starts
     store = CaptureStore(cfg.out, resume=cfg.resume)
-    robot, world = make_robot(cfg)
+    robot, world = (robot_factory or make_robot)(cfg)
     wall0 = time.monotonic()
     summary: dict[str, Any] = {
         "world": getattr(world, "name", cfg.world) if cfg.robot == "sim" else None,
@@ -299,7 +305,7 @@ def run_mission(cfg: MissionConfig, stream: TextIO | None = None) -> dict[str, A
         start_world = robot.ground_truth_pose()
         summary["start_pose_world"] = _pose_list(start_world)
         summary["map_to_world"] = _pose_list(start_world)
-        wm = make_world_model(cfg, robot)
+        wm = (world_model_factory or make_world_model)(cfg, robot)
         wm.on_frame = recorder.on_frame
         from executive.viz import MissionViz
 
@@ -331,12 +337,12 @@ def run_mission(cfg: MissionConfig, stream: TextIO | None = None) -> dict[str, A
                     message = f"signal {signal.Signals(intr.signal).name}"
                     break
                 t = robot.now()
-                if t >= cfg.max_sim_time_s:
+                if t >= cfg.max_sim_time_s - 1e-9:
                     outcome = "timeout"
                     break
                 tick_t0 = time.perf_counter()
                 wm.tick_index += 1
-                if resume_apply is not None and wm.map_version:
+                if resume_apply is not None:
                     resume_apply()
                 try:
                     tree.root.tick_once()

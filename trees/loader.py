@@ -59,9 +59,11 @@ class XNode:
     line: int
     file: str
     children: list[XNode] = field(default_factory=list)
+    auto_named: bool = False
+    """True when the loader gave the node its name (error messages then show the tag only)."""
 
     def where(self) -> str:
-        name = self.attrib.get("name") or self.attrib.get("ID")
+        name = None if self.auto_named else (self.attrib.get("name") or self.attrib.get("ID"))
         label = f"<{self.tag} name='{name}'>" if name else f"<{self.tag}>"
         return f"{self.file}:{self.line}: {label}"
 
@@ -344,6 +346,7 @@ def _name_nodes(node: XNode) -> None:
             k = used.get(base, 0) + 1
             used[base] = k
             child.attrib["name"] = base if k == 1 else f"{base}_{k}"
+            child.auto_named = True
         else:
             used[child.attrib["name"]] = used.get(child.attrib["name"], 0) + 1
         _name_nodes(child)

@@ -1,0 +1,155 @@
+"""NavigateTo (goal follows the box, failure reasons, stop on halt), AlignToFace,
+AdvanceUntilColumnFound (search circle), Spin / BackUp / Wait, with the fakes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from behaviors.motion import (
+    AdvanceUntilColumnFound,
+    AlignToFace,
+    BackUp,
+    NavigateTo,
+    Spin,
+    Wait,
+    depth_clearance_m,
+)
+from behaviors.perception import Perceive
+from behaviors.testing import FakeColumn, FakeNavigator, build, make_world, status_is, tick_until
+from behaviors.world_model import Target
+from robots.port import Pose2D
+
+
+def _with_perceive(node: py_trees.behaviour.Behaviour) -> py_trees.composites.Sequence:
+    return py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), node])
+
+
+def test_navigate_to_reaches_the_face_goal_and_stops() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}")
+    tree = _with_perceive(nav)
+    tick_until(tree, status_is(nav, Status.SUCCESS), max_ticks=200)
+    p = wm.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y) <= wm.params.goal_xy_tol_m + 1e-9
+    assert wm.robot.cmd == (0.0, 0.0)
+
+
+def test_goal_follows_the_box_when_the_map_moves_it() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}")
+    tree = _with_perceive(nav)
+    tick_until(tree, lambda: wm.robot.true_pose.x > 0.5, max_ticks=100)
+    wm.mapper.move_column(1, 0.0, 0.4)  # the box estimate moves 0.4 m in y
+    tick_until(tree, status_is(nav, Status.SUCCESS), max_ticks=300)
+    goals = wm.navigator.goals_set
+    assert goals[0][:2] == pytest.approx((1.5, 0.0)) and goals[-1][:2] == pytest.approx((1.5, 0.4))
+    assert wm.robot.true_pose.y == pytest.approx(0.4, abs=0.08)
+
+
+def test_navigation_failure_is_reported_and_halting_stops_the_robot() -> None:
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0))],
+        navigator=FakeNavigator(fail_first=1, reason="oscillating"),
+    )
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}")
+    tree = _with_perceive(nav)
+    tick_until(tree, status_is(nav, Status.FAILURE), max_ticks=50)
+    assert "oscillating" in nav.feedback_message and wm.nav_failures == 1
+    wm.robot.drive(0.2, 0.0)
+    nav.tick_once()  # a new goal run starts and drives ...
+    assert nav.status == Status.RUNNING
+    nav.stop(Status.INVALID)  # ... then the tree halts it
+    assert wm.robot.cmd == (0.0, 0.0) and wm.navigator.cancelled >= 1
+
+
+def test_navigate_to_fails_without_a_valid_goal() -> None:
+    make_world(columns=[FakeColumn(1, (3.0, 0.0), invalid_faces=frozenset({0}))])
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 0))
+    nav = build(NavigateTo, target="{target}")
+    nav.tick_once()
+    assert nav.status == Status.FAILURE and "no valid goal" in nav.feedback_message
+
+
+def test_align_to_face_turns_to_the_face_centre() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.1, 0.5))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}")
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS), max_ticks=100)
+    desired = math.atan2(0.0 - 0.1, 2.5 - 1.5)  # towards the face centre (2.5, 0)
+    assert abs(wm.robot.true_pose.yaw - desired) <= 0.04 + 1e-6
+
+
+def test_align_to_face_fails_far_from_the_goal() -> None:
+    make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(0.0, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}")
+    tick_until(_with_perceive(al), status_is(al, Status.FAILURE), max_ticks=3)
+
+
+def test_advance_until_column_found_stops_when_a_column_appears() -> None:
+    wm = make_world(columns=[FakeColumn(1, (5.0, 0.0), found_after_tick=20)], wall_depth_m=5.0)
+    adv = build(AdvanceUntilColumnFound, speed_mps=0.1)
+    # the fake map reveals the column after 20 mapper updates (one per processed frame)
+    tick_until(_with_perceive(adv), status_is(adv, Status.SUCCESS), max_ticks=60)
+    assert wm.robot.true_pose.x == pytest.approx(0.1 * 0.1 * 20, abs=0.05)
+
+
+def test_advance_turns_a_search_circle_after_max_distance_then_gives_up() -> None:
+    wm = make_world(columns=[], wall_depth_m=5.0)
+    adv = build(
+        AdvanceUntilColumnFound,
+        speed_mps=0.2,
+        max_distance_m=0.5,
+        max_searches=1,
+        search_w_radps=1.0,
+    )
+    tick_until(_with_perceive(adv), status_is(adv, Status.FAILURE), max_ticks=200)
+    turned = [w for _, v, w in wm.robot.drive_log if v == 0.0 and w > 0]
+    assert len(turned) * 0.1 * 1.0 >= 2 * math.pi - 0.1  # one full circle of search
+    assert wm.robot.true_pose.x == pytest.approx(1.0, abs=0.21)  # 0.5 m, circle, 0.5 m
+
+
+def test_advance_does_not_drive_into_an_obstacle_ahead() -> None:
+    wm = make_world(columns=[], wall_depth_m=0.5)
+    adv = build(AdvanceUntilColumnFound, stop_distance_m=0.7, max_searches=1)
+    tree = _with_perceive(adv)
+    for _ in range(30):
+        wm.tick_index += 1
+        tree.tick_once()
+        wm.robot.step(0.1)
+    assert all(v == 0.0 for _, v, _ in wm.robot.drive_log)
+
+
+def test_depth_clearance_uses_the_central_band() -> None:
+    from perception.camera import CameraIntrinsics, RgbdFrame
+
+    K = CameraIntrinsics.from_hfov(60, 40, 1.0)
+    depth = np.full((40, 60), 3.0, dtype=np.float32)
+    depth[12:20, 25:35] = 0.4  # something close straight ahead
+    depth[35:, :] = 0.2  # floor near the bottom is ignored
+    frame = RgbdFrame(0.0, np.zeros((40, 60, 3), np.uint8), depth, K)
+    assert depth_clearance_m(frame) == pytest.approx(0.4)
+    assert depth_clearance_m(None) == math.inf
+
+
+@pytest.mark.parametrize(
+    ("cls", "ports", "check"),
+    [
+        (Spin, {"spin_dist": 1.0}, lambda p: abs(p.yaw - 1.0) < 0.15),
+        (BackUp, {"backup_dist": 0.2, "backup_speed": 0.1}, lambda p: abs(p.x + 0.2) < 0.02),
+        (Wait, {"wait_duration": 1.0}, lambda p: p.x == 0.0 and p.yaw == 0.0),
+    ],
+)
+def test_recovery_motions_run_bounded_and_stop(cls: type, ports: dict, check) -> None:
+    wm = make_world()
+    node = build(cls, **ports)
+    n = tick_until(_with_perceive(node), status_is(node, Status.SUCCESS), max_ticks=100)
+    assert n < 30 and check(wm.robot.true_pose) and wm.robot.cmd == (0.0, 0.0)

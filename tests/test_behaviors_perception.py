@@ -1,0 +1,93 @@
+"""Perceive (once per tick, map-frame pose, label lookup, dead reckoning while lost),
+IsTrackingOk and RecoverTracking with scripted SLAM."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from behaviors.perception import IsTrackingOk, Perceive, RecoverTracking, perceive_step
+from behaviors.testing import FakeColumn, build, make_world, status_is, tick_until
+from perception.labels import Label
+from robots.port import Pose2D
+
+
+def test_perceive_runs_once_per_tick_whatever_the_number_of_nodes() -> None:
+    wm = make_world()
+    tree = py_trees.composites.Sequence(
+        "s", memory=False, children=[build(Perceive, name="p1"), build(Perceive, name="p2")]
+    )
+    tick_until(tree, lambda: wm.tick_index >= 5, max_ticks=5)
+    assert wm.slam.calls == 5 and wm.mapper.updates == 5
+
+
+def test_map_pose_comes_from_slam_through_the_camera_mount() -> None:
+    wm = make_world(pose=Pose2D(1.0, -2.0, 0.3))
+    wm.tick_index = 1
+    perceive_step(wm)
+    assert (wm.pose.x, wm.pose.y, wm.pose.yaw) == pytest.approx((1.0, -2.0, 0.3))
+    assert wm.tracking == "OK" and wm.frame_tick == 1 and len(wm.path) == 1
+
+
+def test_observed_labels_are_read_at_the_point_pixels() -> None:
+    wm = make_world()
+    seen = {}
+
+    def update(ids, labels, map_ids, map_xyz, culled_ids=None):
+        seen["labels"] = np.asarray(labels).tolist()
+        return False
+
+    wm.mapper.update = update  # type: ignore[method-assign]
+    perceive_step(wm)
+    assert seen["labels"] == [int(Label.COLUMN)]
+
+
+def test_tracking_loss_dead_reckons_on_odometry_and_is_reported() -> None:
+    wm = make_world(slam_states=["OK", "OK", "LOST", "LOST", "LOST", "OK"])
+    ok = build(IsTrackingOk)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
+    wm.robot.drive(0.2, 0.0)
+    statuses = []
+    for _ in range(6):
+        wm.tick_index += 1
+        tree.tick_once()
+        statuses.append(ok.status)
+        wm.robot.step(0.1)
+    assert statuses == [
+        Status.SUCCESS,
+        Status.SUCCESS,
+        Status.FAILURE,
+        Status.FAILURE,
+        Status.FAILURE,
+        Status.SUCCESS,
+    ]
+    assert [e.text for e in wm.timeline] == ["tracking lost", "tracking recovered"]
+    # while lost, the pose advanced with the wheels: 0.2 m/s for 0.1 s per tick
+    assert wm.path[4][1] == pytest.approx(0.08, abs=1e-9)
+
+
+def test_recover_tracking_turns_back_to_the_last_good_heading() -> None:
+    # tracking is lost after the robot turned 1 rad; it comes back once the robot looks back
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    wm.slam.states = lambda i: "OK" if i == 0 or abs(wm.robot.true_pose.yaw) < 0.1 else "LOST"
+    wm.tick_index = 1
+    perceive_step(wm)
+    wm.robot.true_pose = Pose2D(0.0, 0.0, 1.0)
+    rec = build(RecoverTracking)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), rec])
+    n = tick_until(tree, status_is(rec, Status.SUCCESS, Status.FAILURE), max_ticks=100)
+    assert rec.status == Status.SUCCESS and n < 40
+    assert abs(wm.robot.true_pose.yaw) < 0.1 and wm.robot.cmd == (0.0, 0.0)
+
+
+def test_recover_tracking_gives_up_after_its_timeout() -> None:
+    wm = make_world(slam_states=["OK", "LOST"])
+    rec = build(RecoverTracking, timeout_s=2.0)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), rec])
+    n = tick_until(tree, status_is(rec, Status.FAILURE), max_ticks=100)
+    assert 20 <= n <= 24 and "not recovered" in rec.feedback_message
+    assert wm.robot.cmd == (0.0, 0.0) and math.isfinite(wm.pose.x)

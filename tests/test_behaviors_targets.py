@@ -1,0 +1,132 @@
+"""SelectTarget (paper order, shortest tour), FaceDone, AllColumnsDone, SkipFace with the fake map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from py_trees.common import Status
+
+from behaviors.targets import (
+    AllColumnsDone,
+    FaceDone,
+    SelectTarget,
+    SkipFace,
+    shortest_tour,
+    tour_length,
+)
+from behaviors.testing import FakeColumn, build, make_world
+from behaviors.world_model import Target
+from robots.port import Pose2D
+
+
+def _select(order: str = "paper") -> tuple[SelectTarget, Target | None]:
+    node = build(SelectTarget, order=order, target="{target}")
+    node.tick_once()
+    return node, (node.get_last_output("target") if node.status == Status.SUCCESS else None)
+
+
+def test_paper_order_picks_column_with_most_points_then_its_nearest_face() -> None:
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 2.0), n_points=50), FakeColumn(2, (4.0, -2.0), n_points=80)]
+    )
+    node, target = _select()
+    # goals at stand-off 1 m: face 2 (-x) at (2.5, -2) is 3.20 m away, face 1 (+y) at (4, -0.5) 4.03 m
+    assert target == Target(2, 2)
+    assert wm.current_column == 2 and wm.visited_columns == [2]
+
+
+def test_current_column_is_finished_before_the_next_one() -> None:
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0), n_points=200), FakeColumn(2, (8.0, 0.0), n_points=10)]
+    )
+    _, t = _select()
+    assert t == Target(1, 2)  # the -x face is nearest to the origin
+    wm.mark_done(t)
+    wm.pose = Pose2D(1.5, 0.0, 0.0)
+    _, t2 = _select()
+    assert t2 is not None and t2.column_id == 1 and t2.face in (1, 3)
+    for f in range(4):
+        wm.mark_done(Target(1, f))
+    _, t3 = _select()
+    assert t3 is not None and t3.column_id == 2
+
+
+def test_invalid_and_skipped_faces_are_not_selected_and_nothing_open_fails() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0), invalid_faces=frozenset({2}))])
+    _, t = _select()
+    assert t is not None and t.face != 2
+    for f in range(4):
+        wm.faces_skipped.add((1, f))
+    node, t = _select()
+    assert t is None and node.status == Status.FAILURE
+
+
+def test_tour_order_goes_to_the_first_column_of_the_shortest_tour() -> None:
+    # from the origin: near (2, 0), far (10, 0) and (2.5, 6): the shortest tour starts at (2, 0)
+    make_world(
+        columns=[
+            FakeColumn(1, (10.0, 0.0), n_points=500),
+            FakeColumn(2, (2.0, 0.0), n_points=5),
+            FakeColumn(3, (2.5, 6.0), n_points=9),
+        ]
+    )
+    _, t = _select("tour")
+    assert t is not None and t.column_id == 2
+
+
+def test_shortest_tour_exact_small_and_two_opt_large() -> None:
+    pts = np.array([[3.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    assert shortest_tour((0.0, 0.0), pts) == [1, 2, 0]
+    assert tour_length((0.0, 0.0), pts, [1, 2, 0]) == pytest.approx(3.0)
+    line = np.array([[float(i), 0.0] for i in (5, 1, 8, 3, 9, 0, 2, 7, 4, 6)])
+    order = shortest_tour((-1.0, 0.0), line)
+    assert tour_length((-1.0, 0.0), line, order) == pytest.approx(10.0)
+
+
+def test_unknown_order_is_an_error_naming_the_node() -> None:
+    make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    node = build(SelectTarget, order="random", target="{target}")
+    with pytest.raises(ValueError, match="order must be one of"):
+        node.tick_once()
+
+
+def test_all_columns_done_face_done_and_skip_face() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    done = build(AllColumnsDone)
+    done.tick_once()
+    assert done.status == Status.FAILURE
+    wm.mapper._columns = []  # no column mapped yet: not done either
+    done.tick_once()
+    assert done.status == Status.FAILURE
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    import py_trees
+
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 0))
+    fd = build(FaceDone, target="{target}")
+    fd.tick_once()
+    assert fd.status == Status.FAILURE
+    skip = build(SkipFace, target="{target}")
+    skip.tick_once()
+    fd.tick_once()
+    assert skip.status == Status.SUCCESS and fd.status == Status.SUCCESS
+    for f in (1, 2, 3):
+        wm.mark_done(Target(1, f))
+    done = build(AllColumnsDone)
+    done.tick_once()
+    assert done.status == Status.SUCCESS
+    assert wm.mapper.columns()[0].faces_done == {1, 2, 3}
+
+
+def test_max_columns_limits_the_mission_to_the_first_column() -> None:
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0), n_points=90), FakeColumn(2, (6.0, 0.0), n_points=10)]
+    )
+    node = build(SelectTarget, target="{target}", max_columns=1)
+    node.tick_once()
+    for f in range(4):
+        wm.mark_done(Target(1, f))
+    node.tick_once()
+    assert node.status == Status.FAILURE
+    done = build(AllColumnsDone, max_columns=1)
+    done.tick_once()
+    assert done.status == Status.SUCCESS

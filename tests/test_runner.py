@@ -1,0 +1,173 @@
+"""The mission runner with the fake robot and perception: outputs, outcomes, SIGINT, resume,
+full disk, bad trees; and (slow) one real mission on viaduct_2 in the simulator."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from behaviors.testing import FakeColumn, FakeRobot, make_world
+from executive import captures as cap_mod
+from executive.runner import MissionConfig, exit_code, run_mission
+from robots.port import Pose2D
+
+COLUMNS = [(1, (3.0, 0.0), 120), (2, (3.0, 4.0), 60)]
+
+
+def fake_factories(robot: FakeRobot | None = None):
+    def robot_factory(cfg):
+        return robot or FakeRobot(pose=Pose2D(0.0, 0.0, 0.0)), None
+
+    def wm_factory(cfg, r):
+        cols = [FakeColumn(i, xy, n_points=n) for i, xy, n in COLUMNS]
+        wm = make_world(columns=cols, robot=r)
+        wm.params.standoff_m = cfg.standoff_m
+        return wm
+
+    return {"robot_factory": robot_factory, "world_model_factory": wm_factory}
+
+
+def run(tmp_path: Path, robot: FakeRobot | None = None, **kw) -> dict:
+    cfg = MissionConfig(out=tmp_path, progress=False, segmenter="oracle", **kw)
+    return run_mission(cfg, **fake_factories(robot))
+
+
+def test_fake_mission_writes_every_output(tmp_path: Path) -> None:
+    s = run(tmp_path, max_sim_time_s=300)
+    assert s["outcome"] == "completed" and exit_code(s) == 0
+    assert s["faces_captured"] == 8 and s["images"] == 24 and s["collisions"] == 0
+    assert s["columns_mapped"] == 2 and s["sim_time_s"] > 0
+    for name in ("summary.json", "captures.jsonl", "map.json", "ticks.jsonl", "report.html"):
+        assert (tmp_path / name).exists(), name
+    caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
+    assert len(caps) == 24 and all((tmp_path / c["image"]).exists() for c in caps)
+    c0 = caps[0]
+    assert {"image", "column", "face", "t", "pose", "goal", "pose_world", "quality"} <= set(c0)
+    # the paper's order: column 1 (most points) first, its nearest face (-x) first
+    assert (c0["column"], c0["face"]) == (1, 2)
+    ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
+    assert ticks[0]["status"]["Mission"] == "RUNNING"
+    assert ticks[-1]["status"].get("Mission") == "SUCCESS"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert {
+        "world",
+        "tree",
+        "seed",
+        "standoff_m",
+        "outcome",
+        "sim_time_s",
+        "wall_time_s",
+        "columns_mapped",
+        "faces_captured",
+        "collisions",
+    } <= set(summary)
+
+
+def test_timeout_outcome(tmp_path: Path) -> None:
+    s = run(tmp_path, max_sim_time_s=5)
+    assert s["outcome"] == "timeout" and exit_code(s) == 1 and s["sim_time_s"] == pytest.approx(5.0)
+
+
+class InterruptingRobot(FakeRobot):
+    """Sends itself SIGINT at ``at_s`` of robot time, as a user pressing Ctrl-C."""
+
+    def __init__(self, at_s: float, sig: int = signal.SIGINT) -> None:
+        super().__init__()
+        self.at_s, self.sig, self.sent = at_s, sig, False
+
+    def step(self, dt_s: float) -> None:
+        super().step(dt_s)
+        if not self.sent and self.t >= self.at_s:
+            self.sent = True
+            os.kill(os.getpid(), self.sig)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_robot_flushes_and_exits_non_zero(tmp_path: Path, sig: int) -> None:
+    robot = InterruptingRobot(12.0, sig)
+    s = run(tmp_path, robot=robot)
+    assert s["outcome"] == "interrupted" and exit_code(s) != 0
+    assert robot.cmd == (0.0, 0.0) and robot.closed
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["outcome"] == "interrupted" and on_disk["sim_time_s"] == pytest.approx(
+        12.0, abs=0.15
+    )
+    lines = (tmp_path / "captures.jsonl").read_text().splitlines()
+    assert len(lines) == on_disk["images"] and all(json.loads(x) for x in lines)
+
+
+def test_resume_continues_and_skips_faces_already_done(tmp_path: Path) -> None:
+    first = run(tmp_path, robot=InterruptingRobot(30.0))
+    assert first["outcome"] == "interrupted"
+    done_before = {tuple(f) for f in first["faces_done"]}
+    assert 1 <= len(done_before) < 8
+    second = run(tmp_path, resume=True, max_sim_time_s=300)
+    assert second["outcome"] == "completed" and second["resumed_faces"] == len(done_before)
+    caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
+    per_face: dict = {}
+    for c in caps:
+        per_face[(c["column"], c["face"])] = per_face.get((c["column"], c["face"]), 0) + 1
+    assert len(per_face) == 8
+    assert all(
+        n <= 3 + 2 for n in per_face.values()
+    )  # a face interrupted mid-capture may get extra
+    assert all(per_face[f] == 3 for f in done_before)
+    assert len({c["image"] for c in caps}) == len(caps)
+
+
+def test_full_disk_ends_the_mission_with_a_clear_message(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls = {"n": 0}
+    real = cap_mod.write_bytes_exclusive
+
+    def filling(path, data):
+        calls["n"] += 1
+        if calls["n"] > 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(path, data)
+
+    monkeypatch.setattr(cap_mod, "write_bytes_exclusive", filling)
+    s = run(tmp_path, max_sim_time_s=300)
+    assert s["outcome"] == "disk_full" and exit_code(s) == 3 and "No space left" in s["message"]
+    assert len((tmp_path / "captures.jsonl").read_text().splitlines()) == 2
+    assert json.loads((tmp_path / "summary.json").read_text())["outcome"] == "disk_full"
+
+
+def test_bad_tree_fails_before_anything_starts(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<root BTCPP_format="4"><BehaviorTree ID="M"><Fly/></BehaviorTree></root>')
+    with pytest.raises(ValueError, match="bad.xml:1: <Fly>: unknown node 'Fly'"):
+        run(tmp_path / "out", tree=str(bad))
+    assert not (tmp_path / "out").exists()
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ValueError, match="--robot"):
+        MissionConfig(robot="tank")
+    with pytest.raises(ValueError, match="--standoff"):
+        MissionConfig(standoff_m=0.0)
+
+
+@pytest.mark.slow
+def test_sim_mission_on_viaduct_2(tmp_path: Path) -> None:
+    """The real stack end to end: simulator, SLAM, oracle segmentation, mapper, navigator."""
+    cfg = MissionConfig(
+        world="viaduct_2",
+        out=tmp_path,
+        segmenter="oracle",
+        width=320,
+        height=240,
+        max_sim_time_s=150,
+        progress=False,
+    )
+    s = run_mission(cfg)
+    assert s["outcome"] in ("completed", "timeout", "failed")
+    assert s["collisions"] == 0
+    assert s["columns_mapped"] >= 1 and s["images"] >= 3
+    assert (tmp_path / "report.html").exists()

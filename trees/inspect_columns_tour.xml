@@ -1,0 +1,54 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- The paper's mission with the shortest-tour column order (SelectTarget order="tour"):
+     advance until a column is found, then for the current column visit its nearest open face,
+     align, capture; when the column is done, go to the unvisited column with the most points.
+     Perceive runs once per tick in front of everything (ReactiveSequence); tracking loss and
+     navigation failures go through Nav2-style recovery subtrees. -->
+<root BTCPP_format="4" main_tree_to_execute="InspectColumnsTour">
+  <include path="recoveries.xml"/>
+
+  <BehaviorTree ID="InspectColumnsTour">
+    <ReactiveSequence name="Mission">
+      <Perceive name="Perceive"/>
+      <RecoveryNode name="TrackingGuard" number_of_retries="6">
+        <IsTrackingOk name="IsTrackingOk"/>
+        <SubTree ID="TrackingRecovery" name="RecoverTracking"/>
+      </RecoveryNode>
+      <Sequence name="Inspect">
+        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.15" max_distance_m="4.0"/>
+        <Fallback name="UntilDone">
+          <Repeat name="EachFace" num_cycles="-1">
+            <Sequence name="NextFace">
+              <Inverter name="NotDone">
+                <AllColumnsDone name="AllDone"/>
+              </Inverter>
+              <SelectTarget name="SelectTarget" order="tour" target="{target}"/>
+              <SubTree ID="InspectFace" name="InspectFace" target="{target}"/>
+            </Sequence>
+          </Repeat>
+          <AllColumnsDone name="Finished"/>
+        </Fallback>
+      </Sequence>
+    </ReactiveSequence>
+  </BehaviorTree>
+
+  <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail);
+       a face that cannot be reached is skipped so the mission goes on. -->
+  <BehaviorTree ID="InspectFace">
+    <Fallback name="FaceOrSkip">
+      <Sequence name="Acquire">
+        <RecoveryNode name="NavigateWithRecovery" number_of_retries="4">
+          <NavigateTo name="NavigateTo" target="{target}"/>
+          <SubTree ID="NavigationRecovery" name="NavRecovery"/>
+        </RecoveryNode>
+        <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
+          <Sequence name="AlignCapture">
+            <AlignToFace name="AlignToFace" target="{target}"/>
+            <CaptureImages name="CaptureImages" target="{target}" count="3"/>
+          </Sequence>
+        </RetryUntilSuccessful>
+      </Sequence>
+      <SkipFace name="SkipFace" target="{target}"/>
+    </Fallback>
+  </BehaviorTree>
+</root>

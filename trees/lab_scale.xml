@@ -1,0 +1,51 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- The laboratory set-up of the paper (Table 6): a 1/3-scale bridge, so every node that uses
+     the stand-off gets 1/3 of the full-scale 1.0 m, slower driving, tighter goals. -->
+<root BTCPP_format="4" main_tree_to_execute="LabScale">
+  <include path="recoveries.xml"/>
+
+  <BehaviorTree ID="LabScale">
+    <ReactiveSequence name="Mission">
+      <Perceive name="Perceive"/>
+      <RecoveryNode name="TrackingGuard" number_of_retries="6">
+        <IsTrackingOk name="IsTrackingOk"/>
+        <SubTree ID="TrackingRecovery" name="RecoverTracking"/>
+      </RecoveryNode>
+      <Sequence name="Inspect">
+        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.08" max_distance_m="1.5" stop_distance_m="0.35"/>
+        <Fallback name="UntilDone">
+          <Repeat name="EachFace" num_cycles="-1">
+            <Sequence name="NextFace">
+              <Inverter name="NotDone">
+                <AllColumnsDone name="AllDone" standoff_m="0.35"/>
+              </Inverter>
+              <SelectTarget name="SelectTarget" order="paper" standoff_m="0.35" target="{target}"/>
+              <SubTree ID="InspectFace" name="InspectFace" target="{target}"/>
+            </Sequence>
+          </Repeat>
+          <AllColumnsDone name="Finished" standoff_m="0.35"/>
+        </Fallback>
+      </Sequence>
+    </ReactiveSequence>
+  </BehaviorTree>
+
+  <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail);
+       a face that cannot be reached is skipped so the mission goes on. -->
+  <BehaviorTree ID="InspectFace">
+    <Fallback name="FaceOrSkip">
+      <Sequence name="Acquire">
+        <RecoveryNode name="NavigateWithRecovery" number_of_retries="4">
+          <NavigateTo name="NavigateTo" target="{target}" standoff_m="0.35" xy_tol_m="0.05"/>
+          <SubTree ID="NavigationRecovery" name="NavRecovery"/>
+        </RecoveryNode>
+        <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
+          <Sequence name="AlignCapture">
+            <AlignToFace name="AlignToFace" target="{target}" standoff_m="0.35" max_offset_m="0.15"/>
+            <CaptureImages name="CaptureImages" target="{target}" count="3" standoff_m="0.35" distance_tol_m="0.12"/>
+          </Sequence>
+        </RetryUntilSuccessful>
+      </Sequence>
+      <SkipFace name="SkipFace" target="{target}"/>
+    </Fallback>
+  </BehaviorTree>
+</root>
