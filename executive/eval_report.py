@@ -105,7 +105,14 @@ def world_markdown(name: str, w: dict[str, Any], lab: bool) -> str:
     notes = [f"Table {n}{_missing(w, f'table{n}')}" for n in (1, 2, 4) if _missing(w, f"table{n}")]
     if notes:
         lines += ["", "Not recorded by the runs: " + "; ".join(notes) + "."]
-    lines += ["", "Table 3: segmentation pixel accuracy on the frames the missions saw", ""]
+    seg = ", ".join(w.get("segmenters", [])) or "unknown"
+    note = " — ground-truth labels, not a model" if seg == "oracle" else ""
+    lines += [
+        "",
+        f"Table 3: segmentation pixel accuracy on the frames the missions saw "
+        f"(segmenter: {seg}{note})",
+        "",
+    ]
     if t3 is None:
         lines.append("— (the runs recorded no segmentation confusion matrix)")
     else:

@@ -152,7 +152,8 @@ class Progress:
 
 def _status_text(record: dict[str, Any]) -> str:
     a = record["attempt"]
-    what = record.get("outcome") if record.get("ok") else f"crashed ({record.get('error')})"
+    error = str(record.get("error")).strip().splitlines()[0][:100] if not record.get("ok") else ""
+    what = record.get("outcome") if record.get("ok") else f"crashed ({error})"
     return f"{world_label(a['world'])} #{a['index']}: {what}"
 
 
@@ -215,8 +216,10 @@ def _run_ray(
         ) from None
     started = not ray.is_initialized()
     if started:
-        root = str(Path(__file__).resolve().parents[1])
-        kwargs: dict[str, Any] = {"runtime_env": {"env_vars": {"PYTHONPATH": root}}}
+        # workers find this checkout (and whatever the driver's PYTHONPATH adds) on sys.path
+        paths = [str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")]
+        pythonpath = os.pathsep.join(p for p in paths if p)
+        kwargs: dict[str, Any] = {"runtime_env": {"env_vars": {"PYTHONPATH": pythonpath}}}
         if address == "local":
             ray.init(num_cpus=1, include_dashboard=False, **kwargs)
         else:
@@ -298,6 +301,8 @@ def score_world(
             "finished": len(runs),
             "failed": failed,
             "standoff_m": standoff,
+            "segmenters": sorted({str(r.summary.get("segmenter")) for r in runs}),
+            "trees": sorted({str(r.summary.get("tree")) for r in runs}),
             "n_columns": len(world.columns),
             "table5": t5,
             "table1": _mean_of(per_run, "table1", ("ate_rmse_m", "ate_mean_m", "rpe_rmse_m")),

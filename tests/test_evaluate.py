@@ -191,3 +191,16 @@ def test_progress_bar_lines():
     p.update("a #1: complete")
     assert out.getvalue().startswith("eval [##------] 1/4  a #1: complete")
     assert math.isfinite(p.t0)
+
+
+@pytest.mark.slow
+def test_campaign_on_a_local_ray_instance(tmp_path, monkeypatch):
+    pytest.importorskip("ray")
+    # Ray's workers must import this module to unpickle fake_runner
+    monkeypatch.setenv("PYTHONPATH", str(Path(__file__).resolve().parent))
+    cfg = EvalConfig(worlds=("viaduct_2",), attempts=2, out=tmp_path, ray_address="local")
+    err = io.StringIO()
+    results = evaluate(cfg, runner=fake_runner, stream=err)
+    assert "2/2" in err.getvalue() and "crashed" not in err.getvalue()
+    assert results["worlds"]["viaduct_2"]["table5"]["low"] == [0.375, 0.125]
+    assert results["campaign"]["ray"] == "local"

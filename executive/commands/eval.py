@@ -70,8 +70,10 @@ def parse_options(items: list[str]) -> dict[str, Any]:
 
 def command_line(args: argparse.Namespace) -> str:
     """The command that reproduces this campaign, for results.md and the README."""
-    parts = ["bridge-inspect", "eval", "--worlds", *args.worlds, "--attempts", str(args.attempts)]
-    parts += ["--jobs", str(args.jobs), "--out", str(args.out)]
+    parts = ["bridge-inspect", "eval", "--worlds", *args.worlds]
+    if not args.rescore:
+        parts += ["--attempts", str(args.attempts), "--jobs", str(args.jobs)]
+    parts += ["--out", str(args.out)]
     if args.tree:
         parts += ["--tree", args.tree]
     if args.lab:
