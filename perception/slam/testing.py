@@ -42,52 +42,53 @@ def T_world_cam_at(x: float, y: float, yaw: float, z: float = 0.5) -> np.ndarray
     return T
 
 
+_PLANES = np.array(
+    [
+        # axis, value, shade, bounded (a column face)
+        (2, 0.0, 0.9, 0),
+        (2, ROOM[2], 0.7, 0),
+        (0, ROOM[0], 0.8, 0),
+        (0, -ROOM[0], 0.85, 0),
+        (1, ROOM[1], 0.75, 0),
+        (1, -ROOM[1], 0.95, 0),
+        (0, COLUMN[0] + COLUMN[2], 1.0, 1),
+        (0, COLUMN[0] - COLUMN[2], 0.8, 1),
+        (1, COLUMN[1] + COLUMN[2], 0.9, 1),
+        (1, COLUMN[1] - COLUMN[2], 0.7, 1),
+    ]
+)
+
+
 def render(T_world_cam: np.ndarray, K: CameraIntrinsics, t: float = 0.0) -> RgbdFrame:
-    """Colour and depth of the room seen from ``T_world_cam``."""
-    A, B, H = ROOM
+    """Colour and depth (quantised like a 16-bit PNG at 5000/m) of the room from ``T_world_cam``."""
     cx, cy, hs = COLUMN
+    H = ROOM[2]
     u, v = np.meshgrid(np.arange(K.width), np.arange(K.height))
-    d_cam = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u, float)], -1).reshape(
-        -1, 3
-    )
+    d_cam = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(u.shape)], -1).reshape(-1, 3)
     R, o = T_world_cam[:3, :3], T_world_cam[:3, 3]
     d = d_cam @ R.T
-    best = np.full(len(d), np.inf)
-    tex_uv = np.zeros((len(d), 2))
-    shade = np.ones(len(d))
+    axis = _PLANES[:, 0].astype(np.int64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        # (axis, plane value, in-range check axes, texture axes, shade, inside-room?)
-        planes = [
-            (2, 0.0, 0.9),
-            (2, H, 0.7),
-            (0, A, 0.8),
-            (0, -A, 0.85),
-            (1, B, 0.75),
-            (1, -B, 0.95),
-            (0, cx + hs, 1.0),
-            (0, cx - hs, 0.8),
-            (1, cy + hs, 0.9),
-            (1, cy - hs, 0.7),
-        ]
-        for k, (ax, val, sh) in enumerate(planes):
-            tt = (val - o[ax]) / d[:, ax]
-            p = o + tt[:, None] * d
-            others = [i for i in range(3) if i != ax]
-            ok = (tt > 1e-6) & (tt < best)
-            if k >= 6:  # column faces: bounded patches
-                for i in others:
-                    lo, hi = (
-                        (cx - hs, cx + hs) if i == 0 else (cy - hs, cy + hs) if i == 1 else (0.0, H)
-                    )
-                    ok &= (p[:, i] >= lo - 1e-9) & (p[:, i] <= hi + 1e-9)
-            best = np.where(ok, tt, best)
-            tex_uv = np.where(ok[:, None], p[:, others] + 7.3 * k, tex_uv)
-            shade = np.where(ok, sh, shade)
+        tt = (_PLANES[:, 1:2] - o[axis][:, None]) / d[:, axis].T  # (P, N)
+    tt = np.where(np.isfinite(tt) & (tt > 1e-6), tt, np.inf)
+    lo = np.array([cx - hs, cy - hs, 0.0])
+    hi = np.array([cx + hs, cy + hs, H])
+    for k in np.flatnonzero(_PLANES[:, 3] > 0):
+        p = o + np.where(np.isfinite(tt[k]), tt[k], 0.0)[:, None] * d
+        inside = np.all((p >= lo - 1e-9) & (p <= hi + 1e-9), axis=1)
+        tt[k] = np.where(inside, tt[k], np.inf)
+    k_best = np.argmin(tt, axis=0)
+    t_best = tt[k_best, np.arange(len(d))]
+    hit = np.isfinite(t_best)
+    p = o + np.where(hit, t_best, 0.0)[:, None] * d
+    a = axis[k_best]
+    iu_ax, iv_ax = (a + 1) % 3, (a + 2) % 3
+    rows = np.arange(len(d))
     n = TEXTURE.shape[0]
-    iu = np.floor(tex_uv[:, 0] / _TEX_M).astype(np.int64) % n
-    iv = np.floor(tex_uv[:, 1] / _TEX_M).astype(np.int64) % n
-    grey = TEXTURE[iv, iu] * shade
-    depth = np.where(np.isfinite(best), best, 0.0)  # d_cam has z = 1, so t is the optical depth
+    iu = np.floor((p[rows, iu_ax] + 7.3 * k_best) / _TEX_M).astype(np.int64) % n
+    iv = np.floor((p[rows, iv_ax] + 7.3 * k_best) / _TEX_M).astype(np.int64) % n
+    grey = TEXTURE[iv, iu] * _PLANES[k_best, 2]
+    depth = np.where(hit, t_best, 0.0)  # d_cam has z = 1, so t is the optical depth
     rgb = np.repeat(grey.reshape(K.height, K.width, 1), 3, axis=2).astype(np.uint8)
     depth_q = np.round(depth * 5000.0) / 5000.0
     return RgbdFrame(t, rgb, depth_q.reshape(K.height, K.width).astype(np.float32), K)

@@ -274,14 +274,12 @@ class Slam:
             ref_ids = ref_ids[self.points.n_obs[ref_ids] >= 2]
         ref_n = len(ref_ids)
         dt, dr = pose_delta(ref.T_map_cam, T)
-        drifted = n_inliers < p.kf_tracked_ratio * ref_n or n_inliers < p.kf_min_inliers
-        when = (
-            self._since_kf >= p.kf_max_frames
-            or (self._since_kf >= p.kf_min_frames and not self._ba.busy)
-            or n_inliers < 0.25 * ref_n
-        )
+        if n_inliers < max(p.kf_min_inliers, 0.5 * ref_n):
+            return True  # tracking is weakening: new points are needed now
+        drifted = n_inliers < p.kf_tracked_ratio * ref_n
         moved = dt > p.kf_translation_m or dr > p.kf_rotation_rad
-        return (drifted and when) or (moved and self._since_kf >= p.kf_min_frames)
+        due = self._since_kf >= p.kf_min_frames and not self._ba.busy
+        return ((drifted or moved) and due) or (drifted and self._since_kf >= p.kf_max_frames)
 
     def _insert_keyframe(
         self,

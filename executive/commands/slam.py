@@ -1,0 +1,172 @@
+"""``bridge-inspect slam DIR --out traj.txt``: run the RGB-D SLAM over a TUM folder."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "slam", help="run the RGB-D SLAM on a TUM folder and write the trajectory"
+    )
+    p.add_argument("folder", type=Path, help="TUM RGB-D folder (rgb.txt, depth.txt, ...)")
+    p.add_argument("--out", required=True, type=Path, help="trajectory to write (TUM format)")
+    p.add_argument("--stats", type=Path, default=None, help="JSON file for run statistics")
+    p.add_argument(
+        "--intrinsics",
+        default=None,
+        help="fx,fy,cx,cy in pixels when the folder has no camera.yaml",
+    )
+    p.add_argument(
+        "--depth-scale",
+        type=float,
+        default=None,
+        help="raw depth units per metre (default: camera.yaml's, else 5000)",
+    )
+    p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
+    p.set_defaults(func=_run)
+
+
+def parse_intrinsics(text: str, width: int, height: int, depth_scale: float) -> Any:
+    """``fx,fy,cx,cy`` to CameraIntrinsics; ValueError naming the flag on bad input."""
+    from perception.camera import CameraIntrinsics
+
+    parts = text.replace(" ", "").split(",")
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        raise ValueError(f"--intrinsics {text!r}: expected four numbers fx,fy,cx,cy") from None
+    if len(vals) != 4 or vals[0] <= 0 or vals[1] <= 0:
+        raise ValueError(f"--intrinsics {text!r}: expected fx,fy,cx,cy with fx, fy > 0")
+    return CameraIntrinsics(vals[0], vals[1], vals[2], vals[3], width, height, depth_scale)
+
+
+def _camera(args: argparse.Namespace, entries: list) -> Any:
+    import cv2
+
+    from executive import tum
+
+    K = tum.read_camera_yaml(args.folder)
+    if K is None:
+        if args.intrinsics is None:
+            raise FileNotFoundError(
+                f"{args.folder / 'camera.yaml'}: missing; pass --intrinsics fx,fy,cx,cy"
+            )
+        img = cv2.imread(str(entries[0].rgb_path), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise tum.DatasetError(f"{entries[0].rgb_path}: missing or not an image")
+        scale = args.depth_scale if args.depth_scale is not None else 5000.0
+        K = parse_intrinsics(args.intrinsics, img.shape[1], img.shape[0], scale)
+    elif args.intrinsics is not None:
+        size = (K.width, K.height, K.depth_scale)
+        K = parse_intrinsics(args.intrinsics, *size)
+    if args.depth_scale is not None:
+        if args.depth_scale <= 0:
+            raise ValueError(f"--depth-scale must be > 0, got {args.depth_scale}")
+        from dataclasses import replace
+
+        K = replace(K, depth_scale=args.depth_scale)
+    return K
+
+
+def _run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from executive import tum
+    from perception.slam import Slam, TrackingState
+    from perception.slam.metrics import associate, ate
+
+    entries = tum.list_folder(args.folder)
+    if args.max_frames is not None:
+        entries = entries[: max(args.max_frames, 0)]
+    K = _camera(args, entries)
+    slam = Slam(K)
+    skipped: dict[str, int] = {}
+    examples: list[str] = []
+    times_ms: list[float] = []
+    states = {s: 0 for s in TrackingState}
+    last_t = -np.inf
+    t_start = time.perf_counter()
+
+    def skip(reason: str, detail: str) -> None:
+        skipped[reason] = skipped.get(reason, 0) + 1
+        if len(examples) < 5:
+            examples.append(detail)
+
+    try:
+        for entry in entries:
+            if entry.t <= last_t:
+                skip("out_of_order", f"{entry.rgb_path}: timestamp {entry.t:.6f} not increasing")
+                continue
+            try:
+                frame = tum.read_frame(entry, K)
+            except tum.DatasetError as exc:
+                skip("unreadable", str(exc))
+                continue
+            if not np.any(frame.depth_m > 0):
+                skip("zero_depth", f"{entry.depth_path}: no valid depth")
+                continue
+            last_t = entry.t
+            t0 = time.perf_counter()
+            res = slam.track(frame)
+            times_ms.append((time.perf_counter() - t0) * 1e3)
+            states[res.state] += 1
+        slam.finish()
+        stamps, poses = slam.trajectory()
+    finally:
+        slam.close()
+    wall_s = time.perf_counter() - t_start
+    if not times_ms:
+        raise tum.DatasetError(f"{args.folder}: no usable frame ({', '.join(examples[:2])})")
+
+    gt_path = args.folder / "groundtruth.txt"
+    stats: dict[str, Any] = {}
+    if gt_path.is_file() and len(stamps):
+        gt_t, gt_T = tum.read_trajectory(gt_path)
+        ie, ig = associate(stamps[:1], gt_t)
+        if len(ie):
+            # the map frame is the first tracked camera: express it in the ground truth's frame
+            poses = gt_T[ig[0]] @ poses
+        if len(stamps) >= 3 and len(gt_t) >= 3:
+            try:
+                a = ate(stamps, poses, gt_t, gt_T)
+                stats["ate_rmse_m"] = a.rmse
+                stats["ate_n"] = a.n
+            except ValueError:
+                pass
+    tum.write_trajectory(args.out, stamps, poses)
+
+    n = len(entries)
+    tracked = states[TrackingState.OK]
+    stats = {
+        "frames": n,
+        "frames_tracked_input": len(times_ms),
+        "tracked": tracked,
+        "tracked_share": tracked / n if n else 0.0,
+        "lost": states[TrackingState.LOST],
+        "initialising": states[TrackingState.INITIALISING],
+        "skipped": skipped,
+        "skipped_examples": examples,
+        "ms_per_frame_median": float(np.median(times_ms)),
+        "ms_per_frame_p95": float(np.percentile(times_ms, 95)),
+        "wall_s": wall_s,
+        "keyframes": len(slam.keyframes),
+        "map_points": int(len(slam.map_points()[0])),
+        "relocalised": slam.stats["relocalised"],
+        **stats,
+    }
+    if args.stats is not None:
+        tum.write_text_atomic(args.stats, json.dumps(stats, indent=2) + "\n")
+    print(
+        f"tracked {tracked}/{n} frames ({100.0 * stats['tracked_share']:.1f} %), "
+        f"{stats['ms_per_frame_median']:.1f} ms/frame median, {stats['keyframes']} keyframes, "
+        f"{stats['map_points']} map points"
+        + (f", ATE {100 * stats['ate_rmse_m']:.2f} cm" if "ate_rmse_m" in stats else "")
+        + (f", skipped {sum(skipped.values())}" if skipped else "")
+        + f" -> {args.out}"
+    )
+    return 0

@@ -1,0 +1,177 @@
+"""The SLAM tracker on rendered scenes (perception.slam.testing) and on the real TUM pair."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perception.camera import CameraIntrinsics, RgbdFrame
+from perception.slam import Slam, SlamParams, TrackingState
+from perception.slam.geometry import inv, pose_delta
+from perception.slam.metrics import ate
+from perception.slam.testing import T_world_cam_at, render, true_surface_distance
+from robots.port import Pose2D
+from robots.spec import TurtleBot3Spec
+
+TUM_PAIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "tum_fr1_xyz_pair"
+K = CameraIntrinsics.from_hfov(320, 240, np.deg2rad(60.0))
+FPS = 15.0
+INLINE = SlamParams(ba_async=False)
+
+
+def robot_path(i: int) -> tuple[float, float, float]:
+    """A gentle S-curve through the room: (x, y, yaw) at frame i."""
+    s = i / FPS
+    return -2.5 + 0.25 * s, -0.5 + 0.3 * np.sin(s), 0.6 * np.sin(1.2 * s)
+
+
+@pytest.fixture(scope="module")
+def sequence() -> tuple[list[RgbdFrame], np.ndarray]:
+    poses = np.array([T_world_cam_at(*robot_path(i)) for i in range(30)])
+    return [render(T, K, i / FPS) for i, T in enumerate(poses)], poses
+
+
+@pytest.fixture(scope="module")
+def run(sequence):
+    frames, _ = sequence
+    slam = Slam(K, INLINE)
+    results = [slam.track(f) for f in frames]
+    yield slam, results
+    slam.close()
+
+
+def test_tracks_every_frame_with_millimetre_ate(sequence, run):
+    _, poses = sequence
+    slam, results = run
+    assert all(r.state is TrackingState.OK for r in results)
+    stamps, est = slam.trajectory()
+    assert len(stamps) == len(poses)
+    res = ate(stamps, est, np.arange(len(poses)) / FPS, poses)
+    assert res.rmse < 0.01, res
+    assert slam.stats["ba_runs"] >= 1
+    assert len(slam.keyframes) >= 2
+
+
+def test_first_pose_is_the_map_origin_and_results_are_consistent(run):
+    _, results = run
+    np.testing.assert_allclose(results[0].T_map_cam, np.eye(4))
+    r = results[10]
+    assert r.point_ids.dtype == np.int64 and r.pixels.dtype == np.float32
+    assert len(r.point_ids) == len(r.pixels) == len(r.xyz) == r.n_inliers > 50
+    assert len(np.unique(r.point_ids)) == len(r.point_ids)
+    # every observed point projects back onto its pixel (within the refinement's noise)
+    T_cam_map = inv(r.T_map_cam)
+    pc = r.xyz @ T_cam_map[:3, :3].T + T_cam_map[:3, 3]
+    u = K.fx * pc[:, 0] / pc[:, 2] + K.cx
+    v = K.fy * pc[:, 1] / pc[:, 2] + K.cy
+    err = np.hypot(u - r.pixels[:, 0], v - r.pixels[:, 1])
+    assert np.median(err) < 1.0
+
+
+def test_map_point_ids_persist_and_points_lie_on_the_surfaces(sequence, run):
+    _, poses = sequence
+    slam, results = run
+    first = set(results[0].point_ids.tolist())
+    # the same physical points keep their ids frames later
+    assert len(first & set(results[8].point_ids.tolist())) > 100
+    ids, xyz = slam.map_points()
+    assert len(ids) == len(np.unique(ids)) > 500
+    world = xyz @ poses[0][:3, :3].T + poses[0][:3, 3]
+    dist = true_surface_distance(world)
+    assert np.mean(dist) < 0.02 and np.mean(dist < 0.05) > 0.95
+    culled = slam.pop_culled_ids()
+    assert not set(culled.tolist()) & set(ids.tolist())
+    assert len(slam.pop_culled_ids()) == 0
+
+
+def test_blackout_reports_lost_then_recovers(sequence):
+    frames, _ = sequence
+    slam = Slam(K, INLINE)
+    for f in frames[:10]:
+        assert slam.track(f).state is TrackingState.OK
+    black = np.zeros_like(frames[0].rgb)
+    zero = np.zeros_like(frames[0].depth_m)
+    for i in range(5):
+        r = slam.track(RgbdFrame(frames[9].t + 0.01 * (i + 1), black, zero, K))
+        assert r.state is TrackingState.LOST and r.T_map_cam is None and r.n_inliers == 0
+    # data returns 10 frames later along the path: relocalised at once against the keyframes
+    states = [slam.track(f).state for f in frames[20:24]]
+    assert states[0] is TrackingState.OK, states
+    assert slam.stats["relocalised"] >= 1
+    slam.close()
+
+
+def test_a_foreign_view_is_lost_not_a_wrong_pose(sequence):
+    frames, _ = sequence
+    slam = Slam(K, INLINE)
+    for f in frames[:5]:
+        slam.track(f)
+    rng = np.random.default_rng(3)
+    noise = rng.integers(0, 255, frames[0].rgb.shape, dtype=np.uint8)
+    depth = rng.uniform(0.5, 4.0, frames[0].depth_m.shape).astype(np.float32)
+    r = slam.track(RgbdFrame(frames[4].t + 0.05, noise, depth, K))
+    assert r.state is TrackingState.LOST and r.T_map_cam is None
+
+
+def test_no_depth_means_initialising_and_bad_frames_raise(sequence):
+    frames, _ = sequence
+    slam = Slam(K, INLINE)
+    r = slam.track(RgbdFrame(0.0, frames[0].rgb, np.zeros_like(frames[0].depth_m), K))
+    assert r.state is TrackingState.INITIALISING and r.T_map_cam is None
+    assert slam.track(frames[1]).state is TrackingState.OK
+    with pytest.raises(ValueError, match="not after"):
+        slam.track(frames[1])
+    small = RgbdFrame(5.0, frames[2].rgb[:100], frames[2].depth_m[:100], K)
+    with pytest.raises(ValueError, match="differ"):
+        slam.track(small)
+
+
+def test_base_frame_origin_and_odometry_through_a_fast_turn():
+    """With T_base_cam the map is the robot's start; odometry predicts a 2.84 rad/s turn at 10 Hz."""
+    T_base_cam = TurtleBot3Spec.burger().camera.T_base_cam()
+    start = Pose2D(-1.0, 0.2, 0.0)
+    slam = Slam(K, INLINE, T_base_cam=T_base_cam)
+    yaw_rate, dt = 2.84, 0.1
+    states = []
+    for i in range(7):
+        pose = Pose2D(start.x, start.y, yaw_rate * dt * i)  # 16 degrees per frame, 1 rad in all
+        T_world_cam = pose.T() @ T_base_cam
+        odom = Pose2D(0.0, 0.0, pose.yaw)  # odometry frame = start pose
+        r = slam.track(render(T_world_cam, K, i * dt), odom)
+        states.append(r.state)
+        if r.state is TrackingState.OK:
+            T_true = np.linalg.inv(start.T()) @ T_world_cam
+            dtr, drot = pose_delta(T_true, r.T_map_cam)
+            assert dtr < 0.03 and drot < np.deg2rad(1.0), (i, dtr, drot)
+    assert all(s is TrackingState.OK for s in states), states
+    slam.close()
+
+
+@pytest.mark.skipif(not TUM_PAIR.is_dir(), reason="shared TUM pair not present")
+def test_real_tum_pair_relative_pose_within_8_mm_and_half_a_degree():
+    from executive import tum
+
+    frames = list(tum.iter_frames(TUM_PAIR))
+    gt_t, gt = tum.read_trajectory(TUM_PAIR / "groundtruth.txt")
+    slam = Slam(frames[0].intrinsics, INLINE)
+    results = [slam.track(f) for f in frames]
+    assert [r.state for r in results] == [TrackingState.OK] * 2
+    rel_est = inv(results[0].T_map_cam) @ results[1].T_map_cam
+    d_t, d_r = pose_delta(inv(gt[0]) @ gt[1], rel_est)
+    assert d_t < 0.008 and np.degrees(d_r) < 0.5, (d_t, np.degrees(d_r))
+    slam.close()
+
+
+def test_background_bundle_adjustment_is_applied(sequence):
+    frames, poses = sequence
+    slam = Slam(K, SlamParams(ba_async=True))
+    try:
+        for f in frames:
+            assert slam.track(f).state is TrackingState.OK
+        slam.finish()
+        assert slam.stats["ba_runs"] >= 1 and not slam._ba.failed
+        stamps, est = slam.trajectory()
+        assert ate(stamps, est, np.arange(len(poses)) / FPS, poses).rmse < 0.01
+    finally:
+        slam.close()
+    assert slam._ba._proc is None

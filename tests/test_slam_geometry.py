@@ -1,0 +1,87 @@
+"""SE(3) helpers, the robust pose refinement, ORB bucketing and depth lookup of perception.slam."""
+
+import numpy as np
+import pytest
+
+from perception.slam.features import bucket, hamming, lookup_depth
+from perception.slam.geometry import Camera, inv, pose_delta, refine_pose, se3_exp, so3_exp, so3_log
+from perception.slam.types import SlamParams
+
+CAM = Camera(500.0, 500.0, 320.0, 240.0, 0.5 * 500.0)
+
+
+def test_so3_exp_of_a_quarter_turn_about_z_and_log_round_trip():
+    R = so3_exp(np.array([0.0, 0.0, np.pi / 2]))
+    np.testing.assert_allclose(R, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
+    for w in ([0.1, -0.2, 0.3], [0.0, 0.0, 1e-9], [np.pi - 1e-6, 0.0, 0.0]):
+        np.testing.assert_allclose(so3_log(so3_exp(np.array(w))), w, atol=1e-6)
+
+
+def test_pose_delta_hand_values():
+    T = se3_exp(np.array([0.3, 0.4, 0.0, 0.0, 0.0, 0.2]))
+    d_t, d_r = pose_delta(np.eye(4), T)
+    assert d_t == pytest.approx(0.5) and d_r == pytest.approx(0.2)
+    np.testing.assert_allclose(inv(T) @ T, np.eye(4), atol=1e-12)
+
+
+def _scene(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    xyz = np.c_[rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(2, 6, n)]
+    T_true = se3_exp(np.array([0.05, -0.02, 0.1, 0.02, -0.03, 0.01]))
+    pc = xyz @ T_true[:3, :3].T + T_true[:3, 3]
+    uv = np.c_[CAM.fx * pc[:, 0] / pc[:, 2] + CAM.cx, CAM.fy * pc[:, 1] / pc[:, 2] + CAM.cy]
+    return xyz, T_true, uv, pc[:, 2].copy()
+
+
+def test_refine_pose_recovers_the_pose_and_rejects_gross_outliers():
+    xyz, T_true, uv, depth = _scene()
+    uv_noisy = uv + np.random.default_rng(1).normal(0, 0.5, uv.shape)
+    uv_noisy[:20] += 40.0  # 10 % wrong matches
+    T, inl = refine_pose(
+        np.eye(4), xyz, uv_noisy, depth, np.ones(len(xyz)), CAM, huber_px=2.45, chi2_gate=7.815
+    )
+    d_t, d_r = pose_delta(T_true, T)
+    assert d_t < 2e-3 and d_r < np.deg2rad(0.05)
+    assert not inl[:20].any() and inl[20:].mean() > 0.9
+
+
+def test_refine_pose_without_depth_is_plain_reprojection():
+    xyz, T_true, uv, _ = _scene(seed=2)
+    T, inl = refine_pose(
+        se3_exp(np.array([0.02, 0.0, -0.03, 0.0, 0.01, 0.0])) @ T_true,
+        xyz,
+        uv,
+        np.zeros(len(xyz)),
+        np.ones(len(xyz)),
+        CAM,
+        2.45,
+        7.815,
+    )
+    assert pose_delta(T_true, T)[0] < 1e-6 and inl.all()
+
+
+def test_bucket_spreads_keypoints_over_the_grid():
+    rng = np.random.default_rng(0)
+    # 400 strong corners crowded into one 40 px cell, 20 weak ones elsewhere
+    uv = np.r_[rng.uniform(0, 39, (400, 2)), rng.uniform(100, 600, (20, 2))]
+    resp = np.r_[np.full(400, 10.0), np.full(20, 0.1)]
+    keep = bucket(uv, resp, (480, 640), 40, 50)
+    assert len(keep) == 50
+    assert np.sum(keep >= 400) == 20  # every weak cell got its share before the crowded one
+
+
+def test_lookup_depth_rejects_edges_range_and_holes():
+    depth = np.full((20, 20), 2.0, np.float32)
+    depth[:, 10:] = 4.0  # a depth edge between columns 9 and 10
+    depth[15, 3] = 0.0  # a hole
+    uv = np.array([[5.0, 5.0], [9.0, 5.0], [15.0, 5.0], [3.0, 14.0], [3.0, 3.0]])
+    p = SlamParams(depth_max_m=3.0)
+    np.testing.assert_allclose(lookup_depth(depth, uv, p), [2.0, 0.0, 0.0, 0.0, 2.0])
+
+
+def test_hamming_counts_differing_bits():
+    a = np.zeros((2, 32), np.uint8)
+    b = a.copy()
+    b[0, 0] = 0b1011
+    b[1, :] = 255
+    assert hamming(a, b).tolist() == [3, 256]
