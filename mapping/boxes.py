@@ -148,7 +148,11 @@ class BoxParams:
     extent_quantile: float = 0.01
     """Trim at each end of an extent (outliers); the trim is added back assuming uniform spread."""
     plane_gap_m: float = 0.10
-    """Two parallel faces are told apart by a gap at least this wide along their normal."""
+    """Two parallel faces lie at least this far apart along their normal."""
+    second_plane_share: float = 0.2
+    """A second parallel plane needs at least this share of the first one's points."""
+    plane_tol_m: float = 0.05
+    """Points within this of a face plane (along its normal) belong to it."""
     min_extent_m: float = 0.05
     """A horizontal spread below this is degenerate (collinear or a single vertical line)."""
     square_below_aspect: float | None = None
@@ -210,17 +214,17 @@ def dominant_yaw(normals: np.ndarray, params: BoxParams = BoxParams()) -> float 
     phi = 4.0 * np.arctan2(nxy[:, 1], nxy[:, 0])  # folded: 90 deg of yaw = a full turn
     nbins = int(round(90.0 / params.normal_bin_deg))
     hist, edges = np.histogram(np.mod(phi, 2 * np.pi), bins=nbins, range=(0.0, 2 * np.pi))
-    # Smooth circularly over the cluster width so the peak is the densest cluster, not a spike.
-    half = max(1, int(round(params.normal_cluster_deg / params.normal_bin_deg)))
-    kernel = np.ones(2 * half + 1)
-    smooth = np.convolve(np.concatenate([hist[-half:], hist, hist[:half]]), kernel, "valid")
+    # Smooth circularly (triangular kernel, +-2 bins) so a lone spike does not win.
+    kernel = np.array([1.0, 2.0, 3.0, 2.0, 1.0])
+    smooth = np.convolve(np.concatenate([hist[-2:], hist, hist[:2]]), kernel, "valid")
     peak = 0.5 * (edges[np.argmax(smooth)] + edges[np.argmax(smooth) + 1])
     width = 4.0 * np.deg2rad(params.normal_cluster_deg)
-    member = np.abs(_wrap(phi - peak)) <= width
-    if not member.any():
-        return None
-    mean_phi = np.arctan2(np.sin(phi[member]).sum(), np.cos(phi[member]).sum())
-    return float(_wrap(mean_phi) / 4.0)
+    for _ in range(3):  # mean shift: the cluster is the normals within the width of its mean
+        member = np.abs(_wrap(phi - peak)) <= width
+        if not member.any():
+            return None
+        peak = np.arctan2(np.sin(phi[member]).sum(), np.cos(phi[member]).sum())
+    return float(_wrap(peak) / 4.0)
 
 
 def fit_box(
@@ -340,13 +344,7 @@ def _refine_yaw(
             continue
         pts = xy[members]
         coord = (pts @ rot)[:, axis]
-        srt = np.argsort(coord)
-        gaps = np.diff(coord[srt])
-        groups = [srt]
-        if len(gaps) and gaps.max() >= params.plane_gap_m:
-            cut = int(np.argmax(gaps)) + 1
-            groups = [srt[:cut], srt[cut:]]
-        for g in groups:
+        for g in _plane_groups(coord, params):
             if len(g) < params.min_face_points:
                 continue
             d = pts[g] - pts[g].mean(axis=0)
@@ -371,44 +369,67 @@ def _refine_yaw(
 def _axis_bounds(
     coord: np.ndarray, spanning: np.ndarray, parallel: np.ndarray, params: BoxParams
 ) -> tuple[float, float] | None:
-    """[lo, hi] of the box along one axis from the faces that span it and the parallel planes."""
-    lows: list[float] = []
-    highs: list[float] = []
-    if spanning.sum() >= params.min_face_points:
-        q = params.extent_quantile
-        a, b = np.quantile(coord[spanning], [q, 1.0 - q])
-        pad = (b - a) * q / (1.0 - 2.0 * q)  # add back the trimmed tails of a uniform spread
-        lows.append(a - pad)
-        highs.append(b + pad)
-    # A seen parallel face is the bound on its side: the median of its plane is more precise
-    # than the noisy ends of the spanning faces.
-    planes = _planes(coord[parallel], params)
-    if planes is not None and len(planes) == 2:
-        return planes[0], planes[1]
-    if not lows:
-        return None
-    lo, hi = lows[0], highs[0]
-    if planes is not None:
-        if planes[0] > (lo + hi) / 2.0:
-            hi = planes[0]
-        else:
-            lo = planes[0]
+    """[lo, hi] of the box along one axis from the faces that span it and the parallel planes.
+
+    A seen parallel face is the bound on its side (the median of its plane is more precise than
+    the noisy ends of the spanning faces); a "plane" well inside the spanning faces' extent is
+    stray points, not a face, and is ignored.
+    """
+    planes = _planes(coord[parallel], params) or []
+    if spanning.sum() < params.min_face_points:
+        return (planes[0], planes[1]) if len(planes) == 2 else None
+    q = params.extent_quantile
+    a, b = np.quantile(coord[spanning], [q, 1.0 - q])
+    pad = (b - a) * q / (1.0 - 2.0 * q)  # add back the trimmed tails of a uniform spread
+    lo, hi = float(a - pad), float(b + pad)
+    inner = params.plane_gap_m
+    for p in planes:
+        if p >= hi - inner:
+            hi = p
+        elif p <= lo + inner:
+            lo = p
     return lo, hi
+
+
+def _plane_groups(coord: np.ndarray, params: BoxParams) -> list[np.ndarray]:
+    """Index arrays of up to two parallel face planes in ``coord`` (positions along their
+    normal), sorted by position: the densest 1-D modes, each with the points within
+    ``plane_tol_m``; points between or beyond the planes (outliers) belong to none."""
+    groups: list[np.ndarray] = []
+    remaining = np.arange(len(coord))
+    tol = params.plane_tol_m
+    for _ in range(2):
+        if len(remaining) < params.min_face_points:
+            break
+        c = coord[remaining]
+        lo, hi = c.min(), c.max()
+        width = tol / 2.0
+        nbins = max(1, int(np.ceil((hi - lo) / width)))
+        hist, edges = np.histogram(c, bins=nbins, range=(lo, lo + nbins * width))
+        smooth = np.convolve(np.pad(hist, 1), [1.0, 2.0, 1.0], "valid")
+        center = 0.5 * (edges[np.argmax(smooth)] + edges[np.argmax(smooth) + 1])
+        for _ in range(2):  # re-centre on the median of the members
+            member = np.abs(c - center) <= tol
+            center = float(np.median(c[member]))
+        member = np.abs(c - center) <= tol
+        if member.sum() < params.min_face_points:
+            break
+        if groups and member.sum() < params.second_plane_share * len(groups[0]):
+            break
+        if groups and abs(center - float(np.median(coord[groups[0]]))) < params.plane_gap_m:
+            break
+        groups.append(remaining[member])
+        remaining = remaining[~member]
+    groups.sort(key=lambda g: float(np.median(coord[g])))
+    return groups
 
 
 def _planes(coord: np.ndarray, params: BoxParams) -> list[float] | None:
     """Positions of one or two parallel face planes along their normal (median of each)."""
-    if len(coord) < params.min_face_points:
+    groups = _plane_groups(coord, params)
+    if not groups:
         return None
-    srt = np.sort(coord)
-    gaps = np.diff(srt)
-    i = int(np.argmax(gaps)) if len(gaps) else 0
-    if len(gaps) and gaps[i] >= params.plane_gap_m:
-        a, b = srt[: i + 1], srt[i + 1 :]
-        if len(a) >= params.min_face_points and len(b) >= params.min_face_points:
-            return [float(np.median(a)), float(np.median(b))]
-        srt = a if len(a) > len(b) else b
-    return [float(np.median(srt))]
+    return [float(np.median(coord[g])) for g in groups]
 
 
 def _wrap(a: Any) -> Any:
