@@ -16,7 +16,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from robots.ros2.convert import image_to_depth_m, image_to_rgb, stamp_to_s
 from robots.ros2.driver import Ros2Config, Ros2Robot
-from robots.ros2.sim_bridge import BridgeConfig, SimBridge
+from robots.ros2.sim_bridge import LABELS_TOPIC, BridgeConfig, SimBridge
 from robots.ros2.testing import ScriptedRobot, TopicProbe, wait_until
 
 pytestmark = pytest.mark.ros
@@ -113,7 +113,7 @@ def test_bridge_with_plain_twist_and_base_timeout() -> None:
 
 def test_driver_over_bridge_follows_sim_time_and_moves_the_robot() -> None:
     run = Running(62, rtf=2.0)
-    robot = Ros2Robot(Ros2Config(domain_id=62, setup_timeout_s=10.0))
+    robot = Ros2Robot(Ros2Config(domain_id=62, setup_timeout_s=10.0, labels_topic=LABELS_TOPIC))
     try:
         robot.setup()
         assert robot.stats()["use_sim_time"], "/clock is published, so sim time is used"
@@ -133,6 +133,10 @@ def test_driver_over_bridge_follows_sim_time_and_moves_the_robot() -> None:
         assert len(frames) >= 10 and all(f.rgb.shape == (48, 64, 3) for f in frames)
         reds = [int(f.rgb[0, 0, 0]) for f in frames]
         assert reds == sorted(reds), "frames arrive in order, each once"
+        # the simulator's ground-truth labels travel with their frame (oracle segmenter)
+        assert all(
+            f.gt_labels is not None and f.gt_labels[3, 3] == r % 9 for f, r in zip(frames, reds)
+        )
     finally:
         robot.close()
         run.close()

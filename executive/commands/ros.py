@@ -73,6 +73,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--setup-timeout", type=float, default=30.0, metavar="S", help="wait S s for the topics"
     )
     e.add_argument("--model", default="burger", help="TurtleBot3 model (burger, waffle_pi)")
+    e.add_argument(
+        "--segmenter",
+        choices=("model", "oracle"),
+        default="model",
+        help="the shipped model, or the labels `ros sim` publishes (simulation only)",
+    )
     e.add_argument("--rrd", metavar="FILE", default=None, help="record the live view to .rrd")
     e.add_argument("--quiet", action="store_true", help="no progress lines")
     _common(e)
@@ -165,6 +171,7 @@ def handle_executive(args: argparse.Namespace) -> int:
     from executive.runner import MissionConfig, exit_code, run_mission
     from robots.ros2 import check_domain_id
     from robots.ros2.driver import Ros2Config, Ros2Robot
+    from robots.ros2.sim_bridge import LABELS_TOPIC
     from robots.spec import TurtleBot3Spec
 
     check_domain_id(args.domain_id)
@@ -182,6 +189,7 @@ def handle_executive(args: argparse.Namespace) -> int:
             setup_timeout_s=args.setup_timeout,
             domain_id=args.domain_id,
             spec=spec,
+            labels_topic=LABELS_TOPIC if args.segmenter == "oracle" else None,
         )
     )
     cfg = MissionConfig(
@@ -194,6 +202,7 @@ def handle_executive(args: argparse.Namespace) -> int:
         viz="rrd" if args.rrd else "off",
         rrd_path=args.rrd,
         resume=args.resume is not None,
+        segmenter=args.segmenter,
         progress=not args.quiet,
     )
     with inspection_outputs(robot):

@@ -89,6 +89,26 @@ def image_to_depth_m(msg: Image) -> np.ndarray:
     raise ImageEncodingError(f"depth encoding {msg.encoding!r} (expected 16UC1 or 32FC1)")
 
 
+def image_to_labels(msg: Image) -> np.ndarray:
+    """A ``mono8`` label image (Tokaido ids) to (H, W) uint8."""
+    if msg.encoding.lower() not in ("mono8", "8uc1"):
+        raise ImageEncodingError(f"label encoding {msg.encoding!r} (expected mono8)")
+    return np.ascontiguousarray(_rows(msg, 1, 1, "u1")[:, :, 0])
+
+
+def labels_to_image(labels: np.ndarray, stamp: TimeMsg, frame_id: str) -> Image:
+    """(H, W) uint8 label ids to a ``mono8`` image message."""
+    msg = Image()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = int(labels.shape[0]), int(labels.shape[1])
+    msg.encoding = "mono8"
+    msg.is_bigendian = 0
+    msg.step = msg.width
+    msg.data = np.ascontiguousarray(labels, dtype=np.uint8).tobytes()
+    return msg
+
+
 def rgb_to_image(rgb: np.ndarray, stamp: TimeMsg, frame_id: str, encoding: str = "rgb8") -> Image:
     """(H, W, 3) uint8 RGB to an ``rgb8`` (or ``bgr8``) image message."""
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:

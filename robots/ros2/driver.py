@@ -43,6 +43,10 @@ class Ros2Config:
     """Depth registered to the colour image, ``16UC1`` millimetres (``32FC1`` metres accepted)."""
     camera_info_topic: str = "/camera/camera/color/camera_info"
     odom_topic: str = "/odom"
+    labels_topic: str | None = None
+    """Ground-truth label image (``mono8`` Tokaido ids) that only the simulator bridge publishes
+    (``robots.ros2.sim_bridge.LABELS_TOPIC``); when set, a frame also waits for its labels and
+    carries them as ``gt_labels`` (for the oracle segmenter; never on a real robot)."""
     cmd_vel_topic: str = "/cmd_vel"
     twist_stamped: bool = True
     """Publish ``geometry_msgs/TwistStamped`` (Jazzy TurtleBot3 default); False for ``Twist``."""
@@ -79,6 +83,7 @@ class _Latest:
         self.intrinsics: CameraIntrinsics | None = None
         self.colour: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
         self.depth: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
+        self.labels: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
         self.rx_colour = -math.inf
         self.rx_depth = -math.inf
         self.rx_odom = -math.inf
@@ -160,6 +165,10 @@ class Ros2Robot(Robot):
         node.create_subscription(Image, cfg.color_topic, self._on_colour, qos_profile_sensor_data)
         node.create_subscription(Image, cfg.depth_topic, self._on_depth, qos_profile_sensor_data)
         node.create_subscription(CameraInfo, cfg.camera_info_topic, self._on_info, 10)
+        if cfg.labels_topic:
+            node.create_subscription(
+                Image, cfg.labels_topic, self._on_labels, qos_profile_sensor_data
+            )
         node.create_subscription(OdometryMsg, cfg.odom_topic, self._on_odom, 20)
         self.inspection = InspectionPublisher(node, cfg.map_frame)
         self._executor = SingleThreadedExecutor(context=self._context)
@@ -261,28 +270,42 @@ class Ros2Robot(Robot):
             self._in.depth.append((stamp_to_s(msg.header.stamp), msg))
         self._pair()
 
+    def _on_labels(self, msg: Any) -> None:
+        from robots.ros2.convert import stamp_to_s
+
+        with self._in.lock:
+            self._in.labels.append((stamp_to_s(msg.header.stamp), msg))
+        self._pair()
+
     def _pair(self) -> None:
-        """Newest colour/depth pair with matching stamps becomes the pending frame."""
-        from robots.ros2.convert import image_to_depth_m, image_to_rgb
+        """Newest colour/depth(/labels) set with matching stamps becomes the pending frame."""
+        from robots.ros2.convert import image_to_depth_m, image_to_labels, image_to_rgb
 
         tol = self.config.pair_tolerance_s
+        want_labels = bool(self.config.labels_topic)
         with self._in.lock:
             best = None
             for tc, cm in self._in.colour:
                 for td, dm in self._in.depth:
-                    if abs(tc - td) <= tol and (best is None or tc > best[0]):
-                        best = (tc, cm, dm)
+                    if abs(tc - td) > tol or (best is not None and tc <= best[0]):
+                        continue
+                    lm = None
+                    if want_labels:
+                        lm = next((m for tl, m in self._in.labels if abs(tl - tc) <= tol), None)
+                        if lm is None:
+                            continue
+                    best = (tc, cm, dm, lm)
             if best is None:
                 return
-            t, cm, dm = best
-            while self._in.colour and self._in.colour[0][0] <= t:
-                self._in.colour.popleft()
-            while self._in.depth and self._in.depth[0][0] <= t + tol:
-                self._in.depth.popleft()
+            t, cm, dm, lm = best
+            for q in (self._in.colour, self._in.depth, self._in.labels):
+                while q and q[0][0] <= t + tol:
+                    q.popleft()
             K = self._in.intrinsics
         if K is None:
             return
         rgb, depth = image_to_rgb(cm), image_to_depth_m(dm)
+        labels = image_to_labels(lm) if lm is not None else None
         if rgb.shape[:2] != depth.shape or rgb.shape[:2] != (K.height, K.width):
             self._node.get_logger().warn(
                 f"dropping frame: colour {rgb.shape[:2]}, depth {depth.shape}, "
@@ -290,7 +313,7 @@ class Ros2Robot(Robot):
                 throttle_duration_sec=5.0,
             )
             return
-        frame = RgbdFrame(t=t, rgb=rgb, depth_m=depth, intrinsics=K)
+        frame = RgbdFrame(t=t, rgb=rgb, depth_m=depth, intrinsics=K, gt_labels=labels)
         with self._in.lock:
             self._in.frame = frame
             self._in.frames_paired += 1

@@ -15,6 +15,7 @@ encodings and frame ids, plus ``/clock`` so that ``use_sim_time`` nodes follow t
 | ``/imu`` | Imu (yaw, yaw rate) | ``imu_link`` |
 | ``/tf`` | odom → base_footprint (only where ``tf2_msgs`` is importable) | |
 | ``/clock`` | rosgraph_msgs/Clock | |
+| ``/camera/camera/semantic/image_raw`` | Image ``mono8`` ground-truth labels (sim only) | ``camera_color_optical_frame`` |
 
 It obeys ``/cmd_vel`` (``TwistStamped``, or ``Twist`` with ``twist_stamped=False``) and, like the
 TurtleBot3 node, holds the last command until the next one (``cmd_timeout_s`` > 0 adds a base
@@ -34,6 +35,9 @@ from typing import Any
 
 from robots.port import Robot
 from robots.ros2 import check_domain_id, keep_dds_local
+
+LABELS_TOPIC = "/camera/camera/semantic/image_raw"
+"""Ground-truth Tokaido label image, only in simulation (for ``--segmenter oracle``)."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +107,7 @@ class SimBridge:
             "joints": node.create_publisher(JointState, "/joint_states", 10),
             "imu": node.create_publisher(Imu, "/imu", 10),
             "clock": node.create_publisher(Clock, "/clock", 10),
+            "labels": node.create_publisher(Image, LABELS_TOPIC, qos_profile_sensor_data),
         }
         try:  # not among the pip wheels; present with a sourced system Jazzy
             from tf2_msgs.msg import TFMessage
@@ -218,6 +223,7 @@ class SimBridge:
         from robots.ros2.convert import (
             depth_to_image,
             intrinsics_to_camera_info,
+            labels_to_image,
             rgb_to_image,
             s_to_stamp,
         )
@@ -227,6 +233,8 @@ class SimBridge:
         info = intrinsics_to_camera_info(frame.intrinsics, stamp, cam)
         self._pub["color_info"].publish(info)
         self._pub["depth_info"].publish(info)
+        if frame.gt_labels is not None:  # before colour: a frame is complete with its colour
+            self._pub["labels"].publish(labels_to_image(frame.gt_labels, stamp, cam))
         self._pub["depth"].publish(depth_to_image(frame.depth_m, stamp, cam))
         self._pub["color"].publish(rgb_to_image(frame.rgb, stamp, cam, self.config.color_encoding))
         self.counts["frames"] += 1

@@ -26,7 +26,8 @@ class ScriptedRobot(Robot):
     """A unicycle that obeys ``drive`` exactly and renders a frame every camera period.
 
     Frame ``k`` has red channel ``k % 256``, green = column index, and depth ``depth_m`` except
-    pixel (0, 0), which is invalid (0) — easy to check after a trip through the topics.
+    pixel (0, 0), which is invalid (0), and ground-truth labels ``k % 9`` everywhere — easy to check
+    after a trip through the topics.
     """
 
     def __init__(
@@ -65,7 +66,8 @@ class ScriptedRobot(Robot):
         rgb[..., 1] = (np.arange(K.width) % 256)[None, :]
         depth = np.full((K.height, K.width), self.depth_value_m, np.float32)
         depth[0, 0] = 0.0
-        return RgbdFrame(round(self.t, 6), rgb, depth, K)
+        labels = np.full((K.height, K.width), k % 9, np.uint8)
+        return RgbdFrame(round(self.t, 6), rgb, depth, K, labels)
 
     def get_frame(self) -> RgbdFrame | None:
         frame, self._pending = self._pending, None

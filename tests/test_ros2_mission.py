@@ -1,0 +1,95 @@
+"""End to end over DDS: ``ros sim`` and ``ros executive`` as two processes on loopback.
+
+The executive maps viaduct_2 and captures a face through the ROS topics alone; the test ends it
+with SIGINT once ``/inspection/captures`` reports a capture (or at the time bound), then reads
+the executive's ``summary.json`` and the bridge's ``bridge_summary.json``. Domain id 75.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from std_msgs.msg import String
+
+from robots.ros2.inspection import CAPTURES_TOPIC
+from robots.ros2.testing import TopicProbe, wait_until
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+ROOT = Path(__file__).resolve().parents[1]
+DOMAIN = 75
+BOUND_S = 170.0
+"""Wall-clock bound of the whole test (the house limit for slow tests is 3 minutes)."""
+
+
+def _start(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN))
+    return subprocess.Popen(
+        [sys.executable, "-m", "executive.cli", *args],
+        cwd=ROOT,
+        env=env,
+        stdout=log.open("wb"),
+        stderr=subprocess.STDOUT,
+    )
+
+
+def _stop(proc: subprocess.Popen[bytes], timeout_s: float = 20.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return int(proc.returncode)
+
+
+def test_ros_sim_and_ros_executive_capture_a_face(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    t0 = time.monotonic()
+    out, bridge_out = tmp_path / "mission", tmp_path / "bridge"
+    sim = _start(
+        ["ros", "sim", "--world", "viaduct_2", "--resolution", "320x240", "--rtf", "0.5",
+         "--domain-id", str(DOMAIN), "--out", str(bridge_out)],
+        tmp_path / "sim.log",
+    )  # fmt: skip
+    probe = TopicProbe(domain_id=DOMAIN, name="test_probe")
+    probe.listen(String, CAPTURES_TOPIC, 50)
+    exe = _start(
+        ["ros", "executive", "--out", str(out), "--domain-id", str(DOMAIN), "--quiet",
+         "--segmenter", "oracle",
+         "--max-sim-time", "600"],
+        tmp_path / "executive.log",
+    )  # fmt: skip
+    try:
+        captured = wait_until(
+            lambda: bool(probe.received[CAPTURES_TOPIC]) or exe.poll() is not None,
+            BOUND_S - (time.monotonic() - t0) - 25.0,
+            0.5,
+        )
+        assert captured, "bounded: the mission neither captured nor ended in time"
+        exe_rc = _stop(exe)
+    finally:
+        _stop(exe)
+        _stop(sim)
+        probe.close()
+    logs = {p.name: p.read_text(errors="replace")[-2000:] for p in tmp_path.glob("*.log")}
+    summary = json.loads((out / "summary.json").read_text())
+    bridge = json.loads((bridge_out / "bridge_summary.json").read_text())
+    assert exe_rc in (0, 130), logs
+    assert summary["robot"] == "ros2"
+    assert summary["columns_mapped"] >= 1, (summary, logs)
+    assert summary["faces_captured"] >= 1 or summary["images"] >= 1, (summary, logs)
+    assert probe.received[CAPTURES_TOPIC], "capture events reach /inspection/captures"
+    record = json.loads(probe.received[CAPTURES_TOPIC][0].data)
+    assert (out / record["image"]).is_file()
+    assert bridge["counts"]["cmd_vel"] > 10, "cmd_vel flows to the simulator"
+    assert bridge["collisions"] == 0
