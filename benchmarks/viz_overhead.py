@@ -34,6 +34,7 @@ class TimedViz:
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
         self.longest: dict[str, float] = defaultdict(float)
+        self.cpu: dict[str, float] = defaultdict(float)
 
     def __getattr__(self, name: str) -> Any:
         attr = getattr(self._inner, name)
@@ -41,12 +42,13 @@ class TimedViz:
             return attr
 
         def timed(*args: Any, **kwargs: Any) -> Any:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return attr(*args, **kwargs)
             finally:
                 dt = time.perf_counter() - t0
                 self.seconds[name] += dt
+                self.cpu[name] += time.thread_time() - c0
                 self.calls[name] += 1
                 self.longest[name] = max(self.longest[name], dt)
 
@@ -79,9 +81,9 @@ def run(world: str, sim_s: float, mode: str, out: Path, width: int | None, seed:
             height=height,
             progress=False,
         )
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         summary = run_mission(cfg)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         MissionViz.create = original  # type: ignore[method-assign]
     proxy = created[0]
@@ -89,11 +91,14 @@ def run(world: str, sim_s: float, mode: str, out: Path, width: int | None, seed:
     return {
         "mode": mode,
         "wall_s": wall,
+        "process_cpu_s": cpu,
+        "viz_cpu_s": sum(proxy.cpu.values()),
         "loop_wall_s": float(summary["wall_time_s"]),
         "sim_s": float(summary["sim_time_s"]),
         "ticks": int(summary.get("ticks", 0)),
         "viz_s": sum(proxy.seconds.values()),
         "per_method": dict(proxy.seconds),
+        "cpu": dict(proxy.cpu),
         "calls": dict(proxy.calls),
         "longest": dict(proxy.longest),
         "rrd_mb": rrd.stat().st_size / 1e6 if rrd.exists() else 0.0,
@@ -109,27 +114,42 @@ def main() -> int:
     args = ap.parse_args()
     width = args.width or None
     with tempfile.TemporaryDirectory() as tmp:
+        # warm-up: the first mission in a process pays for lazy imports and model loading
+        run(args.world, 0.5, "rrd", Path(tmp) / "warmup", width, args.seed)
         off = run(args.world, args.sim_s, "off", Path(tmp) / "off", width, args.seed)
         rrd = run(args.world, args.sim_s, "rrd", Path(tmp) / "rrd", width, args.seed)
-    share = rrd["viz_s"] / rrd["loop_wall_s"]
-    per_tick_ms = 1e3 * rrd["viz_s"] / max(rrd["ticks"], 1)
+    ticks = max(rrd["ticks"], 1)
     tick_off = 1e3 * off["loop_wall_s"] / max(off["ticks"], 1)
-    tick_rrd = 1e3 * rrd["loop_wall_s"] / max(rrd["ticks"], 1)
+    tick_rrd = 1e3 * rrd["loop_wall_s"] / ticks
+    call_cpu_ms = 1e3 * rrd["viz_cpu_s"] / ticks
+    call_wall_ms = 1e3 * rrd["viz_s"] / ticks
+    extra_cpu_ms = 1e3 * (rrd["process_cpu_s"] - off["process_cpu_s"]) / ticks
+    share = call_cpu_ms / tick_off
     print(f"world {args.world}, {args.sim_s:g} s simulated, camera width {width or 'world'}")
-    print(f"{'':28}{'viz off':>12}{'--rrd':>12}")
-    print(f"{'ticks':28}{off['ticks']:>12}{rrd['ticks']:>12}")
-    print(f"{'mission loop wall (s)':28}{off['loop_wall_s']:>12.1f}{rrd['loop_wall_s']:>12.1f}")
-    print(f"{'wall ms per tick':28}{tick_off:>12.1f}{tick_rrd:>12.1f}")
-    print(f"{'time in MissionViz calls (s)':28}{off['viz_s']:>12.3f}{rrd['viz_s']:>12.3f}")
-    print(f"{'recording size (MB)':28}{'':>12}{rrd['rrd_mb']:>12.1f}")
-    print(f"  {'per method':<18}{'total s':>9}{'calls':>7}{'longest ms':>12}")
-    for name, s in sorted(rrd["per_method"].items(), key=lambda kv: -kv[1]):
-        longest = 1e3 * rrd["longest"][name]
-        print(f"  {name:<18}{s:>9.3f}{rrd['calls'][name]:>7}{longest:>12.1f}")
-    ab = tick_rrd / tick_off - 1.0
+    print(f"{'':32}{'viz off':>12}{'--rrd':>12}")
+    print(f"{'ticks':32}{off['ticks']:>12}{rrd['ticks']:>12}")
+    print(f"{'mission loop wall (s)':32}{off['loop_wall_s']:>12.1f}{rrd['loop_wall_s']:>12.1f}")
+    print(f"{'wall ms per tick':32}{tick_off:>12.1f}{tick_rrd:>12.1f}")
     print(
-        f"logging cost: {per_tick_ms:.2f} ms per tick = {100 * share:.1f} % of tick time "
-        f"(A/B wall per tick {100 * ab:+.1f} %, noisy on a shared machine)"
+        f"{'process CPU (s, all threads)':32}{off['process_cpu_s']:>12.1f}{rrd['process_cpu_s']:>12.1f}"
+    )
+    print(f"{'recording size (MB)':32}{'':>12}{rrd['rrd_mb']:>12.1f}")
+    print(f"  {'per method':<18}{'cpu s':>9}{'wall s':>9}{'calls':>7}{'longest ms':>12}")
+    for name, s in sorted(rrd["cpu"].items(), key=lambda kv: -kv[1]):
+        longest = 1e3 * rrd["longest"][name]
+        print(
+            f"  {name:<18}{s:>9.3f}{rrd['per_method'][name]:>9.3f}{rrd['calls'][name]:>7}"
+            f"{longest:>12.1f}"
+        )
+    print(
+        f"logging cost: {call_cpu_ms:.2f} ms CPU per tick in MissionViz calls = {100 * share:.1f} % "
+        f"of the {tick_off:.0f} ms tick (wall in calls {call_wall_ms:.2f} ms, inflated by other "
+        f"processes on a shared machine)"
+    )
+    print(
+        f"A/B: {extra_cpu_ms:+.2f} ms process CPU per tick with --rrd (rerun's threads included) = "
+        f"{100 * extra_cpu_ms / tick_off:.1f} % of the tick; wall per tick "
+        f"{100 * (tick_rrd / tick_off - 1):+.1f} %"
     )
     ok = share <= 0.10
     print("PASS" if ok else "FAIL", "(target <= 10 % of tick time)")
