@@ -274,9 +274,7 @@ class SimRobot(Robot):
         if self._renderer is None or self._mesh_dirty:
             mesh = self._full_mesh()
             if self._renderer is None:
-                self._renderer = RaycastRenderer(
-                    mesh, self._atlas, self.intrinsics, self.world.deck
-                )
+                self._renderer = RaycastRenderer(mesh, self._atlas, self.intrinsics)
             else:
                 self._renderer.rebuild(mesh)
             self._mesh_dirty = False
@@ -305,6 +303,8 @@ class SimRobot(Robot):
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            if self._renderer is not None:
+                self._renderer.close()
             pb.disconnect(physicsClientId=self._client)
 
     def __del__(self) -> None:  # pragma: no cover - best effort
@@ -399,13 +399,20 @@ class SimRobot(Robot):
             add_clutter(b, cl)
         extra = b.finish()
         base = self._base_mesh
+        from sim.scene import bake_lighting
+
+        full_geometry = SceneMesh(
+            np.vstack([base.vertices, extra.vertices]),
+            np.vstack([base.triangles, extra.triangles + len(base.vertices)]),
+        )
+        bake_lighting(extra, occluders=full_geometry)
         return SceneMesh(
             np.vstack([base.vertices, extra.vertices]),
             np.vstack([base.triangles, extra.triangles + len(base.vertices)]),
             np.concatenate([base.labels, extra.labels]),
             np.concatenate([base.materials, extra.materials]),
             np.vstack([base.uv_axes, extra.uv_axes]),
-            np.vstack([base.shade, extra.shade]),
+            np.vstack([base.corner_light, extra.corner_light]),
             base.primitives,
         )
 

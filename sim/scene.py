@@ -19,9 +19,10 @@ from sim.world import Clutter, World, deck_footprint, point_in_polygon
 
 SUN_DIR = np.array([0.527, 0.369, 0.766])
 """Direction towards the sun (unit, world frame)."""
-FILL_DIR = np.array([0.30, -0.90, 0.31]) / np.linalg.norm([0.30, -0.90, 0.31])
-"""Direction of the unshadowed sky fill light that reaches under the deck."""
-AMBIENT, SUN, FILL = 0.36, 0.62, 0.26
+BOUNCE, SKY, SUN = 0.45, 1.5, 0.55
+"""Light shares: ground bounce (everywhere), sky (times its visible fraction), direct sun."""
+EXPOSURE = 1.3
+"""Camera exposure: set for the shade under the deck (sunlit scenery beyond may saturate)."""
 
 
 @dataclass(frozen=True)
@@ -45,8 +46,8 @@ class SceneMesh:
     materials: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     uv_axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 8), np.float32))
     """(T, 8): u = hit . [0:3] + [3], v = hit . [4:7] + [7] (metres on the face plane)."""
-    shade: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
-    """(T, 2): unshadowed light (ambient + fill), and the sun's share (shadowed under the deck)."""
+    corner_light: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    """(T, 3): light factor at each corner (1 = nominal), baked with sky and sun occlusion."""
     primitives: list[Primitive] = field(default_factory=list)
 
 
@@ -104,7 +105,9 @@ class _Builder:
         label: int,
         material: str,
         collide: bool = True,
+        cell_m: float | None = None,
     ) -> None:
+        """An upright box; with ``cell_m`` its side faces are split into cells (for lighting)."""
         sx, sy, sz = (s / 2 for s in size)
         c, s = math.cos(yaw_rad), math.sin(yaw_rad)
         local = np.array(
@@ -121,10 +124,35 @@ class _Builder:
             (4, 5, 7, 6),  # +z
             (0, 2, 3, 1),  # -z
         ]
-        t = []
-        for a, b, cc, d in quads:
-            t += [(a, b, cc), (a, cc, d)]
-        self.add_triangles(v, np.array(t), label, material)
+        if cell_m is None:
+            t = []
+            for a, b, cc, d in quads:
+                t += [(a, b, cc), (a, cc, d)]
+            self.add_triangles(v, np.array(t), label, material)
+        else:
+            verts: list[np.ndarray] = []
+            tris: list[tuple[int, int, int]] = []
+            for a, b, cc, d in quads:
+                # bilinear grid over the quad a-b-cc-d
+                P = v[[a, b, cc, d]]
+                nu = max(1, int(math.ceil(np.linalg.norm(P[1] - P[0]) / cell_m)))
+                nv = max(1, int(math.ceil(np.linalg.norm(P[3] - P[0]) / cell_m)))
+                base = int(sum(x.shape[0] for x in verts))
+                uu, vv = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(0, 1, nv + 1))
+                uu, vv = uu.ravel()[:, None], vv.ravel()[:, None]
+                g = (
+                    (1 - uu) * (1 - vv) * P[0]
+                    + uu * (1 - vv) * P[1]
+                    + uu * vv * P[2]
+                    + (1 - uu) * vv * P[3]
+                )
+                verts.append(g)
+                for j in range(nv):
+                    for i in range(nu):
+                        q0 = base + j * (nu + 1) + i
+                        q1, q3 = q0 + 1, q0 + nu + 1
+                        tris += [(q0, q1, q3 + 1), (q0, q3 + 1, q3)]
+            self.add_triangles(np.vstack(verts), np.array(tris), label, material)
         if collide:
             cx, cy, cz = center
             ex, ey, ez = size
@@ -209,20 +237,71 @@ class _Builder:
     def finish(self) -> SceneMesh:
         v = np.vstack(self.verts).astype(np.float32)
         t = np.vstack(self.tris)
-        a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
-        n = np.cross(b - a, c - a).astype(np.float64)
-        n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-        unshadowed = AMBIENT * (0.8 + 0.2 * n[:, 2]) + FILL * np.clip(n @ FILL_DIR, 0, None)
-        sun = SUN * np.clip(n @ SUN_DIR, 0, None)
         return SceneMesh(
             v,
             t,
             np.array(self.labels, np.uint8),
             np.array(self.mats, np.int32),
             np.vstack(self.uv).astype(np.float32),
-            np.stack([unshadowed, sun], axis=-1).astype(np.float32),
+            np.ones((len(t), 3), np.float32),
             self.prims,
         )
+
+
+def bake_lighting(mesh: SceneMesh, occluders: SceneMesh | None = None, samples: int = 24) -> None:
+    """Light at every triangle corner: bounce + sky x visible sky + sun x (soft) sun visibility.
+
+    Occlusion rays are cast against ``occluders`` (default: the mesh itself); the result is
+    written to ``mesh.corner_light``. Deterministic (fixed sample pattern).
+    """
+    import open3d as o3d
+
+    occ = occluders or mesh
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(occ.vertices, dtype=np.float32)),
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(occ.triangles, dtype=np.uint32)),
+    )
+    v, t = mesh.vertices.astype(np.float64), mesh.triangles
+    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    corners = np.stack([a, b, c], axis=1).reshape(-1, 3)
+    # pull corners slightly inside their triangle so that edges do not leak occlusion
+    centroid = np.repeat((a + b + c) / 3, 3, axis=0)
+    normals = np.repeat(n, 3, axis=0)
+    p = corners + 0.02 * (centroid - corners) + 0.01 * normals
+    # cosine-weighted hemisphere directions (golden spiral), rotated onto each normal
+    k = np.arange(samples) + 0.5
+    r = np.sqrt(k / samples)
+    phi = k * math.pi * (3 - math.sqrt(5))
+    local = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - r**2)], -1)
+    helper = np.where(np.abs(normals[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    t1 = np.cross(helper, normals)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(normals, t1)
+    dirs = (
+        local[None, :, 0:1] * t1[:, None]
+        + local[None, :, 1:2] * t2[:, None]
+        + local[None, :, 2:3] * normals[:, None]
+    )
+    rays = np.concatenate([np.repeat(p[:, None], samples, 1), dirs], -1).reshape(-1, 6)
+    hit = scene.cast_rays(o3d.core.Tensor.from_numpy(rays.astype(np.float32)))["t_hit"].numpy()
+    # the sky is brighter towards the sun, so faces turned to it get more skylight
+    radiance = 0.6 + 0.8 * np.clip(dirs.reshape(-1, 3) @ SUN_DIR, 0, None)
+    sky = (np.isinf(hit) * radiance).reshape(-1, samples).mean(1)
+    # soft sun: 5 directions within ~2 degrees
+    jitter = np.array([[0, 0, 0], [0.03, 0, 0], [-0.03, 0, 0], [0, 0.03, 0], [0, -0.03, 0]])
+    sun_dirs = SUN_DIR + jitter
+    sun_dirs /= np.linalg.norm(sun_dirs, axis=1, keepdims=True)
+    rays = np.concatenate(
+        [np.repeat(p[:, None], len(sun_dirs), 1), np.broadcast_to(sun_dirs, (len(p), 5, 3))], -1
+    ).reshape(-1, 6)
+    hit = scene.cast_rays(o3d.core.Tensor.from_numpy(rays.astype(np.float32)))["t_hit"].numpy()
+    sun_vis = np.isinf(hit).reshape(-1, len(sun_dirs)).mean(1)
+    cos_sun = np.clip(normals @ SUN_DIR, 0, None)
+    light = EXPOSURE * (BOUNCE + SKY * sky + SUN * cos_sun * sun_vis)
+    mesh.corner_light = light.reshape(-1, 3).astype(np.float32)
 
 
 def add_clutter(b: _Builder, cl: Clutter) -> None:
@@ -245,6 +324,7 @@ def build_scene(world: World) -> SceneMesh:
         int(Label.SLAB),
         "soffit",
         collide=False,
+        cell_m=2.0,
     )
     for beam in world.beams:
         b.box(
@@ -254,6 +334,7 @@ def build_scene(world: World) -> SceneMesh:
             int(Label.BEAM),
             "concrete",
             collide=False,
+            cell_m=1.0,
         )
     col_mat = "concrete_low" if world.low_texture else "concrete"
     for col in world.columns:
@@ -263,13 +344,16 @@ def build_scene(world: World) -> SceneMesh:
             col.yaw_rad,
             int(Label.COLUMN),
             col_mat,
+            cell_m=0.5,
         )
     if world.rails:
         _rails(b, world)
     for cl in world.clutter:
         add_clutter(b, cl)
     _scenery(b, world)
-    return b.finish()
+    mesh = b.finish()
+    bake_lighting(mesh)
+    return mesh
 
 
 def _rails(b: _Builder, world: World) -> None:
@@ -294,17 +378,35 @@ def _rails(b: _Builder, world: World) -> None:
         )
 
 
+def _ground(b: _Builder, world: World) -> None:
+    """Ground: 1 m cells around the bridge (so baked shadows show), coarse cells further out."""
+    pts = deck_footprint(world.deck)
+    lo, hi = pts.min(0) - 14.0, pts.max(0) + 14.0
+    far = 90.0
+
+    def axis(a: float, z: float) -> np.ndarray:
+        fine = np.linspace(a, z, int(math.ceil(z - a)) + 1)
+        return np.concatenate([[a - far, a - far / 3], fine, [z + far / 3, z + far]])
+
+    xs, ys = axis(lo[0], hi[0]), axis(lo[1], hi[1])
+    X, Y = np.meshgrid(xs, ys)
+    v = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], -1)
+    nx = len(xs)
+    tris = []
+    for j in range(len(ys) - 1):
+        for i in range(nx - 1):
+            q = j * nx + i
+            tris += [(q, q + 1, q + nx + 1), (q, q + nx + 1, q + nx)]
+    b.add_triangles(v, np.array(tris), int(Label.NONBRIDGE), "asphalt")
+
+
 def _scenery(b: _Builder, world: World) -> None:
     """Ground, embankment walls past the deck ends, buildings and trees around the bridge."""
     d = world.deck
     rng = b.rng
     c, s = math.cos(d.yaw_rad), math.sin(d.yaw_rad)
     R = np.array([[c, -s], [s, c]])
-    extent = max(d.length, d.width) / 2 + 80.0
-    g = np.array(
-        [[-extent, -extent, 0], [extent, -extent, 0], [extent, extent, 0], [-extent, extent, 0]]
-    ) + [d.x, d.y, 0]
-    b.add_triangles(g, np.array([(0, 1, 2), (0, 2, 3)]), int(Label.NONBRIDGE), "asphalt")
+    _ground(b, world)
     nb = int(Label.NONBRIDGE)
     # embankment walls beyond the deck ends (2.5 m gap), as wide as the deck plus margins
     for sign in (-1, 1):
@@ -317,10 +419,7 @@ def _scenery(b: _Builder, world: World) -> None:
             nb,
             "embankment",
         )
-    clear = deck_footprint(world.deck)
     centre = np.array([d.x, d.y])
-    # inflate the clear zone by 7 m around the deck
-    clear = (clear - centre) * [[1, 1]]
     half = np.array([d.length / 2 + 8.5, d.width / 2 + 7.0])
 
     def free(p: np.ndarray, r: float) -> bool:
@@ -346,7 +445,7 @@ def _scenery(b: _Builder, world: World) -> None:
         lx = rng.uniform(-d.length / 2 - 12.0, d.length / 2 + 12.0)
         ly = rng.choice([-1, 1]) * rng.uniform(d.width / 2 + 7.5, d.width / 2 + 13.0)
         p = R @ [lx, ly] + centre
-        if not free(p, 0.5) or any(point_in_polygon(p, deck_footprint(world.deck)) for _ in [0]):
+        if not free(p, 0.5) or point_in_polygon(p, deck_footprint(world.deck)):
             continue
         h = rng.uniform(2.0, 3.5)
         b.cylinder(float(p[0]), float(p[1]), 0.0, rng.uniform(0.12, 0.22), h, nb, "bark", sides=8)

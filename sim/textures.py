@@ -221,10 +221,10 @@ def _build(name: str, rng: np.random.Generator, tpm: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TextureAtlas:
-    """All materials' mip pyramids in one flat (N, 3) uint8 array, for one gather per frame."""
+    """All materials' mip pyramids in one flat array, for one gather per frame."""
 
     texels: np.ndarray
-    """(N, 3) uint8 RGB."""
+    """(N,) uint32: RGBA bytes packed (view as uint8 to unpack)."""
     offsets: np.ndarray
     """(n_materials, LEVELS) int64: first texel of each material's level."""
     texels_per_m: np.ndarray
@@ -245,7 +245,8 @@ def build_atlas(seed: int) -> TextureAtlas:
         for lvl in range(LEVELS):
             offsets[mi, lvl] = pos
             q = np.clip(np.round(img), 0, 255).astype(np.uint8)
-            chunks.append(q.reshape(-1, 3))
+            rgba = np.concatenate([q, np.full(q.shape[:2] + (1,), 255, np.uint8)], -1)
+            chunks.append(rgba.reshape(-1, 4).view(np.uint32).ravel())
             pos += q.shape[0] * q.shape[1]
             img = cv2.resize(
                 img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA

@@ -11,7 +11,7 @@ import pytest
 from perception.labels import Label
 from robots.port import Pose2D
 from sim.robot import OdometryNoise, SimOptions, SimRobot
-from sim.world import parse_world
+from sim.world import load_world, parse_world, true_face_goals
 
 WALL = """\
 name: wall
@@ -53,11 +53,22 @@ def test_depth_and_labels_against_geometry(wall_world) -> None:
         # beyond 10 m the depth is invalid (0) but the colour is still drawn
         assert np.any((depth == 0) & (labels == Label.NONBRIDGE))
         assert rgb.dtype == np.uint8 and rgb.shape == (48, 64, 3)
-        # faces differ in brightness: the -x face (seen from the start) vs the +x face
-        rgb_back, _, lab_back = r.render(Pose2D(6.0, 0.0, math.pi))
-        minus_x = f.rgb[f.gt_labels == Label.COLUMN].mean()
-        plus_x = rgb_back[lab_back == Label.COLUMN].mean()
-        assert plus_x > 1.1 * minus_x
+        r.close()
+    finally:
+        r.close()
+
+
+def test_faces_differ_in_light() -> None:
+    world = load_world("viaduct_2")
+    r = SimRobot(world, width=64, height=48)
+    try:
+        means = []
+        for g in true_face_goals(world, 1.5)[:4]:  # the four faces of C1
+            rgb, _, labels = r.render(Pose2D(g.x, g.y, g.yaw))
+            assert (labels == Label.COLUMN).mean() > 0.3
+            means.append(rgb[labels == Label.COLUMN].mean())
+        assert max(means) > 1.15 * min(means)
+        assert 50 < min(means) and max(means) < 200  # exposed for the shade under the deck
     finally:
         r.close()
 
@@ -118,7 +129,7 @@ def test_noisy_odometry_drifts_but_truth_is_deterministic(wall_world) -> None:
 
     (t1, o1), (t2, o2), (t3, o3) = run(1), run(1), run(2)
     assert t1 == t2 and o1 == o2
-    assert o1 != o3
+    assert o1 != o3 and t1 != t3
     assert abs(o1.x - o3.x) < 0.05  # a few centimetres, not metres
 
 
