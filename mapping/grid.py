@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 UNKNOWN = -1
 FREE = 0
@@ -24,8 +23,6 @@ FREE_COST = 0
 MAX_INFLATED_COST = 252
 INSCRIBED_COST = 253
 LETHAL_COST = 254
-
-_FAR_M = 1.0e3
 
 
 @dataclass(frozen=True)
@@ -51,6 +48,8 @@ class GridParams:
     """Points with ``-floor_tol_m <= z < z_min_m`` count as floor."""
     margin_m: float = 2.0
     """Padding around the data when no ``bounds`` are given."""
+    clearance_cap_m: float = 0.7
+    """Clearances are exact up to this distance (at least radius + inflation) and capped beyond."""
     max_cells: int = 4_000_000
     """Refuse grids larger than this (a stray far point would otherwise allocate gigabytes)."""
     max_ray_samples: int = 200_000
@@ -83,8 +82,8 @@ class OccupancyGrid:
     cost: np.ndarray
     """(H, W) uint8: 0 free … 252 inflated, 253 inside the robot radius, 254 occupied."""
     clearance_m: np.ndarray | None = None
-    """(H, W) float32 distance from the cell centre to the nearest occupied cell's edge (large
-    where nothing is occupied)."""
+    """(H, W) float32 distance from the cell centre to the nearest occupied cell's edge, capped
+    at ``GridParams.clearance_cap_m`` (or radius + inflation, if larger)."""
     robot_radius_m: float = 0.0
     """The radius the cost layer was inflated with."""
 
@@ -255,6 +254,22 @@ def build_grid(
     trajectory), cleared with ``free_radius_m``. ``bounds`` = (x_min, y_min, x_max, y_max).
     """
     p = params or GridParams()
+    origin, occupancy = _occupancy_layer(
+        points_xyz, boxes, p, bounds, origins_xyz, free_xy, free_radius_m
+    )
+    return _with_costs(origin, p.resolution_m, occupancy, p, robot_radius_m)
+
+
+def _occupancy_layer(
+    points_xyz: np.ndarray | None,
+    boxes: Sequence[Any],
+    p: GridParams,
+    bounds: tuple[float, float, float, float] | None,
+    origins_xyz: np.ndarray | None,
+    free_xy: np.ndarray | None,
+    free_radius_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(origin (2,), occupancy (H, W) int8) of the map; see ``build_grid``."""
     res = p.resolution_m
     pts = np.zeros((0, 3)) if points_xyz is None else np.asarray(points_xyz, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
@@ -298,34 +313,55 @@ def build_grid(
         keep = band | floor
         _cast_free(free, origin, res, np.asarray(o_xy)[keep], pts[keep, :2], p)
     if free_pts.size:
-        if free_radius_m > 0:
-            mask = np.zeros((h, w), dtype=bool)
-            ci, cj = cells(free_pts)
-            mask[ci, cj] = True
-            r_cells = int(np.ceil(free_radius_m / res))
-            yy, xx = np.mgrid[-r_cells : r_cells + 1, -r_cells : r_cells + 1]
-            disk = (xx**2 + yy**2) * res * res <= free_radius_m**2
-            free |= ndimage.binary_dilation(mask, structure=disk)
-        else:
-            ci, cj = cells(free_pts)
-            free[ci, cj] = True
+        r_cells = int(np.ceil(free_radius_m / res)) if free_radius_m > 0 else 0
+        yy, xx = np.mgrid[-r_cells : r_cells + 1, -r_cells : r_cells + 1]
+        disk = (xx**2 + yy**2) * res * res <= max(free_radius_m, 0.0) ** 2
+        ci, cj = cells(free_pts)
+        si = (ci[:, None] + yy[disk][None, :]).ravel()
+        sj = (cj[:, None] + xx[disk][None, :]).ravel()
+        ok = (si >= 0) & (si < h) & (sj >= 0) & (sj < w)
+        free[si[ok], sj[ok]] = True
 
     occupancy = np.full((h, w), FREE if p.assume_free else UNKNOWN, dtype=np.int8)
     occupancy[free] = FREE
     occupancy[occupied] = OCCUPIED
-    return _with_costs(origin, res, occupancy, p, robot_radius_m)
+    return origin, occupancy
 
 
-def _with_costs(
-    origin: np.ndarray, res: float, occupancy: np.ndarray, p: GridParams, robot_radius_m: float
-) -> OccupancyGrid:
-    occupied = occupancy == OCCUPIED
-    if occupied.any():
-        dist_m = ndimage.distance_transform_edt(~occupied).astype(np.float32) * res
-        clearance = np.maximum(dist_m - 0.5 * res, 0.0)
-        clearance[occupied] = 0.0
-    else:
-        clearance = np.full(occupancy.shape, _FAR_M, dtype=np.float32)
+def capped_distance_cells(occupied: np.ndarray, cap: int) -> np.ndarray:
+    """Exact Euclidean distance (in cells, float32) from each cell to the nearest occupied cell,
+    capped at ``cap`` (cells farther away read ``cap``).
+
+    Separable: the distance along each row (two running accumulations), then the minimum over
+    the ``2 cap + 1`` nearby rows of ``g(row)^2 + dy^2`` (Felzenszwalb's second pass, bounded).
+    Bounding it is what makes it cheap: a few vectorised passes instead of a full transform.
+    """
+    h, w = occupied.shape
+    if cap > 127:
+        raise ValueError(f"capped_distance_cells: cap must be <= 127 cells, got {cap}")
+    far = cap + 1
+    j = np.arange(w, dtype=np.int32)
+    left = np.where(occupied, j, np.int32(-(10**6)))
+    np.maximum.accumulate(left, axis=1, out=left)
+    right = np.where(occupied, j, np.int32(10**6))[:, ::-1]
+    right = np.minimum.accumulate(right, axis=1)[:, ::-1]
+    g = np.minimum(np.minimum(j - left, right - j), far).astype(np.int16)
+    g2 = g * g  # <= 128^2 fits int16 arithmetic below (half the memory traffic of int32)
+    d2 = g2.copy()
+    tmp = np.empty_like(g2)
+    for dy in range(1, min(cap, h - 1) + 1):
+        dd = np.int16(dy * dy)
+        np.add(g2[:-dy], dd, out=tmp[:-dy])
+        np.minimum(d2[dy:], tmp[:-dy], out=d2[dy:])
+        np.add(g2[dy:], dd, out=tmp[dy:])
+        np.minimum(d2[:-dy], tmp[dy:], out=d2[:-dy])
+    return np.minimum(np.sqrt(d2, dtype=np.float32), np.float32(cap))
+
+
+def _cost_layer(
+    clearance: np.ndarray, occupancy: np.ndarray, p: GridParams, robot_radius_m: float
+) -> np.ndarray:
+    """Nav2-style costs from clearance (m) and occupancy."""
     beyond = clearance - robot_radius_m
     cost = np.zeros(occupancy.shape, dtype=np.uint8)
     ramp = (beyond >= 0) & (beyond <= p.inflation_m)
@@ -333,13 +369,27 @@ def _with_costs(
     unknown = occupancy == UNKNOWN
     cost[unknown] = np.maximum(cost[unknown], p.unknown_cost)
     cost[beyond < 0] = INSCRIBED_COST
-    cost[occupied] = LETHAL_COST
+    cost[occupancy == OCCUPIED] = LETHAL_COST
+    return cost
+
+
+def _with_costs(
+    origin: np.ndarray, res: float, occupancy: np.ndarray, p: GridParams, robot_radius_m: float
+) -> OccupancyGrid:
+    occupied = occupancy == OCCUPIED
+    cap_cells = int(np.ceil(max(p.clearance_cap_m, robot_radius_m + p.inflation_m) / res)) + 1
+    if occupied.any():
+        dist = capped_distance_cells(occupied, cap_cells)
+        clearance = np.maximum(dist * np.float32(res) - np.float32(0.5 * res), np.float32(0.0))
+    else:
+        clearance = np.full(occupancy.shape, np.float32(cap_cells * res))
+    cost = _cost_layer(clearance, occupancy, p, robot_radius_m)
     return OccupancyGrid(
         origin_xy=origin,
         resolution_m=res,
         occupancy=occupancy,
         cost=cost,
-        clearance_m=clearance.astype(np.float32),
+        clearance_m=clearance,
         robot_radius_m=float(robot_radius_m),
     )
 
@@ -361,11 +411,15 @@ def with_obstacles(
 
 
 class GridBuilder:
-    """Accumulates ray-cast free-space evidence frame by frame; ``build`` makes the grid.
+    """Incremental grid for a mission: accumulates ray-cast free space frame by frame, and on
+    ``build`` rebuilds the occupancy of the current map, recomputing distances and costs only
+    around the cells that changed since the last build.
 
     Occupied cells come from the current map points on every build (SLAM moves and culls points,
-    so they are not accumulated); free space is cheap to add per frame from each frame's observed
-    points and camera position, and only ever grows.
+    so they are not accumulated); free space only ever grows. The grid covers the robot's
+    trajectory, the camera positions and the column boxes plus ``reach_m``, snapped outwards to
+    ``chunk_m`` so that its shape changes rarely (a shape change costs a full rebuild). When
+    nothing changed, ``build`` returns the previous grid object itself (planners key on it).
     """
 
     def __init__(
@@ -373,10 +427,13 @@ class GridBuilder:
         params: GridParams | None = None,
         robot_radius_m: float = 0.10,
         extent: tuple[float, float, float, float] = (-40.0, -40.0, 40.0, 40.0),
+        reach_m: float = 8.0,
+        chunk_m: float = 4.0,
     ) -> None:
         self.params = params or GridParams()
         self.robot_radius_m = robot_radius_m
         self.extent = extent
+        self.reach_m, self.chunk_m = reach_m, chunk_m
         res = self.params.resolution_m
         self._origin = np.array(extent[:2], dtype=float)
         w = int(np.ceil((extent[2] - extent[0]) / res))
@@ -384,8 +441,11 @@ class GridBuilder:
         if h * w > 4 * self.params.max_cells:
             raise ValueError(f"GridBuilder: extent {extent} is too large for the resolution")
         self._free = np.zeros((h, w), dtype=bool)
-        self._seen_lo = np.array([np.inf, np.inf])
-        self._seen_hi = -self._seen_lo
+        self._cam_lo = np.array([np.inf, np.inf])
+        self._cam_hi = -self._cam_lo
+        self._last: OccupancyGrid | None = None
+        self.full_rebuilds = 0
+        """How many builds recomputed the whole distance field (for tests and benchmarks)."""
 
     def observe(self, points_xyz: np.ndarray, camera_xyz: np.ndarray) -> None:
         """Add one frame: the map points it observed and the camera position (map frame)."""
@@ -394,11 +454,11 @@ class GridBuilder:
         z = pts[:, 2]
         keep = (z >= -self.params.floor_tol_m) & (z <= self.params.z_max_m)
         ends = pts[keep, :2]
-        cam = np.broadcast_to(np.asarray(camera_xyz, dtype=float)[:2], ends.shape)
+        cam_xy = np.asarray(camera_xyz, dtype=float)[:2]
+        cam = np.broadcast_to(cam_xy, ends.shape)
         _cast_free(self._free, self._origin, self.params.resolution_m, cam, ends, self.params)
-        if ends.size:
-            self._seen_lo = np.minimum(self._seen_lo, np.minimum(ends.min(0), cam[0]))
-            self._seen_hi = np.maximum(self._seen_hi, np.maximum(ends.max(0), cam[0]))
+        self._cam_lo = np.minimum(self._cam_lo, cam_xy)
+        self._cam_hi = np.maximum(self._cam_hi, cam_xy)
 
     def build(
         self,
@@ -409,47 +469,93 @@ class GridBuilder:
         free_radius_m: float = 0.0,
     ) -> OccupancyGrid:
         """The grid of the current map, with the accumulated free space."""
-        grid = build_grid(
-            map_xyz,
-            boxes,
-            self.params,
-            self.robot_radius_m,
-            bounds if bounds is not None else self._bounds(map_xyz, boxes, free_xy),
-            free_xy=free_xy,
-            free_radius_m=free_radius_m,
-        )
-        res = self.params.resolution_m
-        off = np.round((grid.origin_xy - self._origin) / res).astype(int)
-        h, w = grid.shape
+        p = self.params
+        box = bounds if bounds is not None else self._bounds(map_xyz, boxes, free_xy)
+        origin, occ = _occupancy_layer(map_xyz, boxes, p, box, None, free_xy, free_radius_m)
+        res = p.resolution_m
+        off = np.round((origin - self._origin) / res).astype(int)
+        h, w = occ.shape
         H, W = self._free.shape
         i0, j0 = max(off[1], 0), max(off[0], 0)
         i1, j1 = min(off[1] + h, H), min(off[0] + w, W)
-        if i0 >= i1 or j0 >= j1:
-            return grid
-        occ = grid.occupancy.copy()
-        sub = occ[i0 - off[1] : i1 - off[1], j0 - off[0] : j1 - off[0]]
-        evidence = self._free[i0:i1, j0:j1] & (sub == UNKNOWN)
-        sub[evidence] = FREE
-        return _with_costs(grid.origin_xy, res, occ, self.params, self.robot_radius_m)
+        if i0 < i1 and j0 < j1:
+            sub = occ[i0 - off[1] : i1 - off[1], j0 - off[0] : j1 - off[0]]
+            sub[self._free[i0:i1, j0:j1] & (sub == UNKNOWN)] = FREE
+        last = self._last
+        if (
+            last is None
+            or last.shape != occ.shape
+            or not np.allclose(last.origin_xy, origin)
+            or last.robot_radius_m != self.robot_radius_m
+        ):
+            self._last = _with_costs(origin, res, occ, p, self.robot_radius_m)
+            self.full_rebuilds += 1
+            return self._last
+        changed = occ != last.occupancy
+        if not changed.any():
+            return last
+        self._last = _update_costs(last, occ, changed, p)
+        return self._last
 
     def _bounds(
         self, map_xyz: np.ndarray | None, boxes: Sequence[Any], free_xy: np.ndarray | None
     ) -> tuple[float, float, float, float]:
-        res = self.params.resolution_m
-        sets = [] if map_xyz is None else [np.asarray(map_xyz, float).reshape(-1, 3)[:, :2]]
+        sets = []
         if free_xy is not None:
             sets.append(np.asarray(free_xy, float).reshape(-1, 2))
-        if np.isfinite(self._seen_lo).all():
-            sets.append(np.stack([self._seen_lo, self._seen_hi]))
+        if np.isfinite(self._cam_lo).all():
+            sets.append(np.stack([self._cam_lo, self._cam_hi]))
         sets = [s[np.isfinite(s).all(axis=1)] for s in sets]
-        x0, y0, x1, y1 = _bounds_from_data(sets, boxes, self.params.margin_m)
-        # snap to the builder's lattice so evidence cells line up exactly
-        ex0, ey0 = self.extent[0], self.extent[1]
-        x0 = ex0 + np.floor((max(x0, ex0) - ex0) / res) * res
-        y0 = ey0 + np.floor((max(y0, ey0) - ey0) / res) * res
+        if not any(s.size for s in sets) and map_xyz is not None:
+            # nothing known about where the robot has been: fall back to the points
+            sets = [np.asarray(map_xyz, float).reshape(-1, 3)[:, :2]]
+            sets = [s[np.isfinite(s).all(axis=1)] for s in sets]
+        x0, y0, x1, y1 = _bounds_from_data(sets, boxes, self.reach_m)
+        # snap outwards to the chunk lattice of the builder's extent, then clip to the extent
+        ex0, ey0, ex1, ey1 = self.extent
+        c = self.chunk_m
+        x0 = ex0 + np.floor((x0 - ex0) / c) * c
+        y0 = ey0 + np.floor((y0 - ey0) / c) * c
+        x1 = ex0 + np.ceil((x1 - ex0) / c) * c
+        y1 = ey0 + np.ceil((y1 - ey0) / c) * c
         return (
-            float(x0),
-            float(y0),
-            float(min(x1, self.extent[2])),
-            float(min(y1, self.extent[3])),
+            float(max(x0, ex0)),
+            float(max(y0, ey0)),
+            float(min(x1, ex1)),
+            float(min(y1, ey1)),
         )
+
+
+def _update_costs(
+    last: OccupancyGrid, occ: np.ndarray, changed: np.ndarray, p: GridParams
+) -> OccupancyGrid:
+    """``last`` with a new occupancy, distances and costs recomputed only near changed cells.
+
+    Distances are capped at ``cap`` cells, so a change cannot affect cells more than ``cap``
+    away: the field is recomputed on the changed cells' bounding box grown by ``cap`` (from
+    occupancy grown by ``2 cap``) and pasted in.
+    """
+    res, radius = last.resolution_m, last.robot_radius_m
+    cap = int(np.ceil(max(p.clearance_cap_m, radius + p.inflation_m) / res)) + 1
+    rows = np.nonzero(changed.any(axis=1))[0]
+    cols = np.nonzero(changed.any(axis=0))[0]
+    h, w = occ.shape
+    # output window (cells whose distance may change) and input window (what they can see)
+    oi0, oi1 = max(rows[0] - cap, 0), min(rows[-1] + cap + 1, h)
+    oj0, oj1 = max(cols[0] - cap, 0), min(cols[-1] + cap + 1, w)
+    ii0, ii1 = max(oi0 - cap, 0), min(oi1 + cap, h)
+    ij0, ij1 = max(oj0 - cap, 0), min(oj1 + cap, w)
+    occupied = occ[ii0:ii1, ij0:ij1] == OCCUPIED
+    if occupied.any():
+        dist = capped_distance_cells(occupied, cap)
+    else:
+        dist = np.full(occupied.shape, np.float32(cap))
+    clear_win = np.maximum(dist * np.float32(res) - np.float32(0.5 * res), np.float32(0.0))
+    clearance = last.clearance_m.copy() if last.clearance_m is not None else None
+    assert clearance is not None
+    clearance[oi0:oi1, oj0:oj1] = clear_win[oi0 - ii0 : oi1 - ii0, oj0 - ij0 : oj1 - ij0]
+    cost = last.cost.copy()
+    cost[oi0:oi1, oj0:oj1] = _cost_layer(
+        clearance[oi0:oi1, oj0:oj1], occ[oi0:oi1, oj0:oj1], p, radius
+    )
+    return OccupancyGrid(last.origin_xy, res, occ, cost, clearance, radius)

@@ -18,7 +18,6 @@ from scipy.sparse.csgraph import dijkstra
 
 from mapping.grid import INSCRIBED_COST, MAX_INFLATED_COST, OccupancyGrid
 
-_BLOCKED = 1.0e9
 _DIRS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
 
 
@@ -32,7 +31,7 @@ class PlannerParams:
     """Edge length is multiplied by ``1 + cost_weight * cost / 252``: paths keep off obstacles."""
     smooth: bool = True
     """Shortcut the cell path where the straight segment is no costlier (string pulling)."""
-    smooth_lookahead: int = 100
+    smooth_lookahead: int = 60
     """Farthest path vertex a shortcut is tried to, in planning cells."""
     smooth_cost_slack: int = 10
     """A shortcut may pass cells up to this much costlier than the path it replaces."""
@@ -52,24 +51,28 @@ def _pool_max(cost: np.ndarray, k: int) -> np.ndarray:
 
 def _reverse_graph(cost: np.ndarray, weight: float) -> csr_matrix:
     """CSR graph whose row ``n`` lists the moves *into* ``n`` (so Dijkstra from the goal gives
-    the cost of reaching the goal from every cell)."""
+    the cost of reaching the goal from every cell). Moves into lethal cells are left out;
+    leaving one is allowed (a robot that starts inside the inflation can still get out)."""
     h, w = cost.shape
     n = h * w
     c = cost.astype(np.float32).ravel()
-    blocked = c >= INSCRIBED_COST
-    ii, jj = np.divmod(np.arange(n), w)
+    free = c < INSCRIBED_COST
+    ii, jj = np.divmod(np.arange(n, dtype=np.int32), w)
     ind = np.empty((n, 8), dtype=np.int32)
     dat = np.empty((n, 8), dtype=np.float32)
+    keep = np.empty((n, 8), dtype=bool)
     enter = 1.0 + weight * np.minimum(c, MAX_INFLATED_COST) / MAX_INFLATED_COST
     for k, (di, dj) in enumerate(_DIRS):
         ni, nj = ii + di, jj + dj
-        ok = (ni >= 0) & (ni < h) & (nj >= 0) & (nj < w)
-        nb = np.where(ok, ni * w + nj, np.arange(n))
-        step = float(np.hypot(di, dj))
-        # the move nb -> n enters n; it is blocked when n is lethal (leaving a lethal cell is fine)
-        dat[:, k] = np.where(ok & ~blocked, step * enter, _BLOCKED)
-        ind[:, k] = nb
-    return csr_matrix((dat.ravel(), ind.ravel(), np.arange(0, 8 * n + 1, 8)), shape=(n, n))
+        keep[:, k] = (ni >= 0) & (ni < h) & (nj >= 0) & (nj < w) & free
+        ind[:, k] = ni * w + nj
+        dat[:, k] = float(np.hypot(di, dj)) * enter
+    # the directions are in increasing neighbour order, so each row's indices come out sorted
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(keep.sum(axis=1), out=indptr[1:])
+    graph = csr_matrix((dat[keep], ind[keep], indptr), shape=(n, n))
+    graph.has_sorted_indices = True
+    return graph
 
 
 class GlobalPlanner:
@@ -109,7 +112,6 @@ class GlobalPlanner:
                 directed=True,
                 indices=int(g_ij[0] * wc + g_ij[1]),
                 return_predecessors=True,
-                limit=_BLOCKED / 2,
             )
             self._grid, self._goal_cell = grid, (int(g_ij[0]), int(g_ij[1]))
             self._pred, self._dist, self._coarse = pred, dist, coarse
@@ -146,9 +148,9 @@ class GlobalPlanner:
 
 
 def _segment_costs(grid: OccupancyGrid, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
-    """Max cell cost along each straight segment a -> bs[k] (sampled at half a cell)."""
+    """Max cell cost along each straight segment a -> bs[k] (sampled every cell length)."""
     lengths = np.hypot(*(bs - a).T)
-    n = max(int(np.ceil(lengths.max() / (0.5 * grid.resolution_m))) + 1, 2)
+    n = max(int(np.ceil(lengths.max() / grid.resolution_m)) + 1, 2)
     f = np.linspace(0.0, 1.0, n)
     pts = a + (bs - a)[:, None, :] * f[None, :, None]
     return grid.cost_at(pts).max(axis=1)

@@ -137,3 +137,47 @@ def test_bad_input_is_rejected_with_a_message():
 def test_empty_map_gives_a_small_unknown_grid():
     g = build_grid(np.zeros((0, 3)), [], GridParams(), 0.1)
     assert (g.occupancy == UNKNOWN).all() and g.shape == (80, 80)
+
+
+def test_capped_distance_matches_scipy_edt_below_the_cap():
+    from scipy import ndimage
+
+    from mapping.grid import capped_distance_cells
+
+    rng = np.random.default_rng(3)
+    occ = rng.random((60, 90)) < 0.01
+    occ[10:15, 20:40] = True
+    exact = ndimage.distance_transform_edt(~occ)
+    capped = capped_distance_cells(occ, 12)
+    np.testing.assert_allclose(capped, np.minimum(exact, 12.0), atol=1e-5)
+
+
+def test_incremental_build_equals_a_full_build_and_reuses_unchanged_grids():
+    rng = np.random.default_rng(5)
+    cols = [((x, y), (1.0, 1.0), 0.0) for x in (2.0, 6.0) for y in (-2.0, 2.0)]
+    pts = np.c_[rng.uniform(-1, 9, 3000), rng.uniform(-4, 4, 3000), rng.uniform(-0.02, 3, 3000)]
+    b = GridBuilder(GridParams(), 0.1, extent=(-20, -20, 20, 20))
+    traj = np.array([[0.0, 0.0], [4.0, 0.0]])
+    g1 = b.build(pts, cols, free_xy=traj, free_radius_m=0.1)
+    assert b.build(pts, cols, free_xy=traj, free_radius_m=0.1) is g1  # nothing changed
+    more = np.vstack([pts, [[4.0, 1.0, 0.5], [4.05, 1.0, 0.5]]])  # a new obstacle point pair
+    g2 = b.build(more, cols, free_xy=traj, free_radius_m=0.1)
+    assert b.full_rebuilds == 1 and g2 is not g1
+    full = build_grid(
+        more,
+        cols,
+        GridParams(),
+        0.1,
+        (
+            float(g2.origin_xy[0]),
+            float(g2.origin_xy[1]),
+            float(g2.origin_xy[0] + g2.shape[1] * 0.05),
+            float(g2.origin_xy[1] + g2.shape[0] * 0.05),
+        ),
+        free_xy=traj,
+        free_radius_m=0.1,
+    )
+    assert full.shape == g2.shape
+    np.testing.assert_array_equal(g2.occupancy, full.occupancy)
+    np.testing.assert_allclose(g2.clearance_m, full.clearance_m, atol=1e-6)
+    np.testing.assert_array_equal(g2.cost, full.cost)
