@@ -69,6 +69,8 @@ class MissionConfig:
     width: int | None = None
     """Camera resolution override (sim), e.g. 320x240 for quick runs."""
     height: int | None = None
+    faults: str | None = None
+    """Fault injection spec (sim; ``sim.faults``), added to the world file's ``faults:``."""
     images_per_face: int = 3
     """Faces with this many images count as done when resuming."""
     progress: bool = True
@@ -140,6 +142,8 @@ class TickLog:
         rec = {"tick": tick, "t": round(t, 3), "status": changes, **extra}
         self._f.write(json.dumps(rec, separators=(",", ":")) + "\n")
         self.lines += 1
+        if self.lines % 20 == 0:
+            self._f.flush()
 
     def close(self) -> None:
         if not self._f.closed:
@@ -158,7 +162,18 @@ def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
     from sim.world import load_world
 
     world = load_world(cfg.world)
-    return SimRobot(world, seed=cfg.seed, width=cfg.width, height=cfg.height), world
+    spec = None
+    if cfg.faults or getattr(world, "faults", None):
+        from sim.faults import apply_to_world, resolve_faults
+
+        spec = resolve_faults(world, cfg.faults)
+        world = apply_to_world(world, spec)
+    robot: Robot = SimRobot(world, seed=cfg.seed, width=cfg.width, height=cfg.height)
+    if spec is not None:
+        from sim.faults import wrap_with_faults
+
+        robot = wrap_with_faults(robot, spec, seed=cfg.seed)
+    return robot, world
 
 
 def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
@@ -293,6 +308,7 @@ def run_mission(
         "standoff_m": cfg.standoff_m,
         "robot": cfg.robot,
         "segmenter": cfg.segmenter,
+        "faults": cfg.faults,
         "outcome": "error",
     }
     viz = None

@@ -62,6 +62,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="WxH",
         help="camera resolution override (sim), e.g. 320x240",
     )
+    p.add_argument(
+        "--faults",
+        default=None,
+        metavar="SPEC",
+        help="inject faults (sim), e.g. 'frame_drop=0.2'; see sim.faults",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=handle)
 
@@ -81,6 +87,8 @@ def handle(args: argparse.Namespace) -> int:
     if args.resume is not None and args.out is not None and args.out != args.resume:
         raise ValueError("--resume DIR continues DIR: leave out --out or give the same folder")
     out = args.resume or args.out or Path("out/run")
+    if args.resume is None:
+        out = _fresh_folder(out)
     cfg = MissionConfig(
         tree=args.tree,
         world=args.world,
@@ -95,7 +103,25 @@ def handle(args: argparse.Namespace) -> int:
         resume=args.resume is not None,
         width=width,
         height=height,
+        faults=args.faults,
         progress=not args.quiet,
     )
     summary = run_mission(cfg)
     return exit_code(summary)
+
+
+def _fresh_folder(out: Path) -> Path:
+    """``out`` itself, or ``out-2``, ``out-3`` ... when ``out`` already holds a mission (its images
+    are never overwritten; ``--resume`` continues one instead)."""
+
+    def used(p: Path) -> bool:
+        return (p / "summary.json").exists() or (p / "captures.jsonl").exists()
+
+    if not used(out):
+        return out
+    k = 2
+    while used(out.with_name(f"{out.name}-{k}")):
+        k += 1
+    fresh = out.with_name(f"{out.name}-{k}")
+    print(f"{out} holds a previous mission; writing to {fresh} (use --resume {out} to continue it)")
+    return fresh
