@@ -1,0 +1,198 @@
+"""Segmentation on held-out worlds: per-class pixel accuracy (Table 3) and IoU, and speed.
+
+Renders labelled 640x480 views of the shipped viaduct_6, skewed_6, lowtexture_6 and cluttered_6
+with texture seeds and view seeds that training never used (the shipped model is trained on
+generated ``random-*`` worlds only), scores the shipped ONNX model per world and pooled (ground
+robot views and views from above the deck, where the rails are, separately too), and times
+``Segmenter.predict`` on 640x480 frames with 2 onnxruntime threads (resize included).
+
+    .venv/bin/python benchmarks/segmentation.py [--frames 60] [--out out/bench/segmentation]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from executive.commands.seg import (  # noqa: E402
+    labelled_images,
+    read_pair,
+    render_dataset,
+    resolve_worlds,
+)
+from executive.tum import read_trajectory  # noqa: E402
+from perception.labels import LABEL_NAMES  # noqa: E402
+from perception.segmentation import Segmenter  # noqa: E402
+from perception.segmentation.metrics import (  # noqa: E402
+    SegScores,
+    confusion_matrix,
+    format_scores,
+    scores_from_confusion,
+)
+
+WORLDS = ("viaduct_6", "skewed_6", "lowtexture_6", "cluttered_6")
+TEXTURE_SEED_OFFSET = 500
+"""Shipped seeds 0/1 become 500/501: textures never seen in training (random worlds use 10000+)."""
+VIEW_SEED = 7
+PAPER = {
+    "column": 90.19,
+    "beam": 92.33,
+    "slab": 74.78,
+    "nonbridge": 81.50,
+    "nonstructural": 83.27,
+    "rail": 0.11,
+    "sleeper": 0.00,
+}
+
+
+def heldout_set(out: Path, frames_per_world: int) -> Path:
+    """Render (once) the held-out views; re-used while the parameters match."""
+    data = out / "heldout"
+    manifest = data / "dataset.json"
+    want = {"frames": frames_per_world * len(WORLDS), "seed": VIEW_SEED}
+    if manifest.is_file():
+        have = json.loads(manifest.read_text())
+        if all(have.get(k) == v for k, v in want.items()):
+            return data
+    worlds = resolve_worlds(list(WORLDS), 0, VIEW_SEED, data)
+    m = render_dataset(
+        worlds,
+        data,
+        frames=frames_per_world * len(WORLDS),
+        seed=VIEW_SEED,
+        elevated_fraction=0.2,
+        photometric=False,
+        texture_seed_offset=TEXTURE_SEED_OFFSET,
+    )
+    manifest.write_text(json.dumps(m, indent=2) + "\n")
+    return data
+
+
+def score_folder(seg: Segmenter, folder: Path, above_z_m: float) -> dict[str, np.ndarray]:
+    """Confusion matrices of one folder: all views, ground views, views from above the deck."""
+    _, poses = read_trajectory(folder / "groundtruth.txt")
+    cms = {k: np.zeros((9, 9), np.int64) for k in ("all", "ground", "above")}
+    for (rgb_path, label_path), T in zip(labelled_images(folder), poses):
+        rgb, gt = read_pair(rgb_path, label_path)
+        cm = confusion_matrix(gt, seg.predict(rgb))
+        cms["all"] += cm
+        cms["above" if T[2, 3] > above_z_m else "ground"] += cm
+    return cms
+
+
+def time_predict(seg: Segmenter, rgb: np.ndarray, n: int) -> dict[str, float]:
+    """Median and percentiles of predict() on a 640x480 frame, after a warm-up."""
+    for _ in range(10):
+        seg.predict(rgb)
+    ms = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        seg.predict(rgb)
+        ms.append(1000 * (time.perf_counter() - t0))
+    return {
+        "median_ms": float(np.median(ms)),
+        "p10_ms": float(np.percentile(ms, 10)),
+        "p90_ms": float(np.percentile(ms, 90)),
+        "n": n,
+    }
+
+
+def pct(x: float) -> str:
+    return "–" if x is None or np.isnan(x) else f"{100 * x:.2f}"
+
+
+def markdown(
+    pooled: SegScores, per: dict[str, SegScores], ground: SegScores, above: SegScores
+) -> str:
+    cols = ["pooled", "ground views", "above deck", *per]
+    lines = [
+        "| class | paper (Table 3) | " + " | ".join(cols) + " |",
+        "|---|---|" + "---|" * len(cols),
+    ]
+    table = [pooled, ground, above, *per.values()]
+    for i, name in enumerate(LABEL_NAMES):
+        if name in ("unlabeled",):
+            continue
+        paper = PAPER.get(name)
+        cells = [f"{pct(s.pixel_accuracy[i])} / {pct(s.iou[i])}" for s in table]
+        lines.append(
+            f"| {name} | {'–' if paper is None else f'{paper:.2f}'} | " + " | ".join(cells) + " |"
+        )
+    lines.append("| mIoU | – | " + " | ".join(pct(s.miou) for s in table) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=60, help="views per world")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench" / "segmentation")
+    ap.add_argument("--model", type=Path, default=None)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--timing-frames", type=int, default=200)
+    args = ap.parse_args(argv)
+
+    t0 = time.monotonic()
+    data = heldout_set(args.out, args.frames)
+    seg = Segmenter(args.model, threads=args.threads)
+    worlds = {w.name: w for w in resolve_worlds(list(WORLDS), 0, 0, data)}
+    per, totals = {}, {k: np.zeros((9, 9), np.int64) for k in ("all", "ground", "above")}
+    for name in WORLDS:
+        world = next(w for w in worlds.values() if w.name.replace("-", "_") == name)
+        cms = score_folder(seg, data / name, world.deck.soffit + world.deck.thickness)
+        per[name] = scores_from_confusion(cms["all"])
+        for k in totals:
+            totals[k] += cms[k]
+    pooled = scores_from_confusion(totals["all"])
+    ground = scores_from_confusion(totals["ground"])
+    above = scores_from_confusion(totals["above"])
+    rgb, _ = read_pair(*labelled_images(data / WORLDS[0])[0])
+    timing = time_predict(seg, rgb, args.timing_frames)
+
+    print(format_scores(pooled, f"held-out worlds {', '.join(WORLDS)}: pooled"))
+    print()
+    print("pixel accuracy / IoU (%) per class:")
+    print(markdown(pooled, per, ground, above))
+    print(
+        f"\nSegmenter.predict 640x480 -> {seg.input_width}x{seg.input_height} net -> 640x480 labels, "
+        f"{args.threads} threads: median {timing['median_ms']:.2f} ms "
+        f"(p10 {timing['p10_ms']:.2f}, p90 {timing['p90_ms']:.2f}; paper 523.6 ms on a Jetson TX2)"
+    )
+    result = {
+        "worlds": list(WORLDS),
+        "frames_per_world": args.frames,
+        "texture_seed_offset": TEXTURE_SEED_OFFSET,
+        "model": str(seg.path),
+        "pooled": pooled.as_dict(),
+        "ground_views": ground.as_dict(),
+        "above_deck_views": above.as_dict(),
+        "per_world": {k: v.as_dict() for k, v in per.items()},
+        "timing": timing,
+        "threads": args.threads,
+        "wall_s": round(time.monotonic() - t0, 1),
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
+    ok = (
+        pooled.pixel_accuracy[4] >= 0.97
+        and pooled.iou[4] >= 0.90
+        and pooled.pixel_accuracy[6] > 0.5
+        and pooled.pixel_accuracy[7] > 0.5
+        and timing["median_ms"] <= 15.0
+    )
+    print(
+        f"targets (column acc >= 97 %, IoU >= 90 %, rail/sleeper > 50 %, <= 15 ms): "
+        f"{'met' if ok else 'NOT met'}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

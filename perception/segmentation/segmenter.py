@@ -1,0 +1,139 @@
+"""Bridge-component segmentation on the CPU with onnxruntime, and the simulator's oracle.
+
+The shipped network (``perception/models/tokaido_seg.onnx``) takes a reduced RGB image (its input
+shape says which, e.g. 1x3x192x256, float32 in 0..255, normalised inside the graph) and returns
+logits (1, C, h, w) at that resolution. ``Segmenter`` resizes the frame down, runs the network and
+brings the labels back to the frame's resolution (nearest neighbour on the arg-max, which costs a
+fraction of a millisecond where bilinear interpolation of C logit planes would cost several).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+
+from perception.camera import RgbdFrame
+from perception.labels import NUM_CLASSES, Label
+
+MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "tokaido_seg.onnx"
+"""The model shipped with the package."""
+
+
+class FrameSegmenter(Protocol):
+    """What the mission needs: a label image in Tokaido ids for a frame."""
+
+    def segment(self, frame: RgbdFrame) -> np.ndarray: ...
+
+
+def preprocess(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(H, W, 3) uint8 RGB to the network's (1, 3, height, width) float32 input (0..255).
+
+    Area averaging when shrinking (no aliasing of thin rails), linear when enlarging. Training uses
+    this same function so that what the network sees at run time is what it was trained on.
+    """
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) RGB image, got shape {rgb.shape}")
+    if rgb.shape[:2] != (height, width):
+        shrink = rgb.shape[1] > width
+        rgb = cv2.resize(
+            rgb, (width, height), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+        )
+    return np.ascontiguousarray(rgb.transpose(2, 0, 1)[None], dtype=np.float32)
+
+
+def logits_to_labels(logits: np.ndarray) -> np.ndarray:
+    """(C, h, w) logits to (h, w) uint8 ids; ``unlabeled`` (id 0) is never predicted."""
+    return (np.argmax(logits[1:], axis=0) + 1).astype(np.uint8)
+
+
+class Segmenter:
+    """The ONNX network on onnxruntime's CPU provider.
+
+    ``threads`` is onnxruntime's intra-op thread count (2 matches the target machine).
+    """
+
+    def __init__(self, model_path: str | Path | None = None, threads: int = 2) -> None:
+        import onnxruntime as ort
+
+        path = Path(model_path) if model_path is not None else MODEL_PATH
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: segmentation model not found")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = max(1, int(threads))
+        opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        try:
+            self._session = ort.InferenceSession(
+                str(path), sess_options=opts, providers=["CPUExecutionProvider"]
+            )
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ValueError(f"{path}: not a loadable ONNX model ({exc})") from None
+        inp = self._session.get_inputs()[0]
+        shape = inp.shape
+        if len(shape) != 4 or not all(isinstance(s, int) for s in shape[2:]) or shape[1] != 3:
+            raise ValueError(f"{path}: input must be (1, 3, H, W) with fixed H, W; got {shape}")
+        self.path = path
+        self.input_name: str = inp.name
+        self.input_height, self.input_width = int(shape[2]), int(shape[3])
+        self.num_classes = NUM_CLASSES
+        meta = self._session.get_modelmeta().custom_metadata_map
+        self.metadata: dict[str, str] = dict(meta)
+
+    def logits(self, rgb: np.ndarray) -> np.ndarray:
+        """(C, h, w) float32 logits at the network's resolution."""
+        x = preprocess(rgb, self.input_width, self.input_height)
+        out: Any = self._session.run(None, {self.input_name: x})[0]
+        return np.asarray(out[0], dtype=np.float32)
+
+    def predict(self, rgb: np.ndarray) -> np.ndarray:
+        """(H, W, 3) uint8 RGB to (H, W) uint8 Tokaido ids at the image's resolution."""
+        h, w = rgb.shape[:2]
+        labels = logits_to_labels(self.logits(rgb))
+        if labels.shape != (h, w):
+            labels = cv2.resize(labels, (w, h), interpolation=cv2.INTER_NEAREST)
+        return labels
+
+    def predict_proba(self, rgb: np.ndarray) -> np.ndarray:
+        """(C, H, W) float32 class probabilities at the image's resolution (bilinear)."""
+        h, w = rgb.shape[:2]
+        z = self.logits(rgb)
+        z = z - z.max(axis=0, keepdims=True)
+        p = np.exp(z)
+        p[Label.UNLABELED] = 0.0
+        p /= p.sum(axis=0, keepdims=True)
+        if p.shape[1:] != (h, w):
+            hwc = cv2.resize(np.ascontiguousarray(p.transpose(1, 2, 0)), (w, h))
+            p = np.ascontiguousarray(hwc.transpose(2, 0, 1))
+        return p.astype(np.float32)
+
+    def segment(self, frame: RgbdFrame) -> np.ndarray:
+        """Label image of a frame's colour image."""
+        return self.predict(frame.rgb)
+
+
+class OracleSegmenter:
+    """Ground truth from the simulator, for tests and for separating segmentation error in
+    evaluation. Never the mission's default; fails on frames without ``gt_labels`` (a real robot)."""
+
+    def segment(self, frame: RgbdFrame) -> np.ndarray:
+        if frame.gt_labels is None:
+            raise ValueError(
+                "OracleSegmenter: frame has no gt_labels (only the simulator has them)"
+            )
+        return np.asarray(frame.gt_labels, dtype=np.uint8)
+
+
+def make_segmenter(kind: str = "model", **kw: Any) -> Segmenter | OracleSegmenter:
+    """``"model"`` (the ONNX network, keyword arguments go to ``Segmenter``) or ``"oracle"``."""
+    if kind == "model":
+        return Segmenter(**kw)
+    if kind == "oracle":
+        if kw:
+            raise ValueError(f"OracleSegmenter takes no options, got {', '.join(kw)}")
+        return OracleSegmenter()
+    raise ValueError(f"unknown segmenter kind {kind!r} (expected 'model' or 'oracle')")

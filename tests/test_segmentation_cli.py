@@ -1,0 +1,89 @@
+"""``bridge-inspect seg``: dataset rendering, predict and eval end to end on a tiny set."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from executive.cli import main
+from executive.commands.seg import labelled_images, sample_view, tum_folders
+from perception.segmentation import MODEL_PATH
+from sim.world import load_world
+
+
+@pytest.fixture(scope="module")
+def tiny_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("segset")
+    argv = ["seg", "dataset", "--worlds", "random", "viaduct_2", "--random-worlds", "1"]
+    argv += ["--out", str(out), "--frames", "6", "--width", "160", "--height", "120"]
+    assert main(argv) == 0
+    return out
+
+
+def test_dataset_layout(tiny_set: Path) -> None:
+    folders = tum_folders(tiny_set)
+    assert [f.name for f in folders] == ["random_0000", "viaduct_2"]
+    manifest = json.loads((tiny_set / "dataset.json").read_text())
+    assert manifest["frames"] == 6 and len(manifest["worlds"]) == 2
+    assert (tiny_set / "worlds" / "random-0000.yaml").is_file()
+    for folder in folders:
+        pairs = labelled_images(folder)
+        assert len(pairs) == 3
+        lab = cv2.imread(str(pairs[0][1]), cv2.IMREAD_UNCHANGED)
+        assert lab.shape == (120, 160) and lab.dtype == np.uint8
+        assert lab.max() <= 8 and (lab > 0).mean() >= 0.25
+
+
+def test_views_are_seeded_and_off_the_columns() -> None:
+    world = load_world("viaduct_6")
+    a = [sample_view(world, np.random.default_rng(5), elevated=False) for _ in range(2)]
+    np.testing.assert_array_equal(a[0], a[1])
+    rng = np.random.default_rng(6)
+    for _ in range(30):
+        T = sample_view(world, rng, elevated=False)
+        x, y, z = T[:3, 3]
+        assert 0.1 <= z <= 1.7
+        assert all(max(abs(x - c.x), abs(y - c.y)) > 0.5 for c in world.columns)
+    up = sample_view(world, rng, elevated=True)
+    assert up[2, 3] > world.deck.soffit + world.deck.thickness
+    assert up[2, 2] < 0  # optical axis points down
+
+
+def test_eval_of_ground_truth_is_perfect(tiny_set: Path, tmp_path: Path, capsys) -> None:
+    folder = tiny_set / "viaduct_2"
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    for _, label in labelled_images(folder):
+        shutil.copy(label, pred / label.name)
+    out_json = tmp_path / "scores.json"
+    assert main(["seg", "eval", str(folder), "--pred", str(pred), "--json", str(out_json)]) == 0
+    text = capsys.readouterr().out
+    assert "confusion matrix" in text
+    scores = json.loads(out_json.read_text())["pooled"]
+    assert scores["pixel_accuracy"]["column"] == 1.0
+    assert scores["miou"] == 1.0
+
+
+@pytest.mark.skipif(not MODEL_PATH.is_file(), reason="shipped model not built yet")
+def test_predict_writes_a_label_per_image(tiny_set: Path, tmp_path: Path) -> None:
+    folder = tiny_set / "random_0000"
+    assert main(["seg", "predict", str(folder), "--out", str(tmp_path), "--color"]) == 0
+    for rgb, _ in labelled_images(folder):
+        lab = cv2.imread(str(tmp_path / rgb.name), cv2.IMREAD_UNCHANGED)
+        assert lab.shape == (120, 160) and 1 <= lab.min() and lab.max() <= 8
+        assert (tmp_path / f"{rgb.stem}_color.png").is_file()
+
+
+def test_bad_input_exits_2(tmp_path: Path, capsys) -> None:
+    assert main(["seg", "eval", str(tmp_path / "nope")]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main(["seg", "dataset", "--worlds", "no_such_world", "--out", str(tmp_path)]) == 2
+    assert "no_such_world" in capsys.readouterr().err
+    assert (
+        main(["seg", "train", "--data", str(tmp_path), "--out", "m.onnx", "--input-size", "7"]) == 2
+    )
