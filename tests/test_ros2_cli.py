@@ -1,0 +1,43 @@
+"""``bridge-inspect ros``: bad input is one line and exit code 2; no robot is a clear message."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from executive.cli import main
+
+
+@pytest.mark.parametrize(
+    ("argv", "culprit"),
+    [
+        (["ros", "sim", "--domain-id", "300"], "ROS domain id 300 outside 0..232"),
+        (["ros", "sim", "--rtf", "-1"], "--rtf -1.0: must be >= 0"),
+        (["ros", "sim", "--resolution", "320"], "--resolution 320: expected WxH"),
+        (["ros", "sim", "--world", "viaduct_2", "--faults", "dorp=1"], "'dorp': unknown fault"),
+        (["ros", "sim", "--world", "no_such_world"], "no_such_world"),
+        (["ros", "executive", "--watchdog", "0"], "--watchdog 0.0: must be > 0"),
+        (["ros", "executive", "--model", "tank"], "unknown TurtleBot3 model 'tank'"),
+    ],
+)
+def test_bad_arguments_name_the_culprit(
+    argv: list[str], culprit: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and culprit in err[0], err
+
+
+@pytest.mark.ros
+def test_executive_without_a_robot_says_which_topics_are_silent(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    out = tmp_path / "run"
+    argv = ["ros", "executive", "--domain-id", "57", "--setup-timeout", "0.5", "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no data on /camera/camera/color/camera_info" in err[0], err
+    assert json.loads((out / "summary.json").read_text())["outcome"] == "error"
