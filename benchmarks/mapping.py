@@ -1,0 +1,366 @@
+"""Column-mapping benchmarks (README, section mapping).
+
+    python benchmarks/mapping.py                 # synthetic survey + box fit vs Open3D (minutes)
+    python benchmarks/mapping.py synthetic       # viaduct_6 columns, ground-truth-sampled points
+    python benchmarks/mapping.py fit             # fit_box vs Open3D's minimal oriented box
+    python benchmarks/mapping.py sim --segmenters oracle,model   # SimRobot + SLAM + seg + mapper
+
+``synthetic``: the viaduct_6 columns from the world file, map points sampled on their faces and
+on the floor (50k in all, 1 cm noise), observed along the auto survey path with 90 % correct
+labels (the paper's column accuracy). ``sim``: the real pipeline, SimRobot driven along
+``sim.survey.auto_survey_path`` by the ground-truth follower, every ``--every``-th frame through
+``perception.slam.Slam``, a segmenter and ``ColumnMapper``; boxes are compared with the world
+file through the robot's true start pose (map frame = base_footprint at the start).
+
+Per-frame cost of ``ColumnMapper.update`` is reported as wall time and as thread CPU time (the
+machine is shared; CPU time is what the mapper itself spends).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mapping import ColumnMapper  # noqa: E402
+from mapping.boxes import Box, fit_box  # noqa: E402
+from mapping.synthetic import SyntheticSurvey, TrueColumn, sample_column  # noqa: E402
+
+
+@dataclass
+class Evaluation:
+    found: int
+    n_true: int
+    false: int
+    center_err_m: list[float]
+    size_err: list[float]
+    yaw_err_deg: list[float]
+
+    def row(self) -> dict:
+        def med(v: list[float]) -> float:
+            return float(np.median(v)) if v else float("nan")
+
+        def mx(v: list[float]) -> float:
+            return float(np.max(v)) if v else float("nan")
+
+        return {
+            "found": f"{self.found}/{self.n_true}",
+            "false": self.false,
+            "center_median_cm": round(100 * med(self.center_err_m), 2),
+            "center_max_cm": round(100 * mx(self.center_err_m), 2),
+            "size_median_pct": round(100 * med(self.size_err), 2),
+            "size_max_pct": round(100 * mx(self.size_err), 2),
+            "yaw_median_deg": round(med(self.yaw_err_deg), 2),
+            "yaw_max_deg": round(mx(self.yaw_err_deg), 2),
+        }
+
+
+def to_world(box: Box, start_xy_yaw: tuple[float, float, float]) -> Box:
+    """A map-frame box in the world frame, the map being base_footprint at the start pose."""
+    x0, y0, yaw0 = start_xy_yaw
+    c, s = np.cos(yaw0), np.sin(yaw0)
+    center = np.array([[c, -s], [s, c]]) @ box.center_xy + [x0, y0]
+    return Box(center, box.size.copy(), box.yaw_rad + yaw0, box.z_min, box.z_max, box.n_points)
+
+
+def evaluate(boxes: list[Box], truth: list[TrueColumn], match_m: float = 1.0) -> Evaluation:
+    """Match boxes (world frame) to true columns one to one by centre distance (< match_m)."""
+    pairs = []
+    for i, b in enumerate(boxes):
+        for j, t in enumerate(truth):
+            d = float(np.hypot(b.center_xy[0] - t.x, b.center_xy[1] - t.y))
+            if d < match_m:
+                pairs.append((d, i, j))
+    pairs.sort()
+    used_b: set[int] = set()
+    used_t: set[int] = set()
+    ce, se, ye = [], [], []
+    for d, i, j in pairs:
+        if i in used_b or j in used_t:
+            continue
+        used_b.add(i)
+        used_t.add(j)
+        t = truth[j]
+        b = boxes[i].aligned_to(t.yaw_rad)
+        ce.append(d)
+        se.append(float(np.max(np.abs(b.size - [t.width, t.depth]) / [t.width, t.depth])))
+        dy = (b.yaw_rad - t.yaw_rad + np.pi / 4) % (np.pi / 2) - np.pi / 4
+        ye.append(float(abs(np.rad2deg(dy))))
+    return Evaluation(len(used_t), len(truth), len(boxes) - len(used_b), ce, se, ye)
+
+
+def timing_row(wall_ms: np.ndarray, cpu_ms: np.ndarray) -> dict:
+    return {
+        "frames": len(wall_ms),
+        "wall_median_ms": round(float(np.median(wall_ms)), 3),
+        "wall_p95_ms": round(float(np.percentile(wall_ms, 95)), 3),
+        "wall_max_ms": round(float(np.max(wall_ms)), 1),
+        "cpu_median_ms": round(float(np.median(cpu_ms)), 3),
+        "cpu_p95_ms": round(float(np.percentile(cpu_ms, 95)), 3),
+        "cpu_mean_ms": round(float(np.mean(cpu_ms)), 3),
+    }
+
+
+def true_columns(world) -> list[TrueColumn]:
+    return [TrueColumn(c.x, c.y, c.width, c.depth, c.yaw_rad, c.height) for c in world.columns]
+
+
+def survey_positions(world, step_m: float) -> np.ndarray:
+    """(F, 2) positions every ``step_m`` along the auto survey path, from the robot start."""
+    from sim.survey import auto_survey_path
+
+    pts = [(world.robot.x, world.robot.y)] + [(w.x, w.y) for w in auto_survey_path(world)]
+    out = []
+    for a, b in zip(pts[:-1], pts[1:]):
+        n = max(1, int(np.ceil(np.hypot(b[0] - a[0], b[1] - a[1]) / step_m)))
+        out += [np.array(a) + (np.array(b) - a) * k / n for k in range(n)]
+    return np.array(out)
+
+
+def run_synthetic(args: argparse.Namespace) -> dict:
+    from sim.world import load_world
+
+    world = load_world(args.world)
+    truth = true_columns(world)
+    path = survey_positions(world, step_m=0.018)  # 0.18 m/s at 10 frames/s
+    n_col = 0
+    survey = SyntheticSurvey(truth, path[:1], n_background=0, seed=args.seed)
+    n_col = len(survey.ids)
+    survey = SyntheticSurvey(
+        truth,
+        path,
+        n_background=int((args.points - n_col) * 1.2),
+        seed=args.seed,
+        label_accuracy=0.9,
+    )
+    keep = np.arange(min(args.points, len(survey.ids)))
+    mapper = ColumnMapper()
+    wall, cpu = [], []
+    frames = range(0, len(path), max(1, len(path) // args.frames) if args.frames else 1)
+    for i in frames:
+        obs, labels, vp = survey.frame(i)
+        obs_keep = obs < len(keep)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        mapper.update(
+            obs[obs_keep], labels[obs_keep], survey.ids[keep], survey.xyz[keep], viewpoint_xy=vp
+        )
+        cpu.append(time.thread_time() - c0)
+        wall.append(time.perf_counter() - t0)
+    mapper.flush()
+    ev = evaluate([e.box for e in mapper.columns()], truth)
+    return {
+        "source": "synthetic (ground-truth-sampled points)",
+        "world": args.world,
+        "map_points": int(len(keep)),
+        "column_points": int(n_col),
+        **ev.row(),
+        **timing_row(np.array(wall) * 1e3, np.array(cpu) * 1e3),
+    }
+
+
+def run_fit(args: argparse.Namespace) -> dict:
+    """fit_box vs Open3D's get_minimal_oriented_bounding_box on random partial noisy boxes."""
+    import open3d as o3d
+
+    rng = np.random.default_rng(args.seed)
+    res: dict[str, list] = {"ours": [], "open3d": []}
+    times: dict[str, list] = {"ours": [], "open3d": []}
+    for _ in range(args.trials):
+        col = TrueColumn(
+            *rng.uniform(-5, 5, 2), *rng.uniform(0.5, 1.5, 2), rng.uniform(-np.pi, np.pi)
+        )
+        first, n_faces = int(rng.integers(4)), int(rng.integers(2, 5))
+        faces = [(first + k) % 4 for k in range(n_faces)]
+        pts = sample_column(col, faces, rng, density_per_m2=150.0, noise_m=0.01)
+        out = np.column_stack(
+            [
+                rng.uniform(-0.3, 0.3, (len(pts) // 50, 2)) + [col.x, col.y],
+                rng.uniform(0, 2.5, len(pts) // 50),
+            ]
+        )
+        pts = np.concatenate([pts, out])
+        t0 = time.perf_counter()
+        box = fit_box(pts)
+        times["ours"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        obb = pcd.get_minimal_oriented_bounding_box()
+        times["open3d"].append(time.perf_counter() - t0)
+        R, ext, c = np.asarray(obb.R), np.asarray(obb.extent), np.asarray(obb.center)
+        up = int(np.argmax(np.abs(R[2])))
+        horiz = [k for k in range(3) if k != up]
+        yaw = float(np.arctan2(R[1, horiz[0]], R[0, horiz[0]]))
+        o3d_box = Box(c[:2].copy(), ext[horiz].copy(), yaw, 0.0, 1.0)
+        for name, b in (("ours", box), ("open3d", o3d_box)):
+            if b is None:
+                res[name].append((np.nan, np.nan, np.nan))
+                continue
+            ev = evaluate([b], [col])
+            res[name].append(
+                (ev.center_err_m[0], ev.size_err[0], ev.yaw_err_deg[0])
+                if ev.found
+                else (np.nan,) * 3
+            )
+    rows = {}
+    for name in res:
+        e = np.array(res[name], dtype=float)
+        rows[name] = {
+            "trials": args.trials,
+            "no_box": int(np.isnan(e[:, 0]).sum()),
+            "center_median_cm": round(100 * float(np.nanmedian(e[:, 0])), 2),
+            "center_p95_cm": round(100 * float(np.nanpercentile(e[:, 0], 95)), 2),
+            "size_median_pct": round(100 * float(np.nanmedian(e[:, 1])), 2),
+            "size_p95_pct": round(100 * float(np.nanpercentile(e[:, 1], 95)), 2),
+            "yaw_median_deg": round(float(np.nanmedian(e[:, 2])), 2),
+            "yaw_p95_deg": round(float(np.nanpercentile(e[:, 2], 95)), 2),
+            "ms_per_fit": round(1e3 * float(np.median(times[name])), 2),
+        }
+    return rows
+
+
+def run_sim(args: argparse.Namespace) -> dict:
+    from perception.segmentation import make_segmenter
+    from perception.slam import Slam, TrackingState
+    from sim.robot import SimRobot
+    from sim.survey import PathFollower, auto_survey_path
+    from sim.world import load_world
+
+    world = load_world(args.world)
+    truth = true_columns(world)
+    robot = SimRobot(world, seed=args.seed, width=args.width, height=args.height)
+    slam = Slam(robot.intrinsics, T_base_cam=robot.T_base_cam)
+    segmenters = {}
+    for kind in args.segmenters.split(","):
+        try:
+            segmenters[kind] = make_segmenter(kind)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"segmenter {kind}: skipped ({exc})", flush=True)
+    mappers = {k: ColumnMapper() for k in segmenters}
+    timings: dict[str, tuple[list, list]] = {k: ([], []) for k in segmenters}
+    follower = PathFollower(auto_survey_path(world))
+    dt = 1.0 / robot.rate_hz
+    step = 0
+    n_frames = 0
+    lost = 0
+    t_start = time.perf_counter()
+    try:
+        while not follower.done and n_frames < args.max_frames:
+            if step % args.every == 0:
+                frame = robot.get_frame()
+                if frame is not None:
+                    odom = robot.get_odometry().pose
+                    track = slam.track(frame, odom)
+                    n_frames += 1
+                    if track.state != TrackingState.OK or track.T_map_cam is None:
+                        lost += 1
+                    else:
+                        map_ids, map_xyz = slam.map_points()
+                        culled = slam.pop_culled_ids()
+                        vp = track.T_map_cam[:2, 3]
+                        uv = np.round(track.pixels).astype(int)
+                        u = np.clip(uv[:, 0], 0, frame.depth_m.shape[1] - 1)
+                        v = np.clip(uv[:, 1], 0, frame.depth_m.shape[0] - 1)
+                        for kind, seg in segmenters.items():
+                            labels = seg.segment(frame)[v, u]
+                            t0, c0 = time.perf_counter(), time.thread_time()
+                            mappers[kind].update(
+                                track.point_ids,
+                                labels,
+                                map_ids,
+                                map_xyz,
+                                culled_ids=culled,
+                                viewpoint_xy=vp,
+                            )
+                            timings[kind][1].append(time.thread_time() - c0)
+                            timings[kind][0].append(time.perf_counter() - t0)
+                    if n_frames % 200 == 0:
+                        print(
+                            f"  frame {n_frames}, {time.perf_counter() - t_start:.0f} s, "
+                            f"map {len(slam.map_points()[0])} points, columns "
+                            + ", ".join(f"{k}: {len(m.columns())}" for k, m in mappers.items()),
+                            flush=True,
+                        )
+            v_cmd, w_cmd = follower.command(robot.ground_truth_pose())
+            robot.drive(v_cmd, w_cmd)
+            robot.step(dt)
+            step += 1
+        map_ids, map_xyz = slam.map_points()
+        start = robot.start_pose_world
+        rows = {}
+        for kind, mapper in mappers.items():
+            mapper.update(np.zeros(0, np.int64), np.zeros(0, np.uint8), map_ids, map_xyz)
+            mapper.flush()
+            boxes = [to_world(e.box, (start.x, start.y, start.yaw)) for e in mapper.columns()]
+            ev = evaluate(boxes, truth)
+            wall, cpu = timings[kind]
+            rows[kind] = {
+                "source": f"sim + SLAM + {kind} segmenter",
+                "world": args.world,
+                "frames_processed": n_frames,
+                "slam_lost_frames": lost,
+                "map_points": int(len(map_ids)),
+                "path_done": f"{follower.index}/{len(follower.waypoints)}",
+                **ev.row(),
+                **timing_row(np.array(wall) * 1e3, np.array(cpu) * 1e3),
+                "boxes_world": [
+                    {
+                        "center": [round(float(v), 3) for v in b.center_xy],
+                        "size": [round(float(v), 3) for v in b.size],
+                        "yaw_deg": round(float(np.rad2deg(b.yaw_rad)), 2),
+                    }
+                    for b in boxes
+                ],
+            }
+    finally:
+        slam.close()
+        robot.close()
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument(
+        "mode", nargs="?", default="default", choices=["default", "synthetic", "fit", "sim"]
+    )
+    ap.add_argument("--world", default="viaduct_6")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--points", type=int, default=50_000, help="synthetic: map points in all")
+    ap.add_argument("--frames", type=int, default=0, help="synthetic: frames (0: whole path)")
+    ap.add_argument("--trials", type=int, default=200, help="fit: random boxes")
+    ap.add_argument("--segmenters", default="oracle,model", help="sim: comma-separated kinds")
+    ap.add_argument("--every", type=int, default=3, help="sim: process every n-th 30 Hz frame")
+    ap.add_argument("--width", type=int, default=320, help="sim: image width")
+    ap.add_argument("--height", type=int, default=240, help="sim: image height")
+    ap.add_argument("--max-frames", type=int, default=100_000, help="sim: stop after n frames")
+    ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    args = ap.parse_args(argv)
+    results: dict = {}
+    if args.mode in ("default", "synthetic"):
+        results["synthetic"] = run_synthetic(args)
+        print(json.dumps(results["synthetic"], indent=1), flush=True)
+    if args.mode in ("default", "fit"):
+        results["fit"] = run_fit(args)
+        print(json.dumps(results["fit"], indent=1), flush=True)
+    if args.mode == "sim":
+        results["sim"] = run_sim(args)
+        print(json.dumps(results["sim"], indent=1), flush=True)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
