@@ -57,6 +57,13 @@ def default_blueprint() -> rrb.Blueprint:
     )
 
 
+def height_colors(z_m: np.ndarray, top_m: float = 4.0) -> np.ndarray:
+    """(N, 3) uint8 colours from blue (floor) to yellow (``top_m``), for unlabelled points."""
+    f = np.clip(np.asarray(z_m, dtype=np.float32) / top_m, 0.0, 1.0)[:, None]
+    low, high = np.array([40, 80, 220], np.float32), np.array([250, 220, 40], np.float32)
+    return (low + f * (high - low)).astype(np.uint8)
+
+
 def _yaw_quaternion(yaw: float) -> list[float]:
     """xyzw quaternion of a rotation about z."""
     return [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
@@ -176,7 +183,11 @@ class RerunViz(MissionViz):
                 keep = np.linspace(0, len(xyz) - 1, self.params.max_map_points).astype(int)
                 xyz = xyz[keep]
                 lab = None if lab is None else lab[keep]
-            colors = None if lab is None else LABEL_COLORS[np.clip(lab, 0, NUM_CLASSES - 1)]
+            colors = (
+                height_colors(xyz[:, 2])
+                if lab is None
+                else LABEL_COLORS[np.clip(lab, 0, NUM_CLASSES - 1)]
+            )
             self.rec.log("map/points", rr.Points3D(xyz, colors=colors, radii=0.015))
         self._log_columns(columns)
         self._log_goals(goals, columns)

@@ -264,3 +264,10 @@ def test_world_truth_boxes_from_a_shipped_world():
     assert names.count("deck") == 1 and sum(n.startswith("beam") for n in names) == 3
     c1 = next(b for b in boxes if b.name == "C1")
     assert c1.center == (3.0, -2.5, 2.0) and c1.half_size == (0.5, 0.5, 2.0)
+
+
+def test_unlabelled_map_points_are_coloured_by_height():
+    from executive.viz_rerun import height_colors
+
+    c = height_colors(np.array([0.0, 2.0, 4.0, 9.0]))
+    assert c.tolist() == [[40, 80, 220], [145, 150, 130], [250, 220, 40], [250, 220, 40]]
