@@ -50,6 +50,9 @@ class EvalConfig:
     """Attempt k (1-based) runs with seed ``base_seed + k``."""
     options: dict[str, Any] = field(default_factory=dict)
     """Extra mission settings passed to the runner unchanged (e.g. ``max_sim_time_s``)."""
+    skip_done: bool = False
+    """Keep attempts that already hold a summary.json and run only the others (a resumed
+    campaign); without it such a folder is an error, so no finished run is ever overwritten."""
 
     @property
     def tolerances_m(self) -> tuple[float, float]:
@@ -100,6 +103,28 @@ def mission_kwargs(attempt: Attempt) -> dict[str, Any]:
     if attempt.tree:
         kwargs["tree"] = attempt.tree
     return kwargs
+
+
+def pending_attempts(attempts: Sequence[Attempt], skip_done: bool) -> list[Attempt]:
+    """The attempts still to run. A finished one (summary.json) is kept with ``skip_done`` and
+    is an error otherwise; an unfinished folder is renamed ``attempt-<k>.incomplete-<n>``."""
+    todo = []
+    for a in attempts:
+        d = Path(a.out_dir)
+        if (d / "summary.json").exists():
+            if skip_done:
+                continue
+            raise ValueError(
+                f"{d} holds a finished mission: use --skip-done to keep it, --rescore to score "
+                "the runs as they are, or another --out"
+            )
+        if d.exists():
+            n = 1
+            while d.with_name(f"{d.name}.incomplete-{n}").exists():
+                n += 1
+            d.rename(d.with_name(f"{d.name}.incomplete-{n}"))
+        todo.append(a)
+    return todo
 
 
 def run_attempt(attempt: Attempt) -> dict[str, Any]:
@@ -391,7 +416,8 @@ def evaluate(
     t0 = time.monotonic()
     records: list[dict[str, Any]] = []
     if run:
-        records = run_all(plan_attempts(config), config.jobs, config.ray_address, runner, stream)
+        todo = pending_attempts(plan_attempts(config), config.skip_done)
+        records = run_all(todo, config.jobs, config.ray_address, runner, stream)
     results = score_runs(
         config.out, config.worlds, config.tolerances_m, config.lab, config.attempts if run else None
     )

@@ -204,3 +204,18 @@ def test_campaign_on_a_local_ray_instance(tmp_path, monkeypatch):
     assert "2/2" in err.getvalue() and "crashed" not in err.getvalue()
     assert results["worlds"]["viaduct_2"]["table5"]["low"] == [0.375, 0.125]
     assert results["campaign"]["ray"] == "local"
+
+
+def test_finished_runs_are_never_overwritten(tmp_path):
+    cfg = EvalConfig(worlds=("viaduct_2",), attempts=2, out=tmp_path)
+    evaluate(cfg, runner=fake_runner, stream=io.StringIO())
+    with pytest.raises(ValueError, match="attempt-1 holds a finished mission"):
+        evaluate(cfg, runner=fake_runner, stream=io.StringIO())
+    # a campaign cut short: attempt 2 never wrote its summary
+    (tmp_path / "runs" / "viaduct_2" / "attempt-2" / "summary.json").unlink()
+    resumed = EvalConfig(worlds=("viaduct_2",), attempts=2, out=tmp_path, skip_done=True)
+    err = io.StringIO()
+    results = evaluate(resumed, runner=fake_runner, stream=err)
+    assert "1/1" in err.getvalue()  # only attempt 2 ran again
+    assert (tmp_path / "runs" / "viaduct_2" / "attempt-2.incomplete-1").is_dir()
+    assert results["worlds"]["viaduct_2"]["table5"]["low"] == [0.375, 0.125]

@@ -45,6 +45,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="do not run missions; score the runs already under OUT/runs",
     )
     p.add_argument(
+        "--skip-done",
+        action="store_true",
+        help="keep attempts that already finished under OUT and run only the rest",
+    )
+    p.add_argument(
         "--readme",
         type=Path,
         metavar="RESULTS_JSON",
@@ -86,6 +91,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--set", item]
     if args.rescore:
         parts.append("--rescore")
+    if args.skip_done:
+        parts.append("--skip-done")
     return " ".join(shlex.quote(p) for p in parts)
 
 
@@ -126,6 +133,7 @@ def _eval(args: argparse.Namespace) -> int:
         ray_address=args.ray,
         base_seed=args.seed,
         options=parse_options(args.options),
+        skip_done=args.skip_done,
     )
     for world in config.worlds:  # fail on a bad world name before any mission starts
         from sim.world import load_world
