@@ -244,11 +244,43 @@ def speed() -> dict[str, Any]:
     }
 
 
+def deadlocks() -> list[dict[str, Any]]:
+    """The unicycle test scenes with the wheels slipping for 14 s from t = 3 s (a deadlock the
+    grid cannot show): when the progress checker fires, how the Nav2-style recovery ends."""
+    from navigation.testing import UnicycleSim, drive, standard_recovery, standard_scenes
+
+    lim = KinematicLimits()
+    out = []
+    for name, sc in standard_scenes().items():
+        stall = (3.0, 17.0)
+        sim = UnicycleSim(lim, np.array(sc.start, dtype=float), list(sc.obstacles), stalls=[stall])
+        res = drive(
+            sim, Navigator(lim), sc.goal, sc.t_max_s + 30, sc.bounds, on_failure=standard_recovery()
+        )
+        d = math.hypot(res.pose[0] - sc.goal[0], res.pose[1] - sc.goal[1])
+        e = yaw_err(float(res.pose[2]), sc.goal[2])
+        out.append(
+            {
+                "scene": name,
+                "detected_after_s": round(res.failures[0][0] - stall[0], 2)
+                if res.failures
+                else None,
+                "reason": res.failures[0][1] if res.failures else None,
+                "recovered": res.status.state == "succeeded" and d <= XY_TOL_M and e <= YAW_TOL_RAD,
+                "time_s": round(res.t, 1),
+                "collisions": res.collisions,
+            }
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--worlds", nargs="*", help="world names (default: every sim/worlds/*.yaml)")
     ap.add_argument("--json", type=Path, help="write the full results here")
-    ap.add_argument("--speed-only", action="store_true", help="only the grid/search timings")
+    ap.add_argument(
+        "--speed-only", action="store_true", help="only the timings and the deadlock scenes"
+    )
     args = ap.parse_args(argv)
     sp = speed()
     print(
@@ -259,6 +291,17 @@ def main(argv: list[str] | None = None) -> int:
         f"{sp['replan_same_grid_ms']:.2f} ms",
         flush=True,
     )
+    dl = deadlocks()
+    print(
+        "\n| scene (unicycle, wheels stalled 3–17 s) | detected after | reason | goal reached "
+        "after recovery | collisions |\n|---|---|---|---|---|"
+    )
+    for r in dl:
+        print(
+            f"| {r['scene']} | {r['detected_after_s']} s | {r['reason']} | "
+            f"{'yes' if r['recovered'] else 'NO'} ({r['time_s']} s) | {r['collisions']} |"
+        )
+    print(flush=True)
     if args.speed_only:
         return 0
     names = args.worlds or sorted(p.stem for p in (ROOT / "sim" / "worlds").glob("*.yaml"))
@@ -300,8 +343,11 @@ def main(argv: list[str] | None = None) -> int:
         f"cycle median of medians {np.median(cycles_all):.2f} ms, wall {wall:.0f} s"
     )
     if args.json:
-        args.json.write_text(json.dumps({"speed": sp, "worlds": results}, indent=1))
+        args.json.write_text(
+            json.dumps({"speed": sp, "deadlocks": dl, "worlds": results}, indent=1)
+        )
     ok = tot["reached"] == tot["reachable"] and tot["collisions"] == 0
+    ok = ok and all(r["recovered"] for r in dl)
     return 0 if ok else 1
 
 

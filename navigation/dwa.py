@@ -149,6 +149,9 @@ class DwaPlanner:
 
         # obstacles: reject rollouts that come closer than radius + margin
         need = lim.radius_m + p.safety_margin_m
+        goal_clear = float(grid.clearance_at(np.asarray(goal[:2], dtype=float)))
+        if goal_clear < need:  # a goal closer to an obstacle than the margin: relax it there
+            need = max(lim.radius_m, goal_clear - 1e-3)
         clear_now = float(grid.clearance_at(pose_a[:2]))
         clear = grid.clearance_at(xy).reshape(s, k)
         min_clear = clear.min(axis=1)

@@ -9,7 +9,7 @@ until the next ``set_goal``, and carries the reason so a behaviour tree can pick
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -74,7 +74,11 @@ class Navigator:
     def __init__(self, limits: KinematicLimits | None = None, params: NavParams | None = None):
         self.limits = limits or KinematicLimits()
         self.params = params or NavParams()
-        self.planner = GlobalPlanner(self.params.planner)
+        planner_params = self.params.planner
+        if planner_params.min_clearance_m <= 0:
+            need = self.limits.radius_m + self.params.dwa.safety_margin_m
+            planner_params = replace(planner_params, min_clearance_m=need)
+        self.planner = GlobalPlanner(planner_params)
         self.dwa = DwaPlanner(self.limits, self.params.dwa)
         self.progress = ProgressChecker(
             self.params.required_movement_m, self.params.time_allowance_s

@@ -37,6 +37,10 @@ class PlannerParams:
     """A shortcut may pass cells up to this much costlier than the path it replaces."""
     spacing_m: float = 0.05
     """Spacing of the returned path's points."""
+    min_clearance_m: float = 0.0
+    """Cells closer than this to an obstacle are impassable, on top of the grid's inscribed
+    cells (the Navigator sets it to the radius plus the DWA's safety margin, so the global path
+    never leads where the local planner refuses to go)."""
 
 
 def _pool_max(cost: np.ndarray, k: int) -> np.ndarray:
@@ -100,7 +104,11 @@ class GlobalPlanner:
         s_ij = np.floor((start[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
         g_ij = np.floor((goal[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
         if grid is not self._grid or self._goal_cell != tuple(g_ij):
-            coarse = _pool_max(grid.cost, k)
+            cost = grid.cost
+            if p.min_clearance_m > 0 and grid.clearance_m is not None:
+                cost = np.where(grid.clearance_m < p.min_clearance_m, INSCRIBED_COST, cost)
+                cost = cost.astype(np.uint8)
+            coarse = _pool_max(cost, k)
             hc, wc = coarse.shape
             if not (0 <= g_ij[0] < hc and 0 <= g_ij[1] < wc):
                 return None

@@ -111,6 +111,51 @@ class UnicycleSim:
         )
 
 
+@dataclass(frozen=True)
+class Scene:
+    """A closed-loop test scene: obstacles, start and goal poses, grid bounds, time limit."""
+
+    obstacles: tuple[BoxObstacle, ...]
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    bounds: tuple[float, float, float, float]
+    t_max_s: float
+
+
+def standard_scenes() -> dict[str, Scene]:
+    """The issue's scenes: a narrow passage between columns, a goal behind a column, a goal 15 m
+    away (the paper's far-goal deadlock case) and an obstacle that appears on the path."""
+    passage = (  # two 1 m columns 0.5 m apart (0.3 m wider than the Burger), walls beside them
+        BoxObstacle((2.0, 0.75), (1.0, 1.0)),
+        BoxObstacle((2.0, -0.75), (1.0, 1.0)),
+        BoxObstacle((2.0, 3.0), (1.0, 3.0)),
+        BoxObstacle((2.0, -3.0), (1.0, 3.0)),
+    )
+    far = tuple(BoxObstacle((float(x), 1.2 * (-1) ** x), (1.0, 1.0)) for x in range(2, 15, 3))
+    return {
+        "narrow_passage": Scene(
+            passage, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), (-1.5, -4.5, 6, 4.5), 60
+        ),
+        # 0.6 m beyond the column's far (+x) face, facing back at it: the camera faces the face
+        "goal_behind_column": Scene(
+            (BoxObstacle((2.5, 0.0), (1.0, 1.0)),),
+            (0, 0, 0),
+            (3.6, 0, math.pi),
+            (-1.5, -3, 6, 3),
+            60,
+        ),
+        "goal_15m": Scene(far, (0.0, 0.0, 0.0), (15.0, 0.0, math.pi / 2), (-1.5, -4, 17, 4), 150),
+        # a crate drops onto the straight line 4 s in; the path must be replanned around it
+        "obstacle_appears": Scene(
+            (BoxObstacle((3.0, 0.0), (0.6, 0.6), appears_at_s=4.0),),
+            (0.0, 0.0, 0.0),
+            (5.0, 0.0, 0.0),
+            (-1.5, -3, 7, 3),
+            60,
+        ),
+    }
+
+
 @dataclass
 class RunResult:
     """Outcome of a closed-loop run."""

@@ -7,36 +7,22 @@ import pytest
 
 from navigation.limits import KinematicLimits
 from navigation.navigator import Navigator, NavParams
-from navigation.testing import BoxObstacle, UnicycleSim, drive, standard_recovery, yaw_error
+from navigation.planner import PlannerParams
+from navigation.testing import (
+    BoxObstacle,
+    UnicycleSim,
+    drive,
+    standard_recovery,
+    standard_scenes,
+    yaw_error,
+)
 
 LIM = KinematicLimits()  # TurtleBot3 Burger
 XY_TOL, YAW_TOL = 0.10, math.radians(5.0)
 
-# a narrow passage: two 1 m columns 0.5 m apart (0.3 m wider than the robot), walls beside them
-PASSAGE = [
-    BoxObstacle((2.0, 0.75), (1.0, 1.0)),
-    BoxObstacle((2.0, -0.75), (1.0, 1.0)),
-    BoxObstacle((2.0, 3.0), (1.0, 3.0)),
-    BoxObstacle((2.0, -3.0), (1.0, 3.0)),
-]
-# the goal behind a column: face 2 (-x) of a column at the far side, seen from the start
-BEHIND = [BoxObstacle((2.5, 0.0), (1.0, 1.0))]
-# 15 m away, past a row of columns (the paper's far-goal case)
-FAR = [BoxObstacle((float(x), 1.2 * (-1) ** x), (1.0, 1.0)) for x in range(2, 15, 3)]
-
 SCENES = {
-    "narrow_passage": (PASSAGE, (0.0, 0.0, 0.0), (4.0, 0.0, 0.0), (-1.5, -4.5, 6.0, 4.5), 60.0),
-    # goal 0.6 m beyond the +x face, facing back at it (camera faces the column face)
-    "goal_behind_column": (BEHIND, (0.0, 0.0, 0.0), (3.6, 0.0, math.pi), (-1.5, -3, 6, 3), 60.0),
-    "goal_15m": (FAR, (0.0, 0.0, 0.0), (15.0, 0.0, math.pi / 2), (-1.5, -4, 17, 4), 150.0),
-    # a crate drops onto the straight line 4 s in; the path must be replanned around it
-    "obstacle_appears": (
-        [BoxObstacle((3.0, 0.0), (0.6, 0.6), appears_at_s=4.0)],
-        (0.0, 0.0, 0.0),
-        (5.0, 0.0, 0.0),
-        (-1.5, -3, 7, 3),
-        60.0,
-    ),
+    name: (list(sc.obstacles), sc.start, sc.goal, sc.bounds, float(sc.t_max_s))
+    for name, sc in standard_scenes().items()
 }
 
 
@@ -154,3 +140,18 @@ def test_velocity_commands_respect_limits():
         assert abs(st.w - w_prev) <= LIM.acc_w * 0.1 + 1e-6
         v_prev, w_prev = sim.velocity()
         sim.step(st.v, st.w, 0.1)
+
+
+def test_gap_the_local_planner_refuses_is_not_planned_through():
+    """A 0.32 m gap passes the grid's inscribed check (cell clearance 0.125 > radius 0.10) but not
+    the DWA's margin (0.13). Planning at full resolution, a planner without the margin leads the
+    robot into the gap and a deadlock; the Navigator's planner goes around."""
+    wall = [BoxObstacle((2.0, 1.66), (0.4, 3.0)), BoxObstacle((2.0, -1.66), (0.4, 3.0))]
+    goal, bounds = (4.0, 0.0, 0.0), (-1.0, -4.5, 5.0, 4.5)
+    naive = NavParams(planner=PlannerParams(downsample=1, min_clearance_m=1e-6))
+    res = drive(UnicycleSim(LIM, np.zeros(3), wall), Navigator(LIM, naive), goal, 90.0, bounds)
+    assert (res.status.state, res.status.reason) == ("failed", "no_progress")
+    fine = NavParams(planner=PlannerParams(downsample=1))
+    res = drive(UnicycleSim(LIM, np.zeros(3), wall), Navigator(LIM, fine), goal, 90.0, bounds)
+    assert res.status.state == "succeeded", (res.status.reason, res.failures)
+    assert res.failures == [] and res.collisions == 0
