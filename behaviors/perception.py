@@ -22,14 +22,16 @@ def _state_name(state: object) -> str:
     return str(getattr(state, "name", state)).upper()
 
 
-def perceive_step(wm: WorldModel) -> bool:
+def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
     """One perception step: odometry, newest frame through SLAM and the segmenter, label votes
-    and the parametric map, occupancy grid. Returns True when a new frame was processed."""
+    and the parametric map, occupancy grid. Frames are taken at most every ``frame_period_s``
+    (the pose is dead-reckoned on wheel odometry in between). True when a frame was processed."""
     t = wm.now()
     odom = wm.robot.get_odometry()
     prev_odom = wm.odom
     wm.odom = odom
-    frame = wm.robot.get_frame()
+    due_frame = wm.frame is None or t - float(wm.frame.t) >= frame_period_s - 1e-6
+    frame = wm.robot.get_frame() if due_frame else None
     if frame is None:
         # keep the pose fresh between frames by dead reckoning on wheel odometry
         if prev_odom is not None:
@@ -103,7 +105,9 @@ class Perceive(MissionBehaviour):
     """Runs the perception pipeline on the newest frame; at most once per tick, whatever the
     number of Perceive nodes in the tree. Always SUCCESS (tracking is judged by IsTrackingOk)."""
 
-    INPUT_PORTS: dict = {}
+    INPUT_PORTS = {
+        "frame_period_s": port(float, 0.0, "process a frame at most this often (0: every tick)")
+    }
     OUTPUT_PORTS: dict = {}
 
     def __init__(self, name: str = "", **kwargs: object) -> None:
@@ -115,7 +119,7 @@ class Perceive(MissionBehaviour):
         if wm.stats.get("perceived_tick", -1.0) == wm.tick_index:
             return Status.SUCCESS
         wm.stats["perceived_tick"] = float(wm.tick_index)
-        perceive_step(wm)
+        perceive_step(wm, self.inp("frame_period_s"))
         return Status.SUCCESS
 
 

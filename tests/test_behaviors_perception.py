@@ -91,3 +91,12 @@ def test_recover_tracking_gives_up_after_its_timeout() -> None:
     n = tick_until(tree, status_is(rec, Status.FAILURE), max_ticks=100)
     assert 20 <= n <= 24 and "not recovered" in rec.feedback_message
     assert wm.robot.cmd == (0.0, 0.0) and math.isfinite(wm.pose.x)
+
+
+def test_frame_period_skips_frames_and_dead_reckons_between() -> None:
+    wm = make_world()
+    node = build(Perceive, frame_period_s=0.3)
+    wm.robot.drive(0.1, 0.0)
+    tick_until(node, lambda: wm.tick_index >= 10, max_ticks=10)
+    assert wm.slam.calls == 4  # t = 0, 0.3, 0.6, 0.9
+    assert wm.pose.x == pytest.approx(0.09, abs=1e-9)  # 9 steps of 0.01 m, odometry in between
