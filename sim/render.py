@@ -17,8 +17,9 @@ import numpy as np
 import open3d as o3d
 
 from perception.camera import CameraIntrinsics
-from sim.scene import SceneMesh
-from sim.textures import LEVELS, TILE, TextureAtlas
+from perception.labels import Label
+from sim.scene import GroundLight, SceneMesh
+from sim.textures import LEVELS, MATERIAL_INDEX, TILE, TextureAtlas
 
 MIN_DEPTH_M = 0.2
 MAX_DEPTH_M = 10.0
@@ -29,6 +30,8 @@ TEXEL_BIAS = 65536.0
 """Added to texel coordinates so that they are positive (the tiles repeat, so it is invisible)."""
 MIP_BIAS = 1.5
 """Footprint (level-0 texels per pixel) at which mip level 1 starts; level l starts at bias x 2^(l-1)."""
+CHUNK = 16384
+"""Pixels shaded per block: the block's temporaries stay in the CPU cache."""
 LIGHT_ONE = 128.0
 """8-bit light value meaning 'nominal' (values up to 2x are representable)."""
 
@@ -42,6 +45,8 @@ class RaycastRenderer:
         self.K = K
         self.threads = max(1, int(threads))
         self._executor: ThreadPoolExecutor | None = None
+        self._sky_key: tuple | None = None
+        self._sky_rgb = np.zeros((0, 3), np.uint8)
         self.atlas = atlas
         u, v = np.meshgrid(
             np.arange(K.width, dtype=np.float32), np.arange(K.height, dtype=np.float32)
@@ -53,32 +58,54 @@ class RaycastRenderer:
         self.rebuild(mesh)
 
     def rebuild(self, mesh: SceneMesh) -> None:
-        """(Re)create the ray-casting scene and the per-triangle table (last row = sky)."""
+        """(Re)create the ray-casting scene and the per-triangle table.
+
+        The table has one row per cast triangle, then a row for the sky (misses) and one for the
+        ground plane, which is intersected analytically (z = 0) rather than by Embree.
+        """
         self.mesh = mesh
+        keep = (
+            ~mesh.ground
+            if len(mesh.ground) == len(mesh.triangles)
+            else np.ones(len(mesh.triangles), bool)
+        )
+        tris = mesh.triangles[keep]
         self.scene = o3d.t.geometry.RaycastingScene()
         self.scene.add_triangles(
             o3d.core.Tensor.from_numpy(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
-            o3d.core.Tensor.from_numpy(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(tris, dtype=np.uint32)),
         )
-        T = len(mesh.triangles)
+        T = len(tris)
         self.n_tri = T
-        self.tri_label = np.append(mesh.labels, np.uint8(0))
-        tpm = self.atlas.texels_per_m[mesh.materials].astype(np.float64)
-        v = mesh.vertices.astype(np.float64)[mesh.triangles]  # (T, 3 corners, 3)
-        ax = mesh.uv_axes.astype(np.float64)
+        self.sky_row, self.ground_row = T, T + 1
+        materials = mesh.materials[keep]
+        ground_mat = MATERIAL_INDEX["asphalt"]
+        if np.any(~keep):
+            ground_mat = int(mesh.materials[~keep][0])
+        self.tri_label = np.concatenate([mesh.labels[keep], [0, Label.NONBRIDGE]]).astype(np.uint8)
+        tpm = self.atlas.texels_per_m[materials].astype(np.float64)
+        v = mesh.vertices.astype(np.float64)[tris]  # (T, 3 corners, 3)
+        ax = mesh.uv_axes[keep].astype(np.float64)
         tu = (np.einsum("tcj,tj->tc", v, ax[:, 0:3]) + ax[:, 3:4]) * tpm[:, None] + TEXEL_BIAS
         tv = (np.einsum("tcj,tj->tc", v, ax[:, 4:7]) + ax[:, 7:8]) * tpm[:, None] + TEXEL_BIAS
-        attr = np.stack([tu, tv, mesh.corner_light.astype(np.float64)], -1)  # (T, corner, attr)
-        table = np.zeros((T + 1, 12), np.float64)
+        light = mesh.corner_light[keep].astype(np.float64)
+        attr = np.stack([tu, tv, light], -1)  # (T, corner, attr)
+        table = np.zeros((T + 2, 12), np.float64)
         table[:T, 0:3] = attr[:, 0]
         table[:T, 3:6] = attr[:, 1] - attr[:, 0]
         table[:T, 6:9] = attr[:, 2] - attr[:, 0]
         # pixel footprint in level-0 texels = depth * tpm / fx; level l covers [2^(l-1), 2^l)
         table[:T, 9] = tpm / self.K.fx / MIP_BIAS
-        table[:T, 10] = mesh.materials * LEVELS
-        self.table = table.astype(np.float32)
+        table[:T, 10] = materials * LEVELS
+        self.ground_tpm = float(self.atlas.texels_per_m[ground_mat])
+        table[T + 1, 9] = self.ground_tpm / self.K.fx / MIP_BIAS
+        table[T + 1, 10] = ground_mat * LEVELS
+        self.table = np.ascontiguousarray(table.astype(np.float32))
         self._off = self.atlas.offsets.ravel().astype(np.int32)
-        self.table = np.ascontiguousarray(self.table)
+        gl = mesh.ground_light
+        if gl is None:
+            gl = GroundLight((0.0, 0.0), 1.0, np.ones((1, 1), np.float32))
+        self.ground_light = gl
 
     def render(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """RGB (H,W,3) uint8, depth (H,W) float32 metres (0 invalid), labels (H,W) uint8."""
@@ -86,7 +113,8 @@ class RaycastRenderer:
         H, W = K.height, K.width
         N = H * W
         rays = self._rays
-        rays[:, :3] = T_world_cam[:3, 3].astype(np.float32)
+        origin = T_world_cam[:3, 3].astype(np.float32)
+        rays[:, :3] = origin
         R = T_world_cam[:3, :3].astype(np.float32)
         rays[:, 3:] = cv2.transform(self.dirs_cam.reshape(-1, 1, 3), R).reshape(-1, 3)
         ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
@@ -96,13 +124,18 @@ class RaycastRenderer:
         rgb = np.empty((N, 3), np.uint8)
         depth = np.empty(N, np.float32)
         labels = np.empty(N, np.uint8)
-        # split the per-pixel work over threads (numpy and OpenCV release the GIL)
-        bounds = np.linspace(0, H, self.threads + 1).astype(int) * W
-        jobs = [(a, b, t, prim, bary, rgb, depth, labels) for a, b in zip(bounds[:-1], bounds[1:])]
+        # per-pixel work in cache-sized chunks, spread over threads (numpy/OpenCV drop the GIL)
+        step = max(1, CHUNK // W) * W  # whole rows, so OpenCV sees 2-D blocks
+        starts = range(0, N, step)
+        sky = self._sky(R)
+        jobs = [
+            (a, min(a + step, N), origin, sky, t, prim, bary, rgb, depth, labels) for a in starts
+        ]
         if self.threads > 1:
             list(self._pool().map(lambda j: self._shade(*j), jobs))
         else:
-            self._shade(*jobs[0])
+            for j in jobs:
+                self._shade(*j)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
 
     def _pool(self) -> ThreadPoolExecutor:
@@ -115,32 +148,75 @@ class RaycastRenderer:
             self._executor.shutdown()
             self._executor = None
 
+    def _sky(self, R: np.ndarray) -> np.ndarray:
+        """(N, 3) uint8 sky colour per pixel; depends only on the camera's tilt, so it is cached."""
+        key = tuple(np.round(R[2], 6))
+        if self._sky_key != key:
+            dz = self.dirs_cam @ R[2].astype(np.float32)
+            elev = np.clip(dz / np.linalg.norm(self.dirs_cam, axis=1), 0.0, 1.0)[:, None]
+            self._sky_rgb = (SKY_HORIZON + (SKY_ZENITH - SKY_HORIZON) * np.sqrt(elev)).astype(
+                np.uint8
+            )
+            self._sky_key = key
+        return self._sky_rgb
+
     def _shade(
-        self, a: int, b: int, t_all, prim_all, bary_all, rgb_out, depth_out, label_out
+        self,
+        a: int,
+        b: int,
+        o: np.ndarray,
+        sky: np.ndarray,
+        t_all,
+        prim_all,
+        bary_all,
+        rgb_out,
+        depth_out,
+        label_out,
     ) -> None:
-        """Pixels a:b (flat): label, depth, texture and light."""
+        """Pixels a:b (flat): ground plane, label, depth, texture and light."""
+        n = b - a
+        shape2d = (n // self.K.width, self.K.width)
+        d = self._rays[a:b, 3:]
         t = t_all[a:b]
-        tri = np.minimum(prim_all[a:b], np.uint32(self.n_tri)).astype(np.intp)
+        tri = np.minimum(prim_all[a:b], np.uint32(self.sky_row))
+        # the ground plane z = 0, where it is nearer than whatever Embree found
+        dz = d[:, 2]
+        with np.errstate(divide="ignore"):
+            tg = -o[2] / dz
+        ground = (dz < 0) & (tg < t)
+        t = np.where(ground, tg, t)
+        tri = np.where(ground, np.uint32(self.ground_row), tri).astype(np.intp)
         label_out[a:b] = np.take(self.tri_label, tri)
         depth_out[a:b] = np.where((t >= MIN_DEPTH_M) & (t <= MAX_DEPTH_M), t, np.float32(0.0))
+        hit = tri != self.sky_row
+        t = np.where(hit, t, np.float32(0.0))
         G = np.take(self.table, tri, axis=0)
         b1 = bary_all[a:b, 0]
         b2 = bary_all[a:b, 1]
         tu = G[:, 0] + b1 * G[:, 3] + b2 * G[:, 6]
         tv = G[:, 1] + b1 * G[:, 4] + b2 * G[:, 7]
         lt = G[:, 2] + b1 * G[:, 5] + b2 * G[:, 8]
+        if np.any(ground):
+            px = o[0] + t * d[:, 0]
+            py = o[1] + t * d[:, 1]
+            s = np.float32(self.ground_tpm)
+            tu = np.where(ground, px * s + np.float32(TEXEL_BIAS), tu)
+            tv = np.where(ground, py * s + np.float32(TEXEL_BIAS), tv)
+            gl = self.ground_light
+            inv = np.float32(1.0 / gl.res_m)
+            mx = ((px - np.float32(gl.origin_xy[0])) * inv).reshape(shape2d)
+            my = ((py - np.float32(gl.origin_xy[1])) * inv).reshape(shape2d)
+            glight = cv2.remap(gl.light, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            lt = np.where(ground, glight.reshape(n), lt)
         # mip level from the pixel footprint: frexp's exponent of depth * tpm / fx / bias
-        hit = tri < self.n_tri
-        _, lvl = np.frexp(np.where(hit, t, np.float32(0.0)) * G[:, 9])
-        np.clip(lvl, 0, LEVELS - 1, out=lvl)
+        _, lvl = np.frexp(np.clip(t * G[:, 9], 0.5, 2.0 ** (LEVELS - 1) - 1e-3))
         iu = tu.astype(np.int32) >> lvl
         iv = tv.astype(np.int32) >> lvl
         mask = np.int32(TILE - 1) >> lvl
         idx = np.take(self._off, G[:, 10].astype(np.int32) + lvl)
         idx += ((iv & mask) << (TILE_BITS - lvl)) + (iu & mask)
-        n = b - a
-        rgba = np.take(self.atlas.texels, idx).view(np.uint8).reshape(n, 1, 4)
-        light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(n, 1)
+        rgba = np.take(self.atlas.texels, idx).view(np.uint8).reshape(*shape2d, 4)
+        light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
             cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB),
             cv2.cvtColor(light, cv2.COLOR_GRAY2RGB),
@@ -148,8 +224,5 @@ class RaycastRenderer:
         ).reshape(n, 3)
         miss = np.flatnonzero(~hit)
         if len(miss):
-            d = self._rays[a + miss, 3:]
-            elev = np.clip(d[:, 2] / np.linalg.norm(d, axis=1), 0.0, 1.0)[:, None]
-            sky = SKY_HORIZON + (SKY_ZENITH - SKY_HORIZON) * np.sqrt(elev)
-            out[miss] = sky.astype(np.uint8)
+            out[miss] = sky[a + miss]
         rgb_out[a:b] = out

@@ -414,6 +414,8 @@ class SimRobot(Robot):
             np.vstack([base.uv_axes, extra.uv_axes]),
             np.vstack([base.corner_light, extra.corner_light]),
             base.primitives,
+            np.concatenate([base.ground, extra.ground]),
+            base.ground_light,
         )
 
     def scene_mesh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

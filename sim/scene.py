@@ -49,6 +49,19 @@ class SceneMesh:
     corner_light: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
     """(T, 3): light factor at each corner (1 = nominal), baked with sky and sun occlusion."""
     primitives: list[Primitive] = field(default_factory=list)
+    ground: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    """(T,) True for the ground plane's triangles (the renderer intersects z = 0 analytically)."""
+    ground_light: GroundLight | None = None
+
+
+@dataclass(frozen=True)
+class GroundLight:
+    """Baked light on the ground plane z = 0: a grid, bilinear lookup, edge values beyond."""
+
+    origin_xy: tuple[float, float]
+    res_m: float
+    light: np.ndarray
+    """(H, W) float32; cell (i, j) centre at origin + (j, i) * res."""
 
 
 class _Builder:
@@ -61,6 +74,7 @@ class _Builder:
         self.uv: list[np.ndarray] = []
         self.nv = 0
         self.prims: list[Primitive] = []
+        self.ground: list[bool] = []
 
     def add_triangles(
         self,
@@ -69,6 +83,7 @@ class _Builder:
         label: int,
         material: str,
         uv: np.ndarray | None = None,
+        ground: bool = False,
     ) -> None:
         """Add (V,3) vertices and (T,3) triangles (counter-clockwise seen from outside)."""
         mat = MATERIAL_INDEX[material]
@@ -95,6 +110,7 @@ class _Builder:
         self.nv += len(v)
         self.labels += [label] * len(t)
         self.mats += [mat] * len(t)
+        self.ground += [ground] * len(t)
         self.uv.append(uv)
 
     def box(
@@ -245,33 +261,25 @@ class _Builder:
             np.vstack(self.uv).astype(np.float32),
             np.ones((len(t), 3), np.float32),
             self.prims,
+            np.array(self.ground, bool),
         )
 
 
-def bake_lighting(mesh: SceneMesh, occluders: SceneMesh | None = None, samples: int = 24) -> None:
-    """Light at every triangle corner: bounce + sky x visible sky + sun x (soft) sun visibility.
-
-    Occlusion rays are cast against ``occluders`` (default: the mesh itself); the result is
-    written to ``mesh.corner_light``. Deterministic (fixed sample pattern).
-    """
+def _occlusion_scene(occ: SceneMesh):
     import open3d as o3d
 
-    occ = occluders or mesh
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor.from_numpy(np.ascontiguousarray(occ.vertices, dtype=np.float32)),
         o3d.core.Tensor.from_numpy(np.ascontiguousarray(occ.triangles, dtype=np.uint32)),
     )
-    v, t = mesh.vertices.astype(np.float64), mesh.triangles
-    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
-    n = np.cross(b - a, c - a)
-    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-    corners = np.stack([a, b, c], axis=1).reshape(-1, 3)
-    # pull corners slightly inside their triangle so that edges do not leak occlusion
-    centroid = np.repeat((a + b + c) / 3, 3, axis=0)
-    normals = np.repeat(n, 3, axis=0)
-    p = corners + 0.02 * (centroid - corners) + 0.01 * normals
-    # cosine-weighted hemisphere directions (golden spiral), rotated onto each normal
+    return scene
+
+
+def _light_at(scene, p: np.ndarray, normals: np.ndarray, samples: int) -> np.ndarray:
+    """Light factor at points (N,3) with normals (N,3): bounce + sky visibility + soft sun."""
+    import open3d as o3d
+
     k = np.arange(samples) + 0.5
     r = np.sqrt(k / samples)
     phi = k * math.pi * (3 - math.sqrt(5))
@@ -290,7 +298,6 @@ def bake_lighting(mesh: SceneMesh, occluders: SceneMesh | None = None, samples: 
     # the sky is brighter towards the sun, so faces turned to it get more skylight
     radiance = 0.6 + 0.8 * np.clip(dirs.reshape(-1, 3) @ SUN_DIR, 0, None)
     sky = (np.isinf(hit) * radiance).reshape(-1, samples).mean(1)
-    # soft sun: 5 directions within ~2 degrees
     jitter = np.array([[0, 0, 0], [0.03, 0, 0], [-0.03, 0, 0], [0, 0.03, 0], [0, -0.03, 0]])
     sun_dirs = SUN_DIR + jitter
     sun_dirs /= np.linalg.norm(sun_dirs, axis=1, keepdims=True)
@@ -300,7 +307,44 @@ def bake_lighting(mesh: SceneMesh, occluders: SceneMesh | None = None, samples: 
     hit = scene.cast_rays(o3d.core.Tensor.from_numpy(rays.astype(np.float32)))["t_hit"].numpy()
     sun_vis = np.isinf(hit).reshape(-1, len(sun_dirs)).mean(1)
     cos_sun = np.clip(normals @ SUN_DIR, 0, None)
-    light = EXPOSURE * (BOUNCE + SKY * sky + SUN * cos_sun * sun_vis)
+    return EXPOSURE * (BOUNCE + SKY * sky + SUN * cos_sun * sun_vis)
+
+
+def bake_ground_light(
+    occluders: SceneMesh,
+    lo_xy: np.ndarray,
+    hi_xy: np.ndarray,
+    res_m: float = 0.25,
+    samples: int = 24,
+) -> GroundLight:
+    """Light on the ground plane over a rectangle (beyond it the edge values hold)."""
+    scene = _occlusion_scene(occluders)
+    xs = np.arange(lo_xy[0], hi_xy[0] + res_m, res_m)
+    ys = np.arange(lo_xy[1], hi_xy[1] + res_m, res_m)
+    X, Y = np.meshgrid(xs, ys)
+    p = np.stack([X.ravel(), Y.ravel(), np.full(X.size, 0.01)], -1)
+    n = np.broadcast_to([0.0, 0.0, 1.0], p.shape).copy()
+    light = _light_at(scene, p, n, samples).reshape(X.shape).astype(np.float32)
+    return GroundLight((float(xs[0]), float(ys[0])), res_m, light)
+
+
+def bake_lighting(mesh: SceneMesh, occluders: SceneMesh | None = None, samples: int = 24) -> None:
+    """Light at every triangle corner: bounce + sky x visible sky + sun x (soft) sun visibility.
+
+    Occlusion rays are cast against ``occluders`` (default: the mesh itself); the result is
+    written to ``mesh.corner_light``. Deterministic (fixed sample pattern).
+    """
+    scene = _occlusion_scene(occluders or mesh)
+    v, t = mesh.vertices.astype(np.float64), mesh.triangles
+    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    corners = np.stack([a, b, c], axis=1).reshape(-1, 3)
+    # pull corners slightly inside their triangle so that edges do not leak occlusion
+    centroid = np.repeat((a + b + c) / 3, 3, axis=0)
+    normals = np.repeat(n, 3, axis=0)
+    p = corners + 0.02 * (centroid - corners) + 0.01 * normals
+    light = _light_at(scene, p, normals, samples)
     mesh.corner_light = light.reshape(-1, 3).astype(np.float32)
 
 
@@ -353,6 +397,10 @@ def build_scene(world: World) -> SceneMesh:
     _scenery(b, world)
     mesh = b.finish()
     bake_lighting(mesh)
+    pts = deck_footprint(world.deck)
+    mesh.ground_light = bake_ground_light(
+        mesh, pts.min(0) - GROUND_MARGIN_M, pts.max(0) + GROUND_MARGIN_M
+    )
     return mesh
 
 
@@ -378,26 +426,18 @@ def _rails(b: _Builder, world: World) -> None:
         )
 
 
+GROUND_MARGIN_M = 14.0
+"""The ground's light is baked this far around the deck (beyond, open-sky light holds)."""
+
+
 def _ground(b: _Builder, world: World) -> None:
-    """Ground: 1 m cells around the bridge (so baked shadows show), coarse cells further out."""
-    pts = deck_footprint(world.deck)
-    lo, hi = pts.min(0) - 14.0, pts.max(0) + 14.0
-    far = 90.0
-
-    def axis(a: float, z: float) -> np.ndarray:
-        fine = np.linspace(a, z, int(math.ceil(z - a)) + 1)
-        return np.concatenate([[a - far, a - far / 3], fine, [z + far / 3, z + far]])
-
-    xs, ys = axis(lo[0], hi[0]), axis(lo[1], hi[1])
-    X, Y = np.meshgrid(xs, ys)
-    v = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], -1)
-    nx = len(xs)
-    tris = []
-    for j in range(len(ys) - 1):
-        for i in range(nx - 1):
-            q = j * nx + i
-            tris += [(q, q + 1, q + nx + 1), (q, q + nx + 1, q + nx)]
-    b.add_triangles(v, np.array(tris), int(Label.NONBRIDGE), "asphalt")
+    """The ground plane z = 0 as one large quad (rendered analytically, light baked on a grid)."""
+    d = world.deck
+    e = max(d.length, d.width) / 2 + 90.0
+    g = np.array([[-e, -e, 0], [e, -e, 0], [e, e, 0], [-e, e, 0]]) + [d.x, d.y, 0]
+    b.add_triangles(
+        g, np.array([(0, 1, 2), (0, 2, 3)]), int(Label.NONBRIDGE), "asphalt", ground=True
+    )
 
 
 def _scenery(b: _Builder, world: World) -> None:
