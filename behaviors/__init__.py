@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from behaviors.capture import CaptureImages
 from behaviors.control import CONTROL_NODES
+from behaviors.explore import ExploreForColumns
 from behaviors.motion import AdvanceUntilColumnFound, AlignToFace, BackUp, NavigateTo, Spin, Wait
 from behaviors.perception import IsTrackingOk, Perceive, RecoverTracking
 from behaviors.targets import AllColumnsDone, FaceDone, SelectTarget, SkipFace
@@ -17,6 +18,7 @@ MISSION_NODES: dict[str, type] = {
         IsTrackingOk,
         RecoverTracking,
         AdvanceUntilColumnFound,
+        ExploreForColumns,
         SelectTarget,
         NavigateTo,
         AlignToFace,

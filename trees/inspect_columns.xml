@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- The paper's mission (Meng et al. 2025), the default of `bridge-inspect run`:
      advance until a column is found, then for the current column visit its nearest open face,
-     align, capture; when the column is done, go to the unvisited column with the most points.
+     align, capture; when the column is done, go to the unvisited column with the most points;
+     when every known column is done, look past the last one for more (beyond the paper).
      Perceive runs once per tick in front of everything (ReactiveSequence); tracking loss and
      navigation failures go through Nav2-style recovery subtrees. -->
 <root BTCPP_format="4" main_tree_to_execute="InspectColumns">
@@ -17,13 +18,21 @@
       <Sequence name="Inspect">
         <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.15" max_distance_m="4.0"/>
         <Fallback name="UntilDone">
-          <Repeat name="EachFace" num_cycles="-1">
-            <Sequence name="NextFace">
-              <Inverter name="NotDone">
-                <AllColumnsDone name="AllDone"/>
-              </Inverter>
-              <SelectTarget name="SelectTarget" order="paper" target="{target}"/>
-              <SubTree ID="InspectFace" name="InspectFace" target="{target}"/>
+          <Repeat name="Campaign" num_cycles="-1">
+            <Sequence name="InspectAndExplore">
+              <Fallback name="KnownColumns">
+                <Repeat name="EachFace" num_cycles="-1">
+                  <Sequence name="NextFace">
+                    <Inverter name="NotDone">
+                      <AllColumnsDone name="AllDone"/>
+                    </Inverter>
+                    <SelectTarget name="SelectTarget" order="paper" target="{target}"/>
+                    <SubTree ID="InspectFace" name="InspectFace" target="{target}"/>
+                  </Sequence>
+                </Repeat>
+                <AllColumnsDone name="KnownDone"/>
+              </Fallback>
+              <ExploreForColumns name="LookForMore" step_m="4.0"/>
             </Sequence>
           </Repeat>
           <AllColumnsDone name="Finished"/>

@@ -14,13 +14,21 @@
       <Sequence name="Inspect">
         <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.08" max_distance_m="1.5" stop_distance_m="0.35"/>
         <Fallback name="UntilDone">
-          <Repeat name="EachFace" num_cycles="-1">
-            <Sequence name="NextFace">
-              <Inverter name="NotDone">
-                <AllColumnsDone name="AllDone" standoff_m="0.35"/>
-              </Inverter>
-              <SelectTarget name="SelectTarget" order="paper" standoff_m="0.35" target="{target}"/>
-              <SubTree ID="InspectFace" name="InspectFace" target="{target}"/>
+          <Repeat name="Campaign" num_cycles="-1">
+            <Sequence name="InspectAndExplore">
+              <Fallback name="KnownColumns">
+                <Repeat name="EachFace" num_cycles="-1">
+                  <Sequence name="NextFace">
+                    <Inverter name="NotDone">
+                      <AllColumnsDone name="AllDone" standoff_m="0.35"/>
+                    </Inverter>
+                    <SelectTarget name="SelectTarget" order="paper" standoff_m="0.35" target="{target}"/>
+                    <SubTree ID="InspectFace" name="InspectFace" target="{target}"/>
+                  </Sequence>
+                </Repeat>
+                <AllColumnsDone name="KnownDone" standoff_m="0.35"/>
+              </Fallback>
+              <ExploreForColumns name="LookForMore" step_m="1.5"/>
             </Sequence>
           </Repeat>
           <AllColumnsDone name="Finished" standoff_m="0.35"/>

@@ -1,0 +1,43 @@
+"""ExploreForColumns: drives past the last known column and stops when a new one is mapped."""
+
+from __future__ import annotations
+
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from behaviors.explore import ExploreForColumns
+from behaviors.motion import NavigateTo  # noqa: F401 - registry import order as in the trees
+from behaviors.perception import Perceive
+from behaviors.testing import FakeColumn, build, make_world, status_is, tick_until
+
+
+def _tree(node):
+    return py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), node])
+
+
+def test_explore_succeeds_when_a_new_column_appears() -> None:
+    wm = make_world(
+        columns=[
+            FakeColumn(1, (3.0, -1.0)),
+            FakeColumn(2, (3.0, 1.0)),
+            FakeColumn(3, (9.0, 0.0), found_after_tick=30),
+        ]
+    )
+    ex = build(ExploreForColumns, step_m=4.0)
+    n = tick_until(_tree(ex), status_is(ex, Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert ex.status == Status.SUCCESS and n == 30
+    assert wm.navigator.goals_set[0] == pytest.approx((7.0, 0.0, 0.0))  # 4 m past x = 3, mid-row
+
+
+def test_explore_fails_when_nothing_more_is_found_or_out_of_range() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    ex = build(ExploreForColumns, step_m=2.0, xy_tol_m=0.2)
+    tick_until(_tree(ex), status_is(ex, Status.FAILURE), max_ticks=300)
+    assert (
+        wm.robot.true_pose.x == pytest.approx(5.0, abs=0.2)
+        and ex.feedback_message == "no new column"
+    )
+    far = build(ExploreForColumns, step_m=100.0)
+    far.tick_once()
+    assert far.status == Status.FAILURE and "range" in far.feedback_message
