@@ -88,6 +88,7 @@ def world_markdown(name: str, w: dict[str, Any], lab: bool) -> str:
         "|---|---|---|",
         f"| Table 1: ATE RMSE (m) | {_num(t1['ate_rmse_m'])} | {PAPER_TABLE1['ate_rmse_m']} |",
         f"| Table 1: ATE mean (m) | {_num(t1['ate_mean_m'])} | {PAPER_TABLE1['ate_mean_m']} |",
+        f"| Table 1: ATE RMSE without alignment (drift, m) | {_num(t1.get('ate_rmse_unaligned_m'))} | — |",
         f"| Table 1: RPE RMSE over 1 s (m) | {_num(t1['rpe_rmse_m'])} | — |",
         f"| Table 2: map points to true surface, mean (m) | {_num(t2['mean_m'])} | {PAPER_TABLE2['mean_m']} |",
         f"| Table 2: std (m) | {_num(t2['std_m'])} | — |",

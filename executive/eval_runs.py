@@ -109,9 +109,12 @@ class RunRecord:
         stamps = np.array([float(tk["t"]) for tk in rows])
         est = _planar_poses(np.array([tk["pose"] for tk in rows], dtype=float))
         gt = _planar_poses(np.array([tk["pose_world"] for tk in rows], dtype=float))
+        T_world_map = self.map_to_world()
+        if T_world_map is not None:  # the truth in the map frame: unaligned ATE = drift
+            gt = np.einsum("ij,njk->nik", np.linalg.inv(T_world_map), gt)
         r = tables.trajectory_errors(stamps, est, stamps, gt, max_dt=1e-6)
         if r is not None:
-            r["source"] = "ticks.jsonl pose vs pose_world (base, planar, SE(3) aligned)"
+            r["source"] = "ticks.jsonl pose vs pose_world (base, planar)"
         return r
 
     # --- Table 2 -----------------------------------------------------------------------------

@@ -143,8 +143,9 @@ def trajectory_errors(
     max_dt: float = 0.02,
     rpe_delta_s: float = 1.0,
 ) -> dict[str, Any] | None:
-    """ATE after SE(3) alignment (as ``evo_ape tum -a``) and translational RPE over
-    ``rpe_delta_s``; metres. None when fewer than 3 poses pair up."""
+    """ATE after SE(3) alignment (as ``evo_ape tum -a``), ATE without alignment (meaningful when
+    both trajectories share a frame: the drift) and translational RPE over ``rpe_delta_s``;
+    metres. None when fewer than 3 poses pair up."""
     ia, ib = associate(stamps_est, stamps_gt, max_dt)
     if len(ia) < 3:
         return None
@@ -152,7 +153,9 @@ def trajectory_errors(
     T = umeyama(E[:, :3, 3], G[:, :3, 3])
     aligned = (T[:3, :3] @ E[:, :3, 3].T).T + T[:3, 3]
     err = np.linalg.norm(aligned - G[:, :3, 3], axis=1)
+    raw = np.linalg.norm(E[:, :3, 3] - G[:, :3, 3], axis=1)
     out: dict[str, Any] = {
+        "ate_rmse_unaligned_m": float(np.sqrt(np.mean(raw**2))),
         "ate_rmse_m": float(np.sqrt(np.mean(err**2))),
         "ate_mean_m": float(err.mean()),
         "ate_median_m": float(np.median(err)),

@@ -330,7 +330,11 @@ def score_world(
             "trees": sorted({str(r.summary.get("tree")) for r in runs}),
             "n_columns": len(world.columns),
             "table5": t5,
-            "table1": _mean_of(per_run, "table1", ("ate_rmse_m", "ate_mean_m", "rpe_rmse_m")),
+            "table1": _mean_of(
+                per_run,
+                "table1",
+                ("ate_rmse_m", "ate_mean_m", "ate_rmse_unaligned_m", "rpe_rmse_m"),
+            ),
             "table2": _mean_of(per_run, "table2", ("mean_m", "std_m", "within_5cm")),
             "table3": _table3(confusions),
             "table4": _mean_of(

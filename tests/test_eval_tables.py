@@ -130,6 +130,10 @@ def test_trajectory_errors_hand_computed():
     assert r["ate_rmse_m"] == pytest.approx(0.1, abs=1e-9)
     assert r["ate_mean_m"] == pytest.approx(0.1, abs=1e-9)
     assert r["n_poses"] == 4
+    # unaligned, the estimate is off by the whole frame change
+    raw = np.linalg.norm((est[:, :3, 3] - gt_xyz), axis=1)
+    assert r["ate_rmse_unaligned_m"] == pytest.approx(np.sqrt(np.mean(raw**2)))
+    assert r["ate_rmse_unaligned_m"] > 1.0
     # consecutive relative motions differ by 0.2 m in z
     assert r["rpe_rmse_m"] == pytest.approx(0.2, abs=1e-9)
     assert trajectory_errors(stamps + 0.5, est, stamps, _poses(gt_xyz)) is None  # nothing pairs

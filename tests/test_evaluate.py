@@ -133,6 +133,7 @@ def test_campaign_in_two_processes_gives_hand_computed_tables(tmp_path):
     assert w["table5"]["counts"]["low"] == [[1, 1], [2, 0]]
     # Table 1 from ticks: the belief is the truth shifted by the start pose -> zero error
     assert w["table1"]["ate_rmse_m"] == pytest.approx(0.0, abs=1e-9)
+    assert w["table1"]["ate_rmse_unaligned_m"] == pytest.approx(0.0, abs=1e-9)
     # Table 2: 0, 2 and 10 cm from the face
     assert w["table2"]["mean_m"] == pytest.approx(0.04)
     assert w["table2"]["within_5cm"] == pytest.approx(2 / 3)
