@@ -12,7 +12,7 @@ are throttled on that clock (``VizParams``) so that logging stays a small share 
 paths (the test and the replay rely on them):
 
 ``camera/rgb`` + ``camera/labels`` (overlay), ``depth``, ``map/points``, ``map/columns``,
-``map/goals``, ``map/robot`` (transform) with ``map/robot/body``, ``map/trail``, ``map/path``,
+``map/goals``, ``map/robot`` (transform) with ``map/robot/body`` and ``map/robot/camera`` (frustum), ``map/trail``, ``map/path``,
 ``map/dwa``, ``map/captures``, ``map/truth/...`` (ground truth, sim only: hide that one entity),
 ``tree`` (unicode text), ``tree_status/<node>`` (state timeline), ``nav/v``, ``nav/w``,
 ``captures/image``, ``captures/log``.

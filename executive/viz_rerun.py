@@ -27,6 +27,7 @@ from executive.viz import (
 from executive.viz_world import world_truth_boxes
 from perception.labels import LABEL_COLORS, NUM_CLASSES
 from robots.port import Pose2D
+from robots.spec import CameraMount
 
 ROBOT_HEIGHT_M = 0.2
 GOAL_COLORS = {"done": (40, 200, 70), "pending": (250, 200, 0), "invalid": (220, 40, 40)}
@@ -121,6 +122,9 @@ class RerunViz(MissionViz):
         self._statuses: dict[str, str] = {}
         self._captures: list[tuple[float, float]] = []
         self._closed = False
+        self._frustum_logged = False
+        self.T_base_cam = CameraMount().T_base_cam()
+        """Camera pose on the robot for the frustum (the TurtleBot3 mount; set it for another)."""
 
     def _at(self, t: float) -> None:
         self.rec.set_time(TIMELINE, duration=float(t))
@@ -130,6 +134,8 @@ class RerunViz(MissionViz):
         if t - self._last_image_t < self.params.image_period_s:
             return
         self._last_image_t = t
+        if not self._frustum_logged:
+            self._log_frustum(frame.intrinsics)
         self._at(t)
         s = self.params.image_scale
         rgb, depth = frame.rgb, frame.depth_m
@@ -143,6 +149,27 @@ class RerunViz(MissionViz):
         if labels is not None:
             self.rec.log("camera/labels", rr.SegmentationImage(labels, opacity=0.5))
         self.rec.log("depth", rr.DepthImage(depth, meter=1.0))
+
+    def _log_frustum(self, K: Any) -> None:
+        """The camera's viewing frustum on the robot (static: the mount does not move)."""
+        self._frustum_logged = True
+        T = self.T_base_cam
+        self.rec.log(
+            "map/robot/camera",
+            rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]),
+            static=True,
+        )
+        self.rec.log(
+            "map/robot/camera",
+            rr.Pinhole(
+                focal_length=[float(K.fx), float(K.fy)],
+                principal_point=[float(K.cx), float(K.cy)],
+                resolution=[int(K.width), int(K.height)],
+                camera_xyz=rr.ViewCoordinates.RDF,
+                image_plane_distance=0.5,
+            ),
+            static=True,
+        )
 
     # --- robot ----------------------------------------------------------------------------
     def log_pose(self, t: float, pose_map: Pose2D) -> None:

@@ -202,6 +202,7 @@ def test_rrd_recording_opens_with_rerun_reader_and_has_entities(tmp_path):
         "/map/path",
         "/map/dwa",
         "/map/captures",
+        "/map/robot/camera",
         "/map/truth",
         "/map/truth/solids",
         "/tree",
