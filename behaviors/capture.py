@@ -111,6 +111,7 @@ class CaptureImages(MissionBehaviour):
         "distance_tol_m": port(float, 0.35, "allowed error of the camera-to-face distance"),
         "max_view_angle_deg": port(float, 20.0, "largest angle to the face normal"),
         "min_column_share": port(float, 0.3, "smallest share of column pixels"),
+        "timeout_s": port(float, 20.0, "give up when no good image came in this long"),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -141,6 +142,10 @@ class CaptureImages(MissionBehaviour):
         wm.robot.stop()
         if wm.now() - self._t_stop < self.inp("settle_s"):
             return Status.RUNNING
+        if wm.now() - self._t_stop > self.inp("timeout_s"):
+            self.feedback_message = "no usable frame in time"
+            wm.event("capture", f"C{target.column_id} f{target.face}: no usable frame")
+            return Status.FAILURE
         if wm.frame is None or wm.frame_tick == self._last_frame_tick:
             return Status.RUNNING  # wait for a fresh frame taken while standing still
         self._last_frame_tick = wm.frame_tick
@@ -174,6 +179,7 @@ class CaptureImages(MissionBehaviour):
             wm.viz.log_capture(wm.now(), wm.frame.rgb, meta)
         self._taken += 1
         self._failed = 0
+        self._t_stop = wm.now() - self.inp("settle_s")  # the timeout counts per image
         if self._taken >= self.inp("count"):
             wm.mark_done(target)
             wm.event("capture", f"C{target.column_id} f{target.face}: {self._taken} images")

@@ -42,6 +42,7 @@ class NavigateTo(MissionBehaviour):
         "xy_tol_m": port(float, -1.0, "position tolerance; <= 0: the mission's"),
         "yaw_tol_rad": port(float, -1.0, "heading tolerance; <= 0: the mission's"),
         "follow_m": port(float, 0.05, "re-send the goal when it moved more than this"),
+        "timeout_s": port(float, 300.0, "give up after this long (every wait is bounded)"),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -72,6 +73,11 @@ class NavigateTo(MissionBehaviour):
                 yaw_tol if yaw_tol > 0 else wm.params.goal_yaw_tol_rad,
             )
             self._goal = g
+        if wm.now() - self._t0 > self.inp("timeout_s"):
+            wm.robot.stop()
+            self.feedback_message = "navigation timed out"
+            wm.event("navigation", f"C{target.column_id} f{target.face}: timeout")
+            return Status.FAILURE
         if wm.grid is None:
             wm.robot.stop()
             self.feedback_message = "waiting for the occupancy grid"

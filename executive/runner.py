@@ -73,6 +73,8 @@ class MissionConfig:
     """Fault injection spec (sim; ``sim.faults``), added to the world file's ``faults:``."""
     images_per_face: int = 3
     """Faces with this many images count as done when resuming."""
+    max_w_radps: float = 0.8
+    """Yaw-rate cap of the mission's motions (fast turns lose visual tracking; paper)."""
     progress: bool = True
     progress_period_s: float = 10.0
     tick_s: float = TICK_S
@@ -182,11 +184,14 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     from mapping.grid import GridBuilder, GridParams
     from navigation import recovery
     from navigation.limits import KinematicLimits
-    from navigation.navigator import Navigator
+    from navigation.navigator import NavParams, Navigator
     from perception.segmentation import make_segmenter
     from perception.slam import Slam
 
+    import dataclasses
+
     limits = KinematicLimits.from_spec(robot.spec)
+    limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.max_w_radps))
     slam = Slam(robot.intrinsics, T_base_cam=robot.T_base_cam)
     segmenter = make_segmenter(cfg.segmenter)
     grid_builder = GridBuilder(GridParams(), robot_radius_m=robot.spec.footprint_radius_m)
@@ -201,7 +206,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
 
     def recovery_factory(kind: str, **params: float) -> Any:
         if kind == "Spin":
-            return recovery.Spin(params["angle_rad"], limits=limits)
+            return recovery.Spin(params["angle_rad"], limits=limits, max_w=limits.max_w)
         if kind == "BackUp":
             return recovery.BackUp(params["distance_m"], params["speed_mps"], limits=limits)
         if kind == "Wait":
@@ -213,7 +218,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
         slam=slam,
         segmenter=segmenter,
         mapper=ColumnMapper(),
-        navigator=Navigator(limits),
+        navigator=Navigator(limits, NavParams(rotate_max_w=limits.max_w)),
         params=MissionParams(standoff_m=cfg.standoff_m),
         grid_builder=build_grid,
         recovery_factory=recovery_factory,

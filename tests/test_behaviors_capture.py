@@ -106,3 +106,13 @@ def test_capture_fails_after_max_retakes_so_the_tree_can_realign() -> None:
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
     tick_until(tree, status_is(cap, Status.FAILURE), max_ticks=30)
     assert caps == [] and "view_angle" in cap.feedback_message and (1, 2) not in wm.faces_done
+
+
+def test_capture_gives_up_when_no_frame_arrives() -> None:
+    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=lambda r: None)  # camera blackout
+    make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    cap = build(CaptureImages, target="{target}", timeout_s=2.0)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+    n = tick_until(tree, status_is(cap, Status.FAILURE), max_ticks=50)
+    assert n == 21 and "no usable frame" in cap.feedback_message  # t = 2.0 s (+ round-off)

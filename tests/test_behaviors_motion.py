@@ -153,3 +153,12 @@ def test_recovery_motions_run_bounded_and_stop(cls: type, ports: dict, check) ->
     node = build(cls, **ports)
     n = tick_until(_with_perceive(node), status_is(node, Status.SUCCESS), max_ticks=100)
     assert n < 30 and check(wm.robot.true_pose) and wm.robot.cmd == (0.0, 0.0)
+
+
+def test_navigate_to_is_bounded_in_time() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    wm.grid_builder = None  # no grid ever arrives
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}", timeout_s=3.0)
+    n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=100)
+    assert n == 31 and nav.feedback_message == "navigation timed out" and wm.robot.cmd == (0.0, 0.0)
