@@ -180,15 +180,15 @@ def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
 
 def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     """Real perception, mapping and navigation behind the WorldModel."""
+    import dataclasses
+
     from mapping import ColumnMapper
     from mapping.grid import GridBuilder, GridParams
     from navigation import recovery
     from navigation.limits import KinematicLimits
-    from navigation.navigator import NavParams, Navigator
+    from navigation.navigator import Navigator, NavParams
     from perception.segmentation import make_segmenter
     from perception.slam import Slam
-
-    import dataclasses
 
     limits = KinematicLimits.from_spec(robot.spec)
     limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.max_w_radps))
