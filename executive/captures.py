@@ -83,16 +83,25 @@ class CaptureStore:
     With ``resume=True`` an existing store is continued: numbering goes on after the images
     already there, and ``done_faces()`` tells which faces need no more images."""
 
+    @staticmethod
+    def check_folder(out_dir: str | os.PathLike, resume: bool = False) -> None:
+        """Raise the error ``CaptureStore(out_dir, resume)`` would raise, without creating anything."""
+        out = Path(out_dir)
+        log = out / "captures.jsonl"
+        if resume and not out.is_dir():
+            raise FileNotFoundError(f"--resume: no such mission folder: {out}")
+        if not resume and log.exists() and log.stat().st_size > 0:
+            raise FileExistsError(
+                f"{log} already holds captures; use another --out or --resume {out}"
+            )
+        if out.exists() and not out.is_dir():
+            raise NotADirectoryError(f"--out {out}: not a folder")
+
     def __init__(self, out_dir: str | os.PathLike, resume: bool = False) -> None:
         self.out_dir = Path(out_dir)
         self.images_dir = self.out_dir / "images"
         self.log_path = self.out_dir / "captures.jsonl"
-        if resume and not self.out_dir.is_dir():
-            raise FileNotFoundError(f"--resume: no such mission folder: {self.out_dir}")
-        if not resume and self.log_path.exists() and self.log_path.stat().st_size > 0:
-            raise FileExistsError(
-                f"{self.log_path} already holds captures; use another --out or --resume {self.out_dir}"
-            )
+        self.check_folder(out_dir, resume)
         try:
             self.images_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

@@ -301,9 +301,20 @@ def run_mission(
     from trees.loader import load_tree
 
     out = sys.stdout if stream is None else stream
-    tree = load_tree(cfg.tree)  # bad tree files fail before anything starts
-    store = CaptureStore(cfg.out, resume=cfg.resume)
+    tree = load_tree(cfg.tree)  # bad input fails before anything starts or is written
+    CaptureStore.check_folder(cfg.out, resume=cfg.resume)
+    if robot_factory is None and cfg.robot == "sim":
+        from sim.world import load_world
+
+        load_world(cfg.world)
     robot, world = (robot_factory or make_robot)(cfg)
+    try:
+        robot.setup()
+        wm_ready = (world_model_factory or make_world_model)(cfg, robot)  # loads the models
+    except BaseException:
+        robot.close()
+        raise
+    store = CaptureStore(cfg.out, resume=cfg.resume)
     wall0 = time.monotonic()
     summary: dict[str, Any] = {
         "world": getattr(world, "name", cfg.world) if cfg.robot == "sim" else None,
@@ -322,11 +333,10 @@ def run_mission(
     recorder = MissionRecorder(robot)
     message = ""
     try:
-        robot.setup()
         start_world = robot.ground_truth_pose()
         summary["start_pose_world"] = _pose_list(start_world)
         summary["map_to_world"] = _pose_list(start_world)
-        wm = (world_model_factory or make_world_model)(cfg, robot)
+        wm = wm_ready
         wm.on_frame = recorder.on_frame
         from executive.viz import MissionViz
 

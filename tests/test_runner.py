@@ -147,6 +147,12 @@ def test_bad_tree_fails_before_anything_starts(tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
+def test_bad_world_fails_before_anything_is_written(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="nope_world"):
+        run_mission(MissionConfig(world="nope_world", out=tmp_path / "out", progress=False))
+    assert not (tmp_path / "out").exists()
+
+
 def test_config_validation() -> None:
     with pytest.raises(ValueError, match="--robot"):
         MissionConfig(robot="tank")

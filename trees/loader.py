@@ -124,7 +124,10 @@ def resolve_tree_path(name: str | os.PathLike) -> Path:
 
 
 def shipped_trees() -> list[str]:
-    return sorted(p.stem for p in TREES_DIR.glob("*.xml"))
+    """Names of the shipped mission trees (files with a ``main_tree_to_execute``)."""
+    return sorted(
+        p.stem for p in TREES_DIR.glob("*.xml") if "main_tree_to_execute" in p.read_text()
+    )
 
 
 def _read_with_includes(path: Path, seen: set[Path] | None = None) -> tuple[XNode, list[XNode]]:
