@@ -99,6 +99,7 @@ def run_world(name: str) -> dict[str, Any]:
     goals = true_face_goals(world, STANDOFF_M)
     rows: list[dict[str, Any]] = []
     cycles: list[float] = []
+    cycles_cpu: list[float] = []
     for g in goals:
         row: dict[str, Any] = {"column": g.column_id, "face": g.face, "goal": [g.x, g.y, g.yaw]}
         if grid.cost_at((g.x, g.y)) >= INSCRIBED_COST:
@@ -117,9 +118,10 @@ def run_world(name: str) -> dict[str, Any]:
             t_goal = robot.now()
             while robot.now() - t_goal < GOAL_TIMEOUT_S:
                 p = robot.ground_truth_pose()
-                t0 = time.perf_counter()
+                t0, c0_cpu = time.perf_counter(), time.process_time()
                 st = nav.update(robot.now(), (p.x, p.y, p.yaw), robot.velocity, grid)
                 cycles.append(time.perf_counter() - t0)
+                cycles_cpu.append(time.process_time() - c0_cpu)
                 state = st.state
                 if state != "running":
                     break
@@ -171,6 +173,8 @@ def run_world(name: str) -> dict[str, Any]:
         "sim_time_s": round(sum(r["time_s"] for r in reach), 1),
         "cycle_ms_median": float(np.median(cycles) * 1e3) if cycles else None,
         "cycle_ms_p95": float(np.percentile(cycles, 95) * 1e3) if cycles else None,
+        "cycle_cpu_ms_median": float(np.median(cycles_cpu) * 1e3) if cycles else None,
+        "cycle_cpu_ms_p95": float(np.percentile(cycles_cpu, 95) * 1e3) if cycles else None,
         "n_cycles": len(cycles),
         "grid_ms": grid_ms,
         "grid_shape": list(grid.shape),
@@ -178,13 +182,16 @@ def run_world(name: str) -> dict[str, Any]:
     }
 
 
-def _median_ms(fn, n: int) -> float:  # type: ignore[no-untyped-def]
-    ts = []
+def _median_ms(fn, n: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """(wall, CPU) median milliseconds of ``fn()``; CPU time is what the call itself used, so it
+    stays meaningful on a machine shared with other jobs."""
+    wall, cpu = [], []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts) * 1e3)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall) * 1e3), float(np.median(cpu) * 1e3)
 
 
 def speed() -> dict[str, Any]:
@@ -285,10 +292,14 @@ def main(argv: list[str] | None = None) -> int:
     sp = speed()
     print(
         f"grid: {sp['points']} points, {sp['grid_shape'][0]}x{sp['grid_shape'][1]} cells (30 x 20 m"
-        f" at 5 cm): build_grid {sp['build_full_ms']:.1f} ms, GridBuilder update after a frame "
-        f"{sp['builder_incremental_ms']:.1f} ms, unchanged {sp['builder_unchanged_ms']:.1f} ms; "
-        f"global search (28 m) {sp['search_ms']:.1f} ms, replan on the same grid "
-        f"{sp['replan_same_grid_ms']:.2f} ms",
+        " at 5 cm); milliseconds wall / CPU:\n"
+        f"  build_grid {sp['build_full_ms'][0]:.1f} / {sp['build_full_ms'][1]:.1f}\n"
+        f"  GridBuilder update after a frame {sp['builder_incremental_ms'][0]:.1f} / "
+        f"{sp['builder_incremental_ms'][1]:.1f}, unchanged {sp['builder_unchanged_ms'][0]:.1f} / "
+        f"{sp['builder_unchanged_ms'][1]:.1f}\n"
+        f"  global search over 28 m {sp['search_ms'][0]:.1f} / {sp['search_ms'][1]:.1f}, "
+        f"replan on the same grid {sp['replan_same_grid_ms'][0]:.2f} / "
+        f"{sp['replan_same_grid_ms'][1]:.2f}",
         flush=True,
     )
     dl = deadlocks()
@@ -316,17 +327,19 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{name}: {r['reached']}/{r['reachable']} reached ({r['goals']} goals), "
             f"collisions {r['collisions']}, failures {r['failures']}, "
-            f"cycle {r['cycle_ms_median']:.2f} ms median",
+            f"cycle {r['cycle_ms_median']:.2f} ms median (CPU {r['cycle_cpu_ms_median']:.2f} ms)",
             flush=True,
         )
     wall = time.monotonic() - t0
     cycles_all = [r["cycle_ms_median"] for r in results]
+    cycles_cpu = [r["cycle_cpu_ms_median"] for r in results]
     print()
     print(
         "| world | goals | reachable | reached ≤10 cm/5° | 1st try | collisions | nav failures "
-        "| median / max xy err (cm) | max yaw err (°) | cycle median / p95 (ms) | grid build (ms) |"
+        "| median / max xy err (cm) | max yaw err (°) | cycle wall median / p95 (ms) "
+        "| cycle CPU median / p95 (ms) | grid build (ms) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
         print(
             f"| {r['world']} | {r['goals']} | {r['reachable']} | {r['reached']} | {r['first_try']} "
@@ -334,13 +347,15 @@ def main(argv: list[str] | None = None) -> int:
             f"| {100 * r['median_xy_err_m']:.1f} / {100 * r['max_xy_err_m']:.1f} "
             f"| {r['max_yaw_err_deg']:.1f} "
             f"| {r['cycle_ms_median']:.2f} / {r['cycle_ms_p95']:.2f} "
+            f"| {r['cycle_cpu_ms_median']:.2f} / {r['cycle_cpu_ms_p95']:.2f} "
             f"| {r['grid_ms']:.1f} ({r['grid_shape'][0]}×{r['grid_shape'][1]}) |"
         )
     tot = {k: sum(r[k] for r in results) for k in ("goals", "reachable", "reached", "collisions")}
     print(
         f"\nall: {tot['reached']}/{tot['reachable']} reachable goals reached "
         f"({tot['goals']} goals), {tot['collisions']} collisions, "
-        f"cycle median of medians {np.median(cycles_all):.2f} ms, wall {wall:.0f} s"
+        f"cycle median of medians {np.median(cycles_all):.2f} ms wall, "
+        f"{np.median(cycles_cpu):.2f} ms CPU; benchmark wall {wall:.0f} s"
     )
     if args.json:
         args.json.write_text(

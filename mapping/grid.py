@@ -274,7 +274,8 @@ def _occupancy_layer(
     pts = np.zeros((0, 3)) if points_xyz is None else np.asarray(points_xyz, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"build_grid: points_xyz must be (N, 3), got {pts.shape}")
-    pts = pts[np.isfinite(pts).all(axis=1)]
+    if not np.isfinite(pts.sum()):
+        pts = pts[np.isfinite(pts).all(axis=1)]
     z = pts[:, 2]
     band = (z >= p.z_min_m) & (z <= p.z_max_m)
     floor = (z >= -p.floor_tol_m) & (z < p.z_min_m)
@@ -292,13 +293,17 @@ def _occupancy_layer(
     origin = np.array([x0, y0], dtype=float)
 
     def cells(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ij = np.floor((xy[:, ::-1] - origin[::-1]) / res).astype(np.int64)
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < h) & (ij[:, 1] >= 0) & (ij[:, 1] < w)
-        return ij[ok, 0], ij[ok, 1]
+        i = np.floor((xy[:, 1] - y0) / res).astype(np.int64)
+        j = np.floor((xy[:, 0] - x0) / res).astype(np.int64)
+        ok = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        return i[ok], j[ok]
 
     ii, jj = cells(pts[band, :2])
-    hits = np.bincount(ii * w + jj, minlength=h * w).reshape(h, w)
-    occupied = hits >= max(p.min_hits, 1)
+    if p.min_hits <= 1:
+        occupied = np.zeros((h, w), dtype=bool)
+        occupied[ii, jj] = True
+    else:
+        occupied = np.bincount(ii * w + jj, minlength=h * w).reshape(h, w) >= p.min_hits
     for b in boxes:
         _rasterise_box(occupied, origin, res, *_box_params(b))
 

@@ -112,6 +112,7 @@ class Navigator:
         self._t_plan = -math.inf
         self._t_last: float | None = None
         self._latched = False
+        self._t_latched = 0.0
         self._failure: str | None = None
         self._w_cmd = 0.0
         self.progress.reset()
@@ -148,12 +149,16 @@ class Navigator:
 
         # final phase: within tolerance, turn to face the goal's yaw
         if d_goal <= self._xy_tol * p.xy_latch_fraction:
+            if not self._latched:
+                self._t_latched = t
             self._latched = True
         elif d_goal > self._xy_tol:
             self._latched = False
         if self._latched:
             err = wrap_angle(gyaw - yaw)
             self.progress.reset(t, (x, y))
+            if t - self._t_latched > p.time_allowance_s:  # the final turn is bounded too
+                return self._fail("no_progress")
             if abs(err) <= self._yaw_tol * p.yaw_settle_fraction or (
                 abs(err) <= self._yaw_tol and abs(vel[1]) < 0.05
             ):

@@ -114,6 +114,13 @@ def test_rotate_to_goal_in_place_at_the_goal():
     assert 1.6 <= res.t <= 5.0
 
 
+def test_final_turn_that_cannot_happen_fails_within_the_window():
+    sim = UnicycleSim(LIM, np.array([1.0, 1.0, 0.0]), [], stalls=[(0.0, 100.0)])
+    res = drive(sim, Navigator(LIM), (1.0, 1.0, 2.0), 30, (-1, -1, 3, 3))
+    assert (res.status.state, res.status.reason) == ("failed", "no_progress")
+    assert 10.0 <= res.t <= 10.3
+
+
 def test_no_goal_and_cancel():
     nav = Navigator(LIM)
     sim = UnicycleSim(LIM, np.zeros(3), [])
