@@ -96,8 +96,13 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         wm.grid = wm.grid_builder(wm)
         wm.grid_t = t
     if wm.viz is not None:
-        wm.viz.log_frame(t, frame, labels)
-        wm.viz.log_pose(t, wm.pose)
+        try:
+            wm.viz.log_frame(t, frame, labels)
+            wm.viz.log_pose(t, wm.pose)
+        except Exception as exc:  # the live view must never stop a mission
+            wm.stats["viz_errors"] = wm.stats.get("viz_errors", 0.0) + 1
+            if wm.stats["viz_errors"] == 1:
+                wm.event("viz", f"live view error: {type(exc).__name__}: {exc}")
     return True
 
 

@@ -301,6 +301,7 @@ def run_mission(
     from trees.loader import load_tree
 
     out = sys.stdout if stream is None else stream
+    py_trees.blackboard.Blackboard.clear()  # no state from an earlier mission in this process
     tree = load_tree(cfg.tree)  # bad input fails before anything starts or is written
     CaptureStore.check_folder(cfg.out, resume=cfg.resume)
     if robot_factory is None and cfg.robot == "sim":
