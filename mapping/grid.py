@@ -56,6 +56,9 @@ class GridParams:
     """Budget of ray samples for free space per build (rays are subsampled evenly to fit)."""
     max_ray_m: float = 6.0
     """Free space is marked along at most this length of each ray (depth-camera range)."""
+    trajectory_clears: bool = True
+    """Cells within ``free_radius_m`` of ``free_xy`` (the robot's trajectory) drop their point
+    hits: the robot has stood there, so those points are SLAM noise (boxes still win)."""
     assume_free: bool = False
     """Treat cells with no evidence as free (for grids built from known, complete geometry)."""
 
@@ -304,8 +307,6 @@ def _occupancy_layer(
         occupied[ii, jj] = True
     else:
         occupied = np.bincount(ii * w + jj, minlength=h * w).reshape(h, w) >= p.min_hits
-    for b in boxes:
-        _rasterise_box(occupied, origin, res, *_box_params(b))
 
     free = np.zeros((h, w), dtype=bool)
     fi, fj = cells(pts[floor, :2])
@@ -326,6 +327,10 @@ def _occupancy_layer(
         sj = (cj[:, None] + xx[disk][None, :]).ravel()
         ok = (si >= 0) & (si < h) & (sj >= 0) & (sj < w)
         free[si[ok], sj[ok]] = True
+        if p.trajectory_clears:  # the robot stood there: points in those cells are noise
+            occupied[si[ok], sj[ok]] = False
+    for b in boxes:  # the parametric boxes are authoritative
+        _rasterise_box(occupied, origin, res, *_box_params(b))
 
     occupancy = np.full((h, w), FREE if p.assume_free else UNKNOWN, dtype=np.int8)
     occupancy[free] = FREE

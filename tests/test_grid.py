@@ -119,6 +119,17 @@ def test_free_trajectory_clears_a_disc():
     assert (g.occupancy == FREE).sum() == 13  # cells whose centre offset is within 2 cells
 
 
+def test_trajectory_clears_stray_points_but_not_boxes():
+    stray = np.array([[1.02, 0.51, 0.3], [0.52, 0.51, 0.3]])
+    box = [((0.5, 0.5), (0.04, 0.04), 0.0)]
+    traj = np.array([[1.0, 0.5], [0.5, 0.5]])
+    g = build_grid(stray, box, GridParams(), 0.1, BOUNDS, free_xy=traj, free_radius_m=0.1)
+    assert g.occupancy[10, 20] == FREE  # the robot drove over the stray point's cell
+    assert g.occupancy[10, 10] == OCCUPIED  # the box stays
+    g = build_grid(stray, [], GridParams(trajectory_clears=False), 0.1, BOUNDS, free_xy=traj)
+    assert g.occupancy[10, 20] == OCCUPIED
+
+
 def test_with_obstacles_adds_keep_out_boxes():
     g = build_grid(None, [], GridParams(assume_free=True), 0.1, BOUNDS)
     g2 = with_obstacles(g, [((1.0, 0.5), (0.1, 0.1), 0.0)], GridParams(assume_free=True))
