@@ -177,3 +177,15 @@ def test_sim_mission_on_viaduct_2(tmp_path: Path) -> None:
     assert s["collisions"] == 0
     assert s["columns_mapped"] >= 1 and s["images"] >= 3
     assert (tmp_path / "report.html").exists()
+
+
+def test_summary_records_confusion_timings_and_trajectories(tmp_path: Path) -> None:
+    s = run(tmp_path, max_sim_time_s=3)
+    cm = s["segmentation"]["confusion"]
+    frames = s["segmentation"]["frames"]
+    assert frames == 30
+    # fake camera 64x48, every 4th pixel: 16 x 12 = 192 column pixels per frame, all correct
+    assert cm[4][4] == 192 * frames and sum(map(sum, cm)) == 192 * frames
+    assert set(s["timing_ms"]) == {"segmentation_ms", "slam_ms"}
+    ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
+    assert all("pose" in t and "tick_ms" in t for t in ticks)
