@@ -220,3 +220,20 @@ def test_finished_runs_are_never_overwritten(tmp_path):
     assert "1/1" in err.getvalue()  # only attempt 2 ran again
     assert (tmp_path / "runs" / "viaduct_2" / "attempt-2.incomplete-1").is_dir()
     assert results["worlds"]["viaduct_2"]["table5"]["low"] == [0.375, 0.125]
+
+
+@pytest.mark.slow
+def test_a_real_short_mission_is_scored(tmp_path):
+    pytest.importorskip("executive.runner")
+    options = {"segmenter": "oracle", "max_sim_time_s": 2.0, "width": 160, "height": 120}
+    cfg = EvalConfig(worlds=("viaduct_2",), attempts=1, out=tmp_path, options=options)
+    results = evaluate(cfg, stream=io.StringIO())
+    assert results["campaign"]["crashed"] == []
+    w = results["worlds"]["viaduct_2"]
+    run = w["runs"][0]
+    assert run["mission"]["outcome"] == "timeout"
+    assert run["mission"]["sim_time_s"] == pytest.approx(2.0, abs=0.15)
+    assert run["table4"]["tick_ms"] is not None and run["table4"]["tick_ms"] > 0
+    assert w["table3"] is not None and w["segmenters"] == ["oracle"]
+    assert w["table3"]["pixel_accuracy"]["column"] in (None, 1.0)  # oracle labels are the truth
+    assert len(w["table5"]["low"]) == 2
