@@ -98,7 +98,7 @@ def _concrete(rng: np.random.Generator, tpm: float, panel_m: float, low: bool) -
     if low:
         g = 150.0 + 3.0 * _fbm(rng, (4, 8)) + 0.8 * _grain(rng, 1.5)
         return _rgb(g, (1.0, 0.99, 0.96))
-    g = 148.0 + 16.0 * _fbm(rng, (4, 8, 16, 32, 64)) + 9.0 * _grain(rng, 0.7)
+    g = 148.0 + 16.0 * _fbm(rng, (4, 8, 16, 32, 64)) + 12.0 * _grain(rng, 0.7)
     # water stains: dark streaks running down (texture v = up), patchy
     streak = _noise(rng, 16)
     runs0 = np.clip(_noise(rng, 32) * 0.5 + 0.5, 0, 1) ** 3
@@ -122,15 +122,15 @@ def _concrete(rng: np.random.Generator, tpm: float, panel_m: float, low: bool) -
         for x in range(step // 2, TILE, step):
             cv2.circle(ties, (x, y), 5, 1.0, -1, cv2.LINE_AA)
     g -= 55.0 * ties
-    holes = _dots(rng, 2500, 1.0, 2.6)
-    g -= 60.0 * holes
+    holes = _dots(rng, 4000, 1.0, 2.8)
+    g -= 80.0 * holes
     return _rgb(g, (1.0, 0.985, 0.95))
 
 
 def _asphalt(rng: np.random.Generator) -> np.ndarray:
-    g = 92.0 + 10.0 * _fbm(rng, (4, 8, 16, 32)) + 16.0 * _grain(rng, 0.6)
-    g += 70.0 * _dots(rng, 9000, 0.8, 2.2)  # light aggregate
-    g -= 30.0 * _dots(rng, 3000, 1.0, 3.0)
+    g = 92.0 + 10.0 * _fbm(rng, (4, 8, 16, 32)) + 7.0 * _grain(rng, 0.8)
+    g += 28.0 * _dots(rng, 9000, 0.8, 2.2)  # light aggregate
+    g -= 15.0 * _dots(rng, 3000, 1.0, 3.0)
     # gravel patches: lighter, coarser
     gravel = np.clip(_fbm(rng, (4, 8)) * 2.0, 0, 1)
     g = g * (1 - 0.35 * gravel) + gravel * 0.35 * (120 + 30 * _grain(rng, 1.2))
@@ -145,7 +145,7 @@ def _facade(rng: np.random.Generator, tpm: float) -> np.ndarray:
     for y0 in range(0, TILE, floor // 2):
         for x0 in range(0, TILE, bay // 2):
             y1, x1 = y0 + int(0.9 * tpm) // 2, x0 + int(0.35 * tpm) // 2
-            shade = rng.uniform(40, 90)
+            shade = rng.uniform(105, 140)
             cv2.rectangle(
                 img,
                 (x1, y1),
@@ -159,7 +159,7 @@ def _facade(rng: np.random.Generator, tpm: float) -> np.ndarray:
 def _foliage(rng: np.random.Generator) -> np.ndarray:
     g = 0.5 + 0.5 * _fbm(rng, (8, 16, 32, 64, 128))
     leaves = _dots(rng, 12000, 1.0, 3.5)
-    g = np.clip(0.6 * g + 0.5 * leaves * rng.uniform(0.3, 1.0), 0, 1.2)
+    g = np.clip(0.7 * g + 0.25 * leaves * rng.uniform(0.3, 1.0), 0, 1.2)
     img = np.stack([40 + 50 * g, 70 + 90 * g, 30 + 35 * g], axis=-1)
     return np.clip(img, 0, 255)
 
