@@ -98,7 +98,7 @@ def bench_rtf(width: int, height: int, sim_s: float) -> dict:
 def bench_orb(world_name: str, distances_m: tuple[float, ...]) -> dict:
     world = load_world(world_name)
     robot = SimRobot(world, width=640, height=480)
-    orb = cv2.ORB_create(1000)
+    orb = cv2.ORB_create(1000)  # type: ignore[attr-defined]
     on_column, total = [], []
     for d in distances_m:
         for g in true_face_goals(world, d):
