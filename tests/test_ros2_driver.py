@@ -163,6 +163,25 @@ def test_watchdog_zeroes_twist_when_camera_or_odometry_stop(
         feeder.close()
 
 
+@pytest.mark.parametrize("probe", [55], indirect=True)
+def test_a_hung_executive_does_not_leave_the_robot_coasting(probe: TopicProbe) -> None:
+    feeder = Feeder(probe)
+    robot = Ros2Robot(Ros2Config(domain_id=55, command_timeout_s=0.3))
+    try:
+        robot.setup()
+        robot.drive(0.1, 0.2)  # ... and then no more commands, while data keep flowing
+        t_cmd = time.time()
+        assert wait_until(lambda: any(c.v == pytest.approx(0.1) for c in probe.commands()), 3.0)
+        zeros = lambda: [c for c in probe.commands() if c.wall > t_cmd and c.v == 0.0]  # noqa: E731
+        assert wait_until(lambda: bool(zeros()), 2.0) and robot.command_timeouts == 1
+        zero = zeros()[0]
+        assert 0.28 <= zero.wall - t_cmd <= 0.5
+        assert robot.watchdog_trips == 0, "data never stopped"
+    finally:
+        robot.close()
+        feeder.close()
+
+
 CHILD = """
 import sys, time
 from robots.ros2.driver import Ros2Config, Ros2Robot

@@ -56,6 +56,9 @@ class Ros2Config:
     """Frame of ``/inspection/map`` and ``/inspection/path`` (the SLAM map frame)."""
     watchdog_timeout_s: float = 0.5
     """Zero twist when camera or odometry data are older than this (wall clock)."""
+    command_timeout_s: float | None = 3.0
+    """Zero twist when the mission sent a non-zero command and then none for this long (wall
+    clock): the executive hung. None disables it."""
     watchdog_period_s: float = 0.02
     """How often the watchdog looks."""
     pair_tolerance_s: float = 0.015
@@ -115,8 +118,11 @@ class Ros2Robot(Robot):
         self._cmd = (0.0, 0.0)
         self._tripped = True
         self._last_zero_wall = -math.inf
+        self._last_drive_wall = math.inf
         self.watchdog_trips = 0
-        """How many times the watchdog stopped the robot."""
+        """How many times the watchdog stopped the robot for stale data."""
+        self.command_timeouts = 0
+        """How many times it stopped the robot because ``drive()`` calls stopped coming."""
         self.cmd_sent: list[tuple[float, float, float]] = []
         """(wall time, v, w) of the last published commands (bounded), for latency checks."""
         self._closed = False
@@ -338,7 +344,16 @@ class Ros2Robot(Robot):
 
     def _watchdog(self) -> None:
         period = self.config.watchdog_period_s
+        hold = self.config.command_timeout_s
         while not self._stop_evt.wait(period):
+            if (
+                hold is not None
+                and self._cmd != (0.0, 0.0)
+                and time.monotonic() - self._last_drive_wall > hold
+            ):
+                self._cmd = (0.0, 0.0)  # the executive stopped commanding: do not coast on
+                self.command_timeouts += 1
+                self._publish(0.0, 0.0)
             stale = self.data_age_s() > self.config.watchdog_timeout_s
             if stale:
                 first = not self._tripped
@@ -402,10 +417,11 @@ class Ros2Robot(Robot):
         if not (math.isfinite(v) and math.isfinite(w)):
             v, w = 0.0, 0.0
         self._cmd = (v, w)
+        self._last_drive_wall = time.monotonic()
         if self._node is None or self._closed:
             return
-        if self._tripped:
-            v, w = 0.0, 0.0
+        if self.data_age_s() > self.config.watchdog_timeout_s:
+            v, w = 0.0, 0.0  # stale data: the watchdog's zero holds
         self._publish(v, w)
 
     def _publish(self, v: float, w: float) -> None:
@@ -484,5 +500,6 @@ class Ros2Robot(Robot):
             "frames_paired": self._in.frames_paired,
             "frames_returned": self._in.frames_returned,
             "watchdog_trips": self.watchdog_trips,
+            "command_timeouts": self.command_timeouts,
             "use_sim_time": bool(self._node and self._node.get_parameter("use_sim_time").value),
         }
