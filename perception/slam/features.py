@@ -62,7 +62,11 @@ def bucket(
 
 
 def lookup_depth(depth_m: np.ndarray, uv: np.ndarray, params: SlamParams) -> np.ndarray:
-    """Depth (N,) at pixels, 0 where missing, out of range or on a depth discontinuity (3x3)."""
+    """Depth (N,) at pixels, 0 where missing, out of range or on a depth discontinuity.
+
+    A discontinuity is judged on inverse depth, which is affine in the image for any plane: its
+    second differences across the 3x3 neighbourhood vanish on a slanted floor but not on an edge.
+    """
     h, w = depth_m.shape
     u = np.clip(np.rint(uv[:, 0]).astype(np.int64), 1, w - 2)
     v = np.clip(np.rint(uv[:, 1]).astype(np.int64), 1, h - 2)
@@ -70,15 +74,24 @@ def lookup_depth(depth_m: np.ndarray, uv: np.ndarray, params: SlamParams) -> np.
     patch = depth_m[v[:, None, None] + offs[None, :, None], u[:, None, None] + offs[None, None, :]]
     patch = patch.reshape(len(uv), 9).astype(np.float64)
     d = patch[:, 4]
-    lo, hi = patch.min(axis=1), patch.max(axis=1)
-    ok = (d >= params.depth_min_m) & (d <= params.depth_max_m) & (lo > 0)
-    ok &= (hi - lo) <= params.depth_edge_ratio * d
+    ok = (d >= params.depth_min_m) & (d <= params.depth_max_m) & (patch.min(axis=1) > 0)
+    inv_d = 1.0 / np.where(patch > 0, patch, 1.0)
+    pairs = np.array([[3, 5], [1, 7], [0, 8], [2, 6]])
+    second = inv_d[:, pairs[:, 0]] + inv_d[:, pairs[:, 1]] - 2.0 * inv_d[:, 4:5]
+    ok &= np.abs(second).max(axis=1) * d <= params.depth_edge_ratio
     return np.where(ok, d, 0.0)
 
 
 def extract(orb: cv2.ORB, gray: np.ndarray, depth_m: np.ndarray, params: SlamParams) -> Features:
-    """ORB keypoints and descriptors of a grey image, bucketed, with their depths."""
-    kps, desc = orb.detectAndCompute(gray, None)
+    """ORB keypoints and descriptors of a grey image, bucketed, with their depths.
+
+    Detection is masked to pixels with usable depth: only those can become map points, and far
+    high-contrast scenery (sky lines, facades beyond the sensor's range) would otherwise take every
+    slot. With almost no depth (a broken sensor) the whole image is used.
+    """
+    valid = (depth_m >= params.depth_min_m) & (depth_m <= params.depth_max_m)
+    mask = valid.view(np.uint8) if valid.mean() > params.min_depth_share else None
+    kps, desc = orb.detectAndCompute(gray, mask)
     if desc is None or len(kps) == 0:
         return Features(
             np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros((0, 32), np.uint8), np.zeros(0)

@@ -96,6 +96,8 @@ class Slam:
         T, kp, pid, seen = tracked
         self.points.n_visible[seen] += 1
         self.points.n_found[pid] += 1
+        if self.params.refresh_descriptors:
+            self.points.desc[pid] = feats.desc[kp]
         self._update_motion(frame.t, T, odom)
         self.stats["tracked"] += 1
         is_kf = self._need_keyframe(T, len(pid))

@@ -54,12 +54,15 @@ class SlamParams:
     """FAST corner threshold; low so that weakly textured cells still yield corners."""
     grid_cell_px: int = 40
     """Side of the bucketing cells (pixels)."""
+    min_depth_share: float = 0.02
+    """Below this share of pixels with usable depth, keypoints are detected everywhere."""
     depth_min_m: float = 0.15
     """Nearest valid depth."""
     depth_max_m: float = 8.0
     """Farthest depth used for new map points (the sensor's useful range)."""
-    depth_edge_ratio: float = 0.05
-    """A keypoint's depth is rejected when its 3x3 neighbourhood spreads more than this fraction."""
+    depth_edge_ratio: float = 0.02
+    """A keypoint's depth is rejected when its 3x3 neighbourhood bends more than this fraction
+    (relative second difference of inverse depth; a plane has none, an edge a lot)."""
     virtual_baseline_m: float = 0.5
     """Baseline of the virtual stereo pair that turns depth into a pixel residual (ORB-SLAM RGB-D);
     wide, so a 1 px disparity sigma means ~z^2/(0.5 fx) of depth, near a Kinect's real noise."""
@@ -67,9 +70,14 @@ class SlamParams:
     """Projection-matching window at pyramid level 0 after a good prediction."""
     wide_radius_px: float = 40.0
     """Window after a poor prediction (previous frame lost or few matches)."""
-    max_desc_dist: int = 64
-    """Hamming gate for a descriptor match (of 256 bits)."""
-    ratio: float = 0.85
+    max_desc_dist: int = 100
+    """Hamming gate of projection matching (of 256 bits; ORB-SLAM's TH_HIGH)."""
+    max_desc_dist_pnp: int = 64
+    """Hamming gate of descriptor-only matching (relocalisation), where geometry cannot help."""
+    refresh_descriptors: bool = True
+    """Replace a point's descriptor by its latest inlier observation, so that matching follows
+    slow changes of appearance (aliasing, perspective) while the position stays the map's."""
+    ratio: float = 0.9
     """Best / second-best descriptor distance ratio among a point's candidates."""
     depth_gate_ratio: float = 0.1
     """A match is rejected when measured and predicted depth differ by more than this fraction."""
