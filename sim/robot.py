@@ -21,7 +21,7 @@ from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
 from sim.render import RaycastRenderer
-from sim.scene import Primitive, SceneMesh, _Builder, build_scene
+from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
 from sim.textures import build_atlas
 from sim.world import Clutter, World, load_world
 
@@ -100,11 +100,13 @@ class SimRobot(Robot):
         )
         self._rng_odom = np.random.default_rng([seed, 1])
         self._rng_cam = np.random.default_rng([seed, 2])
-        self._base_mesh = build_scene(self.world)
+        self._base_mesh = build_scene_cached(self.world)
         self._atlas = build_atlas(self.world.seed)
         self._renderer: RaycastRenderer | None = None
         self._mesh_dirty = True
         self._obstacles: dict[int, tuple[Clutter, int]] = {}
+        self._obstacle_mesh: dict[int, tuple[Clutter, SceneMesh]] = {}
+        """Each obstacle's mesh, lit once where it was added; moves only transform it."""
         self._next_obstacle = 0
         self._client = pb.connect(pb.DIRECT)
         self._bodies: list[tuple[int, np.ndarray, float]] = []  # (body id, centre xy, radius)
@@ -357,6 +359,7 @@ class SimRobot(Robot):
         oid = self._next_obstacle
         self._next_obstacle += 1
         self._obstacles[oid] = (cl, body)
+        self._obstacle_mesh[oid] = (cl, self._bake_obstacle(cl))
         self._mesh_dirty = True
         return oid
 
@@ -380,7 +383,10 @@ class SimRobot(Robot):
         self._mesh_dirty = True
 
     def remove_obstacle(self, obstacle_id: int) -> None:
+        if obstacle_id not in self._obstacles:
+            raise ValueError(f"remove_obstacle: unknown obstacle id {obstacle_id}")
         cl, body = self._obstacles.pop(obstacle_id)
+        self._obstacle_mesh.pop(obstacle_id)
         pb.removeBody(body, physicsClientId=self._client)
         self._bodies = [t for t in self._bodies if t[0] != body]
         self._mesh_dirty = True
@@ -389,32 +395,55 @@ class SimRobot(Robot):
     def _clutter_prim(cl: Clutter) -> Primitive:
         return Primitive(cl.type, (cl.x, cl.y, cl.size[2] / 2), cl.size, cl.yaw_rad, cl.label)
 
+    def _bake_obstacle(self, cl: Clutter) -> SceneMesh:
+        b = _Builder(np.random.default_rng([self.world.seed, 11, self._next_obstacle]))
+        add_clutter(b, cl)
+        mesh = b.finish()
+        base = self._base_mesh
+        occluders = SceneMesh(
+            np.vstack([base.vertices, mesh.vertices]),
+            np.vstack([base.triangles, mesh.triangles + len(base.vertices)]),
+        )
+        bake_lighting(mesh, occluders=occluders)
+        return mesh
+
+    @staticmethod
+    def _moved(mesh: SceneMesh, c0: Clutter, c1: Clutter) -> SceneMesh:
+        """An obstacle's mesh carried rigidly from pose c0 to pose c1 (texture stays put on it)."""
+        if (c0.x, c0.y, c0.yaw_rad) == (c1.x, c1.y, c1.yaw_rad):
+            return mesh
+        dyaw = c1.yaw_rad - c0.yaw_rad
+        c, s = math.cos(dyaw), math.sin(dyaw)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        p0 = np.array([c0.x, c0.y, 0.0])
+        p1 = np.array([c1.x, c1.y, 0.0])
+        v = (mesh.vertices.astype(np.float64) - p0) @ R.T + p1
+        uv = mesh.uv_axes.astype(np.float64).copy()
+        for k in (0, 4):
+            U = uv[:, k : k + 3]
+            U2 = U @ R.T
+            uv[:, k + 3] += U @ p0 - U2 @ p1
+            uv[:, k : k + 3] = U2
+        return replace(mesh, vertices=v.astype(np.float32), uv_axes=uv.astype(np.float32))
+
     def _full_mesh(self) -> SceneMesh:
         if not self._obstacles:
             return self._base_mesh
-        from sim.scene import add_clutter
-
-        b = _Builder(np.random.default_rng([self.world.seed, 11]))
-        for cl, _ in self._obstacles.values():
-            add_clutter(b, cl)
-        extra = b.finish()
         base = self._base_mesh
-        from sim.scene import bake_lighting
-
-        full_geometry = SceneMesh(
-            np.vstack([base.vertices, extra.vertices]),
-            np.vstack([base.triangles, extra.triangles + len(base.vertices)]),
-        )
-        bake_lighting(extra, occluders=full_geometry)
+        parts = [base]
+        for oid, (cl, _) in self._obstacles.items():
+            c0, mesh0 = self._obstacle_mesh[oid]
+            parts.append(self._moved(mesh0, c0, cl))
+        offsets = np.cumsum([0] + [len(m.vertices) for m in parts[:-1]])
         return SceneMesh(
-            np.vstack([base.vertices, extra.vertices]),
-            np.vstack([base.triangles, extra.triangles + len(base.vertices)]),
-            np.concatenate([base.labels, extra.labels]),
-            np.concatenate([base.materials, extra.materials]),
-            np.vstack([base.uv_axes, extra.uv_axes]),
-            np.vstack([base.corner_light, extra.corner_light]),
+            np.vstack([m.vertices for m in parts]),
+            np.vstack([m.triangles + o for m, o in zip(parts, offsets)]),
+            np.concatenate([m.labels for m in parts]),
+            np.concatenate([m.materials for m in parts]),
+            np.vstack([m.uv_axes for m in parts]),
+            np.vstack([m.corner_light for m in parts]),
             base.primitives,
-            np.concatenate([base.ground, extra.ground]),
+            np.concatenate([m.ground for m in parts]),
             base.ground_light,
         )
 

@@ -8,6 +8,7 @@ its Tokaido label, a material and a planar texture mapping in world units.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -402,6 +403,19 @@ def build_scene(world: World) -> SceneMesh:
         mesh, pts.min(0) - GROUND_MARGIN_M, pts.max(0) + GROUND_MARGIN_M
     )
     return mesh
+
+
+_SCENE_CACHE: dict[str, SceneMesh] = {}
+
+
+def build_scene_cached(world: World) -> SceneMesh:
+    """``build_scene`` memoised per world geometry and seed within the process (do not mutate)."""
+    key = repr(dataclasses.replace(world, path=None, faults={}))
+    if key not in _SCENE_CACHE:
+        if len(_SCENE_CACHE) >= 8:
+            _SCENE_CACHE.pop(next(iter(_SCENE_CACHE)))
+        _SCENE_CACHE[key] = build_scene(world)
+    return _SCENE_CACHE[key]
 
 
 def _rails(b: _Builder, world: World) -> None:

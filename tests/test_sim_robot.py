@@ -200,6 +200,11 @@ def test_obstacles_render_collide_and_move(wall_world) -> None:
         r.step(10.0)
         assert r.ground_truth_pose().x == pytest.approx(1.3 - 0.1, abs=0.01)
         assert r.collisions() == 1
+        r.remove_obstacle(oid)
+        _, depth, labels = r.render(Pose2D(0.0, 0.0, 0.0))
+        assert labels[20, 32] == Label.COLUMN and depth[20, 32] == pytest.approx(2.46, abs=1e-4)
+        with pytest.raises(ValueError, match="unknown obstacle id"):
+            r.move_obstacle(oid, 0.0, 0.0)
     finally:
         r.close()
 
