@@ -137,7 +137,9 @@ def test_driver_over_bridge_follows_sim_time_and_moves_the_robot() -> None:
         assert all(
             f.gt_labels is not None and f.gt_labels[3, 3] == r % 9 for f, r in zip(frames, reds)
         )
+        t_end = robot.now()
     finally:
         robot.close()
         run.close()
     assert run.sim.cmd == (0.0, 0.0)
+    assert robot.now() >= t_end, "the clock keeps its last reading after close()"

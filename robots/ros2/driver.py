@@ -127,6 +127,7 @@ class Ros2Robot(Robot):
         """(wall time, v, w) of the last published commands (bounded), for latency checks."""
         self._closed = False
         self.clock_offset_s = 0.0
+        self._final_now = 0.0
         """Subtracted from ROS time in ``now()`` and stamps: the wall time at ``setup()`` (so a
         mission's clock starts near 0 as in sim), or 0 under ``use_sim_time``."""
         self._node: Any = None
@@ -371,9 +372,10 @@ class Ros2Robot(Robot):
         return self._node.get_clock().now().nanoseconds * 1e-9
 
     def now(self) -> float:
-        """ROS time (sim time under ``use_sim_time``) minus ``clock_offset_s``."""
+        """ROS time (sim time under ``use_sim_time``) minus ``clock_offset_s``; after ``close()``
+        the last time seen."""
         if self._node is None:
-            return 0.0
+            return self._final_now
         return self._ros_now() - self.clock_offset_s
 
     def step(self, dt_s: float) -> None:
@@ -461,6 +463,7 @@ class Ros2Robot(Robot):
             self._cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
         except Exception:  # best effort: the zero is already on the wire
             pass
+        self._final_now = self.now()
         self._stop_evt.set()
         for th in self._threads:
             if th is not threading.current_thread():
