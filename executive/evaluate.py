@@ -13,6 +13,7 @@ import io
 import json
 import os
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -27,6 +28,9 @@ from executive import eval_tables as tables
 from executive.eval_runs import RunRecord, nan_to_none, start_pose
 
 RESULTS_VERSION = 1
+
+INTERRUPTED = threading.Event()
+"""Set when Ctrl-C cut the last campaign short (the finished attempts are still scored)."""
 
 
 @dataclass(frozen=True)
@@ -204,19 +208,40 @@ def run_all(
         with ProcessPoolExecutor(
             max_workers=max(1, jobs), mp_context=mp.get_context("spawn"), max_tasks_per_child=1
         ) as pool:
-            pending: dict[Future[dict[str, Any]], int] = {
-                pool.submit(runner, a): i for i, a in enumerate(attempts)
-            }
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    i = pending.pop(fut)
-                    try:
-                        rec = fut.result()
-                    except Exception as exc:  # the worker process itself died
-                        rec = {"attempt": asdict(attempts[i]), "ok": False, "error": repr(exc)}
-                    results[i] = rec
-                    progress.update(_status_text(rec))
+            # at most ``jobs`` submitted at a time: after Ctrl-C nothing queued starts
+            queue = iter(enumerate(attempts))
+            pending: dict[Future[dict[str, Any]], int] = {}
+
+            def submit_next() -> None:
+                nxt = next(queue, None)
+                if nxt is not None:
+                    pending[pool.submit(runner, nxt[1])] = nxt[0]
+
+            for _ in range(max(1, jobs)):
+                submit_next()
+            try:
+                while pending:
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        i = pending.pop(fut)
+                        try:
+                            rec = fut.result()
+                        except Exception as exc:  # the worker process itself died
+                            rec = {"attempt": asdict(attempts[i]), "ok": False, "error": repr(exc)}
+                        results[i] = rec
+                        progress.update(_status_text(rec))
+                        submit_next()
+            except KeyboardInterrupt:
+                # Ctrl-C reached the workers too: their missions end cleanly (outcome
+                # "interrupted", summary written); queued attempts never start
+                pool.shutdown(wait=True, cancel_futures=True)
+                for i in [*pending.values(), *(i for i, _a in queue)]:
+                    results[i] = {
+                        "attempt": asdict(attempts[i]),
+                        "ok": False,
+                        "error": "interrupted",
+                    }
+                INTERRUPTED.set()
     finally:
         for k, v in env_before.items():
             if v is None:
@@ -419,6 +444,7 @@ def evaluate(
     config.out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     records: list[dict[str, Any]] = []
+    INTERRUPTED.clear()
     if run:
         todo = pending_attempts(plan_attempts(config), config.skip_done)
         records = run_all(todo, config.jobs, config.ray_address, runner, stream)
@@ -433,6 +459,7 @@ def evaluate(
         "tree": config.tree,
         "wall_time_s": time.monotonic() - t0 if run else None,
         "crashed": [r for r in records if not r.get("ok")],
+        "interrupted": INTERRUPTED.is_set(),
         "cpu_count": os.cpu_count(),
     }
     from executive.tum import write_text_atomic

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -147,6 +148,9 @@ def _eval(args: argparse.Namespace) -> int:
         hi = ", ".join(f"{100 * r:.0f}" for r in w["table5"]["high"])
         print(f"{name}: Table 5 low [{lo}] %, high [{hi}] % ({w['finished']}/{w['attempts']} runs)")
     print(f"wrote {args.out / 'results.json'} and {args.out / 'results.md'}")
+    if results["campaign"].get("interrupted"):
+        print("interrupted: the attempts that finished are scored", file=sys.stderr)
+        return 130
     crashed = results["campaign"]["crashed"]
     return (
         1
