@@ -62,6 +62,8 @@ def test_record_with_path_file(tmp_path) -> None:
                 str(out),
                 "--path",
                 str(path),
+                "--rate",
+                "10",
                 "--width",
                 "32",
                 "--height",
@@ -71,6 +73,7 @@ def test_record_with_path_file(tmp_path) -> None:
         == 0
     )
     stamps, poses = read_trajectory(out / "groundtruth.txt")
+    np.testing.assert_allclose(np.diff(stamps), 0.1, atol=1e-6)  # --rate 10
     # ends facing +y (optical z along world +y), about 0.5 m further on
     np.testing.assert_allclose(poses[-1][:3, 2], [0, 1, 0], atol=0.05)
     assert poses[-1][0, 3] == pytest.approx(-1.0, abs=0.1)

@@ -24,6 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rec.add_argument(
         "--height", type=int, default=None, help="image height (default: world camera)"
     )
+    rec.add_argument(
+        "--rate", type=float, default=None, help="frames per second recorded (default: camera rate)"
+    )
     rec.add_argument("--seed", type=int, default=0, help="simulation seed (odometry, noise)")
     rec.add_argument(
         "--standoff", type=float, default=1.5, help="auto path stand-off from faces, m"
@@ -56,6 +59,10 @@ def _record(args: argparse.Namespace) -> int:
     waypoints = (
         auto_survey_path(world, args.standoff) if args.path == "auto" else load_path_file(args.path)
     )
+    cam_hz = world.camera.rate_hz
+    rate = args.rate if args.rate is not None else cam_hz
+    if not 0 < rate <= cam_hz:
+        raise ValueError(f"--rate must be in (0, {cam_hz:g}] (the camera rate), got {rate:g}")
     width, height = args.width, args.height
     if (width is None) != (height is None):
         c = world.camera
@@ -69,9 +76,9 @@ def _record(args: argparse.Namespace) -> int:
         options=SimOptions(depth_noise_per_m2=args.depth_noise),
     )
     follower = PathFollower(waypoints)
-    dt = 1.0 / robot.rate_hz
+    dt = 1.0 / rate
     limit = args.frames if args.frames is not None else 200_000
-    tail = int(robot.rate_hz)  # one more second of frames after the path ends
+    tail = int(rate)  # one more second of frames after the path ends
     try:
         with TumWriter(args.out, robot.intrinsics) as writer:
             while writer.count < limit:
