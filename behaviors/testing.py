@@ -271,7 +271,7 @@ class FakeMapper:
             if c.id == column_id:
                 c.faces_done.add(int(face))
 
-    def face_goals(self, column_id: int, standoff_m: float) -> list[FakeGoal]:
+    def face_goals(self, column_id: int, standoff_m: float, occupied: Any = None) -> list[FakeGoal]:
         for c in self._columns:
             if c.id == column_id:
                 return box_face_goals(c.id, c.box, standoff_m, c.invalid_faces)

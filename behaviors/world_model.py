@@ -130,7 +130,17 @@ class WorldModel:
         return None
 
     def face_goals(self, column_id: int, standoff_m: float | None = None) -> list[Any]:
+        """The column's four face goals; a goal on a cell the robot cannot stand on (the same
+        test the navigator makes: cost >= inscribed) is pushed out along the face normal."""
         s = self.params.standoff_m if standoff_m is None else standoff_m
+        grid = self.grid
+        if grid is not None and hasattr(grid, "cost_at"):
+            from mapping.grid import INSCRIBED_COST
+
+            def occupied(xy: np.ndarray) -> bool:
+                return bool(grid.cost_at(xy, outside=0) >= INSCRIBED_COST)
+
+            return list(self.mapper.face_goals(int(column_id), float(s), occupied=occupied))
         return list(self.mapper.face_goals(int(column_id), float(s)))
 
     def goal_for(self, target: Target, standoff_m: float | None = None) -> Any | None:

@@ -130,3 +130,29 @@ def test_max_columns_limits_the_mission_to_the_first_column() -> None:
     done = build(AllColumnsDone, max_columns=1)
     done.tick_once()
     assert done.status == Status.SUCCESS
+
+
+def test_goals_on_blocked_cells_are_pushed_out_with_the_real_mapper_goals() -> None:
+    from mapping.boxes import Box
+    from mapping.goals import face_goals
+    from mapping.grid import INSCRIBED_COST
+
+    class Grid:
+        """An obstacle band 1.4 <= x <= 1.7 right where the -x face's goal (x = 1.5) is."""
+
+        def cost_at(self, xy, outside=0):
+            return np.asarray(INSCRIBED_COST if 1.4 - 1e-9 <= xy[0] <= 1.7 else 0)
+
+    class Mapper:
+        def face_goals(self, column_id, standoff_m, occupied=None):
+            box = Box(np.array([3.0, 0.0]), np.array([1.0, 1.0]), 0.0, 0.0, 4.0)
+            return face_goals(column_id, box, standoff_m, occupied=occupied)
+
+    wm = make_world()
+    wm.mapper = Mapper()
+    wm.grid = Grid()
+    g = wm.face_goals(1, 1.0)[2]
+    # pushed in 5 cm steps along the normal (-x) until free: 1.50, 1.45, 1.40 blocked, 1.35 free
+    assert g.valid and g.x == pytest.approx(1.35) and g.note == "pushed 0.15 m"
+    wm.grid = None
+    assert wm.face_goals(1, 1.0)[2].x == pytest.approx(1.5)
