@@ -230,6 +230,60 @@ def run_fit(args: argparse.Namespace) -> dict:
     return rows
 
 
+class GtPointMap:
+    """SLAM stand-in with the true camera pose: ORB keypoints with valid depth, back-projected
+    and given persistent ids by a 3 cm voxel hash (isolates mapping + segmentation from SLAM)."""
+
+    def __init__(self, start_xy_yaw: tuple[float, float, float], voxel_m: float = 0.03) -> None:
+        import cv2
+
+        x0, y0, yaw0 = start_xy_yaw
+        c, s = np.cos(yaw0), np.sin(yaw0)
+        T_world_map = np.eye(4)
+        T_world_map[:2, :2] = [[c, -s], [s, c]]
+        T_world_map[:2, 3] = [x0, y0]
+        self.T_map_world = np.linalg.inv(T_world_map)
+        self.voxel_m = voxel_m
+        self._orb = cv2.ORB_create(1000)
+        self._cv2 = cv2
+        self._index: dict[tuple[int, int, int], int] = {}
+        self._sum = np.zeros((0, 3))
+        self._n = np.zeros(0)
+
+    def track(self, frame, T_world_cam: np.ndarray):
+        """(ids, pixels (N, 2), T_map_cam) of one frame."""
+        gray = self._cv2.cvtColor(frame.rgb, self._cv2.COLOR_RGB2GRAY)
+        kps = self._orb.detect(gray, None)
+        uv = np.array([k.pt for k in kps], dtype=float).reshape(-1, 2)
+        ui, vi = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        z = frame.depth_m[vi, ui] if len(uv) else np.zeros(0)
+        ok = (z > 0.15) & (z < 8.0)
+        uv, z = uv[ok], z[ok]
+        K = frame.intrinsics
+        cam = np.column_stack([(uv[:, 0] - K.cx) / K.fx * z, (uv[:, 1] - K.cy) / K.fy * z, z])
+        T_map_cam = self.T_map_world @ T_world_cam
+        xyz = cam @ T_map_cam[:3, :3].T + T_map_cam[:3, 3]
+        keys = np.floor(xyz / self.voxel_m).astype(np.int64)
+        ids = np.empty(len(keys), dtype=np.int64)
+        for i, key in enumerate(map(tuple, keys.tolist())):
+            pid = self._index.get(key)
+            if pid is None:
+                pid = len(self._index)
+                self._index[key] = pid
+            ids[i] = pid
+        if len(self._index) > len(self._n):
+            extra = len(self._index) - len(self._n)
+            self._sum = np.concatenate([self._sum, np.zeros((extra, 3))])
+            self._n = np.concatenate([self._n, np.zeros(extra)])
+        np.add.at(self._sum, ids, xyz)
+        np.add.at(self._n, ids, 1.0)
+        return ids, uv, T_map_cam
+
+    def map_points(self) -> tuple[np.ndarray, np.ndarray]:
+        seen = self._n > 0
+        return np.flatnonzero(seen), self._sum[seen] / self._n[seen, None]
+
+
 def run_sim(args: argparse.Namespace) -> dict:
     from perception.segmentation import make_segmenter
     from perception.slam import Slam, TrackingState
@@ -240,6 +294,8 @@ def run_sim(args: argparse.Namespace) -> dict:
     world = load_world(args.world)
     truth = true_columns(world)
     robot = SimRobot(world, seed=args.seed, width=args.width, height=args.height)
+    start = robot.start_pose_world
+    gt_map = GtPointMap((start.x, start.y, start.yaw)) if args.slam == "gt" else None
     slam = Slam(robot.intrinsics, T_base_cam=robot.T_base_cam)
     segmenters = {}
     for kind in args.segmenters.split(","):
@@ -254,6 +310,7 @@ def run_sim(args: argparse.Namespace) -> dict:
     step = 0
     n_frames = 0
     lost = 0
+    slam_errors: list[str] = []
     t_start = time.perf_counter()
     try:
         while not follower.done and n_frames < args.max_frames:
@@ -261,22 +318,44 @@ def run_sim(args: argparse.Namespace) -> dict:
                 frame = robot.get_frame()
                 if frame is not None:
                     odom = robot.get_odometry().pose
-                    track = slam.track(frame, odom)
                     n_frames += 1
-                    if track.state != TrackingState.OK or track.T_map_cam is None:
+                    if gt_map is not None:
+                        point_ids, pixels, T_map_cam = gt_map.track(
+                            frame, robot.last_frame_T_world_cam()
+                        )
+                        ok = True
+                    else:
+                        try:
+                            track = slam.track(frame, odom)
+                        except IndexError as exc:  # reported as slam_errors, see README
+                            slam_errors.append(f"frame {n_frames}: {exc}")
+                            step += 1
+                            robot.step(dt)
+                            continue
+                        ok = track.state == TrackingState.OK and track.T_map_cam is not None
+                        point_ids, pixels, T_map_cam = (
+                            track.point_ids,
+                            track.pixels,
+                            track.T_map_cam,
+                        )
+                    if not ok:
                         lost += 1
                     else:
-                        map_ids, map_xyz = slam.map_points()
-                        culled = slam.pop_culled_ids()
-                        vp = track.T_map_cam[:2, 3]
-                        uv = np.round(track.pixels).astype(int)
+                        if gt_map is not None:
+                            map_ids, map_xyz = gt_map.map_points()
+                            culled = None
+                        else:
+                            map_ids, map_xyz = slam.map_points()
+                            culled = slam.pop_culled_ids()
+                        vp = T_map_cam[:2, 3]
+                        uv = np.round(pixels).astype(int)
                         u = np.clip(uv[:, 0], 0, frame.depth_m.shape[1] - 1)
                         v = np.clip(uv[:, 1], 0, frame.depth_m.shape[0] - 1)
                         for kind, seg in segmenters.items():
                             labels = seg.segment(frame)[v, u]
                             t0, c0 = time.perf_counter(), time.thread_time()
                             mappers[kind].update(
-                                track.point_ids,
+                                point_ids,
                                 labels,
                                 map_ids,
                                 map_xyz,
@@ -288,7 +367,7 @@ def run_sim(args: argparse.Namespace) -> dict:
                     if n_frames % 200 == 0:
                         print(
                             f"  frame {n_frames}, {time.perf_counter() - t_start:.0f} s, "
-                            f"map {len(slam.map_points()[0])} points, columns "
+                            f"map {len((gt_map or slam).map_points()[0])} points, columns "
                             + ", ".join(f"{k}: {len(m.columns())}" for k, m in mappers.items()),
                             flush=True,
                         )
@@ -296,8 +375,7 @@ def run_sim(args: argparse.Namespace) -> dict:
             robot.drive(v_cmd, w_cmd)
             robot.step(dt)
             step += 1
-        map_ids, map_xyz = slam.map_points()
-        start = robot.start_pose_world
+        map_ids, map_xyz = (gt_map or slam).map_points()
         rows = {}
         for kind, mapper in mappers.items():
             mapper.update(np.zeros(0, np.int64), np.zeros(0, np.uint8), map_ids, map_xyz)
@@ -306,10 +384,12 @@ def run_sim(args: argparse.Namespace) -> dict:
             ev = evaluate(boxes, truth)
             wall, cpu = timings[kind]
             rows[kind] = {
-                "source": f"sim + SLAM + {kind} segmenter",
+                "source": f"sim + {'true-pose points' if gt_map else 'SLAM'} + {kind} segmenter",
                 "world": args.world,
                 "frames_processed": n_frames,
                 "slam_lost_frames": lost,
+                "slam_errors": len(slam_errors),
+                "slam_error_first": slam_errors[0] if slam_errors else "",
                 "map_points": int(len(map_ids)),
                 "path_done": f"{follower.index}/{len(follower.waypoints)}",
                 **ev.row(),
@@ -340,6 +420,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=0, help="synthetic: frames (0: whole path)")
     ap.add_argument("--trials", type=int, default=200, help="fit: random boxes")
     ap.add_argument("--segmenters", default="oracle,model", help="sim: comma-separated kinds")
+    ap.add_argument(
+        "--slam",
+        default="slam",
+        choices=["slam", "gt"],
+        help="sim: perception.slam.Slam, or true-pose points (ORB keypoints, voxel-hashed ids)",
+    )
     ap.add_argument("--every", type=int, default=3, help="sim: process every n-th 30 Hz frame")
     ap.add_argument("--width", type=int, default=320, help="sim: image width")
     ap.add_argument("--height", type=int, default=240, help="sim: image height")
