@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from executive.eval_score import score_runs
 from executive.eval_tables import kinematic_lower_bound
-from executive.evaluate import Attempt, EvalConfig, Progress, evaluate, plan_attempts, score_runs
+from executive.evaluate import Attempt, EvalConfig, Progress, evaluate, plan_attempts
 
 START = [-1.5, 0.0, 0.0]  # viaduct_2's robot start; the map frame sits there
 # viaduct_2, stand-off 1 m: true goals (world frame) of C1 (index 0) and C2 (index 1)
