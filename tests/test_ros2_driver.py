@@ -84,8 +84,16 @@ def test_frames_pair_by_stamp_and_commands_are_clipped(probe: TopicProbe) -> Non
         depth_mm[0, 0] = 0
         robot.get_frame()  # drain the feeder's frames
         probe.publish_sensors(5.0, rgb=rgb, depth_mm=depth_mm)
-        assert wait_until(lambda: robot._in.frame is not None and robot._in.frame.t == 5.0, 3.0)
-        frame = robot.get_frame()
+        got = []
+
+        def frame_at_5() -> bool:
+            f = robot.get_frame()
+            if f is not None and f.t == pytest.approx(5.0 - robot.clock_offset_s):
+                got.append(f)
+            return bool(got)
+
+        assert wait_until(frame_at_5, 3.0)
+        frame = got[0]
         # wall clock: the mission's clock starts at setup, stamps move with it
         assert robot.clock_offset_s > 1e9 and 0.0 < robot.now() < 5.0
         assert frame is not None and frame.t == pytest.approx(5.0 - robot.clock_offset_s)

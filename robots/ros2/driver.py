@@ -12,7 +12,6 @@ at zero until data are fresh again. ``close()``, an atexit hook and SIGTERM (tur
 from __future__ import annotations
 
 import atexit
-import collections
 import dataclasses
 import math
 import signal
@@ -20,6 +19,7 @@ import threading
 import time
 import weakref
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -27,6 +27,7 @@ import numpy as np
 from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.ros2 import check_domain_id, keep_dds_local
+from robots.ros2.frames import FrameAssembler
 from robots.spec import TurtleBot3Spec
 
 
@@ -76,23 +77,13 @@ class Ros2Config:
     spec: TurtleBot3Spec = field(default_factory=TurtleBot3Spec.burger)
 
 
-class _Latest:
-    """Thread-safe holder of what the callbacks received (and when, on the wall clock)."""
+class _Odom:
+    """The latest odometry and its wall-clock arrival (thread-safe)."""
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
-        self.frame: RgbdFrame | None = None
         self.odom: Odometry | None = None
-        self.intrinsics: CameraIntrinsics | None = None
-        self.colour: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
-        self.depth: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
-        self.labels: collections.deque[tuple[float, Any]] = collections.deque(maxlen=6)
-        self.rx_colour = -math.inf
-        self.rx_depth = -math.inf
-        self.rx_odom = -math.inf
-        self.rx_frame_wall: dict[float, float] = {}
-        self.frames_paired = 0
-        self.frames_returned = 0
+        self.rx = -math.inf
 
 
 _LIVE: weakref.WeakSet[Ros2Robot] = weakref.WeakSet()
@@ -114,7 +105,8 @@ class Ros2Robot(Robot):
         self.spec = self.config.spec
         self.intrinsics = CameraIntrinsics.from_hfov(640, 480, math.radians(69.0))
         """RealSense D435 colour defaults until camera_info arrives (``setup`` waits for it)."""
-        self._in = _Latest()
+        self._frames = FrameAssembler(self.config.pair_tolerance_s, bool(self.config.labels_topic))
+        self._odom = _Odom()
         self._cmd = (0.0, 0.0)
         self._tripped = True
         self._last_zero_wall = -math.inf
@@ -169,12 +161,13 @@ class Ros2Robot(Robot):
         self._node = node
         self._twist_type = TwistStamped if cfg.twist_stamped else Twist
         self._cmd_pub = node.create_publisher(self._twist_type, cfg.cmd_vel_topic, 10)
-        node.create_subscription(Image, cfg.color_topic, self._on_colour, qos_profile_sensor_data)
-        node.create_subscription(Image, cfg.depth_topic, self._on_depth, qos_profile_sensor_data)
+        sensor = qos_profile_sensor_data
+        node.create_subscription(Image, cfg.color_topic, partial(self._on_image, "colour"), sensor)
+        node.create_subscription(Image, cfg.depth_topic, partial(self._on_image, "depth"), sensor)
         node.create_subscription(CameraInfo, cfg.camera_info_topic, self._on_info, 10)
         if cfg.labels_topic:
             node.create_subscription(
-                Image, cfg.labels_topic, self._on_labels, qos_profile_sensor_data
+                Image, cfg.labels_topic, partial(self._on_image, "labels"), sensor
             )
         node.create_subscription(OdometryMsg, cfg.odom_topic, self._on_odom, 20)
         self.inspection = InspectionPublisher(node, cfg.map_frame)
@@ -218,18 +211,18 @@ class Ros2Robot(Robot):
 
         def ready() -> bool:
             return (
-                self._in.intrinsics is not None
-                and self._in.odom is not None
-                and self._in.frame is not None
+                self._frames.intrinsics is not None
+                and self._odom.odom is not None
+                and self._frames.pending()
             )
 
         if not self._wait(ready, cfg.setup_timeout_s):
             missing = [
                 name
                 for name, ok in (
-                    (cfg.camera_info_topic, self._in.intrinsics is not None),
-                    (f"{cfg.color_topic} + {cfg.depth_topic}", self._in.frame is not None),
-                    (cfg.odom_topic, self._in.odom is not None),
+                    (cfg.camera_info_topic, self._frames.intrinsics is not None),
+                    (f"{cfg.color_topic} + {cfg.depth_topic}", self._frames.pending()),
+                    (cfg.odom_topic, self._odom.odom is not None),
                 )
                 if not ok
             ]
@@ -257,91 +250,32 @@ class Ros2Robot(Robot):
         from robots.ros2.convert import camera_info_to_intrinsics
 
         K = camera_info_to_intrinsics(msg, self.intrinsics.depth_scale)
-        with self._in.lock:
-            self._in.intrinsics = K
+        self._frames.set_intrinsics(K)
         self.intrinsics = K
 
-    def _on_colour(self, msg: Any) -> None:
-        from robots.ros2.convert import stamp_to_s
-
-        with self._in.lock:
-            self._in.rx_colour = time.monotonic()
-            self._in.colour.append((stamp_to_s(msg.header.stamp), msg))
-        self._pair()
-
-    def _on_depth(self, msg: Any) -> None:
-        from robots.ros2.convert import stamp_to_s
-
-        with self._in.lock:
-            self._in.rx_depth = time.monotonic()
-            self._in.depth.append((stamp_to_s(msg.header.stamp), msg))
-        self._pair()
-
-    def _on_labels(self, msg: Any) -> None:
-        from robots.ros2.convert import stamp_to_s
-
-        with self._in.lock:
-            self._in.labels.append((stamp_to_s(msg.header.stamp), msg))
-        self._pair()
-
-    def _pair(self) -> None:
-        """Newest colour/depth(/labels) set with matching stamps becomes the pending frame."""
-        from robots.ros2.convert import image_to_depth_m, image_to_labels, image_to_rgb
-
-        tol = self.config.pair_tolerance_s
-        want_labels = bool(self.config.labels_topic)
-        with self._in.lock:
-            best = None
-            for tc, cm in self._in.colour:
-                for td, dm in self._in.depth:
-                    if abs(tc - td) > tol or (best is not None and tc <= best[0]):
-                        continue
-                    lm = None
-                    if want_labels:
-                        lm = next((m for tl, m in self._in.labels if abs(tl - tc) <= tol), None)
-                        if lm is None:
-                            continue
-                    best = (tc, cm, dm, lm)
-            if best is None:
-                return
-            t, cm, dm, lm = best
-            for q in (self._in.colour, self._in.depth, self._in.labels):
-                while q and q[0][0] <= t + tol:
-                    q.popleft()
-            K = self._in.intrinsics
-        if K is None:
-            return
-        rgb, depth = image_to_rgb(cm), image_to_depth_m(dm)
-        labels = image_to_labels(lm) if lm is not None else None
-        if rgb.shape[:2] != depth.shape or rgb.shape[:2] != (K.height, K.width):
+    def _on_image(self, kind: str, msg: Any) -> None:
+        rejected = self._frames.rejected
+        self._frames.add(kind, msg)
+        if self._frames.rejected != rejected:
             self._node.get_logger().warn(
-                f"dropping frame: colour {rgb.shape[:2]}, depth {depth.shape}, "
-                f"camera_info {K.height}x{K.width}",
-                throttle_duration_sec=5.0,
+                f"dropping frame: {self._frames.last_reject}", throttle_duration_sec=5.0
             )
-            return
-        frame = RgbdFrame(t=t, rgb=rgb, depth_m=depth, intrinsics=K, gt_labels=labels)
-        with self._in.lock:
-            self._in.frame = frame
-            self._in.frames_paired += 1
-            self._in.rx_frame_wall[t] = time.time()
-            if len(self._in.rx_frame_wall) > 64:
-                self._in.rx_frame_wall.pop(next(iter(self._in.rx_frame_wall)))
 
     def _on_odom(self, msg: Any) -> None:
         from robots.ros2.convert import odometry_from_msg
 
         odom = odometry_from_msg(msg)
-        with self._in.lock:
-            self._in.odom = odom
-            self._in.rx_odom = time.monotonic()
+        with self._odom.lock:
+            self._odom.odom = odom
+            self._odom.rx = time.monotonic()
 
     # --- watchdog (its own thread, wall clock) -------------------------------------------------
     def data_age_s(self) -> float:
         """Wall-clock age of the stalest of colour, depth and odometry (inf before any)."""
         now = time.monotonic()
-        with self._in.lock:
-            return now - min(self._in.rx_colour, self._in.rx_depth, self._in.rx_odom)
+        with self._odom.lock:
+            odom_age = now - self._odom.rx
+        return max(self._frames.camera_age_s(), odom_age)
 
     def _watchdog(self) -> None:
         period = self.config.watchdog_period_s
@@ -388,10 +322,7 @@ class Ros2Robot(Robot):
             time.sleep(min(0.002, max(dt_s, 0.0005)))
 
     def get_frame(self) -> RgbdFrame | None:
-        with self._in.lock:
-            frame, self._in.frame = self._in.frame, None
-            if frame is not None:
-                self._in.frames_returned += 1
+        frame = self._frames.take()
         if frame is None or self.clock_offset_s == 0.0:
             return frame
         return dataclasses.replace(frame, t=frame.t - self.clock_offset_s)
@@ -399,12 +330,11 @@ class Ros2Robot(Robot):
     def frame_receipt_wall(self, t: float) -> float | None:
         """Wall time (``time.time``) at which the frame ``get_frame()`` gave with time ``t`` was
         complete here."""
-        with self._in.lock:
-            return self._in.rx_frame_wall.get(t + self.clock_offset_s)
+        return self._frames.receipt_wall(t + self.clock_offset_s)
 
     def get_odometry(self) -> Odometry:
-        with self._in.lock:
-            odom = self._in.odom
+        with self._odom.lock:
+            odom = self._odom.odom
         if odom is None:
             return Odometry(self.now(), Pose2D(0.0, 0.0, 0.0), 0.0, 0.0)
         if self.clock_offset_s == 0.0:
@@ -500,8 +430,9 @@ class Ros2Robot(Robot):
     def stats(self) -> dict[str, Any]:
         """Counters for the summary: frames paired/returned, watchdog trips."""
         return {
-            "frames_paired": self._in.frames_paired,
-            "frames_returned": self._in.frames_returned,
+            "frames_paired": self._frames.paired,
+            "frames_returned": self._frames.returned,
+            "frames_rejected": self._frames.rejected,
             "watchdog_trips": self.watchdog_trips,
             "command_timeouts": self.command_timeouts,
             "use_sim_time": bool(self._node and self._node.get_parameter("use_sim_time").value),
