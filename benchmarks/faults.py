@@ -98,18 +98,12 @@ def longest_stall(ticks: Path) -> float:
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One mission under one fault (runs in a worker process)."""
     from executive.runner import MissionConfig, run_mission
-    from sim.faults import apply_to_world, resolve_faults, wrap_with_faults
-    from sim.robot import SimRobot
-    from sim.world import load_world
+    from sim.faults import make_sim_robot
 
     made: list[Any] = []
 
     def factory(cfg: MissionConfig) -> tuple[Any, Any]:
-        world = load_world(cfg.world)
-        spec = resolve_faults(world, job["spec"])
-        world = apply_to_world(world, spec)
-        sim = SimRobot(world, seed=cfg.seed, width=cfg.width, height=cfg.height)
-        robot = wrap_with_faults(sim, spec, seed=cfg.seed)
+        robot, world = make_sim_robot(cfg.world, job["spec"], cfg.seed, cfg.width, cfg.height)
         made.append(robot)
         return robot, world
 

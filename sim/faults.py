@@ -577,3 +577,23 @@ def wrap_with_faults(robot: Robot, spec: FaultSpec, seed: int = 0) -> Robot:
     if not spec.active or (spec.low_texture and replace(spec, low_texture=False) == FaultSpec()):
         return robot
     return FaultyRobot(robot, spec, seed)
+
+
+def make_sim_robot(
+    world: Any,
+    faults: str | Mapping[str, Any] | None = None,
+    seed: int = 0,
+    width: int | None = None,
+    height: int | None = None,
+) -> tuple[Robot, Any]:
+    """``SimRobot`` for ``world`` (a ``World`` or a world name/file) with the world's ``faults:``
+    and ``faults`` (``--faults``; wins) applied: the one call a runner needs for ``--faults``."""
+    from sim.robot import SimRobot
+    from sim.world import load_world
+
+    w = world if hasattr(world, "columns") else load_world(world)
+    base = resolve_faults(w, None)
+    spec = parse_faults(faults, "--faults", base) if faults is not None else base
+    w = apply_to_world(w, spec)
+    sim = SimRobot(w, seed=seed, width=width, height=height)
+    return wrap_with_faults(sim, spec, seed=seed), w

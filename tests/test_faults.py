@@ -276,6 +276,25 @@ def test_kidnap_carries_the_robot_to_a_free_spot_unseen_by_odometry(sim_robot_cl
         robot.close()
 
 
+def test_make_sim_robot_applies_world_and_cli_faults(sim_robot_cls: type) -> None:
+    from sim.faults import make_sim_robot
+
+    robot, world = make_sim_robot(
+        "viaduct_2", "drop=0.5,low_texture=1", seed=2, width=80, height=60
+    )
+    try:
+        assert isinstance(robot, FaultyRobot) and world.low_texture
+        assert robot.fault_spec.drop == 0.5 and robot.intrinsics.width == 80
+        assert robot.start_pose_world.x == pytest.approx(-1.5)  # SimRobot extras pass through
+    finally:
+        robot.close()
+    plain, _ = make_sim_robot("viaduct_2", None, width=80, height=60)
+    try:
+        assert isinstance(plain, sim_robot_cls)
+    finally:
+        plain.close()
+
+
 def test_walker_crosses_ahead_and_never_closes_in_on_the_robot(sim_robot_cls: type) -> None:
     from sim.faults import WALKER_CLEARANCE_M, WALKER_RADIUS_M
 
