@@ -125,39 +125,54 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer frames and a shorter drive")
     ap.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    ap.add_argument("--parts", default="render,rtf,orb", help="subset of render,rtf,orb")
     args = ap.parse_args()
     n_frames = 15 if args.quick else 40
     sim_s = 20.0 if args.quick else 60.0
     load0 = os.getloadavg()[0]
     results: dict = {"cpus": os.cpu_count(), "load_before": load0}
-    poses = survey_poses("viaduct_6", n_frames)
-    results["render"] = [bench_render(w, h, poses) for w, h in ((640, 480), (320, 240))]
-    results["rtf"] = [bench_rtf(w, h, sim_s) for w, h in ((640, 480), (320, 240))]
-    worlds = ("viaduct_6", "skewed_6", "cluttered_6", "lowtexture_6")
-    results["orb"] = [bench_orb(w, (1.0, 2.0, 3.0)) for w in worlds]
+    parts = set(args.parts.split(","))
+    sizes = ((640, 480), (320, 240))
+    if "render" in parts:
+        poses = survey_poses("viaduct_6", n_frames)
+        results["render"] = [bench_render(w, h, poses) for w, h in sizes]
+    if "rtf" in parts:
+        results["rtf"] = [bench_rtf(w, h, sim_s) for w, h in sizes]
+    if "orb" in parts:
+        worlds = ("viaduct_6", "skewed_6", "cluttered_6", "lowtexture_6")
+        results["orb"] = [bench_orb(w, (1.0, 2.0, 3.0)) for w in worlds]
     results["load_after"] = os.getloadavg()[0]
 
     print(
-        f"\n{results['cpus']} CPUs, load average {load0:.1f} before, {results['load_after']:.1f} after\n"
+        f"\n{results['cpus']} CPUs, load average {load0:.1f} before, "
+        f"{results['load_after']:.1f} after\n"
     )
-    print(
-        "| frame | render wall ms (median / p90) | CPU ms | drive at 10 Hz: RTF (sim s / wall s) |"
-    )
-    print("|---|---|---|---|")
-    for r, f in zip(results["render"], results["rtf"]):
+    if "render" in results:
+        print("| frame | render wall ms (median / p90) | CPU ms (all threads) |")
+        print("|---|---|---|")
+        for r in results["render"]:
+            print(
+                f"| {r['width']}x{r['height']} | {r['wall_ms_median']:.1f} / "
+                f"{r['wall_ms_p90']:.1f} | {r['cpu_ms_median']:.1f} |"
+            )
+    if "rtf" in results:
+        print("\n| frame | drive, a frame at 10 Hz: real-time factor (sim s / wall s) |")
+        print("|---|---|")
+        for f in results["rtf"]:
+            print(
+                f"| {f['width']}x{f['height']} | {f['rtf']:.2f}x "
+                f"({f['sim_s']:.0f} / {f['wall_s']:.1f}) |"
+            )
+    if "orb" in results:
         print(
-            f"| {r['width']}x{r['height']} | {r['wall_ms_median']:.1f} / {r['wall_ms_p90']:.1f} | "
-            f"{r['cpu_ms_median']:.1f} | {f['rtf']:.2f}x ({f['sim_s']:.0f} / {f['wall_s']:.1f}) |"
+            "\n| world | views (faces x 1, 2, 3 m) | ORB keypoints on the column, mean (min) | all |"
         )
-    print(
-        "\n| world | views (faces x 1, 2, 3 m) | ORB keypoints on the column, mean (min) | all keypoints |"
-    )
-    print("|---|---|---|---|")
-    for o in results["orb"]:
-        print(
-            f"| {o['world']} | {o['views']} | {o['column_kp_mean']:.0f} ({o['column_kp_min']}) | "
-            f"{o['all_kp_mean']:.0f} |"
-        )
+        print("|---|---|---|---|")
+        for o in results["orb"]:
+            print(
+                f"| {o['world']} | {o['views']} | {o['column_kp_mean']:.0f} "
+                f"({o['column_kp_min']}) | {o['all_kp_mean']:.0f} |"
+            )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
     return 0

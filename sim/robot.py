@@ -110,6 +110,7 @@ class SimRobot(Robot):
         self._next_obstacle = 0
         self._client = pb.connect(pb.DIRECT)
         self._bodies: list[tuple[int, np.ndarray, float]] = []  # (body id, centre xy, radius)
+        self._body_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         for prim in self._base_mesh.primitives:
             self._add_body(prim)
         r = self.spec.footprint_radius_m
@@ -153,6 +154,7 @@ class SimRobot(Robot):
         body = pb.createMultiBody(0.0, shape, -1, list(prim.center), orn, physicsClientId=c)
         radius = 0.5 * math.hypot(prim.size[0], prim.size[1])
         self._bodies.append((body, np.array(prim.center[:2]), radius))
+        self._body_arrays = None
         return body
 
     def _reset_state(self, pose: Pose2D) -> None:
@@ -174,7 +176,14 @@ class SimRobot(Robot):
         """Signed distance (m, < 0 = penetration) to each body within ``CONTACT_RELEASE_M``."""
         r = self.spec.footprint_radius_m
         p = np.array([pose.x, pose.y])
-        near = [b for b, c, rad in self._bodies if np.hypot(*(c - p)) < rad + r + 0.05]
+        if self._body_arrays is None:
+            ids = np.array([b for b, _, _ in self._bodies], np.int64)
+            centres = np.array([c for _, c, _ in self._bodies], np.float64).reshape(-1, 2)
+            reach = np.array([rad for _, _, rad in self._bodies], np.float64)
+            self._body_arrays = (ids, centres, reach)
+        ids, centres, reach = self._body_arrays
+        d2 = ((centres - p) ** 2).sum(axis=1)
+        near = ids[d2 < (reach + r + 0.05) ** 2].tolist()
         if not near:
             return {}
         self._place(pose)
@@ -216,8 +225,8 @@ class SimRobot(Robot):
         cv, cw = self._cmd
         dv = s.max_linear_accel_mps2 * dt
         dw = s.max_angular_accel_radps2 * dt
-        self._v += float(np.clip(cv - self._v, -dv, dv))
-        self._w += float(np.clip(cw - self._w, -dw, dw))
+        self._v += min(max(cv - self._v, -dv), dv)
+        self._w += min(max(cw - self._w, -dw), dw)
         self._n_sub += 1
         if self._n_sub % int(self.options.physics_hz) == 0 and noise.slip_sigma > 0:
             self._slip = max(0.0, self._rng_odom.normal(noise.slip, noise.slip_sigma))
@@ -379,6 +388,7 @@ class SimRobot(Robot):
             physicsClientId=self._client,
         )
         self._bodies = [(b, np.array([x, y]) if b == body else c, r) for b, c, r in self._bodies]
+        self._body_arrays = None
         self._obstacles[obstacle_id] = (cl, body)
         self._mesh_dirty = True
 
@@ -389,6 +399,7 @@ class SimRobot(Robot):
         self._obstacle_mesh.pop(obstacle_id)
         pb.removeBody(body, physicsClientId=self._client)
         self._bodies = [t for t in self._bodies if t[0] != body]
+        self._body_arrays = None
         self._mesh_dirty = True
 
     @staticmethod
