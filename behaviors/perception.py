@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,11 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
             wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
         return False
     t0 = time.perf_counter()
-    track = wm.slam.track(frame, odom.pose)
+    try:
+        track = wm.slam.track(frame, odom.pose)
+    except Exception as exc:  # a bug on one frame must not strand the robot: count it, go on
+        _perception_error(wm, "SLAM", exc, prev_odom, odom)
+        return False
     t1 = time.perf_counter()
     wm.track = track
     state = _state_name(track.state)
@@ -58,7 +63,12 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
             wm.event("tracking", "tracking lost")
     wm.tracking = state
     t2 = time.perf_counter()
-    labels = wm.segmenter.segment(frame)
+    try:
+        labels = wm.segmenter.segment(frame)
+    except Exception as exc:
+        _perception_error(wm, "segmentation", exc, None, odom)
+        return False
+    wm.stats["consecutive_errors"] = 0.0
     wm.stats["slam_ms"] = (t1 - t0) * 1e3
     wm.stats["seg_ms"] = (time.perf_counter() - t2) * 1e3
     wm.frame = frame
@@ -106,12 +116,30 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
     return True
 
 
+def _perception_error(wm: WorldModel, what: str, exc: Exception, prev_odom: Any, odom: Any) -> None:
+    """Record a failed perception call; the frame counts as a tracking failure."""
+    n = wm.stats.get("perception_errors", 0.0) + 1
+    wm.stats["perception_errors"] = n
+    wm.stats["consecutive_errors"] = wm.stats.get("consecutive_errors", 0.0) + 1
+    if n == 1 or n % 50 == 0:
+        wm.event("error", f"{what} raised {type(exc).__name__}: {exc} ({int(n)} so far)")
+    if prev_odom is not None:
+        wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
+    if wm.tracking != "LOST":
+        wm.lost_since_s = wm.now()
+        wm.event("tracking", "tracking lost")
+    wm.tracking = "LOST"
+
+
 class Perceive(MissionBehaviour):
     """Runs the perception pipeline on the newest frame; at most once per tick, whatever the
     number of Perceive nodes in the tree. Always SUCCESS (tracking is judged by IsTrackingOk)."""
 
     INPUT_PORTS = {
-        "frame_period_s": port(float, 0.0, "process a frame at most this often (0: every tick)")
+        "frame_period_s": port(float, 0.0, "process a frame at most this often (0: every tick)"),
+        "max_errors": port(
+            int, 50, "FAILURE after this many frames in a row whose SLAM or segmentation raised"
+        ),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -125,6 +153,10 @@ class Perceive(MissionBehaviour):
             return Status.SUCCESS
         wm.stats["perceived_tick"] = float(wm.tick_index)
         perceive_step(wm, self.inp("frame_period_s"))
+        if wm.stats.get("consecutive_errors", 0.0) >= self.inp("max_errors"):
+            self.feedback_message = "perception keeps failing (see the timeline)"
+            wm.robot.stop()
+            return Status.FAILURE
         return Status.SUCCESS
 
 

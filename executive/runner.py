@@ -493,6 +493,7 @@ def _finish(
         summary["faces_done"] = [list(k) for k in sorted(wm.faces_done)]
         summary["faces_with_images"] = [list(k) for k in faces]
         summary["nav_failures"] = wm.nav_failures
+        summary["perception_errors"] = int(wm.stats.get("perception_errors", 0))
         summary["ticks"] = wm.tick_index
         summary["timeline"] = [asdict(e) for e in wm.timeline]
         summary["path"] = [

@@ -100,3 +100,21 @@ def test_frame_period_skips_frames_and_dead_reckons_between() -> None:
     tick_until(node, lambda: wm.tick_index >= 10, max_ticks=10)
     assert wm.slam.calls == 4  # t = 0, 0.3, 0.6, 0.9
     assert wm.pose.x == pytest.approx(0.09, abs=1e-9)  # 9 steps of 0.01 m, odometry in between
+
+
+def test_a_raising_slam_counts_as_tracking_loss_then_fails_the_node() -> None:
+    wm = make_world()
+
+    def broken(frame, odom=None):
+        raise IndexError("boolean index did not match")
+
+    wm.slam.track = broken  # type: ignore[method-assign]
+    node = build(Perceive, max_errors=5)
+    statuses = []
+    for _ in range(5):
+        wm.tick_index += 1
+        node.tick_once()
+        statuses.append(node.status)
+    assert statuses == [Status.SUCCESS] * 4 + [Status.FAILURE]
+    assert wm.tracking == "LOST" and wm.stats["perception_errors"] == 5
+    assert wm.timeline[0].text.startswith("SLAM raised IndexError")
