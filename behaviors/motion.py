@@ -164,15 +164,17 @@ class AlignToFace(MissionBehaviour):
 
 class AdvanceUntilColumnFound(MissionBehaviour):
     """The paper's initialisation: drive straight ahead until the map holds a column. Beyond
-    the paper: after ``max_distance_m`` (or an obstacle ahead) turn a full circle to search,
-    then go on; FAILURE after ``max_searches`` circles without a column."""
+    the paper: after ``max_distance_m`` (or an obstacle ahead) look around — turn
+    ``search_sweep_deg`` to the left, as far to the right, and back (180: a full circle) — then
+    go on; FAILURE after ``max_searches`` searches without a column."""
 
     INPUT_PORTS = {
         "speed_mps": port(float, 0.15, "forward speed"),
-        "max_distance_m": port(float, 4.0, "straight distance before a search circle"),
+        "max_distance_m": port(float, 2.0, "straight distance before a search"),
         "stop_distance_m": port(float, 0.7, "nearest obstacle allowed ahead (depth)"),
         "search_w_radps": port(float, 0.4, "turning speed while searching"),
-        "max_searches": port(int, 3, "search circles before giving up"),
+        "search_sweep_deg": port(float, 90.0, "look this far left and right (180: full circle)"),
+        "max_searches": port(int, 4, "searches before giving up"),
         "min_columns": port(int, 1, "columns that end the advance"),
     }
     OUTPUT_PORTS: dict = {}
@@ -182,8 +184,18 @@ class AdvanceUntilColumnFound(MissionBehaviour):
         self._phase = "advance"
         self._searches = 0
         self._start = wm.robot.get_odometry().pose
-        self._last_yaw = self._start.yaw
+        self._targets: list[float] = []
+        self._yaw0 = self._start.yaw
         self._turned = 0.0
+        self._last_yaw = self._start.yaw
+
+    def _begin_search(self, yaw: float) -> None:
+        sweep = math.radians(self.inp("search_sweep_deg"))
+        self._yaw0, self._last_yaw, self._turned = yaw, yaw, 0.0
+        self._full = sweep >= math.pi - 1e-6
+        self._targets = [] if self._full else [sweep, -sweep, 0.0]
+        self._phase = "search"
+        self.wm.event("explore", "searching for columns")
 
     def update(self) -> Status:
         wm = self.wm
@@ -201,20 +213,34 @@ class AdvanceUntilColumnFound(MissionBehaviour):
                 wm.robot.stop()
                 self.feedback_message = "no column found"
                 return Status.FAILURE
-            self._phase = "search"
-            self._turned = 0.0
+            self._begin_search(odom.yaw)
+        w_max = self.inp("search_w_radps")
+        if self._phase == "search":
+            self._turned += abs(wrap_angle(odom.yaw - self._last_yaw))
             self._last_yaw = odom.yaw
-            wm.event("explore", "searching for columns")
-        # search: turn a full circle, then advance again (once the way ahead is clear)
-        self._turned += abs(wrap_angle(odom.yaw - self._last_yaw))
-        self._last_yaw = odom.yaw
-        if self._turned >= 2.0 * math.pi and clear:
+            if self._full:
+                done = self._turned >= 2.0 * math.pi
+                w = w_max
+            else:
+                err = wrap_angle(self._yaw0 + self._targets[0] - odom.yaw)
+                if abs(err) < 0.05:
+                    self._targets.pop(0)
+                done = not self._targets
+                w = 0.0 if done else float(np.clip(2.0 * err, -w_max, w_max))
+                if not done and abs(w) < 0.1:
+                    w = math.copysign(0.1, err)
+            if not done:
+                wm.robot.drive(0.0, w)
+                return Status.RUNNING
             self._searches += 1
-            self._phase = "advance"
-            self._start = odom
-            wm.robot.drive(self.inp("speed_mps"), 0.0)
+            self._phase = "clear"
+        # after a search: turn left until the way ahead is clear, then advance again
+        if not clear:
+            wm.robot.drive(0.0, w_max)
             return Status.RUNNING
-        wm.robot.drive(0.0, self.inp("search_w_radps"))
+        self._phase = "advance"
+        self._start = odom
+        wm.robot.drive(self.inp("speed_mps"), 0.0)
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:

@@ -110,11 +110,38 @@ def test_advance_turns_a_search_circle_after_max_distance_then_gives_up() -> Non
         max_distance_m=0.5,
         max_searches=1,
         search_w_radps=1.0,
+        search_sweep_deg=180.0,
     )
     tick_until(_with_perceive(adv), status_is(adv, Status.FAILURE), max_ticks=200)
     turned = [w for _, v, w in wm.robot.drive_log if v == 0.0 and w > 0]
     assert len(turned) * 0.1 * 1.0 >= 2 * math.pi - 0.1  # one full circle of search
     assert wm.robot.true_pose.x == pytest.approx(1.0, abs=0.21)  # 0.5 m, circle, 0.5 m
+
+
+def test_advance_looks_left_and_right_then_goes_on() -> None:
+    wm = make_world(columns=[], wall_depth_m=5.0)
+    adv = build(
+        AdvanceUntilColumnFound,
+        speed_mps=0.2,
+        max_distance_m=0.4,
+        max_searches=1,
+        search_w_radps=0.5,
+        search_sweep_deg=90.0,
+    )
+    yaws = []
+    tree = _with_perceive(adv)
+    for _ in range(200):
+        wm.tick_index += 1
+        tree.tick_once()
+        yaws.append(wm.robot.true_pose.yaw)
+        if adv.status == Status.FAILURE:
+            break
+        wm.robot.step(0.1)
+    assert adv.status == Status.FAILURE
+    assert max(yaws) == pytest.approx(math.pi / 2, abs=0.06) and min(yaws) == pytest.approx(
+        -math.pi / 2, abs=0.06
+    )
+    assert abs(yaws[-1]) < 0.06 and wm.robot.true_pose.x == pytest.approx(0.8, abs=0.1)
 
 
 def test_advance_does_not_drive_into_an_obstacle_ahead() -> None:

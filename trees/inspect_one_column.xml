@@ -12,7 +12,7 @@
         <SubTree ID="TrackingRecovery" name="RecoverTracking"/>
       </RecoveryNode>
       <Sequence name="Inspect">
-        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.15" max_distance_m="4.0"/>
+        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.15" max_distance_m="2.0" search_sweep_deg="90"/>
         <Fallback name="UntilDone">
           <Repeat name="EachFace" num_cycles="-1">
             <Sequence name="NextFace">

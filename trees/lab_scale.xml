@@ -12,7 +12,7 @@
         <SubTree ID="TrackingRecovery" name="RecoverTracking"/>
       </RecoveryNode>
       <Sequence name="Inspect">
-        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.08" max_distance_m="1.5" stop_distance_m="0.35"/>
+        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.08" max_distance_m="0.7" stop_distance_m="0.35"/>
         <Fallback name="UntilDone">
           <Repeat name="Campaign" num_cycles="-1">
             <Sequence name="InspectAndExplore">
