@@ -162,3 +162,43 @@ def test_gap_the_local_planner_refuses_is_not_planned_through():
     res = drive(UnicycleSim(LIM, np.zeros(3), wall), Navigator(LIM, fine), goal, 90.0, bounds)
     assert res.status.state == "succeeded", (res.status.reason, res.failures)
     assert res.failures == [] and res.collisions == 0
+
+
+def test_goal_behind_a_column_on_a_noisy_point_grid_rebuilt_at_2hz():
+    """Mission-like: the grid comes from noisy SLAM-like points (column faces, floor, soffit and
+    stray outliers) through the incremental GridBuilder with the trajectory cleared, rebuilt at
+    2 Hz as the mission does; the true obstacle (for collisions) is the 1 m column."""
+    from mapping.grid import GridBuilder, GridParams
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    s, side = rng.uniform(-0.5, 0.5, n), rng.integers(0, 4, n)
+    fx = np.where(side == 0, 0.5, np.where(side == 2, -0.5, s))
+    fy = np.where(side == 1, 0.5, np.where(side == 3, -0.5, s))
+    column = np.c_[2.5 + fx, fy, rng.uniform(0, 3.5, n)] + rng.normal(0, 0.01, (n, 3))
+    floor = np.c_[rng.uniform(-1, 5, 3000), rng.uniform(-2, 2, 3000), rng.normal(0, 0.01, 3000)]
+    soffit = np.c_[rng.uniform(-1, 5, 2000), rng.uniform(-2, 2, 2000), np.full(2000, 4.0)]
+    stray = np.c_[rng.uniform(0, 4, 15), rng.uniform(-1.5, 1.5, 15), rng.uniform(0.1, 1.5, 15)]
+    stray = stray[np.hypot(stray[:, 0] - 3.6, stray[:, 1]) > 0.4]  # not on the goal itself
+    pts = np.vstack([column, floor, soffit, stray])
+    builder = GridBuilder(GridParams(), LIM.radius_m, extent=(-10, -10, 10, 10))
+    sim = UnicycleSim(LIM, np.zeros(3), [BoxObstacle((2.5, 0.0), (1.0, 1.0))])
+    nav = Navigator(LIM)
+    goal = (3.6, 0.0, math.pi)
+    nav.set_goal(goal, XY_TOL, YAW_TOL)
+    traj = [sim.pose[:2].copy()]
+    st, k = None, 0
+    while sim.t < 90.0:
+        if k % 5 == 0:
+            grid = builder.build(pts, [], free_xy=np.asarray(traj), free_radius_m=LIM.radius_m)
+        k += 1
+        st = nav.update(sim.t, tuple(sim.pose), sim.velocity(), grid)
+        if st.state != "running":
+            break
+        sim.step(st.v, st.w, 0.1)
+        traj.append(sim.pose[:2].copy())
+    assert st is not None and st.state == "succeeded", st and st.reason
+    assert math.hypot(sim.pose[0] - goal[0], sim.pose[1] - goal[1]) <= XY_TOL
+    assert yaw_error(sim.pose[2], goal[2]) <= YAW_TOL
+    assert sim.collisions == 0
+    assert builder.full_rebuilds <= 3  # the rest were incremental updates

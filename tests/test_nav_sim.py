@@ -11,6 +11,7 @@ from navigation.navigator import Navigator
 pytest.importorskip("pybullet")
 
 
+@pytest.mark.slow
 def test_simrobot_reaches_the_face_goal_behind_a_column_without_collision():
     from sim.robot import SimRobot
     from sim.world import load_world, true_face_goals
