@@ -16,13 +16,36 @@ import numpy as np
 import yaml
 
 from perception.labels import LABEL_NAMES, Label
+from sim.geometry import circle_polygon, point_in_polygon, polygons_overlap, rect_corners
+from sim.yaml_nodes import WorldError, _Ctx, _kind, _Map
+
+__all__ = [
+    "WORLDS_DIR",
+    "WorldError",
+    "World",
+    "Deck",
+    "Beam",
+    "Column",
+    "Clutter",
+    "RobotStart",
+    "CameraConfig",
+    "TrueGoal",
+    "load_world",
+    "parse_world",
+    "resolve_world_path",
+    "column_faces",
+    "true_face_goals",
+    "column_footprint",
+    "clutter_footprint",
+    "deck_footprint",
+    "rect_corners",
+    "circle_polygon",
+    "polygons_overlap",
+    "point_in_polygon",
+]
 
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
 """Where the shipped worlds live; ``load_world("viaduct_6")`` resolves here."""
-
-
-class WorldError(ValueError):
-    """An invalid world file; the message is ``file:line: key: reason``."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -134,42 +157,6 @@ class TrueGoal:
 # geometry helpers
 
 
-def rect_corners(x: float, y: float, sx: float, sy: float, yaw_rad: float) -> np.ndarray:
-    """(4, 2) corners, counter-clockwise, of a rectangle of extents (sx, sy) at (x, y), yawed."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64) * [sx / 2, sy / 2]
-    R = np.array([[c, -s], [s, c]])
-    return local @ R.T + [x, y]
-
-
-def circle_polygon(x: float, y: float, r: float, n: int = 24) -> np.ndarray:
-    """(n, 2) polygon circumscribing a circle of radius ``r`` (conservative for overlaps)."""
-    a = np.arange(n) * 2 * math.pi / n
-    rr = r / math.cos(math.pi / n)
-    return np.stack([x + rr * np.cos(a), y + rr * np.sin(a)], axis=-1)
-
-
-def polygons_overlap(a: np.ndarray, b: np.ndarray, tol_m: float = 1e-6) -> bool:
-    """Separating-axis test for two convex polygons (N, 2), (M, 2); touching is not overlap."""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=-1)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12
-        pa, pb = a @ normals.T, b @ normals.T
-        if np.any((pa.max(0) <= pb.min(0) + tol_m) | (pb.max(0) <= pa.min(0) + tol_m)):
-            return False
-    return True
-
-
-def point_in_polygon(p: np.ndarray, poly: np.ndarray, tol_m: float = 1e-6) -> bool:
-    """Whether a point lies inside a convex counter-clockwise polygon (with tolerance)."""
-    edges = np.roll(poly, -1, axis=0) - poly
-    rel = p - poly
-    cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
-    lengths = np.linalg.norm(edges, axis=1)
-    return bool(np.all(cross >= -tol_m * lengths))
-
-
 def column_footprint(col: Column) -> np.ndarray:
     return rect_corners(col.x, col.y, col.width, col.depth, col.yaw_rad)
 
@@ -210,129 +197,6 @@ def true_face_goals(world: World, standoff_m: float) -> list[TrueGoal]:
 
 # ---------------------------------------------------------------------------------------------
 # parsing with line numbers
-
-
-class _Ctx:
-    """A YAML node plus where it came from, for error messages."""
-
-    def __init__(self, node: yaml.Node, file: str, key: str) -> None:
-        self.node, self.file, self.key = node, file, key
-
-    @property
-    def line(self) -> int:
-        return self.node.start_mark.line + 1
-
-    def error(self, reason: str) -> WorldError:
-        return WorldError(f"{self.file}:{self.line}: {self.key or '<top>'}: {reason}")
-
-
-def _kind(node: yaml.Node) -> str:
-    if isinstance(node, yaml.MappingNode):
-        return "a mapping"
-    if isinstance(node, yaml.SequenceNode):
-        return "a list"
-    tag = node.tag.rsplit(":", 1)[-1]
-    return {"str": "a string", "int": "an integer", "float": "a number", "bool": "a boolean"}.get(
-        tag, tag
-    )
-
-
-class _Map:
-    """A YAML mapping whose keys are checked against the allowed set."""
-
-    def __init__(self, ctx: _Ctx, allowed: tuple[str, ...]) -> None:
-        if not isinstance(ctx.node, yaml.MappingNode):
-            raise ctx.error(f"expected a mapping, got {_kind(ctx.node)}")
-        self.ctx = ctx
-        self.items: dict[str, yaml.Node] = {}
-        for knode, vnode in ctx.node.value:
-            key = str(knode.value)
-            path = f"{ctx.key}.{key}" if ctx.key else key
-            if key not in allowed:
-                raise WorldError(
-                    f"{ctx.file}:{knode.start_mark.line + 1}: {path}: unknown key "
-                    f"(expected one of {', '.join(allowed)})"
-                )
-            if key in self.items:
-                raise WorldError(f"{ctx.file}:{knode.start_mark.line + 1}: {path}: duplicate key")
-            self.items[key] = vnode
-
-    def sub(self, key: str) -> _Ctx:
-        path = f"{self.ctx.key}.{key}" if self.ctx.key else key
-        return _Ctx(self.items[key], self.ctx.file, path)
-
-    def has(self, key: str) -> bool:
-        return key in self.items
-
-    def missing(self, key: str) -> WorldError:
-        path = f"{self.ctx.key}.{key}" if self.ctx.key else key
-        return WorldError(f"{self.ctx.file}:{self.ctx.line}: {path}: required key is missing")
-
-    def number(
-        self, key: str, default: float | None = None, *, positive: bool = False, minimum=None
-    ) -> float:
-        if key not in self.items:
-            if default is None:
-                raise self.missing(key)
-            return float(default)
-        c = self.sub(key)
-        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag not in (
-            "tag:yaml.org,2002:int",
-            "tag:yaml.org,2002:float",
-        ):
-            raise c.error(f"expected a number, got {_kind(c.node)} {_show(c.node)}")
-        value = float(yaml.safe_load(c.node.value))
-        if not math.isfinite(value):
-            raise c.error(f"expected a finite number, got {c.node.value}")
-        if positive and value <= 0:
-            raise c.error(f"must be > 0, got {c.node.value}")
-        if minimum is not None and value < minimum:
-            raise c.error(f"must be >= {minimum}, got {c.node.value}")
-        return value
-
-    def integer(self, key: str, default: int) -> int:
-        if key not in self.items:
-            return default
-        c = self.sub(key)
-        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag != "tag:yaml.org,2002:int":
-            raise c.error(f"expected an integer, got {_kind(c.node)} {_show(c.node)}")
-        return int(yaml.safe_load(c.node.value))
-
-    def boolean(self, key: str, default: bool) -> bool:
-        if key not in self.items:
-            return default
-        c = self.sub(key)
-        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag != "tag:yaml.org,2002:bool":
-            raise c.error(f"expected true or false, got {_kind(c.node)} {_show(c.node)}")
-        return bool(yaml.safe_load(c.node.value))
-
-    def string(self, key: str, default: str | None = None) -> str:
-        if key not in self.items:
-            if default is None:
-                raise self.missing(key)
-            return default
-        c = self.sub(key)
-        if not isinstance(c.node, yaml.ScalarNode) or c.node.tag not in (
-            "tag:yaml.org,2002:str",
-            "tag:yaml.org,2002:int",
-        ):
-            raise c.error(f"expected a string, got {_kind(c.node)} {_show(c.node)}")
-        return str(c.node.value)
-
-    def seq(self, key: str) -> list[_Ctx]:
-        if key not in self.items:
-            return []
-        c = self.sub(key)
-        if isinstance(c.node, yaml.ScalarNode) and c.node.tag == "tag:yaml.org,2002:null":
-            return []
-        if not isinstance(c.node, yaml.SequenceNode):
-            raise c.error(f"expected a list, got {_kind(c.node)}")
-        return [_Ctx(n, c.file, f"{c.key}[{i}]") for i, n in enumerate(c.node.value)]
-
-
-def _show(node: yaml.Node) -> str:
-    return repr(node.value) if isinstance(node, yaml.ScalarNode) else ""
-
 
 _TOP = ("name", "seed", "bridge", "clutter", "robot", "camera", "low_texture", "faults")
 _BRIDGE = ("deck", "beams", "columns", "rails")
