@@ -388,11 +388,18 @@ def _with_costs(
 ) -> OccupancyGrid:
     occupied = occupancy == OCCUPIED
     cap_cells = int(np.ceil(max(p.clearance_cap_m, robot_radius_m + p.inflation_m) / res)) + 1
-    if occupied.any():
-        dist = capped_distance_cells(occupied, cap_cells)
-        clearance = np.maximum(dist * np.float32(res) - np.float32(0.5 * res), np.float32(0.0))
-    else:
-        clearance = np.full(occupancy.shape, np.float32(cap_cells * res))
+    rows = np.nonzero(occupied.any(axis=1))[0]
+    clearance = np.full(occupancy.shape, np.float32(cap_cells * res - 0.5 * res))
+    if rows.size:
+        # beyond ``cap`` cells of the occupied cells' bounding box every distance is capped
+        cols = np.nonzero(occupied.any(axis=0))[0]
+        h, w = occupied.shape
+        i0, i1 = max(rows[0] - cap_cells, 0), min(rows[-1] + cap_cells + 1, h)
+        j0, j1 = max(cols[0] - cap_cells, 0), min(cols[-1] + cap_cells + 1, w)
+        dist = capped_distance_cells(occupied[i0:i1, j0:j1], cap_cells)
+        clearance[i0:i1, j0:j1] = np.maximum(
+            dist * np.float32(res) - np.float32(0.5 * res), np.float32(0.0)
+        )
     cost = _cost_layer(clearance, occupancy, p, robot_radius_m)
     return OccupancyGrid(
         origin_xy=origin,
