@@ -1,0 +1,91 @@
+"""Textures (tiling, scale, low-texture variant), baked light and the ray-cast camera."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from perception.camera import CameraIntrinsics
+from perception.labels import Label
+from robots.port import Pose2D
+from robots.spec import CameraMount
+from sim.lighting import EXPOSURE
+from sim.render import RaycastRenderer
+from sim.scene import build_scene_cached
+from sim.textures import MATERIAL_INDEX, TILE, build_atlas
+from sim.world import load_world
+
+
+def _tile(atlas, name: str, level: int = 0) -> np.ndarray:
+    mi = MATERIAL_INDEX[name]
+    size = TILE >> level
+    start = atlas.offsets[mi, level]
+    flat = atlas.texels[start : start + size * size].view(np.uint8).reshape(size, size, 4)
+    return flat[..., :3].astype(np.float64)
+
+
+def test_atlas_deterministic_and_tileable() -> None:
+    a, b = build_atlas(0), build_atlas(0)
+    assert a is b  # cached per seed
+    other = build_atlas(1)
+    assert not np.array_equal(_tile(a, "concrete"), _tile(other, "concrete"))
+    t = _tile(a, "concrete").mean(-1)
+    # seamless: the jump across the wrap is like the jump between any neighbouring columns
+    wrap = np.abs(t[:, 0] - t[:, -1]).mean()
+    inner = np.abs(np.diff(t, axis=1)).mean()
+    assert wrap < 2.0 * inner
+
+
+def test_low_texture_concrete_is_nearly_uniform() -> None:
+    a = build_atlas(0)
+    normal = _tile(a, "concrete").mean(-1)
+    low = _tile(a, "concrete_low").mean(-1)
+    assert low.std() < 0.25 * normal.std()
+    # fine detail (texel-to-texel) is what ORB sees
+    assert np.abs(np.diff(low, axis=1)).mean() < 0.2 * np.abs(np.diff(normal, axis=1)).mean()
+
+
+def test_mip_levels_halve() -> None:
+    a = build_atlas(0)
+    l0, l1 = _tile(a, "asphalt", 0), _tile(a, "asphalt", 1)
+    assert l1.shape[0] == l0.shape[0] // 2
+    np.testing.assert_allclose(l1.mean(), l0.mean(), atol=1.0)
+    assert l1.std() < l0.std()
+
+
+def test_ground_is_darker_under_the_deck() -> None:
+    mesh = build_scene_cached(load_world("viaduct_2"))
+    gl = mesh.ground_light
+    assert gl is not None
+
+    def light_at(x: float, y: float) -> float:
+        j = int(round((x - gl.origin_xy[0]) / gl.res_m))
+        i = int(round((y - gl.origin_xy[1]) / gl.res_m))
+        return float(gl.light[i, j])
+
+    under, open_ = light_at(0.0, 0.0), light_at(0.0, -12.0)
+    assert under < 0.7 * open_
+    assert open_ > EXPOSURE  # open sky and sun
+
+
+def test_renderer_scale_texture_and_labels() -> None:
+    """A 1 m wide face seen from 1.5 m covers fx * 1 / 1.5 pixels; labels match the geometry."""
+    world = load_world("viaduct_2")
+    K = CameraIntrinsics.from_hfov(128, 96, math.radians(60))
+    r = RaycastRenderer(build_scene_cached(world), build_atlas(world.seed), K, threads=2)
+    try:
+        col = world.columns[0]  # C1 at (3, -2.5), 1 x 1 m; look at its -x face (x = 2.5)
+        T = Pose2D(col.x - 0.5 - 1.5, col.y, 0.0).T() @ CameraMount(x_m=0.0).T_base_cam()
+        rgb, depth, labels = r.render(T)
+        row = labels[48]
+        width_px = int((row == Label.COLUMN).sum())
+        assert width_px == pytest.approx(K.fx / 1.5, abs=2)
+        np.testing.assert_allclose(depth[48][row == Label.COLUMN], 1.5, atol=1e-4)
+        assert rgb[labels == Label.COLUMN].std() > 5  # textured, not flat
+        r.threads = 1
+        rgb1, depth1, labels1 = r.render(T)
+        assert np.array_equal(rgb, rgb1) and np.array_equal(depth, depth1)
+    finally:
+        r.close()
