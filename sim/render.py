@@ -54,6 +54,7 @@ class RaycastRenderer:
         self.dirs_cam = np.stack(
             [(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], axis=-1
         ).reshape(-1, 3)
+        self._inv_norm = (1.0 / np.linalg.norm(self.dirs_cam, axis=1)).astype(np.float32)
         self._rays = np.empty((K.width * K.height, 6), np.float32)
         self.rebuild(mesh)
 
@@ -90,7 +91,7 @@ class RaycastRenderer:
         tv = (np.einsum("tcj,tj->tc", v, ax[:, 4:7]) + ax[:, 7:8]) * tpm[:, None] + TEXEL_BIAS
         light = mesh.corner_light[keep].astype(np.float64)
         attr = np.stack([tu, tv, light], -1)  # (T, corner, attr)
-        table = np.zeros((T + 2, 12), np.float64)
+        table = np.zeros((T + 2, 14), np.float64)
         table[:T, 0:3] = attr[:, 0]
         table[:T, 3:6] = attr[:, 1] - attr[:, 0]
         table[:T, 6:9] = attr[:, 2] - attr[:, 0]
@@ -100,6 +101,10 @@ class RaycastRenderer:
         self.ground_tpm = float(self.atlas.texels_per_m[ground_mat])
         table[T + 1, 9] = self.ground_tpm / self.K.fx / MIP_BIAS
         table[T + 1, 10] = ground_mat * LEVELS
+        # unit normals, for the slant of the surface in the pixel footprint
+        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        table[:T, 11:14] = n / (np.linalg.norm(n, axis=1, keepdims=True) + 1e-12)
+        table[T + 1, 13] = 1.0
         self.table = np.ascontiguousarray(table.astype(np.float32))
         self._off = self.atlas.offsets.ravel().astype(np.int32)
         gl = mesh.ground_light
@@ -208,8 +213,13 @@ class RaycastRenderer:
             my = ((py - np.float32(gl.origin_xy[1])) * inv).reshape(shape2d)
             glight = cv2.remap(gl.light, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             lt = np.where(ground, glight.reshape(n), lt)
-        # mip level from the pixel footprint: frexp's exponent of depth * tpm / fx / bias
-        _, lvl = np.frexp(np.clip(t * G[:, 9], 0.5, 2.0 ** (LEVELS - 1) - 1e-3))
+        # mip level from the pixel footprint: frexp's exponent of depth * tpm / fx / bias ...
+        # ... grown by 1/sqrt(cos) of the viewing angle: between the footprint's two axes, so
+        # grazing views (the floor ahead) neither shimmer nor blur away
+        dn = np.abs(d[:, 0] * G[:, 11] + d[:, 1] * G[:, 12] + d[:, 2] * G[:, 13])
+        cos = np.maximum(dn * self._inv_norm[a:b], np.float32(0.02))
+        foot = t * G[:, 9] / np.sqrt(cos)
+        _, lvl = np.frexp(np.clip(foot, 0.5, 2.0 ** (LEVELS - 1) - 1e-3))
         iu = tu.astype(np.int32) >> lvl
         iv = tv.astype(np.int32) >> lvl
         mask = np.int32(TILE - 1) >> lvl
