@@ -394,6 +394,7 @@ def run_sim(args: argparse.Namespace) -> dict:
                 "path_done": f"{follower.index}/{len(follower.waypoints)}",
                 **ev.row(),
                 **timing_row(np.array(wall) * 1e3, np.array(cpu) * 1e3),
+                "map_events": [e for e in mapper.map.events if e[0] != "added"],
                 "boxes_world": [
                     {
                         "center": [round(float(v), 3) for v in b.center_xy],

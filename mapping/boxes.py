@@ -129,6 +129,8 @@ class BoxParams:
     """Neighbours kept at most inside the radius (the nearest ones)."""
     radius_min_nn: int = 8
     """Neighbours used at least, inside the radius or not."""
+    normal_z_scale: float = 0.25
+    """Vertical distances count this much when neighbours are searched (vertical faces)."""
     radius_switch_points: int = 200
     """Instances with more points than this use the radius neighbourhood (paper: 200)."""
     max_fit_points: int = 800
@@ -176,15 +178,18 @@ def estimate_normals(
     centers = points if query is None else points[query]
     if n < 3:
         return np.full((len(centers), 3), np.nan)
-    tree = tree if tree is not None else cKDTree(points)
+    # Neighbours are searched with z squeezed: on a vertical face they then come from a
+    # narrower horizontal span, so fewer neighbourhoods straddle a corner.
+    squeeze = np.array([1.0, 1.0, params.normal_z_scale])
+    tree = tree if tree is not None else cKDTree(points * squeeze)
     if n <= params.radius_switch_points:
         k = min(params.knn_k, n)
-        dist, idx = tree.query(centers, k=k)
+        dist, idx = tree.query(centers * squeeze, k=k)
         valid = np.isfinite(dist)
     else:
         # Radius neighbourhood, but never fewer than radius_min_nn neighbours (sparse SLAM maps).
         k = min(params.radius_max_nn, n)
-        dist, idx = tree.query(centers, k=k)
+        dist, idx = tree.query(centers * squeeze, k=k)
         valid = (dist <= params.radius_m) | (np.arange(k) < params.radius_min_nn)[None, :]
     w = valid.astype(float)
     count = w.sum(axis=1)
@@ -252,8 +257,7 @@ def fit_box(
         # Normals at a subsample only; every point takes the normal of its nearest sample.
         step = len(pts) / params.max_normal_points
         sample = (np.arange(params.max_normal_points) * step).astype(int)
-        tree = cKDTree(pts)
-        normals = estimate_normals(pts, params, query=sample, tree=tree)
+        normals = estimate_normals(pts, params, query=sample)
         _, nearest = cKDTree(pts[sample]).query(pts)
         normals = normals[nearest]
     else:

@@ -4,6 +4,7 @@ The paper clusters the column points with OPTICS (core distance 0.05 m, reachabi
 scikit-learn's ``OPTICS`` has no core-distance parameter: a point's core distance is the distance
 to its ``min_samples``-th neighbour. The two numbers are realised as follows:
 
+- vertical distances are scaled by ``z_scale`` (columns are vertical, see the field);
 - the points are voxel-downsampled at ``core_distance_m`` (0.05 m) first, so a point on a densely
   mapped surface has its neighbours at the core distance, and dense patches do not outweigh sparse
   ones; ``min_samples`` voxels within the reachability make a core point;
@@ -35,8 +36,13 @@ class InstanceParams:
     """Paper's OPTICS core distance; used as the voxel pitch of the downsampling."""
     reachability_m: float = 0.25
     """Paper's OPTICS reachability: points closer than this chain into one instance."""
-    min_samples: int = 5
+    min_samples: int = 4
     """Voxels (the point itself included) within the reachability that make a core point."""
+    z_scale: float = 0.25
+    """Vertical distances count this much (columns are vertical). SLAM points on weakly
+    textured faces are sparse: at 15 points/m^2 a face has about 3 neighbours within 0.25 m,
+    below the ~4.5 that continuum percolation needs, and shatters into fragments; squeezing z
+    by 4 gives 12, while points at clearly different heights stay apart."""
     min_cluster_voxels: int = 15
     """Smaller clusters are dropped as noise."""
     method: Literal["dbscan", "optics"] = "dbscan"
@@ -69,7 +75,8 @@ def cluster_points(xyz: np.ndarray, params: InstanceParams | None = None) -> np.
     finite = np.all(np.isfinite(xyz), axis=1)
     if finite.sum() < p.min_samples:
         return labels
-    vox, inverse = voxel_downsample(xyz[finite], p.core_distance_m)
+    scaled = xyz[finite] * np.array([1.0, 1.0, p.z_scale])
+    vox, inverse = voxel_downsample(scaled, p.core_distance_m)
     if len(vox) < p.min_samples:
         return labels
     if p.method == "optics":

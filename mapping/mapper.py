@@ -299,7 +299,7 @@ class ColumnMapper:
                 continue
             self._missing[e.id] = self._missing.get(e.id, 0) + 1
             if self._missing[e.id] >= self.params.drop_after_refreshes and not e.faces_done:
-                self.map.remove(e.id)
+                self.map.remove(e.id, "no points left")
                 self._missing.pop(e.id)
                 self._fit_n.pop(e.id, None)
                 changed = True

@@ -111,6 +111,12 @@ class ParametricMap:
     def __init__(self, params: MapParams | None = None) -> None:
         self.params = params or MapParams()
         self._entries: dict[int, ColumnEntry] = {}
+        self.events: list[tuple[str, int, str]] = []
+        """(event, column id, detail) of every change, oldest first (the last 1000)."""
+
+    def _log(self, event: str, column_id: int, detail: str = "") -> None:
+        self.events.append((event, column_id, detail))
+        del self.events[:-1000]
 
     def __contains__(self, column_id: int) -> bool:
         return column_id in self._entries
@@ -139,10 +145,12 @@ class ParametricMap:
         if box is None or reason is not None:
             if old is not None and reason not in (None, "too_few_points") and not old.faces_done:
                 del self._entries[column_id]
+                self._log("removed", column_id, str(reason))
                 return True
             return False
         if old is None:
             self._entries[column_id] = ColumnEntry(column_id, box, box.n_points)
+            self._log("added", column_id, f"{box.n_points} points")
             return True
         aligned = box.aligned_to(old.box.yaw_rad)
         if significant_change(old.box, aligned, self.params) or (
@@ -152,8 +160,11 @@ class ParametricMap:
             return True
         return False
 
-    def remove(self, column_id: int) -> bool:
-        return self._entries.pop(column_id, None) is not None
+    def remove(self, column_id: int, reason: str = "") -> bool:
+        gone = self._entries.pop(column_id, None) is not None
+        if gone:
+            self._log("removed", column_id, reason)
+        return gone
 
     def duplicates(self) -> list[tuple[int, int]]:
         """(kept, absorbed) pairs of columns closer than ``merge_gap_m``; the older id is kept.
@@ -179,6 +190,7 @@ class ParametricMap:
         k = int(np.round(float(_wrap(b.box.yaw_rad - a.box.yaw_rad)) / (np.pi / 2))) % 4
         faces = a.faces_done | frozenset((f + k) % 4 for f in b.faces_done)
         self._entries[kept] = replace(a, faces_done=faces)
+        self._log("merged", kept, f"absorbed {absorbed}")
 
     def mark_face_done(self, column_id: int, face: int) -> None:
         if face not in (0, 1, 2, 3):
