@@ -159,15 +159,34 @@ def results_markdown(results: dict[str, Any]) -> str:
 def readme_section(results: dict[str, Any]) -> str:
     """The README text between the evaluation markers."""
     body = results_markdown(results).replace("## Evaluation results", "### Results", 1)
-    intro = (
-        "`bridge-inspect eval --worlds W... --attempts N [--jobs J] [--tree FILE] [--out DIR] "
-        "[--lab] [--ray ADDRESS]` runs N missions per world with different seeds in parallel "
-        "processes, scores each against the simulator's ground truth and writes "
-        "`DIR/results.json` and `DIR/results.md` (the paper's Tables 1–5 beside ours). Table 5 "
-        "counts, per attempt and true column, the face goals imaged with the robot's *true* "
-        "position within the tolerance; `--rescore` re-tabulates existing runs, and "
-        "`bridge-inspect eval --readme DIR/results.json` regenerates this section."
-    )
+    intro = """\
+```
+bridge-inspect eval --worlds viaduct_6 --attempts 5 --jobs 2 --out out/eval   # the paper's Table 5
+bridge-inspect eval --worlds viaduct_6 skewed_6 --attempts 5 --set segmenter=oracle --set max_sim_time_s=900
+bridge-inspect eval --worlds viaduct_6 --rescore --out out/eval               # re-score finished runs
+bridge-inspect eval --readme out/eval/results.json                            # regenerate this section
+```
+
+`eval` runs N missions per world with seeds SEED+1..SEED+N in fresh processes (`--jobs J` at a
+time, or on a Ray cluster with `--ray ADDRESS`, optional extra `cluster`), each into
+`DIR/runs/<world>/attempt-<k>/` with the standard mission outputs, then scores them against the
+simulator's ground truth into `DIR/results.json` and `DIR/results.md`, the paper's numbers beside
+ours. A finished attempt is never overwritten (`--skip-done` resumes a campaign); Ctrl-C ends the
+running missions cleanly and scores what finished.
+
+* Table 5: per attempt and true column, the face goals (world file + stand-off) for which an image
+  was taken with the robot's *true* position (`pose_world`) within 25 / 50 cm (`--lab`: 12.5 / 25
+  cm); a column's rate is its mean count / 4; rates sorted best to worst, "k columns" = k-th best.
+* Table 1: ATE (SE(3)-aligned, and unaligned = drift) and 1-s RPE of `slam_trajectory.txt`
+  against `groundtruth.txt`. Table 2: final map points, taken to the world frame, against the
+  true solids and the floor (mean, std, share within 5 cm). Table 3: pixel accuracy per class
+  from the confusion matrix the runner accumulates on the frames the mission saw. Table 4: ms per
+  frame of segmentation and SLAM (runner means) and of the whole tick (ticks.jsonl samples).
+* Kinematic bound: the shortest open tour from the true start through every true face goal on
+  straight legs at top speed, turning on the spot at top rate to each leg and to each goal's
+  heading (TurtleBot3 Burger: 0.22 m/s, 2.84 rad/s), obstacles ignored; nearest-neighbour +
+  2-opt + or-opt on the exact leg-cost matrix (against brute force on 20 random 7-goal sets: optimal in 16, at most 4.3 % longer in the others). Figures a
+  run did not record print as "—" with the reason."""
     return f"## Evaluation\n\n{intro}\n\n{body.rstrip()}\n"
 
 
