@@ -95,6 +95,10 @@ class SimRobot(Robot):
         self.spec = spec or TurtleBot3Spec.by_name(self.world.robot.model)
         cam = self.world.camera
         self.rate_hz = cam.rate_hz
+        if width is not None and height is None:
+            height = max(1, round(width * cam.height / cam.width))
+        if height is not None and width is None:
+            width = max(1, round(height * cam.width / cam.height))
         self.intrinsics = CameraIntrinsics.from_hfov(
             width or cam.width, height or cam.height, cam.hfov_rad
         )

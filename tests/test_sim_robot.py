@@ -209,6 +209,16 @@ def test_obstacles_render_collide_and_move(wall_world) -> None:
         r.close()
 
 
+def test_resolution_override_keeps_aspect(wall_world) -> None:
+    r = SimRobot(wall_world, width=32)
+    try:
+        assert (r.intrinsics.width, r.intrinsics.height) == (32, 24)
+        f = r.get_frame()
+        assert f is not None and f.rgb.shape == (24, 32, 3) and f.depth_m.dtype == np.float32
+    finally:
+        r.close()
+
+
 def test_waffle_pi_limits(wall_world) -> None:
     from robots.spec import TurtleBot3Spec
 
