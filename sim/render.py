@@ -3,9 +3,12 @@
 One ray per pixel, directions precomputed once in the camera frame with z = 1, so the ray
 parameter of a hit *is* the optical-axis depth. Triangle ids give the Tokaido label. Per triangle a
 table holds, at its corners, the texture coordinates (planar mapping in world units, in texels)
-and the baked light (sky visibility, soft sun shadows: ``sim.scene.bake_lighting``); the hit's
-barycentric coordinates interpolate both, the texel comes from the seeded atlas at a mip level
-chosen from the pixel footprint. Everything per pixel is a handful of vectorised numpy/OpenCV ops.
+and the baked light (sky visibility, soft sun shadows: ``sim.lighting``); the hit's barycentric
+coordinates interpolate both, the texel comes from the seeded atlas at a mip level chosen from the
+pixel footprint and the viewing slant. The ground plane z = 0 is intersected analytically (it is
+most of the rays and would be the costliest part of the cast), with its light from a baked grid.
+Per pixel the work is a few dozen vectorised numpy/OpenCV operations on cache-sized row blocks,
+spread over threads; the result does not depend on the thread count.
 """
 
 from __future__ import annotations
