@@ -53,6 +53,8 @@ class SimOptions:
     """Depth noise sigma = this x depth^2 (RealSense-like; 0.001 is typical), 0 = exact."""
     rgb_noise_sigma: float = 0.0
     """Gaussian pixel noise on the colour image, in 8-bit units."""
+    render_threads: int = 2
+    """Threads for the ray cast and shading (the image does not depend on it)."""
 
 
 CONTACT_RELEASE_M = 0.01
@@ -289,7 +291,9 @@ class SimRobot(Robot):
         if self._renderer is None or self._mesh_dirty:
             mesh = self._full_mesh()
             if self._renderer is None:
-                self._renderer = RaycastRenderer(mesh, self._atlas, self.intrinsics)
+                self._renderer = RaycastRenderer(
+                    mesh, self._atlas, self.intrinsics, threads=self.options.render_threads
+                )
             else:
                 self._renderer.rebuild(mesh)
             self._mesh_dirty = False
