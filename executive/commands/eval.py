@@ -103,9 +103,13 @@ def _check_mission_options(config: Any) -> None:
     from executive.runner import MissionConfig
 
     try:
-        MissionConfig(**mission_kwargs(plan_attempts(config)[0]))
+        mission = MissionConfig(**mission_kwargs(plan_attempts(config)[0]))
     except TypeError as exc:
         raise ValueError(f"--set: {exc}") from None
+    if mission.segmenter == "model":  # a missing model would crash every attempt alike
+        from perception.segmentation.segmenter import make_segmenter
+
+        make_segmenter("model")
 
 
 def _eval(args: argparse.Namespace) -> int:
