@@ -23,6 +23,10 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+# run as a script, this folder is sys.path[0] and its mapping.py / navigation.py would shadow
+# the project's packages of the same names
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
 FAULTS: dict[str, str] = {
     "none": "",
     "drop": "drop=0.2",

@@ -28,6 +28,10 @@ import numpy as np
 from perception.camera import RgbdFrame
 
 ROOT = Path(__file__).resolve().parents[1]
+# run as a script, this folder is sys.path[0] and its mapping.py / navigation.py would shadow
+# the project's packages of the same names
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
 
 CODES = 200
 """Frame k is answered with v = (k % CODES) / 1000 m/s (below the Burger's 0.22 m/s)."""
