@@ -49,13 +49,17 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
     state = _state_name(track.state)
     if state == "OK" and track.T_map_cam is not None:
         T_map_base = np.asarray(track.T_map_cam) @ np.linalg.inv(wm.robot.T_base_cam)
-        wm.pose = pose_from_T(T_map_base)
-        wm.last_ok_pose = wm.pose
-        wm.last_ok_odom = odom.pose
-        if wm.tracking == "LOST":
-            wm.event("tracking", "tracking recovered")
-        wm.lost_since_s = None
-    else:
+        slam_pose = pose_from_T(T_map_base)
+        if odometry_agrees(wm, slam_pose, odom.pose, t):
+            wm.pose = slam_pose
+            wm.last_ok_pose = wm.pose
+            wm.last_ok_odom = odom.pose
+            if wm.tracking == "LOST":
+                wm.event("tracking", "tracking recovered")
+            wm.lost_since_s = None
+        else:
+            state = "LOST"  # SLAM says OK, but its motion contradicts the wheels: do not trust it
+    if state != "OK":
         if prev_odom is not None:
             wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
         if state == "LOST" and wm.tracking != "LOST":
@@ -114,6 +118,45 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
             if wm.stats["viz_errors"] == 1:
                 wm.event("viz", f"live view error: {type(exc).__name__}: {exc}")
     return True
+
+
+GATE_XY_M = 0.15
+"""SLAM may differ this much (plus GATE_XY_PER_M per metre driven) from the odometry-predicted pose."""
+GATE_XY_PER_M = 0.10
+GATE_YAW_RAD = 0.15
+GATE_YAW_PER_RAD = 0.10
+GATE_REACCEPT_S = 15.0
+"""After SLAM has been overruled this long while it keeps saying OK, it is believed again (the
+wheels can be wrong too: slip, a kidnapped robot)."""
+
+
+def odometry_agrees(wm: WorldModel, slam_pose: Any, odom_pose: Any, t: float) -> bool:
+    """Innovation gate: does the SLAM pose agree with the last trusted pose moved by wheel
+    odometry? A SLAM that jumps or runs backwards while the wheels roll forwards fails it."""
+    if wm.last_ok_pose is None or wm.last_ok_odom is None:
+        return True
+    delta = relative(wm.last_ok_odom, odom_pose)
+    predicted = compose(wm.last_ok_pose, delta)
+    dist = math.hypot(delta.x, delta.y)
+    ok = (
+        math.hypot(slam_pose.x - predicted.x, slam_pose.y - predicted.y)
+        <= GATE_XY_M + GATE_XY_PER_M * dist
+    )
+    ok = ok and abs(
+        wrap_angle(slam_pose.yaw - predicted.yaw)
+    ) <= GATE_YAW_RAD + GATE_YAW_PER_RAD * abs(delta.yaw)
+    if ok:
+        wm.stats.pop("gate_since", None)
+        return True
+    since = wm.stats.setdefault("gate_since", t)
+    if since == t:
+        wm.stats["gate_rejections"] = wm.stats.get("gate_rejections", 0.0) + 1
+        wm.event("tracking", "SLAM pose disagrees with wheel odometry")
+    if t - since >= GATE_REACCEPT_S - 1e-6:
+        wm.stats.pop("gate_since", None)
+        wm.event("tracking", "SLAM believed again after disagreeing with odometry")
+        return True
+    return False
 
 
 def _perception_error(wm: WorldModel, what: str, exc: Exception, prev_odom: Any, odom: Any) -> None:

@@ -118,3 +118,31 @@ def test_a_raising_slam_counts_as_tracking_loss_then_fails_the_node() -> None:
     assert statuses == [Status.SUCCESS] * 4 + [Status.FAILURE]
     assert wm.tracking == "LOST" and wm.stats["perception_errors"] == 5
     assert wm.timeline[0].text.startswith("SLAM raised IndexError")
+
+
+def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> None:
+    wm = make_world()
+    real_track = wm.slam.track
+
+    def jumpy(frame, odom=None):
+        r = real_track(frame, odom)
+        if wm.slam.calls > 10 and r.T_map_cam is not None:  # SLAM jumps 1 m sideways at call 11
+            T = r.T_map_cam.copy()
+            T[1, 3] += 1.0
+            r = type(r)(r.t, r.state, T, r.point_ids, r.pixels, r.xyz, r.is_keyframe, r.n_inliers)
+        return r
+
+    wm.slam.track = jumpy  # type: ignore[method-assign]
+    ok = build(IsTrackingOk)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
+    wm.robot.drive(0.1, 0.0)
+    seen = []
+    for _ in range(170):
+        wm.tick_index += 1
+        tree.tick_once()
+        seen.append((ok.status, round(wm.pose.y, 3)))
+        wm.robot.step(0.1)
+    assert seen[9] == (Status.SUCCESS, 0.0)
+    assert all(s == (Status.FAILURE, 0.0) for s in seen[10:160])  # overruled: odometry pose, y = 0
+    assert seen[160] == (Status.SUCCESS, 1.0)  # 15 s later SLAM is believed again
+    assert wm.stats["gate_rejections"] == 1
