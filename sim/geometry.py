@@ -41,3 +41,22 @@ def point_in_polygon(p: np.ndarray, poly: np.ndarray, tol_m: float = 1e-6) -> bo
     cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
     lengths = np.linalg.norm(edges, axis=1)
     return bool(np.all(cross >= -tol_m * lengths))
+
+
+def point_polygon_distance(P: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from points (N, 2) to a convex counter-clockwise polygon (0 inside)."""
+    d = np.full(len(P), np.inf)
+    inside = np.ones(len(P), bool)
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        e = b - a
+        t = np.clip(((P - a) @ e) / (e @ e), 0, 1)
+        d = np.minimum(d, np.linalg.norm(P - (a + t[:, None] * e), axis=1))
+        inside &= (e[0] * (P[:, 1] - a[1]) - e[1] * (P[:, 0] - a[0])) >= 0
+    return np.where(inside, 0.0, d)
+
+
+def polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two convex polygons (0 when they touch or overlap)."""
+    if polygons_overlap(a, b):
+        return 0.0
+    return float(min(point_polygon_distance(a, b).min(), point_polygon_distance(b, a).min()))

@@ -14,10 +14,19 @@ import math
 import numpy as np
 
 from perception.labels import Label
+from sim.geometry import polygon_gap
 from sim.lighting import bake_ground_light, bake_lighting
 from sim.mesh import GroundLight, Primitive, SceneMesh
 from sim.textures import MATERIAL_INDEX
-from sim.world import Clutter, World, deck_footprint, point_in_polygon
+from sim.world import (
+    Clutter,
+    World,
+    circle_polygon,
+    clutter_footprint,
+    deck_footprint,
+    point_in_polygon,
+    rect_corners,
+)
 
 __all__ = [
     "GroundLight",
@@ -344,10 +353,24 @@ def _scenery(b: _Builder, world: World) -> None:
     R = np.array([[c, -s], [s, c]])
     _ground(b, world)
     nb = int(Label.NONBRIDGE)
-    # embankment walls beyond the deck ends (2.5 m gap), as wide as the deck plus margins
+    # what the world file places (clutter, robot start): generated scenery keeps clear of it
+    centre = np.array([d.x, d.y])
+    keep_clear = [clutter_footprint(cl) for cl in world.clutter]
+    keep_clear.append(circle_polygon(world.robot.x, world.robot.y, 0.5))
+
+    def clear_of_world(poly: np.ndarray, margin_m: float = 1.0) -> bool:
+        return all(polygon_gap(poly, k) >= margin_m for k in keep_clear)
+
+    # embankment walls beyond the deck ends (2.5 m gap or more), as wide as the deck + margins
     for sign in (-1, 1):
-        lx = sign * (d.length / 2 + 2.5 + 3.0)
-        x, y = R @ [lx, 0.0] + [d.x, d.y]
+        gap = 2.5
+        while True:
+            lx = sign * (d.length / 2 + gap + 3.0)
+            x, y = R @ [lx, 0.0] + centre
+            wall = rect_corners(x, y, 6.0, d.width + 16.0, d.yaw_rad)
+            if clear_of_world(wall) or gap > 60.0:
+                break
+            gap += 1.0
         b.box(
             (x, y, (d.soffit + d.thickness) / 2),
             (6.0, d.width + 16.0, d.soffit + d.thickness),
@@ -355,7 +378,6 @@ def _scenery(b: _Builder, world: World) -> None:
             nb,
             "embankment",
         )
-    centre = np.array([d.x, d.y])
     half = np.array([d.length / 2 + 8.5, d.width / 2 + 7.0])
 
     def free(p: np.ndarray, r: float) -> bool:
@@ -371,7 +393,9 @@ def _scenery(b: _Builder, world: World) -> None:
             h = rng.uniform(6.0, 18.0)
             ly = side * (d.width / 2 + rng.uniform(14.0, 22.0) + depth / 2)
             x, y = R @ [lx + w / 2, ly] + centre
-            b.box((x, y, h / 2), (w, depth, h), d.yaw_rad + rng.uniform(-0.1, 0.1), nb, "facade")
+            yaw = d.yaw_rad + rng.uniform(-0.1, 0.1)
+            if clear_of_world(rect_corners(x, y, w, depth, yaw)):
+                b.box((x, y, h / 2), (w, depth, h), yaw, nb, "facade")
             lx += w + rng.uniform(1.0, 5.0)
     # trees scattered between the bridge and the buildings
     n_trees = 0
@@ -382,6 +406,8 @@ def _scenery(b: _Builder, world: World) -> None:
         ly = rng.choice([-1, 1]) * rng.uniform(d.width / 2 + 7.5, d.width / 2 + 13.0)
         p = R @ [lx, ly] + centre
         if not free(p, 0.5) or point_in_polygon(p, deck_footprint(world.deck)):
+            continue
+        if not clear_of_world(circle_polygon(float(p[0]), float(p[1]), 0.3)):
             continue
         h = rng.uniform(2.0, 3.5)
         b.cylinder(float(p[0]), float(p[1]), 0.0, rng.uniform(0.12, 0.22), h, nb, "bark", sides=8)

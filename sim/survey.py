@@ -18,6 +18,7 @@ import yaml
 
 from robots.port import Pose2D
 from robots.spec import TurtleBot3Spec
+from sim.geometry import point_polygon_distance
 from sim.world import (
     World,
     clutter_footprint,
@@ -119,16 +120,7 @@ class _Grid:
         return out
 
 
-def _poly_distance(P: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance from points (N,2) to a convex CCW polygon (0 inside)."""
-    d = np.full(len(P), np.inf)
-    inside = np.ones(len(P), bool)
-    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
-        e = b - a
-        t = np.clip(((P - a) @ e) / (e @ e), 0, 1)
-        d = np.minimum(d, np.linalg.norm(P - (a + t[:, None] * e), axis=1))
-        inside &= (e[0] * (P[:, 1] - a[1]) - e[1] * (P[:, 0] - a[0])) >= 0
-    return np.where(inside, 0.0, d)
+_poly_distance = point_polygon_distance
 
 
 def auto_survey_path(world: World, standoff_m: float = 1.5) -> list[Waypoint]:

@@ -5,8 +5,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
-from sim.geometry import circle_polygon, point_in_polygon, polygons_overlap, rect_corners
+from sim.geometry import (
+    circle_polygon,
+    point_in_polygon,
+    polygon_gap,
+    polygons_overlap,
+    rect_corners,
+)
 
 
 def test_rect_corners_yawed() -> None:
@@ -34,3 +41,12 @@ def test_circle_polygon_is_conservative() -> None:
     np.testing.assert_allclose(np.linalg.norm(mids, axis=1), 1.0, atol=1e-12)
     assert point_in_polygon(np.array([0.99, 0.0]), poly)
     assert not point_in_polygon(np.array([1.2, 0.0]), poly)
+
+
+def test_polygon_gap_hand_computed() -> None:
+    a = rect_corners(0.0, 0.0, 1.0, 1.0, 0.0)
+    assert polygon_gap(a, rect_corners(3.0, 0.0, 1.0, 1.0, 0.0)) == pytest.approx(2.0)
+    assert polygon_gap(a, rect_corners(2.5, 2.5, 1.0, 1.0, 0.0)) == pytest.approx(
+        math.sqrt(2) * 1.5
+    )
+    assert polygon_gap(a, rect_corners(0.5, 0.0, 1.0, 1.0, 0.0)) == 0.0

@@ -89,3 +89,26 @@ def test_renderer_scale_texture_and_labels() -> None:
         assert np.array_equal(rgb, rgb1) and np.array_equal(depth, depth1)
     finally:
         r.close()
+
+
+def test_scenery_keeps_clear_of_the_world_file() -> None:
+    """A robot started just past the deck's end is not inside the generated embankment wall."""
+    from sim.geometry import circle_polygon, polygon_gap, rect_corners
+    from sim.scene import build_scene
+    from sim.world import parse_world
+
+    text = (
+        "bridge:\n  deck: {x: 0.0, y: 0.0, length: 10.0, width: 6.0, soffit: 4.0}\n"
+        "  columns:\n    - {x: 0.0, y: 0.0, width: 1.0, depth: 1.0}\n"
+        "robot: {x: 9.0, y: 0.0}\n"
+    )
+    mesh = build_scene(parse_world(text, "t.yaml"))
+    robot = circle_polygon(9.0, 0.0, 0.5)
+    for prim in mesh.primitives:
+        if prim.kind == "box":
+            poly = rect_corners(
+                prim.center[0], prim.center[1], prim.size[0], prim.size[1], prim.yaw_rad
+            )
+        else:
+            poly = circle_polygon(prim.center[0], prim.center[1], prim.size[0] / 2)
+        assert polygon_gap(poly, robot) >= 1.0 - 1e-9 or prim.label == Label.COLUMN
