@@ -238,6 +238,8 @@ def build_atlas(seed: int) -> TextureAtlas:
     """The atlas for a world seed (cached: building all materials takes about a second)."""
     if seed in _CACHE:
         return _CACHE[seed]
+    if len(_CACHE) >= 4:  # each atlas is ~70 MB
+        _CACHE.pop(next(iter(_CACHE)))
     chunks, offsets, pos = [], np.zeros((len(MATERIALS), LEVELS), np.int64), 0
     for mi, mat in enumerate(MATERIALS):
         rng = np.random.default_rng([seed, mi])
