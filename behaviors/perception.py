@@ -94,8 +94,16 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         if due:
             wm.map_t = t
         n_before = len(wm.mapper.columns())
+        viewpoint = np.asarray(track.T_map_cam, dtype=float)[:2, 3]  # camera position, map frame
         changed = bool(
-            wm.mapper.update(track.point_ids, observed_labels, map_ids, map_xyz, culled_ids=culled)
+            wm.mapper.update(
+                track.point_ids,
+                observed_labels,
+                map_ids,
+                map_xyz,
+                culled_ids=culled,
+                viewpoint_xy=viewpoint,
+            )
         )
         if changed:
             wm.map_version += 1

@@ -255,6 +255,7 @@ class FakeMapper:
         map_ids: Any,
         map_xyz: Any,
         culled_ids: Any = None,
+        viewpoint_xy: Any = None,
     ) -> bool:
         before = len(self.columns())
         self.updates += 1

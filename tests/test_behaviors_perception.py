@@ -37,7 +37,7 @@ def test_observed_labels_are_read_at_the_point_pixels() -> None:
     wm = make_world()
     seen = {}
 
-    def update(ids, labels, map_ids, map_xyz, culled_ids=None):
+    def update(ids, labels, map_ids, map_xyz, culled_ids=None, viewpoint_xy=None):
         seen["labels"] = np.asarray(labels).tolist()
         return False
 
