@@ -147,6 +147,29 @@ def test_base_frame_origin_and_odometry_through_a_fast_turn():
     slam.close()
 
 
+def test_lost_with_odometry_reanchors_after_a_second():
+    """Camera dark for 1.5 s while the robot turns round: odometry carries the pose across."""
+    T_base_cam = TurtleBot3Spec.burger().camera.T_base_cam()
+    slam = Slam(K, INLINE, T_base_cam=T_base_cam)
+    black = np.zeros((K.height, K.width, 3), np.uint8)
+    zero = np.zeros((K.height, K.width), np.float32)
+    t = 0.0
+    for i in range(3):
+        pose = Pose2D(-2.0 + 0.02 * i, 0.0, 0.0)
+        assert slam.track(render(pose.T() @ T_base_cam, K, t), pose).state is TrackingState.OK
+        t += 0.1
+    for i in range(15):
+        pose = Pose2D(-1.96, 0.0, np.pi * (i + 1) / 15)
+        assert slam.track(RgbdFrame(t, black, zero, K), pose).state is TrackingState.LOST
+        t += 0.1
+    pose = Pose2D(-1.96, 0.0, np.pi)  # facing the unmapped half of the room
+    r = slam.track(render(pose.T() @ T_base_cam, K, t), pose)
+    assert r.state is TrackingState.OK and slam.stats["reanchored"] == 1
+    T_true = np.linalg.inv(Pose2D(-2.0, 0.0, 0.0).T()) @ pose.T() @ T_base_cam
+    assert pose_delta(T_true, r.T_map_cam)[0] < 0.01  # last tracked pose + exact odometry
+    slam.close()
+
+
 @pytest.mark.skipif(not TUM_PAIR.is_dir(), reason="shared TUM pair not present")
 def test_real_tum_pair_relative_pose_within_8_mm_and_half_a_degree():
     from executive import tum

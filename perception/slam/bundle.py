@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -136,7 +137,10 @@ def worker_main(read_fd: int, write_fd: int) -> None:
             return
         if problem is None:
             return
-        tx.send(solve(problem))
+        try:
+            tx.send(solve(problem))
+        except OSError:  # the parent has gone
+            return
 
 
 class BaRunner:
@@ -154,6 +158,7 @@ class BaRunner:
         self._proc: subprocess.Popen | None = None
         self._busy = False
         self._done: BaResult | None = None
+        self._sender: threading.Thread | None = None
         self.failed = False
 
     @property
@@ -187,13 +192,22 @@ class BaRunner:
         try:
             if self._proc is None:
                 self._start()
-            assert self._tx is not None
-            self._tx.send(problem)
         except OSError:
             self._fail()
             return False
+        # pickling and writing half a megabyte into a pipe can block until the worker reads it:
+        # a thread does it (the write releases the GIL), so tracking never waits for it
+        self._sender = threading.Thread(target=self._send, args=(problem,), daemon=True)
+        self._sender.start()
         self._busy = True
         return True
+
+    def _send(self, problem: BaProblem) -> None:
+        try:
+            assert self._tx is not None
+            self._tx.send(problem)
+        except (OSError, AssertionError):
+            self.failed = True
 
     def poll(self, wait: bool = False) -> BaResult | None:
         """The finished result, if any (``wait``: block until the running one ends)."""
@@ -201,6 +215,9 @@ class BaRunner:
             res, self._done = self._done, None
             return res
         if not self._busy or self._rx is None:
+            return None
+        if self.failed:
+            self._fail()
             return None
         try:
             if not (wait or self._rx.poll()):
@@ -218,6 +235,9 @@ class BaRunner:
 
     def close(self) -> None:
         """Stop the worker (it also exits by itself when this process ends)."""
+        if self._sender is not None:
+            self._sender.join(timeout=5.0)
+            self._sender = None
         for conn in (self._tx, self._rx):
             if conn is not None:
                 try:

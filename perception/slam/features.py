@@ -79,7 +79,14 @@ def lookup_depth(depth_m: np.ndarray, uv: np.ndarray, params: SlamParams) -> np.
     pairs = np.array([[3, 5], [1, 7], [0, 8], [2, 6]])
     second = inv_d[:, pairs[:, 0]] + inv_d[:, pairs[:, 1]] - 2.0 * inv_d[:, 4:5]
     ok &= np.abs(second).max(axis=1) * d <= params.depth_edge_ratio
-    return np.where(ok, d, 0.0)
+    # sub-pixel depth: bilinear in inverse depth (exact on planes) towards the keypoint's offset
+    du = np.clip(uv[:, 0] - u, -0.5, 0.5)
+    dv = np.clip(uv[:, 1] - v, -0.5, 0.5)
+    gx = np.where(du >= 0, inv_d[:, 5] - inv_d[:, 4], inv_d[:, 4] - inv_d[:, 3])
+    gy = np.where(dv >= 0, inv_d[:, 7] - inv_d[:, 4], inv_d[:, 4] - inv_d[:, 1])
+    inv_sub = inv_d[:, 4] + gx * du + gy * dv
+    d_sub = 1.0 / np.where(inv_sub > 0, inv_sub, 1.0 / np.maximum(d, 1e-6))
+    return np.where(ok, d_sub, 0.0)
 
 
 def extract(orb: cv2.ORB, gray: np.ndarray, depth_m: np.ndarray, params: SlamParams) -> Features:

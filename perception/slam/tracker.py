@@ -62,7 +62,14 @@ class Slam:
         self._lost = False
         self._ref_kf: Keyframe | None = None
         self._since_kf = 0
-        self.stats = {"frames": 0, "tracked": 0, "lost": 0, "relocalised": 0, "ba_runs": 0}
+        self.stats = {
+            "frames": 0,
+            "tracked": 0,
+            "lost": 0,
+            "relocalised": 0,
+            "reanchored": 0,
+            "ba_runs": 0,
+        }
 
     # ------------------------------------------------------------------ public API
 
@@ -90,8 +97,15 @@ class Slam:
             tracked = None  # a jump the robot cannot make: a wrong association, not a pose
         if tracked is None:
             self._lost = True
-            self._vel = None
             self.stats["lost"] += 1
+            if self._reanchor(frame.t, feats, pred, odom):
+                self.stats["lost"] -= 1
+                T = self._last_T
+                assert T is not None and self._ref_kf is not None
+                self._frames.append((frame.t, self._ref_kf.index, np.eye(4)))
+                kp = np.flatnonzero(self._ref_kf.point_ids >= 0)
+                obs = (kp, self._ref_kf.point_ids[kp])
+                return self._result(frame.t, TrackingState.OK, T, feats, obs, True)
             return self._result(frame.t, TrackingState.LOST, None, feats, None, False)
         T, kp, pid, seen = tracked
         self.points.n_visible[seen] += 1
@@ -170,14 +184,39 @@ class Slam:
         if odom is not None and self._odom_at_last is not None and self.T_base_cam is not None:
             D_base = inv(self._odom_at_last.T()) @ odom.T()
             return T @ inv(self.T_base_cam) @ D_base @ self.T_base_cam, not self._lost
-        if self._lost or self._vel is None:
-            return T.copy(), False
-        twist, _ = self._vel
         dt = t - self._last_ok_t
+        if self._vel is None or (self._lost and dt > self.params.coast_s):
+            return T.copy(), False
+        # constant velocity; while lost it still extrapolates (a robot keeps moving), untrusted
+        twist, _ = self._vel
         D = np.eye(4)
         D[:3, :3] = so3_exp(twist[3:] * dt)
         D[:3, 3] = twist[:3] * dt
-        return T @ D, True
+        return T @ D, not self._lost
+
+    def _reanchor(self, t: float, feats: Features, pred: np.ndarray, odom: Pose2D | None) -> bool:
+        """After ``reanchor_after_s`` lost with wheel odometry, continue from its prediction.
+
+        The pose is then the odometry's dead reckoning since the last tracked frame (its drift over
+        that gap is the error), and a keyframe with fresh points restarts tracking there.
+        """
+        p = self.params
+        if (
+            p.reanchor_after_s is None
+            or odom is None
+            or self._odom_at_last is None
+            or self.T_base_cam is None
+            or self._last_ok_t is None
+            or t - self._last_ok_t < p.reanchor_after_s
+            or int((feats.depth_m > 0).sum()) < p.min_init_points
+        ):
+            return False
+        self._insert_keyframe(t, pred, feats, np.zeros(0, np.int64), np.zeros(0, np.int64), True)
+        self._vel = None
+        self._update_motion(t, pred, odom)
+        self.stats["reanchored"] += 1
+        self.stats["tracked"] += 1
+        return True
 
     def _update_motion(self, t: float, T: np.ndarray, odom: Pose2D | None) -> None:
         if self._last_T is not None and self._last_ok_t is not None and not self._lost:

@@ -115,6 +115,11 @@ class SlamParams:
     """Points found in fewer than this share of the frames that should have seen them are culled."""
     cull_min_visible: int = 10
     """Visibility count after which the found ratio is judged."""
+    coast_s: float = 1.5
+    """While lost, the constant-velocity prediction is extrapolated for this long (seconds)."""
+    reanchor_after_s: float | None = 1.0
+    """Lost this long with wheel odometry: continue from the odometry's pose with a new keyframe
+    (None: stay LOST until relocalised)."""
     reloc_keyframes: int = 8
     """Keyframes tried per relocalisation attempt (nearest to the predicted pose first)."""
     reloc_min_inliers: int = 40
