@@ -46,8 +46,11 @@ class NavParams:
     """Turn in place first when the path leaves at more than this angle (Nav2 RotationShim)."""
     shim_lookahead_m: float = 0.4
     """How far along the path the shim's heading is taken."""
-    rotate_max_w: float = 1.5
-    """Yaw rate cap of the in-place turns (shim and final), rad/s."""
+    max_w_radps: float = 1.0
+    """Yaw-rate cap for everything the navigator commands, below the robot's own limit (Nav2's
+    TurtleBot3 DWB ``max_vel_theta``): fast turns cost visual SLAM its tracking."""
+    rotate_max_w: float = 1.0
+    """Yaw rate cap of the in-place turns (shim and final), rad/s (at most ``max_w_radps``)."""
     slow_radius_m: float = 0.6
     """Within this distance of the goal, speed is capped to approach it gently."""
     control_period_s: float = 0.1
@@ -74,12 +77,14 @@ class Navigator:
     def __init__(self, limits: KinematicLimits | None = None, params: NavParams | None = None):
         self.limits = limits or KinematicLimits()
         self.params = params or NavParams()
+        local_limits = replace(self.limits, max_w=min(self.limits.max_w, self.params.max_w_radps))
+        self._rotate_w = min(self.params.rotate_max_w, local_limits.max_w)
         planner_params = self.params.planner
         if planner_params.min_clearance_m <= 0:
             need = self.limits.radius_m + self.params.dwa.safety_margin_m
             planner_params = replace(planner_params, min_clearance_m=need)
         self.planner = GlobalPlanner(planner_params)
-        self.dwa = DwaPlanner(self.limits, self.params.dwa)
+        self.dwa = DwaPlanner(local_limits, self.params.dwa)
         self.progress = ProgressChecker(
             self.params.required_movement_m, self.params.time_allowance_s
         )
@@ -164,7 +169,7 @@ class Navigator:
             ):
                 self._w_cmd = 0.0
                 return NavStatus(SUCCEEDED, "", 0.0, 0.0, self._path)
-            w = rotate_command(err, float(vel[1]), self.limits, dt, p.rotate_max_w)
+            w = rotate_command(err, float(vel[1]), self.limits, dt, self._rotate_w)
             return self._running("rotate", t, pose, 0.0, w)
 
         if grid.cost_at(self._goal[:2]) >= INSCRIBED_COST:
@@ -187,7 +192,7 @@ class Navigator:
         ahead = _point_along(self._path, np.array([x, y]), p.shim_lookahead_m)
         head_err = wrap_angle(math.atan2(ahead[1] - y, ahead[0] - x) - yaw)
         if d_goal > p.shim_lookahead_m and abs(head_err) > p.rotate_shim_rad:
-            w = rotate_command(head_err, float(vel[1]), self.limits, dt, p.rotate_max_w)
+            w = rotate_command(head_err, float(vel[1]), self.limits, dt, self._rotate_w)
             return self._running("shim", t, pose, 0.0, w)
 
         r = self.dwa.plan(

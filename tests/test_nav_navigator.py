@@ -110,8 +110,8 @@ def test_rotate_to_goal_in_place_at_the_goal():
     assert res.status.state == "succeeded"
     assert yaw_error(res.pose[2], -2.5) <= YAW_TOL
     assert math.hypot(res.pose[0] - 1.0, res.pose[1] - 1.0) < 1e-9  # it turned in place
-    # 2.5 rad at <= 1.5 rad/s takes at least 1.7 s; braking profile keeps it under 5 s
-    assert 1.6 <= res.t <= 5.0
+    # 2.5 rad at <= 1.0 rad/s (the navigator's yaw-rate cap) takes at least 2.5 s
+    assert 2.5 <= res.t <= 5.0
 
 
 def test_final_turn_that_cannot_happen_fails_within_the_window():
@@ -142,7 +142,7 @@ def test_velocity_commands_respect_limits():
     v_prev, w_prev = 0.0, 0.0
     for _ in range(150):
         st = nav.update(sim.t, tuple(sim.pose), sim.velocity(), grid)
-        assert 0.0 <= st.v <= LIM.max_v + 1e-9 and abs(st.w) <= LIM.max_w + 1e-9
+        assert 0.0 <= st.v <= LIM.max_v + 1e-9 and abs(st.w) <= NavParams().max_w_radps + 1e-9
         assert abs(st.v - v_prev) <= LIM.acc_v * 0.1 + 1e-6
         assert abs(st.w - w_prev) <= LIM.acc_w * 0.1 + 1e-6
         v_prev, w_prev = sim.velocity()
