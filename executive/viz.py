@@ -74,6 +74,8 @@ class VizParams:
     """Minimum time between two logged camera frames (RGB, labels, depth)."""
     image_scale: float = 0.5
     """Logged camera images are resized by this factor (1.0 = full resolution)."""
+    jpeg_quality: int | None = 85
+    """Camera RGB is stored as JPEG of this quality (None: raw pixels, 10x larger)."""
     map_period_s: float = 1.0
     """Minimum time between two logged map-point clouds (boxes and goals log on every call)."""
     max_map_points: int = 20000

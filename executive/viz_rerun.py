@@ -145,10 +145,13 @@ class RerunViz(MissionViz):
             depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
             if labels is not None:
                 labels = cv2.resize(labels, size, interpolation=cv2.INTER_NEAREST)
-        self.rec.log("camera/rgb", rr.Image(rgb))
+        image = rr.Image(np.ascontiguousarray(rgb))
+        q = self.params.jpeg_quality
+        self.rec.log("camera/rgb", image.compress(jpeg_quality=q) if q else image)
         if labels is not None:
             self.rec.log("camera/labels", rr.SegmentationImage(labels, opacity=0.5))
-        self.rec.log("depth", rr.DepthImage(depth, meter=1.0))
+        depth_mm = np.clip(np.nan_to_num(depth) * 1000.0, 0, 65535).astype(np.uint16)
+        self.rec.log("depth", rr.DepthImage(depth_mm, meter=1000.0))
 
     def _log_frustum(self, K: Any) -> None:
         """The camera's viewing frustum on the robot (static: the mount does not move)."""
