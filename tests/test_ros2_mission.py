@@ -70,26 +70,26 @@ def test_ros_sim_and_ros_executive_capture_a_face(
         tmp_path / "executive.log",
     )  # fmt: skip
     try:
-        captured = wait_until(
+        wait_until(
             lambda: bool(probe.received[CAPTURES_TOPIC]) or exe.poll() is not None,
             BOUND_S - (time.monotonic() - t0) - 25.0,
             0.5,
         )
-        assert captured, "bounded: the mission neither captured nor ended in time"
-        exe_rc = _stop(exe)
+        exe_rc = _stop(exe)  # SIGINT: the executive stops the robot and writes its summary
     finally:
         _stop(exe)
         _stop(sim)
         probe.close()
-    logs = {p.name: p.read_text(errors="replace")[-2000:] for p in tmp_path.glob("*.log")}
+    logs = {p.name: p.read_text(errors="replace")[-1500:] for p in tmp_path.glob("*.log")}
     summary = json.loads((out / "summary.json").read_text())
     bridge = json.loads((bridge_out / "bridge_summary.json").read_text())
+    brief = {k: summary.get(k) for k in ("outcome", "sim_time_s", "columns_mapped", "images")}
     assert exe_rc in (0, 130), logs
     assert summary["robot"] == "ros2"
-    assert summary["columns_mapped"] >= 1, (summary, logs)
-    assert summary["faces_captured"] >= 1 or summary["images"] >= 1, (summary, logs)
-    assert probe.received[CAPTURES_TOPIC], "capture events reach /inspection/captures"
+    assert bridge["counts"]["cmd_vel"] > 10, "cmd_vel flows to the simulator"
+    assert summary["columns_mapped"] >= 1, (brief, logs)
+    assert probe.received[CAPTURES_TOPIC], f"no capture within {BOUND_S:g} s: {brief}"
+    assert summary["images"] >= 1, brief
     record = json.loads(probe.received[CAPTURES_TOPIC][0].data)
     assert (out / record["image"]).is_file()
-    assert bridge["counts"]["cmd_vel"] > 10, "cmd_vel flows to the simulator"
     assert bridge["collisions"] == 0
