@@ -42,3 +42,30 @@ def test_executive_without_a_robot_says_which_topics_are_silent(
     assert len(err) == 1 and "no data on /camera/camera/color/camera_info" in err[0], err
     summary = out / "summary.json"  # the runner may stop before writing anything
     assert not summary.exists() or json.loads(summary.read_text())["outcome"] == "error"
+
+
+def test_ros_executive_tees_the_live_view_into_inspection_topics() -> None:
+    from executive.commands.ros import inspection_outputs
+    from executive.viz import MissionViz
+    from robots.ros2.inspection import TeeViz
+
+    calls: list[tuple[str, object]] = []
+
+    class Sink:
+        def log_tree(self, t: float, text: str, statuses: dict[str, str]) -> None:
+            calls.append(("tree", statuses))
+
+        def log_capture(self, t: float, rgb: object, meta: dict[str, object]) -> None:
+            calls.append(("capture", meta))
+
+    class Robot:
+        inspection = Sink()
+
+    with inspection_outputs(Robot()):
+        viz = MissionViz.create("off")
+        assert isinstance(viz, TeeViz)
+        viz.log_tree(1.0, "root", {"root": "RUNNING"})
+        viz.log_capture(1.0, None, {"column": 1})
+        viz.log_nav(1.0, None, 0.0, 0.0)  # the sink has no log_nav: skipped, no error
+    assert calls == [("tree", {"root": "RUNNING"}), ("capture", {"column": 1})]
+    assert type(MissionViz.create("off")) is MissionViz, "restored after the mission"
