@@ -76,13 +76,14 @@ def bench_rtf(width: int, height: int, sim_s: float) -> dict:
     follower = PathFollower(auto_survey_path(world))
     robot.render(robot.ground_truth_pose())  # renderer built outside the timing
     frames = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     while robot.now() < sim_s - 1e-9:
         robot.drive(*follower.command(robot.ground_truth_pose()))
         robot.step(0.1)
         if robot.get_frame() is not None:
             frames += 1
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     sim_time = robot.now()
     robot.close()
     return {
@@ -92,6 +93,8 @@ def bench_rtf(width: int, height: int, sim_s: float) -> dict:
         "wall_s": wall,
         "frames": frames,
         "rtf": sim_time / wall,
+        "cpu_s": cpu,
+        "cpu_s_per_sim_s": cpu / sim_time,
     }
 
 
@@ -156,12 +159,12 @@ def main() -> int:
                 f"{r['wall_ms_p90']:.1f} | {r['cpu_ms_median']:.1f} |"
             )
     if "rtf" in results:
-        print("\n| frame | drive, a frame at 10 Hz: real-time factor (sim s / wall s) |")
-        print("|---|---|")
+        print("\n| frame | drive, a frame at 10 Hz: RTF (sim s / wall s) | CPU s per sim s |")
+        print("|---|---|---|")
         for f in results["rtf"]:
             print(
                 f"| {f['width']}x{f['height']} | {f['rtf']:.2f}x "
-                f"({f['sim_s']:.0f} / {f['wall_s']:.1f}) |"
+                f"({f['sim_s']:.0f} / {f['wall_s']:.1f}) | {f['cpu_s_per_sim_s']:.3f} |"
             )
     if "orb" in results:
         print(
