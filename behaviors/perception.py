@@ -17,6 +17,7 @@ from behaviors.world_model import (
     relative,
     wrap_angle,
 )
+from robots.port import Pose2D
 
 
 def _state_name(state: object) -> str:
@@ -128,41 +129,62 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
     return True
 
 
-GATE_XY_M = 0.15
-"""SLAM may differ this much (plus GATE_XY_PER_M per metre driven) from the odometry-predicted pose."""
+GATE_XY_M = 0.12
+"""SLAM may differ this much (plus GATE_XY_PER_M per metre driven) from the odometry prediction."""
 GATE_XY_PER_M = 0.10
-GATE_YAW_RAD = 0.15
+GATE_YAW_RAD = 0.12
 GATE_YAW_PER_RAD = 0.10
+GATE_WINDOW_S = 2.0
+"""The prediction starts from the trusted pose this long ago, so slow drift is caught too."""
 GATE_REACCEPT_S = 15.0
-"""After SLAM has been overruled this long while it keeps saying OK, it is believed again (the
-wheels can be wrong too: slip, a kidnapped robot)."""
+"""An overruled SLAM is believed again once it has moved like the wheels for this long (the
+wheels can be wrong too: slip, a kidnapped robot); a SLAM that keeps jumping never is."""
 
 
-def odometry_agrees(wm: WorldModel, slam_pose: Any, odom_pose: Any, t: float) -> bool:
-    """Innovation gate: does the SLAM pose agree with the last trusted pose moved by wheel
-    odometry? A SLAM that jumps or runs backwards while the wheels roll forwards fails it."""
-    if wm.last_ok_pose is None or wm.last_ok_odom is None:
-        return True
-    delta = relative(wm.last_ok_odom, odom_pose)
-    predicted = compose(wm.last_ok_pose, delta)
-    dist = math.hypot(delta.x, delta.y)
-    ok = (
-        math.hypot(slam_pose.x - predicted.x, slam_pose.y - predicted.y)
-        <= GATE_XY_M + GATE_XY_PER_M * dist
+def _agree(a_from: Pose2D, a_to: Pose2D, b_from: Pose2D, b_to: Pose2D, scale: Pose2D) -> bool:
+    """Does the motion a_from -> a_to match b_from -> b_to (b's motion applied at a_from)?"""
+    predicted = compose(a_from, relative(b_from, b_to))
+    dist = math.hypot(scale.x, scale.y)
+    ok_xy = (
+        math.hypot(a_to.x - predicted.x, a_to.y - predicted.y) <= GATE_XY_M + GATE_XY_PER_M * dist
     )
-    ok = ok and abs(
-        wrap_angle(slam_pose.yaw - predicted.yaw)
-    ) <= GATE_YAW_RAD + GATE_YAW_PER_RAD * abs(delta.yaw)
-    if ok:
-        wm.stats.pop("gate_since", None)
+    ok_yaw = abs(wrap_angle(a_to.yaw - predicted.yaw)) <= GATE_YAW_RAD + GATE_YAW_PER_RAD * abs(
+        scale.yaw
+    )
+    return ok_xy and ok_yaw
+
+
+def odometry_agrees(wm: WorldModel, slam_pose: Pose2D, odom_pose: Pose2D, t: float) -> bool:
+    """Innovation gate: does the SLAM pose agree with a trusted pose of up to
+    ``GATE_WINDOW_S`` ago moved by wheel odometry? A SLAM that jumps, drifts fast or runs
+    backwards while the wheels roll forwards fails it (and counts as tracking loss)."""
+    hist = wm.gate_history
+    if not hist:
+        hist.append((t, slam_pose, odom_pose))
         return True
-    since = wm.stats.setdefault("gate_since", t)
-    if since == t:
+    while len(hist) > 1 and t - hist[1][0] >= GATE_WINDOW_S:
+        hist.pop(0)
+    _, base_pose, base_odom = hist[0]
+    if _agree(base_pose, slam_pose, base_odom, odom_pose, relative(base_odom, odom_pose)):
+        if wm.gate_anchor is not None:
+            wm.event("tracking", "SLAM agrees with wheel odometry again")
+        wm.gate_anchor = None
+        hist.append((t, slam_pose, odom_pose))
+        return True
+    anchor = wm.gate_anchor
+    if anchor is None:
         wm.stats["gate_rejections"] = wm.stats.get("gate_rejections", 0.0) + 1
         wm.event("tracking", "SLAM pose disagrees with wheel odometry")
-    if t - since >= GATE_REACCEPT_S - 1e-6:
-        wm.stats.pop("gate_since", None)
-        wm.event("tracking", "SLAM believed again after disagreeing with odometry")
+        wm.gate_anchor = (t, slam_pose, odom_pose)
+        return False
+    t_a, slam_a, odom_a = anchor
+    if not _agree(slam_a, slam_pose, odom_a, odom_pose, relative(odom_a, odom_pose)):
+        wm.gate_anchor = (t, slam_pose, odom_pose)  # still jumping: start over
+        return False
+    if t - t_a >= GATE_REACCEPT_S - 1e-6:
+        wm.gate_anchor = None
+        wm.gate_history[:] = [(t, slam_pose, odom_pose)]
+        wm.event("tracking", "SLAM believed again: it moved like the wheels for 15 s")
         return True
     return False
 

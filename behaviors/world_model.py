@@ -94,6 +94,10 @@ class WorldModel:
     last_ok_pose: Pose2D | None = None
     last_ok_odom: Pose2D | None = None
     lost_since_s: float | None = None
+    gate_history: list[tuple[float, Pose2D, Pose2D]] = field(default_factory=list)
+    """(t, trusted map pose, odometry pose) of recent trusted frames (the odometry gate's baseline)."""
+    gate_anchor: tuple[float, Pose2D, Pose2D] | None = None
+    """(t, SLAM pose, odometry pose) since which an overruled SLAM has moved like the wheels."""
     grid: Any = None
     grid_t: float = -1e9
     map_t: float = -1e9

@@ -146,3 +146,37 @@ def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> 
     assert all(s == (Status.FAILURE, 0.0) for s in seen[10:160])  # overruled: odometry pose, y = 0
     assert seen[160] == (Status.SUCCESS, 1.0)  # 15 s later SLAM is believed again
     assert wm.stats["gate_rejections"] == 1
+
+
+def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> None:
+    wm = make_world()
+    real_track = wm.slam.track
+    offset = {"y": 0.0}
+
+    def drifting(frame, odom=None):
+        r = real_track(frame, odom)
+        if r.T_map_cam is None:
+            return r
+        T = r.T_map_cam.copy()
+        T[1, 3] += offset["y"]
+        return type(r)(r.t, r.state, T, r.point_ids, r.pixels, r.xyz, r.is_keyframe, r.n_inliers)
+
+    wm.slam.track = drifting  # type: ignore[method-assign]
+    node = build(Perceive)
+    wm.robot.drive(0.1, 0.0)
+    lost_at = None
+    for i in range(60):
+        offset["y"] = (
+            0.1 * max(0, i - 10) * 0.1 if i < 40 else 0.0
+        )  # 0.1 m/s sideways from 1 s, back on track at 4 s
+        wm.tick_index += 1
+        node.tick_once()
+        if wm.tracking == "LOST" and lost_at is None:
+            lost_at = i
+        wm.robot.step(0.1)
+        if i == 39:
+            assert wm.tracking == "LOST"
+    # caught once the drift since the trusted pose 2 s back exceeds 0.12 m + 10 % of the 0.2 m
+    # driven: offset(25) - offset(5) = 0.15 m > 0.14 m
+    assert lost_at == 25
+    assert wm.tracking == "OK" and abs(wm.pose.y) < 1e-9  # back on track: believed at once
