@@ -314,6 +314,9 @@ def run_sim(args: argparse.Namespace) -> dict:
     t_start = time.perf_counter()
     try:
         while not follower.done and n_frames < args.max_frames:
+            if time.perf_counter() - t_start > args.time_limit_s:
+                print(f"  time limit: stopped after {n_frames} frames", flush=True)
+                break
             if step % args.every == 0:
                 frame = robot.get_frame()
                 if frame is not None:
@@ -431,6 +434,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=320, help="sim: image width")
     ap.add_argument("--height", type=int, default=240, help="sim: image height")
     ap.add_argument("--max-frames", type=int, default=100_000, help="sim: stop after n frames")
+    ap.add_argument(
+        "--time-limit-s", type=float, default=1e9, help="sim: stop the survey after this long"
+    )
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
     results: dict = {}
