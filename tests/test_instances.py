@@ -81,3 +81,14 @@ def test_tracker_merge_keeps_the_bigger_overlap():
     # Both old instances fall into one new cluster: it keeps id 1, id 2 ends.
     assert tracker.match(np.arange(10), np.zeros(10, dtype=int)) == {0: 1}
     assert tracker.match(np.arange(100, 110), np.zeros(10, dtype=int)) == {}
+
+
+def test_sparse_faces_stay_one_instance_thanks_to_the_vertical_prior():
+    # 15 points/m^2 (a weakly textured column in a SLAM map): isotropic 0.25 m reachability
+    # shatters the faces into fragments; squeezing z by 4 keeps the column whole.
+    rng = np.random.default_rng(7)
+    pts = sample_column(TrueColumn(0.0, 0.0, 1.0, 1.0, 0.0), [0, 1, 2, 3], rng, 15.0)
+    whole = cluster_points(pts)
+    assert np.mean(whole == 0) > 0.9 and whole.max() == 0
+    iso = cluster_points(pts, InstanceParams(z_scale=1.0))
+    assert np.mean(iso == 0) < 0.5
