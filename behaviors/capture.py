@@ -108,7 +108,7 @@ class CaptureImages(MissionBehaviour):
         "settle_s": port(float, 0.3, "wait this long after stopping"),
         "max_retakes": port(int, 5, "failed images before giving up (re-align)"),
         "min_sharpness": port(float, 30.0, "variance of the Laplacian"),
-        "distance_tol_m": port(float, 0.35, "allowed error of the camera-to-face distance"),
+        "distance_tol_m": port(float, 0.2, "allowed error of the camera-to-face distance"),
         "max_view_angle_deg": port(float, 20.0, "largest angle to the face normal"),
         "min_column_share": port(float, 0.3, "smallest share of column pixels"),
         "timeout_s": port(float, 20.0, "give up when no good image came in this long"),

@@ -109,22 +109,43 @@ class NavigateTo(MissionBehaviour):
 
 
 class AlignToFace(MissionBehaviour):
-    """Turn in place until the camera looks straight at the face centre of ``target``.
-    FAILURE if the robot stands more than ``max_offset_m`` from the goal (navigate again) or
-    after ``timeout_s``."""
+    """Turn in place until the camera looks straight at the face centre of ``target``, then
+    correct the stand-off with the depth camera: drive straight until the measured distance to
+    the face (median depth of the column pixels in the image centre) is the stand-off within
+    ``depth_tol_m`` (at most ``max_depth_adjust_m``; 0 disables it) — this corrects the part of
+    a map or SLAM error that lies along the face normal. FAILURE if the robot stands more than
+    ``max_offset_m`` from the goal (navigate again) or after ``timeout_s``."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to look at"),
         "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
         "yaw_tol_rad": port(float, 0.04, "heading tolerance"),
         "max_offset_m": port(float, 0.3, "largest distance from the goal to accept"),
-        "timeout_s": port(float, 15.0, "give up after this long"),
+        "timeout_s": port(float, 20.0, "give up after this long"),
         "max_w_radps": port(float, 0.5, "turning speed limit"),
+        "depth_tol_m": port(float, 0.04, "stand-off error accepted by the depth check"),
+        "max_depth_adjust_m": port(float, 0.4, "longest straight correction (0: none)"),
     }
     OUTPUT_PORTS: dict = {}
 
     def initialise(self) -> None:
-        self._t0 = self.wm.now()
+        wm = self.wm
+        self._t0 = wm.now()
+        self._adjusting = False
+        self._moved = 0.0
+        self._last_odom = wm.robot.get_odometry().pose
+        self._depth_err: float | None = None
+
+    def _standoff_error(self) -> float | None:
+        """Measured minus wanted camera-to-face distance on the newest frame (None: no depth)."""
+        from behaviors.capture import image_quality
+
+        wm = self.wm
+        if wm.frame is not None and wm.frame_tick == wm.tick_index:
+            d = image_quality(wm.frame, wm.labels).distance_m
+            expected = _standoff(self) - float(wm.robot.T_base_cam[0, 3])
+            self._depth_err = None if not math.isfinite(d) else d - expected
+        return self._depth_err
 
     def update(self) -> Status:
         wm = self.wm
@@ -133,25 +154,36 @@ class AlignToFace(MissionBehaviour):
         if goal is None:
             wm.robot.stop()
             return Status.FAILURE
+        odom = wm.robot.get_odometry().pose
+        self._moved += math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
+        self._last_odom = odom
         p = wm.pose
-        if math.hypot(goal.x - p.x, goal.y - p.y) > self.inp("max_offset_m"):
+        if not self._adjusting and math.hypot(goal.x - p.x, goal.y - p.y) > self.inp(
+            "max_offset_m"
+        ):
             wm.robot.stop()
             self.feedback_message = "too far from the face goal"
             return Status.FAILURE
-        cx, cy = (float(c) for c in goal.face_center_xy)
-        desired = math.atan2(cy - p.y, cx - p.x)
-        err = wrap_angle(desired - p.yaw)
-        v_w = abs(wm.velocity()[1])
-        if abs(err) <= self.inp("yaw_tol_rad") and v_w < 0.05:
-            wm.robot.stop()
-            return Status.SUCCESS
         if wm.now() - self._t0 > self.inp("timeout_s"):
             wm.robot.stop()
             self.feedback_message = "alignment timed out"
             return Status.FAILURE
+        cx, cy = (float(c) for c in goal.face_center_xy)
+        err = wrap_angle(math.atan2(cy - p.y, cx - p.x) - p.yaw)
+        tol = self.inp("yaw_tol_rad")
+        if self._adjusting or (abs(err) <= tol and abs(wm.velocity()[1]) < 0.05):
+            e = self._standoff_error()
+            limit = self.inp("max_depth_adjust_m")
+            if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit or limit <= 0:
+                wm.robot.stop()
+                return Status.SUCCESS
+            self._adjusting = True
+            v = float(np.clip(0.8 * e, -0.06, 0.06))
+            wm.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
+            return Status.RUNNING
         w_max = self.inp("max_w_radps")
         w = float(np.clip(1.5 * err, -w_max, w_max))
-        if abs(err) <= self.inp("yaw_tol_rad"):
+        if abs(err) <= tol:
             w = 0.0
         elif abs(w) < 0.08:
             w = math.copysign(0.08, err)

@@ -189,3 +189,28 @@ def test_navigate_to_is_bounded_in_time() -> None:
     nav = build(NavigateTo, target="{target}", timeout_s=3.0)
     n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=100)
     assert n == 31 and nav.feedback_message == "navigation timed out" and wm.robot.cmd == (0.0, 0.0)
+
+
+def test_align_corrects_the_stand_off_with_depth() -> None:
+    from perception.camera import RgbdFrame
+    from perception.labels import Label
+
+    def wall_frame(robot):
+        """The face plane x = 2.5 seen from the robot (heading along +x): depth = distance."""
+        K = robot.intrinsics
+        d = 2.5 - (robot.true_pose.x + 0.04)
+        depth = np.full((K.height, K.width), d, dtype=np.float32)
+        labels = np.full((K.height, K.width), int(Label.COLUMN), dtype=np.uint8)
+        return RgbdFrame(robot.t, robot._texture, depth, K, labels)
+
+    # the map says the goal is at x = 1.5, the robot believes it is there but stands at 1.3
+    from behaviors.testing import FakeRobot
+
+    robot = FakeRobot(pose=Pose2D(1.3, 0.0, 0.0), frame_fn=wall_frame)
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}")
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert al.status == Status.SUCCESS
+    # camera-to-face distance 0.96 +- 0.04 m: the robot drove forward to x = 1.5 +- 0.04
+    assert wm.robot.true_pose.x == pytest.approx(1.5, abs=0.045)
