@@ -162,21 +162,18 @@ def test_config_validation() -> None:
 
 @pytest.mark.slow
 def test_sim_mission_on_viaduct_2(tmp_path: Path) -> None:
-    """The real stack end to end: simulator, SLAM, oracle segmentation, mapper, navigator."""
+    """The real stack end to end (simulator at the paper's 640x480, SLAM, oracle segmentation,
+    mapper, navigator), bounded to 100 s of robot time: it maps a column, photographs a face
+    and never touches anything."""
     cfg = MissionConfig(
-        world="viaduct_2",
-        out=tmp_path,
-        segmenter="oracle",
-        width=320,
-        height=240,
-        max_sim_time_s=150,
-        progress=False,
+        world="viaduct_2", out=tmp_path, segmenter="oracle", max_sim_time_s=100, progress=False
     )
     s = run_mission(cfg)
-    assert s["outcome"] in ("completed", "timeout", "failed")
+    assert s["outcome"] in ("completed", "timeout")
     assert s["collisions"] == 0
     assert s["columns_mapped"] >= 1 and s["images"] >= 3
-    assert (tmp_path / "report.html").exists()
+    for name in ("report.html", "map.json", "captures.jsonl", "ticks.jsonl", "slam_trajectory.txt"):
+        assert (tmp_path / name).exists(), name
 
 
 def test_summary_records_confusion_timings_and_trajectories(tmp_path: Path) -> None:
