@@ -127,7 +127,10 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
         summary = run_mission(cfg, stream=io.StringIO(), robot_factory=factory)
         error = None
     except Exception as exc:  # a crash is a result too: the mission did not complete
-        summary, error = {"outcome": "error"}, f"{type(exc).__name__}: {exc}"
+        error = f"{type(exc).__name__}: {exc}"
+        written = out / "summary.json"  # the runner flushes its outputs before re-raising
+        summary = json.loads(written.read_text()) if written.is_file() else {}
+        summary["outcome"] = "error"
     records, lost, corrupt = image_check(out)
     stats = made[0].stats() if made and hasattr(made[0], "stats") else {}
     return {
