@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -61,7 +62,12 @@ def run_ours(
     """Track every entry; frames with ``blackout[0] <= t < blackout[1]`` arrive black and empty."""
     K = tum.read_camera_yaml(folder)
     assert K is not None
-    slam = Slam(K, params, T_base_cam=None)
+    T_base_cam = None
+    if odom is not None:
+        from robots.spec import TurtleBot3Spec
+
+        T_base_cam = TurtleBot3Spec.burger().camera.T_base_cam()  # the simulator's Burger mount
+    slam = Slam(K, params, T_base_cam=T_base_cam)
     states, stamps_all, ms = [], [], []
     t0 = time.perf_counter()
     for e in ents:
@@ -104,8 +110,8 @@ def run_open3d(folder: Path, ents: list) -> dict:
 
     def rgbd(f: RgbdFrame):
         return o3d.geometry.RGBDImage.create_from_color_and_depth(
-            o3d.geometry.Image(np.ascontiguousarray(f.rgb)),
-            o3d.geometry.Image(np.ascontiguousarray(f.depth_m)),
+            o3d.geometry.Image(np.ascontiguousarray(f.rgb)),  # type: ignore[call-overload]
+            o3d.geometry.Image(np.ascontiguousarray(f.depth_m)),  # type: ignore[call-overload]
             depth_scale=1.0,
             depth_trunc=8.0,
             convert_rgb_to_intensity=True,
@@ -147,16 +153,35 @@ def map_quality(world: str, xyz_map: np.ndarray, T_world_map: np.ndarray) -> dic
 
     robot = SimRobot(world)
     try:
-        verts, tris, _ = robot.scene_mesh()
+        verts, tris, labels = robot.scene_mesh()
     finally:
         robot.close()
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(tris.astype(np.uint32))
-    )
+    tensor: Any = o3d.core.Tensor
+    scene.add_triangles(tensor(verts.astype(np.float32)), tensor(tris.astype(np.uint32)))
     pts = xyz_map @ T_world_map[:3, :3].T + T_world_map[:3, 3]
-    d = scene.compute_distance(o3d.core.Tensor(pts.astype(np.float32))).numpy()
-    return {"n": len(d), "mean_m": float(d.mean()), "within_5cm": float(np.mean(d < 0.05))}
+    q = tensor(pts.astype(np.float32))
+    d = scene.compute_distance(q).numpy()
+    tri = scene.compute_closest_points(q)["primitive_ids"].numpy().astype(np.int64)
+    names = {
+        1: "nonbridge",
+        2: "slab",
+        3: "beam",
+        4: "column",
+        5: "nonstructural",
+        6: "rail",
+        7: "sleeper",
+        8: "other",
+    }
+    share = {
+        names.get(int(k), str(int(k))): float(np.mean(labels[tri] == k)) for k in np.unique(labels)
+    }
+    return {
+        "n": len(d),
+        "mean_m": float(d.mean()),
+        "within_5cm": float(np.mean(d < 0.05)),
+        "share_by_label": share,
+    }
 
 
 def gt_of(folder: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -234,7 +259,7 @@ def fast_turn_sequence(cache: Path) -> tuple[Path, dict]:
     from robots.port import Pose2D
 
     text = odom_file.read_text().splitlines()
-    turn = tuple(float(x) for x in text[0].split()[2:4])
+    turn = (float(text[0].split()[2]), float(text[0].split()[3]))
     odom = {}
     for line in text[1:]:
         t, x, y, yaw = (float(v) for v in line.split())
@@ -279,8 +304,8 @@ def main() -> int:
         res10 = run_ours(survey, entries(survey, args.frames, 3))
         report["ours_10hz"] = summarise("ours_10hz", res10, survey, len(res10["states"]))
     if "robust" in parts:
-        ents = entries(survey, min(args.frames, 900))
-        t_b = ents[450].t
+        ents = entries(survey, min(args.frames, 600))
+        t_b = ents[300].t
         res = run_ours(survey, ents, blackout=(t_b, t_b + 1.0))
         back = first_ok_after(res, t_b + 1.0)
         report["blackout"] = {
@@ -324,8 +349,9 @@ def main() -> int:
             slam = Slam(frames[0].intrinsics, SlamParams(ba_async=False))
             rs = [slam.track(f) for f in frames]
             slam.close()
-            if all(r.T_map_cam is not None for r in rs):
-                d_t, d_r = pose_delta(inv(gt[0]) @ gt[1], inv(rs[0].T_map_cam) @ rs[1].T_map_cam)
+            T0, T1 = rs[0].T_map_cam, rs[1].T_map_cam
+            if T0 is not None and T1 is not None:
+                d_t, d_r = pose_delta(inv(gt[0]) @ gt[1], inv(T0) @ T1)
                 report["tum_pair"] = {
                     "rel_trans_cm": 100 * d_t,
                     "rel_rot_deg": float(np.degrees(d_r)),

@@ -46,6 +46,10 @@ class BaProblem:
     cam: tuple[float, float, float, float, float]
     """fx, fy, cx, cy, bf."""
     iterations: int
+    prior_rot_rad: float = 0.005
+    """Sigma of the prior holding each optimised pose near its tracked value (rotation)."""
+    prior_trans_m: float = 0.01
+    """The same for translation."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +68,9 @@ def solve(problem: BaProblem) -> BaResult:
     import gtsam
 
     _FIXED = gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)
+    _WINDOW = gtsam.noiseModel.Diagonal.Sigmas(
+        np.r_[np.full(3, problem.prior_rot_rad), np.full(3, problem.prior_trans_m)]
+    )
     fx, fy, cx, cy, bf = problem.cam
     K_st = gtsam.Cal3_S2Stereo(fx, fy, 0.0, cx, cy, bf / fx)
     K_mono = gtsam.Cal3_S2(fx, fy, 0.0, cx, cy)
@@ -76,6 +83,10 @@ def solve(problem: BaProblem) -> BaResult:
         values.insert(X[i], pose)
         if problem.fixed[i]:
             graph.add(gtsam.PriorFactorPose3(X[i], pose, _FIXED))
+        else:
+            # a weak prior at the tracked pose: a window anchored by few shared points cannot
+            # swing about the gauge (rotation, then translation order in gtsam's Pose3 tangent)
+            graph.add(gtsam.PriorFactorPose3(X[i], pose, _WINDOW))
     for j, p in enumerate(problem.xyz):
         values.insert(L[j], gtsam.Point3(*p))
     noise: dict[tuple[bool, float], Any] = {}

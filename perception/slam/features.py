@@ -89,7 +89,13 @@ def lookup_depth(depth_m: np.ndarray, uv: np.ndarray, params: SlamParams) -> np.
     return np.where(ok, d_sub, 0.0)
 
 
-def extract(orb: cv2.ORB, gray: np.ndarray, depth_m: np.ndarray, params: SlamParams) -> Features:
+def extract(
+    orb: cv2.ORB,
+    gray: np.ndarray,
+    depth_m: np.ndarray,
+    params: SlamParams,
+    fill_orb: cv2.ORB | None = None,
+) -> Features:
     """ORB keypoints and descriptors of a grey image, bucketed, with their depths.
 
     Detection is masked to pixels with usable depth: only those can become map points, and far
@@ -97,7 +103,9 @@ def extract(orb: cv2.ORB, gray: np.ndarray, depth_m: np.ndarray, params: SlamPar
     slot. With almost no depth (a broken sensor) the whole image is used.
     """
     valid = (depth_m >= params.depth_min_m) & (depth_m <= params.depth_max_m)
-    mask = valid.view(np.uint8) if valid.mean() > params.min_depth_share else None
+    mask: np.ndarray | None = (
+        valid.view(np.uint8) if valid.mean() > params.min_depth_share else None
+    )
     kps, desc = orb.detectAndCompute(gray, mask)
     if desc is None or len(kps) == 0:
         return Features(
@@ -108,7 +116,49 @@ def extract(orb: cv2.ORB, gray: np.ndarray, depth_m: np.ndarray, params: SlamPar
     octave = np.array([k.octave for k in kps], dtype=np.int64)
     keep = bucket(uv, response, gray.shape[:2], params.grid_cell_px, params.n_features)
     uv, octave, desc = uv[keep], octave[keep], desc[keep]
+    if fill_orb is not None and mask is not None:
+        extra = _fill(fill_orb, gray, valid, uv, params)
+        if extra is not None:
+            uv, octave, desc = (np.r_[uv, extra[0]], np.r_[octave, extra[1]], np.r_[desc, extra[2]])
     return Features(uv, octave, desc, lookup_depth(depth_m, uv, params))
+
+
+def make_fill_orb(params: SlamParams) -> cv2.ORB | None:
+    """The second, low-threshold detector for under-filled cells (None when switched off)."""
+    if params.fill_fast_threshold is None:
+        return None
+    return cv2.ORB_create(  # type: ignore[attr-defined]
+        nfeatures=params.fill_features,
+        scaleFactor=params.scale_factor,
+        nlevels=4,
+        edgeThreshold=19,
+        patchSize=19,
+        fastThreshold=params.fill_fast_threshold,
+    )
+
+
+def _fill(
+    orb: cv2.ORB, gray: np.ndarray, valid: np.ndarray, uv: np.ndarray, params: SlamParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Keypoints from cells with depth that the first pass left (nearly) empty: weak texture such
+    as plain concrete columns, which strong neighbours (gravel, facades) would otherwise starve."""
+    cell = params.grid_cell_px
+    h, w = gray.shape[:2]
+    gh, gw = -(-h // cell), -(-w // cell)
+    count = np.zeros((gh, gw), np.int64)
+    np.add.at(count, ((uv[:, 1] // cell).astype(np.int64), (uv[:, 0] // cell).astype(np.int64)), 1)
+    under = np.kron((count < 2).astype(np.uint8), np.ones((cell, cell), np.uint8))[:h, :w]
+    mask = (under & valid.view(np.uint8)).astype(np.uint8)
+    if mask.mean() < 0.01:
+        return None
+    kps, desc = orb.detectAndCompute(gray, mask)
+    if desc is None or not kps:
+        return None
+    return (
+        np.array([k.pt for k in kps], dtype=np.float64),
+        np.array([k.octave for k in kps], dtype=np.int64),
+        desc,
+    )
 
 
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 
 from perception.camera import CameraIntrinsics, RgbdFrame, backproject
 from perception.slam import bundle
-from perception.slam.features import Features, extract, make_orb
+from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (
     Camera,
     inv,
@@ -48,6 +48,7 @@ class Slam:
         self.points = MapPoints()
         self.keyframes = KeyframeStore()
         self._orb = make_orb(p)
+        self._fill_orb = make_fill_orb(p)
         self._sigma = p.scale_factor ** np.arange(p.n_levels, dtype=np.float64)
         self._ba = bundle.BaRunner(p.ba_async)
         self._culled: list[np.ndarray] = []
@@ -69,6 +70,7 @@ class Slam:
             "relocalised": 0,
             "reanchored": 0,
             "ba_runs": 0,
+            "ba_rejected": 0,
         }
 
     # ------------------------------------------------------------------ public API
@@ -80,7 +82,7 @@ class Slam:
         self._last_t = frame.t
         self.stats["frames"] += 1
         gray = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY)
-        feats = extract(self._orb, gray, frame.depth_m, self.params)
+        feats = extract(self._orb, gray, frame.depth_m, self.params, self._fill_orb)
         if len(self.keyframes) == 0:
             return self._initialise(frame.t, feats, odom)
         pred, good = self._predict(frame.t, odom)
@@ -420,8 +422,14 @@ class Slam:
         kfs = self.keyframes.frames
         old = np.array([kfs[i].T_map_cam for i in res.kf_index])
         moves = [pose_delta(a, b) for a, b in zip(old, res.poses)]
-        if res.error_after > res.error_before or max(m[0] for m in moves) > 0.3:
-            return  # diverged: keep the map as it was
+        p = self.params
+        if (
+            res.error_after > res.error_before
+            or max(m[0] for m in moves) > p.ba_max_move_m
+            or max(m[1] for m in moves) > p.ba_max_turn_rad
+        ):
+            self.stats["ba_rejected"] += 1
+            return  # a local correction this large is a bad window, not a better map
         for i, T in zip(res.kf_index, res.poses):
             kfs[int(i)].T_map_cam = T
         alive = self.points.alive[res.point_ids]

@@ -52,6 +52,11 @@ class SlamParams:
     """ORB pyramid levels."""
     fast_threshold: int = 12
     """FAST corner threshold; low so that weakly textured cells still yield corners."""
+    fill_fast_threshold: int | None = None
+    """FAST threshold of a second pass over cells with depth but (almost) no keypoints, e.g. plain
+    concrete columns next to gravel (None: off; 5 finds column speckles, at ~1.5x the ORB time)."""
+    fill_features: int = 300
+    """Keypoints the second pass adds at most."""
     grid_cell_px: int = 40
     """Side of the bucketing cells (pixels)."""
     min_depth_share: float = 0.02
@@ -109,6 +114,10 @@ class SlamParams:
     """Keyframes optimised by local bundle adjustment (older covisible ones held fixed; < 2: no BA)."""
     ba_iterations: int = 8
     """Levenberg-Marquardt iterations per local bundle adjustment."""
+    ba_max_move_m: float = 0.05
+    """A BA result moving any keyframe farther than this is discarded."""
+    ba_max_turn_rad: float = 0.017
+    """A BA result turning any keyframe more than this (1 degree) is discarded."""
     ba_async: bool = True
     """Run local BA in a worker process so it never holds a frame up (False: inline, for tests)."""
     cull_min_found_ratio: float = 0.25
