@@ -234,13 +234,18 @@ class Perceive(MissionBehaviour):
 
 
 class IsTrackingOk(MissionBehaviour):
-    """SUCCESS unless SLAM reports tracking LOST."""
+    """SUCCESS unless tracking has been LOST for ``grace_s`` or longer (a frame or two lost in a
+    turn does not halt the mission; the pose is dead-reckoned meanwhile)."""
 
-    INPUT_PORTS: dict = {}
+    INPUT_PORTS = {"grace_s": port(float, 1.0, "how long tracking may be lost before this fails")}
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
-        return Status.FAILURE if self.wm.tracking == "LOST" else Status.SUCCESS
+        wm = self.wm
+        if wm.tracking != "LOST":
+            return Status.SUCCESS
+        since = wm.lost_since_s if wm.lost_since_s is not None else wm.now()
+        return Status.FAILURE if wm.now() - since >= self.inp("grace_s") - 1e-6 else Status.SUCCESS
 
 
 class RecoverTracking(MissionBehaviour):

@@ -48,7 +48,7 @@ def test_observed_labels_are_read_at_the_point_pixels() -> None:
 
 def test_tracking_loss_dead_reckons_on_odometry_and_is_reported() -> None:
     wm = make_world(slam_states=["OK", "OK", "LOST", "LOST", "LOST", "OK"])
-    ok = build(IsTrackingOk)
+    ok = build(IsTrackingOk, grace_s=0.0)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
     wm.robot.drive(0.2, 0.0)
     statuses = []
@@ -133,7 +133,7 @@ def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> 
         return r
 
     wm.slam.track = jumpy  # type: ignore[method-assign]
-    ok = build(IsTrackingOk)
+    ok = build(IsTrackingOk, grace_s=0.0)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
     wm.robot.drive(0.1, 0.0)
     seen = []
@@ -180,3 +180,17 @@ def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> 
     # driven: offset(25) - offset(5) = 0.15 m > 0.14 m
     assert lost_at == 25
     assert wm.tracking == "OK" and abs(wm.pose.y) < 1e-9  # back on track: believed at once
+
+
+def test_is_tracking_ok_tolerates_a_short_loss() -> None:
+    wm = make_world(slam_states=["OK"] * 3 + ["LOST"] * 5 + ["OK"] * 3 + ["LOST"] * 20)
+    ok = build(IsTrackingOk, grace_s=1.0)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
+    seen = []
+    for _ in range(30):
+        wm.tick_index += 1
+        tree.tick_once()
+        seen.append(ok.status == Status.SUCCESS)
+        wm.robot.step(0.1)
+    assert all(seen[:21])  # 0.5 s lost: tolerated
+    assert seen.index(False) == 21  # lost from tick 11, failing once 1.0 s has passed
