@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -89,18 +90,24 @@ def score_folder(seg: Segmenter, folder: Path, above_z_m: float) -> dict[str, np
 
 
 def time_predict(seg: Segmenter, rgb: np.ndarray, n: int) -> dict[str, float]:
-    """Median and percentiles of predict() on a 640x480 frame, after a warm-up."""
+    """Wall-clock median and percentiles of predict() on a 640x480 frame after a warm-up, the
+    process CPU time per frame (all threads together; independent of other processes' load), and
+    the machine's 1-minute load average while it ran (the machine is shared)."""
     for _ in range(10):
         seg.predict(rgb)
-    ms = []
+    ms, cpu_ms = [], []
     for _ in range(n):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         seg.predict(rgb)
         ms.append(1000 * (time.perf_counter() - t0))
+        cpu_ms.append(1000 * (time.process_time() - c0))
     return {
         "median_ms": float(np.median(ms)),
         "p10_ms": float(np.percentile(ms, 10)),
         "p90_ms": float(np.percentile(ms, 90)),
+        "min_ms": float(np.min(ms)),
+        "cpu_ms_median": float(np.median(cpu_ms)),
+        "load_avg_1min": float(os.getloadavg()[0]),
         "n": n,
     }
 
@@ -155,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     above = scores_from_confusion(totals["above"])
     rgb, _ = read_pair(*labelled_images(data / WORLDS[0])[0])
     timing = time_predict(seg, rgb, args.timing_frames)
+    timing_1 = time_predict(Segmenter(args.model, threads=1), rgb, args.timing_frames)
 
     print(format_scores(pooled, f"held-out worlds {', '.join(WORLDS)}: pooled"))
     print()
@@ -163,7 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\nSegmenter.predict 640x480 -> {seg.input_width}x{seg.input_height} net -> 640x480 labels, "
         f"{args.threads} threads: median {timing['median_ms']:.2f} ms "
-        f"(p10 {timing['p10_ms']:.2f}, p90 {timing['p90_ms']:.2f}; paper 523.6 ms on a Jetson TX2)"
+        f"(p10 {timing['p10_ms']:.2f}, p90 {timing['p90_ms']:.2f}, min {timing['min_ms']:.2f}; "
+        f"CPU {timing['cpu_ms_median']:.2f} ms/frame; load average {timing['load_avg_1min']:.1f} "
+        "on 2 cores; paper 523.6 ms on a Jetson TX2)"
+    )
+    print(
+        f"1 thread: median {timing_1['median_ms']:.2f} ms (min {timing_1['min_ms']:.2f}, "
+        f"CPU {timing_1['cpu_ms_median']:.2f} ms/frame)"
     )
     result = {
         "worlds": list(WORLDS),
@@ -175,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         "above_deck_views": above.as_dict(),
         "per_world": {k: v.as_dict() for k, v in per.items()},
         "timing": timing,
+        "timing_1_thread": timing_1,
         "threads": args.threads,
         "wall_s": round(time.monotonic() - t0, 1),
     }

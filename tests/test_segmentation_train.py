@@ -49,7 +49,14 @@ def test_train_export_and_onnx_agree(tmp_path: Path) -> None:
     images, labels = toy_set(24, seed=1)
     val_x, val_y = toy_set(6, seed=2)
     cfg = TrainConfig(
-        input_width=W, input_height=H, epochs=12, batch_size=8, lr=1e-2, zoom_max=1.0, seed=3
+        input_width=W,
+        input_height=H,
+        epochs=12,
+        batch_size=8,
+        lr=1e-2,
+        zoom_max=1.0,
+        seed=3,
+        threads=1,
     )
     model, history = train(images, labels, cfg, val_x, val_y)
     losses = [e["loss"] for e in history["epochs"]]
@@ -79,7 +86,7 @@ def test_train_export_and_onnx_agree(tmp_path: Path) -> None:
 
 def test_train_is_seeded() -> None:
     images, labels = toy_set(8, seed=4)
-    cfg = TrainConfig(input_width=W, input_height=H, epochs=1, batch_size=4, seed=5)
+    cfg = TrainConfig(input_width=W, input_height=H, epochs=1, batch_size=4, seed=5, threads=1)
     a, _ = train(images, labels, cfg)
     b, _ = train(images, labels, cfg)
     for (ka, va), (_, vb) in zip(a.state_dict().items(), b.state_dict().items()):

@@ -62,6 +62,13 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--val-fraction", type=float, default=0.1, help="folders held out for validation"
     )
+    p.add_argument(
+        "--class-weight-power",
+        type=float,
+        default=0.5,
+        help="class weight = (median freq / freq) ** power; 0 = unweighted",
+    )
+    p.add_argument("--max-minutes", type=float, default=None, help="wall-clock guard")
     p.add_argument("--history", type=Path, default=None, help="write the training log as JSON")
     p.set_defaults(func=_cmd_train)
 
@@ -305,7 +312,7 @@ def render_dataset(
         n = frames // len(worlds) + (1 if wi < frames % len(worlds) else 0)
         rng = np.random.default_rng([seed, wi, 77])
         K = CameraIntrinsics.from_hfov(width, height, world.camera.hfov_rad)
-        renderer = RaycastRenderer(build_scene(world), build_atlas(world.seed), K, world.deck)
+        renderer = RaycastRenderer(build_scene(world), build_atlas(world.seed), K, threads=1)
         folder = out / world.name.replace("-", "_")
         written = 0
         with TumWriter(folder, K) as writer:
@@ -358,7 +365,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         log=lambda s: print(s, file=sys.stderr),
     )
     manifest["command"] = "bridge-inspect seg dataset " + " ".join(
-        shlex.quote(a) for a in sys.argv[2:]
+        shlex.quote(a) for a in sys.argv[3:]
     )
     (args.out / "dataset.json").write_text(json.dumps(manifest, indent=2) + "\n")
     print(f"{manifest['frames']} frames from {len(manifest['worlds'])} worlds in {args.out}")
@@ -416,6 +423,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lr=args.lr,
         seed=args.seed,
         threads=args.threads,
+        max_minutes=args.max_minutes,
+        class_weight_power=args.class_weight_power,
         crop=None if args.crop == "none" else _parse_size(args.crop, "--crop", 16),
         log=log,
     )

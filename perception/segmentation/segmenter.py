@@ -2,7 +2,7 @@
 
 The shipped network (``perception/models/tokaido_seg.onnx``) takes a reduced RGB image (its input
 shape says which, e.g. 1x3x192x256, float32 in 0..255, normalised inside the graph) and returns
-logits (1, C, h, w) at that resolution. ``Segmenter`` resizes the frame down, runs the network and
+logits (1, C, h, w) at that resolution and their arg-max ``labels`` (1, h, w) uint8. ``Segmenter`` resizes the frame down, runs the network and
 brings the labels back to the frame's resolution (nearest neighbour on the arg-max, which costs a
 fraction of a millisecond where bilinear interpolation of C logit planes would cost several).
 """
@@ -81,19 +81,27 @@ class Segmenter:
         self.input_name: str = inp.name
         self.input_height, self.input_width = int(shape[2]), int(shape[3])
         self.num_classes = NUM_CLASSES
+        outputs = [o.name for o in self._session.get_outputs()]
+        self._logits_name = "logits" if "logits" in outputs else outputs[0]
+        self._labels_name = "labels" if "labels" in outputs else None
         meta = self._session.get_modelmeta().custom_metadata_map
         self.metadata: dict[str, str] = dict(meta)
 
     def logits(self, rgb: np.ndarray) -> np.ndarray:
         """(C, h, w) float32 logits at the network's resolution."""
         x = preprocess(rgb, self.input_width, self.input_height)
-        out: Any = self._session.run(None, {self.input_name: x})[0]
+        out: Any = self._session.run([self._logits_name], {self.input_name: x})[0]
         return np.asarray(out[0], dtype=np.float32)
 
     def predict(self, rgb: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 RGB to (H, W) uint8 Tokaido ids at the image's resolution."""
         h, w = rgb.shape[:2]
-        labels = logits_to_labels(self.logits(rgb))
+        if self._labels_name is None:
+            labels = logits_to_labels(self.logits(rgb))
+        else:  # the arg-max is part of the graph: cheaper than numpy's over 9 planes
+            x = preprocess(rgb, self.input_width, self.input_height)
+            out: Any = self._session.run([self._labels_name], {self.input_name: x})[0]
+            labels = np.asarray(out[0], dtype=np.uint8)
         if labels.shape != (h, w):
             labels = cv2.resize(labels, (w, h), interpolation=cv2.INTER_NEAREST)
         return labels

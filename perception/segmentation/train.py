@@ -54,6 +54,8 @@ class TrainConfig:
     """Random zoom-in crops up to this factor (camera distance augmentation)."""
     crop: tuple[int, int] | None = (192, 144)
     """Train on random (width, height) crops of the input-size images (None = whole images)."""
+    max_minutes: float | None = None
+    """Wall-clock guard: stop after the epoch that passes it (the history says where it stopped)."""
     width: tuple[int, ...] = (16, 32, 48, 64, 96, 64)
     """Channels: stem, 1/4, 1/8, 1/16, 1/32, fusion."""
     log: Callable[[str], None] | None = field(default=None, compare=False, repr=False)
@@ -278,6 +280,9 @@ def train(
                 best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
                 entry["best"] = True
         history["epochs"].append(entry)
+        stop = cfg.max_minutes is not None and time.monotonic() - t0 > 60 * cfg.max_minutes
+        if stop:
+            entry["stopped_by_time_guard"] = True
         log(
             "epoch {epoch:3d}  loss {loss:.4f}  {rest}  ({elapsed_s:.0f} s)".format(
                 rest="  ".join(
@@ -288,6 +293,8 @@ def train(
                 **entry,
             )
         )
+        if stop:
+            break
     if best_state is not None:
         model.load_state_dict(best_state)
     model.eval()
@@ -298,9 +305,20 @@ def train(
 def export_onnx(
     model: Any, path: str | Path, cfg: TrainConfig, metadata: dict[str, str] | None = None
 ) -> Path:
-    """Write the model as ONNX (opset 17, fixed 1x3xHxW float32 input ``rgb``, output ``logits``)."""
+    """Write the model as ONNX (opset 17): fixed 1x3xHxW float32 input ``rgb``, outputs ``logits``
+    (1, C, H, W) and ``labels`` (1, H, W) uint8, the arg-max over ids 1.. (0 is never predicted)."""
     import onnx
     import torch
+
+    class WithLabels(torch.nn.Module):
+        def __init__(self, net: Any) -> None:
+            super().__init__()
+            self.net = net
+
+        def forward(self, rgb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            logits = self.net(rgb)
+            labels = (torch.argmax(logits[:, 1:], dim=1) + 1).to(torch.uint8)
+            return logits, labels
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -308,11 +326,11 @@ def export_onnx(
     dummy = torch.zeros(1, 3, cfg.input_height, cfg.input_width)
     tmp = path.with_name(f".{path.name}.tmp")
     torch.onnx.export(
-        model,
+        WithLabels(model).eval(),
         (dummy,),
         str(tmp),
         input_names=["rgb"],
-        output_names=["logits"],
+        output_names=["logits", "labels"],
         opset_version=17,
         dynamo=False,
     )
@@ -346,7 +364,7 @@ def check_onnx(
         for img in images:
             x = img.astype(np.float32).transpose(2, 0, 1)[None].copy()
             ref = model(torch.from_numpy(x)).numpy()
-            got = sess.run(None, {"rgb": x})[0]
+            got = sess.run(["logits"], {"rgb": x})[0]
             max_diff = max(max_diff, float(np.abs(ref - got).max()))
             agree += int((ref[0, 1:].argmax(0) == got[0, 1:].argmax(0)).sum())
             total += ref.shape[2] * ref.shape[3]
