@@ -79,10 +79,13 @@ def main() -> int:
         )
     for f in w["failed"]:
         print(f"{Path(f['run']).name}: did not finish ({f['error']})")
-    ok = minutes <= TARGET_MIN and w["finished"] == args.attempts
+    completed = sum(r["mission"]["outcome"] == "completed" for r in w["runs"])
+    figure = args.world == "viaduct_6" and args.attempts == 5
+    ok = figure and minutes <= TARGET_MIN and completed == args.attempts
+    verdict = ("PASS" if ok else "FAIL") if figure else "not the figure's campaign (viaduct_6 x 5)"
     print(
-        f"campaign: {minutes:.1f} min for {args.attempts} attempts with {args.jobs} jobs "
-        f"(target <= {TARGET_MIN:.0f} min): {'PASS' if ok else 'FAIL'}"
+        f"campaign: {minutes:.1f} min for {args.attempts} attempts with {args.jobs} jobs, "
+        f"{completed} completed (target: 5 completed in <= {TARGET_MIN:.0f} min): {verdict}"
     )
     if args.readme:
         update_readme(Path(__file__).resolve().parents[1] / "README.md", args.out / "results.json")

@@ -52,8 +52,8 @@ def _table5(w: dict[str, Any], lab: bool) -> list[str]:
     lo, hi = (100 * t for t in t5["tolerances_m"])
     name = "Table 6 (laboratory)" if lab else "Table 5"
     lines = [
-        f"Column-wise success rate, sorted best to worst ({w['finished']}/{w['attempts']} "
-        f"attempts finished; goal tolerance {lo:g} cm / {hi:g} cm; paper: {name}).",
+        f"Column-wise success rate, sorted best to worst, over {w['attempts']} attempts "
+        f"({_outcomes(w)}; goal tolerance {lo:g} cm / {hi:g} cm; paper: {name}).",
         "",
         f"| columns | ours {lo:g} cm | paper {lo:g} cm | ours {hi:g} cm | paper {hi:g} cm |",
         "|---|---|---|---|---|",
@@ -67,6 +67,17 @@ def _table5(w: dict[str, Any], lab: bool) -> list[str]:
             f"| {k + 1} | {_pct(ours_lo)} | {_pct(p_lo)} | {_pct(ours_hi)} | {_pct(p_hi)} |"
         )
     return lines
+
+
+def _outcomes(w: dict[str, Any]) -> str:
+    """``completed ×3, timeout ×1, crashed ×1``: how the attempts ended."""
+    counts: dict[str, int] = {}
+    for r in w["runs"]:
+        key = str(r["mission"].get("outcome"))
+        counts[key] = counts.get(key, 0) + 1
+    if w["failed"]:
+        counts["no summary"] = len(w["failed"])
+    return ", ".join(f"{k} ×{n}" for k, n in counts.items()) or "none ran"
 
 
 def _missing(w: dict[str, Any], table: str) -> str:
@@ -98,7 +109,7 @@ def world_markdown(name: str, w: dict[str, Any], lab: bool) -> str:
         f"| Table 4: whole tick (ms) | {_num(t4['tick_ms'], '{:.1f}')} | — |",
         f"| mission sim time (s) | {_num(m['sim_time_s'], '{:.0f}')} | — |",
         f"| kinematic lower bound (s) | {_num(m['lower_bound_s'], '{:.0f}')} | — |",
-        f"| sim time / lower bound | {_num(m['time_over_bound'], '{:.2f}')} | — |",
+        f"| sim time / lower bound (completed missions) | {_num(m['time_over_bound'], '{:.2f}')} | — |",
         f"| wall time (s) | {_num(m['wall_time_s'], '{:.0f}')} | — |",
         f"| real-time factor | {_num(m['real_time_factor'], '{:.2f}')} | — |",
         f"| collisions per mission | {_num(m['collisions'], '{:.1f}')} | — |",
@@ -124,18 +135,19 @@ def world_markdown(name: str, w: dict[str, Any], lab: bool) -> str:
         "",
         "Per mission:",
         "",
-        "| run | outcome | sim s | bound s | wall s | collisions | images |",
-        "|---|---|---|---|---|---|---|",
+        "| run | outcome | sim s | bound s | wall s | collisions | images | message |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in w["runs"]:
         mm = r["mission"]
         lines.append(
             f"| {Path(r['run']).name} (seed {mm['seed']}) | {mm['outcome']} | "
             f"{_num(mm['sim_time_s'], '{:.0f}')} | {_num(mm['lower_bound_s'], '{:.0f}')} | "
-            f"{_num(mm['wall_time_s'], '{:.0f}')} | {mm['collisions']} | {mm['images']} |"
+            f"{_num(mm['wall_time_s'], '{:.0f}')} | {mm['collisions']} | {mm['images']} | "
+            f"{(mm.get('message') or '').replace('|', '/')} |"
         )
     for f in w["failed"]:
-        lines.append(f"| {Path(f['run']).name} | did not finish: {f['error']} | | | | | |")
+        lines.append(f"| {Path(f['run']).name} | no summary | | | | | | {f['error']} |")
     return "\n".join(lines)
 
 

@@ -193,6 +193,7 @@ class RunRecord:
         rtf = float(sim_t) / float(wall_t) if sim_t and wall_t else None
         return {
             "outcome": s.get("outcome"),
+            "message": s.get("message"),
             "seed": s.get("seed"),
             "sim_time_s": sim_t,
             "wall_time_s": wall_t,

@@ -58,7 +58,11 @@ def score_world(
         m["lower_bound_s"] = lb["time_s"]
         m["lower_bound_m"] = lb["distance_m"]
         sim_t = m.get("sim_time_s")
-        m["time_over_bound"] = float(sim_t) / lb["time_s"] if sim_t and lb["time_s"] else None
+        # the ratio means something only for a mission that got through its tree
+        completed = m.get("outcome") == "completed"
+        m["time_over_bound"] = (
+            float(sim_t) / lb["time_s"] if completed and sim_t and lb["time_s"] else None
+        )
         per_run.append(
             {
                 "run": str(r.path),

@@ -317,6 +317,14 @@ def evaluate(
         "interrupted": INTERRUPTED.is_set(),
         "cpu_count": os.cpu_count(),
     }
+    previous = config.out / "results.json"
+    if not run and previous.exists():  # re-scored: the campaign that made the runs stays on record
+        try:
+            old = json.loads(previous.read_text(encoding="utf-8")).get("campaign") or {}
+        except json.JSONDecodeError:
+            old = {}
+        if old.get("wall_time_s") is not None:
+            results["campaign"] = {**old, "rescored_with": command}
     from executive.tum import write_text_atomic
 
     write_text_atomic(config.out / "results.json", json.dumps(nan_to_none(results), indent=1))

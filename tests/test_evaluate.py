@@ -81,7 +81,7 @@ def fake_runner(attempt: Attempt) -> dict:
         "world": attempt.world,
         "seed": attempt.seed,
         "standoff_m": 1.0,
-        "outcome": "complete",
+        "outcome": "completed",
         "sim_time_s": 200.0,
         "wall_time_s": 100.0 * attempt.seed,
         "collisions": attempt.seed - 1,
@@ -95,7 +95,7 @@ def fake_runner(attempt: Attempt) -> dict:
     return {
         "attempt": {"world": attempt.world, "index": attempt.index},
         "ok": True,
-        "outcome": "complete",
+        "outcome": "completed",
     }
 
 
@@ -238,3 +238,12 @@ def test_a_real_short_mission_is_scored(tmp_path):
     assert w["table3"] is not None and w["segmenters"] == ["oracle"]
     assert w["table3"]["pixel_accuracy"]["column"] in (None, 1.0)  # oracle labels are the truth
     assert len(w["table5"]["low"]) == 2
+
+
+def test_rescoring_keeps_the_campaign_that_made_the_runs(tmp_path):
+    cfg = EvalConfig(worlds=("viaduct_2",), attempts=1, out=tmp_path)
+    first = evaluate(cfg, runner=fake_runner, stream=io.StringIO(), command="eval A")
+    again = evaluate(cfg, run=False, command="eval A --rescore")
+    assert again["campaign"]["command"] == "eval A"
+    assert again["campaign"]["wall_time_s"] == pytest.approx(first["campaign"]["wall_time_s"])
+    assert again["campaign"]["rescored_with"] == "eval A --rescore"

@@ -89,7 +89,8 @@ def test_readme_section_has_the_tables_and_the_command(tmp_path):
     assert "bridge-inspect eval --worlds viaduct_2 --attempts 1" in text
     assert "| Table 1: ATE RMSE (m) | 0.031 | 0.026 |" in text
     assert "the run saved no map points" in text
-    assert "| sim time / lower bound | 2.50 | — |" in text
+    assert "| sim time / lower bound (completed missions) | 2.50 | — |" in text
+    assert "over 1 attempts (complete ×1;" in text
 
 
 def test_eval_readme_flag_rewrites_only_between_markers(tmp_path, monkeypatch):
