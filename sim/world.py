@@ -224,33 +224,141 @@ def load_world(path_or_name: str | Path) -> World:
     """Load and validate a world file; raises WorldError naming file, line and key."""
     path = resolve_world_path(path_or_name)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as exc:
         raise FileNotFoundError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise WorldError(
+            f"{path}:{line}: <file>: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start})"
+        ) from None
     return parse_world(text, str(path), path)
 
 
 def parse_world(text: str, file: str = "<string>", path: Path | None = None) -> World:
     """Validate world-file text into a World (``file`` names it in errors)."""
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        return _parse_world(text, file, path)
+    except WorldError as exc:  # names and keys from the file may hold newlines: keep one line
+        raise WorldError(_one_line(str(exc))) from None
+
+
+_MAX_DEPTH = 32
+"""Deepest nesting of lists and mappings a world file may have (the shipped ones use 4)."""
+
+_MAX_MAGNITUDE = 1e12
+"""Largest number a world file may hold: beyond it geometry overflows (a 1e12 m bridge is a typo)."""
+
+
+def _one_line(msg: str) -> str:
+    """``msg`` with line breaks and other control characters escaped."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in msg)
+
+
+def _compose(text: str, file: str) -> yaml.Node | None:
+    """The YAML node tree of ``text``; a YAML error (or absurd nesting) is a one-line WorldError."""
+    try:
+        return yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else 1
-        reason = getattr(exc, "problem", None) or str(exc)
+        if isinstance(exc, yaml.reader.ReaderError):
+            line = text[: exc.position].count("\n") + 1
+            reason = f"unacceptable character #x{int(exc.character):04x}: {exc.reason}"  # type: ignore[call-overload]
+        else:
+            reason = getattr(exc, "problem", None) or str(exc)
+        reason = " ".join(str(reason).split())
         raise WorldError(f"{file}:{line}: <yaml>: not valid YAML ({reason})") from None
+    except RecursionError:
+        raise WorldError(f"{file}:1: <yaml>: nested too deeply") from None
+
+
+def _check_scalars(root: yaml.Node, file: str) -> None:
+    """Construct every scalar once, so an explicitly tagged one that is no value of its tag
+    (``!!float null``, ``!!int abc``, ``!!bool maybe``) or a number too large for geometry is a
+    WorldError naming its line; int, float and bool scalars are rewritten in canonical form so
+    that later validation reads them back the same. Nesting deeper than ``_MAX_DEPTH`` (block
+    style, or through aliases) is refused too."""
+    constructor = yaml.constructor.SafeConstructor()
+    seen: set[int] = set()
+    stack: list[tuple[yaml.Node, str, int]] = [(root, "<top>", 0)]
+    while stack:
+        node, where, depth = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        line = node.start_mark.line + 1
+        if depth > _MAX_DEPTH:
+            raise WorldError(f"{file}:{line}: {where}: nested more than {_MAX_DEPTH} deep")
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                key = str(k.value) if isinstance(k, yaml.ScalarNode) else "<key>"
+                stack.append((k, where, depth + 1))
+                stack.append((v, key if where == "<top>" else f"{where}.{key}", depth + 1))
+            continue
+        if isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                stack.append((v, f"{where}[{i}]", depth + 1))
+            continue
+        tag = node.tag.rsplit(":", 1)[-1]
+        try:
+            value = constructor.construct_object(node)
+        except Exception as exc:  # any failure to read one scalar is that scalar's fault
+            reason = getattr(exc, "problem", None) or type(exc).__name__
+            raise WorldError(
+                f"{file}:{line}: {where}: cannot read {node.value!r} as {tag} ({reason})"
+            ) from None
+        if node.tag == "tag:yaml.org,2002:bool":
+            node.value = "true" if value else "false"
+        elif node.tag in ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float"):
+            finite = not isinstance(value, float) or math.isfinite(value)
+            if isinstance(value, (int, float)) and finite:
+                if abs(value) > _MAX_MAGNITUDE:
+                    shown = node.value if len(node.value) <= 24 else node.value[:20] + "..."
+                    raise WorldError(
+                        f"{file}:{line}: {where}: number {shown} is too large "
+                        f"(more than {_MAX_MAGNITUDE:g})"
+                    )
+            node.value = repr(value) if isinstance(value, int) else _float_text(value)
+
+
+def _float_text(value: float) -> str:
+    """A float as YAML reads it back (``.nan``, ``.inf``, ``1.0e+20``)."""
+    if math.isnan(value):
+        return ".nan"
+    if math.isinf(value):
+        return ".inf" if value > 0 else "-.inf"
+    text = repr(float(value))
+    if "e" in text and "." not in text.split("e")[0]:
+        mant, exp = text.split("e")
+        text = f"{mant}.0e{exp}"
+    return text
+
+
+def _parse_world(text: str, file: str, path: Path | None) -> World:
+    root = _compose(text, file)
     if root is None:
         raise WorldError(f"{file}:1: <top>: empty world file")
+    _check_scalars(root, file)
     top = _Map(_Ctx(root, file, ""), _TOP)
     name = top.string("name", Path(file).stem)
     seed = top.integer("seed", 0)
+    if seed < 0:
+        raise top.sub("seed").error(f"must be >= 0, got {seed}")
     low_texture = top.boolean("low_texture", False)
     faults: dict[str, Any] = {}
     if top.has("faults"):
         c = top.sub("faults")
         if not isinstance(c.node, yaml.MappingNode):
             raise c.error(f"expected a mapping, got {_kind(c.node)}")
-        faults = yaml.safe_load(yaml.serialize(c.node)) or {}
+        try:
+            faults = yaml.safe_load(yaml.serialize(c.node)) or {}
+        except (yaml.YAMLError, TypeError, ValueError) as exc:  # e.g. an unhashable key
+            reason = " ".join(str(getattr(exc, "problem", None) or exc).split())
+            raise c.error(f"cannot read the faults mapping ({reason})") from None
     if not top.has("bridge"):
         raise top.missing("bridge")
     bridge = _Map(top.sub("bridge"), _BRIDGE)
@@ -332,11 +440,11 @@ def parse_world(text: str, file: str = "<string>", path: Path | None = None) -> 
             sc = km.sub("size")
             if not isinstance(sc.node, yaml.SequenceNode) or len(sc.node.value) != 3:
                 raise sc.error("expected a list of three positive numbers [x, y, z]")
-            try:
-                size = tuple(float(yaml.safe_load(n.value)) for n in sc.node.value)
-            except (TypeError, ValueError, AttributeError):
-                raise sc.error("expected a list of three positive numbers [x, y, z]") from None
-            if min(size) <= 0:
+            numeric = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+            if not all(isinstance(n, yaml.ScalarNode) and n.tag in numeric for n in sc.node.value):
+                raise sc.error("expected a list of three positive numbers [x, y, z]")
+            size = tuple(float(yaml.safe_load(n.value)) for n in sc.node.value)
+            if not all(math.isfinite(v) and v > 0 for v in size):
                 raise sc.error("expected a list of three positive numbers [x, y, z]")
         else:
             if km.has("size"):
