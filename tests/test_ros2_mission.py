@@ -90,6 +90,8 @@ def test_ros_sim_and_ros_executive_capture_a_face(
     assert summary["columns_mapped"] >= 1, (brief, logs)
     assert probe.received[CAPTURES_TOPIC], f"no capture within {BOUND_S:g} s: {brief}"
     assert summary["images"] >= 1, brief
-    record = json.loads(probe.received[CAPTURES_TOPIC][0].data)
-    assert (out / record["image"]).is_file()
+    event = json.loads(probe.received[CAPTURES_TOPIC][0].data)
+    stored = [json.loads(line) for line in (out / "captures.jsonl").read_text().splitlines()]
+    same = [r for r in stored if (r["column"], r["face"]) == (event["column"], event["face"])]
+    assert same and all((out / r["image"]).is_file() for r in same), (event, stored[:2])
     assert bridge["collisions"] == 0
