@@ -85,3 +85,23 @@ def test_hamming_counts_differing_bits():
     b[0, 0] = 0b1011
     b[1, :] = 255
     assert hamming(a, b).tolist() == [3, 256]
+
+
+def test_fill_pass_finds_keypoints_on_weak_texture_beside_strong():
+    from perception.slam.features import extract, make_fill_orb, make_orb
+
+    rng = np.random.default_rng(0)
+    gray = np.full((240, 320), 120, np.uint8)
+    # left half: high-contrast blocks; right half: faint 2-px speckles (plain concrete)
+    gray[:, :160] = np.kron(rng.integers(0, 255, (60, 40)), np.ones((4, 4)))[:, :160]
+    speck = rng.random((240, 160)) < 0.02
+    gray[:, 160:][speck] = 95
+    depth = np.full(gray.shape, 2.0, np.float32)
+    p_off = SlamParams(n_features=300, n_detect=400)
+    p_on = SlamParams(n_features=300, n_detect=400, fill_fast_threshold=5)
+    off = extract(make_orb(p_off), gray, depth, p_off)
+    on = extract(make_orb(p_on), gray, depth, p_on, make_fill_orb(p_on))
+    right_off = int(np.sum(off.uv[:, 0] > 170))
+    right_on = int(np.sum(on.uv[:, 0] > 170))
+    assert right_on >= right_off + 20, (right_off, right_on)
+    assert np.all(on.depth_m[on.uv[:, 0] > 170] > 0)

@@ -87,16 +87,18 @@ class Slam:
             return self._initialise(frame.t, feats, odom)
         pred, good = self._predict(frame.t, odom)
         tracked = self._track_local_map(feats, pred, good)
+        relocalised = False
         if tracked is None:
             tracked = self._relocalise(feats, pred)
-            if tracked is not None:
-                self.stats["relocalised"] += 1
-        if (
-            tracked is not None
-            and good
-            and pose_delta(pred, tracked[0])[0] > self.params.max_jump_m
-        ):
-            tracked = None  # a jump the robot cannot make: a wrong association, not a pose
+            relocalised = tracked is not None
+        if tracked is not None and good:
+            # with a trusted prediction, a pose far from it is a wrong association, not a pose
+            d_t, d_r = pose_delta(pred, tracked[0])
+            lim = 0.2 if relocalised else 1.0
+            if d_t > lim * self.params.max_jump_m or d_r > lim * self.params.max_jump_rad:
+                tracked = None
+        if tracked is not None and relocalised:
+            self.stats["relocalised"] += 1
         if tracked is None:
             self._lost = True
             self.stats["lost"] += 1
@@ -225,7 +227,10 @@ class Slam:
             dt = t - self._last_ok_t
             if dt > 1e-6:
                 D = inv(self._last_T) @ T
-                self._vel = (np.r_[D[:3, 3], so3_log(D[:3, :3])] / dt, dt)
+                twist = np.r_[D[:3, 3], so3_log(D[:3, :3])] / dt
+                if self._vel is not None:  # smoothed: a frame's pose noise must not steer coasting
+                    twist = 0.5 * (twist + self._vel[0])
+                self._vel = (twist, dt)
         self._last_T, self._last_ok_t = T, t
         self._odom_at_last = odom
         self._lost = False

@@ -95,7 +95,10 @@ class SlamParams:
     inlier_chi2: float = 7.815
     """Chi-square gate (3 dof) of an inlier after refinement, in level-scaled pixels squared."""
     max_jump_m: float = 0.5
-    """A pose that jumps farther than this from a good prediction is rejected as wrong."""
+    """A pose that jumps farther than this from a good prediction is rejected as wrong (a
+    relocalisation while the prediction is still good gets a fifth of it)."""
+    max_jump_rad: float = 0.35
+    """The same for rotation (20 degrees)."""
     kf_max_frames: int = 20
     """A keyframe is due after this many frames once the view has drifted from the last one."""
     kf_min_frames: int = 3
