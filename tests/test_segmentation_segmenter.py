@@ -93,8 +93,8 @@ def test_shipped_model_segments_a_held_out_sim_view() -> None:
     assert pred.shape == gt.shape and pred.dtype == np.uint8
     column = gt == 4
     assert column.mean() > 0.2
-    # the shipped model finds ~76 % of this column's pixels (MODEL_CARD.md: 75.8 % pooled on the
-    # held-out worlds, short of the 97 %); this guards against regressions below that
+    # the shipped model: 78.3 % column accuracy pooled on the held-out worlds (MODEL_CARD.md,
+    # short of the 97 %); this guards against regressions below that
     assert (pred[column] == 4).mean() > 0.7
     labelled = gt > 0
     assert (pred[labelled] == gt[labelled]).mean() > 0.4
