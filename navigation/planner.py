@@ -9,7 +9,7 @@ from a moving robot is nearly free, and a fresh search is only needed when the g
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -56,7 +56,9 @@ def _pool_max(cost: np.ndarray, k: int) -> np.ndarray:
 def _reverse_graph(cost: np.ndarray, weight: float) -> csr_matrix:
     """CSR graph whose row ``n`` lists the moves *into* ``n`` (so Dijkstra from the goal gives
     the cost of reaching the goal from every cell). Moves into lethal cells are left out;
-    leaving one is allowed (a robot that starts inside the inflation can still get out)."""
+    leaving one is allowed (a robot that starts inside the inflation can still get out).
+    Diagonal moves squeezing between two cells of which either is blocked are left out too
+    (they would pass through the blocked cell's corner)."""
     h, w = cost.shape
     n = h * w
     c = cost.astype(np.float32).ravel()
@@ -66,9 +68,13 @@ def _reverse_graph(cost: np.ndarray, weight: float) -> csr_matrix:
     dat = np.empty((n, 8), dtype=np.float32)
     keep = np.empty((n, 8), dtype=bool)
     enter = 1.0 + weight * np.minimum(c, MAX_INFLATED_COST) / MAX_INFLATED_COST
+    free2 = free.reshape(h, w)
     for k, (di, dj) in enumerate(_DIRS):
         ni, nj = ii + di, jj + dj
         keep[:, k] = (ni >= 0) & (ni < h) & (nj >= 0) & (nj < w) & free
+        if di and dj:  # no corner cutting: a diagonal move needs both cells beside it free
+            ci, cj = np.clip(ni, 0, h - 1), np.clip(nj, 0, w - 1)
+            keep[:, k] &= free2[ci, jj] & free2[ii, cj]
         ind[:, k] = ni * w + nj
         dat[:, k] = float(np.hypot(di, dj)) * enter
     # the directions are in increasing neighbour order, so each row's indices come out sorted
@@ -89,6 +95,7 @@ class GlobalPlanner:
         self._pred: np.ndarray | None = None
         self._dist: np.ndarray | None = None
         self._coarse: np.ndarray | None = None
+        self._fine: GlobalPlanner | None = None
         self.searches = 0
         """Number of Dijkstra searches run (for tests and benchmarks)."""
 
@@ -146,7 +153,15 @@ class GlobalPlanner:
             xy = np.stack([start, goal])
         if p.smooth:
             xy = _shortcut(xy, grid, p)
-        return _resample(xy, p.spacing_m)
+        out = _resample(xy, p.spacing_m)
+        if k > 1 and _reenters_blocked(grid, out):
+            # pooling can put a free start or goal in a blocked planning cell, and the leg
+            # between it and that cell's centre then crosses a fine cell the robot may not
+            # enter: plan this query at full resolution instead (its own cache)
+            if self._fine is None:
+                self._fine = GlobalPlanner(replace(p, downsample=1))
+            return self._fine.plan(grid, start, goal)
+        return out
 
     def cost_to_go(self) -> np.ndarray | None:
         """(Hc, Wc) cost-to-go of the last search on the planning grid (inf: unreachable)."""
@@ -155,8 +170,51 @@ class GlobalPlanner:
         return self._dist.reshape(self._coarse.shape)
 
 
+def _reenters_blocked(grid: OccupancyGrid, path: np.ndarray) -> bool:
+    """Whether a path, checked every eighth of a cell, enters a cell the robot's centre may not
+    (cost >= inscribed) after it has been in a free one (a start inside the inflation may leave
+    it)."""
+    pts = [path[:1]]
+    step = grid.resolution_m / 8
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(int(np.ceil(np.hypot(*(b - a)) / step)), 1)
+        pts.append(a + (b - a) * np.linspace(0.0, 1.0, n + 1)[1:, None])
+    blocked = grid.cost_at(np.concatenate(pts)) >= INSCRIBED_COST
+    if not blocked.any() or blocked.all():
+        return False
+    return bool(blocked[int(np.argmax(~blocked)) :].any())
+
+
 def _segment_costs(grid: OccupancyGrid, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
-    """Max cell cost along each straight segment a -> bs[k] (sampled every cell length)."""
+    """Max cost of the cells each straight segment a -> bs[k] touches, exactly: every cell is
+    probed between consecutive grid-line crossings, and around each crossing (so a segment that
+    clips a cell's corner, or runs along a cell edge, sees that cell)."""
+    res = grid.resolution_m
+    rel_a = (a - grid.origin_xy) / res  # in cells
+    rel_b = (bs - grid.origin_xy) / res
+    d = rel_b - rel_a
+    span = np.abs(np.floor(rel_b) - np.floor(rel_a)).sum(axis=1).max()
+    m = int(span) + 2  # grid-line crossings per segment, at most
+    ts = [np.zeros((len(bs), 1)), np.ones((len(bs), 1))]
+    for ax in (0, 1):
+        lo = np.minimum(rel_a[ax], rel_b[:, ax])
+        lines = np.floor(lo)[:, None] + 1 + np.arange(m)[None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (lines - rel_a[ax]) / d[:, ax : ax + 1]
+        ts.append(np.where((t > 0) & (t < 1), t, 1.0))
+    t = np.sort(np.concatenate(ts, axis=1), axis=1)
+    mid = 0.5 * (t[:, 1:] + t[:, :-1])
+    pts = [a + (bs - a)[:, None, :] * mid[:, :, None]]
+    cross = a + (bs - a)[:, None, :] * t[:, :, None]
+    e = 1e-6 * res
+    for ox, oy in ((e, e), (e, -e), (-e, e), (-e, -e)):
+        pts.append(cross + np.array([ox, oy]))
+    return grid.cost_at(np.concatenate(pts, axis=1)).max(axis=1)
+
+
+def _sampled_costs(grid: OccupancyGrid, a: np.ndarray, bs: np.ndarray) -> np.ndarray:
+    """Max cell cost along each straight segment a -> bs[k] (sampled every cell length): what a
+    shortcut costs, compared with the path it replaces."""
     lengths = np.hypot(*(bs - a).T)
     n = max(int(np.ceil(lengths.max() / grid.resolution_m)) + 1, 2)
     f = np.linspace(0.0, 1.0, n)
@@ -172,9 +230,10 @@ def _shortcut(xy: np.ndarray, grid: OccupancyGrid, p: PlannerParams) -> np.ndarr
     while i < m - 1:
         j_hi = min(i + p.smooth_lookahead, m - 1)
         cand = np.arange(i + 1, j_hi + 1)
-        seg = _segment_costs(grid, xy[i], xy[cand])
+        blocked = _segment_costs(grid, xy[i], xy[cand]) >= INSCRIBED_COST
+        seg = _sampled_costs(grid, xy[i], xy[cand])
         along = np.maximum.accumulate(vert_cost[i + 1 : j_hi + 1])
-        ok = (seg < INSCRIBED_COST) & (seg <= np.maximum(along, vert_cost[i]) + p.smooth_cost_slack)
+        ok = ~blocked & (seg <= np.maximum(along, vert_cost[i]) + p.smooth_cost_slack)
         ok[0] = True
         j = int(cand[np.nonzero(ok)[0].max()])
         out.append(xy[j])

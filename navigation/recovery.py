@@ -36,8 +36,24 @@ def rotate_command(
     return float(np.clip(target, w_now - dw, w_now + dw))
 
 
+def _check(
+    name: str, value: float, *, positive: bool = False, minimum: float | None = None
+) -> float:
+    """``value`` as a float, or a ValueError naming it when it is not finite or out of range
+    (a NaN allowance or speed would make a recovery run forever)."""
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {value}")
+    if positive and not v > 0:
+        raise ValueError(f"{name} must be > 0, got {value}")
+    if minimum is not None and v < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return v
+
+
 class _Recovery:
     def __init__(self, limits: KinematicLimits, time_allowance_s: float) -> None:
+        time_allowance_s = _check("time_allowance_s", time_allowance_s, minimum=0.0)
         self.limits = limits
         self.time_allowance_s = time_allowance_s
         self.reason = ""
@@ -78,6 +94,9 @@ class Spin(_Recovery):
         tolerance_rad: float = 0.03,
     ) -> None:
         lim = limits or KinematicLimits()
+        angle_rad = _check("Spin.angle_rad", angle_rad)
+        max_w = _check("Spin.max_w", max_w, positive=True)
+        tolerance_rad = _check("Spin.tolerance_rad", tolerance_rad, minimum=0.0)
         allowance = (
             time_allowance_s if time_allowance_s is not None else abs(angle_rad) / (0.5 * max_w) + 5
         )
@@ -120,6 +139,9 @@ class BackUp(_Recovery):
         simulate_ahead_s: float = 2.0,
     ) -> None:
         lim = limits or KinematicLimits()
+        distance_m = _check("BackUp.distance_m", distance_m)
+        speed_mps = _check("BackUp.speed_mps", abs(speed_mps), positive=True)
+        simulate_ahead_s = _check("BackUp.simulate_ahead_s", simulate_ahead_s, minimum=0.0)
         allowance = (
             time_allowance_s if time_allowance_s is not None else abs(distance_m) / speed_mps + 5
         )
@@ -143,14 +165,15 @@ class BackUp(_Recovery):
         if t - self._t0 > self.time_allowance_s:
             return self._finish(FAILED, "timeout")
         # Nav2 checks the footprint along the motion it will make in the next simulate_ahead_s
-        ahead = min(self.speed_mps * self.simulate_ahead_s, self.distance_m - travelled)
-        s = np.linspace(0.0, ahead, max(int(ahead / 0.02) + 2, 2))
+        speed = min(self.speed_mps, self.limits.max_v)
+        ahead = min(speed * self.simulate_ahead_s, self.distance_m - travelled)
+        s = np.linspace(0.0, ahead, max(int(min(ahead, 40.0) / 0.02) + 2, 2))
         back = -np.stack([np.cos(pose[2]), np.sin(pose[2])])
         pts = xy[None, :] + s[:, None] * back[None, :]
         clear = self._clearance(grid, pts)
         if (clear[1:] < self.limits.radius_m).any() and clear[1:].min() < clear[0]:
             return self._finish(FAILED, "collision_ahead")
-        self._v = max(-self.speed_mps, self._v - self.limits.acc_v * dt)
+        self._v = max(-speed, self._v - self.limits.acc_v * dt)
         return self._v, 0.0, RUNNING
 
 
@@ -158,7 +181,8 @@ class Wait(_Recovery):
     """Stand still for ``duration_s``."""
 
     def __init__(self, duration_s: float = 5.0, limits: KinematicLimits | None = None) -> None:
-        super().__init__(limits or KinematicLimits(), duration_s)
+        duration_s = _check("Wait.duration_s", duration_s)
+        super().__init__(limits or KinematicLimits(), max(duration_s, 0.0))
         self.duration_s = duration_s
 
     def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, str]:
