@@ -96,6 +96,7 @@ class GlobalPlanner:
         self._dist: np.ndarray | None = None
         self._coarse: np.ndarray | None = None
         self._fine: GlobalPlanner | None = None
+        self._goal_pooled = 0
         self.searches = 0
         """Number of Dijkstra searches run (for tests and benchmarks)."""
 
@@ -120,6 +121,7 @@ class GlobalPlanner:
             if not (0 <= g_ij[0] < hc and 0 <= g_ij[1] < wc):
                 return None
             # the goal cell itself is judged at full resolution (pooling must not hide it)
+            self._goal_pooled = int(coarse[tuple(g_ij)])
             coarse[g_ij[0], g_ij[1]] = min(int(grid.cost_at(goal)), int(coarse[tuple(g_ij)]))
             graph = _reverse_graph(coarse, p.cost_weight)
             dist, pred = dijkstra(
@@ -154,7 +156,11 @@ class GlobalPlanner:
         if p.smooth:
             xy = _shortcut(xy, grid, p)
         out = _resample(xy, p.spacing_m)
-        if k > 1 and _reenters_blocked(grid, out):
+        pooled_blocked = (
+            self._goal_pooled >= INSCRIBED_COST
+            or int(self._coarse[s_ij[0], s_ij[1]]) >= INSCRIBED_COST
+        )  # only then can a leg cross a blocked fine cell (the search keeps off the others)
+        if k > 1 and pooled_blocked and _reenters_blocked(grid, out):
             # pooling can put a free start or goal in a blocked planning cell, and the leg
             # between it and that cell's centre then crosses a fine cell the robot may not
             # enter: plan this query at full resolution instead (its own cache)
@@ -174,12 +180,11 @@ def _reenters_blocked(grid: OccupancyGrid, path: np.ndarray) -> bool:
     """Whether a path, checked every eighth of a cell, enters a cell the robot's centre may not
     (cost >= inscribed) after it has been in a free one (a start inside the inflation may leave
     it)."""
-    pts = [path[:1]]
-    step = grid.resolution_m / 8
-    for a, b in zip(path[:-1], path[1:]):
-        n = max(int(np.ceil(np.hypot(*(b - a)) / step)), 1)
-        pts.append(a + (b - a) * np.linspace(0.0, 1.0, n + 1)[1:, None])
-    blocked = grid.cost_at(np.concatenate(pts)) >= INSCRIBED_COST
+    d = np.diff(path, axis=0)
+    n = max(int(np.ceil(8 * np.hypot(*d.T).max(initial=0.0) / grid.resolution_m)), 1)
+    f = np.arange(n) / n
+    pts = (path[:-1, None, :] + d[:, None, :] * f[None, :, None]).reshape(-1, 2)
+    blocked = grid.cost_at(np.concatenate([pts, path[-1:]])) >= INSCRIBED_COST
     if not blocked.any() or blocked.all():
         return False
     return bool(blocked[int(np.argmax(~blocked)) :].any())
@@ -230,12 +235,15 @@ def _shortcut(xy: np.ndarray, grid: OccupancyGrid, p: PlannerParams) -> np.ndarr
     while i < m - 1:
         j_hi = min(i + p.smooth_lookahead, m - 1)
         cand = np.arange(i + 1, j_hi + 1)
-        blocked = _segment_costs(grid, xy[i], xy[cand]) >= INSCRIBED_COST
         seg = _sampled_costs(grid, xy[i], xy[cand])
         along = np.maximum.accumulate(vert_cost[i + 1 : j_hi + 1])
-        ok = ~blocked & (seg <= np.maximum(along, vert_cost[i]) + p.smooth_cost_slack)
+        ok = (seg < INSCRIBED_COST) & (seg <= np.maximum(along, vert_cost[i]) + p.smooth_cost_slack)
         ok[0] = True
-        j = int(cand[np.nonzero(ok)[0].max()])
+        # sampling can miss a cell the segment clips: confirm the farthest candidates exactly
+        for c in np.nonzero(ok)[0][::-1]:
+            if c == 0 or _segment_costs(grid, xy[i], xy[cand[c : c + 1]])[0] < INSCRIBED_COST:
+                break
+        j = int(cand[c])
         out.append(xy[j])
         i = j
     return np.asarray(out)
