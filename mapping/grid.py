@@ -97,7 +97,11 @@ class OccupancyGrid:
     def world_to_cell(self, xy: Any) -> np.ndarray:
         """(N, 2) or (2,) world xy -> integer (i, j) = (row, col); may lie outside the grid."""
         p = np.asarray(xy, dtype=float)
-        ij = np.floor((p[..., ::-1] - self.origin_xy[::-1]) / self.resolution_m)
+        with np.errstate(over="ignore", invalid="ignore"):
+            ij = np.floor((p[..., ::-1] - self.origin_xy[::-1]) / self.resolution_m)
+        # NaN and huge coordinates map to cells off the grid (a float->int cast of them is
+        # undefined behaviour)
+        ij = np.clip(np.nan_to_num(ij, nan=-1.0), -1.0, 2.0**62)
         return ij.astype(np.int64)
 
     def cell_to_world(self, ij: Any) -> np.ndarray:

@@ -109,6 +109,8 @@ class GlobalPlanner:
         res_c = grid.resolution_m * k
         start = np.asarray(start_xy, dtype=float)[:2]
         goal = np.asarray(goal_xy, dtype=float)[:2]
+        if not (np.isfinite(start).all() and np.isfinite(goal).all()):
+            return None
         s_ij = np.floor((start[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
         g_ij = np.floor((goal[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
         if grid is not self._grid or self._goal_cell != tuple(g_ij):
@@ -204,7 +206,7 @@ def _segment_costs(grid: OccupancyGrid, a: np.ndarray, bs: np.ndarray) -> np.nda
     for ax in (0, 1):
         lo = np.minimum(rel_a[ax], rel_b[:, ax])
         lines = np.floor(lo)[:, None] + 1 + np.arange(m)[None, :]
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t = (lines - rel_a[ax]) / d[:, ax : ax + 1]
         ts.append(np.where((t > 0) & (t < 1), t, 1.0))
     t = np.sort(np.concatenate(ts, axis=1), axis=1)

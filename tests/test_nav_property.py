@@ -348,3 +348,13 @@ def test_backup_never_drives_into_an_occupied_cell(
     clear = grid.clearance_at(xy)
     # from a cell clear of the footprint it stays clear; from a tight spot it gets no closer
     assert clear.min() >= min(clear0, lim.radius_m) - RES
+
+
+def test_non_finite_and_huge_points_read_as_off_the_grid() -> None:
+    grid = build_grid(None, [], FREE_P, 0.1, (0.0, 0.0, 2.0, 2.0))
+    pts = np.array([[np.nan, 1.0], [1e300, 1.0], [-np.inf, 1.0], [1.0, np.inf], [1.0, 1.0]])
+    with np.errstate(all="raise"):
+        costs = grid.cost_at(pts)
+        clear = grid.clearance_at(pts)
+    assert costs.tolist() == [LETHAL_COST] * 4 + [0]
+    assert clear[:4].tolist() == [0.0] * 4 and clear[4] > 0.5
