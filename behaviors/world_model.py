@@ -138,14 +138,17 @@ class WorldModel:
         test the navigator makes: cost >= inscribed) is pushed out along the face normal."""
         s = self.params.standoff_m if standoff_m is None else standoff_m
         grid = self.grid
-        if grid is not None and hasattr(grid, "cost_at"):
-            from mapping.grid import INSCRIBED_COST
+        try:
+            if grid is not None and hasattr(grid, "cost_at"):
+                from mapping.grid import INSCRIBED_COST
 
-            def occupied(xy: np.ndarray) -> bool:
-                return bool(grid.cost_at(xy, outside=0) >= INSCRIBED_COST)
+                def occupied(xy: np.ndarray) -> bool:
+                    return bool(grid.cost_at(xy, outside=0) >= INSCRIBED_COST)
 
-            return list(self.mapper.face_goals(int(column_id), float(s), occupied=occupied))
-        return list(self.mapper.face_goals(int(column_id), float(s)))
+                return list(self.mapper.face_goals(int(column_id), float(s), occupied=occupied))
+            return list(self.mapper.face_goals(int(column_id), float(s)))
+        except KeyError:
+            return []  # the column left the map (merged into another, or dropped)
 
     def goal_for(self, target: Target, standoff_m: float | None = None) -> Any | None:
         """The current face goal of ``target`` (follows the box as the map updates it)."""

@@ -156,3 +156,23 @@ def test_goals_on_blocked_cells_are_pushed_out_with_the_real_mapper_goals() -> N
     assert g.valid and g.x == pytest.approx(1.35) and g.note == "pushed 0.15 m"
     wm.grid = None
     assert wm.face_goals(1, 1.0)[2].x == pytest.approx(1.5)
+
+
+def test_a_column_that_leaves_the_map_is_no_target_any_more() -> None:
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0), n_points=90), FakeColumn(2, (6.0, 0.0), n_points=10)]
+    )
+    _, t = _select()
+    assert t is not None and t.column_id == 1
+    real = wm.mapper.face_goals
+
+    def merged(column_id, standoff_m, occupied=None):
+        if column_id == 1:
+            raise KeyError(f"no column {column_id} in the map")  # as mapping.ColumnMapper does
+        return real(column_id, standoff_m)
+
+    wm.mapper.face_goals = merged  # type: ignore[method-assign]
+    wm.mapper._columns = wm.mapper._columns[1:]
+    assert wm.goal_for(t) is None
+    _, t2 = _select()
+    assert t2 is not None and t2.column_id == 2
