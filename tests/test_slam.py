@@ -198,3 +198,34 @@ def test_background_bundle_adjustment_is_applied(sequence):
     finally:
         slam.close()
     assert slam._ba._proc is None
+
+
+def test_projection_matching_with_no_passing_candidate_returns_empty():
+    """A predicted point whose only nearby keypoint fails the descriptor gate matches nothing."""
+    from perception.slam.features import Features
+    from perception.slam.mapstore import MapPoints
+    from perception.slam.matching import Frustum, match_projection
+    from perception.slam.types import SlamParams
+
+    points = MapPoints()
+    ids = points.add(
+        np.array([[0.0, 0.0, 2.0]]),
+        np.zeros((1, 32), np.uint8),
+        np.zeros(3),
+        np.array([0]),
+        0,
+    )
+    feats = Features(
+        uv=np.array([[100.0, 100.0]]),
+        octave=np.array([0]),
+        desc=np.full((1, 32), 255, np.uint8),  # 256 bits away from the point's descriptor
+        depth_m=np.array([2.0]),
+    )
+    fr = Frustum(
+        ids=np.asarray(ids).reshape(-1),
+        uv=np.array([[100.5, 100.0]]),
+        z=np.array([2.0]),
+        octave=np.array([0]),
+    )
+    kp, pid = match_projection(fr, feats, points, SlamParams(), radius_px=5.0)
+    assert kp.shape == (0,) and pid.shape == (0,)

@@ -108,6 +108,8 @@ def match_projection(
     # one point per keypoint: keep the lowest descriptor distance
     o = np.lexsort((d, kp))
     kp, pid = kp[o], pid[o]
+    if len(kp) == 0:  # nothing passed the gates (np.r_ below would give a length-1 mask)
+        return kp, pid
     first = np.r_[True, kp[1:] != kp[:-1]]
     return kp[first], pid[first]
 
