@@ -62,6 +62,8 @@ class MissionConfig:
     viz: str = "off"
     """``off``, ``serve`` or ``rrd``."""
     rrd_path: str | None = None
+    tree_display: bool = False
+    """Print py_trees' unicode tree to the terminal each time it changes."""
     segmenter: str = "model"
     """``model`` (the shipped network) or ``oracle`` (sim ground truth labels)."""
     resume: bool = False
@@ -329,6 +331,7 @@ def run_mission(
         "outcome": "error",
     }
     viz = None
+    viz_active = False
     ticks: TickLog | None = None
     wm: WorldModel | None = None
     recorder = MissionRecorder(robot)
@@ -341,7 +344,9 @@ def run_mission(
         wm.on_frame = recorder.on_frame
         from executive.viz import MissionViz
 
-        viz = MissionViz.create(cfg.viz, cfg.rrd_path)
+        viz = MissionViz.create(cfg.viz, cfg.rrd_path, tree_display=cfg.tree_display)
+        # the base class is the no-op view: with it, nothing is computed for logging at all
+        viz_active = type(viz) is not MissionViz
         wm.viz = viz
         if world is not None and start_world is not None:
             viz.log_world_truth(world, start_world.as_list())
@@ -403,8 +408,9 @@ def run_mission(
                 if cfg.progress and t >= next_progress:
                     next_progress = t + cfg.progress_period_s
                     print(_progress_line(wm, t, wall0), file=out, flush=True)
-                if viz is not None and wm.tick_index % 10 == 0:
-                    _log_viz(viz, wm, tree.root)
+                if viz is not None and viz_active:
+                    # the tree every tick (the view shows it only when it changed), the map at 1 Hz
+                    _log_viz(viz, wm, tree.root, with_map=wm.tick_index % 10 == 0)
                 if outcome is None:
                     robot.step(cfg.tick_s)
     except CaptureStoreError as exc:
@@ -444,12 +450,16 @@ def _progress_line(wm: WorldModel, t: float, wall0: float) -> str:
     )
 
 
-def _log_viz(viz: Any, wm: WorldModel, root: py_trees.behaviour.Behaviour) -> None:
+def _log_viz(
+    viz: Any, wm: WorldModel, root: py_trees.behaviour.Behaviour, with_map: bool = True
+) -> None:
     from executive.viz import tree_snapshot
 
     t = wm.now()
     text, statuses = tree_snapshot(root)
     viz.log_tree(t, text, statuses)
+    if not with_map:
+        return
     try:
         _, xyz = wm.slam.map_points()
         goals = [g for c in wm.mapper.columns() for g in wm.face_goals(int(c.id))]

@@ -186,3 +186,22 @@ def test_summary_records_confusion_timings_and_trajectories(tmp_path: Path) -> N
     assert set(s["timing_ms"]) == {"segmentation_ms", "slam_ms"}
     ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
     assert all("pose" in t and "tick_ms" in t for t in ticks)
+
+
+def test_tree_display_prints_the_tree_each_time_it_changes(tmp_path: Path, capsys) -> None:
+    s = run(tmp_path, max_sim_time_s=300, tree_display=True)
+    assert s["outcome"] == "completed"
+    out = capsys.readouterr().out
+    snapshots = out.count("--- t = ")
+    # the tree changes state many times in a mission, but far fewer times than it is ticked
+    assert 5 <= snapshots < s["sim_time_s"] / 0.1
+    assert "Mission" in out
+
+
+def test_no_live_view_logs_nothing(tmp_path: Path, capsys, monkeypatch) -> None:
+    import executive.runner as runner_mod
+
+    calls: list[str] = []
+    monkeypatch.setattr(runner_mod, "_log_viz", lambda *a, **k: calls.append("log"))
+    s = run(tmp_path, max_sim_time_s=300)
+    assert s["outcome"] == "completed" and calls == []

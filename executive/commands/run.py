@@ -44,6 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--rrd", metavar="FILE", default=None, help="record the live view to a .rrd file"
     )
     p.add_argument(
+        "--tree-display",
+        action="store_true",
+        help="print the behaviour tree (py_trees unicode) each time its state changes",
+    )
+    p.add_argument(
         "--segmenter",
         choices=("model", "oracle"),
         default="model",
@@ -99,6 +104,7 @@ def handle(args: argparse.Namespace) -> int:
         max_sim_time_s=args.max_sim_time,
         viz="serve" if args.viz else ("rrd" if args.rrd else "off"),
         rrd_path=args.rrd,
+        tree_display=args.tree_display,
         segmenter=args.segmenter,
         resume=args.resume is not None,
         width=width,
