@@ -11,10 +11,10 @@ demo: venv
 	$(PY) -m executive.cli run --out out/demo
 
 test: venv
-	$(PY) -m pytest -q -p no:cacheprovider tests
+	$(PY) -m pytest -p no:cacheprovider tests
 
 test-fast: venv
-	$(PY) -m pytest -q -p no:cacheprovider -m "not slow and not ros" tests
+	$(PY) -m pytest -p no:cacheprovider -m "not slow and not ros" tests
 
 lint: venv
 	$(PY) -m ruff check .
