@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from perception.slam import metrics as slam_metrics
+
 FACES_PER_COLUMN = 4
 
 PAPER_TOLERANCES_M = (0.25, 0.50)
@@ -104,35 +106,9 @@ def table5(
 
 
 # --- Table 1: trajectory error ---------------------------------------------------------------
-def associate(
-    stamps_a: np.ndarray, stamps_b: np.ndarray, max_dt: float = 0.02
-) -> tuple[np.ndarray, np.ndarray]:
-    """Indices (ia, ib) pairing each stamp of ``a`` with the nearest of ``b`` within ``max_dt``."""
-    a, b = np.asarray(stamps_a, dtype=float), np.asarray(stamps_b, dtype=float)
-    if len(a) == 0 or len(b) == 0:
-        return np.zeros(0, int), np.zeros(0, int)
-    order = np.argsort(b)
-    bs = b[order]
-    j = np.clip(np.searchsorted(bs, a), 1, len(bs) - 1) if len(bs) > 1 else np.zeros(len(a), int)
-    if len(bs) > 1:
-        left_better = np.abs(a - bs[j - 1]) <= np.abs(a - bs[j])
-        j = np.where(left_better, j - 1, j)
-    ok = np.abs(a - bs[j]) <= max_dt
-    return np.nonzero(ok)[0], order[j[ok]]
-
-
-def umeyama(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """(4, 4) rigid transform (no scale) minimising ||T src - dst||^2 over (N, 3) point pairs."""
-    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-    H = (dst - mu_d).T @ (src - mu_s) / len(src)
-    U, _S, Vt = np.linalg.svd(H)
-    D = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        D[2, 2] = -1
-    R = U @ D @ Vt
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, mu_d - R @ mu_s
-    return T
+# association and alignment are the SLAM metrics' own (one implementation, checked against evo)
+associate = slam_metrics.associate
+umeyama = slam_metrics.umeyama_rigid
 
 
 def trajectory_errors(
