@@ -21,6 +21,7 @@ from py_trees.common import Status
 from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 
 from behaviors.world_model import MissionParams, WorldModel, install, wrap_angle
+from mapping.goals import FaceGoal
 from perception.camera import CameraIntrinsics, RgbdFrame
 from perception.labels import Label
 from robots.port import Odometry, Pose2D, Robot
@@ -181,21 +182,6 @@ class FakeBox:
     z_max: float = 4.0
 
 
-@dataclass(frozen=True)
-class FakeGoal:
-    """Shape of ``mapping.goals.FaceGoal``."""
-
-    column_id: int
-    face: int
-    x: float
-    y: float
-    yaw: float
-    face_center_xy: np.ndarray
-    normal_xy: np.ndarray
-    valid: bool = True
-    note: str = ""
-
-
 @dataclass
 class FakeColumn:
     """A column the fake map knows; ``found_after_tick`` hides it until the mapper has been
@@ -221,7 +207,7 @@ class FakeColumn:
 
 def box_face_goals(
     column_id: int, box: Any, standoff_m: float, invalid: Iterable[int] = ()
-) -> list[FakeGoal]:
+) -> list[FaceGoal]:
     """Face goals of a box as DESIGN.md defines them: face centre (0 +x, 1 +y, 2 -x, 3 -y of the
     box axes) pushed out along the normal by ``standoff_m``, yaw facing the face."""
     c, s = math.cos(box.yaw_rad), math.sin(box.yaw_rad)
@@ -236,7 +222,7 @@ def box_face_goals(
         g = centre + n * standoff_m
         yaw = math.atan2(-n[1], -n[0])
         goals.append(
-            FakeGoal(column_id, face, float(g[0]), float(g[1]), yaw, centre, n, face not in bad)
+            FaceGoal(column_id, face, float(g[0]), float(g[1]), yaw, centre, n, face not in bad)
         )
     return goals
 
@@ -272,7 +258,7 @@ class FakeMapper:
             if c.id == column_id:
                 c.faces_done.add(int(face))
 
-    def face_goals(self, column_id: int, standoff_m: float, occupied: Any = None) -> list[FakeGoal]:
+    def face_goals(self, column_id: int, standoff_m: float, occupied: Any = None) -> list[FaceGoal]:
         for c in self._columns:
             if c.id == column_id:
                 return box_face_goals(c.id, c.box, standoff_m, c.invalid_faces)
