@@ -60,8 +60,9 @@ def write_bytes_exclusive(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
-def read_captures(path: Path) -> list[dict[str, Any]]:
-    """Records of a ``captures.jsonl``; a torn last line (a crash mid-write) is ignored."""
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """Records of a JSON-lines file (``captures.jsonl``, ``ticks.jsonl``); a torn last line (a
+    crash mid-write) is ignored."""
     if not path.exists():
         return []
     out = []
@@ -75,6 +76,10 @@ def read_captures(path: Path) -> list[dict[str, Any]]:
             except json.JSONDecodeError:
                 continue
     return out
+
+
+read_captures = read_jsonl
+"""Records of a ``captures.jsonl``."""
 
 
 class CaptureStore:

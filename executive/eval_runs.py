@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from executive import eval_tables as tables
+from executive.captures import read_jsonl
 from perception.labels import NUM_CLASSES
 
 TIMING_KEYS = {
@@ -25,23 +26,6 @@ TIMING_KEYS = {
     "tick_ms": ("tick_ms", "wall_ms", "step_ms"),
 }
 """Per-tick timing fields the evaluation looks for (ticks.jsonl or summary["timing_ms"])."""
-
-
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """Records of a JSON-lines file; a torn last line (a run killed mid-write) is skipped."""
-    if not path.exists():
-        return []
-    out = []
-    with path.open(encoding="utf-8") as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue
-    return out
 
 
 @dataclass
