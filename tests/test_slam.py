@@ -200,6 +200,25 @@ def test_background_bundle_adjustment_is_applied(sequence):
     assert slam._ba._proc is None
 
 
+def test_poses_stay_rigid_through_many_bundle_adjustments(sequence):
+    """Regression: the BA correction ``new @ inv(old)`` once tripled a rotation's deviation from
+    SO(3) per keyframe (inv transposes), until tracking jumped by centimetres after a BA."""
+    frames, _ = sequence
+    slam = Slam(K, SlamParams(ba_async=False, kf_min_frames=1, kf_translation_m=0.02))
+    try:
+        results = [slam.track(f) for f in frames]
+        assert slam.stats["ba_runs"] >= 10
+
+        def off_so3(T: np.ndarray) -> float:
+            return float(np.abs(T[:3, :3] @ T[:3, :3].T - np.eye(3)).max())
+
+        assert max(off_so3(kf.T_map_cam) for kf in slam.keyframes.frames) < 1e-12
+        assert max(off_so3(r.T_map_cam) for r in results if r.T_map_cam is not None) < 1e-12
+        assert slam.stats["ba_rejected"] == 0
+    finally:
+        slam.close()
+
+
 def test_projection_matching_with_no_passing_candidate_returns_empty():
     """A predicted point whose only nearby keypoint fails the descriptor gate matches nothing."""
     from perception.slam.features import Features

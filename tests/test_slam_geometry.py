@@ -105,3 +105,16 @@ def test_fill_pass_finds_keypoints_on_weak_texture_beside_strong():
     right_on = int(np.sum(on.uv[:, 0] > 170))
     assert right_on >= right_off + 20, (right_off, right_on)
     assert np.all(on.depth_m[on.uv[:, 0] > 170] > 0)
+
+
+def test_orthonormalize_projects_a_drifted_rotation_back_onto_so3():
+    from perception.slam.geometry import orthonormalize, so3_exp
+
+    T = np.eye(4)
+    T[:3, :3] = so3_exp(np.array([0.1, -0.2, 0.3])) * 1.01  # a product that has picked up scale
+    T[:3, 3] = (1.0, 2.0, 3.0)
+    R = orthonormalize(T)[:3, :3]
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) > 0
+    np.testing.assert_allclose(R, so3_exp(np.array([0.1, -0.2, 0.3])), atol=1e-12)
+    np.testing.assert_allclose(orthonormalize(T)[:3, 3], (1.0, 2.0, 3.0))

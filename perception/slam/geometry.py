@@ -57,6 +57,24 @@ def inv(T: np.ndarray) -> np.ndarray:
     return Ti
 
 
+def orthonormalize(T: np.ndarray) -> np.ndarray:
+    """The nearest rigid transform (rotation projected onto SO(3) by SVD).
+
+    Poses here are products of many matrices; a rotation that is off by e makes ``inv`` (which
+    transposes) off by e too, and the BA correction ``new @ inv(old)`` then multiplies the error by
+    about three per keyframe until tracking diverges. Every stored pose passes through here.
+    """
+    out = np.array(T, dtype=np.float64, copy=True)
+    U, _, Vt = np.linalg.svd(out[:3, :3])
+    R = U @ Vt
+    if np.linalg.det(R) < 0:
+        U[:, -1] *= -1.0
+        R = U @ Vt
+    out[:3, :3] = R
+    out[3] = (0.0, 0.0, 0.0, 1.0)
+    return out
+
+
 def rotation_angle(R: np.ndarray) -> float:
     """Angle of a rotation matrix (radians)."""
     return float(np.arccos(np.clip((np.trace(R[:3, :3]) - 1.0) * 0.5, -1.0, 1.0)))
@@ -172,4 +190,4 @@ def refine_pose(
         inlier = (chi2 < gate) & (pc[:, 2] > 1e-3)
         if r == rounds - 2:
             huber_px = 1e9  # last round: plain least squares on the inliers
-    return T, inlier
+    return orthonormalize(T), inlier

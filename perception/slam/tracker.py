@@ -12,6 +12,7 @@ from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (
     Camera,
     inv,
+    orthonormalize,
     pose_delta,
     refine_pose,
     so3_exp,
@@ -231,7 +232,7 @@ class Slam:
                 if self._vel is not None:  # smoothed: a frame's pose noise must not steer coasting
                     twist = 0.5 * (twist + self._vel[0])
                 self._vel = (twist, dt)
-        self._last_T, self._last_ok_t = T, t
+        self._last_T, self._last_ok_t = orthonormalize(T), t
         self._odom_at_last = odom
         self._lost = False
 
@@ -353,7 +354,7 @@ class Slam:
             point_ids[free] = pts.add(
                 transform(T, xyz_c), feats.desc[free], T[:3, 3], feats.octave[free], index
             )
-        kf = Keyframe(index, t, T.copy(), feats, point_ids)
+        kf = Keyframe(index, t, orthonormalize(T), feats, point_ids)
         self.keyframes.add(kf)
         self._ref_kf = kf
         self._since_kf = 0
@@ -435,16 +436,33 @@ class Slam:
         ):
             self.stats["ba_rejected"] += 1
             return  # a local correction this large is a bad window, not a better map
-        for i, T in zip(res.kf_index, res.poses):
+        poses = np.array([orthonormalize(T) for T in res.poses])
+        for i, T in zip(res.kf_index, poses):
             kfs[int(i)].T_map_cam = T
         alive = self.points.alive[res.point_ids]
         self.points.xyz[res.point_ids[alive]] = res.xyz[alive]
+        # keyframes inserted while the worker ran were tracked against the uncorrected map: carry
+        # them, and the points they created, along with the newest keyframe of the window
+        newest = int(np.argmax(res.kf_index))
+        anchor = int(res.kf_index[newest])
+        corr_new = orthonormalize(poses[newest] @ inv(old[newest]))
+        later = kfs[anchor + 1 :]
+        for f in later:
+            f.T_map_cam = orthonormalize(corr_new @ f.T_map_cam)
+        if later:
+            n = self.points.n
+            made_later = np.flatnonzero(self.points.first_kf[:n] > anchor)
+            self.points.xyz[made_later] = transform(corr_new, self.points.xyz[made_later])
         # keep the live pose consistent with its reference keyframe's correction
         if self._ref_kf is not None and self._last_T is not None:
             hit = np.flatnonzero(res.kf_index == self._ref_kf.index)
             if len(hit):
-                corr = res.poses[hit[0]] @ inv(old[hit[0]])
-                self._last_T = corr @ self._last_T
+                corr = orthonormalize(poses[hit[0]] @ inv(old[hit[0]]))
+            elif self._ref_kf.index > anchor:
+                corr = corr_new
+            else:
+                corr = np.eye(4)
+            self._last_T = orthonormalize(corr @ self._last_T)
 
     def _result(
         self,
