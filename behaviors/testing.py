@@ -257,6 +257,8 @@ class FakeMapper:
         for c in self._columns:
             if c.id == column_id:
                 c.faces_done.add(int(face))
+                return
+        raise KeyError(f"no column {column_id} in the map")  # as mapping.ColumnMapper does
 
     def face_goals(self, column_id: int, standoff_m: float, occupied: Any = None) -> list[FaceGoal]:
         for c in self._columns:

@@ -176,8 +176,11 @@ class WorldModel:
         return out
 
     def mark_done(self, target: Target) -> None:
+        """Record the face as captured; the map keeps it too while the column is still there
+        (a column merged away or dropped while its face was being photographed has no entry)."""
         self.faces_done.add(target.key())
-        self.mapper.mark_face_done(int(target.column_id), int(target.face))
+        if self.column(target.column_id) is not None:
+            self.mapper.mark_face_done(int(target.column_id), int(target.face))
 
     def velocity(self) -> tuple[float, float]:
         if self.odom is None:

@@ -176,3 +176,10 @@ def test_a_column_that_leaves_the_map_is_no_target_any_more() -> None:
     assert wm.goal_for(t) is None
     _, t2 = _select()
     assert t2 is not None and t2.column_id == 2
+
+
+def test_a_face_captured_while_its_column_left_the_map_still_counts_as_done() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0), n_points=90)])
+    wm.mapper._columns = []  # merged away while the robot was photographing face 2
+    wm.mark_done(Target(1, 2))
+    assert (1, 2) in wm.faces_done and wm.face_finished(1, 2)
