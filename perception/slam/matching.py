@@ -9,7 +9,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from perception.slam.features import Features, hamming
-from perception.slam.geometry import Camera, transform
+from perception.slam.geometry import Camera
 from perception.slam.mapstore import MapPoints
 from perception.slam.types import SlamParams
 
@@ -39,26 +39,31 @@ def in_frustum(
     params: SlamParams,
     margin_px: float = 0.0,
 ) -> Frustum:
-    """Alive points that project inside the image, in front, in range and seen from a similar angle."""
+    """Alive points that project inside the image, in front, in range and seen from a similar angle.
+
+    Every alive point is tested, so the cheap tests run first on all of them and the rest only on
+    the survivors (a long mission's map has 10^5 points, of which ~1 % are in view).
+    """
     ids = points.alive_ids()
     xyz = points.xyz[ids]
-    pc = transform(T_cam_map, xyz)
-    z = pc[:, 2]
+    # the cheap tests first, on every point: in front, in range, inside the image
+    R, t = T_cam_map[:3, :3], T_cam_map[:3, 3]
+    z = xyz @ R[2] + t[2]
     ok = (z > params.depth_min_m) & (z < 1.5 * params.depth_max_m)
-    zs = np.where(ok, z, 1.0)
-    u = cam.fx * pc[:, 0] / zs + cam.cx
-    v = cam.fy * pc[:, 1] / zs + cam.cy
+    sel = np.flatnonzero(ok)
+    ids, xyz, z = ids[sel], xyz[sel], z[sel]
+    u = cam.fx * (xyz @ R[0] + t[0]) / z + cam.cx
+    v = cam.fy * (xyz @ R[1] + t[1]) / z + cam.cy
     w, h = size
-    ok &= (
-        (u >= -margin_px) & (u <= w - 1 + margin_px) & (v >= -margin_px) & (v <= h - 1 + margin_px)
-    )
-    # viewing angle within 60 degrees of the one the point was created from
-    R = T_cam_map[:3, :3]
-    center = -R.T @ T_cam_map[:3, 3]
+    ok = (u >= -margin_px) & (u <= w - 1 + margin_px) & (v >= -margin_px) & (v <= h - 1 + margin_px)
+    sel = np.flatnonzero(ok)
+    ids, xyz, z, u, v = ids[sel], xyz[sel], z[sel], u[sel], v[sel]
+    # then, on the few left: viewing angle within 60 degrees of the one the point was created from
+    center = -R.T @ t
     d = center[None, :] - xyz
     dist = np.linalg.norm(d, axis=1)
     cos = np.einsum("ij,ij->i", d, points.view_dir[ids]) / np.maximum(dist, 1e-9)
-    ok &= cos > 0.5
+    ok = cos > 0.5
     ratio = points.ref_dist[ids] / np.maximum(dist, 1e-9)
     octave = points.ref_octave[ids] + np.rint(np.log(ratio) / np.log(params.scale_factor))
     octave = np.clip(octave, 0, params.n_levels - 1).astype(np.int64)
