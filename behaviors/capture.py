@@ -29,6 +29,9 @@ class ImageQuality:
     """Angle between the optical axis and the normal of the plane fitted to the central patch."""
     column_share: float
     """Share of pixels labelled column."""
+    face_share: float = 0.0
+    """Share of pixels on the plane fitted to the central patch (within ``FACE_PLANE_TOL_M``):
+    the face seen by depth alone, whatever the segmentation says."""
 
     def as_dict(self) -> dict[str, float | None]:
         d = asdict(self)
@@ -45,6 +48,10 @@ class QualityLimits:
     distance_tol_m: float = 0.3
     max_view_angle_rad: float = math.radians(20.0)
     min_column_share: float = 0.3
+
+
+FACE_PLANE_TOL_M = 0.05
+"""A pixel is on the face when its 3-D point is this close to the central plane."""
 
 
 def sharpness(rgb: np.ndarray) -> float:
@@ -79,7 +86,14 @@ def image_quality(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> 
     _, _, vt = np.linalg.svd(centred, full_matrices=False)
     normal = vt[2]
     angle = math.acos(min(1.0, abs(float(normal[2]))))
-    return ImageQuality(sharpness(frame.rgb), float(np.median(z)), angle, share)
+    # the same plane over the whole image (every other pixel): how much of the view is the face
+    va, ua = np.mgrid[0:h:2, 0:w:2]
+    za = depth[va, ua]
+    xa = (ua - K.cx) * za / K.fx
+    ya = (va - K.cy) * za / K.fy
+    off = np.abs((np.stack([xa, ya, za], axis=-1) - pts.mean(axis=0)) @ normal)
+    face = float(np.mean((za > 0) & (off <= FACE_PLANE_TOL_M)))
+    return ImageQuality(sharpness(frame.rgb), float(np.median(z)), angle, share, face)
 
 
 def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
@@ -91,7 +105,10 @@ def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
         failed.append("distance")
     if not q.view_angle_rad <= limits.max_view_angle_rad:
         failed.append("view_angle")
-    if not q.column_share >= limits.min_column_share:
+    # the column must fill the view: by its labels, or, when the segmentation misses a face
+    # (shadow, glare), by depth — a plane at the expected distance covering as much of the image
+    on_face = q.face_share >= limits.min_column_share and "distance" not in failed
+    if not (q.column_share >= limits.min_column_share or on_face):
         failed.append("column_share")
     return failed
 

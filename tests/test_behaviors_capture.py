@@ -75,6 +75,24 @@ def test_check_quality_names_each_failed_check() -> None:
     assert check_quality(image_quality(g, g.gt_labels), lim) == []
 
 
+def test_a_face_the_segmentation_misses_passes_by_depth_but_a_small_one_does_not() -> None:
+    lim = QualityLimits(min_sharpness=10.0, expected_distance_m=1.0, distance_tol_m=0.2)
+    f = plane_frame(1.0, column=0.1)  # the plane fills the view; only 10 % labelled column
+    q = image_quality(f, f.gt_labels)
+    assert q.column_share == pytest.approx(0.1) and q.face_share == pytest.approx(1.0)
+    assert check_quality(q, lim) == []
+    # the same plane seen only in a central window (no depth elsewhere): 1/4 of the image
+    depth = np.zeros_like(f.depth_m)
+    h, w = depth.shape
+    depth[h // 4 : 3 * h // 4, w // 4 : 3 * w // 4] = f.depth_m[
+        h // 4 : 3 * h // 4, w // 4 : 3 * w // 4
+    ]
+    small = RgbdFrame(0.0, f.rgb, depth, K, f.gt_labels)
+    q = image_quality(small, small.gt_labels)
+    assert q.face_share == pytest.approx(0.25, abs=0.02)
+    assert check_quality(q, lim) == ["column_share"]
+
+
 def _capture_world(frames):
     it = iter(frames)
     robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=lambda r: next(it, frames[-1]))
