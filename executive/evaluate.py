@@ -18,7 +18,7 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -99,6 +99,15 @@ def mission_kwargs(attempt: Attempt) -> dict[str, Any]:
     if attempt.tree:
         kwargs["tree"] = attempt.tree
     return kwargs
+
+
+def one_thread_each(attempts: Sequence[Attempt]) -> list[Attempt]:
+    """The attempts with ``threads=1`` (renderer and network) unless they name their own: with
+    one mission per core, a second thread per library only oversubscribes the cores."""
+    return [
+        a if "threads" in a.options else replace(a, options={**a.options, "threads": 1})
+        for a in attempts
+    ]
 
 
 def pending_attempts(attempts: Sequence[Attempt], skip_done: bool) -> list[Attempt]:
@@ -196,6 +205,7 @@ def run_all(
     if jobs > 1:  # one core per mission: threaded libraries must not oversubscribe
         for k in env_before:
             os.environ.setdefault(k, "1")
+        attempts = one_thread_each(attempts)
     try:
         with ProcessPoolExecutor(
             max_workers=max(1, jobs), mp_context=mp.get_context("spawn"), max_tasks_per_child=1

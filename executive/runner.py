@@ -75,6 +75,9 @@ class MissionConfig:
     """Fault injection spec (sim; ``sim.faults``), added to the world file's ``faults:``."""
     images_per_face: int = 3
     """Faces with this many images count as done when resuming."""
+    threads: int = 2
+    """CPU threads of the simulator's renderer and of the segmentation network (1 when several
+    missions share the cores, as ``eval --jobs`` does)."""
     max_w_radps: float = 0.8
     """Yaw-rate cap of the mission's motions (fast turns lose visual tracking; paper)."""
     progress: bool = True
@@ -92,6 +95,8 @@ class MissionConfig:
             raise ValueError(f"--standoff {self.standoff_m}: must be > 0")
         if not self.max_sim_time_s > 0:
             raise ValueError(f"--max-sim-time {self.max_sim_time_s}: must be > 0")
+        if int(self.threads) < 1:
+            raise ValueError(f"threads {self.threads}: must be >= 1")
 
 
 class _Interrupt:
@@ -162,7 +167,7 @@ def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
         from robots.ros2.driver import Ros2Robot  # lazy: rclpy only when asked for
 
         return Ros2Robot(), None
-    from sim.robot import SimRobot
+    from sim.robot import SimOptions, SimRobot
     from sim.world import load_world
 
     world = load_world(cfg.world)
@@ -172,7 +177,10 @@ def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
 
         spec = resolve_faults(world, cfg.faults)
         world = apply_to_world(world, spec)
-    robot: Robot = SimRobot(world, seed=cfg.seed, width=cfg.width, height=cfg.height)
+    options = SimOptions(render_threads=int(cfg.threads))
+    robot: Robot = SimRobot(
+        world, seed=cfg.seed, width=cfg.width, height=cfg.height, options=options
+    )
     if spec is not None:
         from sim.faults import wrap_with_faults
 
@@ -195,7 +203,11 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     limits = KinematicLimits.from_spec(robot.spec)
     limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.max_w_radps))
     slam = Slam(robot.intrinsics, T_base_cam=robot.T_base_cam)
-    segmenter = make_segmenter(cfg.segmenter)
+    segmenter = (
+        make_segmenter("model", threads=int(cfg.threads))
+        if cfg.segmenter == "model"
+        else make_segmenter(cfg.segmenter)
+    )
     grid_builder = GridBuilder(GridParams(), robot_radius_m=robot.spec.footprint_radius_m)
 
     def build_grid(wm: WorldModel) -> Any:

@@ -121,6 +121,16 @@ def test_plan_attempts_seeds_and_folders(tmp_path):
         plan_attempts(EvalConfig(worlds=("viaduct_2",), attempts=0))
 
 
+def test_parallel_missions_get_one_thread_each_unless_they_say_otherwise(tmp_path):
+    from executive.evaluate import one_thread_each
+
+    cfg = EvalConfig(worlds=("viaduct_2",), attempts=2, out=tmp_path, options={"width": 320})
+    plan = one_thread_each(plan_attempts(cfg))
+    assert [a.options for a in plan] == [{"width": 320, "threads": 1}] * 2
+    own = plan_attempts(EvalConfig(worlds=("viaduct_2",), attempts=1, options={"threads": 2}))
+    assert one_thread_each(own)[0].options == {"threads": 2}
+
+
 def test_campaign_in_two_processes_gives_hand_computed_tables(tmp_path):
     cfg = EvalConfig(worlds=("viaduct_2",), attempts=2, out=tmp_path, jobs=2)
     err = io.StringIO()
