@@ -505,6 +505,12 @@ def _finish(
     summary["sim_time_s"] = round(float(robot.now()), 2)
     summary["wall_time_s"] = round(time.monotonic() - wall0, 2)
     summary["collisions"] = int(robot.collisions())
+    robot_stats = getattr(robot, "stats", None)
+    if callable(robot_stats):
+        try:
+            summary["robot_stats"] = robot_stats()
+        except Exception as exc:
+            summary["robot_stats"] = {"error": f"{type(exc).__name__}: {exc}"}
     records = list(store.all_records())
     faces = sorted({(int(r["column"]), int(r["face"])) for r in records})
     summary["images"] = len(records)

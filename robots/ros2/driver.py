@@ -428,7 +428,8 @@ class Ros2Robot(Robot):
             self.inspection.publish_capture(meta)
 
     def stats(self) -> dict[str, Any]:
-        """Counters for the summary: frames paired/returned, watchdog trips."""
+        """Counters for the summary: frames paired/returned, watchdog trips, and the ROS time of
+        the mission's t = 0 (``clock_offset_s``: a capture's ROS time is its t plus this)."""
         return {
             "frames_paired": self._frames.paired,
             "frames_returned": self._frames.returned,
@@ -436,4 +437,5 @@ class Ros2Robot(Robot):
             "watchdog_trips": self.watchdog_trips,
             "command_timeouts": self.command_timeouts,
             "use_sim_time": bool(self._node and self._node.get_parameter("use_sim_time").value),
+            "clock_offset_s": self.clock_offset_s,
         }
