@@ -12,7 +12,7 @@ import pytest
 
 from executive.cli import main
 from executive.commands.seg import labelled_images, sample_view, tum_folders
-from perception.segmentation import MODEL_PATH
+from perception.segmentation import MODEL_PATH, Segmenter
 from sim.world import load_world
 
 
@@ -87,3 +87,22 @@ def test_bad_input_exits_2(tmp_path: Path, capsys) -> None:
     assert (
         main(["seg", "train", "--data", str(tmp_path), "--out", "m.onnx", "--input-size", "7"]) == 2
     )
+    assert (
+        main(["seg", "train", "--data", str(tmp_path), "--out", "m.onnx", "--channels", "8,8"]) == 2
+    )
+    assert "--channels" in capsys.readouterr().err
+
+
+def test_train_cli_builds_the_requested_channels(tiny_set: Path, tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    out = tmp_path / "m.onnx"
+    argv = ["seg", "train", "--data", str(tiny_set), "--out", str(out), "--epochs", "1"]
+    argv += ["--batch", "2", "--threads", "1", "--input-size", "128x96", "--crop", "none"]
+    argv += ["--channels", "8,8,16,16,24,16", "--history", str(tmp_path / "h.json")]
+    assert main(argv) == 0
+    seg = Segmenter(out, threads=1)
+    assert seg.metadata["channels"] == "8,8,16,16,24,16"
+    assert (seg.input_width, seg.input_height) == (128, 96)
+    history = json.loads((tmp_path / "h.json").read_text())
+    assert history["config"]["width"] == [8, 8, 16, 16, 24, 16]
+    assert len(history["epochs"]) == 1

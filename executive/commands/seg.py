@@ -68,6 +68,11 @@ def register(subparsers: Any) -> None:
         default=0.5,
         help="class weight = (median freq / freq) ** power; 0 = unweighted",
     )
+    p.add_argument(
+        "--channels",
+        default="16,32,48,64,96,64",
+        help="network channels: stem,1/4,1/8,1/16,1/32,fusion (comma-separated)",
+    )
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock guard")
     p.add_argument("--history", type=Path, default=None, help="write the training log as JSON")
     p.set_defaults(func=_cmd_train)
@@ -382,6 +387,18 @@ def _parse_size(text: str, what: str = "--input-size", multiple: int = 32) -> tu
     return w, h
 
 
+def _parse_channels(text: str) -> tuple[int, ...]:
+    try:
+        channels = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(
+            f"--channels: expected six integers such as 16,32,48,64,96,64, got {text!r}"
+        ) from None
+    if len(channels) != 6 or min(channels) <= 0:
+        raise ValueError(f"--channels: expected six positive integers, got {text!r}")
+    return channels
+
+
 def load_training_arrays(
     folders: list[Path], width: int, height: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -405,6 +422,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     except ModuleNotFoundError as exc:
         raise ValueError(f"seg train needs the training extra ({exc.name} is missing)") from None
     width, height = _parse_size(args.input_size)
+    channels = _parse_channels(args.channels)
     folders = sorted({f for root in args.data for f in tum_folders(root)})
     n_val = int(round(args.val_fraction * len(folders))) if len(folders) > 1 else 0
     # validation folders: every k-th, so that they span the world generator's range
@@ -426,6 +444,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         max_minutes=args.max_minutes,
         class_weight_power=args.class_weight_power,
         crop=None if args.crop == "none" else _parse_size(args.crop, "--crop", 16),
+        width=channels,
         log=log,
     )
     model, history = train(x, y, cfg, vx, vy)
@@ -435,6 +454,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "seed": str(args.seed),
         "epochs": str(args.epochs),
         "train_frames": str(len(x)),
+        "channels": ",".join(str(c) for c in channels),
         "train_folders": ",".join(f.name for f in tr),
         "classes": "unlabeled,nonbridge,slab,beam,column,nonstructural,rail,sleeper,other",
     }
