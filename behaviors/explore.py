@@ -1,6 +1,7 @@
 """ExploreForColumns: once every known column is done, drive on past the last one to look for
 more (the paper stops there; a long viaduct shows its far columns only when the robot gets
-closer)."""
+closer), and look all around at the exploration goal before giving up (a column beside or behind
+the path is not in view while the robot drives ahead)."""
 
 from __future__ import annotations
 
@@ -13,15 +14,18 @@ from behaviors.base import MissionBehaviour, Status, port
 
 class ExploreForColumns(MissionBehaviour):
     """Navigate to ``step_m`` beyond the farthest known column along ``direction_deg`` (map
-    frame; 0 = the robot's start heading), in the middle of the column rows. SUCCESS as soon as
-    a new column is mapped; FAILURE when the goal is reached (or unreachable) without one, or
-    lies farther than ``max_range_m`` from the start."""
+    frame; 0 = the robot's start heading), in the middle of the column rows, then turn on the
+    spot through ``sweep_deg``. SUCCESS as soon as a new column is mapped; FAILURE when the sweep
+    ends (or the goal is unreachable) without one, or the goal lies farther than ``max_range_m``
+    from the start."""
 
     INPUT_PORTS = {
         "step_m": port(float, 4.0, "how far beyond the last column to look"),
         "direction_deg": port(float, 0.0, "direction of the viaduct in the map frame"),
         "max_range_m": port(float, 60.0, "never explore farther than this from the start"),
         "xy_tol_m": port(float, 0.4, "how close to the exploration goal is close enough"),
+        "sweep_deg": port(float, 360.0, "turn this far on the spot at the goal (0: none)"),
+        "sweep_radps": port(float, 0.5, "turn rate of the sweep (slow enough to keep tracking)"),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -45,6 +49,9 @@ class ExploreForColumns(MissionBehaviour):
             float(d * axis[1] + mid * axis[0]),
             a,
         )
+        self._sweep_left: float | None = None
+        """Radians still to turn at the goal; None while driving there."""
+        self._last_yaw = 0.0
         self._give_up = math.hypot(self._goal[0], self._goal[1]) > self.inp("max_range_m")
         if not self._give_up:
             wm.navigator.set_goal(self._goal, self.inp("xy_tol_m"), math.pi)
@@ -61,12 +68,28 @@ class ExploreForColumns(MissionBehaviour):
             wm.robot.stop()
             wm.event("explore", "new column found")
             return Status.SUCCESS
+        p = wm.pose
+        if self._sweep_left is not None:
+            turned = abs(math.remainder(p.yaw - self._last_yaw, 2 * math.pi))
+            self._sweep_left -= turned
+            self._last_yaw = p.yaw
+            if self._sweep_left <= 0:
+                wm.robot.stop()
+                self.feedback_message = "no new column"
+                return Status.FAILURE
+            wm.robot.drive(0.0, self.inp("sweep_radps"))
+            return Status.RUNNING
         if wm.grid is None:
             wm.robot.stop()
             return Status.RUNNING
-        p = wm.pose
         status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
         state = str(status.state)
+        if state == "succeeded" and self.inp("sweep_deg") > 0:
+            wm.event("explore", "looking around")
+            self._sweep_left = math.radians(self.inp("sweep_deg"))
+            self._last_yaw = p.yaw
+            wm.robot.drive(0.0, self.inp("sweep_radps"))
+            return Status.RUNNING
         if state in ("succeeded", "failed"):
             wm.robot.stop()
             self.feedback_message = (

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import py_trees
 import pytest
 from py_trees.common import Status
@@ -30,14 +32,39 @@ def test_explore_succeeds_when_a_new_column_appears() -> None:
     assert wm.navigator.goals_set[0] == pytest.approx((7.0, 0.0, 0.0))  # 4 m past x = 3, mid-row
 
 
+def test_explore_looks_all_around_at_the_goal_and_finds_a_column_behind() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0)), FakeColumn(2, (3.0, -3.0))])
+    wm.mapper._columns[1].found_after_tick = 10**6  # only once the robot turns to face it
+    ex = build(ExploreForColumns, step_m=2.0, xy_tol_m=0.2, sweep_radps=0.5)
+    tree = _tree(ex)
+    facing_it = False
+
+    def seen() -> bool:
+        nonlocal facing_it
+        # column 2 is behind and to the right of the goal (5, 0): mapped once the robot faces -y
+        if abs(math.remainder(wm.robot.true_pose.yaw + math.pi / 2, 2 * math.pi)) < 0.3:
+            facing_it = True
+            wm.mapper._columns[1].found_after_tick = 0
+        return ex.status in (Status.SUCCESS, Status.FAILURE)
+
+    tick_until(tree, seen, max_ticks=600)
+    assert facing_it and ex.status == Status.SUCCESS
+    assert wm.robot.true_pose.x == pytest.approx(5.0, abs=0.2)
+    assert ("explore", "looking around") in [(e.kind, e.text) for e in wm.timeline]
+
+
 def test_explore_fails_when_nothing_more_is_found_or_out_of_range() -> None:
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
-    ex = build(ExploreForColumns, step_m=2.0, xy_tol_m=0.2)
+    ex = build(ExploreForColumns, step_m=2.0, xy_tol_m=0.2, sweep_deg=0.0)
     tick_until(_tree(ex), status_is(ex, Status.FAILURE), max_ticks=300)
     assert (
         wm.robot.true_pose.x == pytest.approx(5.0, abs=0.2)
         and ex.feedback_message == "no new column"
     )
+    swept = build(ExploreForColumns, step_m=2.0, xy_tol_m=0.2, sweep_radps=0.5)
+    n = tick_until(_tree(swept), status_is(swept, Status.FAILURE), max_ticks=600)
+    assert swept.feedback_message == "no new column"
+    assert n >= 2 * math.pi / (0.5 * 0.1)  # a full turn at 0.5 rad/s, 10 Hz ticks
     far = build(ExploreForColumns, step_m=100.0)
     far.tick_once()
     assert far.status == Status.FAILURE and "range" in far.feedback_message
