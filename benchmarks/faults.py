@@ -121,6 +121,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
         segmenter=job["segmenter"],
         max_sim_time_s=job["max_sim_time_s"],
         progress=False,
+        threads=1,  # one mission per worker process and core
     )
     wall0 = time.monotonic()
     try:
