@@ -14,6 +14,7 @@ import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
 from behaviors.world_model import Target
+from perception.camera import backproject
 from perception.labels import Label
 
 
@@ -60,12 +61,12 @@ def sharpness(rgb: np.ndarray) -> float:
     return float(cv2.Laplacian(grey, cv2.CV_64F).var())
 
 
-def image_quality(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> ImageQuality:
-    """Quality figures of ``frame`` (an RgbdFrame) with its label image; ``patch`` is the side of
-    the central window as a share of the image size."""
+def central_points(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> np.ndarray | None:
+    """Camera-frame points (N, 3) of every other pixel of the central window (``patch`` is its
+    side as a share of the image size): the column pixels where there are at least 30, else every
+    pixel with depth; None when fewer than 30 have depth."""
     depth = np.asarray(frame.depth_m, dtype=np.float64)
     h, w = depth.shape
-    share = float(np.mean(labels == int(Label.COLUMN))) if labels is not None else 0.0
     r0, r1 = int(h * (0.5 - patch / 2)), int(h * (0.5 + patch / 2))
     c0, c1 = int(w * (0.5 - patch / 2)), int(w * (0.5 + patch / 2))
     vv, uu = np.mgrid[r0:r1:2, c0:c1:2]
@@ -76,24 +77,34 @@ def image_quality(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> 
         if col.sum() >= 30:
             ok = col
     if ok.sum() < 30:
+        return None
+    return backproject(uu[ok], vv[ok], d[ok], frame.intrinsics)
+
+
+def face_distance(frame: Any, labels: np.ndarray | None) -> float:
+    """Median depth of the central window (column pixels where there are enough); nan if none."""
+    pts = central_points(frame, labels)
+    return math.nan if pts is None else float(np.median(pts[:, 2]))
+
+
+def image_quality(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> ImageQuality:
+    """Quality figures of ``frame`` (an RgbdFrame) with its label image; ``patch`` is the side of
+    the central window as a share of the image size."""
+    share = float(np.mean(labels == int(Label.COLUMN))) if labels is not None else 0.0
+    pts = central_points(frame, labels, patch)
+    if pts is None:
         return ImageQuality(sharpness(frame.rgb), math.nan, math.nan, share)
-    K = frame.intrinsics
-    z = d[ok]
-    x = (uu[ok] - K.cx) * z / K.fx
-    y = (vv[ok] - K.cy) * z / K.fy
-    pts = np.stack([x, y, z], axis=1)
-    centred = pts - pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    centre = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
     normal = vt[2]
     angle = math.acos(min(1.0, abs(float(normal[2]))))
     # the same plane over the whole image (every other pixel): how much of the view is the face
-    va, ua = np.mgrid[0:h:2, 0:w:2]
+    depth = np.asarray(frame.depth_m, dtype=np.float64)
+    va, ua = np.mgrid[0 : depth.shape[0] : 2, 0 : depth.shape[1] : 2]
     za = depth[va, ua]
-    xa = (ua - K.cx) * za / K.fx
-    ya = (va - K.cy) * za / K.fy
-    off = np.abs((np.stack([xa, ya, za], axis=-1) - pts.mean(axis=0)) @ normal)
+    off = np.abs((backproject(ua, va, za, frame.intrinsics) - centre) @ normal)
     face = float(np.mean((za > 0) & (off <= FACE_PLANE_TOL_M)))
-    return ImageQuality(sharpness(frame.rgb), float(np.median(z)), angle, share, face)
+    return ImageQuality(sharpness(frame.rgb), float(np.median(pts[:, 2])), angle, share, face)
 
 
 def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:

@@ -138,11 +138,11 @@ class AlignToFace(MissionBehaviour):
 
     def _standoff_error(self) -> float | None:
         """Measured minus wanted camera-to-face distance on the newest frame (None: no depth)."""
-        from behaviors.capture import image_quality
+        from behaviors.capture import face_distance
 
         wm = self.wm
         if wm.frame is not None and wm.frame_tick == wm.tick_index:
-            d = image_quality(wm.frame, wm.labels).distance_m
+            d = face_distance(wm.frame, wm.labels)
             expected = _standoff(self) - float(wm.robot.T_base_cam[0, 3])
             self._depth_err = None if not math.isfinite(d) else d - expected
         return self._depth_err
