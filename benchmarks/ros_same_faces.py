@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -30,6 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from executive.captures import read_captures  # noqa: E402
 from executive.eval_tables import reached_goals  # noqa: E402
+from robots.ros2.testing import stop_process  # noqa: E402
 from sim.world import load_world, true_face_goals  # noqa: E402
 
 
@@ -45,16 +45,6 @@ def run_in_process(a: argparse.Namespace, out: Path) -> dict[str, Any]:
     subprocess.run(cmd, cwd=ROOT, check=False, stdout=subprocess.DEVNULL)
     summary = json.loads((out / "summary.json").read_text())
     return {"summary": summary, "wall_s": time.monotonic() - t0}
-
-
-def _stop(proc: subprocess.Popen, timeout_s: float = 30.0) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def run_over_ros(a: argparse.Namespace, out: Path, bridge_out: Path) -> dict[str, Any]:
@@ -73,10 +63,10 @@ def run_over_ros(a: argparse.Namespace, out: Path, bridge_out: Path) -> dict[str
         try:
             exe.wait(timeout=a.max_sim_time / max(a.rtf, 0.05) + 300)
         except subprocess.TimeoutExpired:
-            _stop(exe)
+            pass  # stopped below like the simulator
         finally:
-            _stop(exe)
-            _stop(sim)
+            stop_process(exe, 30.0)
+            stop_process(sim, 30.0)
     summary = json.loads((out / "summary.json").read_text())
     bridge = json.loads((bridge_out / "bridge_summary.json").read_text())
     return {"summary": summary, "bridge": bridge, "wall_s": time.monotonic() - t0}

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -19,7 +18,7 @@ import pytest
 from std_msgs.msg import String
 
 from robots.ros2.inspection import CAPTURES_TOPIC
-from robots.ros2.testing import TopicProbe, wait_until
+from robots.ros2.testing import TopicProbe, stop_process, wait_until
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,17 +36,6 @@ def _start(args: list[str], log: Path) -> subprocess.Popen[bytes]:
         stdout=log.open("wb"),
         stderr=subprocess.STDOUT,
     )
-
-
-def _stop(proc: subprocess.Popen[bytes], timeout_s: float = 20.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return int(proc.returncode)
 
 
 def test_ros_sim_and_ros_executive_capture_a_face(
@@ -75,10 +63,10 @@ def test_ros_sim_and_ros_executive_capture_a_face(
             BOUND_S - (time.monotonic() - t0) - 25.0,
             0.5,
         )
-        exe_rc = _stop(exe)  # SIGINT: the executive stops the robot and writes its summary
+        exe_rc = stop_process(exe)  # SIGINT: the executive stops the robot and writes its summary
     finally:
-        _stop(exe)
-        _stop(sim)
+        stop_process(exe)
+        stop_process(sim)
         probe.close()
     logs = {p.name: p.read_text(errors="replace")[-1500:] for p in tmp_path.glob("*.log")}
     summary = json.loads((out / "summary.json").read_text())

@@ -9,6 +9,8 @@ wall-clock arrival time, which is what the watchdog and latency checks measure.
 from __future__ import annotations
 
 import math
+import signal
+import subprocess
 import threading
 import time
 from dataclasses import dataclass
@@ -225,3 +227,16 @@ def wait_until(predicate: Any, timeout_s: float, period_s: float = 0.005) -> boo
             return True
         time.sleep(period_s)
     return bool(predicate())
+
+
+def stop_process(proc: subprocess.Popen, timeout_s: float = 20.0) -> int:
+    """SIGINT ``proc`` if it still runs (a node then stops the robot and writes its outputs), wait
+    up to ``timeout_s``, kill it after that; returns its exit status."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return int(proc.returncode)
