@@ -38,6 +38,10 @@ class MissionParams:
     """Feed SLAM's map points to the column mapper at most this often (and on every keyframe)."""
     min_column_points: int = 0
     """Ignore column boxes with fewer points than this when choosing targets."""
+    workspace_margin_m: float = 3.0
+    """Once columns are known, the navigation grid stops this far beyond their boxes (and 1 m
+    beyond the robot and its goal): a drifting map cannot lead the robot away from the bridge
+    round phantom obstacles. 0 leaves the grid unbounded."""
 
 
 @dataclass(frozen=True)

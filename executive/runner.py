@@ -193,7 +193,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     import dataclasses
 
     from mapping import ColumnMapper
-    from mapping.grid import GridBuilder, GridParams
+    from mapping.grid import GridBuilder, GridParams, workspace_bounds
     from navigation import recovery
     from navigation.limits import KinematicLimits
     from navigation.navigator import Navigator, NavParams
@@ -214,8 +214,17 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
         _, xyz = wm.slam.map_points()
         boxes = [c.box for c in wm.mapper.columns()]
         free = np.array([[p[1], p[2]] for p in wm.path[-2000:]]) if wm.path else None
+        here = [(wm.pose.x, wm.pose.y)]
+        goal = wm.navigator.goal
+        if goal is not None:
+            here.append((float(goal[0]), float(goal[1])))
+        keep_in = workspace_bounds(boxes, here, wm.params.workspace_margin_m)
         return grid_builder.build(
-            xyz, boxes, free_xy=free, free_radius_m=robot.spec.footprint_radius_m
+            xyz,
+            boxes,
+            free_xy=free,
+            free_radius_m=robot.spec.footprint_radius_m,
+            keep_in=keep_in,
         )
 
     def recovery_factory(kind: str, **params: float) -> Any:

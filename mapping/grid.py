@@ -61,6 +61,14 @@ class GridParams:
     hits: the robot has stood there, so those points are SLAM noise (boxes still win)."""
     assume_free: bool = False
     """Treat cells with no evidence as free (for grids built from known, complete geometry)."""
+    see_through_passes: int = 12
+    """``GridBuilder`` only: a cell that frames' rays have crossed this many times, and more
+    than ``see_through_ratio`` times per map point in it, is free despite its points (a drifting
+    SLAM leaves stray points in open space; the camera has looked through them). Column boxes
+    always stay occupied. 0 turns it off."""
+    see_through_ratio: float = 4.0
+    """Crossings per map point a cell needs before its points are overruled (a real surface
+    holds many points and rays end on it, not through it)."""
 
     def __post_init__(self) -> None:
         if not self.resolution_m > 0:
@@ -212,7 +220,8 @@ def _cast_free(
     ends_xy: np.ndarray,
     p: GridParams,
 ) -> None:
-    """Mark the cells each ray crosses before its end point as observed free space."""
+    """Mark the cells each ray crosses before its end point as observed free space; a ``free``
+    of integers counts crossings instead (each cell at most once per call: once per frame)."""
     if ends_xy.shape[0] == 0:
         return
     delta = ends_xy - origins_xy
@@ -237,7 +246,19 @@ def _cast_free(
     ij = np.floor((pts[:, ::-1] - origin[::-1]) / res).astype(np.int64)
     h, w = free.shape
     ok = (ij[:, 0] >= 0) & (ij[:, 0] < h) & (ij[:, 1] >= 0) & (ij[:, 1] < w)
-    free[ij[ok, 0], ij[ok, 1]] = True
+    ij = ij[ok]
+    if free.dtype == bool:
+        free[ij[:, 0], ij[:, 1]] = True
+        return
+    if ij.shape[0] == 0:
+        return
+    # count each crossed cell once: mark a window the size of the rays' extent, then add it
+    (i0, j0), (i1, j1) = ij.min(axis=0), ij.max(axis=0) + 1
+    mark = np.zeros((i1 - i0, j1 - j0), dtype=bool)
+    mark[ij[:, 0] - i0, ij[:, 1] - j0] = True
+    win = free[i0:i1, j0:j1]
+    top = np.iinfo(free.dtype).max
+    win[mark & (win < top)] += 1
 
 
 def build_grid(
@@ -275,8 +296,10 @@ def _occupancy_layer(
     origins_xyz: np.ndarray | None,
     free_xy: np.ndarray | None,
     free_radius_m: float,
+    see_through: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(origin (2,), occupancy (H, W) int8) of the map; see ``build_grid``."""
+    """(origin (2,), occupancy (H, W) int8) of the map; see ``build_grid``. ``see_through`` =
+    (crossing counts, their origin) on the same resolution overrules stray points."""
     res = p.resolution_m
     pts = np.zeros((0, 3)) if points_xyz is None else np.asarray(points_xyz, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
@@ -306,11 +329,14 @@ def _occupancy_layer(
         return i[ok], j[ok]
 
     ii, jj = cells(pts[band, :2])
-    if p.min_hits <= 1:
+    if p.min_hits <= 1 and see_through is None:
         occupied = np.zeros((h, w), dtype=bool)
         occupied[ii, jj] = True
     else:
-        occupied = np.bincount(ii * w + jj, minlength=h * w).reshape(h, w) >= p.min_hits
+        hits = np.bincount(ii * w + jj, minlength=h * w).reshape(h, w)
+        occupied = hits >= max(p.min_hits, 1)
+        if see_through is not None:
+            _see_through(occupied, hits, origin, res, *see_through, p)
 
     free = np.zeros((h, w), dtype=bool)
     fi, fj = cells(pts[floor, :2])
@@ -340,6 +366,31 @@ def _occupancy_layer(
     occupancy[free] = FREE
     occupancy[occupied] = OCCUPIED
     return origin, occupancy
+
+
+def _see_through(
+    occupied: np.ndarray,
+    hits: np.ndarray,
+    origin: np.ndarray,
+    res: float,
+    passes: np.ndarray,
+    passes_origin: np.ndarray,
+    p: GridParams,
+) -> None:
+    """Clear the point-occupied cells that rays crossed often enough (see ``GridParams``)."""
+    if p.see_through_passes <= 0:
+        return
+    h, w = occupied.shape
+    off = np.round((origin - passes_origin) / res).astype(int)
+    H, W = passes.shape
+    i0, j0 = max(off[1], 0), max(off[0], 0)
+    i1, j1 = min(off[1] + h, H), min(off[0] + w, W)
+    if i0 >= i1 or j0 >= j1:
+        return
+    win = (slice(i0 - off[1], i1 - off[1]), slice(j0 - off[0], j1 - off[0]))
+    n = passes[i0:i1, j0:j1].astype(np.float32)
+    seen_through = (n >= p.see_through_passes) & (n > p.see_through_ratio * hits[win])
+    occupied[win] &= ~seen_through
 
 
 def capped_distance_cells(occupied: np.ndarray, cap: int) -> np.ndarray:
@@ -431,6 +482,23 @@ def with_obstacles(
     )
 
 
+def workspace_bounds(
+    boxes: Sequence[Any], anchors_xy: Iterable[Any] = (), margin_m: float = 3.0
+) -> tuple[float, float, float, float] | None:
+    """(x_min, y_min, x_max, y_max): the column boxes grown by ``margin_m``, widened to hold
+    every anchor (the robot, its goal) with 1 m to spare; None without boxes or with a margin
+    of 0 (no limit)."""
+    if not boxes or margin_m <= 0:
+        return None
+    corners = np.concatenate([_box_corners(*_box_params(b)) for b in boxes])
+    lo, hi = corners.min(axis=0) - margin_m, corners.max(axis=0) + margin_m
+    for a in anchors_xy:
+        xy = np.asarray(a, dtype=float)[:2]
+        if np.isfinite(xy).all():
+            lo, hi = np.minimum(lo, xy - 1.0), np.maximum(hi, xy + 1.0)
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
 class GridBuilder:
     """Incremental grid for a mission: accumulates ray-cast free space frame by frame, and on
     ``build`` rebuilds the occupancy of the current map, recomputing distances and costs only
@@ -461,7 +529,8 @@ class GridBuilder:
         h = int(np.ceil((extent[3] - extent[1]) / res))
         if h * w > 4 * self.params.max_cells:
             raise ValueError(f"GridBuilder: extent {extent} is too large for the resolution")
-        self._free = np.zeros((h, w), dtype=bool)
+        self._free = np.zeros((h, w), dtype=np.uint16)
+        """Ray crossings per cell (frames); > 0 is observed free space."""
         self._cam_lo = np.array([np.inf, np.inf])
         self._cam_hi = -self._cam_lo
         self._last: OccupancyGrid | None = None
@@ -481,6 +550,17 @@ class GridBuilder:
         self._cam_lo = np.minimum(self._cam_lo, cam_xy)
         self._cam_hi = np.maximum(self._cam_hi, cam_xy)
 
+    def crossings(self, xy: Any) -> np.ndarray:
+        """How many frames' rays crossed the cells under world points (..., 2) (0 off the extent)."""
+        p = np.asarray(xy, dtype=float)
+        ij = np.floor((p.reshape(-1, 2)[:, ::-1] - self._origin[::-1]) / self.params.resolution_m)
+        ij = ij.astype(np.int64)
+        h, w = self._free.shape
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < h) & (ij[:, 1] >= 0) & (ij[:, 1] < w)
+        out = np.zeros(ij.shape[0], dtype=np.int64)
+        out[ok] = self._free[ij[ok, 0], ij[ok, 1]]
+        return out.reshape(p.shape[:-1])
+
     def build(
         self,
         map_xyz: np.ndarray | None,
@@ -488,11 +568,19 @@ class GridBuilder:
         bounds: tuple[float, float, float, float] | None = None,
         free_xy: np.ndarray | None = None,
         free_radius_m: float = 0.0,
+        keep_in: tuple[float, float, float, float] | None = None,
     ) -> OccupancyGrid:
-        """The grid of the current map, with the accumulated free space."""
+        """The grid of the current map, with the accumulated free space.
+
+        ``keep_in`` = (x_min, y_min, x_max, y_max) caps the grid (snapped outwards to the chunk
+        lattice): nothing beyond it can be planned through, so a robot whose map drifts cannot
+        be led away round phantom obstacles. It must contain the robot.
+        """
         p = self.params
-        box = bounds if bounds is not None else self._bounds(map_xyz, boxes, free_xy)
-        origin, occ = _occupancy_layer(map_xyz, boxes, p, box, None, free_xy, free_radius_m)
+        box = bounds if bounds is not None else self._bounds(map_xyz, boxes, free_xy, keep_in)
+        origin, occ = _occupancy_layer(
+            map_xyz, boxes, p, box, None, free_xy, free_radius_m, (self._free, self._origin)
+        )
         res = p.resolution_m
         off = np.round((origin - self._origin) / res).astype(int)
         h, w = occ.shape
@@ -501,7 +589,7 @@ class GridBuilder:
         i1, j1 = min(off[1] + h, H), min(off[0] + w, W)
         if i0 < i1 and j0 < j1:
             sub = occ[i0 - off[1] : i1 - off[1], j0 - off[0] : j1 - off[0]]
-            sub[self._free[i0:i1, j0:j1] & (sub == UNKNOWN)] = FREE
+            sub[(self._free[i0:i1, j0:j1] > 0) & (sub == UNKNOWN)] = FREE
         last = self._last
         if (
             last is None
@@ -519,7 +607,11 @@ class GridBuilder:
         return self._last
 
     def _bounds(
-        self, map_xyz: np.ndarray | None, boxes: Sequence[Any], free_xy: np.ndarray | None
+        self,
+        map_xyz: np.ndarray | None,
+        boxes: Sequence[Any],
+        free_xy: np.ndarray | None,
+        keep_in: tuple[float, float, float, float] | None = None,
     ) -> tuple[float, float, float, float]:
         sets = []
         if free_xy is not None:
@@ -532,6 +624,9 @@ class GridBuilder:
             sets = [np.asarray(map_xyz, float).reshape(-1, 3)[:, :2]]
             sets = [s[np.isfinite(s).all(axis=1)] for s in sets]
         x0, y0, x1, y1 = _bounds_from_data(sets, boxes, self.reach_m)
+        if keep_in is not None:
+            x0, y0 = max(x0, keep_in[0]), max(y0, keep_in[1])
+            x1, y1 = min(x1, keep_in[2]), min(y1, keep_in[3])
         # snap outwards to the chunk lattice of the builder's extent, then clip to the extent
         ex0, ey0, ex1, ey1 = self.extent
         c = self.chunk_m

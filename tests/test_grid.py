@@ -15,6 +15,7 @@ from mapping.grid import (
     GridParams,
     build_grid,
     with_obstacles,
+    workspace_bounds,
 )
 
 BOUNDS = (0.0, 0.0, 2.0, 1.0)  # 40 x 20 cells of 5 cm
@@ -110,6 +111,46 @@ def test_grid_builder_accumulates_free_space_and_rebuilds_occupancy():
     g2 = b.build(np.array([[0.0, 2.0, 0.5]]), bounds=(-3.0, -3.0, 3.0, 3.0))
     assert g2.occupancy[tuple(g2.world_to_cell([2.0, 0.0]))] != OCCUPIED
     assert g2.occupancy[tuple(g2.world_to_cell([1.0, 0.02]))] == FREE
+
+
+def test_cells_seen_through_often_drop_their_stray_points_but_walls_and_boxes_stay():
+    b = GridBuilder(GridParams(), 0.1, extent=(-5, -5, 5, 5))
+    wall = np.c_[np.full(21, 3.02), np.linspace(-0.5, 0.5, 21), np.full(21, 0.5)]
+    stray = np.array([[1.52, 0.02, 0.5]])  # a point floating in front of the wall
+    box = [((1.02, -0.98), (0.04, 0.04), 0.0)]  # a column box the rays cross too
+    across = np.c_[np.linspace(2.0, 2.1, 5), np.linspace(-1.92, -2.02, 5), np.full(5, 0.5)]
+    cam = np.array([0.0, 0.0, 0.2])
+    cell = lambda g, xy: g.occupancy[tuple(g.world_to_cell(xy))]  # noqa: E731
+    for k in range(30):
+        b.observe(wall, cam)
+        b.observe(across, cam)
+        g = b.build(np.vstack([wall, stray, across]), box)
+        if k + 1 < GridParams().see_through_passes:
+            assert cell(g, (1.52, 0.02)) == OCCUPIED  # not enough evidence yet
+    assert cell(g, (1.52, 0.02)) == FREE  # looked through 60 times: SLAM noise
+    assert cell(g, (3.02, 0.02)) == OCCUPIED  # the rays end on the wall, never through it
+    assert b.crossings([1.02, -0.98]) >= 30  # crossed, yet
+    assert cell(g, (1.02, -0.98)) == OCCUPIED  # boxes are authoritative
+    off = GridBuilder(GridParams(see_through_passes=0), 0.1, extent=(-5, -5, 5, 5))
+    for _ in range(30):
+        off.observe(wall, cam)
+    assert cell(off.build(np.vstack([wall, stray])), (1.52, 0.02)) == OCCUPIED
+
+
+def test_keep_in_caps_the_grid_around_the_columns_the_robot_and_its_goal():
+    boxes = [((2.0, 0.0), (1.0, 1.0), 0.0), ((6.0, 0.0), (1.0, 1.0), 0.0)]
+    lo_x, lo_y, hi_x, hi_y = workspace_bounds(boxes, [(4.0, -6.0)], margin_m=2.0)
+    assert (lo_x, hi_x, hi_y) == (-0.5, 8.5, 2.5)
+    assert lo_y == -7.0  # widened to hold the robot with 1 m to spare
+    assert workspace_bounds([], [(0.0, 0.0)]) is None and workspace_bounds(boxes, [], 0) is None
+    b = GridBuilder(GridParams(), 0.1, extent=(-40, -40, 40, 40), reach_m=8.0, chunk_m=4.0)
+    traj = np.array([[4.0, y] for y in np.linspace(0.0, -20.0, 50)])  # the robot wandered off
+    wide = b.build(None, boxes, free_xy=traj)
+    capped = b.build(None, boxes, free_xy=traj, keep_in=(-0.5, -7.0, 8.5, 2.5))
+    assert wide.origin_xy[1] <= -28.0
+    assert capped.origin_xy[1] == -8.0 and capped.origin_xy[0] == -4.0  # snapped outwards
+    assert capped.shape[0] * 0.05 == pytest.approx(12.0)
+    assert capped.cost_at([4.0, -15.0]) == LETHAL_COST  # off the grid: no path leads there
 
 
 def test_free_trajectory_clears_a_disc():

@@ -60,6 +60,22 @@ def test_refine_pose_without_depth_is_plain_reprojection():
     assert pose_delta(T_true, T)[0] < 1e-6 and inl.all()
 
 
+def test_a_pose_prior_yields_to_many_points_and_holds_against_few():
+    xyz, T_true, uv, depth = _scene(seed=3)
+    T_prior = se3_exp(np.array([0.03, 0.0, 0.0, 0.0, 0.02, 0.0])) @ T_true
+    weak = (T_prior, np.eye(6) * 1e2)  # sigma 10 cm / 6 degrees: the 200 points win
+    T, _ = refine_pose(T_prior, xyz, uv, depth, np.ones(len(xyz)), CAM, 2.45, 7.815, prior=weak)
+    assert pose_delta(T_true, T)[0] < 1e-4
+    # eight points against a prior a million times surer than a pixel: the prior holds
+    few = slice(0, 8)
+    strong = (T_prior, np.eye(6) * 1e12)
+    T, _ = refine_pose(
+        T_true, xyz[few], uv[few], depth[few], np.ones(8), CAM, 2.45, 7.815, prior=strong
+    )
+    d_t, d_r = pose_delta(T_prior, T)
+    assert d_t < 1e-4 and d_r < 1e-4
+
+
 def test_bucket_spreads_keypoints_over_the_grid():
     rng = np.random.default_rng(0)
     # 400 strong corners crowded into one 40 px cell, 20 weak ones elsewhere

@@ -114,12 +114,15 @@ def refine_pose(
     chi2_gate: float,
     rounds: int = 3,
     iterations: int = 6,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Robust pose-only refinement of ``T_cam_map`` (map -> camera) against fixed map points.
 
     Residuals per point: reprojection (u, v) and, where ``depth_m > 0``, the virtual right-image
     coordinate ``u - bf/z``, each scaled by ``1 / sigma_px`` (the keypoint's pyramid scale). As in
     ORB-SLAM, ``rounds`` passes re-classify outliers with ``chi2_gate`` and optimise on inliers.
+    ``prior`` = (T_cam_map, 6x6 information in the left tangent (rho, phi) of the camera frame)
+    adds a Gaussian pose prior (wheel odometry's prediction).
     Returns the refined pose and the inlier mask (N,).
     """
     T = T_cam_map.copy()
@@ -171,6 +174,11 @@ def refine_pose(
             Jw = Jf * wf[:, None]
             H = Jw.T @ Jf
             g = Jw.T @ e.reshape(-1)
+            if prior is not None:  # left-tangent error to the prior, Jacobian ~ identity
+                D = T @ inv(prior[0])
+                e_p = np.r_[D[:3, 3], so3_log(D[:3, :3])]
+                H = H + prior[1]
+                g = g + prior[1] @ e_p
             try:
                 dx = -np.linalg.solve(H + 1e-9 * np.eye(6), g)
             except np.linalg.LinAlgError:

@@ -63,6 +63,8 @@ class Slam:
         self._odom_at_last: Pose2D | None = None
         self._lost = False
         self._ref_kf: Keyframe | None = None
+        self._prior: tuple | None = None
+        """Odometry pose prior of the frame being tracked (``_odom_prior``)."""
         self._since_kf = 0
         self.stats = {
             "frames": 0,
@@ -87,6 +89,7 @@ class Slam:
         if len(self.keyframes) == 0:
             return self._initialise(frame.t, feats, odom)
         pred, good = self._predict(frame.t, odom)
+        self._prior = self._odom_prior(pred, odom) if good else None
         tracked = self._track_local_map(feats, pred, good)
         relocalised = False
         if tracked is None:
@@ -199,6 +202,29 @@ class Slam:
         D[:3, 3] = twist[:3] * dt
         return T @ D, not self._lost
 
+    def _odom_prior(self, pred: np.ndarray, odom: Pose2D | None) -> tuple | None:
+        """(T_cam_map, information) of the odometry's prediction, or None without odometry."""
+        p = self.params
+        if not p.odom_prior or odom is None or self._odom_at_last is None:
+            return None
+        if self.T_base_cam is None:
+            return None
+        D = inv(self._odom_at_last.T()) @ odom.T()
+        moved = float(np.hypot(D[0, 3], D[1, 3]))
+        turned = abs(float(np.arctan2(D[1, 0], D[0, 0])))
+        s_yaw = p.odom_sigma_rad + p.odom_sigma_turn * turned
+        s_tilt = p.odom_sigma_tilt_rad
+        s_t = p.odom_sigma_m + p.odom_sigma_turn * moved
+        # information in the base frame (x fwd, y left, z up; yaw about z), then to the camera's
+        info_b = np.diag(
+            [1 / s_t**2, 1 / s_t**2, 1 / s_t**2, 1 / s_tilt**2, 1 / s_tilt**2, 1 / s_yaw**2]
+        )
+        R = self.T_base_cam[:3, :3].T  # base -> camera rotation
+        A = np.zeros((6, 6))
+        A[:3, :3] = R
+        A[3:, 3:] = R
+        return inv(pred), A @ info_b @ A.T
+
     def _reanchor(self, t: float, feats: Features, pred: np.ndarray, odom: Pose2D | None) -> bool:
         """After ``reanchor_after_s`` lost with wheel odometry, continue from its prediction.
 
@@ -281,6 +307,7 @@ class Slam:
             self.cam,
             p.huber_px,
             p.inlier_chi2,
+            prior=self._prior,
         )
         if int(inl.sum()) < p.min_inliers:
             return None

@@ -132,6 +132,17 @@ class SlamParams:
     reanchor_after_s: float | None = 1.0
     """Lost this long with wheel odometry: continue from the odometry's pose with a new keyframe
     (None: stay LOST until relocalised)."""
+    odom_prior: bool = True
+    """With wheel odometry, the pose refinement also weighs the odometry's prediction (a weak
+    prior, ``odom_sigma_*``): it pins what the view leaves loose, such as the yaw/sideways
+    ambiguity of a view of nothing but floor, and is negligible against a well-textured view."""
+    odom_sigma_rad: float = 0.005
+    """Prior sigma of the yaw change between two frames, plus ``odom_sigma_turn`` of the turn."""
+    odom_sigma_turn: float = 0.05
+    odom_sigma_tilt_rad: float = 0.005
+    """Prior sigma of the roll and pitch change (the robot drives on a floor)."""
+    odom_sigma_m: float = 0.01
+    """Prior sigma of the position change, plus ``odom_sigma_turn`` of the distance driven."""
     reloc_keyframes: int = 8
     """Keyframes tried per relocalisation attempt (nearest to the predicted pose first)."""
     reloc_min_inliers: int = 40
