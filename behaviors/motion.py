@@ -59,6 +59,9 @@ class NavigateTo(MissionBehaviour):
                 f"no valid goal for column {target.column_id} face {target.face}"
             )
             wm.robot.stop()
+            wm.nav_failures += 1
+            why = "column left the map" if goal is None else f"goal {goal.note or 'blocked'}"
+            wm.event("navigation", f"C{target.column_id} f{target.face}: {why}")
             return Status.FAILURE
         g = (float(goal.x), float(goal.y), float(goal.yaw))
         if self._goal is None or (

@@ -71,11 +71,14 @@ def test_navigation_failure_is_reported_and_halting_stops_the_robot() -> None:
 
 
 def test_navigate_to_fails_without_a_valid_goal() -> None:
-    make_world(columns=[FakeColumn(1, (3.0, 0.0), invalid_faces=frozenset({0}))])
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0), invalid_faces=frozenset({0}))])
     py_trees.blackboard.Blackboard.set("/target", Target(1, 0))
     nav = build(NavigateTo, target="{target}")
     nav.tick_once()
     assert nav.status == Status.FAILURE and "no valid goal" in nav.feedback_message
+    # the timeline says why, like any other navigation failure
+    assert wm.nav_failures == 1
+    assert [e.text for e in wm.timeline if e.kind == "navigation"] == ["C1 f0: goal blocked"]
 
 
 def test_align_to_face_turns_to_the_face_centre() -> None:
