@@ -108,9 +108,7 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         )
         if changed:
             wm.map_version += 1
-            n_after = len(wm.mapper.columns())
-            if n_after > n_before:
-                wm.event("map", f"column {n_after} found")
+            _map_events(wm, len(wm.mapper.columns()) > n_before)
     if wm.on_frame is not None:
         wm.on_frame(wm)
     if wm.grid_builder is not None and (
@@ -152,6 +150,25 @@ def _agree(a_from: Pose2D, a_to: Pose2D, b_from: Pose2D, b_to: Pose2D, scale: Po
         scale.yaw
     )
     return ok_xy and ok_yaw
+
+
+def _map_events(wm: WorldModel, grew: bool) -> None:
+    """Timeline lines for what the parametric map did (columns added, removed with the reason,
+    merged), from its event log when the mapper has one."""
+    pmap = getattr(wm.mapper, "map", None)
+    if pmap is None or not hasattr(pmap, "events_since"):
+        if grew:
+            wm.event("map", f"column {len(wm.mapper.columns())} found")
+        return
+    seen = int(wm.stats.get("_map_events_seen", 0))
+    for kind, cid, detail in pmap.events_since(seen):
+        if kind == "added":
+            wm.event("map", f"column {cid} found ({detail})")
+        elif kind == "removed":
+            wm.event("map", f"column {cid} removed: {detail}")
+        elif kind == "merged":
+            wm.event("map", f"column {cid} {detail}")
+    wm.stats["_map_events_seen"] = float(pmap.n_events)
 
 
 def odometry_agrees(wm: WorldModel, slam_pose: Pose2D, odom_pose: Pose2D, t: float) -> bool:

@@ -44,6 +44,10 @@ class MapParams:
     """A refit resting on this many times the stored box's points replaces it too."""
     merge_gap_m: float = 0.25
     """Two columns whose footprints come closer than this are one column (duplicates)."""
+    remove_after: int = 3
+    """Consecutive implausible refits before a column leaves the map: one bad refit (its
+    instance briefly joined by stray points, say) must not erase a well-seen column that the
+    robot is driving to; the stored box is kept meanwhile."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +58,8 @@ class ColumnEntry:
     box: Box
     n_points: int
     faces_done: frozenset[int] = field(default_factory=frozenset)
+    strikes: int = 0
+    """Implausible refits in a row (see ``MapParams.remove_after``)."""
 
     def face_centers(self) -> np.ndarray:
         """(4, 2) face centres on the floor, faces 0: +x 1: +y 2: -x 3: -y."""
@@ -113,10 +119,18 @@ class ParametricMap:
         self._entries: dict[int, ColumnEntry] = {}
         self.events: list[tuple[str, int, str]] = []
         """(event, column id, detail) of every change, oldest first (the last 1000)."""
+        self.n_events = 0
+        """Events logged since the start (``events`` keeps only the last 1000)."""
 
     def _log(self, event: str, column_id: int, detail: str = "") -> None:
         self.events.append((event, column_id, detail))
+        self.n_events += 1
         del self.events[:-1000]
+
+    def events_since(self, n_seen: int) -> list[tuple[str, int, str]]:
+        """The events after the first ``n_seen`` (those still kept)."""
+        new = self.n_events - int(n_seen)
+        return self.events[-new:] if new > 0 else []
 
     def __contains__(self, column_id: int) -> bool:
         return column_id in self._entries
@@ -136,18 +150,24 @@ class ParametricMap:
     def offer(self, column_id: int, box: Box | None) -> bool:
         """A fresh fit for instance ``column_id``; True when the map changed.
 
-        A new plausible box is added; an implausible one removes the column if it was there only
-        when it became implausible for a reason other than point count (a false positive exposed
-        by more views); a plausible refit replaces the stored box by the update rule.
+        A new plausible box is added; implausible refits remove the column when
+        ``remove_after`` of them in a row find it implausible for a reason other than point count
+        (a false positive exposed by more views), unless a face of it was inspected; a plausible
+        refit replaces the stored box by the update rule.
         """
         old = self._entries.get(column_id)
         reason = None if box is None else reject_reason(box, self.params)
         if box is None or reason is not None:
             if old is not None and reason not in (None, "too_few_points") and not old.faces_done:
+                if old.strikes + 1 < self.params.remove_after:
+                    self._entries[column_id] = replace(old, strikes=old.strikes + 1)
+                    return False
                 del self._entries[column_id]
                 self._log("removed", column_id, str(reason))
                 return True
             return False
+        if old is not None and old.strikes:
+            old = self._entries[column_id] = replace(old, strikes=0)
         if old is None:
             self._entries[column_id] = ColumnEntry(column_id, box, box.n_points)
             self._log("added", column_id, f"{box.n_points} points")

@@ -194,3 +194,32 @@ def test_is_tracking_ok_tolerates_a_short_loss() -> None:
         wm.robot.step(0.1)
     assert all(seen[:21])  # 0.5 s lost: tolerated
     assert seen.index(False) == 21  # lost from tick 11, failing once 1.0 s has passed
+
+
+def test_the_timeline_says_which_column_the_map_added_removed_or_merged() -> None:
+    from types import SimpleNamespace
+
+    from behaviors.perception import _map_events
+    from mapping.boxes import Box
+    from mapping.parametric_map import MapParams, ParametricMap
+
+    wm = make_world()
+    pmap = ParametricMap(MapParams(remove_after=1))
+    wm.mapper = SimpleNamespace(map=pmap, columns=pmap.columns)
+
+    def box(x: float, w: float = 1.0) -> Box:
+        return Box(np.array([x, 0.0]), np.array([w, 1.0]), 0.0, 0.0, 3.0, 300, 0.9)
+
+    pmap.offer(4, box(3.0))
+    pmap.offer(9, box(3.1))
+    _map_events(wm, True)
+    pmap.absorb(4, 9)
+    pmap.offer(4, box(3.0, w=9.0))
+    _map_events(wm, False)
+    _map_events(wm, False)  # nothing new: nothing written twice
+    assert [e.text for e in wm.timeline if e.kind == "map"] == [
+        "column 4 found (300 points)",
+        "column 9 found (300 points)",
+        "column 4 absorbed 9",
+        "column 4 removed: too_big",
+    ]

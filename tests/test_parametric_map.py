@@ -84,14 +84,29 @@ def test_faces_done_survive_a_refit_turned_by_90_degrees():
 
 
 def test_false_positive_exposed_by_more_views_is_removed():
-    m = ParametricMap()
+    m = ParametricMap(MapParams(remove_after=1))
     m.offer(2, _box())
     assert m.offer(2, _box(z_min=1.5, z_max=3.0))  # now floating: gone
     assert 2 not in m
+    assert m.events_since(0) == [("added", 2, "500 points"), ("removed", 2, "floating")]
     m.offer(3, _box())
     m.mark_face_done(3, 1)
     assert not m.offer(3, _box(z_min=1.5, z_max=3.0))  # inspected columns stay
     assert 3 in m
+    assert m.events_since(m.n_events - 1) == [("added", 3, "500 points")]
+
+
+def test_one_bad_refit_does_not_erase_a_column_only_a_run_of_them_does():
+    m = ParametricMap()  # remove_after = 3
+    m.offer(5, _box(w=1.0))
+    assert not m.offer(5, _box(w=6.0))  # too big once: the stored box stays
+    assert not m.offer(5, _box(w=6.0))
+    assert m.get(5).box.size[0] == pytest.approx(1.0) and m.get(5).strikes == 2
+    m.offer(5, _box(w=1.02))  # plausible again: the count starts over
+    assert m.get(5).strikes == 0
+    for _ in range(2):
+        assert not m.offer(5, _box(w=6.0))
+    assert m.offer(5, _box(w=6.0)) and 5 not in m  # three in a row: a false positive
 
 
 def test_duplicates_and_absorb_maps_faces_through_the_turn():
