@@ -214,11 +214,11 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
         _, xyz = wm.slam.map_points()
         boxes = [c.box for c in wm.mapper.columns()]
         free = np.array([[p[1], p[2]] for p in wm.path[-2000:]]) if wm.path else None
-        here = [(wm.pose.x, wm.pose.y)]
         goal = wm.navigator.goal
-        if goal is not None:
-            here.append((float(goal[0]), float(goal[1])))
-        keep_in = workspace_bounds(boxes, here, wm.params.workspace_margin_m)
+        anchors = [] if goal is None else [(float(goal[0]), float(goal[1]))]
+        keep_in = workspace_bounds(
+            boxes, anchors, wm.params.workspace_margin_m, robot_xy=(wm.pose.x, wm.pose.y)
+        )
         return grid_builder.build(
             xyz,
             boxes,

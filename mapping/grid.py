@@ -483,19 +483,26 @@ def with_obstacles(
 
 
 def workspace_bounds(
-    boxes: Sequence[Any], anchors_xy: Iterable[Any] = (), margin_m: float = 3.0
+    boxes: Sequence[Any],
+    anchors_xy: Iterable[Any] = (),
+    margin_m: float = 3.0,
+    robot_xy: Any = None,
 ) -> tuple[float, float, float, float] | None:
     """(x_min, y_min, x_max, y_max): the column boxes grown by ``margin_m``, widened to hold
-    every anchor (the robot, its goal) with 1 m to spare; None without boxes or with a margin
-    of 0 (no limit)."""
+    every anchor (a goal) with 1 m to spare and the robot with 0.3 m (only just: were it given
+    room beyond itself, a robot heading out would push the limit ahead of it); None without
+    boxes or with a margin of 0 (no limit)."""
     if not boxes or margin_m <= 0:
         return None
     corners = np.concatenate([_box_corners(*_box_params(b)) for b in boxes])
     lo, hi = corners.min(axis=0) - margin_m, corners.max(axis=0) + margin_m
-    for a in anchors_xy:
+    spares = [(a, 1.0) for a in anchors_xy]
+    if robot_xy is not None:
+        spares.append((robot_xy, 0.3))
+    for a, spare in spares:
         xy = np.asarray(a, dtype=float)[:2]
         if np.isfinite(xy).all():
-            lo, hi = np.minimum(lo, xy - 1.0), np.maximum(hi, xy + 1.0)
+            lo, hi = np.minimum(lo, xy - spare), np.maximum(hi, xy + spare)
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 

@@ -3,7 +3,8 @@
 Call ``update`` once per control tick with the robot's pose and velocity and the current grid;
 it returns the command to send and the navigation state. A failure is sticky (the robot stops)
 until the next ``set_goal``, and carries the reason so a behaviour tree can pick a recovery:
-``no_progress``, ``oscillating``, ``no_path``, ``goal_blocked`` (and ``no_goal`` before a goal).
+``no_progress``, ``oscillating``, ``no_path``, ``detour`` (a path far longer than the way
+there: see ``NavParams.max_detour_factor``), ``goal_blocked`` (and ``no_goal`` before a goal).
 """
 
 from __future__ import annotations
@@ -55,6 +56,12 @@ class NavParams:
     """Within this distance of the goal, speed is capped to approach it gently."""
     control_period_s: float = 0.1
     """Assumed tick when two updates share a timestamp."""
+    max_detour_factor: float = 3.0
+    """A global path longer than this many times the straight distance to the goal, and longer
+    than that distance plus ``max_detour_extra_m``, fails as ``detour``: on a robot's own map a
+    path that goes round the world is a map that is wrong (stray points walling the goal in),
+    and following it leads away into unknown space where visual SLAM drifts. 0: no limit."""
+    max_detour_extra_m: float = 6.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,6 +192,8 @@ class Navigator:
             path = self._plan(grid, (x, y))
             if path is None:
                 return self._fail("no_path")
+            if self._detour(path, d_goal):
+                return self._fail("detour")
             self._path, self._grid, self._t_plan = path, grid, t
         assert self._path is not None
 
@@ -223,6 +232,13 @@ class Navigator:
         self._failure = reason
         self._w_cmd = 0.0
         return NavStatus(FAILED, reason, 0.0, 0.0, self._path)
+
+    def _detour(self, path: np.ndarray, straight_m: float) -> bool:
+        p = self.params
+        if p.max_detour_factor <= 0 or len(path) < 2:
+            return False
+        length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+        return length > max(p.max_detour_factor * straight_m, straight_m + p.max_detour_extra_m)
 
     def _plan(self, grid: OccupancyGrid, start_xy: tuple[float, float]) -> np.ndarray | None:
         assert self._goal is not None

@@ -59,6 +59,8 @@ class RaycastRenderer:
         ).reshape(-1, 3)
         self._inv_norm = (1.0 / np.linalg.norm(self.dirs_cam, axis=1)).astype(np.float32)
         self._rays = np.empty((K.width * K.height, 6), np.float32)
+        self._ray_map = np.zeros((6, 4), np.float32)
+        """(origin | R) as one affine map: cv2.transform writes whole rays in one pass."""
         self.rebuild(mesh)
 
     def rebuild(self, mesh: SceneMesh) -> None:
@@ -122,9 +124,26 @@ class RaycastRenderer:
         N = H * W
         rays = self._rays
         origin = T_world_cam[:3, 3].astype(np.float32)
-        rays[:, :3] = origin
         R = T_world_cam[:3, :3].astype(np.float32)
-        rays[:, 3:] = cv2.transform(self.dirs_cam.reshape(-1, 1, 3), R).reshape(-1, 3)
+        # each ray = (origin, R @ dir): an affine map of the camera-frame direction, computed by
+        # cv2.transform straight into the ray buffer, in row blocks over the threads
+        m = self._ray_map
+        m[0:3, 3] = origin
+        m[3:6, 0:3] = R
+        step = max(1, CHUNK // W) * W  # whole rows, so OpenCV sees 2-D blocks
+        starts = range(0, N, step)
+        dirs = self.dirs_cam.reshape(-1, 1, 3)
+        out = rays.reshape(-1, 1, 6)
+
+        def build(a: int) -> None:
+            b = min(a + step, N)
+            cv2.transform(dirs[a:b], m, out[a:b])
+
+        if self.threads > 1:
+            list(self._pool().map(build, starts))
+        else:
+            for a in starts:
+                build(a)
         ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
         t = ans["t_hit"].numpy()
         prim = ans["primitive_ids"].numpy()
@@ -133,8 +152,6 @@ class RaycastRenderer:
         depth = np.empty(N, np.float32)
         labels = np.empty(N, np.uint8)
         # per-pixel work in cache-sized chunks, spread over threads (numpy/OpenCV drop the GIL)
-        step = max(1, CHUNK // W) * W  # whole rows, so OpenCV sees 2-D blocks
-        starts = range(0, N, step)
         sky = self._sky(R)
         jobs = [
             (a, min(a + step, N), origin, sky, t, prim, bary, rgb, depth, labels) for a in starts
@@ -222,7 +239,9 @@ class RaycastRenderer:
         dn = np.abs(d[:, 0] * G[:, 11] + d[:, 1] * G[:, 12] + d[:, 2] * G[:, 13])
         cos = np.maximum(dn * self._inv_norm[a:b], np.float32(0.02))
         foot = t * G[:, 9] / np.sqrt(cos)
-        _, lvl = np.frexp(np.clip(foot, 0.5, 2.0 ** (LEVELS - 1) - 1e-3))
+        # the mip level is frexp's exponent, read from the float32 bits (positive, normal)
+        foot = np.clip(foot, np.float32(0.5), np.float32(2.0 ** (LEVELS - 1) - 1e-3))
+        lvl = (foot.view(np.int32) >> 23) - np.int32(126)
         iu = tu.astype(np.int32) >> lvl
         iv = tv.astype(np.int32) >> lvl
         mask = np.int32(TILE - 1) >> lvl

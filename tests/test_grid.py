@@ -141,7 +141,9 @@ def test_keep_in_caps_the_grid_around_the_columns_the_robot_and_its_goal():
     boxes = [((2.0, 0.0), (1.0, 1.0), 0.0), ((6.0, 0.0), (1.0, 1.0), 0.0)]
     lo_x, lo_y, hi_x, hi_y = workspace_bounds(boxes, [(4.0, -6.0)], margin_m=2.0)
     assert (lo_x, hi_x, hi_y) == (-0.5, 8.5, 2.5)
-    assert lo_y == -7.0  # widened to hold the robot with 1 m to spare
+    assert lo_y == -7.0  # widened to hold the goal with 1 m to spare
+    robot_out = workspace_bounds(boxes, [], margin_m=2.0, robot_xy=(4.0, -9.0))
+    assert robot_out is not None and robot_out[1] == pytest.approx(-9.3)  # just the robot
     assert workspace_bounds([], [(0.0, 0.0)]) is None and workspace_bounds(boxes, [], 0) is None
     b = GridBuilder(GridParams(), 0.1, extent=(-40, -40, 40, 40), reach_m=8.0, chunk_m=4.0)
     traj = np.array([[4.0, y] for y in np.linspace(0.0, -20.0, 50)])  # the robot wandered off

@@ -104,6 +104,17 @@ def test_unreachable_goal_reports_no_path_and_blocked_goal_reports_goal_blocked(
     assert res.t == 0.0  # reported on the first tick, the robot never moved
 
 
+def test_a_path_round_the_world_fails_as_a_detour_unless_allowed():
+    wall = [BoxObstacle((1.0, -1.5), (0.2, 13.0))]  # open only beyond y = 5
+    bounds = (-2.0, -9.0, 4.0, 7.5)
+    goal = (2.0, 0.0, 0.0)
+    res = drive(UnicycleSim(LIM, np.zeros(3), wall), Navigator(LIM), goal, 10, bounds)
+    assert (res.status.state, res.status.reason) == ("failed", "detour") and res.t == 0.0
+    free = Navigator(LIM, NavParams(max_detour_factor=0.0))
+    res = drive(UnicycleSim(LIM, np.zeros(3), wall), free, goal, 120, bounds)
+    assert _reached(res, goal)
+
+
 def test_rotate_to_goal_in_place_at_the_goal():
     sim = UnicycleSim(LIM, np.array([1.0, 1.0, 0.0]), [])
     res = drive(sim, Navigator(LIM), (1.0, 1.0, -2.5), 20, (-1, -1, 3, 3))
