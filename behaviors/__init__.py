@@ -6,7 +6,15 @@ from __future__ import annotations
 from behaviors.capture import CaptureImages
 from behaviors.control import CONTROL_NODES
 from behaviors.explore import ExploreForColumns
-from behaviors.motion import AdvanceUntilColumnFound, AlignToFace, BackUp, NavigateTo, Spin, Wait
+from behaviors.motion import (
+    AdvanceUntilColumnFound,
+    AlignToFace,
+    BackUp,
+    ClearCostmap,
+    NavigateTo,
+    Spin,
+    Wait,
+)
 from behaviors.perception import IsTrackingOk, Perceive, RecoverTracking
 from behaviors.targets import AllColumnsDone, FaceDone, SelectTarget, SkipFace
 from behaviors.world_model import MissionParams, Target, WorldModel
@@ -29,6 +37,7 @@ MISSION_NODES: dict[str, type] = {
         Spin,
         BackUp,
         Wait,
+        ClearCostmap,
     )
 }
 """Leaf behaviours by tag."""

@@ -350,3 +350,31 @@ class Wait(_RecoveryMotion):
 
     def _params(self) -> dict[str, float]:
         return {"duration_s": self.inp("wait_duration")}
+
+
+class ClearCostmap(MissionBehaviour):
+    """Nav2's ClearCostmap recovery on a map-built grid: map points within ``radius_m`` of the
+    robot (and ``goal_radius_m`` of the navigation goal) leave the occupancy grid until the
+    camera observes them again; column boxes stay. Stray points of a drifting SLAM that wall a
+    goal in are never observed again, real obstacles are as soon as they are in view, so follow
+    it with a full Spin (see ``trees/recoveries.xml``). SUCCESS at once, with the grid rebuilt."""
+
+    INPUT_PORTS = {
+        "radius_m": port(float, 3.0, "cleared radius around the robot (m)"),
+        "goal_radius_m": port(float, 1.5, "cleared radius around the navigation goal (m)"),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def update(self) -> Status:
+        wm = self.wm
+        t = wm.now()
+        wm.grid_clears.append((t, wm.pose.x, wm.pose.y, float(self.inp("radius_m"))))
+        goal = getattr(wm.navigator, "goal", None)
+        if goal is not None and self.inp("goal_radius_m") > 0:
+            wm.grid_clears.append((t, float(goal[0]), float(goal[1]), self.inp("goal_radius_m")))
+        del wm.grid_clears[:-64]  # the oldest clears matter least: their points were re-seen
+        if wm.grid_builder is not None:
+            wm.grid = wm.grid_builder(wm)
+            wm.grid_t = t
+        wm.event("recovery", "clear costmap")
+        return Status.SUCCESS

@@ -67,6 +67,8 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
             wm.lost_since_s = t
             wm.event("tracking", "tracking lost")
     wm.tracking = state
+    if state == "OK":
+        wm.note_observed(np.asarray(track.point_ids), t)
     t2 = time.perf_counter()
     try:
         labels = wm.segmenter.segment(frame)

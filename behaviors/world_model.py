@@ -114,6 +114,11 @@ class WorldModel:
     visited_columns: list[int] = field(default_factory=list)
     timeline: list[TimelineEvent] = field(default_factory=list)
     nav_failures: int = 0
+    point_seen_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Mission time each SLAM map point (by id) was last observed (tracked as an inlier)."""
+    grid_clears: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """(t, x, y, radius) of each ClearCostmap: map points in the disc not observed since t stay
+    out of the occupancy grid (Nav2's clear-costmap recovery, kept per point)."""
     stats: dict[str, float] = field(default_factory=dict)
 
     # --- clock and bookkeeping -------------------------------------------------------------
@@ -185,6 +190,35 @@ class WorldModel:
         self.faces_done.add(target.key())
         if self.column(target.column_id) is not None:
             self.mapper.mark_face_done(int(target.column_id), int(target.face))
+
+    def note_observed(self, point_ids: np.ndarray, t: float) -> None:
+        """Record that the map points ``point_ids`` were observed at mission time ``t``."""
+        ids = np.asarray(point_ids, dtype=np.int64)
+        ids = ids[ids >= 0]
+        if not ids.size:
+            return
+        need = int(ids.max()) + 1
+        if need > self.point_seen_t.size:
+            grown = np.full(max(need, 2 * self.point_seen_t.size), -np.inf)
+            grown[: self.point_seen_t.size] = self.point_seen_t
+            self.point_seen_t = grown
+        self.point_seen_t[ids] = float(t)
+
+    def cleared(self, point_ids: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+        """(N,) True for the map points a ClearCostmap removed from the grid: inside a cleared
+        disc and not observed since that clear."""
+        ids = np.asarray(point_ids, dtype=np.int64)
+        out = np.zeros(ids.shape[0], dtype=bool)
+        if not self.grid_clears or not ids.size:
+            return out
+        seen = np.full(ids.shape[0], -np.inf)
+        known = (ids >= 0) & (ids < self.point_seen_t.size)
+        seen[known] = self.point_seen_t[ids[known]]
+        xy = np.asarray(xyz, dtype=float)[:, :2]
+        for t_c, x, y, r in self.grid_clears:
+            inside = (xy[:, 0] - x) ** 2 + (xy[:, 1] - y) ** 2 <= r * r
+            out |= inside & (seen < t_c)
+        return out
 
     def velocity(self) -> tuple[float, float]:
         if self.odom is None:

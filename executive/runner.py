@@ -211,7 +211,9 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     grid_builder = GridBuilder(GridParams(), robot_radius_m=robot.spec.footprint_radius_m)
 
     def build_grid(wm: WorldModel) -> Any:
-        _, xyz = wm.slam.map_points()
+        ids, xyz = wm.slam.map_points()
+        if wm.grid_clears:
+            xyz = xyz[~wm.cleared(ids, xyz)]
         boxes = [c.box for c in wm.mapper.columns()]
         free = np.array([[p[1], p[2]] for p in wm.path[-2000:]]) if wm.path else None
         goal = wm.navigator.goal

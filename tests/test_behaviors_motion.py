@@ -217,3 +217,24 @@ def test_align_corrects_the_stand_off_with_depth() -> None:
     assert al.status == Status.SUCCESS
     # camera-to-face distance 0.96 +- 0.04 m: the robot drove forward to x = 1.5 +- 0.04
     assert wm.robot.true_pose.x == pytest.approx(1.5, abs=0.045)
+
+
+def test_clear_costmap_drops_points_not_seen_since_until_they_are_seen_again() -> None:
+    from behaviors.motion import ClearCostmap
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    ids = np.array([0, 1, 2, 3])
+    xyz = np.array([[1.0, 0.0, 0.5], [1.5, 0.5, 0.5], [9.0, 0.0, 0.5], [2.0, -1.0, 0.5]])
+    wm.note_observed(np.array([0, 1, 2, 3]), 1.0)
+    builds = []
+    wm.grid_builder = lambda w: builds.append(w.cleared(ids, xyz)) or w.grid
+    wm.robot.t = 5.0
+    wm.note_observed(np.array([3]), 5.0)  # in view right now
+    node = build(ClearCostmap, radius_m=3.0, goal_radius_m=0.0)
+    node.tick_once()
+    assert node.status == Status.SUCCESS and len(builds) == 1  # the grid was rebuilt at once
+    # near and unseen since: cleared; far (9 m) or seen now: kept
+    assert builds[0].tolist() == [True, True, False, False]
+    wm.note_observed(np.array([1]), 6.0)  # the camera sees point 1 again: it is back
+    assert wm.cleared(ids, xyz).tolist() == [True, False, False, False]
+    assert [e.text for e in wm.timeline if e.kind == "recovery"] == ["clear costmap"]

@@ -41,6 +41,7 @@ def test_shipped_trees_build_with_recovery_subtrees(name: str) -> None:
         "Spin",
         "BackUp",
         "Wait",
+        "ClearCostmap",
         "NavigateTo",
         "CaptureImages",
     } <= kinds
