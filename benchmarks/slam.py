@@ -6,7 +6,8 @@ Sequences are recorded once with ``bridge-inspect sim record`` into the cache (g
 reused. Parts: ``baseline`` (Open3D ``compute_rgbd_odometry``, hybrid term, frame to frame, on the
 10 Hz subsequence; cached because it is slow), ``ours`` (30 fps and the same 10 Hz frames), ``map``
 (distance of map points to the simulator's true surfaces), ``robust`` (1 s blackout, fast 90° turn),
-``lowtexture``, ``tum`` (the real TUM fr1/xyz pair). Results go to ``--json`` and a Markdown table
+``lowtexture``, ``tum`` (the real TUM fr1/xyz pair), ``mission`` (the survey driven live at a
+mission's 320x240 and 10 Hz with wheel odometry, the odometry prior on and off, ``--mission-s``). Results go to ``--json`` and a Markdown table
 is printed for the README.
 """
 
@@ -267,19 +268,85 @@ def fast_turn_sequence(cache: Path) -> tuple[Path, dict]:
     return folder, {"odom": odom, "turn": turn}
 
 
+def mission_drive(seconds: float, odom_prior: bool, seed: int = 1) -> dict:
+    """The survey of viaduct_6 driven live in the simulator as a mission sees it: 320x240 at
+    10 Hz, wheel odometry into ``track``; position and yaw error against the ground truth (the
+    map frame is the start pose, no alignment) every 30 s, and the RMS over the whole drive."""
+    from sim.robot import SimRobot
+    from sim.survey import PathFollower, auto_survey_path
+    from sim.world import load_world
+
+    world = load_world("viaduct_6")
+    robot = SimRobot(world, seed=seed, width=320, height=240)
+    follower = PathFollower(auto_survey_path(world, 1.0))
+    slam = Slam(
+        robot.intrinsics,
+        SlamParams(ba_async=False, odom_prior=odom_prior),
+        T_base_cam=robot.T_base_cam,
+    )
+    s0 = robot.start_pose_world
+    c, s = np.cos(s0.yaw), np.sin(s0.yaw)
+
+    def heading(T: np.ndarray) -> float:
+        return float(np.arctan2(T[1, 2], T[0, 2]))  # the optical axis, projected on the floor
+
+    rows = []
+    ms = []
+    try:
+        while robot.now() < seconds:
+            frame = robot.get_frame()
+            if frame is not None:
+                t0 = time.perf_counter()
+                r = slam.track(frame, robot.get_odometry().pose)
+                ms.append(1e3 * (time.perf_counter() - t0))
+                if r.T_map_cam is not None:
+                    Tw = robot.last_frame_T_world_cam()
+                    dx, dy = Tw[0, 3] - s0.x, Tw[1, 3] - s0.y
+                    gx, gy = c * dx + s * dy, -s * dx + c * dy
+                    e_xy = float(np.hypot(r.T_map_cam[0, 3] - gx, r.T_map_cam[1, 3] - gy))
+                    e_yaw = heading(r.T_map_cam) - (heading(Tw) - s0.yaw)
+                    e_yaw = float(np.degrees((e_yaw + np.pi) % (2 * np.pi) - np.pi))
+                    rows.append((frame.t, e_xy, e_yaw))
+            v, w = follower.command(robot.ground_truth_pose())
+            robot.drive(v, w)
+            robot.step(0.1)
+    finally:
+        slam.close()
+        robot.close()
+    E = np.array(rows)
+    at = {}
+    for t in range(30, int(seconds) + 1, 30):
+        k = int(np.argmin(np.abs(E[:, 0] - t)))
+        at[str(t)] = {"xy_m": float(E[k, 1]), "yaw_deg": float(E[k, 2])}
+    return {
+        "seconds": seconds,
+        "odom_prior": odom_prior,
+        "tracked_share": len(E) / max(len(ms), 1),
+        "rms_xy_m": float(np.sqrt(np.mean(E[:, 1] ** 2))),
+        "max_abs_yaw_deg": float(np.abs(E[:, 2]).max()),
+        "final_xy_m": float(E[-1, 1]),
+        "final_yaw_deg": float(E[-1, 2]),
+        "tracking_ms_median": float(np.median(ms)),
+        "at": at,
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", type=Path, default=ROOT / "out" / "slam_cache")
     ap.add_argument("--frames", type=int, default=1800, help="survey frames (30 fps)")
     ap.add_argument("--low-frames", type=int, default=900, help="lowtexture_6 frames")
     ap.add_argument(
-        "--part", default="all", help="all | baseline | ours | robust | lowtexture | tum"
+        "--part", default="all", help="all | baseline | ours | robust | lowtexture | tum | mission"
     )
+    ap.add_argument("--mission-s", type=float, default=300.0, help="mission-like drive length")
     ap.add_argument("--json", type=Path, default=ROOT / "out" / "slam_bench.json")
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     parts = (
-        {"baseline", "ours", "robust", "lowtexture", "tum"} if args.part == "all" else {args.part}
+        {"baseline", "ours", "robust", "lowtexture", "tum", "mission"}
+        if args.part == "all"
+        else {args.part}
     )
     t_start = time.perf_counter()
     report: dict = json.loads(args.json.read_text()) if args.json.is_file() else {}
@@ -356,6 +423,11 @@ def main() -> int:
                     "rel_trans_cm": 100 * d_t,
                     "rel_rot_deg": float(np.degrees(d_r)),
                 }
+    if "mission" in parts:
+        for prior in (True, False):
+            key = f"mission_320_10hz_prior_{'on' if prior else 'off'}"
+            print(f"{key} ...", flush=True)
+            report[key] = mission_drive(args.mission_s, prior)
     report["load_average"] = os.getloadavg()
     report["bench_wall_s"] = time.perf_counter() - t_start
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -50,6 +50,8 @@ class RaycastRenderer:
         self._executor: ThreadPoolExecutor | None = None
         self._sky_key: tuple | None = None
         self._sky_rgb = np.zeros((0, 3), np.uint8)
+        self._ground_key: tuple | None = None
+        self._ground_t = np.zeros(0, np.float32)
         self.atlas = atlas
         u, v = np.meshgrid(
             np.arange(K.width, dtype=np.float32), np.arange(K.height, dtype=np.float32)
@@ -153,8 +155,10 @@ class RaycastRenderer:
         labels = np.empty(N, np.uint8)
         # per-pixel work in cache-sized chunks, spread over threads (numpy/OpenCV drop the GIL)
         sky = self._sky(R)
+        ground_t = self._ground(rays, float(origin[2]), R)
         jobs = [
-            (a, min(a + step, N), origin, sky, t, prim, bary, rgb, depth, labels) for a in starts
+            (a, min(a + step, N), origin, sky, ground_t, t, prim, bary, rgb, depth, labels)
+            for a in starts
         ]
         if self.threads > 1:
             list(self._pool().map(lambda j: self._shade(*j), jobs))
@@ -185,12 +189,26 @@ class RaycastRenderer:
             self._sky_key = key
         return self._sky_rgb
 
+    def _ground(self, rays: np.ndarray, height: float, R: np.ndarray) -> np.ndarray:
+        """(N,) float32 ray parameter of the ground plane z = 0 (inf where the ray does not go
+        down). It depends only on the camera's height and tilt, which a robot on a flat floor
+        keeps, so it is cached like the sky."""
+        key = (round(height, 6), *np.round(R[2], 6))
+        if self._ground_key != key:
+            dz = rays[:, 5]
+            with np.errstate(divide="ignore"):
+                tg = np.float32(-height) / dz
+            self._ground_t = np.where(dz < 0, tg, np.float32(np.inf)).astype(np.float32)
+            self._ground_key = key
+        return self._ground_t
+
     def _shade(
         self,
         a: int,
         b: int,
         o: np.ndarray,
         sky: np.ndarray,
+        ground_all: np.ndarray,
         t_all,
         prim_all,
         bary_all,
@@ -205,10 +223,8 @@ class RaycastRenderer:
         t = t_all[a:b]
         tri = np.minimum(prim_all[a:b], np.uint32(self.sky_row))
         # the ground plane z = 0, where it is nearer than whatever Embree found
-        dz = d[:, 2]
-        with np.errstate(divide="ignore"):
-            tg = -o[2] / dz
-        ground = (dz < 0) & (tg < t)
+        tg = ground_all[a:b]
+        ground = tg < t
         t = np.where(ground, tg, t)
         tri = np.where(ground, np.uint32(self.ground_row), tri).astype(np.intp)
         label_out[a:b] = np.take(self.tri_label, tri)
