@@ -38,6 +38,11 @@ class MissionParams:
     """Feed SLAM's map points to the column mapper at most this often (and on every keyframe)."""
     min_column_points: int = 0
     """Ignore column boxes with fewer points than this when choosing targets."""
+    grid_memory_s: float = 120.0
+    """The occupancy grid uses the map points the camera observed in the last this many seconds
+    (plus the column boxes, always): older points of a drifting map sit where the surfaces were
+    seen from a pose that has drifted since, and wall goals in; what lies ahead is seen again
+    before the robot drives there (the rotation shim turns it to face its path). inf: forever."""
     workspace_margin_m: float = 3.0
     """Once columns are known, the navigation grid stops this far beyond their boxes (and 1 m
     beyond the robot and its goal): a drifting map cannot lead the robot away from the bridge
@@ -203,6 +208,14 @@ class WorldModel:
             grown[: self.point_seen_t.size] = self.point_seen_t
             self.point_seen_t = grown
         self.point_seen_t[ids] = float(t)
+
+    def recently_seen(self, point_ids: np.ndarray, since_t: float) -> np.ndarray:
+        """(N,) True for the map points observed at or after mission time ``since_t``."""
+        ids = np.asarray(point_ids, dtype=np.int64)
+        out = np.zeros(ids.shape[0], dtype=bool)
+        known = (ids >= 0) & (ids < self.point_seen_t.size)
+        out[known] = self.point_seen_t[ids[known]] >= since_t
+        return out
 
     def cleared(self, point_ids: np.ndarray, xyz: np.ndarray) -> np.ndarray:
         """(N,) True for the map points a ClearCostmap removed from the grid: inside a cleared

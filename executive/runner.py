@@ -212,8 +212,12 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
 
     def build_grid(wm: WorldModel) -> Any:
         ids, xyz = wm.slam.map_points()
+        keep = np.ones(len(ids), dtype=bool)
+        if np.isfinite(wm.params.grid_memory_s):
+            keep = wm.recently_seen(ids, wm.now() - wm.params.grid_memory_s)
         if wm.grid_clears:
-            xyz = xyz[~wm.cleared(ids, xyz)]
+            keep &= ~wm.cleared(ids, xyz)
+        xyz = xyz[keep]
         boxes = [c.box for c in wm.mapper.columns()]
         free = np.array([[p[1], p[2]] for p in wm.path[-2000:]]) if wm.path else None
         goal = wm.navigator.goal

@@ -238,3 +238,12 @@ def test_clear_costmap_drops_points_not_seen_since_until_they_are_seen_again() -
     wm.note_observed(np.array([1]), 6.0)  # the camera sees point 1 again: it is back
     assert wm.cleared(ids, xyz).tolist() == [True, False, False, False]
     assert [e.text for e in wm.timeline if e.kind == "recovery"] == ["clear costmap"]
+
+
+def test_the_grid_remembers_only_points_observed_recently() -> None:
+    wm = make_world()
+    wm.note_observed(np.array([0, 2]), 10.0)
+    wm.note_observed(np.array([2, 5]), 100.0)
+    ids = np.array([0, 2, 5, 7, -1])  # 7: never observed
+    assert wm.recently_seen(ids, 100.0 - 60.0).tolist() == [False, True, True, False, False]
+    assert wm.recently_seen(ids, -np.inf).tolist() == [True, True, True, False, False]
