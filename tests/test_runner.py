@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.testing import FakeColumn, FakeRobot, make_world
+from behaviors.testing import FakeColumn, FakeNavigator, FakeRobot, make_world
 from executive import captures as cap_mod
 from executive.runner import MissionConfig, exit_code, run_mission
 from robots.port import Pose2D
@@ -205,3 +205,40 @@ def test_no_live_view_logs_nothing(tmp_path: Path, capsys, monkeypatch) -> None:
     monkeypatch.setattr(runner_mod, "_log_viz", lambda *a, **k: calls.append("log"))
     s = run(tmp_path, max_sim_time_s=300)
     assert s["outcome"] == "completed" and calls == []
+
+
+def test_a_box_that_moves_after_the_robot_arrived_is_followed_not_skipped(tmp_path: Path) -> None:
+    """The parametric map refits a column (its goals jump 0.45 m) in the very tick the robot
+    reaches the first face goal: AlignToFace refuses the far goal, and the tree must drive to
+    the new goal and photograph the face there instead of skipping it."""
+    cols = [FakeColumn(1, (3.0, 0.0), n_points=120)]
+
+    class RefitOnArrival(FakeNavigator):
+        moved = False
+
+        def update(self, t, pose, vel, grid):
+            status = super().update(t, pose, vel, grid)
+            if status.state == "succeeded" and not self.moved:
+                cols[0].center_xy = (3.0, 0.45)  # the refit lands as the robot arrives
+                self.moved = True
+            return status
+
+    nav = RefitOnArrival()
+
+    def wm_factory(cfg, r):
+        wm = make_world(columns=cols, robot=r)
+        wm.navigator = nav
+        wm.params.standoff_m = cfg.standoff_m
+        return wm
+
+    cfg = MissionConfig(out=tmp_path, progress=False, segmenter="oracle", max_sim_time_s=300)
+    s = run_mission(
+        cfg,
+        robot_factory=lambda c: (FakeRobot(pose=Pose2D(0.0, 0.0, 0.0)), None),
+        world_model_factory=wm_factory,
+    )
+    assert nav.moved
+    assert s["faces_skipped"] == [] and s["faces_captured"] == 4
+    caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
+    first = [c for c in caps if c["face"] == 2]
+    assert len(first) == 3 and all(abs(c["pose"][1] - 0.45) < 0.1 for c in first)

@@ -41,8 +41,10 @@
     </ReactiveSequence>
   </BehaviorTree>
 
-  <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail);
-       a face that cannot be reached is skipped so the mission goes on. -->
+  <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail, and
+       first driving to the goal again if the map moved it meanwhile: FollowGoal succeeds at
+       once when the robot is still there); a face that cannot be reached is skipped so the
+       mission goes on. -->
   <BehaviorTree ID="InspectFace">
     <Fallback name="FaceOrSkip">
       <Sequence name="Acquire">
@@ -52,6 +54,7 @@
         </RecoveryNode>
         <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
           <Sequence name="AlignCapture">
+            <NavigateTo name="FollowGoal" target="{target}"/>
             <AlignToFace name="AlignToFace" target="{target}"/>
             <CaptureImages name="CaptureImages" target="{target}" count="3"/>
           </Sequence>

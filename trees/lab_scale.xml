@@ -37,8 +37,10 @@
     </ReactiveSequence>
   </BehaviorTree>
 
-  <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail);
-       a face that cannot be reached is skipped so the mission goes on. -->
+  <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail, and
+       first driving to the goal again if the map moved it meanwhile: FollowGoal succeeds at
+       once when the robot is still there); a face that cannot be reached is skipped so the
+       mission goes on. -->
   <BehaviorTree ID="InspectFace">
     <Fallback name="FaceOrSkip">
       <Sequence name="Acquire">
@@ -48,6 +50,7 @@
         </RecoveryNode>
         <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
           <Sequence name="AlignCapture">
+            <NavigateTo name="FollowGoal" target="{target}" standoff_m="0.35" xy_tol_m="0.05"/>
             <AlignToFace name="AlignToFace" target="{target}" standoff_m="0.35" max_offset_m="0.15"/>
             <CaptureImages name="CaptureImages" target="{target}" count="3" standoff_m="0.35" distance_tol_m="0.12"/>
           </Sequence>
