@@ -44,8 +44,8 @@ class MissionParams:
     seen from a pose that has drifted since, and wall goals in; what lies ahead is seen again
     before the robot drives there (the rotation shim turns it to face its path). inf: forever."""
     workspace_margin_m: float = 3.0
-    """Once columns are known, the navigation grid stops this far beyond their boxes (and 1 m
-    beyond the robot and its goal): a drifting map cannot lead the robot away from the bridge
+    """Once columns are known, the navigation grid stops this far beyond their boxes (widened
+    to hold the goal with 1 m and the robot with 0.3 m to spare): a drifting map cannot lead the robot away from the bridge
     round phantom obstacles. 0 leaves the grid unbounded."""
 
 
@@ -209,13 +209,18 @@ class WorldModel:
             self.point_seen_t = grown
         self.point_seen_t[ids] = float(t)
 
+    def seen_times(self, point_ids: np.ndarray) -> np.ndarray:
+        """(N,) mission time each map point was last observed (-inf: never)."""
+        ids = np.asarray(point_ids, dtype=np.int64)
+        seen = np.full(ids.shape[0], -np.inf)
+        known = (ids >= 0) & (ids < self.point_seen_t.size)
+        seen[known] = self.point_seen_t[ids[known]]
+        return seen
+
     def recently_seen(self, point_ids: np.ndarray, since_t: float) -> np.ndarray:
         """(N,) True for the map points observed at or after mission time ``since_t``."""
-        ids = np.asarray(point_ids, dtype=np.int64)
-        out = np.zeros(ids.shape[0], dtype=bool)
-        known = (ids >= 0) & (ids < self.point_seen_t.size)
-        out[known] = self.point_seen_t[ids[known]] >= since_t
-        return out
+        seen = self.seen_times(point_ids)
+        return np.isfinite(seen) & (seen >= since_t)
 
     def cleared(self, point_ids: np.ndarray, xyz: np.ndarray) -> np.ndarray:
         """(N,) True for the map points a ClearCostmap removed from the grid: inside a cleared
@@ -224,9 +229,7 @@ class WorldModel:
         out = np.zeros(ids.shape[0], dtype=bool)
         if not self.grid_clears or not ids.size:
             return out
-        seen = np.full(ids.shape[0], -np.inf)
-        known = (ids >= 0) & (ids < self.point_seen_t.size)
-        seen[known] = self.point_seen_t[ids[known]]
+        seen = self.seen_times(ids)
         xy = np.asarray(xyz, dtype=float)[:, :2]
         for t_c, x, y, r in self.grid_clears:
             inside = (xy[:, 0] - x) ** 2 + (xy[:, 1] - y) ** 2 <= r * r

@@ -368,6 +368,26 @@ def _occupancy_layer(
     return origin, occupancy
 
 
+def _overlap(
+    origin: np.ndarray,
+    shape: tuple[int, int],
+    base_origin: np.ndarray,
+    base_shape: tuple,
+    res: float,
+) -> tuple[tuple[slice, slice], tuple[slice, slice]] | None:
+    """Where a grid at ``origin`` of ``shape`` overlaps a base layer on the same lattice:
+    (slices into the grid, slices into the base), or None when they do not overlap."""
+    off = np.round((origin - base_origin) / res).astype(int)
+    h, w = shape
+    H, W = base_shape[:2]
+    i0, j0 = max(off[1], 0), max(off[0], 0)
+    i1, j1 = min(off[1] + h, H), min(off[0] + w, W)
+    if i0 >= i1 or j0 >= j1:
+        return None
+    mine = (slice(i0 - off[1], i1 - off[1]), slice(j0 - off[0], j1 - off[0]))
+    return mine, (slice(i0, i1), slice(j0, j1))
+
+
 def _see_through(
     occupied: np.ndarray,
     hits: np.ndarray,
@@ -380,15 +400,11 @@ def _see_through(
     """Clear the point-occupied cells that rays crossed often enough (see ``GridParams``)."""
     if p.see_through_passes <= 0:
         return
-    h, w = occupied.shape
-    off = np.round((origin - passes_origin) / res).astype(int)
-    H, W = passes.shape
-    i0, j0 = max(off[1], 0), max(off[0], 0)
-    i1, j1 = min(off[1] + h, H), min(off[0] + w, W)
-    if i0 >= i1 or j0 >= j1:
+    ov = _overlap(origin, occupied.shape, passes_origin, passes.shape, res)
+    if ov is None:
         return
-    win = (slice(i0 - off[1], i1 - off[1]), slice(j0 - off[0], j1 - off[0]))
-    n = passes[i0:i1, j0:j1].astype(np.float32)
+    win, base = ov
+    n = passes[base].astype(np.float32)
     seen_through = (n >= p.see_through_passes) & (n > p.see_through_ratio * hits[win])
     occupied[win] &= ~seen_through
 
@@ -589,14 +605,10 @@ class GridBuilder:
             map_xyz, boxes, p, box, None, free_xy, free_radius_m, (self._free, self._origin)
         )
         res = p.resolution_m
-        off = np.round((origin - self._origin) / res).astype(int)
-        h, w = occ.shape
-        H, W = self._free.shape
-        i0, j0 = max(off[1], 0), max(off[0], 0)
-        i1, j1 = min(off[1] + h, H), min(off[0] + w, W)
-        if i0 < i1 and j0 < j1:
-            sub = occ[i0 - off[1] : i1 - off[1], j0 - off[0] : j1 - off[0]]
-            sub[(self._free[i0:i1, j0:j1] > 0) & (sub == UNKNOWN)] = FREE
+        ov = _overlap(origin, occ.shape, self._origin, self._free.shape, res)
+        if ov is not None:
+            sub = occ[ov[0]]
+            sub[(self._free[ov[1]] > 0) & (sub == UNKNOWN)] = FREE
         last = self._last
         if (
             last is None
