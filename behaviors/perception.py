@@ -48,6 +48,20 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
     t1 = time.perf_counter()
     wm.track = track
     state = _state_name(track.state)
+    corrected = bool(getattr(track, "map_corrected", False))
+    if corrected and track.T_map_cam is not None:
+        # a loop closure moved the map (and the pose with it) on purpose: the odometry gate must
+        # not take the jump for a tracking failure, and boxes and grid are rebuilt from the
+        # corrected points below
+        jump = pose_from_T(np.asarray(track.T_map_cam) @ np.linalg.inv(wm.robot.T_base_cam))
+        wm.gate_history.clear()
+        wm.gate_anchor = None
+        wm.stats["loop_closures"] = wm.stats.get("loop_closures", 0.0) + 1
+        wm.event(
+            "slam",
+            f"loop closure: map corrected, robot moved "
+            f"{math.hypot(jump.x - wm.pose.x, jump.y - wm.pose.y):.2f} m",
+        )
     if state == "OK" and track.T_map_cam is not None:
         T_map_base = np.asarray(track.T_map_cam) @ np.linalg.inv(wm.robot.T_base_cam)
         slam_pose = pose_from_T(T_map_base)
@@ -108,13 +122,18 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
                 viewpoint_xy=viewpoint,
             )
         )
+        if corrected:
+            changed = wm.mapper.flush() or changed  # every box refitted on the moved points
         if changed:
             wm.map_version += 1
             _map_events(wm, len(wm.mapper.columns()) > n_before)
     if wm.on_frame is not None:
         wm.on_frame(wm)
     if wm.grid_builder is not None and (
-        wm.grid is None or (changed or due) and t - wm.grid_t >= wm.params.grid_period_s
+        wm.grid is None
+        or corrected
+        or (changed or due)
+        and t - wm.grid_t >= wm.params.grid_period_s
     ):
         wm.grid = wm.grid_builder(wm)
         wm.grid_t = t

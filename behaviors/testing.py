@@ -121,6 +121,7 @@ class FakeTrack:
     xyz: np.ndarray
     is_keyframe: bool = False
     n_inliers: int = 0
+    map_corrected: bool = False
 
 
 class ScriptedSlam:

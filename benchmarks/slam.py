@@ -268,7 +268,9 @@ def fast_turn_sequence(cache: Path) -> tuple[Path, dict]:
     return folder, {"odom": odom, "turn": turn}
 
 
-def mission_drive(seconds: float, odom_prior: bool, seed: int = 1) -> dict:
+def mission_drive(
+    seconds: float, odom_prior: bool, seed: int = 1, loop_closure: bool = True
+) -> dict:
     """The survey of viaduct_6 driven live in the simulator as a mission sees it: 320x240 at
     10 Hz, wheel odometry into ``track``; position and yaw error against the ground truth (the
     map frame is the start pose, no alignment) every 30 s, and the RMS over the whole drive."""
@@ -281,7 +283,7 @@ def mission_drive(seconds: float, odom_prior: bool, seed: int = 1) -> dict:
     follower = PathFollower(auto_survey_path(world, 1.0))
     slam = Slam(
         robot.intrinsics,
-        SlamParams(ba_async=False, odom_prior=odom_prior),
+        SlamParams(ba_async=False, odom_prior=odom_prior, loop_closure=loop_closure),
         T_base_cam=robot.T_base_cam,
     )
     s0 = robot.start_pose_world
@@ -321,6 +323,9 @@ def mission_drive(seconds: float, odom_prior: bool, seed: int = 1) -> dict:
     return {
         "seconds": seconds,
         "odom_prior": odom_prior,
+        "loop_closure": loop_closure,
+        "loops": slam.stats["loops"],
+        "loop_links": slam.stats["loop_links"],
         "tracked_share": len(E) / max(len(ms), 1),
         "rms_xy_m": float(np.sqrt(np.mean(E[:, 1] ** 2))),
         "max_abs_yaw_deg": float(np.abs(E[:, 2]).max()),

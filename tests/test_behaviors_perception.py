@@ -148,6 +148,47 @@ def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> 
     assert wm.stats["gate_rejections"] == 1
 
 
+def test_a_loop_closure_jump_is_believed_and_the_map_is_rebuilt() -> None:
+    wm = make_world()
+    real_track = wm.slam.track
+    flushed = []
+    wm.mapper.flush = lambda: flushed.append(wm.tick_index) or False  # type: ignore[method-assign]
+
+    def looping(frame, odom=None):
+        r = real_track(frame, odom)
+        if wm.slam.calls > 10 and r.T_map_cam is not None:  # from call 11 the map is 0.6 m over
+            T = r.T_map_cam.copy()
+            T[1, 3] += 0.6
+            r = type(r)(
+                r.t,
+                r.state,
+                T,
+                r.point_ids,
+                r.pixels,
+                r.xyz,
+                r.is_keyframe,
+                r.n_inliers,
+                map_corrected=wm.slam.calls == 11,
+            )
+        return r
+
+    wm.slam.track = looping  # type: ignore[method-assign]
+    ok = build(IsTrackingOk, grace_s=0.0)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
+    wm.robot.drive(0.1, 0.0)
+    seen = []
+    for _ in range(30):
+        wm.tick_index += 1
+        tree.tick_once()
+        seen.append((ok.status, round(wm.pose.y, 3)))
+        wm.robot.step(0.1)
+    # unlike a jump of its own, the corrected pose is taken at once and kept, tracking stays OK
+    assert all(s == (Status.SUCCESS, 0.6) for s in seen[10:]), seen[8:14]
+    assert wm.stats.get("gate_rejections", 0) == 0 and wm.stats["loop_closures"] == 1
+    assert flushed == [11]  # every box refitted on the corrected points, once
+    assert any(e.kind == "slam" and "loop closure" in e.text for e in wm.timeline)
+
+
 def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> None:
     wm = make_world()
     real_track = wm.slam.track

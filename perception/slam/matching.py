@@ -38,13 +38,15 @@ def in_frustum(
     size: tuple[int, int],
     params: SlamParams,
     margin_px: float = 0.0,
+    ids: np.ndarray | None = None,
 ) -> Frustum:
     """Alive points that project inside the image, in front, in range and seen from a similar angle.
 
-    Every alive point is tested, so the cheap tests run first on all of them and the rest only on
-    the survivors (a long mission's map has 10^5 points, of which ~1 % are in view).
+    Every alive point is tested (or only ``ids``, alive ones), so the cheap tests run first on all
+    of them and the rest only on the survivors (a long mission's map has 10^5 points, of which ~1 %
+    are in view).
     """
-    ids = points.alive_ids()
+    ids = points.alive_ids() if ids is None else ids[points.alive[ids]]
     xyz = points.xyz[ids]
     # the cheap tests first, on every point: in front, in range, inside the image
     R, t = T_cam_map[:3, :3], T_cam_map[:3, 3]

@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from perception.camera import CameraIntrinsics, RgbdFrame, backproject
-from perception.slam import bundle
+from perception.slam import bundle, loop
 from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (
     Camera,
@@ -74,7 +74,14 @@ class Slam:
             "reanchored": 0,
             "ba_runs": 0,
             "ba_rejected": 0,
+            "loops": 0,
+            "loop_links": 0,
         }
+        self._kf_path: list[float] = []
+        """Distance driven (camera centre, metres) up to each keyframe, by keyframe index."""
+        self._last_loop_kf = -(10**9)
+        self._loop_pending: tuple[int, np.ndarray] | None = None
+        """(keyframe index, map correction) of a loop match waiting for its confirmation."""
 
     # ------------------------------------------------------------------ public API
 
@@ -123,12 +130,15 @@ class Slam:
         self._update_motion(frame.t, T, odom)
         self.stats["tracked"] += 1
         is_kf = self._need_keyframe(T, len(pid))
+        corrected = False
         if is_kf:
-            self._insert_keyframe(frame.t, T, feats, kp, pid)
+            kf = self._insert_keyframe(frame.t, T, feats, kp, pid)
+            corrected = self._close_loop(kf, seen)
+            T, pid = kf.T_map_cam.copy(), kf.point_ids[kp]
         ref = self._ref_kf
         assert ref is not None
         self._frames.append((frame.t, ref.index, np.eye(4) if is_kf else inv(ref.T_map_cam) @ T))
-        return self._result(frame.t, TrackingState.OK, T, feats, (kp, pid), is_kf)
+        return self._result(frame.t, TrackingState.OK, T, feats, (kp, pid), is_kf, corrected)
 
     def map_points(self) -> tuple[np.ndarray, np.ndarray]:
         """Ids (M,) and map-frame positions (M, 3) of all live map points."""
@@ -382,6 +392,9 @@ class Slam:
                 transform(T, xyz_c), feats.desc[free], T[:3, 3], feats.octave[free], index
             )
         kf = Keyframe(index, t, orthonormalize(T), feats, point_ids)
+        prev = self.keyframes.frames[-1] if len(self.keyframes) else None
+        step = 0.0 if prev is None else float(np.linalg.norm(T[:3, 3] - prev.T_map_cam[:3, 3]))
+        self._kf_path.append((self._kf_path[-1] if self._kf_path else 0.0) + step)
         self.keyframes.add(kf)
         self._ref_kf = kf
         self._since_kf = 0
@@ -491,6 +504,93 @@ class Slam:
                 corr = np.eye(4)
             self._last_T = orthonormalize(corr @ self._last_T)
 
+    # ------------------------------------------------------------------ loop closure
+
+    def _close_loop(self, kf: Keyframe, in_view: np.ndarray) -> bool:
+        """Look for an old place ``kf`` sees again; True when the map was corrected (``loop``).
+
+        ``in_view``: ids of the map points the frame's predicted view contained.
+        """
+        p = self.params
+        if not p.loop_closure or kf.index - self._last_loop_kf < p.loop_cooldown_kf:
+            return False
+        path = np.asarray(self._kf_path)
+        missed = in_view[~np.isin(in_view, kf.point_ids)]
+        first = self.points.first_kf[missed]
+        for old in loop.candidates(self.keyframes, kf, path, p, first):
+            driven = float(path[kf.index] - path[old.index])
+            m = loop.match_keyframe(
+                kf,
+                old,
+                self.keyframes,
+                self.points,
+                self.cam,
+                self.K.K(),
+                (self.K.width, self.K.height),
+                self._sigma,
+                driven,
+                p,
+            )
+            if m is None:
+                continue
+            if not loop.worth_correcting(kf.T_map_cam, m.T_map_cam, p):
+                # consistent already, within what tracking and local BA settle themselves
+                self.stats["loop_links"] += 1
+                self._loop_pending = None
+                return False
+            # a correction is taken when the next keyframes measure the same one (ORB-SLAM's
+            # consistency check): a lone aliased match does not bend the map
+            C = m.T_map_cam @ inv(kf.T_map_cam)
+            pending, self._loop_pending = self._loop_pending, (kf.index, C)
+            if pending is None or kf.index - pending[0] > p.loop_confirm_within_kf:
+                return False
+            d_t, d_r = pose_delta(pending[1], C)
+            if d_t > p.loop_confirm_m or d_r > p.loop_confirm_rad:
+                return False
+            # a BA in flight was solved on the uncorrected poses: apply it first
+            self._apply_ba(self._ba.poll(wait=True))
+            self._apply_correction(loop.correct(self.keyframes, m, kf, p))
+            self._link(kf, m)
+            self._last_loop_kf = kf.index
+            self._loop_pending = None
+            self.stats["loops"] += 1
+            return True
+        return False
+
+    def _apply_correction(self, poses: dict[int, np.ndarray]) -> None:
+        """New keyframe poses; every point moves with the keyframe that created it."""
+        kfs = self.keyframes.frames
+        corr = np.tile(np.eye(4), (len(kfs), 1, 1))
+        for k, T in poses.items():
+            T = orthonormalize(T)
+            corr[k] = T @ inv(kfs[k].T_map_cam)
+            kfs[k].T_map_cam = T
+        n = self.points.n
+        rows = np.flatnonzero(self.points.first_kf[:n] >= min(poses))
+        C = corr[self.points.first_kf[rows]]
+        xyz = self.points.xyz[rows]
+        self.points.xyz[rows] = np.einsum("nij,nj->ni", C[:, :3, :3], xyz) + C[:, :3, 3]
+        vd = self.points.view_dir[rows]
+        self.points.view_dir[rows] = np.einsum("nij,nj->ni", C[:, :3, :3], vd)
+        if self._ref_kf is not None and self._last_T is not None:
+            self._last_T = orthonormalize(corr[self._ref_kf.index] @ self._last_T)
+
+    def _link(self, kf: Keyframe, m: loop.LoopMatch) -> None:
+        """``kf``'s matched keypoints take the old points; the copies it made of them die."""
+        pts = self.points
+        fresh = ~np.isin(m.pid, kf.point_ids)
+        kp, pid = m.kp[fresh], m.pid[fresh]
+        cur = kf.point_ids[kp]
+        dup = cur[(cur >= 0) & (cur != pid)]
+        dup = dup[pts.alive[dup]]
+        if len(dup):
+            pts.alive[dup] = False
+            self._culled.append(dup)
+        kf.point_ids[kp] = pid
+        pts.n_obs[pid] += 1
+        kf.covis[m.old.index] += len(pid)
+        m.old.covis[kf.index] += len(pid)
+
     def _result(
         self,
         t: float,
@@ -499,6 +599,7 @@ class Slam:
         feats: Features,
         obs: tuple[np.ndarray, np.ndarray] | None,
         is_kf: bool,
+        map_corrected: bool = False,
     ) -> TrackResult:
         if obs is None:
             kp, pid = np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -513,4 +614,5 @@ class Slam:
             xyz=self.points.xyz[pid].copy().reshape(-1, 3),
             is_keyframe=is_kf,
             n_inliers=len(pid),
+            map_corrected=map_corrected,
         )

@@ -36,6 +36,9 @@ class TrackResult:
     """(N, 3) float64 their positions in the map frame."""
     is_keyframe: bool
     n_inliers: int
+    map_corrected: bool = False
+    """A loop closure moved the map in this frame: keyframes, points and the trajectory so far
+    (consumers that cache point positions or boxes should refresh them)."""
 
 
 @dataclass(frozen=True)
@@ -147,3 +150,63 @@ class SlamParams:
     """Keyframes tried per relocalisation attempt (nearest to the predicted pose first)."""
     reloc_min_inliers: int = 40
     """PnP inliers needed to accept a relocalisation."""
+    loop_closure: bool = True
+    """Recognise places mapped long ago and correct the drift with a pose graph (``loop``)."""
+    loop_min_gap_kf: int = 40
+    """Only keyframes at least this many keyframes older are loop candidates."""
+    loop_candidates: int = 2
+    """Old keyframes tried per new keyframe (nearest and most aligned first)."""
+    loop_min_view_points: int = 30
+    """An old keyframe whose points the new view should contain, this many unmatched, is a candidate."""
+    loop_neighbours: int = 5
+    """The candidate's most covisible keyframes whose points are matched too."""
+    loop_max_angle_rad: float = 0.6
+    """A candidate looks at most this far (35 degrees) from the new keyframe's direction."""
+    loop_view_overlap_m: float = 0.5
+    """Added to the search radius: cameras this far apart still see much of the same."""
+    loop_min_radius_m: float = 0.25
+    """Drift allowed however short the path since the old keyframe."""
+    loop_drift_per_m: float = 0.03
+    """Drift allowed per metre driven since the old keyframe (a few per cent with odometry)."""
+    loop_max_correction_m: float = 1.5
+    """Never a larger correction: half the 4 m period of a tiled texture would be an alias."""
+    loop_max_yaw_rad: float = 0.26
+    """Largest yaw correction (15 degrees)."""
+    loop_max_tilt_rad: float = 0.05
+    """Largest roll/pitch correction (3 degrees): the robot drives on a floor."""
+    loop_max_dz_m: float = 0.1
+    """Largest height correction."""
+    loop_min_inliers: int = 60
+    """Inliers with depth the loop match needs."""
+    loop_min_found_ratio: float = 0.3
+    """Share of the old points in the matched view that must be inliers."""
+    loop_min_correction_m: float = 0.03
+    """Smaller corrections are left to tracking and local BA."""
+    loop_min_correction_rad: float = 0.009
+    """The same for rotation (half a degree)."""
+    loop_confirm_within_kf: int = 3
+    """A loop correction needs a second match within this many keyframes that agrees with it."""
+    loop_confirm_m: float = 0.05
+    """How closely the two corrections must agree (translation) ..."""
+    loop_confirm_rad: float = 0.017
+    """... and rotation (1 degree)."""
+    loop_cooldown_kf: int = 10
+    """Keyframes after a closure before the next one is looked for."""
+    loop_graph_covis: int = 5
+    """Covisibility edges per keyframe in the pose graph (the strongest)."""
+    loop_graph_min_shared: int = 30
+    """Points two keyframes must share to get a covisibility edge."""
+    loop_chain_sigma_rad: float = 0.01
+    """Sigma of the edges between consecutive keyframes."""
+    loop_chain_sigma_m: float = 0.02
+    loop_gap_sigma_factor: float = 20.0
+    """Consecutive keyframes that share no point (tracking re-anchored on odometry between them)
+    get this many times the chain sigmas: the correction goes where the dead reckoning was."""
+    loop_covis_sigma_rad: float = 0.01
+    """Sigma of the covisibility edges."""
+    loop_covis_sigma_m: float = 0.02
+    loop_edge_sigma_rad: float = 0.002
+    """Sigma of the loop edge (a direct measurement against many points)."""
+    loop_edge_sigma_m: float = 0.005
+    loop_iterations: int = 30
+    """Levenberg-Marquardt iterations of the pose graph."""
