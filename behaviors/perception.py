@@ -17,6 +17,7 @@ from behaviors.world_model import (
     relative,
     wrap_angle,
 )
+from mapping.dense import mix_ids
 from robots.port import Pose2D
 
 
@@ -106,15 +107,27 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         u = np.clip(np.round(uv[:, 0]).astype(np.int64), 0, w - 1)
         v = np.clip(np.round(uv[:, 1]).astype(np.int64), 0, h - 1)
         observed_labels = labels[v, u]
+        observed_ids = np.asarray(track.point_ids, dtype=np.int64)
         map_ids, map_xyz = wm.slam.map_points()
         culled = wm.slam.pop_culled_ids()
+        if wm.dense is not None:  # depth voxels vote too, in their own half of the id space
+            dropped = wm.dense.reset() if corrected else np.zeros(0, dtype=np.int64)
+            d_ids, d_labels = wm.dense.observe(
+                frame.depth_m, labels, np.asarray(track.T_map_cam), frame.intrinsics
+            )
+            dv_ids, dv_xyz = wm.dense.points()
+            observed_ids = mix_ids(observed_ids, d_ids)
+            observed_labels = np.concatenate([observed_labels, d_labels])
+            map_ids = mix_ids(map_ids, dv_ids)
+            map_xyz = np.concatenate([np.asarray(map_xyz).reshape(-1, 3), dv_xyz])
+            culled = mix_ids(culled, dropped)
         if due:
             wm.map_t = t
         n_before = len(wm.mapper.columns())
         viewpoint = np.asarray(track.T_map_cam, dtype=float)[:2, 3]  # camera position, map frame
         changed = bool(
             wm.mapper.update(
-                track.point_ids,
+                observed_ids,
                 observed_labels,
                 map_ids,
                 map_xyz,

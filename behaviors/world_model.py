@@ -85,6 +85,8 @@ class WorldModel:
     capture_sink: Callable[..., Any] | None = None
     """``f(target, frame, labels, meta) -> record`` stores one image (the capture store)."""
     viz: Any = None
+    dense: Any = None
+    """``mapping.dense.DepthPoints`` or None: depth-sampled voxels voting beside the SLAM points."""
     on_frame: Callable[[WorldModel], None] | None = None
     """Called after each processed frame (the runner records evaluation data and grid evidence)."""
 

@@ -325,7 +325,7 @@ def mission_drive(
         "odom_prior": odom_prior,
         "loop_closure": loop_closure,
         "loops": slam.stats["loops"],
-        "loop_links": slam.stats["loop_links"],
+        "loop_consistent": slam.stats["loop_consistent"],
         "tracked_share": len(E) / max(len(ms), 1),
         "rms_xy_m": float(np.sqrt(np.mean(E[:, 1] ** 2))),
         "max_abs_yaw_deg": float(np.abs(E[:, 2]).max()),

@@ -80,6 +80,9 @@ class MissionConfig:
     missions share the cores, as ``eval --jobs`` does)."""
     max_w_radps: float = 0.8
     """Yaw-rate cap of the mission's motions (fast turns lose visual tracking; paper)."""
+    dense_points: bool = True
+    """Column evidence from sampled depth pixels besides the SLAM points (``mapping.dense``):
+    plain faces where ORB finds no corners still get mapped."""
     progress: bool = True
     progress_period_s: float = 10.0
     tick_s: float = TICK_S
@@ -193,6 +196,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     import dataclasses
 
     from mapping import ColumnMapper
+    from mapping.dense import DepthPoints
     from mapping.grid import GridBuilder, GridParams, workspace_bounds
     from navigation import recovery
     from navigation.limits import KinematicLimits
@@ -251,6 +255,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
         params=MissionParams(standoff_m=cfg.standoff_m),
         grid_builder=build_grid,
         recovery_factory=recovery_factory,
+        dense=DepthPoints() if cfg.dense_points else None,
     )
     wm.stats["_grid_builder"] = 0.0
     wm._grid_builder_obj = grid_builder  # type: ignore[attr-defined]
@@ -537,6 +542,9 @@ def _finish(
         summary["faces_with_images"] = [list(k) for k in faces]
         summary["nav_failures"] = wm.nav_failures
         summary["perception_errors"] = int(wm.stats.get("perception_errors", 0))
+        slam_stats = getattr(wm.slam, "stats", None)
+        if isinstance(slam_stats, dict):  # frames, lost, relocalised, BA runs, loop closures ...
+            summary["slam"] = {str(k): int(v) for k, v in slam_stats.items()}
         summary["ticks"] = wm.tick_index
         summary["timeline"] = [asdict(e) for e in wm.timeline]
         summary["path"] = [

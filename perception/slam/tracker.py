@@ -74,8 +74,10 @@ class Slam:
             "reanchored": 0,
             "ba_runs": 0,
             "ba_rejected": 0,
+            "loop_tries": 0,
+            "loop_matches": 0,
             "loops": 0,
-            "loop_links": 0,
+            "loop_consistent": 0,
         }
         self._kf_path: list[float] = []
         """Distance driven (camera centre, metres) up to each keyframe, by keyframe index."""
@@ -531,11 +533,13 @@ class Slam:
                 driven,
                 p,
             )
+            self.stats["loop_tries"] += 1
             if m is None:
                 continue
+            self.stats["loop_matches"] += 1
             if not loop.worth_correcting(kf.T_map_cam, m.T_map_cam, p):
                 # consistent already, within what tracking and local BA settle themselves
-                self.stats["loop_links"] += 1
+                self.stats["loop_consistent"] += 1
                 self._loop_pending = None
                 return False
             # a correction is taken when the next keyframes measure the same one (ORB-SLAM's

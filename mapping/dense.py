@@ -1,0 +1,138 @@
+"""Column evidence from the depth image itself, for surfaces where SLAM finds no corners.
+
+SLAM map points exist only where ORB finds corners. On plain concrete (the low-texture worlds, and
+much of any real column) it finds almost none: 54 keypoints on the columns of eight close views
+of ``lowtexture_6`` against 7508 on ``viaduct_6``'s, and no column ever gets enough points to be
+mapped. The depth camera still measures those faces. ``DepthPoints`` samples every frame's depth
+on a pixel grid, places the samples in the map frame with the SLAM pose and bins them into voxels;
+each voxel is a map point of its own (stable id, position = mean of its samples) that takes label
+votes exactly like a SLAM point, so votes, instances and boxes need no special case.
+
+After a loop closure the voxels are dropped and rebuilt from the next frames (``reset``): they
+were placed with poses the correction has since moved. Voxel ids come from their own counter
+(never re-used, not even after a reset); ``mix_ids`` interleaves them with SLAM ids (SLAM id ``i``
+becomes ``2 i``, voxel ``j`` becomes ``2 j + 1``) so the two never collide in one vote table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from perception.camera import CameraIntrinsics, backproject
+
+
+@dataclass(frozen=True)
+class DenseParams:
+    """Sampling of the depth image."""
+
+    stride_px: int = 8
+    """Grid spacing of the sampled pixels (at 320x240: 40 x 30 samples per frame)."""
+    voxel_m: float = 0.1
+    """Voxel side: samples closer than this merge into one point."""
+    min_depth_m: float = 0.2
+    max_depth_m: float = 4.0
+    """Farther samples are skipped: noisier, and a far face is seen better later."""
+    min_z_m: float = 0.1
+    """Height band (map frame, floor at 0): the floor itself is no column evidence ..."""
+    max_z_m: float = 6.0
+    """... and neither is the deck far above."""
+    max_points: int = 400_000
+    """Voxels kept at most (a long mission's bound on memory); beyond it new voxels are dropped."""
+
+
+class DepthPoints:
+    """Voxels of sampled depth pixels in the map frame, with stable ids."""
+
+    def __init__(self, params: DenseParams | None = None) -> None:
+        self.params = params or DenseParams()
+        self._index: dict[tuple[int, int, int], int] = {}
+        self._sum = np.zeros((1024, 3))
+        self._count = np.zeros(1024, dtype=np.int64)
+        self._n = 0
+        self._base = 0
+        """Id of the first voxel since the last reset."""
+
+    def __len__(self) -> int:
+        return self._n
+
+    def observe(
+        self,
+        depth_m: np.ndarray,
+        labels: np.ndarray,
+        T_map_cam: np.ndarray,
+        K: CameraIntrinsics,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One frame: voxel ids (N,) it saw and one label each (the first sample's in the voxel).
+
+        ``depth_m`` (H, W) metres (0 = none), ``labels`` (H, W) uint8 label ids, ``T_map_cam``
+        (4, 4) the frame's camera pose; non-finite depth or pose gives nothing.
+        """
+        p = self.params
+        depth = np.asarray(depth_m)
+        empty = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.uint8)
+        T = np.asarray(T_map_cam, dtype=np.float64)
+        if depth.ndim != 2 or labels.shape[:2] != depth.shape or not np.all(np.isfinite(T)):
+            return empty
+        s = max(1, int(p.stride_px))
+        v, u = np.mgrid[s // 2 : depth.shape[0] : s, s // 2 : depth.shape[1] : s]
+        u, v = u.ravel(), v.ravel()
+        z = depth[v, u].astype(np.float64)
+        ok = np.isfinite(z) & (z >= p.min_depth_m) & (z <= p.max_depth_m)
+        if not ok.any():
+            return empty
+        u, v, z = u[ok], v[ok], z[ok]
+        xyz = backproject(u, v, z, K) @ T[:3, :3].T + T[:3, 3]
+        band = (xyz[:, 2] >= p.min_z_m) & (xyz[:, 2] <= p.max_z_m)
+        xyz, u, v = xyz[band], u[band], v[band]
+        if len(xyz) == 0:
+            return empty
+        keys = np.floor(xyz / p.voxel_m).astype(np.int64)
+        ids = np.fromiter(
+            (self._id(k) for k in map(tuple, keys.tolist())), dtype=np.int64, count=len(keys)
+        )
+        known = ids >= 0
+        ids, xyz, u, v = ids[known], xyz[known], u[known], v[known]
+        np.add.at(self._sum, ids, xyz)
+        np.add.at(self._count, ids, 1)
+        ids, first = np.unique(ids, return_index=True)
+        return self._base + ids, np.asarray(labels)[v[first], u[first]].astype(np.uint8)
+
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ids (M,) ascending and positions (M, 3) (mean of each voxel's samples)."""
+        n = self._n
+        ids = self._base + np.arange(n, dtype=np.int64)
+        return ids, self._sum[:n] / np.maximum(self._count[:n], 1)[:, None]
+
+    def reset(self) -> np.ndarray:
+        """Forget every voxel (after a SLAM loop closure moved the map under them); returns the
+        ids that were in use, so that their votes can be dropped."""
+        ids = self._base + np.arange(self._n, dtype=np.int64)
+        self._index.clear()
+        self._sum[:] = 0.0
+        self._count[:] = 0
+        self._base += self._n
+        self._n = 0
+        return ids
+
+    def _id(self, key: tuple[int, int, int]) -> int:
+        i = self._index.get(key)
+        if i is not None:
+            return i
+        if self._n >= self.params.max_points:
+            return -1
+        i = self._n
+        self._index[key] = i
+        self._n += 1
+        if i >= len(self._count):
+            self._sum = np.concatenate([self._sum, np.zeros_like(self._sum)])
+            self._count = np.concatenate([self._count, np.zeros_like(self._count)])
+        return i
+
+
+def mix_ids(slam_ids: np.ndarray, voxel_ids: np.ndarray) -> np.ndarray:
+    """One id space for both kinds: SLAM id ``i`` -> ``2 i``, voxel id ``j`` -> ``2 j + 1``."""
+    return np.concatenate(
+        [2 * np.asarray(slam_ids, dtype=np.int64), 2 * np.asarray(voxel_ids, dtype=np.int64) + 1]
+    )
