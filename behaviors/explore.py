@@ -55,6 +55,11 @@ class ExploreForColumns(MissionBehaviour):
         self._give_up = math.hypot(self._goal[0], self._goal[1]) > self.inp("max_range_m")
         if not self._give_up:
             wm.navigator.set_goal(self._goal, self.inp("xy_tol_m"), math.pi)
+            if wm.grid_builder is not None:
+                # the grid's bounds hold the navigator's goal: rebuild it now, or a goal beyond the
+                # known columns lies off the current grid and reads as blocked
+                wm.grid = wm.grid_builder(wm)
+                wm.grid_t = wm.now()
             wm.event(
                 "explore", f"looking for more columns at ({self._goal[0]:.1f}, {self._goal[1]:.1f})"
             )
@@ -95,6 +100,8 @@ class ExploreForColumns(MissionBehaviour):
             self.feedback_message = (
                 "no new column" if state == "succeeded" else f"explore: {status.reason}"
             )
+            if state == "failed":
+                wm.event("explore", f"exploration goal not reached ({status.reason})")
             return Status.FAILURE
         wm.robot.drive(float(status.v), float(status.w))
         return Status.RUNNING

@@ -68,3 +68,14 @@ def test_explore_fails_when_nothing_more_is_found_or_out_of_range() -> None:
     far = build(ExploreForColumns, step_m=100.0)
     far.tick_once()
     assert far.status == Status.FAILURE and "range" in far.feedback_message
+
+
+def test_the_grid_is_rebuilt_for_the_exploration_goal_before_the_first_plan() -> None:
+    """The grid's bounds follow the navigator's goal; one built before the goal was set would put
+    a goal beyond the known columns off the grid (read as blocked)."""
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    built_for = []
+    wm.grid_builder = lambda w: built_for.append(w.navigator.goals_set[-1:]) or "grid"
+    ex = build(ExploreForColumns, step_m=4.0)
+    ex.tick_once()
+    assert built_for and built_for[-1] == [pytest.approx((7.0, 0.0, 0.0))]
