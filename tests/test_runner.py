@@ -172,6 +172,10 @@ def test_sim_mission_on_viaduct_2(tmp_path: Path) -> None:
     assert s["outcome"] in ("completed", "timeout")
     assert s["collisions"] == 0
     assert s["columns_mapped"] >= 1 and s["images"] >= 3
+    # the SLAM's counters come along: nearly every frame of this easy drive tracked
+    slam = s["slam"]
+    assert slam["frames"] > 500 and slam["tracked"] >= 0.95 * slam["frames"]
+    assert {"ba_runs", "loop_tries", "loops"} <= set(slam)
     for name in ("report.html", "map.json", "captures.jsonl", "ticks.jsonl", "slam_trajectory.txt"):
         assert (tmp_path / name).exists(), name
 
