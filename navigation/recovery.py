@@ -166,7 +166,9 @@ class BackUp(_Recovery):
             return self._finish(FAILED, "timeout")
         # Nav2 checks the footprint along the motion it will make in the next simulate_ahead_s
         speed = min(self.speed_mps, self.limits.max_v)
-        ahead = min(speed * self.simulate_ahead_s, self.distance_m - travelled)
+        # ... plus the braking distance: the robot does not stop dead when the distance is done
+        braking = abs(self._v) ** 2 / (2.0 * max(self.limits.acc_v, 1e-6))
+        ahead = min(speed * self.simulate_ahead_s, self.distance_m - travelled) + braking
         s = np.linspace(0.0, ahead, max(int(min(ahead, 40.0) / 0.02) + 2, 2))
         back = -np.stack([np.cos(pose[2]), np.sin(pose[2])])
         pts = xy[None, :] + s[:, None] * back[None, :]
