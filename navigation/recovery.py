@@ -166,9 +166,10 @@ class BackUp(_Recovery):
             return self._finish(FAILED, "timeout")
         # Nav2 checks the footprint along the motion it will make in the next simulate_ahead_s
         speed = min(self.speed_mps, self.limits.max_v)
-        # ... plus the braking distance: the robot does not stop dead when the distance is done
+        # ... plus the braking distance (the robot does not stop dead when the distance is done)
+        # and 1 cm, so that a distance ending exactly on the grid's edge does not round off it
         braking = abs(self._v) ** 2 / (2.0 * max(self.limits.acc_v, 1e-6))
-        ahead = min(speed * self.simulate_ahead_s, self.distance_m - travelled) + braking
+        ahead = min(speed * self.simulate_ahead_s, self.distance_m - travelled) + braking + 0.01
         s = np.linspace(0.0, ahead, max(int(min(ahead, 40.0) / 0.02) + 2, 2))
         back = -np.stack([np.cos(pose[2]), np.sin(pose[2])])
         pts = xy[None, :] + s[:, None] * back[None, :]
