@@ -55,11 +55,9 @@ class ExploreForColumns(MissionBehaviour):
         self._give_up = math.hypot(self._goal[0], self._goal[1]) > self.inp("max_range_m")
         if not self._give_up:
             wm.navigator.set_goal(self._goal, self.inp("xy_tol_m"), math.pi)
-            if wm.grid_builder is not None:
-                # the grid's bounds hold the navigator's goal: rebuild it now, or a goal beyond the
-                # known columns lies off the current grid and reads as blocked
-                wm.grid = wm.grid_builder(wm)
-                wm.grid_t = wm.now()
+            # the grid's bounds hold the navigator's goal: rebuild it now, or a goal beyond the
+            # known columns lies off the current grid and reads as blocked
+            wm.rebuild_grid()
             wm.event(
                 "explore", f"looking for more columns at ({self._goal[0]:.1f}, {self._goal[1]:.1f})"
             )

@@ -373,8 +373,6 @@ class ClearCostmap(MissionBehaviour):
         if goal is not None and self.inp("goal_radius_m") > 0:
             wm.grid_clears.append((t, float(goal[0]), float(goal[1]), self.inp("goal_radius_m")))
         del wm.grid_clears[:-64]  # the oldest clears matter least: their points were re-seen
-        if wm.grid_builder is not None:
-            wm.grid = wm.grid_builder(wm)
-            wm.grid_t = t
+        wm.rebuild_grid(t)
         wm.event("recovery", "clear costmap")
         return Status.SUCCESS

@@ -50,22 +50,22 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
     wm.track = track
     state = _state_name(track.state)
     corrected = bool(getattr(track, "map_corrected", False))
-    if corrected and track.T_map_cam is not None:
+    slam_pose = None
+    if track.T_map_cam is not None:
+        slam_pose = pose_from_T(np.asarray(track.T_map_cam) @ np.linalg.inv(wm.robot.T_base_cam))
+    if corrected and slam_pose is not None:
         # a loop closure moved the map (and the pose with it) on purpose: the odometry gate must
         # not take the jump for a tracking failure, and boxes and grid are rebuilt from the
         # corrected points below
-        jump = pose_from_T(np.asarray(track.T_map_cam) @ np.linalg.inv(wm.robot.T_base_cam))
         wm.gate_history.clear()
         wm.gate_anchor = None
         wm.stats["loop_closures"] = wm.stats.get("loop_closures", 0.0) + 1
         wm.event(
             "slam",
             f"loop closure: map corrected, robot moved "
-            f"{math.hypot(jump.x - wm.pose.x, jump.y - wm.pose.y):.2f} m",
+            f"{math.hypot(slam_pose.x - wm.pose.x, slam_pose.y - wm.pose.y):.2f} m",
         )
-    if state == "OK" and track.T_map_cam is not None:
-        T_map_base = np.asarray(track.T_map_cam) @ np.linalg.inv(wm.robot.T_base_cam)
-        slam_pose = pose_from_T(T_map_base)
+    if state == "OK" and slam_pose is not None:
         if odometry_agrees(wm, slam_pose, odom.pose, t):
             wm.pose = slam_pose
             wm.last_ok_pose = wm.pose
@@ -142,14 +142,12 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
             _map_events(wm, len(wm.mapper.columns()) > n_before)
     if wm.on_frame is not None:
         wm.on_frame(wm)
-    if wm.grid_builder is not None and (
+    if (
         wm.grid is None
         or corrected
-        or (changed or due)
-        and t - wm.grid_t >= wm.params.grid_period_s
+        or ((changed or due) and t - wm.grid_t >= wm.params.grid_period_s)
     ):
-        wm.grid = wm.grid_builder(wm)
-        wm.grid_t = t
+        wm.rebuild_grid(t)
     if wm.viz is not None:
         try:
             wm.viz.log_frame(t, frame, labels)

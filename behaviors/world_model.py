@@ -136,6 +136,13 @@ class WorldModel:
         """Add a line to the mission timeline (report, progress)."""
         self.timeline.append(TimelineEvent(self.now(), kind, text))
 
+    def rebuild_grid(self, t: float | None = None) -> None:
+        """Build the occupancy grid from the current map now, stamped ``t`` (default: now);
+        nothing without a ``grid_builder``."""
+        if self.grid_builder is not None:
+            self.grid = self.grid_builder(self)
+            self.grid_t = self.now() if t is None else t
+
     # --- map queries -------------------------------------------------------------------------
     def columns(self) -> list[Any]:
         """Known column entries with enough points to be targets."""

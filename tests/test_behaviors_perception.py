@@ -3,6 +3,7 @@ IsTrackingOk and RecoverTracking with scripted SLAM."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -120,28 +121,40 @@ def test_a_raising_slam_counts_as_tracking_loss_then_fails_the_node() -> None:
     assert wm.timeline[0].text.startswith("SLAM raised IndexError")
 
 
-def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> None:
-    wm = make_world()
+def _slam_shifted_from_call_11(wm, dy_m: float, corrected: bool = False) -> None:
+    """From its 11th call the scripted SLAM reports the pose ``dy_m`` sideways; with
+    ``corrected`` that 11th frame says a loop closure moved the map."""
     real_track = wm.slam.track
 
-    def jumpy(frame, odom=None):
+    def shifted(frame, odom=None):
         r = real_track(frame, odom)
-        if wm.slam.calls > 10 and r.T_map_cam is not None:  # SLAM jumps 1 m sideways at call 11
+        if wm.slam.calls > 10 and r.T_map_cam is not None:
             T = r.T_map_cam.copy()
-            T[1, 3] += 1.0
-            r = type(r)(r.t, r.state, T, r.point_ids, r.pixels, r.xyz, r.is_keyframe, r.n_inliers)
+            T[1, 3] += dy_m
+            r = dataclasses.replace(r, T_map_cam=T, map_corrected=corrected and wm.slam.calls == 11)
         return r
 
-    wm.slam.track = jumpy  # type: ignore[method-assign]
+    wm.slam.track = shifted  # type: ignore[method-assign]
+
+
+def _drive_ticking(wm, ticks: int) -> list:
+    """Drive ahead at 0.1 m/s under Perceive + IsTrackingOk; (status, map y) per tick."""
     ok = build(IsTrackingOk, grace_s=0.0)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
     wm.robot.drive(0.1, 0.0)
     seen = []
-    for _ in range(170):
+    for _ in range(ticks):
         wm.tick_index += 1
         tree.tick_once()
         seen.append((ok.status, round(wm.pose.y, 3)))
         wm.robot.step(0.1)
+    return seen
+
+
+def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> None:
+    wm = make_world()
+    _slam_shifted_from_call_11(wm, 1.0)  # SLAM jumps 1 m sideways at call 11
+    seen = _drive_ticking(wm, 170)
     assert seen[9] == (Status.SUCCESS, 0.0)
     assert all(s == (Status.FAILURE, 0.0) for s in seen[10:160])  # overruled: odometry pose, y = 0
     assert seen[160] == (Status.SUCCESS, 1.0)  # 15 s later SLAM is believed again
@@ -150,38 +163,10 @@ def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> 
 
 def test_a_loop_closure_jump_is_believed_and_the_map_is_rebuilt() -> None:
     wm = make_world()
-    real_track = wm.slam.track
     flushed = []
     wm.mapper.flush = lambda: flushed.append(wm.tick_index) or False  # type: ignore[method-assign]
-
-    def looping(frame, odom=None):
-        r = real_track(frame, odom)
-        if wm.slam.calls > 10 and r.T_map_cam is not None:  # from call 11 the map is 0.6 m over
-            T = r.T_map_cam.copy()
-            T[1, 3] += 0.6
-            r = type(r)(
-                r.t,
-                r.state,
-                T,
-                r.point_ids,
-                r.pixels,
-                r.xyz,
-                r.is_keyframe,
-                r.n_inliers,
-                map_corrected=wm.slam.calls == 11,
-            )
-        return r
-
-    wm.slam.track = looping  # type: ignore[method-assign]
-    ok = build(IsTrackingOk, grace_s=0.0)
-    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
-    wm.robot.drive(0.1, 0.0)
-    seen = []
-    for _ in range(30):
-        wm.tick_index += 1
-        tree.tick_once()
-        seen.append((ok.status, round(wm.pose.y, 3)))
-        wm.robot.step(0.1)
+    _slam_shifted_from_call_11(wm, 0.6, corrected=True)  # from call 11 the map is 0.6 m over
+    seen = _drive_ticking(wm, 30)
     # unlike a jump of its own, the corrected pose is taken at once and kept, tracking stays OK
     assert all(s == (Status.SUCCESS, 0.6) for s in seen[10:]), seen[8:14]
     assert wm.stats.get("gate_rejections", 0) == 0 and wm.stats["loop_closures"] == 1

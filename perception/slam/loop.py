@@ -139,12 +139,10 @@ def match_keyframe(
     sol = pnp_ransac(points.xyz[ids[r]], feats.uv[q], K, p.reloc_min_inliers)
     if sol is None:
         return None
-    # guided matching from the PnP pose: every old point that projects into the view
-    T_cm = sol[0]
-    kp, pid = q[sol[1]], ids[r][sol[1]]
-    for radius in (p.wide_radius_px, p.search_radius_px):
-        T_cm, inl = refine_pose(
-            T_cm,
+
+    def refine(T: np.ndarray, kp: np.ndarray, pid: np.ndarray) -> tuple:
+        T, inl = refine_pose(
+            T,
             points.xyz[pid],
             feats.uv[kp],
             feats.depth_m[kp],
@@ -153,24 +151,20 @@ def match_keyframe(
             p.huber_px,
             p.inlier_chi2,
         )
-        kp, pid = kp[inl], pid[inl]
+        return T, kp[inl], pid[inl]
+
+    # guided matching from the PnP pose: every old point that projects into the view
+    T_cm = sol[0]
+    kp, pid = q[sol[1]], ids[r][sol[1]]
+    for radius in (p.wide_radius_px, p.search_radius_px):
+        T_cm, kp, pid = refine(T_cm, kp, pid)
         if len(kp) < p.reloc_min_inliers:
             return None
         fr = in_frustum(points, T_cm, cam, size, p, ids=ids)
         more_kp, more_pid = match_projection(fr, feats, points, p, radius)
         if len(more_kp) > len(kp):
             kp, pid = more_kp, more_pid
-    T_cm, inl = refine_pose(
-        T_cm,
-        points.xyz[pid],
-        feats.uv[kp],
-        feats.depth_m[kp],
-        sigma[feats.octave[kp]],
-        cam,
-        p.huber_px,
-        p.inlier_chi2,
-    )
-    kp, pid = kp[inl], pid[inl]
+    T_cm, kp, pid = refine(T_cm, kp, pid)
     # depth must agree too: an aliased texture can fit the pixels of a wrong place
     with_depth = feats.depth_m[kp] > 0
     if int(with_depth.sum()) < p.loop_min_inliers:
