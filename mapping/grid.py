@@ -140,6 +140,27 @@ class OccupancyGrid:
             raise ValueError("OccupancyGrid.clearance_m is None: build the grid with build_grid()")
         return self._lookup(self.clearance_m, xy, outside)
 
+    def lethal_distance_at(self, xy: Any) -> np.ndarray:
+        """Exact distance (metres) from world points (..., 2) to the nearest lethal cell (or the
+        grid's edge) among the 3 x 3 cells around each point's cell, capped at one cell: a
+        finer measure than ``clearance_at``, which is per cell centre."""
+        p = np.asarray(xy, dtype=float).reshape(-1, 2)
+        res = self.resolution_m
+        ij = self.world_to_cell(p)
+        best = np.full(len(p), res)
+        h, w = self.shape
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                n = ij + np.array([di, dj])
+                ok = self.in_bounds(n)
+                lethal = np.ones(len(p), dtype=bool)
+                lethal[ok] = self.cost[n[ok, 0], n[ok, 1]] >= LETHAL_COST
+                lo = self.origin_xy + n[:, ::-1] * res  # the neighbour's lower-left corner
+                gap = np.maximum(np.maximum(lo - p, p - (lo + res)), 0.0)
+                d = np.hypot(gap[:, 0], gap[:, 1])
+                best = np.where(lethal, np.minimum(best, d), best)
+        return best.reshape(np.asarray(xy).shape[:-1])
+
     def is_free(self, xy: Any) -> np.ndarray | bool:
         """True where the robot's centre may stand (cost below the inscribed cost, on the grid)."""
         c = self.cost_at(xy)

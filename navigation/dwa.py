@@ -45,6 +45,9 @@ class DwaParams:
     """Alignment critics are off this close to the goal (the forward point would overshoot)."""
     safety_margin_m: float = 0.03
     """Clearance beyond the robot radius a rollout must keep from obstacles."""
+    fine_step_m: float = 0.01
+    """Spacing of the fine check of escape arcs when the robot already stands inside the margin
+    (where the sim_step_s samples alone could cut the corner of an occupied cell)."""
     local_path_m: float = 2.0
     """Length of path ahead of the robot the critics see; its end is the local goal."""
     oscillation_reset_m: float = 0.05
@@ -107,17 +110,7 @@ class DwaPlanner:
         p = self.params
         v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
         t = np.arange(1, int(round(p.sim_time_s / p.sim_step_s)) + 1) * p.sim_step_s
-        x0, y0, th0 = pose
-        th = th0 + w[:, None] * t[None, :]
-        straight = np.abs(w) < 1e-6
-        w_safe = np.where(straight, 1.0, w)[:, None]
-        x_arc = x0 + v[:, None] / w_safe * (np.sin(th) - np.sin(th0))
-        y_arc = y0 - v[:, None] / w_safe * (np.cos(th) - np.cos(th0))
-        x_lin = x0 + v[:, None] * t[None, :] * np.cos(th0)
-        y_lin = y0 + v[:, None] * t[None, :] * np.sin(th0)
-        x = np.where(straight[:, None], x_lin, x_arc)
-        y = np.where(straight[:, None], y_lin, y_arc)
-        return v, w, np.stack([x, y, th], axis=-1)
+        return v, w, _arcs(pose, v, w, t)
 
     def step(
         self,
@@ -161,6 +154,21 @@ class DwaPlanner:
             # farther out without getting closer on the way are still admissible
             escapes = (min_clear >= clear_now - 1e-6) & (clear[:, -1] > clear_now + 1e-6)
             collide &= ~(escapes | (v == 0.0))
+            # in there the sparse samples can cut an obstacle's corner between two of them:
+            # sample the moving candidates' arcs finely and keep every sample more than half a
+            # spacing from lethal cells, so that nothing between two samples touches one
+            moving = np.flatnonzero(~collide & (v != 0.0))
+            if len(moving):
+                n_fine = int(np.ceil(p.sim_time_s * lim.max_v / p.fine_step_m))
+                t_fine = np.linspace(0.0, p.sim_time_s, n_fine + 1)
+                fine = _arcs((pose_a[0], pose_a[1], pose_a[2]), v[moving], w[moving], t_fine)
+                fxy = fine[..., :2].reshape(-1, 2)
+                gap = np.full(len(fxy), np.inf)
+                near = grid.clearance_at(fxy) < grid.resolution_m  # only cells next to lethal
+                gap[near] = grid.lethal_distance_at(fxy[near])
+                spacing = np.abs(v[moving]) * (t_fine[1] - t_fine[0])
+                hits = gap.reshape(len(moving), -1) <= 0.5 * spacing[:, None] + 1e-9
+                collide[moving[hits.any(axis=1)]] = True
         costs = grid.cost_at(xy).reshape(s, k).astype(np.float64)
         score = p.obstacle_scale * costs.sum(axis=1)
 
@@ -198,6 +206,23 @@ class DwaPlanner:
                 self._flip_pose = pose_a.copy()
         self.last = result
         return result
+
+
+def _arcs(
+    pose: tuple[float, float, float], v: np.ndarray, w: np.ndarray, t: np.ndarray
+) -> np.ndarray:
+    """(S, K, 3) poses at times ``t`` (K,) of the constant-velocity arcs (v[i], w[i]) from ``pose``."""
+    x0, y0, th0 = pose
+    th = th0 + w[:, None] * t[None, :]
+    straight = np.abs(w) < 1e-6
+    w_safe = np.where(straight, 1.0, w)[:, None]
+    x_arc = x0 + v[:, None] / w_safe * (np.sin(th) - np.sin(th0))
+    y_arc = y0 - v[:, None] / w_safe * (np.cos(th) - np.cos(th0))
+    x_lin = x0 + v[:, None] * t[None, :] * np.cos(th0)
+    y_lin = y0 + v[:, None] * t[None, :] * np.sin(th0)
+    x = np.where(straight[:, None], x_lin, x_arc)
+    y = np.where(straight[:, None], y_lin, y_arc)
+    return np.stack([x, y, th], axis=-1)
 
 
 def _wrap(a: float) -> float:

@@ -84,3 +84,47 @@ def test_oscillation_critic_penalises_an_immediate_turn_flip():
     r = dwa.plan((0.0, 0.0, 0.0), (0.0, 0.0), path_right, (0.0, -2.0, 0.0), g)
     assert scores_free.w < 0
     assert r.cost >= scores_free.cost
+
+
+def test_lethal_distance_is_exact_to_the_cell_square():
+    g = build_grid(np.array([[0.52, 0.52, 0.3]]), [], FREE_P, 0.1, (0, 0, 1, 1))
+    # one occupied cell, [0.5, 0.55]^2; distances to its square
+    d = g.lethal_distance_at(np.array([[0.56, 0.525], [0.57, 0.57], [0.525, 0.525], [0.8, 0.8]]))
+    np.testing.assert_allclose(d[:3], [0.01, math.hypot(0.02, 0.02), 0.0], atol=1e-9)
+    assert d[3] == pytest.approx(g.resolution_m)  # nothing within a cell: capped
+
+
+def _arc_xy(pose, v, w, t_end, dt=0.001):
+    t = np.arange(int(round(t_end / dt)) + 1) * dt
+    th = pose[2] + w * t
+    if abs(w) < 1e-9:
+        return np.stack(
+            [pose[0] + v * t * math.cos(pose[2]), pose[1] + v * t * math.sin(pose[2])], 1
+        )
+    return np.stack(
+        [
+            pose[0] + v / w * (np.sin(th) - math.sin(pose[2])),
+            pose[1] - v / w * (np.cos(th) - math.cos(pose[2])),
+        ],
+        1,
+    )
+
+
+def test_escaping_from_inside_the_margin_never_cuts_an_obstacle_corner():
+    # hypothesis found this: a robot 2.5 cm below a wall (inside its safety margin) picked an
+    # escape arc whose 0.1 s samples all missed a lone occupied cell while the arc between two
+    # of them clipped that cell's corner
+    wall = [[x, 0.87, 0.3] for x in np.arange(0.01, 1.0, 0.05)]
+    g = build_grid(np.array(wall + [[0.02, 0.62, 0.3]]), [], FREE_P, 0.14, (0, 0, 2.25, 1.65))
+    dwa = DwaPlanner(KinematicLimits(radius_m=0.14))
+    entered = []
+    for x0 in (0.025, 0.03, 0.04):
+        for yaw in np.linspace(-2.4, -1.6, 9):
+            for w0 in (0.0, 0.5, 1.0):
+                dwa.reset()
+                pose, goal = (x0, 0.825, float(yaw)), (0.575, 0.225, 0.0)
+                r = dwa.plan(pose, (0.0, w0), np.array([pose[:2], goal[:2]]), goal, g)
+                xy = _arc_xy(pose, r.v, r.w, dwa.params.sim_time_s)
+                if (g.cost_at(xy) >= 254).any():
+                    entered.append((x0, round(float(yaw), 2), w0, r.v, r.w))
+    assert entered == []
