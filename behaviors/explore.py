@@ -13,11 +13,18 @@ from behaviors.base import MissionBehaviour, Status, port
 
 
 class ExploreForColumns(MissionBehaviour):
-    """Navigate to ``step_m`` beyond the farthest known column along ``direction_deg`` (map
-    frame; 0 = the robot's start heading), in the middle of the column rows, then turn on the
-    spot through ``sweep_deg``. SUCCESS as soon as a new column is mapped; FAILURE when the sweep
-    ends (or the goal is unreachable) without one, or the goal lies farther than ``max_range_m``
-    from the start."""
+    """Look for columns the map does not have yet, at a list of viewpoints tried in turn:
+
+    1. across the viaduct (``look_across``): a viaduct's piers are symmetric about its axis (the
+       line through the start along ``direction_deg``), so a known column with no partner at its
+       mirror image across the axis points at one the map missed; the viewpoint is on the
+       mirror's side, ``view_m`` from that image (on the axis when closer);
+    2. along the viaduct: ``step_m`` beyond the farthest known column, in the middle of the rows.
+
+    At each viewpoint the robot turns on the spot through ``sweep_deg``. SUCCESS as soon as a new
+    column is mapped; FAILURE when every viewpoint is done (or unreachable) without one, or the
+    along-viaduct goal lies farther than ``max_range_m`` from the start. A viewpoint explored
+    once is not tried again by this node."""
 
     INPUT_PORTS = {
         "step_m": port(float, 4.0, "how far beyond the last column to look"),
@@ -26,46 +33,107 @@ class ExploreForColumns(MissionBehaviour):
         "xy_tol_m": port(float, 0.4, "how close to the exploration goal is close enough"),
         "sweep_deg": port(float, 360.0, "turn this far on the spot at the goal (0: none)"),
         "sweep_radps": port(float, 0.5, "turn rate of the sweep (slow enough to keep tracking)"),
+        "look_across": port(bool, True, "first look at the mirror image of unpaired columns"),
+        "view_m": port(float, 2.5, "distance from a mirror image to look at it from"),
     }
     OUTPUT_PORTS: dict = {}
 
+    PAIR_RADIUS_M = 1.5
+    """A known column this close to a mirror image is that column's partner."""
+    MIN_ACROSS_M = 1.0
+    """Columns closer to the axis than this have no mirror image to look for."""
+    SAME_VIEW_M = 1.0
+    """Viewpoints closer than this to one explored before are not explored again."""
+
     def initialise(self) -> None:
         wm = self.wm
+        if not hasattr(self, "_explored"):
+            self._explored: list[tuple[float, float]] = []
         cols = wm.columns()
         self._n0 = len(cols)
         a = math.radians(self.inp("direction_deg"))
-        axis = np.array([math.cos(a), math.sin(a)])
+        self._axis = np.array([math.cos(a), math.sin(a)])
+        self._yaw = a
+        self._out_of_range = False
+        self._todo = self._viewpoints(cols)
+        self._give_up = not self._todo
+        self._reason = "no new column"
+        if self._give_up:
+            self._reason = (
+                "exploration range reached" if self._out_of_range else "every viewpoint explored"
+            )
+        if not self._give_up:
+            self._start_next()
+
+    def _viewpoints(self, cols: list) -> list[tuple[float, float, str]]:
+        """(x, y, why) of the viewpoints to try, in order, none explored before."""
+        wm = self.wm
+        axis = self._axis
+        normal = np.array([-axis[1], axis[0]])
+        found: list[tuple[float, float, str]] = []
         if cols:
             centres = np.array([np.asarray(c.box.center_xy, dtype=float) for c in cols])
-            along = centres @ axis
-            across = centres @ np.array([-axis[1], axis[0]])
+            along, across = centres @ axis, centres @ normal
             far, mid = float(along.max()), float(across.mean())
         else:
             far = float(np.array([wm.pose.x, wm.pose.y]) @ axis)
+            along = across = np.zeros(0)
             mid = 0.0
+        if self.inp("look_across"):
+            here = np.array([wm.pose.x, wm.pose.y])
+            sites = []
+            for al, ac in zip(along, across, strict=True):
+                if abs(ac) < self.MIN_ACROSS_M:
+                    continue
+                image = al * axis - ac * normal
+                if np.min(np.hypot(*(centres - image).T)) < self.PAIR_RADIUS_M:
+                    continue  # partnered
+                side = -math.copysign(max(0.0, abs(ac) - self.inp("view_m")), ac)
+                view = al * axis + side * normal
+                sites.append((float(np.hypot(*(view - here))), view))
+            for _, v in sorted(sites, key=lambda t: t[0]):
+                found.append((float(v[0]), float(v[1]), "across"))
         d = far + self.inp("step_m")
-        self._goal = (
-            float(d * axis[0] - mid * axis[1]),
-            float(d * axis[1] + mid * axis[0]),
-            a,
-        )
+        if math.hypot(d, mid) <= self.inp("max_range_m"):
+            ahead = d * axis + mid * normal
+            found.append((float(ahead[0]), float(ahead[1]), "ahead"))
+        else:
+            self._out_of_range = True
+        todo: list[tuple[float, float, str]] = []
+        for x, y, why in found:
+            seen = self._explored + [(t[0], t[1]) for t in todo]
+            if all(math.hypot(x - ex, y - ey) >= self.SAME_VIEW_M for ex, ey in seen):
+                todo.append((x, y, why))
+        return todo
+
+    def _start_next(self) -> None:
+        wm = self.wm
+        x, y, why = self._todo.pop(0)
+        self._explored.append((x, y))
+        self._goal = (x, y, self._yaw)
         self._sweep_left: float | None = None
         """Radians still to turn at the goal; None while driving there."""
         self._last_yaw = 0.0
-        self._give_up = math.hypot(self._goal[0], self._goal[1]) > self.inp("max_range_m")
-        if not self._give_up:
-            wm.navigator.set_goal(self._goal, self.inp("xy_tol_m"), math.pi)
-            # the grid's bounds hold the navigator's goal: rebuild it now, or a goal beyond the
-            # known columns lies off the current grid and reads as blocked
-            wm.rebuild_grid()
-            wm.event(
-                "explore", f"looking for more columns at ({self._goal[0]:.1f}, {self._goal[1]:.1f})"
-            )
+        wm.navigator.set_goal(self._goal, self.inp("xy_tol_m"), math.pi)
+        # the grid's bounds hold the navigator's goal: rebuild it now, or a goal beyond the
+        # known columns lies off the current grid and reads as blocked
+        wm.rebuild_grid()
+        where = "across the viaduct" if why == "across" else "further along"
+        wm.event("explore", f"looking for more columns {where} at ({x:.1f}, {y:.1f})")
+
+    def _next_or_fail(self) -> Status:
+        """The next viewpoint, or FAILURE with ``self._reason`` when none is left."""
+        self.wm.robot.stop()
+        if self._todo:
+            self._start_next()
+            return Status.RUNNING
+        self.feedback_message = self._reason
+        return Status.FAILURE
 
     def update(self) -> Status:
         wm = self.wm
         if self._give_up:
-            self.feedback_message = "exploration range reached"
+            self.feedback_message = self._reason
             return Status.FAILURE
         if len(wm.columns()) > self._n0:
             wm.robot.stop()
@@ -77,9 +145,8 @@ class ExploreForColumns(MissionBehaviour):
             self._sweep_left -= turned
             self._last_yaw = p.yaw
             if self._sweep_left <= 0:
-                wm.robot.stop()
-                self.feedback_message = "no new column"
-                return Status.FAILURE
+                self._reason = "no new column"
+                return self._next_or_fail()
             wm.robot.drive(0.0, self.inp("sweep_radps"))
             return Status.RUNNING
         if wm.grid is None:
@@ -93,14 +160,13 @@ class ExploreForColumns(MissionBehaviour):
             self._last_yaw = p.yaw
             wm.robot.drive(0.0, self.inp("sweep_radps"))
             return Status.RUNNING
-        if state in ("succeeded", "failed"):
-            wm.robot.stop()
-            self.feedback_message = (
-                "no new column" if state == "succeeded" else f"explore: {status.reason}"
-            )
-            if state == "failed":
-                wm.event("explore", f"exploration goal not reached ({status.reason})")
-            return Status.FAILURE
+        if state == "succeeded":
+            self._reason = "no new column"
+            return self._next_or_fail()
+        if state == "failed":
+            wm.event("explore", f"exploration goal not reached ({status.reason})")
+            self._reason = f"explore: {status.reason}"
+            return self._next_or_fail()
         wm.robot.drive(float(status.v), float(status.w))
         return Status.RUNNING
 

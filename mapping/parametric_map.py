@@ -48,6 +48,10 @@ class MapParams:
     """Consecutive implausible refits before a column leaves the map: one bad refit (its
     instance briefly joined by stray points, say) must not erase a well-seen column that the
     robot is driving to; the stored box is kept meanwhile."""
+    keep_points: int = 400
+    """A column whose stored box rests on this many points never leaves for implausible refits:
+    occlusion (a person standing in front of it, say) shrinks or splits its instance for a
+    while, and a false positive rarely gathers that much support."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,13 +156,19 @@ class ParametricMap:
 
         A new plausible box is added; implausible refits remove the column when
         ``remove_after`` of them in a row find it implausible for a reason other than point count
-        (a false positive exposed by more views), unless a face of it was inspected; a plausible
-        refit replaces the stored box by the update rule.
+        (a false positive exposed by more views), unless a face of it was inspected or its box
+        rests on ``keep_points``; a plausible refit replaces the stored box by the update rule.
         """
         old = self._entries.get(column_id)
         reason = None if box is None else reject_reason(box, self.params)
         if box is None or reason is not None:
-            if old is not None and reason not in (None, "too_few_points") and not old.faces_done:
+            removable = (
+                old is not None
+                and reason not in (None, "too_few_points")
+                and not old.faces_done
+                and old.n_points < self.params.keep_points
+            )
+            if old is not None and removable:
                 if old.strikes + 1 < self.params.remove_after:
                     self._entries[column_id] = replace(old, strikes=old.strikes + 1)
                     return False

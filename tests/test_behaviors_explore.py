@@ -1,4 +1,5 @@
-"""ExploreForColumns: drives past the last known column and stops when a new one is mapped."""
+"""ExploreForColumns: looks across the viaduct for the partners of unpaired columns, then past
+the last known column, and stops when a new one is mapped."""
 
 from __future__ import annotations
 
@@ -79,3 +80,46 @@ def test_the_grid_is_rebuilt_for_the_exploration_goal_before_the_first_plan() ->
     ex = build(ExploreForColumns, step_m=4.0)
     ex.tick_once()
     assert built_for and built_for[-1] == [pytest.approx((7.0, 0.0, 0.0))]
+
+
+def test_an_unpaired_column_sends_the_robot_across_the_viaduct_first() -> None:
+    # the fault benchmark's failure: only C2 of viaduct_2's pier was mapped (4.5, 2.5), and the
+    # explorer looked 4 m further along its row, 6.4 m from C1 at (4.5, -2.5)
+    wm = make_world(columns=[FakeColumn(1, (4.5, 2.5)), FakeColumn(2, (4.5, -2.5))])
+    wm.mapper._columns[1].found_after_tick = 10**6
+    ex = build(ExploreForColumns, xy_tol_m=0.2, sweep_radps=0.5)
+    tree = _tree(ex)
+
+    def seen() -> bool:
+        p = wm.robot.true_pose
+        facing = abs(math.remainder(p.yaw + math.pi / 2, 2 * math.pi)) < 0.5
+        if facing and math.hypot(p.x - 4.5, p.y + 2.5) < 2.7:
+            wm.mapper._columns[1].found_after_tick = 0
+        return ex.status in (Status.SUCCESS, Status.FAILURE)
+
+    tick_until(tree, seen, max_ticks=1500)
+    assert ex.status == Status.SUCCESS
+    # the viewpoint is on the axis, 2.5 m from the mirror image; nothing further along was tried
+    assert wm.navigator.goals_set == [pytest.approx((4.5, 0.0, 0.0))]
+    texts = [e.text for e in wm.timeline if e.kind == "explore"]
+    assert texts[0] == "looking for more columns across the viaduct at (4.5, 0.0)"
+
+
+def test_viewpoints_are_tried_in_turn_and_never_twice() -> None:
+    wm = make_world(columns=[FakeColumn(1, (4.5, 2.5)), FakeColumn(2, (9.0, 0.3))])
+    ex = build(ExploreForColumns, xy_tol_m=0.2, sweep_deg=0.0)
+    tree = _tree(ex)
+    tick_until(tree, status_is(ex, Status.FAILURE), max_ticks=800)
+    assert ex.feedback_message == "no new column"
+    # across from (4.5, 2.5) first; (9.0, 0.3) is too near the axis to have a mirror image;
+    # then 4 m past the farthest column, between the rows (mean across 1.4 m)
+    assert wm.navigator.goals_set == [
+        pytest.approx((4.5, 0.0, 0.0)),
+        pytest.approx((13.0, 1.4, 0.0)),
+    ]
+    again = tick_until(tree, status_is(ex, Status.FAILURE), max_ticks=5)
+    assert again == 1 and ex.feedback_message == "every viewpoint explored"
+    assert len(wm.navigator.goals_set) == 2
+    far = build(ExploreForColumns, step_m=100.0, look_across=False)
+    far.tick_once()
+    assert far.status == Status.FAILURE and "range" in far.feedback_message

@@ -85,24 +85,38 @@ def test_faces_done_survive_a_refit_turned_by_90_degrees():
 
 def test_false_positive_exposed_by_more_views_is_removed():
     m = ParametricMap(MapParams(remove_after=1))
-    m.offer(2, _box())
+    m.offer(2, _box(n=300))
     assert m.offer(2, _box(z_min=1.5, z_max=3.0))  # now floating: gone
     assert 2 not in m
-    assert m.events_since(0) == [("added", 2, "500 points"), ("removed", 2, "floating")]
-    m.offer(3, _box())
+    assert m.events_since(0) == [("added", 2, "300 points"), ("removed", 2, "floating")]
+    m.offer(3, _box(n=300))
     m.mark_face_done(3, 1)
     assert not m.offer(3, _box(z_min=1.5, z_max=3.0))  # inspected columns stay
     assert 3 in m
-    assert m.events_since(m.n_events - 1) == [("added", 3, "500 points")]
+    assert m.events_since(m.n_events - 1) == [("added", 3, "300 points")]
+
+
+def test_a_well_seen_column_survives_an_occlusion_that_shrinks_its_refits():
+    # the fault benchmark's walker stood in front of an 843-point column; its instance shrank
+    # to a sliver and three "too_small" refits in a row used to erase the column
+    m = ParametricMap()  # keep_points = 400
+    m.offer(6, _box(n=843))
+    for _ in range(10):
+        assert not m.offer(6, _box(w=0.1, n=120))
+    assert m.get(6).box.size[0] == pytest.approx(1.0) and m.get(6).n_points == 843
+    m.offer(7, _box(x=5.0, n=399))  # one point short of well seen: removable
+    for _ in range(2):
+        assert not m.offer(7, _box(x=5.0, w=0.1, n=120))
+    assert m.offer(7, _box(x=5.0, w=0.1, n=120)) and 7 not in m
 
 
 def test_one_bad_refit_does_not_erase_a_column_only_a_run_of_them_does():
     m = ParametricMap()  # remove_after = 3
-    m.offer(5, _box(w=1.0))
+    m.offer(5, _box(w=1.0, n=300))
     assert not m.offer(5, _box(w=6.0))  # too big once: the stored box stays
     assert not m.offer(5, _box(w=6.0))
     assert m.get(5).box.size[0] == pytest.approx(1.0) and m.get(5).strikes == 2
-    m.offer(5, _box(w=1.02))  # plausible again: the count starts over
+    m.offer(5, _box(w=1.02, n=300))  # plausible again: the count starts over
     assert m.get(5).strikes == 0
     for _ in range(2):
         assert not m.offer(5, _box(w=6.0))
