@@ -7,6 +7,7 @@ robot views and views from above the deck, where the rails are, separately too),
 ``Segmenter.predict`` on 640x480 frames with 2 onnxruntime threads (resize included).
 
     .venv/bin/python benchmarks/segmentation.py [--frames 60] [--out out/bench/segmentation]
+        [--model M.onnx] [--compare OTHER.onnx ...]   # several models on the same views
 """
 
 from __future__ import annotations
@@ -137,18 +138,10 @@ def markdown(
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=60, help="views per world")
-    ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench" / "segmentation")
-    ap.add_argument("--model", type=Path, default=None)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--timing-frames", type=int, default=200)
-    args = ap.parse_args(argv)
-
-    t0 = time.monotonic()
-    data = heldout_set(args.out, args.frames)
-    seg = Segmenter(args.model, threads=args.threads)
+def evaluate_model(model: Path | None, data: Path, threads: int, timing_frames: int) -> dict:
+    """Scores of one model on the held-out views (pooled, ground, above deck, per world) and its
+    predict() timing with ``threads`` and with 1 thread."""
+    seg = Segmenter(model, threads=threads)
     worlds = {w.name: w for w in resolve_worlds(list(WORLDS), 0, 0, data)}
     per, totals = {}, {k: np.zeros((9, 9), np.int64) for k in ("all", "ground", "above")}
     for name in WORLDS:
@@ -157,20 +150,28 @@ def main(argv: list[str] | None = None) -> int:
         per[name] = scores_from_confusion(cms["all"])
         for k in totals:
             totals[k] += cms[k]
-    pooled = scores_from_confusion(totals["all"])
-    ground = scores_from_confusion(totals["ground"])
-    above = scores_from_confusion(totals["above"])
     rgb, _ = read_pair(*labelled_images(data / WORLDS[0])[0])
-    timing = time_predict(seg, rgb, args.timing_frames)
-    timing_1 = time_predict(Segmenter(args.model, threads=1), rgb, args.timing_frames)
+    return {
+        "seg": seg,
+        "pooled": scores_from_confusion(totals["all"]),
+        "ground": scores_from_confusion(totals["ground"]),
+        "above": scores_from_confusion(totals["above"]),
+        "per": per,
+        "timing": time_predict(seg, rgb, timing_frames),
+        "timing_1": time_predict(Segmenter(model, threads=1), rgb, timing_frames),
+    }
 
-    print(format_scores(pooled, f"held-out worlds {', '.join(WORLDS)}: pooled"))
+
+def report(r: dict, threads: int) -> None:
+    """Print one model's tables and timing."""
+    pooled, timing, timing_1, seg = r["pooled"], r["timing"], r["timing_1"], r["seg"]
+    print(format_scores(pooled, f"held-out worlds {', '.join(WORLDS)}: pooled ({seg.path.name})"))
     print()
     print("pixel accuracy / IoU (%) per class:")
-    print(markdown(pooled, per, ground, above))
+    print(markdown(pooled, r["per"], r["ground"], r["above"]))
     print(
         f"\nSegmenter.predict 640x480 -> {seg.input_width}x{seg.input_height} net -> 640x480 labels, "
-        f"{args.threads} threads: median {timing['median_ms']:.2f} ms "
+        f"{threads} threads: median {timing['median_ms']:.2f} ms "
         f"(p10 {timing['p10_ms']:.2f}, p90 {timing['p90_ms']:.2f}, min {timing['min_ms']:.2f}; "
         f"CPU {timing['cpu_ms_median']:.2f} ms/frame; load average {timing['load_avg_1min']:.1f} "
         "on 2 cores; paper 523.6 ms on a Jetson TX2)"
@@ -179,22 +180,6 @@ def main(argv: list[str] | None = None) -> int:
         f"1 thread: median {timing_1['median_ms']:.2f} ms (min {timing_1['min_ms']:.2f}, "
         f"CPU {timing_1['cpu_ms_median']:.2f} ms/frame)"
     )
-    result = {
-        "worlds": list(WORLDS),
-        "frames_per_world": args.frames,
-        "texture_seed_offset": TEXTURE_SEED_OFFSET,
-        "model": str(seg.path),
-        "pooled": pooled.as_dict(),
-        "ground_views": ground.as_dict(),
-        "above_deck_views": above.as_dict(),
-        "per_world": {k: v.as_dict() for k, v in per.items()},
-        "timing": timing,
-        "timing_1_thread": timing_1,
-        "threads": args.threads,
-        "wall_s": round(time.monotonic() - t0, 1),
-    }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
     ok = (
         pooled.pixel_accuracy[4] >= 0.97
         and pooled.iou[4] >= 0.90
@@ -206,6 +191,77 @@ def main(argv: list[str] | None = None) -> int:
         f"targets (column acc >= 97 %, IoU >= 90 %, rail/sleeper > 50 %, <= 15 ms): "
         f"{'met' if ok else 'NOT met'}"
     )
+
+
+def comparison(results: list[dict]) -> str:
+    """Pooled accuracy / IoU per class, mIoU and 1-thread median ms, one column per model."""
+    names = [r["seg"].path.name for r in results]
+    lines = ["| class | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for i, name in enumerate(LABEL_NAMES):
+        if name == "unlabeled":
+            continue
+        cells = [
+            f"{pct(r['pooled'].pixel_accuracy[i])} / {pct(r['pooled'].iou[i])}" for r in results
+        ]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("| mIoU | " + " | ".join(pct(r["pooled"].miou) for r in results) + " |")
+    lines.append(
+        "| ms/frame (1 thread, median) | "
+        + " | ".join(f"{r['timing_1']['median_ms']:.2f}" for r in results)
+        + " |"
+    )
+    return "\n".join(lines)
+
+
+def as_json(r: dict, threads: int) -> dict:
+    return {
+        "model": str(r["seg"].path),
+        "pooled": r["pooled"].as_dict(),
+        "ground_views": r["ground"].as_dict(),
+        "above_deck_views": r["above"].as_dict(),
+        "per_world": {k: v.as_dict() for k, v in r["per"].items()},
+        "timing": r["timing"],
+        "timing_1_thread": r["timing_1"],
+        "threads": threads,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=60, help="views per world")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench" / "segmentation")
+    ap.add_argument("--model", type=Path, default=None)
+    ap.add_argument(
+        "--compare",
+        type=Path,
+        nargs="+",
+        default=[],
+        help="also score these models on the same views, and print a side-by-side table",
+    )
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--timing-frames", type=int, default=200)
+    args = ap.parse_args(argv)
+
+    t0 = time.monotonic()
+    data = heldout_set(args.out, args.frames)
+    results = []
+    for model in [args.model, *args.compare]:
+        results.append(evaluate_model(model, data, args.threads, args.timing_frames))
+        report(results[-1], args.threads)
+        print()
+    if args.compare:
+        print("pooled pixel accuracy / IoU (%), same views, same run:")
+        print(comparison(results))
+    result = {
+        "worlds": list(WORLDS),
+        "frames_per_world": args.frames,
+        "texture_seed_offset": TEXTURE_SEED_OFFSET,
+        **as_json(results[0], args.threads),
+        "compare": [as_json(r, args.threads) for r in results[1:]],
+        "wall_s": round(time.monotonic() - t0, 1),
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
     return 0
 
 

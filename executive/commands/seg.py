@@ -5,7 +5,9 @@
   folders with labels, one per world, under DIR;
 - ``seg train --data DIR --out model.onnx`` trains the network (needs the ``train`` extra: torch);
 - ``seg predict DIR --out OUT`` writes a label PNG for every image of a TUM folder;
-- ``seg eval DIR`` prints per-class pixel accuracy (the paper's Table 3), IoU, mIoU, confusion.
+- ``seg eval DIR`` prints per-class pixel accuracy (the paper's Table 3), IoU, mIoU, confusion;
+- ``seg calibrate --data VAL --model in.onnx --out out.onnx`` chooses per-class logit offsets on
+  validation views and folds them into the graph (``executive/commands/seg_calibrate.py``).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from executive.commands import seg_calibrate
 
 
 def register(subparsers: Any) -> None:
@@ -75,6 +79,13 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock guard")
     p.add_argument("--history", type=Path, default=None, help="write the training log as JSON")
+    p.add_argument(
+        "--calibrate-min-recall",
+        type=float,
+        default=None,
+        help="after export, run seg calibrate (column offset, best column IoU with at least this "
+        "column recall) on the validation folders and overwrite --out with the calibrated model",
+    )
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("predict", help="label PNGs (uint8 ids) for every image of a TUM folder")
@@ -92,6 +103,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--json", type=Path, default=None, help="also write the scores as JSON")
     p.set_defaults(func=_cmd_eval)
+
+    seg_calibrate.register(sub)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -467,6 +480,23 @@ def _cmd_train(args: argparse.Namespace) -> int:
             "val_folders": [str(f) for f in val],
         }
     )
+    if args.calibrate_min_recall is not None:
+        if not val:
+            raise ValueError("--calibrate-min-recall needs validation folders (--val-fraction)")
+        from perception.segmentation.calibrate import CalibrationConfig
+
+        cal_cfg = CalibrationConfig(min_recall=args.calibrate_min_recall)
+        cal = seg_calibrate.run_calibration(
+            path,
+            val,
+            path,
+            cal_cfg,
+            threads=args.threads,
+            extra_metadata={"calibration_folders": ",".join(f.name for f in val)},
+            log=log,
+        )
+        log(seg_calibrate.format_report(cal))
+        history["calibration"] = {k: cal[k] for k in ("offsets", "before", "after", "check")}
     if args.history:
         args.history.write_text(json.dumps(history, indent=2) + "\n")
     size_mb = path.stat().st_size / 1e6
