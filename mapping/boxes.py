@@ -147,6 +147,11 @@ class BoxParams:
     """A side point belongs to an x face when |n . x| exceeds this (about 30 deg)."""
     min_face_points: int = 12
     """Points a face needs before it counts as seen."""
+    min_span_share: float = 0.1
+    """Faces seen edge-on give a few points spread over a fraction of the extent they span: with
+    only one of the two parallel faces seen, a span resting on fewer points than this share of
+    that face's is not a measurement (the square assumption fills it). A column seen square-on
+    from across the viaduct measured 1.16 x 0.12 m from 24 such points beside 502 on its face."""
     extent_quantile: float = 0.01
     """Trim at each end of an extent (outliers); the trim is added back assuming uniform spread."""
     plane_gap_m: float = 0.10
@@ -375,12 +380,15 @@ def _axis_bounds(
 ) -> tuple[float, float] | None:
     """[lo, hi] of the box along one axis from the faces that span it and the parallel planes.
 
-    A seen parallel face is the bound on its side (the median of its plane is more precise than
+    None when nothing spans the axis (too few points, or a grazing few beside a lone parallel
+    face: ``min_span_share``). A seen parallel face is the bound on its side (the median of its plane is more precise than
     the noisy ends of the spanning faces); a "plane" well inside the spanning faces' extent is
     stray points, not a face, and is ignored.
     """
     planes = _planes(coord[parallel], params) or []
-    if spanning.sum() < params.min_face_points:
+    n_span = int(spanning.sum())
+    grazing = len(planes) < 2 and n_span < params.min_span_share * int(parallel.sum())
+    if n_span < params.min_face_points or grazing:
         return (planes[0], planes[1]) if len(planes) == 2 else None
     q = params.extent_quantile
     a, b = np.quantile(coord[spanning], [q, 1.0 - q])

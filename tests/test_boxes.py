@@ -80,6 +80,35 @@ def test_lone_face_is_square_filled_behind_the_face_from_the_viewpoint():
     assert behind is not None and behind.center_xy[0] == pytest.approx(0.8, abs=0.03)
 
 
+def test_a_face_seen_square_on_with_grazing_glimpses_of_its_sides_is_square_filled():
+    # the fault benchmark's across-the-viaduct view: the +y face of a 1 m column, plus a few
+    # points of the two side faces seen edge-on near the front corners (12 cm deep); their
+    # spread is not the column's depth (it measured 1.16 x 0.12 m: "too_small")
+    rng = np.random.default_rng(7)
+    col = TrueColumn(x=4.5, y=-2.5, width=1.0, depth=1.0, yaw_rad=0.0)
+    front = sample_column(col, [1], rng, density_per_m2=400.0, noise_m=0.005)
+    sides = []
+    for x in (-0.5, 0.5):
+        n = 30
+        sides.append(
+            np.stack([np.full(n, 4.5 + x), rng.uniform(-2.12, -2.0, n), rng.uniform(0, 2, n)], 1)
+        )
+    pts = np.concatenate([front, *sides])
+    box = fit_box(pts, viewpoint_xy=np.array([4.5, 0.2]))
+    assert box is not None
+    box = box.aligned_to(0.0)
+    assert box.observed == (True, False)
+    np.testing.assert_allclose(box.size, [1.0, 1.0], rtol=0.04)
+    np.testing.assert_allclose(box.center_xy, [4.5, -2.5], atol=0.03)  # behind the face
+    # seen well (a third of the front face's points), the same sides do measure the depth
+    deep = [
+        np.stack([np.full(60, 4.5 + x), rng.uniform(-3.0, -2.0, 60), rng.uniform(0, 2, 60)], 1)
+        for x in (-0.5, 0.5)
+    ]
+    both = fit_box(np.concatenate([front, *deep]), viewpoint_xy=np.array([4.5, 0.2]))
+    assert both is not None and both.aligned_to(0.0).observed == (True, True)
+
+
 def test_paper_aspect_rule_squares_boxes_below_two_to_one():
     pts = _grid_face_points(1.0, 0.6)
     square = fit_box(pts, BoxParams(square_below_aspect=2.0))
