@@ -34,7 +34,9 @@ def depth_clearance_m(frame: Any, band: tuple[float, float] = (0.25, 0.6)) -> fl
 
 class NavigateTo(MissionBehaviour):
     """Drive to the face goal of ``target``; the goal is re-read every tick, so it follows the
-    box when the parametric map moves it. FAILURE with the navigator's reason on deadlock."""
+    box when the parametric map moves it. FAILURE with the navigator's reason on deadlock, and
+    when the time budget (``budget_base_s`` + ``budget_s_per_m`` x the distance at the start)
+    or ``timeout_s`` runs out."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to reach (from SelectTarget)"),
@@ -43,12 +45,19 @@ class NavigateTo(MissionBehaviour):
         "yaw_tol_rad": port(float, -1.0, "heading tolerance; <= 0: the mission's"),
         "follow_m": port(float, 0.05, "re-send the goal when it moved more than this"),
         "timeout_s": port(float, 300.0, "give up after this long (every wait is bounded)"),
+        "budget_base_s": port(float, 40.0, "time budget: this much, plus budget_s_per_m ..."),
+        "budget_s_per_m": port(
+            float, 20.0, "... times the distance to the goal at the start (0: no budget)"
+        ),
     }
     OUTPUT_PORTS: dict = {}
 
     def initialise(self) -> None:
         self._goal: tuple[float, float, float] | None = None
         self._t0 = self.wm.now()
+        self._budget_s = math.inf
+        """Set with the first goal: the progress checker only asks that the robot move, and on a
+        wrong map it can drive round for minutes (one viaduct_12 face: a 217 s attempt)."""
 
     def update(self) -> Status:
         wm = self.wm
@@ -75,11 +84,22 @@ class NavigateTo(MissionBehaviour):
                 xy_tol if xy_tol > 0 else wm.params.goal_xy_tol_m,
                 yaw_tol if yaw_tol > 0 else wm.params.goal_yaw_tol_rad,
             )
+            if self._goal is None and self.inp("budget_s_per_m") > 0:
+                d0 = math.hypot(g[0] - wm.pose.x, g[1] - wm.pose.y)
+                self._budget_s = self.inp("budget_base_s") + self.inp("budget_s_per_m") * d0
             self._goal = g
-        if wm.now() - self._t0 > self.inp("timeout_s"):
+        elapsed = wm.now() - self._t0
+        if elapsed > self.inp("timeout_s") or elapsed > self._budget_s:
             wm.robot.stop()
-            self.feedback_message = "navigation timed out"
-            wm.event("navigation", f"C{target.column_id} f{target.face}: timeout")
+            wm.nav_failures += 1
+            slow = elapsed <= self.inp("timeout_s")
+            self.feedback_message = (
+                f"navigation over its time budget ({self._budget_s:.0f} s)"
+                if slow
+                else "navigation timed out"
+            )
+            why = "too_slow" if slow else "timeout"
+            wm.event("navigation", f"C{target.column_id} f{target.face}: {why}")
             return Status.FAILURE
         if wm.grid is None:
             wm.robot.stop()

@@ -78,6 +78,10 @@ class ColumnMapper:
         self._col_xyz = np.zeros((0, 3))
         self._col_inst = np.zeros(0, dtype=np.int64)
         self._queue: list[int] = []
+        self._absorbed: dict[int, int] = {}
+        """Point id -> the column its points went to when their own column was merged into it
+        as a duplicate: a later clustering that splits them out again hands them straight back
+        (one column of viaduct_12 "found" a 176-point duplicate and absorbed it every 10 s)."""
 
     # -- per frame ---------------------------------------------------------------------------
 
@@ -100,6 +104,9 @@ class ColumnMapper:
         """
         if culled_ids is not None and len(culled_ids):
             self._pending += len(self.votes.remove(culled_ids))
+            if self._absorbed:
+                for pid in np.asarray(culled_ids).reshape(-1).tolist():
+                    self._absorbed.pop(int(pid), None)
         gained, lost = self.votes.update(observed_ids, observed_labels, viewpoint_xy)
         self._pending += len(gained) + len(lost)
         self._map_ids = np.asarray(map_ids, dtype=np.int64).reshape(-1)
@@ -149,6 +156,8 @@ class ColumnMapper:
             for lab in range(int(labels.max()) + 1 if len(labels) else 0):
                 sel = labels == lab
                 cid = matches.get(lab)
+                if cid is None:
+                    cid = self._absorbed_into(ids[free][sel], mapped)
                 if cid is None:
                     cid = self._near_column(xyz[free][sel], mapped)
                 if cid is None:
@@ -246,6 +255,18 @@ class ColumnMapper:
                 best, best_share = e.id, share
         return best
 
+    def _absorbed_into(self, point_ids: np.ndarray, mapped: set[int]) -> int | None:
+        """The mapped column most of a new cluster's points were merged into before, if any."""
+        if not self._absorbed:
+            return None
+        into = [self._absorbed.get(int(i), -1) for i in point_ids]
+        vals, counts = np.unique(np.asarray(into), return_counts=True)
+        k = int(np.argmax(counts))
+        best = int(vals[k])
+        if best in mapped and counts[k] > 0.5 * len(point_ids):
+            return best
+        return None
+
     def _queue_refits(self, force: bool) -> None:
         """Queue instances whose point count changed by ``refit_growth`` (all when ``force``);
         instances that are not columns yet go first."""
@@ -278,7 +299,13 @@ class ColumnMapper:
     def _merge_duplicates(self) -> None:
         merged = False
         for kept, absorbed in self.map.duplicates():
-            self._col_inst[self._col_inst == absorbed] = kept
+            moved = self._col_inst == absorbed
+            for pid in self._ids[moved].tolist():
+                self._absorbed[int(pid)] = kept
+            for pid, into in self._absorbed.items():
+                if into == absorbed:
+                    self._absorbed[pid] = kept
+            self._col_inst[moved] = kept
             self.map.absorb(kept, absorbed)
             self._fit_n.pop(absorbed, None)
             self._fit_n.pop(kept, None)

@@ -194,6 +194,32 @@ def test_navigate_to_is_bounded_in_time() -> None:
     assert n == 31 and nav.feedback_message == "navigation timed out" and wm.robot.cmd == (0.0, 0.0)
 
 
+def test_navigate_to_gives_up_past_its_budget_for_the_distance() -> None:
+    # a robot that keeps moving (so the progress checker is content) but never gets there
+    from types import SimpleNamespace
+
+    class Circling:  # drives round and round, never arriving
+        def set_goal(self, goal, xy_tol_m, yaw_tol_rad):
+            self.goal = goal
+
+        def update(self, t, pose, vel, grid):
+            return SimpleNamespace(state="running", reason="approach", v=0.1, w=0.5, path=None)
+
+        def cancel(self):
+            pass
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    wm.navigator = Circling()
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}", budget_base_s=2.0, budget_s_per_m=1.0)
+    goal = wm.goal_for(Target(1, 2), wm.params.standoff_m)
+    d0 = math.hypot(goal.x - wm.pose.x, goal.y - wm.pose.y)
+    n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=300)
+    assert n == pytest.approx(10 * (2.0 + d0), abs=1.5)  # 10 Hz ticks
+    assert nav.feedback_message.startswith("navigation over its time budget")
+    assert wm.timeline[-1].text == "C1 f2: too_slow" and wm.nav_failures == 1
+
+
 def test_align_corrects_the_stand_off_with_depth() -> None:
     from perception.camera import RgbdFrame
     from perception.labels import Label

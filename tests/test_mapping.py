@@ -142,3 +142,30 @@ def test_culled_column_is_dropped():
         )
         mapper.refresh()
     assert mapper.columns() == []
+
+
+def test_a_merged_duplicate_split_out_again_goes_straight_back_to_its_column():
+    # viaduct_12: a drifted copy of a face, 0.45 m in front of it, clustered apart from its
+    # column on every full recluster, was "found" as a new column and absorbed again (its
+    # square-filled box overlaps the column) every 10 s; now its points go back at once
+    from mapping.synthetic import sample_column
+
+    rng = np.random.default_rng(2)
+    col = TrueColumn(0.0, 0.0, 1.0, 1.0, 0.0)
+    body = sample_column(col, [0, 1, 2, 3], rng, density_per_m2=120.0, noise_m=0.005)
+    copy = sample_column(col, [0], rng, density_per_m2=60.0, noise_m=0.005) + [0.45, 0.0, 0.0]
+    xyz = np.concatenate([body, copy])
+    ids = np.arange(len(xyz), dtype=np.int64)
+    labels = np.full(len(ids), 4, dtype=np.uint8)  # column
+    mapper = ColumnMapper(MappingParams(full_recluster_every=1))
+    for _ in range(12):
+        mapper.update(ids, labels, ids, xyz, viewpoint_xy=np.array([3.0, 0.0]))
+    mapper.flush()
+    merges = [e for e in mapper.map.events if e[0] == "merged"]
+    assert len(mapper.columns()) == 1 and len(merges) == 1  # the copy was found and merged once
+    n_events = mapper.map.n_events
+    for _ in range(5):
+        mapper.refresh(full=True)
+        mapper.flush()
+    assert mapper.map.events_since(n_events) == []  # no more "added" / "merged" churn
+    assert len(mapper.columns()) == 1
