@@ -43,6 +43,9 @@ class MissionParams:
     (plus the column boxes, always): older points of a drifting map sit where the surfaces were
     seen from a pose that has drifted since, and wall goals in; what lies ahead is seen again
     before the robot drives there (the rotation shim turns it to face its path). inf: forever."""
+    live_obstacle_range_m: float = 3.0
+    """Depth samples of the current frame within this distance of the robot are obstacles in
+    the grid even where the robot drove before (people, things moved into the way)."""
     workspace_margin_m: float = 3.0
     """Once columns are known, the navigation grid stops this far beyond their boxes (widened
     to hold the goal with 1 m and the robot with 0.3 m to spare): a drifting map cannot lead the robot away from the bridge

@@ -229,12 +229,18 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
         keep_in = workspace_bounds(
             boxes, anchors, wm.params.workspace_margin_m, robot_xy=(wm.pose.x, wm.pose.y)
         )
+        live = None
+        if wm.dense is not None and len(wm.dense.last_xyz):
+            live = wm.dense.last_xyz
+            near = np.hypot(live[:, 0] - wm.pose.x, live[:, 1] - wm.pose.y)
+            live = live[near <= wm.params.live_obstacle_range_m]
         return grid_builder.build(
             xyz,
             boxes,
             free_xy=free,
             free_radius_m=robot.spec.footprint_radius_m,
             keep_in=keep_in,
+            live_xyz=live,
         )
 
     def recovery_factory(kind: str, **params: float) -> Any:

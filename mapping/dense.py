@@ -53,6 +53,9 @@ class DepthPoints:
         self._n = 0
         self._base = 0
         """Id of the first voxel since the last reset."""
+        self.last_xyz = np.zeros((0, 3))
+        """(L, 3) map-frame positions of the last frame's samples in the height band: what the
+        camera sees now (the navigation grid's live obstacle layer)."""
 
     def __len__(self) -> int:
         return self._n
@@ -72,6 +75,7 @@ class DepthPoints:
         p = self.params
         depth = np.asarray(depth_m)
         empty = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.uint8)
+        self.last_xyz = np.zeros((0, 3))
         T = np.asarray(T_map_cam, dtype=np.float64)
         if depth.ndim != 2 or labels.shape[:2] != depth.shape or not np.all(np.isfinite(T)):
             return empty
@@ -86,6 +90,7 @@ class DepthPoints:
         xyz = backproject(u, v, z, K) @ T[:3, :3].T + T[:3, 3]
         band = (xyz[:, 2] >= p.min_z_m) & (xyz[:, 2] <= p.max_z_m)
         xyz, u, v = xyz[band], u[band], v[band]
+        self.last_xyz = xyz
         if len(xyz) == 0:
             return empty
         keys = np.floor(xyz / p.voxel_m).astype(np.int64)

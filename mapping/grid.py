@@ -59,6 +59,11 @@ class GridParams:
     trajectory_clears: bool = True
     """Cells within ``free_radius_m`` of ``free_xy`` (the robot's trajectory) drop their point
     hits: the robot has stood there, so those points are SLAM noise (boxes still win)."""
+    live_min_hits: int = 3
+    """Live depth samples (``live_xyz``) a cell needs to be occupied: a person fills a cell
+    with a column of samples, a stray noisy floor sample does not."""
+    live_z_min_m: float = 0.15
+    """Live samples below this height are left out (the floor, with depth noise)."""
     assume_free: bool = False
     """Treat cells with no evidence as free (for grids built from known, complete geometry)."""
     see_through_passes: int = 12
@@ -292,6 +297,7 @@ def build_grid(
     origins_xyz: np.ndarray | None = None,
     free_xy: np.ndarray | None = None,
     free_radius_m: float = 0.0,
+    live_xyz: np.ndarray | None = None,
 ) -> OccupancyGrid:
     """The occupancy/cost grid of a map.
 
@@ -300,11 +306,14 @@ def build_grid(
     column boxes (``mapping.boxes.Box`` or ``(center_xy, size, yaw_rad)``), rasterised as occupied.
     ``origins_xyz`` — (3,) or (N, 3) camera positions the points were seen from — enables
     ray-cast free space; ``free_xy`` (K, 2) are positions known to be free (the robot's
-    trajectory), cleared with ``free_radius_m``. ``bounds`` = (x_min, y_min, x_max, y_max).
+    trajectory), cleared with ``free_radius_m``. ``live_xyz`` (L, 3) are what the depth camera
+    sees now: cells with ``GridParams.live_min_hits`` of them in the live height band are
+    occupied whatever the trajectory says (a person standing where the robot drove before).
+    ``bounds`` = (x_min, y_min, x_max, y_max).
     """
     p = params or GridParams()
     origin, occupancy = _occupancy_layer(
-        points_xyz, boxes, p, bounds, origins_xyz, free_xy, free_radius_m
+        points_xyz, boxes, p, bounds, origins_xyz, free_xy, free_radius_m, live_xyz=live_xyz
     )
     return _with_costs(origin, p.resolution_m, occupancy, p, robot_radius_m)
 
@@ -318,6 +327,7 @@ def _occupancy_layer(
     free_xy: np.ndarray | None,
     free_radius_m: float,
     see_through: tuple[np.ndarray, np.ndarray] | None = None,
+    live_xyz: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(origin (2,), occupancy (H, W) int8) of the map; see ``build_grid``. ``see_through`` =
     (crossing counts, their origin) on the same resolution overrules stray points."""
@@ -380,6 +390,13 @@ def _occupancy_layer(
         free[si[ok], sj[ok]] = True
         if p.trajectory_clears:  # the robot stood there: points in those cells are noise
             occupied[si[ok], sj[ok]] = False
+    if live_xyz is not None and len(live_xyz):  # seen now: overrules the trajectory
+        lv = np.asarray(live_xyz, dtype=float).reshape(-1, 3)
+        lv = lv[np.isfinite(lv).all(axis=1)]
+        lv = lv[(lv[:, 2] >= p.live_z_min_m) & (lv[:, 2] <= p.z_max_m)]
+        li, lj = cells(lv[:, :2])
+        live_hits = np.bincount(li * w + lj, minlength=h * w).reshape(h, w)
+        occupied |= live_hits >= max(p.live_min_hits, 1)
     for b in boxes:  # the parametric boxes are authoritative
         _rasterise_box(occupied, origin, res, *_box_params(b))
 
@@ -613,8 +630,10 @@ class GridBuilder:
         free_xy: np.ndarray | None = None,
         free_radius_m: float = 0.0,
         keep_in: tuple[float, float, float, float] | None = None,
+        live_xyz: np.ndarray | None = None,
     ) -> OccupancyGrid:
-        """The grid of the current map, with the accumulated free space.
+        """The grid of the current map, with the accumulated free space; ``live_xyz`` as in
+        ``build_grid``.
 
         ``keep_in`` = (x_min, y_min, x_max, y_max) caps the grid (snapped outwards to the chunk
         lattice): nothing beyond it can be planned through, so a robot whose map drifts cannot
@@ -623,7 +642,15 @@ class GridBuilder:
         p = self.params
         box = bounds if bounds is not None else self._bounds(map_xyz, boxes, free_xy, keep_in)
         origin, occ = _occupancy_layer(
-            map_xyz, boxes, p, box, None, free_xy, free_radius_m, (self._free, self._origin)
+            map_xyz,
+            boxes,
+            p,
+            box,
+            None,
+            free_xy,
+            free_radius_m,
+            (self._free, self._origin),
+            live_xyz=live_xyz,
         )
         res = p.resolution_m
         ov = _overlap(origin, occ.shape, self._origin, self._free.shape, res)

@@ -173,6 +173,27 @@ def test_trajectory_clears_stray_points_but_not_boxes():
     assert g.occupancy[10, 20] == OCCUPIED
 
 
+def test_what_the_camera_sees_now_overrules_the_trajectory():
+    # the fault benchmark's walker stood where the robot had driven: the trajectory erased it,
+    # and the robot pushed into it 14 times
+    traj = np.array([[1.0, 0.5]])
+    person = np.array([[1.01, 0.51, z] for z in (0.3, 0.8, 1.3)])  # a column of depth samples
+    g = build_grid(None, [], GridParams(), 0.1, BOUNDS, free_xy=traj, free_radius_m=0.1)
+    assert g.occupancy[10, 20] == FREE
+    g = build_grid(
+        None, [], GridParams(), 0.1, BOUNDS, free_xy=traj, free_radius_m=0.1, live_xyz=person
+    )
+    assert g.occupancy[10, 20] == OCCUPIED
+    # two samples, or samples near the floor (depth noise), are not an obstacle
+    few = np.concatenate([person[:2], [[0.52, 0.51, 0.08]] * 5])
+    g = build_grid(None, [], GridParams(), 0.1, BOUNDS, free_xy=traj, live_xyz=few)
+    assert (g.occupancy == OCCUPIED).sum() == 0
+    b = GridBuilder(GridParams(), robot_radius_m=0.1)
+    g = b.build(None, [], BOUNDS, free_xy=traj, free_radius_m=0.1, live_xyz=person)
+    assert g.occupancy[10, 20] == OCCUPIED
+    assert b.build(None, [], BOUNDS, free_xy=traj, free_radius_m=0.1).occupancy[10, 20] == FREE
+
+
 def test_with_obstacles_adds_keep_out_boxes():
     g = build_grid(None, [], GridParams(assume_free=True), 0.1, BOUNDS)
     g2 = with_obstacles(g, [((1.0, 0.5), (0.1, 0.1), 0.0)], GridParams(assume_free=True))
