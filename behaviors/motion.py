@@ -47,7 +47,7 @@ class NavigateTo(MissionBehaviour):
         "timeout_s": port(float, 300.0, "give up after this long (every wait is bounded)"),
         "budget_base_s": port(float, 40.0, "time budget: this much, plus budget_s_per_m ..."),
         "budget_s_per_m": port(
-            float, 20.0, "... times the distance to the goal at the start (0: no budget)"
+            float, 0.0, "... times the distance to the goal at the start (0: no budget)"
         ),
     }
     OUTPUT_PORTS: dict = {}

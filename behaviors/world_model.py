@@ -46,6 +46,8 @@ class MissionParams:
     live_obstacle_range_m: float = 3.0
     """Depth samples of the current frame within this distance of the robot are obstacles in
     the grid even where the robot drove before (people, things moved into the way)."""
+    live_box_margin_m: float = 0.5
+    """Live samples this close to a column box are left to the box."""
     workspace_margin_m: float = 3.0
     """Once columns are known, the navigation grid stops this far beyond their boxes (widened
     to hold the goal with 1 m and the robot with 0.3 m to spare): a drifting map cannot lead the robot away from the bridge

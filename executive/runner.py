@@ -83,6 +83,10 @@ class MissionConfig:
     dense_points: bool = True
     """Column evidence from sampled depth pixels besides the SLAM points (``mapping.dense``):
     plain faces where ORB finds no corners still get mapped."""
+    live_obstacles: bool = True
+    """The navigation grid marks what the depth camera sees now (within
+    ``MissionParams.live_obstacle_range_m``) even where the robot drove before (needs
+    ``dense_points``)."""
     progress: bool = True
     progress_period_s: float = 10.0
     tick_s: float = TICK_S
@@ -230,10 +234,17 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
             boxes, anchors, wm.params.workspace_margin_m, robot_xy=(wm.pose.x, wm.pose.y)
         )
         live = None
-        if wm.dense is not None and len(wm.dense.last_xyz):
+        if cfg.live_obstacles and wm.dense is not None and len(wm.dense.last_xyz):
             live = wm.dense.last_xyz
             near = np.hypot(live[:, 0] - wm.pose.x, live[:, 1] - wm.pose.y)
             live = live[near <= wm.params.live_obstacle_range_m]
+            # the columns are in the grid as boxes already: only what the map does not explain
+            # (their faces seen live from a pose that drifted a little would fatten them)
+            margin = wm.params.live_box_margin_m
+            for b in boxes:
+                if len(live) == 0:
+                    break
+                live = live[b.distance_xy(live[:, :2]) > margin]
         return grid_builder.build(
             xyz,
             boxes,
