@@ -183,6 +183,11 @@ class ParametricMap:
             self._log("added", column_id, f"{box.n_points} points")
             return True
         aligned = box.aligned_to(old.box.yaw_rad)
+        if all(old.box.observed) and not all(aligned.observed):
+            # a refit from a partial view (one extent filled by the square assumption) never
+            # overwrites a box whose both extents were measured: drifted copies widen the
+            # measured one, and the square fill doubled columns on viaduct_6 (1.9 x 2.0 m)
+            return False
         if significant_change(old.box, aligned, self.params) or (
             aligned.n_points >= self.params.refine_growth * old.box.n_points
         ):

@@ -161,3 +161,18 @@ def test_entry_face_geometry():
     e = m.get(1)
     np.testing.assert_allclose(e.face_centers(), [[2.0, 1.0], [1.0, 1.5], [0.0, 1.0], [1.0, 0.5]])
     np.testing.assert_allclose(e.face_normals(), [[1, 0], [0, 1], [-1, 0], [0, -1]], atol=1e-12)
+
+
+def test_a_partial_view_refit_does_not_overwrite_a_measured_box():
+    m = ParametricMap()
+    m.offer(3, _box(w=1.0, d=1.0, n=800))
+    partial = Box(
+        np.array([0.2, 0.0]), np.array([1.9, 1.9]), 0.0, 0.0, 3.0, 900, (True, False), 0.95
+    )
+    assert not m.offer(3, partial)  # square-filled from one face: the measured box stays
+    np.testing.assert_allclose(m.get(3).box.size, [1.0, 1.0])
+    m.offer(
+        4, Box(np.array([5.0, 0.0]), np.array([1.0, 1.0]), 0.0, 0.0, 3.0, 300, (True, False), 0.95)
+    )
+    assert m.offer(4, _box(x=5.0, w=1.2, d=1.0, n=400))  # a measured refit replaces a partial box
+    assert all(m.get(4).box.observed)
