@@ -62,7 +62,7 @@ class ExploreForColumns(MissionBehaviour):
             self._reason = (
                 "exploration range reached" if self._out_of_range else "every viewpoint explored"
             )
-        if not self._give_up:
+        else:
             self._start_next()
 
     def _viewpoints(self, cols: list) -> list[tuple[float, float, str]]:

@@ -153,7 +153,6 @@ class OccupancyGrid:
         res = self.resolution_m
         ij = self.world_to_cell(p)
         best = np.full(len(p), res)
-        h, w = self.shape
         for di in (-1, 0, 1):
             for dj in (-1, 0, 1):
                 n = ij + np.array([di, dj])
