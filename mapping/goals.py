@@ -3,7 +3,9 @@
 goal = face centre + outward normal x stand-off, yaw facing the face. A goal that falls inside an
 obstacle or another column's footprint is pushed further out along the normal, in steps, up to
 ``max_push_m``; if it is still blocked it is returned flagged (``valid=False``) rather than
-silently dropped, so the mission can decide.
+silently dropped, so the mission can decide. A goal from which another column stands between
+the camera and the face is flagged too (``note="occluded"``): pushing a goal out of a column's
+footprint along the normal can put it behind that column.
 """
 
 from __future__ import annotations
@@ -83,6 +85,8 @@ def face_goals(
         if valid and push > 0.0:
             note = f"pushed {push:.2f} m"
         xy = center + normal * (standoff_m + push)
+        if valid and _occluded(center, xy, other_boxes, push_step_m):
+            valid, note = False, "occluded"
         goals.append(
             FaceGoal(
                 column_id=column_id,
@@ -97,3 +101,17 @@ def face_goals(
             )
         )
     return goals
+
+
+def _occluded(
+    face_xy: np.ndarray, goal_xy: np.ndarray, others: Sequence[Box], step_m: float
+) -> bool:
+    """Whether another column's footprint lies on the line of sight from the goal to the face
+    centre (sampled every ``step_m``, the face's own first step left out)."""
+    if not others:
+        return False
+    length = float(np.linalg.norm(goal_xy - face_xy))
+    n = max(int(np.ceil(length / max(step_m, 1e-3))), 1)
+    s = np.linspace(0.0, 1.0, n + 1)[1:]
+    pts = face_xy[None, :] + s[:, None] * (goal_xy - face_xy)[None, :]
+    return any(bool(np.any(other.contains_xy(pts))) for other in others)

@@ -44,6 +44,15 @@ class MapParams:
     """A refit resting on this many times the stored box's points replaces it too."""
     merge_gap_m: float = 0.25
     """Two columns whose footprints come closer than this are one column (duplicates)."""
+    satellite_gap_m: float = 0.6
+    """A thin, sparse column this close to a well-seen one is a copy of it (a satellite)."""
+    satellite_share: float = 0.2
+    """... sparse: it rests on at most this share of the other column's points ..."""
+    satellite_extent_m: float = 0.5
+    """... thin: its smaller extent is below this. SLAM drift leaves such slivers: one face of a
+    column mapped before the pose drifted by a few decimetres, the column itself mapped after
+    (viaduct_6: a 0.24 x 0.87 m, 107-point sliver 0.4 m from its 8601-point column; its face goals
+    sent the robot against the real column, where tracking failed for 200 s)."""
     remove_after: int = 3
     """Consecutive implausible refits before a column leaves the map: one bad refit (its
     instance briefly joined by stray points, say) must not erase a well-seen column that the
@@ -204,7 +213,9 @@ class ParametricMap:
     def duplicates(self) -> list[tuple[int, int]]:
         """(kept, absorbed) pairs of columns closer than ``merge_gap_m``; the older id is kept.
 
-        Also catches a column inside another's footprint (gap 0).
+        Also catches a column inside another's footprint (gap 0), and satellites: a thin, sparse
+        column within ``satellite_gap_m`` of one with five times its points goes into that one
+        (kept even when it is the younger id; see ``MapParams.satellite_gap_m``).
         """
         cols = self.columns()
         pairs = []
@@ -213,10 +224,28 @@ class ParametricMap:
             for b in cols[i + 1 :]:
                 if a.id in gone or b.id in gone:
                     continue
-                if footprint_gap(a.box, b.box) < self.params.merge_gap_m:
+                gap = footprint_gap(a.box, b.box)
+                if gap < self.params.merge_gap_m:
                     pairs.append((a.id, b.id))
                     gone.add(b.id)
+                elif gap < self.params.satellite_gap_m:
+                    if self._is_satellite(b, a):
+                        pairs.append((a.id, b.id))
+                        gone.add(b.id)
+                    elif self._is_satellite(a, b):
+                        pairs.append((b.id, a.id))
+                        gone.add(a.id)
         return pairs
+
+    def _is_satellite(self, small: ColumnEntry, big: ColumnEntry) -> bool:
+        """``small`` is a thin, sparse copy of ``big`` (the caller checked the gap). A column
+        with a face inspected is never one."""
+        p = self.params
+        return (
+            not small.faces_done
+            and small.n_points <= p.satellite_share * big.n_points
+            and float(np.min(small.box.size)) < p.satellite_extent_m
+        )
 
     def absorb(self, kept: int, absorbed: int) -> None:
         """Drop ``absorbed`` after its points went to ``kept``; faces done by either stay done

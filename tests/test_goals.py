@@ -32,12 +32,23 @@ def test_goals_of_a_rotated_box():
 
 
 def test_goal_inside_another_column_is_pushed_out_along_the_normal():
-    other = _box(x=1.62)  # footprint x in [1.12, 2.12], grown by 0.1 m: blocked up to 2.22
+    # footprint x in [1.12, 2.12], y in [0.05, 0.65]; grown by 0.1 m it covers the nominal goal
+    # (1.5, 0) and is blocked up to x = 2.22, but the line of sight y = 0 passes beside it
+    other = _box(x=1.62, y=0.35)
     goals = face_goals(1, _box(), standoff_m=1.0, other_boxes=[other], clearance_m=0.1)
     g = goals[0]
     # Nominal x = 1.5; the first 5 cm step past 2.22 is x = 2.25 (push 0.75 m).
     assert g.valid and g.x == pytest.approx(2.25) and g.note == "pushed 0.75 m"
     assert all(h.valid and h.note == "" for h in goals[1:])
+
+
+def test_goal_pushed_behind_another_column_is_flagged_occluded():
+    # the other column stands square in front of face 0: pushed out past it, the robot would
+    # photograph that column's back from 0.13 m (viaduct_6: a drift copy's face goal)
+    other = _box(x=1.62)
+    goals = face_goals(1, _box(), standoff_m=1.0, other_boxes=[other], clearance_m=0.1)
+    assert not goals[0].valid and goals[0].note == "occluded"
+    assert all(h.valid for h in goals[1:])
 
 
 def test_goal_in_an_occupied_area_is_flagged_when_no_free_spot():

@@ -136,6 +136,41 @@ def test_duplicates_and_absorb_maps_faces_through_the_turn():
     assert m.get(1).faces_done == frozenset({0, 1})
 
 
+def test_a_thin_sparse_sliver_beside_a_well_seen_column_is_its_copy():
+    # viaduct_6 under SLAM drift: one face mapped 0.4 m before the column itself; the sliver is
+    # the older id, yet the well-seen column is the one kept
+    m = ParametricMap()
+    m.offer(7, _box(x=-0.88, w=0.24, d=0.87, n=107))  # footprint ends 0.26 m before the column
+    m.offer(8, _box(n=8601))
+    assert footprint_gap(m.get(7).box, m.get(8).box) == pytest.approx(0.26)
+    assert m.duplicates() == [(8, 7)]
+    m.absorb(8, 7)
+    assert [e.id for e in m.columns()] == [8]
+
+
+@pytest.mark.parametrize(
+    "sliver",
+    [
+        _box(x=-0.88, w=0.24, d=0.87, n=4000),  # well seen itself: a column of its own
+        _box(x=-1.05, w=0.6, d=0.87, n=107),  # not thin
+        _box(x=-1.3, w=0.24, d=0.87, n=107),  # 0.68 m away
+    ],
+)
+def test_what_is_not_a_satellite(sliver):
+    m = ParametricMap()
+    m.offer(7, sliver)
+    m.offer(8, _box(n=8601))
+    assert m.duplicates() == []
+
+
+def test_an_inspected_sliver_is_not_absorbed_as_a_satellite():
+    m = ParametricMap()
+    m.offer(7, _box(x=-0.88, w=0.24, d=0.87, n=107))
+    m.offer(8, _box(n=8601))
+    m.mark_face_done(7, 1)
+    assert m.duplicates() == []
+
+
 def test_to_json_contract():
     m = ParametricMap()
     m.offer(7, _box(x=1.23456, y=-2.0, w=1.2, d=0.8, yaw=0.1, z_max=3.5, n=321))
