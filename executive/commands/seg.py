@@ -6,6 +6,7 @@
 - ``seg train --data DIR --out model.onnx`` trains the network (needs the ``train`` extra: torch);
 - ``seg predict DIR --out OUT`` writes a label PNG for every image of a TUM folder;
 - ``seg eval DIR`` prints per-class pixel accuracy (the paper's Table 3), IoU, mIoU, confusion;
+- ``seg tta --out out.onnx`` folds mirror test-time augmentation into the graph (``perception.segmentation.tta``);
 - ``seg calibrate --data VAL --model in.onnx --out out.onnx`` chooses per-class logit offsets on
   validation views and folds them into the graph (``executive/commands/seg_calibrate.py``).
 """

@@ -56,6 +56,17 @@ def register(sub: Any) -> None:
     p.add_argument("--json", type=Path, default=None, help="write offsets, scores and curves")
     p.set_defaults(func=_cmd_calibrate)
 
+    p = sub.add_parser(
+        "tta", help="fold mirror test-time augmentation (mean with the flipped pass) into ONNX"
+    )
+    p.add_argument("--model", type=Path, default=None, help="ONNX model (default: shipped)")
+    p.add_argument("--out", required=True, type=Path, help="the .onnx to write")
+    p.add_argument(
+        "--data", type=Path, default=None, help="check on the images of this TUM folder too"
+    )
+    p.add_argument("--threads", type=int, default=1)
+    p.set_defaults(func=_cmd_tta)
+
 
 class _ValidationViews(Sequence[tuple[np.ndarray, np.ndarray]]):
     """(logits, ground truth) of labelled views, the logits computed when asked (a sweep reads
@@ -250,4 +261,64 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     print(f"{args.out}: {args.out.stat().st_size / 1e6:.2f} MB")
+    return 0
+
+
+def fold_flip_checked(
+    model: Path | None, out: Path, images: Sequence[np.ndarray], threads: int = 1
+) -> dict[str, float]:
+    """Write ``model`` with the mirrored pass folded in (``perception.segmentation.tta``) to
+    ``out`` and check that its logits equal the mean of the two passes run separately on
+    ``images`` ((H, W, 3) uint8); raises ValueError (and writes nothing) when they do not."""
+    import onnx
+
+    from perception.segmentation import Segmenter
+    from perception.segmentation.segmenter import logits_to_labels, preprocess
+    from perception.segmentation.tta import flip_reference, fold_flip
+
+    seg = Segmenter(model, threads=threads)
+    try:
+        proto = fold_flip(onnx.load(str(seg.path)))
+    except ValueError as exc:
+        raise ValueError(f"{seg.path}: {exc}") from None
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    onnx.save(proto, str(tmp))
+    try:
+        folded = Segmenter(tmp, threads=threads)
+        max_diff, agree, total = 0.0, 0, 0
+        for img in images:
+            x = preprocess(img, seg.input_width, seg.input_height)[0]
+            x = x.transpose(1, 2, 0).astype(np.uint8)
+            want = flip_reference(seg.logits, x)
+            max_diff = max(max_diff, float(np.abs(folded.logits(x) - want).max()))
+            got = folded.predict(x)
+            agree += int((got == logits_to_labels(want)).sum())
+            total += got.size
+        if max_diff > 1e-4 or agree != total:
+            raise ValueError(
+                f"{out}: folded graph disagrees with the two passes run separately "
+                f"(max |dlogit| {max_diff:.2e}, arg-max agreement {agree / max(total, 1):.6f})"
+            )
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    tmp.replace(out)
+    return {"images": len(images), "max_abs_logit_error": max_diff, "argmax_agreement": 1.0}
+
+
+def _cmd_tta(args: argparse.Namespace) -> int:
+    from executive.commands.seg import labelled_images, read_pair, tum_folders
+
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (192, 256, 3), dtype=np.uint8) for _ in range(2)]
+    if args.data is not None:
+        for folder in tum_folders(args.data):
+            images += [read_pair(r, lb)[0] for r, lb in labelled_images(folder)[:10]]
+    check = fold_flip_checked(args.model, args.out, images, threads=args.threads)
+    print(
+        f"{args.out}: mirror pass folded in; logits match the two separate passes on "
+        f"{check['images']} images (max |dlogit| {check['max_abs_logit_error']:.1e}, "
+        f"arg-max agreement 100 %); {args.out.stat().st_size / 1e6:.2f} MB"
+    )
     return 0
