@@ -269,11 +269,17 @@ def fast_turn_sequence(cache: Path) -> tuple[Path, dict]:
 
 
 def mission_drive(
-    seconds: float, odom_prior: bool, seed: int = 1, loop_closure: bool = True
+    seconds: float,
+    odom_prior: bool,
+    seed: int = 1,
+    loop_closure: bool = True,
+    planar_prior: bool = True,
 ) -> dict:
     """The survey of viaduct_6 driven live in the simulator as a mission sees it: 320x240 at
     10 Hz, wheel odometry into ``track``; position and yaw error against the ground truth (the
-    map frame is the start pose, no alignment) every 30 s, and the RMS over the whole drive."""
+    map frame is the start pose, no alignment) every 30 s, and the RMS over the whole drive;
+    the camera's height error and the pitch error of its optical axis too (the floor is level:
+    ``SlamParams.planar_prior``)."""
     from sim.robot import SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
@@ -283,7 +289,12 @@ def mission_drive(
     follower = PathFollower(auto_survey_path(world, 1.0))
     slam = Slam(
         robot.intrinsics,
-        SlamParams(ba_async=False, odom_prior=odom_prior, loop_closure=loop_closure),
+        SlamParams(
+            ba_async=False,
+            odom_prior=odom_prior,
+            loop_closure=loop_closure,
+            planar_prior=planar_prior,
+        ),
         T_base_cam=robot.T_base_cam,
     )
     s0 = robot.start_pose_world
@@ -308,7 +319,9 @@ def mission_drive(
                     e_xy = float(np.hypot(r.T_map_cam[0, 3] - gx, r.T_map_cam[1, 3] - gy))
                     e_yaw = heading(r.T_map_cam) - (heading(Tw) - s0.yaw)
                     e_yaw = float(np.degrees((e_yaw + np.pi) % (2 * np.pi) - np.pi))
-                    rows.append((frame.t, e_xy, e_yaw))
+                    e_z = float(r.T_map_cam[2, 3] - Tw[2, 3])
+                    pitch = np.arcsin(np.clip([r.T_map_cam[2, 2], Tw[2, 2]], -1.0, 1.0))
+                    rows.append((frame.t, e_xy, e_yaw, e_z, float(np.degrees(pitch[0] - pitch[1]))))
             v, w = follower.command(robot.ground_truth_pose())
             robot.drive(v, w)
             robot.step(0.1)
@@ -319,10 +332,16 @@ def mission_drive(
     at = {}
     for t in range(30, int(seconds) + 1, 30):
         k = int(np.argmin(np.abs(E[:, 0] - t)))
-        at[str(t)] = {"xy_m": float(E[k, 1]), "yaw_deg": float(E[k, 2])}
+        at[str(t)] = {
+            "xy_m": float(E[k, 1]),
+            "yaw_deg": float(E[k, 2]),
+            "z_m": float(E[k, 3]),
+            "pitch_deg": float(E[k, 4]),
+        }
     return {
         "seconds": seconds,
         "odom_prior": odom_prior,
+        "planar_prior": planar_prior,
         "loop_closure": loop_closure,
         "loops": slam.stats["loops"],
         "loop_consistent": slam.stats["loop_consistent"],
@@ -331,6 +350,8 @@ def mission_drive(
         "max_abs_yaw_deg": float(np.abs(E[:, 2]).max()),
         "final_xy_m": float(E[-1, 1]),
         "final_yaw_deg": float(E[-1, 2]),
+        "max_abs_z_m": float(np.abs(E[:, 3]).max()),
+        "max_abs_pitch_deg": float(np.abs(E[:, 4]).max()),
         "tracking_ms_median": float(np.median(ms)),
         "at": at,
     }
@@ -429,10 +450,11 @@ def main() -> int:
                     "rel_rot_deg": float(np.degrees(d_r)),
                 }
     if "mission" in parts:
-        for prior in (True, False):
+        for prior, planar in ((True, True), (True, False), (False, False)):
             key = f"mission_320_10hz_prior_{'on' if prior else 'off'}"
+            key += "" if planar else "_planar_off"
             print(f"{key} ...", flush=True)
-            report[key] = mission_drive(args.mission_s, prior)
+            report[key] = mission_drive(args.mission_s, prior, planar_prior=planar)
     report["load_average"] = os.getloadavg()
     report["bench_wall_s"] = time.perf_counter() - t_start
     args.json.parent.mkdir(parents=True, exist_ok=True)

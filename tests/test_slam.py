@@ -248,3 +248,38 @@ def test_projection_matching_with_no_passing_candidate_returns_empty():
     )
     kp, pid = match_projection(fr, feats, points, SlamParams(), radius_px=5.0)
     assert kp.shape == (0,) and pid.shape == (0,)
+
+
+def test_planar_prior_holds_camera_height_and_tilt_on_the_floor():
+    """viaduct_6's survey driven live (320x240, 10 Hz, wheel odometry) for 90 s: the camera stays
+    within 1 cm of its height and 0.3 degrees of its pitch. Without the planar prior the same drive
+    ends 1.8 cm low and 0.65 degrees tilted, and 300 s of it 15 cm and 1.8 degrees
+    (``benchmarks/slam.py --part mission``)."""
+    from sim.robot import SimRobot
+    from sim.survey import PathFollower, auto_survey_path
+    from sim.world import load_world
+
+    world = load_world("viaduct_6")
+    robot = SimRobot(world, seed=1, width=320, height=240)
+    follower = PathFollower(auto_survey_path(world, 1.0))
+    slam = Slam(robot.intrinsics, SlamParams(ba_async=False), T_base_cam=robot.T_base_cam)
+    assert slam.params.planar_prior
+    dz, dpitch = [], []
+    try:
+        while robot.now() < 90.0:
+            frame = robot.get_frame()
+            if frame is not None:
+                r = slam.track(frame, robot.get_odometry().pose)
+                assert r.state is TrackingState.OK
+                Tw = robot.last_frame_T_world_cam()
+                dz.append(r.T_map_cam[2, 3] - Tw[2, 3])
+                pitch = np.arcsin(np.clip([r.T_map_cam[2, 2], Tw[2, 2]], -1.0, 1.0))
+                dpitch.append(np.degrees(pitch[0] - pitch[1]))
+            robot.drive(*follower.command(robot.ground_truth_pose()))
+            robot.step(0.1)
+    finally:
+        slam.close()
+        robot.close()
+    assert len(dz) >= 850
+    assert np.abs(dz).max() < 0.01, np.abs(dz).max()
+    assert np.abs(dpitch).max() < 0.3, np.abs(dpitch).max()

@@ -50,6 +50,12 @@ class BaProblem:
     """Sigma of the prior holding each optimised pose near its tracked value (rotation)."""
     prior_trans_m: float = 0.01
     """The same for translation."""
+    planar_poses: np.ndarray | None = None
+    """(K, 4, 4) T_map_cam of each keyframe put on the start floor (``geometry.planar_pose``), or
+    None: a soft prior holds the optimised keyframes' height and tilt there (a ground robot)."""
+    planar_information: np.ndarray | None = None
+    """(6, 6) information of that prior over (rotation, translation) in the camera's axes
+    (gtsam's Pose3 tangent order); x, y and yaw carry none."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +77,9 @@ def solve(problem: BaProblem) -> BaResult:
     _WINDOW = gtsam.noiseModel.Diagonal.Sigmas(
         np.r_[np.full(3, problem.prior_rot_rad), np.full(3, problem.prior_trans_m)]
     )
+    planar_noise = None
+    if problem.planar_poses is not None and problem.planar_information is not None:
+        planar_noise = gtsam.noiseModel.Gaussian.Information(problem.planar_information)
     fx, fy, cx, cy, bf = problem.cam
     K_st = gtsam.Cal3_S2Stereo(fx, fy, 0.0, cx, cy, bf / fx)
     K_mono = gtsam.Cal3_S2(fx, fy, 0.0, cx, cy)
@@ -87,6 +96,10 @@ def solve(problem: BaProblem) -> BaResult:
             # a weak prior at the tracked pose: a window anchored by few shared points cannot
             # swing about the gauge (rotation, then translation order in gtsam's Pose3 tangent)
             graph.add(gtsam.PriorFactorPose3(X[i], pose, _WINDOW))
+            if planar_noise is not None:
+                assert problem.planar_poses is not None
+                P = gtsam.Pose3(problem.planar_poses[i])
+                graph.add(gtsam.PriorFactorPose3(X[i], P, planar_noise))
     for j, p in enumerate(problem.xyz):
         values.insert(L[j], gtsam.Point3(*p))
     noise: dict[tuple[bool, float], Any] = {}

@@ -57,6 +57,28 @@ def inv(T: np.ndarray) -> np.ndarray:
     return Ti
 
 
+def planar_pose(T_map_cam: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
+    """The camera pose of a robot standing on the start floor (base z = 0, no roll or pitch) at
+    the x, y and heading of ``T_map_cam``'s base."""
+    T_map_base = T_map_cam @ inv(T_base_cam)
+    yaw = float(np.arctan2(T_map_base[1, 0], T_map_base[0, 0]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    P = np.eye(4)
+    P[:2, :2] = [[c, -s], [s, c]]
+    P[:2, 3] = T_map_base[:2, 3]
+    return P @ T_base_cam
+
+
+def base_to_camera_information(info_base: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
+    """A 6x6 information matrix over (translation, rotation) in base axes (x fwd, y left, z up),
+    expressed in the camera's axes (same ordering)."""
+    R = T_base_cam[:3, :3].T  # base -> camera rotation
+    A = np.zeros((6, 6))
+    A[:3, :3] = R
+    A[3:, 3:] = R
+    return A @ info_base @ A.T
+
+
 def orthonormalize(T: np.ndarray) -> np.ndarray:
     """The nearest rigid transform (rotation projected onto SO(3) by SVD).
 

@@ -11,8 +11,10 @@ from perception.slam import bundle, loop
 from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (
     Camera,
+    base_to_camera_information,
     inv,
     orthonormalize,
+    planar_pose,
     pose_delta,
     refine_pose,
     so3_exp,
@@ -227,15 +229,15 @@ class Slam:
         s_yaw = p.odom_sigma_rad + p.odom_sigma_turn * turned
         s_tilt = p.odom_sigma_tilt_rad
         s_t = p.odom_sigma_m + p.odom_sigma_turn * moved
+        s_z = s_t
+        if p.planar_prior:  # height and tilt about the floor's, not about the last frame's
+            pred = planar_pose(pred, self.T_base_cam)
+            s_z, s_tilt = p.planar_sigma_m, p.planar_sigma_tilt_rad
         # information in the base frame (x fwd, y left, z up; yaw about z), then to the camera's
         info_b = np.diag(
-            [1 / s_t**2, 1 / s_t**2, 1 / s_t**2, 1 / s_tilt**2, 1 / s_tilt**2, 1 / s_yaw**2]
+            [1 / s_t**2, 1 / s_t**2, 1 / s_z**2, 1 / s_tilt**2, 1 / s_tilt**2, 1 / s_yaw**2]
         )
-        R = self.T_base_cam[:3, :3].T  # base -> camera rotation
-        A = np.zeros((6, 6))
-        A[:3, :3] = R
-        A[3:, 3:] = R
-        return inv(pred), A @ info_b @ A.T
+        return inv(pred), base_to_camera_information(info_b, self.T_base_cam)
 
     def _reanchor(self, t: float, feats: Features, pred: np.ndarray, odom: Pose2D | None) -> bool:
         """After ``reanchor_after_s`` lost with wheel odometry, continue from its prediction.
@@ -449,9 +451,24 @@ class Slam:
                 )
             )
             o_sig.append(self._sigma[f.feats.octave[k_idx]])
+        poses = np.array([f.T_map_cam for f in frames])
+        planar, planar_info = None, None
+        if p.planar_prior and self.T_base_cam is not None:
+            planar = np.array([planar_pose(T, self.T_base_cam) for T in poses])
+            free = 1e-6  # x, y and yaw: (almost) no information
+            info_b = np.diag(
+                [free, free, 1 / p.planar_sigma_m**2]
+                + [1 / p.planar_sigma_tilt_rad**2, 1 / p.planar_sigma_tilt_rad**2, free]
+            )
+            info_c = base_to_camera_information(info_b, self.T_base_cam)
+            planar_info = np.block(  # (translation, rotation) -> gtsam's (rotation, translation)
+                [[info_c[3:, 3:], info_c[3:, :3]], [info_c[:3, 3:], info_c[:3, :3]]]
+            )
         return bundle.BaProblem(
             kf_index=np.array([f.index for f in frames]),
-            poses=np.array([f.T_map_cam for f in frames]),
+            poses=poses,
+            planar_poses=planar,
+            planar_information=planar_info,
             fixed=fixed,
             point_ids=ids,
             xyz=self.points.xyz[ids].copy(),
