@@ -321,6 +321,15 @@ class RecoverTracking(MissionBehaviour):
         self._last_xy = (odom.x, odom.y)
         wm.robot.stop()
         wm.event("recovery", "recover tracking")
+        t = wm.current_target
+        if t is not None and not wm.face_finished(t.column_id, t.face):
+            n = wm.tracking_losses[t.key()] = wm.tracking_losses.get(t.key(), 0) + 1
+            if n >= wm.params.max_tracking_losses_per_face:
+                wm.faces_skipped.add(t.key())
+                wm.event(
+                    "skip",
+                    f"column {t.column_id} face {t.face} skipped: tracking lost {n} times there",
+                )
 
     def update(self) -> Status:
         wm = self.wm

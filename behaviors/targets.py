@@ -83,6 +83,7 @@ class SelectTarget(MissionBehaviour):
         if wm.current_column is not None:
             t = _nearest_face(wm, wm.current_column, s)
             if t is not None:
+                wm.current_target = t
                 self.out("target", t)
                 return Status.SUCCESS
         max_cols = int(self.inp("max_columns"))
@@ -108,6 +109,7 @@ class SelectTarget(MissionBehaviour):
         t = _nearest_face(wm, cid, s)
         if t is None:  # pragma: no cover - open_faces was non-empty a moment ago
             return Status.FAILURE
+        wm.current_target = t
         self.out("target", t)
         return Status.SUCCESS
 
@@ -158,6 +160,7 @@ class SkipFace(MissionBehaviour):
     def update(self) -> Status:
         wm = self.wm
         t: Target = self.inp("target")
-        wm.faces_skipped.add(t.key())
-        wm.event("skip", f"column {t.column_id} face {t.face} skipped")
+        if not wm.face_finished(t.column_id, t.face):  # done meanwhile, or skipped already
+            wm.faces_skipped.add(t.key())
+            wm.event("skip", f"column {t.column_id} face {t.face} skipped")
         return Status.SUCCESS

@@ -48,6 +48,11 @@ class MissionParams:
     the grid even where the robot drove before (people, things moved into the way)."""
     live_box_margin_m: float = 0.5
     """Live samples this close to a column box are left to the box."""
+    max_tracking_losses_per_face: int = 3
+    """A face on the way to (or at) which tracking was lost this many times is skipped: the
+    tracking guard recovers and the face's subtree resumes, and a goal facing a bare surface from
+    too close (a drift copy of a column once sent the robot 0.17 m from a real face) loses
+    tracking again at once; without a limit the mission spent its last 200 s in that loop."""
     workspace_margin_m: float = 3.0
     """Once columns are known, the navigation grid stops this far beyond their boxes (widened
     to hold the goal with 1 m and the robot with 0.3 m to spare): a drifting map cannot lead the robot away from the bridge
@@ -123,6 +128,10 @@ class WorldModel:
     faces_skipped: set[tuple[int, int]] = field(default_factory=set)
     faces_done: set[tuple[int, int]] = field(default_factory=set)
     current_column: int | None = None
+    current_target: Target | None = None
+    """The face SelectTarget chose last (RecoverTracking counts its losses against it)."""
+    tracking_losses: dict[tuple[int, int], int] = field(default_factory=dict)
+    """Tracking losses per face (column id, face) while it was the current target."""
     visited_columns: list[int] = field(default_factory=list)
     timeline: list[TimelineEvent] = field(default_factory=list)
     nav_failures: int = 0

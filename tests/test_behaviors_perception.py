@@ -249,3 +249,40 @@ def test_the_timeline_says_which_column_the_map_added_removed_or_merged() -> Non
         "column 4 absorbed 9",
         "column 4 removed: too_big",
     ]
+
+
+def test_a_face_where_tracking_is_lost_three_times_is_skipped() -> None:
+    from behaviors.world_model import Target
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], slam_states=["OK", "LOST"])
+    wm.current_target = Target(1, 2)
+    for n in (1, 2):
+        build(RecoverTracking).initialise()
+        assert wm.tracking_losses[(1, 2)] == n and not wm.face_finished(1, 2)
+    build(RecoverTracking).initialise()
+    assert (1, 2) in wm.faces_skipped
+    assert wm.timeline[-1].text == "column 1 face 2 skipped: tracking lost 3 times there"
+    build(RecoverTracking).initialise()  # a finished face counts no more
+    assert wm.tracking_losses[(1, 2)] == 3
+
+
+def test_the_shipped_face_subtree_stops_when_its_face_is_skipped_meanwhile() -> None:
+    from behaviors.world_model import Target
+    from trees.loader import load_tree
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    tree = load_tree("inspect_one_column")
+    nav = [
+        n
+        for n in tree.root.iterate()
+        if n.name.endswith("WhileOpen.Acquire.NavigateWithRecovery.NavigateTo")
+    ][0]
+    tick_until(tree.root, status_is(nav, Status.RUNNING), max_ticks=200)
+    t = wm.current_target
+    assert isinstance(t, Target) and nav.status == Status.RUNNING
+    wm.faces_skipped.add(t.key())  # what RecoverTracking does on the third loss
+    tree.root.tick_once()
+    assert nav.status != Status.RUNNING
+    tree.root.tick_once()  # the next face is chosen
+    assert wm.current_target is not None and wm.current_target.key() != t.key()
+    assert sum(e.kind == "skip" for e in wm.timeline) == 0  # SkipFace does not log it again

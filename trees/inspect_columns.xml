@@ -44,22 +44,28 @@
   <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail, and
        first driving to the goal again if the map moved it meanwhile: FollowGoal succeeds at
        once when the robot is still there); a face that cannot be reached is skipped so the
-       mission goes on. -->
+       mission goes on, and a face skipped meanwhile (tracking lost there too often) stops its
+       acquisition at once (WhileOpen). -->
   <BehaviorTree ID="InspectFace">
     <Fallback name="FaceOrSkip">
-      <Sequence name="Acquire">
-        <RecoveryNode name="NavigateWithRecovery" number_of_retries="4">
-          <NavigateTo name="NavigateTo" target="{target}"/>
-          <SubTree ID="NavigationRecovery" name="NavRecovery"/>
-        </RecoveryNode>
-        <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
-          <Sequence name="AlignCapture">
-            <NavigateTo name="FollowGoal" target="{target}"/>
-            <AlignToFace name="AlignToFace" target="{target}"/>
-            <CaptureImages name="CaptureImages" target="{target}" count="3"/>
-          </Sequence>
-        </RetryUntilSuccessful>
-      </Sequence>
+      <ReactiveSequence name="WhileOpen">
+        <Inverter name="FaceOpen">
+          <FaceDone name="FaceDone" target="{target}"/>
+        </Inverter>
+        <Sequence name="Acquire">
+          <RecoveryNode name="NavigateWithRecovery" number_of_retries="4">
+            <NavigateTo name="NavigateTo" target="{target}"/>
+            <SubTree ID="NavigationRecovery" name="NavRecovery"/>
+          </RecoveryNode>
+          <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
+            <Sequence name="AlignCapture">
+              <NavigateTo name="FollowGoal" target="{target}"/>
+              <AlignToFace name="AlignToFace" target="{target}"/>
+              <CaptureImages name="CaptureImages" target="{target}" count="3"/>
+            </Sequence>
+          </RetryUntilSuccessful>
+        </Sequence>
+      </ReactiveSequence>
       <SkipFace name="SkipFace" target="{target}"/>
     </Fallback>
   </BehaviorTree>

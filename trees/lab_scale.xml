@@ -40,22 +40,28 @@
   <!-- One face: navigate (with recoveries), align, capture (re-aligning when checks fail, and
        first driving to the goal again if the map moved it meanwhile: FollowGoal succeeds at
        once when the robot is still there); a face that cannot be reached is skipped so the
-       mission goes on. -->
+       mission goes on, and a face skipped meanwhile (tracking lost there too often) stops its
+       acquisition at once (WhileOpen). -->
   <BehaviorTree ID="InspectFace">
     <Fallback name="FaceOrSkip">
-      <Sequence name="Acquire">
-        <RecoveryNode name="NavigateWithRecovery" number_of_retries="4">
-          <NavigateTo name="NavigateTo" target="{target}" standoff_m="0.35" xy_tol_m="0.05"/>
-          <SubTree ID="NavigationRecovery" name="NavRecovery"/>
-        </RecoveryNode>
-        <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
-          <Sequence name="AlignCapture">
-            <NavigateTo name="FollowGoal" target="{target}" standoff_m="0.35" xy_tol_m="0.05"/>
-            <AlignToFace name="AlignToFace" target="{target}" standoff_m="0.35" max_offset_m="0.15"/>
-            <CaptureImages name="CaptureImages" target="{target}" count="3" standoff_m="0.35" distance_tol_m="0.12"/>
-          </Sequence>
-        </RetryUntilSuccessful>
-      </Sequence>
+      <ReactiveSequence name="WhileOpen">
+        <Inverter name="FaceOpen">
+          <FaceDone name="FaceDone" target="{target}"/>
+        </Inverter>
+        <Sequence name="Acquire">
+          <RecoveryNode name="NavigateWithRecovery" number_of_retries="4">
+            <NavigateTo name="NavigateTo" target="{target}" standoff_m="0.35" xy_tol_m="0.05"/>
+            <SubTree ID="NavigationRecovery" name="NavRecovery"/>
+          </RecoveryNode>
+          <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
+            <Sequence name="AlignCapture">
+              <NavigateTo name="FollowGoal" target="{target}" standoff_m="0.35" xy_tol_m="0.05"/>
+              <AlignToFace name="AlignToFace" target="{target}" standoff_m="0.35" max_offset_m="0.15"/>
+              <CaptureImages name="CaptureImages" target="{target}" count="3" standoff_m="0.35" distance_tol_m="0.12"/>
+            </Sequence>
+          </RetryUntilSuccessful>
+        </Sequence>
+      </ReactiveSequence>
       <SkipFace name="SkipFace" target="{target}"/>
     </Fallback>
   </BehaviorTree>
