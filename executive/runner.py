@@ -87,6 +87,9 @@ class MissionConfig:
     """The navigation grid marks what the depth camera sees now (within
     ``MissionParams.live_obstacle_range_m``) even where the robot drove before (needs
     ``dense_points``)."""
+    planar_slam: bool = True
+    """The SLAM holds the camera's height and tilt to the start floor (``SlamParams.planar_prior``);
+    ``--set planar_slam=false`` for a robot on ramps or rough ground."""
     progress: bool = True
     progress_period_s: float = 10.0
     tick_s: float = TICK_S
@@ -206,11 +209,15 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     from navigation.limits import KinematicLimits
     from navigation.navigator import Navigator, NavParams
     from perception.segmentation import make_segmenter
-    from perception.slam import Slam
+    from perception.slam import Slam, SlamParams
 
     limits = KinematicLimits.from_spec(robot.spec)
     limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.max_w_radps))
-    slam = Slam(robot.intrinsics, T_base_cam=robot.T_base_cam)
+    slam = Slam(
+        robot.intrinsics,
+        SlamParams(planar_prior=bool(cfg.planar_slam)),
+        T_base_cam=robot.T_base_cam,
+    )
     segmenter = (
         make_segmenter("model", threads=int(cfg.threads))
         if cfg.segmenter == "model"
