@@ -81,16 +81,21 @@ def test_calibration_offsets_fold_on_top_of_the_mean(tmp_path: Path) -> None:
     )
 
 
-def test_seg_tta_command_on_the_shipped_model(tmp_path: Path, capsys) -> None:
+def test_seg_tta_command_folds_checks_and_refuses_a_second_fold(tmp_path: Path, capsys) -> None:
     from executive.cli import main
 
-    out = tmp_path / "flip.onnx"
-    assert main(["seg", "tta", "--model", str(MODEL_PATH), "--out", str(out)]) == 0
+    raw, out = tmp_path / "raw.onnx", tmp_path / "flip.onnx"
+    onnx.save(asymmetric_model(), str(raw))
+    assert main(["seg", "tta", "--model", str(raw), "--out", str(out)]) == 0
     assert "mirror pass folded in" in capsys.readouterr().out
-    seg = Segmenter(out, threads=1)
-    assert (seg.input_height, seg.input_width) == (192, 256) and "flip_tta" in seg.metadata
+    assert "flip_tta" in Segmenter(out, threads=1).metadata
     again = tmp_path / "again.onnx"
     assert main(["seg", "tta", "--model", str(out), "--out", str(again)]) != 0
     err = capsys.readouterr().err
     assert str(out) in err and "already averages" in err
     assert not again.exists() and not list(tmp_path.glob(".again*"))
+
+
+def test_the_shipped_model_averages_the_mirrored_pass() -> None:
+    seg = Segmenter(MODEL_PATH, threads=1)
+    assert "flip_tta" in seg.metadata and "seg tta" in seg.metadata["tta_command"]
