@@ -81,6 +81,53 @@ def central_points(frame: Any, labels: np.ndarray | None, patch: float = 0.4) ->
     return backproject(uu[ok], vv[ok], d[ok], frame.intrinsics)
 
 
+def face_lateral_offset(
+    frame: Any,
+    labels: np.ndarray | None,
+    T_map_cam: np.ndarray,
+    face_center_xy: np.ndarray,
+    normal_xy: np.ndarray,
+    face_width_m: float,
+    plane_tol_m: float = 0.15,
+    min_points: int = 60,
+) -> float | None:
+    """Where the face seen now is centred, along the face (m, map frame), relative to the face
+    centre the map believes in: positive along the tangent (-n_y, n_x). Column pixels of the
+    frame (every other one) whose depth puts them within ``plane_tol_m`` of the believed face
+    plane give the face's extent along it; an end of the face cut by the image's left or right
+    border is placed ``face_width_m`` from the other end. None without enough column pixels on
+    the plane, or with both ends cut."""
+    if labels is None:
+        return None
+    depth = np.asarray(frame.depth_m, dtype=np.float64)
+    h, w = depth.shape
+    vv, uu = np.mgrid[0:h:2, 0:w:2]
+    d = depth[vv, uu]
+    ok = (d > 0) & (labels[vv, uu] == int(Label.COLUMN))
+    if ok.sum() < min_points:
+        return None
+    cam = backproject(uu[ok], vv[ok], d[ok], frame.intrinsics)
+    xy = (cam @ T_map_cam[:3, :3].T + T_map_cam[:3, 3])[:, :2]
+    n = np.asarray(normal_xy, dtype=float)
+    tangent = np.array([-n[1], n[0]])
+    rel = xy - np.asarray(face_center_xy, dtype=float)
+    on_plane = np.abs(rel @ n) <= plane_tol_m
+    if on_plane.sum() < min_points:
+        return None
+    t = rel[on_plane] @ tangent
+    border = (uu[ok][on_plane] <= 2) | (uu[ok][on_plane] >= w - 3)
+    lo, hi = np.percentile(t, [1.0, 99.0])
+    cut_lo = bool(np.any(border & (t <= lo + 0.05)))
+    cut_hi = bool(np.any(border & (t >= hi - 0.05)))
+    if cut_lo and cut_hi:
+        return None
+    if cut_lo:
+        return float(hi - face_width_m / 2.0)
+    if cut_hi:
+        return float(lo + face_width_m / 2.0)
+    return float((lo + hi) / 2.0)
+
+
 def face_distance(frame: Any, labels: np.ndarray | None) -> float:
     """Median depth of the central window (column pixels where there are enough); nan if none."""
     pts = central_points(frame, labels)

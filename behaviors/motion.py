@@ -137,7 +137,16 @@ class AlignToFace(MissionBehaviour):
     the face (median depth of the column pixels in the image centre) is the stand-off within
     ``depth_tol_m`` (at most ``max_depth_adjust_m``; 0 disables it) — this corrects the part of
     a map or SLAM error that lies along the face normal. FAILURE if the robot stands more than
-    ``max_offset_m`` from the goal (navigate again) or after ``timeout_s``."""
+    ``max_offset_m`` from the goal (navigate again) or after ``timeout_s``.
+
+    Then the part along the face: where the face seen in the image is centred (column pixels on
+    the face plane, ``capture.face_lateral_offset``). More than ``lateral_tol_m`` off, the face's
+    goal is shifted by that much along the face (``WorldModel.face_offsets``) and this FAILS, so
+    the tree drives to the shifted goal and aligns again — at most ``max_lateral_corrections``
+    times per face, each at most ``max_lateral_adjust_m`` (0: off). On viaduct_6 every face image
+    more than 25 cm from its true goal was off along the face (0.24-0.37 m; along the normal the
+    depth correction had left under 5 cm): a column box widened by drift copies moves its face
+    centres sideways."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to look at"),
@@ -148,6 +157,9 @@ class AlignToFace(MissionBehaviour):
         "max_w_radps": port(float, 0.5, "turning speed limit"),
         "depth_tol_m": port(float, 0.04, "stand-off error accepted by the depth check"),
         "max_depth_adjust_m": port(float, 0.4, "longest straight correction (0: none)"),
+        "lateral_tol_m": port(float, 0.1, "face-centre offset along the face accepted"),
+        "max_lateral_adjust_m": port(float, 0.5, "largest goal shift along the face (0: none)"),
+        "max_lateral_corrections": port(int, 1, "goal shifts along the face per face"),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -199,7 +211,7 @@ class AlignToFace(MissionBehaviour):
             limit = self.inp("max_depth_adjust_m")
             if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit or limit <= 0:
                 wm.robot.stop()
-                return Status.SUCCESS
+                return Status.FAILURE if self._shift_along_face(target, goal) else Status.SUCCESS
             self._adjusting = True
             v = float(np.clip(0.8 * e, -0.06, 0.06))
             wm.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
@@ -212,6 +224,38 @@ class AlignToFace(MissionBehaviour):
             w = math.copysign(0.08, err)
         wm.robot.drive(0.0, w)
         return Status.RUNNING
+
+    def _shift_along_face(self, target: Target, goal: Any) -> bool:
+        """Measure where the face is centred along it; True when the goal was shifted (see the
+        class docstring)."""
+        from behaviors.capture import face_lateral_offset
+
+        wm = self.wm
+        limit = float(self.inp("max_lateral_adjust_m"))
+        key = target.key()
+        if limit <= 0 or wm.lateral_corrections.get(key, 0) >= int(
+            self.inp("max_lateral_corrections")
+        ):
+            return False
+        if wm.frame is None or wm.frame_tick != wm.tick_index:
+            return False
+        col = wm.column(target.column_id)
+        if col is None:
+            return False
+        size = np.asarray(col.box.size, dtype=float)
+        width = float(size[1] if int(target.face) in (0, 2) else size[0])
+        T_map_cam = wm.pose.T() @ np.asarray(wm.robot.T_base_cam, dtype=float)
+        off = face_lateral_offset(
+            wm.frame, wm.labels, T_map_cam, goal.face_center_xy, goal.normal_xy, width
+        )
+        if off is None or abs(off) <= self.inp("lateral_tol_m"):
+            return False
+        total = float(np.clip(wm.face_offsets.get(key, 0.0) + off, -limit, limit))
+        wm.face_offsets[key] = total
+        wm.lateral_corrections[key] = wm.lateral_corrections.get(key, 0) + 1
+        self.feedback_message = f"face centred {off:+.2f} m along the face: goal shifted"
+        wm.event("align", f"C{target.column_id} f{target.face}: {self.feedback_message}")
+        return True
 
     def terminate(self, new_status: Status) -> None:
         self.stop_robot()

@@ -8,6 +8,7 @@ Nothing here reads ground truth.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -132,6 +133,10 @@ class WorldModel:
     """The face SelectTarget chose last (RecoverTracking counts its losses against it)."""
     tracking_losses: dict[tuple[int, int], int] = field(default_factory=dict)
     """Tracking losses per face (column id, face) while it was the current target."""
+    face_offsets: dict[tuple[int, int], float] = field(default_factory=dict)
+    """Shift of a face's goal (and face centre) along the face, metres along the tangent
+    (-n_y, n_x), measured by AlignToFace from the image."""
+    lateral_corrections: dict[tuple[int, int], int] = field(default_factory=dict)
     visited_columns: list[int] = field(default_factory=list)
     timeline: list[TimelineEvent] = field(default_factory=list)
     nav_failures: int = 0
@@ -191,6 +196,9 @@ class WorldModel:
         """The current face goal of ``target`` (follows the box as the map updates it)."""
         for g in self.face_goals(target.column_id, standoff_m):
             if int(g.face) == int(target.face):
+                shift = self.face_offsets.get(target.key(), 0.0)
+                if shift:
+                    g = _shifted_along_face(g, shift)
                 return g
         return None
 
@@ -292,6 +300,17 @@ def mission_now() -> float:
 
 
 # --- small pose helpers (pure functions) --------------------------------------------------------
+def _shifted_along_face(goal: Any, shift_m: float) -> Any:
+    """``goal`` (a FaceGoal-like dataclass) and its face centre moved ``shift_m`` along the face
+    (tangent (-n_y, n_x))."""
+    n = np.asarray(goal.normal_xy, dtype=float)
+    d = shift_m * np.array([-n[1], n[0]])
+    c = np.asarray(goal.face_center_xy, dtype=float) + d
+    return dataclasses.replace(
+        goal, x=float(goal.x + d[0]), y=float(goal.y + d[1]), face_center_xy=c
+    )
+
+
 def wrap_angle(a_rad: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return (a_rad + math.pi) % (2.0 * math.pi) - math.pi

@@ -134,3 +134,59 @@ def test_capture_gives_up_when_no_frame_arrives() -> None:
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
     n = tick_until(tree, status_is(cap, Status.FAILURE), max_ticks=50)
     assert n == 21 and "no usable frame" in cap.feedback_message  # t = 2.0 s (+ round-off)
+
+
+def _face_view(shift_m: float, robot_y: float = 0.0):
+    """A 1 m face (normal +x, believed centre (0.5, 0)) whose real centre is ``shift_m`` along
+    +y, seen from 1 m in front by the TurtleBot3 camera; the background has no depth."""
+    from perception.camera import CameraIntrinsics, RgbdFrame
+    from perception.labels import Label
+    from robots.port import Pose2D
+    from robots.spec import TurtleBot3Spec
+
+    K = CameraIntrinsics.from_hfov(160, 120, np.deg2rad(69.0))
+    T_map_cam = Pose2D(1.5, robot_y, np.pi).T() @ TurtleBot3Spec.burger().camera.T_base_cam()
+    vv, uu = np.mgrid[0 : K.height, 0 : K.width]
+    rays = np.stack([(uu - K.cx) / K.fx, (vv - K.cy) / K.fy, np.ones_like(uu, float)], -1)
+    d = rays @ T_map_cam[:3, :3].T
+    o = T_map_cam[:3, 3]
+    t = (0.5 - o[0]) / d[..., 0]
+    p = o + t[..., None] * d
+    on = (t > 0) & (np.abs(p[..., 1] - shift_m) <= 0.5) & (p[..., 2] >= 0) & (p[..., 2] <= 3)
+    depth = np.where(on, t, 0.0).astype(np.float32)
+    labels = np.where(on, int(Label.COLUMN), int(Label.NONBRIDGE)).astype(np.uint8)
+    rgb = np.zeros((K.height, K.width, 3), np.uint8)
+    return RgbdFrame(0.0, rgb, depth, K), labels, T_map_cam
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.12, -0.15, 0.3, -0.3])
+def test_face_lateral_offset_finds_where_the_face_is_centred(shift: float) -> None:
+    from behaviors.capture import face_lateral_offset
+
+    frame, labels, T = _face_view(shift)
+    off = face_lateral_offset(frame, labels, T, np.array([0.5, 0.0]), np.array([1.0, 0.0]), 1.0)
+    # +-0.3 m: one end leaves the 69-degree view at 1 m and is placed from the other end
+    assert off == pytest.approx(shift, abs=0.03)
+
+
+def test_face_lateral_offset_needs_column_pixels_on_the_face_plane() -> None:
+    from behaviors.capture import face_lateral_offset
+
+    frame, labels, T = _face_view(0.1)
+    c, n = np.array([0.5, 0.0]), np.array([1.0, 0.0])
+    assert face_lateral_offset(frame, None, T, c, n, 1.0) is None
+    assert face_lateral_offset(frame, np.zeros_like(labels), T, c, n, 1.0) is None
+    assert face_lateral_offset(frame, labels, T, c + [0.5, 0.0], n, 1.0) is None  # plane 0.5 m off
+
+
+def test_a_face_offset_shifts_goal_and_face_centre_along_the_face() -> None:
+    from behaviors.testing import FakeColumn, make_world
+    from behaviors.world_model import Target
+
+    wm = make_world(columns=[FakeColumn(1, (0.0, 0.0))])
+    g0 = wm.goal_for(Target(1, 0))
+    wm.face_offsets[(1, 0)] = 0.2
+    g1 = wm.goal_for(Target(1, 0))
+    assert (g1.x - g0.x, g1.y - g0.y) == pytest.approx((0.0, 0.2))
+    np.testing.assert_allclose(g1.face_center_xy - g0.face_center_xy, [0.0, 0.2])
+    assert wm.goal_for(Target(1, 1)).x == pytest.approx(0.0)  # other faces keep theirs
