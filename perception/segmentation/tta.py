@@ -62,7 +62,7 @@ def fold_flip(model: Any, logits_name: str = "logits") -> Any:
         return t if (t == "" or t in initialisers) else PREFIX + t
 
     big = np.iinfo(np.int64).max
-    consts = {
+    consts: dict[str, np.ndarray] = {
         "flip_starts": np.array([-1], np.int64),
         "flip_ends": np.array([-big], np.int64),
         "flip_axes": np.array([3], np.int64),
