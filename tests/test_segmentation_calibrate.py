@@ -93,13 +93,15 @@ def test_calibrate_picks_the_hand_computed_offset() -> None:
     assert not capped.constraint_met and capped.offsets[Label.COLUMN] == pytest.approx(0.0)
 
 
-def tiny_model(h: int = 4, w: int = 5, seed: int = 0) -> Any:
-    """rgb (1,3,h,w) -> 1x1 conv -> logits (1,9,h,w); labels = argmax over ids 1.. + 1, uint8,
-    the shipped model's output layout."""
+def tiny_model(h: int = 4, w: int = 5, seed: int = 0, kernel: int = 1, relu: bool = False) -> Any:
+    """rgb (1,3,h,w) -> kernel x kernel conv (-> relu) -> logits (1,9,h,w); labels = argmax over
+    ids 1.. + 1, uint8, the shipped model's output layout. A 3x3 kernel is not mirror-symmetric."""
     from onnx import TensorProto, helper, numpy_helper
 
     rng = np.random.default_rng(seed)
-    weight = numpy_helper.from_array(rng.normal(0, 0.02, (9, 3, 1, 1)).astype(np.float32), "W")
+    weight = numpy_helper.from_array(
+        rng.normal(0, 0.02, (9, 3, kernel, kernel)).astype(np.float32), "W"
+    )
     bias = numpy_helper.from_array(rng.normal(0, 1, 9).astype(np.float32), "B")
     consts = [
         numpy_helper.from_array(np.array([v], np.int64), n)
@@ -107,7 +109,10 @@ def tiny_model(h: int = 4, w: int = 5, seed: int = 0) -> Any:
     ]
     one = numpy_helper.from_array(np.array(1, np.int64), "one")
     nodes = [
-        helper.make_node("Conv", ["rgb", "W", "B"], ["logits"]),
+        helper.make_node(
+            "Conv", ["rgb", "W", "B"], ["feat" if relu else "logits"], pads=[kernel // 2] * 4
+        ),
+        *([helper.make_node("Relu", ["feat"], ["logits"])] if relu else []),
         helper.make_node("Slice", ["logits", "start", "end", "axis"], ["sliced"]),
         helper.make_node("ArgMax", ["sliced"], ["amax"], axis=1, keepdims=0),
         helper.make_node("Add", ["amax", "one"], ["ids"]),

@@ -14,38 +14,12 @@ from perception.segmentation.tta import flip_reference, fold_flip
 
 onnx = pytest.importorskip("onnx")
 
+from test_segmentation_calibrate import tiny_model  # noqa: E402
 
-def asymmetric_model(h: int = 6, w: int = 8) -> Any:
-    """rgb (1,3,h,w) -> 3x3 conv (random, not mirror-symmetric) -> logits (1,9,h,w) -> labels."""
-    from onnx import TensorProto, helper, numpy_helper
 
-    rng = np.random.default_rng(3)
-    weight = numpy_helper.from_array(rng.normal(0, 0.05, (9, 3, 3, 3)).astype(np.float32), "W")
-    bias = numpy_helper.from_array(rng.normal(0, 1, 9).astype(np.float32), "B")
-    consts = [
-        numpy_helper.from_array(np.array([v], np.int64), n)
-        for n, v in (("start", 1), ("end", 9), ("axis", 1))
-    ]
-    one = numpy_helper.from_array(np.array(1, np.int64), "one")
-    nodes = [
-        helper.make_node("Conv", ["rgb", "W", "B"], ["feat"], pads=[1, 1, 1, 1]),
-        helper.make_node("Relu", ["feat"], ["logits"]),
-        helper.make_node("Slice", ["logits", "start", "end", "axis"], ["sliced"]),
-        helper.make_node("ArgMax", ["sliced"], ["amax"], axis=1, keepdims=0),
-        helper.make_node("Add", ["amax", "one"], ["ids"]),
-        helper.make_node("Cast", ["ids"], ["labels"], to=TensorProto.UINT8),
-    ]
-    graph = helper.make_graph(
-        nodes,
-        "asym",
-        [helper.make_tensor_value_info("rgb", TensorProto.FLOAT, [1, 3, h, w])],
-        [
-            helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, 9, h, w]),
-            helper.make_tensor_value_info("labels", TensorProto.UINT8, [1, h, w]),
-        ],
-        [weight, bias, *consts, one],
-    )
-    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+def asymmetric_model() -> Any:
+    """A 3x3 conv + relu model (two nodes up to logits; not mirror-symmetric)."""
+    return tiny_model(h=6, w=8, seed=3, kernel=3, relu=True)
 
 
 def test_folded_logits_are_the_mean_of_the_two_passes(tmp_path: Path) -> None:
