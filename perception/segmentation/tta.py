@@ -82,9 +82,7 @@ def fold_flip(model: Any, logits_name: str = "logits") -> Any:
         dup.output[:] = [renamed(t) for t in node.output]
         copies.append(dup)
     direct = f"{logits_name}_direct"
-    producer = nodes[-1] if logits_name in graph.node[nodes[-1]].output else None
-    if producer is None:
-        producer = next(i for i in nodes if logits_name in graph.node[i].output)
+    producer = next(i for i in nodes if logits_name in graph.node[i].output)
     out = graph.node[producer].output
     out[list(out).index(logits_name)] = direct
     tail = [
