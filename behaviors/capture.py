@@ -90,13 +90,18 @@ def face_lateral_offset(
     face_width_m: float,
     plane_tol_m: float = 0.15,
     min_points: int = 60,
+    gap_m: float = 0.1,
 ) -> float | None:
     """Where the face seen now is centred, along the face (m, map frame), relative to the face
     centre the map believes in: positive along the tangent (-n_y, n_x). Column pixels of the
     frame (every other one) whose depth puts them within ``plane_tol_m`` of the believed face
-    plane give the face's extent along it; an end of the face cut by the image's left or right
-    border is placed ``face_width_m`` from the other end. None without enough column pixels on
-    the plane, or with both ends cut."""
+    plane give the face's extent along it: the contiguous run of them (gaps up to ``gap_m``)
+    around the believed centre, so that stray column labels elsewhere on the plane's line (the
+    floor at the face's foot) do not stretch it. An end of the face cut by the image's left or
+    right border is placed ``face_width_m`` from the other end, or further when the visible
+    part is already wider (the map's width is then an underestimate). None without enough
+    column pixels on the plane, with both ends cut, or when the run seen is under half the
+    width with both ends in view (not this face)."""
     if labels is None:
         return None
     depth = np.asarray(frame.depth_m, dtype=np.float64)
@@ -115,17 +120,40 @@ def face_lateral_offset(
     if on_plane.sum() < min_points:
         return None
     t = rel[on_plane] @ tangent
-    border = (uu[ok][on_plane] <= 2) | (uu[ok][on_plane] >= w - 3)
+    run = _run_around(t, 0.0, gap_m)
+    t, u = t[run], uu[ok][on_plane][run]
+    if t.size < min_points:
+        return None
+    border = (u <= 2) | (u >= w - 3)
     lo, hi = np.percentile(t, [1.0, 99.0])
     cut_lo = bool(np.any(border & (t <= lo + 0.05)))
     cut_hi = bool(np.any(border & (t >= hi - 0.05)))
+    width = max(float(face_width_m), float(hi - lo))
     if cut_lo and cut_hi:
         return None
     if cut_lo:
-        return float(hi - face_width_m / 2.0)
+        return float(hi - width / 2.0)
     if cut_hi:
-        return float(lo + face_width_m / 2.0)
+        return float(lo + width / 2.0)
+    if hi - lo < 0.5 * face_width_m:
+        return None
     return float((lo + hi) / 2.0)
+
+
+def _run_around(t: np.ndarray, t0: float, gap_m: float, bin_m: float = 0.02) -> np.ndarray:
+    """(N,) bool: the values of ``t`` in its contiguous run (no empty stretch longer than
+    ``gap_m``) that contains ``t0`` — or, when no run does, the most populated run."""
+    order = np.sort(t)
+    breaks = np.nonzero(np.diff(order) > max(gap_m, bin_m))[0]
+    starts = np.concatenate([[order[0]], order[breaks + 1]])
+    ends = np.concatenate([order[breaks], [order[-1]]])
+    inside = np.nonzero((starts <= t0) & (ends >= t0))[0]
+    if inside.size:
+        k = int(inside[0])
+    else:
+        counts = [int(np.sum((t >= a) & (t <= b))) for a, b in zip(starts, ends)]
+        k = int(np.argmax(counts))
+    return (t >= starts[k]) & (t <= ends[k])
 
 
 def face_distance(frame: Any, labels: np.ndarray | None) -> float:
@@ -174,7 +202,9 @@ def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
 class CaptureImages(MissionBehaviour):
     """Take ``count`` images of the face of ``target`` with the robot standing still; each must
     pass the quality checks (``retakes`` tries per image). Stores every accepted image through
-    the world model's capture sink and marks the face done on SUCCESS."""
+    the world model's capture sink and marks the face done on SUCCESS. When it gives up on a
+    face whose goal AlignToFace had shifted along it, the shift is undone: images that fail
+    where a measurement sent the robot say the measurement was wrong."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face being photographed"),
@@ -231,6 +261,10 @@ class CaptureImages(MissionBehaviour):
             self.feedback_message = f"retake ({', '.join(failed)})"
             if self._failed > self.inp("max_retakes"):
                 wm.event("capture", f"C{target.column_id} f{target.face}: failed {failed}")
+                if wm.face_offsets.pop(target.key(), None) is not None:
+                    # images fail where a measured shift along the face sent the robot: the
+                    # measurement was wrong (twice on skewed_6: 0.75 m on a 0.8 m face)
+                    wm.event("align", f"C{target.column_id} f{target.face}: goal shift undone")
                 return Status.FAILURE
             return Status.RUNNING
         goal = wm.goal_for(target, self._limits().expected_distance_m + wm.robot.T_base_cam[0, 3])

@@ -146,7 +146,14 @@ class AlignToFace(MissionBehaviour):
     times per face, each at most ``max_lateral_adjust_m`` (0: off). On viaduct_6 every face image
     more than 25 cm from its true goal was off along the face (0.24-0.37 m; along the normal the
     depth correction had left under 5 cm): a column box widened by drift copies moves its face
-    centres sideways."""
+    centres sideways.
+
+    Last, the map must have settled: SUCCESS only once the boxes of the target and of every
+    column near it have not changed for ``settle_s`` (counted from the start of the alignment,
+    so the view of the face has reached the map) and the box's extent along the face is a
+    measurement, not the square assumption — or after ``max_settle_s`` of waiting. On skewed_6
+    a 1.6 m face was photographed 0.9 s before the map, digesting that very view, doubled the
+    box's width and moved the goal 0.4 m along the face."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to look at"),
@@ -160,6 +167,8 @@ class AlignToFace(MissionBehaviour):
         "lateral_tol_m": port(float, 0.1, "face-centre offset along the face accepted"),
         "max_lateral_adjust_m": port(float, 0.5, "largest goal shift along the face (0: none)"),
         "max_lateral_corrections": port(int, 1, "goal shifts along the face per face"),
+        "settle_s": port(float, 2.0, "the map must be unchanged this long (0: no wait)"),
+        "max_settle_s": port(float, 6.0, "longest wait for the map to settle"),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -170,6 +179,9 @@ class AlignToFace(MissionBehaviour):
         self._moved = 0.0
         self._last_odom = wm.robot.get_odometry().pose
         self._depth_err: float | None = None
+        self._map_sig: tuple | None = None
+        self._map_changed_t = self._t0
+        self._settle_t0: float | None = None
 
     def _standoff_error(self) -> float | None:
         """Measured minus wanted camera-to-face distance on the newest frame (None: no depth)."""
@@ -189,6 +201,7 @@ class AlignToFace(MissionBehaviour):
         if goal is None:
             wm.robot.stop()
             return Status.FAILURE
+        self._watch_map(target)
         odom = wm.robot.get_odometry().pose
         self._moved += math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
         self._last_odom = odom
@@ -211,7 +224,9 @@ class AlignToFace(MissionBehaviour):
             limit = self.inp("max_depth_adjust_m")
             if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit or limit <= 0:
                 wm.robot.stop()
-                return Status.FAILURE if self._shift_along_face(target, goal) else Status.SUCCESS
+                if self._shift_along_face(target, goal):
+                    return Status.FAILURE
+                return Status.SUCCESS if self._map_settled(target) else Status.RUNNING
             self._adjusting = True
             v = float(np.clip(0.8 * e, -0.06, 0.06))
             wm.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
@@ -224,6 +239,49 @@ class AlignToFace(MissionBehaviour):
             w = math.copysign(0.08, err)
         wm.robot.drive(0.0, w)
         return Status.RUNNING
+
+    def _map_settled(self, target: Target) -> bool:
+        """Whether the boxes near the target have stopped changing (see the class docstring)."""
+        wm = self.wm
+        now = wm.now()
+        if self._settle_t0 is None:
+            self._settle_t0 = now
+        if now - self._settle_t0 >= self.inp("max_settle_s"):
+            return True
+        col = wm.column(target.column_id)
+        if col is None:
+            return True
+        observed = getattr(col.box, "observed", (True, True))
+        along_face_observed = bool(observed[1] if int(target.face) % 2 == 0 else observed[0])
+        return along_face_observed and now - self._map_changed_t >= self.inp("settle_s")
+
+    def _watch_map(self, target: Target) -> None:
+        """Note when a box near the target last changed (target, satellites, new columns)."""
+        wm = self.wm
+        col = wm.column(target.column_id)
+        if col is None:
+            return
+        c0 = np.asarray(col.box.center_xy, dtype=float)
+        reach = float(np.hypot(*np.asarray(col.box.size, dtype=float))) / 2.0 + 1.0
+        sig = tuple(
+            (
+                int(c.id),
+                *np.round(np.asarray(c.box.center_xy, dtype=float), 3),
+                *np.round(np.asarray(c.box.size, dtype=float), 3),
+                round(float(c.box.yaw_rad), 3),
+            )
+            for c in wm.mapper.columns()
+            if float(np.hypot(*(np.asarray(c.box.center_xy, dtype=float) - c0))) <= reach
+        )
+        if sig != self._map_sig:
+            if self._map_sig is not None:
+                self._map_changed_t = wm.now()
+                if self._settle_t0 is not None:  # the goal may have moved: align afresh
+                    self._adjusting = False
+                    self._moved = 0.0
+                    self._settle_t0 = None
+                    self._depth_err = None
+            self._map_sig = sig
 
     def _shift_along_face(self, target: Target, goal: Any) -> bool:
         """Measure where the face is centred along it; True when the goal was shifted (see the

@@ -140,6 +140,8 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         if changed:
             wm.map_version += 1
             _map_events(wm, len(wm.mapper.columns()) > n_before)
+            if not corrected:  # a loop closure moved the map away from the stored capture poses
+                wm.reopen_stale_faces()
     if wm.on_frame is not None:
         wm.on_frame(wm)
     if (

@@ -181,6 +181,7 @@ class FakeBox:
     yaw_rad: float = 0.0
     z_min: float = 0.0
     z_max: float = 4.0
+    observed: tuple[bool, bool] = (True, True)
 
 
 @dataclass
@@ -196,6 +197,8 @@ class FakeColumn:
     found_after_tick: int = 0
     invalid_faces: frozenset[int] = frozenset()
     faces_done: set[int] = field(default_factory=set)
+    observed: tuple[bool, bool] = (True, True)
+    """Which extents are measured (False: filled square, as ``mapping.boxes.Box.observed``)."""
 
     @property
     def box(self) -> FakeBox:
@@ -203,6 +206,7 @@ class FakeColumn:
             np.asarray(self.center_xy, dtype=float),
             np.asarray(self.size, dtype=float),
             self.yaw_rad,
+            observed=self.observed,
         )
 
 
@@ -260,6 +264,13 @@ class FakeMapper:
                 c.faces_done.add(int(face))
                 return
         raise KeyError(f"no column {column_id} in the map")  # as mapping.ColumnMapper does
+
+    def unmark_face_done(self, column_id: int, face: int) -> None:
+        for c in self._columns:
+            if c.id == column_id:
+                c.faces_done.discard(int(face))
+                return
+        raise KeyError(f"no column {column_id} in the map")
 
     def face_goals(self, column_id: int, standoff_m: float, occupied: Any = None) -> list[FaceGoal]:
         for c in self._columns:

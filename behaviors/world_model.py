@@ -54,6 +54,13 @@ class MissionParams:
     tracking guard recovers and the face's subtree resumes, and a goal facing a bare surface from
     too close (a drift copy of a column once sent the robot 0.17 m from a real face) loses
     tracking again at once; without a limit the mission spent its last 200 s in that loop."""
+    reopen_width_change_m: float = 0.15
+    """A face photographed while the map had its width wrong (changed by more than this since
+    the capture) is opened again when its goal has moved ``reopen_shift_m`` from where the images
+    were taken: on skewed_6 the 1.6 m faces of 0.8 x 1.6 m columns were first photographed from a
+    box filled square (0.8 m) from one face, 0.28-0.45 m off along the face. 0 turns it off."""
+    reopen_shift_m: float = 0.2
+    max_reopens_per_face: int = 1
     workspace_margin_m: float = 3.0
     """Once columns are known, the navigation grid stops this far beyond their boxes (widened
     to hold the goal with 1 m and the robot with 0.3 m to spare): a drifting map cannot lead the robot away from the bridge
@@ -137,6 +144,10 @@ class WorldModel:
     """Shift of a face's goal (and face centre) along the face, metres along the tangent
     (-n_y, n_x), measured by AlignToFace from the image."""
     lateral_corrections: dict[tuple[int, int], int] = field(default_factory=dict)
+    captured_at: dict[tuple[int, int], tuple[float, float, float]] = field(default_factory=dict)
+    """(x, y, face width) of each done face when it was marked done: the map-frame pose the
+    images were taken from and the box's extent along the face then (``reopen_stale_faces``)."""
+    reopens: dict[tuple[int, int], int] = field(default_factory=dict)
     visited_columns: list[int] = field(default_factory=list)
     timeline: list[TimelineEvent] = field(default_factory=list)
     nav_failures: int = 0
@@ -224,8 +235,49 @@ class WorldModel:
         """Record the face as captured; the map keeps it too while the column is still there
         (a column merged away or dropped while its face was being photographed has no entry)."""
         self.faces_done.add(target.key())
-        if self.column(target.column_id) is not None:
+        col = self.column(target.column_id)
+        if col is not None:
             self.mapper.mark_face_done(int(target.column_id), int(target.face))
+            width = face_width(col.box, int(target.face))
+            self.captured_at[target.key()] = (float(self.pose.x), float(self.pose.y), width)
+
+    def reopen_stale_faces(self) -> list[Target]:
+        """Open again the done faces whose column's width along the face has changed by more
+        than ``params.reopen_width_change_m`` since their capture and whose goal now lies more
+        than ``params.reopen_shift_m`` from where the images were taken (at most
+        ``params.max_reopens_per_face`` times each). A width change is a change of the box's
+        shape, so a loop closure that moves the whole map (and the capture poses with it, not
+        stored) reopens nothing. Returns the reopened faces."""
+        p = self.params
+        if p.reopen_width_change_m <= 0:
+            return []
+        out = []
+        for key, (x, y, width_then) in list(self.captured_at.items()):
+            if self.reopens.get(key, 0) >= p.max_reopens_per_face:
+                continue
+            col = self.column(key[0])
+            if col is None:
+                continue
+            width_now = face_width(col.box, key[1])
+            if abs(width_now - width_then) <= p.reopen_width_change_m:
+                continue
+            target = Target(*key)
+            self.face_offsets.pop(key, None)  # measured against the old box
+            self.lateral_corrections.pop(key, None)
+            goal = self.goal_for(target)
+            if goal is None or math.hypot(goal.x - x, goal.y - y) <= p.reopen_shift_m:
+                continue
+            self.reopens[key] = self.reopens.get(key, 0) + 1
+            self.faces_done.discard(key)
+            del self.captured_at[key]
+            self.mapper.unmark_face_done(key[0], key[1])
+            self.event(
+                "reopen",
+                f"C{key[0]} f{key[1]}: face width {width_then:.2f} -> {width_now:.2f} m, goal "
+                f"{math.hypot(goal.x - x, goal.y - y):.2f} m from the images: face opened again",
+            )
+            out.append(target)
+        return out
 
     def note_observed(self, point_ids: np.ndarray, t: float) -> None:
         """Record that the map points ``point_ids`` were observed at mission time ``t``."""
@@ -309,6 +361,13 @@ def _shifted_along_face(goal: Any, shift_m: float) -> Any:
     return dataclasses.replace(
         goal, x=float(goal.x + d[0]), y=float(goal.y + d[1]), face_center_xy=c
     )
+
+
+def face_width(box: Any, face: int) -> float:
+    """Extent of ``box`` along its face ``face`` (faces 0, 2 span the extent across the yaw
+    direction, faces 1, 3 the one along it)."""
+    size = np.asarray(box.size, dtype=float)
+    return float(size[1] if int(face) % 2 == 0 else size[0])
 
 
 def wrap_angle(a_rad: float) -> float:

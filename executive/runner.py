@@ -341,8 +341,12 @@ def _resume_faces(
                 key = (int(col.id), int(g.face))
                 if key in wm.faces_done:
                     continue
-                if any(np.hypot(*(np.array([g.x, g.y]) - q)) < tol_m for q in goals):
+                near = [q for q in goals if np.hypot(*(np.array([g.x, g.y]) - q)) < tol_m]
+                if near:
                     wm.mark_done(Target(*key))
+                    if key in wm.captured_at:  # taken from the earlier run's goal, not from here
+                        width = wm.captured_at[key][2]
+                        wm.captured_at[key] = (float(near[0][0]), float(near[0][1]), width)
 
     return apply
 
@@ -563,6 +567,7 @@ def _finish(
         summary["faces_captured"] = len(wm.faces_done)
         summary["faces_skipped"] = [list(k) for k in sorted(wm.faces_skipped)]
         summary["faces_done"] = [list(k) for k in sorted(wm.faces_done)]
+        summary["faces_reopened"] = [list(k) for k in sorted(wm.reopens)]
         summary["faces_with_images"] = [list(k) for k in faces]
         summary["nav_failures"] = wm.nav_failures
         summary["perception_errors"] = int(wm.stats.get("perception_errors", 0))

@@ -188,6 +188,9 @@ class ColumnMapper:
     def mark_face_done(self, column_id: int, face: int) -> None:
         self.map.mark_face_done(column_id, face)
 
+    def unmark_face_done(self, column_id: int, face: int) -> None:
+        self.map.unmark_face_done(column_id, face)
+
     def face_goals(
         self,
         column_id: int,

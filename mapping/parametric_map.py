@@ -262,6 +262,11 @@ class ParametricMap:
         e = self.get(column_id)
         self._entries[column_id] = replace(e, faces_done=e.faces_done | {face})
 
+    def unmark_face_done(self, column_id: int, face: int) -> None:
+        """Open a done face again (its images were taken from a goal the map has moved since)."""
+        e = self.get(column_id)
+        self._entries[column_id] = replace(e, faces_done=e.faces_done - {face})
+
     def to_json(self) -> dict:
         """The ``map.json`` contract: map frame, metres, radians."""
         return {

@@ -126,6 +126,18 @@ def test_capture_fails_after_max_retakes_so_the_tree_can_realign() -> None:
     assert caps == [] and "view_angle" in cap.feedback_message and (1, 2) not in wm.faces_done
 
 
+def test_a_capture_that_fails_after_a_shift_along_the_face_undoes_the_shift() -> None:
+    wm, caps = _capture_world([plane_frame(0.96, math.radians(40))])
+    wm.face_offsets[(1, 2)] = -0.5  # AlignToFace measured the face centred 0.5 m aside
+    wm.lateral_corrections[(1, 2)] = 1
+    cap = build(CaptureImages, target="{target}", max_retakes=2)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+    tick_until(tree, status_is(cap, Status.FAILURE), max_ticks=30)
+    assert (1, 2) not in wm.face_offsets and wm.lateral_corrections[(1, 2)] == 1  # not again
+    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.0)
+    assert wm.timeline[-1].text == "C1 f2: goal shift undone"
+
+
 def test_capture_gives_up_when_no_frame_arrives() -> None:
     robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=lambda r: None)  # camera blackout
     make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
@@ -136,9 +148,9 @@ def test_capture_gives_up_when_no_frame_arrives() -> None:
     assert n == 21 and "no usable frame" in cap.feedback_message  # t = 2.0 s (+ round-off)
 
 
-def _face_view(shift_m: float, robot_y: float = 0.0):
-    """A 1 m face (normal +x, believed centre (0.5, 0)) whose real centre is ``shift_m`` along
-    +y, seen from 1 m in front by the TurtleBot3 camera; the background has no depth."""
+def _face_view(shift_m: float, robot_y: float = 0.0, width_m: float = 1.0):
+    """A ``width_m`` face (normal +x, believed centre (0.5, 0)) whose real centre is ``shift_m``
+    along +y, seen from 1 m in front by the TurtleBot3 camera; the background has no depth."""
     from perception.camera import CameraIntrinsics, RgbdFrame
     from perception.labels import Label
     from robots.port import Pose2D
@@ -152,7 +164,9 @@ def _face_view(shift_m: float, robot_y: float = 0.0):
     o = T_map_cam[:3, 3]
     t = (0.5 - o[0]) / d[..., 0]
     p = o + t[..., None] * d
-    on = (t > 0) & (np.abs(p[..., 1] - shift_m) <= 0.5) & (p[..., 2] >= 0) & (p[..., 2] <= 3)
+    on = (
+        (t > 0) & (np.abs(p[..., 1] - shift_m) <= width_m / 2) & (p[..., 2] >= 0) & (p[..., 2] <= 3)
+    )
     depth = np.where(on, t, 0.0).astype(np.float32)
     labels = np.where(on, int(Label.COLUMN), int(Label.NONBRIDGE)).astype(np.uint8)
     rgb = np.zeros((K.height, K.width, 3), np.uint8)
@@ -167,6 +181,37 @@ def test_face_lateral_offset_finds_where_the_face_is_centred(shift: float) -> No
     off = face_lateral_offset(frame, labels, T, np.array([0.5, 0.0]), np.array([1.0, 0.0]), 1.0)
     # +-0.3 m: one end leaves the 69-degree view at 1 m and is placed from the other end
     assert off == pytest.approx(shift, abs=0.03)
+
+
+def test_face_lateral_offset_ignores_stray_column_labels_on_the_plane() -> None:
+    from behaviors.capture import face_lateral_offset
+    from perception.labels import Label
+
+    frame, labels, T = _face_view(0.0, width_m=0.6)
+    # a patch 0.15 m beside the face, on its plane (a mislabelled strip of floor at its foot)
+    # lies beyond a gap: the face is still centred
+    depth = np.array(frame.depth_m)
+    h, w = labels.shape
+    left = int(w * 0.05)
+    depth[h - 12 :, :left] = depth[h - 12 :, int(w * 0.3)][:, None]
+    labels = labels.copy()
+    labels[h - 12 :, :left] = int(Label.COLUMN)
+    frame = type(frame)(frame.t, frame.rgb, depth.astype(np.float32), frame.intrinsics)
+    c, n = np.array([0.5, 0.0]), np.array([1.0, 0.0])
+    assert face_lateral_offset(frame, labels, T, c, n, 0.6) == pytest.approx(0.0, abs=0.03)
+
+
+def test_face_lateral_offset_trusts_the_view_over_a_too_narrow_map_width() -> None:
+    from behaviors.capture import face_lateral_offset
+
+    # a 1.6 m face the map thinks 0.8 m wide (one face seen, the other extent filled square),
+    # its believed centre 0.3 m off: the left end (-0.5) is seen, the right one is cut at +0.69
+    frame, labels, T = _face_view(0.3, width_m=1.6)
+    c, n = np.array([0.5, 0.0]), np.array([1.0, 0.0])
+    off = face_lateral_offset(frame, labels, T, c, n, 0.8)
+    # the visible part is wider than 0.8 m: centred on it (+0.1, towards the truth), not 0.4 m
+    # from the left end (-0.1: the wrong way)
+    assert off == pytest.approx(0.095, abs=0.03)
 
 
 def test_face_lateral_offset_needs_column_pixels_on_the_face_plane() -> None:

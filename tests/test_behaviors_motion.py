@@ -90,6 +90,62 @@ def test_align_to_face_turns_to_the_face_centre() -> None:
     assert abs(wm.robot.true_pose.yaw - desired) <= 0.04 + 1e-6
 
 
+def _align_done_at(wm, al, on_tick=None, max_ticks: int = 200) -> float:
+    """Mission time at which ``al`` succeeds (ticking with Perceive; ``on_tick(t)`` each tick)."""
+    tree = _with_perceive(al)
+
+    def done() -> bool:
+        if on_tick is not None:
+            on_tick(wm.now())
+        return al.status in (Status.SUCCESS, Status.FAILURE)
+
+    tick_until(tree, done, max_ticks=max_ticks)
+    assert al.status == Status.SUCCESS
+    return wm.now()
+
+
+def test_align_waits_until_the_map_near_the_face_has_settled() -> None:
+    # at the goal of face 2 already, looking at it: only the map can hold the capture back
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+    quiet = _align_done_at(wm, build(AlignToFace, target="{target}", settle_s=1.0)) - t0
+    assert 1.0 <= quiet <= 1.3  # the view of the face has had a second to reach the map
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+
+    def satellite_merged(t: float) -> None:  # 0.8 s in, the box grows 10 cm along the face
+        if t - t0 >= 0.8:
+            wm.mapper._columns[0].size = (1.0, 1.1)
+
+    t = _align_done_at(wm, build(AlignToFace, target="{target}", settle_s=1.0), satellite_merged)
+    assert 1.8 <= t - t0 <= 2.2  # a second after the change
+
+
+def test_align_waits_for_a_measured_face_width_but_not_forever() -> None:
+    # the width along face 2 (extent across the yaw, index 1) is the square assumption
+    col = FakeColumn(1, (3.0, 0.0), observed=(True, False))
+    wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+
+    def measured(t: float) -> None:
+        if t - t0 >= 2.5:
+            col.observed = (True, True)
+
+    al = build(AlignToFace, target="{target}", settle_s=1.0, max_settle_s=10.0)
+    assert 2.5 <= _align_done_at(wm, al, measured) - t0 <= 2.8
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0), observed=(True, False))], pose=Pose2D(1.5, 0.0, 0.0)
+    )
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+    al = build(AlignToFace, target="{target}", settle_s=1.0, max_settle_s=3.0)
+    assert 3.0 <= _align_done_at(wm, al) - t0 <= 3.3
+
+
 def test_align_to_face_fails_far_from_the_goal() -> None:
     make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(0.0, 0.0, 0.0))
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))

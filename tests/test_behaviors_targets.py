@@ -183,3 +183,39 @@ def test_a_face_captured_while_its_column_left_the_map_still_counts_as_done() ->
     wm.mapper._columns = []  # merged away while the robot was photographing face 2
     wm.mark_done(Target(1, 2))
     assert (1, 2) in wm.faces_done and wm.face_finished(1, 2)
+
+
+def test_a_face_photographed_from_a_wrong_width_is_opened_again_once() -> None:
+    # face 2 (-x) of a 1 m column photographed from its goal (1.5, 0) while the map thought the
+    # column 1 m wide along that face; then the map measures 2 m and the centre moves 0.5 m
+    col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0))
+    wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
+    wm.pose = wm.robot.true_pose  # what Perceive would have set
+    t = Target(1, 2)
+    wm.mark_done(t)
+    assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
+    col.size, col.center_xy = (1.0, 2.0), (3.0, 0.5)
+    assert wm.reopen_stale_faces() == [t]
+    assert not wm.face_finished(1, 2) and 2 not in col.faces_done
+    assert [g.face for g in wm.open_faces(1)] == [0, 1, 2, 3]
+    assert "face width 1.00 -> 2.00 m, goal 0.50 m from the images" in wm.timeline[-1].text
+    # photographed again at the new goal; a further change does not open it a second time
+    wm.robot.true_pose = Pose2D(1.5, 0.5, 0.0)
+    wm.pose = wm.robot.true_pose
+    wm.mark_done(t)
+    col.size, col.center_xy = (1.0, 1.0), (3.0, 0.0)
+    assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
+
+
+def test_a_map_that_moves_without_changing_shape_reopens_nothing() -> None:
+    col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0))
+    wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
+    wm.pose = wm.robot.true_pose
+    wm.mark_done(Target(1, 2))
+    col.center_xy = (3.0, 0.6)  # a loop closure's shift, or a box that only slid: same width
+    assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
+    col.size = (1.0, 1.1)  # a small width change: under reopen_width_change_m (0.15 m)
+    assert wm.reopen_stale_faces() == []
+    wm.params.reopen_width_change_m = 0.0  # off
+    col.size = (1.0, 3.0)
+    assert wm.reopen_stale_faces() == []
