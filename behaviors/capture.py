@@ -261,7 +261,7 @@ class CaptureImages(MissionBehaviour):
             self.feedback_message = f"retake ({', '.join(failed)})"
             if self._failed > self.inp("max_retakes"):
                 wm.event("capture", f"C{target.column_id} f{target.face}: failed {failed}")
-                if wm.face_offsets.pop(target.key(), None) is not None:
+                if wm.clear_shift(target.key()):
                     # images fail where a measured shift along the face sent the robot: the
                     # measurement was wrong (twice on skewed_6: 0.75 m on a 0.8 m face)
                     wm.event("align", f"C{target.column_id} f{target.face}: goal shift undone")

@@ -139,21 +139,21 @@ class AlignToFace(MissionBehaviour):
     a map or SLAM error that lies along the face normal. FAILURE if the robot stands more than
     ``max_offset_m`` from the goal (navigate again) or after ``timeout_s``.
 
-    Then the part along the face: where the face seen in the image is centred (column pixels on
-    the face plane, ``capture.face_lateral_offset``). More than ``lateral_tol_m`` off, the face's
-    goal is shifted by that much along the face (``WorldModel.face_offsets``) and this FAILS, so
-    the tree drives to the shifted goal and aligns again — at most ``max_lateral_corrections``
-    times per face, each at most ``max_lateral_adjust_m`` (0: off). On viaduct_6 every face image
-    more than 25 cm from its true goal was off along the face (0.24-0.37 m; along the normal the
-    depth correction had left under 5 cm): a column box widened by drift copies moves its face
-    centres sideways.
+    Then the map must have settled: nothing more happens until the boxes of the target and of
+    every column near it have not changed for ``settle_s`` (counted from the start of the
+    alignment, so the view of the face has reached the map) and the box's extent along the face
+    is a measurement, not the square assumption — or until ``max_settle_s`` of waiting. On
+    skewed_6 a 1.6 m face was photographed 0.9 s before the map, digesting that very view,
+    doubled the box's width and moved the goal 0.4 m along the face.
 
-    Last, the map must have settled: SUCCESS only once the boxes of the target and of every
-    column near it have not changed for ``settle_s`` (counted from the start of the alignment,
-    so the view of the face has reached the map) and the box's extent along the face is a
-    measurement, not the square assumption — or after ``max_settle_s`` of waiting. On skewed_6
-    a 1.6 m face was photographed 0.9 s before the map, digesting that very view, doubled the
-    box's width and moved the goal 0.4 m along the face."""
+    Last, the part along the face: where the face seen in the image is centred (column pixels on
+    the face plane, ``capture.face_lateral_offset``). More than ``lateral_tol_m`` off, the face's
+    goal is shifted there (``WorldModel.face_anchors``: the measured centre, so that a box which
+    catches up later does not move the goal twice) and this FAILS, so the tree drives to the
+    shifted goal and aligns again — at most ``max_lateral_corrections`` times per face, each at
+    most ``max_lateral_adjust_m`` (0: off). On viaduct_6 every face image more than 25 cm from
+    its true goal was off along the face (0.24-0.37 m; along the normal the depth correction had
+    left under 5 cm): a column box widened by drift copies moves its face centres sideways."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to look at"),
@@ -224,9 +224,9 @@ class AlignToFace(MissionBehaviour):
             limit = self.inp("max_depth_adjust_m")
             if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit or limit <= 0:
                 wm.robot.stop()
-                if self._shift_along_face(target, goal):
-                    return Status.FAILURE
-                return Status.SUCCESS if self._map_settled(target) else Status.RUNNING
+                if not self._map_settled(target):
+                    return Status.RUNNING
+                return Status.FAILURE if self._shift_along_face(target, goal) else Status.SUCCESS
             self._adjusting = True
             v = float(np.clip(0.8 * e, -0.06, 0.06))
             wm.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
@@ -308,8 +308,16 @@ class AlignToFace(MissionBehaviour):
         )
         if off is None or abs(off) <= self.inp("lateral_tol_m"):
             return False
-        total = float(np.clip(wm.face_offsets.get(key, 0.0) + off, -limit, limit))
+        base = wm.goal_for(target, _standoff(self), shifted=False)
+        if base is None:
+            return False
+        n = np.asarray(goal.normal_xy, dtype=float)
+        tangent = np.array([-n[1], n[0]])
+        measured = np.asarray(goal.face_center_xy, dtype=float) + off * tangent
+        total = float(np.clip((measured - base.face_center_xy) @ tangent, -limit, limit))
         wm.face_offsets[key] = total
+        centre = np.asarray(base.face_center_xy, dtype=float) + total * tangent
+        wm.face_anchors[key] = (float(centre[0]), float(centre[1]), limit)
         wm.lateral_corrections[key] = wm.lateral_corrections.get(key, 0) + 1
         self.feedback_message = f"face centred {off:+.2f} m along the face: goal shifted"
         wm.event("align", f"C{target.column_id} f{target.face}: {self.feedback_message}")

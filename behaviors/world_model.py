@@ -142,7 +142,11 @@ class WorldModel:
     """Tracking losses per face (column id, face) while it was the current target."""
     face_offsets: dict[tuple[int, int], float] = field(default_factory=dict)
     """Shift of a face's goal (and face centre) along the face, metres along the tangent
-    (-n_y, n_x), measured by AlignToFace from the image."""
+    (-n_y, n_x), measured by AlignToFace from the image (against the box of that moment)."""
+    face_anchors: dict[tuple[int, int], tuple[float, float, float]] = field(default_factory=dict)
+    """(x, y, limit) per shifted face: where the face's centre was measured (map frame). While
+    there is one, the shift is re-derived from it as the box moves, at most ``limit`` m: a box
+    that catches up with the same view afterwards must not move the goal a second time."""
     lateral_corrections: dict[tuple[int, int], int] = field(default_factory=dict)
     captured_at: dict[tuple[int, int], tuple[float, float, float]] = field(default_factory=dict)
     """(x, y, face width) of each done face when it was marked done: the map-frame pose the
@@ -203,15 +207,37 @@ class WorldModel:
         except KeyError:
             return []  # the column left the map (merged into another, or dropped)
 
-    def goal_for(self, target: Target, standoff_m: float | None = None) -> Any | None:
-        """The current face goal of ``target`` (follows the box as the map updates it)."""
+    def goal_for(
+        self, target: Target, standoff_m: float | None = None, shifted: bool = True
+    ) -> Any | None:
+        """The current face goal of ``target`` (follows the box as the map updates it), moved
+        along the face where AlignToFace measured the face elsewhere (``shifted``)."""
         for g in self.face_goals(target.column_id, standoff_m):
             if int(g.face) == int(target.face):
-                shift = self.face_offsets.get(target.key(), 0.0)
-                if shift:
-                    g = _shifted_along_face(g, shift)
+                if shifted:
+                    shift = self.face_shift(target, g)
+                    if shift:
+                        g = _shifted_along_face(g, shift)
                 return g
         return None
+
+    def face_shift(self, target: Target, goal: Any) -> float:
+        """Shift along the face of ``goal`` (unshifted) for ``target``: towards its measured
+        centre (``face_anchors``), else ``face_offsets``, else 0."""
+        key = target.key()
+        anchor = self.face_anchors.get(key)
+        if anchor is None:
+            return float(self.face_offsets.get(key, 0.0))
+        n = np.asarray(goal.normal_xy, dtype=float)
+        d = np.array(anchor[:2]) - np.asarray(goal.face_center_xy, dtype=float)
+        return float(np.clip(d @ np.array([-n[1], n[0]]), -anchor[2], anchor[2]))
+
+    def clear_shift(self, key: tuple[int, int]) -> bool:
+        """Forget the face's measured shift; True if there was one."""
+        had = key in self.face_offsets or key in self.face_anchors
+        self.face_offsets.pop(key, None)
+        self.face_anchors.pop(key, None)
+        return had
 
     def face_finished(self, column_id: int, face: int) -> bool:
         key = (int(column_id), int(face))
@@ -262,7 +288,7 @@ class WorldModel:
             if abs(width_now - width_then) <= p.reopen_width_change_m:
                 continue
             target = Target(*key)
-            self.face_offsets.pop(key, None)  # measured against the old box
+            self.clear_shift(key)  # measured against the old box
             self.lateral_corrections.pop(key, None)
             goal = self.goal_for(target)
             if goal is None or math.hypot(goal.x - x, goal.y - y) <= p.reopen_shift_m:

@@ -235,3 +235,20 @@ def test_a_face_offset_shifts_goal_and_face_centre_along_the_face() -> None:
     assert (g1.x - g0.x, g1.y - g0.y) == pytest.approx((0.0, 0.2))
     np.testing.assert_allclose(g1.face_center_xy - g0.face_center_xy, [0.0, 0.2])
     assert wm.goal_for(Target(1, 1)).x == pytest.approx(0.0)  # other faces keep theirs
+
+
+def test_a_measured_face_centre_holds_the_goal_when_the_box_catches_up() -> None:
+    from behaviors.testing import FakeColumn, make_world
+    from behaviors.world_model import Target
+
+    col = FakeColumn(1, (0.0, 0.0))
+    wm = make_world(columns=[col])
+    # AlignToFace measured face 0 (+x) centred at y = 0.3 (the box says 0), limit 0.5 m
+    wm.face_anchors[(1, 0)] = (0.5, 0.3, 0.5)
+    assert wm.goal_for(Target(1, 0)).y == pytest.approx(0.3)
+    col.center_xy = (0.0, 0.3)  # the map digests the same view: the box moves there
+    assert wm.goal_for(Target(1, 0)).y == pytest.approx(0.3)  # not 0.6
+    col.center_xy = (0.0, -0.6)
+    assert wm.goal_for(Target(1, 0)).y == pytest.approx(-0.1)  # at most 0.5 m from the box
+    assert wm.clear_shift((1, 0)) and not wm.clear_shift((1, 0))
+    assert wm.goal_for(Target(1, 0)).y == pytest.approx(-0.6)

@@ -329,3 +329,47 @@ def test_the_grid_remembers_only_points_observed_recently() -> None:
     ids = np.array([0, 2, 5, 7, -1])  # 7: never observed
     assert wm.recently_seen(ids, 100.0 - 60.0).tolist() == [False, True, True, False, False]
     assert wm.recently_seen(ids, -np.inf).tolist() == [True, True, True, False, False]
+
+
+def _face_frame(centre_y: float, width_m: float = 1.0):
+    """A frame function: the face plane x = 2.5, ``width_m`` wide centred at y = ``centre_y``,
+    0..3 m high, seen from the robot's true pose (nothing else has depth)."""
+    from perception.camera import RgbdFrame
+    from perception.labels import Label
+
+    def frame(robot):
+        K = robot.intrinsics
+        T = robot.true_pose.T() @ robot.T_base_cam
+        vv, uu = np.mgrid[0 : K.height, 0 : K.width]
+        rays = np.stack([(uu - K.cx) / K.fx, (vv - K.cy) / K.fy, np.ones_like(uu, float)], -1)
+        d = rays @ T[:3, :3].T
+        t = (2.5 - T[0, 3]) / d[..., 0]
+        p = T[:3, 3] + t[..., None] * d
+        on = (t > 0) & (np.abs(p[..., 1] - centre_y) <= width_m / 2) & (p[..., 2] >= 0)
+        on &= p[..., 2] <= 3.0
+        depth = np.where(on, t, 0.0).astype(np.float32)
+        labels = np.where(on, int(Label.COLUMN), int(Label.NONBRIDGE)).astype(np.uint8)
+        return RgbdFrame(robot.t, robot._texture, depth, K, labels)
+
+    return frame
+
+
+def test_align_shifts_the_goal_to_where_the_face_is_seen_and_holds_it_there() -> None:
+    from behaviors.testing import FakeRobot
+
+    # the map's face 2 is centred at y = 0; the real face is centred 0.25 m further along +y
+    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), size=(160, 120), frame_fn=_face_frame(0.25))
+    col = FakeColumn(1, (3.0, 0.0))
+    wm = make_world(columns=[col], robot=robot)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}", settle_s=0.5)
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert al.status == Status.FAILURE and "goal shifted" in al.feedback_message
+    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.25, abs=0.03)
+    col.center_xy = (3.0, 0.25)  # the map catches up with the same view: the goal stays
+    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.25, abs=0.03)
+    # one correction per face: at the shifted goal the alignment succeeds
+    robot.true_pose = Pose2D(1.5, 0.25, 0.0)
+    al = build(AlignToFace, target="{target}", settle_s=0.5)
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert al.status == Status.SUCCESS
