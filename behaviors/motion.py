@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
-from behaviors.world_model import Target, wrap_angle
+from behaviors.world_model import Target, face_width_measured, wrap_angle
 
 
 def _standoff(node: MissionBehaviour) -> float:
@@ -251,9 +251,8 @@ class AlignToFace(MissionBehaviour):
         col = wm.column(target.column_id)
         if col is None:
             return True
-        observed = getattr(col.box, "observed", (True, True))
-        along_face_observed = bool(observed[1] if int(target.face) % 2 == 0 else observed[0])
-        return along_face_observed and now - self._map_changed_t >= self.inp("settle_s")
+        measured = face_width_measured(col.box, int(target.face))
+        return measured and now - self._map_changed_t >= self.inp("settle_s")
 
     def _watch_map(self, target: Target) -> None:
         """Note when a box near the target last changed (target, satellites, new columns)."""

@@ -55,10 +55,11 @@ class MissionParams:
     too close (a drift copy of a column once sent the robot 0.17 m from a real face) loses
     tracking again at once; without a limit the mission spent its last 200 s in that loop."""
     reopen_width_change_m: float = 0.15
-    """A face photographed while the map had its width wrong (changed by more than this since
-    the capture) is opened again when its goal has moved ``reopen_shift_m`` from where the images
-    were taken: on skewed_6 the 1.6 m faces of 0.8 x 1.6 m columns were first photographed from a
-    box filled square (0.8 m) from one face, 0.28-0.45 m off along the face. 0 turns it off."""
+    """A face photographed while the box's width along it was the square assumption is opened
+    again when that width has changed by more than this and its goal has moved
+    ``reopen_shift_m`` from where the images were taken: on skewed_6 the 1.6 m faces of
+    0.8 x 1.6 m columns were first photographed from a box filled square (0.8 m) from one face,
+    0.28-0.45 m off along the face. 0 turns it off."""
     reopen_shift_m: float = 0.2
     max_reopens_per_face: int = 1
     workspace_margin_m: float = 3.0
@@ -149,8 +150,9 @@ class WorldModel:
     that catches up with the same view afterwards must not move the goal a second time."""
     lateral_corrections: dict[tuple[int, int], int] = field(default_factory=dict)
     captured_at: dict[tuple[int, int], tuple[float, float, float]] = field(default_factory=dict)
-    """(x, y, face width) of each done face when it was marked done: the map-frame pose the
-    images were taken from and the box's extent along the face then (``reopen_stale_faces``)."""
+    """(x, y, face width) of each face marked done while the box's width along it was the
+    square assumption, not a measurement: the map-frame pose the images were taken from and that
+    width (``reopen_stale_faces``)."""
     reopens: dict[tuple[int, int], int] = field(default_factory=dict)
     visited_columns: list[int] = field(default_factory=list)
     timeline: list[TimelineEvent] = field(default_factory=list)
@@ -264,16 +266,22 @@ class WorldModel:
         col = self.column(target.column_id)
         if col is not None:
             self.mapper.mark_face_done(int(target.column_id), int(target.face))
-            width = face_width(col.box, int(target.face))
-            self.captured_at[target.key()] = (float(self.pose.x), float(self.pose.y), width)
+            if face_width_measured(col.box, int(target.face)):
+                self.captured_at.pop(target.key(), None)  # the width was measured: trusted
+            else:
+                width = face_width(col.box, int(target.face))
+                self.captured_at[target.key()] = (float(self.pose.x), float(self.pose.y), width)
 
     def reopen_stale_faces(self) -> list[Target]:
-        """Open again the done faces whose column's width along the face has changed by more
-        than ``params.reopen_width_change_m`` since their capture and whose goal now lies more
-        than ``params.reopen_shift_m`` from where the images were taken (at most
-        ``params.max_reopens_per_face`` times each). A width change is a change of the box's
-        shape, so a loop closure that moves the whole map (and the capture poses with it, not
-        stored) reopens nothing. Returns the reopened faces."""
+        """Open again the faces photographed while the box's width along them was not measured
+        (the square assumption) when that width has since changed by more than
+        ``params.reopen_width_change_m`` and the goal now lies more than
+        ``params.reopen_shift_m`` from where the images were taken (at most
+        ``params.max_reopens_per_face`` times each). Measured widths are trusted: boxes also widen
+        when drift copies merge into them, and reopening those (tried: 16 faces on one skewed_6
+        run) sends the robot round the map again while the drift grows. A width change is a
+        change of the box's shape, so a loop closure that moves the whole map reopens nothing.
+        Returns the reopened faces."""
         p = self.params
         if p.reopen_width_change_m <= 0:
             return []
@@ -394,6 +402,12 @@ def face_width(box: Any, face: int) -> float:
     direction, faces 1, 3 the one along it)."""
     size = np.asarray(box.size, dtype=float)
     return float(size[1] if int(face) % 2 == 0 else size[0])
+
+
+def face_width_measured(box: Any, face: int) -> bool:
+    """Whether the box's extent along face ``face`` was measured (``Box.observed``)."""
+    observed = getattr(box, "observed", (True, True))
+    return bool(observed[1] if int(face) % 2 == 0 else observed[0])
 
 
 def wrap_angle(a_rad: float) -> float:

@@ -187,8 +187,9 @@ def test_a_face_captured_while_its_column_left_the_map_still_counts_as_done() ->
 
 def test_a_face_photographed_from_a_wrong_width_is_opened_again_once() -> None:
     # face 2 (-x) of a 1 m column photographed from its goal (1.5, 0) while the map thought the
-    # column 1 m wide along that face; then the map measures 2 m and the centre moves 0.5 m
-    col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0))
+    # column 1 m wide along that face (the square assumption: extent 1 not observed); then the
+    # map measures 2 m and the centre moves 0.5 m
+    col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0), observed=(True, False))
     wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
     wm.pose = wm.robot.true_pose  # what Perceive would have set
     t = Target(1, 2)
@@ -200,6 +201,7 @@ def test_a_face_photographed_from_a_wrong_width_is_opened_again_once() -> None:
     assert [g.face for g in wm.open_faces(1)] == [0, 1, 2, 3]
     assert "face width 1.00 -> 2.00 m, goal 0.50 m from the images" in wm.timeline[-1].text
     # photographed again at the new goal; a further change does not open it a second time
+    col.observed = (True, True)
     wm.robot.true_pose = Pose2D(1.5, 0.5, 0.0)
     wm.pose = wm.robot.true_pose
     wm.mark_done(t)
@@ -207,8 +209,16 @@ def test_a_face_photographed_from_a_wrong_width_is_opened_again_once() -> None:
     assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
 
 
-def test_a_map_that_moves_without_changing_shape_reopens_nothing() -> None:
+def test_a_measured_width_or_a_map_that_only_moves_reopens_nothing() -> None:
+    # a measured width that grows later (drift copies merging in) is not a reason to go back
     col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0))
+    wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
+    wm.pose = wm.robot.true_pose
+    wm.mark_done(Target(1, 2))
+    col.size, col.center_xy = (1.0, 2.0), (3.0, 0.5)
+    assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
+
+    col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0), observed=(True, False))
     wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
     wm.pose = wm.robot.true_pose
     wm.mark_done(Target(1, 2))

@@ -134,3 +134,46 @@ def test_orthonormalize_projects_a_drifted_rotation_back_onto_so3():
     assert np.linalg.det(R) > 0
     np.testing.assert_allclose(R, so3_exp(np.array([0.1, -0.2, 0.3])), atol=1e-12)
     np.testing.assert_allclose(orthonormalize(T)[:3, 3], (1.0, 2.0, 3.0))
+
+
+@pytest.mark.parametrize("level", [1, 3, 5])
+def test_keypoints_of_coarse_levels_land_where_the_resized_image_has_them(level: int) -> None:
+    """A keypoint OpenCV finds on pyramid level L of an image is the level-0 keypoint of that
+    image resized by 1.2^L; ``level_zero_uv`` must put it where the resize's pixel-centre
+    convention says it is in the full image (OpenCV's own position is up to 1.3 px up-left)."""
+    import cv2
+
+    from perception.slam.features import level_zero_uv
+
+    rng = np.random.default_rng(level)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (240, 320), dtype=np.uint8), (0, 0), 1.5)
+    img = cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX)
+    orb = cv2.ORB_create(
+        nfeatures=3000, scaleFactor=1.2, nlevels=8, edgeThreshold=19, patchSize=19, fastThreshold=10
+    )
+    kps, _ = orb.detectAndCompute(img, None)
+    at_level = [k for k in kps if k.octave == level]
+    assert len(at_level) >= 20
+    s = 1.2**level
+    small = cv2.resize(img, (round(320 / s), round(240 / s)), interpolation=cv2.INTER_LINEAR)
+    small_kps, _ = orb.detectAndCompute(small, None)
+    ref = np.array([k.pt for k in small_kps if k.octave == 0])
+    ref_full = np.stack(
+        [
+            (ref[:, 0] + 0.5) * 320 / small.shape[1] - 0.5,
+            (ref[:, 1] + 0.5) * 240 / small.shape[0] - 0.5,
+        ],
+        axis=1,
+    )
+    raw = np.array([k.pt for k in at_level])
+    fixed = level_zero_uv(raw, np.full(len(raw), level), (240, 320), 1.2)
+
+    def offsets(uv: np.ndarray) -> np.ndarray:
+        d = np.linalg.norm(uv[:, None, :] - ref_full[None], axis=2)
+        j = d.argmin(axis=1)
+        near = d[np.arange(len(uv)), j] < 0.6 * s
+        return uv[near] - ref_full[j[near]]
+
+    assert np.abs(offsets(fixed)).max() < 1e-3  # exactly the resized image's keypoints
+    # OpenCV's are off by 0.5 (s - 1) up-left, plus s - W / round(W / s) of the position
+    assert np.abs(offsets(raw)).mean() > 0.05 * (s - 1)

@@ -27,6 +27,32 @@ class Features:
         return len(self.uv)
 
 
+def level_zero_uv(
+    uv: np.ndarray, octave: np.ndarray, shape_hw: tuple[int, int], scale_factor: float
+) -> np.ndarray:
+    """(N, 2) OpenCV ORB keypoint positions moved to where they are in the full image.
+
+    OpenCV reports a keypoint found on pyramid level L at its level coordinates times
+    ``scale_factor ** L``, but the level image is a ``cv2.resize`` (pixel centres map as
+    x0 = (xL + 0.5) * W / W_L - 0.5, W_L = round(W / s)), so the reported positions are off by
+    0.5 (s - 1) px up and left (0.1 px on level 1, 1.3 px on level 7) plus the rounding of W_L
+    times the position (checked against level 0 of the resized image: exact after this
+    correction, ``tests/test_slam_geometry.py``). A bias that grows with the
+    level shifts a map point between the frame that made it and a frame that sees it larger or
+    smaller — a rotation per generation of points: SLAM's yaw drifted -1.9 degrees in 300 s on
+    viaduct_6 with exact wheel odometry."""
+    uv = np.asarray(uv, dtype=np.float64)
+    if not uv.size:
+        return uv.reshape(0, 2)
+    h, w = shape_hw
+    s = np.power(float(scale_factor), np.asarray(octave, dtype=np.float64))
+    w_l = np.maximum(np.round(w / s), 1.0)
+    h_l = np.maximum(np.round(h / s), 1.0)
+    u = (uv[:, 0] / s + 0.5) * (w / w_l) - 0.5
+    v = (uv[:, 1] / s + 0.5) * (h / h_l) - 0.5
+    return np.stack([u, v], axis=1)
+
+
 def make_orb(params: SlamParams) -> cv2.ORB:
     return cv2.ORB_create(  # type: ignore[attr-defined]
         nfeatures=params.n_detect,
@@ -111,9 +137,11 @@ def extract(
         return Features(
             np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros((0, 32), np.uint8), np.zeros(0)
         )
-    uv = np.array([k.pt for k in kps], dtype=np.float64)
-    response = np.array([k.response for k in kps], dtype=np.float64)
     octave = np.array([k.octave for k in kps], dtype=np.int64)
+    uv = np.array([k.pt for k in kps], dtype=np.float64)
+    if params.keypoint_level_fix:
+        uv = level_zero_uv(uv, octave, gray.shape[:2], params.scale_factor)
+    response = np.array([k.response for k in kps], dtype=np.float64)
     keep = bucket(uv, response, gray.shape[:2], params.grid_cell_px, params.n_features)
     uv, octave, desc = uv[keep], octave[keep], desc[keep]
     if fill_orb is not None and mask is not None:
@@ -154,11 +182,11 @@ def _fill(
     kps, desc = orb.detectAndCompute(gray, mask)
     if desc is None or not kps:
         return None
-    return (
-        np.array([k.pt for k in kps], dtype=np.float64),
-        np.array([k.octave for k in kps], dtype=np.int64),
-        desc,
-    )
+    octave = np.array([k.octave for k in kps], dtype=np.int64)
+    uv = np.array([k.pt for k in kps], dtype=np.float64)
+    if params.keypoint_level_fix:
+        uv = level_zero_uv(uv, octave, gray.shape[:2], params.scale_factor)
+    return uv, octave, desc
 
 
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -135,6 +135,9 @@ class SlamParams:
     reanchor_after_s: float | None = 1.0
     """Lost this long with wheel odometry: continue from the odometry's pose with a new keyframe
     (None: stay LOST until relocalised)."""
+    keypoint_level_fix: bool = True
+    """Move keypoints found on coarser pyramid levels to their true full-image position
+    (``features.level_zero_uv``; OpenCV's are up to 1.3 px up and left). False: as OpenCV says."""
     odom_prior: bool = True
     """With wheel odometry, the pose refinement also weighs the odometry's prediction (a weak
     prior, ``odom_sigma_*``): it pins what the view leaves loose, such as the yaw/sideways
