@@ -274,18 +274,22 @@ def mission_drive(
     seed: int = 1,
     loop_closure: bool = True,
     planar_prior: bool = True,
+    keypoint_level_fix: bool = True,
+    exact_odometry: bool = False,
 ) -> dict:
     """The survey of viaduct_6 driven live in the simulator as a mission sees it: 320x240 at
     10 Hz, wheel odometry into ``track``; position and yaw error against the ground truth (the
     map frame is the start pose, no alignment) every 30 s, and the RMS over the whole drive;
     the camera's height error and the pitch error of its optical axis too (the floor is level:
-    ``SlamParams.planar_prior``)."""
-    from sim.robot import SimRobot
+    ``SlamParams.planar_prior``). ``exact_odometry``: the simulator's wheel odometry without its
+    error model (separates the visual drift from what the odometry prior brings in)."""
+    from sim.robot import OdometryNoise, SimOptions, SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
 
     world = load_world("viaduct_6")
-    robot = SimRobot(world, seed=seed, width=320, height=240)
+    options = SimOptions(odometry=OdometryNoise.none()) if exact_odometry else None
+    robot = SimRobot(world, seed=seed, width=320, height=240, options=options)
     follower = PathFollower(auto_survey_path(world, 1.0))
     slam = Slam(
         robot.intrinsics,
@@ -294,6 +298,7 @@ def mission_drive(
             odom_prior=odom_prior,
             loop_closure=loop_closure,
             planar_prior=planar_prior,
+            keypoint_level_fix=keypoint_level_fix,
         ),
         T_base_cam=robot.T_base_cam,
     )
@@ -342,6 +347,8 @@ def mission_drive(
         "seconds": seconds,
         "odom_prior": odom_prior,
         "planar_prior": planar_prior,
+        "keypoint_level_fix": keypoint_level_fix,
+        "exact_odometry": exact_odometry,
         "loop_closure": loop_closure,
         "loops": slam.stats["loops"],
         "loop_consistent": slam.stats["loop_consistent"],
@@ -455,6 +462,13 @@ def main() -> int:
             key += "" if planar else "_planar_off"
             print(f"{key} ...", flush=True)
             report[key] = mission_drive(args.mission_s, prior, planar_prior=planar)
+        for fix, exact in ((False, False), (True, True), (False, True)):
+            key = "mission_320_10hz_prior_on" + ("" if fix else "_keypoint_fix_off")
+            key += "_exact_odometry" if exact else ""
+            print(f"{key} ...", flush=True)
+            report[key] = mission_drive(
+                args.mission_s, True, keypoint_level_fix=fix, exact_odometry=exact
+            )
     report["load_average"] = os.getloadavg()
     report["bench_wall_s"] = time.perf_counter() - t_start
     args.json.parent.mkdir(parents=True, exist_ok=True)
