@@ -140,11 +140,11 @@ def face_lateral_offset(
     return float((lo + hi) / 2.0)
 
 
-def _run_around(t: np.ndarray, t0: float, gap_m: float, bin_m: float = 0.02) -> np.ndarray:
+def _run_around(t: np.ndarray, t0: float, gap_m: float) -> np.ndarray:
     """(N,) bool: the values of ``t`` in its contiguous run (no empty stretch longer than
     ``gap_m``) that contains ``t0`` — or, when no run does, the most populated run."""
     order = np.sort(t)
-    breaks = np.nonzero(np.diff(order) > max(gap_m, bin_m))[0]
+    breaks = np.nonzero(np.diff(order) > gap_m)[0]
     starts = np.concatenate([[order[0]], order[breaks + 1]])
     ends = np.concatenate([order[breaks], [order[-1]]])
     inside = np.nonzero((starts <= t0) & (ends >= t0))[0]

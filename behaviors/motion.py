@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
-from behaviors.world_model import Target, face_width_measured, wrap_angle
+from behaviors.world_model import Target, face_width, face_width_measured, wrap_angle
 
 
 def _standoff(node: MissionBehaviour) -> float:
@@ -299,8 +299,7 @@ class AlignToFace(MissionBehaviour):
         col = wm.column(target.column_id)
         if col is None:
             return False
-        size = np.asarray(col.box.size, dtype=float)
-        width = float(size[1] if int(target.face) in (0, 2) else size[0])
+        width = face_width(col.box, int(target.face))
         T_map_cam = wm.pose.T() @ np.asarray(wm.robot.T_base_cam, dtype=float)
         off = face_lateral_offset(
             wm.frame, wm.labels, T_map_cam, goal.face_center_xy, goal.normal_xy, width
