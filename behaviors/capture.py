@@ -14,6 +14,7 @@ import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
 from behaviors.world_model import Target
+from mapping.goals import face_tangent
 from perception.camera import backproject
 from perception.labels import Label
 
@@ -114,7 +115,7 @@ def face_lateral_offset(
     cam = backproject(uu[ok], vv[ok], d[ok], frame.intrinsics)
     xy = (cam @ T_map_cam[:3, :3].T + T_map_cam[:3, 3])[:, :2]
     n = np.asarray(normal_xy, dtype=float)
-    tangent = np.array([-n[1], n[0]])
+    tangent = face_tangent(n)
     rel = xy - np.asarray(face_center_xy, dtype=float)
     on_plane = np.abs(rel @ n) <= plane_tol_m
     if on_plane.sum() < min_points:

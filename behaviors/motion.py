@@ -11,6 +11,7 @@ import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
 from behaviors.world_model import Target, face_width, face_width_measured, wrap_angle
+from mapping.goals import face_tangent
 
 
 def _standoff(node: MissionBehaviour) -> float:
@@ -309,8 +310,7 @@ class AlignToFace(MissionBehaviour):
         base = wm.goal_for(target, _standoff(self), shifted=False)
         if base is None:
             return False
-        n = np.asarray(goal.normal_xy, dtype=float)
-        tangent = np.array([-n[1], n[0]])
+        tangent = face_tangent(goal.normal_xy)
         measured = np.asarray(goal.face_center_xy, dtype=float) + off * tangent
         total = float(np.clip((measured - base.face_center_xy) @ tangent, -limit, limit))
         wm.face_offsets[key] = total

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import py_trees
 
+from mapping.goals import face_tangent
 from robots.port import Odometry, Pose2D, Robot
 
 WORLD_MODEL_KEY = "/world_model"
@@ -230,9 +231,8 @@ class WorldModel:
         anchor = self.face_anchors.get(key)
         if anchor is None:
             return float(self.face_offsets.get(key, 0.0))
-        n = np.asarray(goal.normal_xy, dtype=float)
         d = np.array(anchor[:2]) - np.asarray(goal.face_center_xy, dtype=float)
-        return float(np.clip(d @ np.array([-n[1], n[0]]), -anchor[2], anchor[2]))
+        return float(np.clip(d @ face_tangent(goal.normal_xy), -anchor[2], anchor[2]))
 
     def clear_shift(self, key: tuple[int, int]) -> bool:
         """Forget the face's measured shift; True if there was one."""
@@ -389,8 +389,7 @@ def mission_now() -> float:
 def _shifted_along_face(goal: Any, shift_m: float) -> Any:
     """``goal`` (a FaceGoal-like dataclass) and its face centre moved ``shift_m`` along the face
     (tangent (-n_y, n_x))."""
-    n = np.asarray(goal.normal_xy, dtype=float)
-    d = shift_m * np.array([-n[1], n[0]])
+    d = shift_m * face_tangent(goal.normal_xy)
     c = np.asarray(goal.face_center_xy, dtype=float) + d
     return dataclasses.replace(
         goal, x=float(goal.x + d[0]), y=float(goal.y + d[1]), face_center_xy=c

@@ -3,86 +3,209 @@
     .venv/bin/python benchmarks/mission_maps.py out/eval_v6_s14/runs/viaduct_6/attempt-*
 
 For each run folder (``summary.json`` with ``map_to_world`` and ``true_columns``, and ``map.json``)
-every true column is paired with the nearest map box (centre taken to the world frame through
-``map_to_world``, i.e. the true start pose: drift counts); prints per run the map's column count,
-the median and largest centre error, the median size error (sorted extents, relative) and the
-median yaw error modulo 90 degrees, and the medians over the runs.
+the map's boxes are taken to the world frame through ``map_to_world`` (the true start pose, so the
+SLAM's drift counts) and scored by ``benchmarks/mapping.py``'s ``evaluate`` (one-to-one pairing by
+centre distance under ``--match-m``): columns found, false boxes, median and largest centre error,
+median size error, median yaw error modulo 90 degrees — the issue's figures. A second block scores
+the same boxes after the 2-D rigid transform (rotation + translation, no scale) that best lays the
+paired centres onto the true ones: what is left there is the map's own shape (box sizes, relative
+placement), what the alignment removed is the drift of the map frame as a whole. Six columns fix
+three parameters, so the aligned figure flatters a little; it is a diagnosis, not the target.
+
+A third block, where the run folder has ``slam_trajectory.txt`` and ``groundtruth.txt`` (camera
+poses in the map frame, TUM format), is the drift that made the error: final and largest camera
+position error (no alignment), final and largest yaw error, and the along-track scale (median over
+1 s windows while moving of the SLAM's displacement projected on the true one, over its length).
 """
 
 from __future__ import annotations
 
+import argparse
+import importlib.util
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-def score_run(folder: Path) -> dict:
+from executive.tum import read_trajectory  # noqa: E402
+from mapping.boxes import Box  # noqa: E402
+from mapping.synthetic import TrueColumn  # noqa: E402
+from perception.slam.metrics import associate  # noqa: E402
+
+
+def _bench_mapping():
+    """benchmarks/mapping.py as a module (its name clashes with the ``mapping`` package)."""
+    spec = importlib.util.spec_from_file_location(
+        "bench_mapping", Path(__file__).with_name("mapping.py")
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_mapping"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+bm = _bench_mapping()
+
+
+def load_run(folder: Path) -> tuple[list[Box], list[TrueColumn]]:
+    """The map's boxes in the world frame and the true columns of one finished mission."""
     summary = json.loads((folder / "summary.json").read_text())
-    boxes = json.loads((folder / "map.json").read_text())["columns"]
-    tx, ty, tyaw = summary["map_to_world"]
-    c, s = math.cos(tyaw), math.sin(tyaw)
-    centre, size, yaw = [], [], []
-    for col in summary["true_columns"]:
-        if not boxes:
-            break
-        world = [
-            (
-                tx + c * b["center"][0] - s * b["center"][1],
-                ty + s * b["center"][0] + c * b["center"][1],
-            )
-            for b in boxes
-        ]
-        d = [math.hypot(x - col["x"], y - col["y"]) for x, y in world]
-        k = int(np.argmin(d))
-        centre.append(d[k])
-        true_size = sorted([col["width"], col["depth"]])
-        size.append(max(abs(a - b) / b for a, b in zip(sorted(boxes[k]["size"]), true_size)))
-        dy = (boxes[k]["yaw"] + tyaw - col["yaw_rad"]) % (math.pi / 2)
-        yaw.append(math.degrees(min(dy, math.pi / 2 - dy)))
+    columns = json.loads((folder / "map.json").read_text())["columns"]
+    start = tuple(summary["map_to_world"])
+    boxes = [
+        bm.to_world(
+            Box(
+                np.array(c["center"], float),
+                np.array(c["size"], float),
+                float(c["yaw"]),
+                0.0,
+                float(c["height"]),
+                int(c["n_points"]),
+            ),
+            start,
+        )
+        for c in columns
+    ]
+    truth = [
+        TrueColumn(t["x"], t["y"], t["width"], t["depth"], t["yaw_rad"])
+        for t in summary["true_columns"]
+    ]
+    return boxes, truth
+
+
+def rigid_align(boxes: list[Box], truth: list[TrueColumn], match_m: float) -> list[Box]:
+    """The boxes moved by the least-squares 2-D rotation + translation (Kabsch) that takes the
+    centres paired by ``evaluate`` onto the true centres; unchanged with fewer than two pairs."""
+    pairs = []
+    for b in boxes:
+        d = [np.hypot(*(b.center_xy - (t.x, t.y))) for t in truth]
+        j = int(np.argmin(d)) if d else -1
+        if j >= 0 and d[j] < match_m:
+            pairs.append((b.center_xy, np.array([truth[j].x, truth[j].y])))
+    if len(pairs) < 2:
+        return boxes
+    p = np.array([a for a, _ in pairs])
+    q = np.array([b for _, b in pairs])
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((p - pc).T @ (q - qc))
+    r = (u @ vt).T
+    if np.linalg.det(r) < 0:  # a reflection is not a drift
+        u[:, -1] *= -1
+        r = (u @ vt).T
+    dyaw = float(np.arctan2(r[1, 0], r[0, 0]))
+    return [
+        Box(
+            r @ (b.center_xy - pc) + qc,
+            b.size.copy(),
+            b.yaw_rad + dyaw,
+            b.z_min,
+            b.z_max,
+            b.n_points,
+        )
+        for b in boxes
+    ]
+
+
+def drift(folder: Path, window_s: float = 1.0) -> dict | None:
+    """Camera drift of a run: SLAM trajectory against the ground truth, both in the map frame."""
+    est_path, gt_path = folder / "slam_trajectory.txt", folder / "groundtruth.txt"
+    if not (est_path.is_file() and gt_path.is_file()):
+        return None
+    te, pe = read_trajectory(est_path)
+    tg, pg = read_trajectory(gt_path)
+    ie, ig = associate(te, tg)
+    if len(ie) < 2:
+        return None
+    t, pe, pg = te[ie], pe[ie], pg[ig]
+    pos = np.linalg.norm(pe[:, :2, 3] - pg[:, :2, 3], axis=1)
+    # heading of the optical axis (camera z) in the map's xy plane
+    yaw_e = np.arctan2(pe[:, 1, 2], pe[:, 0, 2])
+    yaw_g = np.arctan2(pg[:, 1, 2], pg[:, 0, 2])
+    dyaw = np.degrees(np.angle(np.exp(1j * (yaw_e - yaw_g))))
+    k = max(1, int(round(window_s / max(float(np.median(np.diff(t))), 1e-6))))
+    de = pe[k:, :2, 3] - pe[:-k, :2, 3]
+    dg = pg[k:, :2, 3] - pg[:-k, :2, 3]
+    length = np.linalg.norm(dg, axis=1)
+    moving = length > 0.05
+    scale = np.sum(de * dg, axis=1)[moving] / length[moving] ** 2
     return {
-        "run": str(folder),
-        "map_columns": len(boxes),
-        "true_columns": len(summary["true_columns"]),
-        "centre_median_m": float(np.median(centre)) if centre else math.nan,
-        "centre_max_m": float(np.max(centre)) if centre else math.nan,
-        "size_median": float(np.median(size)) if size else math.nan,
-        "yaw_median_deg": float(np.median(yaw)) if yaw else math.nan,
+        "duration_s": float(t[-1] - t[0]),
+        "path_m": float(np.sum(np.linalg.norm(np.diff(pg[:, :2, 3], axis=0), axis=1))),
+        "pos_final_cm": 100 * float(pos[-1]),
+        "pos_max_cm": 100 * float(pos.max()),
+        "yaw_final_deg": float(dyaw[-1]),
+        "yaw_max_deg": float(np.abs(dyaw).max()),
+        "scale_along": float(np.median(scale)) if scale.size else float("nan"),
     }
 
 
-def main(argv: list[str]) -> int:
-    if not argv:
-        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
-        return 2
-    rows = []
-    for arg in argv:
-        folder = Path(arg)
+def score_run(folder: Path, match_m: float) -> dict:
+    boxes, truth = load_run(folder)
+    raw = bm.evaluate(boxes, truth, match_m).row()
+    aligned = bm.evaluate(rigid_align(boxes, truth, match_m), truth, match_m).row()
+    return {"run": str(folder), "raw": raw, "aligned": aligned, "drift": drift(folder)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="mission output folders")
+    ap.add_argument("--match-m", type=float, default=1.5, help="pairing distance (default 1.5 m)")
+    ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    args = ap.parse_args(argv)
+    for folder in args.runs:
         for name in ("summary.json", "map.json"):
             if not (folder / name).is_file():
                 print(f"{folder}: no {name} (not a finished mission folder)", file=sys.stderr)
                 return 2
-        rows.append(score_run(folder))
-    print("| run | map / true columns | centre median / max (cm) | size median | yaw median |")
-    print("|---|---|---|---|---|")
-    for r in rows:
+    rows = [score_run(f, args.match_m) for f in args.runs]
+    for key, title in (
+        ("raw", "through the true start pose"),
+        ("aligned", "after rigid alignment"),
+    ):
+        print(f"\n{title}\n")
         print(
-            f"| {r['run']} | {r['map_columns']} / {r['true_columns']} | "
-            f"{100 * r['centre_median_m']:.1f} / {100 * r['centre_max_m']:.1f} | "
-            f"{100 * r['size_median']:.1f} % | {r['yaw_median_deg']:.2f}° |"
+            "| run | found | false | centre median / max (cm) | size median (%) | yaw median (°) |"
         )
-    med = {
-        k: float(np.median([r[k] for r in rows]))
-        for k in ("centre_median_m", "size_median", "yaw_median_deg")
-    }
-    print(
-        f"\nmedian over {len(rows)} runs: centre {100 * med['centre_median_m']:.1f} cm, "
-        f"size {100 * med['size_median']:.1f} %, yaw {med['yaw_median_deg']:.2f}°"
-    )
+        print("|---|---|---|---|---|---|")
+        for r in rows:
+            e = r[key]
+            print(
+                f"| {r['run']} | {e['found']} | {e['false']} | {e['center_median_cm']:.1f} / "
+                f"{e['center_max_cm']:.1f} | {e['size_median_pct']:.1f} | {e['yaw_median_deg']:.2f} |"
+            )
+        med = {
+            k: float(np.median([r[key][k] for r in rows]))
+            for k in ("center_median_cm", "size_median_pct", "yaw_median_deg")
+        }
+        print(
+            f"\nmedian over {len(rows)} runs: centre {med['center_median_cm']:.1f} cm, "
+            f"size {med['size_median_pct']:.1f} %, yaw {med['yaw_median_deg']:.2f}°"
+        )
+    drifts = [r for r in rows if r["drift"] is not None]
+    if drifts:
+        print("\ncamera drift (SLAM against ground truth, map frame, no alignment)\n")
+        print(
+            "| run | time / path | position final / max (cm) | yaw final / max (°) | scale along |"
+        )
+        print("|---|---|---|---|---|")
+        for r in drifts:
+            d = r["drift"]
+            print(
+                f"| {r['run']} | {d['duration_s']:.0f} s / {d['path_m']:.0f} m | "
+                f"{d['pos_final_cm']:.1f} / {d['pos_max_cm']:.1f} | {d['yaw_final_deg']:+.2f} / "
+                f"{d['yaw_max_deg']:.2f} | {d['scale_along']:.4f} |"
+            )
+    if args.json:
+        tmp = args.json.with_name(f".{args.json.name}.tmp")
+        tmp.write_text(json.dumps(rows, indent=1))
+        tmp.replace(args.json)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())

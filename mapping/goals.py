@@ -18,6 +18,13 @@ import numpy as np
 from mapping.boxes import Box
 
 
+def face_tangent(normal_xy: Sequence[float] | np.ndarray) -> np.ndarray:
+    """(2,) unit direction along a face: the outward normal turned +90 degrees, (-n_y, n_x).
+    Lateral offsets along a face (image centring, goal shifts) are measured along it."""
+    n = np.asarray(normal_xy, dtype=float)
+    return np.array([-n[1], n[0]])
+
+
 @dataclass(frozen=True, eq=False)
 class FaceGoal:
     """Pose (map frame) from which face ``face`` of column ``column_id`` is photographed."""

@@ -97,3 +97,34 @@ def test_wrong_input_size_is_an_error() -> None:
     images, labels = toy_set(4, seed=0)
     with pytest.raises(ValueError, match="training arrays"):
         train(images, labels, TrainConfig(input_width=32, input_height=24, epochs=1))
+
+
+def test_weight_average_is_validated_and_kept() -> None:
+    """With ema_decay the returned model is the average: it differs from the raw weights, learns
+    the toy task, and is what validation scored (the best epoch's average is returned)."""
+    images, labels = toy_set(24, seed=1)
+    val_x, val_y = toy_set(6, seed=2)
+    common = dict(
+        input_width=W,
+        input_height=H,
+        epochs=10,
+        batch_size=8,
+        lr=1e-2,
+        zoom_max=1.0,
+        seed=3,
+        threads=1,
+    )
+    raw, _ = train(images, labels, TrainConfig(**common))  # type: ignore[arg-type]
+    avg, history = train(images, labels, TrainConfig(ema_decay=0.9, **common), val_x, val_y)  # type: ignore[arg-type]
+    diffs = [
+        float(np.abs(va.numpy() - vb.numpy()).max())
+        for (k, va), (_, vb) in zip(raw.state_dict().items(), avg.state_dict().items())
+        if va.dtype.is_floating_point
+    ]
+    assert max(diffs) > 1e-4
+    best = max(history["epochs"], key=lambda e: e["val_miou"])
+    assert best["val_column_acc"] > 0.9
+    from perception.segmentation.train import evaluate_torch
+
+    again = evaluate_torch(avg, val_x, val_y)
+    assert again.miou == pytest.approx(best["val_miou"], abs=1e-9)

@@ -79,6 +79,12 @@ def register(subparsers: Any) -> None:
         help="network channels: stem,1/4,1/8,1/16,1/32,fusion (comma-separated)",
     )
     p.add_argument("--max-minutes", type=float, default=None, help="wall-clock guard")
+    p.add_argument(
+        "--ema-decay",
+        type=float,
+        default=0.0,
+        help="per-step decay of an average of the weights that is validated and kept (0 = off)",
+    )
     p.add_argument("--history", type=Path, default=None, help="write the training log as JSON")
     p.add_argument(
         "--calibrate-min-recall",
@@ -456,6 +462,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         seed=args.seed,
         threads=args.threads,
         max_minutes=args.max_minutes,
+        ema_decay=args.ema_decay,
         class_weight_power=args.class_weight_power,
         crop=None if args.crop == "none" else _parse_size(args.crop, "--crop", 16),
         width=channels,

@@ -58,6 +58,11 @@ class TrainConfig:
     """Wall-clock guard: stop after the epoch that passes it (the history says where it stopped)."""
     width: tuple[int, ...] = (16, 32, 48, 64, 96, 64)
     """Channels: stem, 1/4, 1/8, 1/16, 1/32, fusion."""
+    ema_decay: float = 0.0
+    """Keep an exponential moving average of the weights and BN statistics with this per-step
+    decay (0 = off); validation, model selection and the result use the average. BN running
+    statistics follow the last ~10 batches, so validation scores of the raw weights jump by a
+    point from epoch to epoch even when the learning rate is near zero; the average does not."""
     log: Callable[[str], None] | None = field(default=None, compare=False, repr=False)
 
 
@@ -204,6 +209,30 @@ def evaluate_torch(model: Any, images: np.ndarray, labels: np.ndarray, batch: in
     return scores_from_confusion(cm)
 
 
+class _WeightAverage:
+    """Exponential moving average of a model's floating-point state (weights and BN statistics);
+    integer buffers (BN's batch counters) are copied. ``model`` is the averaged copy."""
+
+    def __init__(self, model: Any, decay: float) -> None:
+        import copy
+
+        self.decay = decay
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+    def update(self, model: Any) -> None:
+        import torch
+
+        with torch.no_grad():
+            src = model.state_dict()
+            for k, v in self.model.state_dict().items():
+                if v.dtype.is_floating_point:
+                    v.mul_(self.decay).add_(src[k].detach(), alpha=1.0 - self.decay)
+                else:
+                    v.copy_(src[k])
+
+
 def train(
     images: np.ndarray,
     labels: np.ndarray,
@@ -229,7 +258,9 @@ def train(
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    model = build_model(cfg)
+    # channels-last runs the depthwise convolutions about 1.3x faster on the CPU; same arithmetic
+    model = build_model(cfg).to(memory_format=torch.channels_last)
+    ema = _WeightAverage(model, cfg.ema_decay) if cfg.ema_decay > 0 else None
     weights = torch.from_numpy(class_weights(labels, cfg))
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = max(1, n // cfg.batch_size)
@@ -251,7 +282,8 @@ def train(
         for step in range(steps_per_epoch):
             idx = np.sort(order[step * cfg.batch_size : (step + 1) * cfg.batch_size])
             xb, yb = _augment_batch(images[idx], labels[idx], rng, cfg)
-            x = torch.from_numpy(xb).permute(0, 3, 1, 2).contiguous()
+            # (B, h, w, 3) permuted is already channels-last in memory
+            x = torch.from_numpy(xb).permute(0, 3, 1, 2)
             y = torch.from_numpy(yb)
             logits = model(x)
             pix = F.cross_entropy(logits, y, weight=weights, ignore_index=0, reduction="none")
@@ -265,19 +297,22 @@ def train(
             loss.backward()
             opt.step()
             sched.step()
+            if ema is not None:
+                ema.update(model)
             loss_sum += float(loss.detach())
         entry: dict[str, Any] = {
             "epoch": epoch + 1,
             "loss": loss_sum / steps_per_epoch,
             "elapsed_s": round(time.monotonic() - t0, 1),
         }
+        scored = ema.model if ema is not None else model
         if val_images is not None and val_labels is not None and len(val_images):
-            sc = evaluate_torch(model, val_images, val_labels)
+            sc = evaluate_torch(scored, val_images, val_labels)
             entry["val_miou"] = sc.miou
             entry["val_column_acc"] = float(sc.pixel_accuracy[4])
             if sc.miou > best_miou:
                 best_miou = sc.miou
-                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+                best_state = {k: v.detach().clone() for k, v in scored.state_dict().items()}
                 entry["best"] = True
         history["epochs"].append(entry)
         stop = cfg.max_minutes is not None and time.monotonic() - t0 > 60 * cfg.max_minutes
@@ -297,6 +332,9 @@ def train(
             break
     if best_state is not None:
         model.load_state_dict(best_state)
+    elif ema is not None:
+        model.load_state_dict(ema.model.state_dict())
+    model = model.to(memory_format=torch.contiguous_format)
     model.eval()
     history["train_seconds"] = round(time.monotonic() - t0, 1)
     return model, history
