@@ -14,8 +14,11 @@ three parameters, so the aligned figure flatters a little; it is a diagnosis, no
 
 A third block, where the run folder has ``slam_trajectory.txt`` and ``groundtruth.txt`` (camera
 poses in the map frame, TUM format), is the drift that made the error: final and largest camera
-position error (no alignment), final and largest yaw error, and the along-track scale (median over
-1 s windows while moving of the SLAM's displacement projected on the true one, over its length).
+position error (no alignment), final and largest yaw error, the along-track scale (median over
+1 s windows while moving of the SLAM's displacement projected on the true one, over its length),
+the turn scale error (least-squares slope of the SLAM's yaw-increment error on the true increment
+over 0.5 s windows turning faster than 4 deg/s: what a biased odometry would leave) and, from
+``summary.json``, the loop-closure counts.
 """
 
 from __future__ import annotations
@@ -133,6 +136,11 @@ def drift(folder: Path, window_s: float = 1.0) -> dict | None:
     length = np.linalg.norm(dg, axis=1)
     moving = length > 0.05
     scale = np.sum(de * dg, axis=1)[moving] / length[moving] ** 2
+    h = max(1, k // 2)
+    turn_g = np.diff(np.unwrap(yaw_g)[::h])
+    turn_err = np.diff(np.unwrap(yaw_e)[::h]) - turn_g
+    turning = np.abs(turn_g) > np.radians(2.0)
+    slam = json.loads((folder / "summary.json").read_text()).get("slam") or {}
     return {
         "duration_s": float(t[-1] - t[0]),
         "path_m": float(np.sum(np.linalg.norm(np.diff(pg[:, :2, 3], axis=0), axis=1))),
@@ -141,6 +149,15 @@ def drift(folder: Path, window_s: float = 1.0) -> dict | None:
         "yaw_final_deg": float(dyaw[-1]),
         "yaw_max_deg": float(np.abs(dyaw).max()),
         "scale_along": float(np.median(scale)) if scale.size else float("nan"),
+        "turn_scale_error": float(
+            np.sum(turn_err[turning] * turn_g[turning]) / np.sum(turn_g[turning] ** 2)
+        )
+        if turning.any()
+        else float("nan"),
+        "turned_deg": float(np.degrees(np.abs(turn_g[turning]).sum())),
+        "loops": {
+            k: slam.get(k) for k in ("loop_tries", "loop_matches", "loop_consistent", "loops")
+        },
     }
 
 
@@ -190,15 +207,19 @@ def main(argv: list[str] | None = None) -> int:
     if drifts:
         print("\ncamera drift (SLAM against ground truth, map frame, no alignment)\n")
         print(
-            "| run | time / path | position final / max (cm) | yaw final / max (°) | scale along |"
+            "| run | time / path | position final / max (cm) | yaw final / max (°) | scale along "
+            "| turn scale error (turned) | loop tries / matches / consistent / applied |"
         )
-        print("|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|")
         for r in drifts:
             d = r["drift"]
             print(
                 f"| {r['run']} | {d['duration_s']:.0f} s / {d['path_m']:.0f} m | "
                 f"{d['pos_final_cm']:.1f} / {d['pos_max_cm']:.1f} | {d['yaw_final_deg']:+.2f} / "
-                f"{d['yaw_max_deg']:.2f} | {d['scale_along']:.4f} |"
+                f"{d['yaw_max_deg']:.2f} | {d['scale_along']:.4f} | "
+                f"{100 * d['turn_scale_error']:+.2f} % ({d['turned_deg']:.0f}°) | "
+                + " / ".join(str(v) for v in d["loops"].values())
+                + " |"
             )
     if args.json:
         tmp = args.json.with_name(f".{args.json.name}.tmp")
