@@ -101,6 +101,39 @@ def evaluate(boxes: list[Box], truth: list[TrueColumn], match_m: float = 1.0) ->
     return Evaluation(len(used_t), len(truth), len(boxes) - len(used_b), ce, se, ye)
 
 
+def rigid_align(boxes: list[Box], truth: list[TrueColumn], match_m: float) -> list[Box]:
+    """The boxes moved by the least-squares 2-D rotation + translation (Kabsch) that takes the
+    centres paired by ``evaluate`` onto the true centres; unchanged with fewer than two pairs."""
+    pairs = []
+    for b in boxes:
+        d = [float(np.hypot(*(b.center_xy - (t.x, t.y)))) for t in truth]
+        j = int(np.argmin(d)) if d else -1
+        if j >= 0 and d[j] < match_m:
+            pairs.append((b.center_xy, np.array([truth[j].x, truth[j].y])))
+    if len(pairs) < 2:
+        return boxes
+    p = np.array([a for a, _ in pairs])
+    q = np.array([b for _, b in pairs])
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((p - pc).T @ (q - qc))
+    r = (u @ vt).T
+    if np.linalg.det(r) < 0:  # a reflection is not a drift
+        u[:, -1] *= -1
+        r = (u @ vt).T
+    dyaw = float(np.arctan2(r[1, 0], r[0, 0]))
+    return [
+        Box(
+            r @ (b.center_xy - pc) + qc,
+            b.size.copy(),
+            b.yaw_rad + dyaw,
+            b.z_min,
+            b.z_max,
+            b.n_points,
+        )
+        for b in boxes
+    ]
+
+
 def timing_row(wall_ms: np.ndarray, cpu_ms: np.ndarray) -> dict:
     return {
         "frames": len(wall_ms),
@@ -311,6 +344,14 @@ def run_sim(args: argparse.Namespace) -> dict:
     n_frames = 0
     lost = 0
     slam_errors: list[str] = []
+    # camera drift: SLAM pose against the true one, both in the map frame (base at the start)
+    c0, s0 = np.cos(start.yaw), np.sin(start.yaw)
+    T_world_map = np.array(
+        [[c0, -s0, 0, start.x], [s0, c0, 0, start.y], [0, 0, 1, 0], [0, 0, 0, 1]], float
+    )
+    T_map_world = np.linalg.inv(T_world_map)
+    drift_xy: list[float] = []
+    drift_yaw: list[float] = []
     t_start = time.perf_counter()
     try:
         while not follower.done and n_frames < args.max_frames:
@@ -344,6 +385,13 @@ def run_sim(args: argparse.Namespace) -> dict:
                     if not ok:
                         lost += 1
                     else:
+                        if gt_map is None:
+                            T_true = T_map_world @ robot.last_frame_T_world_cam()
+                            drift_xy.append(float(np.hypot(*(T_map_cam[:2, 3] - T_true[:2, 3]))))
+                            dyaw = np.arctan2(T_map_cam[1, 2], T_map_cam[0, 2]) - np.arctan2(
+                                T_true[1, 2], T_true[0, 2]
+                            )
+                            drift_yaw.append(float(np.rad2deg(np.angle(np.exp(1j * dyaw)))))
                         if gt_map is not None:
                             map_ids, map_xyz = gt_map.map_points()
                             culled = None
@@ -385,6 +433,7 @@ def run_sim(args: argparse.Namespace) -> dict:
             mapper.flush()
             boxes = [to_world(e.box, (start.x, start.y, start.yaw)) for e in mapper.columns()]
             ev = evaluate(boxes, truth)
+            aligned = evaluate(rigid_align(boxes, truth, 1.5), truth, 1.5).row()
             wall, cpu = timings[kind]
             rows[kind] = {
                 "source": f"sim + {'true-pose points' if gt_map else 'SLAM'} + {kind} segmenter",
@@ -396,6 +445,12 @@ def run_sim(args: argparse.Namespace) -> dict:
                 "map_points": int(len(map_ids)),
                 "path_done": f"{follower.index}/{len(follower.waypoints)}",
                 **ev.row(),
+                "aligned_center_median_cm": aligned["center_median_cm"],
+                "aligned_yaw_median_deg": aligned["yaw_median_deg"],
+                "camera_xy_err_final_cm": round(100 * drift_xy[-1], 1) if drift_xy else None,
+                "camera_xy_err_max_cm": round(100 * max(drift_xy), 1) if drift_xy else None,
+                "camera_yaw_err_final_deg": round(drift_yaw[-1], 2) if drift_yaw else None,
+                "camera_yaw_err_max_deg": round(max(map(abs, drift_yaw)), 2) if drift_yaw else None,
                 **timing_row(np.array(wall) * 1e3, np.array(cpu) * 1e3),
                 "map_events": [e for e in mapper.map.events if e[0] != "added"],
                 "boxes_world": [

@@ -81,39 +81,6 @@ def load_run(folder: Path) -> tuple[list[Box], list[TrueColumn]]:
     return boxes, truth
 
 
-def rigid_align(boxes: list[Box], truth: list[TrueColumn], match_m: float) -> list[Box]:
-    """The boxes moved by the least-squares 2-D rotation + translation (Kabsch) that takes the
-    centres paired by ``evaluate`` onto the true centres; unchanged with fewer than two pairs."""
-    pairs = []
-    for b in boxes:
-        d = [np.hypot(*(b.center_xy - (t.x, t.y))) for t in truth]
-        j = int(np.argmin(d)) if d else -1
-        if j >= 0 and d[j] < match_m:
-            pairs.append((b.center_xy, np.array([truth[j].x, truth[j].y])))
-    if len(pairs) < 2:
-        return boxes
-    p = np.array([a for a, _ in pairs])
-    q = np.array([b for _, b in pairs])
-    pc, qc = p.mean(axis=0), q.mean(axis=0)
-    u, _, vt = np.linalg.svd((p - pc).T @ (q - qc))
-    r = (u @ vt).T
-    if np.linalg.det(r) < 0:  # a reflection is not a drift
-        u[:, -1] *= -1
-        r = (u @ vt).T
-    dyaw = float(np.arctan2(r[1, 0], r[0, 0]))
-    return [
-        Box(
-            r @ (b.center_xy - pc) + qc,
-            b.size.copy(),
-            b.yaw_rad + dyaw,
-            b.z_min,
-            b.z_max,
-            b.n_points,
-        )
-        for b in boxes
-    ]
-
-
 def drift(folder: Path, window_s: float = 1.0) -> dict | None:
     """Camera drift of a run: SLAM trajectory against the ground truth, both in the map frame."""
     est_path, gt_path = folder / "slam_trajectory.txt", folder / "groundtruth.txt"
@@ -164,7 +131,7 @@ def drift(folder: Path, window_s: float = 1.0) -> dict | None:
 def score_run(folder: Path, match_m: float) -> dict:
     boxes, truth = load_run(folder)
     raw = bm.evaluate(boxes, truth, match_m).row()
-    aligned = bm.evaluate(rigid_align(boxes, truth, match_m), truth, match_m).row()
+    aligned = bm.evaluate(bm.rigid_align(boxes, truth, match_m), truth, match_m).row()
     return {"run": str(folder), "raw": raw, "aligned": aligned, "drift": drift(folder)}
 
 
