@@ -276,13 +276,15 @@ def mission_drive(
     planar_prior: bool = True,
     keypoint_level_fix: bool = True,
     exact_odometry: bool = False,
+    compass: bool = False,
 ) -> dict:
     """The survey of viaduct_6 driven live in the simulator as a mission sees it: 320x240 at
     10 Hz, wheel odometry into ``track``; position and yaw error against the ground truth (the
     map frame is the start pose, no alignment) every 30 s, and the RMS over the whole drive;
     the camera's height error and the pitch error of its optical axis too (the floor is level:
     ``SlamParams.planar_prior``). ``exact_odometry``: the simulator's wheel odometry without its
-    error model (separates the visual drift from what the odometry prior brings in)."""
+    error model (separates the visual drift from what the odometry prior brings in). ``compass``:
+    ``SlamParams.compass``, the walls as a yaw reference."""
     from sim.robot import OdometryNoise, SimOptions, SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
@@ -299,6 +301,7 @@ def mission_drive(
             loop_closure=loop_closure,
             planar_prior=planar_prior,
             keypoint_level_fix=keypoint_level_fix,
+            compass=compass,
         ),
         T_base_cam=robot.T_base_cam,
     )
@@ -349,6 +352,9 @@ def mission_drive(
         "planar_prior": planar_prior,
         "keypoint_level_fix": keypoint_level_fix,
         "exact_odometry": exact_odometry,
+        "compass": compass,
+        "compass_fixes": slam.stats["compass_fixes"],
+        "compass_corrections": slam.stats["compass_corrections"],
         "loop_closure": loop_closure,
         "loops": slam.stats["loops"],
         "loop_consistent": slam.stats["loop_consistent"],
@@ -370,14 +376,16 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=1800, help="survey frames (30 fps)")
     ap.add_argument("--low-frames", type=int, default=900, help="lowtexture_6 frames")
     ap.add_argument(
-        "--part", default="all", help="all | baseline | ours | robust | lowtexture | tum | mission"
+        "--part",
+        default="all",
+        help="all | baseline | ours | robust | lowtexture | tum | mission | compass",
     )
     ap.add_argument("--mission-s", type=float, default=300.0, help="mission-like drive length")
     ap.add_argument("--json", type=Path, default=ROOT / "out" / "slam_bench.json")
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     parts = (
-        {"baseline", "ours", "robust", "lowtexture", "tum", "mission"}
+        {"baseline", "ours", "robust", "lowtexture", "tum", "mission", "compass"}
         if args.part == "all"
         else {args.part}
     )
@@ -469,6 +477,12 @@ def main() -> int:
             report[key] = mission_drive(
                 args.mission_s, True, keypoint_level_fix=fix, exact_odometry=exact
             )
+    if "compass" in parts:
+        # the structure compass on and off, the same drive, the simulated odometry
+        for on in (True, False):
+            key = "mission_320_10hz_prior_on" + ("_compass" if on else "")
+            print(f"{key} ...", flush=True)
+            report[key] = mission_drive(args.mission_s, True, compass=on)
     report["load_average"] = os.getloadavg()
     report["bench_wall_s"] = time.perf_counter() - t_start
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -90,6 +90,10 @@ class MissionConfig:
     planar_slam: bool = True
     """The SLAM holds the camera's height and tilt to the start floor (``SlamParams.planar_prior``);
     ``--set planar_slam=false`` for a robot on ramps or rough ground."""
+    compass_slam: bool = False
+    """The SLAM takes its yaw from the walls in view, against the direction of those of the start
+    (``SlamParams.compass``; ``--set compass_slam=true``): for a straight bridge, whose column
+    faces and beams keep one direction. Off by default until missions have measured it."""
     progress: bool = True
     progress_period_s: float = 10.0
     tick_s: float = TICK_S
@@ -215,7 +219,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
     limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.max_w_radps))
     slam = Slam(
         robot.intrinsics,
-        SlamParams(planar_prior=bool(cfg.planar_slam)),
+        SlamParams(planar_prior=bool(cfg.planar_slam), compass=bool(cfg.compass_slam)),
         T_base_cam=robot.T_base_cam,
     )
     segmenter = (

@@ -203,9 +203,14 @@ def worth_correcting(T_est: np.ndarray, T_meas: np.ndarray, params: SlamParams) 
 
 
 def loop_edges(
-    keyframes: KeyframeStore, match: LoopMatch, newest: Keyframe, params: SlamParams
+    keyframes: KeyframeStore,
+    match: LoopMatch,
+    newest: Keyframe,
+    params: SlamParams,
+    edge_sigmas: tuple[float, float] | None = None,
 ) -> tuple[dict[int, np.ndarray], list[Edge], set[int]]:
-    """Nodes, edges and fixed nodes of the correction's pose graph."""
+    """Nodes, edges and fixed nodes of the correction's pose graph; ``edge_sigmas`` (rotation,
+    translation) of the measured edge, default the loop edge's."""
     p = params
     lo = match.old.index
     frames = keyframes.frames
@@ -241,21 +246,18 @@ def loop_edges(
                 fixed.add(a)
             T_ab = relative(frames[a].T_map_cam, frames[b].T_map_cam)
             edges.append(Edge(a, b, T_ab, p.loop_covis_sigma_rad, p.loop_covis_sigma_m))
-    edges.append(
-        Edge(
-            lo,
-            newest.index,
-            relative(match.old.T_map_cam, match.T_map_cam),
-            p.loop_edge_sigma_rad,
-            p.loop_edge_sigma_m,
-        )
-    )
+    sr, sm = edge_sigmas or (p.loop_edge_sigma_rad, p.loop_edge_sigma_m)
+    edges.append(Edge(lo, newest.index, relative(match.old.T_map_cam, match.T_map_cam), sr, sm))
     return nodes, edges, fixed
 
 
 def correct(
-    keyframes: KeyframeStore, match: LoopMatch, newest: Keyframe, params: SlamParams
+    keyframes: KeyframeStore,
+    match: LoopMatch,
+    newest: Keyframe,
+    params: SlamParams,
+    edge_sigmas: tuple[float, float] | None = None,
 ) -> dict[int, np.ndarray]:
     """Corrected ``T_map_cam`` of the keyframes from the old one to the newest (fixed ones too)."""
-    nodes, edges, fixed = loop_edges(keyframes, match, newest, params)
+    nodes, edges, fixed = loop_edges(keyframes, match, newest, params, edge_sigmas)
     return optimise(nodes, edges, fixed, params.loop_iterations)

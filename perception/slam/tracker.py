@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from perception.camera import CameraIntrinsics, RgbdFrame, backproject
-from perception.slam import bundle, loop
+from perception.slam import bundle, compass, loop
 from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (
     Camera,
@@ -80,12 +80,19 @@ class Slam:
             "loop_matches": 0,
             "loops": 0,
             "loop_consistent": 0,
+            "compass_fixes": 0,
+            "compass_corrections": 0,
         }
         self._kf_path: list[float] = []
         """Distance driven (camera centre, metres) up to each keyframe, by keyframe index."""
         self._last_loop_kf = -(10**9)
         self._loop_pending: tuple[int, np.ndarray] | None = None
         """(keyframe index, map correction) of a loop match waiting for its confirmation."""
+        self._compass_ref: float | None = None
+        """Direction of the wall family (folded modulo 90 degrees, rad) at the start."""
+        self._compass_anchor = 0
+        """Newest keyframe whose yaw agreed with the walls: the fixed end of a correction."""
+        self._compass_pending: tuple[int, float] | None = None
 
     # ------------------------------------------------------------------ public API
 
@@ -138,6 +145,8 @@ class Slam:
         if is_kf:
             kf = self._insert_keyframe(frame.t, T, feats, kp, pid)
             corrected = self._close_loop(kf, seen)
+            if not corrected and self.params.compass:
+                corrected = self._compass_check(kf, frame.depth_m)
             T, pid = kf.T_map_cam.copy(), kf.point_ids[kp]
         ref = self._ref_kf
         assert ref is not None
@@ -577,6 +586,50 @@ class Slam:
             self.stats["loops"] += 1
             return True
         return False
+
+    def _compass_check(self, kf: Keyframe, depth_m: np.ndarray) -> bool:
+        """Yaw drift of ``kf`` from the walls it sees (``compass``); True when corrected."""
+        p = self.params
+        yaws = compass.wall_directions(depth_m, self.K, kf.T_map_cam[:3, :3], p.compass_patch_px)
+        if self._compass_ref is None:
+            self._compass_ref = compass.reference_direction(yaws, p.compass_min_support)
+            self._compass_anchor = kf.index
+            return False
+        m = compass.wall_offset(
+            yaws, self._compass_ref, p.compass_max_offset_rad, min_support=p.compass_min_support
+        )
+        if m is None:
+            return False
+        off = m[0]
+        self.stats["compass_fixes"] += 1
+        if abs(off) < p.compass_min_correction_rad:
+            self._compass_anchor, self._compass_pending = kf.index, None
+            return False
+        pending, self._compass_pending = self._compass_pending, (kf.index, off)
+        if (
+            pending is None
+            or kf.index - pending[0] > p.loop_confirm_within_kf
+            or abs(pending[1] - off) > p.compass_confirm_rad
+        ):
+            return False
+        # a BA in flight was solved on the uncorrected poses: apply it first
+        self._apply_ba(self._ba.poll(wait=True))
+        anchor = self.keyframes.frames[self._compass_anchor]
+        # the measurement: kf turned back by the offset about the anchor; its position is left
+        # free in the graph (huge sigma), the chain edges place it
+        c, s = np.cos(-off), np.sin(-off)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        T_meas = kf.T_map_cam.copy()
+        T_meas[:3, :3] = Rz @ kf.T_map_cam[:3, :3]
+        a = anchor.T_map_cam[:3, 3]
+        T_meas[:3, 3] = a + Rz @ (kf.T_map_cam[:3, 3] - a)
+        match = loop.LoopMatch(anchor, T_meas, np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self._apply_correction(
+            loop.correct(self.keyframes, match, kf, p, (p.compass_sigma_rad, 10.0))
+        )
+        self._compass_anchor, self._compass_pending = kf.index, None
+        self.stats["compass_corrections"] += 1
+        return True
 
     def _apply_correction(self, poses: dict[int, np.ndarray]) -> None:
         """New keyframe poses; every point moves with the keyframe that created it."""

@@ -224,3 +224,22 @@ class SlamParams:
     loop_edge_sigma_m: float = 0.005
     loop_iterations: int = 30
     """Levenberg-Marquardt iterations of the pose graph."""
+    compass: bool = False
+    """Structure compass (``compass``): vertical planes of the depth image (column faces, beam
+    sides) against the direction their family had at the start, modulo 90 degrees, measure each
+    keyframe's yaw drift; a confirmed one is corrected by a pose graph from the last keyframe that
+    agreed with the reference. Assumes the walls in view stay in the directions of the start
+    (a straight bridge); walls at other angles are ignored, not followed."""
+    compass_patch_px: int = 8
+    """Depth patch size of a plane sample."""
+    compass_max_offset_rad: float = 0.07
+    """Walls are compared within this of the reference (4 degrees): the drift it can catch."""
+    compass_min_support: int = 30
+    """Patches the dominant direction needs (of 1200 at 320x240)."""
+    compass_min_correction_rad: float = 0.005
+    """Smaller offsets (0.3 degrees) only move the anchor: the keyframe agrees with the walls."""
+    compass_confirm_rad: float = 0.0035
+    """A correction needs the next keyframe (within ``loop_confirm_within_kf``) to measure the
+    same offset within this (0.2 degrees)."""
+    compass_sigma_rad: float = 0.002
+    """Sigma of the yaw measurement in the correction's pose graph; its position is left free."""

@@ -1,0 +1,133 @@
+"""Structure compass: the walls of a bridge as a yaw reference that does not drift.
+
+Visual odometry's yaw error grows as a random walk (2-5 degrees over a ten-minute viaduct
+mission), and at 10-20 m from the start that is what puts the column boxes decimetres off. Loop
+closure would bound it, but under a bridge it rarely recognises a place (plain column faces, a
+floor texture that repeats). The structure itself does not drift: the faces of a bridge's columns,
+its beams and pier caps are vertical planes in a few directions that stay the same for the whole
+mission (one family modulo 90 degrees on a straight viaduct). Their normals come out of the depth
+image to a fraction of a degree, so the yaw at which a keyframe sees them, against the direction
+they had at the start, is the yaw drift of that keyframe.
+
+``wall_directions``: depth image -> horizontal directions (map frame) of the normals of planar,
+vertical 8x8-pixel patches (PCA per patch; floor, deck and edges drop out).
+``wall_offset``: those directions against a reference, folded modulo 90 degrees: the offset of
+the dominant wall family near the reference, or None when the view has too little wall or the
+walls near the reference do not agree (clutter at another angle).
+``reference_direction``: the dominant family of a view, to start the reference from.
+
+The tracker (``SlamParams.compass``) turns a confirmed offset into a pose-graph correction like a
+loop closure's, with the yaw of the newest keyframe as the measurement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.camera import CameraIntrinsics
+
+QUARTER = np.pi / 2
+
+
+def fold(angle: np.ndarray | float) -> np.ndarray:
+    """Angles folded into [-45, 45) degrees modulo 90 (a wall family's four normals are one)."""
+    return (np.asarray(angle, dtype=float) + QUARTER / 2) % QUARTER - QUARTER / 2
+
+
+def wall_directions(
+    depth_m: np.ndarray,
+    K: CameraIntrinsics,
+    R_map_cam: np.ndarray,
+    patch: int = 8,
+    min_depth_m: float = 0.3,
+    max_depth_m: float = 4.0,
+    max_tilt: float = 0.05,
+    max_flatness: float = 0.05,
+) -> np.ndarray:
+    """Yaw (rad, map frame) of the normal of every planar vertical patch of the depth image.
+
+    The image is cut into ``patch`` x ``patch`` blocks; a block counts when all its depths are in
+    range, its points are a plane (smallest over middle principal spread below ``max_flatness``:
+    no edge, no corner) and its normal, turned into the map frame, is horizontal within
+    ``max_tilt`` (sine). Depth noise grows with distance, hence ``max_depth_m``.
+    """
+    d = np.asarray(depth_m, dtype=np.float64)
+    H, W = d.shape
+    h, w = H // patch, W // patch
+    if h == 0 or w == 0:
+        return np.zeros(0)
+    d = d[: h * patch, : w * patch]
+    v, u = np.mgrid[0 : h * patch, 0 : w * patch]
+
+    def blocks(a: np.ndarray) -> np.ndarray:
+        return a.reshape(h, patch, w, patch).transpose(0, 2, 1, 3).reshape(h * w, patch * patch)
+
+    ok = np.isfinite(d) & (d >= min_depth_m) & (d <= max_depth_m)
+    full = blocks(ok).all(axis=1)
+    if not full.any():
+        return np.zeros(0)
+    z = blocks(np.where(ok, d, 0.0))[full]
+    x = (blocks(u.astype(np.float64))[full] - K.cx) / K.fx * z
+    y = (blocks(v.astype(np.float64))[full] - K.cy) / K.fy * z
+    P = np.stack([x, y, z], axis=-1)
+    P -= P.mean(axis=1, keepdims=True)
+    C = np.einsum("pni,pnj->pij", P, P) / P.shape[1]
+    evals, evecs = np.linalg.eigh(C)
+    spread = np.sqrt(np.maximum(evals, 0.0))
+    planar = spread[:, 0] < max_flatness * np.maximum(spread[:, 1], 1e-12)
+    n_map = evecs[planar][:, :, 0] @ np.asarray(R_map_cam, dtype=float)[:3, :3].T
+    vertical = np.abs(n_map[:, 2]) < max_tilt
+    n_map = n_map[vertical]
+    return np.arctan2(n_map[:, 1], n_map[:, 0])
+
+
+def reference_direction(
+    yaws: np.ndarray, min_support: int = 40, bin_rad: float = np.radians(0.5)
+) -> float | None:
+    """The dominant wall direction (folded, rad) of a view, when one family clearly leads."""
+    f = fold(yaws)
+    if f.size < min_support:
+        return None
+    # circular histogram over the 90-degree period, the peak refined by the mean around it
+    n_bins = int(round(QUARTER / bin_rad))
+    idx = np.floor((f + QUARTER / 2) / QUARTER * n_bins).astype(int) % n_bins
+    counts = np.bincount(idx, minlength=n_bins)
+    smooth = counts + np.roll(counts, 1) + np.roll(counts, -1)
+    peak = -QUARTER / 2 + (int(np.argmax(smooth)) + 0.5) * QUARTER / n_bins
+    near = np.abs(fold(f - peak)) <= 2 * bin_rad
+    if near.sum() < min_support or near.sum() < 0.4 * f.size:
+        return None
+    return float(fold(peak + np.mean(fold(f[near] - peak))))
+
+
+def wall_offset(
+    yaws: np.ndarray,
+    reference: float,
+    max_offset_rad: float = np.radians(4.0),
+    window_rad: float = np.radians(1.0),
+    min_support: int = 30,
+    min_share: float = 0.6,
+) -> tuple[float, int] | None:
+    """(offset, support): how far the view's walls near ``reference`` are turned from it.
+
+    Only directions within ``max_offset_rad`` of the reference (modulo 90 degrees) take part;
+    the offset is the mean of those within ``window_rad`` of their densest point. None when fewer
+    than ``min_support`` patches are there, or they are less than ``min_share`` of the patches in
+    the whole window (walls at two angles near the reference: which one is the bridge?).
+    """
+    off = fold(np.asarray(yaws, dtype=float) - reference)
+    off = off[np.abs(off) <= max_offset_rad]
+    if off.size < min_support:
+        return None
+    grid = np.linspace(
+        -max_offset_rad, max_offset_rad, int(2 * max_offset_rad / window_rad * 4) + 1
+    )
+    counts = np.array([(np.abs(off - g) <= window_rad).sum() for g in grid])
+    centre = float(grid[int(np.argmax(counts))])
+    near = off[np.abs(off - centre) <= window_rad]
+    if near.size < min_support or near.size < min_share * off.size:
+        return None
+    # one re-centring on the mean, so the window does not clip a peak it was not centred on
+    centre = float(np.mean(near))
+    near = off[np.abs(off - centre) <= window_rad]
+    return float(np.median(near)), int(near.size)
