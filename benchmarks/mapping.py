@@ -319,7 +319,7 @@ class GtPointMap:
 
 def run_sim(args: argparse.Namespace) -> dict:
     from perception.segmentation import make_segmenter
-    from perception.slam import Slam, TrackingState
+    from perception.slam import Slam, SlamParams, TrackingState
     from sim.robot import SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
@@ -329,7 +329,7 @@ def run_sim(args: argparse.Namespace) -> dict:
     robot = SimRobot(world, seed=args.seed, width=args.width, height=args.height)
     start = robot.start_pose_world
     gt_map = GtPointMap((start.x, start.y, start.yaw)) if args.slam == "gt" else None
-    slam = Slam(robot.intrinsics, T_base_cam=robot.T_base_cam)
+    slam = Slam(robot.intrinsics, SlamParams(compass=args.compass), T_base_cam=robot.T_base_cam)
     segmenters = {}
     for kind in args.segmenters.split(","):
         try:
@@ -436,7 +436,10 @@ def run_sim(args: argparse.Namespace) -> dict:
             aligned = evaluate(rigid_align(boxes, truth, 1.5), truth, 1.5).row()
             wall, cpu = timings[kind]
             rows[kind] = {
-                "source": f"sim + {'true-pose points' if gt_map else 'SLAM'} + {kind} segmenter",
+                "source": f"sim + {'true-pose points' if gt_map else 'SLAM'}"
+                + (" + compass" if args.compass and not gt_map else "")
+                + f" + {kind} segmenter",
+                "compass_corrections": slam.stats.get("compass_corrections", 0),
                 "world": args.world,
                 "frames_processed": n_frames,
                 "slam_lost_frames": lost,
@@ -491,6 +494,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-frames", type=int, default=100_000, help="sim: stop after n frames")
     ap.add_argument(
         "--time-limit-s", type=float, default=1e9, help="sim: stop the survey after this long"
+    )
+    ap.add_argument(
+        "--compass",
+        action="store_true",
+        help="sim: SLAM with the structure compass (yaw from walls)",
     )
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)

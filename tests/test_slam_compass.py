@@ -101,3 +101,66 @@ def test_degenerate_depth() -> None:
     assert wall_directions(np.zeros((4, 4)), K, R_LEVEL).size == 0
     assert reference_direction(np.zeros(0)) is None
     assert wall_offset(np.zeros(0), 0.0) is None
+
+
+def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_t: float = 6.0):
+    """The loop test's circle in the rendered room (axis-aligned walls); at ``inject_t`` the map's
+    last keyframes are turned 2 degrees about the vertical, as a burst of yaw drift would leave
+    them (tracking goes on in the turned map). Returns the tracker and (t, yaw error deg) rows."""
+    from perception.slam import Slam, SlamParams, TrackingState
+    from perception.slam.testing import render
+    from robots.port import Pose2D
+    from robots.spec import TurtleBot3Spec
+
+    T_base_cam = TurtleBot3Spec.burger().camera.T_base_cam()
+
+    def circle(s: float) -> Pose2D:
+        a = 0.25 * s
+        return Pose2D(-1.2 + 1.2 * np.cos(a), -0.3 + 1.2 * np.sin(a), a + np.pi / 2)
+
+    def heading(T: np.ndarray) -> float:
+        return float(np.arctan2(T[1, 2], T[0, 2]))
+
+    params = SlamParams(ba_async=False, loop_closure=False, compass=use_compass)
+    slam = Slam(K, params, T_base_cam=T_base_cam)
+    start = circle(0.0).T()
+    rows = []
+    for i in range(int(seconds * 10)):
+        t = 0.1 * i
+        true = circle(t)
+        T_true = np.linalg.inv(start) @ true.T() @ T_base_cam
+        odo = np.linalg.inv(start) @ true.T()
+        odom = Pose2D(odo[0, 3], odo[1, 3], float(np.arctan2(odo[1, 0], odo[0, 0])))
+        if abs(t - inject_t) < 1e-6:
+            kfs = slam.keyframes.frames
+            m = len(kfs) - 3
+            turn = np.eye(4)
+            turn[:3, :3] = rz(np.radians(2.0))
+            about = np.eye(4)
+            about[:3, 3] = kfs[m].T_map_cam[:3, 3]
+            drift = about @ turn @ np.linalg.inv(about)
+            # the tracker's own way of moving keyframes with their points (a loop correction's)
+            slam._apply_correction({k: drift @ kfs[k].T_map_cam for k in range(m, len(kfs))})
+        r = slam.track(render(start @ T_true, K, t), odom)
+        if r.state is TrackingState.OK:
+            e = np.angle(np.exp(1j * (heading(r.T_map_cam) - heading(T_true))))
+            rows.append((t, float(np.degrees(e))))
+    slam.close()
+    return slam, np.array(rows)
+
+
+def test_tracker_compass_turns_a_yaw_drift_back() -> None:
+    off, e_off = _drive_with_injected_drift(False)
+    on, e_on = _drive_with_injected_drift(True)
+    late_off = e_off[e_off[:, 0] >= 8.0, 1]
+    late_on = e_on[e_on[:, 0] >= 8.0, 1]
+    # without the compass the turned map stays turned (tracking follows it, nothing pulls back)
+    assert np.median(np.abs(late_off)) > 1.2, late_off
+    assert off.stats["compass_corrections"] == 0
+    # with it the walls measure the drift and the pose graph takes it out within about a second
+    assert on.stats["compass_corrections"] >= 1
+    assert np.median(np.abs(late_on)) < 0.3, late_on
+    assert np.max(np.abs(late_on)) < 0.7, late_on
+    # before the drift the compass changes nothing that matters
+    early = e_on[e_on[:, 0] < 5.9, 1]
+    assert np.max(np.abs(early)) < 0.3
