@@ -71,7 +71,7 @@ def wall_directions(
     y = (blocks(v.astype(np.float64))[full] - K.cy) / K.fy * z
     P = np.stack([x, y, z], axis=-1)
     P -= P.mean(axis=1, keepdims=True)
-    C = np.einsum("pni,pnj->pij", P, P) / P.shape[1]
+    C = np.matmul(P.transpose(0, 2, 1), P) / P.shape[1]  # (P, 3, 3) covariances, batched BLAS
     evals, evecs = np.linalg.eigh(C)
     spread = np.sqrt(np.maximum(evals, 0.0))
     planar = spread[:, 0] < max_flatness * np.maximum(spread[:, 1], 1e-12)
