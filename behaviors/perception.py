@@ -111,7 +111,12 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         map_ids, map_xyz = wm.slam.map_points()
         culled = wm.slam.pop_culled_ids()
         if wm.dense is not None:  # depth voxels vote too, in their own half of the id space
-            dropped = wm.dense.reset() if corrected else np.zeros(0, dtype=np.int64)
+            # a loop closure can move the map by decimetres: the voxels are rebuilt from new views;
+            # a compass correction turns it by a fraction of a degree, well inside a 10 cm voxel,
+            # and comes often: rebuilding then would keep wiping the only column evidence of
+            # plain faces (lowtexture_6 lost two columns that way)
+            rebuild = corrected and getattr(track, "correction", "loop") != "compass"
+            dropped = wm.dense.reset() if rebuild else np.zeros(0, dtype=np.int64)
             d_ids, d_labels = wm.dense.observe(
                 frame.depth_m, labels, np.asarray(track.T_map_cam), frame.intrinsics
             )

@@ -125,6 +125,7 @@ def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_
     slam = Slam(K, params, T_base_cam=T_base_cam)
     start = circle(0.0).T()
     rows = []
+    kinds: set[str] = set()
     for i in range(int(seconds * 10)):
         t = 0.1 * i
         true = circle(t)
@@ -142,16 +143,20 @@ def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_
             # the tracker's own way of moving keyframes with their points (a loop correction's)
             slam._apply_correction({k: drift @ kfs[k].T_map_cam for k in range(m, len(kfs))})
         r = slam.track(render(start @ T_true, K, t), odom)
+        if r.map_corrected:
+            kinds.add(r.correction)
         if r.state is TrackingState.OK:
             e = np.angle(np.exp(1j * (heading(r.T_map_cam) - heading(T_true))))
             rows.append((t, float(np.degrees(e))))
     slam.close()
-    return slam, np.array(rows)
+    return slam, np.array(rows), kinds
 
 
 def test_tracker_compass_turns_a_yaw_drift_back() -> None:
-    off, e_off = _drive_with_injected_drift(False)
-    on, e_on = _drive_with_injected_drift(True)
+    off, e_off, kinds_off = _drive_with_injected_drift(False)
+    on, e_on, kinds_on = _drive_with_injected_drift(True)
+    # the corrections say what they were (the mission keeps its depth voxels through these)
+    assert kinds_off == set() and kinds_on == {"compass"}
     late_off = e_off[e_off[:, 0] >= 8.0, 1]
     late_on = e_on[e_on[:, 0] >= 8.0, 1]
     # without the compass the turned map stays turned (tracking follows it, nothing pulls back)

@@ -141,17 +141,19 @@ class Slam:
         self._update_motion(frame.t, T, odom)
         self.stats["tracked"] += 1
         is_kf = self._need_keyframe(T, len(pid))
-        corrected = False
+        corrected, kind = False, ""
         if is_kf:
             kf = self._insert_keyframe(frame.t, T, feats, kp, pid)
             corrected = self._close_loop(kf, seen)
+            kind = "loop" if corrected else ""
             if not corrected and self.params.compass:
                 corrected = self._compass_check(kf, frame.depth_m)
+                kind = "compass" if corrected else ""
             T, pid = kf.T_map_cam.copy(), kf.point_ids[kp]
         ref = self._ref_kf
         assert ref is not None
         self._frames.append((frame.t, ref.index, np.eye(4) if is_kf else inv(ref.T_map_cam) @ T))
-        return self._result(frame.t, TrackingState.OK, T, feats, (kp, pid), is_kf, corrected)
+        return self._result(frame.t, TrackingState.OK, T, feats, (kp, pid), is_kf, corrected, kind)
 
     def map_points(self) -> tuple[np.ndarray, np.ndarray]:
         """Ids (M,) and map-frame positions (M, 3) of all live map points."""
@@ -674,6 +676,7 @@ class Slam:
         obs: tuple[np.ndarray, np.ndarray] | None,
         is_kf: bool,
         map_corrected: bool = False,
+        correction: str = "",
     ) -> TrackResult:
         if obs is None:
             kp, pid = np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -689,4 +692,5 @@ class Slam:
             is_keyframe=is_kf,
             n_inliers=len(pid),
             map_corrected=map_corrected,
+            correction=correction if map_corrected else "",
         )

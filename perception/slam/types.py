@@ -39,6 +39,10 @@ class TrackResult:
     map_corrected: bool = False
     """A loop closure moved the map in this frame: keyframes, points and the trajectory so far
     (consumers that cache point positions or boxes should refresh them)."""
+    correction: str = ""
+    """Which correction moved the map: ``"loop"`` (a return to an old place: decimetres, possibly)
+    or ``"compass"`` (a yaw drift of a fraction of a degree); empty when ``map_corrected`` is
+    False."""
 
 
 @dataclass(frozen=True)
