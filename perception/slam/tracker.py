@@ -619,8 +619,7 @@ class Slam:
         anchor = self.keyframes.frames[self._compass_anchor]
         # the measurement: kf turned back by the offset about the anchor; its position is left
         # free in the graph (huge sigma), the chain edges place it
-        c, s = np.cos(-off), np.sin(-off)
-        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        Rz = so3_exp(np.array([0.0, 0.0, -off]))
         T_meas = kf.T_map_cam.copy()
         T_meas[:3, :3] = Rz @ kf.T_map_cam[:3, :3]
         a = anchor.T_map_cam[:3, 3]
