@@ -34,8 +34,10 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from executive.tum import write_trajectory  # noqa: E402
 from mapping import ColumnMapper  # noqa: E402
 from mapping.boxes import Box, fit_box  # noqa: E402
+from mapping.dense import DepthPoints, mix_ids  # noqa: E402
 from mapping.synthetic import SyntheticSurvey, TrueColumn, sample_column  # noqa: E402
 
 
@@ -320,6 +322,7 @@ class GtPointMap:
 def run_sim(args: argparse.Namespace) -> dict:
     from perception.segmentation import make_segmenter
     from perception.slam import Slam, SlamParams, TrackingState
+    from perception.slam.metrics import heading_error_deg
     from sim.robot import SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
@@ -337,6 +340,8 @@ def run_sim(args: argparse.Namespace) -> dict:
         except (FileNotFoundError, ValueError) as exc:
             print(f"segmenter {kind}: skipped ({exc})", flush=True)
     mappers = {k: ColumnMapper() for k in segmenters}
+    # the mission's depth voxels (mapping.dense), one set per segmenter (their labels differ)
+    dense = {k: DepthPoints() for k in segmenters} if args.dense and gt_map is None else {}
     timings: dict[str, tuple[list, list]] = {k: ([], []) for k in segmenters}
     follower = PathFollower(auto_survey_path(world))
     dt = 1.0 / robot.rate_hz
@@ -352,6 +357,7 @@ def run_sim(args: argparse.Namespace) -> dict:
     T_map_world = np.linalg.inv(T_world_map)
     drift_xy: list[float] = []
     drift_yaw: list[float] = []
+    trajectories: tuple[list, list] = ([], [])  # SLAM, truth: (stamp, T_map_cam), map frame
     t_start = time.perf_counter()
     try:
         while not follower.done and n_frames < args.max_frames:
@@ -388,10 +394,9 @@ def run_sim(args: argparse.Namespace) -> dict:
                         if gt_map is None:
                             T_true = T_map_world @ robot.last_frame_T_world_cam()
                             drift_xy.append(float(np.hypot(*(T_map_cam[:2, 3] - T_true[:2, 3]))))
-                            dyaw = np.arctan2(T_map_cam[1, 2], T_map_cam[0, 2]) - np.arctan2(
-                                T_true[1, 2], T_true[0, 2]
-                            )
-                            drift_yaw.append(float(np.rad2deg(np.angle(np.exp(1j * dyaw)))))
+                            drift_yaw.append(float(heading_error_deg(T_map_cam, T_true)))
+                            for poses, T in zip(trajectories, (T_map_cam, T_true)):
+                                poses.append((frame.t, np.asarray(T, float)))
                         if gt_map is not None:
                             map_ids, map_xyz = gt_map.map_points()
                             culled = None
@@ -403,16 +408,34 @@ def run_sim(args: argparse.Namespace) -> dict:
                         u = np.clip(uv[:, 0], 0, frame.depth_m.shape[1] - 1)
                         v = np.clip(uv[:, 1], 0, frame.depth_m.shape[0] - 1)
                         for kind, seg in segmenters.items():
-                            labels = seg.segment(frame)[v, u]
+                            label_image = seg.segment(frame)
+                            ids, labels = point_ids, label_image[v, u]
+                            all_ids, all_xyz, gone = map_ids, map_xyz, culled
+                            if kind in dense:  # as behaviors/perception.py does
+                                rebuild = track.map_corrected and track.correction != "compass"
+                                dropped = dense[kind].reset() if rebuild else np.zeros(0, np.int64)
+                                d_ids, d_labels = dense[kind].observe(
+                                    frame.depth_m, label_image, T_map_cam, frame.intrinsics
+                                )
+                                dv_ids, dv_xyz = dense[kind].points()
+                                ids = mix_ids(point_ids, d_ids)
+                                labels = np.concatenate([labels, d_labels])
+                                all_ids = mix_ids(map_ids, dv_ids)
+                                all_xyz = np.concatenate([map_xyz.reshape(-1, 3), dv_xyz])
+                                gone = mix_ids(
+                                    np.zeros(0, np.int64) if culled is None else culled, dropped
+                                )
                             t0, c0 = time.perf_counter(), time.thread_time()
                             mappers[kind].update(
-                                point_ids,
+                                ids,
                                 labels,
-                                map_ids,
-                                map_xyz,
-                                culled_ids=culled,
+                                all_ids,
+                                all_xyz,
+                                culled_ids=gone,
                                 viewpoint_xy=vp,
                             )
+                            if kind in dense and track.map_corrected:
+                                mappers[kind].flush()
                             timings[kind][1].append(time.thread_time() - c0)
                             timings[kind][0].append(time.perf_counter() - t0)
                     if n_frames % 200 == 0:
@@ -428,8 +451,22 @@ def run_sim(args: argparse.Namespace) -> dict:
             step += 1
         map_ids, map_xyz = (gt_map or slam).map_points()
         rows = {}
+        if args.save is not None:
+            args.save.mkdir(parents=True, exist_ok=True)
+            for name, poses in zip(("slam_trajectory.txt", "groundtruth.txt"), trajectories):
+                stamps = np.array([p[0] for p in poses])
+                write_trajectory(args.save / name, stamps, np.array([p[1] for p in poses]))
         for kind, mapper in mappers.items():
-            mapper.update(np.zeros(0, np.int64), np.zeros(0, np.uint8), map_ids, map_xyz)
+            if kind in dense:
+                dv_ids, dv_xyz = dense[kind].points()
+                mapper.update(
+                    np.zeros(0, np.int64),
+                    np.zeros(0, np.uint8),
+                    mix_ids(map_ids, dv_ids),
+                    np.concatenate([map_xyz.reshape(-1, 3), dv_xyz]),
+                )
+            else:
+                mapper.update(np.zeros(0, np.int64), np.zeros(0, np.uint8), map_ids, map_xyz)
             mapper.flush()
             boxes = [to_world(e.box, (start.x, start.y, start.yaw)) for e in mapper.columns()]
             ev = evaluate(boxes, truth)
@@ -438,6 +475,7 @@ def run_sim(args: argparse.Namespace) -> dict:
             rows[kind] = {
                 "source": f"sim + {'true-pose points' if gt_map else 'SLAM'}"
                 + (" + compass" if args.compass and not gt_map else "")
+                + (" + depth voxels" if kind in dense else "")
                 + f" + {kind} segmenter",
                 "compass_corrections": slam.stats.get("compass_corrections", 0),
                 "world": args.world,
@@ -499,6 +537,17 @@ def main(argv: list[str] | None = None) -> int:
         "--compass",
         action="store_true",
         help="sim: SLAM with the structure compass (yaw from walls)",
+    )
+    ap.add_argument(
+        "--dense",
+        action="store_true",
+        help="sim: the mission's depth voxels (mapping.dense) vote beside the SLAM points",
+    )
+    ap.add_argument(
+        "--save",
+        type=Path,
+        default=None,
+        help="sim: write slam_trajectory.txt and groundtruth.txt (TUM, map frame) here",
     )
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)

@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT))
 from executive.tum import read_trajectory  # noqa: E402
 from mapping.boxes import Box  # noqa: E402
 from mapping.synthetic import TrueColumn  # noqa: E402
-from perception.slam.metrics import associate  # noqa: E402
+from perception.slam.metrics import associate, camera_heading, heading_error_deg  # noqa: E402
 
 
 def _bench_mapping():
@@ -93,10 +93,8 @@ def drift(folder: Path, window_s: float = 1.0) -> dict | None:
         return None
     t, pe, pg = te[ie], pe[ie], pg[ig]
     pos = np.linalg.norm(pe[:, :2, 3] - pg[:, :2, 3], axis=1)
-    # heading of the optical axis (camera z) in the map's xy plane
-    yaw_e = np.arctan2(pe[:, 1, 2], pe[:, 0, 2])
-    yaw_g = np.arctan2(pg[:, 1, 2], pg[:, 0, 2])
-    dyaw = np.degrees(np.angle(np.exp(1j * (yaw_e - yaw_g))))
+    yaw_e, yaw_g = camera_heading(pe), camera_heading(pg)
+    dyaw = heading_error_deg(pe, pg)
     k = max(1, int(round(window_s / max(float(np.median(np.diff(t))), 1e-6))))
     de = pe[k:, :2, 3] - pe[:-k, :2, 3]
     dg = pg[k:, :2, 3] - pg[:-k, :2, 3]

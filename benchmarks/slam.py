@@ -31,7 +31,7 @@ from executive import tum  # noqa: E402
 from perception.camera import RgbdFrame  # noqa: E402
 from perception.slam import Slam, SlamParams, TrackingState  # noqa: E402
 from perception.slam.geometry import inv, pose_delta  # noqa: E402
-from perception.slam.metrics import ate  # noqa: E402
+from perception.slam.metrics import ate, camera_heading  # noqa: E402
 
 
 def ensure_sequence(cache: Path, world: str, frames: int) -> Path:
@@ -308,9 +308,6 @@ def mission_drive(
     s0 = robot.start_pose_world
     c, s = np.cos(s0.yaw), np.sin(s0.yaw)
 
-    def heading(T: np.ndarray) -> float:
-        return float(np.arctan2(T[1, 2], T[0, 2]))  # the optical axis, projected on the floor
-
     rows = []
     ms = []
     try:
@@ -325,8 +322,8 @@ def mission_drive(
                     dx, dy = Tw[0, 3] - s0.x, Tw[1, 3] - s0.y
                     gx, gy = c * dx + s * dy, -s * dx + c * dy
                     e_xy = float(np.hypot(r.T_map_cam[0, 3] - gx, r.T_map_cam[1, 3] - gy))
-                    e_yaw = heading(r.T_map_cam) - (heading(Tw) - s0.yaw)
-                    e_yaw = float(np.degrees((e_yaw + np.pi) % (2 * np.pi) - np.pi))
+                    e_yaw = camera_heading(r.T_map_cam) - (camera_heading(Tw) - s0.yaw)
+                    e_yaw = float(np.degrees(np.angle(np.exp(1j * e_yaw))))
                     e_z = float(r.T_map_cam[2, 3] - Tw[2, 3])
                     pitch = np.arcsin(np.clip([r.T_map_cam[2, 2], Tw[2, 2]], -1.0, 1.0))
                     rows.append((frame.t, e_xy, e_yaw, e_z, float(np.degrees(pitch[0] - pitch[1]))))

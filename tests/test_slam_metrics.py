@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from perception.slam.geometry import so3_exp
-from perception.slam.metrics import associate, ate, rpe, umeyama_rigid
+from perception.slam.metrics import (
+    associate,
+    ate,
+    camera_heading,
+    heading_error_deg,
+    rpe,
+    umeyama_rigid,
+)
 
 
 def _pose(xyz, rotvec) -> np.ndarray:
@@ -106,3 +113,23 @@ def test_too_few_associations_is_an_error():
     poses = np.array([np.eye(4), np.eye(4)])
     with pytest.raises(ValueError, match="3 associated"):
         ate(t, poses, t + 0.5, poses)
+
+
+def test_camera_heading_is_the_floor_direction_of_the_optical_axis():
+    # a forward-looking camera (z forward, y down) on a robot turned by yaw about the map's z
+    R_base_cam = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    yaws = np.radians([0.0, 30.0, 179.0, -135.0])
+    poses = np.array([_pose([1.0, 2.0, 0.2], [0.0, 0.0, a]) for a in yaws])
+    poses[:, :3, :3] = poses[:, :3, :3] @ R_base_cam
+    # pitched 10 deg down: the heading does not change
+    pitched = poses @ _pose([0, 0, 0], [np.radians(10.0), 0.0, 0.0])
+    assert np.allclose(camera_heading(poses), yaws)
+    assert np.allclose(camera_heading(pitched), yaws)
+    assert camera_heading(poses[1]) == pytest.approx(np.radians(30.0))
+    # the error wraps: 179 deg against -179 deg is -2 deg, not 358
+    a = _pose([0, 0, 0], [0.0, 0.0, np.radians(179.0)])
+    b = _pose([0, 0, 0], [0.0, 0.0, np.radians(-179.0)])
+    a[:3, :3] = a[:3, :3] @ R_base_cam
+    b[:3, :3] = b[:3, :3] @ R_base_cam
+    assert float(heading_error_deg(a, b)) == pytest.approx(-2.0)
+    assert float(heading_error_deg(b, a)) == pytest.approx(2.0)

@@ -128,3 +128,16 @@ def rpe(
         rot_mean=float(r.mean()),
         n=len(t),
     )
+
+
+def camera_heading(T: np.ndarray) -> np.ndarray:
+    """Heading (rad) of the optical axis (camera z) projected on the floor, for one (4, 4) pose
+    or a stack (N, 4, 4); z up, so this is the robot's yaw for a forward-looking camera."""
+    T = np.asarray(T, dtype=float)
+    return np.arctan2(T[..., 1, 2], T[..., 0, 2])
+
+
+def heading_error_deg(T_est: np.ndarray, T_true: np.ndarray) -> np.ndarray:
+    """Heading of ``T_est`` minus that of ``T_true``, wrapped to (-180, 180] degrees."""
+    d = camera_heading(T_est) - camera_heading(T_true)
+    return np.degrees(np.angle(np.exp(1j * d)))
