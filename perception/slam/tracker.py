@@ -579,9 +579,7 @@ class Slam:
             d_t, d_r = pose_delta(pending[1], C)
             if d_t > p.loop_confirm_m or d_r > p.loop_confirm_rad:
                 return False
-            # a BA in flight was solved on the uncorrected poses: apply it first
-            self._apply_ba(self._ba.poll(wait=True))
-            self._apply_correction(loop.correct(self.keyframes, m, kf, p))
+            self._correct_map(m, kf)
             self._link(kf, m)
             self._last_loop_kf = kf.index
             self._loop_pending = None
@@ -614,8 +612,6 @@ class Slam:
             or abs(pending[1] - off) > p.compass_confirm_rad
         ):
             return False
-        # a BA in flight was solved on the uncorrected poses: apply it first
-        self._apply_ba(self._ba.poll(wait=True))
         anchor = self.keyframes.frames[self._compass_anchor]
         # the measurement: kf turned back by the offset about the anchor; its position is left
         # free in the graph (huge sigma), the chain edges place it
@@ -625,12 +621,22 @@ class Slam:
         a = anchor.T_map_cam[:3, 3]
         T_meas[:3, 3] = a + Rz @ (kf.T_map_cam[:3, 3] - a)
         match = loop.LoopMatch(anchor, T_meas, np.zeros(0, np.int64), np.zeros(0, np.int64))
-        self._apply_correction(
-            loop.correct(self.keyframes, match, kf, p, (p.compass_sigma_rad, 10.0))
-        )
+        self._correct_map(match, kf, (p.compass_sigma_rad, 10.0))
         self._compass_anchor, self._compass_pending = kf.index, None
         self.stats["compass_corrections"] += 1
         return True
+
+    def _correct_map(
+        self,
+        match: loop.LoopMatch,
+        kf: Keyframe,
+        edge_sigmas: tuple[float, float] | None = None,
+    ) -> None:
+        """Solve the pose graph with ``match``'s edge (a loop closure, or a compass yaw
+        measurement with its own ``edge_sigmas``) and move keyframes and points with it."""
+        # a BA in flight was solved on the uncorrected poses: apply it first
+        self._apply_ba(self._ba.poll(wait=True))
+        self._apply_correction(loop.correct(self.keyframes, match, kf, self.params, edge_sigmas))
 
     def _apply_correction(self, poses: dict[int, np.ndarray]) -> None:
         """New keyframe poses; every point moves with the keyframe that created it."""
