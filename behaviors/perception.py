@@ -59,12 +59,13 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         # corrected points below
         wm.gate_history.clear()
         wm.gate_anchor = None
-        wm.stats["loop_closures"] = wm.stats.get("loop_closures", 0.0) + 1
-        wm.event(
-            "slam",
-            f"loop closure: map corrected, robot moved "
-            f"{math.hypot(slam_pose.x - wm.pose.x, slam_pose.y - wm.pose.y):.2f} m",
-        )
+        moved = math.hypot(slam_pose.x - wm.pose.x, slam_pose.y - wm.pose.y)
+        if getattr(track, "correction", "loop") == "compass":
+            wm.stats["compass_corrections"] = wm.stats.get("compass_corrections", 0.0) + 1
+            wm.event("slam", f"compass correction: map turned, robot moved {moved:.2f} m")
+        else:
+            wm.stats["loop_closures"] = wm.stats.get("loop_closures", 0.0) + 1
+            wm.event("slam", f"loop closure: map corrected, robot moved {moved:.2f} m")
     if state == "OK" and slam_pose is not None:
         if odometry_agrees(wm, slam_pose, odom.pose, t):
             wm.pose = slam_pose

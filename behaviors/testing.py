@@ -122,6 +122,8 @@ class FakeTrack:
     is_keyframe: bool = False
     n_inliers: int = 0
     map_corrected: bool = False
+    correction: str = ""
+    """``"loop"`` or ``"compass"`` when ``map_corrected``."""
 
 
 class ScriptedSlam:

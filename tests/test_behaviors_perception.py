@@ -121,9 +121,11 @@ def test_a_raising_slam_counts_as_tracking_loss_then_fails_the_node() -> None:
     assert wm.timeline[0].text.startswith("SLAM raised IndexError")
 
 
-def _slam_shifted_from_call_11(wm, dy_m: float, corrected: bool = False) -> None:
+def _slam_shifted_from_call_11(
+    wm, dy_m: float, corrected: bool = False, correction: str = "loop"
+) -> None:
     """From its 11th call the scripted SLAM reports the pose ``dy_m`` sideways; with
-    ``corrected`` that 11th frame says a loop closure moved the map."""
+    ``corrected`` that 11th frame says a ``correction`` (loop closure or compass) moved the map."""
     real_track = wm.slam.track
 
     def shifted(frame, odom=None):
@@ -131,7 +133,10 @@ def _slam_shifted_from_call_11(wm, dy_m: float, corrected: bool = False) -> None
         if wm.slam.calls > 10 and r.T_map_cam is not None:
             T = r.T_map_cam.copy()
             T[1, 3] += dy_m
-            r = dataclasses.replace(r, T_map_cam=T, map_corrected=corrected and wm.slam.calls == 11)
+            first = corrected and wm.slam.calls == 11
+            r = dataclasses.replace(
+                r, T_map_cam=T, map_corrected=first, correction=correction if first else ""
+            )
         return r
 
     wm.slam.track = shifted  # type: ignore[method-assign]
@@ -172,6 +177,17 @@ def test_a_loop_closure_jump_is_believed_and_the_map_is_rebuilt() -> None:
     assert wm.stats.get("gate_rejections", 0) == 0 and wm.stats["loop_closures"] == 1
     assert flushed == [11]  # every box refitted on the corrected points, once
     assert any(e.kind == "slam" and "loop closure" in e.text for e in wm.timeline)
+
+
+def test_a_compass_correction_is_counted_and_reported_as_such() -> None:
+    wm = make_world()
+    wm.mapper.flush = lambda: False  # type: ignore[method-assign]
+    _slam_shifted_from_call_11(wm, 0.02, corrected=True, correction="compass")
+    seen = _drive_ticking(wm, 20)
+    assert all(s == (Status.SUCCESS, 0.02) for s in seen[10:]), seen[8:14]
+    assert wm.stats["compass_corrections"] == 1 and "loop_closures" not in wm.stats
+    texts = [e.text for e in wm.timeline if e.kind == "slam"]
+    assert len(texts) == 1 and texts[0].startswith("compass correction"), texts
 
 
 def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> None:
