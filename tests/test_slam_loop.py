@@ -102,3 +102,55 @@ def test_loop_corrections_drift_could_not_make_are_rejected(dx, dyaw_deg, dz, pa
     C = _pose(dx, 0.0, np.deg2rad(dyaw_deg))
     C[2, 3] = dz
     assert plausible(T_est, C @ T_est, path_m, SlamParams()) is ok
+
+
+def _turn_then_drive(delta: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """True and estimated camera poses of a robot driving 2 m east, turning 90 degrees on the
+    spot and driving 2 m north; the estimate's heading slipped by ``delta`` during the turn
+    (after it, every pose is turned by ``delta`` about the turning point)."""
+    truth, est = [], []
+    path = [(0.5 * i, 0.0, 0.0, 0.0) for i in range(5)]  # x, y, yaw, share of the slip
+    path += [(2.0, 0.0, a, a / (np.pi / 2)) for a in np.linspace(np.pi / 6, np.pi / 2, 3)]
+    path += [(2.0, 0.5 * i, np.pi / 2, 1.0) for i in range(1, 5)]
+    for x, y, yaw, share in path:
+        truth.append(_pose(x, y, yaw) @ T_BASE_CAM)
+        d = delta * share
+        c, s = np.cos(d), np.sin(d)
+        ex, ey = 2.0 + c * (x - 2.0) - s * y, s * (x - 2.0) + c * y
+        est.append(_pose(ex, ey, yaw + d) @ T_BASE_CAM)
+    return truth, est
+
+
+def test_a_compass_yaw_correction_turns_the_path_where_it_turned():
+    from perception.slam import loop
+    from perception.slam.mapstore import Keyframe, KeyframeStore
+
+    truth, est = _turn_then_drive(np.radians(2.0))
+    store = KeyframeStore()
+    for i, T in enumerate(est):
+        kf = Keyframe(i, float(i), T.copy(), None, np.zeros(0, np.int64))  # type: ignore[arg-type]
+        if i:
+            kf.covis[i - 1] = 100
+            store.frames[i - 1].covis[i] = 100
+        store.frames.append(kf)
+    newest = store.frames[-1]
+    # the compass: the newest keyframe's heading is the true one; its position is left free
+    T_meas = est[-1].copy()
+    T_meas[:3, :3] = truth[-1][:3, :3]
+    match = loop.LoopMatch(store.frames[0], T_meas, np.zeros(0, np.int64), np.zeros(0, np.int64))
+    p = SlamParams()
+    sigmas = (p.compass_sigma_rad, 10.0)
+    turned = loop.correct(store, match, newest, p, sigmas, (p.compass_chain_sigma_rad, 0.05))
+    even = loop.correct(store, match, newest, p, sigmas)
+
+    def position_errors(poses: dict[int, np.ndarray]) -> np.ndarray:
+        return np.array([np.linalg.norm(poses[i][:2, 3] - truth[i][:2, 3]) for i in poses])
+
+    before = np.array([np.linalg.norm(e[:2, 3] - t[:2, 3]) for e, t in zip(est, truth)])
+    assert before.max() > 0.06  # 2 deg over the 2 m after the turn
+    # the turn took the correction: the leg after it is swung back onto the truth
+    assert position_errors(turned).max() < 0.01, position_errors(turned)
+    assert pose_delta(turned[len(est) - 1], truth[-1])[1] < np.radians(0.2)
+    # spread evenly over the chain instead, the correction bends the straight legs and leaves
+    # the end centimetres off
+    assert position_errors(even).max() > 3 * position_errors(turned).max()

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.slam.geometry import Camera, inv, pose_delta, refine_pose
+from perception.slam.geometry import Camera, inv, pose_delta, refine_pose, rotation_angle
 from perception.slam.mapstore import Keyframe, KeyframeStore, MapPoints
 from perception.slam.matching import in_frustum, match_descriptors, match_projection, pnp_ransac
 from perception.slam.posegraph import Edge, optimise, relative
@@ -208,10 +208,19 @@ def loop_edges(
     newest: Keyframe,
     params: SlamParams,
     edge_sigmas: tuple[float, float] | None = None,
+    turn_sigma: tuple[float, float] | None = None,
 ) -> tuple[dict[int, np.ndarray], list[Edge], set[int]]:
     """Nodes, edges and fixed nodes of the correction's pose graph; ``edge_sigmas`` (rotation,
-    translation) of the measured edge, default the loop edge's."""
+    translation) of the measured edge, default the loop edge's. ``turn_sigma`` (floor, per
+    radian): the rotation sigma of the chain and covisibility edges is hypot(floor, per radian x
+    the angle the edge turns) instead of the constant chain and covisibility sigmas."""
     p = params
+
+    def rot_sigma(T_rel: np.ndarray, constant: float) -> float:
+        if turn_sigma is None:
+            return constant
+        return float(np.hypot(turn_sigma[0], turn_sigma[1] * rotation_angle(T_rel[:3, :3])))
+
     lo = match.old.index
     frames = keyframes.frames
     nodes = {f.index: f.T_map_cam for f in frames[lo:]}
@@ -224,12 +233,13 @@ def loop_edges(
             # two keyframes share no point, the edge is dead reckoning and the loose one
             g = frames[f.index + 1]
             k = 1.0 if g.index in f.covis else p.loop_gap_sigma_factor
+            T_fg = relative(f.T_map_cam, g.T_map_cam)
             edges.append(
                 Edge(
                     f.index,
                     g.index,
-                    relative(f.T_map_cam, g.T_map_cam),
-                    k * p.loop_chain_sigma_rad,
+                    T_fg,
+                    k * rot_sigma(T_fg, p.loop_chain_sigma_rad),
                     k * p.loop_chain_sigma_m,
                 )
             )
@@ -245,7 +255,9 @@ def loop_edges(
                 nodes[a] = frames[a].T_map_cam
                 fixed.add(a)
             T_ab = relative(frames[a].T_map_cam, frames[b].T_map_cam)
-            edges.append(Edge(a, b, T_ab, p.loop_covis_sigma_rad, p.loop_covis_sigma_m))
+            edges.append(
+                Edge(a, b, T_ab, rot_sigma(T_ab, p.loop_covis_sigma_rad), p.loop_covis_sigma_m)
+            )
     sr, sm = edge_sigmas or (p.loop_edge_sigma_rad, p.loop_edge_sigma_m)
     edges.append(Edge(lo, newest.index, relative(match.old.T_map_cam, match.T_map_cam), sr, sm))
     return nodes, edges, fixed
@@ -257,7 +269,9 @@ def correct(
     newest: Keyframe,
     params: SlamParams,
     edge_sigmas: tuple[float, float] | None = None,
+    turn_sigma: tuple[float, float] | None = None,
 ) -> dict[int, np.ndarray]:
-    """Corrected ``T_map_cam`` of the keyframes from the old one to the newest (fixed ones too)."""
-    nodes, edges, fixed = loop_edges(keyframes, match, newest, params, edge_sigmas)
+    """Corrected ``T_map_cam`` of the keyframes from the old one to the newest (fixed ones too);
+    ``edge_sigmas`` and ``turn_sigma`` as in :func:`loop_edges`."""
+    nodes, edges, fixed = loop_edges(keyframes, match, newest, params, edge_sigmas, turn_sigma)
     return optimise(nodes, edges, fixed, params.loop_iterations)

@@ -621,7 +621,10 @@ class Slam:
         a = anchor.T_map_cam[:3, 3]
         T_meas[:3, 3] = a + Rz @ (kf.T_map_cam[:3, 3] - a)
         match = loop.LoopMatch(anchor, T_meas, np.zeros(0, np.int64), np.zeros(0, np.int64))
-        self._correct_map(match, kf, (p.compass_sigma_rad, 10.0))
+        turn = None
+        if p.compass_turn_sigma is not None:
+            turn = (p.compass_chain_sigma_rad, p.compass_turn_sigma)
+        self._correct_map(match, kf, (p.compass_sigma_rad, 10.0), turn)
         self._compass_anchor, self._compass_pending = kf.index, None
         self.stats["compass_corrections"] += 1
         return True
@@ -631,12 +634,15 @@ class Slam:
         match: loop.LoopMatch,
         kf: Keyframe,
         edge_sigmas: tuple[float, float] | None = None,
+        turn_sigma: tuple[float, float] | None = None,
     ) -> None:
         """Solve the pose graph with ``match``'s edge (a loop closure, or a compass yaw
-        measurement with its own ``edge_sigmas``) and move keyframes and points with it."""
+        measurement with its own sigmas, see ``loop.loop_edges``) and move keyframes and points
+        with it."""
         # a BA in flight was solved on the uncorrected poses: apply it first
         self._apply_ba(self._ba.poll(wait=True))
-        self._apply_correction(loop.correct(self.keyframes, match, kf, self.params, edge_sigmas))
+        poses = loop.correct(self.keyframes, match, kf, self.params, edge_sigmas, turn_sigma)
+        self._apply_correction(poses)
 
     def _apply_correction(self, poses: dict[int, np.ndarray]) -> None:
         """New keyframe poses; every point moves with the keyframe that created it."""

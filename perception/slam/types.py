@@ -247,3 +247,12 @@ class SlamParams:
     same offset within this (0.2 degrees)."""
     compass_sigma_rad: float = 0.002
     """Sigma of the yaw measurement in the correction's pose graph; its position is left free."""
+    compass_turn_sigma: float | None = 0.05
+    """In a compass correction's pose graph the rotation sigma of an edge between keyframes
+    grows with the angle turned between them: hypot(``compass_chain_sigma_rad``, this x angle).
+    Yaw drift comes in turns (a 3 degree burst in one 90 degree turn, benchmarks/slam.py compass),
+    so the correction turns the path at its turns and leaves straight legs where they were; a
+    constant sigma instead spreads it evenly from the anchor and swings the newest keyframe's
+    position about an anchor metres back. None: the loop closure's constant chain sigmas."""
+    compass_chain_sigma_rad: float = 0.001
+    """Rotation sigma of an edge that did not turn (with ``compass_turn_sigma``)."""
