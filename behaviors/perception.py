@@ -112,14 +112,23 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         map_ids, map_xyz = wm.slam.map_points()
         culled = wm.slam.pop_culled_ids()
         if wm.dense is not None:  # depth voxels vote too, in their own half of the id space
-            # a loop closure can move the map by decimetres: the voxels are rebuilt from new views;
-            # a compass correction turns it by a fraction of a degree, well inside a 10 cm voxel,
-            # and comes often: rebuilding then would keep wiping the only column evidence of
-            # plain faces (lowtexture_6 lost two columns that way)
-            rebuild = corrected and getattr(track, "correction", "loop") != "compass"
-            dropped = wm.dense.reset() if rebuild else np.zeros(0, dtype=np.int64)
+            dropped = np.zeros(0, dtype=np.int64)
+            if corrected:
+                # the voxels move with the keyframes the correction moved, as SLAM's own points
+                # do; a SLAM that does not say how its keyframes moved gets them rebuilt from
+                # the next views (rebuilding at every correction wiped the only column evidence
+                # of plain faces: lowtexture_6 lost two columns that way)
+                moves = getattr(track, "keyframe_corrections", None)
+                if moves is None:
+                    dropped = wm.dense.reset()
+                else:
+                    wm.dense.move(moves)
             d_ids, d_labels = wm.dense.observe(
-                frame.depth_m, labels, np.asarray(track.T_map_cam), frame.intrinsics
+                frame.depth_m,
+                labels,
+                np.asarray(track.T_map_cam),
+                frame.intrinsics,
+                keyframe=int(getattr(track, "keyframe", -1)),
             )
             dv_ids, dv_xyz = wm.dense.points()
             observed_ids = mix_ids(observed_ids, d_ids)

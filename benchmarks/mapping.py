@@ -412,10 +412,15 @@ def run_sim(args: argparse.Namespace) -> dict:
                             ids, labels = point_ids, label_image[v, u]
                             all_ids, all_xyz, gone = map_ids, map_xyz, culled
                             if kind in dense:  # as behaviors/perception.py does
-                                rebuild = track.map_corrected and track.correction != "compass"
-                                dropped = dense[kind].reset() if rebuild else np.zeros(0, np.int64)
+                                dropped = np.zeros(0, np.int64)
+                                if track.keyframe_corrections is not None:
+                                    dense[kind].move(track.keyframe_corrections)
                                 d_ids, d_labels = dense[kind].observe(
-                                    frame.depth_m, label_image, T_map_cam, frame.intrinsics
+                                    frame.depth_m,
+                                    label_image,
+                                    T_map_cam,
+                                    frame.intrinsics,
+                                    keyframe=track.keyframe,
                                 )
                                 dv_ids, dv_xyz = dense[kind].points()
                                 ids = mix_ids(point_ids, d_ids)

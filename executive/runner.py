@@ -90,10 +90,12 @@ class MissionConfig:
     planar_slam: bool = True
     """The SLAM holds the camera's height and tilt to the start floor (``SlamParams.planar_prior``);
     ``--set planar_slam=false`` for a robot on ramps or rough ground."""
-    compass_slam: bool = False
+    compass_slam: bool = True
     """The SLAM takes its yaw from the walls in view, against the direction of those of the start
-    (``SlamParams.compass``; ``--set compass_slam=true``): for a straight bridge, whose column
-    faces and beams keep one direction. Off by default until missions have measured it."""
+    (``SlamParams.compass``): for a bridge whose column faces and beams keep one direction. On by
+    default since missions measured it (README, column map: maps 2-5 cm instead of 3-17 cm off,
+    as many faces or more); ``--set compass_slam=false`` for a bridge whose piers turn (a curved
+    viaduct), where walls a few degrees off the start's would be taken for drift."""
     progress: bool = True
     progress_period_s: float = 10.0
     tick_s: float = TICK_S

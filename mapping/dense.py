@@ -8,14 +8,17 @@ on a pixel grid, places the samples in the map frame with the SLAM pose and bins
 each voxel is a map point of its own (stable id, position = mean of its samples) that takes label
 votes exactly like a SLAM point, so votes, instances and boxes need no special case.
 
-After a loop closure the voxels are dropped and rebuilt from the next frames (``reset``): they
-were placed with poses the correction has since moved. Voxel ids come from their own counter
+When SLAM corrects its map (a loop closure, a compass fix) the voxels move with it (``move``):
+each voxel remembers the keyframe the pose of its latest sample was tracked against, and takes
+that keyframe's correction, as SLAM's own points move with the keyframe that made them. Where a
+SLAM does not say what its correction did, ``reset`` drops them and the next frames rebuild them. Voxel ids come from their own counter
 (never re-used, not even after a reset); ``mix_ids`` interleaves them with SLAM ids (SLAM id ``i``
 becomes ``2 i``, voxel ``j`` becomes ``2 j + 1``) so the two never collide in one vote table.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +53,8 @@ class DepthPoints:
         self._index: dict[tuple[int, int, int], int] = {}
         self._sum = np.zeros((1024, 3))
         self._count = np.zeros(1024, dtype=np.int64)
+        self._keyframe = np.full(1024, -1, dtype=np.int64)
+        """SLAM keyframe the latest sample of each voxel was placed with (-1: unknown)."""
         self._n = 0
         self._base = 0
         """Id of the first voxel since the last reset."""
@@ -66,11 +71,14 @@ class DepthPoints:
         labels: np.ndarray,
         T_map_cam: np.ndarray,
         K: CameraIntrinsics,
+        keyframe: int = -1,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One frame: voxel ids (N,) it saw and one label each (the first sample's in the voxel).
 
         ``depth_m`` (H, W) metres (0 = none), ``labels`` (H, W) uint8 label ids, ``T_map_cam``
-        (4, 4) the frame's camera pose; non-finite depth or pose gives nothing.
+        (4, 4) the frame's camera pose, ``keyframe`` the SLAM keyframe that pose was tracked
+        against (``TrackResult.keyframe``; what ``move`` follows); non-finite depth or pose gives
+        nothing.
         """
         p = self.params
         depth = np.asarray(depth_m)
@@ -101,6 +109,7 @@ class DepthPoints:
         ids, xyz, u, v = ids[known], xyz[known], u[known], v[known]
         np.add.at(self._sum, ids, xyz)
         np.add.at(self._count, ids, 1)
+        self._keyframe[ids] = keyframe
         ids, first = np.unique(ids, return_index=True)
         return self._base + ids, np.asarray(labels)[v[first], u[first]].astype(np.uint8)
 
@@ -110,6 +119,37 @@ class DepthPoints:
         ids = self._base + np.arange(n, dtype=np.int64)
         return ids, self._sum[:n] / np.maximum(self._count[:n], 1)[:, None]
 
+    def move(self, corrections: Mapping[int, np.ndarray]) -> int:
+        """Move the voxels with a SLAM map correction (``TrackResult.keyframe_corrections``:
+        keyframe index -> (4, 4) transform applied to it); returns how many moved.
+
+        A voxel takes its keyframe's transform (its samples are rigidly carried along); ids stay.
+        The spatial index is rebuilt from the moved positions, so new samples fall into the moved
+        voxels; where two moved voxels land in one cell the fuller one takes the new samples.
+        """
+        n = self._n
+        if n == 0 or not corrections:
+            return 0
+        kf = self._keyframe[:n]
+        top = max(max(corrections), int(kf.max())) + 1
+        table = np.tile(np.eye(4), (top, 1, 1))
+        listed = np.zeros(top, dtype=bool)
+        for k, C in corrections.items():
+            if k >= 0:
+                table[k] = np.asarray(C, dtype=np.float64)
+                listed[k] = True
+        rows = np.flatnonzero((kf >= 0) & listed[np.maximum(kf, 0)])
+        moved = len(rows)
+        if moved:
+            C = table[kf[rows]]
+            s = np.einsum("nij,nj->ni", C[:, :3, :3], self._sum[rows])
+            self._sum[rows] = s + self._count[rows, None] * C[:, :3, 3]
+            mean = self._sum[:n] / np.maximum(self._count[:n], 1)[:, None]
+            keys = np.floor(mean / self.params.voxel_m).astype(np.int64)
+            order = np.argsort(self._count[:n], kind="stable")  # the fullest last: it wins
+            self._index = dict(zip(map(tuple, keys[order].tolist()), order.tolist()))
+        return moved
+
     def reset(self) -> np.ndarray:
         """Forget every voxel (after a SLAM loop closure moved the map under them); returns the
         ids that were in use, so that their votes can be dropped."""
@@ -117,6 +157,7 @@ class DepthPoints:
         self._index.clear()
         self._sum[:] = 0.0
         self._count[:] = 0
+        self._keyframe[:] = -1
         self._base += self._n
         self._n = 0
         return ids
@@ -133,6 +174,7 @@ class DepthPoints:
         if i >= len(self._count):
             self._sum = np.concatenate([self._sum, np.zeros_like(self._sum)])
             self._count = np.concatenate([self._count, np.zeros_like(self._count)])
+            self._keyframe = np.concatenate([self._keyframe, np.full_like(self._keyframe, -1)])
         return i
 
 

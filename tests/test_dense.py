@@ -61,6 +61,30 @@ def test_reset_drops_the_voxels_and_never_reuses_their_ids():
     assert np.array_equal(dp.points()[0], np.sort(again))
 
 
+def test_voxels_move_with_the_keyframe_their_samples_were_placed_with():
+    dp = DepthPoints(DenseParams(stride_px=8, voxel_m=0.1))
+    depth, labels = wall_view(1.5)
+    ids_a, _ = dp.observe(depth, labels, T_looking_along_x(0.0, 0.0), K, keyframe=3)
+    ids_b, _ = dp.observe(depth, labels, T_looking_along_x(0.0, 2.0), K, keyframe=7)
+    _, before = dp.points()
+    # the correction moves keyframe 7 by 4 cm along y and turns it 1 degree about z; 3 stays
+    a = np.radians(1.0)
+    C = np.eye(4)
+    C[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    C[:3, 3] = [0.0, 0.04, 0.0]
+    assert dp.move({7: C, 12: np.eye(4)}) == len(ids_b)
+    ids, after = dp.points()
+    assert np.array_equal(ids, np.sort(np.concatenate([ids_a, ids_b])))  # ids survive the move
+    assert np.allclose(after[ids_a], before[ids_a])
+    assert np.allclose(after[ids_b], before[ids_b] @ C[:3, :3].T + C[:3, 3])
+    # new samples of the moved face fall into the moved voxels, not new ones beside them
+    T_new = C @ T_looking_along_x(0.0, 2.0)
+    again, _ = dp.observe(depth, labels, T_new, K, keyframe=8)
+    assert len(dp) == len(ids_a) + len(ids_b)
+    assert np.isin(again, ids_b).mean() > 0.95
+    assert dp.move({}) == 0
+
+
 def test_mixed_ids_never_collide():
     a = mix_ids(np.array([0, 1, 2]), np.array([0, 1, 2]))
     assert len(np.unique(a)) == 6 and np.all(a[:3] % 2 == 0) and np.all(a[3:] % 2 == 1)

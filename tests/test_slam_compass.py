@@ -145,6 +145,14 @@ def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_
         r = slam.track(render(start @ T_true, K, t), odom)
         if r.map_corrected:
             kinds.add(r.correction)
+            # what the correction did to each keyframe, for whatever was placed with them
+            moves = r.keyframe_corrections
+            assert moves and r.keyframe in moves, (r.keyframe, moves and sorted(moves))
+            for C in moves.values():
+                assert np.allclose(C[:3, :3] @ C[:3, :3].T, np.eye(3), atol=1e-9)
+                assert abs(np.degrees(np.arctan2(C[1, 0], C[0, 0]))) < 3.0
+        elif r.state is TrackingState.OK:
+            assert r.keyframe_corrections is None and r.keyframe >= 0
         if r.state is TrackingState.OK:
             e = np.angle(np.exp(1j * (heading(r.T_map_cam) - heading(T_true))))
             rows.append((t, float(np.degrees(e))))

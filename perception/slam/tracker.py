@@ -65,6 +65,8 @@ class Slam:
         self._odom_at_last: Pose2D | None = None
         self._lost = False
         self._ref_kf: Keyframe | None = None
+        self._corrections: dict[int, np.ndarray] | None = None
+        """What the last map correction did to each keyframe, until a result reports it."""
         self._prior: tuple | None = None
         """Odometry pose prior of the frame being tracked (``_odom_prior``)."""
         self._since_kf = 0
@@ -652,6 +654,7 @@ class Slam:
             T = orthonormalize(T)
             corr[k] = T @ inv(kfs[k].T_map_cam)
             kfs[k].T_map_cam = T
+        self._corrections = {k: corr[k].copy() for k in poses}
         n = self.points.n
         rows = np.flatnonzero(self.points.first_kf[:n] >= min(poses))
         C = corr[self.points.first_kf[rows]]
@@ -693,6 +696,9 @@ class Slam:
             kp, pid = np.zeros(0, np.int64), np.zeros(0, np.int64)
         else:
             kp, pid = obs
+        corrections = None
+        if map_corrected:
+            corrections, self._corrections = self._corrections, None
         return TrackResult(
             t=t,
             state=state,
@@ -704,4 +710,6 @@ class Slam:
             n_inliers=len(pid),
             map_corrected=map_corrected,
             correction=correction if map_corrected else "",
+            keyframe=-1 if self._ref_kf is None or T is None else self._ref_kf.index,
+            keyframe_corrections=corrections,
         )

@@ -43,6 +43,12 @@ class TrackResult:
     """Which correction moved the map: ``"loop"`` (a return to an old place: decimetres, possibly)
     or ``"compass"`` (a yaw drift of a fraction of a degree); empty when ``map_corrected`` is
     False."""
+    keyframe: int = -1
+    """Index of the keyframe this frame's pose is tracked against (-1: none yet). Whatever a
+    consumer places with this frame's pose moves, at a correction, with that keyframe."""
+    keyframe_corrections: dict[int, np.ndarray] | None = None
+    """With ``map_corrected``: keyframe index -> (4, 4) map-frame transform the correction applied
+    to it (new pose = transform @ old pose); keyframes not listed did not move."""
 
 
 @dataclass(frozen=True)
