@@ -483,6 +483,10 @@ def run_sim(args: argparse.Namespace) -> dict:
                 + (" + depth voxels" if kind in dense else "")
                 + f" + {kind} segmenter",
                 "compass_corrections": slam.stats.get("compass_corrections", 0),
+                "loops": {  # tries / matches / already consistent / applied
+                    k: slam.stats.get(k, 0)
+                    for k in ("loop_tries", "loop_matches", "loop_consistent", "loops")
+                },
                 "world": args.world,
                 "frames_processed": n_frames,
                 "slam_lost_frames": lost,
