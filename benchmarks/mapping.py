@@ -19,6 +19,7 @@ machine is shared; CPU time is what the mapper itself spends).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -319,6 +320,19 @@ class GtPointMap:
         return np.flatnonzero(seen), self._sum[seen] / self._n[seen, None]
 
 
+def parse_assignment(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` with VALUE read as YAML (numbers, true/false, null), for --slam-param."""
+    import yaml
+
+    from perception.slam import SlamParams
+
+    key, sep, value = text.partition("=")
+    fields = {f.name for f in dataclasses.fields(SlamParams)}
+    if not sep or key not in fields:
+        raise SystemExit(f"--slam-param {text!r}: expected KEY=VALUE with KEY a SlamParams field")
+    return key, yaml.safe_load(value)
+
+
 def run_sim(args: argparse.Namespace) -> dict:
     from perception.segmentation import make_segmenter
     from perception.slam import Slam, SlamParams, TrackingState
@@ -332,7 +346,9 @@ def run_sim(args: argparse.Namespace) -> dict:
     robot = SimRobot(world, seed=args.seed, width=args.width, height=args.height)
     start = robot.start_pose_world
     gt_map = GtPointMap((start.x, start.y, start.yaw)) if args.slam == "gt" else None
-    slam = Slam(robot.intrinsics, SlamParams(compass=args.compass), T_base_cam=robot.T_base_cam)
+    overrides = dict(parse_assignment(a) for a in args.slam_param)
+    params = dataclasses.replace(SlamParams(compass=args.compass), **overrides)
+    slam = Slam(robot.intrinsics, params, T_base_cam=robot.T_base_cam)
     segmenters = {}
     for kind in args.segmenters.split(","):
         try:
@@ -557,6 +573,13 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         default=None,
         help="sim: write slam_trajectory.txt and groundtruth.txt (TUM, map frame) here",
+    )
+    ap.add_argument(
+        "--slam-param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="sim: override a SlamParams field (repeatable), e.g. loop_confirm_within_kf=8",
     )
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
