@@ -17,7 +17,7 @@ from behaviors.world_model import (
     relative,
     wrap_angle,
 )
-from mapping.dense import mix_ids
+from mapping.dense import mix_ids, mix_points
 from robots.port import Pose2D
 
 
@@ -130,11 +130,10 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
                 frame.intrinsics,
                 keyframe=int(getattr(track, "keyframe", -1)),
             )
-            dv_ids, dv_xyz = wm.dense.points()
-            observed_ids = mix_ids(observed_ids, d_ids)
-            observed_labels = np.concatenate([observed_labels, d_labels])
-            map_ids = mix_ids(map_ids, dv_ids)
-            map_xyz = np.concatenate([np.asarray(map_xyz).reshape(-1, 3), dv_xyz])
+            observed_ids, observed_labels = mix_points(
+                observed_ids, observed_labels, d_ids, d_labels
+            )
+            map_ids, map_xyz = mix_points(map_ids, map_xyz, *wm.dense.points())
             culled = mix_ids(culled, dropped)
         if due:
             wm.map_t = t

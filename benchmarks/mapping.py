@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT))
 from executive.tum import write_trajectory  # noqa: E402
 from mapping import ColumnMapper  # noqa: E402
 from mapping.boxes import Box, fit_box  # noqa: E402
-from mapping.dense import DepthPoints, mix_ids  # noqa: E402
+from mapping.dense import DepthPoints, mix_ids, mix_points  # noqa: E402
 from mapping.synthetic import SyntheticSurvey, TrueColumn, sample_column  # noqa: E402
 
 
@@ -428,7 +428,6 @@ def run_sim(args: argparse.Namespace) -> dict:
                             ids, labels = point_ids, label_image[v, u]
                             all_ids, all_xyz, gone = map_ids, map_xyz, culled
                             if kind in dense:  # as behaviors/perception.py does
-                                dropped = np.zeros(0, np.int64)
                                 if track.keyframe_corrections is not None:
                                     dense[kind].move(track.keyframe_corrections)
                                 d_ids, d_labels = dense[kind].observe(
@@ -438,14 +437,12 @@ def run_sim(args: argparse.Namespace) -> dict:
                                     frame.intrinsics,
                                     keyframe=track.keyframe,
                                 )
-                                dv_ids, dv_xyz = dense[kind].points()
-                                ids = mix_ids(point_ids, d_ids)
-                                labels = np.concatenate([labels, d_labels])
-                                all_ids = mix_ids(map_ids, dv_ids)
-                                all_xyz = np.concatenate([map_xyz.reshape(-1, 3), dv_xyz])
-                                gone = mix_ids(
-                                    np.zeros(0, np.int64) if culled is None else culled, dropped
+                                ids, labels = mix_points(point_ids, labels, d_ids, d_labels)
+                                all_ids, all_xyz = mix_points(
+                                    map_ids, map_xyz, *dense[kind].points()
                                 )
+                                slam_culled = np.zeros(0, np.int64) if culled is None else culled
+                                gone = mix_ids(slam_culled, np.zeros(0, np.int64))
                             t0, c0 = time.perf_counter(), time.thread_time()
                             mappers[kind].update(
                                 ids,
@@ -478,16 +475,10 @@ def run_sim(args: argparse.Namespace) -> dict:
                 stamps = np.array([p[0] for p in poses])
                 write_trajectory(args.save / name, stamps, np.array([p[1] for p in poses]))
         for kind, mapper in mappers.items():
+            all_ids, all_xyz = map_ids, map_xyz
             if kind in dense:
-                dv_ids, dv_xyz = dense[kind].points()
-                mapper.update(
-                    np.zeros(0, np.int64),
-                    np.zeros(0, np.uint8),
-                    mix_ids(map_ids, dv_ids),
-                    np.concatenate([map_xyz.reshape(-1, 3), dv_xyz]),
-                )
-            else:
-                mapper.update(np.zeros(0, np.int64), np.zeros(0, np.uint8), map_ids, map_xyz)
+                all_ids, all_xyz = mix_points(map_ids, map_xyz, *dense[kind].points())
+            mapper.update(np.zeros(0, np.int64), np.zeros(0, np.uint8), all_ids, all_xyz)
             mapper.flush()
             boxes = [to_world(e.box, (start.x, start.y, start.yaw)) for e in mapper.columns()]
             ev = evaluate(boxes, truth)

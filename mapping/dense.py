@@ -183,3 +183,13 @@ def mix_ids(slam_ids: np.ndarray, voxel_ids: np.ndarray) -> np.ndarray:
     return np.concatenate(
         [2 * np.asarray(slam_ids, dtype=np.int64), 2 * np.asarray(voxel_ids, dtype=np.int64) + 1]
     )
+
+
+def mix_points(
+    slam_ids: np.ndarray, slam_values: np.ndarray, voxel_ids: np.ndarray, voxel_values: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """SLAM points and voxels as one set: ids through ``mix_ids`` and their values (labels (N,)
+    or positions (N, 3)) stacked in the same order."""
+    voxel_values = np.asarray(voxel_values)
+    slam_values = np.asarray(slam_values).reshape((-1,) + voxel_values.shape[1:])
+    return mix_ids(slam_ids, voxel_ids), np.concatenate([slam_values, voxel_values])

@@ -3,7 +3,7 @@
 import numpy as np
 
 from mapping import ColumnMapper
-from mapping.dense import DenseParams, DepthPoints, mix_ids
+from mapping.dense import DenseParams, DepthPoints, mix_ids, mix_points
 from perception.camera import CameraIntrinsics
 from perception.labels import Label
 
@@ -88,6 +88,13 @@ def test_voxels_move_with_the_keyframe_their_samples_were_placed_with():
 def test_mixed_ids_never_collide():
     a = mix_ids(np.array([0, 1, 2]), np.array([0, 1, 2]))
     assert len(np.unique(a)) == 6 and np.all(a[:3] % 2 == 0) and np.all(a[3:] % 2 == 1)
+    # values follow their ids: an empty SLAM side (shape (0,)) stacks under (M, 3) positions
+    ids, xyz = mix_points(np.zeros(0, np.int64), np.zeros(0), np.array([4, 5]), np.ones((2, 3)))
+    assert ids.tolist() == [9, 11] and xyz.shape == (2, 3)
+    ids, lab = mix_points(
+        np.array([3]), np.array([4], np.uint8), np.array([0]), np.array([1], np.uint8)
+    )
+    assert ids.tolist() == [6, 1] and lab.tolist() == [4, 1] and lab.dtype == np.uint8
 
 
 def test_a_plain_column_with_no_slam_points_is_mapped_from_depth_alone():

@@ -108,6 +108,7 @@ def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_
     last keyframes are turned 2 degrees about the vertical, as a burst of yaw drift would leave
     them (tracking goes on in the turned map). Returns the tracker and (t, yaw error deg) rows."""
     from perception.slam import Slam, SlamParams, TrackingState
+    from perception.slam.metrics import heading_error_deg
     from perception.slam.testing import render
     from robots.port import Pose2D
     from robots.spec import TurtleBot3Spec
@@ -117,9 +118,6 @@ def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_
     def circle(s: float) -> Pose2D:
         a = 0.25 * s
         return Pose2D(-1.2 + 1.2 * np.cos(a), -0.3 + 1.2 * np.sin(a), a + np.pi / 2)
-
-    def heading(T: np.ndarray) -> float:
-        return float(np.arctan2(T[1, 2], T[0, 2]))
 
     params = SlamParams(ba_async=False, loop_closure=False, compass=use_compass)
     slam = Slam(K, params, T_base_cam=T_base_cam)
@@ -154,8 +152,7 @@ def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_
         elif r.state is TrackingState.OK:
             assert r.keyframe_corrections is None and r.keyframe >= 0
         if r.state is TrackingState.OK:
-            e = np.angle(np.exp(1j * (heading(r.T_map_cam) - heading(T_true))))
-            rows.append((t, float(np.degrees(e))))
+            rows.append((t, float(heading_error_deg(r.T_map_cam, T_true))))
     slam.close()
     return slam, np.array(rows), kinds
 
@@ -163,7 +160,7 @@ def _drive_with_injected_drift(use_compass: bool, seconds: float = 14.0, inject_
 def test_tracker_compass_turns_a_yaw_drift_back() -> None:
     off, e_off, kinds_off = _drive_with_injected_drift(False)
     on, e_on, kinds_on = _drive_with_injected_drift(True)
-    # the corrections say what they were (the mission keeps its depth voxels through these)
+    # the corrections say what they were (the mission counts and reports them as such)
     assert kinds_off == set() and kinds_on == {"compass"}
     late_off = e_off[e_off[:, 0] >= 8.0, 1]
     late_on = e_on[e_on[:, 0] >= 8.0, 1]
