@@ -7,8 +7,10 @@ reused. Parts: ``baseline`` (Open3D ``compute_rgbd_odometry``, hybrid term, fram
 10 Hz subsequence; cached because it is slow), ``ours`` (30 fps and the same 10 Hz frames), ``map``
 (distance of map points to the simulator's true surfaces), ``robust`` (1 s blackout, fast 90° turn),
 ``lowtexture``, ``tum`` (the real TUM fr1/xyz pair), ``mission`` (the survey driven live at a
-mission's 320x240 and 10 Hz with wheel odometry, the odometry prior on and off, ``--mission-s``). Results go to ``--json`` and a Markdown table
-is printed for the README.
+mission's 320x240 and 10 Hz with wheel odometry, the odometry prior on and off, ``--mission-s``),
+``scale`` (distance measured by tracking alone against the true distance, the floor rendered with
+one ray per pixel and with the renderer's floor samples). Results go to ``--json`` and a Markdown
+table is printed for the README.
 """
 
 from __future__ import annotations
@@ -367,6 +369,62 @@ def mission_drive(
     }
 
 
+def scale_bias(ground_samples: tuple[int, int], steps: int = 15) -> dict:
+    """Distance tracked against the true distance, % (slope of the error over 2 cm steps).
+
+    Each start renders a first frame at a known pose (the map is then exact) and drives
+    ``steps`` x 2 cm straight ahead in rendered frames, with the true motion as odometry (so the
+    prediction is right) and neither the odometry prior nor BA: what is left is what tracking
+    measures. Starts: the corridor between the column rows (x = -1.5 m and 6 m, seven lateral
+    offsets each) and the survey's 24 face stops (facing a face, 1-3 m off)."""
+    from robots.port import Pose2D
+    from sim.robot import SimOptions, SimRobot
+    from sim.survey import auto_survey_path
+
+    robot = SimRobot(
+        "viaduct_6",
+        seed=0,
+        width=320,
+        height=240,
+        options=SimOptions(ground_samples=ground_samples),
+    )
+    starts = [(x, 0.25 * (k - 3), 0.0) for x in (-1.5, 6.0) for k in range(7)]
+    starts += [(w.x, w.y, w.yaw) for w in auto_survey_path(robot.world) if w.yaw is not None]
+    params = SlamParams(ba_window=0, odom_prior=False, loop_closure=False, ba_async=False)
+    slopes = []
+    try:
+        for x0, y0, yaw in starts:
+            slam = Slam(robot.intrinsics, params, T_base_cam=robot.T_base_cam)
+            c, s = np.cos(yaw), np.sin(yaw)
+            errs, dists = [], []
+            for k in range(steps + 1):
+                d = 0.02 * k
+                pose = Pose2D(x0 + d * c, y0 + d * s, yaw)
+                rgb, depth, labels = robot.render(pose)
+                tr = slam.track(RgbdFrame(0.1 * k, rgb, depth, robot.intrinsics, labels), pose)
+                if k == 0:
+                    T0 = tr.T_map_cam
+                elif tr.state == TrackingState.OK and T0 is not None:
+                    errs.append((inv(T0) @ tr.T_map_cam)[2, 3] - d)  # optical axis = forward
+                    dists.append(d)
+            slam.close()
+            if dists:
+                e, dd = np.array(errs), np.array(dists)
+                slopes.append(100.0 * float(e @ dd / (dd @ dd)))
+    finally:
+        robot.close()
+    sl = np.array(slopes)
+    corridor = sl[:14]
+    return {
+        "ground_samples": list(ground_samples),
+        "starts": len(sl),
+        "median_pct": float(np.median(sl)),
+        "corridor_median_pct": float(np.median(corridor)),
+        "faces_median_pct": float(np.median(sl[14:])),
+        "share_short": float(np.mean(sl < 0)),
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", type=Path, default=ROOT / "out" / "slam_cache")
@@ -375,14 +433,14 @@ def main() -> int:
     ap.add_argument(
         "--part",
         default="all",
-        help="all | baseline | ours | robust | lowtexture | tum | mission | compass",
+        help="all | baseline | ours | robust | lowtexture | tum | mission | compass | scale",
     )
     ap.add_argument("--mission-s", type=float, default=300.0, help="mission-like drive length")
     ap.add_argument("--json", type=Path, default=ROOT / "out" / "slam_bench.json")
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     parts = (
-        {"baseline", "ours", "robust", "lowtexture", "tum", "mission", "compass"}
+        {"baseline", "ours", "robust", "lowtexture", "tum", "mission", "compass", "scale"}
         if args.part == "all"
         else {args.part}
     )
@@ -480,6 +538,11 @@ def main() -> int:
             key = "mission_320_10hz_prior_on" + ("_compass" if on else "")
             print(f"{key} ...", flush=True)
             report[key] = mission_drive(args.mission_s, True, compass=on)
+    if "scale" in parts:
+        for samples in ((1, 1), (1, 4)):
+            key = f"scale_floor_samples_{samples[0]}x{samples[1]}"
+            print(f"{key} ...", flush=True)
+            report[key] = scale_bias(samples)
     report["load_average"] = os.getloadavg()
     report["bench_wall_s"] = time.perf_counter() - t_start
     args.json.parent.mkdir(parents=True, exist_ok=True)

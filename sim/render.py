@@ -33,6 +33,8 @@ TEXEL_BIAS = 65536.0
 """Added to texel coordinates so that they are positive (the tiles repeat, so it is invisible)."""
 MIP_BIAS = 1.5
 """Footprint (level-0 texels per pixel) at which mip level 1 starts; level l starts at bias x 2^(l-1)."""
+GROUND_SAMPLES = (1, 4)
+"""Rays per pixel on the floor, across x along the image's columns (``_ground_texels``)."""
 CHUNK = 16384
 """Pixels shaded per block: the block's temporaries stay in the CPU cache."""
 LIGHT_ONE = 128.0
@@ -43,9 +45,25 @@ class RaycastRenderer:
     """Renders (rgb, depth_m, labels) for a camera pose; rebuild() after the scene changes."""
 
     def __init__(
-        self, mesh: SceneMesh, atlas: TextureAtlas, K: CameraIntrinsics, threads: int = 2
+        self,
+        mesh: SceneMesh,
+        atlas: TextureAtlas,
+        K: CameraIntrinsics,
+        threads: int = 2,
+        ground_samples: tuple[int, int] = GROUND_SAMPLES,
     ) -> None:
         self.K = K
+        su, sv = ground_samples
+        if su < 1 or sv < 1:
+            raise ValueError(f"ground_samples {ground_samples}: need at least one per axis")
+        # sub-pixel offsets of the floor's samples (a regular grid over the pixel's square)
+        gu = (np.arange(su, dtype=np.float32) + 0.5) / su - 0.5
+        gv = (np.arange(sv, dtype=np.float32) + 0.5) / sv - 0.5
+        self._ground_offsets = np.stack(np.meshgrid(gu, gv), -1).reshape(-1, 2)
+        self._R = np.eye(3, dtype=np.float32)
+        self._ground_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        """Per pixel: the floor samples' offsets from the camera, their mip level, and the
+        rotation they were computed at (``_ground_samples_at``)."""
         self.threads = max(1, int(threads))
         self._executor: ThreadPoolExecutor | None = None
         self._sky_key: tuple | None = None
@@ -127,6 +145,7 @@ class RaycastRenderer:
         rays = self._rays
         origin = T_world_cam[:3, 3].astype(np.float32)
         R = T_world_cam[:3, :3].astype(np.float32)
+        self._R = R
         # each ray = (origin, R @ dir): an affine map of the camera-frame direction, computed by
         # cv2.transform straight into the ray buffer, in row blocks over the threads
         m = self._ray_map
@@ -167,6 +186,64 @@ class RaycastRenderer:
                 self._shade(*j)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
 
+    def _ground_texels(self, o: np.ndarray, pix: np.ndarray) -> np.ndarray:
+        """(M, 4) uint8 floor colour of the flat pixels ``pix``: the mean of ``ground_samples``
+        rays spread over each pixel, each read at the mip level of its share of the footprint.
+
+        A camera pixel integrates the light over its footprint; one ray per pixel does not, and on
+        the floor ahead (seen at a grazing angle, the footprint many texels long) it aliases: the
+        pattern a frame shows there is a beat of texture and pixel grid that slides with the
+        camera. Keypoints on it move as if they lay farther than the floor, and SLAM measured the
+        distance driven 0.25-0.33 % short on the survey (``benchmarks/slam.py --part scale``).
+        Where each sample meets the floor, relative to the camera, depends only on the camera's
+        height and tilt (cached in ``_ground_samples_at``); a frame turns those offsets by its yaw.
+        """
+        assert self._ground_cache is not None  # built by _ground, before any shading
+        offs, lvl, R0 = self._ground_cache
+        # the frame's rotation is R = Rz(psi) R0 (same height and tilt): Rz = R R0^T
+        Rz = self._R @ R0.T
+        c, s = np.float32(Rz[0, 0]), np.float32(Rz[1, 0])
+        P = offs[pix]  # (M, S, 2) floor offsets at R0
+        tpm = np.float32(self.ground_tpm)
+        bias = np.float32(TEXEL_BIAS)
+        tu = (np.float32(o[0]) + c * P[..., 0] - s * P[..., 1]) * tpm + bias
+        tv = (np.float32(o[1]) + s * P[..., 0] + c * P[..., 1]) * tpm + bias
+        lv = lvl[pix][:, None]
+        iu = tu.astype(np.int32) >> lv
+        iv = tv.astype(np.int32) >> lv
+        mask = np.int32(TILE - 1) >> lv
+        base = np.take(self._off, int(self.table[self.ground_row, 10]) + lv)
+        idx = base + ((iv & mask) << (TILE_BITS - lv)) + (iu & mask)
+        S = P.shape[1]
+        texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(pix), S, 4)
+        return ((texels.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
+
+    def _ground_samples_at(self, height: float, R: np.ndarray, ground_t: np.ndarray) -> None:
+        """Cache, per pixel, where each floor sample meets the floor (x, y offsets from the
+        camera, world axes at this rotation) and the samples' mip level: both depend on the
+        camera's height and tilt only (the key of ``_ground``)."""
+        K = self.K
+        off = self._ground_offsets  # (S, 2) pixels
+        d = self.dirs_cam  # (N, 3), z = 1
+        step = np.zeros((len(off), 3), np.float32)  # each sample's offset in camera directions
+        step[:, 0] = off[:, 0] / np.float32(K.fx)
+        step[:, 1] = off[:, 1] / np.float32(K.fy)
+        ds = d[:, None, :] + step[None]
+        w = ds @ R.T  # (N, S, 3) world directions
+        down = w[..., 2] < -1e-6
+        # samples that miss the floor (at the horizon) take the pixel centre's point
+        tc = np.where(np.isfinite(ground_t), ground_t, 0.0).astype(np.float32)
+        ts = np.where(down, np.float32(-height) / np.where(down, w[..., 2], -1.0), tc[:, None])
+        P = (ts[..., None] * w[..., :2]).astype(np.float32)
+        centre = d @ R.T
+        cos = np.abs(centre[:, 2]) * self._inv_norm
+        cos = np.maximum(cos, np.float32(0.02))
+        # a sample covers 1/S of the pixel: its footprint's sides shrink by sqrt(S)
+        foot = tc * self.table[self.ground_row, 9] / np.sqrt(cos * np.float32(len(off)))
+        foot = np.clip(foot, np.float32(0.5), np.float32(2.0 ** (LEVELS - 1) - 1e-3))
+        lvl = (foot.astype(np.float32).view(np.int32) >> 23) - np.int32(126)
+        self._ground_cache = (P, lvl.astype(np.int32), R.astype(np.float32).copy())
+
     def _pool(self) -> ThreadPoolExecutor:
         if self._executor is None:
             self._executor = ThreadPoolExecutor(self.threads, thread_name_prefix="sim-render")
@@ -200,6 +277,8 @@ class RaycastRenderer:
                 tg = np.float32(-height) / dz
             self._ground_t = np.where(dz < 0, tg, np.float32(np.inf)).astype(np.float32)
             self._ground_key = key
+            if len(self._ground_offsets) > 1:
+                self._ground_samples_at(height, R, self._ground_t)
         return self._ground_t
 
     def _shade(
@@ -264,6 +343,9 @@ class RaycastRenderer:
         idx = np.take(self._off, G[:, 10].astype(np.int32) + lvl)
         idx += ((iv & mask) << (TILE_BITS - lvl)) + (iu & mask)
         rgba = np.take(self.atlas.texels, idx).view(np.uint8).reshape(*shape2d, 4)
+        if len(self._ground_offsets) > 1 and np.any(ground):
+            g_idx = np.flatnonzero(ground)
+            rgba.reshape(n, 4)[g_idx] = self._ground_texels(o, a + g_idx)
         light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
             cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB),

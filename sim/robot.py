@@ -20,7 +20,7 @@ import pybullet as pb
 from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
-from sim.render import RaycastRenderer
+from sim.render import GROUND_SAMPLES, RaycastRenderer
 from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
 from sim.textures import build_atlas
 from sim.world import Clutter, World, load_world
@@ -55,6 +55,9 @@ class SimOptions:
     """Gaussian pixel noise on the colour image, in 8-bit units."""
     render_threads: int = 2
     """Threads for the ray cast and shading (the image does not depend on it)."""
+    ground_samples: tuple[int, int] = GROUND_SAMPLES
+    """Rays per pixel on the floor (across, along the image columns), averaged as a camera pixel
+    integrates its footprint; (1, 1) renders one ray per pixel (``sim.render``)."""
 
 
 CONTACT_RELEASE_M = 0.01
@@ -292,7 +295,11 @@ class SimRobot(Robot):
             mesh = self._full_mesh()
             if self._renderer is None:
                 self._renderer = RaycastRenderer(
-                    mesh, self._atlas, self.intrinsics, threads=self.options.render_threads
+                    mesh,
+                    self._atlas,
+                    self.intrinsics,
+                    threads=self.options.render_threads,
+                    ground_samples=self.options.ground_samples,
                 )
             else:
                 self._renderer.rebuild(mesh)

@@ -112,3 +112,34 @@ def test_scenery_keeps_clear_of_the_world_file() -> None:
         else:
             poly = circle_polygon(prim.center[0], prim.center[1], prim.size[0] / 2)
         assert polygon_gap(poly, robot) >= 1.0 - 1e-9 or prim.label == Label.COLUMN
+
+
+def test_floor_samples_integrate_the_pixel_like_a_supersampled_camera() -> None:
+    """The floor ahead, seen at a grazing angle, aliases with one ray per pixel; the floor's
+    sub-pixel samples bring it nearer to what a camera pixel integrates (an 8x8 supersampled,
+    box-filtered render), leave depth and labels as they were, and a bad sample count is one
+    clear error. (One ray: 4.5 grey levels off on the far floor, 3.0 near; 2x4 samples: 3.3, 1.8.)"""
+    import cv2
+
+    world = load_world("viaduct_2")
+    mesh, atlas = build_scene_cached(world), build_atlas(world.seed)
+    K = CameraIntrinsics.from_hfov(160, 120, math.radians(60))
+    K8 = CameraIntrinsics.from_hfov(8 * 160, 8 * 120, math.radians(60))
+    start = world.robot
+    T = Pose2D(start.x, start.y, 0.0).T() @ CameraMount(x_m=0.0, z_m=0.2).T_base_cam()
+    one, one_d, one_l = RaycastRenderer(mesh, atlas, K, 1, ground_samples=(1, 1)).render(T)
+    aa, aa_d, aa_l = RaycastRenderer(mesh, atlas, K, 1).render(T)
+    hi, _, _ = RaycastRenderer(mesh, atlas, K8, 2, ground_samples=(1, 1)).render(T)
+    ref = cv2.resize(hi, (K.width, K.height), interpolation=cv2.INTER_AREA).astype(float)
+    floor = one_l == Label.NONBRIDGE
+    far = floor & (one_d > 2.0)  # the grazing part
+    assert far.sum() > 500
+    for part in (far, floor & ~far):
+        err_one = np.abs(one.astype(float) - ref).mean(-1)[part].mean()
+        err_aa = np.abs(aa.astype(float) - ref).mean(-1)[part].mean()
+        assert err_aa < 0.85 * err_one, (err_aa, err_one)
+    np.testing.assert_array_equal(aa_d, one_d)
+    np.testing.assert_array_equal(aa_l, one_l)
+    np.testing.assert_array_equal(aa[~floor], one[~floor])  # only the floor is sampled more
+    with pytest.raises(ValueError, match="ground_samples"):
+        RaycastRenderer(mesh, atlas, K, 1, ground_samples=(0, 4))
