@@ -118,7 +118,7 @@ def test_floor_samples_integrate_the_pixel_like_a_supersampled_camera() -> None:
     """The floor ahead, seen at a grazing angle, aliases with one ray per pixel; the floor's
     sub-pixel samples bring it nearer to what a camera pixel integrates (an 8x8 supersampled,
     box-filtered render), leave depth and labels as they were, and a bad sample count is one
-    clear error. (One ray: 4.5 grey levels off on the far floor, 3.0 near; 2x4 samples: 3.3, 1.8.)"""
+    clear error. (One ray: 4.5 grey levels off on the far floor, 3.0 near; 1x4 samples: 3.3, 2.0.)"""
     import cv2
 
     world = load_world("viaduct_2")
