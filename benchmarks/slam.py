@@ -408,20 +408,21 @@ def scale_bias(ground_samples: tuple[int, int], steps: int = 15) -> dict:
                     errs.append((inv(T0) @ tr.T_map_cam)[2, 3] - d)  # optical axis = forward
                     dists.append(d)
             slam.close()
-            if dists:
-                e, dd = np.array(errs), np.array(dists)
-                slopes.append(100.0 * float(e @ dd / (dd @ dd)))
+            e, dd = np.array(errs), np.array(dists)
+            # a start that never tracked stays in place as nan: the first 14 are the corridor's
+            slopes.append(100.0 * float(e @ dd / (dd @ dd)) if len(dd) else np.nan)
     finally:
         robot.close()
     sl = np.array(slopes)
-    corridor = sl[:14]
+    tracked = sl[np.isfinite(sl)]
     return {
         "ground_samples": list(ground_samples),
         "starts": len(sl),
-        "median_pct": float(np.median(sl)),
-        "corridor_median_pct": float(np.median(corridor)),
-        "faces_median_pct": float(np.median(sl[14:])),
-        "share_short": float(np.mean(sl < 0)),
+        "starts_tracked": len(tracked),
+        "median_pct": float(np.median(tracked)),
+        "corridor_median_pct": float(np.nanmedian(sl[:14])),
+        "faces_median_pct": float(np.nanmedian(sl[14:])),
+        "share_short": float(np.mean(tracked < 0)),
     }
 
 

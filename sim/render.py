@@ -41,6 +41,28 @@ LIGHT_ONE = 128.0
 """8-bit light value meaning 'nominal' (values up to 2x are representable)."""
 
 
+def _mip_level(foot: np.ndarray) -> np.ndarray:
+    """Mip level (int32) of a pixel footprint in level-0 texels (float32, ``MIP_BIAS`` folded in):
+    frexp's exponent, read from the float32 bits (positive, normal after the clip)."""
+    foot = np.clip(foot, np.float32(0.5), np.float32(2.0 ** (LEVELS - 1) - 1e-3))
+    return (foot.astype(np.float32).view(np.int32) >> 23) - np.int32(126)
+
+
+def _texel_index(
+    offsets: np.ndarray,
+    level_row: np.ndarray | np.int32,
+    tu: np.ndarray,
+    tv: np.ndarray,
+    lvl: np.ndarray,
+) -> np.ndarray:
+    """Flat atlas index of the texel at (tu, tv) (level-0 texel coordinates) on mip level
+    ``lvl`` of the material whose first level is ``level_row`` in ``offsets``."""
+    mask = np.int32(TILE - 1) >> lvl
+    iu = (tu.astype(np.int32) >> lvl) & mask
+    iv = (tv.astype(np.int32) >> lvl) & mask
+    return np.take(offsets, level_row + lvl) + (iv << (TILE_BITS - lvl)) + iu
+
+
 class RaycastRenderer:
     """Renders (rgb, depth_m, labels) for a camera pose; rebuild() after the scene changes."""
 
@@ -60,7 +82,6 @@ class RaycastRenderer:
         gu = (np.arange(su, dtype=np.float32) + 0.5) / su - 0.5
         gv = (np.arange(sv, dtype=np.float32) + 0.5) / sv - 0.5
         self._ground_offsets = np.stack(np.meshgrid(gu, gv), -1).reshape(-1, 2)
-        self._R = np.eye(3, dtype=np.float32)
         self._ground_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         """Per pixel: the floor samples' offsets from the camera, their mip level, and the
         rotation they were computed at (``_ground_samples_at``)."""
@@ -145,7 +166,6 @@ class RaycastRenderer:
         rays = self._rays
         origin = T_world_cam[:3, 3].astype(np.float32)
         R = T_world_cam[:3, :3].astype(np.float32)
-        self._R = R
         # each ray = (origin, R @ dir): an affine map of the camera-frame direction, computed by
         # cv2.transform straight into the ray buffer, in row blocks over the threads
         m = self._ray_map
@@ -176,7 +196,7 @@ class RaycastRenderer:
         sky = self._sky(R)
         ground_t = self._ground(rays, float(origin[2]), R)
         jobs = [
-            (a, min(a + step, N), origin, sky, ground_t, t, prim, bary, rgb, depth, labels)
+            (a, min(a + step, N), origin, R, sky, ground_t, t, prim, bary, rgb, depth, labels)
             for a in starts
         ]
         if self.threads > 1:
@@ -186,7 +206,7 @@ class RaycastRenderer:
                 self._shade(*j)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
 
-    def _ground_texels(self, o: np.ndarray, pix: np.ndarray) -> np.ndarray:
+    def _ground_texels(self, o: np.ndarray, R: np.ndarray, pix: np.ndarray) -> np.ndarray:
         """(M, 4) uint8 floor colour of the flat pixels ``pix``: the mean of ``ground_samples``
         rays spread over each pixel, each read at the mip level of its share of the footprint.
 
@@ -201,19 +221,15 @@ class RaycastRenderer:
         assert self._ground_cache is not None  # built by _ground, before any shading
         offs, lvl, R0 = self._ground_cache
         # the frame's rotation is R = Rz(psi) R0 (same height and tilt): Rz = R R0^T
-        Rz = self._R @ R0.T
+        Rz = R @ R0.T
         c, s = np.float32(Rz[0, 0]), np.float32(Rz[1, 0])
         P = offs[pix]  # (M, S, 2) floor offsets at R0
         tpm = np.float32(self.ground_tpm)
         bias = np.float32(TEXEL_BIAS)
         tu = (np.float32(o[0]) + c * P[..., 0] - s * P[..., 1]) * tpm + bias
         tv = (np.float32(o[1]) + s * P[..., 0] + c * P[..., 1]) * tpm + bias
-        lv = lvl[pix][:, None]
-        iu = tu.astype(np.int32) >> lv
-        iv = tv.astype(np.int32) >> lv
-        mask = np.int32(TILE - 1) >> lv
-        base = np.take(self._off, int(self.table[self.ground_row, 10]) + lv)
-        idx = base + ((iv & mask) << (TILE_BITS - lv)) + (iu & mask)
+        row = np.int32(self.table[self.ground_row, 10])
+        idx = _texel_index(self._off, row, tu, tv, lvl[pix][:, None])
         S = P.shape[1]
         texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(pix), S, 4)
         return ((texels.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
@@ -240,9 +256,7 @@ class RaycastRenderer:
         cos = np.maximum(cos, np.float32(0.02))
         # a sample covers 1/S of the pixel: its footprint's sides shrink by sqrt(S)
         foot = tc * self.table[self.ground_row, 9] / np.sqrt(cos * np.float32(len(off)))
-        foot = np.clip(foot, np.float32(0.5), np.float32(2.0 ** (LEVELS - 1) - 1e-3))
-        lvl = (foot.astype(np.float32).view(np.int32) >> 23) - np.int32(126)
-        self._ground_cache = (P, lvl.astype(np.int32), R.astype(np.float32).copy())
+        self._ground_cache = (P, _mip_level(foot), R.astype(np.float32).copy())
 
     def _pool(self) -> ThreadPoolExecutor:
         if self._executor is None:
@@ -286,6 +300,7 @@ class RaycastRenderer:
         a: int,
         b: int,
         o: np.ndarray,
+        R: np.ndarray,
         sky: np.ndarray,
         ground_all: np.ndarray,
         t_all,
@@ -333,19 +348,12 @@ class RaycastRenderer:
         # grazing views (the floor ahead) neither shimmer nor blur away
         dn = np.abs(d[:, 0] * G[:, 11] + d[:, 1] * G[:, 12] + d[:, 2] * G[:, 13])
         cos = np.maximum(dn * self._inv_norm[a:b], np.float32(0.02))
-        foot = t * G[:, 9] / np.sqrt(cos)
-        # the mip level is frexp's exponent, read from the float32 bits (positive, normal)
-        foot = np.clip(foot, np.float32(0.5), np.float32(2.0 ** (LEVELS - 1) - 1e-3))
-        lvl = (foot.view(np.int32) >> 23) - np.int32(126)
-        iu = tu.astype(np.int32) >> lvl
-        iv = tv.astype(np.int32) >> lvl
-        mask = np.int32(TILE - 1) >> lvl
-        idx = np.take(self._off, G[:, 10].astype(np.int32) + lvl)
-        idx += ((iv & mask) << (TILE_BITS - lvl)) + (iu & mask)
+        lvl = _mip_level(t * G[:, 9] / np.sqrt(cos))
+        idx = _texel_index(self._off, G[:, 10].astype(np.int32), tu, tv, lvl)
         rgba = np.take(self.atlas.texels, idx).view(np.uint8).reshape(*shape2d, 4)
         if len(self._ground_offsets) > 1 and np.any(ground):
             g_idx = np.flatnonzero(ground)
-            rgba.reshape(n, 4)[g_idx] = self._ground_texels(o, a + g_idx)
+            rgba.reshape(n, 4)[g_idx] = self._ground_texels(o, R, a + g_idx)
         light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
             cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB),
