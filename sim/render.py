@@ -5,7 +5,10 @@ parameter of a hit *is* the optical-axis depth. Triangle ids give the Tokaido la
 table holds, at its corners, the texture coordinates (planar mapping in world units, in texels)
 and the baked light (sky visibility, soft sun shadows: ``sim.lighting``); the hit's barycentric
 coordinates interpolate both, the texel comes from the seeded atlas at a mip level chosen from the
-pixel footprint and the viewing slant. The ground plane z = 0 is intersected analytically (it is
+pixel footprint and the viewing slant. Where one ray per pixel would alias (the floor ahead, a face
+seen edge-on: the footprint many texels long) a few more rays along the footprint are averaged, as
+a camera pixel integrates (``GROUND_SAMPLES``, ``SLANT_SAMPLES``); depth and labels stay the pixel
+centre's. The ground plane z = 0 is intersected analytically (it is
 most of the rays and would be the costliest part of the cast), with its light from a baked grid.
 Per pixel the work is a few dozen vectorised numpy/OpenCV operations on cache-sized row blocks,
 spread over threads; the result does not depend on the thread count.
@@ -35,6 +38,12 @@ MIP_BIAS = 1.5
 """Footprint (level-0 texels per pixel) at which mip level 1 starts; level l starts at bias x 2^(l-1)."""
 GROUND_SAMPLES = (1, 4)
 """Rays per pixel on the floor, across x along the image's columns (``_ground_texels``)."""
+SLANT_SAMPLES = 4
+"""Rays per pixel on a mesh surface seen at a grazing angle, along its footprint's long axis
+(``_slant_texels``; 1: one ray)."""
+SLANT_COS = 0.5
+"""A surface is grazing (its pixel footprint over twice as long as wide) below this cosine of the
+angle between the ray and its normal."""
 CHUNK = 16384
 """Pixels shaded per block: the block's temporaries stay in the CPU cache."""
 LIGHT_ONE = 128.0
@@ -73,11 +82,18 @@ class RaycastRenderer:
         K: CameraIntrinsics,
         threads: int = 2,
         ground_samples: tuple[int, int] = GROUND_SAMPLES,
+        slant_samples: int = SLANT_SAMPLES,
     ) -> None:
         self.K = K
         su, sv = ground_samples
         if su < 1 or sv < 1:
             raise ValueError(f"ground_samples {ground_samples}: need at least one per axis")
+        if slant_samples < 1:
+            raise ValueError(f"slant_samples {slant_samples}: need at least one")
+        # sub-pixel offsets (pixels) of a grazing surface's samples along the footprint's long axis
+        self._slant_offsets = (
+            np.arange(slant_samples, dtype=np.float32) + 0.5
+        ) / slant_samples - 0.5
         # sub-pixel offsets of the floor's samples (a regular grid over the pixel's square)
         gu = (np.arange(su, dtype=np.float32) + 0.5) / su - 0.5
         gv = (np.arange(sv, dtype=np.float32) + 0.5) / sv - 0.5
@@ -137,7 +153,7 @@ class RaycastRenderer:
         tv = (np.einsum("tcj,tj->tc", v, ax[:, 4:7]) + ax[:, 7:8]) * tpm[:, None] + TEXEL_BIAS
         light = mesh.corner_light[keep].astype(np.float64)
         attr = np.stack([tu, tv, light], -1)  # (T, corner, attr)
-        table = np.zeros((T + 2, 14), np.float64)
+        table = np.zeros((T + 2, 20), np.float64)
         table[:T, 0:3] = attr[:, 0]
         table[:T, 3:6] = attr[:, 1] - attr[:, 0]
         table[:T, 6:9] = attr[:, 2] - attr[:, 0]
@@ -151,6 +167,9 @@ class RaycastRenderer:
         n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
         table[:T, 11:14] = n / (np.linalg.norm(n, axis=1, keepdims=True) + 1e-12)
         table[T + 1, 13] = 1.0
+        # texel coordinates per metre of world position (the planar mapping's axes)
+        table[:T, 14:17] = ax[:, 0:3] * tpm[:, None]
+        table[:T, 17:20] = ax[:, 4:7] * tpm[:, None]
         self.table = np.ascontiguousarray(table.astype(np.float32))
         self._off = self.atlas.offsets.ravel().astype(np.int32)
         gl = mesh.ground_light
@@ -231,6 +250,61 @@ class RaycastRenderer:
         row = np.int32(self.table[self.ground_row, 10])
         idx = _texel_index(self._off, row, tu, tv, lvl[pix][:, None])
         S = P.shape[1]
+        texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(pix), S, 4)
+        return ((texels.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
+
+    def _slant_texels(
+        self,
+        o: np.ndarray,
+        R: np.ndarray,
+        pix: np.ndarray,
+        t: np.ndarray,
+        G: np.ndarray,
+        cos: np.ndarray,
+        tu: np.ndarray,
+        tv: np.ndarray,
+    ) -> np.ndarray:
+        """(M, 4) uint8 colour of the grazing mesh pixels ``pix`` (depth ``t``, table rows ``G``,
+        cosine to the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the mean of ``slant_samples`` rays along each pixel's
+        footprint's long axis, met with the surface's plane, each at the mip level of its share.
+
+        The floor's reason (``_ground_texels``) holds for any surface seen edge-on: a column face
+        beside the view, 6 m ahead at 10 degrees, is a few pixels wide and many texels long, and
+        with one ray its pattern slides across those pixels as the camera drives past; tracking
+        then turned by 0.5 degrees per metre driven (``benchmarks/slam.py --part scale``). The long
+        axis, in the image, is the direction in which depth on the plane changes fastest.
+        """
+        K = self.K
+        n_w = G[:, 11:14]
+        n_c = n_w @ R  # the normal in camera axes (R is camera -> world)
+        au, av = n_c[:, 0] / np.float32(K.fx), n_c[:, 1] / np.float32(K.fy)
+        norm = np.sqrt(au * au + av * av) + np.float32(1e-12)
+        au, av = au / norm, av / norm  # unit image direction (pixels) of the long axis
+        off = self._slant_offsets  # (S,) pixels
+        S = len(off)
+        dc = self.dirs_cam[pix]  # (M, 3), z = 1
+        ds = np.empty((len(pix), S, 3), np.float32)
+        ds[..., 0] = dc[:, None, 0] + off[None] * (au / np.float32(K.fx))[:, None]
+        ds[..., 1] = dc[:, None, 1] + off[None] * (av / np.float32(K.fy))[:, None]
+        ds[..., 2] = 1.0
+        w = ds @ R.T  # (M, S, 3) world directions
+        # the sample rays meet the plane through the centre's hit point P = o + t w_c (t is the
+        # optical depth: the centre's direction has z = 1 in the camera): t_s = n.(P - o) / n.w_s
+        wc = dc @ R.T
+        num = t * np.einsum("mj,mj->m", wc, n_w)
+        den = np.einsum("msj,mj->ms", w, n_w)
+        ok = np.abs(den) > np.float32(1e-6)
+        ts = np.where(ok, num[:, None] / np.where(ok, den, 1.0), t[:, None])
+        # a sample that would run off towards the plane's horizon keeps the centre's point
+        ts = np.where((ts > 0) & (ts < np.float32(4.0) * t[:, None]), ts, t[:, None])
+        # texel coordinates: the centre's, moved by the sample's offset along the plane
+        dP = ts[..., None] * w - (t[:, None] * wc)[:, None, :]  # (M, S, 3)
+        tu = tu[:, None] + np.einsum("msj,mj->ms", dP, G[:, 14:17])
+        tv = tv[:, None] + np.einsum("msj,mj->ms", dP, G[:, 17:20])
+        foot = t * G[:, 9] / np.sqrt(cos * np.float32(S))
+        idx = _texel_index(
+            self._off, G[:, 10].astype(np.int32)[:, None], tu, tv, _mip_level(foot)[:, None]
+        )
         texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(pix), S, 4)
         return ((texels.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
 
@@ -354,6 +428,12 @@ class RaycastRenderer:
         if len(self._ground_offsets) > 1 and np.any(ground):
             g_idx = np.flatnonzero(ground)
             rgba.reshape(n, 4)[g_idx] = self._ground_texels(o, R, a + g_idx)
+        if len(self._slant_offsets) > 1:
+            s_idx = np.flatnonzero(hit & ~ground & (cos < np.float32(SLANT_COS)))
+            if len(s_idx):
+                rgba.reshape(n, 4)[s_idx] = self._slant_texels(
+                    o, R, a + s_idx, t[s_idx], G[s_idx], cos[s_idx], tu[s_idx], tv[s_idx]
+                )
         light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
             cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB),

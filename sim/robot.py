@@ -20,7 +20,7 @@ import pybullet as pb
 from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
-from sim.render import GROUND_SAMPLES, RaycastRenderer
+from sim.render import GROUND_SAMPLES, SLANT_SAMPLES, RaycastRenderer
 from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
 from sim.textures import build_atlas
 from sim.world import Clutter, World, load_world
@@ -58,6 +58,9 @@ class SimOptions:
     ground_samples: tuple[int, int] = GROUND_SAMPLES
     """Rays per pixel on the floor (across, along the image columns), averaged as a camera pixel
     integrates its footprint; (1, 1) renders one ray per pixel (``sim.render``)."""
+    slant_samples: int = SLANT_SAMPLES
+    """Rays per pixel on a mesh surface seen at a grazing angle (column faces beside the view),
+    along the footprint's long axis; 1 renders one ray (``sim.render``)."""
 
 
 CONTACT_RELEASE_M = 0.01
@@ -300,6 +303,7 @@ class SimRobot(Robot):
                     self.intrinsics,
                     threads=self.options.render_threads,
                     ground_samples=self.options.ground_samples,
+                    slant_samples=self.options.slant_samples,
                 )
             else:
                 self._renderer.rebuild(mesh)

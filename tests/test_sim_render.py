@@ -13,9 +13,9 @@ from robots.port import Pose2D
 from robots.spec import CameraMount
 from sim.lighting import EXPOSURE
 from sim.render import RaycastRenderer
-from sim.scene import build_scene_cached
+from sim.scene import build_scene, build_scene_cached
 from sim.textures import MATERIAL_INDEX, TILE, build_atlas
-from sim.world import load_world
+from sim.world import load_world, parse_world
 
 
 def _tile(atlas, name: str, level: int = 0) -> np.ndarray:
@@ -143,3 +143,42 @@ def test_floor_samples_integrate_the_pixel_like_a_supersampled_camera() -> None:
     np.testing.assert_array_equal(aa[~floor], one[~floor])  # only the floor is sampled more
     with pytest.raises(ValueError, match="ground_samples"):
         RaycastRenderer(mesh, atlas, K, 1, ground_samples=(0, 4))
+
+
+def test_grazing_faces_are_sampled_along_their_footprint_like_a_supersampled_camera() -> None:
+    """A column face seen edge-on (7-10 degrees, 2.5-3.5 m ahead) is a strip a few pixels wide
+    and many texels long: one ray per pixel aliases there as on the floor. The slant samples
+    bring it near an 8x8 supersampled render (5.1 grey levels off with one ray, 3.0 with four
+    samples), leave the face seen square-on, depth and labels as they were, and a bad count is
+    one clear error."""
+    import cv2
+
+    text = (
+        "bridge:\n  deck: {x: 0.0, y: 0.0, length: 10.0, width: 6.0, soffit: 4.0}\n"
+        "  columns:\n    - {x: 0.0, y: 0.0, width: 1.0, depth: 1.0}\n"
+        "robot: {x: -3.0, y: 0.9}\n"
+    )
+    world = parse_world(text, "t.yaml")
+    mesh, atlas = build_scene(world), build_atlas(world.seed)
+    K = CameraIntrinsics.from_hfov(160, 120, math.radians(60))
+    K8 = CameraIntrinsics.from_hfov(8 * 160, 8 * 120, math.radians(60))
+    T = Pose2D(-3.0, 0.9, 0.0).T() @ CameraMount(x_m=0.0, z_m=0.4).T_base_cam()
+    one, one_d, one_l = RaycastRenderer(mesh, atlas, K, 1, slant_samples=1).render(T)
+    aa, aa_d, aa_l = RaycastRenderer(mesh, atlas, K, 1).render(T)
+    hi, _, _ = RaycastRenderer(mesh, atlas, K8, 2, slant_samples=1).render(T)
+    ref = cv2.resize(hi, (K.width, K.height), interpolation=cv2.INTER_AREA).astype(float)
+    column = one_l == Label.COLUMN
+    # the side face: column pixels whose depth grows fast across the image's rows
+    grazing = np.zeros_like(column)
+    grazing[:, 1:] = column[:, 1:] & column[:, :-1] & (np.abs(np.diff(one_d, axis=1)) > 0.05)
+    assert grazing.sum() > 300
+    err_one = np.abs(one.astype(float) - ref).mean(-1)[grazing].mean()
+    err_aa = np.abs(aa.astype(float) - ref).mean(-1)[grazing].mean()
+    assert err_aa < 0.75 * err_one, (err_aa, err_one)
+    np.testing.assert_array_equal(aa_d, one_d)
+    np.testing.assert_array_equal(aa_l, one_l)
+    front = column & ~grazing & (np.abs(np.gradient(one_d, axis=1)) < 0.01)
+    assert front.sum() > 1000
+    np.testing.assert_array_equal(aa[front], one[front])  # the face seen square-on: one ray
+    with pytest.raises(ValueError, match="slant_samples"):
+        RaycastRenderer(mesh, atlas, K, 1, slant_samples=0)

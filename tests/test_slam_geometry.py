@@ -177,3 +177,32 @@ def test_keypoints_of_coarse_levels_land_where_the_resized_image_has_them(level:
     assert np.abs(offsets(fixed)).max() < 1e-3  # exactly the resized image's keypoints
     # OpenCV's are off by 0.5 (s - 1) up-left, plus s - W / round(W / s) of the position
     assert np.abs(offsets(raw)).mean() > 0.05 * (s - 1)
+
+
+def test_base_information_maps_to_the_camera_through_the_lever_arm():
+    """A prior stated on the base's pose error weighs the camera's error as the same motion
+    seen from the camera: the quadratic forms agree for any small camera perturbation (finite
+    differences), and a pure turn of the base about its own axis costs nothing sideways."""
+    from perception.slam.geometry import base_to_camera_information
+
+    T_base_cam = np.array(  # optical axis forward, 4 cm ahead of and 20 cm above the base
+        [[0.0, 0.0, 1.0, 0.04], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.2], [0, 0, 0, 1.0]]
+    )
+    rng = np.random.default_rng(3)
+    T_map_base = se3_exp(rng.normal(size=6))
+    T_cam_map = inv(T_map_base @ T_base_cam)
+
+    def base_error(xi_cam: np.ndarray) -> np.ndarray:  # left perturbation of T_cam_map
+        T_map_base2 = inv(se3_exp(xi_cam) @ T_cam_map) @ inv(T_base_cam)
+        D = inv(T_map_base) @ T_map_base2
+        return np.r_[D[:3, 3], so3_log(D[:3, :3])]
+
+    J = np.stack([base_error(1e-6 * e) / 1e-6 for e in np.eye(6)], axis=1)
+    info_base = np.diag([1.0, 1e4, 1e2, 1e3, 1e3, 10.0])  # stiff sideways, loose along
+    info_cam = base_to_camera_information(info_base, T_base_cam)
+    assert np.abs(info_cam - J.T @ info_base @ J).max() < 1e-3 * np.abs(info_cam).max()
+    # the base turning 0.1 rad in place: the camera swings 4 mm sideways, and that is no error
+    turn = np.zeros(6)
+    turn[5] = 0.1
+    xi_cam = np.linalg.solve(J, turn)
+    assert abs(float(xi_cam @ info_cam @ xi_cam) - 0.1**2 * 10.0) < 1e-3

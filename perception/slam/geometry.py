@@ -70,13 +70,20 @@ def planar_pose(T_map_cam: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
 
 
 def base_to_camera_information(info_base: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
-    """A 6x6 information matrix over (translation, rotation) in base axes (x fwd, y left, z up),
-    expressed in the camera's axes (same ordering)."""
-    R = T_base_cam[:3, :3].T  # base -> camera rotation
-    A = np.zeros((6, 6))
-    A[:3, :3] = R
-    A[3:, 3:] = R
-    return A @ info_base @ A.T
+    """A 6x6 information matrix over the base's pose error (translation, rotation; base axes x fwd,
+    y left, z up), expressed over the camera's (translation, rotation) error in camera axes.
+
+    The camera sits ahead of and above the base, so a turn of the base moves the camera sideways:
+    the map is the adjoint of ``T_base_cam`` (base error = Ad @ camera error), lever arm
+    included, not a rotation of the axes alone; a tight prior on the base's sideways motion would
+    otherwise fight every turn.
+    """
+    R, t = T_base_cam[:3, :3], T_base_cam[:3, 3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[:3, 3:] = skew(t) @ R
+    Ad[3:, 3:] = R
+    return Ad.T @ info_base @ Ad
 
 
 def orthonormalize(T: np.ndarray) -> np.ndarray:

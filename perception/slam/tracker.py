@@ -242,13 +242,14 @@ class Slam:
         s_yaw = p.odom_sigma_rad + p.odom_sigma_turn * turned
         s_tilt = p.odom_sigma_tilt_rad
         s_t = p.odom_sigma_m + p.odom_sigma_turn * moved
+        s_y = s_t if p.odom_sigma_sideways_m is None else p.odom_sigma_sideways_m
         s_z = s_t
         if p.planar_prior:  # height and tilt about the floor's, not about the last frame's
             pred = planar_pose(pred, self.T_base_cam)
             s_z, s_tilt = p.planar_sigma_m, p.planar_sigma_tilt_rad
         # information in the base frame (x fwd, y left, z up; yaw about z), then to the camera's
         info_b = np.diag(
-            [1 / s_t**2, 1 / s_t**2, 1 / s_z**2, 1 / s_tilt**2, 1 / s_tilt**2, 1 / s_yaw**2]
+            [1 / s_t**2, 1 / s_y**2, 1 / s_z**2, 1 / s_tilt**2, 1 / s_tilt**2, 1 / s_yaw**2]
         )
         return inv(pred), base_to_camera_information(info_b, self.T_base_cam)
 

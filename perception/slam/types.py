@@ -159,6 +159,10 @@ class SlamParams:
     """Prior sigma of the roll and pitch change (the robot drives on a floor)."""
     odom_sigma_m: float = 0.01
     """Prior sigma of the position change, plus ``odom_sigma_turn`` of the distance driven."""
+    odom_sigma_sideways_m: float | None = None
+    """Prior sigma of the base's sideways motion between two frames (None: ``odom_sigma_m`` plus
+    ``odom_sigma_turn`` of the distance, as along). Wheels do not slide sideways: what odometry
+    gets wrong is how far the robot went, not whether it went sideways."""
     planar_prior: bool = True
     """With ``T_base_cam`` (a ground robot), the camera's height and roll/pitch are held near
     their values on the start floor (absolute, ``planar_sigma_*``), in tracking (with the odometry
