@@ -38,10 +38,24 @@ class OdometryNoise:
     """Mean fraction of wheel travel lost to slip (the robot moves less than the wheels turn)."""
     slip_sigma: float = 0.01
     """Spread of the slip, redrawn every second."""
+    heading: str = "imu"
+    """Where odometry's turn comes from: ``"imu"``, the TurtleBot3's own (turtlebot3_node's
+    ``odometry.use_imu: true``: the distance from the wheels, the turn from the IMU's gyro), or
+    ``"wheels"``, the difference of the wheels (their radius errors and noise then turn it)."""
+    gyro_scale_sigma: float = 0.003
+    """Per-run relative scale error of the gyro (drawn once)."""
+    gyro_bias_sigma_radps: float = 1.7e-4
+    """Per-run gyro bias left after the start-up calibration (0.01 deg/s), drawn once."""
+    gyro_noise_radps_rthz: float = 2.6e-4
+    """Gyro rate noise density (0.015 deg/s/sqrt(Hz), an ICM-20648-class MEMS gyro)."""
+
+    def __post_init__(self) -> None:
+        if self.heading not in ("imu", "wheels"):
+            raise ValueError(f"OdometryNoise.heading {self.heading!r}: expected 'imu' or 'wheels'")
 
     @staticmethod
     def none() -> OdometryNoise:
-        return OdometryNoise(0.0, 0.0, 0.0, 0.0)
+        return OdometryNoise(0.0, 0.0, 0.0, 0.0, "imu", 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -135,6 +149,9 @@ class SimRobot(Robot):
         self._sub_dt = 1.0 / self.options.physics_hz
         noise = self.options.odometry
         self._radius_err = 1.0 + self._rng_odom.normal(0.0, noise.wheel_radius_sigma, 2)
+        self._rng_gyro = np.random.default_rng([seed, 3])
+        self._gyro_scale = 1.0 + self._rng_gyro.normal(0.0, noise.gyro_scale_sigma)
+        self._gyro_bias = float(self._rng_gyro.normal(0.0, noise.gyro_bias_sigma_radps))
         self._reset_state(self._start)
         self._odom = (0.0, 0.0, 0.0)
         self._odom_vel = (0.0, 0.0)
@@ -269,12 +286,27 @@ class SimRobot(Robot):
                 el = er = 0.0
             ml = dl * self._radius_err[0] * (1 + el)
             mr = dr * self._radius_err[1] * (1 + er)
+            turn = (mr - ml) / (2 * half)
+            if noise.heading == "imu":
+                turn = self._gyro(_wrap(new.yaw - p.yaw), dt)
             ox, oy, oyaw = self._odom
-            self._odom = _integrate(ox, oy, oyaw, (ml + mr) / 2, (mr - ml) / (2 * half))
-            self._odom_vel = ((ml + mr) / 2 / dt, (mr - ml) / (2 * half) / dt)
+            self._odom = _integrate(ox, oy, oyaw, (ml + mr) / 2, turn)
+            self._odom_vel = ((ml + mr) / 2 / dt, turn / dt)
         else:
             self._odom_vel = (0.0, 0.0)
+            if noise.heading == "imu":  # standing still, the gyro's heading still wanders
+                ox, oy, oyaw = self._odom
+                self._odom = (ox, oy, oyaw + self._gyro(0.0, dt))
         self._latch_frame()
+
+    def _gyro(self, true_turn: float, dt: float) -> float:
+        """The IMU's turn over a sub-step of ``dt`` seconds in which the robot turned
+        ``true_turn``: scaled, biased and noisy as the MEMS gyro's integral is."""
+        noise = self.options.odometry
+        white = 0.0
+        if noise.gyro_noise_radps_rthz > 0:
+            white = noise.gyro_noise_radps_rthz * math.sqrt(dt) * self._rng_gyro.standard_normal()
+        return true_turn * self._gyro_scale + self._gyro_bias * dt + white
 
     def _latch_frame(self) -> None:
         t = self._n_sub * self._sub_dt

@@ -229,3 +229,34 @@ def test_waffle_pi_limits(wall_world) -> None:
         assert r.velocity[1] == pytest.approx(1.82)
     finally:
         r.close()
+
+
+def test_odometry_heading_from_the_imu_drifts_less_than_from_the_wheels(wall_world) -> None:
+    """As on a TurtleBot3 (turtlebot3_node's ``odometry.use_imu``), the odometry turns with the
+    gyro: after 4 m and eight quarter turns its heading is 0.3-4.1 degrees off (the gyro's 0.3 %
+    scale error), the wheels' difference 3.6-11.5 (radius errors of 0.1 %, encoder noise); on
+    straight legs and stops only the gyro's bias and noise show (0.02-0.19 degrees over 38 s).
+    A bad source is one clear error."""
+
+    def heading_error_deg(seed: int, heading: str, turns: bool = True) -> float:
+        r = SimRobot(wall_world, seed=seed, options=SimOptions(odometry=OdometryNoise(heading=heading)))  # fmt: skip
+        try:
+            r.teleport(Pose2D(-6.0, -4.0, 0.0))
+            for _ in range(8):
+                r.drive(0.2, 0.0)
+                r.step(2.5)
+                r.drive(0.0, 0.8 if turns else 0.0)
+                r.step(2.2)
+            t, o = r.ground_truth_pose(), r.get_odometry().pose
+        finally:
+            r.close()
+        # the odometry frame starts at identity, the truth at yaw 0
+        return abs(math.degrees((o.yaw - t.yaw + math.pi) % (2 * math.pi) - math.pi))
+
+    imu = [heading_error_deg(s, "imu") for s in range(6)]
+    wheels = [heading_error_deg(s, "wheels") for s in range(6)]
+    assert np.median(imu) < 0.4 * np.median(wheels), (imu, wheels)
+    still = [heading_error_deg(s, "imu", turns=False) for s in range(6)]
+    assert max(still) < 0.5, still  # straight legs and stops: bias and noise, no turn to scale
+    with pytest.raises(ValueError, match="heading"):
+        OdometryNoise(heading="compass")

@@ -56,6 +56,12 @@ class BaProblem:
     planar_information: np.ndarray | None = None
     """(6, 6) information of that prior over (rotation, translation) in the camera's axes
     (gtsam's Pose3 tangent order); x, y and yaw carry none."""
+    odom_pairs: np.ndarray | None = None
+    """(E, 2) rows into ``kf_index``: consecutive keyframes with wheel odometry between them."""
+    odom_motion: np.ndarray | None = None
+    """(E, 4, 4) the camera's motion from the first to the second by odometry (T_ci_cj)."""
+    odom_information: np.ndarray | None = None
+    """(E, 6, 6) its information over (rotation, translation) of the second camera's axes."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,6 +106,19 @@ def solve(problem: BaProblem) -> BaResult:
                 assert problem.planar_poses is not None
                 P = gtsam.Pose3(problem.planar_poses[i])
                 graph.add(gtsam.PriorFactorPose3(X[i], P, planar_noise))
+    if problem.odom_pairs is not None:
+        assert problem.odom_motion is not None and problem.odom_information is not None
+        for (i, j), D, info in zip(
+            problem.odom_pairs, problem.odom_motion, problem.odom_information
+        ):
+            graph.add(
+                gtsam.BetweenFactorPose3(
+                    X[int(i)],
+                    X[int(j)],
+                    gtsam.Pose3(D),
+                    gtsam.noiseModel.Gaussian.Information(info),
+                )
+            )
     for j, p in enumerate(problem.xyz):
         values.insert(L[j], gtsam.Point3(*p))
     noise: dict[tuple[bool, float], Any] = {}

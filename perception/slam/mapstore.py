@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perception.slam.features import Features
+from robots.port import Pose2D
 
 
 @dataclass(eq=False)
@@ -27,6 +28,10 @@ class Keyframe:
     """(N,) int64 map point id seen by each keypoint, -1 where none."""
     covis: Counter = field(default_factory=Counter)
     """Keyframe index -> number of map points both observe."""
+    odom: Pose2D | None = None
+    """Wheel odometry's pose when the keyframe was taken (None without odometry)."""
+    frame_no: int = 0
+    """Frames tracked before it (the odometry prior's sigmas grow with the frames between)."""
 
 
 class MapPoints:

@@ -63,6 +63,8 @@ class Slam:
         self._vel: tuple[np.ndarray, float] | None = None
         """(twist (6,) per second as (v, w) in the camera frame, from the last two frames)."""
         self._odom_at_last: Pose2D | None = None
+        self._odom_now: Pose2D | None = None
+        """Odometry of the frame being tracked (kept with a keyframe made of it)."""
         self._lost = False
         self._ref_kf: Keyframe | None = None
         self._corrections: dict[int, np.ndarray] | None = None
@@ -103,6 +105,7 @@ class Slam:
         self._check(frame)
         self._apply_ba(self._ba.poll())
         self._last_t = frame.t
+        self._odom_now = odom
         self.stats["frames"] += 1
         gray = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY)
         feats = extract(self._orb, gray, frame.depth_m, self.params, self._fill_orb)
@@ -237,12 +240,8 @@ class Slam:
         if self.T_base_cam is None:
             return None
         D = inv(self._odom_at_last.T()) @ odom.T()
-        moved = float(np.hypot(D[0, 3], D[1, 3]))
-        turned = abs(float(np.arctan2(D[1, 0], D[0, 0])))
-        s_yaw = p.odom_sigma_rad + p.odom_sigma_turn * turned
+        s_t, s_y, s_yaw = self._odom_sigmas(D, 1)
         s_tilt = p.odom_sigma_tilt_rad
-        s_t = p.odom_sigma_m + p.odom_sigma_turn * moved
-        s_y = s_t if p.odom_sigma_sideways_m is None else p.odom_sigma_sideways_m
         s_z = s_t
         if p.planar_prior:  # height and tilt about the floor's, not about the last frame's
             pred = planar_pose(pred, self.T_base_cam)
@@ -252,6 +251,19 @@ class Slam:
             [1 / s_t**2, 1 / s_y**2, 1 / s_z**2, 1 / s_tilt**2, 1 / s_tilt**2, 1 / s_yaw**2]
         )
         return inv(pred), base_to_camera_information(info_b, self.T_base_cam)
+
+    def _odom_sigmas(self, D: np.ndarray, frames: int) -> tuple[float, float, float]:
+        """Sigmas (along, sideways, yaw) of the odometry's base motion ``D`` over ``frames``
+        frames: a floor per frame that adds up as a random walk, plus a share of the distance
+        driven and of the angle turned."""
+        p = self.params
+        moved = float(np.hypot(D[0, 3], D[1, 3]))
+        turned = abs(float(np.arctan2(D[1, 0], D[0, 0])))
+        yaw_turn = p.odom_sigma_turn if p.odom_sigma_yaw_turn is None else p.odom_sigma_yaw_turn
+        root = float(np.sqrt(max(1, frames)))
+        s_t = p.odom_sigma_m + p.odom_sigma_turn * moved
+        s_y = s_t if p.odom_sigma_sideways_m is None else p.odom_sigma_sideways_m * root
+        return s_t, s_y, p.odom_sigma_rad * root + yaw_turn * turned
 
     def _reanchor(self, t: float, feats: Features, pred: np.ndarray, odom: Pose2D | None) -> bool:
         """After ``reanchor_after_s`` lost with wheel odometry, continue from its prediction.
@@ -409,7 +421,10 @@ class Slam:
             point_ids[free] = pts.add(
                 transform(T, xyz_c), feats.desc[free], T[:3, 3], feats.octave[free], index
             )
-        kf = Keyframe(index, t, orthonormalize(T), feats, point_ids)
+        kf = Keyframe(
+            index, t, orthonormalize(T), feats, point_ids, odom=self._odom_now,
+            frame_no=self.stats["frames"],
+        )  # fmt: skip
         prev = self.keyframes.frames[-1] if len(self.keyframes) else None
         step = 0.0 if prev is None else float(np.linalg.norm(T[:3, 3] - prev.T_map_cam[:3, 3]))
         self._kf_path.append((self._kf_path[-1] if self._kf_path else 0.0) + step)
@@ -475,14 +490,16 @@ class Slam:
                 + [1 / p.planar_sigma_tilt_rad**2, 1 / p.planar_sigma_tilt_rad**2, free]
             )
             info_c = base_to_camera_information(info_b, self.T_base_cam)
-            planar_info = np.block(  # (translation, rotation) -> gtsam's (rotation, translation)
-                [[info_c[3:, 3:], info_c[3:, :3]], [info_c[:3, 3:], info_c[:3, :3]]]
-            )
+            planar_info = _gtsam_order(info_c)
+        pairs, motion, motion_info = self._odometry_edges(frames)
         return bundle.BaProblem(
             kf_index=np.array([f.index for f in frames]),
             poses=poses,
             planar_poses=planar,
             planar_information=planar_info,
+            odom_pairs=pairs,
+            odom_motion=motion,
+            odom_information=motion_info,
             fixed=fixed,
             point_ids=ids,
             xyz=self.points.xyz[ids].copy(),
@@ -494,6 +511,39 @@ class Slam:
             cam=(self.cam.fx, self.cam.fy, self.cam.cx, self.cam.cy, self.cam.bf),
             iterations=p.ba_iterations,
         )
+
+    def _odometry_edges(
+        self, frames: list[Keyframe]
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """Wheel odometry between consecutive keyframes of a BA window (``ba_odometry``): rows,
+        the camera's motion and its information in gtsam's (rotation, translation) order.
+
+        The sigmas are the tracking prior's (``odom_sigma_*``) over the frames between: a view
+        of nothing but floor leaves BA free to turn a window as tracking would, and the
+        odometry, whose turn is the gyro's, holds it.
+        """
+        p = self.params
+        Tbc = self.T_base_cam
+        if not p.ba_odometry or not p.odom_prior or Tbc is None:
+            return None, None, None
+        row = {f.index: r for r, f in enumerate(frames)}
+        pairs, motion, info = [], [], []
+        for f in frames:
+            prev = row.get(f.index - 1)
+            a = frames[prev] if prev is not None else None
+            if a is None or a.odom is None or f.odom is None:
+                continue
+            D = inv(a.odom.T()) @ f.odom.T()
+            s_t, s_y, s_yaw = self._odom_sigmas(D, f.frame_no - a.frame_no)
+            free = 1e-6  # height and tilt: the planar prior's
+            info_b = np.diag([1 / s_t**2, 1 / s_y**2, free, free, free, 1 / s_yaw**2])
+            info_c = base_to_camera_information(info_b, Tbc)
+            pairs.append((prev, row[f.index]))
+            motion.append(inv(Tbc) @ D @ Tbc)
+            info.append(_gtsam_order(info_c))
+        if not pairs:
+            return None, None, None
+        return np.array(pairs, np.int64), np.array(motion), np.array(info)
 
     def _apply_ba(self, res: bundle.BaResult | None) -> None:
         if res is None:
@@ -714,3 +764,8 @@ class Slam:
             keyframe=-1 if self._ref_kf is None or T is None else self._ref_kf.index,
             keyframe_corrections=corrections,
         )
+
+
+def _gtsam_order(info: np.ndarray) -> np.ndarray:
+    """A 6x6 information over (translation, rotation) in gtsam's Pose3 order (rotation first)."""
+    return np.block([[info[3:, 3:], info[3:, :3]], [info[:3, 3:], info[:3, :3]]])

@@ -149,20 +149,32 @@ class SlamParams:
     """Move keypoints found on coarser pyramid levels to their true full-image position
     (``features.level_zero_uv``; OpenCV's are up to 1.3 px up and left). False: as OpenCV says."""
     odom_prior: bool = True
-    """With wheel odometry, the pose refinement also weighs the odometry's prediction (a weak
-    prior, ``odom_sigma_*``): it pins what the view leaves loose, such as the yaw/sideways
-    ambiguity of a view of nothing but floor, and is negligible against a well-textured view."""
-    odom_sigma_rad: float = 0.005
-    """Prior sigma of the yaw change between two frames, plus ``odom_sigma_turn`` of the turn."""
+    """With wheel odometry, the pose refinement also weighs the odometry's prediction (a prior,
+    ``odom_sigma_*``): it pins what the view leaves loose, such as the yaw/sideways ambiguity of
+    a view of nothing but floor, and is negligible in distance against a well-textured view.
+
+    The defaults are a TurtleBot3's odometry (turtlebot3_node, ``odometry.use_imu: true``): the
+    distance from the wheels (slip: a few per cent), the turn from the IMU's gyro (0.01 deg/s
+    bias, 0.3 % scale), no sideways motion. With the heading from the wheels instead, loosen the
+    yaw to ``odom_sigma_rad=0.005, odom_sigma_yaw_turn=0.05`` (the values before the gyro)."""
+    odom_sigma_rad: float = 0.0002
+    """Prior sigma of the yaw change between two frames (a gyro's bias and noise over 0.1 s,
+    twice over), plus ``odom_sigma_yaw_turn`` of the turn."""
     odom_sigma_turn: float = 0.05
+    odom_sigma_yaw_turn: float | None = 0.006
+    """The yaw sigma's share of the turn (the gyro's scale error, twice over; None:
+    ``odom_sigma_turn``)."""
     odom_sigma_tilt_rad: float = 0.005
     """Prior sigma of the roll and pitch change (the robot drives on a floor)."""
     odom_sigma_m: float = 0.01
     """Prior sigma of the position change, plus ``odom_sigma_turn`` of the distance driven."""
-    odom_sigma_sideways_m: float | None = None
+    odom_sigma_sideways_m: float | None = 0.001
     """Prior sigma of the base's sideways motion between two frames (None: ``odom_sigma_m`` plus
     ``odom_sigma_turn`` of the distance, as along). Wheels do not slide sideways: what odometry
     gets wrong is how far the robot went, not whether it went sideways."""
+    ba_odometry: bool = True
+    """With wheel odometry (and ``odom_prior``), local BA also weighs the odometry between
+    consecutive keyframes, with the prior's sigmas over the frames between them."""
     planar_prior: bool = True
     """With ``T_base_cam`` (a ground robot), the camera's height and roll/pitch are held near
     their values on the start floor (absolute, ``planar_sigma_*``), in tracking (with the odometry
@@ -250,8 +262,9 @@ class SlamParams:
     """Walls are compared within this of the reference (4 degrees): the drift it can catch."""
     compass_min_support: int = 30
     """Patches the dominant direction needs (of 1200 at 320x240)."""
-    compass_min_correction_rad: float = 0.005
-    """Smaller offsets (0.3 degrees) only move the anchor: the keyframe agrees with the walls."""
+    compass_min_correction_rad: float = 0.0015
+    """Smaller offsets (0.09 degrees) only move the anchor: the keyframe agrees with the walls.
+    (0.005 before the gyro odometry: with the yaw held by odometry the compass can fix less.)"""
     compass_confirm_rad: float = 0.0035
     """A correction needs the next keyframe (within ``loop_confirm_within_kf``) to measure the
     same offset within this (0.2 degrees)."""
