@@ -279,6 +279,8 @@ def mission_drive(
     keypoint_level_fix: bool = True,
     exact_odometry: bool = False,
     compass: bool = False,
+    heading: str = "imu",
+    overrides: dict | None = None,
 ) -> dict:
     """The survey of viaduct_6 driven live in the simulator as a mission sees it: 320x240 at
     10 Hz, wheel odometry into ``track``; position and yaw error against the ground truth (the
@@ -286,13 +288,15 @@ def mission_drive(
     the camera's height error and the pitch error of its optical axis too (the floor is level:
     ``SlamParams.planar_prior``). ``exact_odometry``: the simulator's wheel odometry without its
     error model (separates the visual drift from what the odometry prior brings in). ``compass``:
-    ``SlamParams.compass``, the walls as a yaw reference."""
+    ``SlamParams.compass``, the walls as a yaw reference. ``heading``: where the simulated
+    odometry's turn comes from (``OdometryNoise.heading``); ``overrides``: more SlamParams."""
     from sim.robot import OdometryNoise, SimOptions, SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
 
     world = load_world("viaduct_6")
-    options = SimOptions(odometry=OdometryNoise.none()) if exact_odometry else None
+    noise = OdometryNoise.none() if exact_odometry else OdometryNoise(heading=heading)
+    options = SimOptions(odometry=noise)
     robot = SimRobot(world, seed=seed, width=320, height=240, options=options)
     follower = PathFollower(auto_survey_path(world, 1.0))
     slam = Slam(
@@ -304,6 +308,7 @@ def mission_drive(
             planar_prior=planar_prior,
             keypoint_level_fix=keypoint_level_fix,
             compass=compass,
+            **(overrides or {}),
         ),
         T_base_cam=robot.T_base_cam,
     )
@@ -352,6 +357,8 @@ def mission_drive(
         "keypoint_level_fix": keypoint_level_fix,
         "exact_odometry": exact_odometry,
         "compass": compass,
+        "heading": heading,
+        "overrides": overrides or {},
         "compass_fixes": slam.stats["compass_fixes"],
         "compass_corrections": slam.stats["compass_corrections"],
         "loop_closure": loop_closure,
@@ -434,7 +441,8 @@ def main() -> int:
     ap.add_argument(
         "--part",
         default="all",
-        help="all | baseline | ours | robust | lowtexture | tum | mission | compass | scale",
+        help="all | baseline | ours | robust | lowtexture | tum | mission | compass | scale | "
+        "odometry",
     )
     ap.add_argument("--mission-s", type=float, default=300.0, help="mission-like drive length")
     ap.add_argument("--json", type=Path, default=ROOT / "out" / "slam_bench.json")
@@ -442,6 +450,7 @@ def main() -> int:
     args.cache.mkdir(parents=True, exist_ok=True)
     parts = (
         {"baseline", "ours", "robust", "lowtexture", "tum", "mission", "compass", "scale"}
+        | {"odometry"}
         if args.part == "all"
         else {args.part}
     )
@@ -539,6 +548,23 @@ def main() -> int:
             key = "mission_320_10hz_prior_on" + ("_compass" if on else "")
             print(f"{key} ...", flush=True)
             report[key] = mission_drive(args.mission_s, True, compass=on)
+    if "odometry" in parts:
+        # the odometry's turn from the wheels and the SLAM weighing it as it did before the gyro,
+        # against the TurtleBot3's gyro-turned odometry with today's defaults (compass on)
+        wheels = dict(
+            odom_sigma_rad=0.005,
+            odom_sigma_yaw_turn=None,
+            odom_sigma_sideways_m=None,
+            ba_odometry=False,
+            compass_min_correction_rad=0.005,
+        )
+        for seed in (1, 2):
+            for name, heading, over in (("wheels", "wheels", wheels), ("imu", "imu", {})):
+                key = f"odometry_{name}_seed_{seed}"
+                print(f"{key} ...", flush=True)
+                report[key] = mission_drive(
+                    args.mission_s, True, seed=seed, compass=True, heading=heading, overrides=over
+                )
     if "scale" in parts:
         for samples in ((1, 1), (1, 4)):
             key = f"scale_floor_samples_{samples[0]}x{samples[1]}"
