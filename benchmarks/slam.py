@@ -449,8 +449,17 @@ def main() -> int:
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     parts = (
-        {"baseline", "ours", "robust", "lowtexture", "tum", "mission", "compass", "scale"}
-        | {"odometry"}
+        {
+            "baseline",
+            "ours",
+            "robust",
+            "lowtexture",
+            "tum",
+            "mission",
+            "compass",
+            "scale",
+            "odometry",
+        }
         if args.part == "all"
         else {args.part}
     )

@@ -248,14 +248,16 @@ class RaycastRenderer:
         tu = (np.float32(o[0]) + c * P[..., 0] - s * P[..., 1]) * tpm + bias
         tv = (np.float32(o[1]) + s * P[..., 0] + c * P[..., 1]) * tpm + bias
         row = np.int32(self.table[self.ground_row, 10])
-        idx = _texel_index(self._off, row, tu, tv, lvl[pix][:, None])
-        S = P.shape[1]
-        texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(pix), S, 4)
+        return self._mean_texels(_texel_index(self._off, row, tu, tv, lvl[pix][:, None]))
+
+    def _mean_texels(self, idx: np.ndarray) -> np.ndarray:
+        """(M, 4) uint8: the rounded mean over axis 1 of the atlas texels at ``idx`` (M, S)."""
+        S = idx.shape[1]
+        texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(idx), S, 4)
         return ((texels.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
 
     def _slant_texels(
         self,
-        o: np.ndarray,
         R: np.ndarray,
         pix: np.ndarray,
         t: np.ndarray,
@@ -265,14 +267,16 @@ class RaycastRenderer:
         tv: np.ndarray,
     ) -> np.ndarray:
         """(M, 4) uint8 colour of the grazing mesh pixels ``pix`` (depth ``t``, table rows ``G``,
-        cosine to the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the mean of ``slant_samples`` rays along each pixel's
-        footprint's long axis, met with the surface's plane, each at the mip level of its share.
+        cosine to the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the
+        mean of ``slant_samples`` rays along each pixel's footprint's long axis, met with the
+        surface's plane, each at the mip level of its share.
 
         The floor's reason (``_ground_texels``) holds for any surface seen edge-on: a column face
         beside the view, 6 m ahead at 10 degrees, is a few pixels wide and many texels long, and
-        with one ray its pattern slides across those pixels as the camera drives past; tracking
-        then turned by 0.5 degrees per metre driven (``benchmarks/slam.py --part scale``). The long
-        axis, in the image, is the direction in which depth on the plane changes fastest.
+        with one ray its pattern slides across those pixels as the camera drives past (tracking
+        from known starts turned by 0.50 degrees per metre there with one ray, 0.42 with the
+        samples). The long axis, in the image, is the direction in which depth on the plane
+        changes fastest.
         """
         K = self.K
         n_w = G[:, 11:14]
@@ -290,7 +294,7 @@ class RaycastRenderer:
         w = ds @ R.T  # (M, S, 3) world directions
         # the sample rays meet the plane through the centre's hit point P = o + t w_c (t is the
         # optical depth: the centre's direction has z = 1 in the camera): t_s = n.(P - o) / n.w_s
-        wc = dc @ R.T
+        wc = self._rays[pix, 3:]  # the centre rays' world directions, cast this frame
         num = t * np.einsum("mj,mj->m", wc, n_w)
         den = np.einsum("msj,mj->ms", w, n_w)
         ok = np.abs(den) > np.float32(1e-6)
@@ -302,11 +306,11 @@ class RaycastRenderer:
         tu = tu[:, None] + np.einsum("msj,mj->ms", dP, G[:, 14:17])
         tv = tv[:, None] + np.einsum("msj,mj->ms", dP, G[:, 17:20])
         foot = t * G[:, 9] / np.sqrt(cos * np.float32(S))
-        idx = _texel_index(
-            self._off, G[:, 10].astype(np.int32)[:, None], tu, tv, _mip_level(foot)[:, None]
+        return self._mean_texels(
+            _texel_index(
+                self._off, G[:, 10].astype(np.int32)[:, None], tu, tv, _mip_level(foot)[:, None]
+            )
         )
-        texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(pix), S, 4)
-        return ((texels.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
 
     def _ground_samples_at(self, height: float, R: np.ndarray, ground_t: np.ndarray) -> None:
         """Cache, per pixel, where each floor sample meets the floor (x, y offsets from the
@@ -432,7 +436,7 @@ class RaycastRenderer:
             s_idx = np.flatnonzero(hit & ~ground & (cos < np.float32(SLANT_COS)))
             if len(s_idx):
                 rgba.reshape(n, 4)[s_idx] = self._slant_texels(
-                    o, R, a + s_idx, t[s_idx], G[s_idx], cos[s_idx], tu[s_idx], tv[s_idx]
+                    R, a + s_idx, t[s_idx], G[s_idx], cos[s_idx], tu[s_idx], tv[s_idx]
                 )
         light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(

@@ -55,7 +55,15 @@ class OdometryNoise:
 
     @staticmethod
     def none() -> OdometryNoise:
-        return OdometryNoise(0.0, 0.0, 0.0, 0.0, "imu", 0.0, 0.0, 0.0)
+        return OdometryNoise(
+            wheel_radius_sigma=0.0,
+            encoder_sigma=0.0,
+            slip=0.0,
+            slip_sigma=0.0,
+            gyro_scale_sigma=0.0,
+            gyro_bias_sigma_radps=0.0,
+            gyro_noise_radps_rthz=0.0,
+        )
 
 
 @dataclass(frozen=True)

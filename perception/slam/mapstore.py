@@ -31,7 +31,7 @@ class Keyframe:
     odom: Pose2D | None = None
     """Wheel odometry's pose when the keyframe was taken (None without odometry)."""
     frame_no: int = 0
-    """Frames tracked before it (the odometry prior's sigmas grow with the frames between)."""
+    """Frames passed to ``track`` up to it (the odometry's sigmas grow with the frames between)."""
 
 
 class MapPoints:

@@ -264,7 +264,8 @@ class SlamParams:
     """Patches the dominant direction needs (of 1200 at 320x240)."""
     compass_min_correction_rad: float = 0.0015
     """Smaller offsets (0.09 degrees) only move the anchor: the keyframe agrees with the walls.
-    (0.005 before the gyro odometry: with the yaw held by odometry the compass can fix less.)"""
+    (It was 0.005, 0.3 degrees: yaw errors below that stood uncorrected and, over metres driven,
+    became centimetres sideways.)"""
     compass_confirm_rad: float = 0.0035
     """A correction needs the next keyframe (within ``loop_confirm_within_kf``) to measure the
     same offset within this (0.2 degrees)."""
