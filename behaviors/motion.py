@@ -58,7 +58,7 @@ class NavigateTo(MissionBehaviour):
         self._t0 = self.wm.now()
         self._budget_s = math.inf
         """Set with the first goal: the progress checker only asks that the robot move, and on a
-        wrong map it can drive round for minutes (one viaduct_12 face: a 217 s attempt)."""
+        wrong map it can drive round for minutes."""
 
     def update(self) -> Status:
         wm = self.wm
@@ -143,18 +143,18 @@ class AlignToFace(MissionBehaviour):
     Then the map must have settled: nothing more happens until the boxes of the target and of
     every column near it have not changed for ``settle_s`` (counted from the start of the
     alignment, so the view of the face has reached the map) and the box's extent along the face
-    is a measurement, not the square assumption — or until ``max_settle_s`` of waiting. On
-    skewed_6 a 1.6 m face was photographed 0.9 s before the map, digesting that very view,
-    doubled the box's width and moved the goal 0.4 m along the face.
+    is a measurement, not the square assumption — or until ``max_settle_s`` of waiting: the map
+    digesting the very view the images are taken from can widen the box and move the goal along
+    the face.
 
     Last, the part along the face: where the face seen in the image is centred (column pixels on
     the face plane, ``capture.face_lateral_offset``). More than ``lateral_tol_m`` off, the face's
     goal is shifted there (``WorldModel.face_anchors``: the measured centre, so that a box which
     catches up later does not move the goal twice) and this FAILS, so the tree drives to the
     shifted goal and aligns again — at most ``max_lateral_corrections`` times per face, each at
-    most ``max_lateral_adjust_m`` (0: off). On viaduct_6 every face image more than 25 cm from
-    its true goal was off along the face (0.24-0.37 m; along the normal the depth correction had
-    left under 5 cm): a column box widened by drift copies moves its face centres sideways."""
+    most ``max_lateral_adjust_m`` (0: off). Images far from their true goal are off along the
+    face, not along the normal (the depth correction takes care of that): a column box widened
+    by drift copies moves its face centres sideways."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to look at"),

@@ -116,8 +116,8 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
             if corrected:
                 # the voxels move with the keyframes the correction moved, as SLAM's own points
                 # do; a SLAM that does not say how its keyframes moved gets them rebuilt from
-                # the next views (rebuilding at every correction wiped the only column evidence
-                # of plain faces: lowtexture_6 lost two columns that way)
+                # the next views (rebuilding at every correction would wipe the only column
+                # evidence of plain faces)
                 moves = getattr(track, "keyframe_corrections", None)
                 if moves is None:
                     dropped = wm.dense.reset()

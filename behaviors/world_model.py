@@ -53,14 +53,14 @@ class MissionParams:
     max_tracking_losses_per_face: int = 3
     """A face on the way to (or at) which tracking was lost this many times is skipped: the
     tracking guard recovers and the face's subtree resumes, and a goal facing a bare surface from
-    too close (a drift copy of a column once sent the robot 0.17 m from a real face) loses
-    tracking again at once; without a limit the mission spent its last 200 s in that loop."""
+    too close (a drift copy of a column can put it a few decimetres from a real face) loses
+    tracking again at once; without a limit the mission can spend the rest of its time there."""
     reopen_width_change_m: float = 0.15
     """A face photographed while the box's width along it was the square assumption is opened
     again when that width has changed by more than this and its goal has moved
-    ``reopen_shift_m`` from where the images were taken: on skewed_6 the 1.6 m faces of
-    0.8 x 1.6 m columns were first photographed from a box filled square (0.8 m) from one face,
-    0.28-0.45 m off along the face. 0 turns it off."""
+    ``reopen_shift_m`` from where the images were taken: a long face of an oblong column, first
+    photographed from a box filled square from its short face, was photographed off its centre.
+    0 turns it off."""
     reopen_shift_m: float = 0.2
     max_reopens_per_face: int = 1
     workspace_margin_m: float = 3.0
@@ -278,8 +278,8 @@ class WorldModel:
         ``params.reopen_width_change_m`` and the goal now lies more than
         ``params.reopen_shift_m`` from where the images were taken (at most
         ``params.max_reopens_per_face`` times each). Measured widths are trusted: boxes also widen
-        when drift copies merge into them, and reopening those (tried: 16 faces on one skewed_6
-        run) sends the robot round the map again while the drift grows. A width change is a
+        when drift copies merge into them, and reopening those sends the robot round the map
+        again while the drift grows. A width change is a
         change of the box's shape, so a loop closure that moves the whole map reopens nothing.
         Returns the reopened faces."""
         p = self.params

@@ -150,8 +150,9 @@ class BoxParams:
     min_span_share: float = 0.1
     """Faces seen edge-on give a few points spread over a fraction of the extent they span: with
     only one of the two parallel faces seen, a span resting on fewer points than this share of
-    that face's is not a measurement (the square assumption fills it). A column seen square-on
-    from across the viaduct measured 1.16 x 0.12 m from 24 such points beside 502 on its face."""
+    that face's is not a measurement (the square assumption fills it): a column seen square-on
+    from afar would otherwise come out a sliver, from a few grazing points beside hundreds on
+    its face."""
     extent_quantile: float = 0.01
     """Trim at each end of an extent (outliers); the trim is added back assuming uniform spread."""
     plane_gap_m: float = 0.10

@@ -81,7 +81,7 @@ class ColumnMapper:
         self._absorbed: dict[int, int] = {}
         """Point id -> the column its points went to when their own column was merged into it
         as a duplicate: a later clustering that splits them out again hands them straight back
-        (one column of viaduct_12 "found" a 176-point duplicate and absorbed it every 10 s)."""
+        instead of finding the same duplicate and merging it again at every full re-clustering."""
 
     # -- per frame ---------------------------------------------------------------------------
 

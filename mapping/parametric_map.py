@@ -50,9 +50,8 @@ class MapParams:
     """... sparse: it rests on at most this share of the other column's points ..."""
     satellite_extent_m: float = 0.5
     """... thin: its smaller extent is below this. SLAM drift leaves such slivers: one face of a
-    column mapped before the pose drifted by a few decimetres, the column itself mapped after
-    (viaduct_6: a 0.24 x 0.87 m, 107-point sliver 0.4 m from its 8601-point column; its face goals
-    sent the robot against the real column, where tracking failed for 200 s)."""
+    column mapped before the pose drifted by a few decimetres, the column itself mapped after;
+    the sliver's face goals would send the robot against the real column, too close to track."""
     remove_after: int = 3
     """Consecutive implausible refits before a column leaves the map: one bad refit (its
     instance briefly joined by stray points, say) must not erase a well-seen column that the
@@ -195,7 +194,7 @@ class ParametricMap:
         if all(old.box.observed) and not all(aligned.observed):
             # a refit from a partial view (one extent filled by the square assumption) never
             # overwrites a box whose both extents were measured: drifted copies widen the
-            # measured one, and the square fill doubled columns on viaduct_6 (1.9 x 2.0 m)
+            # measured one, and the square fill can double a column's size
             return False
         if significant_change(old.box, aligned, self.params) or (
             aligned.n_points >= self.params.refine_growth * old.box.n_points

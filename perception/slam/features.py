@@ -39,8 +39,8 @@ def level_zero_uv(
     times the position (checked against level 0 of the resized image: exact after this
     correction, ``tests/test_slam_geometry.py``). A bias that grows with the
     level shifts a map point between the frame that made it and a frame that sees it larger or
-    smaller — a rotation per generation of points: SLAM's yaw drifted -1.9 degrees in 300 s on
-    viaduct_6 with exact wheel odometry."""
+    smaller — a rotation per generation of points, i.e. a yaw drift even with exact wheel
+    odometry."""
     uv = np.asarray(uv, dtype=np.float64)
     if not uv.size:
         return uv.reshape(0, 2)

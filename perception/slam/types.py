@@ -179,9 +179,9 @@ class SlamParams:
     """With ``T_base_cam`` (a ground robot), the camera's height and roll/pitch are held near
     their values on the start floor (absolute, ``planar_sigma_*``), in tracking (with the odometry
     prior) and in local BA; x, y and yaw stay free. Without it only their change from frame to
-    frame is weighed, and they drift: on viaduct_6 the camera rose 0.3 m and tilted 2 degrees
-    in 900 s, and the floor 3 m ahead was mapped 0.15-0.4 m up, as obstacles. Off for a robot
-    on ramps or rough ground (the floor is taken to be level)."""
+    frame is weighed, and they drift over a long mission (decimetres of height, degrees of
+    tilt), until the floor a few metres ahead is mapped above the floor band, as obstacles. Off
+    for a robot on ramps or rough ground (the floor is taken to be level)."""
     planar_sigma_m: float = 0.01
     """Sigma of the camera height about its start value (m)."""
     planar_sigma_tilt_rad: float = 0.005
