@@ -1,14 +1,15 @@
 """The capture store: images written atomically and never overwritten, one fsynced JSON line per
-image in ``captures.jsonl``, resume of an interrupted mission, and a clear stop on a full disk.
+image in ``captures.jsonl``, resume of an interrupted mission (torn last line cut, images without a
+record moved aside), and a clear stop (``StorageError``) on a full disk.
 
-Layout (DESIGN.md): ``DIR/images/C03/f1_002.png`` and ``DIR/captures.jsonl``.
+Layout (DESIGN.md): ``DIR/images/C03/f1_002.png`` and ``DIR/captures.jsonl``. The atomic writers
+live in ``executive.atomic``; ``write_json_atomic`` and ``write_bytes_exclusive`` are re-exported
+here for the callers that import them from the store.
 """
 
 from __future__ import annotations
 
-import errno
 import json
-import math
 import os
 from collections import defaultdict
 from collections.abc import Iterator
@@ -19,9 +20,36 @@ from typing import Any
 import cv2
 import numpy as np
 
+from executive.atomic import (
+    TMP_RE,
+    AppendLog,
+    StorageError,
+    fsync_dir,
+    json_safe,
+    repair_tail,
+    write_bytes_exclusive,
+    write_json_atomic,
+)
+from executive.run_folder import remove_leftover_tmp
 
-class CaptureStoreError(OSError):
-    """The store cannot write (full disk, permissions); the message says what and where."""
+__all__ = [
+    "CaptureStore",
+    "CaptureStoreError",
+    "StorageError",
+    "StoredCapture",
+    "read_captures",
+    "read_jsonl",
+    "write_bytes_exclusive",
+    "write_json_atomic",
+]
+
+
+CaptureStoreError = StorageError
+"""The store cannot write (full disk, permissions); the message says what and where. (The name
+the store's callers know; every run-folder writer raises the same ``StorageError``.)"""
+
+ORPHANS_DIR = "orphans"
+"""Where resume moves images that have no ``captures.jsonl`` record (same relative paths)."""
 
 
 @dataclass(frozen=True)
@@ -29,35 +57,6 @@ class StoredCapture:
     image: str
     """Path relative to the output folder."""
     record: dict[str, Any]
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_bytes_exclusive(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, hard link) and fail if
-    ``path`` exists: nothing half-written is ever visible and nothing is overwritten."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.link(tmp, path)  # raises FileExistsError instead of overwriting
-    finally:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-    _fsync_dir(path.parent)
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
@@ -85,8 +84,10 @@ read_captures = read_jsonl
 class CaptureStore:
     """Stores accepted images and their metadata under ``out_dir``.
 
-    With ``resume=True`` an existing store is continued: numbering goes on after the images
-    already there, and ``done_faces()`` tells which faces need no more images."""
+    With ``resume=True`` an existing store is continued: a torn last line of ``captures.jsonl``
+    is cut, images without a record are moved to ``orphans/`` and temporary files removed (counted
+    in ``repairs``), numbering goes on after the images already there, and ``done_faces()`` tells
+    which faces need no more images."""
 
     @staticmethod
     def check_folder(out_dir: str | os.PathLike, resume: bool = False) -> None:
@@ -110,23 +111,44 @@ class CaptureStore:
         try:
             self.images_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise CaptureStoreError(
-                exc.errno, f"cannot create {self.images_dir}: {exc.strerror}"
-            ) from None
-        self.previous = read_captures(self.log_path) if resume else []
+            raise StorageError.from_os(exc, self.images_dir, "create") from None
+        self.repairs = {"captures_cut_bytes": 0, "orphan_images": 0, "tmp_files": 0}
+        """What resume found left by a kill and put right."""
+        self.previous: list[dict[str, Any]] = []
         if resume:
-            self._drop_torn_tail()
+            self.repairs["captures_cut_bytes"] = repair_tail(self.log_path)
+            self.previous = read_captures(self.log_path)
+            self.repairs["tmp_files"] = remove_leftover_tmp(self.images_dir)
+            self.repairs["orphan_images"] = self._move_orphans()
         self.records: list[dict[str, Any]] = []
-        self._log = open(self.log_path, "a", encoding="utf-8")
+        self._log = AppendLog(self.log_path, fsync_each=True)
 
     # --- resume -----------------------------------------------------------------------------------
-    def _drop_torn_tail(self) -> None:
-        """Cut a half-written last line so appends start on a clean line."""
-        data = self.log_path.read_bytes() if self.log_path.exists() else b""
-        if data and not data.endswith(b"\n"):
-            cut = data.rfind(b"\n") + 1
-            with open(self.log_path, "r+b") as f:
-                f.truncate(cut)
+    def _move_orphans(self) -> int:
+        """Move images that no record names (written, then killed before their line was
+        appended) to ``orphans/`` under the same relative path: the folder's images and its
+        ``captures.jsonl`` agree again, and nothing taken is deleted. Returns the count."""
+        known = {os.path.normpath(str(r.get("image", ""))) for r in self.previous}
+        moved = 0
+        for p in sorted(self.images_dir.rglob("*")):
+            if not p.is_file() or TMP_RE.match(p.name):
+                continue
+            rel = p.relative_to(self.out_dir)
+            if os.path.normpath(str(rel)) in known:
+                continue
+            dest = self.out_dir / ORPHANS_DIR / rel
+            k = 1
+            while dest.exists():  # an earlier resume moved one of the same name
+                dest = dest.with_name(f"{p.stem}.{k}{p.suffix}")
+                k += 1
+            try:
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(p, dest)
+            except OSError as exc:
+                raise StorageError.from_os(exc, dest, "move an orphan image to") from None
+            fsync_dir(dest.parent)
+            moved += 1
+        return moved
 
     def done_faces(self, images_per_face: int) -> list[dict[str, Any]]:
         """Faces of the previous run with at least ``images_per_face`` images: dicts with
@@ -151,7 +173,10 @@ class CaptureStore:
     # --- writing ----------------------------------------------------------------------------------
     def _next_path(self, column: int, face: int) -> tuple[Path, str]:
         folder = self.images_dir / f"C{column:02d}"
-        folder.mkdir(exist_ok=True)
+        try:
+            folder.mkdir(exist_ok=True)
+        except OSError as exc:
+            raise StorageError.from_os(exc, folder, "create") from None
         i = 0
         while True:
             rel = f"images/C{column:02d}/f{face}_{i:03d}.png"
@@ -162,11 +187,12 @@ class CaptureStore:
 
     def save(self, rgb: np.ndarray, meta: dict[str, Any]) -> StoredCapture:
         """Write one image (RGB uint8) and append its metadata line; returns the record.
-        Raises CaptureStoreError (and leaves nothing half-written) when the disk is full."""
+        Raises StorageError (and leaves nothing half-written) when the disk is full or the folder
+        not writable."""
         column, face = int(meta["column"]), int(meta["face"])
         ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
         if not ok:
-            raise CaptureStoreError(errno.EIO, "PNG encoding failed")
+            raise RuntimeError(f"PNG encoding of an image of C{column:02d} f{face} failed")
         for _ in range(100):
             path, rel = self._next_path(column, face)
             try:
@@ -175,23 +201,16 @@ class CaptureStore:
             except FileExistsError:
                 continue  # someone took the name in the meantime: take the next
             except OSError as exc:
-                raise CaptureStoreError(exc.errno, f"cannot write {path}: {exc.strerror}") from None
-        record = {"image": rel, **_clean(meta)}
-        line = json.dumps(record, separators=(",", ":")) + "\n"
-        pos = self._log.tell()
+                raise StorageError.from_os(exc, path) from None
+        record = {"image": rel, **json_safe(meta)}
         try:
-            self._log.write(line)
-            self._log.flush()
-            os.fsync(self._log.fileno())
-        except OSError as exc:
-            try:  # take back a partial line; the image stays, unreferenced but whole
-                self._log.truncate(pos)
+            self._log.append(json.dumps(record, separators=(",", ":")))
+        except StorageError:
+            try:  # no record, no image: the folder stays consistent
                 os.unlink(path)
             except OSError:
                 pass
-            raise CaptureStoreError(
-                exc.errno, f"cannot append to {self.log_path}: {exc.strerror}"
-            ) from None
+            raise
         self.records.append(record)
         return StoredCapture(rel, record)
 
@@ -200,42 +219,4 @@ class CaptureStore:
         yield from self.records
 
     def close(self) -> None:
-        if not self._log.closed:
-            self._log.flush()
-            os.fsync(self._log.fileno())
-            self._log.close()
-
-
-def _clean(obj: Any) -> Any:
-    """JSON-safe copy: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
-def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
-    """JSON file written through a temporary file + fsync + rename."""
-    p = Path(path)
-    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(_clean(obj), f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise CaptureStoreError(exc.errno, f"cannot write {p}: {exc.strerror}") from None
-    _fsync_dir(p.parent)
+        self._log.close()
