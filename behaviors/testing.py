@@ -1,6 +1,6 @@
 """Test kit: a kinematic ``FakeRobot``, scripted SLAM / segmentation, a fake parametric map and
 navigator, and ``tick_until``. Our own tests use it, and so can anyone testing a behaviour of
-their own (README, "Testing a behaviour")::
+their own (docs/testing.md)::
 
     from behaviors.testing import FakeColumn, make_world, tick_until
     wm = make_world(columns=[FakeColumn(0, (3.0, 0.0))])

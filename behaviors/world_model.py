@@ -90,7 +90,7 @@ class TimelineEvent:
 @dataclass
 class WorldModel:
     """Shared state of one mission. ``robot`` is any ``robots.port.Robot``; the perception,
-    mapping and navigation objects follow docs/INTERFACES.md (duck-typed, so fakes fit)."""
+    mapping and navigation objects follow docs/interfaces.md (duck-typed, so fakes fit)."""
 
     robot: Robot
     slam: Any

@@ -59,7 +59,7 @@ class MappingParams:
 
 
 class ColumnMapper:
-    """The facade the mission uses (see docs/INTERFACES.md, mapping)."""
+    """The facade the mission uses (see docs/interfaces.md, mapping)."""
 
     def __init__(self, params: MappingParams | None = None) -> None:
         self.params = params or MappingParams()

@@ -2,7 +2,7 @@
 
 This is the only package that imports rclpy. Importing it keeps DDS on this host unless the user
 chose otherwise: ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to ``LOCALHOST`` (set it to ``SUBNET``
-to split the executive and the robot across machines; see README "ROS 2"). It also lets the pip
+to split the executive and the robot across machines; see docs/ros2.md). It also lets the pip
 wheels in this venv and a sourced system Jazzy live together (``prefer_matching_ros``).
 """
 
