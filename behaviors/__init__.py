@@ -43,6 +43,6 @@ MISSION_NODES: dict[str, type] = {
 """Leaf behaviours by tag."""
 
 NODES: dict[str, type] = {**CONTROL_NODES, **MISSION_NODES}
-"""Every registered tag (BT.CPP's Sequence / Fallback / Parallel / Inverter come from py_trees)."""
+"""Every registered tag (BT.CPP's Sequence / Fallback / Parallel / Inverter are in CONTROL_NODES)."""
 
 __all__ = ["NODES", "MISSION_NODES", "CONTROL_NODES", "MissionParams", "Target", "WorldModel"]

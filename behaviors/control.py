@@ -1,23 +1,475 @@
-"""Composites and decorators py_trees lacks, with BehaviorTree.CPP / Nav2 semantics.
+"""Composites and decorators with BehaviorTree.CPP v4 / Nav2 semantics, on py_trees.
 
 ``RecoveryNode``, ``RoundRobin`` and ``RateController`` follow Nav2's ``nav2_behavior_tree``; the
-rest (``ReactiveSequence``, ``RetryUntilSuccessful``, ``Repeat``, ``Timeout`` ...) are the
-BehaviorTree.CPP v4 spellings, so a tree written for Groot2 / Nav2 reads the same here.
-Time-based nodes read the *mission* clock (the robot's), never the wall clock.
+rest (``Sequence``, ``Fallback``, ``Parallel``, ``Delay``, ``Script``, ``ReactiveSequence``,
+``RetryUntilSuccessful``, ``Repeat``, ``Timeout`` ...) are the BehaviorTree.CPP v4 spellings, so
+a tree written for Groot2 / Nav2 reads the same here. Time-based nodes read the *mission* clock
+(the robot's), never the wall clock.
+
+SKIPPED. BT.CPP v4 has a fifth status, SKIPPED (a ``_skipIf`` / ``_while`` pre-condition held
+the node back); py_trees has not. Here a skipped node sets ``node.skipped = True`` and reports
+the status its parent passes over: SUCCESS under a Sequence-like parent, FAILURE under a
+Fallback-like one (``SKIP_AS_FAILURE``), so the parent goes on to the next child as BT.CPP's
+does. Decorators pass a skip through (their child skipped: they are skipped); a Sequence or
+Fallback all of whose children were skipped is skipped itself; ``Parallel`` counts a skipped
+child neither as a success nor as a failure.
+
+Constructor arguments (constants in the tree file) are declared in ``PARAMS`` with the same
+``port()`` helper as ports, so ``bridge-inspect tree nodes`` and the loader know their types,
+defaults, ranges and descriptions.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
-from typing import Any
+import functools
+from collections.abc import Callable, Iterator
+from collections.abc import Sequence as _Seq
+from typing import Any, ClassVar
 
 import py_trees
 from py_trees.common import Status
-from py_trees.ports import PortsMixin
+from py_trees.ports import PortInformation, PortsMixin
 
+from behaviors.base import port
+from behaviors.script import Env, Program, ScriptError, parse
 from behaviors.world_model import mission_now
 
 NO_PORTS: dict = {}
+
+PRE_CONDITIONS = ("_failureIf", "_successIf", "_skipIf", "_while")
+"""BT.CPP v4 pre-condition attributes, in the order BT.CPP checks them."""
+POST_CONDITIONS = ("_onSuccess", "_onFailure", "_onHalted", "_post")
+"""BT.CPP v4 post-condition attributes (scripts run when the node completes or is halted)."""
+
+
+# --- SKIPPED --------------------------------------------------------------------------------------
+def was_skipped(node: py_trees.behaviour.Behaviour) -> bool:
+    """True when ``node``'s last tick was a skip (see the module docstring)."""
+    return bool(getattr(node, "skipped", False))
+
+
+def skip_status(node: py_trees.behaviour.Behaviour) -> Status:
+    """The status a skipped ``node`` reports: the one its parent passes over (decorators on the
+    way up are skipped too, so their parent decides)."""
+    parent = node.parent
+    while isinstance(parent, py_trees.decorators.Decorator):
+        parent = parent.parent
+    if parent is None:
+        return Status.SUCCESS
+    as_failure = getattr(
+        parent, "SKIP_AS_FAILURE", isinstance(parent, py_trees.composites.Selector)
+    )
+    return Status.FAILURE if as_failure else Status.SUCCESS
+
+
+def _skip_aware(
+    node: py_trees.composites.Composite, ticks: Iterator[Any], done: Status
+) -> Iterator[py_trees.behaviour.Behaviour]:
+    """Relay a Sequence/Fallback tick; when it ends in ``done`` with every child skipped, the
+    composite is skipped itself (BT.CPP: all children SKIPPED -> SKIPPED)."""
+    node.skipped = False  # type: ignore[attr-defined]
+    for n in ticks:
+        if n is node and node.status == done and node.children:
+            if all(was_skipped(c) for c in node.children):
+                node.skipped = True  # type: ignore[attr-defined]
+                node.status = skip_status(node)
+        yield n
+
+
+# --- scripts on the blackboard --------------------------------------------------------------------
+def _root_key(name: str) -> str:
+    return "/" + name
+
+
+class BlackboardEnv:
+    """A script's view of the blackboard: ``resolve`` turns a variable name into the absolute key
+    (the node's subtree namespace and remappings, set by the loader); ``@name`` is the root's."""
+
+    def __init__(self, resolve: Callable[[str], str] = _root_key) -> None:
+        self.resolve = resolve
+
+    def key(self, name: str) -> str:
+        return "/" + name[1:] if name.startswith("@") else self.resolve(name)
+
+    def exists(self, name: str) -> bool:
+        return self.key(name) in py_trees.blackboard.Blackboard.storage
+
+    def get(self, name: str) -> Any:
+        return py_trees.blackboard.Blackboard.storage[self.key(name)]
+
+    def set(self, name: str, value: Any) -> None:
+        py_trees.blackboard.Blackboard.set(self.key(name), value)
+
+
+def _where(node: py_trees.behaviour.Behaviour) -> str:
+    return f"<{type(node).__name__} name='{node.name.split('.')[-1]}'>"
+
+
+class Conditioned:
+    """BT.CPP v4 pre/post-conditions on any node (mixed in by ``with_conditions``).
+
+    Pre-conditions are checked when the node is not RUNNING (BT.CPP: IDLE): ``_failureIf`` /
+    ``_successIf`` true -> FAILURE / SUCCESS without ticking, ``_skipIf`` true or ``_while``
+    false -> skipped. ``_while`` is checked on every tick: false while RUNNING halts the node
+    (``_onHalted`` runs) and skips it. When the node completes, ``_onSuccess`` or ``_onFailure``
+    runs, then ``_post``."""
+
+    _conditions: dict[str, Program] = {}
+    _cond_env: Env = BlackboardEnv()
+
+    def bind_conditions(self, programs: dict[str, Program], env: Env) -> None:
+        self._conditions = dict(programs)
+        self._cond_env = env
+
+    def _test(self, attr: str) -> bool:
+        try:
+            return self._conditions[attr].test(self._cond_env)
+        except ScriptError as exc:
+            raise ScriptError(f"{_where(self)} {attr}: {exc}") from None  # type: ignore[arg-type]
+
+    def _run_post(self, status: Status) -> None:
+        attrs = ("_onSuccess",) if status == Status.SUCCESS else ("_onFailure",)
+        for attr in (*attrs, "_post"):
+            prog = self._conditions.get(attr)
+            if prog is not None:
+                try:
+                    prog.run(self._cond_env)
+                except ScriptError as exc:
+                    raise ScriptError(f"{_where(self)} {attr}: {exc}") from None  # type: ignore[arg-type]
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        me: Any = self
+        if not self._conditions:
+            yield from super().tick()  # type: ignore[misc]
+            return
+        forced: Status | str | None = None
+        if me.status != Status.RUNNING:
+            for attr in PRE_CONDITIONS:
+                if attr not in self._conditions:
+                    continue
+                held = self._test(attr)
+                if attr == "_while":
+                    forced = None if held else "skip"
+                elif held:
+                    forced = {"_failureIf": Status.FAILURE, "_successIf": Status.SUCCESS}.get(
+                        attr, "skip"
+                    )
+                if forced is not None:
+                    break
+        elif "_while" in self._conditions and not self._test("_while"):
+            me.stop(Status.INVALID)  # halt: _onHalted runs
+            forced = "skip"
+        if forced == "skip":
+            me.skipped = True
+            me.status = skip_status(me)
+            me.feedback_message = "skipped (pre-condition)"
+            yield me
+            return
+        me.skipped = False
+        if isinstance(forced, Status):
+            me.status = forced
+            me.feedback_message = f"{forced.value.lower()} by pre-condition"
+            self._run_post(forced)
+            yield me
+            return
+        for node in super().tick():  # type: ignore[misc]
+            if node is me and me.status in (Status.SUCCESS, Status.FAILURE) and not was_skipped(me):
+                self._run_post(me.status)
+            yield node
+
+    def stop(self, new_status: Status = Status.INVALID) -> None:
+        me: Any = self
+        prog = self._conditions.get("_onHalted")
+        if prog is not None and new_status == Status.INVALID and me.status == Status.RUNNING:
+            prog.run(self._cond_env)
+        super().stop(new_status)  # type: ignore[misc]
+
+
+@functools.cache
+def with_conditions(cls: type) -> type:
+    """``cls`` with pre/post-condition support (same name; ``isinstance`` still holds)."""
+    ns = {"__module__": cls.__module__, "__qualname__": cls.__qualname__, "__doc__": cls.__doc__}
+    return type(cls.__name__, (Conditioned, cls), ns, register=False)
+
+
+# --- composites -----------------------------------------------------------------------------------
+class Sequence(PortsMixin, py_trees.composites.Sequence):
+    """BT.CPP Sequence: children in order until one fails; a RUNNING child is resumed (not the
+    ones before it) on the next tick; a failure restarts from the first child next time."""
+
+    INPUT_PORTS = NO_PORTS
+    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "memory": port(bool, True, "resume at the running child (false: restart every tick)")
+    }
+
+    def __init__(
+        self,
+        name: str,
+        children: _Seq[py_trees.behaviour.Behaviour] | None = None,
+        memory: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(name=name, memory=memory, children=list(children or []), **kwargs)
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        yield from _skip_aware(self, super().tick(), Status.SUCCESS)
+
+
+class Fallback(PortsMixin, py_trees.composites.Selector):
+    """BT.CPP Fallback: children in order until one succeeds; FAILURE when all fail."""
+
+    INPUT_PORTS = NO_PORTS
+    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "memory": port(bool, True, "resume at the running child (false: restart every tick)")
+    }
+    SKIP_AS_FAILURE = True
+
+    def __init__(
+        self,
+        name: str,
+        children: _Seq[py_trees.behaviour.Behaviour] | None = None,
+        memory: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(name=name, memory=memory, children=list(children or []), **kwargs)
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        yield from _skip_aware(self, super().tick(), Status.FAILURE)
+
+
+class ReactiveSequence(Sequence):
+    """BT.CPP ReactiveSequence: every tick starts again from the first child (guards re-checked);
+    children after a running one are halted."""
+
+    PARAMS: ClassVar[dict[str, PortInformation]] = {}
+
+    def __init__(
+        self,
+        name: str,
+        children: _Seq[py_trees.behaviour.Behaviour] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(name=name, memory=False, children=children, **kwargs)
+
+
+class ReactiveFallback(Fallback):
+    """BT.CPP ReactiveFallback: every tick starts again from the first child."""
+
+    PARAMS: ClassVar[dict[str, PortInformation]] = {}
+
+    def __init__(
+        self,
+        name: str,
+        children: _Seq[py_trees.behaviour.Behaviour] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(name=name, memory=False, children=children, **kwargs)
+
+
+class Parallel(PortsMixin, py_trees.composites.Composite):
+    """BT.CPP v4 Parallel: ticks every child not yet completed, every tick. SUCCESS as soon as
+    ``success_count`` children succeeded, FAILURE as soon as ``failure_count`` failed or success
+    can no longer be reached; the children still running are then halted. A negative count
+    counts from the number of children (-1: all, -2: all but one). A skipped child counts
+    neither way, except that with a negative ``success_count`` it counts towards "all"."""
+
+    INPUT_PORTS = NO_PORTS
+    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "success_count": port(int, -1, "successes that make it succeed (-1: all children)"),
+        "failure_count": port(int, 1, "failures that make it fail (-1: all children)"),
+    }
+
+    def __init__(
+        self,
+        name: str,
+        children: _Seq[py_trees.behaviour.Behaviour] | None = None,
+        success_count: int = -1,
+        failure_count: int = 1,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(name=name, children=list(children or []), **kwargs)
+        self.success_count, self.failure_count = int(success_count), int(failure_count)
+        n = len(self.children)
+        for what, k in (
+            ("success_count", self.success_count),
+            ("failure_count", self.failure_count),
+        ):
+            if k == 0 or self._threshold(k) > n:
+                raise ValueError(
+                    f"Parallel '{name}': {what}={k} can never be reached with {n} children"
+                )
+        self._done: dict[int, Status] = {}
+        self._skipped: set[int] = set()
+
+    def _threshold(self, k: int) -> int:
+        return max(len(self.children) + k + 1, 0) if k < 0 else k
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        self.skipped = False
+        if self.status != Status.RUNNING:
+            self._done, self._skipped = {}, set()
+            for child in self.children:
+                if child.status != Status.INVALID:
+                    child.stop(Status.INVALID)
+            self.initialise()
+        n = len(self.children)
+        need_s, need_f = self._threshold(self.success_count), self._threshold(self.failure_count)
+        for i, child in enumerate(self.children):
+            if i in self._done:
+                continue
+            self.current_child = child
+            yield from child.tick()
+            if was_skipped(child):
+                self._skipped.add(i)
+            else:
+                self._skipped.discard(i)
+                if child.status in (Status.SUCCESS, Status.FAILURE):
+                    self._done[i] = child.status
+            ok = sum(1 for s in self._done.values() if s == Status.SUCCESS)
+            bad = len(self._done) - ok
+            all_in = self.success_count < 0 and ok + len(self._skipped) >= need_s
+            if ok >= need_s or all_in:
+                self._finish(Status.SUCCESS)
+                yield self
+                return
+            if n - bad < need_s or bad >= need_f:
+                self._finish(Status.FAILURE)
+                yield self
+                return
+        if len(self._skipped) == n:
+            self.skipped = True
+            self.status = skip_status(self)
+        else:
+            self.status = Status.RUNNING
+        yield self
+
+    def _finish(self, status: Status) -> None:
+        for child in self.children:
+            if child.status == Status.RUNNING:
+                child.stop(Status.INVALID)
+        self.stop(status)
+
+
+# --- decorators -----------------------------------------------------------------------------------
+class BtDecorator(PortsMixin, py_trees.decorators.Decorator):
+    """A decorator that passes a skipped child's skip on (BT.CPP v4); subclasses implement
+    ``decide(child_status)``."""
+
+    INPUT_PORTS = NO_PORTS
+    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {}
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        self.skipped = False
+        yield from super().tick()
+
+    def update(self) -> Status:
+        if was_skipped(self.decorated):
+            self.skipped = True
+            return skip_status(self)
+        return self.decide(self.decorated.status)
+
+    def decide(self, status: Status) -> Status:
+        return status
+
+
+class Inverter(BtDecorator, py_trees.decorators.Inverter):
+    """BT.CPP Inverter: SUCCESS and FAILURE swap; RUNNING (and a skip) pass."""
+
+    def decide(self, status: Status) -> Status:
+        if status == Status.SUCCESS:
+            return Status.FAILURE
+        return Status.SUCCESS if status == Status.FAILURE else status
+
+
+class Delay(BtDecorator):
+    """BT.CPP Delay: RUNNING for ``delay_msec`` milliseconds of mission time after it starts,
+    then ticks the child and returns its status; the next activation waits again."""
+
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "delay_msec": port(int, None, "wait before the child is ticked (ms)", ge=0)
+    }
+
+    def __init__(
+        self, name: str, child: py_trees.behaviour.Behaviour, delay_msec: int = 0, **kwargs: Any
+    ) -> None:
+        super().__init__(name=name, child=child, **kwargs)
+        if int(delay_msec) < 0:
+            raise ValueError(f"Delay '{name}': delay_msec must be >= 0")
+        self.delay_s = int(delay_msec) / 1000.0
+        self._start_s = 0.0
+
+    def initialise(self) -> None:
+        self._start_s = mission_now()
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        self.skipped = False
+        if self.status != Status.RUNNING:
+            self.initialise()
+        if mission_now() - self._start_s < self.delay_s - 1e-9:
+            self.status = Status.RUNNING
+            yield self
+            return
+        yield from self.decorated.tick()
+        status = self.update()
+        if status != Status.RUNNING:
+            self.stop(status)
+        self.status = status
+        yield self
+
+
+# --- scripts --------------------------------------------------------------------------------------
+class Script(PortsMixin, py_trees.behaviour.Behaviour):
+    """BT.CPP Script: runs ``code`` (the script subset of ``behaviors.script``) on the blackboard
+    and succeeds; a runtime error (unknown variable, type mismatch) raises ScriptError."""
+
+    INPUT_PORTS = NO_PORTS
+    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "code": port(str, None, "statements, e.g. count := count + 1; done := count >= 3")
+    }
+
+    def __init__(self, name: str = "", code: str = "", **kwargs: Any) -> None:
+        super().__init__(name=name or type(self).__name__, **kwargs)
+        self.program = parse(code)
+        self.env: Env = BlackboardEnv()
+
+    def bind_scope(self, resolve: Callable[[str], str]) -> None:
+        """Resolve variable names like ``{key}`` ports of this node (namespace, remappings)."""
+        self.env = BlackboardEnv(resolve)
+
+    def run_script(self) -> Any:
+        try:
+            return self.program.run(self.env)
+        except ScriptError as exc:
+            raise ScriptError(f"{_where(self)} code: {exc}") from None
+
+    def update(self) -> Status:
+        self.run_script()
+        return Status.SUCCESS
+
+
+class ScriptCondition(Script):
+    """BT.CPP ScriptCondition: SUCCESS when ``code`` (its last statement) is true, else FAILURE."""
+
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "code": port(str, None, "a condition, e.g. faces_done >= 4 && !aborted")
+    }
+    BT_CATEGORY = "Condition"
+
+    def update(self) -> Status:
+        from behaviors.script import truthy
+
+        try:
+            held = truthy(self.run_script())
+        except ScriptError as exc:
+            if str(exc).startswith("<"):
+                raise
+            raise ScriptError(f"{_where(self)} code: {exc}") from None
+        return Status.SUCCESS if held else Status.FAILURE
 
 
 def _tick_child(child: py_trees.behaviour.Behaviour) -> Iterator[py_trees.behaviour.Behaviour]:
@@ -28,13 +480,17 @@ class RecoveryNode(PortsMixin, py_trees.composites.Composite):
     """Nav2 RecoveryNode: tick the first child; on failure tick the second (the recovery) and, if
     it succeeds, try the first again, at most ``number_of_retries`` times."""
 
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "number_of_retries": port(int, 1, "recoveries before it fails", ge=0)
+    }
+
     INPUT_PORTS = NO_PORTS
     OUTPUT_PORTS = NO_PORTS
 
     def __init__(
         self,
         name: str,
-        children: Sequence[py_trees.behaviour.Behaviour] | None = None,
+        children: _Seq[py_trees.behaviour.Behaviour] | None = None,
         number_of_retries: int = 1,
         **kwargs: Any,
     ) -> None:
@@ -97,13 +553,16 @@ class RoundRobin(PortsMixin, py_trees.composites.Composite):
     """Nav2 RoundRobin: tick one child per activation, moving on to the next child each time;
     a failing child hands over to the next one in the same tick; FAILURE when all have failed."""
 
+    PARAMS: ClassVar[dict[str, PortInformation]] = {}
+    SKIP_AS_FAILURE = True
+
     INPUT_PORTS = NO_PORTS
     OUTPUT_PORTS = NO_PORTS
 
     def __init__(
         self,
         name: str,
-        children: Sequence[py_trees.behaviour.Behaviour] | None = None,
+        children: _Seq[py_trees.behaviour.Behaviour] | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(name=name, children=list(children or []), **kwargs)
@@ -148,6 +607,10 @@ class RateController(PortsMixin, py_trees.decorators.Decorator):
     """Nav2 RateController: tick the child at most ``hz`` times per second of mission time (a
     RUNNING child is ticked every tick); between ticks the decorator is RUNNING."""
 
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "hz": port(float, 1.0, "most ticks of the child per second of mission time", gt=0.0)
+    }
+
     INPUT_PORTS = NO_PORTS
     OUTPUT_PORTS = NO_PORTS
 
@@ -167,6 +630,7 @@ class RateController(PortsMixin, py_trees.decorators.Decorator):
         self._first = True
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        self.skipped = False
         if self.status == Status.INVALID:  # Nav2: restart the period only when halted (IDLE)
             self.initialise()
         now = mission_now()
@@ -176,7 +640,10 @@ class RateController(PortsMixin, py_trees.decorators.Decorator):
             self._first = False
             yield from self.decorated.tick()
             status = self.decorated.status
-            if status == Status.SUCCESS:
+            if was_skipped(self.decorated):
+                self.skipped = True
+                status = skip_status(self)
+            elif status == Status.SUCCESS:
                 self._start_s = now
             if status == Status.RUNNING:
                 self.status = Status.RUNNING
@@ -190,43 +657,13 @@ class RateController(PortsMixin, py_trees.decorators.Decorator):
         return self.decorated.status
 
 
-class ReactiveSequence(PortsMixin, py_trees.composites.Sequence):
-    """BT.CPP ReactiveSequence: every tick starts again from the first child (guards re-checked);
-    children after a running one are halted."""
-
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
-
-    def __init__(
-        self,
-        name: str,
-        children: Sequence[py_trees.behaviour.Behaviour] | None = None,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(name=name, memory=False, children=list(children or []), **kwargs)
-
-
-class ReactiveFallback(PortsMixin, py_trees.composites.Selector):
-    """BT.CPP ReactiveFallback: every tick starts again from the first child."""
-
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
-
-    def __init__(
-        self,
-        name: str,
-        children: Sequence[py_trees.behaviour.Behaviour] | None = None,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(name=name, memory=False, children=list(children or []), **kwargs)
-
-
-class RetryUntilSuccessful(PortsMixin, py_trees.decorators.Decorator):
+class RetryUntilSuccessful(BtDecorator):
     """BT.CPP RetryUntilSuccessful: re-run a failing child up to ``num_attempts`` times
     (-1: forever); SUCCESS as soon as the child succeeds."""
 
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "num_attempts": port(int, 1, "attempts before it fails (-1: forever)", ge=-1)
+    }
 
     def __init__(
         self, name: str, child: py_trees.behaviour.Behaviour, num_attempts: int = 1, **kwargs: Any
@@ -238,8 +675,7 @@ class RetryUntilSuccessful(PortsMixin, py_trees.decorators.Decorator):
     def initialise(self) -> None:
         self.attempts = 0
 
-    def update(self) -> Status:
-        status = self.decorated.status
+    def decide(self, status: Status) -> Status:
         if status == Status.FAILURE:
             self.attempts += 1
             if 0 <= self.num_attempts <= self.attempts:
@@ -248,12 +684,13 @@ class RetryUntilSuccessful(PortsMixin, py_trees.decorators.Decorator):
         return status
 
 
-class Repeat(PortsMixin, py_trees.decorators.Decorator):
+class Repeat(BtDecorator):
     """BT.CPP Repeat: run a succeeding child ``num_cycles`` times (-1: until it fails);
     FAILURE as soon as the child fails."""
 
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "num_cycles": port(int, -1, "successes to repeat (-1: until the child fails)", ge=-1)
+    }
 
     def __init__(
         self, name: str, child: py_trees.behaviour.Behaviour, num_cycles: int = -1, **kwargs: Any
@@ -265,8 +702,7 @@ class Repeat(PortsMixin, py_trees.decorators.Decorator):
     def initialise(self) -> None:
         self.cycles = 0
 
-    def update(self) -> Status:
-        status = self.decorated.status
+    def decide(self, status: Status) -> Status:
         if status == Status.SUCCESS:
             self.cycles += 1
             if 0 <= self.num_cycles <= self.cycles:
@@ -275,45 +711,34 @@ class Repeat(PortsMixin, py_trees.decorators.Decorator):
         return status
 
 
-class KeepRunningUntilFailure(PortsMixin, py_trees.decorators.Decorator):
+class KeepRunningUntilFailure(BtDecorator):
     """BT.CPP KeepRunningUntilFailure: SUCCESS of the child becomes RUNNING (restart next tick)."""
 
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
-
-    def update(self) -> Status:
-        status = self.decorated.status
+    def decide(self, status: Status) -> Status:
         return Status.RUNNING if status == Status.SUCCESS else status
 
 
-class ForceSuccess(PortsMixin, py_trees.decorators.Decorator):
+class ForceSuccess(BtDecorator):
     """BT.CPP ForceSuccess: FAILURE becomes SUCCESS."""
 
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
-
-    def update(self) -> Status:
-        status = self.decorated.status
+    def decide(self, status: Status) -> Status:
         return Status.SUCCESS if status == Status.FAILURE else status
 
 
-class ForceFailure(PortsMixin, py_trees.decorators.Decorator):
+class ForceFailure(BtDecorator):
     """BT.CPP ForceFailure: SUCCESS becomes FAILURE."""
 
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
-
-    def update(self) -> Status:
-        status = self.decorated.status
+    def decide(self, status: Status) -> Status:
         return Status.FAILURE if status == Status.SUCCESS else status
 
 
-class Timeout(PortsMixin, py_trees.decorators.Decorator):
+class Timeout(BtDecorator):
     """BT.CPP Timeout: FAILURE (child halted) when the child runs longer than ``msec``
     milliseconds of mission time."""
 
-    INPUT_PORTS = NO_PORTS
-    OUTPUT_PORTS = NO_PORTS
+    PARAMS: ClassVar[dict[str, PortInformation]] = {
+        "msec": port(int, 5000, "longest the child may run (ms of mission time)", ge=0)
+    }
 
     def __init__(
         self, name: str, child: py_trees.behaviour.Behaviour, msec: int = 5000, **kwargs: Any
@@ -325,8 +750,7 @@ class Timeout(PortsMixin, py_trees.decorators.Decorator):
     def initialise(self) -> None:
         self._start_s = mission_now()
 
-    def update(self) -> Status:
-        status = self.decorated.status
+    def decide(self, status: Status) -> Status:
         if status == Status.RUNNING and mission_now() - self._start_s >= self.duration_s - 1e-9:
             self.feedback_message = f"timed out after {self.duration_s:.1f} s"
             return Status.FAILURE
@@ -334,6 +758,8 @@ class Timeout(PortsMixin, py_trees.decorators.Decorator):
 
 
 class AlwaysSuccess(PortsMixin, py_trees.behaviour.Behaviour):
+    """BT.CPP AlwaysSuccess: SUCCESS at once."""
+
     INPUT_PORTS = NO_PORTS
     OUTPUT_PORTS = NO_PORTS
 
@@ -342,6 +768,8 @@ class AlwaysSuccess(PortsMixin, py_trees.behaviour.Behaviour):
 
 
 class AlwaysFailure(PortsMixin, py_trees.behaviour.Behaviour):
+    """BT.CPP AlwaysFailure: FAILURE at once."""
+
     INPUT_PORTS = NO_PORTS
     OUTPUT_PORTS = NO_PORTS
 
@@ -352,6 +780,13 @@ class AlwaysFailure(PortsMixin, py_trees.behaviour.Behaviour):
 CONTROL_NODES: dict[str, type] = {
     cls.__name__: cls
     for cls in (
+        Sequence,
+        Fallback,
+        Parallel,
+        Inverter,
+        Delay,
+        Script,
+        ScriptCondition,
         RecoveryNode,
         RoundRobin,
         RateController,
@@ -367,5 +802,5 @@ CONTROL_NODES: dict[str, type] = {
         AlwaysFailure,
     )
 }
-"""BT.CPP / Nav2 control nodes by tag (Sequence, Fallback, Parallel, Inverter come from py_trees'
-parser itself)."""
+CONTROL_NODES["Selector"] = Fallback  # py_trees' name for a Fallback
+"""BT.CPP / Nav2 control nodes by tag (``Selector`` is an alias of ``Fallback``)."""
