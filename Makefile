@@ -2,10 +2,14 @@
 PY := .venv/bin/python
 export PYTHONHASHSEED := 0
 
-.PHONY: venv demo test test-fast lint format bench clean
+.PHONY: venv lock demo test test-fast lint format bench clean
 
 venv:
 	@bash scripts/bootstrap.sh
+
+# Re-resolve the dependencies on purpose and rewrite requirements.lock (then run make test).
+lock:
+	@bash scripts/lock.sh
 
 demo: venv
 	$(PY) -m executive.cli run --out out/demo

@@ -90,7 +90,7 @@ class RerunViz(MissionViz):
             Path(rrd_path).parent.mkdir(parents=True, exist_ok=True)
             self.rec.save(str(rrd_path), default_blueprint=blueprint)
         else:
-            uri = self.rec.serve_grpc(grpc_port=params.grpc_port, default_blueprint=blueprint)
+            uri = self.rec.serve_relay(grpc_port=params.grpc_port, default_blueprint=blueprint)
             rr.serve_web_viewer(web_port=params.web_port, open_browser=False, connect_to=uri)
             self.address = viewer_address(uri, params.web_port)
             print(f"rerun viewer: {self.address}  (native: rerun {uri})", file=sys.stderr)

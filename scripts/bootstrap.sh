@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# Create .venv with everything bridge-inspector needs, system libraries included.
-# Idempotent: re-running after a change of pyproject.toml reinstalls; otherwise it returns at once.
+# Create .venv with exactly the versions in requirements.lock (the ones the test suite passed
+# with), system libraries included. Idempotent: re-running after a change of requirements.lock or
+# pyproject.toml reinstalls; otherwise it returns at once. `make lock` refreshes the lock.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3.11}
 VENV=.venv
 STAMP=$VENV/.bootstrap-stamp
+LOCK=requirements.lock
 
 # System libraries: open3d's wheel links libusb-1.0 and libgomp.
 need=()
@@ -25,12 +27,25 @@ if ! command -v "$PY" >/dev/null; then
   echo "bootstrap: $PY not found; bridge-inspector needs Python >= 3.11 (set PYTHON=...)" >&2
   exit 1
 fi
+if [ ! -f "$LOCK" ]; then
+  echo "bootstrap: $LOCK missing; run 'make lock' to create it" >&2
+  exit 1
+fi
 
-if [ -f "$STAMP" ] && [ "$STAMP" -nt pyproject.toml ]; then
+if [ -f "$STAMP" ] && [ "$STAMP" -nt pyproject.toml ] && [ "$STAMP" -nt "$LOCK" ]; then
   exit 0
 fi
 [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
-"$VENV/bin/python" -m pip install -q --upgrade pip
-"$VENV/bin/python" -m pip install -q -e ".[dev]"
+# pip, setuptools and wheel come from the lock too, so the editable build below is reproducible.
+grep -iE '^(pip|setuptools|wheel)==' "$LOCK" > "$VENV/.bootstrap-tools.txt"
+"$VENV/bin/python" -m pip install -q -r "$VENV/.bootstrap-tools.txt"
+# Exactly the lock (no resolution), then the project itself without touching its dependencies.
+"$VENV/bin/python" -m pip install -q --no-deps -r "$LOCK"
+"$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation -e .
+"$VENV/bin/python" -m pip check >/dev/null || {
+  echo "bootstrap: the installed packages are inconsistent (pip check):" >&2
+  "$VENV/bin/python" -m pip check >&2
+  exit 1
+}
 touch "$STAMP"
-echo "bootstrap: .venv ready"
+echo "bootstrap: .venv ready (from $LOCK)"

@@ -250,7 +250,8 @@ def test_serve_mode_starts_grpc_and_web_viewer_and_prints_address(capsys):
     viz = MissionViz.create("serve", params=VizParams(grpc_port=grpc_port, web_port=web_port))
     viz.log_pose(0.0, Pose2D(0.0, 0.0, 0.0))
     assert viz.address is not None and f":{web_port}/?url=" in viz.address
-    assert f"{grpc_port}/proxy" in viz.address
+    # the viewer is pointed at the gRPC relay the SDK started (rerun >= 0.47 names it /relay)
+    assert f":{grpc_port}/relay" in viz.address
     assert "rerun viewer:" in capsys.readouterr().err
     with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=5) as resp:
         assert resp.status == 200

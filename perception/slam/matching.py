@@ -169,5 +169,5 @@ def pnp_ransac(
     T[:3, :3] = cv2.Rodrigues(rvec)[0]
     T[:3, 3] = tvec.ravel()
     mask = np.zeros(len(xyz_map), bool)
-    mask[inl.ravel()] = True
+    mask[np.asarray(inl, dtype=np.intp).ravel()] = True
     return T, mask
