@@ -1,11 +1,11 @@
 """The evaluation figure of issue 8: ``eval`` of viaduct_6 x 5 attempts in <= 30 min on 2 cores.
 
     .venv/bin/python benchmarks/eval_viaduct6.py [--attempts 5] [--jobs 2] [--out out/bench_eval]
-        [--set segmenter=oracle] [--set max_sim_time_s=900] [--readme]
+        [--set segmenter=oracle] [--set max_sim_time_s=900] [--publish]
 
 Runs the campaign through the same code as ``bridge-inspect eval``, prints Table 5 beside the
 paper's, the kinematic bound beside the mission times, and the campaign's wall time against the
-30-minute target. ``--readme`` regenerates README.md's evaluation section from the results.
+30-minute target. ``--publish`` writes the results to docs/results/evaluation.md and .json.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from executive.commands.eval import parse_options  # noqa: E402
-from executive.eval_report import PAPER_TABLE5, update_readme  # noqa: E402
+from executive.eval_report import PAPER_TABLE5, publish  # noqa: E402
 from executive.evaluate import EvalConfig, evaluate  # noqa: E402
 
 TARGET_MIN = 30.0
@@ -32,7 +32,9 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/bench_eval"))
     ap.add_argument("--set", dest="options", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--readme", action="store_true", help="rewrite README's evaluation section")
+    ap.add_argument(
+        "--publish", action="store_true", help="write docs/results/evaluation.md and .json"
+    )
     args = ap.parse_args()
     command = "bridge-inspect eval " + " ".join(
         shlex.quote(p)
@@ -87,9 +89,9 @@ def main() -> int:
         f"campaign: {minutes:.1f} min for {args.attempts} attempts with {args.jobs} jobs, "
         f"{completed} completed (target: 5 completed in <= {TARGET_MIN:.0f} min): {verdict}"
     )
-    if args.readme:
-        update_readme(Path(__file__).resolve().parents[1] / "README.md", args.out / "results.json")
-        print("README.md evaluation section regenerated")
+    if args.publish:
+        md, js = publish(args.out / "results.json")
+        print(f"wrote {md} and {js}")
     return 0 if ok else 1
 
 

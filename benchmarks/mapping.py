@@ -1,4 +1,4 @@
-"""Column-mapping benchmarks (README, section mapping).
+"""Column-mapping benchmarks (figures in docs/results/mapping.md).
 
     python benchmarks/mapping.py                 # synthetic survey + box fit vs Open3D (minutes)
     python benchmarks/mapping.py synthetic       # viaduct_6 columns, ground-truth-sampled points
@@ -393,7 +393,7 @@ def run_sim(args: argparse.Namespace) -> dict:
                     else:
                         try:
                             track = slam.track(frame, odom)
-                        except IndexError as exc:  # reported as slam_errors, see README
+                        except IndexError as exc:  # reported as slam_errors
                             slam_errors.append(f"frame {n_frames}: {exc}")
                             step += 1
                             robot.step(dt)

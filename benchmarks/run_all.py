@@ -1,6 +1,6 @@
 """Run every benchmark script in this folder, one after the other (``make bench``).
 
-Each script prints its own table; the README quotes them with the command that made them.
+Each script prints its own table; docs/results/ keeps them with the command, commit and machine.
 A failing benchmark is reported and the others still run; the exit code is non-zero if any failed.
 """
 

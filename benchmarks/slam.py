@@ -10,7 +10,7 @@ reused. Parts: ``baseline`` (Open3D ``compute_rgbd_odometry``, hybrid term, fram
 mission's 320x240 and 10 Hz with wheel odometry, the odometry prior on and off, ``--mission-s``),
 ``scale`` (distance measured by tracking alone against the true distance, the floor rendered with
 one ray per pixel and with the renderer's floor samples). Results go to ``--json`` and a Markdown
-table is printed for the README.
+table is printed (figures in docs/results/slam.md).
 """
 
 from __future__ import annotations

@@ -1,14 +1,22 @@
-"""results.md and the README's evaluation section, generated from ``results.json``.
+"""results.md and the published docs/results/evaluation.md, generated from ``results.json``.
 
-Every table puts the paper's number (Meng et al. 2025, DESIGN.md) beside ours; a figure the runs
-did not record prints as "—" with the reason, never as a guess.
+Every table puts the paper's number (Meng et al. 2025, docs/architecture.md) beside ours; a figure
+the runs did not record prints as "—" with the reason, never as a guess. A published page says
+which command, commit and machine made it, so a figure can always be traced and re-made.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import platform
+import subprocess
 from pathlib import Path
 from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS_DIR = ROOT / "docs" / "results"
+"""Where ``bridge-inspect eval --publish`` writes evaluation.md and evaluation.json."""
 
 PAPER_TABLE5 = {
     "low": [0.70, 0.65, 0.55, 0.30, 0.20, 0.05],
@@ -33,9 +41,6 @@ PAPER_TABLE3 = {
 """DeepLabV2-ResNet-50 pixel accuracy per class."""
 PAPER_TABLE4 = {"segmentation_ms": 523.6, "seg_plus_slam_ms": 601.3}
 """Jetson TX2, ms per frame."""
-
-README_BEGIN = "<!-- BEGIN evaluation -->"
-README_END = "<!-- END evaluation -->"
 
 
 def _pct(x: Any) -> str:
@@ -157,6 +162,13 @@ def results_markdown(results: dict[str, Any]) -> str:
     lines = ["## Evaluation results", ""]
     if camp.get("command"):
         lines += ["Made with:", "", "```", camp["command"], "```", ""]
+    return "\n".join(lines) + "\n" + _campaign_body(results)
+
+
+def _campaign_body(results: dict[str, Any]) -> str:
+    """The campaign's wall time and every world's tables."""
+    camp = results.get("campaign", {})
+    lines: list[str] = []
     if camp.get("wall_time_s") is not None:
         lines.append(
             f"Campaign wall time {camp['wall_time_s'] / 60:.1f} min with {camp.get('jobs')} "
@@ -168,49 +180,91 @@ def results_markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def readme_section(results: dict[str, Any]) -> str:
-    """The README text between the evaluation markers."""
-    body = results_markdown(results).replace("## Evaluation results", "### Results", 1)
-    intro = """\
-```
-bridge-inspect eval --worlds viaduct_6 --attempts 5 --jobs 2 --out out/eval   # the paper's Table 5
-bridge-inspect eval --worlds viaduct_6 skewed_6 --attempts 5 --set segmenter=oracle --set max_sim_time_s=900
-bridge-inspect eval --worlds viaduct_6 --rescore --out out/eval               # re-score finished runs
-bridge-inspect eval --readme out/eval/results.json                            # regenerate this section
-```
-
-`eval` runs N missions per world with seeds SEED+1..SEED+N in fresh processes (`--jobs J` at a
-time, or on a Ray cluster with `--ray ADDRESS`, optional extra `cluster`), each into
-`DIR/runs/<world>/attempt-<k>/` with the standard mission outputs, then scores them against the
-simulator's ground truth into `DIR/results.json` and `DIR/results.md`, the paper's numbers beside
-ours. A finished attempt is never overwritten (`--skip-done` resumes a campaign); Ctrl-C ends the
-running missions cleanly and scores what finished.
-
-* Table 5: per attempt and true column, the face goals (world file + stand-off) for which an image
-  was taken with the robot's *true* position (`pose_world`) within 25 / 50 cm (`--lab`: 12.5 / 25
-  cm); a column's rate is its mean count / 4; rates sorted best to worst, "k columns" = k-th best.
-* Table 1: ATE (SE(3)-aligned, and unaligned = drift) and 1-s RPE of `slam_trajectory.txt`
-  against `groundtruth.txt`. Table 2: final map points, taken to the world frame, against the
-  true solids and the floor (mean, std, share within 5 cm). Table 3: pixel accuracy per class
-  from the confusion matrix the runner accumulates on the frames the mission saw. Table 4: ms per
-  frame of segmentation and SLAM (runner means) and of the whole tick (ticks.jsonl samples).
-* Kinematic bound: the shortest open tour from the true start through every true face goal on
-  straight legs at top speed, turning on the spot at top rate to each leg and to each goal's
-  heading (TurtleBot3 Burger: 0.22 m/s, 2.84 rad/s), obstacles ignored; nearest-neighbour +
-  2-opt + or-opt on the exact leg-cost matrix (against brute force on 20 random 7-goal sets: optimal in 16, at most 4.3 % longer in the others). Figures a
-  run did not record print as "—" with the reason."""
-    return f"## Evaluation\n\n{intro}\n\n{body.rstrip()}\n"
+def git_commit(root: Path = ROOT) -> str | None:
+    """The checkout's commit (``+dirty`` when tracked files changed), None outside git."""
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short=7", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        if sha.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
-def update_readme(readme: Path, results_json: Path) -> None:
-    """Replace the README's evaluation section by the one generated from ``results_json``."""
-    results = json.loads(Path(results_json).read_text(encoding="utf-8"))
-    text = Path(readme).read_text(encoding="utf-8")
-    if README_BEGIN not in text or README_END not in text:
-        raise ValueError(f"{readme}: no {README_BEGIN} ... {README_END} markers")
-    head, rest = text.split(README_BEGIN, 1)
-    _old, tail = rest.split(README_END, 1)
-    new = f"{head}{README_BEGIN}\n{readme_section(results)}{README_END}{tail}"
-    from executive.tum import write_text_atomic
+def machine() -> str:
+    """The machine in words: CPU model, core count, OS (timings depend on it)."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
-    write_text_atomic(readme, new)
+
+def provenance() -> dict[str, Any]:
+    """``{"commit", "machine"}`` of this process, for a campaign record (results.json)."""
+    return {"commit": git_commit(), "machine": machine()}
+
+
+def published_markdown(results: dict[str, Any], results_json: str) -> str:
+    """docs/results/evaluation.md: how the figures were made (command, commit, machine), then
+    results.md's tables. The campaign's own commit and machine are used when results.json
+    recorded them; otherwise the page says it was published from this checkout."""
+    camp = results.get("campaign", {})
+    now = provenance()
+    if camp.get("commit"):
+        commit = f"recorded at commit `{camp['commit']}`"
+    else:
+        commit = f"published at commit `{now['commit'] or 'unknown'}` (the runs recorded none)"
+    where = camp.get("machine") or f"{now['machine']} (the machine that published it)"
+    lines = [
+        "# Results: evaluation campaigns",
+        "",
+        "Generated by `bridge-inspect eval --publish "
+        f"{results_json}`; do not edit by hand (re-run the command below, then publish).",
+        "How the tables are scored: [../evaluation.md](../evaluation.md).",
+        "",
+        f"- command: `{camp.get('command') or 'not recorded'}`",
+        f"- commit: {commit}",
+        f"- machine: {where}",
+        "",
+    ]
+    return "\n".join(lines) + _campaign_body(results).rstrip() + "\n"
+
+
+def publish(results_json: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
+    """Write ``evaluation.md`` and ``evaluation.json`` into ``out_dir`` (default
+    ``RESULTS_DIR``) from a campaign's results.json, atomically; the JSON gains the commit it
+    was published at."""
+    from executive.atomic import write_text_atomic
+
+    out_dir = RESULTS_DIR if out_dir is None else out_dir
+    try:
+        results = json.loads(Path(results_json).read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{results_json}: not JSON ({exc})") from None
+    if not isinstance(results, dict) or "worlds" not in results:
+        raise ValueError(f"{results_json}: not an eval results.json (no 'worlds')")
+    camp = results.setdefault("campaign", {})
+    camp.setdefault("published_at_commit", git_commit())
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md, js = out_dir / "evaluation.md", out_dir / "evaluation.json"
+    write_text_atomic(md, published_markdown(results, str(results_json)))
+    write_text_atomic(js, json.dumps(results, indent=1) + "\n")
+    return md, js

@@ -304,7 +304,7 @@ def evaluate(
     command: str | None = None,
 ) -> dict[str, Any]:
     """Run the campaign (unless ``run`` is False), score it, write results.json and results.md."""
-    from executive.eval_report import results_markdown
+    from executive.eval_report import provenance, results_markdown
 
     config.out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -326,6 +326,7 @@ def evaluate(
         "crashed": [r for r in records if not r.get("ok")],
         "interrupted": INTERRUPTED.is_set(),
         "cpu_count": os.cpu_count(),
+        **provenance(),
     }
     previous = config.out / "results.json"
     if not run and previous.exists():  # re-scored: the campaign that made the runs stays on record

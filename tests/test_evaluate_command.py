@@ -1,4 +1,4 @@
-"""Tests for ``bridge-inspect eval`` (executive/commands/eval.py) and the README section."""
+"""Tests for ``bridge-inspect eval`` (executive/commands/eval.py) and its published page."""
 
 from __future__ import annotations
 
@@ -8,17 +8,19 @@ import pytest
 
 from executive.cli import main
 from executive.commands.eval import parse_options
-from executive.eval_report import README_BEGIN, README_END, readme_section, update_readme
+from executive.eval_report import publish, published_markdown, results_markdown
 
 
-def test_parse_options_json_values():
-    assert parse_options(["max_sim_time_s=900", "oracle=true", "tree_name=fast"]) == {
-        "max_sim_time_s": 900,
-        "oracle": True,
-        "tree_name": "fast",
+def test_parse_options_types_values_by_their_key():
+    assert parse_options(["max_sim_time_s=900", "compass_slam=False", "tree=fast"]) == {
+        "max_sim_time_s": 900.0,
+        "slam.compass": False,
+        "tree": "fast",
     }
     with pytest.raises(ValueError, match="KEY=VALUE"):
         parse_options(["900"])
+    with pytest.raises(ValueError, match="^--set oracle: unknown key"):
+        parse_options(["oracle=true"])
 
 
 def test_bad_input_exits_2_naming_the_culprit(capsys, tmp_path):
@@ -82,8 +84,9 @@ def _results() -> dict:
     }
 
 
-def test_readme_section_has_the_tables_and_the_command(tmp_path):
-    text = readme_section(_results())
+def test_results_md_has_the_tables_and_the_command():
+    text = results_markdown(_results())
+    assert text.startswith("## Evaluation results\n\nMade with:\n\n```\n")
     assert "| 1 | 50.0 % | 70.0 % | 100.0 % | 100.0 % |" in text
     assert "| 6 | — | 5.0 % | — | 20.0 % |" in text  # the paper has six columns, we have two
     assert "bridge-inspect eval --worlds viaduct_2 --attempts 1" in text
@@ -91,22 +94,56 @@ def test_readme_section_has_the_tables_and_the_command(tmp_path):
     assert "the run saved no map points" in text
     assert "| sim time / lower bound (completed missions) | 2.50 | — |" in text
     assert "over 1 attempts (complete ×1;" in text
+    assert "Campaign wall time 10.2 min with 1 job(s) on 2 CPU(s)." in text
 
 
-def test_eval_readme_flag_rewrites_only_between_markers(tmp_path, monkeypatch):
-    readme = tmp_path / "README.md"
-    readme.write_text(f"# title\n\n{README_BEGIN}\nold\n{README_END}\n\nafter\n")
+def test_published_page_names_command_commit_and_machine():
+    results = _results()
+    results["campaign"] |= {"commit": "abc1234", "machine": "Test CPU, 2 cores, Linux"}
+    text = published_markdown(results, "out/eval/results.json")
+    assert text.startswith("# Results: evaluation campaigns\n")
+    assert "`bridge-inspect eval --publish out/eval/results.json`" in text
+    assert "- command: `bridge-inspect eval --worlds viaduct_2 --attempts 1`" in text
+    assert "- commit: recorded at commit `abc1234`" in text
+    assert "- machine: Test CPU, 2 cores, Linux" in text
+    assert "| 1 | 50.0 % | 70.0 % | 100.0 % | 100.0 % |" in text
+    assert "<!--" not in text and "Made with" not in text
+    del results["campaign"]["commit"]  # an old results.json: the page says where it came from
+    assert "- commit: published at commit `" in published_markdown(results, "r.json")
+
+
+def test_eval_publish_writes_markdown_and_json_atomically(tmp_path, monkeypatch):
+    import executive.eval_report as report
+
     results = tmp_path / "results.json"
     results.write_text(json.dumps(_results()))
-    update_readme(readme, results)
-    text = readme.read_text()
-    assert text.startswith("# title\n\n" + README_BEGIN + "\n## Evaluation")
-    assert "old" not in text and text.endswith(README_END + "\n\nafter\n")
-    update_readme(readme, results)  # idempotent
-    assert readme.read_text() == text
-    readme.write_text("no markers")
-    with pytest.raises(ValueError, match="markers"):
-        update_readme(readme, results)
+    docs = tmp_path / "docs" / "results"
+    monkeypatch.setattr(report, "RESULTS_DIR", docs)
+    assert main(["eval", "--publish", str(results)]) == 0
+    md, js = docs / "evaluation.md", docs / "evaluation.json"
+    assert "| Table 1: ATE RMSE (m) | 0.031 | 0.026 |" in md.read_text()
+    saved = json.loads(js.read_text())
+    assert saved["worlds"].keys() == {"viaduct_2"} and "published_at_commit" in saved["campaign"]
+    assert sorted(p.name for p in docs.iterdir()) == ["evaluation.json", "evaluation.md"]
+    first = md.read_text()
+    publish(results, docs)  # idempotent
+    assert md.read_text() == first
+
+
+def test_eval_publish_bad_input_is_one_line(capsys, tmp_path, monkeypatch):
+    import executive.eval_report as report
+
+    monkeypatch.setattr(report, "RESULTS_DIR", tmp_path / "docs" / "results")
+    assert main(["eval", "--publish", str(tmp_path / "nope.json")]) == 2
+    assert "nope.json" in capsys.readouterr().err
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"not": "results"}))
+    assert main(["eval", "--publish", str(other)]) == 2
+    assert "other.json: not an eval results.json" in capsys.readouterr().err
+    other.write_text("{truncated")
+    assert main(["eval", "--publish", str(other)]) == 2
+    assert "other.json: not JSON" in capsys.readouterr().err
+    assert not (tmp_path / "docs").exists()
 
 
 def test_unknown_mission_setting_fails_before_any_mission(capsys, tmp_path):

@@ -51,11 +51,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="keep attempts that already finished under OUT and run only the rest",
     )
     p.add_argument(
-        "--readme",
+        "--publish",
         type=Path,
         metavar="RESULTS_JSON",
         default=None,
-        help="only regenerate README.md's evaluation section from this results.json",
+        help="only write docs/results/evaluation.md and .json from this results.json",
     )
     p.set_defaults(func=_eval)
 
@@ -75,7 +75,7 @@ def parse_options(items: list[str]) -> dict[str, Any]:
 
 
 def command_line(args: argparse.Namespace) -> str:
-    """The command that reproduces this campaign, for results.md and the README."""
+    """The command that reproduces this campaign, for results.md and docs/results/."""
     parts = ["bridge-inspect", "eval", "--worlds", *args.worlds]
     if not args.rescore:
         parts += ["--attempts", str(args.attempts), "--jobs", str(args.jobs)]
@@ -113,14 +113,13 @@ def _check_mission_options(config: Any) -> None:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from executive.eval_report import update_readme
+    if args.publish is not None:
+        from executive.eval_report import publish
 
-    if args.readme is not None:
-        if not args.readme.exists():
-            raise FileNotFoundError(f"{args.readme}: no such results.json")
-        readme = Path(__file__).resolve().parents[2] / "README.md"
-        update_readme(readme, args.readme)
-        print(f"updated {readme} from {args.readme}")
+        if not args.publish.is_file():
+            raise FileNotFoundError(f"{args.publish}: no such results.json")
+        md, js = publish(args.publish)
+        print(f"wrote {md} and {js} from {args.publish}")
         return 0
     if not args.worlds:
         raise ValueError("--worlds: name at least one world (e.g. --worlds viaduct_6)")
