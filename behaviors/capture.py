@@ -209,15 +209,17 @@ class CaptureImages(MissionBehaviour):
 
     INPUT_PORTS = {
         "target": port(Target, None, "face being photographed"),
-        "count": port(int, 3, "images per face"),
+        "count": port(int, 3, "images per face", ge=1),
         "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
-        "settle_s": port(float, 0.3, "wait this long after stopping"),
-        "max_retakes": port(int, 5, "failed images before giving up (re-align)"),
-        "min_sharpness": port(float, 30.0, "variance of the Laplacian"),
-        "distance_tol_m": port(float, 0.2, "allowed error of the camera-to-face distance"),
-        "max_view_angle_deg": port(float, 20.0, "largest angle to the face normal"),
-        "min_column_share": port(float, 0.3, "smallest share of column pixels"),
-        "timeout_s": port(float, 20.0, "give up when no good image came in this long"),
+        "settle_s": port(float, 0.3, "wait this long after stopping", ge=0.0),
+        "max_retakes": port(int, 5, "failed images before giving up (re-align)", ge=0),
+        "min_sharpness": port(float, 30.0, "variance of the Laplacian", ge=0.0),
+        "distance_tol_m": port(float, 0.2, "allowed error of the camera-to-face distance", gt=0.0),
+        "max_view_angle_deg": port(
+            float, 20.0, "largest angle to the face normal", gt=0.0, le=90.0
+        ),
+        "min_column_share": port(float, 0.3, "smallest share of column pixels", ge=0.0, le=1.0),
+        "timeout_s": port(float, 20.0, "give up when no good image came in this long", gt=0.0),
     }
     OUTPUT_PORTS: dict = {}
 

@@ -27,14 +27,16 @@ class ExploreForColumns(MissionBehaviour):
     once is not tried again by this node."""
 
     INPUT_PORTS = {
-        "step_m": port(float, 4.0, "how far beyond the last column to look"),
+        "step_m": port(float, 4.0, "how far beyond the last column to look", gt=0.0),
         "direction_deg": port(float, 0.0, "direction of the viaduct in the map frame"),
-        "max_range_m": port(float, 60.0, "never explore farther than this from the start"),
-        "xy_tol_m": port(float, 0.4, "how close to the exploration goal is close enough"),
-        "sweep_deg": port(float, 360.0, "turn this far on the spot at the goal (0: none)"),
-        "sweep_radps": port(float, 0.5, "turn rate of the sweep (slow enough to keep tracking)"),
+        "max_range_m": port(float, 60.0, "never explore farther than this from the start", gt=0.0),
+        "xy_tol_m": port(float, 0.4, "how close to the exploration goal is close enough", gt=0.0),
+        "sweep_deg": port(float, 360.0, "turn this far on the spot at the goal (0: none)", ge=0.0),
+        "sweep_radps": port(
+            float, 0.5, "turn rate of the sweep (slow enough to keep tracking)", gt=0.0
+        ),
         "look_across": port(bool, True, "first look at the mirror image of unpaired columns"),
-        "view_m": port(float, 2.5, "distance from a mirror image to look at it from"),
+        "view_m": port(float, 2.5, "distance from a mirror image to look at it from", gt=0.0),
     }
     OUTPUT_PORTS: dict = {}
 

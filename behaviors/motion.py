@@ -44,11 +44,13 @@ class NavigateTo(MissionBehaviour):
         "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
         "xy_tol_m": port(float, -1.0, "position tolerance; <= 0: the mission's"),
         "yaw_tol_rad": port(float, -1.0, "heading tolerance; <= 0: the mission's"),
-        "follow_m": port(float, 0.05, "re-send the goal when it moved more than this"),
-        "timeout_s": port(float, 300.0, "give up after this long (every wait is bounded)"),
-        "budget_base_s": port(float, 40.0, "time budget: this much, plus budget_s_per_m ..."),
+        "follow_m": port(float, 0.05, "re-send the goal when it moved more than this", ge=0.0),
+        "timeout_s": port(float, 300.0, "give up after this long (every wait is bounded)", gt=0.0),
+        "budget_base_s": port(
+            float, 40.0, "time budget: this much, plus budget_s_per_m ...", ge=0.0
+        ),
         "budget_s_per_m": port(
-            float, 0.0, "... times the distance to the goal at the start (0: no budget)"
+            float, 0.0, "... times the distance to the goal at the start (0: no budget)", ge=0.0
         ),
     }
     OUTPUT_PORTS: dict = {}
@@ -159,17 +161,19 @@ class AlignToFace(MissionBehaviour):
     INPUT_PORTS = {
         "target": port(Target, None, "face to look at"),
         "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
-        "yaw_tol_rad": port(float, 0.04, "heading tolerance"),
-        "max_offset_m": port(float, 0.3, "largest distance from the goal to accept"),
-        "timeout_s": port(float, 20.0, "give up after this long"),
-        "max_w_radps": port(float, 0.5, "turning speed limit"),
-        "depth_tol_m": port(float, 0.04, "stand-off error accepted by the depth check"),
-        "max_depth_adjust_m": port(float, 0.4, "longest straight correction (0: none)"),
-        "lateral_tol_m": port(float, 0.1, "face-centre offset along the face accepted"),
-        "max_lateral_adjust_m": port(float, 0.5, "largest goal shift along the face (0: none)"),
-        "max_lateral_corrections": port(int, 1, "goal shifts along the face per face"),
-        "settle_s": port(float, 2.0, "the map must be unchanged this long (0: no wait)"),
-        "max_settle_s": port(float, 6.0, "longest wait for the map to settle"),
+        "yaw_tol_rad": port(float, 0.04, "heading tolerance", gt=0.0),
+        "max_offset_m": port(float, 0.3, "largest distance from the goal to accept", ge=0.0),
+        "timeout_s": port(float, 20.0, "give up after this long", gt=0.0),
+        "max_w_radps": port(float, 0.5, "turning speed limit", gt=0.0),
+        "depth_tol_m": port(float, 0.04, "stand-off error accepted by the depth check", gt=0.0),
+        "max_depth_adjust_m": port(float, 0.4, "longest straight correction (0: none)", ge=0.0),
+        "lateral_tol_m": port(float, 0.1, "face-centre offset along the face accepted", gt=0.0),
+        "max_lateral_adjust_m": port(
+            float, 0.5, "largest goal shift along the face (0: none)", ge=0.0
+        ),
+        "max_lateral_corrections": port(int, 1, "goal shifts along the face per face", ge=0),
+        "settle_s": port(float, 2.0, "the map must be unchanged this long (0: no wait)", ge=0.0),
+        "max_settle_s": port(float, 6.0, "longest wait for the map to settle", ge=0.0),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -332,13 +336,15 @@ class AdvanceUntilColumnFound(MissionBehaviour):
     go on; FAILURE after ``max_searches`` searches without a column."""
 
     INPUT_PORTS = {
-        "speed_mps": port(float, 0.15, "forward speed"),
-        "max_distance_m": port(float, 2.0, "straight distance before a search"),
-        "stop_distance_m": port(float, 0.7, "nearest obstacle allowed ahead (depth)"),
-        "search_w_radps": port(float, 0.4, "turning speed while searching"),
-        "search_sweep_deg": port(float, 90.0, "look this far left and right (180: full circle)"),
-        "max_searches": port(int, 4, "searches before giving up"),
-        "min_columns": port(int, 1, "columns that end the advance"),
+        "speed_mps": port(float, 0.15, "forward speed (m/s)", ge=0.0),
+        "max_distance_m": port(float, 2.0, "straight distance before a search", ge=0.0),
+        "stop_distance_m": port(float, 0.7, "nearest obstacle allowed ahead (depth)", ge=0.0),
+        "search_w_radps": port(float, 0.4, "turning speed while searching", gt=0.0),
+        "search_sweep_deg": port(
+            float, 90.0, "look this far left and right (180: full circle)", ge=0.0, le=180.0
+        ),
+        "max_searches": port(int, 4, "searches before giving up", ge=1),
+        "min_columns": port(int, 1, "columns that end the advance", ge=1),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -462,8 +468,8 @@ class BackUp(_RecoveryMotion):
 
     KIND = "BackUp"
     INPUT_PORTS = {
-        "backup_dist": port(float, 0.3, "distance (m)"),
-        "backup_speed": port(float, 0.05, "speed (m/s)"),
+        "backup_dist": port(float, 0.3, "distance (m)", ge=0.0),
+        "backup_speed": port(float, 0.05, "speed (m/s)", gt=0.0),
     }
 
     def _params(self) -> dict[str, float]:
@@ -474,7 +480,7 @@ class Wait(_RecoveryMotion):
     """Nav2 Wait: stand still for ``wait_duration`` seconds (mission time)."""
 
     KIND = "Wait"
-    INPUT_PORTS = {"wait_duration": port(float, 5.0, "duration (s)")}
+    INPUT_PORTS = {"wait_duration": port(float, 5.0, "duration (s)", ge=0.0)}
 
     def _params(self) -> dict[str, float]:
         return {"duration_s": self.inp("wait_duration")}
@@ -488,8 +494,8 @@ class ClearCostmap(MissionBehaviour):
     it with a full Spin (see ``trees/recoveries.xml``). SUCCESS at once, with the grid rebuilt."""
 
     INPUT_PORTS = {
-        "radius_m": port(float, 3.0, "cleared radius around the robot (m)"),
-        "goal_radius_m": port(float, 1.5, "cleared radius around the navigation goal (m)"),
+        "radius_m": port(float, 3.0, "cleared radius around the robot (m)", ge=0.0),
+        "goal_radius_m": port(float, 1.5, "cleared radius around the navigation goal (m)", ge=0.0),
     }
     OUTPUT_PORTS: dict = {}
 

@@ -274,9 +274,14 @@ class Perceive(MissionBehaviour):
     number of Perceive nodes in the tree. Always SUCCESS (tracking is judged by IsTrackingOk)."""
 
     INPUT_PORTS = {
-        "frame_period_s": port(float, 0.0, "process a frame at most this often (0: every tick)"),
+        "frame_period_s": port(
+            float, 0.0, "process a frame at most this often (0: every tick)", ge=0.0
+        ),
         "max_errors": port(
-            int, 50, "FAILURE after this many frames in a row whose SLAM or segmentation raised"
+            int,
+            50,
+            "FAILURE after this many frames in a row whose SLAM or segmentation raised",
+            ge=1,
         ),
     }
     OUTPUT_PORTS: dict = {}
@@ -302,7 +307,10 @@ class IsTrackingOk(MissionBehaviour):
     """SUCCESS unless tracking has been LOST for ``grace_s`` or longer (a frame or two lost in a
     turn does not halt the mission; the pose is dead-reckoned meanwhile)."""
 
-    INPUT_PORTS = {"grace_s": port(float, 1.0, "how long tracking may be lost before this fails")}
+    INPUT_PORTS = {
+        "grace_s": port(float, 1.0, "how long tracking may be lost before this fails", ge=0.0)
+    }
+    BT_CATEGORY = "Condition"
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
@@ -319,10 +327,10 @@ class RecoverTracking(MissionBehaviour):
     is OK; FAILURE after ``timeout_s``."""
 
     INPUT_PORTS = {
-        "timeout_s": port(float, 20.0, "give up after this long"),
-        "turn_speed_radps": port(float, 0.6, "turning speed"),
-        "back_speed_mps": port(float, 0.08, "reverse speed"),
-        "max_back_m": port(float, 0.4, "longest reverse"),
+        "timeout_s": port(float, 20.0, "give up after this long", gt=0.0),
+        "turn_speed_radps": port(float, 0.6, "turning speed", gt=0.0),
+        "back_speed_mps": port(float, 0.08, "reverse speed", ge=0.0),
+        "max_back_m": port(float, 0.4, "longest reverse", ge=0.0),
     }
     OUTPUT_PORTS: dict = {}
 

@@ -69,7 +69,7 @@ class SelectTarget(MissionBehaviour):
     INPUT_PORTS = {
         "order": port(str, "paper", "paper | tour"),
         "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
-        "max_columns": port(int, 0, "inspect at most this many columns (0: all)"),
+        "max_columns": port(int, 0, "inspect at most this many columns (0: all)", ge=0),
     }
     OUTPUT_PORTS = {"target": port(Target, None, "the chosen face")}
 
@@ -118,6 +118,7 @@ class FaceDone(MissionBehaviour):
     """SUCCESS when the face of ``target`` is done (or skipped)."""
 
     INPUT_PORTS = {"target": port(Target, None, "face to check")}
+    BT_CATEGORY = "Condition"
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
@@ -130,10 +131,11 @@ class AllColumnsDone(MissionBehaviour):
     is done or skipped (with ``max_columns`` > 0: once that many columns are finished)."""
 
     INPUT_PORTS = {
-        "min_columns": port(int, 1, "columns that must be mapped"),
-        "max_columns": port(int, 0, "stop after this many finished columns (0: all)"),
+        "min_columns": port(int, 1, "columns that must be mapped", ge=1),
+        "max_columns": port(int, 0, "stop after this many finished columns (0: all)", ge=0),
         "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
     }
+    BT_CATEGORY = "Condition"
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
