@@ -101,27 +101,32 @@ def longest_stall(ticks: Path) -> float:
 
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One mission under one fault (runs in a worker process)."""
-    from executive.runner import MissionConfig, run_mission
+    from executive.config import MissionConfig, build
+    from executive.runner import run_mission
     from sim.faults import make_sim_robot
 
     made: list[Any] = []
 
     def factory(cfg: MissionConfig) -> tuple[Any, Any]:
-        robot, world = make_sim_robot(cfg.world, job["spec"], cfg.seed, cfg.width, cfg.height)
+        robot, world = make_sim_robot(
+            cfg.world, job["spec"], cfg.seed, cfg.robot.width, cfg.robot.height
+        )
         made.append(robot)
         return robot, world
 
     out = Path(job["out"])
-    cfg = MissionConfig(
-        world=job["world"],
-        seed=job["seed"],
-        out=out,
-        width=job["width"],
-        height=job["height"],
-        segmenter=job["segmenter"],
-        max_sim_time_s=job["max_sim_time_s"],
-        progress=False,
-        threads=1,  # one mission per worker process and core
+    cfg = build(
+        {
+            "world": job["world"],
+            "seed": job["seed"],
+            "out": out,
+            "robot.width": job["width"],
+            "robot.height": job["height"],
+            "segmentation.kind": job["segmenter"],
+            "max_sim_time_s": job["max_sim_time_s"],
+            "progress": False,
+            "threads": 1,  # one mission per worker process and core
+        }
     )
     wall0 = time.monotonic()
     try:

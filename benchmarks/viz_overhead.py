@@ -56,7 +56,8 @@ class TimedViz:
 
 
 def run(world: str, sim_s: float, mode: str, out: Path, width: int | None, seed: int) -> dict:
-    from executive.runner import MissionConfig, run_mission
+    from executive.config import build
+    from executive.runner import run_mission
 
     created: list[TimedViz] = []
     original = MissionViz.create
@@ -69,17 +70,19 @@ def run(world: str, sim_s: float, mode: str, out: Path, width: int | None, seed:
     MissionViz.create = staticmethod(create)  # type: ignore[method-assign]
     try:
         height = None if width is None else width * 3 // 4
-        cfg = MissionConfig(
-            world=world,
-            seed=seed,
-            out=out,
-            segmenter="oracle",
-            max_sim_time_s=sim_s,
-            viz=mode,
-            rrd_path=str(out / "mission.rrd") if mode == "rrd" else None,
-            width=width,
-            height=height,
-            progress=False,
+        cfg = build(
+            {
+                "world": world,
+                "seed": seed,
+                "out": out,
+                "segmentation.kind": "oracle",
+                "max_sim_time_s": sim_s,
+                "viz.mode": mode,
+                "viz.rrd_path": out / "mission.rrd" if mode == "rrd" else None,
+                "robot.width": width,
+                "robot.height": height,
+                "progress": False,
+            }
         )
         t0, c0 = time.perf_counter(), time.process_time()
         summary = run_mission(cfg)

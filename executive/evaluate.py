@@ -50,7 +50,8 @@ class EvalConfig:
     base_seed: int = 0
     """Attempt k (1-based) runs with seed ``base_seed + k``."""
     options: dict[str, Any] = field(default_factory=dict)
-    """Extra mission settings passed to the runner unchanged (e.g. ``max_sim_time_s``)."""
+    """Mission configuration keys (``slam.compass``, or the old flat names such as
+    ``max_sim_time_s``) with their values, set on every attempt (``executive.config.build``)."""
     skip_done: bool = False
     """Keep attempts that already hold a summary.json and run only the others (a resumed
     campaign); without it such a folder is an error, so no finished run is ever overwritten."""
@@ -93,7 +94,8 @@ def plan_attempts(config: EvalConfig) -> list[Attempt]:
 
 
 def mission_kwargs(attempt: Attempt) -> dict[str, Any]:
-    """``MissionConfig`` keyword arguments of an attempt (its progress lines stay quiet)."""
+    """The configuration keys of an attempt for ``executive.config.build`` (its progress lines
+    stay quiet)."""
     kwargs: dict[str, Any] = {"progress": False, **attempt.options}
     kwargs.update(world=attempt.world, seed=attempt.seed, out=Path(attempt.out_dir))
     if attempt.tree:
@@ -101,11 +103,17 @@ def mission_kwargs(attempt: Attempt) -> dict[str, Any]:
     return kwargs
 
 
+THREAD_KEYS = ("threads", "robot.sim.render_threads", "segmentation.threads")
+"""The configuration keys that set the renderer's or the network's CPU threads."""
+
+
 def one_thread_each(attempts: Sequence[Attempt]) -> list[Attempt]:
     """The attempts with ``threads=1`` (renderer and network) unless they name their own: with
     one mission per core, a second thread per library only oversubscribes the cores."""
     return [
-        a if "threads" in a.options else replace(a, options={**a.options, "threads": 1})
+        a
+        if any(k in a.options for k in THREAD_KEYS)
+        else replace(a, options={**a.options, "threads": 1})
         for a in attempts
     ]
 
@@ -136,9 +144,10 @@ def run_attempt(attempt: Attempt) -> dict[str, Any]:
     """Run one mission (in a worker process) and return a small status record."""
     t0 = time.monotonic()
     try:
-        from executive.runner import MissionConfig, run_mission
+        from executive.config import build
+        from executive.runner import run_mission
 
-        summary = run_mission(MissionConfig(**mission_kwargs(attempt)), stream=io.StringIO())
+        summary = run_mission(build(mission_kwargs(attempt), source="--set"), stream=io.StringIO())
         return {
             "attempt": asdict(attempt),
             "ok": True,

@@ -9,13 +9,14 @@ Ground truth (sim only) is read here for the records alone (``pose_world``, ``st
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import signal
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -23,15 +24,11 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from behaviors.world_model import MissionParams, Target, WorldModel, install
+from behaviors.world_model import Target, WorldModel, install
 from executive.captures import CaptureStore, CaptureStoreError, write_json_atomic
+from executive.config import MissionConfig, write_config
 from perception.labels import NUM_CLASSES
 from robots.port import Pose2D, Robot
-
-DEFAULT_TREE = "inspect_columns"
-DEFAULT_WORLD = "viaduct_6"
-TICK_S = 0.1
-"""Tick period on the robot clock (10 Hz)."""
 
 EXIT_CODES = {
     "completed": 0,
@@ -41,78 +38,6 @@ EXIT_CODES = {
     "error": 4,
     "interrupted": 130,
 }
-
-
-@dataclass
-class MissionConfig:
-    """One mission (``bridge-inspect run`` options; ``bridge-inspect eval`` passes the same)."""
-
-    tree: str = DEFAULT_TREE
-    """Tree file or shipped tree name."""
-    world: str = DEFAULT_WORLD
-    """World file or shipped world name (sim)."""
-    robot: str = "sim"
-    """``sim`` or ``ros2``."""
-    out: Path = Path("out/run")
-    seed: int = 0
-    standoff_m: float = 1.0
-    """Distance from a face to the image-taking pose (the tree's ports may override it)."""
-    max_sim_time_s: float = 1800.0
-    """End the mission (outcome ``timeout``) after this much robot time."""
-    viz: str = "off"
-    """``off``, ``serve`` or ``rrd``."""
-    rrd_path: str | None = None
-    tree_display: bool = False
-    """Print py_trees' unicode tree to the terminal each time it changes."""
-    segmenter: str = "model"
-    """``model`` (the shipped network) or ``oracle`` (sim ground truth labels)."""
-    resume: bool = False
-    """Continue the mission in ``out`` (skip faces already done)."""
-    width: int | None = None
-    """Camera resolution override (sim), e.g. 320x240 for quick runs."""
-    height: int | None = None
-    faults: str | None = None
-    """Fault injection spec (sim; ``sim.faults``), added to the world file's ``faults:``."""
-    images_per_face: int = 3
-    """Faces with this many images count as done when resuming."""
-    threads: int = 2
-    """CPU threads of the simulator's renderer and of the segmentation network (1 when several
-    missions share the cores, as ``eval --jobs`` does)."""
-    max_w_radps: float = 0.8
-    """Yaw-rate cap of the mission's motions (fast turns lose visual tracking; paper)."""
-    dense_points: bool = True
-    """Column evidence from sampled depth pixels besides the SLAM points (``mapping.dense``):
-    plain faces where ORB finds no corners still get mapped."""
-    live_obstacles: bool = True
-    """The navigation grid marks what the depth camera sees now (within
-    ``MissionParams.live_obstacle_range_m``) even where the robot drove before (needs
-    ``dense_points``)."""
-    planar_slam: bool = True
-    """The SLAM holds the camera's height and tilt to the start floor (``SlamParams.planar_prior``);
-    ``--set planar_slam=false`` for a robot on ramps or rough ground."""
-    compass_slam: bool = True
-    """The SLAM takes its yaw from the walls in view, against the direction of those of the start
-    (``SlamParams.compass``): for a bridge whose column faces and beams keep one direction. On by
-    default since missions measured it (README, column map: maps 2-5 cm instead of 3-17 cm off,
-    as many faces or more); ``--set compass_slam=false`` for a bridge whose piers turn (a curved
-    viaduct), where walls a few degrees off the start's would be taken for drift."""
-    progress: bool = True
-    progress_period_s: float = 10.0
-    tick_s: float = TICK_S
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.out = Path(self.out)
-        if self.robot not in ("sim", "ros2"):
-            raise ValueError(f"--robot {self.robot}: expected sim or ros2")
-        if self.segmenter not in ("model", "oracle"):
-            raise ValueError(f"--segmenter {self.segmenter}: expected model or oracle")
-        if not self.standoff_m > 0:
-            raise ValueError(f"--standoff {self.standoff_m}: must be > 0")
-        if not self.max_sim_time_s > 0:
-            raise ValueError(f"--max-sim-time {self.max_sim_time_s}: must be > 0")
-        if int(self.threads) < 1:
-            raise ValueError(f"threads {self.threads}: must be >= 1")
 
 
 class _Interrupt:
@@ -178,24 +103,31 @@ class TickLog:
 
 # --- building the parts ----------------------------------------------------------------------------
 def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
-    """The robot and (sim) its world."""
-    if cfg.robot == "ros2":
+    """The robot (``cfg.robot``) and, in sim, its world."""
+    if cfg.robot.kind == "ros2":
         from robots.ros2.driver import Ros2Robot  # lazy: rclpy only when asked for
 
         return Ros2Robot(), None
-    from sim.robot import SimOptions, SimRobot
+    from sim.robot import SimRobot
     from sim.world import load_world
 
     world = load_world(cfg.world)
+    if cfg.robot.model is not None:  # the world file's start pose with another TurtleBot3
+        world = dataclasses.replace(
+            world, robot=dataclasses.replace(world.robot, model=cfg.robot.model)
+        )
     spec = None
-    if cfg.faults or getattr(world, "faults", None):
+    if cfg.robot.faults or getattr(world, "faults", None):
         from sim.faults import apply_to_world, resolve_faults
 
-        spec = resolve_faults(world, cfg.faults)
+        spec = resolve_faults(world, cfg.robot.faults)
         world = apply_to_world(world, spec)
-    options = SimOptions(render_threads=int(cfg.threads))
     robot: Robot = SimRobot(
-        world, seed=cfg.seed, width=cfg.width, height=cfg.height, options=options
+        world,
+        seed=cfg.seed,
+        width=cfg.robot.width,
+        height=cfg.robot.height,
+        options=cfg.robot.sim,
     )
     if spec is not None:
         from sim.faults import wrap_with_faults
@@ -205,31 +137,28 @@ def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
 
 
 def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
-    """Real perception, mapping and navigation behind the WorldModel."""
-    import dataclasses
-
+    """Real perception, mapping and navigation behind the WorldModel, each from its section
+    of ``cfg``."""
     from mapping import ColumnMapper
     from mapping.dense import DepthPoints
-    from mapping.grid import GridBuilder, GridParams, workspace_bounds
+    from mapping.grid import GridBuilder, workspace_bounds
     from navigation import recovery
     from navigation.limits import KinematicLimits
-    from navigation.navigator import Navigator, NavParams
+    from navigation.navigator import Navigator
     from perception.segmentation import make_segmenter
-    from perception.slam import Slam, SlamParams
+    from perception.slam import Slam
 
     limits = KinematicLimits.from_spec(robot.spec)
-    limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.max_w_radps))
-    slam = Slam(
-        robot.intrinsics,
-        SlamParams(planar_prior=bool(cfg.planar_slam), compass=bool(cfg.compass_slam)),
-        T_base_cam=robot.T_base_cam,
-    )
+    # the navigator's yaw-rate cap holds for the recoveries too
+    limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.navigation.max_w_radps))
+    slam = Slam(robot.intrinsics, cfg.slam, T_base_cam=robot.T_base_cam)
+    seg = cfg.segmentation
     segmenter = (
-        make_segmenter("model", threads=int(cfg.threads))
-        if cfg.segmenter == "model"
-        else make_segmenter(cfg.segmenter)
+        make_segmenter("model", model_path=seg.model_path, threads=seg.threads)
+        if seg.kind == "model"
+        else make_segmenter(seg.kind)
     )
-    grid_builder = GridBuilder(GridParams(), robot_radius_m=robot.spec.footprint_radius_m)
+    grid_builder = GridBuilder(cfg.grid, robot_radius_m=robot.spec.footprint_radius_m)
 
     def build_grid(wm: WorldModel) -> Any:
         ids, xyz = wm.slam.map_points()
@@ -247,7 +176,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
             boxes, anchors, wm.params.workspace_margin_m, robot_xy=(wm.pose.x, wm.pose.y)
         )
         live = None
-        if cfg.live_obstacles and wm.dense is not None and len(wm.dense.last_xyz):
+        if cfg.dense.live_obstacles and wm.dense is not None and len(wm.dense.last_xyz):
             live = wm.dense.last_xyz
             near = np.hypot(live[:, 0] - wm.pose.x, live[:, 1] - wm.pose.y)
             live = live[near <= wm.params.live_obstacle_range_m]
@@ -280,12 +209,12 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
         robot=robot,
         slam=slam,
         segmenter=segmenter,
-        mapper=ColumnMapper(),
-        navigator=Navigator(limits, NavParams(rotate_max_w=limits.max_w)),
-        params=MissionParams(standoff_m=cfg.standoff_m),
+        mapper=ColumnMapper(cfg.mapping),
+        navigator=Navigator(limits, cfg.navigation),
+        params=dataclasses.replace(cfg.mission),  # a copy: the mission's state is its own
         grid_builder=build_grid,
         recovery_factory=recovery_factory,
-        dense=DepthPoints() if cfg.dense_points else None,
+        dense=DepthPoints(cfg.dense.sampling) if cfg.dense.enabled else None,
     )
     wm.stats["_grid_builder"] = 0.0
     wm._grid_builder_obj = grid_builder  # type: ignore[attr-defined]
@@ -372,7 +301,7 @@ def run_mission(
     py_trees.blackboard.Blackboard.clear()  # no state from an earlier mission in this process
     tree = load_tree(cfg.tree)  # bad input fails before anything starts or is written
     CaptureStore.check_folder(cfg.out, resume=cfg.resume)
-    if robot_factory is None and cfg.robot == "sim":
+    if robot_factory is None and cfg.robot.kind == "sim":
         from sim.world import load_world
 
         load_world(cfg.world)
@@ -384,16 +313,17 @@ def run_mission(
         robot.close()
         raise
     store = CaptureStore(cfg.out, resume=cfg.resume)
+    write_config(cfg.out, cfg)  # the full resolved configuration; --resume reads it
     wall0 = time.monotonic()
     summary: dict[str, Any] = {
-        "world": getattr(world, "name", cfg.world) if cfg.robot == "sim" else None,
+        "world": getattr(world, "name", cfg.world) if cfg.robot.kind == "sim" else None,
         "world_file": str(getattr(world, "path", cfg.world)) if world is not None else None,
         "tree": str(tree.path),
         "seed": cfg.seed,
-        "standoff_m": cfg.standoff_m,
-        "robot": cfg.robot,
-        "segmenter": cfg.segmenter,
-        "faults": cfg.faults,
+        "standoff_m": cfg.mission.standoff_m,
+        "robot": cfg.robot.kind,
+        "segmenter": cfg.segmentation.kind,
+        "faults": cfg.robot.faults,
         "outcome": "error",
     }
     viz = None
@@ -410,7 +340,9 @@ def run_mission(
         wm.on_frame = recorder.on_frame
         from executive.viz import MissionViz
 
-        viz = MissionViz.create(cfg.viz, cfg.rrd_path, tree_display=cfg.tree_display)
+        viz = MissionViz.create(
+            cfg.viz.mode, cfg.viz.rrd_path, tree_display=cfg.viz.tree_display, params=cfg.viz.log
+        )
         # the base class is the no-op view: with it, nothing is computed for logging at all
         viz_active = type(viz) is not MissionViz
         wm.viz = viz

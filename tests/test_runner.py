@@ -13,6 +13,7 @@ import pytest
 
 from behaviors.testing import FakeColumn, FakeNavigator, FakeRobot, make_world
 from executive import captures as cap_mod
+from executive.config import ConfigError, SegmentationParams, build
 from executive.runner import MissionConfig, exit_code, run_mission
 from robots.port import Pose2D
 
@@ -26,14 +27,14 @@ def fake_factories(robot: FakeRobot | None = None):
     def wm_factory(cfg, r):
         cols = [FakeColumn(i, xy, n_points=n) for i, xy, n in COLUMNS]
         wm = make_world(columns=cols, robot=r)
-        wm.params.standoff_m = cfg.standoff_m
+        wm.params.standoff_m = cfg.mission.standoff_m
         return wm
 
     return {"robot_factory": robot_factory, "world_model_factory": wm_factory}
 
 
 def run(tmp_path: Path, robot: FakeRobot | None = None, **kw) -> dict:
-    cfg = MissionConfig(out=tmp_path, progress=False, segmenter="oracle", **kw)
+    cfg = build({"out": tmp_path, "progress": False, "segmenter": "oracle", **kw})
     return run_mission(cfg, **fake_factories(robot))
 
 
@@ -154,10 +155,10 @@ def test_bad_world_fails_before_anything_is_written(tmp_path: Path) -> None:
 
 
 def test_config_validation() -> None:
-    with pytest.raises(ValueError, match="--robot"):
-        MissionConfig(robot="tank")
-    with pytest.raises(ValueError, match="--standoff"):
-        MissionConfig(standoff_m=0.0)
+    with pytest.raises(ConfigError, match="robot=tank: expected one of sim, ros2 for robot.kind"):
+        build({"robot": "tank"})
+    with pytest.raises(ConfigError, match="mission.standoff_m 0.0: must be > 0"):
+        build({"standoff_m": 0.0})
 
 
 @pytest.mark.slow
@@ -166,7 +167,11 @@ def test_sim_mission_on_viaduct_2(tmp_path: Path) -> None:
     mapper, navigator), bounded to 100 s of robot time: it maps a column, photographs a face
     and never touches anything."""
     cfg = MissionConfig(
-        world="viaduct_2", out=tmp_path, segmenter="oracle", max_sim_time_s=100, progress=False
+        world="viaduct_2",
+        out=tmp_path,
+        segmentation=SegmentationParams(kind="oracle"),
+        max_sim_time_s=100,
+        progress=False,
     )
     s = run_mission(cfg)
     assert s["outcome"] in ("completed", "timeout")
@@ -232,10 +237,10 @@ def test_a_box_that_moves_after_the_robot_arrived_is_followed_not_skipped(tmp_pa
     def wm_factory(cfg, r):
         wm = make_world(columns=cols, robot=r)
         wm.navigator = nav
-        wm.params.standoff_m = cfg.standoff_m
+        wm.params.standoff_m = cfg.mission.standoff_m
         return wm
 
-    cfg = MissionConfig(out=tmp_path, progress=False, segmenter="oracle", max_sim_time_s=300)
+    cfg = build({"out": tmp_path, "progress": False, "segmenter": "oracle", "max_sim_time_s": 300})
     s = run_mission(
         cfg,
         robot_factory=lambda c: (FakeRobot(pose=Pose2D(0.0, 0.0, 0.0)), None),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 from pathlib import Path
@@ -33,12 +32,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="base seed: attempt k uses SEED+k")
     p.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        default=None,
+        help="YAML file of mission configuration keys for every attempt (as run --config)",
+    )
+    p.add_argument(
         "--set",
         dest="options",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="extra mission setting for the runner (repeatable), e.g. max_sim_time_s=900",
+        help="mission configuration key for every attempt (repeatable), e.g. slam.compass=false "
+        "or max_sim_time_s=900 (bridge-inspect run --list-keys names them)",
     )
     p.add_argument(
         "--rescore",
@@ -60,18 +67,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_eval)
 
 
-def parse_options(items: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings to a dict; values parse as JSON where they can (numbers, bools)."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.isidentifier():
-            raise ValueError(f"--set {item!r}: expected KEY=VALUE with a Python identifier as KEY")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
+def parse_options(items: list[str], config: Path | None = None) -> dict[str, Any]:
+    """``--config FILE`` and ``KEY=VALUE`` strings to configuration keys with values parsed by
+    the key's type (``executive.config``; one line naming a bad key or value). Paths and tuples
+    come back as plain JSON values, so a campaign's records stay JSON."""
+    from executive import config as C
+
+    typed = C.load_file(config) if config is not None else {}
+    typed.update(C.parse_set(items))
+    return {key: C.plain(value) for key, value in typed.items()}
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -88,6 +92,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--ray", args.ray]
     if args.seed:
         parts += ["--seed", str(args.seed)]
+    if args.config is not None:
+        parts += ["--config", str(args.config)]
     for item in args.options:
         parts += ["--set", item]
     if args.rescore:
@@ -98,18 +104,17 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def _check_mission_options(config: Any) -> None:
-    """Build the first attempt's MissionConfig now, so a bad --set fails before any mission."""
+    """Build the first attempt's configuration now, so a bad combination of keys fails before
+    any mission."""
+    from executive.config import build
     from executive.evaluate import mission_kwargs, plan_attempts
-    from executive.runner import MissionConfig
 
-    try:
-        mission = MissionConfig(**mission_kwargs(plan_attempts(config)[0]))
-    except TypeError as exc:
-        raise ValueError(f"--set: {exc}") from None
-    if mission.segmenter == "model":  # a missing model would crash every attempt alike
+    mission = build(mission_kwargs(plan_attempts(config)[0]), source="--set")
+    seg = mission.segmentation
+    if seg.kind == "model":  # a missing model would crash every attempt alike
         from perception.segmentation.segmenter import make_segmenter
 
-        make_segmenter("model")
+        make_segmenter("model", model_path=seg.model_path)
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -136,7 +141,7 @@ def _eval(args: argparse.Namespace) -> int:
         lab=args.lab,
         ray_address=args.ray,
         base_seed=args.seed,
-        options=parse_options(args.options),
+        options=parse_options(args.options, args.config),
         skip_done=args.skip_done,
     )
     for world in config.worlds:  # fail on a bad world name before any mission starts
