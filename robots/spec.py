@@ -32,6 +32,17 @@ class CameraMount:
         T[:3, 3] = [self.x_m, self.y_m, self.z_m]
         return T
 
+    @staticmethod
+    def from_T_base_cam(T: np.ndarray) -> CameraMount:
+        """The mount of a measured optical-frame pose in base_footprint (e.g. from ``/tf_static``):
+        position and the optical axis' upward tilt; roll and yaw of the camera, which this model
+        does not hold, are dropped (compare ``T_base_cam()`` with ``T`` to see how much)."""
+        T = np.asarray(T, dtype=float)
+        z_opt = T[:3, 2]  # the optical axis in base axes
+        pitch = float(np.arctan2(z_opt[2], np.hypot(z_opt[0], z_opt[1])))
+        x, y, z = (float(v) for v in T[:3, 3])
+        return CameraMount(x_m=x, y_m=y, z_m=z, pitch_rad=pitch)
+
 
 @dataclass(frozen=True)
 class TurtleBot3Spec:

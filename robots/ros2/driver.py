@@ -2,7 +2,10 @@
 
 Subscribes the RealSense colour, aligned depth and camera_info topics and ``/odom``; publishes
 ``/cmd_vel`` (``TwistStamped`` by default, plain ``Twist`` with ``twist_stamped=False``) and the
-executive's ``/inspection/*`` outputs. The executor spins in a background thread, so data keeps
+executive's ``/inspection/*`` outputs. Every scalar setting of ``Ros2Config`` and the camera mount
+(``camera_mount.x_m`` ...) is a ROS parameter of the node, set by ``-p`` / ``--params-file`` in
+``Ros2Config.ros_args`` (remaps too); with ``tf2_msgs`` importable the mount may come from
+``/tf_static`` instead (``camera_mount_source``). The executor spins in a background thread, so data keeps
 arriving while the mission computes; a separate watchdog thread, on the wall clock, sends zero
 twist when camera or odometry data are older than ``watchdog_timeout_s`` and keeps drive commands
 at zero until data are fresh again. ``close()``, an atexit hook and SIGTERM (turned into
@@ -52,14 +55,23 @@ class Ros2Config:
     twist_stamped: bool = True
     """Publish ``geometry_msgs/TwistStamped`` (Jazzy TurtleBot3 default); False for ``Twist``."""
     base_frame: str = "base_footprint"
-    """``frame_id`` of the stamped twist."""
+    """``frame_id`` of the stamped twist; the robot's frame in ``/tf_static`` lookups."""
     map_frame: str = "map"
     """Frame of ``/inspection/map`` and ``/inspection/path`` (the SLAM map frame)."""
+    odom_frame: str = "odom"
+    """Frame of ``/odom``'s poses: the child of the published map -> odom transform."""
+    camera_frame: str = "camera_color_optical_frame"
+    """The colour camera's optical frame: ``frame_id`` of the captured images, and the frame
+    looked up in ``/tf_static`` for the camera mount."""
+    camera_mount_source: str = "auto"
+    """``parameters`` (``camera_mount.*``), ``tf_static`` (base_frame -> camera_frame from
+    ``/tf_static``, an error when absent) or ``auto`` (``/tf_static`` when it has the chain by
+    the end of setup, else the parameters)."""
     watchdog_timeout_s: float = 0.5
     """Zero twist when camera or odometry data are older than this (wall clock)."""
     command_timeout_s: float | None = 3.0
     """Zero twist when the mission sent a non-zero command and then none for this long (wall
-    clock): the executive hung. None disables it."""
+    clock): the executive hung. None or <= 0 disables it."""
     watchdog_period_s: float = 0.02
     """How often the watchdog looks."""
     pair_tolerance_s: float = 0.015
@@ -75,6 +87,27 @@ class Ros2Config:
     """ROS domain id of this node (None = ``ROS_DOMAIN_ID`` from the environment, else 0)."""
     node_name: str = "bridge_inspector"
     spec: TurtleBot3Spec = field(default_factory=TurtleBot3Spec.burger)
+    ros_args: tuple[str, ...] = ()
+    """Standard ROS arguments for the node (``-r``, ``-p``, ``--params-file``), without the
+    leading ``--ros-args``."""
+
+    def check(self) -> None:
+        """One-line ``ValueError`` for settings no robot can run with (after parameters)."""
+        for name in ("watchdog_timeout_s", "watchdog_period_s", "setup_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} {getattr(self, name)}: must be > 0")
+        if not self.pair_tolerance_s >= 0:
+            raise ValueError(f"pair_tolerance_s {self.pair_tolerance_s}: must be >= 0")
+        if self.camera_mount_source not in MOUNT_SOURCES:
+            raise ValueError(
+                f"camera_mount_source {self.camera_mount_source!r}: expected "
+                + ", ".join(MOUNT_SOURCES)
+            )
+
+
+MOUNT_SOURCES = ("auto", "parameters", "tf_static")
+NOT_PARAMETERS = ("use_sim_time", "domain_id", "node_name")
+"""``Ros2Config`` fields that are not node parameters (``use_sim_time`` is ROS's own)."""
 
 
 class _Odom:
@@ -130,37 +163,104 @@ class Ros2Robot(Robot):
         self._pub_lock = threading.Lock()
         self.inspection: Any = None
         """``robots.ros2.inspection.InspectionPublisher`` once set up."""
+        self._tf_static: Any = None
+        self.mount_source = "parameters"
+        """Where the camera mount came from: ``parameters`` or ``tf_static``."""
+        self._odom_given: Odometry | None = None
 
     # --- connection ---------------------------------------------------------------------------
-    def setup(self) -> None:
-        """Create the node, start spinning and wait (bounded) for camera_info, a frame and odom."""
+    def connect(self) -> None:
+        """Create the node and read its parameters (no waiting for data; ``setup`` calls it).
+
+        Afterwards ``config`` and ``spec`` hold what ``ros_args`` set, and ``declare_settings``
+        can read further settings (the mission's) from the same node. Idempotent.
+        """
         if self._node is not None:
             return
         keep_dds_local()
         import rclpy
         from geometry_msgs.msg import Twist, TwistStamped
-        from nav_msgs.msg import Odometry as OdometryMsg
         from rclpy.context import Context
+        from rclpy.parameter import Parameter
+
+        from robots.ros2.params import declare_config, init_context, parameter_fields
+
+        cfg = self.config
+        self._context = Context()
+        # a private context: rclpy installs no signal handlers, several robots may coexist
+        init_context(self._context, cfg.ros_args, check_domain_id(cfg.domain_id))
+        overrides = []
+        if cfg.use_sim_time:
+            overrides.append(Parameter("use_sim_time", Parameter.Type.BOOL, True))
+        try:
+            node = rclpy.create_node(
+                cfg.node_name, context=self._context, parameter_overrides=overrides
+            )
+            self._node = node
+            names = parameter_fields(Ros2Config, exclude=NOT_PARAMETERS)
+            cfg = declare_config(node, cfg, names)
+            model = node.declare_parameter("model", cfg.spec.model).value
+            spec = cfg.spec
+            if model != spec.model:
+                spec = dataclasses.replace(TurtleBot3Spec.by_name(str(model)), camera=spec.camera)
+            mount = declare_config(node, spec.camera, prefix="camera_mount.")
+            cfg = dataclasses.replace(cfg, spec=dataclasses.replace(spec, camera=mount))
+            cfg.check()
+        except BaseException:
+            self._shutdown_node()
+            raise
+        self.config, self.spec = cfg, cfg.spec
+        self._twist_type = TwistStamped if cfg.twist_stamped else Twist
+        self._cmd_pub = node.create_publisher(self._twist_type, cfg.cmd_vel_topic, 10)
+        if cfg.camera_mount_source != "parameters":
+            from robots.ros2.tf import TfStaticListener
+
+            self._tf_static = TfStaticListener(node)
+            if not self._tf_static.available and cfg.camera_mount_source == "tf_static":
+                self._shutdown_node()
+                raise Ros2SetupError(
+                    "camera_mount_source tf_static: tf2_msgs is not importable (source a ROS "
+                    "install, or set the camera_mount.* parameters)"
+                )
+
+    @property
+    def cmd_vel_topic(self) -> str:
+        """The command topic after remaps and namespace (after ``connect``)."""
+        return (
+            str(self._cmd_pub.topic_name) if self._node is not None else self.config.cmd_vel_topic
+        )
+
+    def declare_parameter(self, name: str, default: Any, description: str = "") -> Any:
+        """Declare a further parameter on the node (any type: ``dynamic_typing``) and return its
+        value: ``default`` unless ``-p`` or a params file set it; None when unset, a list for
+        an array. Needs ``connect()``."""
+        from rcl_interfaces.msg import ParameterDescriptor
+
+        if self._node is None:
+            raise RuntimeError("Ros2Robot.declare_parameter() before connect()")
+        descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
+        value = self._node.declare_parameter(name, default, descriptor).value
+        return (
+            list(value) if isinstance(value, (list, tuple)) or hasattr(value, "typecode") else value
+        )
+
+    def setup(self) -> None:
+        """Connect, start spinning and wait (bounded) for camera_info, a frame and odom."""
+        if self._executor is not None:
+            return
+        self.connect()
+        from nav_msgs.msg import Odometry as OdometryMsg
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from rclpy.qos import qos_profile_sensor_data
         from sensor_msgs.msg import CameraInfo, Image
 
         from robots.ros2.inspection import InspectionPublisher
+        from robots.ros2.params import overridden
 
         cfg = self.config
-        self._context = Context()
-        # a private context: rclpy installs no signal handlers, several robots may coexist
-        rclpy.init(context=self._context, domain_id=check_domain_id(cfg.domain_id))
-        overrides = []
-        if cfg.use_sim_time:
-            overrides.append(Parameter("use_sim_time", Parameter.Type.BOOL, True))
-        node = rclpy.create_node(
-            cfg.node_name, context=self._context, parameter_overrides=overrides
-        )
-        self._node = node
-        self._twist_type = TwistStamped if cfg.twist_stamped else Twist
-        self._cmd_pub = node.create_publisher(self._twist_type, cfg.cmd_vel_topic, 10)
+        node = self._node
+        self._frames = FrameAssembler(cfg.pair_tolerance_s, bool(cfg.labels_topic))
         sensor = qos_profile_sensor_data
         node.create_subscription(Image, cfg.color_topic, partial(self._on_image, "colour"), sensor)
         node.create_subscription(Image, cfg.depth_topic, partial(self._on_image, "depth"), sensor)
@@ -170,7 +270,13 @@ class Ros2Robot(Robot):
                 Image, cfg.labels_topic, partial(self._on_image, "labels"), sensor
             )
         node.create_subscription(OdometryMsg, cfg.odom_topic, self._on_odom, 20)
-        self.inspection = InspectionPublisher(node, cfg.map_frame)
+        self.inspection = InspectionPublisher(
+            node,
+            cfg.map_frame,
+            odom_frame=cfg.odom_frame,
+            camera_frame=cfg.camera_frame,
+            odometry=self.odometry_for_tf,
+        )
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(node)
         self._start_thread(self._spin, "ros2-spin")
@@ -178,11 +284,49 @@ class Ros2Robot(Robot):
         _LIVE.add(self)
         self._install_sigterm()
         self._wait_for_data()
-        if cfg.use_sim_time is None and node.count_publishers("/clock") > 0:
+        self._mount_from_tf_static()
+        if (
+            cfg.use_sim_time is None
+            and not overridden(node, "use_sim_time")
+            and node.count_publishers("/clock") > 0
+        ):
             node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
             self._wait(lambda: self.now() > 0.0, 2.0)
         if not node.get_parameter("use_sim_time").value:
             self.clock_offset_s = self._ros_now()
+
+    def _mount_from_tf_static(self) -> None:
+        """Take the camera mount from ``/tf_static`` (``camera_mount_source``)."""
+        from robots.ros2.tf import rotation_angle_rad
+        from robots.spec import CameraMount
+
+        cfg = self.config
+        listener = self._tf_static
+        if listener is None or not listener.available:
+            return
+        T = listener.lookup(cfg.base_frame, cfg.camera_frame)
+        if T is None and cfg.camera_mount_source == "tf_static":
+            self._wait(lambda: listener.lookup(cfg.base_frame, cfg.camera_frame) is not None, 2.0)
+            T = listener.lookup(cfg.base_frame, cfg.camera_frame)
+            if T is None:
+                self.close()
+                raise Ros2SetupError(
+                    f"no {cfg.base_frame} -> {cfg.camera_frame} chain on /tf_static "
+                    "(camera_mount_source tf_static)"
+                )
+        if T is None:
+            self.mount_source = "parameters"
+            return
+        mount = CameraMount.from_T_base_cam(T)
+        dropped = rotation_angle_rad(mount.T_base_cam()[:3, :3].T @ T[:3, :3])
+        if dropped > math.radians(1.0):
+            self._node.get_logger().warn(
+                f"/tf_static camera mount has {math.degrees(dropped):.1f} deg of roll/yaw that "
+                "the mount model drops"
+            )
+        self.spec = dataclasses.replace(self.spec, camera=mount)
+        self.config = dataclasses.replace(self.config, spec=self.spec)
+        self.mount_source = "tf_static"
 
     def _start_thread(self, target: Any, name: str) -> None:
         th = threading.Thread(target=target, name=name, daemon=True)
@@ -280,6 +424,8 @@ class Ros2Robot(Robot):
     def _watchdog(self) -> None:
         period = self.config.watchdog_period_s
         hold = self.config.command_timeout_s
+        if hold is not None and hold <= 0:
+            hold = None
         while not self._stop_evt.wait(period):
             if (
                 hold is not None
@@ -335,11 +481,17 @@ class Ros2Robot(Robot):
     def get_odometry(self) -> Odometry:
         with self._odom.lock:
             odom = self._odom.odom
+        self._odom_given = odom
         if odom is None:
             return Odometry(self.now(), Pose2D(0.0, 0.0, 0.0), 0.0, 0.0)
         if self.clock_offset_s == 0.0:
             return odom
         return dataclasses.replace(odom, t=odom.t - self.clock_offset_s)
+
+    def odometry_for_tf(self) -> Odometry | None:
+        """The odometry (ROS time, odom frame) that ``get_odometry`` handed out last: the one
+        the mission's current pose was computed with, so map -> odom pairs the two."""
+        return self._odom_given
 
     def drive(self, v_mps: float, w_radps: float) -> None:
         """Clip to the robot's limits and publish; zero while the watchdog holds the robot."""
@@ -398,12 +550,17 @@ class Ros2Robot(Robot):
         for th in self._threads:
             if th is not threading.current_thread():
                 th.join(timeout=1.0)
+        self._shutdown_node()
+
+    def _shutdown_node(self) -> None:
         with self._pub_lock:
             try:
-                self._executor.shutdown(timeout_sec=0.5)
-                self._node.destroy_node()
+                if self._executor is not None:
+                    self._executor.shutdown(timeout_sec=0.5)
+                if self._node is not None:
+                    self._node.destroy_node()
             finally:
-                if self._context.ok():
+                if self._context is not None and self._context.ok():
                     self._context.shutdown()
                 self._node = None
 
@@ -438,4 +595,6 @@ class Ros2Robot(Robot):
             "command_timeouts": self.command_timeouts,
             "use_sim_time": bool(self._node and self._node.get_parameter("use_sim_time").value),
             "clock_offset_s": self.clock_offset_s,
+            "camera_mount": dataclasses.asdict(self.spec.camera),
+            "camera_mount_source": self.mount_source,
         }

@@ -1,4 +1,5 @@
-"""The executive's own ROS outputs under ``/inspection/…``: tree snapshot, map, path, captures.
+"""The executive's own ROS outputs under ``/inspection/…``: tree snapshot, map, path, captures
+(the record as JSON and the image itself), and the map -> odom transform.
 
 ``build_*`` functions turn the mission's data into messages (pure, testable without DDS);
 ``InspectionPublisher`` owns the publishers on a node and offers both the ``publish_*`` calls and
@@ -10,23 +11,30 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from robots.ros2.convert import yaw_to_quat
+from robots.port import Odometry, Pose2D
+from robots.ros2.convert import rgb_to_image, s_to_stamp, yaw_to_quat
+from robots.ros2.tf import TF_TOPIC, map_to_odom, tf2_available, transform_stamped
 
 TREE_TOPIC = "/inspection/tree"
 MAP_TOPIC = "/inspection/map"
 PATH_TOPIC = "/inspection/path"
 CAPTURES_TOPIC = "/inspection/captures"
+CAPTURE_IMAGE_TOPIC = "/inspection/capture/image"
+"""Each collected image as ``sensor_msgs/Image`` (``rgb8``); ``…/compressed`` carries it as PNG."""
+MAP_TO_ODOM_TOPIC = "/inspection/map_to_odom"
+"""map -> odom as ``geometry_msgs/TransformStamped`` (latched), also where ``/tf`` is missing."""
 
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
@@ -123,19 +131,56 @@ def _jsonable(obj: Any) -> Any:
     return str(obj)
 
 
-class InspectionPublisher:
-    """Publishers for ``/inspection/*`` on an existing node (created in ``setup`` of the driver)."""
+def png_image(rgb: np.ndarray, stamp: Any, frame_id: str) -> CompressedImage:
+    """An RGB (H, W, 3) uint8 image as a lossless ``sensor_msgs/CompressedImage`` (``png``)."""
+    import cv2
 
-    def __init__(self, node: Node, frame_id: str = "map") -> None:
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    msg = CompressedImage()
+    msg.header.stamp, msg.header.frame_id = stamp, frame_id
+    msg.format = "rgb8; png compressed bgr8"  # what image_transport's png plugin writes
+    msg.data = buf.tobytes()
+    return msg
+
+
+class InspectionPublisher:
+    """Publishers for ``/inspection/*`` on an existing node (created in ``setup`` of the driver).
+
+    ``odometry`` returns the odometry the mission's pose was computed with (ROS time, odom
+    frame); with it, each pose becomes a map -> odom transform on ``/inspection/map_to_odom`` and,
+    where ``tf2_msgs`` imports, on ``/tf``.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        frame_id: str = "map",
+        odom_frame: str = "odom",
+        camera_frame: str = "camera_color_optical_frame",
+        odometry: Callable[[], Odometry | None] | None = None,
+    ) -> None:
         self._node = node
         self.frame_id = frame_id
         """Frame of the map, path and goals (the SLAM map frame)."""
+        self.odom_frame = odom_frame
+        self.camera_frame = camera_frame
+        self._odometry = odometry
         self._tree = node.create_publisher(String, TREE_TOPIC, TREE_QOS)
         self._map = node.create_publisher(MarkerArray, MAP_TOPIC, LATCHED)
         self._path = node.create_publisher(Path, PATH_TOPIC, LATCHED)
         self._captures = node.create_publisher(String, CAPTURES_TOPIC, 50)
+        self._image = node.create_publisher(Image, CAPTURE_IMAGE_TOPIC, 10)
+        self._png = node.create_publisher(CompressedImage, CAPTURE_IMAGE_TOPIC + "/compressed", 10)
+        self._map_odom = node.create_publisher(TransformStamped, MAP_TO_ODOM_TOPIC, LATCHED)
+        self._tf: Any = None
+        if tf2_available():  # a sourced ROS install; not among the pip wheels
+            from tf2_msgs.msg import TFMessage
+
+            self._tf = node.create_publisher(TFMessage, TF_TOPIC, 100)
         self._last_tree: str | None = None
-        self.published = {"tree": 0, "map": 0, "path": 0, "captures": 0}
+        self.published = {"tree": 0, "map": 0, "path": 0, "captures": 0, "images": 0, "tf": 0}
 
     def _stamp(self) -> Any:
         return self._node.get_clock().now().to_msg()
@@ -160,10 +205,34 @@ class InspectionPublisher:
         self._path.publish(build_path(xy, self._stamp(), self.frame_id))
         self.published["path"] += 1
 
-    def publish_capture(self, meta: Mapping[str, Any]) -> None:
-        """One capture event: the ``captures.jsonl`` record as JSON."""
-        self._captures.publish(String(data=json.dumps(dict(meta), default=_jsonable)))
+    def publish_capture(self, meta: Mapping[str, Any], rgb: np.ndarray | None = None) -> None:
+        """One capture event: the image (``Image`` and PNG ``CompressedImage``, in the camera
+        frame) and then its record as JSON, which names the image's stamp and topic."""
+        meta = dict(meta)
+        if rgb is not None:
+            stamp = self._stamp()
+            self._image.publish(rgb_to_image(np.asarray(rgb), stamp, self.camera_frame))
+            self._png.publish(png_image(np.asarray(rgb), stamp, self.camera_frame))
+            meta["image_stamp"] = [int(stamp.sec), int(stamp.nanosec)]
+            meta["image_topic"] = self._image.topic_name
+            self.published["images"] += 1
+        self._captures.publish(String(data=json.dumps(meta, default=_jsonable)))
         self.published["captures"] += 1
+
+    def publish_pose(self, pose_map: Pose2D) -> Pose2D | None:
+        """map -> odom for the mission's base pose in the map; None without odometry yet."""
+        odom = self._odometry() if self._odometry is not None else None
+        if odom is None:
+            return None
+        T = map_to_odom(pose_map, odom.pose)
+        tf = transform_stamped(self.frame_id, self.odom_frame, T, s_to_stamp(odom.t))
+        self._map_odom.publish(tf)
+        if self._tf is not None:
+            from tf2_msgs.msg import TFMessage
+
+            self._tf.publish(TFMessage(transforms=[tf]))
+            self.published["tf"] += 1
+        return T
 
     # --- the same calls under the live view's names (executive.viz.MissionViz) --------------
     def log_tree(self, t: float, unicode_text: str, statuses: Mapping[str, str]) -> None:
@@ -183,13 +252,14 @@ class InspectionPublisher:
         self.publish_path(path)
 
     def log_capture(self, t: float, rgb: np.ndarray, meta: Mapping[str, Any]) -> None:
-        self.publish_capture(meta)
+        self.publish_capture(meta, rgb)
 
     def log_frame(self, t: float, frame: Any, labels: np.ndarray | None = None) -> None:
         """Not published: the camera topics already carry the frames."""
 
     def log_pose(self, t: float, pose_map: Any) -> None:
-        """Not published (no tf2_msgs in the pip wheels to send map → odom)."""
+        """map -> odom (``publish_pose``)."""
+        self.publish_pose(pose_map)
 
     def log_world_truth(self, world: Any, map_to_world: Any) -> None:
         """Not published: a robot has no ground truth."""
@@ -258,6 +328,8 @@ class TeeViz:
 
 __all__ = [
     "CAPTURES_TOPIC",
+    "CAPTURE_IMAGE_TOPIC",
+    "MAP_TO_ODOM_TOPIC",
     "MAP_TOPIC",
     "PATH_TOPIC",
     "TREE_TOPIC",
@@ -265,4 +337,5 @@ __all__ = [
     "TeeViz",
     "build_map_markers",
     "build_path",
+    "png_image",
 ]

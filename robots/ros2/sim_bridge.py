@@ -14,16 +14,19 @@ encodings and frame ids, plus ``/clock`` so that ``use_sim_time`` nodes follow t
 | ``/joint_states`` | JointState (wheel angles) | ``base_link`` |
 | ``/imu`` | Imu (yaw, yaw rate) | ``imu_link`` |
 | ``/tf`` | odom → base_footprint (only where ``tf2_msgs`` is importable) | |
+| ``/tf_static`` | base_footprint → camera_color_optical_frame (the camera mount; same) | |
 | ``/clock`` | rosgraph_msgs/Clock | |
 | ``/camera/camera/semantic/image_raw`` | Image ``mono8`` ground-truth labels (sim only) | ``camera_color_optical_frame`` |
 
 It obeys ``/cmd_vel`` (``TwistStamped``, or ``Twist`` with ``twist_stamped=False``) and, like the
 TurtleBot3 node, holds the last command until the next one (``cmd_timeout_s`` > 0 adds a base
-timeout). Images go out with sensor-data QoS as the RealSense driver sends them.
+timeout). Images go out with sensor-data QoS as the RealSense driver sends them. Standard ROS
+arguments (``BridgeConfig.ros_args``: ``-r /cmd_vel:=/robot/cmd_vel`` ...) apply to its node.
 """
 
 from __future__ import annotations
 
+import collections
 import json
 import os
 import signal
@@ -59,6 +62,9 @@ class BridgeConfig:
     """Stop after this much simulated time (None = until interrupted)."""
     domain_id: int | None = None
     node_name: str = "turtlebot3_sim"
+    ros_args: tuple[str, ...] = ()
+    """Standard ROS arguments for the node (remaps, ``-p``), without ``--ros-args``."""
+    base_frame: str = "base_footprint"
 
 
 class SimBridge:
@@ -73,8 +79,11 @@ class SimBridge:
         self._last_cmd_sim = 0.0
         self._wheel_rad = [0.0, 0.0]
         self.counts = {"frames": 0, "odom": 0, "cmd_vel": 0, "clock": 0}
+        self.cmd_tail: collections.deque[list[float]] = collections.deque(maxlen=200)
+        """``[wall time.time(), v, w]`` of the last commands received (summary ``cmd_tail``)."""
         self.trail_world: list[list[float]] = []
         self.has_tf = False
+        self._cmd_topic = "/cmd_vel"
         self.wall0 = time.monotonic()
         """When ``run()`` started (monotonic clock)."""
 
@@ -89,8 +98,10 @@ class SimBridge:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import CameraInfo, Image, Imu, JointState
 
+        from robots.ros2.params import init_context
+
         self._context = Context()
-        rclpy.init(context=self._context, domain_id=check_domain_id(self.config.domain_id))
+        init_context(self._context, self.config.ros_args, check_domain_id(self.config.domain_id))
         node = rclpy.create_node(self.config.node_name, context=self._context)
         self._node = node
         ns = "/camera/camera"
@@ -114,16 +125,40 @@ class SimBridge:
 
             self._pub["tf"] = node.create_publisher(TFMessage, "/tf", 10)
             self.has_tf = True
+            self._publish_camera_mount(node, TFMessage)
         except ImportError:
             node.get_logger().info("tf2_msgs not importable: /tf is not published")
         twist_type = TwistStamped if self.config.twist_stamped else Twist
-        node.create_subscription(twist_type, "/cmd_vel", self._on_cmd, 10)
+        sub = node.create_subscription(twist_type, "/cmd_vel", self._on_cmd, 10)
+        self._cmd_topic = sub.topic_name
+
+    def _publish_camera_mount(self, node: Any, tf_type: Any) -> None:
+        """The camera mount on ``/tf_static`` (latched, as a static broadcaster sends it)."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        from robots.ros2.convert import s_to_stamp
+        from robots.ros2.tf import TF_STATIC_TOPIC, matrix_to_transform
+
+        qos = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        pub = node.create_publisher(tf_type, TF_STATIC_TOPIC, qos)
+        T = self.robot.T_base_cam
+        tf = matrix_to_transform(
+            self.config.base_frame, self.config.camera_frame, T, s_to_stamp(0.0)
+        )
+        pub.publish(tf_type(transforms=[tf]))
+        self._pub["tf_static"] = pub
 
     def _on_cmd(self, msg: Any) -> None:
         twist = getattr(msg, "twist", msg)
-        self.robot.drive(float(twist.linear.x), float(twist.angular.z))
+        v, w = float(twist.linear.x), float(twist.angular.z)
+        self.robot.drive(v, w)
         self._last_cmd_sim = self.robot.now()
         self.counts["cmd_vel"] += 1
+        self.cmd_tail.append([round(time.time(), 4), v, w])
 
     def stop(self) -> None:
         """Ask ``run()`` to return after the current step (thread-safe)."""
@@ -212,7 +247,7 @@ class SimBridge:
 
             tf = TransformStamped()
             tf.header.stamp, tf.header.frame_id = stamp, "odom"
-            tf.child_frame_id = "base_footprint"
+            tf.child_frame_id = self.config.base_frame
             tf.transform.translation.x = float(odom.pose.x)
             tf.transform.translation.y = float(odom.pose.y)
             tf.transform.rotation = yaw_to_quat(odom.pose.yaw)
@@ -247,6 +282,8 @@ class SimBridge:
             "collisions": int(self.robot.collisions()),
             "counts": dict(self.counts),
             "tf_published": self.has_tf,
+            "cmd_tail": list(self.cmd_tail),
+            "cmd_vel_topic": self._cmd_topic,
             "trail_world": self.trail_world,
         }
 

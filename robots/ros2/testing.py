@@ -105,6 +105,7 @@ class TopicProbe:
         width: int = 64,
         height: int = 48,
         name: str = "probe",
+        cmd_vel_topic: str = "/cmd_vel",
     ) -> None:
         keep_dds_local()
         import rclpy
@@ -132,7 +133,7 @@ class TopicProbe:
         self.received: dict[str, list[Any]] = {}
         self._lock = threading.Lock()
         self.node.create_subscription(
-            TwistStamped if twist_stamped else Twist, "/cmd_vel", self._on_cmd, 50
+            TwistStamped if twist_stamped else Twist, cmd_vel_topic, self._on_cmd, 50
         )
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
