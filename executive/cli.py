@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-COMMANDS = ("run", "sim", "slam", "seg", "eval", "ros", "replay")
+COMMANDS = ("run", "sim", "slam", "seg", "eval", "ros", "replay", "tree")
 """Sub-command modules under ``executive.commands``, in the order ``--help`` lists them."""
 
 

@@ -29,6 +29,7 @@ from trees.source import (
     find_include,
     include_search_path,
     parse_xml,
+    read_with_includes,
     resolve_tree_path,
     shipped_trees,
 )
@@ -177,17 +178,33 @@ def check_tree(
     provided_keys: Iterable[str] = (),
 ) -> TreeCheck:
     """Validate a tree without running it: every problem found (not only the first), the
-    data-flow warnings, the includes; the tree is built (nothing is set up) when it validates."""
+    data-flow warnings, the includes; the tree is built (nothing is set up) when it validates.
+    A file of subtrees without a main tree (``recoveries.xml``) has each of its trees checked."""
     registry = _default_registry() if registry is None else registry
     path = resolve_tree_path(path_or_name)
     try:
-        v = validate(path, registry, provided_keys, collect=True)
+        src = read_with_includes(path)
     except TreeError as exc:
         return TreeCheck(path, [str(exc)], [], [], 0)
-    if v.problems:
-        return TreeCheck(path, v.problems, v.warnings, v.includes, 0)
-    try:
-        root = _build(path, v, registry)
-    except TreeError as exc:
-        return TreeCheck(path, [str(exc)], v.warnings, v.includes, 0)
-    return TreeCheck(path, [], v.warnings, v.includes, sum(1 for _ in root.iterate()))
+    mains: list[str | None] = [None]
+    if "main_tree_to_execute" not in src.root.attrib and len(src.trees) > 1:
+        mains = [bt.attrib.get("ID") for bt in src.trees if bt.file == str(path)]
+    report = TreeCheck(path, [], [], src.includes, 0)
+    for main in mains:
+        try:
+            v = validate(path, registry, provided_keys, collect=True, main_tree=main)
+        except TreeError as exc:
+            report.problems.append(str(exc))
+            continue
+        report.problems += [p for p in v.problems if p not in report.problems]
+        report.warnings += [w for w in v.warnings if w not in report.warnings]
+        if not v.problems:
+            try:
+                root = _build(path, v, registry)
+            except TreeError as exc:
+                report.problems.append(str(exc))
+                continue
+            report.nodes += sum(1 for _ in root.iterate())
+    if report.problems:
+        report.nodes = 0
+    return report

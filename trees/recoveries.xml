@@ -25,4 +25,29 @@
       <Wait name="WaitForTracking" wait_duration="3.0"/>
     </RoundRobin>
   </BehaviorTree>
+
+  <!-- Groot2 node model of the custom nodes used here: regenerate it (docs/trees.md), do not edit -->
+  <TreeNodesModel>
+    <Control ID="RoundRobin"/>
+    <Action ID="BackUp">
+      <input_port name="backup_dist" type="double" default="0.3">distance (m) (&gt;= 0)</input_port>
+      <input_port name="backup_speed" type="double" default="0.05">speed (m/s) (&gt; 0)</input_port>
+    </Action>
+    <Action ID="ClearCostmap">
+      <input_port name="radius_m" type="double" default="3.0">cleared radius around the robot (m) (&gt;= 0)</input_port>
+      <input_port name="goal_radius_m" type="double" default="1.5">cleared radius around the navigation goal (m) (&gt;= 0)</input_port>
+    </Action>
+    <Action ID="RecoverTracking">
+      <input_port name="timeout_s" type="double" default="20.0">give up after this long (&gt; 0)</input_port>
+      <input_port name="turn_speed_radps" type="double" default="0.6">turning speed (&gt; 0)</input_port>
+      <input_port name="back_speed_mps" type="double" default="0.08">reverse speed (&gt;= 0)</input_port>
+      <input_port name="max_back_m" type="double" default="0.4">longest reverse (&gt;= 0)</input_port>
+    </Action>
+    <Action ID="Spin">
+      <input_port name="spin_dist" type="double" default="1.57">angle to turn (rad)</input_port>
+    </Action>
+    <Action ID="Wait">
+      <input_port name="wait_duration" type="double" default="5.0">duration (s) (&gt;= 0)</input_port>
+    </Action>
+  </TreeNodesModel>
 </root>

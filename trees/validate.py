@@ -461,9 +461,11 @@ def validate(
     registry: Mapping[str, type],
     provided_keys: Iterable[str] = (),
     collect: bool = False,
+    main_tree: str | None = None,
 ) -> Validation:
     """Validate ``path``. ``collect``: gather every problem in ``problems`` instead of raising at
-    the first (``bridge-inspect tree check``); malformed XML and includes still raise."""
+    the first (``bridge-inspect tree check``); malformed XML and includes still raise.
+    ``main_tree``: validate that BehaviorTree instead of the file's main tree."""
     src = read_with_includes(path)
     root, trees_list = src.root, src.trees
     trees: dict[str, XNode] = {}
@@ -479,8 +481,10 @@ def validate(
         trees[tid] = bt
     if not trees:
         raise TreeError(f"{root.where()}: no <BehaviorTree> in the file")
-    main = root.attrib.get("main_tree_to_execute") or (
-        next(iter(trees)) if len(trees) == 1 else None
+    main = (
+        main_tree
+        or root.attrib.get("main_tree_to_execute")
+        or (next(iter(trees)) if len(trees) == 1 else None)
     )
     if main is None:
         raise TreeError(f"{root.where()}: several trees; say which runs with main_tree_to_execute")
