@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import signal
 import sys
 import time
@@ -25,8 +26,16 @@ import py_trees
 from py_trees.common import Status
 
 from behaviors.world_model import Target, WorldModel, install
-from executive.captures import CaptureStore, CaptureStoreError, write_json_atomic
+from executive.atomic import (
+    AppendLog,
+    StorageError,
+    repair_tail,
+    save_npy_atomic,
+    write_text_atomic,
+)
+from executive.captures import CaptureStore, read_jsonl, write_json_atomic
 from executive.config import MissionConfig, write_config
+from executive.run_folder import RunFolder
 from perception.labels import NUM_CLASSES
 from robots.port import Pose2D, Robot
 
@@ -34,10 +43,26 @@ EXIT_CODES = {
     "completed": 0,
     "failed": 1,
     "timeout": 1,
-    "disk_full": 3,
+    "storage_error": 3,
+    "disk_full": 3,  # what summaries written before "storage_error" say
     "error": 4,
     "interrupted": 130,
 }
+"""Exit code of ``bridge-inspect run`` per mission outcome (DESIGN.md)."""
+
+
+class MissionError(RuntimeError):
+    """A mission ended by an unexpected exception (outcome ``error``, exit code 4), raised after
+    its outputs and summary were written and the robot closed; the exception is ``__cause__``."""
+
+    def __init__(self, message: str, summary_path: Path | None = None) -> None:
+        super().__init__(message)
+        self.summary_path = summary_path
+        """Where the summary was written (None: it could not be)."""
+
+
+class _TickError(RuntimeError):
+    """An exception out of a tree tick, its message prefixed with the node's file and line."""
 
 
 class _Interrupt:
@@ -67,15 +92,36 @@ class _Interrupt:
 
 class TickLog:
     """``ticks.jsonl``: per-node status changes, the pose (map and, in sim, world) and timings.
-    A line is written when a status changed, and at least once per ``period_s`` of robot time."""
+    A line is written when a status changed, and at least once per ``period_s`` of robot time;
+    each is appended whole and handed to the OS at once, so a kill loses none already written.
 
-    def __init__(self, path: Path, period_s: float = 1.0) -> None:
+    A resumed segment first cuts the torn last line a kill left (``cut_bytes``) and writes a
+    marker ``{"segment": n, "t": ..., "resumed": true, "cut_bytes": ...}``: its lines never glue
+    onto the killed segment's, and readers see where the robot clock restarted."""
+
+    def __init__(
+        self, path: Path, period_s: float = 1.0, resume: bool = False, t_s: float = 0.0
+    ) -> None:
         self.path = path
-        self._f = open(path, "a", encoding="utf-8")
+        self.cut_bytes = repair_tail(path) if resume else 0
+        self.segment = 1
+        """1 for a fresh mission, one more than the last marker's for a resumed one."""
+        if resume:
+            marks = [r["segment"] for r in read_jsonl(path) if isinstance(r.get("segment"), int)]
+            self.segment = max([1, *marks]) + 1
+        self._f = AppendLog(path)
         self._last: dict[str, str] = {}
         self._t_last = -math.inf
         self.period_s = period_s
         self.lines = 0
+        if resume:
+            marker = {
+                "segment": self.segment,
+                "t": round(float(t_s), 3),
+                "resumed": True,
+                "cut_bytes": self.cut_bytes,
+            }
+            self._f.append(json.dumps(marker, separators=(",", ":")))
 
     def log(
         self, tick: int, t: float, root: py_trees.behaviour.Behaviour, extra: dict[str, Any]
@@ -90,15 +136,11 @@ class TickLog:
             return
         self._t_last = t
         rec = {"tick": tick, "t": round(t, 3), "status": changes, **extra}
-        self._f.write(json.dumps(rec, separators=(",", ":")) + "\n")
+        self._f.append(json.dumps(rec, separators=(",", ":")))
         self.lines += 1
-        if self.lines % 20 == 0:
-            self._f.flush()
 
     def close(self) -> None:
-        if not self._f.closed:
-            self._f.flush()
-            self._f.close()
+        self._f.close()
 
 
 # --- building the parts ----------------------------------------------------------------------------
@@ -261,6 +303,39 @@ def _pose_list(p: Pose2D | None) -> list[float] | None:
     return None if p is None else [round(float(v), 4) for v in p.as_list()]
 
 
+def _matrix_list(T: Any) -> list[float] | None:
+    """A 4x4 pose as 16 row-major numbers (captures.jsonl), or None."""
+    if T is None:
+        return None
+    M = np.asarray(T, dtype=float)
+    if M.shape != (4, 4) or not np.isfinite(M).all():
+        return None
+    return [round(float(v), 6) for v in M.ravel()]
+
+
+def _camera_record(robot: Robot, wm: WorldModel, frame: Any) -> dict[str, Any]:
+    """The camera of one capture (DESIGN.md, captures.jsonl): ``T_world_cam`` (sim ground truth,
+    else null), ``T_map_cam`` (the SLAM's pose of that frame), ``intrinsics`` and ``tilt_rad``
+    (the camera's upward tilt from the mount; 0 without a tilt head)."""
+    T_wc = getattr(robot, "last_frame_T_world_cam", None)
+    track = getattr(wm, "track", None)
+    K = getattr(frame, "intrinsics", None) or robot.intrinsics
+    tilt = getattr(robot, "tilt_rad", None)
+    return {
+        "T_world_cam": _matrix_list(T_wc()) if callable(T_wc) else None,
+        "T_map_cam": _matrix_list(getattr(track, "T_map_cam", None)),
+        "intrinsics": {
+            "fx": round(float(K.fx), 4),
+            "fy": round(float(K.fy), 4),
+            "cx": round(float(K.cx), 4),
+            "cy": round(float(K.cy), 4),
+            "width": int(K.width),
+            "height": int(K.height),
+        },
+        "tilt_rad": round(float(tilt() if callable(tilt) else (tilt or 0.0)), 5),
+    }
+
+
 def _resume_faces(
     wm: WorldModel, done: list[dict[str, Any]], tol_m: float = 0.5
 ) -> Callable[[], None]:
@@ -293,7 +368,12 @@ def run_mission(
     world_model_factory: Callable[[MissionConfig, Robot], WorldModel] | None = None,
 ) -> dict[str, Any]:
     """Run one mission; returns the summary (also written to ``cfg.out/summary.json``).
-    The factories replace the real robot / perception stack (tests use ``behaviors.testing``)."""
+    The factories replace the real robot / perception stack (tests use ``behaviors.testing``).
+
+    Whatever ends the mission, the robot is stopped and closed and the outputs and summary are
+    written first. A failed write of the run folder then raises its StorageError (outcome
+    ``storage_error``, exit 3), any other exception MissionError (outcome ``error``, exit 4);
+    an unwritable ``cfg.out`` raises StorageError before the robot is made."""
     from executive.report import write_report
     from trees.loader import load_tree
 
@@ -305,15 +385,12 @@ def run_mission(
         from sim.world import load_world
 
         load_world(cfg.world)
-    robot, world = (robot_factory or make_robot)(cfg)
+    folder = RunFolder.prepare(cfg.out, resume=cfg.resume)  # unwritable: fails before the robot
     try:
-        robot.setup()
-        wm_ready = (world_model_factory or make_world_model)(cfg, robot)  # loads the models
+        robot, world = (robot_factory or make_robot)(cfg)
     except BaseException:
-        robot.close()
+        folder.abandon()
         raise
-    store = CaptureStore(cfg.out, resume=cfg.resume)
-    write_config(cfg.out, cfg)  # the full resolved configuration; --resume reads it
     wall0 = time.monotonic()
     summary: dict[str, Any] = {
         "world": getattr(world, "name", cfg.world) if cfg.robot.kind == "sim" else None,
@@ -325,14 +402,32 @@ def run_mission(
         "segmenter": cfg.segmentation.kind,
         "faults": cfg.robot.faults,
         "outcome": "error",
+        "segment": 1,
     }
     viz = None
     viz_active = False
     ticks: TickLog | None = None
+    store: CaptureStore | None = None
     wm: WorldModel | None = None
     recorder = MissionRecorder(robot)
     message = ""
+    outcome: str | None = None
+    failure: BaseException | None = None
     try:
+        robot.setup()
+        if cfg.resume:
+            folder.archive_segment()  # the last segment's summary, map and trajectories
+            summary["previous_segments"] = folder.previous_segments()
+        ticks = TickLog(cfg.out / "ticks.jsonl", resume=cfg.resume, t_s=float(robot.now()))
+        summary["segment"] = ticks.segment
+        wm_ready = (world_model_factory or make_world_model)(cfg, robot)  # loads the models
+        store = CaptureStore(cfg.out, resume=cfg.resume)
+        write_config(cfg.out, cfg)  # the full resolved configuration; --resume reads it
+        if cfg.resume:
+            repairs = dict(store.repairs)
+            repairs["tmp_files"] += folder.tmp_removed
+            repairs["ticks_cut_bytes"] = ticks.cut_bytes
+            summary["resume_repairs"] = repairs
         start_world = robot.ground_truth_pose()
         summary["start_pose_world"] = _pose_list(start_world)
         summary["map_to_world"] = _pose_list(start_world)
@@ -348,11 +443,13 @@ def run_mission(
         wm.viz = viz
         if world is not None and start_world is not None:
             viz.log_world_truth(world, start_world.as_list())
+        capture_store = store
 
         def sink(target: Target, frame: Any, labels: Any, meta: dict[str, Any]) -> dict[str, Any]:
             meta = dict(meta)
             meta["pose_world"] = _pose_list(robot.ground_truth_pose())
-            return store.save(frame.rgb, meta).record
+            meta.update(_camera_record(robot, wm_ready, frame))
+            return capture_store.save(frame.rgb, meta).record
 
         wm.capture_sink = sink
         install(wm)
@@ -362,8 +459,6 @@ def run_mission(
         if cfg.resume:
             summary["resumed_faces"] = len(store.done_faces(cfg.images_per_face))
         tree.root.setup_with_descendants()
-        ticks = TickLog(cfg.out / "ticks.jsonl")
-        outcome = None
         next_progress = 0.0
         with _Interrupt() as intr:
             while outcome is None:
@@ -381,11 +476,11 @@ def run_mission(
                     resume_apply()
                 try:
                     tree.root.tick_once()
-                except CaptureStoreError:
+                except StorageError:
                     raise
                 except Exception as exc:
                     node = tree.root.tip() or tree.root
-                    raise RuntimeError(f"{tree.where(node)}: {type(exc).__name__}: {exc}") from exc
+                    raise _TickError(f"{tree.where(node)}: {type(exc).__name__}: {exc}") from exc
                 tick_ms = (time.perf_counter() - tick_t0) * 1e3
                 extra: dict[str, Any] = {
                     "pose": _pose_list(wm.pose),
@@ -411,32 +506,85 @@ def run_mission(
                     _log_viz(viz, wm, tree.root, with_map=wm.tick_index % 10 == 0)
                 if outcome is None:
                     robot.step(cfg.tick_s)
-    except CaptureStoreError as exc:
-        summary["outcome"] = "disk_full" if getattr(exc, "errno", None) == 28 else "error"
-        message = str(exc)
-        outcome = summary["outcome"]
     except KeyboardInterrupt:
         outcome = "interrupted"
         message = "second interrupt"
     except BaseException as exc:
-        summary["outcome"] = "error"
-        summary["message"] = f"{type(exc).__name__}: {exc}"
-        _finish(cfg, robot, wm, tree, store, ticks, viz, recorder, summary, wall0)
-        raise
+        failure = _storage_error_in(exc, cfg.out) or exc
+        if isinstance(failure, StorageError):
+            outcome, message = "storage_error", str(failure)
+        else:
+            outcome = "error"
+            message = str(exc) if isinstance(exc, _TickError) else f"{type(exc).__name__}: {exc}"
     summary["outcome"] = outcome
     if message:
-        summary["message"] = message
-    _finish(cfg, robot, wm, tree, store, ticks, viz, recorder, summary, wall0)
-    try:
-        report = write_report(cfg.out)
-        summary["report"] = str(report)
-    except Exception as exc:  # the report is a view; the data is already safe on disk
-        summary["report_error"] = f"{type(exc).__name__}: {exc}"
+        summary["message"] = " ".join(message.split())  # one line
+    if isinstance(failure, StorageError):
+        summary["storage_error"] = _storage_record(failure, cfg.out)
+    written, late = _finish(
+        cfg, folder, robot, wm, tree, store, ticks, viz, recorder, summary, wall0
+    )
+    if written is not None:  # the report is built from the summary on disk
+        try:
+            report = write_report(cfg.out)
+            summary["report"] = str(report)
+        except StorageError as exc:
+            late = late or exc
+            if summary["outcome"] not in ("storage_error", "error"):
+                _mark_storage_error(summary, exc, cfg.out)
+                written = _write_summary(folder, summary)
+        except Exception as exc:  # the report is a view; the data is already safe on disk
+            summary["report_error"] = f"{type(exc).__name__}: {exc}"
+    if failure is None and late is not None and summary["outcome"] == "storage_error":
+        failure = late
     if cfg.progress:
         print(_progress_line(wm, robot.now(), wall0) if wm is not None else "", file=out)
-        print(f"mission {summary['outcome']}" + (f" ({message})" if message else ""), file=out)
-        print(f"report: {cfg.out / 'report.html'}", file=out, flush=True)
+        ok = failure is None
+        print(
+            f"mission {summary['outcome']}" + (f" ({message})" if message and ok else ""), file=out
+        )
+        if "report" in summary:
+            print(f"report: {cfg.out / 'report.html'}", file=out, flush=True)
+    if isinstance(failure, StorageError):
+        failure.summary_path = written
+        raise failure
+    if failure is not None:
+        if not isinstance(failure, Exception):
+            raise failure  # SystemExit and the like: outputs are written, let it go on
+        raise MissionError(summary.get("message", ""), written) from failure
     return summary
+
+
+def _storage_error_in(exc: BaseException, out: Path) -> StorageError | None:
+    """``exc`` as a StorageError when it is one, or an OSError on a file inside ``out``."""
+    if isinstance(exc, StorageError):
+        return exc
+    if isinstance(exc, OSError) and exc.filename is not None:
+        try:
+            inside = Path(os.fspath(exc.filename)).resolve().is_relative_to(out.resolve())
+        except (OSError, TypeError, ValueError):
+            inside = False
+        if inside:
+            return StorageError.from_os(exc, os.fspath(exc.filename))
+    return None
+
+
+def _storage_record(exc: StorageError, out: Path) -> dict[str, Any]:
+    """What ``summary.json`` says about a storage error: errno, its name, the file (relative to
+    the run folder when inside it) and the one-line message."""
+    name = str(exc.filename) if exc.filename is not None else None
+    if name is not None:
+        try:
+            name = str(Path(name).resolve().relative_to(out.resolve()))
+        except (OSError, ValueError):
+            pass
+    return {"errno": exc.errno, "code": exc.code, "file": name, "message": str(exc)}
+
+
+def _mark_storage_error(summary: dict[str, Any], exc: StorageError, out: Path) -> None:
+    summary["outcome"] = "storage_error"
+    summary["message"] = str(exc)
+    summary["storage_error"] = _storage_record(exc, out)
 
 
 def _progress_line(wm: WorldModel, t: float, wall0: float) -> str:
@@ -468,17 +616,21 @@ def _log_viz(
 
 def _finish(
     cfg: MissionConfig,
+    folder: RunFolder,
     robot: Robot,
     wm: WorldModel | None,
     tree: Any,
-    store: CaptureStore,
+    store: CaptureStore | None,
     ticks: TickLog | None,
     viz: Any,
     recorder: MissionRecorder,
     summary: dict[str, Any],
     wall0: float,
-) -> None:
-    """Stop the robot and flush every output, whatever ended the mission."""
+) -> tuple[Path | None, StorageError | None]:
+    """Stop the robot and flush every output, whatever ended the mission, then close the robot.
+    A final output that cannot be written is listed in ``not_written`` and (unless the mission
+    ended in an error already) makes the outcome ``storage_error``. Returns where the summary was
+    written (None: it could not be) and the first storage error of these writes."""
     try:
         robot.stop()
     except Exception:
@@ -488,89 +640,112 @@ def _finish(
             tree.root.stop(Status.INVALID)
     except Exception:
         pass
-    summary["sim_time_s"] = round(float(robot.now()), 2)
-    summary["wall_time_s"] = round(time.monotonic() - wall0, 2)
-    summary["collisions"] = int(robot.collisions())
-    robot_stats = getattr(robot, "stats", None)
-    if callable(robot_stats):
-        try:
-            summary["robot_stats"] = robot_stats()
-        except Exception as exc:
-            summary["robot_stats"] = {"error": f"{type(exc).__name__}: {exc}"}
-    records = list(store.all_records())
-    faces = sorted({(int(r["column"]), int(r["face"])) for r in records})
-    summary["images"] = len(records)
-    if wm is not None:
-        summary["columns_mapped"] = len(wm.mapper.columns())
-        summary["faces_captured"] = len(wm.faces_done)
-        summary["faces_skipped"] = [list(k) for k in sorted(wm.faces_skipped)]
-        summary["faces_done"] = [list(k) for k in sorted(wm.faces_done)]
-        summary["faces_reopened"] = [list(k) for k in sorted(wm.reopens)]
-        summary["faces_with_images"] = [list(k) for k in faces]
-        summary["nav_failures"] = wm.nav_failures
-        summary["perception_errors"] = int(wm.stats.get("perception_errors", 0))
-        slam_stats = getattr(wm.slam, "stats", None)
-        if isinstance(slam_stats, dict):  # frames, lost, relocalised, BA runs, loop closures ...
-            summary["slam"] = {str(k): int(v) for k, v in slam_stats.items()}
-        summary["ticks"] = wm.tick_index
-        summary["timeline"] = [asdict(e) for e in wm.timeline]
-        summary["path"] = [
-            [round(v, 3) for v in p] for p in wm.path[:: max(1, len(wm.path) // 3000)]
-        ]
-        summary["columns"] = [_column_record(wm, c) for c in wm.mapper.columns()]
-        try:
-            write_json_atomic(cfg.out / "map.json", wm.mapper.to_json())
-        except Exception as exc:
-            summary["map_error"] = f"{type(exc).__name__}: {exc}"
-        try:
-            ids, xyz = wm.slam.map_points()
-            np.save(cfg.out / "map_points.npy", np.asarray(xyz, dtype=np.float32))
-            stamps, poses = wm.slam.trajectory()
-            if len(stamps):
-                from executive.tum import write_trajectory
+    failed: list[StorageError] = []
+    not_written: list[str] = []
 
-                write_trajectory(
-                    cfg.out / "slam_trajectory.txt", np.asarray(stamps), np.asarray(poses)
-                )
-            if recorder.gt_poses:
-                from executive.tum import write_trajectory
-
-                T_wm = (
-                    Pose2D(*summary["map_to_world"]).T()
-                    if summary.get("map_to_world")
-                    else np.eye(4)
-                )
-                gt = np.linalg.inv(T_wm) @ np.asarray(recorder.gt_poses)
-                write_trajectory(cfg.out / "groundtruth.txt", np.asarray(recorder.gt_stamps), gt)
+    def attempt(name: str, error_key: str, write: Callable[[], None]) -> None:
+        try:
+            write()
+        except StorageError as exc:
+            failed.append(exc)
+            not_written.append(name)
         except Exception as exc:
-            summary["trajectory_error"] = f"{type(exc).__name__}: {exc}"
-    else:
-        summary.setdefault("columns_mapped", 0)
-        summary.setdefault("faces_captured", 0)
-    summary["segmentation"] = {"confusion": recorder.confusion.tolist(), "frames": recorder.frames}
-    if recorder.frames:
-        summary["timing_ms"] = {
-            "segmentation_ms": float(np.mean(recorder.seg_ms)),
-            "slam_ms": float(np.mean(recorder.slam_ms)),
-        }
-    world = getattr(robot, "world", None)
-    if world is not None:
-        summary["true_columns"] = [
-            {
-                "id": c.id,
-                "x": c.x,
-                "y": c.y,
-                "width": c.width,
-                "depth": c.depth,
-                "yaw_rad": c.yaw_rad,
-            }
-            for c in world.columns
-        ]
-    if ticks is not None:
-        ticks.close()
-    store.close()
+            summary[error_key] = f"{type(exc).__name__}: {exc}"
+
     try:
-        write_json_atomic(cfg.out / "summary.json", summary)
+        try:
+            summary["sim_time_s"] = round(float(robot.now()), 2)
+            summary["collisions"] = int(robot.collisions())
+        except Exception as exc:
+            summary.setdefault("sim_time_s", None)
+            summary.setdefault("collisions", None)
+            summary["robot_error"] = f"{type(exc).__name__}: {exc}"
+        summary["wall_time_s"] = round(time.monotonic() - wall0, 2)
+        robot_stats = getattr(robot, "stats", None)
+        if callable(robot_stats):
+            try:
+                summary["robot_stats"] = robot_stats()
+            except Exception as exc:
+                summary["robot_stats"] = {"error": f"{type(exc).__name__}: {exc}"}
+        records = list(store.all_records()) if store is not None else []
+        faces = sorted({(int(r["column"]), int(r["face"])) for r in records})
+        summary["images"] = len(records)
+        if store is not None:
+            summary["images_this_segment"] = len(store.records)
+        if wm is not None:
+            summary["columns_mapped"] = len(wm.mapper.columns())
+            summary["faces_captured"] = len(wm.faces_done)
+            summary["faces_skipped"] = [list(k) for k in sorted(wm.faces_skipped)]
+            summary["faces_done"] = [list(k) for k in sorted(wm.faces_done)]
+            summary["faces_reopened"] = [list(k) for k in sorted(wm.reopens)]
+            summary["faces_with_images"] = [list(k) for k in faces]
+            summary["nav_failures"] = wm.nav_failures
+            summary["perception_errors"] = int(wm.stats.get("perception_errors", 0))
+            slam_stats = getattr(wm.slam, "stats", None)
+            if isinstance(slam_stats, dict):  # frames, lost, relocalised, BA runs, loop closures
+                summary["slam"] = {str(k): int(v) for k, v in slam_stats.items()}
+            summary["ticks"] = wm.tick_index
+            summary["timeline"] = [asdict(e) for e in wm.timeline]
+            summary["path"] = [
+                [round(v, 3) for v in p] for p in wm.path[:: max(1, len(wm.path) // 3000)]
+            ]
+            summary["columns"] = [_column_record(wm, c) for c in wm.mapper.columns()]
+            mapper, slam = wm.mapper, wm.slam
+            attempt(
+                "map.json",
+                "map_error",
+                lambda: write_json_atomic(cfg.out / "map.json", mapper.to_json()),
+            )
+            attempt(
+                "map_points.npy",
+                "trajectory_error",
+                lambda: save_npy_atomic(
+                    cfg.out / "map_points.npy", np.asarray(slam.map_points()[1], dtype=np.float32)
+                ),
+            )
+            attempt(
+                "slam_trajectory.txt", "trajectory_error", lambda: _write_slam_trajectory(cfg, slam)
+            )
+            if recorder.gt_poses:
+                attempt(
+                    "groundtruth.txt",
+                    "trajectory_error",
+                    lambda: _write_groundtruth(cfg, recorder, summary),
+                )
+        else:
+            summary.setdefault("columns_mapped", 0)
+            summary.setdefault("faces_captured", 0)
+        summary["segmentation"] = {
+            "confusion": recorder.confusion.tolist(),
+            "frames": recorder.frames,
+        }
+        if recorder.frames:
+            summary["timing_ms"] = {
+                "segmentation_ms": float(np.mean(recorder.seg_ms)),
+                "slam_ms": float(np.mean(recorder.slam_ms)),
+            }
+        world = getattr(robot, "world", None)
+        if world is not None:
+            summary["true_columns"] = [
+                {
+                    "id": c.id,
+                    "x": c.x,
+                    "y": c.y,
+                    "width": c.width,
+                    "depth": c.depth,
+                    "yaw_rad": c.yaw_rad,
+                }
+                for c in world.columns
+            ]
+        if ticks is not None:
+            attempt("ticks.jsonl", "ticks_error", ticks.close)
+        if store is not None:
+            attempt("captures.jsonl", "captures_error", store.close)
+        if not_written:
+            summary["not_written"] = not_written
+        if failed and summary.get("outcome") not in ("storage_error", "error"):
+            _mark_storage_error(summary, failed[0], cfg.out)
+        return _write_summary(folder, summary), (failed[0] if failed else None)
     finally:
         if viz is not None:
             try:
@@ -581,6 +756,68 @@ def _finish(
             robot.close()
         except Exception:
             pass
+
+
+def _write_slam_trajectory(cfg: MissionConfig, slam: Any) -> None:
+    from executive.tum import format_trajectory
+
+    stamps, poses = slam.trajectory()
+    if len(stamps):
+        text = format_trajectory(np.asarray(stamps), np.asarray(poses))
+        write_text_atomic(cfg.out / "slam_trajectory.txt", text)
+
+
+def _write_groundtruth(
+    cfg: MissionConfig, recorder: MissionRecorder, summary: dict[str, Any]
+) -> None:
+    from executive.tum import format_trajectory
+
+    T_wm = Pose2D(*summary["map_to_world"]).T() if summary.get("map_to_world") else np.eye(4)
+    gt = np.linalg.inv(T_wm) @ np.asarray(recorder.gt_poses)
+    text = format_trajectory(np.asarray(recorder.gt_stamps), gt)
+    write_text_atomic(cfg.out / "groundtruth.txt", text)
+
+
+MINIMAL_SUMMARY_KEYS = (
+    "world",
+    "tree",
+    "seed",
+    "standoff_m",
+    "outcome",
+    "message",
+    "storage_error",
+    "segment",
+    "sim_time_s",
+    "wall_time_s",
+    "columns_mapped",
+    "faces_captured",
+    "collisions",
+    "images",
+    "not_written",
+)
+"""What a summary keeps when the full one does not fit on the disk (DESIGN.md's keys and why)."""
+
+
+def _write_summary(folder: RunFolder, summary: dict[str, Any]) -> Path | None:
+    """Write ``summary.json`` if at all possible: the space reserve is freed first, and when the
+    full summary still does not fit, a minimal one (``MINIMAL_SUMMARY_KEYS``) is tried. Returns
+    its path, or None when neither could be written."""
+    path = folder.path / "summary.json"
+    folder.release_reserve()
+    try:
+        write_json_atomic(path, summary)
+        return path
+    except StorageError as exc:
+        if summary.get("outcome") not in ("storage_error", "error"):
+            _mark_storage_error(summary, exc, folder.path)
+        summary.setdefault("not_written", []).append("summary.json (full)")
+    minimal = {k: summary[k] for k in MINIMAL_SUMMARY_KEYS if k in summary}
+    minimal["minimal"] = True
+    try:
+        write_json_atomic(path, minimal)
+        return path
+    except StorageError:
+        return None
 
 
 def _column_record(wm: WorldModel, col: Any) -> dict[str, Any]:
