@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
@@ -31,17 +30,41 @@ def test_bad_arguments_name_the_culprit(
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize(
+    ("ros_args", "culprit"),
+    [
+        (["-r", "cmd_vel"], "--ros-args: Couldn't parse remap rule: '-r cmd_vel'"),
+        (["-p", "mission.standoff_m:=-1.0"], "mission.standoff_m -1.0: must be > 0"),
+        (["-p", "slam.compass:=3"], "ROS parameter slam.compass=3: expected bool"),
+        (["-p", "watchdog_timeout_s:=0.0"], "watchdog_timeout_s 0.0: must be > 0"),
+    ],
+)
+def test_bad_ros_arguments_and_parameters_name_the_culprit(
+    ros_args: list[str],
+    culprit: str,
+    capfd: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    tmp_path: Path,
+) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    argv = ["ros", "executive", "--domain-id", "58", "--out", str(tmp_path / "run")]
+    assert main([*argv, "--ros-args", *ros_args]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and culprit in err[0], err
+    assert not (tmp_path / "run").exists(), "nothing is written for bad input"
+
+
+@pytest.mark.ros
 def test_executive_without_a_robot_says_which_topics_are_silent(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out = tmp_path / "run"
     argv = ["ros", "executive", "--domain-id", "57", "--setup-timeout", "0.5", "--out", str(out)]
     assert main([*argv, "--quiet"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    err = capfd.readouterr().err.strip().splitlines()  # the stop guard's output included
     assert len(err) == 1 and "no data on /camera/camera/color/camera_info" in err[0], err
-    summary = out / "summary.json"  # the runner may stop before writing anything
-    assert not summary.exists() or json.loads(summary.read_text())["outcome"] == "error"
+    assert not out.exists(), "the robot is waited for before a run folder is made"
 
 
 def test_ros_executive_tees_the_live_view_into_inspection_topics() -> None:

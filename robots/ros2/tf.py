@@ -49,14 +49,17 @@ def matrix_to_quat(R: np.ndarray) -> tuple[float, float, float, float]:
     the symmetric 4x4 matrix whose quadratic form is the trace of ``R_q^T R`` (Bar-Itzhack)."""
     R = np.asarray(R, dtype=float)
     (a, b, c), (d, e, f), (g, h, i) = R
-    K = np.array(
-        [
-            [a - e - i, d + b, g + c, h - f],
-            [d + b, e - a - i, h + f, c - g],
-            [g + c, h + f, i - a - e, d - b],
-            [h - f, c - g, d - b, a + e + i],
-        ]
-    ) / 3.0
+    K = (
+        np.array(
+            [
+                [a - e - i, d + b, g + c, h - f],
+                [d + b, e - a - i, h + f, c - g],
+                [g + c, h + f, i - a - e, d - b],
+                [h - f, c - g, d - b, a + e + i],
+            ]
+        )
+        / 3.0
+    )
     q = np.linalg.eigh(K)[1][:, -1]
     if q[3] < 0:
         q = -q
