@@ -1,9 +1,13 @@
 """Print a Markdown parameter table for each named dataclass (the tables in docs/).
 
     .venv/bin/python scripts/param_tables.py perception.slam.types:SlamParams [module:Class ...]
+    .venv/bin/python scripts/param_tables.py --update docs/*.md     # rewrite the pages' tables
+    .venv/bin/python scripts/param_tables.py --check docs/*.md      # exit 1 if one is stale
 
 Each row is a field, its default and the docstring written under it in the source (the house
-style documents every field that way), so a page's table is regenerated, not retyped.
+style documents every field that way), so a page's table is regenerated, not retyped. In a page,
+a generated block starts at the line naming its first class (`` `module.Class` ``) and ends with
+the line ``*Generated with `.venv/bin/python scripts/param_tables.py SPEC ...`.*``.
 """
 
 from __future__ import annotations
@@ -12,8 +16,10 @@ import ast
 import dataclasses
 import importlib
 import inspect
+import re
 import sys
 import textwrap
+from pathlib import Path
 from typing import Any
 
 
@@ -63,22 +69,71 @@ def table(cls: type) -> str:
     return "\n".join(lines)
 
 
+GENERATED = re.compile(r"^\*Generated with `\.venv/bin/python scripts/param_tables\.py (.+)`\.\*$")
+
+
+def resolve(spec: str) -> type:
+    """``module:Class`` to the dataclass; ValueError naming the spec otherwise."""
+    module, sep, name = spec.partition(":")
+    if not sep:
+        raise ValueError(f"{spec}: expected module:Class")
+    cls = getattr(importlib.import_module(module), name, None)
+    if cls is None or not dataclasses.is_dataclass(cls):
+        raise ValueError(f"{spec}: not a dataclass")
+    return cls  # type: ignore[return-value]
+
+
+def tables(specs: list[str]) -> str:
+    return "\n\n".join(table(resolve(s)) for s in specs)
+
+
+def update_page(text: str, source: str = "page") -> str:
+    """The page with every generated block rewritten from the current dataclasses."""
+    lines = text.split("\n")
+    i = 0
+    while i < len(lines):
+        m = GENERATED.match(lines[i])
+        if m:
+            specs = m.group(1).split()
+            cls = resolve(specs[0])
+            head = f"`{cls.__module__}.{cls.__name__}`"
+            start = max((k for k in range(i) if lines[k] == head), default=None)
+            if start is None:
+                raise ValueError(f"{source}:{i + 1}: no {head} line above this generated block")
+            new = tables(specs).split("\n") + [""]
+            lines[start:i] = new
+            i = start + len(new)
+        i += 1
+    return "\n".join(lines)
+
+
 def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__.strip(), file=sys.stderr)
         return 2
-    out = []
-    for spec in argv:
-        module, sep, name = spec.partition(":")
-        if not sep:
-            print(f"{spec}: expected module:Class", file=sys.stderr)
-            return 2
-        cls = getattr(importlib.import_module(module), name, None)
-        if cls is None or not dataclasses.is_dataclass(cls):
-            print(f"{spec}: not a dataclass", file=sys.stderr)
-            return 2
-        out.append(table(cls))  # type: ignore[arg-type]
-    print("\n\n".join(out))
+    try:
+        if argv[0] in ("--update", "--check"):
+            stale = []
+            for name in argv[1:]:
+                path = Path(name)
+                old = path.read_text(encoding="utf-8")
+                new = update_page(old, name)
+                if new != old:
+                    stale.append(name)
+                    if argv[0] == "--update":
+                        path.write_text(new, encoding="utf-8")
+            if stale and argv[0] == "--check":
+                print(
+                    f"stale parameter tables in {', '.join(stale)}: run "
+                    "scripts/param_tables.py --update on them",
+                    file=sys.stderr,
+                )
+                return 1
+            return 0
+        print(tables(argv))
+    except ValueError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     return 0
 
 
