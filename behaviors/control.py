@@ -31,7 +31,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation, PortsMixin
 
 from behaviors.base import port
-from behaviors.script import Env, Program, ScriptError, parse
+from behaviors.script import Env, Program, ScriptError, parse, truthy
 from behaviors.world_model import mission_now
 
 NO_PORTS: dict = {}
@@ -461,11 +461,9 @@ class ScriptCondition(Script):
     BT_CATEGORY = "Condition"
 
     def update(self) -> Status:
-        from behaviors.script import truthy
-
         try:
             held = truthy(self.run_script())
-        except ScriptError as exc:
+        except ScriptError as exc:  # not a condition (run_script names the node itself)
             if str(exc).startswith("<"):
                 raise
             raise ScriptError(f"{_where(self)} code: {exc}") from None
