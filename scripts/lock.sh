@@ -13,7 +13,17 @@ trap 'rm -rf "$TMP"' EXIT
 {
   echo "# requirements.lock: the exact versions the test suite passed with (Linux x86_64, Python 3.11)."
   echo "# Written by 'make lock' (scripts/lock.sh) from pyproject.toml; scripts/bootstrap.sh installs it."
-  "$TMP/venv/bin/python" -m pip freeze --all --exclude-editable | grep -v -i '^bridge-inspector' | LC_ALL=C sort -f
+  # Installed wheels only (*.dist-info): some ROS wheels also carry an inner *.egg-info of the
+  # same package under its bare name (action_msgs beside ros-action-msgs), which no index serves.
+  "$TMP/venv/bin/python" - <<'PYEOF' | LC_ALL=C sort -f -u
+import importlib.metadata as md
+for dist in md.distributions():
+    path = str(getattr(dist, "_path", ""))
+    name = dist.metadata["Name"]
+    if path.endswith(".dist-info") and name.lower() != "bridge-inspector":
+        if not dist.read_text("direct_url.json") or "editable" not in dist.read_text("direct_url.json"):
+            print(f"{name}=={dist.version}")
+PYEOF
 } > requirements.lock.tmp
 mv requirements.lock.tmp requirements.lock
 echo "lock: wrote requirements.lock ($(grep -vc '^#' requirements.lock) packages); run 'make test' before committing it"
