@@ -333,14 +333,14 @@ def _parse(text: str, tp: Any, at: _Where) -> Any:
     s = text.strip()
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        members = [a for a in typing.get_args(tp) if a is not type(None)]
         if s.lower() in ("none", "null", "~"):
             return None
-        for a in args:
+        for a in members:
             try:
                 return _parse(text, a, at)
             except ConfigError:
-                if len(args) == 1:
+                if len(members) == 1:
                     raise
         raise at.error(text, type_name(tp))
     if origin is Literal:
@@ -414,7 +414,9 @@ def _check(value: Any, tp: Any, at: _Where) -> Any:
             except ConfigError:
                 pass
     elif origin is Literal:
-        if value in typing.get_args(tp):
+        if value is False and "off" in typing.get_args(tp):
+            return "off"  # YAML 1.1 reads an unquoted off as false
+        if not isinstance(value, bool) and value in typing.get_args(tp):
             return value
     elif origin is tuple:
         args = typing.get_args(tp)
@@ -701,27 +703,40 @@ def describe(cfg: MissionConfig | None = None) -> list[tuple[str, str, str, str]
     return rows
 
 
-def markdown_table(cfg: MissionConfig | None = None, first_sentence: bool = True) -> str:
-    """Every key as a Markdown table, one per section (docs/configuration.md is made of it)."""
+def markdown_table(
+    cfg: MissionConfig | None = None,
+    sections: Iterable[str] | None = None,
+    max_depth: int | None = None,
+    first_sentence: bool = True,
+) -> str:
+    """The keys as Markdown tables, one per section: all of them, or those of ``sections``
+    (``""`` is the top level) down to ``max_depth`` dots (docs/configuration.md is made of it)."""
+    wanted = None if sections is None else set(sections)
     out: list[str] = []
     section = None
     for key, tp, default, doc in describe(cfg):
         top = key.split(".")[0] if "." in key else ""
+        if (wanted is not None and top not in wanted) or (
+            max_depth is not None and key.count(".") > max_depth
+        ):
+            continue
         if top != section:
             section = top
             title = f"`{top}`" if top else "top level"
             owner = _hints(MissionConfig).get(top)
             what = f" ({owner.__name__})" if owner is not None else ""
-            out += [
-                "",
-                f"### {title}{what}",
-                "",
-                "| key | type | default | meaning |",
-                "|---|---|---|---|",
-            ]
+            out += ["", f"### {title}{what}", "", "| key | type | default | meaning |"]
+            out.append("|---|---|---|---|")
         doc = doc.replace("``", "`")
         if first_sentence and ". " in doc:
             doc = doc.split(". ")[0] + "."
         cell, tp_cell = doc.replace("|", "\\|"), tp.replace("|", "\\|")
         out.append(f"| `{key}` | {tp_cell} | `{default}` | {cell} |")
     return "\n".join(out).lstrip() + "\n"
+
+
+DOC_SECTIONS = ("", "segmentation", "dense", "robot", "viz")
+"""The sections docs/configuration.md tables in full (the others have their subsystem's page)."""
+
+if __name__ == "__main__":  # the tables of docs/configuration.md
+    print(markdown_table(sections=DOC_SECTIONS, max_depth=1), end="")
