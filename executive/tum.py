@@ -16,6 +16,8 @@ import cv2
 import numpy as np
 import yaml
 
+# write_text_atomic is the one atomic text writer (temporary file, fsync, rename), re-exported
+from executive.atomic import write_text_atomic  # noqa: F401
 from perception.camera import CameraIntrinsics, RgbdFrame
 
 
@@ -117,17 +119,6 @@ def format_trajectory(stamps: np.ndarray, poses: np.ndarray) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write a text file via a temporary file and rename, so readers never see half a file."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def write_trajectory(path: str | Path, stamps: np.ndarray, poses: np.ndarray) -> None:
     write_text_atomic(path, format_trajectory(stamps, poses))
 
@@ -144,6 +135,8 @@ class TumEntry:
     rgb_path: Path
     depth_path: Path
     label_path: Path | None
+    depth_t: float | None = None
+    """Timestamp of the depth image (``depth.txt``); the colour image's is ``t``."""
 
 
 def _read_list(path: Path) -> list[tuple[float, str]]:
@@ -164,59 +157,127 @@ def _read_list(path: Path) -> list[tuple[float, str]]:
     return out
 
 
+_CAMERA_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
+_DISTORTION_KEYS = ("k1", "k2", "p1", "p2", "k3")
+
+
+def _finite(path: Path, key: str, value: object, positive: bool = False) -> float:
+    """A number from camera.yaml, or DatasetError naming the file and the key."""
+    want = "a finite number > 0" if positive else "a finite number"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise DatasetError(f"{path}: {key}: expected {want}, got {value!r}")
+    x = float(value)
+    if not np.isfinite(x) or (positive and x <= 0):
+        raise DatasetError(f"{path}: {key}: expected {want}, got {value!r}")
+    return x
+
+
+def _size(path: Path, key: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
+        raise DatasetError(f"{path}: {key}: expected a whole number of pixels > 0, got {value!r}")
+    if int(value) <= 0:
+        raise DatasetError(f"{path}: {key}: expected a whole number of pixels > 0, got {value!r}")
+    return int(value)
+
+
+def _distortion(path: Path, data: dict) -> tuple[float, ...]:
+    """``distortion: [k1, k2, p1, p2, k3]`` (or four, k3 = 0), or the keys ``k1`` ... ``k3``."""
+    if "distortion" in data:
+        d = data["distortion"]
+        if not isinstance(d, list) or len(d) not in (4, 5):
+            raise DatasetError(
+                f"{path}: distortion: expected a list [k1, k2, p1, p2, k3], got {d!r}"
+            )
+        return tuple(_finite(path, f"distortion[{i}]", x) for i, x in enumerate(d))
+    return tuple(_finite(path, k, data.get(k, 0.0)) for k in _DISTORTION_KEYS)
+
+
 def read_camera_yaml(folder: str | Path) -> CameraIntrinsics | None:
-    """``camera.yaml`` of a TUM folder, or None when absent."""
+    """``camera.yaml`` of a TUM folder, or None when absent.
+
+    Keys: ``fx fy cx cy`` (pixels), ``width height``, optional ``depth_scale`` (raw units per
+    metre, default 5000) and the plumb-bob distortion as ``distortion: [k1, k2, p1, p2, k3]`` or
+    as separate ``k1`` ... ``k3`` keys (default: none). Anything else in the file is ignored.
+    DatasetError names the file and the key that is missing or wrong.
+    """
     path = Path(folder) / "camera.yaml"
     if not path.is_file():
         return None
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise DatasetError(f"{path}: not valid YAML ({exc})") from None
-    missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height") if k not in data]
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DatasetError(f"{path}: not valid YAML ({first})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DatasetError(f"{path}: unreadable ({exc})") from None
+    if not isinstance(data, dict):
+        raise DatasetError(
+            f"{path}: expected a mapping with keys {', '.join(_CAMERA_KEYS)}, "
+            f"got {type(data).__name__ if data is not None else 'an empty file'}"
+        )
+    missing = [k for k in _CAMERA_KEYS if k not in data]
     if missing:
         raise DatasetError(f"{path}: missing key(s) {', '.join(missing)}")
     return CameraIntrinsics(
-        float(data["fx"]),
-        float(data["fy"]),
-        float(data["cx"]),
-        float(data["cy"]),
-        int(data["width"]),
-        int(data["height"]),
-        float(data.get("depth_scale", 5000.0)),
+        _finite(path, "fx", data["fx"], positive=True),
+        _finite(path, "fy", data["fy"], positive=True),
+        _finite(path, "cx", data["cx"]),
+        _finite(path, "cy", data["cy"]),
+        _size(path, "width", data["width"]),
+        _size(path, "height", data["height"]),
+        _finite(path, "depth_scale", data.get("depth_scale", 5000.0), positive=True),
+        _distortion(path, data),  # type: ignore[arg-type]
     )
 
 
 def write_camera_yaml(folder: str | Path, K: CameraIntrinsics) -> None:
-    text = yaml.safe_dump(
-        {
-            "fx": K.fx,
-            "fy": K.fy,
-            "cx": K.cx,
-            "cy": K.cy,
-            "width": K.width,
-            "height": K.height,
-            "depth_scale": K.depth_scale,
-        },
-        sort_keys=False,
-    )
+    fields: dict[str, object] = {
+        "fx": K.fx,
+        "fy": K.fy,
+        "cx": K.cx,
+        "cy": K.cy,
+        "width": K.width,
+        "height": K.height,
+        "depth_scale": K.depth_scale,
+    }
+    if K.distorted:
+        fields["distortion"] = list(K.distortion)
+    text = yaml.safe_dump(fields, sort_keys=False, default_flow_style=None)
     write_text_atomic(Path(folder) / "camera.yaml", text)
 
 
 def associate(
     a: list[tuple[float, str]], b: list[tuple[float, str]], max_dt_s: float = 0.02
 ) -> list[tuple[int, int]]:
-    """TUM association: greedy closest pairs within ``max_dt_s``, each entry used once."""
+    """TUM's ``associate.py``: of all pairs within ``max_dt_s``, the closest first, each entry
+    used once; index pairs (into ``a``, into ``b``) in ``a``'s order.
+
+    (Each colour frame taking only its nearest depth frame loses a frame wherever two colour
+    frames share a nearest one: 55 of the 61 pairs of 70 fr1/rpy frames.)"""
     if not a or not b:
         return []
+    ta = np.array([t for t, _ in a])
     tb = np.array([t for t, _ in b])
-    pairs, used = [], set()
-    for i, (t, _) in enumerate(a):
-        j = int(np.argmin(np.abs(tb - t)))
-        if abs(tb[j] - t) <= max_dt_s and j not in used:
+    order_b = np.argsort(tb, kind="stable")
+    tbs = tb[order_b]
+    lo = np.searchsorted(tbs, ta - max_dt_s, side="left")
+    hi = np.searchsorted(tbs, ta + max_dt_s, side="right")
+    cand = [
+        (abs(float(tbs[k]) - float(ta[i])), i, int(order_b[k]))
+        for i in range(len(a))
+        for k in range(lo[i], hi[i])
+        if abs(tbs[k] - ta[i]) <= max_dt_s
+    ]
+    cand.sort()
+    used_a: set[int] = set()
+    used_b: set[int] = set()
+    pairs = []
+    for _, i, j in cand:
+        if i not in used_a and j not in used_b:
+            used_a.add(i)
+            used_b.add(j)
             pairs.append((i, j))
-            used.add(j)
-    return pairs
+    return sorted(pairs)
 
 
 def list_folder(folder: str | Path, max_dt_s: float = 0.02) -> list[TumEntry]:
@@ -237,6 +298,7 @@ def list_folder(folder: str | Path, max_dt_s: float = 0.02) -> list[TumEntry]:
                 folder / rgb_rel,
                 folder / depth[j][1],
                 label if label.is_file() else None,
+                depth[j][0],
             )
         )
     if not entries:
@@ -270,7 +332,8 @@ def read_frame(entry: TumEntry, K: CameraIntrinsics) -> RgbdFrame:
         if labels is None or labels.shape[:2] != bgr.shape[:2]:
             raise DatasetError(f"{entry.label_path}: unreadable or size differs from the rgb image")
     depth_m = depth_raw.astype(np.float32) / np.float32(K.depth_scale)
-    return RgbdFrame(entry.t, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth_m, K, labels)
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return RgbdFrame(entry.t, rgb, depth_m, K, labels, entry.depth_t)
 
 
 def iter_frames(folder: str | Path, K: CameraIntrinsics | None = None) -> Iterator[RgbdFrame]:

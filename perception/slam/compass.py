@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from perception.camera import CameraIntrinsics, backproject
 
 QUARTER = np.pi / 2
 
@@ -67,9 +67,7 @@ def wall_directions(
     if not full.any():
         return np.zeros(0)
     z = blocks(np.where(ok, d, 0.0))[full]
-    x = (blocks(u.astype(np.float64))[full] - K.cx) / K.fx * z
-    y = (blocks(v.astype(np.float64))[full] - K.cy) / K.fy * z
-    P = np.stack([x, y, z], axis=-1)
+    P = backproject(blocks(u.astype(np.float64))[full], blocks(v.astype(np.float64))[full], z, K)
     P -= P.mean(axis=1, keepdims=True)
     C = np.matmul(P.transpose(0, 2, 1), P) / P.shape[1]  # (P, 3, 3) covariances, batched BLAS
     evals, evecs = np.linalg.eigh(C)

@@ -22,6 +22,9 @@ class Features:
     """(N, 32) uint8 ORB descriptors."""
     depth_m: np.ndarray
     """(N,) float64 depth at the keypoint, 0 where invalid (missing, out of range, on an edge)."""
+    image_uv: np.ndarray | None = None
+    """(N, 2) where the keypoints are in the image when ``uv`` holds their undistorted pinhole
+    positions (a camera with lens distortion); None: ``uv`` is both."""
 
     def __len__(self) -> int:
         return len(self.uv)

@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from perception.camera import CameraIntrinsics, RgbdFrame, backproject
-from perception.slam import bundle, compass, loop
+from perception.slam import bundle, compass, loop, motion
 from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (
     Camera,
@@ -44,6 +44,8 @@ class Slam:
         T_base_cam: np.ndarray | None = None,
     ) -> None:
         self.K = K
+        self._pinhole = K.pinhole()
+        """The model of the undistorted keypoints every geometric step works with."""
         self.params = params or SlamParams()
         self.T_base_cam = None if T_base_cam is None else np.asarray(T_base_cam, dtype=np.float64)
         p = self.params
@@ -60,6 +62,8 @@ class Slam:
         self._last_t: float | None = None
         self._last_T: np.ndarray | None = None
         self._last_ok_t: float | None = None
+        self._twist: np.ndarray | None = None
+        """(v, w) per second between the last two tracked frames, unsmoothed (``motion``)."""
         self._vel: tuple[np.ndarray, float] | None = None
         """(twist (6,) per second as (v, w) in the camera frame, from the last two frames)."""
         self._odom_at_last: Pose2D | None = None
@@ -108,7 +112,8 @@ class Slam:
         self._odom_now = odom
         self.stats["frames"] += 1
         gray = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY)
-        feats = extract(self._orb, gray, frame.depth_m, self.params, self._fill_orb)
+        raw = extract(self._orb, gray, frame.depth_m, self.params, self._fill_orb)
+        feats = self._at_frame_time(raw, frame, None if self._lost else self._twist)
         if len(self.keyframes) == 0:
             return self._initialise(frame.t, feats, odom)
         pred, good = self._predict(frame.t, odom)
@@ -139,6 +144,13 @@ class Slam:
                 return self._result(frame.t, TrackingState.OK, T, feats, obs, True)
             return self._result(frame.t, TrackingState.LOST, None, feats, None, False)
         T, kp, pid, seen = tracked
+        if self._timing_matters(frame) and not self._lost and not relocalised:
+            # again with the velocity this frame's own pose gives: the prediction's is last
+            # frame's, and a hand-held camera changes its turn rate from frame to frame
+            again = self._at_frame_time(raw, frame, self._interval_twist(frame.t, T))
+            redone = self._refine(again, T, kp, pid, seen)
+            if redone is not None:
+                feats, (T, kp, pid, seen) = again, redone
         self.points.n_visible[seen] += 1
         self.points.n_found[pid] += 1
         if self.params.refresh_descriptors:
@@ -201,6 +213,29 @@ class Slam:
             raise ValueError(
                 f"frame t={frame.t:.6f}: not after the previous frame ({self._last_t:.6f})"
             )
+
+    def _timing_matters(self, frame: RgbdFrame) -> bool:
+        p = self.params
+        depth_dt = 0.0 if frame.depth_t is None else frame.depth_t - frame.t
+        return p.motion_compensation and (depth_dt != 0.0 or p.rolling_shutter_s != 0.0)
+
+    def _at_frame_time(self, raw: Features, frame: RgbdFrame, twist: np.ndarray | None) -> Features:
+        """Undistorted keypoints and their depths at the frame's timestamp (``motion``)."""
+        p = self.params
+        if not self._timing_matters(frame):
+            twist = None
+        depth_dt = 0.0 if frame.depth_t is None else frame.depth_t - frame.t
+        return motion.at_frame_time(
+            raw.uv, raw.octave, raw.desc, frame.depth_m, self.K, p, twist, depth_dt,
+            p.rolling_shutter_s,
+        )  # fmt: skip
+
+    def _interval_twist(self, t: float, T: np.ndarray) -> np.ndarray | None:
+        """(v, w) per second in the camera frame from the last tracked frame to ``T`` at ``t``."""
+        if self._last_T is None or self._last_ok_t is None or t - self._last_ok_t <= 1e-6:
+            return None
+        D = inv(self._last_T) @ T
+        return np.r_[D[:3, 3], so3_log(D[:3, :3])] / (t - self._last_ok_t)
 
     def _initialise(self, t: float, feats: Features, odom: Pose2D | None) -> TrackResult:
         if int((feats.depth_m > 0).sum()) < self.params.min_init_points:
@@ -295,6 +330,7 @@ class Slam:
             if dt > 1e-6:
                 D = inv(self._last_T) @ T
                 twist = np.r_[D[:3, 3], so3_log(D[:3, :3])] / dt
+                self._twist = twist
                 if self._vel is not None:  # smoothed: a frame's pose noise must not steer coasting
                     twist = 0.5 * (twist + self._vel[0])
                 self._vel = (twist, dt)
@@ -417,7 +453,9 @@ class Slam:
         free = free[np.argsort(feats.depth_m[free], kind="stable")[:limit]]  # nearest first
         index = len(self.keyframes)
         if len(free):
-            xyz_c = backproject(feats.uv[free, 0], feats.uv[free, 1], feats.depth_m[free], self.K)
+            xyz_c = backproject(
+                feats.uv[free, 0], feats.uv[free, 1], feats.depth_m[free], self._pinhole
+            )
             point_ids[free] = pts.add(
                 transform(T, xyz_c), feats.desc[free], T[:3, 3], feats.octave[free], index
             )
@@ -747,6 +785,7 @@ class Slam:
             kp, pid = np.zeros(0, np.int64), np.zeros(0, np.int64)
         else:
             kp, pid = obs
+        image_uv = feats.uv if feats.image_uv is None else feats.image_uv
         corrections = None
         if map_corrected:
             corrections, self._corrections = self._corrections, None
@@ -755,7 +794,7 @@ class Slam:
             state=state,
             T_map_cam=None if T is None else T.copy(),
             point_ids=pid.astype(np.int64),
-            pixels=feats.uv[kp].astype(np.float32).reshape(-1, 2),
+            pixels=image_uv[kp].astype(np.float32).reshape(-1, 2),  # where labels are read
             xyz=self.points.xyz[pid].copy().reshape(-1, 3),
             is_keyframe=is_kf,
             n_inliers=len(pid),

@@ -31,7 +31,8 @@ class TrackResult:
     point_ids: np.ndarray
     """(N,) int64 ids of the map points observed in this frame (inliers only)."""
     pixels: np.ndarray
-    """(N, 2) float32 (u, v) where they were observed."""
+    """(N, 2) float32 (u, v) where they were observed in the image (distorted pixels with a
+    distorted camera: where the frame's label image is read)."""
     xyz: np.ndarray
     """(N, 3) float64 their positions in the map frame."""
     is_keyframe: bool
@@ -145,6 +146,13 @@ class SlamParams:
     reanchor_after_s: float | None = 1.0
     """Lost this long with wheel odometry: continue from the odometry's pose with a new keyframe
     (None: stay LOST until relocalised)."""
+    motion_compensation: bool = True
+    """Bring keypoints and their depths to the frame's timestamp with the camera's velocity
+    (``motion``) where the depth image was taken at another instant (``RgbdFrame.depth_t``) or
+    the colour camera has a rolling shutter (``rolling_shutter_s``); nothing changes for a
+    synchronised global-shutter camera."""
+    rolling_shutter_s: float = 0.0
+    """Readout time of the colour image from its top row to its bottom row (0: global shutter)."""
     keypoint_level_fix: bool = True
     """Move keypoints found on coarser pyramid levels to their true full-image position
     (``features.level_zero_uv``; OpenCV's are up to 1.3 px up and left). False: as OpenCV says."""
