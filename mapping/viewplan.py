@@ -1,0 +1,269 @@
+"""View planning per face: where to stand and how far to tilt the camera so that a face is
+imaged from the floor to the cap at a target ground sampling distance.
+
+Candidates are robot poses facing the face squarely, at a grid of stand-offs and lateral offsets,
+each with a grid of camera tilts (one tilt when there is no tilt head). Each candidate's
+footprint on the face comes from the coverage model (``mapping.coverage``); a greedy set cover
+picks, each round, the candidate that images the most face cells not yet imaged, counting a cell
+as new only where neighbouring images will overlap it by ``overlap`` (the mosaic needs common
+ground between images). A tilt step at a pose where the robot already stands is cheaper than a
+new pose (no driving), so gains at a new pose are discounted by ``move_cost``. The plan is
+ordered to keep the drive short: poses along the face in one sweep, tilts bottom to top at each.
+
+Cells that no candidate can image (too high for the optics at any allowed stand-off and tilt, or
+every pose that sees them is blocked) are reported as unreachable with the reason, never hidden.
+
+Pure numpy; poses in the frame of the face (map or world).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapping.coverage import (
+    CaptureView,
+    CoverageParams,
+    FaceSurface,
+    camera_pose_on_floor,
+    view_gsd,
+)
+from perception.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class ViewPlanParams:
+    """The envelope the planner may use and how it trades images against driving."""
+
+    standoff_min_m: float = 0.4
+    """Closest camera-to-face distance (robot footprint, safety margin)."""
+    standoff_max_m: float = 1.2
+    """Farthest camera-to-face distance tried."""
+    standoff_step_m: float = 0.1
+    lateral_step_m: float = 0.25
+    """Spacing of the lateral offsets tried along the face."""
+    tilt_min_rad: float = 0.0
+    """Lowest camera tilt (0 = level). Equal min and max: a fixed camera."""
+    tilt_max_rad: float = 0.0
+    """Highest camera tilt; a tilt head (Dynamixel servo) reaches about 60 deg up."""
+    tilt_step_rad: float = math.radians(5.0)
+    overlap: float = 0.2
+    """Share of an image's footprint that should overlap its neighbours (for the mosaic)."""
+    min_gain: float = 0.005
+    """Stop when the best candidate adds less than this share of the face."""
+    fine_band: bool = True
+    """Plan the bottom ``CoverageParams.fine_height_m`` of the face at ``fine_gsd_m`` (the rest
+    at ``target_gsd_m``); False plans the whole face at the target GSD."""
+    max_views: int = 40
+    move_cost: float = 0.3
+    """Gain discount for a candidate at a pose the plan does not stand at yet (drive time)."""
+
+    @property
+    def has_tilt(self) -> bool:
+        return self.tilt_max_rad > self.tilt_min_rad
+
+
+@dataclass(frozen=True)
+class Viewpoint:
+    """One image to take: robot base pose ``(x, y, yaw)`` and camera tilt; ``standoff_m`` is the
+    camera's distance from the face plane, ``lateral_m`` the offset along the face."""
+
+    x: float
+    y: float
+    yaw: float
+    tilt_rad: float
+    standoff_m: float
+    lateral_m: float
+    gain: float
+    """Share of the face this view added when it was picked."""
+
+
+@dataclass(frozen=True)
+class ViewPlan:
+    """The views of one face and what they are predicted to cover."""
+
+    column: int | str
+    face: int
+    views: tuple[Viewpoint, ...]
+    predicted_coverage: float
+    """Share of the face at its required GSD (the fine band's or the target) if every view is
+    taken as planned."""
+    unreachable: float
+    """Share that no allowed candidate images at the target GSD."""
+    blocked: float
+    """Share that only blocked candidates (``is_free`` false) would image."""
+    reason: str
+    """Why the rest is not covered: '' (full), 'above the optics' reach', 'blocked'."""
+    unreachable_above_m: float
+    """Lowest height from which the face is unreachable (the face top when all is reachable)."""
+
+    def poses(self) -> list[tuple[float, float, float]]:
+        """Distinct base poses in plan order."""
+        out: list[tuple[float, float, float]] = []
+        for v in self.views:
+            p = (v.x, v.y, v.yaw)
+            if not out or out[-1] != p:
+                out.append(p)
+        return out
+
+
+def _candidates(
+    face: FaceSurface, mount_x_m: float, p: ViewPlanParams
+) -> list[tuple[float, float, float]]:
+    """(camera stand-off, lateral offset, tilt) triples."""
+    ds = np.arange(p.standoff_min_m, p.standoff_max_m + 1e-9, p.standoff_step_m)
+    half = max(0.0, face.width_m / 2 - 1e-9)
+    n_lat = int(math.floor(half / p.lateral_step_m))
+    lats = np.arange(-n_lat, n_lat + 1) * p.lateral_step_m
+    if p.has_tilt:
+        tilts = np.arange(p.tilt_min_rad, p.tilt_max_rad + 1e-9, p.tilt_step_rad)
+    else:
+        tilts = np.array([p.tilt_min_rad])
+    return [(float(d), float(s), float(t)) for d in ds for s in lats for t in tilts]
+
+
+def base_pose(
+    face: FaceSurface, standoff_m: float, lateral_m: float, mount_x_m: float
+) -> tuple[float, float, float]:
+    """Robot base pose facing the face squarely with its camera ``standoff_m`` from the plane."""
+    n = np.asarray(face.normal_xy, dtype=float)
+    a = face.along_xy()
+    c = np.asarray(face.center_xy, dtype=float) + n * (standoff_m + mount_x_m) + a * lateral_m
+    return float(c[0]), float(c[1]), math.atan2(-n[1], -n[0])
+
+
+def plan_face(
+    face: FaceSurface,
+    intrinsics: CameraIntrinsics,
+    T_base_cam: np.ndarray,
+    params: ViewPlanParams | None = None,
+    coverage: CoverageParams | None = None,
+    is_free: Callable[[float, float], bool] | None = None,
+) -> ViewPlan:
+    """Views that tile ``face`` at ``coverage.target_gsd_m``; ``is_free(x, y)`` says whether the
+    robot fits at a base position (e.g. from the occupancy grid)."""
+    p = params or ViewPlanParams()
+    cp = coverage or CoverageParams()
+    xyz, sz = face.cells(cp.cell_m)
+    n_cells = len(xyz)
+    mount_x = float(np.asarray(T_base_cam)[0, 3])
+    required = np.full(n_cells, cp.target_gsd_m)
+    if p.fine_band:
+        required[sz[:, 1] <= face.z0_m + cp.fine_height_m] = cp.fine_gsd_m
+    masks: list[np.ndarray] = []
+    metas: list[tuple[float, float, float, tuple[float, float, float], bool]] = []
+    for d, s, t in _candidates(face, mount_x, p):
+        pose = base_pose(face, d, s, mount_x)
+        T = camera_pose_on_floor(*pose, T_base_cam, tilt_rad=t)
+        visible, gsd, angle = view_gsd(xyz, face.normal_xy, T, intrinsics, cp.margin_px)
+        ok = visible & (gsd <= required) & (angle <= cp.max_view_angle_rad)
+        if not ok.any():
+            continue
+        free = True if is_free is None else bool(is_free(pose[0], pose[1]))
+        masks.append(ok)
+        metas.append((d, s, t, pose, free))
+    if not masks:
+        return ViewPlan(face.column, face.face, (), 0.0, 1.0, 0.0, "above the optics' reach", 0.0)
+    M = np.stack(masks)  # (candidates, cells)
+    free_mask = np.array([m[4] for m in metas])
+    reachable = M[free_mask].any(axis=0) if free_mask.any() else np.zeros(n_cells, bool)
+    any_cand = M.any(axis=0)
+    covered = np.zeros(n_cells, dtype=bool)  # union of the picks' footprints
+    claimed = np.zeros(n_cells, dtype=bool)  # union of their shrunken footprints
+    # each pick claims its footprint less an overlap border; the next pick is scored on the
+    # cells it claims that nobody claimed yet, so neighbours tile by their cores and their full
+    # footprints overlap. A candidate must still add imaged cells to be taken at all.
+    shrunk = _shrink(M, sz, cp.cell_m, p.overlap)
+    chosen: list[int] = []
+    stands: set[tuple[float, float, float]] = set()
+    while len(chosen) < p.max_views:
+        adds = (M & ~covered[None, :]).sum(axis=1) / n_cells
+        claims = (shrunk & ~claimed[None, :]).sum(axis=1) / n_cells
+        at_new_pose = np.array([m[3] not in stands for m in metas])
+        score = (claims + adds) * np.where(at_new_pose, 1.0 - p.move_cost, 1.0)
+        score[~free_mask | (adds < p.min_gain)] = -1.0
+        score[chosen] = -1.0
+        k = int(np.argmax(score))
+        if score[k] <= 0.0:
+            break
+        chosen.append(k)
+        stands.add(metas[k][3])
+        covered |= M[k]
+        claimed |= shrunk[k]
+    views = [
+        Viewpoint(
+            x=metas[k][3][0],
+            y=metas[k][3][1],
+            yaw=metas[k][3][2],
+            tilt_rad=metas[k][2],
+            standoff_m=metas[k][0],
+            lateral_m=metas[k][1],
+            gain=round(float(((M[k]) & ~_before(M, chosen, k)).sum() / n_cells), 4),
+        )
+        for k in chosen
+    ]
+    views.sort(key=lambda v: (v.lateral_m, -v.standoff_m, v.tilt_rad))
+    unreachable = ~any_cand
+    blocked = any_cand & ~reachable
+    reason = ""
+    if unreachable.any():
+        reason = "above the optics' reach"
+    elif blocked.any():
+        reason = "blocked"
+    above = float(sz[unreachable, 1].min() - cp.cell_m / 2) if unreachable.any() else face.z1_m
+    return ViewPlan(
+        column=face.column,
+        face=face.face,
+        views=tuple(views),
+        predicted_coverage=float(covered.mean()),
+        unreachable=float(unreachable.mean()),
+        blocked=float(blocked.mean()),
+        reason=reason,
+        unreachable_above_m=above,
+    )
+
+
+def _before(M: np.ndarray, chosen: Sequence[int], k: int) -> np.ndarray:
+    """Cells covered by the picks made before ``k``."""
+    i = list(chosen).index(k)
+    if i == 0:
+        return np.zeros(M.shape[1], dtype=bool)
+    return M[list(chosen)[:i]].any(axis=0)
+
+
+def _shrink(M: np.ndarray, sz: np.ndarray, cell_m: float, overlap: float) -> np.ndarray:
+    """Each footprint less a border of ``overlap / 2`` of its extent on every side, so that
+    footprints tiled edge to edge by their shrunken parts overlap by ``overlap``."""
+    if overlap <= 0:
+        return M
+    out = np.zeros_like(M)
+    s, z = sz[:, 0], sz[:, 1]
+    for i, m in enumerate(M):
+        if not m.any():
+            continue
+        s_lo, s_hi = s[m].min(), s[m].max()
+        z_lo, z_hi = z[m].min(), z[m].max()
+        bs = overlap / 2 * (s_hi - s_lo)
+        bz = overlap / 2 * (z_hi - z_lo)
+        # the face's own edges need no overlap
+        lo_s = s_lo + (bs if s_lo > s.min() + 1e-9 else 0.0)
+        hi_s = s_hi - (bs if s_hi < s.max() - 1e-9 else 0.0)
+        lo_z = z_lo + (bz if z_lo > z.min() + 1e-9 else 0.0)
+        hi_z = z_hi - (bz if z_hi < z.max() - 1e-9 else 0.0)
+        out[i] = (
+            m & (s >= lo_s - 1e-9) & (s <= hi_s + 1e-9) & (z >= lo_z - 1e-9) & (z <= hi_z + 1e-9)
+        )
+    return out
+
+
+def plan_views_as_captures(
+    plan: ViewPlan, intrinsics: CameraIntrinsics, T_base_cam: np.ndarray
+) -> list[CaptureView]:
+    """The plan's images as the coverage model sees them (to score a plan as if taken)."""
+    return [
+        CaptureView(camera_pose_on_floor(v.x, v.y, v.yaw, T_base_cam, v.tilt_rad), intrinsics)
+        for v in plan.views
+    ]
