@@ -231,7 +231,7 @@ def _before(M: np.ndarray, chosen: Sequence[int], k: int) -> np.ndarray:
     i = list(chosen).index(k)
     if i == 0:
         return np.zeros(M.shape[1], dtype=bool)
-    return M[list(chosen)[:i]].any(axis=0)
+    return np.asarray(M[list(chosen)[:i]].any(axis=0), dtype=bool)
 
 
 def _shrink(M: np.ndarray, sz: np.ndarray, cell_m: float, overlap: float) -> np.ndarray:
