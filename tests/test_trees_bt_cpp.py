@@ -10,6 +10,8 @@ from typing import Any, ClassVar
 
 import py_trees
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from py_trees.common import Status
 from py_trees.ports import PortInformation, PortsMixin
 
@@ -346,3 +348,31 @@ def test_float_ports_refuse_nan_inf_and_out_of_range(attrs: str, message: str) -
         load(f"""    <AdvanceUntilColumnFound name="Find" {attrs}/>""")
     assert str(exc.value) == f"<string>:3: <AdvanceUntilColumnFound name='Find'> {message}"
     load("""    <AdvanceUntilColumnFound name="Find" speed_mps="0.0" search_sweep_deg="180"/>""")
+
+
+FEATURES = tree(
+    """    <Sequence>
+      <Script code="n := 0; go := true"/>
+      <Parallel success_count="1" failure_count="-1">
+        <Delay delay_msec="100"><Scripted statuses="S" _while="go" _post="n += 1"/></Delay>
+        <Action ID="Scripted" name="b" statuses="RS" _skipIf="n &gt; 3"/>
+      </Parallel>
+      <SubTree ID="Sub" _autoremap="true"/>
+    </Sequence>""",
+    """
+  <BehaviorTree ID="Sub">
+    <ScriptCondition code="n &gt;= 0 &amp;&amp; go"/>
+  </BehaviorTree>""",
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    cut=st.integers(min_value=0, max_value=len(FEATURES) - 1),
+    junk=st.sampled_from(["", "<", "&", '"', "{", "_", ";", ":=", "'", "&amp;&amp;", "("]),
+)
+def test_fuzzed_feature_trees_fail_only_with_tree_errors(cut: int, junk: str) -> None:
+    try:
+        load_tree_string(FEATURES[:cut] + junk + FEATURES[cut + 1 :], registry=REGISTRY)
+    except TreeError as exc:
+        assert str(exc).startswith("<string>:") and "\n" not in str(exc)

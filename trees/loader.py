@@ -20,7 +20,7 @@ from pathlib import Path
 
 import py_trees
 
-from behaviors.control import BlackboardEnv, Conditioned, Script, with_conditions
+from behaviors.scripting import BlackboardEnv, Conditioned, Script, with_conditions
 from trees.source import (
     TREE_PATH_ENV,
     TREES_DIR,

@@ -25,8 +25,8 @@ import py_trees
 from py_trees.ports import PortInformation, PortsMixin
 
 from behaviors.base import range_problem
-from behaviors.control import POST_CONDITIONS, PRE_CONDITIONS, Script
 from behaviors.script import Program, ScriptError, parse
+from behaviors.scripting import POST_CONDITIONS, PRE_CONDITIONS, Script
 from trees.source import TreeError, XNode, read_with_includes
 
 _KEY = re.compile(r"^\{(@?[A-Za-z_][A-Za-z0-9_/.]*)\}$")
