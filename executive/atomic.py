@@ -38,6 +38,9 @@ class StorageError(OSError):
         super().__init__(errno_, strerror or "", filename)
         self.action = action
         """What failed on ``filename``: ``write``, ``append to``, ``create`` ..."""
+        self.summary_path: Path | None = None
+        """Set by the runner: where the summary of the mission this error ended was written
+        (None: it could not be written)."""
 
     @classmethod
     def from_os(cls, exc: OSError, path: str | os.PathLike, action: str = "write") -> StorageError:

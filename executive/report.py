@@ -12,8 +12,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from executive.atomic import write_text_atomic
 from executive.captures import read_captures
-from executive.tum import write_text_atomic
 
 
 def _rect(cx: float, cy: float, w: float, d: float, yaw: float) -> list[tuple[float, float]]:

@@ -116,9 +116,9 @@ class RunFolder:
         for n in taken:  # a move a kill interrupted: finish it in the same place
             if not (seg_dir / str(n) / "summary.json").exists():
                 return n
-        n = summary.get("segment") if summary else None
-        if isinstance(n, int) and n >= 1 and n not in taken:
-            return n
+        recorded = summary.get("segment") if summary else None
+        if isinstance(recorded, int) and recorded >= 1 and recorded not in taken:
+            return recorded
         return max(taken, default=0) + 1
 
     def previous_segments(self) -> list[dict[str, Any]]:

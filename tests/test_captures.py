@@ -1,16 +1,27 @@
-"""The capture store: atomic, never-overwriting PNGs, fsynced JSON lines, resume, full disk."""
+"""The capture store: atomic, never-overwriting PNGs, fsynced JSON lines, resume, full disk; and
+the atomic writers of ``executive.atomic`` it and every run-folder file use."""
 
 from __future__ import annotations
 
 import errno
 import json
+import os
+import pickle
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from executive import atomic
 from executive import captures as cap_mod
+from executive.atomic import (
+    AppendLog,
+    StorageError,
+    repair_tail,
+    save_npy_atomic,
+    write_text_atomic,
+)
 from executive.captures import (
     CaptureStore,
     CaptureStoreError,
@@ -102,3 +113,136 @@ def test_write_json_atomic_replaces_whole_files(tmp_path: Path) -> None:
     p = tmp_path / "summary.json"
     write_json_atomic(p, {"a": np.float32(1.5), "b": np.arange(2), "c": float("inf")})
     assert json.loads(p.read_text()) == {"a": 1.5, "b": [0, 1], "c": None}
+
+
+# --- the atomic writers (executive.atomic) and what resume repairs --------------------------------
+def disk_full_after(monkeypatch: pytest.MonkeyPatch, n_bytes: int) -> list[int]:
+    """Every write gets ``n_bytes`` more through, then ENOSPC (a full disk); returns a list that
+    records the refusals."""
+    real = atomic._write_all
+    left = {"n": n_bytes}
+    refused: list[int] = []
+
+    def write_all(fd: int, data) -> None:
+        data = bytes(data)
+        if len(data) <= left["n"]:
+            left["n"] -= len(data)
+            return real(fd, data)
+        real(fd, data[: left["n"]])
+        left["n"] = 0
+        refused.append(len(data))
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(atomic, "_write_all", write_all)
+    return refused
+
+
+def test_a_full_disk_never_leaves_a_truncated_file_or_a_temporary_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pts = tmp_path / "map_points.npy"
+    save_npy_atomic(pts, np.ones((1000, 3), np.float32))
+    refused = disk_full_after(monkeypatch, 5000)  # 12 kB do not fit
+    with pytest.raises(StorageError) as exc:
+        save_npy_atomic(pts, np.zeros((1000, 3), np.float32))
+    assert refused == [12128]
+    assert exc.value.errno == errno.ENOSPC and exc.value.filename == str(pts)
+    assert str(exc.value) == f"cannot write {pts}: No space left on device (ENOSPC)"
+    np.testing.assert_array_equal(np.load(pts), np.ones((1000, 3), np.float32))  # the old one
+    with pytest.raises(StorageError):
+        write_text_atomic(tmp_path / "new.txt", "x" * 10)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["map_points.npy"]
+
+
+def test_storage_errors_survive_the_trip_to_an_eval_worker_and_back() -> None:
+    err = StorageError(errno.EROFS, "Read-only file system", "/x/summary.json")
+    back = pickle.loads(pickle.dumps(err))
+    assert isinstance(back, StorageError) and str(back) == str(err)
+    assert str(err) == "cannot write /x/summary.json: Read-only file system (EROFS)"
+
+
+def test_a_log_line_that_fails_half_way_is_taken_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    log = AppendLog(tmp_path / "ticks.jsonl")
+    log.append('{"tick":1}')
+    disk_full_after(monkeypatch, 4)
+    with pytest.raises(StorageError, match="cannot append to .*ticks.jsonl: No space left"):
+        log.append('{"tick":2,"t":0.2}')
+    log.close()
+    assert (tmp_path / "ticks.jsonl").read_text() == '{"tick":1}\n'
+
+
+def test_repair_tail_cuts_only_a_partial_last_line(tmp_path: Path) -> None:
+    p = tmp_path / "ticks.jsonl"
+    p.write_bytes(b'{"a":1}\n{"a":2}\n')
+    assert repair_tail(p) == 0 and p.read_bytes() == b'{"a":1}\n{"a":2}\n'
+    p.write_bytes(b'{"a":1}\n{"a":2}\n{"a"')
+    assert repair_tail(p) == 4 and p.read_bytes() == b'{"a":1}\n{"a":2}\n'
+    p.write_bytes(b'{"a"')  # torn first line: nothing whole is left
+    assert repair_tail(p) == 4 and p.read_bytes() == b""
+    assert repair_tail(tmp_path / "absent.jsonl") == 0
+
+
+def test_resume_moves_orphan_images_aside_removes_tmp_and_keeps_recorded_images(
+    tmp_path: Path,
+) -> None:
+    store = CaptureStore(tmp_path)
+    kept = [store.save(rgb(i), {"column": 2, "face": 0}).image for i in range(2)]
+    store.close()
+    recorded = {rel: (tmp_path / rel).read_bytes() for rel in kept}
+    # a kill after the image landed but before its line did; another mid-image; one mid-line
+    orphan = tmp_path / "images/C02/f0_002.png"
+    orphan.write_bytes((tmp_path / kept[0]).read_bytes())
+    (tmp_path / "images/C02/.f0_003.png.tmp999").write_bytes(b"\x89PNG")
+    (tmp_path / "images/C02/.f0_004.png.tmp").write_bytes(b"\x89PNG")  # older writers' name
+    with open(tmp_path / "captures.jsonl", "a") as f:
+        f.write('{"image":"images/C02/f0_0')
+    again = CaptureStore(tmp_path, resume=True)
+    assert again.repairs == {"captures_cut_bytes": 25, "orphan_images": 1, "tmp_files": 2}
+    assert (tmp_path / "orphans/images/C02/f0_002.png").read_bytes() == orphan.with_name(
+        "f0_000.png"
+    ).read_bytes()
+    assert sorted(p.name for p in (tmp_path / "images/C02").iterdir()) == [
+        "f0_000.png",
+        "f0_001.png",
+    ]
+    assert all((tmp_path / rel).read_bytes() == data for rel, data in recorded.items())
+    r = again.save(rgb(9), {"column": 2, "face": 0})
+    again.close()
+    assert r.image == "images/C02/f0_002.png"  # the name is free again
+    assert len(read_captures(tmp_path / "captures.jsonl")) == 3
+    # a second orphan of the same name does not overwrite the first one moved aside
+    (tmp_path / "images/C02/f0_005.png").write_bytes(b"x")
+    (tmp_path / "orphans/images/C02/f0_005.png").write_bytes(b"y")
+    assert CaptureStore(tmp_path, resume=True).repairs["orphan_images"] == 1
+    assert (tmp_path / "orphans/images/C02/f0_005.1.png").read_bytes() == b"x"
+
+
+def test_a_record_that_cannot_be_appended_takes_its_image_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    store = CaptureStore(tmp_path)
+    store.save(rgb(1), {"column": 0, "face": 0})
+    real = atomic._write_all
+
+    def log_full(fd: int, data) -> None:
+        if os.readlink(f"/proc/self/fd/{fd}").endswith("captures.jsonl"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(fd, data)
+
+    monkeypatch.setattr(atomic, "_write_all", log_full)
+    with pytest.raises(StorageError, match="cannot append to .*captures.jsonl"):
+        store.save(rgb(2), {"column": 0, "face": 0})
+    store.close()
+    assert sorted(p.name for p in (tmp_path / "images/C00").iterdir()) == ["f0_000.png"]
+    assert len(read_captures(tmp_path / "captures.jsonl")) == 1
+
+
+def test_the_one_writer_is_shared() -> None:
+    from executive import report, tum
+
+    assert tum.write_text_atomic is atomic.write_text_atomic
+    assert report.write_text_atomic is atomic.write_text_atomic
+    assert cap_mod.write_json_atomic is atomic.write_json_atomic
+    assert CaptureStoreError is StorageError

@@ -134,10 +134,12 @@ def test_full_disk_ends_the_mission_with_a_clear_message(
         real(path, data)
 
     monkeypatch.setattr(cap_mod, "write_bytes_exclusive", filling)
-    s = run(tmp_path, max_sim_time_s=300)
-    assert s["outcome"] == "disk_full" and exit_code(s) == 3 and "No space left" in s["message"]
+    with pytest.raises(cap_mod.StorageError, match="No space left") as err:
+        run(tmp_path, max_sim_time_s=300)
+    assert err.value.summary_path == tmp_path / "summary.json"
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["outcome"] == "storage_error" and exit_code(s) == 3 and "No space left" in s["message"]
     assert len((tmp_path / "captures.jsonl").read_text().splitlines()) == 2
-    assert json.loads((tmp_path / "summary.json").read_text())["outcome"] == "disk_full"
 
 
 def test_bad_tree_fails_before_anything_starts(tmp_path: Path) -> None:
