@@ -4,18 +4,22 @@ A fault spec comes from ``--faults SPEC`` or a world's ``faults:`` mapping (the 
 
     drop=0.2,blackout=30:1.0,noise=0.01,holes=0.05,blur=9,slip=0.1,drift=0.02,kidnap=60:1.0,walker=1
 
-| key | value | effect |
+| key | value (allowed) | effect |
 |---|---|---|
 | ``drop`` | share in [0, 1) | that share of camera frames never arrives |
-| ``blackout`` | ``START:DURATION`` s | no camera frames from START for DURATION (sim clock) |
-| ``noise`` (``depth_noise``) | k, m/m² | depth noise, sigma = k · z² (RealSense-like) |
+| ``blackout`` | ``START:DURATION`` s, [0, 86400] : (0, 86400] | no camera frames from START for DURATION (sim clock) |
+| ``noise`` (``depth_noise``) | k in [0, 0.1] m/m² | depth noise, sigma = k · z² (RealSense-like) |
 | ``holes`` (``depth_holes``) | share in [0, 1) | that share of the depth image zeroed, in 8 × 8 px blocks |
-| ``blur`` | px | horizontal motion blur of this length at full speed, ∝ current speed |
+| ``blur`` | [0, 100] px | horizontal motion blur of this length at full speed, ∝ current speed |
 | ``slip`` | share in [0, 1) | the robot moves that much less than its wheels turn (odometry trusts the wheels) |
-| ``drift`` | rad/m | odometry heading error per metre travelled (left positive) |
-| ``kidnap`` | ``TIME:DISTANCE`` s, m | at TIME the robot is carried DISTANCE m to a free spot; odometry does not see it |
-| ``walker`` | ``COUNT[:START]`` | people (cylinders, r 0.25 m) who cross the robot's path ahead of it and stop short of it; the first sets off at START s (default 15–25 s), the others every 25 s |
+| ``drift`` | [-0.5, 0.5] rad/m | odometry heading error per metre travelled (left positive) |
+| ``kidnap`` | ``TIME:DISTANCE`` s, m, [0, 86400] : (0, 50] | at TIME the robot is carried DISTANCE m to a free spot; odometry does not see it |
+| ``walker`` | ``COUNT[:START]``, 0–20 : [0, 86400] s | people (cylinders, r 0.25 m) who cross the robot's path ahead of it and stop short of it; the first sets off at START s (default 15–25 s), the others every 25 s |
 | ``low_texture`` | 0 / 1 | columns get the nearly uniform texture (applied to the world, see ``apply_to_world``) |
+
+A value that is not a number, not finite (nan, inf) or outside its range is a ``FaultSpecError``
+of one line naming the key and the allowed range; the bad value is quoted at most 80 characters
+long, however large the structure a ``faults:`` mapping holds there.
 
 Every random draw comes from ``numpy.random.default_rng([seed, k])``, so a run is reproducible.
 """
@@ -23,6 +27,7 @@ Every random draw comes from ``numpy.random.default_rng([seed, k])``, so a run i
 from __future__ import annotations
 
 import math
+import reprlib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
@@ -146,76 +151,148 @@ _CANONICAL = {
 _KEYS = ", ".join(sorted(_CANONICAL.values()))
 
 
-def _number(src: str, key: str, raw: Any) -> float:
-    if isinstance(raw, bool):
-        raise FaultSpecError(f"{src}: {key}={raw}: expected a number")
-    try:
-        value = float(raw)
-    except (TypeError, ValueError):
-        raise FaultSpecError(f"{src}: {key}={raw}: expected a number") from None
-    if not math.isfinite(value):
-        raise FaultSpecError(f"{src}: {key}={raw}: expected a finite number")
+_SHOW_CHARS = 80
+"""Longest quote of a bad value in an error message."""
+
+_DAY_S = 86400.0
+"""Latest fault time accepted (s): no mission runs a day of robot time."""
+
+
+def _show(raw: Any) -> str:
+    """``raw`` quoted for an error message: at most ``_SHOW_CHARS`` characters, computed in
+    bounded time and memory however large or deeply nested ``raw`` is."""
+    if isinstance(raw, str):
+        text = raw
+    else:
+        r = reprlib.Repr()
+        r.maxlevel, r.maxstring, r.maxother = 3, _SHOW_CHARS, _SHOW_CHARS
+        r.maxlist = r.maxtuple = r.maxdict = r.maxset = 6
+        try:
+            text = r.repr(raw)
+        except ValueError:  # an int too long to print (sys.get_int_max_str_digits)
+            text = f"<{type(raw).__name__}>"
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text[: 4 * _SHOW_CHARS])
+    return text if len(text) <= _SHOW_CHARS else text[: _SHOW_CHARS - 3] + "..."
+
+
+@dataclass(frozen=True)
+class _Range:
+    """The values a fault parameter accepts: ``lo``..``hi`` with open or closed ends."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+
+    def __contains__(self, v: float) -> bool:
+        above = v > self.lo if self.lo_open else v >= self.lo
+        below = v < self.hi if self.hi_open else v <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        text = (
+            f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        )
+        return f"{text} {self.unit}" if self.unit else text
+
+
+_SHARE = _Range(0.0, 1.0, hi_open=True)
+_RANGES: dict[str, _Range] = {
+    "drop": _SHARE,
+    "depth_holes": _SHARE,
+    "slip": _SHARE,
+    "depth_noise": _Range(0.0, 0.1, unit="m/m²"),
+    "blur": _Range(0.0, 100.0, unit="px"),
+    "drift": _Range(-0.5, 0.5, unit="rad/m"),
+    "blackout.start": _Range(0.0, _DAY_S, unit="s"),
+    "blackout.duration": _Range(0.0, _DAY_S, lo_open=True, unit="s"),
+    "kidnap.at": _Range(0.0, _DAY_S, unit="s"),
+    "kidnap.distance": _Range(0.0, 50.0, lo_open=True, unit="m"),
+    "walker.count": _Range(0.0, 20.0),
+    "walker.start": _Range(0.0, _DAY_S, unit="s"),
+}
+"""Allowed values per parameter (``key.PART`` for the parts of ``START:DURATION`` and the
+like): wide enough for any plausible robot or camera, narrow enough that a typo (a blur the size
+of the image, a kidnap off the map, a drift that spins the odometry) is refused."""
+
+
+def _number(src: str, key: str, raw: Any, what: str, allowed: _Range, shown: Any = None) -> float:
+    """``raw`` as a finite number within ``allowed``; else a FaultSpecError naming ``key``, the
+    value (``shown``, default ``raw``) and the allowed range."""
+    value = math.nan
+    if not isinstance(raw, bool):
+        try:
+            value = float(raw)
+        except (TypeError, ValueError, OverflowError):
+            pass
+    if not (math.isfinite(value) and value in allowed):
+        raw = raw if shown is None else shown
+        raise FaultSpecError(f"{src}: {key}={_show(raw)}: expected {what} in {allowed}")
     return value
 
 
-def _share(src: str, key: str, raw: Any) -> float:
-    v = _number(src, key, raw)
-    if not 0.0 <= v < 1.0:
-        raise FaultSpecError(f"{src}: {key}={raw}: a share must be in [0, 1)")
-    return v
+def _parts(src: str, key: str, raw: Any, form: str) -> list[Any]:
+    """The ``A:B`` parts of a string value, or the items of a list value."""
+    if isinstance(raw, (list, tuple)):
+        return list(raw)
+    if isinstance(raw, (str, int, float)) and not isinstance(raw, bool):
+        return str(raw).split(":")
+    raise FaultSpecError(f"{src}: {key}={_show(raw)}: expected {form}")
 
 
-def _non_negative(src: str, key: str, raw: Any) -> float:
-    v = _number(src, key, raw)
-    if v < 0.0:
-        raise FaultSpecError(f"{src}: {key}={raw}: must be >= 0")
-    return v
-
-
-def _pair(src: str, key: str, raw: Any, names: tuple[str, str]) -> tuple[float, float]:
+def _pair(
+    src: str, key: str, field_name: str, raw: Any, names: tuple[str, str]
+) -> tuple[float, float]:
+    form = f"{names[0].upper()}:{names[1].upper()}"
     if isinstance(raw, Mapping):
-        unknown = set(raw) - set(names)
-        if unknown or len(raw) != 2:
+        if set(raw) != set(names):
             raise FaultSpecError(
-                f"{src}: {key}: expected keys {names[0]} and {names[1]}, got {sorted(raw)}"
+                f"{src}: {key}: expected keys {names[0]} and {names[1]}, got "
+                f"{_show(sorted(map(str, raw)))}"
             )
         parts = [raw[names[0]], raw[names[1]]]
-    elif isinstance(raw, (list, tuple)):
-        parts = list(raw)
     else:
-        parts = str(raw).split(":")
+        parts = _parts(src, key, raw, form)
     if len(parts) != 2:
-        raise FaultSpecError(f"{src}: {key}={raw}: expected {names[0].upper()}:{names[1].upper()}")
-    a, b = (_number(src, key, p) for p in parts)
-    if a < 0.0 or b <= 0.0:
-        raise FaultSpecError(f"{src}: {key}={raw}: {names[0]} must be >= 0 and {names[1]} > 0")
+        raise FaultSpecError(f"{src}: {key}={_show(raw)}: expected {form}")
+    a, b = (
+        _number(src, key, p, name.upper(), _RANGES[f"{field_name}.{name}"], raw)
+        for p, name in zip(parts, names)
+    )
     return a, b
 
 
 def _value(src: str, field_name: str, key: str, raw: Any) -> Any:
     if field_name in ("drop", "depth_holes", "slip"):
-        return _share(src, key, raw)
-    if field_name in ("depth_noise", "blur"):
-        return _non_negative(src, key, raw)
-    if field_name == "drift":
-        return _number(src, key, raw)
+        return _number(src, key, raw, "a share", _RANGES[field_name])
+    if field_name in ("depth_noise", "blur", "drift"):
+        return _number(src, key, raw, "a number", _RANGES[field_name])
     if field_name == "blackout":
-        return Window(*_pair(src, key, raw, ("start", "duration")))
+        return Window(*_pair(src, key, field_name, raw, ("start", "duration")))
     if field_name == "kidnap":
-        return Kidnap(*_pair(src, key, raw, ("at", "distance")))
+        return Kidnap(*_pair(src, key, field_name, raw, ("at", "distance")))
     if field_name == "walker":
-        parts = list(raw) if isinstance(raw, (list, tuple)) else str(raw).split(":")
+        parts = _parts(src, key, raw, "COUNT or COUNT:START")
         if len(parts) > 2:
-            raise FaultSpecError(f"{src}: {key}={raw}: expected COUNT or COUNT:START")
-        v = _non_negative(src, key, parts[0])
-        if v != int(v) or v > 20:
-            raise FaultSpecError(f"{src}: {key}={raw}: expected a whole number of walkers (0–20)")
-        start = _non_negative(src, key, parts[1]) if len(parts) == 2 else None
+            raise FaultSpecError(f"{src}: {key}={_show(raw)}: expected COUNT or COUNT:START")
+        count = _RANGES["walker.count"]
+        v = _number(src, key, parts[0], "a whole number of walkers", count, raw)
+        if v != int(v):
+            raise FaultSpecError(
+                f"{src}: {key}={_show(raw)}: expected a whole number of walkers in {count}"
+            )
+        start = None
+        if len(parts) == 2:
+            start = _number(src, key, parts[1], "START", _RANGES["walker.start"], raw)
         return int(v), start
     if field_name == "low_texture":
-        if isinstance(raw, bool) or str(raw).lower() in ("0", "1", "true", "false", "yes", "no"):
-            return raw if isinstance(raw, bool) else str(raw).lower() in ("1", "true", "yes")
-        raise FaultSpecError(f"{src}: {key}={raw}: expected 0 or 1")
+        if isinstance(raw, bool):
+            return raw
+        text = str(raw).lower() if isinstance(raw, (str, int, float)) else ""
+        if text in ("0", "1", "true", "false", "yes", "no"):
+            return text in ("1", "true", "yes")
+        raise FaultSpecError(f"{src}: {key}={_show(raw)}: expected 0 or 1")
     raise AssertionError(field_name)  # pragma: no cover
 
 
@@ -232,7 +309,7 @@ def parse_faults(
         return out
     items: list[tuple[str, Any]]
     if isinstance(spec, Mapping):
-        items = [(str(k), v) for k, v in spec.items()]
+        items = [(k if isinstance(k, str) else _show(k), v) for k, v in spec.items()]
     elif isinstance(spec, str):
         text = spec.strip()
         if text.lower() in ("", "none", "off"):
@@ -244,7 +321,9 @@ def parse_faults(
                 continue
             key, eq, raw = part.partition("=")
             if not eq:
-                raise FaultSpecError(f"{source}: {part!r}: expected key=value (keys: {_KEYS})")
+                raise FaultSpecError(
+                    f"{source}: {_show(part)!r}: expected key=value (keys: {_KEYS})"
+                )
             items.append((key.strip(), raw.strip()))
     else:
         raise FaultSpecError(f"{source}: expected a mapping or a key=value string")
@@ -252,7 +331,9 @@ def parse_faults(
     for key, raw in items:
         name = _ALIASES.get(key.lower())
         if name is None:
-            raise FaultSpecError(f"{source}: {key!r}: unknown fault (expected one of {_KEYS})")
+            raise FaultSpecError(
+                f"{source}: {_show(key)!r}: unknown fault (expected one of {_KEYS})"
+            )
         value = _value(source, name, key, raw)
         if name == "walker":
             changes["walker"], changes["walker_start_s"] = value

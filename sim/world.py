@@ -17,7 +17,7 @@ import yaml
 
 from perception.labels import LABEL_NAMES, Label
 from sim.geometry import circle_polygon, point_in_polygon, polygons_overlap, rect_corners
-from sim.yaml_nodes import WorldError, _Ctx, _kind, _Map
+from sim.yaml_nodes import AliasRefused, NoAliasLoader, WorldError, _Ctx, _kind, _Map
 
 __all__ = [
     "WORLDS_DIR",
@@ -259,9 +259,15 @@ def _one_line(msg: str) -> str:
 
 
 def _compose(text: str, file: str) -> yaml.Node | None:
-    """The YAML node tree of ``text``; a YAML error (or absurd nesting) is a one-line WorldError."""
+    """The YAML node tree of ``text``; a YAML error, an anchor or alias (refused before it is
+    expanded, see ``NoAliasLoader``) or absurd nesting is a one-line WorldError."""
     try:
-        return yaml.compose(text, Loader=yaml.SafeLoader)
+        return yaml.compose(text, Loader=NoAliasLoader)
+    except AliasRefused as exc:
+        raise WorldError(
+            f"{file}:{exc.line}: <yaml>: anchors and aliases are not allowed "
+            f"in world files ({exc}); write the value out"
+        ) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else 1

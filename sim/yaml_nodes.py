@@ -11,6 +11,30 @@ class WorldError(ValueError):
     """An invalid world file; the message is ``file:line: key: reason``."""
 
 
+class AliasRefused(yaml.YAMLError):
+    """A world file uses an anchor (``&name``) or an alias (``*name``)."""
+
+    def __init__(self, event: yaml.Event) -> None:
+        self.line = event.start_mark.line + 1 if event.start_mark is not None else 1
+        name = str(getattr(event, "anchor", "") or "")
+        self.name = name if len(name) <= 40 else name[:37] + "..."
+        sign = "*" if isinstance(event, yaml.AliasEvent) else "&"
+        super().__init__(f"{sign}{self.name}")
+
+
+class NoAliasLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses anchors and aliases as it composes, before any alias is
+    looked up: a world file is small enough to write out, and aliases nested a few levels deep
+    make a few hundred bytes stand for gigabytes once anything (a check, an error message)
+    walks or prints the document."""
+
+    def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
+            raise AliasRefused(event)
+        return super().compose_node(parent, index)
+
+
 class _Ctx:
     """A YAML node plus where it came from, for error messages."""
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 
 import numpy as np
@@ -109,20 +110,76 @@ def test_world_mapping_and_cli_override() -> None:
     ("text", "message"),
     [
         ("dorp=0.2", r"--faults: 'dorp': unknown fault \(expected one of blackout, blur"),
-        ("drop=1.5", r"--faults: drop=1.5: a share must be in \[0, 1\)"),
-        ("drop=abc", r"drop=abc: expected a number"),
+        ("drop=1.5", r"^--faults: drop=1.5: expected a share in \[0, 1\)$"),
+        ("drop=abc", r"drop=abc: expected a share in \[0, 1\)$"),
         ("blackout=30", r"blackout=30: expected START:DURATION"),
-        ("kidnap=10:0", r"kidnap=10:0: at must be >= 0 and distance > 0"),
-        ("walker=1.5", r"walker=1.5: expected a whole number"),
+        ("kidnap=10:0", r"kidnap=10:0: expected DISTANCE in \(0, 50\] m$"),
+        ("walker=1.5", r"walker=1.5: expected a whole number of walkers in \[0, 20\]$"),
         ("drop", r"'drop': expected key=value"),
-        ("blur=-1", r"blur=-1: must be >= 0"),
-        ("drift=nan", r"drift=nan: expected a finite number"),
+        ("blur=-1", r"blur=-1: expected a number in \[0, 100\] px$"),
+        # not finite, or beyond what any robot or camera does: the key and its range
+        ("drift=nan", r"^--faults: drift=nan: expected a number in \[-0.5, 0.5\] rad/m$"),
+        ("drop=nan", r"drop=nan: expected a share in \[0, 1\)$"),
+        ("holes=inf", r"holes=inf: expected a share in \[0, 1\)$"),
+        ("slip=-0.1", r"slip=-0.1: expected a share in \[0, 1\)$"),
+        ("noise=inf", r"noise=inf: expected a number in \[0, 0.1\] m/m²$"),
+        ("noise=0.5", r"noise=0.5: expected a number in \[0, 0.1\] m/m²$"),
+        ("blur=1e308", r"blur=1e308: expected a number in \[0, 100\] px$"),
+        ("drift=-3", r"drift=-3: expected a number in \[-0.5, 0.5\] rad/m$"),
+        ("blackout=nan:1", r"blackout=nan:1: expected START in \[0, 86400\] s$"),
+        ("blackout=5:-inf", r"blackout=5:-inf: expected DURATION in \(0, 86400\] s$"),
+        ("kidnap=inf:1", r"kidnap=inf:1: expected AT in \[0, 86400\] s$"),
+        ("kidnap=10:1e9", r"kidnap=10:1e9: expected DISTANCE in \(0, 50\] m$"),
+        ("walker=nan", r"walker=nan: expected a whole number of walkers in \[0, 20\]$"),
+        ("walker=21", r"walker=21: expected a whole number of walkers in \[0, 20\]$"),
+        ("walker=1:inf", r"walker=1:inf: expected START in \[0, 86400\] s$"),
     ],
 )
 def test_bad_specs_are_one_line_errors_naming_the_culprit(text: str, message: str) -> None:
     with pytest.raises(FaultSpecError, match=message) as err:
         parse_faults(text)
     assert "\n" not in str(err.value)
+
+
+def test_the_edges_of_each_range_are_accepted() -> None:
+    spec = parse_faults(
+        "drop=0,holes=0.999,slip=0,noise=0.1,blur=100,drift=-0.5,blackout=0:86400,"
+        "kidnap=86400:50,walker=20:0"
+    )
+    assert spec.depth_noise == 0.1 and spec.blur == 100.0 and spec.drift == -0.5
+    assert spec.blackout == Window(0.0, 86400.0) and spec.kidnap == Kidnap(86400.0, 50.0)
+    assert spec.walker == 20 and spec.walker_start_s == 0.0
+
+
+def test_a_mapping_with_non_finite_or_huge_values_is_refused_in_a_short_line() -> None:
+    with pytest.raises(FaultSpecError, match=r"^w.yaml: faults: kidnap=.*expected DISTANCE"):
+        parse_faults({"kidnap": {"at": 1.0, "distance": math.nan}}, "w.yaml: faults")
+    # a structure of 9**8 leaves that shares its lists (what YAML aliases build): quoting it
+    # whole took 351 MB; the message quotes 80 characters of it
+    bomb: list = ["x"] * 9
+    for _ in range(8):
+        bomb = [bomb] * 9
+    for key in ("drop", "noise", "blackout", "kidnap", "walker", "low_texture"):
+        with pytest.raises(FaultSpecError) as err:
+            parse_faults({key: bomb}, "w.yaml: faults")
+        assert str(err.value).startswith(f"w.yaml: faults: {key}=[[[")
+        assert len(str(err.value)) < 200 and "\n" not in str(err.value)
+    with pytest.raises(FaultSpecError) as err:
+        parse_faults({"x" * 10_000: 1}, "w.yaml: faults")
+    assert "unknown fault" in str(err.value) and len(str(err.value)) < 250
+
+
+def test_the_run_help_example_is_a_spec_that_parses() -> None:
+    import re
+
+    from executive.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    faults = next(a for a in sub.choices["run"]._actions if "--faults" in a.option_strings)
+    example = re.search(r"e\.g\. '([^']+)'", faults.help or "")
+    assert example is not None, faults.help
+    assert parse_faults(example.group(1)).active
 
 
 def test_world_errors_name_the_file() -> None:

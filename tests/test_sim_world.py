@@ -64,6 +64,39 @@ def test_faults_kept_raw() -> None:
         parse_world(BASE + "faults: [1, 2]\n", "t.yaml")
 
 
+def _alias_bomb(levels: int) -> str:
+    """A ``faults:`` entry whose value is 9**levels leaves of aliased lists (a "billion laughs")."""
+    lines = ["faults:", "  drop:", "    - &a0 [x, x, x, x, x, x, x, x, x]"]
+    for i in range(1, levels):
+        lines.append(f"    - &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]")
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.timeout(20)
+def test_an_alias_bomb_in_faults_is_refused_before_it_is_expanded() -> None:
+    # nine levels: a MemoryError when the faults' error message quoted the value; eight: 351 MB
+    with pytest.raises(WorldError) as exc:
+        parse_world(BASE + _alias_bomb(9), "bomb.yaml")
+    msg = str(exc.value)
+    assert msg == (
+        "bomb.yaml:10: <yaml>: anchors and aliases are not allowed in world files (&a0); "
+        "write the value out"
+    )
+
+
+def test_anchors_and_aliases_anywhere_in_a_world_file_are_one_line_errors() -> None:
+    text = BASE.replace("{x: 0.0, y: 0.0, length", "&deck {x: 0.0, y: 0.0, length")
+    with pytest.raises(WorldError, match=r"^t.yaml:4: <yaml>: anchors and aliases .*\(&deck\)"):
+        parse_world(text, "t.yaml")
+    text = BASE.replace("x: -2.0", "x: *nowhere")
+    with pytest.raises(WorldError, match=r"^t.yaml:7: <yaml>: anchors and aliases .*\(\*nowhere\)"):
+        parse_world(text, "t.yaml")
+    long_name = "a" * 5000
+    with pytest.raises(WorldError) as exc:
+        parse_world(BASE.replace("seed: 3", f"seed: &{long_name} 3"), "t.yaml")
+    assert len(str(exc.value)) < 200 and "\n" not in str(exc.value)
+
+
 def test_unknown_key_names_file_line_and_key() -> None:
     text = BASE.replace("width: 1.0, depth", "widht: 1.0, depth")
     with pytest.raises(WorldError) as exc:
