@@ -244,10 +244,16 @@ class SimRobot(Robot):
         return self._clock
 
     def drive(self, v_mps: float, w_radps: float) -> None:
+        """Command (m/s, rad/s), clipped to the robot's limits. A non-finite command (nan, inf:
+        a bad port value or a planner's division by zero) stops the robot, as the ROS 2 driver
+        does, instead of entering the integration and turning the pose into nan for good."""
         s = self.spec
+        v, w = float(v_mps), float(w_radps)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            v, w = 0.0, 0.0
         self._cmd = (
-            float(np.clip(v_mps, -s.max_linear_mps, s.max_linear_mps)),
-            float(np.clip(w_radps, -s.max_angular_radps, s.max_angular_radps)),
+            float(np.clip(v, -s.max_linear_mps, s.max_linear_mps)),
+            float(np.clip(w, -s.max_angular_radps, s.max_angular_radps)),
         )
 
     def step(self, dt_s: float) -> None:

@@ -117,6 +117,50 @@ def test_turn_in_place(wall_world) -> None:
         r.close()
 
 
+@pytest.mark.parametrize(
+    "bad", [(math.nan, 0.0), (0.0, math.nan), (math.inf, 0.0), (0.0, -math.inf)]
+)
+def test_a_non_finite_command_stops_the_robot_and_the_pose_stays_finite(wall_world, bad) -> None:
+    # a speed_mps="nan" port reached drive(): the pose became nan for good, the renderer crashed
+    r = SimRobot(wall_world, options=EXACT)
+    try:
+        r.teleport(Pose2D(0.0, -4.0, math.pi))
+        r.drive(0.2, 0.5)
+        r.step(1.0)
+        before = r.ground_truth_pose()
+        r.drive(*bad)
+        r.step(1.0)  # decelerates within the accel limits (0.08 s linear, 0.16 s angular)
+        p = r.ground_truth_pose()
+        assert all(math.isfinite(v) for v in (p.x, p.y, p.yaw))
+        assert r.velocity == (0.0, 0.0)
+        assert math.hypot(p.x - before.x, p.y - before.y) < 0.2 * 0.08 + 1e-6
+        odo = r.get_odometry()
+        assert all(math.isfinite(v) for v in (*odo.pose.as_list(), odo.v_mps, odo.w_radps))
+        r.step(0.5)
+        assert r.ground_truth_pose() == p
+        f = r.get_frame()
+        assert f is not None and np.isfinite(f.depth_m).all()
+        r.drive(0.1, 0.0)  # a finite command afterwards drives again
+        r.step(1.0)
+        assert r.ground_truth_pose() != p
+    finally:
+        r.close()
+
+
+def test_a_faulty_robot_passes_a_nan_command_on_as_a_stop(wall_world) -> None:
+    from sim.faults import FaultyRobot, parse_faults
+
+    inner = SimRobot(wall_world, options=EXACT)
+    r = FaultyRobot(inner, parse_faults("slip=0.1"))
+    try:
+        r.drive(math.nan, 0.3)
+        r.step(1.0)
+        p = r.ground_truth_pose()
+        assert p == Pose2D(0.0, 0.0, 0.0) and r.get_odometry().pose == Pose2D(0.0, 0.0, 0.0)
+    finally:
+        r.close()
+
+
 def test_noisy_odometry_drifts_but_truth_is_deterministic(wall_world) -> None:
     def run(seed: int):
         r = SimRobot(wall_world, seed=seed)
