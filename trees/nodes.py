@@ -22,8 +22,9 @@ import py_trees
 from py_trees.ports import PortInformation
 
 from behaviors.base import RangedPort
+from trees.ports import node_params
 from trees.source import parse_xml
-from trees.validate import GENERIC_TAGS, node_params
+from trees.validate import GENERIC_TAGS
 
 BTCPP_BUILTINS = frozenset(
     {
