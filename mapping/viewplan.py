@@ -55,8 +55,8 @@ class ViewPlanParams:
     min_gain: float = 0.005
     """Stop when the best candidate adds less than this share of the face."""
     fine_band: bool = True
-    """Plan the bottom ``CoverageParams.fine_height_m`` of the face at ``fine_gsd_m`` (the rest
-    at ``target_gsd_m``); False plans the whole face at the target GSD."""
+    """Also plan the bottom ``CoverageParams.fine_height_m`` of the face at ``fine_gsd_m``;
+    False plans the whole face at the target GSD only."""
     max_views: int = 40
     move_cost: float = 0.3
     """Gain discount for a candidate at a pose the plan does not stand at yet (drive time)."""
@@ -89,16 +89,19 @@ class ViewPlan:
     face: int
     views: tuple[Viewpoint, ...]
     predicted_coverage: float
-    """Share of the face at its required GSD (the fine band's or the target) if every view is
-    taken as planned."""
+    """Share of the face at the target GSD if every view is taken as planned."""
+    predicted_fine: float
+    """Share of the bottom band at the fine GSD (0 when the plan leaves the band out)."""
     unreachable: float
     """Share that no allowed candidate images at the target GSD."""
     blocked: float
     """Share that only blocked candidates (``is_free`` false) would image."""
     reason: str
-    """Why the rest is not covered: '' (full), 'above the optics' reach', 'blocked'."""
+    """Why the rest is not covered: '' (full), 'above the optics' reach', 'blocked', 'fine band
+    out of the optics' reach'."""
     unreachable_above_m: float
-    """Lowest height from which the face is unreachable (the face top when all is reachable)."""
+    """Lowest height from which the face cannot be imaged at the target GSD (the face top when
+    all of it can)."""
 
     def poses(self) -> list[tuple[float, float, float]]:
         """Distinct base poses in plan order."""
@@ -143,45 +146,54 @@ def plan_face(
     coverage: CoverageParams | None = None,
     is_free: Callable[[float, float], bool] | None = None,
 ) -> ViewPlan:
-    """Views that tile ``face`` at ``coverage.target_gsd_m``; ``is_free(x, y)`` says whether the
-    robot fits at a base position (e.g. from the occupancy grid)."""
+    """Views that tile ``face`` at ``coverage.target_gsd_m`` (and its bottom band at
+    ``fine_gsd_m``); ``is_free(x, y)`` says whether the robot fits at a base position (e.g.
+    from the occupancy grid)."""
     p = params or ViewPlanParams()
     cp = coverage or CoverageParams()
     xyz, sz = face.cells(cp.cell_m)
     n_cells = len(xyz)
+    fine_band = sz[:, 1] <= face.z0_m + cp.fine_height_m
+    fine_idx = np.flatnonzero(fine_band) if p.fine_band else np.zeros(0, dtype=int)
     mount_x = float(np.asarray(T_base_cam)[0, 3])
-    required = np.full(n_cells, cp.target_gsd_m)
-    if p.fine_band:
-        required[sz[:, 1] <= face.z0_m + cp.fine_height_m] = cp.fine_gsd_m
+    # items to cover: every cell at the target GSD, then each fine-band cell at the fine GSD
     masks: list[np.ndarray] = []
     metas: list[tuple[float, float, float, tuple[float, float, float], bool]] = []
     for d, s, t in _candidates(face, mount_x, p):
         pose = base_pose(face, d, s, mount_x)
         T = camera_pose_on_floor(*pose, T_base_cam, tilt_rad=t)
         visible, gsd, angle = view_gsd(xyz, face.normal_xy, T, intrinsics, cp.margin_px)
-        ok = visible & (gsd <= required) & (angle <= cp.max_view_angle_rad)
-        if not ok.any():
+        ok = visible & (angle <= cp.max_view_angle_rad)
+        items = np.concatenate(
+            [ok & (gsd <= cp.target_gsd_m), (ok & (gsd <= cp.fine_gsd_m))[fine_idx]]
+        )
+        if not items.any():
             continue
         free = True if is_free is None else bool(is_free(pose[0], pose[1]))
-        masks.append(ok)
+        masks.append(items)
         metas.append((d, s, t, pose, free))
+    n_items = n_cells + len(fine_idx)
     if not masks:
-        return ViewPlan(face.column, face.face, (), 0.0, 1.0, 0.0, "above the optics' reach", 0.0)
-    M = np.stack(masks)  # (candidates, cells)
+        return ViewPlan(
+            face.column, face.face, (), 0.0, 0.0, 1.0, 0.0, "above the optics' reach", face.z0_m
+        )
+    M = np.stack(masks)  # (candidates, items)
     free_mask = np.array([m[4] for m in metas])
-    reachable = M[free_mask].any(axis=0) if free_mask.any() else np.zeros(n_cells, bool)
     any_cand = M.any(axis=0)
-    covered = np.zeros(n_cells, dtype=bool)  # union of the picks' footprints
-    claimed = np.zeros(n_cells, dtype=bool)  # union of their shrunken footprints
+    reachable = M[free_mask].any(axis=0) if free_mask.any() else np.zeros(n_items, bool)
+    # the overlap border is judged on the face cells; fine items follow their cells
+    item_sz = np.concatenate([sz, sz[fine_idx]])
+    shrunk = _shrink(M, item_sz, cp.cell_m, p.overlap)
+    covered = np.zeros(n_items, dtype=bool)  # union of the picks' footprints
+    claimed = np.zeros(n_items, dtype=bool)  # union of their shrunken footprints
     # each pick claims its footprint less an overlap border; the next pick is scored on the
-    # cells it claims that nobody claimed yet, so neighbours tile by their cores and their full
-    # footprints overlap. A candidate must still add imaged cells to be taken at all.
-    shrunk = _shrink(M, sz, cp.cell_m, p.overlap)
+    # items it claims that nobody claimed yet, so neighbours tile by their cores and their full
+    # footprints overlap. A candidate must still add imaged items to be taken at all.
     chosen: list[int] = []
     stands: set[tuple[float, float, float]] = set()
     while len(chosen) < p.max_views:
-        adds = (M & ~covered[None, :]).sum(axis=1) / n_cells
-        claims = (shrunk & ~claimed[None, :]).sum(axis=1) / n_cells
+        adds = (M & ~covered[None, :]).sum(axis=1) / n_items
+        claims = (shrunk & ~claimed[None, :]).sum(axis=1) / n_items
         at_new_pose = np.array([m[3] not in stands for m in metas])
         score = (claims + adds) * np.where(at_new_pose, 1.0 - p.move_cost, 1.0)
         score[~free_mask | (adds < p.min_gain)] = -1.0
@@ -193,34 +205,37 @@ def plan_face(
         stands.add(metas[k][3])
         covered |= M[k]
         claimed |= shrunk[k]
-    views = [
-        Viewpoint(
-            x=metas[k][3][0],
-            y=metas[k][3][1],
-            yaw=metas[k][3][2],
-            tilt_rad=metas[k][2],
-            standoff_m=metas[k][0],
-            lateral_m=metas[k][1],
-            gain=round(float(((M[k]) & ~_before(M, chosen, k)).sum() / n_cells), 4),
-        )
-        for k in chosen
-    ]
+    views = []
+    seen = np.zeros(n_items, dtype=bool)
+    for k in chosen:
+        gain = float((M[k] & ~seen)[:n_cells].sum() / n_cells)
+        seen |= M[k]
+        d, s_lat, t, pose, _ = metas[k]
+        views.append(Viewpoint(pose[0], pose[1], pose[2], t, d, s_lat, round(gain, 4)))
     views.sort(key=lambda v: (v.lateral_m, -v.standoff_m, v.tilt_rad))
-    unreachable = ~any_cand
-    blocked = any_cand & ~reachable
+    cells_unreachable = ~any_cand[:n_cells]
+    cells_blocked = any_cand[:n_cells] & ~reachable[:n_cells]
+    fine_unreachable = ~any_cand[n_cells:]
     reason = ""
-    if unreachable.any():
+    if cells_unreachable.any():
         reason = "above the optics' reach"
-    elif blocked.any():
+    elif cells_blocked.any():
         reason = "blocked"
-    above = float(sz[unreachable, 1].min() - cp.cell_m / 2) if unreachable.any() else face.z1_m
+    elif fine_unreachable.any():
+        reason = "fine band out of the optics' reach"
+    above = (
+        float(sz[cells_unreachable, 1].min() - cp.cell_m / 2)
+        if cells_unreachable.any()
+        else face.z1_m
+    )
     return ViewPlan(
         column=face.column,
         face=face.face,
         views=tuple(views),
-        predicted_coverage=float(covered.mean()),
-        unreachable=float(unreachable.mean()),
-        blocked=float(blocked.mean()),
+        predicted_coverage=float(covered[:n_cells].mean()),
+        predicted_fine=float(covered[n_cells:].mean()) if len(fine_idx) else 0.0,
+        unreachable=float(cells_unreachable.mean()),
+        blocked=float(cells_blocked.mean()),
         reason=reason,
         unreachable_above_m=above,
     )
