@@ -2,9 +2,11 @@
 
 For every (fault, seed) the full mission runs in the simulator with ``sim.faults.FaultyRobot``
 around ``SimRobot``; the table reports the share of missions completed, collisions, images lost
-(a ``captures.jsonl`` record without a readable file) or corrupt (unreadable, wrong size, or a
-leftover temporary file), the longest stall (the longest stretch of robot time during which the
-robot's true pose moved < 5 cm and turned < 0.1 rad; capture stops included) and faces captured.
+(a ``captures.jsonl`` record without a readable file) or corrupt (unreadable, not a colour
+image, or a leftover ``.NAME.tmp<pid>`` file of the store under ``images/``), the longest stall
+(the longest stretch of robot time during which the robot's true pose moved < 5 cm and turned
+< 0.1 rad; capture stops included) and faces captured. A temporary file left anywhere in a run
+folder (``tmp_left`` in the JSON rows) fails the run too.
 
     .venv/bin/python benchmarks/faults.py                         # all faults, seeds 0 1 2
     .venv/bin/python benchmarks/faults.py --faults drop kidnap --seeds 0 --json out/f.json
@@ -47,7 +49,8 @@ STILL_RAD = 0.1
 
 
 def image_check(out_dir: Path) -> tuple[int, int, int]:
-    """(records, lost, corrupt) of a mission's ``captures.jsonl`` and ``images/``."""
+    """(records, lost, corrupt) of a mission's ``captures.jsonl`` and ``images/``; a leftover
+    temporary file of the store's atomic writes under ``images/`` counts as corrupt."""
     import cv2
 
     records, lost, corrupt = 0, 0, 0
@@ -69,22 +72,46 @@ def image_check(out_dir: Path) -> tuple[int, int, int]:
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if img is None or img.ndim != 3 or img.size == 0:
             corrupt += 1
-    corrupt += sum(1 for p in (out_dir / "images").rglob("*") if p.name.endswith(".tmp"))
+    corrupt += leftover_tmp(out_dir / "images")
     return records, lost, corrupt
 
 
+def leftover_tmp(folder: Path) -> int:
+    """Temporary files of the run folder's atomic writers (``.NAME.tmp<pid>``, the pattern
+    ``executive.atomic.TMP_RE``) anywhere under ``folder``: each is a write a crash cut short."""
+    from executive.atomic import TMP_RE
+
+    if not folder.is_dir():
+        return 0
+    return sum(1 for p in folder.rglob(".*") if p.is_file() and TMP_RE.match(p.name))
+
+
 def longest_stall(ticks: Path) -> float:
-    """Longest robot-time stretch with the true pose within ``STILL_M`` / ``STILL_RAD``."""
+    """Longest robot-time stretch with the true pose within ``STILL_M`` / ``STILL_RAD``.
+
+    Lines that are not tick records are skipped: a torn line (a kill mid-write), and the segment
+    marker of a resumed run, where the robot clock restarts and so does the stretch."""
     if not ticks.is_file():
         return math.nan
     best = 0.0
     anchor: tuple[float, list[float]] | None = None
     last_t = 0.0
-    for line in ticks.read_text().splitlines():
-        rec = json.loads(line)
-        pose, t = rec.get("pose_world"), float(rec["t"])
-        if pose is None:
+    for line in ticks.read_text(errors="replace").splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
             continue
+        if not isinstance(rec, dict):
+            continue
+        if "segment" in rec:
+            if anchor is not None:
+                best = max(best, last_t - anchor[0])
+            anchor = None
+            continue
+        pose, t = rec.get("pose_world"), rec.get("t")
+        if not (isinstance(pose, list) and len(pose) == 3 and isinstance(t, (int, float))):
+            continue
+        t = float(t)
         last_t = t
         if anchor is None:
             anchor = (t, pose)
@@ -151,6 +178,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
         "images": records,
         "images_lost": lost,
         "images_corrupt": corrupt,
+        "tmp_left": leftover_tmp(out),
         "longest_stall_s": round(longest_stall(out / "ticks.jsonl"), 1),
         "sim_time_s": summary.get("sim_time_s"),
         "wall_s": round(time.monotonic() - wall0, 1),
@@ -228,7 +256,9 @@ def main() -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"segmenter": segmenter, "rows": rows}, indent=1))
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs", file=sys.stderr)
-    bad = any(r["collisions"] or r["images_lost"] or r["images_corrupt"] for r in rows)
+    bad = any(
+        r["collisions"] or r["images_lost"] or r["images_corrupt"] or r["tmp_left"] for r in rows
+    )
     return 1 if bad else 0
 
 
