@@ -139,6 +139,9 @@ class World:
     """The file this world was loaded from."""
     faults: dict[str, Any] = field(default_factory=dict)
     """Raw ``faults:`` mapping, interpreted by ``sim.faults``."""
+    reachability: dict[str, Any] = field(default_factory=dict)
+    """Raw ``reachability:`` mapping (per true face, whether a collision-free goal exists),
+    written and interpreted by ``sim.generate``."""
 
 
 @dataclass(frozen=True)
@@ -198,7 +201,17 @@ def true_face_goals(world: World, standoff_m: float) -> list[TrueGoal]:
 # ---------------------------------------------------------------------------------------------
 # parsing with line numbers
 
-_TOP = ("name", "seed", "bridge", "clutter", "robot", "camera", "low_texture", "faults")
+_TOP = (
+    "name",
+    "seed",
+    "bridge",
+    "clutter",
+    "robot",
+    "camera",
+    "low_texture",
+    "faults",
+    "reachability",
+)
 _BRIDGE = ("deck", "beams", "columns", "rails")
 _DECK = ("x", "y", "length", "width", "thickness", "soffit", "yaw_deg")
 _BEAM = ("x", "y", "length", "width", "depth", "yaw_deg")
@@ -365,6 +378,16 @@ def _parse_world(text: str, file: str, path: Path | None) -> World:
         except (yaml.YAMLError, TypeError, ValueError) as exc:  # e.g. an unhashable key
             reason = " ".join(str(getattr(exc, "problem", None) or exc).split())
             raise c.error(f"cannot read the faults mapping ({reason})") from None
+    reachability: dict[str, Any] = {}
+    if top.has("reachability"):
+        c = top.sub("reachability")
+        if not isinstance(c.node, yaml.MappingNode):
+            raise c.error(f"expected a mapping, got {_kind(c.node)}")
+        try:
+            reachability = yaml.safe_load(yaml.serialize(c.node)) or {}
+        except (yaml.YAMLError, TypeError, ValueError) as exc:
+            reason = " ".join(str(getattr(exc, "problem", None) or exc).split())
+            raise c.error(f"cannot read the reachability mapping ({reason})") from None
     if not top.has("bridge"):
         raise top.missing("bridge")
     bridge = _Map(top.sub("bridge"), _BRIDGE)
@@ -505,6 +528,7 @@ def _parse_world(text: str, file: str, path: Path | None) -> World:
         low_texture,
         path,
         faults,
+        reachability,
     )
     _check_geometry(world, column_ctx, clutter_ctx, robot_ctx)
     return world
