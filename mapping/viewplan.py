@@ -179,8 +179,8 @@ def plan_face(
         )
     M = np.stack(masks)  # (candidates, items)
     free_mask = np.array([m[4] for m in metas])
-    any_cand = M.any(axis=0)
-    reachable = M[free_mask].any(axis=0) if free_mask.any() else np.zeros(n_items, bool)
+    any_cand: np.ndarray = np.asarray(M.any(axis=0), dtype=bool)
+    reachable = np.asarray(M[free_mask].any(axis=0) if free_mask.any() else np.zeros(n_items, bool))
     # the overlap border is judged on the face cells; fine items follow their cells
     item_sz = np.concatenate([sz, sz[fine_idx]])
     shrunk = _shrink(M, item_sz, cp.cell_m, p.overlap)
