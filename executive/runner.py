@@ -696,6 +696,13 @@ def _finish(
                 "map_error",
                 lambda: write_json_atomic(cfg.out / "map.json", mapper.to_json()),
             )
+            from executive.exports import write_exports  # PLY, Nav2 map (docs/map-schema.md)
+
+            attempt(
+                "map_points.ply",
+                "export_error",
+                lambda: summary.update(exports=write_exports(cfg.out, wm)),
+            )
             attempt(
                 "map_points.npy",
                 "trajectory_error",

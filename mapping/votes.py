@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.labels import Label
+from perception.labels import NUM_CLASSES, Label
 
 MAX_POINT_ID = 1 << 28
 """Point ids must lie in [0, MAX_POINT_ID): the table is indexed by id."""
@@ -50,6 +50,8 @@ class LabelVotes:
         self._n_col = np.zeros(0, dtype=np.int32)
         self._view_sum = np.zeros((0, 2))
         self._n_view = np.zeros(0, dtype=np.int32)
+        self._n_label = np.zeros((0, NUM_CLASSES), dtype=np.uint16)
+        """Votes per label id (saturating at 65535): the point's label in the map exports."""
 
     def __len__(self) -> int:
         """Points with at least one vote."""
@@ -82,6 +84,12 @@ class LabelVotes:
         before = self._is_column(ids)
         self._n_obs[ids] += 1
         self._n_col[ids] += is_col.astype(np.int32)
+        lab = labels[first].astype(np.int64)
+        ok = (lab >= 0) & (lab < NUM_CLASSES)
+        rows, cols = ids[ok], lab[ok]
+        self._n_label[rows, cols] = np.minimum(
+            self._n_label[rows, cols].astype(np.int32) + 1, 65535
+        )
         if viewpoint_xy is not None:
             self._view_sum[ids] += np.asarray(viewpoint_xy, dtype=float).reshape(1, 2)
             self._n_view[ids] += 1
@@ -97,6 +105,7 @@ class LabelVotes:
         self._n_col[ids] = 0
         self._view_sum[ids] = 0.0
         self._n_view[ids] = 0
+        self._n_label[ids] = 0
         return was_col
 
     def column_ids(self) -> np.ndarray:
@@ -122,6 +131,17 @@ class LabelVotes:
         out[known] = self._view_sum[k] / self._n_view[k, None]
         return out
 
+    def majority_labels(self, ids: np.ndarray) -> np.ndarray:
+        """(N,) uint8 the label most of each point's votes gave (a tie: the lower id; 0 for a
+        point without votes or an unknown id)."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        out = np.zeros(len(ids), dtype=np.uint8)
+        known = (ids >= 0) & (ids < len(self._n_obs))
+        rows = self._n_label[ids[known]]
+        best = np.argmax(rows, axis=1).astype(np.uint8)
+        out[known] = np.where(rows.max(axis=1) > 0, best, 0)
+        return out
+
     def _is_column(self, ids: np.ndarray) -> np.ndarray:
         p = self.params
         n_obs, n_col = self._n_obs[ids], self._n_col[ids]
@@ -140,3 +160,4 @@ class LabelVotes:
         self._n_col = np.concatenate([self._n_col, np.zeros(extra, np.int32)])
         self._view_sum = np.concatenate([self._view_sum, np.zeros((extra, 2))])
         self._n_view = np.concatenate([self._n_view, np.zeros(extra, np.int32)])
+        self._n_label = np.concatenate([self._n_label, np.zeros((extra, NUM_CLASSES), np.uint16)])

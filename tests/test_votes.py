@@ -79,3 +79,16 @@ def test_large_ids_and_many_points_scale():
     votes.update(ids, np.full(len(ids), COL))
     assert len(votes) == 50_000
     np.testing.assert_array_equal(votes.column_ids(), ids)
+
+
+def test_majority_label_per_point():
+    """The map exports' per-point label: the label most votes gave, ties to the lower id,
+    0 without votes; a removed point forgets its tally."""
+    votes = LabelVotes()
+    slab, beam = 2, 3
+    for labels in ([COL, slab, 0], [COL, slab, 0], [slab, beam, 0], [COL, beam, 0]):
+        votes.update(np.array([1, 2, 3]), np.array(labels))
+    # point 1: 3 column, 1 slab; point 2: 2 slab, 2 beam (tie -> slab); point 3: unlabelled only
+    np.testing.assert_array_equal(votes.majority_labels(np.array([1, 2, 3, 99])), [COL, slab, 0, 0])
+    votes.remove(np.array([1]))
+    assert votes.majority_labels(np.array([1]))[0] == 0
