@@ -80,7 +80,8 @@ class SimBridge:
         self._wheel_rad = [0.0, 0.0]
         self.counts = {"frames": 0, "odom": 0, "cmd_vel": 0, "clock": 0}
         self.cmd_tail: collections.deque[list[float]] = collections.deque(maxlen=200)
-        """``[wall time.time(), v, w]`` of the last commands received (summary ``cmd_tail``)."""
+        """``[wall time.time(), v, w, header stamp (s) or None, sim time]`` of the last commands
+        received (summary ``cmd_tail``)."""
         self.trail_world: list[list[float]] = []
         self.has_tf = False
         self._cmd_topic = "/cmd_vel"
@@ -153,12 +154,16 @@ class SimBridge:
         self._pub["tf_static"] = pub
 
     def _on_cmd(self, msg: Any) -> None:
+        from robots.ros2.convert import stamp_to_s
+
         twist = getattr(msg, "twist", msg)
         v, w = float(twist.linear.x), float(twist.angular.z)
         self.robot.drive(v, w)
         self._last_cmd_sim = self.robot.now()
         self.counts["cmd_vel"] += 1
-        self.cmd_tail.append([round(time.time(), 4), v, w])
+        header = getattr(msg, "header", None)
+        sent = stamp_to_s(header.stamp) if header is not None else None
+        self.cmd_tail.append([round(time.time(), 4), v, w, sent, round(self.robot.now(), 4)])
 
     def stop(self) -> None:
         """Ask ``run()`` to return after the current step (thread-safe)."""
@@ -178,7 +183,7 @@ class SimBridge:
         self.publish_state()
         try:
             while not self._stop.is_set():
-                executor.spin_once(timeout_sec=0.0)
+                self._drain(executor)
                 if (
                     cfg.cmd_timeout_s > 0
                     and self.robot.now() - self._last_cmd_sim > cfg.cmd_timeout_s
@@ -193,11 +198,21 @@ class SimBridge:
                     ahead = sim / cfg.rtf - (time.monotonic() - wall0)
                     while ahead > 0 and not self._stop.is_set():
                         executor.spin_once(timeout_sec=min(ahead, 0.01))
+                        self._drain(executor)
                         ahead = sim / cfg.rtf - (time.monotonic() - wall0)
         finally:
             self.robot.stop()
             executor.shutdown(timeout_sec=0.5)
         return self.summary(time.monotonic() - wall0)
+
+    def _drain(self, executor: Any, limit: int = 200) -> None:
+        """Handle every command waiting, not one per step: when the simulator is slower than the
+        commands come (CPU-bound), one per step builds a queue and the robot obeys seconds late."""
+        for _ in range(limit):
+            n = self.counts["cmd_vel"]
+            executor.spin_once(timeout_sec=0.0)
+            if self.counts["cmd_vel"] == n:
+                return
 
     def publish_state(self) -> None:
         """One simulator step's worth of messages: clock, odom, joints, imu, tf, and a new frame."""

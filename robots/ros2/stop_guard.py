@@ -41,10 +41,11 @@ class StopGuardConfig:
     cmd_vel_topic: str = "/cmd_vel"
     twist_stamped: bool = True
     """``geometry_msgs/TwistStamped`` (Jazzy TurtleBot3 default); False for plain ``Twist``."""
-    timeout_s: float = 1.0
-    """Zero after a non-zero command followed by silence this long (wall clock, s). Above the
-    executive's longest gap between commands while driving (10 Hz ticks, slower ones while a
-    frame is processed), so a working mission is never interrupted."""
+    timeout_s: float = 2.0
+    """Zero after a non-zero command followed by silence this long (wall clock, s). Twice the
+    executive's longest gap after a moving command measured on a loaded 2-core machine (1.02 s;
+    10 Hz ticks, slower ones while a frame is processed), so a working mission is not
+    interrupted; a dead executive is answered through ``parent_pid`` at once instead."""
     frame_id: str = "base_footprint"
     """``header.frame_id`` of a stamped zero."""
     period_s: float = 0.02
@@ -249,7 +250,7 @@ class StopGuardProcess:
     def start(
         cmd_vel_topic: str,
         twist_stamped: bool = True,
-        timeout_s: float = 1.0,
+        timeout_s: float = StopGuardConfig.timeout_s,
         frame_id: str = "base_footprint",
         domain_id: int | None = None,
         ready_timeout_s: float = 20.0,
