@@ -16,14 +16,12 @@ RESERVE_BYTES = 1 << 20
 """Held on the disk for the whole mission and freed just before ``summary.json`` is written, so
 that a disk filled by the images still takes the summary (a full summary is a few 100 kB)."""
 
-SEGMENT_FILES = (
-    "map.json",
-    "map_points.npy",
-    "slam_trajectory.txt",
-    "groundtruth.txt",
-    "summary.json",  # last: a folder under segments/ with its summary is complete
+SHARED = frozenset(
+    {"images", "captures.jsonl", "ticks.jsonl", "config.yaml", "report.html", "segments", "orphans"}
 )
-"""Outputs one segment (one ``run`` or ``run --resume``) writes at its end, each its own."""
+"""What every segment of a mission adds to (or rebuilds from the whole folder, as the report):
+everything else at the top level is what one segment wrote at its end (summary, map, map points,
+trajectories, exports)."""
 
 
 class RunFolder:
@@ -91,18 +89,29 @@ class RunFolder:
                 pass
 
     # --- segments ---------------------------------------------------------------------------------
+    def segment_outputs(self) -> list[str]:
+        """Names of the top-level files the last segment wrote at its end (not ``SHARED``, not
+        hidden), ``summary.json`` last."""
+        names = sorted(
+            p.name
+            for p in self.path.iterdir()
+            if p.is_file() and p.name not in SHARED and not p.name.startswith(".")
+        )
+        return sorted(names, key=lambda n: n == "summary.json")
+
     def archive_segment(self) -> dict[str, Any] | None:
-        """On resume: move the outputs the previous segment wrote at its end (``SEGMENT_FILES``)
-        into ``segments/<n>/`` (``n`` is that segment's number), so this segment's own cannot
-        overwrite them. Returns the previous summary, or None when there was none."""
-        present = [name for name in SEGMENT_FILES if (self.path / name).exists()]
+        """On resume: move the outputs the previous segment wrote at its end
+        (``segment_outputs``) into ``segments/<n>/`` (``n`` is that segment's number), so this
+        segment's own cannot overwrite them; the summary goes last, so a folder there with a
+        summary is complete. Returns the previous summary, or None when there was none."""
+        present = self.segment_outputs()
         if not present:
             return None
         summary = _read_json(self.path / "summary.json")
         target = self.path / "segments" / str(self._segment_number(summary))
         try:
             target.mkdir(parents=True, exist_ok=True)
-            for name in present:  # summary.json last (SEGMENT_FILES' order)
+            for name in present:  # summary.json last
                 os.replace(self.path / name, target / name)
         except OSError as exc:
             raise StorageError.from_os(exc, target, "move the last segment's outputs to") from None

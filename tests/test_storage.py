@@ -397,12 +397,9 @@ def test_resume_keeps_each_segments_summary_and_trajectories(
     seg1 = out / "segments" / "1"
     assert json.loads((seg1 / "summary.json").read_text()) == first
     assert (seg1 / "slam_trajectory.txt").read_text() == first_traj
-    assert {p.name for p in seg1.iterdir()} == {
-        "summary.json",
-        "map.json",
-        "map_points.npy",
-        "slam_trajectory.txt",
-    }
+    archived = {p.name for p in seg1.iterdir()}
+    assert {"summary.json", "map.json", "map_points.npy", "slam_trajectory.txt"} <= archived
+    assert not archived & {"captures.jsonl", "ticks.jsonl", "config.yaml", "report.html"}
     second = json.loads((out / "summary.json").read_text())
     assert second["segment"] == 2 and second["outcome"] == "completed"
     assert second["previous_segments"] == [
@@ -427,3 +424,38 @@ def test_resume_keeps_each_segments_summary_and_trajectories(
     ]
     assert [m["segment"] for m in markers] == [2, 3]
     assert_folder_consistent(out)
+
+
+def test_archive_moves_one_segments_outputs_and_finishes_a_move_a_kill_interrupted(
+    tmp_path: Path,
+) -> None:
+    from executive.run_folder import RunFolder
+
+    shared = ("captures.jsonl", "ticks.jsonl", "config.yaml", "report.html")
+    for name in (*shared, "map.json", "map_points.ply", "slam_trajectory.txt"):
+        (tmp_path / name).write_text(name)
+    (tmp_path / "summary.json").write_text('{"segment": 2, "outcome": "completed"}')
+    (tmp_path / "segments" / "1").mkdir(parents=True)
+    (tmp_path / "segments" / "1" / "summary.json").write_text('{"outcome": "interrupted"}')
+    folder = RunFolder(tmp_path, created=False)
+    assert folder.archive_segment() == {"segment": 2, "outcome": "completed"}
+    assert sorted(os.listdir(tmp_path / "segments" / "2")) == [
+        "map.json",
+        "map_points.ply",
+        "slam_trajectory.txt",
+        "summary.json",
+    ]
+    assert all((tmp_path / name).read_text() == name for name in shared)  # stay for all
+    # killed after the map moved, before the summary did: the next resume completes segment 3
+    (tmp_path / "segments" / "3").mkdir()
+    (tmp_path / "segments" / "3" / "map.json").write_text("{}")
+    (tmp_path / "groundtruth.txt").write_text("gt")
+    (tmp_path / "summary.json").write_text('{"segment": 3}')
+    assert folder.archive_segment() == {"segment": 3}
+    assert sorted(os.listdir(tmp_path / "segments" / "3")) == [
+        "groundtruth.txt",
+        "map.json",
+        "summary.json",
+    ]
+    assert folder.archive_segment() is None  # nothing left to move
+    assert [p["segment"] for p in folder.previous_segments()] == [1, 2, 3]
