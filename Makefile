@@ -23,7 +23,8 @@ test-fast: venv
 lint: venv
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
-	$(PY) -m mypy behaviors trees perception mapping navigation robots sim executive
+	.venv/bin/lint-imports --no-cache
+	$(PY) -m mypy core behaviors trees perception mapping navigation robots sim executive
 
 format: venv
 	$(PY) -m ruff format .

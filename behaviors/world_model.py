@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import py_trees
 
+from core.geometry import wrap_angle  # noqa: F401  (re-exported: behaviors use it from here)
 from mapping.goals import face_tangent
 from robots.port import Odometry, Pose2D, Robot
 
@@ -407,11 +408,6 @@ def face_width_measured(box: Any, face: int) -> bool:
     """Whether the box's extent along face ``face`` was measured (``Box.observed``)."""
     observed = getattr(box, "observed", (True, True))
     return bool(observed[1] if int(face) % 2 == 0 else observed[0])
-
-
-def wrap_angle(a_rad: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def pose_from_T(T_map_base: np.ndarray) -> Pose2D:

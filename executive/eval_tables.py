@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from core.geometry import wrap_angle
 from perception.slam import metrics as slam_metrics
 
 FACES_PER_COLUMN = 4
@@ -192,8 +193,6 @@ def cloud_stats(distances: np.ndarray, within_m: float = 0.05) -> dict[str, floa
 
 
 # --- kinematic lower bound -------------------------------------------------------------------
-def _wrap(a: np.ndarray | float) -> Any:
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
 
 def leg_costs(
@@ -210,8 +209,8 @@ def leg_costs(
     yaw_a, yaw_b = P[:, None, 2], P[None, :, 2]
     turns = np.where(
         dist > 1e-9,
-        np.abs(_wrap(heading - yaw_a)) + np.abs(_wrap(yaw_b - heading)),
-        np.abs(_wrap(yaw_b - yaw_a)),
+        np.abs(wrap_angle(heading - yaw_a)) + np.abs(wrap_angle(yaw_b - heading)),
+        np.abs(wrap_angle(yaw_b - yaw_a)),
     )
     return dist / v_max + turns / w_max
 

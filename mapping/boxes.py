@@ -20,10 +20,11 @@ the fit hold up on partial, noisy views:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from core.geometry import wrap_angle
 
 FACE_NORMALS_LOCAL = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 """Outward normals of faces 0: +x, 1: +y, 2: -x, 3: -y in the box's own axes."""
@@ -98,7 +99,7 @@ class Box:
         Face numbers follow the box's axes, so aligning a refitted box to the stored one keeps
         each face number on the same physical face.
         """
-        k = int(np.round(_wrap(yaw_ref_rad - self.yaw_rad) / (np.pi / 2)))
+        k = int(np.round(wrap_angle(yaw_ref_rad - self.yaw_rad) / (np.pi / 2)))
         if k % 4 == 0:
             return self
         size = self.size[::-1].copy() if k % 2 else self.size.copy()
@@ -106,7 +107,7 @@ class Box:
         return Box(
             center_xy=self.center_xy.copy(),
             size=size,
-            yaw_rad=float(_wrap(self.yaw_rad + k * np.pi / 2)),
+            yaw_rad=float(wrap_angle(self.yaw_rad + k * np.pi / 2)),
             z_min=self.z_min,
             z_max=self.z_max,
             n_points=self.n_points,
@@ -231,11 +232,11 @@ def dominant_yaw(normals: np.ndarray, params: BoxParams = BoxParams()) -> float 
     peak = 0.5 * (edges[np.argmax(smooth)] + edges[np.argmax(smooth) + 1])
     width = 4.0 * np.deg2rad(params.normal_cluster_deg)
     for _ in range(3):  # mean shift: the cluster is the normals within the width of its mean
-        member = np.abs(_wrap(phi - peak)) <= width
+        member = np.abs(wrap_angle(phi - peak)) <= width
         if not member.any():
             return None
         peak = np.arctan2(np.sin(phi[member]).sum(), np.cos(phi[member]).sum())
-    return float(_wrap(peak) / 4.0)
+    return float(wrap_angle(peak) / 4.0)
 
 
 def fit_box(
@@ -370,7 +371,7 @@ def _refine_yaw(
     ang, wt = np.array(angles), np.array(weights)
     mean = np.arctan2((wt * np.sin(ang)).sum(), (wt * np.cos(ang)).sum()) / 4.0
     # Keep the refinement near the normal-based yaw (a 90-degree fold can wrap).
-    delta = float(_wrap(4.0 * (mean - yaw))) / 4.0
+    delta = float(wrap_angle(4.0 * (mean - yaw))) / 4.0
     if abs(delta) > np.deg2rad(params.normal_cluster_deg):
         return yaw
     return float(yaw + delta)
@@ -443,8 +444,3 @@ def _planes(coord: np.ndarray, params: BoxParams) -> list[float] | None:
     if not groups:
         return None
     return [float(np.median(coord[g])) for g in groups]
-
-
-def _wrap(a: Any) -> Any:
-    """Angle(s) wrapped to [-pi, pi)."""
-    return (a + np.pi) % (2 * np.pi) - np.pi

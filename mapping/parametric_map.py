@@ -15,7 +15,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mapping.boxes import Box, _wrap
+from core.geometry import wrap_angle
+from mapping.boxes import Box
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,7 @@ def footprint_gap(a: Box, b: Box) -> float:
 def significant_change(old: Box, new: Box, params: MapParams) -> bool:
     """The paper's update rule (size or yaw), plus a centre shift; ``new`` aligned to ``old``."""
     size_frac = np.max(np.abs(new.size - old.size) / np.maximum(old.size, 1e-6))
-    dyaw = abs(float(_wrap(new.yaw_rad - old.yaw_rad)))
+    dyaw = abs(float(wrap_angle(new.yaw_rad - old.yaw_rad)))
     shift = float(np.linalg.norm(new.center_xy - old.center_xy))
     return bool(
         size_frac > params.size_change_frac
@@ -250,7 +251,7 @@ class ParametricMap:
         """Drop ``absorbed`` after its points went to ``kept``; faces done by either stay done
         when the two boxes' axes agree (faces mapped through the nearest 90-degree turn)."""
         a, b = self._entries[kept], self._entries.pop(absorbed)
-        k = int(np.round(float(_wrap(b.box.yaw_rad - a.box.yaw_rad)) / (np.pi / 2))) % 4
+        k = int(np.round(float(wrap_angle(b.box.yaw_rad - a.box.yaw_rad)) / (np.pi / 2))) % 4
         faces = a.faces_done | frozenset((f + k) % 4 for f in b.faces_done)
         self._entries[kept] = replace(a, faces_done=faces)
         self._log("merged", kept, f"absorbed {absorbed}")

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.geometry import wrap_angle
 from mapping.grid import OccupancyGrid
 from navigation.limits import KinematicLimits
 
@@ -191,7 +192,7 @@ class DwaPlanner:
         sign = np.where(np.abs(w) < p.min_turn_radps, 0, np.sign(w)).astype(int)
         if self._last_sign != 0 and self._flip_pose is not None:
             moved = np.hypot(*(pose_a[:2] - self._flip_pose[:2]))
-            turned = abs(_wrap(pose_a[2] - self._flip_pose[2]))
+            turned = abs(wrap_angle(pose_a[2] - self._flip_pose[2]))
             if moved < p.oscillation_reset_m and turned < p.oscillation_reset_rad:
                 score = score + p.oscillation_penalty * (sign == -self._last_sign)
 
@@ -223,10 +224,6 @@ def _arcs(
     x = np.where(straight[:, None], x_lin, x_arc)
     y = np.where(straight[:, None], y_lin, y_arc)
     return np.stack([x, y, th], axis=-1)
-
-
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def _local_path(path: np.ndarray, xy: np.ndarray, length_m: float) -> np.ndarray:

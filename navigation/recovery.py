@@ -11,17 +11,13 @@ import math
 
 import numpy as np
 
+from core.geometry import wrap_angle
 from mapping.grid import OccupancyGrid
 from navigation.limits import KinematicLimits
 
 RUNNING, SUCCEEDED, FAILED = "running", "succeeded", "failed"
 
 Pose = tuple[float, float, float]
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return float((a + math.pi) % (2 * math.pi) - math.pi)
 
 
 def rotate_command(

@@ -12,28 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.geometry import Pose2D
 from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.spec import TurtleBot3Spec
-
-
-@dataclass(frozen=True)
-class Pose2D:
-    """Planar pose: metres and radians."""
-
-    x: float
-    y: float
-    yaw: float
-
-    def as_list(self) -> list[float]:
-        return [float(self.x), float(self.y), float(self.yaw)]
-
-    def T(self) -> np.ndarray:
-        """4x4 homogeneous transform of this pose (z = 0)."""
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
-        T = np.eye(4)
-        T[:2, :2] = [[c, -s], [s, c]]
-        T[0, 3], T[1, 3] = self.x, self.y
-        return T
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pybullet as pb
 
+from core.geometry import wrap_angle
 from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
@@ -89,10 +90,6 @@ CONTACT_RELEASE_M = 0.01
 """A contact ends (and a new one may be counted) once the robot is this far from the body."""
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 def _integrate(
     x: float, y: float, yaw: float, ds: float, dyaw: float
 ) -> tuple[float, float, float]:
@@ -103,7 +100,7 @@ def _integrate(
     return (
         x + r * (math.sin(yaw + dyaw) - math.sin(yaw)),
         y - r * (math.cos(yaw + dyaw) - math.cos(yaw)),
-        _wrap(yaw + dyaw),
+        wrap_angle(yaw + dyaw),
     )
 
 
@@ -302,7 +299,7 @@ class SimRobot(Robot):
             mr = dr * self._radius_err[1] * (1 + er)
             turn = (mr - ml) / (2 * half)
             if noise.heading == "imu":
-                turn = self._gyro(_wrap(new.yaw - p.yaw), dt)
+                turn = self._gyro(wrap_angle(new.yaw - p.yaw), dt)
             ox, oy, oyaw = self._odom
             self._odom = _integrate(ox, oy, oyaw, (ml + mr) / 2, turn)
             self._odom_vel = ((ml + mr) / 2 / dt, turn / dt)

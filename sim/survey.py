@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from core.geometry import wrap_angle
 from robots.port import Pose2D
 from robots.spec import TurtleBot3Spec
 from sim.geometry import point_polygon_distance
@@ -228,20 +229,16 @@ class PathFollower:
             dx, dy = wp.x - pose.x, wp.y - pose.y
             dist = math.hypot(dx, dy)
             if not self._turning and dist > self.xy_tol_m:
-                err = _wrap(math.atan2(dy, dx) - pose.yaw)
+                err = wrap_angle(math.atan2(dy, dx) - pose.yaw)
                 w = float(np.clip(2.0 * err, -self.turn_radps, self.turn_radps))
                 if abs(err) > 0.35:
                     return 0.0, w
                 return min(self.cruise_mps, 0.8 * dist + 0.03) * math.cos(err), w
             if wp.yaw is not None:
                 self._turning = True
-                err = _wrap(wp.yaw - pose.yaw)
+                err = wrap_angle(wp.yaw - pose.yaw)
                 if abs(err) > self.yaw_tol_rad:
                     return 0.0, float(np.clip(2.0 * err, -self.turn_radps, self.turn_radps))
             self._turning = False
             self.index += 1
         return 0.0, 0.0
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi

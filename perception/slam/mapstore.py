@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.geometry import Pose2D
 from perception.slam.features import Features
-from robots.port import Pose2D
 
 
 @dataclass(eq=False)

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
+from core.geometry import Pose2D
 from perception.camera import CameraIntrinsics, RgbdFrame, backproject
 from perception.slam import bundle, compass, loop, motion
 from perception.slam.features import Features, extract, make_fill_orb, make_orb
@@ -24,7 +25,6 @@ from perception.slam.geometry import (
 from perception.slam.mapstore import Keyframe, KeyframeStore, MapPoints
 from perception.slam.matching import in_frustum, match_descriptors, match_projection, pnp_ransac
 from perception.slam.types import SlamParams, TrackingState, TrackResult
-from robots.port import Pose2D
 
 _Tracked = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 """(T_map_cam, keypoint indices, point ids, ids of the points in the frustum)."""
