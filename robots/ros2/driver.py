@@ -43,15 +43,19 @@ class Ros2Config:
     """Topic names and timing of the ROS 2 driver; defaults match TurtleBot3 + RealSense on Jazzy."""
 
     color_topic: str = "/camera/camera/color/image_raw"
+    """Colour image (``rgb8`` or ``bgr8``), realsense2_camera's name."""
     depth_topic: str = "/camera/camera/aligned_depth_to_color/image_raw"
     """Depth registered to the colour image, ``16UC1`` millimetres (``32FC1`` metres accepted)."""
     camera_info_topic: str = "/camera/camera/color/camera_info"
+    """Intrinsics of the colour image (the aligned depth shares them)."""
     odom_topic: str = "/odom"
+    """``nav_msgs/Odometry`` of the base (odom -> base_footprint)."""
     labels_topic: str | None = None
     """Ground-truth label image (``mono8`` Tokaido ids) that only the simulator bridge publishes
     (``robots.ros2.sim_bridge.LABELS_TOPIC``); when set, a frame also waits for its labels and
     carries them as ``gt_labels`` (for the oracle segmenter; never on a real robot)."""
     cmd_vel_topic: str = "/cmd_vel"
+    """Velocity commands to the base (the stop guard watches the same topic)."""
     twist_stamped: bool = True
     """Publish ``geometry_msgs/TwistStamped`` (Jazzy TurtleBot3 default); False for ``Twist``."""
     base_frame: str = "base_footprint"
