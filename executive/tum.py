@@ -101,6 +101,10 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             vals = [float(p) for p in parts]
         except ValueError:
             raise DatasetError(f"{path}:{lineno}: not a number") from None
+        if not all(np.isfinite(vals)):
+            raise DatasetError(f"{path}:{lineno}: not a finite number")
+        if np.linalg.norm(vals[4:8]) < 1e-6:
+            raise DatasetError(f"{path}:{lineno}: quaternion qx qy qz qw is zero")
         T = np.eye(4)
         T[:3, :3] = quat_to_rot(*vals[4:8])
         T[:3, 3] = vals[1:4]

@@ -81,3 +81,55 @@ def test_intrinsics_flag_replaces_a_missing_camera_yaml(folder, tmp_path, capsys
 def test_missing_folder_is_a_one_line_error(tmp_path, capsys):
     assert main(["slam", str(tmp_path / "nope"), "--out", str(tmp_path / "t.txt")]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_a_malformed_ground_truth_line_keeps_the_trajectory(folder, tmp_path, capsys):
+    bad = tmp_path / "badgt"
+    shutil.copytree(folder, bad)
+    with open(bad / "groundtruth.txt", "a") as fh:
+        fh.write("101.0 0.1 0.2 oops 0 0 0 1\n")
+    n_lines = len((bad / "groundtruth.txt").read_text().splitlines())
+    traj, stats_path = tmp_path / "t.txt", tmp_path / "s.json"
+    rc = main(["slam", str(bad), "--out", str(traj), "--stats", str(stats_path)])
+    assert rc == 0
+    t, T = tum.read_trajectory(traj)
+    assert len(t) == 12
+    np.testing.assert_allclose(T[0], np.eye(4), atol=1e-9)  # the map frame: no ground truth
+    err = capsys.readouterr().err
+    assert f"groundtruth.txt:{n_lines}: not a number" in err and len(err.strip().splitlines()) == 1
+    stats = json.loads(stats_path.read_text())
+    assert "ate_rmse_m" not in stats and f"groundtruth.txt:{n_lines}" in stats["ate_error"]
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [("- 1\n- 2\n", "expected a mapping"), (None, "fx: expected a finite number > 0, got nan")],
+)
+def test_bad_camera_yaml_is_exit_2_and_one_line(folder, tmp_path, capsys, text, needle):
+    bad = tmp_path / "badcam"
+    shutil.copytree(folder, bad)
+    cam = bad / "camera.yaml"
+    cam.write_text(text if text is not None else cam.read_text().replace(f"fx: {K.fx}", "fx: .nan"))
+    assert main(["slam", str(bad), "--out", str(tmp_path / "t.txt")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "camera.yaml" in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "t.txt").exists()
+
+
+def test_two_runs_of_the_same_folder_write_the_same_trajectory(folder, tmp_path):
+    for name in ("a.txt", "b.txt"):
+        assert main(["slam", str(folder), "--out", str(tmp_path / name)]) == 0
+    assert (tmp_path / "a.txt").read_bytes() == (tmp_path / "b.txt").read_bytes()
+
+
+def test_slam_parameters_from_set_and_sensor(folder, tmp_path, capsys):
+    from executive.commands.slam import slam_params
+
+    p = slam_params("kinect_v1", ["slam.ba_window=4"])
+    assert p.rolling_shutter_s == 0.02 and p.ba_window == 4 and not p.ba_async
+    assert slam_params("generic", [], async_ba=True).ba_async
+    out = str(tmp_path / "t.txt")
+    assert main(["slam", str(folder), "--out", out, "--set", "robot.width=3"]) == 2
+    assert "slam.* keys only" in capsys.readouterr().err
+    assert main(["slam", str(folder), "--out", out, "--set", "slam.ba_window=x"]) == 2
+    assert "slam.ba_window" in capsys.readouterr().err

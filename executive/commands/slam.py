@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="raw depth units per metre (default: camera.yaml's, else 5000)",
     )
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
+    p.add_argument(
+        "--sensor",
+        choices=SENSORS,
+        default="generic",
+        help="SLAM settings for a camera: generic (synchronised, global shutter), kinect_v1 "
+        "(its rolling shutter and depth noise; the TUM RGB-D fr1/fr2 sequences)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="slam.KEY=VALUE",
+        help="override a SLAM parameter (repeatable; bridge-inspect run --list-keys lists them)",
+    )
+    p.add_argument(
+        "--async-ba",
+        action="store_true",
+        help="run local BA in a worker process as a live mission does; the trajectory then "
+        "depends on timing (default: inline, the same input gives the same trajectory)",
+    )
     p.set_defaults(func=_run)
+
+
+SENSORS = ("generic", "kinect_v1")
+
+
+def slam_params(sensor: str, sets: list[str], async_ba: bool = False) -> Any:
+    """SlamParams for offline input: inline BA (reproducible), the sensor's settings, then the
+    ``--set slam.KEY=VALUE`` overrides; ValueError (ConfigError) naming a bad key or value."""
+    from dataclasses import replace
+
+    from executive import config
+    from perception.slam import SlamParams
+
+    base = SlamParams.kinect_v1() if sensor == "kinect_v1" else SlamParams()
+    params = replace(base, ba_async=async_ba)
+    changes = {}
+    for key, value in config.parse_set(sets).items():
+        if not key.startswith("slam."):
+            raise config.ConfigError(f"--set {key}: the slam command takes slam.* keys only")
+        changes[key.removeprefix("slam.")] = value
+    return replace(params, **changes)
 
 
 def parse_intrinsics(text: str, width: int, height: int, depth_scale: float) -> Any:
@@ -62,8 +104,10 @@ def _camera(args: argparse.Namespace, entries: list) -> Any:
         scale = args.depth_scale if args.depth_scale is not None else 5000.0
         K = parse_intrinsics(args.intrinsics, img.shape[1], img.shape[0], scale)
     elif args.intrinsics is not None:
-        size = (K.width, K.height, K.depth_scale)
-        K = parse_intrinsics(args.intrinsics, *size)
+        from dataclasses import replace as _replace
+
+        given = parse_intrinsics(args.intrinsics, K.width, K.height, K.depth_scale)
+        K = _replace(K, fx=given.fx, fy=given.fy, cx=given.cx, cy=given.cy)  # distortion kept
     if args.depth_scale is not None:
         if args.depth_scale <= 0:
             raise ValueError(f"--depth-scale must be > 0, got {args.depth_scale}")
@@ -84,7 +128,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.max_frames is not None:
         entries = entries[: max(args.max_frames, 0)]
     K = _camera(args, entries)
-    slam = Slam(K)
+    slam = Slam(K, slam_params(args.sensor, args.set, args.async_ba))
     skipped: dict[str, int] = {}
     examples: list[str] = []
     times_ms: list[float] = []
@@ -123,21 +167,27 @@ def _run(args: argparse.Namespace) -> int:
     if not times_ms:
         raise tum.DatasetError(f"{args.folder}: no usable frame ({', '.join(examples[:2])})")
 
-    gt_path = args.folder / "groundtruth.txt"
     stats: dict[str, Any] = {}
+    gt_path = args.folder / "groundtruth.txt"
     if gt_path.is_file() and len(stamps):
-        gt_t, gt_T = tum.read_trajectory(gt_path)
-        ie, ig = associate(stamps[:1], gt_t)
-        if len(ie):
-            # the map frame is the first tracked camera: express it in the ground truth's frame
-            poses = gt_T[ig[0]] @ poses
-        if len(stamps) >= 3 and len(gt_t) >= 3:
-            try:
-                a = ate(stamps, poses, gt_t, gt_T)
-                stats["ate_rmse_m"] = a.rmse
-                stats["ate_n"] = a.n
-            except ValueError:
-                pass
+        try:
+            gt_t, gt_T = tum.read_trajectory(gt_path)
+        except tum.DatasetError as exc:
+            # the trajectory is the result; a ground truth that cannot be read only costs the ATE
+            stats["ate_error"] = str(exc)
+        else:
+            ie, ig = associate(stamps[:1], gt_t)
+            if len(ie):
+                # the map frame is the first tracked camera: express it in the ground truth's frame
+                poses = gt_T[ig[0]] @ poses
+            if len(stamps) >= 3 and len(gt_t) >= 3:
+                try:
+                    a = ate(stamps, poses, gt_t, gt_T)
+                    stats["ate_rmse_m"] = a.rmse
+                    stats["ate_median_m"] = a.median
+                    stats["ate_n"] = a.n
+                except ValueError as exc:
+                    stats["ate_error"] = f"{gt_path}: {exc}"
     tum.write_trajectory(args.out, stamps, poses)
 
     n = len(entries)
@@ -169,4 +219,6 @@ def _run(args: argparse.Namespace) -> int:
         + (f", skipped {sum(skipped.values())}" if skipped else "")
         + f" -> {args.out}"
     )
+    if "ate_error" in stats:
+        print(f"bridge-inspect slam: no ATE: {stats['ate_error']}", file=sys.stderr)
     return 0

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics, RgbdFrame
+from perception.camera import CameraIntrinsics, RgbdFrame, undistort_pixels
 
 ROOM = (4.0, 3.0, 2.5)
 """Half-length in x, half-width in y, height (m)."""
@@ -60,10 +60,14 @@ _PLANES = np.array(
 
 
 def render(T_world_cam: np.ndarray, K: CameraIntrinsics, t: float = 0.0) -> RgbdFrame:
-    """Colour and depth (quantised like a 16-bit PNG at 5000/m) of the room from ``T_world_cam``."""
+    """Colour and depth (quantised like a 16-bit PNG at 5000/m) of the room from ``T_world_cam``;
+    a camera with distortion gets a distorted image (and depth registered to it)."""
     cx, cy, hs = COLUMN
     H = ROOM[2]
-    u, v = np.meshgrid(np.arange(K.width), np.arange(K.height))
+    u, v = np.meshgrid(np.arange(K.width, dtype=np.float64), np.arange(K.height, dtype=np.float64))
+    if K.distorted:  # each image pixel sees along its undistorted ray
+        und = undistort_pixels(np.stack([u.ravel(), v.ravel()], axis=1), K)
+        u, v = und[:, 0].reshape(u.shape), und[:, 1].reshape(v.shape)
     d_cam = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(u.shape)], -1).reshape(-1, 3)
     R, o = T_world_cam[:3, :3], T_world_cam[:3, 3]
     d = d_cam @ R.T

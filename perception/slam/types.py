@@ -288,3 +288,12 @@ class SlamParams:
     position about an anchor metres back. None: the loop closure's constant chain sigmas."""
     compass_chain_sigma_rad: float = 0.001
     """Rotation sigma of an edge that did not turn (with ``compass_turn_sigma``)."""
+
+    @staticmethod
+    def kinect_v1() -> SlamParams:
+        """Settings for a Kinect v1 (the TUM RGB-D fr1/fr2 sequences): its colour camera's
+        rolling shutter (``rolling_shutter_s``, 20 ms top to bottom) and a lower trust in its
+        depth (``virtual_baseline_m`` 0.2 m: a 1 px sigma is ~z^2/100 m), which besides its
+        noise carries the colour-to-depth registration's and the unsynchronised pair's errors.
+        Both were chosen on the fr1/rpy frames (docs/slam.md has the sweep)."""
+        return SlamParams(rolling_shutter_s=0.02, virtual_baseline_m=0.2)
