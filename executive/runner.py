@@ -36,6 +36,7 @@ from executive.atomic import (
 from executive.captures import CaptureStore, read_jsonl, write_json_atomic
 from executive.config import MissionConfig, write_config
 from executive.run_folder import RunFolder
+from executive.time_budget import TimeBudget
 from perception.labels import NUM_CLASSES
 from robots.port import Pose2D, Robot
 
@@ -275,6 +276,21 @@ class MissionRecorder:
         self.frames = 0
         self.seg_ms: list[float] = []
         self.slam_ms: list[float] = []
+        self.budget = TimeBudget()
+        """Robot time per activity and face (``summary.json`` ``time_budget``)."""
+
+    def on_tick(self, wm: WorldModel, root: py_trees.behaviour.Behaviour, dt_s: float) -> None:
+        """Put the coming ``dt_s`` of robot time in the running leaf's activity."""
+        tip = root.tip()
+        odom = wm.odom
+        target = wm.current_target
+        self.budget.add(
+            dt_s,
+            type(tip).__name__ if tip is not None else None,
+            float(odom.v_mps) if odom is not None else 0.0,
+            float(odom.w_radps) if odom is not None else 0.0,
+            (int(target.column_id), int(target.face)) if target is not None else None,
+        )
 
     def on_frame(self, wm: WorldModel) -> None:
         self.frames += 1
@@ -388,6 +404,10 @@ def run_mission(
     folder = RunFolder.prepare(cfg.out, resume=cfg.resume)  # unwritable: fails before the robot
     try:
         robot, world = (robot_factory or make_robot)(cfg)
+        if cfg.bag is not None:  # record what the mission sees and does (executive/bag.py)
+            from executive.bag import RecordingRobot
+
+            robot = RecordingRobot.open(robot, cfg, events=lambda: wm.timeline if wm else [])
     except BaseException:
         folder.abandon()
         raise
@@ -505,6 +525,7 @@ def run_mission(
                     # the tree every tick (the view shows it only when it changed), the map at 1 Hz
                     _log_viz(viz, wm, tree.root, with_map=wm.tick_index % 10 == 0)
                 if outcome is None:
+                    recorder.on_tick(wm, tree.root, cfg.tick_s)
                     robot.step(cfg.tick_s)
     except KeyboardInterrupt:
         outcome = "interrupted"
@@ -722,6 +743,7 @@ def _finish(
         else:
             summary.setdefault("columns_mapped", 0)
             summary.setdefault("faces_captured", 0)
+        summary["time_budget"] = recorder.budget.as_dict()
         summary["segmentation"] = {
             "confusion": recorder.confusion.tolist(),
             "frames": recorder.frames,
