@@ -172,6 +172,9 @@ class MissionConfig:
     """The run folder (``--out``; not part of ``config.yaml``)."""
     resume: bool = False
     """Continue the mission in ``out`` (``--resume``; not part of ``config.yaml``)."""
+    bag: Path | None = None
+    """Record the run's sensor data, commands and events into this rosbag2 ``.mcap`` file
+    (``--bag``, docs/record-replay.md; not part of ``config.yaml``)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -184,7 +187,7 @@ class MissionConfig:
             raise ConfigError(f"images_per_face {self.images_per_face}: must be >= 1")
 
 
-RUNTIME_KEYS = ("out", "resume")
+RUNTIME_KEYS = ("out", "resume", "bag")
 """Top-level fields given by the command (``--out``, ``--resume``), not by a configuration."""
 ALIASES: dict[str, tuple[str, ...]] = {
     "standoff_m": ("mission.standoff_m",),
@@ -484,7 +487,7 @@ def build(
     return apply(base or MissionConfig(), typed(values or {}, source, runtime=True), source)
 
 
-_RUNTIME_TYPES: dict[str, Any] = {"out": Path, "resume": bool}
+_RUNTIME_TYPES: dict[str, Any] = {"out": Path, "resume": bool, "bag": Path | None}
 
 
 def typed(

@@ -57,6 +57,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--rrd", metavar="FILE", default=None, help="record the live view to a .rrd file"
     )
     p.add_argument(
+        "--bag",
+        type=Path,
+        default=None,
+        metavar="FILE.mcap",
+        help="record camera, odometry, commands and events as a rosbag2 MCAP file "
+        "(docs/record-replay.md)",
+    )
+    p.add_argument(
         "--tree-display",
         action="store_true",
         help="print the behaviour tree (py_trees unicode) each time its state changes",
@@ -193,6 +201,12 @@ def handle(args: argparse.Namespace) -> int:
         _list_keys()
         return 0
     cfg = resolve(args)
+    if args.bag is not None:  # a bad path fails here, before anything starts
+        import dataclasses
+
+        from executive.bag import check_bag_path
+
+        cfg = dataclasses.replace(cfg, bag=check_bag_path(args.bag))
     if args.print_config:
         sys.stdout.write(C.dump_yaml(cfg, C.git_commit()))
         return 0
