@@ -79,7 +79,7 @@ class SimBridge:
         self._last_cmd_sim = 0.0
         self._wheel_rad = [0.0, 0.0]
         self.counts = {"frames": 0, "odom": 0, "cmd_vel": 0, "clock": 0}
-        self.cmd_tail: collections.deque[list[float]] = collections.deque(maxlen=200)
+        self.cmd_tail: collections.deque[list[float | None]] = collections.deque(maxlen=200)
         """``[wall time.time(), v, w, header stamp (s) or None, sim time]`` of the last commands
         received (summary ``cmd_tail``)."""
         self.trail_world: list[list[float]] = []

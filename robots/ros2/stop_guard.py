@@ -44,8 +44,9 @@ class StopGuardConfig:
     timeout_s: float = 2.0
     """Zero after a non-zero command followed by silence this long (wall clock, s). Twice the
     executive's longest gap after a moving command measured on a loaded 2-core machine (1.02 s;
-    10 Hz ticks, slower ones while a frame is processed), so a working mission is not
-    interrupted; a dead executive is answered through ``parent_pid`` at once instead."""
+    10 Hz ticks, slower ones while a frame is processed): a working mission is rarely
+    interrupted, and then only until its next command. A dead executive is answered through
+    ``parent_pid`` at once instead."""
     frame_id: str = "base_footprint"
     """``header.frame_id`` of a stamped zero."""
     period_s: float = 0.02
