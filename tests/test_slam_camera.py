@@ -85,3 +85,41 @@ def test_track_result_pixels_are_image_pixels_of_a_distorted_camera():
     uv, _ = project(r.xyz, Kd)  # the map frame is this camera's
     np.testing.assert_allclose(r.pixels, uv, atol=1e-3)
     assert np.abs(undistort_pixels(r.pixels, Kd) - r.pixels).max() > 1.0
+
+
+def test_dense_mapping_places_depth_pixels_of_a_distorted_camera_on_the_surfaces():
+    """mapping.dense back-projects sampled depth pixels with the same camera model: with fr1's
+    distortion its voxels sit on the room's surfaces; the pinhole model puts the image's edges
+    centimetres off them."""
+    from mapping.dense import DenseParams, DepthPoints
+    from perception.slam.testing import true_surface_distance
+
+    Kd = replace(K, distortion=FR1)
+    T = T_world_cam_at(-2.5, -0.5, 0.3)
+    f = render(T, Kd)
+    labels = np.zeros(f.depth_m.shape, np.uint8)
+    far = {}
+    for name, cam in (("model", Kd), ("pinhole", Kd.pinhole())):
+        dense = DepthPoints(DenseParams(stride_px=4, voxel_m=0.001, min_z_m=-1.0, max_depth_m=20.0))
+        dense.observe(f.depth_m, labels, T, cam)
+        far[name] = float(true_surface_distance(dense.last_xyz).max())
+    assert far["model"] < 0.002 and far["pinhole"] > 0.02, far
+
+
+def test_ros_camera_info_distortion_becomes_the_camera_model():
+    pytest.importorskip("sensor_msgs.msg")
+    from sensor_msgs.msg import CameraInfo
+
+    from robots.ros2.convert import ImageEncodingError, camera_info_to_intrinsics
+
+    info = CameraInfo()
+    info.width, info.height = K_FR1.width, K_FR1.height
+    info.k = [K_FR1.fx, 0.0, K_FR1.cx, 0.0, K_FR1.fy, K_FR1.cy, 0.0, 0.0, 1.0]
+    info.distortion_model = "plumb_bob"
+    info.d = list(FR1)
+    assert camera_info_to_intrinsics(info, 5000.0) == K_FR1
+    info.d = []  # a rectified stream often sends no coefficients at all
+    assert not camera_info_to_intrinsics(info, 5000.0).distorted
+    info.distortion_model, info.d = "rational_polynomial", [0.1] * 8
+    with pytest.raises(ImageEncodingError, match="only plumb_bob"):
+        camera_info_to_intrinsics(info)

@@ -143,16 +143,25 @@ def depth_to_image(depth_m: np.ndarray, stamp: TimeMsg, frame_id: str) -> Image:
 def camera_info_to_intrinsics(
     msg: CameraInfo, depth_scale: float = CameraIntrinsics.depth_scale
 ) -> CameraIntrinsics:
-    """``sensor_msgs/CameraInfo`` (its ``k`` matrix) to pinhole intrinsics."""
+    """``sensor_msgs/CameraInfo`` (its ``k`` matrix and plumb-bob ``d``) to intrinsics."""
     k = list(msg.k)
     if msg.width <= 0 or msg.height <= 0 or k[0] <= 0.0 or k[4] <= 0.0:
         raise ImageEncodingError(
             f"camera_info without calibration (width {msg.width}, height {msg.height}, "
             f"fx {k[0]}, fy {k[4]})"
         )
+    d = [float(x) for x in msg.d]
+    model = str(msg.distortion_model or "plumb_bob")
+    if not all(math.isfinite(x) for x in d):
+        raise ImageEncodingError(f"camera_info distortion d {d}: not finite")
+    if any(d) and (model != "plumb_bob" or len(d) not in (4, 5)):
+        # other models (rational_polynomial, equidistant) are not approximated by plumb-bob
+        raise ImageEncodingError(
+            f"camera_info distortion_model {model!r} with d {d}: only plumb_bob (k1 k2 p1 p2 k3)"
+        )
     return CameraIntrinsics(
         float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(msg.width), int(msg.height),
-        depth_scale,
+        depth_scale, tuple(d) if any(d) else (0.0,) * 5,  # type: ignore[arg-type]
     )  # fmt: skip
 
 
