@@ -122,7 +122,7 @@ class RunRecord:
 
     def cloud_to_truth(self, world: Any) -> dict[str, Any] | None:
         """Table 2: distance of the map points (taken to the world frame) to the true surfaces."""
-        from executive.viz_world import world_truth_boxes
+        from executive.viz.world import world_truth_boxes
 
         pts = self.map_points_map()
         T = self.map_to_world()

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from executive.viz import MissionViz, TreeDisplay, VizParams, dwa_arc, pose_matrix
-from executive.viz_world import world_truth_boxes
+from executive.viz.world import world_truth_boxes
 from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Pose2D
 
@@ -269,7 +269,7 @@ def test_world_truth_boxes_from_a_shipped_world():
 
 
 def test_unlabelled_map_points_are_coloured_by_height():
-    from executive.viz_rerun import height_colors
+    from executive.viz.rerun import height_colors
 
     c = height_colors(np.array([0.0, 2.0, 4.0, 9.0]))
     assert c.tolist() == [[40, 80, 220], [145, 150, 130], [250, 220, 40], [250, 220, 40]]

@@ -20,6 +20,7 @@ paths (the test and the replay rely on them):
 
 from __future__ import annotations
 
+import importlib
 import math
 import socket
 import sys
@@ -30,9 +31,12 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from executive.viz_world import world_truth_boxes
+from executive.viz.world import world_truth_boxes
 from perception.labels import LABEL_COLORS, LABEL_NAMES
 from robots.port import Pose2D
+
+RERUN_BACKEND = "executive.viz.rerun"
+"""Module of the rerun live view (``RerunViz``), loaded when a live mode is asked for."""
 
 TIMELINE = "sim_time"
 """Name of the timeline every entity is logged on (robot clock, seconds)."""
@@ -147,9 +151,11 @@ class MissionViz:
             raise ValueError("viz mode rrd needs an rrd_path")
         if mode == "off":
             return TreeDisplay(stream) if tree_display else MissionViz()
-        from executive.viz_rerun import RerunViz
-
-        return RerunViz(
+        # the rerun backend is a plug-in of this base class (it subclasses MissionViz), so the
+        # base names it by path instead of importing it: no import cycle, and no rerun import
+        # for missions that run without a live view
+        backend = importlib.import_module(RERUN_BACKEND)
+        return backend.RerunViz(
             mode,
             rrd_path,
             params or VizParams(),

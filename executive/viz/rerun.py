@@ -13,7 +13,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from executive.viz import (
+from executive.viz.base import (
     STATUS_COLORS,
     TIMELINE,
     MissionViz,
@@ -24,7 +24,7 @@ from executive.viz import (
     pose_matrix,
     viewer_address,
 )
-from executive.viz_world import world_truth_boxes
+from executive.viz.world import world_truth_boxes
 from perception.labels import LABEL_COLORS, NUM_CLASSES
 from robots.port import Pose2D
 from robots.spec import CameraMount
