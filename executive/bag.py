@@ -287,7 +287,8 @@ def frame_of(color: Any, depth: Any, info: Any, labels: Any = None) -> RgbdFrame
 class BagWriter:
     """A rosbag2 MCAP file (zstd chunks) written through a temporary folder beside ``path``
     and renamed into place by ``close()``: an interrupted recording never leaves a truncated
-    file under the user's name (the folder keeps what was written, for ``mcap recover``)."""
+    file under the user's name (a killed process leaves the folder, with every chunk of 1 MiB
+    completed so far, for ``mcap recover``)."""
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = check_bag_path(path)

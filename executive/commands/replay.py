@@ -1,9 +1,16 @@
-"""``bridge-inspect replay RUN_DIR``: turn a finished mission's records into a rerun recording.
+"""``bridge-inspect replay RUN_DIR``: turn a finished mission's records into a rerun recording;
+``bridge-inspect replay FILE.mcap --out DIR``: run the perception and mapping on a recording.
 
 A mission run without ``--rrd`` still leaves ``ticks.jsonl`` (poses and node status changes),
 ``captures.jsonl`` with the images, ``map.json`` and ``map_points.npy``: replay logs them through
 the same ``MissionViz`` as a live mission, on the same sim-time timeline, into ``--rrd FILE``
 (default ``RUN_DIR/replay.rrd``) or a served viewer (``--viz``).
+
+A rosbag2 recording (``run --bag``, or ``ros2 bag record`` of the robot's topics) goes through
+the mission's own perception step (SLAM with the odometry prior, segmentation, label votes,
+column map, occupancy grid) frame by frame, with the configuration the bag recorded (defaults
+for a foreign bag) and ``--set`` over it; the map and trajectory land in ``--out`` as a
+mission writes them (docs/record-replay.md). Local BA runs inline, so a replay is reproducible.
 """
 
 from __future__ import annotations
@@ -15,9 +22,31 @@ from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("replay", help="replay a finished mission's records into rerun")
-    p.add_argument("run_dir", type=Path, help="a mission output folder (bridge-inspect run --out)")
+    p = subparsers.add_parser(
+        "replay",
+        help="replay a finished mission into rerun, or run the perception on a recorded bag",
+    )
+    p.add_argument(
+        "run_dir",
+        type=Path,
+        help="a mission output folder (bridge-inspect run --out), or a rosbag2 recording "
+        "(FILE.mcap, a bag folder)",
+    )
     p.add_argument("--rrd", type=Path, default=None, help="recording to write (RUN_DIR/replay.rrd)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="bag only: folder for the map and trajectory"
+    )
+    p.add_argument(
+        "--segmenter", default=None, help="bag only: model or oracle (default: as recorded)"
+    )
+    p.add_argument(
+        "--set",
+        dest="options",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="bag only: override a configuration key, e.g. slam.compass=false (repeatable)",
+    )
     p.add_argument("--viz", action="store_true", help="serve the web viewer instead of a file")
     p.add_argument("--tree-display", action="store_true", help="print the tree as it changes")
     p.set_defaults(func=_replay)
@@ -112,8 +141,11 @@ def _columns(run_dir: Path) -> list[Any]:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from executive.bag import is_bag
     from executive.viz import MissionViz
 
+    if is_bag(args.run_dir):
+        return _replay_bag(args)
     if not args.run_dir.is_dir():
         raise FileNotFoundError(f"{args.run_dir}: no such mission folder")
     rrd = args.rrd or args.run_dir / "replay.rrd"
@@ -130,4 +162,168 @@ def _replay(args: argparse.Namespace) -> int:
     )
     if args.viz:
         input("viewer running; press Enter to stop\n")
+    return 0
+
+
+# --- a recorded bag ---------------------------------------------------------------------------
+def bag_config(bag: Any, options: list[str], segmenter: str | None = None, out: Any = None) -> Any:
+    """The configuration a bag is replayed with: the recorded one (defaults for a bag without
+    ``/inspection/config``), local BA inline, then ``--segmenter`` and ``--set``."""
+    import dataclasses
+
+    from executive import config as C
+    from executive.bag import recorded_config
+
+    cfg = recorded_config(bag) or C.MissionConfig()
+    cfg = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, ba_async=False))
+    values = dict(C.parse_set(options))
+    if segmenter is not None:
+        values["segmentation.kind"] = C.check_flag("--segmenter", "segmentation.kind", segmenter)
+    cfg = C.apply(cfg, values, "--set")
+    return dataclasses.replace(cfg, out=out if out is not None else cfg.out, bag=None)
+
+
+class _Playback:
+    """The Robot port over a bag's frames: ``load`` the next frame and its odometry, and the
+    perception step reads them as it reads a live robot's; nothing is driven."""
+
+    def __init__(self, spec: Any, intrinsics: Any, T_base_cam: Any) -> None:
+        self.spec = spec
+        self.intrinsics = intrinsics
+        self.T_base_cam = T_base_cam
+        self._item: Any = None
+        self._fresh = False
+
+    def load(self, item: Any) -> None:
+        self._item, self._fresh = item, True
+
+    def now(self) -> float:
+        return float(self._item.frame.t) if self._item is not None else 0.0
+
+    def get_frame(self) -> Any:
+        fresh, self._fresh = self._fresh, False
+        return self._item.frame if fresh else None
+
+    def get_odometry(self) -> Any:
+        from robots.port import Odometry, Pose2D
+
+        if self._item.odom is not None:
+            return self._item.odom
+        return Odometry(self.now(), Pose2D(0.0, 0.0, 0.0), 0.0, 0.0)
+
+    def step(self, dt_s: float) -> None:
+        pass
+
+    def drive(self, v_mps: float, w_radps: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def collisions(self) -> int:
+        return 0
+
+    def ground_truth_pose(self) -> None:
+        return None
+
+
+def replay_bag(path: Path, cfg: Any, viz: Any = None, max_frames: int | None = None) -> dict:
+    """Run ``cfg``'s perception and mapping over the bag at ``path`` and write into ``cfg.out``
+    what a mission leaves of them: ``slam_trajectory.txt``, ``map.json``, ``map_points.npy``,
+    the exports (``map_points.ply``, ``occupancy.*``) and ``config.yaml``. Returns counts."""
+    import numpy as np
+
+    from behaviors.perception import perceive_step
+    from executive.atomic import save_npy_atomic, write_json_atomic, write_text_atomic
+    from executive.bag import LABELS_TOPIC, BagError, BagReader
+    from executive.config import write_config
+    from executive.exports import write_exports
+    from executive.runner import MissionRecorder, make_world_model
+    from executive.tum import format_trajectory
+    from robots.spec import TurtleBot3Spec
+
+    with BagReader(path) as bag:
+        if cfg.segmentation.kind == "oracle" and LABELS_TOPIC not in bag.topics():
+            raise BagError(
+                f"{path}: the oracle segmenter needs the simulator's labels ({LABELS_TOPIC}), "
+                "which the bag does not hold; use --segmenter model"
+            )
+        spec = (
+            TurtleBot3Spec.waffle_pi()
+            if cfg.robot.model == "waffle_pi"
+            else TurtleBot3Spec.burger()
+        )
+        mount = bag.T_base_cam()
+        robot: Any = None
+        wm: Any = None
+        frames = 0
+        try:
+            for item in bag.frames():
+                if max_frames is not None and frames >= max_frames:
+                    break
+                if wm is None:
+                    T = mount if mount is not None else spec.camera.T_base_cam()
+                    robot = _Playback(spec, item.frame.intrinsics, T)
+                    wm = make_world_model(cfg, robot)
+                    wm.on_frame = MissionRecorder(robot).on_frame
+                    wm.viz = viz
+                robot.load(item)
+                wm.tick_index += 1
+                perceive_step(wm)
+                frames += 1
+            if wm is None:
+                raise BagError(f"{path}: no frame in the bag")
+            wm.mapper.flush()
+            wm.rebuild_grid()
+            out = Path(cfg.out)
+            out.mkdir(parents=True, exist_ok=True)
+            stamps, poses = wm.slam.trajectory()
+            write_text_atomic(
+                out / "slam_trajectory.txt",
+                format_trajectory(np.asarray(stamps), np.asarray(poses)),
+            )
+            write_json_atomic(out / "map.json", wm.mapper.to_json())
+            ids, xyz = wm.slam.map_points()
+            save_npy_atomic(out / "map_points.npy", np.asarray(xyz, dtype=np.float32))
+            written = write_exports(out, wm)
+            write_config(out, cfg)
+            if viz is not None:
+                goals = [g for c in wm.mapper.columns() for g in wm.face_goals(int(c.id))]
+                viz.log_map(wm.now(), xyz, None, wm.mapper.columns(), goals)
+        finally:
+            if wm is not None:
+                wm.slam.close()
+    return {
+        "frames": frames,
+        "tracked": int(wm.slam.stats.get("tracked", 0)) if hasattr(wm.slam, "stats") else 0,
+        "columns": len(wm.mapper.columns()),
+        "map_points": int(len(ids)),
+        "exports": written,
+    }
+
+
+def _replay_bag(args: argparse.Namespace) -> int:
+    from executive.bag import BagReader
+    from executive.viz import MissionViz
+
+    if args.out is None:
+        raise ValueError(f"replay {args.run_dir}: a bag needs --out DIR for the map it makes")
+    with BagReader(args.run_dir) as bag:
+        cfg = bag_config(bag, args.options, args.segmenter, args.out)
+    viz = None
+    if args.viz or args.rrd is not None:
+        viz = MissionViz.create("serve" if args.viz else "rrd", args.rrd)
+    try:
+        counts = replay_bag(args.run_dir, cfg, viz)
+    finally:
+        if viz is not None:
+            viz.close()
+    print(
+        f"replayed {counts['frames']} frames ({counts['tracked']} tracked), "
+        f"{counts['columns']} columns, {counts['map_points']} map points -> {args.out}"
+        + (f"; view: rerun {args.rrd}" if args.rrd is not None and not args.viz else "")
+    )
     return 0
