@@ -724,3 +724,40 @@ def run_slam(
     finally:
         if slam is not None:
             slam.close()
+
+
+def slam_command(
+    path: Path,
+    out: Path,
+    stats_path: Path | None = None,
+    max_frames: int | None = None,
+    sets: Sequence[str] = (),
+    async_ba: bool = False,
+) -> int:
+    """``bridge-inspect slam FILE.mcap --out traj.txt``: the SLAM settings the bag recorded
+    (defaults for a foreign bag), local BA inline unless ``async_ba``, ``--set slam.KEY=VALUE``
+    over them; writes the TUM trajectory (and ``stats_path``), prints one line."""
+    import dataclasses
+
+    from executive import config as C
+    from executive.tum import write_text_atomic, write_trajectory
+    from perception.slam import SlamParams
+
+    with BagReader(path) as bag:
+        recorded = recorded_config(bag)
+        params = recorded.slam if recorded is not None else SlamParams()
+        changes = {}
+        for key, value in C.parse_set(sets).items():
+            if not key.startswith("slam."):
+                raise C.ConfigError(f"--set {key}: the slam command takes slam.* keys only")
+            changes[key.removeprefix("slam.")] = value
+        params = dataclasses.replace(params, ba_async=async_ba, **changes)
+        stamps, poses, stats = run_slam(bag, params, max_frames=max_frames)
+    write_trajectory(out, stamps, poses)
+    if stats_path is not None:
+        write_text_atomic(stats_path, json.dumps(stats, indent=2) + "\n")
+    print(
+        f"tracked {stats['tracked']}/{stats['frames']} frames of {path}, "
+        f"{stats['keyframes']} keyframes, {stats['map_points']} map points -> {out}"
+    )
+    return 0

@@ -209,6 +209,56 @@ def test_a_bag_recorded_by_ros2_bag_record_reads_as_frames(tmp_path: Path) -> No
     assert got[2].frame.t == pytest.approx(1.0 + 2 / 15, abs=1e-9)
 
 
+class _RoomRobot(FakeRobot):
+    """The FakeRobot driving through the ray-cast SLAM test room at 160x120."""
+
+    def __init__(self) -> None:
+        super().__init__(pose=Pose2D(-1.0, -0.5, 0.2), size=(160, 120))
+
+    def get_frame(self):  # type: ignore[no-untyped-def]
+        from perception.slam.testing import render
+
+        return render(self.true_pose.T() @ self.T_base_cam, self.intrinsics, self.t)
+
+
+def test_slam_on_a_bag_is_the_slam_on_the_frames_directly(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``bridge-inspect slam FILE.mcap``: the SLAM (inline BA: deterministic) over the bag's
+    frames with their odometry gives the trajectory of the same SLAM fed the frames and
+    odometry the recording robot handed out."""
+    from executive.cli import main
+    from executive.tum import read_trajectory
+    from perception.slam import Slam, SlamParams
+
+    path = tmp_path / "room.mcap"
+    rec = B.RecordingRobot(_RoomRobot(), B.BagWriter(path))
+    rec.setup()
+    seen = []
+    for _ in range(24):
+        odom = rec.get_odometry()
+        seen.append((rec.get_frame(), odom))
+        rec.drive(0.2, 0.3)
+        rec.step(0.1)
+    rec.close()
+    slam = Slam(seen[0][0].intrinsics, SlamParams(ba_async=False), T_base_cam=rec.T_base_cam)
+    for frame, odom in seen:
+        slam.track(frame, odom.pose)
+    want_t, want_T = slam.trajectory()
+    slam.close()
+    assert len(want_t) == 24
+    out = tmp_path / "traj.txt"
+    assert main(["slam", str(path), "--out", str(out), "--stats", str(tmp_path / "s.json")]) == 0
+    assert "tracked 24/24 frames" in capsys.readouterr().out
+    got_t, got_T = read_trajectory(out)
+    np.testing.assert_allclose(got_t, want_t, atol=1e-6)
+    np.testing.assert_allclose(got_T, want_T, atol=2e-6)  # the file's printed digits
+    with B.BagReader(path) as bag:
+        t, T, stats = B.run_slam(bag, SlamParams(ba_async=False))
+    np.testing.assert_array_equal(t, want_t)
+    np.testing.assert_array_equal(T, want_T)
+    assert json.loads((tmp_path / "s.json").read_text())["tracked"] == stats["tracked"] == 24
+    assert np.linalg.norm(T[-1][:3, 3] - T[0][:3, 3]) > 0.4  # it did move: 24 x 0.02 m
+
+
 @pytest.mark.slow
 def test_a_viaduct_2_bag_replays_into_the_live_slam_trajectory(tmp_path: Path) -> None:
     """5 s of robot time on viaduct_2 at 320x240 (inline BA: deterministic SLAM): the SLAM on

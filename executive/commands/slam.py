@@ -14,7 +14,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "slam", help="run the RGB-D SLAM on a TUM folder and write the trajectory"
     )
-    p.add_argument("folder", type=Path, help="TUM RGB-D folder (rgb.txt, depth.txt, ...)")
+    p.add_argument(
+        "folder",
+        type=Path,
+        help="TUM RGB-D folder (rgb.txt, depth.txt, ...), or a rosbag2 recording (FILE.mcap, a "
+        "bag folder; docs/record-replay.md)",
+    )
     p.add_argument("--out", required=True, type=Path, help="trajectory to write (TUM format)")
     p.add_argument("--stats", type=Path, default=None, help="JSON file for run statistics")
     p.add_argument(
@@ -118,6 +123,14 @@ def _camera(args: argparse.Namespace, entries: list) -> Any:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from executive.bag import is_bag
+
+    if is_bag(args.folder):  # a rosbag2 recording, with its odometry (executive/bag.py)
+        from executive.bag import slam_command
+
+        return slam_command(
+            args.folder, args.out, args.stats, args.max_frames, args.set, args.async_ba
+        )
     import numpy as np
 
     from executive import tum
