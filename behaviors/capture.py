@@ -5,6 +5,7 @@ re-align."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -13,7 +14,7 @@ import cv2
 import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
-from behaviors.world_model import Target
+from behaviors.world_model import Target, wrap_angle
 from mapping.goals import face_tangent
 from perception.camera import backproject
 from perception.labels import Label
@@ -200,12 +201,36 @@ def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
     return failed
 
 
+def reaim_offset_rad(step: int, step_rad: float) -> float:
+    """Yaw offset of the ``step``-th view of a face from the first (0, +d, -d, +2d, -2d, ...):
+    each view differs from every earlier one, and they stay balanced about the aligned view so
+    the face stays centred on average."""
+    if step <= 0:
+        return 0.0
+    k = (step + 1) // 2
+    return step_rad * k * (1.0 if step % 2 else -1.0)
+
+
+def frame_digest(rgb: np.ndarray) -> bytes:
+    """SHA-256 of an image's pixels (and shape): equal digests are byte-identical images."""
+    a = np.ascontiguousarray(rgb)
+    return hashlib.sha256(repr((a.shape, a.dtype.str)).encode() + a.tobytes()).digest()
+
+
 class CaptureImages(MissionBehaviour):
     """Take ``count`` images of the face of ``target`` with the robot standing still; each must
     pass the quality checks (``retakes`` tries per image). Stores every accepted image through
     the world model's capture sink and marks the face done on SUCCESS. When it gives up on a
     face whose goal AlignToFace had shifted along it, the shift is undone: images that fail
-    where a measurement sent the robot say the measurement was wrong."""
+    where a measurement sent the robot say the measurement was wrong.
+
+    Between two images of a face the robot turns in place by a small yaw step (``reaim_deg``;
+    offsets 0, +d, -d, +2d, ... from the first view, on the odometry heading) and settles again,
+    so that each image is a view of its own: standing still, a deterministic simulator renders
+    the same bytes every time. An image byte-identical to one already stored for the face (a
+    camera that repeats its last frame, a robot that could not turn) is not stored; the robot
+    steps on instead, and after ``max_retakes`` such repeats the face is done with the distinct
+    images it has."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face being photographed"),
@@ -220,8 +245,24 @@ class CaptureImages(MissionBehaviour):
         ),
         "min_column_share": port(float, 0.3, "smallest share of column pixels", ge=0.0, le=1.0),
         "timeout_s": port(float, 20.0, "give up when no good image came in this long", gt=0.0),
+        "reaim_deg": port(
+            float, 2.0, "yaw step between the images of a face (0: none)", ge=0.0, le=10.0
+        ),
     }
     OUTPUT_PORTS: dict = {}
+
+    REAIM_TOL_RAD = math.radians(0.3)
+    """A re-aim step ends this close to its heading (or once past it)."""
+    REAIM_W_RADPS = (0.1, 0.3)
+    """Slowest and fastest turn of a re-aim step: a 2-degree step takes a few ticks."""
+    REAIM_TIMEOUT_S = 3.0
+    """A step that has not arrived by then ends where the robot is (the digest check still
+    refuses a repeated image)."""
+
+    def __init__(self, name: str = "", **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        # digests of the images stored per face, kept over every run of this node
+        self._digests: dict[tuple[int, int], set[bytes]] = {}
 
     def initialise(self) -> None:
         wm = self.wm
@@ -229,7 +270,12 @@ class CaptureImages(MissionBehaviour):
         self._t_stop = wm.now()
         self._taken = 0
         self._failed = 0
+        self._repeats = 0
         self._last_frame_tick = wm.frame_tick
+        self._yaw0 = wm.robot.get_odometry().pose.yaw
+        self._step = 0
+        self._reaim: tuple[float, float, float] | None = None
+        """(heading, sign of the first error, start time) of the re-aim step under way."""
 
     def _limits(self) -> QualityLimits:
         wm = self.wm
@@ -244,9 +290,38 @@ class CaptureImages(MissionBehaviour):
             min_column_share=self.inp("min_column_share"),
         )
 
+    def _begin_reaim(self) -> None:
+        """Start the turn to the next view of the face (none when ``reaim_deg`` is 0)."""
+        self._step += 1
+        step_rad = math.radians(float(self.inp("reaim_deg")))
+        if step_rad <= 0.0:
+            return
+        heading = wrap_angle(self._yaw0 + reaim_offset_rad(self._step, step_rad))
+        err = wrap_angle(heading - self.wm.robot.get_odometry().pose.yaw)
+        self._reaim = (heading, math.copysign(1.0, err), self.wm.now())
+
+    def _reaim_done(self) -> bool:
+        """Turn towards the re-aim heading; True (robot stopped, settling) once there."""
+        assert self._reaim is not None
+        wm = self.wm
+        heading, sign, t0 = self._reaim
+        err = wrap_angle(heading - wm.robot.get_odometry().pose.yaw)
+        arrived = abs(err) <= self.REAIM_TOL_RAD or err * sign < 0.0
+        if not arrived and wm.now() - t0 <= self.REAIM_TIMEOUT_S:
+            w_min, w_max = self.REAIM_W_RADPS
+            w = float(np.clip(1.5 * err, -w_max, w_max))
+            wm.robot.drive(0.0, math.copysign(max(abs(w), w_min), err))
+            return False
+        self._reaim = None
+        wm.robot.stop()
+        self._t_stop = wm.now()  # settle again, and the timeout counts from here
+        return True
+
     def update(self) -> Status:
         wm = self.wm
         target: Target = self.inp("target")
+        if self._reaim is not None and not self._reaim_done():
+            return Status.RUNNING
         wm.robot.stop()
         if wm.now() - self._t_stop < self.inp("settle_s"):
             return Status.RUNNING
@@ -266,10 +341,33 @@ class CaptureImages(MissionBehaviour):
                 wm.event("capture", f"C{target.column_id} f{target.face}: failed {failed}")
                 if wm.clear_shift(target.key()):
                     # images fail where a measured shift along the face sent the robot: the
-                    # measurement was wrong
+                    # measurement was wrong (twice on skewed_6: 0.75 m on a 0.8 m face)
                     wm.event("align", f"C{target.column_id} f{target.face}: goal shift undone")
                 return Status.FAILURE
             return Status.RUNNING
+        stored = self._digests.setdefault(target.key(), set())
+        digest = frame_digest(wm.frame.rgb)
+        if digest in stored:
+            self._repeats += 1
+            self.feedback_message = "same image as one already stored: stepping on"
+            if self._repeats > self.inp("max_retakes"):
+                n = len(stored)
+                return self._finish(target, f"only {n} distinct image{'s' * (n != 1)}")
+            self._begin_reaim()
+            return Status.RUNNING
+        self._store(target, q)
+        stored.add(digest)
+        self._taken += 1
+        self._failed = 0
+        self._t_stop = wm.now() - self.inp("settle_s")  # the timeout counts per image
+        if self._taken >= self.inp("count"):
+            return self._finish(target, f"{self._taken} images")
+        self._begin_reaim()
+        return Status.RUNNING
+
+    def _store(self, target: Target, q: ImageQuality) -> None:
+        """Hand the current frame and its metadata to the capture sink (and the live view)."""
+        wm = self.wm
         goal = wm.goal_for(target, self._limits().expected_distance_m + wm.robot.T_base_cam[0, 3])
         meta = {
             "column": int(target.column_id),
@@ -289,14 +387,12 @@ class CaptureImages(MissionBehaviour):
             wm.capture_sink(target, wm.frame, wm.labels, meta)
         if wm.viz is not None:
             wm.viz.log_capture(wm.now(), wm.frame.rgb, meta)
-        self._taken += 1
-        self._failed = 0
-        self._t_stop = wm.now() - self.inp("settle_s")  # the timeout counts per image
-        if self._taken >= self.inp("count"):
-            wm.mark_done(target)
-            wm.event("capture", f"C{target.column_id} f{target.face}: {self._taken} images")
-            return Status.SUCCESS
-        return Status.RUNNING
+
+    def _finish(self, target: Target, what: str) -> Status:
+        wm = self.wm
+        wm.mark_done(target)
+        wm.event("capture", f"C{target.column_id} f{target.face}: {what}")
+        return Status.SUCCESS
 
     def terminate(self, new_status: Status) -> None:
         self.stop_robot()

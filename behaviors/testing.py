@@ -31,8 +31,9 @@ from robots.spec import TurtleBot3Spec
 # --- robot --------------------------------------------------------------------------------------
 class FakeRobot(Robot):
     """Unicycle on a perfect clock. Frames come from ``frame_fn(robot)`` (default: a textured
-    plane ``wall_depth_m`` ahead, all column pixels); odometry is the true pose plus an optional
-    drift per metre. Circular ``obstacles`` [(x, y, r)] count collisions."""
+    plane ``wall_depth_m`` ahead, all column pixels, its texture shifted sideways by the yaw);
+    odometry is the true pose plus an optional drift per metre. Circular ``obstacles``
+    [(x, y, r)] count collisions."""
 
     def __init__(
         self,
@@ -86,7 +87,9 @@ class FakeRobot(Robot):
         K = self.intrinsics
         depth = np.full((K.height, K.width), self.wall_depth_m, dtype=np.float32)
         labels = np.full((K.height, K.width), int(Label.COLUMN), dtype=np.uint8)
-        return RgbdFrame(self.t, self._texture, depth, K, labels)
+        shift = int(round(self.true_pose.yaw * K.fx))  # turning moves the texture sideways
+        rgb = np.roll(self._texture, -shift, axis=1) if shift else self._texture
+        return RgbdFrame(self.t, rgb, depth, K, labels)
 
     def get_odometry(self) -> Odometry:
         return Odometry(self.t, self.true_pose, self.cmd[0], self.cmd[1])

@@ -102,20 +102,81 @@ def _capture_world(frames):
     return wm, caps
 
 
-def test_capture_retakes_failing_images_and_marks_the_face_done() -> None:
-    good, blurred = plane_frame(0.96), plane_frame(0.96, blur=4)
-    wm, caps = _capture_world([good, good, good, good, blurred, blurred, good, good])
+def _turning_view(blur_s: tuple[float, float] = (0.0, 0.0), noise: bool = False):
+    """A FakeRobot frame_fn: the textured plane 0.96 m ahead, its texture moved sideways by
+    fx px per radian the robot has turned, blurred during ``blur_s`` (robot time); with
+    ``noise`` every frame gets fresh sensor noise (+-2 grey levels)."""
+    base = plane_frame(0.96)
+    rng = np.random.default_rng(7)
+
+    def fn(robot: FakeRobot) -> RgbdFrame:
+        rgb = np.roll(base.rgb, -int(round(robot.true_pose.yaw * K.fx)), axis=1)
+        if blur_s[0] <= robot.t < blur_s[1]:
+            rgb = cv2.GaussianBlur(rgb, (0, 0), 4)
+        if noise:
+            rgb = np.clip(rgb + rng.integers(-2, 3, rgb.shape), 0, 255).astype(np.uint8)
+        return RgbdFrame(robot.t, rgb, base.depth_m, K, base.gt_labels)
+
+    return fn
+
+
+def _digest_world(frame_fn):
+    """A world model whose sink records (meta, sha256 of the stored pixels) per image."""
+    import hashlib
+
+    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=frame_fn)
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    stored: list = []
+    wm.capture_sink = lambda t, f, lab, meta: stored.append(
+        (meta, hashlib.sha256(f.rgb.tobytes()).hexdigest())
+    )
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    return wm, robot, stored
+
+
+def test_reaim_offsets_alternate_about_the_first_view() -> None:
+    from behaviors.capture import reaim_offset_rad
+
+    assert [reaim_offset_rad(k, 2.0) for k in range(6)] == [0.0, 2.0, -2.0, 4.0, -4.0, 6.0]
+
+
+def test_each_image_of_a_face_is_its_own_view_and_failing_ones_are_retaken() -> None:
+    # the second view is blurred from 0.5 s to 1.2 s of robot time: retaken until sharp
+    wm, robot, stored = _digest_world(_turning_view(blur_s=(0.5, 1.2)))
     cap = build(CaptureImages, target="{target}", count=3, settle_s=0.3)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+    tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=60)
+    assert len(stored) == 3 and len({d for _, d in stored}) == 3  # three distinct images
+    # turned 0, +2, -2 degrees from the first view (a step stops within 0.3 deg or one tick
+    # of 0.1 rad/s past its heading)
+    yaws = [math.degrees(m["pose"][2]) for m, _ in stored]
+    assert yaws == pytest.approx([0.0, 2.0, -2.0], abs=0.6)
+    # image 1 at 0.3 s (settled); the turn to +2 deg (4 ticks at 0.1 rad/s) and 0.3 s of
+    # settling end at 1.1 s, blurred until 1.2 s: one retake
+    assert [m["t"] for m, _ in stored][:2] == pytest.approx([0.3, 1.2])
+    assert [m["retakes"] for m, _ in stored] == [0, 1, 0]
+    assert (1, 2) in wm.faces_done and wm.timeline[-1].text == "C1 f2: 3 images"
+
+
+def test_a_camera_that_repeats_its_frame_gets_one_image_not_three_copies() -> None:
+    frame = plane_frame(0.96)  # the same bytes whatever the robot does
+    wm, robot, stored = _digest_world(lambda r: frame)
+    cap = build(CaptureImages, target="{target}", count=3, max_retakes=2)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+    tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=80)
+    assert len(stored) == 1 and (1, 2) in wm.faces_done
+    assert wm.timeline[-1].text == "C1 f2: only 1 distinct image"
+    assert any(w != 0.0 for _, _, w in robot.drive_log)  # it stepped to other views first
+
+
+def test_without_reaim_sensor_noise_makes_the_images_distinct() -> None:
+    wm, robot, stored = _digest_world(_turning_view(noise=True))
+    cap = build(CaptureImages, target="{target}", count=3, reaim_deg=0.0)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
     tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=30)
-    # frames 1-3 pass while settling (0.3 s), 4 is taken, 5-6 are blurred (retakes), 7-8 taken
-    assert len(caps) == 3 and [m["retakes"] for _, m in caps] == [0, 2, 0]
-    meta = caps[0][1]
-    assert (
-        meta["column"] == 1 and meta["face"] == 2 and meta["goal"] == pytest.approx([1.5, 0.0, 0.0])
-    )
-    assert meta["quality"]["distance_m"] == pytest.approx(0.96, abs=1e-3)
-    assert (1, 2) in wm.faces_done
+    assert len({d for _, d in stored}) == 3
+    assert all(w == 0.0 for _, _, w in robot.drive_log)  # never turned
+    assert [m["t"] for m, _ in stored] == pytest.approx([0.3, 0.4, 0.5])
 
 
 def test_capture_fails_after_max_retakes_so_the_tree_can_realign() -> None:
