@@ -341,7 +341,7 @@ class CaptureImages(MissionBehaviour):
                 wm.event("capture", f"C{target.column_id} f{target.face}: failed {failed}")
                 if wm.clear_shift(target.key()):
                     # images fail where a measured shift along the face sent the robot: the
-                    # measurement was wrong (twice on skewed_6: 0.75 m on a 0.8 m face)
+                    # measurement was wrong
                     wm.event("align", f"C{target.column_id} f{target.face}: goal shift undone")
                 return Status.FAILURE
             return Status.RUNNING
