@@ -13,7 +13,7 @@ Ranges (``Ranges``; ``Ranges.lab()`` for a 1/3-scale laboratory specimen, ``--la
 | columns | 2-12, in one row, two rows or irregular | 2-6, one or two rows |
 | section (width, depth) | 0.25-2 m, aspect <= 2.5, square with p 0.4 | 0.25-0.4 m, aspect <= 1.5 |
 | clear gap between columns | footprint diameter + 2 stand-offs, plus 0-3 m (0-0.3 m with p 0.25) | plus 0-1.5 m |
-| skew (columns and pier lines against the deck axis) | 0-45 deg either way | 0-20 deg |
+| skew (columns and pier lines against the deck axis; irregular: +-20 deg more, clipped) | 0-45 deg either way | 0-20 deg |
 | deck heading in the world | any | any |
 | soffit | 1.5-6 m | 1.8-2.2 m |
 | beams (one per pier line) | p 0.7, depth 0.2-1 m (bottom >= 1 m above the floor) | always, 0.15-0.3 m |
@@ -269,6 +269,7 @@ class _Draw:
         self.standoff = float(round(rng.uniform(lo, hi) / 0.05) * 0.05) if hi > lo else lo
         self.min_gap = 2 * self.radius + 2 * self.standoff
         self.skew = math.radians(rng.uniform(*R.skew_deg)) * float(rng.choice([-1.0, 1.0]))
+        self.max_skew = math.radians(R.skew_deg[1])
         self.layout = str(rng.choice(list(R.layouts)))
         self.cols: list[tuple[float, float, float, float, float]] = []  # x, y, w, d, yaw
         self.bodies: list[np.ndarray] = []  # footprints of columns, walls, clutter
@@ -325,7 +326,8 @@ class _Draw:
         for _ in range(n):
             w, d = self.section()
             for _try in range(300):
-                yaw = self.skew + math.radians(self.rng.uniform(-20.0, 20.0))
+                jitter = math.radians(self.rng.uniform(-20.0, 20.0))
+                yaw = float(np.clip(self.skew + jitter, -self.max_skew, self.max_skew))
                 x, y = self.rng.uniform(0, length), self.rng.uniform(-width / 2, width / 2)
                 poly = rect_corners(x, y, w, d, yaw)
                 need = self.min_gap + self.uniform((0.0, 0.5))
