@@ -15,12 +15,12 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import pybullet as pb
 
 from core.geometry import wrap_angle
 from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
+from sim._pybullet import connect_direct, pb
 from sim.render import GROUND_SAMPLES, SLANT_SAMPLES, RaycastRenderer
 from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
 from sim.textures import build_atlas
@@ -139,7 +139,7 @@ class SimRobot(Robot):
         self._obstacle_mesh: dict[int, tuple[Clutter, SceneMesh]] = {}
         """Each obstacle's mesh, lit once where it was added; moves only transform it."""
         self._next_obstacle = 0
-        self._client = pb.connect(pb.DIRECT)
+        self._client = connect_direct()
         self._bodies: list[tuple[int, np.ndarray, float]] = []  # (body id, centre xy, radius)
         self._body_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         for prim in self._base_mesh.primitives:
@@ -243,7 +243,7 @@ class SimRobot(Robot):
     def drive(self, v_mps: float, w_radps: float) -> None:
         """Command (m/s, rad/s), clipped to the robot's limits. A non-finite command (nan, inf:
         a bad port value or a planner's division by zero) stops the robot, as the ROS 2 driver
-        does, instead of entering the integration and turning the pose into nan for good."""
+        does with nan, instead of entering the integration and turning the pose into nan."""
         s = self.spec
         v, w = float(v_mps), float(w_radps)
         if not (math.isfinite(v) and math.isfinite(w)):
