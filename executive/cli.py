@@ -16,7 +16,7 @@ import sys
 import traceback
 from collections.abc import Sequence
 
-COMMANDS = ("run", "sim", "slam", "seg", "eval", "ros", "replay", "tree")
+COMMANDS = ("run", "sim", "slam", "seg", "eval", "ros", "replay", "report", "tree")
 """Sub-command modules under ``executive.commands``, in the order ``--help`` lists them."""
 
 

@@ -1,191 +1,462 @@
-"""``report.html``: what a bridge inspector opens after a mission — a top-down map (column boxes,
-face goals, the path; in sim the world's true columns overlaid), per column and face the images
-with their quality figures, and the mission timeline. Self-contained HTML + inline SVG; the
-images are linked relative to the report, so the folder can be copied as a whole."""
+"""``report.html``: what a bridge inspector opens after a mission.
+
+Per column and face (named by the bridge's column id where known and by the compass bearing of
+the face's outward normal): the coverage at the target ground sampling distance, the GSD range,
+the face's mosaic sheet and its images as small thumbnails linking the full images; what was
+missed, skipped or never mapped and why; a map with grid, scale bar, column ids and face labels;
+where the robot's time went; the mission's events (SLAM corrections left out: they stay in
+summary.json and ticks.jsonl). One folder (``report.html``, ``thumbs/``, ``mosaics/``,
+``images/``) with relative links only, so it can be copied and opened anywhere. Written
+atomically; the inputs are never modified.
+"""
 
 from __future__ import annotations
 
 import html
-import json
 import math
-from collections import defaultdict
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from executive.atomic import write_text_atomic
-from executive.captures import read_captures
+from executive.inspection import FaceReport, InspectionRun, load_run
+from executive.mosaic import Mosaic, MosaicParams, write_mosaics, write_thumbnail
+
+THUMB_WIDTH_PX = 240
+SHEET_PREVIEW_WIDTH_PX = 180
+MAP_SIZE_PX = 540
+GOOD_SHARE = 0.95
+"""Coverage at or above this share counts as complete (the issue's figure)."""
+HIDDEN_EVENT_KINDS = frozenset({"slam"})
+"""Timeline kinds left out of the page: SLAM map corrections are internals, not mission events."""
+
+_CSS = (
+    "body{font-family:sans-serif;margin:1.5em;color:#222;max-width:1360px}"
+    "table{border-collapse:collapse;margin:.4em 0}"
+    "th,td{border:1px solid #ddd;padding:2px 7px;text-align:left;font-size:13px}"
+    "th{background:#f3f3f3}td.n{text-align:right}.ok{background:#e3f4e3}.part{background:#fdf0d8}"
+    ".none{background:#f8dede}.face{display:inline-block;vertical-align:top;margin:6px 14px 14px 0}"
+    ".face h4{margin:.2em 0}.sheet{float:left;margin-right:8px}.sheet img{border:1px solid #999}"
+    ".thumbs{display:inline-block;max-width:520px}.img{display:inline-block;margin:2px;"
+    "font-size:11px;vertical-align:top}.img img{width:120px;display:block;border:1px solid #999}"
+    ".top{display:flex;gap:28px;align-items:flex-start;flex-wrap:wrap}"
+    ".note{font-size:13px;color:#555}h2{border-bottom:1px solid #ccc;margin-top:1.4em}"
+)
 
 
-def _rect(cx: float, cy: float, w: float, d: float, yaw: float) -> list[tuple[float, float]]:
-    c, s = math.cos(yaw), math.sin(yaw)
-    pts = []
-    for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
-        x, y = sx * w / 2, sy * d / 2
-        pts.append((cx + c * x - s * y, cy + s * x + c * y))
-    return pts
+def _e(v: Any) -> str:
+    return html.escape(str(v), quote=True)
 
 
-def _world_to_map(
-    map_to_world: list[float] | None, x: float, y: float, yaw: float = 0.0
-) -> tuple[float, float, float]:
-    if not map_to_world:
-        return x, y, yaw
-    mx, my, myaw = map_to_world
-    dx, dy = x - mx, y - my
-    c, s = math.cos(-myaw), math.sin(-myaw)
-    return c * dx - s * dy, s * dx + c * dy, yaw - myaw
-
-
-def map_svg(summary: dict[str, Any], captures: list[dict[str, Any]], size_px: int = 640) -> str:
-    """Top-down map in the map frame (x right, y up), metres scaled to ``size_px``."""
-    shapes: list[tuple[str, list[tuple[float, float]], str]] = []
-    m2w = summary.get("map_to_world")
-    for tc in summary.get("true_columns", []):
-        x, y, yaw = _world_to_map(m2w, tc["x"], tc["y"], tc.get("yaw_rad", 0.0))
-        shapes.append(
-            (
-                "polygon",
-                _rect(x, y, tc["width"], tc["depth"], yaw),
-                "fill:none;stroke:#2a9d8f;stroke-dasharray:4 3;stroke-width:2",
-            )
-        )
-    for col in summary.get("columns", []):
-        cx, cy = col["center_xy"]
-        shapes.append(
-            (
-                "polygon",
-                _rect(cx, cy, col["size"][0], col["size"][1], col["yaw_rad"]),
-                "fill:#e6394633;stroke:#e63946;stroke-width:2",
-            )
-        )
-    path = [(p[1], p[2]) for p in summary.get("path", [])]
-    pts = [p for _, ps, _ in shapes for p in ps] + path
-    goals = [
-        (g[1], g[2], g[3], g[4]) for col in summary.get("columns", []) for g in col.get("goals", [])
-    ]
-    pts += [(g[0], g[1]) for g in goals]
-    shots = [(c["pose"][0], c["pose"][1]) for c in captures if c.get("pose")]
-    pts += shots
-    if not pts:
-        return "<p>(nothing mapped)</p>"
-    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
-    x0, x1, y0, y1 = min(xs) - 1, max(xs) + 1, min(ys) - 1, max(ys) + 1
-    scale = size_px / max(x1 - x0, y1 - y0)
-    W, H = (x1 - x0) * scale, (y1 - y0) * scale
-
-    def P(x: float, y: float) -> str:
-        return f"{(x - x0) * scale:.1f},{(y1 - y) * scale:.1f}"
-
-    out = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{W:.0f}" height="{H:.0f}" style="background:#fafafa;border:1px solid #ccc">'
-    ]
-    for kind, ps, style in shapes:
-        out.append(f'<{kind} points="{" ".join(P(*p) for p in ps)}" style="{style}"/>')
-    for col in summary.get("columns", []):
-        out.append(
-            f'<text x="{P(*col["center_xy"]).split(",")[0]}" y="{P(*col["center_xy"]).split(",")[1]}" font-size="12" text-anchor="middle">C{col["id"]:02d}</text>'
-        )
-    if path:
-        out.append(
-            f'<polyline points="{" ".join(P(*p) for p in path)}" style="fill:none;stroke:#457b9d;stroke-width:1.5"/>'
-        )
-    for gx, gy, gyaw, valid in goals:
-        colr = "#f4a261" if valid else "#999"
-        ex, ey = gx + 0.3 * math.cos(gyaw), gy + 0.3 * math.sin(gyaw)
-        out.append(
-            f'<circle cx="{P(gx, gy).split(",")[0]}" cy="{P(gx, gy).split(",")[1]}" r="4" fill="{colr}"/>'
-        )
-        out.append(
-            f'<line x1="{P(gx, gy).split(",")[0]}" y1="{P(gx, gy).split(",")[1]}" x2="{P(ex, ey).split(",")[0]}" y2="{P(ex, ey).split(",")[1]}" stroke="{colr}" stroke-width="2"/>'
-        )
-    for sx, sy in shots:
-        out.append(
-            f'<circle cx="{P(sx, sy).split(",")[0]}" cy="{P(sx, sy).split(",")[1]}" r="2.5" fill="#1d3557"/>'
-        )
-    out.append("</svg>")
-    legend = (
-        '<p class="legend"><span style="color:#e63946">■ mapped column boxes</span> · '
-        '<span style="color:#2a9d8f">┅ true columns (sim)</span> · <span style="color:#f4a261">● face goals</span> · '
-        '<span style="color:#457b9d">— path</span> · <span style="color:#1d3557">● image poses</span></p>'
-    )
-    return "".join(out) + legend
-
-
-def _fmt(v: Any, nd: int = 2) -> str:
-    if v is None:
+def _num(v: Any, nd: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
     if isinstance(v, float):
         return f"{v:.{nd}f}"
-    return html.escape(str(v))
+    return _e(v)
 
 
-def write_report(out_dir: str | Path) -> Path:
-    """Write ``out_dir/report.html`` from the folder's summary.json and captures.jsonl."""
-    d = Path(out_dir)
-    summary_path = d / "summary.json"
-    if not summary_path.exists():
-        raise FileNotFoundError(f"{summary_path}: no summary.json to report on")
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    captures = read_captures(d / "captures.jsonl")
-    by_face: dict[int, dict[int, list[dict[str, Any]]]] = defaultdict(lambda: defaultdict(list))
-    for c in captures:
-        by_face[int(c["column"])][int(c["face"])].append(c)
+def _pct(v: float | None) -> str:
+    return "–" if v is None or not math.isfinite(v) else f"{100 * v:.0f} %"
+
+
+def _cls(v: float | None) -> str:
+    if v is None or not math.isfinite(v) or v <= 0:
+        return "none"
+    return "ok" if v >= GOOD_SHARE else "part"
+
+
+def _table(head: list[str], rows: list[list[str]], cls: list[str] | None = None) -> str:
+    h = "".join(f"<th>{x}</th>" for x in head)
+    body = "".join(
+        f"<tr class='{cls[i] if cls else ''}'>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>"
+        for i, r in enumerate(rows)
+    )
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def summary_table(run: InspectionRun) -> str:
+    s = run.summary
     keys = [
         ("outcome", "outcome"),
+        ("message", "message"),
         ("world", "world"),
         ("tree", "tree"),
         ("seed", "seed"),
         ("standoff_m", "stand-off (m)"),
-        ("sim_time_s", "sim time (s)"),
+        ("sim_time_s", "mission time (s)"),
         ("wall_time_s", "wall time (s)"),
         ("columns_mapped", "columns mapped"),
         ("faces_captured", "faces captured"),
         ("images", "images"),
         ("collisions", "collisions"),
         ("nav_failures", "navigation failures"),
-        ("message", "message"),
     ]
-    rows = "".join(
-        f"<tr><th>{label}</th><td>{_fmt(summary.get(k))}</td></tr>"
-        for k, label in keys
-        if k in summary
-    )
-    parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>Bridge inspection report</title>",
-        "<style>body{font-family:sans-serif;margin:2em;color:#222}table{border-collapse:collapse}"
-        "th,td{border:1px solid #ddd;padding:3px 8px;text-align:left;font-size:13px}"
-        ".img{display:inline-block;margin:4px;vertical-align:top;font-size:12px}"
-        ".img img{width:200px;display:block;border:1px solid #999}.legend{font-size:13px}</style></head><body>",
-        "<h1>Bridge inspection report</h1>",
-        f"<table>{rows}</table>",
-        "<h2>Map (map frame)</h2>",
-        map_svg(summary, captures),
-        "<h2>Images per column and face</h2>",
-    ]
-    if not by_face:
-        parts.append("<p>No images were taken.</p>")
-    for col in sorted(by_face):
-        parts.append(f"<h3>Column C{col:02d}</h3>")
-        for face in sorted(by_face[col]):
-            parts.append(f"<h4>Face {face} ({len(by_face[col][face])} images)</h4><div>")
-            for c in by_face[col][face]:
-                q = c.get("quality") or {}
-                pw = c.get("pose_world")
-                parts.append(
-                    f"<div class='img'><a href='{html.escape(c['image'])}'><img src='{html.escape(c['image'])}'></a>"
-                    f"t = {_fmt(c.get('t'), 1)} s<br>sharpness {_fmt(q.get('sharpness'), 0)}<br>"
-                    f"distance {_fmt(q.get('distance_m'))} m<br>view angle {_fmt(q.get('view_angle_deg'), 1)}°<br>"
-                    f"column share {_fmt(q.get('column_share'))}<br>retakes {_fmt(c.get('retakes'))}"
-                    + (f"<br>true pose ({pw[0]:.2f}, {pw[1]:.2f})" if pw else "")
-                    + "</div>"
-                )
-            parts.append("</div>")
-    parts.append("<h2>Timeline</h2><table><tr><th>t (s)</th><th>event</th><th></th></tr>")
-    for e in summary.get("timeline", []):
-        parts.append(
-            f"<tr><td>{e['t']:.1f}</td><td>{html.escape(e['kind'])}</td><td>{html.escape(e['text'])}</td></tr>"
+    rows = [[label, _num(s.get(k))] for k, label in keys if k in s]
+    if "tree" in s:
+        rows[[r[0] for r in rows].index("tree")][1] = _e(Path(str(s["tree"])).stem)
+    if run.true_columns:
+        rows.append(["columns in the world (sim)", str(len(run.true_columns))])
+    covs = [f.coverage.covered for f in run.faces if f.coverage is not None]
+    if covs:
+        done = sum(c >= GOOD_SHARE for c in covs)
+        rows.append(
+            [
+                f"faces ≥ {GOOD_SHARE:.0%} covered",
+                f"{done} of {len(covs)} (mean {_pct(sum(covs) / len(covs))})",
+            ]
         )
-    parts.append("</table></body></html>")
-    path = d / "report.html"
+    per_row = 4
+    cells = [f"<th>{a}</th><td>{b}</td>" for a, b in rows]
+    body = "".join(
+        "<tr>" + "".join(cells[i : i + per_row]) + "</tr>" for i in range(0, len(cells), per_row)
+    )
+    return f"<table>{body}</table>"
+
+
+def coverage_table(run: InspectionRun, mosaics: Mapping[str, Mosaic]) -> str:
+    p = run.params
+    head = [
+        "column",
+        "face",
+        "status",
+        "images",
+        f"covered ≤ {p.target_gsd_m * 1e3:g} mm/px",
+        f"bottom {p.fine_height_m:g} m ≤ {p.fine_gsd_m * 1e3:g} mm/px",
+    ]
+    sim = any(f.true_coverage is not None for f in run.faces)
+    if sim:
+        head.append("true face covered (sim)")
+    head += ["GSD finest / median (mm/px)", "imaged up to / face height (m)", "height from", ""]
+    rows, cls = [], []
+    for f in run.faces:
+        c = f.coverage
+        row = [
+            _e(f.column_name),
+            f"<a href='#{f.key}'>{_e(f.label)}</a>",
+            _e(f.status),
+            str(len(f.images)),
+            _pct(c.covered if c else None),
+            _pct(c.fine_covered if c else None),
+        ]
+        if sim:
+            row.append(_pct(f.true_coverage.covered) if f.true_coverage else "–")
+        row += [
+            f"{_num(c.gsd_min_m * 1e3)} / {_num(c.gsd_median_m * 1e3)}" if c else "–",
+            f"{_num(c.covered_top_m)} / {_num(f.surface.height_m)}" if c else "–",
+            _e(f.height_source),
+            f"<a href='{_e(mosaics[f.key].path.as_posix())}'>sheet</a>" if f.key in mosaics else "",
+        ]
+        rows.append(row)
+        cls.append(_cls(c.covered if c else None))
+    return _table(head, rows, cls)
+
+
+def missed_tables(run: InspectionRun) -> str:
+    """What was missed or skipped and why; columns never mapped (sim); boxes matching nothing."""
+    s = run.summary
+    rows = []
+    for f in run.faces:
+        c = f.coverage
+        why = "; ".join(f.reasons)
+        if f.status == "skipped":
+            rows.append([f.column_name, f.label, "skipped", why or "given up by the mission"])
+        elif f.status == "open":
+            end = f"mission ended ({s.get('outcome', '?')}) before this face"
+            rows.append([f.column_name, f.label, "not imaged", "; ".join(filter(None, [end, why]))])
+        elif c is not None and c.covered < GOOD_SHARE:
+            what = (
+                f"{_pct(c.covered)} at ≤ {run.params.target_gsd_m * 1e3:g} mm/px, "
+                f"up to {c.covered_top_m:.2f} m of {f.surface.height_m:.2f} m"
+            )
+            rows.append(
+                [f.column_name, f.label, "partly imaged", "; ".join(filter(None, [what, why]))]
+            )
+    parts = ["<h2 id='missed'>Missed, skipped and open faces</h2>"]
+    parts.append(
+        _table(["column", "face", "what", "why"], [[_e(x) for x in r] for r in rows])
+        if rows
+        else "<p>Every mapped face was imaged at the target coverage.</p>"
+    )
+    nav = s.get("nav_failures")
+    if nav:
+        parts.append(f"<p class='note'>{int(nav)} navigation failures in all (reasons above).</p>")
+    if run.true_columns:
+        miss = run.unmapped
+        parts.append("<h3>Columns never mapped (against the simulated world)</h3>")
+        parts.append(
+            _table(
+                ["column", "world x, y (m)", "size (m)"],
+                [
+                    [
+                        _e(t.id),
+                        f"{t.world_xy[0]:.2f}, {t.world_xy[1]:.2f}",
+                        f"{t.size[0]:g} × {t.size[1]:g}",
+                    ]
+                    for t in miss
+                ],
+            )
+            if miss
+            else "<p>Every column of the world was mapped.</p>"
+        )
+        if run.unmatched_mapped:
+            ids = ", ".join(f"C{i:02d}" for i in run.unmatched_mapped)
+            parts.append(f"<p>Mapped boxes near no true column (false positives?): {ids}.</p>")
+    return "\n".join(parts)
+
+
+def _nice_step(span_m: float) -> float:
+    for step in (0.5, 1.0, 2.0, 5.0, 10.0, 20.0):
+        if span_m / step <= 10:
+            return step
+    return 50.0
+
+
+def map_svg(run: InspectionRun, size_px: int = 720) -> str:
+    """Top-down map in the map frame (x right, y up): grid, scale bar, north arrow, mapped boxes
+    with their ids and face labels, true columns (sim), the path and the image poses."""
+    s = run.summary
+    pts: list[tuple[float, float]] = []
+    boxes = []
+    for col in run.columns:
+        ps = _rect(*col.center_xy, *col.size, col.yaw_rad)
+        boxes.append((col, ps))
+        pts += ps
+    trues = [(t, _rect(*t.center_xy, *t.size, t.yaw_rad)) for t in run.true_columns]
+    pts += [p for _, ps in trues for p in ps]
+    path = [(float(p[1]), float(p[2])) for p in s.get("path", []) or [] if len(p) >= 3]
+    shots = [(float(r["pose"][0]), float(r["pose"][1])) for r in run.records if r.get("pose")]
+    pts += path + shots
+    if not pts:
+        return "<p>(nothing mapped)</p>"
+    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+    x0, x1, y0, y1 = min(xs) - 1.5, max(xs) + 1.5, min(ys) - 1.5, max(ys) + 1.5
+    k = size_px / max(x1 - x0, y1 - y0)
+    W, H = (x1 - x0) * k, (y1 - y0) * k + 30
+
+    def X(x: float) -> float:
+        return (x - x0) * k
+
+    def Y(y: float) -> float:
+        return (y1 - y) * k
+
+    def P(ps: list[tuple[float, float]]) -> str:
+        return " ".join(f"{X(x):.1f},{Y(y):.1f}" for x, y in ps)
+
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{W:.0f}" height="{H:.0f}" font-size="11" style="background:#fcfcfc;border:1px solid #ccc">'
+    ]
+    step = _nice_step(max(x1 - x0, y1 - y0))
+    g = math.ceil(x0 / step) * step
+    while g <= x1:
+        out.append(
+            f'<line x1="{X(g):.1f}" y1="0" x2="{X(g):.1f}" y2="{Y(y0):.1f}" stroke="#e4e4e4"/>'
+        )
+        out.append(f'<text x="{X(g) + 2:.1f}" y="{Y(y0) - 3:.1f}" fill="#999">{g:g}</text>')
+        g += step
+    g = math.ceil(y0 / step) * step
+    while g <= y1:
+        out.append(f'<line x1="0" y1="{Y(g):.1f}" x2="{W:.1f}" y2="{Y(g):.1f}" stroke="#e4e4e4"/>')
+        out.append(f'<text x="2" y="{Y(g) - 2:.1f}" fill="#999">{g:g}</text>')
+        g += step
+    for t, ps in trues:
+        mapped = t.id in run.matches.values()
+        colr = "#2a9d8f" if mapped else "#d62828"
+        out.append(
+            f'<polygon points="{P(ps)}" style="fill:none;stroke:{colr};stroke-dasharray:4 3;stroke-width:2"/>'
+        )
+        if not mapped:
+            out.append(
+                f'<text x="{X(t.center_xy[0]):.1f}" y="{Y(t.center_xy[1]) + 4:.1f}" text-anchor="middle" fill="{colr}">{_e(t.id)} not mapped</text>'
+            )
+    if path:
+        out.append(
+            f'<polyline points="{P(path)}" style="fill:none;stroke:#457b9d;stroke-width:1.5"/>'
+        )
+    for x, y in shots:
+        out.append(f'<circle cx="{X(x):.1f}" cy="{Y(y):.1f}" r="2.5" fill="#1d3557"/>')
+    faces = {(f.column_id, f.face): f for f in run.faces}
+    for col, ps in boxes:
+        out.append(
+            f'<polygon points="{P(ps)}" style="fill:#e6394633;stroke:#e63946;stroke-width:2"/>'
+        )
+        name = faces[(col.id, 0)].column_name if (col.id, 0) in faces else f"C{col.id:02d}"
+        out.append(
+            f'<text x="{X(col.center_xy[0]):.1f}" y="{Y(col.center_xy[1]) + 4:.1f}" text-anchor="middle" font-weight="bold">{_e(name)}</text>'
+        )
+        for fi in range(4):
+            f = faces.get((col.id, fi))
+            if f is None:
+                continue
+            cx, cy = f.surface.center_xy
+            nx, ny = f.surface.normal_xy
+            colr = "#2b8a3e" if f.coverage and f.coverage.covered >= GOOD_SHARE else "#b45309"
+            out.append(
+                f'<text x="{X(cx + 0.3 * nx):.1f}" y="{Y(cy + 0.3 * ny) + 4:.1f}" text-anchor="middle" fill="{colr}">{_e(f.compass)}</text>'
+            )
+    # scale bar and north arrow (north is at heading_deg counter-clockwise from map +x)
+    bar = step if step * k <= W / 3 else step / 2
+    yb = H - 12
+    out.append(
+        f'<line x1="10" y1="{yb:.1f}" x2="{10 + bar * k:.1f}" y2="{yb:.1f}" stroke="#000" stroke-width="3"/>'
+    )
+    out.append(f'<text x="{14 + bar * k:.1f}" y="{yb + 4:.1f}">{bar:g} m</text>')
+    a = math.radians(run.heading_deg)
+    ax, ay = W - 40, H - 50
+    tx, ty = ax + 26 * math.cos(a), ay - 26 * math.sin(a)
+    out.append(
+        f'<line x1="{ax:.1f}" y1="{ay:.1f}" x2="{tx:.1f}" y2="{ty:.1f}" stroke="#000" stroke-width="2.5"/>'
+    )
+    out.append(f'<circle cx="{tx:.1f}" cy="{ty:.1f}" r="3.5"/>')
+    out.append(
+        f'<text x="{tx + 11 * math.cos(a):.1f}" y="{ty - 11 * math.sin(a) + 5:.1f}" text-anchor="middle" font-weight="bold" font-size="14">N</text>'
+    )
+    out.append("</svg>")
+    legend = (
+        "<p class='note'><span style='color:#e63946'>■ mapped column boxes</span> · "
+        "<span style='color:#2a9d8f'>┅ true columns (sim)</span> · "
+        "<span style='color:#d62828'>┅ never mapped</span> · face letters: bearing of the "
+        "outward normal (green: covered) · <span style='color:#457b9d'>— path</span> · "
+        f"<span style='color:#1d3557'>● image poses</span> · grid {step:g} m, map frame</p>"
+    )
+    return "".join(out) + legend
+
+
+def _rect(cx: float, cy: float, w: float, d: float, yaw: float) -> list[tuple[float, float]]:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return [
+        (cx + c * sx * w / 2 - s * sy * d / 2, cy + s * sx * w / 2 + c * sy * d / 2)
+        for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))
+    ]
+
+
+def face_section(run: InspectionRun, f: FaceReport, mosaic: Mosaic | None) -> str:
+    """One face: its sheet preview and its images as thumbnails, each linking the full file."""
+    c = f.coverage
+    head = (
+        f"<h4 id='{f.key}'>{_e(f.column_name)} · {_e(f.label)} face "
+        f"<span class='note'>(mission C{f.column_id:02d} f{f.face}, bearing {f.bearing_deg:.0f}°, "
+        f"{_e(f.status)})</span></h4>"
+    )
+    stats = (
+        f"<p class='note'>covered {_pct(c.covered)} at ≤ {run.params.target_gsd_m * 1e3:g} mm/px, "
+        f"bottom metre {_pct(c.fine_covered)} at ≤ {run.params.fine_gsd_m * 1e3:g} mm/px, GSD "
+        f"{_num(c.gsd_min_m * 1e3)}–{_num(c.gsd_median_m * 1e3)} mm/px (finest–median)"
+        + (f", true face {_pct(f.true_coverage.covered)}" if f.true_coverage else "")
+        + "</p>"
+        if c
+        else ""
+    )
+    parts = [f"<div class='face'>{head}{stats}"]
+    if mosaic is not None:
+        thumb = Path("thumbs") / f"sheet_{f.key}.jpg"
+        if write_thumbnail(run.folder / mosaic.path, run.folder / thumb, SHEET_PREVIEW_WIDTH_PX):
+            parts.append(
+                f"<div class='sheet'><a href='{_e(mosaic.path.as_posix())}'><img src='{_e(thumb.as_posix())}' "
+                f"width='{SHEET_PREVIEW_WIDTH_PX}' alt='mosaic of {_e(f.key)}'></a><br>"
+                f"<span class='note'>sheet {mosaic.res_m * 1e3:.1f} mm/px, {mosaic.n_images} images</span></div>"
+            )
+    elif f.images:
+        parts.append("<p class='note'>No sheet: no image could be placed on this face.</p>")
+    parts.append("<div class='thumbs'>")
+    if not f.images:
+        parts.append("<p>Not imaged.</p>")
+    for im in f.images:
+        rel = Path(str(im.record["image"]))
+        thumb = Path("thumbs") / (rel.parent.name + "_" + rel.stem + ".jpg")
+        ok = write_thumbnail(run.folder / rel, run.folder / thumb, THUMB_WIDTH_PX)
+        q = im.record.get("quality") or {}
+        src = f"<img src='{_e(thumb.as_posix())}' alt='{_e(rel.name)}'>" if ok else "(missing)"
+        parts.append(
+            f"<div class='img'><a href='{_e(rel.as_posix())}'>{src}</a>"
+            f"t {_num(im.record.get('t'), 1)} s · GSD {_num(im.gsd_mm)} mm/px<br>"
+            f"view {_num(im.view_angle_deg, 0)}° · sharpness {_num(q.get('sharpness'), 0)}</div>"
+        )
+    parts.append("</div></div>")
+    return "".join(parts)
+
+
+def time_table(summary: Mapping[str, Any]) -> str:
+    tb = summary.get("time_budget") or {}
+    acts = tb.get("by_activity_s") or {}
+    total = float(tb.get("total_s") or sum(acts.values()) or 0.0)
+    if not acts:
+        return "<p>No time budget in summary.json.</p>"
+    rows = [
+        [_e(a), f"{float(v):.1f}", _pct(float(v) / total if total else None)]
+        for a, v in acts.items()
+    ]
+    rows.append(["total", f"{total:.1f}", ""])
+    return _table(["activity", "robot time (s)", "share"], rows)
+
+
+def events_table(summary: Mapping[str, Any]) -> str:
+    events = summary.get("timeline", []) or []
+    shown = [e for e in events if e.get("kind") not in HIDDEN_EVENT_KINDS]
+    rows = [
+        [f"{float(e.get('t', 0)):.1f}", _e(e.get("kind", "")), _e(e.get("text", ""))] for e in shown
+    ]
+    note = ""
+    if len(shown) < len(events):
+        note = (
+            f"<p class='note'>{len(events) - len(shown)} SLAM map corrections left out "
+            "(summary.json timeline, ticks.jsonl).</p>"
+        )
+    return _table(["t (s)", "event", ""], rows) + note
+
+
+def write_report(
+    out_dir: str | Path,
+    heading_deg: float | None = None,
+    column_names: Mapping[int, str] | None = None,
+    soffit_m: float | None = None,
+    mosaics: bool = True,
+    mosaic_params: MosaicParams | None = None,
+) -> Path:
+    """Write ``out_dir/report.html`` (and its ``thumbs/``, ``mosaics/``) from the run folder."""
+    run = load_run(out_dir, heading_deg, column_names, soffit_m)
+    sheets = write_mosaics(run, mosaic_params) if mosaics else {}
+    s = run.summary
+    title = f"Bridge inspection report: {s.get('world') or 'robot run'}"
+    parts = [
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{_e(title)}</title>",
+        f"<style>{_CSS}</style></head><body>",
+        f"<h1>{_e(title)}</h1>",
+        summary_table(run),
+        "".join(f"<p class='note'>{_e(n)}</p>" for n in run.notes),
+        "<div class='top'><div>",
+        "<h2 id='coverage'>Coverage per face</h2>",
+        coverage_table(run, sheets) if run.faces else "<p>No column was mapped.</p>",
+        "<p class='note'>Coverage: share of the face area imaged at the target GSD within "
+        f"{math.degrees(run.params.max_view_angle_rad):.0f}° of the face normal, against the "
+        "mapped box's face (true face: the simulated world's). Rows: green complete, amber "
+        "partial, red none.</p>",
+        missed_tables(run),
+        "</div><div>",
+        "<h2 id='map'>Map</h2>",
+        map_svg(run, MAP_SIZE_PX),
+        "</div></div>",
+        "<h2 id='faces'>Faces: mosaic sheets and images</h2>",
+        "<p class='note'>Sheets: the face as seen from outside, left to right, floor at the "
+        "bottom; green outline: imaged at the target GSD; hatched: no image. Click a sheet or "
+        "an image for the full file.</p>",
+    ]
+    if not run.records:
+        parts.append("<p>No images were taken.</p>")
+    for col in run.columns:
+        faces = [f for f in run.faces if f.column_id == col.id]
+        name = faces[0].column_name if faces else f"C{col.id:02d}"
+        parts.append(
+            f"<h3>Column {_e(name)} <span class='note'>(mission C{col.id:02d})</span></h3>"
+        )
+        parts += [face_section(run, f, sheets.get(f.key)) for f in faces]
+    parts += [
+        "<h2 id='time'>Where the robot's time went</h2>",
+        time_table(s),
+        "<h2 id='events'>Mission events</h2>",
+        events_table(s),
+        "</body></html>",
+    ]
+    path = Path(out_dir) / "report.html"
     write_text_atomic(path, "\n".join(parts))
     return path

@@ -1,80 +1,287 @@
-"""report.html from a hand-made mission folder."""
+"""report.html from hand-made run folders: face names, the bridge's column ids, what was missed,
+skipped or never mapped, an interrupted run, SLAM internals left out, the page's weight."""
 
 from __future__ import annotations
 
 import json
+import math
+import re
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
-from executive.captures import CaptureStore
-from executive.report import _world_to_map, map_svg, write_report
+from executive.cli import main
+from executive.inspection import axis_name, compass_name, load_run, parse_column_names
+from executive.mosaic import write_thumbnail
+from executive.report import map_svg, write_report
+from mapping.coverage import box_faces
+
+K_DICT = {"fx": 554.2562, "fy": 554.2562, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}
 
 
-def test_world_to_map_inverts_the_start_pose() -> None:
-    x, y, yaw = _world_to_map([2.0, 1.0, np.pi / 2], 2.0, 3.0, np.pi / 2)
-    assert (x, y, yaw) == pytest.approx((2.0, 0.0, 0.0))
+def test_compass_names_follow_the_map_heading() -> None:
+    normals = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)]  # faces 0..3 of a yaw-0 box
+    # start heading north: map +x is N, its left (+y) is W
+    assert [compass_name(n, 0.0)[0] for n in normals] == ["N", "W", "S", "E"]
+    # start heading east (90 deg): +x E, +y (left of east) N
+    assert [compass_name(n, 90.0)[0] for n in normals] == ["E", "N", "W", "S"]
+    name, bearing = compass_name((math.cos(0.3), math.sin(0.3)), 90.0)
+    assert name == "E" and bearing == pytest.approx(90.0 - math.degrees(0.3))
 
 
-def test_report_shows_map_images_quality_and_timeline(tmp_path: Path) -> None:
-    store = CaptureStore(tmp_path)
-    store.save(
-        np.zeros((4, 4, 3), np.uint8),
-        {
-            "column": 1,
-            "face": 2,
-            "t": 12.5,
-            "pose": [1.5, 0, 0],
-            "quality": {
-                "sharpness": 88.0,
-                "distance_m": 0.97,
-                "view_angle_deg": 3.2,
-                "column_share": 0.8,
-            },
-            "retakes": 1,
-            "pose_world": [0.0, 0.0, 0.0],
-        },
-    )
-    store.close()
-    summary = {
-        "outcome": "completed",
-        "world": "viaduct-2",
-        "sim_time_s": 100.0,
-        "columns_mapped": 1,
-        "map_to_world": [-1.5, 0.0, 0.0],
-        "columns": [
-            {
-                "id": 1,
-                "center_xy": [3.0, 0.0],
-                "size": [1.0, 1.0],
-                "yaw_rad": 0.0,
-                "n_points": 50,
-                "goals": [[2, 1.5, 0.0, 0.0, True]],
-            }
-        ],
-        "true_columns": [
-            {"id": "C1", "x": 1.5, "y": 0.0, "width": 1.0, "depth": 1.0, "yaw_rad": 0.0}
-        ],
-        "path": [[0.0, 0.0, 0.0, 0.0], [10.0, 1.5, 0.0, 0.0]],
-        "timeline": [{"t": 3.0, "kind": "map", "text": "column 1 found"}],
-    }
+def test_axis_names_against_the_deck() -> None:
+    deck = math.pi / 2  # deck runs along map +y
+    assert axis_name((0.0, 1.0), deck) == "along axis, +"
+    assert axis_name((0.0, -1.0), deck) == "along axis, −"
+    assert axis_name((-1.0, 0.0), deck) == "across axis, left"
+    assert axis_name((1.0, 0.0), deck) == "across axis, right"
+
+
+def test_column_names_from_a_user_list() -> None:
+    assert parse_column_names("1=P3, 2=P4") == {1: "P3", 2: "P4"}
+    with pytest.raises(ValueError, match="'x=P1'"):
+        parse_column_names("x=P1")
+
+
+def _folder(tmp_path: Path, summary: dict, columns: list[dict]) -> Path:
     (tmp_path / "summary.json").write_text(json.dumps(summary))
-    html = write_report(tmp_path).read_text()
-    assert "images/C01/f2_000.png" in html and "Column C01" in html and "Face 2 (1 images)" in html
-    assert "sharpness 88" in html and "distance 0.97 m" in html and "view angle 3.2°" in html
-    assert "column 1 found" in html and "completed" in html
-    assert html.count("<polygon") == 2 and "<polyline" in html
+    (tmp_path / "map.json").write_text(json.dumps({"columns": columns}))
+    return tmp_path
 
 
-def test_map_svg_places_true_columns_in_the_map_frame() -> None:
-    s = {
-        "map_to_world": [1.0, 0.0, 0.0],
-        "true_columns": [{"x": 4.0, "y": 0.0, "width": 2.0, "depth": 2.0}],
+def _col(i: int, x: float, y: float, faces_done: list[int], height: float = 2.0) -> dict:
+    return {
+        "id": i,
+        "center": [x, y],
+        "size": [1.0, 1.0],
+        "yaw": 0.0,
+        "height": height,
+        "n_points": 40,
+        "faces_done": faces_done,
     }
-    svg = map_svg(s, [], size_px=100)
-    # true column at world x=4 is map x=3: spans 2..4, bounds with 1 m margin: 1..5 -> scale 25
-    assert "25.0,25.0" in svg and "75.0,75.0" in svg
+
+
+# viaduct_2's columns C1 (3, -2.5) and C2 (3, 2.5); the robot started at world (-1.5, 0)
+VIADUCT_2 = {
+    "world": "viaduct_2",
+    "map_to_world": [-1.5, 0.0, 0.0],
+    "true_columns": [
+        {"id": "C1", "x": 3.0, "y": -2.5, "width": 1.0, "depth": 1.0, "yaw_rad": 0.0},
+        {"id": "C2", "x": 3.0, "y": 2.5, "width": 1.0, "depth": 1.0, "yaw_rad": 0.0},
+    ],
+}
+
+
+def test_missed_skipped_and_unmapped_from_a_hand_made_summary(tmp_path: Path) -> None:
+    summary = {
+        **VIADUCT_2,
+        "outcome": "timeout",
+        "faces_done": [[1, 0], [1, 1]],
+        "faces_skipped": [[1, 2]],
+        "nav_failures": 2,
+        "timeline": [
+            {"t": 40.0, "kind": "navigation", "text": "C1 f2: no_progress"},
+            {
+                "t": 55.0,
+                "kind": "skip",
+                "text": "column 1 face 2 skipped: tracking lost 3 times there",
+            },
+            {"t": 60.0, "kind": "navigation", "text": "C1 f3: goal blocked"},
+            {
+                "t": 61.0,
+                "kind": "slam",
+                "text": "compass correction: map turned, robot moved 0.03 m",
+            },
+        ],
+    }
+    # mapped column 1 sits on C1 (map (4.5, -2.5)); column 7 is far from every true column
+    folder = _folder(tmp_path, summary, [_col(1, 4.52, -2.46, [0, 1]), _col(7, 10.0, 0.0, [])])
+    run = load_run(folder)
+    assert run.matches == {1: "C1"} and [t.id for t in run.unmapped] == ["C2"]
+    assert run.unmatched_mapped == [7]
+    f = {(x.column_id, x.face): x for x in run.faces}
+    assert [f[(1, i)].status for i in range(4)] == ["done", "done", "skipped", "open"]
+    assert f[(1, 2)].reasons == [
+        "navigation failed at t = 40 s: no_progress",
+        "skipped at t = 55 s: tracking lost 3 times there",
+    ]
+    # in the simulator the deck's yaw names faces against the bridge axis (viaduct_2: yaw 0)
+    assert f[(1, 0)].axis_label == "along axis, +" and f[(1, 1)].axis_label == "across axis, left"
+    page = write_report(folder).read_text()
+    missed = page[page.index("id='missed'") : page.index("id='map'")]
+    rows = re.findall(
+        r"<tr class=''><td>(.*?)</td><td>(.*?)</td><td>(.*?)</td><td>(.*?)</td>", missed
+    )
+    by_face = {(r[0], r[1]): (r[2], r[3]) for r in rows}
+    assert by_face[("C1", "S (along axis, −)")] == (
+        "skipped",
+        "navigation failed at t = 40 s: no_progress; skipped at t = 55 s: tracking lost 3 times there",
+    )
+    what, why = by_face[("C1", "E (across axis, right)")]
+    assert what == "not imaged" and why == (
+        "mission ended (timeout) before this face; navigation failed at t = 60 s: goal blocked"
+    )
+    assert "Columns never mapped" in missed and "<td>C2</td><td>3.00, 2.50</td>" in missed
+    assert "false positives?): C07." in missed
+    # SLAM corrections stay out of the events, with a count
+    events = page[page.index("id='events'") :]
+    assert "compass correction" not in events and "1 SLAM map corrections left out" in events
+    assert "no_progress" in events
+
+
+def test_bridge_ids_and_true_coverage_in_the_coverage_table(tmp_path: Path) -> None:
+    # one straight-on image of C1's west face (-x in world and map) from 1 m at 0.4 m height
+    T = np.eye(4)
+    T[:3, :3] = [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]
+    T[:3, 3] = (3.0, -2.5, 0.4)  # map frame: face x = 4.0
+    Tw = T.copy()
+    Tw[0, 3] -= 1.5
+    (tmp_path / "images" / "C01").mkdir(parents=True)
+    cv2.imwrite(str(tmp_path / "images/C01/f2_000.png"), np.full((480, 640, 3), 128, np.uint8))
+    rec = {
+        "image": "images/C01/f2_000.png",
+        "column": 1,
+        "face": 2,
+        "t": 5.0,
+        "pose": [3.0, -2.5, 0.0],
+        "T_map_cam": T.ravel().tolist(),
+        "T_world_cam": Tw.ravel().tolist(),
+        "intrinsics": K_DICT,
+    }
+    (tmp_path / "captures.jsonl").write_text(json.dumps(rec) + "\n")
+    summary = {**VIADUCT_2, "outcome": "completed", "faces_done": [[1, 2]]}
+    folder = _folder(tmp_path, summary, [_col(1, 4.5, -2.5, [2], height=3.1)])
+    run = load_run(folder, heading_deg=90.0)
+    west = next(x for x in run.faces if x.face == 2)
+    assert west.column_name == "C1" and west.compass == "W"
+    assert west.true_surface is not None and west.true_surface.face == 2
+    # viaduct_2's C1 carries a cap beam: its true face is 4.0 - 0.9 = 3.1 m high
+    assert west.true_surface.height_m == pytest.approx(3.1)
+    # 1 m straight on, f = 554: 1.80 mm per pixel; the image spans 0.866 m of height
+    assert west.coverage is not None and west.coverage.gsd_min_m * 1e3 == pytest.approx(
+        1.80, abs=0.01
+    )
+    assert west.images[0].gsd_mm == pytest.approx(1.80, abs=0.05)
+    assert west.true_coverage is not None
+    assert west.true_coverage.covered == pytest.approx(west.coverage.covered, abs=0.02)
+    page = write_report(folder, heading_deg=90.0).read_text()
+    assert "<a href='#C01_f2'>W (along axis, −)</a>" in page and "true face covered (sim)" in page
+    assert "mosaics/C01_f2.jpg" in page and (tmp_path / "mosaics/C01_f2.jpg").exists()
+    assert "Bearings take the robot" not in page  # the heading was given
+
+
+def test_interrupted_run_lists_open_faces_and_unmapped_columns(tmp_path: Path) -> None:
+    summary = {**VIADUCT_2, "outcome": "interrupted", "images": 0, "faces_done": []}
+    folder = _folder(tmp_path, summary, [_col(1, 4.5, -2.5, [])])
+    page = write_report(folder).read_text()
+    assert "No images were taken." in page
+    assert page.count("<td>not imaged</td>") == 4
+    assert "mission ended (interrupted) before this face" in page
+    assert "<td>C2</td>" in page[page.index("Columns never mapped") :]
+
+
+def test_map_has_grid_scale_bar_ids_and_face_labels(tmp_path: Path) -> None:
+    summary = {"outcome": "completed", "path": [[0.0, 0.0, 0.0, 0.0], [1.0, 3.0, 0.0, 0.0]]}
+    run = load_run(_folder(tmp_path, summary, [_col(3, 4.0, 0.0, [])]), heading_deg=0.0)
+    svg = map_svg(run, size_px=400)
+    # path (0, 0)-(3, 0), box x 3.5..4.5, y -0.5..0.5, 1.5 m margins: x -1.5..6, y -2..2;
+    # 1 m grid: 8 + 5 lines; 400 px / 7.5 m = 53 px per metre: a 1 m scale bar
+    assert ">1 m</text>" in svg and svg.count('stroke="#e4e4e4"') == 13
+    assert ">C03</text>" in svg and ">N</text>" in svg and "<polyline" in svg
+    for label in ("N", "W", "S", "E"):  # one per face, and the north arrow's N
+        assert svg.count(f">{label}</text>") >= 1
+
+
+def _viaduct6_folder(tmp_path: Path) -> Path:
+    """Six columns, four faces each, three 640x480 images a face (a viaduct_6 mission), with a
+    concrete-like texture (coarse blotches and fine grain) that JPEG cannot squeeze to nothing."""
+    rng = np.random.default_rng(0)
+    cols, recs = [], []
+    for c in range(1, 7):
+        cx, cy = 3.0 * c, (-2.5 if c % 2 else 2.5)
+        cols.append(_col(c, cx, cy, [0, 1, 2, 3], height=3.1))
+        (tmp_path / "images" / f"C{c:02d}").mkdir(parents=True)
+        for fs in box_faces(c, (cx, cy), (1.0, 1.0), 0.0, 3.1):
+            n = np.array([*fs.normal_xy, 0.0])
+            for k, z in enumerate((0.3, 0.9, 1.5)):
+                coarse = rng.integers(80, 200, (12, 16, 3), dtype=np.uint8)
+                img = cv2.resize(coarse, (640, 480), interpolation=cv2.INTER_CUBIC)
+                img = cv2.add(img, rng.integers(0, 25, img.shape, dtype=np.uint8))
+                name = f"images/C{c:02d}/f{fs.face}_{k:03d}.png"
+                cv2.imwrite(str(tmp_path / name), img)
+                z_cam = -n  # looking at the face, level, 1 m out
+                x_cam = np.cross(z_cam, [0.0, 0.0, 1.0])  # image right
+                y_cam = np.cross(z_cam, x_cam)  # image down
+                T = np.eye(4)
+                T[:3, :3] = np.stack([x_cam, y_cam, z_cam], axis=1)
+                T[:3, 3] = [fs.center_xy[0] + n[0], fs.center_xy[1] + n[1], z]
+                recs.append(
+                    {
+                        "image": name,
+                        "column": c,
+                        "face": fs.face,
+                        "t": float(len(recs)),
+                        "pose": [float(T[0, 3]), float(T[1, 3]), 0.0],
+                        "T_map_cam": T.ravel().tolist(),
+                        "intrinsics": K_DICT,
+                        "quality": {"sharpness": 500.0},
+                    }
+                )
+    (tmp_path / "captures.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    done = [[c, f] for c in range(1, 7) for f in range(4)]
+    summary = {"outcome": "completed", "faces_done": done, "images": len(recs)}
+    return _folder(tmp_path, summary, cols)
+
+
+def page_bytes(html_path: Path) -> tuple[int, list[Path]]:
+    """Bytes a browser loads for the page: the html and every ``src`` it names."""
+    text = html_path.read_text()
+    srcs = [html_path.parent / s for s in re.findall(r"src='([^']+)'", text)]
+    return len(text.encode()) + sum(p.stat().st_size for p in srcs), srcs
+
+
+@pytest.mark.slow
+def test_viaduct6_sized_page_stays_small_and_links_full_images(tmp_path: Path) -> None:
+    folder = _viaduct6_folder(tmp_path)
+    images_bytes = sum(p.stat().st_size for p in (folder / "images").rglob("*.png"))
+    page = write_report(folder)
+    total, srcs = page_bytes(page)
+    assert total < 5_000_000 and images_bytes > 2 * total
+    assert not any("images/" in p.as_posix() for p in srcs)  # full images are links only
+    html = page.read_text()
+    assert html.count("href='images/") == 72 and html.count("href='mosaics/") >= 24
+    assert not re.search(r"(src|href)='(/|file:|\.\.)", html)  # relative links only
+    thumbs = list((folder / "thumbs").glob("C*_f*_*.jpg"))
+    assert len(thumbs) == 72
+    for t in thumbs:
+        img = cv2.imread(str(t))
+        assert img.shape[1] == 240 and t.stat().st_size < 40_000
+    assert len(list((folder / "mosaics").glob("*.jpg"))) == 24
+
+
+def test_thumbnails_are_small_and_kept_while_fresh(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    img = cv2.resize(rng.integers(0, 255, (27, 48, 3), dtype=np.uint8), (1920, 1080))
+    src, dst = tmp_path / "a.png", tmp_path / "thumbs" / "a.jpg"
+    cv2.imwrite(str(src), img)
+    assert write_thumbnail(src, dst)
+    small = cv2.imread(str(dst))
+    assert small.shape == (135, 240, 3) and dst.stat().st_size < 20_000
+    stamp = dst.stat().st_mtime_ns
+    assert write_thumbnail(src, dst) and dst.stat().st_mtime_ns == stamp  # not redone
+    assert not write_thumbnail(tmp_path / "missing.png", tmp_path / "thumbs" / "m.jpg")
+
+
+def test_report_command_rebuilds_and_refuses_bad_folders(tmp_path: Path, capsys) -> None:
+    (tmp_path / "run").mkdir()
+    folder = _folder(tmp_path / "run", {"outcome": "completed"}, [])
+    assert main(["report", str(folder), "--heading-deg", "45"]) == 0
+    assert (folder / "report.html").exists() and "report.html" in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "nothing")]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    assert main(["report", str(folder), "--column-ids", "one=P1"]) == 2
 
 
 def test_missing_summary_is_reported(tmp_path: Path) -> None:
