@@ -81,6 +81,7 @@ class ImageInfo:
     gsd_mm: float | None = None
     """Median GSD over the face cells the image shows (mm per pixel)."""
     view_angle_deg: float | None = None
+    """Angle between the optical axis and the face's inward normal (0: straight on)."""
 
 
 @dataclass
@@ -96,6 +97,9 @@ class FaceReport:
     surface: FaceSurface
     """Map frame, estimated height."""
     height_source: str
+    """Where the face height came from, in words (the sheet and the page say it)."""
+    height_basis: str
+    """The same in a word or two: ``points``, ``soffit``, ``assumed``."""
     status: str
     """``done``, ``skipped`` or ``open`` (the mission ended before it)."""
     reasons: list[str] = field(default_factory=list)
@@ -373,12 +377,14 @@ def load_run(
     faces: list[FaceReport] = []
     for col in columns:
         if col.points_top_m is not None:
-            height, source = col.points_top_m, "column points' top (map.json)"
+            height, basis = col.points_top_m, "points"
+            source = "column points' top (map.json)"
         elif soffit is not None:
-            height = soffit
+            height, basis = soffit, "soffit"
             source = "deck soffit (" + ("given" if soffit_m is not None else "world file") + ")"
         else:
-            height, source = DEFAULT_FACE_HEIGHT_M, f"assumed {DEFAULT_FACE_HEIGHT_M:g} m"
+            height, basis = DEFAULT_FACE_HEIGHT_M, "assumed"
+            source = f"assumed {DEFAULT_FACE_HEIGHT_M:g} m"
         tid = matches.get(col.id)
         cname = names.get(col.id) or tid or f"C{col.id:02d}"
         for surf in box_faces(col.id, col.center_xy, col.size, col.yaw_rad, height):
@@ -402,6 +408,7 @@ def load_run(
                 else None,
                 surface=surf,
                 height_source=source,
+                height_basis=basis,
                 status=status,
                 reasons=list(reasons.get(key, [])),
             )
@@ -448,14 +455,17 @@ def _fill_coverage(
         own = int(rec.get("column", -1)) == fr.column_id and int(rec.get("face", -1)) == fr.face
         info = ImageInfo(rec, i) if own else None
         if view is not None:
-            vis, gsd, ang = view_gsd(xyz, fr.surface.normal_xy, view.T_cam, view.intrinsics)
+            vis, gsd, _ = view_gsd(xyz, fr.surface.normal_xy, view.T_cam, view.intrinsics)
             if vis.any() and blockers:
                 vis &= ~sight_blocked(view.T_cam[:2, 3], xyz[:, :2], blockers)
             if vis.any():
                 fr.view_indices.append(i)
                 if info is not None:
                     info.gsd_mm = float(np.median(gsd[vis]) * 1e3)
-                    info.view_angle_deg = float(np.degrees(np.median(ang[vis])))
+                    axis = np.asarray(view.T_cam)[:3, 2]  # the optical axis against the normal
+                    n = np.array([*fr.surface.normal_xy, 0.0])
+                    cos_a = float(np.clip(-axis @ n, -1.0, 1.0))
+                    info.view_angle_deg = math.degrees(math.acos(cos_a))
         if info is not None:
             fr.images.append(info)
     fr.coverage = face_coverage(fr.surface, [v for v in views_map if v is not None], p)

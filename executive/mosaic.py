@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -39,6 +39,9 @@ class MosaicParams:
     """Face metres per sheet pixel asked for (2 mm: the target GSD)."""
     max_px: int = 1600
     """Longest side of a sheet; a taller face is drawn coarser (the header says so)."""
+    max_gsd_m: float = 0.01
+    """Sheet pixels seen only coarser than this (far or grazing views) stay blank: at 1 cm per
+    pixel there is nothing left to mark."""
     jpeg_quality: int = 85
     gsd_step_px: int = 8
     """GSD is evaluated every this many sheet pixels and interpolated (it varies smoothly)."""
@@ -96,7 +99,17 @@ def warp_view(
     if not ok.any():
         return None
     xyz, shape = sheet.face_points(p.gsd_step_px)
-    _, gsd, ang = view_gsd(xyz, sheet.face.normal_xy, view.T_cam, K)
+    # GSD and view angle on a coarse grid, the frame grown so that samples just outside the
+    # image still get their value (which the pixels at the image edge interpolate from)
+    pad = 4 * p.gsd_step_px * max(sheet.res_m * K.fx, 1.0)
+    K_pad = replace(
+        K,
+        cx=K.cx + pad,
+        cy=K.cy + pad,
+        width=int(K.width + 2 * pad),
+        height=int(K.height + 2 * pad),
+    )
+    _, gsd, ang = view_gsd(xyz, sheet.face.normal_xy, view.T_cam, K_pad)
     if blockers:
         hidden = sight_blocked(view.T_cam[:2, 3], xyz[:, :2], list(blockers)).reshape(shape)
         ok &= cv2.resize((~hidden).astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(
@@ -116,14 +129,16 @@ def blend(
     sheet: SheetGeometry,
     layers: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     max_view_angle_rad: float,
+    max_gsd_m: float = math.inf,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Best GSD wins per pixel; a view beyond the angle limit loses to any view within it.
-    Returns ``(bgr, imaged (H, W) bool)``."""
+    """Best GSD wins per pixel; a view beyond the angle limit loses to any view within it;
+    pixels no view shows at ``max_gsd_m`` or finer stay blank. Returns ``(bgr, imaged (H, W)
+    bool)``."""
     out = np.zeros((sheet.height_px, sheet.width_px, 3), np.uint8)
     best = np.full((sheet.height_px, sheet.width_px), np.inf, np.float32)
     for bgr, gsd, ang in layers:
         score = gsd + np.float32(1e3) * (ang > max_view_angle_rad)
-        win = score < best
+        win = (score < best) & (gsd <= max_gsd_m)
         np.copyto(out, bgr, where=win[..., None])
         np.copyto(best, score, where=win)
     return out, np.isfinite(best)
@@ -200,7 +215,7 @@ def face_mosaic(
             layers.append(layer)
     if not layers:
         return None
-    bgr, imaged = blend(sheet, layers, run.params.max_view_angle_rad)
+    bgr, imaged = blend(sheet, layers, run.params.max_view_angle_rad, p.max_gsd_m)
     return sheet, bgr, imaged, len(layers)
 
 

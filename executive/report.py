@@ -24,7 +24,8 @@ from executive.mosaic import Mosaic, MosaicParams, write_mosaics, write_thumbnai
 
 THUMB_WIDTH_PX = 240
 SHEET_PREVIEW_WIDTH_PX = 180
-MAP_SIZE_PX = 540
+MAP_SIZE_PX = 520
+GLANCE_WIDTH_PX = 58
 GOOD_SHARE = 0.95
 """Coverage at or above this share counts as complete (the issue's figure)."""
 HIDDEN_EVENT_KINDS = frozenset({"slam"})
@@ -33,13 +34,17 @@ HIDDEN_EVENT_KINDS = frozenset({"slam"})
 _CSS = (
     "body{font-family:sans-serif;margin:1.5em;color:#222;max-width:1360px}"
     "table{border-collapse:collapse;margin:.4em 0}"
-    "th,td{border:1px solid #ddd;padding:2px 7px;text-align:left;font-size:13px}"
-    "th{background:#f3f3f3}td.n{text-align:right}.ok{background:#e3f4e3}.part{background:#fdf0d8}"
+    "th,td{border:1px solid #ddd;padding:2px 6px;text-align:left;font-size:12px}"
+    ".cov td{white-space:nowrap}th{background:#f3f3f3}td.n{text-align:right}.ok{background:#e3f4e3}.part{background:#fdf0d8}"
     ".none{background:#f8dede}.face{display:inline-block;vertical-align:top;margin:6px 14px 14px 0}"
     ".face h4{margin:.2em 0}.sheet{float:left;margin-right:8px}.sheet img{border:1px solid #999}"
     ".thumbs{display:inline-block;max-width:520px}.img{display:inline-block;margin:2px;"
     "font-size:11px;vertical-align:top}.img img{width:120px;display:block;border:1px solid #999}"
     ".top{display:flex;gap:28px;align-items:flex-start;flex-wrap:wrap}"
+    ".top>div:first-child{flex:1 1 600px;min-width:0}.top>div:last-child{flex:0 0 540px}"
+    ".glance{max-width:560px}.gl{display:inline-block;width:64px;margin:0 3px 6px 0;"
+    "font-size:11px;text-align:center;color:#222;text-decoration:none;vertical-align:top}"
+    ".gl img{border:1px solid #999}"
     ".note{font-size:13px;color:#555}h2{border-bottom:1px solid #ccc;margin-top:1.4em}"
 )
 
@@ -66,13 +71,15 @@ def _cls(v: float | None) -> str:
     return "ok" if v >= GOOD_SHARE else "part"
 
 
-def _table(head: list[str], rows: list[list[str]], cls: list[str] | None = None) -> str:
+def _table(
+    head: list[str], rows: list[list[str]], cls: list[str] | None = None, klass: str = ""
+) -> str:
     h = "".join(f"<th>{x}</th>" for x in head)
     body = "".join(
         f"<tr class='{cls[i] if cls else ''}'>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>"
         for i, r in enumerate(rows)
     )
-    return f"<table><tr>{h}</tr>{body}</table>"
+    return f"<table class='{klass}'><tr>{h}</tr>{body}</table>"
 
 
 def summary_table(run: InspectionRun) -> str:
@@ -116,24 +123,23 @@ def summary_table(run: InspectionRun) -> str:
 
 def coverage_table(run: InspectionRun, mosaics: Mapping[str, Mosaic]) -> str:
     p = run.params
-    head = [
-        "column",
-        "face",
+    axis = any(f.axis_label for f in run.faces)
+    sim = any(f.true_coverage is not None for f in run.faces)
+    head = ["column", "face"] + (["bridge axis"] if axis else [])
+    head += [
         "status",
-        "images",
-        f"covered ≤ {p.target_gsd_m * 1e3:g} mm/px",
+        "img",
+        f"≤ {p.target_gsd_m * 1e3:g} mm/px",
         f"bottom {p.fine_height_m:g} m ≤ {p.fine_gsd_m * 1e3:g} mm/px",
     ]
-    sim = any(f.true_coverage is not None for f in run.faces)
-    if sim:
-        head.append("true face covered (sim)")
-    head += ["GSD finest / median (mm/px)", "imaged up to / face height (m)", "height from", ""]
+    head += ["true face (sim)"] if sim else []
+    head += ["GSD finest / median mm/px", "imaged to / height m", "height", ""]
     rows, cls = [], []
     for f in run.faces:
         c = f.coverage
-        row = [
-            _e(f.column_name),
-            f"<a href='#{f.key}'>{_e(f.label)}</a>",
+        row = [_e(f.column_name), f"<a href='#{f.key}'>{_e(f.compass)}</a>"]
+        row += [_e(f.axis_label or "")] if axis else []
+        row += [
             _e(f.status),
             str(len(f.images)),
             _pct(c.covered if c else None),
@@ -144,34 +150,49 @@ def coverage_table(run: InspectionRun, mosaics: Mapping[str, Mosaic]) -> str:
         row += [
             f"{_num(c.gsd_min_m * 1e3)} / {_num(c.gsd_median_m * 1e3)}" if c else "–",
             f"{_num(c.covered_top_m)} / {_num(f.surface.height_m)}" if c else "–",
-            _e(f.height_source),
+            _e(f.height_basis),
             f"<a href='{_e(mosaics[f.key].path.as_posix())}'>sheet</a>" if f.key in mosaics else "",
         ]
         rows.append(row)
         cls.append(_cls(c.covered if c else None))
-    return _table(head, rows, cls)
+    return _table(head, rows, cls, klass="cov")
 
 
 def missed_tables(run: InspectionRun) -> str:
-    """What was missed or skipped and why; columns never mapped (sim); boxes matching nothing."""
+    """What was missed or skipped and why (faces only partly imaged, for no reported reason,
+    one row per column); columns never mapped (sim); mapped boxes matching no true column."""
     s = run.summary
+    t = run.params.target_gsd_m * 1e3
     rows = []
+    partial: dict[str, list[FaceReport]] = {}
     for f in run.faces:
         c = f.coverage
         why = "; ".join(f.reasons)
         if f.status == "skipped":
             rows.append([f.column_name, f.label, "skipped", why or "given up by the mission"])
-        elif f.status == "open":
+        elif f.status == "open" and not f.images:
             end = f"mission ended ({s.get('outcome', '?')}) before this face"
             rows.append([f.column_name, f.label, "not imaged", "; ".join(filter(None, [end, why]))])
+        elif f.status == "open":
+            end = f"mission ended ({s.get('outcome', '?')}) during this face"
+            rows.append([f.column_name, f.label, "unfinished", "; ".join(filter(None, [end, why]))])
         elif c is not None and c.covered < GOOD_SHARE:
-            what = (
-                f"{_pct(c.covered)} at ≤ {run.params.target_gsd_m * 1e3:g} mm/px, "
-                f"up to {c.covered_top_m:.2f} m of {f.surface.height_m:.2f} m"
-            )
-            rows.append(
-                [f.column_name, f.label, "partly imaged", "; ".join(filter(None, [what, why]))]
-            )
+            if why:
+                what = f"{_pct(c.covered)} at ≤ {t:g} mm/px"
+                rows.append([f.column_name, f.label, "partly imaged", f"{what}; {why}"])
+            else:
+                partial.setdefault(f.column_name, []).append(f)
+    for name, fs in partial.items():
+        tops = [f.coverage.covered_top_m for f in fs if f.coverage is not None]
+        heights = [f.surface.height_m for f in fs]
+        faces = ", ".join(
+            f"{f.compass} {_pct(f.coverage.covered if f.coverage else None)}" for f in fs
+        )
+        what = (
+            f"imaged at ≤ {t:g} mm/px up to {min(tops):.2f}–{max(tops):.2f} m of "
+            f"{max(heights):.2f} m; the mission reported no failure there"
+        )
+        rows.append([name, faces, "partly imaged", what])
     parts = ["<h2 id='missed'>Missed, skipped and open faces</h2>"]
     parts.append(
         _table(["column", "face", "what", "why"], [[_e(x) for x in r] for r in rows])
@@ -207,7 +228,7 @@ def missed_tables(run: InspectionRun) -> str:
 
 def _nice_step(span_m: float) -> float:
     for step in (0.5, 1.0, 2.0, 5.0, 10.0, 20.0):
-        if span_m / step <= 10:
+        if span_m / step <= 12:
             return step
     return 50.0
 
@@ -302,7 +323,7 @@ def map_svg(run: InspectionRun, size_px: int = 720) -> str:
     )
     out.append(f'<text x="{14 + bar * k:.1f}" y="{yb + 4:.1f}">{bar:g} m</text>')
     a = math.radians(run.heading_deg)
-    ax, ay = W - 40, H - 50
+    ax, ay = W - 40, 44.0
     tx, ty = ax + 26 * math.cos(a), ay - 26 * math.sin(a)
     out.append(
         f'<line x1="{ax:.1f}" y1="{ay:.1f}" x2="{tx:.1f}" y2="{ty:.1f}" stroke="#000" stroke-width="2.5"/>'
@@ -405,6 +426,28 @@ def events_table(summary: Mapping[str, Any]) -> str:
     return _table(["t (s)", "event", ""], rows) + note
 
 
+_GLANCE = "<!-- sheets at a glance -->"
+
+
+def sheets_at_a_glance(run: InspectionRun) -> str:
+    """Every face's sheet preview, small, each linking its face's section: where coverage is
+    missing shows at once (hatched)."""
+    items = []
+    for f in run.faces:
+        thumb = Path("thumbs") / f"sheet_{f.key}.jpg"
+        if not (run.folder / thumb).exists():
+            continue
+        cov = _pct(f.coverage.covered) if f.coverage else "–"
+        items.append(
+            f"<a class='gl' href='#{f.key}'><img src='{_e(thumb.as_posix())}' "
+            f"width='{GLANCE_WIDTH_PX}' alt='{_e(f.key)}'><br>{_e(f.column_name)} "
+            f"{_e(f.compass)}<br>{cov}</a>"
+        )
+    if not items:
+        return ""
+    return "<h2 id='sheets'>Sheets at a glance</h2><div class='glance'>" + "".join(items) + "</div>"
+
+
 def write_report(
     out_dir: str | Path,
     heading_deg: float | None = None,
@@ -435,6 +478,7 @@ def write_report(
         "</div><div>",
         "<h2 id='map'>Map</h2>",
         map_svg(run, MAP_SIZE_PX),
+        _GLANCE,
         "</div></div>",
         "<h2 id='faces'>Faces: mosaic sheets and images</h2>",
         "<p class='note'>Sheets: the face as seen from outside, left to right, floor at the "
@@ -450,6 +494,8 @@ def write_report(
             f"<h3>Column {_e(name)} <span class='note'>(mission C{col.id:02d})</span></h3>"
         )
         parts += [face_section(run, f, sheets.get(f.key)) for f in faces]
+    glance = sheets_at_a_glance(run)  # after the face sections: they made the previews
+    parts[parts.index(_GLANCE)] = glance
     parts += [
         "<h2 id='time'>Where the robot's time went</h2>",
         time_table(s),

@@ -119,6 +119,9 @@ def test_best_gsd_wins_where_two_images_overlap() -> None:
     centre = bgr[sheet.height_px // 2, sheet.width_px // 2, 0]
     top = bgr[2, sheet.width_px // 2, 0]  # z = 0.99: only the far camera sees it
     assert (centre, top) == (200, 60) and imaged.all()
+    # the far view is 4 mm per pixel: with a 3 mm cap what only it shows stays blank
+    _, imaged = blend(sheet, layers, math.radians(60), max_gsd_m=0.003)
+    assert not imaged[2].any() and imaged[sheet.height_px // 2, sheet.width_px // 2]
 
 
 def test_a_camera_behind_or_looking_away_adds_nothing() -> None:

@@ -167,7 +167,7 @@ def test_bridge_ids_and_true_coverage_in_the_coverage_table(tmp_path: Path) -> N
     assert west.true_coverage is not None
     assert west.true_coverage.covered == pytest.approx(west.coverage.covered, abs=0.02)
     page = write_report(folder, heading_deg=90.0).read_text()
-    assert "<a href='#C01_f2'>W (along axis, −)</a>" in page and "true face covered (sim)" in page
+    assert "<a href='#C01_f2'>W</a></td><td>along axis, −</td>" in page and "true face (sim)" in page
     assert "mosaics/C01_f2.jpg" in page and (tmp_path / "mosaics/C01_f2.jpg").exists()
     assert "Bearings take the robot" not in page  # the heading was given
 
