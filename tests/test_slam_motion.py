@@ -132,3 +132,42 @@ def test_without_a_depth_time_or_shutter_nothing_changes():
         trajectories.append(slam.trajectory()[1])
         slam.close()
     np.testing.assert_array_equal(trajectories[0], trajectories[1])
+
+
+def test_central_twists_of_a_constant_turn_are_exact():
+    from perception.slam.offline import central_twists
+
+    twist = np.r_[0.1, 0.0, 0.2, 0.3, -1.5, 0.2]
+    stamps = np.arange(6) / 30.0
+    poses = []
+    for t in stamps:
+        T = np.eye(4)
+        T[:3, :3] = so3_exp(twist[3:] * t)
+        poses.append(T)  # a pure turn: the translation part is left out
+    got = central_twists(stamps, np.array(poses), np.r_[stamps, 5.0])
+    for w in got[:-1]:
+        assert w is not None
+        np.testing.assert_allclose(w[3:], twist[3:], atol=1e-9)
+    assert got[-1] is None  # no pose near it
+
+
+def test_the_slam_command_runs_a_second_pass_only_where_timing_matters(tmp_path):
+    import json
+
+    from executive import tum
+    from executive.cli import main
+
+    frames = _offset_sequence(8)
+    with tum.TumWriter(tmp_path / "seq", K, with_labels=False) as w:
+        for f in frames:
+            w.write(f)
+    stats = tmp_path / "s.json"
+    out = str(tmp_path / "t.txt")
+    assert main(["slam", str(tmp_path / "seq"), "--out", out, "--stats", str(stats)]) == 0
+    assert json.loads(stats.read_text())["passes"] == 1  # same stamps: nothing to compensate
+    depth_list = tmp_path / "seq" / "depth.txt"
+    lines = [ln.split() for ln in depth_list.read_text().splitlines() if not ln.startswith("#")]
+    depth_list.write_text("".join(f"{float(t) - 0.015:.6f} {p}\n" for t, p in lines))
+    assert main(["slam", str(tmp_path / "seq"), "--out", out, "--stats", str(stats)]) == 0
+    s = json.loads(stats.read_text())
+    assert s["passes"] == 2 and s["tracked"] == 8

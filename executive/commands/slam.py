@@ -54,6 +54,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run local BA in a worker process as a live mission does; the trajectory then "
         "depends on timing (default: inline, the same input gives the same trajectory)",
     )
+    p.add_argument(
+        "--passes",
+        type=int,
+        default=2,
+        help="tracking passes over the recording: the second takes each frame's velocity from "
+        "the first's poses on both sides of it, for the depth-time and rolling-shutter "
+        "compensation (only run where that applies; default 2)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -122,32 +130,22 @@ def _camera(args: argparse.Namespace, entries: list) -> Any:
     return K
 
 
-def _run(args: argparse.Namespace) -> int:
-    from executive.bag import is_bag
-
-    if is_bag(args.folder):  # a rosbag2 recording, with its odometry (executive/bag.py)
-        from executive.bag import slam_command
-
-        return slam_command(
-            args.folder, args.out, args.stats, args.max_frames, args.set, args.async_ba
-        )
+def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) -> dict[str, Any]:
+    """One tracking pass over the folder's entries (``twists``: known velocities by stamp);
+    frames that cannot be used are skipped and counted."""
     import numpy as np
 
     from executive import tum
     from perception.slam import Slam, TrackingState
-    from perception.slam.metrics import associate, ate
 
-    entries = tum.list_folder(args.folder)
-    if args.max_frames is not None:
-        entries = entries[: max(args.max_frames, 0)]
-    K = _camera(args, entries)
-    slam = Slam(K, slam_params(args.sensor, args.set, args.async_ba))
+    slam = Slam(K, params)
     skipped: dict[str, int] = {}
     examples: list[str] = []
     times_ms: list[float] = []
     states = {s: 0 for s in TrackingState}
+    used: list[float] = []
     last_t = -np.inf
-    t_start = time.perf_counter()
+    timed = params.rolling_shutter_s != 0.0
 
     def skip(reason: str, detail: str) -> None:
         skipped[reason] = skipped.get(reason, 0) + 1
@@ -168,14 +166,58 @@ def _run(args: argparse.Namespace) -> int:
                 skip("zero_depth", f"{entry.depth_path}: no valid depth")
                 continue
             last_t = entry.t
+            timed |= frame.depth_t is not None and frame.depth_t != frame.t
+            used.append(entry.t)
             t0 = time.perf_counter()
-            res = slam.track(frame)
+            res = slam.track(frame, twist=twists.get(entry.t))
             times_ms.append((time.perf_counter() - t0) * 1e3)
             states[res.state] += 1
         slam.finish()
         stamps, poses = slam.trajectory()
     finally:
         slam.close()
+    return {
+        "slam": slam, "states": states, "times_ms": times_ms, "skipped": skipped,
+        "examples": examples, "used": used, "timed": timed, "stamps": stamps, "poses": poses,
+    }  # fmt: skip
+
+
+def _run(args: argparse.Namespace) -> int:
+    from executive.bag import is_bag
+
+    if is_bag(args.folder):  # a rosbag2 recording, with its odometry (executive/bag.py)
+        from executive.bag import slam_command
+
+        return slam_command(
+            args.folder, args.out, args.stats, args.max_frames, args.set, args.async_ba
+        )
+    import numpy as np
+
+    from executive import tum
+    from perception.slam import TrackingState
+    from perception.slam.metrics import associate, ate
+    from perception.slam.offline import central_twists
+
+    entries = tum.list_folder(args.folder)
+    if args.max_frames is not None:
+        entries = entries[: max(args.max_frames, 0)]
+    K = _camera(args, entries)
+    params = slam_params(args.sensor, args.set, args.async_ba)
+    t_start = time.perf_counter()
+    twists: dict[float, Any] = {}
+    passes = 0
+    while True:
+        run = _track_pass(entries, K, params, twists)
+        passes += 1
+        stamps, poses = run["stamps"], run["poses"]
+        if passes >= args.passes or not (run["timed"] and params.motion_compensation):
+            break  # nothing a better velocity would change
+        if not len(stamps):
+            break
+        # again, with each frame's velocity from the poses on both sides of it
+        twists = dict(zip(run["used"], central_twists(stamps, poses, np.array(run["used"]))))
+    slam, states, times_ms = run["slam"], run["states"], run["times_ms"]
+    skipped, examples = run["skipped"], run["examples"]
     wall_s = time.perf_counter() - t_start
     if not times_ms:
         raise tum.DatasetError(f"{args.folder}: no usable frame ({', '.join(examples[:2])})")
@@ -217,6 +259,7 @@ def _run(args: argparse.Namespace) -> int:
         "ms_per_frame_median": float(np.median(times_ms)),
         "ms_per_frame_p95": float(np.percentile(times_ms, 95)),
         "wall_s": wall_s,
+        "passes": passes,
         "keyframes": len(slam.keyframes),
         "map_points": int(len(slam.map_points()[0])),
         "relocalised": slam.stats["relocalised"],

@@ -62,6 +62,8 @@ class Slam:
         self._last_t: float | None = None
         self._last_T: np.ndarray | None = None
         self._last_ok_t: float | None = None
+        self._first: tuple[Features, RgbdFrame] | None = None
+        """The first keyframe's raw keypoints and frame, until a velocity retimes them."""
         self._twist: np.ndarray | None = None
         """(v, w) per second between the last two tracked frames, unsmoothed (``motion``)."""
         self._vel: tuple[np.ndarray, float] | None = None
@@ -104,8 +106,14 @@ class Slam:
 
     # ------------------------------------------------------------------ public API
 
-    def track(self, frame: RgbdFrame, odom: Pose2D | None = None) -> TrackResult:
-        """Place one frame in the map (and grow the map); never returns a guessed pose."""
+    def track(
+        self, frame: RgbdFrame, odom: Pose2D | None = None, twist: np.ndarray | None = None
+    ) -> TrackResult:
+        """Place one frame in the map (and grow the map); never returns a guessed pose.
+
+        ``twist``: the camera's (v, w) per second in its own frame at the frame's time where it
+        is known (an offline second pass, ``offline.central_twists``); otherwise the timing
+        compensation (``motion``) estimates it from the tracked poses."""
         self._check(frame)
         self._apply_ba(self._ba.poll())
         self._last_t = frame.t
@@ -113,9 +121,15 @@ class Slam:
         self.stats["frames"] += 1
         gray = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY)
         raw = extract(self._orb, gray, frame.depth_m, self.params, self._fill_orb)
-        feats = self._at_frame_time(raw, frame, None if self._lost else self._twist)
+        known = twist is not None
+        if twist is None and not self._lost:
+            twist = self._twist
+        feats = self._at_frame_time(raw, frame, twist)
         if len(self.keyframes) == 0:
-            return self._initialise(frame.t, feats, odom)
+            res = self._initialise(frame.t, feats, odom)
+            if res.state is TrackingState.OK and self._timing_matters(frame):
+                self._first = None if known else (raw, frame)
+            return res
         pred, good = self._predict(frame.t, odom)
         self._prior = self._odom_prior(pred, odom) if good else None
         tracked = self._track_local_map(feats, pred, good)
@@ -144,10 +158,13 @@ class Slam:
                 return self._result(frame.t, TrackingState.OK, T, feats, obs, True)
             return self._result(frame.t, TrackingState.LOST, None, feats, None, False)
         T, kp, pid, seen = tracked
-        if self._timing_matters(frame) and not self._lost and not relocalised:
+        if self._timing_matters(frame) and not self._lost and not relocalised and not known:
             # again with the velocity this frame's own pose gives: the prediction's is last
             # frame's, and a hand-held camera changes its turn rate from frame to frame
-            again = self._at_frame_time(raw, frame, self._interval_twist(frame.t, T))
+            twist = self._interval_twist(frame.t, T)
+            if self._first is not None and twist is not None:
+                self._retime_first(twist)
+            again = self._at_frame_time(raw, frame, twist)
             redone = self._refine(again, T, kp, pid, seen)
             if redone is not None:
                 feats, (T, kp, pid, seen) = again, redone
@@ -229,6 +246,23 @@ class Slam:
             raw.uv, raw.octave, raw.desc, frame.depth_m, self.K, p, twist, depth_dt,
             p.rolling_shutter_s,
         )  # fmt: skip
+
+    def _retime_first(self, twist: np.ndarray) -> None:
+        """The first keyframe was made before any velocity was known: its keypoints and points
+        again, with the velocity of the first interval (or its rows and depths stay skewed
+        against every later, compensated frame: 2 cm on the TUM fr1/xyz pair at 20 ms)."""
+        assert self._first is not None
+        raw, frame = self._first
+        self._first = None
+        kf = self.keyframes.frames[0]
+        feats = self._at_frame_time(raw, frame, twist)
+        kp = np.flatnonzero(kf.point_ids >= 0)
+        pid = kf.point_ids[kp]
+        mine = (self.points.first_kf[pid] == 0) & (feats.depth_m[kp] > 0)
+        kp, pid = kp[mine], pid[mine]
+        xyz_c = backproject(feats.uv[kp, 0], feats.uv[kp, 1], feats.depth_m[kp], self._pinhole)
+        self.points.xyz[pid] = transform(kf.T_map_cam, xyz_c)
+        kf.feats = feats
 
     def _interval_twist(self, t: float, T: np.ndarray) -> np.ndarray | None:
         """(v, w) per second in the camera frame from the last tracked frame to ``T`` at ``t``."""

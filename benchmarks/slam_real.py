@@ -1,0 +1,336 @@
+"""SLAM on real Kinect data: ours against Open3D's frame-to-frame RGB-D odometry, same frames.
+
+    .venv/bin/python benchmarks/slam_real.py --data DIR [--pair DIR] [--sim DIR | --record-sim]
+        [--sweep] [--out docs/results/slam_real]
+
+``--data`` is a TUM RGB-D folder with ground truth (the TUM fr1/rpy sequence: a hand-held
+Kinect v1 rolling, pitching and yawing over a desk; any TUM RGB-D folder). Rows: ours with the
+generic settings and with ``--sensor kinect_v1`` (``SlamParams.kinect_v1``), both inline BA
+(reproducible: each is run twice and the two trajectories compared), and Open3D's
+``compute_rgbd_odometry`` (hybrid Jacobian) chained frame to frame. ATE is the TUM benchmark's
+(positions, rigidly aligned). ``--pair`` is a two-frame TUM folder (the fr1/xyz pair): relative
+pose error against its ground truth. ``--sim`` (or ``--record-sim``: 10 s of viaduct_6 at
+320x240 with ``bridge-inspect sim record`` into ``out/slam_real_sim``) gives the same figures on
+a simulated recording. ``--sweep`` adds the Kinect settings' sweep (rolling shutter x virtual
+baseline). Writes ``OUT.json`` and ``OUT.md`` with the command, commit and machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from executive import tum  # noqa: E402
+from perception.camera import CameraIntrinsics, RgbdFrame  # noqa: E402
+from perception.slam import Slam, SlamParams, TrackingState  # noqa: E402
+from perception.slam.geometry import inv, pose_delta  # noqa: E402
+from perception.slam.metrics import ate  # noqa: E402
+from perception.slam.offline import central_twists  # noqa: E402
+
+GENERIC = replace(SlamParams(), ba_async=False)
+KINECT = replace(SlamParams.kinect_v1(), ba_async=False)
+
+
+def load(folder: Path) -> tuple[list[RgbdFrame], CameraIntrinsics]:
+    K = tum.read_camera_yaml(folder)
+    if K is None:
+        raise tum.DatasetError(f"{folder / 'camera.yaml'}: missing")
+    return [tum.read_frame(e, K) for e in tum.list_folder(folder)], K
+
+
+def run_ours(
+    frames: list[RgbdFrame], K: CameraIntrinsics, params: SlamParams, passes: int = 2
+) -> dict:
+    """Inline BA; a second pass with each frame's velocity from the first's poses where the
+    timing compensation applies (what ``bridge-inspect slam`` does). ``ms``: all passes."""
+    timed = params.motion_compensation and (
+        params.rolling_shutter_s != 0.0 or any(f.depth_t not in (None, f.t) for f in frames)
+    )
+    twists: list = [None] * len(frames)
+    ms = np.zeros(len(frames))
+    for _ in range(passes if timed else 1):
+        slam = Slam(K, params)
+        states = []
+        for i, (f, w) in enumerate(zip(frames, twists)):
+            a = time.perf_counter()
+            states.append(slam.track(f, twist=w).state)
+            ms[i] += (time.perf_counter() - a) * 1e3
+        slam.finish()
+        stamps, poses = slam.trajectory()
+        slam.close()
+        twists = central_twists(stamps, poses, np.array([f.t for f in frames]))
+    tracked = sum(s is TrackingState.OK for s in states)
+    return {"stamps": stamps, "poses": poses, "ms": ms, "tracked": tracked}
+
+
+def run_open3d(frames: list[RgbdFrame], K: CameraIntrinsics) -> dict:
+    """Open3D's ``compute_rgbd_odometry`` (hybrid term, default options), frame to frame."""
+    import open3d as o3d
+
+    intr = o3d.camera.PinholeCameraIntrinsic(K.width, K.height, K.fx, K.fy, K.cx, K.cy)
+    option = o3d.pipelines.odometry.OdometryOption()
+    jac = o3d.pipelines.odometry.RGBDOdometryJacobianFromHybridTerm()
+    image: Any = o3d.geometry.Image
+
+    def rgbd(f: RgbdFrame) -> Any:
+        return o3d.geometry.RGBDImage.create_from_color_and_depth(
+            image(np.ascontiguousarray(f.rgb)),
+            image(np.ascontiguousarray(f.depth_m)),
+            depth_scale=1.0,
+            depth_trunc=8.0,
+            convert_rgb_to_intensity=True,
+        )
+
+    T = np.eye(4)
+    poses, ms, ok_count, prev = [], [], 0, None
+    for f in frames:
+        a = time.perf_counter()
+        cur = rgbd(f)
+        if prev is not None:
+            # source = current, target = previous: the result maps current-camera points
+            ok, trans, _ = o3d.pipelines.odometry.compute_rgbd_odometry(
+                cur, prev, intr, np.eye(4), jac, option
+            )
+            if ok:
+                T = T @ trans
+                ok_count += 1
+        poses.append(T.copy())
+        ms.append((time.perf_counter() - a) * 1e3)
+        prev = cur
+    return {
+        "stamps": np.array([f.t for f in frames]),
+        "poses": np.array(poses),
+        "ms": np.array(ms),
+        "tracked": 1 + ok_count,
+    }
+
+
+def row(name: str, res: dict, n: int, gt: tuple[np.ndarray, np.ndarray]) -> dict:
+    a = ate(res["stamps"], res["poses"], *gt)
+    return {
+        "name": name,
+        "ate_rmse_m": a.rmse,
+        "ate_median_m": a.median,
+        "ate_max_m": a.max,
+        "ate_n": a.n,
+        "frames": n,
+        "tracked": int(res["tracked"]),
+        "ms_per_frame_median": float(np.median(res["ms"])),
+    }
+
+
+def sequence(folder: Path, kinect: bool, sweep: bool = False) -> dict:
+    """Ours (generic, and Kinect settings when ``kinect``) twice each, Open3D once."""
+    frames, K = load(folder)
+    gt = tum.read_trajectory(folder / "groundtruth.txt")
+    out: dict[str, Any] = {"folder": folder.name, "frames": len(frames), "rows": []}
+    configs = [("ours (generic)", GENERIC)] + ([("ours (kinect_v1)", KINECT)] if kinect else [])
+    for name, params in configs:
+        first, second = run_ours(frames, K, params), run_ours(frames, K, params)
+        r = row(name, first, len(frames), gt)
+        r["reproducible"] = bool(
+            np.array_equal(first["stamps"], second["stamps"])
+            and np.array_equal(first["poses"], second["poses"])
+        )
+        out["rows"].append(r)
+    out["rows"].append(
+        row(
+            "Open3D RGB-D odometry (hybrid, frame to frame)", run_open3d(frames, K), len(frames), gt
+        )
+    )
+    best = out["rows"][len(configs) - 1]
+    out["ratio_to_open3d"] = best["ate_rmse_m"] / out["rows"][-1]["ate_rmse_m"]
+    if sweep:
+        out["sweep"] = []
+        for rs in (0.0, 0.01, 0.02, 0.03):
+            for vb in (0.2, 0.5):
+                p = replace(GENERIC, rolling_shutter_s=rs, virtual_baseline_m=vb)
+                r = row("sweep", run_ours(frames, K, p), len(frames), gt)
+                out["sweep"].append({"rolling_shutter_s": rs, "virtual_baseline_m": vb, **r})
+        p = replace(KINECT, motion_compensation=False)
+        r = row("kinect_v1 without motion compensation", run_ours(frames, K, p), len(frames), gt)
+        out["no_compensation"] = r
+        r = row("kinect_v1, one pass", run_ours(frames, K, KINECT, passes=1), len(frames), gt)
+        out["one_pass"] = r
+        undist = [replace(f, intrinsics=K.pinhole()) for f in frames]
+        r = row(
+            "kinect_v1, distortion ignored", run_ours(undist, K.pinhole(), KINECT), len(frames), gt
+        )
+        out["no_distortion"] = r
+    return out
+
+
+def pair(folder: Path) -> dict:
+    frames, K = load(folder)
+    gt_t, gt = tum.read_trajectory(folder / "groundtruth.txt")
+    true_rel = inv(gt[0]) @ gt[1]
+    out: dict[str, dict[str, float] | None] = {}
+    for name, res in (
+        ("ours (generic)", run_ours(frames, K, GENERIC)),
+        ("ours (kinect_v1)", run_ours(frames, K, KINECT)),
+        ("Open3D", run_open3d(frames, K)),
+    ):
+        P = res["poses"]
+        if len(P) < 2:
+            out[name] = None
+            continue
+        d_t, d_r = pose_delta(true_rel, inv(P[0]) @ P[1])
+        out[name] = {"rel_trans_cm": 100 * d_t, "rel_rot_deg": float(np.degrees(d_r))}
+    return out
+
+
+def record_sim(cache: Path) -> Path:
+    folder = cache / "viaduct_6_320x240_10s"
+    if not (folder / "rgb.txt").is_file():
+        cmd = [sys.executable, "-m", "executive.cli", "sim", "record", "--world", "viaduct_6"]
+        cmd += ["--out", str(folder), "--path", "auto", "--frames", "300"]
+        cmd += ["--width", "320", "--height", "240"]
+        subprocess.run(cmd, check=True, cwd=ROOT)
+    return folder
+
+
+def commit() -> str:
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except OSError:
+        return "unknown"
+
+
+def _cm(x: float) -> str:
+    return f"{100 * x:.2f} cm"
+
+
+def markdown(report: dict) -> str:
+    lines = [
+        "# Results: SLAM on real RGB-D data",
+        "",
+        "Generated by `benchmarks/slam_real.py`; how the SLAM works: [../slam.md](../slam.md).",
+        "",
+        f"- command: `{report['command']}`",
+        f"- commit: `{report['commit']}`",
+        f"- machine: {report['machine']['platform']}, {report['machine']['cpus']} CPUs, "
+        f"load average {report['machine']['load_average'][0]:.1f} at the start (ms figures "
+        "are not clean on a loaded machine)",
+        f"- wall time: {report['wall_s']:.0f} s",
+        "",
+    ]
+    for key, title in (("real", "Real: Kinect v1"), ("sim", "Simulated: viaduct_6 recording")):
+        seq = report.get(key)
+        if seq is None:
+            continue
+        lines += [
+            f"## {title} (`{seq['folder']}`, {seq['frames']} frames)",
+            "",
+            "| | ATE RMSE | ATE median | ATE max | tracked | ms/frame median (all passes) | same trajectory twice |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in seq["rows"]:
+            same = {True: "yes", False: "**no**"}.get(r.get("reproducible"), "–")
+            lines.append(
+                f"| {r['name']} | {_cm(r['ate_rmse_m'])} | {_cm(r['ate_median_m'])} | "
+                f"{_cm(r['ate_max_m'])} | {r['tracked']}/{r['frames']} | "
+                f"{r['ms_per_frame_median']:.1f} | {same} |"
+            )
+        lines += [
+            "",
+            f"Ours against Open3D (ATE RMSE ratio): **{seq['ratio_to_open3d']:.3f}**.",
+            "",
+        ]
+        if "sweep" in seq:
+            lines += [
+                "Kinect settings, swept on these frames (ATE RMSE): rolling shutter readout "
+                "(rows) x virtual baseline (columns).",
+                "",
+                "| readout | 0.2 m | 0.5 m |",
+                "|---|---|---|",
+            ]
+            for rs in sorted({s["rolling_shutter_s"] for s in seq["sweep"]}):
+                cells = [_cm(s["ate_rmse_m"]) for s in seq["sweep"] if s["rolling_shutter_s"] == rs]
+                lines.append(f"| {1000 * rs:.0f} ms | " + " | ".join(cells) + " |")
+            lines += [
+                "",
+                f"kinect_v1 in one pass (the velocity from the frames before only, as live): "
+                f"{_cm(seq['one_pass']['ate_rmse_m'])}; without the depth-time and "
+                f"rolling-shutter compensation: {_cm(seq['no_compensation']['ate_rmse_m'])}; "
+                f"with the lens distortion ignored: {_cm(seq['no_distortion']['ate_rmse_m'])}.",
+                "",
+            ]
+    if report.get("pair"):
+        lines += [
+            "## Real: two-frame relative pose (`" + report["pair_folder"] + "`)",
+            "",
+            "| | translation error | rotation error |",
+            "|---|---|---|",
+        ]
+        for name, r in report["pair"].items():
+            cell = (
+                "lost" if r is None else f"{r['rel_trans_cm']:.2f} cm | {r['rel_rot_deg']:.3f} deg"
+            )
+            lines.append(f"| {name} | {cell} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, required=True, help="TUM RGB-D folder with ground truth")
+    ap.add_argument("--pair", type=Path, default=None, help="two-frame TUM folder (fr1/xyz pair)")
+    ap.add_argument("--sim", type=Path, default=None, help="a simulated TUM recording")
+    ap.add_argument("--record-sim", action="store_true", help="record 10 s of viaduct_6 for --sim")
+    ap.add_argument("--sweep", action="store_true", help="sweep the Kinect settings too")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "slam_real")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    # folders by name only: where the data lies on this machine is nobody's business
+    shown = [f"<{Path(a).name}>" if Path(a).exists() else a for a in sys.argv[1:]]
+    report: dict[str, Any] = {
+        "command": " ".join([".venv/bin/python benchmarks/slam_real.py", *shown]),
+        "commit": commit(),
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "load_average": list(os.getloadavg()),
+        },
+    }
+    print(f"real sequence {args.data.name} ...", flush=True)
+    report["real"] = sequence(args.data, kinect=True, sweep=args.sweep)
+    if args.pair is not None:
+        print(f"pair {args.pair.name} ...", flush=True)
+        report["pair"], report["pair_folder"] = pair(args.pair), args.pair.name
+    sim = record_sim(ROOT / "out" / "slam_real_sim") if args.record_sim else args.sim
+    if sim is not None:
+        print(f"simulated {sim.name} ...", flush=True)
+        report["sim"] = sequence(sim, kinect=False)
+    report["wall_s"] = time.perf_counter() - t0
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tum.write_text_atomic(args.out.with_suffix(".json"), json.dumps(report, indent=2) + "\n")
+    text = markdown(report)
+    tum.write_text_atomic(args.out.with_suffix(".md"), text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
