@@ -304,3 +304,31 @@ def test_odometry_heading_from_the_imu_drifts_less_than_from_the_wheels(wall_wor
     assert max(still) < 0.5, still  # straight legs and stops: bias and noise, no turn to scale
     with pytest.raises(ValueError, match="heading"):
         OdometryNoise(heading="compass")
+
+
+def test_no_pybullet_banner_on_a_commands_output():
+    """A bad-input error is one line: PyBullet's build-time banner must not come with it."""
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "executive.cli", "run", "--world", "no_such_world"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2
+    assert "pybullet" not in r.stdout + r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    made = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from sim.robot import SimRobot; from sim.world import load_world;"
+            "SimRobot(load_world('viaduct_2'), width=64, height=48); print('made')",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert made.stdout == "made\n" and "pybullet" not in made.stderr
