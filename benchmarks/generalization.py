@@ -192,7 +192,7 @@ def score_run(run: RunRecord, world: Any, reach: Any, spec_limits: tuple[float, 
 def score_world(spec: str, path: Path, run_dirs: list[Path]) -> dict[str, Any]:
     """Per-attempt figures of one world and their sums (an unfinished attempt images nothing)."""
     from robots.spec import TurtleBot3Spec
-    from sim.generate import read_reachability
+    from sim.reachability import read_reachability
     from sim.world import load_world
 
     world = load_world(path)
@@ -385,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
             break
     if not paths:
         raise SystemExit("generalization: no world left to run")
-    from sim.generate import read_reachability
+    from sim.reachability import read_reachability
     from sim.world import load_world
 
     attempts, dirs = [], {}

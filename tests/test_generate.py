@@ -1,4 +1,4 @@
-"""sim.generate: deterministic worlds inside the documented ranges, honest reachability labels
+"""sim.generate and sim.reachability: deterministic worlds inside the documented ranges, honest reachability labels
 (hand-made walled-off face), the ``sim generate`` command, and (slow) a mission on a cramped
 generated world scored by the generalisation benchmark."""
 
@@ -13,15 +13,9 @@ import pytest
 
 from benchmarks import generalization as G
 from executive.cli import main
-from sim.generate import (
-    WORKSPACE_MARGIN_M,
-    Ranges,
-    face_reachability,
-    generate_world,
-    read_reachability,
-    world_yaml,
-)
+from sim.generate import Ranges, generate_world, world_yaml
 from sim.geometry import polygon_gap, rect_corners
+from sim.reachability import WORKSPACE_MARGIN_M, face_reachability, read_reachability
 from sim.world import load_world, parse_world
 
 RADIUS = {"burger": 0.10, "waffle_pi": 0.15}
