@@ -62,7 +62,28 @@ class Mosaic:
     height_px: int
 
 
-_SHEET_MARGIN = (64, 26, 60)  # left, bottom, top (pixels of annotation around the sheet)
+_SHEET_MARGIN = (64, 26)  # left and bottom margins of the sheet (pixels, for the scales)
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+_ASCII = {"−": "-", "≤": "<=", "°": " deg", "×": "x", "–": "-", "’": "'"}
+
+
+def _ascii(text: str) -> str:
+    """What OpenCV's Hershey fonts can draw (ASCII only)."""
+    for a, b in _ASCII.items():
+        text = text.replace(a, b)
+    return text.encode("ascii", "replace").decode()
+
+
+def _wrap(text: str, width_px: int, scale: float) -> list[str]:
+    """Words of ``text`` in lines no wider than ``width_px`` at font ``scale``."""
+    lines: list[str] = []
+    for word in _ascii(text).split():
+        trial = f"{lines[-1]} {word}" if lines else word
+        if lines and cv2.getTextSize(trial, _FONT, scale, 1)[0][0] <= width_px:
+            lines[-1] = trial
+        else:
+            lines.append(word)
+    return lines
 
 
 Box = tuple[tuple[float, float], tuple[float, float], float]
@@ -168,12 +189,15 @@ def annotate(
             covered.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
         )
         cv2.drawContours(img, contours, -1, (40, 200, 40), max(2, sheet.width_px // 250))
-    left, bottom, top = _SHEET_MARGIN
+    left, bottom = _SHEET_MARGIN
     H, W = sheet.height_px, sheet.width_px
+    head = [(line, 0.5) for line in _wrap(title, W + left, 0.5)]
+    head += [(line, 0.38) for line in _wrap(subtitle, W + left, 0.38)]
+    top = 10 + 18 * len(head) + 8
     canvas = np.full((H + top + bottom, W + left + 8, 3), 255, np.uint8)
     canvas[top : top + H, left : left + W] = img
     cv2.rectangle(canvas, (left - 1, top - 1), (left + W, top + H), (0, 0, 0), 1)
-    font, ink = cv2.FONT_HERSHEY_SIMPLEX, (20, 20, 20)
+    font, ink = _FONT, (20, 20, 20)
     f = sheet.face
     step = 0.5 if f.height_m > 1.5 else 0.25
     z = math.ceil(f.z0_m / step) * step
@@ -189,8 +213,8 @@ def annotate(
         cv2.line(canvas, (x, top + H), (x, top + H + 6), ink, 1)
         cv2.putText(canvas, f"{s:.2f}", (x - 12, top + H + 20), font, 0.35, ink, 1, cv2.LINE_AA)
         s += s_step
-    cv2.putText(canvas, title, (4, 18), font, 0.5, ink, 1, cv2.LINE_AA)
-    cv2.putText(canvas, subtitle, (4, 40), font, 0.38, ink, 1, cv2.LINE_AA)
+    for k, (line, scale) in enumerate(head):
+        cv2.putText(canvas, line, (4, 22 + 18 * k), font, scale, ink, 1, cv2.LINE_AA)
     return canvas
 
 

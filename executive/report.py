@@ -188,10 +188,18 @@ def missed_tables(run: InspectionRun) -> str:
         faces = ", ".join(
             f"{f.compass} {_pct(f.coverage.covered if f.coverage else None)}" for f in fs
         )
-        what = (
-            f"imaged at ≤ {t:g} mm/px up to {min(tops):.2f}–{max(tops):.2f} m of "
-            f"{max(heights):.2f} m; the mission reported no failure there"
-        )
+        finest = [f.coverage.gsd_min_m * 1e3 for f in fs if f.coverage is not None]
+        finest = [g for g in finest if math.isfinite(g)]
+        if max(tops, default=0.0) > 0:
+            what = (
+                f"imaged at ≤ {t:g} mm/px up to {min(tops):.2f}–{max(tops):.2f} m of "
+                f"{max(heights):.2f} m"
+            )
+        elif finest:
+            what = f"nowhere at ≤ {t:g} mm/px: the finest is {min(finest):.1f} mm/px"
+        else:
+            what = "no image shows these faces"
+        what += "; the mission reported no failure there"
         rows.append([name, faces, "partly imaged", what])
     parts = ["<h2 id='missed'>Missed, skipped and open faces</h2>"]
     parts.append(

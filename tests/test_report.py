@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
+from benchmarks.report_screenshot import chromium_binary, screenshot
 from executive.cli import main
 from executive.inspection import axis_name, compass_name, load_run, parse_column_names
 from executive.mosaic import write_thumbnail
@@ -167,9 +168,18 @@ def test_bridge_ids_and_true_coverage_in_the_coverage_table(tmp_path: Path) -> N
     assert west.true_coverage is not None
     assert west.true_coverage.covered == pytest.approx(west.coverage.covered, abs=0.02)
     page = write_report(folder, heading_deg=90.0).read_text()
-    assert "<a href='#C01_f2'>W</a></td><td>along axis, −</td>" in page and "true face (sim)" in page
+    assert (
+        "<a href='#C01_f2'>W</a></td><td>along axis, −</td>" in page and "true face (sim)" in page
+    )
     assert "mosaics/C01_f2.jpg" in page and (tmp_path / "mosaics/C01_f2.jpg").exists()
     assert "Bearings take the robot" not in page  # the heading was given
+    # 240 px - 2 px margin above the centre at f = 554 reach 0.429 m above the camera: cells up
+    # to 0.85 m of the 3.1 m face (17 of 62 rows) at 1.8 mm/px, the full width
+    assert west.coverage.covered == pytest.approx(17 / 62)
+    assert (
+        "<td>C1</td><td>W 27 %</td><td>partly imaged</td><td>imaged at ≤ 2 mm/px up to "
+        "0.85–0.85 m of 3.10 m; the mission reported no failure there</td>"
+    ) in page
 
 
 def test_interrupted_run_lists_open_faces_and_unmapped_columns(tmp_path: Path) -> None:
@@ -259,6 +269,20 @@ def test_viaduct6_sized_page_stays_small_and_links_full_images(tmp_path: Path) -
         img = cv2.imread(str(t))
         assert img.shape[1] == 240 and t.stat().st_size < 40_000
     assert len(list((folder / "mosaics").glob("*.jpg"))) == 24
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(chromium_binary() is None, reason="needs chromium (apt-get install chromium)")
+def test_headless_chromium_renders_the_page(tmp_path: Path) -> None:
+    folder = _viaduct6_folder(tmp_path)
+    html = write_report(folder)
+    png = tmp_path / "shot.png"
+    version = screenshot(html, png, (1400, 2000))
+    shot = cv2.imread(str(png))
+    assert "Chromium" in version and shot.shape == (2000, 1400, 3)
+    # the page is drawn, not blank: the coverage rows' amber and the sheets' hatching show
+    amber = np.all(np.abs(shot.astype(int) - (0xD8, 0xF0, 0xFD)) <= 2, axis=2).mean()
+    assert amber > 0.01 and shot.std() > 20
 
 
 def test_thumbnails_are_small_and_kept_while_fresh(tmp_path: Path) -> None:
