@@ -263,12 +263,17 @@ def _view(
     rec: Mapping[str, Any], T_key: str, pose_key: str, T_base_cam: np.ndarray, K: CameraIntrinsics
 ) -> CaptureView | None:
     T = rec.get(T_key)
-    if T is not None:
-        T_c = np.asarray(T, dtype=float).reshape(4, 4)
-    elif rec.get(pose_key) is not None:
-        x, y, yaw = (float(v) for v in rec[pose_key][:3])
-        T_c = camera_pose_on_floor(x, y, yaw, T_base_cam, float(rec.get("tilt_rad") or 0.0))
-    else:
+    try:
+        if T is not None:
+            T_c = np.asarray(T, dtype=float).reshape(4, 4)
+        elif rec.get(pose_key) is not None:
+            x, y, yaw = (float(v) for v in rec[pose_key][:3])
+            T_c = camera_pose_on_floor(x, y, yaw, T_base_cam, float(rec.get("tilt_rad") or 0.0))
+        else:
+            return None
+    except (TypeError, ValueError):  # a damaged record: the image stays listed, unplaced
+        return None
+    if not np.isfinite(T_c).all():
         return None
     sharp = rec.get("sharp")
     return CaptureView(T_c, K, sharp=True if sharp is None else bool(sharp))

@@ -248,7 +248,13 @@ def write_mosaics(run: InspectionRun, p: MosaicParams | None = None) -> dict[str
     p = p or MosaicParams()
     out: dict[str, Mosaic] = {}
     for fr in run.faces:
-        built = face_mosaic(run, fr, p)
+        try:
+            built = face_mosaic(run, fr, p)
+        except StorageError:
+            raise
+        except Exception as exc:  # one bad image or pose costs its sheet, not the report
+            run.notes.append(f"No sheet for {fr.key}: {type(exc).__name__}: {exc}")
+            continue
         if built is None:
             continue
         sheet, bgr, imaged, n = built

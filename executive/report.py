@@ -390,19 +390,42 @@ def face_section(run: InspectionRun, f: FaceReport, mosaic: Mosaic | None) -> st
     parts.append("<div class='thumbs'>")
     if not f.images:
         parts.append("<p>Not imaged.</p>")
-    for im in f.images:
-        rel = Path(str(im.record["image"]))
-        thumb = Path("thumbs") / (rel.parent.name + "_" + rel.stem + ".jpg")
-        ok = write_thumbnail(run.folder / rel, run.folder / thumb, THUMB_WIDTH_PX)
-        q = im.record.get("quality") or {}
-        src = f"<img src='{_e(thumb.as_posix())}' alt='{_e(rel.name)}'>" if ok else "(missing)"
-        parts.append(
-            f"<div class='img'><a href='{_e(rel.as_posix())}'>{src}</a>"
-            f"t {_num(im.record.get('t'), 1)} s · GSD {_num(im.gsd_mm)} mm/px<br>"
-            f"view {_num(im.view_angle_deg, 0)}° · sharpness {_num(q.get('sharpness'), 0)}</div>"
-        )
+    parts += [image_tile(run, im.record, im.gsd_mm, im.view_angle_deg) for im in f.images]
     parts.append("</div></div>")
     return "".join(parts)
+
+
+def image_tile(
+    run: InspectionRun, rec: Mapping[str, Any], gsd_mm: float | None, angle_deg: float | None
+) -> str:
+    """One image: its thumbnail (made here) linking the full file, with its figures."""
+    rel = Path(str(rec["image"]))
+    parts = rel.with_suffix("").parts
+    thumb = Path("thumbs") / ("_".join(parts[1:] if parts[0] == "images" else parts) + ".jpg")
+    ok = write_thumbnail(run.folder / rel, run.folder / thumb, THUMB_WIDTH_PX)
+    q = rec.get("quality") or {}
+    src = f"<img src='{_e(thumb.as_posix())}' alt='{_e(rel.name)}'>" if ok else "(missing)"
+    return (
+        f"<div class='img'><a href='{_e(rel.as_posix())}'>{src}</a>"
+        f"t {_num(rec.get('t'), 1)} s · GSD {_num(gsd_mm)} mm/px<br>"
+        f"view {_num(angle_deg, 0)}° · sharpness {_num(q.get('sharpness'), 0)}</div>"
+    )
+
+
+def orphan_images(run: InspectionRun) -> str:
+    """Images of columns the final map no longer holds (merged or dropped boxes): still the
+    mission's data, so still on the page."""
+    ids = {c.id for c in run.columns}
+    recs = [r for r in run.records if int(r.get("column", -1)) not in ids]
+    if not recs:
+        return ""
+    cols = sorted({int(r.get("column", -1)) for r in recs})
+    names = ", ".join(f"C{c:02d}" for c in cols)
+    tiles = "".join(image_tile(run, r, None, None) for r in recs)
+    return (
+        f"<h3>Images of columns no longer in the map ({names})</h3><p class='note'>The map "
+        f"merged or dropped these boxes after the images were taken.</p><div>{tiles}</div>"
+    )
 
 
 def time_table(summary: Mapping[str, Any]) -> str:
@@ -502,6 +525,7 @@ def write_report(
             f"<h3>Column {_e(name)} <span class='note'>(mission C{col.id:02d})</span></h3>"
         )
         parts += [face_section(run, f, sheets.get(f.key)) for f in faces]
+    parts.append(orphan_images(run))
     glance = sheets_at_a_glance(run)  # after the face sections: they made the previews
     parts[parts.index(_GLANCE)] = glance
     parts += [

@@ -182,6 +182,23 @@ def test_bridge_ids_and_true_coverage_in_the_coverage_table(tmp_path: Path) -> N
     ) in page
 
 
+def test_images_of_dropped_columns_and_damaged_records_stay_on_the_page(tmp_path: Path) -> None:
+    (tmp_path / "images" / "C09").mkdir(parents=True)
+    cv2.imwrite(str(tmp_path / "images/C09/f0_000.png"), np.full((48, 64, 3), 90, np.uint8))
+    recs = [
+        {"image": "images/C09/f0_000.png", "column": 9, "face": 0, "t": 3.0, "pose": [0, 0, 0]},
+        {"image": "images/C01/f2_000.png", "column": 1, "face": 2, "T_map_cam": [1.0] * 15},
+    ]
+    (tmp_path / "captures.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    folder = _folder(tmp_path, {"outcome": "completed"}, [_col(1, 4.5, -2.5, [2])])
+    run = load_run(folder)
+    assert run.views_map[1] is None  # 15 numbers are no pose
+    page = write_report(folder).read_text()
+    assert "Images of columns no longer in the map (C09)" in page
+    assert "href='images/C09/f0_000.png'" in page and (folder / "thumbs/C09_f0_000.jpg").exists()
+    assert "href='images/C01/f2_000.png'>(missing)</a>" in page  # listed, though unreadable
+
+
 def test_interrupted_run_lists_open_faces_and_unmapped_columns(tmp_path: Path) -> None:
     summary = {**VIADUCT_2, "outcome": "interrupted", "images": 0, "faces_done": []}
     folder = _folder(tmp_path, summary, [_col(1, 4.5, -2.5, [])])
