@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from core.geometry import Pose2D
-from perception.camera import CameraIntrinsics, RgbdFrame, backproject
+from perception.camera import CameraIntrinsics, RgbdFrame, backproject, undistort_pixels
 from perception.slam import bundle, compass, loop, motion
 from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (
@@ -239,8 +241,11 @@ class Slam:
     def _at_frame_time(self, raw: Features, frame: RgbdFrame, twist: np.ndarray | None) -> Features:
         """Undistorted keypoints and their depths at the frame's timestamp (``motion``)."""
         p = self.params
-        if not self._timing_matters(frame):
-            twist = None
+        if not self._timing_matters(frame) or twist is None:
+            # the depths ``extract`` read at the keypoints' pixels stand
+            if not self.K.distorted:
+                return raw
+            return replace(raw, uv=undistort_pixels(raw.uv, self.K), image_uv=raw.uv)
         depth_dt = 0.0 if frame.depth_t is None else frame.depth_t - frame.t
         return motion.at_frame_time(
             raw.uv, raw.octave, raw.desc, frame.depth_m, self.K, p, twist, depth_dt,
