@@ -364,7 +364,7 @@ def face_section(run: InspectionRun, f: FaceReport, mosaic: Mosaic | None) -> st
     c = f.coverage
     head = (
         f"<h4 id='{f.key}'>{_e(f.column_name)} · {_e(f.label)} face "
-        f"<span class='note'>(mission C{f.column_id:02d} f{f.face}, bearing {f.bearing_deg:.0f}°, "
+        f"<span class='note'>(mission C{f.column_id:02d} f{f.face}, bearing {round(f.bearing_deg) % 360}°, "
         f"{_e(f.status)})</span></h4>"
     )
     stats = (

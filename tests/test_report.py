@@ -12,12 +12,11 @@ import cv2
 import numpy as np
 import pytest
 
-from benchmarks.report_screenshot import chromium_binary, screenshot
+from benchmarks.report_screenshot import chromium_binary, screenshot, synthetic_run
 from executive.cli import main
 from executive.inspection import axis_name, compass_name, load_run, parse_column_names
 from executive.mosaic import write_thumbnail
 from executive.report import map_svg, write_report
-from mapping.coverage import box_faces
 
 K_DICT = {"fx": 554.2562, "fy": 554.2562, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}
 
@@ -221,47 +220,6 @@ def test_map_has_grid_scale_bar_ids_and_face_labels(tmp_path: Path) -> None:
         assert svg.count(f">{label}</text>") >= 1
 
 
-def _viaduct6_folder(tmp_path: Path) -> Path:
-    """Six columns, four faces each, three 640x480 images a face (a viaduct_6 mission), with a
-    concrete-like texture (coarse blotches and fine grain) that JPEG cannot squeeze to nothing."""
-    rng = np.random.default_rng(0)
-    cols, recs = [], []
-    for c in range(1, 7):
-        cx, cy = 3.0 * c, (-2.5 if c % 2 else 2.5)
-        cols.append(_col(c, cx, cy, [0, 1, 2, 3], height=3.1))
-        (tmp_path / "images" / f"C{c:02d}").mkdir(parents=True)
-        for fs in box_faces(c, (cx, cy), (1.0, 1.0), 0.0, 3.1):
-            n = np.array([*fs.normal_xy, 0.0])
-            for k, z in enumerate((0.3, 0.9, 1.5)):
-                coarse = rng.integers(80, 200, (12, 16, 3), dtype=np.uint8)
-                img = cv2.resize(coarse, (640, 480), interpolation=cv2.INTER_CUBIC)
-                img = cv2.add(img, rng.integers(0, 25, img.shape, dtype=np.uint8))
-                name = f"images/C{c:02d}/f{fs.face}_{k:03d}.png"
-                cv2.imwrite(str(tmp_path / name), img)
-                z_cam = -n  # looking at the face, level, 1 m out
-                x_cam = np.cross(z_cam, [0.0, 0.0, 1.0])  # image right
-                y_cam = np.cross(z_cam, x_cam)  # image down
-                T = np.eye(4)
-                T[:3, :3] = np.stack([x_cam, y_cam, z_cam], axis=1)
-                T[:3, 3] = [fs.center_xy[0] + n[0], fs.center_xy[1] + n[1], z]
-                recs.append(
-                    {
-                        "image": name,
-                        "column": c,
-                        "face": fs.face,
-                        "t": float(len(recs)),
-                        "pose": [float(T[0, 3]), float(T[1, 3]), 0.0],
-                        "T_map_cam": T.ravel().tolist(),
-                        "intrinsics": K_DICT,
-                        "quality": {"sharpness": 500.0},
-                    }
-                )
-    (tmp_path / "captures.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
-    done = [[c, f] for c in range(1, 7) for f in range(4)]
-    summary = {"outcome": "completed", "faces_done": done, "images": len(recs)}
-    return _folder(tmp_path, summary, cols)
-
-
 def page_bytes(html_path: Path) -> tuple[int, list[Path]]:
     """Bytes a browser loads for the page: the html and every ``src`` it names."""
     text = html_path.read_text()
@@ -271,7 +229,7 @@ def page_bytes(html_path: Path) -> tuple[int, list[Path]]:
 
 @pytest.mark.slow
 def test_viaduct6_sized_page_stays_small_and_links_full_images(tmp_path: Path) -> None:
-    folder = _viaduct6_folder(tmp_path)
+    folder = synthetic_run(tmp_path)
     images_bytes = sum(p.stat().st_size for p in (folder / "images").rglob("*.png"))
     page = write_report(folder)
     total, srcs = page_bytes(page)
@@ -291,7 +249,7 @@ def test_viaduct6_sized_page_stays_small_and_links_full_images(tmp_path: Path) -
 @pytest.mark.slow
 @pytest.mark.skipif(chromium_binary() is None, reason="needs chromium (apt-get install chromium)")
 def test_headless_chromium_renders_the_page(tmp_path: Path) -> None:
-    folder = _viaduct6_folder(tmp_path)
+    folder = synthetic_run(tmp_path)
     html = write_report(folder)
     png = tmp_path / "shot.png"
     version = screenshot(html, png, (1400, 2000))
