@@ -184,6 +184,15 @@ def main(argv: list[str] | None = None) -> int:
         n_sheets = len(list((run_dir / "mosaics").glob("*.jpg")))
     s = run.summary
     covs = [f.coverage.covered for f in run.faces if f.coverage is not None]
+    sizes = sorted(
+        {
+            (int(r["intrinsics"]["width"]), int(r["intrinsics"]["height"]))
+            for r in run.records
+            if r.get("intrinsics")
+        }
+    )
+    gsds = [f.coverage.gsd_min_m * 1e3 for f in run.faces if f.coverage is not None]
+    gsds = [g for g in gsds if g == g]
     data = {
         "provenance": provenance(),
         "run": {
@@ -194,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
             "mosaics": n_sheets,
             "faces_at_95": sum(c >= 0.95 for c in covs),
             "covered_mean": round(sum(covs) / len(covs), 4) if covs else None,
+            "image_sizes": [list(x) for x in sizes],
+            "gsd_finest_mm": round(min(gsds), 3) if gsds else None,
         },
         "page": weight,
         "report_build_s": round(build_s, 2),
@@ -222,7 +233,9 @@ def main(argv: list[str] | None = None) -> int:
 
 Screenshot of `report.html` ({w}x{h} px, headless {version}) of {what} (outcome
 {s.get("outcome")}): {len(run.records)} images, {len(run.faces)} faces, {n_sheets} mosaic
-sheets, {data["run"]["faces_at_95"]} faces at >= 95 % coverage.
+sheets, {data["run"]["faces_at_95"]} faces at >= 95 % coverage; images of
+{", ".join(f"{a}x{b}" for a, b in sizes) or "unknown size"}, finest GSD on a face
+{min(gsds, default=float("nan")):.2f} mm/px (the target is 2 mm/px).
 
 What the page loads (the html and every `src`; full images and full sheets are only linked),
 limit {PAGE_LIMIT_BYTES / 1e6:.0f} MB:
