@@ -53,7 +53,8 @@ def synthetic_run(folder: Path, n_columns: int = 6, seed: int = 0) -> Path:
 
     rng = np.random.default_rng(seed)
     K = {"fx": 554.2562, "fy": 554.2562, "cx": 319.5, "cy": 239.5, "width": 640, "height": 480}
-    cols, recs = [], []
+    cols: list[dict[str, Any]] = []
+    recs: list[dict[str, Any]] = []
     for c in range(1, n_columns + 1):
         cx, cy = 3.0 * c, (-2.5 if c % 2 else 2.5)
         cols.append(
@@ -73,9 +74,9 @@ def synthetic_run(folder: Path, n_columns: int = 6, seed: int = 0) -> Path:
             for k, z in enumerate((0.3, 0.9, 1.5)):
                 coarse = rng.integers(80, 200, (12, 16, 3), dtype=np.uint8)
                 img = cv2.resize(coarse, (640, 480), interpolation=cv2.INTER_CUBIC)
-                img = cv2.add(img, rng.integers(0, 25, img.shape, dtype=np.uint8))
+                img = np.minimum(img.astype(int) + rng.integers(0, 25, img.shape), 255)
                 name = f"images/C{c:02d}/f{fs.face}_{k:03d}.png"
-                cv2.imwrite(str(folder / name), img)
+                cv2.imwrite(str(folder / name), img.astype(np.uint8))
                 z_cam = -n  # looking at the face, level, 1 m out
                 x_cam = np.cross(z_cam, [0.0, 0.0, 1.0])  # image right
                 y_cam = np.cross(z_cam, x_cam)  # image down
@@ -233,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
 
 Screenshot of `report.html` ({w}x{h} px, headless {version}) of {what} (outcome
 {s.get("outcome")}): {len(run.records)} images, {len(run.faces)} faces, {n_sheets} mosaic
-sheets, {data["run"]["faces_at_95"]} faces at >= 95 % coverage; images of
+sheets, {sum(c >= 0.95 for c in covs)} faces at >= 95 % coverage; images of
 {", ".join(f"{a}x{b}" for a, b in sizes) or "unknown size"}, finest GSD on a face
 {min(gsds, default=float("nan")):.2f} mm/px (the target is 2 mm/px).
 
