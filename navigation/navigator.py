@@ -2,9 +2,11 @@
 
 Call ``update`` once per control tick with the robot's pose and velocity and the current grid;
 it returns the command to send and the navigation state. A failure is sticky (the robot stops)
-until the next ``set_goal``, and carries the reason so a behaviour tree can pick a recovery:
-``no_progress``, ``oscillating``, ``no_path``, ``detour`` (a path far longer than the way
-there: see ``NavParams.max_detour_factor``), ``goal_blocked`` (and ``no_goal`` before a goal).
+until the next ``set_goal``, and carries a ``NavError`` so a behaviour tree can pick a recovery:
+``PROGRESS_TIMEOUT`` (progress checker), ``DEADLOCK`` (oscillation), ``NO_PATH``,
+``BLOCKED_BY_UNMAPPED`` (a new grid blocked the path and no way round is left), ``DETOUR`` (a
+path far longer than the way there: see ``NavParams.max_detour_factor``),
+``GOAL_IN_COLLISION``, ``GOAL_OUTSIDE_MAP``, and ``NO_GOAL`` / ``CANCELLED`` without a goal.
 """
 
 from __future__ import annotations
@@ -16,12 +18,13 @@ import numpy as np
 
 from mapping.grid import INSCRIBED_COST, OccupancyGrid
 from navigation.dwa import DwaParams, DwaPlanner
+from navigation.errors import NavError, NavState
 from navigation.limits import KinematicLimits
 from navigation.planner import GlobalPlanner, PlannerParams, path_blocked
 from navigation.progress import OscillationDetector, OscillationParams, ProgressChecker
 from navigation.recovery import rotate_command, wrap_angle
 
-RUNNING, SUCCEEDED, FAILED = "running", "succeeded", "failed"
+RUNNING, SUCCEEDED, FAILED = NavState.RUNNING, NavState.SUCCEEDED, NavState.FAILED
 
 
 @dataclass(frozen=True)
@@ -68,14 +71,23 @@ class NavParams:
 class NavStatus:
     """What ``Navigator.update`` decided this tick."""
 
-    state: str
-    """``running``, ``succeeded`` or ``failed``."""
-    reason: str
-    """Why it failed (empty otherwise), or the phase while running (``approach``, ``rotate``)."""
+    state: NavState
+    error: NavError
+    """Why it failed; ``NONE`` unless ``state`` is FAILED."""
     v: float
+    """Linear velocity command (m/s)."""
     w: float
-    path: np.ndarray | None
+    """Yaw-rate command (rad/s)."""
+    path: np.ndarray | None = None
     """(M, 2) current global path in the grid's frame."""
+    phase: str = ""
+    """While running: ``approach``, ``blocked`` (no collision-free DWA trajectory), ``shim`` or
+    ``rotate``; empty otherwise."""
+
+    @property
+    def reason(self) -> str:
+        """Readable text: the error's value when failed, else the phase."""
+        return self.error.value if self.state is NavState.FAILED else self.phase
 
 
 class Navigator:
@@ -111,10 +123,13 @@ class Navigator:
         """Start navigating to ``goal`` = (x, y, yaw); resets the checkers and the path."""
         self._goal = np.asarray(goal, dtype=float)
         self._xy_tol, self._yaw_tol = float(xy_tol_m), float(yaw_tol_rad)
+        self._cancelled = False
         self._reset_run()
 
     def cancel(self) -> None:
-        """Drop the goal; the next ``update`` commands zero velocity."""
+        """Drop the goal; the next ``update`` commands zero velocity (and reports CANCELLED
+        when there was a goal)."""
+        self._cancelled = getattr(self, "_goal", None) is not None
         self._goal = None
         self._reset_run()
 
@@ -125,7 +140,7 @@ class Navigator:
         self._t_last: float | None = None
         self._latched = False
         self._t_latched = 0.0
-        self._failure: str | None = None
+        self._failure: NavError | None = None
         self._w_cmd = 0.0
         self.progress.reset()
         self.oscillation.reset()
@@ -150,7 +165,8 @@ class Navigator:
         """One control step: returns the command (v, w) and the state."""
         p = self.params
         if self._goal is None:
-            return NavStatus(FAILED, "no_goal", 0.0, 0.0, None)
+            why = NavError.CANCELLED if self._cancelled else NavError.NO_GOAL
+            return NavStatus(FAILED, why, 0.0, 0.0, None)
         if self._failure is not None:
             return NavStatus(FAILED, self._failure, 0.0, 0.0, self._path)
         dt = p.control_period_s if self._t_last is None else max(t - self._t_last, 1e-3)
@@ -170,30 +186,33 @@ class Navigator:
             err = wrap_angle(gyaw - yaw)
             self.progress.reset(t, (x, y))
             if t - self._t_latched > p.time_allowance_s:  # the final turn is bounded too
-                return self._fail("no_progress")
+                return self._fail(NavError.PROGRESS_TIMEOUT)
             if abs(err) <= self._yaw_tol * p.yaw_settle_fraction or (
                 abs(err) <= self._yaw_tol and abs(vel[1]) < 0.05
             ):
                 self._w_cmd = 0.0
-                return NavStatus(SUCCEEDED, "", 0.0, 0.0, self._path)
+                return NavStatus(SUCCEEDED, NavError.NONE, 0.0, 0.0, self._path)
             w = rotate_command(err, float(vel[1]), self.limits, dt, self._rotate_w)
             return self._running("rotate", t, pose, 0.0, w)
 
+        if not bool(grid.in_bounds(grid.world_to_cell(self._goal[:2]))):
+            return self._fail(NavError.GOAL_OUTSIDE_MAP)
         if grid.cost_at(self._goal[:2]) >= INSCRIBED_COST:
-            return self._fail("goal_blocked")
+            return self._fail(NavError.GOAL_IN_COLLISION)
 
         # global plan: on the first tick, on a new grid at most once per replan period, and at
         # once when a new grid blocks the current path
         if not self.progress.check(t, (x, y, yaw)):
-            return self._fail("no_progress")
+            return self._fail(NavError.PROGRESS_TIMEOUT)
         fresh_grid = grid is not self._grid
         blocked = fresh_grid and self._path is not None and path_blocked(grid, self._path)
         if self._path is None or blocked or (fresh_grid and t - self._t_plan >= p.replan_period_s):
             path = self._plan(grid, (x, y))
             if path is None:
-                return self._fail("no_path")
+                # a path this goal had is blocked now: something the map did not have before
+                return self._fail(NavError.BLOCKED_BY_UNMAPPED if blocked else NavError.NO_PATH)
             if self._detour(path, d_goal):
-                return self._fail("detour")
+                return self._fail(NavError.DETOUR)
             self._path, self._grid, self._t_plan = path, grid, t
         assert self._path is not None
 
@@ -211,7 +230,7 @@ class Navigator:
         if d_goal < p.slow_radius_m:  # approach gently: brake to reach the goal at rest
             v = min(v, math.sqrt(2.0 * 0.5 * self.limits.acc_v * d_goal), 0.8 * d_goal + 0.02)
         if self.oscillation.update(t, (x, y, yaw), w):
-            return self._fail("oscillating")
+            return self._fail(NavError.DEADLOCK)
         return self._running("approach" if r.valid else "blocked", t, pose, v, w, osc=False)
 
     def _running(
@@ -224,14 +243,14 @@ class Navigator:
         osc: bool = True,
     ) -> NavStatus:
         if osc and self.oscillation.update(t, pose, w):
-            return self._fail("oscillating")
+            return self._fail(NavError.DEADLOCK)
         self._w_cmd = w
-        return NavStatus(RUNNING, phase, float(v), float(w), self._path)
+        return NavStatus(RUNNING, NavError.NONE, float(v), float(w), self._path, phase)
 
-    def _fail(self, reason: str) -> NavStatus:
-        self._failure = reason
+    def _fail(self, error: NavError) -> NavStatus:
+        self._failure = error
         self._w_cmd = 0.0
-        return NavStatus(FAILED, reason, 0.0, 0.0, self._path)
+        return NavStatus(FAILED, error, 0.0, 0.0, self._path)
 
     def _detour(self, path: np.ndarray, straight_m: float) -> bool:
         p = self.params

@@ -53,6 +53,16 @@ def _pool_max(cost: np.ndarray, k: int) -> np.ndarray:
     return padded.reshape(hp // k, k, wp // k, k).max(axis=(1, 3))
 
 
+def planning_cost(grid: OccupancyGrid, params: PlannerParams) -> np.ndarray:
+    """(Hc, Wc) uint8 cost the search runs on: the grid's cost with cells nearer an obstacle
+    than ``min_clearance_m`` made impassable, max-pooled ``downsample`` times coarser."""
+    cost = grid.cost
+    if params.min_clearance_m > 0 and grid.clearance_m is not None:
+        cost = np.where(grid.clearance_m < params.min_clearance_m, INSCRIBED_COST, cost)
+        cost = cost.astype(np.uint8)
+    return _pool_max(cost, max(int(params.downsample), 1))
+
+
 def _reverse_graph(cost: np.ndarray, weight: float) -> csr_matrix:
     """CSR graph whose row ``n`` lists the moves *into* ``n`` (so Dijkstra from the goal gives
     the cost of reaching the goal from every cell). Moves into lethal cells are left out;
@@ -114,11 +124,7 @@ class GlobalPlanner:
         s_ij = np.floor((start[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
         g_ij = np.floor((goal[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
         if grid is not self._grid or self._goal_cell != tuple(g_ij):
-            cost = grid.cost
-            if p.min_clearance_m > 0 and grid.clearance_m is not None:
-                cost = np.where(grid.clearance_m < p.min_clearance_m, INSCRIBED_COST, cost)
-                cost = cost.astype(np.uint8)
-            coarse = _pool_max(cost, k)
+            coarse = planning_cost(grid, p)
             hc, wc = coarse.shape
             if not (0 <= g_ij[0] < hc and 0 <= g_ij[1] < wc):
                 return None
@@ -269,6 +275,27 @@ def plan_path(
 ) -> np.ndarray | None:
     """(M, 2) smoothed path from start to goal on ``grid``, or None when there is none."""
     return GlobalPlanner(params).plan(grid, start_xy, goal_xy)
+
+
+def cost_from(
+    grid: OccupancyGrid, start_xy: ArrayLike, params: PlannerParams | None = None
+) -> tuple[np.ndarray, float]:
+    """Path cost from ``start_xy`` to every planning cell, in one search: ((Hc, Wc) costs in
+    metres weighted as the planner weighs them, inf where unreachable; planning cell size in
+    metres). What ``navigation.viewpoints`` ranks many candidate goals by."""
+    p = params or PlannerParams()
+    k = max(int(p.downsample), 1)
+    res_c = grid.resolution_m * k
+    coarse = planning_cost(grid, p)
+    hc, wc = coarse.shape
+    start = np.asarray(start_xy, dtype=float)[:2]
+    s_ij = np.floor((start[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
+    if not (np.isfinite(start).all() and 0 <= s_ij[0] < hc and 0 <= s_ij[1] < wc):
+        return np.full(coarse.shape, np.inf), res_c
+    # the reverse graph lists the moves into each cell; its transpose, the moves out of it
+    graph = _reverse_graph(coarse, p.cost_weight).transpose().tocsr()
+    dist = dijkstra(graph, directed=True, indices=int(s_ij[0] * wc + s_ij[1]))
+    return np.asarray(dist).reshape(hc, wc) * res_c, res_c
 
 
 def path_blocked(grid: OccupancyGrid, path: np.ndarray, from_index: int = 0) -> bool:

@@ -1,8 +1,7 @@
 """Recovery motions (Nav2's spin, back-up and wait), bounded in time and checked against the grid.
 
-Each has ``start(t, pose)`` and ``step(t, pose, grid) -> (v, w, state)`` with state ``"running"``,
-``"succeeded"`` or ``"failed"``; after a failure ``reason`` says why (``timeout``,
-``collision_ahead``).
+Each has ``start(t, pose)`` and ``step(t, pose, grid) -> (v, w, state)`` with a ``NavState``;
+after a failure ``reason`` says why (``timeout``, ``collision_ahead``).
 """
 
 from __future__ import annotations
@@ -13,9 +12,10 @@ import numpy as np
 
 from core.geometry import wrap_angle
 from mapping.grid import OccupancyGrid
+from navigation.errors import NavState
 from navigation.limits import KinematicLimits
 
-RUNNING, SUCCEEDED, FAILED = "running", "succeeded", "failed"
+RUNNING, SUCCEEDED, FAILED = NavState.RUNNING, NavState.SUCCEEDED, NavState.FAILED
 
 Pose = tuple[float, float, float]
 
@@ -64,7 +64,7 @@ class _Recovery:
         self.state, self.reason = RUNNING, ""
         self._v = self._w = 0.0
 
-    def _finish(self, state: str, reason: str = "") -> tuple[float, float, str]:
+    def _finish(self, state: NavState, reason: str = "") -> tuple[float, float, NavState]:
         self.state, self.reason = state, reason
         self._v = self._w = 0.0
         return 0.0, 0.0, state
@@ -105,7 +105,7 @@ class Spin(_Recovery):
         super().start(t, pose)
         self._turned, self._yaw = 0.0, float(pose[2])
 
-    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, str]:
+    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, NavState]:
         if self.state != RUNNING:
             return 0.0, 0.0, self.state
         dt = self._dt(t)
@@ -150,7 +150,7 @@ class BackUp(_Recovery):
         super().start(t, pose)
         self._xy0 = np.asarray(pose[:2], dtype=float)
 
-    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, str]:
+    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, NavState]:
         if self.state != RUNNING:
             return 0.0, 0.0, self.state
         dt = self._dt(t)
@@ -184,7 +184,7 @@ class Wait(_Recovery):
         super().__init__(limits or KinematicLimits(), max(duration_s, 0.0))
         self.duration_s = duration_s
 
-    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, str]:
+    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, NavState]:
         if self.state != RUNNING:
             return 0.0, 0.0, self.state
         if t - self._t0 >= self.duration_s:

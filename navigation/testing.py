@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mapping.grid import GridParams, OccupancyGrid, build_grid
+from navigation.errors import NavError, NavState
 from navigation.limits import KinematicLimits
 from navigation.navigator import NavStatus
 
@@ -164,8 +165,8 @@ class RunResult:
     t: float
     pose: np.ndarray
     collisions: int
-    failures: list[tuple[float, str]]
-    """(time, reason) of every failure the navigator reported (recovered from or not)."""
+    failures: list[tuple[float, NavError]]
+    """(time, error) of every failure the navigator reported (recovered from or not)."""
     cycle_s: list[float]
 
 
@@ -195,11 +196,11 @@ def drive(
 
     tick = clock or time.perf_counter
     nav.set_goal(goal, xy_tol, yaw_tol)  # type: ignore[attr-defined]
-    failures: list[tuple[float, str]] = []
+    failures: list[tuple[float, NavError]] = []
     cycles: list[float] = []
     seen = -1
     grid = sim.grid(grid_params, bounds)
-    status = NavStatus("running", "", 0.0, 0.0, None)
+    status = NavStatus(NavState.RUNNING, NavError.NONE, 0.0, 0.0, None)
     while sim.t < t_max:
         n_active = len(sim.active())
         if n_active != seen:
@@ -208,10 +209,10 @@ def drive(
         t0 = tick()
         status = nav.update(sim.t, pose, sim.velocity(), grid)  # type: ignore[attr-defined]
         cycles.append(tick() - t0)
-        if status.state == "succeeded":
+        if status.state is NavState.SUCCEEDED:
             break
-        if status.state == "failed":
-            failures.append((sim.t, status.reason))
+        if status.state is NavState.FAILED:
+            failures.append((sim.t, status.error))
             if on_failure is None or not on_failure(sim, nav, status):
                 break
             nav.set_goal(goal, xy_tol, yaw_tol)  # type: ignore[attr-defined]
@@ -220,13 +221,16 @@ def drive(
     return RunResult(status, sim.t, sim.pose.copy(), sim.collisions, failures, cycles)
 
 
-def run_recovery(sim: UnicycleSim, recovery: object, grid: OccupancyGrid, dt: float = 0.1) -> str:
+def run_recovery(
+    sim: UnicycleSim, recovery: object, grid: OccupancyGrid, dt: float = 0.1
+) -> NavState:
     """Run a Spin/BackUp/Wait on ``sim`` to completion; returns its final state."""
     recovery.start(sim.t, tuple(sim.pose))  # type: ignore[attr-defined]
-    state = "running"
+    state = NavState.RUNNING
     for _ in range(10_000):
-        v, w, state = recovery.step(sim.t, tuple(sim.pose), grid)  # type: ignore[attr-defined]
-        if state != "running":
+        v, w, raw = recovery.step(sim.t, tuple(sim.pose), grid)  # type: ignore[attr-defined]
+        state = NavState(raw)
+        if state is not NavState.RUNNING:
             break
         sim.step(v, w, dt)
     return state
@@ -236,7 +240,7 @@ def standard_recovery(
     sequence: Sequence[Callable[[KinematicLimits], object]] | None = None,
 ) -> Callable[[UnicycleSim, object, NavStatus], bool]:
     """An on_failure hook that plays TurtleBot3's Nav2 recovery (back up, spin, wait) per failure,
-    then retries; gives up after the sequence is exhausted or on ``goal_blocked``."""
+    then retries; gives up after the sequence is exhausted or on ``GOAL_IN_COLLISION``."""
     from navigation.recovery import BackUp, Spin, Wait
 
     seq = list(
@@ -252,7 +256,7 @@ def standard_recovery(
     )
 
     def hook(sim: UnicycleSim, nav: object, status: NavStatus) -> bool:
-        if status.reason == "goal_blocked" and not any(
+        if status.error is NavError.GOAL_IN_COLLISION and not any(
             o.appears_at_s > sim.t for o in sim.obstacles
         ):
             return False

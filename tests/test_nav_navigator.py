@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from navigation.errors import NavError, NavState
 from navigation.limits import KinematicLimits
 from navigation.navigator import Navigator, NavParams
 from navigation.planner import PlannerParams
@@ -37,7 +38,7 @@ def test_scene_reached_within_tolerance_without_collision(name):
     sim = UnicycleSim(LIM, np.array(start), list(obstacles))
     nav = Navigator(LIM)
     res = drive(sim, nav, goal, t_max, bounds)
-    assert res.status.state == "succeeded", (res.status.reason, res.pose, res.failures)
+    assert res.status.state is NavState.SUCCEEDED, (res.status.reason, res.pose, res.failures)
     assert _reached(res, goal)
     assert res.collisions == 0
     assert res.failures == []
@@ -48,7 +49,7 @@ def test_obstacle_on_path_triggers_immediate_replan():
     sim = UnicycleSim(LIM, np.array(start), list(obstacles))
     nav = Navigator(LIM, NavParams(replan_period_s=1e9))  # only a blocked path may replan
     res = drive(sim, nav, goal, t_max, bounds)
-    assert res.status.state == "succeeded"
+    assert res.status.state is NavState.SUCCEEDED
     assert nav.planner.searches == 2  # the first plan and the replan when the crate appeared
     assert res.collisions == 0
 
@@ -63,11 +64,11 @@ def test_deadlock_detected_within_window_and_recovered(name):
     nav = Navigator(LIM)
     res = drive(sim, nav, goal, t_max + 30.0, bounds, on_failure=standard_recovery())
     assert res.failures, "the stall was not detected"
-    t_fail, reason = res.failures[0]
-    assert reason == "no_progress"
+    t_fail, error = res.failures[0]
+    assert error is NavError.PROGRESS_TIMEOUT
     # the last progress pose is at most 0.1 m (0.5 s at full speed) before the stall starts
     assert stall[0] + 10.0 - 0.6 <= t_fail <= stall[0] + 10.0 + 0.2
-    assert res.status.state == "succeeded", (res.status.reason, res.failures)
+    assert res.status.state is NavState.SUCCEEDED, (res.status.reason, res.failures)
     assert _reached(res, goal)
     assert res.collisions == 0
 
@@ -79,16 +80,16 @@ def test_straight_line_dwa_deadlocks_at_a_wall_and_is_detected():
     goal, bounds = (8.0, 0.0, 0.0), (-1.5, -4, 10, 4)
     sim = UnicycleSim(LIM, np.array([0.0, 0.0, 0.0]), list(wall))
     res = drive(sim, Navigator(LIM, NavParams(use_global_planner=False)), goal, 60.0, bounds)
-    assert res.status.state == "failed"
-    assert res.status.reason in ("no_progress", "oscillating")
+    assert res.status.state is NavState.FAILED
+    assert res.status.error in (NavError.PROGRESS_TIMEOUT, NavError.DEADLOCK)
     assert res.t < 3.0 / LIM.max_v + 10.0 + 5.0  # reaching the wall + the window + slack
     assert res.collisions == 0
     sim = UnicycleSim(LIM, np.array([0.0, 0.0, 0.0]), list(wall))
     res = drive(sim, Navigator(LIM), goal, 90.0, bounds)
-    assert res.status.state == "succeeded" and _reached(res, goal)
+    assert res.status.state is NavState.SUCCEEDED and _reached(res, goal)
 
 
-def test_unreachable_goal_reports_no_path_and_blocked_goal_reports_goal_blocked():
+def test_unreachable_goal_reports_no_path_and_blocked_goal_reports_goal_in_collision():
     box = [BoxObstacle((3.0, 0.0), (2.0, 2.0))]
     ring = [
         BoxObstacle((3.0, 1.0), (2.2, 0.2)),
@@ -98,9 +99,9 @@ def test_unreachable_goal_reports_no_path_and_blocked_goal_reports_goal_blocked(
     ]
     bounds = (-1.5, -3, 7, 3)
     res = drive(UnicycleSim(LIM, np.zeros(3), box), Navigator(LIM), (3.0, 0.0, 0.0), 10, bounds)
-    assert (res.status.state, res.status.reason) == ("failed", "goal_blocked")
+    assert (res.status.state, res.status.error) == (NavState.FAILED, NavError.GOAL_IN_COLLISION)
     res = drive(UnicycleSim(LIM, np.zeros(3), ring), Navigator(LIM), (3.0, 0.0, 0.0), 10, bounds)
-    assert (res.status.state, res.status.reason) == ("failed", "no_path")
+    assert (res.status.state, res.status.error) == (NavState.FAILED, NavError.NO_PATH)
     assert res.t == 0.0  # reported on the first tick, the robot never moved
 
 
@@ -109,7 +110,8 @@ def test_a_path_round_the_world_fails_as_a_detour_unless_allowed():
     bounds = (-2.0, -9.0, 4.0, 7.5)
     goal = (2.0, 0.0, 0.0)
     res = drive(UnicycleSim(LIM, np.zeros(3), wall), Navigator(LIM), goal, 10, bounds)
-    assert (res.status.state, res.status.reason) == ("failed", "detour") and res.t == 0.0
+    assert (res.status.state, res.status.error) == (NavState.FAILED, NavError.DETOUR)
+    assert res.t == 0.0
     free = Navigator(LIM, NavParams(max_detour_factor=0.0))
     res = drive(UnicycleSim(LIM, np.zeros(3), wall), free, goal, 120, bounds)
     assert _reached(res, goal)
@@ -118,7 +120,7 @@ def test_a_path_round_the_world_fails_as_a_detour_unless_allowed():
 def test_rotate_to_goal_in_place_at_the_goal():
     sim = UnicycleSim(LIM, np.array([1.0, 1.0, 0.0]), [])
     res = drive(sim, Navigator(LIM), (1.0, 1.0, -2.5), 20, (-1, -1, 3, 3))
-    assert res.status.state == "succeeded"
+    assert res.status.state is NavState.SUCCEEDED
     assert yaw_error(res.pose[2], -2.5) <= YAW_TOL
     assert math.hypot(res.pose[0] - 1.0, res.pose[1] - 1.0) < 1e-9  # it turned in place
     # 2.5 rad at <= 1.0 rad/s (the navigator's yaw-rate cap) takes at least 2.5 s
@@ -128,7 +130,7 @@ def test_rotate_to_goal_in_place_at_the_goal():
 def test_final_turn_that_cannot_happen_fails_within_the_window():
     sim = UnicycleSim(LIM, np.array([1.0, 1.0, 0.0]), [], stalls=[(0.0, 100.0)])
     res = drive(sim, Navigator(LIM), (1.0, 1.0, 2.0), 30, (-1, -1, 3, 3))
-    assert (res.status.state, res.status.reason) == ("failed", "no_progress")
+    assert (res.status.state, res.status.error) == (NavState.FAILED, NavError.PROGRESS_TIMEOUT)
     assert 10.0 <= res.t <= 10.3
 
 
@@ -137,11 +139,13 @@ def test_no_goal_and_cancel():
     sim = UnicycleSim(LIM, np.zeros(3), [])
     grid = sim.grid(bounds=(-1, -1, 1, 1))
     st = nav.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0), grid)
-    assert (st.state, st.reason, st.v, st.w) == ("failed", "no_goal", 0.0, 0.0)
+    assert (st.state, st.error, st.v, st.w) == (NavState.FAILED, NavError.NO_GOAL, 0.0, 0.0)
+    assert st.reason == "no_goal"  # the readable text of the code
     nav.set_goal((0.5, 0.0, 0.0))
-    assert nav.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0), grid).state == "running"
+    st = nav.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0), grid)
+    assert (st.state, st.error) == (NavState.RUNNING, NavError.NONE) and st.phase
     nav.cancel()
-    assert nav.update(0.1, (0.0, 0.0, 0.0), (0.0, 0.0), grid).reason == "no_goal"
+    assert nav.update(0.1, (0.0, 0.0, 0.0), (0.0, 0.0), grid).error is NavError.CANCELLED
 
 
 def test_velocity_commands_respect_limits():
@@ -168,10 +172,10 @@ def test_gap_the_local_planner_refuses_is_not_planned_through():
     goal, bounds = (4.0, 0.0, 0.0), (-1.0, -4.5, 5.0, 4.5)
     naive = NavParams(planner=PlannerParams(downsample=1, min_clearance_m=1e-6))
     res = drive(UnicycleSim(LIM, np.zeros(3), wall), Navigator(LIM, naive), goal, 90.0, bounds)
-    assert (res.status.state, res.status.reason) == ("failed", "no_progress")
+    assert (res.status.state, res.status.error) == (NavState.FAILED, NavError.PROGRESS_TIMEOUT)
     fine = NavParams(planner=PlannerParams(downsample=1))
     res = drive(UnicycleSim(LIM, np.zeros(3), wall), Navigator(LIM, fine), goal, 90.0, bounds)
-    assert res.status.state == "succeeded", (res.status.reason, res.failures)
+    assert res.status.state is NavState.SUCCEEDED, (res.status.reason, res.failures)
     assert res.failures == [] and res.collisions == 0
 
 
@@ -204,12 +208,68 @@ def test_goal_behind_a_column_on_a_noisy_point_grid_rebuilt_at_2hz():
             grid = builder.build(pts, [], free_xy=np.asarray(traj), free_radius_m=LIM.radius_m)
         k += 1
         st = nav.update(sim.t, tuple(sim.pose), sim.velocity(), grid)
-        if st.state != "running":
+        if st.state is not NavState.RUNNING:
             break
         sim.step(st.v, st.w, 0.1)
         traj.append(sim.pose[:2].copy())
-    assert st is not None and st.state == "succeeded", st and st.reason
+    assert st is not None and st.state is NavState.SUCCEEDED, st and st.reason
     assert math.hypot(sim.pose[0] - goal[0], sim.pose[1] - goal[1]) <= XY_TOL
     assert yaw_error(sim.pose[2], goal[2]) <= YAW_TOL
     assert sim.collisions == 0
     assert builder.full_rebuilds <= 3  # the rest were incremental updates
+
+
+# --- why it failed: the NavError of each way of failing ------------------------------------------
+def test_goal_inside_the_inflation_of_an_obstacle_is_goal_in_collision():
+    """The box's +x face is at x = 3.5; a goal 8 cm beyond it lies within the Burger's 0.10 m
+    inscribed radius (its 5 cm cell's centre is 7.5 cm from the face): GOAL_IN_COLLISION on the
+    first tick; 30 cm beyond it, the goal is reached."""
+    box = [BoxObstacle((3.0, 0.0), (1.0, 1.0))]
+    bounds = (-1.5, -3, 7, 3)
+    res = drive(
+        UnicycleSim(LIM, np.zeros(3), box), Navigator(LIM), (3.58, 0.0, math.pi), 10, bounds
+    )
+    assert (res.status.error, res.t) == (NavError.GOAL_IN_COLLISION, 0.0)
+    res = drive(UnicycleSim(LIM, np.zeros(3), box), Navigator(LIM), (3.8, 0.0, math.pi), 90, bounds)
+    assert res.status.state is NavState.SUCCEEDED, res.failures
+
+
+def test_goal_off_the_grid_is_goal_outside_map():
+    res = drive(
+        UnicycleSim(LIM, np.zeros(3), []), Navigator(LIM), (9.0, 0.0, 0.0), 10, (-1, -2, 7, 2)
+    )
+    assert res.status.error is NavError.GOAL_OUTSIDE_MAP and res.t == 0.0
+
+
+def test_a_robot_turning_back_and_forth_on_the_spot_is_a_deadlock():
+    """The heading flips +-0.6 rad every tick while the robot stays put (what a deadlocked local
+    planner does): the oscillation detector (6 direction changes within 10 s, less than 0.3 m
+    net motion) fires at 9 s, before the progress checker's 10 s."""
+    sim = UnicycleSim(LIM, np.zeros(3), [])
+    grid = sim.grid(bounds=(-2, -2, 4, 2))
+    nav = Navigator(LIM)
+    nav.set_goal((2.0, 0.0, 0.0))
+    st, t = None, 0.0
+    for k in range(200):
+        st = nav.update(t, (0.0, 0.0, 0.6 if k % 2 else -0.6), (0.0, 0.0), grid)
+        if st.state is not NavState.RUNNING:
+            break
+        t += 0.1
+    assert st is not None and st.error is NavError.DEADLOCK
+    assert 9.0 - 1e-6 <= t < 10.0
+
+
+def test_an_obstacle_the_map_did_not_have_walling_the_goal_in_is_blocked_by_unmapped():
+    """A ring of crates appears round the goal 2 s in, after the path was planned: the new grid
+    blocks the path and no way round is left."""
+    ring = [
+        BoxObstacle((3.0, 1.0), (2.2, 0.2), appears_at_s=2.0),
+        BoxObstacle((3.0, -1.0), (2.2, 0.2), appears_at_s=2.0),
+        BoxObstacle((2.0, 0.0), (0.2, 2.2), appears_at_s=2.0),
+        BoxObstacle((4.0, 0.0), (0.2, 2.2), appears_at_s=2.0),
+    ]
+    res = drive(
+        UnicycleSim(LIM, np.zeros(3), ring), Navigator(LIM), (3.0, 0.0, 0.0), 20, (-1.5, -3, 7, 3)
+    )
+    assert res.status.error is NavError.BLOCKED_BY_UNMAPPED
+    assert 2.0 <= res.t <= 2.2

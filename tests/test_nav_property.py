@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from mapping.grid import INSCRIBED_COST, LETHAL_COST, GridParams, OccupancyGrid, build_grid
 from navigation import BackUp, DwaPlanner, GlobalPlanner, KinematicLimits, Spin, Wait, plan_path
+from navigation.errors import NavState
 from navigation.planner import PlannerParams
 from navigation.testing import UnicycleSim
 
@@ -245,16 +246,18 @@ def _run(
     allowed less than 190 s must have ended by then."""
     recovery.start(sim.t, (sim.pose[0], sim.pose[1], sim.pose[2]))
     t0 = sim.t
-    state = "running"
+    state = NavState.RUNNING
     for _ in range(2000):
         v, w, state = recovery.step(sim.t, (sim.pose[0], sim.pose[1], sim.pose[2]), grid)
-        if state != "running":
+        if state is not NavState.RUNNING:
             break
         assert abs(v) <= sim.limits.max_v + 1e-9 and abs(w) <= sim.limits.max_w + 1e-9
         sim.step(v, w, 0.1, substeps=2)
     took = sim.t - t0
     if recovery.time_allowance_s < 190.0:
-        assert state in ("succeeded", "failed"), "recovery outlived its time allowance"
+        assert state in (NavState.SUCCEEDED, NavState.FAILED), (
+            "recovery outlived its time allowance"
+        )
         assert took <= recovery.time_allowance_s + 0.2
     return state, took
 
@@ -305,7 +308,7 @@ def test_wait_is_bounded_for_any_input(duration: float) -> None:
         return
     sim = UnicycleSim(LIMITS, np.array([1.0, 1.0, 0.0]))
     state, took = _run(wait, sim, grid)
-    assert state == "succeeded" or duration >= 190.0
+    assert state is NavState.SUCCEEDED or duration >= 190.0
     assert took <= max(duration, 0.0) + 0.2
 
 
@@ -334,7 +337,7 @@ def test_backup_never_drives_into_an_occupied_cell(
         assert v <= 0.0 and w == 0.0
         sim.step(v, w, 0.1, substeps=10)
         trail.append(sim.pose[:2].copy())
-        if state != "running":
+        if state is not NavState.RUNNING:
             break
     for _ in range(5):  # coast to a stop after the last command
         sim.step(0.0, 0.0, 0.1, substeps=10)

@@ -5,6 +5,7 @@ import math
 import pytest
 
 from mapping.grid import GridParams, build_grid
+from navigation.errors import NavState
 from navigation.limits import KinematicLimits
 from navigation.navigator import Navigator
 
@@ -27,8 +28,8 @@ def test_simrobot_reaches_the_face_goal_behind_a_column_without_collision():
         goal = next(g for g in true_face_goals(world, 1.0) if g.column_id == "C1" and g.face == 0)
         nav = Navigator(lim)
         nav.set_goal((goal.x, goal.y, goal.yaw), 0.10, math.radians(5.0))
-        state = "running"
-        while robot.now() < 90.0 and state == "running":
+        state = NavState.RUNNING
+        while robot.now() < 90.0 and state is NavState.RUNNING:
             p = robot.ground_truth_pose()
             st = nav.update(robot.now(), (p.x, p.y, p.yaw), robot.velocity, grid)
             state = st.state
@@ -37,7 +38,7 @@ def test_simrobot_reaches_the_face_goal_behind_a_column_without_collision():
         robot.stop()
         robot.step(0.5)
         p = robot.ground_truth_pose()
-        assert state == "succeeded"
+        assert state is NavState.SUCCEEDED
         assert math.hypot(p.x - goal.x, p.y - goal.y) <= 0.10
         assert abs((p.yaw - goal.yaw + math.pi) % (2 * math.pi) - math.pi) <= math.radians(5.0)
         assert robot.collisions() == 0

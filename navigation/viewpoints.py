@@ -1,0 +1,211 @@
+"""Viewpoint regions: the set of poses a face can be imaged from, and the choice of the best
+reachable one on the current costmap.
+
+A face is imaged well from more than its one nominal goal (the face centre pushed out along the
+normal by the stand-off): from a stand-off within a band, shifted along the face, as long as the
+view line to the face centre stays within an angle of the normal and the camera looks at the
+centre. ``ViewpointRegion.candidates`` lists those poses, nominal first; ``choose_viewpoint``
+keeps the ones whose cell the robot may stand on (cost below inscribed after inflation) and that
+one planner search from the robot reaches, and returns the nominal pose when it is among them
+(it is the reference captures are scored against), else the one with the least
+``path length + deviation_weight x deviation from the nominal``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mapping.grid import INSCRIBED_COST, OccupancyGrid
+from navigation.errors import NavError
+from navigation.planner import PlannerParams, cost_from
+
+
+@dataclass(frozen=True)
+class RegionParams:
+    """The extent of a viewpoint region around a face's nominal goal."""
+
+    standoff_band_m: float = 0.15
+    """The stand-off may be this much shorter or longer than the nominal one (metres; keep it
+    inside the capture check's distance tolerance)."""
+    max_lateral_m: float = 0.3
+    """Largest shift along the face from its centre (metres)."""
+    max_view_angle_rad: float = math.radians(15.0)
+    """Largest angle between the view line to the face centre and the face normal (keep it
+    inside the capture check's view-angle limit)."""
+    step_m: float = 0.05
+    """Spacing of the candidate poses, along the normal and along the face."""
+    deviation_weight: float = 5.0
+    """Metres of path one metre of deviation from the nominal pose is worth when ranking the
+    other candidates."""
+
+    def __post_init__(self) -> None:
+        for name in ("standoff_band_m", "max_lateral_m", "max_view_angle_rad", "deviation_weight"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"RegionParams.{name} must be a finite number >= 0, got {v}")
+        if not (math.isfinite(self.step_m) and self.step_m > 0):
+            raise ValueError(f"RegionParams.step_m must be > 0, got {self.step_m}")
+
+    @property
+    def exact(self) -> bool:
+        """True when the region is the nominal pose alone."""
+        return self.standoff_band_m < self.step_m and self.max_lateral_m < self.step_m
+
+
+@dataclass(frozen=True)
+class Viewpoint:
+    """A pose of a region, relative to the face: ``standoff_m`` along the outward normal from
+    the face centre, ``lateral_m`` along the tangent (-n_y, n_x); the camera faces the centre."""
+
+    standoff_m: float
+    lateral_m: float = 0.0
+    deviation_m: float = 0.0
+    """Distance from the nominal pose (metres)."""
+
+    @property
+    def nominal(self) -> bool:
+        return self.deviation_m < 1e-9
+
+
+@dataclass(frozen=True)
+class ViewpointRegion:
+    """Where a face may be imaged from: face centre and outward unit normal (map frame), the
+    nominal stand-off (the face goal's distance from the face along the normal) and the
+    region's extent."""
+
+    face_center_xy: tuple[float, float]
+    normal_xy: tuple[float, float]
+    standoff_m: float
+    params: RegionParams = RegionParams()
+
+    @classmethod
+    def of_goal(cls, goal: object, params: RegionParams | None = None) -> ViewpointRegion:
+        """The region of a ``mapping.goals.FaceGoal`` (its nominal pose is the goal's)."""
+        c = np.asarray(getattr(goal, "face_center_xy"), dtype=float)  # noqa: B009
+        n = np.asarray(getattr(goal, "normal_xy"), dtype=float)  # noqa: B009
+        n = n / max(float(np.hypot(*n)), 1e-12)
+        g = np.array([float(getattr(goal, "x")), float(getattr(goal, "y"))])  # noqa: B009
+        s = float((g - c) @ n)
+        return cls(
+            (float(c[0]), float(c[1])), (float(n[0]), float(n[1])), s, params or RegionParams()
+        )
+
+    def pose(self, vp: Viewpoint) -> tuple[float, float, float]:
+        """Map-frame (x, y, yaw) of ``vp``, facing the face centre."""
+        c = np.asarray(self.face_center_xy, dtype=float)
+        n = np.asarray(self.normal_xy, dtype=float)
+        t = np.array([-n[1], n[0]])
+        xy = c + vp.standoff_m * n + vp.lateral_m * t
+        d = c - xy
+        return (float(xy[0]), float(xy[1]), math.atan2(float(d[1]), float(d[0])))
+
+    def candidates(self) -> list[Viewpoint]:
+        """Every pose of the region on the ``step_m`` lattice, nominal first, then by deviation
+        from it (ties: the shorter stand-off deviation first, then left before right)."""
+        p = self.params
+        k_s = int(math.floor(p.standoff_band_m / p.step_m + 1e-9))
+        k_l = int(math.floor(p.max_lateral_m / p.step_m + 1e-9))
+        out = []
+        for i in range(-k_s, k_s + 1):
+            s = self.standoff_m + i * p.step_m
+            if s <= p.step_m:
+                continue
+            for j in range(-k_l, k_l + 1):
+                lat = j * p.step_m
+                if math.atan2(abs(lat), s) > p.max_view_angle_rad + 1e-9:
+                    continue
+                out.append(Viewpoint(s, lat, math.hypot(i * p.step_m, lat)))
+        out.sort(
+            key=lambda v: (
+                round(v.deviation_m, 9),
+                abs(v.standoff_m - self.standoff_m),
+                -v.lateral_m,
+            )
+        )
+        return out
+
+
+@dataclass(frozen=True)
+class ViewpointChoice:
+    """The outcome of ``choose_viewpoint``."""
+
+    viewpoint: Viewpoint | None
+    """The chosen pose (None: none reachable)."""
+    pose: tuple[float, float, float] | None
+    error: NavError
+    """``NONE`` when a pose was chosen; else ``GOAL_IN_COLLISION`` (no candidate cell free),
+    ``GOAL_OUTSIDE_MAP`` (every candidate off the grid) or ``NO_PATH`` (free but unreachable)."""
+    path_m: float = math.inf
+    """Planner cost of the way there (weighted metres, as the planner counts them)."""
+    n_candidates: int = 0
+    n_free: int = 0
+    n_reachable: int = 0
+
+
+def _reach_cost(dist: np.ndarray, res_c: float, grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
+    """(K,) cost to reach each point: its planning cell's, or (a free fine cell in a pooled,
+    blocked planning cell: the planner judges a goal cell at full resolution) the cheapest
+    neighbour's plus one diagonal step."""
+    hc, wc = dist.shape
+    ij = np.floor((xy[:, ::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
+    out = np.full(len(xy), np.inf)
+    for k, (i, j) in enumerate(ij):
+        if not (0 <= i < hc and 0 <= j < wc):
+            continue
+        if np.isfinite(dist[i, j]):
+            out[k] = dist[i, j]
+            continue
+        block = dist[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2]
+        out[k] = float(block.min()) + math.sqrt(2.0) * res_c
+    return out
+
+
+def choose_viewpoint(
+    region: ViewpointRegion,
+    grid: OccupancyGrid,
+    start_xy: Sequence[float],
+    planner: PlannerParams | None = None,
+    exclude: Iterable[Viewpoint] = (),
+) -> ViewpointChoice:
+    """The best reachable pose of ``region`` from ``start_xy`` on ``grid`` (see the module
+    docstring), leaving out the poses near any of ``exclude`` (tried and failed already)."""
+    p = region.params
+    tried = list(exclude)
+    cands = [
+        v
+        for v in (region.candidates() if not p.exact else [Viewpoint(region.standoff_m)])
+        if not any(
+            abs(v.standoff_m - e.standoff_m) < 0.5 * p.step_m
+            and abs(v.lateral_m - e.lateral_m) < 0.5 * p.step_m
+            for e in tried
+        )
+    ]
+    if not cands:
+        return ViewpointChoice(None, None, NavError.NO_PATH)
+    poses = np.array([region.pose(v) for v in cands])
+    xy = poses[:, :2]
+    inside = grid.in_bounds(grid.world_to_cell(xy))
+    free = inside & (grid.cost_at(xy) < INSCRIBED_COST)
+    n = len(cands)
+    if not free.any():
+        why = NavError.GOAL_OUTSIDE_MAP if not inside.any() else NavError.GOAL_IN_COLLISION
+        return ViewpointChoice(None, None, why, n_candidates=n)
+    dist, res_c = cost_from(grid, start_xy, planner)
+    reach = np.where(free, _reach_cost(dist, res_c, grid, xy), np.inf)
+    ok = np.isfinite(reach)
+    n_free, n_ok = int(free.sum()), int(ok.sum())
+    if not ok.any():
+        return ViewpointChoice(None, None, NavError.NO_PATH, n_candidates=n, n_free=n_free)
+    if ok[0] and cands[0].nominal:
+        k = 0
+    else:
+        score = reach + p.deviation_weight * np.array([v.deviation_m for v in cands])
+        k = int(np.argmin(np.where(ok, score, np.inf)))
+    pose = tuple(float(c) for c in poses[k])
+    return ViewpointChoice(
+        cands[k], (pose[0], pose[1], pose[2]), NavError.NONE, float(reach[k]), n, n_free, n_ok
+    )

@@ -1,0 +1,100 @@
+"""Viewpoint regions: the candidate poses of a face and the choice of the best reachable one."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mapping.grid import GridParams, build_grid
+from navigation.errors import NavError
+from navigation.viewpoints import RegionParams, Viewpoint, ViewpointRegion, choose_viewpoint
+
+RADIUS = 0.10  # Burger
+# the +x face of a 1 m column centred at (1.5, 0): face centre (2, 0), normal +x; stand-off 1 m
+# puts the nominal pose at (3, 0) facing -x
+COLUMN = ((1.5, 0.0), (1.0, 1.0), 0.0)
+PARAMS = RegionParams(standoff_band_m=0.15, max_lateral_m=0.3, step_m=0.1)
+REGION = ViewpointRegion((2.0, 0.0), (1.0, 0.0), 1.0, PARAMS)
+BOUNDS = (-1.0, -3.0, 7.0, 3.0)
+
+
+def _grid(*boxes):
+    return build_grid(None, [COLUMN, *boxes], GridParams(assume_free=True), RADIUS, BOUNDS)
+
+
+def test_candidates_nominal_first_then_by_deviation_within_the_view_angle():
+    c = REGION.candidates()
+    assert c[0] == Viewpoint(1.0, 0.0, 0.0) and c[0].nominal
+    devs = [v.deviation_m for v in c]
+    assert devs == sorted(devs)
+    # stand-offs 0.9, 1.0, 1.1 and shifts 0, +-0.1, +-0.2, +-0.3 within 15 deg of the normal:
+    # 0.3 m is beyond it at every stand-off (atan(0.3 / 1.1) = 15.3 deg), 0.2 m within
+    assert {round(v.standoff_m, 3) for v in c} == {0.9, 1.0, 1.1}
+    assert max(abs(v.lateral_m) for v in c) == pytest.approx(0.2)
+    assert len(c) == 3 * 5
+    x, y, yaw = REGION.pose(Viewpoint(1.0, 0.2))
+    assert (x, y) == pytest.approx((3.0, 0.2))
+    assert yaw == pytest.approx(math.atan2(-0.2, -1.0))  # the camera faces the face centre
+
+
+def test_nominal_pose_taken_when_reachable_even_if_another_is_nearer():
+    ch = choose_viewpoint(REGION, _grid(), (5.0, 1.0))
+    assert ch.error is NavError.NONE and ch.viewpoint is not None and ch.viewpoint.nominal
+    assert ch.pose == pytest.approx((3.0, 0.0, math.pi))
+
+
+def test_nominal_pose_blocked_the_nearest_free_pose_on_the_robot_side_is_chosen():
+    """A 0.6 x 0.1 m crate on the nominal pose (x 2.7..3.3, y -0.05..0.05): with the inscribed
+    radius, every candidate within 0.15 m of the line y = 0 is blocked; the nearest free ones
+    are stand-off 1.0 m, 0.2 m along the face either way (0.2 m from nominal). From a robot at
+    y = +1 the +0.2 one is the shorter way, from y = -1 the -0.2 one."""
+    grid = _grid(((3.0, 0.0), (0.6, 0.1), 0.0))
+    for start, lateral in (((5.0, 1.0), 0.2), ((5.0, -1.0), -0.2)):
+        ch = choose_viewpoint(REGION, grid, start)
+        assert ch.error is NavError.NONE and ch.viewpoint is not None
+        assert (ch.viewpoint.standoff_m, ch.viewpoint.lateral_m) == pytest.approx((1.0, lateral))
+        assert ch.viewpoint.deviation_m == pytest.approx(0.2)
+        assert ch.pose == pytest.approx((3.0, lateral, math.atan2(-lateral, -1.0)))
+        assert ch.n_free < ch.n_candidates
+    # that pose failed (say the navigator found it walled in): the next best is stand-off 1.1 m
+    # on the same side (0.224 m from nominal: 0.024 m more deviation, worth 0.12 m of path at
+    # 5 m per m, against a way round the crate to the other side some 0.4 m longer)
+    first = choose_viewpoint(REGION, grid, (5.0, 1.0)).viewpoint
+    assert first is not None
+    ch = choose_viewpoint(REGION, grid, (5.0, 1.0), exclude=[first])
+    assert ch.viewpoint is not None and ch.n_candidates == 14
+    assert (ch.viewpoint.standoff_m, ch.viewpoint.lateral_m) == pytest.approx((1.1, 0.2))
+    heavy = RegionParams(standoff_band_m=0.15, max_lateral_m=0.3, step_m=0.1, deviation_weight=50)
+    region = ViewpointRegion((2.0, 0.0), (1.0, 0.0), 1.0, heavy)
+    ch = choose_viewpoint(region, grid, (5.0, 1.0), exclude=[first])
+    assert ch.viewpoint is not None  # deviation dearer than the way round: the other side
+    assert (ch.viewpoint.standoff_m, ch.viewpoint.lateral_m) == pytest.approx((1.0, -0.2))
+
+
+def test_whole_region_in_an_obstacle_is_goal_in_collision_and_walled_in_is_no_path():
+    slab = ((3.0, 0.0), (0.8, 1.4), 0.0)  # covers x 2.6..3.4, y -0.7..0.7: every candidate
+    ch = choose_viewpoint(REGION, _grid(slab), (5.0, 1.0))
+    assert (ch.error, ch.viewpoint, ch.n_free) == (NavError.GOAL_IN_COLLISION, None, 0)
+    # a ring of walls round the region (inside: x 2.3..3.7, y -0.8..0.8): free but unreachable
+    walls = [
+        ((3.0, 0.9), (1.8, 0.2), 0.0),
+        ((3.0, -0.9), (1.8, 0.2), 0.0),
+        ((2.2, 0.0), (0.2, 2.0), 0.0),
+        ((3.8, 0.0), (0.2, 2.0), 0.0),
+    ]
+    ch = choose_viewpoint(REGION, _grid(*walls), (5.0, 1.0))
+    assert ch.error is NavError.NO_PATH and ch.n_free == ch.n_candidates
+    # from inside the enclosure everything is reachable again
+    assert choose_viewpoint(REGION, _grid(*walls), (3.3, 0.5)).error is NavError.NONE
+
+
+def test_region_of_a_face_goal_and_an_exact_region():
+    from mapping.goals import FaceGoal
+
+    g = FaceGoal(1, 0, 3.2, 0.0, math.pi, np.array([2.0, 0.0]), np.array([1.0, 0.0]))
+    region = ViewpointRegion.of_goal(g, RegionParams(standoff_band_m=0.0, max_lateral_m=0.0))
+    assert region.standoff_m == pytest.approx(1.2) and region.params.exact
+    ch = choose_viewpoint(region, _grid(), (5.0, 1.0))
+    assert ch.pose == pytest.approx((3.2, 0.0, math.pi))
+    with pytest.raises(ValueError, match="step_m"):
+        RegionParams(step_m=0.0)
