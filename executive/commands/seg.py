@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from executive.commands import seg_calibrate
+from executive.labelled import labelled_images, read_pair, tum_folders
 
 
 def register(subparsers: Any) -> None:
@@ -87,6 +88,30 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--history", type=Path, default=None, help="write the training log as JSON")
     p.add_argument(
+        "--real",
+        type=Path,
+        default=None,
+        help="also train on the 'train' split of real labelled photographs (SBCIV layout: "
+        "images/, labels/, index.csv) and choose the epoch on their 'val' split as well",
+    )
+    p.add_argument(
+        "--real-repeat", type=int, default=2, help="draws of each real photograph per epoch"
+    )
+    p.add_argument(
+        "--init", type=Path, default=None, help="start from the weights of this ONNX model"
+    )
+    p.add_argument(
+        "--camera-aug",
+        action="store_true",
+        help="per-sample camera augmentation (colour, exposure, blur, noise, JPEG)",
+    )
+    p.add_argument(
+        "--zoom-out-prob", type=float, default=0.0, help="probability of a zoom-out (scale < 1)"
+    )
+    p.add_argument(
+        "--warmup", type=float, default=0.1, help="fraction of the schedule spent warming up"
+    )
+    p.add_argument(
         "--calibrate-min-recall",
         type=float,
         default=None,
@@ -104,7 +129,21 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=_cmd_predict)
 
     p = sub.add_parser("eval", help="per-class pixel accuracy, IoU, mIoU, confusion matrix")
-    p.add_argument("folder", type=Path, help="a TUM folder with labels/, or a folder of them")
+    p.add_argument(
+        "folder", type=Path, nargs="?", help="a TUM folder with labels/, or a folder of them"
+    )
+    p.add_argument(
+        "--real",
+        type=Path,
+        default=None,
+        help="also score real labelled photographs (SBCIV layout), resized to 640x480",
+    )
+    p.add_argument(
+        "--split",
+        choices=("val", "train", "all"),
+        default="val",
+        help="which split of --real to score (default: the validation split)",
+    )
     p.add_argument("--model", type=Path, default=None, help="ONNX model (default: shipped)")
     p.add_argument("--pred", type=Path, default=None, help="score label PNGs from seg predict")
     p.add_argument("--threads", type=int, default=2)
@@ -116,47 +155,6 @@ def register(subparsers: Any) -> None:
 
 # ---------------------------------------------------------------------------------------------
 # helpers shared with benchmarks/segmentation.py
-
-
-def tum_folders(root: Path) -> list[Path]:
-    """``root`` itself when it is a TUM folder, else its sub-folders that are, sorted."""
-    if not root.is_dir():
-        raise FileNotFoundError(f"{root}: not a folder")
-    if (root / "rgb.txt").is_file():
-        return [root]
-    found = sorted(p.parent for p in root.glob("*/rgb.txt"))
-    if not found:
-        raise FileNotFoundError(f"{root}: no TUM folder (rgb.txt) in it or below it")
-    return found
-
-
-def labelled_images(folder: Path) -> list[tuple[Path, Path]]:
-    """(rgb, label) paths of a TUM folder, in rgb.txt order; every image must have its label."""
-    from executive.tum import DatasetError, _read_list
-
-    pairs = []
-    for _, rel in _read_list(folder / "rgb.txt"):
-        rgb = folder / rel
-        label = folder / "labels" / Path(rel).name
-        if not label.is_file():
-            raise DatasetError(f"{label}: missing (seg needs labels/ beside rgb/)")
-        pairs.append((rgb, label))
-    return pairs
-
-
-def read_pair(rgb_path: Path, label_path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W, 3) RGB uint8 and (H, W) uint8 ids; raises DatasetError naming a bad file."""
-    import cv2
-
-    from executive.tum import DatasetError
-
-    bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DatasetError(f"{rgb_path}: missing or not an image")
-    lab = cv2.imread(str(label_path), cv2.IMREAD_UNCHANGED)
-    if lab is None or lab.ndim != 2 or lab.shape != bgr.shape[:2]:
-        raise DatasetError(f"{label_path}: unreadable, not single-channel, or not the rgb's size")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), lab
 
 
 def evaluate_folders(
@@ -186,6 +184,63 @@ def evaluate_folders(
     if total is None:
         raise FileNotFoundError(f"{folders[0]}: no labelled images")
     return scores_from_confusion(total), per, ms
+
+
+def evaluate_real(folder: Path, predict: Any, split: str = "val") -> dict[str, Any]:
+    """Scores on real photographs (``realdata`` layout) at 640x480: pooled per-class scores, the
+    column's IoU / recall / precision, bridge-vs-background IoU / recall / precision, the number
+    of images and per-frame predict() milliseconds. ``split``: val, train or all."""
+    from perception.segmentation.metrics import (
+        BRIDGE_IDS,
+        binary_scores,
+        class_scores,
+        confusion_matrix,
+        scores_from_confusion,
+    )
+    from perception.segmentation.realdata import list_real, read_real
+
+    items = [it for it in list_real(folder) if split == "all" or it.split == split]
+    if not items:
+        raise FileNotFoundError(f"{folder}: no images in the {split!r} split")
+    cm = np.zeros((9, 9), np.int64)
+    ms = []
+    for item in items:
+        rgb, gt = read_real(item)
+        t0 = time.perf_counter()
+        pred = predict(rgb, item.image)
+        ms.append(1000 * (time.perf_counter() - t0))
+        cm += confusion_matrix(gt, pred)
+    return {
+        "split": split,
+        "images": len(items),
+        "scores": scores_from_confusion(cm),
+        "column": class_scores(cm, 4),
+        "bridge": binary_scores(cm, BRIDGE_IDS),
+        "ms": ms,
+    }
+
+
+def format_real(r: dict[str, Any], title: str) -> str:
+    """The headline lines of ``evaluate_real``: column and bridge-vs-background figures."""
+    c, b = r["column"], r["bridge"]
+    return (
+        f"{title}: {r['images']} real photographs ({r['split']} split), 640x480\n"
+        f"column IoU {100 * c['iou']:.2f} %  recall {100 * c['recall']:.2f} %  "
+        f"precision {100 * c['precision']:.2f} %\n"
+        f"bridge-vs-background IoU {100 * b['iou']:.2f} %  recall {100 * b['recall']:.2f} %  "
+        f"precision {100 * b['precision']:.2f} %"
+    )
+
+
+def real_as_dict(r: dict[str, Any]) -> dict[str, Any]:
+    """JSON-ready ``evaluate_real`` result."""
+    return {
+        "split": r["split"],
+        "images": r["images"],
+        "column": r["column"],
+        "bridge_vs_background": r["bridge"],
+        "pooled": r["scores"].as_dict(),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -453,6 +508,21 @@ def _cmd_train(args: argparse.Namespace) -> int:
     x, y = load_training_arrays(tr, width, height)
     vx, vy = load_training_arrays(val, width, height) if val else (None, None)
     log(f"{len(x)} training frames, {0 if vx is None else len(vx)} validation frames")
+    repeats, real_val = None, None
+    real_names: dict[str, list[str]] = {"train": [], "val": []}
+    if args.real is not None:
+        from perception.segmentation.realdata import load_real_arrays
+
+        rx, ry, real_names["train"] = load_real_arrays(args.real, "train", width, height)
+        rvx, rvy, real_names["val"] = load_real_arrays(args.real, "val", width, height)
+        real_val = (rvx, rvy)
+        repeats = np.concatenate(
+            [np.ones(len(x), np.int64), np.full(len(rx), max(1, args.real_repeat), np.int64)]
+        )
+        x, y = np.concatenate([x, rx]), np.concatenate([y, ry])
+        log(
+            f"+ {len(rx)} real training photographs (x{args.real_repeat}), {len(rvx)} real validation"
+        )
     cfg = TrainConfig(
         input_width=width,
         input_height=height,
@@ -466,9 +536,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
         class_weight_power=args.class_weight_power,
         crop=None if args.crop == "none" else _parse_size(args.crop, "--crop", 16),
         width=channels,
+        camera_aug=args.camera_aug,
+        zoom_out_prob=args.zoom_out_prob,
+        lr_pct_start=args.warmup,
         log=log,
     )
-    model, history = train(x, y, cfg, vx, vy)
+    model, history = train(
+        x, y, cfg, vx, vy, repeats=repeats, real_val=real_val, init_onnx=args.init
+    )
     command = "bridge-inspect seg train " + " ".join(shlex.quote(a) for a in sys.argv[3:])
     meta = {
         "command": command,
@@ -479,6 +554,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "train_folders": ",".join(f.name for f in tr),
         "classes": "unlabeled,nonbridge,slab,beam,column,nonstructural,rail,sleeper,other",
     }
+    if args.real is not None:
+        meta["real_train_images"] = str(len(real_names["train"]))
+        meta["real_val_images"] = ",".join(real_names["val"])
+    if args.init is not None:
+        meta["init"] = args.init.name
     path = export_onnx(model, args.out, cfg, meta)
     check = check_onnx(model, path, (vx if vx is not None else x)[:4], threads=args.threads)
     history.update(
@@ -486,6 +566,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
             "onnx_check": check,
             "train_folders": [str(f) for f in tr],
             "val_folders": [str(f) for f in val],
+            "real_train": real_names["train"],
+            "real_val": real_names["val"],
         }
     )
     if args.calibrate_min_recall is not None:
@@ -544,7 +626,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from perception.segmentation import Segmenter
     from perception.segmentation.metrics import format_scores
 
-    folders = tum_folders(args.folder)
+    if args.folder is None and args.real is None:
+        raise ValueError("seg eval: give a TUM folder, --real DIR, or both")
+    if args.pred is not None and args.real is not None:
+        raise ValueError("seg eval: --pred scores a TUM folder only, not --real")
+    folders = tum_folders(args.folder) if args.folder is not None else []
     if args.pred is not None:
 
         def predict(rgb: np.ndarray, rgb_path: Path) -> np.ndarray:
@@ -560,15 +646,25 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         def predict(rgb: np.ndarray, rgb_path: Path) -> np.ndarray:
             return seg.predict(rgb)
 
-    pooled, per, ms = evaluate_folders(folders, predict)
-    print(format_scores(pooled, f"{args.folder}: {len(ms)} frames in {len(folders)} folder(s)"))
-    if args.pred is None:
-        print(f"\npredict(): median {np.median(ms):.2f} ms per frame ({args.threads} threads)")
-    if args.json:
+    out: dict[str, Any] = {}
+    if folders:
+        pooled, per, ms = evaluate_folders(folders, predict)
+        print(format_scores(pooled, f"{args.folder}: {len(ms)} frames in {len(folders)} folder(s)"))
+        if args.pred is None:
+            print(f"\npredict(): median {np.median(ms):.2f} ms per frame ({args.threads} threads)")
         out = {
             "pooled": pooled.as_dict(),
             "per_folder": {k: v.as_dict() for k, v in per.items()},
             "predict_ms_median": float(np.median(ms)),
         }
+    if args.real is not None:
+        real = evaluate_real(args.real, predict, args.split)
+        if folders:
+            print()
+        print(format_scores(real["scores"], f"{args.real}: real photographs"))
+        print()
+        print(format_real(real, str(args.real)))
+        out["real"] = real_as_dict(real)
+    if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return 0

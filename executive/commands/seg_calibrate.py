@@ -54,6 +54,13 @@ def register(sub: Any) -> None:
     p.add_argument("--step", type=float, default=0.02, help="sweep step (logits)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--json", type=Path, default=None, help="write offsets, scores and curves")
+    p.add_argument(
+        "--real",
+        type=Path,
+        default=None,
+        help="also count the validation split of real labelled photographs (SBCIV layout, "
+        "640x480) in the criterion, pooled with the views of --data",
+    )
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser(
@@ -72,19 +79,21 @@ class _ValidationViews(Sequence[tuple[np.ndarray, np.ndarray]]):
     """(logits, ground truth) of labelled views, the logits computed when asked (a sweep reads
     every view once; keeping 9 float planes per view would cost ~1.8 MB each)."""
 
-    def __init__(self, seg: Any, folders: list[Path]) -> None:
-        from executive.commands.seg import labelled_images, read_pair
+    def __init__(self, seg: Any, folders: list[Path], real: Path | None = None) -> None:
+        from executive.labelled import labelled_images, read_pair
+        from perception.segmentation.realdata import list_real, read_real
         from perception.segmentation.segmenter import preprocess
 
         self._seg = seg
         self.inputs: list[np.ndarray] = []
         self.truth: list[np.ndarray] = []
-        for folder in folders:
-            for rgb_path, label_path in labelled_images(folder):
-                rgb, gt = read_pair(rgb_path, label_path)
-                x = preprocess(rgb, seg.input_width, seg.input_height)[0]
-                self.inputs.append(x.transpose(1, 2, 0).astype(np.uint8))  # area-resized, lossless
-                self.truth.append(gt)
+        pairs = [read_pair(*p) for folder in folders for p in labelled_images(folder)]
+        if real is not None:
+            pairs += [read_real(it) for it in list_real(real) if it.split == "val"]
+        for rgb, gt in pairs:
+            x = preprocess(rgb, seg.input_width, seg.input_height)[0]
+            self.inputs.append(x.transpose(1, 2, 0).astype(np.uint8))  # area-resized, lossless
+            self.truth.append(gt)
 
     def __len__(self) -> int:
         return len(self.inputs)
@@ -133,6 +142,7 @@ def run_calibration(
     threads: int = 1,
     extra_metadata: dict[str, str] | None = None,
     log: Callable[[str], None] | None = None,
+    real: Path | None = None,
 ) -> dict[str, Any]:
     """Calibrate ``model`` on ``folders``, write ``out`` and check it; returns a JSON-ready report.
     Raises ValueError when the written model does not reproduce argmax(logits + offsets)."""
@@ -143,7 +153,7 @@ def run_calibration(
     from perception.segmentation.calibrate import calibrate, fold_offsets
 
     seg = Segmenter(model, threads=threads)
-    views = _ValidationViews(seg, folders)
+    views = _ValidationViews(seg, folders, real)
     if not len(views):
         raise ValueError(f"{folders[0]}: no labelled views")
     if log:
@@ -225,7 +235,7 @@ def format_report(report: dict[str, Any]) -> str:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from executive.commands.seg import tum_folders
+    from executive.labelled import tum_folders
     from perception.labels import label_by_name
     from perception.segmentation.calibrate import CalibrationConfig
 
@@ -253,8 +263,10 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         extra_metadata={
             "calibration_command": command,
             "calibration_folders": ",".join(f.name for f in folders),
+            **({} if args.real is None else {"calibration_real": f"{args.real.name} (val split)"}),
         },
         log=lambda s: print(s, file=sys.stderr, flush=True),
+        real=args.real,
     )
     report["command"] = command
     print(format_report(report))
@@ -308,7 +320,7 @@ def fold_flip_checked(
 
 
 def _cmd_tta(args: argparse.Namespace) -> int:
-    from executive.commands.seg import labelled_images, read_pair, tum_folders
+    from executive.labelled import labelled_images, read_pair, tum_folders
 
     rng = np.random.default_rng(0)
     images = [rng.integers(0, 256, (192, 256, 3), dtype=np.uint8) for _ in range(2)]
