@@ -6,8 +6,15 @@ generated ``random-*`` worlds only), scores the shipped ONNX model per world and
 robot views and views from above the deck, where the rails are, separately too), and times
 ``Segmenter.predict`` on 640x480 frames with 2 onnxruntime threads (resize included).
 
+With ``--real DIR`` (real labelled photographs in the SBCIV layout, ``perception.segmentation.
+realdata``) every model is also scored on the photographs' validation split at 640x480: column
+IoU / recall / precision and bridge-vs-background IoU, beside the simulator's figures.
+``--results DIR`` writes ``segmentation.json`` and ``segmentation.md`` there (``docs/results``)
+with the command, the commit and the machine.
+
     .venv/bin/python benchmarks/segmentation.py [--frames 60] [--out out/bench/segmentation]
         [--model M.onnx] [--compare OTHER.onnx ...]   # several models on the same views
+        [--real DIR] [--results docs/results]
 """
 
 from __future__ import annotations
@@ -15,6 +22,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -25,11 +34,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from executive.commands.seg import (  # noqa: E402
+    evaluate_real,
+    format_real,
     labelled_images,
     read_pair,
+    real_as_dict,
     render_dataset,
     resolve_worlds,
 )
+from executive.config import git_commit  # noqa: E402
 from executive.tum import read_trajectory  # noqa: E402
 from perception.labels import LABEL_NAMES  # noqa: E402
 from perception.segmentation import Segmenter  # noqa: E402
@@ -138,10 +151,20 @@ def markdown(
     return "\n".join(lines)
 
 
-def evaluate_model(model: Path | None, data: Path, threads: int, timing_frames: int) -> dict:
-    """Scores of one model on the held-out views (pooled, ground, above deck, per world) and its
-    predict() timing with ``threads`` and with 1 thread."""
+REAL_TARGETS = {"column_iou": 0.60, "bridge_iou": 0.80}
+"""Issue 25's real-photo targets on the validation split."""
+
+
+def evaluate_model(
+    model: Path | None, data: Path, threads: int, timing_frames: int, real: Path | None = None
+) -> dict:
+    """Scores of one model on the held-out views (pooled, ground, above deck, per world), on the
+    real photographs' validation split when ``real`` is given, and its predict() timing with
+    ``threads`` and with 1 thread."""
     seg = Segmenter(model, threads=threads)
+    real_result = None
+    if real is not None:
+        real_result = evaluate_real(real, lambda rgb, _path: seg.predict(rgb), "val")
     worlds = {w.name: w for w in resolve_worlds(list(WORLDS), 0, 0, data)}
     per, totals = {}, {k: np.zeros((9, 9), np.int64) for k in ("all", "ground", "above")}
     for name in WORLDS:
@@ -157,6 +180,7 @@ def evaluate_model(model: Path | None, data: Path, threads: int, timing_frames: 
         "ground": scores_from_confusion(totals["ground"]),
         "above": scores_from_confusion(totals["above"]),
         "per": per,
+        "real": real_result,
         "timing": time_predict(seg, rgb, timing_frames),
         "timing_1": time_predict(Segmenter(model, threads=1), rgb, timing_frames),
     }
@@ -180,6 +204,16 @@ def report(r: dict, threads: int) -> None:
         f"1 thread: median {timing_1['median_ms']:.2f} ms (min {timing_1['min_ms']:.2f}, "
         f"CPU {timing_1['cpu_ms_median']:.2f} ms/frame)"
     )
+    if r["real"] is not None:
+        print(format_real(r["real"], f"real photographs ({seg.path.name})"))
+        ok_real = (
+            r["real"]["column"]["iou"] >= REAL_TARGETS["column_iou"]
+            and r["real"]["bridge"]["iou"] >= REAL_TARGETS["bridge_iou"]
+        )
+        print(
+            "real targets (column IoU >= 60 %, bridge-vs-background IoU >= 80 %): "
+            f"{'met' if ok_real else 'NOT met'}"
+        )
     ok = (
         pooled.pixel_accuracy[4] >= 0.97
         and pooled.iou[4] >= 0.90
@@ -205,6 +239,16 @@ def comparison(results: list[dict]) -> str:
         ]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append("| mIoU | " + " | ".join(pct(r["pooled"].miou) for r in results) + " |")
+    if all(r["real"] is not None for r in results):
+        for key, label in (("column", "real column"), ("bridge", "real bridge-vs-background")):
+            for m in ("iou", "recall", "precision"):
+                cells = [pct(r["real"][key][m]) for r in results]
+                lines.append(f"| {label} {m} | " + " | ".join(cells) + " |")
+    lines.append(
+        "| ms/frame (2 threads, median) | "
+        + " | ".join(f"{r['timing']['median_ms']:.2f}" for r in results)
+        + " |"
+    )
     lines.append(
         "| ms/frame (1 thread, median) | "
         + " | ".join(f"{r['timing_1']['median_ms']:.2f}" for r in results)
@@ -223,7 +267,48 @@ def as_json(r: dict, threads: int) -> dict:
         "timing": r["timing"],
         "timing_1_thread": r["timing_1"],
         "threads": threads,
+        "real": None if r["real"] is None else real_as_dict(r["real"]),
     }
+
+
+def machine() -> dict:
+    """What ran the benchmark (the machine is shared: the load average is part of it)."""
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "python": platform.python_version(),
+    }
+
+
+def results_markdown(result: dict, results: list[dict]) -> str:
+    """docs/results/segmentation.md: what ran, then one column per model (the first is
+    ``--model``), real photographs beside the simulator's held-out views."""
+    m = result["machine"]
+    real = result.get("real_folder")
+    lines = [
+        "# Segmentation: real photographs beside the simulator",
+        "",
+        f"Generated by `{result['command']}` at commit `{result['commit']}` on "
+        f"{m['processor']} ({m['cpus']} CPUs, load average {m['load_avg_1min']}, {m['platform']}), "
+        f"{result['wall_s']:.0f} s.",
+        "",
+        f"- simulator: held-out worlds {', '.join(result['worlds'])}, "
+        f"{result['frames_per_world']} clean 640x480 views each, texture seed offset "
+        f"{result['texture_seed_offset']} (pooled accuracy / IoU %);",
+        (
+            f"- real: the validation split of `{real}` (the data set's own `val` rows), "
+            "resized to 640x480; column = SBCIV pier, bridge = slab, beam, column, nonstructural, "
+            "rail, sleeper against nonbridge."
+            if real
+            else "- real: not scored (no --real)."
+        ),
+        "",
+        comparison(results),
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -240,13 +325,22 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--timing-frames", type=int, default=200)
+    ap.add_argument(
+        "--real", type=Path, default=None, help="real labelled photographs (SBCIV layout)"
+    )
+    ap.add_argument(
+        "--results",
+        type=Path,
+        default=None,
+        help="also write segmentation.json and segmentation.md here (docs/results)",
+    )
     args = ap.parse_args(argv)
 
     t0 = time.monotonic()
     data = heldout_set(args.out, args.frames)
     results = []
     for model in [args.model, *args.compare]:
-        results.append(evaluate_model(model, data, args.threads, args.timing_frames))
+        results.append(evaluate_model(model, data, args.threads, args.timing_frames, args.real))
         report(results[-1], args.threads)
         print()
     if args.compare:
@@ -259,9 +353,18 @@ def main(argv: list[str] | None = None) -> int:
         **as_json(results[0], args.threads),
         "compare": [as_json(r, args.threads) for r in results[1:]],
         "wall_s": round(time.monotonic() - t0, 1),
+        "command": "benchmarks/segmentation.py "
+        + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv)),
+        "commit": git_commit(),
+        "machine": machine(),
+        "real_folder": None if args.real is None else args.real.name,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
+    if args.results is not None:
+        args.results.mkdir(parents=True, exist_ok=True)
+        (args.results / "segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
+        (args.results / "segmentation.md").write_text(results_markdown(result, results))
     return 0
 
 

@@ -106,3 +106,65 @@ def test_train_cli_builds_the_requested_channels(tiny_set: Path, tmp_path: Path)
     history = json.loads((tmp_path / "h.json").read_text())
     assert history["config"]["width"] == [8, 8, 16, 16, 24, 16]
     assert len(history["epochs"]) == 1
+
+
+def real_folder(root: Path) -> Path:
+    """Two 'photographs' in the SBCIV layout: the left half background, the right half pier."""
+    (root / "images").mkdir(parents=True)
+    (root / "labels").mkdir()
+    rng = np.random.default_rng(0)
+    for name in ("a", "b"):
+        img = rng.integers(0, 255, size=(96, 128, 3)).astype(np.uint8)
+        lab = np.zeros((96, 128), np.uint8)
+        lab[:, 64:] = 6
+        cv2.imwrite(str(root / "images" / f"{name}.jpg"), img)
+        cv2.imwrite(str(root / "labels" / f"{name}.png"), lab)
+    (root / "index.csv").write_text("image,sbciv_split\na.jpg,train\nb.jpg,val\n")
+    return root
+
+
+def test_eval_real_photographs(tmp_path: Path, capsys) -> None:
+    """seg eval --real scores the validation split at 640x480 with the pier as column."""
+    real = real_folder(tmp_path / "real")
+    out_json = tmp_path / "scores.json"
+    assert (
+        main(["seg", "eval", "--real", str(real), "--threads", "1", "--json", str(out_json)]) == 0
+    )
+    text = capsys.readouterr().out
+    assert "1 real photographs (val split)" in text and "bridge-vs-background IoU" in text
+    result = json.loads(out_json.read_text())["real"]
+    assert result["images"] == 1 and result["split"] == "val"
+    support = result["pooled"]["support"]
+    assert support["column"] == support["nonbridge"] == 320 * 480
+    cm = np.array(result["pooled"]["confusion"])
+    tp = cm[4, 4]
+    predicted = cm[:, 4].sum()
+    assert result["column"]["recall"] == pytest.approx(tp / (320 * 480))
+    if predicted:
+        assert result["column"]["precision"] == pytest.approx(tp / predicted)
+    assert (
+        main(["seg", "eval", "--real", str(real), "--split", "all", "--json", str(out_json)]) == 0
+    )
+    assert json.loads(out_json.read_text())["real"]["images"] == 2
+    assert main(["seg", "eval"]) == 2
+    assert "--real" in capsys.readouterr().err
+
+
+def test_train_cli_with_real_photographs_and_init(tiny_set: Path, tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    real = real_folder(tmp_path / "real")
+    first = tmp_path / "first.onnx"
+    common = ["--epochs", "1", "--batch", "2", "--threads", "1", "--input-size", "128x96"]
+    common += ["--crop", "none", "--channels", "8,8,16,16,24,16"]
+    assert main(["seg", "train", "--data", str(tiny_set), "--out", str(first), *common]) == 0
+    out, hist = tmp_path / "m.onnx", tmp_path / "h.json"
+    argv = ["seg", "train", "--data", str(tiny_set), "--out", str(out), *common]
+    argv += ["--real", str(real), "--real-repeat", "3", "--init", str(first), "--camera-aug"]
+    argv += ["--zoom-out-prob", "0.5", "--history", str(hist)]
+    assert main(argv) == 0
+    history = json.loads(hist.read_text())
+    assert history["real_train"] == ["a.jpg"] and history["real_val"] == ["b.jpg"]
+    epoch = history["epochs"][0]
+    assert 0.0 <= epoch["val_real_bridge_iou"] <= 1.0 and "val_selection" in epoch
+    seg = Segmenter(out, threads=1)
+    assert seg.metadata["real_val_images"] == "b.jpg" and seg.metadata["init"] == "first.onnx"

@@ -73,3 +73,23 @@ def test_format_scores_lists_every_class() -> None:
         assert name in text
     assert "confusion matrix" in text
     assert "100.00" in text  # column
+
+
+def test_bridge_vs_background_hand_computed() -> None:
+    from perception.segmentation.metrics import BRIDGE_IDS, binary_scores, class_scores
+
+    # truth: 1 nonbridge, 4 column, 3 beam, 2 slab, 0 unlabeled (ignored)
+    gt = np.array([[1, 1, 4, 4], [3, 3, 2, 0]])
+    pred = np.array([[1, 3, 4, 1], [4, 7, 1, 4]])
+    cm = confusion_matrix(gt, pred)
+    # bridge truth at (0,2) (0,3) (1,0) (1,1) (1,2); predicted bridge at (0,1) (0,2) (1,0) (1,1)
+    # (the ignored (1,3) counts nowhere): TP = 3 ((0,2), (1,0), (1,1)), FN = 2, FP = 1
+    b = binary_scores(cm, BRIDGE_IDS)
+    assert b["iou"] == pytest.approx(3 / 6)
+    assert b["recall"] == pytest.approx(3 / 5)
+    assert b["precision"] == pytest.approx(3 / 4)
+    # the column alone: truth (0,2) (0,3), predicted (0,2) (1,0): TP 1, FN 1, FP 1
+    c = class_scores(cm, 4)
+    assert (c["iou"], c["recall"], c["precision"]) == pytest.approx((1 / 3, 1 / 2, 1 / 2))
+    empty = binary_scores(np.zeros((9, 9), np.int64), BRIDGE_IDS)
+    assert np.isnan(empty["iou"]) and np.isnan(empty["precision"])

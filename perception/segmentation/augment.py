@@ -85,3 +85,44 @@ def photometric(
     if sigma > 0:
         out = out + rng.normal(0.0, sigma, size=out.shape).astype(np.float32)
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """What a real camera adds on top of the photometric changes, drawn per training sample."""
+
+    photometric_prob: float = 0.6
+    """Probability of ``photometric`` (colour, exposure, light, blur, noise)."""
+    jpeg_prob: float = 0.5
+    """Probability of a JPEG round trip."""
+    jpeg_quality: tuple[int, int] = (30, 95)
+    """JPEG quality range (inclusive)."""
+
+
+MILD = PhotometricParams(exposure_stops=0.6, noise_sigma=(0.0, 6.0), blur_prob=0.3)
+"""Milder photometric ranges for images that already are real photographs or augmented renders."""
+
+
+def jpeg(rgb: np.ndarray, quality: int) -> np.ndarray:
+    """An (H, W, 3) uint8 RGB image after JPEG compression at ``quality`` (1..100) and decoding:
+    the block and ringing artefacts of compressed camera streams."""
+    ok, buf = cv2.imencode(
+        ".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    )
+    decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else None
+    if decoded is None:
+        raise ValueError("JPEG round trip failed")
+    return np.ascontiguousarray(decoded[..., ::-1])
+
+
+def camera(
+    rgb: np.ndarray, rng: np.random.Generator, params: CameraParams | None = None
+) -> np.ndarray:
+    """Photometric changes (milder ranges) and JPEG compression, each with its probability."""
+    p = params or CameraParams()
+    out = rgb
+    if rng.uniform() < p.photometric_prob:
+        out = photometric(out, rng, MILD)
+    if rng.uniform() < p.jpeg_prob:
+        out = jpeg(out, int(rng.integers(p.jpeg_quality[0], p.jpeg_quality[1] + 1)))
+    return out

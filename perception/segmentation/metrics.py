@@ -16,6 +16,10 @@ from perception.labels import LABEL_NAMES, NUM_CLASSES
 IGNORE_ID = 0
 """Ground-truth id that is excluded from every score."""
 
+BRIDGE_IDS: tuple[int, ...] = (2, 3, 4, 5, 6, 7)
+"""slab, beam, column, nonstructural, rail, sleeper: the "bridge" side of bridge-vs-background
+(every other id that is not ignored, nonbridge and other, is background)."""
+
 
 def confusion_matrix(
     gt: np.ndarray, pred: np.ndarray, num_classes: int = NUM_CLASSES, ignore_id: int = IGNORE_ID
@@ -83,6 +87,32 @@ def scores_from_confusion(cm: np.ndarray) -> SegScores:
     total = support.sum()
     overall = float(tp.sum() / total) if total > 0 else float("nan")
     return SegScores(cm, acc, iou, overall, support)
+
+
+def binary_scores(cm: np.ndarray, positive: tuple[int, ...]) -> dict[str, float]:
+    """IoU, recall and precision of the union of ``positive`` ids against everything else, from a
+    (C, C) confusion matrix (rows = truth); NaN where undefined. With ``BRIDGE_IDS`` this is the
+    bridge-vs-background score: a pier called girder still counts as bridge."""
+    cm = np.asarray(cm, dtype=np.int64)
+    pos = np.zeros(cm.shape[0], bool)
+    pos[list(positive)] = True
+    tp = float(cm[np.ix_(pos, pos)].sum())
+    fn = float(cm[np.ix_(pos, ~pos)].sum())
+    fp = float(cm[np.ix_(~pos, pos)].sum())
+
+    def ratio(a: float, b: float) -> float:
+        return a / b if b > 0 else float("nan")
+
+    return {
+        "iou": ratio(tp, tp + fn + fp),
+        "recall": ratio(tp, tp + fn),
+        "precision": ratio(tp, tp + fp),
+    }
+
+
+def class_scores(cm: np.ndarray, class_id: int) -> dict[str, float]:
+    """IoU, recall and precision of one class from a (C, C) confusion matrix (rows = truth)."""
+    return binary_scores(cm, (class_id,))
 
 
 def score(gt: np.ndarray, pred: np.ndarray, num_classes: int = NUM_CLASSES) -> SegScores:

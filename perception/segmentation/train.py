@@ -24,7 +24,12 @@ from typing import Any
 import numpy as np
 
 from perception.labels import NUM_CLASSES
-from perception.segmentation.metrics import confusion_matrix, scores_from_confusion
+from perception.segmentation.metrics import (
+    BRIDGE_IDS,
+    binary_scores,
+    confusion_matrix,
+    scores_from_confusion,
+)
 
 MEAN_RGB = (0.485 * 255, 0.456 * 255, 0.406 * 255)
 STD_RGB = (0.229 * 255, 0.224 * 255, 0.225 * 255)
@@ -63,6 +68,13 @@ class TrainConfig:
     decay (0 = off); validation, model selection and the result use the average. BN running
     statistics follow the last ~10 batches, so validation scores of the raw weights jump by a
     point from epoch to epoch even when the learning rate is near zero; the average does not."""
+    zoom_out_prob: float = 0.0
+    """Probability of a zoom-out (the image shrunk by up to ``zoom_max`` and padded with
+    ``unlabeled``, which the loss ignores): objects farther than in the data."""
+    camera_aug: bool = False
+    """Apply ``augment.camera`` (milder photometric changes, JPEG) to each training sample."""
+    lr_pct_start: float = 0.1
+    """Fraction of the one-cycle schedule spent warming up."""
     log: Callable[[str], None] | None = field(default=None, compare=False, repr=False)
 
 
@@ -165,10 +177,25 @@ def _augment_batch(
 
     out_x = np.empty(images.shape, np.float32)
     out_y = np.empty(labels.shape, np.int64)
+    from perception.segmentation.augment import camera
+
     h, w = labels.shape[1:]
     for i in range(len(images)):
         img, lab = images[i], labels[i]
         zoom = rng.uniform(1.0, cfg.zoom_max) if rng.uniform() < 0.5 else 1.0
+        if zoom == 1.0 and rng.uniform() < cfg.zoom_out_prob:
+            s = rng.uniform(1.0 / cfg.zoom_max, 1.0)
+            sw, sh = int(round(w * s)), int(round(h * s))
+            y0, x0 = int(rng.integers(0, h - sh + 1)), int(rng.integers(0, w - sw + 1))
+            small = cv2.resize(img, (sw, sh), interpolation=cv2.INTER_AREA)
+            img = np.zeros_like(img)
+            img[:] = small.reshape(-1, 3).mean(axis=0).astype(np.uint8)
+            img[y0 : y0 + sh, x0 : x0 + sw] = small
+            small_lab = cv2.resize(lab, (sw, sh), interpolation=cv2.INTER_NEAREST)
+            lab = np.zeros_like(lab)
+            lab[y0 : y0 + sh, x0 : x0 + sw] = small_lab
+        if cfg.camera_aug:
+            img = camera(np.ascontiguousarray(img), rng)
         if zoom > 1.0:
             ch, cw = int(round(h / zoom)), int(round(w / zoom))
             y0, x0 = int(rng.integers(0, h - ch + 1)), int(rng.integers(0, w - cw + 1))
@@ -192,6 +219,15 @@ def _augment_batch(
             np.ascontiguousarray(out_y[:, y0 : y0 + ch, x0 : x0 + cw]),
         )
     return out_x, out_y
+
+
+def selection_score(entry: dict[str, Any]) -> float:
+    """Checkpoint choice with real photographs: the mean of the real validation column IoU and
+    bridge-vs-background IoU, and (when there is a simulator validation set) its column accuracy
+    and mIoU, so that neither domain is given up for the other."""
+    keys = ["val_real_column_iou", "val_real_bridge_iou", "val_column_acc", "val_miou"]
+    vals = [float(entry[k]) for k in keys if k in entry and not math.isnan(float(entry[k]))]
+    return float(np.mean(vals)) if vals else float("nan")
 
 
 def evaluate_torch(model: Any, images: np.ndarray, labels: np.ndarray, batch: int = 32) -> Any:
@@ -239,11 +275,19 @@ def train(
     cfg: TrainConfig,
     val_images: np.ndarray | None = None,
     val_labels: np.ndarray | None = None,
+    *,
+    repeats: np.ndarray | None = None,
+    real_val: tuple[np.ndarray, np.ndarray] | None = None,
+    init_onnx: str | Path | None = None,
 ) -> tuple[Any, dict[str, Any]]:
     """Train on uint8 arrays at the network input size; returns (model, history).
 
-    Keeps the weights of the epoch with the best validation mIoU when a validation set is given,
-    else the last epoch's. Seeded: the same data and config give the same weights.
+    ``repeats`` (N,) ints: how many times each sample is drawn per epoch (oversampling the real
+    photographs). ``init_onnx``: start from the weights of an exported model of the same
+    channels (``warmstart``), BN statistics recalibrated on the training images.
+    Keeps the weights of the epoch with the best validation score, else the last epoch's: the
+    simulator validation mIoU, or with ``real_val`` (real photographs) ``selection_score``.
+    Seeded: the same data and config give the same weights.
     """
     import torch
     from torch.nn import functional as F
@@ -259,14 +303,27 @@ def train(
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     # channels-last runs the depthwise convolutions about 1.3x faster on the CPU; same arithmetic
-    model = build_model(cfg).to(memory_format=torch.channels_last)
+    model = build_model(cfg)
+    if init_onnx is not None:
+        from perception.segmentation.warmstart import load_onnx_weights, recalibrate_bn
+
+        log(f"initial weights from {init_onnx}: {load_onnx_weights(model, init_onnx)}")
+        pick = np.random.default_rng(cfg.seed + 1).permutation(n)[:256]
+        recalibrate_bn(model, images[np.sort(pick)])
+    model = model.to(memory_format=torch.channels_last)
     ema = _WeightAverage(model, cfg.ema_decay) if cfg.ema_decay > 0 else None
     weights = torch.from_numpy(class_weights(labels, cfg))
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    steps_per_epoch = max(1, n // cfg.batch_size)
+    pool = np.arange(n) if repeats is None else np.repeat(np.arange(n), np.asarray(repeats))
+    steps_per_epoch = max(1, len(pool) // cfg.batch_size)
     total = steps_per_epoch * cfg.epochs
     sched = torch.optim.lr_scheduler.OneCycleLR(
-        opt, max_lr=cfg.lr, total_steps=total, pct_start=0.1, div_factor=10, final_div_factor=100
+        opt,
+        max_lr=cfg.lr,
+        total_steps=total,
+        pct_start=cfg.lr_pct_start,
+        div_factor=10,
+        final_div_factor=100,
     )
     history: dict[str, Any] = {
         "config": {k: v for k, v in asdict(cfg).items() if k != "log"},
@@ -277,7 +334,7 @@ def train(
     t0 = time.monotonic()
     for epoch in range(cfg.epochs):
         model.train()
-        order = rng.permutation(n)
+        order = rng.permutation(pool)
         loss_sum = 0.0
         for step in range(steps_per_epoch):
             idx = np.sort(order[step * cfg.batch_size : (step + 1) * cfg.batch_size])
@@ -306,12 +363,21 @@ def train(
             "elapsed_s": round(time.monotonic() - t0, 1),
         }
         scored = ema.model if ema is not None else model
+        sel = None
         if val_images is not None and val_labels is not None and len(val_images):
             sc = evaluate_torch(scored, val_images, val_labels)
-            entry["val_miou"] = sc.miou
+            entry["val_miou"] = sel = sc.miou
             entry["val_column_acc"] = float(sc.pixel_accuracy[4])
-            if sc.miou > best_miou:
-                best_miou = sc.miou
+        if real_val is not None:
+            rs = evaluate_torch(scored, *real_val)
+            entry["val_real_column_iou"] = float(rs.iou[4])
+            entry["val_real_bridge_iou"] = binary_scores(rs.confusion, BRIDGE_IDS)["iou"]
+            entry["val_real_miou"] = rs.miou
+            sel = selection_score(entry)
+            entry["val_selection"] = sel
+        if sel is not None:
+            if sel > best_miou:
+                best_miou = sel
                 best_state = {k: v.detach().clone() for k, v in scored.state_dict().items()}
                 entry["best"] = True
         history["epochs"].append(entry)
