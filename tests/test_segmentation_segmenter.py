@@ -104,3 +104,12 @@ def test_shipped_model_segments_a_held_out_sim_view() -> None:
     assert (p.argmax(axis=0) == pred).mean() > 0.95  # bilinear vs nearest differ at edges only
     seg_frame = seg.segment(RgbdFrame(0.0, rgb, np.zeros(gt.shape, np.float32), Kv, None))
     np.testing.assert_array_equal(seg_frame, pred)
+
+
+@shipped
+def test_shipped_model_metadata_names_no_machine_paths() -> None:
+    """The commands in the metadata are the card's: relative folders, no absolute paths."""
+    meta = Segmenter(threads=1).metadata
+    for key, value in meta.items():
+        assert "/tmp/" not in value and "/work/" not in value and "../" not in value, key
+    assert "--real data/sbciv_dev" in meta["command"] and "--init" in meta["command"]
