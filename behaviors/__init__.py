@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from behaviors.capture import CaptureImages
+from behaviors.capture import CaptureImages, CaptureViewImage
 from behaviors.control import CONTROL_NODES
 from behaviors.explore import ExploreForColumns
 from behaviors.motion import (
@@ -17,6 +17,14 @@ from behaviors.motion import (
 )
 from behaviors.perception import IsTrackingOk, Perceive, RecoverTracking
 from behaviors.targets import AllColumnsDone, FaceDone, SelectTarget, SkipFace
+from behaviors.viewing import (
+    FinishFaceViews,
+    NavigateToPose,
+    NextView,
+    PlanFaceViews,
+    SkipView,
+    TiltCamera,
+)
 from behaviors.world_model import MissionParams, Target, WorldModel
 
 MISSION_NODES: dict[str, type] = {
@@ -38,6 +46,13 @@ MISSION_NODES: dict[str, type] = {
         BackUp,
         Wait,
         ClearCostmap,
+        PlanFaceViews,
+        NextView,
+        TiltCamera,
+        NavigateToPose,
+        CaptureViewImage,
+        SkipView,
+        FinishFaceViews,
     )
 }
 """Leaf behaviours by tag."""

@@ -1,22 +1,31 @@
 """Image capture at a face goal, with quality checks: sharpness (variance of the Laplacian),
 distance to the surface (depth), view angle to the face normal (plane fit on depth), share of
 column pixels. A failing image is retaken; after ``max_retakes`` the node fails so the tree can
-re-align."""
+re-align.
+
+The checks run on the perception frame (colour, depth, labels); the image stored is the robot's
+inspection stream (``Robot.capture_image``: the D435's 1920x1080 colour in the simulator and on
+ROS 2) when it has one, else the perception frame. Each record says where the image lies on the
+face by the coverage model (``mapping.coverage``): the GSD and view angle where the optical axis
+meets the face, and the face region imaged at the target GSD. ``CaptureViewImage`` takes the one
+image of a planned view (``behaviors.viewing``) at its stand-off and tilt."""
 
 from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import cv2
 import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
+from behaviors.viewing import FaceViews, estimate_face
 from behaviors.world_model import Target, wrap_angle
+from mapping.coverage import CoverageParams, FaceSurface, view_gsd
 from mapping.goals import face_tangent
-from perception.camera import backproject
+from perception.camera import CameraIntrinsics, backproject
 from perception.labels import Label
 
 
@@ -50,7 +59,10 @@ class QualityLimits:
     expected_distance_m: float = 1.0
     distance_tol_m: float = 0.3
     max_view_angle_rad: float = math.radians(20.0)
+    """Largest difference between the measured and the expected view angle."""
     min_column_share: float = 0.3
+    expected_view_angle_rad: float = 0.0
+    """View angle the pose was chosen for (0: square on; a planned view's camera tilt)."""
 
 
 FACE_PLANE_TOL_M = 0.05
@@ -191,7 +203,7 @@ def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
         failed.append("sharpness")
     if not abs(q.distance_m - limits.expected_distance_m) <= limits.distance_tol_m:
         failed.append("distance")
-    if not q.view_angle_rad <= limits.max_view_angle_rad:
+    if not abs(q.view_angle_rad - limits.expected_view_angle_rad) <= limits.max_view_angle_rad:
         failed.append("view_angle")
     # the column must fill the view: by its labels, or, when the segmentation misses a face
     # (shadow, glare), by depth — a plane at the expected distance covering as much of the image
@@ -199,6 +211,64 @@ def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
     if not (q.column_share >= limits.min_column_share or on_face):
         failed.append("column_share")
     return failed
+
+
+@dataclass(frozen=True, eq=False)
+class InspectionImage:
+    """One image of the inspection stream, shaped like the frame the capture sink stores."""
+
+    t: float
+    rgb: np.ndarray
+    """(H, W, 3) uint8, RGB order."""
+    intrinsics: CameraIntrinsics
+    depth_m: None = None
+    gt_labels: None = None
+
+
+@dataclass(frozen=True)
+class OnFace:
+    """Where one image lies on a face, by the coverage model."""
+
+    gsd_mm: float | None
+    """GSD where the optical axis meets the face plane (None: it does not, in front)."""
+    view_angle_deg: float | None
+    """Angle between the line of sight and the face normal there."""
+    region: list[float] | None = field(default=None)
+    """[s_min, s_max, z_min, z_max] (m; s along the face from its centre, z above the floor)
+    of the face cells imaged at the target GSD within the view-angle limit (None: none)."""
+
+
+def image_on_face(
+    T_cam: np.ndarray, K: CameraIntrinsics, face: FaceSurface, cp: CoverageParams | None = None
+) -> OnFace:
+    """GSD and view angle at the image centre on ``face`` and the region it images at the target
+    GSD (``mapping.coverage.view_gsd``); ``T_cam`` in the face's frame."""
+    cp = cp or CoverageParams()
+    T = np.asarray(T_cam, dtype=float)
+    o, axis = T[:3, 3], T[:3, 2]
+    n = np.array([face.normal_xy[0], face.normal_xy[1], 0.0])
+    c = np.array([face.center_xy[0], face.center_xy[1], 0.0])
+    gsd_mm = angle_deg = None
+    den = float(axis @ n)
+    if den < -1e-9:  # the optical axis runs towards the face's outward side
+        lam = float((c - o) @ n) / den
+        if lam > 0:
+            hit = o + lam * axis
+            _, gsd, ang = view_gsd(hit[None], face.normal_xy, T, K)
+            if np.isfinite(gsd[0]):
+                gsd_mm = round(float(gsd[0]) * 1e3, 4)
+                angle_deg = round(math.degrees(float(ang[0])), 2)
+    xyz, sz = face.cells(cp.cell_m)
+    visible, gsd_c, ang_c = view_gsd(xyz, face.normal_xy, T, K, cp.margin_px)
+    ok = visible & (gsd_c <= cp.target_gsd_m) & (ang_c <= cp.max_view_angle_rad)
+    region = None
+    if ok.any():
+        h = cp.cell_m / 2
+        s_, z_ = sz[ok, 0], sz[ok, 1]
+        region = [
+            round(float(v), 3) for v in (s_.min() - h, s_.max() + h, z_.min() - h, z_.max() + h)
+        ]
+    return OnFace(gsd_mm, angle_deg, region)
 
 
 def reaim_offset_rad(step: int, step_rad: float) -> float:
@@ -230,7 +300,11 @@ class CaptureImages(MissionBehaviour):
     the same bytes every time. An image byte-identical to one already stored for the face (a
     camera that repeats its last frame, a robot that could not turn) is not stored; the robot
     steps on instead, and after ``max_retakes`` such repeats the face is done with the distinct
-    images it has."""
+    images it has.
+
+    The image stored is the inspection stream's (``Robot.capture_image``) taken once the
+    perception frame has passed the checks, when the robot has that stream and ``stream`` is
+    ``inspection``; else (``frame``) the perception frame itself."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face being photographed"),
@@ -247,6 +321,9 @@ class CaptureImages(MissionBehaviour):
         "timeout_s": port(float, 20.0, "give up when no good image came in this long", gt=0.0),
         "reaim_deg": port(
             float, 2.0, "yaw step between the images of a face (0: none)", ge=0.0, le=10.0
+        ),
+        "stream": port(
+            str, "inspection", "inspection (full resolution, where there is one) | frame"
         ),
     }
     OUTPUT_PORTS: dict = {}
@@ -277,8 +354,23 @@ class CaptureImages(MissionBehaviour):
         self._reaim: tuple[float, float, float] | None = None
         """(heading, sign of the first error, start time) of the re-aim step under way."""
 
+    def _views(self) -> FaceViews | None:
+        """The planned views this capture serves (``CaptureViewImage``); None: a face goal."""
+        return None
+
     def _limits(self) -> QualityLimits:
         wm = self.wm
+        views = self._views()
+        if views is not None and views.current is not None:
+            v = views.current
+            return QualityLimits(
+                min_sharpness=self.inp("min_sharpness"),
+                expected_distance_m=v.standoff_m / max(math.cos(v.tilt_rad), 0.1),
+                distance_tol_m=self.inp("distance_tol_m"),
+                max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
+                min_column_share=self.inp("min_column_share"),
+                expected_view_angle_rad=abs(v.tilt_rad),
+            )
         s = float(self.inp("standoff_m"))
         s = s if s > 0 else wm.params.standoff_m
         cam_x = float(wm.robot.T_base_cam[0, 3])
@@ -346,7 +438,8 @@ class CaptureImages(MissionBehaviour):
                 return Status.FAILURE
             return Status.RUNNING
         stored = self._digests.setdefault(target.key(), set())
-        digest = frame_digest(wm.frame.rgb)
+        image = self._image()
+        digest = frame_digest(image.rgb)
         if digest in stored:
             self._repeats += 1
             self.feedback_message = "same image as one already stored: stepping on"
@@ -355,7 +448,7 @@ class CaptureImages(MissionBehaviour):
                 return self._finish(target, f"only {n} distinct image{'s' * (n != 1)}")
             self._begin_reaim()
             return Status.RUNNING
-        self._store(target, q)
+        self._store(target, q, image)
         stored.add(digest)
         self._taken += 1
         self._failed = 0
@@ -365,34 +458,117 @@ class CaptureImages(MissionBehaviour):
         self._begin_reaim()
         return Status.RUNNING
 
-    def _store(self, target: Target, q: ImageQuality) -> None:
-        """Hand the current frame and its metadata to the capture sink (and the live view)."""
+    def _image(self) -> Any:
+        """The image to store: one from the inspection stream, or the perception frame."""
         wm = self.wm
-        goal = wm.goal_for(target, self._limits().expected_distance_m + wm.robot.T_base_cam[0, 3])
+        if self.inp("stream") == "inspection":
+            got = wm.robot.capture_image()
+            if got is not None:
+                rgb, K = got
+                return InspectionImage(wm.now(), rgb, K)
+        return wm.frame
+
+    def _on_face(self, target: Target, T_map_cam: np.ndarray, K: CameraIntrinsics) -> OnFace:
+        """Where the image lies on the face: the planned face, else the box's side."""
+        views = self._views()
+        face: FaceSurface | None = None
+        if views is not None:
+            face = views.face
+        else:
+            col = self.wm.column(target.column_id)
+            est = None if col is None else estimate_face(col, target.face)
+            face = None if est is None else est[0]
+        if face is None:
+            return OnFace(None, None, None)
+        return image_on_face(T_map_cam, K, face)
+
+    def _store(self, target: Target, q: ImageQuality, image: Any) -> None:
+        """Hand the image and its metadata to the capture sink (and the live view)."""
+        wm = self.wm
+        robot = wm.robot
+        tilt = float(robot.tilt_rad())
+        T_map_cam = wm.pose.T() @ robot.T_base_cam_at(tilt)
+        K = image.intrinsics
+        views = self._views()
+        if views is not None and views.current is not None:
+            v = views.current
+            goal_list: list[float] | None = [round(float(x), 4) for x in (v.x, v.y, v.yaw)]
+        else:
+            cam_x = float(robot.T_base_cam[0, 3])
+            goal = wm.goal_for(target, self._limits().expected_distance_m + cam_x)
+            goal_list = (
+                None
+                if goal is None
+                else [round(float(goal.x), 4), round(float(goal.y), 4), round(float(goal.yaw), 4)]
+            )
+        on_face = self._on_face(target, T_map_cam, K)
         meta = {
             "column": int(target.column_id),
             "face": int(target.face),
             "t": round(wm.now(), 3),
             "pose": [round(v, 4) for v in wm.pose.as_list()],
-            "goal": None
-            if goal is None
-            else [round(float(goal.x), 4), round(float(goal.y), 4), round(float(goal.yaw), 4)],
+            "goal": goal_list,
             "quality": q.as_dict(),
             "retakes": self._failed,
+            "stream": "inspection" if isinstance(image, InspectionImage) else "frame",
+            "T_map_cam": [round(float(x), 6) for x in T_map_cam.ravel()],
+            "tilt_rad": round(tilt, 5),
+            "gsd_mm": on_face.gsd_mm,
+            "view_angle_deg": on_face.view_angle_deg,
+            "sharpness": round(sharpness(image.rgb), 2),
+            "face_region": on_face.region,
         }
+        if views is not None and views.current is not None:
+            v = views.current
+            meta["view"] = {
+                "index": views.index,
+                "of": len(views.plan.views),
+                "standoff_m": round(v.standoff_m, 3),
+                "lateral_m": round(v.lateral_m, 3),
+                "tilt_rad": round(v.tilt_rad, 5),
+            }
         col = wm.column(target.column_id)
         if col is not None:
             meta["column_xy"] = [round(float(v), 4) for v in np.asarray(col.box.center_xy)]
         if wm.capture_sink is not None:
-            wm.capture_sink(target, wm.frame, wm.labels, meta)
+            wm.capture_sink(target, image, wm.labels, meta)
         if wm.viz is not None:
-            wm.viz.log_capture(wm.now(), wm.frame.rgb, meta)
+            wm.viz.log_capture(wm.now(), image.rgb, meta)
 
     def _finish(self, target: Target, what: str) -> Status:
         wm = self.wm
+        views = self._views()
+        if views is not None:  # one view of a plan: the face is done when the plan is
+            if self._taken == 0:
+                self.feedback_message = what
+                return Status.FAILURE
+            views.taken += 1
+            views.current = None
+            return Status.SUCCESS
         wm.mark_done(target)
         wm.event("capture", f"C{target.column_id} f{target.face}: {what}")
         return Status.SUCCESS
 
     def terminate(self, new_status: Status) -> None:
         self.stop_robot()
+
+
+class CaptureViewImage(CaptureImages):
+    """Take the image of the current view of ``views`` (NextView): robot at the view's pose,
+    camera at its tilt. The checks expect the view's geometry (depth on the optical axis
+    ``standoff / cos(tilt)``, plane tilted by the view's tilt); the face is not marked done (the
+    plan's last view does that: FinishFaceViews). SUCCESS once stored, FAILURE when no image
+    passes (the tree counts the view as missed)."""
+
+    INPUT_PORTS = {
+        **CaptureImages.INPUT_PORTS,
+        "views": port(FaceViews, None, "the face's plan (NextView set the current view)"),
+        "count": port(int, 1, "images of the view", ge=1),
+        "reaim_deg": port(
+            float, 1.0, "yaw step when an image repeats a stored one (0: none)", ge=0.0, le=10.0
+        ),
+    }
+
+    def _views(self) -> FaceViews | None:
+        views: FaceViews = self.inp("views")
+        return views

@@ -40,6 +40,14 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         if prev_odom is not None:
             wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
         return False
+    if _head_tilted(wm, frame):
+        # the camera is tilted (the robot stands while it is): SLAM models a level camera, so
+        # the frame is seen (captures check it) but not tracked; the pose holds on odometry
+        if prev_odom is not None:
+            wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
+        wm.frame, wm.frame_tick = frame, wm.tick_index
+        wm.labels = wm.segmenter.segment(frame)
+        return True
     t0 = time.perf_counter()
     try:
         track = wm.slam.track(frame, odom.pose)
@@ -173,6 +181,23 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
             if wm.stats["viz_errors"] == 1:
                 wm.event("viz", f"live view error: {type(exc).__name__}: {exc}")
     return True
+
+
+TILT_SETTLE_S = 0.15
+"""Frames stamped up to this long after the camera tilt head was last seen off level are not
+tracked either (a frame is taken a little before it is processed)."""
+
+
+def _head_tilted(wm: WorldModel, frame: Any) -> bool:
+    """Whether ``frame`` may have been taken with the tilt head off level (``Robot.tilt_rad``,
+    measured; 0 on a robot without a head)."""
+    head = getattr(wm.robot.spec, "tilt_head", None)
+    if head is None:
+        return False
+    if abs(float(wm.robot.tilt_rad())) > head.tolerance_rad:
+        wm.stats["tilt_moved_t"] = float(wm.now())
+    moved = wm.stats.get("tilt_moved_t")
+    return moved is not None and float(frame.t) <= moved + TILT_SETTLE_S
 
 
 GATE_XY_M = 0.12

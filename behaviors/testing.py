@@ -33,7 +33,10 @@ class FakeRobot(Robot):
     """Unicycle on a perfect clock. Frames come from ``frame_fn(robot)`` (default: a textured
     plane ``wall_depth_m`` ahead, all column pixels, its texture shifted sideways by the yaw);
     odometry is the true pose plus an optional drift per metre. Circular ``obstacles``
-    [(x, y, r)] count collisions."""
+    [(x, y, r)] count collisions. With a ``spec`` that has a tilt head, the head moves towards
+    its command at the head's speed limit; ``capture_size`` (width, height) gives it an
+    inspection stream: the frame's texture scaled to that size (60 deg wide), shifted by the
+    tilt as by the yaw, so every view is an image of its own."""
 
     def __init__(
         self,
@@ -43,8 +46,11 @@ class FakeRobot(Robot):
         wall_depth_m: float = 0.96,
         obstacles: Sequence[tuple[float, float, float]] = (),
         spec: TurtleBot3Spec | None = None,
+        capture_size: tuple[int, int] | None = None,
     ) -> None:
         self.spec = spec or TurtleBot3Spec.burger()
+        self.capture_size = capture_size
+        self.captures = 0
         self.intrinsics = CameraIntrinsics.from_hfov(size[0], size[1], math.radians(60))
         self.true_pose = pose or Pose2D(0.0, 0.0, 0.0)
         self.t = 0.0
@@ -58,6 +64,8 @@ class FakeRobot(Robot):
         self.closed = False
         self._rng = np.random.default_rng(0)
         self._texture = self._rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)
+        self.tilt = 0.0
+        self.tilt_cmd = 0.0
 
     def now(self) -> float:
         return self.t
@@ -79,7 +87,30 @@ class FakeRobot(Robot):
         else:
             self._colliding = False
         self.true_pose = Pose2D(nx, ny, wrap_angle(p.yaw + w * dt_s))
+        head = self.spec.tilt_head
+        if head is not None:
+            d = head.max_speed_radps * dt_s
+            self.tilt += min(max(self.tilt_cmd - self.tilt, -d), d)
         self.t += dt_s
+
+    def tilt_rad(self) -> float:
+        return self.tilt
+
+    def capture_intrinsics(self) -> CameraIntrinsics:
+        if self.capture_size is None:
+            return self.intrinsics
+        return CameraIntrinsics.from_hfov(*self.capture_size, math.radians(60))
+
+    def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
+        if self.capture_size is None:
+            return None
+        import cv2
+
+        K = self.capture_intrinsics()
+        self.captures += 1
+        shift = int(round(self.true_pose.yaw * self.intrinsics.fx))
+        rgb = np.roll(self._texture, (int(round(self.tilt * self.intrinsics.fy)), -shift), (0, 1))
+        return cv2.resize(rgb, (K.width, K.height), interpolation=cv2.INTER_NEAREST), K
 
     def get_frame(self) -> RgbdFrame | None:
         if self.frame_fn is not None:

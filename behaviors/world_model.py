@@ -138,6 +138,9 @@ class WorldModel:
     """(t, x, y, yaw) of the map-frame pose, one entry per processed frame."""
     faces_skipped: set[tuple[int, int]] = field(default_factory=set)
     faces_done: set[tuple[int, int]] = field(default_factory=set)
+    view_plans: dict[tuple[int, int], dict[str, Any]] = field(default_factory=dict)
+    """Per face, what its view plan (PlanFaceViews) promises and cannot reach, and how many of
+    its views were taken or missed (``behaviors.viewing.plan_record``)."""
     current_column: int | None = None
     current_target: Target | None = None
     """The face SelectTarget chose last (RecoverTracking counts its losses against it)."""

@@ -468,7 +468,12 @@ def run_mission(
         def sink(target: Target, frame: Any, labels: Any, meta: dict[str, Any]) -> dict[str, Any]:
             meta = dict(meta)
             meta["pose_world"] = _pose_list(robot.ground_truth_pose())
-            meta.update(_camera_record(robot, wm_ready, frame))
+            camera = _camera_record(robot, wm_ready, frame)
+            if meta.get("stream") == "inspection":  # the truth of the inspection image's camera
+                T_cap = getattr(robot, "last_capture_T_world_cam", None)
+                camera["T_world_cam"] = _matrix_list(T_cap()) if callable(T_cap) else None
+            # what the capture measured itself (its camera pose at the measured tilt) stands
+            meta.update({k: v for k, v in camera.items() if k not in meta})
             return capture_store.save(frame.rgb, meta).record
 
         wm.capture_sink = sink
@@ -701,6 +706,8 @@ def _finish(
             summary["faces_reopened"] = [list(k) for k in sorted(wm.reopens)]
             summary["faces_with_images"] = [list(k) for k in faces]
             summary["nav_failures"] = wm.nav_failures
+            if wm.view_plans:  # what each face's view plan promised and could not reach
+                summary["view_plans"] = [wm.view_plans[k] for k in sorted(wm.view_plans)]
             summary["perception_errors"] = int(wm.stats.get("perception_errors", 0))
             slam_stats = getattr(wm.slam, "stats", None)
             if isinstance(slam_stats, dict):  # frames, lost, relocalised, BA runs, loop closures

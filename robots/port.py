@@ -41,8 +41,48 @@ class Robot(ABC):
 
     @property
     def T_base_cam(self) -> np.ndarray:
-        """4x4 pose of the camera optical frame in ``base_footprint``."""
+        """4x4 pose of the camera optical frame in ``base_footprint`` with the head level (the
+        frame SLAM and perception work in)."""
         return self.spec.camera.T_base_cam()
+
+    def T_base_cam_at(self, tilt_rad: float) -> np.ndarray:
+        """4x4 pose of the camera optical frame in ``base_footprint`` at a tilt head angle."""
+        return self.spec.camera.T_base_cam(tilt_rad)
+
+    # --- camera tilt head (``spec.tilt_head``; none on the shipped robots) ------------------
+    def tilt_rad(self) -> float:
+        """Measured tilt head angle (rad, positive looks up); 0 without a head."""
+        return 0.0
+
+    def set_tilt(self, tilt_rad: float) -> None:
+        """Command the tilt head to ``tilt_rad`` (position mode, moved at the head's speed
+        limit). ValueError without a head, or outside its limits (nothing is clipped silently:
+        a view planned for an angle the head cannot reach is a planning error)."""
+        head = self.spec.tilt_head
+        if head is None:
+            raise ValueError(f"set_tilt({tilt_rad:.3f}): this robot has no camera tilt head")
+        if not head.min_rad - 1e-9 <= tilt_rad <= head.max_rad + 1e-9:
+            raise ValueError(
+                f"set_tilt({tilt_rad:.3f}): outside the tilt head's limits "
+                f"[{head.min_rad:.3f}, {head.max_rad:.3f}] rad"
+            )
+        self._command_tilt(head.clamp(tilt_rad))
+
+    def _command_tilt(self, tilt_rad: float) -> None:
+        """Send a checked tilt command (implementations with a head override this)."""
+        raise ValueError("this robot does not drive its tilt head")
+
+    # --- inspection stream -------------------------------------------------------------------
+    def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
+        """The newest image of the full-resolution colour stream (``spec.inspection_camera``)
+        and its intrinsics, taken with the camera where it is now; None when the robot has no
+        such stream (captures then store the perception frame)."""
+        return None
+
+    def capture_intrinsics(self) -> CameraIntrinsics:
+        """Intrinsics of the images ``capture_image`` returns (the perception camera's when the
+        robot has no inspection stream): what view planning plans with."""
+        return self.intrinsics
 
     def setup(self) -> None:  # noqa: B027 - optional hook
         """Connect to the robot (middleware, simulator). Called once before the first tick."""

@@ -1,10 +1,14 @@
-"""TurtleBot3 specifications (values from ROBOTIS' turtlebot3 Jazzy configuration files)."""
+"""TurtleBot3 specifications (values from ROBOTIS' turtlebot3 Jazzy configuration files), the
+camera mount, an optional camera tilt head and the full-resolution inspection camera."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+from perception.camera import CameraIntrinsics
 
 
 @dataclass(frozen=True)
@@ -20,9 +24,12 @@ class CameraMount:
     pitch_rad: float = 0.0
     """Upward tilt of the optical axis (positive looks up)."""
 
-    def T_base_cam(self) -> np.ndarray:
-        """4x4 pose of the camera *optical* frame (x right, y down, z forward) in base_footprint."""
-        c, s = np.cos(self.pitch_rad), np.sin(self.pitch_rad)
+    def T_base_cam(self, tilt_rad: float = 0.0) -> np.ndarray:
+        """4x4 pose of the camera *optical* frame (x right, y down, z forward) in base_footprint,
+        the optical axis tilted up by a further ``tilt_rad`` (a tilt head's joint angle) about
+        the optical centre."""
+        pitch = self.pitch_rad + float(tilt_rad)
+        c, s = np.cos(pitch), np.sin(pitch)
         # optical axes expressed in base axes for zero pitch: z_opt = +x_base, x_opt = -y_base, y_opt = -z_base
         R0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
         # pitch up = rotation about the base's y axis by -pitch
@@ -45,6 +52,59 @@ class CameraMount:
 
 
 @dataclass(frozen=True)
+class TiltHead:
+    """A camera tilt head: one revolute joint (a Dynamixel XL430-class servo in position mode)
+    turning the camera up about its optical centre's horizontal axis. Angles in radians,
+    positive looks up, 0 is the mount's own pitch (level on a TurtleBot3)."""
+
+    min_rad: float = math.radians(-10.0)
+    """Lowest joint angle (the servo's configured limit)."""
+    max_rad: float = math.radians(60.0)
+    """Highest joint angle: the camera looks 60 deg up."""
+    max_speed_radps: float = 1.0
+    """Joint speed limit (profile velocity); an XL430 does about 6 rad/s unloaded."""
+    tolerance_rad: float = math.radians(0.5)
+    """A position command counts as reached when the measured angle is this close."""
+    joint_name: str = "camera_tilt_joint"
+    """Name of the joint in ``/joint_states`` and the controller's joint list."""
+
+    def __post_init__(self) -> None:
+        if not self.min_rad <= 0.0 <= self.max_rad:
+            raise ValueError(
+                f"TiltHead limits [{self.min_rad}, {self.max_rad}] rad must include 0 (level)"
+            )
+        if not self.max_speed_radps > 0:
+            raise ValueError(f"TiltHead.max_speed_radps {self.max_speed_radps}: must be > 0")
+        if not self.tolerance_rad > 0:
+            raise ValueError(f"TiltHead.tolerance_rad {self.tolerance_rad}: must be > 0")
+
+    def clamp(self, tilt_rad: float) -> float:
+        """``tilt_rad`` within the joint limits."""
+        return float(min(max(float(tilt_rad), self.min_rad), self.max_rad))
+
+
+@dataclass(frozen=True)
+class InspectionCamera:
+    """The full-resolution colour stream the inspection images are taken with (perception keeps
+    its smaller frames). Defaults: the RealSense D435's colour sensor at 1920x1080, 69 deg
+    horizontal field of view, at the same optical centre as the perception camera."""
+
+    width: int = 1920
+    height: int = 1080
+    hfov_rad: float = math.radians(69.0)
+
+    def __post_init__(self) -> None:
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"InspectionCamera {self.width}x{self.height}: sides must be >= 1")
+        if not 0.0 < self.hfov_rad < math.pi:
+            raise ValueError(f"InspectionCamera.hfov_rad {self.hfov_rad}: must be in (0, pi)")
+
+    def intrinsics(self) -> CameraIntrinsics:
+        """Pinhole intrinsics of the stream (square pixels, centred principal point)."""
+        return CameraIntrinsics.from_hfov(self.width, self.height, self.hfov_rad)
+
+
+@dataclass(frozen=True)
 class TurtleBot3Spec:
     """Kinematic and geometric facts of one TurtleBot3 model."""
 
@@ -63,6 +123,14 @@ class TurtleBot3Spec:
     mass_kg: float = 1.0
     height_m: float = 0.192
     camera: CameraMount = field(default_factory=CameraMount)
+    tilt_head: TiltHead | None = None
+    """The camera's tilt head; None (the shipped robots): the camera is fixed on its mount."""
+    inspection_camera: InspectionCamera = field(default_factory=InspectionCamera)
+    """The full-resolution colour stream of ``Robot.capture_image``."""
+
+    def with_tilt_head(self, head: TiltHead | None = None) -> TurtleBot3Spec:
+        """The same robot with a tilt head (default limits) under its camera."""
+        return replace(self, tilt_head=head or TiltHead())
 
     @staticmethod
     def burger() -> TurtleBot3Spec:
@@ -92,8 +160,11 @@ class TurtleBot3Spec:
 
     @staticmethod
     def by_name(model: str) -> TurtleBot3Spec:
-        """Spec by model name (``burger``, ``waffle_pi`` or ``waffle``)."""
+        """Spec by model name (``burger``, ``waffle_pi`` or ``waffle``); a ``_tilt`` suffix
+        (``burger_tilt``) adds the tilt head."""
         key = model.lower().replace("-", "_")
+        if key.endswith("_tilt"):
+            return TurtleBot3Spec.by_name(key[: -len("_tilt")]).with_tilt_head()
         if key == "burger":
             return TurtleBot3Spec.burger()
         if key in ("waffle_pi", "waffle"):

@@ -5,7 +5,11 @@ limits; PyBullet checks the robot's collision cylinder against the static bodies
 after every sub-step (a blocked move is undone, the wheels keep turning, so odometry drifts as on a
 real robot), and counts contact onsets. Wheel odometry integrates noisy encoder increments with
 per-run wheel-radius errors and slip. Camera frames are due every ``1 / rate_hz`` on the sim clock;
-the pose is latched when a frame is due and the image is ray-cast only when ``get_frame()`` asks.
+the pose (and the tilt head's angle) is latched when a frame is due and the image is ray-cast
+only when ``get_frame()`` asks. A tilt head (``spec.tilt_head``, or ``SimOptions.tilt_head``)
+turns the camera about its optical centre, moving towards its command at the joint's speed limit
+every sub-step. ``capture_image()`` ray-casts one image of the inspection camera
+(``spec.inspection_camera``, 1920x1080 by default) from where the camera is now.
 Everything is deterministic for a given world, seed and command sequence.
 """
 
@@ -84,6 +88,9 @@ class SimOptions:
     slant_samples: int = SLANT_SAMPLES
     """Rays per pixel on a mesh surface seen at a grazing angle (column faces beside the view),
     along the footprint's long axis; 1 renders one ray (``sim.render``)."""
+    tilt_head: bool = False
+    """Mount the camera on a tilt head (``robots.spec.TiltHead`` defaults: -10..60 deg, 1 rad/s)
+    when the robot's spec has none."""
 
 
 CONTACT_RELEASE_M = 0.01
@@ -120,6 +127,14 @@ class SimRobot(Robot):
         self.seed = seed
         self.options = options or SimOptions()
         self.spec = spec or TurtleBot3Spec.by_name(self.world.robot.model)
+        if self.options.tilt_head and self.spec.tilt_head is None:
+            self.spec = self.spec.with_tilt_head()
+        self._tilt = 0.0
+        """True (and measured) tilt head angle, rad."""
+        self._tilt_cmd = 0.0
+        self._capture_renderer: RaycastRenderer | None = None
+        self._capture_dirty = True
+        self._last_capture_T: np.ndarray | None = None
         cam = self.world.camera
         self.rate_hz = cam.rate_hz
         if width is not None and height is None:
@@ -134,7 +149,7 @@ class SimRobot(Robot):
         self._base_mesh = build_scene_cached(self.world)
         self._atlas = build_atlas(self.world.seed)
         self._renderer: RaycastRenderer | None = None
-        self._mesh_dirty = True
+        self._mesh_dirty = self._capture_dirty = True
         self._obstacles: dict[int, tuple[Clutter, int]] = {}
         self._obstacle_mesh: dict[int, tuple[Clutter, SceneMesh]] = {}
         """Each obstacle's mesh, lit once where it was added; moves only transform it."""
@@ -166,8 +181,9 @@ class SimRobot(Robot):
         self._touching: set[int] = set()
         self._slip = noise.slip
         self._next_frame = 0
-        self._pending: tuple[float, Pose2D] | None = None
+        self._pending: tuple[float, Pose2D, float] | None = None
         self._last_frame_pose = self._start
+        self._last_frame_tilt = 0.0
         self._closed = False
         self._latch_frame()
 
@@ -262,6 +278,9 @@ class SimRobot(Robot):
 
     def _substep(self) -> None:
         s, dt, noise = self.spec, self._sub_dt, self.options.odometry
+        if s.tilt_head is not None and self._tilt != self._tilt_cmd:
+            d = s.tilt_head.max_speed_radps * dt
+            self._tilt += min(max(self._tilt_cmd - self._tilt, -d), d)
         cv, cw = self._cmd
         dv = s.max_linear_accel_mps2 * dt
         dw = s.max_angular_accel_radps2 * dt
@@ -323,35 +342,46 @@ class SimRobot(Robot):
         t = self._n_sub * self._sub_dt
         due = self._next_frame / self.rate_hz
         if t >= due - 1e-9:
-            self._pending = (round(due, 9), self._pose)
+            self._pending = (round(due, 9), self._pose, self._tilt)
             self._next_frame = int(math.floor(t * self.rate_hz + 1e-6)) + 1
 
     def get_frame(self) -> RgbdFrame | None:
         if self._pending is None:
             return None
-        t, pose = self._pending
+        t, pose, tilt = self._pending
         self._pending = None
         self._last_frame_pose = pose
-        rgb, depth, labels = self.render(pose)
+        self._last_frame_tilt = tilt
+        rgb, depth, labels = self.render(pose, tilt)
         return RgbdFrame(t, rgb, depth, self.intrinsics, labels)
 
-    def render(self, pose_world: Pose2D) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """RGB, depth (m) and labels seen from a base pose in the world (with the noise model)."""
-        if self._renderer is None or self._mesh_dirty:
-            mesh = self._full_mesh()
-            if self._renderer is None:
-                self._renderer = RaycastRenderer(
-                    mesh,
-                    self._atlas,
-                    self.intrinsics,
-                    threads=self.options.render_threads,
-                    ground_samples=self.options.ground_samples,
-                    slant_samples=self.options.slant_samples,
-                )
-            else:
-                self._renderer.rebuild(mesh)
-            self._mesh_dirty = False
-        rgb, depth, labels = self._renderer.render(pose_world.T() @ self.T_base_cam)
+    def _make_renderer(self, K: CameraIntrinsics) -> RaycastRenderer:
+        return RaycastRenderer(
+            self._full_mesh(),
+            self._atlas,
+            K,
+            threads=self.options.render_threads,
+            ground_samples=self.options.ground_samples,
+            slant_samples=self.options.slant_samples,
+        )
+
+    def render(
+        self, pose_world: Pose2D, tilt_rad: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """RGB, depth (m) and labels of the perception camera from a base pose in the world with
+        the tilt head at ``tilt_rad`` (with the noise model)."""
+        if self._renderer is None:
+            self._renderer = self._make_renderer(self.intrinsics)
+        elif self._mesh_dirty:
+            self._renderer.rebuild(self._full_mesh())
+        self._mesh_dirty = False
+        T = pose_world.T() @ self.T_base_cam_at(tilt_rad)
+        return self._noisy(*self._renderer.render(T))
+
+    def _noisy(
+        self, rgb: np.ndarray, depth: np.ndarray, labels: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The camera noise model applied to a rendered image."""
         o = self.options
         if o.depth_noise_per_m2 > 0:
             noise = self._rng_cam.standard_normal(depth.shape, dtype=np.float32)
@@ -361,6 +391,40 @@ class SimRobot(Robot):
             n = self._rng_cam.normal(0.0, o.rgb_noise_sigma, rgb.shape)
             rgb = np.clip(rgb + n, 0, 255).astype(np.uint8)
         return rgb, depth, labels
+
+    # --- tilt head and inspection stream -------------------------------------------------------
+    def tilt_rad(self) -> float:
+        """The tilt head's angle (its encoder reads the true angle); 0 without a head."""
+        return float(self._tilt)
+
+    def _command_tilt(self, tilt_rad: float) -> None:
+        self._tilt_cmd = float(tilt_rad)
+
+    def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics]:
+        """One image of the inspection camera from the camera's pose now: a single ray cast at
+        its full resolution (its own renderer, built on first use, so the perception frames
+        keep their size)."""
+        K = self.spec.inspection_camera.intrinsics()
+        if self._capture_renderer is None:
+            self._capture_renderer = self._make_renderer(K)
+        elif self._capture_dirty:
+            self._capture_renderer.rebuild(self._full_mesh())
+        self._capture_dirty = False
+        T = self.T_world_cam()
+        rgb, _, _ = self._noisy(*self._capture_renderer.render(T))
+        self._last_capture_T = T
+        return rgb, K
+
+    def capture_intrinsics(self) -> CameraIntrinsics:
+        return self.spec.inspection_camera.intrinsics()
+
+    def last_capture_T_world_cam(self) -> np.ndarray | None:
+        """Ground-truth camera pose (4x4, world) of the last ``capture_image()`` (None before)."""
+        return None if self._last_capture_T is None else self._last_capture_T.copy()
+
+    def last_frame_tilt_rad(self) -> float:
+        """Tilt head angle at which the frame ``get_frame()`` returned last was taken."""
+        return float(self._last_frame_tilt)
 
     def get_odometry(self) -> Odometry:
         x, y, yaw = self._odom
@@ -376,8 +440,9 @@ class SimRobot(Robot):
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            if self._renderer is not None:
-                self._renderer.close()
+            for r in (self._renderer, self._capture_renderer):
+                if r is not None:
+                    r.close()
             pb.disconnect(physicsClientId=self._client)
 
     def __del__(self) -> None:  # pragma: no cover - best effort
@@ -399,12 +464,12 @@ class SimRobot(Robot):
         return self._v, self._w
 
     def T_world_cam(self) -> np.ndarray:
-        """4x4 ground-truth pose of the camera optical frame in the world."""
-        return self._pose.T() @ self.T_base_cam
+        """4x4 ground-truth pose of the camera optical frame in the world (at the head's tilt)."""
+        return self._pose.T() @ self.T_base_cam_at(self._tilt)
 
     def last_frame_T_world_cam(self) -> np.ndarray:
         """Ground-truth camera pose (4x4, world) of the frame ``get_frame()`` returned last."""
-        return self._last_frame_pose.T() @ self.T_base_cam
+        return self._last_frame_pose.T() @ self.T_base_cam_at(self._last_frame_tilt)
 
     def teleport(self, pose_world: Pose2D) -> None:
         """Move the robot instantly (fault injection: kidnapping); odometry does not notice."""
@@ -431,7 +496,7 @@ class SimRobot(Robot):
         self._next_obstacle += 1
         self._obstacles[oid] = (cl, body)
         self._obstacle_mesh[oid] = (cl, self._bake_obstacle(cl))
-        self._mesh_dirty = True
+        self._mesh_dirty = self._capture_dirty = True
         return oid
 
     def move_obstacle(
@@ -452,7 +517,7 @@ class SimRobot(Robot):
         self._bodies = [(b, np.array([x, y]) if b == body else c, r) for b, c, r in self._bodies]
         self._body_arrays = None
         self._obstacles[obstacle_id] = (cl, body)
-        self._mesh_dirty = True
+        self._mesh_dirty = self._capture_dirty = True
 
     def remove_obstacle(self, obstacle_id: int) -> None:
         if obstacle_id not in self._obstacles:
@@ -462,7 +527,7 @@ class SimRobot(Robot):
         pb.removeBody(body, physicsClientId=self._client)
         self._bodies = [t for t in self._bodies if t[0] != body]
         self._body_arrays = None
-        self._mesh_dirty = True
+        self._mesh_dirty = self._capture_dirty = True
 
     @staticmethod
     def _clutter_prim(cl: Clutter) -> Primitive:

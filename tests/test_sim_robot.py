@@ -332,3 +332,95 @@ def test_no_pybullet_banner_on_a_commands_output():
         timeout=120,
     )
     assert made.stdout == "made\n" and "pybullet" not in made.stderr
+
+
+# --- tilt head and inspection stream ---------------------------------------------------------
+TILTED = SimOptions(odometry=OdometryNoise.none(), tilt_head=True)
+
+
+def test_the_tilt_head_moves_at_its_speed_limit_within_its_limits(wall_world) -> None:
+    fixed = SimRobot(wall_world, options=EXACT)
+    r = SimRobot(wall_world, options=TILTED)
+    try:
+        assert fixed.spec.tilt_head is None and fixed.tilt_rad() == 0.0
+        with pytest.raises(ValueError, match="no camera tilt head"):
+            fixed.set_tilt(0.1)
+        head = r.spec.tilt_head
+        assert head is not None and head.max_speed_radps == 1.0
+        with pytest.raises(ValueError, match="limits"):
+            r.set_tilt(math.radians(61.0))
+        with pytest.raises(ValueError, match="limits"):
+            r.set_tilt(math.radians(-11.0))
+        r.set_tilt(0.5)
+        r.step(0.25)  # 60 sub-steps of 1/240 s at 1 rad/s
+        assert r.tilt_rad() == pytest.approx(0.25, abs=1e-9)
+        r.step(0.5)  # arrives at 0.5 and stays
+        assert r.tilt_rad() == pytest.approx(0.5, abs=1e-12)
+        r.set_tilt(0.0)
+        r.step(0.1)
+        assert r.tilt_rad() == pytest.approx(0.4, abs=1e-9)
+    finally:
+        r.close()
+        fixed.close()
+
+
+def test_frames_are_rendered_at_the_tilt_they_were_taken_at(wall_world) -> None:
+    from mapping.coverage import camera_pose_on_floor
+
+    tilt = math.radians(30.0)
+    r = SimRobot(wall_world, options=TILTED)
+    try:
+        r.set_tilt(tilt)
+        r.step(1.0)
+        f = r.get_frame()
+        assert f is not None and r.last_frame_tilt_rad() == pytest.approx(tilt)
+        K = f.intrinsics
+        # the column face x = 2.5 lies 2.46 m ahead of the camera; a ray of row v, turned up by
+        # the tilt, meets it at depth 2.46 / (cos t + (v - cy) / fy * sin t)
+        for v in (5, 20, 40):
+            expected = 2.46 / (math.cos(tilt) + (v - K.cy) / K.fy * math.sin(tilt))
+            np.testing.assert_allclose(f.depth_m[v, :], expected, atol=2e-4)
+        # the pose the frame is recorded with is the mount's at that tilt, as the coverage model
+        # and the captures compute it
+        T = r.last_frame_T_world_cam()
+        np.testing.assert_allclose(T, camera_pose_on_floor(0, 0, 0, r.T_base_cam, tilt), atol=1e-12)
+        np.testing.assert_allclose(T, r.T_base_cam_at(tilt), atol=1e-12)
+    finally:
+        r.close()
+
+
+def test_a_capture_is_one_render_at_the_inspection_cameras_resolution(
+    wall_world, monkeypatch
+) -> None:
+    from sim.render import RaycastRenderer
+
+    sizes: list[tuple[int, int]] = []
+    real = RaycastRenderer.render
+
+    def counted(self, T):
+        sizes.append((self.K.width, self.K.height))
+        return real(self, T)
+
+    monkeypatch.setattr(RaycastRenderer, "render", counted)
+    r = SimRobot(wall_world, options=TILTED)
+    try:
+        r.set_tilt(0.2)
+        r.step(0.5)
+        assert r.get_frame() is not None and sizes == [(64, 48)]
+        rgb, K = r.capture_image()
+        assert sizes == [(64, 48), (1920, 1080)]  # one cast, at full resolution
+        assert rgb.shape == (1080, 1920, 3) and rgb.dtype == np.uint8
+        assert (K.width, K.height, K.cx, K.cy) == (1920, 1080, 959.5, 539.5)
+        assert K.fx == pytest.approx(960 / math.tan(math.radians(34.5)))
+        assert r.capture_intrinsics() == K
+        # against the 64x48 frames of 60 deg: 30x the pixels, a focal length scaled by the FOVs
+        f = r.intrinsics.fx
+        assert K.fx / f == pytest.approx(
+            30 * math.tan(math.radians(30)) / math.tan(math.radians(34.5))
+        )
+        np.testing.assert_allclose(r.last_capture_T_world_cam(), r.T_world_cam(), atol=1e-12)
+        # perception keeps its own frame size
+        r.step(0.2)
+        assert r.get_frame().rgb.shape == (48, 64, 3)
+    finally:
+        r.close()

@@ -1,0 +1,382 @@
+"""View-planning leaves for full face coverage: PlanFaceViews (plan a face's views with
+``mapping.viewplan``), NextView (pop the next one), TiltCamera (move the tilt head and wait),
+NavigateToPose (drive to an explicit pose with the mission's navigator), SkipView (note a view
+that could not be taken) and FinishFaceViews (the face is done with what its views got).
+
+A face's plan lives on the blackboard as a ``FaceViews`` (the tree passes it between the nodes by
+a port, ``views="{views}"``); what the optics or the grid cannot reach is written to
+``WorldModel.view_plans`` and the timeline, so that the summary and the report list it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from behaviors.base import MissionBehaviour, Status, port
+from behaviors.world_model import Target, WorldModel
+from mapping.coverage import CoverageParams, FaceSurface, box_faces
+from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face
+from navigation.errors import NavError, NavState, as_error
+
+
+@dataclass
+class FaceViews:
+    """The views planned for one face and how far the mission has got through them."""
+
+    target: Target
+    face: FaceSurface
+    """The face as estimated at planning time (map frame)."""
+    plan: ViewPlan
+    height_source: str
+    """Where the face height came from: ``"column points"`` (the box's top) or ``"port"``."""
+    pending: list[Viewpoint] = field(default_factory=list)
+    """Views not taken yet, in plan order."""
+    current: Viewpoint | None = None
+    """The view NextView handed out last (what TiltCamera and CaptureImages work on)."""
+    taken: int = 0
+    missed: int = 0
+
+    @property
+    def index(self) -> int:
+        """0-based number of the current view in the plan."""
+        return self.taken + self.missed
+
+
+def estimate_face(
+    column: Any, face: int, face_height_m: float = 0.0
+) -> tuple[FaceSurface, str] | None:
+    """The face ``face`` of a mapped column as a ``FaceSurface`` (map frame) and where its height
+    came from: ``face_height_m`` when > 0 ("port"), else the top of the column's points
+    (``box.z_max``, "column points"). None when the box gives no height."""
+    box = column.box
+    if face_height_m > 0:
+        height, source = float(face_height_m), "port"
+    else:
+        height, source = float(getattr(box, "z_max", 0.0)), "column points"
+    if not height > 0:
+        return None
+    faces = box_faces(
+        int(column.id),
+        [float(v) for v in np.asarray(box.center_xy, dtype=float)],
+        [float(v) for v in np.asarray(box.size, dtype=float)],
+        float(box.yaw_rad),
+        height,
+    )
+    return faces[int(face) % 4], source
+
+
+def _is_free(wm: WorldModel) -> Any:
+    """``is_free(x, y)`` on the occupancy grid, or None without a grid that answers it."""
+    grid = wm.grid
+    if grid is None or not hasattr(grid, "is_free"):
+        return None
+
+    def free(x: float, y: float) -> bool:
+        try:
+            return bool(np.all(grid.is_free(np.array([[x, y]]))))
+        except (IndexError, ValueError):
+            return False  # outside the grid: not known to be free
+
+    return free
+
+
+class PlanFaceViews(MissionBehaviour):
+    """Plan the views of ``target``'s face (``mapping.viewplan.plan_face``) with the robot's
+    camera (its inspection stream's intrinsics) and tilt head (level only without one: the
+    stand-off alone then sets what is reachable). The face is the column box's side, from the
+    floor to ``face_height_m`` or, when that is 0, to the top of the column's points. Writes the
+    plan to ``views`` and to ``WorldModel.view_plans``; FAILURE when the column left the map or
+    no view images any of the face."""
+
+    INPUT_PORTS = {
+        "target": port(Target, None, "face to plan"),
+        "face_height_m": port(
+            float, 0.0, "face height (m; 0: the top of the column's points)", ge=0.0
+        ),
+        "standoff_min_m": port(float, 0.4, "closest camera-to-face distance (m)", gt=0.0),
+        "standoff_max_m": port(float, 2.0, "farthest camera-to-face distance (m)", gt=0.0),
+        "standoff_step_m": port(float, 0.1, "stand-off spacing of the candidates (m)", gt=0.0),
+        "lateral_step_m": port(float, 0.25, "lateral spacing of the candidates (m)", gt=0.0),
+        "tilt_step_deg": port(float, 5.0, "tilt spacing of the candidates", gt=0.0),
+        "target_gsd_mm": port(float, 2.0, "coarsest ground sampling distance that counts", gt=0.0),
+        "fine_gsd_mm": port(float, 1.0, "GSD asked of the bottom band", gt=0.0),
+        "max_view_angle_deg": port(float, 60.0, "steepest view that counts", gt=0.0, le=90.0),
+        "overlap": port(float, 0.2, "share of neighbouring images that overlaps", ge=0.0, le=0.9),
+        "max_views": port(int, 12, "views per face at most", ge=1),
+    }
+    OUTPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
+
+    def update(self) -> Status:
+        wm = self.wm
+        target: Target = self.inp("target")
+        col = wm.column(target.column_id)
+        est = None if col is None else estimate_face(col, target.face, self.inp("face_height_m"))
+        if est is None:
+            self.feedback_message = "column not in the map (or no height)"
+            return Status.FAILURE
+        face, source = est
+        robot = wm.robot
+        head = robot.spec.tilt_head
+        tilt_lo, tilt_hi = (0.0, 0.0) if head is None else (max(0.0, head.min_rad), head.max_rad)
+        params = ViewPlanParams(
+            standoff_min_m=self.inp("standoff_min_m"),
+            standoff_max_m=max(self.inp("standoff_max_m"), self.inp("standoff_min_m")),
+            standoff_step_m=self.inp("standoff_step_m"),
+            lateral_step_m=self.inp("lateral_step_m"),
+            tilt_min_rad=tilt_lo,
+            tilt_max_rad=tilt_hi,
+            tilt_step_rad=math.radians(self.inp("tilt_step_deg")),
+            overlap=self.inp("overlap"),
+            max_views=self.inp("max_views"),
+        )
+        cov = CoverageParams(
+            target_gsd_m=self.inp("target_gsd_mm") * 1e-3,
+            fine_gsd_m=self.inp("fine_gsd_mm") * 1e-3,
+            max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
+        )
+        plan = plan_face(
+            face, robot.capture_intrinsics(), robot.T_base_cam, params, cov, _is_free(wm)
+        )
+        views = FaceViews(target, face, plan, source, pending=list(plan.views))
+        self.out("views", views)
+        wm.view_plans[target.key()] = plan_record(views, head is not None)
+        where = f"C{target.column_id} f{target.face}"
+        text = (
+            f"{where}: {len(plan.views)} views, {len(plan.poses())} poses, predicted "
+            f"{plan.predicted_coverage:.0%} at {cov.target_gsd_m * 1e3:g} mm/px of a "
+            f"{face.height_m:.2f} m face (height from the {source})"
+        )
+        if plan.reason:
+            text += f"; not reachable: {plan.reason}"
+            if plan.unreachable > 0:
+                text += f" above {plan.unreachable_above_m:.2f} m ({plan.unreachable:.0%})"
+        wm.event("viewplan", text)
+        if not plan.views:
+            self.feedback_message = "no view images the face"
+            return Status.FAILURE
+        return Status.SUCCESS
+
+
+def plan_record(views: FaceViews, tilt_head: bool) -> dict[str, Any]:
+    """What a face's plan promises and what it cannot reach (``summary.json`` ``view_plans``)."""
+    p, f = views.plan, views.face
+    return {
+        "column": int(views.target.column_id),
+        "face": int(views.target.face),
+        "face_height_m": round(f.height_m, 3),
+        "height_source": views.height_source,
+        "face_width_m": round(f.width_m, 3),
+        "tilt_head": tilt_head,
+        "views": len(p.views),
+        "poses": len(p.poses()),
+        "predicted_coverage": round(p.predicted_coverage, 4),
+        "predicted_fine": round(p.predicted_fine, 4),
+        "unreachable": round(p.unreachable, 4),
+        "blocked": round(p.blocked, 4),
+        "reason": p.reason,
+        "unreachable_above_m": round(p.unreachable_above_m, 3),
+        "taken": views.taken,
+        "missed": views.missed,
+    }
+
+
+class NextView(MissionBehaviour):
+    """Hand out the next planned view of ``views``: its base pose on ``goal`` (x, y, yaw, map
+    frame) and its camera tilt on ``tilt``. FAILURE when none is left (ends the loop)."""
+
+    INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan (PlanFaceViews)")}
+    OUTPUT_PORTS = {
+        "goal": port(tuple, None, "base pose of the view (x, y, yaw)"),
+        "tilt": port(float, None, "camera tilt of the view (rad)"),
+    }
+
+    def update(self) -> Status:
+        views: FaceViews = self.inp("views")
+        if not views.pending:
+            views.current = None
+            self.feedback_message = "no view left"
+            return Status.FAILURE
+        v = views.pending.pop(0)
+        views.current = v
+        self.out("goal", (float(v.x), float(v.y), float(v.yaw)))
+        self.out("tilt", float(v.tilt_rad))
+        self.feedback_message = f"view {views.index + 1} of {len(views.plan.views)}"
+        return Status.SUCCESS
+
+
+class TiltCamera(MissionBehaviour):
+    """Command the camera tilt head to ``tilt`` (rad) and wait until the measured angle is within
+    the head's tolerance; the robot stands meanwhile. SUCCESS at once for a level command on a
+    robot without a head; FAILURE for any other angle there, outside the head's limits, or when
+    the head has not arrived by ``timeout_s``."""
+
+    INPUT_PORTS = {
+        "tilt": port(float, 0.0, "tilt head angle (rad, positive looks up; 0: level)"),
+        "timeout_s": port(float, 5.0, "give up after this long", gt=0.0),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def initialise(self) -> None:
+        self._t0 = self.wm.now()
+        self._sent = False
+
+    def update(self) -> Status:
+        wm = self.wm
+        robot = wm.robot
+        tilt = float(self.inp("tilt"))
+        head = robot.spec.tilt_head
+        if head is None:
+            if abs(tilt) < 1e-9:
+                return Status.SUCCESS
+            self.feedback_message = "no tilt head"
+            return Status.FAILURE
+        robot.stop()
+        if not self._sent:
+            try:
+                robot.set_tilt(tilt)
+            except ValueError as exc:
+                self.feedback_message = str(exc)
+                wm.event("tilt", str(exc))
+                return Status.FAILURE
+            self._sent = True
+        if abs(robot.tilt_rad() - tilt) <= head.tolerance_rad:
+            return Status.SUCCESS
+        if wm.now() - self._t0 > self.inp("timeout_s"):
+            self.feedback_message = f"tilt {robot.tilt_rad():.3f} rad, not {tilt:.3f}"
+            wm.event("tilt", f"head did not reach {math.degrees(tilt):.1f} deg")
+            return Status.FAILURE
+        return Status.RUNNING
+
+
+class NavigateToPose(MissionBehaviour):
+    """Drive to the explicit pose ``goal`` (x, y, yaw, map frame) with the mission's navigator
+    (global planner + DWA); the camera must be level (a tilted camera is not tracked). FAILURE
+    with the navigator's ``NavError`` on ``error_code``, or after ``timeout_s``."""
+
+    INPUT_PORTS = {
+        "goal": port(tuple, None, "base pose (x, y, yaw)"),
+        "xy_tol_m": port(float, -1.0, "position tolerance; <= 0: the mission's"),
+        "yaw_tol_rad": port(float, -1.0, "heading tolerance; <= 0: the mission's"),
+        "timeout_s": port(float, 120.0, "give up after this long", gt=0.0),
+    }
+    OUTPUT_PORTS = {
+        "error_code": port(NavError, NavError.NONE, "why it failed (NONE on success)"),
+    }
+
+    def initialise(self) -> None:
+        self._t0 = self.wm.now()
+        self._sent: tuple[float, float, float] | None = None
+
+    def _fail(self, error: NavError, detail: str = "") -> Status:
+        wm = self.wm
+        wm.robot.stop()
+        wm.note_nav_failure(wm.current_target, error)
+        self.out("error_code", error)
+        self.feedback_message = f"navigation failed: {error.value}" + (
+            f" ({detail})" if detail else ""
+        )
+        return Status.FAILURE
+
+    def update(self) -> Status:
+        wm = self.wm
+        head = wm.robot.spec.tilt_head
+        if head is not None and abs(wm.robot.tilt_rad()) > head.tolerance_rad:
+            wm.robot.stop()
+            self.feedback_message = "camera not level: level it before driving"
+            return Status.FAILURE
+        g = tuple(float(v) for v in self.inp("goal"))
+        if len(g) != 3 or not all(math.isfinite(v) for v in g):
+            return self._fail(NavError.NO_GOAL, f"bad goal {g}")
+        if self._sent != g:
+            xy_tol = self.inp("xy_tol_m")
+            yaw_tol = self.inp("yaw_tol_rad")
+            wm.navigator.set_goal(
+                g,
+                xy_tol if xy_tol > 0 else wm.params.goal_xy_tol_m,
+                yaw_tol if yaw_tol > 0 else wm.params.goal_yaw_tol_rad,
+            )
+            self._sent = g  # type: ignore[assignment]
+        if wm.now() - self._t0 > self.inp("timeout_s"):
+            return self._fail(NavError.TIMEOUT, f"{wm.now() - self._t0:.0f} s")
+        if wm.grid is None:
+            wm.robot.stop()
+            self.feedback_message = "waiting for the occupancy grid"
+            return Status.RUNNING
+        p = wm.pose
+        status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
+        state = NavState(status.state)
+        if state is NavState.SUCCEEDED:
+            wm.robot.stop()
+            self.out("error_code", NavError.NONE)
+            return Status.SUCCESS
+        if state is NavState.FAILED:
+            return self._fail(as_error(status.error))
+        wm.robot.drive(float(status.v), float(status.w))
+        if wm.viz is not None:
+            wm.viz.log_nav(wm.now(), getattr(status, "path", None), status.v, status.w)
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        self.stop_robot()
+        if new_status is Status.INVALID:
+            try:
+                self.wm.navigator.cancel()
+            except (RuntimeError, AttributeError):
+                pass
+
+
+class SkipView(MissionBehaviour):
+    """Count the current view of ``views`` as missed (navigation or capture failed there); a
+    timeline line says which. SUCCESS, so the face goes on with its next view."""
+
+    INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
+    OUTPUT_PORTS: dict = {}
+
+    def update(self) -> Status:
+        wm = self.wm
+        views: FaceViews = self.inp("views")
+        v = views.current
+        if v is not None:
+            views.missed += 1
+            views.current = None
+            t = views.target
+            wm.event(
+                "viewplan",
+                f"C{t.column_id} f{t.face}: view {views.index} missed (stand-off "
+                f"{v.standoff_m:.2f} m, tilt {math.degrees(v.tilt_rad):.0f} deg)",
+            )
+            _update_record(wm, views)
+        return Status.SUCCESS
+
+
+class FinishFaceViews(MissionBehaviour):
+    """The face of ``views`` is done: marked done when at least one of its views was taken,
+    skipped (reason ``no_view_taken``) when none was. SUCCESS."""
+
+    INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
+    OUTPUT_PORTS: dict = {}
+
+    def update(self) -> Status:
+        wm = self.wm
+        views: FaceViews = self.inp("views")
+        t = views.target
+        _update_record(wm, views)
+        if views.taken > 0:
+            wm.mark_done(t)
+            wm.event(
+                "capture",
+                f"C{t.column_id} f{t.face}: {views.taken} of {len(views.plan.views)} views taken",
+            )
+        else:
+            wm.skip_face(t, "no_view_taken")
+        return Status.SUCCESS
+
+
+def _update_record(wm: WorldModel, views: FaceViews) -> None:
+    rec = wm.view_plans.get(views.target.key())
+    if rec is not None:
+        rec["taken"], rec["missed"] = views.taken, views.missed
