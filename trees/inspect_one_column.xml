@@ -99,6 +99,7 @@
       <input_port name="min_column_share" type="double" default="0.3">smallest share of column pixels (&gt;= 0, &lt;= 1)</input_port>
       <input_port name="timeout_s" type="double" default="20.0">give up when no good image came in this long (&gt; 0)</input_port>
       <input_port name="reaim_deg" type="double" default="2.0">yaw step between the images of a face (0: none) (&gt;= 0, &lt;= 10)</input_port>
+      <input_port name="stream" type="std::string" default="inspection">inspection (full resolution, where there is one) | frame</input_port>
     </Action>
     <Action ID="NavigateTo">
       <input_port name="target" type="Target">face to reach (from SelectTarget)</input_port>
