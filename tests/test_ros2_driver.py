@@ -233,3 +233,32 @@ def test_signal_sends_zero_twist_before_exit(probe: TopicProbe, sig: signal.Sign
     after = [c for c in probe.commands() if c.wall >= t_sig]
     assert after and after[-1].v == 0.0 and after[-1].w == 0.0
     assert min(c.wall for c in after if c.v == 0.0) <= t_exit
+
+
+@pytest.mark.parametrize("probe", [57], indirect=True)
+def test_tilt_head_command_and_joint_states_round_trip(probe: TopicProbe) -> None:
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from robots.spec import TurtleBot3Spec
+
+    spec = TurtleBot3Spec.burger().with_tilt_head()
+    probe.listen(Float64MultiArray, "/tilt_controller/commands")
+    joints = probe.node.create_publisher(JointState, "/joint_states", 10)
+    feeder = Feeder(probe)
+    robot = Ros2Robot(Ros2Config(domain_id=57, setup_timeout_s=5.0, spec=spec))
+    try:
+        robot.setup()
+        assert robot.tilt_rad() == 0.0  # nothing measured yet
+        robot.set_tilt(0.5)
+        got = probe.received["/tilt_controller/commands"]
+        assert wait_until(lambda: bool(got), 3.0)
+        assert list(got[-1].data) == [0.5]  # forward position controller: one angle, rad
+        with pytest.raises(ValueError, match="limits"):
+            robot.set_tilt(1.2)
+        msg = JointState(name=["wheel_left_joint", "camera_tilt_joint"], position=[3.0, 0.42])
+        joints.publish(msg)
+        assert wait_until(lambda: robot.tilt_rad() == pytest.approx(0.42), 3.0)
+    finally:
+        robot.close()
+        feeder.close()

@@ -90,6 +90,18 @@ class Ros2Config:
     domain_id: int | None = None
     """ROS domain id of this node (None = ``ROS_DOMAIN_ID`` from the environment, else 0)."""
     node_name: str = "bridge_inspector"
+    tilt_command_topic: str = "/tilt_controller/commands"
+    """Position command of the camera tilt head (``std_msgs/Float64MultiArray``, one angle in
+    rad: ros2_control's forward position controller); used when the spec has a tilt head
+    (``model: burger_tilt``)."""
+    joint_states_topic: str = "/joint_states"
+    """``sensor_msgs/JointState`` with the tilt head's measured angle (its ``joint_name``)."""
+    capture_topic: str | None = None
+    """Full-resolution colour image of the inspection stream (e.g. realsense2_camera's
+    ``color/image_raw`` of a 1920x1080 profile on a second camera node); None: captures store
+    the perception frame."""
+    capture_info_topic: str | None = None
+    """``CameraInfo`` of ``capture_topic`` (needed with it)."""
     spec: TurtleBot3Spec = field(default_factory=TurtleBot3Spec.burger)
     ros_args: tuple[str, ...] = ()
     """Standard ROS arguments for the node (``-r``, ``-p``, ``--params-file``), without the
@@ -171,6 +183,11 @@ class Ros2Robot(Robot):
         self.mount_source = "parameters"
         """Where the camera mount came from: ``parameters`` or ``tf_static``."""
         self._odom_given: Odometry | None = None
+        self._tilt: float | None = None
+        """Measured tilt head angle from ``/joint_states`` (None before the first message)."""
+        self._tilt_pub: Any = None
+        self._capture: tuple[Any, CameraIntrinsics | None] = (None, None)
+        """(latest capture image message, intrinsics of the capture stream)."""
 
     # --- connection ---------------------------------------------------------------------------
     def connect(self) -> None:
@@ -274,6 +291,20 @@ class Ros2Robot(Robot):
                 Image, cfg.labels_topic, partial(self._on_image, "labels"), sensor
             )
         node.create_subscription(OdometryMsg, cfg.odom_topic, self._on_odom, 20)
+        if self.spec.tilt_head is not None:
+            from sensor_msgs.msg import JointState
+            from std_msgs.msg import Float64MultiArray
+
+            self._tilt_pub = node.create_publisher(Float64MultiArray, cfg.tilt_command_topic, 10)
+            node.create_subscription(JointState, cfg.joint_states_topic, self._on_joints, 20)
+        if cfg.capture_topic:
+            node.create_subscription(Image, cfg.capture_topic, self._on_capture, sensor)
+            node.create_subscription(
+                CameraInfo,
+                cfg.capture_info_topic or cfg.camera_info_topic,
+                self._on_capture_info,
+                10,
+            )
         self.inspection = InspectionPublisher(
             node,
             cfg.map_frame,
@@ -409,6 +440,21 @@ class Ros2Robot(Robot):
                 f"dropping frame: {self._frames.last_reject}", throttle_duration_sec=5.0
             )
 
+    def _on_joints(self, msg: Any) -> None:
+        head = self.spec.tilt_head
+        if head is not None and head.joint_name in msg.name:
+            i = list(msg.name).index(head.joint_name)
+            if i < len(msg.position):
+                self._tilt = float(msg.position[i])
+
+    def _on_capture(self, msg: Any) -> None:
+        self._capture = (msg, self._capture[1])
+
+    def _on_capture_info(self, msg: Any) -> None:
+        from robots.ros2.convert import camera_info_to_intrinsics
+
+        self._capture = (self._capture[0], camera_info_to_intrinsics(msg))
+
     def _on_odom(self, msg: Any) -> None:
         from robots.ros2.convert import odometry_from_msg
 
@@ -481,6 +527,39 @@ class Ros2Robot(Robot):
         """Wall time (``time.time``) at which the frame ``get_frame()`` gave with time ``t`` was
         complete here."""
         return self._frames.receipt_wall(t + self.clock_offset_s)
+
+    def tilt_rad(self) -> float:
+        """The tilt head's angle from ``/joint_states`` (0 before the first message, and
+        without a head)."""
+        return 0.0 if self._tilt is None else self._tilt
+
+    def _command_tilt(self, tilt_rad: float) -> None:
+        if self._tilt_pub is None:
+            raise ValueError("set_tilt before setup(): no tilt command publisher")
+        from std_msgs.msg import Float64MultiArray
+
+        with self._pub_lock:
+            self._tilt_pub.publish(Float64MultiArray(data=[float(tilt_rad)]))
+
+    def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
+        """The latest image of ``capture_topic`` with its camera_info's intrinsics (None
+        without the topic, or before both have arrived)."""
+        msg, K = self._capture
+        if msg is None or K is None:
+            return None
+        from robots.ros2.convert import image_to_rgb
+
+        return image_to_rgb(msg), K
+
+    def capture_intrinsics(self) -> CameraIntrinsics:
+        K = self._capture[1]
+        if K is not None:
+            return K
+        return (
+            self.spec.inspection_camera.intrinsics()
+            if self.config.capture_topic
+            else self.intrinsics
+        )
 
     def get_odometry(self) -> Odometry:
         with self._odom.lock:
