@@ -1,4 +1,5 @@
-"""Motion leaves: NavigateTo (planner + DWA through ``navigation.Navigator``), AlignToFace,
+"""Motion leaves: NavigateTo (planner + DWA through ``navigation.Navigator``, to a pose of the
+face's viewpoint region), NavErrorIs (branch on why it failed), AlignToFace,
 AdvanceUntilColumnFound (the paper's initialisation, plus rotate-and-search), and the Nav2-style
 recoveries Spin / BackUp / Wait. Every one of them stops the robot in ``terminate()``."""
 
@@ -12,6 +13,14 @@ import numpy as np
 from behaviors.base import MissionBehaviour, Status, port
 from behaviors.world_model import Target, face_width, face_width_measured, wrap_angle
 from mapping.goals import face_tangent
+from navigation.errors import REGION_RETRY_ERRORS, NavError, NavState, as_error, parse_codes
+from navigation.viewpoints import (
+    RegionParams,
+    Viewpoint,
+    ViewpointChoice,
+    ViewpointRegion,
+    choose_viewpoint,
+)
 
 
 def _standoff(node: MissionBehaviour) -> float:
@@ -34,10 +43,15 @@ def depth_clearance_m(frame: Any, band: tuple[float, float] = (0.25, 0.6)) -> fl
 
 
 class NavigateTo(MissionBehaviour):
-    """Drive to the face goal of ``target``; the goal is re-read every tick, so it follows the
-    box when the parametric map moves it. FAILURE with the navigator's reason on deadlock, and
-    when the time budget (``budget_base_s`` + ``budget_s_per_m`` x the distance at the start)
-    or ``timeout_s`` runs out."""
+    """Drive to a pose of the viewpoint region of ``target``'s face; the goal is re-read every
+    tick, so it follows the box when the parametric map moves it. The region is the nominal face
+    goal widened by ``standoff_band_m``, ``max_lateral_m`` and ``max_view_angle_deg``
+    (``navigation.viewpoints``): the nominal pose when it is reachable on the current grid, else
+    the best reachable one; when navigating to a pose fails because it cannot be reached
+    (``GOAL_IN_COLLISION``, ``NO_PATH``, ``DETOUR``, ``GOAL_OUTSIDE_MAP``) the next one is
+    tried. FAILURE with the navigator's ``NavError`` on ``error_code`` when no pose is left, on
+    a deadlock or no progress, and when the time budget (``budget_base_s`` + ``budget_s_per_m``
+    x the distance at the start) or ``timeout_s`` runs out."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to reach (from SelectTarget)"),
@@ -52,8 +66,19 @@ class NavigateTo(MissionBehaviour):
         "budget_s_per_m": port(
             float, 0.0, "... times the distance to the goal at the start (0: no budget)", ge=0.0
         ),
+        "standoff_band_m": port(
+            float, 0.0, "viewpoint region: stand-off this much shorter or longer (m)", ge=0.0
+        ),
+        "max_lateral_m": port(
+            float, 0.0, "viewpoint region: shift along the face up to this (m; 0: none)", ge=0.0
+        ),
+        "max_view_angle_deg": port(
+            float, 15.0, "viewpoint region: largest angle to the face normal", ge=0.0, le=60.0
+        ),
     }
-    OUTPUT_PORTS: dict = {}
+    OUTPUT_PORTS = {
+        "error_code": port(NavError, NavError.NONE, "why it failed (NONE on success)"),
+    }
 
     def initialise(self) -> None:
         self._goal: tuple[float, float, float] | None = None
@@ -61,21 +86,61 @@ class NavigateTo(MissionBehaviour):
         self._budget_s = math.inf
         """Set with the first goal: the progress checker only asks that the robot move, and on a
         wrong map it can drive round for minutes."""
+        target: Target = self.inp("target")
+        self._vp: Viewpoint | None = self.wm.face_viewpoints.get(target.key())
+        self._tried: list[Viewpoint] = []
+
+    def _region_params(self) -> RegionParams:
+        return RegionParams(
+            standoff_band_m=self.inp("standoff_band_m"),
+            max_lateral_m=self.inp("max_lateral_m"),
+            max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
+        )
+
+    def _fail(self, target: Target, error: NavError, detail: str = "") -> Status:
+        wm = self.wm
+        wm.robot.stop()
+        wm.note_nav_failure(target, error)
+        self.out("error_code", error)
+        self.feedback_message = f"navigation failed: {error.value}" + (
+            f" ({detail})" if detail else ""
+        )
+        return Status.FAILURE
+
+    def _choose(self, region: ViewpointRegion, exclude_nominal: bool) -> ViewpointChoice:
+        """The region's best pose not tried yet: on the grid when there is one, else the next
+        candidate in order (a scripted world without a costmap)."""
+        wm = self.wm
+        tried = list(self._tried)
+        if exclude_nominal:
+            tried.append(Viewpoint(region.standoff_m))
+        grid = wm.grid
+        if hasattr(grid, "cost_at") and hasattr(grid, "world_to_cell"):
+            planner = getattr(getattr(wm.navigator, "planner", None), "params", None)
+            return choose_viewpoint(region, grid, (wm.pose.x, wm.pose.y), planner, tried)
+        probe = choose_viewpoint_order(region, tried)
+        if probe is None:
+            return ViewpointChoice(None, None, NavError.GOAL_IN_COLLISION)
+        return ViewpointChoice(probe, region.pose(probe), NavError.NONE)
 
     def update(self) -> Status:
         wm = self.wm
         target: Target = self.inp("target")
         goal = wm.goal_for(target, _standoff(self))
-        if goal is None or not bool(getattr(goal, "valid", True)):
-            self.feedback_message = (
-                f"no valid goal for column {target.column_id} face {target.face}"
-            )
-            wm.robot.stop()
-            wm.nav_failures += 1
-            why = "column left the map" if goal is None else f"goal {goal.note or 'blocked'}"
-            wm.event("navigation", f"C{target.column_id} f{target.face}: {why}")
-            return Status.FAILURE
-        g = (float(goal.x), float(goal.y), float(goal.yaw))
+        if goal is None:
+            return self._fail(target, NavError.NO_GOAL, "column left the map")
+        invalid = not bool(getattr(goal, "valid", True))
+        params = self._region_params()
+        if invalid and params.exact:
+            return self._fail(target, NavError.GOAL_IN_COLLISION, f"goal {goal.note or 'blocked'}")
+        region = ViewpointRegion.of_goal(goal, params)
+        if self._vp is None:
+            choice = self._choose(region, exclude_nominal=invalid)
+            if choice.viewpoint is None:
+                return self._fail(target, choice.error, "no pose of the viewpoint region")
+            self._use(target, choice.viewpoint)
+        assert self._vp is not None
+        g = region.pose(self._vp)
         if self._goal is None or (
             math.hypot(g[0] - self._goal[0], g[1] - self._goal[1]) > self.inp("follow_m")
             or abs(wrap_angle(g[2] - self._goal[2])) > 0.05
@@ -93,37 +158,48 @@ class NavigateTo(MissionBehaviour):
             self._goal = g
         elapsed = wm.now() - self._t0
         if elapsed > self.inp("timeout_s") or elapsed > self._budget_s:
-            wm.robot.stop()
-            wm.nav_failures += 1
             slow = elapsed <= self.inp("timeout_s")
-            self.feedback_message = (
-                f"navigation over its time budget ({self._budget_s:.0f} s)"
-                if slow
-                else "navigation timed out"
-            )
-            why = "too_slow" if slow else "timeout"
-            wm.event("navigation", f"C{target.column_id} f{target.face}: {why}")
-            return Status.FAILURE
+            err = NavError.OVER_BUDGET if slow else NavError.TIMEOUT
+            return self._fail(target, err, f"{elapsed:.0f} s")
         if wm.grid is None:
             wm.robot.stop()
             self.feedback_message = "waiting for the occupancy grid"
             return Status.RUNNING
         p = wm.pose
         status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
-        state = str(status.state)
-        if state == "succeeded":
+        state = NavState(status.state)
+        if state is NavState.SUCCEEDED:
             wm.robot.stop()
+            wm.face_errors.pop(target.key(), None)
+            wm.face_viewpoints[target.key()] = self._vp
+            self.out("error_code", NavError.NONE)
             return Status.SUCCESS
-        if state == "failed":
-            wm.robot.stop()
-            wm.nav_failures += 1
-            self.feedback_message = f"navigation failed: {status.reason}"
-            wm.event("navigation", f"C{target.column_id} f{target.face}: {status.reason}")
-            return Status.FAILURE
+        if state is NavState.FAILED:
+            err = as_error(status.error)
+            if err in REGION_RETRY_ERRORS and not params.exact:
+                self._tried.append(self._vp)
+                choice = self._choose(region, exclude_nominal=invalid)
+                if choice.viewpoint is not None:
+                    wm.note_nav_failure(target, err)
+                    self._use(target, choice.viewpoint)
+                    self._goal = None  # sent next tick
+                    wm.robot.stop()
+                    return Status.RUNNING
+            return self._fail(target, err)
         wm.robot.drive(float(status.v), float(status.w))
         if wm.viz is not None:
             wm.viz.log_nav(wm.now(), getattr(status, "path", None), status.v, status.w)
         return Status.RUNNING
+
+    def _use(self, target: Target, vp: Viewpoint) -> None:
+        """Navigate to ``vp`` from now on (a timeline line when it is not the nominal pose)."""
+        self._vp = vp
+        if not vp.nominal:
+            self.wm.event(
+                "viewpoint",
+                f"C{target.column_id} f{target.face}: stand-off {vp.standoff_m:.2f} m, "
+                f"{vp.lateral_m:+.2f} m along the face ({vp.deviation_m:.2f} m from nominal)",
+            )
 
     def terminate(self, new_status: Status) -> None:
         self.stop_robot()
@@ -132,6 +208,37 @@ class NavigateTo(MissionBehaviour):
                 self.wm.navigator.cancel()
             except RuntimeError:
                 pass
+
+
+def choose_viewpoint_order(region: ViewpointRegion, tried: list[Viewpoint]) -> Viewpoint | None:
+    """The first candidate of ``region`` not near one of ``tried`` (no costmap to rank by)."""
+    step = region.params.step_m
+    cands = [Viewpoint(region.standoff_m)] if region.params.exact else region.candidates()
+    for v in cands:
+        if not any(
+            abs(v.standoff_m - e.standoff_m) < 0.5 * step
+            and abs(v.lateral_m - e.lateral_m) < 0.5 * step
+            for e in tried
+        ):
+            return v
+    return None
+
+
+class NavErrorIs(MissionBehaviour):
+    """SUCCESS when ``error_code`` (a NavigateTo's output) is one of ``codes``
+    (``"DEADLOCK;PROGRESS_TIMEOUT"``: ``NavError`` names), else FAILURE: what a tree branches
+    on to pick the recovery that fits the failure (Nav2's ``WouldAControllerRecoveryHelp``)."""
+
+    INPUT_PORTS = {
+        "error_code": port(NavError, NavError.NONE, "the code to test (from NavigateTo)"),
+        "codes": port(str, None, "NavError names separated by ';'"),
+    }
+    BT_CATEGORY = "Condition"
+    OUTPUT_PORTS: dict = {}
+
+    def update(self) -> Status:
+        codes = parse_codes(self.inp("codes"))
+        return Status.SUCCESS if as_error(self.inp("error_code")) in codes else Status.FAILURE
 
 
 class AlignToFace(MissionBehaviour):
@@ -175,7 +282,9 @@ class AlignToFace(MissionBehaviour):
         "settle_s": port(float, 2.0, "the map must be unchanged this long (0: no wait)", ge=0.0),
         "max_settle_s": port(float, 6.0, "longest wait for the map to settle", ge=0.0),
     }
-    OUTPUT_PORTS: dict = {}
+    OUTPUT_PORTS = {
+        "error_code": port(NavError, NavError.NONE, "why it failed (NONE otherwise)"),
+    }
 
     def initialise(self) -> None:
         wm = self.wm
@@ -188,24 +297,38 @@ class AlignToFace(MissionBehaviour):
         self._map_changed_t = self._t0
         self._settle_t0: float | None = None
 
-    def _standoff_error(self) -> float | None:
-        """Measured minus wanted camera-to-face distance on the newest frame (None: no depth)."""
+    def _standoff_error(self, goal: Any) -> float | None:
+        """Measured minus wanted camera-to-face distance on the newest frame (None: no depth);
+        wanted: the stand-off, or from a viewpoint ``goal`` other than the nominal one the
+        distance from it to the face centre."""
         from behaviors.capture import face_distance
 
         wm = self.wm
         if wm.frame is not None and wm.frame_tick == wm.tick_index:
             d = face_distance(wm.frame, wm.labels)
-            expected = _standoff(self) - float(wm.robot.T_base_cam[0, 3])
+            vp = wm.face_viewpoints.get(self.inp("target").key())
+            reach = _standoff(self)
+            if vp is not None and not vp.nominal:
+                reach = float(np.hypot(*(np.asarray(goal.face_center_xy) - (goal.x, goal.y))))
+            expected = reach - float(wm.robot.T_base_cam[0, 3])
             self._depth_err = None if not math.isfinite(d) else d - expected
         return self._depth_err
+
+    def _fail(self, error: NavError, message: str) -> Status:
+        wm = self.wm
+        wm.robot.stop()
+        self.feedback_message = message
+        self.out("error_code", error)
+        target: Target = self.inp("target")
+        wm.face_errors[target.key()] = error
+        return Status.FAILURE
 
     def update(self) -> Status:
         wm = self.wm
         target: Target = self.inp("target")
-        goal = wm.goal_for(target, _standoff(self))
+        goal = wm.viewpoint_goal(target, _standoff(self))
         if goal is None:
-            wm.robot.stop()
-            return Status.FAILURE
+            return self._fail(NavError.NO_GOAL, "the column left the map")
         self._watch_map(target)
         odom = wm.robot.get_odometry().pose
         self._moved += math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
@@ -214,24 +337,24 @@ class AlignToFace(MissionBehaviour):
         if not self._adjusting and math.hypot(goal.x - p.x, goal.y - p.y) > self.inp(
             "max_offset_m"
         ):
-            wm.robot.stop()
-            self.feedback_message = "too far from the face goal"
-            return Status.FAILURE
+            return self._fail(NavError.NOT_ALIGNED, "too far from the face goal")
         if wm.now() - self._t0 > self.inp("timeout_s"):
-            wm.robot.stop()
-            self.feedback_message = "alignment timed out"
-            return Status.FAILURE
+            return self._fail(NavError.NOT_ALIGNED, "alignment timed out")
         cx, cy = (float(c) for c in goal.face_center_xy)
         err = wrap_angle(math.atan2(cy - p.y, cx - p.x) - p.yaw)
         tol = self.inp("yaw_tol_rad")
         if self._adjusting or (abs(err) <= tol and abs(wm.velocity()[1]) < 0.05):
-            e = self._standoff_error()
+            e = self._standoff_error(goal)
             limit = self.inp("max_depth_adjust_m")
             if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit or limit <= 0:
                 wm.robot.stop()
                 if not self._map_settled(target):
                     return Status.RUNNING
-                return Status.FAILURE if self._shift_along_face(target, goal) else Status.SUCCESS
+                if self._shift_along_face(target, goal):
+                    return Status.FAILURE  # navigate to the shifted goal: no error
+                wm.face_errors.pop(target.key(), None)
+                self.out("error_code", NavError.NONE)
+                return Status.SUCCESS
             self._adjusting = True
             v = float(np.clip(0.8 * e, -0.06, 0.06))
             wm.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
@@ -438,12 +561,12 @@ class _RecoveryMotion(MissionBehaviour):
     def update(self) -> Status:
         wm = self.wm
         p = wm.pose
-        v, w, state = self._motion.step(wm.now(), (p.x, p.y, p.yaw), wm.grid)
-        state = str(state)
-        if state == "succeeded":
+        v, w, raw = self._motion.step(wm.now(), (p.x, p.y, p.yaw), wm.grid)
+        state = NavState(raw)
+        if state is NavState.SUCCEEDED:
             wm.robot.stop()
             return Status.SUCCESS
-        if state == "failed":
+        if state is NavState.FAILED:
             wm.robot.stop()
             return Status.FAILURE
         wm.robot.drive(float(v), float(w))

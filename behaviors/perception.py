@@ -18,11 +18,23 @@ from behaviors.world_model import (
     wrap_angle,
 )
 from mapping.dense import mix_ids, mix_points
+from navigation.errors import NavError
+from perception.slam.types import TrackingState
 from robots.port import Pose2D
 
+OK, LOST = TrackingState.OK, TrackingState.LOST
 
-def _state_name(state: object) -> str:
-    return str(getattr(state, "name", state)).upper()
+
+def as_tracking_state(value: object) -> TrackingState:
+    """``value`` (a TrackingState, or its name or value as text, as scripted fakes give it) as
+    a TrackingState; ValueError naming it otherwise."""
+    if isinstance(value, TrackingState):
+        return value
+    text = str(value).strip()
+    try:
+        return TrackingState[text.upper()]
+    except KeyError:
+        raise ValueError(f"not a tracking state: {value!r}") from None
 
 
 def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
@@ -56,7 +68,7 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         return False
     t1 = time.perf_counter()
     wm.track = track
-    state = _state_name(track.state)
+    state = as_tracking_state(track.state)
     corrected = bool(getattr(track, "map_corrected", False))
     slam_pose = None
     if track.T_map_cam is not None:
@@ -74,24 +86,24 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
         else:
             wm.stats["loop_closures"] = wm.stats.get("loop_closures", 0.0) + 1
             wm.event("slam", f"loop closure: map corrected, robot moved {moved:.2f} m")
-    if state == "OK" and slam_pose is not None:
+    if state is OK and slam_pose is not None:
         if odometry_agrees(wm, slam_pose, odom.pose, t):
             wm.pose = slam_pose
             wm.last_ok_pose = wm.pose
             wm.last_ok_odom = odom.pose
-            if wm.tracking == "LOST":
+            if wm.tracking is LOST:
                 wm.event("tracking", "tracking recovered")
             wm.lost_since_s = None
         else:
-            state = "LOST"  # SLAM says OK, but its motion contradicts the wheels: do not trust it
-    if state != "OK":
+            state = LOST  # SLAM says OK, but its motion contradicts the wheels: do not trust it
+    if state is not OK:
         if prev_odom is not None:
             wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
-        if state == "LOST" and wm.tracking != "LOST":
+        if state is LOST and wm.tracking is not LOST:
             wm.lost_since_s = t
             wm.event("tracking", "tracking lost")
     wm.tracking = state
-    if state == "OK":
+    if state is OK:
         wm.note_observed(np.asarray(track.point_ids), t)
     t2 = time.perf_counter()
     try:
@@ -110,7 +122,7 @@ def perceive_step(wm: WorldModel, frame_period_s: float = 0.0) -> bool:
     changed = False
     n = len(track.point_ids) if track.point_ids is not None else 0
     due = bool(track.is_keyframe) or t - wm.map_t >= wm.params.map_period_s
-    if state == "OK" and n > 0:
+    if state is OK and n > 0:
         h, w = labels.shape[:2]
         uv = np.asarray(track.pixels, dtype=np.float64)
         u = np.clip(np.round(uv[:, 0]).astype(np.int64), 0, w - 1)
@@ -288,10 +300,10 @@ def _perception_error(wm: WorldModel, what: str, exc: Exception, prev_odom: Any,
         wm.event("error", f"{what} raised {type(exc).__name__}: {exc} ({int(n)} so far)")
     if prev_odom is not None:
         wm.pose = compose(wm.pose, relative(prev_odom.pose, odom.pose))
-    if wm.tracking != "LOST":
+    if wm.tracking is not LOST:
         wm.lost_since_s = wm.now()
         wm.event("tracking", "tracking lost")
-    wm.tracking = "LOST"
+    wm.tracking = LOST
 
 
 class Perceive(MissionBehaviour):
@@ -340,7 +352,7 @@ class IsTrackingOk(MissionBehaviour):
 
     def update(self) -> Status:
         wm = self.wm
-        if wm.tracking != "LOST":
+        if wm.tracking is not LOST:
             return Status.SUCCESS
         since = wm.lost_since_s if wm.lost_since_s is not None else wm.now()
         return Status.FAILURE if wm.now() - since >= self.inp("grace_s") - 1e-6 else Status.SUCCESS
@@ -374,15 +386,11 @@ class RecoverTracking(MissionBehaviour):
         if t is not None and not wm.face_finished(t.column_id, t.face):
             n = wm.tracking_losses[t.key()] = wm.tracking_losses.get(t.key(), 0) + 1
             if n >= wm.params.max_tracking_losses_per_face:
-                wm.faces_skipped.add(t.key())
-                wm.event(
-                    "skip",
-                    f"column {t.column_id} face {t.face} skipped: tracking lost {n} times there",
-                )
+                wm.skip_face(t, NavError.TRACKING_LOST.value)
 
     def update(self) -> Status:
         wm = self.wm
-        if wm.tracking == "OK":
+        if wm.tracking is OK:
             wm.robot.stop()
             return Status.SUCCESS
         if wm.now() - self._t0 > self.inp("timeout_s"):

@@ -11,6 +11,7 @@ import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
 from behaviors.world_model import Target, WorldModel
+from navigation.errors import NavError
 
 ORDERS = ("paper", "tour")
 
@@ -154,7 +155,10 @@ class AllColumnsDone(MissionBehaviour):
 
 
 class SkipFace(MissionBehaviour):
-    """Give up on the face of ``target`` (recorded in the timeline and the summary); SUCCESS."""
+    """Give up on the face of ``target`` with its reason (recorded in the timeline and in the
+    summary's ``faces_skipped_reasons``); SUCCESS. The reason is the face's last navigation
+    failure (``WorldModel.face_errors``, a ``NavError`` value); without one, ``capture_failed``
+    when its images failed the quality checks, else ``unspecified``."""
 
     INPUT_PORTS = {"target": port(Target, None, "face to give up")}
     OUTPUT_PORTS: dict = {}
@@ -162,7 +166,19 @@ class SkipFace(MissionBehaviour):
     def update(self) -> Status:
         wm = self.wm
         t: Target = self.inp("target")
-        if not wm.face_finished(t.column_id, t.face):  # done meanwhile, or skipped already
-            wm.faces_skipped.add(t.key())
-            wm.event("skip", f"column {t.column_id} face {t.face} skipped")
+        wm.skip_face(t, skip_reason(wm, t))
         return Status.SUCCESS
+
+
+def skip_reason(wm: WorldModel, target: Target) -> str:
+    """Why the face of ``target`` is being given up (see ``SkipFace``)."""
+    err = wm.face_errors.get(target.key())
+    if err is not None and err is not NavError.NONE:
+        return err.value
+    head = f"C{target.column_id} f{target.face}:"
+    if any(
+        e.kind == "capture" and e.text.startswith(head) and ("failed" in e.text or "no " in e.text)
+        for e in wm.timeline
+    ):
+        return "capture_failed"
+    return "unspecified"

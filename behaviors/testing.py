@@ -20,10 +20,13 @@ import py_trees
 from py_trees.common import Status
 from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 
+from behaviors.perception import as_tracking_state
 from behaviors.world_model import MissionParams, WorldModel, install, wrap_angle
 from mapping.goals import FaceGoal
+from navigation.errors import NavError, NavState, as_error
 from perception.camera import CameraIntrinsics, RgbdFrame
 from perception.labels import Label
+from perception.slam.types import TrackingState
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
 
@@ -148,7 +151,7 @@ class FakeTrack:
     """Shape of ``perception.slam.TrackResult``."""
 
     t: float
-    state: str
+    state: TrackingState
     T_map_cam: np.ndarray | None
     point_ids: np.ndarray
     pixels: np.ndarray
@@ -160,14 +163,16 @@ class FakeTrack:
     """``"loop"`` or ``"compass"`` when ``map_corrected``."""
 
 
+StateScript = Sequence[TrackingState | str] | Callable[[int], TrackingState | str]
+"""Tracking states per SLAM call: a list (consumed in order, the last one repeating) or
+``f(call_index)``; a state may be written by name (``"OK"``, ``"LOST"``)."""
+
+
 class ScriptedSlam:
     """SLAM whose pose is the odometry pose it is given; ``states`` scripts the tracking state
-    per call (a list, consumed in order, the last one repeating; or ``f(call_index) -> str``).
-    While LOST it returns no pose, like the real SLAM."""
+    per call (``StateScript``). While LOST it returns no pose, like the real SLAM."""
 
-    def __init__(
-        self, robot: Robot, states: Sequence[str] | Callable[[int], str] = ("OK",)
-    ) -> None:
+    def __init__(self, robot: Robot, states: StateScript = (TrackingState.OK,)) -> None:
         self.robot = robot
         self.states = states
         self.calls = 0
@@ -176,11 +181,11 @@ class ScriptedSlam:
         i = self.calls
         self.calls += 1
         if callable(self.states):
-            state = self.states(i)
+            state = as_tracking_state(self.states(i))
         else:
-            state = self.states[min(i, len(self.states) - 1)]
+            state = as_tracking_state(self.states[min(i, len(self.states) - 1)])
         pose = odom or Pose2D(0.0, 0.0, 0.0)
-        T = pose.T() @ self.robot.T_base_cam if state == "OK" else None
+        T = pose.T() @ self.robot.T_base_cam if state is TrackingState.OK else None
         # one map point straight ahead, so the mapper is fed once per frame
         K = frame.intrinsics
         uv = np.array([[K.cx, K.cy]], dtype=np.float32)
@@ -338,33 +343,45 @@ class FakeMapper:
 # --- navigation ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class FakeNavStatus:
-    state: str
-    reason: str
+    """Shape of ``navigation.NavStatus``."""
+
+    state: NavState
+    error: NavError
     v: float
     w: float
     path: Any = None
+    phase: str = ""
+
+    @property
+    def reason(self) -> str:
+        return self.error.value if self.state is NavState.FAILED else self.phase
 
 
 class FakeNavigator:
     """Turn-then-drive controller with the ``navigation.Navigator`` interface. ``fail_first``
-    makes the first n goals fail with ``reason`` after ``fail_after_s``."""
+    makes the first n goals fail with ``reason`` (a ``NavError``, or its name) after
+    ``fail_after_s``; ``fail_when(goal) -> NavError | None`` fails every goal it names (a goal
+    inside an obstacle: all goals within 5 cm of one pose, say), after the same delay."""
 
     def __init__(
         self,
         max_v: float = 0.2,
         max_w: float = 1.0,
         fail_first: int = 0,
-        reason: str = "no_progress",
+        reason: NavError | str = NavError.PROGRESS_TIMEOUT,
         fail_after_s: float = 1.0,
+        fail_when: Callable[[tuple[float, float, float]], NavError | None] | None = None,
     ) -> None:
         self.max_v, self.max_w = max_v, max_w
         self.fail_left = fail_first
-        self.reason = reason
+        self.reason = as_error(reason)
         self.fail_after_s = fail_after_s
+        self.fail_when = fail_when
         self.goal: tuple[float, float, float] | None = None
         self.goals_set: list[tuple[float, float, float]] = []
         self.t0: float | None = None
         self.cancelled = 0
+        self._was_cancelled = False
 
     def set_goal(
         self, goal: tuple[float, float, float], xy_tol_m: float, yaw_tol_rad: float
@@ -373,37 +390,42 @@ class FakeNavigator:
         self.xy_tol, self.yaw_tol = xy_tol_m, yaw_tol_rad
         self.goals_set.append(self.goal)  # type: ignore[arg-type]
         self.t0 = None
+        self._was_cancelled = False
 
     def cancel(self) -> None:
         self.cancelled += 1
+        self._was_cancelled = self.goal is not None
         self.goal = None
 
     def update(
         self, t: float, pose: tuple[float, float, float], vel: tuple[float, float], grid: Any
     ) -> FakeNavStatus:
         if self.goal is None:
-            return FakeNavStatus("failed", "no_goal", 0.0, 0.0)
+            why = NavError.CANCELLED if self._was_cancelled else NavError.NO_GOAL
+            return FakeNavStatus(NavState.FAILED, why, 0.0, 0.0)
         if self.t0 is None:
             self.t0 = t
+        scripted = self.fail_when(self.goal) if self.fail_when is not None else None
+        if scripted is not None and t - self.t0 >= self.fail_after_s:
+            return FakeNavStatus(NavState.FAILED, scripted, 0.0, 0.0)
         if self.fail_left > 0 and t - self.t0 >= self.fail_after_s:
             self.fail_left -= 1
             self.t0 = None
-            return FakeNavStatus("failed", self.reason, 0.0, 0.0)
+            return FakeNavStatus(NavState.FAILED, self.reason, 0.0, 0.0)
         x, y, yaw = pose
         gx, gy, gyaw = self.goal
         dist = math.hypot(gx - x, gy - y)
         if dist <= self.xy_tol:
             err = wrap_angle(gyaw - yaw)
             if abs(err) <= self.yaw_tol:
-                return FakeNavStatus("succeeded", "", 0.0, 0.0)
-            return FakeNavStatus(
-                "running", "", 0.0, float(np.clip(2.0 * err, -self.max_w, self.max_w))
-            )
+                return FakeNavStatus(NavState.SUCCEEDED, NavError.NONE, 0.0, 0.0)
+            w = float(np.clip(2.0 * err, -self.max_w, self.max_w))
+            return FakeNavStatus(NavState.RUNNING, NavError.NONE, 0.0, w, phase="rotate")
         heading = math.atan2(gy - y, gx - x)
         err = wrap_angle(heading - yaw)
         w = float(np.clip(2.0 * err, -self.max_w, self.max_w))
         v = min(self.max_v, dist) if abs(err) < 0.3 else 0.0
-        return FakeNavStatus("running", "", v, w)
+        return FakeNavStatus(NavState.RUNNING, NavError.NONE, v, w, phase="approach")
 
 
 class FakeRecovery:
@@ -415,18 +437,19 @@ class FakeRecovery:
         v: float = 0.0,
         w: float = 0.0,
         duration_s: float = 0.5,
-        outcome: str = "succeeded",
+        outcome: NavState = NavState.SUCCEEDED,
     ) -> None:
-        self.kind, self.v, self.w, self.duration_s, self.outcome = kind, v, w, duration_s, outcome
+        self.kind, self.v, self.w, self.duration_s = kind, v, w, duration_s
+        self.outcome = NavState(outcome)
         self.t0 = 0.0
 
     def start(self, t: float, pose: Any) -> None:
         self.t0 = t
 
-    def step(self, t: float, pose: Any, grid: Any) -> tuple[float, float, str]:
+    def step(self, t: float, pose: Any, grid: Any) -> tuple[float, float, NavState]:
         if t - self.t0 >= self.duration_s:
             return 0.0, 0.0, self.outcome
-        return self.v, self.w, "running"
+        return self.v, self.w, NavState.RUNNING
 
 
 def fake_recovery_factory(kind: str, **params: float) -> FakeRecovery:
@@ -446,16 +469,21 @@ def fake_recovery_factory(kind: str, **params: float) -> FakeRecovery:
 def make_world(
     columns: Sequence[FakeColumn] = (),
     robot: Robot | None = None,
-    slam_states: Sequence[str] | Callable[[int], str] = ("OK",),
+    slam_states: StateScript = (TrackingState.OK,),
     navigator: Any = None,
     params: MissionParams | None = None,
     captures: list | None = None,
     **robot_kw: Any,
 ) -> WorldModel:
     """A WorldModel of fakes, installed on a fresh blackboard. Accepted images are appended to
-    ``captures`` (a list you pass) as (target, meta)."""
+    ``captures`` (a list you pass) as (target, meta). The constants of a tree loaded before
+    (its ports' ``__const`` keys, written when it was built) are kept: a mission runner builds
+    the tree first, and without them every constant port would fall back to its default."""
     py_trees.blackboard.Blackboard.enable_activity_stream(0)
+    storage = py_trees.blackboard.Blackboard.storage
+    constants = {k: v for k, v in storage.items() if k.endswith("__const")}
     py_trees.blackboard.Blackboard.clear()
+    storage.update(constants)
     robot = robot or FakeRobot(**robot_kw)
     sink_list = captures if captures is not None else []
 

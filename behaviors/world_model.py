@@ -19,6 +19,9 @@ import py_trees
 
 from core.geometry import wrap_angle  # noqa: F401  (re-exported: behaviors use it from here)
 from mapping.goals import face_tangent
+from navigation.errors import NavError
+from navigation.viewpoints import Viewpoint, ViewpointRegion
+from perception.slam.types import TrackingState
 from robots.port import Odometry, Pose2D, Robot
 
 WORLD_MODEL_KEY = "/world_model"
@@ -115,8 +118,8 @@ class WorldModel:
     tick_index: int = 0
     pose: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
     """Pose of base_footprint in the map frame (SLAM, dead-reckoned on wheel odometry while lost)."""
-    tracking: str = "INITIALISING"
-    """``INITIALISING``, ``OK`` or ``LOST`` (the SLAM's TrackingState name)."""
+    tracking: TrackingState = TrackingState.INITIALISING
+    """The SLAM's tracking state, LOST too when the odometry gate overrules an OK."""
     frame: Any = None
     labels: np.ndarray | None = None
     frame_tick: int = -1
@@ -137,6 +140,13 @@ class WorldModel:
     path: list[tuple[float, float, float, float]] = field(default_factory=list)
     """(t, x, y, yaw) of the map-frame pose, one entry per processed frame."""
     faces_skipped: set[tuple[int, int]] = field(default_factory=set)
+    faces_skipped_reasons: dict[tuple[int, int], str] = field(default_factory=dict)
+    """Why each skipped face was given up: a ``NavError`` value (``tracking_lost``,
+    ``goal_in_collision`` ...) or ``capture_failed`` / ``unspecified``."""
+    face_errors: dict[tuple[int, int], NavError] = field(default_factory=dict)
+    """The last navigation failure per face, cleared when navigating there succeeds."""
+    face_viewpoints: dict[tuple[int, int], Viewpoint] = field(default_factory=dict)
+    """The pose of its viewpoint region each face was last reached at (absent: nominal)."""
     faces_done: set[tuple[int, int]] = field(default_factory=set)
     view_plans: dict[tuple[int, int], dict[str, Any]] = field(default_factory=dict)
     """Per face, what its view plan (PlanFaceViews) promises and cannot reach, and how many of
@@ -162,6 +172,10 @@ class WorldModel:
     visited_columns: list[int] = field(default_factory=list)
     timeline: list[TimelineEvent] = field(default_factory=list)
     nav_failures: int = 0
+    nav_failures_by_kind: dict[str, int] = field(default_factory=dict)
+    """Navigation failures per ``NavError`` value (they add up to ``nav_failures``)."""
+    last_nav_error: tuple[int, NavError] | None = None
+    """(tick, code) of the latest navigation failure (the runner logs it in ``ticks.jsonl``)."""
     point_seen_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Mission time each SLAM map point (by id) was last observed (tracked as an inlier)."""
     grid_clears: list[tuple[float, float, float, float]] = field(default_factory=list)
@@ -176,6 +190,38 @@ class WorldModel:
     def event(self, kind: str, text: str) -> None:
         """Add a line to the mission timeline (report, progress)."""
         self.timeline.append(TimelineEvent(self.now(), kind, text))
+
+    def note_nav_failure(self, target: Target | None, error: NavError) -> None:
+        """Count one navigation failure with its code: ``nav_failures``, per kind, per face, and
+        a timeline line ``C1 f2: deadlock`` (readers split the code off after ``": "``)."""
+        self.nav_failures += 1
+        self.nav_failures_by_kind[error.value] = self.nav_failures_by_kind.get(error.value, 0) + 1
+        self.last_nav_error = (self.tick_index, error)
+        where = "navigation"
+        if target is not None:
+            self.face_errors[target.key()] = error
+            where = f"C{target.column_id} f{target.face}"
+        self.event("navigation", f"{where}: {error.value}")
+
+    def skip_face(self, target: Target, reason: str) -> bool:
+        """Give the face up with ``reason`` (a ``NavError`` value or a short word); False when it
+        was done or skipped already."""
+        if self.face_finished(target.column_id, target.face):
+            return False
+        self.faces_skipped.add(target.key())
+        self.faces_skipped_reasons[target.key()] = reason
+        self.event("skip", f"column {target.column_id} face {target.face} skipped: {reason}")
+        return True
+
+    def viewpoint_goal(self, target: Target, standoff_m: float | None = None) -> Any | None:
+        """``goal_for(target)`` moved to the pose of its viewpoint region the face was reached at
+        (``face_viewpoints``; the nominal goal when there is none)."""
+        goal = self.goal_for(target, standoff_m)
+        vp = self.face_viewpoints.get(target.key())
+        if goal is None or vp is None or vp.nominal:
+            return goal
+        x, y, yaw = ViewpointRegion.of_goal(goal).pose(vp)
+        return dataclasses.replace(goal, x=x, y=y, yaw=yaw)
 
     def rebuild_grid(self, t: float | None = None) -> None:
         """Build the occupancy grid from the current map now, stamped ``t`` (default: now);

@@ -38,6 +38,7 @@ from executive.config import MissionConfig, write_config
 from executive.run_folder import RunFolder
 from executive.time_budget import TimeBudget
 from perception.labels import NUM_CLASSES
+from perception.slam.types import TrackingState
 from robots.port import Pose2D, Robot
 
 EXIT_CODES = {
@@ -298,7 +299,8 @@ class MissionRecorder:
         self.slam_ms.append(wm.stats.get("slam_ms", 0.0))
         builder = getattr(wm, "_grid_builder_obj", None)
         track = wm.track
-        if builder is not None and track is not None and wm.tracking == "OK" and len(track.xyz):
+        ok = wm.tracking is TrackingState.OK
+        if builder is not None and track is not None and ok and len(track.xyz):
             cam = np.asarray(track.T_map_cam)[:3, 3]
             builder.observe(np.asarray(track.xyz), cam)
         frame = wm.frame
@@ -510,9 +512,11 @@ def run_mission(
                 extra: dict[str, Any] = {
                     "pose": _pose_list(wm.pose),
                     "pose_world": _pose_list(robot.ground_truth_pose()),
-                    "tracking": wm.tracking,
+                    "tracking": wm.tracking.name,
                     "tick_ms": round(tick_ms, 2),
                 }
+                if wm.last_nav_error is not None and wm.last_nav_error[0] == wm.tick_index:
+                    extra["nav_error"] = wm.last_nav_error[1].value
                 if wm.frame_tick == wm.tick_index:
                     extra["seg_ms"] = round(wm.stats.get("seg_ms", 0.0), 2)
                     extra["slam_ms"] = round(wm.stats.get("slam_ms", 0.0), 2)
@@ -618,7 +622,7 @@ def _progress_line(wm: WorldModel, t: float, wall0: float) -> str:
     faces = len(wm.faces_done)
     return (
         f"[t={t:7.1f} s  wall={time.monotonic() - wall0:6.1f} s]  columns mapped {cols}  "
-        f"faces done {faces}  skipped {len(wm.faces_skipped)}  tracking {wm.tracking}"
+        f"faces done {faces}  skipped {len(wm.faces_skipped)}  tracking {wm.tracking.name}"
     )
 
 
@@ -706,6 +710,15 @@ def _finish(
             summary["faces_reopened"] = [list(k) for k in sorted(wm.reopens)]
             summary["faces_with_images"] = [list(k) for k in faces]
             summary["nav_failures"] = wm.nav_failures
+            summary["nav_failures_by_kind"] = dict(sorted(wm.nav_failures_by_kind.items()))
+            summary["faces_skipped_reasons"] = [
+                {
+                    "column": k[0],
+                    "face": k[1],
+                    "reason": wm.faces_skipped_reasons.get(k, "unspecified"),
+                }
+                for k in sorted(wm.faces_skipped)
+            ]
             if wm.view_plans:  # what each face's view plan promised and could not reach
                 summary["view_plans"] = [wm.view_plans[k] for k in sorted(wm.view_plans)]
             summary["perception_errors"] = int(wm.stats.get("perception_errors", 0))

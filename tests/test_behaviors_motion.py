@@ -22,6 +22,7 @@ from behaviors.motion import (
 from behaviors.perception import Perceive
 from behaviors.testing import FakeColumn, FakeNavigator, build, make_world, status_is, tick_until
 from behaviors.world_model import Target
+from navigation.errors import NavError
 from robots.port import Pose2D
 
 
@@ -56,13 +57,17 @@ def test_goal_follows_the_box_when_the_map_moves_it() -> None:
 def test_navigation_failure_is_reported_and_halting_stops_the_robot() -> None:
     wm = make_world(
         columns=[FakeColumn(1, (3.0, 0.0))],
-        navigator=FakeNavigator(fail_first=1, reason="oscillating"),
+        navigator=FakeNavigator(fail_first=1, reason=NavError.DEADLOCK),
     )
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    nav = build(NavigateTo, target="{target}")
+    nav = build(NavigateTo, target="{target}", error_code="{nav_error}")
+    assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.NONE  # seeded
     tree = _with_perceive(nav)
     tick_until(tree, status_is(nav, Status.FAILURE), max_ticks=50)
-    assert "oscillating" in nav.feedback_message and wm.nav_failures == 1
+    assert "deadlock" in nav.feedback_message and wm.nav_failures == 1
+    assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.DEADLOCK
+    assert wm.nav_failures_by_kind == {"deadlock": 1}
+    assert wm.face_errors[(1, 2)] is NavError.DEADLOCK
     wm.robot.drive(0.2, 0.0)
     nav.tick_once()  # a new goal run starts and drives ...
     assert nav.status == Status.RUNNING
@@ -75,10 +80,10 @@ def test_navigate_to_fails_without_a_valid_goal() -> None:
     py_trees.blackboard.Blackboard.set("/target", Target(1, 0))
     nav = build(NavigateTo, target="{target}")
     nav.tick_once()
-    assert nav.status == Status.FAILURE and "no valid goal" in nav.feedback_message
+    assert nav.status == Status.FAILURE and "goal blocked" in nav.feedback_message
     # the timeline says why, like any other navigation failure
     assert wm.nav_failures == 1
-    assert [e.text for e in wm.timeline if e.kind == "navigation"] == ["C1 f0: goal blocked"]
+    assert [e.text for e in wm.timeline if e.kind == "navigation"] == ["C1 f0: goal_in_collision"]
 
 
 def test_align_to_face_turns_to_the_face_centre() -> None:
@@ -247,7 +252,8 @@ def test_navigate_to_is_bounded_in_time() -> None:
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
     nav = build(NavigateTo, target="{target}", timeout_s=3.0)
     n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=100)
-    assert n == 31 and nav.feedback_message == "navigation timed out" and wm.robot.cmd == (0.0, 0.0)
+    assert n == 31 and nav.feedback_message.startswith("navigation failed: timeout")
+    assert wm.robot.cmd == (0.0, 0.0) and wm.nav_failures_by_kind == {"timeout": 1}
 
 
 def test_navigate_to_gives_up_past_its_budget_for_the_distance() -> None:
@@ -272,8 +278,8 @@ def test_navigate_to_gives_up_past_its_budget_for_the_distance() -> None:
     d0 = math.hypot(goal.x - wm.pose.x, goal.y - wm.pose.y)
     n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=300)
     assert n == pytest.approx(10 * (2.0 + d0), abs=1.5)  # 10 Hz ticks
-    assert nav.feedback_message.startswith("navigation over its time budget")
-    assert wm.timeline[-1].text == "C1 f2: too_slow" and wm.nav_failures == 1
+    assert nav.feedback_message.startswith("navigation failed: over_budget")
+    assert wm.timeline[-1].text == "C1 f2: over_budget" and wm.nav_failures == 1
 
 
 def test_align_corrects_the_stand_off_with_depth() -> None:
@@ -373,3 +379,119 @@ def test_align_shifts_the_goal_to_where_the_face_is_seen_and_holds_it_there() ->
     al = build(AlignToFace, target="{target}", settle_s=0.5)
     tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
     assert al.status == Status.SUCCESS
+
+
+# --- error codes and viewpoint regions ------------------------------------------------------------
+FACE_TREE = """<root BTCPP_format="4" main_tree_to_execute="Face">
+  <include path="recoveries.xml"/>
+  <BehaviorTree ID="Face">
+    <ReactiveSequence name="Mission">
+    <Perceive name="Perceive"/>
+    <Fallback name="FaceOrSkip">
+      <RecoveryNode name="NavigateWithRecovery" number_of_retries="2">
+        <NavigateTo name="NavigateTo" target="{target}" error_code="{nav_error}"
+                    standoff_band_m="0.1" max_lateral_m="0.2" max_view_angle_deg="15"/>
+        <SubTree ID="NavigationRecovery" name="NavRecovery" error_code="{nav_error}"/>
+      </RecoveryNode>
+      <SkipFace name="SkipFace" target="{target}"/>
+    </Fallback>
+    </ReactiveSequence>
+  </BehaviorTree>
+</root>"""
+"""The shipped face subtree's navigation part, with the shipped NavigationRecovery."""
+
+
+def _face_tree(navigator: FakeNavigator):
+    from trees.loader import load_tree_string
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], navigator=navigator)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))  # goal (1.5, 0), facing +x
+    tree = load_tree_string(FACE_TREE, provided_keys=["target"])
+    return wm, tree
+
+
+def _recoveries(wm) -> list[str]:
+    return [e.text for e in wm.timeline if e.kind == "recovery"]
+
+
+def test_a_deadlock_backs_up_then_replans_and_reaches_the_goal() -> None:
+    wm, tree = _face_tree(FakeNavigator(fail_first=1, reason=NavError.DEADLOCK))
+    root = tree.root
+    tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=400)
+    assert root.status == Status.SUCCESS and not wm.faces_skipped
+    assert _recoveries(wm) == ["backup"]  # no costmap clearing, no spin
+    assert any(v < 0 for _, v, _ in wm.robot.drive_log)  # it did drive backwards
+    assert wm.nav_failures_by_kind == {"deadlock": 1}
+    p = wm.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y) <= wm.params.goal_xy_tol_m + 1e-9
+    assert (1, 2) not in wm.face_errors  # reached: the failure is history
+    # re-planned: the same (nominal) goal sent again after the back-up
+    goals = {tuple(round(c, 6) for c in g) for g in wm.navigator.goals_set}
+    assert goals == {(1.5, 0.0, 0.0)}
+
+
+def test_a_region_inside_an_obstacle_skips_the_face_without_recovery_motions() -> None:
+    """Every pose fails as GOAL_IN_COLLISION: NavigateTo tries every pose of the region (on the
+    5 cm lattice: stand-offs 0.9..1.1 m x shifts -0.2..0.2 m, all within 15 deg: 5 x 9 = 45),
+    then the recovery subtree fails at once and the face is skipped with the reason."""
+    nav = FakeNavigator(fail_when=lambda g: NavError.GOAL_IN_COLLISION, fail_after_s=0.0)
+    wm, tree = _face_tree(nav)
+    root = tree.root
+    tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert root.status == Status.SUCCESS  # the Fallback's SkipFace
+    assert wm.faces_skipped == {(1, 2)}
+    assert wm.faces_skipped_reasons == {(1, 2): "goal_in_collision"}
+    assert _recoveries(wm) == []
+    assert all(v == 0.0 and w == 0.0 for _, v, w in wm.robot.drive_log)  # never moved
+    tried = {(round(g[0], 3), round(g[1], 3)) for g in nav.goals_set}
+    assert len(tried) == 45 and nav.goals_set[0][:2] == (1.5, 0.0)  # nominal first
+    # every pose lies in the region: 0.9..1.1 m in front of the face at x = 2.5, <= 0.2 aside
+    assert all(1.4 - 1e-9 <= x <= 1.6 + 1e-9 and abs(y) <= 0.2 + 1e-9 for x, y in tried)
+    assert wm.nav_failures_by_kind == {"goal_in_collision": 45}
+    assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.GOAL_IN_COLLISION
+    assert wm.timeline[-1].text == "column 1 face 2 skipped: goal_in_collision"
+
+
+def test_nominal_pose_in_collision_the_next_pose_of_the_region_is_used_and_aligned_to() -> None:
+    """The nominal goal (1.5, 0) is inside an obstacle; the first pose of the region nearest it
+    (the same 1 m stand-off, 5 cm along the face's tangent (0, -1): (1.5, -0.05)) is reached,
+    remembered for the face, and AlignToFace aligns from there (its distance check is against
+    that pose, not the nominal one)."""
+
+    def blocked(g):
+        return NavError.GOAL_IN_COLLISION if math.hypot(g[0] - 1.5, g[1]) < 0.01 else None
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], navigator=FakeNavigator(fail_when=blocked))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(
+        NavigateTo, target="{target}", standoff_band_m=0.05, max_lateral_m=0.1, error_code="{e}"
+    )
+    tick_until(_with_perceive(nav), status_is(nav, Status.SUCCESS), max_ticks=300)
+    vp = wm.face_viewpoints[(1, 2)]
+    assert (vp.standoff_m, vp.lateral_m) == pytest.approx((1.0, 0.05))
+    assert wm.navigator.goals_set[-1] == pytest.approx((1.5, -0.05, math.atan2(0.05, 1.0)))
+    p = wm.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y + 0.05) <= wm.params.goal_xy_tol_m + 1e-9
+    assert wm.nav_failures_by_kind == {"goal_in_collision": 1}
+    assert [e.kind for e in wm.timeline][-2:] == ["navigation", "viewpoint"]
+    assert wm.viewpoint_goal(Target(1, 2)).y == pytest.approx(-0.05)
+    # it stopped within the 8 cm tolerance of the pose, more than 8.5 cm from the nominal goal
+    assert math.hypot(p.x - 1.5, p.y + 0.05) < 0.085 < math.hypot(p.x - 1.5, p.y)
+    al = build(AlignToFace, target="{target}", max_offset_m=0.085, settle_s=0.0)
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=100)
+    assert al.status == Status.SUCCESS
+
+
+def test_nav_error_is_branches_on_codes_and_refuses_unknown_names() -> None:
+    from behaviors.motion import NavErrorIs
+
+    make_world()
+    py_trees.blackboard.Blackboard.set("/e", NavError.PROGRESS_TIMEOUT)
+    yes = build(NavErrorIs, error_code="{e}", codes="DEADLOCK;PROGRESS_TIMEOUT")
+    no = build(NavErrorIs, error_code="{e}", codes="GOAL_IN_COLLISION")
+    yes.tick_once()
+    no.tick_once()
+    assert (yes.status, no.status) == (Status.SUCCESS, Status.FAILURE)
+    bad = build(NavErrorIs, error_code="{e}", codes="STUCK")
+    with pytest.raises(ValueError, match="'STUCK'"):
+        bad.tick_once()

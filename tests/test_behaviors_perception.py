@@ -14,6 +14,7 @@ from py_trees.common import Status
 from behaviors.perception import IsTrackingOk, Perceive, RecoverTracking, perceive_step
 from behaviors.testing import FakeColumn, build, make_world, status_is, tick_until
 from perception.labels import Label
+from perception.slam.types import TrackingState
 from robots.port import Pose2D
 
 
@@ -31,7 +32,7 @@ def test_map_pose_comes_from_slam_through_the_camera_mount() -> None:
     wm.tick_index = 1
     perceive_step(wm)
     assert (wm.pose.x, wm.pose.y, wm.pose.yaw) == pytest.approx((1.0, -2.0, 0.3))
-    assert wm.tracking == "OK" and wm.frame_tick == 1 and len(wm.path) == 1
+    assert wm.tracking is TrackingState.OK and wm.frame_tick == 1 and len(wm.path) == 1
 
 
 def test_observed_labels_are_read_at_the_point_pixels() -> None:
@@ -117,7 +118,7 @@ def test_a_raising_slam_counts_as_tracking_loss_then_fails_the_node() -> None:
         node.tick_once()
         statuses.append(node.status)
     assert statuses == [Status.SUCCESS] * 4 + [Status.FAILURE]
-    assert wm.tracking == "LOST" and wm.stats["perception_errors"] == 5
+    assert wm.tracking is TrackingState.LOST and wm.stats["perception_errors"] == 5
     assert wm.timeline[0].text.startswith("SLAM raised IndexError")
 
 
@@ -213,15 +214,15 @@ def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> 
         )  # 0.1 m/s sideways from 1 s, back on track at 4 s
         wm.tick_index += 1
         node.tick_once()
-        if wm.tracking == "LOST" and lost_at is None:
+        if wm.tracking is TrackingState.LOST and lost_at is None:
             lost_at = i
         wm.robot.step(0.1)
         if i == 39:
-            assert wm.tracking == "LOST"
+            assert wm.tracking is TrackingState.LOST
     # caught once the drift since the trusted pose 2 s back exceeds 0.12 m + 10 % of the 0.2 m
     # driven: offset(25) - offset(5) = 0.15 m > 0.14 m
     assert lost_at == 25
-    assert wm.tracking == "OK" and abs(wm.pose.y) < 1e-9  # back on track: believed at once
+    assert wm.tracking is TrackingState.OK and abs(wm.pose.y) < 1e-9  # back on track: believed at once
 
 
 def test_is_tracking_ok_tolerates_a_short_loss() -> None:
@@ -277,7 +278,8 @@ def test_a_face_where_tracking_is_lost_three_times_is_skipped() -> None:
         assert wm.tracking_losses[(1, 2)] == n and not wm.face_finished(1, 2)
     build(RecoverTracking).initialise()
     assert (1, 2) in wm.faces_skipped
-    assert wm.timeline[-1].text == "column 1 face 2 skipped: tracking lost 3 times there"
+    assert wm.timeline[-1].text == "column 1 face 2 skipped: tracking_lost"
+    assert wm.faces_skipped_reasons == {(1, 2): "tracking_lost"}
     build(RecoverTracking).initialise()  # a finished face counts no more
     assert wm.tracking_losses[(1, 2)] == 3
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import py_trees
 import pytest
 from py_trees.common import Status
 
@@ -229,3 +230,25 @@ def test_a_measured_width_or_a_map_that_only_moves_reopens_nothing() -> None:
     wm.params.reopen_width_change_m = 0.0  # off
     col.size = (1.0, 3.0)
     assert wm.reopen_stale_faces() == []
+
+
+def test_skip_face_records_why_the_face_was_given_up() -> None:
+    from navigation.errors import NavError
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    py_trees.blackboard.Blackboard.set("/t", Target(1, 0))
+    wm.note_nav_failure(Target(1, 0), NavError.NO_PATH)  # as NavigateTo does
+    build(SkipFace, target="{t}").tick_once()
+    py_trees.blackboard.Blackboard.set("/t", Target(1, 1))
+    wm.event("capture", "C1 f1: failed ['sharpness']")  # as CaptureImages does
+    build(SkipFace, target="{t}").tick_once()
+    py_trees.blackboard.Blackboard.set("/t", Target(1, 3))
+    build(SkipFace, target="{t}").tick_once()
+    assert wm.faces_skipped_reasons == {
+        (1, 0): "no_path",
+        (1, 1): "capture_failed",
+        (1, 3): "unspecified",
+    }
+    assert wm.nav_failures == 1 and wm.nav_failures_by_kind == {"no_path": 1}
+    skips = [e.text for e in wm.timeline if e.kind == "skip"]
+    assert skips[0] == "column 1 face 0 skipped: no_path"

@@ -253,3 +253,37 @@ def test_a_box_that_moves_after_the_robot_arrived_is_followed_not_skipped(tmp_pa
     caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
     first = [c for c in caps if c["face"] == 2]
     assert len(first) == 3 and all(abs(c["pose"][1] - 0.45) < 0.1 for c in first)
+
+
+def test_summary_and_ticks_say_why_navigation_failed_and_faces_were_skipped(
+    tmp_path: Path,
+) -> None:
+    """Column 2's face 3 (-y, goal (3, 2.5) facing +y) and every pose of its viewpoint region
+    lie in an obstacle: the summary counts the failures by kind and gives the skipped face's
+    reason, ticks.jsonl carries the code on the ticks it happened."""
+    from behaviors.testing import FakeNavigator
+    from navigation.errors import NavError
+
+    def in_obstacle(g):
+        inside = abs(g[0] - 3.0) < 0.4 and abs(g[1] - 2.6) < 0.4
+        return NavError.GOAL_IN_COLLISION if inside else None
+
+    factories = fake_factories()
+    make_wm = factories["world_model_factory"]
+
+    def wm_factory(cfg, r):
+        wm = make_wm(cfg, r)
+        wm.navigator = FakeNavigator(fail_when=in_obstacle, fail_after_s=0.0)
+        return wm
+
+    factories["world_model_factory"] = wm_factory
+    cfg = build({"out": tmp_path, "progress": False, "segmenter": "oracle", "max_sim_time_s": 400})
+    s = run_mission(cfg, **factories)
+    assert s["outcome"] == "completed" and s["faces_captured"] == 7
+    assert s["faces_skipped"] == [[2, 3]]
+    assert s["faces_skipped_reasons"] == [{"column": 2, "face": 3, "reason": "goal_in_collision"}]
+    kinds = s["nav_failures_by_kind"]
+    assert set(kinds) == {"goal_in_collision"} and kinds["goal_in_collision"] == s["nav_failures"]
+    ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
+    coded = [t for t in ticks if "nav_error" in t]
+    assert coded and {t["nav_error"] for t in coded} == {"goal_in_collision"}

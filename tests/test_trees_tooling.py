@@ -42,7 +42,7 @@ def test_a_copied_shipped_tree_loads_and_its_includes_resolve_from_the_shipped_f
     spin = next(
         n
         for n in t.root.iterate()
-        if n.name.endswith("NavRecovery.NavRecoveries.ClearAndLook.Spin")
+        if n.name.endswith("NavRecovery.ByCause.GoalUsable.NavRecoveries.ClearAndLook.Spin")
     )
     assert Path(t.node_lines[spin.name][0]) == TREES_DIR / "recoveries.xml"
 

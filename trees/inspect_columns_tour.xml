@@ -54,12 +54,12 @@
         </Inverter>
         <Sequence name="Acquire">
           <RecoveryNode name="NavigateWithRecovery" number_of_retries="4">
-            <NavigateTo name="NavigateTo" target="{target}"/>
-            <SubTree ID="NavigationRecovery" name="NavRecovery"/>
+            <NavigateTo name="NavigateTo" target="{target}" error_code="{nav_error}" standoff_band_m="0.15" max_lateral_m="0.3" max_view_angle_deg="15"/>
+            <SubTree ID="NavigationRecovery" name="NavRecovery" error_code="{nav_error}"/>
           </RecoveryNode>
           <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
             <Sequence name="AlignCapture">
-              <NavigateTo name="FollowGoal" target="{target}"/>
+              <NavigateTo name="FollowGoal" target="{target}" standoff_band_m="0.15" max_lateral_m="0.3" max_view_angle_deg="15"/>
               <AlignToFace name="AlignToFace" target="{target}"/>
               <CaptureImages name="CaptureImages" target="{target}" count="3"/>
             </Sequence>
@@ -98,6 +98,7 @@
       <input_port name="max_lateral_corrections" type="int" default="1">goal shifts along the face per face (&gt;= 0)</input_port>
       <input_port name="settle_s" type="double" default="2.0">the map must be unchanged this long (0: no wait) (&gt;= 0)</input_port>
       <input_port name="max_settle_s" type="double" default="6.0">longest wait for the map to settle (&gt;= 0)</input_port>
+      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
     </Action>
     <Action ID="CaptureImages">
       <input_port name="target" type="Target">face being photographed</input_port>
@@ -132,6 +133,10 @@
       <input_port name="timeout_s" type="double" default="300.0">give up after this long (every wait is bounded) (&gt; 0)</input_port>
       <input_port name="budget_base_s" type="double" default="40.0">time budget: this much, plus budget_s_per_m ... (&gt;= 0)</input_port>
       <input_port name="budget_s_per_m" type="double" default="0.0">... times the distance to the goal at the start (0: no budget) (&gt;= 0)</input_port>
+      <input_port name="standoff_band_m" type="double" default="0.0">viewpoint region: stand-off this much shorter or longer (m) (&gt;= 0)</input_port>
+      <input_port name="max_lateral_m" type="double" default="0.0">viewpoint region: shift along the face up to this (m; 0: none) (&gt;= 0)</input_port>
+      <input_port name="max_view_angle_deg" type="double" default="15.0">viewpoint region: largest angle to the face normal (&gt;= 0, &lt;= 60)</input_port>
+      <output_port name="error_code" type="NavError" default="none">why it failed (NONE on success)</output_port>
     </Action>
     <Action ID="Perceive">
       <input_port name="frame_period_s" type="double" default="0.0">process a frame at most this often (0: every tick) (&gt;= 0)</input_port>

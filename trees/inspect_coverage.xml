@@ -167,7 +167,7 @@
       <input_port name="views" type="FaceViews">the face's plan</input_port>
     </Action>
     <Action ID="TiltCamera">
-      <input_port name="tilt" type="double">tilt head angle (rad, positive looks up)</input_port>
+      <input_port name="tilt" type="double" default="0.0">tilt head angle (rad, positive looks up; 0: level)</input_port>
       <input_port name="timeout_s" type="double" default="5.0">give up after this long (&gt; 0)</input_port>
     </Action>
     <Condition ID="AllColumnsDone">

@@ -179,7 +179,8 @@ def check_tree(
 ) -> TreeCheck:
     """Validate a tree without running it: every problem found (not only the first), the
     data-flow warnings, the includes; the tree is built (nothing is set up) when it validates.
-    A file of subtrees without a main tree (``recoveries.xml``) has each of its trees checked."""
+    A file of subtrees without a main tree (``recoveries.xml``) has each of its trees checked,
+    the keys a subtree reads and never writes taken as its inputs (its caller writes them)."""
     registry = _default_registry() if registry is None else registry
     path = resolve_tree_path(path_or_name)
     try:
@@ -192,7 +193,9 @@ def check_tree(
     report = TreeCheck(path, [], [], src.includes, 0)
     for main in mains:
         try:
-            v = validate(path, registry, provided_keys, collect=True, main_tree=main)
+            v = validate(
+                path, registry, provided_keys, collect=True, main_tree=main, caller_keys=bool(main)
+            )
         except TreeError as exc:
             report.problems.append(str(exc))
             continue

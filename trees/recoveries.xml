@@ -2,18 +2,38 @@
 <!-- Recovery subtrees shared by the mission trees (included with <include path="recoveries.xml"/>).
      As in Nav2's default tree: a RoundRobin of clear costmap / spin / back up / wait. -->
 <root BTCPP_format="4">
-  <!-- DWA deadlock, no path or no progress: one recovery per failure, in turn. The costmap is
-       cleared round the robot and its goal, then a full turn lets the camera see again what is
-       really there (Nav2 clears first too; its lidar sees all round at once). -->
+  <!-- Navigation failed: the recovery depends on why (error_code, NavigateTo's output; see
+       docs/navigation.md). Stuck where it stands (DEADLOCK, PROGRESS_TIMEOUT): back out, then
+       the RecoveryNode re-plans from there. A goal that cannot be stood on (GOAL_IN_COLLISION,
+       GOAL_OUTSIDE_MAP, NO_GOAL), after NavigateTo has tried the other poses of the face's
+       viewpoint region: no motion helps, so this fails and the face is skipped at once.
+       Anything else (NO_PATH, DETOUR, BLOCKED_BY_UNMAPPED, time limits): one recovery per
+       failure, in turn. The costmap is cleared round the robot and its goal, then a full turn
+       lets the camera see again what is really there (Nav2 clears first too; its lidar sees
+       all round at once). -->
   <BehaviorTree ID="NavigationRecovery">
-    <RoundRobin name="NavRecoveries">
-      <Sequence name="ClearAndLook">
-        <ClearCostmap name="ClearCostmap" radius_m="3.0" goal_radius_m="1.5"/>
-        <Spin name="Spin" spin_dist="6.28"/>
+    <Fallback name="ByCause">
+      <Sequence name="Stuck">
+        <NavErrorIs name="IsStuck" codes="DEADLOCK;PROGRESS_TIMEOUT" error_code="{error_code}"/>
+        <Fallback name="BackOut">
+          <BackUp name="BackUpThenReplan" backup_dist="0.30" backup_speed="0.05"/>
+          <Spin name="TurnAway" spin_dist="1.57"/>
+        </Fallback>
       </Sequence>
-      <BackUp name="BackUp" backup_dist="0.30" backup_speed="0.05"/>
-      <Wait name="Wait" wait_duration="3.0"/>
-    </RoundRobin>
+      <Sequence name="GoalUsable">
+        <Inverter name="NotGoalError">
+          <NavErrorIs name="IsGoalError" codes="GOAL_IN_COLLISION;GOAL_OUTSIDE_MAP;NO_GOAL" error_code="{error_code}"/>
+        </Inverter>
+        <RoundRobin name="NavRecoveries">
+          <Sequence name="ClearAndLook">
+            <ClearCostmap name="ClearCostmap" radius_m="3.0" goal_radius_m="1.5"/>
+            <Spin name="Spin" spin_dist="6.28"/>
+          </Sequence>
+          <BackUp name="BackUp" backup_dist="0.30" backup_speed="0.05"/>
+          <Wait name="Wait" wait_duration="3.0"/>
+        </RoundRobin>
+      </Sequence>
+    </Fallback>
   </BehaviorTree>
 
   <!-- Tracking lost: turn back along wheel odometry and relocalise; failing that, spin slowly
@@ -49,5 +69,9 @@
     <Action ID="Wait">
       <input_port name="wait_duration" type="double" default="5.0">duration (s) (&gt;= 0)</input_port>
     </Action>
+    <Condition ID="NavErrorIs">
+      <input_port name="error_code" type="NavError" default="none">the code to test (from NavigateTo)</input_port>
+      <input_port name="codes" type="std::string">NavError names separated by ';'</input_port>
+    </Condition>
   </TreeNodesModel>
 </root>

@@ -359,14 +359,17 @@ def _to_et(node: XNode) -> ET.Element:
     return el
 
 
-def _data_flow(ctx: _Ctx, provided: set[str]) -> list[str]:
-    """Keys read and never written are problems; read before the first write (in tick order,
-    depth first) is a warning (ports fall back to their defaults, scripts fail)."""
+def _data_flow(ctx: _Ctx, provided: set[str], caller_keys: bool = False) -> list[str]:
+    """Keys read and never written are problems (``caller_keys``: inputs the caller of a
+    library subtree writes); read before the first write (in tick order, depth first) is a
+    warning (ports fall back to their defaults, scripts fail)."""
     warnings: list[str] = []
     for acc in ctx.reads:
         if acc.key in provided:
             continue
         writers = ctx.writes.get(acc.key)
+        if not writers and caller_keys:
+            continue
         if not writers:
             if acc.what.startswith("port"):
                 msg = f"{acc.node.where()}: {acc.what} reads blackboard key '{acc.key}', which no node writes"
@@ -392,10 +395,12 @@ def validate(
     provided_keys: Iterable[str] = (),
     collect: bool = False,
     main_tree: str | None = None,
+    caller_keys: bool = False,
 ) -> Validation:
     """Validate ``path``. ``collect``: gather every problem in ``problems`` instead of raising at
     the first (``bridge-inspect tree check``); malformed XML and includes still raise.
-    ``main_tree``: validate that BehaviorTree instead of the file's main tree."""
+    ``main_tree``: validate that BehaviorTree instead of the file's main tree; ``caller_keys``:
+    it is a library subtree, so keys it reads and never writes come from its caller."""
     src = read_with_includes(path)
     root, trees_list = src.root, src.trees
     trees: dict[str, XNode] = {}
@@ -437,7 +442,7 @@ def validate(
         )
     _visit(main_bt.children[0], ctx, Scope("/", {}), "", (main,))
     provided = {k if k.startswith("/") else "/" + k for k in provided_keys}
-    warnings = _data_flow(ctx, provided)
+    warnings = _data_flow(ctx, provided, caller_keys)
     doc = ET.Element("root", {"BTCPP_format": "4", "main_tree_to_execute": main})
     for bt in trees.values():
         doc.append(_to_et(bt))
