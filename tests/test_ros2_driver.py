@@ -262,3 +262,15 @@ def test_tilt_head_command_and_joint_states_round_trip(probe: TopicProbe) -> Non
     finally:
         robot.close()
         feeder.close()
+
+
+@pytest.mark.parametrize("bad", [float("inf"), float("-inf"), float("nan")])
+def test_a_non_finite_command_stops_instead_of_driving_at_the_limit(bad: float) -> None:
+    """Clipping inf would give full speed: a broken command is a stop (as SimRobot.drive)."""
+    robot = Ros2Robot(Ros2Config(domain_id=61))
+    robot.drive(bad, 0.0)
+    assert robot._cmd == (0.0, 0.0)
+    robot.drive(0.1, bad)
+    assert robot._cmd == (0.0, 0.0)
+    robot.drive(5.0, -9.0)  # finite commands are still clipped to the limits
+    assert robot._cmd == (robot.spec.max_linear_mps, -robot.spec.max_angular_radps)

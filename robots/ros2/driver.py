@@ -579,10 +579,13 @@ class Ros2Robot(Robot):
     def drive(self, v_mps: float, w_radps: float) -> None:
         """Clip to the robot's limits and publish; zero while the watchdog holds the robot."""
         s = self.spec
+        if not (math.isfinite(v_mps) and math.isfinite(w_radps)):
+            v_mps, w_radps = (
+                0.0,
+                0.0,
+            )  # nan or inf is a broken command: stop (clipping inf would drive)
         v = float(np.clip(v_mps, -s.max_linear_mps, s.max_linear_mps))
         w = float(np.clip(w_radps, -s.max_angular_radps, s.max_angular_radps))
-        if not (math.isfinite(v) and math.isfinite(w)):
-            v, w = 0.0, 0.0
         self._cmd = (v, w)
         self._last_drive_wall = time.monotonic()
         if self._node is None or self._closed:
