@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
+from navigation.errors import NavState
 
 
 class ExploreForColumns(MissionBehaviour):
@@ -155,17 +156,17 @@ class ExploreForColumns(MissionBehaviour):
             wm.robot.stop()
             return Status.RUNNING
         status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
-        state = str(status.state)
-        if state == "succeeded" and self.inp("sweep_deg") > 0:
+        state = NavState(status.state)
+        if state is NavState.SUCCEEDED and self.inp("sweep_deg") > 0:
             wm.event("explore", "looking around")
             self._sweep_left = math.radians(self.inp("sweep_deg"))
             self._last_yaw = p.yaw
             wm.robot.drive(0.0, self.inp("sweep_radps"))
             return Status.RUNNING
-        if state == "succeeded":
+        if state is NavState.SUCCEEDED:
             self._reason = "no new column"
             return self._next_or_fail()
-        if state == "failed":
+        if state is NavState.FAILED:
             wm.event("explore", f"exploration goal not reached ({status.reason})")
             self._reason = f"explore: {status.reason}"
             return self._next_or_fail()
