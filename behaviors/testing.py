@@ -115,6 +115,9 @@ class FakeRobot(Robot):
         rgb = np.roll(self._texture, (int(round(self.tilt * self.intrinsics.fy)), -shift), (0, 1))
         return cv2.resize(rgb, (K.width, K.height), interpolation=cv2.INTER_NEAREST), K
 
+    def _command_tilt(self, tilt_rad: float) -> None:
+        self.tilt_cmd = tilt_rad
+
     def get_frame(self) -> RgbdFrame | None:
         if self.frame_fn is not None:
             return self.frame_fn(self)
