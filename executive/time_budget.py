@@ -16,6 +16,7 @@ ACTIVITIES = (
     "turning",
     "waiting",
     "aligning",
+    "tilting",
     "capturing",
     "recovering",
     "exploring",
@@ -26,7 +27,8 @@ ticks split by motion (``waiting``: standing still while it plans or waits for t
 
 NAVIGATION_LEAVES = frozenset({"NavigateTo", "FollowPath", "NavigateToPose"})
 ALIGN_LEAVES = frozenset({"AlignToFace"})
-CAPTURE_LEAVES = frozenset({"CaptureImages"})
+TILT_LEAVES = frozenset({"TiltCamera"})
+CAPTURE_LEAVES = frozenset({"CaptureImages", "CaptureViewImage"})
 RECOVERY_LEAVES = frozenset({"Spin", "BackUp", "Wait", "ClearCostmap", "RecoverTracking", "Delay"})
 EXPLORE_LEAVES = frozenset({"AdvanceUntilColumnFound", "ExploreForColumns"})
 
@@ -48,6 +50,8 @@ def classify(
     th = thresholds or MotionThresholds()
     if leaf in ALIGN_LEAVES:
         return "aligning"
+    if leaf in TILT_LEAVES:
+        return "tilting"
     if leaf in CAPTURE_LEAVES:
         return "capturing"
     if leaf in RECOVERY_LEAVES:
