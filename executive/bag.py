@@ -413,6 +413,20 @@ class RecordingRobot(Robot):
             raise AttributeError(name)
         return getattr(self.robot, name)
 
+    # the tilt head and the inspection stream pass straight through (not recorded: the bag
+    # holds the perception stream; the port's defaults would hide them from __getattr__)
+    def tilt_rad(self) -> float:
+        return self.robot.tilt_rad()
+
+    def set_tilt(self, tilt_rad: float) -> None:
+        self.robot.set_tilt(tilt_rad)
+
+    def capture_image(self) -> Any:
+        return self.robot.capture_image()
+
+    def capture_intrinsics(self) -> Any:
+        return self.robot.capture_intrinsics()
+
     @property
     def T_base_cam(self) -> np.ndarray:
         """The mount as ``/tf_static`` holds it (what a replay reads back)."""

@@ -460,6 +460,20 @@ class FaultyRobot(Robot):
             raise AttributeError(name)
         return getattr(self.inner, name)
 
+    # the tilt head and the inspection stream are the inner robot's (the port's defaults would
+    # hide them: __getattr__ only sees names the class lacks)
+    def tilt_rad(self) -> float:
+        return self.inner.tilt_rad()
+
+    def set_tilt(self, tilt_rad: float) -> None:
+        self.inner.set_tilt(tilt_rad)
+
+    def capture_image(self) -> Any:
+        return self.inner.capture_image()
+
+    def capture_intrinsics(self) -> Any:
+        return self.inner.capture_intrinsics()
+
     def setup(self) -> None:
         self.inner.setup()
 

@@ -386,3 +386,20 @@ def test_walker_crosses_ahead_and_never_closes_in_on_the_robot(sim_robot_cls: ty
         assert robot.collisions() == 0
     finally:
         robot.close()
+
+
+def test_the_fault_wrapper_passes_the_tilt_head_and_the_inspection_stream_through():
+    from behaviors.testing import FakeRobot
+    from robots.spec import TurtleBot3Spec
+    from sim.faults import FaultyRobot, parse_faults
+
+    inner = FakeRobot(spec=TurtleBot3Spec.by_name("burger_tilt"), capture_size=(96, 64))
+    wrapped = FaultyRobot(inner, parse_faults("drop=0.1"), seed=0)
+    wrapped.set_tilt(0.3)
+    assert inner.tilt_cmd == 0.3
+    for _ in range(20):
+        wrapped.step(0.1)
+    assert wrapped.tilt_rad() == inner.tilt_rad() > 0.25
+    shot = wrapped.capture_image()
+    assert shot is not None and shot[0].shape[:2] == (64, 96)
+    assert wrapped.capture_intrinsics().width == 96
