@@ -62,8 +62,9 @@ class ConfigError(ValueError):
 class SegmentationParams:
     """Which segmenter labels the camera images."""
 
-    kind: Literal["model", "oracle"] = "model"
-    """``model`` (the shipped network) or ``oracle`` (the simulator's ground-truth labels)."""
+    kind: Literal["model", "oracle", "none"] = "model"
+    """``model`` (the shipped network), ``oracle`` (the simulator's ground-truth labels) or
+    ``none`` (no labels: columns are found by the geometric cue alone, ``mapping.geometry``)."""
     model_path: Path | None = None
     """ONNX model file (None: the shipped ``perception/models`` one)."""
     threads: int = 2

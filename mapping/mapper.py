@@ -1,6 +1,8 @@
 """ColumnMapper: label votes -> instances -> boxes -> parametric map, incrementally per frame.
 
-The work per frame is the vote update, O(observed points). The rest runs in a *refresh*, at a
+The work per frame is the vote update, O(observed points): the semantic labels' votes and those
+of the geometric cue (``mapping.geometry_cue``, re-evaluated on the whole map every
+``geometry.every_frames`` frames). The rest runs in a *refresh*, at a
 bounded rate: once at least ``refresh_min_new_points`` column points appeared or disappeared and
 ``refresh_min_interval`` frames passed (or ``refresh_max_interval`` frames with any change). A
 refresh does not re-cluster everything:
@@ -23,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mapping.boxes import BoxParams, fit_box
+from mapping.geometry_cue import GeometryCue, GeometryCueParams
 from mapping.goals import FaceGoal, face_goals
 from mapping.instances import InstanceParams, InstanceTracker, cluster_points
 from mapping.parametric_map import ColumnEntry, MapParams, ParametricMap
@@ -37,6 +40,8 @@ class MappingParams:
     instances: InstanceParams = field(default_factory=InstanceParams)
     box: BoxParams = field(default_factory=BoxParams)
     map: MapParams = field(default_factory=MapParams)
+    geometry: GeometryCueParams = field(default_factory=GeometryCueParams)
+    """The depth-only column cue that votes beside the labels (``mapping.geometry_cue``)."""
     refresh_min_new_points: int = 20
     """Column points gained or lost since the last refresh that call for a new one."""
     refresh_min_interval: int = 10
@@ -64,6 +69,7 @@ class ColumnMapper:
     def __init__(self, params: MappingParams | None = None) -> None:
         self.params = params or MappingParams()
         self.votes = LabelVotes(self.params.votes)
+        self.geometry = GeometryCue(self.params.geometry)
         self.tracker = InstanceTracker(self.params.instances)
         self.map = ParametricMap(self.params.map)
         self._map_ids = np.zeros(0, dtype=np.int64)
@@ -111,6 +117,13 @@ class ColumnMapper:
         self._pending += len(gained) + len(lost)
         self._map_ids = np.asarray(map_ids, dtype=np.int64).reshape(-1)
         self._map_xyz = np.asarray(map_xyz, dtype=float).reshape(-1, 3)
+        g = self.params.geometry
+        if g.enabled:  # the geometric cue votes beside the labels
+            self.geometry.update(self._map_ids, self._map_xyz)
+            gained, lost = self.votes.add_column_votes(
+                self.geometry.select(observed_ids), g.weight, viewpoint_xy
+            )
+            self._pending += len(gained) + len(lost)
         self._since_refresh += 1
         p = self.params
         due = (

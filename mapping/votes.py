@@ -11,6 +11,10 @@ the votes (at least 4 of the first 6), which tolerates a segmenter that is right
 the time on column pixels (paper, Table 3) while rejecting points on the slab or beam edges that
 are labelled column only now and then. Unlabelled (id 0) pixels are not votes.
 
+The geometric cue (``mapping.geometry_cue``) votes beside the labels: ``add_column_votes`` gives
+the points it names ``weight`` column votes per frame, so a column is voted in where the segmenter
+labels it wrongly or not at all.
+
 The table is indexed directly by point id (SLAM ids are a counter), so a frame costs
 O(observed points) whatever the size of the map.
 """
@@ -90,6 +94,30 @@ class LabelVotes:
         self._n_label[rows, cols] = np.minimum(
             self._n_label[rows, cols].astype(np.int32) + 1, 65535
         )
+        if viewpoint_xy is not None:
+            self._view_sum[ids] += np.asarray(viewpoint_xy, dtype=float).reshape(1, 2)
+            self._n_view[ids] += 1
+        after = self._is_column(ids)
+        return ids[after & ~before], ids[before & ~after]
+
+    def add_column_votes(
+        self, ids: np.ndarray, weight: int, viewpoint_xy: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Add ``weight`` column votes (each also a labelled observation) to each of ``ids``
+        (a point listed twice counts once): the geometric cue's vote beside the semantic one
+        (``mapping.geometry_cue``). The per-label counts (the exports' label) are not touched;
+        the viewpoint is averaged in as in ``update`` (one more sample of the same camera
+        position moves no mean outside the cameras' positions). Returns (ids that became column points, ids that stopped being)."""
+        ids = np.unique(np.asarray(ids, dtype=np.int64).reshape(-1))
+        empty = np.zeros(0, dtype=np.int64)
+        if len(ids) == 0 or weight <= 0:
+            return empty, empty
+        if ids[0] < 0 or ids[-1] >= MAX_POINT_ID:
+            raise ValueError(f"votes: point ids must lie in [0, {MAX_POINT_ID}), got {ids[0]}")
+        self._grow(int(ids[-1]) + 1)
+        before = self._is_column(ids)
+        self._n_obs[ids] += int(weight)
+        self._n_col[ids] += int(weight)
         if viewpoint_xy is not None:
             self._view_sum[ids] += np.asarray(viewpoint_xy, dtype=float).reshape(1, 2)
             self._n_view[ids] += 1

@@ -72,7 +72,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--segmenter",
         metavar="KIND",
-        help="model (the shipped network) or oracle (sim ground truth) (key segmentation.kind)",
+        help="model (the shipped network), oracle (sim ground truth) or none (no labels: "
+        "columns from geometry alone) (key segmentation.kind)",
     )
     p.add_argument(
         "--resume",

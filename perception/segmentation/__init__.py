@@ -2,7 +2,7 @@
 
 ``Segmenter`` (default: the shipped ``perception/models/tokaido_seg.onnx``) returns Tokaido ids at
 the frame's resolution; ``OracleSegmenter`` returns the simulator's ground truth (evaluation and
-tests only). Training lives in ``perception.segmentation.train`` and is the only place torch is
+tests only); ``NoSegmenter`` labels nothing (columns from geometry alone). Training lives in ``perception.segmentation.train`` and is the only place torch is
 imported.
 """
 
@@ -10,6 +10,7 @@ from perception.segmentation.metrics import SegScores, confusion_matrix, format_
 from perception.segmentation.segmenter import (
     MODEL_PATH,
     FrameSegmenter,
+    NoSegmenter,
     OracleSegmenter,
     Segmenter,
     make_segmenter,
@@ -18,6 +19,7 @@ from perception.segmentation.segmenter import (
 __all__ = [
     "MODEL_PATH",
     "FrameSegmenter",
+    "NoSegmenter",
     "OracleSegmenter",
     "SegScores",
     "Segmenter",

@@ -136,12 +136,23 @@ class OracleSegmenter:
         return np.asarray(frame.gt_labels, dtype=np.uint8)
 
 
-def make_segmenter(kind: str = "model", **kw: Any) -> Segmenter | OracleSegmenter:
-    """``"model"`` (the ONNX network, keyword arguments go to ``Segmenter``) or ``"oracle"``."""
+class NoSegmenter:
+    """Labels nothing: every pixel ``Label.UNLABELED`` (0), which the label votes skip. With it
+    the columns come from geometry alone (``mapping.geometry_cue``), as where the network is
+    wrong on a camera it never saw."""
+
+    def segment(self, frame: RgbdFrame) -> np.ndarray:
+        h, w = np.asarray(frame.depth_m).shape[:2]
+        return np.full((h, w), int(Label.UNLABELED), dtype=np.uint8)
+
+
+def make_segmenter(kind: str = "model", **kw: Any) -> Segmenter | OracleSegmenter | NoSegmenter:
+    """``"model"`` (the ONNX network, keyword arguments go to ``Segmenter``), ``"oracle"`` or
+    ``"none"`` (no labels at all)."""
     if kind == "model":
         return Segmenter(**kw)
-    if kind == "oracle":
+    if kind in ("oracle", "none"):
         if kw:
-            raise ValueError(f"OracleSegmenter takes no options, got {', '.join(kw)}")
-        return OracleSegmenter()
-    raise ValueError(f"unknown segmenter kind {kind!r} (expected 'model' or 'oracle')")
+            raise ValueError(f"segmenter {kind!r} takes no options, got {', '.join(kw)}")
+        return OracleSegmenter() if kind == "oracle" else NoSegmenter()
+    raise ValueError(f"unknown segmenter kind {kind!r} (expected 'model', 'oracle' or 'none')")
