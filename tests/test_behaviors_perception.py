@@ -222,7 +222,8 @@ def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> 
     # caught once the drift since the trusted pose 2 s back exceeds 0.12 m + 10 % of the 0.2 m
     # driven: offset(25) - offset(5) = 0.15 m > 0.14 m
     assert lost_at == 25
-    assert wm.tracking is TrackingState.OK and abs(wm.pose.y) < 1e-9  # back on track: believed at once
+    # back on track: believed at once
+    assert wm.tracking is TrackingState.OK and abs(wm.pose.y) < 1e-9
 
 
 def test_is_tracking_ok_tolerates_a_short_loss() -> None:
