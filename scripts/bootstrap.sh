@@ -26,7 +26,7 @@ fi
 # Headless Chromium for the report's screenshot test (skipped without it); optional.
 if ! command -v chromium >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   echo "bootstrap: installing chromium (headless report screenshots)"
-  (apt-get install -y -qq chromium >/dev/null 2>&1) || (apt-get update -qq >/dev/null 2>&1 && apt-get install -y -qq chromium >/dev/null 2>&1) \
+  (DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null 2>&1) || (apt-get update -qq >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null 2>&1) \
     || echo "bootstrap: chromium not installed; the report screenshot test will be skipped" >&2
 fi
 
