@@ -23,7 +23,6 @@ import functools
 import inspect
 import math
 import os
-import subprocess
 import textwrap
 import types
 import typing
@@ -35,6 +34,7 @@ from typing import Any, Literal
 import yaml
 
 from behaviors.world_model import MissionParams
+from executive.provenance import git_commit
 from executive.viz import VizParams
 from mapping.dense import DenseParams
 from mapping.grid import GridParams
@@ -579,27 +579,6 @@ def plain(value: Any) -> Any:
 def to_dict(cfg: MissionConfig) -> dict[str, Any]:
     """The tree as nested plain values (every section, defaults included; no runtime keys)."""
     return _plain(cfg)
-
-
-def git_commit() -> str | None:
-    """The checkout's commit (``+dirty`` when tracked files changed), None outside git."""
-    root = Path(__file__).resolve().parents[1]
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
-        )
-        if sha.returncode != 0:
-            return None
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def dump_yaml(cfg: MissionConfig, commit: str | None = None) -> str:

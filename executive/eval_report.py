@@ -8,11 +8,10 @@ which command, commit and machine made it, so a figure can always be traced and 
 from __future__ import annotations
 
 import json
-import os
-import platform
-import subprocess
 from pathlib import Path
 from typing import Any
+
+from executive.provenance import git_commit, machine
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = ROOT / "docs" / "results"
@@ -180,46 +179,9 @@ def _campaign_body(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def git_commit(root: Path = ROOT) -> str | None:
-    """The checkout's commit (``+dirty`` when tracked files changed), None outside git."""
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "--short=7", "HEAD"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        if sha.returncode != 0:
-            return None
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-
-
-def machine() -> str:
-    """The machine in words: CPU model, core count, OS (timings depend on it)."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
-
-
 def provenance() -> dict[str, Any]:
     """``{"commit", "machine"}`` of this process, for a campaign record (results.json)."""
-    return {"commit": git_commit(), "machine": machine()}
+    return {"commit": git_commit(short=True), "machine": machine()}
 
 
 def published_markdown(results: dict[str, Any], results_json: str) -> str:
@@ -262,7 +224,7 @@ def publish(results_json: Path, out_dir: Path | None = None) -> tuple[Path, Path
     if not isinstance(results, dict) or "worlds" not in results:
         raise ValueError(f"{results_json}: not an eval results.json (no 'worlds')")
     camp = results.setdefault("campaign", {})
-    camp.setdefault("published_at_commit", git_commit())
+    camp.setdefault("published_at_commit", git_commit(short=True))
     out_dir.mkdir(parents=True, exist_ok=True)
     md, js = out_dir / "evaluation.md", out_dir / "evaluation.json"
     write_text_atomic(md, published_markdown(results, str(results_json)))
