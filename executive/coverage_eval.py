@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from executive.captures import read_jsonl
 from mapping.coverage import (
     CaptureView,
     CoverageParams,
@@ -58,19 +59,7 @@ def _in_rect(p: np.ndarray, x: float, y: float, length: float, width: float, yaw
 
 def read_records(folder: Path) -> list[dict[str, Any]]:
     """captures.jsonl of a run folder (a torn last line from a kill is skipped)."""
-    path = Path(folder) / "captures.jsonl"
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        line = line.strip()
-        if not line:
-            continue
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return out
+    return read_jsonl(Path(folder) / "captures.jsonl")
 
 
 def views_from_records(
