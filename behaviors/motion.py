@@ -11,7 +11,13 @@ from typing import Any
 import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
-from behaviors.world_model import Target, face_width, face_width_measured, wrap_angle
+from behaviors.nav_step import drive_along, step_navigator
+from behaviors.world_model import (
+    Target,
+    face_width,
+    face_width_measured,
+    wrap_angle,
+)
 from mapping.goals import face_tangent
 from navigation.errors import REGION_RETRY_ERRORS, NavError, NavState, as_error, parse_codes
 from navigation.viewpoints import (
@@ -161,12 +167,9 @@ class NavigateTo(MissionBehaviour):
             slow = elapsed <= self.inp("timeout_s")
             err = NavError.OVER_BUDGET if slow else NavError.TIMEOUT
             return self._fail(target, err, f"{elapsed:.0f} s")
-        if wm.grid is None:
-            wm.robot.stop()
-            self.feedback_message = "waiting for the occupancy grid"
+        status = step_navigator(self)
+        if status is None:
             return Status.RUNNING
-        p = wm.pose
-        status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
         state = NavState(status.state)
         if state is NavState.SUCCEEDED:
             wm.robot.stop()
@@ -186,9 +189,7 @@ class NavigateTo(MissionBehaviour):
                     wm.robot.stop()
                     return Status.RUNNING
             return self._fail(target, err)
-        wm.robot.drive(float(status.v), float(status.w))
-        if wm.viz is not None:
-            wm.viz.log_nav(wm.now(), getattr(status, "path", None), status.v, status.w)
+        drive_along(wm, status)
         return Status.RUNNING
 
     def _use(self, target: Target, vp: Viewpoint) -> None:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from behaviors.base import MissionBehaviour, Status, port
+from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import Target, WorldModel
 from mapping.coverage import CoverageParams, FaceSurface, box_faces
 from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face
@@ -302,12 +303,9 @@ class NavigateToPose(MissionBehaviour):
             self._sent = g  # type: ignore[assignment]
         if wm.now() - self._t0 > self.inp("timeout_s"):
             return self._fail(NavError.TIMEOUT, f"{wm.now() - self._t0:.0f} s")
-        if wm.grid is None:
-            wm.robot.stop()
-            self.feedback_message = "waiting for the occupancy grid"
+        status = step_navigator(self)
+        if status is None:
             return Status.RUNNING
-        p = wm.pose
-        status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
         state = NavState(status.state)
         if state is NavState.SUCCEEDED:
             wm.robot.stop()
@@ -315,9 +313,7 @@ class NavigateToPose(MissionBehaviour):
             return Status.SUCCESS
         if state is NavState.FAILED:
             return self._fail(as_error(status.error))
-        wm.robot.drive(float(status.v), float(status.w))
-        if wm.viz is not None:
-            wm.viz.log_nav(wm.now(), getattr(status, "path", None), status.v, status.w)
+        drive_along(wm, status)
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:

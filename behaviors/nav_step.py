@@ -1,0 +1,27 @@
+"""One step of the navigator for the leaves that drive (NavigateTo, NavigateToPose)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from behaviors.base import MissionBehaviour
+from behaviors.world_model import WorldModel
+
+
+def step_navigator(node: MissionBehaviour) -> Any:
+    """One navigator step from the current pose; None (robot stopped) while there is no
+    occupancy grid yet. Shared by the navigation leaves."""
+    wm = node.wm
+    if wm.grid is None:
+        wm.robot.stop()
+        node.feedback_message = "waiting for the occupancy grid"
+        return None
+    p = wm.pose
+    return wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
+
+
+def drive_along(wm: WorldModel, status: Any) -> None:
+    """Send the navigator's command and show it in the live view."""
+    wm.robot.drive(float(status.v), float(status.w))
+    if wm.viz is not None:
+        wm.viz.log_nav(wm.now(), getattr(status, "path", None), status.v, status.w)
