@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from executive import tum  # noqa: E402
+from executive.provenance import git_commit  # noqa: E402
 from perception.camera import CameraIntrinsics, RgbdFrame  # noqa: E402
 from perception.slam import Slam, SlamParams, TrackingState  # noqa: E402
 from perception.slam.geometry import inv, pose_delta  # noqa: E402
@@ -202,22 +203,6 @@ def record_sim(cache: Path) -> Path:
     return folder
 
 
-def commit() -> str:
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-        return head + ("+dirty" if dirty else "")
-    except OSError:
-        return "unknown"
-
-
 def _cm(x: float) -> str:
     return f"{100 * x:.2f} cm"
 
@@ -307,7 +292,7 @@ def main() -> int:
     shown = [f"<{Path(a).name}>" if Path(a).exists() else a for a in sys.argv[1:]]
     report: dict[str, Any] = {
         "command": " ".join([".venv/bin/python benchmarks/slam_real.py", *shown]),
-        "commit": commit(),
+        "commit": git_commit(short=True) or "unknown",
         "machine": {
             "platform": platform.platform(),
             "cpus": os.cpu_count(),
