@@ -23,10 +23,10 @@ import numpy as np
 from behaviors.base import MissionBehaviour, Status, port
 from behaviors.viewing import FaceViews, estimate_face
 from behaviors.world_model import Target, wrap_angle
+from core.camera import CameraIntrinsics, backproject
+from core.labels import Label
 from mapping.coverage import CoverageParams, FaceSurface, view_gsd
 from mapping.goals import face_tangent
-from perception.camera import CameraIntrinsics, backproject
-from perception.labels import Label
 
 
 @dataclass(frozen=True)

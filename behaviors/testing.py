@@ -22,10 +22,10 @@ from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 
 from behaviors.perception import as_tracking_state
 from behaviors.world_model import MissionParams, WorldModel, install, wrap_angle
+from core.camera import CameraIntrinsics, RgbdFrame
+from core.labels import Label
 from mapping.goals import FaceGoal
 from navigation.errors import NavError, NavState, as_error
-from perception.camera import CameraIntrinsics, RgbdFrame
-from perception.labels import Label
 from perception.slam.types import TrackingState
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec

@@ -1,6 +1,6 @@
 """The evaluation figure of issue 8: ``eval`` of viaduct_6 x 5 attempts in <= 30 min on 2 cores.
 
-    .venv/bin/python benchmarks/eval_viaduct6.py [--attempts 5] [--jobs 2] [--out out/bench_eval]
+    .venv/bin/python -m benchmarks.eval_viaduct6 [--attempts 5] [--jobs 2] [--out out/bench_eval]
         [--set segmenter=oracle] [--set max_sim_time_s=900] [--publish]
 
 Runs the campaign through the same code as ``bridge-inspect eval``, prints Table 5 beside the
@@ -16,11 +16,9 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from executive.commands.eval import parse_options  # noqa: E402
-from executive.eval_report import PAPER_TABLE5, publish  # noqa: E402
-from executive.evaluate import EvalConfig, evaluate  # noqa: E402
+from executive.commands.eval import parse_options
+from executive.evaluation.evaluate import EvalConfig, evaluate
+from executive.evaluation.report import PAPER_TABLE5, publish
 
 TARGET_MIN = 30.0
 

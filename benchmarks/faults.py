@@ -8,8 +8,8 @@ image, or a leftover ``.NAME.tmp<pid>`` file of the store under ``images/``), th
 < 0.1 rad; capture stops included) and faces captured. A temporary file left anywhere in a run
 folder (``tmp_left`` in the JSON rows) fails the run too.
 
-    .venv/bin/python benchmarks/faults.py                         # all faults, seeds 0 1 2
-    .venv/bin/python benchmarks/faults.py --faults drop kidnap --seeds 0 --json out/f.json
+    .venv/bin/python -m benchmarks.faults                         # all faults, seeds 0 1 2
+    .venv/bin/python -m benchmarks.faults --faults drop kidnap --seeds 0 --json out/f.json
 """
 
 from __future__ import annotations
@@ -24,10 +24,6 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
-
-# run as a script, this folder is sys.path[0] and its mapping.py / navigation.py would shadow
-# the project's packages of the same names
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 FAULTS: dict[str, str] = {
     "none": "",
@@ -78,8 +74,8 @@ def image_check(out_dir: Path) -> tuple[int, int, int]:
 
 def leftover_tmp(folder: Path) -> int:
     """Temporary files of the run folder's atomic writers (``.NAME.tmp<pid>``, the pattern
-    ``executive.atomic.TMP_RE``) anywhere under ``folder``: each is a write a crash cut short."""
-    from executive.atomic import TMP_RE
+    ``executive.io.atomic.TMP_RE``) anywhere under ``folder``: each is a write a crash cut short."""
+    from executive.io.atomic import TMP_RE
 
     if not folder.is_dir():
         return 0
@@ -129,7 +125,7 @@ def longest_stall(ticks: Path) -> float:
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One mission under one fault (runs in a worker process)."""
     from executive.config import MissionConfig, build
-    from executive.runner import run_mission
+    from executive.mission.runner import run_mission
     from sim.faults import make_sim_robot
 
     made: list[Any] = []

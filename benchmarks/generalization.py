@@ -1,6 +1,6 @@
 """Generalisation benchmark (issue 29): missions on generated worlds nobody tuned for.
 
-    .venv/bin/python benchmarks/generalization.py [--seeds tuning|test|LIST] [--quick]
+    .venv/bin/python -m benchmarks.generalization [--seeds tuning|test|LIST] [--quick]
         [--jobs N] [--ray ADDRESS] [--attempts K] [--out out/generalization]
         [--set KEY=VALUE ...] [--tree FILE] [--skip-done] [--no-publish]
 
@@ -14,11 +14,11 @@ parameters are chosen on the TUNING worlds only, figures are reported on the TES
 renders 320x240 and keeps the first ``QUICK_WORLDS`` worlds of the selection with at most
 ``QUICK_MAX_COLUMNS`` columns. Each world's missions run at the stand-off its reachability labels
 were computed for, with the robot model it names, through the evaluation harness
-(``executive.evaluate.run_all``: ``--jobs`` processes or a Ray cluster), one folder per attempt
+(``executive.evaluation.evaluate.run_all``: ``--jobs`` processes or a Ray cluster), one folder per attempt
 under ``OUT/runs/<world>/attempt-<k>``.
 
 Reported per world and in total: reachable faces imaged with the true camera pose within 12.5 cm
-and 25 cm of the true goal (``executive.eval_tables.reached_goals``), faces skipped with the reason
+and 25 cm of the true goal (``executive.evaluation.tables.reached_goals``), faces skipped with the reason
 the run recorded, navigation failures by kind (the timeline's navigation events), collisions,
 robot time against the kinematic bound of the reachable goals (``kinematic_lower_bound``, for
 completed missions) and tracking losses. Results: ``OUT/results.json`` and, unless
@@ -37,11 +37,10 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from executive.evaluation import tables as tables
+from executive.evaluation.runs import RunRecord, nan_to_none, start_pose
 
-from executive import eval_tables as tables  # noqa: E402
-from executive.eval_runs import RunRecord, nan_to_none, start_pose  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 TUNING = tuple(f"gen:{s}" for s in range(0, 10)) + tuple(f"lab:{s}" for s in range(50, 55))
 """Worlds parameters may be tuned on."""
@@ -94,7 +93,7 @@ def materialise(spec: str, folder: Path) -> Path:
                 f"{path}: differs from what the generator draws now (use another --out)"
             )
         return path
-    from executive.atomic import write_text_atomic
+    from executive.io.atomic import write_text_atomic
 
     folder.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, text)
@@ -362,8 +361,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("generalization: --jobs and --attempts must be >= 1")
 
     from executive.commands.eval import parse_options
-    from executive.eval_report import provenance
-    from executive.evaluate import Attempt, pending_attempts, run_all
+    from executive.evaluation.evaluate import Attempt, pending_attempts, run_all
+    from executive.evaluation.report import provenance
 
     try:
         specs = parse_worlds(args.seeds)
@@ -426,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
             "worlds": worlds,
         }
     )
-    from executive.atomic import write_text_atomic
+    from executive.io.atomic import write_text_atomic
 
     text = json.dumps(results, indent=1)
     write_text_atomic(args.out / "results.json", text)

@@ -1,10 +1,10 @@
 """Column boxes of finished missions against the world file: the map.json a mission leaves.
 
-    .venv/bin/python benchmarks/mission_maps.py out/eval_v6_s14/runs/viaduct_6/attempt-*
+    .venv/bin/python -m benchmarks.mission_maps out/eval_v6_s14/runs/viaduct_6/attempt-*
 
 For each run folder (``summary.json`` with ``map_to_world`` and ``true_columns``, and ``map.json``)
 the map's boxes are taken to the world frame through ``map_to_world`` (the true start pose, so the
-SLAM's drift counts) and scored by ``benchmarks/mapping.py``'s ``evaluate`` (one-to-one pairing by
+SLAM's drift counts) and scored by ``benchmarks/column_mapping.py``'s ``evaluate`` (one-to-one pairing by
 centre distance under ``--match-m``): columns found, false boxes, median and largest centre error,
 median size error, median yaw error modulo 90 degrees — the issue's figures. A second block scores
 the same boxes after the 2-D rigid transform (rotation + translation, no scale) that best lays the
@@ -31,17 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from executive.io.tum import read_trajectory
+from mapping.boxes import Box
+from mapping.synthetic import TrueColumn
+from perception.slam.metrics import associate, camera_heading, heading_error_deg
 
-from executive.tum import read_trajectory  # noqa: E402
-from mapping.boxes import Box  # noqa: E402
-from mapping.synthetic import TrueColumn  # noqa: E402
-from perception.slam.metrics import associate, camera_heading, heading_error_deg  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bench_mapping():
-    """benchmarks/mapping.py as a module (its name clashes with the ``mapping`` package)."""
+    """benchmarks/column_mapping.py as a module (its name clashes with the ``mapping`` package)."""
     spec = importlib.util.spec_from_file_location(
         "bench_mapping", Path(__file__).with_name("mapping.py")
     )

@@ -21,10 +21,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from executive.io.provenance import RESULTS, provenance, write_result
 
-from executive.provenance import RESULTS, provenance, write_result  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 CHROMIUM_FLAGS = (
     "--headless",
@@ -48,7 +47,7 @@ def synthetic_run(folder: Path, n_columns: int = 6, seed: int = 0) -> Path:
     import cv2
     import numpy as np
 
-    from executive.atomic import write_text_atomic
+    from executive.io.atomic import write_text_atomic
     from mapping.coverage import box_faces
 
     rng = np.random.default_rng(seed)
@@ -163,8 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", default="1400,2000", help="screenshot size WIDTH,HEIGHT (px)")
     ap.add_argument("--out", type=Path, default=RESULTS, help="results folder (docs/results)")
     args = ap.parse_args(argv)
-    from executive.inspection import load_run
-    from executive.report import write_report
+    from executive.report.inspection import load_run
+    from executive.report.page import write_report
 
     w, h = (int(v) for v in args.window.split(","))
     with tempfile.TemporaryDirectory() as tmp:

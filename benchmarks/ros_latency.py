@@ -6,8 +6,8 @@ child process) runs ``Ros2Robot`` in the mission loop shape — ``step(dt)``, ``
 per-frame work, ``drive(v)`` with ``v`` carrying the frame code — and the robot side times each
 ``/cmd_vel`` against the publication of the frame it answers.
 
-    .venv/bin/python benchmarks/ros_latency.py                    # dt 0.1 s (the runner's tick)
-    .venv/bin/python benchmarks/ros_latency.py --dt 0.0333 --work perception --json out.json
+    .venv/bin/python -m benchmarks.ros_latency                    # dt 0.1 s (the runner's tick)
+    .venv/bin/python -m benchmarks.ros_latency --dt 0.0333 --work perception --json out.json
 
 ``--work perception`` adds the mission's per-frame perception (segmentation + SLAM tracking) on
 frames rendered by the simulator; ``none`` measures the ROS path alone.
@@ -25,13 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.camera import RgbdFrame
+from core.camera import RgbdFrame
 
 ROOT = Path(__file__).resolve().parents[1]
-# run as a script, this folder is sys.path[0] and its mapping.py / navigation.py would shadow
-# the project's packages of the same names
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
-
 
 CODES = 200
 """Frame k is answered with v = (k % CODES) / 1000 m/s (below the Burger's 0.22 m/s)."""

@@ -1,6 +1,6 @@
 """Does the mission over ROS 2 reach the same faces as the same mission in-process?
 
-    .venv/bin/python benchmarks/ros_same_faces.py [--world viaduct_2] [--seed 1] [--rtf 0.5]
+    .venv/bin/python -m benchmarks.ros_same_faces [--world viaduct_2] [--seed 1] [--rtf 0.5]
 
 Runs the mission twice with the same world, seed and tree: once in-process (``bridge-inspect
 run``), once as two processes talking over DDS on loopback (``bridge-inspect ros sim`` publishing
@@ -24,13 +24,12 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from executive.evaluation.tables import reached_goals
+from executive.mission.captures import read_captures
+from robots.ros2.testing import stop_process
+from sim.world import load_world, true_face_goals
 
-from executive.captures import read_captures  # noqa: E402
-from executive.eval_tables import reached_goals  # noqa: E402
-from robots.ros2.testing import stop_process  # noqa: E402
-from sim.world import load_world, true_face_goals  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cli(*args: str) -> list[str]:

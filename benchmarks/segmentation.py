@@ -12,7 +12,7 @@ IoU / recall / precision and bridge-vs-background IoU, beside the simulator's fi
 ``--results DIR`` writes ``segmentation.json`` and ``segmentation.md`` there (``docs/results``)
 with the command, the commit and the machine.
 
-    .venv/bin/python benchmarks/segmentation.py [--frames 60] [--out out/bench/segmentation]
+    .venv/bin/python -m benchmarks.segmentation [--frames 60] [--out out/bench/segmentation]
         [--model M.onnx] [--compare OTHER.onnx ...]   # several models on the same views
         [--real DIR] [--results docs/results]
 """
@@ -30,10 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from executive.commands.seg import (  # noqa: E402
+from core.labels import LABEL_NAMES
+from executive.commands.seg import (
     evaluate_real,
     format_real,
     labelled_images,
@@ -42,16 +40,17 @@ from executive.commands.seg import (  # noqa: E402
     render_dataset,
     resolve_worlds,
 )
-from executive.config import git_commit  # noqa: E402
-from executive.tum import read_trajectory  # noqa: E402
-from perception.labels import LABEL_NAMES  # noqa: E402
-from perception.segmentation import Segmenter  # noqa: E402
-from perception.segmentation.metrics import (  # noqa: E402
+from executive.config import git_commit
+from executive.io.tum import read_trajectory
+from perception.segmentation import Segmenter
+from perception.segmentation.metrics import (
     SegScores,
     confusion_matrix,
     format_scores,
     scores_from_confusion,
 )
+
+ROOT = Path(__file__).resolve().parent.parent
 
 WORLDS = ("viaduct_6", "skewed_6", "lowtexture_6", "cluttered_6")
 TEXTURE_SEED_OFFSET = 500

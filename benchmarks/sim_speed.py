@@ -1,7 +1,7 @@
 """Simulator figures: render time, real-time factor of a mission-like drive, ORB keypoints.
 
-    .venv/bin/python benchmarks/sim_speed.py            # full run (a few minutes on 2 cores)
-    .venv/bin/python benchmarks/sim_speed.py --quick    # fewer frames
+    .venv/bin/python -m benchmarks.sim_speed            # full run (a few minutes on 2 cores)
+    .venv/bin/python -m benchmarks.sim_speed --quick    # fewer frames
 
 1. Render: median wall time (and CPU time) of one RGB-D + label frame at 640x480 and 320x240,
    over poses along the auto survey path of viaduct_6.
@@ -25,13 +25,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from perception.labels import Label  # noqa: E402
-from robots.port import Pose2D  # noqa: E402
-from sim.robot import SimRobot  # noqa: E402
-from sim.survey import PathFollower, auto_survey_path  # noqa: E402
-from sim.world import load_world, true_face_goals  # noqa: E402
+from core.labels import Label
+from robots.port import Pose2D
+from sim.robot import SimRobot
+from sim.survey import PathFollower, auto_survey_path
+from sim.world import load_world, true_face_goals
 
 
 def survey_poses(world_name: str, n: int) -> list[Pose2D]:

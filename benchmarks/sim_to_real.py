@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from executive.provenance import RESULTS, provenance, write_result
+from executive.io.provenance import RESULTS, provenance, write_result
 
 
 def _row(rows: list[dict[str, Any]], prefix: str) -> dict[str, Any] | None:

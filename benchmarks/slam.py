@@ -1,6 +1,6 @@
 """SLAM benchmark: ours vs Open3D's RGB-D odometry on simulator sequences, plus robustness.
 
-    .venv/bin/python benchmarks/slam.py [--cache out/slam_cache] [--frames 1800] [--part all]
+    .venv/bin/python -m benchmarks.slam [--cache out/slam_cache] [--frames 1800] [--part all]
 
 Sequences are recorded once with ``bridge-inspect sim record`` into the cache (gitignored) and
 reused. Parts: ``baseline`` (Open3D ``compute_rgbd_odometry``, hybrid term, frame to frame, on the
@@ -26,14 +26,13 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from core.camera import RgbdFrame
+from executive.io import tum
+from perception.slam import Slam, SlamParams, TrackingState
+from perception.slam.geometry import inv, pose_delta
+from perception.slam.metrics import ate, camera_heading
 
-from executive import tum  # noqa: E402
-from perception.camera import RgbdFrame  # noqa: E402
-from perception.slam import Slam, SlamParams, TrackingState  # noqa: E402
-from perception.slam.geometry import inv, pose_delta  # noqa: E402
-from perception.slam.metrics import ate, camera_heading  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def ensure_sequence(cache: Path, world: str, frames: int) -> Path:
@@ -524,7 +523,7 @@ def main() -> int:
         gt_t, gt = gt_of(low)
         report["lowtexture_30fps"]["map"] = map_quality("lowtexture_6", res["map_xyz"], gt[0])
     if "tum" in parts:
-        pair = ROOT.parent / "shared" / "data" / "tum_fr1_xyz_pair"
+        pair = Path(os.environ.get("BRIDGE_INSPECTOR_DATA") or ROOT / "data") / "tum_fr1_xyz_pair"
         if pair.is_dir():
             frames = list(tum.iter_frames(pair))
             gt_t, gt = gt_of(pair)

@@ -1,6 +1,6 @@
 """SLAM on real Kinect data: ours against Open3D's frame-to-frame RGB-D odometry, same frames.
 
-    .venv/bin/python benchmarks/slam_real.py --data DIR [--pair DIR] [--sim DIR | --record-sim]
+    .venv/bin/python -m benchmarks.slam_real --data DIR [--pair DIR] [--sim DIR | --record-sim]
         [--sweep] [--out docs/results/slam_real]
 
 ``--data`` is a TUM RGB-D folder with ground truth (the TUM fr1/rpy sequence: a hand-held
@@ -30,16 +30,15 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from core.camera import CameraIntrinsics, RgbdFrame
+from executive.io import tum
+from executive.io.provenance import git_commit
+from perception.slam import Slam, SlamParams, TrackingState
+from perception.slam.geometry import inv, pose_delta
+from perception.slam.metrics import ate
+from perception.slam.offline import central_twists
 
-from executive import tum  # noqa: E402
-from executive.provenance import git_commit  # noqa: E402
-from perception.camera import CameraIntrinsics, RgbdFrame  # noqa: E402
-from perception.slam import Slam, SlamParams, TrackingState  # noqa: E402
-from perception.slam.geometry import inv, pose_delta  # noqa: E402
-from perception.slam.metrics import ate  # noqa: E402
-from perception.slam.offline import central_twists  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 GENERIC = replace(SlamParams(), ba_async=False)
 KINECT = replace(SlamParams.kinect_v1(), ba_async=False)
@@ -291,7 +290,7 @@ def main() -> int:
     # folders by name only: where the data lies on this machine is nobody's business
     shown = [f"<{Path(a).name}>" if Path(a).exists() else a for a in sys.argv[1:]]
     report: dict[str, Any] = {
-        "command": " ".join([".venv/bin/python benchmarks/slam_real.py", *shown]),
+        "command": " ".join([".venv/bin/python -m benchmarks.slam_real", *shown]),
         "commit": git_commit(short=True) or "unknown",
         "machine": {
             "platform": platform.platform(),

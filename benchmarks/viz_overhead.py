@@ -8,7 +8,7 @@ Runs the same short sim mission (same world, seed and length) with ``--viz off``
 * the wall time per simulated second of both runs (A/B), which also catches the cost of rerun's
   background encoder and writer threads.
 
-    .venv/bin/python benchmarks/viz_overhead.py [--world viaduct_2] [--sim-s 15] [--width 320]
+    .venv/bin/python -m benchmarks.viz_overhead [--world viaduct_2] [--sim-s 15] [--width 320]
 """
 
 from __future__ import annotations
@@ -21,9 +21,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from executive.viz import MissionViz  # noqa: E402
+from executive.viz import MissionViz
 
 
 class TimedViz:
@@ -57,7 +55,7 @@ class TimedViz:
 
 def run(world: str, sim_s: float, mode: str, out: Path, width: int | None, seed: int) -> dict:
     from executive.config import build
-    from executive.runner import run_mission
+    from executive.mission.runner import run_mission
 
     created: list[TimedViz] = []
     original = MissionViz.create

@@ -73,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def error_line(exc: BaseException) -> tuple[int, str]:
     """The exit code and the one line on stderr for an exception out of a command."""
-    from executive.atomic import StorageError  # lazy: numpy only when something went wrong
+    from executive.io.atomic import StorageError  # lazy: numpy only when something went wrong
 
     if isinstance(exc, StorageError):
         where = getattr(exc, "summary_path", None)
@@ -91,8 +91,8 @@ def error_line(exc: BaseException) -> tuple[int, str]:
 
 
 def _mission_error_type() -> type | None:
-    """``executive.runner.MissionError`` when the runner was imported (only it raises one)."""
-    runner = sys.modules.get("executive.runner")
+    """``executive.mission.runner.MissionError`` when the runner was imported (only it raises one)."""
+    runner = sys.modules.get("executive.mission.runner")
     return getattr(runner, "MissionError", None)
 
 

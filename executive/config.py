@@ -34,7 +34,7 @@ from typing import Any, Literal
 import yaml
 
 from behaviors.world_model import MissionParams
-from executive.provenance import git_commit
+from executive.io.provenance import git_commit
 from executive.viz import VizParams
 from mapping.dense import DenseParams
 from mapping.grid import GridParams
@@ -595,7 +595,7 @@ def dump_yaml(cfg: MissionConfig, commit: str | None = None) -> str:
 
 def write_config(folder: str | os.PathLike, cfg: MissionConfig) -> Path:
     """Write ``folder/config.yaml`` atomically (temporary file, fsync, rename)."""
-    from executive.tum import write_text_atomic
+    from executive.io.tum import write_text_atomic
 
     path = Path(folder) / CONFIG_FILE
     write_text_atomic(path, dump_yaml(cfg, git_commit()))

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 
 
 @dataclass(frozen=True)

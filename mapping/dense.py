@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics, backproject
+from core.camera import CameraIntrinsics, backproject
 
 
 @dataclass(frozen=True)

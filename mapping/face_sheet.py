@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.camera import CameraIntrinsics
 from mapping.coverage import FaceSurface
-from perception.camera import CameraIntrinsics
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ to its ``min_samples``-th neighbour. The two numbers are realised as follows:
   the neighbourhood queries.
 
 That extraction is, by construction, DBSCAN(eps = 0.25 m, min_samples) on the core points
-(scikit-learn documents the equivalence; ``tests/test_instances.py`` checks it), and DBSCAN is
+(scikit-learn documents the equivalence; ``tests/mapping/test_instances.py`` checks it), and DBSCAN is
 an order of magnitude faster, so ``method="dbscan"`` is the default and ``method="optics"``
 runs the paper's algorithm literally.
 """

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.camera import CameraIntrinsics
 from mapping.coverage import (
     CaptureView,
     CoverageParams,
@@ -31,7 +32,6 @@ from mapping.coverage import (
     camera_pose_on_floor,
     view_gsd,
 )
-from perception.camera import CameraIntrinsics
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.labels import NUM_CLASSES, Label
+from core.labels import NUM_CLASSES, Label
 
 MAX_POINT_ID = 1 << 28
 """Point ids must lie in [0, MAX_POINT_ID): the table is indexed by id."""

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.camera import CameraIntrinsics, RgbdFrame
 from core.geometry import Pose2D
-from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.spec import TurtleBot3Spec
 
 

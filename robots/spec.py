@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 
 
 @dataclass(frozen=True)

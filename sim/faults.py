@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics, RgbdFrame
+from core.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
 

@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 import open3d as o3d
 
-from perception.camera import CameraIntrinsics
-from perception.labels import Label
+from core.camera import CameraIntrinsics
+from core.labels import Label
 from sim.scene import GroundLight, SceneMesh
 from sim.textures import LEVELS, MATERIAL_INDEX, TILE, TextureAtlas
 

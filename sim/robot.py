@@ -20,8 +20,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from core.camera import CameraIntrinsics, RgbdFrame
 from core.geometry import wrap_angle
-from perception.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
 from sim._pybullet import connect_direct, pb

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from perception.labels import Label
+from core.labels import Label
 from sim.geometry import polygon_gap
 from sim.lighting import bake_ground_light, bake_lighting
 from sim.mesh import GroundLight, Primitive, SceneMesh

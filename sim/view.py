@@ -7,7 +7,7 @@ import math
 import cv2
 import numpy as np
 
-from perception.labels import LABEL_COLORS, Label
+from core.labels import LABEL_COLORS, Label
 from robots.port import Pose2D
 from sim.survey import auto_survey_path
 from sim.world import (
@@ -93,7 +93,7 @@ def render_plan(world: World, standoff_m: float = 1.5, px_per_m: float = 24.0) -
 
 def render_view(world: World, standoff_m: float = 1.5) -> np.ndarray:
     """Plan on top, the start camera view (RGB | labels) below, as one RGB image."""
-    from perception.labels import colorize
+    from core.labels import colorize
     from sim.robot import SimRobot
 
     robot = SimRobot(world)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from perception.labels import LABEL_NAMES, Label
+from core.labels import LABEL_NAMES, Label
 from sim.geometry import circle_polygon, point_in_polygon, polygons_overlap, rect_corners
 from sim.yaml_nodes import AliasRefused, NoAliasLoader, WorldError, _Ctx, _kind, _Map
 

@@ -107,7 +107,7 @@ def _check_mission_options(config: Any) -> None:
     """Build the first attempt's configuration now, so a bad combination of keys fails before
     any mission."""
     from executive.config import build
-    from executive.evaluate import mission_kwargs, plan_attempts
+    from executive.evaluation.evaluate import mission_kwargs, plan_attempts
 
     mission = build(mission_kwargs(plan_attempts(config)[0]), source="--set")
     seg = mission.segmentation
@@ -119,7 +119,7 @@ def _check_mission_options(config: Any) -> None:
 
 def _eval(args: argparse.Namespace) -> int:
     if args.publish is not None:
-        from executive.eval_report import publish
+        from executive.evaluation.report import publish
 
         if not args.publish.is_file():
             raise FileNotFoundError(f"{args.publish}: no such results.json")
@@ -130,7 +130,7 @@ def _eval(args: argparse.Namespace) -> int:
         raise ValueError("--worlds: name at least one world (e.g. --worlds viaduct_6)")
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs}: need at least 1")
-    from executive.evaluate import EvalConfig, evaluate
+    from executive.evaluation.evaluate import EvalConfig, evaluate
 
     config = EvalConfig(
         worlds=tuple(args.worlds),

@@ -78,7 +78,7 @@ def replay(run_dir: Path, viz: Any) -> dict[str, int]:
     import cv2
     import numpy as np
 
-    from executive.eval_runs import read_jsonl
+    from executive.evaluation.runs import read_jsonl
     from robots.port import Pose2D
 
     summary_path = run_dir / "summary.json"
@@ -141,7 +141,7 @@ def _columns(run_dir: Path) -> list[Any]:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from executive.bag import is_bag
+    from executive.io.bag import is_bag
     from executive.viz import MissionViz
 
     if is_bag(args.run_dir):
@@ -172,7 +172,7 @@ def bag_config(bag: Any, options: list[str], segmenter: str | None = None, out: 
     import dataclasses
 
     from executive import config as C
-    from executive.bag import recorded_config
+    from executive.io.bag import recorded_config
 
     cfg = recorded_config(bag) or C.MissionConfig()
     cfg = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, ba_async=False))
@@ -237,12 +237,12 @@ def replay_bag(path: Path, cfg: Any, viz: Any = None, max_frames: int | None = N
     import numpy as np
 
     from behaviors.perception import perceive_step
-    from executive.atomic import save_npy_atomic, write_json_atomic, write_text_atomic
-    from executive.bag import LABELS_TOPIC, BagError, BagReader
     from executive.config import write_config
-    from executive.exports import write_exports
-    from executive.runner import MissionRecorder, make_world_model
-    from executive.tum import format_trajectory
+    from executive.io.atomic import save_npy_atomic, write_json_atomic, write_text_atomic
+    from executive.io.bag import LABELS_TOPIC, BagError, BagReader
+    from executive.io.exports import write_exports
+    from executive.io.tum import format_trajectory
+    from executive.mission.runner import MissionRecorder, make_world_model
     from robots.spec import TurtleBot3Spec
 
     with BagReader(path) as bag:
@@ -306,7 +306,7 @@ def replay_bag(path: Path, cfg: Any, viz: Any = None, max_frames: int | None = N
 
 
 def _replay_bag(args: argparse.Namespace) -> int:
-    from executive.bag import BagReader
+    from executive.io.bag import BagReader
     from executive.viz import MissionViz
 
     if args.out is None:

@@ -41,8 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from executive.inspection import parse_column_names
-    from executive.report import write_report
+    from executive.report.inspection import parse_column_names
+    from executive.report.page import write_report
 
     d: Path = args.run_dir
     if not d.is_dir():

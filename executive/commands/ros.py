@@ -290,7 +290,7 @@ def handle_stop_guard(args: argparse.Namespace) -> int:
 
 
 def handle_executive(args: argparse.Namespace) -> int:
-    from executive.runner import exit_code, run_mission
+    from executive.mission.runner import exit_code, run_mission
     from robots.ros2 import check_domain_id
     from robots.ros2.driver import Ros2Config, Ros2Robot, Ros2SetupError
     from robots.ros2.sim_bridge import LABELS_TOPIC

@@ -205,13 +205,13 @@ def handle(args: argparse.Namespace) -> int:
     if args.bag is not None:  # a bad path fails here, before anything starts
         import dataclasses
 
-        from executive.bag import check_bag_path
+        from executive.io.bag import check_bag_path
 
         cfg = dataclasses.replace(cfg, bag=check_bag_path(args.bag))
     if args.print_config:
         sys.stdout.write(C.dump_yaml(cfg, C.git_commit()))
         return 0
-    from executive.runner import exit_code, run_mission
+    from executive.mission.runner import exit_code, run_mission
 
     if not cfg.resume:
         import dataclasses

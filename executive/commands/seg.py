@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from executive.commands import seg_calibrate
-from executive.labelled import labelled_images, read_pair, tum_folders
+from executive.io.labelled import labelled_images, read_pair, tum_folders
 
 
 def register(subparsers: Any) -> None:
@@ -368,8 +368,8 @@ def render_dataset(
     import dataclasses
     import math
 
-    from executive.tum import TumWriter
-    from perception.camera import CameraIntrinsics, RgbdFrame
+    from core.camera import CameraIntrinsics, RgbdFrame
+    from executive.io.tum import TumWriter
     from perception.segmentation.augment import photometric as augment
     from sim.render import RaycastRenderer
     from sim.scene import build_scene
@@ -599,8 +599,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_predict(args: argparse.Namespace) -> int:
     import cv2
 
-    from executive.tum import _read_list
-    from perception.labels import colorize
+    from core.labels import colorize
+    from executive.io.tum import _read_list
     from perception.segmentation import Segmenter
 
     seg = Segmenter(args.model, threads=args.threads)

@@ -80,7 +80,7 @@ class _ValidationViews(Sequence[tuple[np.ndarray, np.ndarray]]):
     every view once; keeping 9 float planes per view would cost ~1.8 MB each)."""
 
     def __init__(self, seg: Any, folders: list[Path], real: Path | None = None) -> None:
-        from executive.labelled import labelled_images, read_pair
+        from executive.io.labelled import labelled_images, read_pair
         from perception.segmentation.realdata import list_real, read_real
         from perception.segmentation.segmenter import preprocess
 
@@ -148,7 +148,7 @@ def run_calibration(
     Raises ValueError when the written model does not reproduce argmax(logits + offsets)."""
     import onnx
 
-    from perception.labels import LABEL_NAMES
+    from core.labels import LABEL_NAMES
     from perception.segmentation import Segmenter
     from perception.segmentation.calibrate import calibrate, fold_offsets
 
@@ -235,8 +235,8 @@ def format_report(report: dict[str, Any]) -> str:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from executive.labelled import tum_folders
-    from perception.labels import label_by_name
+    from core.labels import label_by_name
+    from executive.io.labelled import tum_folders
     from perception.segmentation.calibrate import CalibrationConfig
 
     folders = sorted({f for root in args.data for f in tum_folders(root)})
@@ -320,7 +320,7 @@ def fold_flip_checked(
 
 
 def _cmd_tta(args: argparse.Namespace) -> int:
-    from executive.labelled import labelled_images, read_pair, tum_folders
+    from executive.io.labelled import labelled_images, read_pair, tum_folders
 
     rng = np.random.default_rng(0)
     images = [rng.integers(0, 256, (192, 256, 3), dtype=np.uint8) for _ in range(2)]

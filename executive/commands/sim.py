@@ -57,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from executive.tum import TumWriter, write_text_atomic
+    from executive.io.tum import TumWriter, write_text_atomic
     from sim.robot import SimOptions, SimRobot
     from sim.survey import PathFollower, auto_survey_path, load_path_file
     from sim.world import load_world
@@ -138,7 +138,7 @@ def _view(args: argparse.Namespace) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from executive.atomic import write_text_atomic
+    from executive.io.atomic import write_text_atomic
     from sim.generate import generate_world, world_yaml
 
     if args.out.exists() and not args.force:

@@ -88,7 +88,7 @@ def slam_params(sensor: str, sets: list[str], async_ba: bool = False) -> Any:
 
 def parse_intrinsics(text: str, width: int, height: int, depth_scale: float) -> Any:
     """``fx,fy,cx,cy`` to CameraIntrinsics; ValueError naming the flag on bad input."""
-    from perception.camera import CameraIntrinsics
+    from core.camera import CameraIntrinsics
 
     parts = text.replace(" ", "").split(",")
     try:
@@ -103,7 +103,7 @@ def parse_intrinsics(text: str, width: int, height: int, depth_scale: float) -> 
 def _camera(args: argparse.Namespace, entries: list) -> Any:
     import cv2
 
-    from executive import tum
+    from executive.io import tum
 
     K = tum.read_camera_yaml(args.folder)
     if K is None:
@@ -135,7 +135,7 @@ def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) ->
     frames that cannot be used are skipped and counted."""
     import numpy as np
 
-    from executive import tum
+    from executive.io import tum
     from perception.slam import Slam, TrackingState
 
     slam = Slam(K, params)
@@ -183,17 +183,17 @@ def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) ->
 
 
 def _run(args: argparse.Namespace) -> int:
-    from executive.bag import is_bag
+    from executive.io.bag import is_bag
 
-    if is_bag(args.folder):  # a rosbag2 recording, with its odometry (executive/bag.py)
-        from executive.bag import slam_command
+    if is_bag(args.folder):  # a rosbag2 recording, with its odometry (executive/io/bag.py)
+        from executive.io.bag import slam_command
 
         return slam_command(
             args.folder, args.out, args.stats, args.max_frames, args.set, args.async_ba
         )
     import numpy as np
 
-    from executive import tum
+    from executive.io import tum
     from perception.slam import TrackingState
     from perception.slam.metrics import associate, ate
     from perception.slam.offline import central_twists

@@ -31,8 +31,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from core.labels import LABEL_COLORS, LABEL_NAMES
 from executive.viz.world import world_truth_boxes
-from perception.labels import LABEL_COLORS, LABEL_NAMES
 from robots.port import Pose2D
 
 RERUN_BACKEND = "executive.viz.rerun"

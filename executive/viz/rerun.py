@@ -13,6 +13,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from core.labels import LABEL_COLORS, NUM_CLASSES
 from executive.viz.base import (
     STATUS_COLORS,
     TIMELINE,
@@ -25,7 +26,6 @@ from executive.viz.base import (
     viewer_address,
 )
 from executive.viz.world import world_truth_boxes
-from perception.labels import LABEL_COLORS, NUM_CLASSES
 from robots.port import Pose2D
 from robots.spec import CameraMount
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.labels import Label
+from core.labels import Label
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from perception.labels import LABEL_NAMES, NUM_CLASSES, Label
+from core.labels import LABEL_NAMES, NUM_CLASSES, Label
 from perception.segmentation.metrics import IGNORE_ID, SegScores, scores_from_confusion
 
 CRITERIA = ("iou", "miou")

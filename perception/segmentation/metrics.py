@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.labels import LABEL_NAMES, NUM_CLASSES
+from core.labels import LABEL_NAMES, NUM_CLASSES
 
 IGNORE_ID = 0
 """Ground-truth id that is excluded from every score."""

@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perception.labels import Label
+from core.labels import Label
 
 SBCIV_CLASSES: tuple[str, ...] = (
     "background",

@@ -15,8 +15,8 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from perception.camera import RgbdFrame
-from perception.labels import NUM_CLASSES, Label
+from core.camera import RgbdFrame
+from core.labels import NUM_CLASSES, Label
 
 MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "tokaido_seg.onnx"
 """The model shipped with the package."""

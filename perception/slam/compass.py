@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics, backproject
+from core.camera import CameraIntrinsics, backproject
 
 QUARTER = np.pi / 2
 

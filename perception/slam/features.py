@@ -40,7 +40,7 @@ def level_zero_uv(
     x0 = (xL + 0.5) * W / W_L - 0.5, W_L = round(W / s)), so the reported positions are off by
     0.5 (s - 1) px up and left (0.1 px on level 1, 1.3 px on level 7) plus the rounding of W_L
     times the position (checked against level 0 of the resized image: exact after this
-    correction, ``tests/test_slam_geometry.py``). A bias that grows with the
+    correction, ``tests/perception/slam/test_geometry.py``). A bias that grows with the
     level shifts a map point between the frame that made it and a frame that sees it larger or
     smaller — a rotation per generation of points, i.e. a yaw drift even with exact wheel
     odometry."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics, distort_pixels, undistort_pixels
+from core.camera import CameraIntrinsics, distort_pixels, undistort_pixels
 from perception.slam.features import Features, lookup_depth
 from perception.slam.types import SlamParams
 

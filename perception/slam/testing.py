@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics, RgbdFrame, undistort_pixels
+from core.camera import CameraIntrinsics, RgbdFrame, undistort_pixels
 
 ROOM = (4.0, 3.0, 2.5)
 """Half-length in x, half-width in y, height (m)."""

@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
+from core.camera import CameraIntrinsics, RgbdFrame, backproject, undistort_pixels
 from core.geometry import Pose2D
-from perception.camera import CameraIntrinsics, RgbdFrame, backproject, undistort_pixels
 from perception.slam import bundle, compass, loop, motion
 from perception.slam.features import Features, extract, make_fill_orb, make_orb
 from perception.slam.geometry import (

@@ -14,7 +14,7 @@ from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Odometry as OdometryMsg
 from sensor_msgs.msg import CameraInfo, Image
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 from robots.port import Odometry, Pose2D
 
 DEPTH_MM_PER_M = 1000.0

@@ -14,7 +14,7 @@ import threading
 import time
 from typing import Any
 
-from perception.camera import CameraIntrinsics, RgbdFrame
+from core.camera import CameraIntrinsics, RgbdFrame
 from robots.ros2.convert import image_to_depth_m, image_to_labels, image_to_rgb, stamp_to_s
 
 

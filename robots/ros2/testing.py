@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics, RgbdFrame
+from core.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.ros2 import check_domain_id, keep_dds_local
 from robots.spec import TurtleBot3Spec

@@ -1,0 +1,1 @@
+"""Campaigns: missions over worlds and seeds, scores against the truth, tables."""

@@ -1,0 +1,1 @@
+"""Data in and out: atomic writes, MCAP bags, TUM sequences, map exports, provenance."""

@@ -1,0 +1,1 @@
+"""The mission run: the runner, the run folder, captures and the time budget."""

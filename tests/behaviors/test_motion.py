@@ -1,0 +1,497 @@
+"""NavigateTo (goal follows the box, failure reasons, stop on halt), AlignToFace,
+AdvanceUntilColumnFound (search circle), Spin / BackUp / Wait, with the fakes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from behaviors.motion import (
+    AdvanceUntilColumnFound,
+    AlignToFace,
+    BackUp,
+    NavigateTo,
+    Spin,
+    Wait,
+    depth_clearance_m,
+)
+from behaviors.perception import Perceive
+from behaviors.testing import FakeColumn, FakeNavigator, build, make_world, status_is, tick_until
+from behaviors.world_model import Target
+from navigation.errors import NavError
+from robots.port import Pose2D
+
+
+def _with_perceive(node: py_trees.behaviour.Behaviour) -> py_trees.composites.Sequence:
+    return py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), node])
+
+
+def test_navigate_to_reaches_the_face_goal_and_stops() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}")
+    tree = _with_perceive(nav)
+    tick_until(tree, status_is(nav, Status.SUCCESS), max_ticks=200)
+    p = wm.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y) <= wm.params.goal_xy_tol_m + 1e-9
+    assert wm.robot.cmd == (0.0, 0.0)
+
+
+def test_goal_follows_the_box_when_the_map_moves_it() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}")
+    tree = _with_perceive(nav)
+    tick_until(tree, lambda: wm.robot.true_pose.x > 0.5, max_ticks=100)
+    wm.mapper.move_column(1, 0.0, 0.4)  # the box estimate moves 0.4 m in y
+    tick_until(tree, status_is(nav, Status.SUCCESS), max_ticks=300)
+    goals = wm.navigator.goals_set
+    assert goals[0][:2] == pytest.approx((1.5, 0.0)) and goals[-1][:2] == pytest.approx((1.5, 0.4))
+    assert wm.robot.true_pose.y == pytest.approx(0.4, abs=0.08)
+
+
+def test_navigation_failure_is_reported_and_halting_stops_the_robot() -> None:
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0))],
+        navigator=FakeNavigator(fail_first=1, reason=NavError.DEADLOCK),
+    )
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}", error_code="{nav_error}")
+    assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.NONE  # seeded
+    tree = _with_perceive(nav)
+    tick_until(tree, status_is(nav, Status.FAILURE), max_ticks=50)
+    assert "deadlock" in nav.feedback_message and wm.nav_failures == 1
+    assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.DEADLOCK
+    assert wm.nav_failures_by_kind == {"deadlock": 1}
+    assert wm.face_errors[(1, 2)] is NavError.DEADLOCK
+    wm.robot.drive(0.2, 0.0)
+    nav.tick_once()  # a new goal run starts and drives ...
+    assert nav.status == Status.RUNNING
+    nav.stop(Status.INVALID)  # ... then the tree halts it
+    assert wm.robot.cmd == (0.0, 0.0) and wm.navigator.cancelled >= 1
+
+
+def test_navigate_to_fails_without_a_valid_goal() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0), invalid_faces=frozenset({0}))])
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 0))
+    nav = build(NavigateTo, target="{target}")
+    nav.tick_once()
+    assert nav.status == Status.FAILURE and "goal blocked" in nav.feedback_message
+    # the timeline says why, like any other navigation failure
+    assert wm.nav_failures == 1
+    assert [e.text for e in wm.timeline if e.kind == "navigation"] == ["C1 f0: goal_in_collision"]
+
+
+def test_align_to_face_turns_to_the_face_centre() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.1, 0.5))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}")
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS), max_ticks=100)
+    desired = math.atan2(0.0 - 0.1, 2.5 - 1.5)  # towards the face centre (2.5, 0)
+    assert abs(wm.robot.true_pose.yaw - desired) <= 0.04 + 1e-6
+
+
+def _align_done_at(wm, al, on_tick=None, max_ticks: int = 200) -> float:
+    """Mission time at which ``al`` succeeds (ticking with Perceive; ``on_tick(t)`` each tick)."""
+    tree = _with_perceive(al)
+
+    def done() -> bool:
+        if on_tick is not None:
+            on_tick(wm.now())
+        return al.status in (Status.SUCCESS, Status.FAILURE)
+
+    tick_until(tree, done, max_ticks=max_ticks)
+    assert al.status == Status.SUCCESS
+    return wm.now()
+
+
+def test_align_waits_until_the_map_near_the_face_has_settled() -> None:
+    # at the goal of face 2 already, looking at it: only the map can hold the capture back
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+    quiet = _align_done_at(wm, build(AlignToFace, target="{target}", settle_s=1.0)) - t0
+    assert 1.0 <= quiet <= 1.3  # the view of the face has had a second to reach the map
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+
+    def satellite_merged(t: float) -> None:  # 0.8 s in, the box grows 10 cm along the face
+        if t - t0 >= 0.8:
+            wm.mapper._columns[0].size = (1.0, 1.1)
+
+    t = _align_done_at(wm, build(AlignToFace, target="{target}", settle_s=1.0), satellite_merged)
+    assert 1.8 <= t - t0 <= 2.2  # a second after the change
+
+
+def test_align_waits_for_a_measured_face_width_but_not_forever() -> None:
+    # the width along face 2 (extent across the yaw, index 1) is the square assumption
+    col = FakeColumn(1, (3.0, 0.0), observed=(True, False))
+    wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+
+    def measured(t: float) -> None:
+        if t - t0 >= 2.5:
+            col.observed = (True, True)
+
+    al = build(AlignToFace, target="{target}", settle_s=1.0, max_settle_s=10.0)
+    assert 2.5 <= _align_done_at(wm, al, measured) - t0 <= 2.8
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0), observed=(True, False))], pose=Pose2D(1.5, 0.0, 0.0)
+    )
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    t0 = wm.now()
+    al = build(AlignToFace, target="{target}", settle_s=1.0, max_settle_s=3.0)
+    assert 3.0 <= _align_done_at(wm, al) - t0 <= 3.3
+
+
+def test_align_to_face_fails_far_from_the_goal() -> None:
+    make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(0.0, 0.0, 0.0))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}")
+    tick_until(_with_perceive(al), status_is(al, Status.FAILURE), max_ticks=3)
+
+
+def test_advance_until_column_found_stops_when_a_column_appears() -> None:
+    wm = make_world(columns=[FakeColumn(1, (5.0, 0.0), found_after_tick=20)], wall_depth_m=5.0)
+    adv = build(AdvanceUntilColumnFound, speed_mps=0.1)
+    # the fake map reveals the column after 20 mapper updates (one per processed frame)
+    tick_until(_with_perceive(adv), status_is(adv, Status.SUCCESS), max_ticks=60)
+    assert wm.robot.true_pose.x == pytest.approx(0.1 * 0.1 * 20, abs=0.05)
+
+
+def test_advance_turns_a_search_circle_after_max_distance_then_gives_up() -> None:
+    wm = make_world(columns=[], wall_depth_m=5.0)
+    adv = build(
+        AdvanceUntilColumnFound,
+        speed_mps=0.2,
+        max_distance_m=0.5,
+        max_searches=1,
+        search_w_radps=1.0,
+        search_sweep_deg=180.0,
+    )
+    tick_until(_with_perceive(adv), status_is(adv, Status.FAILURE), max_ticks=200)
+    turned = [w for _, v, w in wm.robot.drive_log if v == 0.0 and w > 0]
+    assert len(turned) * 0.1 * 1.0 >= 2 * math.pi - 0.1  # one full circle of search
+    assert wm.robot.true_pose.x == pytest.approx(1.0, abs=0.21)  # 0.5 m, circle, 0.5 m
+
+
+def test_advance_looks_left_and_right_then_goes_on() -> None:
+    wm = make_world(columns=[], wall_depth_m=5.0)
+    adv = build(
+        AdvanceUntilColumnFound,
+        speed_mps=0.2,
+        max_distance_m=0.4,
+        max_searches=1,
+        search_w_radps=0.5,
+        search_sweep_deg=90.0,
+    )
+    yaws = []
+    tree = _with_perceive(adv)
+    for _ in range(200):
+        wm.tick_index += 1
+        tree.tick_once()
+        yaws.append(wm.robot.true_pose.yaw)
+        if adv.status == Status.FAILURE:
+            break
+        wm.robot.step(0.1)
+    assert adv.status == Status.FAILURE
+    assert max(yaws) == pytest.approx(math.pi / 2, abs=0.06) and min(yaws) == pytest.approx(
+        -math.pi / 2, abs=0.06
+    )
+    assert abs(yaws[-1]) < 0.06 and wm.robot.true_pose.x == pytest.approx(0.8, abs=0.1)
+
+
+def test_advance_does_not_drive_into_an_obstacle_ahead() -> None:
+    wm = make_world(columns=[], wall_depth_m=0.5)
+    adv = build(AdvanceUntilColumnFound, stop_distance_m=0.7, max_searches=1)
+    tree = _with_perceive(adv)
+    for _ in range(30):
+        wm.tick_index += 1
+        tree.tick_once()
+        wm.robot.step(0.1)
+    assert all(v == 0.0 for _, v, _ in wm.robot.drive_log)
+
+
+def test_depth_clearance_uses_the_central_band() -> None:
+    from core.camera import CameraIntrinsics, RgbdFrame
+
+    K = CameraIntrinsics.from_hfov(60, 40, 1.0)
+    depth = np.full((40, 60), 3.0, dtype=np.float32)
+    depth[12:20, 25:35] = 0.4  # something close straight ahead
+    depth[35:, :] = 0.2  # floor near the bottom is ignored
+    frame = RgbdFrame(0.0, np.zeros((40, 60, 3), np.uint8), depth, K)
+    assert depth_clearance_m(frame) == pytest.approx(0.4)
+    assert depth_clearance_m(None) == math.inf
+
+
+@pytest.mark.parametrize(
+    ("cls", "ports", "check"),
+    [
+        (Spin, {"spin_dist": 1.0}, lambda p: abs(p.yaw - 1.0) < 0.15),
+        (BackUp, {"backup_dist": 0.2, "backup_speed": 0.1}, lambda p: abs(p.x + 0.2) < 0.02),
+        (Wait, {"wait_duration": 1.0}, lambda p: p.x == 0.0 and p.yaw == 0.0),
+    ],
+)
+def test_recovery_motions_run_bounded_and_stop(cls: type, ports: dict, check) -> None:
+    wm = make_world()
+    node = build(cls, **ports)
+    n = tick_until(_with_perceive(node), status_is(node, Status.SUCCESS), max_ticks=100)
+    assert n < 30 and check(wm.robot.true_pose) and wm.robot.cmd == (0.0, 0.0)
+
+
+def test_navigate_to_is_bounded_in_time() -> None:
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    wm.grid_builder = None  # no grid ever arrives
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}", timeout_s=3.0)
+    n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=100)
+    assert n == 31 and nav.feedback_message.startswith("navigation failed: timeout")
+    assert wm.robot.cmd == (0.0, 0.0) and wm.nav_failures_by_kind == {"timeout": 1}
+
+
+def test_navigate_to_gives_up_past_its_budget_for_the_distance() -> None:
+    # a robot that keeps moving (so the progress checker is content) but never gets there
+    from types import SimpleNamespace
+
+    class Circling:  # drives round and round, never arriving
+        def set_goal(self, goal, xy_tol_m, yaw_tol_rad):
+            self.goal = goal
+
+        def update(self, t, pose, vel, grid):
+            return SimpleNamespace(state="running", reason="approach", v=0.1, w=0.5, path=None)
+
+        def cancel(self):
+            pass
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    wm.navigator = Circling()
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(NavigateTo, target="{target}", budget_base_s=2.0, budget_s_per_m=1.0)
+    goal = wm.goal_for(Target(1, 2), wm.params.standoff_m)
+    d0 = math.hypot(goal.x - wm.pose.x, goal.y - wm.pose.y)
+    n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=300)
+    assert n == pytest.approx(10 * (2.0 + d0), abs=1.5)  # 10 Hz ticks
+    assert nav.feedback_message.startswith("navigation failed: over_budget")
+    assert wm.timeline[-1].text == "C1 f2: over_budget" and wm.nav_failures == 1
+
+
+def test_align_corrects_the_stand_off_with_depth() -> None:
+    from core.camera import RgbdFrame
+    from core.labels import Label
+
+    def wall_frame(robot):
+        """The face plane x = 2.5 seen from the robot (heading along +x): depth = distance."""
+        K = robot.intrinsics
+        d = 2.5 - (robot.true_pose.x + 0.04)
+        depth = np.full((K.height, K.width), d, dtype=np.float32)
+        labels = np.full((K.height, K.width), int(Label.COLUMN), dtype=np.uint8)
+        return RgbdFrame(robot.t, robot._texture, depth, K, labels)
+
+    # the map says the goal is at x = 1.5, the robot believes it is there but stands at 1.3
+    from behaviors.testing import FakeRobot
+
+    robot = FakeRobot(pose=Pose2D(1.3, 0.0, 0.0), frame_fn=wall_frame)
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}")
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert al.status == Status.SUCCESS
+    # camera-to-face distance 0.96 +- 0.04 m: the robot drove forward to x = 1.5 +- 0.04
+    assert wm.robot.true_pose.x == pytest.approx(1.5, abs=0.045)
+
+
+def test_clear_costmap_drops_points_not_seen_since_until_they_are_seen_again() -> None:
+    from behaviors.motion import ClearCostmap
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
+    ids = np.array([0, 1, 2, 3])
+    xyz = np.array([[1.0, 0.0, 0.5], [1.5, 0.5, 0.5], [9.0, 0.0, 0.5], [2.0, -1.0, 0.5]])
+    wm.note_observed(np.array([0, 1, 2, 3]), 1.0)
+    builds = []
+    wm.grid_builder = lambda w: builds.append(w.cleared(ids, xyz)) or w.grid
+    wm.robot.t = 5.0
+    wm.note_observed(np.array([3]), 5.0)  # in view right now
+    node = build(ClearCostmap, radius_m=3.0, goal_radius_m=0.0)
+    node.tick_once()
+    assert node.status == Status.SUCCESS and len(builds) == 1  # the grid was rebuilt at once
+    # near and unseen since: cleared; far (9 m) or seen now: kept
+    assert builds[0].tolist() == [True, True, False, False]
+    wm.note_observed(np.array([1]), 6.0)  # the camera sees point 1 again: it is back
+    assert wm.cleared(ids, xyz).tolist() == [True, False, False, False]
+    assert [e.text for e in wm.timeline if e.kind == "recovery"] == ["clear costmap"]
+
+
+def test_the_grid_remembers_only_points_observed_recently() -> None:
+    wm = make_world()
+    wm.note_observed(np.array([0, 2]), 10.0)
+    wm.note_observed(np.array([2, 5]), 100.0)
+    ids = np.array([0, 2, 5, 7, -1])  # 7: never observed
+    assert wm.recently_seen(ids, 100.0 - 60.0).tolist() == [False, True, True, False, False]
+    assert wm.recently_seen(ids, -np.inf).tolist() == [True, True, True, False, False]
+
+
+def _face_frame(centre_y: float, width_m: float = 1.0):
+    """A frame function: the face plane x = 2.5, ``width_m`` wide centred at y = ``centre_y``,
+    0..3 m high, seen from the robot's true pose (nothing else has depth)."""
+    from core.camera import RgbdFrame
+    from core.labels import Label
+
+    def frame(robot):
+        K = robot.intrinsics
+        T = robot.true_pose.T() @ robot.T_base_cam
+        vv, uu = np.mgrid[0 : K.height, 0 : K.width]
+        rays = np.stack([(uu - K.cx) / K.fx, (vv - K.cy) / K.fy, np.ones_like(uu, float)], -1)
+        d = rays @ T[:3, :3].T
+        t = (2.5 - T[0, 3]) / d[..., 0]
+        p = T[:3, 3] + t[..., None] * d
+        on = (t > 0) & (np.abs(p[..., 1] - centre_y) <= width_m / 2) & (p[..., 2] >= 0)
+        on &= p[..., 2] <= 3.0
+        depth = np.where(on, t, 0.0).astype(np.float32)
+        labels = np.where(on, int(Label.COLUMN), int(Label.NONBRIDGE)).astype(np.uint8)
+        return RgbdFrame(robot.t, robot._texture, depth, K, labels)
+
+    return frame
+
+
+def test_align_shifts_the_goal_to_where_the_face_is_seen_and_holds_it_there() -> None:
+    from behaviors.testing import FakeRobot
+
+    # the map's face 2 is centred at y = 0; the real face is centred 0.25 m further along +y
+    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), size=(160, 120), frame_fn=_face_frame(0.25))
+    col = FakeColumn(1, (3.0, 0.0))
+    wm = make_world(columns=[col], robot=robot)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    al = build(AlignToFace, target="{target}", settle_s=0.5)
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert al.status == Status.FAILURE and "goal shifted" in al.feedback_message
+    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.25, abs=0.03)
+    col.center_xy = (3.0, 0.25)  # the map catches up with the same view: the goal stays
+    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.25, abs=0.03)
+    # one correction per face: at the shifted goal the alignment succeeds
+    robot.true_pose = Pose2D(1.5, 0.25, 0.0)
+    al = build(AlignToFace, target="{target}", settle_s=0.5)
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert al.status == Status.SUCCESS
+
+
+# --- error codes and viewpoint regions ------------------------------------------------------------
+FACE_TREE = """<root BTCPP_format="4" main_tree_to_execute="Face">
+  <include path="recoveries.xml"/>
+  <BehaviorTree ID="Face">
+    <ReactiveSequence name="Mission">
+    <Perceive name="Perceive"/>
+    <Fallback name="FaceOrSkip">
+      <RecoveryNode name="NavigateWithRecovery" number_of_retries="2">
+        <NavigateTo name="NavigateTo" target="{target}" error_code="{nav_error}"
+                    standoff_band_m="0.1" max_lateral_m="0.2" max_view_angle_deg="15"/>
+        <SubTree ID="NavigationRecovery" name="NavRecovery" error_code="{nav_error}"/>
+      </RecoveryNode>
+      <SkipFace name="SkipFace" target="{target}"/>
+    </Fallback>
+    </ReactiveSequence>
+  </BehaviorTree>
+</root>"""
+"""The shipped face subtree's navigation part, with the shipped NavigationRecovery."""
+
+
+def _face_tree(navigator: FakeNavigator):
+    from trees.loader import load_tree_string
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], navigator=navigator)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))  # goal (1.5, 0), facing +x
+    tree = load_tree_string(FACE_TREE, provided_keys=["target"])
+    return wm, tree
+
+
+def _recoveries(wm) -> list[str]:
+    return [e.text for e in wm.timeline if e.kind == "recovery"]
+
+
+def test_a_deadlock_backs_up_then_replans_and_reaches_the_goal() -> None:
+    wm, tree = _face_tree(FakeNavigator(fail_first=1, reason=NavError.DEADLOCK))
+    root = tree.root
+    tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=400)
+    assert root.status == Status.SUCCESS and not wm.faces_skipped
+    assert _recoveries(wm) == ["backup"]  # no costmap clearing, no spin
+    assert any(v < 0 for _, v, _ in wm.robot.drive_log)  # it did drive backwards
+    assert wm.nav_failures_by_kind == {"deadlock": 1}
+    p = wm.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y) <= wm.params.goal_xy_tol_m + 1e-9
+    assert (1, 2) not in wm.face_errors  # reached: the failure is history
+    # re-planned: the same (nominal) goal sent again after the back-up
+    goals = {tuple(round(c, 6) for c in g) for g in wm.navigator.goals_set}
+    assert goals == {(1.5, 0.0, 0.0)}
+
+
+def test_a_region_inside_an_obstacle_skips_the_face_without_recovery_motions() -> None:
+    """Every pose fails as GOAL_IN_COLLISION: NavigateTo tries every pose of the region (on the
+    5 cm lattice: stand-offs 0.9..1.1 m x shifts -0.2..0.2 m, all within 15 deg: 5 x 9 = 45),
+    then the recovery subtree fails at once and the face is skipped with the reason."""
+    nav = FakeNavigator(fail_when=lambda g: NavError.GOAL_IN_COLLISION, fail_after_s=0.0)
+    wm, tree = _face_tree(nav)
+    root = tree.root
+    tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=200)
+    assert root.status == Status.SUCCESS  # the Fallback's SkipFace
+    assert wm.faces_skipped == {(1, 2)}
+    assert wm.faces_skipped_reasons == {(1, 2): "goal_in_collision"}
+    assert _recoveries(wm) == []
+    assert all(v == 0.0 and w == 0.0 for _, v, w in wm.robot.drive_log)  # never moved
+    tried = {(round(g[0], 3), round(g[1], 3)) for g in nav.goals_set}
+    assert len(tried) == 45 and nav.goals_set[0][:2] == (1.5, 0.0)  # nominal first
+    # every pose lies in the region: 0.9..1.1 m in front of the face at x = 2.5, <= 0.2 aside
+    assert all(1.4 - 1e-9 <= x <= 1.6 + 1e-9 and abs(y) <= 0.2 + 1e-9 for x, y in tried)
+    assert wm.nav_failures_by_kind == {"goal_in_collision": 45}
+    assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.GOAL_IN_COLLISION
+    assert wm.timeline[-1].text == "column 1 face 2 skipped: goal_in_collision"
+
+
+def test_nominal_pose_in_collision_the_next_pose_of_the_region_is_used_and_aligned_to() -> None:
+    """The nominal goal (1.5, 0) is inside an obstacle; the first pose of the region nearest it
+    (the same 1 m stand-off, 5 cm along the face's tangent (0, -1): (1.5, -0.05)) is reached,
+    remembered for the face, and AlignToFace aligns from there (its distance check is against
+    that pose, not the nominal one)."""
+
+    def blocked(g):
+        return NavError.GOAL_IN_COLLISION if math.hypot(g[0] - 1.5, g[1]) < 0.01 else None
+
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], navigator=FakeNavigator(fail_when=blocked))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    nav = build(
+        NavigateTo, target="{target}", standoff_band_m=0.05, max_lateral_m=0.1, error_code="{e}"
+    )
+    tick_until(_with_perceive(nav), status_is(nav, Status.SUCCESS), max_ticks=300)
+    vp = wm.face_viewpoints[(1, 2)]
+    assert (vp.standoff_m, vp.lateral_m) == pytest.approx((1.0, 0.05))
+    assert wm.navigator.goals_set[-1] == pytest.approx((1.5, -0.05, math.atan2(0.05, 1.0)))
+    p = wm.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y + 0.05) <= wm.params.goal_xy_tol_m + 1e-9
+    assert wm.nav_failures_by_kind == {"goal_in_collision": 1}
+    assert [e.kind for e in wm.timeline][-2:] == ["navigation", "viewpoint"]
+    assert wm.viewpoint_goal(Target(1, 2)).y == pytest.approx(-0.05)
+    # it stopped within the 8 cm tolerance of the pose, more than 8.5 cm from the nominal goal
+    assert math.hypot(p.x - 1.5, p.y + 0.05) < 0.085 < math.hypot(p.x - 1.5, p.y)
+    al = build(AlignToFace, target="{target}", max_offset_m=0.085, settle_s=0.0)
+    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=100)
+    assert al.status == Status.SUCCESS
+
+
+def test_nav_error_is_branches_on_codes_and_refuses_unknown_names() -> None:
+    from behaviors.motion import NavErrorIs
+
+    make_world()
+    py_trees.blackboard.Blackboard.set("/e", NavError.PROGRESS_TIMEOUT)
+    yes = build(NavErrorIs, error_code="{e}", codes="DEADLOCK;PROGRESS_TIMEOUT")
+    no = build(NavErrorIs, error_code="{e}", codes="GOAL_IN_COLLISION")
+    yes.tick_once()
+    no.tick_once()
+    assert (yes.status, no.status) == (Status.SUCCESS, Status.FAILURE)
+    bad = build(NavErrorIs, error_code="{e}", codes="STUCK")
+    with pytest.raises(ValueError, match="'STUCK'"):
+        bad.tick_once()

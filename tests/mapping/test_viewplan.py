@@ -1,0 +1,88 @@
+"""mapping.viewplan: views that tile a face, and honest reports of what cannot be reached."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from core.camera import CameraIntrinsics
+from mapping.coverage import CoverageParams, FaceSurface, face_coverage
+from mapping.viewplan import ViewPlanParams, base_pose, plan_face, plan_views_as_captures
+from robots.spec import CameraMount
+
+K640 = CameraIntrinsics.from_hfov(640, 480, math.radians(60.0))
+K1080 = CameraIntrinsics.from_hfov(1920, 1080, math.radians(69.0))
+MOUNT = CameraMount(x_m=0.04, y_m=0.0, z_m=0.2).T_base_cam()
+FACE = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 1.0, 0.0, 3.1)
+
+
+def test_base_pose_faces_the_face_with_the_camera_at_the_standoff():
+    x, y, yaw = base_pose(FACE, 1.0, 0.25, mount_x_m=0.04)
+    # camera 1 m from the plane x = 0.5 -> base 1.04 m out; facing -x; a positive lateral offset
+    # is to the viewer's left, which is -y when looking along -x
+    assert x == pytest.approx(0.5 + 1.04)
+    assert y == pytest.approx(-0.25)
+    assert (math.cos(yaw), math.sin(yaw)) == pytest.approx((-1.0, 0.0))
+
+
+def test_a_small_face_within_one_image_takes_one_view():
+    small = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 0.4, 0.0, 0.5)
+    # 2 mm/px over the whole face (no 1 mm band: a 0.2 m high camera at <= 0.55 m sees only
+    # up to 0.44 m of it)
+    plan = plan_face(small, K640, MOUNT, ViewPlanParams(fine_band=False), CoverageParams())
+    assert len(plan.views) == 1
+    assert plan.predicted_coverage == pytest.approx(1.0)
+    assert plan.reason == "" and plan.unreachable == 0.0
+
+
+def test_without_a_tilt_head_the_plan_reports_the_height_the_optics_reach():
+    cp = CoverageParams()
+    plan = plan_face(FACE, K640, MOUNT, ViewPlanParams(fine_band=False), cp)
+    # level camera 0.2 m up; 2 mm/px needs d <= 2 mm * 554 px = 1.11 m, so the top in frame is
+    # at most 0.2 + 1.1 * 240 / 554 = 0.68 m: the rest of the 3.1 m face is out of reach
+    assert plan.reason == "above the optics' reach"
+    assert 0.6 <= plan.unreachable_above_m <= 0.7
+    assert plan.predicted_coverage == pytest.approx(1.0 - plan.unreachable, abs=1e-9)
+    assert plan.predicted_coverage < 0.25
+
+
+def test_a_tilt_head_and_the_full_colour_stream_reach_higher_and_the_plan_scores_as_predicted():
+    cp = CoverageParams()
+    level = plan_face(FACE, K1080, MOUNT, ViewPlanParams(standoff_max_m=2.0), cp)
+    tilt = plan_face(
+        FACE, K1080, MOUNT, ViewPlanParams(tilt_max_rad=math.radians(60), standoff_max_m=2.0), cp
+    )
+    assert tilt.unreachable_above_m > level.unreachable_above_m + 0.3
+    cov = face_coverage(FACE, plan_views_as_captures(tilt, K1080, MOUNT), cp)
+    # the bottom metre at 1 mm/px, the rest at 2 mm/px where the optics allow
+    assert cov.fine_covered >= 0.95
+    assert cov.covered >= tilt.predicted_coverage - 1e-9
+    # every view is at a distinct (pose, tilt) and the poses are few (tilt steps are cheap)
+    keys = {(v.x, v.y, v.tilt_rad) for v in tilt.views}
+    assert len(keys) == len(tilt.views)
+    assert len(tilt.poses()) <= len(tilt.views)
+
+
+def test_blocked_poses_are_not_used_and_reported():
+    cp = CoverageParams()
+    small = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 0.4, 0.0, 0.5)
+    pp = ViewPlanParams(fine_band=False)
+    plan = plan_face(small, K640, MOUNT, pp, cp, is_free=lambda x, y: False)
+    assert plan.views == ()
+    assert plan.reason == "blocked"
+    assert plan.blocked == pytest.approx(1.0)
+    near_only = plan_face(small, K640, MOUNT, pp, cp, is_free=lambda x, y: x < 1.3)
+    assert near_only.views and all(v.x < 1.3 for v in near_only.views)
+
+
+def test_neighbouring_views_overlap():
+    cp = CoverageParams(fine_gsd_m=0.002)
+    wide = FaceSurface("P", 1, (0.0, 1.0), (0.0, 1.0), 2.0, 0.0, 0.6)
+    plan = plan_face(wide, K640, MOUNT, ViewPlanParams(standoff_max_m=0.6, overlap=0.3), cp)
+    assert len(plan.views) >= 2
+    caps = plan_views_as_captures(plan, K640, MOUNT)
+    masks = [face_coverage(wide, [c], cp).mask for c in caps]
+    overlaps = [np.logical_and(a, b).sum() for a, b in zip(masks, masks[1:])]
+    assert all(o > 0 for o in overlaps)
