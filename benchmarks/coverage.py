@@ -3,7 +3,7 @@
 Part ``optics`` plans every true face of a world (``mapping.viewplan``) for several sensor
 set-ups and scores the planned views with the coverage model (``mapping.coverage``): what the
 camera can reach at all from a robot on the floor, before any mission drives there.
-Part ``runs`` scores run folders' images against the true faces (``executive.evaluation.coverage``).
+Part ``runs`` scores run folders' images against the true faces (``executive.report.coverage``).
 
     python -m benchmarks.coverage --world viaduct_6                      # optics only
     python -m benchmarks.coverage --world viaduct_6 --runs out/demo ...   # and run folders
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from core.camera import CameraIntrinsics
-from executive.evaluation.coverage import score_run, true_faces
+from executive.report.coverage import score_run, true_faces
 from executive.io.provenance import provenance, write_result
 from mapping.coverage import CoverageParams, face_coverage, summarise
 from mapping.viewplan import ViewPlanParams, plan_face, plan_views_as_captures

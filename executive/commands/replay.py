@@ -141,7 +141,7 @@ def _columns(run_dir: Path) -> list[Any]:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from executive.io.bag import is_bag
+    from executive.mission.bag import is_bag
     from executive.viz import MissionViz
 
     if is_bag(args.run_dir):
@@ -172,7 +172,7 @@ def bag_config(bag: Any, options: list[str], segmenter: str | None = None, out: 
     import dataclasses
 
     from executive import config as C
-    from executive.io.bag import recorded_config
+    from executive.mission.bag import recorded_config
 
     cfg = recorded_config(bag) or C.MissionConfig()
     cfg = dataclasses.replace(cfg, slam=dataclasses.replace(cfg.slam, ba_async=False))
@@ -239,9 +239,9 @@ def replay_bag(path: Path, cfg: Any, viz: Any = None, max_frames: int | None = N
     from behaviors.perception import perceive_step
     from executive.config import write_config
     from executive.io.atomic import save_npy_atomic, write_json_atomic, write_text_atomic
-    from executive.io.bag import LABELS_TOPIC, BagError, BagReader
     from executive.io.exports import write_exports
     from executive.io.tum import format_trajectory
+    from executive.mission.bag import LABELS_TOPIC, BagError, BagReader
     from executive.mission.runner import MissionRecorder, make_world_model
     from robots.spec import TurtleBot3Spec
 
@@ -306,7 +306,7 @@ def replay_bag(path: Path, cfg: Any, viz: Any = None, max_frames: int | None = N
 
 
 def _replay_bag(args: argparse.Namespace) -> int:
-    from executive.io.bag import BagReader
+    from executive.mission.bag import BagReader
     from executive.viz import MissionViz
 
     if args.out is None:

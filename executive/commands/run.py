@@ -205,7 +205,7 @@ def handle(args: argparse.Namespace) -> int:
     if args.bag is not None:  # a bad path fails here, before anything starts
         import dataclasses
 
-        from executive.io.bag import check_bag_path
+        from executive.mission.bag import check_bag_path
 
         cfg = dataclasses.replace(cfg, bag=check_bag_path(args.bag))
     if args.print_config:

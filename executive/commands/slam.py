@@ -183,10 +183,10 @@ def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) ->
 
 
 def _run(args: argparse.Namespace) -> int:
-    from executive.io.bag import is_bag
+    from executive.mission.bag import is_bag
 
-    if is_bag(args.folder):  # a rosbag2 recording, with its odometry (executive/io/bag.py)
-        from executive.io.bag import slam_command
+    if is_bag(args.folder):  # a rosbag2 recording, with its odometry (executive/mission/bag.py)
+        from executive.mission.bag import slam_command
 
         return slam_command(
             args.folder, args.out, args.stats, args.max_frames, args.set, args.async_ba

@@ -246,3 +246,21 @@ def repair_tail(path: str | os.PathLike) -> int:
         raise StorageError.from_os(exc, p, "repair") from None
     finally:
         os.close(fd)
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """Records of a JSON-lines file (``captures.jsonl``, ``ticks.jsonl``); a torn last line (a
+    crash mid-write) is ignored."""
+    if not path.exists():
+        return []
+    out = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return out

@@ -26,6 +26,7 @@ from executive.io.atomic import (
     StorageError,
     fsync_dir,
     json_safe,
+    read_jsonl,
     repair_tail,
     write_bytes_exclusive,
     write_json_atomic,
@@ -57,24 +58,6 @@ class StoredCapture:
     image: str
     """Path relative to the output folder."""
     record: dict[str, Any]
-
-
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """Records of a JSON-lines file (``captures.jsonl``, ``ticks.jsonl``); a torn last line (a
-    crash mid-write) is ignored."""
-    if not path.exists():
-        return []
-    out = []
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue
-    return out
 
 
 read_captures = read_jsonl

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from core.camera import CameraIntrinsics
-from executive.evaluation.coverage import read_records, true_faces
+from executive.report.coverage import read_records, true_faces
 from mapping.coverage import (
     CaptureView,
     CoverageParams,

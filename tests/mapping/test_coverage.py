@@ -127,7 +127,7 @@ def test_summary_weighs_by_area():
 
 
 def test_true_faces_of_viaduct_2_stop_under_the_cap_beam():
-    from executive.evaluation.coverage import true_faces
+    from executive.report.coverage import true_faces
     from sim.world import load_world
 
     faces = true_faces(load_world("viaduct_2"))
@@ -140,7 +140,7 @@ def test_true_faces_of_viaduct_2_stop_under_the_cap_beam():
 def test_a_run_folder_is_scored_from_its_capture_records(tmp_path):
     import json
 
-    from executive.evaluation.coverage import score_run
+    from executive.report.coverage import score_run
     from sim.world import load_world, true_face_goals
 
     world = load_world("viaduct_2")

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from core.camera import CameraIntrinsics
-from executive.mission.captures import read_jsonl
+from executive.io.atomic import read_jsonl
 from mapping.coverage import (
     CaptureView,
     CoverageParams,

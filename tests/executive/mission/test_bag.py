@@ -15,7 +15,7 @@ import pytest
 
 from behaviors.testing import FakeColumn, FakeRobot, make_world
 from executive.config import build
-from executive.io import bag as B
+from executive.mission import bag as B
 from executive.mission.runner import run_mission
 from robots.port import Odometry, Pose2D
 
