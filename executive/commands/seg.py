@@ -112,6 +112,18 @@ def register(subparsers: Any) -> None:
         "--warmup", type=float, default=0.1, help="fraction of the schedule spent warming up"
     )
     p.add_argument(
+        "--real-beam-or-slab",
+        action="store_true",
+        help="on the real photographs a beam pixel is right when called beam or slab "
+        "(their steel girders otherwise teach the network to call concrete beams slab)",
+    )
+    p.add_argument(
+        "--column-iou-weight",
+        type=float,
+        default=0.0,
+        help="weight of a soft column-IoU (Jaccard) term in the loss (0 = off)",
+    )
+    p.add_argument(
         "--calibrate-min-recall",
         type=float,
         default=None,
@@ -508,7 +520,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     x, y = load_training_arrays(tr, width, height)
     vx, vy = load_training_arrays(val, width, height) if val else (None, None)
     log(f"{len(x)} training frames, {0 if vx is None else len(vx)} validation frames")
-    repeats, real_val = None, None
+    repeats, real_val, real_mask = None, None, None
     real_names: dict[str, list[str]] = {"train": [], "val": []}
     if args.real is not None:
         from perception.segmentation.realdata import load_real_arrays
@@ -519,6 +531,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         repeats = np.concatenate(
             [np.ones(len(x), np.int64), np.full(len(rx), max(1, args.real_repeat), np.int64)]
         )
+        real_mask = np.concatenate([np.zeros(len(x), bool), np.ones(len(rx), bool)])
         x, y = np.concatenate([x, rx]), np.concatenate([y, ry])
         log(
             f"+ {len(rx)} real training photographs (x{args.real_repeat}), {len(rvx)} real validation"
@@ -539,10 +552,20 @@ def _cmd_train(args: argparse.Namespace) -> int:
         camera_aug=args.camera_aug,
         zoom_out_prob=args.zoom_out_prob,
         lr_pct_start=args.warmup,
+        real_beam_or_slab=args.real_beam_or_slab,
+        column_iou_weight=args.column_iou_weight,
         log=log,
     )
     model, history = train(
-        x, y, cfg, vx, vy, repeats=repeats, real_val=real_val, init_onnx=args.init
+        x,
+        y,
+        cfg,
+        vx,
+        vy,
+        repeats=repeats,
+        real_val=real_val,
+        init_onnx=args.init,
+        real_mask=real_mask,
     )
     command = "bridge-inspect seg train " + " ".join(shlex.quote(a) for a in sys.argv[3:])
     meta = {

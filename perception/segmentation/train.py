@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.labels import NUM_CLASSES
+from core.labels import NUM_CLASSES, Label
 from perception.segmentation.metrics import (
     BRIDGE_IDS,
     binary_scores,
@@ -75,6 +75,16 @@ class TrainConfig:
     """Apply ``augment.camera`` (milder photometric changes, JPEG) to each training sample."""
     lr_pct_start: float = 0.1
     """Fraction of the one-cycle schedule spent warming up."""
+    real_beam_or_slab: bool = False
+    """On real photographs (``train(real_mask=...)``) a beam pixel is right when it is called beam
+    or slab: the pixel's loss is -log(p_beam + p_slab). The real beams are mostly steel girders;
+    taught as "beam" they made the network call the simulator's concrete beams (which look like
+    the deck's soffit) slab. Simulator views keep the exact beam target."""
+    column_iou_weight: float = 0.0
+    """Weight of a soft-IoU (Jaccard) term of the column class over the batch's labelled pixels,
+    1 - sum(p t) / sum(p + t - p t) with p the column probability and t the column mask: it
+    pushes on the figure the mission and the targets use (column IoU) rather than on per-pixel
+    likelihood, where a thin column edge and a large background weigh by their pixel counts."""
     log: Callable[[str], None] | None = field(default=None, compare=False, repr=False)
 
 
@@ -221,6 +231,43 @@ def _augment_batch(
     return out_x, out_y
 
 
+def batch_loss(
+    logits: Any,
+    y: Any,
+    weights: Any,
+    cfg: TrainConfig,
+    real: Any = None,
+) -> Any:
+    """The training loss of one batch (torch tensors): logits (B, C, h, w), targets y (B, h, w)
+    int64 with 0 ignored, class weights (C,), ``real`` (B,) bool marks real photographs.
+
+    Half the weighted cross entropy's mean, half the mean of its hardest ``ohem_fraction`` of
+    pixels; with ``real_beam_or_slab`` a real photograph's beam pixel costs -log(p_beam + p_slab);
+    plus ``column_iou_weight`` x (1 - soft column IoU). None when no pixel is labelled."""
+    import torch
+    from torch.nn import functional as F
+
+    logp = F.log_softmax(logits, dim=1)
+    pix = F.nll_loss(logp, y, weight=weights, ignore_index=0, reduction="none")
+    if cfg.real_beam_or_slab and real is not None and bool(real.any()):
+        either = -torch.logsumexp(logp[:, [int(Label.BEAM), int(Label.SLAB)]], dim=1)
+        mask = (y == int(Label.BEAM)) & real.view(-1, 1, 1)
+        pix = torch.where(mask, either * weights[int(Label.BEAM)], pix)
+    valid = y != 0
+    flat = pix[valid]
+    if flat.numel() == 0:
+        return None
+    k = max(1, int(cfg.ohem_fraction * flat.numel()))
+    loss = 0.5 * flat.mean() + 0.5 * torch.topk(flat, k, sorted=False).values.mean()
+    if cfg.column_iou_weight > 0:
+        p = logp[:, int(Label.COLUMN)].exp()[valid]
+        t = (y[valid] == int(Label.COLUMN)).to(p.dtype)
+        inter = (p * t).sum()
+        union = (p + t - p * t).sum().clamp_min(1e-6)
+        loss = loss + cfg.column_iou_weight * (1.0 - inter / union)
+    return loss
+
+
 def selection_score(entry: dict[str, Any]) -> float:
     """Checkpoint choice with real photographs: the mean of the real validation column IoU and
     bridge-vs-background IoU, and (when there is a simulator validation set) its column accuracy
@@ -279,18 +326,19 @@ def train(
     repeats: np.ndarray | None = None,
     real_val: tuple[np.ndarray, np.ndarray] | None = None,
     init_onnx: str | Path | None = None,
+    real_mask: np.ndarray | None = None,
 ) -> tuple[Any, dict[str, Any]]:
     """Train on uint8 arrays at the network input size; returns (model, history).
 
     ``repeats`` (N,) ints: how many times each sample is drawn per epoch (oversampling the real
     photographs). ``init_onnx``: start from the weights of an exported model of the same
-    channels (``warmstart``), BN statistics recalibrated on the training images.
+    channels (``warmstart``), BN statistics recalibrated on the training images. ``real_mask``
+    (N,) bool: which samples are real photographs (for ``cfg.real_beam_or_slab``).
     Keeps the weights of the epoch with the best validation score, else the last epoch's: the
     simulator validation mIoU, or with ``real_val`` (real photographs) ``selection_score``.
     Seeded: the same data and config give the same weights.
     """
     import torch
-    from torch.nn import functional as F
 
     n, h, w = labels.shape
     if images.shape != (n, h, w, 3) or (h, w) != (cfg.input_height, cfg.input_width):
@@ -298,6 +346,9 @@ def train(
             f"training arrays must be (N, {cfg.input_height}, {cfg.input_width}[, 3]); "
             f"got {images.shape} and {labels.shape}"
         )
+    if real_mask is not None and np.shape(real_mask) != (n,):
+        raise ValueError(f"real_mask must be ({n},); got {np.shape(real_mask)}")
+    is_real = np.zeros(n, bool) if real_mask is None else np.asarray(real_mask, bool)
     log = cfg.log or (lambda s: None)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -343,13 +394,9 @@ def train(
             x = torch.from_numpy(xb).permute(0, 3, 1, 2)
             y = torch.from_numpy(yb)
             logits = model(x)
-            pix = F.cross_entropy(logits, y, weight=weights, ignore_index=0, reduction="none")
-            valid = (y != 0).flatten()
-            pix = pix.flatten()[valid]
-            if pix.numel() == 0:
+            loss = batch_loss(logits, y, weights, cfg, torch.from_numpy(is_real[idx]))
+            if loss is None:
                 continue
-            k = max(1, int(cfg.ohem_fraction * pix.numel()))
-            loss = 0.5 * pix.mean() + 0.5 * torch.topk(pix, k, sorted=False).values.mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

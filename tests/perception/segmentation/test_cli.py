@@ -161,8 +161,11 @@ def test_train_cli_with_real_photographs_and_init(tiny_set: Path, tmp_path: Path
     argv = ["seg", "train", "--data", str(tiny_set), "--out", str(out), *common]
     argv += ["--real", str(real), "--real-repeat", "3", "--init", str(first), "--camera-aug"]
     argv += ["--zoom-out-prob", "0.5", "--history", str(hist)]
+    argv += ["--real-beam-or-slab", "--column-iou-weight", "0.5"]
     assert main(argv) == 0
     history = json.loads(hist.read_text())
+    assert history["config"]["real_beam_or_slab"] is True
+    assert history["config"]["column_iou_weight"] == 0.5
     assert history["real_train"] == ["a.jpg"] and history["real_val"] == ["b.jpg"]
     epoch = history["epochs"][0]
     assert 0.0 <= epoch["val_real_bridge_iou"] <= 1.0 and "val_selection" in epoch

@@ -88,3 +88,23 @@ def test_column_iou_term_follows_the_overlap() -> None:
 def test_all_unlabeled_batch_has_no_loss() -> None:
     y = torch.zeros((1, 4, 4), dtype=torch.int64)
     assert batch_loss(torch.zeros((1, C, 4, 4)), y, weights(), TrainConfig()) is None
+
+
+def test_train_applies_beam_or_slab_to_the_real_samples_only() -> None:
+    """The same look labelled slab in the simulator and beam in real photographs: with the
+    flag and the real mask the network can be right on both (slab), without it it cannot."""
+    from perception.segmentation.train import train
+
+    rng = np.random.default_rng(0)
+    images = rng.integers(100, 130, size=(16, 32, 32, 3)).astype(np.uint8)
+    labels = np.full((16, 32, 32), int(Label.SLAB), np.uint8)
+    labels[8:] = int(Label.BEAM)
+    real = np.arange(16) >= 8
+    kw = dict(input_width=32, input_height=32, epochs=20, batch_size=4, lr=2e-2, zoom_max=1.0)
+    kw.update(crop=None, threads=1, seed=0, width=(8, 8, 8, 8, 8, 8), class_weight_power=0.0)
+    _, with_flag = train(images, labels, TrainConfig(real_beam_or_slab=True, **kw), real_mask=real)
+    _, without = train(images, labels, TrainConfig(**kw), real_mask=real)
+    assert with_flag["epochs"][-1]["loss"] < 0.3
+    assert without["epochs"][-1]["loss"] > 0.6  # ~log 2: half the look is beam, half slab
+    with pytest.raises(ValueError, match="real_mask"):
+        train(images, labels, TrainConfig(**kw), real_mask=real[:3])
