@@ -42,7 +42,7 @@ def test_readme_is_a_front_page():
 def test_param_table_rows_come_from_fields_and_their_docstrings():
     pt = _param_tables()
     assert pt.table(_Probe).split("\n") == [
-        "`test_docs._Probe`",
+        "`tests.test_docs._Probe`",
         "",
         "| field | default | meaning |",
         "|---|---|---|",
@@ -53,25 +53,25 @@ def test_param_table_rows_come_from_fields_and_their_docstrings():
 
 def test_update_page_rewrites_only_the_generated_block(monkeypatch):
     pt = _param_tables()
-    monkeypatch.setitem(sys.modules, "test_docs", sys.modules[__name__])
+    monkeypatch.setitem(sys.modules, "tests.test_docs", sys.modules[__name__])
     page = textwrap.dedent(
         """\
         # Page
 
-        `test_docs._Probe`
+        `tests.test_docs._Probe`
 
         | field | default | meaning |
         |---|---|---|
         | `speed_mps` | `0.5` | stale |
 
-        *Generated with `.venv/bin/python scripts/param_tables.py test_docs:_Probe`.*
+        *Generated with `.venv/bin/python scripts/param_tables.py tests.test_docs:_Probe`.*
 
         After.
         """
     )
     new = pt.update_page(page)
     assert "| `speed_mps` | `0.22` | Top speed \\| of the base. |" in new and "stale" not in new
-    assert new.startswith("# Page\n\n`test_docs._Probe`\n") and new.endswith("\n\nAfter.\n")
+    assert new.startswith("# Page\n\n`tests.test_docs._Probe`\n") and new.endswith("\n\nAfter.\n")
     assert pt.update_page(new) == new
 
 
