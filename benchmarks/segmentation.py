@@ -10,7 +10,12 @@ With ``--real DIR`` (real labelled photographs in the SBCIV layout, ``perception
 realdata``) every model is also scored on the photographs' validation split at 640x480: column
 IoU / recall / precision and bridge-vs-background IoU, beside the simulator's figures.
 ``--results DIR`` writes ``segmentation.json`` and ``segmentation.md`` there (``docs/results``)
-with the command, the commit and the machine.
+with the command, the commit and the machine, and which of issue 25's targets each model meets.
+
+Timing: every model is timed in the same run, interleaved in blocks of frames (model A, B, A,
+B, ...), so that a load change on the shared machine falls on all of them alike; the process CPU
+time per frame is reported beside the wall clock, and each model's CPU time as a ratio to the
+first model's.
 
     .venv/bin/python -m benchmarks.segmentation [--frames 60] [--out out/bench/segmentation]
         [--model M.onnx] [--compare OTHER.onnx ...]   # several models on the same views
@@ -23,7 +28,6 @@ import argparse
 import json
 import os
 import platform
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -40,7 +44,7 @@ from executive.commands.seg import (
     render_dataset,
     resolve_worlds,
 )
-from executive.config import git_commit
+from executive.io.provenance import provenance, write_result
 from executive.io.tum import read_trajectory
 from perception.segmentation import Segmenter
 from perception.segmentation.metrics import (
@@ -106,23 +110,40 @@ def time_predict(seg: Segmenter, rgb: np.ndarray, n: int) -> dict[str, float]:
     """Wall-clock median and percentiles of predict() on a 640x480 frame after a warm-up, the
     process CPU time per frame (all threads together; independent of other processes' load), and
     the machine's 1-minute load average while it ran (the machine is shared)."""
-    for _ in range(10):
-        seg.predict(rgb)
-    ms, cpu_ms = [], []
-    for _ in range(n):
-        c0, t0 = time.process_time(), time.perf_counter()
-        seg.predict(rgb)
-        ms.append(1000 * (time.perf_counter() - t0))
-        cpu_ms.append(1000 * (time.process_time() - c0))
-    return {
-        "median_ms": float(np.median(ms)),
-        "p10_ms": float(np.percentile(ms, 10)),
-        "p90_ms": float(np.percentile(ms, 90)),
-        "min_ms": float(np.min(ms)),
-        "cpu_ms_median": float(np.median(cpu_ms)),
-        "load_avg_1min": float(os.getloadavg()[0]),
-        "n": n,
-    }
+    return time_interleaved([seg], rgb, n)[0]
+
+
+def time_interleaved(
+    segs: list[Segmenter], rgb: np.ndarray, n: int, block: int = 10
+) -> list[dict[str, float]]:
+    """``time_predict`` of several segmenters at the same moments: each runs ``block`` frames in
+    turn until each has run ``n``, so the machine's load falls on all of them alike."""
+    for seg in segs:
+        for _ in range(10):
+            seg.predict(rgb)
+    ms: list[list[float]] = [[] for _ in segs]
+    cpu_ms: list[list[float]] = [[] for _ in segs]
+    loads = []
+    while len(ms[0]) < n:
+        for i, seg in enumerate(segs):
+            for _ in range(min(block, n - len(ms[i]))):
+                c0, t0 = time.process_time(), time.perf_counter()
+                seg.predict(rgb)
+                ms[i].append(1000 * (time.perf_counter() - t0))
+                cpu_ms[i].append(1000 * (time.process_time() - c0))
+        loads.append(os.getloadavg()[0])
+    return [
+        {
+            "median_ms": float(np.median(m)),
+            "p10_ms": float(np.percentile(m, 10)),
+            "p90_ms": float(np.percentile(m, 90)),
+            "min_ms": float(np.min(m)),
+            "cpu_ms_median": float(np.median(c)),
+            "load_avg_1min": float(np.mean(loads)),
+            "n": n,
+        }
+        for m, c in zip(ms, cpu_ms)
+    ]
 
 
 def pct(x: float) -> str:
@@ -154,12 +175,9 @@ REAL_TARGETS = {"column_iou": 0.60, "bridge_iou": 0.80}
 """Issue 25's real-photo targets on the validation split."""
 
 
-def evaluate_model(
-    model: Path | None, data: Path, threads: int, timing_frames: int, real: Path | None = None
-) -> dict:
-    """Scores of one model on the held-out views (pooled, ground, above deck, per world), on the
-    real photographs' validation split when ``real`` is given, and its predict() timing with
-    ``threads`` and with 1 thread."""
+def evaluate_model(model: Path | None, data: Path, threads: int, real: Path | None = None) -> dict:
+    """Scores of one model on the held-out views (pooled, ground, above deck, per world) and on
+    the real photographs' validation split when ``real`` is given (timing: ``add_timing``)."""
     seg = Segmenter(model, threads=threads)
     real_result = None
     if real is not None:
@@ -172,7 +190,6 @@ def evaluate_model(
         per[name] = scores_from_confusion(cms["all"])
         for k in totals:
             totals[k] += cms[k]
-    rgb, _ = read_pair(*labelled_images(data / WORLDS[0])[0])
     return {
         "seg": seg,
         "pooled": scores_from_confusion(totals["all"]),
@@ -180,8 +197,33 @@ def evaluate_model(
         "above": scores_from_confusion(totals["above"]),
         "per": per,
         "real": real_result,
-        "timing": time_predict(seg, rgb, timing_frames),
-        "timing_1": time_predict(Segmenter(model, threads=1), rgb, timing_frames),
+    }
+
+
+def add_timing(results: list[dict], data: Path, threads: int, n: int) -> None:
+    """``timing`` (``threads`` onnxruntime threads) and ``timing_1`` (1 thread) of every model,
+    interleaved (``time_interleaved``) on the first held-out 640x480 view."""
+    rgb, _ = read_pair(*labelled_images(data / WORLDS[0])[0])
+    segs = [r["seg"] for r in results]
+    for r, t in zip(results, time_interleaved(segs, rgb, n)):
+        r["timing"] = t
+    ones = [Segmenter(s.path, threads=1) for s in segs]
+    for r, t in zip(results, time_interleaved(ones, rgb, n)):
+        r["timing_1"] = t
+
+
+def targets(r: dict) -> dict[str, bool | None]:
+    """Issue 25's segmentation targets for one model (None: not measured)."""
+    real = r["real"]
+    return {
+        "real column IoU >= 60 %": None
+        if real is None
+        else real["column"]["iou"] >= REAL_TARGETS["column_iou"],
+        "real bridge-vs-background IoU >= 80 %": None
+        if real is None
+        else real["bridge"]["iou"] >= REAL_TARGETS["bridge_iou"],
+        "simulator column accuracy >= 97 %": r["pooled"].pixel_accuracy[4] >= 0.97,
+        "<= 15 ms per frame (CPU time, 2 threads)": r["timing"]["cpu_ms_median"] <= 15.0,
     }
 
 
@@ -253,6 +295,27 @@ def comparison(results: list[dict]) -> str:
         + " | ".join(f"{r['timing_1']['median_ms']:.2f}" for r in results)
         + " |"
     )
+    for key, label in (("timing", "2 threads"), ("timing_1", "1 thread")):
+        lines.append(
+            f"| ms/frame ({label}, min) | "
+            + " | ".join(f"{r[key]['min_ms']:.2f}" for r in results)
+            + " |"
+        )
+        base = results[0][key]["cpu_ms_median"]
+        lines.append(
+            f"| CPU ms/frame ({label}, median; ratio to the first) | "
+            + " | ".join(
+                f"{r[key]['cpu_ms_median']:.2f} ({r[key]['cpu_ms_median'] / base:.2f})"
+                for r in results
+            )
+            + " |"
+        )
+    for goal in targets(results[0]):
+        cells = []
+        for r in results:
+            met = targets(r)[goal]
+            cells.append("–" if met is None else ("met" if met else "**not met**"))
+        lines.append(f"| target: {goal} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -282,16 +345,15 @@ def machine() -> dict:
 
 
 def results_markdown(result: dict, results: list[dict]) -> str:
-    """docs/results/segmentation.md: what ran, then one column per model (the first is
-    ``--model``), real photographs beside the simulator's held-out views."""
+    """The body of docs/results/segmentation.md: what ran, then one column per model (the first
+    is ``--model``), real photographs beside the simulator's held-out views."""
     m = result["machine"]
     real = result.get("real_folder")
+    t = results[0]["timing"]
     lines = [
-        "# Segmentation: real photographs beside the simulator",
-        "",
-        f"Generated by `{result['command']}` at commit `{result['commit']}` on "
-        f"{m['processor']} ({m['cpus']} CPUs, load average {m['load_avg_1min']}, {m['platform']}), "
-        f"{result['wall_s']:.0f} s.",
+        f"{result['wall_s']:.0f} s; {m['cpus']} CPUs, load average {m['load_avg_1min']} at the "
+        f"end and {t['load_avg_1min']:.1f} while timing (the machine is shared: wall-clock "
+        "milliseconds depend on the other users; CPU time per frame much less).",
         "",
         f"- simulator: held-out worlds {', '.join(result['worlds'])}, "
         f"{result['frames_per_world']} clean 640x480 views each, texture seed offset "
@@ -303,6 +365,8 @@ def results_markdown(result: dict, results: list[dict]) -> str:
             if real
             else "- real: not scored (no --real)."
         ),
+        "- timing: `Segmenter.predict`, 640x480 in, labels out (resize included), "
+        f"{t['n']} frames per model, the models interleaved in blocks of 10 frames.",
         "",
         comparison(results),
         "",
@@ -337,10 +401,13 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.monotonic()
     data = heldout_set(args.out, args.frames)
-    results = []
-    for model in [args.model, *args.compare]:
-        results.append(evaluate_model(model, data, args.threads, args.timing_frames, args.real))
-        report(results[-1], args.threads)
+    results = [
+        evaluate_model(model, data, args.threads, args.real)
+        for model in [args.model, *args.compare]
+    ]
+    add_timing(results, data, args.threads, args.timing_frames)
+    for r in results:
+        report(r, args.threads)
         print()
     if args.compare:
         print("pooled pixel accuracy / IoU (%), same views, same run:")
@@ -351,19 +418,22 @@ def main(argv: list[str] | None = None) -> int:
         "texture_seed_offset": TEXTURE_SEED_OFFSET,
         **as_json(results[0], args.threads),
         "compare": [as_json(r, args.threads) for r in results[1:]],
+        "targets": [targets(r) for r in results],
         "wall_s": round(time.monotonic() - t0, 1),
-        "command": "benchmarks/segmentation.py "
-        + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv)),
-        "commit": git_commit(),
+        "provenance": provenance(None if argv is None else ["benchmarks/segmentation.py", *argv]),
         "machine": machine(),
         "real_folder": None if args.real is None else args.real.name,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
     if args.results is not None:
-        args.results.mkdir(parents=True, exist_ok=True)
-        (args.results / "segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
-        (args.results / "segmentation.md").write_text(results_markdown(result, results))
+        write_result(
+            "segmentation",
+            result,
+            "Segmentation: real photographs beside the simulator",
+            results_markdown(result, results),
+            args.results,
+        )
     return 0
 
 
