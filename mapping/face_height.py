@@ -1,0 +1,102 @@
+"""How tall a column's faces are: up to the underside of what the column carries.
+
+A face runs from the floor to the underside of the cap beam or deck on the column. The column's
+own labelled points rarely reach that high: a camera 0.2 m above the floor sees the top of a face
+only from far away or tilted up, and segmentation calls the top of a column "beam" or "slab"
+where the two meet. So the top of the column's points (``Box.z_max``) is a lower bound, and a
+plan made from it leaves the top of every face out without saying so.
+
+What the depth camera does see, once it looks up, is the underside of the structure the column
+carries where it overhangs the column: a horizontal surface just outside the column's footprint.
+``structure_above`` looks for it among the map's points (SLAM points and depth voxels, any
+label): in a ring around the footprint (not on the column's own surface, which lies on the
+footprint's edge), above the column's points, the lowest height band that holds enough points is
+the underside. No such band: the height is not known beyond the column's points, and callers say
+so.
+
+Pure numpy; map frame, metres, floor at z = 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FaceHeightParams:
+    """Where to look for the underside of the structure on a column."""
+
+    ring_m: float = 0.6
+    """How far outside the column's footprint points count (a cap beam overhangs by 0.2-1 m)."""
+    surface_band_m: float = 0.1
+    """Points closer than this to the footprint's edge are the column's own surface (box fit
+    error, depth noise) and never the underside."""
+    below_top_m: float = 0.1
+    """Points may lie this far below the top of the column's points (the labelled part can reach
+    the underside itself)."""
+    min_height_m: float = 0.5
+    """Nothing lower is a structure the column carries (clutter, the floor)."""
+    bin_m: float = 0.05
+    """Height bands the points are counted in."""
+    min_points: int = 4
+    """Points a band needs to be a surface and not noise (depth voxels are 0.1 m)."""
+
+
+def structure_above(
+    center_xy: Sequence[float],
+    size_xy: Sequence[float],
+    yaw_rad: float,
+    column_top_m: float,
+    xyz: np.ndarray,
+    params: FaceHeightParams | None = None,
+) -> float | None:
+    """Height (m) of the underside of what sits on the column with footprint ``center_xy``,
+    ``size_xy`` (along the box's own axes) and ``yaw_rad``, given the map points ``xyz`` (N, 3):
+    the median height of the lowest well-filled height band of the points in a ring around the
+    footprint, at or above ``column_top_m - below_top_m``. None when no band holds
+    ``min_points`` points (the camera has not looked up there yet)."""
+    p = params or FaceHeightParams()
+    pts = np.asarray(xyz, dtype=float).reshape(-1, 3)
+    if len(pts) == 0:
+        return None
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    d = pts[:, :2] - np.asarray(center_xy, dtype=float)[None, :]
+    u = np.abs(d[:, 0] * c + d[:, 1] * s) - 0.5 * float(size_xy[0])
+    v = np.abs(-d[:, 0] * s + d[:, 1] * c) - 0.5 * float(size_xy[1])
+    outside = np.maximum(u, v)  # distance outside the footprint along the nearer axis
+    z = pts[:, 2]
+    low = max(p.min_height_m, column_top_m - p.below_top_m)
+    keep = (outside > p.surface_band_m) & (outside <= p.ring_m) & (z >= low)
+    if np.count_nonzero(keep) < p.min_points:
+        return None
+    zk = np.sort(z[keep])
+    bins = np.floor((zk - low) / p.bin_m).astype(np.int64)
+    counts = np.bincount(bins)
+    # a surface whose points straddle a bin edge still counts: two neighbouring bins together
+    pair = counts + np.concatenate([counts[1:], [0]])
+    full = np.flatnonzero(pair >= p.min_points)
+    if len(full) == 0:
+        return None
+    b = int(full[0])
+    in_band = (bins >= b) & (bins <= b + 1)
+    return float(np.median(zk[in_band]))
+
+
+def face_top(
+    center_xy: Sequence[float],
+    size_xy: Sequence[float],
+    yaw_rad: float,
+    column_top_m: float,
+    xyz: np.ndarray,
+    params: FaceHeightParams | None = None,
+) -> tuple[float, str]:
+    """The faces' top (m) and where it came from: the underside of the structure above
+    (``"structure above"``) when the points show one higher than the column's own points, else
+    the top of the column's points (``"column points"``)."""
+    above = structure_above(center_xy, size_xy, yaw_rad, column_top_m, xyz, params)
+    if above is not None and above > column_top_m:
+        return above, "structure above"
+    return float(column_top_m), "column points"

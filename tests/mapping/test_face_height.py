@@ -1,0 +1,75 @@
+"""The faces' top from the underside of the structure the column carries."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mapping.face_height import FaceHeightParams, face_top, structure_above
+
+
+def column_scene(rng: np.random.Generator, *, cap_z: float = 3.1, seen_up_to: float = 3.1):
+    """A 1 x 0.8 m column at (2, 1) turned 30 deg, its surface sampled every 0.1 m up to
+    ``seen_up_to``, a 2.4 x 1.6 m cap beam whose underside is at ``cap_z``, the floor, and a wall
+    1.5 m away that rises to 4 m; 1 cm noise."""
+    yaw = math.radians(30.0)
+    c, s = math.cos(yaw), math.sin(yaw)
+    R = np.array([[c, -s], [s, c]])
+    pts = []
+    for z in np.arange(0.1, seen_up_to, 0.1):  # the column's own surface
+        for t in np.linspace(-0.5, 0.5, 11):
+            pts += [(t, -0.4, z), (t, 0.4, z)]
+        for t in np.linspace(-0.4, 0.4, 9):
+            pts += [(-0.5, t, z), (0.5, t, z)]
+    for x in np.arange(-1.2, 1.21, 0.1):  # the cap's underside, overhanging the column
+        for y in np.arange(-0.8, 0.81, 0.1):
+            if abs(x) > 0.5 or abs(y) > 0.4:
+                pts.append((x, y, cap_z))
+    for x in np.arange(-2.0, 2.01, 0.2):  # the floor
+        for y in np.arange(-2.0, 2.01, 0.2):
+            pts.append((x, y, 0.0))
+    for z in np.arange(0.1, 4.0, 0.1):  # a wall 1.5 m off the column's side
+        for y in np.arange(-1.0, 1.01, 0.1):
+            pts.append((2.0, y, z))
+    local = np.array(pts)
+    xy = local[:, :2] @ R.T + np.array([2.0, 1.0])
+    out = np.column_stack([xy, local[:, 2]])
+    return out + rng.normal(0.0, 0.01, out.shape), yaw
+
+
+def test_the_cap_underside_is_found_above_the_labelled_part():
+    rng = np.random.default_rng(0)
+    xyz, yaw = column_scene(rng)
+    top = structure_above((2.0, 1.0), (1.0, 0.8), yaw, 1.7, xyz)
+    assert top is not None and abs(top - 3.1) < 0.03
+    assert face_top((2.0, 1.0), (1.0, 0.8), yaw, 1.7, xyz) == (top, "structure above")
+
+
+def test_the_columns_own_surface_and_a_nearby_wall_are_not_the_underside():
+    rng = np.random.default_rng(1)
+    xyz, yaw = column_scene(rng, cap_z=2.6, seen_up_to=2.6)
+    # a box fitted 4 cm too narrow still keeps the column's surface out of the ring
+    top = structure_above((2.0, 1.0), (0.92, 0.72), yaw, 1.2, xyz)
+    assert top is not None and abs(top - 2.6) < 0.03
+
+
+def test_no_structure_seen_leaves_the_column_points_top():
+    rng = np.random.default_rng(2)
+    xyz, yaw = column_scene(rng)
+    no_cap = xyz[xyz[:, 2] < 2.0]  # the camera never looked above 2 m
+    assert structure_above((2.0, 1.0), (1.0, 0.8), yaw, 1.7, no_cap) is None
+    assert face_top((2.0, 1.0), (1.0, 0.8), yaw, 1.7, no_cap) == (1.7, "column points")
+    assert structure_above((2.0, 1.0), (1.0, 0.8), yaw, 1.7, np.zeros((0, 3))) is None
+
+
+def test_a_few_stray_points_are_not_a_surface():
+    rng = np.random.default_rng(3)
+    xyz, yaw = column_scene(rng)
+    no_cap = xyz[xyz[:, 2] < 2.0]
+    stray = np.array([[2.9, 1.0, 2.2], [1.2, 1.3, 2.5], [2.4, 1.9, 2.8]])
+    params = FaceHeightParams(min_points=4)
+    assert (
+        structure_above((2.0, 1.0), (1.0, 0.8), yaw, 1.7, np.vstack([no_cap, stray]), params)
+        is None
+    )
