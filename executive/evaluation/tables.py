@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from core.geometry import wrap_angle
+from navigation import tour
 from perception.slam import metrics as slam_metrics
 
 FACES_PER_COLUMN = 4
@@ -193,31 +193,9 @@ def cloud_stats(distances: np.ndarray, within_m: float = 0.05) -> dict[str, floa
 
 
 # --- kinematic lower bound -------------------------------------------------------------------
-
-
-def leg_costs(
-    start: Sequence[float], goals_xyyaw: np.ndarray, v_max: float, w_max: float
-) -> np.ndarray:
-    """(n+1, n+1) seconds from node a to node b (node 0 = start, node i+1 = goal i): turn toward
-    b, drive straight at ``v_max``, turn to b's heading at ``w_max``. The robot leaves every goal
-    at that goal's heading, so the cost of a tour is the sum of its legs."""
-    P = np.vstack([np.asarray(start[:3], dtype=float), np.asarray(goals_xyyaw, dtype=float)])
-    dx = P[None, :, 0] - P[:, None, 0]
-    dy = P[None, :, 1] - P[:, None, 1]
-    dist = np.hypot(dx, dy)
-    heading = np.arctan2(dy, dx)
-    yaw_a, yaw_b = P[:, None, 2], P[None, :, 2]
-    turns = np.where(
-        dist > 1e-9,
-        np.abs(wrap_angle(heading - yaw_a)) + np.abs(wrap_angle(yaw_b - heading)),
-        np.abs(wrap_angle(yaw_b - yaw_a)),
-    )
-    return dist / v_max + turns / w_max
-
-
-def _cost(C: np.ndarray, order: Sequence[int]) -> float:
-    nodes = np.concatenate([[0], np.asarray(order, dtype=int) + 1])
-    return float(C[nodes[:-1], nodes[1:]].sum())
+# the travel times and the tour are navigation.tour's: the mission orders its faces with the
+# same solver (SelectTarget order="tour")
+leg_costs = tour.leg_costs
 
 
 def tour_time(
@@ -229,21 +207,7 @@ def tour_time(
 ) -> float:
     """Seconds to drive ``start`` → goals in ``order`` on straight legs at ``v_max``, turning on
     the spot at ``w_max``: toward each leg, then to the goal's heading (the image's view)."""
-    return _cost(leg_costs(start, goals_xyyaw, v_max, w_max), order)
-
-
-def _neighbours(order: list[int]) -> Iterable[list[int]]:
-    """2-opt reversals, then or-opt moves (a run of 1 to 3 goals moved elsewhere)."""
-    n = len(order)
-    for i in range(n - 1):
-        for k in range(i + 1, n):
-            yield order[:i] + order[i : k + 1][::-1] + order[k + 1 :]
-    for length in (1, 2, 3):
-        for i in range(n - length + 1):
-            run, rest = order[i : i + length], order[:i] + order[i + length :]
-            for j in range(len(rest) + 1):
-                if j != i:
-                    yield rest[:j] + run + rest[j:]
+    return tour.tour_cost(tour.leg_costs(start, goals_xyyaw, v_max, w_max), order)
 
 
 def kinematic_lower_bound(
@@ -251,36 +215,11 @@ def kinematic_lower_bound(
     goals: Sequence[Any],
     v_max: float,
     w_max: float,
-    max_passes: int = 50,
 ) -> dict[str, Any]:
-    """The physical limit of a mission: the shortest open tour from ``start`` through every true
-    face goal at top speed plus the turns at top rate, obstacles ignored.
-
-    The tour is nearest-neighbour, then 2-opt and or-opt on the full time (legs and turns); on the paper's
-    ≤ 48 goals this lands on or near the optimum, so the figure is a tight estimate of the bound,
-    not a certified one.
-    """
+    """The physical limit of a mission: the fastest open tour from ``start`` through every true
+    face goal at top speed plus the turns at top rate, obstacles ignored
+    (``navigation.tour.plan_tour``: exact up to 7 goals, 2-opt and or-opt beyond, so on the
+    paper's <= 48 goals a tight estimate of the bound, not a certified one)."""
     G = np.array([[g.x, g.y, g.yaw] for g in goals], dtype=float).reshape(-1, 3)
-    n = len(G)
-    if n == 0:
-        return {"time_s": 0.0, "distance_m": 0.0, "order": []}
-    left, order = set(range(n)), []
-    px, py = float(start[0]), float(start[1])
-    while left:
-        j = min(left, key=lambda k: (G[k, 0] - px) ** 2 + (G[k, 1] - py) ** 2)
-        order.append(j)
-        left.remove(j)
-        px, py = G[j, 0], G[j, 1]
-    C = leg_costs(start, G, v_max, w_max)
-    best = _cost(C, order)
-    for _ in range(max_passes):
-        improved = False
-        for cand in _neighbours(order):
-            t = _cost(C, cand)
-            if t < best - 1e-9:
-                order, best, improved = cand, t, True
-        if not improved:
-            break
-    pts = np.vstack([np.asarray(start[:2], dtype=float), G[order, :2]])
-    distance = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-    return {"time_s": float(best), "distance_m": distance, "order": [int(i) for i in order]}
+    t = tour.plan_tour(start, G, v_max, w_max)
+    return {"time_s": t.time_s, "distance_m": t.distance_m, "order": list(t.order)}
