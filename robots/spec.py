@@ -10,6 +10,12 @@ import numpy as np
 
 from core.camera import CameraIntrinsics
 
+D435_COLOR_DISTORTION: tuple[float, float, float, float, float] = (0.13, -0.26, 0.001, 0.001, 0.0)
+"""Plumb-bob (k1, k2, p1, p2, k3) of a D435-class colour lens, on normalised coordinates.
+librealsense publishes zeros for the D400 colour stream (its images are not rectified; the
+coefficients are not stored); an OpenCV calibration of such a lens finds a mild profile of this
+size (up to ~2 px at 640x480). An assumed typical value, not a unit's calibration."""
+
 
 @dataclass(frozen=True)
 class CameraMount:
@@ -127,6 +133,9 @@ class TurtleBot3Spec:
     """The camera's tilt head; None (the shipped robots): the camera is fixed on its mount."""
     inspection_camera: InspectionCamera = field(default_factory=InspectionCamera)
     """The full-resolution colour stream of ``Robot.capture_image``."""
+    camera_distortion: tuple[float, float, float, float, float] = D435_COLOR_DISTORTION
+    """Plumb-bob lens distortion (k1, k2, p1, p2, k3) of the perception camera: what the
+    simulator renders through (with its realistic sensor on) and publishes in its intrinsics."""
 
     def with_tilt_head(self, head: TiltHead | None = None) -> TurtleBot3Spec:
         """The same robot with a tilt head (default limits) under its camera."""

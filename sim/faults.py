@@ -37,6 +37,7 @@ import numpy as np
 from core.camera import CameraIntrinsics, RgbdFrame
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
+from sim.sensor import motion_blur
 
 
 class FaultSpecError(ValueError):
@@ -380,15 +381,6 @@ def punch_holes(
     out = depth_m.copy()
     out[mask] = 0.0
     return out
-
-
-def motion_blur(rgb: np.ndarray, length_px: int) -> np.ndarray:
-    """Horizontal box blur of ``length_px`` (what yawing during the exposure does)."""
-    if length_px < 2:
-        return rgb
-    import cv2
-
-    return cv2.blur(rgb, (int(length_px), 1), borderType=cv2.BORDER_REFLECT)
 
 
 # ---------------------------------------------------------------------------------------------

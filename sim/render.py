@@ -25,6 +25,7 @@ import open3d as o3d
 from core.camera import CameraIntrinsics
 from core.labels import Label
 from sim.scene import GroundLight, SceneMesh
+from sim.sensor import distorted_rays
 from sim.textures import LEVELS, MATERIAL_INDEX, TILE, TextureAtlas
 
 MIN_DEPTH_M = 0.2
@@ -108,14 +109,14 @@ class RaycastRenderer:
         self._ground_key: tuple | None = None
         self._ground_t = np.zeros(0, np.float32)
         self.atlas = atlas
-        u, v = np.meshgrid(
-            np.arange(K.width, dtype=np.float32), np.arange(K.height, dtype=np.float32)
-        )
-        self.dirs_cam = np.stack(
-            [(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], axis=-1
-        ).reshape(-1, 3)
+        # through the lens: with K.distortion each pixel's ray is its undistorted one, so the
+        # image comes out distorted as the camera's and core.camera.undistort_pixels inverts it
+        self.dirs_cam = distorted_rays(K)
         self._inv_norm = (1.0 / np.linalg.norm(self.dirs_cam, axis=1)).astype(np.float32)
         self._rays = np.empty((K.width * K.height, 6), np.float32)
+        self.cos_view = np.zeros(K.width * K.height, np.float32)
+        """Per pixel of the last render: the cosine between its ray and the surface's normal
+        (0 on the sky), for the depth sensor's grazing-angle model (``sim.sensor``)."""
         self._ray_map = np.zeros((6, 4), np.float32)
         """(origin | R) as one affine map: cv2.transform writes whole rays in one pass."""
         self.rebuild(mesh)
@@ -425,7 +426,9 @@ class RaycastRenderer:
         # ... grown by 1/sqrt(cos) of the viewing angle: between the footprint's two axes, so
         # grazing views (the floor ahead) neither shimmer nor blur away
         dn = np.abs(d[:, 0] * G[:, 11] + d[:, 1] * G[:, 12] + d[:, 2] * G[:, 13])
-        cos = np.maximum(dn * self._inv_norm[a:b], np.float32(0.02))
+        cos = dn * self._inv_norm[a:b]
+        self.cos_view[a:b] = np.where(hit, cos, np.float32(0.0))
+        cos = np.maximum(cos, np.float32(0.02))
         lvl = _mip_level(t * G[:, 9] / np.sqrt(cos))
         idx = _texel_index(self._off, G[:, 10].astype(np.int32), tu, tv, lvl)
         rgba = np.take(self.atlas.texels, idx).view(np.uint8).reshape(*shape2d, 4)

@@ -27,6 +27,7 @@ from robots.spec import TurtleBot3Spec
 from sim._pybullet import connect_direct, pb
 from sim.render import GROUND_SAMPLES, SLANT_SAMPLES, RaycastRenderer
 from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
+from sim.sensor import CameraMotion, SensorModel, SensorParams
 from sim.textures import build_atlas
 from sim.world import Clutter, World, load_world
 
@@ -91,6 +92,13 @@ class SimOptions:
     tilt_head: bool = False
     """Mount the camera on a tilt head (``robots.spec.TiltHead`` defaults: -10..60 deg, 1 rad/s)
     when the robot's spec has none."""
+    sensor_realism: bool = True
+    """The realistic sensor (``sim.sensor``): lens distortion, motion blur and rolling shutter
+    from the robot's motion, the RealSense D435's depth, exposure and white-balance drift,
+    vignetting, noise and compression; False renders the clean frame
+    (``--set robot.sim.sensor_realism=false``)."""
+    sensor: SensorParams = field(default_factory=SensorParams)
+    """The realistic sensor's parameters (``sim.sensor.SensorParams``)."""
 
 
 CONTACT_RELEASE_M = 0.01
@@ -144,6 +152,13 @@ class SimRobot(Robot):
         self.intrinsics = CameraIntrinsics.from_hfov(
             width or cam.width, height or cam.height, cam.hfov_rad
         )
+        o = self.options
+        if o.sensor_realism and o.sensor.lens_distortion:
+            self.intrinsics = replace(self.intrinsics, distortion=self.spec.camera_distortion)
+        self._sensor = SensorModel(o.sensor, self.intrinsics, seed) if o.sensor_realism else None
+        self._capture_sensor: SensorModel | None = None
+        self._tilt_rate = 0.0
+        """The tilt head's angular speed over the last sub-step, rad/s."""
         self._rng_odom = np.random.default_rng([seed, 1])
         self._rng_cam = np.random.default_rng([seed, 2])
         self._base_mesh = build_scene_cached(self.world)
@@ -181,7 +196,7 @@ class SimRobot(Robot):
         self._touching: set[int] = set()
         self._slip = noise.slip
         self._next_frame = 0
-        self._pending: tuple[float, Pose2D, float] | None = None
+        self._pending: tuple[float, Pose2D, float, CameraMotion] | None = None
         self._last_frame_pose = self._start
         self._last_frame_tilt = 0.0
         self._closed = False
@@ -278,9 +293,12 @@ class SimRobot(Robot):
 
     def _substep(self) -> None:
         s, dt, noise = self.spec, self._sub_dt, self.options.odometry
+        self._tilt_rate = 0.0
         if s.tilt_head is not None and self._tilt != self._tilt_cmd:
             d = s.tilt_head.max_speed_radps * dt
-            self._tilt += min(max(self._tilt_cmd - self._tilt, -d), d)
+            step = min(max(self._tilt_cmd - self._tilt, -d), d)
+            self._tilt += step
+            self._tilt_rate = step / dt
         cv, cw = self._cmd
         dv = s.max_linear_accel_mps2 * dt
         dw = s.max_angular_accel_radps2 * dt
@@ -342,18 +360,33 @@ class SimRobot(Robot):
         t = self._n_sub * self._sub_dt
         due = self._next_frame / self.rate_hz
         if t >= due - 1e-9:
-            self._pending = (round(due, 9), self._pose, self._tilt)
+            motion = self._camera_motion(self._v, self._w, self._tilt_rate, self._tilt)
+            self._pending = (round(due, 9), self._pose, self._tilt, motion)
             self._next_frame = int(math.floor(t * self.rate_hz + 1e-6)) + 1
 
     def get_frame(self) -> RgbdFrame | None:
         if self._pending is None:
             return None
-        t, pose, tilt = self._pending
+        t, pose, tilt, motion = self._pending
         self._pending = None
         self._last_frame_pose = pose
         self._last_frame_tilt = tilt
-        rgb, depth, labels = self.render(pose, tilt)
+        rgb, depth, labels = self.render(pose, tilt, motion=motion, t_s=t)
         return RgbdFrame(t, rgb, depth, self.intrinsics, labels)
+
+    def _camera_motion(self, v: float, w: float, tilt_rate: float, tilt: float) -> CameraMotion:
+        """The camera's twist in its optical frame for the base moving at (v m/s, w rad/s) and
+        the tilt head turning at ``tilt_rate`` rad/s (about the optical centre)."""
+        if v == 0.0 and w == 0.0 and tilt_rate == 0.0:
+            return CameraMotion()
+        T = self.T_base_cam_at(tilt)
+        R, p = T[:3, :3], T[:3, 3]
+        omega_b = np.array([0.0, -tilt_rate, w])  # pitching up turns about the base's -y
+        vel_b = np.array([v - w * p[1], w * p[0], 0.0])
+        om, vl = R.T @ omega_b, R.T @ vel_b
+        return CameraMotion(
+            (float(vl[0]), float(vl[1]), float(vl[2])), (float(om[0]), float(om[1]), float(om[2]))
+        )
 
     def _make_renderer(self, K: CameraIntrinsics) -> RaycastRenderer:
         return RaycastRenderer(
@@ -366,17 +399,35 @@ class SimRobot(Robot):
         )
 
     def render(
-        self, pose_world: Pose2D, tilt_rad: float = 0.0
+        self,
+        pose_world: Pose2D,
+        tilt_rad: float = 0.0,
+        motion: CameraMotion | None = None,
+        t_s: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """RGB, depth (m) and labels of the perception camera from a base pose in the world with
-        the tilt head at ``tilt_rad`` (with the noise model)."""
+        the tilt head at ``tilt_rad``, through the realistic sensor when it is on (the camera
+        moving with ``motion``, default still, at time ``t_s``, default now) and the noise
+        model."""
         if self._renderer is None:
             self._renderer = self._make_renderer(self.intrinsics)
         elif self._mesh_dirty:
             self._renderer.rebuild(self._full_mesh())
         self._mesh_dirty = False
         T = pose_world.T() @ self.T_base_cam_at(tilt_rad)
-        return self._noisy(*self._renderer.render(T))
+        rgb, depth, labels = self._renderer.render(T)
+        if self._sensor is not None:
+            K = self.intrinsics
+            cos = self._renderer.cos_view.reshape(K.height, K.width)
+            rgb, depth, labels = self._sensor.apply(
+                rgb,
+                depth,
+                labels,
+                self._clock if t_s is None else t_s,
+                motion or CameraMotion(),
+                cos,
+            )
+        return self._noisy(rgb, depth, labels)
 
     def _noisy(
         self, rgb: np.ndarray, depth: np.ndarray, labels: np.ndarray
@@ -411,7 +462,16 @@ class SimRobot(Robot):
             self._capture_renderer.rebuild(self._full_mesh())
         self._capture_dirty = False
         T = self.T_world_cam()
-        rgb, _, _ = self._noisy(*self._capture_renderer.render(T))
+        rgb, _, _ = self._capture_renderer.render(T)
+        if self.options.sensor_realism:
+            # the colour part of the sensor (the inspection stream is the same colour sensor;
+            # no lens model: its images are recorded with pinhole intrinsics)
+            if self._capture_sensor is None:
+                self._capture_sensor = SensorModel(self.options.sensor, K, self.seed + 7919)
+            motion = self._camera_motion(self._v, self._w, self._tilt_rate, self._tilt)
+            rgb, _ = self._capture_sensor.geometric(rgb, None, motion, 2.0)
+            rgb = self._capture_sensor.apply_colour(rgb, self._clock, K)
+        rgb, _, _ = self._noisy(rgb, np.zeros(rgb.shape[:2], np.float32), rgb[..., 0])
         self._last_capture_T = T
         return rgb, K
 

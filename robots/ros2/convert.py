@@ -166,13 +166,15 @@ def camera_info_to_intrinsics(
 
 
 def intrinsics_to_camera_info(K: CameraIntrinsics, stamp: TimeMsg, frame_id: str) -> CameraInfo:
-    """Pinhole intrinsics to a rectified ``plumb_bob`` camera_info (as the RealSense driver sends)."""
+    """Intrinsics to a ``plumb_bob`` camera_info: ``d`` carries the lens distortion (k1 k2 p1
+    p2 k3; zeros for a rectified image, as the RealSense driver sends), so a subscriber
+    undistorts exactly what the simulator's lens model rendered."""
     msg = CameraInfo()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.width, msg.height = int(K.width), int(K.height)
     msg.distortion_model = "plumb_bob"
-    msg.d = [0.0] * 5
+    msg.d = [float(x) for x in K.distortion]
     msg.k = [K.fx, 0.0, K.cx, 0.0, K.fy, K.cy, 0.0, 0.0, 1.0]
     msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     msg.p = [K.fx, 0.0, K.cx, 0.0, 0.0, K.fy, K.cy, 0.0, 0.0, 0.0, 1.0, 0.0]

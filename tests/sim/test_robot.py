@@ -23,7 +23,8 @@ bridge:
 robot: {model: burger, x: 0.0, y: 0.0, yaw_deg: 0}
 camera: {width: 64, height: 48, hfov_deg: 60, rate_hz: 10}
 """
-EXACT = SimOptions(odometry=OdometryNoise.none())
+EXACT = SimOptions(odometry=OdometryNoise.none(), sensor_realism=False)
+"""Exact geometry: no odometry noise, the clean render (the realistic sensor has its own tests)."""
 
 
 @pytest.fixture(scope="module")
@@ -335,7 +336,7 @@ def test_no_pybullet_banner_on_a_commands_output():
 
 
 # --- tilt head and inspection stream ---------------------------------------------------------
-TILTED = SimOptions(odometry=OdometryNoise.none(), tilt_head=True)
+TILTED = SimOptions(odometry=OdometryNoise.none(), tilt_head=True, sensor_realism=False)
 
 
 def test_the_tilt_head_moves_at_its_speed_limit_within_its_limits(wall_world) -> None:
