@@ -47,6 +47,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="stop the wheels when no /cmd_vel came for S sim seconds (0: hold, as TurtleBot3)",
     )
+    s.add_argument(
+        "--tilt-head",
+        action="store_true",
+        help="mount the camera on a tilt head (/tilt_controller/commands, /joint_states)",
+    )
+    s.add_argument(
+        "--capture-period",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="publish the full-resolution inspection stream every S sim seconds (0: off)",
+    )
     s.add_argument("--out", type=Path, default=None, help="write bridge_summary.json here")
     _common(s)
     s.set_defaults(func=handle_sim)
@@ -154,17 +166,20 @@ def handle_sim(args: argparse.Namespace) -> int:
     from robots.ros2 import check_domain_id
     from robots.ros2.sim_bridge import BridgeConfig, run_bridge
     from sim.faults import apply_to_world, resolve_faults, wrap_with_faults
-    from sim.robot import SimRobot
+    from sim.robot import SimOptions, SimRobot
     from sim.world import load_world
 
     check_domain_id(args.domain_id)
     if args.rtf < 0:
         raise ValueError(f"--rtf {args.rtf}: must be >= 0")
+    if not args.capture_period >= 0:
+        raise ValueError(f"--capture-period {args.capture_period}: must be >= 0")
     width, height = _resolution(args.resolution)
     world = load_world(args.world)
     faults = resolve_faults(world, args.faults)
     world = apply_to_world(world, faults)
-    sim = SimRobot(world, seed=args.seed, width=width, height=height)
+    options = SimOptions(tilt_head=bool(args.tilt_head))
+    sim = SimRobot(world, seed=args.seed, width=width, height=height, options=options)
     robot = wrap_with_faults(sim, faults, seed=args.seed)
     cfg = BridgeConfig(
         rtf=args.rtf,
@@ -174,6 +189,7 @@ def handle_sim(args: argparse.Namespace) -> int:
         domain_id=args.domain_id,
         step_s=1.0 / world.camera.rate_hz,
         ros_args=tuple(args.ros_args or ()),
+        capture_period_s=float(args.capture_period),
     )
     print(
         f"ros sim: {world.name} seed {args.seed} {sim.intrinsics.width}x{sim.intrinsics.height} "

@@ -11,12 +11,19 @@ encodings and frame ids, plus ``/clock`` so that ``use_sim_time`` nodes follow t
 | ``/camera/camera/aligned_depth_to_color/image_raw`` | Image ``16UC1`` mm | ``camera_color_optical_frame`` |
 | ``/camera/camera/aligned_depth_to_color/camera_info`` | CameraInfo | ``camera_color_optical_frame`` |
 | ``/odom`` | Odometry | ``odom`` → ``base_footprint`` |
-| ``/joint_states`` | JointState (wheel angles) | ``base_link`` |
+| ``/joint_states`` | JointState (wheel angles; the tilt head's angle when it has one) | ``base_link`` |
 | ``/imu`` | Imu (yaw, yaw rate) | ``imu_link`` |
 | ``/tf`` | odom → base_footprint (only where ``tf2_msgs`` is importable) | |
 | ``/tf_static`` | base_footprint → camera_color_optical_frame (the camera mount; same) | |
 | ``/clock`` | rosgraph_msgs/Clock | |
 | ``/camera/camera/semantic/image_raw`` | Image ``mono8`` ground-truth labels (sim only) | ``camera_color_optical_frame`` |
+| ``/camera/inspection/image_raw`` + ``camera_info`` | the full-resolution colour stream, every ``capture_period_s`` (off by default) | ``camera_color_optical_frame`` |
+
+With a camera tilt head (``model: burger_tilt``, or ``robot.sim.tilt_head``) it also obeys
+``/tilt_controller/commands`` (``std_msgs/Float64MultiArray``, one angle in rad, as ros2_control's
+forward position controller takes it), moves the head at its speed limit, reports the measured
+angle in ``/joint_states`` under the head's joint name, and sends the camera mount on ``/tf`` at
+the measured tilt (on ``/tf_static`` only when there is no head).
 
 It obeys ``/cmd_vel`` (``TwistStamped``, or ``Twist`` with ``twist_stamped=False``) and, like the
 TurtleBot3 node, holds the last command until the next one (``cmd_timeout_s`` > 0 adds a base
@@ -65,6 +72,13 @@ class BridgeConfig:
     ros_args: tuple[str, ...] = ()
     """Standard ROS arguments for the node (remaps, ``-p``), without ``--ros-args``."""
     base_frame: str = "base_footprint"
+    tilt_command_topic: str = "/tilt_controller/commands"
+    """Position command of the tilt head (used when the robot has one)."""
+    capture_period_s: float = 0.0
+    """Publish the full-resolution inspection stream (``Robot.capture_image``) this often in
+    simulated time; 0: not at all (a 1920x1080 render costs several perception frames)."""
+    capture_topic: str = "/camera/inspection/image_raw"
+    """Topic of the inspection stream; its ``CameraInfo`` goes to the sibling ``camera_info``."""
 
 
 class SimBridge:
@@ -78,7 +92,8 @@ class SimBridge:
         self._stop = threading.Event()
         self._last_cmd_sim = 0.0
         self._wheel_rad = [0.0, 0.0]
-        self.counts = {"frames": 0, "odom": 0, "cmd_vel": 0, "clock": 0}
+        self.counts = {"frames": 0, "odom": 0, "cmd_vel": 0, "clock": 0, "tilt": 0, "captures": 0}
+        self._next_capture_s = 0.0
         self.cmd_tail: collections.deque[list[float | None]] = collections.deque(maxlen=200)
         """``[wall time.time(), v, w, header stamp (s) or None, sim time]`` of the last commands
         received (summary ``cmd_tail``)."""
@@ -126,12 +141,24 @@ class SimBridge:
 
             self._pub["tf"] = node.create_publisher(TFMessage, "/tf", 10)
             self.has_tf = True
-            self._publish_camera_mount(node, TFMessage)
+            if self.robot.spec.tilt_head is None:
+                self._publish_camera_mount(node, TFMessage)
         except ImportError:
             node.get_logger().info("tf2_msgs not importable: /tf is not published")
         twist_type = TwistStamped if self.config.twist_stamped else Twist
         sub = node.create_subscription(twist_type, "/cmd_vel", self._on_cmd, 10)
         self._cmd_topic = sub.topic_name
+        if self.robot.spec.tilt_head is not None:
+            from std_msgs.msg import Float64MultiArray
+
+            cmd = self.config.tilt_command_topic
+            node.create_subscription(Float64MultiArray, cmd, self._on_tilt, 10)
+        if self.config.capture_period_s > 0:
+            base = self.config.capture_topic.rsplit("/", 1)[0]
+            self._pub["capture"] = node.create_publisher(
+                Image, self.config.capture_topic, qos_profile_sensor_data
+            )
+            self._pub["capture_info"] = node.create_publisher(CameraInfo, f"{base}/camera_info", 10)
 
     def _publish_camera_mount(self, node: Any, tf_type: Any) -> None:
         """The camera mount on ``/tf_static`` (latched, as a static broadcaster sends it)."""
@@ -164,6 +191,20 @@ class SimBridge:
         header = getattr(msg, "header", None)
         sent = stamp_to_s(header.stamp) if header is not None else None
         self.cmd_tail.append([round(time.time(), 4), v, w, sent, round(self.robot.now(), 4)])
+
+    def _on_tilt(self, msg: Any) -> None:
+        """A forward-position-controller command: one angle (rad). Outside the head's limits it
+        is refused with a warning (ros2_control's limits would clamp; the mission plans within
+        them, so a command outside is a bug worth seeing)."""
+        if len(msg.data) != 1:
+            self._node.get_logger().warning(f"tilt command with {len(msg.data)} values, not 1")
+            return
+        try:
+            self.robot.set_tilt(float(msg.data[0]))
+        except ValueError as e:
+            self._node.get_logger().warning(str(e))
+            return
+        self.counts["tilt"] += 1
 
     def stop(self) -> None:
         """Ask ``run()`` to return after the current step (thread-safe)."""
@@ -232,6 +273,9 @@ class SimBridge:
         frame = self.robot.get_frame()
         if frame is not None:
             self.publish_frame(frame)
+        if "capture" in self._pub and t >= self._next_capture_s:
+            self._next_capture_s = t + self.config.capture_period_s
+            self.publish_capture(stamp)
 
     def _publish_base(self, odom: Any, stamp: Any) -> None:
         from sensor_msgs.msg import Imu, JointState
@@ -250,6 +294,10 @@ class SimBridge:
         js.name = ["wheel_left_joint", "wheel_right_joint"]
         js.position = [float(a) for a in self._wheel_rad]
         js.velocity = [float((odom.v_mps + s * half) / spec.wheel_radius_m) for s in (-1, 1)]
+        if spec.tilt_head is not None:
+            js.name.append(spec.tilt_head.joint_name)
+            js.position.append(float(self.robot.tilt_rad()))
+            js.velocity.append(0.0)
         self._pub["joints"].publish(js)
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = stamp, "imu_link"
@@ -266,7 +314,14 @@ class SimBridge:
             tf.transform.translation.x = float(odom.pose.x)
             tf.transform.translation.y = float(odom.pose.y)
             tf.transform.rotation = yaw_to_quat(odom.pose.yaw)
-            self._pub["tf"].publish(TFMessage(transforms=[tf]))
+            transforms = [tf]
+            if spec.tilt_head is not None:  # the camera follows the measured tilt
+                from robots.ros2.tf import matrix_to_transform
+
+                T = self.robot.T_base_cam_at(self.robot.tilt_rad())
+                cfg = self.config
+                transforms.append(matrix_to_transform(cfg.base_frame, cfg.camera_frame, T, stamp))
+            self._pub["tf"].publish(TFMessage(transforms=transforms))
 
     def publish_frame(self, frame: Any) -> None:
         """A colour + aligned depth pair with their camera_info, stamped with the frame's time."""
@@ -288,6 +343,19 @@ class SimBridge:
         self._pub["depth"].publish(depth_to_image(frame.depth_m, stamp, cam))
         self._pub["color"].publish(rgb_to_image(frame.rgb, stamp, cam, self.config.color_encoding))
         self.counts["frames"] += 1
+
+    def publish_capture(self, stamp: Any) -> None:
+        """One image of the full-resolution inspection stream with its camera_info."""
+        from robots.ros2.convert import intrinsics_to_camera_info, rgb_to_image
+
+        got = self.robot.capture_image()
+        if got is None:
+            return
+        rgb, K = got
+        cam = self.config.camera_frame
+        self._pub["capture_info"].publish(intrinsics_to_camera_info(K, stamp, cam))
+        self._pub["capture"].publish(rgb_to_image(rgb, stamp, cam, self.config.color_encoding))
+        self.counts["captures"] += 1
 
     def summary(self, wall_s: float) -> dict[str, Any]:
         """What happened in the simulator (ground truth: only evaluation may read it)."""

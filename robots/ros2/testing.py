@@ -33,9 +33,18 @@ class ScriptedRobot(Robot):
     """
 
     def __init__(
-        self, rate_hz: float = 30.0, width: int = 64, height: int = 48, depth_m: float = 1.5
+        self,
+        rate_hz: float = 30.0,
+        width: int = 64,
+        height: int = 48,
+        depth_m: float = 1.5,
+        tilt_head: bool = False,
     ) -> None:
         self.spec = TurtleBot3Spec.burger()
+        if tilt_head:  # a head that moves at its speed limit; captures at twice the frame size
+            self.spec = self.spec.with_tilt_head()
+        self.tilt = 0.0
+        self.tilt_cmd = 0.0
         self.intrinsics = CameraIntrinsics.from_hfov(width, height, math.radians(60.0))
         self.period_s = 1.0 / rate_hz
         self.depth_value_m = depth_m
@@ -56,6 +65,10 @@ class ScriptedRobot(Robot):
             p.x + v * dt_s * math.cos(p.yaw), p.y + v * dt_s * math.sin(p.yaw), p.yaw + w * dt_s
         )
         self.t += dt_s
+        head = self.spec.tilt_head
+        if head is not None:
+            step = head.max_speed_radps * dt_s
+            self.tilt += max(-step, min(step, self.tilt_cmd - self.tilt))
         if self.t + 1e-9 >= self._next_frame_t:
             self._pending = self.render(self.frames_made)
             self.frames_made += 1
@@ -83,6 +96,22 @@ class ScriptedRobot(Robot):
 
     def ground_truth_pose(self) -> Pose2D | None:
         return self.pose
+
+    def tilt_rad(self) -> float:
+        return self.tilt
+
+    def _command_tilt(self, tilt_rad: float) -> None:
+        self.tilt_cmd = float(tilt_rad)
+
+    def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
+        """With a head: a 2x frame whose every pixel's blue channel is the tilt in centi-rad."""
+        if self.spec.tilt_head is None:
+            return None
+        K = self.intrinsics
+        big = CameraIntrinsics.from_hfov(2 * K.width, 2 * K.height, math.radians(60.0))
+        rgb = np.zeros((big.height, big.width, 3), np.uint8)
+        rgb[..., 2] = int(round(100 * self.tilt)) % 256
+        return rgb, big
 
 
 @dataclass

@@ -18,6 +18,7 @@ from robots.ros2.convert import image_to_depth_m, image_to_rgb, stamp_to_s
 from robots.ros2.driver import Ros2Config, Ros2Robot
 from robots.ros2.sim_bridge import LABELS_TOPIC, BridgeConfig, SimBridge
 from robots.ros2.testing import ScriptedRobot, TopicProbe, wait_until
+from robots.spec import TurtleBot3Spec
 
 pytestmark = pytest.mark.ros
 CAM = "/camera/camera"
@@ -31,8 +32,8 @@ def _localhost(monkeypatch: pytest.MonkeyPatch) -> None:
 class Running:
     """A bridge on a scripted robot, run in a thread."""
 
-    def __init__(self, domain: int, **cfg: object) -> None:
-        self.sim = ScriptedRobot()
+    def __init__(self, domain: int, tilt_head: bool = False, **cfg: object) -> None:
+        self.sim = ScriptedRobot(tilt_head=tilt_head)
         self.bridge = SimBridge(self.sim, BridgeConfig(domain_id=domain, **cfg))  # type: ignore[arg-type]
         self.bridge.setup()
         self.thread = threading.Thread(target=self.bridge.run, daemon=True)
@@ -143,3 +144,44 @@ def test_driver_over_bridge_follows_sim_time_and_moves_the_robot() -> None:
         run.close()
     assert run.sim.cmd == (0.0, 0.0)
     assert robot.now() >= t_end, "the clock keeps its last reading after close()"
+
+
+def test_driver_moves_the_bridges_tilt_head_and_reads_its_inspection_stream() -> None:
+    """ros2_control-style tilt command in, measured angle on /joint_states out, and the
+    full-resolution stream every capture period: the whole loop the tilt mission uses."""
+    run = Running(63, tilt_head=True, rtf=2.0, capture_period_s=0.2)
+    cfg = Ros2Config(
+        domain_id=63,
+        setup_timeout_s=10.0,
+        spec=TurtleBot3Spec.burger().with_tilt_head(),
+        capture_topic="/camera/inspection/image_raw",
+        capture_info_topic="/camera/inspection/camera_info",
+    )
+    robot = Ros2Robot(cfg)
+    try:
+        robot.setup()
+        robot.set_tilt(0.5)
+        t0 = robot.now()
+        while robot.now() - t0 < 1.5 and abs(robot.tilt_rad() - 0.5) > 1e-6:
+            robot.step(0.05)
+        assert robot.tilt_rad() == pytest.approx(0.5, abs=1e-6)
+        # the head moves at its speed limit (1 rad/s): 0.5 rad takes >= 0.5 s of sim time
+        assert robot.now() - t0 >= 0.45
+        assert run.sim.tilt == pytest.approx(0.5)
+        with pytest.raises(ValueError, match="limits"):
+            robot.set_tilt(2.0)
+        t1 = robot.now()
+        got = None
+        while robot.now() - t1 < 1.0:
+            robot.step(0.05)
+            got = robot.capture_image()
+            if got is not None and int(got[0][0, 0, 2]) == 50:
+                break
+        assert got is not None
+        rgb, K = got
+        assert rgb.shape == (96, 128, 3) and (K.width, K.height) == (128, 96)
+        assert int(rgb[0, 0, 2]) == 50, "the capture was taken at the measured tilt"
+    finally:
+        robot.close()
+        run.close()
+    assert run.bridge.counts["tilt"] == 1 and run.bridge.counts["captures"] >= 2
