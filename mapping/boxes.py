@@ -15,6 +15,11 @@ the fit hold up on partial, noisy views:
   points of a +-y face span the x extent), corrected for the quantile's trim. An extent no face
   spans (only one face seen) is filled with the square assumption; the side of the face the body
   lies on is then taken from the viewpoint, and without one there is no box.
+
+Round columns: the same points are also fitted with a circle (``mapping.cylinder``); when the
+circle fits clearly better than the box, the column is a round ``Box`` (``shape == "round"``,
+size = the diameter twice). A circle has no axes: its yaw is 0, the map's own axes, so its four
+faces are the quadrant views along the map's x and y (the robot's start heading).
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from core.geometry import wrap_angle
+from mapping.cylinder import CircleParams, fit_circle, is_round
 
 FACE_NORMALS_LOCAL = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 """Outward normals of faces 0: +x, 1: +y, 2: -x, 3: -y in the box's own axes."""
@@ -50,10 +56,17 @@ class Box:
     """Whether each extent was measured (False: filled by the square assumption)."""
     side_fraction: float = 1.0
     """Share of the points whose normal is horizontal (a vertical column: most of them)."""
+    shape: str = "box"
+    """``box``, or ``round``: a cylinder of diameter ``size[0] == size[1]`` whose faces 0-3 are
+    the quadrant views at ``yaw_rad + k * 90 deg`` (face centres on the curved surface)."""
 
     @property
     def height(self) -> float:
         return self.z_max - self.z_min
+
+    @property
+    def round(self) -> bool:
+        return self.shape == "round"
 
     def rotation(self) -> np.ndarray:
         """(2, 2) box axes -> map frame."""
@@ -66,17 +79,23 @@ class Box:
 
     def contains_xy(self, xy: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         """(N,) bool: the points lie in the footprint grown by ``margin_m`` on every side."""
+        if self.round:
+            return self.distance_xy(xy) <= margin_m
         local = np.abs(self.to_local(xy))
         half = self.size / 2.0 + margin_m
         return np.all(local <= half, axis=1)
 
     def distance_xy(self, xy: np.ndarray) -> np.ndarray:
         """(N,) distance of the points to the footprint (0 inside)."""
+        if self.round:
+            d = np.linalg.norm(np.asarray(xy, dtype=float).reshape(-1, 2) - self.center_xy, axis=1)
+            return np.maximum(d - self.size[0] / 2.0, 0.0)
         local = np.abs(self.to_local(xy)) - self.size / 2.0
         return np.linalg.norm(np.maximum(local, 0.0), axis=1)
 
     def corners_xy(self) -> np.ndarray:
-        """(4, 2) footprint corners, counter-clockwise from (+x, +y)."""
+        """(4, 2) footprint corners, counter-clockwise from (+x, +y); of a round column, the
+        square around its circle (a conservative outline for gaps and rasterising)."""
         hx, hy = self.size / 2.0
         local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
         return local @ self.rotation().T + self.center_xy
@@ -113,6 +132,7 @@ class Box:
             n_points=self.n_points,
             observed=(observed[0], observed[1]),
             side_fraction=self.side_fraction,
+            shape=self.shape,
         )
 
 
@@ -167,6 +187,8 @@ class BoxParams:
     square_below_aspect: float | None = None
     """The paper's aspect rule: boxes whose aspect is at most this become square (paper: 2.0).
     Off by default: measured extents are trusted; only unmeasured ones are filled square."""
+    circle: CircleParams | None = CircleParams()
+    """The round-column test (``mapping.cylinder``); None: every column is a box."""
 
 
 def estimate_normals(
@@ -269,12 +291,45 @@ def fit_box(
         normals = normals[nearest]
     else:
         normals = estimate_normals(pts, params)
-    yaw = dominant_yaw(normals, params)
-    if yaw is None:
-        return None
     good = np.all(np.isfinite(normals), axis=1) & (
         np.abs(normals[:, 2]) < params.horizontal_normal_max_z
     )
+    box = _fit_rectangle(pts, normals, good, n_input, params, viewpoint_xy)
+    if params.circle is None:
+        return box
+    circle = fit_circle(xy, params.circle)
+    rect = None if box is None else (box.center_xy, box.size, box.yaw_rad)
+    if circle is None or not is_round(xy, circle, rect, params.circle):
+        return box
+    q = params.extent_quantile
+    z_lo, z_hi = np.quantile(pts[:, 2], [q, 1.0 - q])
+    return Box(
+        center_xy=circle.center_xy,
+        size=np.full(2, 2.0 * circle.radius_m),
+        yaw_rad=0.0,
+        z_min=float(z_lo),
+        z_max=float(z_hi),
+        n_points=n_input,
+        observed=(True, True),
+        side_fraction=float(good.mean()),
+        shape="round",
+    )
+
+
+def _fit_rectangle(
+    pts: np.ndarray,
+    normals: np.ndarray,
+    good: np.ndarray,
+    n_input: int,
+    params: BoxParams,
+    viewpoint_xy: np.ndarray | None,
+) -> Box | None:
+    """The rectangular box of ``fit_box`` from the points (N, 3), their normals and which of
+    them lie on a side face; None when they define none."""
+    xy = pts[:, :2]
+    yaw = dominant_yaw(normals, params)
+    if yaw is None:
+        return None
     on_x_face, on_y_face = _face_members(xy, normals, good, yaw, params)
     yaw = _refine_yaw(xy, yaw, on_x_face, on_y_face, params)
     c, s = np.cos(yaw), np.sin(yaw)

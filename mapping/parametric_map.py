@@ -113,7 +113,10 @@ def footprint_gap(a: Box, b: Box) -> float:
 
 
 def significant_change(old: Box, new: Box, params: MapParams) -> bool:
-    """The paper's update rule (size or yaw), plus a centre shift; ``new`` aligned to ``old``."""
+    """The paper's update rule (size or yaw), plus a centre shift or a change of shape (box or
+    round); ``new`` aligned to ``old``."""
+    if new.shape != old.shape:
+        return True
     size_frac = np.max(np.abs(new.size - old.size) / np.maximum(old.size, 1e-6))
     dyaw = abs(float(wrap_angle(new.yaw_rad - old.yaw_rad)))
     shift = float(np.linalg.norm(new.center_xy - old.center_xy))
@@ -276,6 +279,7 @@ class ParametricMap:
                     "center": [round(float(v), 4) for v in e.box.center_xy],
                     "size": [round(float(v), 4) for v in e.box.size],
                     "yaw": round(float(e.box.yaw_rad), 5),
+                    "shape": e.box.shape,
                     "height": round(float(e.box.height), 4),
                     "n_points": int(e.n_points),
                     "faces_done": sorted(e.faces_done),

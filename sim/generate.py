@@ -12,6 +12,7 @@ Ranges (``Ranges``; ``Ranges.lab()`` for a 1/3-scale laboratory specimen, ``--la
 |---|---|---|
 | columns | 2-12, in one row, two rows or irregular | 2-6, one or two rows |
 | section (width, depth) | 0.25-2 m, aspect <= 2.5, square with p 0.4 | 0.25-0.4 m, aspect <= 1.5 |
+| round sections (diameter = the smaller side drawn) | p 0.3 per column | p 0.25 per column |
 | clear gap between columns | footprint diameter + 2 stand-offs, plus 0-3 m (0-0.3 m with p 0.25) | plus 0-1.5 m |
 | skew (columns and pier lines against the deck axis; irregular: +-20 deg more, clipped) | 0-45 deg either way | 0-20 deg |
 | deck heading in the world | any | any |
@@ -24,8 +25,12 @@ Ranges (``Ranges``; ``Ranges.lab()`` for a 1/3-scale laboratory specimen, ``--la
 | low-texture columns | p 0.15 | never |
 | camera | 640x480, 60 deg, 30 Hz | 640x480, 60 deg, 15 Hz (RealSense in the lab) |
 
-Columns are rectangular: the simulator, the world loader, the scorer's face goals and the map's
-box fit all model a column as a box, so round sections are not drawn.
+Round columns (``shape: round``): the layout is drawn with rectangles as above, then each column
+turns round with chance ``round_p`` (from a stream of its own, so the layout of a seed is the
+one version 1 drew); its diameter is the smaller side of its rectangle, so it stays inside the
+footprint the spacing was drawn for. Its quadrant views are oriented along the robot's start
+heading (``yaw_deg`` = the start yaw): a circle has no axes, and the mission's map takes a round
+column's quadrants along its own axes, which start at the robot's heading.
 
 Reachability: every generated world carries ``reachability:`` labels, per true face whether a
 collision-free goal exists for its robot at its stand-off (``sim.reachability``, which also reads
@@ -67,8 +72,10 @@ __all__ = [
 
 START_CLEARANCE_M = 0.3
 """Room kept between the robot's footprint at its start and any body."""
-GENERATOR_VERSION = 1
-"""Bumped whenever the same seed would draw a different world."""
+GENERATOR_VERSION = 2
+"""Bumped whenever the same seed would draw a different world (2: round sections)."""
+_LAYOUT_STREAM = 1
+"""Seeds the layout's random stream: version 1's, kept so that version 2 only adds shapes."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +92,8 @@ class Ranges:
     """Largest depth/width ratio of a section."""
     square_p: float = 0.4
     """Chance that a section is square."""
+    round_p: float = 0.3
+    """Chance that a column is round (diameter: the smaller side of its drawn section)."""
     extra_gap_m: tuple[float, float] = (0.0, 3.0)
     """Clear gap between neighbouring columns beyond the minimum (footprint diameter plus two
     stand-offs), metres."""
@@ -147,6 +156,7 @@ class Ranges:
             layouts=("one_row", "two_rows"),
             section_m=(0.25, 0.4),
             max_aspect=1.5,
+            round_p=0.25,
             extra_gap_m=(0.0, 1.5),
             skew_deg=(0.0, 20.0),
             soffit_m=(1.8, 2.2),
@@ -181,8 +191,11 @@ class _Draw:
     """One draw of a world from ``Ranges`` (deck frame: x along the deck, y across, origin at
     the layout's first pier line); ``mapping()`` is the world file's mapping."""
 
-    def __init__(self, rng: np.random.Generator, R: Ranges) -> None:
+    def __init__(
+        self, rng: np.random.Generator, R: Ranges, shape_rng: np.random.Generator | None = None
+    ) -> None:
         self.rng, self.R = rng, R
+        self.shape_rng = shape_rng if shape_rng is not None else np.random.default_rng(0)
         self.model = str(rng.choice(list(R.robots)))
         self.radius = footprint_radius(self.model)
         lo, hi = R.standoff_m
@@ -399,12 +412,14 @@ class _Draw:
                         "yaw_deg": deg(math.pi / 2 + skew),
                     }
                 )
-        columns = []
+        columns: list[dict[str, Any]] = []
         for i, (x, y, w, d, yaw) in enumerate(self.cols):
             cx, cy = world((x, y))
-            columns.append(
-                {"id": f"C{i + 1}", "x": cx, "y": cy, "width": w, "depth": d, "yaw_deg": deg(yaw)}
-            )
+            if self.shape_rng.random() < R.round_p:  # inside the drawn rectangle, see above
+                col = {"shape": "round", "diameter": min(w, d), "yaw_deg": deg(self.start_yaw)}
+            else:
+                col = {"width": w, "depth": d, "yaw_deg": deg(yaw)}
+            columns.append({"id": f"C{i + 1}", "x": cx, "y": cy, **col})
         clutter = []
         for item in self.clutter:
             out = {"type": item["type"]}
@@ -482,10 +497,11 @@ def generate_world(
     if int(seed) < 0:
         raise ValueError(f"--seed {seed}: must be >= 0")
     R = ranges_for(lab, robot, standoff_m, **ranges)
-    rng = np.random.default_rng([int(seed), 29, GENERATOR_VERSION])
+    rng = np.random.default_rng([int(seed), 29, _LAYOUT_STREAM])
+    shape_rng = np.random.default_rng([int(seed), 29, _LAYOUT_STREAM, 2])
     name = f"{'lab' if lab else 'gen'}-{seed}"
     for _ in range(max_draws):
-        draw = _Draw(rng, R)
+        draw = _Draw(rng, R, shape_rng)
         if not draw.place_columns():
             continue
         draw.deck_and_start()

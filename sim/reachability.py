@@ -50,6 +50,19 @@ def footprint_radius(model: str) -> float:
     return TurtleBot3Spec.by_name(model).footprint_radius_m
 
 
+def _disc_points(centre_xy: np.ndarray, r: float, resolution_m: float) -> np.ndarray:
+    """(N, 3) points filling a disc of radius ``r`` (m) finer than a grid cell, with its rim,
+    at a height inside the grid's obstacle band (so every cell the disc touches is occupied)."""
+    step = resolution_m / 4
+    ticks = np.arange(-r, r + step, step)
+    xx, yy = np.meshgrid(ticks, ticks)
+    keep = xx**2 + yy**2 <= r * r
+    disc = np.stack([xx[keep], yy[keep]], axis=1)
+    a = np.linspace(0, 2 * math.pi, max(int(2 * math.pi * r / step), 8), endpoint=False)
+    disc = np.vstack([disc, r * np.stack([np.cos(a), np.sin(a)], axis=1)]) + centre_xy
+    return np.column_stack([disc, np.full(len(disc), 0.5)])
+
+
 def face_reachability(
     world: World,
     standoff_m: float,
@@ -73,24 +86,19 @@ def face_reachability(
         return to_deck @ (np.array([x, y]) - centre)
 
     boxes: list[tuple[np.ndarray, np.ndarray, float]] = []
+    points = [np.zeros((0, 3))]
     for col in world.columns:
+        if col.round:  # a round column: its disc, like a post
+            points.append(_disc_points(local(col.x, col.y), col.radius, resolution_m))
+            continue
         boxes.append(
             (local(col.x, col.y), np.array([col.width, col.depth]), col.yaw_rad - d.yaw_rad)
         )
-    points = [np.zeros((0, 3))]
     for cl in world.clutter:
         if cl.type == "box":
             boxes.append((local(cl.x, cl.y), np.array(cl.size[:2]), cl.yaw_rad - d.yaw_rad))
             continue
-        r = cl.size[0] / 2  # a post: its disc, sampled finer than a cell, in the height band
-        step = resolution_m / 4
-        ticks = np.arange(-r, r + step, step)
-        xx, yy = np.meshgrid(ticks, ticks)
-        keep = xx**2 + yy**2 <= r * r
-        disc = np.stack([xx[keep], yy[keep]], axis=1)
-        a = np.linspace(0, 2 * math.pi, max(int(2 * math.pi * r / step), 8), endpoint=False)
-        disc = np.vstack([disc, r * np.stack([np.cos(a), np.sin(a)], axis=1)]) + local(cl.x, cl.y)
-        points.append(np.column_stack([disc, np.full(len(disc), 0.5)]))
+        points.append(_disc_points(local(cl.x, cl.y), cl.size[0] / 2, resolution_m))
     half = np.array([d.length / 2 + margin_m, d.width / 2 + margin_m])
     params = GridParams(resolution_m=resolution_m, assume_free=True)
     grid = build_grid(

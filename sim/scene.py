@@ -191,6 +191,46 @@ class _Builder:
                 )
             )
 
+    def round_column(
+        self,
+        x: float,
+        y: float,
+        radius: float,
+        height: float,
+        label: int,
+        material: str,
+        cell_m: float = 0.5,
+        sag_m: float = 0.003,
+    ) -> None:
+        """An upright cylinder standing on the floor, as a column: enough sides that a chord
+        strays at most ``sag_m`` from the circle (at least 32), its side split into rings
+        ``cell_m`` high (for lighting, like a box column's cells), the texture wrapped around
+        it in metres of arc; a top cap, no bottom; a PyBullet cylinder for collisions."""
+        sides = max(32, int(math.ceil(math.pi / math.acos(max(1.0 - sag_m / radius, -1.0)))))
+        rings = max(1, int(math.ceil(height / cell_m)))
+        a = np.arange(sides) * 2 * math.pi / sides
+        ring = np.stack([x + radius * np.cos(a), y + radius * np.sin(a)], axis=-1)
+        zs = np.linspace(0.0, height, rings + 1)
+        v = np.vstack([np.column_stack([ring, np.full(sides, z)]) for z in zs] + [[[x, y, height]]])
+        chord = 2 * radius * math.sin(math.pi / sides)
+        t, uv = [], []
+        for i in range(sides):
+            j = (i + 1) % sides
+            U = np.array([*(ring[j] - ring[i]) / chord, 0.0])
+            off = i * chord - float(np.dot([*ring[i], 0.0], U))
+            for k in range(rings):
+                lo, hi = k * sides, (k + 1) * sides
+                t += [(lo + i, lo + j, hi + j), (lo + i, hi + j, hi + i)]
+                uv += [[*U, off, 0, 0, -1, 0]] * 2
+        top, apex = rings * sides, len(v) - 1
+        for i in range(sides):
+            t.append((apex, top + i, top + (i + 1) % sides))
+            uv.append([1, 0, 0, 0, 0, 1, 0, 0])
+        self.add_triangles(v, np.array(t), label, material, np.array(uv, np.float64))
+        self.prims.append(
+            Primitive("cylinder", (x, y, height / 2), (2 * radius, 2 * radius, height), 0.0, label)
+        )
+
     def canopy(self, x: float, y: float, z: float, r: float) -> None:
         """A low-poly blob of foliage (an irregular octahedron subdivided once)."""
         rng = self.rng
@@ -274,6 +314,9 @@ def build_scene(world: World) -> SceneMesh:
         )
     col_mat = "concrete_low" if world.low_texture else "concrete"
     for col in world.columns:
+        if col.round:
+            b.round_column(col.x, col.y, col.radius, col.height, int(Label.COLUMN), col_mat)
+            continue
         b.box(
             (col.x, col.y, col.height / 2),
             (col.width, col.depth, col.height),

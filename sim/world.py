@@ -8,7 +8,7 @@ columns outside the deck) are rejected with the reason.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +80,9 @@ class Beam:
 
 @dataclass(frozen=True)
 class Column:
-    """A rectangular column standing on the floor; ``width`` along its own x, ``depth`` along y."""
+    """A column standing on the floor: rectangular (``width`` along its own x, ``depth`` along
+    y) or round (``shape == "round"``: a cylinder whose diameter is ``width == depth``; its four
+    faces are the quadrant views whose normals point along ``yaw_rad + k * 90 deg``)."""
 
     id: str
     x: float
@@ -89,6 +91,17 @@ class Column:
     depth: float
     yaw_rad: float
     height: float
+    shape: str = "box"
+    """``box`` (rectangular section) or ``round`` (circular section)."""
+
+    @property
+    def round(self) -> bool:
+        return self.shape == "round"
+
+    @property
+    def radius(self) -> float:
+        """Half the diameter of a round column (m); half the width of a rectangular one."""
+        return self.width / 2.0
 
 
 @dataclass(frozen=True)
@@ -161,6 +174,10 @@ class TrueGoal:
 
 
 def column_footprint(col: Column) -> np.ndarray:
+    """(N, 2) footprint polygon: the rectangle, or for a round column a polygon circumscribing
+    its circle (conservative for overlap checks)."""
+    if col.round:
+        return circle_polygon(col.x, col.y, col.radius, n=48)
     return rect_corners(col.x, col.y, col.width, col.depth, col.yaw_rad)
 
 
@@ -175,7 +192,10 @@ def deck_footprint(deck: Deck) -> np.ndarray:
 
 
 def column_faces(column: Column) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """``(face, center_xy (2,), normal_xy (2,))`` for faces 0:+x 1:+y 2:-x 3:-y of the column."""
+    """``(face, center_xy (2,), normal_xy (2,))`` for faces 0:+x 1:+y 2:-x 3:-y of the column.
+
+    For a round column the "face centre" is the point of the curved surface where the quadrant
+    normal leaves it (centre + normal x radius), so a stand-off is measured from the surface."""
     c, s = math.cos(column.yaw_rad), math.sin(column.yaw_rad)
     ax, ay = np.array([c, s]), np.array([-s, c])
     center = np.array([column.x, column.y])
@@ -215,7 +235,7 @@ _TOP = (
 _BRIDGE = ("deck", "beams", "columns", "rails")
 _DECK = ("x", "y", "length", "width", "thickness", "soffit", "yaw_deg")
 _BEAM = ("x", "y", "length", "width", "depth", "yaw_deg")
-_COLUMN = ("id", "x", "y", "width", "depth", "yaw_deg", "height")
+_COLUMN = ("id", "x", "y", "width", "depth", "yaw_deg", "height", "shape", "diameter")
 _CLUTTER = ("type", "x", "y", "size", "radius", "height", "yaw_deg", "label")
 _ROBOT = ("model", "x", "y", "yaw_deg")
 _CAMERA = ("width", "height", "hfov_deg", "rate_hz")
@@ -423,16 +443,34 @@ def _parse_world(text: str, file: str, path: Path | None) -> World:
         beams.append(beam)
     columns: list[Column] = []
     column_ctx: list[_Ctx] = []
+    round_default_yaw: list[int] = []  # round columns without yaw_deg: the robot's start yaw
     for i, cc in enumerate(bridge.seq("columns")):
         cm = _Map(cc, _COLUMN)
+        shape = cm.string("shape", "box")
+        if shape not in ("box", "round"):
+            raise cm.sub("shape").error(f"unknown column shape {shape!r} (expected box or round)")
+        if shape == "round":
+            for bad in ("width", "depth"):
+                if cm.has(bad):
+                    raise cm.sub(bad).error("a round column takes diameter, not width/depth")
+            width = depth = cm.number("diameter", positive=True)
+            if not cm.has("yaw_deg"):
+                round_default_yaw.append(i)
+        else:
+            if cm.has("diameter"):
+                raise cm.sub("diameter").error(
+                    "a box column takes width and depth, not diameter (shape: round has one)"
+                )
+            width, depth = cm.number("width", positive=True), cm.number("depth", positive=True)
         col = Column(
             cm.string("id", f"C{i + 1}"),
             cm.number("x"),
             cm.number("y"),
-            cm.number("width", positive=True),
-            cm.number("depth", positive=True),
+            width,
+            depth,
             math.radians(cm.number("yaw_deg", 0.0)),
             cm.number("height", deck.soffit, positive=True),
+            shape,
         )
         if col.height > deck.soffit + 1e-9:
             raise cm.sub("height").error(
@@ -515,6 +553,10 @@ def _parse_world(text: str, file: str, path: Path | None) -> World:
             raise cm2.sub("hfov_deg").error(f"must be between 10 and 150 degrees, got {hfov}")
         camera = CameraConfig(w, h, math.radians(hfov), cm2.number("rate_hz", 30.0, positive=True))
 
+    for i in round_default_yaw:
+        # a round column has no axes of its own: its quadrant views default to the axes the
+        # mission maps in (the robot's start heading), see docs/simulator.md
+        columns[i] = replace(columns[i], yaw_rad=robot.yaw_rad)
     world = World(
         name,
         seed,

@@ -93,6 +93,7 @@ def test_faces_done_survive_updates_and_goals():
         "id",
         "center",
         "size",
+        "shape",
         "yaw",
         "height",
         "n_points",

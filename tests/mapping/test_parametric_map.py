@@ -182,6 +182,7 @@ def test_to_json_contract():
                 "center": [1.2346, -2.0],
                 "size": [1.2, 0.8],
                 "yaw": 0.1,
+                "shape": "box",
                 "height": 3.5,
                 "n_points": 321,
                 "faces_done": [2],

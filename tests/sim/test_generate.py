@@ -16,7 +16,7 @@ from executive.cli import main
 from sim.generate import Ranges, generate_world, world_yaml
 from sim.geometry import polygon_gap, rect_corners
 from sim.reachability import WORKSPACE_MARGIN_M, face_reachability, read_reachability
-from sim.world import load_world, parse_world
+from sim.world import column_footprint, load_world, parse_world
 
 RADIUS = {"burger": 0.10, "waffle_pi": 0.15}
 
@@ -46,10 +46,14 @@ def _check_ranges(world, data: dict, R: Ranges) -> None:
         for side in (c.width, c.depth):
             assert R.section_m[0] <= side <= R.section_m[1]
         assert max(c.width, c.depth) / min(c.width, c.depth) <= R.max_aspect + 0.05
+        polys.append(column_footprint(c))
+        if c.round:  # quadrants along the robot's start heading (the mission's map axes)
+            assert c.width == c.depth
+            assert math.cos(c.yaw_rad - world.robot.yaw_rad) == pytest.approx(1.0, abs=1e-4)
+            continue
         skew = math.degrees(c.yaw_rad - world.deck.yaw_rad)
         skew = (skew + 180.0) % 360.0 - 180.0
         assert min(abs(skew), 180.0 - abs(skew)) <= R.skew_deg[1] + 0.15
-        polys.append(rect_corners(c.x, c.y, c.width, c.depth, c.yaw_rad))
     min_gap = 2 * RADIUS[model] + 2 * s
     for i in range(len(polys)):
         for j in range(i):
@@ -66,14 +70,16 @@ def _check_ranges(world, data: dict, R: Ranges) -> None:
 
 
 def test_fifty_seeds_load_and_stay_in_the_documented_ranges(tmp_path: Path) -> None:
-    layouts, models = set(), set()
+    layouts, models, shapes = set(), set(), []
     for seed in range(50):
         data = generate_world(seed)
         world = load_world(_write(tmp_path, data, f"gen-{seed}.yaml"))
         _check_ranges(world, data, Ranges())
         layouts.add(data["reachability"]["generator"]["layout"])
         models.add(world.robot.model)
+        shapes += [c.round for c in world.columns]
     assert layouts == {"one_row", "two_rows", "irregular"} and models == {"burger", "waffle_pi"}
+    assert 0.2 <= np.mean(shapes) <= 0.4  # round sections with p 0.3
 
 
 def test_lab_worlds_are_slender_low_and_waffle_pi(tmp_path: Path) -> None:
@@ -257,7 +263,7 @@ def test_a_mission_on_a_cramped_generated_world(tmp_path: Path) -> None:
     world = load_world(path)
     reach = read_reachability(world)
     assert reach is not None
-    gap = polygon_gap(*(rect_corners(c.x, c.y, c.width, c.depth, c.yaw_rad) for c in world.columns))
+    gap = polygon_gap(*(column_footprint(c) for c in world.columns))
     assert gap <= 2 * RADIUS[world.robot.model] + 2 * reach.standoff_m + 0.3 + 1e-6
     options = {"segmenter": "oracle", "max_sim_time_s": 20.0, "width": 320, "height": 240}
     cfg = build(

@@ -175,3 +175,102 @@ def test_column_faces_and_true_goals_hand_computed() -> None:
     assert (g1.x, g1.y) == pytest.approx((0.7, 1.0))
     assert g1.yaw == pytest.approx(0.0, abs=1e-12)
     assert g0.column_id == "A" and g0.column_index == 0
+
+
+ROUND = """\
+name: r
+bridge:
+  deck: {x: 0.0, y: 0.0, length: 10.0, width: 6.0, soffit: 3.0}
+  columns:
+    - {id: R, x: 2.0, y: 1.0, shape: round, diameter: 0.6%s}
+    - {id: B, x: -2.0, y: 1.0, width: 0.6, depth: 0.6}
+robot: {model: burger, x: -2.0, y: -2.0, yaw_deg: 30}
+"""
+
+
+def test_a_round_column_parses_with_its_quadrant_faces_from_the_surface() -> None:
+    w = parse_world(ROUND % "", "r.yaml")
+    col, box = w.columns
+    assert col.round and col.shape == "round" and not box.round and box.shape == "box"
+    assert (col.width, col.depth, col.radius) == (0.6, 0.6, 0.3)
+    # no yaw_deg: the quadrants follow the robot's start heading (the mission's map axes)
+    assert col.yaw_rad == pytest.approx(math.radians(30))
+    assert parse_world(ROUND % ", yaw_deg: -10", "r.yaml").columns[0].yaw_rad == pytest.approx(
+        math.radians(-10)
+    )
+    for face, centre, n in column_faces(col):
+        a = math.radians(30 + 90 * face)
+        np.testing.assert_allclose(n, [math.cos(a), math.sin(a)], atol=1e-12)
+        np.testing.assert_allclose(centre, [2 + 0.3 * n[0], 1 + 0.3 * n[1]], atol=1e-12)
+    for g in true_face_goals(w, 0.8)[:4]:  # 0.3 + 0.8 from the centre, facing it
+        assert math.hypot(g.x - 2.0, g.y - 1.0) == pytest.approx(1.1)
+        assert math.atan2(1.0 - g.y, 2.0 - g.x) == pytest.approx(g.yaw)
+
+
+def test_round_column_errors_name_the_key() -> None:
+    with pytest.raises(WorldError, match=r"r.yaml:5: bridge.columns\[0\].width: a round column "
+                                         "takes diameter"):  # fmt: skip
+        parse_world(ROUND % ", width: 0.6", "r.yaml")
+    with pytest.raises(WorldError, match=r"columns\[0\].diameter: required key is missing"):
+        parse_world(ROUND.replace("diameter: 0.6%s", "yaw_deg: 0"), "r.yaml")
+    with pytest.raises(WorldError, match="unknown column shape 'oval'"):
+        parse_world(ROUND.replace("shape: round", "shape: oval") % "", "r.yaml")
+    with pytest.raises(WorldError, match="a box column takes width and depth, not diameter"):
+        parse_world(ROUND.replace("width: 0.6, depth: 0.6", "diameter: 0.6") % "", "r.yaml")
+    # the circle, not its bounding square, is what overlaps: (2.5, 1.5) is 0.1 m clear of it
+    near = ROUND.replace(
+        "    - {id: B", "    - {id: N, x: 2.52, y: 1.52, width: 0.2, depth: 0.2}\n    - {id: B"
+    )
+    parse_world(near % "", "r.yaml")
+    with pytest.raises(WorldError, match="overlaps column R"):
+        parse_world(near.replace("x: 2.52, y: 1.52", "x: 2.35, y: 1.0") % "", "r.yaml")
+
+
+def test_a_round_column_is_a_textured_cylinder_that_collides_as_one() -> None:
+    from core.camera import CameraIntrinsics
+    from robots.port import Pose2D
+    from robots.spec import CameraMount
+    from sim.render import RaycastRenderer
+    from sim.scene import build_scene
+    from sim.textures import build_atlas
+
+    w = parse_world(ROUND % "", "r.yaml")
+    mesh = build_scene(w)
+    prims = [p for p in mesh.primitives if p.label == 4]
+    assert prims[0].kind == "cylinder" and prims[0].size == (0.6, 0.6, 3.0)
+    assert prims[0].center == (2.0, 1.0, 1.5) and prims[1].kind == "box"
+    # every vertex of the column's side lies on its circle (to the 3 mm chord sag)
+    v = mesh.vertices[np.unique(mesh.triangles[mesh.labels == 4])].astype(float)
+    r = np.hypot(v[:, 0] - 2.0, v[:, 1] - 1.0)
+    side = (r > 0.2) & (r < 0.4)
+    np.testing.assert_allclose(r[side], 0.3, atol=1e-5)
+    K = CameraIntrinsics.from_hfov(128, 96, math.radians(60))
+    ren = RaycastRenderer(mesh, build_atlas(w.seed), K, threads=1)
+    try:  # looking at the column from 1.2 m in front of its surface, along -x
+        T = Pose2D(2.0 + 0.3 + 1.2, 1.0, math.pi).T() @ CameraMount(x_m=0.0).T_base_cam()
+        rgb, depth, labels = ren.render(T)
+        row = labels[48]
+        assert row[64] == 4 and depth[48, 64] == pytest.approx(1.2, abs=0.005)
+        cols = np.flatnonzero(row == 4)  # the silhouette of a 0.3 m circle seen from 1.5 m
+        half = math.asin(0.3 / 1.5)
+        assert cols.max() - cols.min() + 1 == pytest.approx(2 * K.fx * math.tan(half), abs=2)
+        d = depth[48, cols]  # the surface curves away from the middle
+        assert d[0] > d[len(d) // 2] + 0.05 and d[-1] > d[len(d) // 2] + 0.05
+        assert rgb[labels == 4].std() > 5  # textured
+    finally:
+        ren.close()
+
+
+def test_reachability_of_a_round_column_uses_its_circle() -> None:
+    from sim.reachability import face_reachability
+
+    w = parse_world(ROUND % ", yaw_deg: 45", "r.yaml")
+    reach = face_reachability(w, 0.5)
+    assert all(f.reachable for f in reach)
+    # a wall 0.65 m from the circle's +x point: face 0's goal (stand-off 0.5 m, radius 0.1 m) is
+    # blocked, but the wall is 0.2 m clear of what would be the +x face of the bounding square
+    wall = "clutter:\n  - {type: box, x: 3.05, y: 1.0, size: [0.2, 4.0, 1.0], label: nonbridge}\n"
+    w = parse_world((ROUND % ", yaw_deg: 0").replace("robot:", wall + "robot:"), "r.yaml")
+    reach = face_reachability(w, 0.5)
+    assert [f.reachable for f in reach[:4]] == [False, True, True, True]
+    assert reach[0].why == "goal_in_collision"
