@@ -2,14 +2,22 @@
 PY := .venv/bin/python
 export PYTHONHASHSEED := 0
 
-.PHONY: venv lock demo test test-fast lint format bench clean
+.PHONY: venv venv-cluster lock lock-cluster demo test test-fast lint format bench clean
 
 venv:
 	@bash scripts/bootstrap.sh
 
+# .venv plus the optional extra 'cluster' (Ray, for `eval --ray`) from requirements-cluster.lock.
+venv-cluster:
+	@EXTRAS=cluster bash scripts/bootstrap.sh
+
 # Re-resolve the dependencies on purpose and rewrite requirements.lock (then run make test).
 lock:
 	@bash scripts/lock.sh
+
+# Rewrite requirements-cluster.lock (the 'cluster' extra on top of requirements.lock).
+lock-cluster:
+	@bash scripts/lock.sh cluster
 
 demo: venv
 	$(PY) -m executive.cli run --out out/demo
@@ -31,7 +39,7 @@ format: venv
 	$(PY) -m ruff check --fix .
 
 bench: venv
-	$(PY) benchmarks/run_all.py
+	$(PY) -m benchmarks.run_all
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache

@@ -8,6 +8,32 @@ PY=${PYTHON:-python3.11}
 VENV=.venv
 STAMP=$VENV/.bootstrap-stamp
 LOCK=requirements.lock
+# Optional extras to install on top, each from its own lock (EXTRAS=cluster, or make
+# venv-cluster: requirements-cluster.lock, written by `scripts/lock.sh cluster`). Unset: none.
+EXTRAS=${EXTRAS:-}
+
+install_extras() {
+  local extra lock stamp
+  for extra in ${EXTRAS//,/ }; do
+    lock=requirements-$extra.lock
+    stamp=$VENV/.bootstrap-stamp-$extra
+    if [ ! -f "$lock" ]; then
+      echo "bootstrap: $lock missing; run 'scripts/lock.sh $extra' to create it" >&2
+      exit 1
+    fi
+    if [ -f "$stamp" ] && [ "$stamp" -nt "$lock" ] && [ "$stamp" -nt "$STAMP" ]; then
+      continue
+    fi
+    "$VENV/bin/python" -m pip install -q --no-deps -r "$lock"
+    "$VENV/bin/python" -m pip check >/dev/null || {
+      echo "bootstrap: $lock does not fit requirements.lock (pip check); re-run 'scripts/lock.sh $extra':" >&2
+      "$VENV/bin/python" -m pip check >&2
+      exit 1
+    }
+    touch "$stamp"
+    echo "bootstrap: extra '$extra' ready (from $lock)"
+  done
+}
 
 # System libraries: open3d's wheel links libusb-1.0 and libgomp.
 need=()
@@ -40,6 +66,7 @@ if [ ! -f "$LOCK" ]; then
 fi
 
 if [ -f "$STAMP" ] && [ "$STAMP" -nt pyproject.toml ] && [ "$STAMP" -nt "$LOCK" ]; then
+  [ -z "$EXTRAS" ] || install_extras
   exit 0
 fi
 [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
@@ -56,3 +83,4 @@ grep -iE '^(pip|setuptools|wheel)==' "$LOCK" > "$VENV/.bootstrap-tools.txt"
 }
 touch "$STAMP"
 echo "bootstrap: .venv ready (from $LOCK)"
+[ -z "$EXTRAS" ] || install_extras

@@ -16,7 +16,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -46,7 +46,8 @@ class EvalConfig:
     lab: bool = False
     """Use the laboratory tolerances (12.5 / 25 cm) instead of the synthetic ones (25 / 50 cm)."""
     ray_address: str | None = None
-    """Spread attempts over this Ray cluster (``auto``, ``ray://host:10001``, or ``local``)."""
+    """Spread attempts over this Ray cluster (``auto``, ``HOST:6379`` as ``ray start --head``
+    prints it, ``ray://HOST:10001``, or ``local`` for a private instance of ``jobs`` CPUs)."""
     base_seed: int = 0
     """Attempt k (1-based) runs with seed ``base_seed + k``."""
     options: dict[str, Any] = field(default_factory=dict)
@@ -105,6 +106,15 @@ def mission_kwargs(attempt: Attempt) -> dict[str, Any]:
 
 THREAD_KEYS = ("threads", "robot.sim.render_threads", "segmentation.threads")
 """The configuration keys that set the renderer's or the network's CPU threads."""
+ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+"""Environment variables that cap the threads of OpenMP and OpenBLAS in a mission process."""
+
+
+def worker_env(environ: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The thread caps of a mission process when missions share the cores (one thread each,
+    unless the driver's environment sets its own): the same for --jobs and --ray workers."""
+    env = os.environ if environ is None else environ
+    return {k: env.get(k, "1") for k in ONE_THREAD_ENV}
 
 
 def one_thread_each(attempts: Sequence[Attempt]) -> list[Attempt]:
@@ -118,13 +128,27 @@ def one_thread_each(attempts: Sequence[Attempt]) -> list[Attempt]:
     ]
 
 
+def _finished(run_dir: Path) -> bool:
+    """Whether a run folder holds a finished mission: a summary.json whose outcome is not
+    ``interrupted`` (a mission Ctrl-C cut short wrote its summary too, but did not finish)."""
+    path = run_dir / "summary.json"
+    if not path.exists():
+        return False
+    try:
+        outcome = json.loads(path.read_text(encoding="utf-8")).get("outcome")
+    except (json.JSONDecodeError, AttributeError):
+        return False  # a torn or foreign summary: not a result to keep
+    return outcome != "interrupted"
+
+
 def pending_attempts(attempts: Sequence[Attempt], skip_done: bool) -> list[Attempt]:
-    """The attempts still to run. A finished one (summary.json) is kept with ``skip_done`` and
-    is an error otherwise; an unfinished folder is renamed ``attempt-<k>.incomplete-<n>``."""
+    """The attempts still to run. A finished one (summary.json, outcome not ``interrupted``) is
+    kept with ``skip_done`` and is an error otherwise; an unfinished or interrupted folder is
+    renamed ``attempt-<k>.incomplete-<n>`` (kept, never deleted) and the attempt runs again."""
     todo = []
     for a in attempts:
         d = Path(a.out_dir)
-        if (d / "summary.json").exists():
+        if _finished(d):
             if skip_done:
                 continue
             raise ValueError(
@@ -206,14 +230,15 @@ def run_all(
     """Run every attempt, ``jobs`` at a time in fresh processes (or on Ray); records in order."""
     progress = Progress(len(attempts), stream)
     if ray_address:
-        return _run_ray(attempts, ray_address, runner, progress)
+        from executive.evaluation.cluster import run_on_ray
+
+        return run_on_ray(attempts, ray_address, runner, progress, local_cpus=max(1, jobs))
     results: dict[int, dict[str, Any]] = {}
     import multiprocessing as mp
 
-    env_before = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    env_before = {k: os.environ.get(k) for k in ONE_THREAD_ENV}
     if jobs > 1:  # one core per mission: threaded libraries must not oversubscribe
-        for k in env_before:
-            os.environ.setdefault(k, "1")
+        os.environ.update(worker_env())
         attempts = one_thread_each(attempts)
     try:
         with ProcessPoolExecutor(
@@ -260,49 +285,6 @@ def run_all(
             else:
                 os.environ[k] = v
     return [results[i] for i in range(len(attempts))]
-
-
-def _run_ray(
-    attempts: Sequence[Attempt],
-    address: str,
-    runner: Callable[[Attempt], dict[str, Any]],
-    progress: Progress,
-) -> list[dict[str, Any]]:
-    """The same campaign on an existing Ray cluster (``local`` starts a private one)."""
-    try:
-        import ray
-    except ModuleNotFoundError:
-        raise ValueError(
-            "--ray needs the optional extra 'cluster' (pip install 'bridge-inspector[cluster]')"
-        ) from None
-    started = not ray.is_initialized()
-    if started:
-        # workers find this checkout (and whatever the driver's PYTHONPATH adds) on sys.path
-        paths = [str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")]
-        pythonpath = os.pathsep.join(p for p in paths if p)
-        kwargs: dict[str, Any] = {"runtime_env": {"env_vars": {"PYTHONPATH": pythonpath}}}
-        if address == "local":
-            ray.init(num_cpus=1, include_dashboard=False, **kwargs)
-        else:
-            ray.init(address=address, **kwargs)
-    try:
-        remote = ray.remote(num_cpus=1, max_calls=1)(runner)
-        refs = {remote.remote(a): i for i, a in enumerate(attempts)}
-        results: dict[int, dict[str, Any]] = {}
-        while refs:
-            done, _ = ray.wait(list(refs), num_returns=1)
-            for ref in done:
-                i = refs.pop(ref)
-                try:
-                    rec = ray.get(ref)
-                except Exception as exc:
-                    rec = {"attempt": asdict(attempts[i]), "ok": False, "error": repr(exc)}
-                results[i] = rec
-                progress.update(_status_text(rec))
-        return [results[i] for i in range(len(attempts))]
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def evaluate(
