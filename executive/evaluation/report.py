@@ -13,7 +13,7 @@ from typing import Any
 
 from executive.io.provenance import git_commit, machine
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESULTS_DIR = ROOT / "docs" / "results"
 """Where ``bridge-inspect eval --publish`` writes evaluation.md and evaluation.json."""
 

@@ -18,7 +18,7 @@ from typing import Any
 
 from executive.io.atomic import write_json_atomic, write_text_atomic
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
 
 
