@@ -60,6 +60,9 @@ class NavError(enum.StrEnum):
     NOT_ALIGNED = "not_aligned"
     """At the goal, but the robot could not line up with the face (too far from the viewpoint,
     or out of time turning)."""
+    GOAL_SHIFTED = "goal_shifted"
+    """The face seen from the goal is centred elsewhere along it: its goal was moved there, so
+    navigate to it again (``behaviors.align.CorrectLateral``). Not a failure of the face."""
 
     @property
     def meaning(self) -> str:
@@ -82,6 +85,7 @@ _MEANINGS: dict[NavError, str] = {
     NavError.OVER_BUDGET: "the time budget for the distance ran out",
     NavError.TRACKING_LOST: "visual tracking was lost there too often",
     NavError.NOT_ALIGNED: "could not line up with the face at the goal",
+    NavError.GOAL_SHIFTED: "the face is centred elsewhere along it: the goal moved there",
 }
 
 MOTION_ERRORS: frozenset[NavError] = frozenset(

@@ -23,10 +23,13 @@ ACTIVITIES = (
     "other",
 )
 """Activities in report order. ``driving``/``turning``/``waiting`` are the navigation leaf's
-ticks split by motion (``waiting``: standing still while it plans or waits for the map)."""
+ticks split by motion (``waiting``: standing still while it plans or waits for the map);
+``waiting`` also holds the alignment's wait for the map to settle (``WaitForMapSettled``)."""
 
 NAVIGATION_LEAVES = frozenset({"NavigateTo", "FollowPath", "NavigateToPose"})
-ALIGN_LEAVES = frozenset({"AlignToFace"})
+ALIGN_LEAVES = frozenset({"AlignToFace", "TurnToFace", "CorrectStandoff", "CorrectLateral"})
+MAP_WAIT_LEAVES = frozenset({"WaitForMapSettled"})
+"""Standing at the face for the map to digest the view: counted as ``waiting``."""
 TILT_LEAVES = frozenset({"TiltCamera"})
 CAPTURE_LEAVES = frozenset({"CaptureImages", "CaptureViewImage"})
 RECOVERY_LEAVES = frozenset({"Spin", "BackUp", "Wait", "ClearCostmap", "RecoverTracking", "Delay"})
@@ -50,6 +53,8 @@ def classify(
     th = thresholds or MotionThresholds()
     if leaf in ALIGN_LEAVES:
         return "aligning"
+    if leaf in MAP_WAIT_LEAVES:
+        return "waiting"
     if leaf in TILT_LEAVES:
         return "tilting"
     if leaf in CAPTURE_LEAVES:
