@@ -1,4 +1,5 @@
-"""Recovery motions (Nav2's spin, back-up and wait), bounded in time and checked against the grid.
+"""Recovery motions (Nav2's spin, back-up and wait, and backing out of a dead end), bounded in
+time and checked against the grid.
 
 Each has ``start(t, pose)`` and ``step(t, pose, grid) -> (v, w, state)`` with a ``NavState``;
 after a failure ``reason`` says why (``timeout``, ``collision_ahead``).
@@ -13,6 +14,7 @@ import numpy as np
 from core.geometry import wrap_angle
 from mapping.grid import OccupancyGrid
 from navigation.errors import NavState
+from navigation.footprint import Footprint, can_turn_around, footprint_collides, turn_collides
 from navigation.limits import KinematicLimits
 
 RUNNING, SUCCEEDED, FAILED = NavState.RUNNING, NavState.SUCCEEDED, NavState.FAILED
@@ -88,8 +90,12 @@ class Spin(_Recovery):
         max_w: float = 1.0,
         time_allowance_s: float | None = None,
         tolerance_rad: float = 0.03,
+        footprint: Footprint | None = None,
     ) -> None:
+        """``footprint``: the robot's polygon, whose sweep is checked ahead of the turn (a
+        rectangle off the wheel axis sweeps more than its cell); None: the circle."""
         lim = limits or KinematicLimits()
+        self.footprint = footprint
         angle_rad = _check("Spin.angle_rad", angle_rad)
         max_w = _check("Spin.max_w", max_w, positive=True)
         tolerance_rad = _check("Spin.tolerance_rad", tolerance_rad, minimum=0.0)
@@ -116,8 +122,13 @@ class Spin(_Recovery):
             return self._finish(SUCCEEDED)
         if t - self._t0 > self.time_allowance_s:
             return self._finish(FAILED, "timeout")
+        if self.footprint is not None:
+            # the polygon's sweep over the next stretch of the turn (up to 0.3 rad)
+            ahead = float(pose[2]) + math.copysign(min(abs(remaining), 0.3), remaining)
+            if turn_collides(grid, np.asarray(pose, dtype=float), ahead, self.footprint):
+                return self._finish(FAILED, "collision_ahead")
         # a circular footprint sweeps nothing new when turning in place: only its cell matters
-        if float(self._clearance(grid, np.asarray(pose[:2]))) < self.limits.radius_m * 0.5:
+        elif float(self._clearance(grid, np.asarray(pose[:2]))) < self.limits.radius_m * 0.5:
             return self._finish(FAILED, "collision_ahead")
         self._w = rotate_command(remaining, self._w, self.limits, dt, self.max_w)
         return 0.0, self._w, RUNNING
@@ -174,6 +185,107 @@ class BackUp(_Recovery):
             return self._finish(FAILED, "collision_ahead")
         self._v = max(-speed, self._v - self.limits.acc_v * dt)
         return self._v, 0.0, RUNNING
+
+
+class BackOut(_Recovery):
+    """Back out of a dead end the way the robot came, until it can turn around.
+
+    Nav2's BackUp drives straight back a fixed distance: in a narrow pocket that is too short
+    to leave it, and in a bent one it drives into the side. BackOut reverses along ``trail``
+    (the positions the robot passed, oldest first, map frame) with a reverse pure pursuit, and
+    succeeds where the footprint's full turn in place is free
+    (``navigation.footprint.can_turn_around``); it fails with ``no_room_to_turn`` after
+    ``max_distance_m`` without such a place, ``collision_ahead`` when the footprint would touch
+    an obstacle within ``simulate_ahead_s``, or ``timeout``.
+    """
+
+    def __init__(
+        self,
+        trail: np.ndarray,
+        footprint: Footprint,
+        max_distance_m: float = 2.0,
+        speed_mps: float = 0.08,
+        limits: KinematicLimits | None = None,
+        time_allowance_s: float | None = None,
+        lookahead_m: float = 0.2,
+        simulate_ahead_s: float = 1.0,
+    ) -> None:
+        lim = limits or KinematicLimits()
+        max_distance_m = _check("BackOut.max_distance_m", max_distance_m, positive=True)
+        speed_mps = _check("BackOut.speed_mps", abs(speed_mps), positive=True)
+        lookahead_m = _check("BackOut.lookahead_m", lookahead_m, positive=True)
+        simulate_ahead_s = _check("BackOut.simulate_ahead_s", simulate_ahead_s, minimum=0.0)
+        allowance = (
+            time_allowance_s if time_allowance_s is not None else max_distance_m / speed_mps * 2 + 5
+        )
+        super().__init__(lim, allowance)
+        t = np.asarray(trail, dtype=float).reshape(-1, 2)
+        self.trail = t[np.all(np.isfinite(t), axis=1)]
+        self.footprint = footprint
+        self.max_distance_m, self.speed_mps = max_distance_m, speed_mps
+        self.lookahead_m, self.simulate_ahead_s = lookahead_m, simulate_ahead_s
+        self._travelled = 0.0
+        self._xy = np.zeros(2)
+        self._index = 0
+
+    def start(self, t: float, pose: Pose) -> None:
+        super().start(t, pose)
+        self._xy = np.asarray(pose[:2], dtype=float)
+        self._travelled = 0.0
+        # follow the trail back from its point nearest the robot
+        if len(self.trail):
+            self._index = int(np.argmin(np.hypot(*(self.trail - self._xy).T)))
+
+    def _carrot(self, xy: np.ndarray, yaw: float) -> np.ndarray:
+        """The trail point ``lookahead_m`` away, walking the trail towards its oldest end; past
+        its end, straight back."""
+        i = self._index
+        while i > 0 and float(np.hypot(*(self.trail[i] - xy))) < self.lookahead_m:
+            i -= 1
+        self._index = i
+        if len(self.trail) and float(np.hypot(*(self.trail[i] - xy))) >= 0.5 * self.lookahead_m:
+            return self.trail[i]
+        return xy - self.lookahead_m * np.array([math.cos(yaw), math.sin(yaw)])
+
+    def step(self, t: float, pose: Pose, grid: OccupancyGrid) -> tuple[float, float, NavState]:
+        if self.state != RUNNING:
+            return 0.0, 0.0, self.state
+        dt = self._dt(t)
+        xy = np.asarray(pose[:2], dtype=float)
+        self._travelled += float(np.hypot(*(xy - self._xy)))
+        self._xy = xy
+        if self._travelled > 0.02 and can_turn_around(grid, xy, self.footprint):
+            return self._finish(SUCCEEDED)
+        if self._travelled >= self.max_distance_m:
+            return self._finish(FAILED, "no_room_to_turn")
+        if t - self._t0 > self.time_allowance_s:
+            return self._finish(FAILED, "timeout")
+        yaw = float(pose[2])
+        carrot = self._carrot(xy, yaw)
+        # pure pursuit in the frame of the robot's rear (heading yaw + pi), driven forwards
+        rear = yaw + math.pi
+        d = carrot - xy
+        lateral = -math.sin(rear) * d[0] + math.cos(rear) * d[1]
+        dist2 = max(float(d @ d), 1e-6)
+        speed = min(self.speed_mps, self.limits.max_v)
+        w = float(np.clip(speed * 2.0 * lateral / dist2, -self.limits.max_w, self.limits.max_w))
+        # the footprint along the arc it will drive in the next simulate_ahead_s
+        n = max(int(self.simulate_ahead_s / 0.1), 1)
+        ts = np.arange(1, n + 1) * (self.simulate_ahead_s / n)
+        ahead_yaw = yaw + w * ts
+        if abs(w) > 1e-6:
+            r = -speed / w
+            ax = xy[0] + r * (np.sin(ahead_yaw) - math.sin(yaw))
+            ay = xy[1] - r * (np.cos(ahead_yaw) - math.cos(yaw))
+        else:
+            ax, ay = xy[0] - speed * ts * math.cos(yaw), xy[1] - speed * ts * math.sin(yaw)
+        poses = np.column_stack([ax, ay, ahead_yaw])
+        if footprint_collides(grid, poses, self.footprint).any():
+            return self._finish(FAILED, "collision_ahead")
+        dv = self.limits.acc_v * dt
+        self._v = max(-speed, self._v - dv)
+        self._w = w
+        return self._v, self._w, RUNNING
 
 
 class Wait(_Recovery):

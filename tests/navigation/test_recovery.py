@@ -3,11 +3,12 @@
 import math
 
 import numpy as np
+import pytest
 
 from mapping.grid import GridParams, build_grid
 from navigation.errors import NavState
 from navigation.limits import KinematicLimits
-from navigation.recovery import BackUp, Spin, Wait, rotate_command
+from navigation.recovery import BackOut, BackUp, Spin, Wait, rotate_command
 from navigation.testing import BoxObstacle, UnicycleSim, run_recovery
 
 LIM = KinematicLimits()
@@ -59,3 +60,96 @@ def test_rotate_command_respects_acceleration_and_braking():
     # braking: at 0.05 rad from the target the command is small (proportional term 2/s)
     assert abs(rotate_command(0.05, 0.1, LIM, 0.1) - 0.1) < 1e-9
     assert rotate_command(-1.0, 0.0, LIM, 0.1) < 0
+
+
+# --- BackOut: a Waffle Pi in dead ends too narrow to turn in (corridor 0.48 m wide: it fits,
+# 0.31 m, but a turn in place sweeps a 0.51 m circle)
+def _dead_end(bend_deg: float):
+    """Solid ground around a corridor 0.48 m wide that leaves the open floor (x < 0) along +x
+    for 1.2 m, bends by ``bend_deg`` and runs 1.0 m more to a closed end; the grid (obstacle
+    points every 2 cm, 5 cm cells), the corridor's centre line (the trail in), its end, and
+    the bent leg's heading."""
+    a = math.radians(bend_deg)
+    d2 = np.array([math.cos(a), math.sin(a)])
+    elbow, half = np.array([1.2, 0.0]), 0.24
+    X, Y = np.meshgrid(np.arange(-0.5, 3.0, 0.02), np.arange(-1.5, 2.0, 0.02))
+    p = np.stack([X.ravel(), Y.ravel()], axis=1)
+    leg1 = (p[:, 0] <= elbow[0]) & (np.abs(p[:, 1]) <= half)
+    rel = p - elbow
+    along, across = rel @ d2, rel @ np.array([-d2[1], d2[0]])
+    leg2 = (along >= -half) & (along <= 1.0) & (np.abs(across) <= half)
+    open_floor = p[:, 0] < 0.0
+    solid = p[~(leg1 | leg2 | open_floor)]
+    pts = np.column_stack([solid, np.full(len(solid), 0.5)])
+    grid = build_grid(pts, [], GridParams(assume_free=True), 0.15, (-2.0, -2.0, 3.5, 3.0))
+    s = np.arange(0.0, 1.0, 0.05)
+    trail = np.vstack(
+        [np.column_stack([np.arange(-1.0, 1.2, 0.05), np.zeros(44)]), elbow + s[:, None] * d2]
+    )
+    return grid, trail, elbow + d2 * 0.75, a
+
+
+def _run_logged(sim, rec, grid, dt=0.1):
+    rec.start(sim.t, tuple(sim.pose))
+    poses = [sim.pose.copy()]
+    state = NavState.RUNNING
+    for _ in range(2000):
+        v, w, state = rec.step(sim.t, tuple(sim.pose), grid)
+        if state is not NavState.RUNNING:
+            break
+        sim.step(v, w, dt)
+        poses.append(sim.pose.copy())
+    return state, np.array(poses)
+
+
+def test_backout_leaves_a_bent_dead_end_where_backing_straight_hits_its_side():
+    from navigation.footprint import Footprint, can_turn_around, footprint_collides
+
+    fp = Footprint.waffle_pi()
+    lim = KinematicLimits(max_v=0.26, max_w=1.82, radius_m=0.15)
+    grid, trail, end, yaw = _dead_end(25.0)
+    start = np.array([*end, yaw])
+    assert not footprint_collides(grid, start, fp)[0] and not can_turn_around(grid, end, fp)
+    sim = UnicycleSim(lim, start.copy())
+    rec = BackOut(trail, fp, max_distance_m=3.0, limits=lim)
+    state, poses = _run_logged(sim, rec, grid)
+    assert state is NavState.SUCCEEDED, rec.reason
+    assert not footprint_collides(grid, poses, fp).any()  # the polygon never touched a wall
+    assert poses[-1][0] < 0.0 and can_turn_around(grid, poses[-1][:2], fp)  # out on the floor
+    # Nav2's BackUp, straight back along the bent corridor, is stopped by its side
+    sim = UnicycleSim(lim, start.copy())
+    straight = BackUp(2.5, 0.08, lim)
+    state, poses = _run_logged(sim, straight, grid)
+    assert footprint_collides(grid, poses, fp).any() or state is NavState.FAILED
+
+
+def test_backout_gives_up_without_room_to_turn_within_its_distance():
+    from navigation.footprint import Footprint
+
+    fp = Footprint.waffle_pi()
+    lim = KinematicLimits(max_v=0.26, max_w=1.82, radius_m=0.15)
+    grid, trail, end, yaw = _dead_end(0.0)
+    sim = UnicycleSim(lim, np.array([*end, yaw]))
+    rec = BackOut(trail, fp, max_distance_m=0.5, limits=lim)
+    state, poses = _run_logged(sim, rec, grid)
+    assert state is NavState.FAILED and rec.reason == "no_room_to_turn"
+    assert 0.5 <= float(np.hypot(*(poses[-1][:2] - end))) <= 0.6
+    with pytest.raises(ValueError, match="BackOut.max_distance_m must be > 0"):
+        BackOut(trail, fp, max_distance_m=0.0)
+
+
+def test_spin_with_the_footprint_refuses_a_turn_its_corners_would_sweep_into_a_wall():
+    from navigation.footprint import Footprint, footprint_collides
+
+    # a wall 0.26 m behind the axis (outside the 0.15 m circle, inside the 0.257 m sweep)
+    grid = build_grid(None, [((-0.36, 0.0), (0.2, 1.5), 0.0)], GridParams(assume_free=True),
+                      0.15, (-1.0, -1.0, 1.0, 1.0))  # fmt: skip
+    lim = KinematicLimits(max_v=0.26, max_w=1.82, radius_m=0.15)
+    sim = UnicycleSim(lim, np.zeros(3))
+    assert run_recovery(sim, Spin(math.pi / 2, lim), grid) is NavState.SUCCEEDED  # the circle
+    sim = UnicycleSim(lim, np.zeros(3))
+    spin = Spin(math.pi / 2, lim, footprint=Footprint.waffle_pi())
+    assert run_recovery(sim, spin, grid) is NavState.FAILED and spin.reason == "collision_ahead"
+    # stopped 0.3 rad (its look-ahead) before the corner meets the wall, at about 0.44 rad
+    assert 0.0 <= sim.pose[2] < 0.2
+    assert not footprint_collides(grid, sim.pose, Footprint.waffle_pi())[0]

@@ -1,0 +1,81 @@
+"""navigation.footprint: the ROBOTIS polygons, oriented collision checks, swept turns and
+path checks, on hand-built grids (5 cm cells)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mapping.grid import GridParams, build_grid
+from navigation.footprint import (
+    Footprint,
+    can_turn_around,
+    footprint_collides,
+    path_collisions,
+    path_headings,
+    turn_collides,
+    turn_headings,
+)
+
+FREE_P = GridParams(assume_free=True)
+WAFFLE = Footprint.waffle_pi()
+
+
+def _grid(boxes, bounds=(-1.0, -1.0, 1.0, 1.0)):
+    return build_grid(None, boxes, FREE_P, 0.15, bounds)
+
+
+def test_robotis_footprints_and_their_radii() -> None:
+    assert WAFFLE.circumscribed_radius_m == pytest.approx(math.hypot(0.205, 0.155))
+    assert WAFFLE.inscribed_radius_m == pytest.approx(0.077)  # the front edge
+    b = Footprint.by_model("burger")
+    assert b.circumscribed_radius_m == pytest.approx(math.hypot(0.105, 0.105))
+    assert Footprint.by_model("waffle") == WAFFLE == Footprint.by_model("waffle_pi_tilt")
+    padded = Footprint(WAFFLE.vertices, padding_m=0.01)
+    assert padded.circumscribed_radius_m == pytest.approx(math.hypot(0.215, 0.165))
+    with pytest.raises(ValueError, match="no footprint for robot model 'tank'"):
+        Footprint.by_model("tank")
+    with pytest.raises(ValueError, match="need 3 or more"):
+        Footprint(((0.0, 0.0), (1.0, 0.0)))
+
+
+def test_the_waffle_reaches_further_back_than_its_circle() -> None:
+    # a wall whose near edge is 0.18 m behind the wheel axis: outside the 0.15 m circle,
+    # inside the Waffle Pi's 0.205 m overhang; facing away from it, the 0.077 m front is clear
+    g = _grid([((-0.28, 0.0), (0.2, 1.0), 0.0)])
+    assert float(g.clearance_at(np.array([0.0, 0.0]))) > 0.15
+    hits = footprint_collides(g, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, math.pi]]), WAFFLE)
+    assert hits.tolist() == [True, False]
+    assert not footprint_collides(g, np.array([0.0, 0.0, 0.0]), Footprint.burger())[0]
+
+
+def test_a_turn_in_place_sweeps_the_corners() -> None:
+    # a wall 0.26 m behind the axis: heading +x (back 0.205) and +y (side 0.155) are both
+    # clear, but between them the back-left corner swings out to 0.257 m
+    g = _grid([((-0.36, 0.0), (0.2, 1.5), 0.0)])
+    pose = np.array([0.0, 0.0, 0.0])
+    assert not footprint_collides(g, np.array([[0, 0, 0.0], [0, 0, math.pi / 2]]), WAFFLE).any()
+    assert turn_collides(g, pose, math.pi / 2, WAFFLE)
+    assert not can_turn_around(g, pose[:2], WAFFLE)
+    assert can_turn_around(g, np.array([0.05, 0.0]), WAFFLE)  # 0.3 m from its cells
+    # the headings of a turn: the short way round, the far corner moving <= the step
+    h = turn_headings(3.0, -3.0, WAFFLE, 0.025)
+    assert h[0] == 3.0 and h[-1] == pytest.approx(3.0 + (2 * math.pi - 6.0))
+    assert np.abs(np.diff(h)).max() * WAFFLE.circumscribed_radius_m <= 0.025 + 1e-12
+
+
+def test_path_collisions_flags_the_corner_where_the_back_swings_out() -> None:
+    # east along y = 0 beside a wall whose edge is at y = -0.21, then a sharp left turn at
+    # x = 0: turning in place there swings the back-right corner 0.257 m south
+    g = _grid([((0.0, -0.31), (2.0, 0.2), 0.0)])
+    path = np.array([[-0.5, 0.0], [-0.25, 0.0], [0.0, 0.0], [0.0, 0.25], [0.0, 0.5]])
+    np.testing.assert_allclose(path_headings(path), [0, 0, math.pi / 2, math.pi / 2, math.pi / 2])
+    bad = path_collisions(g, path, WAFFLE, start_yaw=0.0)
+    assert bad.tolist() == [False, False, True, False, False]
+    # the same corner 0.1 m further north is clear
+    assert not path_collisions(g, path + [0.0, 0.1], WAFFLE, start_yaw=0.0).any()
+    # stopping at the corner is fine, until the goal's heading asks for the same turn there
+    straight = path[:3]
+    assert not path_collisions(g, straight, WAFFLE, start_yaw=0.0).any()
+    bad = path_collisions(g, straight, WAFFLE, start_yaw=0.0, goal_yaw=math.pi / 2)
+    assert bad.tolist() == [False, False, True]
