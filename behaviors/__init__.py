@@ -26,7 +26,9 @@ from behaviors.viewing import (
     SkipView,
     TiltCamera,
 )
-from behaviors.world_model import MissionParams, Target, WorldModel
+from behaviors.beliefs import Beliefs
+from behaviors.services import MissionServices
+from behaviors.world_model import MissionParams, Target, World
 
 MISSION_NODES: dict[str, type] = {
     cls.__name__: cls
@@ -62,4 +64,13 @@ MISSION_NODES: dict[str, type] = {
 NODES: dict[str, type] = {**CONTROL_NODES, **MISSION_NODES}
 """Every registered tag (BT.CPP's Sequence / Fallback / Parallel / Inverter are in CONTROL_NODES)."""
 
-__all__ = ["NODES", "MISSION_NODES", "CONTROL_NODES", "MissionParams", "Target", "WorldModel"]
+__all__ = [
+    "NODES",
+    "MISSION_NODES",
+    "CONTROL_NODES",
+    "Beliefs",
+    "MissionParams",
+    "MissionServices",
+    "Target",
+    "World",
+]

@@ -1,18 +1,45 @@
-"""Base class of the mission's leaf behaviours: ports (py_trees ``PortsMixin``) plus the shared
-``WorldModel``. Leaves never block in ``update()``; they call a module and return a status."""
+"""Base class of the mission's leaf behaviours: ports (py_trees ``PortsMixin``), the mission's
+services (handed at ``setup(services=...)``) and its beliefs (blackboard keys each leaf class
+registers with READ or WRITE access in ``BELIEFS``). Leaves never block in ``update()``; they call
+a module and return a status."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
 
-from py_trees.common import Status
+import py_trees
+from py_trees.common import Access, Status
 from py_trees.ports import BehaviourWithPorts, PortInformation
 
-from behaviors.world_model import WorldModel, current
+from behaviors.beliefs import (
+    BELIEF_KEYS,
+    CostmapBelief,
+    FaceBelief,
+    MissionLog,
+    PerceptionBelief,
+)
+from behaviors.world_model import MissionQueries
 
-__all__ = ["MissionBehaviour", "RangedPort", "port", "range_problem", "Status"]
+if TYPE_CHECKING:
+    from behaviors.services import MissionServices
+
+__all__ = [
+    "READ",
+    "WRITE",
+    "Access",
+    "LeafWorld",
+    "MissionBehaviour",
+    "RangedPort",
+    "Status",
+    "port",
+    "range_problem",
+    "setup_tree",
+]
+
+READ, WRITE = Access.READ, Access.WRITE
 
 
 @dataclass(frozen=True)
@@ -73,15 +100,81 @@ def range_problem(info: PortInformation, value: Any) -> str | None:
     return None
 
 
+class LeafWorld(MissionQueries):
+    """One leaf's view of the mission: the services it was set up with and the beliefs its
+    blackboard client registered (each access goes through the client, so py_trees records it;
+    a belief the leaf did not register raises AttributeError naming the leaf and the key)."""
+
+    def __init__(self, services: MissionServices, client: py_trees.blackboard.Client) -> None:
+        self._services = services
+        self._client = client
+
+    @property
+    def services(self) -> MissionServices:
+        return self._services
+
+    @property
+    def perception(self) -> PerceptionBelief:
+        return self._client.get(BELIEF_KEYS["perception"])  # type: ignore[no-any-return]
+
+    @property
+    def costmap(self) -> CostmapBelief:
+        return self._client.get(BELIEF_KEYS["costmap"])  # type: ignore[no-any-return]
+
+    @property
+    def faces(self) -> FaceBelief:
+        return self._client.get(BELIEF_KEYS["faces"])  # type: ignore[no-any-return]
+
+    @property
+    def log(self) -> MissionLog:
+        return self._client.get(BELIEF_KEYS["log"])  # type: ignore[no-any-return]
+
+
 class MissionBehaviour(BehaviourWithPorts):
-    """A leaf of the mission tree. Subclasses declare ``INPUT_PORTS`` / ``OUTPUT_PORTS``."""
+    """A leaf of the mission tree. Subclasses declare ``INPUT_PORTS`` / ``OUTPUT_PORTS`` and the
+    beliefs they use, ``BELIEFS = {"faces": WRITE, "perception": READ}`` (names of
+    ``behaviors.beliefs.BELIEF_KEYS``). ``setup(services=...)`` hands them the mission's services
+    (the runner does it for the whole tree, ``setup_tree``; the test kit's ``build`` and
+    ``tick_until`` too)."""
+
+    BELIEFS: ClassVar[Mapping[str, Access]] = {}
 
     def __init__(self, name: str = "", **kwargs: Any) -> None:
         super().__init__(name=name or type(self).__name__, **kwargs)
+        self.beliefs = self.attach_blackboard_client(name=self.name)
+        for belief, access in self.BELIEFS.items():
+            if belief not in BELIEF_KEYS:
+                raise ValueError(
+                    f"{type(self).__name__}.BELIEFS: unknown belief {belief!r} "
+                    f"(one of {', '.join(BELIEF_KEYS)})"
+                )
+            self.beliefs.register_key(BELIEF_KEYS[belief], access=access)
+        self._services: MissionServices | None = None
+        self._world: LeafWorld | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        """Take the mission's services (``services=``); other arguments are ignored."""
+        services = kwargs.get("services")
+        if services is not None:
+            self._services = services
+            self._world = LeafWorld(services, self.beliefs)
 
     @property
-    def wm(self) -> WorldModel:
-        return current()
+    def services(self) -> MissionServices:
+        if self._services is None:
+            raise RuntimeError(
+                f"<{type(self).__name__} name='{self.name}'> was not set up: call "
+                "setup(services=...) on the tree first (behaviors.base.setup_tree)"
+            )
+        return self._services
+
+    @property
+    def world(self) -> LeafWorld:
+        """Services and this leaf's registered beliefs, with the mission's queries."""
+        if self._world is None:
+            self.services  # noqa: B018  (raises the not-set-up error)
+        assert self._world is not None
+        return self._world
 
     def inp(self, port_name: str) -> Any:
         """Value of an input port (its declared default when the tree leaves it out); a number from
@@ -98,7 +191,12 @@ class MissionBehaviour(BehaviourWithPorts):
         self._set_output(port_name, value)
 
     def stop_robot(self) -> None:
-        try:
-            self.wm.robot.stop()
-        except RuntimeError:
-            pass  # no world model (never set up): nothing to stop
+        if self._services is not None:  # never set up: nothing to stop
+            self._services.robot.stop()
+
+
+def setup_tree(root: py_trees.behaviour.Behaviour, services: MissionServices) -> None:
+    """Hand ``services`` to every node of the tree under ``root`` (``setup(services=...)``, as
+    py_trees_ros hands ``node=``)."""
+    for node in root.iterate():
+        node.setup(services=services)

@@ -20,7 +20,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from behaviors.base import MissionBehaviour, Status, port
+from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.viewing import FaceViews, estimate_face
 from behaviors.world_model import Target, wrap_angle
 from core.camera import CameraIntrinsics, backproject
@@ -326,6 +326,7 @@ class CaptureImages(MissionBehaviour):
             str, "inspection", "inspection (full resolution, where there is one) | frame"
         ),
     }
+    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     REAIM_TOL_RAD = math.radians(0.3)
@@ -342,14 +343,14 @@ class CaptureImages(MissionBehaviour):
         self._digests: dict[tuple[int, int], set[bytes]] = {}
 
     def initialise(self) -> None:
-        wm = self.wm
-        wm.robot.stop()
+        wm = self.world
+        wm.services.robot.stop()
         self._t_stop = wm.now()
         self._taken = 0
         self._failed = 0
         self._repeats = 0
-        self._last_frame_tick = wm.frame_tick
-        self._yaw0 = wm.robot.get_odometry().pose.yaw
+        self._last_frame_tick = wm.perception.frame_tick
+        self._yaw0 = wm.services.robot.get_odometry().pose.yaw
         self._step = 0
         self._reaim: tuple[float, float, float] | None = None
         """(heading, sign of the first error, start time) of the re-aim step under way."""
@@ -359,7 +360,7 @@ class CaptureImages(MissionBehaviour):
         return None
 
     def _limits(self) -> QualityLimits:
-        wm = self.wm
+        wm = self.world
         views = self._views()
         if views is not None and views.current is not None:
             v = views.current
@@ -372,8 +373,8 @@ class CaptureImages(MissionBehaviour):
                 expected_view_angle_rad=abs(v.tilt_rad),
             )
         s = float(self.inp("standoff_m"))
-        s = s if s > 0 else wm.params.standoff_m
-        cam_x = float(wm.robot.T_base_cam[0, 3])
+        s = s if s > 0 else wm.services.params.standoff_m
+        cam_x = float(wm.services.robot.T_base_cam[0, 3])
         return QualityLimits(
             min_sharpness=self.inp("min_sharpness"),
             expected_distance_m=s - cam_x,
@@ -389,42 +390,42 @@ class CaptureImages(MissionBehaviour):
         if step_rad <= 0.0:
             return
         heading = wrap_angle(self._yaw0 + reaim_offset_rad(self._step, step_rad))
-        err = wrap_angle(heading - self.wm.robot.get_odometry().pose.yaw)
-        self._reaim = (heading, math.copysign(1.0, err), self.wm.now())
+        err = wrap_angle(heading - self.world.services.robot.get_odometry().pose.yaw)
+        self._reaim = (heading, math.copysign(1.0, err), self.world.now())
 
     def _reaim_done(self) -> bool:
         """Turn towards the re-aim heading; True (robot stopped, settling) once there."""
         assert self._reaim is not None
-        wm = self.wm
+        wm = self.world
         heading, sign, t0 = self._reaim
-        err = wrap_angle(heading - wm.robot.get_odometry().pose.yaw)
+        err = wrap_angle(heading - wm.services.robot.get_odometry().pose.yaw)
         arrived = abs(err) <= self.REAIM_TOL_RAD or err * sign < 0.0
         if not arrived and wm.now() - t0 <= self.REAIM_TIMEOUT_S:
             w_min, w_max = self.REAIM_W_RADPS
             w = float(np.clip(1.5 * err, -w_max, w_max))
-            wm.robot.drive(0.0, math.copysign(max(abs(w), w_min), err))
+            wm.services.robot.drive(0.0, math.copysign(max(abs(w), w_min), err))
             return False
         self._reaim = None
-        wm.robot.stop()
+        wm.services.robot.stop()
         self._t_stop = wm.now()  # settle again, and the timeout counts from here
         return True
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         target: Target = self.inp("target")
         if self._reaim is not None and not self._reaim_done():
             return Status.RUNNING
-        wm.robot.stop()
+        wm.services.robot.stop()
         if wm.now() - self._t_stop < self.inp("settle_s"):
             return Status.RUNNING
         if wm.now() - self._t_stop > self.inp("timeout_s"):
             self.feedback_message = "no usable frame in time"
             wm.event("capture", f"C{target.column_id} f{target.face}: no usable frame")
             return Status.FAILURE
-        if wm.frame is None or wm.frame_tick == self._last_frame_tick:
+        if wm.perception.frame is None or wm.perception.frame_tick == self._last_frame_tick:
             return Status.RUNNING  # wait for a fresh frame taken while standing still
-        self._last_frame_tick = wm.frame_tick
-        q = image_quality(wm.frame, wm.labels)
+        self._last_frame_tick = wm.perception.frame_tick
+        q = image_quality(wm.perception.frame, wm.perception.labels)
         failed = check_quality(q, self._limits())
         if failed:
             self._failed += 1
@@ -460,13 +461,13 @@ class CaptureImages(MissionBehaviour):
 
     def _image(self) -> Any:
         """The image to store: one from the inspection stream, or the perception frame."""
-        wm = self.wm
+        wm = self.world
         if self.inp("stream") == "inspection":
-            got = wm.robot.capture_image()
+            got = wm.services.robot.capture_image()
             if got is not None:
                 rgb, K = got
                 return InspectionImage(wm.now(), rgb, K)
-        return wm.frame
+        return wm.perception.frame
 
     def _on_face(self, target: Target, T_map_cam: np.ndarray, K: CameraIntrinsics) -> OnFace:
         """Where the image lies on the face: the planned face, else the box's side."""
@@ -475,7 +476,7 @@ class CaptureImages(MissionBehaviour):
         if views is not None:
             face = views.face
         else:
-            col = self.wm.column(target.column_id)
+            col = self.world.column(target.column_id)
             est = None if col is None else estimate_face(col, target.face)
             face = None if est is None else est[0]
         if face is None:
@@ -484,10 +485,10 @@ class CaptureImages(MissionBehaviour):
 
     def _store(self, target: Target, q: ImageQuality, image: Any) -> None:
         """Hand the image and its metadata to the capture sink (and the live view)."""
-        wm = self.wm
-        robot = wm.robot
+        wm = self.world
+        robot = wm.services.robot
         tilt = float(robot.tilt_rad())
-        T_map_cam = wm.pose.T() @ robot.T_base_cam_at(tilt)
+        T_map_cam = wm.perception.pose.T() @ robot.T_base_cam_at(tilt)
         K = image.intrinsics
         views = self._views()
         if views is not None and views.current is not None:
@@ -506,7 +507,7 @@ class CaptureImages(MissionBehaviour):
             "column": int(target.column_id),
             "face": int(target.face),
             "t": round(wm.now(), 3),
-            "pose": [round(v, 4) for v in wm.pose.as_list()],
+            "pose": [round(v, 4) for v in wm.perception.pose.as_list()],
             "goal": goal_list,
             "quality": q.as_dict(),
             "retakes": self._failed,
@@ -530,13 +531,13 @@ class CaptureImages(MissionBehaviour):
         col = wm.column(target.column_id)
         if col is not None:
             meta["column_xy"] = [round(float(v), 4) for v in np.asarray(col.box.center_xy)]
-        if wm.capture_sink is not None:
-            wm.capture_sink(target, image, wm.labels, meta)
-        if wm.viz is not None:
-            wm.viz.log_capture(wm.now(), image.rgb, meta)
+        if wm.services.capture_sink is not None:
+            wm.services.capture_sink(target, image, wm.perception.labels, meta)
+        if wm.services.viz is not None:
+            wm.services.viz.log_capture(wm.now(), image.rgb, meta)
 
     def _finish(self, target: Target, what: str) -> Status:
-        wm = self.wm
+        wm = self.world
         views = self._views()
         if views is not None:  # one view of a plan: the face is done when the plan is
             if self._taken == 0:

@@ -34,7 +34,7 @@ from behaviors.scripting import (
     skip_status,
     was_skipped,
 )
-from behaviors.world_model import mission_now
+from behaviors.beliefs import mission_now
 
 NO_PORTS: dict = {}
 

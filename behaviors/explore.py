@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from behaviors.base import MissionBehaviour, Status, port
+from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from navigation.errors import NavState
 
 
@@ -39,6 +39,7 @@ class ExploreForColumns(MissionBehaviour):
         "look_across": port(bool, True, "first look at the mirror image of unpaired columns"),
         "view_m": port(float, 2.5, "distance from a mirror image to look at it from", gt=0.0),
     }
+    BELIEFS = {"perception": READ, "costmap": WRITE, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     PAIR_RADIUS_M = 1.5
@@ -49,7 +50,7 @@ class ExploreForColumns(MissionBehaviour):
     """Viewpoints closer than this to one explored before are not explored again."""
 
     def initialise(self) -> None:
-        wm = self.wm
+        wm = self.world
         if not hasattr(self, "_explored"):
             self._explored: list[tuple[float, float]] = []
         cols = wm.columns()
@@ -70,7 +71,7 @@ class ExploreForColumns(MissionBehaviour):
 
     def _viewpoints(self, cols: list) -> list[tuple[float, float, str]]:
         """(x, y, why) of the viewpoints to try, in order, none explored before."""
-        wm = self.wm
+        wm = self.world
         axis = self._axis
         normal = np.array([-axis[1], axis[0]])
         found: list[tuple[float, float, str]] = []
@@ -79,11 +80,11 @@ class ExploreForColumns(MissionBehaviour):
             along, across = centres @ axis, centres @ normal
             far, mid = float(along.max()), float(across.mean())
         else:
-            far = float(np.array([wm.pose.x, wm.pose.y]) @ axis)
+            far = float(np.array([wm.perception.pose.x, wm.perception.pose.y]) @ axis)
             along = across = np.zeros(0)
             mid = 0.0
         if self.inp("look_across"):
-            here = np.array([wm.pose.x, wm.pose.y])
+            here = np.array([wm.perception.pose.x, wm.perception.pose.y])
             sites = []
             for al, ac in zip(along, across, strict=True):
                 if abs(ac) < self.MIN_ACROSS_M:
@@ -110,14 +111,14 @@ class ExploreForColumns(MissionBehaviour):
         return todo
 
     def _start_next(self) -> None:
-        wm = self.wm
+        wm = self.world
         x, y, why = self._todo.pop(0)
         self._explored.append((x, y))
         self._goal = (x, y, self._yaw)
         self._sweep_left: float | None = None
         """Radians still to turn at the goal; None while driving there."""
         self._last_yaw = 0.0
-        wm.navigator.set_goal(self._goal, self.inp("xy_tol_m"), math.pi)
+        wm.services.navigator.set_goal(self._goal, self.inp("xy_tol_m"), math.pi)
         # the grid's bounds hold the navigator's goal: rebuild it now, or a goal beyond the
         # known columns lies off the current grid and reads as blocked
         wm.rebuild_grid()
@@ -126,7 +127,7 @@ class ExploreForColumns(MissionBehaviour):
 
     def _next_or_fail(self) -> Status:
         """The next viewpoint, or FAILURE with ``self._reason`` when none is left."""
-        self.wm.robot.stop()
+        self.world.services.robot.stop()
         if self._todo:
             self._start_next()
             return Status.RUNNING
@@ -134,15 +135,15 @@ class ExploreForColumns(MissionBehaviour):
         return Status.FAILURE
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         if self._give_up:
             self.feedback_message = self._reason
             return Status.FAILURE
         if len(wm.columns()) > self._n0:
-            wm.robot.stop()
+            wm.services.robot.stop()
             wm.event("explore", "new column found")
             return Status.SUCCESS
-        p = wm.pose
+        p = wm.perception.pose
         if self._sweep_left is not None:
             turned = abs(math.remainder(p.yaw - self._last_yaw, 2 * math.pi))
             self._sweep_left -= turned
@@ -150,18 +151,20 @@ class ExploreForColumns(MissionBehaviour):
             if self._sweep_left <= 0:
                 self._reason = "no new column"
                 return self._next_or_fail()
-            wm.robot.drive(0.0, self.inp("sweep_radps"))
+            wm.services.robot.drive(0.0, self.inp("sweep_radps"))
             return Status.RUNNING
-        if wm.grid is None:
-            wm.robot.stop()
+        if wm.costmap.grid is None:
+            wm.services.robot.stop()
             return Status.RUNNING
-        status = wm.navigator.update(wm.now(), (p.x, p.y, p.yaw), wm.velocity(), wm.grid)
+        status = wm.services.navigator.update(
+            wm.now(), (p.x, p.y, p.yaw), wm.perception.velocity(), wm.costmap.grid
+        )
         state = NavState(status.state)
         if state is NavState.SUCCEEDED and self.inp("sweep_deg") > 0:
             wm.event("explore", "looking around")
             self._sweep_left = math.radians(self.inp("sweep_deg"))
             self._last_yaw = p.yaw
-            wm.robot.drive(0.0, self.inp("sweep_radps"))
+            wm.services.robot.drive(0.0, self.inp("sweep_radps"))
             return Status.RUNNING
         if state is NavState.SUCCEEDED:
             self._reason = "no new column"
@@ -170,13 +173,13 @@ class ExploreForColumns(MissionBehaviour):
             wm.event("explore", f"exploration goal not reached ({status.reason})")
             self._reason = f"explore: {status.reason}"
             return self._next_or_fail()
-        wm.robot.drive(float(status.v), float(status.w))
+        wm.services.robot.drive(float(status.v), float(status.w))
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
         self.stop_robot()
         if new_status == Status.INVALID:
             try:
-                self.wm.navigator.cancel()
+                self.world.services.navigator.cancel()
             except RuntimeError:
                 pass

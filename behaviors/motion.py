@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from behaviors.base import MissionBehaviour, Status, port
+from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import (
     Target,
@@ -31,7 +31,7 @@ from navigation.viewpoints import (
 
 def _standoff(node: MissionBehaviour) -> float:
     s = float(node.inp("standoff_m"))
-    return s if s > 0 else node.wm.params.standoff_m
+    return s if s > 0 else node.world.services.params.standoff_m
 
 
 def depth_clearance_m(frame: Any, band: tuple[float, float] = (0.25, 0.6)) -> float:
@@ -82,18 +82,19 @@ class NavigateTo(MissionBehaviour):
             float, 15.0, "viewpoint region: largest angle to the face normal", ge=0.0, le=60.0
         ),
     }
+    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS = {
         "error_code": port(NavError, NavError.NONE, "why it failed (NONE on success)"),
     }
 
     def initialise(self) -> None:
         self._goal: tuple[float, float, float] | None = None
-        self._t0 = self.wm.now()
+        self._t0 = self.world.now()
         self._budget_s = math.inf
         """Set with the first goal: the progress checker only asks that the robot move, and on a
         wrong map it can drive round for minutes."""
         target: Target = self.inp("target")
-        self._vp: Viewpoint | None = self.wm.face_viewpoints.get(target.key())
+        self._vp: Viewpoint | None = self.world.faces.viewpoints.get(target.key())
         self._tried: list[Viewpoint] = []
 
     def _region_params(self) -> RegionParams:
@@ -104,8 +105,8 @@ class NavigateTo(MissionBehaviour):
         )
 
     def _fail(self, target: Target, error: NavError, detail: str = "") -> Status:
-        wm = self.wm
-        wm.robot.stop()
+        wm = self.world
+        wm.services.robot.stop()
         wm.note_nav_failure(target, error)
         self.out("error_code", error)
         self.feedback_message = f"navigation failed: {error.value}" + (
@@ -116,21 +117,23 @@ class NavigateTo(MissionBehaviour):
     def _choose(self, region: ViewpointRegion, exclude_nominal: bool) -> ViewpointChoice:
         """The region's best pose not tried yet: on the grid when there is one, else the next
         candidate in order (a scripted world without a costmap)."""
-        wm = self.wm
+        wm = self.world
         tried = list(self._tried)
         if exclude_nominal:
             tried.append(Viewpoint(region.standoff_m))
-        grid = wm.grid
+        grid = wm.costmap.grid
         if hasattr(grid, "cost_at") and hasattr(grid, "world_to_cell"):
-            planner = getattr(getattr(wm.navigator, "planner", None), "params", None)
-            return choose_viewpoint(region, grid, (wm.pose.x, wm.pose.y), planner, tried)
+            planner = getattr(getattr(wm.services.navigator, "planner", None), "params", None)
+            return choose_viewpoint(
+                region, grid, (wm.perception.pose.x, wm.perception.pose.y), planner, tried
+            )
         probe = choose_viewpoint_order(region, tried)
         if probe is None:
             return ViewpointChoice(None, None, NavError.GOAL_IN_COLLISION)
         return ViewpointChoice(probe, region.pose(probe), NavError.NONE)
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         target: Target = self.inp("target")
         goal = wm.goal_for(target, _standoff(self))
         if goal is None:
@@ -153,13 +156,13 @@ class NavigateTo(MissionBehaviour):
         ):
             xy_tol = self.inp("xy_tol_m")
             yaw_tol = self.inp("yaw_tol_rad")
-            wm.navigator.set_goal(
+            wm.services.navigator.set_goal(
                 g,
-                xy_tol if xy_tol > 0 else wm.params.goal_xy_tol_m,
-                yaw_tol if yaw_tol > 0 else wm.params.goal_yaw_tol_rad,
+                xy_tol if xy_tol > 0 else wm.services.params.goal_xy_tol_m,
+                yaw_tol if yaw_tol > 0 else wm.services.params.goal_yaw_tol_rad,
             )
             if self._goal is None and self.inp("budget_s_per_m") > 0:
-                d0 = math.hypot(g[0] - wm.pose.x, g[1] - wm.pose.y)
+                d0 = math.hypot(g[0] - wm.perception.pose.x, g[1] - wm.perception.pose.y)
                 self._budget_s = self.inp("budget_base_s") + self.inp("budget_s_per_m") * d0
             self._goal = g
         elapsed = wm.now() - self._t0
@@ -172,9 +175,9 @@ class NavigateTo(MissionBehaviour):
             return Status.RUNNING
         state = NavState(status.state)
         if state is NavState.SUCCEEDED:
-            wm.robot.stop()
-            wm.face_errors.pop(target.key(), None)
-            wm.face_viewpoints[target.key()] = self._vp
+            wm.services.robot.stop()
+            wm.faces.errors.pop(target.key(), None)
+            wm.faces.viewpoints[target.key()] = self._vp
             self.out("error_code", NavError.NONE)
             return Status.SUCCESS
         if state is NavState.FAILED:
@@ -186,7 +189,7 @@ class NavigateTo(MissionBehaviour):
                     wm.note_nav_failure(target, err)
                     self._use(target, choice.viewpoint)
                     self._goal = None  # sent next tick
-                    wm.robot.stop()
+                    wm.services.robot.stop()
                     return Status.RUNNING
             return self._fail(target, err)
         drive_along(wm, status)
@@ -196,7 +199,7 @@ class NavigateTo(MissionBehaviour):
         """Navigate to ``vp`` from now on (a timeline line when it is not the nominal pose)."""
         self._vp = vp
         if not vp.nominal:
-            self.wm.event(
+            self.world.event(
                 "viewpoint",
                 f"C{target.column_id} f{target.face}: stand-off {vp.standoff_m:.2f} m, "
                 f"{vp.lateral_m:+.2f} m along the face ({vp.deviation_m:.2f} m from nominal)",
@@ -206,7 +209,7 @@ class NavigateTo(MissionBehaviour):
         self.stop_robot()
         if new_status == Status.INVALID:
             try:
-                self.wm.navigator.cancel()
+                self.world.services.navigator.cancel()
             except RuntimeError:
                 pass
 
@@ -259,7 +262,7 @@ class AlignToFace(MissionBehaviour):
 
     Last, the part along the face: where the face seen in the image is centred (column pixels on
     the face plane, ``capture.face_lateral_offset``). More than ``lateral_tol_m`` off, the face's
-    goal is shifted there (``WorldModel.face_anchors``: the measured centre, so that a box which
+    goal is shifted there (``faces.anchors``: the measured centre, so that a box which
     catches up later does not move the goal twice) and this FAILS, so the tree drives to the
     shifted goal and aligns again — at most ``max_lateral_corrections`` times per face, each at
     most ``max_lateral_adjust_m`` (0: off). Images far from their true goal are off along the
@@ -283,16 +286,17 @@ class AlignToFace(MissionBehaviour):
         "settle_s": port(float, 2.0, "the map must be unchanged this long (0: no wait)", ge=0.0),
         "max_settle_s": port(float, 6.0, "longest wait for the map to settle", ge=0.0),
     }
+    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS = {
         "error_code": port(NavError, NavError.NONE, "why it failed (NONE otherwise)"),
     }
 
     def initialise(self) -> None:
-        wm = self.wm
+        wm = self.world
         self._t0 = wm.now()
         self._adjusting = False
         self._moved = 0.0
-        self._last_odom = wm.robot.get_odometry().pose
+        self._last_odom = wm.services.robot.get_odometry().pose
         self._depth_err: float | None = None
         self._map_sig: tuple | None = None
         self._map_changed_t = self._t0
@@ -304,37 +308,37 @@ class AlignToFace(MissionBehaviour):
         distance from it to the face centre."""
         from behaviors.capture import face_distance
 
-        wm = self.wm
-        if wm.frame is not None and wm.frame_tick == wm.tick_index:
-            d = face_distance(wm.frame, wm.labels)
-            vp = wm.face_viewpoints.get(self.inp("target").key())
+        wm = self.world
+        if wm.perception.frame is not None and wm.perception.frame_tick == wm.log.tick_index:
+            d = face_distance(wm.perception.frame, wm.perception.labels)
+            vp = wm.faces.viewpoints.get(self.inp("target").key())
             reach = _standoff(self)
             if vp is not None and not vp.nominal:
                 reach = float(np.hypot(*(np.asarray(goal.face_center_xy) - (goal.x, goal.y))))
-            expected = reach - float(wm.robot.T_base_cam[0, 3])
+            expected = reach - float(wm.services.robot.T_base_cam[0, 3])
             self._depth_err = None if not math.isfinite(d) else d - expected
         return self._depth_err
 
     def _fail(self, error: NavError, message: str) -> Status:
-        wm = self.wm
-        wm.robot.stop()
+        wm = self.world
+        wm.services.robot.stop()
         self.feedback_message = message
         self.out("error_code", error)
         target: Target = self.inp("target")
-        wm.face_errors[target.key()] = error
+        wm.faces.errors[target.key()] = error
         return Status.FAILURE
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         target: Target = self.inp("target")
         goal = wm.viewpoint_goal(target, _standoff(self))
         if goal is None:
             return self._fail(NavError.NO_GOAL, "the column left the map")
         self._watch_map(target)
-        odom = wm.robot.get_odometry().pose
+        odom = wm.services.robot.get_odometry().pose
         self._moved += math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
         self._last_odom = odom
-        p = wm.pose
+        p = wm.perception.pose
         if not self._adjusting and math.hypot(goal.x - p.x, goal.y - p.y) > self.inp(
             "max_offset_m"
         ):
@@ -344,21 +348,21 @@ class AlignToFace(MissionBehaviour):
         cx, cy = (float(c) for c in goal.face_center_xy)
         err = wrap_angle(math.atan2(cy - p.y, cx - p.x) - p.yaw)
         tol = self.inp("yaw_tol_rad")
-        if self._adjusting or (abs(err) <= tol and abs(wm.velocity()[1]) < 0.05):
+        if self._adjusting or (abs(err) <= tol and abs(wm.perception.velocity()[1]) < 0.05):
             e = self._standoff_error(goal)
             limit = self.inp("max_depth_adjust_m")
             if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit or limit <= 0:
-                wm.robot.stop()
+                wm.services.robot.stop()
                 if not self._map_settled(target):
                     return Status.RUNNING
                 if self._shift_along_face(target, goal):
                     return Status.FAILURE  # navigate to the shifted goal: no error
-                wm.face_errors.pop(target.key(), None)
+                wm.faces.errors.pop(target.key(), None)
                 self.out("error_code", NavError.NONE)
                 return Status.SUCCESS
             self._adjusting = True
             v = float(np.clip(0.8 * e, -0.06, 0.06))
-            wm.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
+            wm.services.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
             return Status.RUNNING
         w_max = self.inp("max_w_radps")
         w = float(np.clip(1.5 * err, -w_max, w_max))
@@ -366,12 +370,12 @@ class AlignToFace(MissionBehaviour):
             w = 0.0
         elif abs(w) < 0.08:
             w = math.copysign(0.08, err)
-        wm.robot.drive(0.0, w)
+        wm.services.robot.drive(0.0, w)
         return Status.RUNNING
 
     def _map_settled(self, target: Target) -> bool:
         """Whether the boxes near the target have stopped changing (see the class docstring)."""
-        wm = self.wm
+        wm = self.world
         now = wm.now()
         if self._settle_t0 is None:
             self._settle_t0 = now
@@ -385,7 +389,7 @@ class AlignToFace(MissionBehaviour):
 
     def _watch_map(self, target: Target) -> None:
         """Note when a box near the target last changed (target, satellites, new columns)."""
-        wm = self.wm
+        wm = self.world
         col = wm.column(target.column_id)
         if col is None:
             return
@@ -398,7 +402,7 @@ class AlignToFace(MissionBehaviour):
                 *np.round(np.asarray(c.box.size, dtype=float), 3),
                 round(float(c.box.yaw_rad), 3),
             )
-            for c in wm.mapper.columns()
+            for c in wm.services.mapper.columns()
             if float(np.hypot(*(np.asarray(c.box.center_xy, dtype=float) - c0))) <= reach
         )
         if sig != self._map_sig:
@@ -416,22 +420,27 @@ class AlignToFace(MissionBehaviour):
         class docstring)."""
         from behaviors.capture import face_lateral_offset
 
-        wm = self.wm
+        wm = self.world
         limit = float(self.inp("max_lateral_adjust_m"))
         key = target.key()
-        if limit <= 0 or wm.lateral_corrections.get(key, 0) >= int(
+        if limit <= 0 or wm.faces.lateral_corrections.get(key, 0) >= int(
             self.inp("max_lateral_corrections")
         ):
             return False
-        if wm.frame is None or wm.frame_tick != wm.tick_index:
+        if wm.perception.frame is None or wm.perception.frame_tick != wm.log.tick_index:
             return False
         col = wm.column(target.column_id)
         if col is None:
             return False
         width = face_width(col.box, int(target.face))
-        T_map_cam = wm.pose.T() @ np.asarray(wm.robot.T_base_cam, dtype=float)
+        T_map_cam = wm.perception.pose.T() @ np.asarray(wm.services.robot.T_base_cam, dtype=float)
         off = face_lateral_offset(
-            wm.frame, wm.labels, T_map_cam, goal.face_center_xy, goal.normal_xy, width
+            wm.perception.frame,
+            wm.perception.labels,
+            T_map_cam,
+            goal.face_center_xy,
+            goal.normal_xy,
+            width,
         )
         if off is None or abs(off) <= self.inp("lateral_tol_m"):
             return False
@@ -441,10 +450,10 @@ class AlignToFace(MissionBehaviour):
         tangent = face_tangent(goal.normal_xy)
         measured = np.asarray(goal.face_center_xy, dtype=float) + off * tangent
         total = float(np.clip((measured - base.face_center_xy) @ tangent, -limit, limit))
-        wm.face_offsets[key] = total
+        wm.faces.offsets[key] = total
         centre = np.asarray(base.face_center_xy, dtype=float) + total * tangent
-        wm.face_anchors[key] = (float(centre[0]), float(centre[1]), limit)
-        wm.lateral_corrections[key] = wm.lateral_corrections.get(key, 0) + 1
+        wm.faces.anchors[key] = (float(centre[0]), float(centre[1]), limit)
+        wm.faces.lateral_corrections[key] = wm.faces.lateral_corrections.get(key, 0) + 1
         self.feedback_message = f"face centred {off:+.2f} m along the face: goal shifted"
         wm.event("align", f"C{target.column_id} f{target.face}: {self.feedback_message}")
         return True
@@ -470,13 +479,14 @@ class AdvanceUntilColumnFound(MissionBehaviour):
         "max_searches": port(int, 4, "searches before giving up", ge=1),
         "min_columns": port(int, 1, "columns that end the advance", ge=1),
     }
+    BELIEFS = {"perception": READ, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     def initialise(self) -> None:
-        wm = self.wm
+        wm = self.world
         self._phase = "advance"
         self._searches = 0
-        self._start = wm.robot.get_odometry().pose
+        self._start = wm.services.robot.get_odometry().pose
         self._targets: list[float] = []
         self._yaw0 = self._start.yaw
         self._turned = 0.0
@@ -488,22 +498,22 @@ class AdvanceUntilColumnFound(MissionBehaviour):
         self._full = sweep >= math.pi - 1e-6
         self._targets = [] if self._full else [sweep, -sweep, 0.0]
         self._phase = "search"
-        self.wm.event("explore", "searching for columns")
+        self.world.event("explore", "searching for columns")
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         if len(wm.columns()) >= self.inp("min_columns"):
-            wm.robot.stop()
+            wm.services.robot.stop()
             return Status.SUCCESS
-        odom = wm.robot.get_odometry().pose
-        clear = depth_clearance_m(wm.frame) > self.inp("stop_distance_m")
+        odom = wm.services.robot.get_odometry().pose
+        clear = depth_clearance_m(wm.perception.frame) > self.inp("stop_distance_m")
         if self._phase == "advance":
             travelled = math.hypot(odom.x - self._start.x, odom.y - self._start.y)
             if clear and travelled < self.inp("max_distance_m"):
-                wm.robot.drive(self.inp("speed_mps"), 0.0)
+                wm.services.robot.drive(self.inp("speed_mps"), 0.0)
                 return Status.RUNNING
             if self._searches >= self.inp("max_searches"):
-                wm.robot.stop()
+                wm.services.robot.stop()
                 self.feedback_message = "no column found"
                 return Status.FAILURE
             self._begin_search(odom.yaw)
@@ -523,17 +533,17 @@ class AdvanceUntilColumnFound(MissionBehaviour):
                 if not done and abs(w) < 0.1:
                     w = math.copysign(0.1, err)
             if not done:
-                wm.robot.drive(0.0, w)
+                wm.services.robot.drive(0.0, w)
                 return Status.RUNNING
             self._searches += 1
             self._phase = "clear"
         # after a search: turn left until the way ahead is clear, then advance again
         if not clear:
-            wm.robot.drive(0.0, w_max)
+            wm.services.robot.drive(0.0, w_max)
             return Status.RUNNING
         self._phase = "advance"
         self._start = odom
-        wm.robot.drive(self.inp("speed_mps"), 0.0)
+        wm.services.robot.drive(self.inp("speed_mps"), 0.0)
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
@@ -545,32 +555,33 @@ class _RecoveryMotion(MissionBehaviour):
 
     KIND = ""
     INPUT_PORTS: dict = {}
+    BELIEFS = {"perception": READ, "costmap": READ, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     def _params(self) -> dict[str, float]:
         raise NotImplementedError
 
     def initialise(self) -> None:
-        wm = self.wm
-        if wm.recovery_factory is None:
-            raise RuntimeError("WorldModel.recovery_factory is not set")
-        self._motion = wm.recovery_factory(self.KIND, **self._params())
-        p = wm.pose
+        wm = self.world
+        if wm.services.recovery_factory is None:
+            raise RuntimeError("no recovery_factory among the mission services")
+        self._motion = wm.services.recovery_factory(self.KIND, **self._params())
+        p = wm.perception.pose
         self._motion.start(wm.now(), (p.x, p.y, p.yaw))
         wm.event("recovery", f"{self.KIND.lower()}")
 
     def update(self) -> Status:
-        wm = self.wm
-        p = wm.pose
-        v, w, raw = self._motion.step(wm.now(), (p.x, p.y, p.yaw), wm.grid)
+        wm = self.world
+        p = wm.perception.pose
+        v, w, raw = self._motion.step(wm.now(), (p.x, p.y, p.yaw), wm.costmap.grid)
         state = NavState(raw)
         if state is NavState.SUCCEEDED:
-            wm.robot.stop()
+            wm.services.robot.stop()
             return Status.SUCCESS
         if state is NavState.FAILED:
-            wm.robot.stop()
+            wm.services.robot.stop()
             return Status.FAILURE
-        wm.robot.drive(float(v), float(w))
+        wm.services.robot.drive(float(v), float(w))
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
@@ -621,16 +632,23 @@ class ClearCostmap(MissionBehaviour):
         "radius_m": port(float, 3.0, "cleared radius around the robot (m)", ge=0.0),
         "goal_radius_m": port(float, 1.5, "cleared radius around the navigation goal (m)", ge=0.0),
     }
+    BELIEFS = {"perception": READ, "costmap": WRITE, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         t = wm.now()
-        wm.grid_clears.append((t, wm.pose.x, wm.pose.y, float(self.inp("radius_m"))))
-        goal = getattr(wm.navigator, "goal", None)
+        wm.costmap.memory.clears.append(
+            (t, wm.perception.pose.x, wm.perception.pose.y, float(self.inp("radius_m")))
+        )
+        goal = getattr(wm.services.navigator, "goal", None)
         if goal is not None and self.inp("goal_radius_m") > 0:
-            wm.grid_clears.append((t, float(goal[0]), float(goal[1]), self.inp("goal_radius_m")))
-        del wm.grid_clears[:-64]  # the oldest clears matter least: their points were re-seen
+            wm.costmap.memory.clears.append(
+                (t, float(goal[0]), float(goal[1]), self.inp("goal_radius_m"))
+            )
+        del wm.costmap.memory.clears[
+            :-64
+        ]  # the oldest clears matter least: their points were re-seen
         wm.rebuild_grid(t)
         wm.event("recovery", "clear costmap")
         return Status.SUCCESS

@@ -1,11 +1,16 @@
-"""Test kit: a kinematic ``FakeRobot``, scripted SLAM / segmentation, a fake parametric map and
-navigator, and ``tick_until``. Our own tests use it, and so can anyone testing a behaviour of
-their own (docs/testing.md)::
+"""Test kit: a kinematic ``FakeRobot``, scripted SLAM / segmentation, a fake parametric map,
+navigator and costmap, and ``tick_until``. Our own tests use it, and so can anyone testing a
+behaviour of their own (docs/testing.md)::
 
-    from behaviors.testing import FakeColumn, make_world, tick_until
-    wm = make_world(columns=[FakeColumn(0, (3.0, 0.0))])
-    node = MyBehaviour("mine")
+    from behaviors.testing import FakeColumn, build, make_world, tick_until
+    world = make_world(columns=[FakeColumn(0, (3.0, 0.0))])
+    node = build(MyBehaviour)          # set up with the world's services
     ticks = tick_until(node, lambda: node.status == Status.SUCCESS, max_ticks=50)
+    assert world.faces.done == {(0, 1)}
+
+Every fake satisfies the Protocol of the service it stands in for (``perception.slam.api``,
+``mapping.api``, ``navigation.api``, ``behaviors.services``); mypy checks it (see the end of
+this file).
 """
 
 from __future__ import annotations
@@ -13,19 +18,26 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 from py_trees.ports import CONST_PREFIX, DOT_REPLACEMENT
 
+from behaviors.base import MissionBehaviour, setup_tree
 from behaviors.perception import as_tracking_state
-from behaviors.world_model import MissionParams, WorldModel, install, wrap_angle
+from behaviors.services import CaptureSink, MissionServices
+from behaviors.world_model import MissionParams, Target, World, wrap_angle
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.labels import Label
+from mapping.api import ColumnMap, Costmap
+from mapping.costmap import PointMemory
 from mapping.goals import FaceGoal
+from navigation.api import GoalNavigator, RecoveryFactory
 from navigation.errors import NavError, NavState, as_error
+from perception.segmentation.segmenter import FrameSegmenter
+from perception.slam.api import SlamSystem
 from perception.slam.types import TrackingState
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import TurtleBot3Spec
@@ -164,6 +176,8 @@ class FakeTrack:
     map_corrected: bool = False
     correction: str = ""
     """``"loop"`` or ``"compass"`` when ``map_corrected``."""
+    keyframe: int = -1
+    keyframe_corrections: dict[int, np.ndarray] | None = None
 
 
 StateScript = Sequence[TrackingState | str] | Callable[[int], TrackingState | str]
@@ -200,6 +214,9 @@ class ScriptedSlam:
 
     def pop_culled_ids(self) -> np.ndarray:
         return np.zeros((0,), dtype=np.int64)
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(0), np.zeros((0, 4, 4))
 
     def close(self) -> None:
         pass
@@ -295,6 +312,9 @@ class FakeMapper:
         before = len(self.columns())
         self.updates += 1
         return len(self.columns()) != before
+
+    def flush(self) -> bool:
+        return False
 
     def columns(self) -> list[FakeColumn]:
         return [c for c in self._columns if self.updates >= c.found_after_tick]
@@ -468,45 +488,113 @@ def fake_recovery_factory(kind: str, **params: float) -> FakeRecovery:
     return FakeRecovery(kind, 0.0, 0.0, float(params.get("duration_s", 1.0)))
 
 
+# --- costmap ------------------------------------------------------------------------------------
+class FakeCostmap:
+    """The costmap service without a grid: counts the evidence Perceive feeds it and builds
+    ``grid`` (the string ``"grid"`` by default: the fake navigator needs no costmap), or what
+    ``on_build(**arguments of build)`` returns. Pass a ``mapping.costmap.MissionCostmap`` to
+    ``make_world(costmap=...)`` for the real one."""
+
+    def __init__(self, grid: Any = "grid", on_build: Callable[..., Any] | None = None) -> None:
+        self.grid = grid
+        self.on_build = on_build
+        self.observed = 0
+        self.builds = 0
+
+    def observe(self, points_xyz: np.ndarray, camera_xyz: np.ndarray) -> None:
+        self.observed += 1
+
+    def build(
+        self,
+        now_s: float,
+        map_ids: np.ndarray,
+        map_xyz: np.ndarray,
+        memory: PointMemory,
+        boxes: Sequence[Any] = (),
+        path_xy: np.ndarray | None = None,
+        goal_xy: Any = None,
+        robot_xy: tuple[float, float] | None = None,
+        live_xyz: np.ndarray | None = None,
+    ) -> Any:
+        self.builds += 1
+        if self.on_build is not None:
+            return self.on_build(
+                now_s=now_s,
+                map_ids=map_ids,
+                map_xyz=map_xyz,
+                memory=memory,
+                boxes=boxes,
+                path_xy=path_xy,
+                goal_xy=goal_xy,
+                robot_xy=robot_xy,
+                live_xyz=live_xyz,
+            )
+        return self.grid
+
+
+class CaptureList:
+    """A capture sink that keeps (target, meta) of every accepted image in ``items``."""
+
+    def __init__(self, items: list | None = None) -> None:
+        self.items: list = items if items is not None else []
+
+    def __call__(
+        self, target: Target, frame: Any, labels: np.ndarray | None, meta: dict[str, Any]
+    ) -> dict[str, Any]:
+        self.items.append((target, meta))
+        return meta
+
+
 # --- assembling and ticking ---------------------------------------------------------------------
+_world: World | None = None
+"""The world ``make_world`` made last (what ``build`` and ``tick_until`` set nodes up with)."""
+
+
 def make_world(
     columns: Sequence[FakeColumn] = (),
     robot: Robot | None = None,
     slam_states: StateScript = (TrackingState.OK,),
-    navigator: Any = None,
+    navigator: GoalNavigator | None = None,
     params: MissionParams | None = None,
     captures: list | None = None,
+    costmap: Costmap | None = None,
     **robot_kw: Any,
-) -> WorldModel:
-    """A WorldModel of fakes, installed on a fresh blackboard. Accepted images are appended to
-    ``captures`` (a list you pass) as (target, meta). The constants of a tree loaded before
-    (its ports' ``__const`` keys, written when it was built) are kept: a mission runner builds
-    the tree first, and without them every constant port would fall back to its default."""
+) -> World:
+    """A mission of fakes: its services and fresh beliefs, installed on a fresh blackboard.
+    Accepted images are appended to ``captures`` (a list you pass) as (target, meta). The
+    constants of a tree loaded before (its ports' ``__const`` keys, written when it was built)
+    are kept: a mission runner builds the tree first, and without them every constant port
+    would fall back to its default."""
+    global _world
     py_trees.blackboard.Blackboard.enable_activity_stream(0)
     storage = py_trees.blackboard.Blackboard.storage
     constants = {k: v for k, v in storage.items() if k.endswith("__const")}
     py_trees.blackboard.Blackboard.clear()
+    py_trees.blackboard.Blackboard.enable_activity_stream(500)
     storage.update(constants)
     robot = robot or FakeRobot(**robot_kw)
-    sink_list = captures if captures is not None else []
-
-    def sink(target: Any, frame: Any, labels: Any, meta: dict) -> dict:
-        sink_list.append((target, meta))
-        return meta
-
-    wm = WorldModel(
+    services = MissionServices(
         robot=robot,
         slam=ScriptedSlam(robot, slam_states),
         segmenter=FakeSegmenter(),
         mapper=FakeMapper(columns),
         navigator=navigator or FakeNavigator(),
         params=params or MissionParams(),
-        grid_builder=lambda w: "grid",
+        costmap=costmap if costmap is not None else FakeCostmap(),
         recovery_factory=fake_recovery_factory,
-        capture_sink=sink,
+        capture_sink=CaptureList(captures),
     )
-    install(wm)
-    return wm
+    world = World(services)
+    world.install()
+    _world = world
+    return world
+
+
+def current_world() -> World:
+    """The world ``make_world`` made last (RuntimeError before the first)."""
+    if _world is None:
+        raise RuntimeError("no test world: call behaviors.testing.make_world() first")
+    return _world
 
 
 def build(cls: type, name: str | None = None, **ports: Any) -> Any:
@@ -520,6 +608,8 @@ def build(cls: type, name: str | None = None, **ports: Any) -> Any:
         else:
             remap[port_name] = "/" + CONST_PREFIX + str(value).replace(".", DOT_REPLACEMENT)
     node.setup_ports(port_remappings=remap, subtree_namespace="/")
+    if _world is not None:
+        node.setup(services=_world.services)
     return node
 
 
@@ -529,21 +619,40 @@ def tick_until(
     max_ticks: int = 1000,
     dt_s: float = 0.1,
 ) -> int:
-    """Tick ``tree`` (and step the installed world model's robot by ``dt_s``) until
-    ``predicate()`` holds; returns the number of ticks. AssertionError after ``max_ticks``."""
-    from behaviors.world_model import current
-
-    wm = current()
+    """Tick ``tree`` (and step the test world's robot by ``dt_s``) until ``predicate()`` holds;
+    returns the number of ticks. AssertionError after ``max_ticks``. Leaves not set up with the
+    world's services yet are set up first."""
+    world = current_world()
     root = tree.root if isinstance(tree, py_trees.trees.BehaviourTree) else tree
+    if any(
+        isinstance(n, MissionBehaviour) and n._services is not world.services
+        for n in root.iterate()
+    ):
+        setup_tree(root, world.services)
+    robot = world.services.robot
     for i in range(1, max_ticks + 1):
-        wm.tick_index += 1
+        world.log.tick_index += 1
         root.tick_once()
         if predicate():
             return i
-        wm.robot.step(dt_s)
+        robot.step(dt_s)
     raise AssertionError(f"predicate not reached in {max_ticks} ticks (root status {root.status})")
 
 
 def status_is(node: py_trees.behaviour.Behaviour, *status: Status) -> Callable[[], bool]:
     """Predicate: ``node`` has one of ``status``."""
     return lambda: node.status in status
+
+
+# --- static checks: mypy verifies that the fakes satisfy the services' Protocols ---------------
+if TYPE_CHECKING:
+
+    def _fakes_fit_the_protocols(robot: FakeRobot) -> None:
+        slam: SlamSystem = ScriptedSlam(robot)
+        segmenter: FrameSegmenter = FakeSegmenter()
+        mapper: ColumnMap = FakeMapper()
+        navigator: GoalNavigator = FakeNavigator()
+        costmap: Costmap = FakeCostmap()
+        recoveries: RecoveryFactory = fake_recovery_factory
+        sink: CaptureSink = CaptureList()
+        del slam, segmenter, mapper, navigator, costmap, recoveries, sink

@@ -5,7 +5,7 @@ that could not be taken) and FinishFaceViews (the face is done with what its vie
 
 A face's plan lives on the blackboard as a ``FaceViews`` (the tree passes it between the nodes by
 a port, ``views="{views}"``); what the optics or the grid cannot reach is written to
-``WorldModel.view_plans`` and the timeline, so that the summary and the report list it.
+``faces.view_plans`` (the face belief) and the timeline, so that the summary and the report list it.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from behaviors.base import MissionBehaviour, Status, port
+from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
-from behaviors.world_model import Target, WorldModel
+from behaviors.world_model import MissionQueries, Target
 from mapping.coverage import CoverageParams, FaceSurface, box_faces
 from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face
 from navigation.errors import NavError, NavState, as_error
@@ -70,9 +70,9 @@ def estimate_face(
     return faces[int(face) % 4], source
 
 
-def _is_free(wm: WorldModel) -> Any:
+def _is_free(wm: MissionQueries) -> Any:
     """``is_free(x, y)`` on the occupancy grid, or None without a grid that answers it."""
-    grid = wm.grid
+    grid = wm.costmap.grid
     if grid is None or not hasattr(grid, "is_free"):
         return None
 
@@ -90,7 +90,7 @@ class PlanFaceViews(MissionBehaviour):
     camera (its inspection stream's intrinsics) and tilt head (level only without one: the
     stand-off alone then sets what is reachable). The face is the column box's side, from the
     floor to ``face_height_m`` or, when that is 0, to the top of the column's points. Writes the
-    plan to ``views`` and to ``WorldModel.view_plans``; FAILURE when the column left the map or
+    plan to ``views`` and to ``faces.view_plans`` (the face belief); FAILURE when the column left the map or
     no view images any of the face."""
 
     INPUT_PORTS = {
@@ -109,10 +109,11 @@ class PlanFaceViews(MissionBehaviour):
         "overlap": port(float, 0.2, "share of neighbouring images that overlaps", ge=0.0, le=0.9),
         "max_views": port(int, 12, "views per face at most", ge=1),
     }
+    BELIEFS = {"costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         target: Target = self.inp("target")
         col = wm.column(target.column_id)
         est = None if col is None else estimate_face(col, target.face, self.inp("face_height_m"))
@@ -120,7 +121,7 @@ class PlanFaceViews(MissionBehaviour):
             self.feedback_message = "column not in the map (or no height)"
             return Status.FAILURE
         face, source = est
-        robot = wm.robot
+        robot = wm.services.robot
         head = robot.spec.tilt_head
         tilt_lo, tilt_hi = (0.0, 0.0) if head is None else (max(0.0, head.min_rad), head.max_rad)
         params = ViewPlanParams(
@@ -144,7 +145,7 @@ class PlanFaceViews(MissionBehaviour):
         )
         views = FaceViews(target, face, plan, source, pending=list(plan.views))
         self.out("views", views)
-        wm.view_plans[target.key()] = plan_record(views, head is not None)
+        wm.faces.view_plans[target.key()] = plan_record(views, head is not None)
         where = f"C{target.column_id} f{target.face}"
         text = (
             f"{where}: {len(plan.views)} views, {len(plan.poses())} poses, predicted "
@@ -219,15 +220,16 @@ class TiltCamera(MissionBehaviour):
         "tilt": port(float, 0.0, "tilt head angle (rad, positive looks up; 0: level)"),
         "timeout_s": port(float, 5.0, "give up after this long", gt=0.0),
     }
+    BELIEFS = {"log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     def initialise(self) -> None:
-        self._t0 = self.wm.now()
+        self._t0 = self.world.now()
         self._sent = False
 
     def update(self) -> Status:
-        wm = self.wm
-        robot = wm.robot
+        wm = self.world
+        robot = wm.services.robot
         tilt = float(self.inp("tilt"))
         head = robot.spec.tilt_head
         if head is None:
@@ -264,18 +266,19 @@ class NavigateToPose(MissionBehaviour):
         "yaw_tol_rad": port(float, -1.0, "heading tolerance; <= 0: the mission's"),
         "timeout_s": port(float, 120.0, "give up after this long", gt=0.0),
     }
+    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS = {
         "error_code": port(NavError, NavError.NONE, "why it failed (NONE on success)"),
     }
 
     def initialise(self) -> None:
-        self._t0 = self.wm.now()
+        self._t0 = self.world.now()
         self._sent: tuple[float, float, float] | None = None
 
     def _fail(self, error: NavError, detail: str = "") -> Status:
-        wm = self.wm
-        wm.robot.stop()
-        wm.note_nav_failure(wm.current_target, error)
+        wm = self.world
+        wm.services.robot.stop()
+        wm.note_nav_failure(wm.faces.current_target, error)
         self.out("error_code", error)
         self.feedback_message = f"navigation failed: {error.value}" + (
             f" ({detail})" if detail else ""
@@ -283,10 +286,10 @@ class NavigateToPose(MissionBehaviour):
         return Status.FAILURE
 
     def update(self) -> Status:
-        wm = self.wm
-        head = wm.robot.spec.tilt_head
-        if head is not None and abs(wm.robot.tilt_rad()) > head.tolerance_rad:
-            wm.robot.stop()
+        wm = self.world
+        head = wm.services.robot.spec.tilt_head
+        if head is not None and abs(wm.services.robot.tilt_rad()) > head.tolerance_rad:
+            wm.services.robot.stop()
             self.feedback_message = "camera not level: level it before driving"
             return Status.FAILURE
         g = tuple(float(v) for v in self.inp("goal"))
@@ -295,10 +298,10 @@ class NavigateToPose(MissionBehaviour):
         if self._sent != g:
             xy_tol = self.inp("xy_tol_m")
             yaw_tol = self.inp("yaw_tol_rad")
-            wm.navigator.set_goal(
+            wm.services.navigator.set_goal(
                 g,
-                xy_tol if xy_tol > 0 else wm.params.goal_xy_tol_m,
-                yaw_tol if yaw_tol > 0 else wm.params.goal_yaw_tol_rad,
+                xy_tol if xy_tol > 0 else wm.services.params.goal_xy_tol_m,
+                yaw_tol if yaw_tol > 0 else wm.services.params.goal_yaw_tol_rad,
             )
             self._sent = g  # type: ignore[assignment]
         if wm.now() - self._t0 > self.inp("timeout_s"):
@@ -308,7 +311,7 @@ class NavigateToPose(MissionBehaviour):
             return Status.RUNNING
         state = NavState(status.state)
         if state is NavState.SUCCEEDED:
-            wm.robot.stop()
+            wm.services.robot.stop()
             self.out("error_code", NavError.NONE)
             return Status.SUCCESS
         if state is NavState.FAILED:
@@ -320,7 +323,7 @@ class NavigateToPose(MissionBehaviour):
         self.stop_robot()
         if new_status is Status.INVALID:
             try:
-                self.wm.navigator.cancel()
+                self.world.services.navigator.cancel()
             except (RuntimeError, AttributeError):
                 pass
 
@@ -330,10 +333,11 @@ class SkipView(MissionBehaviour):
     timeline line says which. SUCCESS, so the face goes on with its next view."""
 
     INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
+    BELIEFS = {"faces": WRITE, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         views: FaceViews = self.inp("views")
         v = views.current
         if v is not None:
@@ -354,10 +358,11 @@ class FinishFaceViews(MissionBehaviour):
     skipped (reason ``no_view_taken``) when none was. SUCCESS."""
 
     INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
+    BELIEFS = {"perception": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
-        wm = self.wm
+        wm = self.world
         views: FaceViews = self.inp("views")
         t = views.target
         _update_record(wm, views)
@@ -372,7 +377,7 @@ class FinishFaceViews(MissionBehaviour):
         return Status.SUCCESS
 
 
-def _update_record(wm: WorldModel, views: FaceViews) -> None:
-    rec = wm.view_plans.get(views.target.key())
+def _update_record(wm: MissionQueries, views: FaceViews) -> None:
+    rec = wm.faces.view_plans.get(views.target.key())
     if rec is not None:
         rec["taken"], rec["missed"] = views.taken, views.missed

@@ -53,3 +53,20 @@ class Pose2D:
         T[:2, :2] = [[c, -s], [s, c]]
         T[0, 3], T[1, 3] = self.x, self.y
         return T
+
+
+def compose(a: Pose2D, b: Pose2D) -> Pose2D:
+    """a ∘ b: pose ``b`` expressed in ``a``'s frame, moved into ``a``'s parent frame."""
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    return Pose2D(a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, wrap_angle(a.yaw + b.yaw))
+
+
+def inverse(a: Pose2D) -> Pose2D:
+    """The pose that undoes ``a`` (``compose(a, inverse(a))`` is the identity)."""
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    return Pose2D(-(c * a.x + s * a.y), -(-s * a.x + c * a.y), wrap_angle(-a.yaw))
+
+
+def relative(a: Pose2D, b: Pose2D) -> Pose2D:
+    """Pose of ``b`` in ``a``'s frame (a⁻¹ ∘ b): the motion from ``a`` to ``b``."""
+    return compose(inverse(a), b)

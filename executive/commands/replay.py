@@ -79,20 +79,19 @@ def replay(run_dir: Path, viz: Any) -> dict[str, int]:
     import numpy as np
 
     from executive.evaluation.runs import read_jsonl
-    from executive.mission.summary import MissionSummary
     from robots.port import Pose2D
 
     summary_path = run_dir / "summary.json"
     if not summary_path.exists():
         raise FileNotFoundError(f"{summary_path}: not a finished mission folder")
-    summary = MissionSummary.read(summary_path)
+    summary = json.loads(summary_path.read_text(encoding="utf-8"))
     counts = {"ticks": 0, "captures": 0, "columns": 0}
-    world_file = summary.world_file
-    if world_file and summary.map_to_world:
+    world_file = summary.get("world_file")
+    if world_file and summary.get("map_to_world"):
         from sim.world import load_world
 
         try:
-            viz.log_world_truth(load_world(world_file), summary.map_to_world)
+            viz.log_world_truth(load_world(world_file), summary["map_to_world"])
         except (FileNotFoundError, ValueError):
             pass  # the world file moved: replay the rest
     events: list[tuple[float, int, str, dict[str, Any]]] = []
@@ -120,7 +119,7 @@ def replay(run_dir: Path, viz: Any) -> dict[str, int]:
     counts["columns"] = len(columns)
     pts_path = run_dir / "map_points.npy"
     pts = np.load(pts_path).reshape(-1, 3) if pts_path.exists() else None
-    t_end = float(summary.sim_time_s or (events[-1][0] if events else 0.0))
+    t_end = float(summary.get("sim_time_s") or (events[-1][0] if events else 0.0))
     viz.log_map(t_end, pts, None, columns, [])
     return counts
 
@@ -269,38 +268,39 @@ def replay_bag(path: Path, cfg: Any, viz: Any = None, max_frames: int | None = N
                     T = mount if mount is not None else spec.camera.T_base_cam()
                     robot = _Playback(spec, item.frame.intrinsics, T)
                     wm = make_world_model(cfg, robot)
-                    wm.on_frame = MissionRecorder(robot).on_frame
-                    wm.viz = viz
+                    wm.use(on_frame=MissionRecorder(robot).on_frame, viz=viz)
                 robot.load(item)
-                wm.tick_index += 1
+                wm.log.tick_index += 1
                 perceive_step(wm)
                 frames += 1
             if wm is None:
                 raise BagError(f"{path}: no frame in the bag")
-            wm.mapper.flush()
+            wm.services.mapper.flush()
             wm.rebuild_grid()
             out = Path(cfg.out)
             out.mkdir(parents=True, exist_ok=True)
-            stamps, poses = wm.slam.trajectory()
+            stamps, poses = wm.services.slam.trajectory()
             write_text_atomic(
                 out / "slam_trajectory.txt",
                 format_trajectory(np.asarray(stamps), np.asarray(poses)),
             )
-            write_json_atomic(out / "map.json", wm.mapper.to_json())
-            ids, xyz = wm.slam.map_points()
+            write_json_atomic(out / "map.json", wm.services.mapper.to_json())
+            ids, xyz = wm.services.slam.map_points()
             save_npy_atomic(out / "map_points.npy", np.asarray(xyz, dtype=np.float32))
             written = write_exports(out, wm)
             write_config(out, cfg)
             if viz is not None:
-                goals = [g for c in wm.mapper.columns() for g in wm.face_goals(int(c.id))]
-                viz.log_map(wm.now(), xyz, None, wm.mapper.columns(), goals)
+                goals = [g for c in wm.services.mapper.columns() for g in wm.face_goals(int(c.id))]
+                viz.log_map(wm.now(), xyz, None, wm.services.mapper.columns(), goals)
         finally:
             if wm is not None:
-                wm.slam.close()
+                wm.services.slam.close()
     return {
         "frames": frames,
-        "tracked": int(wm.slam.stats.get("tracked", 0)) if hasattr(wm.slam, "stats") else 0,
-        "columns": len(wm.mapper.columns()),
+        "tracked": int(wm.services.slam.stats.get("tracked", 0))
+        if hasattr(wm.services.slam, "stats")
+        else 0,
+        "columns": len(wm.services.mapper.columns()),
         "map_points": int(len(ids)),
         "exports": written,
     }

@@ -175,7 +175,7 @@ def run_attempt(attempt: Attempt) -> dict[str, Any]:
         return {
             "attempt": asdict(attempt),
             "ok": True,
-            "outcome": summary.outcome.value if summary.outcome is not None else None,
+            "outcome": (summary or {}).get("outcome"),
             "wall_s": time.monotonic() - t0,
         }
     except Exception as exc:  # a crashed mission is a result, not the end of the campaign

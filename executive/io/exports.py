@@ -221,11 +221,13 @@ def write_exports(out: str | os.PathLike, wm: Any) -> list[str]:
     ``occupancy.yaml``. Returns the names written."""
     out = Path(out)
     written = []
-    ids, xyz = wm.slam.map_points()
-    labels, instances = point_labels(ids, wm.mapper, mixed_ids=wm.dense is not None)
+    ids, xyz = wm.services.slam.map_points()
+    labels, instances = point_labels(
+        ids, wm.services.mapper, mixed_ids=wm.services.dense is not None
+    )
     write_ply(out / PLY_NAME, xyz, labels, instances)
     written.append(PLY_NAME)
-    if isinstance(wm.grid, OccupancyGrid):
-        write_nav2_map(wm.grid, out)
+    if isinstance(wm.costmap.grid, OccupancyGrid):
+        write_nav2_map(wm.costmap.grid, out)
         written += [f"{GRID_STEM}.pgm", f"{GRID_STEM}.yaml"]
     return written

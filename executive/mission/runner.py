@@ -19,13 +19,15 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, Literal, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from behaviors.world_model import Target, WorldModel, install
+from behaviors.base import setup_tree
+from behaviors.services import CaptureSink, LiveView, MissionServices
+from behaviors.world_model import MissionQueries, Target, World
 from core.labels import NUM_CLASSES
 from executive.config import MissionConfig, write_config
 from executive.io.atomic import (
@@ -37,21 +39,19 @@ from executive.io.atomic import (
 )
 from executive.mission.captures import CaptureStore, read_jsonl, write_json_atomic
 from executive.mission.run_folder import RunFolder
-from executive.mission.summary import (
-    ColumnRecord,
-    MissionSummary,
-    Outcome,
-    StorageErrorRecord,
-    SummaryError,
-)
 from executive.mission.time_budget import TimeBudget
-from perception.slam.types import TrackingState
 from robots.port import Pose2D, Robot
 
-_ErrorKey = Literal[
-    "map_error", "export_error", "trajectory_error", "ticks_error", "captures_error"
-]
-"""The summary fields that say why a final output other than a file write failed."""
+EXIT_CODES = {
+    "completed": 0,
+    "failed": 1,
+    "timeout": 1,
+    "storage_error": 3,
+    "disk_full": 3,  # what summaries written before "storage_error" say
+    "error": 4,
+    "interrupted": 130,
+}
+"""Exit code of ``bridge-inspect run`` per mission outcome (DESIGN.md)."""
 
 
 class MissionError(RuntimeError):
@@ -181,13 +181,14 @@ def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
     return robot, world
 
 
-def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
-    """Real perception, mapping and navigation behind the WorldModel, each from its section
-    of ``cfg``."""
+def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
+    """The mission's services (real perception, mapping, costmap and navigation, each from its
+    section of ``cfg``) with fresh beliefs."""
     from mapping import ColumnMapper
+    from mapping.costmap import CostmapParams, MissionCostmap
     from mapping.dense import DepthPoints
-    from mapping.grid import GridBuilder, workspace_bounds
     from navigation import recovery
+    from navigation.api import RecoveryMotion
     from navigation.limits import KinematicLimits
     from navigation.navigator import Navigator
     from perception.segmentation import make_segmenter
@@ -203,45 +204,20 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
         if seg.kind == "model"
         else make_segmenter(seg.kind)
     )
-    grid_builder = GridBuilder(cfg.grid, robot_radius_m=robot.spec.footprint_radius_m)
+    params = dataclasses.replace(cfg.mission)  # a copy: the mission's settings are its own
+    costmap = MissionCostmap(
+        cfg.grid,
+        robot_radius_m=robot.spec.footprint_radius_m,
+        params=CostmapParams(
+            memory_s=params.grid_memory_s,
+            workspace_margin_m=params.workspace_margin_m,
+            live_obstacles=cfg.dense.live_obstacles,
+            live_range_m=params.live_obstacle_range_m,
+            live_box_margin_m=params.live_box_margin_m,
+        ),
+    )
 
-    def build_grid(wm: WorldModel) -> Any:
-        ids, xyz = wm.slam.map_points()
-        keep = np.ones(len(ids), dtype=bool)
-        if np.isfinite(wm.params.grid_memory_s):
-            keep = wm.recently_seen(ids, wm.now() - wm.params.grid_memory_s)
-        if wm.grid_clears:
-            keep &= ~wm.cleared(ids, xyz)
-        xyz = xyz[keep]
-        boxes = [c.box for c in wm.mapper.columns()]
-        free = np.array([[p[1], p[2]] for p in wm.path[-2000:]]) if wm.path else None
-        goal = wm.navigator.goal
-        anchors = [] if goal is None else [(float(goal[0]), float(goal[1]))]
-        keep_in = workspace_bounds(
-            boxes, anchors, wm.params.workspace_margin_m, robot_xy=(wm.pose.x, wm.pose.y)
-        )
-        live = None
-        if cfg.dense.live_obstacles and wm.dense is not None and len(wm.dense.last_xyz):
-            live = wm.dense.last_xyz
-            near = np.hypot(live[:, 0] - wm.pose.x, live[:, 1] - wm.pose.y)
-            live = live[near <= wm.params.live_obstacle_range_m]
-            # the columns are in the grid as boxes already: only what the map does not explain
-            # (their faces seen live from a pose that drifted a little would fatten them)
-            margin = wm.params.live_box_margin_m
-            for b in boxes:
-                if len(live) == 0:
-                    break
-                live = live[b.distance_xy(live[:, :2]) > margin]
-        return grid_builder.build(
-            xyz,
-            boxes,
-            free_xy=free,
-            free_radius_m=robot.spec.footprint_radius_m,
-            keep_in=keep_in,
-            live_xyz=live,
-        )
-
-    def recovery_factory(kind: str, **params: float) -> Any:
+    def recovery_factory(kind: str, **params: float) -> RecoveryMotion:
         if kind == "Spin":
             return recovery.Spin(params["angle_rad"], limits=limits, max_w=limits.max_w)
         if kind == "BackUp":
@@ -250,20 +226,18 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> WorldModel:
             return recovery.Wait(params["duration_s"], limits=limits)
         raise ValueError(f"unknown recovery {kind!r}")
 
-    wm = WorldModel(
+    services = MissionServices(
         robot=robot,
         slam=slam,
         segmenter=segmenter,
         mapper=ColumnMapper(cfg.mapping),
         navigator=Navigator(limits, cfg.navigation),
-        params=dataclasses.replace(cfg.mission),  # a copy: the mission's state is its own
-        grid_builder=build_grid,
+        params=params,
+        costmap=costmap,
         recovery_factory=recovery_factory,
         dense=DepthPoints(cfg.dense.sampling) if cfg.dense.enabled else None,
     )
-    wm.stats["_grid_builder"] = 0.0
-    wm._grid_builder_obj = grid_builder  # type: ignore[attr-defined]
-    return wm
+    return World(services)
 
 
 # --- the mission ----------------------------------------------------------------------------------
@@ -281,11 +255,11 @@ class MissionRecorder:
         self.budget = TimeBudget()
         """Robot time per activity and face (``summary.json`` ``time_budget``)."""
 
-    def on_tick(self, wm: WorldModel, root: py_trees.behaviour.Behaviour, dt_s: float) -> None:
+    def on_tick(self, wm: World, root: py_trees.behaviour.Behaviour, dt_s: float) -> None:
         """Put the coming ``dt_s`` of robot time in the running leaf's activity."""
         tip = root.tip()
-        odom = wm.odom
-        target = wm.current_target
+        odom = wm.perception.odom
+        target = wm.faces.current_target
         self.budget.add(
             dt_s,
             type(tip).__name__ if tip is not None else None,
@@ -294,20 +268,14 @@ class MissionRecorder:
             (int(target.column_id), int(target.face)) if target is not None else None,
         )
 
-    def on_frame(self, wm: WorldModel) -> None:
+    def on_frame(self, wm: MissionQueries) -> None:
         self.frames += 1
-        self.seg_ms.append(wm.stats.get("seg_ms", 0.0))
-        self.slam_ms.append(wm.stats.get("slam_ms", 0.0))
-        builder = getattr(wm, "_grid_builder_obj", None)
-        track = wm.track
-        ok = wm.tracking is TrackingState.OK
-        if builder is not None and track is not None and ok and len(track.xyz):
-            cam = np.asarray(track.T_map_cam)[:3, 3]
-            builder.observe(np.asarray(track.xyz), cam)
-        frame = wm.frame
-        if frame is not None and frame.gt_labels is not None and wm.labels is not None:
+        self.seg_ms.append(wm.log.stats.get("seg_ms", 0.0))
+        self.slam_ms.append(wm.log.stats.get("slam_ms", 0.0))
+        frame = wm.perception.frame
+        if frame is not None and frame.gt_labels is not None and wm.perception.labels is not None:
             gt = frame.gt_labels[::4, ::4].astype(np.int64).ravel()
-            pr = np.asarray(wm.labels)[::4, ::4].astype(np.int64).ravel()
+            pr = np.asarray(wm.perception.labels)[::4, ::4].astype(np.int64).ravel()
             ok = (gt < NUM_CLASSES) & (pr < NUM_CLASSES)
             self.confusion += np.bincount(
                 gt[ok] * NUM_CLASSES + pr[ok], minlength=NUM_CLASSES**2
@@ -332,12 +300,12 @@ def _matrix_list(T: Any) -> list[float] | None:
     return [round(float(v), 6) for v in M.ravel()]
 
 
-def _camera_record(robot: Robot, wm: WorldModel, frame: Any) -> dict[str, Any]:
+def _camera_record(robot: Robot, wm: World, frame: Any) -> dict[str, Any]:
     """The camera of one capture (DESIGN.md, captures.jsonl): ``T_world_cam`` (sim ground truth,
     else null), ``T_map_cam`` (the SLAM's pose of that frame), ``intrinsics`` and ``tilt_rad``
     (the camera's upward tilt from the mount; 0 without a tilt head)."""
     T_wc = getattr(robot, "last_frame_T_world_cam", None)
-    track = getattr(wm, "track", None)
+    track = wm.perception.track
     K = getattr(frame, "intrinsics", None) or robot.intrinsics
     tilt = getattr(robot, "tilt_rad", None)
     return {
@@ -355,9 +323,7 @@ def _camera_record(robot: Robot, wm: WorldModel, frame: Any) -> dict[str, Any]:
     }
 
 
-def _resume_faces(
-    wm: WorldModel, done: list[dict[str, Any]], tol_m: float = 0.5
-) -> Callable[[], None]:
+def _resume_faces(wm: World, done: list[dict[str, Any]], tol_m: float = 0.5) -> Callable[[], None]:
     """Mark faces of the map done when a previous run finished a face with a goal within
     ``tol_m`` (the map frame of a restarted sim mission is the same start pose)."""
     goals = [np.asarray(d["goal"][:2], dtype=float) for d in done if d.get("goal")]
@@ -365,17 +331,19 @@ def _resume_faces(
     def apply() -> None:
         if not goals:
             return
-        for col in wm.mapper.columns():
+        for col in wm.services.mapper.columns():
             for g in wm.face_goals(int(col.id)):
                 key = (int(col.id), int(g.face))
-                if key in wm.faces_done:
+                if key in wm.faces.done:
                     continue
                 near = [q for q in goals if np.hypot(*(np.array([g.x, g.y]) - q)) < tol_m]
                 if near:
                     wm.mark_done(Target(*key))
-                    if key in wm.captured_at:  # taken from the earlier run's goal, not from here
-                        width = wm.captured_at[key][2]
-                        wm.captured_at[key] = (float(near[0][0]), float(near[0][1]), width)
+                    if (
+                        key in wm.faces.captured_at
+                    ):  # taken from the earlier run's goal, not from here
+                        width = wm.faces.captured_at[key][2]
+                        wm.faces.captured_at[key] = (float(near[0][0]), float(near[0][1]), width)
 
     return apply
 
@@ -384,8 +352,8 @@ def run_mission(
     cfg: MissionConfig,
     stream: TextIO | None = None,
     robot_factory: Callable[[MissionConfig], tuple[Robot, Any]] | None = None,
-    world_model_factory: Callable[[MissionConfig, Robot], WorldModel] | None = None,
-) -> MissionSummary:
+    world_model_factory: Callable[[MissionConfig, Robot], World] | None = None,
+) -> dict[str, Any]:
     """Run one mission; returns the summary (also written to ``cfg.out/summary.json``).
     The factories replace the real robot / perception stack (tests use ``behaviors.testing``).
 
@@ -410,53 +378,52 @@ def run_mission(
         if cfg.bag is not None:  # record what the mission sees and does (executive/io/bag.py)
             from executive.io.bag import RecordingRobot
 
-            robot = RecordingRobot.open(robot, cfg, events=lambda: wm.timeline if wm else [])
+            robot = RecordingRobot.open(robot, cfg, events=lambda: wm.log.timeline if wm else [])
     except BaseException:
         folder.abandon()
         raise
     wall0 = time.monotonic()
-    summary = MissionSummary(
-        world=getattr(world, "name", cfg.world) if cfg.robot.kind == "sim" else None,
-        world_file=str(getattr(world, "path", cfg.world)) if world is not None else None,
-        tree=str(tree.path),
-        seed=cfg.seed,
-        standoff_m=cfg.mission.standoff_m,
-        robot=cfg.robot.kind,
-        segmenter=cfg.segmentation.kind,
-        faults=cfg.robot.faults,
-        outcome=Outcome.ERROR,
-    )
+    summary: dict[str, Any] = {
+        "world": getattr(world, "name", cfg.world) if cfg.robot.kind == "sim" else None,
+        "world_file": str(getattr(world, "path", cfg.world)) if world is not None else None,
+        "tree": str(tree.path),
+        "seed": cfg.seed,
+        "standoff_m": cfg.mission.standoff_m,
+        "robot": cfg.robot.kind,
+        "segmenter": cfg.segmentation.kind,
+        "faults": cfg.robot.faults,
+        "outcome": "error",
+        "segment": 1,
+    }
     viz = None
     viz_active = False
     ticks: TickLog | None = None
     store: CaptureStore | None = None
-    wm: WorldModel | None = None
+    wm: World | None = None
     recorder = MissionRecorder(robot)
     message = ""
-    outcome: Outcome | None = None
+    outcome: str | None = None
     failure: BaseException | None = None
     try:
         robot.setup()
         if cfg.resume:
             folder.archive_segment()  # the last segment's summary, map and trajectories
-            summary.previous_segments = folder.previous_segments()
+            summary["previous_segments"] = folder.previous_segments()
         ticks = TickLog(cfg.out / "ticks.jsonl", resume=cfg.resume, t_s=float(robot.now()))
-        summary.segment = ticks.segment
+        summary["segment"] = ticks.segment
         wm_ready = (world_model_factory or make_world_model)(cfg, robot)  # loads the models
         store = CaptureStore(cfg.out, resume=cfg.resume)
         write_config(cfg.out, cfg)  # the full resolved configuration; --resume reads it
         if cfg.resume:
-            summary.resume_repairs = {
-                "captures_cut_bytes": store.repairs["captures_cut_bytes"],
-                "orphan_images": store.repairs["orphan_images"],
-                "tmp_files": store.repairs["tmp_files"] + folder.tmp_removed,
-                "ticks_cut_bytes": ticks.cut_bytes,
-            }
+            repairs = dict(store.repairs)
+            repairs["tmp_files"] += folder.tmp_removed
+            repairs["ticks_cut_bytes"] = ticks.cut_bytes
+            summary["resume_repairs"] = repairs
         start_world = robot.ground_truth_pose()
-        summary.start_pose_world = _pose_list(start_world)
-        summary.map_to_world = _pose_list(start_world)
+        summary["start_pose_world"] = _pose_list(start_world)
+        summary["map_to_world"] = _pose_list(start_world)
         wm = wm_ready
-        wm.on_frame = recorder.on_frame
+        wm.use(on_frame=recorder.on_frame)
         from executive.viz import MissionViz
 
         viz = MissionViz.create(
@@ -464,7 +431,8 @@ def run_mission(
         )
         # the base class is the no-op view: with it, nothing is computed for logging at all
         viz_active = type(viz) is not MissionViz
-        wm.viz = viz
+        live_view: LiveView = viz  # mypy checks the view against the tree's Protocol
+        wm.use(viz=live_view)
         if world is not None and start_world is not None:
             viz.log_world_truth(world, start_world.as_list())
         capture_store = store
@@ -480,27 +448,28 @@ def run_mission(
             meta.update({k: v for k, v in camera.items() if k not in meta})
             return capture_store.save(frame.rgb, meta).record
 
-        wm.capture_sink = sink
-        install(wm)
+        capture_sink: CaptureSink = sink
+        wm.use(capture_sink=capture_sink)
+        wm.install()
         resume_apply = (
             _resume_faces(wm, store.done_faces(cfg.images_per_face)) if cfg.resume else None
         )
         if cfg.resume:
-            summary.resumed_faces = len(store.done_faces(cfg.images_per_face))
-        tree.root.setup_with_descendants()
+            summary["resumed_faces"] = len(store.done_faces(cfg.images_per_face))
+        setup_tree(tree.root, wm.services)  # as py_trees_ros hands node=
         next_progress = 0.0
         with _Interrupt() as intr:
             while outcome is None:
                 if intr.signal is not None:
-                    outcome = Outcome.INTERRUPTED
+                    outcome = "interrupted"
                     message = f"signal {signal.Signals(intr.signal).name}"
                     break
                 t = robot.now()
                 if t >= cfg.max_sim_time_s - 1e-9:
-                    outcome = Outcome.TIMEOUT
+                    outcome = "timeout"
                     break
                 tick_t0 = time.perf_counter()
-                wm.tick_index += 1
+                wm.log.tick_index += 1
                 if resume_apply is not None:
                     resume_apply()
                 try:
@@ -512,21 +481,24 @@ def run_mission(
                     raise _TickError(f"{tree.where(node)}: {type(exc).__name__}: {exc}") from exc
                 tick_ms = (time.perf_counter() - tick_t0) * 1e3
                 extra: dict[str, Any] = {
-                    "pose": _pose_list(wm.pose),
+                    "pose": _pose_list(wm.perception.pose),
                     "pose_world": _pose_list(robot.ground_truth_pose()),
-                    "tracking": wm.tracking.name,
+                    "tracking": wm.perception.tracking.name,
                     "tick_ms": round(tick_ms, 2),
                 }
-                if wm.last_nav_error is not None and wm.last_nav_error[0] == wm.tick_index:
-                    extra["nav_error"] = wm.last_nav_error[1].value
-                if wm.frame_tick == wm.tick_index:
-                    extra["seg_ms"] = round(wm.stats.get("seg_ms", 0.0), 2)
-                    extra["slam_ms"] = round(wm.stats.get("slam_ms", 0.0), 2)
-                ticks.log(wm.tick_index, t, tree.root, extra)
+                if (
+                    wm.log.last_nav_error is not None
+                    and wm.log.last_nav_error[0] == wm.log.tick_index
+                ):
+                    extra["nav_error"] = wm.log.last_nav_error[1].value
+                if wm.perception.frame_tick == wm.log.tick_index:
+                    extra["seg_ms"] = round(wm.log.stats.get("seg_ms", 0.0), 2)
+                    extra["slam_ms"] = round(wm.log.stats.get("slam_ms", 0.0), 2)
+                ticks.log(wm.log.tick_index, t, tree.root, extra)
                 if tree.root.status == Status.SUCCESS:
-                    outcome = Outcome.COMPLETED
+                    outcome = "completed"
                 elif tree.root.status == Status.FAILURE:
-                    outcome = Outcome.FAILED
+                    outcome = "failed"
                     tip = tree.root.tip()
                     message = tip.feedback_message if tip is not None else ""
                 if cfg.progress and t >= next_progress:
@@ -534,46 +506,48 @@ def run_mission(
                     print(_progress_line(wm, t, wall0), file=out, flush=True)
                 if viz is not None and viz_active:
                     # the tree every tick (the view shows it only when it changed), the map at 1 Hz
-                    _log_viz(viz, wm, tree.root, with_map=wm.tick_index % 10 == 0)
+                    _log_viz(viz, wm, tree.root, with_map=wm.log.tick_index % 10 == 0)
                 if outcome is None:
                     recorder.on_tick(wm, tree.root, cfg.tick_s)
                     robot.step(cfg.tick_s)
     except KeyboardInterrupt:
-        outcome = Outcome.INTERRUPTED
+        outcome = "interrupted"
         message = "second interrupt"
     except BaseException as exc:
         failure = _storage_error_in(exc, cfg.out) or exc
         if isinstance(failure, StorageError):
-            outcome, message = Outcome.STORAGE_ERROR, str(failure)
+            outcome, message = "storage_error", str(failure)
         else:
-            outcome = Outcome.ERROR
+            outcome = "error"
             message = str(exc) if isinstance(exc, _TickError) else f"{type(exc).__name__}: {exc}"
-    summary.outcome = outcome
+    summary["outcome"] = outcome
     if message:
-        summary.message = " ".join(message.split())  # one line
+        summary["message"] = " ".join(message.split())  # one line
     if isinstance(failure, StorageError):
-        summary.storage_error = _storage_record(failure, cfg.out)
+        summary["storage_error"] = _storage_record(failure, cfg.out)
     written, late = _finish(
         cfg, folder, robot, wm, tree, store, ticks, viz, recorder, summary, wall0
     )
     if written is not None:  # the report is built from the summary on disk
         try:
             report = write_report(cfg.out)
-            summary.report = str(report)
+            summary["report"] = str(report)
         except StorageError as exc:
             late = late or exc
-            if summary.outcome not in (Outcome.STORAGE_ERROR, Outcome.ERROR):
+            if summary["outcome"] not in ("storage_error", "error"):
                 _mark_storage_error(summary, exc, cfg.out)
                 written = _write_summary(folder, summary)
         except Exception as exc:  # the report is a view; the data is already safe on disk
-            summary.report_error = f"{type(exc).__name__}: {exc}"
-    if failure is None and late is not None and summary.outcome == Outcome.STORAGE_ERROR:
+            summary["report_error"] = f"{type(exc).__name__}: {exc}"
+    if failure is None and late is not None and summary["outcome"] == "storage_error":
         failure = late
     if cfg.progress:
         print(_progress_line(wm, robot.now(), wall0) if wm is not None else "", file=out)
         ok = failure is None
-        print(f"mission {summary.outcome}" + (f" ({message})" if message and ok else ""), file=out)
-        if summary.report is not None:
+        print(
+            f"mission {summary['outcome']}" + (f" ({message})" if message and ok else ""), file=out
+        )
+        if "report" in summary:
             print(f"report: {cfg.out / 'report.html'}", file=out, flush=True)
     if isinstance(failure, StorageError):
         failure.summary_path = written
@@ -581,7 +555,7 @@ def run_mission(
     if failure is not None:
         if not isinstance(failure, Exception):
             raise failure  # SystemExit and the like: outputs are written, let it go on
-        raise MissionError(summary.message or "", written) from failure
+        raise MissionError(summary.get("message", ""), written) from failure
     return summary
 
 
@@ -599,7 +573,7 @@ def _storage_error_in(exc: BaseException, out: Path) -> StorageError | None:
     return None
 
 
-def _storage_record(exc: StorageError, out: Path) -> StorageErrorRecord:
+def _storage_record(exc: StorageError, out: Path) -> dict[str, Any]:
     """What ``summary.json`` says about a storage error: errno, its name, the file (relative to
     the run folder when inside it) and the one-line message."""
     name = str(exc.filename) if exc.filename is not None else None
@@ -611,23 +585,23 @@ def _storage_record(exc: StorageError, out: Path) -> StorageErrorRecord:
     return {"errno": exc.errno, "code": exc.code, "file": name, "message": str(exc)}
 
 
-def _mark_storage_error(summary: MissionSummary, exc: StorageError, out: Path) -> None:
-    summary.outcome = Outcome.STORAGE_ERROR
-    summary.message = str(exc)
-    summary.storage_error = _storage_record(exc, out)
+def _mark_storage_error(summary: dict[str, Any], exc: StorageError, out: Path) -> None:
+    summary["outcome"] = "storage_error"
+    summary["message"] = str(exc)
+    summary["storage_error"] = _storage_record(exc, out)
 
 
-def _progress_line(wm: WorldModel, t: float, wall0: float) -> str:
-    cols = len(wm.mapper.columns())
-    faces = len(wm.faces_done)
+def _progress_line(wm: World, t: float, wall0: float) -> str:
+    cols = len(wm.services.mapper.columns())
+    faces = len(wm.faces.done)
     return (
         f"[t={t:7.1f} s  wall={time.monotonic() - wall0:6.1f} s]  columns mapped {cols}  "
-        f"faces done {faces}  skipped {len(wm.faces_skipped)}  tracking {wm.tracking.name}"
+        f"faces done {faces}  skipped {len(wm.faces.skipped)}  tracking {wm.perception.tracking.name}"
     )
 
 
 def _log_viz(
-    viz: Any, wm: WorldModel, root: py_trees.behaviour.Behaviour, with_map: bool = True
+    viz: Any, wm: World, root: py_trees.behaviour.Behaviour, with_map: bool = True
 ) -> None:
     from executive.viz import tree_snapshot
 
@@ -637,9 +611,9 @@ def _log_viz(
     if not with_map:
         return
     try:
-        _, xyz = wm.slam.map_points()
-        goals = [g for c in wm.mapper.columns() for g in wm.face_goals(int(c.id))]
-        viz.log_map(t, xyz, None, wm.mapper.columns(), goals)
+        _, xyz = wm.services.slam.map_points()
+        goals = [g for c in wm.services.mapper.columns() for g in wm.face_goals(int(c.id))]
+        viz.log_map(t, xyz, None, wm.services.mapper.columns(), goals)
     except Exception:  # the live view must never stop a mission
         pass
 
@@ -648,13 +622,13 @@ def _finish(
     cfg: MissionConfig,
     folder: RunFolder,
     robot: Robot,
-    wm: WorldModel | None,
+    wm: World | None,
     tree: Any,
     store: CaptureStore | None,
     ticks: TickLog | None,
     viz: Any,
     recorder: MissionRecorder,
-    summary: MissionSummary,
+    summary: dict[str, Any],
     wall0: float,
 ) -> tuple[Path | None, StorageError | None]:
     """Stop the robot and flush every output, whatever ended the mission, then close the robot.
@@ -673,63 +647,68 @@ def _finish(
     failed: list[StorageError] = []
     not_written: list[str] = []
 
-    def attempt(name: str, error_key: _ErrorKey, write: Callable[[], None]) -> None:
+    def attempt(name: str, error_key: str, write: Callable[[], None]) -> None:
         try:
             write()
         except StorageError as exc:
             failed.append(exc)
             not_written.append(name)
         except Exception as exc:
-            setattr(summary, error_key, f"{type(exc).__name__}: {exc}")
+            summary[error_key] = f"{type(exc).__name__}: {exc}"
 
     try:
         try:
-            summary.sim_time_s = round(float(robot.now()), 2)
-            summary.collisions = int(robot.collisions())
+            summary["sim_time_s"] = round(float(robot.now()), 2)
+            summary["collisions"] = int(robot.collisions())
         except Exception as exc:
-            summary.robot_error = f"{type(exc).__name__}: {exc}"
-        summary.wall_time_s = round(time.monotonic() - wall0, 2)
+            summary.setdefault("sim_time_s", None)
+            summary.setdefault("collisions", None)
+            summary["robot_error"] = f"{type(exc).__name__}: {exc}"
+        summary["wall_time_s"] = round(time.monotonic() - wall0, 2)
         robot_stats = getattr(robot, "stats", None)
         if callable(robot_stats):
             try:
-                summary.robot_stats = robot_stats()
+                summary["robot_stats"] = robot_stats()
             except Exception as exc:
-                summary.robot_stats = {"error": f"{type(exc).__name__}: {exc}"}
+                summary["robot_stats"] = {"error": f"{type(exc).__name__}: {exc}"}
         records = list(store.all_records()) if store is not None else []
         faces = sorted({(int(r["column"]), int(r["face"])) for r in records})
-        summary.images = len(records)
+        summary["images"] = len(records)
         if store is not None:
-            summary.images_this_segment = len(store.records)
+            summary["images_this_segment"] = len(store.records)
         if wm is not None:
-            summary.columns_mapped = len(wm.mapper.columns())
-            summary.faces_captured = len(wm.faces_done)
-            summary.faces_skipped = sorted(wm.faces_skipped)
-            summary.faces_done = sorted(wm.faces_done)
-            summary.faces_reopened = sorted(wm.reopens)
-            summary.faces_with_images = faces
-            summary.nav_failures = wm.nav_failures
-            summary.nav_failures_by_kind = dict(sorted(wm.nav_failures_by_kind.items()))
-            summary.faces_skipped_reasons = [
+            summary["columns_mapped"] = len(wm.services.mapper.columns())
+            summary["faces_captured"] = len(wm.faces.done)
+            summary["faces_skipped"] = [list(k) for k in sorted(wm.faces.skipped)]
+            summary["faces_done"] = [list(k) for k in sorted(wm.faces.done)]
+            summary["faces_reopened"] = [list(k) for k in sorted(wm.faces.reopens)]
+            summary["faces_with_images"] = [list(k) for k in faces]
+            summary["nav_failures"] = wm.log.nav_failures
+            summary["nav_failures_by_kind"] = dict(sorted(wm.log.nav_failures_by_kind.items()))
+            summary["faces_skipped_reasons"] = [
                 {
                     "column": k[0],
                     "face": k[1],
-                    "reason": wm.faces_skipped_reasons.get(k, "unspecified"),
+                    "reason": wm.faces.skip_reasons.get(k, "unspecified"),
                 }
-                for k in sorted(wm.faces_skipped)
+                for k in sorted(wm.faces.skipped)
             ]
-            if wm.view_plans:  # what each face's view plan promised and could not reach
-                summary.view_plans = [wm.view_plans[k] for k in sorted(wm.view_plans)]
-            summary.perception_errors = int(wm.stats.get("perception_errors", 0))
-            slam_stats = getattr(wm.slam, "stats", None)
+            if wm.faces.view_plans:  # what each face's view plan promised and could not reach
+                summary["view_plans"] = [
+                    wm.faces.view_plans[k] for k in sorted(wm.faces.view_plans)
+                ]
+            summary["perception_errors"] = int(wm.log.stats.get("perception_errors", 0))
+            slam_stats = getattr(wm.services.slam, "stats", None)
             if isinstance(slam_stats, dict):  # frames, lost, relocalised, BA runs, loop closures
-                summary.slam = {str(k): int(v) for k, v in slam_stats.items()}
-            summary.ticks = wm.tick_index
-            summary.timeline = [asdict(e) for e in wm.timeline]
-            summary.path = [
-                [round(v, 3) for v in p] for p in wm.path[:: max(1, len(wm.path) // 3000)]
+                summary["slam"] = {str(k): int(v) for k, v in slam_stats.items()}
+            summary["ticks"] = wm.log.tick_index
+            summary["timeline"] = [asdict(e) for e in wm.log.timeline]
+            summary["path"] = [
+                [round(v, 3) for v in p]
+                for p in wm.perception.path[:: max(1, len(wm.perception.path) // 3000)]
             ]
-            summary.columns = [_column_record(wm, c) for c in wm.mapper.columns()]
-            mapper, slam = wm.mapper, wm.slam
+            summary["columns"] = [_column_record(wm, c) for c in wm.services.mapper.columns()]
+            mapper, slam = wm.services.mapper, wm.services.slam
             attempt(
                 "map.json",
                 "map_error",
@@ -737,10 +716,11 @@ def _finish(
             )
             from executive.io.exports import write_exports  # PLY, Nav2 map (docs/map-schema.md)
 
-            def exports() -> None:
-                summary.exports = write_exports(cfg.out, wm)
-
-            attempt("map_points.ply", "export_error", exports)
+            attempt(
+                "map_points.ply",
+                "export_error",
+                lambda: summary.update(exports=write_exports(cfg.out, wm)),
+            )
             attempt(
                 "map_points.npy",
                 "trajectory_error",
@@ -758,21 +738,21 @@ def _finish(
                     lambda: _write_groundtruth(cfg, recorder, summary),
                 )
         else:
-            summary.columns_mapped = summary.columns_mapped or 0
-            summary.faces_captured = summary.faces_captured or 0
-        summary.time_budget = recorder.budget.as_dict()
-        summary.segmentation = {
+            summary.setdefault("columns_mapped", 0)
+            summary.setdefault("faces_captured", 0)
+        summary["time_budget"] = recorder.budget.as_dict()
+        summary["segmentation"] = {
             "confusion": recorder.confusion.tolist(),
             "frames": recorder.frames,
         }
         if recorder.frames:
-            summary.timing_ms = {
+            summary["timing_ms"] = {
                 "segmentation_ms": float(np.mean(recorder.seg_ms)),
                 "slam_ms": float(np.mean(recorder.slam_ms)),
             }
         world = getattr(robot, "world", None)
         if world is not None:
-            summary.true_columns = [
+            summary["true_columns"] = [
                 {
                     "id": c.id,
                     "x": c.x,
@@ -788,8 +768,8 @@ def _finish(
         if store is not None:
             attempt("captures.jsonl", "captures_error", store.close)
         if not_written:
-            summary.not_written = not_written
-        if failed and summary.outcome not in (Outcome.STORAGE_ERROR, Outcome.ERROR):
+            summary["not_written"] = not_written
+        if failed and summary.get("outcome") not in ("storage_error", "error"):
             _mark_storage_error(summary, failed[0], cfg.out)
         return _write_summary(folder, summary), (failed[0] if failed else None)
     finally:
@@ -814,37 +794,59 @@ def _write_slam_trajectory(cfg: MissionConfig, slam: Any) -> None:
 
 
 def _write_groundtruth(
-    cfg: MissionConfig, recorder: MissionRecorder, summary: MissionSummary
+    cfg: MissionConfig, recorder: MissionRecorder, summary: dict[str, Any]
 ) -> None:
     from executive.io.tum import format_trajectory
 
-    T_wm = Pose2D(*summary.map_to_world).T() if summary.map_to_world else np.eye(4)
+    T_wm = Pose2D(*summary["map_to_world"]).T() if summary.get("map_to_world") else np.eye(4)
     gt = np.linalg.inv(T_wm) @ np.asarray(recorder.gt_poses)
     text = format_trajectory(np.asarray(recorder.gt_stamps), gt)
     write_text_atomic(cfg.out / "groundtruth.txt", text)
 
 
-def _write_summary(folder: RunFolder, summary: MissionSummary) -> Path | None:
+MINIMAL_SUMMARY_KEYS = (
+    "world",
+    "tree",
+    "seed",
+    "standoff_m",
+    "outcome",
+    "message",
+    "storage_error",
+    "segment",
+    "sim_time_s",
+    "wall_time_s",
+    "columns_mapped",
+    "faces_captured",
+    "collisions",
+    "images",
+    "not_written",
+)
+"""What a summary keeps when the full one does not fit on the disk (DESIGN.md's keys and why)."""
+
+
+def _write_summary(folder: RunFolder, summary: dict[str, Any]) -> Path | None:
     """Write ``summary.json`` if at all possible: the space reserve is freed first, and when the
-    full summary still does not fit, a minimal one (``summary.MINIMAL_KEYS``) is tried. Returns
+    full summary still does not fit, a minimal one (``MINIMAL_SUMMARY_KEYS``) is tried. Returns
     its path, or None when neither could be written."""
     path = folder.path / "summary.json"
     folder.release_reserve()
     try:
-        summary.write(path)
+        write_json_atomic(path, summary)
         return path
     except StorageError as exc:
-        if summary.outcome not in (Outcome.STORAGE_ERROR, Outcome.ERROR):
+        if summary.get("outcome") not in ("storage_error", "error"):
             _mark_storage_error(summary, exc, folder.path)
-        summary.not_written = [*(summary.not_written or []), "summary.json (full)"]
+        summary.setdefault("not_written", []).append("summary.json (full)")
+    minimal = {k: summary[k] for k in MINIMAL_SUMMARY_KEYS if k in summary}
+    minimal["minimal"] = True
     try:
-        summary.write(path, minimal=True)
+        write_json_atomic(path, minimal)
         return path
     except StorageError:
         return None
 
 
-def _column_record(wm: WorldModel, col: Any) -> ColumnRecord:
+def _column_record(wm: World, col: Any) -> dict[str, Any]:
     box = col.box
     return {
         "id": int(col.id),
@@ -859,12 +861,5 @@ def _column_record(wm: WorldModel, col: Any) -> ColumnRecord:
     }
 
 
-def exit_code(summary: MissionSummary | dict[str, Any]) -> int:
-    """``bridge-inspect run``'s exit code for a summary (or its JSON object; an old outcome such
-    as ``disk_full`` counts as the one it became)."""
-    if isinstance(summary, dict):
-        try:
-            summary = MissionSummary.from_json({"outcome": summary.get("outcome")})
-        except SummaryError:
-            return 1
-    return summary.exit_code()
+def exit_code(summary: dict[str, Any]) -> int:
+    return EXIT_CODES.get(str(summary.get("outcome")), 1)

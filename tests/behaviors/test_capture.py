@@ -127,8 +127,10 @@ def _digest_world(frame_fn):
     robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=frame_fn)
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
     stored: list = []
-    wm.capture_sink = lambda t, f, lab, meta: stored.append(
-        (meta, hashlib.sha256(f.rgb.tobytes()).hexdigest())
+    wm.use(
+        capture_sink=lambda t, f, lab, meta: stored.append(
+            (meta, hashlib.sha256(f.rgb.tobytes()).hexdigest())
+        )
     )
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
     return wm, robot, stored
@@ -155,7 +157,7 @@ def test_each_image_of_a_face_is_its_own_view_and_failing_ones_are_retaken() -> 
     # settling end at 1.1 s, blurred until 1.2 s: one retake
     assert [m["t"] for m, _ in stored][:2] == pytest.approx([0.3, 1.2])
     assert [m["retakes"] for m, _ in stored] == [0, 1, 0]
-    assert (1, 2) in wm.faces_done and wm.timeline[-1].text == "C1 f2: 3 images"
+    assert (1, 2) in wm.faces.done and wm.log.timeline[-1].text == "C1 f2: 3 images"
 
 
 def test_a_camera_that_repeats_its_frame_gets_one_image_not_three_copies() -> None:
@@ -164,8 +166,8 @@ def test_a_camera_that_repeats_its_frame_gets_one_image_not_three_copies() -> No
     cap = build(CaptureImages, target="{target}", count=3, max_retakes=2)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
     tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=80)
-    assert len(stored) == 1 and (1, 2) in wm.faces_done
-    assert wm.timeline[-1].text == "C1 f2: only 1 distinct image"
+    assert len(stored) == 1 and (1, 2) in wm.faces.done
+    assert wm.log.timeline[-1].text == "C1 f2: only 1 distinct image"
     assert any(w != 0.0 for _, _, w in robot.drive_log)  # it stepped to other views first
 
 
@@ -184,19 +186,19 @@ def test_capture_fails_after_max_retakes_so_the_tree_can_realign() -> None:
     cap = build(CaptureImages, target="{target}", max_retakes=2)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
     tick_until(tree, status_is(cap, Status.FAILURE), max_ticks=30)
-    assert caps == [] and "view_angle" in cap.feedback_message and (1, 2) not in wm.faces_done
+    assert caps == [] and "view_angle" in cap.feedback_message and (1, 2) not in wm.faces.done
 
 
 def test_a_capture_that_fails_after_a_shift_along_the_face_undoes_the_shift() -> None:
     wm, caps = _capture_world([plane_frame(0.96, math.radians(40))])
-    wm.face_offsets[(1, 2)] = -0.5  # AlignToFace measured the face centred 0.5 m aside
-    wm.lateral_corrections[(1, 2)] = 1
+    wm.faces.offsets[(1, 2)] = -0.5  # AlignToFace measured the face centred 0.5 m aside
+    wm.faces.lateral_corrections[(1, 2)] = 1
     cap = build(CaptureImages, target="{target}", max_retakes=2)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
     tick_until(tree, status_is(cap, Status.FAILURE), max_ticks=30)
-    assert (1, 2) not in wm.face_offsets and wm.lateral_corrections[(1, 2)] == 1  # not again
+    assert (1, 2) not in wm.faces.offsets and wm.faces.lateral_corrections[(1, 2)] == 1  # not again
     assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.0)
-    assert wm.timeline[-1].text == "C1 f2: goal shift undone"
+    assert wm.log.timeline[-1].text == "C1 f2: goal shift undone"
 
 
 def test_capture_gives_up_when_no_frame_arrives() -> None:
@@ -291,7 +293,7 @@ def test_a_face_offset_shifts_goal_and_face_centre_along_the_face() -> None:
 
     wm = make_world(columns=[FakeColumn(1, (0.0, 0.0))])
     g0 = wm.goal_for(Target(1, 0))
-    wm.face_offsets[(1, 0)] = 0.2
+    wm.faces.offsets[(1, 0)] = 0.2
     g1 = wm.goal_for(Target(1, 0))
     assert (g1.x - g0.x, g1.y - g0.y) == pytest.approx((0.0, 0.2))
     np.testing.assert_allclose(g1.face_center_xy - g0.face_center_xy, [0.0, 0.2])
@@ -305,7 +307,7 @@ def test_a_measured_face_centre_holds_the_goal_when_the_box_catches_up() -> None
     col = FakeColumn(1, (0.0, 0.0))
     wm = make_world(columns=[col])
     # AlignToFace measured face 0 (+x) centred at y = 0.3 (the box says 0), limit 0.5 m
-    wm.face_anchors[(1, 0)] = (0.5, 0.3, 0.5)
+    wm.faces.anchors[(1, 0)] = (0.5, 0.3, 0.5)
     assert wm.goal_for(Target(1, 0)).y == pytest.approx(0.3)
     col.center_xy = (0.0, 0.3)  # the map digests the same view: the box moves there
     assert wm.goal_for(Target(1, 0)).y == pytest.approx(0.3)  # not 0.6

@@ -117,7 +117,7 @@ def test_rate_controller_ticks_child_at_its_rate_on_the_mission_clock() -> None:
     for _ in range(20):  # 2 s at 10 Hz
         rc.tick_once()
         n += 1
-        wm.robot.step(0.1)
+        wm.services.robot.step(0.1)
     assert child.ticks == 4  # t = 0, 0.5, 1.0, 1.5
     assert rc.status == R
 
@@ -157,7 +157,7 @@ def test_timeout_fails_a_child_running_too_long_in_robot_time() -> None:
     n = tick_until(to, lambda: to.status == F, max_ticks=50)
     assert n == 11  # t = 1.0 s at the 11th tick
     assert Status.INVALID in child.terminated
-    assert abs(wm.robot.now() - 1.0) < 1e-9
+    assert abs(wm.services.robot.now() - 1.0) < 1e-9
 
 
 def test_force_success_keep_running_and_reactive_sequence_halts_later_children() -> None:

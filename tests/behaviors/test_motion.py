@@ -20,9 +20,17 @@ from behaviors.motion import (
     depth_clearance_m,
 )
 from behaviors.perception import Perceive
-from behaviors.testing import FakeColumn, FakeNavigator, build, make_world, status_is, tick_until
+from behaviors.testing import (
+    FakeColumn,
+    FakeCostmap,
+    FakeNavigator,
+    build,
+    make_world,
+    status_is,
+    tick_until,
+)
 from behaviors.world_model import Target
-from navigation.errors import NavError
+from navigation.errors import NavError, NavState
 from robots.port import Pose2D
 
 
@@ -36,9 +44,9 @@ def test_navigate_to_reaches_the_face_goal_and_stops() -> None:
     nav = build(NavigateTo, target="{target}")
     tree = _with_perceive(nav)
     tick_until(tree, status_is(nav, Status.SUCCESS), max_ticks=200)
-    p = wm.robot.true_pose
-    assert math.hypot(p.x - 1.5, p.y) <= wm.params.goal_xy_tol_m + 1e-9
-    assert wm.robot.cmd == (0.0, 0.0)
+    p = wm.services.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y) <= wm.services.params.goal_xy_tol_m + 1e-9
+    assert wm.services.robot.cmd == (0.0, 0.0)
 
 
 def test_goal_follows_the_box_when_the_map_moves_it() -> None:
@@ -46,12 +54,12 @@ def test_goal_follows_the_box_when_the_map_moves_it() -> None:
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
     nav = build(NavigateTo, target="{target}")
     tree = _with_perceive(nav)
-    tick_until(tree, lambda: wm.robot.true_pose.x > 0.5, max_ticks=100)
-    wm.mapper.move_column(1, 0.0, 0.4)  # the box estimate moves 0.4 m in y
+    tick_until(tree, lambda: wm.services.robot.true_pose.x > 0.5, max_ticks=100)
+    wm.services.mapper.move_column(1, 0.0, 0.4)  # the box estimate moves 0.4 m in y
     tick_until(tree, status_is(nav, Status.SUCCESS), max_ticks=300)
-    goals = wm.navigator.goals_set
+    goals = wm.services.navigator.goals_set
     assert goals[0][:2] == pytest.approx((1.5, 0.0)) and goals[-1][:2] == pytest.approx((1.5, 0.4))
-    assert wm.robot.true_pose.y == pytest.approx(0.4, abs=0.08)
+    assert wm.services.robot.true_pose.y == pytest.approx(0.4, abs=0.08)
 
 
 def test_navigation_failure_is_reported_and_halting_stops_the_robot() -> None:
@@ -64,15 +72,15 @@ def test_navigation_failure_is_reported_and_halting_stops_the_robot() -> None:
     assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.NONE  # seeded
     tree = _with_perceive(nav)
     tick_until(tree, status_is(nav, Status.FAILURE), max_ticks=50)
-    assert "deadlock" in nav.feedback_message and wm.nav_failures == 1
+    assert "deadlock" in nav.feedback_message and wm.log.nav_failures == 1
     assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.DEADLOCK
-    assert wm.nav_failures_by_kind == {"deadlock": 1}
-    assert wm.face_errors[(1, 2)] is NavError.DEADLOCK
-    wm.robot.drive(0.2, 0.0)
+    assert wm.log.nav_failures_by_kind == {"deadlock": 1}
+    assert wm.faces.errors[(1, 2)] is NavError.DEADLOCK
+    wm.services.robot.drive(0.2, 0.0)
     nav.tick_once()  # a new goal run starts and drives ...
     assert nav.status == Status.RUNNING
     nav.stop(Status.INVALID)  # ... then the tree halts it
-    assert wm.robot.cmd == (0.0, 0.0) and wm.navigator.cancelled >= 1
+    assert wm.services.robot.cmd == (0.0, 0.0) and wm.services.navigator.cancelled >= 1
 
 
 def test_navigate_to_fails_without_a_valid_goal() -> None:
@@ -82,8 +90,10 @@ def test_navigate_to_fails_without_a_valid_goal() -> None:
     nav.tick_once()
     assert nav.status == Status.FAILURE and "goal blocked" in nav.feedback_message
     # the timeline says why, like any other navigation failure
-    assert wm.nav_failures == 1
-    assert [e.text for e in wm.timeline if e.kind == "navigation"] == ["C1 f0: goal_in_collision"]
+    assert wm.log.nav_failures == 1
+    assert [e.text for e in wm.log.timeline if e.kind == "navigation"] == [
+        "C1 f0: goal_in_collision"
+    ]
 
 
 def test_align_to_face_turns_to_the_face_centre() -> None:
@@ -92,7 +102,7 @@ def test_align_to_face_turns_to_the_face_centre() -> None:
     al = build(AlignToFace, target="{target}")
     tick_until(_with_perceive(al), status_is(al, Status.SUCCESS), max_ticks=100)
     desired = math.atan2(0.0 - 0.1, 2.5 - 1.5)  # towards the face centre (2.5, 0)
-    assert abs(wm.robot.true_pose.yaw - desired) <= 0.04 + 1e-6
+    assert abs(wm.services.robot.true_pose.yaw - desired) <= 0.04 + 1e-6
 
 
 def _align_done_at(wm, al, on_tick=None, max_ticks: int = 200) -> float:
@@ -123,7 +133,7 @@ def test_align_waits_until_the_map_near_the_face_has_settled() -> None:
 
     def satellite_merged(t: float) -> None:  # 0.8 s in, the box grows 10 cm along the face
         if t - t0 >= 0.8:
-            wm.mapper._columns[0].size = (1.0, 1.1)
+            wm.services.mapper._columns[0].size = (1.0, 1.1)
 
     t = _align_done_at(wm, build(AlignToFace, target="{target}", settle_s=1.0), satellite_merged)
     assert 1.8 <= t - t0 <= 2.2  # a second after the change
@@ -163,7 +173,7 @@ def test_advance_until_column_found_stops_when_a_column_appears() -> None:
     adv = build(AdvanceUntilColumnFound, speed_mps=0.1)
     # the fake map reveals the column after 20 mapper updates (one per processed frame)
     tick_until(_with_perceive(adv), status_is(adv, Status.SUCCESS), max_ticks=60)
-    assert wm.robot.true_pose.x == pytest.approx(0.1 * 0.1 * 20, abs=0.05)
+    assert wm.services.robot.true_pose.x == pytest.approx(0.1 * 0.1 * 20, abs=0.05)
 
 
 def test_advance_turns_a_search_circle_after_max_distance_then_gives_up() -> None:
@@ -177,9 +187,9 @@ def test_advance_turns_a_search_circle_after_max_distance_then_gives_up() -> Non
         search_sweep_deg=180.0,
     )
     tick_until(_with_perceive(adv), status_is(adv, Status.FAILURE), max_ticks=200)
-    turned = [w for _, v, w in wm.robot.drive_log if v == 0.0 and w > 0]
+    turned = [w for _, v, w in wm.services.robot.drive_log if v == 0.0 and w > 0]
     assert len(turned) * 0.1 * 1.0 >= 2 * math.pi - 0.1  # one full circle of search
-    assert wm.robot.true_pose.x == pytest.approx(1.0, abs=0.21)  # 0.5 m, circle, 0.5 m
+    assert wm.services.robot.true_pose.x == pytest.approx(1.0, abs=0.21)  # 0.5 m, circle, 0.5 m
 
 
 def test_advance_looks_left_and_right_then_goes_on() -> None:
@@ -195,17 +205,17 @@ def test_advance_looks_left_and_right_then_goes_on() -> None:
     yaws = []
     tree = _with_perceive(adv)
     for _ in range(200):
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         tree.tick_once()
-        yaws.append(wm.robot.true_pose.yaw)
+        yaws.append(wm.services.robot.true_pose.yaw)
         if adv.status == Status.FAILURE:
             break
-        wm.robot.step(0.1)
+        wm.services.robot.step(0.1)
     assert adv.status == Status.FAILURE
     assert max(yaws) == pytest.approx(math.pi / 2, abs=0.06) and min(yaws) == pytest.approx(
         -math.pi / 2, abs=0.06
     )
-    assert abs(yaws[-1]) < 0.06 and wm.robot.true_pose.x == pytest.approx(0.8, abs=0.1)
+    assert abs(yaws[-1]) < 0.06 and wm.services.robot.true_pose.x == pytest.approx(0.8, abs=0.1)
 
 
 def test_advance_does_not_drive_into_an_obstacle_ahead() -> None:
@@ -213,10 +223,10 @@ def test_advance_does_not_drive_into_an_obstacle_ahead() -> None:
     adv = build(AdvanceUntilColumnFound, stop_distance_m=0.7, max_searches=1)
     tree = _with_perceive(adv)
     for _ in range(30):
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         tree.tick_once()
-        wm.robot.step(0.1)
-    assert all(v == 0.0 for _, v, _ in wm.robot.drive_log)
+        wm.services.robot.step(0.1)
+    assert all(v == 0.0 for _, v, _ in wm.services.robot.drive_log)
 
 
 def test_depth_clearance_uses_the_central_band() -> None:
@@ -243,17 +253,17 @@ def test_recovery_motions_run_bounded_and_stop(cls: type, ports: dict, check) ->
     wm = make_world()
     node = build(cls, **ports)
     n = tick_until(_with_perceive(node), status_is(node, Status.SUCCESS), max_ticks=100)
-    assert n < 30 and check(wm.robot.true_pose) and wm.robot.cmd == (0.0, 0.0)
+    assert n < 30 and check(wm.services.robot.true_pose) and wm.services.robot.cmd == (0.0, 0.0)
 
 
 def test_navigate_to_is_bounded_in_time() -> None:
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
-    wm.grid_builder = None  # no grid ever arrives
+    wm.use(costmap=None)  # no grid ever arrives
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
     nav = build(NavigateTo, target="{target}", timeout_s=3.0)
     n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=100)
     assert n == 31 and nav.feedback_message.startswith("navigation failed: timeout")
-    assert wm.robot.cmd == (0.0, 0.0) and wm.nav_failures_by_kind == {"timeout": 1}
+    assert wm.services.robot.cmd == (0.0, 0.0) and wm.log.nav_failures_by_kind == {"timeout": 1}
 
 
 def test_navigate_to_gives_up_past_its_budget_for_the_distance() -> None:
@@ -261,25 +271,30 @@ def test_navigate_to_gives_up_past_its_budget_for_the_distance() -> None:
     from types import SimpleNamespace
 
     class Circling:  # drives round and round, never arriving
+        goal = None
+
         def set_goal(self, goal, xy_tol_m, yaw_tol_rad):
             self.goal = goal
 
         def update(self, t, pose, vel, grid):
-            return SimpleNamespace(state="running", reason="approach", v=0.1, w=0.5, path=None)
+            return SimpleNamespace(
+                state=NavState.RUNNING, error=NavError.NONE, reason="approach", v=0.1, w=0.5,
+                path=None,
+            )  # fmt: skip
 
         def cancel(self):
             pass
 
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
-    wm.navigator = Circling()
+    wm.use(navigator=Circling())
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
     nav = build(NavigateTo, target="{target}", budget_base_s=2.0, budget_s_per_m=1.0)
-    goal = wm.goal_for(Target(1, 2), wm.params.standoff_m)
-    d0 = math.hypot(goal.x - wm.pose.x, goal.y - wm.pose.y)
+    goal = wm.goal_for(Target(1, 2), wm.services.params.standoff_m)
+    d0 = math.hypot(goal.x - wm.perception.pose.x, goal.y - wm.perception.pose.y)
     n = tick_until(_with_perceive(nav), status_is(nav, Status.FAILURE), max_ticks=300)
     assert n == pytest.approx(10 * (2.0 + d0), abs=1.5)  # 10 Hz ticks
     assert nav.feedback_message.startswith("navigation failed: over_budget")
-    assert wm.timeline[-1].text == "C1 f2: over_budget" and wm.nav_failures == 1
+    assert wm.log.timeline[-1].text == "C1 f2: over_budget" and wm.log.nav_failures == 1
 
 
 def test_align_corrects_the_stand_off_with_depth() -> None:
@@ -304,7 +319,7 @@ def test_align_corrects_the_stand_off_with_depth() -> None:
     tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
     assert al.status == Status.SUCCESS
     # camera-to-face distance 0.96 +- 0.04 m: the robot drove forward to x = 1.5 +- 0.04
-    assert wm.robot.true_pose.x == pytest.approx(1.5, abs=0.045)
+    assert wm.services.robot.true_pose.x == pytest.approx(1.5, abs=0.045)
 
 
 def test_clear_costmap_drops_points_not_seen_since_until_they_are_seen_again() -> None:
@@ -313,28 +328,42 @@ def test_clear_costmap_drops_points_not_seen_since_until_they_are_seen_again() -
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
     ids = np.array([0, 1, 2, 3])
     xyz = np.array([[1.0, 0.0, 0.5], [1.5, 0.5, 0.5], [9.0, 0.0, 0.5], [2.0, -1.0, 0.5]])
-    wm.note_observed(np.array([0, 1, 2, 3]), 1.0)
+    wm.costmap.memory.note_observed(np.array([0, 1, 2, 3]), 1.0)
     builds = []
-    wm.grid_builder = lambda w: builds.append(w.cleared(ids, xyz)) or w.grid
-    wm.robot.t = 5.0
-    wm.note_observed(np.array([3]), 5.0)  # in view right now
+    wm.use(
+        costmap=FakeCostmap(on_build=lambda memory, **kw: builds.append(memory.cleared(ids, xyz)))
+    )
+    wm.services.robot.t = 5.0
+    wm.costmap.memory.note_observed(np.array([3]), 5.0)  # in view right now
     node = build(ClearCostmap, radius_m=3.0, goal_radius_m=0.0)
     node.tick_once()
     assert node.status == Status.SUCCESS and len(builds) == 1  # the grid was rebuilt at once
     # near and unseen since: cleared; far (9 m) or seen now: kept
     assert builds[0].tolist() == [True, True, False, False]
-    wm.note_observed(np.array([1]), 6.0)  # the camera sees point 1 again: it is back
-    assert wm.cleared(ids, xyz).tolist() == [True, False, False, False]
-    assert [e.text for e in wm.timeline if e.kind == "recovery"] == ["clear costmap"]
+    wm.costmap.memory.note_observed(np.array([1]), 6.0)  # the camera sees point 1 again: it is back
+    assert wm.costmap.memory.cleared(ids, xyz).tolist() == [True, False, False, False]
+    assert [e.text for e in wm.log.timeline if e.kind == "recovery"] == ["clear costmap"]
 
 
 def test_the_grid_remembers_only_points_observed_recently() -> None:
     wm = make_world()
-    wm.note_observed(np.array([0, 2]), 10.0)
-    wm.note_observed(np.array([2, 5]), 100.0)
+    wm.costmap.memory.note_observed(np.array([0, 2]), 10.0)
+    wm.costmap.memory.note_observed(np.array([2, 5]), 100.0)
     ids = np.array([0, 2, 5, 7, -1])  # 7: never observed
-    assert wm.recently_seen(ids, 100.0 - 60.0).tolist() == [False, True, True, False, False]
-    assert wm.recently_seen(ids, -np.inf).tolist() == [True, True, True, False, False]
+    assert wm.costmap.memory.recently_seen(ids, 100.0 - 60.0).tolist() == [
+        False,
+        True,
+        True,
+        False,
+        False,
+    ]
+    assert wm.costmap.memory.recently_seen(ids, -np.inf).tolist() == [
+        True,
+        True,
+        True,
+        False,
+        False,
+    ]
 
 
 def _face_frame(centre_y: float, width_m: float = 1.0):
@@ -411,22 +440,22 @@ def _face_tree(navigator: FakeNavigator):
 
 
 def _recoveries(wm) -> list[str]:
-    return [e.text for e in wm.timeline if e.kind == "recovery"]
+    return [e.text for e in wm.log.timeline if e.kind == "recovery"]
 
 
 def test_a_deadlock_backs_up_then_replans_and_reaches_the_goal() -> None:
     wm, tree = _face_tree(FakeNavigator(fail_first=1, reason=NavError.DEADLOCK))
     root = tree.root
     tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=400)
-    assert root.status == Status.SUCCESS and not wm.faces_skipped
+    assert root.status == Status.SUCCESS and not wm.faces.skipped
     assert _recoveries(wm) == ["backup"]  # no costmap clearing, no spin
-    assert any(v < 0 for _, v, _ in wm.robot.drive_log)  # it did drive backwards
-    assert wm.nav_failures_by_kind == {"deadlock": 1}
-    p = wm.robot.true_pose
-    assert math.hypot(p.x - 1.5, p.y) <= wm.params.goal_xy_tol_m + 1e-9
-    assert (1, 2) not in wm.face_errors  # reached: the failure is history
+    assert any(v < 0 for _, v, _ in wm.services.robot.drive_log)  # it did drive backwards
+    assert wm.log.nav_failures_by_kind == {"deadlock": 1}
+    p = wm.services.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y) <= wm.services.params.goal_xy_tol_m + 1e-9
+    assert (1, 2) not in wm.faces.errors  # reached: the failure is history
     # re-planned: the same (nominal) goal sent again after the back-up
-    goals = {tuple(round(c, 6) for c in g) for g in wm.navigator.goals_set}
+    goals = {tuple(round(c, 6) for c in g) for g in wm.services.navigator.goals_set}
     assert goals == {(1.5, 0.0, 0.0)}
 
 
@@ -439,17 +468,17 @@ def test_a_region_inside_an_obstacle_skips_the_face_without_recovery_motions() -
     root = tree.root
     tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=200)
     assert root.status == Status.SUCCESS  # the Fallback's SkipFace
-    assert wm.faces_skipped == {(1, 2)}
-    assert wm.faces_skipped_reasons == {(1, 2): "goal_in_collision"}
+    assert wm.faces.skipped == {(1, 2)}
+    assert wm.faces.skip_reasons == {(1, 2): "goal_in_collision"}
     assert _recoveries(wm) == []
-    assert all(v == 0.0 and w == 0.0 for _, v, w in wm.robot.drive_log)  # never moved
+    assert all(v == 0.0 and w == 0.0 for _, v, w in wm.services.robot.drive_log)  # never moved
     tried = {(round(g[0], 3), round(g[1], 3)) for g in nav.goals_set}
     assert len(tried) == 45 and nav.goals_set[0][:2] == (1.5, 0.0)  # nominal first
     # every pose lies in the region: 0.9..1.1 m in front of the face at x = 2.5, <= 0.2 aside
     assert all(1.4 - 1e-9 <= x <= 1.6 + 1e-9 and abs(y) <= 0.2 + 1e-9 for x, y in tried)
-    assert wm.nav_failures_by_kind == {"goal_in_collision": 45}
+    assert wm.log.nav_failures_by_kind == {"goal_in_collision": 45}
     assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.GOAL_IN_COLLISION
-    assert wm.timeline[-1].text == "column 1 face 2 skipped: goal_in_collision"
+    assert wm.log.timeline[-1].text == "column 1 face 2 skipped: goal_in_collision"
 
 
 def test_nominal_pose_in_collision_the_next_pose_of_the_region_is_used_and_aligned_to() -> None:
@@ -467,13 +496,13 @@ def test_nominal_pose_in_collision_the_next_pose_of_the_region_is_used_and_align
         NavigateTo, target="{target}", standoff_band_m=0.05, max_lateral_m=0.1, error_code="{e}"
     )
     tick_until(_with_perceive(nav), status_is(nav, Status.SUCCESS), max_ticks=300)
-    vp = wm.face_viewpoints[(1, 2)]
+    vp = wm.faces.viewpoints[(1, 2)]
     assert (vp.standoff_m, vp.lateral_m) == pytest.approx((1.0, 0.05))
-    assert wm.navigator.goals_set[-1] == pytest.approx((1.5, -0.05, math.atan2(0.05, 1.0)))
-    p = wm.robot.true_pose
-    assert math.hypot(p.x - 1.5, p.y + 0.05) <= wm.params.goal_xy_tol_m + 1e-9
-    assert wm.nav_failures_by_kind == {"goal_in_collision": 1}
-    assert [e.kind for e in wm.timeline][-2:] == ["navigation", "viewpoint"]
+    assert wm.services.navigator.goals_set[-1] == pytest.approx((1.5, -0.05, math.atan2(0.05, 1.0)))
+    p = wm.services.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y + 0.05) <= wm.services.params.goal_xy_tol_m + 1e-9
+    assert wm.log.nav_failures_by_kind == {"goal_in_collision": 1}
+    assert [e.kind for e in wm.log.timeline][-2:] == ["navigation", "viewpoint"]
     assert wm.viewpoint_goal(Target(1, 2)).y == pytest.approx(-0.05)
     # it stopped within the 8 cm tolerance of the pose, more than 8.5 cm from the nominal goal
     assert math.hypot(p.x - 1.5, p.y + 0.05) < 0.085 < math.hypot(p.x - 1.5, p.y)

@@ -23,16 +23,22 @@ def test_perceive_runs_once_per_tick_whatever_the_number_of_nodes() -> None:
     tree = py_trees.composites.Sequence(
         "s", memory=False, children=[build(Perceive, name="p1"), build(Perceive, name="p2")]
     )
-    tick_until(tree, lambda: wm.tick_index >= 5, max_ticks=5)
-    assert wm.slam.calls == 5 and wm.mapper.updates == 5
+    tick_until(tree, lambda: wm.log.tick_index >= 5, max_ticks=5)
+    assert wm.services.slam.calls == 5 and wm.services.mapper.updates == 5
 
 
 def test_map_pose_comes_from_slam_through_the_camera_mount() -> None:
     wm = make_world(pose=Pose2D(1.0, -2.0, 0.3))
-    wm.tick_index = 1
+    wm.log.tick_index = 1
     perceive_step(wm)
-    assert (wm.pose.x, wm.pose.y, wm.pose.yaw) == pytest.approx((1.0, -2.0, 0.3))
-    assert wm.tracking is TrackingState.OK and wm.frame_tick == 1 and len(wm.path) == 1
+    assert (wm.perception.pose.x, wm.perception.pose.y, wm.perception.pose.yaw) == pytest.approx(
+        (1.0, -2.0, 0.3)
+    )
+    assert (
+        wm.perception.tracking is TrackingState.OK
+        and wm.perception.frame_tick == 1
+        and len(wm.perception.path) == 1
+    )
 
 
 def test_observed_labels_are_read_at_the_point_pixels() -> None:
@@ -43,7 +49,7 @@ def test_observed_labels_are_read_at_the_point_pixels() -> None:
         seen["labels"] = np.asarray(labels).tolist()
         return False
 
-    wm.mapper.update = update  # type: ignore[method-assign]
+    wm.services.mapper.update = update  # type: ignore[method-assign]
     perceive_step(wm)
     assert seen["labels"] == [int(Label.COLUMN)]
 
@@ -52,13 +58,13 @@ def test_tracking_loss_dead_reckons_on_odometry_and_is_reported() -> None:
     wm = make_world(slam_states=["OK", "OK", "LOST", "LOST", "LOST", "OK"])
     ok = build(IsTrackingOk, grace_s=0.0)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
-    wm.robot.drive(0.2, 0.0)
+    wm.services.robot.drive(0.2, 0.0)
     statuses = []
     for _ in range(6):
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         tree.tick_once()
         statuses.append(ok.status)
-        wm.robot.step(0.1)
+        wm.services.robot.step(0.1)
     assert statuses == [
         Status.SUCCESS,
         Status.SUCCESS,
@@ -67,23 +73,25 @@ def test_tracking_loss_dead_reckons_on_odometry_and_is_reported() -> None:
         Status.FAILURE,
         Status.SUCCESS,
     ]
-    assert [e.text for e in wm.timeline] == ["tracking lost", "tracking recovered"]
+    assert [e.text for e in wm.log.timeline] == ["tracking lost", "tracking recovered"]
     # while lost, the pose advanced with the wheels: 0.2 m/s for 0.1 s per tick
-    assert wm.path[4][1] == pytest.approx(0.08, abs=1e-9)
+    assert wm.perception.path[4][1] == pytest.approx(0.08, abs=1e-9)
 
 
 def test_recover_tracking_turns_back_to_the_last_good_heading() -> None:
     # tracking is lost after the robot turned 1 rad; it comes back once the robot looks back
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
-    wm.slam.states = lambda i: "OK" if i == 0 or abs(wm.robot.true_pose.yaw) < 0.1 else "LOST"
-    wm.tick_index = 1
+    wm.services.slam.states = lambda i: (
+        "OK" if i == 0 or abs(wm.services.robot.true_pose.yaw) < 0.1 else "LOST"
+    )
+    wm.log.tick_index = 1
     perceive_step(wm)
-    wm.robot.true_pose = Pose2D(0.0, 0.0, 1.0)
+    wm.services.robot.true_pose = Pose2D(0.0, 0.0, 1.0)
     rec = build(RecoverTracking)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), rec])
     n = tick_until(tree, status_is(rec, Status.SUCCESS, Status.FAILURE), max_ticks=100)
     assert rec.status == Status.SUCCESS and n < 40
-    assert abs(wm.robot.true_pose.yaw) < 0.1 and wm.robot.cmd == (0.0, 0.0)
+    assert abs(wm.services.robot.true_pose.yaw) < 0.1 and wm.services.robot.cmd == (0.0, 0.0)
 
 
 def test_recover_tracking_gives_up_after_its_timeout() -> None:
@@ -92,16 +100,18 @@ def test_recover_tracking_gives_up_after_its_timeout() -> None:
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), rec])
     n = tick_until(tree, status_is(rec, Status.FAILURE), max_ticks=100)
     assert 20 <= n <= 24 and "not recovered" in rec.feedback_message
-    assert wm.robot.cmd == (0.0, 0.0) and math.isfinite(wm.pose.x)
+    assert wm.services.robot.cmd == (0.0, 0.0) and math.isfinite(wm.perception.pose.x)
 
 
 def test_frame_period_skips_frames_and_dead_reckons_between() -> None:
     wm = make_world()
     node = build(Perceive, frame_period_s=0.3)
-    wm.robot.drive(0.1, 0.0)
-    tick_until(node, lambda: wm.tick_index >= 10, max_ticks=10)
-    assert wm.slam.calls == 4  # t = 0, 0.3, 0.6, 0.9
-    assert wm.pose.x == pytest.approx(0.09, abs=1e-9)  # 9 steps of 0.01 m, odometry in between
+    wm.services.robot.drive(0.1, 0.0)
+    tick_until(node, lambda: wm.log.tick_index >= 10, max_ticks=10)
+    assert wm.services.slam.calls == 4  # t = 0, 0.3, 0.6, 0.9
+    assert wm.perception.pose.x == pytest.approx(
+        0.09, abs=1e-9
+    )  # 9 steps of 0.01 m, odometry in between
 
 
 def test_a_raising_slam_counts_as_tracking_loss_then_fails_the_node() -> None:
@@ -110,16 +120,16 @@ def test_a_raising_slam_counts_as_tracking_loss_then_fails_the_node() -> None:
     def broken(frame, odom=None):
         raise IndexError("boolean index did not match")
 
-    wm.slam.track = broken  # type: ignore[method-assign]
+    wm.services.slam.track = broken  # type: ignore[method-assign]
     node = build(Perceive, max_errors=5)
     statuses = []
     for _ in range(5):
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         node.tick_once()
         statuses.append(node.status)
     assert statuses == [Status.SUCCESS] * 4 + [Status.FAILURE]
-    assert wm.tracking is TrackingState.LOST and wm.stats["perception_errors"] == 5
-    assert wm.timeline[0].text.startswith("SLAM raised IndexError")
+    assert wm.perception.tracking is TrackingState.LOST and wm.log.stats["perception_errors"] == 5
+    assert wm.log.timeline[0].text.startswith("SLAM raised IndexError")
 
 
 def _slam_shifted_from_call_11(
@@ -127,33 +137,33 @@ def _slam_shifted_from_call_11(
 ) -> None:
     """From its 11th call the scripted SLAM reports the pose ``dy_m`` sideways; with
     ``corrected`` that 11th frame says a ``correction`` (loop closure or compass) moved the map."""
-    real_track = wm.slam.track
+    real_track = wm.services.slam.track
 
     def shifted(frame, odom=None):
         r = real_track(frame, odom)
-        if wm.slam.calls > 10 and r.T_map_cam is not None:
+        if wm.services.slam.calls > 10 and r.T_map_cam is not None:
             T = r.T_map_cam.copy()
             T[1, 3] += dy_m
-            first = corrected and wm.slam.calls == 11
+            first = corrected and wm.services.slam.calls == 11
             r = dataclasses.replace(
                 r, T_map_cam=T, map_corrected=first, correction=correction if first else ""
             )
         return r
 
-    wm.slam.track = shifted  # type: ignore[method-assign]
+    wm.services.slam.track = shifted  # type: ignore[method-assign]
 
 
 def _drive_ticking(wm, ticks: int) -> list:
     """Drive ahead at 0.1 m/s under Perceive + IsTrackingOk; (status, map y) per tick."""
     ok = build(IsTrackingOk, grace_s=0.0)
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
-    wm.robot.drive(0.1, 0.0)
+    wm.services.robot.drive(0.1, 0.0)
     seen = []
     for _ in range(ticks):
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         tree.tick_once()
-        seen.append((ok.status, round(wm.pose.y, 3)))
-        wm.robot.step(0.1)
+        seen.append((ok.status, round(wm.perception.pose.y, 3)))
+        wm.services.robot.step(0.1)
     return seen
 
 
@@ -164,36 +174,36 @@ def test_slam_that_contradicts_the_wheels_is_overruled_then_believed_again() -> 
     assert seen[9] == (Status.SUCCESS, 0.0)
     assert all(s == (Status.FAILURE, 0.0) for s in seen[10:160])  # overruled: odometry pose, y = 0
     assert seen[160] == (Status.SUCCESS, 1.0)  # 15 s later SLAM is believed again
-    assert wm.stats["gate_rejections"] == 1
+    assert wm.log.stats["gate_rejections"] == 1
 
 
 def test_a_loop_closure_jump_is_believed_and_the_map_is_rebuilt() -> None:
     wm = make_world()
     flushed = []
-    wm.mapper.flush = lambda: flushed.append(wm.tick_index) or False  # type: ignore[method-assign]
+    wm.services.mapper.flush = lambda: flushed.append(wm.log.tick_index) or False  # type: ignore[method-assign]
     _slam_shifted_from_call_11(wm, 0.6, corrected=True)  # from call 11 the map is 0.6 m over
     seen = _drive_ticking(wm, 30)
     # unlike a jump of its own, the corrected pose is taken at once and kept, tracking stays OK
     assert all(s == (Status.SUCCESS, 0.6) for s in seen[10:]), seen[8:14]
-    assert wm.stats.get("gate_rejections", 0) == 0 and wm.stats["loop_closures"] == 1
+    assert wm.log.stats.get("gate_rejections", 0) == 0 and wm.log.stats["loop_closures"] == 1
     assert flushed == [11]  # every box refitted on the corrected points, once
-    assert any(e.kind == "slam" and "loop closure" in e.text for e in wm.timeline)
+    assert any(e.kind == "slam" and "loop closure" in e.text for e in wm.log.timeline)
 
 
 def test_a_compass_correction_is_counted_and_reported_as_such() -> None:
     wm = make_world()
-    wm.mapper.flush = lambda: False  # type: ignore[method-assign]
+    wm.services.mapper.flush = lambda: False  # type: ignore[method-assign]
     _slam_shifted_from_call_11(wm, 0.02, corrected=True, correction="compass")
     seen = _drive_ticking(wm, 20)
     assert all(s == (Status.SUCCESS, 0.02) for s in seen[10:]), seen[8:14]
-    assert wm.stats["compass_corrections"] == 1 and "loop_closures" not in wm.stats
-    texts = [e.text for e in wm.timeline if e.kind == "slam"]
+    assert wm.log.stats["compass_corrections"] == 1 and "loop_closures" not in wm.log.stats
+    texts = [e.text for e in wm.log.timeline if e.kind == "slam"]
     assert len(texts) == 1 and texts[0].startswith("compass correction"), texts
 
 
 def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> None:
     wm = make_world()
-    real_track = wm.slam.track
+    real_track = wm.services.slam.track
     offset = {"y": 0.0}
 
     def drifting(frame, odom=None):
@@ -204,26 +214,26 @@ def test_slow_drift_is_caught_and_a_slam_back_on_track_is_believed_at_once() -> 
         T[1, 3] += offset["y"]
         return type(r)(r.t, r.state, T, r.point_ids, r.pixels, r.xyz, r.is_keyframe, r.n_inliers)
 
-    wm.slam.track = drifting  # type: ignore[method-assign]
+    wm.services.slam.track = drifting  # type: ignore[method-assign]
     node = build(Perceive)
-    wm.robot.drive(0.1, 0.0)
+    wm.services.robot.drive(0.1, 0.0)
     lost_at = None
     for i in range(60):
         offset["y"] = (
             0.1 * max(0, i - 10) * 0.1 if i < 40 else 0.0
         )  # 0.1 m/s sideways from 1 s, back on track at 4 s
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         node.tick_once()
-        if wm.tracking is TrackingState.LOST and lost_at is None:
+        if wm.perception.tracking is TrackingState.LOST and lost_at is None:
             lost_at = i
-        wm.robot.step(0.1)
+        wm.services.robot.step(0.1)
         if i == 39:
-            assert wm.tracking is TrackingState.LOST
+            assert wm.perception.tracking is TrackingState.LOST
     # caught once the drift since the trusted pose 2 s back exceeds 0.12 m + 10 % of the 0.2 m
     # driven: offset(25) - offset(5) = 0.15 m > 0.14 m
     assert lost_at == 25
     # back on track: believed at once
-    assert wm.tracking is TrackingState.OK and abs(wm.pose.y) < 1e-9
+    assert wm.perception.tracking is TrackingState.OK and abs(wm.perception.pose.y) < 1e-9
 
 
 def test_is_tracking_ok_tolerates_a_short_loss() -> None:
@@ -232,10 +242,10 @@ def test_is_tracking_ok_tolerates_a_short_loss() -> None:
     tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), ok])
     seen = []
     for _ in range(30):
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         tree.tick_once()
         seen.append(ok.status == Status.SUCCESS)
-        wm.robot.step(0.1)
+        wm.services.robot.step(0.1)
     assert all(seen[:21])  # 0.5 s lost: tolerated
     assert seen.index(False) == 21  # lost from tick 11, failing once 1.0 s has passed
 
@@ -249,7 +259,7 @@ def test_the_timeline_says_which_column_the_map_added_removed_or_merged() -> Non
 
     wm = make_world()
     pmap = ParametricMap(MapParams(remove_after=1))
-    wm.mapper = SimpleNamespace(map=pmap, columns=pmap.columns)
+    wm.use(mapper=SimpleNamespace(map=pmap, columns=pmap.columns))
 
     def box(x: float, w: float = 1.0) -> Box:
         return Box(np.array([x, 0.0]), np.array([w, 1.0]), 0.0, 0.0, 3.0, 300, 0.9)
@@ -261,7 +271,7 @@ def test_the_timeline_says_which_column_the_map_added_removed_or_merged() -> Non
     pmap.offer(4, box(3.0, w=9.0))
     _map_events(wm, False)
     _map_events(wm, False)  # nothing new: nothing written twice
-    assert [e.text for e in wm.timeline if e.kind == "map"] == [
+    assert [e.text for e in wm.log.timeline if e.kind == "map"] == [
         "column 4 found (300 points)",
         "column 9 found (300 points)",
         "column 4 absorbed 9",
@@ -273,16 +283,16 @@ def test_a_face_where_tracking_is_lost_three_times_is_skipped() -> None:
     from behaviors.world_model import Target
 
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], slam_states=["OK", "LOST"])
-    wm.current_target = Target(1, 2)
+    wm.faces.current_target = Target(1, 2)
     for n in (1, 2):
         build(RecoverTracking).initialise()
-        assert wm.tracking_losses[(1, 2)] == n and not wm.face_finished(1, 2)
+        assert wm.faces.tracking_losses[(1, 2)] == n and not wm.face_finished(1, 2)
     build(RecoverTracking).initialise()
-    assert (1, 2) in wm.faces_skipped
-    assert wm.timeline[-1].text == "column 1 face 2 skipped: tracking_lost"
-    assert wm.faces_skipped_reasons == {(1, 2): "tracking_lost"}
+    assert (1, 2) in wm.faces.skipped
+    assert wm.log.timeline[-1].text == "column 1 face 2 skipped: tracking_lost"
+    assert wm.faces.skip_reasons == {(1, 2): "tracking_lost"}
     build(RecoverTracking).initialise()  # a finished face counts no more
-    assert wm.tracking_losses[(1, 2)] == 3
+    assert wm.faces.tracking_losses[(1, 2)] == 3
 
 
 def test_the_shipped_face_subtree_stops_when_its_face_is_skipped_meanwhile() -> None:
@@ -297,11 +307,11 @@ def test_the_shipped_face_subtree_stops_when_its_face_is_skipped_meanwhile() -> 
         if n.name.endswith("WhileOpen.Acquire.NavigateWithRecovery.NavigateTo")
     ][0]
     tick_until(tree.root, status_is(nav, Status.RUNNING), max_ticks=200)
-    t = wm.current_target
+    t = wm.faces.current_target
     assert isinstance(t, Target) and nav.status == Status.RUNNING
-    wm.faces_skipped.add(t.key())  # what RecoverTracking does on the third loss
+    wm.faces.skipped.add(t.key())  # what RecoverTracking does on the third loss
     tree.root.tick_once()
     assert nav.status != Status.RUNNING
     tree.root.tick_once()  # the next face is chosen
-    assert wm.current_target is not None and wm.current_target.key() != t.key()
-    assert sum(e.kind == "skip" for e in wm.timeline) == 0  # SkipFace does not log it again
+    assert wm.faces.current_target is not None and wm.faces.current_target.key() != t.key()
+    assert sum(e.kind == "skip" for e in wm.log.timeline) == 0  # SkipFace does not log it again

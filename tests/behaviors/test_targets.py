@@ -33,7 +33,7 @@ def test_paper_order_picks_column_with_most_points_then_its_nearest_face() -> No
     node, target = _select()
     # goals at stand-off 1 m: face 2 (-x) at (2.5, -2) is 3.20 m away, face 1 (+y) at (4, -0.5) 4.03 m
     assert target == Target(2, 2)
-    assert wm.current_column == 2 and wm.visited_columns == [2]
+    assert wm.faces.current_column == 2 and wm.faces.visited_columns == [2]
 
 
 def test_current_column_is_finished_before_the_next_one() -> None:
@@ -43,7 +43,7 @@ def test_current_column_is_finished_before_the_next_one() -> None:
     _, t = _select()
     assert t == Target(1, 2)  # the -x face is nearest to the origin
     wm.mark_done(t)
-    wm.pose = Pose2D(1.5, 0.0, 0.0)
+    wm.perception.pose = Pose2D(1.5, 0.0, 0.0)
     _, t2 = _select()
     assert t2 is not None and t2.column_id == 1 and t2.face in (1, 3)
     for f in range(4):
@@ -57,7 +57,7 @@ def test_invalid_and_skipped_faces_are_not_selected_and_nothing_open_fails() -> 
     _, t = _select()
     assert t is not None and t.face != 2
     for f in range(4):
-        wm.faces_skipped.add((1, f))
+        wm.faces.skipped.add((1, f))
     node, t = _select()
     assert t is None and node.status == Status.FAILURE
 
@@ -96,7 +96,7 @@ def test_all_columns_done_face_done_and_skip_face() -> None:
     done = build(AllColumnsDone)
     done.tick_once()
     assert done.status == Status.FAILURE
-    wm.mapper._columns = []  # no column mapped yet: not done either
+    wm.services.mapper._columns = []  # no column mapped yet: not done either
     done.tick_once()
     assert done.status == Status.FAILURE
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))])
@@ -115,7 +115,7 @@ def test_all_columns_done_face_done_and_skip_face() -> None:
     done = build(AllColumnsDone)
     done.tick_once()
     assert done.status == Status.SUCCESS
-    assert wm.mapper.columns()[0].faces_done == {1, 2, 3}
+    assert wm.services.mapper.columns()[0].faces_done == {1, 2, 3}
 
 
 def test_max_columns_limits_the_mission_to_the_first_column() -> None:
@@ -150,12 +150,12 @@ def test_goals_on_blocked_cells_are_pushed_out_with_the_real_mapper_goals() -> N
             return face_goals(column_id, box, standoff_m, occupied=occupied)
 
     wm = make_world()
-    wm.mapper = Mapper()
-    wm.grid = Grid()
+    wm.use(mapper=Mapper())
+    wm.costmap.grid = Grid()
     g = wm.face_goals(1, 1.0)[2]
     # pushed in 5 cm steps along the normal (-x) until free: 1.50, 1.45, 1.40 blocked, 1.35 free
     assert g.valid and g.x == pytest.approx(1.35) and g.note == "pushed 0.15 m"
-    wm.grid = None
+    wm.costmap.grid = None
     assert wm.face_goals(1, 1.0)[2].x == pytest.approx(1.5)
 
 
@@ -165,15 +165,15 @@ def test_a_column_that_leaves_the_map_is_no_target_any_more() -> None:
     )
     _, t = _select()
     assert t is not None and t.column_id == 1
-    real = wm.mapper.face_goals
+    real = wm.services.mapper.face_goals
 
     def merged(column_id, standoff_m, occupied=None):
         if column_id == 1:
             raise KeyError(f"no column {column_id} in the map")  # as mapping.ColumnMapper does
         return real(column_id, standoff_m)
 
-    wm.mapper.face_goals = merged  # type: ignore[method-assign]
-    wm.mapper._columns = wm.mapper._columns[1:]
+    wm.services.mapper.face_goals = merged  # type: ignore[method-assign]
+    wm.services.mapper._columns = wm.services.mapper._columns[1:]
     assert wm.goal_for(t) is None
     _, t2 = _select()
     assert t2 is not None and t2.column_id == 2
@@ -181,9 +181,9 @@ def test_a_column_that_leaves_the_map_is_no_target_any_more() -> None:
 
 def test_a_face_captured_while_its_column_left_the_map_still_counts_as_done() -> None:
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0), n_points=90)])
-    wm.mapper._columns = []  # merged away while the robot was photographing face 2
+    wm.services.mapper._columns = []  # merged away while the robot was photographing face 2
     wm.mark_done(Target(1, 2))
-    assert (1, 2) in wm.faces_done and wm.face_finished(1, 2)
+    assert (1, 2) in wm.faces.done and wm.face_finished(1, 2)
 
 
 def test_a_face_photographed_from_a_wrong_width_is_opened_again_once() -> None:
@@ -192,7 +192,7 @@ def test_a_face_photographed_from_a_wrong_width_is_opened_again_once() -> None:
     # map measures 2 m and the centre moves 0.5 m
     col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0), observed=(True, False))
     wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
-    wm.pose = wm.robot.true_pose  # what Perceive would have set
+    wm.perception.pose = wm.services.robot.true_pose  # what Perceive would have set
     t = Target(1, 2)
     wm.mark_done(t)
     assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
@@ -200,11 +200,11 @@ def test_a_face_photographed_from_a_wrong_width_is_opened_again_once() -> None:
     assert wm.reopen_stale_faces() == [t]
     assert not wm.face_finished(1, 2) and 2 not in col.faces_done
     assert [g.face for g in wm.open_faces(1)] == [0, 1, 2, 3]
-    assert "face width 1.00 -> 2.00 m, goal 0.50 m from the images" in wm.timeline[-1].text
+    assert "face width 1.00 -> 2.00 m, goal 0.50 m from the images" in wm.log.timeline[-1].text
     # photographed again at the new goal; a further change does not open it a second time
     col.observed = (True, True)
-    wm.robot.true_pose = Pose2D(1.5, 0.5, 0.0)
-    wm.pose = wm.robot.true_pose
+    wm.services.robot.true_pose = Pose2D(1.5, 0.5, 0.0)
+    wm.perception.pose = wm.services.robot.true_pose
     wm.mark_done(t)
     col.size, col.center_xy = (1.0, 1.0), (3.0, 0.0)
     assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
@@ -214,20 +214,20 @@ def test_a_measured_width_or_a_map_that_only_moves_reopens_nothing() -> None:
     # a measured width that grows later (drift copies merging in) is not a reason to go back
     col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0))
     wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
-    wm.pose = wm.robot.true_pose
+    wm.perception.pose = wm.services.robot.true_pose
     wm.mark_done(Target(1, 2))
     col.size, col.center_xy = (1.0, 2.0), (3.0, 0.5)
     assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
 
     col = FakeColumn(1, (3.0, 0.0), size=(1.0, 1.0), observed=(True, False))
     wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
-    wm.pose = wm.robot.true_pose
+    wm.perception.pose = wm.services.robot.true_pose
     wm.mark_done(Target(1, 2))
     col.center_xy = (3.0, 0.6)  # a loop closure's shift, or a box that only slid: same width
     assert wm.reopen_stale_faces() == [] and wm.face_finished(1, 2)
     col.size = (1.0, 1.1)  # a small width change: under reopen_width_change_m (0.15 m)
     assert wm.reopen_stale_faces() == []
-    wm.params.reopen_width_change_m = 0.0  # off
+    wm.services.params.reopen_width_change_m = 0.0  # off
     col.size = (1.0, 3.0)
     assert wm.reopen_stale_faces() == []
 
@@ -244,11 +244,11 @@ def test_skip_face_records_why_the_face_was_given_up() -> None:
     build(SkipFace, target="{t}").tick_once()
     py_trees.blackboard.Blackboard.set("/t", Target(1, 3))
     build(SkipFace, target="{t}").tick_once()
-    assert wm.faces_skipped_reasons == {
+    assert wm.faces.skip_reasons == {
         (1, 0): "no_path",
         (1, 1): "capture_failed",
         (1, 3): "unspecified",
     }
-    assert wm.nav_failures == 1 and wm.nav_failures_by_kind == {"no_path": 1}
-    skips = [e.text for e in wm.timeline if e.kind == "skip"]
+    assert wm.log.nav_failures == 1 and wm.log.nav_failures_by_kind == {"no_path": 1}
+    skips = [e.text for e in wm.log.timeline if e.kind == "skip"]
     assert skips[0] == "column 1 face 0 skipped: no_path"

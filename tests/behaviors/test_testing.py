@@ -27,10 +27,10 @@ class BackAway(MissionBehaviour):
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
-        if abs(self.wm.robot.get_odometry().pose.x) >= self.inp("distance_m"):
-            self.wm.robot.stop()
+        if abs(self.world.services.robot.get_odometry().pose.x) >= self.inp("distance_m"):
+            self.world.services.robot.stop()
             return Status.SUCCESS
-        self.wm.robot.drive(-0.1, 0.0)
+        self.world.services.robot.drive(-0.1, 0.0)
         return Status.RUNNING
 
 
@@ -39,7 +39,7 @@ def test_readme_example() -> None:
     node = build(BackAway, distance_m=0.3)
     ticks = tick_until(node, lambda: node.status == Status.SUCCESS, max_ticks=50)
     # 0.1 m/s for 0.1 s per tick: 0.3 m after 30 steps (+ float round-off: the 31st tick sees it)
-    assert ticks == 31 and wm.robot.cmd == (0.0, 0.0)
+    assert ticks == 31 and wm.services.robot.cmd == (0.0, 0.0)
 
 
 def test_fake_robot_integrates_arcs_and_counts_collisions() -> None:

@@ -88,7 +88,7 @@ def test_plan_face_views_with_a_tilt_head_reaches_higher_than_without() -> None:
     node = planner(face_height_m=3.1)
     tick_until(node, status_is(node, Status.SUCCESS), max_ticks=2)
     tilted = _views(node)
-    rec = wm.view_plans[(1, 2)]
+    rec = wm.faces.view_plans[(1, 2)]
     assert rec["height_source"] == "port" and rec["face_height_m"] == pytest.approx(3.1)
     assert rec["tilt_head"] is True and rec["views"] == len(tilted.plan.views) > 0
     # the face is the box's -x side (the robot's side), 1 m wide, floor to 3.1 m
@@ -97,7 +97,7 @@ def test_plan_face_views_with_a_tilt_head_reaches_higher_than_without() -> None:
     # a 3.1 m face is out of the optics' reach at the top: said, with the height it starts at
     assert tilted.plan.reason == "above the optics' reach" and rec["unreachable"] > 0
     assert any(v.tilt_rad > 0 for v in tilted.plan.views)
-    assert any(e.kind == "viewplan" and "above" in e.text for e in wm.timeline)
+    assert any(e.kind == "viewplan" and "above" in e.text for e in wm.log.timeline)
 
     wm = world(spec=TurtleBot3Spec.burger())
     node = planner(face_height_m=3.1)
@@ -106,7 +106,7 @@ def test_plan_face_views_with_a_tilt_head_reaches_higher_than_without() -> None:
     assert all(v.tilt_rad == 0.0 for v in level.plan.views)
     assert level.plan.unreachable_above_m < tilted.plan.unreachable_above_m - 0.3
     assert level.plan.predicted_coverage < tilted.plan.predicted_coverage
-    assert wm.view_plans[(1, 2)]["tilt_head"] is False
+    assert wm.faces.view_plans[(1, 2)]["tilt_head"] is False
 
 
 def test_the_face_height_comes_from_the_column_points_unless_a_port_gives_it() -> None:
@@ -139,7 +139,7 @@ def test_tilt_camera_waits_for_the_head_at_its_speed() -> None:
     node = build(TiltCamera, tilt=0.6)
     ticks = tick_until(node, status_is(node, Status.SUCCESS), max_ticks=50)
     # 0.6 rad at 1 rad/s in 0.1 s steps: 6 steps, SUCCESS on the 7th tick
-    assert ticks == 7 and wm.robot.tilt_rad() == pytest.approx(0.6)
+    assert ticks == 7 and wm.services.robot.tilt_rad() == pytest.approx(0.6)
     out_of_range = build(TiltCamera, tilt=1.2)
     out_of_range.tick_once()
     assert out_of_range.status == Status.FAILURE and "limits" in out_of_range.feedback_message
@@ -161,9 +161,9 @@ def test_navigate_to_pose_drives_there_and_refuses_a_tilted_camera() -> None:
     node = build(NavigateToPose, goal="{goal}")
     seq = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), node])
     tick_until(seq, status_is(node, Status.SUCCESS), max_ticks=300)
-    p = wm.robot.true_pose
-    assert math.hypot(p.x - 1.0, p.y - 0.5) <= wm.params.goal_xy_tol_m + 1e-9
-    wm.robot.tilt = 0.3
+    p = wm.services.robot.true_pose
+    assert math.hypot(p.x - 1.0, p.y - 0.5) <= wm.services.params.goal_xy_tol_m + 1e-9
+    wm.services.robot.tilt = 0.3
     again = build(NavigateToPose, goal="{goal}")
     again.tick_once()
     assert again.status == Status.FAILURE and "level" in again.feedback_message
@@ -178,14 +178,16 @@ def test_capture_view_image_stores_one_full_resolution_image_with_its_sidecar() 
     v = views.plan.views[0]
     views.pending.pop(0)
     views.current = v
-    wm.robot.true_pose = wm.pose = Pose2D(v.x, v.y, v.yaw)  # driven there, camera tilted
-    wm.robot.tilt = wm.robot.tilt_cmd = v.tilt_rad
+    wm.services.robot.true_pose = wm.perception.pose = Pose2D(
+        v.x, v.y, v.yaw
+    )  # driven there, camera tilted
+    wm.services.robot.tilt = wm.services.robot.tilt_cmd = v.tilt_rad
     perceive = build(Perceive)
     cap = build(CaptureViewImage, target="{target}", views="{views}")
     seq = py_trees.composites.Sequence("s", memory=False, children=[perceive, cap])
     tick_until(seq, status_is(cap, Status.SUCCESS, Status.FAILURE), max_ticks=100)
     assert cap.status == Status.SUCCESS, cap.feedback_message
-    assert len(caps) == 1 and wm.robot.captures == 1 and views.taken == 1
+    assert len(caps) == 1 and wm.services.robot.captures == 1 and views.taken == 1
     _, meta = caps[0]
     assert meta["stream"] == "inspection" and meta["tilt_rad"] == pytest.approx(
         v.tilt_rad, abs=1e-5
@@ -195,17 +197,19 @@ def test_capture_view_image_stores_one_full_resolution_image_with_its_sidecar() 
     # centre from it and the planned face
     T = np.array(meta["T_map_cam"]).reshape(4, 4)
     np.testing.assert_allclose(
-        T, camera_pose_on_floor(v.x, v.y, v.yaw, wm.robot.T_base_cam, v.tilt_rad), atol=1e-5
+        T,
+        camera_pose_on_floor(v.x, v.y, v.yaw, wm.services.robot.T_base_cam, v.tilt_rad),
+        atol=1e-5,
     )
     K = CameraIntrinsics.from_hfov(*HD, math.radians(60))
     d = v.standoff_m / math.cos(v.tilt_rad)  # along the optical axis to the face
     assert meta["gsd_mm"] == pytest.approx(d / (K.fx * math.cos(v.tilt_rad)) * 1e3, rel=1e-3)
     assert meta["view_angle_deg"] == pytest.approx(math.degrees(v.tilt_rad), abs=0.01)
     assert meta["face_region"][2] < meta["face_region"][3]
-    assert (1, 2) not in wm.faces_done  # the plan's end marks the face
+    assert (1, 2) not in wm.faces.done  # the plan's end marks the face
     fin = build(FinishFaceViews, views="{views}")
     fin.tick_once()
-    assert (1, 2) in wm.faces_done and wm.view_plans[(1, 2)]["taken"] == 1
+    assert (1, 2) in wm.faces.done and wm.faces.view_plans[(1, 2)]["taken"] == 1
 
 
 def test_image_on_face_is_none_when_the_camera_looks_away() -> None:
@@ -219,21 +223,23 @@ def test_image_on_face_is_none_when_the_camera_looks_away() -> None:
 def test_perceive_holds_slam_while_the_camera_is_tilted() -> None:
     wm = world()
     perceive = build(Perceive)
-    tick_until(perceive, lambda: wm.slam.calls >= 2, max_ticks=5)
-    calls = wm.slam.calls
-    wm.robot.set_tilt(0.5)
+    tick_until(perceive, lambda: wm.services.slam.calls >= 2, max_ticks=5)
+    calls = wm.services.slam.calls
+    wm.services.robot.set_tilt(0.5)
     for _ in range(8):  # up, and standing tilted
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         perceive.tick_once()
-        wm.robot.step(0.1)
-    assert wm.slam.calls == calls + 1  # only the frame of the tick it was still level
-    assert wm.frame is not None and wm.frame.t == pytest.approx(wm.robot.t - 0.1)
-    wm.robot.set_tilt(0.0)
+        wm.services.robot.step(0.1)
+    assert wm.services.slam.calls == calls + 1  # only the frame of the tick it was still level
+    assert wm.perception.frame is not None and wm.perception.frame.t == pytest.approx(
+        wm.services.robot.t - 0.1
+    )
+    wm.services.robot.set_tilt(0.0)
     for _ in range(8):
-        wm.tick_index += 1
+        wm.log.tick_index += 1
         perceive.tick_once()
-        wm.robot.step(0.1)
-    assert wm.slam.calls > calls + 1  # tracked again once level
+        wm.services.robot.step(0.1)
+    assert wm.services.slam.calls > calls + 1  # tracked again once level
 
 
 def test_a_short_inspect_coverage_mission_with_fakes(tmp_path: Path) -> None:
@@ -256,12 +262,12 @@ def test_a_short_inspect_coverage_mission_with_fakes(tmp_path: Path) -> None:
         | {"max_sim_time_s": 600}
     )
     s = run_mission(cfg, robot_factory=lambda c: (robot, None), world_model_factory=wm_factory)
-    assert s.outcome == "completed" and s.collisions == 0
-    assert s.faces_captured == 4
-    plans = s.view_plans
+    assert s["outcome"] == "completed" and s["collisions"] == 0
+    assert s["faces_captured"] == 4
+    plans = s["view_plans"]
     assert len(plans) == 4 and all(p["taken"] >= 1 for p in plans)
     caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
-    assert len(caps) == sum(p["taken"] for p in plans) == s.images
+    assert len(caps) == sum(p["taken"] for p in plans) == s["images"]
     assert all(c["stream"] == "inspection" and c["intrinsics"]["width"] == 640 for c in caps)
     assert any(c["tilt_rad"] > 0 for c in caps)
     # no duplicate images, and the head was level whenever the robot drove

@@ -30,7 +30,7 @@ def test_compass_slam_false_really_turns_the_compass_off() -> None:
     cfg = C.build({"compass_slam": "False", "segmenter": "oracle"})
     assert cfg.slam.compass is False and cfg.slam.planar_prior is True
     wm = make_world_model(cfg, FakeRobot())
-    assert wm.slam.params.compass is False
+    assert wm.services.slam.params.compass is False
     assert C.parse_set(["slam.compass=no"]) == {"slam.compass": False}
 
 

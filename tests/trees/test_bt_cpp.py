@@ -144,7 +144,7 @@ def test_delay_waits_delay_msec_of_mission_time_then_ticks_the_child() -> None:
     for _ in range(5):  # 0.0 .. 0.4 s
         t.root.tick_once()
         assert t.root.status == R and a.ticks == 0
-        wm.robot.step(0.1)
+        wm.services.robot.step(0.1)
     t.root.tick_once()  # 0.5 s
     assert t.root.status == S and a.ticks == 1
     t.root.tick_once()  # a new activation waits again

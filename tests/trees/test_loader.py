@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from py_trees.common import Status
 
 from behaviors import NODES
-from behaviors.base import MissionBehaviour, port
+from behaviors.base import READ, MissionBehaviour, port, setup_tree
 from behaviors.control import RecoveryNode, RoundRobin
 from trees.loader import TREES_DIR, TreeError, load_tree, load_tree_string, shipped_trees
 
@@ -162,9 +162,10 @@ class CountFaces(MissionBehaviour):
 
     INPUT_PORTS = {"n": port(int, 1)}
     OUTPUT_PORTS: dict = {}
+    BELIEFS = {"faces": READ}
 
     def update(self) -> Status:
-        return Status.SUCCESS if len(self.wm.faces_done) >= self.inp("n") else Status.FAILURE
+        return Status.SUCCESS if len(self.world.faces.done) >= self.inp("n") else Status.FAILURE
 
 
 def test_user_nodes_join_through_the_registry() -> None:
@@ -175,7 +176,8 @@ def test_user_nodes_join_through_the_registry() -> None:
         load_tree_string(xml)
     t = load_tree_string(xml, registry={**NODES, "CountFaces": CountFaces})
     wm = make_world()
-    wm.faces_done |= {(1, 0), (1, 1)}
+    wm.faces.done |= {(1, 0), (1, 1)}
+    setup_tree(t.root, wm.services)
     t.root.tick_once()
     assert t.root.status == Status.SUCCESS
 

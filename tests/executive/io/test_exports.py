@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from behaviors.testing import FakeColumn, FakeRobot, ScriptedSlam, make_world
+from behaviors.testing import FakeColumn, FakeCostmap, FakeRobot, ScriptedSlam, make_world
 from executive.config import build
 from executive.io import exports
 from executive.mission.runner import run_mission
@@ -47,10 +47,12 @@ def test_ply_opens_in_open3d_with_a_label_and_column_per_point(
 
     survey, mapper = surveyed
     wm = SimpleNamespace(
-        slam=SimpleNamespace(map_points=lambda: (survey.ids, survey.xyz)),
-        mapper=mapper,
-        dense=None,
-        grid=None,
+        services=SimpleNamespace(
+            slam=SimpleNamespace(map_points=lambda: (survey.ids, survey.xyz)),
+            mapper=mapper,
+            dense=None,
+        ),
+        costmap=SimpleNamespace(grid=None),
     )
     assert exports.write_exports(tmp_path, wm) == ["map_points.ply"]
     path = tmp_path / "map_points.ply"
@@ -183,9 +185,9 @@ def _fake_mission(tmp_path: Path, fail: bool = False) -> tuple[dict, object]:
 
     def wm_factory(cfg, robot):  # type: ignore[no-untyped-def]
         wm = make_world(columns=[FakeColumn(1, (3.0, 0.0), n_points=120)], robot=robot)
-        wm.slam = _CloudSlam(robot)
+        wm.use(slam=_CloudSlam(robot))
         wm.grid_builder = lambda w: build_grid(w.slam.map_points()[1], [], GridParams())
-        wm.params.standoff_m = cfg.mission.standoff_m
+        wm.services.params.standoff_m = cfg.mission.standoff_m
         made["wm"] = wm
         return wm
 
@@ -202,15 +204,15 @@ def test_fake_mission_leaves_the_ply_and_the_nav2_map_in_its_folder(tmp_path: Pa
     import open3d as o3d
 
     s, wm = _fake_mission(tmp_path)
-    assert s.exports == ["map_points.ply", "occupancy.pgm", "occupancy.yaml"]
-    assert s.export_error is None and s.not_written is None
+    assert s["exports"] == ["map_points.ply", "occupancy.pgm", "occupancy.yaml"]
+    assert "export_error" not in s and "not_written" not in s
     cloud = o3d.io.read_point_cloud(str(tmp_path / "map_points.ply"))
     npy = np.load(tmp_path / "map_points.npy")
     assert len(cloud.points) == len(npy) == 300
     np.testing.assert_array_equal(np.asarray(cloud.points), npy)
     occ, origin, res = exports.read_nav2_map(tmp_path / "occupancy.yaml")
-    np.testing.assert_array_equal(occ, wm.grid.occupancy)  # type: ignore[attr-defined]
-    np.testing.assert_array_equal(origin, wm.grid.origin_xy)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(occ, wm.costmap.grid.occupancy)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(origin, wm.costmap.grid.origin_xy)  # type: ignore[attr-defined]
 
 
 def test_an_export_failure_never_loses_the_run(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
@@ -219,7 +221,7 @@ def test_an_export_failure_never_loses_the_run(tmp_path: Path, monkeypatch) -> N
 
     monkeypatch.setattr(exports, "write_exports", broken)
     s, _ = _fake_mission(tmp_path)
-    assert s.outcome == "timeout" and s.export_error == "RuntimeError: exporter bug"
+    assert s["outcome"] == "timeout" and s["export_error"] == "RuntimeError: exporter bug"
     for name in ("summary.json", "map.json", "map_points.npy", "report.html"):
         assert (tmp_path / name).exists(), name
     assert not (tmp_path / "map_points.ply").exists()

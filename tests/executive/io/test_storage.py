@@ -69,7 +69,7 @@ class Fakes:
         wm = make_world(
             columns=[FakeColumn(i, xy, n_points=n) for i, xy, n in COLUMNS], robot=robot
         )
-        wm.slam = MappingSlam(robot)
+        wm.use(slam=MappingSlam(robot))
         return wm
 
 
