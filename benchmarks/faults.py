@@ -126,6 +126,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One mission under one fault (runs in a worker process)."""
     from executive.config import MissionConfig, build
     from executive.mission.runner import run_mission
+    from executive.mission.summary import MissionSummary, Outcome
     from sim.faults import make_sim_robot
 
     made: list[Any] = []
@@ -158,25 +159,25 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # a crash is a result too: the mission did not complete
         error = f"{type(exc).__name__}: {exc}"
         written = out / "summary.json"  # the runner flushes its outputs before re-raising
-        summary = json.loads(written.read_text()) if written.is_file() else {}
-        summary["outcome"] = "error"
+        summary = MissionSummary.read(written) if written.is_file() else MissionSummary()
+        summary.outcome = Outcome.ERROR
     records, lost, corrupt = image_check(out)
     stats = made[0].stats() if made and hasattr(made[0], "stats") else {}
     return {
         "fault": job["fault"],
         "spec": job["spec"],
         "seed": job["seed"],
-        "outcome": summary.get("outcome"),
-        "error": error or summary.get("message"),
-        "collisions": summary.get("collisions"),
-        "faces_captured": summary.get("faces_captured"),
-        "columns_mapped": summary.get("columns_mapped"),
+        "outcome": summary.outcome.value if summary.outcome is not None else None,
+        "error": error or summary.message,
+        "collisions": summary.collisions,
+        "faces_captured": summary.faces_captured,
+        "columns_mapped": summary.columns_mapped,
         "images": records,
         "images_lost": lost,
         "images_corrupt": corrupt,
         "tmp_left": leftover_tmp(out),
         "longest_stall_s": round(longest_stall(out / "ticks.jsonl"), 1),
-        "sim_time_s": summary.get("sim_time_s"),
+        "sim_time_s": summary.sim_time_s,
         "wall_s": round(time.monotonic() - wall0, 1),
         "injected": stats,
     }

@@ -39,6 +39,7 @@ from typing import Any
 
 from executive.evaluation import tables as tables
 from executive.evaluation.runs import RunRecord, nan_to_none, start_pose
+from executive.mission.summary import MissionSummary, Outcome
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,13 +108,13 @@ def _event_reason(text: str) -> tuple[str, str]:
     return head.strip(), why.strip() or "unspecified"
 
 
-def skip_reasons(summary: dict[str, Any]) -> list[dict[str, Any]]:
+def skip_reasons(summary: MissionSummary) -> list[dict[str, Any]]:
     """Each skipped face (map column ids) with the reason the run recorded: the skip event's
     own (``... skipped: tracking lost 3 times there``), else the face's last navigation
     failure, else none."""
     skip_text: dict[tuple[int, int], str] = {}
     last_nav: dict[tuple[int, int], str] = {}
-    for e in summary.get("timeline") or []:
+    for e in summary.timeline or []:
         text = str(e.get("text", ""))
         if e.get("kind") == "skip" and text.startswith("column "):
             parts = text.split()
@@ -128,7 +129,7 @@ def skip_reasons(summary: dict[str, Any]) -> list[dict[str, Any]]:
             if len(bits) == 2 and bits[0][1:].isdigit() and bits[1][1:].isdigit():
                 last_nav[(int(bits[0][1:]), int(bits[1][1:]))] = why
     out = []
-    for col, face in summary.get("faces_skipped") or []:
+    for col, face in summary.faces_skipped or []:
         key = (int(col), int(face))
         if skip_text.get(key):
             reason, source = skip_text[key], "skip event"
@@ -156,32 +157,31 @@ def score_run(run: RunRecord, world: Any, reach: Any, spec_limits: tuple[float, 
     s = run.summary
     nav_kinds = Counter(
         _event_reason(str(e.get("text", "")))[1]
-        for e in s.get("timeline") or []
+        for e in s.timeline or []
         if e.get("kind") == "navigation"
     )
     bound = tables.kinematic_lower_bound(start_pose(world, run), goals, *spec_limits)
-    sim_t = s.get("sim_time_s")
-    completed = s.get("outcome") == "completed"
-    slam_stats = s.get("slam")
-    slam: dict[str, Any] = slam_stats if isinstance(slam_stats, dict) else {}
+    sim_t = s.sim_time_s
+    completed = s.outcome == Outcome.COMPLETED
+    slam: dict[str, Any] = dict(s.slam or {})
     return {
         "run": str(run.path),
-        "outcome": s.get("outcome"),
+        "outcome": s.outcome.value if s.outcome is not None else None,
         "reachable_faces": len(goals),
         **imaged,
         "faces_skipped": skip_reasons(s),
-        "nav_failures": s.get("nav_failures"),
+        "nav_failures": s.nav_failures,
         "nav_failures_by_kind": dict(sorted(nav_kinds.items())),
-        "collisions": s.get("collisions"),
+        "collisions": s.collisions,
         "sim_time_s": sim_t,
-        "wall_time_s": s.get("wall_time_s"),
+        "wall_time_s": s.wall_time_s,
         "kinematic_bound_s": bound["time_s"],
         "time_over_bound": float(sim_t) / bound["time_s"]
         if completed and sim_t and bound["time_s"]
         else None,
         "tracking_lost_events": sum(
             1
-            for e in s.get("timeline") or []
+            for e in s.timeline or []
             if e.get("kind") == "tracking" and "lost" in str(e.get("text", ""))
         ),
         "slam_lost_frames": slam.get("lost"),

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from executive.io.tum import read_trajectory
+from executive.mission.summary import MissionSummary
 from mapping.boxes import Box
 from mapping.synthetic import TrueColumn
 from perception.slam.metrics import associate, camera_heading, heading_error_deg
@@ -56,9 +57,11 @@ bm = _bench_mapping()
 
 def load_run(folder: Path) -> tuple[list[Box], list[TrueColumn]]:
     """The map's boxes in the world frame and the true columns of one finished mission."""
-    summary = json.loads((folder / "summary.json").read_text())
+    summary = MissionSummary.read(folder / "summary.json")
     columns = json.loads((folder / "map.json").read_text())["columns"]
-    start = tuple(summary["map_to_world"])
+    if summary.map_to_world is None or summary.true_columns is None:
+        raise ValueError(f"{folder}: not a simulated run (no map_to_world / true_columns)")
+    start = tuple(summary.map_to_world)
     boxes = [
         bm.to_world(
             Box(
@@ -75,7 +78,7 @@ def load_run(folder: Path) -> tuple[list[Box], list[TrueColumn]]:
     ]
     truth = [
         TrueColumn(t["x"], t["y"], t["width"], t["depth"], t["yaw_rad"])
-        for t in summary["true_columns"]
+        for t in summary.true_columns
     ]
     return boxes, truth
 
@@ -104,7 +107,7 @@ def drift(folder: Path, window_s: float = 1.0) -> dict | None:
     turn_g = np.diff(np.unwrap(yaw_g)[::h])
     turn_err = np.diff(np.unwrap(yaw_e)[::h]) - turn_g
     turning = np.abs(turn_g) > np.radians(2.0)
-    slam = json.loads((folder / "summary.json").read_text()).get("slam") or {}
+    slam = MissionSummary.read(folder / "summary.json").slam or {}
     return {
         "duration_s": float(t[-1] - t[0]),
         "path_m": float(np.sum(np.linalg.norm(np.diff(pg[:, :2, 3], axis=0), axis=1))),

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from executive.io.provenance import RESULTS, provenance, write_result
+from executive.mission.summary import MissionSummary, Outcome
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -96,9 +97,9 @@ def synthetic_run(folder: Path, n_columns: int = 6, seed: int = 0) -> Path:
                 )
     write_text_atomic(folder / "captures.jsonl", "".join(json.dumps(r) + "\n" for r in recs))
     write_text_atomic(folder / "map.json", json.dumps({"columns": cols}))
-    done = [[c, f] for c in range(1, n_columns + 1) for f in range(4)]
-    summary = {"outcome": "completed", "faces_done": done, "images": len(recs)}
-    write_text_atomic(folder / "summary.json", json.dumps(summary))
+    done = [(c, f) for c in range(1, n_columns + 1) for f in range(4)]
+    summary = MissionSummary(outcome=Outcome.COMPLETED, faces_done=done, images=len(recs))
+    summary.write(folder / "summary.json")
     return folder
 
 
@@ -196,8 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     data = {
         "provenance": provenance(),
         "run": {
-            "world": s.get("world"),
-            "outcome": s.get("outcome"),
+            "world": s.world,
+            "outcome": s.outcome.value if s.outcome is not None else None,
             "images": len(run.records),
             "faces": len(run.faces),
             "mosaics": n_sheets,
@@ -212,13 +213,9 @@ def main(argv: list[str] | None = None) -> int:
         "page_limit_bytes": PAGE_LIMIT_BYTES,
         "screenshot": {"file": png.name, "window": [w, h], "chromium": version},
     }
-    what = f"a run on `{s.get('world')}`" if args.run_dir else "the synthetic folder below"
+    what = f"a run on `{s.world}`" if args.run_dir else "the synthetic folder below"
     rows = "\n".join(
-        (
-            [_row(f"`{s.get('world')}` run", len(run.records), weight, build_s)]
-            if args.run_dir
-            else []
-        )
+        ([_row(f"`{s.world}` run", len(run.records), weight, build_s)] if args.run_dir else [])
         + [
             _row(
                 "synthetic viaduct_6-sized (6 columns, 72 images of 640x480)",
@@ -232,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
 ![report screenshot](report.png)
 
 Screenshot of `report.html` ({w}x{h} px, headless {version}) of {what} (outcome
-{s.get("outcome")}): {len(run.records)} images, {len(run.faces)} faces, {n_sheets} mosaic
+{s.outcome}): {len(run.records)} images, {len(run.faces)} faces, {n_sheets} mosaic
 sheets, {sum(c >= 0.95 for c in covs)} faces at >= 95 % coverage; images of
 {", ".join(f"{a}x{b}" for a, b in sizes) or "unknown size"}, finest GSD on a face
 {min(gsds, default=float("nan")):.2f} mm/px (the target is 2 mm/px).

@@ -172,6 +172,9 @@ class RaycastRenderer:
         table[:T, 14:17] = ax[:, 0:3] * tpm[:, None]
         table[:T, 17:20] = ax[:, 4:7] * tpm[:, None]
         self.table = np.ascontiguousarray(table.astype(np.float32))
+        self._table_shade = np.ascontiguousarray(self.table[:, :14])
+        """The columns every pixel needs (texture, light, mip, material, normal); the planar
+        axes (14:20) are gathered only for the grazing pixels."""
         self._off = self.atlas.offsets.ravel().astype(np.int32)
         gl = mesh.ground_light
         if gl is None:
@@ -252,10 +255,29 @@ class RaycastRenderer:
         return self._mean_texels(_texel_index(self._off, row, tu, tv, lvl[pix][:, None]))
 
     def _mean_texels(self, idx: np.ndarray) -> np.ndarray:
-        """(M, 4) uint8: the rounded mean over axis 1 of the atlas texels at ``idx`` (M, S)."""
+        """(M, 4) uint8: the rounded mean over axis 1 of the atlas texels at ``idx`` (M, S).
+
+        For a power-of-two S the four channels are summed two at a time in the 16-bit halves of
+        the packed uint32 texels (bytes 0 and 2, then 1 and 3: no carry crosses a half for
+        S <= 128) and divided by a shift: the same numbers as a per-channel mean, without
+        unpacking M x S x 4 bytes for a reduction."""
         S = idx.shape[1]
-        texels = np.take(self.atlas.texels, idx).view(np.uint8).reshape(len(idx), S, 4)
-        return ((texels.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
+        texels = np.take(self.atlas.texels, idx)
+        if S & (S - 1) or S > 128:
+            b = texels.view(np.uint8).reshape(len(idx), S, 4)
+            return ((b.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
+        mask = np.uint32(0x00FF00FF)
+        lo = texels[:, 0] & mask
+        hi = (texels[:, 0] >> np.uint32(8)) & mask
+        for k in range(1, S):
+            t = texels[:, k]
+            lo += t & mask
+            hi += (t >> np.uint32(8)) & mask
+        shift = np.uint32(S.bit_length() - 1)
+        half = np.uint32((S // 2) * 0x00010001)
+        lo = ((lo + half) >> shift) & mask
+        hi = ((hi + half) >> shift) & mask
+        return (lo | (hi << np.uint32(8))).view(np.uint8).reshape(-1, 4)
 
     def _slant_texels(
         self,
@@ -389,7 +411,11 @@ class RaycastRenderer:
         depth_out,
         label_out,
     ) -> None:
-        """Pixels a:b (flat): ground plane, label, depth, texture and light."""
+        """Pixels a:b (flat): ground plane, label, depth, texture and light.
+
+        Mesh and floor pixels are shaded apart, each on its own compressed subset: a floor
+        pixel's colour comes from its samples and its light from the baked grid, so the mesh
+        interpolation would be wasted on it (and the reverse)."""
         n = b - a
         shape2d = (n // self.K.width, self.K.width)
         d = self._rays[a:b, 3:]
@@ -403,47 +429,71 @@ class RaycastRenderer:
         label_out[a:b] = np.take(self.tri_label, tri)
         depth_out[a:b] = np.where((t >= MIN_DEPTH_M) & (t <= MAX_DEPTH_M), t, np.float32(0.0))
         hit = tri != self.sky_row
-        t = np.where(hit, t, np.float32(0.0))
-        G = np.take(self.table, tri, axis=0)
-        b1 = bary_all[a:b, 0]
-        b2 = bary_all[a:b, 1]
-        tu = G[:, 0] + b1 * G[:, 3] + b2 * G[:, 6]
-        tv = G[:, 1] + b1 * G[:, 4] + b2 * G[:, 7]
-        lt = G[:, 2] + b1 * G[:, 5] + b2 * G[:, 8]
-        if np.any(ground):
-            px = o[0] + t * d[:, 0]
-            py = o[1] + t * d[:, 1]
-            s = np.float32(self.ground_tpm)
-            tu = np.where(ground, px * s + np.float32(TEXEL_BIAS), tu)
-            tv = np.where(ground, py * s + np.float32(TEXEL_BIAS), tv)
+        rgba = np.zeros((n, 4), np.uint8)
+        lt = np.zeros(n, np.float32)
+        cos_view = self.cos_view[a:b]
+        cos_view[:] = 0.0
+        inv_norm = self._inv_norm[a:b]
+        m_idx = np.flatnonzero(hit & ~ground)
+        if len(m_idx):
+            tm = t[m_idx]
+            dm = d[m_idx]
+            G = np.take(self._table_shade, tri[m_idx], axis=0)
+            b1 = bary_all[a + m_idx, 0]
+            b2 = bary_all[a + m_idx, 1]
+            tu = G[:, 0] + b1 * G[:, 3] + b2 * G[:, 6]
+            tv = G[:, 1] + b1 * G[:, 4] + b2 * G[:, 7]
+            lt[m_idx] = G[:, 2] + b1 * G[:, 5] + b2 * G[:, 8]
+            # mip level from the pixel footprint: frexp's exponent of depth * tpm / fx / bias ...
+            # ... grown by 1/sqrt(cos) of the viewing angle: between the footprint's two axes, so
+            # grazing views (the floor ahead) neither shimmer nor blur away
+            dn = np.abs(dm[:, 0] * G[:, 11] + dm[:, 1] * G[:, 12] + dm[:, 2] * G[:, 13])
+            cos = dn * inv_norm[m_idx]
+            cos_view[m_idx] = cos
+            cos = np.maximum(cos, np.float32(0.02))
+            lvl = _mip_level(tm * G[:, 9] / np.sqrt(cos))
+            idx = _texel_index(self._off, G[:, 10].astype(np.int32), tu, tv, lvl)
+            rgba[m_idx] = np.take(self.atlas.texels, idx).view(np.uint8).reshape(-1, 4)
+            if len(self._slant_offsets) > 1:
+                s_sel = np.flatnonzero(cos < np.float32(SLANT_COS))
+                if len(s_sel):
+                    s_idx = m_idx[s_sel]
+                    G_s = np.take(self.table, tri[s_idx], axis=0)
+                    rgba[s_idx] = self._slant_texels(
+                        R, a + s_idx, tm[s_sel], G_s, cos[s_sel], tu[s_sel], tv[s_sel]
+                    )
+        g_idx = np.flatnonzero(ground)
+        if len(g_idx):
+            tg_ = t[g_idx]
+            dg = d[g_idx]
+            px = o[0] + tg_ * dg[:, 0]
+            py = o[1] + tg_ * dg[:, 1]
             gl = self.ground_light
             inv = np.float32(1.0 / gl.res_m)
-            mx = ((px - np.float32(gl.origin_xy[0])) * inv).reshape(shape2d)
-            my = ((py - np.float32(gl.origin_xy[1])) * inv).reshape(shape2d)
+            mx = ((px - np.float32(gl.origin_xy[0])) * inv).reshape(1, -1)
+            my = ((py - np.float32(gl.origin_xy[1])) * inv).reshape(1, -1)
             glight = cv2.remap(gl.light, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            lt = np.where(ground, glight.reshape(n), lt)
-        # mip level from the pixel footprint: frexp's exponent of depth * tpm / fx / bias ...
-        # ... grown by 1/sqrt(cos) of the viewing angle: between the footprint's two axes, so
-        # grazing views (the floor ahead) neither shimmer nor blur away
-        dn = np.abs(d[:, 0] * G[:, 11] + d[:, 1] * G[:, 12] + d[:, 2] * G[:, 13])
-        cos = dn * self._inv_norm[a:b]
-        self.cos_view[a:b] = np.where(hit, cos, np.float32(0.0))
-        cos = np.maximum(cos, np.float32(0.02))
-        lvl = _mip_level(t * G[:, 9] / np.sqrt(cos))
-        idx = _texel_index(self._off, G[:, 10].astype(np.int32), tu, tv, lvl)
-        rgba = np.take(self.atlas.texels, idx).view(np.uint8).reshape(*shape2d, 4)
-        if len(self._ground_offsets) > 1 and np.any(ground):
-            g_idx = np.flatnonzero(ground)
-            rgba.reshape(n, 4)[g_idx] = self._ground_texels(o, R, a + g_idx)
-        if len(self._slant_offsets) > 1:
-            s_idx = np.flatnonzero(hit & ~ground & (cos < np.float32(SLANT_COS)))
-            if len(s_idx):
-                rgba.reshape(n, 4)[s_idx] = self._slant_texels(
-                    R, a + s_idx, t[s_idx], G[s_idx], cos[s_idx], tu[s_idx], tv[s_idx]
+            lt[g_idx] = glight.reshape(-1)
+            cos = np.abs(dg[:, 2]) * inv_norm[g_idx]  # the floor's normal is +z
+            cos_view[g_idx] = cos
+            if len(self._ground_offsets) > 1:
+                rgba[g_idx] = self._ground_texels(o, R, a + g_idx)
+            else:
+                sc = np.float32(self.ground_tpm)
+                Gg = self._table_shade[self.ground_row]
+                cos = np.maximum(cos, np.float32(0.02))
+                lvl = _mip_level(tg_ * Gg[9] / np.sqrt(cos))
+                idx = _texel_index(
+                    self._off,
+                    np.int32(Gg[10]),
+                    px * sc + np.float32(TEXEL_BIAS),
+                    py * sc + np.float32(TEXEL_BIAS),
+                    lvl,
                 )
+                rgba[g_idx] = np.take(self.atlas.texels, idx).view(np.uint8).reshape(-1, 4)
         light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
-            cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB),
+            cv2.cvtColor(rgba.reshape(*shape2d, 4), cv2.COLOR_RGBA2RGB),
             cv2.cvtColor(light, cv2.COLOR_GRAY2RGB),
             scale=1.0 / LIGHT_ONE,
         ).reshape(n, 3)

@@ -146,13 +146,11 @@ def distorted_rays(K: CameraIntrinsics) -> np.ndarray:
     """(H*W, 3) float32 camera-frame ray of every image pixel (z = 1): through the lens'
     distortion when ``K`` has one, so a ray caster using this table renders the distorted image
     whose pixels ``core.camera.undistort_pixels`` maps back to the pinhole's."""
-    u, v = np.meshgrid(np.arange(K.width, dtype=np.float64), np.arange(K.height, dtype=np.float64))
-    uv = np.stack([u.ravel(), v.ravel()], -1)
+    u, v = np.meshgrid(np.arange(K.width, dtype=np.float32), np.arange(K.height, dtype=np.float32))
     if K.distorted:
-        uv = undistort_pixels(uv, K)
-    x = (uv[:, 0] - K.cx) / K.fx
-    y = (uv[:, 1] - K.cy) / K.fy
-    return np.stack([x, y, np.ones_like(x)], -1).astype(np.float32)
+        und = undistort_pixels(np.stack([u.ravel(), v.ravel()], -1), K).astype(np.float32)
+        u, v = und[:, 0].reshape(u.shape), und[:, 1].reshape(v.shape)
+    return np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], -1).reshape(-1, 3)
 
 
 def image_flow(

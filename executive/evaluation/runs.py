@@ -19,13 +19,14 @@ import numpy as np
 from core.labels import NUM_CLASSES
 from executive.evaluation import tables as tables
 from executive.mission.captures import read_jsonl
+from executive.mission.summary import MissionSummary
 
 TIMING_KEYS = {
     "segmentation_ms": ("segmentation_ms", "seg_ms", "segment_ms"),
     "slam_ms": ("slam_ms", "track_ms"),
     "tick_ms": ("tick_ms", "wall_ms", "step_ms"),
 }
-"""Per-tick timing fields the evaluation looks for (ticks.jsonl or summary["timing_ms"])."""
+"""Per-tick timing fields the evaluation looks for (ticks.jsonl or the summary's ``timing_ms``)."""
 
 
 @dataclass
@@ -33,7 +34,7 @@ class RunRecord:
     """What one mission left on disk."""
 
     path: Path
-    summary: dict[str, Any]
+    summary: MissionSummary
     captures: list[dict[str, Any]]
     ticks: list[dict[str, Any]]
     map_json: dict[str, Any] | None
@@ -45,7 +46,7 @@ class RunRecord:
         summary_path = d / "summary.json"
         if not summary_path.exists():
             raise FileNotFoundError(f"{summary_path}: no summary.json (the mission did not finish)")
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        summary = MissionSummary.read(summary_path)
         map_path = d / "map.json"
         map_json = json.loads(map_path.read_text(encoding="utf-8")) if map_path.exists() else None
         return RunRecord(
@@ -57,8 +58,7 @@ class RunRecord:
         """(4, 4) pose of the map frame in the world frame, from the run's ground-truth start."""
         from executive.viz import pose_matrix
 
-        for key in ("map_to_world", "start_pose_world"):
-            value = self.summary.get(key)
+        for value in (self.summary.map_to_world, self.summary.start_pose_world):
             if value is not None:
                 return pose_matrix(value)
         return None
@@ -137,11 +137,9 @@ class RunRecord:
     # --- Table 3 -----------------------------------------------------------------------------
     def confusion(self) -> np.ndarray | None:
         """(C, C) segmentation confusion (rows truth) over the frames the mission saw."""
-        seg = self.summary.get("segmentation")
-        cm = None
-        if isinstance(seg, dict):
-            cm = seg.get("confusion")
-        cm = cm if cm is not None else self.summary.get("seg_confusion")
+        seg = self.summary.segmentation
+        cm = seg.get("confusion") if seg is not None else None
+        cm = cm if cm is not None else self.summary.extra.get("seg_confusion")  # older runs
         if cm is None:
             self.missing["table3"] = "summary.json has no segmentation confusion matrix"
             return None
@@ -155,7 +153,7 @@ class RunRecord:
     def timing_ms(self) -> dict[str, float | None]:
         """Mean ms per frame of segmentation, SLAM and the whole tick."""
         out: dict[str, float | None] = {}
-        given = self.summary.get("timing_ms") or {}
+        given: dict[str, float] = self.summary.timing_ms or {}
         for name, keys in TIMING_KEYS.items():
             value = next((given[k] for k in keys if given.get(k) is not None), None)
             if value is None:
@@ -173,18 +171,18 @@ class RunRecord:
     # --- mission -----------------------------------------------------------------------------
     def mission_figures(self) -> dict[str, Any]:
         s = self.summary
-        sim_t, wall_t = s.get("sim_time_s"), s.get("wall_time_s")
+        sim_t, wall_t = s.sim_time_s, s.wall_time_s
         rtf = float(sim_t) / float(wall_t) if sim_t and wall_t else None
         return {
-            "outcome": s.get("outcome"),
-            "message": s.get("message"),
-            "seed": s.get("seed"),
+            "outcome": s.outcome.value if s.outcome is not None else None,
+            "message": s.message,
+            "seed": s.seed,
             "sim_time_s": sim_t,
             "wall_time_s": wall_t,
             "real_time_factor": rtf,
-            "collisions": s.get("collisions"),
-            "columns_mapped": s.get("columns_mapped"),
-            "faces_captured": s.get("faces_captured"),
+            "collisions": s.collisions,
+            "columns_mapped": s.columns_mapped,
+            "faces_captured": s.faces_captured,
             "images": len(self.captures),
         }
 
@@ -200,8 +198,8 @@ def _planar_poses(xyyaw: np.ndarray) -> np.ndarray:
 
 def start_pose(world: Any, run: RunRecord | None = None) -> list[float]:
     """The robot's true start [x, y, yaw] (from the run when it recorded it, else the world)."""
-    if run is not None and run.summary.get("start_pose_world") is not None:
-        return [float(v) for v in run.summary["start_pose_world"]][:3]
+    if run is not None and run.summary.start_pose_world is not None:
+        return [float(v) for v in run.summary.start_pose_world][:3]
     r = world.robot
     return [float(r.x), float(r.y), float(r.yaw_rad)]
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from executive.evaluation import tables as tables
 from executive.evaluation.runs import RunRecord, nan_to_none, start_pose
+from executive.mission.summary import SummaryError
 
 RESULTS_VERSION = 1
 
@@ -35,11 +36,12 @@ def score_world(
     for d in run_dirs:
         try:
             runs.append(RunRecord.load(d))
-        except (FileNotFoundError, json.JSONDecodeError) as exc:
+        except (FileNotFoundError, json.JSONDecodeError, SummaryError) as exc:
             failed.append({"run": str(d), "error": str(exc)})
     # attempts that did not finish still count in Table 5, with nothing captured
     captures = [r.captures for r in runs] + [[] for _ in failed]
-    standoffs = {float(r.summary.get("standoff_m", 1.0)) for r in runs} or {1.0}
+    standoffs = {1.0 if r.summary.standoff_m is None else r.summary.standoff_m for r in runs}
+    standoffs = standoffs or {1.0}
     if len(standoffs) > 1:
         raise ValueError(f"{world_arg}: runs used different stand-offs {sorted(standoffs)}")
     standoff = standoffs.pop()
@@ -84,8 +86,8 @@ def score_world(
             "finished": len(runs),
             "failed": failed,
             "standoff_m": standoff,
-            "segmenters": sorted({str(r.summary.get("segmenter")) for r in runs}),
-            "trees": sorted({str(r.summary.get("tree")) for r in runs}),
+            "segmenters": sorted({str(r.summary.segmenter) for r in runs}),
+            "trees": sorted({str(r.summary.tree) for r in runs}),
             "n_columns": len(world.columns),
             "table5": t5,
             "table1": _mean_of(

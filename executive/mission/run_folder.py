@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from executive.io.atomic import TMP_RE, StorageError, fsync_dir, write_bytes_atomic
+from executive.mission.summary import SegmentRecord
 
 RESERVE_NAME = ".space_reserve"
 RESERVE_BYTES = 1 << 20
@@ -130,9 +131,9 @@ class RunFolder:
             return recorded
         return max(taken, default=0) + 1
 
-    def previous_segments(self) -> list[dict[str, Any]]:
+    def previous_segments(self) -> list[SegmentRecord]:
         """One line per archived segment: its number and the main figures of its summary."""
-        out = []
+        out: list[SegmentRecord] = []
         seg_dir = self.path / "segments"
         for d in sorted(seg_dir.glob("*"), key=lambda d: (len(d.name), d.name)):
             s = _read_json(d / "summary.json") if d.name.isdigit() else None

@@ -9,7 +9,6 @@ world's camera at the run's resolution.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 
 from core.camera import CameraIntrinsics
 from executive.io.atomic import read_jsonl
+from executive.mission.summary import MissionSummary
 from mapping.coverage import (
     CaptureView,
     CoverageParams,
@@ -112,8 +112,8 @@ def score_run(folder: Path, params: CoverageParams | None = None) -> dict[str, A
     summary_path = folder / "summary.json"
     if not summary_path.exists():
         raise FileNotFoundError(f"{summary_path}: no summary.json (not a run folder?)")
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    world_ref = summary.get("world_file") or summary.get("world")
+    summary = MissionSummary.read(summary_path)
+    world_ref = summary.world_file or summary.world
     if not world_ref:
         raise ValueError(f"{summary_path}: no world (a robot run has no true faces to score)")
     world = load_world(world_ref)

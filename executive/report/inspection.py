@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from core.camera import CameraIntrinsics
+from executive.mission.summary import MissionSummary
 from executive.report.coverage import read_records, true_faces
 from mapping.coverage import (
     CaptureView,
@@ -124,7 +125,7 @@ class FaceReport:
 @dataclass
 class InspectionRun:
     folder: Path
-    summary: dict[str, Any]
+    summary: MissionSummary
     records: list[dict[str, Any]]
     columns: list[MappedColumn]
     faces: list[FaceReport]
@@ -183,12 +184,12 @@ def _json(path: Path) -> Any:
         raise ValueError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from None
 
 
-def mapped_columns(folder: Path, summary: Mapping[str, Any]) -> list[MappedColumn]:
+def mapped_columns(folder: Path, summary: MissionSummary) -> list[MappedColumn]:
     """The boxes of map.json, else of summary.json's ``columns`` (both spellings of the keys)."""
     doc = _json(folder / "map.json")
-    cols = (doc or {}).get("columns") if isinstance(doc, dict) else None
+    cols: list[Any] | None = (doc or {}).get("columns") if isinstance(doc, dict) else None
     if cols is None:
-        cols = summary.get("columns") or []
+        cols = list(summary.columns or [])
     out = []
     for c in cols:
         center = c.get("center", c.get("center_xy"))
@@ -217,13 +218,13 @@ def world_to_map(m2w: Any, x: float, y: float, yaw: float = 0.0) -> tuple[float,
     return c * dx - s * dy, s * dx + c * dy, yaw - myaw
 
 
-def _load_world(summary: Mapping[str, Any]) -> Any:
+def _load_world(summary: MissionSummary) -> Any:
     """The simulated world of a sim run (None on a robot or when the file is gone)."""
-    if not summary.get("true_columns"):
+    if not summary.true_columns:
         return None
     from sim.world import load_world
 
-    for ref in (summary.get("world_file"), summary.get("world")):
+    for ref in (summary.world_file, summary.world):
         if ref:
             try:
                 return load_world(ref)
@@ -279,12 +280,12 @@ def _view(
     return CaptureView(T_c, K, sharp=True if sharp is None else bool(sharp))
 
 
-def _face_reasons(summary: Mapping[str, Any]) -> dict[tuple[int, int], list[str]]:
+def _face_reasons(summary: MissionSummary) -> dict[tuple[int, int], list[str]]:
     """Why faces failed, from the timeline's navigation and skip events."""
     out: dict[tuple[int, int], list[str]] = {}
     nav = re.compile(r"C(\d+) f(\d+): (.+)")
     skip = re.compile(r"column (\d+) face (\d+) skipped(?:: (.+))?")
-    for e in summary.get("timeline", []) or []:
+    for e in summary.timeline or []:
         text = str(e.get("text", ""))
         if e.get("kind") == "navigation" and (m := nav.match(text)):
             why = f"navigation failed at t = {float(e.get('t', 0)):.0f} s: {m.group(3)}"
@@ -327,14 +328,14 @@ def load_run(
     from robots.spec import TurtleBot3Spec
 
     d = Path(folder)
-    summary = _json(d / "summary.json")
-    if not isinstance(summary, dict):
+    if not (d / "summary.json").is_file():
         raise FileNotFoundError(f"{d / 'summary.json'}: no summary.json to report on")
+    summary = MissionSummary.read(d / "summary.json")
     p = params or CoverageParams()
     records = read_records(d)
     world = _load_world(summary)
     notes: list[str] = []
-    m2w = summary.get("map_to_world")
+    m2w = summary.map_to_world
     model = getattr(getattr(world, "robot", None), "model", None) or "burger"
     T_base_cam = TurtleBot3Spec.by_name(model).camera.T_base_cam()
     hfov = float(getattr(getattr(world, "camera", None), "hfov_rad", math.radians(60.0)))
@@ -345,7 +346,7 @@ def load_run(
     ]
 
     truth = []
-    for tc in summary.get("true_columns", []) or []:
+    for tc in summary.true_columns or []:
         x, y, yaw = world_to_map(m2w, tc["x"], tc["y"], tc.get("yaw_rad", 0.0))
         truth.append(
             TrueColumn(
@@ -376,8 +377,8 @@ def load_run(
             "with --heading-deg."
         )
 
-    done = {tuple(int(v) for v in k) for k in summary.get("faces_done", [])}
-    skipped = {tuple(int(v) for v in k) for k in summary.get("faces_skipped", [])}
+    done = set(summary.faces_done or [])
+    skipped = set(summary.faces_skipped or [])
     reasons = _face_reasons(summary)
     faces: list[FaceReport] = []
     for col in columns:

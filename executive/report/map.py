@@ -35,7 +35,7 @@ def map_svg(run: InspectionRun, size_px: int = 720, good_share: float = 0.95) ->
         pts += ps
     trues = [(t, _rect(*t.center_xy, *t.size, t.yaw_rad)) for t in run.true_columns]
     pts += [p for _, ps in trues for p in ps]
-    path = [(float(p[1]), float(p[2])) for p in s.get("path", []) or [] if len(p) >= 3]
+    path = [(float(p[1]), float(p[2])) for p in s.path or [] if len(p) >= 3]
     shots = [(float(r["pose"][0]), float(r["pose"][1])) for r in run.records if r.get("pose")]
     pts += path + shots
     if not pts:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from executive.io.atomic import write_text_atomic
+from executive.mission.summary import MissionSummary
 from executive.report.inspection import FaceReport, InspectionRun, load_run
 from executive.report.map import map_svg
 from executive.report.mosaic import Mosaic, MosaicParams, write_mosaics, write_thumbnail
@@ -100,9 +101,10 @@ def summary_table(run: InspectionRun) -> str:
         ("collisions", "collisions"),
         ("nav_failures", "navigation failures"),
     ]
-    rows = [[label, _num(s.get(k))] for k, label in keys if k in s]
-    if "tree" in s:
-        rows[[r[0] for r in rows].index("tree")][1] = _e(Path(str(s["tree"])).stem)
+    given = s.to_json()  # the keys the summary holds (DESIGN.md's even when null)
+    rows = [[label, _num(given[k])] for k, label in keys if k in given]
+    if s.tree is not None:
+        rows[[r[0] for r in rows].index("tree")][1] = _e(Path(s.tree).stem)
     if run.true_columns:
         rows.append(["columns in the world (sim)", str(len(run.true_columns))])
     covs = [f.coverage.covered for f in run.faces if f.coverage is not None]
@@ -172,10 +174,10 @@ def missed_tables(run: InspectionRun) -> str:
         if f.status == "skipped":
             rows.append([f.column_name, f.label, "skipped", why or "given up by the mission"])
         elif f.status == "open" and not f.images:
-            end = f"mission ended ({s.get('outcome', '?')}) before this face"
+            end = f"mission ended ({s.outcome or '?'}) before this face"
             rows.append([f.column_name, f.label, "not imaged", "; ".join(filter(None, [end, why]))])
         elif f.status == "open":
-            end = f"mission ended ({s.get('outcome', '?')}) during this face"
+            end = f"mission ended ({s.outcome or '?'}) during this face"
             rows.append([f.column_name, f.label, "unfinished", "; ".join(filter(None, [end, why]))])
         elif c is not None and c.covered < GOOD_SHARE:
             if why:
@@ -208,7 +210,7 @@ def missed_tables(run: InspectionRun) -> str:
         if rows
         else "<p>Every mapped face was imaged at the target coverage.</p>"
     )
-    nav = s.get("nav_failures")
+    nav = s.nav_failures
     if nav:
         parts.append(f"<p class='note'>{int(nav)} navigation failures in all (reasons above).</p>")
     if run.true_columns:
@@ -304,8 +306,8 @@ def orphan_images(run: InspectionRun) -> str:
     )
 
 
-def time_table(summary: Mapping[str, Any]) -> str:
-    tb = summary.get("time_budget") or {}
+def time_table(summary: MissionSummary) -> str:
+    tb = summary.time_budget or {}
     acts = tb.get("by_activity_s") or {}
     total = float(tb.get("total_s") or sum(acts.values()) or 0.0)
     if not acts:
@@ -318,8 +320,8 @@ def time_table(summary: Mapping[str, Any]) -> str:
     return _table(["activity", "robot time (s)", "share"], rows)
 
 
-def events_table(summary: Mapping[str, Any]) -> str:
-    events = summary.get("timeline", []) or []
+def events_table(summary: MissionSummary) -> str:
+    events = summary.timeline or []
     shown = [e for e in events if e.get("kind") not in HIDDEN_EVENT_KINDS]
     rows = [
         [f"{float(e.get('t', 0)):.1f}", _e(e.get("kind", "")), _e(e.get("text", ""))] for e in shown
@@ -367,7 +369,7 @@ def write_report(
     run = load_run(out_dir, heading_deg, column_names, soffit_m)
     sheets = write_mosaics(run, mosaic_params) if mosaics else {}
     s = run.summary
-    title = f"Bridge inspection report: {s.get('world') or 'robot run'}"
+    title = f"Bridge inspection report: {s.world or 'robot run'}"
     parts = [
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{_e(title)}</title>",
         f"<style>{_CSS}</style></head><body>",

@@ -276,8 +276,8 @@ def test_a_mission_on_a_cramped_generated_world(tmp_path: Path) -> None:
         }
     )
     s = run_mission(cfg, stream=io.StringIO())
-    assert s["outcome"] in ("completed", "timeout") and s["collisions"] == 0
-    assert s["columns_mapped"] >= 1
+    assert s.outcome in ("completed", "timeout") and s.collisions == 0
+    assert s.columns_mapped >= 1
     scored = G.score_world("gen:1", path, [tmp_path / "run"])
     assert scored["finished"] == 1 and scored["reachable_faces"] == len(reach.reachable)
     run = scored["runs"][0]
