@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--ray",
         metavar="ADDRESS",
         default=None,
-        help="run attempts on this Ray cluster ('auto', 'ray://host:10001', 'local')",
+        help="run attempts on this Ray cluster: HOST:PORT as 'ray start --head' prints it, "
+        "'auto', 'ray://HOST:10001', or 'local' (a private instance of --jobs CPUs)",
     )
     p.add_argument("--seed", type=int, default=0, help="base seed: attempt k uses SEED+k")
     p.add_argument(
@@ -148,7 +149,7 @@ def _eval(args: argparse.Namespace) -> int:
         from sim.world import load_world
 
         load_world(world)
-    if not args.rescore and config.ray_address is None:
+    if not args.rescore:  # on Ray too: every node runs the same checkout
         _check_mission_options(config)
     results = evaluate(config, run=not args.rescore, command=command_line(args))
     for name, w in results["worlds"].items():

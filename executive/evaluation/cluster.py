@@ -62,6 +62,28 @@ def run_in(
     return {**runner(attempt), "node": node}
 
 
+CONNECT_TIMEOUT_S = 5.0
+"""How long the cluster's address may take to accept a TCP connection (``ray.init`` itself waits
+minutes on an address where nothing listens)."""
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """One line (ValueError) when nothing accepts connections at ``HOST:PORT`` or
+    ``ray://HOST:PORT``; ``auto`` and ``local`` are left to Ray."""
+    if address in ("auto", "local"):
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        raise ValueError(f"--ray {address}: expected HOST:PORT, ray://HOST:PORT, auto or local")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise ValueError(
+            f"--ray {address}: no Ray cluster answers there ({exc.strerror or exc}); "
+            "start its head with 'ray start --head' and use the address it prints"
+        ) from None
+
+
 def connect(address: str, local_cpus: int = 1) -> bool:
     """``ray.init`` for ``address`` (``local``: a private instance of ``local_cpus`` CPUs) unless
     this process is connected already; True when it connected here. A cluster that cannot be
@@ -75,6 +97,7 @@ def connect(address: str, local_cpus: int = 1) -> bool:
         ) from None
     if ray.is_initialized():
         return False
+    check_reachable(address)
     runtime_env = {"env_vars": {**worker_env(), "PYTHONPATH": worker_pythonpath()}}
     try:
         if address == "local":
@@ -106,7 +129,9 @@ def run_on_ray(
     started = connect(address, local_cpus)
     results: dict[int, dict[str, Any]] = {}
     try:
-        remote = ray.remote(num_cpus=1, max_calls=1)(run_in)
+        # no retries: a worker or node that died leaves a partial folder, which --skip-done
+        # keeps (renamed) and runs again, rather than a retry writing over it
+        remote = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(run_in)
         cwd = os.getcwd()
         refs = {remote.remote(cwd, runner, a): i for i, a in enumerate(attempts)}
         try:

@@ -175,7 +175,7 @@ def run_attempt(attempt: Attempt) -> dict[str, Any]:
         return {
             "attempt": asdict(attempt),
             "ok": True,
-            "outcome": (summary or {}).get("outcome"),
+            "outcome": summary.outcome.value if summary.outcome is not None else None,
             "wall_s": time.monotonic() - t0,
         }
     except Exception as exc:  # a crashed mission is a result, not the end of the campaign
@@ -315,6 +315,11 @@ def evaluate(
         "tree": config.tree,
         "wall_time_s": time.monotonic() - t0 if run else None,
         "crashed": [r for r in records if not r.get("ok")],
+        "nodes": {  # on Ray: which node ran each attempt (Ray node id)
+            f"{world_label(r['attempt']['world'])} #{r['attempt']['index']}": r["node"]["node_id"]
+            for r in records
+            if r.get("node")
+        },
         "interrupted": INTERRUPTED.is_set(),
         "cpu_count": os.cpu_count(),
         **provenance(),

@@ -1,7 +1,7 @@
 """Tests for executive.evaluation.cluster (eval --ray) and the resume rules it relies on.
 
-The Ray tests start a private local instance (``--ray local``, 2 CPUs) once for the module;
-they skip where the optional extra 'cluster' is not installed.
+The Ray tests share one private local instance (the ``local_ray`` fixture of this folder's
+conftest.py); they skip where the optional extra 'cluster' is not installed.
 """
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from __future__ import annotations
 import io
 import json
 import os
-import secrets
 import signal
+import socket
 import threading
 import time
 from dataclasses import replace
@@ -81,25 +81,19 @@ def test_ray_missing_or_unreachable_is_one_line(monkeypatch):
         cluster.connect("auto")
 
 
+def test_an_address_where_nothing_listens_is_one_line_at_once():
+    with socket.socket() as s:  # a port that was free a moment ago and has no listener
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match=f"--ray 127.0.0.1:{port}: no Ray cluster answers"):
+        cluster.check_reachable(f"127.0.0.1:{port}")
+    assert time.monotonic() - t0 < cluster.CONNECT_TIMEOUT_S + 1
+    with pytest.raises(ValueError, match="expected HOST:PORT"):
+        cluster.check_reachable("head-node")
+
+
 # --- on a local Ray instance -----------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def local_ray(tmp_path_factory):
-    """A private Ray instance of 2 CPUs with its own token (no ~/.ray/auth_token written)."""
-    ray = pytest.importorskip("ray")
-    token = tmp_path_factory.mktemp("ray") / "auth_token"
-    token.write_text(secrets.token_hex(32))
-    token.chmod(0o600)
-    before = os.environ.get("RAY_AUTH_TOKEN_PATH")
-    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
-    assert cluster.connect("local", local_cpus=2)
-    yield ray
-    ray.shutdown()
-    if before is None:
-        os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
-    else:
-        os.environ["RAY_AUTH_TOKEN_PATH"] = before
 
 
 def env_runner(attempt: Attempt) -> dict:
@@ -199,4 +193,5 @@ def test_ctrl_c_on_ray_stops_cleanly_and_skip_done_finishes_it(local_ray, tmp_pa
     assert "3/3" in err.getvalue()  # attempts 2, 3 and 4, not 1
     assert not results["campaign"]["interrupted"]
     assert results["worlds"]["viaduct_2"]["finished"] == 4
+    assert set(results["campaign"]["nodes"]) == {f"viaduct_2 #{k}" for k in (2, 3, 4)}
     assert any(p.name.startswith("attempt-2.incomplete-") for p in runs.iterdir())

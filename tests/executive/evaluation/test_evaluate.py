@@ -206,10 +206,9 @@ def test_progress_bar_lines():
 
 
 @pytest.mark.slow
-def test_campaign_on_a_local_ray_instance(tmp_path, monkeypatch):
-    pytest.importorskip("ray")
-    # Ray's workers import this module (tests.executive.evaluation...) to unpickle fake_runner
-    monkeypatch.setenv("PYTHONPATH", str(Path(__file__).resolve().parents[3]))
+def test_campaign_on_a_local_ray_instance(tmp_path, local_ray):
+    # Ray's workers import this module (tests.executive.evaluation...) to unpickle fake_runner:
+    # the checkout is on their path without the test adding it
     cfg = EvalConfig(worlds=("viaduct_2",), attempts=2, out=tmp_path, ray_address="local")
     err = io.StringIO()
     results = evaluate(cfg, runner=fake_runner, stream=err)
