@@ -21,6 +21,7 @@ import numpy as np
 
 from mapping.grid import INSCRIBED_COST, OccupancyGrid
 from navigation.errors import NavError
+from navigation.footprint import Footprint, footprint_collides
 from navigation.planner import PlannerParams, cost_from
 
 
@@ -170,9 +171,12 @@ def choose_viewpoint(
     start_xy: Sequence[float],
     planner: PlannerParams | None = None,
     exclude: Iterable[Viewpoint] = (),
+    footprint: Footprint | None = None,
 ) -> ViewpointChoice:
     """The best reachable pose of ``region`` from ``start_xy`` on ``grid`` (see the module
-    docstring), leaving out the poses near any of ``exclude`` (tried and failed already)."""
+    docstring), leaving out the poses near any of ``exclude`` (tried and failed already) and,
+    with a ``footprint`` (the robot's polygon), those where it touches an obstacle at the pose's
+    heading (a Waffle Pi reaches 0.205 m behind its axis, past its 0.15 m circle)."""
     p = region.params
     tried = list(exclude)
     cands = [
@@ -190,6 +194,8 @@ def choose_viewpoint(
     xy = poses[:, :2]
     inside = grid.in_bounds(grid.world_to_cell(xy))
     free = inside & (grid.cost_at(xy) < INSCRIBED_COST)
+    if footprint is not None and free.any():
+        free[free] &= ~footprint_collides(grid, poses[free], footprint)
     n = len(cands)
     if not free.any():
         why = NavError.GOAL_OUTSIDE_MAP if not inside.any() else NavError.GOAL_IN_COLLISION

@@ -79,3 +79,25 @@ def test_path_collisions_flags_the_corner_where_the_back_swings_out() -> None:
     assert not path_collisions(g, straight, WAFFLE, start_yaw=0.0).any()
     bad = path_collisions(g, straight, WAFFLE, start_yaw=0.0, goal_yaw=math.pi / 2)
     assert bad.tolist() == [False, False, True]
+
+
+def test_viewpoints_with_the_footprint_skip_poses_whose_back_touches_a_wall() -> None:
+    from navigation.errors import NavError
+    from navigation.viewpoints import RegionParams, ViewpointRegion, choose_viewpoint
+
+    # a face at x = 0 looking +x, nominal stand-off 0.5 m; a wall whose near edge is at
+    # x = 0.71: the nominal pose (0.5, 0) is 0.21 m from it, free for the 0.15 m circle, but
+    # the Waffle Pi facing the face (-x) reaches back to x = 0.705
+    g = build_grid(None, [((0.81, 0.0), (0.2, 2.0), 0.0)], FREE_P, 0.15, (-0.5, -1.0, 1.5, 1.0))
+    region = ViewpointRegion((0.0, 0.0), (1.0, 0.0), 0.5, RegionParams(0.15, 0.0, 0.3))
+    plain = choose_viewpoint(region, g, (0.3, 0.5))
+    assert plain.error is NavError.NONE and plain.viewpoint.nominal
+    fitted = choose_viewpoint(region, g, (0.3, 0.5), footprint=WAFFLE)
+    assert fitted.error is NavError.NONE and fitted.viewpoint.standoff_m < 0.5
+    assert not footprint_collides(g, np.array(fitted.pose), WAFFLE)[0]
+    assert fitted.n_free < plain.n_free
+    # nothing of the region fits: a goal in collision, for this robot
+    tight = ViewpointRegion((0.0, 0.0), (1.0, 0.0), 0.5, RegionParams(0.0, 0.0, 0.3))
+    assert (
+        choose_viewpoint(tight, g, (0.3, 0.5), footprint=WAFFLE).error is NavError.GOAL_IN_COLLISION
+    )
