@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
+from behaviors.align import CorrectLateral, CorrectStandoff, TurnToFace, WaitForMapSettled
+from behaviors.beliefs import Beliefs
 from behaviors.capture import CaptureImages, CaptureViewImage
 from behaviors.control import CONTROL_NODES
 from behaviors.explore import ExploreForColumns
 from behaviors.motion import (
     AdvanceUntilColumnFound,
-    AlignToFace,
     BackUp,
     ClearCostmap,
     NavErrorIs,
@@ -17,6 +18,7 @@ from behaviors.motion import (
     Wait,
 )
 from behaviors.perception import IsTrackingOk, Perceive, RecoverTracking
+from behaviors.services import MissionServices
 from behaviors.targets import AllColumnsDone, FaceDone, SelectTarget, SkipFace
 from behaviors.viewing import (
     FinishFaceViews,
@@ -26,8 +28,6 @@ from behaviors.viewing import (
     SkipView,
     TiltCamera,
 )
-from behaviors.beliefs import Beliefs
-from behaviors.services import MissionServices
 from behaviors.world_model import MissionParams, Target, World
 
 MISSION_NODES: dict[str, type] = {
@@ -41,7 +41,10 @@ MISSION_NODES: dict[str, type] = {
         SelectTarget,
         NavigateTo,
         NavErrorIs,
-        AlignToFace,
+        TurnToFace,
+        CorrectStandoff,
+        WaitForMapSettled,
+        CorrectLateral,
         CaptureImages,
         FaceDone,
         AllColumnsDone,

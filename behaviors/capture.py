@@ -12,205 +12,25 @@ image of a planned view (``behaviors.viewing``) at its stand-off and tilt."""
 
 from __future__ import annotations
 
-import hashlib
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 
 from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.viewing import FaceViews, estimate_face
 from behaviors.world_model import Target, wrap_angle
-from core.camera import CameraIntrinsics, backproject
-from core.labels import Label
+from core.camera import CameraIntrinsics
 from mapping.coverage import CoverageParams, FaceSurface, view_gsd
-from mapping.goals import face_tangent
-
-
-@dataclass(frozen=True)
-class ImageQuality:
-    """Quality figures of one image."""
-
-    sharpness: float
-    """Variance of the Laplacian of the grey image (higher is sharper)."""
-    distance_m: float
-    """Median depth of the central patch (column pixels where there are enough); nan if none."""
-    view_angle_rad: float
-    """Angle between the optical axis and the normal of the plane fitted to the central patch."""
-    column_share: float
-    """Share of pixels labelled column."""
-    face_share: float = 0.0
-    """Share of pixels on the plane fitted to the central patch (within ``FACE_PLANE_TOL_M``):
-    the face seen by depth alone, whatever the segmentation says."""
-
-    def as_dict(self) -> dict[str, float | None]:
-        d = asdict(self)
-        d["view_angle_deg"] = math.degrees(self.view_angle_rad)
-        return {
-            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()
-        }
-
-
-@dataclass(frozen=True)
-class QualityLimits:
-    min_sharpness: float = 30.0
-    expected_distance_m: float = 1.0
-    distance_tol_m: float = 0.3
-    max_view_angle_rad: float = math.radians(20.0)
-    """Largest difference between the measured and the expected view angle."""
-    min_column_share: float = 0.3
-    expected_view_angle_rad: float = 0.0
-    """View angle the pose was chosen for (0: square on; a planned view's camera tilt)."""
-
-
-FACE_PLANE_TOL_M = 0.05
-"""A pixel is on the face when its 3-D point is this close to the central plane."""
-
-
-def sharpness(rgb: np.ndarray) -> float:
-    """Variance of the Laplacian of the grey image (Pech-Pacheco et al.)."""
-    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
-    return float(cv2.Laplacian(grey, cv2.CV_64F).var())
-
-
-def central_points(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> np.ndarray | None:
-    """Camera-frame points (N, 3) of every other pixel of the central window (``patch`` is its
-    side as a share of the image size): the column pixels where there are at least 30, else every
-    pixel with depth; None when fewer than 30 have depth."""
-    depth = np.asarray(frame.depth_m, dtype=np.float64)
-    h, w = depth.shape
-    r0, r1 = int(h * (0.5 - patch / 2)), int(h * (0.5 + patch / 2))
-    c0, c1 = int(w * (0.5 - patch / 2)), int(w * (0.5 + patch / 2))
-    vv, uu = np.mgrid[r0:r1:2, c0:c1:2]
-    d = depth[vv, uu]
-    ok = d > 0
-    if labels is not None:
-        col = ok & (labels[vv, uu] == int(Label.COLUMN))
-        if col.sum() >= 30:
-            ok = col
-    if ok.sum() < 30:
-        return None
-    return backproject(uu[ok], vv[ok], d[ok], frame.intrinsics)
-
-
-def face_lateral_offset(
-    frame: Any,
-    labels: np.ndarray | None,
-    T_map_cam: np.ndarray,
-    face_center_xy: np.ndarray,
-    normal_xy: np.ndarray,
-    face_width_m: float,
-    plane_tol_m: float = 0.15,
-    min_points: int = 60,
-    gap_m: float = 0.1,
-) -> float | None:
-    """Where the face seen now is centred, along the face (m, map frame), relative to the face
-    centre the map believes in: positive along the tangent (-n_y, n_x). Column pixels of the
-    frame (every other one) whose depth puts them within ``plane_tol_m`` of the believed face
-    plane give the face's extent along it: the contiguous run of them (gaps up to ``gap_m``)
-    around the believed centre, so that stray column labels elsewhere on the plane's line (the
-    floor at the face's foot) do not stretch it. An end of the face cut by the image's left or
-    right border is placed ``face_width_m`` from the other end, or further when the visible
-    part is already wider (the map's width is then an underestimate). None without enough
-    column pixels on the plane, with both ends cut, or when the run seen is under half the
-    width with both ends in view (not this face)."""
-    if labels is None:
-        return None
-    depth = np.asarray(frame.depth_m, dtype=np.float64)
-    h, w = depth.shape
-    vv, uu = np.mgrid[0:h:2, 0:w:2]
-    d = depth[vv, uu]
-    ok = (d > 0) & (labels[vv, uu] == int(Label.COLUMN))
-    if ok.sum() < min_points:
-        return None
-    cam = backproject(uu[ok], vv[ok], d[ok], frame.intrinsics)
-    xy = (cam @ T_map_cam[:3, :3].T + T_map_cam[:3, 3])[:, :2]
-    n = np.asarray(normal_xy, dtype=float)
-    tangent = face_tangent(n)
-    rel = xy - np.asarray(face_center_xy, dtype=float)
-    on_plane = np.abs(rel @ n) <= plane_tol_m
-    if on_plane.sum() < min_points:
-        return None
-    t = rel[on_plane] @ tangent
-    run = _run_around(t, 0.0, gap_m)
-    t, u = t[run], uu[ok][on_plane][run]
-    if t.size < min_points:
-        return None
-    border = (u <= 2) | (u >= w - 3)
-    lo, hi = np.percentile(t, [1.0, 99.0])
-    cut_lo = bool(np.any(border & (t <= lo + 0.05)))
-    cut_hi = bool(np.any(border & (t >= hi - 0.05)))
-    width = max(float(face_width_m), float(hi - lo))
-    if cut_lo and cut_hi:
-        return None
-    if cut_lo:
-        return float(hi - width / 2.0)
-    if cut_hi:
-        return float(lo + width / 2.0)
-    if hi - lo < 0.5 * face_width_m:
-        return None
-    return float((lo + hi) / 2.0)
-
-
-def _run_around(t: np.ndarray, t0: float, gap_m: float) -> np.ndarray:
-    """(N,) bool: the values of ``t`` in its contiguous run (no empty stretch longer than
-    ``gap_m``) that contains ``t0`` — or, when no run does, the most populated run."""
-    order = np.sort(t)
-    breaks = np.nonzero(np.diff(order) > gap_m)[0]
-    starts = np.concatenate([[order[0]], order[breaks + 1]])
-    ends = np.concatenate([order[breaks], [order[-1]]])
-    inside = np.nonzero((starts <= t0) & (ends >= t0))[0]
-    if inside.size:
-        k = int(inside[0])
-    else:
-        counts = [int(np.sum((t >= a) & (t <= b))) for a, b in zip(starts, ends)]
-        k = int(np.argmax(counts))
-    return (t >= starts[k]) & (t <= ends[k])
-
-
-def face_distance(frame: Any, labels: np.ndarray | None) -> float:
-    """Median depth of the central window (column pixels where there are enough); nan if none."""
-    pts = central_points(frame, labels)
-    return math.nan if pts is None else float(np.median(pts[:, 2]))
-
-
-def image_quality(frame: Any, labels: np.ndarray | None, patch: float = 0.4) -> ImageQuality:
-    """Quality figures of ``frame`` (an RgbdFrame) with its label image; ``patch`` is the side of
-    the central window as a share of the image size."""
-    share = float(np.mean(labels == int(Label.COLUMN))) if labels is not None else 0.0
-    pts = central_points(frame, labels, patch)
-    if pts is None:
-        return ImageQuality(sharpness(frame.rgb), math.nan, math.nan, share)
-    centre = pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
-    normal = vt[2]
-    angle = math.acos(min(1.0, abs(float(normal[2]))))
-    # the same plane over the whole image (every other pixel): how much of the view is the face
-    depth = np.asarray(frame.depth_m, dtype=np.float64)
-    va, ua = np.mgrid[0 : depth.shape[0] : 2, 0 : depth.shape[1] : 2]
-    za = depth[va, ua]
-    off = np.abs((backproject(ua, va, za, frame.intrinsics) - centre) @ normal)
-    face = float(np.mean((za > 0) & (off <= FACE_PLANE_TOL_M)))
-    return ImageQuality(sharpness(frame.rgb), float(np.median(pts[:, 2])), angle, share, face)
-
-
-def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
-    """Names of the failed checks (empty: the image is good)."""
-    failed = []
-    if not q.sharpness >= limits.min_sharpness:
-        failed.append("sharpness")
-    if not abs(q.distance_m - limits.expected_distance_m) <= limits.distance_tol_m:
-        failed.append("distance")
-    if not abs(q.view_angle_rad - limits.expected_view_angle_rad) <= limits.max_view_angle_rad:
-        failed.append("view_angle")
-    # the column must fill the view: by its labels, or, when the segmentation misses a face
-    # (shadow, glare), by depth — a plane at the expected distance covering as much of the image
-    on_face = q.face_share >= limits.min_column_share and "distance" not in failed
-    if not (q.column_share >= limits.min_column_share or on_face):
-        failed.append("column_share")
-    return failed
+from perception.image_quality import (
+    ImageQuality,
+    QualityLimits,
+    check_quality,
+    frame_digest,
+    image_quality,
+    sharpness,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -279,12 +99,6 @@ def reaim_offset_rad(step: int, step_rad: float) -> float:
         return 0.0
     k = (step + 1) // 2
     return step_rad * k * (1.0 if step % 2 else -1.0)
-
-
-def frame_digest(rgb: np.ndarray) -> bytes:
-    """SHA-256 of an image's pixels (and shape): equal digests are byte-identical images."""
-    a = np.ascontiguousarray(rgb)
-    return hashlib.sha256(repr((a.shape, a.dtype.str)).encode() + a.tobytes()).digest()
 
 
 class CaptureImages(MissionBehaviour):

@@ -1,7 +1,8 @@
 """Motion leaves: NavigateTo (planner + DWA through ``navigation.Navigator``, to a pose of the
-face's viewpoint region), NavErrorIs (branch on why it failed), AlignToFace,
-AdvanceUntilColumnFound (the paper's initialisation, plus rotate-and-search), and the Nav2-style
-recoveries Spin / BackUp / Wait. Every one of them stops the robot in ``terminate()``."""
+face's viewpoint region), NavErrorIs (branch on why it failed; the alignment at the goal is
+``behaviors.align``), AdvanceUntilColumnFound (the paper's initialisation, plus
+rotate-and-search), and the Nav2-style recoveries Spin / BackUp / Wait. Every one of them stops
+the robot in ``terminate()``."""
 
 from __future__ import annotations
 
@@ -12,13 +13,7 @@ import numpy as np
 
 from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
-from behaviors.world_model import (
-    Target,
-    face_width,
-    face_width_measured,
-    wrap_angle,
-)
-from mapping.goals import face_tangent
+from behaviors.world_model import Target, wrap_angle
 from navigation.errors import REGION_RETRY_ERRORS, NavError, NavState, as_error, parse_codes
 from navigation.viewpoints import (
     RegionParams,
@@ -245,223 +240,6 @@ class NavErrorIs(MissionBehaviour):
         return Status.SUCCESS if as_error(self.inp("error_code")) in codes else Status.FAILURE
 
 
-class AlignToFace(MissionBehaviour):
-    """Turn in place until the camera looks straight at the face centre of ``target``, then
-    correct the stand-off with the depth camera: drive straight until the measured distance to
-    the face (median depth of the column pixels in the image centre) is the stand-off within
-    ``depth_tol_m`` (at most ``max_depth_adjust_m``; 0 disables it) — this corrects the part of
-    a map or SLAM error that lies along the face normal. FAILURE if the robot stands more than
-    ``max_offset_m`` from the goal (navigate again) or after ``timeout_s``.
-
-    Then the map must have settled: nothing more happens until the boxes of the target and of
-    every column near it have not changed for ``settle_s`` (counted from the start of the
-    alignment, so the view of the face has reached the map) and the box's extent along the face
-    is a measurement, not the square assumption — or until ``max_settle_s`` of waiting: the map
-    digesting the very view the images are taken from can widen the box and move the goal along
-    the face.
-
-    Last, the part along the face: where the face seen in the image is centred (column pixels on
-    the face plane, ``capture.face_lateral_offset``). More than ``lateral_tol_m`` off, the face's
-    goal is shifted there (``faces.anchors``: the measured centre, so that a box which
-    catches up later does not move the goal twice) and this FAILS, so the tree drives to the
-    shifted goal and aligns again — at most ``max_lateral_corrections`` times per face, each at
-    most ``max_lateral_adjust_m`` (0: off). Images far from their true goal are off along the
-    face, not along the normal (the depth correction takes care of that): a column box widened
-    by drift copies moves its face centres sideways."""
-
-    INPUT_PORTS = {
-        "target": port(Target, None, "face to look at"),
-        "standoff_m": port(float, -1.0, "stand-off distance; <= 0: the mission's"),
-        "yaw_tol_rad": port(float, 0.04, "heading tolerance", gt=0.0),
-        "max_offset_m": port(float, 0.3, "largest distance from the goal to accept", ge=0.0),
-        "timeout_s": port(float, 20.0, "give up after this long", gt=0.0),
-        "max_w_radps": port(float, 0.5, "turning speed limit", gt=0.0),
-        "depth_tol_m": port(float, 0.04, "stand-off error accepted by the depth check", gt=0.0),
-        "max_depth_adjust_m": port(float, 0.4, "longest straight correction (0: none)", ge=0.0),
-        "lateral_tol_m": port(float, 0.1, "face-centre offset along the face accepted", gt=0.0),
-        "max_lateral_adjust_m": port(
-            float, 0.5, "largest goal shift along the face (0: none)", ge=0.0
-        ),
-        "max_lateral_corrections": port(int, 1, "goal shifts along the face per face", ge=0),
-        "settle_s": port(float, 2.0, "the map must be unchanged this long (0: no wait)", ge=0.0),
-        "max_settle_s": port(float, 6.0, "longest wait for the map to settle", ge=0.0),
-    }
-    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
-    OUTPUT_PORTS = {
-        "error_code": port(NavError, NavError.NONE, "why it failed (NONE otherwise)"),
-    }
-
-    def initialise(self) -> None:
-        wm = self.world
-        self._t0 = wm.now()
-        self._adjusting = False
-        self._moved = 0.0
-        self._last_odom = wm.services.robot.get_odometry().pose
-        self._depth_err: float | None = None
-        self._map_sig: tuple | None = None
-        self._map_changed_t = self._t0
-        self._settle_t0: float | None = None
-
-    def _standoff_error(self, goal: Any) -> float | None:
-        """Measured minus wanted camera-to-face distance on the newest frame (None: no depth);
-        wanted: the stand-off, or from a viewpoint ``goal`` other than the nominal one the
-        distance from it to the face centre."""
-        from behaviors.capture import face_distance
-
-        wm = self.world
-        if wm.perception.frame is not None and wm.perception.frame_tick == wm.log.tick_index:
-            d = face_distance(wm.perception.frame, wm.perception.labels)
-            vp = wm.faces.viewpoints.get(self.inp("target").key())
-            reach = _standoff(self)
-            if vp is not None and not vp.nominal:
-                reach = float(np.hypot(*(np.asarray(goal.face_center_xy) - (goal.x, goal.y))))
-            expected = reach - float(wm.services.robot.T_base_cam[0, 3])
-            self._depth_err = None if not math.isfinite(d) else d - expected
-        return self._depth_err
-
-    def _fail(self, error: NavError, message: str) -> Status:
-        wm = self.world
-        wm.services.robot.stop()
-        self.feedback_message = message
-        self.out("error_code", error)
-        target: Target = self.inp("target")
-        wm.faces.errors[target.key()] = error
-        return Status.FAILURE
-
-    def update(self) -> Status:
-        wm = self.world
-        target: Target = self.inp("target")
-        goal = wm.viewpoint_goal(target, _standoff(self))
-        if goal is None:
-            return self._fail(NavError.NO_GOAL, "the column left the map")
-        self._watch_map(target)
-        odom = wm.services.robot.get_odometry().pose
-        self._moved += math.hypot(odom.x - self._last_odom.x, odom.y - self._last_odom.y)
-        self._last_odom = odom
-        p = wm.perception.pose
-        if not self._adjusting and math.hypot(goal.x - p.x, goal.y - p.y) > self.inp(
-            "max_offset_m"
-        ):
-            return self._fail(NavError.NOT_ALIGNED, "too far from the face goal")
-        if wm.now() - self._t0 > self.inp("timeout_s"):
-            return self._fail(NavError.NOT_ALIGNED, "alignment timed out")
-        cx, cy = (float(c) for c in goal.face_center_xy)
-        err = wrap_angle(math.atan2(cy - p.y, cx - p.x) - p.yaw)
-        tol = self.inp("yaw_tol_rad")
-        if self._adjusting or (abs(err) <= tol and abs(wm.perception.velocity()[1]) < 0.05):
-            e = self._standoff_error(goal)
-            limit = self.inp("max_depth_adjust_m")
-            if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit or limit <= 0:
-                wm.services.robot.stop()
-                if not self._map_settled(target):
-                    return Status.RUNNING
-                if self._shift_along_face(target, goal):
-                    return Status.FAILURE  # navigate to the shifted goal: no error
-                wm.faces.errors.pop(target.key(), None)
-                self.out("error_code", NavError.NONE)
-                return Status.SUCCESS
-            self._adjusting = True
-            v = float(np.clip(0.8 * e, -0.06, 0.06))
-            wm.services.robot.drive(math.copysign(max(abs(v), 0.02), e), 0.0)
-            return Status.RUNNING
-        w_max = self.inp("max_w_radps")
-        w = float(np.clip(1.5 * err, -w_max, w_max))
-        if abs(err) <= tol:
-            w = 0.0
-        elif abs(w) < 0.08:
-            w = math.copysign(0.08, err)
-        wm.services.robot.drive(0.0, w)
-        return Status.RUNNING
-
-    def _map_settled(self, target: Target) -> bool:
-        """Whether the boxes near the target have stopped changing (see the class docstring)."""
-        wm = self.world
-        now = wm.now()
-        if self._settle_t0 is None:
-            self._settle_t0 = now
-        if now - self._settle_t0 >= self.inp("max_settle_s"):
-            return True
-        col = wm.column(target.column_id)
-        if col is None:
-            return True
-        measured = face_width_measured(col.box, int(target.face))
-        return measured and now - self._map_changed_t >= self.inp("settle_s")
-
-    def _watch_map(self, target: Target) -> None:
-        """Note when a box near the target last changed (target, satellites, new columns)."""
-        wm = self.world
-        col = wm.column(target.column_id)
-        if col is None:
-            return
-        c0 = np.asarray(col.box.center_xy, dtype=float)
-        reach = float(np.hypot(*np.asarray(col.box.size, dtype=float))) / 2.0 + 1.0
-        sig = tuple(
-            (
-                int(c.id),
-                *np.round(np.asarray(c.box.center_xy, dtype=float), 3),
-                *np.round(np.asarray(c.box.size, dtype=float), 3),
-                round(float(c.box.yaw_rad), 3),
-            )
-            for c in wm.services.mapper.columns()
-            if float(np.hypot(*(np.asarray(c.box.center_xy, dtype=float) - c0))) <= reach
-        )
-        if sig != self._map_sig:
-            if self._map_sig is not None:
-                self._map_changed_t = wm.now()
-                if self._settle_t0 is not None:  # the goal may have moved: align afresh
-                    self._adjusting = False
-                    self._moved = 0.0
-                    self._settle_t0 = None
-                    self._depth_err = None
-            self._map_sig = sig
-
-    def _shift_along_face(self, target: Target, goal: Any) -> bool:
-        """Measure where the face is centred along it; True when the goal was shifted (see the
-        class docstring)."""
-        from behaviors.capture import face_lateral_offset
-
-        wm = self.world
-        limit = float(self.inp("max_lateral_adjust_m"))
-        key = target.key()
-        if limit <= 0 or wm.faces.lateral_corrections.get(key, 0) >= int(
-            self.inp("max_lateral_corrections")
-        ):
-            return False
-        if wm.perception.frame is None or wm.perception.frame_tick != wm.log.tick_index:
-            return False
-        col = wm.column(target.column_id)
-        if col is None:
-            return False
-        width = face_width(col.box, int(target.face))
-        T_map_cam = wm.perception.pose.T() @ np.asarray(wm.services.robot.T_base_cam, dtype=float)
-        off = face_lateral_offset(
-            wm.perception.frame,
-            wm.perception.labels,
-            T_map_cam,
-            goal.face_center_xy,
-            goal.normal_xy,
-            width,
-        )
-        if off is None or abs(off) <= self.inp("lateral_tol_m"):
-            return False
-        base = wm.goal_for(target, _standoff(self), shifted=False)
-        if base is None:
-            return False
-        tangent = face_tangent(goal.normal_xy)
-        measured = np.asarray(goal.face_center_xy, dtype=float) + off * tangent
-        total = float(np.clip((measured - base.face_center_xy) @ tangent, -limit, limit))
-        wm.faces.offsets[key] = total
-        centre = np.asarray(base.face_center_xy, dtype=float) + total * tangent
-        wm.faces.anchors[key] = (float(centre[0]), float(centre[1]), limit)
-        wm.faces.lateral_corrections[key] = wm.faces.lateral_corrections.get(key, 0) + 1
-        self.feedback_message = f"face centred {off:+.2f} m along the face: goal shifted"
-        wm.event("align", f"C{target.column_id} f{target.face}: {self.feedback_message}")
-        return True
-
-    def terminate(self, new_status: Status) -> None:
-        self.stop_robot()
-
-
 class AdvanceUntilColumnFound(MissionBehaviour):
     """The paper's initialisation: drive straight ahead until the map holds a column. Beyond
     the paper: after ``max_distance_m`` (or an obstacle ahead) look around — turn
@@ -564,7 +342,7 @@ class _RecoveryMotion(MissionBehaviour):
     def initialise(self) -> None:
         wm = self.world
         if wm.services.recovery_factory is None:
-            raise RuntimeError("no recovery_factory among the mission services")
+            raise RuntimeError("MissionQueries.recovery_factory is not set")
         self._motion = wm.services.recovery_factory(self.KIND, **self._params())
         p = wm.perception.pose
         self._motion.start(wm.now(), (p.x, p.y, p.yaw))

@@ -7,6 +7,7 @@
      navigation failures go through Nav2-style recovery subtrees. -->
 <root BTCPP_format="4" main_tree_to_execute="InspectColumns">
   <include path="recoveries.xml"/>
+  <include path="align.xml"/>
 
   <BehaviorTree ID="InspectColumns">
     <ReactiveSequence name="Mission">
@@ -60,7 +61,7 @@
           <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
             <Sequence name="AlignCapture">
               <NavigateTo name="FollowGoal" target="{target}" standoff_band_m="0.15" max_lateral_m="0.3" max_view_angle_deg="15"/>
-              <AlignToFace name="AlignToFace" target="{target}"/>
+              <SubTree ID="AlignToFace" name="AlignToFace" target="{target}"/>
               <CaptureImages name="CaptureImages" target="{target}" count="3"/>
             </Sequence>
           </RetryUntilSuccessful>
@@ -83,22 +84,6 @@
       <input_port name="search_sweep_deg" type="double" default="90.0">look this far left and right (180: full circle) (&gt;= 0, &lt;= 180)</input_port>
       <input_port name="max_searches" type="int" default="4">searches before giving up (&gt;= 1)</input_port>
       <input_port name="min_columns" type="int" default="1">columns that end the advance (&gt;= 1)</input_port>
-    </Action>
-    <Action ID="AlignToFace">
-      <input_port name="target" type="Target">face to look at</input_port>
-      <input_port name="standoff_m" type="double" default="-1.0">stand-off distance; &lt;= 0: the mission's</input_port>
-      <input_port name="yaw_tol_rad" type="double" default="0.04">heading tolerance (&gt; 0)</input_port>
-      <input_port name="max_offset_m" type="double" default="0.3">largest distance from the goal to accept (&gt;= 0)</input_port>
-      <input_port name="timeout_s" type="double" default="20.0">give up after this long (&gt; 0)</input_port>
-      <input_port name="max_w_radps" type="double" default="0.5">turning speed limit (&gt; 0)</input_port>
-      <input_port name="depth_tol_m" type="double" default="0.04">stand-off error accepted by the depth check (&gt; 0)</input_port>
-      <input_port name="max_depth_adjust_m" type="double" default="0.4">longest straight correction (0: none) (&gt;= 0)</input_port>
-      <input_port name="lateral_tol_m" type="double" default="0.1">face-centre offset along the face accepted (&gt; 0)</input_port>
-      <input_port name="max_lateral_adjust_m" type="double" default="0.5">largest goal shift along the face (0: none) (&gt;= 0)</input_port>
-      <input_port name="max_lateral_corrections" type="int" default="1">goal shifts along the face per face (&gt;= 0)</input_port>
-      <input_port name="settle_s" type="double" default="2.0">the map must be unchanged this long (0: no wait) (&gt;= 0)</input_port>
-      <input_port name="max_settle_s" type="double" default="6.0">longest wait for the map to settle (&gt;= 0)</input_port>
-      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
     </Action>
     <Action ID="CaptureImages">
       <input_port name="target" type="Target">face being photographed</input_port>

@@ -1,12 +1,16 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- The paper's mission with the shortest-tour column order (SelectTarget order="tour"):
-     advance until a column is found, then for the current column visit its nearest open face,
-     align, capture; when the column is done, go to the unvisited column with the most points;
-     when every known column is done, look past the last one for more (beyond the paper).
-     Perceive runs once per tick in front of everything (ReactiveSequence); tracking loss and
-     navigation failures go through Nav2-style recovery subtrees. -->
+<!-- The paper's mission, faster: faces in the order of the fastest tour through every open
+     face of every known column (SelectTarget order="tour": the kinematic bound's own solver,
+     at the navigator's speed and turn rate), the first advance at the robot's top speed, a
+     short settle before each image (the capture checks refuse a blurred one) and a quicker
+     sweep when looking for more columns. Otherwise as inspect_columns.xml: align (the
+     AlignToFace subtree of align.xml), capture, and when every known column is done, look past
+     the last one for more. Perceive runs once per tick in front of everything
+     (ReactiveSequence); tracking loss and navigation failures go through Nav2-style recovery
+     subtrees. -->
 <root BTCPP_format="4" main_tree_to_execute="InspectColumnsTour">
   <include path="recoveries.xml"/>
+  <include path="align.xml"/>
 
   <BehaviorTree ID="InspectColumnsTour">
     <ReactiveSequence name="Mission">
@@ -16,7 +20,7 @@
         <SubTree ID="TrackingRecovery" name="RecoverTracking"/>
       </RecoveryNode>
       <Sequence name="Inspect">
-        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.15" max_distance_m="2.0" search_sweep_deg="90"/>
+        <AdvanceUntilColumnFound name="FindFirstColumn" speed_mps="0.22" max_distance_m="2.0" search_sweep_deg="90"/>
         <Fallback name="UntilDone">
           <Repeat name="Campaign" num_cycles="-1">
             <Sequence name="InspectAndExplore">
@@ -32,7 +36,7 @@
                 </Repeat>
                 <AllColumnsDone name="KnownDone"/>
               </Fallback>
-              <ExploreForColumns name="LookForMore" step_m="4.0"/>
+              <ExploreForColumns name="LookForMore" step_m="4.0" sweep_radps="0.8"/>
             </Sequence>
           </Repeat>
           <AllColumnsDone name="Finished"/>
@@ -60,8 +64,8 @@
           <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
             <Sequence name="AlignCapture">
               <NavigateTo name="FollowGoal" target="{target}" standoff_band_m="0.15" max_lateral_m="0.3" max_view_angle_deg="15"/>
-              <AlignToFace name="AlignToFace" target="{target}"/>
-              <CaptureImages name="CaptureImages" target="{target}" count="3"/>
+              <SubTree ID="AlignToFace" name="AlignToFace" target="{target}"/>
+              <CaptureImages name="CaptureImages" target="{target}" count="3" settle_s="0.1"/>
             </Sequence>
           </RetryUntilSuccessful>
         </Sequence>
@@ -83,22 +87,6 @@
       <input_port name="search_sweep_deg" type="double" default="90.0">look this far left and right (180: full circle) (&gt;= 0, &lt;= 180)</input_port>
       <input_port name="max_searches" type="int" default="4">searches before giving up (&gt;= 1)</input_port>
       <input_port name="min_columns" type="int" default="1">columns that end the advance (&gt;= 1)</input_port>
-    </Action>
-    <Action ID="AlignToFace">
-      <input_port name="target" type="Target">face to look at</input_port>
-      <input_port name="standoff_m" type="double" default="-1.0">stand-off distance; &lt;= 0: the mission's</input_port>
-      <input_port name="yaw_tol_rad" type="double" default="0.04">heading tolerance (&gt; 0)</input_port>
-      <input_port name="max_offset_m" type="double" default="0.3">largest distance from the goal to accept (&gt;= 0)</input_port>
-      <input_port name="timeout_s" type="double" default="20.0">give up after this long (&gt; 0)</input_port>
-      <input_port name="max_w_radps" type="double" default="0.5">turning speed limit (&gt; 0)</input_port>
-      <input_port name="depth_tol_m" type="double" default="0.04">stand-off error accepted by the depth check (&gt; 0)</input_port>
-      <input_port name="max_depth_adjust_m" type="double" default="0.4">longest straight correction (0: none) (&gt;= 0)</input_port>
-      <input_port name="lateral_tol_m" type="double" default="0.1">face-centre offset along the face accepted (&gt; 0)</input_port>
-      <input_port name="max_lateral_adjust_m" type="double" default="0.5">largest goal shift along the face (0: none) (&gt;= 0)</input_port>
-      <input_port name="max_lateral_corrections" type="int" default="1">goal shifts along the face per face (&gt;= 0)</input_port>
-      <input_port name="settle_s" type="double" default="2.0">the map must be unchanged this long (0: no wait) (&gt;= 0)</input_port>
-      <input_port name="max_settle_s" type="double" default="6.0">longest wait for the map to settle (&gt;= 0)</input_port>
-      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
     </Action>
     <Action ID="CaptureImages">
       <input_port name="target" type="Target">face being photographed</input_port>

@@ -56,7 +56,13 @@
           <RetryUntilSuccessful name="RealignAndCapture" num_attempts="3">
             <Sequence name="AlignCapture">
               <NavigateTo name="FollowGoal" target="{target}" standoff_m="0.35" xy_tol_m="0.05"/>
-              <AlignToFace name="AlignToFace" target="{target}" standoff_m="0.35" max_offset_m="0.15"/>
+              <Sequence name="AlignToFace">
+                <TurnToFace name="TurnToFace" target="{target}" standoff_m="0.35" max_offset_m="0.15" error_code="{align_error}"/>
+                <CorrectStandoff name="CorrectStandoff" target="{target}" standoff_m="0.35" error_code="{align_error}"/>
+                <WaitForMapSettled name="WaitForMapSettled" target="{target}" settle_s="0.5" error_code="{align_error}"/>
+                <TurnToFace name="TurnAgain" target="{target}" standoff_m="0.35" max_offset_m="0.15" error_code="{align_error}"/>
+                <CorrectLateral name="CorrectLateral" target="{target}" standoff_m="0.35" error_code="{align_error}"/>
+              </Sequence>
               <CaptureImages name="CaptureImages" target="{target}" count="3" standoff_m="0.35" distance_tol_m="0.12"/>
             </Sequence>
           </RetryUntilSuccessful>
@@ -80,22 +86,6 @@
       <input_port name="max_searches" type="int" default="4">searches before giving up (&gt;= 1)</input_port>
       <input_port name="min_columns" type="int" default="1">columns that end the advance (&gt;= 1)</input_port>
     </Action>
-    <Action ID="AlignToFace">
-      <input_port name="target" type="Target">face to look at</input_port>
-      <input_port name="standoff_m" type="double" default="-1.0">stand-off distance; &lt;= 0: the mission's</input_port>
-      <input_port name="yaw_tol_rad" type="double" default="0.04">heading tolerance (&gt; 0)</input_port>
-      <input_port name="max_offset_m" type="double" default="0.3">largest distance from the goal to accept (&gt;= 0)</input_port>
-      <input_port name="timeout_s" type="double" default="20.0">give up after this long (&gt; 0)</input_port>
-      <input_port name="max_w_radps" type="double" default="0.5">turning speed limit (&gt; 0)</input_port>
-      <input_port name="depth_tol_m" type="double" default="0.04">stand-off error accepted by the depth check (&gt; 0)</input_port>
-      <input_port name="max_depth_adjust_m" type="double" default="0.4">longest straight correction (0: none) (&gt;= 0)</input_port>
-      <input_port name="lateral_tol_m" type="double" default="0.1">face-centre offset along the face accepted (&gt; 0)</input_port>
-      <input_port name="max_lateral_adjust_m" type="double" default="0.5">largest goal shift along the face (0: none) (&gt;= 0)</input_port>
-      <input_port name="max_lateral_corrections" type="int" default="1">goal shifts along the face per face (&gt;= 0)</input_port>
-      <input_port name="settle_s" type="double" default="2.0">the map must be unchanged this long (0: no wait) (&gt;= 0)</input_port>
-      <input_port name="max_settle_s" type="double" default="6.0">longest wait for the map to settle (&gt;= 0)</input_port>
-      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
-    </Action>
     <Action ID="CaptureImages">
       <input_port name="target" type="Target">face being photographed</input_port>
       <input_port name="count" type="int" default="3">images per face (&gt;= 1)</input_port>
@@ -109,6 +99,22 @@
       <input_port name="timeout_s" type="double" default="20.0">give up when no good image came in this long (&gt; 0)</input_port>
       <input_port name="reaim_deg" type="double" default="2.0">yaw step between the images of a face (0: none) (&gt;= 0, &lt;= 10)</input_port>
       <input_port name="stream" type="std::string" default="inspection">inspection (full resolution, where there is one) | frame</input_port>
+    </Action>
+    <Action ID="CorrectLateral">
+      <input_port name="target" type="Target">face to line up with</input_port>
+      <input_port name="standoff_m" type="double" default="-1.0">stand-off distance; &lt;= 0: the mission's</input_port>
+      <input_port name="lateral_tol_m" type="double" default="0.1">face-centre offset along the face accepted (&gt; 0)</input_port>
+      <input_port name="max_lateral_adjust_m" type="double" default="0.5">largest goal shift along the face (0: none) (&gt;= 0)</input_port>
+      <input_port name="max_lateral_corrections" type="int" default="1">goal shifts along the face per face (&gt;= 0)</input_port>
+      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
+    </Action>
+    <Action ID="CorrectStandoff">
+      <input_port name="target" type="Target">face to line up with</input_port>
+      <input_port name="standoff_m" type="double" default="-1.0">stand-off distance; &lt;= 0: the mission's</input_port>
+      <input_port name="depth_tol_m" type="double" default="0.04">stand-off error accepted by the depth check (&gt; 0)</input_port>
+      <input_port name="max_depth_adjust_m" type="double" default="0.4">longest straight correction (0: none) (&gt;= 0)</input_port>
+      <input_port name="timeout_s" type="double" default="20.0">give up after this long (&gt; 0)</input_port>
+      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
     </Action>
     <Action ID="ExploreForColumns">
       <input_port name="step_m" type="double" default="4.0">how far beyond the last column to look (&gt; 0)</input_port>
@@ -146,6 +152,22 @@
     </Action>
     <Action ID="SkipFace">
       <input_port name="target" type="Target">face to give up</input_port>
+    </Action>
+    <Action ID="TurnToFace">
+      <input_port name="target" type="Target">face to line up with</input_port>
+      <input_port name="standoff_m" type="double" default="-1.0">stand-off distance; &lt;= 0: the mission's</input_port>
+      <input_port name="yaw_tol_rad" type="double" default="0.04">heading tolerance (&gt; 0)</input_port>
+      <input_port name="max_w_radps" type="double" default="0.5">turning speed limit (&gt; 0)</input_port>
+      <input_port name="max_offset_m" type="double" default="0.3">largest distance from the goal to accept (&gt;= 0)</input_port>
+      <input_port name="timeout_s" type="double" default="20.0">give up after this long (&gt; 0)</input_port>
+      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
+    </Action>
+    <Action ID="WaitForMapSettled">
+      <input_port name="target" type="Target">face to line up with</input_port>
+      <input_port name="standoff_m" type="double" default="-1.0">stand-off distance; &lt;= 0: the mission's</input_port>
+      <input_port name="settle_s" type="double" default="0.5">the map must be unchanged this long (0: no wait) (&gt;= 0)</input_port>
+      <input_port name="max_settle_s" type="double" default="6.0">longest wait for the map to settle (&gt;= 0)</input_port>
+      <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
     </Action>
     <Condition ID="AllColumnsDone">
       <input_port name="min_columns" type="int" default="1">columns that must be mapped (&gt;= 1)</input_port>

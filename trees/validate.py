@@ -123,10 +123,20 @@ def _record_script(
             ctx.reads.append(a)
 
 
+SUBTREE_NODES: dict[str, str] = {"AlignToFace": "align.xml"}
+"""Former leaves that are shipped subtrees now, with the tree file that holds each."""
+
+
 # --- the walk -------------------------------------------------------------------------------------
 def _check_node(node: XNode, ctx: _Ctx, scope: Scope, order: int) -> None:
     tag = node.tag
     n_children = len(node.children)
+    if tag not in ctx.registry and (tag in ctx.trees or tag in SUBTREE_NODES):
+        where = f' (<include path="{SUBTREE_NODES[tag]}"/>)' if tag not in ctx.trees else ""
+        raise TreeError(
+            f"{node.where()}: '{tag}' is a subtree, not a node: write "
+            f'<SubTree ID="{tag}" .../>{where}'
+        )
     if tag not in ctx.registry:
         known = sorted(set(ctx.registry) | {"SubTree"})
         raise TreeError(f"{node.where()}: unknown node '{tag}' (known: {', '.join(known)})")

@@ -11,12 +11,13 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from behaviors.capture import CaptureImages, QualityLimits, check_quality, image_quality, sharpness
+from behaviors.capture import CaptureImages
 from behaviors.perception import Perceive
 from behaviors.testing import FakeColumn, FakeRobot, build, make_world, status_is, tick_until
 from behaviors.world_model import Target
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.labels import Label
+from perception.image_quality import QualityLimits, check_quality, image_quality, sharpness
 from robots.port import Pose2D
 
 K = CameraIntrinsics.from_hfov(160, 120, math.radians(60))
@@ -238,7 +239,7 @@ def _face_view(shift_m: float, robot_y: float = 0.0, width_m: float = 1.0):
 
 @pytest.mark.parametrize("shift", [0.0, 0.12, -0.15, 0.3, -0.3])
 def test_face_lateral_offset_finds_where_the_face_is_centred(shift: float) -> None:
-    from behaviors.capture import face_lateral_offset
+    from mapping.face_offset import face_lateral_offset
 
     frame, labels, T = _face_view(shift)
     off = face_lateral_offset(frame, labels, T, np.array([0.5, 0.0]), np.array([1.0, 0.0]), 1.0)
@@ -247,8 +248,8 @@ def test_face_lateral_offset_finds_where_the_face_is_centred(shift: float) -> No
 
 
 def test_face_lateral_offset_ignores_stray_column_labels_on_the_plane() -> None:
-    from behaviors.capture import face_lateral_offset
     from core.labels import Label
+    from mapping.face_offset import face_lateral_offset
 
     frame, labels, T = _face_view(0.0, width_m=0.6)
     # a patch 0.15 m beside the face, on its plane (a mislabelled strip of floor at its foot)
@@ -265,7 +266,7 @@ def test_face_lateral_offset_ignores_stray_column_labels_on_the_plane() -> None:
 
 
 def test_face_lateral_offset_trusts_the_view_over_a_too_narrow_map_width() -> None:
-    from behaviors.capture import face_lateral_offset
+    from mapping.face_offset import face_lateral_offset
 
     # a 1.6 m face the map thinks 0.8 m wide (one face seen, the other extent filled square),
     # its believed centre 0.3 m off: the left end (-0.5) is seen, the right one is cut at +0.69
@@ -278,7 +279,7 @@ def test_face_lateral_offset_trusts_the_view_over_a_too_narrow_map_width() -> No
 
 
 def test_face_lateral_offset_needs_column_pixels_on_the_face_plane() -> None:
-    from behaviors.capture import face_lateral_offset
+    from mapping.face_offset import face_lateral_offset
 
     frame, labels, T = _face_view(0.1)
     c, n = np.array([0.5, 0.0]), np.array([1.0, 0.0])

@@ -1,4 +1,4 @@
-"""NavigateTo (goal follows the box, failure reasons, stop on halt), AlignToFace,
+"""NavigateTo (goal follows the box, failure reasons, stop on halt),
 AdvanceUntilColumnFound (search circle), Spin / BackUp / Wait, with the fakes."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
+from behaviors.align import TurnToFace
 from behaviors.motion import (
     AdvanceUntilColumnFound,
-    AlignToFace,
     BackUp,
     NavigateTo,
     Spin,
@@ -31,7 +31,6 @@ from behaviors.testing import (
 )
 from behaviors.world_model import Target
 from navigation.errors import NavError, NavState
-from robots.port import Pose2D
 
 
 def _with_perceive(node: py_trees.behaviour.Behaviour) -> py_trees.composites.Sequence:
@@ -94,78 +93,6 @@ def test_navigate_to_fails_without_a_valid_goal() -> None:
     assert [e.text for e in wm.log.timeline if e.kind == "navigation"] == [
         "C1 f0: goal_in_collision"
     ]
-
-
-def test_align_to_face_turns_to_the_face_centre() -> None:
-    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.1, 0.5))
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    al = build(AlignToFace, target="{target}")
-    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS), max_ticks=100)
-    desired = math.atan2(0.0 - 0.1, 2.5 - 1.5)  # towards the face centre (2.5, 0)
-    assert abs(wm.services.robot.true_pose.yaw - desired) <= 0.04 + 1e-6
-
-
-def _align_done_at(wm, al, on_tick=None, max_ticks: int = 200) -> float:
-    """Mission time at which ``al`` succeeds (ticking with Perceive; ``on_tick(t)`` each tick)."""
-    tree = _with_perceive(al)
-
-    def done() -> bool:
-        if on_tick is not None:
-            on_tick(wm.now())
-        return al.status in (Status.SUCCESS, Status.FAILURE)
-
-    tick_until(tree, done, max_ticks=max_ticks)
-    assert al.status == Status.SUCCESS
-    return wm.now()
-
-
-def test_align_waits_until_the_map_near_the_face_has_settled() -> None:
-    # at the goal of face 2 already, looking at it: only the map can hold the capture back
-    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    t0 = wm.now()
-    quiet = _align_done_at(wm, build(AlignToFace, target="{target}", settle_s=1.0)) - t0
-    assert 1.0 <= quiet <= 1.3  # the view of the face has had a second to reach the map
-
-    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    t0 = wm.now()
-
-    def satellite_merged(t: float) -> None:  # 0.8 s in, the box grows 10 cm along the face
-        if t - t0 >= 0.8:
-            wm.services.mapper._columns[0].size = (1.0, 1.1)
-
-    t = _align_done_at(wm, build(AlignToFace, target="{target}", settle_s=1.0), satellite_merged)
-    assert 1.8 <= t - t0 <= 2.2  # a second after the change
-
-
-def test_align_waits_for_a_measured_face_width_but_not_forever() -> None:
-    # the width along face 2 (extent across the yaw, index 1) is the square assumption
-    col = FakeColumn(1, (3.0, 0.0), observed=(True, False))
-    wm = make_world(columns=[col], pose=Pose2D(1.5, 0.0, 0.0))
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    t0 = wm.now()
-
-    def measured(t: float) -> None:
-        if t - t0 >= 2.5:
-            col.observed = (True, True)
-
-    al = build(AlignToFace, target="{target}", settle_s=1.0, max_settle_s=10.0)
-    assert 2.5 <= _align_done_at(wm, al, measured) - t0 <= 2.8
-    wm = make_world(
-        columns=[FakeColumn(1, (3.0, 0.0), observed=(True, False))], pose=Pose2D(1.5, 0.0, 0.0)
-    )
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    t0 = wm.now()
-    al = build(AlignToFace, target="{target}", settle_s=1.0, max_settle_s=3.0)
-    assert 3.0 <= _align_done_at(wm, al) - t0 <= 3.3
-
-
-def test_align_to_face_fails_far_from_the_goal() -> None:
-    make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(0.0, 0.0, 0.0))
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    al = build(AlignToFace, target="{target}")
-    tick_until(_with_perceive(al), status_is(al, Status.FAILURE), max_ticks=3)
 
 
 def test_advance_until_column_found_stops_when_a_column_appears() -> None:
@@ -297,31 +224,6 @@ def test_navigate_to_gives_up_past_its_budget_for_the_distance() -> None:
     assert wm.log.timeline[-1].text == "C1 f2: over_budget" and wm.log.nav_failures == 1
 
 
-def test_align_corrects_the_stand_off_with_depth() -> None:
-    from core.camera import RgbdFrame
-    from core.labels import Label
-
-    def wall_frame(robot):
-        """The face plane x = 2.5 seen from the robot (heading along +x): depth = distance."""
-        K = robot.intrinsics
-        d = 2.5 - (robot.true_pose.x + 0.04)
-        depth = np.full((K.height, K.width), d, dtype=np.float32)
-        labels = np.full((K.height, K.width), int(Label.COLUMN), dtype=np.uint8)
-        return RgbdFrame(robot.t, robot._texture, depth, K, labels)
-
-    # the map says the goal is at x = 1.5, the robot believes it is there but stands at 1.3
-    from behaviors.testing import FakeRobot
-
-    robot = FakeRobot(pose=Pose2D(1.3, 0.0, 0.0), frame_fn=wall_frame)
-    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    al = build(AlignToFace, target="{target}")
-    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
-    assert al.status == Status.SUCCESS
-    # camera-to-face distance 0.96 +- 0.04 m: the robot drove forward to x = 1.5 +- 0.04
-    assert wm.services.robot.true_pose.x == pytest.approx(1.5, abs=0.045)
-
-
 def test_clear_costmap_drops_points_not_seen_since_until_they_are_seen_again() -> None:
     from behaviors.motion import ClearCostmap
 
@@ -364,50 +266,6 @@ def test_the_grid_remembers_only_points_observed_recently() -> None:
         False,
         False,
     ]
-
-
-def _face_frame(centre_y: float, width_m: float = 1.0):
-    """A frame function: the face plane x = 2.5, ``width_m`` wide centred at y = ``centre_y``,
-    0..3 m high, seen from the robot's true pose (nothing else has depth)."""
-    from core.camera import RgbdFrame
-    from core.labels import Label
-
-    def frame(robot):
-        K = robot.intrinsics
-        T = robot.true_pose.T() @ robot.T_base_cam
-        vv, uu = np.mgrid[0 : K.height, 0 : K.width]
-        rays = np.stack([(uu - K.cx) / K.fx, (vv - K.cy) / K.fy, np.ones_like(uu, float)], -1)
-        d = rays @ T[:3, :3].T
-        t = (2.5 - T[0, 3]) / d[..., 0]
-        p = T[:3, 3] + t[..., None] * d
-        on = (t > 0) & (np.abs(p[..., 1] - centre_y) <= width_m / 2) & (p[..., 2] >= 0)
-        on &= p[..., 2] <= 3.0
-        depth = np.where(on, t, 0.0).astype(np.float32)
-        labels = np.where(on, int(Label.COLUMN), int(Label.NONBRIDGE)).astype(np.uint8)
-        return RgbdFrame(robot.t, robot._texture, depth, K, labels)
-
-    return frame
-
-
-def test_align_shifts_the_goal_to_where_the_face_is_seen_and_holds_it_there() -> None:
-    from behaviors.testing import FakeRobot
-
-    # the map's face 2 is centred at y = 0; the real face is centred 0.25 m further along +y
-    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), size=(160, 120), frame_fn=_face_frame(0.25))
-    col = FakeColumn(1, (3.0, 0.0))
-    wm = make_world(columns=[col], robot=robot)
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
-    al = build(AlignToFace, target="{target}", settle_s=0.5)
-    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
-    assert al.status == Status.FAILURE and "goal shifted" in al.feedback_message
-    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.25, abs=0.03)
-    col.center_xy = (3.0, 0.25)  # the map catches up with the same view: the goal stays
-    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.25, abs=0.03)
-    # one correction per face: at the shifted goal the alignment succeeds
-    robot.true_pose = Pose2D(1.5, 0.25, 0.0)
-    al = build(AlignToFace, target="{target}", settle_s=0.5)
-    tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=200)
-    assert al.status == Status.SUCCESS
 
 
 # --- error codes and viewpoint regions ------------------------------------------------------------
@@ -484,7 +342,7 @@ def test_a_region_inside_an_obstacle_skips_the_face_without_recovery_motions() -
 def test_nominal_pose_in_collision_the_next_pose_of_the_region_is_used_and_aligned_to() -> None:
     """The nominal goal (1.5, 0) is inside an obstacle; the first pose of the region nearest it
     (the same 1 m stand-off, 5 cm along the face's tangent (0, -1): (1.5, -0.05)) is reached,
-    remembered for the face, and AlignToFace aligns from there (its distance check is against
+    remembered for the face, and TurnToFace aligns from there (its distance check is against
     that pose, not the nominal one)."""
 
     def blocked(g):
@@ -506,7 +364,7 @@ def test_nominal_pose_in_collision_the_next_pose_of_the_region_is_used_and_align
     assert wm.viewpoint_goal(Target(1, 2)).y == pytest.approx(-0.05)
     # it stopped within the 8 cm tolerance of the pose, more than 8.5 cm from the nominal goal
     assert math.hypot(p.x - 1.5, p.y + 0.05) < 0.085 < math.hypot(p.x - 1.5, p.y)
-    al = build(AlignToFace, target="{target}", max_offset_m=0.085, settle_s=0.0)
+    al = build(TurnToFace, target="{target}", max_offset_m=0.085)
     tick_until(_with_perceive(al), status_is(al, Status.SUCCESS, Status.FAILURE), max_ticks=100)
     assert al.status == Status.SUCCESS
 

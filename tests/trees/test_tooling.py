@@ -38,7 +38,7 @@ def test_a_copied_shipped_tree_loads_and_its_includes_resolve_from_the_shipped_f
     shutil.copy(TREES_DIR / "inspect_columns.xml", mine)
     assert not (tmp_path / "recoveries.xml").exists()
     t = load_tree(mine)
-    assert t.includes == [TREES_DIR / "recoveries.xml"]
+    assert t.includes == [TREES_DIR / "recoveries.xml", TREES_DIR / "align.xml"]
     spin = next(
         n
         for n in t.root.iterate()
@@ -58,10 +58,10 @@ def test_include_search_order_is_own_folder_then_env_path_then_shipped(
     # a library copy on BRIDGE_INSPECT_TREE_PATH wins over the shipped one
     shutil.copy(TREES_DIR / "recoveries.xml", lib / "recoveries.xml")
     monkeypatch.setenv("BRIDGE_INSPECT_TREE_PATH", f"{tmp_path / 'nowhere'}:{lib}")
-    assert load_tree(mine).includes == [lib / "recoveries.xml"]
+    assert load_tree(mine).includes == [lib / "recoveries.xml", TREES_DIR / "align.xml"]
     # ... and a file beside the including one wins over both
     shutil.copy(TREES_DIR / "recoveries.xml", mine.parent / "recoveries.xml")
-    assert load_tree(mine).includes == [mine.parent / "recoveries.xml"]
+    assert load_tree(mine).includes == [mine.parent / "recoveries.xml", TREES_DIR / "align.xml"]
     # a bare name resolves on the path too
     monkeypatch.setenv("BRIDGE_INSPECT_TREE_PATH", str(mine.parent))
     assert load_tree("my").path == mine.parent / "my.xml"
