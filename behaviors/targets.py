@@ -1,55 +1,49 @@
-"""Target selection and mission conditions: SelectTarget (paper order or shortest tour),
+"""Target selection and mission conditions: SelectTarget (paper order or the fastest tour),
 FaceDone, AllColumnsDone, SkipFace."""
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.world_model import MissionQueries, Target
 from navigation.errors import NavError
+from navigation.limits import KinematicLimits
+from navigation.tour import plan_tour
 
 ORDERS = ("paper", "tour")
 
 
-def tour_length(start_xy: Sequence[float], points_xy: np.ndarray, order: Sequence[int]) -> float:
-    """Length of the open path start -> points[order[0]] -> points[order[1]] ... (metres)."""
-    total, prev = 0.0, np.asarray(start_xy, dtype=float)
-    for i in order:
-        total += float(np.hypot(*(points_xy[i] - prev)))
-        prev = points_xy[i]
-    return total
+def tour_rates(navigator: Any) -> tuple[float, float]:
+    """(m/s, rad/s) the navigator drives and turns in place at: its limits' top speed and the
+    lower of its top yaw rate and its in-place turn cap (``NavParams.rotate_max_w``); the
+    TurtleBot3 Burger's limits for a navigator that does not say."""
+    lim = getattr(navigator, "limits", None)
+    if not isinstance(lim, KinematicLimits):
+        lim = KinematicLimits()
+    w = lim.max_w
+    params = getattr(navigator, "params", None)
+    for cap in (getattr(params, "max_w_radps", None), getattr(params, "rotate_max_w", None)):
+        if isinstance(cap, (int, float)) and cap > 0:
+            w = min(w, float(cap))
+    return float(lim.max_v), float(w)
 
 
-def shortest_tour(start_xy: Sequence[float], points_xy: np.ndarray) -> list[int]:
-    """Visiting order of ``points_xy`` (N, 2) from ``start_xy`` with the shortest open path:
-    exact for N <= 7, nearest neighbour improved by 2-opt beyond."""
-    pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
-    n = len(pts)
-    if n <= 1:
-        return list(range(n))
-    if n <= 7:
-        best = min(itertools.permutations(range(n)), key=lambda o: tour_length(start_xy, pts, o))
-        return list(best)
-    left, order, cur = set(range(n)), [], np.asarray(start_xy, dtype=float)
-    while left:
-        nxt = min(left, key=lambda i: float(np.hypot(*(pts[i] - cur))))
-        order.append(nxt)
-        left.remove(nxt)
-        cur = pts[nxt]
-    improved = True
-    while improved:
-        improved = False
-        for i in range(n - 1):
-            for j in range(i + 1, n):
-                cand = order[:i] + order[i : j + 1][::-1] + order[j + 1 :]
-                if tour_length(start_xy, pts, cand) < tour_length(start_xy, pts, order) - 1e-9:
-                    order, improved = cand, True
-    return order
+def _tour_face(wm: MissionQueries, column_ids: list[int], standoff_m: float) -> Target | None:
+    """The first face of the fastest tour (``navigation.tour``, the kinematic bound's solver)
+    through the open faces of ``column_ids`` from the robot's pose, at the navigator's rates."""
+    faces = [(cid, g) for cid in column_ids for g in wm.open_faces(cid, standoff_m)]
+    if not faces:
+        return None
+    p = wm.perception.pose
+    goals = np.array([[g.x, g.y, g.yaw] for _, g in faces], dtype=float)
+    v, w = tour_rates(wm.services.navigator)
+    first = plan_tour((p.x, p.y, p.yaw), goals, v, w).order[0]
+    cid, g = faces[first]
+    return Target(int(cid), int(g.face))
 
 
 def _nearest_face(wm: MissionQueries, column_id: int, standoff_m: float) -> Target | None:
@@ -62,10 +56,12 @@ def _nearest_face(wm: MissionQueries, column_id: int, standoff_m: float) -> Targ
 
 
 class SelectTarget(MissionBehaviour):
-    """Choose the next face: the nearest open face of the current column; when it has none,
-    the column to inspect next — ``order="paper"``: the unvisited column with the most points
-    (Meng et al.); ``order="tour"``: the first column of the shortest tour through the columns
-    still open. FAILURE when no face is open (or ``max_columns`` columns were inspected)."""
+    """Choose the next face. ``order="paper"`` (Meng et al.): the nearest open face of the
+    current column; when it has none, the unvisited column with the most points.
+    ``order="tour"``: the first face of the fastest tour through every open face of every known
+    column from where the robot stands (``navigation.tour``: the same solver and travel times
+    as the kinematic bound, at the navigator's speed and turn rate), planned afresh each time
+    as the map grows. FAILURE when no face is open (or ``max_columns`` columns were inspected)."""
 
     INPUT_PORTS = {
         "order": port(str, "paper", "paper | tour"),
@@ -82,12 +78,12 @@ class SelectTarget(MissionBehaviour):
             raise ValueError(f"SelectTarget '{self.name}': order must be one of {ORDERS}")
         s = float(self.inp("standoff_m"))
         s = s if s > 0 else wm.services.params.standoff_m
+        if order == "tour":
+            return self._by_tour(s)
         if wm.faces.current_column is not None:
             t = _nearest_face(wm, wm.faces.current_column, s)
             if t is not None:
-                wm.faces.current_target = t
-                self.out("target", t)
-                return Status.SUCCESS
+                return self._choose(t)
         max_cols = int(self.inp("max_columns"))
         if max_cols > 0 and len(wm.faces.visited_columns) >= max_cols:
             self.feedback_message = f"{max_cols} column(s) inspected"
@@ -97,20 +93,36 @@ class SelectTarget(MissionBehaviour):
             self.feedback_message = "no open face"
             return Status.FAILURE
         unvisited = [c for c in open_cols if int(c.id) not in wm.faces.visited_columns]
-        pool = unvisited or open_cols
-        if order == "paper":
-            col = max(pool, key=lambda c: int(c.n_points))
-        else:
-            centres = np.array([np.asarray(c.box.center_xy, dtype=float) for c in pool])
-            col = pool[shortest_tour((wm.perception.pose.x, wm.perception.pose.y), centres)[0]]
-        cid = int(col.id)
-        wm.faces.current_column = cid
-        if cid not in wm.faces.visited_columns:
-            wm.faces.visited_columns.append(cid)
-        wm.event("target", f"column {cid} ({int(col.n_points)} points)")
-        t = _nearest_face(wm, cid, s)
+        col = max(unvisited or open_cols, key=lambda c: int(c.n_points))
+        t = _nearest_face(wm, int(col.id), s)
         if t is None:  # pragma: no cover - open_faces was non-empty a moment ago
             return Status.FAILURE
+        return self._choose(t)
+
+    def _by_tour(self, standoff_m: float) -> Status:
+        wm = self.world
+        ids = [int(c.id) for c in wm.columns()]
+        max_cols = int(self.inp("max_columns"))
+        if max_cols > 0 and len(wm.faces.visited_columns) >= max_cols:
+            ids = [c for c in ids if c in wm.faces.visited_columns]  # finish those, no more
+        t = _tour_face(wm, ids, standoff_m)
+        if t is None:
+            done = max_cols > 0 and len(wm.faces.visited_columns) >= max_cols
+            self.feedback_message = f"{max_cols} column(s) inspected" if done else "no open face"
+            return Status.FAILURE
+        return self._choose(t)
+
+    def _choose(self, t: Target) -> Status:
+        """Make ``t`` the current target (a timeline line when its column is new)."""
+        wm = self.world
+        cid = int(t.column_id)
+        if cid != wm.faces.current_column:
+            wm.faces.current_column = cid
+            col = wm.column(cid)
+            n = int(col.n_points) if col is not None else 0
+            wm.event("target", f"column {cid} ({n} points)")
+        if cid not in wm.faces.visited_columns:
+            wm.faces.visited_columns.append(cid)
         wm.faces.current_target = t
         self.out("target", t)
         return Status.SUCCESS

@@ -1,4 +1,4 @@
-"""SelectTarget (paper order, shortest tour), FaceDone, AllColumnsDone, SkipFace with the fake map."""
+"""SelectTarget (paper order, fastest tour), FaceDone, AllColumnsDone, SkipFace with the fake map."""
 
 from __future__ import annotations
 
@@ -12,8 +12,7 @@ from behaviors.targets import (
     FaceDone,
     SelectTarget,
     SkipFace,
-    shortest_tour,
-    tour_length,
+    tour_rates,
 )
 from behaviors.testing import FakeColumn, build, make_world
 from behaviors.world_model import Target
@@ -75,13 +74,44 @@ def test_tour_order_goes_to_the_first_column_of_the_shortest_tour() -> None:
     assert t is not None and t.column_id == 2
 
 
-def test_shortest_tour_exact_small_and_two_opt_large() -> None:
-    pts = np.array([[3.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
-    assert shortest_tour((0.0, 0.0), pts) == [1, 2, 0]
-    assert tour_length((0.0, 0.0), pts, [1, 2, 0]) == pytest.approx(3.0)
-    line = np.array([[float(i), 0.0] for i in (5, 1, 8, 3, 9, 0, 2, 7, 4, 6)])
-    order = shortest_tour((-1.0, 0.0), line)
-    assert tour_length((-1.0, 0.0), line, order) == pytest.approx(10.0)
+def test_tour_order_takes_the_tours_next_face_across_columns() -> None:
+    # column 1 (current, one face left: +x, goal (11.5, 0)) lies far along +x, column 2 (3, 0)
+    # right ahead of the robot at the origin. The paper order goes to column 1's last face;
+    # the tour clears column 2 on the way, starting with its -x face (goal (1.5, 0), straight
+    # ahead: 1.5 m and no turn; starting at its -y face instead is 0.2 m longer and turns).
+    cols = [FakeColumn(1, (10.0, 0.0), n_points=500), FakeColumn(2, (3.0, 0.0), n_points=5)]
+    for order, expected in (("paper", Target(1, 0)), ("tour", Target(2, 2))):
+        wm = make_world(columns=cols, pose=Pose2D(0.0, 0.0, 0.0))
+        wm.faces.done.update({(1, 1), (1, 2), (1, 3)})
+        wm.faces.current_column = 1
+        wm.faces.visited_columns.append(1)
+        _, t = _select(order)
+        assert t == expected, order
+    assert wm.faces.current_column == 2 and wm.faces.visited_columns == [1, 2]
+    assert [e.text for e in wm.log.timeline if e.kind == "target"] == ["column 2 (5 points)"]
+
+
+def test_tour_rates_are_the_navigators_speed_and_in_place_turn_cap() -> None:
+    from navigation.limits import KinematicLimits
+    from navigation.navigator import Navigator, NavParams
+
+    nav = Navigator(KinematicLimits(), NavParams(max_w_radps=1.2, rotate_max_w=0.9))
+    assert tour_rates(nav) == pytest.approx((0.22, 0.9))
+    assert tour_rates(object()) == pytest.approx((0.22, 2.84))
+
+
+def test_tour_order_with_max_columns_finishes_the_visited_ones_only() -> None:
+    cols = [FakeColumn(1, (3.0, 0.0)), FakeColumn(2, (3.0, 5.0))]
+    wm = make_world(columns=cols, pose=Pose2D(3.0, 1.5, -1.5708))
+    wm.faces.visited_columns.append(1)
+    wm.faces.done.add((1, 1))
+    node = build(SelectTarget, order="tour", max_columns=1, target="{target}")
+    node.tick_once()
+    assert node.status == Status.SUCCESS and node.get_last_output("target").column_id == 1
+    for f in range(4):
+        wm.faces.done.add((1, f))
+    node.tick_once()
+    assert node.status == Status.FAILURE and "1 column(s) inspected" in node.feedback_message
 
 
 def test_unknown_order_is_an_error_naming_the_node() -> None:
