@@ -79,19 +79,20 @@ def replay(run_dir: Path, viz: Any) -> dict[str, int]:
     import numpy as np
 
     from executive.evaluation.runs import read_jsonl
+    from executive.mission.summary import MissionSummary
     from robots.port import Pose2D
 
     summary_path = run_dir / "summary.json"
     if not summary_path.exists():
         raise FileNotFoundError(f"{summary_path}: not a finished mission folder")
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    summary = MissionSummary.read(summary_path)
     counts = {"ticks": 0, "captures": 0, "columns": 0}
-    world_file = summary.get("world_file")
-    if world_file and summary.get("map_to_world"):
+    world_file = summary.world_file
+    if world_file and summary.map_to_world:
         from sim.world import load_world
 
         try:
-            viz.log_world_truth(load_world(world_file), summary["map_to_world"])
+            viz.log_world_truth(load_world(world_file), summary.map_to_world)
         except (FileNotFoundError, ValueError):
             pass  # the world file moved: replay the rest
     events: list[tuple[float, int, str, dict[str, Any]]] = []
@@ -119,7 +120,7 @@ def replay(run_dir: Path, viz: Any) -> dict[str, int]:
     counts["columns"] = len(columns)
     pts_path = run_dir / "map_points.npy"
     pts = np.load(pts_path).reshape(-1, 3) if pts_path.exists() else None
-    t_end = float(summary.get("sim_time_s") or (events[-1][0] if events else 0.0))
+    t_end = float(summary.sim_time_s or (events[-1][0] if events else 0.0))
     viz.log_map(t_end, pts, None, columns, [])
     return counts
 

@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Literal, TextIO
 
 import numpy as np
 import py_trees
@@ -39,19 +39,20 @@ from executive.io.atomic import (
 )
 from executive.mission.captures import CaptureStore, read_jsonl, write_json_atomic
 from executive.mission.run_folder import RunFolder
+from executive.mission.summary import (
+    ColumnRecord,
+    MissionSummary,
+    Outcome,
+    StorageErrorRecord,
+    SummaryError,
+)
 from executive.mission.time_budget import TimeBudget
 from robots.port import Pose2D, Robot
 
-EXIT_CODES = {
-    "completed": 0,
-    "failed": 1,
-    "timeout": 1,
-    "storage_error": 3,
-    "disk_full": 3,  # what summaries written before "storage_error" say
-    "error": 4,
-    "interrupted": 130,
-}
-"""Exit code of ``bridge-inspect run`` per mission outcome (DESIGN.md)."""
+_ErrorKey = Literal[
+    "map_error", "export_error", "trajectory_error", "ticks_error", "captures_error"
+]
+"""The summary fields that say why a final output other than a file write failed."""
 
 
 class MissionError(RuntimeError):
@@ -353,7 +354,7 @@ def run_mission(
     stream: TextIO | None = None,
     robot_factory: Callable[[MissionConfig], tuple[Robot, Any]] | None = None,
     world_model_factory: Callable[[MissionConfig, Robot], World] | None = None,
-) -> dict[str, Any]:
+) -> MissionSummary:
     """Run one mission; returns the summary (also written to ``cfg.out/summary.json``).
     The factories replace the real robot / perception stack (tests use ``behaviors.testing``).
 
@@ -364,7 +365,7 @@ def run_mission(
     from executive.report.page import write_report
     from trees.loader import load_tree
 
-    out = sys.stdout if stream is None else stream
+    out = sys.stderr if stream is None else stream  # progress lines: stdout stays for output
     py_trees.blackboard.Blackboard.clear()  # no state from an earlier mission in this process
     tree = load_tree(cfg.tree)  # bad input fails before anything starts or is written
     CaptureStore.check_folder(cfg.out, resume=cfg.resume)
@@ -375,26 +376,25 @@ def run_mission(
     folder = RunFolder.prepare(cfg.out, resume=cfg.resume)  # unwritable: fails before the robot
     try:
         robot, world = (robot_factory or make_robot)(cfg)
-        if cfg.bag is not None:  # record what the mission sees and does (executive/io/bag.py)
-            from executive.io.bag import RecordingRobot
+        if cfg.bag is not None:  # record what the mission sees and does (executive/mission/bag.py)
+            from executive.mission.bag import RecordingRobot
 
             robot = RecordingRobot.open(robot, cfg, events=lambda: wm.log.timeline if wm else [])
     except BaseException:
         folder.abandon()
         raise
     wall0 = time.monotonic()
-    summary: dict[str, Any] = {
-        "world": getattr(world, "name", cfg.world) if cfg.robot.kind == "sim" else None,
-        "world_file": str(getattr(world, "path", cfg.world)) if world is not None else None,
-        "tree": str(tree.path),
-        "seed": cfg.seed,
-        "standoff_m": cfg.mission.standoff_m,
-        "robot": cfg.robot.kind,
-        "segmenter": cfg.segmentation.kind,
-        "faults": cfg.robot.faults,
-        "outcome": "error",
-        "segment": 1,
-    }
+    summary = MissionSummary(
+        world=getattr(world, "name", cfg.world) if cfg.robot.kind == "sim" else None,
+        world_file=str(getattr(world, "path", cfg.world)) if world is not None else None,
+        tree=str(tree.path),
+        seed=cfg.seed,
+        standoff_m=cfg.mission.standoff_m,
+        robot=cfg.robot.kind,
+        segmenter=cfg.segmentation.kind,
+        faults=cfg.robot.faults,
+        outcome=Outcome.ERROR,
+    )
     viz = None
     viz_active = False
     ticks: TickLog | None = None
@@ -402,26 +402,28 @@ def run_mission(
     wm: World | None = None
     recorder = MissionRecorder(robot)
     message = ""
-    outcome: str | None = None
+    outcome: Outcome | None = None
     failure: BaseException | None = None
     try:
         robot.setup()
         if cfg.resume:
             folder.archive_segment()  # the last segment's summary, map and trajectories
-            summary["previous_segments"] = folder.previous_segments()
+            summary.previous_segments = folder.previous_segments()
         ticks = TickLog(cfg.out / "ticks.jsonl", resume=cfg.resume, t_s=float(robot.now()))
-        summary["segment"] = ticks.segment
+        summary.segment = ticks.segment
         wm_ready = (world_model_factory or make_world_model)(cfg, robot)  # loads the models
         store = CaptureStore(cfg.out, resume=cfg.resume)
         write_config(cfg.out, cfg)  # the full resolved configuration; --resume reads it
         if cfg.resume:
-            repairs = dict(store.repairs)
-            repairs["tmp_files"] += folder.tmp_removed
-            repairs["ticks_cut_bytes"] = ticks.cut_bytes
-            summary["resume_repairs"] = repairs
+            summary.resume_repairs = {
+                "captures_cut_bytes": store.repairs["captures_cut_bytes"],
+                "orphan_images": store.repairs["orphan_images"],
+                "tmp_files": store.repairs["tmp_files"] + folder.tmp_removed,
+                "ticks_cut_bytes": ticks.cut_bytes,
+            }
         start_world = robot.ground_truth_pose()
-        summary["start_pose_world"] = _pose_list(start_world)
-        summary["map_to_world"] = _pose_list(start_world)
+        summary.start_pose_world = _pose_list(start_world)
+        summary.map_to_world = _pose_list(start_world)
         wm = wm_ready
         wm.use(on_frame=recorder.on_frame)
         from executive.viz import MissionViz
@@ -455,18 +457,18 @@ def run_mission(
             _resume_faces(wm, store.done_faces(cfg.images_per_face)) if cfg.resume else None
         )
         if cfg.resume:
-            summary["resumed_faces"] = len(store.done_faces(cfg.images_per_face))
+            summary.resumed_faces = len(store.done_faces(cfg.images_per_face))
         setup_tree(tree.root, wm.services)  # as py_trees_ros hands node=
         next_progress = 0.0
         with _Interrupt() as intr:
             while outcome is None:
                 if intr.signal is not None:
-                    outcome = "interrupted"
+                    outcome = Outcome.INTERRUPTED
                     message = f"signal {signal.Signals(intr.signal).name}"
                     break
                 t = robot.now()
                 if t >= cfg.max_sim_time_s - 1e-9:
-                    outcome = "timeout"
+                    outcome = Outcome.TIMEOUT
                     break
                 tick_t0 = time.perf_counter()
                 wm.log.tick_index += 1
@@ -496,9 +498,9 @@ def run_mission(
                     extra["slam_ms"] = round(wm.log.stats.get("slam_ms", 0.0), 2)
                 ticks.log(wm.log.tick_index, t, tree.root, extra)
                 if tree.root.status == Status.SUCCESS:
-                    outcome = "completed"
+                    outcome = Outcome.COMPLETED
                 elif tree.root.status == Status.FAILURE:
-                    outcome = "failed"
+                    outcome = Outcome.FAILED
                     tip = tree.root.tip()
                     message = tip.feedback_message if tip is not None else ""
                 if cfg.progress and t >= next_progress:
@@ -511,43 +513,41 @@ def run_mission(
                     recorder.on_tick(wm, tree.root, cfg.tick_s)
                     robot.step(cfg.tick_s)
     except KeyboardInterrupt:
-        outcome = "interrupted"
+        outcome = Outcome.INTERRUPTED
         message = "second interrupt"
     except BaseException as exc:
         failure = _storage_error_in(exc, cfg.out) or exc
         if isinstance(failure, StorageError):
-            outcome, message = "storage_error", str(failure)
+            outcome, message = Outcome.STORAGE_ERROR, str(failure)
         else:
-            outcome = "error"
+            outcome = Outcome.ERROR
             message = str(exc) if isinstance(exc, _TickError) else f"{type(exc).__name__}: {exc}"
-    summary["outcome"] = outcome
+    summary.outcome = outcome
     if message:
-        summary["message"] = " ".join(message.split())  # one line
+        summary.message = " ".join(message.split())  # one line
     if isinstance(failure, StorageError):
-        summary["storage_error"] = _storage_record(failure, cfg.out)
+        summary.storage_error = _storage_record(failure, cfg.out)
     written, late = _finish(
         cfg, folder, robot, wm, tree, store, ticks, viz, recorder, summary, wall0
     )
     if written is not None:  # the report is built from the summary on disk
         try:
             report = write_report(cfg.out)
-            summary["report"] = str(report)
+            summary.report = str(report)
         except StorageError as exc:
             late = late or exc
-            if summary["outcome"] not in ("storage_error", "error"):
+            if summary.outcome not in (Outcome.STORAGE_ERROR, Outcome.ERROR):
                 _mark_storage_error(summary, exc, cfg.out)
                 written = _write_summary(folder, summary)
         except Exception as exc:  # the report is a view; the data is already safe on disk
-            summary["report_error"] = f"{type(exc).__name__}: {exc}"
-    if failure is None and late is not None and summary["outcome"] == "storage_error":
+            summary.report_error = f"{type(exc).__name__}: {exc}"
+    if failure is None and late is not None and summary.outcome == Outcome.STORAGE_ERROR:
         failure = late
     if cfg.progress:
         print(_progress_line(wm, robot.now(), wall0) if wm is not None else "", file=out)
         ok = failure is None
-        print(
-            f"mission {summary['outcome']}" + (f" ({message})" if message and ok else ""), file=out
-        )
-        if "report" in summary:
+        print(f"mission {summary.outcome}" + (f" ({message})" if message and ok else ""), file=out)
+        if summary.report is not None:
             print(f"report: {cfg.out / 'report.html'}", file=out, flush=True)
     if isinstance(failure, StorageError):
         failure.summary_path = written
@@ -555,7 +555,7 @@ def run_mission(
     if failure is not None:
         if not isinstance(failure, Exception):
             raise failure  # SystemExit and the like: outputs are written, let it go on
-        raise MissionError(summary.get("message", ""), written) from failure
+        raise MissionError(summary.message or "", written) from failure
     return summary
 
 
@@ -573,7 +573,7 @@ def _storage_error_in(exc: BaseException, out: Path) -> StorageError | None:
     return None
 
 
-def _storage_record(exc: StorageError, out: Path) -> dict[str, Any]:
+def _storage_record(exc: StorageError, out: Path) -> StorageErrorRecord:
     """What ``summary.json`` says about a storage error: errno, its name, the file (relative to
     the run folder when inside it) and the one-line message."""
     name = str(exc.filename) if exc.filename is not None else None
@@ -585,10 +585,10 @@ def _storage_record(exc: StorageError, out: Path) -> dict[str, Any]:
     return {"errno": exc.errno, "code": exc.code, "file": name, "message": str(exc)}
 
 
-def _mark_storage_error(summary: dict[str, Any], exc: StorageError, out: Path) -> None:
-    summary["outcome"] = "storage_error"
-    summary["message"] = str(exc)
-    summary["storage_error"] = _storage_record(exc, out)
+def _mark_storage_error(summary: MissionSummary, exc: StorageError, out: Path) -> None:
+    summary.outcome = Outcome.STORAGE_ERROR
+    summary.message = str(exc)
+    summary.storage_error = _storage_record(exc, out)
 
 
 def _progress_line(wm: World, t: float, wall0: float) -> str:
@@ -628,7 +628,7 @@ def _finish(
     ticks: TickLog | None,
     viz: Any,
     recorder: MissionRecorder,
-    summary: dict[str, Any],
+    summary: MissionSummary,
     wall0: float,
 ) -> tuple[Path | None, StorageError | None]:
     """Stop the robot and flush every output, whatever ended the mission, then close the robot.
@@ -647,45 +647,43 @@ def _finish(
     failed: list[StorageError] = []
     not_written: list[str] = []
 
-    def attempt(name: str, error_key: str, write: Callable[[], None]) -> None:
+    def attempt(name: str, error_key: _ErrorKey, write: Callable[[], None]) -> None:
         try:
             write()
         except StorageError as exc:
             failed.append(exc)
             not_written.append(name)
         except Exception as exc:
-            summary[error_key] = f"{type(exc).__name__}: {exc}"
+            setattr(summary, error_key, f"{type(exc).__name__}: {exc}")
 
     try:
         try:
-            summary["sim_time_s"] = round(float(robot.now()), 2)
-            summary["collisions"] = int(robot.collisions())
+            summary.sim_time_s = round(float(robot.now()), 2)
+            summary.collisions = int(robot.collisions())
         except Exception as exc:
-            summary.setdefault("sim_time_s", None)
-            summary.setdefault("collisions", None)
-            summary["robot_error"] = f"{type(exc).__name__}: {exc}"
-        summary["wall_time_s"] = round(time.monotonic() - wall0, 2)
+            summary.robot_error = f"{type(exc).__name__}: {exc}"
+        summary.wall_time_s = round(time.monotonic() - wall0, 2)
         robot_stats = getattr(robot, "stats", None)
         if callable(robot_stats):
             try:
-                summary["robot_stats"] = robot_stats()
+                summary.robot_stats = robot_stats()
             except Exception as exc:
-                summary["robot_stats"] = {"error": f"{type(exc).__name__}: {exc}"}
+                summary.robot_stats = {"error": f"{type(exc).__name__}: {exc}"}
         records = list(store.all_records()) if store is not None else []
         faces = sorted({(int(r["column"]), int(r["face"])) for r in records})
-        summary["images"] = len(records)
+        summary.images = len(records)
         if store is not None:
-            summary["images_this_segment"] = len(store.records)
+            summary.images_this_segment = len(store.records)
         if wm is not None:
-            summary["columns_mapped"] = len(wm.services.mapper.columns())
-            summary["faces_captured"] = len(wm.faces.done)
-            summary["faces_skipped"] = [list(k) for k in sorted(wm.faces.skipped)]
-            summary["faces_done"] = [list(k) for k in sorted(wm.faces.done)]
-            summary["faces_reopened"] = [list(k) for k in sorted(wm.faces.reopens)]
-            summary["faces_with_images"] = [list(k) for k in faces]
-            summary["nav_failures"] = wm.log.nav_failures
-            summary["nav_failures_by_kind"] = dict(sorted(wm.log.nav_failures_by_kind.items()))
-            summary["faces_skipped_reasons"] = [
+            summary.columns_mapped = len(wm.services.mapper.columns())
+            summary.faces_captured = len(wm.faces.done)
+            summary.faces_skipped = sorted(wm.faces.skipped)
+            summary.faces_done = sorted(wm.faces.done)
+            summary.faces_reopened = sorted(wm.faces.reopens)
+            summary.faces_with_images = faces
+            summary.nav_failures = wm.log.nav_failures
+            summary.nav_failures_by_kind = dict(sorted(wm.log.nav_failures_by_kind.items()))
+            summary.faces_skipped_reasons = [
                 {
                     "column": k[0],
                     "face": k[1],
@@ -694,20 +692,18 @@ def _finish(
                 for k in sorted(wm.faces.skipped)
             ]
             if wm.faces.view_plans:  # what each face's view plan promised and could not reach
-                summary["view_plans"] = [
-                    wm.faces.view_plans[k] for k in sorted(wm.faces.view_plans)
-                ]
-            summary["perception_errors"] = int(wm.log.stats.get("perception_errors", 0))
+                summary.view_plans = [wm.faces.view_plans[k] for k in sorted(wm.faces.view_plans)]
+            summary.perception_errors = int(wm.log.stats.get("perception_errors", 0))
             slam_stats = getattr(wm.services.slam, "stats", None)
             if isinstance(slam_stats, dict):  # frames, lost, relocalised, BA runs, loop closures
-                summary["slam"] = {str(k): int(v) for k, v in slam_stats.items()}
-            summary["ticks"] = wm.log.tick_index
-            summary["timeline"] = [asdict(e) for e in wm.log.timeline]
-            summary["path"] = [
+                summary.slam = {str(k): int(v) for k, v in slam_stats.items()}
+            summary.ticks = wm.log.tick_index
+            summary.timeline = [asdict(e) for e in wm.log.timeline]
+            summary.path = [
                 [round(v, 3) for v in p]
                 for p in wm.perception.path[:: max(1, len(wm.perception.path) // 3000)]
             ]
-            summary["columns"] = [_column_record(wm, c) for c in wm.services.mapper.columns()]
+            summary.columns = [_column_record(wm, c) for c in wm.services.mapper.columns()]
             mapper, slam = wm.services.mapper, wm.services.slam
             attempt(
                 "map.json",
@@ -716,11 +712,10 @@ def _finish(
             )
             from executive.io.exports import write_exports  # PLY, Nav2 map (docs/map-schema.md)
 
-            attempt(
-                "map_points.ply",
-                "export_error",
-                lambda: summary.update(exports=write_exports(cfg.out, wm)),
-            )
+            def exports() -> None:
+                summary.exports = write_exports(cfg.out, wm)
+
+            attempt("map_points.ply", "export_error", exports)
             attempt(
                 "map_points.npy",
                 "trajectory_error",
@@ -738,21 +733,21 @@ def _finish(
                     lambda: _write_groundtruth(cfg, recorder, summary),
                 )
         else:
-            summary.setdefault("columns_mapped", 0)
-            summary.setdefault("faces_captured", 0)
-        summary["time_budget"] = recorder.budget.as_dict()
-        summary["segmentation"] = {
+            summary.columns_mapped = summary.columns_mapped or 0
+            summary.faces_captured = summary.faces_captured or 0
+        summary.time_budget = recorder.budget.as_dict()
+        summary.segmentation = {
             "confusion": recorder.confusion.tolist(),
             "frames": recorder.frames,
         }
         if recorder.frames:
-            summary["timing_ms"] = {
+            summary.timing_ms = {
                 "segmentation_ms": float(np.mean(recorder.seg_ms)),
                 "slam_ms": float(np.mean(recorder.slam_ms)),
             }
         world = getattr(robot, "world", None)
         if world is not None:
-            summary["true_columns"] = [
+            summary.true_columns = [
                 {
                     "id": c.id,
                     "x": c.x,
@@ -768,8 +763,8 @@ def _finish(
         if store is not None:
             attempt("captures.jsonl", "captures_error", store.close)
         if not_written:
-            summary["not_written"] = not_written
-        if failed and summary.get("outcome") not in ("storage_error", "error"):
+            summary.not_written = not_written
+        if failed and summary.outcome not in (Outcome.STORAGE_ERROR, Outcome.ERROR):
             _mark_storage_error(summary, failed[0], cfg.out)
         return _write_summary(folder, summary), (failed[0] if failed else None)
     finally:
@@ -794,59 +789,37 @@ def _write_slam_trajectory(cfg: MissionConfig, slam: Any) -> None:
 
 
 def _write_groundtruth(
-    cfg: MissionConfig, recorder: MissionRecorder, summary: dict[str, Any]
+    cfg: MissionConfig, recorder: MissionRecorder, summary: MissionSummary
 ) -> None:
     from executive.io.tum import format_trajectory
 
-    T_wm = Pose2D(*summary["map_to_world"]).T() if summary.get("map_to_world") else np.eye(4)
+    T_wm = Pose2D(*summary.map_to_world).T() if summary.map_to_world else np.eye(4)
     gt = np.linalg.inv(T_wm) @ np.asarray(recorder.gt_poses)
     text = format_trajectory(np.asarray(recorder.gt_stamps), gt)
     write_text_atomic(cfg.out / "groundtruth.txt", text)
 
 
-MINIMAL_SUMMARY_KEYS = (
-    "world",
-    "tree",
-    "seed",
-    "standoff_m",
-    "outcome",
-    "message",
-    "storage_error",
-    "segment",
-    "sim_time_s",
-    "wall_time_s",
-    "columns_mapped",
-    "faces_captured",
-    "collisions",
-    "images",
-    "not_written",
-)
-"""What a summary keeps when the full one does not fit on the disk (DESIGN.md's keys and why)."""
-
-
-def _write_summary(folder: RunFolder, summary: dict[str, Any]) -> Path | None:
+def _write_summary(folder: RunFolder, summary: MissionSummary) -> Path | None:
     """Write ``summary.json`` if at all possible: the space reserve is freed first, and when the
-    full summary still does not fit, a minimal one (``MINIMAL_SUMMARY_KEYS``) is tried. Returns
+    full summary still does not fit, a minimal one (``summary.MINIMAL_KEYS``) is tried. Returns
     its path, or None when neither could be written."""
     path = folder.path / "summary.json"
     folder.release_reserve()
     try:
-        write_json_atomic(path, summary)
+        summary.write(path)
         return path
     except StorageError as exc:
-        if summary.get("outcome") not in ("storage_error", "error"):
+        if summary.outcome not in (Outcome.STORAGE_ERROR, Outcome.ERROR):
             _mark_storage_error(summary, exc, folder.path)
-        summary.setdefault("not_written", []).append("summary.json (full)")
-    minimal = {k: summary[k] for k in MINIMAL_SUMMARY_KEYS if k in summary}
-    minimal["minimal"] = True
+        summary.not_written = [*(summary.not_written or []), "summary.json (full)"]
     try:
-        write_json_atomic(path, minimal)
+        summary.write(path, minimal=True)
         return path
     except StorageError:
         return None
 
 
-def _column_record(wm: World, col: Any) -> dict[str, Any]:
+def _column_record(wm: World, col: Any) -> ColumnRecord:
     box = col.box
     return {
         "id": int(col.id),
@@ -861,5 +834,12 @@ def _column_record(wm: World, col: Any) -> dict[str, Any]:
     }
 
 
-def exit_code(summary: dict[str, Any]) -> int:
-    return EXIT_CODES.get(str(summary.get("outcome")), 1)
+def exit_code(summary: MissionSummary | dict[str, Any]) -> int:
+    """``bridge-inspect run``'s exit code for a summary (or its JSON object; an old outcome such
+    as ``disk_full`` counts as the one it became)."""
+    if isinstance(summary, dict):
+        try:
+            summary = MissionSummary.from_json({"outcome": summary.get("outcome")})
+        except SummaryError:
+            return 1
+    return summary.exit_code()

@@ -262,12 +262,12 @@ def test_a_short_inspect_coverage_mission_with_fakes(tmp_path: Path) -> None:
         | {"max_sim_time_s": 600}
     )
     s = run_mission(cfg, robot_factory=lambda c: (robot, None), world_model_factory=wm_factory)
-    assert s["outcome"] == "completed" and s["collisions"] == 0
-    assert s["faces_captured"] == 4
-    plans = s["view_plans"]
+    assert s.outcome == "completed" and s.collisions == 0
+    assert s.faces_captured == 4
+    plans = s.view_plans
     assert len(plans) == 4 and all(p["taken"] >= 1 for p in plans)
     caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
-    assert len(caps) == sum(p["taken"] for p in plans) == s["images"]
+    assert len(caps) == sum(p["taken"] for p in plans) == s.images
     assert all(c["stream"] == "inspection" and c["intrinsics"]["width"] == 640 for c in caps)
     assert any(c["tilt_rad"] > 0 for c in caps)
     # no duplicate images, and the head was level whenever the robot drove

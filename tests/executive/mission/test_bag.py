@@ -150,7 +150,7 @@ def test_a_fake_mission_records_frames_commands_and_events(tmp_path: Path) -> No
         robot_factory=lambda c: (FakeRobot(pose=Pose2D(0.0, 0.0, 0.0)), None),
         world_model_factory=wm_factory,
     )
-    assert s["outcome"] == "completed" and s["images"] == 12
+    assert s.outcome == "completed" and s.images == 12
     wm = made["wm"]
     with B.BagReader(path) as bag:
         n = {t: c for t, (_, c) in bag.topics().items()}
@@ -158,7 +158,7 @@ def test_a_fake_mission_records_frames_commands_and_events(tmp_path: Path) -> No
         config = B.recorded_config(bag)
         first = next(bag.frames())
     # a frame every tick (987 in 98.6 s), each read once; odometry read again where it moved
-    assert n[B.COLOR_TOPIC] == n[B.DEPTH_TOPIC] == s["segmentation"]["frames"] == s["ticks"] == 987
+    assert n[B.COLOR_TOPIC] == n[B.DEPTH_TOPIC] == s.segmentation["frames"] == s.ticks == 987
     assert n[B.CMD_VEL_TOPIC] > 987 and n[B.ODOM_TOPIC] >= 987
     assert [e["text"] for e in events] == [e.text for e in wm.log.timeline]
     assert any(e["kind"] == "capture" for e in events)
@@ -291,7 +291,7 @@ def test_a_viaduct_2_bag_replays_into_the_live_slam_trajectory(tmp_path: Path) -
     )
     s = run_mission(cfg, world_model_factory=wm_factory)
     live_t, live_T = made["wm"].services.slam.trajectory()
-    assert s["slam"]["frames"] == len(live_t) == 50 and s["slam"]["tracked"] == 50
+    assert s.slam["frames"] == len(live_t) == 50 and s.slam["tracked"] == 50
     with B.BagReader(path) as bag:
         counts = {t: n for t, (_, n) in bag.topics().items()}
         recorded = B.recorded_config(bag)

@@ -15,6 +15,7 @@ from behaviors.testing import FakeColumn, FakeNavigator, FakeRobot, make_world
 from executive.config import ConfigError, SegmentationParams, build
 from executive.mission import captures as cap_mod
 from executive.mission.runner import MissionConfig, exit_code, run_mission
+from executive.mission.summary import MissionSummary
 from robots.port import Pose2D
 
 COLUMNS = [(1, (3.0, 0.0), 120), (2, (3.0, 4.0), 60)]
@@ -33,16 +34,16 @@ def fake_factories(robot: FakeRobot | None = None):
     return {"robot_factory": robot_factory, "world_model_factory": wm_factory}
 
 
-def run(tmp_path: Path, robot: FakeRobot | None = None, **kw) -> dict:
+def run(tmp_path: Path, robot: FakeRobot | None = None, **kw) -> MissionSummary:
     cfg = build({"out": tmp_path, "progress": False, "segmenter": "oracle", **kw})
     return run_mission(cfg, **fake_factories(robot))
 
 
 def test_fake_mission_writes_every_output(tmp_path: Path) -> None:
     s = run(tmp_path, max_sim_time_s=300)
-    assert s["outcome"] == "completed" and exit_code(s) == 0
-    assert s["faces_captured"] == 8 and s["images"] == 24 and s["collisions"] == 0
-    assert s["columns_mapped"] == 2 and s["sim_time_s"] > 0
+    assert s.outcome == "completed" and exit_code(s) == 0
+    assert s.faces_captured == 8 and s.images == 24 and s.collisions == 0
+    assert s.columns_mapped == 2 and s.sim_time_s > 0
     for name in ("summary.json", "captures.jsonl", "map.json", "ticks.jsonl", "report.html"):
         assert (tmp_path / name).exists(), name
     caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
@@ -71,7 +72,7 @@ def test_fake_mission_writes_every_output(tmp_path: Path) -> None:
 
 def test_timeout_outcome(tmp_path: Path) -> None:
     s = run(tmp_path, max_sim_time_s=5)
-    assert s["outcome"] == "timeout" and exit_code(s) == 1 and s["sim_time_s"] == pytest.approx(5.0)
+    assert s.outcome == "timeout" and exit_code(s) == 1 and s.sim_time_s == pytest.approx(5.0)
 
 
 class InterruptingRobot(FakeRobot):
@@ -92,7 +93,7 @@ class InterruptingRobot(FakeRobot):
 def test_signal_stops_robot_flushes_and_exits_non_zero(tmp_path: Path, sig: int) -> None:
     robot = InterruptingRobot(12.0, sig)
     s = run(tmp_path, robot=robot)
-    assert s["outcome"] == "interrupted" and exit_code(s) != 0
+    assert s.outcome == "interrupted" and exit_code(s) != 0
     assert robot.cmd == (0.0, 0.0) and robot.closed
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk["outcome"] == "interrupted" and on_disk["sim_time_s"] == pytest.approx(
@@ -104,11 +105,11 @@ def test_signal_stops_robot_flushes_and_exits_non_zero(tmp_path: Path, sig: int)
 
 def test_resume_continues_and_skips_faces_already_done(tmp_path: Path) -> None:
     first = run(tmp_path, robot=InterruptingRobot(30.0))
-    assert first["outcome"] == "interrupted"
-    done_before = {tuple(f) for f in first["faces_done"]}
+    assert first.outcome == "interrupted"
+    done_before = {tuple(f) for f in first.faces_done}
     assert 1 <= len(done_before) < 8
     second = run(tmp_path, resume=True, max_sim_time_s=300)
-    assert second["outcome"] == "completed" and second["resumed_faces"] == len(done_before)
+    assert second.outcome == "completed" and second.resumed_faces == len(done_before)
     caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
     per_face: dict = {}
     for c in caps:
@@ -176,11 +177,11 @@ def test_sim_mission_on_viaduct_2(tmp_path: Path) -> None:
         progress=False,
     )
     s = run_mission(cfg)
-    assert s["outcome"] in ("completed", "timeout")
-    assert s["collisions"] == 0
-    assert s["columns_mapped"] >= 1 and s["images"] >= 3
+    assert s.outcome in ("completed", "timeout")
+    assert s.collisions == 0
+    assert s.columns_mapped >= 1 and s.images >= 3
     # the SLAM's counters come along: nearly every frame of this easy drive tracked
-    slam = s["slam"]
+    slam = s.slam
     assert slam["frames"] > 500 and slam["tracked"] >= 0.95 * slam["frames"]
     assert {"ba_runs", "loop_tries", "loops"} <= set(slam)
     for name in ("report.html", "map.json", "captures.jsonl", "ticks.jsonl", "slam_trajectory.txt"):
@@ -189,23 +190,23 @@ def test_sim_mission_on_viaduct_2(tmp_path: Path) -> None:
 
 def test_summary_records_confusion_timings_and_trajectories(tmp_path: Path) -> None:
     s = run(tmp_path, max_sim_time_s=3)
-    cm = s["segmentation"]["confusion"]
-    frames = s["segmentation"]["frames"]
+    cm = s.segmentation["confusion"]
+    frames = s.segmentation["frames"]
     assert frames == 30
     # fake camera 64x48, every 4th pixel: 16 x 12 = 192 column pixels per frame, all correct
     assert cm[4][4] == 192 * frames and sum(map(sum, cm)) == 192 * frames
-    assert set(s["timing_ms"]) == {"segmentation_ms", "slam_ms"}
+    assert set(s.timing_ms) == {"segmentation_ms", "slam_ms"}
     ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
     assert all("pose" in t and "tick_ms" in t for t in ticks)
 
 
 def test_tree_display_prints_the_tree_each_time_it_changes(tmp_path: Path, capsys) -> None:
     s = run(tmp_path, max_sim_time_s=300, tree_display=True)
-    assert s["outcome"] == "completed"
+    assert s.outcome == "completed"
     out = capsys.readouterr().out
     snapshots = out.count("--- t = ")
     # the tree changes state many times in a mission, but far fewer times than it is ticked
-    assert 5 <= snapshots < s["sim_time_s"] / 0.1
+    assert 5 <= snapshots < s.sim_time_s / 0.1
     assert "Mission" in out
 
 
@@ -215,7 +216,7 @@ def test_no_live_view_logs_nothing(tmp_path: Path, capsys, monkeypatch) -> None:
     calls: list[str] = []
     monkeypatch.setattr(runner_mod, "_log_viz", lambda *a, **k: calls.append("log"))
     s = run(tmp_path, max_sim_time_s=300)
-    assert s["outcome"] == "completed" and calls == []
+    assert s.outcome == "completed" and calls == []
 
 
 def test_a_box_that_moves_after_the_robot_arrived_is_followed_not_skipped(tmp_path: Path) -> None:
@@ -249,7 +250,7 @@ def test_a_box_that_moves_after_the_robot_arrived_is_followed_not_skipped(tmp_pa
         world_model_factory=wm_factory,
     )
     assert nav.moved
-    assert s["faces_skipped"] == [] and s["faces_captured"] == 4
+    assert s.faces_skipped == [] and s.faces_captured == 4
     caps = [json.loads(x) for x in (tmp_path / "captures.jsonl").read_text().splitlines()]
     first = [c for c in caps if c["face"] == 2]
     assert len(first) == 3 and all(abs(c["pose"][1] - 0.45) < 0.1 for c in first)
@@ -279,11 +280,11 @@ def test_summary_and_ticks_say_why_navigation_failed_and_faces_were_skipped(
     factories["world_model_factory"] = wm_factory
     cfg = build({"out": tmp_path, "progress": False, "segmenter": "oracle", "max_sim_time_s": 400})
     s = run_mission(cfg, **factories)
-    assert s["outcome"] == "completed" and s["faces_captured"] == 7
-    assert s["faces_skipped"] == [[2, 3]]
-    assert s["faces_skipped_reasons"] == [{"column": 2, "face": 3, "reason": "goal_in_collision"}]
-    kinds = s["nav_failures_by_kind"]
-    assert set(kinds) == {"goal_in_collision"} and kinds["goal_in_collision"] == s["nav_failures"]
+    assert s.outcome == "completed" and s.faces_captured == 7
+    assert s.faces_skipped == [(2, 3)]
+    assert s.faces_skipped_reasons == [{"column": 2, "face": 3, "reason": "goal_in_collision"}]
+    kinds = s.nav_failures_by_kind
+    assert set(kinds) == {"goal_in_collision"} and kinds["goal_in_collision"] == s.nav_failures
     ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
     coded = [t for t in ticks if "nav_error" in t]
     assert coded and {t["nav_error"] for t in coded} == {"goal_in_collision"}
