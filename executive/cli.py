@@ -6,12 +6,17 @@ heavy imports happen inside the handlers so that ``--help`` is instant.
 Every error ends in one line on stderr and the exit code DESIGN.md gives ``bridge-inspect run``:
 2 bad input (the line names the culprit), 3 storage error (the line names the file and why),
 4 any other error, 130 interrupted. ``--debug`` adds the traceback.
+
+``-v/--verbose`` and ``-q/--quiet`` go before or after the sub-command (``executive.logs``):
+diagnostics are ``logging`` records on stderr, one line each; stdout carries only what a command
+outputs. On ``run`` and ``ros executive``, ``-q`` also drops the progress lines.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 import traceback
 from collections.abc import Sequence
@@ -36,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Autonomous close-up imaging of bridge columns with a TurtleBot3 and an RGB-D camera.",
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help=VERBOSE_HELP)
+    parser.add_argument("-q", "--quiet", action="count", default=0, help=QUIET_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -45,7 +52,51 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not built yet
             raise
         module.register(sub)
+    for child in _subparsers(parser):
+        _add_verbosity(child)
     return parser
+
+
+VERBOSE_HELP = "log more: DEBUG lines with time and logger name"
+QUIET_HELP = "log warnings only (-qq: errors only); on run and ros executive, no progress lines"
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """Every sub-command parser below ``parser``, nested ones (``sim record``) included."""
+    out = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):  # aliases share a parser
+                out += [child, *_subparsers(child)]
+    return out
+
+
+def _add_verbosity(parser: argparse.ArgumentParser) -> None:
+    """``-v``/``-q`` after the sub-command too. Their default is SUPPRESS, so a sub-command's
+    parser never resets what was given before the sub-command; a sub-command's own
+    ``--quiet`` (no progress lines) also answers to ``-q`` and counts as one ``-q``."""
+    known = parser._option_string_actions
+    if "--verbose" not in known and "-v" not in known:
+        parser.add_argument(
+            "-v", "--verbose", action="count", default=argparse.SUPPRESS, help=VERBOSE_HELP
+        )
+    own = known.get("--quiet")
+    if own is None:
+        if "-q" not in known:
+            parser.add_argument(
+                "-q", "--quiet", action="count", default=argparse.SUPPRESS, help=QUIET_HELP
+            )
+        return
+    own.default = argparse.SUPPRESS
+    own.help = f"{own.help}; log warnings only"
+    if "-q" not in known:
+        own.option_strings = ["-q", *own.option_strings]
+        known["-q"] = own
+
+
+def verbosity(args: argparse.Namespace) -> int:
+    """``-v`` count minus ``-q`` count (a sub-command's own ``--quiet`` counts as one)."""
+    return int(getattr(args, "verbose", 0) or 0) - int(getattr(args, "quiet", 0) or 0)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -57,15 +108,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.print_help()
             return 1
         args = parser.parse_args(["run", *(argv or [])])
+    from executive import logs
+
+    logs.setup(verbosity(args))
     try:
         rc = args.func(args)
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("bridge-inspect: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
         code, line = error_line(exc)
         if args.debug:
             traceback.print_exception(exc)
+        else:
+            logging.getLogger(__name__).debug("traceback of: %s", line, exc_info=exc)
         print(line, file=sys.stderr)
         return code
     return int(rc or 0)

@@ -10,6 +10,7 @@ a setting that contradicts it.
 from __future__ import annotations
 
 import argparse
+import logging
 import re
 import sys
 from pathlib import Path
@@ -247,5 +248,10 @@ def _fresh_folder(out: Path) -> Path:
     while used(out.with_name(f"{out.name}-{k}")):
         k += 1
     fresh = out.with_name(f"{out.name}-{k}")
-    print(f"{out} holds a previous mission; writing to {fresh} (use --resume {out} to continue it)")
+    logging.getLogger(__name__).warning(
+        "%s holds a previous mission; writing to %s (use --resume %s to continue it)",
+        out,
+        fresh,
+        out,
+    )
     return fresh

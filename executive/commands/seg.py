@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import shlex
 import sys
 import time
@@ -454,7 +455,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         elevated_fraction=args.elevated,
         photometric=not args.no_photometric,
         texture_seed_offset=args.texture_seed_offset,
-        log=lambda s: print(s, file=sys.stderr),
+        log=logging.getLogger(__name__).info,
     )
     manifest["command"] = "bridge-inspect seg dataset " + " ".join(
         shlex.quote(a) for a in sys.argv[3:]
@@ -515,7 +516,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     # validation folders: every k-th, so that they span the world generator's range
     val = folders[:: max(1, len(folders) // n_val)][:n_val] if n_val else []
     tr = [f for f in folders if f not in val]
-    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    log = logging.getLogger(__name__).info
     log(f"loading {len(tr)} training and {len(val)} validation folders ...")
     x, y = load_training_arrays(tr, width, height)
     vx, vy = load_training_arrays(val, width, height) if val else (None, None)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import shlex
 import sys
 from collections.abc import Callable, Sequence
@@ -265,7 +266,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
             "calibration_folders": ",".join(f.name for f in folders),
             **({} if args.real is None else {"calibration_real": f"{args.real.name} (val split)"}),
         },
-        log=lambda s: print(s, file=sys.stderr, flush=True),
+        log=logging.getLogger(__name__).info,
         real=args.real,
     )
     report["command"] = command

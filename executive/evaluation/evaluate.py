@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from executive.evaluation import tables as tables
+from executive.evaluation import worker
 from executive.evaluation.runs import nan_to_none
 from executive.evaluation.score import score_runs, world_label
 
@@ -165,17 +166,27 @@ def pending_attempts(attempts: Sequence[Attempt], skip_done: bool) -> list[Attem
 
 
 def run_attempt(attempt: Attempt) -> dict[str, Any]:
-    """Run one mission (in a worker process) and return a small status record."""
+    """Run one mission (in a worker process) and return a small status record. Ctrl-C before
+    the mission started (``executive.evaluation.worker``) is an ``interrupted`` record."""
     t0 = time.monotonic()
     try:
-        from executive.config import build
-        from executive.mission.runner import run_mission
+        with worker.task():
+            from executive.config import build
+            from executive.mission.runner import run_mission
 
-        summary = run_mission(build(mission_kwargs(attempt), source="--set"), stream=io.StringIO())
+            cfg = build(mission_kwargs(attempt), source="--set")
+            summary = run_mission(cfg, stream=io.StringIO())
         return {
             "attempt": asdict(attempt),
             "ok": True,
             "outcome": summary.outcome.value if summary.outcome is not None else None,
+            "wall_s": time.monotonic() - t0,
+        }
+    except KeyboardInterrupt:  # not a crash: no error.txt, and no traceback on the terminal
+        return {
+            "attempt": asdict(attempt),
+            "ok": False,
+            "error": "interrupted",
             "wall_s": time.monotonic() - t0,
         }
     except Exception as exc:  # a crashed mission is a result, not the end of the campaign
@@ -242,7 +253,10 @@ def run_all(
         attempts = one_thread_each(attempts)
     try:
         with ProcessPoolExecutor(
-            max_workers=max(1, jobs), mp_context=mp.get_context("spawn"), max_tasks_per_child=1
+            max_workers=max(1, jobs),
+            mp_context=mp.get_context("spawn"),
+            max_tasks_per_child=1,
+            initializer=worker.init,  # Ctrl-C: no traceback from a waiting or importing worker
         ) as pool:
             # at most ``jobs`` submitted at a time: after Ctrl-C nothing queued starts
             queue = iter(enumerate(attempts))
@@ -253,9 +267,9 @@ def run_all(
                 if nxt is not None:
                     pending[pool.submit(runner, nxt[1])] = nxt[0]
 
-            for _ in range(max(1, jobs)):
-                submit_next()
             try:
+                for _ in range(max(1, jobs)):  # Ctrl-C may come while the workers start
+                    submit_next()
                 while pending:
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
                     for fut in done:
@@ -271,7 +285,12 @@ def run_all(
                 # Ctrl-C reached the workers too: their missions end cleanly (outcome
                 # "interrupted", summary written); queued attempts never start
                 pool.shutdown(wait=True, cancel_futures=True)
-                for i in [*pending.values(), *(i for i, _a in queue)]:
+                for fut, i in pending.items():  # what the running workers reported at the end
+                    if fut.done() and not fut.cancelled() and fut.exception() is None:
+                        results[i] = fut.result()
+                for i in range(len(attempts)):  # running, queued, or caught mid-submit
+                    if i in results:
+                        continue
                     results[i] = {
                         "attempt": asdict(attempts[i]),
                         "ok": False,

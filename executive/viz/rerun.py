@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,8 @@ from executive.viz.base import (
 from executive.viz.world import world_truth_boxes
 from robots.port import Pose2D
 from robots.spec import CameraMount
+
+log = logging.getLogger(__name__)
 
 ROBOT_HEIGHT_M = 0.2
 GOAL_COLORS = {"done": (40, 200, 70), "pending": (250, 200, 0), "invalid": (220, 40, 40)}
@@ -93,7 +95,7 @@ class RerunViz(MissionViz):
             uri = self.rec.serve_relay(grpc_port=params.grpc_port, default_blueprint=blueprint)
             rr.serve_web_viewer(web_port=params.web_port, open_browser=False, connect_to=uri)
             self.address = viewer_address(uri, params.web_port)
-            print(f"rerun viewer: {self.address}  (native: rerun {uri})", file=sys.stderr)
+            log.info("rerun viewer: %s  (native: rerun %s)", self.address, uri)
         self.rec.log("/", rr.AnnotationContext(label_annotation()), static=True)
         self.rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self.rec.log(

@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from executive.cli import build_parser, main
 
 
@@ -147,3 +149,168 @@ def test_resume_continues_with_the_run_folders_configuration(capsys, tmp_path, m
     again = yaml.safe_load((d / "config.yaml").read_text())
     assert again["world"] == "viaduct_2" and again["robot"]["width"] == 320
     assert again["max_sim_time_s"] == 2.0
+
+
+# --- logging: -v / -q, stderr for diagnostics and progress, stdout for output ----------------------
+def _logging_command(parser, name="speak"):
+    """A sub-command that logs one record per level on a project logger and prints a result."""
+    import argparse
+    import logging
+
+    def speak(args: argparse.Namespace) -> int:
+        log = logging.getLogger("executive.commands.speak")
+        log.debug("debug line")
+        log.info("info line")
+        log.warning("warning line\nsecond line")
+        log.error("error line")
+        logging.getLogger("numexpr.utils").info("third-party chatter")
+        print("the result")
+        return 0
+
+    return _with_command_named(parser, name, speak)
+
+
+def _with_command_named(parser, name, func):
+    for action in parser._actions:
+        if action.__class__.__name__ == "_SubParsersAction":
+            action.add_parser(name).set_defaults(func=func)
+    return parser
+
+
+def _run_speak(capsys, monkeypatch, *flags: str) -> tuple[list[str], str]:
+    parser = _logging_command(build_parser())
+    monkeypatch.setattr("executive.cli.build_parser", lambda: parser)
+    assert main([*flags, "speak"]) == 0
+    cap = capsys.readouterr()
+    return cap.err.splitlines(), cap.out
+
+
+def test_log_levels_follow_v_and_q_and_stay_off_stdout(capsys, monkeypatch) -> None:
+    err, out = _run_speak(capsys, monkeypatch)
+    assert out == "the result\n"  # stdout: the command's output only
+    assert err == ["info line", "warning: warning line | second line", "error: error line"]
+    err, _ = _run_speak(capsys, monkeypatch, "-q")
+    assert err == ["warning: warning line | second line", "error: error line"]
+    err, _ = _run_speak(capsys, monkeypatch, "-qq")
+    assert err == ["error: error line"]
+    err, out = _run_speak(capsys, monkeypatch, "-v")
+    assert out == "the result\n"
+    assert [line.split(" ", 1)[1] for line in err] == [
+        "DEBUG executive.commands.speak: debug line",
+        "INFO executive.commands.speak: info line",
+        "WARNING executive.commands.speak: warning line | second line",
+        "ERROR executive.commands.speak: error line",
+    ]  # one line each, after the time; third-party INFO stays out even with -v
+
+
+def test_v_and_q_go_before_or_after_the_sub_command() -> None:
+    from executive.cli import verbosity
+
+    parser = build_parser()
+    assert verbosity(parser.parse_args(["-v", "tree", "nodes"])) == 1
+    assert verbosity(parser.parse_args(["tree", "nodes", "-v"])) == 1
+    assert verbosity(parser.parse_args(["-qq", "eval", "--worlds", "viaduct_2"])) == -2
+    assert verbosity(parser.parse_args(["eval", "--worlds", "viaduct_2", "-q"])) == -1
+    # run's own --quiet (no progress lines) is -q too, either side of the sub-command
+    for argv in (["run", "--quiet"], ["run", "-q"], ["-q", "run"]):
+        args = parser.parse_args(argv)
+        assert args.quiet and verbosity(args) == -1, argv
+    assert not parser.parse_args(["run"]).quiet
+    assert verbosity(parser.parse_args(["ros", "executive", "-q"])) == -1
+
+
+def test_quiet_before_run_drops_the_progress_lines(tmp_path) -> None:
+    from executive.commands.run import resolve
+
+    parser = build_parser()
+    quiet = resolve(parser.parse_args(["-q", "run", "--out", str(tmp_path / "a")]))
+    loud = resolve(parser.parse_args(["run", "--out", str(tmp_path / "b")]))
+    assert quiet.progress is False and loud.progress is True
+
+
+def test_mission_progress_lines_go_to_stderr(capsys, tmp_path) -> None:
+    from executive.config import build
+    from executive.mission.runner import run_mission
+    from tests.executive.mission.test_runner import fake_factories
+
+    cfg = build({"out": tmp_path, "segmenter": "oracle", "max_sim_time_s": 3})
+    assert cfg.progress
+    run_mission(cfg, **fake_factories())
+    cap = capsys.readouterr()
+    assert cap.out == ""
+    lines = cap.err.splitlines()
+    assert lines[0].startswith("[t=") and "columns mapped" in lines[0]
+    assert "mission timeout" in lines
+
+
+def test_library_layers_never_print_nor_configure_logging() -> None:
+    """perception/, mapping/, navigation/ and core/ log through getLogger(__name__) only: a
+    handler or a print there would write into every program that imports them."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    bad = re.compile(r"\bprint\(|basicConfig\(|addHandler\(|logging\.root\.|getLogger\(\)")
+    offenders = [
+        f"{path.relative_to(root)}:{i}"
+        for pkg in ("perception", "mapping", "navigation", "core")
+        for path in sorted((root / pkg).rglob("*.py"))
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if bad.search(line.split("#")[0])
+    ]
+    assert offenders == []
+
+
+# --- Ctrl-C: an evaluation campaign stops with one line, exit 130, no worker traceback --------------
+def _workers_importing(pid: int, n: int, timeout_s: float, cpu_s: float = 0.5) -> bool:
+    """True once ``n`` spawned workers of ``pid`` each used ``cpu_s`` of CPU: past the
+    interpreter's start, inside the import of the mission stack."""
+    import time
+
+    import psutil
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        try:
+            kids = [
+                k for k in psutil.Process(pid).children() if "spawn_main" in " ".join(k.cmdline())
+            ]
+            busy = [k for k in kids if sum(k.cpu_times()[:2]) >= cpu_s]
+        except psutil.NoSuchProcess:
+            busy = []
+        if len(busy) >= n:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_an_eval_campaign_with_one_line_and_no_worker_traceback(tmp_path) -> None:
+    """SIGINT to the whole process group (as a terminal's Ctrl-C) while the two workers are
+    still importing the mission stack: without the workers' handler each printed a
+    KeyboardInterrupt traceback from ``concurrent.futures``."""
+    import os
+    import signal
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    cmd = [
+        sys.executable, "-m", "executive.cli", "eval", "--worlds", "viaduct_2",
+        "--attempts", "2", "--jobs", "2", "--out", str(tmp_path / "eval"),
+        "--set", "segmentation.kind=oracle",
+    ]  # fmt: skip
+    p = subprocess.Popen(
+        cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        assert _workers_importing(p.pid, 2, timeout_s=120), "the workers never started"
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=300)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.splitlines() == ["interrupted: the attempts that finished are scored"]
+    assert "Table 5" in out  # the finished attempts (none here) are still scored and written

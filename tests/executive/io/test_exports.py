@@ -204,8 +204,8 @@ def test_fake_mission_leaves_the_ply_and_the_nav2_map_in_its_folder(tmp_path: Pa
     import open3d as o3d
 
     s, wm = _fake_mission(tmp_path)
-    assert s["exports"] == ["map_points.ply", "occupancy.pgm", "occupancy.yaml"]
-    assert "export_error" not in s and "not_written" not in s
+    assert s.exports == ["map_points.ply", "occupancy.pgm", "occupancy.yaml"]
+    assert s.export_error is None and s.not_written is None
     cloud = o3d.io.read_point_cloud(str(tmp_path / "map_points.ply"))
     npy = np.load(tmp_path / "map_points.npy")
     assert len(cloud.points) == len(npy) == 300
@@ -221,7 +221,7 @@ def test_an_export_failure_never_loses_the_run(tmp_path: Path, monkeypatch) -> N
 
     monkeypatch.setattr(exports, "write_exports", broken)
     s, _ = _fake_mission(tmp_path)
-    assert s["outcome"] == "timeout" and s["export_error"] == "RuntimeError: exporter bug"
+    assert s.outcome == "timeout" and s.export_error == "RuntimeError: exporter bug"
     for name in ("summary.json", "map.json", "map_points.npy", "report.html"):
         assert (tmp_path / name).exists(), name
     assert not (tmp_path / "map_points.ply").exists()
