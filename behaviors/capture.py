@@ -145,8 +145,9 @@ class CaptureImages(MissionBehaviour):
 
     REAIM_TOL_RAD = math.radians(0.3)
     """A re-aim step ends this close to its heading (or once past it)."""
-    REAIM_W_RADPS = (0.1, 0.3)
-    """Slowest and fastest turn of a re-aim step: a 2-degree step takes a few ticks."""
+    REAIM_W_RADPS = (0.175, 0.3)
+    """Slowest and fastest turn of a re-aim step (rad/s): a 2-degree step takes two 0.1 s
+    ticks; slower only costs time, the settle and the sharpness check guard the image."""
     REAIM_TIMEOUT_S = 3.0
     """A step that has not arrived by then ends where the robot is (the digest check still
     refuses a repeated image)."""

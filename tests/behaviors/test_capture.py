@@ -151,13 +151,13 @@ def test_each_image_of_a_face_is_its_own_view_and_failing_ones_are_retaken() -> 
     tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=60)
     assert len(stored) == 3 and len({d for _, d in stored}) == 3  # three distinct images
     # turned 0, +2, -2 degrees from the first view (a step stops within 0.3 deg or one tick
-    # of 0.1 rad/s past its heading)
+    # of 0.175 rad/s past its heading)
     yaws = [math.degrees(m["pose"][2]) for m, _ in stored]
     assert yaws == pytest.approx([0.0, 2.0, -2.0], abs=0.6)
-    # image 1 at 0.3 s (settled); the turn to +2 deg (4 ticks at 0.1 rad/s) and 0.3 s of
-    # settling end at 1.1 s, blurred until 1.2 s: one retake
+    # image 1 at 0.3 s (settled); the turn to +2 deg (2 ticks at 0.175 rad/s) and 0.3 s of
+    # settling end at 1.0 s, blurred until 1.2 s: two retakes (one at 0.1 rad/s)
     assert [m["t"] for m, _ in stored][:2] == pytest.approx([0.3, 1.2])
-    assert [m["retakes"] for m, _ in stored] == [0, 1, 0]
+    assert [m["retakes"] for m, _ in stored] == [0, 2, 0]
     assert (1, 2) in wm.faces.done and wm.log.timeline[-1].text == "C1 f2: 3 images"
 
 
