@@ -2,15 +2,21 @@
 
     .venv/bin/python -m benchmarks.sim_speed            # full run (a few minutes on 2 cores)
     .venv/bin/python -m benchmarks.sim_speed --quick    # fewer frames
+    .venv/bin/python -m benchmarks.sim_speed --parts render --baseline COMMIT --rounds 3
 
 1. Render: median wall time (and CPU time) of one RGB-D + label frame at 640x480 and 320x240,
-   over poses along the auto survey path of viaduct_6.
+   over poses along the auto survey path of viaduct_6, with the realistic sensor off (the ray
+   cast alone) and on (ray cast + ``sim.sensor``, each pose with the robot's velocity there).
+   With ``--baseline COMMIT`` the same poses are rendered by that commit's tree (extracted with
+   ``git archive``) in runs alternating with this tree's, each run in its own process, so both
+   see the same load; the table gives the median of the run medians and the ratio.
 2. Real-time factor: the robot follows the survey path with the physics at 240 Hz and takes a
    frame at 10 Hz (perception rate), simulation alone: RTF = sim time / wall time.
 3. ORB keypoints (cv2.ORB_create(1000)) per 640x480 frame on column pixels, with the camera facing
    each face of each column from 1, 2 and 3 m, per world; the low-texture world must be harder.
 
-The machine is shared: the load average is printed with the results.
+The machine is shared: the load average is printed with the results. ``--results DIR`` writes
+``simulator.md`` and ``simulator.json`` there (docs/results).
 """
 
 from __future__ import annotations
@@ -18,7 +24,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pickle
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,50 +37,121 @@ import numpy as np
 
 from core.labels import Label
 from robots.port import Pose2D
-from sim.robot import SimRobot
+from sim.robot import SimOptions, SimRobot
 from sim.survey import PathFollower, auto_survey_path
 from sim.world import load_world, true_face_goals
 
 
 def survey_poses(world_name: str, n: int) -> list[Pose2D]:
     """``n`` poses spread along a drive of the auto survey path (ground truth)."""
+    return [p for p, _ in survey_states(world_name, n)]
+
+
+def survey_states(world_name: str, n: int) -> list[tuple[Pose2D, tuple[float, float]]]:
+    """``n`` (pose, (v m/s, w rad/s)) spread along a drive of the auto survey path."""
     world = load_world(world_name)
     robot = SimRobot(world, width=32, height=24)
     follower = PathFollower(auto_survey_path(world))
-    poses = []
+    states = []
     while not follower.done and robot.now() < 600:
         robot.drive(*follower.command(robot.ground_truth_pose()))
         robot.step(0.1)
-        poses.append(robot.ground_truth_pose())
+        states.append((robot.ground_truth_pose(), robot.velocity))
     robot.close()
-    idx = np.linspace(0, len(poses) - 1, n).astype(int)
-    return [poses[i] for i in idx]
+    idx = np.linspace(0, len(states) - 1, n).astype(int)
+    return [states[i] for i in idx]
 
 
-def bench_render(width: int, height: int, poses: list[Pose2D]) -> dict:
-    robot = SimRobot("viaduct_6", width=width, height=height)
-    robot.render(poses[0])  # build the renderer
-    wall, cpu = [], []
-    for p in poses:
-        t0, c0 = time.perf_counter(), time.process_time()
-        robot.render(p)
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    robot.close()
-    return {
-        "width": width,
-        "height": height,
-        "frames": len(poses),
-        "wall_ms_median": 1000 * float(np.median(wall)),
-        "wall_ms_p90": 1000 * float(np.percentile(wall, 90)),
-        "cpu_ms_median": 1000 * float(np.median(cpu)),
-    }
+_TIMER = r"""
+import dataclasses, json, pickle, sys, time
+import numpy as np
+from sim.robot import SimOptions, SimRobot
+states, width, height, realism = pickle.load(open(sys.argv[1], "rb"))
+names = {f.name for f in dataclasses.fields(SimOptions)}
+opts = SimOptions(sensor_realism=realism) if "sensor_realism" in names else SimOptions()
+if realism and "sensor_realism" not in names:
+    print(json.dumps(None)); sys.exit(0)
+robot = SimRobot("viaduct_6", width=width, height=height, options=opts)
+robot.render(states[0][0])
+wall, cpu = [], []
+for i, (pose, (v, w)) in enumerate(states):
+    kw = {}
+    if realism:
+        kw = {"motion": robot._camera_motion(v, w, 0.0, 0.0), "t_s": 0.1 * i}
+    t0, c0 = time.perf_counter(), time.process_time()
+    robot.render(pose, **kw)
+    wall.append(time.perf_counter() - t0)
+    cpu.append(time.process_time() - c0)
+robot.close()
+print(json.dumps({"wall_ms": 1000 * float(np.median(wall)), "cpu_ms": 1000 * float(np.median(cpu)),
+                  "wall_ms_p90": 1000 * float(np.percentile(wall, 90))}))
+"""
 
 
-def bench_rtf(width: int, height: int, sim_s: float) -> dict:
+def _tree_of(commit: str, into: Path) -> Path:
+    """The files of ``commit`` (``git archive``) under ``into``."""
+    root = Path(__file__).resolve().parents[1]
+    tar = into / "tree.tar"
+    with open(tar, "wb") as fh:
+        subprocess.run(["git", "archive", commit], cwd=root, stdout=fh, check=True)
+    with tarfile.open(tar) as t:
+        t.extractall(into / "tree", filter="data")
+    return into / "tree"
+
+
+def _timed_run(tree: Path, states_file: Path) -> dict | None:
+    """One render run in a fresh process with ``tree`` first on the import path."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run(
+        [sys.executable, "-c", _TIMER, str(states_file)],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_render_alternating(
+    states: list, sizes: tuple, baseline: str | None, rounds: int
+) -> list[dict]:
+    """Per frame size and sensor setting: the median over ``rounds`` runs of each run's median
+    wall and CPU ms, this tree's and (with ``baseline``) that commit's, in alternating runs."""
+    here = Path(__file__).resolve().parents[1]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        base_tree = _tree_of(baseline, Path(tmp)) if baseline else None
+        for width, height in sizes:
+            for realism in (False, True):
+                f = Path(tmp) / f"states_{width}_{realism}.pkl"
+                f.write_bytes(pickle.dumps((states, width, height, realism)))
+                runs: dict[str, list[dict]] = {"now": [], "base": []}
+                for _ in range(rounds):
+                    mine = _timed_run(here, f)
+                    if mine is not None:
+                        runs["now"].append(mine)
+                    if base_tree is not None:
+                        r = _timed_run(base_tree, f)
+                        if r is not None:
+                            runs["base"].append(r)
+                row: dict = {"width": width, "height": height, "realism": realism}
+                for who, rs in runs.items():
+                    rs = [r for r in rs if r]
+                    if rs:
+                        row[who] = {
+                            k: float(np.median([r[k] for r in rs]))
+                            for k in ("wall_ms", "cpu_ms", "wall_ms_p90")
+                        }
+                        row[who]["runs"] = len(rs)
+                rows.append(row)
+    return rows
+
+
+def bench_rtf(width: int, height: int, sim_s: float, realism: bool = True) -> dict:
     """Drive the survey path for ``sim_s`` seconds, a frame at 10 Hz; RTF = sim / wall."""
     world = load_world("viaduct_6")
-    robot = SimRobot(world, width=width, height=height)
+    robot = SimRobot(world, width=width, height=height, options=SimOptions(sensor_realism=realism))
     follower = PathFollower(auto_survey_path(world))
     robot.render(robot.ground_truth_pose())  # renderer built outside the timing
     frames = 0
@@ -87,6 +168,7 @@ def bench_rtf(width: int, height: int, sim_s: float) -> dict:
     return {
         "width": width,
         "height": height,
+        "realism": realism,
         "sim_s": sim_time,
         "wall_s": wall,
         "frames": frames,
@@ -122,60 +204,117 @@ def bench_orb(world_name: str, distances_m: tuple[float, ...]) -> dict:
     }
 
 
+def _render_table(rows: list[dict], baseline: str | None) -> str:
+    head = "| frame | realistic sensor | this tree: wall ms median (p90) | CPU ms |"
+    sep = "|---|---|---|---|"
+    if baseline:
+        head += f" `{baseline}`: wall ms | CPU ms | wall ratio | CPU ratio |"
+        sep += "---|---|---|---|"
+    lines = [head, sep]
+    for r in rows:
+        now = r["now"]
+        line = (
+            f"| {r['width']}x{r['height']} | {'on' if r['realism'] else 'off'} | "
+            f"{now['wall_ms']:.1f} ({now['wall_ms_p90']:.1f}) | {now['cpu_ms']:.1f} |"
+        )
+        if baseline:
+            base = r.get("base")
+            if base:
+                line += (
+                    f" {base['wall_ms']:.1f} | {base['cpu_ms']:.1f} | "
+                    f"{now['wall_ms'] / base['wall_ms']:.2f} | {now['cpu_ms'] / base['cpu_ms']:.2f} |"
+                )
+            else:
+                line += " – | – | – | – |"
+        lines.append(line)
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer frames and a shorter drive")
     ap.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     ap.add_argument("--parts", default="render,rtf,orb", help="subset of render,rtf,orb")
+    ap.add_argument("--baseline", default=None, help="commit to re-measure the render against")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating render runs per tree")
+    ap.add_argument("--frames", type=int, default=None, help="render poses (default 40, quick 15)")
+    ap.add_argument("--results", type=Path, default=None, help="write simulator.md/.json here")
     args = ap.parse_args()
-    n_frames = 15 if args.quick else 40
+    if args.rounds < 1 or (args.frames is not None and args.frames < 1):
+        print(f"--rounds {args.rounds} / --frames {args.frames}: must be >= 1", file=sys.stderr)
+        return 2
+    n_frames = args.frames or (15 if args.quick else 40)
     sim_s = 20.0 if args.quick else 60.0
     load0 = os.getloadavg()[0]
-    results: dict = {"cpus": os.cpu_count(), "load_before": load0}
+    results: dict = {"cpus": os.cpu_count(), "load_before": load0, "baseline": args.baseline}
     parts = set(args.parts.split(","))
     sizes = ((640, 480), (320, 240))
     if "render" in parts:
-        poses = survey_poses("viaduct_6", n_frames)
-        results["render"] = [bench_render(w, h, poses) for w, h in sizes]
+        states = survey_states("viaduct_6", n_frames)
+        results["render"] = bench_render_alternating(states, sizes, args.baseline, args.rounds)
     if "rtf" in parts:
-        results["rtf"] = [bench_rtf(w, h, sim_s) for w, h in sizes]
+        results["rtf"] = [
+            bench_rtf(w, h, sim_s, realism) for w, h in sizes for realism in (False, True)
+        ]
     if "orb" in parts:
         worlds = ("viaduct_6", "skewed_6", "cluttered_6", "lowtexture_6")
         results["orb"] = [bench_orb(w, (1.0, 2.0, 3.0)) for w in worlds]
     results["load_after"] = os.getloadavg()[0]
 
-    print(
-        f"\n{results['cpus']} CPUs, load average {load0:.1f} before, "
-        f"{results['load_after']:.1f} after\n"
-    )
+    body = [
+        f"{results['cpus']} CPUs, load average {load0:.1f} before, "
+        f"{results['load_after']:.1f} after: the machine is shared, wall times are upper "
+        "bounds; CPU time (all threads) is the steadier figure."
+    ]
     if "render" in results:
-        print("| frame | render wall ms (median / p90) | CPU ms (all threads) |")
-        print("|---|---|---|")
-        for r in results["render"]:
-            print(
-                f"| {r['width']}x{r['height']} | {r['wall_ms_median']:.1f} / "
-                f"{r['wall_ms_p90']:.1f} | {r['cpu_ms_median']:.1f} |"
-            )
-    if "rtf" in results:
-        print("\n| frame | drive, a frame at 10 Hz: RTF (sim s / wall s) | CPU s per sim s |")
-        print("|---|---|---|")
-        for f in results["rtf"]:
-            print(
-                f"| {f['width']}x{f['height']} | {f['rtf']:.2f}x "
-                f"({f['sim_s']:.0f} / {f['wall_s']:.1f}) | {f['cpu_s_per_sim_s']:.3f} |"
-            )
-    if "orb" in results:
-        print(
-            "\n| world | views (faces x 1, 2, 3 m) | ORB keypoints on the column, mean (min) | all |"
+        body.append(
+            f"\n## Render time per frame\n\nviaduct_6, {n_frames} poses along the auto survey "
+            f"path, {args.rounds} runs per tree in separate processes"
+            + (", alternating with the baseline" if args.baseline else "")
+            + "; median of the run medians. Sensor on: ray cast + `sim.sensor` with each pose's "
+            "velocity on the survey (motion blur, rolling shutter).\n\n"
+            + _render_table(results["render"], args.baseline)
         )
-        print("|---|---|---|---|")
+    if "rtf" in results:
+        lines = [
+            "\n## Real-time factor\n\nThe survey path driven for "
+            f"{sim_s:.0f} s of robot time, physics at 240 Hz, a frame at 10 Hz.\n",
+            "| frame | realistic sensor | RTF (sim s / wall s) | CPU s per sim s |",
+            "|---|---|---|---|",
+        ]
+        for f in results["rtf"]:
+            lines.append(
+                f"| {f['width']}x{f['height']} | {'on' if f['realism'] else 'off'} | "
+                f"{f['rtf']:.2f}x ({f['sim_s']:.0f} / {f['wall_s']:.1f}) | "
+                f"{f['cpu_s_per_sim_s']:.3f} |"
+            )
+        body.append("\n".join(lines))
+    if "orb" in results:
+        lines = [
+            "\n## Texture for visual SLAM\n\nORB keypoints (`cv2.ORB_create(1000)`) per "
+            "640x480 frame, the camera facing every face from 1, 2 and 3 m.\n",
+            "| world | views | ORB keypoints on the column, mean (min) | all |",
+            "|---|---|---|---|",
+        ]
         for o in results["orb"]:
-            print(
+            lines.append(
                 f"| {o['world']} | {o['views']} | {o['column_kp_mean']:.0f} "
                 f"({o['column_kp_min']}) | {o['all_kp_mean']:.0f} |"
             )
+        body.append("\n".join(lines))
+    text = "\n".join(body)
+    print(text)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
+    if args.results:
+        from executive.io.provenance import write_result
+
+        intro = (
+            "How the simulator works: [../simulator.md](../simulator.md). "
+            "Target: <= 40 ms per 640x480 frame with the realistic sensor on.\n\n"
+        )
+        j, m = write_result("simulator", results, "Results: simulator", intro + text, args.results)
+        print(f"wrote {j} and {m}")
     return 0
 
 

@@ -19,7 +19,9 @@ frame would cost more than the rest of the model.
 
 from __future__ import annotations
 
+import functools
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -341,6 +343,15 @@ def _dct_matrix() -> np.ndarray:
 
 
 _DCT = _dct_matrix()
+_DCT_T = np.ascontiguousarray(_DCT.T)
+_TILED: dict[tuple[int, int, int, int], np.ndarray] = {}
+"""Quantisation tables tiled over a plane, by (table id, quality, height, width)."""
+
+
+@functools.lru_cache(maxsize=16)
+def _quality_tables(quality: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (luma, chroma) tables for ``quality`` (cached: the same objects every frame)."""
+    return _quality_table(_JPEG_LUMA, quality), _quality_table(_JPEG_CHROMA, quality)
 
 
 def _quality_table(table: np.ndarray, quality: int) -> np.ndarray:
@@ -355,13 +366,18 @@ def _dct_quantise(plane: np.ndarray, table: np.ndarray) -> np.ndarray:
     the inverse DCT: the loss of JPEG (its entropy coding is lossless). Each 1-D pass is one
     matrix product over all blocks; coefficient (k, l) of a block stays at its pixel (k, l)."""
     h, w = plane.shape
-    c = (plane.reshape(h, w // 8, 8) @ _DCT.T).reshape(h // 8, 8, w)
+    # (rows, blocks, 8) @ (8, 8): numpy's own stacked product; a 2-D (N, 8) @ (8, 8) would go
+    # to BLAS, whose threads cost ten times more CPU on a busy machine
+    c = (plane.reshape(h, w // 8, 8) @ _DCT_T).reshape(h // 8, 8, w)
     c = (_DCT @ c).reshape(h, w)
-    q = np.tile(table, (h // 8, w // 8))
+    key = (id(table), int(table[0, 0]), h, w)
+    if key not in _TILED:
+        _TILED[key] = np.tile(table, (h // 8, w // 8))
+    q = _TILED[key]
     np.divide(c, q, out=c)
     np.round(c, out=c)
     np.multiply(c, q, out=c)
-    c = (_DCT.T @ c.reshape(h // 8, 8, w)).reshape(h, w // 8, 8)
+    c = (_DCT_T @ c.reshape(h // 8, 8, w)).reshape(h, w // 8, 8)
     return (c @ _DCT).reshape(h, w)
 
 
@@ -378,10 +394,8 @@ def jpeg_like(rgb: np.ndarray, quality: int) -> np.ndarray:
     y8, cr8, cb8 = cv2.split(ycc)
     h2, w2 = ycc.shape[0] // 2, ycc.shape[1] // 2
     # luma: level shift, DCT, quantise; chroma: 4:2:0, then the chroma table on the half planes
-    y = _dct_quantise(
-        y8.astype(np.float32) - np.float32(128.0), _quality_table(_JPEG_LUMA, quality)
-    )
-    qc = _quality_table(_JPEG_CHROMA, quality)
+    ql, qc = _quality_tables(int(quality))
+    y = _dct_quantise(y8.astype(np.float32) - np.float32(128.0), ql)
     planes = [_to_u8(y, 128.0)]
     for c8 in (cr8, cb8):
         half = cv2.resize(c8, (w2, h2), interpolation=cv2.INTER_AREA).astype(np.float32)
@@ -436,8 +450,12 @@ class SensorModel:
     def __init__(self, params: SensorParams, K: CameraIntrinsics, seed: int = 0) -> None:
         self.p = params
         self.K = K
+        # the colour and the depth paths draw from their own generators, so the depth path can
+        # run beside the colour path on another thread and a seed still gives one sequence
         self.rng = np.random.default_rng([seed, 41])
         self._noise = _Noise(self.rng, K.width * K.height * 3)
+        self._noise_depth = _Noise(np.random.default_rng([seed, 42]), K.width * K.height)
+        self._pool: ThreadPoolExecutor | None = None
         self._maps: dict[tuple[int, int], tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
         self._t: float | None = None
         self._ae_gain: float | None = None
@@ -490,12 +508,16 @@ class SensorModel:
         """(rgb, depth_m, labels) of a clean render at time ``t_s`` (s) taken with ``motion``;
         ``cos_view`` (H, W), the cosine between each pixel's ray and the surface normal,
         drives the grazing-angle holes (None: no grazing holes)."""
-        depth = self.depth(depth_m, rgb, cos_view)
-        valid = depth[depth > 0]
-        z_typ = float(np.median(valid[:: max(1, len(valid) // 2000)])) if len(valid) else 3.0
-        rgb, moved = self.geometric(rgb, labels, motion, z_typ)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="sim-sensor")
+        depth_job = self._pool.submit(self.depth, depth_m, rgb, cos_view)
+        valid = depth_m[::8, ::8]
+        valid = valid[valid > 0]
+        z_typ = float(np.median(valid)) if len(valid) else 3.0
+        out, moved = self.geometric(rgb, labels, motion, z_typ)
         assert moved is not None
-        return self.apply_colour(rgb, t_s, self.K), depth, moved
+        out = self.apply_colour(out, t_s, self.K)
+        return out, depth_job.result(), moved
 
     def geometric(
         self, rgb: np.ndarray, labels: np.ndarray | None, motion: CameraMotion, depth_m: float
@@ -525,12 +547,13 @@ class SensorModel:
         """The D435's depth of a clean depth image (and the colour render, for dark holes)."""
         p = self.p
         n = depth_m.size
-        nz = self._noise.take(self._noise.normal, n).reshape(depth_m.shape)
+        noise = self._noise_depth
+        nz = noise.take(noise.normal, n).reshape(depth_m.shape)
         z = stereo_depth(depth_m, p, nz)
         holes = occlusion_mask(depth_m, self.K.fx, p.baseline_m)
         if p.edge_holes_px > 0:
             holes |= edge_mask(depth_m, p.edge_jump, p.edge_holes_px)
-        u = self._noise.take(self._noise.uniform, n).reshape(depth_m.shape)
+        u = noise.take(noise.uniform, n).reshape(depth_m.shape)
         if rgb is not None and p.dark_luma > 0:
             holes |= luma(rgb) < np.float32(p.dark_luma) * u
         if cos_view is not None:
