@@ -186,7 +186,11 @@ def _fake_mission(tmp_path: Path, fail: bool = False) -> tuple[dict, object]:
     def wm_factory(cfg, robot):  # type: ignore[no-untyped-def]
         wm = make_world(columns=[FakeColumn(1, (3.0, 0.0), n_points=120)], robot=robot)
         wm.use(slam=_CloudSlam(robot))
-        wm.grid_builder = lambda w: build_grid(w.slam.map_points()[1], [], GridParams())
+        wm.use(
+            costmap=FakeCostmap(
+                on_build=lambda map_xyz, **kw: build_grid(map_xyz, [], GridParams())
+            )
+        )
         wm.services.params.standoff_m = cfg.mission.standoff_m
         made["wm"] = wm
         return wm
