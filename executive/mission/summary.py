@@ -174,12 +174,13 @@ class MissionSummary:
     ``[x, y, yaw]`` in metres and radians."""
 
     world: str | None = None
-    """World name (sim; ``None`` on a robot)."""
+    """World name (sim; null on a robot)."""
     world_file: str | None = None
     """The world file the sim loaded."""
     tree: str | None = None
     """The mission tree file."""
     seed: int | None = None
+    """Simulation seed."""
     standoff_m: float | None = None
     """Face stand-off distance."""
     robot: str | None = None
@@ -189,15 +190,20 @@ class MissionSummary:
     faults: str | None = None
     """Fault injection spec of the run (sim)."""
     outcome: Outcome | None = None
+    """How the segment ended (docs/run-folder.md "How a mission ends")."""
     message: str | None = None
     """One line: why the mission ended when it did not complete."""
     storage_error: StorageErrorRecord | None = None
+    """``{errno, code, file, message}`` of the write that failed (outcome ``storage_error``)."""
     segment: int = 1
     """1 for the first segment, one more per ``--resume``."""
     previous_segments: list[SegmentRecord] | None = None
+    """``{segment, outcome, sim_time_s, images, summary}`` per earlier segment (resume)."""
     resume_repairs: ResumeRepairs | None = None
+    """What the resume put right: ``captures_cut_bytes``, ``ticks_cut_bytes``,
+    ``orphan_images``, ``tmp_files``."""
     start_pose_world: list[float] | None = None
-    """The robot's true start pose (sim; ``None`` on a robot)."""
+    """The robot's true start pose (sim; null on a robot)."""
     map_to_world: list[float] | None = None
     """The map frame's pose in the world (sim)."""
     resumed_faces: int | None = None
@@ -205,28 +211,40 @@ class MissionSummary:
     sim_time_s: float | None = None
     """Robot time at the end of the segment."""
     collisions: int | None = None
+    """Collisions the robot counted (sim)."""
     robot_error: str | None = None
     """The robot's clock or collision count could not be read."""
     wall_time_s: float | None = None
+    """Wall-clock time of the segment."""
     robot_stats: dict[str, Any] | None = None
     """What the robot counted (frames, dropped messages ...), or ``{"error": ...}``."""
     images: int | None = None
     """Images in the folder, every segment."""
     images_this_segment: int | None = None
+    """Images this segment took."""
     columns_mapped: int | None = None
+    """Columns in the map at the end."""
     faces_captured: int | None = None
+    """Faces done (enough images)."""
     faces_skipped: list[Face] | None = None
+    """Faces the mission gave up on, ``[column, face]``."""
     faces_done: list[Face] | None = None
+    """Faces done, ``[column, face]``."""
     faces_reopened: list[Face] | None = None
+    """Faces opened again after the map changed under them."""
     faces_with_images: list[Face] | None = None
+    """Faces with at least one image in the folder (every segment)."""
     nav_failures: int | None = None
+    """Navigation failures in all."""
     nav_failures_by_kind: dict[str, int] | None = None
     """Navigation failures per ``NavError`` code."""
     faces_skipped_reasons: list[SkipReason] | None = None
+    """``{column, face, reason}`` per skipped face (the ``NavError`` code or why)."""
     view_plans: list[dict[str, Any]] | None = None
     """Per planned face, what its view plan promised and what it could not reach
     (``behaviors.viewing.plan_record``)."""
     perception_errors: int | None = None
+    """Frames whose perception raised and was skipped."""
     slam: dict[str, int] | None = None
     """SLAM counters: frames, lost, relocalised, BA runs, loop closures."""
     ticks: int | None = None
@@ -236,19 +254,28 @@ class MissionSummary:
     path: list[list[float]] | None = None
     """The robot's path, thinned to at most ~3000 points."""
     columns: list[ColumnRecord] | None = None
+    """The mapped columns (map frame): ``id``, ``center_xy``, ``size``, ``yaw_rad``,
+    ``n_points``, ``goals``."""
     map_error: str | None = None
+    """``map.json`` failed for a reason other than the disk."""
     exports: list[str] | None = None
     """The map exports written (``map_points.ply``, ``occupancy.pgm`` ...)."""
     export_error: str | None = None
+    """The map exports failed for a reason other than the disk."""
     trajectory_error: str | None = None
+    """A trajectory or ``map_points.npy`` failed for a reason other than the disk."""
     time_budget: dict[str, Any] | None = None
     """Robot time per activity and face (``executive.mission.time_budget``)."""
     segmentation: SegmentationRecord | None = None
+    """``{confusion, frames}``: label confusion (rows truth) over the frames seen (sim)."""
     timing_ms: dict[str, float] | None = None
     """Mean ms per frame: ``segmentation_ms``, ``slam_ms``."""
     true_columns: list[TrueColumn] | None = None
+    """The world's columns ``{id, x, y, width, depth, yaw_rad}`` (sim, world frame)."""
     ticks_error: str | None = None
+    """``ticks.jsonl`` could not be closed for a reason other than the disk."""
     captures_error: str | None = None
+    """``captures.jsonl`` could not be closed for a reason other than the disk."""
     not_written: list[str] | None = None
     """Final outputs that could not be written."""
     minimal: bool = False
@@ -256,6 +283,7 @@ class MissionSummary:
     report: str | None = None
     """The report's path (in the summary ``run_mission`` returns; the file is written first)."""
     report_error: str | None = None
+    """The report failed (the data is on disk; ``bridge-inspect report DIR`` retries)."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Keys this version does not know (a newer or hand-written summary), kept as read."""
 
@@ -319,6 +347,40 @@ class MissionSummary:
         return cls.from_json(obj, str(p))
 
 
+def markdown_table() -> str:
+    """The fields as a Markdown table (docs/run-folder.md "The keys of summary.json" is it)."""
+    from executive.config import field_docs
+
+    docs = field_docs(MissionSummary)
+    hints = typing.get_type_hints(MissionSummary)
+    rows = ["| key | JSON type | meaning |", "|---|---|---|"]
+    for f in dataclasses.fields(MissionSummary):
+        if f.name == "extra":
+            continue
+        doc = docs.get(f.name, "").replace("``", "`").replace("|", "\\|")
+        rows.append(f"| `{f.name}` | {_type_cell(hints[f.name])} | {doc} |")
+    return "\n".join(rows) + "\n"
+
+
+def _type_cell(tp: Any) -> str:
+    nullable = isinstance(tp, types.UnionType) and type(None) in typing.get_args(tp)
+    if nullable:
+        tp = next(a for a in typing.get_args(tp) if a is not type(None))
+    if tp == list[Face]:
+        name = "[[column, face], ...]"
+    elif tp is Outcome:
+        name = " \\| ".join(f"`{o.value}`" for o in Outcome)
+    else:
+        origin = typing.get_origin(tp) or tp
+        if isinstance(origin, type) and issubclass(origin, dict):
+            name = "object"
+        else:
+            name = {str: "string", int: "int", float: "number", bool: "bool", list: "list"}.get(
+                origin, "any"
+            )
+    return f"{name} or null" if nullable and name != "any" else name
+
+
 _KINDS: dict[str, type] | None = None
 
 
@@ -371,3 +433,7 @@ def _parse(key: str, value: Any, kind: type, source: str) -> Any:
     ):
         raise SummaryError(f"{source}: {key} should be {kind.__name__}, not {value!r:.60}")
     return value
+
+
+if __name__ == "__main__":  # the table of docs/run-folder.md
+    print(markdown_table(), end="")

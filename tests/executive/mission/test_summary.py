@@ -172,3 +172,10 @@ def test_a_misspelt_field_is_a_mypy_error(tmp_path: Path) -> None:
     assert "Incompatible types in assignment" in bad.stdout
     good = subprocess.run([*cmd, str(ok)], cwd=root, capture_output=True, text=True)
     assert good.returncode == 0, good.stdout
+
+
+def test_docs_run_folder_lists_every_field_as_generated() -> None:
+    from executive.mission.summary import markdown_table
+
+    docs = (Path(__file__).resolve().parents[3] / "docs" / "run-folder.md").read_text()
+    assert markdown_table() in docs, "regenerate: python -m executive.mission.summary"
