@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import logging
 import time
 from pathlib import Path
 from typing import Any
@@ -276,5 +276,5 @@ def _run(args: argparse.Namespace) -> int:
         + f" -> {args.out}"
     )
     if "ate_error" in stats:
-        print(f"bridge-inspect slam: no ATE: {stats['ate_error']}", file=sys.stderr)
+        logging.getLogger(__name__).warning("no ATE: %s", stats["ate_error"])
     return 0
