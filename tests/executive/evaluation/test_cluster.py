@@ -151,7 +151,7 @@ def stoppable_runner(attempt: Attempt) -> dict:
         d.mkdir(parents=True, exist_ok=True)
         (d / "started").write_text("")
         t0 = time.monotonic()
-        while not stop.is_set() and time.monotonic() - t0 < 120:
+        while not stop.is_set() and time.monotonic() - t0 < 400:
             time.sleep(0.05)
         (d / "summary.json").write_text(json.dumps({"outcome": "interrupted"}))
         return {"attempt": {"index": attempt.index}, "ok": True, "outcome": "interrupted"}
@@ -168,7 +168,7 @@ def test_ctrl_c_on_ray_stops_cleanly_and_skip_done_finishes_it(local_ray, tmp_pa
 
     def ctrl_c_when_two_are_running() -> None:
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 60:
+        while time.monotonic() - t0 < 300:  # fresh Ray workers start slowly on a loaded machine
             started = [(runs / f"attempt-{k}" / "started").exists() for k in (2, 3)]
             if (runs / "attempt-1" / "summary.json").exists() and sum(started) >= 1:
                 break
