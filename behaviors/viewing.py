@@ -20,6 +20,7 @@ from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import MissionQueries, Target
 from mapping.coverage import CoverageParams, FaceSurface, box_faces
+from mapping.face_height import face_top
 from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face
 from navigation.errors import NavError, NavState, as_error
 
@@ -48,16 +49,26 @@ class FaceViews:
 
 
 def estimate_face(
-    column: Any, face: int, face_height_m: float = 0.0
+    column: Any, face: int, face_height_m: float = 0.0, points_xyz: np.ndarray | None = None
 ) -> tuple[FaceSurface, str] | None:
     """The face ``face`` of a mapped column as a ``FaceSurface`` (map frame) and where its height
-    came from: ``face_height_m`` when > 0 ("port"), else the top of the column's points
-    (``box.z_max``, "column points"). None when the box gives no height."""
+    came from: ``face_height_m`` when > 0 ("port"); else the underside of the structure on the
+    column seen among the map's points ``points_xyz`` (``mapping.face_height``: "structure
+    above"); else the top of the column's points (``box.z_max``, "column points"), a lower bound.
+    None when the box gives no height."""
     box = column.box
     if face_height_m > 0:
         height, source = float(face_height_m), "port"
     else:
         height, source = float(getattr(box, "z_max", 0.0)), "column points"
+        if points_xyz is not None and height > 0:
+            height, source = face_top(
+                [float(v) for v in np.asarray(box.center_xy, dtype=float)],
+                [float(v) for v in np.asarray(box.size, dtype=float)],
+                float(box.yaw_rad),
+                height,
+                points_xyz,
+            )
     if not height > 0:
         return None
     faces = box_faces(
@@ -68,6 +79,14 @@ def estimate_face(
         height,
     )
     return faces[int(face) % 4], source
+
+
+def _map_xyz(wm: MissionQueries) -> np.ndarray:
+    """Every map point the mission has, any label: the SLAM map's and the depth voxels'."""
+    parts = [np.asarray(wm.services.slam.map_points()[1], dtype=float).reshape(-1, 3)]
+    if wm.services.dense is not None:
+        parts.append(np.asarray(wm.services.dense.points()[1], dtype=float).reshape(-1, 3))
+    return np.vstack(parts)
 
 
 def _is_free(wm: MissionQueries) -> Any:
@@ -89,7 +108,8 @@ class PlanFaceViews(MissionBehaviour):
     """Plan the views of ``target``'s face (``mapping.viewplan.plan_face``) with the robot's
     camera (its inspection stream's intrinsics) and tilt head (level only without one: the
     stand-off alone then sets what is reachable). The face is the column box's side, from the
-    floor to ``face_height_m`` or, when that is 0, to the top of the column's points. Writes the
+    floor to ``face_height_m`` or, when that is 0, to the underside of what the column carries
+    where the map's points show it, else to the top of the column's points. Writes the
     plan to ``views`` and to ``faces.view_plans`` (the face belief); FAILURE when the column left the map or
     no view images any of the face."""
 
@@ -116,7 +136,11 @@ class PlanFaceViews(MissionBehaviour):
         wm = self.world
         target: Target = self.inp("target")
         col = wm.column(target.column_id)
-        est = None if col is None else estimate_face(col, target.face, self.inp("face_height_m"))
+        est = (
+            None
+            if col is None
+            else estimate_face(col, target.face, self.inp("face_height_m"), _map_xyz(wm))
+        )
         if est is None:
             self.feedback_message = "column not in the map (or no height)"
             return Status.FAILURE

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import py_trees
@@ -15,7 +16,15 @@ from py_trees.common import Status
 
 from behaviors.capture import CaptureViewImage, image_on_face
 from behaviors.perception import Perceive
-from behaviors.testing import FakeColumn, FakeRobot, build, make_world, status_is, tick_until
+from behaviors.testing import (
+    FakeBox,
+    FakeColumn,
+    FakeRobot,
+    build,
+    make_world,
+    status_is,
+    tick_until,
+)
 from behaviors.viewing import (
     FaceViews,
     FinishFaceViews,
@@ -114,6 +123,24 @@ def test_the_face_height_comes_from_the_column_points_unless_a_port_gives_it() -
     face, source = estimate_face(col, 0)
     assert source == "column points" and face.z1_m == pytest.approx(col.box.z_max)
     face, source = estimate_face(col, 0, face_height_m=2.0)
+    assert source == "port" and face.height_m == pytest.approx(2.0)
+
+
+def test_the_face_height_comes_from_the_structure_above_when_the_map_shows_it() -> None:
+    # the labelled part reaches 1.6 m; the cap's underside is at 3.1 m
+    col = SimpleNamespace(id=1, box=FakeBox(np.array([3.0, 0.0]), np.array([1.0, 1.0]), z_max=1.6))
+    ring = [  # the cap's underside around the 1 x 1 m footprint, 10 cm voxels
+        (3.0 + x, y, 3.1)
+        for x in np.arange(-1.0, 1.01, 0.1)
+        for y in np.arange(-1.0, 1.01, 0.1)
+        if max(abs(x), abs(y)) > 0.65
+    ]
+    face, source = estimate_face(col, 0, points_xyz=np.array(ring))
+    assert source == "structure above" and face.z1_m == pytest.approx(3.1, abs=0.01)
+    low = np.array([(3.0 + 0.8, 0.0, z) for z in np.arange(0.1, 1.5, 0.1)])  # nothing above
+    face, source = estimate_face(col, 0, points_xyz=low)
+    assert source == "column points" and face.z1_m == pytest.approx(1.6)
+    face, source = estimate_face(col, 0, face_height_m=2.0, points_xyz=np.array(ring))
     assert source == "port" and face.height_m == pytest.approx(2.0)
 
 
