@@ -218,12 +218,12 @@ def targets(r: dict) -> dict[str, bool | None]:
     return {
         "real column IoU >= 60 %": None
         if real is None
-        else real["column"]["iou"] >= REAL_TARGETS["column_iou"],
+        else bool(real["column"]["iou"] >= REAL_TARGETS["column_iou"]),
         "real bridge-vs-background IoU >= 80 %": None
         if real is None
-        else real["bridge"]["iou"] >= REAL_TARGETS["bridge_iou"],
-        "simulator column accuracy >= 97 %": r["pooled"].pixel_accuracy[4] >= 0.97,
-        "<= 15 ms per frame (CPU time, 2 threads)": r["timing"]["cpu_ms_median"] <= 15.0,
+        else bool(real["bridge"]["iou"] >= REAL_TARGETS["bridge_iou"]),
+        "simulator column accuracy >= 97 %": bool(r["pooled"].pixel_accuracy[4] >= 0.97),
+        "<= 15 ms per frame (CPU time, 2 threads)": bool(r["timing"]["cpu_ms_median"] <= 15.0),
     }
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from benchmarks.segmentation import targets, time_interleaved
@@ -39,5 +41,6 @@ def test_targets_read_the_right_figures() -> None:
     }
     t = targets(r)
     assert list(t.values()) == [True, False, False, True]
+    json.dumps(t)  # plain bools: the results JSON is written from them
     r["real"] = None
     assert list(targets(r).values())[:2] == [None, None]
