@@ -7,6 +7,7 @@ The pose estimate (SLAM gated by wheel odometry, dead reckoning in between) is
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from typing import Any
@@ -25,8 +26,9 @@ OK, LOST = TrackingState.OK, TrackingState.LOST
 
 
 def as_tracking_state(value: object) -> TrackingState:
-    """``value`` (a TrackingState, or its name or value as text, as scripted fakes give it) as
-    a TrackingState; ValueError naming it otherwise."""
+    """``value`` (a TrackingState, or its name or value as text, as a test script writes it) as
+    a TrackingState; ValueError naming it otherwise. For scripts only (``behaviors.testing``):
+    Perceive takes the SLAM's state as the enum it is typed as."""
     if isinstance(value, TrackingState):
         return value
     text = str(value).strip()
@@ -67,7 +69,12 @@ def perceive_step(wm: MissionQueries, frame_period_s: float = 0.0) -> bool:
         return False
     t1 = time.perf_counter()
     per.track = track
-    state = as_tracking_state(track.state)
+    state = track.state
+    if not isinstance(state, TrackingState):
+        raise TypeError(
+            f"{type(s.slam).__name__}.track() returned state {state!r}: expected a "
+            "perception.slam.TrackingState (perception.slam.api.TrackOutcome)"
+        )
     corrected = bool(track.map_corrected)
     slam_pose = None
     if track.T_map_cam is not None:
@@ -312,6 +319,17 @@ class IsTrackingOk(MissionBehaviour):
         return Status.FAILURE if wm.now() - since >= self.inp("grace_s") - 1e-6 else Status.SUCCESS
 
 
+class RecoveryPhase(enum.Enum):
+    """Where RecoverTracking stands: each phase hands over to the next when it is done."""
+
+    TURN = "turn"
+    """Turning back to the heading at which tracking was last OK."""
+    BACK = "back"
+    """Reversing along the way the robot came (at most ``max_back_m``, not into an obstacle)."""
+    WAIT = "wait"
+    """Standing still until SLAM relocalises or ``timeout_s`` runs out."""
+
+
 class RecoverTracking(MissionBehaviour):
     """Stop, turn back to the heading at which tracking was last OK (wheel odometry), back up
     along the way the robot came, then wait for SLAM to relocalise. SUCCESS as soon as tracking
@@ -329,7 +347,7 @@ class RecoverTracking(MissionBehaviour):
     def initialise(self) -> None:
         wm = self.world
         self._t0 = wm.now()
-        self._phase = "turn"
+        self._phase = RecoveryPhase.TURN
         odom = wm.services.robot.get_odometry().pose
         ref = wm.perception.last_ok_odom or odom
         self._target_yaw = ref.yaw
@@ -343,6 +361,11 @@ class RecoverTracking(MissionBehaviour):
             if n >= wm.services.params.max_tracking_losses_per_face:
                 wm.skip_face(t, NavError.TRACKING_LOST.value)
 
+    @property
+    def phase(self) -> RecoveryPhase | None:
+        """The current phase (None before the first tick)."""
+        return getattr(self, "_phase", None)
+
     def update(self) -> Status:
         wm = self.world
         if wm.perception.tracking is OK:
@@ -353,22 +376,22 @@ class RecoverTracking(MissionBehaviour):
             self.feedback_message = "tracking not recovered"
             return Status.FAILURE
         odom = wm.services.robot.get_odometry().pose
-        if self._phase == "turn":
+        if self._phase is RecoveryPhase.TURN:
             err = wrap_angle(self._target_yaw - odom.yaw)
             if abs(err) > 0.05:
                 w = float(np.clip(2.0 * err, -1.0, 1.0)) * self.inp("turn_speed_radps")
                 wm.services.robot.drive(0.0, w)
                 return Status.RUNNING
-            self._phase = "back"
+            self._phase = RecoveryPhase.BACK
             self._last_xy = (odom.x, odom.y)
-        if self._phase == "back":
+        if self._phase is RecoveryPhase.BACK:
             moved = math.hypot(odom.x - self._last_xy[0], odom.y - self._last_xy[1])
             self._back_left_m -= moved
             self._last_xy = (odom.x, odom.y)
             if self._back_left_m > 0.01 and not _obstacle_behind(wm):
                 wm.services.robot.drive(-self.inp("back_speed_mps"), 0.0)
                 return Status.RUNNING
-            self._phase = "wait"
+            self._phase = RecoveryPhase.WAIT
         wm.services.robot.stop()
         return Status.RUNNING
 

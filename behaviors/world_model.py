@@ -105,6 +105,8 @@ class MissionQueries:
     """The mission's queries over services and beliefs; ``World`` (plain attributes) and a leaf's
     view (``behaviors.base.LeafWorld``: beliefs through the leaf's blackboard client) share them."""
 
+    __slots__ = ()  # so that ``World``'s slots hold: no attribute outside its fields
+
     if TYPE_CHECKING:
 
         @property
@@ -325,9 +327,14 @@ class MissionQueries:
         return out
 
 
-@dataclass
+@dataclass(slots=True)
 class World(MissionQueries):
-    """One mission as the runner and the test kit hold it: its services and its beliefs."""
+    """One mission as the runner and the test kit hold it: its services and its beliefs.
+
+    Slotted: setting anything but these fields raises AttributeError, so code written against
+    the old world model (``wm.grid_builder = ...``, ``wm.on_frame = ...``) fails where it
+    stands instead of hanging a value no leaf reads (the grid pipeline is the ``costmap``
+    service, the frame hook ``services.on_frame``)."""
 
     services: MissionServices
     perception: PerceptionBelief = field(default_factory=PerceptionBelief)

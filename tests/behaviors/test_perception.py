@@ -315,3 +315,38 @@ def test_the_shipped_face_subtree_stops_when_its_face_is_skipped_meanwhile() -> 
     tree.root.tick_once()  # the next face is chosen
     assert wm.faces.current_target is not None and wm.faces.current_target.key() != t.key()
     assert sum(e.kind == "skip" for e in wm.log.timeline) == 0  # SkipFace does not log it again
+
+
+def test_recover_tracking_turns_then_backs_then_waits_in_enum_phases() -> None:
+    from behaviors.perception import RecoveryPhase
+
+    wm = make_world(slam_states=lambda i: TrackingState.OK if i == 0 else TrackingState.LOST)
+    wm.log.tick_index = 1
+    perceive_step(wm)  # tracking OK at the origin, heading 0
+    wm.services.robot.true_pose = Pose2D(0.3, 0.0, 1.0)  # then lost 0.3 m on, turned 1 rad
+    rec = build(RecoverTracking, timeout_s=30.0)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), rec])
+    phases: list[RecoveryPhase] = []
+
+    def waiting() -> bool:
+        if rec.phase is not None and (not phases or phases[-1] is not rec.phase):
+            phases.append(rec.phase)
+        return rec.phase is RecoveryPhase.WAIT
+
+    tick_until(tree, waiting, max_ticks=200)
+    assert phases == [RecoveryPhase.TURN, RecoveryPhase.BACK, RecoveryPhase.WAIT]
+    pose = wm.services.robot.true_pose
+    assert abs(pose.yaw) < 0.06  # turned back to the last good heading
+    assert math.hypot(pose.x, pose.y) < 0.3 - 0.25  # and reversed most of the way it came
+
+
+def test_perceive_refuses_a_tracking_state_that_is_not_the_enum() -> None:
+    wm = make_world()
+    real_track = wm.services.slam.track
+
+    def text_state(frame, odom=None):
+        return dataclasses.replace(real_track(frame, odom), state="OK")
+
+    wm.services.slam.track = text_state  # type: ignore[method-assign]
+    with pytest.raises(TypeError, match="ScriptedSlam.track.. returned state 'OK'"):
+        perceive_step(wm)
