@@ -467,7 +467,9 @@ class SimRobot(Robot):
             # the colour part of the sensor (the inspection stream is the same colour sensor;
             # no lens model: its images are recorded with pinhole intrinsics)
             if self._capture_sensor is None:
-                self._capture_sensor = SensorModel(self.options.sensor, K, self.seed + 7919)
+                self._capture_sensor = SensorModel(
+                    self.options.sensor, K, self.seed + 7919, buffered=False
+                )
             motion = self._camera_motion(self._v, self._w, self._tilt_rate, self._tilt)
             rgb, _ = self._capture_sensor.geometric(rgb, None, motion, 2.0)
             rgb = self._capture_sensor.apply_colour(rgb, self._clock, K)

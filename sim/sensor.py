@@ -424,11 +424,11 @@ def luma(rgb: np.ndarray) -> np.ndarray:
 class _Noise:
     """Standard normals and uniforms read at seeded offsets from buffers drawn once."""
 
-    def __init__(self, rng: np.random.Generator, size: int) -> None:
+    def __init__(self, rng: np.random.Generator, size: int, uniform: bool = True) -> None:
         self.rng = rng
         self.size = size
         self.normal = rng.standard_normal(2 * size + 4096, dtype=np.float32)
-        self.uniform = rng.random(2 * size + 4096, dtype=np.float32)
+        self.uniform = rng.random(2 * size + 4096 if uniform else 1, dtype=np.float32)
 
     def take(self, buf: np.ndarray, n: int) -> np.ndarray:
         if n > self.size:  # another image size (the inspection camera): draw afresh
@@ -443,18 +443,24 @@ class _Noise:
 
 class SensorModel:
     """The realistic sensor of one camera (``params``, intrinsics ``K`` of the images it is
-    given, ``seed``). ``apply()`` turns a clean render into the frame a D435 would deliver;
+    given, ``seed``; ``buffered``: keep noise buffers for a camera used every frame).
+    ``apply()`` turns a clean render into the frame a D435 would deliver;
     ``apply_colour()`` does the colour part alone (the inspection stream). Stateful: the
     exposure and white balance drift between calls with the frames' timestamps."""
 
-    def __init__(self, params: SensorParams, K: CameraIntrinsics, seed: int = 0) -> None:
+    def __init__(
+        self, params: SensorParams, K: CameraIntrinsics, seed: int = 0, buffered: bool = True
+    ) -> None:
         self.p = params
         self.K = K
         # the colour and the depth paths draw from their own generators, so the depth path can
         # run beside the colour path on another thread and a seed still gives one sequence
         self.rng = np.random.default_rng([seed, 41])
-        self._noise = _Noise(self.rng, K.width * K.height * 3)
-        self._noise_depth = _Noise(np.random.default_rng([seed, 42]), K.width * K.height)
+        # buffered=False (a camera used now and then, such as the 1920x1080 inspection stream):
+        # no buffers, numbers drawn afresh per image
+        n = K.width * K.height if buffered else 0
+        self._noise = _Noise(self.rng, 3 * n, uniform=False)
+        self._noise_depth = _Noise(np.random.default_rng([seed, 42]), n)
         self._pool: ThreadPoolExecutor | None = None
         self._maps: dict[tuple[int, int], tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
         self._t: float | None = None
