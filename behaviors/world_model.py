@@ -105,8 +105,6 @@ class MissionQueries:
     """The mission's queries over services and beliefs; ``World`` (plain attributes) and a leaf's
     view (``behaviors.base.LeafWorld``: beliefs through the leaf's blackboard client) share them."""
 
-    __slots__ = ()  # so that ``World``'s slots hold: no attribute outside its fields
-
     if TYPE_CHECKING:
 
         @property
@@ -327,20 +325,31 @@ class MissionQueries:
         return out
 
 
-@dataclass(slots=True)
+@dataclass
 class World(MissionQueries):
     """One mission as the runner and the test kit hold it: its services and its beliefs.
 
-    Slotted: setting anything but these fields raises AttributeError, so code written against
-    the old world model (``wm.grid_builder = ...``, ``wm.on_frame = ...``) fails where it
-    stands instead of hanging a value no leaf reads (the grid pipeline is the ``costmap``
-    service, the frame hook ``services.on_frame``)."""
+    Guarded: setting an attribute that is neither a field nor a member of the class raises
+    AttributeError, so code written against the old world model (``wm.grid_builder = ...``,
+    ``wm.on_frame = ...``, ``wm.robot = ...``) fails where it stands, saying where the thing
+    lives now, instead of hanging a value no leaf reads. (Wrapping a method, as a benchmark
+    timing ``rebuild_grid`` does, stays possible.)"""
 
     services: MissionServices
     perception: PerceptionBelief = field(default_factory=PerceptionBelief)
     costmap: CostmapBelief = field(default_factory=CostmapBelief)
     faces: FaceBelief = field(default_factory=FaceBelief)
     log: MissionLog = field(default_factory=MissionLog)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name not in _WORLD_FIELDS and not hasattr(type(self), name):
+            where = _MOVED.get(name) or (
+                f"services.{name} (World.use({name}=...))"
+                if name in _SERVICE_FIELDS
+                else f"one of {', '.join(sorted(_WORLD_FIELDS))}"
+            )
+            raise AttributeError(f"'World' object has no attribute {name!r}: see {where}")
+        object.__setattr__(self, name, value)
 
     @property
     def beliefs(self) -> Beliefs:
@@ -355,6 +364,22 @@ class World(MissionQueries):
         the capture sink and the live view once they exist; tests swap in a fake. Leaves set up
         before must be set up again (``behaviors.base.setup_tree``)."""
         self.services = self.services.replace(**changes)
+
+
+_WORLD_FIELDS = frozenset(f.name for f in dataclasses.fields(World))
+_SERVICE_FIELDS = frozenset(
+    ("robot", "slam", "segmenter", "mapper", "navigator", "params", "costmap")
+    + ("recovery_factory", "capture_sink", "viz", "dense", "on_frame")
+)
+"""``MissionServices``' fields (named here: ``behaviors.services`` imports this module)."""
+_MOVED = {
+    "grid_builder": "services.costmap (mapping.costmap.MissionCostmap)",
+    "grid": "costmap.grid (the CostmapBelief)",
+    "pose": "perception.pose (the PerceptionBelief)",
+    "tracking": "perception.tracking (the PerceptionBelief)",
+    "timeline": "log.timeline (the MissionLog)",
+}
+"""Where some attributes of the old single world model went."""
 
 
 # --- small pose helpers (pure functions) --------------------------------------------------------

@@ -4,6 +4,7 @@ the slotted ``World``."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import sys
 from pathlib import Path
@@ -161,10 +162,31 @@ def test_the_belief_table_update_replaces_only_its_block() -> None:
         bt.update_text("# nothing here\n", "notes.md")
 
 
-@pytest.mark.parametrize("name", ["grid_builder", "on_frame", "robot", "wm"])
-def test_setting_an_attribute_the_world_does_not_have_fails_loudly(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "where"),
+    [
+        ("grid_builder", "services.costmap"),
+        ("on_frame", r"services.on_frame \(World.use\(on_frame=...\)\)"),
+        ("robot", "services.robot"),
+        ("wm", "one of costmap, faces, log, perception, services"),
+    ],
+)
+def test_setting_an_attribute_the_world_does_not_have_fails_loudly(name: str, where: str) -> None:
     wm = make_world()
-    with pytest.raises(AttributeError, match=f"'World' object has no attribute '{name}'"):
+    with pytest.raises(
+        AttributeError, match=f"'World' object has no attribute '{name}': see {where}"
+    ):
         setattr(wm, name, object())
     wm.faces = FaceBelief(done={(2, 1)})  # its own fields stay assignable
     assert wm.faces.done == {(2, 1)}
+    calls = []
+    wm.rebuild_grid = lambda t=None: calls.append(t)  # and its methods can be wrapped
+    wm.rebuild_grid(1.0)
+    assert calls == [1.0]
+
+
+def test_the_world_knows_every_service_by_name() -> None:
+    from behaviors.services import MissionServices
+    from behaviors.world_model import _SERVICE_FIELDS
+
+    assert _SERVICE_FIELDS == {f.name for f in dataclasses.fields(MissionServices)}
