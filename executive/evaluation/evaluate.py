@@ -26,6 +26,7 @@ from executive.evaluation import tables as tables
 from executive.evaluation import worker
 from executive.evaluation.runs import nan_to_none
 from executive.evaluation.score import score_runs, world_label
+from executive.mission.summary import MissionSummary, Outcome, SummaryError
 
 INTERRUPTED = threading.Event()
 """Set when Ctrl-C cut the last campaign short (the finished attempts are still scored)."""
@@ -136,10 +137,10 @@ def _finished(run_dir: Path) -> bool:
     if not path.exists():
         return False
     try:
-        outcome = json.loads(path.read_text(encoding="utf-8")).get("outcome")
-    except (json.JSONDecodeError, AttributeError):
+        outcome = MissionSummary.read(path).outcome
+    except SummaryError:
         return False  # a torn or foreign summary: not a result to keep
-    return outcome != "interrupted"
+    return outcome != Outcome.INTERRUPTED
 
 
 def pending_attempts(attempts: Sequence[Attempt], skip_done: bool) -> list[Attempt]:
