@@ -283,3 +283,34 @@ def test_a_mission_on_a_cramped_generated_world(tmp_path: Path) -> None:
     run = scored["runs"][0]
     assert run["collisions"] == 0 and run["kinematic_bound_s"] > 0
     assert 0 <= run["within_125mm"] <= run["within_250mm"] <= len(reach.reachable)
+
+
+def test_cramped_round_worlds_label_their_quadrants_honestly(tmp_path: Path) -> None:
+    """viaduct_2-sized worlds of round piers at the narrowest spacing: the circles keep the
+    gap the robot needs, each quadrant goal stands off from the curved surface, and a goal
+    labelled reachable keeps the robot's footprint clear of every body."""
+    from sim.geometry import point_polygon_distance
+    from sim.world import clutter_footprint, true_face_goals
+
+    for seed in range(4):
+        data = generate_world(seed, columns=(2, 3), cramped_p=1.0, round_p=1.0)
+        world = load_world(_write(tmp_path, data, f"round-{seed}.yaml"))
+        reach = read_reachability(world)
+        assert reach is not None and all(c.round for c in world.columns)
+        r_robot, s = RADIUS[world.robot.model], reach.standoff_m
+        cols = world.columns
+        for i in range(len(cols)):
+            for j in range(i):
+                gap = math.hypot(cols[i].x - cols[j].x, cols[i].y - cols[j].y)
+                assert gap - cols[i].radius - cols[j].radius >= 2 * r_robot + 2 * s - 0.01
+        labels = {(f.column_index, f.face): f for f in reach.faces}
+        for g in true_face_goals(world, s):
+            col = cols[g.column_index]
+            assert math.hypot(g.x - col.x, g.y - col.y) == pytest.approx(col.radius + s)
+            if not labels[(g.column_index, g.face)].reachable:
+                continue
+            p = np.array([[g.x, g.y]])
+            for c in cols:
+                assert math.hypot(g.x - c.x, g.y - c.y) - c.radius >= r_robot - 1e-6
+            for cl in world.clutter:
+                assert point_polygon_distance(p, clutter_footprint(cl))[0] >= r_robot - 1e-6
