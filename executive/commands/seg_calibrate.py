@@ -278,11 +278,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def fold_flip_checked(
-    model: Path | None, out: Path, images: Sequence[np.ndarray], threads: int = 1
+    model: Path | None,
+    out: Path,
+    images: Sequence[np.ndarray],
+    threads: int = 1,
+    extra_metadata: dict[str, str] | None = None,
 ) -> dict[str, float]:
     """Write ``model`` with the mirrored pass folded in (``perception.segmentation.tta``) to
     ``out`` and check that its logits equal the mean of the two passes run separately on
-    ``images`` ((H, W, 3) uint8); raises ValueError (and writes nothing) when they do not."""
+    ``images`` ((H, W, 3) uint8); raises ValueError (and writes nothing) when they do not.
+    ``extra_metadata`` is added to the model's metadata (the command that made it)."""
     import onnx
 
     from perception.segmentation import Segmenter
@@ -294,6 +299,9 @@ def fold_flip_checked(
         proto = fold_flip(onnx.load(str(seg.path)))
     except ValueError as exc:
         raise ValueError(f"{seg.path}: {exc}") from None
+    for key, value in (extra_metadata or {}).items():
+        prop = proto.metadata_props.add()
+        prop.key, prop.value = key, str(value)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
     onnx.save(proto, str(tmp))
@@ -328,7 +336,10 @@ def _cmd_tta(args: argparse.Namespace) -> int:
     if args.data is not None:
         for folder in tum_folders(args.data):
             images += [read_pair(r, lb)[0] for r, lb in labelled_images(folder)[:10]]
-    check = fold_flip_checked(args.model, args.out, images, threads=args.threads)
+    command = "bridge-inspect seg tta " + " ".join(shlex.quote(a) for a in sys.argv[3:])
+    check = fold_flip_checked(
+        args.model, args.out, images, threads=args.threads, extra_metadata={"tta_command": command}
+    )
     print(
         f"{args.out}: mirror pass folded in; logits match the two separate passes on "
         f"{check['images']} images (max |dlogit| {check['max_abs_logit_error']:.1e}, "

@@ -62,7 +62,8 @@ def test_seg_tta_command_folds_checks_and_refuses_a_second_fold(tmp_path: Path, 
     onnx.save(asymmetric_model(), str(raw))
     assert main(["seg", "tta", "--model", str(raw), "--out", str(out)]) == 0
     assert "mirror pass folded in" in capsys.readouterr().out
-    assert "flip_tta" in Segmenter(out, threads=1).metadata
+    meta = Segmenter(out, threads=1).metadata
+    assert "flip_tta" in meta and "seg tta" in meta["tta_command"]
     again = tmp_path / "again.onnx"
     assert main(["seg", "tta", "--model", str(out), "--out", str(again)]) != 0
     err = capsys.readouterr().err
