@@ -125,8 +125,8 @@ def longest_stall(ticks: Path) -> float:
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """One mission under one fault (runs in a worker process)."""
     from executive.config import MissionConfig, build
+    from executive.io.summary import MissionSummary, Outcome
     from executive.mission.runner import run_mission
-    from executive.mission.summary import MissionSummary, Outcome
     from sim.faults import make_sim_robot
 
     made: list[Any] = []

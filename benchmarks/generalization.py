@@ -39,7 +39,7 @@ from typing import Any
 
 from executive.evaluation import tables as tables
 from executive.evaluation.runs import RunRecord, nan_to_none, start_pose
-from executive.mission.summary import MissionSummary, Outcome
+from executive.io.summary import MissionSummary, Outcome
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from executive.io.summary import MissionSummary
 from executive.io.tum import read_trajectory
-from executive.mission.summary import MissionSummary
 from mapping.boxes import Box
 from mapping.synthetic import TrueColumn
 from perception.slam.metrics import associate, camera_heading, heading_error_deg

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from executive.io.provenance import RESULTS, provenance, write_result
-from executive.mission.summary import MissionSummary, Outcome
+from executive.io.summary import MissionSummary, Outcome
 
 ROOT = Path(__file__).resolve().parents[1]
 

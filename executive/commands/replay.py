@@ -79,7 +79,7 @@ def replay(run_dir: Path, viz: Any) -> dict[str, int]:
     import numpy as np
 
     from executive.evaluation.runs import read_jsonl
-    from executive.mission.summary import MissionSummary
+    from executive.io.summary import MissionSummary
     from robots.port import Pose2D
 
     summary_path = run_dir / "summary.json"

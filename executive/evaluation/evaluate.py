@@ -26,7 +26,7 @@ from executive.evaluation import tables as tables
 from executive.evaluation import worker
 from executive.evaluation.runs import nan_to_none
 from executive.evaluation.score import score_runs, world_label
-from executive.mission.summary import MissionSummary, Outcome, SummaryError
+from executive.io.summary import MissionSummary, Outcome, SummaryError
 
 INTERRUPTED = threading.Event()
 """Set when Ctrl-C cut the last campaign short (the finished attempts are still scored)."""

@@ -18,8 +18,8 @@ import numpy as np
 
 from core.labels import NUM_CLASSES
 from executive.evaluation import tables as tables
+from executive.io.summary import MissionSummary
 from executive.mission.captures import read_jsonl
-from executive.mission.summary import MissionSummary
 
 TIMING_KEYS = {
     "segmentation_ms": ("segmentation_ms", "seg_ms", "segment_ms"),

@@ -15,7 +15,7 @@ import numpy as np
 
 from executive.evaluation import tables as tables
 from executive.evaluation.runs import RunRecord, nan_to_none, start_pose
-from executive.mission.summary import SummaryError
+from executive.io.summary import SummaryError
 
 RESULTS_VERSION = 1
 

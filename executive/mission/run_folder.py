@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from executive.io.atomic import TMP_RE, StorageError, fsync_dir, write_bytes_atomic
-from executive.mission.summary import SegmentRecord
+from executive.io.summary import SegmentRecord
 
 RESERVE_NAME = ".space_reserve"
 RESERVE_BYTES = 1 << 20

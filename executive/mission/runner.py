@@ -37,15 +37,15 @@ from executive.io.atomic import (
     save_npy_atomic,
     write_text_atomic,
 )
-from executive.mission.captures import CaptureStore, read_jsonl, write_json_atomic
-from executive.mission.run_folder import RunFolder
-from executive.mission.summary import (
+from executive.io.summary import (
     ColumnRecord,
     MissionSummary,
     Outcome,
     StorageErrorRecord,
     SummaryError,
 )
+from executive.mission.captures import CaptureStore, read_jsonl, write_json_atomic
+from executive.mission.run_folder import RunFolder
 from executive.mission.time_budget import TimeBudget
 from robots.port import Pose2D, Robot
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from core.camera import CameraIntrinsics
 from executive.io.atomic import read_jsonl
-from executive.mission.summary import MissionSummary
+from executive.io.summary import MissionSummary
 from mapping.coverage import (
     CaptureView,
     CoverageParams,

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from core.camera import CameraIntrinsics
-from executive.mission.summary import MissionSummary
+from executive.io.summary import MissionSummary
 from executive.report.coverage import read_records, true_faces
 from mapping.coverage import (
     CaptureView,

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from executive.io.atomic import write_text_atomic
-from executive.mission.summary import MissionSummary
+from executive.io.summary import MissionSummary
 from executive.report.inspection import FaceReport, InspectionRun, load_run
 from executive.report.map import map_svg
 from executive.report.mosaic import Mosaic, MosaicParams, write_mosaics, write_thumbnail

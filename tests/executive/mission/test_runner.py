@@ -13,9 +13,9 @@ import pytest
 
 from behaviors.testing import FakeColumn, FakeNavigator, FakeRobot, make_world
 from executive.config import ConfigError, SegmentationParams, build
+from executive.io.summary import MissionSummary
 from executive.mission import captures as cap_mod
 from executive.mission.runner import MissionConfig, exit_code, run_mission
-from executive.mission.summary import MissionSummary
 from robots.port import Pose2D
 
 COLUMNS = [(1, (3.0, 0.0), 120), (2, (3.0, 4.0), 60)]

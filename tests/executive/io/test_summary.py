@@ -10,13 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from executive.mission.runner import exit_code
-from executive.mission.summary import (
+from executive.io.summary import (
     MINIMAL_KEYS,
     MissionSummary,
     Outcome,
     SummaryError,
 )
+from executive.mission.runner import exit_code
 
 DESIGN_KEYS = {
     "world",
@@ -152,14 +152,14 @@ def test_a_misspelt_field_is_a_mypy_error(tmp_path: Path) -> None:
     (with a dict, both were silent)."""
     src = tmp_path / "typo.py"
     src.write_text(
-        "from executive.mission.summary import MissionSummary\n"
+        "from executive.io.summary import MissionSummary\n"
         "s = MissionSummary()\n"
         "n: int | None = s.faces_captued\n"
         "s.collisions = 'none'\n"
     )
     ok = tmp_path / "ok.py"
     ok.write_text(
-        "from executive.mission.summary import MissionSummary\n"
+        "from executive.io.summary import MissionSummary\n"
         "s = MissionSummary()\n"
         "n: int | None = s.faces_captured\n"
         "s.collisions = 0\n"
@@ -175,7 +175,7 @@ def test_a_misspelt_field_is_a_mypy_error(tmp_path: Path) -> None:
 
 
 def test_docs_run_folder_lists_every_field_as_generated() -> None:
-    from executive.mission.summary import markdown_table
+    from executive.mission.summary_doc import markdown_table
 
     docs = (Path(__file__).resolve().parents[3] / "docs" / "run-folder.md").read_text()
-    assert markdown_table() in docs, "regenerate: python -m executive.mission.summary"
+    assert markdown_table() in docs, "regenerate: python -m executive.mission.summary_doc"

@@ -347,40 +347,6 @@ class MissionSummary:
         return cls.from_json(obj, str(p))
 
 
-def markdown_table() -> str:
-    """The fields as a Markdown table (docs/run-folder.md "The keys of summary.json" is it)."""
-    from executive.config import field_docs
-
-    docs = field_docs(MissionSummary)
-    hints = typing.get_type_hints(MissionSummary)
-    rows = ["| key | JSON type | meaning |", "|---|---|---|"]
-    for f in dataclasses.fields(MissionSummary):
-        if f.name == "extra":
-            continue
-        doc = docs.get(f.name, "").replace("``", "`").replace("|", "\\|")
-        rows.append(f"| `{f.name}` | {_type_cell(hints[f.name])} | {doc} |")
-    return "\n".join(rows) + "\n"
-
-
-def _type_cell(tp: Any) -> str:
-    nullable = isinstance(tp, types.UnionType) and type(None) in typing.get_args(tp)
-    if nullable:
-        tp = next(a for a in typing.get_args(tp) if a is not type(None))
-    if tp == list[Face]:
-        name = "[[column, face], ...]"
-    elif tp is Outcome:
-        name = " \\| ".join(f"`{o.value}`" for o in Outcome)
-    else:
-        origin = typing.get_origin(tp) or tp
-        if isinstance(origin, type) and issubclass(origin, dict):
-            name = "object"
-        else:
-            name = {str: "string", int: "int", float: "number", bool: "bool", list: "list"}.get(
-                origin, "any"
-            )
-    return f"{name} or null" if nullable and name != "any" else name
-
-
 _KINDS: dict[str, type] | None = None
 
 
@@ -433,7 +399,3 @@ def _parse(key: str, value: Any, kind: type, source: str) -> Any:
     ):
         raise SummaryError(f"{source}: {key} should be {kind.__name__}, not {value!r:.60}")
     return value
-
-
-if __name__ == "__main__":  # the table of docs/run-folder.md
-    print(markdown_table(), end="")
