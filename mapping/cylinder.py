@@ -48,6 +48,10 @@ class CircleParams:
     max_shape_excess: float = 1.12
     """The circle's RMS may exceed the harmonic fit's (the noise) by this factor at most: a
     0.25 m square under 1 cm of noise is 1.7 times over, a cylinder about 1.0."""
+    shape_floor_m: float = 0.003
+    """... or by this much (m), whichever is more: where the noise is a few millimetres (a
+    well-tracked SLAM map), a small systematic excess (facets, a little drift between views)
+    is no corner; a 0.25 m square's outline is 1-2 cm off its circle."""
     arc_bin_deg: float = 10.0
     """Directions are binned this finely to measure the arc ..."""
     arc_bin_share: float = 0.01
@@ -218,14 +222,15 @@ def is_round(
 ) -> bool:
     """Whether the points ``xy`` (N, 2) are a round column: the circle covers ``min_arc_deg``,
     fits within ``max_rms_m``, no harmonic of the direction explains its residual (its RMS is
-    within ``max_shape_excess`` of the noise, ``harmonic_rms``), and its median residual is below that of
-    ``rect`` (centre, size, yaw of the box fitted to the same points; None when none fits)."""
+    within ``max_shape_excess`` or ``shape_floor_m`` of the noise, ``harmonic_rms``), and
+    its median residual is below that of ``rect`` (centre, size, yaw of the box fitted to the
+    same points; None when none fits)."""
     if circle is None:
         return False
     if circle.arc_rad < np.deg2rad(params.min_arc_deg) or circle.rms_m > params.max_rms_m:
         return False
     circle_rms, noise_rms = harmonic_rms(xy, circle, params)
-    if circle_rms > params.max_shape_excess * noise_rms:
+    if circle_rms > max(params.max_shape_excess * noise_rms, noise_rms + params.shape_floor_m):
         return False
     if rect is None:
         return True

@@ -9,6 +9,7 @@ import pytest
 
 from mapping.boxes import Box, fit_box
 from mapping.cylinder import (
+    CircleParams,
     arc_span,
     fit_circle,
     harmonic_rms,
@@ -166,3 +167,21 @@ def test_round_columns_in_the_map_json() -> None:
     assert m.offer(2, Box(np.array([4.0, 2.0]), np.array([0.62, 0.62]), 0.0, 0.0, 3.0, 500,
                           shape="round"))  # fmt: skip
     assert m.get(2).box.round
+
+
+def test_a_well_tracked_cylinder_with_drift_between_views_stays_round() -> None:
+    """2 mm of noise, four views each shifted by a few millimetres (SLAM drift): the circle
+    leaves 1.1-1.4x the harmonic fit's residual, a pattern of millimetres, not corners."""
+    rng = np.random.default_rng(1)
+    views = [(1.5, 0.0), (0.0, 1.5), (-1.5, 0.0), (0.0, -1.5)]
+    pts = np.vstack(
+        [sample_cylinder((0, 0), 0.5, [v], rng, noise_m=0.002) + np.r_[rng.normal(0, 0.006, 2), 0]
+         for v in views]
+    )  # fmt: skip
+    fit = fit_circle(pts[:, :2])
+    assert fit is not None
+    circle_rms, noise_rms = harmonic_rms(pts[:, :2], fit)
+    assert circle_rms > 1.12 * noise_rms  # the ratio alone would call it a polygon
+    assert not is_round(pts[:, :2], fit, None, CircleParams(shape_floor_m=0.0))
+    box = fit_box(pts)
+    assert box is not None and box.round and box.size[0] / 2 == pytest.approx(0.5, abs=0.02)
