@@ -56,12 +56,13 @@ def test_a_fake_mission_writes_a_budget_that_adds_up_to_its_robot_time(tmp_path:
     from tests.executive.mission.test_runner import run
 
     s = run(tmp_path, max_sim_time_s=300)
-    assert s["outcome"] == "completed"
+    assert s.outcome == "completed"
     summary = json.loads((tmp_path / "summary.json").read_text())
     budget = summary["time_budget"]
     # one tick per step: the budget covers the robot time up to the last tick
     assert budget["total_s"] == pytest.approx(summary["sim_time_s"], abs=0.11)
     acts = budget["by_activity_s"]
     assert acts["capturing"] > 0 and acts["driving"] + acts["turning"] > 0
+    assert acts["other"] == 0.0  # every leaf of the tree (the alignment's too) is classified
     # 2 columns x 4 faces, every face with its own split
     assert len(budget["by_face_s"]) == 8
