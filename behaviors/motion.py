@@ -6,6 +6,7 @@ the robot in ``terminate()``."""
 
 from __future__ import annotations
 
+import enum
 import math
 from typing import Any
 
@@ -240,6 +241,17 @@ class NavErrorIs(MissionBehaviour):
         return Status.SUCCESS if as_error(self.inp("error_code")) in codes else Status.FAILURE
 
 
+class AdvancePhase(enum.Enum):
+    """Where AdvanceUntilColumnFound stands."""
+
+    ADVANCE = "advance"
+    """Driving straight ahead (at most ``max_distance_m``, not closer to an obstacle)."""
+    SEARCH = "search"
+    """Turning on the spot to look for columns."""
+    CLEAR = "clear"
+    """After a search: turning left until the way ahead is clear."""
+
+
 class AdvanceUntilColumnFound(MissionBehaviour):
     """The paper's initialisation: drive straight ahead until the map holds a column. Beyond
     the paper: after ``max_distance_m`` (or an obstacle ahead) look around — turn
@@ -262,7 +274,7 @@ class AdvanceUntilColumnFound(MissionBehaviour):
 
     def initialise(self) -> None:
         wm = self.world
-        self._phase = "advance"
+        self._phase = AdvancePhase.ADVANCE
         self._searches = 0
         self._start = wm.services.robot.get_odometry().pose
         self._targets: list[float] = []
@@ -270,12 +282,17 @@ class AdvanceUntilColumnFound(MissionBehaviour):
         self._turned = 0.0
         self._last_yaw = self._start.yaw
 
+    @property
+    def phase(self) -> AdvancePhase | None:
+        """The current phase (None before the first tick)."""
+        return getattr(self, "_phase", None)
+
     def _begin_search(self, yaw: float) -> None:
         sweep = math.radians(self.inp("search_sweep_deg"))
         self._yaw0, self._last_yaw, self._turned = yaw, yaw, 0.0
         self._full = sweep >= math.pi - 1e-6
         self._targets = [] if self._full else [sweep, -sweep, 0.0]
-        self._phase = "search"
+        self._phase = AdvancePhase.SEARCH
         self.world.event("explore", "searching for columns")
 
     def update(self) -> Status:
@@ -285,7 +302,7 @@ class AdvanceUntilColumnFound(MissionBehaviour):
             return Status.SUCCESS
         odom = wm.services.robot.get_odometry().pose
         clear = depth_clearance_m(wm.perception.frame) > self.inp("stop_distance_m")
-        if self._phase == "advance":
+        if self._phase is AdvancePhase.ADVANCE:
             travelled = math.hypot(odom.x - self._start.x, odom.y - self._start.y)
             if clear and travelled < self.inp("max_distance_m"):
                 wm.services.robot.drive(self.inp("speed_mps"), 0.0)
@@ -296,7 +313,7 @@ class AdvanceUntilColumnFound(MissionBehaviour):
                 return Status.FAILURE
             self._begin_search(odom.yaw)
         w_max = self.inp("search_w_radps")
-        if self._phase == "search":
+        if self._phase is AdvancePhase.SEARCH:
             self._turned += abs(wrap_angle(odom.yaw - self._last_yaw))
             self._last_yaw = odom.yaw
             if self._full:
@@ -314,12 +331,12 @@ class AdvanceUntilColumnFound(MissionBehaviour):
                 wm.services.robot.drive(0.0, w)
                 return Status.RUNNING
             self._searches += 1
-            self._phase = "clear"
+            self._phase = AdvancePhase.CLEAR
         # after a search: turn left until the way ahead is clear, then advance again
         if not clear:
             wm.services.robot.drive(0.0, w_max)
             return Status.RUNNING
-        self._phase = "advance"
+        self._phase = AdvancePhase.ADVANCE
         self._start = odom
         wm.services.robot.drive(self.inp("speed_mps"), 0.0)
         return Status.RUNNING

@@ -382,3 +382,28 @@ def test_nav_error_is_branches_on_codes_and_refuses_unknown_names() -> None:
     bad = build(NavErrorIs, error_code="{e}", codes="STUCK")
     with pytest.raises(ValueError, match="'STUCK'"):
         bad.tick_once()
+
+
+def test_advance_phases_are_an_enum_advance_search_advance() -> None:
+    from behaviors.motion import AdvancePhase
+
+    wm = make_world(columns=[], wall_depth_m=5.0)
+    adv = build(
+        AdvanceUntilColumnFound,
+        speed_mps=0.2,
+        max_distance_m=0.4,
+        max_searches=2,
+        search_w_radps=1.0,
+        search_sweep_deg=180.0,
+    )
+    phases: list[AdvancePhase] = []
+
+    def advancing_again() -> bool:
+        if adv.phase is not None and (not phases or phases[-1] is not adv.phase):
+            phases.append(adv.phase)
+        return phases[-2:] == [AdvancePhase.SEARCH, AdvancePhase.ADVANCE]
+
+    tick_until(_with_perceive(adv), advancing_again, max_ticks=200)
+    # the way ahead is clear after the search: CLEAR hands over to ADVANCE in the same tick
+    assert phases == [AdvancePhase.ADVANCE, AdvancePhase.SEARCH, AdvancePhase.ADVANCE]
+    assert wm.services.robot.cmd[0] > 0.0
