@@ -65,6 +65,9 @@ class Segmenter:
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = max(1, int(threads))
         opts.inter_op_num_threads = 1
+        # no busy-waiting between operators: spinning threads burn the cores that SLAM, the
+        # local-BA worker and the renderer share with the network (about twice its CPU time)
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         try:

@@ -57,19 +57,27 @@ def wall_directions(
     if h == 0 or w == 0:
         return np.zeros(0)
     d = d[: h * patch, : w * patch]
-    v, u = np.mgrid[0 : h * patch, 0 : w * patch]
-
-    def blocks(a: np.ndarray) -> np.ndarray:
-        return a.reshape(h, patch, w, patch).transpose(0, 2, 1, 3).reshape(h * w, patch * patch)
-
     ok = np.isfinite(d) & (d >= min_depth_m) & (d <= max_depth_m)
-    full = blocks(ok).all(axis=1)
-    if not full.any():
+    full = np.flatnonzero(ok.reshape(h, patch, w, patch).all(axis=(1, 3)))
+    if not len(full):
         return np.zeros(0)
-    z = blocks(np.where(ok, d, 0.0))[full]
-    P = backproject(blocks(u.astype(np.float64))[full], blocks(v.astype(np.float64))[full], z, K)
-    P -= P.mean(axis=1, keepdims=True)
-    C = np.matmul(P.transpose(0, 2, 1), P) / P.shape[1]  # (P, 3, 3) covariances, batched BLAS
+    r, c = np.divmod(full, w)
+    # (n, patch * patch) per quantity, one row per full block: the reductions below then run
+    # along contiguous rows
+    z = d.reshape(h, patch, w, patch)[r, :, c, :].reshape(len(full), -1)
+    xn, yn = _rays(K, h * patch, w * patch)
+    x = xn.reshape(h, patch, w, patch)[r, :, c, :].reshape(len(full), -1) * z
+    y = yn.reshape(h, patch, w, patch)[r, :, c, :].reshape(len(full), -1) * z
+    x = x - x.mean(axis=1, keepdims=True)
+    y = y - y.mean(axis=1, keepdims=True)
+    z = z - z.mean(axis=1, keepdims=True)
+    C = np.empty((len(full), 3, 3))  # covariances of the blocks' points
+    C[:, 0, 0] = (x * x).mean(axis=1)
+    C[:, 1, 1] = (y * y).mean(axis=1)
+    C[:, 2, 2] = (z * z).mean(axis=1)
+    C[:, 0, 1] = C[:, 1, 0] = (x * y).mean(axis=1)
+    C[:, 0, 2] = C[:, 2, 0] = (x * z).mean(axis=1)
+    C[:, 1, 2] = C[:, 2, 1] = (y * z).mean(axis=1)
     evals, evecs = np.linalg.eigh(C)
     spread = np.sqrt(np.maximum(evals, 0.0))
     planar = spread[:, 0] < max_flatness * np.maximum(spread[:, 1], 1e-12)
@@ -77,6 +85,25 @@ def wall_directions(
     vertical = np.abs(n_map[:, 2]) < max_tilt
     n_map = n_map[vertical]
     return np.arctan2(n_map[:, 1], n_map[:, 0])
+
+
+_RAYS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _rays(K: CameraIntrinsics, H: int, W: int) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) x/z and y/z of every pixel's ray (``backproject`` at unit depth, lens distortion
+    included), kept per camera: undistorting every pixel of every keyframe again would cost more
+    than the rest of the compass."""
+    key = (K, H, W)
+    rays = _RAYS.get(key)
+    if rays is None:
+        v, u = np.mgrid[0:H, 0:W]
+        P = backproject(u.astype(np.float64), v.astype(np.float64), np.ones((H, W)), K)
+        rays = (np.ascontiguousarray(P[..., 0]), np.ascontiguousarray(P[..., 1]))
+        if len(_RAYS) >= 4:
+            _RAYS.clear()
+        _RAYS[key] = rays
+    return rays
 
 
 def reference_direction(

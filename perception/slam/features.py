@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -54,6 +55,19 @@ def level_zero_uv(
     u = (uv[:, 0] / s + 0.5) * (w / w_l) - 0.5
     v = (uv[:, 1] / s + 0.5) * (h / h_l) - 0.5
     return np.stack([u, v], axis=1)
+
+
+def keypoint_arrays(kps: Sequence[cv2.KeyPoint]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N,) int64 pyramid levels, (N, 2) float64 positions and (N,) float64 responses of OpenCV
+    keypoints (positions through ``cv2.KeyPoint_convert``: a Python loop over 1500 keypoints'
+    ``pt`` tuples costs milliseconds per frame)."""
+    n = len(kps)
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0)
+    octave = np.fromiter((k.octave for k in kps), np.int64, n)
+    response = np.fromiter((k.response for k in kps), np.float64, n)
+    uv = cv2.KeyPoint_convert(kps).astype(np.float64).reshape(n, 2)  # type: ignore[attr-defined]
+    return octave, uv, response
 
 
 def make_orb(params: SlamParams) -> cv2.ORB:
@@ -140,11 +154,9 @@ def extract(
         return Features(
             np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros((0, 32), np.uint8), np.zeros(0)
         )
-    octave = np.array([k.octave for k in kps], dtype=np.int64)
-    uv = np.array([k.pt for k in kps], dtype=np.float64)
+    octave, uv, response = keypoint_arrays(kps)
     if params.keypoint_level_fix:
         uv = level_zero_uv(uv, octave, gray.shape[:2], params.scale_factor)
-    response = np.array([k.response for k in kps], dtype=np.float64)
     keep = bucket(uv, response, gray.shape[:2], params.grid_cell_px, params.n_features)
     uv, octave, desc = uv[keep], octave[keep], desc[keep]
     if fill_orb is not None and mask is not None:
@@ -185,13 +197,16 @@ def _fill(
     kps, desc = orb.detectAndCompute(gray, mask)
     if desc is None or not kps:
         return None
-    octave = np.array([k.octave for k in kps], dtype=np.int64)
-    uv = np.array([k.pt for k in kps], dtype=np.float64)
+    octave, uv, _ = keypoint_arrays(kps)
     if params.keypoint_level_fix:
         uv = level_zero_uv(uv, octave, gray.shape[:2], params.scale_factor)
     return uv, octave, desc
 
 
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise Hamming distance between descriptor arrays of the same shape (..., 32)."""
+    """Row-wise Hamming distance between uint8 descriptor arrays (..., 32) that broadcast
+    against each other. Counted on 64-bit words (a quarter of the byte-wise operations)."""
+    a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+    if a.dtype == b.dtype == np.uint8 and a.shape[-1] == b.shape[-1] and a.shape[-1] % 8 == 0:
+        a, b = a.view(np.uint64), b.view(np.uint64)
     return np.bitwise_count(np.bitwise_xor(a, b)).sum(axis=-1, dtype=np.int64)

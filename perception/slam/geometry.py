@@ -160,56 +160,74 @@ def refine_pose(
     has_d = depth_m > 0
     ur_meas = uv[:, 0] - cam.bf / np.where(has_d, depth_m, 1.0)
     w_info = 1.0 / sigma_px**2
+    fx, fy, bf = cam.fx, cam.fy, cam.bf
+    damp = 1e-9 * np.eye(6)
     for r in range(rounds):
+        # the round's inliers once; each iteration works on them alone (a point behind the
+        # camera drops out of that iteration only, as before)
+        sel = np.flatnonzero(inlier)
+        X_r, U_r, V_r = xyz_map[sel], uv[sel, 0], uv[sel, 1]
+        UR_r, W_r, D_r = ur_meas[sel], w_info[sel], has_d[sel].astype(np.float64)
         for _ in range(iterations):
-            pc = transform(T, xyz_map)
-            z = pc[:, 2]
-            ok = inlier & (z > 1e-3)
-            if ok.sum() < 6:
+            pc = X_r @ T[:3, :3].T + T[:3, 3]
+            front = pc[:, 2] > 1e-3
+            if front.all():
+                x, y, zz = pc[:, 0], pc[:, 1], pc[:, 2]
+                uu, vv, ur_m, w, d_ok = U_r, V_r, UR_r, W_r, D_r
+            else:
+                x, y, zz = pc[front, 0], pc[front, 1], pc[front, 2]
+                uu, vv, ur_m, w, d_ok = U_r[front], V_r[front], UR_r[front], W_r[front], D_r[front]
+            m = len(zz)
+            if m < 6:
                 return T, np.zeros(n, dtype=bool)
-            x, y, zz = pc[ok, 0], pc[ok, 1], z[ok]
             iz = 1.0 / zz
-            u = cam.fx * x * iz + cam.cx
-            v = cam.fy * y * iz + cam.cy
-            m = int(ok.sum())
-            # rows (u, v, ur) of d(residual)/d(xi), xi = (rho, phi) left-perturbing the pose:
-            # d(pc)/d(xi) = [I, -[pc]x]
-            a, b = cam.fx * iz, cam.fy * iz
-            J = np.zeros((m, 3, 6))
-            J[:, 0, 0] = a
-            J[:, 0, 2] = -a * x * iz
-            J[:, 0, 3] = -a * x * y * iz
-            J[:, 0, 4] = a * (zz + x * x * iz)
-            J[:, 0, 5] = -a * y
-            J[:, 1, 1] = b
-            J[:, 1, 2] = -b * y * iz
-            J[:, 1, 3] = -b * (zz + y * y * iz)
-            J[:, 1, 4] = b * x * y * iz
-            J[:, 1, 5] = b * x
-            c = cam.bf * iz * iz
-            J[:, 2, :] = J[:, 0, :]
-            J[:, 2, 2] += c
-            J[:, 2, 3] += c * y
-            J[:, 2, 4] -= c * x
-            e = np.stack([u - uv[ok, 0], v - uv[ok, 1], (u - cam.bf * iz) - ur_meas[ok]], axis=1)
-            d_ok = has_d[ok]
-            e[~d_ok, 2] = 0.0
-            J[~d_ok, 2, :] = 0.0
-            w = w_info[ok]
-            chi = np.sqrt(np.sum(e * e, axis=1) * w)
+            xi, yi = x * iz, y * iz
+            u = fx * xi + cam.cx
+            v = fy * yi + cam.cy
+            a, b = fx * iz, fy * iz
+            c = bf * iz * iz
+            # Jacobian rows (u, v, ur) of d(residual)/d(xi), xi = (rho, phi) left-perturbing the
+            # pose, d(pc)/d(xi) = [I, -[pc]x]; stored transposed (6, 3m) so rows fill contiguously
+            J = np.empty((6, 3 * m))
+            Ju, Jv, Jr = J[:, :m], J[:, m : 2 * m], J[:, 2 * m :]
+            Ju[0] = a
+            Ju[1] = 0.0
+            Ju[2] = -a * xi
+            Ju[3] = -a * xi * y
+            Ju[4] = a * (zz + x * xi)
+            Ju[5] = -a * y
+            Jv[0] = 0.0
+            Jv[1] = b
+            Jv[2] = -b * yi
+            Jv[3] = -b * (zz + y * yi)
+            Jv[4] = b * x * yi
+            Jv[5] = b * x
+            Jr[:] = Ju
+            Jr[2] += c
+            Jr[3] += c * y
+            Jr[4] -= c * x
+            e = np.empty(3 * m)
+            e[:m] = u - uu
+            e[m : 2 * m] = v - vv
+            e[2 * m :] = ((u - bf * iz) - ur_m) * d_ok  # no depth: no third residual
+            e2 = e[:m] ** 2 + e[m : 2 * m] ** 2 + e[2 * m :] ** 2
+            chi = np.sqrt(e2 * w)
             hub = np.where(chi <= huber_px, 1.0, huber_px / np.maximum(chi, 1e-12))
-            Jf = J.reshape(3 * m, 6)
-            wf = np.repeat(w * hub, 3)
-            Jw = Jf * wf[:, None]
-            H = Jw.T @ Jf
-            g = Jw.T @ e.reshape(-1)
+            wh = w * hub
+            wf = np.empty(3 * m)
+            wf[:m] = wh
+            wf[m : 2 * m] = wh
+            wf[2 * m :] = wh * d_ok
+            Jw = J * wf
+            H = Jw @ J.T
+            g = Jw @ e
             if prior is not None:  # left-tangent error to the prior, Jacobian ~ identity
                 D = T @ inv(prior[0])
                 e_p = np.r_[D[:3, 3], so3_log(D[:3, :3])]
                 H = H + prior[1]
                 g = g + prior[1] @ e_p
             try:
-                dx = -np.linalg.solve(H + 1e-9 * np.eye(6), g)
+                dx = -np.linalg.solve(H + damp, g)
             except np.linalg.LinAlgError:
                 return T, np.zeros(n, dtype=bool)
             T = se3_exp(dx) @ T

@@ -90,26 +90,27 @@ def match_projection(
     if len(fr.ids) == 0 or len(feats) == 0:
         return none, none
     tree = tree or cKDTree(feats.uv)
-    scale = params.scale_factor ** fr.octave.astype(np.float64)
-    r_pt = radius_px * scale
+    r_pt = radius_px * params.scale_factor ** fr.octave.astype(np.float64)
     k = min(_K_CANDIDATES, len(feats))
+    n_kp = len(feats)
     dist, idx = tree.query(fr.uv, k=k, distance_upper_bound=float(r_pt.max()))
     if k == 1:
         dist, idx = dist[:, None], idx[:, None]
-    valid = idx < len(feats)
+    valid = (idx < n_kp) & (dist <= r_pt[:, None])
     idx_c = np.where(valid, idx, 0)
-    valid &= dist <= r_pt[:, None]
     valid &= np.abs(feats.octave[idx_c] - fr.octave[:, None]) <= 1
     kd = feats.depth_m[idx_c]
     valid &= (kd <= 0) | (np.abs(kd - fr.z[:, None]) <= params.depth_gate_ratio * fr.z[:, None])
-    ham = hamming(points.desc[fr.ids][:, None, :], feats.desc[idx_c])
-    ham = np.where(valid, ham, 1 << 20)
-    order = np.argsort(ham, axis=1)
+    # descriptor distances of the candidates that passed the geometric gates only
+    vr, vc = np.nonzero(valid)
+    ham = np.full(valid.shape, 1 << 20, np.int64)
+    ham[vr, vc] = hamming(points.desc[fr.ids[vr]], feats.desc[idx_c[vr, vc]])
     rows = np.arange(len(fr.ids))
-    best = ham[rows, order[:, 0]]
-    second = ham[rows, order[:, 1]] if k > 1 else np.full(len(rows), 1 << 20)
+    col = np.argmin(ham, axis=1)
+    best = ham[rows, col]
+    second = np.partition(ham, 1, axis=1)[:, 1] if k > 1 else np.full(len(rows), 1 << 20)
     ok = (best <= params.max_desc_dist) & (best < params.ratio * second)
-    kp = idx_c[rows, order[:, 0]][ok]
+    kp = idx_c[rows, col][ok]
     pid = fr.ids[ok]
     d = best[ok]
     # one point per keypoint: keep the lowest descriptor distance

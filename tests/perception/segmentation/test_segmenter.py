@@ -113,3 +113,10 @@ def test_shipped_model_metadata_names_no_machine_paths() -> None:
     for key, value in meta.items():
         assert "/tmp/" not in value and "/work/" not in value and "../" not in value, key
     assert "--real data/sbciv_dev" in meta["command"] and "--init" in meta["command"]
+
+
+def test_network_threads_sleep_between_operators() -> None:
+    """No busy-waiting: on two shared cores spinning threads doubled the network's CPU time and
+    took it from SLAM and the local-BA worker (benchmarks/perception_speed.py)."""
+    opts = Segmenter(threads=2)._session.get_session_options()
+    assert opts.get_session_config_entry("session.intra_op.allow_spinning") == "0"

@@ -174,3 +174,26 @@ def test_tracker_compass_turns_a_yaw_drift_back() -> None:
     # before the drift the compass changes nothing that matters
     early = e_on[e_on[:, 0] < 5.9, 1]
     assert np.max(np.abs(early)) < 0.3
+
+
+def test_wall_directions_with_lens_distortion_use_the_undistorted_rays() -> None:
+    """A wall seen through a lens with k1 = 0.2: the rays of the distorted pixels (cached per
+    camera) give the exact normal; the pinhole's rays would bend the patches off the edges."""
+    from dataclasses import replace
+
+    from core.camera import backproject
+    from perception.slam import compass
+
+    Kd = replace(K, distortion=(0.2, -0.1, 0.0, 0.0, 0.0))
+    v, u = np.mgrid[0 : K.height, 0 : K.width].astype(float)
+    rays_m = backproject(u, v, np.ones_like(u), Kd) @ R_LEVEL.T
+    n, d = wall(np.radians(12.0), 2.0)
+    depth = (d - 0.2 * n[2]) / (rays_m @ n)
+    depth = np.where(depth > 0, depth, 0.0)
+    yaws = wall_directions(depth, Kd, R_LEVEL)
+    err = np.abs(fold(yaws - np.radians(12.0)))
+    assert yaws.size > 500 and err.max() < np.radians(0.01)
+    bent = np.abs(fold(wall_directions(depth, K, R_LEVEL) - np.radians(12.0)))
+    assert bent.max() > np.radians(1.0)
+    first = compass._rays(Kd, K.height, K.width)
+    assert compass._rays(Kd, K.height, K.width) is first  # undistorted once per camera

@@ -76,6 +76,73 @@ def test_a_pose_prior_yields_to_many_points_and_holds_against_few():
     assert d_t < 1e-4 and d_r < 1e-4
 
 
+def _refine_reference(T, xyz, uv, depth, sigma, cam, huber_px, chi2_gate, prior=None):
+    """The pose refinement written point by point (rounds 3, iterations 6), the definition the
+    vectorised ``refine_pose`` must reproduce."""
+    n = len(xyz)
+    inlier = np.ones(n, bool)
+    has_d = depth > 0
+    ur_meas = uv[:, 0] - cam.bf / np.where(has_d, depth, 1.0)
+    for r in range(3):
+        for _ in range(6):
+            H, g = np.zeros((6, 6)), np.zeros(6)
+            used = 0
+            for i in np.flatnonzero(inlier):
+                x, y, z = T[:3, :3] @ xyz[i] + T[:3, 3]
+                if z <= 1e-3:
+                    continue
+                used += 1
+                a, b, c = cam.fx / z, cam.fy / z, cam.bf / z**2
+                Ju = np.array([a, 0, -a * x / z, -a * x * y / z, a * (z + x * x / z), -a * y])
+                Jv = np.array([0, b, -b * y / z, -b * (z + y * y / z), b * x * y / z, b * x])
+                Jr = Ju + np.array([0, 0, c, c * y, -c * x, 0])
+                u, v = cam.fx * x / z + cam.cx, cam.fy * y / z + cam.cy
+                e = np.array([u - uv[i, 0], v - uv[i, 1], u - cam.bf / z - ur_meas[i]])
+                rows = [(Ju, e[0]), (Jv, e[1])] + ([(Jr, e[2])] if has_d[i] else [])
+                w = 1.0 / sigma[i] ** 2
+                chi = np.sqrt(sum(ee * ee for _, ee in rows) * w)
+                wh = w * (1.0 if chi <= huber_px else huber_px / chi)
+                for Jk, ek in rows:
+                    H += wh * np.outer(Jk, Jk)
+                    g += wh * Jk * ek
+            if used < 6:
+                return T, np.zeros(n, bool)
+            if prior is not None:
+                D = T @ inv(prior[0])
+                H, g = H + prior[1], g + prior[1] @ np.r_[D[:3, 3], so3_log(D[:3, :3])]
+            dx = -np.linalg.solve(H + 1e-9 * np.eye(6), g)
+            T = se3_exp(dx) @ T
+            if np.linalg.norm(dx) < 1e-6:
+                break
+        pc = xyz @ T[:3, :3].T + T[:3, 3]
+        z = np.maximum(pc[:, 2], 1e-3)
+        u, v = cam.fx * pc[:, 0] / z + cam.cx, cam.fy * pc[:, 1] / z + cam.cy
+        e2 = (u - uv[:, 0]) ** 2 + (v - uv[:, 1]) ** 2
+        e2 = e2 + np.where(has_d, (u - cam.bf / z - ur_meas) ** 2, 0.0)
+        gate = np.where(has_d, chi2_gate, chi2_gate * 5.991 / 7.815)
+        inlier = (e2 / sigma**2 < gate) & (pc[:, 2] > 1e-3)
+        if r == 1:
+            huber_px = 1e9
+    return T, inlier
+
+
+def test_refine_pose_computes_the_point_by_point_definition():
+    xyz, T_true, uv, depth = _scene(n=120, seed=5)
+    rng = np.random.default_rng(6)
+    uv = uv + rng.normal(0, 0.7, uv.shape)
+    uv[:10] += 25.0  # wrong matches
+    depth[rng.random(len(depth)) < 0.3] = 0.0  # keypoints without depth
+    xyz[10] = [0.0, 0.0, -1.0]  # a point behind the camera
+    sigma = 1.2 ** rng.integers(0, 4, len(xyz)).astype(float)
+    T0 = se3_exp(np.array([0.03, -0.01, 0.02, 0.01, 0.0, -0.01])) @ T_true
+    prior = (T0, np.eye(6) * 50.0)
+    for pr in (None, prior):
+        T, inl = refine_pose(T0, xyz, uv, depth, sigma, CAM, 2.45, 7.815, prior=pr)
+        T_ref, inl_ref = _refine_reference(T0, xyz, uv, depth, sigma, CAM, 2.45, 7.815, pr)
+        np.testing.assert_allclose(T, T_ref, atol=1e-9)
+        np.testing.assert_array_equal(inl, inl_ref)
+
+
 def test_bucket_spreads_keypoints_over_the_grid():
     rng = np.random.default_rng(0)
     # 400 strong corners crowded into one 40 px cell, 20 weak ones elsewhere
@@ -101,6 +168,16 @@ def test_hamming_counts_differing_bits():
     b[0, 0] = 0b1011
     b[1, :] = 255
     assert hamming(a, b).tolist() == [3, 256]
+
+
+def test_hamming_on_words_equals_the_bit_by_bit_count_when_broadcasting():
+    rng = np.random.default_rng(4)
+    a = rng.integers(0, 256, (50, 1, 32), dtype=np.uint8)
+    b = rng.integers(0, 256, (50, 8, 32), dtype=np.uint8)
+    bits = np.unpackbits(a, axis=-1) != np.unpackbits(b, axis=-1)
+    np.testing.assert_array_equal(hamming(a, b), bits.sum(axis=-1))
+    # a strided view (not contiguous) counts the same
+    np.testing.assert_array_equal(hamming(a[::2], b[::2, ::2]), bits[::2, ::2].sum(axis=-1))
 
 
 def test_fill_pass_finds_keypoints_on_weak_texture_beside_strong():
@@ -206,3 +283,18 @@ def test_base_information_maps_to_the_camera_through_the_lever_arm():
     turn[5] = 0.1
     xi_cam = np.linalg.solve(J, turn)
     assert abs(float(xi_cam @ info_cam @ xi_cam) - 0.1**2 * 10.0) < 1e-3
+
+
+def test_keypoint_arrays_equal_the_keypoints_own_fields():
+    import cv2
+
+    from perception.slam.features import keypoint_arrays
+
+    kps = [cv2.KeyPoint(10.25 + i, 3.5 * i, 19.0, 0.0, 1e-3 * i, i % 8) for i in range(40)]
+    octave, uv, response = keypoint_arrays(kps)
+    assert octave.dtype == np.int64 and uv.dtype == np.float64 and uv.shape == (40, 2)
+    np.testing.assert_array_equal(octave, [k.octave for k in kps])
+    np.testing.assert_array_equal(uv, [k.pt for k in kps])
+    np.testing.assert_array_equal(response, [k.response for k in kps])
+    empty = keypoint_arrays([])
+    assert empty[0].shape == (0,) and empty[1].shape == (0, 2)
