@@ -28,13 +28,13 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation, PortsMixin
 
 from behaviors.base import port
+from behaviors.beliefs import mission_now
 from behaviors.scripting import (
     Script,
     ScriptCondition,
     skip_status,
     was_skipped,
 )
-from behaviors.beliefs import mission_now
 
 NO_PORTS: dict = {}
 
