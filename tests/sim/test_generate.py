@@ -240,7 +240,9 @@ def test_benchmark_split_and_skip_reasons() -> None:
             },
         ],
     }
-    assert G.skip_reasons(summary) == [
+    from executive.io.summary import MissionSummary
+
+    assert G.skip_reasons(MissionSummary.from_json(summary)) == [
         {"column": 2, "face": 1, "reason": "timeout", "source": "last navigation failure"},
         {"column": 3, "face": 0, "reason": "tracking lost 3 times there", "source": "skip event"},
         {"column": 4, "face": 2, "reason": "none recorded", "source": "none"},
