@@ -428,7 +428,8 @@ def _page(args: argparse.Namespace, sides: dict[str, dict[str, Any]], folder: Pa
     first = next(iter(sides.values()))
     parts = [
         f"{args.world} survey, {args.resolution}, {args.frames} frames at 10 Hz with wheel "
-        f"odometry, replayed through the mission's `perceive_step` (default configuration: "
+        f"odometry, rendered with the simulator's realistic sensor "
+        f"{'off' if args.clean_sensor else 'on'}, replayed through the mission's `perceive_step` (default configuration: "
         f"asynchronous local BA, segmentation network, dense voxels); {args.repeats} run(s) "
         "per side, alternating; medians and p95 over every frame but each run's first 5.",
         "",

@@ -1,0 +1,48 @@
+"""benchmarks.perception_speed: the per-stage summary and the argument checks."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+from benchmarks.perception_speed import STAGES, summary
+
+
+def _run(step_ms: list[float], grid_ms: list[float]) -> dict:
+    n = len(step_ms)
+    per = {s: [[0.0, 0.0]] * n for s in STAGES}
+    per["grid"] = [[g, g / 2] for g in grid_ms]
+    per["step"] = [[s, s / 2] for s in step_ms]
+    return {
+        "frames": n,
+        "per_frame_ms": per,
+        "worker_cpu_s": 0.5,
+        "ate_m": 0.001,
+        "tracked": n,
+        "columns": 1,
+        "load_average": [[1.0, 1.0, 1.0], [1.0, 1.0, 1.0]],
+    }
+
+
+def test_summary_leaves_out_the_start_and_takes_the_grid_off_the_step() -> None:
+    # five start-up frames of 1000 ms are left out; then steps 10..19 ms with a 4 ms grid on one
+    run = _run([1000.0] * 5 + [10.0 + k for k in range(10)], [0.0] * 5 + [4.0] + [0.0] * 9)
+    s = summary([run, run])
+    assert s["step"]["wall_median"] == np.median([10.0 + k for k in range(10)])
+    perception = [6.0] + [11.0 + k for k in range(9)]  # 10 - 4, then 11..19
+    assert s["perception"]["wall_median"] == np.median(perception)
+    assert s["perception"]["cpu_median"] == np.median(perception) / 2
+    assert s["ba_worker_cpu_ms_per_frame"] == 1e3 * 1.0 / 30
+    assert s["ate_cm"] == [0.1, 0.1]
+
+
+def test_a_bad_resolution_is_one_line_and_exit_2() -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.perception_speed", "--resolution", "640by480"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "--resolution" in r.stderr
