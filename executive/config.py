@@ -416,7 +416,8 @@ def _check(value: Any, tp: Any, at: _Where) -> Any:
             try:
                 return _check(value, a, at)
             except ConfigError:
-                pass
+                if _is_section(a) and isinstance(value, Mapping):
+                    raise  # the block's own error names the key inside it
     elif origin is Literal:
         if value is False and "off" in typing.get_args(tp):
             return "off"  # YAML 1.1 reads an unquoted off as false
@@ -443,6 +444,24 @@ def _check(value: Any, tp: Any, at: _Where) -> Any:
             return Path(value)
     elif tp is str and isinstance(value, str):
         return value
+    elif _is_section(tp):  # a parameter block held by value (``mapping.box.circle``)
+        if isinstance(value, tp):
+            return value
+        if isinstance(value, Mapping):
+            fields = {f.name: f for f in dataclasses.fields(tp)}
+            unknown = [k for k in value if k not in fields]
+            if unknown:
+                raise ConfigError(
+                    f"{at.source} {at.key}.{unknown[0]}: no such key (keys: {', '.join(fields)})"
+                )
+            hints = _hints(tp)
+            checked = {
+                k: _check(v, hints[k], _Where(f"{at.key}.{k}", at.source)) for k, v in value.items()
+            }
+            try:
+                return tp(**checked)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(f"{at.source} {at.key}: {exc}") from None
     raise at.error(_show(value), type_name(tp))
 
 

@@ -253,3 +253,21 @@ def test_every_key_is_described_with_type_default_and_doc() -> None:
     # every field is a key of the tree; the sections are all there
     names = {f.name for f in dataclasses.fields(MissionConfig)} - set(C.RUNTIME_KEYS)
     assert {k.split(".")[0] for k in rows} == names
+
+
+def test_a_parameter_block_held_by_value_reads_back_from_yaml(tmp_path: Path) -> None:
+    """``mapping.box.circle`` is a ``CircleParams | None`` field, not a section: config.yaml
+    writes it as a mapping, which must read back as the block (or none)."""
+    cfg = C.build({"world": "viaduct_2"})
+    assert cfg.mapping.box.circle is not None
+    (tmp_path / "a.yaml").write_text("mapping:\n  box:\n    circle:\n      ransac_tries: 32\n")
+    back = C.apply(MissionConfig(), C.load_file(tmp_path / "a.yaml"))
+    assert back.mapping.box.circle is not None and back.mapping.box.circle.ransac_tries == 32
+    assert back.mapping.box.circle.max_rms_m == cfg.mapping.box.circle.max_rms_m  # defaults kept
+    off = C.apply(cfg, C.parse_set(["mapping.box.circle=none"]))
+    assert off.mapping.box.circle is None
+    C.write_config(tmp_path, off)
+    assert C.read_run_config(tmp_path).mapping.box.circle is None
+    (tmp_path / "b.yaml").write_text("mapping:\n  box:\n    circle:\n      ransac_trys: 32\n")
+    with pytest.raises(C.ConfigError, match=r"mapping\.box\.circle\.ransac_trys: no such key"):
+        C.load_file(tmp_path / "b.yaml")
