@@ -93,9 +93,11 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         "",
         "Real: TUM fr1/rpy (hand-held Kinect v1, motion-capture ground truth) and the SBCIV "
         "inspection photographs' validation split; simulator: a 10 s recording of viaduct_6 at "
-        "320x240 and the segmentation benchmark's held-out worlds. The simulator does not yet "
-        "render lens distortion, motion blur, rolling shutter or a RealSense depth model, which "
-        "is part of the gap.",
+        "320x240 and the segmentation benchmark's held-out worlds. The SLAM's simulator row "
+        "comes from the recording ``benchmarks.slam_real --record-sim`` made; whether it had "
+        "the realistic sensor (``sim/sensor.py``: lens distortion, motion blur, rolling "
+        "shutter, a RealSense depth model; on by default) is in slam_real.json's provenance. "
+        "Re-record it to see how much of the gap the sensor model accounts for.",
     ]
     return "\n".join(lines)
 
