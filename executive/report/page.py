@@ -237,6 +237,54 @@ def missed_tables(run: InspectionRun) -> str:
     return "\n".join(parts)
 
 
+def view_plan_table(run: InspectionRun) -> str:
+    """What each face's view plan promised (``summary.json`` ``view_plans``, written by the
+    ``inspect_coverage`` tree's PlanFaceViews): views and poses planned, taken and missed, the
+    coverage the plan predicted, the face height it planned for and where that came from, and
+    what it could not reach and why. Empty when the mission planned no views."""
+    plans = run.summary.view_plans or []
+    if not plans:
+        return ""
+    names = {(f.column_id, f.face): (f.column_name, f.label) for f in run.faces}
+    rows, cls = [], []
+    for p in plans:
+        cid, face = int(p.get("column", -1)), int(p.get("face", -1))
+        col, label = names.get((cid, face), (f"C{cid:02d}", f"face {face}"))
+        unreach = float(p.get("unreachable") or 0.0)
+        blocked = float(p.get("blocked") or 0.0)
+        limits = []
+        if unreach > 0:
+            limits.append(f"{_pct(unreach)} above {_num(p.get('unreachable_above_m'))} m")
+        if blocked > 0:
+            limits.append(f"{_pct(blocked)} blocked")
+        if p.get("reason"):
+            limits.append(str(p["reason"]))
+        taken, missed = int(p.get("taken") or 0), int(p.get("missed") or 0)
+        rows.append(
+            [
+                _e(col),
+                _e(label),
+                f"{int(p.get('views') or 0)} / {int(p.get('poses') or 0)}",
+                f"{taken} / {missed}",
+                _pct(p.get("predicted_coverage")),
+                f"{_num(p.get('face_height_m'))} m ({_e(p.get('height_source') or '?')})",
+                "yes" if p.get("tilt_head") else "no",
+                _e("; ".join(limits)) or "–",
+            ]
+        )
+        cls.append("none" if missed and not taken else "part" if missed or unreach else "ok")
+    head = ["column", "face", "views / poses", "taken / missed", "predicted", "height planned"]
+    head += ["tilt head", "not reachable"]
+    return (
+        "<h2 id='plans'>View plans</h2>"
+        + _table(head, rows, cls)
+        + "<p class='note'>Predicted: the face area the planned views image at the target GSD "
+        "(coverage model, mapped face). Height planned: the face's top the plan used, from the "
+        "underside of the structure seen above the column, the column's own points (a lower "
+        "bound) or the tree's port.</p>"
+    )
+
+
 def face_section(run: InspectionRun, f: FaceReport, mosaic: Mosaic | None) -> str:
     """One face: its sheet preview and its images as thumbnails, each linking the full file."""
     c = f.coverage
@@ -384,6 +432,7 @@ def write_report(
         "mapped box's face (true face: the simulated world's). Rows: green complete, amber "
         "partial, red none.</p>",
         missed_tables(run),
+        view_plan_table(run),
         "</div><div>",
         "<h2 id='map'>Map</h2>",
         map_svg(run, MAP_SIZE_PX, GOOD_SHARE),

@@ -286,3 +286,47 @@ def test_report_command_rebuilds_and_refuses_bad_folders(tmp_path: Path, capsys)
 def test_missing_summary_is_reported(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="summary.json"):
         write_report(tmp_path)
+
+
+def test_view_plans_are_listed_with_what_they_could_not_reach(tmp_path: Path) -> None:
+    plan = {
+        "column": 1,
+        "face": 0,
+        "face_height_m": 3.1,
+        "height_source": "structure above",
+        "face_width_m": 1.0,
+        "tilt_head": True,
+        "views": 5,
+        "poses": 3,
+        "predicted_coverage": 0.565,
+        "predicted_fine": 0.97,
+        "unreachable": 0.435,
+        "blocked": 0.0,
+        "reason": "above the optics' reach",
+        "unreachable_above_m": 1.75,
+        "taken": 4,
+        "missed": 1,
+    }
+    summary = {**VIADUCT_2, "outcome": "completed", "faces_done": [[1, 0]], "view_plans": [plan]}
+    folder = _folder(tmp_path, summary, [_col(1, 4.5, -2.5, [0], height=3.1)])
+    page = write_report(folder).read_text()
+    plans = page[page.index("id='plans'") : page.index("id='map'")]
+    cells = re.findall(r"<td>(.*?)</td>", plans)
+    assert cells[:8] == [
+        "C1",
+        run_label(folder, 1, 0),
+        "5 / 3",
+        "4 / 1",
+        "56 %",
+        "3.10 m (structure above)",
+        "yes",
+        "44 % above 1.75 m; above the optics&#x27; reach",
+    ]
+    (tmp_path / "b").mkdir()
+    bare = {**VIADUCT_2, "outcome": "completed"}
+    no_plans = _folder(tmp_path / "b", bare, [_col(1, 4.5, -2.5, [])])
+    assert "id='plans'" not in write_report(no_plans).read_text()
+
+
+def run_label(folder: Path, column: int, face: int) -> str:
+    return next(f.label for f in load_run(folder).faces if (f.column_id, f.face) == (column, face))
