@@ -19,7 +19,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from executive.evaluation.evaluate import (
+from executive.evaluation.attempts import (
     INTERRUPTED,
     Attempt,
     Progress,

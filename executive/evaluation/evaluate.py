@@ -12,24 +12,28 @@ from __future__ import annotations
 import io
 import json
 import os
-import sys
-import threading
 import time
 import traceback
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 from executive.evaluation import tables as tables
 from executive.evaluation import worker
+from executive.evaluation.attempts import (
+    INTERRUPTED,
+    ONE_THREAD_ENV,
+    Attempt,
+    Progress,
+    _status_text,
+    one_thread_each,
+    worker_env,
+)
 from executive.evaluation.runs import nan_to_none
 from executive.evaluation.score import score_runs, world_label
 from executive.io.summary import MissionSummary, Outcome, SummaryError
-
-INTERRUPTED = threading.Event()
-"""Set when Ctrl-C cut the last campaign short (the finished attempts are still scored)."""
 
 
 @dataclass(frozen=True)
@@ -64,22 +68,6 @@ class EvalConfig:
         return tables.LAB_TOLERANCES_M if self.lab else tables.PAPER_TOLERANCES_M
 
 
-@dataclass(frozen=True)
-class Attempt:
-    """One mission of the campaign; picklable, so it travels to worker processes."""
-
-    world: str
-    index: int
-    seed: int
-    out_dir: str
-    tree: str | None = None
-    options: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def label(self) -> str:
-        return f"{world_label(self.world)} #{self.index}"
-
-
 def plan_attempts(config: EvalConfig) -> list[Attempt]:
     """Every (world, attempt) of ``config``, attempt folders under ``out/runs``."""
     if config.attempts < 1:
@@ -104,30 +92,6 @@ def mission_kwargs(attempt: Attempt) -> dict[str, Any]:
     if attempt.tree:
         kwargs["tree"] = attempt.tree
     return kwargs
-
-
-THREAD_KEYS = ("threads", "robot.sim.render_threads", "segmentation.threads")
-"""The configuration keys that set the renderer's or the network's CPU threads."""
-ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
-"""Environment variables that cap the threads of OpenMP and OpenBLAS in a mission process."""
-
-
-def worker_env(environ: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The thread caps of a mission process when missions share the cores (one thread each,
-    unless the driver's environment sets its own): the same for --jobs and --ray workers."""
-    env = os.environ if environ is None else environ
-    return {k: env.get(k, "1") for k in ONE_THREAD_ENV}
-
-
-def one_thread_each(attempts: Sequence[Attempt]) -> list[Attempt]:
-    """The attempts with ``threads=1`` (renderer and network) unless they name their own: with
-    one mission per core, a second thread per library only oversubscribes the cores."""
-    return [
-        a
-        if any(k in a.options for k in THREAD_KEYS)
-        else replace(a, options={**a.options, "threads": 1})
-        for a in attempts
-    ]
 
 
 def _finished(run_dir: Path) -> bool:
@@ -199,37 +163,6 @@ def run_attempt(attempt: Attempt) -> dict[str, Any]:
             "error": f"{type(exc).__name__}: {exc}",
             "wall_s": time.monotonic() - t0,
         }
-
-
-class Progress:
-    """A one-line progress bar on stderr (a line per update when stderr is not a terminal)."""
-
-    def __init__(self, total: int, stream: TextIO | None = None, width: int = 24) -> None:
-        self.total, self.done, self.width = total, 0, width
-        self.stream = stream or sys.stderr
-        self.t0 = time.monotonic()
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-
-    def update(self, text: str) -> None:
-        self.done += 1
-        elapsed = time.monotonic() - self.t0
-        eta = elapsed / self.done * (self.total - self.done)
-        filled = round(self.width * self.done / max(self.total, 1))
-        bar = "#" * filled + "-" * (self.width - filled)
-        line = (
-            f"eval [{bar}] {self.done}/{self.total}  {text}  "
-            f"elapsed {elapsed / 60:.1f} min, eta {eta / 60:.1f} min"
-        )
-        end = "\n" if (not self.tty or self.done == self.total) else ""
-        self.stream.write(("\r" if self.tty else "") + line + end)
-        self.stream.flush()
-
-
-def _status_text(record: dict[str, Any]) -> str:
-    a = record["attempt"]
-    error = str(record.get("error")).strip().splitlines()[0][:100] if not record.get("ok") else ""
-    what = record.get("outcome") if record.get("ok") else f"crashed ({error})"
-    return f"{world_label(a['world'])} #{a['index']}: {what}"
 
 
 def run_all(
