@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from core.camera import CameraIntrinsics
-from executive.report.coverage import score_run, true_faces
 from executive.io.provenance import provenance, write_result
+from executive.report.coverage import score_run, true_faces
 from mapping.coverage import CoverageParams, face_coverage, summarise
 from mapping.viewplan import ViewPlanParams, plan_face, plan_views_as_captures
 from robots.spec import TurtleBot3Spec
