@@ -56,13 +56,13 @@ def record_frames(
         meta = json.loads(meta_file.read_text())
         if meta["frames"] >= frames and (meta["width"], meta["height"]) == (width, height):
             return folder
-    from sim.robot import SimOptions, SimRobot
+    from sim.robot import SimParams, SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
 
     print(f"recording {frames} frames of {world} at {width}x{height} ...", flush=True)
     w = load_world(world)
-    options = SimOptions()
+    options = SimParams()
     if hasattr(options, "sensor_realism"):
         options = dataclasses.replace(options, sensor_realism=sensor_realism)
     robot = SimRobot(w, seed=seed, width=width, height=height, options=options)

@@ -37,7 +37,7 @@ import numpy as np
 
 from core.labels import Label
 from robots.port import Pose2D
-from sim.robot import SimOptions, SimRobot
+from sim.robot import SimParams, SimRobot
 from sim.survey import PathFollower, auto_survey_path
 from sim.world import load_world, true_face_goals
 
@@ -65,10 +65,10 @@ def survey_states(world_name: str, n: int) -> list[tuple[Pose2D, tuple[float, fl
 _TIMER = r"""
 import dataclasses, json, pickle, sys, time
 import numpy as np
-from sim.robot import SimOptions, SimRobot
+from sim.robot import SimParams, SimRobot
 states, width, height, realism = pickle.load(open(sys.argv[1], "rb"))
-names = {f.name for f in dataclasses.fields(SimOptions)}
-opts = SimOptions(sensor_realism=realism) if "sensor_realism" in names else SimOptions()
+names = {f.name for f in dataclasses.fields(SimParams)}
+opts = SimParams(sensor_realism=realism) if "sensor_realism" in names else SimParams()
 if realism and "sensor_realism" not in names:
     print(json.dumps(None)); sys.exit(0)
 robot = SimRobot("viaduct_6", width=width, height=height, options=opts)
@@ -151,7 +151,7 @@ def bench_render_alternating(
 def bench_rtf(width: int, height: int, sim_s: float, realism: bool = True) -> dict:
     """Drive the survey path for ``sim_s`` seconds, a frame at 10 Hz; RTF = sim / wall."""
     world = load_world("viaduct_6")
-    robot = SimRobot(world, width=width, height=height, options=SimOptions(sensor_realism=realism))
+    robot = SimRobot(world, width=width, height=height, options=SimParams(sensor_realism=realism))
     follower = PathFollower(auto_survey_path(world))
     robot.render(robot.ground_truth_pose())  # renderer built outside the timing
     frames = 0

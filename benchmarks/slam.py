@@ -289,13 +289,13 @@ def mission_drive(
     error model (separates the visual drift from what the odometry prior brings in). ``compass``:
     ``SlamParams.compass``, the walls as a yaw reference. ``heading``: where the simulated
     odometry's turn comes from (``OdometryNoise.heading``); ``overrides``: more SlamParams."""
-    from sim.robot import OdometryNoise, SimOptions, SimRobot
+    from sim.robot import OdometryNoise, SimParams, SimRobot
     from sim.survey import PathFollower, auto_survey_path
     from sim.world import load_world
 
     world = load_world("viaduct_6")
     noise = OdometryNoise.none() if exact_odometry else OdometryNoise(heading=heading)
-    options = SimOptions(odometry=noise)
+    options = SimParams(odometry=noise)
     robot = SimRobot(world, seed=seed, width=320, height=240, options=options)
     follower = PathFollower(auto_survey_path(world, 1.0))
     slam = Slam(
@@ -384,7 +384,7 @@ def scale_bias(ground_samples: tuple[int, int], steps: int = 15) -> dict:
     measures. Starts: the corridor between the column rows (x = -1.5 m and 6 m, seven lateral
     offsets each) and the survey's 24 face stops (facing a face, 1-3 m off)."""
     from robots.port import Pose2D
-    from sim.robot import SimOptions, SimRobot
+    from sim.robot import SimParams, SimRobot
     from sim.survey import auto_survey_path
 
     robot = SimRobot(
@@ -392,7 +392,7 @@ def scale_bias(ground_samples: tuple[int, int], steps: int = 15) -> dict:
         seed=0,
         width=320,
         height=240,
-        options=SimOptions(ground_samples=ground_samples),
+        options=SimParams(ground_samples=ground_samples),
     )
     starts = [(x, 0.25 * (k - 3), 0.0) for x in (-1.5, 6.0) for k in range(7)]
     starts += [(w.x, w.y, w.yaw) for w in auto_survey_path(robot.world) if w.yaw is not None]

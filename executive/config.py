@@ -1,7 +1,7 @@
 """The mission's configuration tree: one typed dataclass per section, defaults in one place.
 
 The sections reuse the modules' own parameter dataclasses (``MissionParams``, ``SlamParams``,
-``MappingParams``, ``GridParams``, ``NavParams``, ``SimOptions``, ``VizParams``); the switches
+``MappingParams``, ``GridParams``, ``NavParams``, ``SimParams``, ``VizParams``); the switches
 that belong to no module live in the small ``*Params`` sections below. ``MissionConfig`` is the
 tree: a few top-level keys (what is run, for how long) and one field per section. A section type
 names its tuning ``*Params``; the tree alone is a ``*Config``.
@@ -41,7 +41,7 @@ from mapping.grid import GridParams
 from mapping.mapper import MappingParams
 from navigation.navigator import NavParams
 from perception.slam import SlamParams
-from sim.robot import SimOptions
+from sim.robot import SimParams
 
 DEFAULT_TREE = "inspect_columns"
 DEFAULT_WORLD = "viaduct_6"
@@ -103,7 +103,7 @@ class RobotParams:
     """Camera height in pixels (sim; None: the world file's, or from ``width`` and its aspect)."""
     faults: str | None = None
     """Fault injection spec (sim; ``sim.faults``), added to the world file's ``faults:``."""
-    sim: SimOptions = field(default_factory=SimOptions)
+    sim: SimParams = field(default_factory=SimParams)
     """The simulator's physics, noise and renderer settings."""
 
     def __post_init__(self) -> None:

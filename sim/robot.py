@@ -6,7 +6,7 @@ after every sub-step (a blocked move is undone, the wheels keep turning, so odom
 real robot), and counts contact onsets. Wheel odometry integrates noisy encoder increments with
 per-run wheel-radius errors and slip. Camera frames are due every ``1 / rate_hz`` on the sim clock;
 the pose (and the tilt head's angle) is latched when a frame is due and the image is ray-cast
-only when ``get_frame()`` asks. A tilt head (``spec.tilt_head``, or ``SimOptions.tilt_head``)
+only when ``get_frame()`` asks. A tilt head (``spec.tilt_head``, or ``SimParams.tilt_head``)
 turns the camera about its optical centre, moving towards its command at the joint's speed limit
 every sub-step. ``capture_image()`` ray-casts one image of the inspection camera
 (``spec.inspection_camera``, 1920x1080 by default) from where the camera is now.
@@ -73,7 +73,7 @@ class OdometryNoise:
 
 
 @dataclass(frozen=True)
-class SimOptions:
+class SimParams:
     physics_hz: float = 240.0
     """Integration and collision-check rate."""
     odometry: OdometryNoise = field(default_factory=OdometryNoise)
@@ -99,6 +99,10 @@ class SimOptions:
     (``--set robot.sim.sensor_realism=false``)."""
     sensor: SensorParams = field(default_factory=SensorParams)
     """The realistic sensor's parameters (``sim.sensor.SensorParams``)."""
+
+
+SimOptions = SimParams
+"""The former name of ``SimParams`` (kept so that existing scripts still import it)."""
 
 
 CONTACT_RELEASE_M = 0.01
@@ -129,11 +133,11 @@ class SimRobot(Robot):
         width: int | None = None,
         height: int | None = None,
         spec: TurtleBot3Spec | None = None,
-        options: SimOptions | None = None,
+        options: SimParams | None = None,
     ) -> None:
         self.world = world if isinstance(world, World) else load_world(world)
         self.seed = seed
-        self.options = options or SimOptions()
+        self.options = options or SimParams()
         self.spec = spec or TurtleBot3Spec.by_name(self.world.robot.model)
         if self.options.tilt_head and self.spec.tilt_head is None:
             self.spec = self.spec.with_tilt_head()

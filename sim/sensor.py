@@ -33,7 +33,7 @@ from core.camera import CameraIntrinsics, undistort_pixels
 
 @dataclass(frozen=True)
 class SensorParams:
-    """The realistic sensor (``SimOptions.sensor``): a RealSense D435 on a TurtleBot3.
+    """The realistic sensor (``SimParams.sensor``): a RealSense D435 on a TurtleBot3.
 
     Depth figures are the D435 datasheet's (Intel RealSense D400 series datasheet, rev. 2019+)
     and the depth RMS formula of Intel's "Tuning depth cameras for best performance" white paper;

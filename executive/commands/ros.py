@@ -166,7 +166,7 @@ def handle_sim(args: argparse.Namespace) -> int:
     from robots.ros2 import check_domain_id
     from robots.ros2.sim_bridge import BridgeConfig, run_bridge
     from sim.faults import apply_to_world, resolve_faults, wrap_with_faults
-    from sim.robot import SimOptions, SimRobot
+    from sim.robot import SimParams, SimRobot
     from sim.world import load_world
 
     check_domain_id(args.domain_id)
@@ -178,7 +178,7 @@ def handle_sim(args: argparse.Namespace) -> int:
     world = load_world(args.world)
     faults = resolve_faults(world, args.faults)
     world = apply_to_world(world, faults)
-    options = SimOptions(tilt_head=bool(args.tilt_head))
+    options = SimParams(tilt_head=bool(args.tilt_head))
     sim = SimRobot(world, seed=args.seed, width=width, height=height, options=options)
     robot = wrap_with_faults(sim, faults, seed=args.seed)
     cfg = BridgeConfig(

@@ -58,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _record(args: argparse.Namespace) -> int:
     from executive.io.tum import TumWriter, write_text_atomic
-    from sim.robot import SimOptions, SimRobot
+    from sim.robot import SimParams, SimRobot
     from sim.survey import PathFollower, auto_survey_path, load_path_file
     from sim.world import load_world
 
@@ -86,7 +86,7 @@ def _record(args: argparse.Namespace) -> int:
         seed=args.seed,
         width=width,
         height=height,
-        options=SimOptions(depth_noise_per_m2=args.depth_noise),
+        options=SimParams(depth_noise_per_m2=args.depth_noise),
     )
     follower = PathFollower(waypoints)
     dt = 1.0 / rate

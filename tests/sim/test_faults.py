@@ -309,10 +309,10 @@ def sim_robot_cls() -> type:
 
 
 def test_kidnap_carries_the_robot_to_a_free_spot_unseen_by_odometry(sim_robot_cls: type) -> None:
-    from sim.robot import OdometryNoise, SimOptions
+    from sim.robot import OdometryNoise, SimParams
 
     inner = sim_robot_cls("viaduct_2", seed=0, width=80, height=60,
-                          options=SimOptions(odometry=OdometryNoise.none()))  # fmt: skip
+                          options=SimParams(odometry=OdometryNoise.none()))  # fmt: skip
     robot = FaultyRobot(inner, parse_faults("kidnap=0.5:1.0"), seed=4)
     try:
         before = None

@@ -10,7 +10,7 @@ import pytest
 
 from core.labels import Label
 from robots.port import Pose2D
-from sim.robot import OdometryNoise, SimOptions, SimRobot
+from sim.robot import OdometryNoise, SimParams, SimRobot
 from sim.world import load_world, parse_world, true_face_goals
 
 WALL = """\
@@ -23,7 +23,7 @@ bridge:
 robot: {model: burger, x: 0.0, y: 0.0, yaw_deg: 0}
 camera: {width: 64, height: 48, hfov_deg: 60, rate_hz: 10}
 """
-EXACT = SimOptions(odometry=OdometryNoise.none(), sensor_realism=False)
+EXACT = SimParams(odometry=OdometryNoise.none(), sensor_realism=False)
 """Exact geometry: no odometry noise, the clean render (the realistic sensor has its own tests)."""
 
 
@@ -218,7 +218,7 @@ def test_frames_arrive_at_rate_on_the_sim_clock(wall_world) -> None:
 def test_frames_are_deterministic(wall_world) -> None:
     frames = []
     for _ in range(2):
-        r = SimRobot(wall_world, seed=5, options=SimOptions(depth_noise_per_m2=0.002))
+        r = SimRobot(wall_world, seed=5, options=SimParams(depth_noise_per_m2=0.002))
         r.drive(0.1, 0.3)
         r.step(0.5)
         frames.append(r.get_frame())
@@ -284,7 +284,7 @@ def test_odometry_heading_from_the_imu_drifts_less_than_from_the_wheels(wall_wor
     A bad source is one clear error."""
 
     def heading_error_deg(seed: int, heading: str, turns: bool = True) -> float:
-        r = SimRobot(wall_world, seed=seed, options=SimOptions(odometry=OdometryNoise(heading=heading)))  # fmt: skip
+        r = SimRobot(wall_world, seed=seed, options=SimParams(odometry=OdometryNoise(heading=heading)))  # fmt: skip
         try:
             r.teleport(Pose2D(-6.0, -4.0, 0.0))
             for _ in range(8):
@@ -336,7 +336,7 @@ def test_no_pybullet_banner_on_a_commands_output():
 
 
 # --- tilt head and inspection stream ---------------------------------------------------------
-TILTED = SimOptions(odometry=OdometryNoise.none(), tilt_head=True, sensor_realism=False)
+TILTED = SimParams(odometry=OdometryNoise.none(), tilt_head=True, sensor_realism=False)
 
 
 def test_the_tilt_head_moves_at_its_speed_limit_within_its_limits(wall_world) -> None:

@@ -14,7 +14,7 @@ from core.camera import CameraIntrinsics, undistort_pixels
 from core.labels import Label
 from robots.port import Pose2D
 from robots.spec import TurtleBot3Spec
-from sim.robot import OdometryNoise, SimOptions, SimRobot
+from sim.robot import OdometryNoise, SimParams, SimRobot
 from sim.sensor import (
     CameraMotion,
     SensorModel,
@@ -141,7 +141,7 @@ def test_a_straight_edge_renders_curved_and_undistorts_straight(wall_world) -> N
     pinhole image; through the lens it bends, and undistorting its pixels with the camera model
     the frame publishes makes it straight again."""
     spec = dataclasses.replace(TurtleBot3Spec.burger(), camera_distortion=BARREL)
-    opts = SimOptions(odometry=OdometryNoise.none())
+    opts = SimParams(odometry=OdometryNoise.none())
     robot = SimRobot(wall_world, spec=spec, options=opts)
     clean = SimRobot(wall_world, spec=spec, options=dataclasses.replace(opts, sensor_realism=False))
     try:
@@ -232,7 +232,7 @@ def test_rolling_shutter_shifts_rows_by_the_motion_during_readout() -> None:
 
 
 def test_the_robot_turning_blurs_its_frames(wall_world) -> None:
-    opts = SimOptions(odometry=OdometryNoise.none())
+    opts = SimParams(odometry=OdometryNoise.none())
     r = SimRobot(wall_world, options=opts)
     try:
         m = r._camera_motion(0.0, 1.5, 0.0, 0.0)
@@ -334,9 +334,9 @@ def test_same_seed_same_frames_other_seed_others(wall_world) -> None:
 
 
 def test_off_switch_gives_the_clean_frame(wall_world) -> None:
-    off = SimOptions(odometry=OdometryNoise.none(), sensor_realism=False)
+    off = SimParams(odometry=OdometryNoise.none(), sensor_realism=False)
     r = SimRobot(wall_world, options=off)
-    on = SimRobot(wall_world, options=SimOptions(odometry=OdometryNoise.none()))
+    on = SimRobot(wall_world, options=SimParams(odometry=OdometryNoise.none()))
     try:
         f = r.get_frame()
         T = r.last_frame_T_world_cam()
@@ -375,7 +375,7 @@ def test_inspection_capture_goes_through_the_colour_sensor(wall_world) -> None:
         ),
     )
     on = SimRobot(wall_world, spec=spec)
-    off = SimRobot(wall_world, spec=spec, options=SimOptions(sensor_realism=False))
+    off = SimRobot(wall_world, spec=spec, options=SimParams(sensor_realism=False))
     try:
         a, Ka = on.capture_image()
         b, Kb = off.capture_image()
