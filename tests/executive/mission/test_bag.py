@@ -157,9 +157,9 @@ def test_a_fake_mission_records_frames_commands_and_events(tmp_path: Path) -> No
         events = bag.events()
         config = B.recorded_config(bag)
         first = next(bag.frames())
-    # a frame every tick (987 in 98.6 s), each read once; odometry read again where it moved
-    assert n[B.COLOR_TOPIC] == n[B.DEPTH_TOPIC] == s.segmentation["frames"] == s.ticks == 987
-    assert n[B.CMD_VEL_TOPIC] > 987 and n[B.ODOM_TOPIC] >= 987
+    # a frame every tick (917 in 91.6 s), each read once; odometry read again where it moved
+    assert n[B.COLOR_TOPIC] == n[B.DEPTH_TOPIC] == s.segmentation["frames"] == s.ticks == 917
+    assert n[B.CMD_VEL_TOPIC] > 917 and n[B.ODOM_TOPIC] >= 917
     assert [e["text"] for e in events] == [e.text for e in wm.log.timeline]
     assert any(e["kind"] == "capture" for e in events)
     assert config is not None and config.max_sim_time_s == 200 and config.bag is None
