@@ -77,6 +77,11 @@ class GeometryCueParams:
             raise ValueError("geometry.min_cells and geometry.every_frames: must be >= 1")
 
 
+MAX_GRID_CELLS = 4_000_000
+"""Largest XY grid the cue builds over the points (400 x 400 m at 10 cm); beyond it the points
+outside the bulk are left out (a far stray point would otherwise size the grid)."""
+
+
 def column_evidence(xyz: np.ndarray, params: GeometryCueParams | None = None) -> np.ndarray:
     """(N,) bool: which of the points ``xyz`` (N, 3), map frame, metres, are geometric column
     evidence by the rule in the module docstring. Non-finite points are never evidence."""
@@ -89,6 +94,17 @@ def column_evidence(xyz: np.ndarray, params: GeometryCueParams | None = None) ->
         return out
     pts = xyz[rows]
     c = p.cell_m
+    extent = (pts[:, :2].max(axis=0) - pts[:, :2].min(axis=0)) / c + 1
+    if float(np.prod(extent)) > MAX_GRID_CELLS:
+        # the grid spans the points' extent: a few stray points far out (a depth outlier, a
+        # bad pose) would make it huge and every frame slow. Cells beyond the bulk (0.5-99.5th
+        # percentiles, widened by a blob's largest extent) cannot make a column's tall blob
+        # with the bulk, and so few points alone are too few for one: leave them out.
+        lo_q, hi_q = np.percentile(pts[:, :2], [0.5, 99.5], axis=0)
+        pad = p.max_extent_m + 2 * c
+        near = np.all((pts[:, :2] >= lo_q - pad) & (pts[:, :2] <= hi_q + pad), axis=1)
+        if not near.all():
+            rows, pts = rows[near], pts[near]
     ij = np.floor(pts[:, :2] / c).astype(np.int64)
     lo = ij.min(axis=0)
     ij -= lo
@@ -123,10 +139,17 @@ def column_evidence(xyz: np.ndarray, params: GeometryCueParams | None = None) ->
     if n_blobs == 0:
         return out
     blob = blobs.ravel()
-    bi, bj = np.divmod(np.arange(len(blob)), shape[1])
-    idx = np.arange(1, n_blobs + 1)
-    span_i = ndimage.maximum(bi, blob, idx) - ndimage.minimum(bi, blob, idx) + 1
-    span_j = ndimage.maximum(bj, blob, idx) - ndimage.minimum(bj, blob, idx) + 1
+    nz = np.flatnonzero(blob)  # the spans over structure cells only, not the whole grid
+    bi, bj = np.divmod(nz, shape[1])
+    lab = blob[nz] - 1
+    span_i = np.zeros(n_blobs, dtype=np.int64)
+    span_j = np.zeros(n_blobs, dtype=np.int64)
+    for span, coord in ((span_i, bi), (span_j, bj)):
+        hi = np.full(n_blobs, np.iinfo(np.int64).min)
+        low = np.full(n_blobs, np.iinfo(np.int64).max)
+        np.maximum.at(hi, lab, coord)
+        np.minimum.at(low, lab, coord)
+        span[:] = hi - low + 1
     n_tall = np.bincount(blob[tall], minlength=n_blobs + 1)[1:]
     good = (np.maximum(span_i, span_j) * c <= p.max_extent_m + 1e-9) & (n_tall >= p.min_cells)
     keep_cell = tall & (blob > 0) & np.r_[False, good][blob]

@@ -184,3 +184,13 @@ def test_none_segmenter_labels_nothing() -> None:
         make_segmenter("none", threads=2)
     with pytest.raises(ValueError, match="'none'"):
         make_segmenter("nope")
+
+
+def test_far_stray_points_neither_count_nor_size_the_grid() -> None:
+    """A few points kilometres away (a depth outlier, a pose jump) would size a 10 cm grid at
+    billions of cells; they are left out and the columns come out exactly as without them."""
+    parts, xyz = scene()
+    strays = np.array([[2000.0, 2000.0, 1.0], [-1500.0, 1800.0, 2.5], [1900.0, -2100.0, 0.5]])
+    hit = column_evidence(np.vstack([xyz, strays]))
+    assert np.array_equal(hit[: len(xyz)], column_evidence(xyz))
+    assert not hit[len(xyz) :].any()
