@@ -242,7 +242,11 @@ EXECUTIVE_FLAGS = (
 
 
 def _ros_value(value: Any) -> Any:
-    """A configuration value as a ROS parameter value (None: not set)."""
+    """A configuration value as a ROS parameter value (None: not set). A parameter block held by
+    value (``mapping.box.circle``) has no ROS type: it is declared unset, and set with
+    ``--config`` / ``--set`` instead."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return None
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, tuple):

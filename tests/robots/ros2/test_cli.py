@@ -92,3 +92,27 @@ def test_ros_executive_tees_the_live_view_into_inspection_topics() -> None:
         viz.log_nav(1.0, None, 0.0, 0.0)  # the sink has no log_nav: skipped, no error
     assert calls == [("tree", {"root": "RUNNING"}), ("capture", {"column": 1})]
     assert type(MissionViz.create("off")) is MissionViz, "restored after the mission"
+
+
+def test_every_mission_key_is_declared_with_a_value_ros_can_hold() -> None:
+    """``ros executive`` declares each configuration key as a node parameter; a parameter block
+    held by value (``mapping.box.circle``) has no ROS type and is declared unset, not refused."""
+    from executive import config as C
+    from executive.commands.ros import mission_parameters
+
+    declared: dict[str, object] = {}
+
+    class Node:
+        def declare_parameter(self, name: str, default: object, description: str = "") -> object:
+            declared[name] = default
+            return default
+
+    cfg = C.MissionConfig()
+    assert cfg.mapping.box.circle is not None
+    assert mission_parameters(Node(), cfg) == []
+    assert declared["mapping.box.circle"] is None
+    ros_types = (bool, int, float, str, list, type(None))
+    assert all(isinstance(v, ros_types) for v in declared.values()), {
+        k: v for k, v in declared.items() if not isinstance(v, ros_types)
+    }
+    assert declared["slam.compass"] is True and declared["seed"] == cfg.seed
