@@ -65,7 +65,11 @@ def survey_states(world_name: str, n: int) -> list[tuple[Pose2D, tuple[float, fl
 _TIMER = r"""
 import dataclasses, json, pickle, sys, time
 import numpy as np
-from sim.robot import SimParams, SimRobot
+from sim.robot import SimRobot
+try:
+    from sim.robot import SimParams
+except ImportError:  # a baseline tree from before the rename
+    from sim.robot import SimOptions as SimParams
 states, width, height, realism = pickle.load(open(sys.argv[1], "rb"))
 names = {f.name for f in dataclasses.fields(SimParams)}
 opts = SimParams(sensor_realism=realism) if "sensor_realism" in names else SimParams()
