@@ -19,6 +19,7 @@ from behaviors.world_model import MissionQueries, pose_from_T, wrap_angle
 from core.geometry import Pose2D
 from mapping.dense import mix_ids, mix_points
 from navigation.errors import NavError
+from perception.segmentation.segmenter import FrameSegmenter, SegmentationJob
 from perception.slam.api import TrackOutcome
 from perception.slam.types import TrackingState
 
@@ -38,11 +39,18 @@ def as_tracking_state(value: object) -> TrackingState:
         raise ValueError(f"not a tracking state: {value!r}") from None
 
 
-def perceive_step(wm: MissionQueries, frame_period_s: float = 0.0) -> bool:
+def perceive_step(
+    wm: MissionQueries, frame_period_s: float = 0.0, concurrent_segmentation: bool = True
+) -> bool:
     """One perception step: odometry, newest frame through SLAM and the segmenter, label votes
     and the parametric map, costmap evidence and the occupancy grid. Frames are taken at most
     every ``frame_period_s`` (the pose is dead-reckoned on wheel odometry in between). True when
-    a frame was processed."""
+    a frame was processed.
+
+    ``concurrent_segmentation``: the frame is segmented on the segmentation thread while SLAM
+    tracks it (``perception.segmentation.segmenter.SegmentationJob``), which saves about the
+    shorter of the two on two cores; False segments after tracking, in this thread. The labels,
+    the track and the error handling are the same either way."""
     s, per, log = wm.services, wm.perception, wm.log
     t = wm.now()
     odom = s.robot.get_odometry()
@@ -56,73 +64,80 @@ def perceive_step(wm: MissionQueries, frame_period_s: float = 0.0) -> bool:
         return False
     if _head_tilted(wm, frame):
         # the camera is tilted (the robot stands while it is): SLAM models a level camera, so
-        # the frame is seen (captures check it) but not tracked; the pose holds on odometry
+        # the frame is seen (captures check it) but not tracked; the pose holds on odometry,
+        # and the frame's depth shows the structure above the columns (the faces' height)
         per.fusion.predict(prev_pose, odom.pose)
         per.frame, per.frame_tick = frame, log.tick_index
         per.labels = s.segmenter.segment(frame)
+        _observe_overhead(wm, frame, per.labels)
         return True
-    t0 = time.perf_counter()
+    # the segmentation runs beside the tracking and the costmap evidence, on its own thread
+    clock = _ClockedSegmenter(s.segmenter)
+    seg = SegmentationJob(clock, frame, background=concurrent_segmentation)
     try:
-        track = s.slam.track(frame, odom.pose)
-    except Exception as exc:  # a bug on one frame must not strand the robot: count it, go on
-        _perception_error(wm, "SLAM", exc, prev_pose, odom.pose)
-        return False
-    t1 = time.perf_counter()
-    per.track = track
-    state = track.state
-    if not isinstance(state, TrackingState):
-        raise TypeError(
-            f"{type(s.slam).__name__}.track() returned state {state!r}: expected a "
-            "perception.slam.TrackingState (perception.slam.api.TrackOutcome)"
-        )
-    corrected = bool(track.map_corrected)
-    slam_pose = None
-    if track.T_map_cam is not None:
-        slam_pose = pose_from_T(np.asarray(track.T_map_cam) @ np.linalg.inv(s.robot.T_base_cam))
-    if corrected and slam_pose is not None:
-        # a loop closure moved the map (and the pose with it) on purpose: the odometry gate must
-        # not take the jump for a tracking failure, and boxes and grid are rebuilt from the
-        # corrected points below
-        per.fusion.gate.reset()
-        moved = math.hypot(slam_pose.x - per.pose.x, slam_pose.y - per.pose.y)
-        if track.correction == "compass":
-            log.count("compass_corrections")
-            wm.event("slam", f"compass correction: map turned, robot moved {moved:.2f} m")
-        else:
-            log.count("loop_closures")
-            wm.event("slam", f"loop closure: map corrected, robot moved {moved:.2f} m")
-    if state is OK and slam_pose is not None:
-        verdict = per.fusion.correct(t, slam_pose, odom.pose)
-        if verdict.rejection:
-            log.count("gate_rejections")
-        if verdict.event is not None:
-            wm.event("tracking", verdict.event)
-        if verdict.accepted:
-            if per.tracking is LOST:
-                wm.event("tracking", "tracking recovered")
-            per.lost_since_s = None
-        else:
-            state = LOST  # SLAM says OK, but its motion contradicts the wheels: do not trust it
-    if state is not OK:
-        per.fusion.predict(prev_pose, odom.pose)
-        if state is LOST and per.tracking is not LOST:
-            per.lost_since_s = t
-            wm.event("tracking", "tracking lost")
-    per.tracking = state
-    if state is OK:
-        wm.costmap.memory.note_observed(np.asarray(track.point_ids), t)
-        if s.costmap is not None and track.T_map_cam is not None and len(track.xyz):
-            # the frame's rays: free space between the camera and what it tracked
-            s.costmap.observe(np.asarray(track.xyz), np.asarray(track.T_map_cam)[:3, 3])
-    t2 = time.perf_counter()
-    try:
-        labels = s.segmenter.segment(frame)
-    except Exception as exc:
-        _perception_error(wm, "segmentation", exc, None, odom.pose)
-        return False
+        t0 = time.perf_counter()
+        try:
+            track = s.slam.track(frame, odom.pose)
+        except Exception as exc:  # a bug on one frame must not strand the robot: count it, go on
+            _perception_error(wm, "SLAM", exc, prev_pose, odom.pose)
+            return False
+        t1 = time.perf_counter()
+        per.track = track
+        state = track.state
+        if not isinstance(state, TrackingState):
+            raise TypeError(
+                f"{type(s.slam).__name__}.track() returned state {state!r}: expected a "
+                "perception.slam.TrackingState (perception.slam.api.TrackOutcome)"
+            )
+        corrected = bool(track.map_corrected)
+        slam_pose = None
+        if track.T_map_cam is not None:
+            slam_pose = pose_from_T(np.asarray(track.T_map_cam) @ np.linalg.inv(s.robot.T_base_cam))
+        if corrected and slam_pose is not None:
+            # a loop closure moved the map (and the pose with it) on purpose: the odometry gate must
+            # not take the jump for a tracking failure, and boxes and grid are rebuilt from the
+            # corrected points below
+            per.fusion.gate.reset()
+            moved = math.hypot(slam_pose.x - per.pose.x, slam_pose.y - per.pose.y)
+            if track.correction == "compass":
+                log.count("compass_corrections")
+                wm.event("slam", f"compass correction: map turned, robot moved {moved:.2f} m")
+            else:
+                log.count("loop_closures")
+                wm.event("slam", f"loop closure: map corrected, robot moved {moved:.2f} m")
+        if state is OK and slam_pose is not None:
+            verdict = per.fusion.correct(t, slam_pose, odom.pose)
+            if verdict.rejection:
+                log.count("gate_rejections")
+            if verdict.event is not None:
+                wm.event("tracking", verdict.event)
+            if verdict.accepted:
+                if per.tracking is LOST:
+                    wm.event("tracking", "tracking recovered")
+                per.lost_since_s = None
+            else:
+                state = LOST  # SLAM says OK, but its motion contradicts the wheels: do not trust it
+        if state is not OK:
+            per.fusion.predict(prev_pose, odom.pose)
+            if state is LOST and per.tracking is not LOST:
+                per.lost_since_s = t
+                wm.event("tracking", "tracking lost")
+        per.tracking = state
+        if state is OK:
+            wm.costmap.memory.note_observed(np.asarray(track.point_ids), t)
+            if s.costmap is not None and track.T_map_cam is not None and len(track.xyz):
+                # the frame's rays: free space between the camera and what it tracked
+                s.costmap.observe(np.asarray(track.xyz), np.asarray(track.T_map_cam)[:3, 3])
+        try:
+            labels = seg.result()
+        except Exception as exc:
+            _perception_error(wm, "segmentation", exc, None, odom.pose)
+            return False
+    finally:
+        seg.wait()  # an early exit leaves no segmentation running behind this step
     log.stats["consecutive_errors"] = 0.0
     log.stats["slam_ms"] = (t1 - t0) * 1e3
-    log.stats["seg_ms"] = (time.perf_counter() - t2) * 1e3
+    log.stats["seg_ms"] = clock.ms
     per.frame = frame
     per.labels = labels
     per.frame_tick = log.tick_index
@@ -150,6 +165,22 @@ def perceive_step(wm: MissionQueries, frame_period_s: float = 0.0) -> bool:
             if log.count("viz_errors") == 1:
                 wm.event("viz", f"live view error: {type(exc).__name__}: {exc}")
     return True
+
+
+class _ClockedSegmenter:
+    """``segmenter`` that keeps the wall milliseconds of its last ``segment`` call (the
+    mission's ``seg_ms``: beside SLAM, the wait for the labels is not what they cost)."""
+
+    def __init__(self, segmenter: FrameSegmenter) -> None:
+        self.segmenter = segmenter
+        self.ms = 0.0
+
+    def segment(self, frame: Any) -> np.ndarray:
+        t0 = time.perf_counter()
+        try:
+            return self.segmenter.segment(frame)
+        finally:
+            self.ms = (time.perf_counter() - t0) * 1e3
 
 
 def _update_map(
@@ -230,6 +261,35 @@ def _head_tilted(wm: MissionQueries, frame: Any) -> bool:
         stats["tilt_moved_t"] = float(wm.now())
     moved = stats.get("tilt_moved_t")
     return moved is not None and float(frame.t) <= moved + TILT_SETTLE_S
+
+
+def _observe_overhead(wm: MissionQueries, frame: Any, labels: np.ndarray) -> int:
+    """Feed a tilted frame's depth to the depth voxels (``mapping.dense``) at the camera pose
+    the robot is known to have: the pose held on odometry while it stands, composed with the
+    measured tilt through the head's kinematics (``Robot.T_base_cam_at``, what the captures
+    record). The voxels are positions only, for the faces' height (``mapping.face_height``):
+    they cast no label votes (the pose is held, not tracked, and the segmenter is trained on
+    level views) and stay out of the grid's live obstacle layer (a cap 3 m up is no obstacle).
+    Only frames stamped ``TILT_SETTLE_S`` after the head last moved count (the measured angle
+    is then the one the frame was taken at). Returns the voxels it saw."""
+    s, per, stats = wm.services, wm.perception, wm.log.stats
+    head = getattr(s.robot.spec, "tilt_head", None)
+    depth = getattr(frame, "depth_m", None)
+    if s.dense is None or head is None or depth is None:
+        return 0
+    tilt = float(s.robot.tilt_rad())
+    last = stats.get("tilt_last_rad")
+    if last is None or abs(tilt - float(last)) > head.tolerance_rad:
+        stats["tilt_last_rad"], stats["tilt_changed_t"] = tilt, float(wm.now())
+    if not float(frame.t) > stats["tilt_changed_t"] + TILT_SETTLE_S:
+        return 0  # the head may still have been moving when the frame was taken
+    T_map_cam = per.pose.T() @ s.robot.T_base_cam_at(tilt)
+    keyframe = -1 if per.track is None else int(per.track.keyframe)
+    ids, _ = s.dense.observe(
+        depth, labels, T_map_cam, frame.intrinsics, keyframe=keyframe, live=False
+    )
+    wm.log.count("overhead_frames")
+    return len(ids)
 
 
 def _map_events(wm: MissionQueries, grew: bool) -> None:

@@ -2,6 +2,7 @@
 640x480 frame, against an earlier commit in the same run.
 
     .venv/bin/python -m benchmarks.perception_speed [--frames 300] [--compare REV] [--repeats 2]
+        [--variant "LABEL;KEY=VALUE;...;sequential"] [--profile FILE]
 
 The frames are a viaduct_6 survey driven once in the simulator at the mission's tick (10 Hz),
 with its wheel odometry, and cached under ``out/perception_speed/`` (gitignored). Each run
@@ -10,13 +11,21 @@ replays them through ``behaviors.perception.perceive_step`` on a world model mad
 mission would (asynchronous local BA, segmentation network, dense depth voxels, geometric
 cue), with wall and CPU time per stage. Runs are separate processes; ``--compare REV`` runs
 the same replay on ``git archive REV`` (unpacked under the cache), the two alternating, so
-the load the machine is under falls on both alike. Results: ``docs/results/perception_speed``.
+the load the machine is under falls on both alike; ``--variant`` adds this tree under other
+``--set`` values (``sequential``: segmentation after tracking, in the step's thread, instead of
+beside it). Results: ``docs/results/perception_speed``.
+
+CPU: a stage's is the CPU time of the thread that made the call (SLAM in the step's thread,
+the segmentation on its own thread when it runs beside SLAM), so the two never count each
+other's; the helper threads of onnxruntime (its intra-op threads past the first) and of OpenCV
+are in the step's CPU (the whole process) only.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import inspect
 import json
 import os
 import resource
@@ -168,22 +177,31 @@ class _Playback:
 
 
 def _timed(record: dict[str, list[float]], name: str, fn: Any) -> Any:
-    """``fn`` wrapped to add its wall and process CPU milliseconds to ``record[name]``."""
+    """``fn`` wrapped to add its wall and its thread's CPU milliseconds to ``record[name]``."""
 
     def call(*args: Any, **kwargs: Any) -> Any:
-        w0, c0 = time.perf_counter(), time.process_time()
+        w0, c0 = time.perf_counter(), time.thread_time()
         try:
             return fn(*args, **kwargs)
         finally:
             record[name][0] += (time.perf_counter() - w0) * 1e3
-            record[name][1] += (time.process_time() - c0) * 1e3
+            record[name][1] += (time.thread_time() - c0) * 1e3
 
     return call
 
 
-def replay(folder: Path, frames: int, sets: list[str]) -> dict[str, Any]:
+def replay(
+    folder: Path,
+    frames: int,
+    sets: list[str],
+    sequential: bool = False,
+    profile: Path | None = None,
+) -> dict[str, Any]:
     """Every cached frame through the mission's perception step; per frame and stage the wall and
-    CPU milliseconds, the SLAM's stats and its ATE against the simulator's camera poses."""
+    CPU milliseconds, the SLAM's stats and its ATE against the simulator's camera poses.
+    ``sequential``: the segmentation after tracking, in the step's thread (a tree whose
+    ``perceive_step`` has no such choice always runs its own way); ``profile``: cProfile stats
+    of the step's thread over the frames, written there."""
     from behaviors.perception import perceive_step
     from core.camera import CameraIntrinsics, RgbdFrame
     from executive import config as C
@@ -218,6 +236,14 @@ def replay(folder: Path, frames: int, sets: list[str]) -> dict[str, Any]:
         svc.dense.observe = _timed(cur, "dense", svc.dense.observe)
     svc.mapper.update = _timed(cur, "mapper", svc.mapper.update)
     wm.rebuild_grid = _timed(cur, "grid", wm.rebuild_grid)
+    kw: dict[str, Any] = {}
+    if "concurrent_segmentation" in inspect.signature(perceive_step).parameters:
+        kw["concurrent_segmentation"] = not sequential
+    prof = None
+    if profile is not None:
+        import cProfile
+
+        prof = cProfile.Profile()
     load0 = os.getloadavg()
     t_run = time.perf_counter()
     for k in range(n):
@@ -231,12 +257,18 @@ def replay(folder: Path, frames: int, sets: list[str]) -> dict[str, Any]:
         log = getattr(wm, "log", wm)
         log.tick_index += 1
         w0, c0 = time.perf_counter(), time.process_time()
-        perceive_step(wm)
+        if prof is not None:
+            prof.enable()
+        perceive_step(wm, **kw)
+        if prof is not None:
+            prof.disable()
         step = [(time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3]
         for s in STAGES:
             per_frame[s].append(list(cur[s]))
         per_frame["step"].append(step)
     run_s = time.perf_counter() - t_run
+    if prof is not None and profile is not None:
+        prof.dump_stats(str(profile))
     stamps, poses = svc.slam.trajectory()
     stats = dict(svc.slam.stats)
     svc.slam.close()  # the BA worker exits: its CPU time is in RUSAGE_CHILDREN from here
@@ -258,6 +290,7 @@ def replay(folder: Path, frames: int, sets: list[str]) -> dict[str, Any]:
         "ate_m": err,
         "columns": len(svc.mapper.columns()),
         "code": [str(Path(bp.__file__).parent.parent), str(Path(tr.__file__))],
+        "concurrent_segmentation": kw.get("concurrent_segmentation", False),
     }
 
 
@@ -293,14 +326,42 @@ def unpack(rev: str, cache: Path, paths: list[str]) -> Path:
     return dest
 
 
-def run_side(code_root: Path, folder: Path, frames: int, sets: list[str]) -> dict[str, Any]:
-    """One replay in a fresh process whose imports come from ``code_root``."""
+@dataclasses.dataclass(frozen=True)
+class Side:
+    """One measured configuration: the code under ``root``, with ``sets`` and, ``sequential``,
+    the segmentation after tracking instead of beside it."""
+
+    root: Path
+    sets: tuple[str, ...] = ()
+    sequential: bool = False
+
+
+def parse_variant(text: str, sets: list[str]) -> tuple[str, Side]:
+    """``LABEL;KEY=VALUE;...;sequential`` (``--variant``) as a side of this tree, on top of the
+    run's ``--set`` values; ValueError naming what is wrong."""
+    label, *items = [p.strip() for p in text.split(";")]
+    if not label or "=" in label:
+        raise ValueError(f"--variant {text!r}: expected LABEL;KEY=VALUE;...[;sequential]")
+    extra = [i for i in items if i and i != "sequential"]
+    for item in extra:
+        if "=" not in item:
+            raise ValueError(f"--variant {text!r}: {item!r} is neither KEY=VALUE nor sequential")
+    return label, Side(ROOT, (*sets, *extra), "sequential" in items)
+
+
+def run_side(side: Side, folder: Path, frames: int, profile: Path | None = None) -> dict[str, Any]:
+    """One replay in a fresh process whose imports come from ``side.root``."""
+    code_root = side.root
     with tempfile.NamedTemporaryFile("r", suffix=".json") as out:
         env = dict(os.environ, PYTHONPATH=str(code_root))
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(folder)]
         cmd += ["--frames", str(frames), "--worker-out", out.name]
-        for s in sets:
+        for s in side.sets:
             cmd += ["--set", s]
+        if side.sequential:
+            cmd += ["--sequential"]
+        if profile is not None:
+            cmd += ["--profile", str(profile)]
         subprocess.run(cmd, cwd=code_root, env=env, check=True)
         return json.loads(Path(out.name).read_text())
 
@@ -330,7 +391,24 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     out["frames"] = [r["frames"] for r in runs]
     out["columns"] = [r["columns"] for r in runs]
     out["load_average"] = [r["load_average"] for r in runs]
+    out["concurrent_segmentation"] = [bool(r.get("concurrent_segmentation")) for r in runs]
     return out
+
+
+def ratios(sides: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """The first side's perception figures over each other side's (below 1: the first is
+    quicker): wall median, wall p95 and CPU median."""
+    names = list(sides)
+    first = sides[names[0]]["perception"]
+    return {
+        n: {
+            k: first[k] / sides[n]["perception"][k]
+            if sides[n]["perception"][k] > 0
+            else float("nan")
+            for k in ("wall_median", "wall_p95", "cpu_median")
+        }
+        for n in names[1:]
+    }
 
 
 def table(sides: dict[str, dict[str, Any]]) -> str:
@@ -366,6 +444,19 @@ def main() -> int:
         default=[],
         help="with --compare: only these paths from REV, the rest as in this tree",
     )
+    ap.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        help="'LABEL;KEY=VALUE;...[;sequential]': this tree again, with these --set values "
+        "(sequential: segmentation after tracking, not beside it)",
+    )
+    ap.add_argument(
+        "--profile",
+        type=Path,
+        default=None,
+        help="cProfile stats of this tree's step thread (first run) written to this file",
+    )
     ap.add_argument("--repeats", type=int, default=2, help="runs of each side, alternating")
     ap.add_argument("--set", dest="sets", action="append", default=[], help="KEY=VALUE config")
     ap.add_argument(
@@ -373,9 +464,10 @@ def main() -> int:
     )
     ap.add_argument("--worker", type=Path, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--worker-out", type=Path, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--sequential", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker is not None:
-        res = replay(args.worker, args.frames, args.sets)
+        res = replay(args.worker, args.frames, args.sets, args.sequential, args.profile)
         args.worker_out.write_text(json.dumps(res) + "\n")
         return 0
     try:
@@ -386,26 +478,39 @@ def main() -> int:
     if args.frames < 10 or args.repeats < 1:
         print("--frames must be >= 10 and --repeats >= 1", file=sys.stderr)
         return 2
+    roots: dict[str, Side] = {"this tree": Side(ROOT, tuple(args.sets))}
+    for text in args.variant:
+        try:
+            label, side = parse_variant(text, args.sets)
+        except ValueError as exc:
+            print(exc, file=sys.stderr)
+            return 2
+        if label in roots:
+            print(f"--variant {text!r}: label {label!r} used twice", file=sys.stderr)
+            return 2
+        roots[label] = side
     sensor = "clean" if args.clean_sensor else "sensor"
     folder = record_frames(
         args.cache / f"{args.world}_{width}x{height}_seed{args.seed}_{sensor}",
         args.world, args.frames, width, height, args.seed, 0.1, not args.clean_sensor,
     )  # fmt: skip
-    roots = {"this tree": ROOT}
     if args.compare:
         label = f"{args.compare}" + (
             " (" + ", ".join(args.compare_paths) + ")" if args.compare_paths else ""
         )
-        roots[label] = unpack(args.compare, args.cache, args.compare_paths)
+        roots[label] = Side(unpack(args.compare, args.cache, args.compare_paths), tuple(args.sets))
     runs: dict[str, list[dict[str, Any]]] = {n: [] for n in roots}
     for rep in range(args.repeats):
         for name, root in roots.items() if rep % 2 == 0 else reversed(list(roots.items())):
             print(f"run {rep + 1}/{args.repeats}: {name} ...", flush=True)
-            r = run_side(root, folder, args.frames, args.sets)
+            prof = args.profile if rep == 0 and name == "this tree" else None
+            r = run_side(root, folder, args.frames, prof)
             runs[name].append(r)
             p = np.asarray(r["per_frame_ms"]["step"])[5:, 0]
             print(f"  step median {np.median(p):.1f} ms, ATE {r['ate_m']}, code {r['code'][0]}")
     sides = {n: summary(rs) for n, rs in runs.items()}
+    for n, side in roots.items():
+        sides[n]["sets"] = list(side.sets)
     body = _page(args, sides, folder)
     print(body)
     if args.results is not None:
@@ -417,6 +522,7 @@ def main() -> int:
             if folder.is_relative_to(ROOT)
             else folder.name,
             "sides": sides,
+            "ratios": ratios(sides),
         }
         write_result(
             "perception_speed", data, "Perception speed per 640x480 frame", body, args.results
@@ -431,16 +537,29 @@ def _page(args: argparse.Namespace, sides: dict[str, dict[str, Any]], folder: Pa
         f"odometry, rendered with the simulator's realistic sensor "
         f"{'off' if args.clean_sensor else 'on'}, replayed through the mission's `perceive_step` (default configuration: "
         f"asynchronous local BA, segmentation network, dense voxels); {args.repeats} run(s) "
-        "per side, alternating; medians and p95 over every frame but each run's first 5.",
+        "per side, alternating; medians and p95 over every frame but each run's first 5. "
+        "Wall time depends on what else the machine runs (1-min load averages below). A "
+        "stage's CPU is its calling thread's (the segmentation runs on its own thread beside "
+        "SLAM where the side says so); the step's is the whole process's, helper threads of "
+        "onnxruntime and OpenCV included.",
         "",
         table(sides),
         "",
     ]
+    lead = next(iter(sides.keys()))
+    for n, r in ratios(sides).items():
+        parts.append(
+            f"- perception, {lead} / {n}: wall median {r['wall_median']:.2f}, wall p95 "
+            f"{r['wall_p95']:.2f}, CPU median {r['cpu_median']:.2f}."
+        )
     for n, s in sides.items():
         load = ", ".join(f"{a[0][0]:.1f}-{a[1][0]:.1f}" for a in s["load_average"])
         ate_s = ", ".join("-" if a is None else f"{a:.2f}" for a in s["ate_cm"])
+        how = "beside SLAM" if all(s["concurrent_segmentation"]) else "after SLAM"
+        sets = ", ".join(s.get("sets", [])) or "no --set"
         parts.append(
-            f"- {n}: ATE {ate_s} cm, tracked {s['tracked']} of {s['frames']}, columns "
+            f"- {n} ({sets}; segmentation {how}): ATE {ate_s} cm, tracked {s['tracked']} of "
+            f"{s['frames']}, columns "
             f"{s['columns']}, BA worker {s['ba_worker_cpu_ms_per_frame']:.1f} CPU ms per frame "
             f"(another process, off the frame's path), 1-min load average {load}."
         )

@@ -5,10 +5,18 @@ shape says which, e.g. 1x3x192x256, float32 in 0..255, normalised inside the gra
 logits (1, C, h, w) at that resolution and their arg-max ``labels`` (1, h, w) uint8. ``Segmenter`` resizes the frame down, runs the network and
 brings the labels back to the frame's resolution (nearest neighbour on the arg-max, which costs a
 fraction of a millisecond where bilinear interpolation of C logit planes would cost several).
+
+``SegmentationJob`` runs a frame's segmentation on the process's segmentation thread, beside
+whatever the caller does meanwhile (the mission tracks the same frame with SLAM): onnxruntime
+and most of OpenCV release the GIL, so on two cores the frame costs about the longer of the two
+rather than their sum.
 """
 
 from __future__ import annotations
 
+import os
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -125,6 +133,48 @@ class Segmenter:
     def segment(self, frame: RgbdFrame) -> np.ndarray:
         """Label image of a frame's colour image."""
         return self.predict(frame.rgb)
+
+
+_worker_lock = threading.Lock()
+_worker: tuple[int, ThreadPoolExecutor] | None = None
+
+
+def segmentation_thread() -> ThreadPoolExecutor:
+    """The process's segmentation thread: one, so that frames are segmented one at a time and
+    in order whatever the number of missions in the process. Made again in a forked child (the
+    parent's thread does not exist there, and a job handed to it would never run)."""
+    global _worker
+    with _worker_lock:
+        pid = os.getpid()
+        if _worker is None or _worker[0] != pid:
+            _worker = (pid, ThreadPoolExecutor(max_workers=1, thread_name_prefix="segmentation"))
+        return _worker[1]
+
+
+class SegmentationJob:
+    """The label image of ``frame`` by ``segmenter``: on the segmentation thread from now on
+    (``background``), so that it overlaps what the caller does until ``result()``; or, not in
+    the background, computed by ``result()`` itself in the caller's thread, as a plain call
+    would be. Either way the labels are the segmenter's for that frame, and ``result()``
+    raises what ``segment`` raised."""
+
+    def __init__(self, segmenter: FrameSegmenter, frame: RgbdFrame, background: bool = True):
+        self._segmenter, self._frame = segmenter, frame
+        self._future: Future[np.ndarray] | None = (
+            segmentation_thread().submit(segmenter.segment, frame) if background else None
+        )
+
+    def result(self) -> np.ndarray:
+        """The labels, waiting for them if they are still being computed."""
+        if self._future is None:
+            return self._segmenter.segment(self._frame)
+        return self._future.result()
+
+    def wait(self) -> None:
+        """Return once the job has finished (the caller drops the frame; what ``segment``
+        raised, if anything, is not raised here): the segmenter is idle afterwards."""
+        if self._future is not None:
+            self._future.exception()
 
 
 class OracleSegmenter:

@@ -46,3 +46,31 @@ def test_a_bad_resolution_is_one_line_and_exit_2() -> None:
     )
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
     assert "--resolution" in r.stderr
+
+
+def test_a_variant_is_this_tree_with_more_sets_and_maybe_sequential() -> None:
+    from benchmarks.perception_speed import ROOT, Side, parse_variant
+
+    label, side = parse_variant("one thread; segmentation.threads=1 ;sequential", ["a.b=2"])
+    assert label == "one thread"
+    assert side == Side(ROOT, ("a.b=2", "segmentation.threads=1"), sequential=True)
+    assert parse_variant("plain", [])[1] == Side(ROOT, (), sequential=False)
+
+
+def test_a_bad_variant_is_one_line_and_exit_2() -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.perception_speed", "--variant", "x;threads"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "'threads' is neither KEY=VALUE nor sequential" in r.stderr
+
+
+def test_ratios_are_the_first_side_over_each_other() -> None:
+    from benchmarks.perception_speed import ratios
+
+    fast = summary([_run([10.0] * 20, [0.0] * 20)])
+    slow = summary([_run([40.0] * 20, [0.0] * 20)])
+    r = ratios({"new": fast, "old": slow})
+    assert r == {"old": {"wall_median": 0.25, "wall_p95": 0.25, "cpu_median": 0.25}}

@@ -120,3 +120,66 @@ def test_network_threads_sleep_between_operators() -> None:
     took it from SLAM and the local-BA worker (benchmarks/perception_speed.py)."""
     opts = Segmenter(threads=2)._session.get_session_options()
     assert opts.get_session_config_entry("session.intra_op.allow_spinning") == "0"
+
+
+# --- SegmentationJob: the segmentation beside other work -----------------------------------------
+class _Recording:
+    """Labels from the frame's ground truth; records the thread of each call."""
+
+    def __init__(self) -> None:
+        self.threads: list[int] = []
+
+    def segment(self, f: RgbdFrame) -> np.ndarray:
+        import threading
+
+        self.threads.append(threading.get_ident())
+        if f.gt_labels is None:
+            raise ValueError("no labels in this frame")
+        return f.gt_labels
+
+
+def test_a_background_job_gives_the_plain_call_s_labels_on_another_thread() -> None:
+    import threading
+
+    from perception.segmentation.segmenter import SegmentationJob
+
+    labels = np.arange(48 * 64, dtype=np.uint8).reshape(48, 64)
+    seg = _Recording()
+    background = SegmentationJob(seg, frame(labels)).result()
+    inline = SegmentationJob(seg, frame(labels), background=False).result()
+    np.testing.assert_array_equal(background, inline)
+    assert seg.threads[0] != threading.get_ident() and seg.threads[1] == threading.get_ident()
+
+
+def test_a_job_raises_at_result_what_segment_raised_and_wait_does_not() -> None:
+    from perception.segmentation.segmenter import SegmentationJob
+
+    job = SegmentationJob(_Recording(), frame(None))
+    job.wait()
+    with pytest.raises(ValueError, match="no labels"):
+        job.result()
+    seg = _Recording()
+    SegmentationJob(seg, frame(None), background=False).wait()
+    assert seg.threads == []  # not in the background: nothing runs until result()
+
+
+def test_the_segmentation_thread_is_made_again_in_a_forked_child() -> None:
+    import os
+
+    from perception.segmentation.segmenter import SegmentationJob, segmentation_thread
+
+    labels = np.ones((48, 64), np.uint8)
+    SegmentationJob(_Recording(), frame(labels)).result()  # the parent's thread exists
+    parent = segmentation_thread()
+    pid = os.fork()
+    if pid == 0:  # the child: a job must run (a thread of the parent's pool would never)
+        code = 1
+        try:
+            ok = segmentation_thread() is not parent
+            fut = segmentation_thread().submit(np.ones, 3)
+            code = 0 if ok and fut.result(timeout=10).sum() == 3 else 1
+        finally:
+            os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert segmentation_thread() is parent
