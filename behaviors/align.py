@@ -8,8 +8,9 @@ Each leaf writes why it failed to its ``error_code`` port (a ``navigation.errors
 ``NO_GOAL`` (the column left the map), ``NOT_ALIGNED`` (too far from the goal, or out of time)
 and ``GOAL_SHIFTED`` (the goal moved along the face: navigate to it again), so a tree branches on
 the cause with ``NavErrorIs``. The geometry is in pure modules: ``perception.image_quality``
-(distance to the face), ``mapping.face_offset`` (the face's centre along it). Every leaf stops the
-robot in ``terminate()``."""
+(distance to the face), ``mapping.face_offset`` (the face's centre along it). They are
+``behaviors.action.ActionLeaf``s: the base writes the code to the port and stops the robot when a
+leaf ends or is halted."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
+from behaviors.action import RUNNING, SUCCEEDED, ActionLeaf, Outcome, failed
+from behaviors.base import READ, WRITE, port
 from behaviors.world_model import Target, face_width, face_width_measured, wrap_angle
 from mapping.face_offset import face_lateral_offset
 from mapping.goals import face_tangent
@@ -35,8 +37,10 @@ _COMMON = {
 _ERROR = {"error_code": port(NavError, NavError.NONE, "why it failed (NONE otherwise)")}
 
 
-class _AlignLeaf(MissionBehaviour):
-    """What the alignment leaves share: the face's goal, failing with a code, stopping."""
+class _AlignLeaf(ActionLeaf):
+    """What the alignment leaves share: the face's goal, and failing with a code that also
+    becomes the face's last error (``behaviors.action.ActionLeaf`` writes it to the port and
+    stops the robot)."""
 
     BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     INPUT_PORTS: dict = dict(_COMMON)
@@ -50,28 +54,16 @@ class _AlignLeaf(MissionBehaviour):
         """The face's goal at the pose of its viewpoint region it was reached at."""
         return self.world.viewpoint_goal(self.inp("target"), self._standoff())
 
-    def _fail(self, error: NavError, message: str, *, face_error: bool = True) -> Status:
-        """FAILURE with ``error`` on the port (and as the face's last error unless not
-        ``face_error``: a goal shift is no failure of the face)."""
-        wm = self.world
-        wm.services.robot.stop()
-        self.feedback_message = message
-        self.out("error_code", error)
+    def _fail(self, error: NavError, message: str, *, face_error: bool = True) -> Outcome:
+        """FAILED with ``error`` (also the face's last error unless not ``face_error``: a goal
+        shift is no failure of the face)."""
         if face_error:
-            wm.faces.errors[self.inp("target").key()] = error
-        return Status.FAILURE
-
-    def _succeed(self) -> Status:
-        self.world.services.robot.stop()
-        self.out("error_code", NavError.NONE)
-        return Status.SUCCESS
+            self.world.faces.errors[self.inp("target").key()] = error
+        return failed(error, message)
 
     def _fresh_frame(self) -> bool:
         per = self.world.perception
         return per.frame is not None and per.frame_tick == self.world.log.tick_index
-
-    def terminate(self, new_status: Status) -> None:
-        self.stop_robot()
 
 
 class TurnToFace(_AlignLeaf):
@@ -91,10 +83,11 @@ class TurnToFace(_AlignLeaf):
     MIN_W_RADPS = 0.08
     """Slowest turn commanded (a slower one may not move the wheels)."""
 
-    def initialise(self) -> None:
+    def start(self) -> Outcome:
         self._t0 = self.world.now()
+        return RUNNING
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         goal = self._goal()
         if goal is None:
@@ -108,7 +101,7 @@ class TurnToFace(_AlignLeaf):
         err = wrap_angle(math.atan2(cy - p.y, cx - p.x) - p.yaw)
         tol = self.inp("yaw_tol_rad")
         if abs(err) <= tol and abs(wm.perception.velocity()[1]) < 0.05:
-            return self._succeed()
+            return SUCCEEDED
         w_max = self.inp("max_w_radps")
         w = float(np.clip(1.5 * err, -w_max, w_max))
         if abs(err) <= tol:
@@ -116,7 +109,7 @@ class TurnToFace(_AlignLeaf):
         elif abs(w) < self.MIN_W_RADPS:
             w = math.copysign(self.MIN_W_RADPS, err)
         wm.services.robot.drive(0.0, w)
-        return Status.RUNNING
+        return RUNNING
 
 
 class CorrectStandoff(_AlignLeaf):
@@ -140,12 +133,13 @@ class CorrectStandoff(_AlignLeaf):
     SPEED_MPS = (0.02, 0.06)
     """Slowest and fastest correction speed: slow enough to stop within the tolerance."""
 
-    def initialise(self) -> None:
+    def start(self) -> Outcome:
         wm = self.world
         self._t0 = wm.now()
         self._moved = 0.0
         self._last_odom = wm.services.robot.get_odometry().pose
         self._err: float | None = None
+        return RUNNING
 
     def _standoff_error(self, goal: Any) -> float | None:
         """Measured minus wanted camera-to-face distance on the newest frame (None: no depth)."""
@@ -160,7 +154,7 @@ class CorrectStandoff(_AlignLeaf):
             self._err = None if not math.isfinite(d) else d - expected
         return self._err
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         goal = self._goal()
         if goal is None:
@@ -173,11 +167,11 @@ class CorrectStandoff(_AlignLeaf):
         limit = self.inp("max_depth_adjust_m")
         e = self._standoff_error(goal)
         if limit <= 0 or e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit:
-            return self._succeed()
+            return SUCCEEDED
         lo, hi = self.SPEED_MPS
         v = float(np.clip(self.GAIN_PER_S * e, -hi, hi))
         wm.services.robot.drive(math.copysign(max(abs(v), lo), e), 0.0)
-        return Status.RUNNING
+        return RUNNING
 
 
 class WaitForMapSettled(_AlignLeaf):
@@ -195,10 +189,11 @@ class WaitForMapSettled(_AlignLeaf):
         "max_settle_s": port(float, 6.0, "longest wait for the map to settle", ge=0.0),
     }
 
-    def initialise(self) -> None:
+    def start(self) -> Outcome:
         self._t0 = self.world.now()
         self._sig: tuple | None = None
         self._changed_t = self._t0
+        return RUNNING
 
     def _signature(self, col: Any) -> tuple:
         """Boxes of the columns within reach of the target's (rounded to mm and mrad)."""
@@ -215,7 +210,7 @@ class WaitForMapSettled(_AlignLeaf):
             if float(np.hypot(*(np.asarray(c.box.center_xy, dtype=float) - c0))) <= reach
         )
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         wm.services.robot.stop()
         target: Target = self.inp("target")
@@ -229,13 +224,12 @@ class WaitForMapSettled(_AlignLeaf):
                 self._changed_t = now
             self._sig = sig
         if now - self._t0 >= self.inp("max_settle_s"):
-            return self._succeed()
+            return SUCCEEDED
         fed = wm.perception.map_t >= self._t0 or self.inp("settle_s") <= 0
         quiet = now - self._changed_t >= self.inp("settle_s")
         if fed and quiet and face_width_measured(col.box, int(target.face)):
-            return self._succeed()
-        self.feedback_message = "waiting for the map to settle"
-        return Status.RUNNING
+            return SUCCEEDED
+        return Outcome.running("waiting for the map to settle")
 
 
 class CorrectLateral(_AlignLeaf):
@@ -258,7 +252,7 @@ class CorrectLateral(_AlignLeaf):
         "max_lateral_corrections": port(int, 1, "goal shifts along the face per face", ge=0),
     }
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         goal = self._goal()
         if goal is None:
@@ -266,7 +260,7 @@ class CorrectLateral(_AlignLeaf):
         if self._shift_along_face(self.inp("target"), goal):
             return self._fail(NavError.GOAL_SHIFTED, self.feedback_message, face_error=False)
         wm.faces.errors.pop(self.inp("target").key(), None)
-        return self._succeed()
+        return SUCCEEDED
 
     def _shift_along_face(self, target: Target, goal: Any) -> bool:
         """Measure where the face is centred along it; True when the goal was shifted."""

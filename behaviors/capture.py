@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
+from behaviors.action import RUNNING, SUCCEEDED, ActionLeaf, Outcome, failed
+from behaviors.base import READ, WRITE, port
 from behaviors.viewing import FaceViews, estimate_face
 from behaviors.world_model import Target, wrap_angle
 from core.camera import CameraIntrinsics
@@ -101,7 +102,7 @@ def reaim_offset_rad(step: int, step_rad: float) -> float:
     return step_rad * k * (1.0 if step % 2 else -1.0)
 
 
-class CaptureImages(MissionBehaviour):
+class CaptureImages(ActionLeaf):
     """Take ``count`` images of the face of ``target`` with the robot standing still; each must
     pass the quality checks (``retakes`` tries per image). Stores every accepted image through
     the world model's capture sink and marks the face done on SUCCESS. When it gives up on a
@@ -157,7 +158,7 @@ class CaptureImages(MissionBehaviour):
         # digests of the images stored per face, kept over every run of this node
         self._digests: dict[tuple[int, int], set[bytes]] = {}
 
-    def initialise(self) -> None:
+    def start(self) -> Outcome:
         wm = self.world
         wm.services.robot.stop()
         self._t_stop = wm.now()
@@ -169,6 +170,7 @@ class CaptureImages(MissionBehaviour):
         self._step = 0
         self._reaim: tuple[float, float, float] | None = None
         """(heading, sign of the first error, start time) of the re-aim step under way."""
+        return RUNNING
 
     def _views(self) -> FaceViews | None:
         """The planned views this capture serves (``CaptureViewImage``); None: a face goal."""
@@ -225,34 +227,33 @@ class CaptureImages(MissionBehaviour):
         self._t_stop = wm.now()  # settle again, and the timeout counts from here
         return True
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         target: Target = self.inp("target")
         if self._reaim is not None and not self._reaim_done():
-            return Status.RUNNING
+            return RUNNING
         wm.services.robot.stop()
         if wm.now() - self._t_stop < self.inp("settle_s"):
-            return Status.RUNNING
+            return RUNNING
         if wm.now() - self._t_stop > self.inp("timeout_s"):
-            self.feedback_message = "no usable frame in time"
             wm.event("capture", f"C{target.column_id} f{target.face}: no usable frame")
-            return Status.FAILURE
+            return failed(None, "no usable frame in time")
         if wm.perception.frame is None or wm.perception.frame_tick == self._last_frame_tick:
-            return Status.RUNNING  # wait for a fresh frame taken while standing still
+            return RUNNING  # wait for a fresh frame taken while standing still
         self._last_frame_tick = wm.perception.frame_tick
         q = image_quality(wm.perception.frame, wm.perception.labels)
-        failed = check_quality(q, self._limits())
-        if failed:
+        checks = check_quality(q, self._limits())
+        if checks:
             self._failed += 1
-            self.feedback_message = f"retake ({', '.join(failed)})"
+            retake = f"retake ({', '.join(checks)})"
             if self._failed > self.inp("max_retakes"):
-                wm.event("capture", f"C{target.column_id} f{target.face}: failed {failed}")
+                wm.event("capture", f"C{target.column_id} f{target.face}: failed {checks}")
                 if wm.clear_shift(target.key()):
                     # images fail where a measured shift along the face sent the robot: the
                     # measurement was wrong
                     wm.event("align", f"C{target.column_id} f{target.face}: goal shift undone")
-                return Status.FAILURE
-            return Status.RUNNING
+                return failed(None, retake)
+            return Outcome.running(retake)
         stored = self._digests.setdefault(target.key(), set())
         image = self._image()
         digest = frame_digest(image.rgb)
@@ -263,7 +264,7 @@ class CaptureImages(MissionBehaviour):
                 n = len(stored)
                 return self._finish(target, f"only {n} distinct image{'s' * (n != 1)}")
             self._begin_reaim()
-            return Status.RUNNING
+            return RUNNING
         self._store(target, q, image)
         stored.add(digest)
         self._taken += 1
@@ -272,7 +273,7 @@ class CaptureImages(MissionBehaviour):
         if self._taken >= self.inp("count"):
             return self._finish(target, f"{self._taken} images")
         self._begin_reaim()
-        return Status.RUNNING
+        return RUNNING
 
     def _image(self) -> Any:
         """The image to store: one from the inspection stream, or the perception frame."""
@@ -351,22 +352,18 @@ class CaptureImages(MissionBehaviour):
         if wm.services.viz is not None:
             wm.services.viz.log_capture(wm.now(), image.rgb, meta)
 
-    def _finish(self, target: Target, what: str) -> Status:
+    def _finish(self, target: Target, what: str) -> Outcome:
         wm = self.world
         views = self._views()
         if views is not None:  # one view of a plan: the face is done when the plan is
             if self._taken == 0:
-                self.feedback_message = what
-                return Status.FAILURE
+                return failed(None, what)
             views.taken += 1
             views.current = None
-            return Status.SUCCESS
+            return SUCCEEDED
         wm.mark_done(target)
         wm.event("capture", f"C{target.column_id} f{target.face}: {what}")
-        return Status.SUCCESS
-
-    def terminate(self, new_status: Status) -> None:
-        self.stop_robot()
+        return SUCCEEDED
 
 
 class CaptureViewImage(CaptureImages):

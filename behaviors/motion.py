@@ -1,8 +1,8 @@
 """Motion leaves: NavigateTo (planner + DWA through ``navigation.Navigator``, to a pose of the
 face's viewpoint region), NavErrorIs (branch on why it failed; the alignment at the goal is
 ``behaviors.align``), AdvanceUntilColumnFound (the paper's initialisation, plus
-rotate-and-search), and the Nav2-style recoveries Spin / BackUp / Wait. Every one of them stops
-the robot in ``terminate()``."""
+rotate-and-search), and the Nav2-style recoveries Spin / BackUp / Wait. The driving ones are
+``behaviors.action.ActionLeaf``s: they stop the robot when they end or are halted."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from behaviors.action import RUNNING, SUCCEEDED, ActionLeaf, Outcome, failed
 from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import Target, wrap_angle
@@ -44,7 +45,7 @@ def depth_clearance_m(frame: Any, band: tuple[float, float] = (0.25, 0.6)) -> fl
     return float(np.percentile(valid, 5))
 
 
-class NavigateTo(MissionBehaviour):
+class NavigateTo(ActionLeaf):
     """Drive to a pose of the viewpoint region of ``target``'s face; the goal is re-read every
     tick, so it follows the box when the parametric map moves it. The region is the nominal face
     goal widened by ``standoff_band_m``, ``max_lateral_m`` and ``max_view_angle_deg``
@@ -83,7 +84,7 @@ class NavigateTo(MissionBehaviour):
         "error_code": port(NavError, NavError.NONE, "why it failed (NONE on success)"),
     }
 
-    def initialise(self) -> None:
+    def start(self) -> Outcome:
         self._goal: tuple[float, float, float] | None = None
         self._t0 = self.world.now()
         self._budget_s = math.inf
@@ -92,6 +93,7 @@ class NavigateTo(MissionBehaviour):
         target: Target = self.inp("target")
         self._vp: Viewpoint | None = self.world.faces.viewpoints.get(target.key())
         self._tried: list[Viewpoint] = []
+        return RUNNING
 
     def _region_params(self) -> RegionParams:
         return RegionParams(
@@ -100,15 +102,11 @@ class NavigateTo(MissionBehaviour):
             max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
         )
 
-    def _fail(self, target: Target, error: NavError, detail: str = "") -> Status:
-        wm = self.world
-        wm.services.robot.stop()
-        wm.note_nav_failure(target, error)
-        self.out("error_code", error)
-        self.feedback_message = f"navigation failed: {error.value}" + (
-            f" ({detail})" if detail else ""
+    def _fail(self, target: Target, error: NavError, detail: str = "") -> Outcome:
+        self.world.note_nav_failure(target, error)
+        return failed(
+            error, f"navigation failed: {error.value}" + (f" ({detail})" if detail else "")
         )
-        return Status.FAILURE
 
     def _choose(self, region: ViewpointRegion, exclude_nominal: bool) -> ViewpointChoice:
         """The region's best pose not tried yet: on the grid when there is one, else the next
@@ -128,7 +126,7 @@ class NavigateTo(MissionBehaviour):
             return ViewpointChoice(None, None, NavError.GOAL_IN_COLLISION)
         return ViewpointChoice(probe, region.pose(probe), NavError.NONE)
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         target: Target = self.inp("target")
         goal = wm.goal_for(target, _standoff(self))
@@ -168,14 +166,12 @@ class NavigateTo(MissionBehaviour):
             return self._fail(target, err, f"{elapsed:.0f} s")
         status = step_navigator(self)
         if status is None:
-            return Status.RUNNING
+            return RUNNING
         state = NavState(status.state)
         if state is NavState.SUCCEEDED:
-            wm.services.robot.stop()
             wm.faces.errors.pop(target.key(), None)
             wm.faces.viewpoints[target.key()] = self._vp
-            self.out("error_code", NavError.NONE)
-            return Status.SUCCESS
+            return SUCCEEDED
         if state is NavState.FAILED:
             err = as_error(status.error)
             if err in REGION_RETRY_ERRORS and not params.exact:
@@ -186,10 +182,10 @@ class NavigateTo(MissionBehaviour):
                     self._use(target, choice.viewpoint)
                     self._goal = None  # sent next tick
                     wm.services.robot.stop()
-                    return Status.RUNNING
+                    return RUNNING
             return self._fail(target, err)
         drive_along(wm, status)
-        return Status.RUNNING
+        return RUNNING
 
     def _use(self, target: Target, vp: Viewpoint) -> None:
         """Navigate to ``vp`` from now on (a timeline line when it is not the nominal pose)."""
@@ -201,13 +197,12 @@ class NavigateTo(MissionBehaviour):
                 f"{vp.lateral_m:+.2f} m along the face ({vp.deviation_m:.2f} m from nominal)",
             )
 
-    def terminate(self, new_status: Status) -> None:
-        self.stop_robot()
-        if new_status == Status.INVALID:
-            try:
-                self.world.services.navigator.cancel()
-            except RuntimeError:
-                pass
+    def cancel(self) -> None:
+        """Drop the navigator's goal (also after the leaf finished: a reset leaves no goal)."""
+        try:
+            self.world.services.navigator.cancel()
+        except RuntimeError:  # never set up: no navigator
+            pass
 
 
 def choose_viewpoint_order(region: ViewpointRegion, tried: list[Viewpoint]) -> Viewpoint | None:
@@ -252,7 +247,7 @@ class AdvancePhase(enum.Enum):
     """After a search: turning left until the way ahead is clear."""
 
 
-class AdvanceUntilColumnFound(MissionBehaviour):
+class AdvanceUntilColumnFound(ActionLeaf):
     """The paper's initialisation: drive straight ahead until the map holds a column. Beyond
     the paper: after ``max_distance_m`` (or an obstacle ahead) look around — turn
     ``search_sweep_deg`` to the left, as far to the right, and back (180: a full circle) — then
@@ -272,7 +267,7 @@ class AdvanceUntilColumnFound(MissionBehaviour):
     BELIEFS = {"perception": READ, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
-    def initialise(self) -> None:
+    def start(self) -> Outcome:
         wm = self.world
         self._phase = AdvancePhase.ADVANCE
         self._searches = 0
@@ -281,6 +276,7 @@ class AdvanceUntilColumnFound(MissionBehaviour):
         self._yaw0 = self._start.yaw
         self._turned = 0.0
         self._last_yaw = self._start.yaw
+        return RUNNING
 
     @property
     def phase(self) -> AdvancePhase | None:
@@ -295,22 +291,19 @@ class AdvanceUntilColumnFound(MissionBehaviour):
         self._phase = AdvancePhase.SEARCH
         self.world.event("explore", "searching for columns")
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         if len(wm.columns()) >= self.inp("min_columns"):
-            wm.services.robot.stop()
-            return Status.SUCCESS
+            return SUCCEEDED
         odom = wm.services.robot.get_odometry().pose
         clear = depth_clearance_m(wm.perception.frame) > self.inp("stop_distance_m")
         if self._phase is AdvancePhase.ADVANCE:
             travelled = math.hypot(odom.x - self._start.x, odom.y - self._start.y)
             if clear and travelled < self.inp("max_distance_m"):
                 wm.services.robot.drive(self.inp("speed_mps"), 0.0)
-                return Status.RUNNING
+                return RUNNING
             if self._searches >= self.inp("max_searches"):
-                wm.services.robot.stop()
-                self.feedback_message = "no column found"
-                return Status.FAILURE
+                return failed(None, "no column found")
             self._begin_search(odom.yaw)
         w_max = self.inp("search_w_radps")
         if self._phase is AdvancePhase.SEARCH:
@@ -329,23 +322,20 @@ class AdvanceUntilColumnFound(MissionBehaviour):
                     w = math.copysign(0.1, err)
             if not done:
                 wm.services.robot.drive(0.0, w)
-                return Status.RUNNING
+                return RUNNING
             self._searches += 1
             self._phase = AdvancePhase.CLEAR
         # after a search: turn left until the way ahead is clear, then advance again
         if not clear:
             wm.services.robot.drive(0.0, w_max)
-            return Status.RUNNING
+            return RUNNING
         self._phase = AdvancePhase.ADVANCE
         self._start = odom
         wm.services.robot.drive(self.inp("speed_mps"), 0.0)
-        return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        self.stop_robot()
+        return RUNNING
 
 
-class _RecoveryMotion(MissionBehaviour):
+class _RecoveryMotion(ActionLeaf):
     """Runs one of navigation's bounded, collision-checked recovery motions."""
 
     KIND = ""
@@ -356,7 +346,7 @@ class _RecoveryMotion(MissionBehaviour):
     def _params(self) -> dict[str, float]:
         raise NotImplementedError
 
-    def initialise(self) -> None:
+    def start(self) -> Outcome:
         wm = self.world
         if wm.services.recovery_factory is None:
             raise RuntimeError("MissionQueries.recovery_factory is not set")
@@ -364,23 +354,19 @@ class _RecoveryMotion(MissionBehaviour):
         p = wm.perception.pose
         self._motion.start(wm.now(), (p.x, p.y, p.yaw))
         wm.event("recovery", f"{self.KIND.lower()}")
+        return RUNNING
 
-    def update(self) -> Status:
+    def step(self) -> Outcome:
         wm = self.world
         p = wm.perception.pose
         v, w, raw = self._motion.step(wm.now(), (p.x, p.y, p.yaw), wm.costmap.grid)
         state = NavState(raw)
         if state is NavState.SUCCEEDED:
-            wm.services.robot.stop()
-            return Status.SUCCESS
+            return SUCCEEDED
         if state is NavState.FAILED:
-            wm.services.robot.stop()
-            return Status.FAILURE
+            return failed(None)  # the motion's own limits ended it: no code of navigation's
         wm.services.robot.drive(float(v), float(w))
-        return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        self.stop_robot()
+        return RUNNING
 
 
 class Spin(_RecoveryMotion):
