@@ -5,14 +5,31 @@ it where the mission's services are built."""
 
 from __future__ import annotations
 
+import enum
 from typing import Any, Protocol
 
 from navigation.errors import NavError, NavState
 
-__all__ = ["GoalNavigator", "NavOutcome", "RecoveryFactory", "RecoveryMotion"]
+__all__ = ["GoalNavigator", "NavOutcome", "NavPhase", "RecoveryFactory", "RecoveryMotion"]
 
 Pose = tuple[float, float, float]
 """(x, y, yaw) in the map frame: metres, radians."""
+
+
+class NavPhase(enum.StrEnum):
+    """What a RUNNING navigator is doing this step (``NavStatus.phase``). A ``StrEnum`` like
+    ``NavState``: the member is its value, so text and JSON read as before."""
+
+    NONE = ""
+    """Not running (SUCCEEDED or FAILED)."""
+    APPROACH = "approach"
+    """Driving along the global path with the local planner (DWA)."""
+    BLOCKED = "blocked"
+    """The local planner found no collision-free trajectory this step (it brakes)."""
+    SHIM = "shim"
+    """Turning in place to face the path before driving along it (Nav2's RotationShim)."""
+    ROTATE = "rotate"
+    """Within the position tolerance: turning in place to the goal's heading."""
 
 
 class NavOutcome(Protocol):
