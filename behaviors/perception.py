@@ -18,6 +18,7 @@ from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.world_model import MissionQueries, pose_from_T, wrap_angle
 from core.geometry import Pose2D
 from mapping.dense import mix_ids, mix_points
+from mapping.parametric_map import MapEvent
 from navigation.errors import NavError
 from perception.segmentation.segmenter import FrameSegmenter, SegmentationJob
 from perception.slam.api import TrackOutcome
@@ -303,11 +304,11 @@ def _map_events(wm: MissionQueries, grew: bool) -> None:
         return
     seen = int(stats.get("_map_events_seen", 0))
     for kind, cid, detail in pmap.events_since(seen):
-        if kind == "added":
+        if kind is MapEvent.ADDED:
             wm.event("map", f"column {cid} found ({detail})")
-        elif kind == "removed":
+        elif kind is MapEvent.REMOVED:
             wm.event("map", f"column {cid} removed: {detail}")
-        elif kind == "merged":
+        elif kind is MapEvent.MERGED:
             wm.event("map", f"column {cid} {detail}")
     stats["_map_events_seen"] = float(pmap.n_events)
 

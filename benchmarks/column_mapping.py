@@ -36,6 +36,7 @@ from executive.io.tum import write_trajectory
 from mapping import ColumnMapper
 from mapping.boxes import Box, fit_box
 from mapping.dense import DepthPoints, mix_ids, mix_points
+from mapping.parametric_map import MapEvent
 from mapping.synthetic import SyntheticSurvey, TrueColumn, sample_column
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -508,7 +509,7 @@ def run_sim(args: argparse.Namespace) -> dict:
                 "camera_yaw_err_final_deg": round(drift_yaw[-1], 2) if drift_yaw else None,
                 "camera_yaw_err_max_deg": round(max(map(abs, drift_yaw)), 2) if drift_yaw else None,
                 **timing_row(np.array(wall) * 1e3, np.array(cpu) * 1e3),
-                "map_events": [e for e in mapper.map.events if e[0] != "added"],
+                "map_events": [e for e in mapper.map.events if e[0] is not MapEvent.ADDED],
                 "boxes_world": [
                     {
                         "center": [round(float(v), 3) for v in b.center_xy],

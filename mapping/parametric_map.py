@@ -11,12 +11,25 @@ faces and ``faces_done`` survives every update.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from core.geometry import wrap_angle
 from mapping.boxes import Box
+
+
+class MapEvent(enum.StrEnum):
+    """What happened to a column (``ParametricMap.events``). A ``StrEnum``: the member is its
+    value, so timeline text and JSON read as the plain words."""
+
+    ADDED = "added"
+    """A plausible box became a column (detail: its point count)."""
+    REMOVED = "removed"
+    """The column left the map (detail: why, a ``reject_reason`` or the caller's reason)."""
+    MERGED = "merged"
+    """The column absorbed a duplicate or a satellite (detail: ``absorbed <id>``)."""
 
 
 @dataclass(frozen=True)
@@ -133,17 +146,17 @@ class ParametricMap:
     def __init__(self, params: MapParams | None = None) -> None:
         self.params = params or MapParams()
         self._entries: dict[int, ColumnEntry] = {}
-        self.events: list[tuple[str, int, str]] = []
+        self.events: list[tuple[MapEvent, int, str]] = []
         """(event, column id, detail) of every change, oldest first (the last 1000)."""
         self.n_events = 0
         """Events logged since the start (``events`` keeps only the last 1000)."""
 
-    def _log(self, event: str, column_id: int, detail: str = "") -> None:
+    def _log(self, event: MapEvent, column_id: int, detail: str = "") -> None:
         self.events.append((event, column_id, detail))
         self.n_events += 1
         del self.events[:-1000]
 
-    def events_since(self, n_seen: int) -> list[tuple[str, int, str]]:
+    def events_since(self, n_seen: int) -> list[tuple[MapEvent, int, str]]:
         """The events after the first ``n_seen`` (those still kept)."""
         new = self.n_events - int(n_seen)
         return self.events[-new:] if new > 0 else []
@@ -185,14 +198,14 @@ class ParametricMap:
                     self._entries[column_id] = replace(old, strikes=old.strikes + 1)
                     return False
                 del self._entries[column_id]
-                self._log("removed", column_id, str(reason))
+                self._log(MapEvent.REMOVED, column_id, str(reason))
                 return True
             return False
         if old is not None and old.strikes:
             old = self._entries[column_id] = replace(old, strikes=0)
         if old is None:
             self._entries[column_id] = ColumnEntry(column_id, box, box.n_points)
-            self._log("added", column_id, f"{box.n_points} points")
+            self._log(MapEvent.ADDED, column_id, f"{box.n_points} points")
             return True
         aligned = box.aligned_to(old.box.yaw_rad)
         if all(old.box.observed) and not all(aligned.observed):
@@ -210,7 +223,7 @@ class ParametricMap:
     def remove(self, column_id: int, reason: str = "") -> bool:
         gone = self._entries.pop(column_id, None) is not None
         if gone:
-            self._log("removed", column_id, reason)
+            self._log(MapEvent.REMOVED, column_id, reason)
         return gone
 
     def duplicates(self) -> list[tuple[int, int]]:
@@ -257,7 +270,7 @@ class ParametricMap:
         k = int(np.round(float(wrap_angle(b.box.yaw_rad - a.box.yaw_rad)) / (np.pi / 2))) % 4
         faces = a.faces_done | frozenset((f + k) % 4 for f in b.faces_done)
         self._entries[kept] = replace(a, faces_done=faces)
-        self._log("merged", kept, f"absorbed {absorbed}")
+        self._log(MapEvent.MERGED, kept, f"absorbed {absorbed}")
 
     def mark_face_done(self, column_id: int, face: int) -> None:
         if face not in (0, 1, 2, 3):

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from mapping import ColumnMapper, MappingParams
+from mapping.parametric_map import MapEvent
 from mapping.synthetic import SyntheticSurvey, TrueColumn
 
 COLUMNS = [TrueColumn(2.0, -1.5, 1.0, 0.8, 0.2), TrueColumn(2.0, 1.5, 0.7, 0.7, -0.4)]
@@ -162,7 +163,7 @@ def test_a_merged_duplicate_split_out_again_goes_straight_back_to_its_column():
     for _ in range(12):
         mapper.update(ids, labels, ids, xyz, viewpoint_xy=np.array([3.0, 0.0]))
     mapper.flush()
-    merges = [e for e in mapper.map.events if e[0] == "merged"]
+    merges = [e for e in mapper.map.events if e[0] is MapEvent.MERGED]
     assert len(mapper.columns()) == 1 and len(merges) == 1  # the copy was found and merged once
     n_events = mapper.map.n_events
     for _ in range(5):

@@ -1,10 +1,13 @@
 """Parametric map: plausibility checks, the update rule, faces_done, duplicates, map.json."""
 
+import json
+
 import numpy as np
 import pytest
 
 from mapping.boxes import Box
 from mapping.parametric_map import (
+    MapEvent,
     MapParams,
     ParametricMap,
     footprint_gap,
@@ -212,3 +215,20 @@ def test_a_partial_view_refit_does_not_overwrite_a_measured_box():
     )
     assert m.offer(4, _box(x=5.0, w=1.2, d=1.0, n=400))  # a measured refit replaces a partial box
     assert all(m.get(4).box.observed)
+
+
+def test_events_are_map_event_members_that_read_as_the_plain_words():
+    m = ParametricMap(MapParams(remove_after=1, merge_gap_m=0.25))
+    m.offer(1, _box(n=300))
+    m.offer(2, _box(x=1.1, n=300))  # 0.1 m from column 1: a duplicate
+    for kept, absorbed in m.duplicates():
+        m.absorb(kept, absorbed)
+    m.remove(1, "operator")
+    kinds = [e[0] for e in m.events_since(0)]
+    assert kinds == [MapEvent.ADDED, MapEvent.ADDED, MapEvent.MERGED, MapEvent.REMOVED]
+    assert all(type(k) is MapEvent for k in kinds)
+    # what the timeline and the benchmarks' JSON write is unchanged
+    assert (
+        json.dumps(m.events_since(2)) == '[["merged", 1, "absorbed 2"], ["removed", 1, "operator"]]'
+    )
+    assert f"{MapEvent.REMOVED}" == "removed"
