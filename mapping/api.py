@@ -98,6 +98,7 @@ class DenseMap(Protocol):
         T_map_cam: np.ndarray,
         K: CameraIntrinsics,
         keyframe: int = -1,
+        live: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]: ...
 
     def points(self) -> tuple[np.ndarray, np.ndarray]: ...

@@ -72,18 +72,22 @@ class DepthPoints:
         T_map_cam: np.ndarray,
         K: CameraIntrinsics,
         keyframe: int = -1,
+        live: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One frame: voxel ids (N,) it saw and one label each (the first sample's in the voxel).
 
         ``depth_m`` (H, W) metres (0 = none), ``labels`` (H, W) uint8 label ids, ``T_map_cam``
         (4, 4) the frame's camera pose, ``keyframe`` the SLAM keyframe that pose was tracked
         against (``TrackResult.keyframe``; what ``move`` follows); non-finite depth or pose gives
-        nothing.
+        nothing. ``live=False`` leaves ``last_xyz`` (the grid's live obstacle layer) as the last
+        live frame set it: a frame tilted up at the structure overhead shows no obstacle of the
+        floor the robot drives on, only where the structure is.
         """
         p = self.params
         depth = np.asarray(depth_m)
         empty = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.uint8)
-        self.last_xyz = np.zeros((0, 3))
+        if live:
+            self.last_xyz = np.zeros((0, 3))
         T = np.asarray(T_map_cam, dtype=np.float64)
         if depth.ndim != 2 or labels.shape[:2] != depth.shape or not np.all(np.isfinite(T)):
             return empty
@@ -98,7 +102,8 @@ class DepthPoints:
         xyz = backproject(u, v, z, K) @ T[:3, :3].T + T[:3, 3]
         band = (xyz[:, 2] >= p.min_z_m) & (xyz[:, 2] <= p.max_z_m)
         xyz, u, v = xyz[band], u[band], v[band]
-        self.last_xyz = xyz
+        if live:
+            self.last_xyz = xyz
         if len(xyz) == 0:
             return empty
         keys = np.floor(xyz / p.voxel_m).astype(np.int64)

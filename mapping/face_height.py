@@ -11,8 +11,15 @@ carries where it overhangs the column: a horizontal surface just outside the col
 ``structure_above`` looks for it among the map's points (SLAM points and depth voxels, any
 label): in a ring around the footprint (not on the column's own surface, which lies on the
 footprint's edge), above the column's points, the lowest height band that holds enough points is
-the underside. No such band: the height is not known beyond the column's points, and callers say
-so.
+the underside. An underside has open space below it: a band whose points mostly have points
+just below them in the same cell is a wall's cross-section (a box fitted a little small leaves
+the column's own upper surface in the ring; a pier wall beside it), not the underside, and the
+next band up is tried. No such band: the height is not known beyond the column's points, and
+callers say so.
+
+The points come from wherever the depth camera looked: in a mission, frames with the camera
+tilted up at a face (``behaviors.perception``) are the ones that see the underside; a level
+camera 0.2 m above the floor sees it only from farther than its depth range.
 
 Pure numpy; map frame, metres, floor at z = 0.
 """
@@ -43,6 +50,12 @@ class FaceHeightParams:
     """Height bands the points are counted in."""
     min_points: int = 4
     """Points a band needs to be a surface and not noise (depth voxels are 0.1 m)."""
+    cell_m: float = 0.1
+    """XY cells in which a band's points are checked for points just below them."""
+    wall_below_m: float = 0.3
+    """How far below a band points in the same cell make it a wall's cross-section."""
+    max_wall_share: float = 0.5
+    """A band with more of its points above points of their cell is a wall, not an underside."""
 
 
 def structure_above(
@@ -56,8 +69,9 @@ def structure_above(
     """Height (m) of the underside of what sits on the column with footprint ``center_xy``,
     ``size_xy`` (along the box's own axes) and ``yaw_rad``, given the map points ``xyz`` (N, 3):
     the median height of the lowest well-filled height band of the points in a ring around the
-    footprint, at or above ``column_top_m - below_top_m``. None when no band holds
-    ``min_points`` points (the camera has not looked up there yet)."""
+    footprint, at or above ``column_top_m - below_top_m``, with open space below it (not a
+    wall's cross-section). None when no band holds ``min_points`` points (the camera has not
+    looked up there yet)."""
     p = params or FaceHeightParams()
     pts = np.asarray(xyz, dtype=float).reshape(-1, 3)
     if len(pts) == 0:
@@ -69,20 +83,35 @@ def structure_above(
     outside = np.maximum(u, v)  # distance outside the footprint along the nearer axis
     z = pts[:, 2]
     low = max(p.min_height_m, column_top_m - p.below_top_m)
-    keep = (outside > p.surface_band_m) & (outside <= p.ring_m) & (z >= low)
+    ring = (outside > p.surface_band_m) & (outside <= p.ring_m)
+    keep = ring & (z >= low)
     if np.count_nonzero(keep) < p.min_points:
         return None
-    zk = np.sort(z[keep])
+    order = np.argsort(z[keep])
+    zk = z[keep][order]
+    cells_k = np.floor(pts[keep][order, :2] / p.cell_m).astype(np.int64)
     bins = np.floor((zk - low) / p.bin_m).astype(np.int64)
     counts = np.bincount(bins)
     # a surface whose points straddle a bin edge still counts: two neighbouring bins together
     pair = counts + np.concatenate([counts[1:], [0]])
-    full = np.flatnonzero(pair >= p.min_points)
-    if len(full) == 0:
-        return None
-    b = int(full[0])
-    in_band = (bins >= b) & (bins <= b + 1)
-    return float(np.median(zk[in_band]))
+    ring_z = z[ring]
+    ring_cells = np.floor(pts[ring, :2] / p.cell_m).astype(np.int64)
+    for b in np.flatnonzero(pair >= p.min_points):
+        in_band = (bins >= b) & (bins <= b + 1)
+        z0 = low + int(b) * p.bin_m
+        under = (ring_z < z0) & (ring_z >= z0 - p.wall_below_m)
+        if _share_in(cells_k[in_band], ring_cells[under]) <= p.max_wall_share:
+            return float(np.median(zk[in_band]))
+    return None
+
+
+def _share_in(cells: np.ndarray, others: np.ndarray) -> float:
+    """Share of the (N, 2) integer cells ``cells`` that occur among ``others`` (M, 2)."""
+    if len(cells) == 0 or len(others) == 0:
+        return 0.0
+    a = cells[:, 0] * 1_000_003 + cells[:, 1]
+    b = others[:, 0] * 1_000_003 + others[:, 1]
+    return float(np.mean(np.isin(a, b)))
 
 
 def face_top(

@@ -73,3 +73,18 @@ def test_a_few_stray_points_are_not_a_surface():
         structure_above((2.0, 1.0), (1.0, 0.8), yaw, 1.7, np.vstack([no_cap, stray]), params)
         is None
     )
+
+
+def test_a_box_fitted_small_leaves_the_columns_surface_in_the_ring_but_not_as_the_underside():
+    # the box is 0.3 m narrower than the column on each axis: the column's own surface above the
+    # labelled part lies 0.15 m outside the fitted footprint, inside the ring, in every 5 cm band
+    # from 1.6 m up; it is a wall (points right below it in the same cells), the cap is not
+    rng = np.random.default_rng(4)
+    xyz, yaw = column_scene(rng)
+    small = (0.7, 0.5)
+    top = structure_above((2.0, 1.0), small, yaw, 1.7, xyz)
+    assert top is not None and abs(top - 3.1) < 0.03
+    # the same check without the wall test finds the column's surface just above its top
+    walls_allowed = FaceHeightParams(max_wall_share=1.0)
+    wrong = structure_above((2.0, 1.0), small, yaw, 1.7, xyz, walls_allowed)
+    assert wrong is not None and wrong < 1.8
