@@ -34,7 +34,7 @@ from core.labels import Label
 from mapping.api import ColumnMap, Costmap
 from mapping.costmap import PointMemory
 from mapping.goals import FaceGoal
-from navigation.api import GoalNavigator, RecoveryFactory
+from navigation.api import GoalNavigator, NavPhase, RecoveryFactory
 from navigation.errors import NavError, NavState, as_error
 from perception.segmentation.segmenter import FrameSegmenter
 from perception.slam.api import SlamSystem
@@ -373,11 +373,11 @@ class FakeNavStatus:
     v: float
     w: float
     path: Any = None
-    phase: str = ""
+    phase: NavPhase = NavPhase.NONE
 
     @property
     def reason(self) -> str:
-        return self.error.value if self.state is NavState.FAILED else self.phase
+        return self.error.value if self.state is NavState.FAILED else self.phase.value
 
 
 class FakeNavigator:
@@ -443,12 +443,12 @@ class FakeNavigator:
             if abs(err) <= self.yaw_tol:
                 return FakeNavStatus(NavState.SUCCEEDED, NavError.NONE, 0.0, 0.0)
             w = float(np.clip(2.0 * err, -self.max_w, self.max_w))
-            return FakeNavStatus(NavState.RUNNING, NavError.NONE, 0.0, w, phase="rotate")
+            return FakeNavStatus(NavState.RUNNING, NavError.NONE, 0.0, w, phase=NavPhase.ROTATE)
         heading = math.atan2(gy - y, gx - x)
         err = wrap_angle(heading - yaw)
         w = float(np.clip(2.0 * err, -self.max_w, self.max_w))
         v = min(self.max_v, dist) if abs(err) < 0.3 else 0.0
-        return FakeNavStatus(NavState.RUNNING, NavError.NONE, v, w, phase="approach")
+        return FakeNavStatus(NavState.RUNNING, NavError.NONE, v, w, phase=NavPhase.APPROACH)
 
 
 class FakeRecovery:
