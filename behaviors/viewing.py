@@ -6,6 +6,11 @@ that could not be taken) and FinishFaceViews (the face is done with what its vie
 A face's plan lives on the blackboard as a ``FaceViews`` (the tree passes it between the nodes by
 a port, ``views="{views}"``); what the optics or the grid cannot reach is written to
 ``faces.view_plans`` (the face belief) and the timeline, so that the summary and the report list it.
+
+The face's height is the underside of what the column carries (``mapping.face_height``), seen
+in the depth voxels of frames taken with the camera tilted up. The views of a face planned to
+the column points' top never tilt far enough to see it (the column itself hides what is above
+its face), so PlanFaceViews first looks up (``HeightProbe``) where the height is not known yet.
 """
 
 from __future__ import annotations
@@ -81,6 +86,46 @@ def estimate_face(
     return faces[int(face) % 4], source
 
 
+@dataclass(frozen=True)
+class HeightProbe:
+    """How PlanFaceViews looks up at the structure above a column whose face height is not
+    known beyond its points: the robot stands, the head tilts to ``tilt_rad``, Perceive feeds
+    the tilted frames' depth to the voxels for ``look_s``, then the face is planned (the next
+    TiltCamera levels the head). A camera 0.2 m up, 0.8-2 m from a column, tilted 45-60 deg,
+    sees a cap beam's underside 3 m up beside the column; from farther its depth range
+    (``DenseParams.max_depth_m``) falls short."""
+
+    tilt_rad: float = math.radians(50.0)
+    """Head angle of the look (clamped to the head's limits)."""
+    look_s: float = 0.6
+    """How long the head stands at the angle (frames count from ``TILT_SETTLE_S`` after it
+    arrives)."""
+    timeout_s: float = 5.0
+    """Give the look up when the head has not arrived by then (plan from the column points)."""
+    max_range_m: float = 2.5
+    """Look only from within this distance of the column's footprint ..."""
+    max_bearing_rad: float = math.radians(45.0)
+    """... with the column's centre at most this far off the heading."""
+    max_looks: int = 2
+    """Looks per column at most (one per face planned) while none shows the structure."""
+
+
+def _needs_probe(wm: MissionQueries, column: Any, probe: HeightProbe, looks: int) -> bool:
+    """Whether to look up before planning ``column``'s face: a tilt head and depth voxels,
+    not looked up there ``max_looks`` times yet, the robot near and facing the column."""
+    s = wm.services
+    if s.robot.spec.tilt_head is None or s.dense is None or looks >= probe.max_looks:
+        return False
+    p = wm.perception.pose
+    box = column.box
+    dx, dy = (float(v) for v in np.asarray(box.center_xy, dtype=float) - (p.x, p.y))
+    half = 0.5 * float(np.max(np.asarray(box.size, dtype=float)))
+    if math.hypot(dx, dy) - half > probe.max_range_m:
+        return False
+    off = abs(math.remainder(math.atan2(dy, dx) - p.yaw, math.tau))
+    return off <= probe.max_bearing_rad
+
+
 def _map_xyz(wm: MissionQueries) -> np.ndarray:
     """Every map point the mission has, any label: the SLAM map's and the depth voxels'."""
     parts = [np.asarray(wm.services.slam.map_points()[1], dtype=float).reshape(-1, 3)]
@@ -109,9 +154,12 @@ class PlanFaceViews(MissionBehaviour):
     camera (its inspection stream's intrinsics) and tilt head (level only without one: the
     stand-off alone then sets what is reachable). The face is the column box's side, from the
     floor to ``face_height_m`` or, when that is 0, to the underside of what the column carries
-    where the map's points show it, else to the top of the column's points. Writes the
-    plan to ``views`` and to ``faces.view_plans`` (the face belief); FAILURE when the column left the map or
-    no view images any of the face."""
+    where the map's points show it, else to the top of the column's points; where they do not
+    show it yet, the robot first looks up with the tilt head (``HeightProbe``; RUNNING
+    meanwhile). Writes the plan to ``views`` and to ``faces.view_plans`` (the face belief);
+    FAILURE when the column left the map or no view images any of the face."""
+
+    PROBE = HeightProbe()
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to plan"),
@@ -129,21 +177,73 @@ class PlanFaceViews(MissionBehaviour):
         "overlap": port(float, 0.2, "share of neighbouring images that overlaps", ge=0.0, le=0.9),
         "max_views": port(int, 12, "views per face at most", ge=1),
     }
-    BELIEFS = {"costmap": READ, "faces": WRITE, "log": WRITE}
+    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
+
+    def initialise(self) -> None:
+        self._looking_since: float | None = None
+        """Mission time the look up started (None: not looking)."""
+        self._arrived_t: float | None = None
+        if not hasattr(self, "_looks"):
+            self._looks: dict[int, int] = {}
+            """Looks up per column id (none again once the structure is seen)."""
+
+    def _look_up(self, column: Any) -> bool:
+        """Step the look up at ``column``'s structure; True while it goes on."""
+        wm, probe = self.world, self.PROBE
+        robot = wm.services.robot
+        head = robot.spec.tilt_head
+        assert head is not None
+        tilt = head.clamp(probe.tilt_rad)
+        now = wm.now()
+        if self._looking_since is None:
+            self._looks[int(column.id)] = self._looks.get(int(column.id), 0) + 1
+            robot.stop()
+            robot.set_tilt(tilt)
+            self._looking_since = now
+            self.feedback_message = "looking up at the structure above the column"
+            return True
+        robot.stop()
+        if self._arrived_t is None and abs(robot.tilt_rad() - tilt) <= head.tolerance_rad:
+            self._arrived_t = now
+        from behaviors.perception import TILT_SETTLE_S
+
+        looked = self._arrived_t is not None and now - self._arrived_t >= max(
+            probe.look_s, TILT_SETTLE_S
+        )
+        if looked or now - self._looking_since > probe.timeout_s:
+            robot.set_tilt(0.0)  # the next TiltCamera waits for level
+            self._looking_since = None
+            self._arrived_t = None
+            return False
+        return True
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is Status.INVALID and getattr(self, "_looking_since", None) is not None:
+            self.world.services.robot.set_tilt(0.0)  # interrupted while looking up: level
+            self._looking_since = None
 
     def update(self) -> Status:
         wm = self.world
         target: Target = self.inp("target")
         col = wm.column(target.column_id)
-        est = (
-            None
-            if col is None
-            else estimate_face(col, target.face, self.inp("face_height_m"), _map_xyz(wm))
-        )
-        if est is None:
+        height_m = self.inp("face_height_m")
+        est = None if col is None else estimate_face(col, target.face, height_m, _map_xyz(wm))
+        if col is None or est is None:
             self.feedback_message = "column not in the map (or no height)"
             return Status.FAILURE
+        if (
+            est[1] == "column points"
+            and (
+                self._looking_since is not None
+                or _needs_probe(wm, col, self.PROBE, self._looks.get(int(col.id), 0))
+            )
+            and self._look_up(col)
+        ):
+            return Status.RUNNING
+        if self._looking_since is not None:  # the structure showed up while the head went up
+            self.world.services.robot.set_tilt(0.0)
+            self._looking_since = None
         face, source = est
         robot = wm.services.robot
         head = robot.spec.tilt_head
@@ -174,7 +274,9 @@ class PlanFaceViews(MissionBehaviour):
         text = (
             f"{where}: {len(plan.views)} views, {len(plan.poses())} poses, predicted "
             f"{plan.predicted_coverage:.0%} at {cov.target_gsd_m * 1e3:g} mm/px of a "
-            f"{face.height_m:.2f} m face (height from the {source})"
+            f"{face.height_m:.2f} m face (height from the {source}"
+            + (", looked up" if self._looks.get(int(target.column_id)) else "")
+            + ")"
         )
         if plan.reason:
             text += f"; not reachable: {plan.reason}"

@@ -1,0 +1,153 @@
+"""The faces' height in a mission: Perceive feeds the frames taken with the camera tilted up to the
+depth voxels (at the held pose and the measured tilt), so that PlanFaceViews plans up to the cap
+beam's underside; level frames alone leave the height at the column points' top."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from behaviors.perception import Perceive, perceive_step
+from behaviors.testing import FakeBox, FakeColumn, FakeRobot, build, make_world
+from behaviors.viewing import FaceViews, PlanFaceViews, _map_xyz, estimate_face
+from behaviors.world_model import Target, World
+from core.camera import RgbdFrame
+from core.labels import Label
+from mapping.dense import DepthPoints
+from robots.port import Pose2D
+from robots.spec import TurtleBot3Spec
+from tests.mapping.test_dense_overhead import CAP_Z, COLUMN_XY, K, render_depth
+
+TILT_SPEC = TurtleBot3Spec.burger().with_tilt_head()
+
+
+@dataclass
+class LowColumn(FakeColumn):
+    """The fake column whose labelled points reach 1.6 m (the cap is at 3.1 m)."""
+
+    @property
+    def box(self) -> FakeBox:
+        return FakeBox(np.asarray(self.center_xy, float), np.asarray(self.size, float), z_max=1.6)
+
+
+def cap_frame(robot: FakeRobot) -> RgbdFrame:
+    """The column at (3, 0) under its cap seen from the robot's true pose and measured tilt."""
+    T = robot.true_pose.T() @ robot.spec.camera.T_base_cam(robot.tilt)
+    depth = render_depth(T)
+    labels = np.full(depth.shape, int(Label.COLUMN), np.uint8)
+    rgb = np.zeros(depth.shape + (3,), np.uint8)
+    return RgbdFrame(robot.t, rgb, depth, K, labels)
+
+
+def mission(tilt_rad: float) -> tuple[World, FakeRobot]:
+    """1.3 m off the column's -x face; level frames, then (tilt_rad > 0) the head goes up and
+    stands there for a second."""
+    robot = FakeRobot(
+        pose=Pose2D(COLUMN_XY[0] - 0.5 - 1.3 - 0.04, 0.0, 0.0),
+        size=(K.width, K.height),
+        spec=TILT_SPEC,
+        frame_fn=cap_frame,
+    )
+    fakes = make_world(columns=[LowColumn(1, COLUMN_XY)], robot=robot)
+    wm = World(fakes.services.replace(dense=DepthPoints()))
+    wm.install()
+
+    def ticks(n: int) -> None:
+        for _ in range(n):
+            wm.log.tick_index += 1
+            perceive_step(wm)
+            robot.step(0.1)
+
+    ticks(3)
+    if tilt_rad > 0:
+        robot.set_tilt(tilt_rad)
+        ticks(int(math.ceil(tilt_rad / TILT_SPEC.tilt_head.max_speed_radps / 0.1)) + 10)
+    return wm, robot
+
+
+def plan(wm: World) -> FaceViews:
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    node = build(PlanFaceViews, target="{target}", views="{views}")
+    node.setup(services=wm.services)
+    node.tick_once()
+    return py_trees.blackboard.Blackboard.get("/views")
+
+
+def test_tilted_frames_show_the_cap_and_the_plan_reaches_it() -> None:
+    wm, robot = mission(math.radians(35.0))
+    dense = wm.services.dense
+    assert dense is not None
+    xyz = dense.points()[1]
+    assert xyz[:, 2].max() == pytest.approx(CAP_Z, abs=0.05)  # the cap, where it is
+    updates = wm.services.mapper.updates
+    views = plan(wm)
+    assert views.height_source == "structure above"
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
+    assert wm.faces.view_plans[(1, 2)]["height_source"] == "structure above"
+    # the tilted frames voted nothing (the mapper was fed by the 3 level frames and the one of
+    # the tick the head was commanded, still level) and left the live obstacle layer as the
+    # last level frame set it
+    assert updates == 4
+    assert len(dense.last_xyz) and dense.last_xyz[:, 2].max() < 1.5
+    # frames taken while the head moved, or just after, were left out
+    assert 0 < wm.log.stats["overhead_frames"] < 10
+
+
+def test_level_frames_alone_leave_the_column_points_top() -> None:
+    wm, _ = mission(0.0)
+    dense = wm.services.dense
+    assert dense is not None and len(dense) > 0 and dense.points()[1][:, 2].max() < 2.0
+    face, source = estimate_face(wm.column(1), 2, points_xyz=_map_xyz(wm))
+    assert source == "column points" and face.z1_m == pytest.approx(1.6)
+    # planning there looks up first (the robot is 1.3 m off the face, facing it)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    node = build(PlanFaceViews, target="{target}", views="{views}")
+    node.setup(services=wm.services)
+    node.tick_once()
+    assert node.status is Status.RUNNING and wm.services.robot.tilt_cmd > 0.5
+
+
+def test_plan_face_views_looks_up_first_where_the_height_is_not_known() -> None:
+    wm, robot = mission(0.0)  # level frames only: the cap is not in the map yet
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    perceive = build(Perceive)
+    planner = build(PlanFaceViews, target="{target}", views="{views}")
+    root = py_trees.composites.Sequence("tick", memory=False, children=[perceive, planner])
+    for node in (perceive, planner):
+        node.setup(services=wm.services)
+    statuses = []
+    for _ in range(40):
+        wm.log.tick_index += 1
+        root.tick_once()
+        statuses.append(planner.status)
+        if planner.status is not Status.RUNNING:
+            break
+        robot.step(0.1)
+    assert statuses[-1] is Status.SUCCESS and statuses.count(Status.RUNNING) >= 5
+    views: FaceViews = py_trees.blackboard.Blackboard.get("/views")
+    assert views.height_source == "structure above"
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
+    assert robot.tilt_cmd == 0.0  # levelled for the drive (TiltCamera waits for it)
+    assert robot.tilt > 0.5  # it did look up ...
+    assert all(v == 0.0 for _, v, _ in robot.drive_log)  # ... standing where it was
+    # the next face of the column: the height is known now, no second look
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 1))
+    robot.tilt = 0.0
+    wm.log.tick_index += 1
+    root.tick_once()
+    assert planner.status is Status.SUCCESS
+
+
+def test_no_look_up_from_far_away() -> None:
+    wm, robot = mission(0.0)
+    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)  # 3.5 m off the footprint
+    wm.log.tick_index += 1
+    perceive_step(wm)
+    assert wm.perception.pose.x == pytest.approx(COLUMN_XY[0] - 4.0)
+    views = plan(wm)
+    assert views.height_source == "column points" and robot.tilt_cmd == 0.0
