@@ -47,6 +47,9 @@ SLANT_COS = 0.5
 angle between the ray and its normal."""
 CHUNK = 16384
 """Pixels shaded per block: the block's temporaries stay in the CPU cache."""
+OCCLUDER_CELL = 4
+"""Side (pixels) of the cells on which the floor's possible occluders are marked
+(``_floor_occluders``): coarser cells mark a few more rays to cast, on a smaller grid."""
 LIGHT_ONE = 128.0
 """8-bit light value meaning 'nominal' (values up to 2x are representable)."""
 
@@ -99,9 +102,12 @@ class RaycastRenderer:
         gu = (np.arange(su, dtype=np.float32) + 0.5) / su - 0.5
         gv = (np.arange(sv, dtype=np.float32) + 0.5) / sv - 0.5
         self._ground_offsets = np.stack(np.meshgrid(gu, gv), -1).reshape(-1, 2)
-        self._ground_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        """Per pixel: the floor samples' offsets from the camera, their mip level, and the
-        rotation they were computed at (``_ground_samples_at``)."""
+        self._ground_cache: dict[int, tuple[np.ndarray, ...]] = {}
+        """Per row block (by its first pixel): its floor pixels and, for their samples, the
+        offsets from the camera in texels, the mip level, its texel mask and first texel
+        (``_ground_samples_at``)."""
+        self._ground_R0 = np.eye(3, dtype=np.float32)
+        """The rotation the floor samples were cached at."""
         self.threads = max(1, int(threads))
         self._executor: ThreadPoolExecutor | None = None
         self._sky_key: tuple | None = None
@@ -119,6 +125,20 @@ class RaycastRenderer:
         (0 on the sky), for the depth sensor's grazing-angle model (``sim.sensor``)."""
         self._ray_map = np.zeros((6, 4), np.float32)
         """(origin | R) as one affine map: cv2.transform writes whole rays in one pass."""
+        N = K.width * K.height
+        self._step = max(1, CHUNK // K.width) * K.width
+        """Pixels per row block (whole rows, so OpenCV sees 2-D blocks)."""
+        self._t_buf = np.empty(N, np.float32)
+        self._prim_buf = np.empty(N, np.uint32)
+        self._bary_buf = np.zeros((N, 2), np.float32)
+        # the image's rays on a grid of normalised image coordinates, a cell per OCCLUDER_CELL
+        # pixels square (a pinhole's pixels; with distortion the cells only index rays)
+        xy = self.dirs_cam[:, :2].astype(np.float64)
+        self._cell_m = OCCLUDER_CELL / float(K.fx), OCCLUDER_CELL / float(K.fy)
+        self._cell_lo = xy.min(0) - np.array(self._cell_m)
+        cell = np.floor((xy - self._cell_lo) / self._cell_m).astype(np.int64)
+        self._cells = int(cell[:, 0].max()) + 2, int(cell[:, 1].max()) + 2
+        self._pixel_cell = (cell[:, 1] * self._cells[0] + cell[:, 0]).astype(np.intp)
         self.rebuild(mesh)
 
     def rebuild(self, mesh: SceneMesh) -> None:
@@ -176,6 +196,9 @@ class RaycastRenderer:
         """The columns every pixel needs (texture, light, mip, material, normal); the planar
         axes (14:20) are gathered only for the grazing pixels."""
         self._off = self.atlas.offsets.ravel().astype(np.int32)
+        corners = mesh.vertices.astype(np.float64)[tris]  # (T, 3, 3) world
+        self._tri_corners = corners
+        self._tri_zmin = corners[:, :, 2].min(1)
         gl = mesh.ground_light
         if gl is None:
             gl = GroundLight((0.0, 0.0), 1.0, np.ones((1, 1), np.float32))
@@ -194,7 +217,7 @@ class RaycastRenderer:
         m = self._ray_map
         m[0:3, 3] = origin
         m[3:6, 0:3] = R
-        step = max(1, CHUNK // W) * W  # whole rows, so OpenCV sees 2-D blocks
+        step = self._step
         starts = range(0, N, step)
         dirs = self.dirs_cam.reshape(-1, 1, 3)
         out = rays.reshape(-1, 1, 6)
@@ -208,16 +231,24 @@ class RaycastRenderer:
         else:
             for a in starts:
                 build(a)
-        ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
-        t = ans["t_hit"].numpy()
-        prim = ans["primitive_ids"].numpy()
-        bary = ans["primitive_uvs"].numpy()
+        ground_t = self._ground(rays, float(origin[2]), R)
+        # Embree sees only the rays whose answer can differ from the analytic floor's: those
+        # that do not go down, and the floor rays some low triangle's image covers
+        cast = np.flatnonzero(~np.isfinite(ground_t) | self._floor_occluders(origin, R))
+        ans = self.scene.cast_rays(
+            o3d.core.Tensor.from_numpy(np.take(rays, cast, axis=0)), nthreads=self.threads
+        )
+        t, prim, bary = self._t_buf, self._prim_buf, self._bary_buf
+        t.fill(np.inf)
+        prim.fill(np.uint32(self.sky_row))
+        t[cast] = ans["t_hit"].numpy()
+        prim[cast] = ans["primitive_ids"].numpy()
+        bary[cast] = ans["primitive_uvs"].numpy()
         rgb = np.empty((N, 3), np.uint8)
         depth = np.empty(N, np.float32)
         labels = np.empty(N, np.uint8)
         # per-pixel work in cache-sized chunks, spread over threads (numpy/OpenCV drop the GIL)
         sky = self._sky(R)
-        ground_t = self._ground(rays, float(origin[2]), R)
         jobs = [
             (a, min(a + step, N), origin, R, sky, ground_t, t, prim, bary, rgb, depth, labels)
             for a in starts
@@ -229,9 +260,11 @@ class RaycastRenderer:
                 self._shade(*j)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
 
-    def _ground_texels(self, o: np.ndarray, R: np.ndarray, pix: np.ndarray) -> np.ndarray:
-        """(M, 4) uint8 floor colour of the flat pixels ``pix``: the mean of ``ground_samples``
-        rays spread over each pixel, each read at the mip level of its share of the footprint.
+    def _ground_texels(self, a: int, o: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The floor pixels of the row block starting at pixel ``a`` (block indices) and their
+        (M, 4) uint8 floor colour: the mean of ``ground_samples`` rays spread over each pixel,
+        each read at the mip level of its share of the footprint (occluded ones too: the mesh
+        shading overwrites them).
 
         A camera pixel integrates the light over its footprint; one ray per pixel does not, and on
         the floor ahead (seen at a grazing angle, the footprint many texels long) it aliases: the
@@ -239,20 +272,29 @@ class RaycastRenderer:
         camera. Keypoints on it move as if they lay farther than the floor, and SLAM measured the
         distance driven 0.25-0.33 % short on the survey (``benchmarks/slam.py --part scale``).
         Where each sample meets the floor, relative to the camera, depends only on the camera's
-        height and tilt (cached in ``_ground_samples_at``); a frame turns those offsets by its yaw.
+        height and tilt (cached in ``_ground_samples_at``); a frame turns those offsets by its yaw
+        and moves them by its position: one affine map of the texel coordinates (cv2.transform).
         """
-        assert self._ground_cache is not None  # built by _ground, before any shading
-        offs, lvl, R0 = self._ground_cache
+        pix, P, lvl, mask, base = self._ground_cache[a]
+        if len(pix) == 0:
+            return pix, np.zeros((0, 4), np.uint8)
         # the frame's rotation is R = Rz(psi) R0 (same height and tilt): Rz = R R0^T
-        Rz = R @ R0.T
-        c, s = np.float32(Rz[0, 0]), np.float32(Rz[1, 0])
-        P = offs[pix]  # (M, S, 2) floor offsets at R0
-        tpm = np.float32(self.ground_tpm)
-        bias = np.float32(TEXEL_BIAS)
-        tu = (np.float32(o[0]) + c * P[..., 0] - s * P[..., 1]) * tpm + bias
-        tv = (np.float32(o[1]) + s * P[..., 0] + c * P[..., 1]) * tpm + bias
-        row = np.int32(self.table[self.ground_row, 10])
-        return self._mean_texels(_texel_index(self._off, row, tu, tv, lvl[pix][:, None]))
+        Rz = R @ self._ground_R0.T
+        c, s = float(Rz[0, 0]), float(Rz[1, 0])
+        tpm = self.ground_tpm
+        m = np.array(
+            [
+                [c, -s, float(o[0]) * tpm + TEXEL_BIAS],
+                [s, c, float(o[1]) * tpm + TEXEL_BIAS],
+            ]
+        )
+        uv = cv2.transform(P, m).astype(np.int32).reshape(len(pix), -1, 2)
+        uv >>= lvl[:, :, None]
+        uv &= mask[:, :, None]
+        idx = uv[..., 1] << (np.int32(TILE_BITS) - lvl)
+        idx += uv[..., 0]
+        idx += base
+        return pix, self._mean_texels(idx)
 
     def _mean_texels(self, idx: np.ndarray) -> np.ndarray:
         """(M, 4) uint8: the rounded mean over axis 1 of the atlas texels at ``idx`` (M, S).
@@ -307,27 +349,34 @@ class RaycastRenderer:
         au, av = n_c[:, 0] / np.float32(K.fx), n_c[:, 1] / np.float32(K.fy)
         norm = np.sqrt(au * au + av * av) + np.float32(1e-12)
         au, av = au / norm, av / norm  # unit image direction (pixels) of the long axis
-        off = self._slant_offsets  # (S,) pixels
-        S = len(off)
-        dc = self.dirs_cam[pix]  # (M, 3), z = 1
-        ds = np.empty((len(pix), S, 3), np.float32)
-        ds[..., 0] = dc[:, None, 0] + off[None] * (au / np.float32(K.fx))[:, None]
-        ds[..., 1] = dc[:, None, 1] + off[None] * (av / np.float32(K.fy))[:, None]
-        ds[..., 2] = 1.0
-        w = ds @ R.T  # (M, S, 3) world directions
-        # the sample rays meet the plane through the centre's hit point P = o + t w_c (t is the
-        # optical depth: the centre's direction has z = 1 in the camera): t_s = n.(P - o) / n.w_s
+        off = self._slant_offsets[None]  # (1, S) pixels
+        S = off.shape[1]
+        # sample s's ray is the centre's w_c plus off_s e, e the world direction of one pixel
+        # along the long axis; it meets the plane through the centre's hit o + t w_c (t is the
+        # optical depth: the centre's direction has z = 1 in the camera) at t r_s, with
+        # r_s = n.w_c / (n.w_c + off_s n.e); its texel coordinates move from the centre's by
+        # t ((r_s - 1) w_c + r_s off_s e) . axes: dot products per pixel, then (M, S) arithmetic
+        e = (au / np.float32(K.fx))[:, None] * R[:, 0] + (av / np.float32(K.fy))[:, None] * R[:, 1]
         wc = self._rays[pix, 3:]  # the centre rays' world directions, cast this frame
-        num = t * np.einsum("mj,mj->m", wc, n_w)
-        den = np.einsum("msj,mj->ms", w, n_w)
+
+        def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            return x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1] + x[:, 2] * y[:, 2]
+
+        nc, ne = dot(wc, n_w), dot(e, n_w)
+        den = nc[:, None] + off * ne[:, None]
         ok = np.abs(den) > np.float32(1e-6)
-        ts = np.where(ok, num[:, None] / np.where(ok, den, 1.0), t[:, None])
+        r = np.divide(nc[:, None], den, out=np.ones_like(den), where=ok)
         # a sample that would run off towards the plane's horizon keeps the centre's point
-        ts = np.where((ts > 0) & (ts < np.float32(4.0) * t[:, None]), ts, t[:, None])
-        # texel coordinates: the centre's, moved by the sample's offset along the plane
-        dP = ts[..., None] * w - (t[:, None] * wc)[:, None, :]  # (M, S, 3)
-        tu = tu[:, None] + np.einsum("msj,mj->ms", dP, G[:, 14:17])
-        tv = tv[:, None] + np.einsum("msj,mj->ms", dP, G[:, 17:20])
+        r[(r <= 0) | (r >= np.float32(4.0))] = 1.0
+        ro = r * off
+        r -= np.float32(1.0)
+        tc = t[:, None]
+        tu = tu[:, None] + tc * (
+            r * dot(wc, G[:, 14:17])[:, None] + ro * dot(e, G[:, 14:17])[:, None]
+        )
+        tv = tv[:, None] + tc * (
+            r * dot(wc, G[:, 17:20])[:, None] + ro * dot(e, G[:, 17:20])[:, None]
+        )
         foot = t * G[:, 9] / np.sqrt(cos * np.float32(S))
         return self._mean_texels(
             _texel_index(
@@ -357,7 +406,71 @@ class RaycastRenderer:
         cos = np.maximum(cos, np.float32(0.02))
         # a sample covers 1/S of the pixel: its footprint's sides shrink by sqrt(S)
         foot = tc * self.table[self.ground_row, 9] / np.sqrt(cos * np.float32(len(off)))
-        self._ground_cache = (P, _mip_level(foot), R.astype(np.float32).copy())
+        lvl = _mip_level(foot)
+        floor = np.isfinite(ground_t)
+        row = int(self.table[self.ground_row, 10])
+        self._ground_cache = {}
+        for a in range(0, len(d), self._step):
+            pix = np.flatnonzero(floor[a : a + self._step])
+            q = a + pix
+            lv = lvl[q][:, None]
+            self._ground_cache[a] = (
+                pix,
+                np.ascontiguousarray(P[q] * np.float32(self.ground_tpm)).reshape(-1, 1, 2),
+                lv,
+                np.int32(TILE - 1) >> lv,
+                np.take(self._off, row + lv),
+            )
+        self._ground_R0 = R.astype(np.float32).copy()
+
+    def _floor_occluders(self, o: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """(N,) bool: pixels whose floor ray a mesh triangle might stop before the floor.
+
+        A ray going down from the camera at height h meets the floor z = 0 after a segment
+        that lies in 0 <= z <= h: only triangles reaching below h can come first on it, and
+        only within their image. So each such triangle's image is bounded (its corners in
+        front of the camera and its edges' crossings of a plane just in front, projected:
+        a box of normalised image coordinates, one cell wider each way than the float32 cast
+        could stray) and the boxes are marked on the cell grid. Rays outside every box meet
+        the floor first, as Embree would have found; the rest are cast. Geometry nearer than
+        0.1 mm to the optical centre (inside the robot) is not bounded.
+        """
+        h = float(o[2])
+        low = self._tri_corners[self._tri_zmin <= h + 1e-3]
+        nx, ny = self._cells
+        if len(low) == 0:
+            return np.zeros(len(self._pixel_cell), bool)
+        pc = (low - o.astype(np.float64)) @ R.astype(np.float64)  # (M, 3, 3) camera frame
+        eps = 1e-4
+        z = pc[..., 2]
+        nxt = np.roll(pc, -1, axis=1)  # edges 0-1, 1-2, 2-0
+        zn = nxt[..., 2]
+        crosses = (z - eps) * (zn - eps) < 0
+        s = np.where(crosses, (eps - z) / np.where(crosses, zn - z, 1.0), 0.0)
+        pts = np.concatenate([pc, pc + s[..., None] * (nxt - pc)], axis=1)  # (M, 6, 3)
+        ok = np.concatenate([z >= eps, crosses], axis=1)
+        zz = np.maximum(pts[..., 2], eps)
+        cell_x, cell_y = self._cell_m
+        gx = (pts[..., 0] / zz - self._cell_lo[0]) / cell_x
+        gy = (pts[..., 1] / zz - self._cell_lo[1]) / cell_y
+        big = 1e9
+        x0 = np.floor(np.where(ok, gx, big).min(1)) - 1
+        x1 = np.floor(np.where(ok, gx, -big).max(1)) + 1
+        y0 = np.floor(np.where(ok, gy, big).min(1)) - 1
+        y1 = np.floor(np.where(ok, gy, -big).max(1)) + 1
+        seen = ok.any(1) & (x1 >= 0) & (x0 <= nx - 1) & (y1 >= 0) & (y0 <= ny - 1)
+        if not seen.any():
+            return np.zeros(len(self._pixel_cell), bool)
+        x0, x1 = (np.clip(a[seen], 0, nx - 1).astype(np.intp) for a in (x0, x1))
+        y0, y1 = (np.clip(a[seen], 0, ny - 1).astype(np.intp) for a in (y0, y1))
+        # the boxes as a 2-D difference array: +1/-1 at their corners, summed up
+        d = np.zeros((ny + 1, nx + 1), np.int32)
+        np.add.at(d, (y0, x0), 1)
+        np.add.at(d, (y0, x1 + 1), -1)
+        np.add.at(d, (y1 + 1, x0), -1)
+        np.add.at(d, (y1 + 1, x1 + 1), 1)
+        covered = np.cumsum(np.cumsum(d, axis=0), axis=1)[:ny, :nx].ravel() > 0
+        return np.take(covered, self._pixel_cell)
 
     def _pool(self) -> ThreadPoolExecutor:
         if self._executor is None:
@@ -434,6 +547,10 @@ class RaycastRenderer:
         cos_view = self.cos_view[a:b]
         cos_view[:] = 0.0
         inv_norm = self._inv_norm[a:b]
+        sampled = len(self._ground_offsets) > 1
+        if sampled:
+            f_idx, f_rgba = self._ground_texels(a, o, R)
+            rgba[f_idx] = f_rgba
         m_idx = np.flatnonzero(hit & ~ground)
         if len(m_idx):
             tm = t[m_idx]
@@ -476,9 +593,7 @@ class RaycastRenderer:
             lt[g_idx] = glight.reshape(-1)
             cos = np.abs(dg[:, 2]) * inv_norm[g_idx]  # the floor's normal is +z
             cos_view[g_idx] = cos
-            if len(self._ground_offsets) > 1:
-                rgba[g_idx] = self._ground_texels(o, R, a + g_idx)
-            else:
+            if not sampled:
                 sc = np.float32(self.ground_tpm)
                 Gg = self._table_shade[self.ground_row]
                 cos = np.maximum(cos, np.float32(0.02))
