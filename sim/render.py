@@ -103,17 +103,19 @@ class RaycastRenderer:
         gv = (np.arange(sv, dtype=np.float32) + 0.5) / sv - 0.5
         self._ground_offsets = np.stack(np.meshgrid(gu, gv), -1).reshape(-1, 2)
         self._ground_cache: dict[int, tuple[np.ndarray, ...]] = {}
-        """Per row block (by its first pixel): its floor pixels and, for their samples, the
-        offsets from the camera in texels, the mip level, its texel mask and first texel
-        (``_ground_samples_at``)."""
+        """Per row block (by its first pixel): its floor pixels, their centre's offset from the
+        camera (m, for the baked light) and, for their samples, the offsets in texels, the mip
+        level, its texel mask and first texel (``_floor_at``)."""
         self._ground_R0 = np.eye(3, dtype=np.float32)
-        """The rotation the floor samples were cached at."""
+        """The rotation the floor was cached at."""
+        self._floor_px: dict[str, np.ndarray] = {}
+        """Per pixel, what a floor ray answers (``_floor_at``): t (inf: not a floor ray), the
+        label, depth and cosine of a pixel that meets the floor, or the sky's."""
         self.threads = max(1, int(threads))
         self._executor: ThreadPoolExecutor | None = None
         self._sky_key: tuple | None = None
         self._sky_rgb = np.zeros((0, 3), np.uint8)
         self._ground_key: tuple | None = None
-        self._ground_t = np.zeros(0, np.float32)
         self.atlas = atlas
         # through the lens: with K.distortion each pixel's ray is its undistorted one, so the
         # image comes out distorted as the camera's and core.camera.undistort_pixels inverts it
@@ -125,12 +127,8 @@ class RaycastRenderer:
         (0 on the sky), for the depth sensor's grazing-angle model (``sim.sensor``)."""
         self._ray_map = np.zeros((6, 4), np.float32)
         """(origin | R) as one affine map: cv2.transform writes whole rays in one pass."""
-        N = K.width * K.height
         self._step = max(1, CHUNK // K.width) * K.width
         """Pixels per row block (whole rows, so OpenCV sees 2-D blocks)."""
-        self._t_buf = np.empty(N, np.float32)
-        self._prim_buf = np.empty(N, np.uint32)
-        self._bary_buf = np.zeros((N, 2), np.float32)
         # the image's rays on a grid of normalised image coordinates, a cell per OCCLUDER_CELL
         # pixels square (a pinhole's pixels; with distortion the cells only index rays)
         xy = self.dirs_cam[:, :2].astype(np.float64)
@@ -209,56 +207,51 @@ class RaycastRenderer:
         K = self.K
         H, W = K.height, K.width
         N = H * W
-        rays = self._rays
         origin = T_world_cam[:3, 3].astype(np.float32)
         R = T_world_cam[:3, :3].astype(np.float32)
+        floor = self._floor(float(origin[2]), R)
+        # Embree sees only the rays whose answer can differ from the analytic floor's: those
+        # that do not go down, and the floor rays some low triangle's image covers
+        cast = np.flatnonzero(~np.isfinite(floor["t"]) | self._floor_occluders(origin, R))
+        n_cast = len(cast)
         # each ray = (origin, R @ dir): an affine map of the camera-frame direction, computed by
-        # cv2.transform straight into the ray buffer, in row blocks over the threads
+        # cv2.transform straight into the ray buffer, in blocks over the threads
         m = self._ray_map
         m[0:3, 3] = origin
         m[3:6, 0:3] = R
         step = self._step
-        starts = range(0, N, step)
-        dirs = self.dirs_cam.reshape(-1, 1, 3)
+        dirs = np.take(self.dirs_cam, cast, axis=0).reshape(-1, 1, 3)
+        rays = self._rays[:n_cast]
         out = rays.reshape(-1, 1, 6)
 
-        def build(a: int) -> None:
-            b = min(a + step, N)
-            cv2.transform(dirs[a:b], m, out[a:b])
+        def build(c: int) -> None:
+            cv2.transform(dirs[c : c + step], m, out[c : c + step])
 
-        if self.threads > 1:
-            list(self._pool().map(build, starts))
-        else:
-            for a in starts:
-                build(a)
-        ground_t = self._ground(rays, float(origin[2]), R)
-        # Embree sees only the rays whose answer can differ from the analytic floor's: those
-        # that do not go down, and the floor rays some low triangle's image covers
-        cast = np.flatnonzero(~np.isfinite(ground_t) | self._floor_occluders(origin, R))
-        ans = self.scene.cast_rays(
-            o3d.core.Tensor.from_numpy(np.take(rays, cast, axis=0)), nthreads=self.threads
-        )
-        t, prim, bary = self._t_buf, self._prim_buf, self._bary_buf
-        t.fill(np.inf)
-        prim.fill(np.uint32(self.sky_row))
-        t[cast] = ans["t_hit"].numpy()
-        prim[cast] = ans["primitive_ids"].numpy()
-        bary[cast] = ans["primitive_uvs"].numpy()
+        self._run(build, range(0, n_cast, step))
+        ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
+        hit = (ans["t_hit"].numpy(), ans["primitive_ids"].numpy(), ans["primitive_uvs"].numpy())
         rgb = np.empty((N, 3), np.uint8)
         depth = np.empty(N, np.float32)
         labels = np.empty(N, np.uint8)
-        # per-pixel work in cache-sized chunks, spread over threads (numpy/OpenCV drop the GIL)
+        # per-pixel work in cache-sized row blocks, spread over threads (numpy/OpenCV drop the
+        # GIL); a block's cast rays are one slice of the (sorted) cast list
+        starts = range(0, N, step)
+        bounds = np.searchsorted(cast, np.append(np.asarray(starts), N))
         sky = self._sky(R)
         jobs = [
-            (a, min(a + step, N), origin, R, sky, ground_t, t, prim, bary, rgb, depth, labels)
-            for a in starts
+            (a, min(a + step, N), int(bounds[i]), int(bounds[i + 1])) for i, a in enumerate(starts)
         ]
-        if self.threads > 1:
-            list(self._pool().map(lambda j: self._shade(*j), jobs))
-        else:
-            for j in jobs:
-                self._shade(*j)
+        ctx = (origin, R, sky, floor, cast, rays, hit, rgb, depth, labels)
+        self._run(lambda j: self._shade(*j, *ctx), jobs)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
+
+    def _run(self, fn, items) -> None:
+        """``fn`` over ``items``, on the pool when there are threads."""
+        if self.threads > 1:
+            list(self._pool().map(fn, items))
+        else:
+            for x in items:
+                fn(x)
 
     def _ground_texels(self, a: int, o: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The floor pixels of the row block starting at pixel ``a`` (block indices) and their
@@ -275,7 +268,7 @@ class RaycastRenderer:
         height and tilt (cached in ``_ground_samples_at``); a frame turns those offsets by its yaw
         and moves them by its position: one affine map of the texel coordinates (cv2.transform).
         """
-        pix, P, lvl, mask, base = self._ground_cache[a]
+        pix, _, P, lvl, mask, base = self._ground_cache[a]
         if len(pix) == 0:
             return pix, np.zeros((0, 4), np.uint8)
         # the frame's rotation is R = Rz(psi) R0 (same height and tilt): Rz = R R0^T
@@ -324,14 +317,14 @@ class RaycastRenderer:
     def _slant_texels(
         self,
         R: np.ndarray,
-        pix: np.ndarray,
+        wc: np.ndarray,
         t: np.ndarray,
         G: np.ndarray,
         cos: np.ndarray,
         tu: np.ndarray,
         tv: np.ndarray,
     ) -> np.ndarray:
-        """(M, 4) uint8 colour of the grazing mesh pixels ``pix`` (depth ``t``, table rows ``G``,
+        """(M, 4) uint8 colour of grazing mesh pixels (world ray ``wc``, depth ``t``, table rows ``G``,
         cosine to the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the
         mean of ``slant_samples`` rays along each pixel's footprint's long axis, met with the
         surface's plane, each at the mip level of its share.
@@ -357,7 +350,6 @@ class RaycastRenderer:
         # r_s = n.w_c / (n.w_c + off_s n.e); its texel coordinates move from the centre's by
         # t ((r_s - 1) w_c + r_s off_s e) . axes: dot products per pixel, then (M, S) arithmetic
         e = (au / np.float32(K.fx))[:, None] * R[:, 0] + (av / np.float32(K.fy))[:, None] * R[:, 1]
-        wc = self._rays[pix, 3:]  # the centre rays' world directions, cast this frame
 
         def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
             return x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1] + x[:, 2] * y[:, 2]
@@ -384,13 +376,27 @@ class RaycastRenderer:
             )
         )
 
-    def _ground_samples_at(self, height: float, R: np.ndarray, ground_t: np.ndarray) -> None:
-        """Cache, per pixel, where each floor sample meets the floor (x, y offsets from the
-        camera, world axes at this rotation) and the samples' mip level: both depend on the
-        camera's height and tilt only (the key of ``_ground``)."""
+    def _floor_at(self, height: float, R: np.ndarray) -> None:
+        """Cache what the floor z = 0 gives each pixel at this camera height and tilt (the key
+        of ``_floor``): the ray parameter, label, depth and cosine where the ray goes down,
+        where the centre and each sample meet the floor (x, y offsets from the camera, world
+        axes at this rotation) and the samples' mip level."""
         K = self.K
-        off = self._ground_offsets  # (S, 2) pixels
         d = self.dirs_cam  # (N, 3), z = 1
+        dz = d @ R[2]
+        down_c = dz < 0
+        tg = np.where(down_c, np.float32(-height) / np.where(down_c, dz, -1.0), np.inf)
+        tg = tg.astype(np.float32)
+        floor = np.isfinite(tg)
+        cos_c = np.abs(dz) * self._inv_norm
+        ok = floor & (tg >= MIN_DEPTH_M) & (tg <= MAX_DEPTH_M)
+        self._floor_px = {
+            "t": tg,
+            "labels": np.where(floor, np.uint8(Label.NONBRIDGE), np.uint8(0)).astype(np.uint8),
+            "depth": np.where(ok, tg, np.float32(0.0)).astype(np.float32),
+            "cos": np.where(floor, cos_c, np.float32(0.0)).astype(np.float32),
+        }
+        off = self._ground_offsets  # (S, 2) pixels
         step = np.zeros((len(off), 3), np.float32)  # each sample's offset in camera directions
         step[:, 0] = off[:, 0] / np.float32(K.fx)
         step[:, 1] = off[:, 1] / np.float32(K.fy)
@@ -398,16 +404,14 @@ class RaycastRenderer:
         w = ds @ R.T  # (N, S, 3) world directions
         down = w[..., 2] < -1e-6
         # samples that miss the floor (at the horizon) take the pixel centre's point
-        tc = np.where(np.isfinite(ground_t), ground_t, 0.0).astype(np.float32)
+        tc = np.where(floor, tg, 0.0).astype(np.float32)
         ts = np.where(down, np.float32(-height) / np.where(down, w[..., 2], -1.0), tc[:, None])
         P = (ts[..., None] * w[..., :2]).astype(np.float32)
-        centre = d @ R.T
-        cos = np.abs(centre[:, 2]) * self._inv_norm
-        cos = np.maximum(cos, np.float32(0.02))
+        centre = (tc[:, None] * (d @ R.T)[:, :2]).astype(np.float32)
+        cos = np.maximum(cos_c, np.float32(0.02))
         # a sample covers 1/S of the pixel: its footprint's sides shrink by sqrt(S)
         foot = tc * self.table[self.ground_row, 9] / np.sqrt(cos * np.float32(len(off)))
         lvl = _mip_level(foot)
-        floor = np.isfinite(ground_t)
         row = int(self.table[self.ground_row, 10])
         self._ground_cache = {}
         for a in range(0, len(d), self._step):
@@ -416,6 +420,7 @@ class RaycastRenderer:
             lv = lvl[q][:, None]
             self._ground_cache[a] = (
                 pix,
+                np.ascontiguousarray(centre[q]).reshape(-1, 1, 2),
                 np.ascontiguousarray(P[q] * np.float32(self.ground_tpm)).reshape(-1, 1, 2),
                 lv,
                 np.int32(TILE - 1) >> lv,
@@ -494,70 +499,72 @@ class RaycastRenderer:
             self._sky_key = key
         return self._sky_rgb
 
-    def _ground(self, rays: np.ndarray, height: float, R: np.ndarray) -> np.ndarray:
-        """(N,) float32 ray parameter of the ground plane z = 0 (inf where the ray does not go
-        down). It depends only on the camera's height and tilt, which a robot on a flat floor
-        keeps, so it is cached like the sky."""
+    def _floor(self, height: float, R: np.ndarray) -> dict[str, np.ndarray]:
+        """What the floor gives each pixel (``_floor_at``). It depends only on the camera's
+        height and tilt, which a robot on a flat floor keeps, so it is cached like the sky."""
         key = (round(height, 6), *np.round(R[2], 6))
         if self._ground_key != key:
-            dz = rays[:, 5]
-            with np.errstate(divide="ignore"):
-                tg = np.float32(-height) / dz
-            self._ground_t = np.where(dz < 0, tg, np.float32(np.inf)).astype(np.float32)
+            self._floor_at(height, R)
             self._ground_key = key
-            if len(self._ground_offsets) > 1:
-                self._ground_samples_at(height, R, self._ground_t)
-        return self._ground_t
+        return self._floor_px
 
     def _shade(
         self,
         a: int,
         b: int,
+        ca: int,
+        cb: int,
         o: np.ndarray,
         R: np.ndarray,
         sky: np.ndarray,
-        ground_all: np.ndarray,
-        t_all,
-        prim_all,
-        bary_all,
-        rgb_out,
-        depth_out,
-        label_out,
+        floor: dict[str, np.ndarray],
+        cast: np.ndarray,
+        rays: np.ndarray,
+        hit: tuple[np.ndarray, np.ndarray, np.ndarray],
+        rgb_out: np.ndarray,
+        depth_out: np.ndarray,
+        label_out: np.ndarray,
     ) -> None:
-        """Pixels a:b (flat): ground plane, label, depth, texture and light.
+        """Pixels a:b (flat), whose cast rays are ca:cb of ``cast``: floor, label, depth,
+        texture and light.
 
-        Mesh and floor pixels are shaded apart, each on its own compressed subset: a floor
-        pixel's colour comes from its samples and its light from the baked grid, so the mesh
-        interpolation would be wasted on it (and the reverse)."""
+        Every pixel starts as the floor's (or the sky's) answer, cached; the cast rays that
+        met a triangle nearer than the floor (or no floor) overwrite theirs. Mesh and floor
+        pixels are shaded apart, each on its own compressed subset: a floor pixel's colour
+        comes from its samples and its light from the baked grid, so the mesh interpolation
+        would be wasted on it (and the reverse)."""
         n = b - a
         shape2d = (n // self.K.width, self.K.width)
-        d = self._rays[a:b, 3:]
-        t = t_all[a:b]
-        tri = np.minimum(prim_all[a:b], np.uint32(self.sky_row))
-        # the ground plane z = 0, where it is nearer than whatever Embree found
-        tg = ground_all[a:b]
-        ground = tg < t
-        t = np.where(ground, tg, t)
-        tri = np.where(ground, np.uint32(self.ground_row), tri).astype(np.intp)
-        label_out[a:b] = np.take(self.tri_label, tri)
-        depth_out[a:b] = np.where((t >= MIN_DEPTH_M) & (t <= MAX_DEPTH_M), t, np.float32(0.0))
-        hit = tri != self.sky_row
+        pix = cast[ca:cb] - a  # block pixels of the cast rays
+        t = hit[0][ca:cb]
+        # a triangle is seen where it is met no farther than the floor (ties: the triangle)
+        on_mesh = t <= np.take(floor["t"][a:b], pix)
+        sky_sel = np.flatnonzero(~np.isfinite(t) & ~np.isfinite(floor["t"][a + pix]))
+        on_mesh &= np.isfinite(t)
+        m_sel = np.flatnonzero(on_mesh)
+        m_idx = pix[m_sel]
+        tri = hit[1][ca:cb][m_sel].astype(np.intp)
+        tm = t[m_sel]
+        label_out[a:b] = floor["labels"][a:b]
+        label_out[a + m_idx] = np.take(self.tri_label, tri)
+        depth_out[a:b] = floor["depth"][a:b]
+        depth_out[a + m_idx] = np.where(
+            (tm >= MIN_DEPTH_M) & (tm <= MAX_DEPTH_M), tm, np.float32(0.0)
+        )
+        cos_view = self.cos_view[a:b]
+        cos_view[:] = floor["cos"][a:b]
         rgba = np.zeros((n, 4), np.uint8)
         lt = np.zeros(n, np.float32)
-        cos_view = self.cos_view[a:b]
-        cos_view[:] = 0.0
-        inv_norm = self._inv_norm[a:b]
-        sampled = len(self._ground_offsets) > 1
-        if sampled:
-            f_idx, f_rgba = self._ground_texels(a, o, R)
+        # the floor, at every floor pixel (those a triangle hides are overwritten below)
+        f_idx, f_rgba = self._ground_texels(a, o, R)
+        if len(f_idx):
             rgba[f_idx] = f_rgba
-        m_idx = np.flatnonzero(hit & ~ground)
+            lt[f_idx] = self._floor_light(a, o, R)
         if len(m_idx):
-            tm = t[m_idx]
-            dm = d[m_idx]
-            G = np.take(self._table_shade, tri[m_idx], axis=0)
-            b1 = bary_all[a + m_idx, 0]
-            b2 = bary_all[a + m_idx, 1]
+            dm = rays[ca:cb][m_sel, 3:]
+            G = np.take(self._table_shade, tri, axis=0)
+            bary = hit[2][ca:cb][m_sel]
+            b1, b2 = bary[:, 0], bary[:, 1]
             tu = G[:, 0] + b1 * G[:, 3] + b2 * G[:, 6]
             tv = G[:, 1] + b1 * G[:, 4] + b2 * G[:, 7]
             lt[m_idx] = G[:, 2] + b1 * G[:, 5] + b2 * G[:, 8]
@@ -565,7 +572,7 @@ class RaycastRenderer:
             # ... grown by 1/sqrt(cos) of the viewing angle: between the footprint's two axes, so
             # grazing views (the floor ahead) neither shimmer nor blur away
             dn = np.abs(dm[:, 0] * G[:, 11] + dm[:, 1] * G[:, 12] + dm[:, 2] * G[:, 13])
-            cos = dn * inv_norm[m_idx]
+            cos = dn * self._inv_norm[a + m_idx]
             cos_view[m_idx] = cos
             cos = np.maximum(cos, np.float32(0.02))
             lvl = _mip_level(tm * G[:, 9] / np.sqrt(cos))
@@ -574,45 +581,36 @@ class RaycastRenderer:
             if len(self._slant_offsets) > 1:
                 s_sel = np.flatnonzero(cos < np.float32(SLANT_COS))
                 if len(s_sel):
-                    s_idx = m_idx[s_sel]
-                    G_s = np.take(self.table, tri[s_idx], axis=0)
-                    rgba[s_idx] = self._slant_texels(
-                        R, a + s_idx, tm[s_sel], G_s, cos[s_sel], tu[s_sel], tv[s_sel]
+                    G_s = np.take(self.table, tri[s_sel], axis=0)
+                    rgba[m_idx[s_sel]] = self._slant_texels(
+                        R, dm[s_sel], tm[s_sel], G_s, cos[s_sel], tu[s_sel], tv[s_sel]
                     )
-        g_idx = np.flatnonzero(ground)
-        if len(g_idx):
-            tg_ = t[g_idx]
-            dg = d[g_idx]
-            px = o[0] + tg_ * dg[:, 0]
-            py = o[1] + tg_ * dg[:, 1]
-            gl = self.ground_light
-            inv = np.float32(1.0 / gl.res_m)
-            mx = ((px - np.float32(gl.origin_xy[0])) * inv).reshape(1, -1)
-            my = ((py - np.float32(gl.origin_xy[1])) * inv).reshape(1, -1)
-            glight = cv2.remap(gl.light, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            lt[g_idx] = glight.reshape(-1)
-            cos = np.abs(dg[:, 2]) * inv_norm[g_idx]  # the floor's normal is +z
-            cos_view[g_idx] = cos
-            if not sampled:
-                sc = np.float32(self.ground_tpm)
-                Gg = self._table_shade[self.ground_row]
-                cos = np.maximum(cos, np.float32(0.02))
-                lvl = _mip_level(tg_ * Gg[9] / np.sqrt(cos))
-                idx = _texel_index(
-                    self._off,
-                    np.int32(Gg[10]),
-                    px * sc + np.float32(TEXEL_BIAS),
-                    py * sc + np.float32(TEXEL_BIAS),
-                    lvl,
-                )
-                rgba[g_idx] = np.take(self.atlas.texels, idx).view(np.uint8).reshape(-1, 4)
         light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
             cv2.cvtColor(rgba.reshape(*shape2d, 4), cv2.COLOR_RGBA2RGB),
             cv2.cvtColor(light, cv2.COLOR_GRAY2RGB),
             scale=1.0 / LIGHT_ONE,
         ).reshape(n, 3)
-        miss = np.flatnonzero(~hit)
-        if len(miss):
+        if len(sky_sel):
+            miss = pix[sky_sel]
             out[miss] = sky[a + miss]
         rgb_out[a:b] = out
+
+    def _floor_light(self, a: int, o: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The baked light at the floor pixels of the row block at ``a`` (bilinear in the
+        grid): their floor points are the cached centre offsets turned by the frame's yaw and
+        moved by its position, one affine map into grid coordinates."""
+        _, centre, *_ = self._ground_cache[a]
+        gl = self.ground_light
+        Rz = R @ self._ground_R0.T
+        c, s = float(Rz[0, 0]), float(Rz[1, 0])
+        inv = 1.0 / gl.res_m
+        m = np.array(
+            [
+                [c * inv, -s * inv, (float(o[0]) - gl.origin_xy[0]) * inv],
+                [s * inv, c * inv, (float(o[1]) - gl.origin_xy[1]) * inv],
+            ]
+        )
+        xy = cv2.transform(centre, m).reshape(1, -1, 2)
+        light = cv2.remap(gl.light, xy, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return light.reshape(-1)
