@@ -269,8 +269,8 @@ def _observe_overhead(wm: MissionQueries, frame: Any, labels: np.ndarray) -> int
     the robot is known to have: the pose held on odometry while it stands, composed with the
     measured tilt through the head's kinematics (``Robot.T_base_cam_at``, what the captures
     record). The voxels are positions only, for the faces' height (``mapping.face_height``):
-    they cast no label votes (the pose is held, not tracked, and the segmenter is trained on
-    level views) and stay out of the grid's live obstacle layer (a cap 3 m up is no obstacle).
+    they cast no label votes (the pose is held, not tracked, and the segmenter was trained on
+    near-level views) and stay out of the grid's live obstacle layer (a cap 3 m up is no obstacle).
     Only frames stamped ``TILT_SETTLE_S`` after the head last moved count (the measured angle
     is then the one the frame was taken at). Returns the voxels it saw."""
     s, per, stats = wm.services, wm.perception, wm.log.stats
