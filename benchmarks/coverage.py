@@ -3,7 +3,10 @@
 Part ``optics`` plans every true face of a world (``mapping.viewplan``) for several sensor
 set-ups and scores the planned views with the coverage model (``mapping.coverage``): what the
 camera can reach at all from a robot on the floor, before any mission drives there.
-Part ``runs`` scores run folders' images against the true faces (``executive.report.coverage``).
+Part ``runs`` scores run folders' images against the true faces (``executive.report.coverage``),
+and sets what each run's own view plans assumed (the face height and where it came from) beside
+the true faces' top, and its mission time beside a bound on driving and tilting through the
+views it took.
 
     python -m benchmarks.coverage --world viaduct_6                      # optics only
     python -m benchmarks.coverage --world viaduct_6 --runs out/demo ...   # and run folders
@@ -104,6 +107,68 @@ def optics_part(world_name: str, cp: CoverageParams) -> list[dict[str, Any]]:
     return rows
 
 
+def plan_figures(folder: Path) -> dict[str, Any]:
+    """What a run's view plans assumed against the truth, and its time against a bound.
+
+    ``height_sources``: planned faces per height source; ``planned_top_m``: the planned faces'
+    tops (median, min, max) beside ``true_top_m`` (the true faces' tops, median); and
+    ``bound_s``: the fastest open tour from the start through the base poses of the images
+    taken, at the robot's top speed and turn rate (``executive.evaluation.tables``), plus the
+    head's travel up to each image's tilt and back to level at its speed limit: what no mission
+    taking those images can beat. Map-frame poses; seconds of mission time."""
+    from executive.evaluation.tables import kinematic_lower_bound
+    from executive.io.summary import MissionSummary
+    from executive.report.coverage import read_records
+    from robots.spec import TiltHead
+    from sim.world import load_world
+
+    summary = MissionSummary.read(folder / "summary.json")
+    world = load_world(summary.world_file or summary.world)
+    plans = summary.view_plans or []
+    sources: dict[str, int] = {}
+    for rec in plans:
+        sources[str(rec["height_source"])] = sources.get(str(rec["height_source"]), 0) + 1
+    tops = [float(rec["face_height_m"]) for rec in plans]
+    true_tops = [f.z1_m for f in true_faces(world)]
+    records = read_records(folder)
+    goals = [r["goal"] for r in records if r.get("goal")]
+    spec = TurtleBot3Spec.by_name(world.robot.model)
+    start = summary.path[0][1:4] if summary.path else [0.0, 0.0, 0.0]
+    drive = {"time_s": 0.0}
+    if goals:
+        drive = kinematic_lower_bound(
+            start,
+            [_Pose(*(float(v) for v in g[:3])) for g in goals],
+            spec.max_linear_mps,
+            spec.max_angular_radps,
+        )
+    head = TiltHead()
+    tilt_s = sum(2.0 * abs(float(r.get("tilt_rad") or 0.0)) for r in records)
+    tilt_s /= head.max_speed_radps
+    return {
+        "outcome": summary.outcome,
+        "height_sources": sources,
+        "planned_top_m": (
+            [round(float(np.median(tops)), 3), round(min(tops), 3), round(max(tops), 3)]
+            if tops
+            else None
+        ),
+        "true_top_m": round(float(np.median(true_tops)), 3) if true_tops else None,
+        "sim_time_s": summary.sim_time_s,
+        "wall_time_s": summary.wall_time_s,
+        "bound_s": round(float(drive["time_s"]) + tilt_s, 1),
+        "bound_drive_s": round(float(drive["time_s"]), 1),
+        "bound_tilt_s": round(tilt_s, 1),
+    }
+
+
+@dataclass(frozen=True)
+class _Pose:
+    x: float
+    y: float
+    yaw: float
+
+
 def runs_part(folders: list[Path], cp: CoverageParams) -> list[dict[str, Any]]:
     rows = []
     for folder in folders:
@@ -114,6 +179,7 @@ def runs_part(folders: list[Path], cp: CoverageParams) -> list[dict[str, Any]]:
                 "world": scored["world"],
                 "images": scored["images"],
                 **scored["total"],
+                **plan_figures(folder),
                 "faces_detail": scored["faces"],
             }
         )
@@ -159,7 +225,38 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
                 f"| {100 * r['covered_min']:.1f} % | {100 * r['fine_covered_mean']:.1f} % "
                 f"| {r['faces_at_95']} of {r['faces']} |"
             )
+        lines += [
+            "",
+            "What each run's view plans took the faces' height to be (and from where), against the "
+            "true faces' top, and its mission time against a bound: the fastest tour through the "
+            "base poses of the images it took at the robot's top speed and turn rate, plus the "
+            "tilt head's travel to each image's tilt and back at 1 rad/s.",
+            "",
+            "| run | outcome | planned faces by height source | planned top (median, min-max) "
+            "| true top | mission time | bound (drive + tilt) | wall time |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in runs:
+            src = ", ".join(f"{k}: {v}" for k, v in sorted(r["height_sources"].items())) or "-"
+            top = r["planned_top_m"]
+            top_s = "-" if top is None else f"{top[0]:.2f} m ({top[1]:.2f}-{top[2]:.2f})"
+            sim_t = r["sim_time_s"]
+            ratio = f" ({sim_t / r['bound_s']:.1f}x)" if sim_t and r["bound_s"] else ""
+            lines.append(
+                f"| {r['run']} | {r['outcome']} | {src} | {top_s} | {r['true_top_m']} m "
+                f"| {_secs(sim_t)}{ratio} | {r['bound_s']:.0f} s ({r['bound_drive_s']:.0f} + "
+                f"{r['bound_tilt_s']:.0f}) | {_secs(r['wall_time_s'])} |"
+            )
+        lines += [
+            "",
+            "Mission and bound times are simulated seconds. Wall time is the run's own, on a "
+            "2-core machine shared with other jobs: it measures the load, not the mission.",
+        ]
     return "\n".join(lines)
+
+
+def _secs(v: Any) -> str:
+    return "-" if v is None else f"{float(v):.0f} s"
 
 
 def main(argv: list[str] | None = None) -> int:
