@@ -123,7 +123,10 @@ def plan_figures(folder: Path) -> dict[str, Any]:
     from sim.world import load_world
 
     summary = MissionSummary.read(folder / "summary.json")
-    world = load_world(summary.world_file or summary.world)
+    world_ref = summary.world_file or summary.world
+    if not world_ref:
+        raise ValueError(f"{folder}: summary.json names no world (a robot run has no true faces)")
+    world = load_world(world_ref)
     plans = summary.view_plans or []
     sources: dict[str, int] = {}
     for rec in plans:
