@@ -1,6 +1,7 @@
 """Generalisation benchmark (issue 29): missions on generated worlds nobody tuned for.
 
     .venv/bin/python -m benchmarks.generalization [--seeds tuning|test|LIST] [--quick]
+        [--limit N] [--budget-factor F] [--budget-min-s S]
         [--jobs N] [--ray ADDRESS] [--attempts K] [--out out/generalization]
         [--set KEY=VALUE ...] [--tree FILE] [--skip-done] [--no-publish]
 
@@ -12,7 +13,12 @@ parameters are chosen on the TUNING worlds only, figures are reported on the TES
 
 ``--seeds LIST`` names worlds (``gen:100,lab:150,101``; a bare number is ``gen:``). ``--quick``
 renders 320x240 and keeps the first ``QUICK_WORLDS`` worlds of the selection with at most
-``QUICK_MAX_COLUMNS`` columns. Each world's missions run at the stand-off its reachability labels
+``QUICK_MAX_COLUMNS`` columns (``--limit N``: the first N instead, with or without ``--quick``).
+Each world's robot-time budget (``max_sim_time_s``) is chosen from its own kinematic bound,
+``max(F x bound, S)`` (``BUDGET_FACTOR``, ``BUDGET_MIN_S``), so that a mission that would take
+twice its bound (the target) is not cut short on a large world, nor left to wander for
+minutes on a small one; ``--set max_sim_time_s=...`` fixes one budget for all. Each world's
+missions run at the stand-off its reachability labels
 were computed for, with the robot model it names, through the evaluation harness
 (``executive.evaluation.evaluate.run_all``: ``--jobs`` processes or a Ray cluster), one folder per attempt
 under ``OUT/runs/<world>/attempt-<k>``.
@@ -29,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import statistics
 import sys
@@ -52,6 +59,10 @@ TOLERANCES_M = (0.125, 0.25)
 QUICK_WORLDS = 3
 QUICK_MAX_COLUMNS = 4
 QUICK_OPTIONS = {"width": 320, "height": 240}
+BUDGET_FACTOR = 4.0
+"""A world's robot-time budget is this many times its kinematic bound (the target is 2x)..."""
+BUDGET_MIN_S = 120.0
+"""... and at least this many seconds (finding the first column, settling the map)."""
 RESULTS_DIR = ROOT / "docs" / "results"
 
 
@@ -141,6 +152,31 @@ def skip_reasons(summary: MissionSummary) -> list[dict[str, Any]]:
     return out
 
 
+def world_bound_s(world: Any, reach: Any) -> float:
+    """The kinematic bound (s) of a world's reachable faces from its start pose, at its robot
+    model's top speed and yaw rate (what ``score_run`` divides by)."""
+    from robots.spec import TurtleBot3Spec
+    from sim.world import true_face_goals
+
+    spec = TurtleBot3Spec.by_name(reach.robot)
+    goals = [
+        g
+        for g in true_face_goals(world, reach.standoff_m)
+        if (g.column_index, g.face) in reach.reachable
+    ]
+    bound = tables.kinematic_lower_bound(
+        start_pose(world), goals, spec.max_linear_mps, spec.max_angular_radps
+    )
+    return float(bound["time_s"])
+
+
+def budget_s(
+    bound_s: float, factor: float = BUDGET_FACTOR, minimum_s: float = BUDGET_MIN_S
+) -> float:
+    """A world's robot-time budget: ``max(factor x bound, minimum_s)``, whole seconds up."""
+    return float(math.ceil(max(factor * bound_s, minimum_s)))
+
+
 def score_run(run: RunRecord, world: Any, reach: Any, spec_limits: tuple[float, float]) -> dict:
     """The figures of one finished mission on one generated world."""
     from sim.world import true_face_goals
@@ -188,8 +224,11 @@ def score_run(run: RunRecord, world: Any, reach: Any, spec_limits: tuple[float, 
     }
 
 
-def score_world(spec: str, path: Path, run_dirs: list[Path]) -> dict[str, Any]:
-    """Per-attempt figures of one world and their sums (an unfinished attempt images nothing)."""
+def score_world(
+    spec: str, path: Path, run_dirs: list[Path], budget: float | None = None
+) -> dict[str, Any]:
+    """Per-attempt figures of one world and their sums (an unfinished attempt images nothing);
+    ``budget``: the robot-time budget its missions ran with (s)."""
     from robots.spec import TurtleBot3Spec
     from sim.reachability import read_reachability
     from sim.world import load_world
@@ -220,6 +259,7 @@ def score_world(spec: str, path: Path, run_dirs: list[Path]) -> dict[str, Any]:
         "standoff_m": reach.standoff_m,
         "faces": len(reach.faces),
         "reachable_faces": n_reach,
+        "budget_s": budget,
         "unreachable": [
             {"column": f.column_id, "face": f.face, "why": f.why}
             for f in reach.faces
@@ -278,6 +318,10 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f} %"
 
 
+def _budget(x: float | None) -> str:
+    return "-" if x is None else f"{x:.0f} s"
+
+
 def markdown(results: dict[str, Any]) -> str:
     c, t = results["campaign"], results["total"]
     lines = [
@@ -304,15 +348,17 @@ def markdown(results: dict[str, Any]) -> str:
         )
         + ".",
         "",
+        f"Robot-time budget per world: {c.get('budget', 'max_sim_time_s as set')}.",
+        "",
         "| world | split | cols | robot | stand-off | reachable | 12.5 cm | 25 cm | outcome | "
-        "collisions | nav failures | skipped (why) | tracking lost | time / bound |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "budget | collisions | nav failures | skipped (why) | tracking lost | time / bound |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for w in results["worlds"]:
         for r in w["runs"] or [None]:
             if r is None:
                 lines.append(
-                    f"| {w['world']} | {w['split']} | {w['columns']} | | | | | | not finished | | | | | |"
+                    f"| {w['world']} | {w['split']} | {w['columns']} | | | | | | not finished | | | | | | |"
                 )
                 continue
             nav = ", ".join(f"{k} {v}" for k, v in r["nav_failures_by_kind"].items()) or "0"
@@ -326,7 +372,7 @@ def markdown(results: dict[str, Any]) -> str:
             lines.append(
                 f"| {w['world']} | {w['split']} | {w['columns']} | {w['robot']} | {w['standoff_m']:g} m | "
                 f"{r['reachable_faces']}/{w['faces']} | {r['within_125mm']} | {r['within_250mm']} | "
-                f"{r['outcome']} | {r['collisions']} | {nav} | {skipped} | "
+                f"{r['outcome']} | {_budget(w.get('budget_s'))} | {r['collisions']} | {nav} | {skipped} | "
                 f"{r['tracking_lost_events']} | {ratio} |"
             )
     lines += [
@@ -347,6 +393,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--quick", action="store_true", help=f"320x240, the first {QUICK_WORLDS} small worlds"
     )
+    ap.add_argument(
+        "--limit", type=int, default=None, help="keep the first N worlds of the selection"
+    )
+    ap.add_argument(
+        "--budget-factor",
+        type=float,
+        default=BUDGET_FACTOR,
+        help=f"robot-time budget per world = factor x its kinematic bound (default {BUDGET_FACTOR:g})",
+    )
+    ap.add_argument(
+        "--budget-min-s",
+        type=float,
+        default=BUDGET_MIN_S,
+        help=f"... and at least this many seconds (default {BUDGET_MIN_S:g})",
+    )
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--ray", metavar="ADDRESS", default=None)
     ap.add_argument("--attempts", type=int, default=1, help="missions per world (seeds SEED+1..)")
@@ -359,6 +420,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.jobs < 1 or args.attempts < 1:
         raise SystemExit("generalization: --jobs and --attempts must be >= 1")
+    if args.limit is not None and args.limit < 1:
+        raise SystemExit(f"generalization: --limit must be >= 1, got {args.limit}")
+    if not (args.budget_factor > 0 and args.budget_min_s >= 0):
+        raise SystemExit("generalization: --budget-factor must be > 0 and --budget-min-s >= 0")
 
     from executive.commands.eval import parse_options
     from executive.evaluation.evaluate import Attempt, pending_attempts, run_all
@@ -371,6 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"generalization: {exc}") from None
     if args.quick:
         options = {**QUICK_OPTIONS, **options}
+    keep = args.limit if args.limit is not None else QUICK_WORLDS if args.quick else None
     paths: dict[str, Path] = {}
     for spec in specs:
         path = materialise(spec, args.out / "worlds")
@@ -380,18 +446,23 @@ def main(argv: list[str] | None = None) -> int:
             if len(load_world(path).columns) > QUICK_MAX_COLUMNS:
                 continue
         paths[spec] = path
-        if args.quick and len(paths) >= QUICK_WORLDS:
+        if keep is not None and len(paths) >= keep:
             break
     if not paths:
         raise SystemExit("generalization: no world left to run")
     from sim.reachability import read_reachability
     from sim.world import load_world
 
-    attempts, dirs = [], {}
+    attempts, dirs, budgets = [], {}, {}
     for spec, path in paths.items():
-        reach = read_reachability(load_world(path))
+        world = load_world(path)
+        reach = read_reachability(world)
         assert reach is not None
         opts = {"standoff_m": reach.standoff_m, **options}
+        if "max_sim_time_s" not in opts:
+            bound = world_bound_s(world, reach)
+            opts["max_sim_time_s"] = budget_s(bound, args.budget_factor, args.budget_min_s)
+        budgets[spec] = float(opts["max_sim_time_s"])
         dirs[spec] = [
             args.out / "runs" / path.stem / f"attempt-{k}" for k in range(1, args.attempts + 1)
         ]
@@ -400,7 +471,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     todo = pending_attempts(attempts, args.skip_done)
     records = run_all(todo, args.jobs, args.ray)
-    worlds = [score_world(spec, paths[spec], dirs[spec]) for spec in paths]
+    worlds = [score_world(spec, paths[spec], dirs[spec], budgets[spec]) for spec in paths]
     command = "benchmarks/generalization.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])
     )
@@ -413,6 +484,12 @@ def main(argv: list[str] | None = None) -> int:
                 "command": command,
                 "worlds": list(paths),
                 "quick": args.quick,
+                "limit": args.limit,
+                "budget": (
+                    "max_sim_time_s as set"
+                    if "max_sim_time_s" in options
+                    else f"max({args.budget_factor:g} x kinematic bound, {args.budget_min_s:g} s)"
+                ),
                 "options": options,
                 "jobs": args.jobs,
                 "ray": args.ray,

@@ -3,6 +3,11 @@
 Critics follow the TurtleBot3 DWB configuration (``nav2_params.yaml``): obstacle cost along the
 trajectory, path distance and alignment, goal distance and alignment, oscillation. Distances are
 in costmap cells, as DWB scores them, so DWB's scales carry over.
+
+Collisions: every rollout keeps the robot's circle (``KinematicLimits.radius_m`` plus a margin)
+clear, and with a ``Footprint`` also the real polygon at each rollout pose: the Waffle Pi's back
+reaches 0.205 m behind the wheel axis and its corners 0.257 m from it, outside the 0.15 m circle
+Nav2 plans with, so an arc that swings the back into a column face is refused.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import numpy as np
 
 from core.geometry import wrap_angle
 from mapping.grid import OccupancyGrid
+from navigation.footprint import Footprint, footprint_collides
 from navigation.limits import KinematicLimits
 
 
@@ -76,9 +82,17 @@ class DwaResult:
 class DwaPlanner:
     """Dynamic Window Approach with the robot's acceleration limits."""
 
-    def __init__(self, limits: KinematicLimits, params: DwaParams | None = None) -> None:
+    def __init__(
+        self,
+        limits: KinematicLimits,
+        params: DwaParams | None = None,
+        footprint: Footprint | None = None,
+    ) -> None:
         self.limits = limits
         self.params = params or DwaParams()
+        self.footprint = footprint
+        """The real polygon, checked at every rollout pose where the circle alone cannot
+        vouch for it; None: the circle only."""
         self._last_sign = 0
         self._flip_pose: np.ndarray | None = None
         self.last: DwaResult | None = None
@@ -170,6 +184,8 @@ class DwaPlanner:
                 spacing = np.abs(v[moving]) * (t_fine[1] - t_fine[0])
                 hits = gap.reshape(len(moving), -1) <= 0.5 * spacing[:, None] + 1e-9
                 collide[moving[hits.any(axis=1)]] = True
+        if self.footprint is not None:
+            collide |= self._polygon_hits(grid, pose_a, traj, clear)
         costs = grid.cost_at(xy).reshape(s, k).astype(np.float64)
         score = p.obstacle_scale * costs.sum(axis=1)
 
@@ -207,6 +223,30 @@ class DwaPlanner:
                 self._flip_pose = pose_a.copy()
         self.last = result
         return result
+
+    def _polygon_hits(
+        self, grid: OccupancyGrid, pose: np.ndarray, traj: np.ndarray, clear: np.ndarray
+    ) -> np.ndarray:
+        """(S,) rollouts whose polygon covers an occupied cell at one of their poses. Only poses
+        closer to an obstacle than the polygon's circumscribed radius are checked (farther out
+        nothing of it can touch one). When the polygon already touches one where the robot
+        stands (map noise at its back, a box drawn a little large), the check is left to the
+        circle: refusing every move there would leave the robot standing until the progress
+        checker fires, and moving is what gets it out."""
+        assert self.footprint is not None
+        s, k = clear.shape
+        hits = np.zeros(s, dtype=bool)
+        reach = self.footprint.circumscribed_radius_m + grid.resolution_m
+        if bool(footprint_collides(grid, pose, self.footprint)[0]):
+            return hits
+        near = clear < reach
+        if not near.any():
+            return hits
+        idx = np.flatnonzero(near.ravel())
+        bad = footprint_collides(grid, traj.reshape(-1, 3)[idx], self.footprint)
+        hit_rows = idx[bad] // k
+        hits[hit_rows] = True
+        return hits
 
 
 def _arcs(

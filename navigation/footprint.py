@@ -119,24 +119,50 @@ def footprint_collides(grid: OccupancyGrid, poses: np.ndarray, footprint: Footpr
 
 
 def turn_headings(
-    yaw_from: float, yaw_to: float, footprint: Footprint, step_m: float
+    yaw_from: float, yaw_to: float, footprint: Footprint, step_m: float, direction: int = 0
 ) -> np.ndarray:
-    """Headings from ``yaw_from`` to ``yaw_to`` the short way round, so close that the
-    footprint's farthest point moves at most ``step_m`` between two of them."""
+    """Headings from ``yaw_from`` to ``yaw_to``, so close that the footprint's farthest point
+    moves at most ``step_m`` between two of them: the short way round (``direction`` 0),
+    counter-clockwise (+1) or clockwise (-1)."""
     d = float(wrap_angle(yaw_to - yaw_from))
+    if direction > 0 and d < 0:
+        d += 2.0 * math.pi
+    elif direction < 0 and d > 0:
+        d -= 2.0 * math.pi
     r = max(footprint.circumscribed_radius_m, 1e-6)
     n = max(int(math.ceil(abs(d) * r / step_m)), 1)
     return yaw_from + d * np.arange(n + 1) / n
 
 
 def turn_collides(
-    grid: OccupancyGrid, pose: np.ndarray, yaw_to: float, footprint: Footprint
+    grid: OccupancyGrid,
+    pose: np.ndarray,
+    yaw_to: float,
+    footprint: Footprint,
+    direction: int = 0,
 ) -> bool:
-    """Whether turning in place at ``pose`` (x, y, yaw) to ``yaw_to`` sweeps an occupied cell."""
+    """Whether turning in place at ``pose`` (x, y, yaw) to ``yaw_to`` sweeps an occupied cell
+    (``direction`` as in ``turn_headings``)."""
     x, y, yaw = (float(v) for v in np.asarray(pose, dtype=float)[:3])
-    headings = turn_headings(yaw, yaw_to, footprint, grid.resolution_m / 2.0)
+    headings = turn_headings(yaw, yaw_to, footprint, grid.resolution_m / 2.0, direction)
     poses = np.column_stack([np.full(len(headings), x), np.full(len(headings), y), headings])
     return bool(footprint_collides(grid, poses, footprint).any())
+
+
+def free_turn_direction(
+    grid: OccupancyGrid, pose: np.ndarray, yaw_to: float, footprint: Footprint
+) -> int:
+    """The way to turn in place at ``pose`` onto ``yaw_to`` without sweeping an occupied cell:
+    the short way (its sign: +1 counter-clockwise, -1 clockwise) when it is free, else the
+    long way when that is, else 0 (neither: the turn cannot be made here). A turn of nothing
+    is the short way."""
+    yaw = float(np.asarray(pose, dtype=float)[2])
+    d = float(wrap_angle(yaw_to - yaw))
+    short = 1 if d >= 0 else -1
+    for way in (short, -short):
+        if not turn_collides(grid, pose, yaw_to, footprint, way):
+            return way
+    return 0
 
 
 def can_turn_around(grid: OccupancyGrid, xy: np.ndarray, footprint: Footprint) -> bool:

@@ -128,3 +128,40 @@ def test_escaping_from_inside_the_margin_never_cuts_an_obstacle_corner():
                 if (g.cost_at(xy) >= 254).any():
                     entered.append((x0, round(float(yaw), 2), w0, r.v, r.w))
     assert entered == []
+
+
+WAFFLE_LIM = KinematicLimits(max_v=0.26, max_w=1.0, radius_m=0.15)
+
+
+def test_the_waffle_pis_polygon_keeps_its_back_out_of_a_wall_the_circle_misses():
+    # a wall 0.26 m behind the wheel axis: outside the 0.15 m circle plus margin, inside the
+    # 0.257 m the Waffle Pi's back corners sweep. The path leads off to the left, so the
+    # circle-only planner swings round on the spot or on a tight arc, back corner into the wall
+    from navigation.footprint import Footprint, footprint_collides
+
+    wall = [((-0.36, 0.0), (0.2, 2.0), 0.0)]  # face at x = -0.26
+    g = build_grid(None, wall, FREE_P, 0.15, (-1, -1.5, 1.5, 1.5))
+    path = np.stack([np.zeros(31), np.linspace(0.0, 1.5, 31)], 1)
+    goal = (0.0, 1.5, math.pi / 2)
+    fp = Footprint.waffle_pi()
+
+    def swept(r):
+        d = DwaPlanner(WAFFLE_LIM)
+        _, _, traj = d.rollouts((0.0, 0.0, 0.0), np.array([r.v]), np.array([r.w]))
+        return bool(footprint_collides(g, traj[0], fp).any())
+
+    circle = DwaPlanner(WAFFLE_LIM).plan((0.0, 0.0, 0.0), (0.0, 0.0), path, goal, g)
+    assert circle.valid and swept(circle)  # what happened on generated worlds
+    polygon = DwaPlanner(WAFFLE_LIM, footprint=fp).plan((0.0, 0.0, 0.0), (0.0, 0.0), path, goal, g)
+    assert polygon.valid and not swept(polygon)
+
+
+def test_a_polygon_already_touching_leaves_the_check_to_the_circle():
+    from navigation.footprint import Footprint
+
+    # a stray occupied cell under the back of the robot: the robot must still be able to move
+    g = build_grid(np.array([[-0.19, 0.0, 0.3]]), [], FREE_P, 0.15, (-1, -1, 2, 1))
+    path = np.stack([np.linspace(0, 1.5, 31), np.zeros(31)], 1)
+    dwa = DwaPlanner(WAFFLE_LIM, footprint=Footprint.waffle_pi())
+    r = dwa.plan((0.0, 0.0, 0.0), (0.1, 0.0), path, (1.5, 0.0, 0.0), g)
+    assert r.valid and r.v > 0.0

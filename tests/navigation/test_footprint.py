@@ -101,3 +101,27 @@ def test_viewpoints_with_the_footprint_skip_poses_whose_back_touches_a_wall() ->
     assert (
         choose_viewpoint(tight, g, (0.3, 0.5), footprint=WAFFLE).error is NavError.GOAL_IN_COLLISION
     )
+
+
+def test_free_turn_direction_takes_the_long_way_when_the_short_one_sweeps_a_post() -> None:
+    from navigation.footprint import free_turn_direction
+
+    # one occupied cell [-0.15, -0.10] x [0.20, 0.25], behind the Waffle Pi's left side and
+    # outside it: turning clockwise by 2 rad swings the left back corner through it; turning
+    # the 4.28 rad the other way round, no part of the polygon passes that sector that far out
+    g = build_grid(np.array([[-0.12, 0.21, 0.3]]), [], FREE_P, 0.15, (-1.0, -1.0, 1.0, 1.0))
+    pose = np.array([0.0, 0.0, 0.0])
+    assert not footprint_collides(g, pose, WAFFLE)[0]
+    assert turn_collides(g, pose, -2.0, WAFFLE)  # the short way
+    assert turn_collides(g, pose, -2.0, WAFFLE, direction=-1)
+    assert not turn_collides(g, pose, -2.0, WAFFLE, direction=+1)
+    assert free_turn_direction(g, pose, -2.0, WAFFLE) == +1
+    assert free_turn_direction(g, pose, 2.0, WAFFLE) == +1  # short and free
+    # a second cell on the other side closes the long way too
+    both = build_grid(
+        np.array([[-0.12, 0.21, 0.3], [-0.02, -0.21, 0.3]]), [], FREE_P, 0.15, (-1, -1, 1, 1)
+    )
+    assert free_turn_direction(both, pose, -2.0, WAFFLE) == 0
+    headings = turn_headings(0.0, -2.0, WAFFLE, 0.025, direction=+1)
+    assert headings[-1] == pytest.approx(2 * math.pi - 2.0)
+    assert np.all(np.diff(headings) > 0)

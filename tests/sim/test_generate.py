@@ -249,6 +249,23 @@ def test_benchmark_split_and_skip_reasons() -> None:
     ]
 
 
+def test_the_budget_follows_each_worlds_kinematic_bound(tmp_path: Path) -> None:
+    # a fixed 300 s cut two 4-column worlds (bounds ~112 s) off at 2.7x; the budget is now
+    # max(4 x bound, 120 s) per world: a small world is not left to wander, a large one runs
+    assert G.budget_s(112.3) == 450.0 and G.budget_s(20.0) == 120.0
+    assert G.budget_s(50.0, factor=2.0, minimum_s=0.0) == 100.0
+    small = generate_world(5, columns=(2, 2), walls=(0, 0), clutter=(0, 0))
+    large = generate_world(5, columns=(8, 8), walls=(0, 0), clutter=(0, 0))
+    bounds = []
+    for name, data in (("small", small), ("large", large)):
+        world = load_world(_write(tmp_path, data, f"{name}.yaml"))
+        reach = read_reachability(world)
+        assert reach is not None
+        bounds.append(G.world_bound_s(world, reach))
+    assert 0 < bounds[0] < bounds[1]
+    assert G.budget_s(bounds[1]) == math.ceil(4 * bounds[1]) > 300.0
+
+
 @pytest.mark.slow
 def test_a_mission_on_a_cramped_generated_world(tmp_path: Path) -> None:
     """A viaduct_2-sized world at the narrowest spacing (footprint + two stand-offs + <= 0.3 m):
