@@ -255,7 +255,7 @@ class RaycastRenderer:
 
     def _ground_texels(self, a: int, o: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The floor pixels of the row block starting at pixel ``a`` (block indices) and their
-        (M, 4) uint8 floor colour: the mean of ``ground_samples`` rays spread over each pixel,
+        (M,) packed RGBA floor colour: the mean of ``ground_samples`` rays spread over each pixel,
         each read at the mip level of its share of the footprint (occluded ones too: the mesh
         shading overwrites them).
 
@@ -265,12 +265,12 @@ class RaycastRenderer:
         camera. Keypoints on it move as if they lay farther than the floor, and SLAM measured the
         distance driven 0.25-0.33 % short on the survey (``benchmarks/slam.py --part scale``).
         Where each sample meets the floor, relative to the camera, depends only on the camera's
-        height and tilt (cached in ``_ground_samples_at``); a frame turns those offsets by its yaw
+        height and tilt (cached in ``_floor_at``); a frame turns those offsets by its yaw
         and moves them by its position: one affine map of the texel coordinates (cv2.transform).
         """
         pix, _, P, lvl, mask, base = self._ground_cache[a]
         if len(pix) == 0:
-            return pix, np.zeros((0, 4), np.uint8)
+            return pix, np.zeros(0, np.uint32)
         # the frame's rotation is R = Rz(psi) R0 (same height and tilt): Rz = R R0^T
         Rz = R @ self._ground_R0.T
         c, s = float(Rz[0, 0]), float(Rz[1, 0])
@@ -290,7 +290,8 @@ class RaycastRenderer:
         return pix, self._mean_texels(idx)
 
     def _mean_texels(self, idx: np.ndarray) -> np.ndarray:
-        """(M, 4) uint8: the rounded mean over axis 1 of the atlas texels at ``idx`` (M, S).
+        """(M,) packed RGBA (uint32, as the atlas): the rounded mean over axis 1 of the atlas
+        texels at ``idx`` (M, S).
 
         For a power-of-two S the four channels are summed two at a time in the 16-bit halves of
         the packed uint32 texels (bytes 0 and 2, then 1 and 3: no carry crosses a half for
@@ -300,7 +301,8 @@ class RaycastRenderer:
         texels = np.take(self.atlas.texels, idx)
         if S & (S - 1) or S > 128:
             b = texels.view(np.uint8).reshape(len(idx), S, 4)
-            return ((b.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
+            mean = ((b.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
+            return np.ascontiguousarray(mean).view(np.uint32).ravel()
         mask = np.uint32(0x00FF00FF)
         lo = texels[:, 0] & mask
         hi = (texels[:, 0] >> np.uint32(8)) & mask
@@ -312,7 +314,8 @@ class RaycastRenderer:
         half = np.uint32((S // 2) * 0x00010001)
         lo = ((lo + half) >> shift) & mask
         hi = ((hi + half) >> shift) & mask
-        return (lo | (hi << np.uint32(8))).view(np.uint8).reshape(-1, 4)
+        lo |= hi << np.uint32(8)
+        return lo
 
     def _slant_texels(
         self,
@@ -324,7 +327,7 @@ class RaycastRenderer:
         tu: np.ndarray,
         tv: np.ndarray,
     ) -> np.ndarray:
-        """(M, 4) uint8 colour of grazing mesh pixels (world ray ``wc``, depth ``t``, table rows ``G``,
+        """(M,) packed RGBA colour of grazing mesh pixels (world ray ``wc``, depth ``t``, table rows ``G``,
         cosine to the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the
         mean of ``slant_samples`` rays along each pixel's footprint's long axis, met with the
         surface's plane, each at the mip level of its share.
@@ -537,23 +540,23 @@ class RaycastRenderer:
         shape2d = (n // self.K.width, self.K.width)
         pix = cast[ca:cb] - a  # block pixels of the cast rays
         t = hit[0][ca:cb]
+        tf = np.take(floor["t"][a:b], pix)
+        met = np.isfinite(t)
         # a triangle is seen where it is met no farther than the floor (ties: the triangle)
-        on_mesh = t <= np.take(floor["t"][a:b], pix)
-        sky_sel = np.flatnonzero(~np.isfinite(t) & ~np.isfinite(floor["t"][a + pix]))
-        on_mesh &= np.isfinite(t)
-        m_sel = np.flatnonzero(on_mesh)
+        m_sel = np.flatnonzero(met & (t <= tf))
+        sky_sel = np.flatnonzero(~met & ~np.isfinite(tf))
         m_idx = pix[m_sel]
-        tri = hit[1][ca:cb][m_sel].astype(np.intp)
-        tm = t[m_sel]
+        tri = np.take(hit[1][ca:cb], m_sel).astype(np.intp)
+        tm = np.take(t, m_sel)
         label_out[a:b] = floor["labels"][a:b]
         label_out[a + m_idx] = np.take(self.tri_label, tri)
         depth_out[a:b] = floor["depth"][a:b]
-        depth_out[a + m_idx] = np.where(
-            (tm >= MIN_DEPTH_M) & (tm <= MAX_DEPTH_M), tm, np.float32(0.0)
-        )
+        dm_ = tm.copy()
+        dm_[(tm < MIN_DEPTH_M) | (tm > MAX_DEPTH_M)] = 0.0
+        depth_out[a + m_idx] = dm_
         cos_view = self.cos_view[a:b]
         cos_view[:] = floor["cos"][a:b]
-        rgba = np.zeros((n, 4), np.uint8)
+        rgba = np.zeros(n, np.uint32)  # packed RGBA texels
         lt = np.zeros(n, np.float32)
         # the floor, at every floor pixel (those a triangle hides are overwritten below)
         f_idx, f_rgba = self._ground_texels(a, o, R)
@@ -561,9 +564,9 @@ class RaycastRenderer:
             rgba[f_idx] = f_rgba
             lt[f_idx] = self._floor_light(a, o, R)
         if len(m_idx):
-            dm = rays[ca:cb][m_sel, 3:]
+            dm = np.take(rays[ca:cb], m_sel, axis=0)[:, 3:]
             G = np.take(self._table_shade, tri, axis=0)
-            bary = hit[2][ca:cb][m_sel]
+            bary = np.take(hit[2][ca:cb], m_sel, axis=0)
             b1, b2 = bary[:, 0], bary[:, 1]
             tu = G[:, 0] + b1 * G[:, 3] + b2 * G[:, 6]
             tv = G[:, 1] + b1 * G[:, 4] + b2 * G[:, 7]
@@ -575,10 +578,13 @@ class RaycastRenderer:
             cos = dn * self._inv_norm[a + m_idx]
             cos_view[m_idx] = cos
             cos = np.maximum(cos, np.float32(0.02))
-            lvl = _mip_level(tm * G[:, 9] / np.sqrt(cos))
-            idx = _texel_index(self._off, G[:, 10].astype(np.int32), tu, tv, lvl)
-            rgba[m_idx] = np.take(self.atlas.texels, idx).view(np.uint8).reshape(-1, 4)
-            if len(self._slant_offsets) > 1:
+            # one texel at the centre, or (grazing) the mean of the slant samples
+            slant = len(self._slant_offsets) > 1
+            c_sel = np.flatnonzero(cos >= np.float32(SLANT_COS)) if slant else slice(None)
+            lvl = _mip_level(tm[c_sel] * G[c_sel, 9] / np.sqrt(cos[c_sel]))
+            idx = _texel_index(self._off, G[c_sel, 10].astype(np.int32), tu[c_sel], tv[c_sel], lvl)
+            rgba[m_idx[c_sel]] = np.take(self.atlas.texels, idx)
+            if slant:
                 s_sel = np.flatnonzero(cos < np.float32(SLANT_COS))
                 if len(s_sel):
                     G_s = np.take(self.table, tri[s_sel], axis=0)
@@ -587,7 +593,7 @@ class RaycastRenderer:
                     )
         light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
-            cv2.cvtColor(rgba.reshape(*shape2d, 4), cv2.COLOR_RGBA2RGB),
+            cv2.cvtColor(rgba.view(np.uint8).reshape(*shape2d, 4), cv2.COLOR_RGBA2RGB),
             cv2.cvtColor(light, cv2.COLOR_GRAY2RGB),
             scale=1.0 / LIGHT_ONE,
         ).reshape(n, 3)
