@@ -1,7 +1,8 @@
 """Base class of the mission's leaf behaviours: ports (py_trees ``PortsMixin``), the mission's
 services (handed at ``setup(services=...)``) and its beliefs (blackboard keys each leaf class
 registers with READ or WRITE access in ``BELIEFS``). Leaves never block in ``update()``; they call
-a module and return a status."""
+a module and return a status. A leaf that runs over several ticks builds on
+``behaviors.action.ActionLeaf`` (start / step / cancel, its failure code on ``error_code``)."""
 
 from __future__ import annotations
 
