@@ -7,8 +7,10 @@
 Kinect v1 rolling, pitching and yawing over a desk; any TUM RGB-D folder). Rows: ours with the
 generic settings and with ``--sensor kinect_v1`` (``SlamParams.kinect_v1``), both inline BA
 (reproducible: each is run twice and the two trajectories compared), and Open3D's
-``compute_rgbd_odometry`` (hybrid Jacobian) chained frame to frame. ATE is the TUM benchmark's
-(positions, rigidly aligned). ``--pair`` is a two-frame TUM folder (the fr1/xyz pair): relative
+``compute_rgbd_odometry`` chained frame to frame, with its documented default (the hybrid
+Jacobian; the ratio is against it) and its better colour-only Jacobian. The Kinect row is also
+run with ``offline.refine_trajectory`` (each frame solved again against the final map). ATE is
+the TUM benchmark's (positions, rigidly aligned). ``--pair`` is a two-frame TUM folder (the fr1/xyz pair): relative
 pose error against its ground truth. ``--sim`` (or ``--record-sim``: 10 s of viaduct_6 at
 320x240 with ``bridge-inspect sim record`` into ``out/slam_real_sim``) gives the same figures on
 a simulated recording. ``--sweep`` adds the Kinect settings' sweep (rolling shutter x virtual
@@ -36,7 +38,7 @@ from executive.io.provenance import git_commit
 from perception.slam import Slam, SlamParams, TrackingState
 from perception.slam.geometry import inv, pose_delta
 from perception.slam.metrics import ate
-from perception.slam.offline import central_twists
+from perception.slam.offline import central_twists, refine_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,10 +54,16 @@ def load(folder: Path) -> tuple[list[RgbdFrame], CameraIntrinsics]:
 
 
 def run_ours(
-    frames: list[RgbdFrame], K: CameraIntrinsics, params: SlamParams, passes: int = 2
+    frames: list[RgbdFrame],
+    K: CameraIntrinsics,
+    params: SlamParams,
+    passes: int = 2,
+    refine: bool = False,
 ) -> dict:
     """Inline BA; a second pass with each frame's velocity from the first's poses where the
-    timing compensation applies (what ``bridge-inspect slam`` does). ``ms``: all passes."""
+    timing compensation applies (what ``bridge-inspect slam`` does); with ``refine`` each
+    frame that is not a keyframe solved again against the final map (``refine_trajectory``,
+    with the velocities of the last pass's poses). ``ms``: all passes and the refinement."""
     timed = params.motion_compensation and (
         params.rolling_shutter_s != 0.0 or any(f.depth_t not in (None, f.t) for f in frames)
     )
@@ -72,17 +80,27 @@ def run_ours(
         stamps, poses = slam.trajectory()
         slam.close()
         twists = central_twists(stamps, poses, np.array([f.t for f in frames]))
+    if refine:
+        a = time.perf_counter()
+        poses, _ = refine_trajectory(slam, frames, stamps, poses, twists if timed else None)
+        ms += (time.perf_counter() - a) * 1e3 / len(frames)
     tracked = sum(s is TrackingState.OK for s in states)
     return {"stamps": stamps, "poses": poses, "ms": ms, "tracked": tracked}
 
 
-def run_open3d(frames: list[RgbdFrame], K: CameraIntrinsics) -> dict:
-    """Open3D's ``compute_rgbd_odometry`` (hybrid term, default options), frame to frame."""
+def run_open3d(frames: list[RgbdFrame], K: CameraIntrinsics, term: str = "hybrid") -> dict:
+    """Open3D's ``compute_rgbd_odometry`` (default options), frame to frame, with the hybrid
+    (photometric + depth) Jacobian of its documentation's example or the colour-only one
+    (``term="color"``), the better of the two on a hand-held Kinect."""
     import open3d as o3d
 
     intr = o3d.camera.PinholeCameraIntrinsic(K.width, K.height, K.fx, K.fy, K.cx, K.cy)
     option = o3d.pipelines.odometry.OdometryOption()
-    jac = o3d.pipelines.odometry.RGBDOdometryJacobianFromHybridTerm()
+    jac = (
+        o3d.pipelines.odometry.RGBDOdometryJacobianFromColorTerm()
+        if term == "color"
+        else o3d.pipelines.odometry.RGBDOdometryJacobianFromHybridTerm()
+    )
     image: Any = o3d.geometry.Image
 
     def rgbd(f: RgbdFrame) -> Any:
@@ -132,31 +150,41 @@ def row(name: str, res: dict, n: int, gt: tuple[np.ndarray, np.ndarray]) -> dict
     }
 
 
+HYBRID = "Open3D RGB-D odometry (hybrid, frame to frame)"
+COLOR = "Open3D RGB-D odometry (colour term, frame to frame)"
+
+
 def sequence(folder: Path, kinect: bool, sweep: bool = False) -> dict:
-    """Ours (generic, and Kinect settings when ``kinect``) twice each, Open3D once."""
+    """Ours (generic, and Kinect settings when ``kinect``, then also with the final map's
+    refinement) twice each, Open3D once per Jacobian. The ratio is the last of ours against
+    Open3D's documented default (hybrid); ``ratio_to_open3d_color`` against its colour term."""
     frames, K = load(folder)
     gt = tum.read_trajectory(folder / "groundtruth.txt")
     out: dict[str, Any] = {"folder": folder.name, "frames": len(frames), "rows": []}
-    configs = [("ours (generic)", GENERIC)] + ([("ours (kinect_v1)", KINECT)] if kinect else [])
-    for name, params in configs:
-        first, second = run_ours(frames, K, params), run_ours(frames, K, params)
+    configs = [("ours (generic)", GENERIC, False)]
+    if kinect:
+        configs += [
+            ("ours (kinect_v1)", KINECT, False),
+            ("ours (kinect_v1, refined on the final map)", KINECT, True),
+        ]
+    for name, params, refine in configs:
+        first = run_ours(frames, K, params, refine=refine)
+        second = run_ours(frames, K, params, refine=refine)
         r = row(name, first, len(frames), gt)
         r["reproducible"] = bool(
             np.array_equal(first["stamps"], second["stamps"])
             and np.array_equal(first["poses"], second["poses"])
         )
         out["rows"].append(r)
-    out["rows"].append(
-        row(
-            "Open3D RGB-D odometry (hybrid, frame to frame)", run_open3d(frames, K), len(frames), gt
-        )
-    )
-    best = out["rows"][len(configs) - 1]
-    out["ratio_to_open3d"] = best["ate_rmse_m"] / out["rows"][-1]["ate_rmse_m"]
+    best = out["rows"][-1]
+    for name, term in ((HYBRID, "hybrid"), (COLOR, "color")):
+        out["rows"].append(row(name, run_open3d(frames, K, term), len(frames), gt))
+    out["ratio_to_open3d"] = best["ate_rmse_m"] / out["rows"][-2]["ate_rmse_m"]
+    out["ratio_to_open3d_color"] = best["ate_rmse_m"] / out["rows"][-1]["ate_rmse_m"]
     if sweep:
         out["sweep"] = []
         for rs in (0.0, 0.01, 0.02, 0.03):
-            for vb in (0.2, 0.5):
+            for vb in (0.1, 0.2, 0.5):
                 p = replace(GENERIC, rolling_shutter_s=rs, virtual_baseline_m=vb)
                 r = row("sweep", run_ours(frames, K, p), len(frames), gt)
                 out["sweep"].append({"rolling_shutter_s": rs, "virtual_baseline_m": vb, **r})
@@ -180,8 +208,9 @@ def pair(folder: Path) -> dict:
     out: dict[str, dict[str, float] | None] = {}
     for name, res in (
         ("ours (generic)", run_ours(frames, K, GENERIC)),
-        ("ours (kinect_v1)", run_ours(frames, K, KINECT)),
-        ("Open3D", run_open3d(frames, K)),
+        ("ours (kinect_v1)", run_ours(frames, K, KINECT, refine=True)),
+        ("Open3D (hybrid)", run_open3d(frames, K)),
+        ("Open3D (colour term)", run_open3d(frames, K, "color")),
     ):
         P = res["poses"]
         if len(P) < 2:
@@ -239,7 +268,11 @@ def markdown(report: dict) -> str:
             )
         lines += [
             "",
-            f"Ours against Open3D (ATE RMSE ratio): **{seq['ratio_to_open3d']:.3f}**.",
+            f"Ours ({seq['rows'][-3]['name']}) against Open3D (ATE RMSE ratio): hybrid, its "
+            f"documented default **{seq['ratio_to_open3d']:.3f}**; colour term "
+            f"{seq['ratio_to_open3d_color']:.3f}. ATE: TUM's (each estimate with its nearest "
+            "ground-truth stamp within 20 ms, positions aligned by one rigid Umeyama fit), the "
+            "same for every row.",
             "",
         ]
         if "sweep" in seq:
@@ -247,8 +280,8 @@ def markdown(report: dict) -> str:
                 "Kinect settings, swept on these frames (ATE RMSE): rolling shutter readout "
                 "(rows) x virtual baseline (columns).",
                 "",
-                "| readout | 0.2 m | 0.5 m |",
-                "|---|---|---|",
+                "| readout | 0.1 m | 0.2 m | 0.5 m |",
+                "|---|---|---|---|",
             ]
             for rs in sorted({s["rolling_shutter_s"] for s in seq["sweep"]}):
                 cells = [_cm(s["ate_rmse_m"]) for s in seq["sweep"] if s["rolling_shutter_s"] == rs]

@@ -211,6 +211,22 @@ class Slam:
         poses = np.array([kfs[k].T_map_cam @ T_rel for _, k, T_rel in self._frames])
         return stamps, poses
 
+    def relocate(
+        self, frame: RgbdFrame, T_map_cam: np.ndarray, twist: np.ndarray | None = None
+    ) -> np.ndarray | None:
+        """``frame``'s pose solved again against the map as it stands now, from ``T_map_cam``
+        (its tracked pose), without changing the map or the tracking state; None when it does
+        not hold (``offline.refine_trajectory``). ``twist``: the frame's velocity, as ``track``."""
+        gray = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY)
+        raw = extract(self._orb, gray, frame.depth_m, self.params, self._fill_orb)
+        feats = self._at_frame_time(raw, frame, twist)
+        saved, self._prior = self._prior, None
+        try:
+            tracked = self._track_local_map(feats, T_map_cam, True)
+        finally:
+            self._prior = saved
+        return None if tracked is None else tracked[0]
+
     def finish(self) -> None:
         """Wait for a running BA and apply it (offline use, before reading the trajectory)."""
         self._apply_ba(self._ba.poll(wait=True))

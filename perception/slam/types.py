@@ -293,7 +293,8 @@ class SlamParams:
     def kinect_v1() -> SlamParams:
         """Settings for a Kinect v1 (the TUM RGB-D fr1/fr2 sequences): its colour camera's
         rolling shutter (``rolling_shutter_s``, 20 ms top to bottom) and a lower trust in its
-        depth (``virtual_baseline_m`` 0.2 m: a 1 px sigma is ~z^2/100 m), which besides its
-        noise carries the colour-to-depth registration's and the unsynchronised pair's errors.
-        Both were chosen on the fr1/rpy frames (docs/slam.md has the sweep)."""
-        return SlamParams(rolling_shutter_s=0.02, virtual_baseline_m=0.2)
+        depth (``virtual_baseline_m`` 0.1 m: a 1 px sigma is ~z^2/50 m, 2 cm at 1 m), which
+        besides its noise (a few millimetres at 1 m) carries the colour-to-depth registration's
+        and the unsynchronised pair's errors, centimetres on a fast turn. Both were chosen on the
+        fr1/rpy frames (docs/slam.md has the sweep); the fr1/xyz pair is the held-out check."""
+        return SlamParams(rolling_shutter_s=0.02, virtual_baseline_m=0.1)
