@@ -40,9 +40,10 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = ("slam", "seg", "dense", "mapper", "grid")
-"""Timed calls inside ``perceive_step``; ``perception`` is the step less ``grid`` (the occupancy
-grid rebuild is the navigation's, at its own rate)."""
+STAGES = ("slam", "seg", "costmap", "dense", "mapper", "grid")
+"""Timed calls inside ``perceive_step`` (``costmap``: the tracked points' free-space rays);
+``perception`` is the step less ``grid`` (the occupancy grid rebuild is the navigation's, at
+its own rate)."""
 
 
 # --- the frames ---------------------------------------------------------------------------------
@@ -201,7 +202,7 @@ def replay(
     CPU milliseconds, the SLAM's stats and its ATE against the simulator's camera poses.
     ``sequential``: the segmentation after tracking, in the step's thread (a tree whose
     ``perceive_step`` has no such choice always runs its own way); ``profile``: cProfile stats
-    of the step's thread over the frames, written there."""
+    of the step's thread over the frames (its CPU time), written there."""
     from behaviors.perception import perceive_step
     from core.camera import CameraIntrinsics, RgbdFrame
     from executive import config as C
@@ -232,6 +233,8 @@ def replay(
     cur: dict[str, list[float]] = {}
     svc.slam.track = _timed(cur, "slam", svc.slam.track)
     svc.segmenter.segment = _timed(cur, "seg", svc.segmenter.segment)
+    if getattr(svc, "costmap", None) is not None:
+        svc.costmap.observe = _timed(cur, "costmap", svc.costmap.observe)
     if getattr(svc, "dense", None) is not None:
         svc.dense.observe = _timed(cur, "dense", svc.dense.observe)
     svc.mapper.update = _timed(cur, "mapper", svc.mapper.update)
@@ -243,7 +246,7 @@ def replay(
     if profile is not None:
         import cProfile
 
-        prof = cProfile.Profile()
+        prof = cProfile.Profile(time.thread_time)  # CPU: on a loaded machine wall is waiting
     load0 = os.getloadavg()
     t_run = time.perf_counter()
     for k in range(n):
@@ -415,7 +418,7 @@ def table(sides: dict[str, dict[str, Any]]) -> str:
     names = list(sides)
     head = "| stage | " + " | ".join(f"{n}: wall median / p95 | {n}: CPU median" for n in names)
     lines = [head + " |", "|---|" + "---|---|" * len(names)]
-    for s in ("slam", "seg", "dense", "mapper", "perception", "grid", "step"):
+    for s in ("slam", "seg", "costmap", "dense", "mapper", "perception", "grid", "step"):
         row = [s if s != "perception" else "**perception** (step - grid)"]
         for n in names:
             v = sides[n][s]
