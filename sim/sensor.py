@@ -281,18 +281,24 @@ def occlusion_mask(depth_m: np.ndarray, fx_px: float, baseline_m: float) -> np.n
     hidden when some u' > u has d' - d > u' - u, i.e. when d - u is below the running maximum of
     d' - u' to its right. Exact for a rectified pair, one pass."""
     H, W = depth_m.shape
-    d = np.where(depth_m > 0, np.float32(fx_px * baseline_m) / np.maximum(depth_m, 1e-6), 0.0)
-    h = d.astype(np.float32) - np.arange(W, dtype=np.float32)[None, :]
-    right_max = np.maximum.accumulate(h[:, ::-1], axis=1)[:, ::-1]
+    valid = depth_m > 0
+    h = np.zeros((H, W), np.float32)
+    np.divide(np.float32(fx_px * baseline_m), depth_m, out=h, where=valid)
+    h -= np.arange(W, dtype=np.float32)[None, :]
+    # the running maximum from the right, taken down the columns of the transposed image
+    # (numpy accumulates along axis 0 a whole row of lanes at a time, along axis 1 one by one)
+    right = np.ascontiguousarray(h[:, :0:-1].T)  # (W - 1, H): columns W-1 .. 1
+    np.maximum.accumulate(right, axis=0, out=right)
     ahead = np.full_like(h, -np.inf)
-    ahead[:, :-1] = right_max[:, 1:]
-    return (ahead > h + np.float32(0.5)) & (depth_m > 0)
+    ahead[:, :-1] = right[::-1].T
+    h += np.float32(0.5)
+    return (ahead > h) & valid
 
 
 def edge_mask(depth_m: np.ndarray, jump: float, half_width_px: int) -> np.ndarray:
     """(H, W) bool: pixels within ``half_width_px`` of a depth edge (neighbours differing by
     more than ``jump`` of the nearer depth, or valid next to invalid)."""
-    z = depth_m.astype(np.float32)
+    z = np.asarray(depth_m, np.float32)
     big = np.where(z > 0, z, np.float32(1e4))
     kern = np.ones((3, 3), np.uint8)
     hi = cv2.dilate(z, kern)
