@@ -77,16 +77,21 @@ if realism and "sensor_realism" not in names:
     print(json.dumps(None)); sys.exit(0)
 robot = SimRobot("viaduct_6", width=width, height=height, options=opts)
 robot.render(states[0][0])
-wall, cpu = [], []
+wall, cpu, frames = [], [], {}
 for i, (pose, (v, w)) in enumerate(states):
     kw = {}
     if realism:
         kw = {"motion": robot._camera_motion(v, w, 0.0, 0.0), "t_s": 0.1 * i}
     t0, c0 = time.perf_counter(), time.process_time()
-    robot.render(pose, **kw)
+    out = robot.render(pose, **kw)
     wall.append(time.perf_counter() - t0)
     cpu.append(time.process_time() - c0)
+    if len(sys.argv) > 2 and i < 5:
+        for k, a in zip(("rgb", "depth", "labels"), out):
+            frames[f"{k}{i}"] = a
 robot.close()
+if frames:
+    np.savez(sys.argv[2], **frames)
 print(json.dumps({"wall_ms": 1000 * float(np.median(wall)), "cpu_ms": 1000 * float(np.median(cpu)),
                   "wall_ms_p90": 1000 * float(np.percentile(wall, 90))}))
 """
@@ -103,11 +108,12 @@ def _tree_of(commit: str, into: Path) -> Path:
     return into / "tree"
 
 
-def _timed_run(tree: Path, states_file: Path) -> dict | None:
-    """One render run in a fresh process with ``tree`` first on the import path."""
+def _timed_run(tree: Path, states_file: Path, frames: Path | None = None) -> dict | None:
+    """One render run in a fresh process with ``tree`` first on the import path (and the
+    first poses' frames saved to ``frames``)."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     out = subprocess.run(
-        [sys.executable, "-c", _TIMER, str(states_file)],
+        [sys.executable, "-c", _TIMER, str(states_file)] + ([str(frames)] if frames else []),
         cwd=tree,
         env=env,
         capture_output=True,
@@ -131,15 +137,18 @@ def bench_render_alternating(
                 f = Path(tmp) / f"states_{width}_{realism}.pkl"
                 f.write_bytes(pickle.dumps((states, width, height, realism)))
                 runs: dict[str, list[dict]] = {"now": [], "base": []}
-                for _ in range(rounds):
-                    mine = _timed_run(here, f)
+                shots = {who: Path(tmp) / f"frames_{who}_{width}_{realism}.npz" for who in runs}
+                for k in range(rounds):
+                    mine = _timed_run(here, f, shots["now"] if k == 0 else None)
                     if mine is not None:
                         runs["now"].append(mine)
                     if base_tree is not None:
-                        r = _timed_run(base_tree, f)
+                        r = _timed_run(base_tree, f, shots["base"] if k == 0 else None)
                         if r is not None:
                             runs["base"].append(r)
                 row: dict = {"width": width, "height": height, "realism": realism}
+                if all(p.exists() for p in shots.values()):
+                    row["diff"] = frame_difference(*(dict(np.load(shots[w])) for w in runs))
                 for who, rs in runs.items():
                     rs = [r for r in rs if r]
                     if rs:
@@ -150,6 +159,25 @@ def bench_render_alternating(
                         row[who]["runs"] = len(rs)
                 rows.append(row)
     return rows
+
+
+def frame_difference(now: dict, base: dict) -> dict:
+    """How far this tree's frames are from the baseline's (the same poses, ``rgb<i>``,
+    ``depth<i>``, ``labels<i>``): the colour's mean absolute difference (8-bit levels, all
+    pixels and channels, the worst frame), the worst frame's share of pixels whose colour
+    differs at all, the largest depth difference (m) and the worst share of changed labels."""
+    n = sum(1 for k in now if k.startswith("rgb"))
+    out = {"frames": n, "colour_mean_abs": 0.0, "colour_changed": 0.0}
+    out |= {"depth_max_abs_m": 0.0, "labels_changed": 0.0}
+    for i in range(n):
+        d = np.abs(now[f"rgb{i}"].astype(np.int16) - base[f"rgb{i}"])
+        out["colour_mean_abs"] = max(out["colour_mean_abs"], float(d.mean()))
+        out["colour_changed"] = max(out["colour_changed"], float(d.any(-1).mean()))
+        dz = np.abs(now[f"depth{i}"].astype(np.float64) - base[f"depth{i}"])
+        out["depth_max_abs_m"] = max(out["depth_max_abs_m"], float(dz.max()))
+        lab = float((now[f"labels{i}"] != base[f"labels{i}"]).mean())
+        out["labels_changed"] = max(out["labels_changed"], lab)
+    return out
 
 
 def bench_rtf(width: int, height: int, sim_s: float, realism: bool = True) -> dict:
@@ -279,6 +307,23 @@ def main() -> int:
             "velocity on the survey (motion blur, rolling shutter).\n\n"
             + _render_table(results["render"], args.baseline)
         )
+    diffs = [r for r in results.get("render", []) if "diff" in r]
+    if diffs:
+        lines = [
+            f"\n## Frames against `{args.baseline}`\n\nThe first poses' frames of both trees "
+            "(the realistic sensor's, when on, with the same seed), worst frame of each.\n",
+            "| frame | realistic sensor | frames | colour: mean abs diff (levels) | pixels "
+            "changed | depth: max abs diff (m) | labels changed |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in diffs:
+            d = r["diff"]
+            lines.append(
+                f"| {r['width']}x{r['height']} | {'on' if r['realism'] else 'off'} | "
+                f"{d['frames']} | {d['colour_mean_abs']:.4f} | {100 * d['colour_changed']:.2f} % | "
+                f"{d['depth_max_abs_m']:.2g} | {100 * d['labels_changed']:.3f} % |"
+            )
+        body.append("\n".join(lines))
     if "rtf" in results:
         lines = [
             "\n## Real-time factor\n\nThe survey path driven for "

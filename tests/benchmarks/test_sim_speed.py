@@ -39,3 +39,22 @@ def test_bad_counts_are_one_line_and_exit_2(monkeypatch, capsys, flag) -> None:
     assert sim_speed.main() == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "must be >= 1" in err[0]
+
+
+def test_frame_difference_reports_the_worst_frame() -> None:
+    import numpy as np
+
+    base = {"rgb0": np.zeros((2, 2, 3), np.uint8), "depth0": np.ones((2, 2), np.float32)}
+    base |= {"labels0": np.zeros((2, 2), np.uint8)}
+    base |= {"rgb1": base["rgb0"], "depth1": base["depth0"], "labels1": base["labels0"]}
+    now = dict(base)
+    now["rgb1"] = base["rgb0"].copy()
+    now["rgb1"][0, 0] = (3, 0, 0)  # one pixel of four, one channel of three: 3 / 12 levels
+    now["depth0"] = base["depth0"] + np.float32(0.001) * np.eye(2, dtype=np.float32)
+    now["labels0"] = np.array([[0, 4], [0, 0]], np.uint8)
+    d = sim_speed.frame_difference(now, base)
+    assert d["frames"] == 2
+    assert d["colour_mean_abs"] == pytest.approx(0.25)
+    assert d["colour_changed"] == pytest.approx(0.25)
+    assert d["depth_max_abs_m"] == pytest.approx(0.001, rel=1e-3)
+    assert d["labels_changed"] == pytest.approx(0.25)
