@@ -146,8 +146,10 @@ class DwaPlanner:
         path: np.ndarray,
         goal: tuple[float, float, float],
         grid: OccupancyGrid,
+        require_motion: bool = False,
     ) -> DwaResult:
-        """Score every rollout; return the best one (see ``step``)."""
+        """Score every rollout; return the best one (see ``step``). ``require_motion``: only
+        rollouts that drive (v > 0) count (invalid when none of them is free)."""
         p, lim = self.params, self.limits
         pose_a = np.asarray(pose, dtype=float)
         vs, ws = self.window(vel)
@@ -212,6 +214,8 @@ class DwaPlanner:
             if moved < p.oscillation_reset_m and turned < p.oscillation_reset_rad:
                 score = score + p.oscillation_penalty * (sign == -self._last_sign)
 
+        if require_motion:
+            collide = collide | (v <= 0.0)
         score = np.where(collide, np.inf, score)
         best = int(np.argmin(score))
         if not np.isfinite(score[best]):

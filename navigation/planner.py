@@ -106,6 +106,7 @@ class GlobalPlanner:
         self._dist: np.ndarray | None = None
         self._coarse: np.ndarray | None = None
         self._fine: GlobalPlanner | None = None
+        self._smooth_grid: tuple[OccupancyGrid, OccupancyGrid] | None = None
         self._goal_pooled = 0
         self.searches = 0
         """Number of Dijkstra searches run (for tests and benchmarks)."""
@@ -162,7 +163,7 @@ class GlobalPlanner:
         if len(xy) == 1:
             xy = np.stack([start, goal])
         if p.smooth:
-            xy = _shortcut(xy, grid, p)
+            xy = _shortcut(xy, self._smoothing_grid(grid), p)
         out = _resample(xy, p.spacing_m)
         pooled_blocked = (
             self._goal_pooled >= INSCRIBED_COST
@@ -176,6 +177,17 @@ class GlobalPlanner:
                 self._fine = GlobalPlanner(replace(p, downsample=1))
             return self._fine.plan(grid, start, goal)
         return out
+
+    def _smoothing_grid(self, grid: OccupancyGrid) -> OccupancyGrid:
+        """``grid`` with the cells nearer an obstacle than ``min_clearance_m`` made inscribed,
+        so that string pulling keeps the clearance the search kept (a shortcut judged on the
+        plain cost could cut a corner inside it, where the local planner refuses to go)."""
+        if self.params.min_clearance_m <= 0 or grid.clearance_m is None:
+            return grid
+        if self._smooth_grid is None or self._smooth_grid[0] is not grid:
+            cost = planning_cost(grid, replace(self.params, downsample=1))
+            self._smooth_grid = (grid, replace(grid, cost=cost))
+        return self._smooth_grid[1]
 
     def cost_to_go(self) -> np.ndarray | None:
         """(Hc, Wc) cost-to-go of the last search on the planning grid (inf: unreachable)."""

@@ -87,3 +87,17 @@ def test_path_blocked_detects_a_new_obstacle():
     g2 = build_grid(None, [((3.0, 2.0), (0.3, 0.3), 0.0)], FREE_P, 0.1, (0, 0, 6, 4))
     assert path_blocked(g2, path)
     assert not path_blocked(g2, path, from_index=len(path) - 5)
+
+
+def test_string_pulling_keeps_the_clearance_the_search_kept():
+    # a column skewed 20 deg against the grid, the robot 0.25 m off a face: the plain-cost
+    # shortcut round the corner passed cells 0.175 m from it, inside the 0.18 m the search
+    # (and the DWA) keeps, where the robot then stood refusing every arc
+    yaw = math.radians(20.0)
+    c, s = math.cos(yaw), math.sin(yaw)
+    g = build_grid(None, [((0.0, 0.0), (0.972, 0.972), yaw)], FREE_P, 0.15, (-3, -3, 3, 3))
+    start = (c * 0.3 - s * 0.736, s * 0.3 + c * 0.736)
+    goal = (c * 0.936, s * 0.936)
+    path = GlobalPlanner(PlannerParams(min_clearance_m=0.18)).plan(g, start, goal)
+    assert path is not None
+    assert g.clearance_at(path[1:]).min() >= 0.18
