@@ -182,6 +182,7 @@ def sequence(folder: Path, kinect: bool, sweep: bool = False) -> dict:
     out["ratio_to_open3d"] = best["ate_rmse_m"] / out["rows"][-2]["ate_rmse_m"]
     out["ratio_to_open3d_color"] = best["ate_rmse_m"] / out["rows"][-1]["ate_rmse_m"]
     if sweep:
+        ng = (len(frames), gt)
         out["sweep"] = []
         for rs in (0.0, 0.01, 0.02, 0.03):
             for vb in (0.1, 0.2, 0.5):
@@ -198,6 +199,16 @@ def sequence(folder: Path, kinect: bool, sweep: bool = False) -> dict:
             "kinect_v1, distortion ignored", run_ours(undist, K.pinhole(), KINECT), len(frames), gt
         )
         out["no_distortion"] = r
+        # how much the figure rests on the keypoint budget: the same settings, half as many more
+        p = replace(KINECT, n_features=1500)
+        r = row("kinect_v1 refined, 1500 keypoints", run_ours(frames, K, p, refine=True), *ng)
+        out["n_features_1500"] = r
+        r = row(
+            "kinect_v1 refined, 800 keypoints",
+            run_ours(frames, K, replace(KINECT, n_features=800), refine=True),
+            *ng,
+        )
+        out["n_features_800"] = r
     return out
 
 
@@ -291,7 +302,10 @@ def markdown(report: dict) -> str:
                 f"kinect_v1 in one pass (the velocity from the frames before only, as live): "
                 f"{_cm(seq['one_pass']['ate_rmse_m'])}; without the depth-time and "
                 f"rolling-shutter compensation: {_cm(seq['no_compensation']['ate_rmse_m'])}; "
-                f"with the lens distortion ignored: {_cm(seq['no_distortion']['ate_rmse_m'])}.",
+                f"with the lens distortion ignored: {_cm(seq['no_distortion']['ate_rmse_m'])}. "
+                "The refined kinect_v1 row with 800 / 1500 ORB keypoints per frame instead of "
+                f"1000: {_cm(seq['n_features_800']['ate_rmse_m'])} / "
+                f"{_cm(seq['n_features_1500']['ate_rmse_m'])}.",
                 "",
             ]
     if report.get("pair"):
