@@ -17,8 +17,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from mapping.grid import INSCRIBED_COST, OccupancyGrid
+from navigation.api import NavPhase
 from navigation.dwa import DwaParams, DwaPlanner
 from navigation.errors import NavError, NavState
+from navigation.footprint import Footprint, free_turn_direction
 from navigation.limits import KinematicLimits
 from navigation.planner import GlobalPlanner, PlannerParams, path_blocked
 from navigation.progress import OscillationDetector, OscillationParams, ProgressChecker
@@ -49,6 +51,15 @@ class NavParams:
     rotate_shim_rad: float = 1.0
     """Turn in place first when the path leaves at more than this angle (Nav2 RotationShim)."""
     shim_lookahead_m: float = 0.4
+    standstill_shim_rad: float = 0.15
+    """When the DWA's best choice does not drive (every forward arc is refused, or standing is
+    its best score) and the path leaves at more than this angle, turn in place onto the path
+    instead: beside a column face, inside the corner of its rasterised outline, only arcs that
+    already head away from it keep the margin, and the critics' pull towards the goal round
+    the corner would otherwise hold the robot there until the progress checker fires."""
+    standstill_lookahead_m: float = 0.15
+    """How far along the path the heading of that turn is taken (the path's first leg: the
+    shim's look-ahead can reach past the bend that leads away from the face)."""
     """How far along the path the shim's heading is taken."""
     max_w_radps: float = 1.0
     """Yaw-rate cap for everything the navigator commands, below the robot's own limit (Nav2's
@@ -65,6 +76,16 @@ class NavParams:
     path that goes round the world is a map that is wrong (stray points walling the goal in),
     and following it leads away into unknown space where visual SLAM drifts. 0: no limit."""
     max_detour_extra_m: float = 6.0
+    path_slack_m: float = 0.05
+    """The global path keeps this much more clearance than the local planner needs (robot
+    radius plus the DWA's safety margin) wherever the map leaves room: a path that runs right
+    along the DWA's limit round a column corner cannot be followed by any arc (each one cuts
+    inside and is refused), and the robot stands there until the progress checker fires.
+    Where no such path exists, the path keeps the bare limit. 0: the bare limit only."""
+    use_footprint: bool = True
+    """Check the robot's real polygon (when the Navigator is given one) along the DWA's
+    rollouts and in turns in place; False: the circle of the robot radius only (Nav2's
+    TurtleBot3 set-up, the baseline)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,30 +101,44 @@ class NavStatus:
     """Yaw-rate command (rad/s)."""
     path: np.ndarray | None = None
     """(M, 2) current global path in the grid's frame."""
-    phase: str = ""
-    """While running: ``approach``, ``blocked`` (no collision-free DWA trajectory), ``shim`` or
-    ``rotate``; empty otherwise."""
+    phase: NavPhase = NavPhase.NONE
+    """While running: ``APPROACH``, ``BLOCKED`` (no collision-free DWA trajectory), ``SHIM`` or
+    ``ROTATE``; ``NONE`` otherwise."""
 
     @property
     def reason(self) -> str:
-        """Readable text: the error's value when failed, else the phase."""
-        return self.error.value if self.state is NavState.FAILED else self.phase
+        """Readable text: the error's value when failed, else the phase's."""
+        return self.error.value if self.state is NavState.FAILED else self.phase.value
 
 
 class Navigator:
     """Drives to one goal pose at a time."""
 
-    def __init__(self, limits: KinematicLimits | None = None, params: NavParams | None = None):
+    def __init__(
+        self,
+        limits: KinematicLimits | None = None,
+        params: NavParams | None = None,
+        footprint: Footprint | None = None,
+    ):
+        """``footprint``: the robot's real polygon; with it the DWA checks the polygon along
+        every rollout and a turn in place goes the way round its sweep is free (None: the
+        circle of ``limits.radius_m`` only)."""
         self.limits = limits or KinematicLimits()
         self.params = params or NavParams()
+        self.footprint = footprint if self.params.use_footprint else None
         local_limits = replace(self.limits, max_w=min(self.limits.max_w, self.params.max_w_radps))
         self._rotate_w = min(self.params.rotate_max_w, local_limits.max_w)
         planner_params = self.params.planner
         if planner_params.min_clearance_m <= 0:
             need = self.limits.radius_m + self.params.dwa.safety_margin_m
             planner_params = replace(planner_params, min_clearance_m=need)
-        self.planner = GlobalPlanner(planner_params)
-        self.dwa = DwaPlanner(local_limits, self.params.dwa)
+        levels = [planner_params.min_clearance_m]
+        if self.params.path_slack_m > 0:
+            levels.insert(0, planner_params.min_clearance_m + self.params.path_slack_m)
+        self._planners = [GlobalPlanner(replace(planner_params, min_clearance_m=c)) for c in levels]
+        self.planner = self._planners[0]
+        """The first planner asked (the widest clearance); the others are the fallbacks."""
+        self.dwa = DwaPlanner(local_limits, self.params.dwa, self.footprint)
         self.progress = ProgressChecker(
             self.params.required_movement_m, self.params.time_allowance_s
         )
@@ -142,6 +177,7 @@ class Navigator:
         self._t_latched = 0.0
         self._failure: NavError | None = None
         self._w_cmd = 0.0
+        self._turn: tuple[str, int] | None = None
         self.progress.reset()
         self.oscillation.reset()
         self.dwa.reset()
@@ -192,8 +228,9 @@ class Navigator:
             ):
                 self._w_cmd = 0.0
                 return NavStatus(SUCCEEDED, NavError.NONE, 0.0, 0.0, self._path)
-            w = rotate_command(err, float(vel[1]), self.limits, dt, self._rotate_w)
-            return self._running("rotate", t, pose, 0.0, w)
+            way = self._turn_way("final", grid, pose, gyaw)
+            w = rotate_command(_the_way(err, way), float(vel[1]), self.limits, dt, self._rotate_w)
+            return self._running(NavPhase.ROTATE, t, pose, 0.0, w)
 
         if not bool(grid.in_bounds(grid.world_to_cell(self._goal[:2]))):
             return self._fail(NavError.GOAL_OUTSIDE_MAP)
@@ -220,22 +257,47 @@ class Navigator:
         ahead = _point_along(self._path, np.array([x, y]), p.shim_lookahead_m)
         head_err = wrap_angle(math.atan2(ahead[1] - y, ahead[0] - x) - yaw)
         if d_goal > p.shim_lookahead_m and abs(head_err) > p.rotate_shim_rad:
-            w = rotate_command(head_err, float(vel[1]), self.limits, dt, self._rotate_w)
-            return self._running("shim", t, pose, 0.0, w)
+            way = self._turn_way("shim", grid, pose, yaw + head_err)
+            if way != 0:  # neither way round is free: the DWA's polygon-checked arcs take over
+                err = _the_way(head_err, way)
+                w = rotate_command(err, float(vel[1]), self.limits, dt, self._rotate_w)
+                return self._running(NavPhase.SHIM, t, pose, 0.0, w)
+        elif self._turn is not None and self._turn[0] == "shim":
+            self._turn = None
 
         r = self.dwa.plan(
             (x, y, yaw), (float(vel[0]), float(vel[1])), self._path, (gx, gy, gyaw), grid
         )
+        standing = abs(r.v) < 1e-6 and d_goal > p.shim_lookahead_m
+        near_err = self._heading_error(pose, p.standstill_lookahead_m) if standing else 0.0
+        if standing and abs(near_err) > p.standstill_shim_rad:
+            way = self._turn_way("standstill", grid, pose, yaw + near_err)
+            if way != 0:
+                err = _the_way(near_err, way)
+                w = rotate_command(err, float(vel[1]), self.limits, dt, self._rotate_w)
+                return self._running(NavPhase.SHIM, t, pose, 0.0, w)
+        elif self._turn is not None and self._turn[0] == "standstill":
+            self._turn = None
+        if standing and abs(near_err) <= p.standstill_shim_rad:
+            # facing the path and still standing: the critics' pull to the goal round the
+            # corner beats every arc that keeps the margin; drive the best of those instead
+            moving = self.dwa.plan(
+                (x, y, yaw), (float(vel[0]), float(vel[1])), self._path, (gx, gy, gyaw), grid,
+                require_motion=True,
+            )  # fmt: skip
+            if moving.valid:
+                r = moving
         v, w = r.v, r.w
         if d_goal < p.slow_radius_m:  # approach gently: brake to reach the goal at rest
             v = min(v, math.sqrt(2.0 * 0.5 * self.limits.acc_v * d_goal), 0.8 * d_goal + 0.02)
         if self.oscillation.update(t, (x, y, yaw), w):
             return self._fail(NavError.DEADLOCK)
-        return self._running("approach" if r.valid else "blocked", t, pose, v, w, osc=False)
+        phase = NavPhase.APPROACH if r.valid else NavPhase.BLOCKED
+        return self._running(phase, t, pose, v, w, osc=False)
 
     def _running(
         self,
-        phase: str,
+        phase: NavPhase,
         t: float,
         pose: tuple[float, float, float],
         v: float,
@@ -246,6 +308,32 @@ class Navigator:
             return self._fail(NavError.DEADLOCK)
         self._w_cmd = w
         return NavStatus(RUNNING, NavError.NONE, float(v), float(w), self._path, phase)
+
+    def _heading_error(self, pose: tuple[float, float, float], lookahead_m: float) -> float:
+        """Angle (rad) from the robot's heading to the path point ``lookahead_m`` ahead."""
+        assert self._path is not None
+        x, y, yaw = pose
+        ahead = _point_along(self._path, np.array([x, y]), lookahead_m)
+        return float(wrap_angle(math.atan2(ahead[1] - y, ahead[0] - x) - yaw))
+
+    def _turn_way(
+        self, kind: str, grid: OccupancyGrid, pose: tuple[float, float, float], yaw_to: float
+    ) -> int:
+        """Which way a turn in place onto ``yaw_to`` goes (+1, -1; 0: neither way is free),
+        decided when the turn starts and kept while it lasts (else the short way, which flips
+        past half a turn, would undo the long one); "neither" is asked again each tick, as the
+        robot moves. Without a footprint: the short way."""
+        if self._turn is not None and self._turn[0] == kind and self._turn[1] != 0:
+            return self._turn[1]
+        if self.footprint is None:
+            way = 1 if wrap_angle(yaw_to - pose[2]) >= 0 else -1
+        else:
+            way = free_turn_direction(grid, np.asarray(pose, dtype=float), yaw_to, self.footprint)
+            if way == 0 and kind == "final":
+                # at the goal there is nowhere else to turn: the short way, as without one
+                way = 1 if wrap_angle(yaw_to - pose[2]) >= 0 else -1
+        self._turn = (kind, way)
+        return way
 
     def _fail(self, error: NavError) -> NavStatus:
         self._failure = error
@@ -265,7 +353,25 @@ class Navigator:
             a, b = np.asarray(start_xy), self._goal[:2]
             n = max(int(np.hypot(*(b - a)) / 0.05), 1) + 1
             return a + (b - a) * np.linspace(0, 1, n)[:, None]
-        return self.planner.plan(grid, start_xy, self._goal[:2])
+        for planner in self._planners:
+            path = planner.plan(grid, start_xy, self._goal[:2])
+            if path is not None:
+                return path
+        return None
+
+
+def _the_way(err_rad: float, way: int, deadband_rad: float = 0.3) -> float:
+    """The turn ``err_rad`` (wrapped) taken the way ``way`` says (+1 counter-clockwise, -1
+    clockwise): the long way round when it disagrees with the sign of the short one, unless it
+    is within ``deadband_rad`` (an overshoot at the end of a turn is corrected back, not by
+    another full turn)."""
+    if abs(err_rad) < deadband_rad:
+        return err_rad
+    if way > 0 and err_rad < 0:
+        return err_rad + 2.0 * math.pi
+    if way < 0 and err_rad > 0:
+        return err_rad - 2.0 * math.pi
+    return err_rad
 
 
 def _point_along(path: np.ndarray, xy: np.ndarray, dist_m: float) -> np.ndarray:

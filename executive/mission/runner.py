@@ -190,6 +190,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
     from mapping.dense import DepthPoints
     from navigation import recovery
     from navigation.api import RecoveryMotion
+    from navigation.footprint import Footprint
     from navigation.limits import KinematicLimits
     from navigation.navigator import Navigator
     from perception.segmentation import make_segmenter
@@ -232,7 +233,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
         slam=slam,
         segmenter=segmenter,
         mapper=ColumnMapper(cfg.mapping),
-        navigator=Navigator(limits, cfg.navigation),
+        navigator=Navigator(limits, cfg.navigation, Footprint.by_model(robot.spec.model)),
         params=params,
         costmap=costmap,
         recovery_factory=recovery_factory,

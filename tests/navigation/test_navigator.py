@@ -273,3 +273,79 @@ def test_an_obstacle_the_map_did_not_have_walling_the_goal_in_is_blocked_by_unma
     )
     assert res.status.error is NavError.BLOCKED_BY_UNMAPPED
     assert 2.0 <= res.t <= 2.2
+
+
+WAFFLE_LIM = KinematicLimits(max_v=0.26, max_w=1.82, radius_m=0.15)
+
+
+def _turn_on_the_spot(nav, grid, goal, t_max=15.0):
+    from navigation.footprint import Footprint, footprint_collides
+
+    sim = UnicycleSim(WAFFLE_LIM, np.array([0.0, 0.0, 0.0]), [])
+    nav.set_goal(goal, XY_TOL, YAW_TOL)
+    poses, ws = [], []
+    status = nav.update(sim.t, tuple(sim.pose), sim.velocity(), grid)
+    while status.state is NavState.RUNNING and sim.t < t_max:
+        sim.step(status.v, status.w, 0.1)
+        poses.append(sim.pose.copy())
+        ws.append(status.w)
+        status = nav.update(sim.t, tuple(sim.pose), sim.velocity(), grid)
+    hits = footprint_collides(grid, np.array(poses), Footprint.waffle_pi())
+    return status, sim, np.array(ws), int(hits.sum())
+
+
+def test_the_final_turn_goes_the_way_round_the_waffle_pis_back_is_free():
+    # a post 0.22-0.29 m behind the left side (outside the 0.15 m circle and the polygon):
+    # the short, clockwise turn onto -2 rad swings the back corner through it
+    from mapping.grid import GridParams, build_grid
+    from navigation.footprint import Footprint
+
+    grid = build_grid(
+        np.array([[-0.12, 0.21, 0.3]]), [], GridParams(assume_free=True), 0.15, (-1, -1, 1, 1)
+    )
+    goal = (0.0, 0.0, -2.0)
+    status, sim, ws, hits = _turn_on_the_spot(Navigator(WAFFLE_LIM), grid, goal)
+    assert status.state is NavState.SUCCEEDED and (ws <= 0).all() and hits > 0  # the circle
+    nav = Navigator(WAFFLE_LIM, footprint=Footprint.waffle_pi())
+    status, sim, ws, hits = _turn_on_the_spot(nav, grid, goal)
+    assert status.state is NavState.SUCCEEDED
+    assert yaw_error(sim.pose[2], goal[2]) <= YAW_TOL
+    assert (ws >= 0).all() and hits == 0  # counter-clockwise, 4.28 rad, nothing touched
+
+
+@pytest.mark.parametrize(
+    "skew_deg, off_m, along_m", [(45.0, 0.25, 0.3), (40.0, 0.19, 0.42), (30.0, 0.22, 0.4)]
+)
+def test_a_waffle_pi_beside_a_skewed_column_face_rounds_the_corner(skew_deg, off_m, along_m):
+    # gen:106's no_progress loops: a 0.97 m column skewed against the grid (its outline a
+    # staircase of 5 cm cells), the robot beside a face, 0.19-0.25 m out, the next face's goal
+    # (0.45 m stand-off) round the corner. Every forward arc there came closer than radius +
+    # margin, standing still scored best, and the robot stood until the progress checker fired
+    from mapping.grid import GridParams, build_grid
+
+    half, yaw = 0.486, math.radians(skew_deg)
+    c, s = math.cos(yaw), math.sin(yaw)
+
+    def pose(x, y, th):
+        return (c * x - s * y, s * x + c * y, th + yaw)
+
+    box = BoxObstacle((0.0, 0.0), (2 * half, 2 * half), yaw)
+    sim = UnicycleSim(WAFFLE_LIM, np.array(pose(along_m, half + off_m, -0.5)), [box])
+    goal = pose(half + 0.45, 0.0, math.pi)
+    nav = Navigator(WAFFLE_LIM)
+    nav.set_goal(goal, 0.08, 0.1)
+    status = None
+    while sim.t < 30.0:
+        if round(sim.t * 10) % 10 == 0:  # a fresh grid each second, as the mission's
+            grid = build_grid(
+                None, [box.as_box()], GridParams(assume_free=True), 0.15, (-3, -3, 3, 3)
+            )
+        status = nav.update(sim.t, tuple(sim.pose), sim.velocity(), grid)
+        if status.state is not NavState.RUNNING:
+            break
+        sim.step(status.v, status.w, 0.1)
+    assert status is not None and (status.state, status.error) == (
+        NavState.SUCCEEDED,
+        NavError.NONE,
+    )
+    assert sim.collisions == 0 and sim.t < 20.0
