@@ -56,6 +56,11 @@ class FaceHeightParams:
     """How far below a band points in the same cell make it a wall's cross-section."""
     max_wall_share: float = 0.5
     """A band with more of its points above points of their cell is a wall, not an underside."""
+    refine_m: float = 0.1
+    """Half-width of the window the height is re-centred in (the median of the points within it,
+    ``refine_steps`` times): the lowest well-filled band holds a noisy surface's lower tail, and
+    its median alone reads the surface low (depth noise grows with the square of the range)."""
+    refine_steps: int = 3
 
 
 def structure_above(
@@ -70,7 +75,7 @@ def structure_above(
     ``size_xy`` (along the box's own axes) and ``yaw_rad``, given the map points ``xyz`` (N, 3):
     the median height of the lowest well-filled height band of the points in a ring around the
     footprint, at or above ``column_top_m - below_top_m``, with open space below it (not a
-    wall's cross-section). None when no band holds ``min_points`` points (the camera has not
+    wall's cross-section), re-centred on the surface (``refine_m``). None when no band holds ``min_points`` points (the camera has not
     looked up there yet)."""
     p = params or FaceHeightParams()
     pts = np.asarray(xyz, dtype=float).reshape(-1, 3)
@@ -101,7 +106,11 @@ def structure_above(
         z0 = low + int(b) * p.bin_m
         under = (ring_z < z0) & (ring_z >= z0 - p.wall_below_m)
         if _share_in(cells_k[in_band], ring_cells[under]) <= p.max_wall_share:
-            return float(np.median(zk[in_band]))
+            height = float(np.median(zk[in_band]))
+            for _ in range(max(0, p.refine_steps)):
+                near = zk[np.abs(zk - height) <= p.refine_m]
+                height = float(np.median(near))
+            return height
     return None
 
 

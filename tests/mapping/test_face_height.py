@@ -88,3 +88,16 @@ def test_a_box_fitted_small_leaves_the_columns_surface_in_the_ring_but_not_as_th
     walls_allowed = FaceHeightParams(max_wall_share=1.0)
     wrong = structure_above((2.0, 1.0), small, yaw, 1.7, xyz, walls_allowed)
     assert wrong is not None and wrong < 1.8
+
+
+def test_a_noisy_underside_is_read_at_its_centre_not_its_lower_tail():
+    # an underside 4 m up seen from ~4 m: 5 cm depth noise; the lowest well-filled band holds the
+    # lower tail of the surface, its median alone reads it several cm low
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-1.2, 1.2, (600, 2))
+    xy = xy[np.max(np.abs(xy) - 0.5, axis=1) > 0.15]
+    cap = np.column_stack([xy + 2.0, 4.0 + rng.normal(0.0, 0.05, len(xy))])
+    top = structure_above((2.0, 2.0), (1.0, 1.0), 0.0, 1.7, cap)
+    assert top is not None and abs(top - 4.0) < 0.015
+    raw = structure_above((2.0, 2.0), (1.0, 1.0), 0.0, 1.7, cap, FaceHeightParams(refine_steps=0))
+    assert raw is not None and raw < 4.0 - 0.05
