@@ -93,10 +93,13 @@ class HeightProbe:
     the tilted frames' depth to the voxels for ``look_s``, then the face is planned (the next
     TiltCamera levels the head). A camera 0.2 m up, 0.8-2 m from a column, tilted 45-60 deg,
     sees a cap beam's underside 3 m up beside the column; from farther its depth range
-    (``DenseParams.max_depth_m``) falls short."""
+    (``DenseParams.max_depth_m``) falls short. A look, once started, runs to its end: its first
+    frames may show only the deck farther up, and the lowest surface seen wins."""
 
-    tilt_rad: float = math.radians(50.0)
-    """Head angle of the look (clamped to the head's limits)."""
+    tilt_rad: float = math.radians(60.0)
+    """Head angle of the look (clamped to the head's limits): steep, so that from under a cap
+    beam running towards the column the beam's underside beside the column is in view, not
+    only the deck beyond it."""
     look_s: float = 0.6
     """How long the head stands at the angle (frames count from ``TILT_SETTLE_S`` after it
     arrives)."""
@@ -232,18 +235,12 @@ class PlanFaceViews(MissionBehaviour):
         if col is None or est is None:
             self.feedback_message = "column not in the map (or no height)"
             return Status.FAILURE
-        if (
+        looking = self._looking_since is not None or (
             est[1] == "column points"
-            and (
-                self._looking_since is not None
-                or _needs_probe(wm, col, self.PROBE, self._looks.get(int(col.id), 0))
-            )
-            and self._look_up(col)
-        ):
+            and _needs_probe(wm, col, self.PROBE, self._looks.get(int(col.id), 0))
+        )
+        if looking and self._look_up(col):
             return Status.RUNNING
-        if self._looking_since is not None:  # the structure showed up while the head went up
-            self.world.services.robot.set_tilt(0.0)
-            self._looking_since = None
         face, source = est
         robot = wm.services.robot
         head = robot.spec.tilt_head

@@ -121,14 +121,19 @@ def test_plan_face_views_looks_up_first_where_the_height_is_not_known() -> None:
     for node in (perceive, planner):
         node.setup(services=wm.services)
     statuses = []
-    for _ in range(40):
+    for _ in range(60):
         wm.log.tick_index += 1
         root.tick_once()
         statuses.append(planner.status)
         if planner.status is not Status.RUNNING:
             break
         robot.step(0.1)
-    assert statuses[-1] is Status.SUCCESS and statuses.count(Status.RUNNING) >= 5
+    # the head goes up at its speed, then stands for the whole look although the cap shows in
+    # its first frames there (the lowest surface of all the look's frames wins)
+    probe = PlanFaceViews.PROBE
+    up_ticks = math.ceil(probe.tilt_rad / TILT_SPEC.tilt_head.max_speed_radps / 0.1)
+    assert statuses[-1] is Status.SUCCESS
+    assert statuses.count(Status.RUNNING) >= up_ticks + round(probe.look_s / 0.1)
     views: FaceViews = py_trees.blackboard.Blackboard.get("/views")
     assert views.height_source == "structure above"
     assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
