@@ -17,7 +17,7 @@ Pose = tuple[float, float, float]
 
 
 class NavPhase(enum.StrEnum):
-    """What a RUNNING navigator is doing this step (``NavStatus.phase``). A ``StrEnum`` like
+    """What a RUNNING navigator is doing this step (``NavOutcome.phase``). A ``StrEnum`` like
     ``NavState``: the member is its value, so text and JSON read as before."""
 
     NONE = ""
@@ -52,6 +52,10 @@ class NavOutcome(Protocol):
     @property
     def path(self) -> Any:
         """(N, 2) the global path, or None."""
+
+    @property
+    def phase(self) -> NavPhase:
+        """What it is doing while RUNNING (``NONE`` otherwise)."""
 
     @property
     def reason(self) -> str:
