@@ -62,6 +62,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the first's poses on both sides of it, for the depth-time and rolling-shutter "
         "compensation (only run where that applies; default 2)",
     )
+    p.add_argument(
+        "--no-refine",
+        dest="refine",
+        action="store_false",
+        help="keep each frame's pose as tracked (default: every frame that is not a keyframe "
+        "is solved again against the final map, docs/slam.md)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -144,6 +151,7 @@ def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) ->
     times_ms: list[float] = []
     states = {s: 0 for s in TrackingState}
     used: list[float] = []
+    used_entries: list = []
     last_t = -np.inf
     timed = params.rolling_shutter_s != 0.0
 
@@ -168,6 +176,7 @@ def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) ->
             last_t = entry.t
             timed |= frame.depth_t is not None and frame.depth_t != frame.t
             used.append(entry.t)
+            used_entries.append(entry)
             t0 = time.perf_counter()
             res = slam.track(frame, twist=twists.get(entry.t))
             times_ms.append((time.perf_counter() - t0) * 1e3)
@@ -179,6 +188,7 @@ def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) ->
     return {
         "slam": slam, "states": states, "times_ms": times_ms, "skipped": skipped,
         "examples": examples, "used": used, "timed": timed, "stamps": stamps, "poses": poses,
+        "used_entries": used_entries,
     }  # fmt: skip
 
 
@@ -217,6 +227,16 @@ def _run(args: argparse.Namespace) -> int:
         # again, with each frame's velocity from the poses on both sides of it
         twists = dict(zip(run["used"], central_twists(stamps, poses, np.array(run["used"]))))
     slam, states, times_ms = run["slam"], run["states"], run["times_ms"]
+    refined = 0
+    if args.refine and len(stamps):
+        from perception.slam.offline import refine_trajectory
+
+        used_entries = run["used_entries"]
+        known = None
+        if run["timed"] and params.motion_compensation:
+            known = central_twists(stamps, poses, np.array([e.t for e in used_entries]))
+        frames = (tum.read_frame(e, K) for e in used_entries)
+        poses, refined = refine_trajectory(slam, frames, stamps, poses, known)
     skipped, examples = run["skipped"], run["examples"]
     wall_s = time.perf_counter() - t_start
     if not times_ms:
@@ -260,6 +280,7 @@ def _run(args: argparse.Namespace) -> int:
         "ms_per_frame_p95": float(np.percentile(times_ms, 95)),
         "wall_s": wall_s,
         "passes": passes,
+        "refined": refined,
         "keyframes": len(slam.keyframes),
         "map_points": int(len(slam.map_points()[0])),
         "relocalised": slam.stats["relocalised"],

@@ -10,7 +10,7 @@ that is not a keyframe again against the final, bundle-adjusted map.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,7 +50,7 @@ def central_twists(
 
 def refine_trajectory(
     slam: Slam,
-    frames: Sequence[RgbdFrame],
+    frames: Iterable[RgbdFrame],
     stamps: np.ndarray,
     poses: np.ndarray,
     twists: Sequence[np.ndarray | None] | None = None,
@@ -64,8 +64,10 @@ def refine_trajectory(
     blur, a rolling shutter) it is where the trajectory is worst. Offline the final map is
     known: each such frame is matched and solved again against it, from its tracked pose
     (``Slam.relocate``), with its velocity for the timing compensation (``twists``, one per
-    frame of ``frames``, as given to ``track``). Keyframes keep their BA poses; a frame the
-    solve does not hold keeps its tracked pose. Deterministic, like inline tracking.
+    frame of ``frames``, in their order, as given to ``track``). Keyframes keep their BA poses;
+    a frame the solve does not hold keeps its tracked pose. ``frames`` is read once, in order
+    (a generator reading them from disk one by one will do). Deterministic, like inline
+    tracking.
 
     Returns the poses (N, 4, 4) in the order of ``stamps`` and how many were solved again.
     """

@@ -133,3 +133,22 @@ def test_slam_parameters_from_set_and_sensor(folder, tmp_path, capsys):
     assert "slam.* keys only" in capsys.readouterr().err
     assert main(["slam", str(folder), "--out", out, "--set", "slam.ba_window=x"]) == 2
     assert "slam.ba_window" in capsys.readouterr().err
+
+
+def test_frames_are_solved_again_on_the_final_map_unless_no_refine(folder, tmp_path):
+    """By default every frame that is not a keyframe is solved again against the final map
+    (``offline.refine_trajectory``): those rows move, the keyframes' rows do not; with
+    ``--no-refine`` the poses are the tracked ones."""
+    paths = {k: (tmp_path / f"{k}.txt", tmp_path / f"{k}.json") for k in ("on", "off")}
+    for k, extra in (("on", []), ("off", ["--no-refine"])):
+        traj, stats = paths[k]
+        assert main(["slam", str(folder), "--out", str(traj), "--stats", str(stats), *extra]) == 0
+    on, off = (json.loads(paths[k][1].read_text()) for k in ("on", "off"))
+    assert off["refined"] == 0
+    assert 0 < on["refined"] == on["tracked"] - on["keyframes"]
+    (t_on, T_on), (t_off, T_off) = (tum.read_trajectory(paths[k][0]) for k in ("on", "off"))
+    np.testing.assert_array_equal(t_on, t_off)
+    moved = np.abs(T_on - T_off).max(axis=(1, 2)) > 1e-9
+    assert moved.sum() == on["refined"]
+    gt_t, gt = tum.read_trajectory(folder / "groundtruth.txt")
+    assert ate(t_on, T_on, gt_t, gt, align=False).rmse < 0.01
