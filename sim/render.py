@@ -268,26 +268,26 @@ class RaycastRenderer:
         height and tilt (cached in ``_floor_at``); a frame turns those offsets by its yaw
         and moves them by its position: one affine map of the texel coordinates (cv2.transform).
         """
-        pix, _, P, lvl, mask, base = self._ground_cache[a]
+        pix, _, groups = self._ground_cache[a]
+        rgba = np.empty(len(pix), np.uint32)
         if len(pix) == 0:
-            return pix, np.zeros(0, np.uint32)
+            return pix, rgba
         # the frame's rotation is R = Rz(psi) R0 (same height and tilt): Rz = R R0^T
         Rz = R @ self._ground_R0.T
         c, s = float(Rz[0, 0]), float(Rz[1, 0])
         tpm = self.ground_tpm
-        m = np.array(
-            [
-                [c, -s, float(o[0]) * tpm + TEXEL_BIAS],
-                [s, c, float(o[1]) * tpm + TEXEL_BIAS],
-            ]
-        )
-        uv = cv2.transform(P, m).astype(np.int32).reshape(len(pix), -1, 2)
-        uv >>= lvl[:, :, None]
-        uv &= mask[:, :, None]
-        idx = uv[..., 1] << (np.int32(TILE_BITS) - lvl)
-        idx += uv[..., 0]
-        idx += base
-        return pix, self._mean_texels(idx)
+        au, av = float(o[0]) * tpm + TEXEL_BIAS, float(o[1]) * tpm + TEXEL_BIAS
+        for lvl, sel, P, base in groups:
+            # the offsets were scaled to this level's texels; so is the frame's translation
+            k = 0.5**lvl
+            m = np.array([[c, -s, au * k], [s, c, av * k]])
+            uv = cv2.transform(P, m).astype(np.int32).reshape(len(sel), -1, 2)
+            uv &= np.int32((TILE >> lvl) - 1)
+            idx = uv[..., 1] << np.int32(TILE_BITS - lvl)
+            idx += uv[..., 0]
+            idx += base
+            rgba[sel] = self._mean_texels(idx)
+        return pix, rgba
 
     def _mean_texels(self, idx: np.ndarray) -> np.ndarray:
         """(M,) packed RGBA (uint32, as the atlas): the rounded mean over axis 1 of the atlas
@@ -420,14 +420,16 @@ class RaycastRenderer:
         for a in range(0, len(d), self._step):
             pix = np.flatnonzero(floor[a : a + self._step])
             q = a + pix
-            lv = lvl[q][:, None]
+            groups = []  # per mip level: its pixels (of pix), their offsets in its texels
+            for lv in np.unique(lvl[q]):
+                sel = np.flatnonzero(lvl[q] == lv)
+                scale = np.float32(self.ground_tpm * 0.5 ** int(lv))
+                Pl = np.ascontiguousarray(P[q[sel]] * scale).reshape(-1, 1, 2)
+                groups.append((int(lv), sel, Pl, np.int32(self._off[row + int(lv)])))
             self._ground_cache[a] = (
                 pix,
                 np.ascontiguousarray(centre[q]).reshape(-1, 1, 2),
-                np.ascontiguousarray(P[q] * np.float32(self.ground_tpm)).reshape(-1, 1, 2),
-                lv,
-                np.int32(TILE - 1) >> lv,
-                np.take(self._off, row + lv),
+                groups,
             )
         self._ground_R0 = R.astype(np.float32).copy()
 
@@ -560,7 +562,10 @@ class RaycastRenderer:
         lt = np.zeros(n, np.float32)
         # the floor, at every floor pixel (those a triangle hides are overwritten below)
         f_idx, f_rgba = self._ground_texels(a, o, R)
-        if len(f_idx):
+        if len(f_idx) == n:  # a block of floor rays only
+            rgba[:] = f_rgba
+            lt[:] = self._floor_light(a, o, R)
+        elif len(f_idx):
             rgba[f_idx] = f_rgba
             lt[f_idx] = self._floor_light(a, o, R)
         if len(m_idx):
@@ -591,7 +596,8 @@ class RaycastRenderer:
                     rgba[m_idx[s_sel]] = self._slant_texels(
                         R, dm[s_sel], tm[s_sel], G_s, cos[s_sel], tu[s_sel], tv[s_sel]
                     )
-        light = np.clip(lt * LIGHT_ONE, 0, 255).astype(np.uint8).reshape(shape2d)
+        lt *= np.float32(LIGHT_ONE)
+        light = np.clip(lt, 0, 255, out=lt).astype(np.uint8).reshape(shape2d)
         out = cv2.multiply(
             cv2.cvtColor(rgba.view(np.uint8).reshape(*shape2d, 4), cv2.COLOR_RGBA2RGB),
             cv2.cvtColor(light, cv2.COLOR_GRAY2RGB),
