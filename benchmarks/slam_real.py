@@ -154,19 +154,26 @@ HYBRID = "Open3D RGB-D odometry (hybrid, frame to frame)"
 COLOR = "Open3D RGB-D odometry (colour term, frame to frame)"
 
 
-def sequence(folder: Path, kinect: bool, sweep: bool = False) -> dict:
-    """Ours (generic, and Kinect settings when ``kinect``, then also with the final map's
-    refinement) twice each, Open3D once per Jacobian. The ratio is the last of ours against
-    Open3D's documented default (hybrid); ``ratio_to_open3d_color`` against its colour term."""
+def sequence(folder: Path, kinect: bool, sweep: bool = False, progress: Any = None) -> dict:
+    """Ours (with ``kinect``: the Kinect settings with the final map's refinement and without,
+    then the generic settings) twice each, Open3D once per Jacobian (``peers``). The ratio is
+    the first of ours (``best``) against Open3D's documented default (hybrid);
+    ``ratio_to_open3d_color`` against its colour term.
+    ``progress(out)`` is called after every row (the report so far is written: on a loaded
+    machine the run can outlast the time it was given)."""
     frames, K = load(folder)
     gt = tum.read_trajectory(folder / "groundtruth.txt")
     out: dict[str, Any] = {"folder": folder.name, "frames": len(frames), "rows": []}
+    done = progress or (lambda _: None)
+    # the row the ratio is of first (the run may be cut short on a loaded machine)
     configs = [("ours (generic)", GENERIC, False)]
     if kinect:
-        configs += [
-            ("ours (kinect_v1)", KINECT, False),
+        configs = [
             ("ours (kinect_v1, refined on the final map)", KINECT, True),
+            ("ours (kinect_v1)", KINECT, False),
+            *configs,
         ]
+    out["best"] = configs[0][0]
     for name, params, refine in configs:
         first = run_ours(frames, K, params, refine=refine)
         second = run_ours(frames, K, params, refine=refine)
@@ -176,11 +183,16 @@ def sequence(folder: Path, kinect: bool, sweep: bool = False) -> dict:
             and np.array_equal(first["poses"], second["poses"])
         )
         out["rows"].append(r)
-    best = out["rows"][-1]
-    for name, term in ((HYBRID, "hybrid"), (COLOR, "color")):
-        out["rows"].append(row(name, run_open3d(frames, K, term), len(frames), gt))
-    out["ratio_to_open3d"] = best["ate_rmse_m"] / out["rows"][-2]["ate_rmse_m"]
-    out["ratio_to_open3d_color"] = best["ate_rmse_m"] / out["rows"][-1]["ate_rmse_m"]
+        done(out)
+        if len(out["rows"]) == 1:
+            for peer_name, term in ((HYBRID, "hybrid"), (COLOR, "color")):
+                peer = row(peer_name, run_open3d(frames, K, term), len(frames), gt)
+                out.setdefault("peers", []).append(peer)
+                done(out)
+            best = out["rows"][0]["ate_rmse_m"]
+            out["ratio_to_open3d"] = best / out["peers"][0]["ate_rmse_m"]
+            out["ratio_to_open3d_color"] = best / out["peers"][1]["ate_rmse_m"]
+            done(out)
     if sweep:
         ng = (len(frames), gt)
         out["sweep"] = []
@@ -270,16 +282,19 @@ def markdown(report: dict) -> str:
             "| | ATE RMSE | ATE median | ATE max | tracked | ms/frame median (all passes) | same trajectory twice |",
             "|---|---|---|---|---|---|---|",
         ]
-        for r in seq["rows"]:
+        for r in seq["rows"] + seq.get("peers", []):
             same = {True: "yes", False: "**no**"}.get(r.get("reproducible"), "–")
             lines.append(
                 f"| {r['name']} | {_cm(r['ate_rmse_m'])} | {_cm(r['ate_median_m'])} | "
                 f"{_cm(r['ate_max_m'])} | {r['tracked']}/{r['frames']} | "
                 f"{r['ms_per_frame_median']:.1f} | {same} |"
             )
+        if "ratio_to_open3d" not in seq:
+            lines += ["", "**Run incomplete**: the rows above are those it finished.", ""]
+            continue
         lines += [
             "",
-            f"Ours ({seq['rows'][-3]['name']}) against Open3D (ATE RMSE ratio): hybrid, its "
+            f"Ours ({seq['best']}) against Open3D (ATE RMSE ratio): hybrid, its "
             f"documented default **{seq['ratio_to_open3d']:.3f}**; colour term "
             f"{seq['ratio_to_open3d_color']:.3f}. ATE: TUM's (each estimate with its nearest "
             "ground-truth stamp within 20 ms, positions aligned by one rigid Umeyama fit), the "
@@ -345,21 +360,26 @@ def main() -> int:
             "load_average": list(os.getloadavg()),
         },
     }
-    print(f"real sequence {args.data.name} ...", flush=True)
-    report["real"] = sequence(args.data, kinect=True, sweep=args.sweep)
-    if args.pair is not None:
+
+    def save(seq: dict | None = None, key: str = "real") -> None:
+        if seq is not None:
+            report[key] = seq
+        report["wall_s"] = time.perf_counter() - t0
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        tum.write_text_atomic(args.out.with_suffix(".json"), json.dumps(report, indent=2) + "\n")
+        tum.write_text_atomic(args.out.with_suffix(".md"), markdown(report))
+
+    if args.pair is not None:  # first: the held-out check, and quick
         print(f"pair {args.pair.name} ...", flush=True)
         report["pair"], report["pair_folder"] = pair(args.pair), args.pair.name
+    print(f"real sequence {args.data.name} ...", flush=True)
+    report["real"] = sequence(args.data, kinect=True, sweep=args.sweep, progress=save)
     sim = record_sim(ROOT / "out" / "slam_real_sim") if args.record_sim else args.sim
     if sim is not None:
         print(f"simulated {sim.name} ...", flush=True)
-        report["sim"] = sequence(sim, kinect=False)
-    report["wall_s"] = time.perf_counter() - t0
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tum.write_text_atomic(args.out.with_suffix(".json"), json.dumps(report, indent=2) + "\n")
-    text = markdown(report)
-    tum.write_text_atomic(args.out.with_suffix(".md"), text)
-    print(text)
+        report["sim"] = sequence(sim, kinect=False, progress=lambda seq: save(seq, "sim"))
+    save()
+    print(markdown(report))
     return 0
 
 
