@@ -102,7 +102,7 @@ class RaycastRenderer:
         gu = (np.arange(su, dtype=np.float32) + 0.5) / su - 0.5
         gv = (np.arange(sv, dtype=np.float32) + 0.5) / sv - 0.5
         self._ground_offsets = np.stack(np.meshgrid(gu, gv), -1).reshape(-1, 2)
-        self._ground_cache: dict[int, tuple[np.ndarray, ...]] = {}
+        self._ground_cache: dict[int, tuple[np.ndarray, np.ndarray, list]] = {}
         """Per row block (by its first pixel): its floor pixels, their centre's offset from the
         camera (m, for the baked light) and, for their samples, the offsets in texels, the mip
         level, its texel mask and first texel (``_floor_at``)."""
@@ -241,8 +241,11 @@ class RaycastRenderer:
         jobs = [
             (a, min(a + step, N), int(bounds[i]), int(bounds[i + 1])) for i, a in enumerate(starts)
         ]
-        ctx = (origin, R, sky, floor, cast, rays, hit, rgb, depth, labels)
-        self._run(lambda j: self._shade(*j, *ctx), jobs)
+
+        def shade(j: tuple[int, int, int, int]) -> None:
+            self._shade(*j, origin, R, sky, floor, cast, rays, hit, rgb, depth, labels)
+
+        self._run(shade, jobs)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
 
     def _run(self, fn, items) -> None:
@@ -624,5 +627,7 @@ class RaycastRenderer:
             ]
         )
         xy = cv2.transform(centre, m).reshape(1, -1, 2)
-        light = cv2.remap(gl.light, xy, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        light = cv2.remap(  # type: ignore[call-overload]
+            gl.light, xy, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
         return light.reshape(-1)
