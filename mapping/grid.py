@@ -45,7 +45,19 @@ class GridParams:
     min_hits: int = 1
     """Points in the height band a cell needs to be occupied (raise it for noisy maps)."""
     floor_tol_m: float = 0.05
-    """Points with ``-floor_tol_m <= z < z_min_m`` count as floor."""
+    """Points with ``-floor_tol_m <= z < z_min_m`` count as floor (heights above the local
+    floor where ``floor_tile_m`` > 0)."""
+    floor_tile_m: float = 1.0
+    """Side (m) of the tiles the floor's height is estimated on, from the points themselves
+    (``local_floor``): a SLAM whose height drifts by a few centimetres places the floor it maps
+    later that much above z = 0, and a band fixed at z = 0 takes that floor for obstacles.
+    0: the floor is z = 0 everywhere."""
+    floor_max_m: float = 0.12
+    """The local floor is taken at most this high (m) above z = 0 (and never below 0): higher,
+    it is something standing on the floor, not the floor."""
+    floor_min_points: int = 20
+    """Points near the floor (``-floor_tol_m <= z <= floor_max_m``) a tile needs before its
+    floor height is estimated; fewer: z = 0."""
     margin_m: float = 2.0
     """Padding around the data when no ``bounds`` are given."""
     clearance_cap_m: float = 0.7
@@ -336,7 +348,7 @@ def _occupancy_layer(
         raise ValueError(f"build_grid: points_xyz must be (N, 3), got {pts.shape}")
     if not np.isfinite(pts.sum()):
         pts = pts[np.isfinite(pts).all(axis=1)]
-    z = pts[:, 2]
+    z = pts[:, 2] - local_floor(pts, p)
     band = (z >= p.z_min_m) & (z <= p.z_max_m)
     floor = (z >= -p.floor_tol_m) & (z < p.z_min_m)
     free_pts = np.zeros((0, 2)) if free_xy is None else np.asarray(free_xy, float).reshape(-1, 2)
@@ -403,6 +415,40 @@ def _occupancy_layer(
     occupancy[free] = FREE
     occupancy[occupied] = OCCUPIED
     return origin, occupancy
+
+
+def local_floor(points_xyz: np.ndarray, params: GridParams | None = None) -> np.ndarray:
+    """(N,) height (m) of the floor under each map point (N, 3), per ``floor_tile_m`` tile.
+
+    The median height of a tile's points near the floor (``-floor_tol_m`` to ``floor_max_m``),
+    clipped to ``[0, floor_max_m]``; tiles with fewer than ``floor_min_points`` such points, and
+    every tile when ``floor_tile_m`` is 0, keep z = 0. Floor points far outnumber the lowest
+    centimetres of what stands on the floor, so the median is the floor's; an object lower than
+    ``floor_max_m`` that covers a whole tile reads as a raised floor (its top still counts when
+    it is ``z_min_m`` above that)."""
+    p = params or GridParams()
+    pts = np.asarray(points_xyz, dtype=float).reshape(-1, 3)
+    out = np.zeros(len(pts))
+    if p.floor_tile_m <= 0 or not len(pts):
+        return out
+    z = pts[:, 2]
+    near = np.flatnonzero((z >= -p.floor_tol_m) & (z <= p.floor_max_m))
+    if len(near) < max(p.floor_min_points, 1):
+        return out
+    tiles = np.floor(pts[:, :2] / p.floor_tile_m).astype(np.int64)
+    keys, tile_of = np.unique(tiles, axis=0, return_inverse=True)
+    tile_of = tile_of.ravel()
+    t_near = tile_of[near]
+    order = np.lexsort((z[near], t_near))  # by tile, then height: medians by index
+    t_sorted, z_sorted = t_near[order], z[near][order]
+    counts = np.bincount(t_sorted, minlength=len(keys))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    level = np.zeros(len(keys))
+    full = counts >= max(p.floor_min_points, 1)
+    lo = starts[full] + (counts[full] - 1) // 2
+    hi = starts[full] + counts[full] // 2
+    level[full] = 0.5 * (z_sorted[lo] + z_sorted[hi])
+    return np.clip(level, 0.0, p.floor_max_m)[tile_of]
 
 
 def _overlap(
