@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shlex
 import statistics
 import sys
@@ -318,6 +319,23 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f} %"
 
 
+def _load_average() -> float | None:
+    """The 1-minute load average (None where the system has none): how shared the machine was,
+    the context of every wall-clock figure."""
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
+
+
+def _load_note(c: dict[str, Any]) -> str:
+    load, cpus = c.get("load_average") or {}, c.get("cpu_count")
+    if load.get("start") is None or load.get("end") is None:
+        return ""
+    shared = " (other work shared the machine)" if cpus and max(load.values()) > cpus else ""
+    return f"; load average {load['start']:.1f} at the start, {load['end']:.1f} at the end on {cpus} cores{shared}"
+
+
 def _budget(x: float | None) -> str:
     return "-" if x is None else f"{x:.0f} s"
 
@@ -333,7 +351,13 @@ def markdown(results: dict[str, Any]) -> str:
         f"- command: `{c['command']}`",
         f"- commit: `{c['commit']}`",
         f"- machine: {c['machine']}",
-        f"- wall time: {c['wall_time_s'] / 60:.1f} min, {c['jobs']} jobs",
+        f"- wall time: {c['wall_time_s'] / 60:.1f} min, {c['jobs']} jobs"
+        + _load_note(c)
+        + (
+            f"; the missions' own wall time, summed: {c['missions_wall_time_s'] / 60:.1f} min"
+            if c.get("missions_wall_time_s")
+            else ""
+        ),
         "",
         f"{t['worlds']} worlds, {t['attempts']} missions ({t['completed']} completed), "
         f"{t['reachable_faces']} reachable faces ({t['unreachable_faces']} unreachable left out). "
@@ -468,7 +492,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
         for k, d in enumerate(dirs[spec], start=1):
             attempts.append(Attempt(str(path), k, args.seed + k, str(d), args.tree, dict(opts)))
-    t0 = time.monotonic()
+    t0, load0 = time.monotonic(), _load_average()
     todo = pending_attempts(attempts, args.skip_done)
     records = run_all(todo, args.jobs, args.ray)
     worlds = [score_world(spec, paths[spec], dirs[spec], budgets[spec]) for spec in paths]
@@ -495,6 +519,11 @@ def main(argv: list[str] | None = None) -> int:
                 "ray": args.ray,
                 "attempts_per_world": args.attempts,
                 "wall_time_s": time.monotonic() - t0,
+                "load_average": {"start": load0, "end": _load_average()},
+                "cpu_count": os.cpu_count(),
+                "missions_wall_time_s": sum(
+                    float(r["wall_time_s"] or 0.0) for w in worlds for r in w["runs"]
+                ),
                 "crashed": [r for r in records if not r.get("ok")],
                 **provenance(),
             },

@@ -51,6 +51,10 @@ class NavParams:
     rotate_shim_rad: float = 1.0
     """Turn in place first when the path leaves at more than this angle (Nav2 RotationShim)."""
     shim_lookahead_m: float = 0.4
+    standstill_recovery: bool = True
+    """When the DWA's best choice far from the goal is to stand still, turn onto the path and
+    drive the best arc that keeps the margin (below); False: stand, as DWB does, until the
+    progress checker fires (the baseline)."""
     standstill_shim_rad: float = 0.15
     """When the DWA's best choice does not drive (every forward arc is refused, or standing is
     its best score) and the path leaves at more than this angle, turn in place onto the path
@@ -268,7 +272,7 @@ class Navigator:
         r = self.dwa.plan(
             (x, y, yaw), (float(vel[0]), float(vel[1])), self._path, (gx, gy, gyaw), grid
         )
-        standing = abs(r.v) < 1e-6 and d_goal > p.shim_lookahead_m
+        standing = p.standstill_recovery and abs(r.v) < 1e-6 and d_goal > p.shim_lookahead_m
         near_err = self._heading_error(pose, p.standstill_lookahead_m) if standing else 0.0
         if standing and abs(near_err) > p.standstill_shim_rad:
             way = self._turn_way("standstill", grid, pose, yaw + near_err)

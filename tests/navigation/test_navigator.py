@@ -314,9 +314,16 @@ def test_the_final_turn_goes_the_way_round_the_waffle_pis_back_is_free():
 
 
 @pytest.mark.parametrize(
-    "skew_deg, off_m, along_m", [(45.0, 0.25, 0.3), (40.0, 0.19, 0.42), (30.0, 0.22, 0.4)]
+    "skew_deg, off_m, along_m, fixed",
+    [
+        (45.0, 0.25, 0.3, True),
+        (40.0, 0.19, 0.42, True),
+        (30.0, 0.22, 0.4, True),
+        (45.0, 0.25, 0.3, False),  # without path_slack_m and standstill_recovery
+        (40.0, 0.19, 0.42, False),
+    ],
 )
-def test_a_waffle_pi_beside_a_skewed_column_face_rounds_the_corner(skew_deg, off_m, along_m):
+def test_a_waffle_pi_beside_a_skewed_column_face_rounds_the_corner(skew_deg, off_m, along_m, fixed):
     # gen:106's no_progress loops: a 0.97 m column skewed against the grid (its outline a
     # staircase of 5 cm cells), the robot beside a face, 0.19-0.25 m out, the next face's goal
     # (0.45 m stand-off) round the corner. Every forward arc there came closer than radius +
@@ -332,7 +339,8 @@ def test_a_waffle_pi_beside_a_skewed_column_face_rounds_the_corner(skew_deg, off
     box = BoxObstacle((0.0, 0.0), (2 * half, 2 * half), yaw)
     sim = UnicycleSim(WAFFLE_LIM, np.array(pose(along_m, half + off_m, -0.5)), [box])
     goal = pose(half + 0.45, 0.0, math.pi)
-    nav = Navigator(WAFFLE_LIM)
+    baseline = NavParams(path_slack_m=0.0, standstill_recovery=False)
+    nav = Navigator(WAFFLE_LIM, None if fixed else baseline)
     nav.set_goal(goal, 0.08, 0.1)
     status = None
     while sim.t < 30.0:
@@ -344,8 +352,9 @@ def test_a_waffle_pi_beside_a_skewed_column_face_rounds_the_corner(skew_deg, off
         if status.state is not NavState.RUNNING:
             break
         sim.step(status.v, status.w, 0.1)
-    assert status is not None and (status.state, status.error) == (
-        NavState.SUCCEEDED,
-        NavError.NONE,
-    )
-    assert sim.collisions == 0 and sim.t < 20.0
+    assert status is not None and sim.collisions == 0
+    if fixed:
+        assert (status.state, status.error) == (NavState.SUCCEEDED, NavError.NONE)
+        assert sim.t < 20.0
+    else:  # what the mission met: standing until the progress checker fired
+        assert (status.state, status.error) == (NavState.FAILED, NavError.PROGRESS_TIMEOUT)

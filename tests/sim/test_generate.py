@@ -264,6 +264,13 @@ def test_the_budget_follows_each_worlds_kinematic_bound(tmp_path: Path) -> None:
         bounds.append(G.world_bound_s(world, reach))
     assert 0 < bounds[0] < bounds[1]
     assert G.budget_s(bounds[1]) == math.ceil(4 * bounds[1]) > 300.0
+    # the wall-time line says how loaded the machine was
+    note = G._load_note({"load_average": {"start": 15.1, "end": 14.2}, "cpu_count": 2})
+    assert (
+        note
+        == "; load average 15.1 at the start, 14.2 at the end on 2 cores (other work shared the machine)"
+    )
+    assert G._load_note({"load_average": {"start": None, "end": None}}) == ""
 
 
 @pytest.mark.slow
