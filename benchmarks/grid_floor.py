@@ -9,7 +9,12 @@ points say) are rasterised with ``GridParams(floor_tile_m=0)`` and with the defa
 occupied cell is measured against the true column outlines taken into the map frame through
 ``map_to_world`` (the true start pose; the SLAM's drift counts, hence the 0.3 m margin). Also the
 median height of the points near the floor (-0.05 to 0.12 m) per 2 m tile: where the map put
-the floor. Median per tile; no timing.
+the floor. Then, from where the mission's navigation failed (``ticks.jsonl`` rows with a
+``nav_error``, one position per 0.5 m), the global planner on each grid (the map's boxes added)
+is asked for the four face goals at ``STANDOFF_M`` of every box within 4 m: how many have no
+path or one the navigator refuses as a detour (> 3x the straight line and > it + 6 m). All
+points of the final map, no memory: an upper bound on what the mission's grid held at the time.
+Median per tile; no timing.
 """
 
 from __future__ import annotations
@@ -24,10 +29,13 @@ import numpy as np
 from executive.io.exports import PLY_NAME, read_ply
 from executive.io.provenance import write_result
 from mapping.grid import OCCUPIED, GridParams, build_grid
+from navigation.planner import plan_path
 
 FAR_M = 0.3
 """Occupied cells farther than this from every true column outline are phantoms."""
 TILE_M = 2.0
+STANDOFF_M = 1.8
+"""Face goals at this stand-off (m): the middle of the 1.6-1.95 m the viewpoint sampler tried."""
 
 
 def true_outline_distance(
@@ -82,7 +90,49 @@ def measure(folder: Path) -> dict:
         cxy = g.origin_xy + (np.column_stack([jj, ii]) + 0.5) * g.resolution_m
         d = true_outline_distance(cxy, summary["true_columns"], summary["map_to_world"])
         out[name] = {"occupied_cells": int(len(d)), "phantom_cells": int((d > FAR_M).sum())}
+        out[name].update(_face_goals(folder, xyz, params, bounds))
     return out
+
+
+def _stall_positions(folder: Path) -> list[tuple[float, float]]:
+    """Map-frame positions where navigation failed, one per 0.5 m."""
+    ticks = folder / "ticks.jsonl"
+    if not ticks.exists():
+        return []
+    out: list[tuple[float, float]] = []
+    for line in ticks.read_text().splitlines():
+        row = json.loads(line) if line.strip() else {}
+        if "nav_error" in row and "pose" in row:
+            x, y = float(row["pose"][0]), float(row["pose"][1])
+            if all(np.hypot(x - a, y - b) > 0.5 for a, b in out):
+                out.append((x, y))
+    return out
+
+
+def _face_goals(folder: Path, xyz: np.ndarray, params: GridParams, bounds: tuple) -> dict:
+    """Face goals near the stall positions without an acceptable path (module docstring)."""
+    starts = _stall_positions(folder)
+    cols = json.loads((folder / "map.json").read_text())["columns"]
+    boxes = [(np.array(c["center"]), np.array(c["size"]), float(c["yaw"])) for c in cols]
+    g = build_grid(xyz, boxes, params, bounds=bounds)
+    asked = refused = 0
+    for sx, sy in starts:
+        for (cx, cy), size, yaw in boxes:
+            if np.hypot(cx - sx, cy - sy) > 4.0:
+                continue
+            for k in range(4):
+                a = yaw + k * np.pi / 2
+                d = 0.5 * size[k % 2] + STANDOFF_M
+                gx, gy = cx + d * np.cos(a), cy + d * np.sin(a)
+                path = plan_path(g, (sx, sy), (gx, gy))
+                straight = float(np.hypot(gx - sx, gy - sy))
+                asked += 1
+                if path is None:
+                    refused += 1
+                    continue
+                length = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+                refused += int(length > max(3.0 * straight, straight + 6.0))
+    return {"stall_positions": len(starts), "face_goals": asked, "no_path_or_detour": refused}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,15 +152,23 @@ def main(argv: list[str] | None = None) -> int:
         f"phantoms: more than {FAR_M} m from every true column outline. Floor z: the median",
         f"height of the points near the floor per {TILE_M:g} m tile (min / median / max over tiles).",
         "",
-        "| run | floor z per tile (m) | fixed floor: occupied / phantom | local floor: occupied / phantom |",
+        f"Face goals: at {STANDOFF_M} m from the boxes within 4 m of where navigation failed,",
+        "refused: no path or a detour (of all asked).",
+        "",
+        "| run | floor z per tile (m) | fixed floor: occupied / phantom / refused goals "
+        "| local floor: occupied / phantom / refused goals |",
         "|---|---|---|---|",
     ]
     for r in rows:
         f = r["floor_tile_median_z_m"]
         lines.append(
             f"| `{r['run']}` | {f['min']:.3f} / {f['median']:.3f} / {f['max']:.3f} "
-            f"| {r['fixed_floor']['occupied_cells']} / {r['fixed_floor']['phantom_cells']} "
-            f"| {r['local_floor']['occupied_cells']} / {r['local_floor']['phantom_cells']} |"
+            + "".join(
+                f"| {r[k]['occupied_cells']} / {r[k]['phantom_cells']} / "
+                f"{r[k]['no_path_or_detour']} of {r[k]['face_goals']} "
+                for k in ("fixed_floor", "local_floor")
+            )
+            + "|"
         )
     body = "\n".join(lines)
     print(body)
