@@ -210,6 +210,24 @@ def published_markdown(results: dict[str, Any], results_json: str) -> str:
     return "\n".join(lines) + _campaign_body(results).rstrip() + "\n"
 
 
+def _portable(value: Any, root: Path) -> Any:
+    """``value`` with the machine's absolute paths taken out, for a page that is committed: a
+    path under ``root`` (the working directory) becomes relative to it, any other absolute
+    path keeps its file name only, and ``root/`` is dropped inside longer text (a command)."""
+    prefix = str(root).rstrip("/") + "/"
+    if isinstance(value, dict):
+        return {k: _portable(v, root) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_portable(v, root) for v in value]
+    if isinstance(value, str):
+        if value.startswith(prefix):
+            return value[len(prefix) :]
+        if value.startswith("/") and " " not in value:
+            return Path(value).name
+        return value.replace(prefix, "")
+    return value
+
+
 def publish(results_json: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
     """Write ``evaluation.md`` and ``evaluation.json`` into ``out_dir`` (default
     ``RESULTS_DIR``) from a campaign's results.json, atomically; the JSON gains the commit it
@@ -223,10 +241,11 @@ def publish(results_json: Path, out_dir: Path | None = None) -> tuple[Path, Path
         raise ValueError(f"{results_json}: not JSON ({exc})") from None
     if not isinstance(results, dict) or "worlds" not in results:
         raise ValueError(f"{results_json}: not an eval results.json (no 'worlds')")
+    results = _portable(results, Path.cwd())
     camp = results.setdefault("campaign", {})
     camp.setdefault("published_at_commit", git_commit(short=True))
     out_dir.mkdir(parents=True, exist_ok=True)
     md, js = out_dir / "evaluation.md", out_dir / "evaluation.json"
-    write_text_atomic(md, published_markdown(results, str(results_json)))
+    write_text_atomic(md, published_markdown(results, _portable(str(results_json), Path.cwd())))
     write_text_atomic(js, json.dumps(results, indent=1) + "\n")
     return md, js

@@ -154,3 +154,25 @@ def test_unknown_mission_setting_fails_before_any_mission(capsys, tmp_path):
     assert rc == 2
     assert "no_such_option" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_published_pages_carry_no_path_of_the_machine(tmp_path, monkeypatch):
+    import executive.evaluation.report as report
+
+    results = _results()
+    root = tmp_path / "repo"
+    root.mkdir()
+    results["campaign"]["command"] = f"bridge-inspect eval --out {root}/out/e --attempts 1"
+    world = results["worlds"]["viaduct_2"]
+    world["world_file"] = "/elsewhere/snapshot/sim/worlds/viaduct_2.yaml"
+    for run in world["runs"]:
+        run["run"] = f"{root}/out/e/runs/viaduct_2/attempt-1"
+    src = tmp_path / "results.json"
+    src.write_text(json.dumps(results))
+    monkeypatch.chdir(root)
+    md, js = report.publish(src, root / "docs")
+    saved = json.loads(js.read_text())
+    assert saved["campaign"]["command"] == "bridge-inspect eval --out out/e --attempts 1"
+    assert saved["worlds"]["viaduct_2"]["world_file"] == "viaduct_2.yaml"
+    assert saved["worlds"]["viaduct_2"]["runs"][0]["run"] == "out/e/runs/viaduct_2/attempt-1"
+    assert str(tmp_path) not in md.read_text() + js.read_text()
