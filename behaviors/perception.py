@@ -41,7 +41,7 @@ def as_tracking_state(value: object) -> TrackingState:
 
 
 def perceive_step(
-    wm: MissionQueries, frame_period_s: float = 0.0, concurrent_segmentation: bool = True
+    wm: MissionQueries, frame_period_s: float = 0.0, concurrent_segmentation: bool = False
 ) -> bool:
     """One perception step: odometry, newest frame through SLAM and the segmenter, label votes
     and the parametric map, costmap evidence and the occupancy grid. Frames are taken at most
@@ -49,9 +49,10 @@ def perceive_step(
     a frame was processed.
 
     ``concurrent_segmentation``: the frame is segmented on the segmentation thread while SLAM
-    tracks it (``perception.segmentation.segmenter.SegmentationJob``), which saves about the
-    shorter of the two on two cores; False segments after tracking, in this thread. The labels,
-    the track and the error handling are the same either way."""
+    tracks it (``perception.segmentation.segmenter.SegmentationJob``); False (the default)
+    segments after tracking, in this thread. On the idle 2-core machine the sequential step was
+    the shorter one (SLAM slows by half beside the network and the BA worker:
+    docs/perception.md). The labels, the track and the error handling are the same either way."""
     s, per, log = wm.services, wm.perception, wm.log
     t = wm.now()
     odom = s.robot.get_odometry()

@@ -2,7 +2,7 @@
 640x480 frame, against an earlier commit in the same run.
 
     .venv/bin/python -m benchmarks.perception_speed [--frames 300] [--compare REV] [--repeats 2]
-        [--variant "LABEL;KEY=VALUE;...;sequential"] [--profile FILE]
+        [--variant "LABEL;KEY=VALUE;...;sequential|concurrent"] [--profile FILE]
 
 The frames are a viaduct_6 survey driven once in the simulator at the mission's tick (10 Hz),
 with its wheel odometry, and cached under ``out/perception_speed/`` (gitignored). Each run
@@ -197,10 +197,12 @@ def replay(
     sets: list[str],
     sequential: bool = False,
     profile: Path | None = None,
+    concurrent: bool = False,
 ) -> dict[str, Any]:
     """Every cached frame through the mission's perception step; per frame and stage the wall and
     CPU milliseconds, the SLAM's stats and its ATE against the simulator's camera poses.
-    ``sequential``: the segmentation after tracking, in the step's thread (a tree whose
+    ``sequential`` / ``concurrent``: the segmentation after tracking, in the step's thread, or
+    beside it on the segmentation thread; neither: the mission's default (a tree whose
     ``perceive_step`` has no such choice always runs its own way); ``profile``: cProfile stats
     of the step's thread over the frames (its CPU time), written there."""
     from behaviors.perception import perceive_step
@@ -241,7 +243,8 @@ def replay(
     wm.rebuild_grid = _timed(cur, "grid", wm.rebuild_grid)
     kw: dict[str, Any] = {}
     if "concurrent_segmentation" in inspect.signature(perceive_step).parameters:
-        kw["concurrent_segmentation"] = not sequential
+        if sequential or concurrent:
+            kw["concurrent_segmentation"] = concurrent
     prof = None
     if profile is not None:
         import cProfile
@@ -337,6 +340,7 @@ class Side:
     root: Path
     sets: tuple[str, ...] = ()
     sequential: bool = False
+    concurrent: bool = False
 
 
 def parse_variant(text: str, sets: list[str]) -> tuple[str, Side]:
@@ -345,11 +349,15 @@ def parse_variant(text: str, sets: list[str]) -> tuple[str, Side]:
     label, *items = [p.strip() for p in text.split(";")]
     if not label or "=" in label:
         raise ValueError(f"--variant {text!r}: expected LABEL;KEY=VALUE;...[;sequential]")
-    extra = [i for i in items if i and i != "sequential"]
+    extra = [i for i in items if i and i not in ("sequential", "concurrent")]
     for item in extra:
         if "=" not in item:
-            raise ValueError(f"--variant {text!r}: {item!r} is neither KEY=VALUE nor sequential")
-    return label, Side(ROOT, (*sets, *extra), "sequential" in items)
+            raise ValueError(
+                f"--variant {text!r}: {item!r} is neither KEY=VALUE nor sequential nor concurrent"
+            )
+    if "sequential" in items and "concurrent" in items:
+        raise ValueError(f"--variant {text!r}: sequential and concurrent exclude each other")
+    return label, Side(ROOT, (*sets, *extra), "sequential" in items, "concurrent" in items)
 
 
 def run_side(side: Side, folder: Path, frames: int, profile: Path | None = None) -> dict[str, Any]:
@@ -363,6 +371,8 @@ def run_side(side: Side, folder: Path, frames: int, profile: Path | None = None)
             cmd += ["--set", s]
         if side.sequential:
             cmd += ["--sequential"]
+        if side.concurrent:
+            cmd += ["--concurrent"]
         if profile is not None:
             cmd += ["--profile", str(profile)]
         subprocess.run(cmd, cwd=code_root, env=env, check=True)
@@ -468,9 +478,12 @@ def main() -> int:
     ap.add_argument("--worker", type=Path, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--worker-out", type=Path, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--sequential", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--concurrent", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker is not None:
-        res = replay(args.worker, args.frames, args.sets, args.sequential, args.profile)
+        res = replay(
+            args.worker, args.frames, args.sets, args.sequential, args.profile, args.concurrent
+        )
         args.worker_out.write_text(json.dumps(res) + "\n")
         return 0
     try:

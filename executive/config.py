@@ -67,9 +67,10 @@ class SegmentationParams:
     ``none`` (no labels: columns are found by the geometric cue alone, ``mapping.geometry``)."""
     model_path: Path | None = None
     """ONNX model file (None: the shipped ``perception/models`` one)."""
-    threads: int = 1
-    """CPU threads of the network. It runs beside SLAM tracking (``behaviors.perception``), so
-    on two cores one thread leaves the other core to SLAM; more pay only with spare cores."""
+    threads: int = 2
+    """CPU threads of the network. It runs beside SLAM tracking (``behaviors.perception``); on an
+    idle 2-core machine two threads still give the shorter step (docs/results/perception_speed.md),
+    1 is the better choice when several missions share the cores."""
 
     def __post_init__(self) -> None:
         if self.threads < 1:

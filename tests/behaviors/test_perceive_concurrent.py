@@ -49,7 +49,7 @@ def _handshake_world(timeout_s: float) -> tuple[World, _Handshake]:
 def test_the_segmentation_runs_while_slam_tracks_the_same_frame() -> None:
     wm, h = _handshake_world(timeout_s=10.0)
     wm.log.tick_index = 1
-    assert perceive_step(wm)
+    assert perceive_step(wm, concurrent_segmentation=True)
     assert h.met == [True] and h.threads["seg"] != h.threads["slam"]
     assert wm.perception.tracking is TrackingState.OK and wm.perception.labels is not None
 
@@ -102,7 +102,7 @@ def test_a_raising_slam_leaves_no_segmentation_running_behind_the_step() -> None
 
     wm.services.segmenter.segment = slow  # type: ignore[method-assign]
     wm.services.slam.track = broken  # type: ignore[method-assign]
-    assert not perceive_step(wm)
+    assert not perceive_step(wm, concurrent_segmentation=True)
     assert done.is_set()  # the step waited for the segmentation it had started
     assert wm.log.stats["perception_errors"] == 1
     assert wm.log.timeline[0].text.startswith("SLAM raised ValueError")
@@ -122,7 +122,7 @@ def test_seg_ms_is_what_the_segmentation_took_not_the_wait_for_it() -> None:
 
     wm.services.segmenter.segment = slow_segment  # type: ignore[method-assign]
     wm.services.slam.track = slow_track  # type: ignore[method-assign]
-    assert perceive_step(wm)
+    assert perceive_step(wm, concurrent_segmentation=True)
     assert 20.0 <= wm.log.stats["seg_ms"] < 150.0  # done long before the tracking
 
 
