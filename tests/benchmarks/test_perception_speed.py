@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from benchmarks.perception_speed import STAGES, summary
 
@@ -74,3 +75,11 @@ def test_ratios_are_the_first_side_over_each_other() -> None:
     slow = summary([_run([40.0] * 20, [0.0] * 20)])
     r = ratios({"new": fast, "old": slow})
     assert r == {"old": {"wall_median": 0.25, "wall_p95": 0.25, "cpu_median": 0.25}}
+
+
+def test_a_variant_may_ask_for_the_concurrent_step_but_not_both_modes() -> None:
+    from benchmarks.perception_speed import ROOT, Side, parse_variant
+
+    assert parse_variant("beside;concurrent", [])[1] == Side(ROOT, (), concurrent=True)
+    with pytest.raises(ValueError, match="exclude each other"):
+        parse_variant("both;sequential;concurrent", [])
