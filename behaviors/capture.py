@@ -358,8 +358,7 @@ class CaptureImages(ActionLeaf):
         if views is not None:  # one view of a plan: the face is done when the plan is
             if self._taken == 0:
                 return failed(None, what)
-            views.taken += 1
-            views.current = None
+            views.note_taken()
             return SUCCEEDED
         wm.mark_done(target)
         wm.event("capture", f"C{target.column_id} f{target.face}: {what}")

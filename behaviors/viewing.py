@@ -46,6 +46,19 @@ class FaceViews:
     """The view NextView handed out last (what TiltCamera and CaptureImages work on)."""
     taken: int = 0
     missed: int = 0
+    done: list[Viewpoint] = field(default_factory=list)
+    """The views taken so far (``note_taken``), kept for a re-plan."""
+    params: ViewPlanParams | None = None
+    coverage: CoverageParams | None = None
+    """The envelope and the coverage criteria the plan was made with (a re-plan reuses them)."""
+    replans: int = 0
+
+    def note_taken(self) -> None:
+        """The current view's images were taken."""
+        if self.current is not None:
+            self.done.append(self.current)
+        self.taken += 1
+        self.current = None
 
     @property
     def index(self) -> int:
@@ -264,7 +277,9 @@ class PlanFaceViews(MissionBehaviour):
         plan = plan_face(
             face, robot.capture_intrinsics(), robot.T_base_cam, params, cov, _is_free(wm)
         )
-        views = FaceViews(target, face, plan, source, pending=list(plan.views))
+        views = FaceViews(
+            target, face, plan, source, pending=list(plan.views), params=params, coverage=cov
+        )
         self.out("views", views)
         wm.faces.view_plans[target.key()] = plan_record(views, head is not None)
         where = f"C{target.column_id} f{target.face}"
@@ -309,11 +324,62 @@ def plan_record(views: FaceViews, tilt_head: bool) -> dict[str, Any]:
     }
 
 
+REPLAN_MIN_M = 0.15
+"""A face planned to its column points' top is re-planned when the structure above shows up
+in a later view's tilted frames at least this much higher (a lower bound was planned)."""
+
+
+def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
+    """Re-plan ``views`` when it was planned to the column points' top and the map now shows the
+    underside of the structure on the column higher up (the tilted frames of the views taken
+    meanwhile saw it): the views already taken count as covered, the rest of the face gets new
+    views. Once per face; True when the plan changed."""
+    if views.height_source != "column points" or views.replans > 0 or views.params is None:
+        return False
+    col = wm.column(views.target.column_id)
+    if col is None:
+        return False
+    est = estimate_face(col, views.target.face, 0.0, _map_xyz(wm))
+    if est is None or est[1] == "column points":
+        return False
+    face, source = est
+    if face.height_m < views.face.height_m + REPLAN_MIN_M:
+        return False
+    robot = wm.services.robot
+    plan = plan_face(
+        face,
+        robot.capture_intrinsics(),
+        robot.T_base_cam,
+        views.params,
+        views.coverage,
+        _is_free(wm),
+        taken=views.done,
+    )
+    old_h = views.face.height_m
+    views.face, views.plan, views.height_source = face, plan, source
+    views.pending = list(plan.views)
+    views.replans += 1
+    t = views.target
+    wm.faces.view_plans[t.key()] = plan_record(views, robot.spec.tilt_head is not None)
+    text = (
+        f"C{t.column_id} f{t.face}: re-planned for a {face.height_m:.2f} m face (was "
+        f"{old_h:.2f} m; height from the {source}), {len(plan.views)} more views, predicted "
+        f"{plan.predicted_coverage:.0%}"
+    )
+    if plan.reason:
+        text += f"; not reachable: {plan.reason}"
+    wm.event("viewplan", text)
+    return True
+
+
 class NextView(MissionBehaviour):
     """Hand out the next planned view of ``views``: its base pose on ``goal`` (x, y, yaw, map
-    frame) and its camera tilt on ``tilt``. FAILURE when none is left (ends the loop)."""
+    frame) and its camera tilt on ``tilt``. FAILURE when none is left (ends the loop). A face
+    planned to its column points' top is first re-planned when the views taken meanwhile showed
+    the structure above higher up (``replan_taller``)."""
 
     INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan (PlanFaceViews)")}
+    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS = {
         "goal": port(tuple, None, "base pose of the view (x, y, yaw)"),
         "tilt": port(float, None, "camera tilt of the view (rad)"),
@@ -321,6 +387,7 @@ class NextView(MissionBehaviour):
 
     def update(self) -> Status:
         views: FaceViews = self.inp("views")
+        replan_taller(self.world, views)
         if not views.pending:
             views.current = None
             self.feedback_message = "no view left"

@@ -145,10 +145,15 @@ def plan_face(
     params: ViewPlanParams | None = None,
     coverage: CoverageParams | None = None,
     is_free: Callable[[float, float], bool] | None = None,
+    taken: Sequence[Viewpoint] = (),
 ) -> ViewPlan:
     """Views that tile ``face`` at ``coverage.target_gsd_m`` (and its bottom band at
     ``fine_gsd_m``); ``is_free(x, y)`` says whether the robot fits at a base position (e.g.
-    from the occupancy grid)."""
+    from the occupancy grid).
+
+    ``taken`` are views already taken of this face (a re-plan after the face's height changed):
+    what they image counts as covered from the start, so the plan adds only the views the rest
+    of the face needs; they are not in the returned views, but in its predicted coverage."""
     p = params or ViewPlanParams()
     cp = coverage or CoverageParams()
     xyz, sz = face.cells(cp.cell_m)
@@ -173,6 +178,14 @@ def plan_face(
         masks.append(items)
         metas.append((d, s, t, pose, free))
     n_items = n_cells + len(fine_idx)
+    done = np.zeros(n_items, dtype=bool)
+    for v in taken:
+        T = camera_pose_on_floor(v.x, v.y, v.yaw, T_base_cam, tilt_rad=v.tilt_rad)
+        visible, gsd, angle = view_gsd(xyz, face.normal_xy, T, intrinsics, cp.margin_px)
+        ok = visible & (angle <= cp.max_view_angle_rad)
+        done |= np.concatenate(
+            [ok & (gsd <= cp.target_gsd_m), (ok & (gsd <= cp.fine_gsd_m))[fine_idx]]
+        )
     if not masks:
         return ViewPlan(
             face.column, face.face, (), 0.0, 0.0, 1.0, 0.0, "above the optics' reach", face.z0_m
@@ -184,13 +197,13 @@ def plan_face(
     # the overlap border is judged on the face cells; fine items follow their cells
     item_sz = np.concatenate([sz, sz[fine_idx]])
     shrunk = _shrink(M, item_sz, cp.cell_m, p.overlap)
-    covered = np.zeros(n_items, dtype=bool)  # union of the picks' footprints
-    claimed = np.zeros(n_items, dtype=bool)  # union of their shrunken footprints
+    covered = done.copy()  # union of the picks' (and the taken views') footprints
+    claimed = done.copy()  # union of their shrunken footprints
     # each pick claims its footprint less an overlap border; the next pick is scored on the
     # items it claims that nobody claimed yet, so neighbours tile by their cores and their full
     # footprints overlap. A candidate must still add imaged items to be taken at all.
     chosen: list[int] = []
-    stands: set[tuple[float, float, float]] = set()
+    stands: set[tuple[float, float, float]] = {(v.x, v.y, v.yaw) for v in taken}
     while len(chosen) < p.max_views:
         adds = (M & ~covered[None, :]).sum(axis=1) / n_items
         claims = (shrunk & ~claimed[None, :]).sum(axis=1) / n_items
@@ -206,7 +219,7 @@ def plan_face(
         covered |= M[k]
         claimed |= shrunk[k]
     views = []
-    seen = np.zeros(n_items, dtype=bool)
+    seen = done.copy()
     for k in chosen:
         gain = float((M[k] & ~seen)[:n_cells].sum() / n_cells)
         seen |= M[k]

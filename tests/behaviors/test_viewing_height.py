@@ -14,7 +14,7 @@ from py_trees.common import Status
 
 from behaviors.perception import Perceive, perceive_step
 from behaviors.testing import FakeBox, FakeColumn, FakeRobot, build, make_world
-from behaviors.viewing import FaceViews, PlanFaceViews, _map_xyz, estimate_face
+from behaviors.viewing import FaceViews, NextView, PlanFaceViews, _map_xyz, estimate_face
 from behaviors.world_model import Target, World
 from core.camera import RgbdFrame
 from core.labels import Label
@@ -156,3 +156,42 @@ def test_no_look_up_from_far_away() -> None:
     assert wm.perception.pose.x == pytest.approx(COLUMN_XY[0] - 4.0)
     views = plan(wm)
     assert views.height_source == "column points" and robot.tilt_cmd == 0.0
+
+
+def test_a_face_planned_to_the_column_points_is_replanned_when_a_later_view_sees_the_cap() -> None:
+    wm, robot = mission(0.0)
+    near = robot.true_pose
+    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)  # too far to look up: planned low
+    wm.log.tick_index += 1
+    perceive_step(wm)
+    views = plan(wm)
+    assert views.height_source == "column points" and views.face.z1_m == pytest.approx(1.6)
+    nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}")
+    nxt.setup(services=wm.services)
+    nxt.tick_once()  # nothing new seen yet: the first planned view, no re-plan
+    assert nxt.status is Status.SUCCESS and views.replans == 0
+    views.note_taken()
+    assert len(views.done) == 1 and views.taken == 1
+    # the robot took that view near the face with the head up: its frames show the cap
+    robot.true_pose = near
+    robot.set_tilt(math.radians(35.0))
+    up_ticks = math.ceil(math.radians(35.0) / TILT_SPEC.tilt_head.max_speed_radps / 0.1)
+    for _ in range(up_ticks + 10):
+        wm.log.tick_index += 1
+        perceive_step(wm)
+        robot.step(0.1)
+    nxt.tick_once()
+    assert nxt.status is Status.SUCCESS
+    assert views.replans == 1
+    assert views.height_source == "structure above"
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
+    # the taller face needs views the low plan never had; the summary's record follows
+    assert views.plan.predicted_coverage > 0 and len(views.plan.views) >= 1
+    rec = wm.faces.view_plans[(1, 2)]
+    assert rec["height_source"] == "structure above"
+    assert rec["face_height_m"] == pytest.approx(CAP_Z, abs=0.05)
+    assert any("re-planned" in e.text for e in wm.log.timeline)
+    # once per face: a second call leaves the plan alone
+    plan_before = views.plan
+    nxt.tick_once()
+    assert views.replans == 1 and views.plan is plan_before

@@ -86,3 +86,28 @@ def test_neighbouring_views_overlap():
     masks = [face_coverage(wide, [c], cp).mask for c in caps]
     overlaps = [np.logical_and(a, b).sum() for a, b in zip(masks, masks[1:])]
     assert all(o > 0 for o in overlaps)
+
+
+def test_a_replan_with_taken_views_adds_only_what_the_rest_of_a_taller_face_needs():
+    cp = CoverageParams()
+    pp = ViewPlanParams(tilt_max_rad=math.radians(60), standoff_max_m=2.0)
+    low = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 1.0, 0.0, 1.6)  # the column points' top
+    first = plan_face(low, K1080, MOUNT, pp, cp)
+    taken = list(first.views[: len(first.views) // 2 + 1])
+    fresh = plan_face(FACE, K1080, MOUNT, pp, cp)
+    again = plan_face(FACE, K1080, MOUNT, pp, cp, taken=taken)
+    # the re-plan leaves out what the taken views already image ...
+    assert 0 < len(again.views) < len(fresh.views)
+    assert not {(v.x, v.y, v.tilt_rad) for v in again.views} & {
+        (v.x, v.y, v.tilt_rad) for v in taken
+    }
+    # ... and the taken views plus the new ones cover the taller face as a fresh plan would
+    K = K1080
+    both = plan_views_as_captures(again, K, MOUNT) + [
+        c for c in plan_views_as_captures(first, K, MOUNT)[: len(taken)]
+    ]
+    cov = face_coverage(FACE, both, cp)
+    assert cov.covered >= again.predicted_coverage - 1e-9
+    assert again.predicted_coverage >= fresh.predicted_coverage - 0.02
+    # taken views seed the plan: with none, it is the fresh plan
+    assert plan_face(FACE, K1080, MOUNT, pp, cp, taken=()).views == fresh.views
