@@ -18,11 +18,13 @@ from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import Target, wrap_angle
 from navigation.errors import REGION_RETRY_ERRORS, NavError, NavState, as_error, parse_codes
 from navigation.viewpoints import (
+    RegionMemory,
     RegionParams,
     Viewpoint,
     ViewpointChoice,
     ViewpointRegion,
     choose_viewpoint,
+    untried,
 )
 
 
@@ -50,11 +52,16 @@ class NavigateTo(ActionLeaf):
     tick, so it follows the box when the parametric map moves it. The region is the nominal face
     goal widened by ``standoff_band_m``, ``max_lateral_m`` and ``max_view_angle_deg``
     (``navigation.viewpoints``): the nominal pose when it is reachable on the current grid, else
-    the best reachable one; when navigating to a pose fails because it cannot be reached
-    (``GOAL_IN_COLLISION``, ``NO_PATH``, ``DETOUR``, ``GOAL_OUTSIDE_MAP``) the next one is
-    tried. FAILURE with the navigator's ``NavError`` on ``error_code`` when no pose is left, on
-    a deadlock or no progress, and when the time budget (``budget_base_s`` + ``budget_s_per_m``
-    x the distance at the start) or ``timeout_s`` runs out."""
+    the best reachable one. When navigating to a pose fails because it cannot be reached
+    (``GOAL_IN_COLLISION``, ``NO_PATH``, ``DETOUR``, ``GOAL_OUTSIDE_MAP``) the pose is remembered
+    for the face (``RegionMemory``, kept across this leaf's restarts until the face is reached;
+    a failed way there rules out the poses near it too), the robot holds still for
+    ``retry_wait_s`` (doubled after each failure in a row) and the best pose not tried yet is
+    next: no pose is tried twice, so it never oscillates between two goals. FAILURE with the
+    navigator's ``NavError`` on ``error_code`` when ``max_tries`` poses failed since this start
+    (the retry budget), when no untried pose is left (the region is exhausted: also at once on
+    a later start), on a deadlock or no progress, and when the time budget (``budget_base_s`` +
+    ``budget_s_per_m`` x the distance at the start) or ``timeout_s`` runs out."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to reach (from SelectTarget)"),
@@ -78,11 +85,23 @@ class NavigateTo(ActionLeaf):
         "max_view_angle_deg": port(
             float, 15.0, "viewpoint region: largest angle to the face normal", ge=0.0, le=60.0
         ),
+        "max_tries": port(
+            int, 4, "poses of the region that may fail before this fails (per start)", ge=1
+        ),
+        "retry_wait_s": port(
+            float, 0.5, "hold still before the next pose (s; doubled per failure, <= 8x)", ge=0.0
+        ),
     }
     BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS = {
         "error_code": port(NavError, NavError.NONE, "why it failed (NONE on success)"),
     }
+
+    def memory(self, target: Target) -> RegionMemory:
+        """The poses of ``target``'s region that failed and are not to be tried again."""
+        if not hasattr(self, "_memories"):
+            self._memories: dict[tuple[int, int], RegionMemory] = {}
+        return self._memories.setdefault(target.key(), RegionMemory())
 
     def start(self) -> Outcome:
         self._goal: tuple[float, float, float] | None = None
@@ -91,8 +110,14 @@ class NavigateTo(ActionLeaf):
         """Set with the first goal: the progress checker only asks that the robot move, and on a
         wrong map it can drive round for minutes."""
         target: Target = self.inp("target")
+        self._mem = self.memory(target)
+        self._fails = 0
+        """Poses that failed since this start (the retry budget counts them)."""
+        self._resume_t = -math.inf
+        """Mission time before which the next pose's goal is not sent (the back-off)."""
         self._vp: Viewpoint | None = self.world.faces.viewpoints.get(target.key())
-        self._tried: list[Viewpoint] = []
+        if self._vp is not None and any(f.viewpoint == self._vp for f in self._mem.failed):
+            self._vp = None
         return RUNNING
 
     def _region_params(self) -> RegionParams:
@@ -102,29 +127,59 @@ class NavigateTo(ActionLeaf):
             max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
         )
 
-    def _fail(self, target: Target, error: NavError, detail: str = "") -> Outcome:
-        self.world.note_nav_failure(target, error)
+    def _fail(
+        self, target: Target, error: NavError, detail: str = "", noted: bool = False
+    ) -> Outcome:
+        if not noted:
+            self.world.note_nav_failure(target, error)
         return failed(
             error, f"navigation failed: {error.value}" + (f" ({detail})" if detail else "")
         )
 
     def _choose(self, region: ViewpointRegion, exclude_nominal: bool) -> ViewpointChoice:
-        """The region's best pose not tried yet: on the grid when there is one, else the next
-        candidate in order (a scripted world without a costmap)."""
+        """The region's best pose not ruled out by the face's memory: on the grid when there is
+        one, else the next candidate in order (a scripted world without a costmap)."""
         wm = self.world
-        tried = list(self._tried)
+        tried = self._mem.tried
         if exclude_nominal:
             tried.append(Viewpoint(region.standoff_m))
+        near = self._mem.tried_way
         grid = wm.costmap.grid
         if hasattr(grid, "cost_at") and hasattr(grid, "world_to_cell"):
             planner = getattr(getattr(wm.services.navigator, "planner", None), "params", None)
             return choose_viewpoint(
-                region, grid, (wm.perception.pose.x, wm.perception.pose.y), planner, tried
+                region,
+                grid,
+                (wm.perception.pose.x, wm.perception.pose.y),
+                planner,
+                tried,
+                exclude_near=near,
             )
-        probe = choose_viewpoint_order(region, tried)
+        probe = choose_viewpoint_order(region, tried, near)
         if probe is None:
             return ViewpointChoice(None, None, NavError.GOAL_IN_COLLISION)
         return ViewpointChoice(probe, region.pose(probe), NavError.NONE)
+
+    def _exhausted(self, target: Target, region: ViewpointRegion) -> Outcome | None:
+        """FAILURE with the last failure's code when every pose of the region failed or is
+        ruled out by one that did (None while one is left)."""
+        if not self._mem.failed or self._mem.untried(region):
+            return None
+        n = len(self._mem.failed)
+        return self._fail(
+            target,
+            self._mem.last_error,
+            f"viewpoint region exhausted: {n} pose{'s' if n != 1 else ''} failed",
+            noted=self._fails > 0,
+        )
+
+    def _elapsed_over(self, target: Target) -> Outcome | None:
+        elapsed = self.world.now() - self._t0
+        if elapsed > self.inp("timeout_s") or elapsed > self._budget_s:
+            slow = elapsed <= self.inp("timeout_s")
+            err = NavError.OVER_BUDGET if slow else NavError.TIMEOUT
+            return self._fail(target, err, f"{elapsed:.0f} s")
+        return None
 
     def step(self) -> Outcome:
         wm = self.world
@@ -138,11 +193,21 @@ class NavigateTo(ActionLeaf):
             return self._fail(target, NavError.GOAL_IN_COLLISION, f"goal {goal.note or 'blocked'}")
         region = ViewpointRegion.of_goal(goal, params)
         if self._vp is None:
+            gone = self._exhausted(target, region)
+            if gone is not None:
+                return gone
             choice = self._choose(region, exclude_nominal=invalid)
             if choice.viewpoint is None:
                 return self._fail(target, choice.error, "no pose of the viewpoint region")
             self._use(target, choice.viewpoint)
         assert self._vp is not None
+        if wm.now() < self._resume_t:  # backing off after a failed pose: hold still
+            wm.services.robot.stop()
+            self.feedback_message = (
+                f"next pose of the viewpoint region in {self._resume_t - wm.now():.1f} s"
+            )
+            over = self._elapsed_over(target)
+            return over if over is not None else RUNNING
         g = region.pose(self._vp)
         if self._goal is None or (
             math.hypot(g[0] - self._goal[0], g[1] - self._goal[1]) > self.inp("follow_m")
@@ -155,15 +220,13 @@ class NavigateTo(ActionLeaf):
                 xy_tol if xy_tol > 0 else wm.services.params.goal_xy_tol_m,
                 yaw_tol if yaw_tol > 0 else wm.services.params.goal_yaw_tol_rad,
             )
-            if self._goal is None and self.inp("budget_s_per_m") > 0:
+            if self._budget_s == math.inf and self.inp("budget_s_per_m") > 0:
                 d0 = math.hypot(g[0] - wm.perception.pose.x, g[1] - wm.perception.pose.y)
                 self._budget_s = self.inp("budget_base_s") + self.inp("budget_s_per_m") * d0
             self._goal = g
-        elapsed = wm.now() - self._t0
-        if elapsed > self.inp("timeout_s") or elapsed > self._budget_s:
-            slow = elapsed <= self.inp("timeout_s")
-            err = NavError.OVER_BUDGET if slow else NavError.TIMEOUT
-            return self._fail(target, err, f"{elapsed:.0f} s")
+        over = self._elapsed_over(target)
+        if over is not None:
+            return over
         status = step_navigator(self)
         if status is None:
             return RUNNING
@@ -171,20 +234,40 @@ class NavigateTo(ActionLeaf):
         if state is NavState.SUCCEEDED:
             wm.faces.errors.pop(target.key(), None)
             wm.faces.viewpoints[target.key()] = self._vp
+            self._memories.pop(target.key(), None)  # reached: its failures are history
             return SUCCEEDED
         if state is NavState.FAILED:
             err = as_error(status.error)
             if err in REGION_RETRY_ERRORS and not params.exact:
-                self._tried.append(self._vp)
-                choice = self._choose(region, exclude_nominal=invalid)
-                if choice.viewpoint is not None:
-                    wm.note_nav_failure(target, err)
-                    self._use(target, choice.viewpoint)
-                    self._goal = None  # sent next tick
-                    wm.services.robot.stop()
-                    return RUNNING
+                return self._retry(target, region, err, invalid)
             return self._fail(target, err)
         drive_along(wm, status)
+        return RUNNING
+
+    def _retry(
+        self, target: Target, region: ViewpointRegion, err: NavError, invalid: bool
+    ) -> Outcome:
+        """The pose failed with ``err``: remember it, and go on to the best untried pose after
+        the back-off, or FAILURE when the retry budget is spent or the region exhausted."""
+        wm = self.world
+        assert self._vp is not None
+        self._mem.note(self._vp, err, wm.now())
+        self._fails += 1
+        wm.note_nav_failure(target, err)
+        wm.services.robot.stop()
+        if self._fails >= self.inp("max_tries"):
+            return self._fail(
+                target, err, f"retry budget spent: {self._fails} poses of the region", noted=True
+            )
+        gone = self._exhausted(target, region)
+        if gone is not None:
+            return gone
+        choice = self._choose(region, exclude_nominal=invalid)
+        if choice.viewpoint is None:
+            return self._fail(target, err, "no other pose of the region reachable", noted=True)
+        self._use(target, choice.viewpoint)
+        self._goal = None  # sent after the back-off
+        self._resume_t = wm.now() + self._mem.wait_s(self._fails, self.inp("retry_wait_s"))
         return RUNNING
 
     def _use(self, target: Target, vp: Viewpoint) -> None:
@@ -205,18 +288,14 @@ class NavigateTo(ActionLeaf):
             pass
 
 
-def choose_viewpoint_order(region: ViewpointRegion, tried: list[Viewpoint]) -> Viewpoint | None:
-    """The first candidate of ``region`` not near one of ``tried`` (no costmap to rank by)."""
-    step = region.params.step_m
+def choose_viewpoint_order(
+    region: ViewpointRegion, tried: list[Viewpoint], tried_way: list[Viewpoint] | None = None
+) -> Viewpoint | None:
+    """The first candidate of ``region`` that ``tried`` (failed poses) and ``tried_way``
+    (poses whose way there failed: their neighbours too) leave (no costmap to rank by)."""
     cands = [Viewpoint(region.standoff_m)] if region.params.exact else region.candidates()
-    for v in cands:
-        if not any(
-            abs(v.standoff_m - e.standoff_m) < 0.5 * step
-            and abs(v.lateral_m - e.lateral_m) < 0.5 * step
-            for e in tried
-        ):
-            return v
-    return None
+    left = untried(cands, tried, region.params, tried_way or ())
+    return left[0] if left else None
 
 
 class NavErrorIs(MissionBehaviour):

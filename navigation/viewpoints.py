@@ -9,13 +9,19 @@ keeps the ones whose cell the robot may stand on (cost below inscribed after inf
 one planner search from the robot reaches, and returns the nominal pose when it is among them
 (it is the reference captures are scored against), else the one with the least
 ``path length + deviation_weight x deviation from the nominal``.
+
+``RegionMemory`` is what a navigation leaf keeps per face between its tries: the poses that
+failed (and why), so a retry goes to the next-best pose not yet tried, never back to one that
+failed (no oscillation between two goals), and waits a little longer after each failure.
+Poses within ``RegionParams.exclude_radius_m`` of a failed one are left out with it: on the
+lattice they share its way there and whatever walled it in.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -42,9 +48,19 @@ class RegionParams:
     deviation_weight: float = 5.0
     """Metres of path one metre of deviation from the nominal pose is worth when ranking the
     other candidates."""
+    exclude_radius_m: float = 0.1
+    """A pose whose way there failed (``WAY_ERRORS``: no path, a detour, blocked) also rules
+    out the candidates closer than this to it (metres in the stand-off / lateral plane): a pose
+    5 cm from one the planner found walled in or a detour away is walled in as well."""
 
     def __post_init__(self) -> None:
-        for name in ("standoff_band_m", "max_lateral_m", "max_view_angle_rad", "deviation_weight"):
+        for name in (
+            "standoff_band_m",
+            "max_lateral_m",
+            "max_view_angle_rad",
+            "deviation_weight",
+            "exclude_radius_m",
+        ):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"RegionParams.{name} must be a finite number >= 0, got {v}")
@@ -130,6 +146,84 @@ class ViewpointRegion:
         return out
 
 
+WAY_ERRORS: frozenset[NavError] = frozenset(
+    {NavError.NO_PATH, NavError.DETOUR, NavError.BLOCKED_BY_UNMAPPED}
+)
+"""Failures of the way to a pose rather than of the pose itself: they rule out its
+neighbours within ``RegionParams.exclude_radius_m`` too (the others rule out the pose alone)."""
+
+
+def untried(
+    candidates: Iterable[Viewpoint],
+    exclude: Iterable[Viewpoint],
+    params: RegionParams,
+    exclude_near: Iterable[Viewpoint] = (),
+) -> list[Viewpoint]:
+    """The ``candidates``, in their order, that are not on a pose of ``exclude`` (within half a
+    ``step_m``) nor closer than ``params.exclude_radius_m`` to one of ``exclude_near``."""
+    half = 0.5 * params.step_m
+    near = max(params.exclude_radius_m, half) - 1e-9
+    out = [(e.standoff_m, e.lateral_m, half) for e in exclude]
+    out += [(e.standoff_m, e.lateral_m, near) for e in exclude_near]
+    return [
+        v
+        for v in candidates
+        if all(math.hypot(v.standoff_m - s, v.lateral_m - lat) >= r for s, lat, r in out)
+    ]
+
+
+@dataclass(frozen=True)
+class FailedPose:
+    """One pose of a region that navigation gave up on."""
+
+    viewpoint: Viewpoint
+    error: NavError
+    t: float
+    """Mission time of the failure (s)."""
+
+
+@dataclass
+class RegionMemory:
+    """The tries at one face's viewpoint region: the poses that failed, oldest first. Kept by
+    the navigation leaf across its restarts (a recovery in between), dropped when the face is
+    reached."""
+
+    failed: list[FailedPose] = field(default_factory=list)
+
+    def note(self, viewpoint: Viewpoint, error: NavError, t: float) -> None:
+        """``viewpoint`` failed with ``error`` at mission time ``t`` (s)."""
+        self.failed.append(FailedPose(viewpoint, error, float(t)))
+
+    @property
+    def tried(self) -> list[Viewpoint]:
+        """The poses that failed themselves (``choose_viewpoint``'s ``exclude``)."""
+        return [f.viewpoint for f in self.failed if f.error not in WAY_ERRORS]
+
+    @property
+    def tried_way(self) -> list[Viewpoint]:
+        """The poses whose way there failed (``WAY_ERRORS``; ``choose_viewpoint``'s
+        ``exclude_near``)."""
+        return [f.viewpoint for f in self.failed if f.error in WAY_ERRORS]
+
+    @property
+    def last_error(self) -> NavError:
+        """Why the latest try failed (``NONE`` before any)."""
+        return self.failed[-1].error if self.failed else NavError.NONE
+
+    def untried(self, region: ViewpointRegion) -> list[Viewpoint]:
+        """The region's candidates (nominal first) that no failure rules out."""
+        cands = [Viewpoint(region.standoff_m)] if region.params.exact else region.candidates()
+        return untried(cands, self.tried, region.params, self.tried_way)
+
+    def wait_s(self, failures: int, base_s: float, max_factor: float = 8.0) -> float:
+        """Seconds to hold still before the next pose after ``failures`` failures in a row:
+        ``base_s`` after the first, doubled after each further one, at most ``max_factor`` x
+        ``base_s`` (the map gets frames to settle; a wrong map is not re-planned every tick)."""
+        if failures <= 0 or base_s <= 0:
+            return 0.0
+        return float(base_s * min(2.0 ** (failures - 1), max_factor))
+
+
 @dataclass(frozen=True)
 class ViewpointChoice:
     """The outcome of ``choose_viewpoint``."""
@@ -172,22 +266,20 @@ def choose_viewpoint(
     planner: PlannerParams | None = None,
     exclude: Iterable[Viewpoint] = (),
     footprint: Footprint | None = None,
+    exclude_near: Iterable[Viewpoint] = (),
 ) -> ViewpointChoice:
     """The best reachable pose of ``region`` from ``start_xy`` on ``grid`` (see the module
-    docstring), leaving out the poses near any of ``exclude`` (tried and failed already) and,
+    docstring), leaving out the poses of ``exclude`` (tried and failed already), those within
+    ``RegionParams.exclude_radius_m`` of ``exclude_near`` (their way there failed) and,
     with a ``footprint`` (the robot's polygon), those where it touches an obstacle at the pose's
     heading (a Waffle Pi reaches 0.205 m behind its axis, past its 0.15 m circle)."""
     p = region.params
-    tried = list(exclude)
-    cands = [
-        v
-        for v in (region.candidates() if not p.exact else [Viewpoint(region.standoff_m)])
-        if not any(
-            abs(v.standoff_m - e.standoff_m) < 0.5 * p.step_m
-            and abs(v.lateral_m - e.lateral_m) < 0.5 * p.step_m
-            for e in tried
-        )
-    ]
+    cands = untried(
+        region.candidates() if not p.exact else [Viewpoint(region.standoff_m)],
+        exclude,
+        p,
+        exclude_near,
+    )
     if not cands:
         return ViewpointChoice(None, None, NavError.NO_PATH)
     poses = np.array([region.pose(v) for v in cands])

@@ -124,6 +124,8 @@
       <input_port name="standoff_band_m" type="double" default="0.0">viewpoint region: stand-off this much shorter or longer (m) (&gt;= 0)</input_port>
       <input_port name="max_lateral_m" type="double" default="0.0">viewpoint region: shift along the face up to this (m; 0: none) (&gt;= 0)</input_port>
       <input_port name="max_view_angle_deg" type="double" default="15.0">viewpoint region: largest angle to the face normal (&gt;= 0, &lt;= 60)</input_port>
+      <input_port name="max_tries" type="int" default="4">poses of the region that may fail before this fails (per start) (&gt;= 1)</input_port>
+      <input_port name="retry_wait_s" type="double" default="0.5">hold still before the next pose (s; doubled per failure, &lt;= 8x) (&gt;= 0)</input_port>
       <output_port name="error_code" type="NavError" default="none">why it failed (NONE on success)</output_port>
     </Action>
     <Action ID="Perceive">

@@ -318,9 +318,10 @@ def test_a_deadlock_backs_up_then_replans_and_reaches_the_goal() -> None:
 
 
 def test_a_region_inside_an_obstacle_skips_the_face_without_recovery_motions() -> None:
-    """Every pose fails as GOAL_IN_COLLISION: NavigateTo tries every pose of the region (on the
-    5 cm lattice: stand-offs 0.9..1.1 m x shifts -0.2..0.2 m, all within 15 deg: 5 x 9 = 45),
-    then the recovery subtree fails at once and the face is skipped with the reason."""
+    """Every pose fails as GOAL_IN_COLLISION: NavigateTo tries the nominal pose and then the
+    nearest ones of the region (5 cm lattice, stand-offs 0.9..1.1 m x shifts -0.2..0.2 m: 45
+    poses) until its retry budget (``max_tries`` = 4) is spent, each pose once; then the
+    recovery subtree fails at once and the face is skipped with the reason."""
     nav = FakeNavigator(fail_when=lambda g: NavError.GOAL_IN_COLLISION, fail_after_s=0.0)
     wm, tree = _face_tree(nav)
     root = tree.root
@@ -330,13 +331,68 @@ def test_a_region_inside_an_obstacle_skips_the_face_without_recovery_motions() -
     assert wm.faces.skip_reasons == {(1, 2): "goal_in_collision"}
     assert _recoveries(wm) == []
     assert all(v == 0.0 and w == 0.0 for _, v, w in wm.services.robot.drive_log)  # never moved
-    tried = {(round(g[0], 3), round(g[1], 3)) for g in nav.goals_set}
-    assert len(tried) == 45 and nav.goals_set[0][:2] == (1.5, 0.0)  # nominal first
-    # every pose lies in the region: 0.9..1.1 m in front of the face at x = 2.5, <= 0.2 aside
-    assert all(1.4 - 1e-9 <= x <= 1.6 + 1e-9 and abs(y) <= 0.2 + 1e-9 for x, y in tried)
-    assert wm.log.nav_failures_by_kind == {"goal_in_collision": 45}
+    tried = [(round(g[0], 3), round(g[1], 3)) for g in nav.goals_set]
+    # nominal first, then the 5 cm neighbours in the region's order (a failed goal cell rules
+    # out that pose alone): the nearest stand-off 1.0 m ones, then 0.95 m
+    assert tried == [(1.5, 0.0), (1.5, -0.05), (1.5, 0.05), (1.55, 0.0)]
+    assert wm.log.nav_failures_by_kind == {"goal_in_collision": 4}
     assert py_trees.blackboard.Blackboard.get("/nav_error") is NavError.GOAL_IN_COLLISION
     assert wm.log.timeline[-1].text == "column 1 face 2 skipped: goal_in_collision"
+
+
+def test_detour_failures_back_off_remember_the_poses_and_give_up() -> None:
+    """Issue 29: every goal fails as DETOUR on the first plan (a map that walls the face in).
+    Before, NavigateTo sent a new pose every tick (45 per start, 135 over the two recoveries)
+    and the same poses again after each recovery. Now each start tries at most ``max_tries`` =
+    4 poses, holds still 0.5, 1 and 2 s between them, no pose is sent twice over the starts, and
+    a pose whose way failed rules out its neighbours within 0.1 m: 3 starts x 4 = 12 goals, all
+    at least 0.1 m apart in (stand-off, shift), then the face is skipped as ``detour``."""
+    nav = FakeNavigator(fail_when=lambda g: NavError.DETOUR, fail_after_s=0.0)
+    wm, tree = _face_tree(nav)
+    root = tree.root
+    t_goal: list[float] = []
+    set_goal = nav.set_goal
+
+    def timed(goal, xy, yaw):  # type: ignore[no-untyped-def]
+        t_goal.append(wm.now())
+        set_goal(goal, xy, yaw)
+
+    nav.set_goal = timed  # type: ignore[method-assign]
+    tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=2000)
+    assert wm.faces.skip_reasons == {(1, 2): "detour"}
+    assert _recoveries(wm) == ["clear costmap", "spin", "backup"]  # the two recoveries
+    assert wm.log.nav_failures_by_kind == {"detour": 12}
+    assert len(nav.goals_set) == 12
+    # face at x = 2.5 facing -x: stand-off 2.5 - x, shift -y
+    sl = [(2.5 - g[0], -g[1]) for g in nav.goals_set]
+    assert sl[0] == pytest.approx((1.0, 0.0))
+    gaps = [math.hypot(a[0] - b[0], a[1] - b[1]) for i, a in enumerate(sl) for b in sl[:i]]
+    assert min(gaps) >= 0.1 - 1e-6
+    # the back-off within the first start: 0.5, 1, 2 s (ticks of 0.1 s)
+    waits = np.diff(t_goal[:4])
+    assert waits == pytest.approx([0.5, 1.0, 2.0], abs=0.11)
+
+
+def test_an_exhausted_region_fails_at_once_on_the_next_start() -> None:
+    """A small region (stand-off 0.95..1.05 m, shift -0.05..0.05 m: 9 poses) whose nominal
+    pose fails as NO_PATH: every other pose lies within 0.1 m of it, so the region is exhausted
+    after one goal; started again (after a recovery, say), NavigateTo fails at once with the
+    remembered code and sends no goal. Reaching the face later clears the memory."""
+    nav = FakeNavigator(fail_first=1, reason=NavError.NO_PATH, fail_after_s=0.0)
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], navigator=nav)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    node = build(
+        NavigateTo, target="{target}", standoff_band_m=0.05, max_lateral_m=0.05, error_code="{e}"
+    )
+    tree = _with_perceive(node)
+    tick_until(tree, status_is(node, Status.FAILURE), max_ticks=50)
+    assert len(nav.goals_set) == 1 and "viewpoint region exhausted" in node.feedback_message
+    assert py_trees.blackboard.Blackboard.get("/e") is NavError.NO_PATH
+    tree.stop(Status.INVALID)
+    n = tick_until(tree, status_is(node, Status.FAILURE), max_ticks=5)
+    assert n == 1 and len(nav.goals_set) == 1  # no goal sent again
+    assert [f.error for f in node.memory(Target(1, 2)).failed] == [NavError.NO_PATH]
+    assert wm.log.nav_failures == 2  # each failure counted once
 
 
 def test_nominal_pose_in_collision_the_next_pose_of_the_region_is_used_and_aligned_to() -> None:

@@ -7,7 +7,13 @@ import pytest
 
 from mapping.grid import GridParams, build_grid
 from navigation.errors import NavError
-from navigation.viewpoints import RegionParams, Viewpoint, ViewpointRegion, choose_viewpoint
+from navigation.viewpoints import (
+    RegionMemory,
+    RegionParams,
+    Viewpoint,
+    ViewpointRegion,
+    choose_viewpoint,
+)
 
 RADIUS = 0.10  # Burger
 # the +x face of a 1 m column centred at (1.5, 0): face centre (2, 0), normal +x; stand-off 1 m
@@ -98,3 +104,35 @@ def test_region_of_a_face_goal_and_an_exact_region():
     assert ch.pose == pytest.approx((3.2, 0.0, math.pi))
     with pytest.raises(ValueError, match="step_m"):
         RegionParams(step_m=0.0)
+
+
+def test_a_failed_way_rules_out_its_neighbours_a_failed_goal_only_itself():
+    """On the default 5 cm lattice a DETOUR at the nominal pose rules out the 9 poses closer
+    than 0.1 m to it (itself, 4 at 5 cm, 4 at 7.07 cm; those at 10 cm stay); a
+    GOAL_IN_COLLISION only the pose itself."""
+    region = ViewpointRegion((2.0, 0.0), (1.0, 0.0), 1.0, RegionParams())
+    cands = region.candidates()
+    nominal = cands[0]
+    mem = RegionMemory()
+    mem.note(nominal, NavError.GOAL_IN_COLLISION, 10.0)
+    assert len(mem.untried(region)) == len(cands) - 1
+    mem = RegionMemory()
+    mem.note(nominal, NavError.DETOUR, 10.0)
+    left = mem.untried(region)
+    assert len(cands) - len(left) == 9  # itself, 4 at 5 cm, 4 at 7.07 cm
+    assert min(math.hypot(v.standoff_m - 1.0, v.lateral_m) for v in left) == pytest.approx(0.1)
+    assert mem.last_error is NavError.DETOUR and mem.tried == [] and mem.tried_way == [nominal]
+    # on a grid: the pose chosen after that detour is 0.1 m from nominal (stand-off 1.0, +-0.1
+    # aside or 0.9 / 1.1 m), not the 5 cm neighbour the plain exclusion would give
+    ch = choose_viewpoint(region, _grid(), (5.0, 1.0), exclude_near=mem.tried_way)
+    assert ch.viewpoint is not None and ch.viewpoint.deviation_m == pytest.approx(0.1)
+    plain = choose_viewpoint(region, _grid(), (5.0, 1.0), exclude=[nominal])
+    assert plain.viewpoint is not None and plain.viewpoint.deviation_m == pytest.approx(0.05)
+
+
+def test_back_off_doubles_per_failure_and_is_capped():
+    mem = RegionMemory()
+    assert [mem.wait_s(n, 0.5) for n in range(6)] == [0.0, 0.5, 1.0, 2.0, 4.0, 4.0]
+    assert mem.wait_s(3, 0.0) == 0.0
+    with pytest.raises(ValueError, match="exclude_radius_m"):
+        RegionParams(exclude_radius_m=-0.1)
