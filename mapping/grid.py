@@ -13,6 +13,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 UNKNOWN = -1
@@ -258,7 +259,17 @@ def _cast_free(
     p: GridParams,
 ) -> None:
     """Mark the cells each ray crosses before its end point as observed free space; a ``free``
-    of integers counts crossings instead (each cell at most once per call: once per frame)."""
+    of integers counts crossings instead (each cell at most once per call: once per frame).
+
+    A ray runs from its origin towards its end point, stopping one cell short of it (that cell
+    holds the obstacle itself) and after ``max_ray_m``: to the last of the points spaced half a
+    cell along it that lie before that stop. Its cells are the 4-connected digital line between
+    the cells of those two points (consecutive cells share an edge, so a ray never slips
+    diagonally between two cells without marking one), drawn by OpenCV's rasteriser into a
+    window round the rays, each clipped to the grid first: under a tenth of the CPU time of
+    computing and rounding every half-cell sample in numpy (1.5 against 37 ms for 4800 rays of
+    up to 7 m on a 300x300 grid; ``tests/mapping/test_grid.py`` bounds the difference to those
+    samples' cells: at most one cell either way)."""
     if ends_xy.shape[0] == 0:
         return
     delta = ends_xy - origins_xy
@@ -272,30 +283,47 @@ def _cast_free(
         keep = max(int(steps.size * p.max_ray_samples / total), 1)
         pick = np.linspace(0, steps.size - 1, keep).astype(np.int64)
         origins_xy, delta, length, steps = origins_xy[pick], delta[pick], length[pick], steps[pick]
-        total = int(steps.sum())
-    if total == 0:
+    on = steps > 0
+    if not on.any():
         return
-    ray = np.repeat(np.arange(steps.size), steps)
-    first = np.cumsum(steps) - steps
-    k = np.arange(total) - np.repeat(first, steps)
-    frac = (k * step) / np.maximum(length[ray], 1e-9)
-    pts = origins_xy[ray] + delta[ray] * frac[:, None]
-    ij = np.floor((pts[:, ::-1] - origin[::-1]) / res).astype(np.int64)
+    o, d, n = origins_xy[on], delta[on], steps[on]
+    reach = (n - 1) * step / np.maximum(length[on], 1e-9)
     h, w = free.shape
-    ok = (ij[:, 0] >= 0) & (ij[:, 0] < h) & (ij[:, 1] >= 0) & (ij[:, 1] < w)
-    ij = ij[ok]
-    if free.dtype == bool:
-        free[ij[:, 0], ij[:, 1]] = True
+    # the ray's first and last points in (column, row) cell units, clipped to the grid
+    # (Liang-Barsky) before they are rounded to cells: OpenCV's own clipping of a line that
+    # leaves the image moves it by up to two cells
+    A = (o - origin) / res
+    D = (o + d * reach[:, None] - origin) / res - A
+    t0, t1 = np.zeros(len(A)), np.ones(len(A))
+    out = np.zeros(len(A), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k, size in ((0, w), (1, h)):
+            for pk, qk in ((-D[:, k], A[:, k]), (D[:, k], size - 1e-6 - A[:, k])):
+                r = qk / pk
+                t0 = np.where(pk < 0, np.maximum(t0, r), t0)
+                t1 = np.where(pk > 0, np.minimum(t1, r), t1)
+                out |= (pk == 0) & (qk < 0)
+    meets = ~out & (t0 <= t1)
+    if not meets.any():
         return
-    if ij.shape[0] == 0:
-        return
-    # count each crossed cell once: mark a window the size of the rays' extent, then add it
-    (i0, j0), (i1, j1) = ij.min(axis=0), ij.max(axis=0) + 1
-    mark = np.zeros((i1 - i0, j1 - j0), dtype=bool)
-    mark[ij[:, 0] - i0, ij[:, 1] - j0] = True
+    A, D, t0, t1 = A[meets], D[meets], t0[meets], t1[meets]
+    top_cell = np.array([w - 1, h - 1], dtype=float)  # rounding may leave a point on the edge
+    a = np.clip(np.floor(A + t0[:, None] * D), 0.0, top_cell)
+    b = np.clip(np.floor(A + t1[:, None] * D), 0.0, top_cell)
+    lo = np.minimum(a, b).min(axis=0)
+    hi = np.maximum(a, b).max(axis=0) + 1
+    j0, i0 = int(lo[0]), int(lo[1])
+    j1, i1 = int(hi[0]), int(hi[1])
+    seg = (np.stack([a, b], axis=1) - np.array([j0, i0], dtype=float)).astype(np.int32)
+    mark = np.zeros((i1 - i0, j1 - j0), dtype=np.uint8)
+    cv2.polylines(mark, list(seg), False, 1, lineType=cv2.LINE_4)
+    crossed = mark.view(bool)
     win = free[i0:i1, j0:j1]
+    if free.dtype == bool:
+        win |= crossed
+        return
     top = np.iinfo(free.dtype).max
-    win[mark & (win < top)] += 1
+    win[crossed & (win < top)] += 1
 
 
 def build_grid(

@@ -256,3 +256,45 @@ def test_incremental_build_equals_a_full_build_and_reuses_unchanged_grids():
     np.testing.assert_array_equal(g2.occupancy, full.occupancy)
     np.testing.assert_allclose(g2.clearance_m, full.clearance_m, atol=1e-6)
     np.testing.assert_array_equal(g2.cost, full.cost)
+
+
+def _half_cell_samples(shape, origin, res, o_xy, e_xy, p):
+    """The cells of points spaced half a cell along each ray (the rasteriser's reference)."""
+    out = np.zeros(shape, dtype=bool)
+    for o, e in zip(o_xy, e_xy, strict=True):
+        d = e - o
+        n = int(np.floor(min(np.hypot(*d) - res, p.max_ray_m) / (res / 2)))
+        if n <= 0:
+            continue
+        pts = o + d * (np.arange(n) * (res / 2) / np.hypot(*d))[:, None]
+        ij = np.floor((pts[:, ::-1] - origin[::-1]) / res).astype(int)
+        ok = (ij >= 0).all(1) & (ij[:, 0] < shape[0]) & (ij[:, 1] < shape[1])
+        out[ij[ok, 0], ij[ok, 1]] = True
+    return out
+
+
+def test_rasterised_rays_mark_the_cells_of_their_half_cell_samples_give_or_take_an_edge():
+    """``_cast_free`` draws each ray as a 4-connected line between its first and last sample's
+    cells: every cell a sample falls in is marked or next to a marked one, the line never
+    strays more than a cell from the samples, and the counts agree within 35 %."""
+    from scipy.ndimage import binary_dilation
+
+    from mapping.grid import _cast_free
+
+    rng = np.random.default_rng(3)
+    p, res = GridParams(), 0.05
+    origin = np.array([-4.0, -4.0])
+    o_xy = rng.uniform(-1.0, 1.0, (300, 2))
+    e_xy = o_xy + rng.uniform(-7.0, 7.0, (300, 2))  # some beyond max_ray_m, some off the grid
+    shape = (160, 160)
+    drawn = np.zeros(shape, dtype=bool)
+    _cast_free(drawn, origin, res, o_xy, e_xy, p)
+    ref = _half_cell_samples(shape, origin, res, o_xy, e_xy, p)
+    near = np.ones((3, 3), dtype=bool)
+    assert ref.sum() > 5000
+    assert not (ref & ~binary_dilation(drawn, near)).any()
+    assert not (drawn & ~binary_dilation(ref, near)).any()
+    assert abs(int(drawn.sum()) - int(ref.sum())) <= 0.35 * ref.sum()
+    counts = np.zeros(shape, dtype=np.uint8)
+    _cast_free(counts, origin, res, o_xy, e_xy, p)
+    assert ((counts > 0) == drawn).all() and counts.max() == 1  # once per call, whatever crosses
