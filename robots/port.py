@@ -49,6 +49,13 @@ class Robot(ABC):
         """4x4 pose of the camera optical frame in ``base_footprint`` at a tilt head angle."""
         return self.spec.camera.T_base_cam(tilt_rad)
 
+    @property
+    def camera_readout_s(self) -> float:
+        """Rolling-shutter readout of the perception colour camera, top row to bottom row (s);
+        0 for a global shutter and for a robot that does not report one. The mission's SLAM
+        takes it when ``slam.rolling_shutter_s`` is unset."""
+        return 0.0
+
     # --- camera tilt head (``spec.tilt_head``; none on the shipped robots) ------------------
     def tilt_rad(self) -> float:
         """Measured tilt head angle (rad, positive looks up); 0 without a head."""

@@ -466,6 +466,10 @@ class FaultyRobot(Robot):
     def capture_intrinsics(self) -> Any:
         return self.inner.capture_intrinsics()
 
+    @property
+    def camera_readout_s(self) -> float:
+        return self.inner.camera_readout_s
+
     def setup(self) -> None:
         self.inner.setup()
 

@@ -521,6 +521,11 @@ class SimRobot(Robot):
     # simulator extras
 
     @property
+    def camera_readout_s(self) -> float:
+        """The realistic sensor's rolling-shutter readout; 0 for the clean render."""
+        return float(self._sensor.p.rolling_shutter_s) if self._sensor is not None else 0.0
+
+    @property
     def start_pose_world(self) -> Pose2D:
         return self._start
 

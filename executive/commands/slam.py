@@ -153,7 +153,7 @@ def _track_pass(entries: list, K: Any, params: Any, twists: dict[float, Any]) ->
     used: list[float] = []
     used_entries: list = []
     last_t = -np.inf
-    timed = params.rolling_shutter_s != 0.0
+    timed = bool(params.rolling_shutter_s)
 
     def skip(reason: str, detail: str) -> None:
         skipped[reason] = skipped.get(reason, 0) + 1

@@ -428,6 +428,10 @@ class RecordingRobot(Robot):
         return self.robot.capture_intrinsics()
 
     @property
+    def camera_readout_s(self) -> float:
+        return self.robot.camera_readout_s
+
+    @property
     def T_base_cam(self) -> np.ndarray:
         """The mount as ``/tf_static`` holds it (what a replay reads back)."""
         if self._T_base_cam is not None:

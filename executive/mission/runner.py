@@ -182,6 +182,15 @@ def make_robot(cfg: MissionConfig) -> tuple[Robot, Any]:
     return robot, world
 
 
+def with_robot_camera(cfg: MissionConfig, robot: Robot) -> MissionConfig:
+    """``cfg`` with what it leaves to the robot filled in from it: the colour camera's
+    rolling-shutter readout (``slam.rolling_shutter_s`` unset: ``Robot.camera_readout_s``)."""
+    if cfg.slam.rolling_shutter_s is not None:
+        return cfg
+    slam = dataclasses.replace(cfg.slam, rolling_shutter_s=float(robot.camera_readout_s))
+    return dataclasses.replace(cfg, slam=slam)
+
+
 def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
     """The mission's services (real perception, mapping, costmap and navigation, each from its
     section of ``cfg``) with fresh beliefs."""
@@ -199,7 +208,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
     limits = KinematicLimits.from_spec(robot.spec)
     # the navigator's yaw-rate cap holds for the recoveries too
     limits = dataclasses.replace(limits, max_w=min(limits.max_w, cfg.navigation.max_w_radps))
-    slam = Slam(robot.intrinsics, cfg.slam, T_base_cam=robot.T_base_cam)
+    slam = Slam(robot.intrinsics, with_robot_camera(cfg, robot).slam, T_base_cam=robot.T_base_cam)
     seg = cfg.segmentation
     segmenter = (
         make_segmenter("model", model_path=seg.model_path, threads=seg.threads)
@@ -377,6 +386,7 @@ def run_mission(
     folder = RunFolder.prepare(cfg.out, resume=cfg.resume)  # unwritable: fails before the robot
     try:
         robot, world = (robot_factory or make_robot)(cfg)
+        cfg = with_robot_camera(cfg, robot)  # what config.yaml and the bag record
         if cfg.bag is not None:  # record what the mission sees and does (executive/mission/bag.py)
             from executive.mission.bag import RecordingRobot
 

@@ -61,22 +61,40 @@ def at_frame_time(
     b = np.stack(
         [(uv_u[:, 0] - K.cx) / K.fx, (uv_u[:, 1] - K.cy) / K.fy, np.ones(len(uv_u))], axis=1
     )
+    s = np.zeros(len(b))
     if readout_s != 0.0:
         # a row exposed s after the stamp saw its ray from the camera at t + s: X_t = R(s) X_(t+s)
+        # + v s; the turn needs no depth, the translation does (found along the ray below)
         s = row_time_s(image_uv[:, 1], K.height, readout_s)
         b = rotate(b, w_cam[None, :] * s[:, None])
         b = b / b[:, 2:3]
-    uv_t = np.stack([K.fx * b[:, 0] + K.cx, K.fy * b[:, 1] + K.cy], axis=1)
-    # the same ray in the camera at the depth image's instant: X_d = R_e^T (X_t - p_e)
+    # the point is b z + v s in the camera at the stamp (z its depth there, unknown yet), seen by
+    # the depth image's camera at t + dt as X_d = R_e^T (X_t - p_e): its depth there is affine in
+    # z, so z follows from the depth read where X_d projects; two rounds settle the pixel (the
+    # translation moves it by a fraction of a pixel at a robot's speed)
+    offset = v_cam[None, :] * (s - depth_dt_s)[:, None]
     b_d = rotate(b, -w_cam * depth_dt_s)
+    o_d = rotate(offset, -w_cam * depth_dt_s)
     front = b_d[:, 2] > 1e-6
-    b_d = b_d / np.where(front, b_d[:, 2], 1.0)[:, None]
-    q = np.stack([K.fx * b_d[:, 0] + K.cx, K.fy * b_d[:, 1] + K.cy], axis=1)
-    q_img = distort_pixels(q, K)
     h, w = depth_m.shape
-    inside = front & (q_img[:, 0] >= 0) & (q_img[:, 0] <= w - 1)
-    inside &= (q_img[:, 1] >= 0) & (q_img[:, 1] <= h - 1)
-    d = np.where(inside, lookup_depth(depth_m, q_img, params), 0.0)
-    X_t = rotate(b_d * d[:, None], w_cam * depth_dt_s) + v_cam * depth_dt_s
-    z = np.where(d > 0, X_t[:, 2], 0.0)
+    z = np.zeros(len(b))
+    d = np.zeros(len(b))
+    for k in range(3):
+        P_d = b_d * z[:, None] + o_d if k else b_d  # first round: the ray's direction alone
+        ok = front & (P_d[:, 2] > 1e-6)
+        P_d = P_d / np.where(ok, P_d[:, 2], 1.0)[:, None]
+        q_img = distort_pixels(np.stack([K.fx * P_d[:, 0] + K.cx, K.fy * P_d[:, 1] + K.cy], 1), K)
+        inside = ok & (q_img[:, 0] >= 0) & (q_img[:, 0] <= w - 1)
+        inside &= (q_img[:, 1] >= 0) & (q_img[:, 1] <= h - 1)
+        d = np.where(inside, lookup_depth(depth_m, q_img, params), 0.0)
+        z = np.where(d > 0, (d - o_d[:, 2]) / np.where(front, b_d[:, 2], 1.0), 0.0)
+        if not offset.any():
+            break
+    X_t = b * z[:, None] + v_cam[None, :] * s[:, None]
+    has = (d > 0) & (X_t[:, 2] > 1e-6)
+    # without a depth the translation cannot be undone: the turned ray stands
+    proj = X_t / np.where(has, X_t[:, 2], 1.0)[:, None]
+    b = np.where(has[:, None], proj, b)
+    uv_t = np.stack([K.fx * b[:, 0] + K.cx, K.fy * b[:, 1] + K.cy], axis=1)
+    z = np.where(has, X_t[:, 2], 0.0)
     return Features(uv_t, octave, desc, z, image)

@@ -252,7 +252,7 @@ class Slam:
     def _timing_matters(self, frame: RgbdFrame) -> bool:
         p = self.params
         depth_dt = 0.0 if frame.depth_t is None else frame.depth_t - frame.t
-        return p.motion_compensation and (depth_dt != 0.0 or p.rolling_shutter_s != 0.0)
+        return p.motion_compensation and (depth_dt != 0.0 or bool(p.rolling_shutter_s))
 
     def _at_frame_time(self, raw: Features, frame: RgbdFrame, twist: np.ndarray | None) -> Features:
         """Undistorted keypoints and their depths at the frame's timestamp (``motion``)."""
@@ -265,7 +265,7 @@ class Slam:
         depth_dt = 0.0 if frame.depth_t is None else frame.depth_t - frame.t
         return motion.at_frame_time(
             raw.uv, raw.octave, raw.desc, frame.depth_m, self.K, p, twist, depth_dt,
-            p.rolling_shutter_s,
+            p.rolling_shutter_s or 0.0,
         )  # fmt: skip
 
     def _retime_first(self, twist: np.ndarray) -> None:

@@ -151,8 +151,15 @@ class SlamParams:
     (``motion``) where the depth image was taken at another instant (``RgbdFrame.depth_t``) or
     the colour camera has a rolling shutter (``rolling_shutter_s``); nothing changes for a
     synchronised global-shutter camera."""
-    rolling_shutter_s: float = 0.0
-    """Readout time of the colour image from its top row to its bottom row (0: global shutter)."""
+    rolling_shutter_s: float | None = None
+    """Readout time (s) of the colour image from its top row to its bottom row (0: global
+    shutter). None: the camera's own, which a mission takes from its robot
+    (``Robot.camera_readout_s``: 20 ms for the simulator's realistic sensor, 0 for its clean
+    render and for a robot that reports none); a ``Slam`` made without it reads None as 0.
+    A readout the SLAM does not know about shears every frame of a turning camera and, on a
+    robot driving forward, shifts every row off the image centre down (the later rows see the
+    floor from nearer, the earlier ones the deck from farther): a pitch-up bias that the map
+    turns into a height drift."""
     keypoint_level_fix: bool = True
     """Move keypoints found on coarser pyramid levels to their true full-image position
     (``features.level_zero_uv``; OpenCV's are up to 1.3 px up and left). False: as OpenCV says."""

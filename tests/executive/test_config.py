@@ -34,6 +34,25 @@ def test_compass_slam_false_really_turns_the_compass_off() -> None:
     assert C.parse_set(["slam.compass=no"]) == {"slam.compass": False}
 
 
+def test_the_slam_takes_the_robots_rolling_shutter_unless_the_config_names_one() -> None:
+    """The simulator's realistic sensor reads its rows out over 20 ms; a SLAM left at 0 would see
+    every turning frame sheared."""
+    from behaviors.testing import FakeRobot
+    from executive.mission.runner import make_world_model, with_robot_camera
+
+    class ShutterRobot(FakeRobot):
+        camera_readout_s = 0.02
+
+    assert FakeRobot().camera_readout_s == 0.0  # the port's default: a global shutter
+    cfg = C.build({"segmenter": "oracle"})
+    assert cfg.slam.rolling_shutter_s is None
+    assert with_robot_camera(cfg, ShutterRobot()).slam.rolling_shutter_s == 0.02
+    assert make_world_model(cfg, ShutterRobot()).services.slam.params.rolling_shutter_s == 0.02
+    fixed = C.build({"segmenter": "oracle", "slam.rolling_shutter_s": "0"})
+    assert with_robot_camera(fixed, ShutterRobot()).slam.rolling_shutter_s == 0.0
+    assert C.parse_set(["slam.rolling_shutter_s=none"]) == {"slam.rolling_shutter_s": None}
+
+
 @pytest.mark.parametrize(
     ("text", "value"),
     [("true", True), ("TRUE", True), ("yes", True), ("1", True)]

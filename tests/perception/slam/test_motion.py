@@ -89,6 +89,54 @@ def test_rolling_shutter_rows_are_turned_back_to_the_frame_time():
     np.testing.assert_allclose(feats.uv, uv_true, atol=0.05)
 
 
+def _rolling_shutter_view(speed: float, readout: float):
+    """Keypoints of a rolling-shutter camera driving forward at ``speed`` m/s (camera 0.2 m
+    up, a robot's): where each point appears (row v exposed at ``row_time_s``), where the
+    camera at the stamp sees it, the stamp's depth image and the true depths."""
+    T0 = T_world_cam_at(-2.0, -0.3, 0.0, z=0.2)
+    frame = render(T0, K)
+    uv_true = _grid()
+    iu, iv = uv_true[:, 0].astype(int), uv_true[:, 1].astype(int)
+    z_true = frame.depth_m[iv, iu].astype(np.float64)
+    keep = z_true > 0.3
+    uv_true, z_true = uv_true[keep], z_true[keep]
+    xyz_cam = (
+        np.c_[(uv_true - [K.cx, K.cy]) / [K.fx, K.fy], np.ones(len(uv_true))] * z_true[:, None]
+    )
+    xyz_world = xyz_cam @ T0[:3, :3].T + T0[:3, 3]
+    uv = uv_true.copy()
+    for _ in range(20):  # each row is exposed at its own instant: a fixed point per point
+        s = row_time_s(uv[:, 1], K.height, readout)
+        out = []
+        for p, si in zip(xyz_world, s):
+            T = T_world_cam_at(-2.0 + speed * si, -0.3, 0.0, z=0.2)
+            out.append(project(((p - T[:3, 3]) @ T[:3, :3])[None], K)[0][0])
+        uv = np.array(out)
+    return uv, uv_true, frame.depth_m, z_true
+
+
+def test_rolling_shutter_of_a_camera_driving_forward_is_undone_with_the_depth():
+    """A robot driving forward under a 20 ms readout: the later rows below the centre see the
+    floor from nearer, the earlier rows above see the room from farther, and both put their
+    points lower in the image than the stamp's camera sees them (a pitch up, the same sign on
+    every row). Turning the rays back alone leaves that; with the depth the translation is
+    undone too, and the depth is the one at the stamp."""
+    speed, readout = 0.5, 0.02
+    uv, uv_true, depth, z_true = _rolling_shutter_view(speed, readout)
+    n = len(uv)
+    args = (uv, np.zeros(n, np.int64), np.zeros((n, 32), np.uint8), depth, K, P)
+    twist = np.r_[0.0, 0.0, speed, 0.0, 0.0, 0.0]  # forward is the optical axis
+    off = np.abs(uv[:, 1] - K.cy) > 40
+    shift = (uv - uv_true)[off, 1]
+    assert (shift > 0).mean() > 0.95 and shift.max() > 0.5  # what the shutter did: all down
+    fixed = at_frame_time(*args, twist=twist, readout_s=readout)
+    ok = fixed.depth_m > 0
+    assert ok.mean() > 0.8
+    err = np.abs(fixed.uv - uv_true)[ok]
+    assert err.max() < 0.05, err.max()
+    np.testing.assert_allclose(fixed.depth_m[ok], z_true[ok], rtol=2e-3, atol=1e-3)
+
+
 def _offset_sequence(n: int = 15) -> list[RgbdFrame]:
     """A turn at 1.2 rad/s, 30 fps, each depth image 15 ms before its colour image."""
     out = []
