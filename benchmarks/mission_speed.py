@@ -2,6 +2,7 @@
 
     .venv/bin/python -m benchmarks.mission_speed [--world viaduct_6] [--attempts 5] [--jobs 2]
         [--out out/bench_speed] [--set KEY=VALUE ...] [--skip-done] [--publish]
+    .venv/bin/python -m benchmarks.mission_speed --drive [--world viaduct_2] [--publish]
 
 Runs two campaigns through the same code as ``bridge-inspect eval`` (attempt k with seed k):
 ``paper`` — the default tree (``inspect_columns``) with the default configuration — and
@@ -13,6 +14,14 @@ face goals with an image taken within 25 cm, the collisions, and the robot time 
 of the faces within 25 cm and no collision. ``--publish`` writes docs/results/mission_speed.md
 and .json. Robot time does not depend on the machine; wall time does (it is listed, and the
 machine is usually shared).
+
+``--drive``: the navigator alone, in seconds of CPU, on the world's true geometry
+(``navigation.testing.UnicycleSim``, the columns and the clutter as boxes on a known-free grid):
+it drives the bound's own tour through the true face goals at the mission's tolerances, once
+with the navigator's goal approach and turns of before issue 27 (``BASELINE_NAV``) and once as
+configured, and reports both against the bound: driving and turning time without perception,
+alignment or capture, so the change the navigator makes is measured apart from the rest of the
+mission. ``--publish`` then writes docs/results/mission_speed_drive.md and .json.
 """
 
 from __future__ import annotations
@@ -22,8 +31,11 @@ import json
 import shlex
 import statistics
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from executive.commands.eval import parse_options
 from executive.evaluation.evaluate import EvalConfig, evaluate
@@ -37,6 +49,18 @@ CAMPAIGNS: dict[str, tuple[str | None, tuple[str, ...]]] = {
     "fast": ("inspect_columns_tour", FAST_SETTINGS),
 }
 TARGET_RATIO, TARGET_WITHIN, TOL_M = 1.5, 0.99, 0.25
+BASELINE_NAV = (
+    "navigation.brake_to_goal=false",
+    "navigation.fast_turns=false",
+    "navigation.dwa.arrival_time=false",
+)
+"""The navigator before issue 27: DWB's end-point goal critic with the 0.8 m/s-per-metre
+slow-down near the goal, and turns in place with the 2 rad/s-per-radian tail."""
+DRIVE_VARIANTS: dict[str, tuple[str, ...]] = {"baseline": BASELINE_NAV, "current": ()}
+DRIVE_XY_TOL_M, DRIVE_YAW_TOL_RAD = 0.08, 0.1
+"""The mission's goal tolerances (``mission.goal_xy_tol_m``, ``mission.goal_yaw_tol_rad``)."""
+MOVING_MPS, TURNING_RADPS = 0.02, 0.05
+"""What counts as driving and as turning in place (``executive.mission.time_budget``)."""
 
 
 def _median(xs: list[float]) -> float | None:
@@ -68,6 +92,134 @@ def campaign_figures(world: dict[str, Any]) -> dict[str, Any]:
         "wall_time_s": _median([float(x["wall_time_s"]) for x in m if x.get("wall_time_s")]),
         "by_activity_s": {a: _median(v) for a, v in budget.items()},
     }
+
+
+def drive_tour(world_name: str, settings: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Drive the bound's tour of ``world_name``'s true face goals with the mission's navigator
+    (configuration plus ``settings``) on the unicycle model; robot time per activity (s), the
+    bound (s), their ratio, the distance driven (m), collisions and navigation failures."""
+    from executive import config as C
+    from executive.evaluation.runs import start_pose
+    from navigation.footprint import Footprint
+    from navigation.limits import KinematicLimits
+    from navigation.navigator import Navigator
+    from navigation.testing import BoxObstacle, UnicycleSim, drive
+    from navigation.tour import leg_costs, plan_tour, tour_cost
+    from robots.spec import TurtleBot3Spec
+    from sim.world import load_world, true_face_goals
+
+    world = load_world(world_name)
+    cfg = C.build(C.parse_set(settings))
+    spec = TurtleBot3Spec.by_name(world.robot.model)
+    limits = KinematicLimits.from_spec(spec)
+    boxes = [BoxObstacle((c.x, c.y), (c.width, c.depth), c.yaw_rad) for c in world.columns]
+    boxes += [BoxObstacle((k.x, k.y), (k.size[0], k.size[1]), k.yaw_rad) for k in world.clutter]
+    start = start_pose(world)
+    goals = np.array([[g.x, g.y, g.yaw] for g in true_face_goals(world, cfg.mission.standoff_m)])
+    tour = plan_tour(start, goals, limits.max_v, limits.max_w)
+    pts = np.vstack([np.array(start[:2]), goals[:, :2]])
+    lo, hi = pts.min(axis=0) - 2.5, pts.max(axis=0) + 2.5
+    bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+    class _Logged(UnicycleSim):
+        log: list[tuple[float, float, float]]
+
+        def step(self, v_cmd: float, w_cmd: float, dt: float, substeps: int = 5) -> None:
+            x0 = self.pose.copy()
+            super().step(v_cmd, w_cmd, dt, substeps)
+            ds = float(np.hypot(*(self.pose[:2] - x0[:2])))
+            self.log.append((dt, ds / dt, abs(float(self.pose[2] - x0[2])) / dt))
+
+    sim = _Logged(limits, np.array(start, dtype=float), boxes)
+    sim.log = []
+    nav = Navigator(limits, cfg.navigation, Footprint.by_model(spec.model))
+    failures: list[str] = []
+    for i in tour.order:
+        res = drive(
+            sim, nav, tuple(goals[i]), sim.t + 120.0, bounds, 0.1, DRIVE_XY_TOL_M,
+            DRIVE_YAW_TOL_RAD, grid_params=replace(cfg.grid, assume_free=True),
+        )  # fmt: skip
+        failures += [e.value for _, e in res.failures]
+        if res.status.state.name != "SUCCEEDED":
+            failures.append(f"goal {i}: {res.status.error.value}")
+    log = np.array(sim.log, dtype=float).reshape(-1, 3)
+    dt, v, w = log.T
+    moving = v > MOVING_MPS
+    turning = ~moving & (w > TURNING_RADPS)
+    capped = leg_costs(start, goals, limits.max_v, min(limits.max_w, cfg.navigation.max_w_radps))
+    return {
+        "settings": list(settings),
+        "robot_time_s": float(sim.t),
+        "bound_s": tour.time_s,
+        "bound_at_turn_cap_s": tour_cost(capped, tour.order),
+        "time_over_bound": float(sim.t) / tour.time_s,
+        "driving_s": float(dt[moving].sum()),
+        "turning_s": float(dt[turning].sum()),
+        "standing_s": float(dt[~moving & ~turning].sum()),
+        "distance_m": float((dt * v).sum()),
+        "bound_distance_m": tour.distance_m,
+        "below_half_speed_s": float(dt[moving & (v < 0.5 * limits.max_v)].sum()),
+        "collisions": int(sim.collisions),
+        "failures": failures,
+        "goals": len(goals),
+    }
+
+
+def drive_markdown(world: str, figs: dict[str, dict[str, Any]]) -> str:
+    names = list(figs)
+    rows = [
+        ("robot time (s)", "robot_time_s", "{:.1f}"),
+        ("kinematic bound (s)", "bound_s", "{:.1f}"),
+        ("bound with the mission's turn cap (s)", "bound_at_turn_cap_s", "{:.1f}"),
+        ("robot time / bound", "time_over_bound", "{:.2f}"),
+        ("driving (s)", "driving_s", "{:.1f}"),
+        ("of which below half speed (s)", "below_half_speed_s", "{:.1f}"),
+        ("turning in place (s)", "turning_s", "{:.1f}"),
+        ("standing (s)", "standing_s", "{:.1f}"),
+        ("distance driven (m)", "distance_m", "{:.1f}"),
+        ("bound's distance (m)", "bound_distance_m", "{:.1f}"),
+        ("collisions", "collisions", "{}"),
+    ]
+    out = [
+        f"World `{world}`: the navigator alone drives the bound's tour of the "
+        f"{figs[names[0]]['goals']} true face goals (unicycle model, true geometry; no "
+        "perception, alignment or capture). Robot time; it does not depend on the machine.",
+        "",
+        "| | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for label, key, fmt in rows:
+        out.append(f"| {label} | " + " | ".join(_fmt(figs[n][key], fmt) for n in names) + " |")
+    fails = " | ".join(", ".join(figs[n]["failures"]) or "none" for n in names)
+    out.append(f"| navigation failures | {fails} |")
+    if "baseline" in figs:
+        base = figs["baseline"]["robot_time_s"]
+        out += ["", "Robot time relative to `baseline`: " + ", ".join(
+            f"`{n}` {figs[n]['robot_time_s'] / base:.3f}" for n in names
+        )]  # fmt: skip
+    out += ["", "Variants (`--set` keys on the default configuration):", ""]
+    out += [f"- `{n}`: `{' '.join(figs[n]['settings']) or '(defaults)'}`" for n in names]
+    return "\n".join(out)
+
+
+def main_drive(args: argparse.Namespace) -> int:
+    figs = {
+        name: drive_tour(args.world, (*settings, *args.options))
+        for name, settings in DRIVE_VARIANTS.items()
+    }
+    body = drive_markdown(args.world, figs)
+    print(body)
+    cur = figs["current"]
+    ok = cur["collisions"] == 0 and not cur["failures"]
+    ok = ok and cur["robot_time_s"] < figs["baseline"]["robot_time_s"]
+    print(f"current faster than baseline, 0 collisions, no failures: {ok}")
+    if args.publish:
+        data = {"world": args.world, "variants": figs, "ok": ok}
+        j, m = write_result(
+            "mission_speed_drive", data, "The navigator alone on the tour of the face goals", body
+        )
+        print(f"wrote {m} and {j}")
+    return 0 if ok else 1
 
 
 def _fmt(x: Any, fmt: str) -> str:
@@ -108,7 +260,10 @@ def main() -> int:
     ap.add_argument("--only", choices=sorted(CAMPAIGNS), help="run one of the two campaigns")
     ap.add_argument("--skip-done", action="store_true", help="keep finished attempts")
     ap.add_argument("--publish", action="store_true", help="write docs/results/mission_speed.*")
+    ap.add_argument("--drive", action="store_true", help="the navigator alone (see above)")
     args = ap.parse_args()
+    if args.drive:
+        return main_drive(args)
     figs: dict[str, dict[str, Any]] = {}
     commands: dict[str, str] = {}
     for name, (tree, settings) in CAMPAIGNS.items():

@@ -65,6 +65,13 @@ class DwaParams:
     """Cost added to rollouts that flip the turning direction too soon."""
     min_turn_radps: float = 0.05
     """Below this |w| a command has no turning direction (for the oscillation critic)."""
+    arrival_time: bool = True
+    """With an arrival radius (``DwaPlanner.plan``'s ``arrive_radius_m``): a rollout that
+    passes within it of the goal is scored where it comes closest (the navigator stops the
+    robot there), and every rollout pays for the time it takes to get there (the whole horizon
+    when it does not). DWB scores the rollout's end instead: near the goal only the rollouts
+    that end on it score well, the ones at v ~ distance / sim_time_s, and the robot creeps up
+    to every goal on a 1.5 s exponential. False: DWB's end-point scoring (the baseline)."""
 
 
 @dataclass(frozen=True)
@@ -101,14 +108,18 @@ class DwaPlanner:
         self._last_sign = 0
         self._flip_pose = None
 
-    def window(self, vel: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-        """(v_samples,) and (w_samples,) velocities reachable within one control period."""
+    def window(
+        self, vel: tuple[float, float], max_v: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(v_samples,) and (w_samples,) velocities reachable within one control period, the
+        forward speed also at most ``max_v`` (m/s; None: the robot's limit)."""
         lim, p = self.limits, self.params
         v0, w0 = float(vel[0]), float(vel[1])
         dv, dw = lim.acc_v * p.control_period_s, lim.acc_w * p.control_period_s
-        v_lo, v_hi = max(lim.min_v, v0 - dv), min(lim.max_v, v0 + dv)
+        top = lim.max_v if max_v is None else max(min(float(max_v), lim.max_v), lim.min_v)
+        v_lo, v_hi = max(lim.min_v, v0 - dv), min(top, v0 + dv)
         if v_lo > v_hi:  # current speed above the limits: decelerate as hard as allowed
-            v_lo = v_hi = min(max(v0 - dv, lim.min_v), lim.max_v)
+            v_lo = v_hi = min(max(v0 - dv, lim.min_v), top)
         w_lo, w_hi = max(-lim.max_w, w0 - dw), min(lim.max_w, w0 + dw)
         if w_lo > w_hi:
             w_lo = w_hi = float(np.clip(w0, -lim.max_w, lim.max_w))
@@ -147,12 +158,18 @@ class DwaPlanner:
         goal: tuple[float, float, float],
         grid: OccupancyGrid,
         require_motion: bool = False,
+        arrive_radius_m: float = 0.0,
+        max_v: float | None = None,
     ) -> DwaResult:
         """Score every rollout; return the best one (see ``step``). ``require_motion``: only
-        rollouts that drive (v > 0) count (invalid when none of them is free)."""
+        rollouts that drive (v > 0) count (invalid when none of them is free).
+        ``arrive_radius_m``: within this distance of ``goal`` the robot counts as arrived (the
+        caller stops it there; see ``DwaParams.arrival_time``; 0: off). ``max_v``: a lower
+        speed limit for this step (m/s; the caller's braking or turning cap), so that the
+        chosen (v, w) is an arc the robot really drives."""
         p, lim = self.params, self.limits
         pose_a = np.asarray(pose, dtype=float)
-        vs, ws = self.window(vel)
+        vs, ws = self.window(vel, max_v)
         v, w, traj = self.rollouts((pose_a[0], pose_a[1], pose_a[2]), vs, ws)
         s, k = traj.shape[:2]
         xy = traj[..., :2]
@@ -189,18 +206,28 @@ class DwaPlanner:
         if self.footprint is not None:
             collide |= self._polygon_hits(grid, pose_a, traj, clear)
         costs = grid.cost_at(xy).reshape(s, k).astype(np.float64)
+        goal_xy = np.asarray(goal[:2], dtype=float)
+        end = traj[:, -1, :]
+        arrive = p.arrival_time and arrive_radius_m > 0.0
+        if arrive:
+            # a rollout through the goal's arrival circle ends there: the robot stops on it
+            t_end, end, arrived = _arrival(pose_a, traj, goal_xy, arrive_radius_m, p.sim_step_s)
+            beyond = np.arange(1, k + 1)[None, :] * p.sim_step_s > t_end[:, None] + p.sim_step_s
+            costs[beyond & arrived[:, None]] = 0.0
         score = p.obstacle_scale * costs.sum(axis=1)
 
         # path and goal critics, in cells
         res = grid.resolution_m
         local = _local_path(path, pose_a[:2], p.local_path_m)
         local_goal = local[-1]
-        end = traj[:, -1, :]
         fwd = end[:, :2] + p.forward_point_m * np.stack([np.cos(end[:, 2]), np.sin(end[:, 2])], 1)
         d_path = _dist_to_polyline(end[:, :2], local) / res
         d_goal = np.hypot(*(end[:, :2] - local_goal).T) / res
         score += p.path_dist_scale * d_path + p.goal_dist_scale * d_goal
-        goal_xy = np.asarray(goal[:2], dtype=float)
+        if arrive:
+            # a second later costs what a second at top speed gains on the goal critic: a fast
+            # rollout that arrives beats a slow one that ends on the goal at the horizon
+            score += p.goal_dist_scale * lim.max_v / res * t_end
         if np.hypot(*(pose_a[:2] - goal_xy)) > p.align_off_near_goal_m:
             a_path = _dist_to_polyline(fwd, local) / res
             a_goal = np.hypot(*(fwd - local_goal).T) / res
@@ -268,6 +295,33 @@ def _arcs(
     x = np.where(straight[:, None], x_lin, x_arc)
     y = np.where(straight[:, None], y_lin, y_arc)
     return np.stack([x, y, th], axis=-1)
+
+
+def _arrival(
+    pose: np.ndarray, traj: np.ndarray, goal_xy: np.ndarray, radius_m: float, step_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where each rollout arrives at the goal: (S,) time (s), (S, 3) pose and (S,) whether it
+    passes within ``radius_m`` of ``goal_xy``. An arriving rollout's time and pose are those of
+    its closest approach (between two samples, linearly interpolated); one that does not arrive
+    keeps its end and the whole horizon."""
+    s, k = traj.shape[:2]
+    poses = np.concatenate([np.broadcast_to(pose, (s, 1, 3)), traj], axis=1)  # (S, K+1, 3)
+    a, b = poses[:, :-1, :2], poses[:, 1:, :2]
+    ab = b - a
+    den = (ab**2).sum(-1)
+    u = np.clip(((goal_xy - a) * ab).sum(-1) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    u = np.where(den > 0, u, 0.0)
+    closest = a + u[..., None] * ab
+    dist = np.hypot(*(closest - goal_xy).transpose(2, 0, 1))  # (S, K)
+    j = np.argmin(dist, axis=1)
+    rows = np.arange(s)
+    arrived = dist[rows, j] <= radius_m
+    uj = u[rows, j]
+    t = np.where(arrived, (j + uj) * step_s, k * step_s)
+    th0, th1 = poses[rows, j, 2], poses[rows, j + 1, 2]
+    at = np.concatenate([closest[rows, j], (th0 + uj * (th1 - th0))[:, None]], axis=1)
+    end = np.where(arrived[:, None], at, traj[:, -1, :])
+    return t, end, arrived
 
 
 def _local_path(path: np.ndarray, xy: np.ndarray, length_m: float) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +30,32 @@ class KinematicLimits:
                 raise ValueError(f"KinematicLimits.{name} must be > 0, got {getattr(self, name)}")
         if self.min_v > self.max_v:
             raise ValueError("KinematicLimits.min_v must not exceed max_v")
+
+    def turn_rate(
+        self,
+        err_rad: float,
+        w_now: float,
+        dt_s: float,
+        max_w: float | None = None,
+        brake_fraction: float = 0.5,
+        min_w: float = 0.1,
+    ) -> float:
+        """Yaw rate (rad/s) of a turn in place by ``err_rad`` that stops on it in about the
+        least time the limits allow: the cap (``max_w``, at most ``max_w`` of the robot) until
+        the angle left is the braking angle at ``brake_fraction`` of ``acc_w``, then the rate
+        that halves the error each control period of ``dt_s`` seconds (the command acts one
+        period after the pose it was computed from), never below ``min_w`` (a slower command
+        may not move the wheels) unless that would overshoot within one period; changed from
+        ``w_now`` by at most ``acc_w`` over the period."""
+        if not 0.0 < brake_fraction <= 1.0:
+            raise ValueError(f"turn_rate: brake_fraction must be in (0, 1], got {brake_fraction}")
+        cap = self.max_w if max_w is None else min(float(max_w), self.max_w)
+        e, dt = abs(float(err_rad)), max(float(dt_s), 1e-3)
+        mag = min(cap, math.sqrt(2.0 * brake_fraction * self.acc_w * e), e / (2.0 * dt))
+        mag = max(mag, min(min_w, e / dt))
+        dw = self.acc_w * dt
+        w = math.copysign(mag, err_rad) if e > 0.0 else 0.0
+        return min(max(w, w_now - dw), w_now + dw)
 
     @staticmethod
     def from_numbers(

@@ -72,6 +72,19 @@ class NavParams:
     """Yaw rate cap of the in-place turns (shim and final), rad/s (at most ``max_w_radps``)."""
     slow_radius_m: float = 0.6
     """Within this distance of the goal, speed is capped to approach it gently."""
+    brake_to_goal: bool = True
+    """Drive at the robot's speed up to the goal and brake only within the braking distance
+    (at ``brake_fraction`` of the acceleration limit) or where the arc into the goal needs more
+    yaw rate than the cap allows; the DWA scores rollouts by when they arrive
+    (``DwaParams.arrival_time``). False: the baseline, 0.8 m/s per metre of distance left
+    within ``slow_radius_m`` and DWB's end-point goal critic."""
+    brake_fraction: float = 0.5
+    """Share of the acceleration limits the goal approach and the turns in place brake at."""
+    fast_turns: bool = True
+    """Turns in place (shim, final) run at the yaw-rate cap until the braking angle, then on a
+    one-tick-ahead proportional tail (``KinematicLimits.turn_rate``); False: the baseline's
+    2 rad/s per radian tail (``navigation.recovery.rotate_command``), half a second of time
+    constant at the end of every turn."""
     control_period_s: float = 0.1
     """Assumed tick when two updates share a timestamp."""
     max_detour_factor: float = 3.0
@@ -233,7 +246,7 @@ class Navigator:
                 self._w_cmd = 0.0
                 return NavStatus(SUCCEEDED, NavError.NONE, 0.0, 0.0, self._path)
             way = self._turn_way("final", grid, pose, gyaw)
-            w = rotate_command(_the_way(err, way), float(vel[1]), self.limits, dt, self._rotate_w)
+            w = self._turn_rate(_the_way(err, way), float(vel[1]), dt)
             return self._running(NavPhase.ROTATE, t, pose, 0.0, w)
 
         if not bool(grid.in_bounds(grid.world_to_cell(self._goal[:2]))):
@@ -264,21 +277,26 @@ class Navigator:
             way = self._turn_way("shim", grid, pose, yaw + head_err)
             if way != 0:  # neither way round is free: the DWA's polygon-checked arcs take over
                 err = _the_way(head_err, way)
-                w = rotate_command(err, float(vel[1]), self.limits, dt, self._rotate_w)
+                w = self._turn_rate(err, float(vel[1]), dt)
                 return self._running(NavPhase.SHIM, t, pose, 0.0, w)
         elif self._turn is not None and self._turn[0] == "shim":
             self._turn = None
 
+        arrive_m, v_cap = 0.0, None
+        if p.brake_to_goal:
+            arrive_m = self._xy_tol * p.xy_latch_fraction
+            v_cap = self._approach_cap(d_goal, math.atan2(gy - y, gx - x) - yaw)
         r = self.dwa.plan(
-            (x, y, yaw), (float(vel[0]), float(vel[1])), self._path, (gx, gy, gyaw), grid
-        )
+            (x, y, yaw), (float(vel[0]), float(vel[1])), self._path, (gx, gy, gyaw), grid,
+            arrive_radius_m=arrive_m, max_v=v_cap,
+        )  # fmt: skip
         standing = p.standstill_recovery and abs(r.v) < 1e-6 and d_goal > p.shim_lookahead_m
         near_err = self._heading_error(pose, p.standstill_lookahead_m) if standing else 0.0
         if standing and abs(near_err) > p.standstill_shim_rad:
             way = self._turn_way("standstill", grid, pose, yaw + near_err)
             if way != 0:
                 err = _the_way(near_err, way)
-                w = rotate_command(err, float(vel[1]), self.limits, dt, self._rotate_w)
+                w = self._turn_rate(err, float(vel[1]), dt)
                 return self._running(NavPhase.SHIM, t, pose, 0.0, w)
         elif self._turn is not None and self._turn[0] == "standstill":
             self._turn = None
@@ -287,12 +305,14 @@ class Navigator:
             # corner beats every arc that keeps the margin; drive the best of those instead
             moving = self.dwa.plan(
                 (x, y, yaw), (float(vel[0]), float(vel[1])), self._path, (gx, gy, gyaw), grid,
-                require_motion=True,
+                require_motion=True, arrive_radius_m=arrive_m, max_v=v_cap,
             )  # fmt: skip
             if moving.valid:
                 r = moving
         v, w = r.v, r.w
-        if d_goal < p.slow_radius_m:  # approach gently: brake to reach the goal at rest
+        if v_cap is not None:
+            v = min(v, v_cap)
+        elif d_goal < p.slow_radius_m:  # approach gently: brake to reach the goal at rest
             v = min(v, math.sqrt(2.0 * 0.5 * self.limits.acc_v * d_goal), 0.8 * d_goal + 0.02)
         if self.oscillation.update(t, (x, y, yaw), w):
             return self._fail(NavError.DEADLOCK)
@@ -312,6 +332,26 @@ class Navigator:
             return self._fail(NavError.DEADLOCK)
         self._w_cmd = w
         return NavStatus(RUNNING, NavError.NONE, float(v), float(w), self._path, phase)
+
+    def _approach_cap(self, d_goal: float, bearing_rad: float) -> float:
+        """Top speed (m/s) ``d_goal`` metres from the goal seen ``bearing_rad`` off the heading:
+        the speed that still stops on the goal braking at ``brake_fraction`` of the limit, and
+        the speed at which the arc into the goal (curvature 2 sin(bearing) / distance; a goal
+        behind counts as 90 degrees off) stays within the local planner's yaw-rate cap."""
+        lim, p = self.limits, self.params
+        v = math.sqrt(2.0 * p.brake_fraction * lim.acc_v * d_goal)
+        s = abs(math.sin(bearing_rad)) if math.cos(bearing_rad) > 0.0 else 1.0
+        if s > 1e-6:
+            v = min(v, self.dwa.limits.max_w * d_goal / (2.0 * s))
+        return min(v, lim.max_v)
+
+    def _turn_rate(self, err_rad: float, w_now: float, dt_s: float) -> float:
+        """Yaw rate of a turn in place by ``err_rad`` (see ``NavParams.fast_turns``)."""
+        if self.params.fast_turns:
+            return self.limits.turn_rate(
+                err_rad, w_now, dt_s, self._rotate_w, self.params.brake_fraction
+            )
+        return rotate_command(err_rad, w_now, self.limits, dt_s, self._rotate_w)
 
     def _heading_error(self, pose: tuple[float, float, float], lookahead_m: float) -> float:
         """Angle (rad) from the robot's heading to the path point ``lookahead_m`` ahead."""

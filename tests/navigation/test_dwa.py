@@ -165,3 +165,55 @@ def test_a_polygon_already_touching_leaves_the_check_to_the_circle():
     dwa = DwaPlanner(WAFFLE_LIM, footprint=Footprint.waffle_pi())
     r = dwa.plan((0.0, 0.0, 0.0), (0.1, 0.0), path, (1.5, 0.0, 0.0), g)
     assert r.valid and r.v > 0.0
+
+
+def _straight(x1: float) -> np.ndarray:
+    n = int(round(x1 / 0.05)) + 1
+    return np.stack([np.linspace(0.0, x1, n), np.zeros(n)], 1)
+
+
+def test_near_the_goal_an_arriving_rollout_keeps_the_top_speed():
+    """0.25 m before the goal DWB's end-point critic picks the rollout that ends on it at
+    v ~ 0.25 / 1.5 s; scored by arrival, the robot keeps 0.22 m/s (the navigator stops it in
+    the arrival circle)."""
+    g = build_grid(None, [], FREE_P, 0.1, (-1, -2, 2, 2))
+    path, goal = _straight(0.25), (0.25, 0.0, 0.0)
+    base = DwaPlanner(LIM, DwaParams(arrival_time=False))
+    r0 = base.plan((0.0, 0.0, 0.0), (0.22, 0.0), path, goal, g, arrive_radius_m=0.04)
+    assert r0.v < 0.2  # the creep this replaces
+    r = DwaPlanner(LIM).plan((0.0, 0.0, 0.0), (0.22, 0.0), path, goal, g, arrive_radius_m=0.04)
+    assert r.v == pytest.approx(0.22) and abs(r.w) < 0.05
+    # without an arrival radius the new planner scores the end point, as DWB does
+    r_off = DwaPlanner(LIM).plan((0.0, 0.0, 0.0), (0.22, 0.0), path, goal, g)
+    assert r_off.v == pytest.approx(r0.v)
+
+
+def test_an_arriving_rollout_passes_through_the_arrival_circle_of_an_offset_goal():
+    g = build_grid(None, [], FREE_P, 0.1, (-1, -2, 2, 2))
+    goal = (0.3, 0.08, 0.0)
+    path = np.stack([np.linspace(0, 0.3, 7), np.linspace(0, 0.08, 7)], 1)
+    dwa = DwaPlanner(LIM)
+    r = dwa.plan((0.0, 0.0, 0.0), (0.2, 0.0), path, goal, g, arrive_radius_m=0.04)
+    closest = np.hypot(*(r.rollout - np.array(goal[:2])).T).min()
+    assert r.v > 0.15 and r.w > 0.0 and closest <= 0.04 + 0.011  # within a sample's spacing
+
+
+def test_arrival_time_and_pose_are_the_closest_approach():
+    from navigation.dwa import _arrival
+
+    dwa = DwaPlanner(LIM, DwaParams(sim_time_s=1.0, sim_step_s=0.5))
+    v, w, traj = dwa.rollouts((0.0, 0.0, 0.0), np.array([0.2, 0.05]), np.array([0.0]))
+    t, end, arrived = _arrival(np.zeros(3), traj, np.array([0.15, 0.01]), 0.02, 0.5)
+    # 0.2 m/s passes (0.15, 0) at 0.75 s, between its samples; 0.05 m/s ends 0.1 m short
+    assert arrived.tolist() == [True, False]
+    assert t[0] == pytest.approx(0.75) and t[1] == pytest.approx(1.0)
+    np.testing.assert_allclose(end[0], [0.15, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(end[1], traj[1, -1], atol=1e-12)
+
+
+def test_a_speed_cap_limits_the_window():
+    dwa = DwaPlanner(LIM)
+    vs, _ = dwa.window((0.2, 0.0), max_v=0.1)
+    assert vs.max() == pytest.approx(0.1) and vs.min() == pytest.approx(0.0)
+    vs, _ = dwa.window((0.2, 0.0), max_v=5.0)  # never above the robot's own limit
+    assert vs.max() == pytest.approx(0.22)
