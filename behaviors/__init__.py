@@ -7,7 +7,7 @@ from behaviors.align import CorrectLateral, CorrectStandoff, TurnToFace, WaitFor
 from behaviors.beliefs import Beliefs
 from behaviors.capture import CaptureImages, CaptureViewImage
 from behaviors.control import CONTROL_NODES
-from behaviors.explore import ExploreForColumns
+from behaviors.explore import DismissStrayColumns, ExploreForColumns
 from behaviors.motion import (
     AdvanceUntilColumnFound,
     BackUp,
@@ -38,6 +38,7 @@ MISSION_NODES: dict[str, type] = {
         RecoverTracking,
         AdvanceUntilColumnFound,
         ExploreForColumns,
+        DismissStrayColumns,
         SelectTarget,
         NavigateTo,
         NavErrorIs,

@@ -1,16 +1,134 @@
 """ExploreForColumns: once every known column is done, drive on past the last one to look for
 more (the paper stops there; a long viaduct shows its far columns only when the robot gets
 closer), and look all around at the exploration goal before giving up (a column beside or behind
-the path is not in view while the robot drives ahead)."""
+the path is not in view while the robot drives ahead).
+
+Past the bridge's end the camera sees embankments, trees and buildings, and a segmenter that
+takes some of them for columns would send the robot after them until the time limit. So a
+column mapped once exploration has begun is a target only inside the *corridor* of the columns
+already inspected (``Corridor``): along the viaduct's axis no farther than ``end_gap_m`` beyond
+the farthest of them (nor before the first), across it no more than ``corridor_margin_m``
+outside the band they span (mirrored about the axis: the other row counts). A column outside is
+set aside with its faces skipped as ``outside_corridor`` (the timeline says how far out it
+was), by ExploreForColumns while it explores and by DismissStrayColumns in front of the target
+choice. Exploration ahead starts from the farthest *inspected* column, so a column set aside
+never moves it on.
+"""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from py_trees.ports import NoDataAvailable
 
 from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
+from behaviors.world_model import MissionQueries, Target
 from navigation.errors import NavState
+
+OUTSIDE_CORRIDOR = "outside_corridor"
+"""The skip reason of the faces of a column set aside by the corridor rule."""
+
+
+@dataclass
+class Corridor:
+    """Where the bridge's columns can be, from those already inspected (see the module
+    docstring): the viaduct's axis through the map origin (the start) at ``direction_rad``,
+    ``end_gap_m`` along it past the farthest (and before the first) reference column,
+    ``margin_m`` across it outside the reference columns' band. Inactive (nothing is judged)
+    until ``begin`` (the first exploration); from then on, ``accepted`` columns (known at
+    ``begin``, or judged inside since) and ``dismissed`` ones are not judged again."""
+
+    end_gap_m: float = 8.0
+    """0: no limit along the axis."""
+    margin_m: float = 4.0
+    """0: no limit across the axis."""
+    direction_rad: float = 0.0
+    active: bool = False
+    accepted: set[int] = field(default_factory=set)
+    dismissed: set[int] = field(default_factory=set)
+
+    def begin(self, direction_rad: float, column_ids: Iterable[int]) -> None:
+        """Exploration begins: the columns mapped so far are the bridge's (once; later calls
+        change nothing)."""
+        if self.active:
+            return
+        self.direction_rad = float(direction_rad)
+        self.accepted.update(int(i) for i in column_ids)
+        self.active = True
+
+    def frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """(axis, normal): unit vectors along and across the viaduct (map frame)."""
+        axis = np.array([math.cos(self.direction_rad), math.sin(self.direction_rad)])
+        return axis, np.array([-axis[1], axis[0]])
+
+    def reference(self, wm: MissionQueries) -> list[Any]:
+        """The accepted columns with a face done (inspected), else every accepted one."""
+        cols = [c for c in wm.columns() if int(c.id) in self.accepted]
+        done = [c for c in cols if _inspected(wm, c)]
+        return done or cols
+
+    def outside(self, xy: np.ndarray, ref: list[Any]) -> str | None:
+        """Why a column centred at ``xy`` is outside the corridor of ``ref``, else None."""
+        if not ref:
+            return None
+        axis, normal = self.frame()
+        centres = np.array([np.asarray(c.box.center_xy, dtype=float) for c in ref])
+        along, across = centres @ axis, np.abs(centres @ normal)
+        a, x = float(xy @ axis), abs(float(xy @ normal))
+        if self.end_gap_m > 0 and a > along.max() + self.end_gap_m:
+            return f"{a - along.max():.1f} m past the farthest inspected column"
+        if self.end_gap_m > 0 and a < along.min() - self.end_gap_m:
+            return f"{along.min() - a:.1f} m before the first inspected column"
+        if self.margin_m > 0 and x > across.max() + self.margin_m:
+            return f"{x - across.max():.1f} m beside the rows"
+        return None
+
+    def judge(self, wm: MissionQueries) -> tuple[list[int], list[int]]:
+        """Judge the columns mapped since the last call: (accepted, dismissed) ids (none while
+        inactive). A dismissed column's faces are skipped as ``outside_corridor``, with a
+        timeline line."""
+        if not self.active:
+            return [], []
+        new = [
+            c
+            for c in wm.columns()
+            if int(c.id) not in self.accepted and int(c.id) not in self.dismissed
+        ]
+        if not new:
+            return [], []
+        ref = self.reference(wm)
+        ok: list[int] = []
+        out: list[int] = []
+        for c in new:
+            cid = int(c.id)
+            xy = np.asarray(c.box.center_xy, dtype=float)
+            why = self.outside(xy, ref)
+            if why is None:
+                self.accepted.add(cid)
+                ok.append(cid)
+                continue
+            self.dismissed.add(cid)
+            out.append(cid)
+            wm.event(
+                "explore",
+                f"column {cid} at ({xy[0]:.1f}, {xy[1]:.1f}) is outside the corridor ({why}):"
+                " not a target",
+            )
+            for f in range(4):
+                wm.skip_face(Target(cid, f), OUTSIDE_CORRIDOR)
+        return ok, out
+
+
+def _inspected(wm: MissionQueries, col: Any) -> bool:
+    """True when a face of ``col`` has been imaged."""
+    cid = int(col.id)
+    return bool(set(getattr(col, "faces_done", ()))) or any(
+        (cid, f) in wm.faces.done for f in range(4)
+    )
 
 
 class ExploreForColumns(MissionBehaviour):
@@ -20,12 +138,15 @@ class ExploreForColumns(MissionBehaviour):
        line through the start along ``direction_deg``), so a known column with no partner at its
        mirror image across the axis points at one the map missed; the viewpoint is on the
        mirror's side, ``view_m`` from that image (on the axis when closer);
-    2. along the viaduct: ``step_m`` beyond the farthest known column, in the middle of the rows.
+    2. along the viaduct: ``step_m`` beyond the farthest inspected column, in the middle of the
+       rows.
 
     At each viewpoint the robot turns on the spot through ``sweep_deg``. SUCCESS as soon as a new
-    column is mapped; FAILURE when every viewpoint is done (or unreachable) without one, or the
-    along-viaduct goal lies farther than ``max_range_m`` from the start. A viewpoint explored
-    once is not tried again by this node."""
+    column is mapped inside the corridor (``corridor``, DismissStrayColumns' output: see the
+    module docstring; one outside is set aside and exploring goes on); FAILURE when every
+    viewpoint is done (or unreachable) without one, or the along-viaduct goal lies farther than
+    ``max_range_m`` from the start. A viewpoint explored once is not tried again by this node.
+    The first exploration begins the corridor: every column mapped before it is the bridge's."""
 
     INPUT_PORTS = {
         "step_m": port(float, 4.0, "how far beyond the last column to look", gt=0.0),
@@ -38,8 +159,11 @@ class ExploreForColumns(MissionBehaviour):
         ),
         "look_across": port(bool, True, "first look at the mirror image of unpaired columns"),
         "view_m": port(float, 2.5, "distance from a mirror image to look at it from", gt=0.0),
+        "corridor": port(
+            Corridor, None, "from DismissStrayColumns (unset: one of this node's own, 8 m / 4 m)"
+        ),
     }
-    BELIEFS = {"perception": READ, "costmap": WRITE, "log": WRITE}
+    BELIEFS = {"perception": READ, "costmap": WRITE, "faces": WRITE, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     PAIR_RADIUS_M = 1.5
@@ -53,9 +177,22 @@ class ExploreForColumns(MissionBehaviour):
         wm = self.world
         if not hasattr(self, "_explored"):
             self._explored: list[tuple[float, float]] = []
-        cols = wm.columns()
-        self._n0 = len(cols)
         a = math.radians(self.inp("direction_deg"))
+        try:
+            shared = self.inp("corridor")
+        except NoDataAvailable:
+            shared = None
+        if isinstance(shared, Corridor):
+            self._corridor = shared
+        elif not hasattr(self, "_corridor"):
+            self._corridor = Corridor()
+        corridor = self._corridor
+        corridor.begin(a, (int(c.id) for c in wm.columns()))
+        corridor.judge(wm)  # mapped since the last exploration and not judged yet
+        self._known = set(corridor.accepted)
+        """The columns accepted before this exploration: one accepted since is a new column
+        (whichever node judged it)."""
+        cols = corridor.reference(wm)
         self._axis = np.array([math.cos(a), math.sin(a)])
         self._yaw = a
         self._out_of_range = False
@@ -70,7 +207,8 @@ class ExploreForColumns(MissionBehaviour):
             self._start_next()
 
     def _viewpoints(self, cols: list) -> list[tuple[float, float, str]]:
-        """(x, y, why) of the viewpoints to try, in order, none explored before."""
+        """(x, y, why) of the viewpoints to try, in order, none explored before; ``cols`` are
+        the corridor's reference columns."""
         wm = self.world
         axis = self._axis
         normal = np.array([-axis[1], axis[0]])
@@ -139,7 +277,9 @@ class ExploreForColumns(MissionBehaviour):
         if self._give_up:
             self.feedback_message = self._reason
             return Status.FAILURE
-        if len(wm.columns()) > self._n0:
+        self._corridor.judge(wm)
+        ids = {int(c.id) for c in wm.columns()}
+        if (self._corridor.accepted - self._known) & ids:
             wm.services.robot.stop()
             wm.event("explore", "new column found")
             return Status.SUCCESS
@@ -183,3 +323,34 @@ class ExploreForColumns(MissionBehaviour):
                 self.world.services.navigator.cancel()
             except RuntimeError:
                 pass
+
+
+class DismissStrayColumns(MissionBehaviour):
+    """Keep the corridor (``Corridor``, see the module docstring) and set aside the columns
+    mapped outside it before they become targets: their faces are skipped as
+    ``outside_corridor``. The corridor goes to ``corridor`` for ExploreForColumns, whose first
+    exploration begins it: until then every column counts. Always SUCCESS."""
+
+    INPUT_PORTS = {
+        "end_gap_m": port(
+            float,
+            8.0,
+            "corridor: this far along past the farthest inspected column (m; 0: no end)",
+            ge=0.0,
+        ),
+        "corridor_margin_m": port(
+            float,
+            4.0,
+            "corridor: this far across outside the inspected rows (m; 0: no limit)",
+            ge=0.0,
+        ),
+    }
+    BELIEFS = {"faces": WRITE, "log": WRITE}
+    OUTPUT_PORTS = {"corridor": port(Corridor, None, "where the bridge's columns can be")}
+
+    def update(self) -> Status:
+        if not hasattr(self, "_corridor"):
+            self._corridor = Corridor(self.inp("end_gap_m"), self.inp("corridor_margin_m"))
+        self.out("corridor", self._corridor)
+        self._corridor.judge(self.world)
+        return Status.SUCCESS

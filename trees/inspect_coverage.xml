@@ -27,13 +27,14 @@
                     <Inverter name="NotDone">
                       <AllColumnsDone name="AllDone"/>
                     </Inverter>
+                    <DismissStrayColumns name="OnlyInCorridor" corridor="{corridor}"/>
                     <SelectTarget name="SelectTarget" order="paper" target="{target}"/>
                     <SubTree ID="CoverFace" name="CoverFace" target="{target}"/>
                   </Sequence>
                 </Repeat>
                 <AllColumnsDone name="KnownDone"/>
               </Fallback>
-              <ExploreForColumns name="LookForMore" step_m="4.0"/>
+              <ExploreForColumns name="LookForMore" step_m="4.0" corridor="{corridor}"/>
             </Sequence>
           </Repeat>
           <AllColumnsDone name="Finished"/>
@@ -110,6 +111,11 @@
       <input_port name="stream" type="std::string" default="inspection">inspection (full resolution, where there is one) | frame</input_port>
       <input_port name="views" type="FaceViews">the face's plan (NextView set the current view)</input_port>
     </Action>
+    <Action ID="DismissStrayColumns">
+      <input_port name="end_gap_m" type="double" default="8.0">corridor: this far along past the farthest inspected column (m; 0: no end) (&gt;= 0)</input_port>
+      <input_port name="corridor_margin_m" type="double" default="4.0">corridor: this far across outside the inspected rows (m; 0: no limit) (&gt;= 0)</input_port>
+      <output_port name="corridor" type="Corridor">where the bridge's columns can be</output_port>
+    </Action>
     <Action ID="ExploreForColumns">
       <input_port name="step_m" type="double" default="4.0">how far beyond the last column to look (&gt; 0)</input_port>
       <input_port name="direction_deg" type="double" default="0.0">direction of the viaduct in the map frame</input_port>
@@ -119,6 +125,7 @@
       <input_port name="sweep_radps" type="double" default="0.5">turn rate of the sweep (slow enough to keep tracking) (&gt; 0)</input_port>
       <input_port name="look_across" type="bool" default="true">first look at the mirror image of unpaired columns</input_port>
       <input_port name="view_m" type="double" default="2.5">distance from a mirror image to look at it from (&gt; 0)</input_port>
+      <input_port name="corridor" type="Corridor">from DismissStrayColumns (unset: one of this node's own, 8 m / 4 m)</input_port>
     </Action>
     <Action ID="FinishFaceViews">
       <input_port name="views" type="FaceViews">the face's plan</input_port>

@@ -22,13 +22,14 @@
                     <Inverter name="NotDone">
                       <AllColumnsDone name="AllDone" standoff_m="0.35"/>
                     </Inverter>
+                    <DismissStrayColumns name="OnlyInCorridor" end_gap_m="4.0" corridor_margin_m="2.0" corridor="{corridor}"/>
                     <SelectTarget name="SelectTarget" order="paper" standoff_m="0.35" target="{target}"/>
                     <SubTree ID="InspectFace" name="InspectFace" target="{target}"/>
                   </Sequence>
                 </Repeat>
                 <AllColumnsDone name="KnownDone" standoff_m="0.35"/>
               </Fallback>
-              <ExploreForColumns name="LookForMore" step_m="1.5"/>
+              <ExploreForColumns name="LookForMore" step_m="1.5" corridor="{corridor}"/>
             </Sequence>
           </Repeat>
           <AllColumnsDone name="Finished" standoff_m="0.35"/>
@@ -116,6 +117,11 @@
       <input_port name="timeout_s" type="double" default="20.0">give up after this long (&gt; 0)</input_port>
       <output_port name="error_code" type="NavError" default="none">why it failed (NONE otherwise)</output_port>
     </Action>
+    <Action ID="DismissStrayColumns">
+      <input_port name="end_gap_m" type="double" default="8.0">corridor: this far along past the farthest inspected column (m; 0: no end) (&gt;= 0)</input_port>
+      <input_port name="corridor_margin_m" type="double" default="4.0">corridor: this far across outside the inspected rows (m; 0: no limit) (&gt;= 0)</input_port>
+      <output_port name="corridor" type="Corridor">where the bridge's columns can be</output_port>
+    </Action>
     <Action ID="ExploreForColumns">
       <input_port name="step_m" type="double" default="4.0">how far beyond the last column to look (&gt; 0)</input_port>
       <input_port name="direction_deg" type="double" default="0.0">direction of the viaduct in the map frame</input_port>
@@ -125,6 +131,7 @@
       <input_port name="sweep_radps" type="double" default="0.5">turn rate of the sweep (slow enough to keep tracking) (&gt; 0)</input_port>
       <input_port name="look_across" type="bool" default="true">first look at the mirror image of unpaired columns</input_port>
       <input_port name="view_m" type="double" default="2.5">distance from a mirror image to look at it from (&gt; 0)</input_port>
+      <input_port name="corridor" type="Corridor">from DismissStrayColumns (unset: one of this node's own, 8 m / 4 m)</input_port>
     </Action>
     <Action ID="NavigateTo">
       <input_port name="target" type="Target">face to reach (from SelectTarget)</input_port>
