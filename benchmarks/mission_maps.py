@@ -24,13 +24,13 @@ over 0.5 s windows turning faster than 4 deg/s: what a biased odometry would lea
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks import column_mapping as bm
 from executive.io.summary import MissionSummary
 from executive.io.tum import read_trajectory
 from mapping.boxes import Box
@@ -38,21 +38,6 @@ from mapping.synthetic import TrueColumn
 from perception.slam.metrics import associate, camera_heading, heading_error_deg
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _bench_mapping():
-    """benchmarks/column_mapping.py as a module (its name clashes with the ``mapping`` package)."""
-    spec = importlib.util.spec_from_file_location(
-        "bench_mapping", Path(__file__).with_name("mapping.py")
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_mapping"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bm = _bench_mapping()
 
 
 def load_run(folder: Path) -> tuple[list[Box], list[TrueColumn]]:

@@ -33,6 +33,7 @@ from mapping.grid import (
     OccupancyGrid,
     build_grid,
 )
+from navigation.errors import NavState
 from navigation.limits import KinematicLimits
 from navigation.navigator import Navigator
 from navigation.planner import GlobalPlanner, plan_path
@@ -110,7 +111,7 @@ def run_world(name: str) -> dict[str, Any]:
             continue
         c0, t_start = robot.collisions(), robot.now()
         failures: list[str] = []
-        state = "running"
+        state = NavState.RUNNING
         for _attempt in range(MAX_RETRIES + 1):
             nav.set_goal((g.x, g.y, g.yaw), XY_TOL_M, YAW_TOL_RAD)
             t_goal = robot.now()
@@ -121,15 +122,15 @@ def run_world(name: str) -> dict[str, Any]:
                 cycles.append(time.perf_counter() - t0)
                 cycles_cpu.append(time.process_time() - c0_cpu)
                 state = st.state
-                if state != "running":
+                if state != NavState.RUNNING:
                     break
                 robot.drive(st.v, st.w)
                 robot.step(DT_S)
             robot.stop()
             robot.step(0.5)  # settle (the sim's acceleration limits) before judging the pose
-            if state == "succeeded":
+            if state == NavState.SUCCEEDED:
                 break
-            failures.append(st.reason if state == "failed" else "timeout")
+            failures.append(str(st.error) if state == NavState.FAILED else "timeout")
             for rec in (BackUp(0.15, 0.05, lim), Spin(math.pi / 2, lim)):
                 p = robot.ground_truth_pose()
                 rec.start(robot.now(), (p.x, p.y, p.yaw))
@@ -146,7 +147,7 @@ def run_world(name: str) -> dict[str, Any]:
         e = yaw_err(p.yaw, g.yaw)
         row.update(
             reachable=True,
-            succeeded=state == "succeeded",
+            succeeded=state == NavState.SUCCEEDED,
             within_tol=bool(d <= XY_TOL_M and e <= YAW_TOL_RAD),
             xy_err_m=round(d, 4),
             yaw_err_deg=round(math.degrees(e), 2),
@@ -271,7 +272,9 @@ def deadlocks() -> list[dict[str, Any]]:
                 if res.failures
                 else None,
                 "reason": res.failures[0][1] if res.failures else None,
-                "recovered": res.status.state == "succeeded" and d <= XY_TOL_M and e <= YAW_TOL_RAD,
+                "recovered": res.status.state == NavState.SUCCEEDED
+                and d <= XY_TOL_M
+                and e <= YAW_TOL_RAD,
                 "time_s": round(res.t, 1),
                 "collisions": res.collisions,
             }
