@@ -2,7 +2,9 @@
 
 Part ``optics`` plans every true face of a world (``mapping.viewplan``) for several sensor
 set-ups and scores the planned views with the coverage model (``mapping.coverage``): what the
-camera can reach at all from a robot on the floor, before any mission drives there.
+camera can reach at all from a robot on the floor, before any mission drives there, with the
+TurtleBot3's own camera mount (0.2 m above the floor) and raised on masts
+(``TurtleBot3Spec.with_mast``).
 Part ``runs`` scores run folders' images against the true faces (``executive.report.coverage``),
 and sets what each run's own view plans assumed (the face height and where it came from) beside
 the true faces' top, and its mission time beside a bound on driving and tilting through the
@@ -10,6 +12,10 @@ views it took.
 
     python -m benchmarks.coverage --world viaduct_6                      # optics only
     python -m benchmarks.coverage --world viaduct_6 --runs out/demo ...   # and run folders
+    python -m benchmarks.coverage --world viaduct_6 --keep-runs           # and the published runs
+
+``--keep-runs`` carries the run rows of the published ``docs/results/<name>.json`` over (those
+not scored again here), so that the optics can be re-published after the run folders are gone.
 
 Writes ``docs/results/coverage.json`` and ``.md``.
 """
@@ -19,7 +25,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,8 +34,14 @@ import numpy as np
 from core.camera import CameraIntrinsics
 from executive.io.provenance import provenance, write_result
 from executive.report.coverage import score_run, true_faces
-from mapping.coverage import CoverageParams, face_coverage, summarise
-from mapping.viewplan import ViewPlanParams, plan_face, plan_views_as_captures
+from mapping.coverage import (
+    CoverageParams,
+    FaceCoverage,
+    FaceSurface,
+    face_coverage,
+    summarise,
+)
+from mapping.viewplan import ViewPlan, ViewPlanParams, plan_face, plan_views_as_captures
 from robots.spec import TurtleBot3Spec
 
 
@@ -43,11 +55,31 @@ class Setup:
     hfov_deg: float
     plan: ViewPlanParams
     note: str
+    mast_m: float = 0.0
+    """Camera mast: the mount raised this much above the TurtleBot3's (``with_mast``)."""
+
+
+MASTS_M: tuple[tuple[float, float, tuple[float, ...]], ...] = (
+    (0.0, 60.0, (0.6, 1.0, 1.5)),
+    (-10.0, 60.0, (1.0, 1.35)),
+    (-30.0, 60.0, (1.0, 1.2, 1.35, 1.5)),
+)
+"""(lowest tilt, highest tilt in degrees, masts in metres): the full colour stream on a tilt
+head raised on masts. 0-60 deg is what the missions plan today; -10 deg is the shipped head's
+lower limit (``TiltHead``); -30 deg a head that looks down as well, which a raised camera needs
+to image the bottom of a face."""
+
+
+def _tilt_name(lo_deg: float, hi_deg: float) -> str:
+    return (
+        f"tilt {lo_deg:g}-{hi_deg:g} deg" if lo_deg >= 0 else f"tilt {lo_deg:g} to {hi_deg:g} deg"
+    )
 
 
 def setups() -> list[Setup]:
     """Today's perception camera, level; with a tilt head; the D435's full colour stream
-    (1920x1080, 69 deg) level and with a tilt head."""
+    (1920x1080, 69 deg) level and with a tilt head (0-60 deg, and 0-75 deg), then on tilt
+    heads raised on masts (``MASTS_M``)."""
     tilt = math.radians(60.0)
     return [
         Setup(
@@ -69,6 +101,29 @@ def setups() -> list[Setup]:
             ViewPlanParams(tilt_max_rad=tilt, standoff_max_m=2.0),
             "",
         ),
+        Setup(
+            "1920x1080 tilt 0-75 deg",
+            1920,
+            1080,
+            69.0,
+            ViewPlanParams(tilt_max_rad=math.radians(75.0), standoff_max_m=2.0),
+            "a head beyond the shipped 60 deg",
+        ),
+        *(
+            Setup(
+                f"1920x1080 {_tilt_name(lo, hi)}, {m:g} m mast",
+                1920,
+                1080,
+                69.0,
+                ViewPlanParams(
+                    tilt_min_rad=math.radians(lo), tilt_max_rad=math.radians(hi), standoff_max_m=2.0
+                ),
+                "",
+                mast_m=m,
+            )
+            for lo, hi, masts in MASTS_M
+            for m in masts
+        ),
     ]
 
 
@@ -77,34 +132,79 @@ def optics_part(world_name: str, cp: CoverageParams) -> list[dict[str, Any]]:
 
     world = load_world(world_name)
     spec = TurtleBot3Spec.by_name(world.robot.model)
-    T_base_cam = spec.camera.T_base_cam()
     faces = true_faces(world)
     rows = []
     for s in setups():
+        mount = spec.with_mast(s.mast_m).camera
+        T_base_cam = mount.T_base_cam()
         K = CameraIntrinsics.from_hfov(s.width, s.height, math.radians(s.hfov_deg))
-        t0 = time.perf_counter()
-        plans = [plan_face(f, K, T_base_cam, s.plan, cp) for f in faces]
-        plan_s = time.perf_counter() - t0
+        plans, plan_s, shapes = plan_faces(faces, K, T_base_cam, s.plan, cp)
         covs = [
             face_coverage(f, plan_views_as_captures(p, K, T_base_cam), cp)
             for f, p in zip(faces, plans)
         ]
         total = summarise(covs)
+        bands = [_imaged_band(f, c) for f, c in zip(faces, covs)]
         rows.append(
             {
                 "setup": s.name,
                 "note": s.note,
+                "mast_m": s.mast_m,
+                "camera_z_m": round(mount.z_m, 3),
                 "views": int(sum(len(p.views) for p in plans)),
                 "poses": int(sum(len(p.poses()) for p in plans)),
                 "reach_top_m_median": round(
                     float(np.median([p.unreachable_above_m for p in plans])), 2
                 ),
+                "imaged_band_m_median": [
+                    round(float(np.median([b[0] for b in bands])), 2),
+                    round(float(np.median([b[1] for b in bands])), 2),
+                ],
                 "face_height_m_median": round(float(np.median([f.height_m for f in faces])), 2),
-                "plan_ms_per_face": round(1e3 * plan_s / max(1, len(faces)), 1),
+                "plan_ms_per_shape": round(1e3 * plan_s / max(1, shapes), 1),
+                "face_shapes": shapes,
                 **total,
             }
         )
     return rows
+
+
+def plan_faces(
+    faces: list[FaceSurface],
+    K: CameraIntrinsics,
+    T_base_cam: np.ndarray,
+    params: ViewPlanParams,
+    cp: CoverageParams,
+) -> tuple[list[ViewPlan], float, int]:
+    """``plan_face`` for every face, planned once per face shape (width, bottom, top): with no
+    obstacles a plan depends on the face only through its shape, so each face gets its shape's
+    plan moved rigidly onto it (poses turned and shifted with the face; stand-off, lateral offset
+    and tilt kept). Returns the plans, the seconds spent planning and the number of shapes."""
+    by_shape: dict[tuple[float, float, float], ViewPlan] = {}
+    t0 = time.perf_counter()
+    for f in faces:
+        key = (round(f.width_m, 6), round(f.z0_m, 6), round(f.z1_m, 6))
+        if key not in by_shape:
+            canonical = FaceSurface("shape", 0, (0.0, 0.0), (1.0, 0.0), *key)
+            by_shape[key] = plan_face(canonical, K, T_base_cam, params, cp)
+    plan_s = time.perf_counter() - t0
+    plans = []
+    for f in faces:
+        plan = by_shape[(round(f.width_m, 6), round(f.z0_m, 6), round(f.z1_m, 6))]
+        th = math.atan2(f.normal_xy[1], f.normal_xy[0])
+        c, s_ = math.cos(th), math.sin(th)
+        cx, cy = f.center_xy
+        views = tuple(
+            replace(
+                v,
+                x=cx + c * v.x - s_ * v.y,
+                y=cy + s_ * v.x + c * v.y,
+                yaw=math.remainder(v.yaw + th, math.tau),
+            )
+            for v in plan.views
+        )
+        plans.append(replace(plan, column=f.column, face=f.face, views=views))
+    return plans, plan_s, len(by_shape)
 
 
 def plan_figures(folder: Path) -> dict[str, Any]:
@@ -194,25 +294,27 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
         f"World `{world}`; a face counts where imaged at <= {cp.target_gsd_m * 1e3:g} mm/px "
         f"within {math.degrees(cp.max_view_angle_rad):g} deg of its normal; the bottom "
         f"{cp.fine_height_m:g} m is also scored at <= {cp.fine_gsd_m * 1e3:g} mm/px ('fine'). "
-        "Faces run from the floor to the underside of the cap beam. The camera sits 0.2 m above "
-        "the floor (TurtleBot3 mount).",
+        "Faces run from the floor to the underside of the cap beam. " + _camera_sentence(optics),
         "",
         "## What the optics allow (planned views, scored by the coverage model)",
         "",
-        "| set-up | views | poses | face area covered | worst face | bottom metre at fine GSD | reach top (median) |",
-        "|---|---|---|---|---|---|---|",
+        "| set-up | camera height | views | poses | face area covered | worst face "
+        "| faces >= 95 % | bottom metre at fine GSD | imaged from-to (median) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in optics:
         lines.append(
-            f"| {r['setup']} | {r['views']} | {r['poses']} | {100 * r['covered_area_share']:.1f} % "
-            f"| {100 * r['covered_min']:.1f} % | {100 * r['fine_covered_mean']:.1f} % "
-            f"| {r['reach_top_m_median']} of {r['face_height_m_median']} m |"
+            f"| {r['setup']} | {r.get('camera_z_m', 0.2):.2f} m | {r['views']} | {r['poses']} "
+            f"| {100 * r['covered_area_share']:.1f} % | {100 * r['covered_min']:.1f} % "
+            f"| {r['faces_at_95']} of {r['faces']} | {100 * r['fine_covered_mean']:.1f} % "
+            f"| {_band(r)} of {r['face_height_m_median']} m |"
         )
     lines += [
         "",
-        "'reach top' is the height above which no allowed stand-off and tilt images the face at "
-        "the target GSD and view angle: the optics' limit from a camera on a ground robot, not a "
-        "planning failure.",
+        "'imaged from-to' is the lowest and highest height of the face the planned views image "
+        "at the target GSD and view angle; outside it no allowed stand-off and tilt does: the "
+        "optics' limit from the camera's height, not a planning failure. A raised camera loses "
+        "the bottom of the face unless its head also tilts down. " + _mast_verdict(optics, cp),
     ]
     if runs:
         lines += [
@@ -224,7 +326,8 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
         ]
         for r in runs:
             lines.append(
-                f"| {r['run']} | {r['world']} | {r['images']} | {100 * r['covered_area_share']:.1f} % "
+                f"| {_run_name(r)} | {r['world']} | {r['images']} "
+                f"| {100 * r['covered_area_share']:.1f} % "
                 f"| {100 * r['covered_min']:.1f} % | {100 * r['fine_covered_mean']:.1f} % "
                 f"| {r['faces_at_95']} of {r['faces']} |"
             )
@@ -246,7 +349,7 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
             sim_t = r["sim_time_s"]
             ratio = f" ({sim_t / r['bound_s']:.1f}x)" if sim_t and r["bound_s"] else ""
             lines.append(
-                f"| {r['run']} | {r['outcome']} | {src} | {top_s} | {r['true_top_m']} m "
+                f"| {_run_name(r)} | {r['outcome']} | {src} | {top_s} | {r['true_top_m']} m "
                 f"| {_secs(sim_t)}{ratio} | {r['bound_s']:.0f} s ({r['bound_drive_s']:.0f} + "
                 f"{r['bound_tilt_s']:.0f}) | {_secs(r['wall_time_s'])} |"
             )
@@ -255,7 +358,81 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
             "Mission and bound times are simulated seconds. Wall time is the run's own, on a "
             "2-core machine shared with other jobs: it measures the load, not the mission.",
         ]
+        kept = sorted({str(r["scored_at"]) for r in runs if r.get("scored_at")})
+        if kept:
+            lines += [
+                "",
+                "Runs marked * are carried over from the published result (`--keep-runs`): "
+                f"scored at commit {', '.join(f'`{c}`' for c in kept)}; their folders are no "
+                "longer here to score again.",
+            ]
     return "\n".join(lines)
+
+
+def _imaged_band(face: FaceSurface, cov: FaceCoverage) -> tuple[float, float]:
+    """Lowest and highest height (m) of ``face`` that ``cov`` images at the target GSD (the
+    bottom of its lowest and the top of its highest row of cells); (0, 0) when none."""
+    rows = np.flatnonzero(cov.mask.any(axis=1))
+    if not len(rows):
+        return 0.0, 0.0
+    dz = face.height_m / cov.mask.shape[0]
+    return float(face.z0_m + rows.min() * dz), float(face.z0_m + (rows.max() + 1) * dz)
+
+
+def _band(r: dict[str, Any]) -> str:
+    band = r.get("imaged_band_m_median")
+    if band is None:  # a result from before the band was measured
+        return f"0-{r['reach_top_m_median']}"
+    return f"{band[0]:.2f}-{band[1]:.2f}"
+
+
+def _camera_sentence(optics: list[dict]) -> str:
+    """Where the camera sits in the set-ups of the table."""
+    base = min((float(r.get("camera_z_m", 0.2)) for r in optics), default=0.2)
+    masts = sorted({float(r.get("mast_m", 0.0)) for r in optics} - {0.0})
+    out = f"The camera sits {base:.2f} m above the floor (TurtleBot3 mount)"
+    if masts:
+        out += (
+            "; the mast set-ups raise it by "
+            + ", ".join(f"{m:g}" for m in masts)
+            + f" m (to {', '.join(f'{base + m:.2f}' for m in masts)} m)"
+        )
+    return out + "."
+
+
+def _mast_verdict(optics: list[dict], cp: CoverageParams) -> str:
+    """Which set-up first reaches 95 % of the face area (the lowest camera that does)."""
+    ok = [r for r in optics if r["covered_area_share"] >= 0.95]
+    if not ok:
+        return "No set-up here images 95 % of the face area."
+    best = min(ok, key=lambda r: (float(r.get("camera_z_m", 0.2)), r["views"]))
+    return (
+        f"The lowest camera that images >= 95 % of the face area at "
+        f"{cp.target_gsd_m * 1e3:g} mm/px is '{best['setup']}' "
+        f"({100 * best['covered_area_share']:.1f} %, camera {best.get('camera_z_m', 0.2):.2f} m up)."
+    )
+
+
+def kept_runs(path: Path, scored: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The run rows of a published result (``path``, its json) not scored again in ``scored``,
+    each marked with the commit it was scored at (``scored_at``)."""
+    import json
+
+    if not path.is_file():
+        return []
+    data = json.loads(path.read_text())
+    commit = (data.get("provenance") or {}).get("commit")
+    names = {r["run"] for r in scored}
+    out = []
+    for r in data.get("runs") or []:
+        if r.get("run") in names:
+            continue
+        out.append({**r, "scored_at": r.get("scored_at") or commit})
+    return out
+
+
+def _run_name(r: dict[str, Any]) -> str:
+    return f"{r['run']} *" if r.get("scored_at") else str(r["run"])
 
 
 def _secs(v: Any) -> str:
@@ -268,10 +445,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", nargs="*", type=Path, default=[], help="run folders to score")
     ap.add_argument("--out-name", default="coverage", help="docs/results/<name>.json/.md")
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument(
+        "--keep-runs",
+        action="store_true",
+        help="keep the published json's run rows (those not scored again here)",
+    )
     args = ap.parse_args(argv)
     cp = CoverageParams()
     optics = optics_part(args.world, cp)
     runs = runs_part(list(args.runs), cp)
+    if args.keep_runs:
+        from executive.io.provenance import RESULTS
+
+        runs = kept_runs(RESULTS / f"{args.out_name}.json", runs) + runs
     body = markdown(args.world, cp, optics, runs)
     print(body)
     if not args.no_write:

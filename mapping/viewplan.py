@@ -10,8 +10,10 @@ ground between images). A tilt step at a pose where the robot already stands is 
 new pose (no driving), so gains at a new pose are discounted by ``move_cost``. The plan is
 ordered to keep the drive short: poses along the face in one sweep, tilts bottom to top at each.
 
-Cells that no candidate can image (too high for the optics at any allowed stand-off and tilt, or
-every pose that sees them is blocked) are reported as unreachable with the reason, never hidden.
+Cells that no candidate can image (too high for the optics at any allowed stand-off and tilt,
+too low for a camera raised on a mast that cannot tilt down far enough, or every pose that sees
+them is blocked) are reported as unreachable with the reason, never hidden; the camera's height
+comes from ``T_base_cam`` alone.
 
 Pure numpy; poses in the frame of the face (map or world).
 """
@@ -97,11 +99,15 @@ class ViewPlan:
     blocked: float
     """Share that only blocked candidates (``is_free`` false) would image."""
     reason: str
-    """Why the rest is not covered: '' (full), 'above the optics' reach', 'blocked', 'fine band
-    out of the optics' reach'."""
+    """Why the rest is not covered: '' (full), 'above the optics' reach', 'below the optics'
+    reach' (a raised camera that cannot look down far enough), 'above and below the optics'
+    reach', 'blocked', 'fine band out of the optics' reach'."""
     unreachable_above_m: float
     """Lowest height from which the face cannot be imaged at the target GSD (the face top when
     all of it can)."""
+    reached_m: tuple[float, float] = (0.0, 0.0)
+    """Lowest and highest height that some allowed candidate images at the target GSD (the
+    face's bottom and top when all of it can; (bottom, bottom) when none)."""
 
     def poses(self) -> list[tuple[float, float, float]]:
         """Distinct base poses in plan order."""
@@ -188,7 +194,16 @@ def plan_face(
         )
     if not masks:
         return ViewPlan(
-            face.column, face.face, (), 0.0, 0.0, 1.0, 0.0, "above the optics' reach", face.z0_m
+            face.column,
+            face.face,
+            (),
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+            "above the optics' reach",
+            face.z0_m,
+            (face.z0_m, face.z0_m),
         )
     M = np.stack(masks)  # (candidates, items)
     free_mask = np.array([m[4] for m in metas])
@@ -229,9 +244,26 @@ def plan_face(
     cells_unreachable = ~any_cand[:n_cells]
     cells_blocked = any_cand[:n_cells] & ~reachable[:n_cells]
     fine_unreachable = ~any_cand[n_cells:]
+    cells_reached = any_cand[:n_cells]
+    if cells_reached.any():
+        reached = (
+            float(sz[cells_reached, 1].min() - cp.cell_m / 2),
+            float(sz[cells_reached, 1].max() + cp.cell_m / 2),
+        )
+    else:
+        reached = (face.z0_m, face.z0_m)
     reason = ""
     if cells_unreachable.any():
-        reason = "above the optics' reach"
+        z_lost = sz[cells_unreachable, 1]
+        lost_above = bool((z_lost > reached[0]).any()) or not cells_reached.any()
+        lost_below = bool((z_lost < reached[0]).any())
+        reason = (
+            "above and below the optics' reach"
+            if lost_above and lost_below
+            else "below the optics' reach"
+            if lost_below
+            else "above the optics' reach"
+        )
     elif cells_blocked.any():
         reason = "blocked"
     elif fine_unreachable.any():
@@ -251,6 +283,7 @@ def plan_face(
         blocked=float(cells_blocked.mean()),
         reason=reason,
         unreachable_above_m=above,
+        reached_m=(max(face.z0_m, reached[0]), min(face.z1_m, reached[1])),
     )
 
 

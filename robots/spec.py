@@ -1,5 +1,6 @@
 """TurtleBot3 specifications (values from ROBOTIS' turtlebot3 Jazzy configuration files), the
-camera mount, an optional camera tilt head and the full-resolution inspection camera."""
+camera mount, an optional camera tilt head, an optional camera mast and the full-resolution
+inspection camera."""
 
 from __future__ import annotations
 
@@ -9,6 +10,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from core.camera import CameraIntrinsics
+
+MAX_CAMERA_MAST_M = 2.0
+"""Tallest camera mast ``TurtleBot3Spec.with_mast`` accepts: a 2 m pole on a 1-1.8 kg base is
+already far beyond what it can carry steadily; above it the model is not a TurtleBot3."""
 
 D435_COLOR_DISTORTION: tuple[float, float, float, float, float] = (0.13, -0.26, 0.001, 0.001, 0.0)
 """Plumb-bob (k1, k2, p1, p2, k3) of a D435-class colour lens, on normalised coordinates.
@@ -140,6 +145,16 @@ class TurtleBot3Spec:
     def with_tilt_head(self, head: TiltHead | None = None) -> TurtleBot3Spec:
         """The same robot with a tilt head (default limits) under its camera."""
         return replace(self, tilt_head=head or TiltHead())
+
+    def with_mast(self, mast_m: float) -> TurtleBot3Spec:
+        """The same robot with its camera (the perception camera and the inspection stream,
+        one optical centre, on the tilt head if there is one) raised ``mast_m`` metres on a
+        vertical mast: the mount's height grows by ``mast_m``, its forward offset and pitch stay.
+        ``0 <= mast_m <= MAX_CAMERA_MAST_M``."""
+        m = float(mast_m)
+        if not 0.0 <= m <= MAX_CAMERA_MAST_M:
+            raise ValueError(f"camera mast {mast_m!r}: must be 0 to {MAX_CAMERA_MAST_M:g} m")
+        return replace(self, camera=replace(self.camera, z_m=self.camera.z_m + m))
 
     @staticmethod
     def burger() -> TurtleBot3Spec:

@@ -23,7 +23,7 @@ import numpy as np
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.geometry import wrap_angle
 from robots.port import Odometry, Pose2D, Robot
-from robots.spec import TurtleBot3Spec
+from robots.spec import MAX_CAMERA_MAST_M, TurtleBot3Spec
 from sim._pybullet import connect_direct, pb
 from sim.render import GROUND_SAMPLES, SLANT_SAMPLES, RaycastRenderer
 from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
@@ -92,6 +92,10 @@ class SimParams:
     tilt_head: bool = False
     """Mount the camera on a tilt head (``robots.spec.TiltHead`` defaults: -10..60 deg, 1 rad/s)
     when the robot's spec has none."""
+    camera_mast_m: float = 0.0
+    """Raise the camera (perception and inspection streams, on the tilt head if there is one)
+    this many metres on a mast (``TurtleBot3Spec.with_mast``): 0 (the TurtleBot3's own mount,
+    0.2 m above the floor) to 2 m."""
     sensor_realism: bool = True
     """The realistic sensor (``sim.sensor``): lens distortion, motion blur and rolling shutter
     from the robot's motion, the RealSense D435's depth, exposure and white-balance drift,
@@ -99,6 +103,12 @@ class SimParams:
     (``--set robot.sim.sensor_realism=false``)."""
     sensor: SensorParams = field(default_factory=SensorParams)
     """The realistic sensor's parameters (``sim.sensor.SensorParams``)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.camera_mast_m <= MAX_CAMERA_MAST_M:
+            raise ValueError(
+                f"SimParams.camera_mast_m {self.camera_mast_m!r}: must be 0 to {MAX_CAMERA_MAST_M:g} m"
+            )
 
 
 SimOptions = SimParams
@@ -141,6 +151,8 @@ class SimRobot(Robot):
         self.spec = spec or TurtleBot3Spec.by_name(self.world.robot.model)
         if self.options.tilt_head and self.spec.tilt_head is None:
             self.spec = self.spec.with_tilt_head()
+        if self.options.camera_mast_m > 0:
+            self.spec = self.spec.with_mast(self.options.camera_mast_m)
         self._tilt = 0.0
         """True (and measured) tilt head angle, rad."""
         self._tilt_cmd = 0.0

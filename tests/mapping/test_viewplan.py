@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 from core.camera import CameraIntrinsics
 from mapping.coverage import CoverageParams, FaceSurface, face_coverage
 from mapping.viewplan import ViewPlanParams, base_pose, plan_face, plan_views_as_captures
-from robots.spec import CameraMount
+from robots.spec import CameraMount, TurtleBot3Spec
 
 K640 = CameraIntrinsics.from_hfov(640, 480, math.radians(60.0))
 K1080 = CameraIntrinsics.from_hfov(1920, 1080, math.radians(69.0))
@@ -111,3 +112,43 @@ def test_a_replan_with_taken_views_adds_only_what_the_rest_of_a_taller_face_need
     assert again.predicted_coverage >= fresh.predicted_coverage - 0.02
     # taken views seed the plan: with none, it is the fresh plan
     assert plan_face(FACE, K1080, MOUNT, pp, cp, taken=()).views == fresh.views
+
+
+def test_a_camera_on_a_mast_images_a_3_1_m_face_higher_and_needs_to_tilt_down_for_its_foot():
+    # the 1920x1080 stream on a tilt head, coarse grids to keep the test quick
+    cp = CoverageParams(cell_m=0.1)
+    params = ViewPlanParams(
+        tilt_max_rad=math.radians(60),
+        tilt_step_rad=math.radians(10),
+        standoff_max_m=2.0,
+        standoff_step_m=0.2,
+        fine_band=False,
+    )
+    face = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 0.5, 0.0, 3.1)
+    mast = TurtleBot3Spec.burger().with_mast(1.0).camera.T_base_cam()
+    assert mast[2, 3] == pytest.approx(1.2)
+    low = plan_face(face, K1080, MOUNT, params, cp)
+    high = plan_face(face, K1080, mast, params, cp)
+    # 2 mm/px along the face's worst direction needs range^2 / distance <= 2 mm * f = 2.79 m
+    # on the optical axis (f = 960 / tan 34.5 deg = 1398 px): at most 1.4 m above the camera
+    # there, ~1.55 m off-axis. So the 0.2 m camera stops near 1.75 m, the 1.2 m one near 2.75 m
+    assert low.reached_m[0] == 0.0 and 1.6 <= low.reached_m[1] <= 1.9
+    assert low.reason == "above the optics' reach"
+    assert 2.6 <= high.reached_m[1] <= 2.9
+    # ... but a level-or-up camera 1.2 m high sees at most 2.0 m x tan(21.1 deg) = 0.77 m below
+    # itself from the farthest stand-off (half the 42.3 deg vertical field of view): the foot
+    # of the face is lost
+    assert 0.35 <= high.reached_m[0] <= 0.5
+    assert high.reason == "above and below the optics' reach"
+    low_cov = face_coverage(face, plan_views_as_captures(low, K1080, MOUNT), cp).covered
+    high_cov = face_coverage(face, plan_views_as_captures(high, K1080, mast), cp).covered
+    assert low_cov == pytest.approx(low.reached_m[1] / 3.1, abs=0.04)
+    assert high_cov == pytest.approx((high.reached_m[1] - high.reached_m[0]) / 3.1, abs=0.04)
+    assert high_cov > low_cov + 0.1
+    # a head that also tilts 30 deg down images the foot from the mast: the whole 0-2.75 m
+    down = dataclasses.replace(params, tilt_min_rad=math.radians(-30))
+    both = plan_face(face, K1080, mast, down, cp)
+    assert both.reached_m[0] == 0.0 and 2.6 <= both.reached_m[1] <= 2.9
+    assert both.reason == "above the optics' reach"
+    both_cov = face_coverage(face, plan_views_as_captures(both, K1080, mast), cp).covered
+    assert both_cov > high_cov + 0.1
