@@ -10,6 +10,7 @@ from behaviors.control import CONTROL_NODES
 from behaviors.explore import DismissStrayColumns, ExploreForColumns
 from behaviors.motion import (
     AdvanceUntilColumnFound,
+    BackOut,
     BackUp,
     ClearCostmap,
     NavErrorIs,
@@ -52,6 +53,7 @@ MISSION_NODES: dict[str, type] = {
         SkipFace,
         Spin,
         BackUp,
+        BackOut,
         Wait,
         ClearCostmap,
         PlanFaceViews,

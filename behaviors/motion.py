@@ -1,13 +1,15 @@
 """Motion leaves: NavigateTo (planner + DWA through ``navigation.Navigator``, to a pose of the
 face's viewpoint region), NavErrorIs (branch on why it failed; the alignment at the goal is
 ``behaviors.align``), AdvanceUntilColumnFound (the paper's initialisation, plus
-rotate-and-search), and the Nav2-style recoveries Spin / BackUp / Wait. The driving ones are
+rotate-and-search), the Nav2-style recoveries Spin / BackUp / Wait, and BackOut (reverse along
+the way the robot came until it can turn around). The driving ones are
 ``behaviors.action.ActionLeaf``s: they stop the robot when they end or are halted."""
 
 from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -16,7 +18,11 @@ from behaviors.action import RUNNING, SUCCEEDED, ActionLeaf, Outcome, failed
 from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import Target, wrap_angle
+from mapping.grid import OccupancyGrid
 from navigation.errors import REGION_RETRY_ERRORS, NavError, NavState, as_error, parse_codes
+from navigation.footprint import Footprint
+from navigation.limits import KinematicLimits
+from navigation.recovery import BackOut as BackOutMotion
 from navigation.viewpoints import (
     RegionMemory,
     RegionParams,
@@ -469,6 +475,119 @@ class BackUp(_RecoveryMotion):
 
     def _params(self) -> dict[str, float]:
         return {"distance_m": self.inp("backup_dist"), "speed_mps": self.inp("backup_speed")}
+
+
+TRAIL_SPACING_M = 0.05
+"""BackOut's trail: positions at least this far apart."""
+TRAIL_LENGTH_M = 5.0
+"""BackOut's trail: at most this much of the way the robot came (its ``max_dist`` if longer)."""
+TRAIL_JUMP_M = 0.5
+"""BackOut's trail ends at a step this long between two frames: a loop closure moved the map
+there, and the older positions are in the map frame of before."""
+
+
+def trail_behind(
+    path: Sequence[tuple[float, ...]],
+    spacing_m: float = TRAIL_SPACING_M,
+    length_m: float = TRAIL_LENGTH_M,
+    jump_m: float = TRAIL_JUMP_M,
+) -> np.ndarray:
+    """(N, 2) map-frame positions the robot passed, oldest first, from Perceive's path ((t, x, y,
+    yaw) per frame): walked back from the newest, each at least ``spacing_m`` from the one kept
+    after it, over at most ``length_m`` of trail, and not past a jump of ``jump_m``."""
+    kept: list[tuple[float, float]] = []
+    total = 0.0
+    prev: tuple[float, float] | None = None
+    for entry in reversed(path):
+        x, y = float(entry[1]), float(entry[2])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        if prev is not None and math.hypot(x - prev[0], y - prev[1]) > jump_m:
+            break
+        prev = (x, y)
+        if kept:
+            d = math.hypot(x - kept[-1][0], y - kept[-1][1])
+            if d < spacing_m:
+                continue
+            if total + d > length_m:
+                break
+            total += d
+        kept.append((x, y))
+    return np.array(kept[::-1], dtype=float).reshape(-1, 2)
+
+
+_BACKOUT_REASONS = {
+    "no_room_to_turn": "no room to turn around within {max_dist:g} m",
+    "collision_ahead": "the footprint would touch an obstacle on the way back",
+    "timeout": "out of time",
+}
+
+
+class BackOut(_RecoveryMotion):
+    """Back out of a dead end the way the robot came until it can turn in place
+    (``navigation.recovery.BackOut``), where Nav2's straight BackUp is too short or drives into
+    the side of a bent pocket. The trail is Perceive's map-frame path (``trail_behind``); the
+    footprint and the limits are the navigator's (the model's footprint when the navigator
+    plans the circle). FAILURE, with the reason in the feedback, without a grid or a trail, or
+    when the motion gives up (no room to turn within ``max_dist``, an obstacle, time)."""
+
+    KIND = "BackOut"
+    INPUT_PORTS = {
+        "max_dist": port(float, 2.0, "longest back-out before giving up (m)", gt=0.0),
+        "speed": port(float, 0.08, "reverse speed (m/s)", gt=0.0),
+    }
+
+    def _backout_for(self, trail: np.ndarray) -> BackOutMotion:
+        """The motion, with the navigator's footprint and limits (the spec's without them)."""
+        robot, nav = self.world.services.robot, self.world.services.navigator
+        footprint = getattr(nav, "footprint", None)
+        if not isinstance(footprint, Footprint):
+            footprint = Footprint.by_model(robot.spec.model)
+        limits = getattr(nav, "limits", None)
+        if not isinstance(limits, KinematicLimits):
+            limits = KinematicLimits.from_spec(robot.spec)
+        return BackOutMotion(
+            trail,
+            footprint,
+            max_distance_m=self.inp("max_dist"),
+            speed_mps=self.inp("speed"),
+            limits=limits,
+        )
+
+    def start(self) -> Outcome:
+        wm = self.world
+        self._travelled_m = 0.0
+        if not isinstance(wm.costmap.grid, OccupancyGrid):
+            return failed(None, "back-out: no occupancy grid to check the way back against")
+        length = max(TRAIL_LENGTH_M, float(self.inp("max_dist")))
+        trail = trail_behind(wm.perception.path, length_m=length)
+        if len(trail) < 2:
+            return failed(None, "back-out: no trail to follow (no positions recorded behind)")
+        self._backout = self._backout_for(trail)
+        p = wm.perception.pose
+        self._xy = (p.x, p.y)
+        self._backout.start(wm.now(), (p.x, p.y, p.yaw))
+        wm.event("recovery", "backout")
+        return RUNNING
+
+    def step(self) -> Outcome:
+        wm = self.world
+        grid = wm.costmap.grid
+        if not isinstance(grid, OccupancyGrid):
+            return failed(None, "back-out: the occupancy grid is gone")
+        p = wm.perception.pose
+        self._travelled_m += math.hypot(p.x - self._xy[0], p.y - self._xy[1])
+        self._xy = (p.x, p.y)
+        v, w, raw = self._backout.step(wm.now(), (p.x, p.y, p.yaw), grid)
+        state = NavState(raw)
+        if state is NavState.SUCCEEDED:
+            return Outcome.succeeded(f"backed out {self._travelled_m:.2f} m: room to turn")
+        if state is NavState.FAILED:
+            reason = self._backout.reason
+            why = _BACKOUT_REASONS.get(reason, reason).format(max_dist=self.inp("max_dist"))
+            return failed(None, f"back-out failed after {self._travelled_m:.2f} m: {why}")
+        wm.services.robot.drive(float(v), float(w))
+        return RUNNING
 
 
 class Wait(_RecoveryMotion):

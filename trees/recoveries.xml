@@ -3,10 +3,12 @@
      As in Nav2's default tree: a RoundRobin of clear costmap / spin / back up / wait. -->
 <root BTCPP_format="4">
   <!-- Navigation failed: the recovery depends on why (error_code, NavigateTo's output; see
-       docs/navigation.md). Stuck where it stands (DEADLOCK, PROGRESS_TIMEOUT): back out, then
-       the RecoveryNode re-plans from there. A goal that cannot be stood on (GOAL_IN_COLLISION,
-       GOAL_OUTSIDE_MAP, NO_GOAL), after NavigateTo has tried the other poses of the face's
-       viewpoint region: no motion helps, so this fails and the face is skipped at once.
+       docs/navigation.md). Stuck where it stands (DEADLOCK, PROGRESS_TIMEOUT): back out along
+       the way the robot came until it can turn in place (a narrow pocket, a bent one); failing
+       that, Nav2's straight back-up, then a quarter turn; the RecoveryNode re-plans from there.
+       A goal that cannot be stood on (GOAL_IN_COLLISION, GOAL_OUTSIDE_MAP, NO_GOAL), after
+       NavigateTo has tried the other poses of the face's viewpoint region: no motion helps, so
+       this fails and the face is skipped at once.
        Anything else (NO_PATH, DETOUR, BLOCKED_BY_UNMAPPED, time limits): one recovery per
        failure, in turn. The costmap is cleared round the robot and its goal, then a full turn
        lets the camera see again what is really there (Nav2 clears first too; its lidar sees
@@ -16,6 +18,7 @@
       <Sequence name="Stuck">
         <NavErrorIs name="IsStuck" codes="DEADLOCK;PROGRESS_TIMEOUT" error_code="{error_code}"/>
         <Fallback name="BackOut">
+          <BackOut name="BackOutAlongTrail" max_dist="2.0" speed="0.08"/>
           <BackUp name="BackUpThenReplan" backup_dist="0.30" backup_speed="0.05"/>
           <Spin name="TurnAway" spin_dist="1.57"/>
         </Fallback>
@@ -49,6 +52,10 @@
   <!-- Groot2 node model of the custom nodes used here: regenerate it (docs/trees.md), do not edit -->
   <TreeNodesModel>
     <Control ID="RoundRobin"/>
+    <Action ID="BackOut">
+      <input_port name="max_dist" type="double" default="2.0">longest back-out before giving up (m) (&gt; 0)</input_port>
+      <input_port name="speed" type="double" default="0.08">reverse speed (m/s) (&gt; 0)</input_port>
+    </Action>
     <Action ID="BackUp">
       <input_port name="backup_dist" type="double" default="0.3">distance (m) (&gt;= 0)</input_port>
       <input_port name="backup_speed" type="double" default="0.05">speed (m/s) (&gt; 0)</input_port>

@@ -1,5 +1,6 @@
 """NavigateTo (goal follows the box, failure reasons, stop on halt),
-AdvanceUntilColumnFound (search circle), Spin / BackUp / Wait, with the fakes."""
+AdvanceUntilColumnFound (search circle), Spin / BackUp / Wait, the shipped recovery subtree
+(BackOut in it: tests/behaviors/test_backout.py), with the fakes."""
 
 from __future__ import annotations
 
@@ -288,10 +289,12 @@ FACE_TREE = """<root BTCPP_format="4" main_tree_to_execute="Face">
 """The shipped face subtree's navigation part, with the shipped NavigationRecovery."""
 
 
-def _face_tree(navigator: FakeNavigator):
+def _face_tree(navigator: FakeNavigator, grid: object = "grid"):
     from trees.loader import load_tree_string
 
-    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], navigator=navigator)
+    wm = make_world(
+        columns=[FakeColumn(1, (3.0, 0.0))], navigator=navigator, costmap=FakeCostmap(grid=grid)
+    )
     py_trees.blackboard.Blackboard.set("/target", Target(1, 2))  # goal (1.5, 0), facing +x
     tree = load_tree_string(FACE_TREE, provided_keys=["target"])
     return wm, tree
@@ -301,12 +304,43 @@ def _recoveries(wm) -> list[str]:
     return [e.text for e in wm.log.timeline if e.kind == "recovery"]
 
 
+def test_a_deadlock_backs_out_along_the_trail_then_replans_and_reaches_the_goal() -> None:
+    """The Stuck branch's first choice: BackOut reverses along the way the robot came (0.2 m
+    in one second of driving before the deadlock) until it can turn, here on open floor after
+    a few centimetres; BackUp and Spin are not needed."""
+    from mapping.grid import GridParams, build_grid
+
+    grid = build_grid(None, [], GridParams(assume_free=True), 0.1, (-3.0, -3.0, 6.0, 3.0))
+    wm, tree = _face_tree(FakeNavigator(fail_first=1, reason=NavError.DEADLOCK), grid)
+    root = tree.root
+    back_out = next(n for n in root.iterate() if type(n).__name__ == "BackOut")
+    x_stuck: list[float] = []
+
+    def done() -> bool:
+        if back_out.status == Status.RUNNING and not x_stuck:
+            x_stuck.append(wm.services.robot.true_pose.x)
+        return root.status in (Status.SUCCESS, Status.FAILURE)
+
+    tick_until(root, done, max_ticks=400)
+    assert root.status == Status.SUCCESS and not wm.faces.skipped
+    assert _recoveries(wm) == ["backout"]  # no back-up, no spin
+    assert x_stuck[0] == pytest.approx(0.2, abs=0.03)  # 1 s at 0.2 m/s, then the deadlock
+    assert back_out.feedback_message.startswith("backed out 0.0")
+    assert any(v < 0 for _, v, _ in wm.services.robot.drive_log)  # it did drive backwards
+    p = wm.services.robot.true_pose
+    assert math.hypot(p.x - 1.5, p.y) <= wm.services.params.goal_xy_tol_m + 1e-9
+
+
 def test_a_deadlock_backs_up_then_replans_and_reaches_the_goal() -> None:
+    """Without an occupancy grid (the fake costmap's placeholder) BackOut fails at once and
+    says why; the straight BackUp after it in the Stuck branch backs up instead."""
     wm, tree = _face_tree(FakeNavigator(fail_first=1, reason=NavError.DEADLOCK))
     root = tree.root
     tick_until(root, lambda: root.status in (Status.SUCCESS, Status.FAILURE), max_ticks=400)
     assert root.status == Status.SUCCESS and not wm.faces.skipped
-    assert _recoveries(wm) == ["backup"]  # no costmap clearing, no spin
+    assert _recoveries(wm) == ["backup"]  # no back-out, no costmap clearing, no spin
+    back_out = next(n for n in root.iterate() if type(n).__name__ == "BackOut")
+    assert "no occupancy grid" in back_out.feedback_message
     assert any(v < 0 for _, v, _ in wm.services.robot.drive_log)  # it did drive backwards
     assert wm.log.nav_failures_by_kind == {"deadlock": 1}
     p = wm.services.robot.true_pose
