@@ -32,7 +32,9 @@ MAP_WAIT_LEAVES = frozenset({"WaitForMapSettled"})
 """Standing at the face for the map to digest the view: counted as ``waiting``."""
 TILT_LEAVES = frozenset({"TiltCamera"})
 CAPTURE_LEAVES = frozenset({"CaptureImages", "CaptureViewImage"})
-RECOVERY_LEAVES = frozenset({"Spin", "BackUp", "Wait", "ClearCostmap", "RecoverTracking", "Delay"})
+RECOVERY_LEAVES = frozenset(
+    {"Spin", "BackUp", "BackOut", "Wait", "ClearCostmap", "RecoverTracking", "Delay"}
+)
 EXPLORE_LEAVES = frozenset({"AdvanceUntilColumnFound", "ExploreForColumns"})
 
 
