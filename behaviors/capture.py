@@ -8,7 +8,12 @@ inspection stream (``Robot.capture_image``: the D435's 1920x1080 colour in the s
 ROS 2) when it has one, else the perception frame. Each record says where the image lies on the
 face by the coverage model (``mapping.coverage``): the GSD and view angle where the optical axis
 meets the face, and the face region imaged at the target GSD. ``CaptureViewImage`` takes the one
-image of a planned view (``behaviors.viewing``) at its stand-off and tilt."""
+image of a planned view (``behaviors.viewing``) at its stand-off and tilt.
+
+The pose a record stores (``T_map_cam``) is the stored image's camera: the inspection camera's
+(``Robot.T_base_inspection_at``, on a mast where there is one) for an inspection image, the
+perception camera's for a perception frame. On a mast the tilt head turns the inspection camera
+alone, so the checks expect the perception frame level whatever the view's tilt."""
 
 from __future__ import annotations
 
@@ -181,13 +186,16 @@ class CaptureImages(ActionLeaf):
         views = self._views()
         if views is not None and views.current is not None:
             v = views.current
+            spec = wm.services.robot.spec
+            # the perception frame's tilt: the view's where the head carries that camera too
+            tilt = v.tilt_rad if spec.tilt_head is None or spec.perception_on_head else 0.0
             return QualityLimits(
                 min_sharpness=self.inp("min_sharpness"),
-                expected_distance_m=v.standoff_m / max(math.cos(v.tilt_rad), 0.1),
+                expected_distance_m=v.standoff_m / max(math.cos(tilt), 0.1),
                 distance_tol_m=self.inp("distance_tol_m"),
                 max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
                 min_column_share=self.inp("min_column_share"),
-                expected_view_angle_rad=abs(v.tilt_rad),
+                expected_view_angle_rad=abs(tilt),
             )
         s = float(self.inp("standoff_m"))
         s = s if s > 0 else wm.services.params.standoff_m
@@ -304,7 +312,10 @@ class CaptureImages(ActionLeaf):
         wm = self.world
         robot = wm.services.robot
         tilt = float(robot.tilt_rad())
-        T_map_cam = wm.perception.pose.T() @ robot.T_base_cam_at(tilt)
+        inspection = isinstance(image, InspectionImage)
+        # the stored image's camera: the inspection camera (on a mast, where there is one)
+        T_base = robot.T_base_inspection_at(tilt) if inspection else robot.T_base_cam_at(tilt)
+        T_map_cam = wm.perception.pose.T() @ T_base
         K = image.intrinsics
         views = self._views()
         if views is not None and views.current is not None:
@@ -327,7 +338,7 @@ class CaptureImages(ActionLeaf):
             "goal": goal_list,
             "quality": q.as_dict(),
             "retakes": self._failed,
-            "stream": "inspection" if isinstance(image, InspectionImage) else "frame",
+            "stream": "inspection" if inspection else "frame",
             "T_map_cam": [round(float(x), 6) for x in T_map_cam.ravel()],
             "tilt_rad": round(tilt, 5),
             "gsd_mm": on_face.gsd_mm,

@@ -11,6 +11,12 @@ The face's height is the underside of what the column carries (``mapping.face_he
 in the depth voxels of frames taken with the camera tilted up. The views of a face planned to
 the column points' top never tilt far enough to see it (the column itself hides what is above
 its face), so PlanFaceViews first looks up (``HeightProbe``) where the height is not known yet.
+
+Views are planned with the inspection camera's mount (``Robot.T_base_inspection``: on a mast
+where there is one) and its intrinsics. A camera on a mast is planned down to the head's lowest
+angle (a raised camera must look down at the bottom of the face); at the base's own mount the
+plans start level, as they always have (looking down from 0.2 m adds nothing a level view at a
+larger stand-off does not).
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import MissionQueries, Target
 from mapping.coverage import CoverageParams, FaceSurface, box_faces
 from mapping.face_height import face_top
-from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face
+from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face, unreachable_text
 from navigation.errors import NavError, NavState, as_error
 
 
@@ -127,10 +133,12 @@ class HeightProbe:
 
 
 def _needs_probe(wm: MissionQueries, column: Any, probe: HeightProbe, looks: int) -> bool:
-    """Whether to look up before planning ``column``'s face: a tilt head and depth voxels,
-    not looked up there ``max_looks`` times yet, the robot near and facing the column."""
+    """Whether to look up before planning ``column``'s face: a tilt head that turns the
+    perception camera (the depth the look feeds the voxels; on a mast the head turns only the
+    inspection camera), depth voxels, not looked up there ``max_looks`` times yet, the robot
+    near and facing the column."""
     s = wm.services
-    if s.robot.spec.tilt_head is None or s.dense is None or looks >= probe.max_looks:
+    if not s.robot.spec.perception_on_head or s.dense is None or looks >= probe.max_looks:
         return False
     p = wm.perception.pose
     box = column.box
@@ -257,7 +265,7 @@ class PlanFaceViews(MissionBehaviour):
         face, source = est
         robot = wm.services.robot
         head = robot.spec.tilt_head
-        tilt_lo, tilt_hi = (0.0, 0.0) if head is None else (max(0.0, head.min_rad), head.max_rad)
+        tilt_lo, tilt_hi = planned_tilts(robot.spec)
         params = ViewPlanParams(
             standoff_min_m=self.inp("standoff_min_m"),
             standoff_max_m=max(self.inp("standoff_max_m"), self.inp("standoff_min_m")),
@@ -275,7 +283,7 @@ class PlanFaceViews(MissionBehaviour):
             max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
         )
         plan = plan_face(
-            face, robot.capture_intrinsics(), robot.T_base_cam, params, cov, _is_free(wm)
+            face, robot.capture_intrinsics(), robot.T_base_inspection, params, cov, _is_free(wm)
         )
         views = FaceViews(
             target, face, plan, source, pending=list(plan.views), params=params, coverage=cov
@@ -293,12 +301,24 @@ class PlanFaceViews(MissionBehaviour):
         if plan.reason:
             text += f"; not reachable: {plan.reason}"
             if plan.unreachable > 0:
-                text += f" above {plan.unreachable_above_m:.2f} m ({plan.unreachable:.0%})"
+                text += f" ({unreachable_text(plan.unreachable, plan.reason, plan.reached_m)})"
         wm.event("viewplan", text)
         if not plan.views:
             self.feedback_message = "no view images the face"
             return Status.FAILURE
         return Status.SUCCESS
+
+
+def planned_tilts(spec: Any) -> tuple[float, float]:
+    """Lowest and highest tilt (rad) the views of ``spec``'s robot are planned with: (0, 0)
+    without a head; from the head's lowest angle for an inspection camera on a mast (its own
+    mount), else from level (the base's mount, today's plans)."""
+    head = spec.tilt_head
+    if head is None:
+        return 0.0, 0.0
+    if spec.inspection_camera.mount is not None:
+        return float(head.min_rad), float(head.max_rad)
+    return max(0.0, float(head.min_rad)), float(head.max_rad)
 
 
 def plan_record(views: FaceViews, tilt_head: bool) -> dict[str, Any]:
@@ -319,6 +339,7 @@ def plan_record(views: FaceViews, tilt_head: bool) -> dict[str, Any]:
         "blocked": round(p.blocked, 4),
         "reason": p.reason,
         "unreachable_above_m": round(p.unreachable_above_m, 3),
+        "reached_m": [round(float(v), 3) for v in p.reached_m],
         "taken": views.taken,
         "missed": views.missed,
     }
@@ -349,7 +370,7 @@ def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
     plan = plan_face(
         face,
         robot.capture_intrinsics(),
-        robot.T_base_cam,
+        robot.T_base_inspection,
         views.params,
         views.coverage,
         _is_free(wm),
@@ -368,6 +389,8 @@ def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
     )
     if plan.reason:
         text += f"; not reachable: {plan.reason}"
+        if plan.unreachable > 0:
+            text += f" ({unreachable_text(plan.unreachable, plan.reason, plan.reached_m)})"
     wm.event("viewplan", text)
     return True
 

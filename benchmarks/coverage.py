@@ -135,7 +135,7 @@ def optics_part(world_name: str, cp: CoverageParams) -> list[dict[str, Any]]:
     faces = true_faces(world)
     rows = []
     for s in setups():
-        mount = spec.with_mast(s.mast_m).camera
+        mount = spec.with_mast(s.mast_m).inspection_mount
         T_base_cam = mount.T_base_cam()
         K = CameraIntrinsics.from_hfov(s.width, s.height, math.radians(s.hfov_deg))
         plans, plan_s, shapes = plan_faces(faces, K, T_base_cam, s.plan, cp)

@@ -287,6 +287,32 @@ def plan_face(
     )
 
 
+def unreachable_text(
+    unreachable: float,
+    reason: str,
+    reached_m: Sequence[float] | None,
+    unreachable_above_m: float | None = None,
+) -> str:
+    """The unreachable share of a plan in words, from the heights some candidate images
+    (``ViewPlan.reached_m``): "31 % above 2.40 m", "12 % below 0.35 m", "14 % outside
+    0.35-2.95 m", "100 % (none imaged)"; "" when nothing is unreachable. Without ``reached_m`` (an older
+    record) the share is put above ``unreachable_above_m``."""
+    if not unreachable > 0:
+        return ""
+    pct = f"{100 * unreachable:.0f} %"
+    if reached_m is None or len(reached_m) != 2:
+        above = "?" if unreachable_above_m is None else f"{float(unreachable_above_m):.2f}"
+        return f"{pct} above {above} m"
+    lo, hi = (float(v) for v in reached_m)
+    if hi <= lo:
+        return f"{pct} (none imaged)"
+    if reason.startswith("above and below"):
+        return f"{pct} outside {lo:.2f}-{hi:.2f} m"
+    if reason.startswith("below"):
+        return f"{pct} below {lo:.2f} m"
+    return f"{pct} above {hi:.2f} m"
+
+
 def _before(M: np.ndarray, chosen: Sequence[int], k: int) -> np.ndarray:
     """Cells covered by the picks made before ``k``."""
     i = list(chosen).index(k)

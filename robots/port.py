@@ -41,13 +41,28 @@ class Robot(ABC):
 
     @property
     def T_base_cam(self) -> np.ndarray:
-        """4x4 pose of the camera optical frame in ``base_footprint`` with the head level (the
-        frame SLAM and perception work in)."""
+        """4x4 pose of the perception camera's optical frame in ``base_footprint`` with the head
+        level (the frame SLAM and perception work in)."""
         return self.spec.camera.T_base_cam()
 
     def T_base_cam_at(self, tilt_rad: float) -> np.ndarray:
-        """4x4 pose of the camera optical frame in ``base_footprint`` at a tilt head angle."""
-        return self.spec.camera.T_base_cam(tilt_rad)
+        """4x4 pose of the perception camera's optical frame in ``base_footprint`` at a tilt
+        head angle: level whatever the angle when the head carries only the inspection camera
+        (a mast, ``TurtleBot3Spec.perception_on_head``)."""
+        return self.spec.T_base_cam(tilt_rad)
+
+    def T_base_inspection_at(self, tilt_rad: float) -> np.ndarray:
+        """4x4 pose of the inspection camera's optical frame (``capture_image``) in
+        ``base_footprint`` at a tilt head angle: its own mount (a mast) when it has one, else
+        the perception camera's pose (``T_base_cam_at``, one optical centre)."""
+        if self.spec.inspection_camera.mount is None:
+            return self.T_base_cam_at(tilt_rad)
+        return self.spec.T_base_inspection(tilt_rad)
+
+    @property
+    def T_base_inspection(self) -> np.ndarray:
+        """``T_base_inspection_at`` with the head level: what view planning plans with."""
+        return self.T_base_inspection_at(0.0)
 
     @property
     def camera_readout_s(self) -> float:

@@ -1,6 +1,11 @@
 """TurtleBot3 specifications (values from ROBOTIS' turtlebot3 Jazzy configuration files), the
 camera mount, an optional camera tilt head, an optional camera mast and the full-resolution
-inspection camera."""
+inspection camera.
+
+Without a mast the perception camera and the inspection stream share one optical centre (the
+D435's), on the tilt head when there is one. A mast (``TurtleBot3Spec.with_mast``) carries the
+inspection camera alone (``InspectionCamera.mount``) and the tilt head with it; the perception
+camera stays on the base, level, where SLAM sees the floor."""
 
 from __future__ import annotations
 
@@ -103,6 +108,10 @@ class InspectionCamera:
     width: int = 1920
     height: int = 1080
     hfov_rad: float = math.radians(69.0)
+    mount: CameraMount | None = None
+    """Where the inspection camera sits when it has a mount of its own (a mast,
+    ``TurtleBot3Spec.with_mast``); the tilt head then turns it alone. None: at the perception
+    camera's optical centre (``TurtleBot3Spec.camera``), both on the head."""
 
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:
@@ -142,19 +151,52 @@ class TurtleBot3Spec:
     """Plumb-bob lens distortion (k1, k2, p1, p2, k3) of the perception camera: what the
     simulator renders through (with its realistic sensor on) and publishes in its intrinsics."""
 
+    @property
+    def inspection_mount(self) -> CameraMount:
+        """Where the inspection camera sits: its own mount (a mast), else the perception
+        camera's."""
+        return self.inspection_camera.mount or self.camera
+
+    @property
+    def perception_on_head(self) -> bool:
+        """Whether the tilt head turns the perception camera: with a head and no separate
+        inspection mount (the shared optical centre). With a mast the head turns only the
+        inspection camera and the perception camera stays level. False without a head."""
+        return self.tilt_head is not None and self.inspection_camera.mount is None
+
+    def T_base_cam(self, tilt_rad: float = 0.0) -> np.ndarray:
+        """4x4 pose of the perception camera's optical frame in base_footprint with the tilt
+        head at ``tilt_rad``: tilted only where the head carries it (``perception_on_head``;
+        without a head the angle is taken as given, 0 on a robot that reports one)."""
+        on_head = self.tilt_head is None or self.perception_on_head
+        return self.camera.T_base_cam(float(tilt_rad) if on_head else 0.0)
+
+    def T_base_inspection(self, tilt_rad: float = 0.0) -> np.ndarray:
+        """4x4 pose of the inspection camera's optical frame in base_footprint with the tilt
+        head at ``tilt_rad`` (the head always carries it)."""
+        return self.inspection_mount.T_base_cam(tilt_rad)
+
     def with_tilt_head(self, head: TiltHead | None = None) -> TurtleBot3Spec:
-        """The same robot with a tilt head (default limits) under its camera."""
+        """The same robot with a tilt head (default limits) under its camera (under the
+        inspection camera alone on a mast)."""
         return replace(self, tilt_head=head or TiltHead())
 
     def with_mast(self, mast_m: float) -> TurtleBot3Spec:
-        """The same robot with its camera (the perception camera and the inspection stream,
-        one optical centre, on the tilt head if there is one) raised ``mast_m`` metres on a
-        vertical mast: the mount's height grows by ``mast_m``, its forward offset and pitch stay.
-        ``0 <= mast_m <= MAX_CAMERA_MAST_M``."""
+        """The same robot with its inspection camera raised ``mast_m`` metres on a vertical
+        mast (on the tilt head if there is one): ``InspectionCamera.mount`` becomes the
+        perception camera's mount (or the inspection camera's own, on a second call) with its
+        height grown by ``mast_m``, forward offset and pitch unchanged. The perception camera
+        (SLAM, segmentation, ``Robot.T_base_cam``) stays on the base, level; the head no longer
+        turns it. ``0 <= mast_m <= MAX_CAMERA_MAST_M``; 0 returns the robot unchanged (no
+        mast: one optical centre)."""
         m = float(mast_m)
         if not 0.0 <= m <= MAX_CAMERA_MAST_M:
             raise ValueError(f"camera mast {mast_m!r}: must be 0 to {MAX_CAMERA_MAST_M:g} m")
-        return replace(self, camera=replace(self.camera, z_m=self.camera.z_m + m))
+        if m == 0.0:
+            return self
+        base = self.inspection_mount
+        mount = replace(base, z_m=base.z_m + m)
+        return replace(self, inspection_camera=replace(self.inspection_camera, mount=mount))
 
     @staticmethod
     def burger() -> TurtleBot3Spec:

@@ -9,7 +9,9 @@ the pose (and the tilt head's angle) is latched when a frame is due and the imag
 only when ``get_frame()`` asks. A tilt head (``spec.tilt_head``, or ``SimParams.tilt_head``)
 turns the camera about its optical centre, moving towards its command at the joint's speed limit
 every sub-step. ``capture_image()`` ray-casts one image of the inspection camera
-(``spec.inspection_camera``, 1920x1080 by default) from where the camera is now.
+(``spec.inspection_camera``, 1920x1080 by default) from where it is now. On a camera mast
+(``SimParams.camera_mast_m``) the inspection camera and the head ride on the mast and the
+perception frames stay level at the base's mount (``TurtleBot3Spec.with_mast``).
 Everything is deterministic for a given world, seed and command sequence.
 """
 
@@ -23,7 +25,7 @@ import numpy as np
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.geometry import wrap_angle
 from robots.port import Odometry, Pose2D, Robot
-from robots.spec import MAX_CAMERA_MAST_M, TurtleBot3Spec
+from robots.spec import MAX_CAMERA_MAST_M, TiltHead, TurtleBot3Spec
 from sim._pybullet import connect_direct, pb
 from sim.render import GROUND_SAMPLES, SLANT_SAMPLES, RaycastRenderer
 from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
@@ -72,6 +74,10 @@ class OdometryNoise:
         )
 
 
+TILT_MIN_DEG = round(math.degrees(TiltHead().min_rad), 6)
+"""The shipped tilt head's lowest angle (deg), ``SimParams.tilt_min_deg``'s default."""
+
+
 @dataclass(frozen=True)
 class SimParams:
     physics_hz: float = 240.0
@@ -92,10 +98,14 @@ class SimParams:
     tilt_head: bool = False
     """Mount the camera on a tilt head (``robots.spec.TiltHead`` defaults: -10..60 deg, 1 rad/s)
     when the robot's spec has none."""
+    tilt_min_deg: float = TILT_MIN_DEG
+    """The tilt head's lowest angle (deg, negative looks down), above -90 to 0: a value other
+    than the shipped head's -10 replaces the lower limit of the robot's head, whichever way it
+    got one (``tilt_head``, or a spec with a head); no effect without a head."""
     camera_mast_m: float = 0.0
-    """Raise the camera (perception and inspection streams, on the tilt head if there is one)
-    this many metres on a mast (``TurtleBot3Spec.with_mast``): 0 (the TurtleBot3's own mount,
-    0.2 m above the floor) to 2 m."""
+    """Raise the inspection camera (and the tilt head, if there is one) this many metres on a
+    mast (``TurtleBot3Spec.with_mast``): 0 (the TurtleBot3's own mount, 0.2 m above the floor,
+    shared with the perception camera) to 2 m. The perception camera stays on the base, level."""
     sensor_realism: bool = True
     """The realistic sensor (``sim.sensor``): lens distortion, motion blur and rolling shutter
     from the robot's motion, the RealSense D435's depth, exposure and white-balance drift,
@@ -105,6 +115,10 @@ class SimParams:
     """The realistic sensor's parameters (``sim.sensor.SensorParams``)."""
 
     def __post_init__(self) -> None:
+        if not -90.0 < self.tilt_min_deg <= 0.0:
+            raise ValueError(
+                f"SimParams.tilt_min_deg {self.tilt_min_deg!r}: must be above -90 and at most 0"
+            )
         if not 0.0 <= self.camera_mast_m <= MAX_CAMERA_MAST_M:
             raise ValueError(
                 f"SimParams.camera_mast_m {self.camera_mast_m!r}: must be 0 to {MAX_CAMERA_MAST_M:g} m"
@@ -151,6 +165,10 @@ class SimRobot(Robot):
         self.spec = spec or TurtleBot3Spec.by_name(self.world.robot.model)
         if self.options.tilt_head and self.spec.tilt_head is None:
             self.spec = self.spec.with_tilt_head()
+        head = self.spec.tilt_head
+        if head is not None and self.options.tilt_min_deg != TILT_MIN_DEG:
+            low = math.radians(self.options.tilt_min_deg)
+            self.spec = self.spec.with_tilt_head(replace(head, min_rad=low))
         if self.options.camera_mast_m > 0:
             self.spec = self.spec.with_mast(self.options.camera_mast_m)
         self._tilt = 0.0
@@ -390,12 +408,18 @@ class SimRobot(Robot):
         rgb, depth, labels = self.render(pose, tilt, motion=motion, t_s=t)
         return RgbdFrame(t, rgb, depth, self.intrinsics, labels)
 
-    def _camera_motion(self, v: float, w: float, tilt_rate: float, tilt: float) -> CameraMotion:
-        """The camera's twist in its optical frame for the base moving at (v m/s, w rad/s) and
-        the tilt head turning at ``tilt_rate`` rad/s (about the optical centre)."""
+    def _camera_motion(
+        self, v: float, w: float, tilt_rate: float, tilt: float, inspection: bool = False
+    ) -> CameraMotion:
+        """The perception (or, ``inspection``, the inspection) camera's twist in its optical
+        frame for the base moving at (v m/s, w rad/s) and the tilt head turning at
+        ``tilt_rate`` rad/s (about the optical centre; a camera the head does not carry does
+        not turn with it)."""
+        if not (inspection or self.spec.tilt_head is None or self.spec.perception_on_head):
+            tilt_rate = 0.0
         if v == 0.0 and w == 0.0 and tilt_rate == 0.0:
             return CameraMotion()
-        T = self.T_base_cam_at(tilt)
+        T = self.T_base_inspection_at(tilt) if inspection else self.T_base_cam_at(tilt)
         R, p = T[:3, :3], T[:3, 3]
         omega_b = np.array([0.0, -tilt_rate, w])  # pitching up turns about the base's -y
         vel_b = np.array([v - w * p[1], w * p[0], 0.0])
@@ -468,16 +492,16 @@ class SimRobot(Robot):
         self._tilt_cmd = float(tilt_rad)
 
     def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics]:
-        """One image of the inspection camera from the camera's pose now: a single ray cast at
-        its full resolution (its own renderer, built on first use, so the perception frames
-        keep their size)."""
+        """One image of the inspection camera from its pose now (on the mast and the tilt head
+        where there are), a single ray cast at its full resolution (its own renderer, built on
+        first use, so the perception frames keep their size)."""
         K = self.spec.inspection_camera.intrinsics()
         if self._capture_renderer is None:
             self._capture_renderer = self._make_renderer(K)
         elif self._capture_dirty:
             self._capture_renderer.rebuild(self._full_mesh())
         self._capture_dirty = False
-        T = self.T_world_cam()
+        T = self._pose.T() @ self.T_base_inspection_at(self._tilt)
         rgb, _, _ = self._capture_renderer.render(T)
         if self.options.sensor_realism:
             # the colour part of the sensor (the inspection stream is the same colour sensor;
@@ -486,7 +510,7 @@ class SimRobot(Robot):
                 self._capture_sensor = SensorModel(
                     self.options.sensor, K, self.seed + 7919, buffered=False
                 )
-            motion = self._camera_motion(self._v, self._w, self._tilt_rate, self._tilt)
+            motion = self._camera_motion(self._v, self._w, self._tilt_rate, self._tilt, True)
             rgb, _ = self._capture_sensor.geometric(rgb, None, motion, 2.0)
             rgb = self._capture_sensor.apply_colour(rgb, self._clock, K)
         rgb, _, _ = self._noisy(rgb, np.zeros(rgb.shape[:2], np.float32), rgb[..., 0])
@@ -547,7 +571,8 @@ class SimRobot(Robot):
         return self._v, self._w
 
     def T_world_cam(self) -> np.ndarray:
-        """4x4 ground-truth pose of the camera optical frame in the world (at the head's tilt)."""
+        """4x4 ground-truth pose of the perception camera's optical frame in the world (at the
+        head's tilt where the head carries it)."""
         return self._pose.T() @ self.T_base_cam_at(self._tilt)
 
     def last_frame_T_world_cam(self) -> np.ndarray:

@@ -1,9 +1,11 @@
 """Scoring a run folder's images against the true column faces of its simulated world.
 
 Every image counts for every face it shows (an image taken for face 1 may show part of face 0).
-The camera of an image is its record's ``T_world_cam`` (written since captures carry it); older
-records are placed from ``pose_world`` and the robot's camera mount, which is the same pose for a
-camera fixed on a robot standing on the floor. Intrinsics come from the record, else from the
+The camera of an image is its record's ``T_world_cam`` (written since captures carry it: the
+inspection camera's true pose for an inspection image, on a mast where there is one); older
+records are placed from ``pose_world`` and the robot's inspection camera mount (the world's
+robot: a mast the run was given on the command line is not in the world file), which is the
+same pose for a camera fixed on a robot standing on the floor. Intrinsics come from the record, else from the
 world's camera at the run's resolution.
 """
 
@@ -127,7 +129,7 @@ def score_run(folder: Path, params: CoverageParams | None = None) -> dict[str, A
     K = CameraIntrinsics.from_hfov(world.camera.width, world.camera.height, world.camera.hfov_rad)
     if width and height and (width, height) != (K.width, K.height):
         K = K.scaled(width, height)
-    views = views_from_records(records, spec.camera.T_base_cam(), K)
+    views = views_from_records(records, spec.T_base_inspection(), K)
     p = params or CoverageParams()
     covs = score_faces(true_faces(world), views, p)
     return {

@@ -23,6 +23,7 @@ from executive.io.summary import MissionSummary
 from executive.report.inspection import FaceReport, InspectionRun, load_run
 from executive.report.map import map_svg
 from executive.report.mosaic import Mosaic, MosaicParams, write_mosaics, write_thumbnail
+from mapping.viewplan import unreachable_text
 
 THUMB_WIDTH_PX = 240
 SHEET_PREVIEW_WIDTH_PX = 180
@@ -253,8 +254,16 @@ def view_plan_table(run: InspectionRun) -> str:
         unreach = float(p.get("unreachable") or 0.0)
         blocked = float(p.get("blocked") or 0.0)
         limits = []
-        if unreach > 0:
-            limits.append(f"{_pct(unreach)} above {_num(p.get('unreachable_above_m'))} m")
+        if unreach > 0:  # the timeline's wording (behaviors.viewing)
+            above = p.get("unreachable_above_m")
+            limits.append(
+                unreachable_text(
+                    unreach,
+                    str(p.get("reason") or ""),
+                    p.get("reached_m"),
+                    None if above is None else float(above),
+                )
+            )
         if blocked > 0:
             limits.append(f"{_pct(blocked)} blocked")
         if p.get("reason"):

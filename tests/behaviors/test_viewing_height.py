@@ -20,7 +20,7 @@ from core.camera import RgbdFrame
 from core.labels import Label
 from mapping.dense import DepthPoints
 from robots.port import Pose2D
-from robots.spec import TurtleBot3Spec
+from robots.spec import TiltHead, TurtleBot3Spec
 from tests.mapping.test_dense_overhead import CAP_Z, COLUMN_XY, K, render_depth
 
 TILT_SPEC = TurtleBot3Spec.burger().with_tilt_head()
@@ -36,21 +36,23 @@ class LowColumn(FakeColumn):
 
 
 def cap_frame(robot: FakeRobot) -> RgbdFrame:
-    """The column at (3, 0) under its cap seen from the robot's true pose and measured tilt."""
-    T = robot.true_pose.T() @ robot.spec.camera.T_base_cam(robot.tilt)
+    """The column at (3, 0) under its cap seen by the perception camera from the robot's true
+    pose and measured tilt (level on a mast, where the head turns the inspection camera alone)."""
+    T = robot.true_pose.T() @ robot.T_base_cam_at(robot.tilt)
     depth = render_depth(T)
     labels = np.full(depth.shape, int(Label.COLUMN), np.uint8)
     rgb = np.zeros(depth.shape + (3,), np.uint8)
     return RgbdFrame(robot.t, rgb, depth, K, labels)
 
 
-def mission(tilt_rad: float) -> tuple[World, FakeRobot]:
+def mission(tilt_rad: float, spec: TurtleBot3Spec = TILT_SPEC) -> tuple[World, FakeRobot]:
     """1.3 m off the column's -x face; level frames, then (tilt_rad > 0) the head goes up and
     stands there for a second."""
     robot = FakeRobot(
         pose=Pose2D(COLUMN_XY[0] - 0.5 - 1.3 - 0.04, 0.0, 0.0),
         size=(K.width, K.height),
-        spec=TILT_SPEC,
+        spec=spec,
+        capture_size=(1920, 1080),
         frame_fn=cap_frame,
     )
     fakes = make_world(columns=[LowColumn(1, COLUMN_XY)], robot=robot)
@@ -66,7 +68,7 @@ def mission(tilt_rad: float) -> tuple[World, FakeRobot]:
     ticks(3)
     if tilt_rad > 0:
         robot.set_tilt(tilt_rad)
-        ticks(int(math.ceil(tilt_rad / TILT_SPEC.tilt_head.max_speed_radps / 0.1)) + 10)
+        ticks(int(math.ceil(tilt_rad / 1.0 / 0.1)) + 10)  # the head's 1 rad/s
     return wm, robot
 
 
@@ -195,3 +197,46 @@ def test_a_face_planned_to_the_column_points_is_replanned_when_a_later_view_sees
     plan_before = views.plan
     nxt.tick_once()
     assert views.replans == 1 and views.plan is plan_before
+
+
+MAST_SPEC = (
+    TurtleBot3Spec.burger().with_tilt_head(TiltHead(min_rad=math.radians(-30))).with_mast(1.35)
+)
+
+
+def test_on_a_mast_the_plan_uses_the_inspection_camera_and_tilts_down() -> None:
+    wm, robot = mission(0.0, MAST_SPEC)
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    node = build(PlanFaceViews, target="{target}", views="{views}", face_height_m=3.1)
+    node.setup(services=wm.services)
+    node.tick_once()
+    # no look up: the head does not turn the perception camera, its frames would show nothing new
+    assert node.status is Status.SUCCESS and robot.tilt_cmd == 0.0
+    views: FaceViews = py_trees.blackboard.Blackboard.get("/views")
+    plan = views.plan
+    # planned from 1.55 m with the head's -30 deg: the whole 3.1 m face (the coverage model's
+    # 100 % row), the foot by views tilted down
+    assert plan.reached_m == pytest.approx((0.0, 3.1))
+    assert plan.unreachable == 0.0 and plan.predicted_coverage >= 0.99
+    tilts = [v.tilt_rad for v in plan.views]
+    assert min(tilts) < math.radians(-15) and min(tilts) >= math.radians(-30) - 1e-9
+    rec = wm.faces.view_plans[(1, 2)]
+    assert rec["reached_m"] == [0.0, 3.1]
+
+
+def test_at_the_base_mount_the_plan_starts_level_and_says_where_it_stops() -> None:
+    wm, robot = mission(0.0, TurtleBot3Spec.burger().with_tilt_head())
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    node = build(PlanFaceViews, target="{target}", views="{views}", face_height_m=3.1)
+    node.setup(services=wm.services)
+    node.tick_once()
+    assert node.status is Status.SUCCESS
+    plan = py_trees.blackboard.Blackboard.get("/views").plan
+    assert min(v.tilt_rad for v in plan.views) >= 0.0  # the -10 deg head plans from level
+    lo, hi = plan.reached_m
+    # the 0.2 m camera's reach: 1.75 m with the D435's 69 deg stream (test_viewplan), a little
+    # more with the fake's 60 deg one (f = 1663 px, not 1398)
+    assert lo == 0.0 and 1.7 <= hi <= 2.1
+    line = [e.text for e in wm.log.timeline if e.kind == "viewplan"][-1]
+    pct = f"{100 * plan.unreachable:.0f} %"
+    assert line.endswith(f"not reachable: above the optics' reach ({pct} above {hi:.2f} m)")

@@ -51,7 +51,7 @@ def test_the_mast_set_ups_raise_the_camera_and_name_their_tilt() -> None:
     down = masts["1920x1080 tilt -30 to 60 deg, 1.35 m mast"]
     assert down.plan.tilt_min_rad == pytest.approx(math.radians(-30))
     assert down.mast_m == 1.35
-    mount = TurtleBot3Spec.burger().with_mast(down.mast_m).camera
+    mount = TurtleBot3Spec.burger().with_mast(down.mast_m).inspection_mount
     assert mount.z_m == pytest.approx(1.55)
 
 

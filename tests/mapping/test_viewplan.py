@@ -10,7 +10,13 @@ import pytest
 
 from core.camera import CameraIntrinsics
 from mapping.coverage import CoverageParams, FaceSurface, face_coverage
-from mapping.viewplan import ViewPlanParams, base_pose, plan_face, plan_views_as_captures
+from mapping.viewplan import (
+    ViewPlanParams,
+    base_pose,
+    plan_face,
+    plan_views_as_captures,
+    unreachable_text,
+)
 from robots.spec import CameraMount, TurtleBot3Spec
 
 K640 = CameraIntrinsics.from_hfov(640, 480, math.radians(60.0))
@@ -125,7 +131,7 @@ def test_a_camera_on_a_mast_images_a_3_1_m_face_higher_and_needs_to_tilt_down_fo
         fine_band=False,
     )
     face = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 0.5, 0.0, 3.1)
-    mast = TurtleBot3Spec.burger().with_mast(1.0).camera.T_base_cam()
+    mast = TurtleBot3Spec.burger().with_mast(1.0).T_base_inspection()
     assert mast[2, 3] == pytest.approx(1.2)
     low = plan_face(face, K1080, MOUNT, params, cp)
     high = plan_face(face, K1080, mast, params, cp)
@@ -152,3 +158,46 @@ def test_a_camera_on_a_mast_images_a_3_1_m_face_higher_and_needs_to_tilt_down_fo
     assert both.reason == "above the optics' reach"
     both_cov = face_coverage(face, plan_views_as_captures(both, K1080, mast), cp).covered
     assert both_cov > high_cov + 0.1
+
+
+def test_a_1_35_m_mast_and_a_head_tilting_30_deg_down_reach_the_whole_3_1_m_face():
+    # the inspection camera 0.2 + 1.35 = 1.55 m up on a -30..60 deg head (the coverage model's
+    # 100 % row); coarse grids keep the test quick
+    cp = CoverageParams(cell_m=0.1)
+    params = ViewPlanParams(
+        tilt_min_rad=math.radians(-30),
+        tilt_max_rad=math.radians(60),
+        tilt_step_rad=math.radians(10),
+        standoff_max_m=2.0,
+        standoff_step_m=0.2,
+        fine_band=False,
+    )
+    spec = TurtleBot3Spec.burger().with_mast(1.35)
+    face = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 0.5, 0.0, 3.1)
+    T = spec.T_base_inspection()
+    assert T[2, 3] == pytest.approx(1.55)
+    plan = plan_face(face, K1080, T, params, cp)
+    assert plan.reached_m == pytest.approx((0.0, 3.1))
+    assert plan.reason == "" and plan.unreachable == 0.0
+    assert plan.predicted_coverage == pytest.approx(1.0)
+    # the foot takes a downward tilt: from 2 m it lies atan(1.55 / 2) = 37.8 deg below the
+    # camera, past the level view's half field of view (21.1 deg): at least 16.7 deg down
+    assert min(v.tilt_rad for v in plan.views) < math.radians(-16.7)
+    cov = face_coverage(face, plan_views_as_captures(plan, K1080, T), cp)
+    assert cov.covered == pytest.approx(1.0)
+    # the perception camera's mount (0.2 m) would plan a different, lower-reaching face
+    low = plan_face(face, K1080, spec.T_base_cam(), params, cp)
+    assert low.reached_m[1] < 2.0
+
+
+def test_the_unreachable_share_is_put_where_it_is():
+    assert unreachable_text(0.0, "", (0.0, 3.1)) == ""
+    assert unreachable_text(0.435, "above the optics' reach", (0.0, 1.75)) == "44 % above 1.75 m"
+    assert unreachable_text(0.12, "below the optics' reach", (0.35, 3.1)) == "12 % below 0.35 m"
+    assert (
+        unreachable_text(0.26, "above and below the optics' reach", (0.45, 2.75))
+        == "26 % outside 0.45-2.75 m"
+    )
+    assert unreachable_text(1.0, "above the optics' reach", (0.0, 0.0)) == "100 % (none imaged)"
+    # an older record without reached_m
+    assert unreachable_text(0.3, "above the optics' reach", None, 2.2) == "30 % above 2.20 m"

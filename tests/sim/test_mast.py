@@ -1,6 +1,7 @@
-"""The simulated robot's camera mast (``SimParams.camera_mast_m``): the renderer, the camera
-poses and the inspection stream all follow the raised mount; the config key parses and refuses
-what is out of range in one line."""
+"""The simulated robot's camera mast (``SimParams.camera_mast_m``): the inspection stream and
+the tilt head ride on the raised mount, the perception frames stay level on the base; the head's
+lower limit (``SimParams.tilt_min_deg``) and the mast parse as config keys and refuse what is out
+of range in one line."""
 
 from __future__ import annotations
 
@@ -13,7 +14,6 @@ import pytest
 from core.labels import Label
 from executive import config as C
 from executive.config import ConfigError, MissionConfig
-from robots.port import Pose2D
 from robots.spec import InspectionCamera, TurtleBot3Spec
 from sim.robot import OdometryNoise, SimParams, SimRobot
 from sim.world import parse_world
@@ -36,47 +36,126 @@ def wall_world():
     return parse_world(WALL, "wall.yaml")
 
 
-def test_the_renderer_looks_from_the_raised_camera(wall_world) -> None:
+def _small_stream() -> TurtleBot3Spec:
+    """A burger whose inspection stream is as small as the perception frames (fast casts)."""
+    return dataclasses.replace(
+        TurtleBot3Spec.burger(), inspection_camera=InspectionCamera(64, 48, math.radians(60.0))
+    )
+
+
+def test_the_perception_camera_stays_on_the_base_under_a_mast(wall_world) -> None:
     r = SimRobot(wall_world, options=dataclasses.replace(EXACT, camera_mast_m=1.0))
     try:
-        assert r.spec.camera.z_m == pytest.approx(1.2)
-        np.testing.assert_allclose(r.T_base_cam[:3, 3], [0.04, 0.0, 1.2])
-        np.testing.assert_allclose(r.T_world_cam()[:3, 3], [0.04, 0.0, 1.2])
+        assert r.spec.camera.z_m == pytest.approx(0.2)
+        np.testing.assert_allclose(r.T_base_cam[:3, 3], [0.04, 0.0, 0.2])
+        np.testing.assert_allclose(r.T_world_cam()[:3, 3], [0.04, 0.0, 0.2])
+        np.testing.assert_allclose(r.T_base_inspection[:3, 3], [0.04, 0.0, 1.2])
         f = r.get_frame()
         assert f is not None
         K = f.intrinsics
-        # the face at x = 2.5 fills the frame: from 1.2 m up the floor would show only below
-        # v = cy + 1.2 fy / 2.46 = 24 + 27.0 px, past the bottom row (at 0.2 m up it shows
-        # from v = 28.5 on)
-        assert 1.2 * K.fy / 2.46 > K.height - K.cy
-        np.testing.assert_allclose(f.depth_m, 2.46, atol=1e-4)
-        assert np.all(f.gt_labels == Label.COLUMN)
-        # facing away: the top row meets the soffit (z = 4) 2.8 m above the camera
-        _, depth, labels = r.render(Pose2D(0.0, 0.0, math.pi))
-        assert labels[0, 32] == Label.SLAB
-        assert depth[0, 32] == pytest.approx(2.8 / (K.cy / K.fy), abs=1e-3)
-        assert depth[0, 32] < 3.8 / (K.cy / K.fy) - 1.0  # the 0.2 m camera's distance
+        # from 0.2 m up the face at x = 2.5 (2.46 m ahead) fills the rows above
+        # v = cy + 0.2 fy / 2.46 = cy + 4.5 px; below them the floor shows, nearer
+        np.testing.assert_allclose(f.depth_m[:28], 2.46, atol=1e-4)
+        assert np.all(f.gt_labels[:28] == Label.COLUMN)
+        v = int(math.ceil(K.cy + 0.2 * K.fy / 2.46)) + 2
+        assert not np.any(f.gt_labels[v:] == Label.COLUMN)  # the floor (not the column)
+        assert np.all(f.depth_m[v:] < 2.46)
+        # the bottom row meets the floor where the ray through it drops the camera's 0.2 m
+        row = K.height - 1 - K.cy  # the bottom pixel centre below the principal point
+        assert f.depth_m[-1, 32] == pytest.approx(0.2 * K.fy / row, rel=0.02)
     finally:
         r.close()
 
 
 def test_the_inspection_stream_and_the_tilt_head_ride_on_the_mast(wall_world) -> None:
-    small = dataclasses.replace(
-        TurtleBot3Spec.burger(), inspection_camera=InspectionCamera(64, 48, math.radians(60.0))
-    )
     options = dataclasses.replace(EXACT, camera_mast_m=0.6, tilt_head=True)
-    r = SimRobot(wall_world, spec=small, options=options)
+    r = SimRobot(wall_world, spec=_small_stream(), options=options)
     try:
-        assert r.spec.tilt_head is not None
+        assert r.spec.tilt_head is not None and not r.spec.perception_on_head
         rgb, K = r.capture_image()
         assert rgb.shape == (48, 64, 3) and (K.width, K.height) == (64, 48)
         T = r.last_capture_T_world_cam()
         assert T is not None
         np.testing.assert_allclose(T[:3, 3], [0.04, 0.0, 0.8])
-        # tilted 30 deg up, about the raised optical centre
-        np.testing.assert_allclose(r.T_base_cam_at(math.radians(30.0))[:3, 3], [0.04, 0.0, 0.8])
+        np.testing.assert_allclose(T[:3, 2], [1.0, 0.0, 0.0], atol=1e-12)
+        up = math.radians(30.0)
+        r.set_tilt(up)
+        for _ in range(20):  # 0.52 rad at 1 rad/s
+            r.step(0.05)
+        assert r.tilt_rad() == pytest.approx(up)
+        r.capture_image()
+        T = r.last_capture_T_world_cam()
+        assert T is not None
+        # tilted 30 deg up about the raised optical centre
+        np.testing.assert_allclose(T[:3, 3], [0.04, 0.0, 0.8], atol=1e-12)
+        np.testing.assert_allclose(T[:3, 2], [math.cos(up), 0.0, math.sin(up)], atol=1e-12)
+        np.testing.assert_allclose(r.T_base_inspection_at(up), T, atol=1e-12)
+        # the perception frames stay level at 0.2 m: the same depths as before the tilt
+        f = r.get_frame()
+        assert f is not None
+        assert r.last_frame_tilt_rad() == pytest.approx(up)
+        Tf = r.last_frame_T_world_cam()
+        np.testing.assert_allclose(Tf[:3, 3], [0.04, 0.0, 0.2], atol=1e-12)
+        np.testing.assert_allclose(Tf[:3, 2], [1.0, 0.0, 0.0], atol=1e-12)
+        np.testing.assert_allclose(f.depth_m[:28], 2.46, atol=1e-4)
     finally:
         r.close()
+
+
+def test_without_a_mast_the_head_tilts_both_cameras(wall_world) -> None:
+    options = dataclasses.replace(EXACT, tilt_head=True)
+    r = SimRobot(wall_world, spec=_small_stream(), options=options)
+    try:
+        up = math.radians(20.0)
+        r.set_tilt(up)
+        for _ in range(10):
+            r.step(0.05)
+        r.capture_image()
+        T = r.last_capture_T_world_cam()
+        assert T is not None
+        np.testing.assert_allclose(T, r.T_world_cam(), atol=1e-12)
+        np.testing.assert_allclose(T[:3, 2], [math.cos(up), 0.0, math.sin(up)], atol=1e-12)
+        np.testing.assert_allclose(T[:3, 3], [0.04, 0.0, 0.2], atol=1e-12)
+    finally:
+        r.close()
+
+
+def test_the_heads_lower_limit_is_a_config_key(wall_world) -> None:
+    options = dataclasses.replace(EXACT, tilt_head=True, tilt_min_deg=-30.0, camera_mast_m=1.35)
+    r = SimRobot(wall_world, spec=_small_stream(), options=options)
+    try:
+        head = r.spec.tilt_head
+        assert head is not None
+        assert math.degrees(head.min_rad) == pytest.approx(-30.0)
+        assert math.degrees(head.max_rad) == pytest.approx(60.0)
+        down = math.radians(-25.0)
+        r.set_tilt(down)  # beyond the shipped head's -10 deg
+        for _ in range(10):
+            r.step(0.05)
+        r.capture_image()
+        T = r.last_capture_T_world_cam()
+        assert T is not None
+        np.testing.assert_allclose(T[:3, 3], [0.04, 0.0, 1.55], atol=1e-12)
+        assert T[2, 2] == pytest.approx(math.sin(down))
+    finally:
+        r.close()
+    shipped = SimRobot(wall_world, options=dataclasses.replace(EXACT, tilt_head=True))
+    try:
+        assert shipped.spec.tilt_head is not None
+        assert math.degrees(shipped.spec.tilt_head.min_rad) == pytest.approx(-10.0)
+        with pytest.raises(ValueError, match="outside the tilt head's limits"):
+            shipped.set_tilt(math.radians(-25.0))
+    finally:
+        shipped.close()
+    got = C.parse_set(["robot.sim.tilt_min_deg=-30"])
+    assert C.apply(MissionConfig(), got).robot.sim.tilt_min_deg == -30.0
+    for bad in ("5", "-90"):
+        with pytest.raises(ConfigError) as exc:
+            C.apply(MissionConfig(), C.parse_set([f"robot.sim.tilt_min_deg={bad}"]))
+        assert str(exc.value) == (
+            f"--set: robot.sim: SimParams.tilt_min_deg {float(bad)!r}: must be above -90 and "
+            "at most 0"
+        )
 
 
 def test_no_mast_is_the_turtlebot3_mount(wall_world) -> None:
