@@ -254,11 +254,12 @@ tracked either (a frame is taken a little before it is processed)."""
 
 def _head_tilted(wm: MissionQueries, frame: Any) -> bool:
     """Whether ``frame`` may have been taken with the tilt head off level (``Robot.tilt_rad``,
-    measured; 0 on a robot without a head)."""
+    measured; 0 on a robot without a head). Never on a mast: its head turns only the inspection
+    camera, the perception camera stays level (``TurtleBot3Spec.perception_on_head``)."""
     robot, stats = wm.services.robot, wm.log.stats
     head = getattr(robot.spec, "tilt_head", None)
-    if head is None:
-        return False
+    if head is None or not getattr(robot.spec, "perception_on_head", True):
+        return False  # no head, or one that turns only the inspection camera (a mast)
     if abs(float(robot.tilt_rad())) > head.tolerance_rad:
         stats["tilt_moved_t"] = float(wm.now())
     moved = stats.get("tilt_moved_t")

@@ -77,8 +77,9 @@ def test_a_tilted_view_on_a_mast_checks_the_level_perception_frame() -> None:
     # 0.96 / cos 25 = 1.06 m off and tilted 25 deg, as a camera on the head would be)
     down = math.radians(-25.0)
     wm, robot, stored = _world(MAST, down)
-    # map frame: the robot starts at its origin, the camera 0.04 m ahead, the face 0.96 m on
-    face = FaceSurface(1, 2, (1.0, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
+    # map frame: the robot at (1.5, 0) (the scripted SLAM's pose is the odometry's), the camera
+    # 0.04 m ahead, the face 0.96 m on
+    face = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
     view = Viewpoint(1.5, 0.0, 0.0, down, 0.96, 0.0, 1.0)
     plan = ViewPlan(1, 2, (view,), 1.0, 0.0, 0.0, 0.0, "", 3.1, (0.0, 3.1))
     views = FaceViews(Target(1, 2), face, plan, "port", pending=[], current=view)
@@ -97,3 +98,19 @@ def test_a_tilted_view_on_a_mast_checks_the_level_perception_frame() -> None:
     rng = 0.96 / math.cos(down)
     assert meta["gsd_mm"] == pytest.approx(rng / (f * math.cos(down)) * 1e3, rel=1e-3)
     assert meta["view_angle_deg"] == pytest.approx(25.0, abs=0.01)
+
+
+def test_on_a_mast_perceive_keeps_tracking_while_the_head_tilts() -> None:
+    """The head turns only the inspection camera: the perception frames stay level, so SLAM
+    takes every one of them (without a mast it holds them while the head is off level)."""
+    wm, robot, _ = _world(MAST, 0.0)
+    perceive = build(Perceive)
+    tick_until(perceive, lambda: wm.services.slam.calls >= 2, max_ticks=5)
+    calls = wm.services.slam.calls
+    robot.set_tilt(-0.4)
+    for _ in range(8):
+        wm.log.tick_index += 1
+        perceive.tick_once()
+        robot.step(0.1)
+    assert abs(robot.tilt_rad()) > 0.3
+    assert wm.services.slam.calls == calls + 8
