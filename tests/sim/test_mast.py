@@ -15,25 +15,8 @@ from core.labels import Label
 from executive import config as C
 from executive.config import ConfigError, MissionConfig
 from robots.spec import InspectionCamera, TurtleBot3Spec
-from sim.robot import OdometryNoise, SimParams, SimRobot
-from sim.world import parse_world
-
-WALL = """\
-name: wall
-seed: 0
-bridge:
-  deck: {x: 0.0, y: 0.0, length: 20.0, width: 10.0, soffit: 4.0}
-  columns:
-    - {id: W, x: 3.0, y: 0.0, width: 1.0, depth: 4.0}
-robot: {model: burger, x: 0.0, y: 0.0, yaw_deg: 0}
-camera: {width: 64, height: 48, hfov_deg: 60, rate_hz: 10}
-"""
-EXACT = SimParams(odometry=OdometryNoise.none(), sensor_realism=False)
-
-
-@pytest.fixture(scope="module")
-def wall_world():
-    return parse_world(WALL, "wall.yaml")
+from sim.robot import SimParams, SimRobot
+from tests.sim.test_robot import EXACT
 
 
 def _small_stream() -> TurtleBot3Spec:

@@ -11,25 +11,10 @@ import pytest
 from core.labels import Label
 from robots.port import Pose2D
 from sim.robot import OdometryNoise, SimParams, SimRobot
-from sim.world import load_world, parse_world, true_face_goals
+from sim.world import load_world, true_face_goals
 
-WALL = """\
-name: wall
-seed: 0
-bridge:
-  deck: {x: 0.0, y: 0.0, length: 20.0, width: 10.0, soffit: 4.0}
-  columns:
-    - {id: W, x: 3.0, y: 0.0, width: 1.0, depth: 4.0}
-robot: {model: burger, x: 0.0, y: 0.0, yaw_deg: 0}
-camera: {width: 64, height: 48, hfov_deg: 60, rate_hz: 10}
-"""
 EXACT = SimParams(odometry=OdometryNoise.none(), sensor_realism=False)
 """Exact geometry: no odometry noise, the clean render (the realistic sensor has its own tests)."""
-
-
-@pytest.fixture(scope="module")
-def wall_world():
-    return parse_world(WALL, "wall.yaml")
 
 
 def test_depth_and_labels_against_geometry(wall_world) -> None:
