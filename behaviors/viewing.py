@@ -8,7 +8,9 @@ a port, ``views="{views}"``); what the optics or the grid cannot reach is writte
 ``faces.view_plans`` (the face belief) and the timeline, so that the summary and the report list it.
 
 The face's height is the underside of what the column carries (``mapping.face_height``), seen
-in the depth voxels of frames taken with the camera tilted up. The views of a face planned to
+in the depth voxels of frames taken with the camera tilted up: the perception camera's where the
+head turns it, the inspection camera's depth (``Robot.capture_depth``) on a mast, where the
+perception camera stays on the base, level, and never sees a cap 3 m up. The views of a face planned to
 the column points' top never tilt far enough to see it (the column itself hides what is above
 its face), so PlanFaceViews first looks up (``HeightProbe``) where the height is not known yet.
 
@@ -109,7 +111,8 @@ def estimate_face(
 class HeightProbe:
     """How PlanFaceViews looks up at the structure above a column whose face height is not
     known beyond its points: the robot stands, the head tilts to ``tilt_rad``, Perceive feeds
-    the tilted frames' depth to the voxels for ``look_s``, then the face is planned (the next
+    the tilted frames' depth to the voxels for ``look_s`` (on a mast PlanFaceViews feeds the
+    inspection camera's, ``observe_inspection_depth``), then the face is planned (the next
     TiltCamera levels the head). A camera 0.2 m up, 0.8-2 m from a column, tilted 45-60 deg,
     sees a cap beam's underside 3 m up beside the column; from farther its depth range
     (``DenseParams.max_depth_m``) falls short. A look, once started, runs to its end: its first
@@ -133,12 +136,15 @@ class HeightProbe:
 
 
 def _needs_probe(wm: MissionQueries, column: Any, probe: HeightProbe, looks: int) -> bool:
-    """Whether to look up before planning ``column``'s face: a tilt head that turns the
-    perception camera (the depth the look feeds the voxels; on a mast the head turns only the
-    inspection camera), depth voxels, not looked up there ``max_looks`` times yet, the robot
-    near and facing the column."""
+    """Whether to look up before planning ``column``'s face: a tilt head whose look feeds depth
+    to the voxels (the perception camera's frames where the head turns it; on a mast, where it
+    turns only the inspection camera, that camera's depth, ``Robot.capture_depth``), depth
+    voxels, not looked up there ``max_looks`` times yet, the robot near and facing the column."""
     s = wm.services
-    if not s.robot.spec.perception_on_head or s.dense is None or looks >= probe.max_looks:
+    spec = s.robot.spec
+    if spec.tilt_head is None or s.dense is None or looks >= probe.max_looks:
+        return False
+    if not spec.perception_on_head and spec.inspection_camera.mount is None:
         return False
     p = wm.perception.pose
     box = column.box
@@ -148,6 +154,29 @@ def _needs_probe(wm: MissionQueries, column: Any, probe: HeightProbe, looks: int
         return False
     off = abs(math.remainder(math.atan2(dy, dx) - p.yaw, math.tau))
     return off <= probe.max_bearing_rad
+
+
+def observe_inspection_depth(wm: MissionQueries) -> int | None:
+    """Feed the inspection camera's depth (``Robot.capture_depth``) to the depth voxels at the
+    pose the robot holds and the measured tilt (``Robot.T_base_inspection_at``), as Perceive
+    feeds a tilted perception frame (``behaviors.perception``): positions only, for the faces'
+    height, no label votes and nothing in the grid's live obstacle layer. Only on a mast (on the
+    perception camera's own mount the perception frames carry that depth already). Returns the
+    voxels seen, or None when the robot gives no inspection depth (or there are no voxels)."""
+    s, per = wm.services, wm.perception
+    robot = s.robot
+    if s.dense is None or robot.spec.inspection_camera.mount is None:
+        return None
+    got = robot.capture_depth()
+    if got is None:
+        return None
+    depth, K = got
+    T_map_cam = per.pose.T() @ robot.T_base_inspection_at(float(robot.tilt_rad()))
+    keyframe = -1 if per.track is None else int(per.track.keyframe)
+    labels = np.zeros(np.shape(depth)[:2], np.uint8)
+    ids, _ = s.dense.observe(depth, labels, T_map_cam, K, keyframe=keyframe, live=False)
+    wm.log.count("inspection_depth_frames")
+    return len(ids)
 
 
 def _map_xyz(wm: MissionQueries) -> np.ndarray:
@@ -211,6 +240,8 @@ class PlanFaceViews(MissionBehaviour):
         if not hasattr(self, "_looks"):
             self._looks: dict[int, int] = {}
             """Looks up per column id (none again once the structure is seen)."""
+            self._no_depth = False
+            """The robot gave no inspection depth on a look (a mast): no more looks."""
 
     def _look_up(self, column: Any) -> bool:
         """Step the look up at ``column``'s structure; True while it goes on."""
@@ -232,6 +263,9 @@ class PlanFaceViews(MissionBehaviour):
             self._arrived_t = now
         from behaviors.perception import TILT_SETTLE_S
 
+        settled = self._arrived_t is not None and now - self._arrived_t >= TILT_SETTLE_S
+        if settled and not robot.spec.perception_on_head and observe_inspection_depth(wm) is None:
+            self._no_depth = True  # a mast camera without depth: nothing to look with
         looked = self._arrived_t is not None and now - self._arrived_t >= max(
             probe.look_s, TILT_SETTLE_S
         )
@@ -258,6 +292,7 @@ class PlanFaceViews(MissionBehaviour):
             return Status.FAILURE
         looking = self._looking_since is not None or (
             est[1] == "column points"
+            and not self._no_depth
             and _needs_probe(wm, col, self.PROBE, self._looks.get(int(col.id), 0))
         )
         if looking and self._look_up(col):
@@ -423,17 +458,24 @@ class NextView(MissionBehaviour):
         return Status.SUCCESS
 
 
+MIN_LOOK_UP_RAD = math.radians(10.0)
+"""A mast's head tilted at least this far up feeds its depth to the voxels on arrival
+(``observe_inspection_depth``): views up a face see the underside of what the column carries,
+and a face planned to its column points' top is re-planned (``replan_taller``)."""
+
+
 class TiltCamera(MissionBehaviour):
     """Command the camera tilt head to ``tilt`` (rad) and wait until the measured angle is within
     the head's tolerance; the robot stands meanwhile. SUCCESS at once for a level command on a
     robot without a head; FAILURE for any other angle there, outside the head's limits, or when
-    the head has not arrived by ``timeout_s``."""
+    the head has not arrived by ``timeout_s``. On a mast, an upward angle's arrival feeds the
+    inspection camera's depth to the voxels (``observe_inspection_depth``)."""
 
     INPUT_PORTS = {
         "tilt": port(float, 0.0, "tilt head angle (rad, positive looks up; 0: level)"),
         "timeout_s": port(float, 5.0, "give up after this long", gt=0.0),
     }
-    BELIEFS = {"log": WRITE}
+    BELIEFS = {"perception": READ, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
     def initialise(self) -> None:
@@ -460,6 +502,8 @@ class TiltCamera(MissionBehaviour):
                 return Status.FAILURE
             self._sent = True
         if abs(robot.tilt_rad() - tilt) <= head.tolerance_rad:
+            if tilt >= MIN_LOOK_UP_RAD and not robot.spec.perception_on_head:
+                observe_inspection_depth(wm)  # a mast looking up: what the faces' top is
             return Status.SUCCESS
         if wm.now() - self._t0 > self.inp("timeout_s"):
             self.feedback_message = f"tilt {robot.tilt_rad():.3f} rad, not {tilt:.3f}"

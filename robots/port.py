@@ -101,6 +101,15 @@ class Robot(ABC):
         such stream (captures then store the perception frame)."""
         return None
 
+    def capture_depth(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
+        """The newest depth image (m, 0 where none) of the inspection camera, aligned to its
+        colour optical frame (``T_base_inspection_at``), with its intrinsics (any size: a
+        depth stream is coarser than the colour); None when the inspection camera has no depth
+        (the perception frames then carry the only depth). A camera on a mast sees what the
+        perception camera on the base cannot, the underside of a cap beam 3 m up: the faces'
+        height (``behaviors.viewing.HeightProbe``)."""
+        return None
+
     def capture_intrinsics(self) -> CameraIntrinsics:
         """Intrinsics of the images ``capture_image`` returns (the perception camera's when the
         robot has no inspection stream): what view planning plans with."""

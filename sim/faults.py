@@ -466,6 +466,9 @@ class FaultyRobot(Robot):
     def capture_intrinsics(self) -> Any:
         return self.inner.capture_intrinsics()
 
+    def capture_depth(self) -> Any:
+        return self.inner.capture_depth()
+
     @property
     def camera_readout_s(self) -> float:
         return self.inner.camera_readout_s

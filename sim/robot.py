@@ -132,6 +132,9 @@ SimOptions = SimParams
 CONTACT_RELEASE_M = 0.01
 """A contact ends (and a new one may be counted) once the robot is this far from the body."""
 
+INSPECTION_DEPTH_WIDTH = 320
+"""Columns of ``SimRobot.capture_depth``'s image (the inspection camera's aspect ratio)."""
+
 
 def _integrate(
     x: float, y: float, yaw: float, ds: float, dyaw: float
@@ -176,6 +179,10 @@ class SimRobot(Robot):
         self._tilt_cmd = 0.0
         self._capture_renderer: RaycastRenderer | None = None
         self._capture_dirty = True
+        self._depth_renderer: RaycastRenderer | None = None
+        """The inspection camera's depth stream's renderer (``capture_depth``; built on first use)."""
+        self._depth_dirty = True
+        self._depth_sensor: SensorModel | None = None
         self._last_capture_T: np.ndarray | None = None
         cam = self.world.camera
         self.rate_hz = cam.rate_hz
@@ -195,10 +202,12 @@ class SimRobot(Robot):
         """The tilt head's angular speed over the last sub-step, rad/s."""
         self._rng_odom = np.random.default_rng([seed, 1])
         self._rng_cam = np.random.default_rng([seed, 2])
+        self._rng_depth = np.random.default_rng([seed, 3])
+        """The inspection depth stream's noise (its own: calling it leaves the frames' as they were)."""
         self._base_mesh = build_scene_cached(self.world)
         self._atlas = build_atlas(self.world.seed)
         self._renderer: RaycastRenderer | None = None
-        self._mesh_dirty = self._capture_dirty = True
+        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
         self._obstacles: dict[int, tuple[Clutter, int]] = {}
         self._obstacle_mesh: dict[int, tuple[Clutter, SceneMesh]] = {}
         """Each obstacle's mesh, lit once where it was added; moves only transform it."""
@@ -520,6 +529,35 @@ class SimRobot(Robot):
     def capture_intrinsics(self) -> CameraIntrinsics:
         return self.spec.inspection_camera.intrinsics()
 
+    def capture_depth(self) -> tuple[np.ndarray, CameraIntrinsics]:
+        """Depth (m) the inspection camera's depth stream sees now, aligned to its colour
+        image's optical frame at ``INSPECTION_DEPTH_WIDTH`` pixels across (a D435's depth is
+        coarser than its colour; what it is used for, a face's height, needs no more): a ray
+        cast from the inspection camera's pose (on the mast and the tilt head where there are)
+        through the realistic sensor's depth model when it is on, else the noise model's."""
+        K = self.spec.inspection_camera.intrinsics()
+        w = min(K.width, INSPECTION_DEPTH_WIDTH)
+        K = K.scaled(w, max(1, round(K.height * w / K.width)))
+        if self._depth_renderer is None:
+            self._depth_renderer = self._make_renderer(K)
+        elif self._depth_dirty:
+            self._depth_renderer.rebuild(self._full_mesh())
+        self._depth_dirty = False
+        T = self._pose.T() @ self.T_base_inspection_at(self._tilt)
+        rgb, depth, _ = self._depth_renderer.render(T)
+        if self.options.sensor_realism:
+            if self._depth_sensor is None:
+                self._depth_sensor = SensorModel(
+                    self.options.sensor, K, self.seed + 7927, buffered=False
+                )
+            cos = self._depth_renderer.cos_view.reshape(K.height, K.width)
+            depth = self._depth_sensor.depth(depth, rgb, cos)
+        elif self.options.depth_noise_per_m2 > 0:
+            n = self._rng_depth.standard_normal(depth.shape, dtype=np.float32)
+            sigma = self.options.depth_noise_per_m2 * depth**2
+            depth = np.where(depth > 0, depth + n * sigma, 0.0).astype(np.float32)
+        return depth, K
+
     def last_capture_T_world_cam(self) -> np.ndarray | None:
         """Ground-truth camera pose (4x4, world) of the last ``capture_image()`` (None before)."""
         return None if self._last_capture_T is None else self._last_capture_T.copy()
@@ -542,7 +580,7 @@ class SimRobot(Robot):
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            for r in (self._renderer, self._capture_renderer):
+            for r in (self._renderer, self._capture_renderer, self._depth_renderer):
                 if r is not None:
                     r.close()
             pb.disconnect(physicsClientId=self._client)
@@ -604,7 +642,7 @@ class SimRobot(Robot):
         self._next_obstacle += 1
         self._obstacles[oid] = (cl, body)
         self._obstacle_mesh[oid] = (cl, self._bake_obstacle(cl))
-        self._mesh_dirty = self._capture_dirty = True
+        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
         return oid
 
     def move_obstacle(
@@ -625,7 +663,7 @@ class SimRobot(Robot):
         self._bodies = [(b, np.array([x, y]) if b == body else c, r) for b, c, r in self._bodies]
         self._body_arrays = None
         self._obstacles[obstacle_id] = (cl, body)
-        self._mesh_dirty = self._capture_dirty = True
+        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
 
     def remove_obstacle(self, obstacle_id: int) -> None:
         if obstacle_id not in self._obstacles:
@@ -635,7 +673,7 @@ class SimRobot(Robot):
         pb.removeBody(body, physicsClientId=self._client)
         self._bodies = [t for t in self._bodies if t[0] != body]
         self._body_arrays = None
-        self._mesh_dirty = self._capture_dirty = True
+        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
 
     @staticmethod
     def _clutter_prim(cl: Clutter) -> Primitive:

@@ -427,6 +427,9 @@ class RecordingRobot(Robot):
     def capture_intrinsics(self) -> Any:
         return self.robot.capture_intrinsics()
 
+    def capture_depth(self) -> Any:
+        return self.robot.capture_depth()
+
     @property
     def camera_readout_s(self) -> float:
         return self.robot.camera_readout_s

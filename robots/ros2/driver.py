@@ -102,6 +102,12 @@ class Ros2Config:
     the perception frame."""
     capture_info_topic: str | None = None
     """``CameraInfo`` of ``capture_topic`` (needed with it)."""
+    capture_depth_topic: str | None = None
+    """Depth of the inspection camera aligned to its colour (realsense2_camera's
+    ``aligned_depth_to_color/image_raw`` on the mast's camera node; 16UC1 mm or 32FC1 m): what
+    a mast looks up at the faces' top with (``Robot.capture_depth``); None: no such depth."""
+    capture_depth_info_topic: str | None = None
+    """``CameraInfo`` of ``capture_depth_topic`` (needed with it)."""
     spec: TurtleBot3Spec = field(default_factory=TurtleBot3Spec.burger)
     ros_args: tuple[str, ...] = ()
     """Standard ROS arguments for the node (``-r``, ``-p``, ``--params-file``), without the
@@ -188,6 +194,8 @@ class Ros2Robot(Robot):
         self._tilt_pub: Any = None
         self._capture: tuple[Any, CameraIntrinsics | None] = (None, None)
         """(latest capture image message, intrinsics of the capture stream)."""
+        self._capture_depth: tuple[Any, CameraIntrinsics | None] = (None, None)
+        """(latest inspection depth message, its intrinsics)."""
 
     # --- connection ---------------------------------------------------------------------------
     def connect(self) -> None:
@@ -303,6 +311,14 @@ class Ros2Robot(Robot):
                 CameraInfo,
                 cfg.capture_info_topic or cfg.camera_info_topic,
                 self._on_capture_info,
+                10,
+            )
+        if cfg.capture_depth_topic:
+            node.create_subscription(Image, cfg.capture_depth_topic, self._on_capture_depth, sensor)
+            node.create_subscription(
+                CameraInfo,
+                cfg.capture_depth_info_topic or cfg.capture_info_topic or cfg.camera_info_topic,
+                self._on_capture_depth_info,
                 10,
             )
         self.inspection = InspectionPublisher(
@@ -455,6 +471,14 @@ class Ros2Robot(Robot):
 
         self._capture = (self._capture[0], camera_info_to_intrinsics(msg))
 
+    def _on_capture_depth(self, msg: Any) -> None:
+        self._capture_depth = (msg, self._capture_depth[1])
+
+    def _on_capture_depth_info(self, msg: Any) -> None:
+        from robots.ros2.convert import camera_info_to_intrinsics
+
+        self._capture_depth = (self._capture_depth[0], camera_info_to_intrinsics(msg))
+
     def _on_odom(self, msg: Any) -> None:
         from robots.ros2.convert import odometry_from_msg
 
@@ -550,6 +574,16 @@ class Ros2Robot(Robot):
         from robots.ros2.convert import image_to_rgb
 
         return image_to_rgb(msg), K
+
+    def capture_depth(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
+        """The latest image of ``capture_depth_topic`` in metres with its camera_info's
+        intrinsics (None without the topic, or before both have arrived)."""
+        msg, K = self._capture_depth
+        if msg is None or K is None:
+            return None
+        from robots.ros2.convert import image_to_depth_m
+
+        return image_to_depth_m(msg), K
 
     def capture_intrinsics(self) -> CameraIntrinsics:
         K = self._capture[1]

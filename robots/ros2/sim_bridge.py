@@ -18,6 +18,7 @@ encodings and frame ids, plus ``/clock`` so that ``use_sim_time`` nodes follow t
 | ``/clock`` | rosgraph_msgs/Clock | |
 | ``/camera/camera/semantic/image_raw`` | Image ``mono8`` ground-truth labels (sim only) | ``camera_color_optical_frame`` |
 | ``/camera/inspection/image_raw`` + ``camera_info`` | the full-resolution colour stream, every ``capture_period_s`` (off by default) | ``camera_color_optical_frame`` |
+| ``/camera/inspection/depth/image_rect_raw`` + ``camera_info`` | the inspection camera's depth aligned to its colour, with each capture where the robot gives one | ``camera_color_optical_frame`` |
 
 With a camera tilt head (``model: burger_tilt``, or ``robot.sim.tilt_head``) it also obeys
 ``/tilt_controller/commands`` (``std_msgs/Float64MultiArray``, one angle in rad, as ros2_control's
@@ -79,6 +80,10 @@ class BridgeConfig:
     simulated time; 0: not at all (a 1920x1080 render costs several perception frames)."""
     capture_topic: str = "/camera/inspection/image_raw"
     """Topic of the inspection stream; its ``CameraInfo`` goes to the sibling ``camera_info``."""
+    capture_depth_topic: str = "/camera/inspection/depth/image_rect_raw"
+    """Depth of the inspection camera aligned to its colour (``Robot.capture_depth``, published
+    with each capture where the robot gives one, in 16UC1 millimetres); its ``CameraInfo`` goes
+    to the sibling ``camera_info``."""
 
 
 class SimBridge:
@@ -159,6 +164,13 @@ class SimBridge:
                 Image, self.config.capture_topic, qos_profile_sensor_data
             )
             self._pub["capture_info"] = node.create_publisher(CameraInfo, f"{base}/camera_info", 10)
+            depth_base = self.config.capture_depth_topic.rsplit("/", 1)[0]
+            self._pub["capture_depth"] = node.create_publisher(
+                Image, self.config.capture_depth_topic, qos_profile_sensor_data
+            )
+            self._pub["capture_depth_info"] = node.create_publisher(
+                CameraInfo, f"{depth_base}/camera_info", 10
+            )
 
     def _publish_camera_mount(self, node: Any, tf_type: Any) -> None:
         """The camera mount on ``/tf_static`` (latched, as a static broadcaster sends it)."""
@@ -345,8 +357,9 @@ class SimBridge:
         self.counts["frames"] += 1
 
     def publish_capture(self, stamp: Any) -> None:
-        """One image of the full-resolution inspection stream with its camera_info."""
-        from robots.ros2.convert import intrinsics_to_camera_info, rgb_to_image
+        """One image of the full-resolution inspection stream with its camera_info, and the
+        inspection camera's depth with its own where the robot gives one."""
+        from robots.ros2.convert import depth_to_image, intrinsics_to_camera_info, rgb_to_image
 
         got = self.robot.capture_image()
         if got is None:
@@ -354,6 +367,10 @@ class SimBridge:
         rgb, K = got
         cam = self.config.camera_frame
         self._pub["capture_info"].publish(intrinsics_to_camera_info(K, stamp, cam))
+        depth = self.robot.capture_depth()
+        if depth is not None:  # before colour: a capture is complete with its colour
+            self._pub["capture_depth_info"].publish(intrinsics_to_camera_info(depth[1], stamp, cam))
+            self._pub["capture_depth"].publish(depth_to_image(depth[0], stamp, cam))
         self._pub["capture"].publish(rgb_to_image(rgb, stamp, cam, self.config.color_encoding))
         self.counts["captures"] += 1
 

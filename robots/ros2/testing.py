@@ -113,6 +113,14 @@ class ScriptedRobot(Robot):
         rgb[..., 2] = int(round(100 * self.tilt)) % 256
         return rgb, big
 
+    def capture_depth(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
+        """With a head: a half-size depth image whose every pixel is 1 m plus the tilt (rad)."""
+        if self.spec.tilt_head is None:
+            return None
+        K = self.intrinsics
+        half = CameraIntrinsics.from_hfov(K.width // 2, K.height // 2, math.radians(60.0))
+        return np.full((half.height, half.width), 1.0 + self.tilt, np.float32), half
+
 
 @dataclass
 class CmdRecord:

@@ -14,7 +14,14 @@ from py_trees.common import Status
 
 from behaviors.perception import Perceive, perceive_step
 from behaviors.testing import FakeBox, FakeColumn, FakeRobot, build, make_world
-from behaviors.viewing import FaceViews, NextView, PlanFaceViews, _map_xyz, estimate_face
+from behaviors.viewing import (
+    FaceViews,
+    NextView,
+    PlanFaceViews,
+    TiltCamera,
+    _map_xyz,
+    estimate_face,
+)
 from behaviors.world_model import Target, World
 from core.camera import RgbdFrame
 from core.labels import Label
@@ -240,3 +247,117 @@ def test_at_the_base_mount_the_plan_starts_level_and_says_where_it_stops() -> No
     line = [e.text for e in wm.log.timeline if e.kind == "viewplan"][-1]
     pct = f"{100 * plan.unreachable:.0f} %"
     assert line.endswith(f"not reachable: above the optics' reach ({pct} above {hi:.2f} m)")
+
+
+class MastRobot(FakeRobot):
+    """The fake robot with a depth stream on its inspection camera (a D435 on the mast): the
+    column and its cap seen from the inspection camera's pose at the measured tilt."""
+
+    depth_calls = 0
+
+    def capture_depth(self):  # type: ignore[override]
+        self.depth_calls += 1
+        T = self.true_pose.T() @ self.T_base_inspection_at(self.tilt)
+        return render_depth(T), K
+
+
+def mast_mission(robot_cls: type[FakeRobot] = MastRobot) -> tuple[World, FakeRobot]:
+    """``mission(0.0, MAST_SPEC)`` with ``robot_cls`` for the robot: level frames from 1.3 m
+    off the column's -x face, the cap not in the map."""
+    robot = robot_cls(
+        pose=Pose2D(COLUMN_XY[0] - 0.5 - 1.3 - 0.04, 0.0, 0.0),
+        size=(K.width, K.height),
+        spec=MAST_SPEC,
+        capture_size=(1920, 1080),
+        frame_fn=cap_frame,
+    )
+    fakes = make_world(columns=[LowColumn(1, COLUMN_XY)], robot=robot)
+    wm = World(fakes.services.replace(dense=DepthPoints()))
+    wm.install()
+    for _ in range(3):
+        wm.log.tick_index += 1
+        perceive_step(wm)
+        robot.step(0.1)
+    return wm, robot
+
+
+def run_planner(wm: World, robot: FakeRobot, target: Target, ticks: int = 80) -> PlanFaceViews:
+    """Tick Perceive + PlanFaceViews for ``target`` until the planner is done."""
+    py_trees.blackboard.Blackboard.set("/target", target)
+    perceive = build(Perceive)
+    planner = build(PlanFaceViews, target="{target}", views="{views}")
+    root = py_trees.composites.Sequence("tick", memory=False, children=[perceive, planner])
+    for node in (perceive, planner):
+        node.setup(services=wm.services)
+    for _ in range(ticks):
+        wm.log.tick_index += 1
+        root.tick_once()
+        if planner.status is not Status.RUNNING:
+            break
+        robot.step(0.1)
+    return planner
+
+
+def test_on_a_mast_the_look_up_reads_the_inspection_cameras_depth() -> None:
+    wm, robot = mast_mission()
+    dense = wm.services.dense
+    assert dense is not None and dense.points()[1][:, 2].max() < 2.0  # the base camera's view
+    planner = run_planner(wm, robot, Target(1, 2))
+    assert planner.status is Status.SUCCESS
+    views: FaceViews = py_trees.blackboard.Blackboard.get("/views")
+    # the perception frames stayed level on the base; the mast's camera, 1.55 m up and tilted
+    # 60 deg, saw the cap's underside beside the column
+    assert views.height_source == "structure above"
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
+    assert robot.depth_calls >= 3 and wm.log.stats["inspection_depth_frames"] == robot.depth_calls
+    assert "overhead_frames" not in wm.log.stats
+    assert robot.tilt_cmd == 0.0 and robot.tilt > 0.5
+    # planned with the mast's optics: the whole face, from the floor to the cap
+    assert views.plan.reached_m == pytest.approx((0.0, CAP_Z), abs=0.06)
+
+
+def test_a_mast_without_depth_looks_once_and_plans_from_the_column_points() -> None:
+    wm, robot = mast_mission(FakeRobot)  # capture_depth: the port's None
+    planner = run_planner(wm, robot, Target(1, 2))
+    assert planner.status is Status.SUCCESS
+    views: FaceViews = py_trees.blackboard.Blackboard.get("/views")
+    assert views.height_source == "column points" and views.face.z1_m == pytest.approx(1.6)
+    # the next face: no second look (nothing to look with)
+    robot.tilt = 0.0
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 1))
+    wm.log.tick_index += 1
+    planner.tick_once()
+    assert planner.status is Status.SUCCESS and robot.tilt_cmd == 0.0
+
+
+def test_on_a_mast_a_view_looking_up_feeds_the_height_for_a_replan() -> None:
+    wm, robot = mast_mission()
+    near = robot.true_pose
+    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)  # too far to look up: planned low
+    wm.log.tick_index += 1
+    perceive_step(wm)
+    views = plan(wm)
+    assert views.height_source == "column points"
+    robot.true_pose = near  # driven to the view: the pose is tracked there
+    for _ in range(2):
+        wm.log.tick_index += 1
+        perceive_step(wm)
+        robot.step(0.1)
+    tilt = build(TiltCamera, tilt=math.radians(40.0))
+    tilt.setup(services=wm.services)
+    for _ in range(20):
+        tilt.tick_once()
+        if tilt.status is not Status.RUNNING:
+            break
+        robot.step(0.1)
+    assert tilt.status is Status.SUCCESS and robot.depth_calls == 1
+    level = build(TiltCamera, tilt=0.0)
+    level.setup(services=wm.services)
+    level.tick_once()
+    assert robot.depth_calls == 1  # levelling reads no depth
+    views.note_taken()
+    nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}")
+    nxt.setup(services=wm.services)
+    nxt.tick_once()
+    assert views.replans == 1 and views.height_source == "structure above"
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)

@@ -85,6 +85,36 @@ def test_the_inspection_stream_and_the_tilt_head_ride_on_the_mast(wall_world) ->
         r.close()
 
 
+def test_the_inspection_depth_is_seen_from_the_mast_at_the_measured_tilt(wall_world) -> None:
+    options = dataclasses.replace(EXACT, camera_mast_m=1.0, tilt_head=True)
+    r = SimRobot(wall_world, spec=_small_stream(), options=options)
+    try:
+        depth, K = r.capture_depth()
+        # the stream's own size (smaller than INSPECTION_DEPTH_WIDTH) and field of view
+        assert depth.shape == (48, 64) and (K.width, K.height) == (64, 48)
+        assert K.fx == pytest.approx(r.capture_intrinsics().fx)
+        # level from 1.2 m up the face 2.46 m ahead fills the whole image (its top at 2.2 m, its
+        # bottom 0.2 m above the floor), where the base camera's frame shows the floor below
+        np.testing.assert_allclose(depth, 2.46, atol=1e-4)
+        f = r.get_frame()
+        assert f is not None and f.depth_m[-1].max() < 2.0
+        up = math.radians(30.0)
+        r.set_tilt(up)
+        for _ in range(20):
+            r.step(0.05)
+        depth, K = r.capture_depth()
+        # the optical axis, tilted 30 deg up, meets the face 2.46 / cos 30 deg away
+        centre = depth[23:25, 31:33].mean()
+        assert centre == pytest.approx(2.46 / math.cos(up), rel=2e-3)
+        # back-projected through the tilted mount, the centre pixels lie on the face 2.62 m up
+        T = r.ground_truth_pose().T() @ r.T_base_inspection_at(r.tilt_rad())
+        p = T[:3, :3] @ np.array([(31.5 - K.cx) / K.fx, (23.5 - K.cy) / K.fy, 1.0]) * centre
+        p += T[:3, 3]
+        np.testing.assert_allclose(p, [2.5, 0.0, 1.2 + 2.46 * math.tan(up)], atol=5e-3)
+    finally:
+        r.close()
+
+
 def test_without_a_mast_the_head_tilts_both_cameras(wall_world) -> None:
     options = dataclasses.replace(EXACT, tilt_head=True)
     r = SimRobot(wall_world, spec=_small_stream(), options=options)

@@ -156,6 +156,8 @@ def test_driver_moves_the_bridges_tilt_head_and_reads_its_inspection_stream() ->
         spec=TurtleBot3Spec.burger().with_tilt_head(),
         capture_topic="/camera/inspection/image_raw",
         capture_info_topic="/camera/inspection/camera_info",
+        capture_depth_topic="/camera/inspection/depth/image_rect_raw",
+        capture_depth_info_topic="/camera/inspection/depth/camera_info",
     )
     robot = Ros2Robot(cfg)
     try:
@@ -181,6 +183,12 @@ def test_driver_moves_the_bridges_tilt_head_and_reads_its_inspection_stream() ->
         rgb, K = got
         assert rgb.shape == (96, 128, 3) and (K.width, K.height) == (128, 96)
         assert int(rgb[0, 0, 2]) == 50, "the capture was taken at the measured tilt"
+        # the inspection camera's depth came with it (16UC1 mm on the wire), at its own size
+        got_d = robot.capture_depth()
+        assert got_d is not None
+        depth, Kd = got_d
+        assert depth.shape == (24, 32) and (Kd.width, Kd.height) == (32, 24)
+        np.testing.assert_allclose(depth, 1.5, atol=1e-3)
     finally:
         robot.close()
         run.close()
