@@ -89,6 +89,41 @@ def _missing(w: dict[str, Any], table: str) -> str:
     return f" (missing: {'; '.join(reasons)})" if reasons else ""
 
 
+def _coverage(w: dict[str, Any]) -> list[str]:
+    """Inspection coverage of the true faces by each run's images (issue 26's figures), when
+    the runs were scored for it."""
+    scored = [(r, r.get("coverage")) for r in w["runs"]]
+    scored = [(r, c) for r, c in scored if c and c.get("faces")]
+    if not scored:
+        return []
+    p = scored[0][1]["params"]
+    lines = [
+        "",
+        f"Inspection coverage of the {scored[0][1]['faces']} true faces, each from the floor to "
+        f"the underside of the cap: the share of its area imaged at <= {p['target_gsd_mm']:g} "
+        f"mm/px within {p['max_view_angle_deg']:g} deg of its normal, and of its bottom "
+        f"{p['fine_height_m']:g} m at <= {p['fine_gsd_mm']:g} mm/px ('fine').",
+        "",
+        "| run | images | face area covered | worst face | faces >= 95 % | bottom fine (mean) "
+        "| faces fine >= 95 % |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r, c in scored:
+        lines.append(
+            f"| {Path(r['run']).name} | {c['images']} | {_pct(c['covered_area_share'])} | "
+            f"{_pct(c['covered_min'])} | {c['faces_at_95']} of {c['faces']} | "
+            f"{_pct(c['fine_covered_mean'])} | {c['faces_fine_at_95']} of {c['faces']} |"
+        )
+    m = w.get("coverage") or {}
+    if len(scored) > 1 and m.get("covered_area_share") is not None:
+        lines.append(
+            f"| mean of {len(scored)} | | {_pct(m['covered_area_share'])} | "
+            f"{_pct(m['covered_min'])} | {_num(m['faces_at_95'], '{:.1f}')} | "
+            f"{_pct(m['fine_covered_mean'])} | {_num(m['faces_fine_at_95'], '{:.1f}')} |"
+        )
+    return lines
+
+
 def world_markdown(name: str, w: dict[str, Any], lab: bool) -> str:
     """The tables of one world."""
     t1, t2, t3, t4, m = w["table1"], w["table2"], w["table3"], w["table4"], w["mission"]
@@ -135,6 +170,7 @@ def world_markdown(name: str, w: dict[str, Any], lab: bool) -> str:
         lines += ["| class | ours | paper |", "|---|---|---|"]
         for cls, paper in PAPER_TABLE3.items():
             lines.append(f"| {cls} | {_pct(t3['pixel_accuracy'].get(cls))} | {_pct(paper)} |")
+    lines += _coverage(w)
     lines += [
         "",
         "Per mission:",

@@ -72,6 +72,7 @@ def score_world(
                 "table1": r.trajectory_error(),
                 "table2": r.cloud_to_truth(world),
                 "table4": r.timing_ms(),
+                "coverage": run_coverage(r.path),
                 "missing": dict(r.missing),
             }
         )
@@ -100,6 +101,7 @@ def score_world(
             "table4": _mean_of(
                 per_run, "table4", ("segmentation_ms", "slam_ms", "seg_plus_slam_ms", "tick_ms")
             ),
+            "coverage": _mean_of(per_run, "coverage", COVERAGE_KEYS),
             "mission": _mean_of(
                 per_run,
                 "mission",
@@ -117,11 +119,40 @@ def score_world(
     )
 
 
+COVERAGE_KEYS = (
+    "covered_area_share",
+    "covered_min",
+    "fine_covered_mean",
+    "faces_at_95",
+    "faces_fine_at_95",
+)
+"""The inspection coverage figures of a run averaged over a world's runs
+(``mapping.coverage.summarise``)."""
+
+
+def run_coverage(folder: Path) -> dict[str, Any] | None:
+    """How much of the world's true faces the run's images cover at the inspection criteria
+    (``executive.report.coverage.score_run``: from the floor to the underside of the cap, the
+    default GSD and view angle), with its image count and the criteria; None when the run
+    cannot be scored (no captures file, or a world the scorer does not know)."""
+    from executive.report.coverage import score_run
+
+    if not (Path(folder) / "captures.jsonl").exists():
+        return None
+    try:
+        scored = score_run(Path(folder))
+    except (FileNotFoundError, ValueError):
+        return None
+    return {"images": scored["images"], "params": scored["params"], **scored["total"]}
+
+
 def _mean_of(per_run: list[dict], table: str, keys: Sequence[str]) -> dict[str, Any]:
     """Mean over the runs that recorded each figure, with how many did (``n``)."""
     out: dict[str, Any] = {}
     for k in keys:
-        vals = [float(pr[table][k]) for pr in per_run if pr[table] and pr[table].get(k) is not None]
+        vals = [
+            float(pr[table][k]) for pr in per_run if pr.get(table) and pr[table].get(k) is not None
+        ]
         out[k] = float(np.mean(vals)) if vals else None
         out[f"{k}_n"] = len(vals)
     return out

@@ -164,11 +164,29 @@ def test_campaign_in_two_processes_gives_hand_computed_tables(tmp_path):
     assert m["lower_bound_s"] == pytest.approx(lb)
     assert m["time_over_bound"] == pytest.approx(200.0 / lb)
     assert 8 * 1.0 / 0.22 < lb < 200.0  # at least the 8 metres between the goal rows
+    # inspection coverage of the 8 true faces (1 x 3.1 m, floor to cap, 5 cm cells: 20 x 62).
+    # Every fake capture looks along +x, so only the -x faces (f2) are in view: seed 1's C2 f2
+    # with the camera (0.04 m ahead of the base) 0.96 m off, seed 2's C1 f2 0.76 m off. A level
+    # 640x480 camera 0.2 m up (f = 554.3 px, 2 px margin) sees the face up to
+    # 0.2 + d 237.5 / 554.3 and across +-d 317.5 / 554.3 m, all at <= 2 mm/px; a cell counts
+    # where its centre is in view
+    c1, c2 = (r["coverage"] for r in w["runs"])
+    assert (c1["images"], c2["images"]) == (3, 4) and c1["faces"] == c2["faces"] == 8
+    for c, d in ((c1, 0.96), (c2, 0.76)):
+        rows = math.floor((0.2 + d * 237.5 / 554.26) / 0.05 + 0.5)
+        cols = min(20, 2 * math.floor(d * 317.5 / 554.26 / 0.05 + 0.5))
+        assert c["covered_area_share"] == pytest.approx(rows * cols / (62 * 20) / 8, abs=1e-4)
+        assert c["covered_min"] == 0.0 and c["faces_at_95"] == 0
+    assert w["coverage"]["covered_area_share"] == pytest.approx(
+        (c1["covered_area_share"] + c2["covered_area_share"]) / 2
+    )
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["worlds"]["viaduct_2"]["table5"]["high"] == [0.625, 0.125]
     md = (tmp_path / "results.md").read_text()
     assert "| 1 | 37.5 % | 70.0 % | 62.5 % | 100.0 % |" in md
     assert "bridge-inspect eval ..." in md
+    assert "Inspection coverage of the 8 true faces" in md
+    assert f"| attempt-1 | 3 | {100 * c1['covered_area_share']:.1f} % | 0.0 % | 0 of 8 |" in md
 
 
 def test_a_crashed_attempt_counts_as_nothing_captured(tmp_path):
@@ -191,6 +209,7 @@ def test_missing_figures_are_reported_not_invented(tmp_path):
     assert w["table5"]["low"] == [0.0, 0.0]
     assert w["table1"]["ate_rmse_m"] is None and w["table3"] is None
     assert w["table4"]["tick_ms"] is None
+    assert w["runs"][0]["coverage"] is None and w["coverage"]["covered_area_share"] is None
     missing = w["runs"][0]["missing"]
     assert {"table1", "table2", "table3", "table4"} <= set(missing)
     with pytest.raises(FileNotFoundError, match="attempt"):
