@@ -60,6 +60,8 @@ class FaceViews:
     coverage: CoverageParams | None = None
     """The envelope and the coverage criteria the plan was made with (a re-plan reuses them)."""
     replans: int = 0
+    looked_up: bool = False
+    """Whether the robot has looked up at this face's column for its height (``HeightProbe``)."""
 
     def note_taken(self) -> None:
         """The current view's images were taken."""
@@ -202,6 +204,59 @@ def _is_free(wm: MissionQueries) -> Any:
     return free
 
 
+class LookUp:
+    """One look up at the structure above a column (``HeightProbe``), stepped once per tick
+    while the robot stands: tilt the head to the probe's angle, let it settle, feed the depth
+    for ``look_s`` (Perceive feeds the perception camera's frames where the head turns it; on
+    a mast ``step`` feeds the inspection camera's, ``observe_inspection_depth``), then command
+    the head level (the next TiltCamera waits for it)."""
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        """Mission time the look started (None: not looking)."""
+        self.arrived_t: float | None = None
+        self.no_depth = False
+        """Set when a mast's inspection camera gave no depth during the look."""
+
+    @property
+    def active(self) -> bool:
+        return self.since is not None
+
+    def step(self, wm: MissionQueries, probe: HeightProbe) -> bool:
+        """Advance the look by one tick; True while it goes on."""
+        robot = wm.services.robot
+        head = robot.spec.tilt_head
+        assert head is not None
+        tilt = head.clamp(probe.tilt_rad)
+        now = wm.now()
+        robot.stop()
+        if self.since is None:
+            robot.set_tilt(tilt)
+            self.since = now
+            return True
+        if self.arrived_t is None and abs(robot.tilt_rad() - tilt) <= head.tolerance_rad:
+            self.arrived_t = now
+        from behaviors.perception import TILT_SETTLE_S
+
+        settled = self.arrived_t is not None and now - self.arrived_t >= TILT_SETTLE_S
+        if settled and not robot.spec.perception_on_head and observe_inspection_depth(wm) is None:
+            self.no_depth = True
+        looked = self.arrived_t is not None and now - self.arrived_t >= max(
+            probe.look_s, TILT_SETTLE_S
+        )
+        if looked or now - self.since > probe.timeout_s:
+            self.cancel(wm)
+            return False
+        return True
+
+    def cancel(self, wm: MissionQueries) -> None:
+        """End the look (if one is going on) with the head commanded level."""
+        if self.since is not None:
+            wm.services.robot.set_tilt(0.0)
+        self.since = None
+        self.arrived_t = None
+
+
 class PlanFaceViews(MissionBehaviour):
     """Plan the views of ``target``'s face (``mapping.viewplan.plan_face``) with the robot's
     camera (its inspection stream's intrinsics) and tilt head (level only without one: the
@@ -234,9 +289,7 @@ class PlanFaceViews(MissionBehaviour):
     OUTPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
 
     def initialise(self) -> None:
-        self._looking_since: float | None = None
-        """Mission time the look up started (None: not looking)."""
-        self._arrived_t: float | None = None
+        self._look = LookUp()
         if not hasattr(self, "_looks"):
             self._looks: dict[int, int] = {}
             """Looks up per column id (none again once the structure is seen)."""
@@ -245,41 +298,18 @@ class PlanFaceViews(MissionBehaviour):
 
     def _look_up(self, column: Any) -> bool:
         """Step the look up at ``column``'s structure; True while it goes on."""
-        wm, probe = self.world, self.PROBE
-        robot = wm.services.robot
-        head = robot.spec.tilt_head
-        assert head is not None
-        tilt = head.clamp(probe.tilt_rad)
-        now = wm.now()
-        if self._looking_since is None:
+        if not self._look.active:
             self._looks[int(column.id)] = self._looks.get(int(column.id), 0) + 1
-            robot.stop()
-            robot.set_tilt(tilt)
-            self._looking_since = now
-            self.feedback_message = "looking up at the structure above the column"
-            return True
-        robot.stop()
-        if self._arrived_t is None and abs(robot.tilt_rad() - tilt) <= head.tolerance_rad:
-            self._arrived_t = now
-        from behaviors.perception import TILT_SETTLE_S
-
-        settled = self._arrived_t is not None and now - self._arrived_t >= TILT_SETTLE_S
-        if settled and not robot.spec.perception_on_head and observe_inspection_depth(wm) is None:
+        going = self._look.step(self.world, self.PROBE)
+        if self._look.no_depth:
             self._no_depth = True  # a mast camera without depth: nothing to look with
-        looked = self._arrived_t is not None and now - self._arrived_t >= max(
-            probe.look_s, TILT_SETTLE_S
-        )
-        if looked or now - self._looking_since > probe.timeout_s:
-            robot.set_tilt(0.0)  # the next TiltCamera waits for level
-            self._looking_since = None
-            self._arrived_t = None
-            return False
-        return True
+        if going:
+            self.feedback_message = "looking up at the structure above the column"
+        return going
 
     def terminate(self, new_status: Status) -> None:
-        if new_status is Status.INVALID and getattr(self, "_looking_since", None) is not None:
-            self.world.services.robot.set_tilt(0.0)  # interrupted while looking up: level
-            self._looking_since = None
+        if new_status is Status.INVALID and hasattr(self, "_look"):
+            self._look.cancel(self.world)  # interrupted while looking up: level
 
     def update(self) -> Status:
         wm = self.world
@@ -290,7 +320,7 @@ class PlanFaceViews(MissionBehaviour):
         if col is None or est is None:
             self.feedback_message = "column not in the map (or no height)"
             return Status.FAILURE
-        looking = self._looking_since is not None or (
+        looking = self._look.active or (
             est[1] == "column points"
             and not self._no_depth
             and _needs_probe(wm, col, self.PROBE, self._looks.get(int(col.id), 0))
@@ -321,7 +351,14 @@ class PlanFaceViews(MissionBehaviour):
             face, robot.capture_intrinsics(), robot.T_base_inspection, params, cov, _is_free(wm)
         )
         views = FaceViews(
-            target, face, plan, source, pending=list(plan.views), params=params, coverage=cov
+            target,
+            face,
+            plan,
+            source,
+            pending=list(plan.views),
+            params=params,
+            coverage=cov,
+            looked_up=bool(self._looks.get(int(col.id))),
         )
         self.out("views", views)
         wm.faces.view_plans[target.key()] = plan_record(views, head is not None)
@@ -434,7 +471,8 @@ class NextView(MissionBehaviour):
     """Hand out the next planned view of ``views``: its base pose on ``goal`` (x, y, yaw, map
     frame) and its camera tilt on ``tilt``. FAILURE when none is left (ends the loop). A face
     planned to its column points' top is first re-planned when the views taken meanwhile showed
-    the structure above higher up (``replan_taller``)."""
+    the structure above higher up (``replan_taller``); where it was planned from too far to
+    look up, the robot looks up once it stands at the face (RUNNING meanwhile)."""
 
     INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan (PlanFaceViews)")}
     BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
@@ -443,9 +481,24 @@ class NextView(MissionBehaviour):
         "tilt": port(float, None, "camera tilt of the view (rad)"),
     }
 
+    def initialise(self) -> None:
+        self._look = LookUp()
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is Status.INVALID and hasattr(self, "_look"):
+            self._look.cancel(self.world)
+
     def update(self) -> Status:
         views: FaceViews = self.inp("views")
-        replan_taller(self.world, views)
+        wm = self.world
+        if not self._look.active:
+            replan_taller(wm, views)  # the views taken meanwhile may have shown the cap
+        if self._look.active or self._should_look(views):
+            views.looked_up = True
+            if self._look.step(wm, PlanFaceViews.PROBE):
+                self.feedback_message = "looking up at the structure above the column"
+                return Status.RUNNING
+            replan_taller(wm, views)  # with what the look saw
         if not views.pending:
             views.current = None
             self.feedback_message = "no view left"
@@ -456,6 +509,19 @@ class NextView(MissionBehaviour):
         self.out("tilt", float(v.tilt_rad))
         self.feedback_message = f"view {views.index + 1} of {len(views.plan.views)}"
         return Status.SUCCESS
+
+    def _should_look(self, views: FaceViews) -> bool:
+        """Look up before the next view when the face was planned to its column points' top
+        from too far to look (PlanFaceViews did not), the robot now stands near and facing it
+        (it has driven to a view), and no look has been made for it: the views of a face
+        planned low never tilt up far enough to see the cap, so ``replan_taller`` would wait
+        for nothing."""
+        if views.looked_up or views.height_source != "column points" or views.replans > 0:
+            return False
+        if views.taken + views.missed == 0:
+            return False  # not driven to the face yet
+        col = self.world.column(views.target.column_id)
+        return col is not None and _needs_probe(self.world, col, PlanFaceViews.PROBE, 0)
 
 
 MIN_LOOK_UP_RAD = math.radians(10.0)

@@ -361,3 +361,41 @@ def test_on_a_mast_a_view_looking_up_feeds_the_height_for_a_replan() -> None:
     nxt.tick_once()
     assert views.replans == 1 and views.height_source == "structure above"
     assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
+
+
+def test_a_face_planned_from_afar_is_looked_up_at_from_its_first_view() -> None:
+    wm, robot = mast_mission()
+    near = robot.true_pose
+    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)  # too far to look up: planned low
+    wm.log.tick_index += 1
+    perceive_step(wm)
+    views = plan(wm)
+    assert views.height_source == "column points" and not views.looked_up
+    nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}")
+    nxt.setup(services=wm.services)
+    nxt.tick_once()  # not at the face yet: the first view, no look
+    assert nxt.status is Status.SUCCESS and robot.tilt_cmd == 0.0
+    # the first view was taken level, at the face: nothing showed the cap
+    robot.true_pose = near
+    for _ in range(2):
+        wm.log.tick_index += 1
+        perceive_step(wm)
+        robot.step(0.1)
+    views.note_taken()
+    statuses = []
+    for _ in range(40):
+        nxt.tick_once()
+        statuses.append(nxt.status)
+        if nxt.status is not Status.RUNNING:
+            break
+        robot.step(0.1)
+    # a look (the head up at 1 rad/s, 0.6 s there), then the face re-planned to the cap
+    assert statuses[-1] is Status.SUCCESS and statuses.count(Status.RUNNING) >= 10
+    assert views.looked_up and views.replans == 1 and robot.depth_calls >= 3
+    assert views.height_source == "structure above"
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
+    assert robot.tilt_cmd == 0.0
+    # once per face: the next view follows at once
+    views.note_taken()
+    nxt.tick_once()
+    assert nxt.status is Status.SUCCESS and robot.tilt_cmd == 0.0
