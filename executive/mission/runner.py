@@ -228,9 +228,15 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
         ),
     )
 
+    navigator = Navigator(limits, cfg.navigation, Footprint.by_model(robot.spec.model))
+
     def recovery_factory(kind: str, **params: float) -> RecoveryMotion:
         if kind == "Spin":
-            return recovery.Spin(params["angle_rad"], limits=limits, max_w=limits.max_w)
+            # the navigator's polygon (None with navigation.use_footprint=false): a Waffle Pi's
+            # back sweeps 0.257 m, and a spin beside a post or a crate would hit it
+            return recovery.Spin(
+                params["angle_rad"], limits=limits, max_w=limits.max_w, footprint=navigator.footprint
+            )
         if kind == "BackUp":
             return recovery.BackUp(params["distance_m"], params["speed_mps"], limits=limits)
         if kind == "Wait":
@@ -242,7 +248,7 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
         slam=slam,
         segmenter=segmenter,
         mapper=ColumnMapper(cfg.mapping),
-        navigator=Navigator(limits, cfg.navigation, Footprint.by_model(robot.spec.model)),
+        navigator=navigator,
         params=params,
         costmap=costmap,
         recovery_factory=recovery_factory,
@@ -446,6 +452,7 @@ def run_mission(
         viz_active = type(viz) is not MissionViz
         live_view: LiveView = viz  # mypy checks the view against the tree's Protocol
         wm.use(viz=live_view)
+        viz.set_cameras(robot.T_base_cam, robot.capture_intrinsics())
         if world is not None and start_world is not None:
             viz.log_world_truth(world, start_world.as_list())
         capture_store = store

@@ -187,6 +187,11 @@ class MissionViz:
     def log_capture(self, t: float, rgb: np.ndarray, meta: Mapping[str, Any]) -> None:
         """A collected image and its captures.jsonl record."""
 
+    def set_cameras(self, T_base_cam: np.ndarray, capture_intrinsics: Any = None) -> None:
+        """The robot's cameras: the perception camera's mount (``Robot.T_base_cam``: the
+        frustum on the robot) and the intrinsics of the inspection images (``Robot.
+        capture_intrinsics``: each capture's frustum where it was taken)."""
+
     def log_world_truth(self, world: Any, map_to_world: Any) -> None:
         """The world's true geometry (sim only), placed in the map frame via ``map_to_world``."""
 

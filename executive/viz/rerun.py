@@ -126,7 +126,15 @@ class RerunViz(MissionViz):
         self._closed = False
         self._frustum_logged = False
         self.T_base_cam = CameraMount().T_base_cam()
-        """Camera pose on the robot for the frustum (the TurtleBot3 mount; set it for another)."""
+        """Camera pose on the robot for the frustum (the TurtleBot3 mount until ``set_cameras``)."""
+        self.capture_intrinsics: Any = None
+        """Intrinsics of the inspection images (None: their frustums are not drawn)."""
+
+    def set_cameras(self, T_base_cam: np.ndarray, capture_intrinsics: Any = None) -> None:
+        self.T_base_cam = np.asarray(T_base_cam, dtype=float).copy()
+        self.capture_intrinsics = capture_intrinsics
+        if self._frustum_logged:  # already drawn at the old mount
+            self._frustum_logged = False
 
     def _at(self, t: float) -> None:
         self.rec.set_time(TIMELINE, duration=float(t))
@@ -310,6 +318,22 @@ class RerunViz(MissionViz):
             self._captures.append((float(pose[0]), float(pose[1])))
             pts = np.column_stack([np.asarray(self._captures), np.full(len(self._captures), 0.05)])
             self.rec.log("map/captures", rr.Points3D(pts, colors=[(255, 0, 255)], radii=0.04))
+        T = meta.get("T_map_cam")
+        K = self.capture_intrinsics
+        if T is not None and K is not None:
+            # the inspection camera where it took the image (on a mast, at its tilt)
+            T = np.asarray(T, dtype=float).reshape(4, 4)
+            self.rec.log(
+                "map/captures/camera",
+                rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]),
+                rr.Pinhole(
+                    focal_length=[float(K.fx), float(K.fy)],
+                    principal_point=[float(K.cx), float(K.cy)],
+                    resolution=[int(K.width), int(K.height)],
+                    camera_xyz=rr.ViewCoordinates.RDF,
+                    image_plane_distance=0.5,
+                ),
+            )
 
     # --- ground truth ---------------------------------------------------------------------
     def log_world_truth(self, world: Any, map_to_world: Any) -> None:

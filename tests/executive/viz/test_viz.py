@@ -15,6 +15,7 @@ from core.camera import CameraIntrinsics, RgbdFrame
 from executive.viz import MissionViz, TreeDisplay, VizParams, dwa_arc, pose_matrix
 from executive.viz.world import world_truth_boxes
 from robots.port import Pose2D
+from robots.spec import TurtleBot3Spec
 
 
 @dataclass(frozen=True)
@@ -160,6 +161,21 @@ def _entity_paths(path) -> set[str]:
     return {chunk.entity_path for chunk in RrdReader(path).stream()}
 
 
+def _component(path, entity: str, column: str) -> list[list[float]]:
+    """Every value an entity logged for one component column, in logging order."""
+    from rerun.chunk import RrdReader
+
+    out: list[list[float]] = []
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path != entity:
+            continue
+        rb = chunk.to_record_batch()
+        if column in rb.schema.names:
+            for row in rb.column(rb.schema.names.index(column)).to_pylist():
+                out += [list(v) for v in row or []]
+    return out
+
+
 def test_rrd_recording_opens_with_rerun_reader_and_has_entities(tmp_path):
     rrd = tmp_path / "mission.rrd"
     viz = MissionViz.create("rrd", rrd, params=VizParams(image_period_s=0.0))
@@ -181,13 +197,29 @@ def test_rrd_recording_opens_with_rerun_reader_and_has_entities(tmp_path):
         viz.log_map(t, rng.normal(size=(50, 3)), rng.integers(0, 9, 50), columns, goals)
         viz.log_nav(t, np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 1.0]]), 0.2, 0.1)
         viz.log_tree(t, f"[-] Mission [*] {k // 2}", {"Mission": "RUNNING", "Explore": "SUCCESS"})
+    # the inspection camera on a 1.35 m mast, tilted 30 deg up, 1 m off C1's -x face
+    T_cap = np.eye(4)
+    T_cap[:3, :3] = TurtleBot3Spec.burger().camera.T_base_cam(math.radians(30))[:3, :3]
+    T_cap[:3, 3] = (2.04, -2.5, 1.55)
+    viz.set_cameras(TurtleBot3Spec.burger().with_mast(1.35).T_base_cam(), K)
     viz.log_capture(
         0.5,
         frame.rgb,
-        {"column": 1, "face": 0, "image": "images/C01/f0_000.png", "pose": [2.0, -2.5, 0.0]},
+        {
+            "column": 1,
+            "face": 0,
+            "image": "images/C01/f0_000.png",
+            "pose": [2.0, -2.5, 0.0],
+            "T_map_cam": T_cap.ravel().tolist(),
+        },
     )
     viz.close()
     viz.close()  # idempotent
+    cap = _component(rrd, "/map/captures/camera", "Transform3D:translation")
+    np.testing.assert_allclose(cap[-1], [2.04, -2.5, 1.55], atol=1e-6)
+    # the perception camera's frustum stays on the base (the mast carries the other one)
+    robot_cam = _component(rrd, "/map/robot/camera", "Transform3D:translation")
+    np.testing.assert_allclose(robot_cam[-1], [0.04, 0.0, 0.2], atol=1e-6)
     paths = _entity_paths(rrd)
     expected = {
         "/camera/rgb",
@@ -203,6 +235,7 @@ def test_rrd_recording_opens_with_rerun_reader_and_has_entities(tmp_path):
         "/map/dwa",
         "/map/captures",
         "/map/robot/camera",
+        "/map/captures/camera",
         "/map/truth",
         "/map/truth/solids",
         "/tree",
