@@ -26,6 +26,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -214,9 +215,8 @@ def run_fit(args: argparse.Namespace) -> dict:
     res: dict[str, list] = {"ours": [], "open3d": []}
     times: dict[str, list] = {"ours": [], "open3d": []}
     for _ in range(args.trials):
-        col = TrueColumn(
-            *rng.uniform(-5, 5, 2), *rng.uniform(0.5, 1.5, 2), rng.uniform(-np.pi, np.pi)
-        )
+        (x, y), (width, depth) = rng.uniform(-5, 5, 2), rng.uniform(0.5, 1.5, 2)
+        col = TrueColumn(float(x), float(y), float(width), float(depth), rng.uniform(-np.pi, np.pi))
         first, n_faces = int(rng.integers(4)), int(rng.integers(2, 5))
         faces = [(first + k) % 4 for k in range(n_faces)]
         pts = sample_column(col, faces, rng, density_per_m2=150.0, noise_m=0.01)
@@ -280,7 +280,7 @@ class GtPointMap:
         T_world_map[:2, 3] = [x0, y0]
         self.T_map_world = np.linalg.inv(T_world_map)
         self.voxel_m = voxel_m
-        self._orb = cv2.ORB_create(1000)
+        self._orb = cv2.ORB_create(1000)  # type: ignore[attr-defined]
         self._cv2 = cv2
         self._index: dict[tuple[int, int, int], int] = {}
         self._sum = np.zeros((0, 3))
@@ -346,7 +346,7 @@ def run_sim(args: argparse.Namespace) -> dict:
     robot = SimRobot(world, seed=args.seed, width=args.width, height=args.height)
     start = robot.start_pose_world
     gt_map = GtPointMap((start.x, start.y, start.yaw)) if args.slam == "gt" else None
-    overrides = dict(parse_assignment(a) for a in args.slam_param)
+    overrides: dict[str, Any] = dict(parse_assignment(a) for a in args.slam_param)
     params = dataclasses.replace(SlamParams(compass=args.compass), **overrides)
     slam = Slam(robot.intrinsics, params, T_base_cam=robot.T_base_cam)
     segmenters = {}

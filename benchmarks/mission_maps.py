@@ -46,7 +46,8 @@ def load_run(folder: Path) -> tuple[list[Box], list[TrueColumn]]:
     columns = json.loads((folder / "map.json").read_text())["columns"]
     if summary.map_to_world is None or summary.true_columns is None:
         raise ValueError(f"{folder}: not a simulated run (no map_to_world / true_columns)")
-    start = tuple(summary.map_to_world)
+    x0, y0, yaw0 = (float(v) for v in summary.map_to_world)
+    start = (x0, y0, yaw0)
     boxes = [
         bm.to_world(
             Box(

@@ -188,8 +188,7 @@ def drive_markdown(world: str, figs: dict[str, dict[str, Any]]) -> str:
         "| | " + " | ".join(names) + " |",
         "|---|" + "---|" * len(names),
     ]
-    for label, key, fmt in rows:
-        out.append(f"| {label} | " + " | ".join(_fmt(figs[n][key], fmt) for n in names) + " |")
+    out += _rows(figs, names, rows)
     fails = " | ".join(", ".join(figs[n]["failures"]) or "none" for n in names)
     out.append(f"| navigation failures | {fails} |")
     if "baseline" in figs:
@@ -226,6 +225,16 @@ def _fmt(x: Any, fmt: str) -> str:
     return "—" if x is None else fmt.format(x)
 
 
+def _rows(
+    figs: dict[str, dict[str, Any]], names: list[str], rows: list[tuple[str, str, str]]
+) -> list[str]:
+    """One markdown table row per (label, key, format): each variant's figure in a column."""
+    return [
+        f"| {label} | " + " | ".join(_fmt(figs[n][key], fmt) for n in names) + " |"
+        for label, key, fmt in rows
+    ]
+
+
 def markdown(world: str, figs: dict[str, dict[str, Any]], commands: dict[str, str]) -> str:
     names = list(figs)
     rows = [
@@ -240,8 +249,7 @@ def markdown(world: str, figs: dict[str, dict[str, Any]], commands: dict[str, st
     out = [f"World `{world}`, medians over the attempts.", ""]
     out.append("| | " + " | ".join(names) + " |")
     out.append("|---|" + "---|" * len(names))
-    for label, key, fmt in rows:
-        out.append(f"| {label} | " + " | ".join(_fmt(figs[n][key], fmt) for n in names) + " |")
+    out += _rows(figs, names, rows)
     for a in ACTIVITIES:
         vals = [figs[n]["by_activity_s"][a] for n in names]
         out.append(f"| {a} (s) | " + " | ".join(_fmt(v, "{:.1f}") for v in vals) + " |")
