@@ -21,9 +21,15 @@ The rule, on an XY grid of ``cell_m`` cells:
    cue (the semantic votes still can).
 
 Points below ``min_z_m`` are the floor and take no part. Every map point in a counted tall cell,
-from ``min_z_m`` up to the top of the cell's run plus
-``max_gap_m``, is geometric column evidence. The cue is evaluated on the whole map at a bounded
-rate (``every_frames``); per frame only a sorted-id lookup is done.
+from ``min_z_m`` up to the top of the cell's run plus ``max_gap_m``, is geometric column evidence;
+so is every point of the other structure cells of a counted blob, up to the highest run top of
+its tall cells plus ``max_gap_m``. A level camera low on the robot sees a face to ``min_height_m``
+only from afar (at 0.2 m with a 47-degree vertical view, from about 3 m): the faces it was only
+ever near show their lower part alone, and without their cells the column's points are the few
+stretches once seen from afar, a box fitted to them a fraction of the column, off centre. The
+blob has already shown itself a column by its tall cells, so all of its structure is the
+column's. The cue is evaluated on the whole map at a bounded rate (``every_frames``); per frame
+only a sorted-id lookup is done.
 """
 
 from __future__ import annotations
@@ -152,10 +158,14 @@ def column_evidence(xyz: np.ndarray, params: GeometryCueParams | None = None) ->
         span[:] = hi - low + 1
     n_tall = np.bincount(blob[tall], minlength=n_blobs + 1)[1:]
     good = (np.maximum(span_i, span_j) * c <= p.max_extent_m + 1e-9) & (n_tall >= p.min_cells)
-    keep_cell = tall & (blob > 0) & np.r_[False, good][blob]
+    keep_cell = (blob > 0) & np.r_[False, good][blob]
 
-    # every point of a kept cell up to the top of its run (a little above, for the gap)
-    hit = keep_cell[cell] & (pts[:, 2] <= top_m[cell] + p.max_gap_m)
+    # every point of a kept cell up to the top of its run, a tall cell's own, else the highest
+    # of its blob's tall cells (a little above, for the gap)
+    blob_top = np.zeros(n_blobs + 1)
+    np.maximum.at(blob_top, blob[tall], top_m[tall])
+    ceiling = np.where(tall, top_m, blob_top[blob])
+    hit = keep_cell[cell] & (pts[:, 2] <= ceiling[cell] + p.max_gap_m)
     out[rows[hit]] = True
     return out
 

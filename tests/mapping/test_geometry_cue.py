@@ -11,6 +11,7 @@ import pytest
 
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.labels import Label
+from mapping.boxes import fit_box
 from mapping.geometry_cue import GeometryCue, GeometryCueParams, column_evidence
 from mapping.mapper import ColumnMapper, MappingParams
 from mapping.votes import LabelVotes
@@ -64,6 +65,31 @@ def test_a_short_column_a_lone_post_and_a_floating_block_are_not_columns() -> No
     assert not column_evidence(np.vstack([short, post, floating])).any()
     # the same short column is one when the rule asks for 1 m only
     assert column_evidence(short, GeometryCueParams(min_height_m=1.0)).all()
+
+
+def test_faces_seen_only_from_near_are_the_column_s_where_its_blob_is_one() -> None:
+    """A level camera at 0.2 m sees a face to 1.5 m only from about 3 m: a column whose -x face
+    was seen from afar in three cells, every face only from near elsewhere (up to 0.55 m). All
+    of its faces are column evidence, and the box fitted to them is the column's, not the 0.2 m
+    square 0.4 m off centre that the points of its three tall cells give."""
+    col = box_surface(0.0, 0.0, 1.0, 1.0, 3.0)
+    far = (np.abs(col[:, 0] + 0.5) < 1e-6) & (np.abs(col[:, 1]) < 0.14)  # 5 rims, 3 cells
+    seen = far | (col[:, 2] <= 0.56)
+    assert far.sum() == 5 * 58 and seen.sum() == 5 * 58 + 75 * 10
+    view = np.array([-3.0, 0.0])
+    sliver = fit_box(col[far], viewpoint_xy=view)
+    assert sliver is not None and sliver.center_xy[0] == pytest.approx(-0.4, abs=0.01)
+    hit = column_evidence(col[seen])
+    assert hit.all()
+    box = fit_box(col[seen][hit], viewpoint_xy=view)
+    assert box is not None
+    np.testing.assert_allclose(box.center_xy, [0.0, 0.0], atol=0.02)
+    np.testing.assert_allclose(box.size, [1.0, 1.0], atol=0.05)
+    # points over a low face cell far above the blob's tallest run (the deck) are not its
+    deck = np.column_stack([np.full(5, -0.5), np.linspace(0.2, 0.4, 5), np.full(5, 4.0)])
+    assert not column_evidence(np.vstack([col[seen], deck]))[-5:].any()
+    # without the cells seen from afar the same low faces are no column (low clutter)
+    assert not column_evidence(col[seen & ~far]).any()
 
 
 def test_gaps_in_a_face_up_to_max_gap_are_bridged() -> None:
