@@ -26,32 +26,40 @@ def face_lateral_offset(
     plane_tol_m: float = 0.15,
     min_points: int = 60,
     gap_m: float = 0.1,
+    min_z_m: float = 0.1,
 ) -> float | None:
     """Where the face seen now is centred, along the face (m, map frame), relative to the face
     centre the map believes in: positive along the tangent (-n_y, n_x). Column pixels of the
     frame (every other one) whose depth puts them within ``plane_tol_m`` of the believed face
     plane give the face's extent along it: the contiguous run of them (gaps up to ``gap_m``)
     around the believed centre, so that stray column labels elsewhere on the plane's line (the
-    floor at the face's foot) do not stretch it. An end of the face cut by the image's left or
+    floor at the face's foot) do not stretch it. A frame without labels (None, or every pixel
+    ``Label.UNLABELED``: segmentation off) is judged by depth alone: every pixel whose point
+    lies at least ``min_z_m`` above the floor (map z = 0) counts, the floor at the face's foot
+    being on the plane's line too. An end of the face cut by the image's left or
     right border is placed ``face_width_m`` from the other end, or further when the visible
     part is already wider (the map's width is then an underestimate). None without enough
     column pixels on the plane, with both ends cut, or when the run seen is under half the
     width with both ends in view (not this face)."""
-    if labels is None:
-        return None
     depth = np.asarray(frame.depth_m, dtype=np.float64)
     h, w = depth.shape
     vv, uu = np.mgrid[0:h:2, 0:w:2]
     d = depth[vv, uu]
-    ok = (d > 0) & (labels[vv, uu] == int(Label.COLUMN))
+    labelled = labels is not None and bool(np.any(labels != int(Label.UNLABELED)))
+    ok = d > 0
+    if labels is not None and labelled:
+        ok &= labels[vv, uu] == int(Label.COLUMN)
     if ok.sum() < min_points:
         return None
     cam = backproject(uu[ok], vv[ok], d[ok], frame.intrinsics)
-    xy = (cam @ T_map_cam[:3, :3].T + T_map_cam[:3, 3])[:, :2]
+    pts = cam @ T_map_cam[:3, :3].T + T_map_cam[:3, 3]
+    xy = pts[:, :2]
     n = np.asarray(normal_xy, dtype=float)
     tangent = face_tangent(n)
     rel = xy - np.asarray(face_center_xy, dtype=float)
     on_plane = np.abs(rel @ n) <= plane_tol_m
+    if not labelled:
+        on_plane &= pts[:, 2] >= min_z_m
     if on_plane.sum() < min_points:
         return None
     t = rel[on_plane] @ tangent

@@ -52,9 +52,10 @@ def _run(nodes: list, on_tick=None, max_ticks: int = 200) -> py_trees.behaviour.
     return body
 
 
-def _face_frame(centre_y: float, width_m: float = 1.0):
+def _face_frame(centre_y: float, width_m: float = 1.0, labelled: bool = True):
     """A frame function: the face plane x = 2.5, ``width_m`` wide centred at y = ``centre_y``,
-    0..3 m high, seen from the robot's true pose (nothing else has depth)."""
+    0..3 m high, seen from the robot's true pose (nothing else has depth); without
+    ``labelled`` every pixel is ``Label.UNLABELED`` (segmentation off)."""
 
     def frame(robot):
         K = robot.intrinsics
@@ -68,6 +69,8 @@ def _face_frame(centre_y: float, width_m: float = 1.0):
         on &= p[..., 2] <= 3.0
         depth = np.where(on, t, 0.0).astype(np.float32)
         labels = np.where(on, int(Label.COLUMN), int(Label.NONBRIDGE)).astype(np.uint8)
+        if not labelled:
+            labels = np.zeros_like(labels)
         return RgbdFrame(robot.t, robot._texture, depth, K, labels)
 
     return frame
@@ -207,6 +210,19 @@ def test_correct_lateral_shifts_the_goal_fails_goal_shifted_and_holds_the_shift(
     body = _run(_align(settle={"settle_s": 0.5}))
     assert body.status == Status.SUCCESS
     assert py_trees.blackboard.Blackboard.get("/align_error") is NavError.NONE
+
+
+def test_correct_lateral_with_segmentation_off_shifts_the_goal_by_depth() -> None:
+    # the same face 0.25 m along +y, every pixel unlabelled: the depth on the face plane shows it
+    robot = FakeRobot(
+        pose=Pose2D(1.5, 0.0, 0.0), size=(160, 120), frame_fn=_face_frame(0.25, labelled=False)
+    )
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    _target()
+    body = _run(_align(settle={"settle_s": 0.5}))
+    assert body.status == Status.FAILURE
+    assert py_trees.blackboard.Blackboard.get("/align_error") is NavError.GOAL_SHIFTED
+    assert wm.goal_for(Target(1, 2)).y == pytest.approx(0.25, abs=0.03)
 
 
 def test_correct_lateral_within_tolerance_or_switched_off_succeeds() -> None:

@@ -212,9 +212,10 @@ def test_capture_gives_up_when_no_frame_arrives() -> None:
     assert n == 21 and "no usable frame" in cap.feedback_message  # t = 2.0 s (+ round-off)
 
 
-def _face_view(shift_m: float, robot_y: float = 0.0, width_m: float = 1.0):
+def _face_view(shift_m: float, robot_y: float = 0.0, width_m: float = 1.0, floor: bool = False):
     """A ``width_m`` face (normal +x, believed centre (0.5, 0)) whose real centre is ``shift_m``
-    along +y, seen from 1 m in front by the TurtleBot3 camera; the background has no depth."""
+    along +y, seen from 1 m in front by the TurtleBot3 camera; the background has no depth, or
+    with ``floor`` the floor (z = 0, labelled nonbridge) has where the face does not hide it."""
     from core.camera import CameraIntrinsics, RgbdFrame
     from core.labels import Label
     from robots.port import Pose2D
@@ -231,7 +232,11 @@ def _face_view(shift_m: float, robot_y: float = 0.0, width_m: float = 1.0):
     on = (
         (t > 0) & (np.abs(p[..., 1] - shift_m) <= width_m / 2) & (p[..., 2] >= 0) & (p[..., 2] <= 3)
     )
-    depth = np.where(on, t, 0.0).astype(np.float32)
+    depth = np.where(on, t, 0.0)
+    if floor:
+        t_floor = -o[2] / np.where(d[..., 2] < 0, d[..., 2], -1e-12)
+        depth = np.where(~on & (d[..., 2] < 0), t_floor, depth)
+    depth = depth.astype(np.float32)
     labels = np.where(on, int(Label.COLUMN), int(Label.NONBRIDGE)).astype(np.uint8)
     rgb = np.zeros((K.height, K.width, 3), np.uint8)
     return RgbdFrame(0.0, rgb, depth, K), labels, T_map_cam
@@ -283,9 +288,27 @@ def test_face_lateral_offset_needs_column_pixels_on_the_face_plane() -> None:
 
     frame, labels, T = _face_view(0.1)
     c, n = np.array([0.5, 0.0]), np.array([1.0, 0.0])
-    assert face_lateral_offset(frame, None, T, c, n, 1.0) is None
-    assert face_lateral_offset(frame, np.zeros_like(labels), T, c, n, 1.0) is None
+    no_column = np.full_like(labels, int(Label.NONBRIDGE))  # labels, none of them column
+    assert face_lateral_offset(frame, no_column, T, c, n, 1.0) is None
     assert face_lateral_offset(frame, labels, T, c + [0.5, 0.0], n, 1.0) is None  # plane 0.5 m off
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.2, -0.3])
+def test_face_lateral_offset_without_labels_goes_by_depth_above_the_floor(shift: float) -> None:
+    """Segmentation off (no labels, or every pixel unlabelled): the face is the depth on its
+    plane above the floor. The floor at its foot lies on the plane's line across the whole
+    view and, taken for the face, would put both its ends at the image borders."""
+    from mapping.face_offset import face_lateral_offset
+
+    frame, labels, T = _face_view(shift, floor=True)
+    c, n = np.array([0.5, 0.0]), np.array([1.0, 0.0])
+    unlabelled = np.zeros_like(labels)
+    for lab in (None, unlabelled):
+        assert face_lateral_offset(frame, lab, T, c, n, 1.0) == pytest.approx(shift, abs=0.03)
+    # with the floor counted (min_z_m below it) the run spans the view: no measurement
+    assert face_lateral_offset(frame, None, T, c, n, 1.0, min_z_m=-1.0) is None
+    # the column labels give the same answer as depth alone
+    assert face_lateral_offset(frame, labels, T, c, n, 1.0) == pytest.approx(shift, abs=0.03)
 
 
 def test_a_face_offset_shifts_goal_and_face_centre_along_the_face() -> None:
