@@ -81,6 +81,8 @@ class FakeRobot(Robot):
         self._texture = self._rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)
         self.tilt = 0.0
         self.tilt_cmd = 0.0
+        self.lift = 0.0
+        self.lift_cmd = 0.0
 
     def now(self) -> float:
         return self.t
@@ -106,6 +108,10 @@ class FakeRobot(Robot):
         if head is not None:
             d = head.max_speed_radps * dt_s
             self.tilt += min(max(self.tilt_cmd - self.tilt, -d), d)
+        lift = self.spec.lift
+        if lift is not None:
+            d = lift.max_speed_mps * dt_s
+            self.lift += min(max(self.lift_cmd - self.lift, -d), d)
         self.t += dt_s
 
     def tilt_rad(self) -> float:
@@ -129,6 +135,12 @@ class FakeRobot(Robot):
 
     def _command_tilt(self, tilt_rad: float) -> None:
         self.tilt_cmd = tilt_rad
+
+    def lift_m(self) -> float:
+        return self.lift
+
+    def _command_lift(self, lift_m: float) -> None:
+        self.lift_cmd = lift_m
 
     def get_frame(self) -> RgbdFrame | None:
         if self.frame_fn is not None:

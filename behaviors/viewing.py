@@ -332,6 +332,7 @@ class PlanFaceViews(MissionBehaviour):
         head = robot.spec.tilt_head
         tilt_lo, tilt_hi = planned_tilts(robot.spec)
         params = ViewPlanParams(
+            lifts_m=planned_lifts(robot.spec),
             standoff_min_m=self.inp("standoff_min_m"),
             standoff_max_m=max(self.inp("standoff_max_m"), self.inp("standoff_min_m")),
             standoff_step_m=self.inp("standoff_step_m"),
@@ -381,6 +382,15 @@ class PlanFaceViews(MissionBehaviour):
         return Status.SUCCESS
 
 
+def planned_lifts(spec: Any) -> tuple[float, ...]:
+    """Camera heights (m above the inspection camera's mount) the views of ``spec``'s robot are
+    planned with: the bottom and the top of its lift's travel (the fine band wants the camera
+    low, the top of the face wants it high; ``docs/inspection-coverage.md``), ``(0,)`` without
+    a lift."""
+    lift = getattr(spec, "lift", None)
+    return (0.0,) if lift is None else (0.0, float(lift.travel_m))
+
+
 def planned_tilts(spec: Any) -> tuple[float, float]:
     """Lowest and highest tilt (rad) the views of ``spec``'s robot are planned with: (0, 0)
     without a head; from the head's lowest angle for an inspection camera on a mast (its own
@@ -403,6 +413,7 @@ def plan_record(views: FaceViews, tilt_head: bool) -> dict[str, Any]:
         "height_source": views.height_source,
         "face_width_m": round(f.width_m, 3),
         "tilt_head": tilt_head,
+        "lifts_m": [round(v, 3) for v in (views.params.lifts_m if views.params else (0.0,))],
         "views": len(p.views),
         "poses": len(p.poses()),
         "predicted_coverage": round(p.predicted_coverage, 4),
@@ -479,6 +490,7 @@ class NextView(MissionBehaviour):
     OUTPUT_PORTS = {
         "goal": port(tuple, None, "base pose of the view (x, y, yaw)"),
         "tilt": port(float, None, "camera tilt of the view (rad)"),
+        "lift": port(float, None, "camera lift of the view (m above the mount; 0 without one)"),
     }
 
     def initialise(self) -> None:
@@ -507,6 +519,7 @@ class NextView(MissionBehaviour):
         views.current = v
         self.out("goal", (float(v.x), float(v.y), float(v.yaw)))
         self.out("tilt", float(v.tilt_rad))
+        self.out("lift", float(v.lift_m))
         self.feedback_message = f"view {views.index + 1} of {len(views.plan.views)}"
         return Status.SUCCESS
 
@@ -531,15 +544,17 @@ and a face planned to its column points' top is re-planned (``replan_taller``)."
 
 
 class TiltCamera(MissionBehaviour):
-    """Command the camera tilt head to ``tilt`` (rad) and wait until the measured angle is within
-    the head's tolerance; the robot stands meanwhile. SUCCESS at once for a level command on a
-    robot without a head; FAILURE for any other angle there, outside the head's limits, or when
-    the head has not arrived by ``timeout_s``. On a mast, an upward angle's arrival feeds the
-    inspection camera's depth to the voxels (``observe_inspection_depth``)."""
+    """Command the camera tilt head to ``tilt`` (rad), and the camera lift to ``lift`` (m, when
+    given), and wait until both measure within their tolerances; the robot stands meanwhile.
+    SUCCESS at once for a level command (and no lift) on a robot without a head (a lift);
+    FAILURE for any other angle (height) there, outside the limits, or when they have not
+    arrived by ``timeout_s``. On a mast, an upward angle's arrival feeds the inspection
+    camera's depth to the voxels (``observe_inspection_depth``)."""
 
     INPUT_PORTS = {
         "tilt": port(float, 0.0, "tilt head angle (rad, positive looks up; 0: level)"),
-        "timeout_s": port(float, 5.0, "give up after this long", gt=0.0),
+        "lift": port(float, -1.0, "camera lift position (m above its mount; < 0: leave it)"),
+        "timeout_s": port(float, 10.0, "give up after this long", gt=0.0),
     }
     BELIEFS = {"perception": READ, "log": WRITE}
     OUTPUT_PORTS: dict = {}
@@ -552,28 +567,45 @@ class TiltCamera(MissionBehaviour):
         wm = self.world
         robot = wm.services.robot
         tilt = float(self.inp("tilt"))
-        head = robot.spec.tilt_head
-        if head is None:
-            if abs(tilt) < 1e-9:
-                return Status.SUCCESS
+        lift = float(self.inp("lift"))
+        head, lifter = robot.spec.tilt_head, getattr(robot.spec, "lift", None)
+        if head is None and abs(tilt) >= 1e-9:
             self.feedback_message = "no tilt head"
             return Status.FAILURE
+        if lifter is None and lift > 1e-9:
+            self.feedback_message = "no camera lift"
+            return Status.FAILURE
+        if lifter is None:
+            lift = -1.0  # nothing to move (a 0 m lift on a robot without one is where it is)
+        if head is None and lift < 0:
+            return Status.SUCCESS
         robot.stop()
         if not self._sent:
             try:
-                robot.set_tilt(tilt)
+                if head is not None:
+                    robot.set_tilt(tilt)
+                if lift >= 0:
+                    robot.set_lift(lift)
             except ValueError as exc:
                 self.feedback_message = str(exc)
                 wm.event("tilt", str(exc))
                 return Status.FAILURE
             self._sent = True
-        if abs(robot.tilt_rad() - tilt) <= head.tolerance_rad:
+        tilted = head is None or abs(robot.tilt_rad() - tilt) <= head.tolerance_rad
+        lifted = lift < 0 or (
+            lifter is not None and abs(robot.lift_m() - lift) <= lifter.tolerance_m
+        )
+        if tilted and lifted:
             if tilt >= MIN_LOOK_UP_RAD and not robot.spec.perception_on_head:
                 observe_inspection_depth(wm)  # a mast looking up: what the faces' top is
             return Status.SUCCESS
         if wm.now() - self._t0 > self.inp("timeout_s"):
-            self.feedback_message = f"tilt {robot.tilt_rad():.3f} rad, not {tilt:.3f}"
-            wm.event("tilt", f"head did not reach {math.degrees(tilt):.1f} deg")
+            if not tilted:
+                self.feedback_message = f"tilt {robot.tilt_rad():.3f} rad, not {tilt:.3f}"
+                wm.event("tilt", f"head did not reach {math.degrees(tilt):.1f} deg")
+            else:
+                self.feedback_message = f"lift {robot.lift_m():.3f} m, not {lift:.3f}"
+                wm.event("tilt", f"camera lift did not reach {lift:.2f} m")
             return Status.FAILURE
         return Status.RUNNING
 

@@ -57,6 +57,9 @@ class Setup:
     note: str
     mast_m: float = 0.0
     """Camera mast: the mount raised this much above the TurtleBot3's (``with_mast``)."""
+    lift_m: float = 0.0
+    """Camera lift's travel above the mount (``with_lift``): views planned at its bottom and
+    its top (``behaviors.viewing.planned_lifts``)."""
 
 
 MASTS_M: tuple[tuple[float, float, tuple[float, ...]], ...] = (
@@ -68,6 +71,11 @@ MASTS_M: tuple[tuple[float, float, tuple[float, ...]], ...] = (
 head raised on masts. 0-60 deg is what the missions plan today; -10 deg is the shipped head's
 lower limit (``TiltHead``); -30 deg a head that looks down as well, which a raised camera needs
 to image the bottom of a face."""
+
+
+LIFT_M = 1.35
+"""Travel of the camera lift set-ups (``robots.spec.CameraLift``'s default): the camera from
+the TurtleBot3's 0.2 m up to the best single mast's 1.55 m."""
 
 
 def _tilt_name(lo_deg: float, hi_deg: float) -> str:
@@ -124,6 +132,23 @@ def setups() -> list[Setup]:
             for lo, hi, masts in MASTS_M
             for m in masts
         ),
+        *(
+            Setup(
+                f"1920x1080 {_tilt_name(lo, 60.0)}, lift 0-{LIFT_M:g} m",
+                1920,
+                1080,
+                69.0,
+                ViewPlanParams(
+                    tilt_min_rad=math.radians(lo),
+                    tilt_max_rad=tilt,
+                    standoff_max_m=2.0,
+                    lifts_m=(0.0, LIFT_M),
+                ),
+                "camera heights 0.20 and 1.55 m",
+                lift_m=LIFT_M,
+            )
+            for lo in (-10.0, -30.0)
+        ),
     ]
 
 
@@ -150,6 +175,7 @@ def optics_part(world_name: str, cp: CoverageParams) -> list[dict[str, Any]]:
                 "setup": s.name,
                 "note": s.note,
                 "mast_m": s.mast_m,
+                "lift_m": s.lift_m,
                 "camera_z_m": round(mount.z_m, 3),
                 "views": int(sum(len(p.views) for p in plans)),
                 "poses": int(sum(len(p.poses()) for p in plans)),
@@ -304,7 +330,7 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
     ]
     for r in optics:
         lines.append(
-            f"| {r['setup']} | {r.get('camera_z_m', 0.2):.2f} m | {r['views']} | {r['poses']} "
+            f"| {r['setup']} | {_camera_z(r)} | {r['views']} | {r['poses']} "
             f"| {100 * r['covered_area_share']:.1f} % | {100 * r['covered_min']:.1f} % "
             f"| {r['faces_at_95']} of {r['faces']} | {100 * r['fine_covered_mean']:.1f} % "
             f"| {_band(r)} of {r['face_height_m_median']} m |"
@@ -400,16 +426,37 @@ def _camera_sentence(optics: list[dict]) -> str:
     return out + "."
 
 
+def _camera_z(r: dict[str, Any]) -> str:
+    """The camera's height in a set-up: a range on a lift."""
+    z, lift = float(r.get("camera_z_m", 0.2)), float(r.get("lift_m", 0.0))
+    return f"{z:.2f}-{z + lift:.2f} m" if lift else f"{z:.2f} m"
+
+
 def _mast_verdict(optics: list[dict], cp: CoverageParams) -> str:
-    """Which set-up first reaches 95 % of the face area (the lowest camera that does)."""
-    ok = [r for r in optics if r["covered_area_share"] >= 0.95]
+    """Which fixed camera first reaches 95 % of the face area (the lowest that does), and which
+    set-ups meet both targets on every face (area and the fine bottom band)."""
+    fixed = [r for r in optics if not r.get("lift_m")]
+    ok = [r for r in fixed if r["covered_area_share"] >= 0.95]
     if not ok:
-        return "No set-up here images 95 % of the face area."
-    best = min(ok, key=lambda r: (float(r.get("camera_z_m", 0.2)), r["views"]))
-    return (
-        f"The lowest camera that images >= 95 % of the face area at "
-        f"{cp.target_gsd_m * 1e3:g} mm/px is '{best['setup']}' "
-        f"({100 * best['covered_area_share']:.1f} %, camera {best.get('camera_z_m', 0.2):.2f} m up)."
+        out = "No fixed camera here images 95 % of the face area."
+    else:
+        best = min(ok, key=lambda r: (float(r.get("camera_z_m", 0.2)), r["views"]))
+        out = (
+            f"The lowest fixed camera that images >= 95 % of the face area at "
+            f"{cp.target_gsd_m * 1e3:g} mm/px is '{best['setup']}' "
+            f"({100 * best['covered_area_share']:.1f} %, camera "
+            f"{best.get('camera_z_m', 0.2):.2f} m up)."
+        )
+    both = [
+        r["setup"]
+        for r in optics
+        if r["faces"] and r["faces_at_95"] == r["faces"] and r["faces_fine_at_95"] == r["faces"]
+    ]
+    return out + (
+        " Every face at >= 95 % *and* its bottom "
+        f"{cp.fine_height_m:g} m at >= 95 % at {cp.fine_gsd_m * 1e3:g} mm/px: "
+        + (", ".join(f"'{n}'" for n in both) if both else "no set-up")
+        + "."
     )
 
 

@@ -52,6 +52,9 @@ class ViewPlanParams:
     tilt_max_rad: float = 0.0
     """Highest camera tilt; a tilt head (Dynamixel servo) reaches about 60 deg up."""
     tilt_step_rad: float = math.radians(5.0)
+    lifts_m: tuple[float, ...] = (0.0,)
+    """Camera heights above the mount the views may use (a camera lift,
+    ``robots.spec.CameraLift``); ``(0.0,)``: the camera stays at its mount's height."""
     overlap: float = 0.2
     """Share of an image's footprint that should overlap its neighbours (for the mosaic)."""
     min_gain: float = 0.005
@@ -81,6 +84,8 @@ class Viewpoint:
     lateral_m: float
     gain: float
     """Share of the face this view added when it was picked."""
+    lift_m: float = 0.0
+    """Camera height above its mount (a camera lift; 0 without one)."""
 
 
 @dataclass(frozen=True)
@@ -121,8 +126,8 @@ class ViewPlan:
 
 def _candidates(
     face: FaceSurface, mount_x_m: float, p: ViewPlanParams
-) -> list[tuple[float, float, float]]:
-    """(camera stand-off, lateral offset, tilt) triples."""
+) -> list[tuple[float, float, float, float]]:
+    """(camera stand-off, lateral offset, tilt, lift) candidates."""
     ds = np.arange(p.standoff_min_m, p.standoff_max_m + 1e-9, p.standoff_step_m)
     half = max(0.0, face.width_m / 2 - 1e-9)
     n_lat = int(math.floor(half / p.lateral_step_m))
@@ -131,7 +136,20 @@ def _candidates(
         tilts = np.arange(p.tilt_min_rad, p.tilt_max_rad + 1e-9, p.tilt_step_rad)
     else:
         tilts = np.array([p.tilt_min_rad])
-    return [(float(d), float(s), float(t)) for d in ds for s in lats for t in tilts]
+    lifts = sorted({float(h) for h in p.lifts_m}) or [0.0]
+    return [
+        (float(d), float(s), float(t), h) for h in lifts for d in ds for s in lats for t in tilts
+    ]
+
+
+def lifted(T_base_cam: np.ndarray, lift_m: float) -> np.ndarray:
+    """``T_base_cam`` with the camera raised ``lift_m`` metres (a camera lift moves it straight
+    up; 0 returns it as it is)."""
+    if lift_m == 0.0:
+        return np.asarray(T_base_cam)
+    T = np.array(T_base_cam, dtype=float)
+    T[2, 3] += float(lift_m)
+    return T
 
 
 def base_pose(
@@ -169,10 +187,10 @@ def plan_face(
     mount_x = float(np.asarray(T_base_cam)[0, 3])
     # items to cover: every cell at the target GSD, then each fine-band cell at the fine GSD
     masks: list[np.ndarray] = []
-    metas: list[tuple[float, float, float, tuple[float, float, float], bool]] = []
-    for d, s, t in _candidates(face, mount_x, p):
+    metas: list[tuple[float, float, float, tuple[float, float, float], bool, float]] = []
+    for d, s, t, h in _candidates(face, mount_x, p):
         pose = base_pose(face, d, s, mount_x)
-        T = camera_pose_on_floor(*pose, T_base_cam, tilt_rad=t)
+        T = camera_pose_on_floor(*pose, lifted(T_base_cam, h), tilt_rad=t)
         visible, gsd, angle = view_gsd(xyz, face.normal_xy, T, intrinsics, cp.margin_px)
         ok = visible & (angle <= cp.max_view_angle_rad)
         items = np.concatenate(
@@ -182,11 +200,11 @@ def plan_face(
             continue
         free = True if is_free is None else bool(is_free(pose[0], pose[1]))
         masks.append(items)
-        metas.append((d, s, t, pose, free))
+        metas.append((d, s, t, pose, free, h))
     n_items = n_cells + len(fine_idx)
     done = np.zeros(n_items, dtype=bool)
     for v in taken:
-        T = camera_pose_on_floor(v.x, v.y, v.yaw, T_base_cam, tilt_rad=v.tilt_rad)
+        T = camera_pose_on_floor(v.x, v.y, v.yaw, lifted(T_base_cam, v.lift_m), tilt_rad=v.tilt_rad)
         visible, gsd, angle = view_gsd(xyz, face.normal_xy, T, intrinsics, cp.margin_px)
         ok = visible & (angle <= cp.max_view_angle_rad)
         done |= np.concatenate(
@@ -238,9 +256,13 @@ def plan_face(
     for k in chosen:
         gain = float((M[k] & ~seen)[:n_cells].sum() / n_cells)
         seen |= M[k]
-        d, s_lat, t, pose, _ = metas[k]
-        views.append(Viewpoint(pose[0], pose[1], pose[2], t, d, s_lat, round(gain, 4)))
-    views.sort(key=lambda v: (v.lateral_m, -v.standoff_m, v.tilt_rad))
+        d, s_lat, t, pose, _, h = metas[k]
+        views.append(Viewpoint(pose[0], pose[1], pose[2], t, d, s_lat, round(gain, 4), h))
+    # one sweep along the face per camera height (the lift moves once between sweeps, each
+    # sweep back the way the last one came), tilts bottom to top at each pose
+    heights = sorted({v.lift_m for v in views})
+    sweep = {h: (1.0 if i % 2 == 0 else -1.0) for i, h in enumerate(heights)}
+    views.sort(key=lambda v: (v.lift_m, sweep[v.lift_m] * v.lateral_m, -v.standoff_m, v.tilt_rad))
     cells_unreachable = ~any_cand[:n_cells]
     cells_blocked = any_cand[:n_cells] & ~reachable[:n_cells]
     fine_unreachable = ~any_cand[n_cells:]
@@ -351,6 +373,9 @@ def plan_views_as_captures(
 ) -> list[CaptureView]:
     """The plan's images as the coverage model sees them (to score a plan as if taken)."""
     return [
-        CaptureView(camera_pose_on_floor(v.x, v.y, v.yaw, T_base_cam, v.tilt_rad), intrinsics)
+        CaptureView(
+            camera_pose_on_floor(v.x, v.y, v.yaw, lifted(T_base_cam, v.lift_m), v.tilt_rad),
+            intrinsics,
+        )
         for v in plan.views
     ]

@@ -51,18 +51,21 @@ class Robot(ABC):
         (a mast, ``TurtleBot3Spec.perception_on_head``)."""
         return self.spec.T_base_cam(tilt_rad)
 
-    def T_base_inspection_at(self, tilt_rad: float) -> np.ndarray:
+    def T_base_inspection_at(self, tilt_rad: float, lift_m: float | None = None) -> np.ndarray:
         """4x4 pose of the inspection camera's optical frame (``capture_image``) in
-        ``base_footprint`` at a tilt head angle: its own mount (a mast) when it has one, else
+        ``base_footprint`` at a tilt head angle and a lift position (None: the measured one,
+        ``lift_m()``; 0 without a lift): its own mount (a mast, a lift) when it has one, else
         the perception camera's pose (``T_base_cam_at``, one optical centre)."""
         if self.spec.inspection_camera.mount is None:
             return self.T_base_cam_at(tilt_rad)
-        return self.spec.T_base_inspection(tilt_rad)
+        lift = self.lift_m() if lift_m is None else float(lift_m)
+        return self.spec.T_base_inspection(tilt_rad, lift)
 
     @property
     def T_base_inspection(self) -> np.ndarray:
-        """``T_base_inspection_at`` with the head level: what view planning plans with."""
-        return self.T_base_inspection_at(0.0)
+        """``T_base_inspection_at`` with the head level and the lift down: what view planning
+        plans with (each view adds its own tilt and lift)."""
+        return self.T_base_inspection_at(0.0, 0.0)
 
     @property
     def camera_readout_s(self) -> float:
@@ -93,6 +96,27 @@ class Robot(ABC):
     def _command_tilt(self, tilt_rad: float) -> None:
         """Send a checked tilt command (implementations with a head override this)."""
         raise ValueError("this robot does not drive its tilt head")
+
+    # --- camera lift (``spec.lift``; none on the shipped robots) -----------------------------
+    def lift_m(self) -> float:
+        """Measured lift position (m above the inspection camera's mount); 0 without a lift."""
+        return 0.0
+
+    def set_lift(self, lift_m: float) -> None:
+        """Command the camera lift to ``lift_m`` (position mode, moved at its speed limit).
+        ValueError without a lift, or outside its travel."""
+        lift = self.spec.lift
+        if lift is None:
+            raise ValueError(f"set_lift({lift_m:.3f}): this robot has no camera lift")
+        if not lift.contains(lift_m):
+            raise ValueError(
+                f"set_lift({lift_m:.3f}): outside the camera lift's travel [0, {lift.travel_m:.3f}] m"
+            )
+        self._command_lift(lift.clamp(lift_m))
+
+    def _command_lift(self, lift_m: float) -> None:
+        """Send a checked lift command (implementations with a lift override this)."""
+        raise ValueError("this robot does not drive its camera lift")
 
     # --- inspection stream -------------------------------------------------------------------
     def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics] | None:

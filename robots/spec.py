@@ -100,6 +100,44 @@ class TiltHead:
 
 
 @dataclass(frozen=True)
+class CameraLift:
+    """A camera lift: one prismatic joint (a vertical linear axis on a mast) that carries the
+    inspection camera, and the tilt head under it when there is one, from its mount's height
+    (0) up to ``travel_m``. The perception camera stays on the base. One camera height cannot
+    image a 3.1 m face at 2 mm/px *and* its bottom metre at 1 mm/px (the fine band wants the
+    camera low, the cap wants it high: docs/inspection-coverage.md); a lift gives both."""
+
+    travel_m: float = 1.35
+    """Highest position above the mount (the mount's height, 0.2 m on a TurtleBot3, plus
+    this: 1.55 m)."""
+    max_speed_mps: float = 0.2
+    """Joint speed limit (a belt-driven linear axis)."""
+    tolerance_m: float = 0.005
+    """A position command counts as reached when the measured position is this close."""
+    joint_name: str = "camera_lift_joint"
+    """Name of the joint in ``/joint_states`` and the controller's joint list."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.travel_m <= MAX_CAMERA_MAST_M:
+            raise ValueError(
+                f"CameraLift.travel_m {self.travel_m!r}: must be above 0 and at most "
+                f"{MAX_CAMERA_MAST_M:g} m"
+            )
+        if not self.max_speed_mps > 0:
+            raise ValueError(f"CameraLift.max_speed_mps {self.max_speed_mps}: must be > 0")
+        if not self.tolerance_m > 0:
+            raise ValueError(f"CameraLift.tolerance_m {self.tolerance_m}: must be > 0")
+
+    def contains(self, lift_m: float) -> bool:
+        """Whether ``lift_m`` lies within the travel (to a micrometre)."""
+        return -1e-6 <= float(lift_m) <= self.travel_m + 1e-6
+
+    def clamp(self, lift_m: float) -> float:
+        """``lift_m`` within the travel."""
+        return float(min(max(float(lift_m), 0.0), self.travel_m))
+
+
+@dataclass(frozen=True)
 class InspectionCamera:
     """The full-resolution colour stream the inspection images are taken with (perception keeps
     its smaller frames). Defaults: the RealSense D435's colour sensor at 1920x1080, 69 deg
@@ -147,6 +185,8 @@ class TurtleBot3Spec:
     """The camera's tilt head; None (the shipped robots): the camera is fixed on its mount."""
     inspection_camera: InspectionCamera = field(default_factory=InspectionCamera)
     """The full-resolution colour stream of ``Robot.capture_image``."""
+    lift: CameraLift | None = None
+    """The inspection camera's lift (``with_lift``); None: it stays at its mount's height."""
     camera_distortion: tuple[float, float, float, float, float] = D435_COLOR_DISTORTION
     """Plumb-bob lens distortion (k1, k2, p1, p2, k3) of the perception camera: what the
     simulator renders through (with its realistic sensor on) and publishes in its intrinsics."""
@@ -171,10 +211,23 @@ class TurtleBot3Spec:
         on_head = self.tilt_head is None or self.perception_on_head
         return self.camera.T_base_cam(float(tilt_rad) if on_head else 0.0)
 
-    def T_base_inspection(self, tilt_rad: float = 0.0) -> np.ndarray:
+    def T_base_inspection(self, tilt_rad: float = 0.0, lift_m: float = 0.0) -> np.ndarray:
         """4x4 pose of the inspection camera's optical frame in base_footprint with the tilt
-        head at ``tilt_rad`` (the head always carries it)."""
-        return self.inspection_mount.T_base_cam(tilt_rad)
+        head at ``tilt_rad`` (the head always carries it) and the lift at ``lift_m`` (its mount
+        raised that much; 0 without a lift)."""
+        T = self.inspection_mount.T_base_cam(tilt_rad)
+        if lift_m:
+            T[2, 3] += float(lift_m)
+        return T
+
+    def with_lift(self, lift: CameraLift | None = None) -> TurtleBot3Spec:
+        """The same robot with its inspection camera (and the tilt head, if any) on a lift
+        (default travel 1.35 m) from its mount's height: the inspection camera gets a mount of
+        its own there (as on a mast, ``with_mast``), so the perception camera stays on the
+        base, level, whatever the head and the lift do."""
+        mount = self.inspection_mount
+        cam = replace(self.inspection_camera, mount=mount)
+        return replace(self, inspection_camera=cam, lift=lift or CameraLift())
 
     def with_tilt_head(self, head: TiltHead | None = None) -> TurtleBot3Spec:
         """The same robot with a tilt head (default limits) under its camera (under the

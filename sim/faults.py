@@ -460,6 +460,12 @@ class FaultyRobot(Robot):
     def set_tilt(self, tilt_rad: float) -> None:
         self.inner.set_tilt(tilt_rad)
 
+    def lift_m(self) -> float:
+        return self.inner.lift_m()
+
+    def set_lift(self, lift_m: float) -> None:
+        self.inner.set_lift(lift_m)
+
     def capture_image(self) -> Any:
         return self.inner.capture_image()
 

@@ -25,7 +25,7 @@ import numpy as np
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.geometry import wrap_angle
 from robots.port import Odometry, Pose2D, Robot
-from robots.spec import MAX_CAMERA_MAST_M, TiltHead, TurtleBot3Spec
+from robots.spec import MAX_CAMERA_MAST_M, CameraLift, TiltHead, TurtleBot3Spec
 from sim._pybullet import connect_direct, pb
 from sim.render import GROUND_SAMPLES, SLANT_SAMPLES, RaycastRenderer
 from sim.scene import Primitive, SceneMesh, _Builder, add_clutter, bake_lighting, build_scene_cached
@@ -106,6 +106,11 @@ class SimParams:
     """Raise the inspection camera (and the tilt head, if there is one) this many metres on a
     mast (``TurtleBot3Spec.with_mast``): 0 (the TurtleBot3's own mount, 0.2 m above the floor,
     shared with the perception camera) to 2 m. The perception camera stays on the base, level."""
+    camera_lift_m: float = 0.0
+    """Put the inspection camera (and the tilt head, if there is one) on a lift of this travel
+    (``TurtleBot3Spec.with_lift``, ``robots.spec.CameraLift`` defaults otherwise: 0.2 m/s), from
+    its mount's height (the mast's top when there is one) up: 0 (no lift) to 2 m. The view plans
+    then choose a camera height per image; the perception camera stays on the base."""
     sensor_realism: bool = True
     """The realistic sensor (``sim.sensor``): lens distortion, motion blur and rolling shutter
     from the robot's motion, the RealSense D435's depth, exposure and white-balance drift,
@@ -122,6 +127,10 @@ class SimParams:
         if not 0.0 <= self.camera_mast_m <= MAX_CAMERA_MAST_M:
             raise ValueError(
                 f"SimParams.camera_mast_m {self.camera_mast_m!r}: must be 0 to {MAX_CAMERA_MAST_M:g} m"
+            )
+        if not 0.0 <= self.camera_lift_m <= MAX_CAMERA_MAST_M:
+            raise ValueError(
+                f"SimParams.camera_lift_m {self.camera_lift_m!r}: must be 0 to {MAX_CAMERA_MAST_M:g} m"
             )
 
 
@@ -174,6 +183,11 @@ class SimRobot(Robot):
             self.spec = self.spec.with_tilt_head(replace(head, min_rad=low))
         if self.options.camera_mast_m > 0:
             self.spec = self.spec.with_mast(self.options.camera_mast_m)
+        if self.options.camera_lift_m > 0:
+            self.spec = self.spec.with_lift(CameraLift(travel_m=self.options.camera_lift_m))
+        self._lift = 0.0
+        """True (and measured) camera lift position, m."""
+        self._lift_cmd = 0.0
         self._tilt = 0.0
         """True (and measured) tilt head angle, rad."""
         self._tilt_cmd = 0.0
@@ -342,6 +356,9 @@ class SimRobot(Robot):
             step = min(max(self._tilt_cmd - self._tilt, -d), d)
             self._tilt += step
             self._tilt_rate = step / dt
+        if s.lift is not None and self._lift != self._lift_cmd:
+            d = s.lift.max_speed_mps * dt
+            self._lift += min(max(self._lift_cmd - self._lift, -d), d)
         cv, cw = self._cmd
         dv = s.max_linear_accel_mps2 * dt
         dw = s.max_angular_accel_radps2 * dt
@@ -499,6 +516,13 @@ class SimRobot(Robot):
 
     def _command_tilt(self, tilt_rad: float) -> None:
         self._tilt_cmd = float(tilt_rad)
+
+    def lift_m(self) -> float:
+        """The camera lift's position (its encoder reads the true one); 0 without a lift."""
+        return float(self._lift)
+
+    def _command_lift(self, lift_m: float) -> None:
+        self._lift_cmd = float(lift_m)
 
     def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics]:
         """One image of the inspection camera from its pose now (on the mast and the tilt head

@@ -3,7 +3,8 @@
      is found, visit the faces column by column, look past the last column for more), but each
      face is imaged by planned views instead of from its one goal: PlanFaceViews tiles the face
      at 2 mm/px (its bottom metre at 1 mm/px) with stand-offs, lateral offsets and, with a tilt
-     head, camera tilts; each view is driven to with the camera level, the camera is tilted,
+     head, camera tilts (with a camera lift, camera heights); each view is driven to with the
+     camera level, the camera is tilted (and lifted),
      one full-resolution image is taken, and the camera is levelled again. What the optics or
      the grid cannot reach is reported by the plan (summary.json view_plans), never hidden. -->
 <root BTCPP_format="4" main_tree_to_execute="InspectCoverage">
@@ -58,7 +59,7 @@
           <Fallback name="ViewsThenFinish">
             <Repeat name="EachView" num_cycles="-1">
               <Sequence name="OneView">
-                <NextView name="NextView" views="{views}" goal="{goal}" tilt="{tilt}"/>
+                <NextView name="NextView" views="{views}" goal="{goal}" tilt="{tilt}" lift="{lift}"/>
                 <Fallback name="ViewOrMiss">
                   <Sequence name="TakeView">
                     <TiltCamera name="LevelToDrive" tilt="0.0"/>
@@ -66,7 +67,7 @@
                       <NavigateToPose name="NavigateToView" goal="{goal}" error_code="{nav_error}"/>
                       <SubTree ID="NavigationRecovery" name="NavRecovery" error_code="{nav_error}"/>
                     </RecoveryNode>
-                    <TiltCamera name="TiltToView" tilt="{tilt}"/>
+                    <TiltCamera name="TiltToView" tilt="{tilt}" lift="{lift}"/>
                     <CaptureViewImage name="CaptureView" target="{target}" views="{views}"/>
                     <TiltCamera name="Level" tilt="0.0"/>
                   </Sequence>
@@ -141,6 +142,7 @@
       <input_port name="views" type="FaceViews">the face's plan (PlanFaceViews)</input_port>
       <output_port name="goal" type="tuple">base pose of the view (x, y, yaw)</output_port>
       <output_port name="tilt" type="double">camera tilt of the view (rad)</output_port>
+      <output_port name="lift" type="double">camera lift of the view (m above the mount; 0 without one)</output_port>
     </Action>
     <Action ID="Perceive">
       <input_port name="frame_period_s" type="double" default="0.0">process a frame at most this often (0: every tick) (&gt;= 0)</input_port>
@@ -175,7 +177,8 @@
     </Action>
     <Action ID="TiltCamera">
       <input_port name="tilt" type="double" default="0.0">tilt head angle (rad, positive looks up; 0: level)</input_port>
-      <input_port name="timeout_s" type="double" default="5.0">give up after this long (&gt; 0)</input_port>
+      <input_port name="lift" type="double" default="-1.0">camera lift position (m above its mount; &lt; 0: leave it)</input_port>
+      <input_port name="timeout_s" type="double" default="10.0">give up after this long (&gt; 0)</input_port>
     </Action>
     <Condition ID="AllColumnsDone">
       <input_port name="min_columns" type="int" default="1">columns that must be mapped (&gt;= 1)</input_port>

@@ -421,6 +421,12 @@ class RecordingRobot(Robot):
     def set_tilt(self, tilt_rad: float) -> None:
         self.robot.set_tilt(tilt_rad)
 
+    def lift_m(self) -> float:
+        return self.robot.lift_m()
+
+    def set_lift(self, lift_m: float) -> None:
+        self.robot.set_lift(lift_m)
+
     def capture_image(self) -> Any:
         return self.robot.capture_image()
 

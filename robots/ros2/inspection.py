@@ -316,6 +316,9 @@ class TeeViz:
     def log_world_truth(self, world: Any, map_to_world: Any) -> None:
         self._call("log_world_truth", world, map_to_world)
 
+    def set_cameras(self, T_base_cam: np.ndarray, capture_intrinsics: Any = None) -> None:
+        self._call("set_cameras", T_base_cam, capture_intrinsics)
+
     def close(self) -> None:
         self._call("close")
 

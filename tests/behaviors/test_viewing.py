@@ -182,6 +182,56 @@ def test_tilt_camera_without_a_head_only_accepts_level() -> None:
     assert up.status == Status.FAILURE
 
 
+LIFT_SPEC = TurtleBot3Spec.burger().with_tilt_head().with_lift()
+
+
+def test_tilt_camera_moves_the_lift_and_the_head_together_and_waits_for_both() -> None:
+    wm = world(spec=LIFT_SPEC)
+    robot = wm.services.robot
+    node = build(TiltCamera, tilt=0.3, lift=1.0)
+    ticks = tick_until(node, status_is(node, Status.SUCCESS), max_ticks=100)
+    # the head is there after 3 steps; the lift's 1.0 m at 0.2 m/s takes 5 s (50 steps)
+    assert ticks == 51 and robot.lift_m() == pytest.approx(1.0)
+    assert robot.tilt_rad() == pytest.approx(0.3)
+    # the inspection camera rode up with it, the perception camera stayed on the base
+    assert robot.T_base_inspection_at(robot.tilt_rad())[2, 3] == pytest.approx(1.2)
+    assert robot.T_base_cam_at(robot.tilt_rad())[2, 3] == pytest.approx(0.2)
+    # the default (lift < 0) leaves the lift where it is; beyond the travel is refused
+    level = build(TiltCamera, tilt=0.0)
+    tick_until(level, status_is(level, Status.SUCCESS), max_ticks=10)
+    assert robot.lift_m() == pytest.approx(1.0)
+    too_high = build(TiltCamera, tilt=0.0, lift=1.5)
+    too_high.tick_once()
+    assert too_high.status == Status.FAILURE and "travel" in too_high.feedback_message
+    # a robot without a lift takes 0 m as where it is and refuses a height
+    world(spec=TILT_SPEC)
+    zero = build(TiltCamera, tilt=0.0, lift=0.0)
+    zero.tick_once()
+    assert zero.status == Status.SUCCESS
+    up = build(TiltCamera, tilt=0.0, lift=0.5)
+    up.tick_once()
+    assert up.status == Status.FAILURE and up.feedback_message == "no camera lift"
+
+
+def test_on_a_lift_the_plan_takes_the_foot_low_and_the_top_high() -> None:
+    world(spec=LIFT_SPEC)
+    node = planner(face_height_m=3.1)
+    tick_until(node, status_is(node, Status.SUCCESS), max_ticks=2)
+    views = _views(node)
+    plan = views.plan
+    # the whole face at 2 mm/px and its bottom metre at 1 mm/px: two camera heights
+    assert plan.predicted_coverage == pytest.approx(1.0, abs=0.01)
+    assert plan.predicted_fine >= 0.95 and plan.reason == ""
+    assert {v.lift_m for v in plan.views} == {0.0, 1.35}
+    # one sweep per height: the lift moves once
+    lifts = [v.lift_m for v in plan.views]
+    assert sum(a != b for a, b in zip(lifts, lifts[1:])) == 1
+    nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}", lift="{lift}")
+    nxt.tick_once()
+    assert py_trees.blackboard.Blackboard.get("/lift") == plan.views[0].lift_m
+    assert py_trees.blackboard.Blackboard.get("/views").plan is plan
+
+
 def test_navigate_to_pose_drives_there_and_refuses_a_tilted_camera() -> None:
     wm = world(pose=Pose2D(0.0, 0.0, 0.0))
     py_trees.blackboard.Blackboard.set("/goal", (1.0, 0.5, math.pi / 2))

@@ -13,6 +13,7 @@ from mapping.coverage import CoverageParams, FaceSurface, face_coverage
 from mapping.viewplan import (
     ViewPlanParams,
     base_pose,
+    lifted,
     plan_face,
     plan_views_as_captures,
     unreachable_text,
@@ -201,3 +202,32 @@ def test_the_unreachable_share_is_put_where_it_is():
     assert unreachable_text(1.0, "above the optics' reach", (0.0, 0.0)) == "100 % (none imaged)"
     # an older record without reached_m
     assert unreachable_text(0.3, "above the optics' reach", None, 2.2) == "30 % above 2.20 m"
+
+
+def test_a_camera_lift_images_the_whole_face_and_its_bottom_metre_at_the_fine_gsd():
+    # one camera height cannot do both (0.2 m: the fine band but not the cap; 1.55 m: the cap
+    # but not the fine band); a lift from 0.2 m to 1.55 m plans each part at its own height
+    cp = CoverageParams(cell_m=0.1)
+    params = ViewPlanParams(
+        tilt_min_rad=math.radians(-10),
+        tilt_max_rad=math.radians(60),
+        tilt_step_rad=math.radians(10),
+        standoff_max_m=2.0,
+        standoff_step_m=0.2,
+    )
+    face = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 1.0, 0.0, 3.1)
+    T = TurtleBot3Spec.burger().with_lift().T_base_inspection()
+    low = plan_face(face, K1080, T, params, cp)
+    high = plan_face(face, K1080, lifted(T, 1.35), params, cp)
+    # the shipped head's -10 deg: from 0.2 m up to about 1.8 m, from 1.55 m down to 0.3 m
+    assert low.predicted_coverage < 0.7 and low.predicted_fine >= 0.95
+    assert high.reason == "below the optics' reach" and high.reached_m[0] == pytest.approx(0.3)
+    assert high.predicted_fine < 0.5
+    both = plan_face(face, K1080, T, dataclasses.replace(params, lifts_m=(0.0, 1.35)), cp)
+    assert both.predicted_coverage == pytest.approx(1.0) and both.predicted_fine >= 0.95
+    assert both.reason == ""
+    assert {v.lift_m for v in both.views} == {0.0, 1.35}
+    # the plan scores as predicted, each view from its own height
+    cov = face_coverage(face, plan_views_as_captures(both, K1080, T), cp)
+    assert cov.covered == pytest.approx(both.predicted_coverage)
+    assert cov.fine_covered == pytest.approx(both.predicted_fine)

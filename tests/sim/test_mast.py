@@ -195,3 +195,40 @@ def test_the_config_key_parses_and_is_checked_in_one_line() -> None:
         )
     with pytest.raises(ValueError, match="must be 0 to 2 m"):
         SimParams(camera_mast_m=3.0)
+
+
+def test_a_camera_lift_carries_the_inspection_camera_up_at_its_speed(wall_world) -> None:
+    options = dataclasses.replace(EXACT, camera_lift_m=1.35, tilt_head=True)
+    r = SimRobot(wall_world, spec=_small_stream(), options=options)
+    try:
+        lift = r.spec.lift
+        assert lift is not None and lift.travel_m == 1.35 and not r.spec.perception_on_head
+        np.testing.assert_allclose(r.T_base_inspection[:3, 3], [0.04, 0.0, 0.2])
+        r.set_lift(1.0)
+        for _ in range(10):  # 0.5 s at 0.2 m/s: 0.1 m
+            r.step(0.05)
+        assert r.lift_m() == pytest.approx(0.1)
+        for _ in range(100):
+            r.step(0.05)
+        assert r.lift_m() == pytest.approx(1.0)
+        # the capture is taken from where the lift is; planning keeps the lift's bottom
+        r.capture_image()
+        T = r.last_capture_T_world_cam()
+        assert T is not None
+        np.testing.assert_allclose(T[:3, 3], [0.04, 0.0, 1.2], atol=1e-12)
+        np.testing.assert_allclose(r.T_base_inspection[:3, 3], [0.04, 0.0, 0.2])
+        # its depth too: level from 1.2 m the face 2.46 m ahead fills the image
+        depth, _ = r.capture_depth()
+        np.testing.assert_allclose(depth, 2.46, atol=1e-4)
+        # the perception frames stay on the base
+        f = r.get_frame()
+        assert f is not None and f.depth_m[-1].max() < 2.0
+        with pytest.raises(ValueError, match="travel"):
+            r.set_lift(1.5)
+    finally:
+        r.close()
+    got = C.parse_set(["robot.sim.camera_lift_m=1.35"])
+    assert C.apply(MissionConfig(), got).robot.sim.camera_lift_m == 1.35
+    with pytest.raises(ConfigError) as exc:
+        C.apply(MissionConfig(), C.parse_set(["robot.sim.camera_lift_m=2.5"]))
+    assert str(exc.value) == "--set: robot.sim: SimParams.camera_lift_m 2.5: must be 0 to 2 m"
