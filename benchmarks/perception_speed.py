@@ -59,12 +59,17 @@ def record_frames(
 ) -> Path:
     """Drive the survey path of ``world`` and keep one frame and the odometry per tick:
     ``rgb.npy`` (N, H, W, 3) uint8, ``depth.npy`` (N, H, W) float32 metres, ``meta.json`` (stamps,
-    odometry, ground-truth camera poses, intrinsics). ``sensor_realism``: the simulator's
-    realistic sensor (``sim.sensor``) on or off. Reused when it holds ``frames`` already."""
+    odometry, ground-truth camera poses, intrinsics, the camera's rolling-shutter readout).
+    ``sensor_realism``: the simulator's realistic sensor (``sim.sensor``) on or off. Reused when
+    it holds ``frames`` already."""
     meta_file = folder / "meta.json"
     if meta_file.is_file():
         meta = json.loads(meta_file.read_text())
-        if meta["frames"] >= frames and (meta["width"], meta["height"]) == (width, height):
+        if (
+            meta["frames"] >= frames
+            and (meta["width"], meta["height"]) == (width, height)
+            and "camera_readout_s" in meta
+        ):
             return folder
     from sim.robot import SimParams, SimRobot
     from sim.survey import PathFollower, auto_survey_path
@@ -102,6 +107,7 @@ def record_frames(
             robot.step(tick_s)
         K = robot.intrinsics
         T_base_cam = np.asarray(robot.T_base_cam).reshape(-1).tolist()
+        readout_s = float(robot.camera_readout_s)
     finally:
         robot.close()
     rgb.flush()
@@ -120,6 +126,7 @@ def record_frames(
         "intrinsics": [K.fx, K.fy, K.cx, K.cy, K.width, K.height],
         "distortion": list(getattr(K, "distortion", ()) or ()),
         "T_base_cam": T_base_cam,
+        "camera_readout_s": readout_s,
         "stamps": stamps,
         "depth_t": depth_t,
         "odom": odom,
@@ -134,10 +141,14 @@ class _Playback:
     """The Robot port over cached frames: ``load`` the next one, ``perceive_step`` reads it as a
     live robot's; nothing is driven."""
 
-    def __init__(self, spec: Any, intrinsics: Any, T_base_cam: np.ndarray) -> None:
+    def __init__(
+        self, spec: Any, intrinsics: Any, T_base_cam: np.ndarray, camera_readout_s: float
+    ) -> None:
         self.spec = spec
         self.intrinsics = intrinsics
         self.T_base_cam = T_base_cam
+        self.camera_readout_s = camera_readout_s
+        """The recorded camera's rolling-shutter readout (the mission's SLAM takes it)."""
         self._frame: Any = None
         self._odom: Any = None
         self._fresh = False
@@ -222,7 +233,10 @@ def replay(
         C.apply(C.MissionConfig(), dict(C.parse_set(sets)), "--set") if sets else C.MissionConfig()
     )
     robot: Any = _Playback(
-        TurtleBot3Spec.burger(), K, np.asarray(meta["T_base_cam"], dtype=float).reshape(4, 4)
+        TurtleBot3Spec.burger(),
+        K,
+        np.asarray(meta["T_base_cam"], dtype=float).reshape(4, 4),
+        float(meta["camera_readout_s"]),
     )
     n = min(frames, int(meta["frames"]))
     robot.load(
