@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,23 +14,38 @@ def skew(w: np.ndarray) -> np.ndarray:
 
 
 def so3_exp(phi: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) radians to a rotation matrix (Rodrigues)."""
-    theta = float(np.linalg.norm(phi))
-    if theta < 1e-10:
-        return np.eye(3) + skew(phi)
-    k = skew(phi / theta)
-    return np.eye(3) + np.sin(theta) * k + (1.0 - np.cos(theta)) * (k @ k)
+    """Rotation vector (3,) radians to a rotation matrix (Rodrigues).
+
+    On Python floats: the pose refinement calls it once per iteration, and a dozen numpy calls
+    on 3-vectors cost more than the rest of an iteration's scalar work."""
+    wx, wy, wz = float(phi[0]), float(phi[1]), float(phi[2])
+    theta2 = wx * wx + wy * wy + wz * wz
+    if theta2 < 1e-20:
+        return np.array([[1.0, -wz, wy], [wz, 1.0, -wx], [-wy, wx, 1.0]])
+    theta = math.sqrt(theta2)
+    a = math.sin(theta) / theta
+    b = (1.0 - math.cos(theta)) / theta2
+    # I + a [w]x + b [w]x^2, with [w]x^2 = w w^T - |w|^2 I
+    return np.array(
+        [
+            [1.0 - b * (wy * wy + wz * wz), b * wx * wy - a * wz, b * wx * wz + a * wy],
+            [b * wx * wy + a * wz, 1.0 - b * (wx * wx + wz * wz), b * wy * wz - a * wx],
+            [b * wx * wz - a * wy, b * wy * wz + a * wx, 1.0 - b * (wx * wx + wy * wy)],
+        ]
+    )
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:
     """Rotation matrix to its rotation vector (3,) radians."""
-    cos = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
-    theta = float(np.arccos(cos))
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    r = R.tolist()
+    cos = min(max((r[0][0] + r[1][1] + r[2][2] - 1.0) * 0.5, -1.0), 1.0)
+    theta = math.acos(cos)
+    wx, wy, wz = r[2][1] - r[1][2], r[0][2] - r[2][0], r[1][0] - r[0][1]
     if theta < 1e-7:
-        return 0.5 * w
+        return np.array([0.5 * wx, 0.5 * wy, 0.5 * wz])
     if np.pi - theta < 1e-4:
         # near pi: the axis from the symmetric part
+        w = np.array([wx, wy, wz])
         axis = np.sqrt(np.maximum((np.diag(R) + 1.0) * 0.5, 0.0))
         i = int(np.argmax(axis))
         axis = (R[:, i] + R[i, :]) * 0.5
@@ -37,7 +53,8 @@ def so3_log(R: np.ndarray) -> np.ndarray:
         if np.dot(axis, w) < 0:
             axis = -axis
         return axis * theta
-    return w * (theta / (2.0 * np.sin(theta)))
+    k = theta / (2.0 * math.sin(theta))
+    return np.array([wx * k, wy * k, wz * k])
 
 
 def se3_exp(xi: np.ndarray) -> np.ndarray:
@@ -132,6 +149,24 @@ class Camera:
     """Virtual baseline times fx (pixel * metre): the right-image u is ``u - bf / z``."""
 
 
+def _basis_rows(*rows: dict[int, float]) -> np.ndarray:
+    """(6, 9) from {basis row: factor} per tangent component."""
+    out = np.zeros((6, 9))
+    for i, row in enumerate(rows):
+        for j, f in row.items():
+            out[i, j] = f
+    return out
+
+
+# The Jacobians of the residuals over the tangent (rho, phi) as combinations of
+# ``refine_pose``'s basis rows (x, y, z the point in the camera): 0 1/z, 1 x/z^2, 2 y/z^2,
+# 3 xy/z^2, 4 1 + x^2/z^2, 5 1 + y^2/z^2, 6 y/z, 7 x/z, 8 1/z^2. u's is fx _JU, v's fy _JV, and
+# that of the virtual right image's ur = u - bf / z is fx _JU + bf _JR_BF.
+_JU = _basis_rows({0: 1}, {}, {1: -1}, {3: -1}, {4: 1}, {6: -1})
+_JV = _basis_rows({}, {0: 1}, {2: -1}, {5: -1}, {3: 1}, {7: 1})
+_JR_BF = _basis_rows({}, {}, {8: 1}, {2: 1}, {1: -1}, {})
+
+
 def refine_pose(
     T_cam_map: np.ndarray,
     xyz_map: np.ndarray,
@@ -160,86 +195,82 @@ def refine_pose(
     has_d = depth_m > 0
     ur_meas = uv[:, 0] - cam.bf / np.where(has_d, depth_m, 1.0)
     w_info = 1.0 / sigma_px**2
-    fx, fy, bf = cam.fx, cam.fy, cam.bf
+    fx, fy, cx, cy, bf = cam.fx, cam.fy, cam.cx, cam.cy, cam.bf
     damp = 1e-9 * np.eye(6)
+    prior_inv = None if prior is None else inv(prior[0])
+    prior_info = None if prior is None else prior[1]
     for r in range(rounds):
-        # the round's inliers once; each iteration works on them alone (a point behind the
-        # camera drops out of that iteration only, as before)
+        # the round's inliers once, coordinates as rows (3, k) so that every quantity below is
+        # a contiguous vector; each iteration works on them alone (a point behind the camera
+        # drops out of that iteration only)
         sel = np.flatnonzero(inlier)
-        X_r, U_r, V_r = xyz_map[sel], uv[sel, 0], uv[sel, 1]
+        X_r = np.ascontiguousarray(xyz_map[sel].T)
+        U_r, V_r = uv[sel, 0], uv[sel, 1]
         UR_r, W_r, D_r = ur_meas[sel], w_info[sel], has_d[sel].astype(np.float64)
         for _ in range(iterations):
-            pc = X_r @ T[:3, :3].T + T[:3, 3]
-            front = pc[:, 2] > 1e-3
+            pc = T[:3, :3] @ X_r + T[:3, 3:]
+            x, y, zz = pc[0], pc[1], pc[2]
+            front = zz > 1e-3
             if front.all():
-                x, y, zz = pc[:, 0], pc[:, 1], pc[:, 2]
                 uu, vv, ur_m, w, d_ok = U_r, V_r, UR_r, W_r, D_r
             else:
-                x, y, zz = pc[front, 0], pc[front, 1], pc[front, 2]
+                x, y, zz = x[front], y[front], zz[front]
                 uu, vv, ur_m, w, d_ok = U_r[front], V_r[front], UR_r[front], W_r[front], D_r[front]
             m = len(zz)
             if m < 6:
                 return T, np.zeros(n, dtype=bool)
+            # the Jacobian rows (u, v, ur) of d(residual)/d(xi), xi = (rho, phi) left-perturbing
+            # the pose, are fixed combinations (_JU, _JV, _JR_BF) of nine functions of the point
+            # in the camera (basis rows B), so H = J W J^T needs only the Gram matrices of B
             iz = 1.0 / zz
-            xi, yi = x * iz, y * iz
-            u = fx * xi + cam.cx
-            v = fy * yi + cam.cy
-            a, b = fx * iz, fy * iz
-            c = bf * iz * iz
-            # Jacobian rows (u, v, ur) of d(residual)/d(xi), xi = (rho, phi) left-perturbing the
-            # pose, d(pc)/d(xi) = [I, -[pc]x]; stored transposed (6, 3m) so rows fill contiguously
-            J = np.empty((6, 3 * m))
-            Ju, Jv, Jr = J[:, :m], J[:, m : 2 * m], J[:, 2 * m :]
-            Ju[0] = a
-            Ju[1] = 0.0
-            Ju[2] = -a * xi
-            Ju[3] = -a * xi * y
-            Ju[4] = a * (zz + x * xi)
-            Ju[5] = -a * y
-            Jv[0] = 0.0
-            Jv[1] = b
-            Jv[2] = -b * yi
-            Jv[3] = -b * (zz + y * yi)
-            Jv[4] = b * x * yi
-            Jv[5] = b * x
-            Jr[:] = Ju
-            Jr[2] += c
-            Jr[3] += c * y
-            Jr[4] -= c * x
-            e = np.empty(3 * m)
-            e[:m] = u - uu
-            e[m : 2 * m] = v - vv
-            e[2 * m :] = ((u - bf * iz) - ur_m) * d_ok  # no depth: no third residual
-            e2 = e[:m] ** 2 + e[m : 2 * m] ** 2 + e[2 * m :] ** 2
-            chi = np.sqrt(e2 * w)
-            hub = np.where(chi <= huber_px, 1.0, huber_px / np.maximum(chi, 1e-12))
-            wh = w * hub
-            wf = np.empty(3 * m)
-            wf[:m] = wh
-            wf[m : 2 * m] = wh
-            wf[2 * m :] = wh * d_ok
-            Jw = J * wf
-            H = Jw @ J.T
-            g = Jw @ e
-            if prior is not None:  # left-tangent error to the prior, Jacobian ~ identity
-                D = T @ inv(prior[0])
-                e_p = np.r_[D[:3, 3], so3_log(D[:3, :3])]
-                H = H + prior[1]
-                g = g + prior[1] @ e_p
+            B = np.empty((9, m))
+            xi, yi = np.multiply(x, iz, out=B[7]), np.multiply(y, iz, out=B[6])
+            B[0] = iz
+            np.multiply(xi, iz, out=B[1])
+            np.multiply(yi, iz, out=B[2])
+            np.multiply(xi, yi, out=B[3])
+            np.multiply(xi, xi, out=B[4])
+            B[4] += 1.0
+            np.multiply(yi, yi, out=B[5])
+            B[5] += 1.0
+            np.multiply(iz, iz, out=B[8])
+            u = fx * xi + cx
+            e_u = u - uu
+            e_v = fy * yi + cy - vv
+            e_r = (u - bf * iz - ur_m) * d_ok  # no depth: no third residual
+            chi = np.sqrt((e_u * e_u + e_v * e_v + e_r * e_r) * w)
+            # Huber: 1 inside the threshold, threshold / chi beyond it
+            wh = w * np.minimum(1.0, huber_px / np.maximum(chi, 1e-12))
+            whd = wh * d_ok
+            G = (B * wh) @ B.T
+            G_d = (B * whd) @ B.T
+            Bg = B @ np.stack([wh * e_u, wh * e_v, whd * e_r], axis=1)  # (9, 3)
+            ju, jv = fx * _JU, fy * _JV
+            jr = ju + bf * _JR_BF
+            H = ju @ G @ ju.T + jv @ G @ jv.T + jr @ G_d @ jr.T
+            g = ju @ Bg[:, 0] + jv @ Bg[:, 1] + jr @ Bg[:, 2]
+            if prior_inv is not None and prior_info is not None:
+                # left-tangent error to the prior, Jacobian ~ identity
+                D = T @ prior_inv
+                e_p = np.empty(6)
+                e_p[:3] = D[:3, 3]
+                e_p[3:] = so3_log(D[:3, :3])
+                H += prior_info
+                g += prior_info @ e_p
             try:
                 dx = -np.linalg.solve(H + damp, g)
             except np.linalg.LinAlgError:
                 return T, np.zeros(n, dtype=bool)
             T = se3_exp(dx) @ T
-            if np.linalg.norm(dx) < 1e-6:
+            if math.sqrt(float(dx @ dx)) < 1e-6:
                 break
         # re-classify every point with the current pose
         pc = transform(T, xyz_map)
         z = np.maximum(pc[:, 2], 1e-3)
-        u = cam.fx * pc[:, 0] / z + cam.cx
-        v = cam.fy * pc[:, 1] / z + cam.cy
+        u = fx * pc[:, 0] / z + cx
+        v = fy * pc[:, 1] / z + cy
         e2 = (u - uv[:, 0]) ** 2 + (v - uv[:, 1]) ** 2
-        e2 = e2 + np.where(has_d, ((u - cam.bf / z) - ur_meas) ** 2, 0.0)
+        e2 = e2 + np.where(has_d, ((u - bf / z) - ur_meas) ** 2, 0.0)
         chi2 = e2 * w_info
         gate = np.where(has_d, chi2_gate, chi2_gate * 5.991 / 7.815)
         inlier = (chi2 < gate) & (pc[:, 2] > 1e-3)

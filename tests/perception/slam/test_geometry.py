@@ -17,6 +17,19 @@ def test_so3_exp_of_a_quarter_turn_about_z_and_log_round_trip():
         np.testing.assert_allclose(so3_log(so3_exp(np.array(w))), w, atol=1e-6)
 
 
+def test_so3_exp_and_log_equal_scipys_rotation_vectors():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.r_[rng.uniform(0.0, np.pi - 1e-3, 190), 10.0 ** -rng.uniform(5, 12, 10)]
+    for w in axes * angles[:, None]:
+        R = Rotation.from_rotvec(w).as_matrix()
+        np.testing.assert_allclose(so3_exp(w), R, atol=1e-14)
+        np.testing.assert_allclose(so3_log(R), w, atol=1e-9)
+
+
 def test_pose_delta_hand_values():
     T = se3_exp(np.array([0.3, 0.4, 0.0, 0.0, 0.0, 0.2]))
     d_t, d_r = pose_delta(np.eye(4), T)
