@@ -27,7 +27,7 @@ from behaviors.action import RUNNING, SUCCEEDED, ActionLeaf, Outcome, failed
 from behaviors.base import READ, WRITE, port
 from behaviors.viewing import FaceViews, estimate_face
 from behaviors.world_model import Target, wrap_angle
-from core.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics, RgbdFrame
 from mapping.coverage import CoverageParams, FaceSurface, view_gsd
 from perception.image_quality import (
     ImageQuality,
@@ -181,14 +181,42 @@ class CaptureImages(ActionLeaf):
         """The planned views this capture serves (``CaptureViewImage``); None: a face goal."""
         return None
 
-    def _limits(self) -> QualityLimits:
+    def _quality(self) -> tuple[ImageQuality, QualityLimits]:
+        """What the checks measure and what they expect. A planned view of an inspection camera
+        with a mount and a depth stream of its own (a mast, a lift: ``Robot.capture_depth``) is
+        checked on that camera's depth at the view's tilt, the image being stored (the
+        perception frame beside the base looks at another part of the face, level, from 1.35 m
+        lower); sharpness stays the perception frame's (its limit is tuned on those frames).
+        Anything else is checked on the perception frame and its labels."""
+        wm = self.world
+        views = self._views()
+        robot = wm.services.robot
+        frame = wm.perception.frame
+        if (
+            views is not None
+            and views.current is not None
+            and self.inp("stream") == "inspection"
+            and robot.spec.inspection_camera.mount is not None
+        ):
+            got = robot.capture_depth()
+            if got is not None:
+                depth, K = got
+                own = RgbdFrame(wm.now(), frame.rgb, depth, K)
+                return image_quality(own, None), self._limits(inspection=True)
+        return image_quality(frame, wm.perception.labels), self._limits()
+
+    def _limits(self, inspection: bool = False) -> QualityLimits:
+        """The checks' limits: for a planned view, its stand-off and tilt as the checked
+        camera sees them (``inspection``: the inspection camera's depth, tilted with the head;
+        else the perception frame, tilted only where the head carries it)."""
         wm = self.world
         views = self._views()
         if views is not None and views.current is not None:
             v = views.current
             spec = wm.services.robot.spec
             # the perception frame's tilt: the view's where the head carries that camera too
-            tilt = v.tilt_rad if spec.tilt_head is None or spec.perception_on_head else 0.0
+            on_head = inspection or spec.tilt_head is None or spec.perception_on_head
+            tilt = v.tilt_rad if on_head else 0.0
             return QualityLimits(
                 min_sharpness=self.inp("min_sharpness"),
                 expected_distance_m=v.standoff_m / max(math.cos(tilt), 0.1),
@@ -249,8 +277,8 @@ class CaptureImages(ActionLeaf):
         if wm.perception.frame is None or wm.perception.frame_tick == self._last_frame_tick:
             return RUNNING  # wait for a fresh frame taken while standing still
         self._last_frame_tick = wm.perception.frame_tick
-        q = image_quality(wm.perception.frame, wm.perception.labels)
-        checks = check_quality(q, self._limits())
+        q, limits = self._quality()
+        checks = check_quality(q, limits)
         if checks:
             self._failed += 1
             retake = f"retake ({', '.join(checks)})"

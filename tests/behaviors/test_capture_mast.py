@@ -16,6 +16,7 @@ from behaviors.perception import Perceive
 from behaviors.testing import FakeColumn, FakeRobot, build, make_world, status_is, tick_until
 from behaviors.viewing import FaceViews
 from behaviors.world_model import Target
+from core.camera import CameraIntrinsics
 from mapping.coverage import FaceSurface
 from mapping.viewplan import ViewPlan, Viewpoint
 from robots.port import Pose2D
@@ -114,3 +115,59 @@ def test_on_a_mast_perceive_keeps_tracking_while_the_head_tilts() -> None:
         robot.step(0.1)
     assert abs(robot.tilt_rad()) > 0.3
     assert wm.services.slam.calls == calls + 8
+
+
+class MastDepthRobot(FakeRobot):
+    """A fake robot whose mast camera has a depth stream of its own: the face plane
+    ``face_m`` ahead of the camera, seen at the head's measured tilt."""
+
+    face_m = 0.96
+
+    def capture_depth(self):  # type: ignore[override]
+        K = CameraIntrinsics.from_hfov(96, 54, math.radians(60.0))
+        v = np.arange(K.height, dtype=np.float64)[:, None].repeat(K.width, 1)
+        b = (v - K.cy) / K.fy  # y down; the ray's forward part is cos t + b sin t
+        t = self.tilt
+        return (self.face_m / (math.cos(t) + b * math.sin(t))).astype(np.float32), K
+
+
+def _tilted_view(robot_cls: type[FakeRobot], perception_m: float):
+    """A view planned 25 deg down, 0.96 m off the face, on a mast; the perception frame shows
+    a plane ``perception_m`` ahead."""
+    down = math.radians(-25.0)
+    frame = plane_frame(perception_m)
+    robot = robot_cls(
+        pose=Pose2D(1.5, 0.0, 0.0), frame_fn=lambda r: frame, spec=MAST, capture_size=(192, 108)
+    )
+    robot.tilt = robot.tilt_cmd = down
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    stored: list = []
+    wm.use(capture_sink=lambda t, f, lab, meta: stored.append((meta, f)))
+    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    face = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
+    view = Viewpoint(1.5, 0.0, 0.0, down, 0.96, 0.0, 1.0)
+    plan = ViewPlan(1, 2, (view,), 1.0, 0.0, 0.0, 0.0, "", 3.1, (0.0, 3.1))
+    views = FaceViews(Target(1, 2), face, plan, "port", pending=[], current=view)
+    py_trees.blackboard.Blackboard.set("/views", views)
+    node = build(CaptureViewImage, target="{target}", views="{views}", settle_s=0.3)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), node])
+    tick_until(tree, lambda: node.status in (Status.SUCCESS, Status.FAILURE), max_ticks=80)
+    return node, stored
+
+
+def test_a_mast_view_is_checked_on_the_mast_cameras_own_depth() -> None:
+    # the perception frame, on the base, sees something 1.6 m off (another part of the scene);
+    # the mast camera's depth shows the face where the view was planned: the image is taken
+    node, stored = _tilted_view(MastDepthRobot, 1.6)
+    assert node.status is Status.SUCCESS and len(stored) == 1
+    assert stored[0][0]["retakes"] == 0
+    # without that depth the perception frame decides, and fails the distance check
+    node, stored = _tilted_view(FakeRobot, 1.6)
+    assert node.status is Status.FAILURE and not stored
+    # the mast's depth is checked against the tilted camera: a face 1.3 m off fails it
+    MastDepthRobot.face_m = 1.3
+    try:
+        node, stored = _tilted_view(MastDepthRobot, 0.96)
+    finally:
+        MastDepthRobot.face_m = 0.96
+    assert node.status is Status.FAILURE and not stored
