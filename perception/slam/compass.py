@@ -78,13 +78,49 @@ def wall_directions(
     C[:, 0, 1] = C[:, 1, 0] = (x * y).mean(axis=1)
     C[:, 0, 2] = C[:, 2, 0] = (x * z).mean(axis=1)
     C[:, 1, 2] = C[:, 2, 1] = (y * z).mean(axis=1)
-    evals, evecs = np.linalg.eigh(C)
+    evals, normal = _plane_fits(C)
     spread = np.sqrt(np.maximum(evals, 0.0))
     planar = spread[:, 0] < max_flatness * np.maximum(spread[:, 1], 1e-12)
-    n_map = evecs[planar][:, :, 0] @ np.asarray(R_map_cam, dtype=float)[:3, :3].T
+    n_map = normal[planar] @ np.asarray(R_map_cam, dtype=float)[:3, :3].T
     vertical = np.abs(n_map[:, 2]) < max_tilt
     n_map = n_map[vertical]
     return np.arctan2(n_map[:, 1], n_map[:, 0])
+
+
+def _plane_fits(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (n, 3), ascending, of symmetric 3x3 matrices ``C`` (n, 3, 3), and the unit
+    eigenvector (n, 3) of the smallest (a plane's normal, sign arbitrary).
+
+    In closed form (the trigonometric solution of the characteristic cubic, the vector as the
+    longest cross product of two rows of C - l I): a fraction of LAPACK's ``eigh`` time on
+    thousands of 3x3 blocks, and as exact where it matters, a plane whose smallest eigenvalue
+    lies well below the other two (``wall_directions`` keeps no other)."""
+    a, b, c = C[:, 0, 0], C[:, 1, 1], C[:, 2, 2]
+    d, e, f = C[:, 0, 1], C[:, 0, 2], C[:, 1, 2]
+    q = (a + b + c) / 3.0
+    off = d * d + e * e + f * f
+    p = np.sqrt(((a - q) ** 2 + (b - q) ** 2 + (c - q) ** 2 + 2.0 * off) / 6.0)
+    ps = np.where(p > 0, p, 1.0)
+    A, B, Cc = (a - q) / ps, (b - q) / ps, (c - q) / ps
+    D, E, F = d / ps, e / ps, f / ps
+    det = A * (B * Cc - F * F) - D * (D * Cc - F * E) + E * (D * F - B * E)
+    phi = np.arccos(np.clip(0.5 * det, -1.0, 1.0)) / 3.0
+    hi = q + 2.0 * p * np.cos(phi)
+    lo = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    evals = np.stack([lo, 3.0 * q - hi - lo, hi], axis=1)
+    al, bl, cl = a - lo, b - lo, c - lo  # the diagonal of C - lo I
+    cand = np.empty((3, 3, len(C)))  # cross products of its rows 0x1, 0x2, 1x2
+    cand[0] = (d * f - e * bl, e * d - al * f, al * bl - d * d)
+    cand[1] = (d * cl - e * f, e * e - al * cl, al * f - d * e)
+    cand[2] = (bl * cl - f * f, f * e - d * cl, d * f - bl * e)
+    norm2 = (cand * cand).sum(axis=1)  # (3, n)
+    best = np.argmax(norm2, axis=0)
+    k = np.arange(len(C))
+    vec = cand[best, :, k]  # (n, 3)
+    length = np.sqrt(norm2[best, k])
+    normal = vec / np.where(length > 0, length, 1.0)[:, None]
+    normal[length == 0] = (0.0, 0.0, 1.0)  # isotropic or degenerate: no plane, any axis
+    return evals, normal
 
 
 _RAYS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}

@@ -95,6 +95,25 @@ def test_two_wall_directions_near_the_reference_are_refused() -> None:
     assert got is not None and abs(got[0]) < np.radians(0.05)
 
 
+def test_plane_fits_equal_lapacks_eigen_decomposition() -> None:
+    from perception.slam.compass import _plane_fits
+
+    rng = np.random.default_rng(1)
+    n = 500
+    Q = np.linalg.qr(rng.normal(size=(n, 3, 3)))[0]
+    spreads = np.stack([rng.uniform(1e-4, 0.05, n), rng.uniform(0.3, 1.0, n), np.ones(n)], 1)
+    C = Q @ ((spreads**2 * rng.uniform(1e-4, 1.0, (n, 1)))[:, :, None] * Q.transpose(0, 2, 1))
+    evals, normal = _plane_fits(C)
+    ref_evals, ref_vecs = np.linalg.eigh(C)
+    np.testing.assert_allclose(evals, ref_evals, rtol=0, atol=1e-12 * ref_evals.max())
+    cos = np.abs(np.einsum("ij,ij->i", normal, ref_vecs[:, :, 0]))
+    assert cos.min() > 1 - 1e-12
+    # no plane (all directions alike, or nothing at all): no failure, some unit axis
+    ev, nv = _plane_fits(np.stack([np.eye(3), np.zeros((3, 3))]))
+    np.testing.assert_allclose(ev, [[1, 1, 1], [0, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(nv, axis=1), 1.0)
+
+
 def test_degenerate_depth() -> None:
     assert wall_directions(np.zeros((240, 320)), K, R_LEVEL).size == 0
     assert wall_directions(np.full((240, 320), np.nan), K, R_LEVEL).size == 0
