@@ -24,7 +24,9 @@ from behaviors.base import READ, WRITE, port
 from behaviors.world_model import Target, face_width, face_width_measured, wrap_angle
 from mapping.face_offset import face_lateral_offset
 from mapping.goals import face_tangent
+from mapping.grid import OccupancyGrid
 from navigation.errors import NavError
+from navigation.footprint import Footprint, footprint_collides
 from perception.image_quality import face_distance
 
 ALIGN_LEAVES = ("TurnToFace", "CorrectStandoff", "WaitForMapSettled", "CorrectLateral")
@@ -132,6 +134,9 @@ class CorrectStandoff(_AlignLeaf):
     """Forward speed per metre of stand-off error (1/s)."""
     SPEED_MPS = (0.02, 0.06)
     """Slowest and fastest correction speed: slow enough to stop within the tolerance."""
+    CHECK_AHEAD_M = 0.05
+    """The correction stops where the robot's footprint this far on would touch an obstacle
+    of the grid (the face's own pixels may lie beyond clutter the robot would drive into)."""
 
     def start(self) -> Outcome:
         wm = self.world
@@ -168,10 +173,28 @@ class CorrectStandoff(_AlignLeaf):
         e = self._standoff_error(goal)
         if limit <= 0 or e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit:
             return SUCCEEDED
+        if self._blocked(math.copysign(1.0, e)):
+            # the depth of the column pixels says "closer", but something the map has stands
+            # in the way (clutter in front of the face, or behind the robot): stop short
+            return Outcome.succeeded("stand-off correction stopped: an obstacle in the way")
         lo, hi = self.SPEED_MPS
         v = float(np.clip(self.GAIN_PER_S * e, -hi, hi))
         wm.services.robot.drive(math.copysign(max(abs(v), lo), e), 0.0)
         return RUNNING
+
+    def _blocked(self, direction: float) -> bool:
+        """Whether the navigator's footprint, ``CHECK_AHEAD_M`` further along the heading
+        (``direction`` +1 forwards, -1 backwards), touches an occupied cell of the grid (False
+        without a grid or a footprint)."""
+        wm = self.world
+        grid = wm.costmap.grid
+        footprint = getattr(wm.services.navigator, "footprint", None)
+        if not isinstance(grid, OccupancyGrid) or not isinstance(footprint, Footprint):
+            return False
+        p = wm.perception.pose
+        d = direction * self.CHECK_AHEAD_M
+        ahead = np.array([p.x + d * math.cos(p.yaw), p.y + d * math.sin(p.yaw), p.yaw])
+        return bool(footprint_collides(grid, ahead, footprint)[0])
 
 
 class WaitForMapSettled(_AlignLeaf):

@@ -152,13 +152,18 @@ class NavigateTo(ActionLeaf):
         near = self._mem.tried_way
         grid = wm.costmap.grid
         if hasattr(grid, "cost_at") and hasattr(grid, "world_to_cell"):
-            planner = getattr(getattr(wm.services.navigator, "planner", None), "params", None)
+            nav = wm.services.navigator
+            # judged as the navigator plans (all its planners) and with its footprint
+            planner = getattr(nav, "planner_levels", None)
+            if planner is None:
+                planner = getattr(getattr(nav, "planner", None), "params", None)
             return choose_viewpoint(
                 region,
                 grid,
                 (wm.perception.pose.x, wm.perception.pose.y),
                 planner,
                 tried,
+                footprint=getattr(nav, "footprint", None),
                 exclude_near=near,
             )
         probe = choose_viewpoint_order(region, tried, near)

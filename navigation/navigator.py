@@ -200,6 +200,14 @@ class Navigator:
         self.dwa.reset()
 
     @property
+    def planner_levels(self) -> list[PlannerParams]:
+        """The settings of the planners ``update`` asks, in order (the widest clearance first;
+        each falls back to full resolution itself; then all of them again through the escape
+        zone of a start too close to something): what ``choose_viewpoint`` judges a pose's way
+        there by, so that it calls reachable what this navigator can reach."""
+        return [pl.params for pl in self._planners]
+
+    @property
     def goal(self) -> np.ndarray | None:
         return None if self._goal is None else self._goal.copy()
 
@@ -397,10 +405,13 @@ class Navigator:
             a, b = np.asarray(start_xy), self._goal[:2]
             n = max(int(np.hypot(*(b - a)) / 0.05), 1) + 1
             return a + (b - a) * np.linspace(0, 1, n)[:, None]
-        for planner in self._planners:
-            path = planner.plan(grid, start_xy, self._goal[:2])
-            if path is not None:
-                return path
+        # every planner first; then, for a start too close to something, the same through its
+        # escape zone (the plain searches keep the clearance wherever they find a way)
+        for escape in (False, True):
+            for planner in self._planners:
+                path = planner.plan(grid, start_xy, self._goal[:2], escape=escape)
+                if path is not None:
+                    return path
         return None
 
 

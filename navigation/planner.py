@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from mapping.grid import INSCRIBED_COST, MAX_INFLATED_COST, OccupancyGrid
+from mapping.grid import INSCRIBED_COST, LETHAL_COST, MAX_INFLATED_COST, OccupancyGrid
 
 _DIRS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)])
 
@@ -41,6 +41,22 @@ class PlannerParams:
     """Cells closer than this to an obstacle are impassable, on top of the grid's inscribed
     cells (the Navigator sets it to the radius plus the DWA's safety margin, so the global path
     never leads where the local planner refuses to go)."""
+    escape_m: float = 0.25
+    """Asked to escape (``plan(..., escape=True)``, ``cost_from(..., escape=True)``: what the
+    Navigator and the viewpoint choice ask when no search finds a way otherwise), a start
+    closer to an obstacle than ``min_clearance_m`` (the robot stands in the band the local
+    planner keeps clear: a correction drove it there, or the map grew towards it) may leave
+    through cells that are not the obstacle itself, up to this far from it (metres; at least
+    ``min_clearance_m``, so that any such start reaches the clearance it needs), as Nav2's
+    planners let a start inside the inflation plan out. Without it every goal is ``NO_PATH``
+    from there, and no recovery that stays put frees it. 0: never."""
+    fine_fallback: bool = True
+    """When the pooled planning grid has no path, search again at the costmap's own resolution
+    before giving up: max pooling closes every gap whose passable band (the cells at least
+    ``min_clearance_m`` from both sides) is narrower than about two planning cells, so a Waffle
+    Pi (0.18 m each side) finds no path on 0.10 m cells through a 0.54 m gap between two crates
+    (0.50 m on the 5 cm grid) although it fits (0.31 m) and the local planner drives it
+    through."""
 
 
 def _pool_max(cost: np.ndarray, k: int) -> np.ndarray:
@@ -53,14 +69,48 @@ def _pool_max(cost: np.ndarray, k: int) -> np.ndarray:
     return padded.reshape(hp // k, k, wp // k, k).max(axis=(1, 3))
 
 
-def planning_cost(grid: OccupancyGrid, params: PlannerParams) -> np.ndarray:
+def planning_cost(
+    grid: OccupancyGrid, params: PlannerParams, escape_from: ArrayLike | None = None
+) -> np.ndarray:
     """(Hc, Wc) uint8 cost the search runs on: the grid's cost with cells nearer an obstacle
-    than ``min_clearance_m`` made impassable, max-pooled ``downsample`` times coarser."""
+    than ``min_clearance_m`` made impassable, max-pooled ``downsample`` times coarser.
+    ``escape_from``: a start that stands too close (``needs_escape``); the cells within
+    ``escape_m`` of it that are not lethal stay passable, at the dearest inflated cost."""
     cost = grid.cost
     if params.min_clearance_m > 0 and grid.clearance_m is not None:
         cost = np.where(grid.clearance_m < params.min_clearance_m, INSCRIBED_COST, cost)
         cost = cost.astype(np.uint8)
-    return _pool_max(cost, max(int(params.downsample), 1))
+    k = max(int(params.downsample), 1)
+    pooled = _pool_max(cost, k)
+    if escape_from is None:
+        return pooled
+    # judged on the plain cost, pooled the same way: a planning cell is an escape cell when none
+    # of its fine cells is lethal
+    lethal = _pool_max(grid.cost, k) >= LETHAL_COST
+    hc, wc = pooled.shape
+    res_c = grid.resolution_m * k
+    ex, ey = (float(c) for c in np.asarray(escape_from, dtype=float)[:2])
+    cx = grid.origin_xy[0] + (np.arange(wc) + 0.5) * res_c
+    cy = grid.origin_xy[1] + (np.arange(hc) + 0.5) * res_c
+    near = np.hypot(cx[None, :] - ex, cy[:, None] - ey)
+    reach = max(params.escape_m, params.min_clearance_m) + 0.5 * res_c * np.sqrt(2.0)
+    zone = (near <= reach) & ~lethal & (pooled >= INSCRIBED_COST)
+    pooled[zone] = MAX_INFLATED_COST
+    return pooled
+
+
+def needs_escape(grid: OccupancyGrid, start_xy: ArrayLike, params: PlannerParams) -> bool:
+    """Whether a robot at ``start_xy`` stands closer to an obstacle than the search lets it
+    (inside the inscribed radius, or nearer than ``min_clearance_m``): the search then gets
+    an escape zone round it (``planning_cost``'s ``escape_from``)."""
+    if params.escape_m <= 0:
+        return False
+    xy = np.asarray(start_xy, dtype=float)[:2]
+    if int(grid.cost_at(xy, outside=LETHAL_COST)) >= INSCRIBED_COST:
+        return True
+    if params.min_clearance_m <= 0 or grid.clearance_m is None:
+        return False
+    return bool(float(grid.clearance_at(xy)) < params.min_clearance_m)
 
 
 def _reverse_graph(cost: np.ndarray, weight: float) -> csr_matrix:
@@ -108,13 +158,16 @@ class GlobalPlanner:
         self._fine: GlobalPlanner | None = None
         self._smooth_grid: tuple[OccupancyGrid, OccupancyGrid] | None = None
         self._goal_pooled = 0
+        self._escape: tuple[int, int] | None = None
         self.searches = 0
         """Number of Dijkstra searches run (for tests and benchmarks)."""
 
     def plan(
-        self, grid: OccupancyGrid, start_xy: ArrayLike, goal_xy: ArrayLike
+        self, grid: OccupancyGrid, start_xy: ArrayLike, goal_xy: ArrayLike, escape: bool = False
     ) -> np.ndarray | None:
-        """(M, 2) path from ``start_xy`` to ``goal_xy`` (world frame), or None if unreachable."""
+        """(M, 2) path from ``start_xy`` to ``goal_xy`` (world frame), or None if unreachable.
+        ``escape``: through the escape zone of a start that needs one (``needs_escape``; None
+        for any other start: the plain search is the one to ask)."""
         p = self.params
         k = max(int(p.downsample), 1)
         res_c = grid.resolution_m * k
@@ -124,8 +177,14 @@ class GlobalPlanner:
             return None
         s_ij = np.floor((start[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
         g_ij = np.floor((goal[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
-        if grid is not self._grid or self._goal_cell != tuple(g_ij):
-            coarse = planning_cost(grid, p)
+        # the escape zone makes the search depend on the start's cell (cached while it stays)
+        zone: tuple[int, int] | None = None
+        if escape:
+            if not needs_escape(grid, start, p):
+                return None
+            zone = (int(s_ij[0]), int(s_ij[1]))
+        if grid is not self._grid or self._goal_cell != tuple(g_ij) or zone != self._escape:
+            coarse = planning_cost(grid, p, start if zone is not None else None)
             hc, wc = coarse.shape
             if not (0 <= g_ij[0] < hc and 0 <= g_ij[1] < wc):
                 return None
@@ -140,6 +199,7 @@ class GlobalPlanner:
                 return_predecessors=True,
             )
             self._grid, self._goal_cell = grid, (int(g_ij[0]), int(g_ij[1]))
+            self._escape = zone
             self._pred, self._dist, self._coarse = pred, dist, coarse
             self.searches += 1
         assert self._pred is not None and self._coarse is not None and self._dist is not None
@@ -148,7 +208,7 @@ class GlobalPlanner:
             return None
         node = int(s_ij[0] * wc + s_ij[1])
         if not np.isfinite(self._dist[node]):
-            return None
+            return self._plan_fine(grid, start, goal, escape) if k > 1 and p.fine_fallback else None
         chain = [node]
         pred = self._pred
         goal_node = self._goal_cell[0] * wc + self._goal_cell[1]
@@ -173,10 +233,17 @@ class GlobalPlanner:
             # pooling can put a free start or goal in a blocked planning cell, and the leg
             # between it and that cell's centre then crosses a fine cell the robot may not
             # enter: plan this query at full resolution instead (its own cache)
-            if self._fine is None:
-                self._fine = GlobalPlanner(replace(p, downsample=1))
-            return self._fine.plan(grid, start, goal)
+            return self._plan_fine(grid, start, goal, escape)
         return out
+
+    def _plan_fine(
+        self, grid: OccupancyGrid, start: np.ndarray, goal: np.ndarray, escape: bool
+    ) -> np.ndarray | None:
+        """The same query at the costmap's resolution (a planner of its own, with its own
+        cache of the goal's cost-to-go)."""
+        if self._fine is None:
+            self._fine = GlobalPlanner(replace(self.params, downsample=1))
+        return self._fine.plan(grid, start, goal, escape)
 
     def _smoothing_grid(self, grid: OccupancyGrid) -> OccupancyGrid:
         """``grid`` with the cells nearer an obstacle than ``min_clearance_m`` made inscribed,
@@ -290,19 +357,27 @@ def plan_path(
 
 
 def cost_from(
-    grid: OccupancyGrid, start_xy: ArrayLike, params: PlannerParams | None = None
+    grid: OccupancyGrid,
+    start_xy: ArrayLike,
+    params: PlannerParams | None = None,
+    escape: bool = False,
 ) -> tuple[np.ndarray, float]:
     """Path cost from ``start_xy`` to every planning cell, in one search: ((Hc, Wc) costs in
     metres weighted as the planner weighs them, inf where unreachable; planning cell size in
-    metres). What ``navigation.viewpoints`` ranks many candidate goals by."""
+    metres). What ``navigation.viewpoints`` ranks many candidate goals by (it asks again at
+    full resolution, as ``GlobalPlanner`` does, where ``fine_fallback`` says so). ``escape``: as
+    ``GlobalPlanner.plan``'s (nothing reachable for a start that needs no escape zone)."""
     p = params or PlannerParams()
     k = max(int(p.downsample), 1)
     res_c = grid.resolution_m * k
-    coarse = planning_cost(grid, p)
-    hc, wc = coarse.shape
     start = np.asarray(start_xy, dtype=float)[:2]
+    if not np.isfinite(start).all():
+        return np.full(planning_cost(grid, p).shape, np.inf), res_c
+    zone = escape and needs_escape(grid, start, p)
+    coarse = planning_cost(grid, p, start if zone else None)
+    hc, wc = coarse.shape
     s_ij = np.floor((start[::-1] - grid.origin_xy[::-1]) / res_c).astype(int)
-    if not (np.isfinite(start).all() and 0 <= s_ij[0] < hc and 0 <= s_ij[1] < wc):
+    if (escape and not zone) or not (0 <= s_ij[0] < hc and 0 <= s_ij[1] < wc):
         return np.full(coarse.shape, np.inf), res_c
     # the reverse graph lists the moves into each cell; its transpose, the moves out of it
     graph = _reverse_graph(coarse, p.cost_weight).transpose().tocsr()

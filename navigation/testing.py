@@ -157,6 +157,67 @@ def standard_scenes() -> dict[str, Scene]:
     }
 
 
+@dataclass(frozen=True)
+class DeadEnd:
+    """A bent dead end too narrow for a Waffle Pi to turn in (it fits, 0.31 m wide, but a
+    turn in place sweeps a circle of 0.257 m radius): solid ground round a corridor
+    ``2 x half_width_m`` wide that leaves the open floor (x < 0) along +x to ``elbow_xy``,
+    bends by ``bend_rad`` and runs ``leg_m`` more to a closed end. The recovery tests back
+    out of it (``navigation.recovery.BackOut``, the mission leaf ``behaviors.motion.BackOut``)."""
+
+    grid: OccupancyGrid
+    elbow_xy: np.ndarray
+    bend_rad: float
+    """Heading of the bent leg (rad)."""
+    half_width_m: float
+    leg_m: float
+
+    @property
+    def leg_dir(self) -> np.ndarray:
+        """(2,) unit direction of the bent leg."""
+        return np.array([math.cos(self.bend_rad), math.sin(self.bend_rad)])
+
+    def point(self, into_leg_m: float) -> np.ndarray:
+        """(2,) the centre line ``into_leg_m`` metres into the bent leg."""
+        return self.elbow_xy + into_leg_m * self.leg_dir
+
+    def centre_line(self, spacing_m: float, into_leg_m: float) -> np.ndarray:
+        """(M, 2) the centre line the robot drives in by, ``spacing_m`` apart: from (-1, 0) on
+        the open floor to the elbow, then along the bent leg to (short of) ``into_leg_m``."""
+        straight = np.arange(-1.0, float(self.elbow_xy[0]), spacing_m)
+        leg = np.arange(0.0, into_leg_m, spacing_m)
+        return np.vstack(
+            [
+                np.column_stack([straight, np.zeros(len(straight))]),
+                self.point(0.0) + leg[:, None] * self.leg_dir,
+            ]
+        )
+
+
+def bent_dead_end(
+    bend_deg: float,
+    half_width_m: float = 0.24,
+    elbow_x_m: float = 1.2,
+    leg_m: float = 1.0,
+    robot_radius_m: float = 0.15,
+) -> DeadEnd:
+    """The ``DeadEnd`` bent by ``bend_deg`` (0: straight), its solid ground sampled as obstacle
+    points every 2 cm on a 5 cm grid inflated by ``robot_radius_m``, bounds (-2, -2)-(3.5, 3)."""
+    a = math.radians(bend_deg)
+    d2 = np.array([math.cos(a), math.sin(a)])
+    elbow = np.array([elbow_x_m, 0.0])
+    X, Y = np.meshgrid(np.arange(-0.5, 3.0, 0.02), np.arange(-1.5, 2.0, 0.02))
+    p = np.stack([X.ravel(), Y.ravel()], axis=1)
+    leg1 = (p[:, 0] <= elbow[0]) & (np.abs(p[:, 1]) <= half_width_m)
+    rel = p - elbow
+    along, across = rel @ d2, rel @ np.array([-d2[1], d2[0]])
+    leg2 = (along >= -half_width_m) & (along <= leg_m) & (np.abs(across) <= half_width_m)
+    solid = p[~(leg1 | leg2 | (p[:, 0] < 0.0))]
+    pts = np.column_stack([solid, np.full(len(solid), 0.5)])
+    grid = build_grid(pts, [], GridParams(assume_free=True), robot_radius_m, (-2.0, -2.0, 3.5, 3.0))
+    return DeadEnd(grid, elbow, a, half_width_m, leg_m)
+
+
 @dataclass
 class RunResult:
     """Outcome of a closed-loop run."""

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -259,11 +259,28 @@ def _reach_cost(dist: np.ndarray, res_c: float, grid: OccupancyGrid, xy: np.ndar
     return out
 
 
+def planner_levels(planner: PlannerParams | Sequence[PlannerParams] | None) -> list[PlannerParams]:
+    """The searches a navigator with ``planner`` (its planners, first asked first) runs before
+    it fails with ``NO_PATH``, in order: each planner on its pooled grid, then, with
+    ``fine_fallback``, at full resolution."""
+    given = (
+        [PlannerParams()]
+        if planner is None
+        else ([planner] if isinstance(planner, PlannerParams) else list(planner))
+    )
+    out = []
+    for p in given:
+        out.append(p)
+        if p.downsample > 1 and p.fine_fallback:
+            out.append(replace(p, downsample=1))
+    return out
+
+
 def choose_viewpoint(
     region: ViewpointRegion,
     grid: OccupancyGrid,
     start_xy: Sequence[float],
-    planner: PlannerParams | None = None,
+    planner: PlannerParams | Sequence[PlannerParams] | None = None,
     exclude: Iterable[Viewpoint] = (),
     footprint: Footprint | None = None,
     exclude_near: Iterable[Viewpoint] = (),
@@ -272,7 +289,20 @@ def choose_viewpoint(
     docstring), leaving out the poses of ``exclude`` (tried and failed already), those within
     ``RegionParams.exclude_radius_m`` of ``exclude_near`` (their way there failed) and,
     with a ``footprint`` (the robot's polygon), those where it touches an obstacle at the pose's
-    heading (a Waffle Pi reaches 0.205 m behind its axis, past its 0.15 m circle)."""
+    heading (a Waffle Pi reaches 0.205 m behind its axis, past its 0.15 m circle).
+
+    ``planner``: the navigator's planner settings, or all of them, widest clearance first
+    (``Navigator.planner_levels``): a pose counts as reachable when one of the searches the
+    navigator would run reaches it (``planner_levels``), the first one that reaches any pose
+    ranks them (then the same through the escape zone of a start too close to something:
+    ``GlobalPlanner.plan``'s ``escape``). Judged by the first alone, a pose the navigator would reach with its bare
+    clearance, or at full resolution, read as walled in, and a face between clutter failed
+    with ``NO_PATH`` before the navigator was asked. The reachable poses that keep the
+    smallest of the planners' clearances (the robot radius plus the local planner's margin)
+    are preferred to those that merely keep the robot radius: the local planner reaches
+    those only by relaxing its margin, and the next map update, a few centimetres of drift or
+    a box grown by a cell, puts them inside the inscribed radius (``GOAL_IN_COLLISION`` after
+    the robot set off, pose after pose, on gen:113)."""
     p = region.params
     cands = untried(
         region.candidates() if not p.exact else [Viewpoint(region.standoff_m)],
@@ -292,12 +322,23 @@ def choose_viewpoint(
     if not free.any():
         why = NavError.GOAL_OUTSIDE_MAP if not inside.any() else NavError.GOAL_IN_COLLISION
         return ViewpointChoice(None, None, why, n_candidates=n)
-    dist, res_c = cost_from(grid, start_xy, planner)
-    reach = np.where(free, _reach_cost(dist, res_c, grid, xy), np.inf)
-    ok = np.isfinite(reach)
+    levels = planner_levels(planner)
+    for escape, level in [(e, lv) for e in (False, True) for lv in levels]:
+        dist, res_c = cost_from(grid, start_xy, level, escape=escape)
+        reach = np.where(free, _reach_cost(dist, res_c, grid, xy), np.inf)
+        ok = np.isfinite(reach)
+        if ok.any():
+            break
     n_free, n_ok = int(free.sum()), int(ok.sum())
     if not ok.any():
         return ViewpointChoice(None, None, NavError.NO_PATH, n_candidates=n, n_free=n_free)
+    # among the reachable poses, those with the clearance the local planner keeps (the least
+    # clearance the navigator's planners ask for) come first
+    margin = min(lv.min_clearance_m for lv in levels)
+    if margin > 0 and grid.clearance_m is not None:
+        roomy = ok & (grid.clearance_at(xy) >= margin)
+        if roomy.any():
+            ok = roomy
     if ok[0] and cands[0].nominal:
         k = 0
     else:

@@ -235,7 +235,10 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
             # the navigator's polygon (None with navigation.use_footprint=false): a Waffle Pi's
             # back sweeps 0.257 m, and a spin beside a post or a crate would hit it
             return recovery.Spin(
-                params["angle_rad"], limits=limits, max_w=limits.max_w, footprint=navigator.footprint
+                params["angle_rad"],
+                limits=limits,
+                max_w=limits.max_w,
+                footprint=navigator.footprint,
             )
         if kind == "BackUp":
             return recovery.BackUp(params["distance_m"], params["speed_mps"], limits=limits)

@@ -14,8 +14,9 @@ from py_trees.common import Status
 from behaviors.motion import BackOut, trail_behind
 from behaviors.perception import Perceive
 from behaviors.testing import FakeCostmap, FakeRobot, build, make_world, tick_until
-from mapping.grid import GridParams, OccupancyGrid, build_grid
+from mapping.grid import OccupancyGrid
 from navigation.footprint import Footprint, can_turn_around, footprint_collides
+from navigation.testing import bent_dead_end
 from robots.port import Pose2D
 from robots.spec import TurtleBot3Spec
 
@@ -23,25 +24,10 @@ FP = Footprint.waffle_pi()  # 0.31 m wide; a turn in place sweeps a circle of 0.
 
 
 def _dead_end(bend_deg: float) -> tuple[OccupancyGrid, np.ndarray]:
-    """Solid ground round a corridor 0.48 m wide (the Waffle Pi fits, but cannot turn) that
-    leaves the open floor (x < 0) along +x for 1.2 m, bends by ``bend_deg`` at (1.2, 0) and
-    runs 1.0 m more to a closed end; the grid (obstacle points every 2 cm) and the centre line
-    the robot drives in by, from (-1, 0) to 0.75 m into the bent leg (2 cm apart)."""
-    a = math.radians(bend_deg)
-    d2 = np.array([math.cos(a), math.sin(a)])
-    elbow, half = np.array([1.2, 0.0]), 0.24
-    X, Y = np.meshgrid(np.arange(-0.5, 3.0, 0.02), np.arange(-1.5, 2.0, 0.02))
-    p = np.stack([X.ravel(), Y.ravel()], axis=1)
-    leg1 = (p[:, 0] <= elbow[0]) & (np.abs(p[:, 1]) <= half)
-    rel = p - elbow
-    along, across = rel @ d2, rel @ np.array([-d2[1], d2[0]])
-    leg2 = (along >= -half) & (along <= 1.0) & (np.abs(across) <= half)
-    solid = p[~(leg1 | leg2 | (p[:, 0] < 0.0))]
-    pts = np.column_stack([solid, np.full(len(solid), 0.5)])
-    grid = build_grid(pts, [], GridParams(assume_free=True), 0.15, (-2.0, -2.0, 3.5, 3.0))
-    leg = np.column_stack([np.arange(-1.0, 1.2, 0.02), np.zeros(110)])
-    line = np.vstack([leg, elbow + np.arange(0.0, 0.76, 0.02)[:, None] * d2])
-    return grid, line
+    """``navigation.testing.bent_dead_end``: the grid and the centre line the robot drives in
+    by, from (-1, 0) to 0.75 m into the bent leg (2 cm apart)."""
+    d = bent_dead_end(bend_deg)
+    return d.grid, d.centre_line(0.02, 0.76)
 
 
 def _drive_in(bend_deg: float):

@@ -1,11 +1,13 @@
 """navigation.planner: cost-aware shortest paths on the grid, caching, smoothing, blocking."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from mapping.grid import INSCRIBED_COST, GridParams, build_grid
-from navigation.planner import GlobalPlanner, PlannerParams, path_blocked, plan_path
+from navigation.planner import GlobalPlanner, PlannerParams, cost_from, path_blocked, plan_path
 
 FREE_P = GridParams(assume_free=True)
 
@@ -101,3 +103,57 @@ def test_string_pulling_keeps_the_clearance_the_search_kept():
     path = GlobalPlanner(PlannerParams(min_clearance_m=0.18)).plan(g, start, goal)
     assert path is not None
     assert g.clearance_at(path[1:]).min() >= 0.18
+
+
+def test_a_gap_that_pooling_closes_is_planned_at_full_resolution():
+    # a Waffle Pi (0.15 m radius, 0.18 m with the DWA's margin) and a gap of 0.54 m between two
+    # long crates (0.50 m on the 5 cm grid, which grows each by up to a cell), the only way
+    # from x = 0.5 to x = 3.5: the cells it may use (0.18 m from both sides) are the two rows
+    # at the gap's middle, 0.225 m from both; each 0.10 m planning cell there also holds a row
+    # 0.175 m from one side, so max pooling closes the gap
+    crates = [((2.0, 1.42), (1.0, 2.3), 0.0), ((2.0, -1.42), (1.0, 2.3), 0.0)]
+    g = build_grid(None, crates, FREE_P, 0.15, (0, -2.5, 4, 2.5))
+    start, goal = (0.5, 0.0), (3.5, 0.0)
+    pooled_only = PlannerParams(min_clearance_m=0.18, fine_fallback=False)
+    assert GlobalPlanner(pooled_only).plan(g, start, goal) is None
+    planner = GlobalPlanner(PlannerParams(min_clearance_m=0.18))
+    path = planner.plan(g, start, goal)
+    assert path is not None
+    inside = np.abs(path[:, 0] - 2.0) <= 0.5
+    assert np.abs(path[inside, 1]).max() <= 0.05 + 1e-9  # through the middle rows
+    assert float(g.clearance_at(path).min()) == pytest.approx(0.225)
+    assert _length(path) == pytest.approx(3.0, abs=0.05)
+    # 8 cm narrower (the middle rows 0.175 m from each side): no path at any resolution
+    narrow = [((2.0, 1.38), (1.0, 2.3), 0.0), ((2.0, -1.38), (1.0, 2.3), 0.0)]
+    g2 = build_grid(None, narrow, FREE_P, 0.15, (0, -2.5, 4, 2.5))
+    assert planner.plan(g2, start, goal) is None
+
+
+def test_a_start_inside_the_clearance_band_plans_out_through_an_escape_zone():
+    # a Waffle Pi (0.15 m radius) whose side touches a crate: its axis 0.155 m from the crate's
+    # face (y = 0.42), 0.125 m on the 5 cm grid, inside the inscribed radius; the planner keeps
+    # 0.23 m (radius, the DWA's margin and the slack). Every cell round the start is nearer
+    # than that, so only the start cell itself could be left: no path to anywhere, from where
+    # no recovery that stays put gets the robot out (on gen:103 a Waffle Pi stood touching a
+    # post for 200 s, every goal no_path)
+    crate = ((1.0, 0.62), (1.2, 0.4), 0.0)
+    g = build_grid(None, [crate], FREE_P, 0.15, (-1.0, -2.0, 4.0, 2.0))
+    start, goal = (1.0, 0.265), (3.0, -0.3)
+    assert float(g.clearance_at(np.array(start))) == pytest.approx(0.125)
+    for ds in (2, 1):
+        params = PlannerParams(min_clearance_m=0.23, downsample=ds)
+        assert GlobalPlanner(params).plan(g, start, goal) is None
+        assert GlobalPlanner(replace(params, escape_m=0.0)).plan(g, start, goal, True) is None
+        path = GlobalPlanner(params).plan(g, start, goal, escape=True)
+        assert path is not None and np.allclose(path[-1], goal)
+        # out of the band first (away from the crate), then at the full clearance
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+        clear = g.clearance_at(path)
+        assert (clear[s > 0.3] >= 0.23 - 1e-6).all()
+        assert path[s <= 0.15, 1].max() <= start[1] + 1e-9  # not towards the crate
+    # the viewpoint search sees the same way out; a start in the open needs no zone
+    params = PlannerParams(min_clearance_m=0.23)
+    assert np.isfinite(cost_from(g, start, params)[0]).sum() == 1
+    assert np.isfinite(cost_from(g, start, params, escape=True)[0]).sum() > 1000
+    assert GlobalPlanner(params).plan(g, goal, start, escape=True) is None
+    assert not np.isfinite(cost_from(g, goal, params, escape=True)[0]).any()

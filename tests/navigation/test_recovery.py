@@ -9,7 +9,7 @@ from mapping.grid import GridParams, build_grid
 from navigation.errors import NavState
 from navigation.limits import KinematicLimits
 from navigation.recovery import BackOut, BackUp, Spin, Wait, rotate_command
-from navigation.testing import BoxObstacle, UnicycleSim, run_recovery
+from navigation.testing import BoxObstacle, UnicycleSim, bent_dead_end, run_recovery
 
 LIM = KinematicLimits()
 OPEN = build_grid(None, [], GridParams(assume_free=True), 0.1, (-3, -3, 3, 3))
@@ -65,28 +65,10 @@ def test_rotate_command_respects_acceleration_and_braking():
 # --- BackOut: a Waffle Pi in dead ends too narrow to turn in (corridor 0.48 m wide: it fits,
 # 0.31 m, but a turn in place sweeps a 0.51 m circle)
 def _dead_end(bend_deg: float):
-    """Solid ground around a corridor 0.48 m wide that leaves the open floor (x < 0) along +x
-    for 1.2 m, bends by ``bend_deg`` and runs 1.0 m more to a closed end; the grid (obstacle
-    points every 2 cm, 5 cm cells), the corridor's centre line (the trail in), its end, and
-    the bent leg's heading."""
-    a = math.radians(bend_deg)
-    d2 = np.array([math.cos(a), math.sin(a)])
-    elbow, half = np.array([1.2, 0.0]), 0.24
-    X, Y = np.meshgrid(np.arange(-0.5, 3.0, 0.02), np.arange(-1.5, 2.0, 0.02))
-    p = np.stack([X.ravel(), Y.ravel()], axis=1)
-    leg1 = (p[:, 0] <= elbow[0]) & (np.abs(p[:, 1]) <= half)
-    rel = p - elbow
-    along, across = rel @ d2, rel @ np.array([-d2[1], d2[0]])
-    leg2 = (along >= -half) & (along <= 1.0) & (np.abs(across) <= half)
-    open_floor = p[:, 0] < 0.0
-    solid = p[~(leg1 | leg2 | open_floor)]
-    pts = np.column_stack([solid, np.full(len(solid), 0.5)])
-    grid = build_grid(pts, [], GridParams(assume_free=True), 0.15, (-2.0, -2.0, 3.5, 3.0))
-    s = np.arange(0.0, 1.0, 0.05)
-    trail = np.vstack(
-        [np.column_stack([np.arange(-1.0, 1.2, 0.05), np.zeros(44)]), elbow + s[:, None] * d2]
-    )
-    return grid, trail, elbow + d2 * 0.75, a
+    """``navigation.testing.bent_dead_end``: the grid, the centre line in (the trail, 5 cm
+    apart, 0.95 m into the bent leg), the point 0.75 m into the bent leg and its heading."""
+    d = bent_dead_end(bend_deg)
+    return d.grid, d.centre_line(0.05, 1.0), d.point(0.75), d.bend_rad
 
 
 def _run_logged(sim, rec, grid, dt=0.1):

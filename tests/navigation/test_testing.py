@@ -47,3 +47,21 @@ def test_stall_and_appearing_obstacle():
     assert sim.active() == []
     sim.step(0.2, 0.0, 1.0)
     assert sim.pose[0] > 0.0 and len(sim.active()) == 1
+
+
+def test_the_bent_dead_end_fits_a_waffle_pi_that_cannot_turn_in_it():
+    from navigation.footprint import Footprint, can_turn_around, footprint_collides
+    from navigation.testing import bent_dead_end
+
+    fp = Footprint.waffle_pi()
+    d = bent_dead_end(25.0)
+    line = d.centre_line(0.05, 1.0)
+    assert len(line) == 44 + 20 and np.allclose(line[0], (-1.0, 0.0))
+    assert np.allclose(line[-1], d.point(0.95))
+    drive_in = d.centre_line(0.02, 0.76)  # to 0.74 m into the bent leg
+    heading = np.arctan2(*np.diff(drive_in, axis=0)[:, ::-1].T)
+    poses = np.column_stack([drive_in[1:], heading])
+    inside = drive_in[1:, 0] > 0.3
+    assert not footprint_collides(d.grid, poses[inside], fp).any()  # it fits all the way in
+    assert not can_turn_around(d.grid, d.point(0.75), fp)  # but cannot turn at the end
+    assert can_turn_around(d.grid, np.array([-0.5, 0.0]), fp)  # out on the open floor

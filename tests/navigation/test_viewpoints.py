@@ -136,3 +136,56 @@ def test_back_off_doubles_per_failure_and_is_capped():
     assert mem.wait_s(3, 0.0) == 0.0
     with pytest.raises(ValueError, match="exclude_radius_m"):
         RegionParams(exclude_radius_m=-0.1)
+
+
+def test_a_pose_the_navigator_reaches_only_with_its_bare_clearance_is_reachable():
+    """A Waffle Pi (0.15 m) at (5, 0) behind a wall with a 0.54 m gap (y -0.27..0.27) in it,
+    the face's region on the far side. Its navigator plans with 0.23 m of clearance first
+    (radius, the DWA's 0.03 m and 5 cm of slack), then the bare 0.18 m: the gap's middle has
+    0.225 m. Judged by the first planner alone the whole region is walled in (``NO_PATH``,
+    and the face was skipped without the navigator being asked); judged by the navigator's
+    planners the nominal pose is chosen, and the navigator drives there through the gap."""
+    from navigation.limits import KinematicLimits
+    from navigation.navigator import Navigator
+    from navigation.testing import BoxObstacle, UnicycleSim, drive
+
+    lim = KinematicLimits(max_v=0.26, max_w=1.82, radius_m=0.15)
+    nav = Navigator(lim)
+    walls = [BoxObstacle((4.0, 1.735), (0.2, 2.93)), BoxObstacle((4.0, -1.735), (0.2, 2.93))]
+    boxes = [COLUMN, *(w.as_box() for w in walls)]
+    grid = build_grid(None, boxes, GridParams(assume_free=True), 0.15, BOUNDS)
+    assert float(grid.clearance_at(np.array([4.0, 0.025]))) == pytest.approx(0.225)
+    first_only = choose_viewpoint(REGION, grid, (5.0, 0.0), nav.planner.params)
+    assert first_only.error is NavError.NO_PATH and first_only.n_free == first_only.n_candidates
+    ch = choose_viewpoint(REGION, grid, (5.0, 0.0), nav.planner_levels)
+    assert ch.error is NavError.NONE and ch.viewpoint is not None and ch.viewpoint.nominal
+    assert ch.pose is not None
+    sim = UnicycleSim(lim, np.array([5.0, 0.0, math.pi]), walls + [BoxObstacle(*COLUMN[:2])])
+    run = drive(sim, nav, ch.pose, 60.0, BOUNDS)
+    assert run.status.error is NavError.NONE and run.failures == [] and run.collisions == 0
+    assert float(np.hypot(*(run.pose[:2] - np.array(ch.pose[:2])))) <= 0.1
+
+
+def test_poses_that_keep_the_local_planners_margin_come_first():
+    """A crate whose face runs 0.17 m beside the nominal pose (3, 0): 0.125 m on the grid, just
+    outside the Burger's 0.10 m radius and inside the 0.13 m the DWA keeps. Ranked by the
+    inscribed test alone the nominal pose wins; with the navigator's planners the pose 0.1 m
+    along the face away from the crate (0.275 m clear) is chosen, the nominal one again once
+    the crate is 4 cm farther (0.175 m)."""
+    from navigation.limits import KinematicLimits
+    from navigation.navigator import Navigator
+
+    levels = Navigator(KinematicLimits()).planner_levels
+    assert [round(lv.min_clearance_m, 3) for lv in levels] == [0.18, 0.13]
+    grid = _grid(((3.0, 0.37), (0.6, 0.4), 0.0))
+    assert float(grid.clearance_at(np.array([3.0, 0.0]))) == pytest.approx(0.125)
+    plain = choose_viewpoint(REGION, grid, (5.0, -1.0))
+    assert plain.viewpoint is not None and plain.viewpoint.nominal
+    ch = choose_viewpoint(REGION, grid, (5.0, -1.0), levels)
+    assert ch.viewpoint is not None and ch.pose is not None
+    assert (ch.viewpoint.standoff_m, ch.viewpoint.lateral_m) == pytest.approx((1.0, -0.1))
+    assert float(grid.clearance_at(np.array(ch.pose[:2]))) == pytest.approx(0.275)
+    farther = _grid(((3.0, 0.41), (0.6, 0.4), 0.0))
+    assert float(farther.clearance_at(np.array([3.0, 0.0]))) == pytest.approx(0.175)
+    ch = choose_viewpoint(REGION, farther, (5.0, -1.0), levels)
+    assert ch.viewpoint is not None and ch.viewpoint.nominal
