@@ -94,6 +94,9 @@ class Ros2Config:
     """Position command of the camera tilt head (``std_msgs/Float64MultiArray``, one angle in
     rad: ros2_control's forward position controller); used when the spec has a tilt head
     (``model: burger_tilt``)."""
+    lift_command_topic: str = "/lift_controller/commands"
+    """Position command of the camera lift (``std_msgs/Float64MultiArray``, one position in m:
+    a second forward position controller); used when the spec has a lift."""
     joint_states_topic: str = "/joint_states"
     """``sensor_msgs/JointState`` with the tilt head's measured angle (its ``joint_name``)."""
     capture_topic: str | None = None
@@ -192,6 +195,9 @@ class Ros2Robot(Robot):
         self._tilt: float | None = None
         """Measured tilt head angle from ``/joint_states`` (None before the first message)."""
         self._tilt_pub: Any = None
+        self._lift: float | None = None
+        """Measured camera lift position from ``/joint_states`` (None before the first message)."""
+        self._lift_pub: Any = None
         self._capture: tuple[Any, CameraIntrinsics | None] = (None, None)
         """(latest capture image message, intrinsics of the capture stream)."""
         self._capture_depth: tuple[Any, CameraIntrinsics | None] = (None, None)
@@ -299,11 +305,18 @@ class Ros2Robot(Robot):
                 Image, cfg.labels_topic, partial(self._on_image, "labels"), sensor
             )
         node.create_subscription(OdometryMsg, cfg.odom_topic, self._on_odom, 20)
-        if self.spec.tilt_head is not None:
+        if self.spec.tilt_head is not None or self.spec.lift is not None:
             from sensor_msgs.msg import JointState
             from std_msgs.msg import Float64MultiArray
 
-            self._tilt_pub = node.create_publisher(Float64MultiArray, cfg.tilt_command_topic, 10)
+            if self.spec.tilt_head is not None:
+                self._tilt_pub = node.create_publisher(
+                    Float64MultiArray, cfg.tilt_command_topic, 10
+                )
+            if self.spec.lift is not None:
+                self._lift_pub = node.create_publisher(
+                    Float64MultiArray, cfg.lift_command_topic, 10
+                )
             node.create_subscription(JointState, cfg.joint_states_topic, self._on_joints, 20)
         if cfg.capture_topic:
             node.create_subscription(Image, cfg.capture_topic, self._on_capture, sensor)
@@ -457,11 +470,16 @@ class Ros2Robot(Robot):
             )
 
     def _on_joints(self, msg: Any) -> None:
-        head = self.spec.tilt_head
-        if head is not None and head.joint_name in msg.name:
-            i = list(msg.name).index(head.joint_name)
+        names = list(msg.name)
+        head, lift = self.spec.tilt_head, self.spec.lift
+        if head is not None and head.joint_name in names:
+            i = names.index(head.joint_name)
             if i < len(msg.position):
                 self._tilt = float(msg.position[i])
+        if lift is not None and lift.joint_name in names:
+            i = names.index(lift.joint_name)
+            if i < len(msg.position):
+                self._lift = float(msg.position[i])
 
     def _on_capture(self, msg: Any) -> None:
         self._capture = (msg, self._capture[1])
@@ -564,6 +582,19 @@ class Ros2Robot(Robot):
 
         with self._pub_lock:
             self._tilt_pub.publish(Float64MultiArray(data=[float(tilt_rad)]))
+
+    def lift_m(self) -> float:
+        """The camera lift's position from ``/joint_states`` (0 before the first message, and
+        without a lift)."""
+        return 0.0 if self._lift is None else self._lift
+
+    def _command_lift(self, lift_m: float) -> None:
+        if self._lift_pub is None:
+            raise ValueError("set_lift before setup(): no lift command publisher")
+        from std_msgs.msg import Float64MultiArray
+
+        with self._pub_lock:
+            self._lift_pub.publish(Float64MultiArray(data=[float(lift_m)]))
 
     def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
         """The latest image of ``capture_topic`` with its camera_info's intrinsics (None

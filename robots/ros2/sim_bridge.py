@@ -11,7 +11,7 @@ encodings and frame ids, plus ``/clock`` so that ``use_sim_time`` nodes follow t
 | ``/camera/camera/aligned_depth_to_color/image_raw`` | Image ``16UC1`` mm | ``camera_color_optical_frame`` |
 | ``/camera/camera/aligned_depth_to_color/camera_info`` | CameraInfo | ``camera_color_optical_frame`` |
 | ``/odom`` | Odometry | ``odom`` → ``base_footprint`` |
-| ``/joint_states`` | JointState (wheel angles; the tilt head's angle when it has one) | ``base_link`` |
+| ``/joint_states`` | JointState (wheel angles; the tilt head's angle and the camera lift's position when it has them) | ``base_link`` |
 | ``/imu`` | Imu (yaw, yaw rate) | ``imu_link`` |
 | ``/tf`` | odom → base_footprint (only where ``tf2_msgs`` is importable) | |
 | ``/tf_static`` | base_footprint → camera_color_optical_frame (the camera mount; same) | |
@@ -75,6 +75,8 @@ class BridgeConfig:
     base_frame: str = "base_footprint"
     tilt_command_topic: str = "/tilt_controller/commands"
     """Position command of the tilt head (used when the robot has one)."""
+    lift_command_topic: str = "/lift_controller/commands"
+    """Position command of the camera lift (used when the robot has one)."""
     capture_period_s: float = 0.0
     """Publish the full-resolution inspection stream (``Robot.capture_image``) this often in
     simulated time; 0: not at all (a 1920x1080 render costs several perception frames)."""
@@ -97,7 +99,15 @@ class SimBridge:
         self._stop = threading.Event()
         self._last_cmd_sim = 0.0
         self._wheel_rad = [0.0, 0.0]
-        self.counts = {"frames": 0, "odom": 0, "cmd_vel": 0, "clock": 0, "tilt": 0, "captures": 0}
+        self.counts = {
+            "frames": 0,
+            "odom": 0,
+            "cmd_vel": 0,
+            "clock": 0,
+            "tilt": 0,
+            "lift": 0,
+            "captures": 0,
+        }
         self._next_capture_s = 0.0
         self.cmd_tail: collections.deque[list[float | None]] = collections.deque(maxlen=200)
         """``[wall time.time(), v, w, header stamp (s) or None, sim time]`` of the last commands
@@ -158,6 +168,11 @@ class SimBridge:
 
             cmd = self.config.tilt_command_topic
             node.create_subscription(Float64MultiArray, cmd, self._on_tilt, 10)
+        if getattr(self.robot.spec, "lift", None) is not None:
+            from std_msgs.msg import Float64MultiArray
+
+            cmd = self.config.lift_command_topic
+            node.create_subscription(Float64MultiArray, cmd, self._on_lift, 10)
         if self.config.capture_period_s > 0:
             base = self.config.capture_topic.rsplit("/", 1)[0]
             self._pub["capture"] = node.create_publisher(
@@ -217,6 +232,19 @@ class SimBridge:
             self._node.get_logger().warning(str(e))
             return
         self.counts["tilt"] += 1
+
+    def _on_lift(self, msg: Any) -> None:
+        """A forward-position-controller command for the camera lift: one position (m);
+        outside its travel it is refused with a warning, as a tilt outside the head's limits."""
+        if len(msg.data) != 1:
+            self._node.get_logger().warning(f"lift command with {len(msg.data)} values, not 1")
+            return
+        try:
+            self.robot.set_lift(float(msg.data[0]))
+        except ValueError as e:
+            self._node.get_logger().warning(str(e))
+            return
+        self.counts["lift"] += 1
 
     def stop(self) -> None:
         """Ask ``run()`` to return after the current step (thread-safe)."""
@@ -309,6 +337,11 @@ class SimBridge:
         if spec.tilt_head is not None:
             js.name.append(spec.tilt_head.joint_name)
             js.position.append(float(self.robot.tilt_rad()))
+            js.velocity.append(0.0)
+        lift = getattr(spec, "lift", None)
+        if lift is not None:
+            js.name.append(lift.joint_name)
+            js.position.append(float(self.robot.lift_m()))
             js.velocity.append(0.0)
         self._pub["joints"].publish(js)
         imu = Imu()

@@ -39,12 +39,17 @@ class ScriptedRobot(Robot):
         height: int = 48,
         depth_m: float = 1.5,
         tilt_head: bool = False,
+        lift: bool = False,
     ) -> None:
         self.spec = TurtleBot3Spec.burger()
         if tilt_head:  # a head that moves at its speed limit; captures at twice the frame size
             self.spec = self.spec.with_tilt_head()
+        if lift:  # a camera lift (1.35 m at 0.2 m/s)
+            self.spec = self.spec.with_lift()
         self.tilt = 0.0
         self.tilt_cmd = 0.0
+        self.lift = 0.0
+        self.lift_cmd = 0.0
         self.intrinsics = CameraIntrinsics.from_hfov(width, height, math.radians(60.0))
         self.period_s = 1.0 / rate_hz
         self.depth_value_m = depth_m
@@ -69,6 +74,10 @@ class ScriptedRobot(Robot):
         if head is not None:
             step = head.max_speed_radps * dt_s
             self.tilt += max(-step, min(step, self.tilt_cmd - self.tilt))
+        lift = self.spec.lift
+        if lift is not None:
+            step = lift.max_speed_mps * dt_s
+            self.lift += max(-step, min(step, self.lift_cmd - self.lift))
         if self.t + 1e-9 >= self._next_frame_t:
             self._pending = self.render(self.frames_made)
             self.frames_made += 1
@@ -102,6 +111,12 @@ class ScriptedRobot(Robot):
 
     def _command_tilt(self, tilt_rad: float) -> None:
         self.tilt_cmd = float(tilt_rad)
+
+    def lift_m(self) -> float:
+        return self.lift
+
+    def _command_lift(self, lift_m: float) -> None:
+        self.lift_cmd = float(lift_m)
 
     def capture_image(self) -> tuple[np.ndarray, CameraIntrinsics] | None:
         """With a head: a 2x frame whose every pixel's blue channel is the tilt in centi-rad."""

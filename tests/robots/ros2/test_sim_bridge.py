@@ -32,8 +32,10 @@ def _localhost(monkeypatch: pytest.MonkeyPatch) -> None:
 class Running:
     """A bridge on a scripted robot, run in a thread."""
 
-    def __init__(self, domain: int, tilt_head: bool = False, **cfg: object) -> None:
-        self.sim = ScriptedRobot(tilt_head=tilt_head)
+    def __init__(
+        self, domain: int, tilt_head: bool = False, lift: bool = False, **cfg: object
+    ) -> None:
+        self.sim = ScriptedRobot(tilt_head=tilt_head, lift=lift)
         self.bridge = SimBridge(self.sim, BridgeConfig(domain_id=domain, **cfg))  # type: ignore[arg-type]
         self.bridge.setup()
         self.thread = threading.Thread(target=self.bridge.run, daemon=True)
@@ -193,3 +195,34 @@ def test_driver_moves_the_bridges_tilt_head_and_reads_its_inspection_stream() ->
         robot.close()
         run.close()
     assert run.bridge.counts["tilt"] == 1 and run.bridge.counts["captures"] >= 2
+
+
+def test_driver_moves_the_bridges_camera_lift_and_reads_its_position() -> None:
+    """A second forward-position controller for the lift, its position on /joint_states beside
+    the head's angle, the inspection camera's pose following the measured position."""
+    run = Running(64, tilt_head=True, lift=True, rtf=2.0)
+    cfg = Ros2Config(
+        domain_id=64,
+        setup_timeout_s=10.0,
+        spec=TurtleBot3Spec.burger().with_tilt_head().with_lift(),
+    )
+    robot = Ros2Robot(cfg)
+    try:
+        robot.setup()
+        robot.set_lift(0.5)
+        robot.set_tilt(0.2)
+        t0 = robot.now()
+        while robot.now() - t0 < 5.0 and abs(robot.lift_m() - 0.5) > 1e-6:
+            robot.step(0.05)
+        assert robot.lift_m() == pytest.approx(0.5, abs=1e-6)
+        # 0.5 m at the lift's 0.2 m/s: >= 2.5 s of sim time
+        assert robot.now() - t0 >= 2.4
+        assert run.sim.lift == pytest.approx(0.5) and robot.tilt_rad() == pytest.approx(0.2)
+        T = robot.T_base_inspection_at(robot.tilt_rad())
+        assert T[2, 3] == pytest.approx(0.2 + 0.5)
+        with pytest.raises(ValueError, match="travel"):
+            robot.set_lift(2.0)
+    finally:
+        robot.close()
+        run.close()
+    assert run.bridge.counts["lift"] == 1
