@@ -321,9 +321,10 @@ def _matrix_list(T: Any) -> list[float] | None:
 
 
 def _camera_record(robot: Robot, wm: World, frame: Any) -> dict[str, Any]:
-    """The camera of one capture (DESIGN.md, captures.jsonl): ``T_world_cam`` (sim ground truth,
-    else null), ``T_map_cam`` (the SLAM's pose of that frame), ``intrinsics`` and ``tilt_rad``
-    (the camera's upward tilt from the mount; 0 without a tilt head)."""
+    """The camera of one capture (captures.jsonl): ``T_world_cam`` (sim ground truth, else
+    null), ``T_map_cam`` (the SLAM's pose of that frame), ``intrinsics``, ``tilt_rad`` (the
+    camera's upward tilt from the mount; 0 without a tilt head) and, on a robot with a camera
+    lift, ``lift_m`` (its measured position)."""
     T_wc = getattr(robot, "last_frame_T_world_cam", None)
     track = wm.perception.track
     K = getattr(frame, "intrinsics", None) or robot.intrinsics
@@ -340,6 +341,11 @@ def _camera_record(robot: Robot, wm: World, frame: Any) -> dict[str, Any]:
             "height": int(K.height),
         },
         "tilt_rad": round(float(tilt() if callable(tilt) else (tilt or 0.0)), 5),
+        **(
+            {"lift_m": round(float(robot.lift_m()), 4)}
+            if getattr(robot.spec, "lift", None) is not None
+            else {}
+        ),
     }
 
 

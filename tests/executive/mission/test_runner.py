@@ -288,3 +288,16 @@ def test_summary_and_ticks_say_why_navigation_failed_and_faces_were_skipped(
     ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
     coded = [t for t in ticks if "nav_error" in t]
     assert coded and {t["nav_error"] for t in coded} == {"goal_in_collision"}
+
+
+def test_a_capture_record_carries_the_lift_position_on_a_robot_with_one() -> None:
+    from executive.mission.runner import _camera_record
+    from robots.spec import TurtleBot3Spec
+
+    robot = FakeRobot(spec=TurtleBot3Spec.burger().with_tilt_head().with_lift())
+    wm = make_world(robot=robot)
+    robot.lift, robot.tilt = 0.75, 0.2
+    rec = _camera_record(robot, wm, None)
+    assert rec["lift_m"] == 0.75 and rec["tilt_rad"] == 0.2
+    plain = FakeRobot()
+    assert "lift_m" not in _camera_record(plain, make_world(robot=plain), None)
