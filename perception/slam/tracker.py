@@ -94,6 +94,7 @@ class Slam:
             "loop_consistent": 0,
             "compass_fixes": 0,
             "compass_corrections": 0,
+            "tight_passes": 0,
         }
         self._kf_path: list[float] = []
         """Distance driven (camera centre, metres) up to each keyframe, by keyframe index."""
@@ -134,7 +135,8 @@ class Slam:
             return res
         pred, good = self._predict(frame.t, odom)
         self._prior = self._odom_prior(pred, odom) if good else None
-        tracked = self._track_local_map(feats, pred, good)
+        wheels = good and odom is not None and self._odom_at_last is not None  # by the wheels
+        tracked = self._track_local_map(feats, pred, good, one_pass=wheels)
         relocalised = False
         if tracked is None:
             tracked = self._relocalise(feats, pred)
@@ -393,18 +395,32 @@ class Slam:
         self._odom_at_last = odom
         self._lost = False
 
-    def _track_local_map(self, feats: Features, T_guess: np.ndarray, good: bool) -> _Tracked | None:
+    def _track_local_map(
+        self, feats: Features, T_guess: np.ndarray, good: bool, one_pass: bool = False
+    ) -> _Tracked | None:
+        """Match the local map and refine the pose from ``T_guess`` (``good``: a trusted
+        prediction): one pass in the tight window when ``one_pass`` (a wheel-odometry prediction)
+        and the refined pose confirms the guess (``SlamParams.tight_pass_max_shift_px``), else a
+        pass in the search window, then one in the tight window from its pose."""
         p = self.params
         if len(feats) < p.min_inliers:
             return None
         tree = cKDTree(feats.uv)
+        tight = 0.5 * p.search_radius_px
+        if one_pass and good and p.tight_pass_max_shift_px is not None:
+            one = self._project_refine(feats, tree, T_guess, tight)
+            if one is not None:
+                moved = _shift_px(self.cam, self.points.xyz[one[2]], T_guess, one[0])
+                if moved <= p.tight_pass_max_shift_px:
+                    self.stats["tight_passes"] += 1
+                    return one
         radii = [p.search_radius_px, p.wide_radius_px] if good else [p.wide_radius_px]
         for r in radii:
             first = self._project_refine(feats, tree, T_guess, r)
             if first is None:
                 continue
             # second pass from the refined pose: a tight window picks up the rest of the local map
-            second = self._project_refine(feats, tree, first[0], 0.5 * p.search_radius_px)
+            second = self._project_refine(feats, tree, first[0], tight)
             if second is not None and len(second[2]) >= len(first[2]):
                 return second
             return first
@@ -858,6 +874,20 @@ class Slam:
             keyframe=-1 if self._ref_kf is None or T is None else self._ref_kf.index,
             keyframe_corrections=corrections,
         )
+
+
+def _shift_px(cam: Camera, xyz_map: np.ndarray, T_a: np.ndarray, T_b: np.ndarray) -> float:
+    """The farthest any of the points ``xyz_map`` (N, 3) moves in the image (pixels) from camera
+    pose ``T_a`` (T_map_cam) to ``T_b``; inf when one is behind either camera, 0 for none."""
+    uv = []
+    for T in (T_a, T_b):
+        pc = transform(inv(T), xyz_map)
+        if len(pc) and pc[:, 2].min() <= 1e-3:
+            return float("inf")
+        uv.append(np.stack([cam.fx * pc[:, 0], cam.fy * pc[:, 1]], axis=1) / pc[:, 2:3])
+    if not len(xyz_map):
+        return 0.0
+    return float(np.sqrt(((uv[0] - uv[1]) ** 2).sum(axis=1).max()))
 
 
 def _gtsam_order(info: np.ndarray) -> np.ndarray:

@@ -89,6 +89,13 @@ class SlamParams:
     """Projection-matching window at pyramid level 0 after a good prediction."""
     wide_radius_px: float = 40.0
     """Window after a poor prediction (previous frame lost or few matches)."""
+    tight_pass_max_shift_px: float | None = 2.0
+    """After a wheel-odometry prediction (the last frame tracked), tracking matches in the
+    tight window alone (half ``search_radius_px``, the window of its second pass) and keeps the
+    pose when refining it moved no inlier's projection farther than this (pixels) from the
+    prediction's: within a pixel or two, the search window's pass and then the tight one would
+    find the same matches at twice the cost. Farther, or without odometry (a hand-held camera's
+    constant-velocity guess): both passes. None: always both."""
     max_desc_dist: int = 100
     """Hamming gate of projection matching (of 256 bits; ORB-SLAM's TH_HIGH)."""
     max_desc_dist_pnp: int = 64

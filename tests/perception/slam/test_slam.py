@@ -81,6 +81,26 @@ def test_map_point_ids_persist_and_points_lie_on_the_surfaces(sequence, run):
     assert len(slam.pop_culled_ids()) == 0
 
 
+def test_one_tight_pass_after_the_wheels_prediction_tracks_as_the_two_passes():
+    """With wheel odometry, the tight window alone from the prediction gives the poses of the
+    two passes (the search window's, then the tight one from its pose) within a millimetre."""
+    T_base_cam = TurtleBot3Spec.burger().camera.T_base_cam()
+    poses = [Pose2D(*robot_path(i)) for i in range(30)]
+    frames = [render(p.T() @ T_base_cam, K, i / FPS) for i, p in enumerate(poses)]
+    runs = {}
+    for shift in (2.0, None):
+        slam = Slam(K, SlamParams(ba_async=False, tight_pass_max_shift_px=shift), T_base_cam)
+        runs[shift] = [slam.track(f, p) for f, p in zip(frames, poses)], dict(slam.stats)
+        slam.close()
+    (one, one_stats), (two, two_stats) = runs[2.0], runs[None]
+    assert one_stats["tight_passes"] >= 20 and two_stats["tight_passes"] == 0
+    assert all(r.state is TrackingState.OK for r in one + two)
+    for a, b in zip(one, two):
+        d_t, d_r = pose_delta(a.T_map_cam, b.T_map_cam)
+        assert d_t < 1e-3 and d_r < np.radians(0.05)
+        assert abs(a.n_inliers - b.n_inliers) <= 0.05 * b.n_inliers
+
+
 def test_blackout_reports_lost_then_recovers(sequence):
     frames, _ = sequence
     slam = Slam(K, INLINE)
