@@ -172,17 +172,7 @@ class RerunViz(MissionViz):
             rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]),
             static=True,
         )
-        self.rec.log(
-            "map/robot/camera",
-            rr.Pinhole(
-                focal_length=[float(K.fx), float(K.fy)],
-                principal_point=[float(K.cx), float(K.cy)],
-                resolution=[int(K.width), int(K.height)],
-                camera_xyz=rr.ViewCoordinates.RDF,
-                image_plane_distance=0.5,
-            ),
-            static=True,
-        )
+        self.rec.log("map/robot/camera", _pinhole(K), static=True)
 
     # --- robot ----------------------------------------------------------------------------
     def log_pose(self, t: float, pose_map: Pose2D) -> None:
@@ -326,13 +316,7 @@ class RerunViz(MissionViz):
             self.rec.log(
                 "map/captures/camera",
                 rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]),
-                rr.Pinhole(
-                    focal_length=[float(K.fx), float(K.fy)],
-                    principal_point=[float(K.cx), float(K.cy)],
-                    resolution=[int(K.width), int(K.height)],
-                    camera_xyz=rr.ViewCoordinates.RDF,
-                    image_plane_distance=0.5,
-                ),
+                _pinhole(K),
             )
 
     # --- ground truth ---------------------------------------------------------------------
@@ -371,3 +355,14 @@ class RerunViz(MissionViz):
 def _entity_name(name: str) -> str:
     """A tree node name as one entity-path part."""
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "node"
+
+
+def _pinhole(K: Any) -> rr.Pinhole:
+    """A camera's frustum (optical frame: x right, y down, z forward) of intrinsics ``K``."""
+    return rr.Pinhole(
+        focal_length=[float(K.fx), float(K.fy)],
+        principal_point=[float(K.cx), float(K.cy)],
+        resolution=[int(K.width), int(K.height)],
+        camera_xyz=rr.ViewCoordinates.RDF,
+        image_plane_distance=0.5,
+    )

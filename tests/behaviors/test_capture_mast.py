@@ -26,9 +26,14 @@ from tests.behaviors.test_capture import plane_frame
 MAST = TurtleBot3Spec.burger().with_tilt_head(TiltHead(min_rad=math.radians(-30))).with_mast(1.35)
 
 
-def _world(spec: TurtleBot3Spec, tilt_rad: float):
-    frame = plane_frame(0.96)  # the perception camera's level view of the face
-    robot = FakeRobot(
+def _world(
+    spec: TurtleBot3Spec,
+    tilt_rad: float,
+    robot_cls: type[FakeRobot] = FakeRobot,
+    perception_m: float = 0.96,
+):
+    frame = plane_frame(perception_m)  # the perception camera's level view of the face
+    robot = robot_cls(
         pose=Pose2D(1.5, 0.0, 0.0), frame_fn=lambda r: frame, spec=spec, capture_size=(192, 108)
     )
     robot.tilt = robot.tilt_cmd = tilt_rad  # the head already stands at the view's tilt
@@ -135,15 +140,7 @@ def _tilted_view(robot_cls: type[FakeRobot], perception_m: float):
     """A view planned 25 deg down, 0.96 m off the face, on a mast; the perception frame shows
     a plane ``perception_m`` ahead."""
     down = math.radians(-25.0)
-    frame = plane_frame(perception_m)
-    robot = robot_cls(
-        pose=Pose2D(1.5, 0.0, 0.0), frame_fn=lambda r: frame, spec=MAST, capture_size=(192, 108)
-    )
-    robot.tilt = robot.tilt_cmd = down
-    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
-    stored: list = []
-    wm.use(capture_sink=lambda t, f, lab, meta: stored.append((meta, f)))
-    py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+    wm, robot, stored = _world(MAST, down, robot_cls, perception_m)
     face = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
     view = Viewpoint(1.5, 0.0, 0.0, down, 0.96, 0.0, 1.0)
     plan = ViewPlan(1, 2, (view,), 1.0, 0.0, 0.0, 0.0, "", 3.1, (0.0, 3.1))

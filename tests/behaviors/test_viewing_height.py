@@ -52,10 +52,12 @@ def cap_frame(robot: FakeRobot) -> RgbdFrame:
     return RgbdFrame(robot.t, rgb, depth, K, labels)
 
 
-def mission(tilt_rad: float, spec: TurtleBot3Spec = TILT_SPEC) -> tuple[World, FakeRobot]:
+def mission(
+    tilt_rad: float, spec: TurtleBot3Spec = TILT_SPEC, robot_cls: type[FakeRobot] = FakeRobot
+) -> tuple[World, FakeRobot]:
     """1.3 m off the column's -x face; level frames, then (tilt_rad > 0) the head goes up and
     stands there for a second."""
-    robot = FakeRobot(
+    robot = robot_cls(
         pose=Pose2D(COLUMN_XY[0] - 0.5 - 1.3 - 0.04, 0.0, 0.0),
         size=(K.width, K.height),
         spec=spec,
@@ -264,21 +266,7 @@ class MastRobot(FakeRobot):
 def mast_mission(robot_cls: type[FakeRobot] = MastRobot) -> tuple[World, FakeRobot]:
     """``mission(0.0, MAST_SPEC)`` with ``robot_cls`` for the robot: level frames from 1.3 m
     off the column's -x face, the cap not in the map."""
-    robot = robot_cls(
-        pose=Pose2D(COLUMN_XY[0] - 0.5 - 1.3 - 0.04, 0.0, 0.0),
-        size=(K.width, K.height),
-        spec=MAST_SPEC,
-        capture_size=(1920, 1080),
-        frame_fn=cap_frame,
-    )
-    fakes = make_world(columns=[LowColumn(1, COLUMN_XY)], robot=robot)
-    wm = World(fakes.services.replace(dense=DepthPoints()))
-    wm.install()
-    for _ in range(3):
-        wm.log.tick_index += 1
-        perceive_step(wm)
-        robot.step(0.1)
-    return wm, robot
+    return mission(0.0, MAST_SPEC, robot_cls)
 
 
 def run_planner(wm: World, robot: FakeRobot, target: Target, ticks: int = 80) -> PlanFaceViews:
