@@ -13,7 +13,8 @@ image of a planned view (``behaviors.viewing``) at its stand-off and tilt.
 The pose a record stores (``T_map_cam``) is the stored image's camera: the inspection camera's
 (``Robot.T_base_inspection_at``, on a mast where there is one) for an inspection image, the
 perception camera's for a perception frame. On a mast the tilt head turns the inspection camera
-alone, so the checks expect the perception frame level whatever the view's tilt."""
+alone, so the checks expect the perception frame level whatever the view's tilt; a planned view
+of a mast camera with depth of its own is checked on that depth instead (``_checks``)."""
 
 from __future__ import annotations
 
@@ -33,10 +34,17 @@ from perception.image_quality import (
     ImageQuality,
     QualityLimits,
     check_quality,
+    face_in_depth,
     frame_digest,
     image_quality,
     sharpness,
 )
+
+MIN_FACE_IN_VIEW = 0.1
+"""A mast view's inspection depth must show the planned face over at least this share of the
+image (``face_in_depth``) ..."""
+MIN_FACE_AGREE = 0.6
+"""... and agree with its planned depth over at least this share of those pixels."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,13 +189,15 @@ class CaptureImages(ActionLeaf):
         """The planned views this capture serves (``CaptureViewImage``); None: a face goal."""
         return None
 
-    def _quality(self) -> tuple[ImageQuality, QualityLimits]:
-        """What the checks measure and what they expect. A planned view of an inspection camera
-        with a mount and a depth stream of its own (a mast, a lift: ``Robot.capture_depth``) is
-        checked on that camera's depth at the view's tilt, the image being stored (the
-        perception frame beside the base looks at another part of the face, level, from 1.35 m
-        lower); sharpness stays the perception frame's (its limit is tuned on those frames).
-        Anything else is checked on the perception frame and its labels."""
+    def _checks(self) -> tuple[ImageQuality, list[str]]:
+        """What the checks measure and which fail. A planned view of an inspection camera with
+        a mount and a depth stream of its own (a mast, a lift: ``Robot.capture_depth``) is
+        checked on that camera's depth, the image being stored (the perception frame on the
+        base looks level at another part of the scene): the face must be in view and its depth
+        where the plan put it (``face_in_depth``; a view of the face's top has the cap in the
+        image, which a plane fitted to the central window would mix in); sharpness stays the
+        perception frame's (its limit is tuned on those frames). Anything else is checked on
+        the perception frame and its labels (``check_quality``)."""
         wm = self.world
         views = self._views()
         robot = wm.services.robot
@@ -201,21 +211,31 @@ class CaptureImages(ActionLeaf):
             got = robot.capture_depth()
             if got is not None:
                 depth, K = got
-                own = RgbdFrame(wm.now(), frame.rgb, depth, K)
-                return image_quality(own, None), self._limits(inspection=True)
-        return image_quality(frame, wm.perception.labels), self._limits()
+                q = image_quality(RgbdFrame(wm.now(), frame.rgb, depth, K), None)
+                T_map_cam = wm.perception.pose.T() @ robot.T_base_inspection_at(robot.tilt_rad())
+                f = views.face
+                seen = face_in_depth(
+                    depth, K, T_map_cam, f.center_xy, f.normal_xy, f.width_m, f.z0_m, f.z1_m
+                )
+                failed = [] if q.sharpness >= self.inp("min_sharpness") else ["sharpness"]
+                if seen.in_view < MIN_FACE_IN_VIEW:
+                    failed.append("face_in_view")
+                elif not seen.agree >= MIN_FACE_AGREE:
+                    failed.append("face_depth")
+                return q, failed
+        q = image_quality(frame, wm.perception.labels)
+        return q, check_quality(q, self._limits())
 
-    def _limits(self, inspection: bool = False) -> QualityLimits:
-        """The checks' limits: for a planned view, its stand-off and tilt as the checked
-        camera sees them (``inspection``: the inspection camera's depth, tilted with the head;
-        else the perception frame, tilted only where the head carries it)."""
+    def _limits(self) -> QualityLimits:
+        """The perception frame's checks' limits: for a planned view, its stand-off and tilt as
+        that camera sees them (tilted only where the head carries it)."""
         wm = self.world
         views = self._views()
         if views is not None and views.current is not None:
             v = views.current
             spec = wm.services.robot.spec
             # the perception frame's tilt: the view's where the head carries that camera too
-            on_head = inspection or spec.tilt_head is None or spec.perception_on_head
+            on_head = spec.tilt_head is None or spec.perception_on_head
             tilt = v.tilt_rad if on_head else 0.0
             return QualityLimits(
                 min_sharpness=self.inp("min_sharpness"),
@@ -277,8 +297,7 @@ class CaptureImages(ActionLeaf):
         if wm.perception.frame is None or wm.perception.frame_tick == self._last_frame_tick:
             return RUNNING  # wait for a fresh frame taken while standing still
         self._last_frame_tick = wm.perception.frame_tick
-        q, limits = self._quality()
-        checks = check_quality(q, limits)
+        q, checks = self._checks()
         if checks:
             self._failed += 1
             retake = f"retake ({', '.join(checks)})"

@@ -136,6 +136,73 @@ def check_quality(q: ImageQuality, limits: QualityLimits) -> list[str]:
     return failed
 
 
+@dataclass(frozen=True)
+class FaceInDepth:
+    """How a depth image agrees with a planned face (``face_in_depth``)."""
+
+    in_view: float
+    """Share of the sampled pixels whose ray meets the face rectangle in front of the camera."""
+    agree: float
+    """Of those with a measured depth, the share whose depth matches the face's there (nan
+    when none has one)."""
+
+
+FACE_DEPTH_TOL = (0.10, 0.08)
+"""(metres, share of the range): a measured depth this close to the planned face's depth at a
+pixel agrees with it (the face box and the pose are known to a few centimetres; the D435's depth
+error grows with the square of the range)."""
+
+
+def face_in_depth(
+    depth_m: np.ndarray,
+    K: Any,
+    T_map_cam: np.ndarray,
+    center_xy: tuple[float, float],
+    normal_xy: tuple[float, float],
+    width_m: float,
+    z0_m: float,
+    z1_m: float,
+    stride: int = 4,
+) -> FaceInDepth:
+    """Whether a depth image (``K``, camera pose ``T_map_cam``) shows a vertical face rectangle
+    where it is planned: centre ``center_xy``, outward normal ``normal_xy``, ``width_m`` wide,
+    from ``z0_m`` to ``z1_m`` (map frame). Each sampled pixel's ray is cut with the face plane;
+    where it meets the rectangle the face is predicted, and the measured depth there is compared
+    with the predicted one (``FACE_DEPTH_TOL``). A view of the top of a face, with the cap or
+    the deck beside it in the image, is judged on the face's own pixels, where a check of the
+    central window would fit a plane across both."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    T = np.asarray(T_map_cam, dtype=np.float64)
+    v, u = np.mgrid[stride // 2 : depth.shape[0] : stride, stride // 2 : depth.shape[1] : stride]
+    u, v = u.ravel(), v.ravel()
+    rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones(len(u))], axis=1)
+    d = rays @ T[:3, :3].T  # map-frame ray per unit of optical depth
+    o = T[:3, 3]
+    n = np.array([normal_xy[0], normal_xy[1], 0.0], dtype=np.float64)
+    c = np.array([center_xy[0], center_xy[1], 0.0], dtype=np.float64)
+    denom = d @ n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = ((c - o) @ n) / denom  # optical depth at which each ray meets the plane
+    p = o[None, :] + s[:, None] * d
+    along = np.array([-n[1], n[0], 0.0])
+    lat = (p - c) @ along
+    hit = (
+        np.isfinite(s)
+        & (s > 0)
+        & (denom < 0)  # the ray meets the face from its outside
+        & (np.abs(lat) <= 0.5 * width_m)
+        & (p[:, 2] >= z0_m)
+        & (p[:, 2] <= z1_m)
+    )
+    z = depth[v, u]
+    measured = hit & (z > 0)
+    if not measured.any():
+        return FaceInDepth(float(hit.mean()), math.nan)
+    tol = np.maximum(FACE_DEPTH_TOL[0], FACE_DEPTH_TOL[1] * s[measured])
+    agree = float(np.mean(np.abs(z[measured] - s[measured]) <= tol))
+    return FaceInDepth(float(hit.mean()), agree)
+
+
 def frame_digest(rgb: np.ndarray) -> bytes:
     """SHA-256 of an image's pixels (and shape): equal digests are byte-identical images."""
     a = np.ascontiguousarray(rgb)
