@@ -240,12 +240,13 @@ def plan_figures(folder: Path) -> dict[str, Any]:
     tops (median, min, max) beside ``true_top_m`` (the true faces' tops, median); and
     ``bound_s``: the fastest open tour from the start through the base poses of the images
     taken, at the robot's top speed and turn rate (``executive.evaluation.tables``), plus the
-    head's travel up to each image's tilt and back to level at its speed limit: what no mission
-    taking those images can beat. Map-frame poses; seconds of mission time."""
+    head's travel up to each image's tilt and back to level at its speed limit, plus a camera
+    lift's travel between the images (their ``lift_m``) at its speed: what no mission taking
+    those images standing can beat. Map-frame poses; seconds of mission time."""
     from executive.evaluation.tables import kinematic_lower_bound
     from executive.io.summary import MissionSummary
     from executive.report.coverage import read_records
-    from robots.spec import TiltHead
+    from robots.spec import CameraLift, TiltHead
     from sim.world import load_world
 
     summary = MissionSummary.read(folder / "summary.json")
@@ -274,6 +275,9 @@ def plan_figures(folder: Path) -> dict[str, Any]:
     head = TiltHead()
     tilt_s = sum(2.0 * abs(float(r.get("tilt_rad") or 0.0)) for r in records)
     tilt_s /= head.max_speed_radps
+    # a camera lift's travel between the images in the order taken, at its speed limit
+    lifts = [0.0] + [float(r.get("lift_m") or 0.0) for r in records]
+    lift_s = float(np.abs(np.diff(lifts)).sum()) / CameraLift().max_speed_mps
     return {
         "outcome": summary.outcome,
         "height_sources": sources,
@@ -285,9 +289,10 @@ def plan_figures(folder: Path) -> dict[str, Any]:
         "true_top_m": round(float(np.median(true_tops)), 3) if true_tops else None,
         "sim_time_s": summary.sim_time_s,
         "wall_time_s": summary.wall_time_s,
-        "bound_s": round(float(drive["time_s"]) + tilt_s, 1),
+        "bound_s": round(float(drive["time_s"]) + tilt_s + lift_s, 1),
         "bound_drive_s": round(float(drive["time_s"]), 1),
         "bound_tilt_s": round(tilt_s, 1),
+        "bound_lift_s": round(lift_s, 1),
     }
 
 
@@ -304,7 +309,7 @@ def runs_part(folders: list[Path], cp: CoverageParams) -> list[dict[str, Any]]:
         scored = score_run(folder, cp)
         rows.append(
             {
-                "run": str(folder.name),
+                "run": _folder_name(folder),
                 "world": scored["world"],
                 "images": scored["images"],
                 **scored["total"],
@@ -362,10 +367,11 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
             "What each run's view plans took the faces' height to be (and from where), against the "
             "true faces' top, and its mission time against a bound: the fastest tour through the "
             "base poses of the images it took at the robot's top speed and turn rate, plus the "
-            "tilt head's travel to each image's tilt and back at 1 rad/s.",
+            "tilt head's travel to each image's tilt and back at 1 rad/s and a camera lift's "
+            "between the images at 0.2 m/s.",
             "",
             "| run | outcome | planned faces by height source | planned top (median, min-max) "
-            "| true top | mission time | bound (drive + tilt) | wall time |",
+            "| true top | mission time | bound (drive + tilt + lift) | wall time |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for r in runs:
@@ -377,7 +383,8 @@ def markdown(world: str, cp: CoverageParams, optics: list[dict], runs: list[dict
             lines.append(
                 f"| {_run_name(r)} | {r['outcome']} | {src} | {top_s} | {r['true_top_m']} m "
                 f"| {_secs(sim_t)}{ratio} | {r['bound_s']:.0f} s ({r['bound_drive_s']:.0f} + "
-                f"{r['bound_tilt_s']:.0f}) | {_secs(r['wall_time_s'])} |"
+                f"{r['bound_tilt_s']:.0f} + {r.get('bound_lift_s', 0.0):.0f}) "
+                f"| {_secs(r['wall_time_s'])} |"
             )
         lines += [
             "",
@@ -476,6 +483,15 @@ def kept_runs(path: Path, scored: list[dict[str, Any]]) -> list[dict[str, Any]]:
             continue
         out.append({**r, "scored_at": r.get("scored_at") or commit})
     return out
+
+
+def _folder_name(folder: Path) -> str:
+    """A run folder's name in the tables: an eval attempt with its campaign's
+    (``campaign/attempt-2``), any other folder by its own."""
+    folder = Path(folder)
+    if folder.name.startswith("attempt-") and len(folder.parents) >= 3:
+        return f"{folder.parents[2].name}/{folder.name}"
+    return folder.name
 
 
 def _run_name(r: dict[str, Any]) -> str:

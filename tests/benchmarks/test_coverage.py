@@ -68,3 +68,20 @@ def test_kept_runs_carry_the_published_rows_not_scored_again(tmp_path: Path) -> 
     # a row carried twice keeps the commit it was first scored at
     path.write_text(json.dumps({"provenance": {"commit": "later"}, "runs": kept}))
     assert B.kept_runs(path, [])[0]["scored_at"] == "abc123"
+
+
+def test_the_lift_set_ups_plan_two_heights_and_their_runs_bound_the_lift(tmp_path: Path) -> None:
+    lifts = {s.name: s for s in B.setups() if s.lift_m > 0}
+    shipped = lifts["1920x1080 tilt -10 to 60 deg, lift 0-1.35 m"]
+    assert shipped.plan.lifts_m == (0.0, 1.35) and shipped.mast_m == 0.0
+    assert B._camera_z({"camera_z_m": 0.2, "lift_m": 1.35}) == "0.20-1.55 m"
+    # a run's bound adds the lift's travel between its images in the order taken: 0 -> 1.35 ->
+    # 1.35 -> 0 is 2.7 m at 0.2 m/s, 13.5 s
+    run = tmp_path / "camp" / "runs" / "viaduct_2" / "attempt-3"
+    run.mkdir(parents=True)
+    (run / "summary.json").write_text(json.dumps({"world": "viaduct_2", "outcome": "completed"}))
+    recs = [{"lift_m": h, "tilt_rad": 0.0} for h in (1.35, 1.35, 0.0)]
+    (run / "captures.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    fig = B.plan_figures(run)
+    assert fig["bound_lift_s"] == pytest.approx(13.5) and fig["bound_s"] == pytest.approx(13.5)
+    assert B._folder_name(run) == "camp/attempt-3"
