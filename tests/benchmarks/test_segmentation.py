@@ -37,10 +37,13 @@ def test_targets_read_the_right_figures() -> None:
     r = {
         "real": {"column": {"iou": 0.601}, "bridge": {"iou": 0.79}},
         "pooled": Scores(0.9699),
-        "timing": {"cpu_ms_median": 14.0},
+        # the frame's latency with both cores is what counts, not the CPU across them
+        "timing": {"median_ms": 13.2, "cpu_ms_median": 21.5},
     }
     t = targets(r)
     assert list(t.values()) == [True, False, False, True]
     json.dumps(t)  # plain bools: the results JSON is written from them
+    r["timing"] = {"median_ms": 15.4, "cpu_ms_median": 14.0}
+    assert list(targets(r).values())[3] is False
     r["real"] = None
     assert list(targets(r).values())[:2] == [None, None]
