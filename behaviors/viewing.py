@@ -24,6 +24,7 @@ larger stand-off does not).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -356,7 +357,7 @@ class PlanFaceViews(MissionBehaviour):
             face,
             plan,
             source,
-            pending=list(plan.views),
+            pending=from_lift(plan.views, robot.lift_m()),
             params=params,
             coverage=cov,
             looked_up=bool(self._looks.get(int(col.id))),
@@ -389,6 +390,17 @@ def planned_lifts(spec: Any) -> tuple[float, ...]:
     a lift."""
     lift = getattr(spec, "lift", None)
     return (0.0,) if lift is None else (0.0, float(lift.travel_m))
+
+
+def from_lift(views: Sequence[Viewpoint], lift_m: float) -> list[Viewpoint]:
+    """A face's views in the order to take them with the camera lift at ``lift_m`` now: the
+    plan's order (one sweep along the face per camera height) when its first height is the
+    nearer one, else backwards (the sweep at the lift's height first, then the other, back the
+    way it came): the lift moves once per face instead of twice."""
+    out = list(views)
+    if len(out) > 1 and abs(out[-1].lift_m - lift_m) < abs(out[0].lift_m - lift_m):
+        out.reverse()
+    return out
 
 
 def planned_tilts(spec: Any) -> tuple[float, float]:
@@ -461,7 +473,7 @@ def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
     )
     old_h = views.face.height_m
     views.face, views.plan, views.height_source = face, plan, source
-    views.pending = list(plan.views)
+    views.pending = from_lift(plan.views, robot.lift_m())
     views.replans += 1
     t = views.target
     wm.faces.view_plans[t.key()] = plan_record(views, robot.spec.tilt_head is not None)

@@ -33,6 +33,7 @@ from behaviors.viewing import (
     PlanFaceViews,
     TiltCamera,
     estimate_face,
+    from_lift,
 )
 from behaviors.world_model import Target
 from core.camera import CameraIntrinsics, RgbdFrame
@@ -228,8 +229,12 @@ def test_on_a_lift_the_plan_takes_the_foot_low_and_the_top_high() -> None:
     assert sum(a != b for a, b in zip(lifts, lifts[1:])) == 1
     nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}", lift="{lift}")
     nxt.tick_once()
-    assert py_trees.blackboard.Blackboard.get("/lift") == plan.views[0].lift_m
+    assert py_trees.blackboard.Blackboard.get("/lift") == plan.views[0].lift_m == 0.0
     assert py_trees.blackboard.Blackboard.get("/views").plan is plan
+    # with the lift up (the last face ended high) the face starts with its high sweep, backwards
+    top = from_lift(plan.views, 1.35)
+    assert top == list(reversed(plan.views)) and top[0].lift_m == 1.35
+    assert from_lift(plan.views, 0.0) == list(plan.views)
 
 
 def test_navigate_to_pose_drives_there_and_refuses_a_tilted_camera() -> None:
