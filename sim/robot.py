@@ -141,6 +141,10 @@ SimOptions = SimParams
 CONTACT_RELEASE_M = 0.01
 """A contact ends (and a new one may be counted) once the robot is this far from the body."""
 
+FRAMES, CAPTURE, CAPTURE_DEPTH = "frames", "capture", "capture_depth"
+"""The simulated camera streams, each with a renderer of its own size: the perception frames,
+the inspection images, the inspection camera's depth."""
+
 INSPECTION_DEPTH_WIDTH = 320
 """Columns of ``SimRobot.capture_depth``'s image (the inspection camera's aspect ratio)."""
 
@@ -191,11 +195,12 @@ class SimRobot(Robot):
         self._tilt = 0.0
         """True (and measured) tilt head angle, rad."""
         self._tilt_cmd = 0.0
-        self._capture_renderer: RaycastRenderer | None = None
-        self._capture_dirty = True
-        self._depth_renderer: RaycastRenderer | None = None
-        """The inspection camera's depth stream's renderer (``capture_depth``; built on first use)."""
-        self._depth_dirty = True
+        self._renderers: dict[str, RaycastRenderer] = {}
+        """The ray caster of each stream (``FRAMES``, ``CAPTURE``, ``CAPTURE_DEPTH``), built on
+        first use at that stream's size."""
+        self._stale: set[str] = set()
+        """Streams whose renderer has not seen the scene's last change (an obstacle added,
+        moved or removed)."""
         self._depth_sensor: SensorModel | None = None
         self._last_capture_T: np.ndarray | None = None
         cam = self.world.camera
@@ -220,8 +225,6 @@ class SimRobot(Robot):
         """The inspection depth stream's noise (its own: calling it leaves the frames' as they were)."""
         self._base_mesh = build_scene_cached(self.world)
         self._atlas = build_atlas(self.world.seed)
-        self._renderer: RaycastRenderer | None = None
-        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
         self._obstacles: dict[int, tuple[Clutter, int]] = {}
         self._obstacle_mesh: dict[int, tuple[Clutter, SceneMesh]] = {}
         """Each obstacle's mesh, lit once where it was added; moves only transform it."""
@@ -454,6 +457,22 @@ class SimRobot(Robot):
             (float(vl[0]), float(vl[1]), float(vl[2])), (float(om[0]), float(om[1]), float(om[2]))
         )
 
+    @property
+    def _renderer(self) -> RaycastRenderer | None:
+        """The perception frames' renderer (None before the first frame)."""
+        return self._renderers.get(FRAMES)
+
+    def _renderer_for(self, stream: str, K: CameraIntrinsics) -> RaycastRenderer:
+        """``stream``'s renderer at intrinsics ``K``: built on first use, rebuilt when the scene
+        changed since it last rendered."""
+        r = self._renderers.get(stream)
+        if r is None:
+            r = self._renderers[stream] = self._make_renderer(K)
+        elif stream in self._stale:
+            r.rebuild(self._full_mesh())
+        self._stale.discard(stream)
+        return r
+
     def _make_renderer(self, K: CameraIntrinsics) -> RaycastRenderer:
         return RaycastRenderer(
             self._full_mesh(),
@@ -475,16 +494,12 @@ class SimRobot(Robot):
         the tilt head at ``tilt_rad``, through the realistic sensor when it is on (the camera
         moving with ``motion``, default still, at time ``t_s``, default now) and the noise
         model."""
-        if self._renderer is None:
-            self._renderer = self._make_renderer(self.intrinsics)
-        elif self._mesh_dirty:
-            self._renderer.rebuild(self._full_mesh())
-        self._mesh_dirty = False
+        renderer = self._renderer_for(FRAMES, self.intrinsics)
         T = pose_world.T() @ self.T_base_cam_at(tilt_rad)
-        rgb, depth, labels = self._renderer.render(T)
+        rgb, depth, labels = renderer.render(T)
         if self._sensor is not None:
             K = self.intrinsics
-            cos = self._renderer.cos_view.reshape(K.height, K.width)
+            cos = renderer.cos_view.reshape(K.height, K.width)
             rgb, depth, labels = self._sensor.apply(
                 rgb,
                 depth,
@@ -529,13 +544,8 @@ class SimRobot(Robot):
         where there are), a single ray cast at its full resolution (its own renderer, built on
         first use, so the perception frames keep their size)."""
         K = self.spec.inspection_camera.intrinsics()
-        if self._capture_renderer is None:
-            self._capture_renderer = self._make_renderer(K)
-        elif self._capture_dirty:
-            self._capture_renderer.rebuild(self._full_mesh())
-        self._capture_dirty = False
         T = self._pose.T() @ self.T_base_inspection_at(self._tilt)
-        rgb, _, _ = self._capture_renderer.render(T)
+        rgb, _, _ = self._renderer_for(CAPTURE, K).render(T)
         if self.options.sensor_realism:
             # the colour part of the sensor (the inspection stream is the same colour sensor;
             # no lens model: its images are recorded with pinhole intrinsics)
@@ -562,19 +572,15 @@ class SimRobot(Robot):
         K = self.spec.inspection_camera.intrinsics()
         w = min(K.width, INSPECTION_DEPTH_WIDTH)
         K = K.scaled(w, max(1, round(K.height * w / K.width)))
-        if self._depth_renderer is None:
-            self._depth_renderer = self._make_renderer(K)
-        elif self._depth_dirty:
-            self._depth_renderer.rebuild(self._full_mesh())
-        self._depth_dirty = False
+        renderer = self._renderer_for(CAPTURE_DEPTH, K)
         T = self._pose.T() @ self.T_base_inspection_at(self._tilt)
-        rgb, depth, _ = self._depth_renderer.render(T)
+        rgb, depth, _ = renderer.render(T)
         if self.options.sensor_realism:
             if self._depth_sensor is None:
                 self._depth_sensor = SensorModel(
                     self.options.sensor, K, self.seed + 7927, buffered=False
                 )
-            cos = self._depth_renderer.cos_view.reshape(K.height, K.width)
+            cos = renderer.cos_view.reshape(K.height, K.width)
             depth = self._depth_sensor.depth(depth, rgb, cos)
         elif self.options.depth_noise_per_m2 > 0:
             n = self._rng_depth.standard_normal(depth.shape, dtype=np.float32)
@@ -604,9 +610,8 @@ class SimRobot(Robot):
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            for r in (self._renderer, self._capture_renderer, self._depth_renderer):
-                if r is not None:
-                    r.close()
+            for r in self._renderers.values():
+                r.close()
             pb.disconnect(physicsClientId=self._client)
 
     def __del__(self) -> None:  # pragma: no cover - best effort
@@ -666,7 +671,7 @@ class SimRobot(Robot):
         self._next_obstacle += 1
         self._obstacles[oid] = (cl, body)
         self._obstacle_mesh[oid] = (cl, self._bake_obstacle(cl))
-        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
+        self._stale = set(self._renderers)
         return oid
 
     def move_obstacle(
@@ -687,7 +692,7 @@ class SimRobot(Robot):
         self._bodies = [(b, np.array([x, y]) if b == body else c, r) for b, c, r in self._bodies]
         self._body_arrays = None
         self._obstacles[obstacle_id] = (cl, body)
-        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
+        self._stale = set(self._renderers)
 
     def remove_obstacle(self, obstacle_id: int) -> None:
         if obstacle_id not in self._obstacles:
@@ -697,7 +702,7 @@ class SimRobot(Robot):
         pb.removeBody(body, physicsClientId=self._client)
         self._bodies = [t for t in self._bodies if t[0] != body]
         self._body_arrays = None
-        self._mesh_dirty = self._capture_dirty = self._depth_dirty = True
+        self._stale = set(self._renderers)
 
     @staticmethod
     def _clutter_prim(cl: Clutter) -> Primitive:
