@@ -388,7 +388,7 @@ def planned_lifts(spec: Any) -> tuple[float, ...]:
     planned with: the bottom and the top of its lift's travel (the fine band wants the camera
     low, the top of the face wants it high; ``docs/inspection-coverage.md``), ``(0,)`` without
     a lift."""
-    lift = getattr(spec, "lift", None)
+    lift = spec.lift
     return (0.0,) if lift is None else (0.0, float(lift.travel_m))
 
 
@@ -580,7 +580,7 @@ class TiltCamera(MissionBehaviour):
         robot = wm.services.robot
         tilt = float(self.inp("tilt"))
         lift = float(self.inp("lift"))
-        head, lifter = robot.spec.tilt_head, getattr(robot.spec, "lift", None)
+        head, lifter = robot.spec.tilt_head, robot.spec.lift
         if head is None and abs(tilt) >= 1e-9:
             self.feedback_message = "no tilt head"
             return Status.FAILURE

@@ -341,11 +341,7 @@ def _camera_record(robot: Robot, wm: World, frame: Any) -> dict[str, Any]:
             "height": int(K.height),
         },
         "tilt_rad": round(float(tilt() if callable(tilt) else (tilt or 0.0)), 5),
-        **(
-            {"lift_m": round(float(robot.lift_m()), 4)}
-            if getattr(robot.spec, "lift", None) is not None
-            else {}
-        ),
+        **({"lift_m": round(float(robot.lift_m()), 4)} if robot.spec.lift is not None else {}),
     }
 
 

@@ -40,7 +40,9 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -163,16 +165,20 @@ class SimBridge:
         twist_type = TwistStamped if self.config.twist_stamped else Twist
         sub = node.create_subscription(twist_type, "/cmd_vel", self._on_cmd, 10)
         self._cmd_topic = sub.topic_name
-        if self.robot.spec.tilt_head is not None:
-            from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import Float64MultiArray
 
-            cmd = self.config.tilt_command_topic
-            node.create_subscription(Float64MultiArray, cmd, self._on_tilt, 10)
-        if getattr(self.robot.spec, "lift", None) is not None:
-            from std_msgs.msg import Float64MultiArray
-
-            cmd = self.config.lift_command_topic
-            node.create_subscription(Float64MultiArray, cmd, self._on_lift, 10)
+        for joint, present, topic, command in (
+            (
+                "tilt",
+                self.robot.spec.tilt_head,
+                self.config.tilt_command_topic,
+                self.robot.set_tilt,
+            ),
+            ("lift", self.robot.spec.lift, self.config.lift_command_topic, self.robot.set_lift),
+        ):
+            if present is not None:
+                on_msg = partial(self._on_position, joint, command)
+                node.create_subscription(Float64MultiArray, topic, on_msg, 10)
         if self.config.capture_period_s > 0:
             base = self.config.capture_topic.rsplit("/", 1)[0]
             self._pub["capture"] = node.create_publisher(
@@ -219,32 +225,20 @@ class SimBridge:
         sent = stamp_to_s(header.stamp) if header is not None else None
         self.cmd_tail.append([round(time.time(), 4), v, w, sent, round(self.robot.now(), 4)])
 
-    def _on_tilt(self, msg: Any) -> None:
-        """A forward-position-controller command: one angle (rad). Outside the head's limits it
-        is refused with a warning (ros2_control's limits would clamp; the mission plans within
+    def _on_position(self, joint: str, command: Callable[[float], None], msg: Any) -> None:
+        """A forward-position-controller command for ``joint`` (``tilt``: one angle in rad;
+        ``lift``: one position in m), passed to ``command``. Outside the joint's limits it is
+        refused with a warning (ros2_control's limits would clamp; the mission plans within
         them, so a command outside is a bug worth seeing)."""
         if len(msg.data) != 1:
-            self._node.get_logger().warning(f"tilt command with {len(msg.data)} values, not 1")
+            self._node.get_logger().warning(f"{joint} command with {len(msg.data)} values, not 1")
             return
         try:
-            self.robot.set_tilt(float(msg.data[0]))
+            command(float(msg.data[0]))
         except ValueError as e:
             self._node.get_logger().warning(str(e))
             return
-        self.counts["tilt"] += 1
-
-    def _on_lift(self, msg: Any) -> None:
-        """A forward-position-controller command for the camera lift: one position (m);
-        outside its travel it is refused with a warning, as a tilt outside the head's limits."""
-        if len(msg.data) != 1:
-            self._node.get_logger().warning(f"lift command with {len(msg.data)} values, not 1")
-            return
-        try:
-            self.robot.set_lift(float(msg.data[0]))
-        except ValueError as e:
-            self._node.get_logger().warning(str(e))
-            return
-        self.counts["lift"] += 1
+        self.counts[joint] += 1
 
     def stop(self) -> None:
         """Ask ``run()`` to return after the current step (thread-safe)."""
@@ -338,7 +332,7 @@ class SimBridge:
             js.name.append(spec.tilt_head.joint_name)
             js.position.append(float(self.robot.tilt_rad()))
             js.velocity.append(0.0)
-        lift = getattr(spec, "lift", None)
+        lift = spec.lift
         if lift is not None:
             js.name.append(lift.joint_name)
             js.position.append(float(self.robot.lift_m()))
