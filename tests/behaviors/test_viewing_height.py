@@ -89,6 +89,24 @@ def plan(wm: World) -> FaceViews:
     return py_trees.blackboard.Blackboard.get("/views")
 
 
+def plan_from_afar(wm: World, robot: FakeRobot) -> FaceViews:
+    """Face 2's plan made 3.5 m off the column's footprint: too far to look up, planned to the
+    column points' top."""
+    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)
+    wm.log.tick_index += 1
+    perceive_step(wm)
+    return plan(wm)
+
+
+def stand_at(wm: World, robot: FakeRobot, pose: Pose2D) -> None:
+    """The robot driven to ``pose`` and tracked there (two perception ticks)."""
+    robot.true_pose = pose
+    for _ in range(2):
+        wm.log.tick_index += 1
+        perceive_step(wm)
+        robot.step(0.1)
+
+
 def test_tilted_frames_show_the_cap_and_the_plan_reaches_it() -> None:
     wm, robot = mission(math.radians(35.0))
     dense = wm.services.dense
@@ -172,10 +190,7 @@ def test_no_look_up_from_far_away() -> None:
 def test_a_face_planned_to_the_column_points_is_replanned_when_a_later_view_sees_the_cap() -> None:
     wm, robot = mission(0.0)
     near = robot.true_pose
-    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)  # too far to look up: planned low
-    wm.log.tick_index += 1
-    perceive_step(wm)
-    views = plan(wm)
+    views = plan_from_afar(wm, robot)
     assert views.height_source == "column points" and views.face.z1_m == pytest.approx(1.6)
     nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}")
     nxt.setup(services=wm.services)
@@ -321,16 +336,9 @@ def test_a_mast_without_depth_looks_once_and_plans_from_the_column_points() -> N
 def test_on_a_mast_a_view_looking_up_feeds_the_height_for_a_replan() -> None:
     wm, robot = mast_mission()
     near = robot.true_pose
-    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)  # too far to look up: planned low
-    wm.log.tick_index += 1
-    perceive_step(wm)
-    views = plan(wm)
+    views = plan_from_afar(wm, robot)
     assert views.height_source == "column points"
-    robot.true_pose = near  # driven to the view: the pose is tracked there
-    for _ in range(2):
-        wm.log.tick_index += 1
-        perceive_step(wm)
-        robot.step(0.1)
+    stand_at(wm, robot, near)  # driven to the view: the pose is tracked there
     tilt = build(TiltCamera, tilt=math.radians(40.0))
     tilt.setup(services=wm.services)
     for _ in range(20):
@@ -354,21 +362,14 @@ def test_on_a_mast_a_view_looking_up_feeds_the_height_for_a_replan() -> None:
 def test_a_face_planned_from_afar_is_looked_up_at_from_its_first_view() -> None:
     wm, robot = mast_mission()
     near = robot.true_pose
-    robot.true_pose = Pose2D(COLUMN_XY[0] - 4.0, 0.0, 0.0)  # too far to look up: planned low
-    wm.log.tick_index += 1
-    perceive_step(wm)
-    views = plan(wm)
+    views = plan_from_afar(wm, robot)
     assert views.height_source == "column points" and not views.looked_up
     nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}")
     nxt.setup(services=wm.services)
     nxt.tick_once()  # not at the face yet: the first view, no look
     assert nxt.status is Status.SUCCESS and robot.tilt_cmd == 0.0
     # the first view was taken level, at the face: nothing showed the cap
-    robot.true_pose = near
-    for _ in range(2):
-        wm.log.tick_index += 1
-        perceive_step(wm)
-        robot.step(0.1)
+    stand_at(wm, robot, near)
     views.note_taken()
     statuses = []
     for _ in range(40):
