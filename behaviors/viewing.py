@@ -145,9 +145,9 @@ def _needs_probe(wm: MissionQueries, column: Any, probe: HeightProbe, looks: int
     voxels, not looked up there ``max_looks`` times yet, the robot near and facing the column."""
     s = wm.services
     spec = s.robot.spec
+    # with a head the look has depth to read: the perception camera's (on the head) or, on a
+    # mast, the inspection camera's (``perception_on_head`` is False only with a mount)
     if spec.tilt_head is None or s.dense is None or looks >= probe.max_looks:
-        return False
-    if not spec.perception_on_head and spec.inspection_camera.mount is None:
         return False
     p = wm.perception.pose
     box = column.box
