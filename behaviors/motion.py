@@ -19,10 +19,15 @@ from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import Target, wrap_angle
 from mapping.grid import OccupancyGrid
+from navigation.api import (
+    BackOutRequest,
+    BackUpRequest,
+    RecoveryMotion,
+    RecoveryRequest,
+    SpinRequest,
+    WaitRequest,
+)
 from navigation.errors import REGION_RETRY_ERRORS, NavError, NavState, as_error, parse_codes
-from navigation.footprint import Footprint
-from navigation.limits import KinematicLimits
-from navigation.recovery import BackOut as BackOutMotion
 from navigation.viewpoints import (
     RegionMemory,
     RegionParams,
@@ -433,14 +438,19 @@ class _RecoveryMotion(ActionLeaf):
     BELIEFS = {"perception": READ, "costmap": READ, "log": WRITE}
     OUTPUT_PORTS: dict = {}
 
-    def _params(self) -> dict[str, float]:
+    def _request(self) -> RecoveryRequest:
         raise NotImplementedError
+
+    def _motion_for(self, request: RecoveryRequest) -> RecoveryMotion:
+        """The mission's motion for ``request`` (``MissionServices.recovery_factory``)."""
+        factory = self.world.services.recovery_factory
+        if factory is None:
+            raise RuntimeError("MissionServices.recovery_factory is not set")
+        return factory(request)
 
     def start(self) -> Outcome:
         wm = self.world
-        if wm.services.recovery_factory is None:
-            raise RuntimeError("MissionQueries.recovery_factory is not set")
-        self._motion = wm.services.recovery_factory(self.KIND, **self._params())
+        self._motion = self._motion_for(self._request())
         p = wm.perception.pose
         self._motion.start(wm.now(), (p.x, p.y, p.yaw))
         wm.event("recovery", f"{self.KIND.lower()}")
@@ -465,8 +475,8 @@ class Spin(_RecoveryMotion):
     KIND = "Spin"
     INPUT_PORTS = {"spin_dist": port(float, 1.57, "angle to turn (rad)")}
 
-    def _params(self) -> dict[str, float]:
-        return {"angle_rad": self.inp("spin_dist")}
+    def _request(self) -> SpinRequest:
+        return SpinRequest(self.inp("spin_dist"))
 
 
 class BackUp(_RecoveryMotion):
@@ -478,8 +488,8 @@ class BackUp(_RecoveryMotion):
         "backup_speed": port(float, 0.05, "speed (m/s)", gt=0.0),
     }
 
-    def _params(self) -> dict[str, float]:
-        return {"distance_m": self.inp("backup_dist"), "speed_mps": self.inp("backup_speed")}
+    def _request(self) -> BackUpRequest:
+        return BackUpRequest(self.inp("backup_dist"), self.inp("backup_speed"))
 
 
 TRAIL_SPACING_M = 0.05
@@ -532,8 +542,8 @@ class BackOut(_RecoveryMotion):
     """Back out of a dead end the way the robot came until it can turn in place
     (``navigation.recovery.BackOut``), where Nav2's straight BackUp is too short or drives into
     the side of a bent pocket. The trail is Perceive's map-frame path (``trail_behind``); the
-    footprint and the limits are the navigator's (the model's footprint when the navigator
-    plans the circle). FAILURE, with the reason in the feedback, without a grid or a trail, or
+    footprint and the limits are those of the mission's recovery factory
+    (``navigation.recovery.RecoveryMotions``: the robot model's polygon, the navigator's limits). FAILURE, with the reason in the feedback, without a grid or a trail, or
     when the motion gives up (no room to turn within ``max_dist``, an obstacle, time)."""
 
     KIND = "BackOut"
@@ -541,23 +551,6 @@ class BackOut(_RecoveryMotion):
         "max_dist": port(float, 2.0, "longest back-out before giving up (m)", gt=0.0),
         "speed": port(float, 0.08, "reverse speed (m/s)", gt=0.0),
     }
-
-    def _backout_for(self, trail: np.ndarray) -> BackOutMotion:
-        """The motion, with the navigator's footprint and limits (the spec's without them)."""
-        robot, nav = self.world.services.robot, self.world.services.navigator
-        footprint = getattr(nav, "footprint", None)
-        if not isinstance(footprint, Footprint):
-            footprint = Footprint.by_model(robot.spec.model)
-        limits = getattr(nav, "limits", None)
-        if not isinstance(limits, KinematicLimits):
-            limits = KinematicLimits.from_spec(robot.spec)
-        return BackOutMotion(
-            trail,
-            footprint,
-            max_distance_m=self.inp("max_dist"),
-            speed_mps=self.inp("speed"),
-            limits=limits,
-        )
 
     def start(self) -> Outcome:
         wm = self.world
@@ -568,10 +561,11 @@ class BackOut(_RecoveryMotion):
         trail = trail_behind(wm.perception.path, length_m=length)
         if len(trail) < 2:
             return failed(None, "back-out: no trail to follow (no positions recorded behind)")
-        self._backout = self._backout_for(trail)
+        request = BackOutRequest(trail, self.inp("max_dist"), self.inp("speed"))
+        self._motion = self._motion_for(request)
         p = wm.perception.pose
         self._xy = (p.x, p.y)
-        self._backout.start(wm.now(), (p.x, p.y, p.yaw))
+        self._motion.start(wm.now(), (p.x, p.y, p.yaw))
         wm.event("recovery", "backout")
         return RUNNING
 
@@ -583,12 +577,12 @@ class BackOut(_RecoveryMotion):
         p = wm.perception.pose
         self._travelled_m += math.hypot(p.x - self._xy[0], p.y - self._xy[1])
         self._xy = (p.x, p.y)
-        v, w, raw = self._backout.step(wm.now(), (p.x, p.y, p.yaw), grid)
+        v, w, raw = self._motion.step(wm.now(), (p.x, p.y, p.yaw), grid)
         state = NavState(raw)
         if state is NavState.SUCCEEDED:
             return Outcome.succeeded(f"backed out {self._travelled_m:.2f} m: room to turn")
         if state is NavState.FAILED:
-            reason = self._backout.reason
+            reason = self._motion.reason
             why = _BACKOUT_REASONS.get(reason, reason).format(max_dist=self.inp("max_dist"))
             return failed(None, f"back-out failed after {self._travelled_m:.2f} m: {why}")
         wm.services.robot.drive(float(v), float(w))
@@ -601,8 +595,8 @@ class Wait(_RecoveryMotion):
     KIND = "Wait"
     INPUT_PORTS = {"wait_duration": port(float, 5.0, "duration (s)", ge=0.0)}
 
-    def _params(self) -> dict[str, float]:
-        return {"duration_s": self.inp("wait_duration")}
+    def _request(self) -> WaitRequest:
+        return WaitRequest(self.inp("wait_duration"))
 
 
 class ClearCostmap(MissionBehaviour):

@@ -34,8 +34,21 @@ from core.labels import Label
 from mapping.api import ColumnMap, Costmap
 from mapping.costmap import PointMemory
 from mapping.goals import FaceGoal
-from navigation.api import GoalNavigator, NavPhase, RecoveryFactory
+from navigation.api import (
+    BackOutRequest,
+    BackUpRequest,
+    GoalNavigator,
+    NavPhase,
+    RecoveryFactory,
+    RecoveryMotion,
+    RecoveryRequest,
+    SpinRequest,
+    WaitRequest,
+)
 from navigation.errors import NavError, NavState, as_error
+from navigation.footprint import Footprint
+from navigation.limits import KinematicLimits
+from navigation.recovery import BackOut as BackOutMotion
 from perception.segmentation.segmenter import FrameSegmenter
 from perception.slam.api import SlamSystem
 from perception.slam.types import TrackingState
@@ -476,6 +489,7 @@ class FakeRecovery:
     ) -> None:
         self.kind, self.v, self.w, self.duration_s = kind, v, w, duration_s
         self.outcome = NavState(outcome)
+        self.reason = ""
         self.t0 = 0.0
 
     def start(self, t: float, pose: Any) -> None:
@@ -487,17 +501,31 @@ class FakeRecovery:
         return self.v, self.w, NavState.RUNNING
 
 
-def fake_recovery_factory(kind: str, **params: float) -> FakeRecovery:
-    """Spin turns, BackUp reverses, Wait stands still, each for a bounded time."""
-    if kind == "Spin":
-        angle = float(params.get("angle_rad", 1.57))
-        return FakeRecovery(kind, 0.0, math.copysign(1.0, angle), abs(angle))
-    if kind == "BackUp":
-        speed = float(params.get("speed_mps", 0.05))
-        return FakeRecovery(
-            kind, -speed, 0.0, float(params.get("distance_m", 0.3)) / max(speed, 1e-3)
-        )
-    return FakeRecovery(kind, 0.0, 0.0, float(params.get("duration_s", 1.0)))
+@dataclass(frozen=True)
+class FakeRecoveries:
+    """The test kit's recovery factory: Spin turns, BackUp reverses and Wait stands still, each
+    for a bounded time and without a grid (``FakeRecovery``); BackOut is navigation's real one
+    with ``footprint`` and ``limits`` (it needs the grid its test builds). ``make_world`` builds
+    it from the robot's spec; a test swaps in another footprint with ``world.use``."""
+
+    footprint: Footprint
+    limits: KinematicLimits
+
+    @classmethod
+    def for_spec(cls, spec: TurtleBot3Spec) -> FakeRecoveries:
+        return cls(Footprint.by_model(spec.model), KinematicLimits.from_spec(spec))
+
+    def __call__(self, request: RecoveryRequest) -> RecoveryMotion:
+        match request:
+            case SpinRequest(angle_rad=angle):
+                return FakeRecovery("Spin", 0.0, math.copysign(1.0, angle), abs(angle))
+            case BackUpRequest(distance_m=distance, speed_mps=speed):
+                return FakeRecovery("BackUp", -speed, 0.0, distance / max(speed, 1e-3))
+            case WaitRequest(duration_s=duration):
+                return FakeRecovery("Wait", 0.0, 0.0, duration)
+            case BackOutRequest(trail=trail, max_distance_m=distance, speed_mps=speed):
+                return BackOutMotion(trail, self.footprint, distance, speed, limits=self.limits)
+        raise TypeError(f"not a recovery request: {request!r}")
 
 
 # --- costmap ------------------------------------------------------------------------------------
@@ -593,7 +621,7 @@ def make_world(
         navigator=navigator or FakeNavigator(),
         params=params or MissionParams(),
         costmap=costmap if costmap is not None else FakeCostmap(),
-        recovery_factory=fake_recovery_factory,
+        recovery_factory=FakeRecoveries.for_spec(robot.spec),
         capture_sink=CaptureList(captures),
     )
     world = World(services)
@@ -665,6 +693,6 @@ if TYPE_CHECKING:
         mapper: ColumnMap = FakeMapper()
         navigator: GoalNavigator = FakeNavigator()
         costmap: Costmap = FakeCostmap()
-        recoveries: RecoveryFactory = fake_recovery_factory
+        recoveries: RecoveryFactory = FakeRecoveries.for_spec(robot.spec)
         sink: CaptureSink = CaptureList()
         del slam, segmenter, mapper, navigator, costmap, recoveries, sink

@@ -6,11 +6,25 @@ it where the mission's services are built."""
 from __future__ import annotations
 
 import enum
+from dataclasses import dataclass
 from typing import Any, Protocol
+
+import numpy as np
 
 from navigation.errors import NavError, NavState
 
-__all__ = ["GoalNavigator", "NavOutcome", "NavPhase", "RecoveryFactory", "RecoveryMotion"]
+__all__ = [
+    "BackOutRequest",
+    "BackUpRequest",
+    "GoalNavigator",
+    "NavOutcome",
+    "NavPhase",
+    "RecoveryFactory",
+    "RecoveryMotion",
+    "RecoveryRequest",
+    "SpinRequest",
+    "WaitRequest",
+]
 
 Pose = tuple[float, float, float]
 """(x, y, yaw) in the map frame: metres, radians."""
@@ -78,7 +92,10 @@ class GoalNavigator(Protocol):
 
 
 class RecoveryMotion(Protocol):
-    """A bounded recovery (Spin, BackUp, Wait): started once, stepped until it ends."""
+    """A bounded recovery (Spin, BackUp, Wait, BackOut): started once, stepped until it ends."""
+
+    reason: str
+    """After a failure, why (``timeout``, ``collision_ahead``, ``no_room_to_turn``); else ""."""
 
     def start(self, t: float, pose: Pose) -> None: ...
 
@@ -86,8 +103,45 @@ class RecoveryMotion(Protocol):
         """(v, w, state): the command and RUNNING, SUCCEEDED or FAILED."""
 
 
-class RecoveryFactory(Protocol):
-    """``factory(kind, **params)``: a recovery motion of ``kind`` (``"Spin"``: ``angle_rad``;
-    ``"BackUp"``: ``distance_m``, ``speed_mps``; ``"Wait"``: ``duration_s``)."""
+@dataclass(frozen=True)
+class SpinRequest:
+    """Turn in place by ``angle_rad`` (positive: counter-clockwise)."""
 
-    def __call__(self, kind: str, **params: float) -> RecoveryMotion: ...
+    angle_rad: float
+
+
+@dataclass(frozen=True)
+class BackUpRequest:
+    """Reverse straight for ``distance_m`` at ``speed_mps``."""
+
+    distance_m: float
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class WaitRequest:
+    """Stand still for ``duration_s`` of mission time."""
+
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class BackOutRequest:
+    """Reverse along ``trail`` ((N, 2) map-frame positions the robot passed, oldest first) until
+    the footprint can turn in place; give up after ``max_distance_m``."""
+
+    trail: np.ndarray
+    max_distance_m: float
+    speed_mps: float
+
+
+RecoveryRequest = SpinRequest | BackUpRequest | WaitRequest | BackOutRequest
+"""What a recovery leaf asks for; the factory adds what the mission knows (the kinematic limits,
+the footprint the navigator plans with)."""
+
+
+class RecoveryFactory(Protocol):
+    """``factory(request)``: the motion for a ``RecoveryRequest``, built with the mission's
+    limits and footprint (``navigation.recovery.RecoveryMotions``; the test kit's fakes)."""
+
+    def __call__(self, request: RecoveryRequest) -> RecoveryMotion: ...

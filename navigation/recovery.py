@@ -2,17 +2,21 @@
 time and checked against the grid.
 
 Each has ``start(t, pose)`` and ``step(t, pose, grid) -> (v, w, state)`` with a ``NavState``;
-after a failure ``reason`` says why (``timeout``, ``collision_ahead``).
+after a failure ``reason`` says why (``timeout``, ``collision_ahead``). ``RecoveryMotions`` is the
+mission's factory (``navigation.api.RecoveryFactory``): a leaf's request in, the motion out, with
+the mission's limits and footprint.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from core.geometry import wrap_angle
 from mapping.grid import OccupancyGrid
+from navigation.api import BackOutRequest, BackUpRequest, RecoveryRequest, SpinRequest, WaitRequest
 from navigation.errors import NavState
 from navigation.footprint import Footprint, can_turn_around, footprint_collides, turn_collides
 from navigation.limits import KinematicLimits
@@ -302,3 +306,30 @@ class Wait(_Recovery):
         if t - self._t0 >= self.duration_s:
             return self._finish(SUCCEEDED)
         return 0.0, 0.0, RUNNING
+
+
+@dataclass(frozen=True)
+class RecoveryMotions:
+    """The mission's recovery factory: each ``RecoveryRequest`` as its motion, with the
+    navigator's ``limits`` and the robot's ``footprint``. A Spin checks the polygon's sweep
+    when ``spin_checks_polygon`` (the navigator plans with the polygon; a Waffle Pi's back
+    sweeps 0.257 m, and a spin beside a post would hit it), else the circle; a BackOut always
+    needs the polygon, to know where the robot can turn in place."""
+
+    limits: KinematicLimits
+    footprint: Footprint
+    spin_checks_polygon: bool = True
+
+    def __call__(self, request: RecoveryRequest) -> Spin | BackUp | Wait | BackOut:
+        lim = self.limits
+        match request:
+            case SpinRequest(angle_rad=angle):
+                polygon = self.footprint if self.spin_checks_polygon else None
+                return Spin(angle, limits=lim, max_w=lim.max_w, footprint=polygon)
+            case BackUpRequest(distance_m=distance, speed_mps=speed):
+                return BackUp(distance, speed, limits=lim)
+            case WaitRequest(duration_s=duration):
+                return Wait(duration, limits=lim)
+            case BackOutRequest(trail=trail, max_distance_m=distance, speed_mps=speed):
+                return BackOut(trail, self.footprint, distance, speed, limits=lim)
+        raise TypeError(f"not a recovery request: {request!r}")

@@ -198,7 +198,6 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
     from mapping.costmap import CostmapParams, MissionCostmap
     from mapping.dense import DepthPoints
     from navigation import recovery
-    from navigation.api import RecoveryMotion
     from navigation.footprint import Footprint
     from navigation.limits import KinematicLimits
     from navigation.navigator import Navigator
@@ -230,21 +229,11 @@ def make_world_model(cfg: MissionConfig, robot: Robot) -> World:
 
     navigator = Navigator(limits, cfg.navigation, Footprint.by_model(robot.spec.model))
 
-    def recovery_factory(kind: str, **params: float) -> RecoveryMotion:
-        if kind == "Spin":
-            # the navigator's polygon (None with navigation.use_footprint=false): a Waffle Pi's
-            # back sweeps 0.257 m, and a spin beside a post or a crate would hit it
-            return recovery.Spin(
-                params["angle_rad"],
-                limits=limits,
-                max_w=limits.max_w,
-                footprint=navigator.footprint,
-            )
-        if kind == "BackUp":
-            return recovery.BackUp(params["distance_m"], params["speed_mps"], limits=limits)
-        if kind == "Wait":
-            return recovery.Wait(params["duration_s"], limits=limits)
-        raise ValueError(f"unknown recovery {kind!r}")
+    recovery_factory = recovery.RecoveryMotions(
+        limits,
+        Footprint.by_model(robot.spec.model),
+        spin_checks_polygon=navigator.footprint is not None,
+    )
 
     services = MissionServices(
         robot=robot,

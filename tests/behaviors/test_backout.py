@@ -1,5 +1,5 @@
 """BackOut (behaviors.motion): a Waffle Pi that drove into a dead end too narrow to turn in
-backs out along the trail Perceive recorded, with the navigator's footprint, until it can turn;
+backs out along the trail Perceive recorded, with the robot's footprint, until it can turn;
 without a trail, a grid or room to turn it fails and says why."""
 
 from __future__ import annotations
@@ -135,15 +135,16 @@ def test_trail_behind_thins_bounds_and_stops_at_a_map_jump() -> None:
     assert trail_behind([]).shape == (0, 2)
 
 
-def test_backout_takes_the_navigators_footprint_and_limits() -> None:
-    """The mission's navigator carries the footprint it plans with: BackOut checks that one,
-    not the circle. With a Burger's (a turn sweeps 0.148 m; the corridor is 0.48 m wide) the
-    end of the bent leg already has room to turn: a few centimetres back and it is done."""
+def test_backout_takes_the_recovery_factorys_footprint_and_limits() -> None:
+    """The mission's recovery factory carries the robot's footprint and the navigator's limits:
+    BackOut checks that polygon. With a Burger's (a turn sweeps 0.148 m; the corridor is 0.48 m
+    wide) the end of the bent leg already has room to turn: a few centimetres back and it is
+    done."""
     from navigation.limits import KinematicLimits
-    from navigation.navigator import Navigator
+    from navigation.recovery import RecoveryMotions
 
     wm, grid, perceive = _drive_in(25.0)
-    wm.use(navigator=Navigator(KinematicLimits(max_v=0.26), footprint=Footprint.burger()))
+    wm.use(recovery_factory=RecoveryMotions(KinematicLimits(max_v=0.26), Footprint.burger()))
     node, poses = _back_out(wm, perceive)
     assert node.status == Status.SUCCESS
     travelled = float(np.hypot(*(poses[-1][:2] - poses[0][:2])))

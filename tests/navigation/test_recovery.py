@@ -135,3 +135,36 @@ def test_spin_with_the_footprint_refuses_a_turn_its_corners_would_sweep_into_a_w
     # stopped 0.3 rad (its look-ahead) before the corner meets the wall, at about 0.44 rad
     assert 0.0 <= sim.pose[2] < 0.2
     assert not footprint_collides(grid, sim.pose, Footprint.waffle_pi())[0]
+
+
+def test_the_recovery_factory_builds_each_request_with_the_missions_limits_and_footprint():
+    """``RecoveryMotions``: a leaf's typed request in, the motion out. The Waffle Pi's Spin by
+    the wall above refuses the turn when the navigator plans with the polygon and turns when it
+    plans the circle; BackOut gets the polygon either way, and the limits are the factory's."""
+    from navigation.api import BackOutRequest, BackUpRequest, SpinRequest, WaitRequest
+    from navigation.footprint import Footprint
+    from navigation.recovery import RecoveryMotions
+
+    grid = build_grid(None, [((-0.36, 0.0), (0.2, 1.5), 0.0)], GridParams(assume_free=True),
+                      0.15, (-1.0, -1.0, 1.0, 1.0))  # fmt: skip
+    lim = KinematicLimits(max_v=0.26, max_w=1.2, radius_m=0.15)
+    fp = Footprint.waffle_pi()
+    polygon, circle = RecoveryMotions(lim, fp), RecoveryMotions(lim, fp, spin_checks_polygon=False)
+    spin = polygon(SpinRequest(math.pi / 2))
+    assert isinstance(spin, Spin) and spin.footprint is fp and spin.max_w == 1.2
+    assert run_recovery(UnicycleSim(lim, np.zeros(3)), spin, grid) is NavState.FAILED
+    assert spin.reason == "collision_ahead"
+    spin = circle(SpinRequest(math.pi / 2))
+    assert spin.footprint is None
+    assert run_recovery(UnicycleSim(lim, np.zeros(3)), spin, grid) is NavState.SUCCEEDED
+    backup = polygon(BackUpRequest(0.15, 0.05))
+    assert isinstance(backup, BackUp) and (backup.distance_m, backup.speed_mps) == (0.15, 0.05)
+    wait = circle(WaitRequest(2.0))
+    assert isinstance(wait, Wait) and wait.time_allowance_s == 2.0 and wait.limits is lim
+    trail = np.array([[-1.0, 0.0], [0.0, 0.0]])
+    backout = circle(BackOutRequest(trail, 1.5, 0.08))
+    assert isinstance(backout, BackOut) and backout.footprint is fp
+    assert (backout.max_distance_m, backout.speed_mps) == (1.5, 0.08)
+    assert backout.trail == pytest.approx(trail)
+    with pytest.raises(TypeError, match="not a recovery request"):
+        polygon("Spin")  # type: ignore[arg-type]
