@@ -1,12 +1,16 @@
 """Where a face seen in an image is centred along it, against the face the map believes in: the
 measurement the alignment's lateral correction (``behaviors.align.CorrectLateral``) shifts a
-face's goal by. Metres in the map frame.
+face's goal by; and where a depth image puts the face's plane, its ends and its top
+(``measure_face_plane``), which a coverage mission plans a face's views from when the box the map
+fitted is off (``behaviors.viewing``). Metres in the map frame.
 
 Pure: numpy only.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -97,3 +101,123 @@ def _run_around(t: np.ndarray, t0: float, gap_m: float) -> np.ndarray:
         counts = [int(np.sum((t >= a) & (t <= b))) for a, b in zip(starts, ends)]
         k = int(np.argmax(counts))
     return (t >= starts[k]) & (t <= ends[k])
+
+
+CAP_MARGIN_M = 0.1
+"""``measure_face_plane`` measures a face's ends on its points at least this far below the top
+seen."""
+
+
+@dataclass(frozen=True)
+class FacePlane:
+    """A face as one depth image shows it, against the face the map believes in
+    (``measure_face_plane``)."""
+
+    offset_m: float
+    """Where the face's plane lies along the believed outward normal, from the believed plane
+    (positive: farther out, towards a camera in front of it)."""
+    lateral_m: float | None
+    """Where the face is centred along it (``face_tangent`` of the normal), from the believed
+    centre; None when neither end is in view (the centre is then not measured)."""
+    width_m: float | None
+    """The face's width where both its ends are in view, else None."""
+    top_m: float
+    """Highest point of the plane seen (a lower bound of the face's top where the image's upper
+    border cuts the face)."""
+    n_points: int
+    """Sampled pixels on the measured plane."""
+
+
+def measure_face_plane(
+    depth_m: np.ndarray,
+    K: Any,
+    T_map_cam: np.ndarray,
+    center_xy: tuple[float, float],
+    normal_xy: tuple[float, float],
+    width_m: float,
+    z1_m: float,
+    search_m: float = 0.5,
+    plane_tol_m: float = 0.05,
+    min_points: int = 150,
+    min_z_m: float = 0.1,
+    gap_m: float = 0.1,
+    stride: int = 4,
+) -> FacePlane | None:
+    """Measure the vertical face believed at ``center_xy`` (on the floor), outward ``normal_xy``,
+    ``width_m`` wide and ``z1_m`` tall in a depth image (intrinsics ``K``, camera pose
+    ``T_map_cam``, map frame). The points of the sampled pixels (every ``stride``-th) within
+    ``search_m`` of the believed plane, beside the believed face by at most ``search_m`` and
+    between ``min_z_m`` (not the floor) and ``z1_m`` (not the cap above; at any height when
+    too few are below it: a view above a face believed too low) vote for the plane's
+    offset along the normal in 2 cm bins; the fullest pair of bins is the plane (a side face,
+    seen at a slant, spreads its points over many bins), refined to the median within
+    ``plane_tol_m``. The points on that plane at any height above ``min_z_m`` (the contiguous
+    run along the face, gaps up to ``gap_m``, around the believed centre) give its top; those
+    ``CAP_MARGIN_M`` below the top give its ends (an end on the image's left or right border is
+    cut, not measured). None with fewer than ``min_points`` points on the plane."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    h, w = depth.shape
+    vv, uu = np.mgrid[stride // 2 : h : stride, stride // 2 : w : stride]
+    d = depth[vv, uu]
+    ok = d > 0
+    if ok.sum() < min_points:
+        return None
+    T = np.asarray(T_map_cam, dtype=np.float64)
+    pts = backproject(uu[ok], vv[ok], d[ok], K) @ T[:3, :3].T + T[:3, 3]
+    u_px = uu[ok]
+    n = np.asarray(normal_xy, dtype=float)
+    tangent = face_tangent(n)
+    rel = pts[:, :2] - np.asarray(center_xy, dtype=float)
+    dn, t, z = rel @ n, rel @ tangent, pts[:, 2]
+    near = (np.abs(dn) <= search_m) & (np.abs(t) <= 0.5 * width_m + search_m) & (z >= min_z_m)
+    votes = near & (z <= z1_m)
+    if votes.sum() < min_points:
+        votes = near  # a view above the believed top (believed too low): every height votes
+    if votes.sum() < min_points:
+        return None
+    bin_m = 0.02
+    n_bins = int(math.ceil(2 * search_m / bin_m))
+    idx = np.clip(((dn[votes] + search_m) / bin_m).astype(int), 0, n_bins - 1)
+    counts = np.bincount(idx, minlength=n_bins)
+    pair = counts + np.concatenate([counts[1:], [0]])
+    k = int(np.argmax(pair))
+    offset = -search_m + (k + 1) * bin_m
+    for _ in range(3):
+        on = votes & (np.abs(dn - offset) <= plane_tol_m)
+        if not on.any():
+            return None
+        offset = float(np.median(dn[on]))
+    on = near & (np.abs(dn - offset) <= plane_tol_m)
+    if on.sum() < min_points:
+        return None
+    run = _run_around(t[on], 0.0, gap_m)
+    z_on = z[on][run]
+    if z_on.size < min_points:
+        return None
+    top = float(np.percentile(z_on, 99.0))
+    # the ends from the face below its top: the underside of a cap that overhangs the face
+    # crosses the plane's line there, beyond the face's ends
+    wall = on & (z <= top - CAP_MARGIN_M)
+    if wall.sum() < min_points:
+        return FacePlane(float(offset), None, None, top, int(z_on.size))
+    run = _run_around(t[wall], 0.0, gap_m)
+    t_on, u_on = t[wall][run], u_px[wall][run]
+    lo, hi = (float(v) for v in np.percentile(t_on, [1.0, 99.0]))
+    border = (u_on <= stride) | (u_on >= w - 1 - stride)
+    cut_lo = bool(np.any(border & (t_on <= lo + 0.05)))
+    cut_hi = bool(np.any(border & (t_on >= hi - 0.05)))
+    width: float | None = None
+    lateral: float | None = None
+    if not cut_lo and not cut_hi:
+        width, lateral = hi - lo, 0.5 * (lo + hi)
+    elif not cut_lo:
+        lateral = lo + 0.5 * max(float(width_m), hi - lo)
+    elif not cut_hi:
+        lateral = hi - 0.5 * max(float(width_m), hi - lo)
+    return FacePlane(
+        offset_m=float(offset),
+        lateral_m=None if lateral is None else float(lateral),
+        width_m=None if width is None else float(width),
+        top_m=top,
+        n_points=int(z_on.size),
+    )
