@@ -23,6 +23,7 @@ from behaviors.services import MissionServices
 from behaviors.targets import AllColumnsDone, FaceDone, SelectTarget, SkipFace
 from behaviors.viewing import (
     FinishFaceViews,
+    MeasureFace,
     NavigateToPose,
     NextView,
     PlanFaceViews,
@@ -61,6 +62,7 @@ MISSION_NODES: dict[str, type] = {
         TiltCamera,
         NavigateToPose,
         CaptureViewImage,
+        MeasureFace,
         SkipView,
         FinishFaceViews,
     )

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -35,6 +35,8 @@ from behaviors.nav_step import drive_along, step_navigator
 from behaviors.world_model import MissionQueries, Target
 from mapping.coverage import CoverageParams, FaceSurface, box_faces
 from mapping.face_height import face_top
+from mapping.face_offset import FacePlane, measure_face_plane
+from mapping.goals import face_tangent
 from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face, unreachable_text
 from navigation.errors import NavError, NavState, as_error
 
@@ -63,6 +65,8 @@ class FaceViews:
     replans: int = 0
     looked_up: bool = False
     """Whether the robot has looked up at this face's column for its height (``HeightProbe``)."""
+    moves: int = 0
+    """Times the face was moved to where the inspection camera's depth saw it (``MeasureFace``)."""
 
     def note_taken(self) -> None:
         """The current view's images were taken."""
@@ -440,17 +444,22 @@ def plan_record(views: FaceViews, tilt_head: bool) -> dict[str, Any]:
     }
 
 
+LOWER_BOUNDS = ("column points", "face depth")
+"""Height sources that are lower bounds of the face's top: the column's points, the highest
+point of the face an image's depth showed (``MeasureFace``)."""
+
 REPLAN_MIN_M = 0.15
 """A face planned to its column points' top is re-planned when the structure above shows up
 in a later view's tilted frames at least this much higher (a lower bound was planned)."""
 
 
 def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
-    """Re-plan ``views`` when it was planned to the column points' top and the map now shows the
-    underside of the structure on the column higher up (the tilted frames of the views taken
-    meanwhile saw it): the views already taken count as covered, the rest of the face gets new
-    views. Once per face; True when the plan changed."""
-    if views.height_source != "column points" or views.replans > 0 or views.params is None:
+    """Re-plan ``views`` when it was planned to a lower bound of its top (``LOWER_BOUNDS``) and
+    the map now shows the underside of the structure on the column higher up (the tilted frames
+    of the views taken meanwhile saw it): the views already taken count as covered, the rest of
+    the face gets new views; a face ``MeasureFace`` moved keeps its measured plane. Once the
+    plan runs to the structure above it is not re-planned again; True when the plan changed."""
+    if views.height_source not in LOWER_BOUNDS or views.params is None:
         return False
     col = wm.column(views.target.column_id)
     if col is None:
@@ -461,6 +470,24 @@ def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
     face, source = est
     if face.height_m < views.face.height_m + REPLAN_MIN_M:
         return False
+    if views.moves > 0:
+        face = replace(views.face, z1_m=face.z1_m)  # the plane where depth saw it, taller
+    old_h = views.face.height_m
+    _replan(
+        wm,
+        views,
+        face,
+        source,
+        f"re-planned for a {face.height_m:.2f} m face (was {old_h:.2f} m; height from the "
+        f"{source})",
+    )
+    return True
+
+
+def _replan(wm: MissionQueries, views: FaceViews, face: FaceSurface, source: str, why: str) -> None:
+    """Re-plan the rest of ``views`` for ``face`` (the views taken count as covered), record
+    the plan and say ``why`` on the timeline."""
+    assert views.params is not None
     robot = wm.services.robot
     plan = plan_face(
         face,
@@ -471,15 +498,13 @@ def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
         _is_free(wm),
         taken=views.done,
     )
-    old_h = views.face.height_m
     views.face, views.plan, views.height_source = face, plan, source
     views.pending = from_lift(plan.views, robot.lift_m())
     views.replans += 1
     t = views.target
     wm.faces.view_plans[t.key()] = plan_record(views, robot.spec.tilt_head is not None)
     text = (
-        f"C{t.column_id} f{t.face}: re-planned for a {face.height_m:.2f} m face (was "
-        f"{old_h:.2f} m; height from the {source}), {len(plan.views)} more views, predicted "
+        f"C{t.column_id} f{t.face}: {why}, {len(plan.views)} more views, predicted "
         f"{plan.predicted_coverage:.0%}"
     )
     if plan.reason:
@@ -487,7 +512,6 @@ def replan_taller(wm: MissionQueries, views: FaceViews) -> bool:
         if plan.unreachable > 0:
             text += f" ({unreachable_text(plan.unreachable, plan.reason, plan.reached_m)})"
     wm.event("viewplan", text)
-    return True
 
 
 class NextView(MissionBehaviour):
@@ -541,7 +565,7 @@ class NextView(MissionBehaviour):
         (it has driven to a view), and no look has been made for it: the views of a face
         planned low never tilt up far enough to see the cap, so ``replan_taller`` would wait
         for nothing."""
-        if views.looked_up or views.height_source != "column points" or views.replans > 0:
+        if views.looked_up or views.height_source != "column points":
             return False
         if views.taken + views.missed == 0:
             return False  # not driven to the face yet
@@ -693,6 +717,112 @@ class NavigateToPose(MissionBehaviour):
                 self.world.services.navigator.cancel()
             except (RuntimeError, AttributeError):
                 pass
+
+
+@dataclass(frozen=True)
+class FaceMeasure:
+    """When ``MeasureFace`` moves a face to where the inspection camera's depth sees it."""
+
+    min_shift_m: float = 0.05
+    """The plane (along the normal) or the centre (along the face) this far off moves the face:
+    the capture's depth check (``perception.image_quality.FACE_DEPTH_TOL``) allows 10 cm, and a
+    face a few centimetres off is still imaged where the plan expects it."""
+    min_width_change_m: float = 0.1
+    """A width measured with both ends in view this much off the planned one replaces it (a
+    box fitted too wide puts the face's check on the background beside it)."""
+    max_moves: int = 3
+    """Moves per face at most (each one re-plans the rest of its views)."""
+    min_top_gain_m: float = REPLAN_MIN_M
+    """The face seen at least this much above its planned top (a lower bound, or a structure
+    above misread low) makes it that tall."""
+
+
+def measure_face(wm: MissionQueries, views: FaceViews, m: FaceMeasure) -> FacePlane | None:
+    """The face of ``views`` in the inspection camera's depth now (``Robot.capture_depth``, the
+    pose the robot holds, the measured tilt and lift): ``mapping.face_offset.measure_face_plane``.
+    None without a mast (the capture's depth check is on the mast's camera), without depth, or
+    when the face is not in view."""
+    robot = wm.services.robot
+    if robot.spec.inspection_camera.mount is None:
+        return None
+    got = robot.capture_depth()
+    if got is None:
+        return None
+    depth, K = got
+    T_map_cam = wm.perception.pose.T() @ robot.T_base_inspection_at(float(robot.tilt_rad()))
+    f = views.face
+    return measure_face_plane(depth, K, T_map_cam, f.center_xy, f.normal_xy, f.width_m, f.z1_m)
+
+
+def moved_face(
+    face: FaceSurface, seen: FacePlane, m: FaceMeasure, move: bool, height_fixed: bool
+) -> tuple[FaceSurface, list[str]]:
+    """``face`` where ``seen`` puts it, and what changed in words (empty: nothing): its plane
+    and centre when ``move`` and they are ``min_shift_m`` off, its width when measured
+    ``min_width_change_m`` off; its top when seen ``min_top_gain_m`` higher (unless
+    ``height_fixed``: a height given on the port)."""
+    changes: list[str] = []
+    c = np.asarray(face.center_xy, dtype=float)
+    n = np.asarray(face.normal_xy, dtype=float)
+    width, z1 = face.width_m, face.z1_m
+    if move and abs(seen.offset_m) >= m.min_shift_m:
+        c = c + n * seen.offset_m
+        changes.append(f"plane {seen.offset_m:+.2f} m")
+    if move and seen.lateral_m is not None and abs(seen.lateral_m) >= m.min_shift_m:
+        c = c + face_tangent(n) * seen.lateral_m
+        changes.append(f"centre {seen.lateral_m:+.2f} m along")
+    if move and seen.width_m is not None and abs(seen.width_m - width) >= m.min_width_change_m:
+        changes.append(f"width {width:.2f} -> {seen.width_m:.2f} m")
+        width = seen.width_m
+    if not height_fixed and seen.top_m >= z1 + m.min_top_gain_m:
+        changes.append(f"top {z1:.2f} -> {seen.top_m:.2f} m")
+        z1 = seen.top_m
+    if not changes:
+        return face, changes
+    return replace(face, center_xy=(float(c[0]), float(c[1])), width_m=width, z1_m=z1), changes
+
+
+class MeasureFace(MissionBehaviour):
+    """Measure the face of ``views`` in the inspection camera's depth where the robot stands
+    (after a view, taken or missed, with the camera still at the view's tilt and height) and,
+    where the depth puts it elsewhere than planned, move it there and re-plan its remaining
+    views (``FaceMeasure``): a box the map fitted 10-35 cm off fails the capture's depth check
+    at every view planned from it, and the views re-planned from the measured plane pass it;
+    the face seen above its planned top makes it taller. A missed view's part of the face is
+    in the re-plan (the views taken count as covered), so the view is retried, not dropped.
+    SUCCESS always (nothing measured: the plan stays)."""
+
+    MEASURE = FaceMeasure()
+
+    INPUT_PORTS = {"views": port(FaceViews, None, "the face's plan")}
+    BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
+    OUTPUT_PORTS: dict = {}
+
+    def update(self) -> Status:
+        wm = self.world
+        views: FaceViews = self.inp("views")
+        if views.params is None:
+            return Status.SUCCESS
+        m = self.MEASURE
+        seen = measure_face(wm, views, m)
+        if seen is None:
+            return Status.SUCCESS
+        wm.log.count("face_measurements")
+        face, changes = moved_face(
+            views.face, seen, m, views.moves < m.max_moves, views.height_source == "port"
+        )
+        if not changes:
+            return Status.SUCCESS
+        moved = face.center_xy != views.face.center_xy or face.width_m != views.face.width_m
+        views.moves += int(moved)
+        source = views.height_source
+        if face.z1_m != views.face.z1_m:
+            source = "face depth"
+        _replan(
+            wm, views, face, source, "moved to where depth sees it (" + ", ".join(changes) + ")"
+        )
+        self.feedback_message = ", ".join(changes)
+        return Status.SUCCESS
 
 
 class SkipView(MissionBehaviour):

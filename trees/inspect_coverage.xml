@@ -46,8 +46,10 @@
 
   <!-- One face: plan its views, then for each view level the camera, drive there (with
        recoveries), tilt, take one image, level again; a view that cannot be reached or imaged
-       is counted as missed and the next one follows. FinishFaceViews marks the face done with
-       the views it got (skipped when it got none). -->
+       is counted as missed and the next one follows. After each view, taken or missed,
+       MeasureFace moves the face to where the inspection camera's depth sees it (plane, ends,
+       top) and re-plans the views left when it was off: a missed view's part is re-planned.
+       FinishFaceViews marks the face done with the views it got (skipped when it got none). -->
   <BehaviorTree ID="CoverFace">
     <Fallback name="FaceOrSkip">
       <ReactiveSequence name="WhileOpen">
@@ -69,9 +71,13 @@
                     </RecoveryNode>
                     <TiltCamera name="TiltToView" tilt="{tilt}" lift="{lift}"/>
                     <CaptureViewImage name="CaptureView" target="{target}" views="{views}"/>
+                    <MeasureFace name="MeasureTaken" views="{views}"/>
                     <TiltCamera name="Level" tilt="0.0"/>
                   </Sequence>
-                  <SkipView name="MissView" views="{views}"/>
+                  <Sequence name="Miss">
+                    <MeasureFace name="MeasureMissed" views="{views}"/>
+                    <SkipView name="MissView" views="{views}"/>
+                  </Sequence>
                 </Fallback>
               </Sequence>
             </Repeat>
@@ -129,6 +135,9 @@
       <input_port name="corridor" type="Corridor">from DismissStrayColumns (unset: one of this node's own, 8 m / 4 m)</input_port>
     </Action>
     <Action ID="FinishFaceViews">
+      <input_port name="views" type="FaceViews">the face's plan</input_port>
+    </Action>
+    <Action ID="MeasureFace">
       <input_port name="views" type="FaceViews">the face's plan</input_port>
     </Action>
     <Action ID="NavigateToPose">

@@ -1,0 +1,124 @@
+"""MeasureFace: a face's plan moved to where the mast camera's depth sees the face (its plane,
+its ends, its top), and the rest of its views re-planned from there."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from behaviors.capture import MIN_FACE_AGREE
+from behaviors.testing import build
+from behaviors.viewing import FaceMeasure, FaceViews, MeasureFace, moved_face
+from mapping.coverage import FaceSurface
+from mapping.face_offset import FacePlane
+from perception.image_quality import face_in_depth
+from tests.behaviors.test_viewing_height import (
+    MastRobot,
+    mast_mission,
+    plan_from_afar,
+    stand_at,
+)
+from tests.mapping.test_dense_overhead import CAP_Z, COLUMN_XY, render_depth
+
+TRUE_FACE_X = COLUMN_XY[0] - 0.5
+"""The column's -x face (face 2), the one the robot stands in front of."""
+
+
+def tilt_to(robot: MastRobot, tilt_deg: float) -> None:
+    robot.tilt = robot.tilt_cmd = math.radians(tilt_deg)
+
+
+def measure(wm, views: FaceViews) -> MeasureFace:
+    py_trees.blackboard.Blackboard.set("/views", views)
+    node = build(MeasureFace, views="{views}")
+    node.setup(services=wm.services)
+    node.tick_once()
+    assert node.status is Status.SUCCESS
+    return node
+
+
+def agree(robot: MastRobot, wm, f: FaceSurface) -> float:
+    """What the capture's depth check (``face_in_depth``) says of ``f`` from where the robot is."""
+    depth, K = robot.capture_depth()
+    T = wm.perception.pose.T() @ robot.T_base_inspection_at(robot.tilt)
+    return face_in_depth(depth, K, T, f.center_xy, f.normal_xy, f.width_m, f.z0_m, f.z1_m).agree
+
+
+def test_a_face_planned_off_is_moved_where_depth_sees_it_and_replanned() -> None:
+    wm, robot = mast_mission()
+    near = robot.true_pose
+    views = plan_from_afar(wm, robot)
+    stand_at(wm, robot, near)
+    tilt_to(robot, 10.0)
+    true = views.face
+    assert true.center_xy[0] == pytest.approx(TRUE_FACE_X, abs=0.01)
+    # the box fitted 0.25 m out of the face (towards the robot), 0.2 m to the side, too wide
+    off = replace(true, center_xy=(TRUE_FACE_X - 0.25, 0.2), width_m=1.5)
+    views.face = off
+    assert agree(robot, wm, off) < MIN_FACE_AGREE  # every view of it would fail the check
+    measure(wm, views)
+    f = views.face
+    assert f.center_xy == pytest.approx((TRUE_FACE_X, 0.0), abs=0.03)
+    assert f.width_m == pytest.approx(1.0, abs=0.05)
+    assert views.moves == 1 and views.replans == 1
+    assert agree(robot, wm, f) >= 0.95
+    # the views left stand at their stand-offs from the true face
+    mount_x = float(robot.T_base_inspection[0, 3])
+    assert views.pending
+    for v in views.pending:
+        assert TRUE_FACE_X - v.x - mount_x == pytest.approx(v.standoff_m, abs=0.03)
+        assert abs(v.y) <= 0.5 + 1e-6  # along the true face, not the one fitted 0.2 m aside
+    # measured again from the same place: nothing left to move, no re-plan
+    measure(wm, views)
+    assert views.moves == 1 and views.replans == 1
+
+
+def test_a_face_planned_to_its_column_points_grows_to_the_top_depth_sees() -> None:
+    wm, robot = mast_mission()
+    near = robot.true_pose
+    views = plan_from_afar(wm, robot)
+    assert views.height_source == "column points" and views.face.z1_m == pytest.approx(1.6)
+    stand_at(wm, robot, near)
+    tilt_to(robot, 40.0)  # the mast's camera, 1.55 m up, looks up the face to the cap
+    node = measure(wm, views)
+    assert views.height_source == "face depth" and views.moves == 0
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.06)
+    assert views.face.center_xy[0] == pytest.approx(TRUE_FACE_X, abs=1e-9)  # plane unchanged
+    assert "top 1.60 ->" in node.feedback_message
+    assert views.plan.reached_m[1] == pytest.approx(views.face.z1_m, abs=0.06)
+
+
+def test_moved_face_keeps_small_errors_a_port_height_and_its_move_budget() -> None:
+    face = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
+    m = FaceMeasure()
+    small = FacePlane(0.03, -0.04, 1.05, 3.0, 500)
+    assert moved_face(face, small, m, True, False) == (face, [])
+    big = FacePlane(-0.2, 0.1, 1.3, 3.5, 500)
+    moved, changes = moved_face(face, big, m, True, False)
+    # -0.2 along the outward normal (-x): 0.2 m deeper, to +x; +0.1 along (-n_y, n_x) = -y
+    assert moved.center_xy == pytest.approx((2.7, -0.1))
+    assert moved.width_m == pytest.approx(1.3) and moved.z1_m == pytest.approx(3.5)
+    assert len(changes) == 4
+    # out of moves: only the top; a height from the port: not even that
+    only_top, changes = moved_face(face, big, m, False, False)
+    assert only_top.center_xy == face.center_xy and only_top.z1_m == pytest.approx(3.5)
+    assert changes == ["top 3.10 -> 3.50 m"]
+    assert moved_face(face, big, m, False, True) == (face, [])
+
+
+def test_no_face_in_view_leaves_the_plan() -> None:
+    wm, robot = mast_mission()
+    views = plan_from_afar(wm, robot)  # 3.5 m off, level: the face is under the mast's view
+    robot.true_pose = replace(robot.true_pose, yaw=math.pi)  # looking away from the column
+    stand_at(wm, robot, robot.true_pose)
+    depth, _ = robot.capture_depth()
+    assert np.count_nonzero(depth) > 0  # the floor is in view, not the face
+    before = views.plan
+    measure(wm, views)
+    assert views.plan is before and views.replans == 0
+    assert render_depth is not None
