@@ -121,7 +121,11 @@ class CorrectStandoff(_AlignLeaf):
     a map or SLAM error that lies along the face normal. The wanted distance is the stand-off,
     or from a viewpoint other than the nominal one the distance from it to the face centre.
     SUCCESS when there, after the longest correction, or without depth; FAILURE
-    ``NOT_ALIGNED`` after ``timeout_s``."""
+    ``NOT_ALIGNED`` after ``timeout_s``. Where depth puts the face more than ``depth_tol_m``
+    off the box's, the face's goal follows the measurement (``FaceBelief.standoff_anchors``,
+    at most ``max_depth_adjust_m``): the checks after this one (``TurnToFace``'s distance to
+    the goal) and the drive back to the goal measure from the face depth saw, not from a box
+    that lags behind it."""
 
     INPUT_PORTS = {
         **_COMMON,
@@ -144,10 +148,12 @@ class CorrectStandoff(_AlignLeaf):
         self._moved = 0.0
         self._last_odom = wm.services.robot.get_odometry().pose
         self._err: float | None = None
+        self._face_xy: np.ndarray | None = None
         return RUNNING
 
     def _standoff_error(self, goal: Any) -> float | None:
-        """Measured minus wanted camera-to-face distance on the newest frame (None: no depth)."""
+        """Measured minus wanted camera-to-face distance on the newest frame (None: no depth);
+        also keeps the point of the face the camera measured (map frame)."""
         wm = self.world
         if self._fresh_frame():
             d = face_distance(wm.perception.frame, wm.perception.labels)
@@ -155,9 +161,36 @@ class CorrectStandoff(_AlignLeaf):
             reach = self._standoff()
             if vp is not None and not vp.nominal:
                 reach = float(np.hypot(*(np.asarray(goal.face_center_xy) - (goal.x, goal.y))))
-            expected = reach - float(wm.services.robot.T_base_cam[0, 3])
+            cam_ahead = float(wm.services.robot.T_base_cam[0, 3])
+            expected = reach - cam_ahead
             self._err = None if not math.isfinite(d) else d - expected
+            if self._err is not None:
+                p = wm.perception.pose
+                heading = np.array([math.cos(p.yaw), math.sin(p.yaw)])
+                self._face_xy = np.array([p.x, p.y]) + (cam_ahead + d) * heading
         return self._err
+
+    def _follow_measured_face(self) -> None:
+        """Anchor the face's goal where depth measured the face, when that is more than
+        ``depth_tol_m`` along the normal from the box's face; forget the anchor otherwise."""
+        wm = self.world
+        target: Target = self.inp("target")
+        key = target.key()
+        base = wm.goal_for(target, self._standoff(), shifted=False)
+        if self._face_xy is None or base is None:
+            return
+        off = float((self._face_xy - base.face_center_xy) @ np.asarray(base.normal_xy))
+        if abs(off) <= self.inp("depth_tol_m"):
+            wm.faces.standoff_anchors.pop(key, None)
+            return
+        limit = float(self.inp("max_depth_adjust_m"))
+        x, y = (float(v) for v in self._face_xy)
+        wm.faces.standoff_anchors[key] = (x, y, limit)
+        wm.event(
+            "align",
+            f"C{target.column_id} f{target.face}: depth puts the face {off:+.2f} m along its "
+            "normal from the box's: goal follows it",
+        )
 
     def step(self) -> Outcome:
         wm = self.world
@@ -170,8 +203,11 @@ class CorrectStandoff(_AlignLeaf):
         if wm.now() - self._t0 > self.inp("timeout_s"):
             return self._fail(NavError.NOT_ALIGNED, "stand-off correction timed out")
         limit = self.inp("max_depth_adjust_m")
+        if limit <= 0:
+            return SUCCEEDED
         e = self._standoff_error(goal)
-        if limit <= 0 or e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit:
+        if e is None or abs(e) <= self.inp("depth_tol_m") or self._moved >= limit:
+            self._follow_measured_face()
             return SUCCEEDED
         if self._blocked(math.copysign(1.0, e)):
             # the depth of the column pixels says "closer", but something the map has stands

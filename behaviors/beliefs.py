@@ -156,6 +156,10 @@ class FaceBelief:
     anchors: dict[FaceKey, tuple[float, float, float]] = field(default_factory=dict)
     """(x, y, limit) per shifted face: where the face's centre was measured (map frame). While
     there is one, the shift is re-derived from it as the box moves, at most ``limit`` m."""
+    standoff_anchors: dict[FaceKey, tuple[float, float, float]] = field(default_factory=dict)
+    """(x, y, limit) per face whose plane CorrectStandoff measured by depth off the box's: a
+    point of the face where depth saw it (map frame). The goal and the face centre follow it
+    along the normal, at most ``limit`` m, and come back to the box as the box catches up."""
     lateral_corrections: dict[FaceKey, int] = field(default_factory=dict)
     captured_at: dict[FaceKey, tuple[float, float, float]] = field(default_factory=dict)
     """(x, y, face width) of each face marked done while the box's width along it was the

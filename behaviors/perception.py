@@ -145,17 +145,22 @@ def perceive_step(
     per.frame_tick = log.tick_index
     per.path.append((t, per.pose.x, per.pose.y, per.pose.yaw))
 
-    changed = False
+    changed = grew = False
     n = len(track.point_ids) if track.point_ids is not None else 0
     due = bool(track.is_keyframe) or t - per.map_t >= s.params.map_period_s
     if state is OK and n > 0:
+        known = {int(c.id) for c in s.mapper.columns()}
         changed = _update_map(wm, frame, labels, track, corrected, due, t)
+        grew = any(int(c.id) not in known for c in s.mapper.columns())
     if s.on_frame is not None:
         s.on_frame(wm)
     cm = wm.costmap
+    # a new column widens the grid's workspace bound: on the grid before it, its face goals can
+    # lie off the grid (GOAL_OUTSIDE_MAP when the robot is sent there in the same second)
     if (
         cm.grid is None
         or corrected
+        or grew
         or ((changed or due) and t - cm.grid_t >= s.params.grid_period_s)
     ):
         wm.rebuild_grid(t)
@@ -242,6 +247,7 @@ def _update_map(
     if changed:
         per.map_version += 1
         _map_events(wm, len(s.mapper.columns()) > n_before)
+        wm.reopen_returned_faces()
         if not corrected:  # a loop closure moved the map away from the stored capture poses
             wm.reopen_stale_faces()
     return changed

@@ -210,13 +210,17 @@ class MissionQueries:
         self, target: Target, standoff_m: float | None = None, shifted: bool = True
     ) -> FaceGoal | None:
         """The current face goal of ``target`` (follows the box as the map updates it), moved
-        along the face where AlignToFace measured the face elsewhere (``shifted``)."""
+        along the face and along its normal where AlignToFace measured the face elsewhere
+        (``shifted``)."""
         for g in self.face_goals(target.column_id, standoff_m):
             if int(g.face) == int(target.face):
                 if shifted:
                     shift = self.face_shift(target, g)
+                    depth_shift = self.standoff_shift(target, g)
                     if shift:
                         g = _shifted_along_face(g, shift)
+                    if depth_shift:
+                        g = _shifted_along_normal(g, depth_shift)
                 return g
         return None
 
@@ -241,12 +245,23 @@ class MissionQueries:
         d = np.array(anchor[:2]) - np.asarray(goal.face_center_xy, dtype=float)
         return float(np.clip(d @ face_tangent(goal.normal_xy), -anchor[2], anchor[2]))
 
+    def standoff_shift(self, target: Target, goal: FaceGoal) -> float:
+        """Shift along the outward normal of ``goal`` (unshifted) that puts its face where
+        depth measured it (``faces.standoff_anchors``, at most its limit), else 0."""
+        anchor = self.faces.standoff_anchors.get(target.key())
+        if anchor is None:
+            return 0.0
+        d = np.array(anchor[:2]) - np.asarray(goal.face_center_xy, dtype=float)
+        return float(np.clip(d @ np.asarray(goal.normal_xy, dtype=float), -anchor[2], anchor[2]))
+
     def clear_shift(self, key: tuple[int, int]) -> bool:
-        """Forget the face's measured shift; True if there was one."""
+        """Forget the face's measured shifts (along it and along its normal); True if there
+        was one."""
         faces = self.faces
-        had = key in faces.offsets or key in faces.anchors
+        had = key in faces.offsets or key in faces.anchors or key in faces.standoff_anchors
         faces.offsets.pop(key, None)
         faces.anchors.pop(key, None)
+        faces.standoff_anchors.pop(key, None)
         return had
 
     def face_finished(self, column_id: int, face: int) -> bool:
@@ -324,6 +339,32 @@ class MissionQueries:
             out.append(target)
         return out
 
+    def reopen_returned_faces(self) -> list[Target]:
+        """Open again the faces given up because their column left the map (``no_goal``: the
+        mapper dropped it, too small or merged away, while the robot drove to it) once a
+        column of that id is a target again (at least ``params.min_column_points``): the
+        box that comes back is a new fit, so the face's measured shifts are forgotten too. At
+        most ``params.max_reopens_per_face`` times each, so a column that flickers in and out
+        of the map is not chased for ever. Returns the reopened faces."""
+        faces = self.faces
+        max_reopens = self.services.params.max_reopens_per_face
+        present = {int(c.id) for c in self.columns()}
+        out = []
+        for key in sorted(faces.skipped):
+            if faces.skip_reasons.get(key) != NavError.NO_GOAL.value or key[0] not in present:
+                continue
+            if faces.reopens.get(key, 0) >= max_reopens:
+                continue
+            faces.reopens[key] = faces.reopens.get(key, 0) + 1
+            faces.skipped.discard(key)
+            faces.skip_reasons.pop(key, None)
+            faces.errors.pop(key, None)
+            faces.lateral_corrections.pop(key, None)
+            self.clear_shift(key)
+            self.event("reopen", f"C{key[0]} f{key[1]}: its column is back: face opened again")
+            out.append(Target(*key))
+        return out
+
 
 @dataclass
 class World(MissionQueries):
@@ -387,6 +428,16 @@ def _shifted_along_face(goal: Any, shift_m: float) -> Any:
     """``goal`` (a FaceGoal-like dataclass) and its face centre moved ``shift_m`` along the face
     (tangent (-n_y, n_x))."""
     d = shift_m * face_tangent(goal.normal_xy)
+    c = np.asarray(goal.face_center_xy, dtype=float) + d
+    return dataclasses.replace(
+        goal, x=float(goal.x + d[0]), y=float(goal.y + d[1]), face_center_xy=c
+    )
+
+
+def _shifted_along_normal(goal: Any, shift_m: float) -> Any:
+    """``goal`` and its face centre moved ``shift_m`` along the face's outward normal (the
+    stand-off kept)."""
+    d = shift_m * np.asarray(goal.normal_xy, dtype=float)
     c = np.asarray(goal.face_center_xy, dtype=float) + d
     return dataclasses.replace(
         goal, x=float(goal.x + d[0]), y=float(goal.y + d[1]), face_center_xy=c

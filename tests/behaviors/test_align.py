@@ -146,6 +146,40 @@ def test_correct_standoff_drives_until_the_depth_says_the_stand_off() -> None:
     assert wm.services.robot.true_pose.x == pytest.approx(1.35, abs=0.01)
 
 
+def test_the_goal_follows_the_face_where_depth_sees_it_beyond_the_turn_limit() -> None:
+    def wall_frame(robot):
+        """The true face plane x = 2.85, 0.35 m beyond the box's face (x = 2.5)."""
+        K = robot.intrinsics
+        d = 2.85 - (robot.true_pose.x + 0.04)
+        depth = np.full((K.height, K.width), d, dtype=np.float32)
+        labels = np.zeros((K.height, K.width), dtype=np.uint8)  # segmentation off
+        return RgbdFrame(robot.t, robot._texture, depth, K, labels)
+
+    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=wall_frame)
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    _target()
+    body = _run(_align())
+    # depth drove the robot 0.35 m on, beyond TurnAgain's 0.3 m from the box's goal: the goal
+    # moved with the face, so the alignment holds instead of failing NOT_ALIGNED
+    assert body.status == Status.SUCCESS
+    assert wm.services.robot.true_pose.x == pytest.approx(1.85, abs=0.045)
+    goal = wm.goal_for(Target(1, 2))
+    assert goal is not None
+    assert goal.x == pytest.approx(1.85, abs=0.01)
+    assert goal.face_center_xy[0] == pytest.approx(2.85, abs=0.01)
+    assert goal.standoff_m == pytest.approx(1.0, abs=1e-6)
+    # the box catches up with the face: the goal is the box's, not moved a second time
+    wm.services.mapper._columns[0].center_xy = (3.35, 0.0)
+    goal = wm.goal_for(Target(1, 2))
+    assert goal is not None and goal.x == pytest.approx(1.85, abs=0.01)
+    # a face where the box has it leaves no anchor
+    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=_face_frame(0.0, labelled=False))
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    _target()
+    assert _run(_align()).status == Status.SUCCESS
+    assert wm.faces.standoff_anchors == {}
+
+
 def test_the_wait_ends_a_map_update_after_arrival_when_the_map_is_quiet() -> None:
     # at the goal of face 2, looking at it: only the map can hold the capture back
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))

@@ -279,6 +279,21 @@ def test_the_timeline_says_which_column_the_map_added_removed_or_merged() -> Non
     ]
 
 
+def test_a_new_column_rebuilds_the_grid_at_once_to_hold_its_goals() -> None:
+    from behaviors.testing import FakeCostmap
+
+    built: list[int] = []
+    costmap = FakeCostmap(on_build=lambda **kw: built.append(len(kw["boxes"])) or "grid")
+    wm = make_world(columns=[FakeColumn(3, (6.0, 0.0), found_after_tick=3)], costmap=costmap)
+    wm.services.params.grid_period_s = 1000.0  # no rebuild for time's sake in this test
+    perceive = build(Perceive)
+    tick_until(perceive, lambda: bool(wm.services.mapper.columns()), max_ticks=100)
+    # the first grid, without the column; the column found: the grid rebuilt in the same tick
+    assert built == [0, 1]
+    tick_until(perceive, lambda: wm.services.mapper.updates >= 6, max_ticks=100)
+    assert built == [0, 1]  # map updates without a new column wait for the grid period
+
+
 def test_a_face_where_tracking_is_lost_three_times_is_skipped() -> None:
     from behaviors.world_model import Target
 

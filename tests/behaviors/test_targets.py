@@ -282,3 +282,40 @@ def test_skip_face_records_why_the_face_was_given_up() -> None:
     assert wm.log.nav_failures == 1 and wm.log.nav_failures_by_kind == {"no_path": 1}
     skips = [e.text for e in wm.log.timeline if e.kind == "skip"]
     assert skips[0] == "column 1 face 0 skipped: no_path"
+
+
+def test_a_face_skipped_while_its_column_was_dropped_opens_again_when_it_returns() -> None:
+    from behaviors.perception import Perceive
+    from behaviors.testing import tick_until
+    from navigation.errors import NavError
+
+    col = FakeColumn(5, (3.0, 0.0), n_points=233)
+    wm = make_world(columns=[col])
+    mapper = wm.services.mapper
+    perceive = build(Perceive)
+    # the mapper drops column 5 (too small) while the robot drives to its face 2: NO_GOAL, and
+    # the tree skips the face
+    mapper._columns = [FakeColumn(1, (8.0, 0.0))]
+    wm.note_nav_failure(Target(5, 2), NavError.NO_GOAL)
+    py_trees.blackboard.Blackboard.set("/t", Target(5, 2))
+    build(SkipFace, target="{t}").tick_once()
+    assert wm.faces.skip_reasons == {(5, 2): "no_goal"}
+    # a map change without column 5 (column 7 found): nothing to reopen
+    mapper._columns.append(FakeColumn(7, (9.0, 0.0), found_after_tick=mapper.updates + 1))
+    tick_until(perceive, lambda: len(mapper.columns()) == 2, max_ticks=50)
+    assert wm.face_finished(5, 2)
+    # column 5 comes back under the same id, 841 points: its face 2 is open again
+    col.n_points, col.found_after_tick = 841, mapper.updates + 1
+    mapper._columns.append(col)
+    tick_until(perceive, lambda: not wm.face_finished(5, 2), max_ticks=50)
+    assert [g.face for g in wm.open_faces(5)] == [0, 1, 2, 3]
+    assert wm.faces.skip_reasons == {} and (5, 2) not in wm.faces.errors
+    assert wm.log.timeline[-1].text == "C5 f2: its column is back: face opened again"
+    # dropped and skipped a second time: a flickering column is not chased again
+    wm.faces.skipped.add((5, 2))
+    wm.faces.skip_reasons[(5, 2)] = "no_goal"
+    assert wm.reopen_returned_faces() == [] and wm.face_finished(5, 2)
+    # faces skipped for another reason stay skipped though their column is there
+    wm.faces.skipped.add((5, 0))
+    wm.faces.skip_reasons[(5, 0)] = "not_aligned"
+    assert wm.reopen_returned_faces() == [] and wm.face_finished(5, 0)
