@@ -245,16 +245,29 @@ class CaptureImages(ActionLeaf):
                 min_column_share=self.inp("min_column_share"),
                 expected_view_angle_rad=abs(tilt),
             )
-        s = float(self.inp("standoff_m"))
-        s = s if s > 0 else wm.services.params.standoff_m
         cam_x = float(wm.services.robot.T_base_cam[0, 3])
         return QualityLimits(
             min_sharpness=self.inp("min_sharpness"),
-            expected_distance_m=s - cam_x,
+            expected_distance_m=self._reach() - cam_x,
             distance_tol_m=self.inp("distance_tol_m"),
             max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
             min_column_share=self.inp("min_column_share"),
         )
+
+    def _standoff(self) -> float:
+        s = float(self.inp("standoff_m"))
+        return s if s > 0 else self.world.services.params.standoff_m
+
+    def _reach(self) -> float:
+        """Wanted distance from the robot to the face centre: the stand-off, or where
+        NavigateTo stood the robot at a pose of the face's viewpoint region other than the
+        nominal one, the distance from that pose to the face centre (what CorrectStandoff
+        drives to: checked against the stand-off, every image from there fails on distance)."""
+        target: Target = self.inp("target")
+        vp = self.world.faces.viewpoints.get(target.key())
+        if vp is None or vp.nominal:
+            return self._standoff()
+        return float(math.hypot(vp.standoff_m, vp.lateral_m))
 
     def _begin_reaim(self) -> None:
         """Start the turn to the next view of the face (none when ``reaim_deg`` is 0)."""
@@ -369,8 +382,7 @@ class CaptureImages(ActionLeaf):
             v = views.current
             goal_list: list[float] | None = [round(float(x), 4) for x in (v.x, v.y, v.yaw)]
         else:
-            cam_x = float(robot.T_base_cam[0, 3])
-            goal = wm.goal_for(target, self._limits().expected_distance_m + cam_x)
+            goal = wm.goal_for(target, self._standoff())
             goal_list = (
                 None
                 if goal is None

@@ -103,11 +103,13 @@ def _capture_world(frames):
     return wm, caps
 
 
-def _turning_view(blur_s: tuple[float, float] = (0.0, 0.0), noise: bool = False):
-    """A FakeRobot frame_fn: the textured plane 0.96 m ahead, its texture moved sideways by
-    fx px per radian the robot has turned, blurred during ``blur_s`` (robot time); with
-    ``noise`` every frame gets fresh sensor noise (+-2 grey levels)."""
-    base = plane_frame(0.96)
+def _turning_view(
+    blur_s: tuple[float, float] = (0.0, 0.0), noise: bool = False, distance_m: float = 0.96
+):
+    """A FakeRobot frame_fn: the textured plane ``distance_m`` ahead, its texture moved
+    sideways by fx px per radian the robot has turned, blurred during ``blur_s`` (robot time);
+    with ``noise`` every frame gets fresh sensor noise (+-2 grey levels)."""
+    base = plane_frame(distance_m)
     rng = np.random.default_rng(7)
 
     def fn(robot: FakeRobot) -> RgbdFrame:
@@ -180,6 +182,31 @@ def test_without_reaim_sensor_noise_makes_the_images_distinct() -> None:
     assert len({d for _, d in stored}) == 3
     assert all(w == 0.0 for _, _, w in robot.drive_log)  # never turned
     assert [m["t"] for m, _ in stored] == pytest.approx([0.3, 0.4, 0.5])
+
+
+def test_from_a_viewpoint_off_the_nominal_one_the_distance_is_checked_against_its_reach() -> None:
+    from navigation.viewpoints import Viewpoint
+
+    # NavigateTo stood the robot 1.15 m out and 0.30 m along the face (the nominal goal was
+    # blocked): CorrectStandoff wants the camera 1.19 - 0.04 m from the face centre
+    for viewpoint, outcome in (
+        (Viewpoint(1.15, -0.30, 0.34), Status.SUCCESS),
+        (None, Status.FAILURE),
+    ):
+        robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=_turning_view(distance_m=1.2))
+        caps: list = []
+        wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot, captures=caps)
+        py_trees.blackboard.Blackboard.set("/target", Target(1, 2))
+        if viewpoint is not None:
+            wm.faces.viewpoints[(1, 2)] = viewpoint
+        cap = build(CaptureImages, target="{target}", max_retakes=2)
+        tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+        tick_until(tree, status_is(cap, outcome), max_ticks=200)
+        if outcome is Status.SUCCESS:
+            # 1.2 m against 1.148 m wanted; the goal on record is the face's, at the stand-off
+            assert len(caps) == 3 and caps[0][1]["goal"][0] == pytest.approx(1.5)
+        else:  # against the stand-off (0.96 m) the same view is 0.24 m off, beyond 0.2 m
+            assert "distance" in cap.feedback_message
 
 
 def test_capture_fails_after_max_retakes_so_the_tree_can_realign() -> None:
