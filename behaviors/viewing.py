@@ -1,7 +1,9 @@
 """View-planning leaves for full face coverage: PlanFaceViews (plan a face's views with
 ``mapping.viewplan``), NextView (pop the next one), TiltCamera (move the tilt head and wait),
-NavigateToPose (drive to an explicit pose with the mission's navigator), SkipView (note a view
-that could not be taken) and FinishFaceViews (the face is done with what its views got).
+NavigateToPose (drive to an explicit pose with the mission's navigator), MeasureFace (move the
+face to where the inspection camera's depth sees it and re-plan), SkipView (note a view that
+could not be taken) and FinishFaceViews (the face is done with what its views got). A face's
+views are taken in the order that costs the robot the least time (``tour_order``).
 
 A face's plan lives on the blackboard as a ``FaceViews`` (the tree passes it between the nodes by
 a port, ``views="{views}"``); what the optics or the grid cannot reach is written to
@@ -32,6 +34,7 @@ import numpy as np
 
 from behaviors.base import READ, WRITE, MissionBehaviour, Status, port
 from behaviors.nav_step import drive_along, step_navigator
+from behaviors.targets import tour_rates
 from behaviors.world_model import MissionQueries, Target
 from mapping.coverage import CoverageParams, FaceSurface, box_faces
 from mapping.face_height import face_top
@@ -39,6 +42,7 @@ from mapping.face_offset import FacePlane, measure_face_plane
 from mapping.goals import face_tangent
 from mapping.viewplan import ViewPlan, ViewPlanParams, Viewpoint, plan_face, unreachable_text
 from navigation.errors import NavError, NavState, as_error
+from navigation.tour import leg_costs, solve_tour
 
 
 @dataclass
@@ -361,7 +365,7 @@ class PlanFaceViews(MissionBehaviour):
             face,
             plan,
             source,
-            pending=from_lift(plan.views, robot.lift_m()),
+            pending=_ordered(wm, plan.views),
             params=params,
             coverage=cov,
             looked_up=bool(self._looks.get(int(col.id))),
@@ -396,15 +400,44 @@ def planned_lifts(spec: Any) -> tuple[float, ...]:
     return (0.0,) if lift is None else (0.0, float(lift.travel_m))
 
 
-def from_lift(views: Sequence[Viewpoint], lift_m: float) -> list[Viewpoint]:
-    """A face's views in the order to take them with the camera lift at ``lift_m`` now: the
-    plan's order (one sweep along the face per camera height) when its first height is the
-    nearer one, else backwards (the sweep at the lift's height first, then the other, back the
-    way it came): the lift moves once per face instead of twice."""
+def tour_order(
+    views: Sequence[Viewpoint],
+    start: Sequence[float],
+    lift_m: float,
+    rates: tuple[float, float],
+    lift_mps: float | None,
+) -> list[Viewpoint]:
+    """A face's views in the order that takes the least robot time from the base pose ``start``
+    (x, y, yaw) with the camera lift at ``lift_m``: the legs between their base poses as the
+    navigator drives them (``navigation.tour.leg_costs`` at ``rates``, the navigator's top speed
+    and turn rate: a diff-drive robot turns round to step back to a larger stand-off, so the
+    plan's order, one sweep along the face per height with stand-offs far to near, can cost a
+    turn there and back), plus the lift's travel between them at ``lift_mps`` (None: no lift);
+    views at one pose cost no leg. The head's travel is the same in any order (it is levelled
+    to drive between any two views). ``navigation.tour.solve_tour``: exact up to 7 views."""
     out = list(views)
-    if len(out) > 1 and abs(out[-1].lift_m - lift_m) < abs(out[0].lift_m - lift_m):
-        out.reverse()
-    return out
+    if len(out) < 2:
+        return out
+    G = np.array([[v.x, v.y, v.yaw] for v in out], dtype=float)
+    C = leg_costs([float(v) for v in start[:3]], G, *rates)
+    if lift_mps is not None and lift_mps > 0:
+        L = np.array([float(lift_m)] + [v.lift_m for v in out])
+        C = C + np.abs(L[:, None] - L[None, :]) / lift_mps
+    return [out[i] for i in solve_tour(C)]
+
+
+def _ordered(wm: MissionQueries, views: Sequence[Viewpoint]) -> list[Viewpoint]:
+    """``views`` in ``tour_order`` from where the robot and its lift are now."""
+    robot = wm.services.robot
+    p = wm.perception.pose
+    lift = robot.spec.lift
+    return tour_order(
+        views,
+        (p.x, p.y, p.yaw),
+        robot.lift_m(),
+        tour_rates(wm.services.navigator),
+        None if lift is None else float(lift.max_speed_mps),
+    )
 
 
 def planned_tilts(spec: Any) -> tuple[float, float]:
@@ -499,7 +532,7 @@ def _replan(wm: MissionQueries, views: FaceViews, face: FaceSurface, source: str
         taken=views.done,
     )
     views.face, views.plan, views.height_source = face, plan, source
-    views.pending = from_lift(plan.views, robot.lift_m())
+    views.pending = _ordered(wm, plan.views)
     views.replans += 1
     t = views.target
     wm.faces.view_plans[t.key()] = plan_record(views, robot.spec.tilt_head is not None)
@@ -734,7 +767,13 @@ class FaceMeasure:
     """Moves per face at most (each one re-plans the rest of its views)."""
     min_top_gain_m: float = REPLAN_MIN_M
     """The face seen at least this much above its planned top (a lower bound, or a structure
-    above misread low) makes it that tall."""
+    above misread low) makes it that tall; the face seen ending this much below a top the
+    measurements guessed (height source "face depth") makes it that short."""
+    cut_above_m: float = 0.05
+    """The face running to the image's upper border this much above its planned top ..."""
+    continue_m: float = 0.5
+    """... goes on above the image: it is planned this much taller than seen, and the views
+    up there measure where it ends."""
 
 
 def measure_face(wm: MissionQueries, views: FaceViews, m: FaceMeasure) -> FacePlane | None:
@@ -755,12 +794,14 @@ def measure_face(wm: MissionQueries, views: FaceViews, m: FaceMeasure) -> FacePl
 
 
 def moved_face(
-    face: FaceSurface, seen: FacePlane, m: FaceMeasure, move: bool, height_fixed: bool
+    face: FaceSurface, seen: FacePlane, m: FaceMeasure, move: bool, height_source: str
 ) -> tuple[FaceSurface, list[str]]:
     """``face`` where ``seen`` puts it, and what changed in words (empty: nothing): its plane
     and centre when ``move`` and they are ``min_shift_m`` off, its width when measured
-    ``min_width_change_m`` off; its top when seen ``min_top_gain_m`` higher (unless
-    ``height_fixed``: a height given on the port)."""
+    ``min_width_change_m`` off; its top (unless ``height_source`` is "port": a height given)
+    ``continue_m`` above the top seen when the face runs to the image's upper border above the
+    planned top, the top seen when it ends ``min_top_gain_m`` above the planned one, or, for a
+    guessed top ("face depth"), below it."""
     changes: list[str] = []
     c = np.asarray(face.center_xy, dtype=float)
     n = np.asarray(face.normal_xy, dtype=float)
@@ -774,9 +815,20 @@ def moved_face(
     if move and seen.width_m is not None and abs(seen.width_m - width) >= m.min_width_change_m:
         changes.append(f"width {width:.2f} -> {seen.width_m:.2f} m")
         width = seen.width_m
-    if not height_fixed and seen.top_m >= z1 + m.min_top_gain_m:
-        changes.append(f"top {z1:.2f} -> {seen.top_m:.2f} m")
-        z1 = seen.top_m
+    top = z1
+    if height_source != "port":
+        if seen.top_cut and seen.top_m >= z1 + m.cut_above_m:
+            top = seen.top_m + m.continue_m  # it goes on above the image
+        elif not seen.top_cut and seen.top_m >= z1 + m.min_top_gain_m:
+            top = seen.top_m
+        elif not seen.top_cut and height_source == "face depth":
+            if seen.top_m <= z1 - m.min_top_gain_m:
+                top = seen.top_m  # a guessed top, the face seen ending below it
+    if top != z1:
+        changes.append(
+            f"top {z1:.2f} -> {top:.2f} m" + (" (on above the image)" if seen.top_cut else "")
+        )
+        z1 = top
     if not changes:
         return face, changes
     return replace(face, center_xy=(float(c[0]), float(c[1])), width_m=width, z1_m=z1), changes
@@ -809,7 +861,7 @@ class MeasureFace(MissionBehaviour):
             return Status.SUCCESS
         wm.log.count("face_measurements")
         face, changes = moved_face(
-            views.face, seen, m, views.moves < m.max_moves, views.height_source == "port"
+            views.face, seen, m, views.moves < m.max_moves, views.height_source
         )
         if not changes:
             return Status.SUCCESS

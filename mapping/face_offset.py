@@ -124,6 +124,9 @@ class FacePlane:
     top_m: float
     """Highest point of the plane seen (a lower bound of the face's top where the image's upper
     border cuts the face)."""
+    top_cut: bool
+    """Whether the face runs to the image's upper border at its top: it goes on above what the
+    image shows."""
     n_points: int
     """Sampled pixels on the measured plane."""
 
@@ -152,7 +155,8 @@ def measure_face_plane(
     offset along the normal in 2 cm bins; the fullest pair of bins is the plane (a side face,
     seen at a slant, spreads its points over many bins), refined to the median within
     ``plane_tol_m``. The points on that plane at any height above ``min_z_m`` (the contiguous
-    run along the face, gaps up to ``gap_m``, around the believed centre) give its top; those
+    run along the face, gaps up to ``gap_m``, around the believed centre) give its top (cut
+    when they reach the image's upper border there); those
     ``CAP_MARGIN_M`` below the top give its ends (an end on the image's left or right border is
     cut, not measured). None with fewer than ``min_points`` points on the plane."""
     depth = np.asarray(depth_m, dtype=np.float64)
@@ -164,7 +168,7 @@ def measure_face_plane(
         return None
     T = np.asarray(T_map_cam, dtype=np.float64)
     pts = backproject(uu[ok], vv[ok], d[ok], K) @ T[:3, :3].T + T[:3, 3]
-    u_px = uu[ok]
+    u_px, v_px = uu[ok], vv[ok]
     n = np.asarray(normal_xy, dtype=float)
     tangent = face_tangent(n)
     rel = pts[:, :2] - np.asarray(center_xy, dtype=float)
@@ -195,11 +199,12 @@ def measure_face_plane(
     if z_on.size < min_points:
         return None
     top = float(np.percentile(z_on, 99.0))
+    top_cut = bool(np.any((v_px[on][run] <= stride) & (z_on >= top - 0.05)))
     # the ends from the face below its top: the underside of a cap that overhangs the face
     # crosses the plane's line there, beyond the face's ends
     wall = on & (z <= top - CAP_MARGIN_M)
     if wall.sum() < min_points:
-        return FacePlane(float(offset), None, None, top, int(z_on.size))
+        return FacePlane(float(offset), None, None, top, top_cut, int(z_on.size))
     run = _run_around(t[wall], 0.0, gap_m)
     t_on, u_on = t[wall][run], u_px[wall][run]
     lo, hi = (float(v) for v in np.percentile(t_on, [1.0, 99.0]))
@@ -219,5 +224,6 @@ def measure_face_plane(
         lateral_m=None if lateral is None else float(lateral),
         width_m=None if width is None else float(width),
         top_m=top,
+        top_cut=top_cut,
         n_points=int(z_on.size),
     )

@@ -33,7 +33,7 @@ from behaviors.viewing import (
     PlanFaceViews,
     TiltCamera,
     estimate_face,
-    from_lift,
+    tour_order,
 )
 from behaviors.world_model import Target
 from core.camera import CameraIntrinsics, RgbdFrame
@@ -231,10 +231,50 @@ def test_on_a_lift_the_plan_takes_the_foot_low_and_the_top_high() -> None:
     nxt.tick_once()
     assert py_trees.blackboard.Blackboard.get("/lift") == plan.views[0].lift_m == 0.0
     assert py_trees.blackboard.Blackboard.get("/views").plan is plan
-    # with the lift up (the last face ended high) the face starts with its high sweep, backwards
-    top = from_lift(plan.views, 1.35)
-    assert top == list(reversed(plan.views)) and top[0].lift_m == 1.35
-    assert from_lift(plan.views, 0.0) == list(plan.views)
+
+
+def _order_cost(views, start, lift_m: float) -> float:
+    """Seconds of legs (0.22 m/s, 1 rad/s) and lift travel (0.2 m/s) to take ``views`` in order."""
+    from navigation.tour import leg_costs, tour_cost
+
+    G = np.array([[v.x, v.y, v.yaw] for v in views])
+    C = leg_costs(start, G, 0.22, 1.0)
+    L = np.array([lift_m] + [v.lift_m for v in views])
+    return tour_cost(C + np.abs(L[:, None] - L[None, :]) / 0.2, range(len(views)))
+
+
+def test_a_faces_views_are_taken_in_the_order_that_costs_the_least_robot_time() -> None:
+    from mapping.coverage import FaceSurface
+    from mapping.viewplan import Viewpoint, base_pose
+
+    # the views the planner gives a 1 x 3.1 m face with the head and a 1.35 m lift (PlanFaceViews'
+    # ports), in its order: the low sweep, near the face last; the high sweep, then a step back
+    face = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
+    mount_x = float(LIFT_SPEC.T_base_inspection()[0, 3])
+    plan = [
+        Viewpoint(*base_pose(face, d, s, mount_x), math.radians(t), d, s, 0.2, h)
+        for d, s, t, h in [
+            (1.2, 0.0, 10, 0.0),
+            (0.8, 0.0, 25, 0.0),
+            (1.2, 0.0, -10, 1.35),
+            (1.2, 0.0, 30, 1.35),
+            (1.8, -0.25, 20, 1.35),
+        ]
+    ]
+    start = (0.0, 0.0, 0.0)  # 2.5 m out in front of the face, facing it
+    for lift in (0.0, 1.35):
+        got = tour_order(plan, start, lift, (0.22, 1.0), 0.2)
+        assert sorted(got, key=plan.index) == plan  # every view, once
+        assert _order_cost(got, start, lift) <= _order_cost(plan, start, lift) + 1e-9
+    # the lift down: far to near at each height, no turn round to step back from 0.8 to 1.2 m
+    got = tour_order(plan, start, 0.0, (0.22, 1.0), 0.2)
+    assert [round(v.standoff_m, 1) for v in got] == [1.8, 1.2, 1.2, 1.2, 0.8]
+    assert _order_cost(plan, start, 0.0) - _order_cost(got, start, 0.0) >= 5.0
+    # the lift up where the last face ended: its height's views first, the lift moves once
+    up = tour_order(plan, start, 1.35, (0.22, 1.0), 0.2)
+    assert up[0].lift_m == 1.35
+    assert sum(a.lift_m != b.lift_m for a, b in zip(up, up[1:])) == 1
+    assert tour_order(plan[:1], start, 0.0, (0.22, 1.0), None) == plan[:1]
 
 
 def test_navigate_to_pose_drives_there_and_refuses_a_tilted_camera() -> None:

@@ -101,6 +101,18 @@ def test_the_top_seen_runs_past_a_face_believed_too_low_and_stops_at_the_cap() -
     assert got is not None
     assert got.offset_m == pytest.approx(0.0, abs=0.01)
     assert 2.9 <= got.top_m <= 3.12  # the face's top (3.1 m) under the cap, not the believed 1.75
+    assert not got.top_cut  # the cap is in the image above it
+
+
+def test_a_face_running_to_the_images_upper_border_is_cut_there() -> None:
+    T = camera(1.2, 0.0, -10.0, lift=1.35)  # 1.55 m up, looking down: the face's foot and middle
+    depth = ray_cast(T, BOX, cap=4.0)
+    got = measure_face_plane(depth, K, T, (0.5, 0.0), (1.0, 0.0), 1.0, 1.7)
+    assert got is not None and got.top_cut
+    # the upper border's ray, 10 deg down plus half the 41 deg vertical field of view up
+    half_v = math.atan(K.cy / K.fy)
+    expected = 1.55 + 1.2 * math.tan(half_v - math.radians(10.0))
+    assert got.top_m == pytest.approx(expected, abs=0.05)
 
 
 def test_no_face_in_view_measures_nothing() -> None:
