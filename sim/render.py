@@ -109,8 +109,9 @@ class RaycastRenderer:
         self._ground_R0 = np.eye(3, dtype=np.float32)
         """The rotation the floor was cached at."""
         self._floor_px: dict[str, np.ndarray] = {}
-        """Per pixel, what a floor ray answers (``_floor_at``): t (inf: not a floor ray), the
-        label, depth and cosine of a pixel that meets the floor, or the sky's."""
+        """Per pixel, what a floor ray answers (``_floor_at``): t (inf: not a floor ray), up
+        (not a floor ray), the label, depth and cosine of a pixel that meets the floor, or the
+        sky's."""
         self.threads = max(1, int(threads))
         self._executor: ThreadPoolExecutor | None = None
         self._sky_key: tuple | None = None
@@ -120,6 +121,10 @@ class RaycastRenderer:
         # through the lens: with K.distortion each pixel's ray is its undistorted one, so the
         # image comes out distorted as the camera's and core.camera.undistort_pixels inverts it
         self.dirs_cam = distorted_rays(K)
+        self._dir_x = np.ascontiguousarray(self.dirs_cam[:, 0])
+        self._dir_y = np.ascontiguousarray(self.dirs_cam[:, 1])
+        """Each pixel's ray in camera axes (x, y; z = 1), for the shading's per-pixel dot
+        products with the frame's camera-axes normals and texture axes."""
         self._inv_norm = (1.0 / np.linalg.norm(self.dirs_cam, axis=1)).astype(np.float32)
         self._rays = np.empty((K.width * K.height, 6), np.float32)
         self.cos_view = np.zeros(K.width * K.height, np.float32)
@@ -136,7 +141,8 @@ class RaycastRenderer:
         self._cell_lo = xy.min(0) - np.array(self._cell_m)
         cell = np.floor((xy - self._cell_lo) / self._cell_m).astype(np.int64)
         self._cells = int(cell[:, 0].max()) + 2, int(cell[:, 1].max()) + 2
-        self._pixel_cell = (cell[:, 1] * self._cells[0] + cell[:, 0]).astype(np.intp)
+        self._cell_map = cell.astype(np.int16).reshape(K.height, K.width, 2)
+        """Each pixel's cell (x, y) as a cv2.remap map: the cell grid looked up in one pass."""
         self.rebuild(mesh)
 
     def rebuild(self, mesh: SceneMesh) -> None:
@@ -191,8 +197,13 @@ class RaycastRenderer:
         table[:T, 17:20] = ax[:, 4:7] * tpm[:, None]
         self.table = np.ascontiguousarray(table.astype(np.float32))
         self._table_shade = np.ascontiguousarray(self.table[:, :14])
-        """The columns every pixel needs (texture, light, mip, material, normal); the planar
-        axes (14:20) are gathered only for the grazing pixels."""
+        """The columns every pixel needs (texture, light, mip, material, normal); the normal is
+        in camera axes, rewritten per frame (``_frame_axes``)."""
+        self._axes_w = np.ascontiguousarray(self.table[:, 11:20].reshape(-1, 3, 3))
+        """Per row: the unit normal and the two planar texture axes, in world axes."""
+        self._table_slant = np.zeros((T + 2, 6), np.float32)
+        """Per row, this frame: the planar texture axes in camera axes (``_frame_axes``),
+        gathered only for the grazing pixels."""
         self._off = self.atlas.offsets.ravel().astype(np.int32)
         corners = mesh.vertices.astype(np.float64)[tris]  # (T, 3, 3) world
         self._tri_corners = corners
@@ -212,20 +223,21 @@ class RaycastRenderer:
         floor = self._floor(float(origin[2]), R)
         # Embree sees only the rays whose answer can differ from the analytic floor's: those
         # that do not go down, and the floor rays some low triangle's image covers
-        cast = np.flatnonzero(~np.isfinite(floor["t"]) | self._floor_occluders(origin, R))
+        cast = np.flatnonzero(floor["up"] | self._floor_occluders(origin, R))
         n_cast = len(cast)
+        self._frame_axes(R)
         # each ray = (origin, R @ dir): an affine map of the camera-frame direction, computed by
         # cv2.transform straight into the ray buffer, in blocks over the threads
         m = self._ray_map
         m[0:3, 3] = origin
         m[3:6, 0:3] = R
         step = self._step
-        dirs = np.take(self.dirs_cam, cast, axis=0).reshape(-1, 1, 3)
         rays = self._rays[:n_cast]
         out = rays.reshape(-1, 1, 6)
 
         def build(c: int) -> None:
-            cv2.transform(dirs[c : c + step], m, out[c : c + step])
+            dirs = np.take(self.dirs_cam, cast[c : c + step], axis=0).reshape(-1, 1, 3)
+            cv2.transform(dirs, m, out[c : c + step])
 
         self._run(build, range(0, n_cast, step))
         ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
@@ -243,10 +255,19 @@ class RaycastRenderer:
         ]
 
         def shade(j: tuple[int, int, int, int]) -> None:
-            self._shade(*j, origin, R, sky, floor, cast, rays, hit, rgb, depth, labels)
+            self._shade(*j, origin, R, sky, floor, cast, hit, rgb, depth, labels)
 
         self._run(shade, jobs)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
+
+    def _frame_axes(self, R: np.ndarray) -> None:
+        """This frame's normals and planar texture axes in camera axes (v_c = R^T v_w, for
+        every table row at once), so that a pixel's dot products with them take its ray in
+        camera axes, (x, y, 1), a table read instead of a world ray per pixel."""
+        w = self._axes_w
+        c = w[..., 0:1] * R[0] + w[..., 1:2] * R[1] + w[..., 2:3] * R[2]  # (rows, 3 vectors, 3)
+        self._table_shade[:, 11:14] = c[:, 0]
+        self._table_slant[:] = c[:, 1:3].reshape(-1, 6)
 
     def _run(self, fn, items) -> None:
         """``fn`` over ``items``, on the pool when there are threads."""
@@ -284,7 +305,7 @@ class RaycastRenderer:
             # the offsets were scaled to this level's texels; so is the frame's translation
             k = 0.5**lvl
             m = np.array([[c, -s, au * k], [s, c, av * k]])
-            uv = cv2.transform(P, m).astype(np.int32).reshape(len(sel), -1, 2)
+            uv = cv2.transform(P, m).astype(np.int32).reshape(-1, len(sel), 2)  # (S, M, 2)
             uv &= np.int32((TILE >> lvl) - 1)
             idx = uv[..., 1] << np.int32(TILE_BITS - lvl)
             idx += uv[..., 0]
@@ -293,45 +314,55 @@ class RaycastRenderer:
         return pix, rgba
 
     def _mean_texels(self, idx: np.ndarray) -> np.ndarray:
-        """(M,) packed RGBA (uint32, as the atlas): the rounded mean over axis 1 of the atlas
-        texels at ``idx`` (M, S).
+        """(M,) packed RGBA (uint32, as the atlas): the rounded mean over axis 0 of the atlas
+        texels at ``idx`` (S, M: sample-major, so each sample's texels are one contiguous row).
 
         For a power-of-two S the four channels are summed two at a time in the 16-bit halves of
         the packed uint32 texels (bytes 0 and 2, then 1 and 3: no carry crosses a half for
         S <= 128) and divided by a shift: the same numbers as a per-channel mean, without
-        unpacking M x S x 4 bytes for a reduction."""
-        S = idx.shape[1]
+        unpacking S x M x 4 bytes for a reduction; in place, into two sums and one scratch row."""
+        S = idx.shape[0]
         texels = np.take(self.atlas.texels, idx)
         if S & (S - 1) or S > 128:
-            b = texels.view(np.uint8).reshape(len(idx), S, 4)
-            mean = ((b.sum(axis=1, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
+            b = texels.view(np.uint8).reshape(S, -1, 4)
+            mean = ((b.sum(axis=0, dtype=np.uint32) + S // 2) // S).astype(np.uint8)
             return np.ascontiguousarray(mean).view(np.uint32).ravel()
         mask = np.uint32(0x00FF00FF)
-        lo = texels[:, 0] & mask
-        hi = (texels[:, 0] >> np.uint32(8)) & mask
+        eight = np.uint32(8)
+        lo = texels[0] & mask
+        hi = texels[0] >> eight
+        hi &= mask
+        tmp = np.empty_like(lo)
         for k in range(1, S):
-            t = texels[:, k]
-            lo += t & mask
-            hi += (t >> np.uint32(8)) & mask
+            np.bitwise_and(texels[k], mask, out=tmp)
+            lo += tmp
+            np.right_shift(texels[k], eight, out=tmp)
+            tmp &= mask
+            hi += tmp
         shift = np.uint32(S.bit_length() - 1)
         half = np.uint32((S // 2) * 0x00010001)
-        lo = ((lo + half) >> shift) & mask
-        hi = ((hi + half) >> shift) & mask
-        lo |= hi << np.uint32(8)
+        for x in (lo, hi):
+            x += half
+            x >>= shift
+            x &= mask
+        hi <<= eight
+        lo |= hi
         return lo
 
     def _slant_texels(
         self,
-        R: np.ndarray,
-        wc: np.ndarray,
+        x: np.ndarray,
+        y: np.ndarray,
         t: np.ndarray,
         G: np.ndarray,
+        A: np.ndarray,
         cos: np.ndarray,
         tu: np.ndarray,
         tv: np.ndarray,
     ) -> np.ndarray:
-        """(M,) packed RGBA colour of grazing mesh pixels (world ray ``wc``, depth ``t``, table rows ``G``,
-        cosine to the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the
+        """(M,) packed RGBA colour of grazing mesh pixels (their rays in camera axes ``(x, y, 1)``,
+        depth ``t``, shading table rows ``G`` and slant table rows ``A`` of this frame, cosine to
+        the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the
         mean of ``slant_samples`` rays along each pixel's footprint's long axis, met with the
         surface's plane, each at the mip level of its share.
 
@@ -343,43 +374,38 @@ class RaycastRenderer:
         changes fastest.
         """
         K = self.K
-        n_w = G[:, 11:14]
-        n_c = n_w @ R  # the normal in camera axes (R is camera -> world)
-        au, av = n_c[:, 0] / np.float32(K.fx), n_c[:, 1] / np.float32(K.fy)
+        fx, fy = np.float32(K.fx), np.float32(K.fy)
+        n0, n1, n2 = G[:, 11], G[:, 12], G[:, 13]  # the normal in camera axes
+        au, av = n0 / fx, n1 / fy
         norm = np.sqrt(au * au + av * av) + np.float32(1e-12)
-        au, av = au / norm, av / norm  # unit image direction (pixels) of the long axis
-        off = self._slant_offsets[None]  # (1, S) pixels
-        S = off.shape[1]
-        # sample s's ray is the centre's w_c plus off_s e, e the world direction of one pixel
-        # along the long axis; it meets the plane through the centre's hit o + t w_c (t is the
-        # optical depth: the centre's direction has z = 1 in the camera) at t r_s, with
-        # r_s = n.w_c / (n.w_c + off_s n.e); its texel coordinates move from the centre's by
-        # t ((r_s - 1) w_c + r_s off_s e) . axes: dot products per pixel, then (M, S) arithmetic
-        e = (au / np.float32(K.fx))[:, None] * R[:, 0] + (av / np.float32(K.fy))[:, None] * R[:, 1]
-
-        def dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-            return x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1] + x[:, 2] * y[:, 2]
-
-        nc, ne = dot(wc, n_w), dot(e, n_w)
-        den = nc[:, None] + off * ne[:, None]
+        # e = (ea, eb, 0): the camera-axes direction of one pixel along the long axis
+        ea, eb = au / (norm * fx), av / (norm * fy)
+        off = self._slant_offsets[:, None]  # (S, 1) pixels
+        S = off.shape[0]
+        # sample s's ray is the centre's w = (x, y, 1) plus off_s e; it meets the plane through
+        # the centre's hit t w (t is the optical depth) at t r_s, with r_s = n.w / (n.w + off_s
+        # n.e); its texel coordinates move from the centre's by t ((r_s - 1) w + r_s off_s e) .
+        # axes: dot products per pixel, then (S, M) arithmetic
+        nw = x * n0 + y * n1 + n2
+        den = nw + off * (ea * n0 + eb * n1)
         ok = np.abs(den) > np.float32(1e-6)
-        r = np.divide(nc[:, None], den, out=np.ones_like(den), where=ok)
+        r = np.divide(nw, den, out=np.ones_like(den), where=ok)
         # a sample that would run off towards the plane's horizon keeps the centre's point
         r[(r <= 0) | (r >= np.float32(4.0))] = 1.0
         ro = r * off
         r -= np.float32(1.0)
-        tc = t[:, None]
-        tu = tu[:, None] + tc * (
-            r * dot(wc, G[:, 14:17])[:, None] + ro * dot(e, G[:, 14:17])[:, None]
-        )
-        tv = tv[:, None] + tc * (
-            r * dot(wc, G[:, 17:20])[:, None] + ro * dot(e, G[:, 17:20])[:, None]
-        )
+
+        def moved(c: np.ndarray, a: np.ndarray) -> np.ndarray:
+            """(S, M) texel coordinates of the samples, the centre's ``c`` moved along axis ``a``."""
+            out = r * (t * (x * a[:, 0] + y * a[:, 1] + a[:, 2]))
+            out += ro * (t * (ea * a[:, 0] + eb * a[:, 1]))
+            out += c
+            return out
+
+        su, sv = moved(tu, A[:, 0:3]), moved(tv, A[:, 3:6])
         foot = t * G[:, 9] / np.sqrt(cos * np.float32(S))
         return self._mean_texels(
-            _texel_index(
-                self._off, G[:, 10].astype(np.int32)[:, None], tu, tv, _mip_level(foot)[:, None]
-            )
+            _texel_index(self._off, G[:, 10].astype(np.int32), su, sv, _mip_level(foot))
         )
 
     def _floor_at(self, height: float, R: np.ndarray) -> None:
@@ -398,6 +424,7 @@ class RaycastRenderer:
         ok = floor & (tg >= MIN_DEPTH_M) & (tg <= MAX_DEPTH_M)
         self._floor_px = {
             "t": tg,
+            "up": ~floor,
             "labels": np.where(floor, np.uint8(Label.NONBRIDGE), np.uint8(0)).astype(np.uint8),
             "depth": np.where(ok, tg, np.float32(0.0)).astype(np.float32),
             "cos": np.where(floor, cos_c, np.float32(0.0)).astype(np.float32),
@@ -427,7 +454,8 @@ class RaycastRenderer:
             for lv in np.unique(lvl[q]):
                 sel = np.flatnonzero(lvl[q] == lv)
                 scale = np.float32(self.ground_tpm * 0.5 ** int(lv))
-                Pl = np.ascontiguousarray(P[q[sel]] * scale).reshape(-1, 1, 2)
+                # sample-major (S, M): each sample's texels come out as one contiguous row
+                Pl = np.ascontiguousarray((P[q[sel]] * scale).transpose(1, 0, 2)).reshape(-1, 1, 2)
                 groups.append((int(lv), sel, Pl, np.int32(self._off[row + int(lv)])))
             self._ground_cache[a] = (
                 pix,
@@ -452,7 +480,7 @@ class RaycastRenderer:
         low = self._tri_corners[self._tri_zmin <= h + 1e-3]
         nx, ny = self._cells
         if len(low) == 0:
-            return np.zeros(len(self._pixel_cell), bool)
+            return np.zeros(self.K.width * self.K.height, bool)
         pc = (low - o.astype(np.float64)) @ R.astype(np.float64)  # (M, 3, 3) camera frame
         eps = 1e-4
         z = pc[..., 2]
@@ -473,7 +501,7 @@ class RaycastRenderer:
         y1 = np.floor(np.where(ok, gy, -big).max(1)) + 1
         seen = ok.any(1) & (x1 >= 0) & (x0 <= nx - 1) & (y1 >= 0) & (y0 <= ny - 1)
         if not seen.any():
-            return np.zeros(len(self._pixel_cell), bool)
+            return np.zeros(self.K.width * self.K.height, bool)
         x0, x1 = (np.clip(a[seen], 0, nx - 1).astype(np.intp) for a in (x0, x1))
         y0, y1 = (np.clip(a[seen], 0, ny - 1).astype(np.intp) for a in (y0, y1))
         # the boxes as a 2-D difference array: +1/-1 at their corners, summed up
@@ -482,8 +510,8 @@ class RaycastRenderer:
         np.add.at(d, (y0, x1 + 1), -1)
         np.add.at(d, (y1 + 1, x0), -1)
         np.add.at(d, (y1 + 1, x1 + 1), 1)
-        covered = np.cumsum(np.cumsum(d, axis=0), axis=1)[:ny, :nx].ravel() > 0
-        return np.take(covered, self._pixel_cell)
+        covered = (np.cumsum(np.cumsum(d, axis=0), axis=1)[:ny, :nx] > 0).view(np.uint8)
+        return cv2.remap(covered, self._cell_map, None, cv2.INTER_NEAREST).view(bool).ravel()
 
     def _pool(self) -> ThreadPoolExecutor:
         if self._executor is None:
@@ -527,7 +555,6 @@ class RaycastRenderer:
         sky: np.ndarray,
         floor: dict[str, np.ndarray],
         cast: np.ndarray,
-        rays: np.ndarray,
         hit: tuple[np.ndarray, np.ndarray, np.ndarray],
         rgb_out: np.ndarray,
         depth_out: np.ndarray,
@@ -553,12 +580,12 @@ class RaycastRenderer:
         m_idx = pix[m_sel]
         tri = np.take(hit[1][ca:cb], m_sel).astype(np.intp)
         tm = np.take(t, m_sel)
-        label_out[a:b] = floor["labels"][a:b]
-        label_out[a + m_idx] = np.take(self.tri_label, tri)
-        depth_out[a:b] = floor["depth"][a:b]
-        dm_ = tm.copy()
-        dm_[(tm < MIN_DEPTH_M) | (tm > MAX_DEPTH_M)] = 0.0
-        depth_out[a + m_idx] = dm_
+        labels = label_out[a:b]
+        labels[:] = floor["labels"][a:b]
+        labels[m_idx] = np.take(self.tri_label, tri)
+        depth = depth_out[a:b]
+        depth[:] = floor["depth"][a:b]
+        depth[m_idx] = np.where((tm >= MIN_DEPTH_M) & (tm <= MAX_DEPTH_M), tm, np.float32(0.0))
         cos_view = self.cos_view[a:b]
         cos_view[:] = floor["cos"][a:b]
         rgba = np.zeros(n, np.uint32)  # packed RGBA texels
@@ -572,7 +599,6 @@ class RaycastRenderer:
             rgba[f_idx] = f_rgba
             lt[f_idx] = self._floor_light(a, o, R)
         if len(m_idx):
-            dm = np.take(rays[ca:cb], m_sel, axis=0)[:, 3:]
             G = np.take(self._table_shade, tri, axis=0)
             bary = np.take(hit[2][ca:cb], m_sel, axis=0)
             b1, b2 = bary[:, 0], bary[:, 1]
@@ -582,8 +608,10 @@ class RaycastRenderer:
             # mip level from the pixel footprint: frexp's exponent of depth * tpm / fx / bias ...
             # ... grown by 1/sqrt(cos) of the viewing angle: between the footprint's two axes, so
             # grazing views (the floor ahead) neither shimmer nor blur away
-            dn = np.abs(dm[:, 0] * G[:, 11] + dm[:, 1] * G[:, 12] + dm[:, 2] * G[:, 13])
-            cos = dn * self._inv_norm[a + m_idx]
+            # (the ray in camera axes is (x, y, 1), the normal this frame's in camera axes)
+            x, y = np.take(self._dir_x[a:b], m_idx), np.take(self._dir_y[a:b], m_idx)
+            dn = np.abs(x * G[:, 11] + y * G[:, 12] + G[:, 13])
+            cos = dn * np.take(self._inv_norm[a:b], m_idx)
             cos_view[m_idx] = cos
             cos = np.maximum(cos, np.float32(0.02))
             # one texel at the centre, or (grazing) the mean of the slant samples
@@ -595,9 +623,9 @@ class RaycastRenderer:
             if slant:
                 s_sel = np.flatnonzero(cos < np.float32(SLANT_COS))
                 if len(s_sel):
-                    G_s = np.take(self.table, tri[s_sel], axis=0)
+                    A = np.take(self._table_slant, tri[s_sel], axis=0)
                     rgba[m_idx[s_sel]] = self._slant_texels(
-                        R, dm[s_sel], tm[s_sel], G_s, cos[s_sel], tu[s_sel], tv[s_sel]
+                        x[s_sel], y[s_sel], tm[s_sel], G[s_sel], A, cos[s_sel], tu[s_sel], tv[s_sel]
                     )
         lt *= np.float32(LIGHT_ONE)
         light = np.clip(lt, 0, 255, out=lt).astype(np.uint8).reshape(shape2d)

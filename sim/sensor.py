@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -215,30 +215,36 @@ def line_kernel(dx: float, dy: float) -> np.ndarray:
     return (k / k.sum()).astype(np.float32)
 
 
-def rolling_shutter_maps(
+def pixel_grid(K: CameraIntrinsics) -> np.ndarray:
+    """(H, W, 2) float32 (u, v) of every pixel: the identity ``cv2.remap`` map."""
+    u, v = np.meshgrid(np.arange(K.width, dtype=np.float32), np.arange(K.height, dtype=np.float32))
+    return np.dstack([u, v])
+
+
+def rolling_shutter_map(
     motion: CameraMotion,
     K: CameraIntrinsics,
     xy: tuple[np.ndarray, np.ndarray],
     readout_s: float,
     depth_m: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``cv2.remap`` maps (H, W) float32 of a rolling-shutter image: row v is exposed
+    grid: np.ndarray | None = None,
+) -> np.ndarray:
+    """``cv2.remap`` map (H, W, 2) float32 (u, v) of a rolling-shutter image: row v is exposed
     ``readout_s x (v / H - 0.5)`` after the frame's time (``perception.slam.motion``'s
     convention), when a static point has moved by the image flow times that offset; the pixel
     then shows what the frame's instant saw that far back. ``xy``: each pixel's normalised
-    (undistorted) coordinates, (H, W) each."""
+    (undistorted) coordinates, (H, W) each; ``grid``: ``pixel_grid(K)``, when the caller keeps
+    it."""
     H, W = K.height, K.width
     step = RS_GRID_PX
     x, y = xy[0][::step, ::step], xy[1][::step, ::step]
     rows = np.arange(0, H, step, dtype=np.float32)
     s = (readout_s * (rows / np.float32(max(H, 1)) - 0.5))[:, None]
     du, dv = image_flow(motion, K, x, y, depth_m)
-    # the shift is smooth over the image: computed on a coarse grid, interpolated up
-    su = cv2.resize((du * s).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-    sv = cv2.resize((dv * s).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-    u = np.arange(W, dtype=np.float32)[None, :]
-    v = np.arange(H, dtype=np.float32)[:, None]
-    return u - su, v - sv
+    # the shift is smooth over the image: computed on a coarse grid, interpolated up (both
+    # components in one two-channel resize) and taken off the pixel grid in one pass
+    shift = cv2.resize(np.dstack([du * s, dv * s]).astype(np.float32), (W, H))
+    return cv2.subtract(pixel_grid(K) if grid is None else grid, shift)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -286,13 +292,15 @@ def occlusion_mask(depth_m: np.ndarray, fx_px: float, baseline_m: float) -> np.n
     np.divide(np.float32(fx_px * baseline_m), depth_m, out=h, where=valid)
     h -= np.arange(W, dtype=np.float32)[None, :]
     # the running maximum from the right, taken down the columns of the transposed image
-    # (numpy accumulates along axis 0 a whole row of lanes at a time, along axis 1 one by one)
-    right = np.ascontiguousarray(h[:, :0:-1].T)  # (W - 1, H): columns W-1 .. 1
-    np.maximum.accumulate(right, axis=0, out=right)
-    ahead = np.full_like(h, -np.inf)
-    ahead[:, :-1] = right[::-1].T
-    h += np.float32(0.5)
-    return (ahead > h) & valid
+    # (numpy accumulates along axis 0 a whole row of lanes at a time, along axis 1 one by one),
+    # compared there, and only the 8-bit mask turned back
+    hT = cv2.transpose(h)  # (W, H)
+    ahead = np.empty_like(hT)
+    ahead[-1] = -np.inf
+    np.maximum.accumulate(hT[:0:-1], axis=0, out=ahead[-2::-1])  # ahead[u]: max over u' > u
+    hT += np.float32(0.5)
+    hidden = cv2.transpose(np.greater(ahead, hT).view(np.uint8)).view(bool)
+    return hidden & valid
 
 
 def edge_mask(depth_m: np.ndarray, jump: float, half_width_px: int) -> np.ndarray:
@@ -447,6 +455,16 @@ class _Noise:
         return buf[a : a + n]
 
 
+@dataclass(frozen=True)
+class _SizeMaps:
+    """What the model keeps per image size: the vignetting gain (H, W, 3) uint8 (x 1/255),
+    each pixel's normalised coordinates (x, y), (H, W) each, and ``pixel_grid``."""
+
+    vig: np.ndarray
+    xy: tuple[np.ndarray, np.ndarray]
+    grid: np.ndarray
+
+
 class SensorModel:
     """The realistic sensor of one camera (``params``, intrinsics ``K`` of the images it is
     given, ``seed``; ``buffered``: keep noise buffers for a camera used every frame).
@@ -468,15 +486,16 @@ class SensorModel:
         self._noise = _Noise(self.rng, 3 * n, uniform=False)
         self._noise_depth = _Noise(np.random.default_rng([seed, 42]), n)
         self._pool: ThreadPoolExecutor | None = None
-        self._maps: dict[tuple[int, int], tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = {}
+        self._maps: dict[tuple[int, int], _SizeMaps] = {}
         self._t: float | None = None
         self._ae_gain: float | None = None
         self._drift = np.zeros(3, np.float64)  # log exposure, log red, log blue
         lut = np.sqrt(params.read_noise**2 + params.shot_noise * np.arange(256, dtype=np.float32))
         self._sigma_lut = lut.astype(np.float32)
 
-    def _static(self, K: CameraIntrinsics) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-        """Vignetting gain and normalised pixel coordinates of an image size (cached)."""
+    def _static(self, K: CameraIntrinsics) -> _SizeMaps:
+        """Vignetting gain, normalised pixel coordinates and pixel grid of an image size
+        (cached)."""
         key = (K.width, K.height)
         if key not in self._maps:
             rays = distorted_rays(K)
@@ -485,7 +504,7 @@ class SensorModel:
                 rays[:, 1].reshape(K.height, K.width).copy(),
             )
             vig = np.round(vignetting_map(K, self.p.vignetting) * 255.0).astype(np.uint8)
-            self._maps[key] = (cv2.merge([vig, vig, vig]), xy)
+            self._maps[key] = _SizeMaps(cv2.merge([vig, vig, vig]), xy, pixel_grid(K))
         return self._maps[key]
 
     def _advance(self, t_s: float, mean_luma: float) -> np.ndarray:
@@ -526,32 +545,54 @@ class SensorModel:
         valid = depth_m[::8, ::8]
         valid = valid[valid > 0]
         z_typ = float(np.median(valid)) if len(valid) else 3.0
-        out, moved = self.geometric(rgb, labels, motion, z_typ)
-        assert moved is not None
+        # the labels' shift goes to the depth path's thread (after the depth), which is
+        # otherwise done before the colour path
+        out, moved = self._geometric(rgb, labels, motion, z_typ, self._pool)
         out = self.apply_colour(out, t_s, self.K)
-        return out, depth_job.result(), moved
+        z = depth_job.result()
+        if isinstance(moved, Future):
+            moved = moved.result()
+        assert moved is not None
+        return out, z, moved
 
     def geometric(
         self, rgb: np.ndarray, labels: np.ndarray | None, motion: CameraMotion, depth_m: float
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Motion blur over the exposure and the rolling shutter's row shifts (labels follow
         the shift, nearest); ``depth_m`` is the depth the translation's flow is taken at."""
+        out, moved = self._geometric(rgb, labels, motion, depth_m, None)
+        assert not isinstance(moved, Future)
+        return out, moved
+
+    def _geometric(
+        self,
+        rgb: np.ndarray,
+        labels: np.ndarray | None,
+        motion: CameraMotion,
+        depth_m: float,
+        pool: ThreadPoolExecutor | None,
+    ) -> tuple[np.ndarray, np.ndarray | Future | None]:
+        """``geometric``, the labels' remap submitted to ``pool`` when there is one (then the
+        labels come back as its future)."""
         if motion.still:
             return rgb, labels
         K = self.K.scaled(rgb.shape[1], rgb.shape[0]) if rgb.shape[1] != self.K.width else self.K
         p = self.p
+        moved: np.ndarray | Future | None = labels
+        if p.rolling_shutter_s > 0:
+            size = self._static(K)
+            rs = rolling_shutter_map(motion, K, size.xy, p.rolling_shutter_s, depth_m, size.grid)
+            if labels is not None:
+                job = functools.partial(
+                    cv2.remap, labels, rs, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+                )
+                moved = job() if pool is None else pool.submit(job)
         if p.exposure_s > 0:
             bu, bv = blur_vector_px(motion, K, p.exposure_s, depth_m)
             rgb = motion_blur(rgb, math.hypot(bu, bv), math.atan2(bv, bu))
         if p.rolling_shutter_s > 0:
-            _, xy = self._static(K)
-            mx, my = rolling_shutter_maps(motion, K, xy, p.rolling_shutter_s, depth_m)
-            rgb = cv2.remap(rgb, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            if labels is not None:
-                labels = cv2.remap(
-                    labels, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
-                )
-        return rgb, labels
+            rgb = cv2.remap(rgb, rs, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return rgb, moved
 
     def depth(
         self, depth_m: np.ndarray, rgb: np.ndarray | None, cos_view: np.ndarray | None
@@ -571,7 +612,8 @@ class SensorModel:
         if cos_view is not None:
             c0, c1 = (math.cos(math.radians(a)) for a in p.grazing_deg)
             # share of holes: 0 above cos c0 (steeper than grazing_deg[0]), 1 below c1
-            share = np.clip((np.float32(c0) - cos_view) / np.float32(c0 - c1), 0.0, 1.0)
+            # (unclipped: a share over 1 or under 0 compares with u in [0, 1) as 1 or 0 would)
+            share = (np.float32(c0) - cos_view) / np.float32(c0 - c1)
             holes |= share > u[::-1, ::-1]
         z[holes] = 0.0
         return z
@@ -580,7 +622,7 @@ class SensorModel:
         """Exposure and white balance (auto exposure with lag, slow drift), vignetting, shot
         and read noise, JPEG-like compression."""
         p = self.p
-        vig, _ = self._static(K)
+        vig = self._static(K).vig
         gains = self._advance(t_s, float(luma(rgb[::8, ::8]).mean()))
         # exposure and white balance: one table per channel; vignetting: a fixed 8-bit gain
         lut = np.clip(np.arange(256)[:, None] * gains[None, :] + 0.5, 0, 255).astype(np.uint8)
