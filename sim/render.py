@@ -45,8 +45,14 @@ SLANT_SAMPLES = 4
 SLANT_COS = 0.5
 """A surface is grazing (its pixel footprint over twice as long as wide) below this cosine of the
 angle between the ray and its normal."""
-CHUNK = 16384
-"""Pixels shaded per block: the block's temporaries stay in the CPU cache."""
+CHUNK = 49152
+"""Pixels shaded per block, at most (whole rows, the image split evenly): a block's work is a
+few hundred numpy/OpenCV calls whatever its size, so blocks this large keep their overhead
+small (a 640x480 frame: 7 blocks, ~9 % less CPU than 16384-pixel blocks), and still spread
+over the threads."""
+LIGHT_ROW = 1024
+"""Floor points per row of the map the baked light is looked up with (``cv2.remap`` takes
+maps under 32767 wide)."""
 OCCLUDER_CELL = 4
 """Side (pixels) of the cells on which the floor's possible occluders are marked
 (``_floor_occluders``): coarser cells mark a few more rays to cast, on a smaller grid."""
@@ -104,7 +110,8 @@ class RaycastRenderer:
         self._ground_offsets = np.stack(np.meshgrid(gu, gv), -1).reshape(-1, 2)
         self._ground_cache: dict[int, tuple[np.ndarray, np.ndarray, list]] = {}
         """Per row block (by its first pixel): its floor pixels, their centre's offset from the
-        camera (m, for the baked light) and, for their samples, the offsets in texels, the mip
+        camera (m, for the baked light; zero-padded to whole ``LIGHT_ROW`` rows) and, for their
+        samples, the offsets in texels, the mip
         level, its texel mask and first texel (``_floor_at``)."""
         self._ground_R0 = np.eye(3, dtype=np.float32)
         """The rotation the floor was cached at."""
@@ -132,7 +139,8 @@ class RaycastRenderer:
         (0 on the sky), for the depth sensor's grazing-angle model (``sim.sensor``)."""
         self._ray_map = np.zeros((6, 4), np.float32)
         """(origin | R) as one affine map: cv2.transform writes whole rays in one pass."""
-        self._step = max(1, CHUNK // K.width) * K.width
+        blocks = -(-K.width * K.height // CHUNK)
+        self._step = max(1, -(-K.height // blocks)) * K.width
         """Pixels per row block (whole rows, so OpenCV sees 2-D blocks)."""
         # the image's rays on a grid of normalised image coordinates, a cell per OCCLUDER_CELL
         # pixels square (a pinhole's pixels; with distortion the cells only index rays)
@@ -457,11 +465,10 @@ class RaycastRenderer:
                 # sample-major (S, M): each sample's texels come out as one contiguous row
                 Pl = np.ascontiguousarray((P[q[sel]] * scale).transpose(1, 0, 2)).reshape(-1, 1, 2)
                 groups.append((int(lv), sel, Pl, np.int32(self._off[row + int(lv)])))
-            self._ground_cache[a] = (
-                pix,
-                np.ascontiguousarray(centre[q]).reshape(-1, 1, 2),
-                groups,
-            )
+            # the centres padded to whole rows of the light's lookup map (``_floor_light``)
+            cq = np.zeros((-(-len(q) // LIGHT_ROW) * LIGHT_ROW, 2), np.float32)
+            cq[: len(q)] = centre[q]
+            self._ground_cache[a] = (pix, cq.reshape(-1, 1, 2), groups)
         self._ground_R0 = R.astype(np.float32).copy()
 
     def _floor_occluders(self, o: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -654,8 +661,8 @@ class RaycastRenderer:
                 [s * inv, c * inv, (float(o[1]) - gl.origin_xy[1]) * inv],
             ]
         )
-        xy = cv2.transform(centre, m).reshape(1, -1, 2)
+        xy = cv2.transform(centre, m).reshape(-1, LIGHT_ROW, 2)
         light = cv2.remap(  # type: ignore[call-overload]
             gl.light, xy, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         )
-        return light.reshape(-1)
+        return light.reshape(-1)[: len(self._ground_cache[a][0])]
