@@ -278,6 +278,11 @@ class PlanFaceViews(MissionBehaviour):
 
     PROBE = HeightProbe()
 
+    GSD_MARGIN = 0.05
+    """Each GSD is planned this much finer than the port asks: the robot stands within its goal
+    tolerance of a view, at SLAM's pose, and a cell planned at the limit (the corners of the
+    bottom metre, at 1 mm/px from 0.8 m) is imaged just past it (1.01 mm/px)."""
+
     INPUT_PORTS = {
         "target": port(Target, None, "face to plan"),
         "face_height_m": port(
@@ -352,9 +357,10 @@ class PlanFaceViews(MissionBehaviour):
             overlap=self.inp("overlap"),
             max_views=self.inp("max_views"),
         )
+        finer = 1.0 - self.GSD_MARGIN
         cov = CoverageParams(
-            target_gsd_m=self.inp("target_gsd_mm") * 1e-3,
-            fine_gsd_m=self.inp("fine_gsd_mm") * 1e-3,
+            target_gsd_m=self.inp("target_gsd_mm") * 1e-3 * finer,
+            fine_gsd_m=self.inp("fine_gsd_mm") * 1e-3 * finer,
             max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
         )
         plan = plan_face(

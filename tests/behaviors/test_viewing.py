@@ -38,7 +38,7 @@ from behaviors.viewing import (
 from behaviors.world_model import Target
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.labels import Label
-from mapping.coverage import box_faces, camera_pose_on_floor
+from mapping.coverage import CaptureView, box_faces, camera_pose_on_floor
 from robots.port import Pose2D
 from robots.spec import TurtleBot3Spec
 
@@ -395,3 +395,40 @@ def test_a_short_inspect_coverage_mission_with_fakes(tmp_path: Path) -> None:
     # no duplicate images, and the head was level whenever the robot drove
     assert len({(tmp_path / c["image"]).read_bytes() for c in caps}) == len(caps)
     assert robot.tilt == 0.0
+
+
+def test_the_plan_keeps_a_gsd_margin_that_a_few_centimetres_of_pose_error_do_not_use_up() -> None:
+    from mapping.coverage import CoverageParams, camera_pose_on_floor, face_coverage
+    from mapping.viewplan import lifted
+
+    world(spec=LIFT_SPEC)
+    node = planner(face_height_m=3.1)
+    tick_until(node, status_is(node, Status.SUCCESS), max_ticks=2)
+    views = _views(node)
+    asked = CoverageParams()  # 2 mm/px, the bottom metre at 1 mm/px
+    assert views.coverage is not None
+    assert views.coverage.fine_gsd_m == pytest.approx(asked.fine_gsd_m * 0.95)
+    robot = node.world.services.robot
+    T_bc = robot.T_base_inspection
+    n = np.asarray(views.face.normal_xy)
+
+    def scored(back_m: float) -> float:
+        """The asked fine coverage with every view taken ``back_m`` farther out than planned."""
+        caps = [
+            CaptureView(
+                camera_pose_on_floor(
+                    v.x + n[0] * back_m,
+                    v.y + n[1] * back_m,
+                    v.yaw,
+                    lifted(T_bc, v.lift_m),
+                    v.tilt_rad,
+                ),
+                robot.capture_intrinsics(),
+            )
+            for v in views.plan.views
+        ]
+        return face_coverage(views.face, caps, asked).fine_covered
+
+    assert scored(0.0) == pytest.approx(1.0, abs=0.005)
+    # 6 cm farther out: still the whole bottom metre at 1 mm/px (planned at the limit, 96 %)
+    assert scored(0.06) >= 0.995
