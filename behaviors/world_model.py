@@ -255,13 +255,14 @@ class MissionQueries:
         return float(np.clip(d @ np.asarray(goal.normal_xy, dtype=float), -anchor[2], anchor[2]))
 
     def clear_shift(self, key: tuple[int, int]) -> bool:
-        """Forget the face's measured shifts (along it and along its normal); True if there
-        was one."""
+        """Forget the face's measured shift along it; True if there was one. The stand-off
+        anchor stays: images that fail on distance where it sent the robot say the robot is
+        not yet as close as depth wants (the anchor moves the goal at most its limit), not that
+        depth measured wrong."""
         faces = self.faces
-        had = key in faces.offsets or key in faces.anchors or key in faces.standoff_anchors
+        had = key in faces.offsets or key in faces.anchors
         faces.offsets.pop(key, None)
         faces.anchors.pop(key, None)
-        faces.standoff_anchors.pop(key, None)
         return had
 
     def face_finished(self, column_id: int, face: int) -> bool:

@@ -180,6 +180,28 @@ def test_the_goal_follows_the_face_where_depth_sees_it_beyond_the_turn_limit() -
     assert wm.faces.standoff_anchors == {}
 
 
+def test_a_face_beyond_the_longest_correction_is_reached_on_the_next_alignment() -> None:
+    def wall_frame(robot):
+        """The true face plane x = 3.14, 0.64 m beyond the box's face (x = 2.5)."""
+        K = robot.intrinsics
+        depth = np.full((K.height, K.width), 3.14 - (robot.true_pose.x + 0.04), np.float32)
+        return RgbdFrame(robot.t, robot._texture, depth, K, np.zeros_like(depth, np.uint8))
+
+    robot = FakeRobot(pose=Pose2D(1.5, 0.0, 0.0), frame_fn=wall_frame)
+    wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], robot=robot)
+    _target()
+    assert _run(_align()).status == Status.SUCCESS
+    # the longest correction (0.4 m) and the goal moved as far, the face still 0.24 m further
+    assert wm.services.robot.true_pose.x == pytest.approx(1.9, abs=0.02)
+    assert wm.goal_for(Target(1, 2)).x == pytest.approx(1.9, abs=0.01)
+    # the images fail on distance there; a failed capture undoes shifts along the face only
+    assert not wm.clear_shift((1, 2)) and (1, 2) in wm.faces.standoff_anchors
+    # the retry corrects the rest from the moved goal: the camera at the stand-off
+    assert _run(_align()).status == Status.SUCCESS
+    assert 3.14 - (wm.services.robot.true_pose.x + 0.04) == pytest.approx(0.96, abs=0.045)
+    assert wm.goal_for(Target(1, 2)).x == pytest.approx(1.9, abs=0.01)
+
+
 def test_the_wait_ends_a_map_update_after_arrival_when_the_map_is_quiet() -> None:
     # at the goal of face 2, looking at it: only the map can hold the capture back
     wm = make_world(columns=[FakeColumn(1, (3.0, 0.0))], pose=Pose2D(1.5, 0.0, 0.0))
