@@ -204,14 +204,15 @@ class RaycastRenderer:
         table[:T, 14:17] = ax[:, 0:3] * tpm[:, None]
         table[:T, 17:20] = ax[:, 4:7] * tpm[:, None]
         self.table = np.ascontiguousarray(table.astype(np.float32))
-        self._table_shade = np.ascontiguousarray(self.table[:, :14])
-        """The columns every pixel needs (texture, light, mip, material, normal); the normal is
-        in camera axes, rewritten per frame (``_frame_axes``)."""
+        self._table_shade = np.ascontiguousarray(self.table[:, :14].T)
+        """The columns every pixel needs (texture, light, mip, material, normal) as rows, so a
+        gather gives each its own contiguous array; the normal is in camera axes, rewritten per
+        frame (``_frame_axes``)."""
         self._axes_w = np.ascontiguousarray(self.table[:, 11:20].reshape(-1, 3, 3))
         """Per row: the unit normal and the two planar texture axes, in world axes."""
-        self._table_slant = np.zeros((T + 2, 6), np.float32)
-        """Per row, this frame: the planar texture axes in camera axes (``_frame_axes``),
-        gathered only for the grazing pixels."""
+        self._table_slant = np.zeros((6, T + 2), np.float32)
+        """Per table row (a column here), this frame: the planar texture axes in camera axes
+        (``_frame_axes``), gathered only for the grazing pixels."""
         self._off = self.atlas.offsets.ravel().astype(np.int32)
         corners = mesh.vertices.astype(np.float64)[tris]  # (T, 3, 3) world
         self._tri_corners = corners
@@ -274,8 +275,8 @@ class RaycastRenderer:
         camera axes, (x, y, 1), a table read instead of a world ray per pixel."""
         w = self._axes_w
         c = w[..., 0:1] * R[0] + w[..., 1:2] * R[1] + w[..., 2:3] * R[2]  # (rows, 3 vectors, 3)
-        self._table_shade[:, 11:14] = c[:, 0]
-        self._table_slant[:] = c[:, 1:3].reshape(-1, 6)
+        self._table_shade[11:14] = c[:, 0].T
+        self._table_slant[:] = c[:, 1:3].reshape(-1, 6).T
 
     def _run(self, fn, items) -> None:
         """``fn`` over ``items``, on the pool when there are threads."""
@@ -369,10 +370,10 @@ class RaycastRenderer:
         tv: np.ndarray,
     ) -> np.ndarray:
         """(M,) packed RGBA colour of grazing mesh pixels (their rays in camera axes ``(x, y, 1)``,
-        depth ``t``, shading table rows ``G`` and slant table rows ``A`` of this frame, cosine to
-        the normal ``cos``, the centre ray's texel coordinates ``tu``, ``tv``): the
-        mean of ``slant_samples`` rays along each pixel's footprint's long axis, met with the
-        surface's plane, each at the mip level of its share.
+        depth ``t``, shading table columns ``G`` (14, M) and slant table columns ``A`` (6, M) of
+        this frame, cosine to the normal ``cos``, the centre ray's texel coordinates ``tu``,
+        ``tv``): the mean of ``slant_samples`` rays along each pixel's footprint's long axis,
+        met with the surface's plane, each at the mip level of its share.
 
         The floor's reason (``_ground_texels``) holds for any surface seen edge-on: a column face
         beside the view, 6 m ahead at 10 degrees, is a few pixels wide and many texels long, and
@@ -383,7 +384,7 @@ class RaycastRenderer:
         """
         K = self.K
         fx, fy = np.float32(K.fx), np.float32(K.fy)
-        n0, n1, n2 = G[:, 11], G[:, 12], G[:, 13]  # the normal in camera axes
+        n0, n1, n2 = G[11], G[12], G[13]  # the normal in camera axes
         au, av = n0 / fx, n1 / fy
         norm = np.sqrt(au * au + av * av) + np.float32(1e-12)
         # e = (ea, eb, 0): the camera-axes direction of one pixel along the long axis
@@ -405,15 +406,15 @@ class RaycastRenderer:
 
         def moved(c: np.ndarray, a: np.ndarray) -> np.ndarray:
             """(S, M) texel coordinates of the samples, the centre's ``c`` moved along axis ``a``."""
-            out = r * (t * (x * a[:, 0] + y * a[:, 1] + a[:, 2]))
-            out += ro * (t * (ea * a[:, 0] + eb * a[:, 1]))
+            out = r * (t * (x * a[0] + y * a[1] + a[2]))
+            out += ro * (t * (ea * a[0] + eb * a[1]))
             out += c
             return out
 
-        su, sv = moved(tu, A[:, 0:3]), moved(tv, A[:, 3:6])
-        foot = t * G[:, 9] / np.sqrt(cos * np.float32(S))
+        su, sv = moved(tu, A[0:3]), moved(tv, A[3:6])
+        foot = t * G[9] / np.sqrt(cos * np.float32(S))
         return self._mean_texels(
-            _texel_index(self._off, G[:, 10].astype(np.int32), su, sv, _mip_level(foot))
+            _texel_index(self._off, G[10].astype(np.int32), su, sv, _mip_level(foot))
         )
 
     def _floor_at(self, height: float, R: np.ndarray) -> None:
@@ -606,33 +607,40 @@ class RaycastRenderer:
             rgba[f_idx] = f_rgba
             lt[f_idx] = self._floor_light(a, o, R)
         if len(m_idx):
-            G = np.take(self._table_shade, tri, axis=0)
+            G = np.take(self._table_shade, tri, axis=1)  # (14, M)
             bary = np.take(hit[2][ca:cb], m_sel, axis=0)
             b1, b2 = bary[:, 0], bary[:, 1]
-            tu = G[:, 0] + b1 * G[:, 3] + b2 * G[:, 6]
-            tv = G[:, 1] + b1 * G[:, 4] + b2 * G[:, 7]
-            lt[m_idx] = G[:, 2] + b1 * G[:, 5] + b2 * G[:, 8]
+            tu = G[0] + b1 * G[3] + b2 * G[6]
+            tv = G[1] + b1 * G[4] + b2 * G[7]
+            lt[m_idx] = G[2] + b1 * G[5] + b2 * G[8]
             # mip level from the pixel footprint: frexp's exponent of depth * tpm / fx / bias ...
             # ... grown by 1/sqrt(cos) of the viewing angle: between the footprint's two axes, so
             # grazing views (the floor ahead) neither shimmer nor blur away
             # (the ray in camera axes is (x, y, 1), the normal this frame's in camera axes)
             x, y = np.take(self._dir_x[a:b], m_idx), np.take(self._dir_y[a:b], m_idx)
-            dn = np.abs(x * G[:, 11] + y * G[:, 12] + G[:, 13])
+            dn = np.abs(x * G[11] + y * G[12] + G[13])
             cos = dn * np.take(self._inv_norm[a:b], m_idx)
             cos_view[m_idx] = cos
             cos = np.maximum(cos, np.float32(0.02))
-            # one texel at the centre, or (grazing) the mean of the slant samples
-            slant = len(self._slant_offsets) > 1
-            c_sel = np.flatnonzero(cos >= np.float32(SLANT_COS)) if slant else slice(None)
-            lvl = _mip_level(tm[c_sel] * G[c_sel, 9] / np.sqrt(cos[c_sel]))
-            idx = _texel_index(self._off, G[c_sel, 10].astype(np.int32), tu[c_sel], tv[c_sel], lvl)
-            rgba[m_idx[c_sel]] = np.take(self.atlas.texels, idx)
-            if slant:
+            # one texel at the centre, or (grazing) the mean of the slant samples over it: the
+            # centre's texel is read for every mesh pixel, cheaper than first gathering the
+            # non-grazing ones' seven arrays
+            lvl = _mip_level(tm * G[9] / np.sqrt(cos))
+            idx = _texel_index(self._off, G[10].astype(np.int32), tu, tv, lvl)
+            rgba[m_idx] = np.take(self.atlas.texels, idx)
+            if len(self._slant_offsets) > 1:
                 s_sel = np.flatnonzero(cos < np.float32(SLANT_COS))
                 if len(s_sel):
-                    A = np.take(self._table_slant, tri[s_sel], axis=0)
+                    A = np.take(self._table_slant, tri[s_sel], axis=1)
                     rgba[m_idx[s_sel]] = self._slant_texels(
-                        x[s_sel], y[s_sel], tm[s_sel], G[s_sel], A, cos[s_sel], tu[s_sel], tv[s_sel]
+                        x[s_sel],
+                        y[s_sel],
+                        tm[s_sel],
+                        G[:, s_sel],
+                        A,
+                        cos[s_sel],
+                        tu[s_sel],
+                        tv[s_sel],
                     )
         lt *= np.float32(LIGHT_ONE)
         light = np.clip(lt, 0, 255, out=lt).astype(np.uint8).reshape(shape2d)
