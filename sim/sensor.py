@@ -277,7 +277,7 @@ def stereo_depth(
         np.round(z, out=z)
         z *= unit
     ok = valid & (z >= p.min_range_m) & (z <= p.max_range_m)
-    z[~ok] = 0.0
+    z *= ok  # (z >= 0: zero where not ok, itself elsewhere)
     return z
 
 
@@ -409,11 +409,12 @@ def jpeg_like(rgb: np.ndarray, quality: int) -> np.ndarray:
     h2, w2 = ycc.shape[0] // 2, ycc.shape[1] // 2
     # luma: level shift, DCT, quantise; chroma: 4:2:0, then the chroma table on the half planes
     ql, qc = _quality_tables(int(quality))
-    y = _dct_quantise(y8.astype(np.float32) - np.float32(128.0), ql)
+    # (the level shift and the conversion to float in one OpenCV pass)
+    y = _dct_quantise(cv2.subtract(y8, 128.0, dtype=cv2.CV_32F), ql)
     planes = [_to_u8(y, 128.0)]
     for c8 in (cr8, cb8):
-        half = cv2.resize(c8, (w2, h2), interpolation=cv2.INTER_AREA).astype(np.float32)
-        q = _dct_quantise(half - np.float32(128.0), qc)
+        half = cv2.resize(c8, (w2, h2), interpolation=cv2.INTER_AREA)
+        q = _dct_quantise(cv2.subtract(half, 128.0, dtype=cv2.CV_32F), qc)
         half8 = _to_u8(q, 128.0)
         planes.append(
             cv2.resize(half8, (img.shape[1], img.shape[0]), interpolation=cv2.INTER_LINEAR)
@@ -615,7 +616,7 @@ class SensorModel:
             # (unclipped: a share over 1 or under 0 compares with u in [0, 1) as 1 or 0 would)
             share = (np.float32(c0) - cos_view) / np.float32(c0 - c1)
             holes |= share > u[::-1, ::-1]
-        z[holes] = 0.0
+        np.copyto(z, np.float32(0.0), where=holes)
         return z
 
     def apply_colour(self, rgb: np.ndarray, t_s: float, K: CameraIntrinsics) -> np.ndarray:
