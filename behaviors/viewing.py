@@ -278,10 +278,12 @@ class PlanFaceViews(MissionBehaviour):
 
     PROBE = HeightProbe()
 
-    GSD_MARGIN = 0.05
-    """Each GSD is planned this much finer than the port asks: the robot stands within its goal
-    tolerance of a view, at SLAM's pose, and a cell planned at the limit (the corners of the
-    bottom metre, at 1 mm/px from 0.8 m) is imaged just past it (1.01 mm/px)."""
+    FINE_GSD_MARGIN = 0.05
+    """The bottom band's GSD is planned this much finer than the port asks: the robot stands
+    within its goal tolerance of a view, at SLAM's pose, and a cell planned at the limit (the
+    band's top corners, at 1 mm/px from 0.8 m) is imaged just past it (1.01 mm/px). Not the
+    target GSD: the top of a 3.1 m face is imaged near 2 mm/px at the steepest view, planned
+    1.9 it would be out of reach."""
 
     INPUT_PORTS = {
         "target": port(Target, None, "face to plan"),
@@ -357,10 +359,9 @@ class PlanFaceViews(MissionBehaviour):
             overlap=self.inp("overlap"),
             max_views=self.inp("max_views"),
         )
-        finer = 1.0 - self.GSD_MARGIN
         cov = CoverageParams(
-            target_gsd_m=self.inp("target_gsd_mm") * 1e-3 * finer,
-            fine_gsd_m=self.inp("fine_gsd_mm") * 1e-3 * finer,
+            target_gsd_m=self.inp("target_gsd_mm") * 1e-3,
+            fine_gsd_m=self.inp("fine_gsd_mm") * 1e-3 * (1.0 - self.FINE_GSD_MARGIN),
             max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
         )
         plan = plan_face(
@@ -802,9 +803,11 @@ def measure_face(wm: MissionQueries, views: FaceViews, m: FaceMeasure) -> FacePl
 def moved_face(
     face: FaceSurface, seen: FacePlane, m: FaceMeasure, move: bool, height_source: str
 ) -> tuple[FaceSurface, list[str]]:
-    """``face`` where ``seen`` puts it, and what changed in words (empty: nothing): its plane
-    and centre when ``move`` and they are ``min_shift_m`` off, its width when measured
-    ``min_width_change_m`` off; its top (unless ``height_source`` is "port": a height given)
+    """``face`` where ``seen`` puts it, and what changed in words (empty: nothing): when
+    ``move``, its plane when ``min_shift_m`` off, and its ends (``FacePlane.ends``: a cut end
+    stays where it was believed unless the face is seen beyond it) when they put its centre
+    ``min_shift_m`` or its width ``min_width_change_m`` off (a face seen under half as wide is
+    not this one); its top (unless ``height_source`` is "port": a height given)
     ``continue_m`` above the top seen when the face runs to the image's upper border above the
     planned top, the top seen when it ends ``min_top_gain_m`` above the planned one, or, for a
     guessed top ("face depth"), below it."""
@@ -815,12 +818,13 @@ def moved_face(
     if move and abs(seen.offset_m) >= m.min_shift_m:
         c = c + n * seen.offset_m
         changes.append(f"plane {seen.offset_m:+.2f} m")
-    if move and seen.lateral_m is not None and abs(seen.lateral_m) >= m.min_shift_m:
-        c = c + face_tangent(n) * seen.lateral_m
-        changes.append(f"centre {seen.lateral_m:+.2f} m along")
-    if move and seen.width_m is not None and abs(seen.width_m - width) >= m.min_width_change_m:
-        changes.append(f"width {width:.2f} -> {seen.width_m:.2f} m")
-        width = seen.width_m
+    ends = seen.ends(width) if move else None
+    if ends is not None and ends[1] - ends[0] >= 0.5 * width:  # narrower: another thing's
+        lateral, seen_w = 0.5 * (ends[0] + ends[1]), ends[1] - ends[0]
+        if abs(lateral) >= m.min_shift_m or abs(seen_w - width) >= m.min_width_change_m:
+            c = c + face_tangent(n) * lateral
+            changes.append(f"centre {lateral:+.2f} m along, width {width:.2f} -> {seen_w:.2f} m")
+            width = seen_w
     top = z1
     if height_source != "port":
         if seen.top_cut and seen.top_m >= z1 + m.cut_above_m:

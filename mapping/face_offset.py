@@ -116,11 +116,13 @@ class FacePlane:
     offset_m: float
     """Where the face's plane lies along the believed outward normal, from the believed plane
     (positive: farther out, towards a camera in front of it)."""
-    lateral_m: float | None
-    """Where the face is centred along it (``face_tangent`` of the normal), from the believed
-    centre; None when neither end is in view (the centre is then not measured)."""
-    width_m: float | None
-    """The face's width where both its ends are in view, else None."""
+    seen_m: tuple[float, float] | None
+    """The face's extent along it (``face_tangent`` of the normal), from the believed centre:
+    its two ends where ``cut`` says they are in view, else the image's border; None when the
+    face is seen only above its top's margin (its ends are not measured)."""
+    cut: tuple[bool, bool]
+    """Whether the lower and the upper end of ``seen_m`` are the image's left or right border
+    (the face goes on beyond it) rather than the face's own end."""
     top_m: float
     """Highest point of the plane seen (a lower bound of the face's top where the image's upper
     border cuts the face)."""
@@ -129,6 +131,17 @@ class FacePlane:
     image shows."""
     n_points: int
     """Sampled pixels on the measured plane."""
+
+    def ends(self, width_m: float) -> tuple[float, float] | None:
+        """The face's ends along it, from the believed centre, for a face believed ``width_m``
+        wide: each end where it is seen; a cut end where the image shows the face to or the
+        believed end, whichever is farther out (the face goes on to at least the border, and
+        nothing says the believed end is wrong). None when the ends were not measured."""
+        if self.seen_m is None:
+            return None
+        lo, hi = self.seen_m
+        half = 0.5 * float(width_m)
+        return (min(lo, -half) if self.cut[0] else lo, max(hi, half) if self.cut[1] else hi)
 
 
 def measure_face_plane(
@@ -157,8 +170,8 @@ def measure_face_plane(
     ``plane_tol_m``. The points on that plane at any height above ``min_z_m`` (the contiguous
     run along the face, gaps up to ``gap_m``, around the believed centre) give its top (cut
     when they reach the image's upper border there); those
-    ``CAP_MARGIN_M`` below the top give its ends (an end on the image's left or right border is
-    cut, not measured). None with fewer than ``min_points`` points on the plane."""
+    ``CAP_MARGIN_M`` below the top give its extent along it (an end on the image's left or right
+    border is cut, not measured: ``FacePlane.ends``). None with fewer than ``min_points`` points on the plane."""
     depth = np.asarray(depth_m, dtype=np.float64)
     h, w = depth.shape
     vv, uu = np.mgrid[stride // 2 : h : stride, stride // 2 : w : stride]
@@ -204,25 +217,17 @@ def measure_face_plane(
     # crosses the plane's line there, beyond the face's ends
     wall = on & (z <= top - CAP_MARGIN_M)
     if wall.sum() < min_points:
-        return FacePlane(float(offset), None, None, top, top_cut, int(z_on.size))
+        return FacePlane(float(offset), None, (True, True), top, top_cut, int(z_on.size))
     run = _run_around(t[wall], 0.0, gap_m)
     t_on, u_on = t[wall][run], u_px[wall][run]
     lo, hi = (float(v) for v in np.percentile(t_on, [1.0, 99.0]))
     border = (u_on <= stride) | (u_on >= w - 1 - stride)
     cut_lo = bool(np.any(border & (t_on <= lo + 0.05)))
     cut_hi = bool(np.any(border & (t_on >= hi - 0.05)))
-    width: float | None = None
-    lateral: float | None = None
-    if not cut_lo and not cut_hi:
-        width, lateral = hi - lo, 0.5 * (lo + hi)
-    elif not cut_lo:
-        lateral = lo + 0.5 * max(float(width_m), hi - lo)
-    elif not cut_hi:
-        lateral = hi - 0.5 * max(float(width_m), hi - lo)
     return FacePlane(
         offset_m=float(offset),
-        lateral_m=None if lateral is None else float(lateral),
-        width_m=None if width is None else float(width),
+        seen_m=(lo, hi),
+        cut=(cut_lo, cut_hi),
         top_m=top,
         top_cut=top_cut,
         n_points=int(z_on.size),

@@ -397,7 +397,7 @@ def test_a_short_inspect_coverage_mission_with_fakes(tmp_path: Path) -> None:
     assert robot.tilt == 0.0
 
 
-def test_the_plan_keeps_a_gsd_margin_that_a_few_centimetres_of_pose_error_do_not_use_up() -> None:
+def test_the_fine_band_keeps_a_gsd_margin_that_a_few_centimetres_of_pose_error_leave() -> None:
     from mapping.coverage import CoverageParams, camera_pose_on_floor, face_coverage
     from mapping.viewplan import lifted
 
@@ -408,6 +408,7 @@ def test_the_plan_keeps_a_gsd_margin_that_a_few_centimetres_of_pose_error_do_not
     asked = CoverageParams()  # 2 mm/px, the bottom metre at 1 mm/px
     assert views.coverage is not None
     assert views.coverage.fine_gsd_m == pytest.approx(asked.fine_gsd_m * 0.95)
+    assert views.coverage.target_gsd_m == asked.target_gsd_m  # the top of the face is not
     robot = node.world.services.robot
     T_bc = robot.T_base_inspection
     n = np.asarray(views.face.normal_xy)

@@ -96,14 +96,21 @@ def test_a_face_planned_to_its_column_points_grows_to_the_top_depth_sees() -> No
 def test_moved_face_keeps_small_errors_a_port_height_and_its_move_budget() -> None:
     face = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
     m = FaceMeasure()
-    small = FacePlane(0.03, -0.04, 1.05, 3.0, False, 500)
+    small = FacePlane(0.03, (-0.54, 0.46), (False, False), 3.0, False, 500)
     assert moved_face(face, small, m, True, "structure above") == (face, [])
-    big = FacePlane(-0.2, 0.1, 1.3, 3.5, False, 500)
+    big = FacePlane(-0.2, (-0.55, 0.75), (False, False), 3.5, False, 500)
     moved, changes = moved_face(face, big, m, True, "structure above")
     # -0.2 along the outward normal (-x): 0.2 m deeper, to +x; +0.1 along (-n_y, n_x) = -y
     assert moved.center_xy == pytest.approx((2.7, -0.1))
     assert moved.width_m == pytest.approx(1.3) and moved.z1_m == pytest.approx(3.5)
-    assert len(changes) == 4
+    assert changes == [
+        "plane -0.20 m",
+        "centre +0.10 m along, width 1.00 -> 1.30 m",
+        "top 3.10 -> 3.50 m",
+    ]
+    # a run under half the face's width with both ends in view is something else's
+    sliver = FacePlane(0.0, (0.1, 0.4), (False, False), 3.0, False, 500)
+    assert moved_face(face, sliver, m, True, "structure above") == (face, [])
     # out of moves: only the top; a height from the port: not even that
     only_top, changes = moved_face(face, big, m, False, "structure above")
     assert only_top.center_xy == face.center_xy and only_top.z1_m == pytest.approx(3.5)
@@ -115,16 +122,16 @@ def test_a_face_that_runs_out_of_the_image_above_its_top_is_planned_taller() -> 
     m = FaceMeasure()
     low = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 1.7)  # a cap misread at 1.7 m
     # the face up to the image's upper border at 1.77 m: it goes on above the image
-    cut = FacePlane(0.0, 0.0, 1.0, 1.77, True, 500)
+    cut = FacePlane(0.0, (-0.5, 0.5), (False, False), 1.77, True, 500)
     taller, changes = moved_face(low, cut, m, True, "structure above")
     assert taller.z1_m == pytest.approx(1.77 + m.continue_m)
     assert changes == ["top 1.70 -> 2.27 m (on above the image)"]
     # a view of the face's foot (cut at 1.0 m, below the planned top) says nothing of the top
-    foot = FacePlane(0.0, 0.0, 1.0, 1.0, True, 500)
+    foot = FacePlane(0.0, (-0.5, 0.5), (False, False), 1.0, True, 500)
     assert moved_face(low, foot, m, True, "structure above") == (low, [])
     # the guessed top (face depth) seen ending below it, under the cap: the face's top
     guessed = replace(low, z1_m=3.6)
-    ends = FacePlane(0.0, 0.0, 1.0, 3.1, False, 500)
+    ends = FacePlane(0.0, (-0.5, 0.5), (False, False), 3.1, False, 500)
     short, changes = moved_face(guessed, ends, m, True, "face depth")
     assert short.z1_m == pytest.approx(3.1) and changes == ["top 3.60 -> 3.10 m"]
     # a top from the structure above is never lowered by a view that sees less of the face

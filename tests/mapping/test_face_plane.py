@@ -69,8 +69,8 @@ def test_a_face_off_along_its_normal_is_measured_where_depth_sees_it(off: float)
     got = measure_face_plane(depth, K, T, (0.5 + off, 0.0), (1.0, 0.0), 1.0, 1.8)
     assert got is not None
     assert got.offset_m == pytest.approx(-off, abs=0.01)
-    assert got.width_m == pytest.approx(1.0, abs=0.05)
-    assert got.lateral_m == pytest.approx(0.0, abs=0.03)
+    assert got.cut == (False, False)
+    assert got.ends(1.0) == pytest.approx((-0.5, 0.5), abs=0.03)
 
 
 def test_a_face_off_along_it_and_fitted_too_wide_gets_its_centre_and_width() -> None:
@@ -80,18 +80,24 @@ def test_a_face_off_along_it_and_fitted_too_wide_gets_its_centre_and_width() -> 
     got = measure_face_plane(depth, K, T, (0.7, 0.25), (1.0, 0.0), 1.6, 3.1)
     assert got is not None
     assert got.offset_m == pytest.approx(-0.2, abs=0.01)
-    assert got.lateral_m == pytest.approx(-0.25, abs=0.03)
-    assert got.width_m == pytest.approx(1.0, abs=0.05)
+    # the true ends, y = -0.5 and 0.5, 0.25 m below the believed centre along +y
+    assert got.ends(1.6) == pytest.approx((-0.75, 0.25), abs=0.03)
 
 
-def test_an_end_cut_by_the_image_border_is_placed_a_believed_width_from_the_other() -> None:
-    T = camera(0.6, 0.45, 0.0)  # close, off to +y: the +y end leaves the image
+def test_an_end_cut_by_the_image_border_stays_believed_unless_the_face_is_seen_past_it() -> None:
+    T = camera(0.6, -0.45, 0.0)  # close, off to -y: the +y end (y = 0.5) leaves the image
     depth = ray_cast(T, BOX)
-    got = measure_face_plane(depth, K, T, (0.5, 0.1), (1.0, 0.0), 1.0, 3.1)
-    assert got is not None
-    assert got.width_m is None
-    # the -y end (at y = -0.5) is seen: the centre is a believed half-width from it
-    assert got.lateral_m == pytest.approx(-0.1, abs=0.03)
+    # believed 1.8 m wide around y = -0.3 (ends at -1.2 and 0.6): the -y end is seen at -0.5
+    got = measure_face_plane(depth, K, T, (0.5, -0.3), (1.0, 0.0), 1.8, 3.1)
+    assert got is not None and got.cut == (False, True) and got.seen_m is not None
+    border = got.seen_m[1]
+    assert border < 0.9  # the image shows the face only to its border, short of 0.9
+    # the seen end at -0.5 (0.2 along from the believed centre); the cut one stays at 0.6
+    assert got.ends(1.8) == pytest.approx((-0.2, 0.9), abs=0.03)
+    # believed narrower than the face is seen: the cut end goes out to the border
+    narrow = measure_face_plane(depth, K, T, (0.5, -0.3), (1.0, 0.0), 0.4, 3.1)
+    assert narrow is not None
+    assert narrow.ends(0.4) == pytest.approx((-0.2, border), abs=0.03)
 
 
 def test_the_top_seen_runs_past_a_face_believed_too_low_and_stops_at_the_cap() -> None:
