@@ -285,6 +285,13 @@ class PlanFaceViews(MissionBehaviour):
     target GSD: the top of a 3.1 m face is imaged near 2 mm/px at the steepest view, planned
     1.9 it would be out of reach."""
 
+    PLAN_MARGIN_PX = 20.0
+    """The views are planned as if the image's outer this many pixels showed nothing
+    (``CoverageParams.margin_px``; scored with 2): neighbouring views then overlap by at least
+    twice that, and the head's tolerance (0.5 deg) and the robot's stand within its goal
+    tolerance do not open a row between them (viaduct_2 C2 f1: a 5 cm row at 0.85-0.90 m
+    between a low and a lifted view, planned edge to edge)."""
+
     INPUT_PORTS = {
         "target": port(Target, None, "face to plan"),
         "face_height_m": port(
@@ -362,6 +369,7 @@ class PlanFaceViews(MissionBehaviour):
         cov = CoverageParams(
             target_gsd_m=self.inp("target_gsd_mm") * 1e-3,
             fine_gsd_m=self.inp("fine_gsd_mm") * 1e-3 * (1.0 - self.FINE_GSD_MARGIN),
+            margin_px=self.PLAN_MARGIN_PX,
             max_view_angle_rad=math.radians(self.inp("max_view_angle_deg")),
         )
         plan = plan_face(

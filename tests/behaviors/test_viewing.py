@@ -227,9 +227,18 @@ def test_on_a_lift_the_plan_takes_the_foot_low_and_the_top_high() -> None:
     # one sweep per height: the lift moves once
     lifts = [v.lift_m for v in plan.views]
     assert sum(a != b for a, b in zip(lifts, lifts[1:])) == 1
+    # taken in the tour's order (``tour_order``): the lift moves once there too
+    pending = list(views.pending)
+    assert sorted(pending, key=plan.views.index) == list(plan.views)
+    assert sum(a.lift_m != b.lift_m for a, b in zip(pending, pending[1:])) == 1
     nxt = build(NextView, views="{views}", goal="{goal}", tilt="{tilt}", lift="{lift}")
     nxt.tick_once()
-    assert py_trees.blackboard.Blackboard.get("/lift") == plan.views[0].lift_m == 0.0
+    assert py_trees.blackboard.Blackboard.get("/lift") == pending[0].lift_m
+    assert py_trees.blackboard.Blackboard.get("/goal") == (
+        pending[0].x,
+        pending[0].y,
+        pending[0].yaw,
+    )
     assert py_trees.blackboard.Blackboard.get("/views").plan is plan
 
 
@@ -433,3 +442,34 @@ def test_the_fine_band_keeps_a_gsd_margin_that_a_few_centimetres_of_pose_error_l
     assert scored(0.0) == pytest.approx(1.0, abs=0.005)
     # 6 cm farther out: still the whole bottom metre at 1 mm/px (planned at the limit, 96 %)
     assert scored(0.06) >= 0.995
+
+
+@pytest.mark.parametrize("tilt_err_deg", [-0.5, 0.5])
+def test_the_views_overlap_by_more_than_the_heads_tolerance_opens(tilt_err_deg: float) -> None:
+    from mapping.coverage import CoverageParams, camera_pose_on_floor, face_coverage
+    from mapping.viewplan import lifted
+
+    world(spec=LIFT_SPEC)
+    node = planner(face_height_m=3.1)
+    tick_until(node, status_is(node, Status.SUCCESS), max_ticks=2)
+    views = _views(node)
+    robot = node.world.services.robot
+    n = np.asarray(views.face.normal_xy)
+    # every view taken with the head at the edge of its tolerance and 3 cm farther out
+    caps = [
+        CaptureView(
+            camera_pose_on_floor(
+                v.x + 0.03 * n[0],
+                v.y + 0.03 * n[1],
+                v.yaw,
+                lifted(robot.T_base_inspection, v.lift_m),
+                v.tilt_rad + math.radians(tilt_err_deg),
+            ),
+            robot.capture_intrinsics(),
+        )
+        for v in views.plan.views
+    ]
+    got = face_coverage(views.face, caps, CoverageParams())  # scored with a 2 px margin
+    # planned edge to edge (2 px), +0.5 deg opens a row: 98.4 % of the face, 95 % fine
+    assert got.covered == pytest.approx(1.0, abs=1e-9)
+    assert got.fine_covered == pytest.approx(1.0, abs=1e-9)
