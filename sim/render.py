@@ -149,8 +149,7 @@ class RaycastRenderer:
         self._cell_lo = xy.min(0) - np.array(self._cell_m)
         cell = np.floor((xy - self._cell_lo) / self._cell_m).astype(np.int64)
         self._cells = int(cell[:, 0].max()) + 2, int(cell[:, 1].max()) + 2
-        self._cell_map = cell.astype(np.int16).reshape(K.height, K.width, 2)
-        """Each pixel's cell (x, y) as a cv2.remap map: the cell grid looked up in one pass."""
+        self._pixel_cell = (cell[:, 1] * self._cells[0] + cell[:, 0]).astype(np.intp)
         self.rebuild(mesh)
 
     def rebuild(self, mesh: SceneMesh) -> None:
@@ -518,8 +517,8 @@ class RaycastRenderer:
         np.add.at(d, (y0, x1 + 1), -1)
         np.add.at(d, (y1 + 1, x0), -1)
         np.add.at(d, (y1 + 1, x1 + 1), 1)
-        covered = (np.cumsum(np.cumsum(d, axis=0), axis=1)[:ny, :nx] > 0).view(np.uint8)
-        return cv2.remap(covered, self._cell_map, None, cv2.INTER_NEAREST).view(bool).ravel()
+        covered = np.cumsum(np.cumsum(d, axis=0), axis=1)[:ny, :nx].ravel() > 0
+        return np.take(covered, self._pixel_cell)
 
     def _pool(self) -> ThreadPoolExecutor:
         if self._executor is None:
