@@ -64,7 +64,9 @@ def _mip_level(foot: np.ndarray) -> np.ndarray:
     """Mip level (int32) of a pixel footprint in level-0 texels (float32, ``MIP_BIAS`` folded in):
     frexp's exponent, read from the float32 bits (positive, normal after the clip)."""
     foot = np.clip(foot, np.float32(0.5), np.float32(2.0 ** (LEVELS - 1) - 1e-3))
-    return (foot.astype(np.float32).view(np.int32) >> 23) - np.int32(126)
+    lvl = foot.astype(np.float32, copy=False).view(np.int32) >> 23
+    lvl -= np.int32(126)
+    return lvl
 
 
 def _texel_index(
@@ -75,11 +77,19 @@ def _texel_index(
     lvl: np.ndarray,
 ) -> np.ndarray:
     """Flat atlas index of the texel at (tu, tv) (level-0 texel coordinates) on mip level
-    ``lvl`` of the material whose first level is ``level_row`` in ``offsets``."""
+    ``lvl`` of the material whose first level is ``level_row`` in ``offsets`` (in place on
+    the integer coordinates: no temporaries beyond them)."""
     mask = np.int32(TILE - 1) >> lvl
-    iu = (tu.astype(np.int32) >> lvl) & mask
-    iv = (tv.astype(np.int32) >> lvl) & mask
-    return np.take(offsets, level_row + lvl) + (iv << (TILE_BITS - lvl)) + iu
+    iu = tu.astype(np.int32)
+    iu >>= lvl
+    iu &= mask
+    iv = tv.astype(np.int32)
+    iv >>= lvl
+    iv &= mask
+    iv <<= np.int32(TILE_BITS) - lvl
+    iv += iu
+    iv += np.take(offsets, level_row + lvl)
+    return iv
 
 
 class RaycastRenderer:
@@ -261,6 +271,9 @@ class RaycastRenderer:
         jobs = [
             (a, min(a + step, N), int(bounds[i]), int(bounds[i + 1])) for i, a in enumerate(starts)
         ]
+        # the blocks with the most cast (mesh) rays, the costliest to shade, first: the threads
+        # then finish together rather than one of them on a last heavy block
+        jobs.sort(key=lambda j: j[2] - j[3])
 
         def shade(j: tuple[int, int, int, int]) -> None:
             self._shade(*j, origin, R, sky, floor, cast, hit, rgb, depth, labels)

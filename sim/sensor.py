@@ -294,7 +294,7 @@ def occlusion_mask(depth_m: np.ndarray, fx_px: float, baseline_m: float) -> np.n
     # the running maximum from the right, taken down the columns of the transposed image
     # (numpy accumulates along axis 0 a whole row of lanes at a time, along axis 1 one by one),
     # compared there, and only the 8-bit mask turned back
-    hT = cv2.transpose(h)  # (W, H)
+    hT = np.asarray(cv2.transpose(h), np.float32)  # (W, H)
     ahead = np.empty_like(hT)
     ahead[-1] = -np.inf
     np.maximum.accumulate(hT[:0:-1], axis=0, out=ahead[-2::-1])  # ahead[u]: max over u' > u
@@ -409,17 +409,21 @@ def jpeg_like(rgb: np.ndarray, quality: int) -> np.ndarray:
     h2, w2 = ycc.shape[0] // 2, ycc.shape[1] // 2
     # luma: level shift, DCT, quantise; chroma: 4:2:0, then the chroma table on the half planes
     ql, qc = _quality_tables(int(quality))
-    # (the level shift and the conversion to float in one OpenCV pass)
-    y = _dct_quantise(cv2.subtract(y8, 128.0, dtype=cv2.CV_32F), ql)
+    y = _dct_quantise(_shifted(y8), ql)
     planes = [_to_u8(y, 128.0)]
     for c8 in (cr8, cb8):
         half = cv2.resize(c8, (w2, h2), interpolation=cv2.INTER_AREA)
-        q = _dct_quantise(cv2.subtract(half, 128.0, dtype=cv2.CV_32F), qc)
+        q = _dct_quantise(_shifted(half), qc)
         half8 = _to_u8(q, 128.0)
         planes.append(
             cv2.resize(half8, (img.shape[1], img.shape[0]), interpolation=cv2.INTER_LINEAR)
         )
     return cv2.cvtColor(cv2.merge(planes), cv2.COLOR_YCrCb2RGB)[:H, :W]
+
+
+def _shifted(plane: np.ndarray) -> np.ndarray:
+    """uint8 plane - 128 as float32 (JPEG's level shift and the conversion in one pass)."""
+    return cv2.subtract(plane, 128.0, dtype=cv2.CV_32F)  # type: ignore[call-overload]
 
 
 def _to_u8(f: np.ndarray, offset: float = 0.0) -> np.ndarray:
@@ -592,7 +596,9 @@ class SensorModel:
             bu, bv = blur_vector_px(motion, K, p.exposure_s, depth_m)
             rgb = motion_blur(rgb, math.hypot(bu, bv), math.atan2(bv, bu))
         if p.rolling_shutter_s > 0:
-            rgb = cv2.remap(rgb, rs, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            rgb = cv2.remap(  # type: ignore[call-overload]
+                rgb, rs, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
         return rgb, moved
 
     def depth(
