@@ -395,10 +395,11 @@ def _dct_quantise(plane: np.ndarray, table: np.ndarray) -> np.ndarray:
     return (c @ _DCT).reshape(h, w)
 
 
-def jpeg_like(rgb: np.ndarray, quality: int) -> np.ndarray:
+def jpeg_like(rgb: np.ndarray, quality: int, pool: ThreadPoolExecutor | None = None) -> np.ndarray:
     """(H, W, 3) uint8 through JPEG's lossy steps at ``quality``: YCrCb, 4:2:0 chroma, the
     standard tables' quantisation of 8x8 DCT blocks; entropy coding is lossless and skipped, so
-    this is a JPEG round trip's loss at a fraction of libjpeg's time."""
+    this is a JPEG round trip's loss at a fraction of libjpeg's time. With ``pool`` the chroma
+    planes are done there, beside the luma (the same numbers)."""
     if quality <= 0:
         return rgb
     H, W = rgb.shape[:2]
@@ -406,19 +407,25 @@ def jpeg_like(rgb: np.ndarray, quality: int) -> np.ndarray:
     img = cv2.copyMakeBorder(rgb, 0, ph, 0, pw, cv2.BORDER_REPLICATE) if ph or pw else rgb
     ycc = cv2.cvtColor(img, cv2.COLOR_RGB2YCrCb)
     y8, cr8, cb8 = cv2.split(ycc)
-    h2, w2 = ycc.shape[0] // 2, ycc.shape[1] // 2
     # luma: level shift, DCT, quantise; chroma: 4:2:0, then the chroma table on the half planes
     ql, qc = _quality_tables(int(quality))
+    chroma = functools.partial(_chroma_420, (cr8, cb8), qc)
+    job = pool.submit(chroma) if pool is not None else None
     y = _dct_quantise(_shifted(y8), ql)
-    planes = [_to_u8(y, 128.0)]
-    for c8 in (cr8, cb8):
-        half = cv2.resize(c8, (w2, h2), interpolation=cv2.INTER_AREA)
-        q = _dct_quantise(_shifted(half), qc)
-        half8 = _to_u8(q, 128.0)
-        planes.append(
-            cv2.resize(half8, (img.shape[1], img.shape[0]), interpolation=cv2.INTER_LINEAR)
-        )
+    planes = [_to_u8(y, 128.0), *(chroma() if job is None else job.result())]
     return cv2.cvtColor(cv2.merge(planes), cv2.COLOR_YCrCb2RGB)[:H, :W]
+
+
+def _chroma_420(planes: tuple[np.ndarray, ...], table: np.ndarray) -> list[np.ndarray]:
+    """Chroma planes (uint8, sides multiples of 16) through 4:2:0 subsampling, the DCT
+    quantisation with ``table`` on the half planes and back up to full size."""
+    out = []
+    for c8 in planes:
+        h, w = c8.shape
+        half = cv2.resize(c8, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        half8 = _to_u8(_dct_quantise(_shifted(half), table), 128.0)
+        out.append(cv2.resize(half8, (w, h), interpolation=cv2.INTER_LINEAR))
+    return out
 
 
 def _shifted(plane: np.ndarray) -> np.ndarray:
@@ -550,10 +557,10 @@ class SensorModel:
         valid = depth_m[::8, ::8]
         valid = valid[valid > 0]
         z_typ = float(np.median(valid)) if len(valid) else 3.0
-        # the labels' shift goes to the depth path's thread (after the depth), which is
-        # otherwise done before the colour path
+        # the labels' shift and the JPEG chroma go to the depth path's thread (after the
+        # depth), which is otherwise done before the colour path
         out, moved = self._geometric(rgb, labels, motion, z_typ, self._pool)
-        out = self.apply_colour(out, t_s, self.K)
+        out = self.apply_colour(out, t_s, self.K, self._pool)
         z = depth_job.result()
         if isinstance(moved, Future):
             moved = moved.result()
@@ -625,9 +632,15 @@ class SensorModel:
         np.copyto(z, np.float32(0.0), where=holes)
         return z
 
-    def apply_colour(self, rgb: np.ndarray, t_s: float, K: CameraIntrinsics) -> np.ndarray:
+    def apply_colour(
+        self,
+        rgb: np.ndarray,
+        t_s: float,
+        K: CameraIntrinsics,
+        pool: ThreadPoolExecutor | None = None,
+    ) -> np.ndarray:
         """Exposure and white balance (auto exposure with lag, slow drift), vignetting, shot
-        and read noise, JPEG-like compression."""
+        and read noise, JPEG-like compression (its chroma on ``pool`` when given)."""
         p = self.p
         vig = self._static(K).vig
         gains = self._advance(t_s, float(luma(rgb[::8, ::8]).mean()))
@@ -639,4 +652,4 @@ class SensorModel:
             sigma = cv2.LUT(out, self._sigma_lut)
             n = self._noise.take(self._noise.normal, out.size).reshape(out.shape)
             out = cv2.add(out, cv2.multiply(sigma, n), dtype=cv2.CV_8U)
-        return jpeg_like(out, p.jpeg_quality)
+        return jpeg_like(out, p.jpeg_quality, pool)
