@@ -10,8 +10,10 @@ seen edge-on: the footprint many texels long) a few more rays along the footprin
 a camera pixel integrates (``GROUND_SAMPLES``, ``SLANT_SAMPLES``); depth and labels stay the pixel
 centre's. The ground plane z = 0 is intersected analytically (it is
 most of the rays and would be the costliest part of the cast), with its light from a baked grid.
-Per pixel the work is a few dozen vectorised numpy/OpenCV operations on cache-sized row blocks,
-spread over threads; the result does not depend on the thread count.
+Per pixel the work is a few dozen vectorised numpy/OpenCV operations on a few large row blocks
+(``CHUNK``), spread over threads; the result does not depend on the thread count. Normals and
+planar texture axes are turned into camera axes once per frame, so a pixel's dot products take
+its camera ray (x, y, 1).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ angle between the ray and its normal."""
 CHUNK = 49152
 """Pixels shaded per block, at most (whole rows, the image split evenly): a block's work is a
 few hundred numpy/OpenCV calls whatever its size, so blocks this large keep their overhead
-small (a 640x480 frame: 7 blocks, ~9 % less CPU than 16384-pixel blocks), and still spread
+small (a 640x480 frame: 7 blocks, ~5 % less CPU than 16384-pixel blocks), and still spread
 over the threads."""
 LIGHT_ROW = 1024
 """Floor points per row of the map the baked light is looked up with (``cv2.remap`` takes
@@ -121,8 +123,8 @@ class RaycastRenderer:
         self._ground_cache: dict[int, tuple[np.ndarray, np.ndarray, list]] = {}
         """Per row block (by its first pixel): its floor pixels, their centre's offset from the
         camera (m, for the baked light; zero-padded to whole ``LIGHT_ROW`` rows) and, for their
-        samples, the offsets in texels, the mip
-        level, its texel mask and first texel (``_floor_at``)."""
+        samples, the offsets in texels (sample-major), the mip level, its texel mask and first
+        texel (``_floor_at``)."""
         self._ground_R0 = np.eye(3, dtype=np.float32)
         """The rotation the floor was cached at."""
         self._floor_px: dict[str, np.ndarray] = {}
@@ -500,7 +502,7 @@ class RaycastRenderer:
         low = self._tri_corners[self._tri_zmin <= h + 1e-3]
         nx, ny = self._cells
         if len(low) == 0:
-            return np.zeros(self.K.width * self.K.height, bool)
+            return np.zeros(len(self._pixel_cell), bool)
         pc = (low - o.astype(np.float64)) @ R.astype(np.float64)  # (M, 3, 3) camera frame
         eps = 1e-4
         z = pc[..., 2]
@@ -521,7 +523,7 @@ class RaycastRenderer:
         y1 = np.floor(np.where(ok, gy, -big).max(1)) + 1
         seen = ok.any(1) & (x1 >= 0) & (x0 <= nx - 1) & (y1 >= 0) & (y0 <= ny - 1)
         if not seen.any():
-            return np.zeros(self.K.width * self.K.height, bool)
+            return np.zeros(len(self._pixel_cell), bool)
         x0, x1 = (np.clip(a[seen], 0, nx - 1).astype(np.intp) for a in (x0, x1))
         y0, y1 = (np.clip(a[seen], 0, ny - 1).astype(np.intp) for a in (y0, y1))
         # the boxes as a 2-D difference array: +1/-1 at their corners, summed up

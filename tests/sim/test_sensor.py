@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -99,6 +100,22 @@ def test_occlusion_shadow_left_of_a_near_object() -> None:
     row = np.flatnonzero(m[5])
     assert row.max() == 199 and len(row) == pytest.approx(shadow, abs=1.0)
     assert not m[:, 200:].any()  # nothing right of the edge, nothing on the board
+
+
+def test_occlusion_mask_is_its_definition_on_random_depth() -> None:
+    """Against the definition pixel by pixel: u is hidden when some u' > u on its row has a
+    disparity larger by more than u' - u (+ half a pixel), i.e. fB/z' - u' > fB/z - u + 0.5."""
+    rng = np.random.default_rng(5)
+    z = rng.uniform(0.3, 6.0, (6, 90)).astype(np.float32)
+    z[rng.random(z.shape) < 0.1] = 0.0  # invalid pixels
+    m = occlusion_mask(z, K.fx, P.baseline_m)
+    fb = np.float32(K.fx * P.baseline_m)
+    h = np.where(z > 0, fb / np.where(z > 0, z, 1), 0).astype(np.float32)
+    h -= np.arange(z.shape[1], dtype=np.float32)
+    want = np.zeros_like(m)
+    for v, u in np.ndindex(*z.shape):
+        want[v, u] = z[v, u] > 0 and bool((h[v, u + 1 :] > h[v, u] + np.float32(0.5)).any())
+    assert m.any() and np.array_equal(m, want)
 
 
 def test_holes_along_a_depth_step() -> None:
@@ -283,6 +300,8 @@ def test_jpeg_like_loses_what_jpeg_loses() -> None:
     assert err(ours) == pytest.approx(err(real), rel=0.35)
     assert err(jpeg_like(img, 50)) > err(ours)  # lower quality, more loss
     assert jpeg_like(img, 0) is img
+    with ThreadPoolExecutor(1) as pool:  # the chroma on another thread: the same numbers
+        assert np.array_equal(jpeg_like(img, 90, pool), ours)
 
 
 def test_auto_exposure_follows_a_dark_scene_with_lag() -> None:
