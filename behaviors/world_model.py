@@ -218,9 +218,9 @@ class MissionQueries:
                     shift = self.face_shift(target, g)
                     depth_shift = self.standoff_shift(target, g)
                     if shift:
-                        g = _shifted_along_face(g, shift)
+                        g = _moved(g, shift * face_tangent(g.normal_xy))
                     if depth_shift:
-                        g = _shifted_along_normal(g, depth_shift)
+                        g = _moved(g, depth_shift * np.asarray(g.normal_xy, dtype=float))
                 return g
         return None
 
@@ -242,8 +242,7 @@ class MissionQueries:
         anchor = faces.anchors.get(key)
         if anchor is None:
             return float(faces.offsets.get(key, 0.0))
-        d = np.array(anchor[:2]) - np.asarray(goal.face_center_xy, dtype=float)
-        return float(np.clip(d @ face_tangent(goal.normal_xy), -anchor[2], anchor[2]))
+        return _anchored_shift(anchor, goal, face_tangent(goal.normal_xy))
 
     def standoff_shift(self, target: Target, goal: FaceGoal) -> float:
         """Shift along the outward normal of ``goal`` (unshifted) that puts its face where
@@ -251,8 +250,7 @@ class MissionQueries:
         anchor = self.faces.standoff_anchors.get(target.key())
         if anchor is None:
             return 0.0
-        d = np.array(anchor[:2]) - np.asarray(goal.face_center_xy, dtype=float)
-        return float(np.clip(d @ np.asarray(goal.normal_xy, dtype=float), -anchor[2], anchor[2]))
+        return _anchored_shift(anchor, goal, np.asarray(goal.normal_xy, dtype=float))
 
     def clear_shift(self, key: tuple[int, int]) -> bool:
         """Forget the face's measured shift along it; True if there was one. The stand-off
@@ -425,23 +423,19 @@ _MOVED = {
 
 
 # --- small pose helpers (pure functions) --------------------------------------------------------
-def _shifted_along_face(goal: Any, shift_m: float) -> Any:
-    """``goal`` (a FaceGoal-like dataclass) and its face centre moved ``shift_m`` along the face
-    (tangent (-n_y, n_x))."""
-    d = shift_m * face_tangent(goal.normal_xy)
-    c = np.asarray(goal.face_center_xy, dtype=float) + d
-    return dataclasses.replace(
-        goal, x=float(goal.x + d[0]), y=float(goal.y + d[1]), face_center_xy=c
-    )
+def _anchored_shift(anchor: tuple[float, float, float], goal: Any, direction: np.ndarray) -> float:
+    """Shift along the unit ``direction`` that moves ``goal``'s face centre towards the anchor's
+    point (x, y, limit), at most the limit either way."""
+    d = np.array(anchor[:2]) - np.asarray(goal.face_center_xy, dtype=float)
+    return float(np.clip(d @ direction, -anchor[2], anchor[2]))
 
 
-def _shifted_along_normal(goal: Any, shift_m: float) -> Any:
-    """``goal`` and its face centre moved ``shift_m`` along the face's outward normal (the
-    stand-off kept)."""
-    d = shift_m * np.asarray(goal.normal_xy, dtype=float)
-    c = np.asarray(goal.face_center_xy, dtype=float) + d
+def _moved(goal: Any, d_xy: np.ndarray) -> Any:
+    """``goal`` (a FaceGoal-like dataclass) and its face centre moved by ``d_xy`` (map frame):
+    along the face's tangent for a shift along it, along its normal for a measured stand-off."""
+    c = np.asarray(goal.face_center_xy, dtype=float) + d_xy
     return dataclasses.replace(
-        goal, x=float(goal.x + d[0]), y=float(goal.y + d[1]), face_center_xy=c
+        goal, x=float(goal.x + d_xy[0]), y=float(goal.y + d_xy[1]), face_center_xy=c
     )
 
 
