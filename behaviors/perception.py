@@ -149,9 +149,7 @@ def perceive_step(
     n = len(track.point_ids) if track.point_ids is not None else 0
     due = bool(track.is_keyframe) or t - per.map_t >= s.params.map_period_s
     if state is OK and n > 0:
-        known = {int(c.id) for c in s.mapper.columns()}
-        changed = _update_map(wm, frame, labels, track, corrected, due, t)
-        grew = any(int(c.id) not in known for c in s.mapper.columns())
+        changed, grew = _update_map(wm, frame, labels, track, corrected, due, t)
     if s.on_frame is not None:
         s.on_frame(wm)
     cm = wm.costmap
@@ -198,9 +196,9 @@ def _update_map(
     corrected: bool,
     due: bool,
     t: float,
-) -> bool:
+) -> tuple[bool, bool]:
     """Feed the frame's label votes (SLAM points and, with dense points, depth voxels) to the
-    column map; True when it changed."""
+    column map; (whether it changed, whether a column id it did not have appeared)."""
     s, per = wm.services, wm.perception
     h, w = labels.shape[:2]
     uv = np.asarray(track.pixels, dtype=np.float64)
@@ -231,7 +229,7 @@ def _update_map(
         culled = mix_ids(culled, dropped)
     if due:
         per.map_t = t
-    n_before = len(s.mapper.columns())
+    known = {int(c.id) for c in s.mapper.columns()}
     changed = bool(
         s.mapper.update(
             observed_ids,
@@ -244,13 +242,14 @@ def _update_map(
     )
     if corrected:
         changed = s.mapper.flush() or changed  # every box refitted on the moved points
+    columns = s.mapper.columns()
     if changed:
         per.map_version += 1
-        _map_events(wm, len(s.mapper.columns()) > n_before)
+        _map_events(wm, len(columns) > len(known))
         wm.reopen_returned_faces()
         if not corrected:  # a loop closure moved the map away from the stored capture poses
             wm.reopen_stale_faces()
-    return changed
+    return changed, any(int(c.id) not in known for c in columns)
 
 
 TILT_SETTLE_S = 0.15
