@@ -3,7 +3,8 @@
 Motion is differential drive integrated at ``physics_hz`` with the spec's velocity and acceleration
 limits; PyBullet checks the robot's collision cylinder against the static bodies and the obstacles
 after every sub-step (a blocked move is undone, the wheels keep turning, so odometry drifts as on a
-real robot), and counts contact onsets. Wheel odometry integrates noisy encoder increments with
+real robot), and counts contact onsets, each recorded as a ``CollisionEvent`` (when, what was
+hit, where, at which command). Wheel odometry integrates noisy encoder increments with
 per-run wheel-radius errors and slip. Camera frames are due every ``1 / rate_hz`` on the sim clock;
 the pose (and the tilt head's angle) is latched when a frame is due and the image is ray-cast
 only when ``get_frame()`` asks. A tilt head (``spec.tilt_head``, or ``SimParams.tilt_head``)
@@ -24,6 +25,7 @@ import numpy as np
 
 from core.camera import CameraIntrinsics, RgbdFrame
 from core.geometry import wrap_angle
+from core.labels import LABEL_NAMES, Label
 from robots.port import Odometry, Pose2D, Robot
 from robots.spec import MAX_CAMERA_MAST_M, CameraLift, TiltHead, TurtleBot3Spec
 from sim._pybullet import connect_direct, pb
@@ -141,6 +143,28 @@ SimOptions = SimParams
 CONTACT_RELEASE_M = 0.01
 """A contact ends (and a new one may be counted) once the robot is this far from the body."""
 
+
+@dataclass(frozen=True)
+class CollisionEvent:
+    """One contact onset: the robot's footprint cylinder met a body it was not touching."""
+
+    t_s: float
+    """Sim time of the sub-step the contact began in."""
+    body: str
+    """What was hit: ``column C3``, ``clutter 2 (box, nonbridge)`` (the world file's clutter
+    list, from 0), ``obstacle 0`` (``add_obstacle``), ``wall``, ``building`` or ``tree``."""
+    pose: Pose2D
+    """The robot's true pose (world) after the blocked sub-step: where it stopped."""
+    cmd: tuple[float, float]
+    """The (v m/s, w rad/s) commanded then (after the robot's limits)."""
+    velocity: tuple[float, float]
+    """The robot's (v, w) then (after the acceleration limits)."""
+    contact_xy: tuple[float, float]
+    """The body's point nearest to the robot (world)."""
+    depth_m: float
+    """How far the blocked move would have gone into the body (m, > 0)."""
+
+
 FRAMES, CAPTURE, CAPTURE_DEPTH = "frames", "capture", "capture_depth"
 """The simulated camera streams, each with a renderer of its own size: the perception frames,
 the inspection images, the inspection camera's depth."""
@@ -254,6 +278,11 @@ class SimRobot(Robot):
         self._clock = 0.0
         self._collisions = 0
         self._touching: set[int] = set()
+        self._events: list[CollisionEvent] = []
+        self._body_names = {
+            body: self._prim_name(prim)
+            for (body, _, _), prim in zip(self._bodies, self._base_mesh.primitives)
+        }
         self._slip = noise.slip
         self._next_frame = 0
         self._pending: tuple[float, Pose2D, float, CameraMotion] | None = None
@@ -325,6 +354,49 @@ class SimRobot(Robot):
     def _hits(dist: dict[int, float]) -> set[int]:
         return {b for b, d in dist.items() if d < -1e-4}
 
+    def _prim_name(self, prim: Primitive) -> str:
+        """A static body's name for a ``CollisionEvent``: the world file's column id or clutter
+        index, else what the scenery around the bridge holds of its kind (embankment walls and
+        buildings are boxes, trees cylinders)."""
+        x, y = prim.center[0], prim.center[1]
+
+        def at(ox: float, oy: float) -> bool:
+            return abs(ox - x) < 1e-6 and abs(oy - y) < 1e-6
+
+        if prim.label == Label.COLUMN:
+            for col in self.world.columns:
+                if at(col.x, col.y):
+                    return f"column {col.id}"
+        for i, cl in enumerate(self.world.clutter):
+            if cl.type == prim.kind and at(cl.x, cl.y):
+                return f"clutter {i} ({cl.type}, {LABEL_NAMES[cl.label]})"
+        if prim.kind == "cylinder":
+            return "tree"
+        d = self.world.deck
+        if prim.size[2] == d.soffit + d.thickness:  # the embankments carry the deck
+            return "wall"
+        return "building"
+
+    def _record_onset(self, body: int, tried: Pose2D, stopped: Pose2D, depth: float) -> None:
+        """Record a contact onset with ``body``: the move to ``tried`` was blocked, the robot
+        stands at ``stopped``."""
+        self._place(tried)
+        pts = pb.getClosestPoints(
+            self._robot, body, CONTACT_RELEASE_M, physicsClientId=self._client
+        )
+        on_b = min(pts, key=lambda pt: pt[8])[6] if pts else (tried.x, tried.y)
+        self._events.append(
+            CollisionEvent(
+                t_s=round(self._n_sub * self._sub_dt, 6),
+                body=self._body_names.get(body, f"body {body}"),
+                pose=stopped,
+                cmd=self._cmd,
+                velocity=(self._v, self._w),
+                contact_xy=(float(on_b[0]), float(on_b[1])),
+                depth_m=-depth,
+            )
+        )
+
     # ----------------------------------------------------------------------------------------
     # Robot port
 
@@ -387,7 +459,10 @@ class SimRobot(Robot):
                 turned = Pose2D(p.x, p.y, nyaw)
                 new = turned if not self._hits(self._contacts(turned)) else p
             # a contact's onset counts once; it ends when the robot is CONTACT_RELEASE_M away
-            self._collisions += len(hits - self._touching)
+            onsets = hits - self._touching
+            self._collisions += len(onsets)
+            for body in sorted(onsets):
+                self._record_onset(body, Pose2D(nx, ny, nyaw), new, dist[body])
             self._touching = (self._touching & set(dist)) | hits
             self._pose = new
             # odometry: what the encoders say, with the wheel-radius belief errors and noise
@@ -604,6 +679,11 @@ class SimRobot(Robot):
     def collisions(self) -> int:
         return self._collisions
 
+    def collision_events(self, since: int = 0) -> list[CollisionEvent]:
+        """The contact onsets so far, oldest first, from the ``since``-th on (one per
+        ``collisions()``)."""
+        return self._events[since:]
+
     def ground_truth_pose(self) -> Pose2D:
         return self._pose
 
@@ -669,6 +749,7 @@ class SimRobot(Robot):
         body = self._add_body(self._clutter_prim(cl))
         oid = self._next_obstacle
         self._next_obstacle += 1
+        self._body_names[body] = f"obstacle {oid}"
         self._obstacles[oid] = (cl, body)
         self._obstacle_mesh[oid] = (cl, self._bake_obstacle(cl))
         self._stale = set(self._renderers)

@@ -212,6 +212,12 @@ class MissionSummary:
     """Robot time at the end of the segment."""
     collisions: int | None = None
     """Collisions the robot counted (sim)."""
+    collision_events: list[dict[str, Any]] | None = None
+    """Each collision's onset (sim), oldest first: ``t``, ``tick``, ``body`` (``column C3``,
+    ``clutter 2 (box, nonbridge)``, ``wall`` ...), ``pose_world``, ``contact_xy`` (world),
+    ``depth_m``, ``cmd`` and ``velocity`` ``[v, w]``, the running leaf (``node``, ``leaf``),
+    ``tracking``, the believed ``pose`` (map) and ``grid_cost`` (the mission grid's cost at the
+    contact point; null without a grid)."""
     robot_error: str | None = None
     """The robot's clock or collision count could not be read."""
     wall_time_s: float | None = None

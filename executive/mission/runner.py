@@ -4,7 +4,7 @@ it at 10 Hz on the robot's clock (``robot.step(0.1)`` per tick) and writes the m
 ``report.html``. SIGINT/SIGTERM stop the robot and end the mission with outcome ``interrupted``.
 
 Ground truth (sim only) is read here for the records alone (``pose_world``, ``start_pose_world``,
-``map_to_world``, the segmentation confusion); the tree never sees it.
+``map_to_world``, the segmentation confusion, the collision events); the tree never sees it.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from py_trees.common import Status
 from behaviors.base import setup_tree
 from behaviors.services import CaptureSink, LiveView, MissionServices
 from behaviors.world_model import MissionQueries, Target, World
+from core.geometry import relative
 from core.labels import NUM_CLASSES
 from executive.config import MissionConfig, write_config
 from executive.io.atomic import (
@@ -128,15 +129,21 @@ class TickLog:
             self._f.append(json.dumps(marker, separators=(",", ":")))
 
     def log(
-        self, tick: int, t: float, root: py_trees.behaviour.Behaviour, extra: dict[str, Any]
+        self,
+        tick: int,
+        t: float,
+        root: py_trees.behaviour.Behaviour,
+        extra: dict[str, Any],
+        force: bool = False,
     ) -> None:
+        """Append the tick's line if a status changed, ``period_s`` passed or ``force``."""
         changes = {}
         for node in root.iterate():
             st = node.status.name
             if self._last.get(node.name) != st:
                 changes[node.name] = st
                 self._last[node.name] = st
-        if not changes and t - self._t_last < self.period_s:
+        if not changes and not force and t - self._t_last < self.period_s:
             return
         self._t_last = t
         rec = {"tick": tick, "t": round(t, 3), "status": changes, **extra}
@@ -309,6 +316,45 @@ def _matrix_list(T: Any) -> list[float] | None:
     return [round(float(v), 6) for v in M.ravel()]
 
 
+def _collision_records(
+    robot: Robot, wm: World, root: py_trees.behaviour.Behaviour, since: int, start: Pose2D | None
+) -> list[dict[str, Any]]:
+    """The robot's contact onsets from the ``since``-th on (sim: ``SimRobot.collision_events``;
+    none on a robot without them), each with what the mission was doing when it drove there:
+    the tick, the running leaf (``node`` its name, ``leaf`` its type), the tracking state, the
+    believed pose and the cost the mission's grid held at the contact point (map frame; null
+    without a grid), the ``ticks.jsonl`` / ``summary.json`` record of a collision."""
+    events = getattr(robot, "collision_events", None)
+    if not callable(events):
+        return []
+    tip = root.tip()
+    grid = wm.costmap.grid
+    out = []
+    for ev in events(since):
+        cost = None
+        if hasattr(grid, "cost_at") and start is not None:
+            c = relative(start, Pose2D(ev.contact_xy[0], ev.contact_xy[1], 0.0))
+            cost = int(grid.cost_at(np.array([c.x, c.y])))
+        out.append(
+            {
+                "t": round(float(ev.t_s), 3),
+                "tick": wm.log.tick_index,
+                "body": ev.body,
+                "pose_world": _pose_list(ev.pose),
+                "contact_xy": [round(float(v), 4) for v in ev.contact_xy],
+                "depth_m": round(float(ev.depth_m), 4),
+                "cmd": [round(float(v), 4) for v in ev.cmd],
+                "velocity": [round(float(v), 4) for v in ev.velocity],
+                "node": tip.name if tip is not None else None,
+                "leaf": type(tip).__name__ if tip is not None else None,
+                "tracking": wm.perception.tracking.name,
+                "pose": _pose_list(wm.perception.pose),
+                "grid_cost": cost,
+            }
+        )
+    return out
+
+
 def _camera_record(robot: Robot, wm: World, frame: Any) -> dict[str, Any]:
     """The camera of one capture (captures.jsonl): ``T_world_cam`` (sim ground truth, else
     null), ``T_map_cam`` (the SLAM's pose of that frame), ``intrinsics``, ``tilt_rad`` (the
@@ -472,6 +518,11 @@ def run_mission(
             summary.resumed_faces = len(store.done_faces(cfg.images_per_face))
         setup_tree(tree.root, wm.services)  # as py_trees_ros hands node=
         next_progress = 0.0
+        # contact onsets so far (summary.json); those since the last tick line go on the next
+        collisions: list[dict[str, Any]] = []
+        logged = 0
+        if callable(getattr(robot, "collision_events", None)):
+            summary.collision_events = collisions
         with _Interrupt() as intr:
             while outcome is None:
                 if intr.signal is not None:
@@ -508,7 +559,10 @@ def run_mission(
                 if wm.perception.frame_tick == wm.log.tick_index:
                     extra["seg_ms"] = round(wm.log.stats.get("seg_ms", 0.0), 2)
                     extra["slam_ms"] = round(wm.log.stats.get("slam_ms", 0.0), 2)
-                ticks.log(wm.log.tick_index, t, tree.root, extra)
+                if logged < len(collisions):  # the onsets of the step since the last tick
+                    extra["collisions"] = collisions[logged:]
+                    logged = len(collisions)
+                ticks.log(wm.log.tick_index, t, tree.root, extra, force="collisions" in extra)
                 if tree.root.status == Status.SUCCESS:
                     outcome = Outcome.COMPLETED
                 elif tree.root.status == Status.FAILURE:
@@ -524,6 +578,17 @@ def run_mission(
                 if outcome is None:
                     recorder.on_tick(wm, tree.root, cfg.tick_s)
                     robot.step(cfg.tick_s)
+                    collisions += _collision_records(
+                        robot, wm, tree.root, len(collisions), start_world
+                    )
+            if logged < len(collisions):  # the last step's, when the loop ended before a tick
+                ticks.log(
+                    wm.log.tick_index,
+                    robot.now(),
+                    tree.root,
+                    {"collisions": collisions[logged:]},
+                    force=True,
+                )
     except KeyboardInterrupt:
         outcome = Outcome.INTERRUPTED
         message = "second interrupt"

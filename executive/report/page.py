@@ -4,8 +4,8 @@ Per column and face (named by the bridge's column id where known and by the comp
 the face's outward normal): the coverage at the target ground sampling distance, the GSD range,
 the face's mosaic sheet and its images as small thumbnails linking the full images; what was
 missed, skipped or never mapped and why; a map with grid, scale bar, column ids and face labels;
-where the robot's time went; the mission's events (SLAM corrections left out: they stay in
-summary.json and ticks.jsonl). One folder (``report.html``, ``thumbs/``, ``mosaics/``,
+where the robot's time went; the mission's events and collisions (SLAM corrections left out:
+they stay in summary.json and ticks.jsonl). One folder (``report.html``, ``thumbs/``, ``mosaics/``,
 ``images/``) with relative links only, so it can be copied and opened anywhere. Written
 atomically; the inputs are never modified.
 """
@@ -377,16 +377,37 @@ def time_table(summary: MissionSummary) -> str:
     return _table(["activity", "robot time (s)", "share"], rows)
 
 
+def collision_text(c: Mapping[str, Any]) -> str:
+    """One collision event of ``summary.json`` (``collision_events``) as the events table says
+    it: what was hit, by which leaf, at which command and tracking state, where."""
+    v, w = c.get("cmd") or (0.0, 0.0)
+    x, y = (c.get("pose_world") or (math.nan, math.nan))[:2]
+    cost = c.get("grid_cost")
+    return (
+        f"hit {c.get('body', '?')} while {c.get('leaf') or '?'} ran "
+        f"(v {float(v):.2f} m/s, w {float(w):.2f} rad/s, tracking {c.get('tracking', '?')}) "
+        f"at ({float(x):.2f}, {float(y):.2f}); the grid's cost there: "
+        + ("none" if cost is None else str(cost))
+    )
+
+
 def events_table(summary: MissionSummary) -> str:
+    """The mission's timeline with the collisions (``collision_events``) in it, by time."""
     events = summary.timeline or []
     shown = [e for e in events if e.get("kind") not in HIDDEN_EVENT_KINDS]
+    hidden = len(events) - len(shown)
+    shown += [
+        {"t": c.get("t", 0), "kind": "collision", "text": collision_text(c)}
+        for c in summary.collision_events or []
+    ]
+    shown.sort(key=lambda e: float(e.get("t", 0)))
     rows = [
         [f"{float(e.get('t', 0)):.1f}", _e(e.get("kind", "")), _e(e.get("text", ""))] for e in shown
     ]
     note = ""
-    if len(shown) < len(events):
+    if hidden:
         note = (
-            f"<p class='note'>{len(events) - len(shown)} SLAM map corrections left out "
+            f"<p class='note'>{hidden} SLAM map corrections left out "
             "(summary.json timeline, ticks.jsonl).</p>"
         )
     return _table(["t (s)", "event", ""], rows) + note

@@ -11,7 +11,7 @@ import pytest
 from core.labels import Label
 from robots.port import Pose2D
 from sim.robot import OdometryNoise, SimParams, SimRobot
-from sim.world import load_world, true_face_goals
+from sim.world import load_world, parse_world, true_face_goals
 
 EXACT = SimParams(odometry=OdometryNoise.none(), sensor_realism=False)
 """Exact geometry: no odometry noise, the clean render (the realistic sensor has its own tests)."""
@@ -178,6 +178,68 @@ def test_collision_blocks_and_counts_onsets(wall_world) -> None:
         r.drive(0.22, 0.0)
         r.step(3.0)
         assert r.collisions() == 2
+    finally:
+        r.close()
+
+
+def test_each_contact_onset_is_an_event_naming_the_body(wall_world) -> None:
+    """Driving into the column, backing off, then into an obstacle: one event per onset, each
+    with its time, body, stopping pose, command and the contact point on the body."""
+    r = SimRobot(wall_world, options=EXACT)
+    try:
+        r.drive(0.22, 0.0)
+        r.step(15.0)
+        events = r.collision_events()
+        assert len(events) == r.collisions() == 1  # pushing on is the same contact
+        ev = events[0]
+        # 2.4 m to the contact at full speed after the 0.22 m/s ramp (2.5 m/s^2): ~10.95 s
+        assert ev.t_s == pytest.approx(2.4 / 0.22 + 0.22 / 2.5 / 2, abs=0.02)
+        assert ev.body == "column W"
+        assert ev.pose.x == pytest.approx(2.4, abs=0.005) and abs(ev.pose.y) < 1e-9
+        assert ev.cmd == (0.22, 0.0) and ev.velocity[0] == pytest.approx(0.22)
+        assert ev.contact_xy[0] == pytest.approx(2.5, abs=1e-3)
+        assert 0.0 < ev.depth_m < 0.22 / 240 + 1e-3  # at most one sub-step's travel
+        r.drive(-0.22, 0.0)
+        r.step(1.0)
+        r.add_obstacle("box", 1.0, 1.0, (0.4, 0.4, 1.0))
+        r.teleport(Pose2D(1.0, 0.5, math.pi / 2))
+        r.drive(0.1, 0.0)
+        r.step(4.0)  # 0.2 m to the box
+        assert r.collisions() == 2
+        (ev2,) = r.collision_events(since=1)
+        assert ev2.body == "obstacle 0" and ev2.contact_xy[1] == pytest.approx(0.8, abs=1e-3)
+        assert ev2.pose.y == pytest.approx(0.8 - 0.10, abs=0.005)
+        assert ev2.t_s > ev.t_s + 1.0
+    finally:
+        r.close()
+
+
+def test_collision_events_name_clutter_by_its_index() -> None:
+    world = parse_world(
+        """\
+name: posts
+seed: 0
+bridge:
+  deck: {x: 0.0, y: 0.0, length: 20.0, width: 10.0, soffit: 4.0}
+  columns:
+    - {id: C7, x: 6.0, y: 0.0, width: 1.0, depth: 1.0}
+clutter:
+  - {type: box, x: 2.0, y: 3.0, size: [0.5, 0.5, 1.0], label: nonbridge}
+  - {type: cylinder, x: 1.0, y: 0.0, radius: 0.27, height: 1.7, label: nonstructural}
+robot: {model: waffle_pi, x: 0.0, y: 0.0, yaw_deg: 0}
+camera: {width: 64, height: 48, hfov_deg: 60, rate_hz: 10}
+""",
+        "posts.yaml",
+    )
+    r = SimRobot(world, options=EXACT)
+    try:
+        r.drive(0.2, 0.0)
+        r.step(6.0)
+        (ev,) = r.collision_events()
+        assert ev.body == "clutter 1 (cylinder, nonstructural)"
+        # the Waffle Pi's 0.15 m footprint cylinder stops 0.15 m short of the post's 0.27 m
+        assert ev.pose.x == pytest.approx(1.0 - 0.27 - 0.15, abs=0.005)
+        assert ev.contact_xy == pytest.approx((0.73, 0.0), abs=1e-3)
     finally:
         r.close()
 

@@ -301,3 +301,49 @@ def test_a_capture_record_carries_the_lift_position_on_a_robot_with_one() -> Non
     assert rec["lift_m"] == 0.75 and rec["tilt_rad"] == 0.2
     plain = FakeRobot()
     assert "lift_m" not in _camera_record(plain, make_world(robot=plain), None)
+
+
+BOX_IN_THE_WAY = """\
+name: box-in-the-way
+seed: 0
+bridge:
+  deck: {x: 2.0, y: 0.0, length: 12.0, width: 8.0, soffit: 3.0}
+  columns:
+    - {id: P1, x: 3.0, y: 0.0, width: 1.0, depth: 1.0}
+clutter:
+  - {type: box, x: 1.2, y: 0.0, size: [0.2, 1.0, 0.8], label: nonbridge}
+robot: {model: burger, x: 0.0, y: 0.0, yaw_deg: 0}
+camera: {width: 64, height: 48, hfov_deg: 60, rate_hz: 10}
+"""
+
+
+def test_a_real_contact_is_an_event_in_the_summary_the_ticks_and_the_report(
+    tmp_path: Path,
+) -> None:
+    """The simulated burger drives (the fake navigator, straight at column 1's -x face goal)
+    into a box the fake map does not hold: the collision is recorded with its time, the box,
+    the pose and command and the running leaf, on the tick line after it and in the report."""
+    from sim.robot import OdometryNoise, SimParams, SimRobot
+    from sim.world import parse_world
+
+    world = parse_world(BOX_IN_THE_WAY, "box.yaml")
+    options = SimParams(odometry=OdometryNoise.none(), sensor_realism=False)
+    factories = fake_factories()
+    factories["robot_factory"] = lambda cfg: (SimRobot(world, options=options), world)
+    cfg = build({"out": tmp_path, "progress": False, "segmenter": "oracle", "max_sim_time_s": 15})
+    s = run_mission(cfg, **factories)
+    assert s.collisions is not None and s.collisions >= 1
+    assert s.collision_events is not None and len(s.collision_events) == s.collisions
+    ev = s.collision_events[0]
+    assert ev["body"] == "clutter 0 (box, nonbridge)" and ev["leaf"] == "NavigateTo"
+    # the box's -x face is at 1.1 m, the burger's footprint radius 0.10 m
+    assert ev["pose_world"][0] == pytest.approx(1.0, abs=0.01)
+    assert ev["contact_xy"][0] == pytest.approx(1.1, abs=1e-3)
+    assert ev["cmd"][0] > 0.0 and ev["tracking"] == "OK" and 3.0 < ev["t"] < 15.0
+    assert ev["grid_cost"] is None  # the fake costmap builds no grid
+    ticks = [json.loads(x) for x in (tmp_path / "ticks.jsonl").read_text().splitlines()]
+    hit = [t for t in ticks if "collisions" in t]
+    assert hit and hit[0]["collisions"][0] == ev
+    assert hit[0]["tick"] == ev["tick"] + 1 and ev["t"] <= hit[0]["t"] < ev["t"] + 0.1 + 1e-6
+    page = (tmp_path / "report.html").read_text()
+    assert "hit clutter 0 (box, nonbridge) while NavigateTo ran" in page
