@@ -11,11 +11,15 @@ carries where it overhangs the column: a horizontal surface just outside the col
 ``structure_above`` looks for it among the map's points (SLAM points and depth voxels, any
 label): in a ring around the footprint (not on the column's own surface, which lies on the
 footprint's edge), above the column's points, the lowest height band that holds enough points is
-the underside. An underside has open space below it: a band whose points mostly have points
-just below them in the same cell is a wall's cross-section (a box fitted a little small leaves
-the column's own upper surface in the ring; a pier wall beside it), not the underside, and the
-next band up is tried. No such band: the height is not known beyond the column's points, and
-callers say so.
+the underside. An underside has open space below it and solid structure above it: a band whose
+points mostly have points of the same cell just below them, or well above them, is a wall's
+cross-section (a box fitted a little small leaves the column's own surface in the ring; a pier
+wall beside it), not the underside, and the next band up is tried. The check above matters
+where the wall was seen in two parts: the level perception camera sees a face up to about
+1 m from nearby and 1.7 m from its depth range, the lifted inspection camera's tilted views from
+about 1.7 m up, and the lower edge of the upper part has nothing below it (viaduct_6's columns
+at x = 9 m, their faces planned to 1.72-1.76 m). No such band: the height is not known beyond
+the column's points, and callers say so.
 
 The points come from wherever the depth camera looked: in a mission, frames with the camera
 tilted up at a face (``behaviors.perception``) are the ones that see the underside; a level
@@ -48,14 +52,24 @@ class FaceHeightParams:
     """Nothing lower is a structure the column carries (clutter, the floor)."""
     bin_m: float = 0.05
     """Height bands the points are counted in."""
-    min_points: int = 4
-    """Points a band needs to be a surface and not noise (depth voxels are 0.1 m)."""
+    min_points: int = 8
+    """Points a band needs to be a surface and not noise (depth voxels are 0.1 m): a cap beam's
+    underside seen in a tilted view is 50-100 voxels; the few stray voxels of a face's upper
+    edge seen from afar (depth bias at the range limit) are not."""
     cell_m: float = 0.1
     """XY cells in which a band's points are checked for points just below them."""
     wall_below_m: float = 0.3
     """How far below a band points in the same cell make it a wall's cross-section."""
+    wall_above_gap_m: float = 0.1
+    """Points of the band's cell from this far above the band's top ..."""
+    wall_above_m: float = 0.4
+    """... up to this far make it a wall going on upwards (the face above a gap in what depth
+    saw of it). An underside has solid structure above it; the gap keeps a noisy underside's
+    upper tail (a few cm) from counting; a beam's side rising from its underside's edge holds
+    the cells of that edge only."""
     max_wall_share: float = 0.5
-    """A band with more of its points above points of their cell is a wall, not an underside."""
+    """A band with more of its points above (or below) points of their cell is a wall, not an
+    underside."""
     refine_m: float = 0.1
     """Half-width of the window the height is re-centred in (the median of the points within it,
     ``refine_steps`` times): the lowest well-filled band holds a noisy surface's lower tail, and
@@ -74,9 +88,10 @@ def structure_above(
     """Height (m) of the underside of what sits on the column with footprint ``center_xy``,
     ``size_xy`` (along the box's own axes) and ``yaw_rad``, given the map points ``xyz`` (N, 3):
     the median height of the lowest well-filled height band of the points in a ring around the
-    footprint, at or above ``column_top_m - below_top_m``, with open space below it (not a
-    wall's cross-section), re-centred on the surface (``refine_m``). None when no band holds ``min_points`` points (the camera has not
-    looked up there yet)."""
+    footprint, at or above ``column_top_m - below_top_m``, with open space below it and nothing
+    of its cells going on above it (not a wall's cross-section), re-centred on the surface
+    (``refine_m``). None when no band holds ``min_points`` points (the camera has not looked up
+    there yet)."""
     p = params or FaceHeightParams()
     pts = np.asarray(xyz, dtype=float).reshape(-1, 3)
     if len(pts) == 0:
@@ -104,8 +119,10 @@ def structure_above(
     for b in np.flatnonzero(pair >= p.min_points):
         in_band = (bins >= b) & (bins <= b + 1)
         z0 = low + int(b) * p.bin_m
+        z_top = z0 + 2 * p.bin_m
         under = (ring_z < z0) & (ring_z >= z0 - p.wall_below_m)
-        if _share_in(cells_k[in_band], ring_cells[under]) <= p.max_wall_share:
+        over = (ring_z >= z_top + p.wall_above_gap_m) & (ring_z <= z_top + p.wall_above_m)
+        if _share_in(cells_k[in_band], ring_cells[under | over]) <= p.max_wall_share:
             height = float(np.median(zk[in_band]))
             for _ in range(max(0, p.refine_steps)):
                 near = zk[np.abs(zk - height) <= p.refine_m]

@@ -101,3 +101,50 @@ def test_a_noisy_underside_is_read_at_its_centre_not_its_lower_tail():
     assert top is not None and abs(top - 4.0) < 0.015
     raw = structure_above((2.0, 2.0), (1.0, 1.0), 0.0, 1.7, cap, FaceHeightParams(refine_steps=0))
     assert raw is not None and raw < 4.0 - 0.05
+
+
+def test_the_lower_edge_of_a_face_seen_in_two_parts_is_not_the_underside():
+    # the level camera saw the column's surface up to 1 m, the lifted camera's tilted views from
+    # 1.7 m up to the cap; the box fitted 0.3 m small keeps that surface in the ring, and the
+    # upper part's lower edge at 1.7 m has nothing below it (viaduct_6, the columns at x = 9 m:
+    # faces planned to 1.72-1.76 m). What goes on above it makes it a wall.
+    rng = np.random.default_rng(6)
+    xyz, yaw = column_scene(rng)
+    seen = (xyz[:, 2] < 1.05) | (xyz[:, 2] > 1.65)
+    xyz = xyz[seen]
+    small = (0.7, 0.5)
+    top = structure_above((2.0, 1.0), small, yaw, 0.95, xyz)
+    assert top is not None and abs(top - 3.1) < 0.03
+    # without the check above the band, the upper part's lower edge is taken for the underside
+    no_check_above = FaceHeightParams(wall_above_m=0.0)
+    wrong = structure_above((2.0, 1.0), small, yaw, 0.95, xyz, no_check_above)
+    assert wrong is not None and abs(wrong - 1.7) < 0.06
+
+
+def test_a_cap_with_a_beam_side_rising_from_its_edge_is_still_the_underside():
+    # a 0.8 m wide cap beam over a 1 m column (viaduct_6): its sides rise 0.9 m from the
+    # underside's long edges; only the cells of those edges have points above the underside
+    rng = np.random.default_rng(7)
+    pts = []
+    for x in np.arange(-0.35, 0.36, 0.1):
+        for y in np.arange(0.65, 1.3, 0.1):  # the underside beyond the column's +y face
+            pts.append((x, y, 3.1))
+        for y in np.arange(-1.3, -0.64, 0.1):
+            pts.append((x, y, 3.1))
+    for z in np.arange(3.15, 4.0, 0.1):  # the beam's sides
+        for y in np.arange(-1.3, 1.31, 0.1):
+            if abs(y) > 0.55:
+                pts += [(-0.4, y, z), (0.4, y, z)]
+    xyz = np.array(pts) + rng.normal(0.0, 0.01, (len(pts), 3))
+    top = structure_above((0.0, 0.0), (1.0, 1.0), 0.0, 1.7, xyz)
+    assert top is not None and abs(top - 3.1) < 0.03
+
+
+def test_a_few_voxels_of_a_faces_upper_edge_are_not_a_surface():
+    # five voxels of a face 10 cm in front of its plane at 1.7 m (depth bias at the range
+    # limit), alone in their cells: below the default ``min_points``
+    xyz = np.array([[-0.62, y, 1.7 + 0.01 * i] for i, y in enumerate(np.linspace(-0.4, 0.4, 5))])
+    assert structure_above((0.0, 0.0), (1.0, 1.0), 0.0, 1.7, xyz) is None
+    few = FaceHeightParams(min_points=4)
+    found = structure_above((0.0, 0.0), (1.0, 1.0), 0.0, 1.7, xyz, few)
+    assert found is not None and abs(found - 1.72) < 0.02
