@@ -11,16 +11,25 @@ the medians over ticks of the tick's wall time and of the SLAM and segmentation 
 ticks that took a frame (``ticks.jsonl``). The figure: >= 1.0x at 640x480 and >= 3.0x at
 320x240 on two cores. The machine's load average before and after each campaign is printed
 and published: a real-time factor measured beside other work is a lower bound.
+
+``--profile S``: afterwards, one more mission per camera size under cProfile, S seconds of robot
+time, and where its wall time went (``PARTS``: the simulator's camera and inspection camera, the
+physics, SLAM, segmentation, the map update, navigation), as a share of the ticks' time. The
+profiler slows Python-heavy parts more than native ones: the shares are a guide, the
+real-time factors above come from the unprofiled missions.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import os
+import pstats
 import shlex
 import statistics
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +39,19 @@ from executive.io.provenance import write_result
 
 TARGETS = {"640x480": 1.0, "320x240": 3.0}
 """Real-time factor each camera size must reach (issue 27)."""
+PARTS: dict[str, tuple[str, str]] = {
+    "camera frame (ray cast, shading, sensor model)": ("sim/robot.py", "get_frame"),
+    "inspection images (full resolution)": ("sim/robot.py", "capture_image"),
+    "physics": ("sim/robot.py", "step"),
+    "SLAM": ("perception/slam/tracker.py", "track"),
+    "segmentation": ("perception/segmentation/segmenter.py", "segment"),
+    "map update (votes, instances, boxes, grid)": ("behaviors/perception.py", "_update_map"),
+    "navigation (planner, local planner)": ("navigation/navigator.py", "update"),
+}
+"""Parts of a tick, by (file, function): cumulative wall time under cProfile. They do not
+overlap (none calls another); what is left is the tree and the rest of the nodes."""
+TICK = ("py_trees/behaviour.py", "tick_once")
+"""The tree's tick (perception runs in it); the physics step comes after it in the loop."""
 
 
 def _median(xs: list[float]) -> float | None:
@@ -72,6 +94,33 @@ def mission_figures(run: Path) -> dict[str, Any]:
     }
 
 
+def profile_parts(size: tuple[int, int], world: str, sim_s: float, options: list[str]) -> dict:
+    """Wall seconds per part (``PARTS``) of one mission of ``sim_s`` robot seconds, profiled."""
+    from executive.cli import main as cli_main
+
+    w, h = size
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = ["run", "--world", world, "--seed", "1", "--resolution", f"{w}x{h}"]
+        argv += ["--max-sim-time", str(sim_s), "--out", str(Path(tmp) / "run"), "-q"]
+        argv += [x for s in options for x in ("--set", s)]
+        prof = cProfile.Profile()
+        prof.enable()
+        try:
+            cli_main(argv)
+        finally:
+            prof.disable()
+    # {(file, line, func): (calls, primitive calls, own time, cumulative time, callers)}
+    stats: Any = pstats.Stats(prof).stats  # type: ignore[attr-defined]
+
+    def cumulative(file: str, func: str) -> float:
+        return sum(v[3] for (f, _, fn), v in stats.items() if fn == func and f.endswith(file))
+
+    ticks = cumulative(*TICK) + cumulative(*PARTS["physics"])
+    parts = {name: cumulative(*where) for name, where in PARTS.items()}
+    parts["tree, logs, other"] = max(0.0, ticks - sum(parts.values()))
+    return {"sim_s": sim_s, "ticks_s": ticks, "parts_s": parts}
+
+
 def _load() -> str:
     one, five, _ = os.getloadavg()
     return f"{one:.2f} / {five:.2f}"
@@ -109,6 +158,24 @@ def markdown(world: str, figs: dict[str, dict[str, Any]], commands: dict[str, st
                 f"- {n} seed {m['seed']}: {m['outcome']}, {m['robot_time_s']:.0f} s robot / "
                 f"{m['wall_time_s']:.0f} s wall = {m['rtf']:.2f}x"
             )
+    profiled = {n: figs[n]["profile"] for n in names if figs[n].get("profile")}
+    if profiled:
+        first = next(iter(profiled.values()))
+        out += [
+            "",
+            f"Where the wall time of a tick goes (one more mission per size, "
+            f"{first['sim_s']:.0f} s of robot time under cProfile; share of the ticks' wall "
+            "time, and ms per tick of 0.1 s robot time):",
+            "",
+            "| part | " + " | ".join(profiled) + " |",
+            "|---|" + "---|" * len(profiled),
+        ]
+        for part in first["parts_s"]:
+            cells = []
+            for p in profiled.values():
+                sec, n_ticks = p["parts_s"][part], p["sim_s"] / 0.1
+                cells.append(f"{sec / p['ticks_s']:.0%} ({1e3 * sec / n_ticks:.1f} ms)")
+            out.append(f"| {part} | " + " | ".join(cells) + " |")
     out += ["", "Campaigns:", ""]
     out += [f"- `{n}`: `{c}`" for n, c in commands.items()]
     return "\n".join(out)
@@ -122,6 +189,9 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("out/bench_rtf"))
     ap.add_argument("--set", dest="options", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--publish", action="store_true", help="write docs/results/mission_rtf.*")
+    ap.add_argument(
+        "--profile", type=float, default=0.0, metavar="S", help="profile S s of a mission per size"
+    )
     args = ap.parse_args()
     figs: dict[str, dict[str, Any]] = {}
     commands: dict[str, str] = {}
@@ -158,6 +228,10 @@ def main() -> int:
                 + ("slam_ms", "seg_ms")
             },
         }
+    if args.profile > 0:
+        for size in figs:
+            w, h = (int(x) for x in size.split("x"))
+            figs[size]["profile"] = profile_parts((w, h), args.world, args.profile, args.options)
     body = markdown(args.world, figs, commands)
     print(body)
     ok = all(
