@@ -68,8 +68,9 @@ class FaceHeightParams:
     upper tail (a few cm) from counting; a beam's side rising from its underside's edge holds
     the cells of that edge only."""
     max_wall_share: float = 0.5
-    """A band with more of its points above (or below) points of their cell is a wall, not an
-    underside."""
+    """A band with more of its points above points of their cell, or more of them below, is a
+    wall, not an underside (each side on its own: a cap's underside can have a beam's side
+    above some of its cells and a column's face below others)."""
     refine_m: float = 0.1
     """Half-width of the window the height is re-centred in (the median of the points within it,
     ``refine_steps`` times): the lowest well-filled band holds a noisy surface's lower tail, and
@@ -122,7 +123,11 @@ def structure_above(
         z_top = z0 + 2 * p.bin_m
         under = (ring_z < z0) & (ring_z >= z0 - p.wall_below_m)
         over = (ring_z >= z_top + p.wall_above_gap_m) & (ring_z <= z_top + p.wall_above_m)
-        if _share_in(cells_k[in_band], ring_cells[under | over]) <= p.max_wall_share:
+        band_cells = cells_k[in_band]
+        wall = max(
+            _share_in(band_cells, ring_cells[under]), _share_in(band_cells, ring_cells[over])
+        )
+        if wall <= p.max_wall_share:
             height = float(np.median(zk[in_band]))
             for _ in range(max(0, p.refine_steps)):
                 near = zk[np.abs(zk - height) <= p.refine_m]
