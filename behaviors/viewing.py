@@ -292,6 +292,15 @@ class PlanFaceViews(MissionBehaviour):
     tolerance do not open a row between them (viaduct_2 C2 f1: a 5 cm row at 0.85-0.90 m
     between a low and a lifted view, planned edge to edge)."""
 
+    LOOK_PAST_M = 0.08
+    """A face whose top was estimated (not given by the port) is planned with a strip this tall
+    above its top in frame of some view (``ViewPlanParams.look_past_m``): the views planned to
+    the top alone saw 1-3 cm past it, short of the 5 cm (``FaceMeasure.cut_above_m``)
+    MeasureFace needs to see the face go on above a top misread low (viaduct_6, faces planned
+    to 1.72-1.76 m that ran to 3.1 m). 3 cm more than that for the robot's stand within its
+    goal tolerance; a 3.1 m face's plan keeps its views and poses, a 1.75 m one's takes one
+    more tilt."""
+
     INPUT_PORTS = {
         "target": port(Target, None, "face to plan"),
         "face_height_m": port(
@@ -365,6 +374,7 @@ class PlanFaceViews(MissionBehaviour):
             tilt_step_rad=math.radians(self.inp("tilt_step_deg")),
             overlap=self.inp("overlap"),
             max_views=self.inp("max_views"),
+            look_past_m=0.0 if source == "port" else self.LOOK_PAST_M,
         )
         cov = CoverageParams(
             target_gsd_m=self.inp("target_gsd_mm") * 1e-3,
@@ -780,6 +790,12 @@ class FaceMeasure:
     box fitted too wide puts the face's check on the background beside it)."""
     max_moves: int = 3
     """Moves per face at most (each one re-plans the rest of its views)."""
+    search_m: float = 0.5
+    """The face is looked for this far from its believed plane first ..."""
+    wide_search_m: float = 1.0
+    """... and this far when nothing is there: a box fitted from a column's first few hundred
+    points can put a face 0.6 m in front of itself (viaduct_6 seed 2, C3's -x face: all eight
+    views failed the depth check, and the measurement found no face within 0.5 m)."""
     min_top_gain_m: float = REPLAN_MIN_M
     """The face seen at least this much above its planned top (a lower bound, or a structure
     above misread low) makes it that tall; the face seen ending this much below a top the
@@ -789,12 +805,18 @@ class FaceMeasure:
     continue_m: float = 0.5
     """... goes on above the image: it is planned this much taller than seen, and the views
     up there measure where it ends."""
+    same_top_m: float = 0.1
+    """A top from the structure above that the map's points still show within this of the
+    planned top is the face's top, whatever the face does above it: a column that goes on
+    beside a cap beam narrower than itself (viaduct_6's +-x faces, up to the deck) is scored
+    to the cap's underside, and views above it are time spent on nothing."""
 
 
 def measure_face(wm: MissionQueries, views: FaceViews, m: FaceMeasure) -> FacePlane | None:
     """The face of ``views`` in the inspection camera's depth now (``Robot.capture_depth``, the
-    pose the robot holds, the measured tilt and lift): ``mapping.face_offset.measure_face_plane``.
-    None without a mast (the capture's depth check is on the mast's camera), without depth, or
+    pose the robot holds, the measured tilt and lift): ``mapping.face_offset.measure_face_plane``
+    within ``m.search_m`` of the believed plane, else within ``m.wide_search_m``. None without a
+    mast (the capture's depth check is on the mast's camera), without depth, or
     when the face is not in view."""
     robot = wm.services.robot
     if robot.spec.inspection_camera.mount is None:
@@ -805,17 +827,30 @@ def measure_face(wm: MissionQueries, views: FaceViews, m: FaceMeasure) -> FacePl
     depth, K = got
     T_map_cam = wm.perception.pose.T() @ robot.T_base_inspection_at(float(robot.tilt_rad()))
     f = views.face
-    return measure_face_plane(depth, K, T_map_cam, f.center_xy, f.normal_xy, f.width_m, f.z1_m)
+    seen = None
+    for search in (m.search_m, m.wide_search_m):
+        seen = measure_face_plane(
+            depth, K, T_map_cam, f.center_xy, f.normal_xy, f.width_m, f.z1_m, search_m=search
+        )
+        if seen is not None:
+            break
+    return seen
 
 
 def moved_face(
-    face: FaceSurface, seen: FacePlane, m: FaceMeasure, move: bool, height_source: str
+    face: FaceSurface,
+    seen: FacePlane,
+    m: FaceMeasure,
+    move: bool,
+    height_source: str,
+    keep_top: bool = False,
 ) -> tuple[FaceSurface, list[str]]:
     """``face`` where ``seen`` puts it, and what changed in words (empty: nothing): when
     ``move``, its plane when ``min_shift_m`` off, and its ends (``FacePlane.ends``: a cut end
     stays where it was believed unless the face is seen beyond it) when they put its centre
     ``min_shift_m`` or its width ``min_width_change_m`` off (a face seen under half as wide is
-    not this one); its top (unless ``height_source`` is "port": a height given)
+    not this one); its top (unless ``height_source`` is "port", a height given, or
+    ``keep_top``, a structure above the map still shows there, ``FaceMeasure.same_top_m``)
     ``continue_m`` above the top seen when the face runs to the image's upper border above the
     planned top, the top seen when it ends ``min_top_gain_m`` above the planned one, or, for a
     guessed top ("face depth"), below it."""
@@ -834,7 +869,7 @@ def moved_face(
             changes.append(f"centre {lateral:+.2f} m along, width {width:.2f} -> {seen_w:.2f} m")
             width = seen_w
     top = z1
-    if height_source != "port":
+    if height_source != "port" and not keep_top:
         if seen.top_cut and seen.top_m >= z1 + m.cut_above_m:
             top = seen.top_m + m.continue_m  # it goes on above the image
         elif not seen.top_cut and seen.top_m >= z1 + m.min_top_gain_m:
@@ -879,7 +914,12 @@ class MeasureFace(MissionBehaviour):
             return Status.SUCCESS
         wm.log.count("face_measurements")
         face, changes = moved_face(
-            views.face, seen, m, views.moves < m.max_moves, views.height_source
+            views.face,
+            seen,
+            m,
+            views.moves < m.max_moves,
+            views.height_source,
+            views.height_source == "structure above" and _structure_still_at(wm, views, m),
         )
         if not changes:
             return Status.SUCCESS
@@ -893,6 +933,18 @@ class MeasureFace(MissionBehaviour):
         )
         self.feedback_message = ", ".join(changes)
         return Status.SUCCESS
+
+
+def _structure_still_at(wm: MissionQueries, views: FaceViews, m: FaceMeasure) -> bool:
+    """Whether the map's points (with what the views taken meanwhile added) still show the
+    underside of the structure on ``views``' column within ``m.same_top_m`` of the planned top:
+    a cap misread low (the lower edge of a face seen in two parts) is gone from the estimate
+    once the views see the face above it (``mapping.face_height``), a real one stays."""
+    col = wm.column(views.target.column_id)
+    est = None if col is None else estimate_face(col, views.target.face, 0.0, _map_xyz(wm))
+    if est is None or est[1] != "structure above":
+        return False
+    return abs(est[0].z1_m - views.face.z1_m) <= m.same_top_m
 
 
 class SkipView(MissionBehaviour):

@@ -10,6 +10,12 @@ ground between images). A tilt step at a pose where the robot already stands is 
 new pose (no driving), so gains at a new pose are discounted by ``move_cost``. The plan is
 ordered to keep the drive short: poses along the face in one sweep, tilts bottom to top at each.
 
+A plan can be asked to look past the face's top (``look_past_m``): a strip above the believed
+top, counted as imaged where it is in frame. A top that was estimated (the structure above, the
+column's points) is then checked by the images themselves: an image whose upper border shows
+the face going on past its top says the estimate is low, and one planned to end at the top
+shows nothing above it (the 20 px planning margin: 2-3 cm at the face).
+
 Cells that no candidate can image (too high for the optics at any allowed stand-off and tilt,
 too low for a camera raised on a mast that cannot tilt down far enough, or every pose that sees
 them is blocked) are reported as unreachable with the reason, never hidden; the camera's height
@@ -22,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -63,6 +69,9 @@ class ViewPlanParams:
     """Also plan the bottom ``CoverageParams.fine_height_m`` of the face at ``fine_gsd_m``;
     False plans the whole face at the target GSD only."""
     max_views: int = 40
+    look_past_m: float = 0.0
+    """Height of a strip above the face's top that some view must have in frame (not at any
+    GSD: to see whether the face goes on above its believed top); 0: none."""
     move_cost: float = 0.3
     """Gain discount for a candidate at a pose the plan does not stand at yet (drive time)."""
 
@@ -184,8 +193,14 @@ def plan_face(
     n_cells = len(xyz)
     fine_band = sz[:, 1] <= face.z0_m + cp.fine_height_m
     fine_idx = np.flatnonzero(fine_band) if p.fine_band else np.zeros(0, dtype=int)
+    n_fine = len(fine_idx)
+    past_xyz, past_sz = np.zeros((0, 3)), np.zeros((0, 2))
+    if p.look_past_m > 0:
+        past = replace(face, z0_m=face.z1_m, z1_m=face.z1_m + p.look_past_m)
+        past_xyz, past_sz = past.cells(cp.cell_m)
     mount_x = float(np.asarray(T_base_cam)[0, 3])
-    # items to cover: every cell at the target GSD, then each fine-band cell at the fine GSD
+    # items to cover: every cell at the target GSD, each fine-band cell at the fine GSD, then
+    # each cell of the strip above the top in frame
     masks: list[np.ndarray] = []
     metas: list[tuple[float, float, float, tuple[float, float, float], bool, float]] = []
     for d, s, t, h in _candidates(face, mount_x, p):
@@ -194,21 +209,29 @@ def plan_face(
         visible, gsd, angle = view_gsd(xyz, face.normal_xy, T, intrinsics, cp.margin_px)
         ok = visible & (angle <= cp.max_view_angle_rad)
         items = np.concatenate(
-            [ok & (gsd <= cp.target_gsd_m), (ok & (gsd <= cp.fine_gsd_m))[fine_idx]]
+            [
+                ok & (gsd <= cp.target_gsd_m),
+                (ok & (gsd <= cp.fine_gsd_m))[fine_idx],
+                view_gsd(past_xyz, face.normal_xy, T, intrinsics, cp.margin_px)[0],
+            ]
         )
-        if not items.any():
+        if not items[: n_cells + n_fine].any():
             continue
         free = True if is_free is None else bool(is_free(pose[0], pose[1]))
         masks.append(items)
         metas.append((d, s, t, pose, free, h))
-    n_items = n_cells + len(fine_idx)
+    n_items = n_cells + n_fine + len(past_xyz)
     done = np.zeros(n_items, dtype=bool)
     for v in taken:
         T = camera_pose_on_floor(v.x, v.y, v.yaw, lifted(T_base_cam, v.lift_m), tilt_rad=v.tilt_rad)
         visible, gsd, angle = view_gsd(xyz, face.normal_xy, T, intrinsics, cp.margin_px)
         ok = visible & (angle <= cp.max_view_angle_rad)
         done |= np.concatenate(
-            [ok & (gsd <= cp.target_gsd_m), (ok & (gsd <= cp.fine_gsd_m))[fine_idx]]
+            [
+                ok & (gsd <= cp.target_gsd_m),
+                (ok & (gsd <= cp.fine_gsd_m))[fine_idx],
+                view_gsd(past_xyz, face.normal_xy, T, intrinsics, cp.margin_px)[0],
+            ]
         )
     if not masks:
         return ViewPlan(
@@ -228,7 +251,7 @@ def plan_face(
     any_cand: np.ndarray = np.asarray(M.any(axis=0), dtype=bool)
     reachable = np.asarray(M[free_mask].any(axis=0) if free_mask.any() else np.zeros(n_items, bool))
     # the overlap border is judged on the face cells; fine items follow their cells
-    item_sz = np.concatenate([sz, sz[fine_idx]])
+    item_sz = np.concatenate([sz, sz[fine_idx], past_sz])
     shrunk = _shrink(M, item_sz, cp.cell_m, p.overlap)
     covered = done.copy()  # union of the picks' (and the taken views') footprints
     claimed = done.copy()  # union of their shrunken footprints
@@ -265,7 +288,7 @@ def plan_face(
     views.sort(key=lambda v: (v.lift_m, sweep[v.lift_m] * v.lateral_m, -v.standoff_m, v.tilt_rad))
     cells_unreachable = ~any_cand[:n_cells]
     cells_blocked = any_cand[:n_cells] & ~reachable[:n_cells]
-    fine_unreachable = ~any_cand[n_cells:]
+    fine_unreachable = ~any_cand[n_cells : n_cells + n_fine]
     cells_reached = any_cand[:n_cells]
     if cells_reached.any():
         reached = (
@@ -300,7 +323,7 @@ def plan_face(
         face=face.face,
         views=tuple(views),
         predicted_coverage=float(covered[:n_cells].mean()),
-        predicted_fine=float(covered[n_cells:].mean()) if len(fine_idx) else 0.0,
+        predicted_fine=float(covered[n_cells : n_cells + n_fine].mean()) if n_fine else 0.0,
         unreachable=float(cells_unreachable.mean()),
         blocked=float(cells_blocked.mean()),
         reason=reason,

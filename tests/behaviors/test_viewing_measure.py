@@ -13,7 +13,7 @@ from py_trees.common import Status
 
 from behaviors.capture import MIN_FACE_AGREE
 from behaviors.testing import build
-from behaviors.viewing import FaceMeasure, FaceViews, MeasureFace, moved_face
+from behaviors.viewing import FaceMeasure, FaceViews, MeasureFace, measure_face, moved_face
 from mapping.coverage import FaceSurface
 from mapping.face_offset import FacePlane
 from perception.image_quality import face_in_depth
@@ -93,6 +93,23 @@ def test_a_face_planned_to_its_column_points_grows_to_the_top_depth_sees() -> No
     assert views.plan.reached_m[1] == pytest.approx(views.face.z1_m, abs=0.06)
 
 
+def test_a_face_believed_farther_off_than_the_first_search_is_found_in_the_wide_one() -> None:
+    # viaduct_6 seed 2, C3's -x face: the box from the column's first points put the face 0.63 m
+    # in front of itself; nothing within 0.5 m of that plane, every view failed the depth check
+    wm, robot = mast_mission()
+    near = robot.true_pose
+    views = plan_from_afar(wm, robot)
+    stand_at(wm, robot, near)
+    tilt_to(robot, 10.0)
+    views.face = replace(views.face, center_xy=(TRUE_FACE_X - 0.63, 0.0))
+    narrow = replace(MeasureFace.MEASURE, wide_search_m=MeasureFace.MEASURE.search_m)
+    assert measure_face(wm, views, narrow) is None
+    measure(wm, views)
+    assert views.face.center_xy[0] == pytest.approx(TRUE_FACE_X, abs=0.03)
+    assert views.moves == 1 and views.replans == 1
+    assert agree(robot, wm, views.face) >= 0.95
+
+
 def test_moved_face_keeps_small_errors_a_port_height_and_its_move_budget() -> None:
     face = FaceSurface(1, 2, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
     m = FaceMeasure()
@@ -136,6 +153,23 @@ def test_a_face_that_runs_out_of_the_image_above_its_top_is_planned_taller() -> 
     assert short.z1_m == pytest.approx(3.1) and changes == ["top 3.60 -> 3.10 m"]
     # a top from the structure above is never lowered by a view that sees less of the face
     assert moved_face(guessed, ends, m, True, "structure above") == (guessed, [])
+
+
+def test_a_top_the_structure_above_still_shows_stays_when_the_face_goes_on_beside_the_cap() -> None:
+    # viaduct_6's +-x faces: the column goes on beside the 0.8 m cap beam up to the deck; the
+    # face is scored to the cap's underside at 3.1 m, and a view up there sees it run past the
+    # image's upper border. While the map still shows the underside at the top, the top stays;
+    # a cap misread low that the map no longer shows is planned taller as before.
+    m = FaceMeasure()
+    face = FaceSurface(1, 0, (2.5, 0.0), (-1.0, 0.0), 1.0, 0.0, 3.1)
+    beside = FacePlane(0.0, (-0.5, 0.5), (False, False), 3.3, True, 500)
+    assert moved_face(face, beside, m, True, "structure above", keep_top=True) == (face, [])
+    taller, changes = moved_face(face, beside, m, True, "structure above")
+    assert taller.z1_m == pytest.approx(3.3 + m.continue_m)
+    # the plane still moves with a kept top
+    off = FacePlane(-0.2, (-0.5, 0.5), (False, False), 3.3, True, 500)
+    moved, changes = moved_face(face, off, m, True, "structure above", keep_top=True)
+    assert moved.z1_m == pytest.approx(3.1) and changes == ["plane -0.20 m"]
 
 
 def test_no_face_in_view_leaves_the_plan() -> None:

@@ -231,3 +231,42 @@ def test_a_camera_lift_images_the_whole_face_and_its_bottom_metre_at_the_fine_gs
     cov = face_coverage(face, plan_views_as_captures(both, K1080, T), cp)
     assert cov.covered == pytest.approx(both.predicted_coverage)
     assert cov.fine_covered == pytest.approx(both.predicted_fine)
+
+
+def _seen_above_top(face: FaceSurface, plan, K: CameraIntrinsics, T: np.ndarray) -> float:
+    """How far above ``face``'s top the plan's highest image reaches on the face's centre line
+    (the whole image, no margin: what the depth of a view shows)."""
+    from mapping.coverage import camera_pose_on_floor, view_gsd
+
+    zs = np.arange(0.0, 5.0, 0.01)
+    line = np.stack([np.full_like(zs, face.center_xy[0]), np.zeros_like(zs), zs], axis=1)
+    best = 0.0
+    for v in plan.views:
+        Tc = camera_pose_on_floor(v.x, v.y, v.yaw, lifted(T, v.lift_m), tilt_rad=v.tilt_rad)
+        visible = view_gsd(line, face.normal_xy, Tc, K, 0.0)[0]
+        best = max(best, float(zs[visible].max()))
+    return best - face.z1_m
+
+
+def test_a_plan_asked_to_look_past_the_top_has_a_view_that_shows_the_face_above_it():
+    # a face planned to a cap misread at 1.75 m: its views planned to the top with a 20 px
+    # margin show 3 cm above it, short of the 5 cm MeasureFace needs to see the face go on
+    cp = CoverageParams(cell_m=0.1, margin_px=20.0)
+    params = ViewPlanParams(
+        lifts_m=(0.0, 1.35),
+        standoff_max_m=2.0,
+        standoff_step_m=0.2,
+        tilt_min_rad=math.radians(-10),
+        tilt_max_rad=math.radians(60),
+        tilt_step_rad=math.radians(10),
+    )
+    T = TurtleBot3Spec.burger().with_lift().T_base_inspection()
+    face = FaceSurface("C1", 0, (0.5, 0.0), (1.0, 0.0), 1.0, 0.0, 1.75)
+    plain = plan_face(face, K1080, T, params, cp)
+    assert _seen_above_top(face, plain, K1080, T) < 0.05
+    past = plan_face(face, K1080, T, dataclasses.replace(params, look_past_m=0.08), cp)
+    assert _seen_above_top(face, past, K1080, T) >= 0.08
+    # the strip is no part of the face: the same coverage promised, nothing unreachable
+    assert past.predicted_coverage == pytest.approx(plain.predicted_coverage)
+    assert past.predicted_fine >= plain.predicted_fine - 1e-9 and past.reason == ""
+    assert len(past.views) <= len(plain.views) + 1
