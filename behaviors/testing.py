@@ -555,6 +555,7 @@ class FakeCostmap:
         goal_xy: Any = None,
         robot_xy: tuple[float, float] | None = None,
         live_xyz: np.ndarray | None = None,
+        live_labels: np.ndarray | None = None,
     ) -> Any:
         self.builds += 1
         if self.on_build is not None:
@@ -568,6 +569,7 @@ class FakeCostmap:
                 goal_xy=goal_xy,
                 robot_xy=robot_xy,
                 live_xyz=live_xyz,
+                live_labels=live_labels,
             )
         return self.grid
 

@@ -163,6 +163,7 @@ class MissionQueries:
         path_xy = np.array([(p[1], p[2]) for p in path[-2000:]]) if path else None
         pose = perception.pose
         live = s.dense.last_xyz if s.dense is not None else None
+        labels = s.dense.last_labels if s.dense is not None else None
         costmap.grid = s.costmap.build(
             now,
             ids,
@@ -173,6 +174,7 @@ class MissionQueries:
             goal_xy=s.navigator.goal,
             robot_xy=(pose.x, pose.y),
             live_xyz=live,
+            live_labels=labels,
         )
         costmap.grid_t = now
 

@@ -89,7 +89,12 @@ class DenseMap(Protocol):
 
     @property
     def last_xyz(self) -> np.ndarray:
-        """(K, 3) the depth points of the last frame (live obstacles)."""
+        """(K, 3) the depth points of the last frame, and those of earlier frames out of its
+        view (live obstacles)."""
+
+    @property
+    def last_labels(self) -> np.ndarray:
+        """(K,) the label of each ``last_xyz`` point."""
 
     def observe(
         self,
@@ -126,4 +131,5 @@ class Costmap(Protocol):
         goal_xy: Any = None,
         robot_xy: tuple[float, float] | None = None,
         live_xyz: np.ndarray | None = None,
+        live_labels: np.ndarray | None = None,
     ) -> Any: ...

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from core.labels import Label
 from mapping.grid import GridBuilder, GridParams, OccupancyGrid, workspace_bounds
 
 __all__ = ["CostmapParams", "MissionCostmap", "PointMemory"]
@@ -112,7 +113,10 @@ class CostmapParams:
     """Mark the depth points of the current frame near the robot (``live_range_m``)."""
     live_range_m: float = 3.0
     live_box_margin_m: float = 0.5
-    """Live points this close to a column box are left to the box."""
+    """Live points this close to a column box are left to the box, unless their pixels were
+    labelled as something else than a column (``live_labels``): a post or a crate beside a
+    face is an obstacle of its own (gen:103: the robot drove into a post 0.47 m from the face
+    it was going to image, its depth samples dropped as the column's)."""
     trajectory_points: int = 2000
     """The newest this many trajectory poses are free space the robot stood on."""
 
@@ -152,11 +156,13 @@ class MissionCostmap:
         goal_xy: Any = None,
         robot_xy: tuple[float, float] | None = None,
         live_xyz: np.ndarray | None = None,
+        live_labels: np.ndarray | None = None,
     ) -> OccupancyGrid:
         """The occupancy grid of the current map at mission time ``now_s``: ``map_ids`` (N,)
         and ``map_xyz`` (N, 3) the SLAM map, filtered by ``memory``; ``boxes`` the column boxes;
         ``path_xy`` (M, 2) the trajectory; ``goal_xy`` the navigation goal (kept inside the
-        workspace limit; None: none); ``live_xyz`` (K, 3) depth points of the current frame."""
+        workspace limit; None: none); ``live_xyz`` (K, 3) depth points of the current frame
+        and ``live_labels`` (K,) their labels (None: all may be a column's)."""
         p = self.params
         xyz = np.asarray(map_xyz, dtype=float).reshape(-1, 3)
         xyz = xyz[memory.obstacles(map_ids, xyz, now_s, p.memory_s)]
@@ -170,13 +176,19 @@ class MissionCostmap:
         if p.live_obstacles and live_xyz is not None and len(live_xyz) and robot_xy is not None:
             live = np.asarray(live_xyz, dtype=float).reshape(-1, 3)
             near = np.hypot(live[:, 0] - robot_xy[0], live[:, 1] - robot_xy[1])
-            live = live[near <= p.live_range_m]
             # the columns are in the grid as boxes already: only what the map does not explain
-            # (their faces seen live from a pose that drifted a little would fatten them)
+            # (their faces seen live from a pose that drifted a little would fatten them); a
+            # sample labelled as something else is not the column's
+            columnar = np.ones(len(live), dtype=bool)
+            if live_labels is not None and len(live_labels) == len(live):
+                lab = np.asarray(live_labels)
+                columnar = (lab == Label.COLUMN) | (lab == Label.UNLABELED)
+            keep = near <= p.live_range_m
             for b in boxes:
-                if len(live) == 0:
+                if not keep.any():
                     break
-                live = live[b.distance_xy(live[:, :2]) > p.live_box_margin_m]
+                keep &= ~columnar | (b.distance_xy(live[:, :2]) > p.live_box_margin_m)
+            live = live[keep]
         return self.builder.build(
             xyz,
             boxes,

@@ -43,6 +43,13 @@ class DenseParams:
     """... and neither is the deck far above."""
     max_points: int = 400_000
     """Voxels kept at most (a long mission's bound on memory); beyond it new voxels are dropped."""
+    live_memory_frames: int = 100
+    """The live obstacle layer (``DepthPoints.last_xyz``) keeps the samples of this many earlier
+    live frames (10 s at the mission's 10 Hz) where the camera does not see now: a post the
+    robot passed stays an obstacle while the robot turns towards it with the post beside the
+    60-degree view (gen:103: the DWA arced into a 0.27 m post it had seen 4 s before). A sample
+    whose spot the camera sees now (in the image, depth valid and not nearer than it: nothing
+    in front) is dropped: the current frame says what is there. 0: the current frame only."""
 
 
 class DepthPoints:
@@ -59,8 +66,16 @@ class DepthPoints:
         self._base = 0
         """Id of the first voxel since the last reset."""
         self.last_xyz = np.zeros((0, 3))
-        """(L, 3) map-frame positions of the last frame's samples in the height band: what the
-        camera sees now (the navigation grid's live obstacle layer)."""
+        """(L, 3) map-frame positions of the last live frame's samples in the height band (what
+        the camera sees now) and of the earlier live frames' samples out of its view now
+        (``DenseParams.live_memory_frames``): the navigation grid's live obstacle layer."""
+        self.last_labels = np.zeros(0, dtype=np.uint8)
+        """(L,) the label of each ``last_xyz`` sample (its pixel's, in its frame)."""
+        self._recent: list[tuple[np.ndarray, np.ndarray]] = []
+        """The samples (and their labels) of earlier live frames the camera has not seen
+        through since, oldest first (one pair per frame)."""
+        self._current = (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8))
+        """The last live frame's own samples and labels."""
 
     def __len__(self) -> int:
         return self._n
@@ -86,10 +101,10 @@ class DepthPoints:
         p = self.params
         depth = np.asarray(depth_m)
         empty = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.uint8)
-        if live:
-            self.last_xyz = np.zeros((0, 3))
         T = np.asarray(T_map_cam, dtype=np.float64)
         if depth.ndim != 2 or labels.shape[:2] != depth.shape or not np.all(np.isfinite(T)):
+            if live:
+                self._live(np.zeros((0, 3)), empty[1], None, T, K)
             return empty
         s = max(1, int(p.stride_px))
         v, u = np.mgrid[s // 2 : depth.shape[0] : s, s // 2 : depth.shape[1] : s]
@@ -97,13 +112,15 @@ class DepthPoints:
         z = depth[v, u].astype(np.float64)
         ok = np.isfinite(z) & (z >= p.min_depth_m) & (z <= p.max_depth_m)
         if not ok.any():
+            if live:
+                self._live(np.zeros((0, 3)), empty[1], depth, T, K)
             return empty
         u, v, z = u[ok], v[ok], z[ok]
         xyz = backproject(u, v, z, K) @ T[:3, :3].T + T[:3, 3]
         band = (xyz[:, 2] >= p.min_z_m) & (xyz[:, 2] <= p.max_z_m)
         xyz, u, v = xyz[band], u[band], v[band]
         if live:
-            self.last_xyz = xyz
+            self._live(xyz, np.asarray(labels)[v, u].astype(np.uint8), depth, T, K)
         if len(xyz) == 0:
             return empty
         keys = np.floor(xyz / p.voxel_m).astype(np.int64)
@@ -117,6 +134,63 @@ class DepthPoints:
         self._keyframe[ids] = keyframe
         ids, first = np.unique(ids, return_index=True)
         return self._base + ids, np.asarray(labels)[v[first], u[first]].astype(np.uint8)
+
+    def _live(
+        self,
+        xyz: np.ndarray,
+        labels: np.ndarray,
+        depth: np.ndarray | None,
+        T: np.ndarray,
+        K: CameraIntrinsics,
+    ) -> None:
+        """A live frame's samples ``xyz`` and their ``labels`` (its depth image ``depth``, None:
+        unusable, camera pose ``T``): the earlier frames' samples lose those the camera sees
+        through now, and ``last_xyz`` / ``last_labels`` become this frame's samples and what is
+        left of the earlier ones."""
+        keep = self.params.live_memory_frames
+        if keep <= 0:
+            self._recent = []
+        else:
+            if len(self._current[0]):
+                self._recent.append(self._current)
+            self._recent = self._recent[-keep:]
+            if depth is not None and np.all(np.isfinite(T)):
+                kept = []
+                for pts, lab in self._recent:
+                    unseen = self._unseen(pts, depth, T, K)
+                    if unseen.any():
+                        kept.append((pts[unseen], lab[unseen]))
+                self._recent = kept
+        self._current = (xyz, labels)
+        layers = [self._current, *self._recent]
+        self.last_xyz = np.concatenate([x for x, _ in layers]) if self._recent else xyz
+        self.last_labels = np.concatenate([lab for _, lab in layers]) if self._recent else labels
+
+    def _unseen(
+        self, xyz: np.ndarray, depth: np.ndarray, T: np.ndarray, K: CameraIntrinsics
+    ) -> np.ndarray:
+        """(N,) which samples ``xyz`` (map frame) the frame with ``depth`` from camera pose ``T``
+        does not see: out of the image, nearer than the camera measures, or where its depth is
+        not valid or ends in front of them (something nearer hides them)."""
+        p = self.params
+        cam = (xyz - T[:3, 3]) @ T[:3, :3]  # map -> camera frame (R^T (x - t))
+        z = cam[:, 2]
+        front = z > 1e-6
+        u = np.full(len(xyz), -1.0)
+        v = np.full(len(xyz), -1.0)
+        u[front] = K.fx * cam[front, 0] / z[front] + K.cx
+        v[front] = K.fy * cam[front, 1] / z[front] + K.cy
+        h, w = depth.shape
+        sx, sy = w / K.width, h / K.height  # the depth image may be sampled coarser than K
+        ui = np.floor(u * sx).astype(np.int64)
+        vi = np.floor(v * sy).astype(np.int64)
+        inside = front & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        inside &= (z >= p.min_depth_m) & (z <= p.max_depth_m)
+        seen = np.zeros(len(xyz), dtype=bool)
+        d = depth[vi[inside], ui[inside]].astype(np.float64)
+        # seen through: the depth there is valid and reaches the sample (within a voxel)
+        seen[inside] = np.isfinite(d) & (d >= p.min_depth_m) & (d >= z[inside] - p.voxel_m)
+        return ~seen
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """Ids (M,) ascending and positions (M, 3) (mean of each voxel's samples)."""
@@ -133,6 +207,8 @@ class DepthPoints:
         voxels; where two moved voxels land in one cell the fuller one takes the new samples.
         """
         n = self._n
+        if corrections:  # the live layer's memory lies in the map before the correction
+            self._recent, self._current = [], (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8))
         if n == 0 or not corrections:
             return 0
         kf = self._keyframe[:n]
@@ -159,6 +235,8 @@ class DepthPoints:
         """Forget every voxel (after a SLAM loop closure moved the map under them); returns the
         ids that were in use, so that their votes can be dropped."""
         ids = self._base + np.arange(self._n, dtype=np.int64)
+        # and the live layer's memory
+        self._recent, self._current = [], (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8))
         self._index.clear()
         self._sum[:] = 0.0
         self._count[:] = 0

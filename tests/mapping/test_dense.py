@@ -131,3 +131,48 @@ def test_a_plain_column_with_no_slam_points_is_mapped_from_depth_alone():
     box = cols[0].box
     assert np.hypot(box.center_xy[0] - cx, box.center_xy[1] - cy) < 0.03
     assert np.allclose(box.size, 1.0, atol=0.1)
+
+
+def T_looking_along_y(x: float, y: float, z: float = 0.2) -> np.ndarray:
+    """Camera optical frame at (x, y, z) looking along the map's +y (x right = map +x)."""
+    T = np.eye(4)
+    T[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def test_the_live_layer_remembers_what_left_the_view_until_the_camera_sees_through_it():
+    """A face 1.5 m ahead, then the camera turns 90 degrees left (a wall 2 m along +y): the
+    face is out of the view and stays in the live layer; turned back, the camera sees 3 m
+    where the face was: the face is gone from the layer."""
+    dp = DepthPoints(DenseParams(stride_px=8))
+    dp.observe(*wall_view(1.5), T_looking_along_x(0.0, 0.0), K)
+    face = dp.last_xyz.copy()
+    assert len(face) > 50 and np.allclose(face[:, 0], 1.5)
+    dp.observe(*wall_view(2.0), T_looking_along_y(0.0, 0.0), K)
+    live = dp.last_xyz
+    remembered = np.isclose(live[:, 0], 1.5) & (np.abs(live[:, 1]) < 0.9)
+    assert remembered.sum() == len(face)  # every face sample, beside the wall now seen
+    assert np.isclose(live[~remembered, 1], 2.0).all()
+    dp.observe(*wall_view(3.0), T_looking_along_x(0.0, 0.0), K)
+    live = dp.last_xyz
+    # the face's spot is seen through; the wall at y = 2 m is beside the view now: kept
+    assert not np.isclose(live[:, 0], 1.5).any()
+    assert np.isclose(live[:, 0], 3.0).sum() > 50
+    assert np.isclose(live[:, 1], 2.0).sum() > 50
+
+
+def test_the_live_layer_keeps_what_something_nearer_hides_and_forgets_with_no_memory():
+    dp = DepthPoints(DenseParams(stride_px=8))
+    dp.observe(*wall_view(2.5), T_looking_along_x(0.0, 0.0), K)
+    n = len(dp.last_xyz)
+    dp.observe(*wall_view(1.0), T_looking_along_x(0.0, 0.0), K)  # a box in front of the face
+    near = np.isclose(dp.last_xyz[:, 0], 1.0).sum()
+    assert np.isclose(dp.last_xyz[:, 0], 2.5).sum() == n and len(dp.last_xyz) == n + near > n
+    off = DepthPoints(DenseParams(stride_px=8, live_memory_frames=0))
+    off.observe(*wall_view(2.5), T_looking_along_x(0.0, 0.0), K)
+    off.observe(*wall_view(2.0), T_looking_along_y(0.0, 0.0), K)
+    assert np.isclose(off.last_xyz[:, 1], 2.0).all()  # the current frame only
+    dp.reset()
+    dp.observe(*wall_view(2.0), T_looking_along_y(0.0, 0.0), K)
+    assert np.isclose(dp.last_xyz[:, 1], 2.0).all()  # a reset forgets the memory
