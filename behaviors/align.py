@@ -26,7 +26,7 @@ from mapping.face_offset import face_lateral_offset
 from mapping.goals import face_tangent
 from mapping.grid import OccupancyGrid
 from navigation.errors import NavError
-from navigation.footprint import Footprint, footprint_collides
+from navigation.footprint import Footprint, body_collides
 from perception.image_quality import face_distance
 
 ALIGN_LEAVES = ("TurnToFace", "CorrectStandoff", "WaitForMapSettled", "CorrectLateral")
@@ -219,18 +219,22 @@ class CorrectStandoff(_AlignLeaf):
         return RUNNING
 
     def _blocked(self, direction: float) -> bool:
-        """Whether the navigator's footprint, ``CHECK_AHEAD_M`` further along the heading
-        (``direction`` +1 forwards, -1 backwards), touches an occupied cell of the grid (False
-        without a grid or a footprint)."""
+        """Whether the navigator's footprint or its circle (the body its local planner keeps
+        clear, ``navigation.footprint.body_collides``), ``CHECK_AHEAD_M`` further along the
+        heading (``direction`` +1 forwards, -1 backwards), touches an occupied cell of the grid
+        (False without a grid or a footprint)."""
         wm = self.world
         grid = wm.costmap.grid
-        footprint = getattr(wm.services.navigator, "footprint", None)
+        nav = wm.services.navigator
+        footprint = getattr(nav, "footprint", None)
         if not isinstance(grid, OccupancyGrid) or not isinstance(footprint, Footprint):
             return False
+        limits = getattr(nav, "limits", None)
+        radius = float(limits.radius_m) if limits is not None else 0.0
         p = wm.perception.pose
         d = direction * self.CHECK_AHEAD_M
         ahead = np.array([p.x + d * math.cos(p.yaw), p.y + d * math.sin(p.yaw), p.yaw])
-        return bool(footprint_collides(grid, ahead, footprint)[0])
+        return bool(body_collides(grid, ahead, footprint, radius)[0])
 
 
 class WaitForMapSettled(_AlignLeaf):

@@ -118,6 +118,26 @@ def footprint_collides(grid: OccupancyGrid, poses: np.ndarray, footprint: Footpr
     return np.asarray((cost >= LETHAL_COST).any(axis=1))
 
 
+def body_collides(
+    grid: OccupancyGrid, poses: np.ndarray, footprint: Footprint, radius_m: float
+) -> np.ndarray:
+    """(P,) whether the robot at each pose (P, 3) or (3,) covers an occupied cell with its
+    polygon or with the circle of ``radius_m`` about its wheel axis: the body the local planner
+    keeps clear (Nav2's robot radius, the circle the simulator collides, reaches 0.15 m ahead
+    of a Waffle Pi whose polygon ends 0.077 m ahead of the axis)."""
+    P = np.asarray(poses, dtype=float).reshape(-1, 3)
+    hit = footprint_collides(grid, P, footprint)
+    step = grid.resolution_m / 2.0
+    ticks = np.arange(-radius_m, radius_m + 1e-9, step)
+    X, Y = np.meshgrid(ticks, ticks)
+    disc = np.stack([X.ravel(), Y.ravel()], axis=1)
+    disc = disc[np.hypot(*disc.T) <= radius_m]
+    a = np.linspace(0.0, 2 * math.pi, max(int(2 * math.pi * radius_m / step), 8), endpoint=False)
+    disc = np.concatenate([disc, radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)])
+    cost = grid.cost_at(P[:, None, :2] + disc[None, :, :])
+    return np.asarray(hit | (cost >= LETHAL_COST).any(axis=1))
+
+
 def turn_headings(
     yaw_from: float, yaw_to: float, footprint: Footprint, step_m: float, direction: int = 0
 ) -> np.ndarray:

@@ -325,12 +325,13 @@ def test_the_wait_holds_until_the_view_from_here_has_reached_the_map() -> None:
 
 def test_correct_standoff_stops_short_of_an_obstacle_the_grid_has() -> None:
     """The face's pixels say "0.2 m closer", but a crate stands in front of the face (x 1.5 ..
-    1.8, in the grid): the correction stops where the navigator's Burger footprint 5 cm on
-    would touch it, instead of driving the robot into it (gen:103: a Waffle Pi drove into
-    a crate so, aligning at a column face behind it)."""
+    1.8, in the grid): the correction stops where the navigator's Burger footprint or its
+    0.10 m circle 5 cm on would touch it, instead of driving the robot into it (gen:103: a
+    Waffle Pi drove into a crate so, aligning at a column face behind it; its 0.15 m circle,
+    what the simulator collides, reaches past the polygon's front edge)."""
     from behaviors.testing import FakeCostmap
     from mapping.grid import GridParams, build_grid
-    from navigation.footprint import Footprint, footprint_collides
+    from navigation.footprint import Footprint, body_collides
     from navigation.limits import KinematicLimits
     from navigation.navigator import Navigator
 
@@ -344,7 +345,7 @@ def test_correct_standoff_stops_short_of_an_obstacle_the_grid_has() -> None:
     crate = ((1.65, 0.0), (0.3, 1.0), 0.0)
     grid = build_grid(None, [crate], GridParams(assume_free=True), 0.10, (-1.0, -2.0, 4.0, 2.0))
     fp = Footprint.burger()
-    robot = FakeRobot(pose=Pose2D(1.3, 0.0, 0.0), frame_fn=wall_frame)
+    robot = FakeRobot(pose=Pose2D(1.2, 0.0, 0.0), frame_fn=wall_frame)
     wm = make_world(
         columns=[FakeColumn(1, (3.0, 0.0))], robot=robot, costmap=FakeCostmap(grid=grid)
     )
@@ -354,6 +355,8 @@ def test_correct_standoff_stops_short_of_an_obstacle_the_grid_has() -> None:
     tick_until(_with_perceive(step), status_is(step, Status.SUCCESS), max_ticks=100)
     assert step.feedback_message == "stand-off correction stopped: an obstacle in the way"
     x = wm.services.robot.true_pose.x
-    assert 1.3 < x < 1.45  # it drove, and stopped short of the crate
-    assert not footprint_collides(grid, np.array([x, 0.0, 0.0]), fp)[0]
-    assert footprint_collides(grid, np.array([x + 0.05 + 0.01, 0.0, 0.0]), fp)[0]
+    assert 1.2 < x < 1.4  # it drove, and stopped short of the crate
+    radius = KinematicLimits().radius_m
+    assert not body_collides(grid, np.array([x, 0.0, 0.0]), fp, radius)[0]
+    assert body_collides(grid, np.array([x + 0.05 + 0.01, 0.0, 0.0]), fp, radius)[0]
+    assert x + radius < 1.5 - 0.04  # the circle's front stays clear of the crate's face

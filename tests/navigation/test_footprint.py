@@ -125,3 +125,27 @@ def test_free_turn_direction_takes_the_long_way_when_the_short_one_sweeps_a_post
     headings = turn_headings(0.0, -2.0, WAFFLE, 0.025, direction=+1)
     assert headings[-1] == pytest.approx(2 * math.pi - 2.0)
     assert np.all(np.diff(headings) > 0)
+
+
+def test_the_body_is_the_polygon_and_the_circle() -> None:
+    """A wall whose face is 0.12 m ahead of a Waffle Pi's wheel axis: the polygon (front edge
+    0.077 m ahead) is clear of it, the 0.15 m circle the simulator collides is not; 0.25 m
+    ahead both are clear; 0.17 m behind, the polygon's back (0.205 m) touches and the circle
+    does not."""
+    from navigation.footprint import body_collides
+
+    def wall_at(x0: float, x1: float):  # noqa: ANN202 - a grid with a wall from x0 to x1
+        return build_grid(None, [((0.5 * (x0 + x1), 0.0), (x1 - x0, 1.6), 0.0)], FREE_P, 0.15,
+                          (-1.0, -1.0, 1.0, 1.0))  # fmt: skip
+
+    pose = np.array([0.0, 0.0, 0.0])
+    near = wall_at(0.12, 0.4)
+    assert not footprint_collides(near, pose, WAFFLE)[0]
+    assert body_collides(near, pose, WAFFLE, 0.15)[0]
+    assert not body_collides(wall_at(0.25, 0.5), pose, WAFFLE, 0.15)[0]
+    behind = wall_at(-0.4, -0.17)
+    assert (
+        body_collides(behind, pose, WAFFLE, 0.15)[0] and footprint_collides(behind, pose, WAFFLE)[0]
+    )
+    two = body_collides(near, np.array([[0.0, 0.0, 0.0], [0.0, 0.0, math.pi]]), WAFFLE, 0.15)
+    np.testing.assert_array_equal(two, [True, True])  # facing away, the back reaches it
