@@ -81,7 +81,8 @@ class MissionParams:
     """Depth samples of the current frame within this distance of the robot are obstacles in
     the grid even where the robot drove before (people, things moved into the way)."""
     live_box_margin_m: float = 0.5
-    """Live samples this close to a column box are left to the box."""
+    """Live samples this close to a column box are left to the box, unless their pixels were
+    labelled as something else than a column (a post beside a face is an obstacle)."""
     max_tracking_losses_per_face: int = 3
     """A face on the way to (or at) which tracking was lost this many times is skipped: the
     tracking guard recovers and the face's subtree resumes, and a goal facing a bare surface from
