@@ -13,7 +13,15 @@ from py_trees.common import Status
 
 from behaviors.capture import MIN_FACE_AGREE
 from behaviors.testing import build
-from behaviors.viewing import FaceMeasure, FaceViews, MeasureFace, measure_face, moved_face
+from behaviors.viewing import (
+    FaceMeasure,
+    FaceViews,
+    MeasureFace,
+    _structure_still_at,
+    measure_face,
+    moved_face,
+)
+from behaviors.world_model import Target
 from mapping.coverage import FaceSurface
 from mapping.face_offset import FacePlane
 from perception.image_quality import face_in_depth
@@ -21,6 +29,7 @@ from tests.behaviors.test_viewing_height import (
     MastRobot,
     mast_mission,
     plan_from_afar,
+    run_planner,
     stand_at,
 )
 from tests.mapping.test_dense_overhead import CAP_Z, COLUMN_XY, render_depth
@@ -183,3 +192,19 @@ def test_no_face_in_view_leaves_the_plan() -> None:
     measure(wm, views)
     assert views.plan is before and views.replans == 0
     assert render_depth is not None
+
+
+def test_a_cap_the_map_still_shows_at_the_planned_top_is_kept_and_one_misread_is_not() -> None:
+    wm, robot = mast_mission()
+    run_planner(wm, robot, Target(1, 2))  # the mast's look up sees the cap's underside
+    views: FaceViews = py_trees.blackboard.Blackboard.get("/views")
+    assert views.height_source == "structure above"
+    assert views.face.z1_m == pytest.approx(CAP_Z, abs=0.05)
+    m = FaceMeasure()
+    assert _structure_still_at(wm, views, m)
+    # a top planned 0.5 m off the underside the map shows (a cap misread, the deck read before
+    # the cap was seen) is not the map's any more: MeasureFace may move it
+    views.face = replace(views.face, z1_m=CAP_Z - 0.5)
+    assert not _structure_still_at(wm, views, m)
+    views.face = replace(views.face, z1_m=CAP_Z + m.same_top_m + 0.05)
+    assert not _structure_still_at(wm, views, m)
