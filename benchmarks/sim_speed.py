@@ -180,6 +180,45 @@ def frame_difference(now: dict, base: dict) -> dict:
     return out
 
 
+def bench_coherent(states: list, width: int = 640, height: int = 480) -> dict:
+    """The coherent cast (the renderer's default) against casting every ray, on the clean
+    frames of ``states``' poses: the share of the rays Embree casts, and per frame (the worst)
+    the pixels whose triangle or label differs, the largest depth difference (m), the colour's
+    mean absolute difference (levels) and share of pixels changed."""
+    from sim.render import RaycastRenderer
+
+    robot = SimRobot("viaduct_6", width=width, height=height)
+    robot.render(states[0][0])
+    coherent = robot._renderer
+    assert coherent is not None
+    full = RaycastRenderer(coherent.mesh, coherent.atlas, coherent.K, cast_stride=1)
+    rays = {"full": 0, "coherent": 0}
+    out = {"frames": len(states), "triangles": 0, "labels": 0, "depth_max_abs_m": 0.0}
+    out |= {"colour_mean_abs": 0.0, "colour_changed": 0.0}
+    for pose, _ in states:
+        T = pose.T() @ robot.T_base_cam_at(0.0)
+        o, R = T[:3, 3].astype(np.float32), T[:3, :3].astype(np.float32)
+        to_cast = coherent._floor(float(o[2]), R)["up"] | coherent._floor_occluders(o, R)
+        cast = np.flatnonzero(to_cast)
+        rays["full"] += len(cast)
+        ids = full._cast(cast, o, R)[1].copy()
+        ids2 = coherent._cast_coherent(to_cast, o, R)[1][cast]
+        out["triangles"] = max(out["triangles"], int((ids != ids2).sum()))
+        rgb1, d1, l1 = full.render(T)
+        rgb2, d2, l2 = coherent.render(T)
+        rays["coherent"] += coherent.rays_cast
+        out["labels"] = max(out["labels"], int((l1 != l2).sum()))
+        dz = float(np.abs(d1.astype(np.float64) - d2).max())
+        out["depth_max_abs_m"] = max(out["depth_max_abs_m"], dz)
+        dc = np.abs(rgb1.astype(np.int16) - rgb2)
+        out["colour_mean_abs"] = max(out["colour_mean_abs"], float(dc.mean()))
+        out["colour_changed"] = max(out["colour_changed"], float(dc.any(-1).mean()))
+    out["ray_share"] = rays["coherent"] / rays["full"]
+    full.close()
+    robot.close()
+    return out
+
+
 def bench_rtf(width: int, height: int, sim_s: float, realism: bool = True) -> dict:
     """Drive the survey path for ``sim_s`` seconds, a frame at 10 Hz; RTF = sim / wall."""
     world = load_world("viaduct_6")
@@ -266,7 +305,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer frames and a shorter drive")
     ap.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
-    ap.add_argument("--parts", default="render,rtf,orb", help="subset of render,rtf,orb")
+    ap.add_argument("--parts", default="render,rtf,orb", help="subset of render,coherent,rtf,orb")
     ap.add_argument("--baseline", default=None, help="commit to re-measure the render against")
     ap.add_argument("--rounds", type=int, default=3, help="alternating render runs per tree")
     ap.add_argument("--frames", type=int, default=None, help="render poses (default 40, quick 15)")
@@ -284,6 +323,8 @@ def main() -> int:
     if "render" in parts:
         states = survey_states("viaduct_6", n_frames)
         results["render"] = bench_render_alternating(states, sizes, args.baseline, args.rounds)
+    if "coherent" in parts:
+        results["coherent"] = bench_coherent(survey_states("viaduct_6", n_frames))
     if "rtf" in parts:
         results["rtf"] = [
             bench_rtf(w, h, sim_s, realism) for w, h in sizes for realism in (False, True)
@@ -324,6 +365,20 @@ def main() -> int:
                 f"{d['depth_max_abs_m']:.2g} | {100 * d['labels_changed']:.3f} % |"
             )
         body.append("\n".join(lines))
+    if "coherent" in results:
+        c = results["coherent"]
+        body.append(
+            "\n## Coherent cast against the full cast\n\n"
+            f"viaduct_6, 640x480 clean frames at the {c['frames']} render poses, "
+            "`RaycastRenderer(cast_stride=2)` (the default) against `cast_stride=1` (every ray "
+            "cast); per frame the worst.\n\n"
+            "| rays cast (share of the full cast's) | triangles differing (pixels) | labels "
+            "differing (pixels) | depth: max abs diff (m) | colour: mean abs diff (levels) | "
+            "pixels changed |\n|---|---|---|---|---|---|\n"
+            f"| {100 * c['ray_share']:.1f} % | {c['triangles']} | {c['labels']} | "
+            f"{c['depth_max_abs_m']:.2g} | {c['colour_mean_abs']:.4f} | "
+            f"{100 * c['colour_changed']:.3f} % |"
+        )
     if "rtf" in results:
         lines = [
             "\n## Real-time factor\n\nThe survey path driven for "

@@ -1,7 +1,9 @@
 """RGB-D + label camera by ray casting (Open3D RaycastingScene, Embree on the CPU).
 
 One ray per pixel, directions precomputed once in the camera frame with z = 1, so the ray
-parameter of a hit *is* the optical-axis depth. Triangle ids give the Tokaido label. Per triangle a
+parameter of a hit *is* the optical-axis depth; Embree casts every other pixel's in x and y and
+those beside samples that met different triangles, the rest are interpolated on their triangle
+(``_cast_coherent``). Triangle ids give the Tokaido label. Per triangle a
 table holds, at its corners, the texture coordinates (planar mapping in world units, in texels)
 and the baked light (sky visibility, soft sun shadows: ``sim.lighting``); the hit's barycentric
 coordinates interpolate both, the texel comes from the seeded atlas at a mip level chosen from the
@@ -60,6 +62,13 @@ OCCLUDER_CELL = 4
 (``_floor_occluders``): coarser cells mark a few more rays to cast, on a smaller grid."""
 LIGHT_ONE = 128.0
 """8-bit light value meaning 'nominal' (values up to 2x are representable)."""
+CAST_STRIDE = 2
+"""Spacing (pixels, in x and y) of the rays Embree casts first (``_cast_coherent``): a pixel
+between samples that all met the same triangle is that triangle's, its hit interpolated from
+theirs; 1 casts every ray."""
+NOT_CAST = np.uint32(0xFFFFFFFE)
+"""Sample-grid entry of a sample that was not cast (a floor pixel, or beyond the image): it
+agrees with nothing, so the pixels beside it are cast."""
 
 
 def _mip_level(foot: np.ndarray) -> np.ndarray:
@@ -105,8 +114,12 @@ class RaycastRenderer:
         threads: int = 2,
         ground_samples: tuple[int, int] = GROUND_SAMPLES,
         slant_samples: int = SLANT_SAMPLES,
+        cast_stride: int = CAST_STRIDE,
     ) -> None:
         self.K = K
+        if cast_stride < 1:
+            raise ValueError(f"cast_stride {cast_stride}: need at least 1")
+        self.cast_stride = int(cast_stride)
         su, sv = ground_samples
         if su < 1 or sv < 1:
             raise ValueError(f"ground_samples {ground_samples}: need at least one per axis")
@@ -146,6 +159,8 @@ class RaycastRenderer:
         products with the frame's camera-axes normals and texture axes."""
         self._inv_norm = (1.0 / np.linalg.norm(self.dirs_cam, axis=1)).astype(np.float32)
         self._rays = np.empty((K.width * K.height, 6), np.float32)
+        self.rays_cast = 0
+        """How many rays the last render gave Embree."""
         self.cos_view = np.zeros(K.width * K.height, np.float32)
         """Per pixel of the last render: the cosine between its ray and the surface's normal
         (0 on the sky), for the depth sensor's grazing-angle model (``sim.sensor``)."""
@@ -162,6 +177,14 @@ class RaycastRenderer:
         cell = np.floor((xy - self._cell_lo) / self._cell_m).astype(np.int64)
         self._cells = int(cell[:, 0].max()) + 2, int(cell[:, 1].max()) + 2
         self._pixel_cell = (cell[:, 1] * self._cells[0] + cell[:, 0]).astype(np.intp)
+        on_grid = np.zeros((K.height, K.width), bool)
+        on_grid[:: self.cast_stride, :: self.cast_stride] = True
+        self._on_grid = on_grid.ravel()
+        """Per pixel: whether it is a node of the coherent cast's sample grid."""
+        N = K.width * K.height
+        self._hit = (np.empty(N, np.float32), np.empty(N, np.uint32), np.empty((N, 2), np.float32))
+        """Per pixel of the frame: the ray parameter, primitive id and barycentric uv of its
+        hit (set where the pixel's ray is cast, ``_shade`` reads only there)."""
         self.rebuild(mesh)
 
     def rebuild(self, mesh: SceneMesh) -> None:
@@ -243,25 +266,17 @@ class RaycastRenderer:
         floor = self._floor(float(origin[2]), R)
         # Embree sees only the rays whose answer can differ from the analytic floor's: those
         # that do not go down, and the floor rays some low triangle's image covers
-        cast = np.flatnonzero(floor["up"] | self._floor_occluders(origin, R))
-        n_cast = len(cast)
+        self.rays_cast = 0
+        to_cast = floor["up"] | self._floor_occluders(origin, R)
+        cast = np.flatnonzero(to_cast)
         self._frame_axes(R)
-        # each ray = (origin, R @ dir): an affine map of the camera-frame direction, computed by
-        # cv2.transform straight into the ray buffer, in blocks over the threads
-        m = self._ray_map
-        m[0:3, 3] = origin
-        m[3:6, 0:3] = R
+        if self.cast_stride > 1:
+            hit = self._cast_coherent(to_cast, origin, R)
+        else:
+            hit = self._hit
+            for a, b in zip(hit, self._cast(cast, origin, R)):
+                a[cast] = b
         step = self._step
-        rays = self._rays[:n_cast]
-        out = rays.reshape(-1, 1, 6)
-
-        def build(c: int) -> None:
-            dirs = np.take(self.dirs_cam, cast[c : c + step], axis=0).reshape(-1, 1, 3)
-            cv2.transform(dirs, m, out[c : c + step])
-
-        self._run(build, range(0, n_cast, step))
-        ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
-        hit = (ans["t_hit"].numpy(), ans["primitive_ids"].numpy(), ans["primitive_uvs"].numpy())
         rgb = np.empty((N, 3), np.uint8)
         depth = np.empty(N, np.float32)
         labels = np.empty(N, np.uint8)
@@ -282,6 +297,121 @@ class RaycastRenderer:
 
         self._run(shade, jobs)
         return rgb.reshape(H, W, 3), depth.reshape(H, W), labels.reshape(H, W)
+
+    def _cast(
+        self, pixels: np.ndarray, origin: np.ndarray, R: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Embree's (t, primitive id, barycentric uv) for the rays of ``pixels`` (flat)."""
+        n = len(pixels)
+        self.rays_cast += n
+        # each ray = (origin, R @ dir): an affine map of the camera-frame direction, computed by
+        # cv2.transform straight into the ray buffer, in blocks over the threads
+        m = self._ray_map
+        m[0:3, 3] = origin
+        m[3:6, 0:3] = R
+        step = self._step
+        rays = self._rays[:n]
+        out = rays.reshape(-1, 1, 6)
+
+        def build(c: int) -> None:
+            dirs = np.take(self.dirs_cam, pixels[c : c + step], axis=0).reshape(-1, 1, 3)
+            cv2.transform(dirs, m, out[c : c + step])
+
+        self._run(build, range(0, n, step))
+        ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
+        return ans["t_hit"].numpy(), ans["primitive_ids"].numpy(), ans["primitive_uvs"].numpy()
+
+    def _cast_coherent(
+        self, to_cast: np.ndarray, origin: np.ndarray, R: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per pixel, what ``_cast`` answers for the rays of the pixels ``to_cast`` (N,) bool,
+        with Embree casting only the rays on the sample grid (every ``cast_stride`` pixels in
+        x and y) and those beside samples that disagree.
+
+        On a plane, a ray (x, y, 1) (camera axes) meets it at a ray parameter t with 1 / t
+        affine in (x, y), and the barycentric coordinates over t, u / t and v / t, too. A cell
+        of the grid whose four corner samples met the same triangle (or all missed) is that
+        triangle's inside: through a pinhole a pixel's ray in the cell is a positive
+        combination of the corners' rays, so it meets the triangle's plane at a convex
+        combination of their hits, inside the (convex) triangle, and the bilinear
+        interpolation of the corners' 1 / t, u / t, v / t gives its values exactly (an affine
+        function's). A pixel that only such cells hold (two, on a side two cells share) takes
+        them; the lens moves a pixel's ray off the corners' bilinear mean by at most 0.0023
+        px at 640x480 (``TurtleBot3Spec.camera_distortion``), so such a pixel shows that much
+        beside its own point. The rest are cast. What this can miss is geometry that meets no
+        sample and comes before the triangle: an image narrower than ``cast_stride`` pixels
+        across (a post 2 px wide covers a sample in every row of samples it crosses).
+        """
+        s = self.cast_stride
+        H, W = self.K.height, self.K.width
+        t_px, prim_px, uv_px = self._hit
+        hn, wn = (H - 1) // s + 2, (W - 1) // s + 2
+        # the samples on the node grid (a row and column more, never cast): the primitive id,
+        # and 1 / t, u / t, v / t (0 where the ray met nothing)
+        ni, nj = np.nonzero(to_cast.reshape(H, W)[::s, ::s])
+        first = ni * (s * W) + nj * s
+        node = ni * wn + nj
+        t1, p1, uv1 = self._cast(first, origin, R)
+        g = np.full((hn, wn), NOT_CAST, np.uint32)
+        g.ravel()[node] = p1
+        f_flat = np.zeros((3, hn * wn), np.float32)
+        w1 = np.float32(1.0) / t1
+        f_flat[0, node] = w1
+        f_flat[1, node] = uv1[:, 0] * w1
+        f_flat[2, node] = uv1[:, 1] * w1
+        f = f_flat.reshape(3, hn, wn)
+        # cells whose four corners agree, on a grid padded by a row and column that do not
+        k = g[:-1, :-1]
+        same = np.zeros((hn, wn), bool)
+        same[1:, 1:] = (k == g[:-1, 1:]) & (k == g[1:, :-1]) & (k == g[1:, 1:]) & (k != NOT_CAST)
+        done = self._on_grid.reshape(H, W).copy()
+        t_img, p_img = t_px.reshape(H, W), prim_px.reshape(H, W)
+        uv_img = uv_px.reshape(H, W, 2)
+        uv_flat = uv_px.view(np.uint64).reshape(-1)  # a pixel's (u, v) as one element
+
+        def offset(ab: tuple[int, int]) -> None:
+            """The pixels at offset (a, b) in their cell: rows a, a + s, ... and columns b,
+            b + s, ..., interpolated from their cell's corners (the nodes from (i, j) to
+            (i + 1, j + 1), weights a / s and b / s); held by cell i (padded: i + 1) inside, by
+            cells i - 1 and i on a side (a = 0). Or (0, 0): the samples' own hits."""
+            a, b = ab
+            if a == 0 and b == 0:
+                t_px[first], prim_px[first] = t1, p1
+                uv_flat[first] = np.ascontiguousarray(uv1).view(np.uint64).reshape(-1)
+                return
+            nr, nc = len(range(a, H, s)), len(range(b, W, s))
+            rows = [(0, 1.0 - a / s), (1, a / s)] if a else [(0, 1.0)]
+            cols = [(0, 1.0 - b / s), (1, b / s)] if b else [(0, 1.0)]
+            views = [f[:, i : i + nr, j : j + nc] for i, _ in rows for j, _ in cols]
+            weights = [np.float32(wr * wc) for _, wr in rows for _, wc in cols]
+            if len(set(weights)) == 1:  # equal weights (s = 2): sum, then scale once
+                acc = views[0] + views[1] if len(views) > 1 else views[0].copy()
+                for v in views[2:]:
+                    acc += v
+                acc *= weights[0]
+            else:
+                acc = views[0] * weights[0]
+                for v, w in zip(views[1:], weights[1:]):
+                    acc += v * w
+            ok = done[a::s, b::s]
+            ok[:] = True
+            for i in (1,) if a else (0, 1):
+                for j in (1,) if b else (0, 1):
+                    ok &= same[i : i + nr, j : j + nc]
+            with np.errstate(divide="ignore", invalid="ignore"):  # a miss: 1 / 0, 0 * inf
+                tt = np.divide(np.float32(1.0), acc[0], out=t_img[a::s, b::s])
+                np.multiply(acc[1], tt, out=uv_img[a::s, b::s, 0])
+                np.multiply(acc[2], tt, out=uv_img[a::s, b::s, 1])
+            p_img[a::s, b::s] = g[:nr, :nc]
+
+        # the offsets write disjoint pixels: spread over the threads
+        self._run(offset, [(a, b) for a in range(s) for b in range(s)])
+        again = np.flatnonzero(to_cast & ~done.ravel())
+        if len(again):
+            t2, p2, uv2 = self._cast(again, origin, R)
+            t_px[again], prim_px[again] = t2, p2
+            uv_flat[again] = np.ascontiguousarray(uv2).view(np.uint64).reshape(-1)
+        return self._hit
 
     def _frame_axes(self, R: np.ndarray) -> None:
         """This frame's normals and planar texture axes in camera axes (v_c = R^T v_w, for
@@ -582,8 +712,8 @@ class RaycastRenderer:
         depth_out: np.ndarray,
         label_out: np.ndarray,
     ) -> None:
-        """Pixels a:b (flat), whose cast rays are ca:cb of ``cast``: floor, label, depth,
-        texture and light.
+        """Pixels a:b (flat), whose cast rays are ca:cb of ``cast`` (their hits in ``hit``,
+        per pixel of the frame): floor, label, depth, texture and light.
 
         Every pixel starts as the floor's (or the sky's) answer, cached; the cast rays that
         met a triangle nearer than the floor (or no floor) overwrite theirs. Mesh and floor
@@ -593,14 +723,14 @@ class RaycastRenderer:
         n = b - a
         shape2d = (n // self.K.width, self.K.width)
         pix = cast[ca:cb] - a  # block pixels of the cast rays
-        t = hit[0][ca:cb]
+        t = np.take(hit[0][a:b], pix)
         tf = np.take(floor["t"][a:b], pix)
         met = np.isfinite(t)
         # a triangle is seen where it is met no farther than the floor (ties: the triangle)
         m_sel = np.flatnonzero(met & (t <= tf))
         sky_sel = np.flatnonzero(~met & ~np.isfinite(tf))
         m_idx = pix[m_sel]
-        tri = np.take(hit[1][ca:cb], m_sel).astype(np.intp)
+        tri = np.take(hit[1][a:b], m_idx).astype(np.intp)
         tm = np.take(t, m_sel)
         labels = label_out[a:b]
         labels[:] = floor["labels"][a:b]
@@ -622,7 +752,9 @@ class RaycastRenderer:
             lt[f_idx] = self._floor_light(a, o, R)
         if len(m_idx):
             G = np.take(self._table_shade, tri, axis=1)  # (14, M)
-            bary = np.take(hit[2][ca:cb], m_sel, axis=0)
+            # (u, v) gathered as one 8-byte element per pixel
+            bary = np.take(hit[2][a:b].view(np.uint64).reshape(-1), m_idx)
+            bary = bary.view(np.float32).reshape(-1, 2)
             b1, b2 = bary[:, 0], bary[:, 1]
             tu = G[0] + b1 * G[3] + b2 * G[6]
             tv = G[1] + b1 * G[4] + b2 * G[7]

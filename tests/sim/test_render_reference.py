@@ -3,8 +3,10 @@
 The renderer casts only the rays the analytic floor cannot answer, caches what depends on the
 camera's height and tilt alone, and computes texture coordinates with fewer float32 operations.
 Tolerances, on survey poses of viaduct_6 at 640x480 through the robot's distorted lens, against
-the renderer of ``REFERENCE`` (before that work): depth identical, labels identical, colour
-within ``COLOUR_MEAN_ABS`` grey levels on average with at most ``COLOUR_CHANGED`` of the pixels
+the renderer of ``REFERENCE`` (before that work): labels identical, depth within
+``DEPTH_ABS_M`` (the coherent cast meets most triangles by ray-plane intersection rather than
+by Embree: float32 rounding, ``tests/sim/test_render_coherent.py``), colour within
+``COLOUR_MEAN_ABS`` grey levels on average with at most ``COLOUR_CHANGED`` of the pixels
 different at all (a texel coordinate rounded the other way: float32 carries 1/128 texel at the
 texel bias, so a sample near a texel edge can land on its neighbour).
 """
@@ -36,6 +38,8 @@ from sim.world import load_world, parse_world
 
 REFERENCE = "3316a76"
 """The commit whose renderer the fast paths are held to (the plain cast of every ray)."""
+DEPTH_ABS_M = 1e-4
+"""Bound on the depth difference (m) of a pixel."""
 COLOUR_MEAN_ABS = 0.1
 """Bound on the mean absolute colour difference (8-bit levels, over all pixels and channels)."""
 COLOUR_CHANGED = 0.02
@@ -110,7 +114,7 @@ def test_frames_equal_the_plain_renderers_within_the_stated_tolerance(tmp_path) 
         robot.render(Pose2D(*poses[0]))
         for i, p in enumerate(poses):
             rgb, depth, labels = robot._renderer.render(Pose2D(*p).T() @ robot.T_base_cam_at(0.0))
-            np.testing.assert_array_equal(depth, ref[f"depth{i}"])
+            np.testing.assert_allclose(depth, ref[f"depth{i}"], rtol=0, atol=DEPTH_ABS_M)
             np.testing.assert_array_equal(labels, ref[f"labels{i}"])
             diff = np.abs(rgb.astype(np.int16) - ref[f"rgb{i}"])
             assert diff.mean() < COLOUR_MEAN_ABS, (i, diff.mean())
