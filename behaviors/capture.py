@@ -130,6 +130,12 @@ class CaptureImages(ActionLeaf):
     steps on instead, and after ``max_retakes`` such repeats the face is done with the distinct
     images it has.
 
+    With ``on_the_turn`` the images after the first are taken while the robot turns on at the
+    slowest re-aim rate, one per fresh frame that passes the checks (offsets 0, +d, +2d, ...
+    with d the turn over one frame): no stop and no settle between them, since a steady slow
+    turn blurs nothing the sharpness check would pass anyway. The first image failing on the
+    turn stops it: the rest are taken standing, with the settle and re-aim steps.
+
     The image stored is the inspection stream's (``Robot.capture_image``) taken once the
     perception frame has passed the checks, when the robot has that stream and ``stream`` is
     ``inspection``; else (``frame``) the perception frame itself."""
@@ -152,6 +158,9 @@ class CaptureImages(ActionLeaf):
         ),
         "stream": port(
             str, "inspection", "inspection (full resolution, where there is one) | frame"
+        ),
+        "on_the_turn": port(
+            bool, False, "images after the first on consecutive frames of a slow turn"
         ),
     }
     BELIEFS = {"perception": READ, "costmap": READ, "faces": WRITE, "log": WRITE}
@@ -183,6 +192,8 @@ class CaptureImages(ActionLeaf):
         self._step = 0
         self._reaim: tuple[float, float, float] | None = None
         """(heading, sign of the first error, start time) of the re-aim step under way."""
+        self._turn_w = 0.0
+        """Yaw rate of the turn the images are taken on (``on_the_turn``; 0: standing)."""
         return RUNNING
 
     def _views(self) -> FaceViews | None:
@@ -299,11 +310,14 @@ class CaptureImages(ActionLeaf):
     def step(self) -> Outcome:
         wm = self.world
         target: Target = self.inp("target")
-        if self._reaim is not None and not self._reaim_done():
-            return RUNNING
-        wm.services.robot.stop()
-        if wm.now() - self._t_stop < self.inp("settle_s"):
-            return RUNNING
+        if self._turn_w != 0.0:
+            wm.services.robot.drive(0.0, self._turn_w)  # on the turn: no settle
+        else:
+            if self._reaim is not None and not self._reaim_done():
+                return RUNNING
+            wm.services.robot.stop()
+            if wm.now() - self._t_stop < self.inp("settle_s"):
+                return RUNNING
         if wm.now() - self._t_stop > self.inp("timeout_s"):
             wm.event("capture", f"C{target.column_id} f{target.face}: no usable frame")
             return failed(None, "no usable frame in time")
@@ -314,6 +328,10 @@ class CaptureImages(ActionLeaf):
         if checks:
             self._failed += 1
             retake = f"retake ({', '.join(checks)})"
+            if self._turn_w != 0.0:  # the turn spoils the images: the rest standing
+                self._turn_w = 0.0
+                wm.services.robot.stop()
+                self._t_stop = wm.now()
             if self._failed > self.inp("max_retakes"):
                 wm.event("capture", f"C{target.column_id} f{target.face}: failed {checks}")
                 if wm.clear_shift(target.key()):
@@ -331,7 +349,8 @@ class CaptureImages(ActionLeaf):
             if self._repeats > self.inp("max_retakes"):
                 n = len(stored)
                 return self._finish(target, f"only {n} distinct image{'s' * (n != 1)}")
-            self._begin_reaim()
+            if self._turn_w == 0.0:  # on the turn the next frame is another view anyway
+                self._begin_reaim()
             return RUNNING
         self._store(target, q, image)
         stored.add(digest)
@@ -340,8 +359,20 @@ class CaptureImages(ActionLeaf):
         self._t_stop = wm.now() - self.inp("settle_s")  # the timeout counts per image
         if self._taken >= self.inp("count"):
             return self._finish(target, f"{self._taken} images")
-        self._begin_reaim()
+        if self._turn_w == 0.0 and self._taken == 1 and self._turn_first():
+            return RUNNING
+        if self._turn_w == 0.0:
+            self._begin_reaim()
         return RUNNING
+
+    def _turn_first(self) -> bool:
+        """Start the turn the next images are taken on (``on_the_turn``, a re-aim step > 0);
+        False when they are taken standing."""
+        if not self.inp("on_the_turn") or float(self.inp("reaim_deg")) <= 0.0:
+            return False
+        self._turn_w = self.REAIM_W_RADPS[0]
+        self.world.services.robot.drive(0.0, self._turn_w)
+        return True
 
     def _image(self) -> Any:
         """The image to store: one from the inspection stream, or the perception frame."""

@@ -99,6 +99,7 @@
       <input_port name="timeout_s" type="double" default="20.0">give up when no good image came in this long (&gt; 0)</input_port>
       <input_port name="reaim_deg" type="double" default="2.0">yaw step between the images of a face (0: none) (&gt;= 0, &lt;= 10)</input_port>
       <input_port name="stream" type="std::string" default="inspection">inspection (full resolution, where there is one) | frame</input_port>
+      <input_port name="on_the_turn" type="bool" default="false">images after the first on consecutive frames of a slow turn</input_port>
     </Action>
     <Action ID="DismissStrayColumns">
       <input_port name="end_gap_m" type="double" default="8.0">corridor: this far along past the farthest inspected column (m; 0: no end) (&gt;= 0)</input_port>

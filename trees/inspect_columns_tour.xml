@@ -2,7 +2,8 @@
 <!-- The paper's mission, faster: faces in the order of the fastest tour through every open
      face of every known column (SelectTarget order="tour": the kinematic bound's own solver,
      at the navigator's speed and turn rate), the first advance at the robot's top speed, a
-     short settle before each image (the capture checks refuse a blurred one) and a quicker
+     short settle before the first image of a face (the capture checks refuse a blurred one),
+     the other two on the next frames of a slow turn (CaptureImages on_the_turn) and a quicker
      sweep when looking for more columns. Otherwise as inspect_columns.xml: align (the
      AlignToFace subtree of align.xml), capture, and when every known column is done, look past
      the last one for more. Perceive runs once per tick in front of everything
@@ -37,7 +38,7 @@
                 </Repeat>
                 <AllColumnsDone name="KnownDone"/>
               </Fallback>
-              <ExploreForColumns name="LookForMore" step_m="4.0" sweep_radps="0.8" corridor="{corridor}"/>
+              <ExploreForColumns name="LookForMore" step_m="4.0" sweep_radps="1.8" corridor="{corridor}"/>
             </Sequence>
           </Repeat>
           <AllColumnsDone name="Finished"/>
@@ -66,7 +67,7 @@
             <Sequence name="AlignCapture">
               <NavigateTo name="FollowGoal" target="{target}" standoff_band_m="0.15" max_lateral_m="0.3" max_view_angle_deg="15"/>
               <SubTree ID="AlignToFace" name="AlignToFace" target="{target}"/>
-              <CaptureImages name="CaptureImages" target="{target}" count="3" settle_s="0.1"/>
+              <CaptureImages name="CaptureImages" target="{target}" count="3" settle_s="0.1" on_the_turn="true"/>
             </Sequence>
           </RetryUntilSuccessful>
         </Sequence>
@@ -102,6 +103,7 @@
       <input_port name="timeout_s" type="double" default="20.0">give up when no good image came in this long (&gt; 0)</input_port>
       <input_port name="reaim_deg" type="double" default="2.0">yaw step between the images of a face (0: none) (&gt;= 0, &lt;= 10)</input_port>
       <input_port name="stream" type="std::string" default="inspection">inspection (full resolution, where there is one) | frame</input_port>
+      <input_port name="on_the_turn" type="bool" default="false">images after the first on consecutive frames of a slow turn</input_port>
     </Action>
     <Action ID="DismissStrayColumns">
       <input_port name="end_gap_m" type="double" default="8.0">corridor: this far along past the farthest inspected column (m; 0: no end) (&gt;= 0)</input_port>

@@ -116,6 +116,7 @@
       <input_port name="timeout_s" type="double" default="20.0">give up when no good image came in this long (&gt; 0)</input_port>
       <input_port name="reaim_deg" type="double" default="1.0">yaw step when an image repeats a stored one (0: none) (&gt;= 0, &lt;= 10)</input_port>
       <input_port name="stream" type="std::string" default="inspection">inspection (full resolution, where there is one) | frame</input_port>
+      <input_port name="on_the_turn" type="bool" default="false">images after the first on consecutive frames of a slow turn</input_port>
       <input_port name="views" type="FaceViews">the face's plan (NextView set the current view)</input_port>
     </Action>
     <Action ID="DismissStrayColumns">

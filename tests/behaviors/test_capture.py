@@ -163,6 +163,40 @@ def test_each_image_of_a_face_is_its_own_view_and_failing_ones_are_retaken() -> 
     assert (1, 2) in wm.faces.done and wm.log.timeline[-1].text == "C1 f2: 3 images"
 
 
+def test_on_the_turn_the_images_after_the_first_come_on_consecutive_frames() -> None:
+    wm, robot, stored = _digest_world(_turning_view())
+    cap = build(CaptureImages, target="{target}", count=3, settle_s=0.1, on_the_turn=True)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+    n = tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=30)
+    assert len(stored) == 3 and len({d for _, d in stored}) == 3
+    # image 1 settled at 0.1 s, images 2 and 3 on the next two frames while turning at
+    # 0.175 rad/s (1.0 degree per 0.1 s tick): 0.3 s in all, against 1.2 s stepping and settling
+    assert [m["t"] for m, _ in stored] == pytest.approx([0.1, 0.2, 0.3])
+    yaws = [math.degrees(m["pose"][2]) for m, _ in stored]
+    assert yaws == pytest.approx([0.0, 1.0, 2.0], abs=0.05)
+    assert n <= 5 and robot.drive_log[-1][1:] == (0.0, 0.0)  # stopped at the end
+    # the same capture stepping and settling: images at 0.1, 0.6 and 1.2 s
+    wm, robot, stored = _digest_world(_turning_view())
+    cap = build(CaptureImages, target="{target}", count=3, settle_s=0.1)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+    tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=30)
+    assert [m["t"] for m, _ in stored] == pytest.approx([0.1, 0.6, 1.2])
+
+
+def test_an_image_blurred_on_the_turn_stops_it_and_the_rest_are_taken_standing() -> None:
+    # frames blurred from 0.15 s to 0.45 s: the second image fails on the turn, the robot
+    # stops, settles and steps as without on_the_turn
+    wm, robot, stored = _digest_world(_turning_view(blur_s=(0.15, 0.45)))
+    cap = build(CaptureImages, target="{target}", count=3, settle_s=0.1, on_the_turn=True)
+    tree = py_trees.composites.Sequence("s", memory=False, children=[build(Perceive), cap])
+    tick_until(tree, status_is(cap, Status.SUCCESS), max_ticks=40)
+    assert len({d for _, d in stored}) == 3
+    assert [m["retakes"] for m, _ in stored][:2] == [0, 3]
+    t = [m["t"] for m, _ in stored]
+    assert t[0] == pytest.approx(0.1) and t[1] == pytest.approx(0.5)
+    assert t[2] - t[1] > 0.25  # stepped and settled, not on the next frame
+
+
 def test_a_camera_that_repeats_its_frame_gets_one_image_not_three_copies() -> None:
     frame = plane_frame(0.96)  # the same bytes whatever the robot does
     wm, robot, stored = _digest_world(lambda r: frame)
