@@ -18,8 +18,9 @@ machine is usually shared).
 ``--drive``: the navigator alone, in seconds of CPU, on the world's true geometry
 (``navigation.testing.UnicycleSim``, the columns and the clutter as boxes on a known-free grid):
 it drives the bound's own tour through the true face goals at the mission's tolerances, once
-with the navigator's goal approach and turns of before issue 27 (``BASELINE_NAV``) and once as
-configured, and reports both against the bound: driving and turning time without perception,
+with the navigator's goal approach and turns of before issue 27 (``BASELINE_NAV``), once as
+configured and once with the fast campaign's turn rates (``FAST_SETTINGS``), and reports each
+against the bound: driving and turning time without perception,
 alignment or capture, so the change the navigator makes is measured apart from the rest of the
 mission. ``--publish`` then writes docs/results/mission_speed_drive.md and .json.
 """
@@ -42,8 +43,8 @@ from executive.evaluation.evaluate import EvalConfig, evaluate
 from executive.io.provenance import write_result
 from executive.mission.time_budget import ACTIVITIES
 
-FAST_SETTINGS = ("navigation.max_w_radps=1.2", "navigation.rotate_max_w=1.4")
-"""Turn rates of the fast campaign: in-place turns at 1.2 rad/s instead of 0.8."""
+FAST_SETTINGS = ("navigation.max_w_radps=1.8", "navigation.rotate_max_w=1.8")
+"""Turn rates of the fast campaign: 1.8 rad/s, driving and in place, instead of 0.8."""
 CAMPAIGNS: dict[str, tuple[str | None, tuple[str, ...]]] = {
     "paper": (None, ()),
     "fast": ("inspect_columns_tour", FAST_SETTINGS),
@@ -56,7 +57,11 @@ BASELINE_NAV = (
 )
 """The navigator before issue 27: DWB's end-point goal critic with the 0.8 m/s-per-metre
 slow-down near the goal, and turns in place with the 2 rad/s-per-radian tail."""
-DRIVE_VARIANTS: dict[str, tuple[str, ...]] = {"baseline": BASELINE_NAV, "current": ()}
+DRIVE_VARIANTS: dict[str, tuple[str, ...]] = {
+    "baseline": BASELINE_NAV,
+    "current": (),
+    "fast": FAST_SETTINGS,
+}
 DRIVE_XY_TOL_M, DRIVE_YAW_TOL_RAD = 0.08, 0.1
 """The mission's goal tolerances (``mission.goal_xy_tol_m``, ``mission.goal_yaw_tol_rad``)."""
 MOVING_MPS, TURNING_RADPS = 0.02, 0.05
