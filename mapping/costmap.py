@@ -26,7 +26,11 @@ import numpy as np
 from core.labels import Label
 from mapping.grid import GridBuilder, GridParams, OccupancyGrid, workspace_bounds
 
-__all__ = ["CostmapParams", "MissionCostmap", "PointMemory"]
+__all__ = ["FLOOR_OBJECT_LABELS", "CostmapParams", "MissionCostmap", "PointMemory"]
+
+FLOOR_OBJECT_LABELS = np.array([Label.NONBRIDGE, Label.NONSTRUCTURAL, Label.OTHER], np.uint8)
+"""Labels of things that stand on the floor beside the bridge (crates, walls, posts): their
+live depth samples near a column box are obstacles, not the column's."""
 
 
 @dataclass
@@ -114,9 +118,10 @@ class CostmapParams:
     live_range_m: float = 3.0
     live_box_margin_m: float = 0.5
     """Live points this close to a column box are left to the box, unless their pixels were
-    labelled as something else than a column (``live_labels``): a post or a crate beside a
-    face is an obstacle of its own (gen:103: the robot drove into a post 0.47 m from the face
-    it was going to image, its depth samples dropped as the column's)."""
+    labelled as a thing standing on the floor (``FLOOR_OBJECT_LABELS``, ``live_labels``): a
+    post or a crate beside a face is an obstacle of its own (gen:103: the robot drove into a
+    post 0.47 m from the face it was going to image, its depth samples dropped as the
+    column's). The structure the column carries (a beam low over it) stays the box's."""
     trajectory_points: int = 2000
     """The newest this many trajectory poses are free space the robot stood on."""
 
@@ -181,8 +186,7 @@ class MissionCostmap:
             # sample labelled as something else is not the column's
             columnar = np.ones(len(live), dtype=bool)
             if live_labels is not None and len(live_labels) == len(live):
-                lab = np.asarray(live_labels)
-                columnar = (lab == Label.COLUMN) | (lab == Label.UNLABELED)
+                columnar = ~np.isin(np.asarray(live_labels), FLOOR_OBJECT_LABELS)
             keep = near <= p.live_range_m
             for b in boxes:
                 if not keep.any():

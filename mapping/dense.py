@@ -24,6 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.camera import CameraIntrinsics, backproject
+from core.labels import Label
+
+OVERHEAD_LABELS = np.array([Label.SLAB, Label.BEAM, Label.RAIL, Label.SLEEPER], np.uint8)
+"""Labels of the structure above the robot: the live layer does not remember its samples."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,8 @@ class DenseParams:
     robot passed stays an obstacle while the robot turns towards it with the post beside the
     60-degree view (gen:103: the DWA arced into a 0.27 m post it had seen 4 s before). A sample
     whose spot the camera sees now (in the image, depth valid and not nearer than it: nothing
-    in front) is dropped: the current frame says what is there. 0: the current frame only."""
+    in front) is dropped: the current frame says what is there; samples of the structure
+    overhead (``OVERHEAD_LABELS``) are not kept. 0: the current frame only."""
 
 
 class DepthPoints:
@@ -161,8 +166,10 @@ class DepthPoints:
                     if unseen.any():
                         kept.append((pts[unseen], lab[unseen]))
                 self._recent = kept
-        self._current = (xyz, labels)
-        layers = [self._current, *self._recent]
+        # the structure overhead (a low beam or deck) is no floor obstacle to remember
+        ground = ~np.isin(labels, OVERHEAD_LABELS)
+        self._current = (xyz[ground], labels[ground])
+        layers = [(xyz, labels), *self._recent]
         self.last_xyz = np.concatenate([x for x, _ in layers]) if self._recent else xyz
         self.last_labels = np.concatenate([lab for _, lab in layers]) if self._recent else labels
 

@@ -98,8 +98,9 @@ def test_live_points_near_the_robot_are_obstacles(live: bool) -> None:
 def test_live_points_near_a_box_are_the_boxes_unless_labelled_otherwise() -> None:
     """A 1 m column box at x 2.5 .. 3.5 and, 0.3 m before its face, two stacks of depth
     samples: the one labelled column is the face seen from a drifted pose (left to the box),
-    the one labelled nonstructural is a post beside the face (an obstacle); 0.8 m from the
-    face (beyond the 0.5 m margin) a column-labelled stack is an obstacle too."""
+    the one labelled nonstructural is a post beside the face (an obstacle), labelled beam it
+    is the box's again; 0.8 m from the face (beyond the 0.5 m margin) a column-labelled stack
+    is an obstacle too."""
     from core.labels import Label
 
     cm = MissionCostmap(params=CostmapParams(live_range_m=3.0, live_box_margin_m=0.5))
@@ -113,6 +114,9 @@ def test_live_points_near_a_box_are_the_boxes_unless_labelled_otherwise() -> Non
     kw = {"path_xy": np.array([[0.0, 0.0]]), "robot_xy": (0.0, 0.0), "live_xyz": live}
     grid = cm.build(*args, **kw, live_labels=labels)
     assert not _lethal(grid, 2.2, 0.2) and _lethal(grid, 2.2, -0.2) and _lethal(grid, 1.7, 0.0)
+    beam = labels.copy()
+    beam[10:20] = Label.BEAM  # a low beam over the column is the structure it carries
+    assert not _lethal(cm.build(*args, **kw, live_labels=beam), 2.2, -0.2)
     grid = cm.build(*args, **kw)  # without labels: every sample may be the column's
     assert not _lethal(grid, 2.2, 0.2) and not _lethal(grid, 2.2, -0.2)
     assert _lethal(grid, 1.7, 0.0)

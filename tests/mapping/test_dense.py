@@ -176,3 +176,17 @@ def test_the_live_layer_keeps_what_something_nearer_hides_and_forgets_with_no_me
     dp.reset()
     dp.observe(*wall_view(2.0), T_looking_along_y(0.0, 0.0), K)
     assert np.isclose(dp.last_xyz[:, 1], 2.0).all()  # a reset forgets the memory
+
+
+def test_the_live_layer_does_not_remember_the_structure_overhead():
+    """A beam seen ahead (labelled beam), then the camera turns away: the beam's samples are
+    not kept (it is no floor obstacle); a crate's would be."""
+    dp = DepthPoints(DenseParams(stride_px=8))
+    dp.observe(*wall_view(1.5, int(Label.BEAM)), T_looking_along_x(0.0, 0.0), K)
+    assert len(dp.last_xyz) > 50 and (dp.last_labels == Label.BEAM).all()
+    dp.observe(*wall_view(2.0), T_looking_along_y(0.0, 0.0), K)
+    assert not np.isclose(dp.last_xyz[:, 0], 1.5).any()
+    dp.observe(*wall_view(1.5, int(Label.NONBRIDGE)), T_looking_along_x(0.0, 0.0), K)
+    dp.observe(*wall_view(2.0), T_looking_along_y(0.0, 0.0), K)
+    kept = np.isclose(dp.last_xyz[:, 0], 1.5)
+    assert kept.sum() > 50 and (dp.last_labels[kept] == Label.NONBRIDGE).all()
