@@ -127,15 +127,22 @@ def body_collides(
     of a Waffle Pi whose polygon ends 0.077 m ahead of the axis)."""
     P = np.asarray(poses, dtype=float).reshape(-1, 3)
     hit = footprint_collides(grid, P, footprint)
-    step = grid.resolution_m / 2.0
-    ticks = np.arange(-radius_m, radius_m + 1e-9, step)
+    disc = _disc_samples(radius_m, grid.resolution_m / 2.0)
+    cost = grid.cost_at(P[:, None, :2] + disc[None, :, :])
+    return np.asarray(hit | (cost >= LETHAL_COST).any(axis=1))
+
+
+def _disc_samples(radius_m: float, step_m: float) -> np.ndarray:
+    """(N, 2) offsets covering the disc of ``radius_m``: a ``step_m`` lattice inside it and its
+    rim sampled at about ``step_m``, so that no grid cell of twice ``step_m`` it touches is
+    missed."""
+    ticks = np.arange(-radius_m, radius_m + 1e-9, step_m)
     X, Y = np.meshgrid(ticks, ticks)
     disc = np.stack([X.ravel(), Y.ravel()], axis=1)
     disc = disc[np.hypot(*disc.T) <= radius_m]
-    a = np.linspace(0.0, 2 * math.pi, max(int(2 * math.pi * radius_m / step), 8), endpoint=False)
-    disc = np.concatenate([disc, radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)])
-    cost = grid.cost_at(P[:, None, :2] + disc[None, :, :])
-    return np.asarray(hit | (cost >= LETHAL_COST).any(axis=1))
+    n_rim = max(int(2 * math.pi * radius_m / step_m), 8)
+    a = np.linspace(0.0, 2 * math.pi, n_rim, endpoint=False)
+    return np.concatenate([disc, radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)])
 
 
 def turn_headings(
@@ -188,15 +195,8 @@ def free_turn_direction(
 def can_turn_around(grid: OccupancyGrid, xy: np.ndarray, footprint: Footprint) -> bool:
     """Whether a full turn in place at ``xy`` is free: nothing occupied within the circle the
     footprint sweeps (its circumscribed radius)."""
-    r = footprint.circumscribed_radius_m
-    step = grid.resolution_m / 2.0
-    ticks = np.arange(-r, r + 1e-9, step)
-    X, Y = np.meshgrid(ticks, ticks)
-    disc = np.stack([X.ravel(), Y.ravel()], axis=1)
-    disc = disc[np.hypot(*disc.T) <= r]
-    a = np.linspace(0.0, 2 * math.pi, max(int(2 * math.pi * r / step), 8), endpoint=False)
-    rim = r * np.stack([np.cos(a), np.sin(a)], axis=1)
-    pts = np.concatenate([disc, rim]) + np.asarray(xy, dtype=float)[:2]
+    disc = _disc_samples(footprint.circumscribed_radius_m, grid.resolution_m / 2.0)
+    pts = disc + np.asarray(xy, dtype=float)[:2]
     return bool((grid.cost_at(pts) < LETHAL_COST).all())
 
 
