@@ -325,12 +325,13 @@ def _collision_records(
     believed pose and the cost the mission's grid held at the contact point (map frame; null
     without a grid), the ``ticks.jsonl`` / ``summary.json`` record of a collision."""
     events = getattr(robot, "collision_events", None)
-    if not callable(events):
+    new = events(since) if callable(events) else []
+    if not new:  # the usual tick: no tree walk for the running leaf
         return []
     tip = root.tip()
     grid = wm.costmap.grid
     out = []
-    for ev in events(since):
+    for ev in new:
         cost = None
         if hasattr(grid, "cost_at") and start is not None:
             c = relative(start, Pose2D(ev.contact_xy[0], ev.contact_xy[1], 0.0))
