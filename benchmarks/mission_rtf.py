@@ -26,15 +26,13 @@ import cProfile
 import json
 import os
 import pstats
-import shlex
 import statistics
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from executive.commands.eval import parse_options
-from executive.evaluation.evaluate import EvalConfig, evaluate
+from benchmarks.mission_speed import run_campaign
 from executive.io.provenance import write_result
 
 TARGETS = {"640x480": 1.0, "320x240": 3.0}
@@ -201,20 +199,9 @@ def main() -> int:
         except ValueError:
             print(f"--sizes: {size!r} is not WIDTHxHEIGHT", file=sys.stderr)
             return 2
-        out = args.out / size
         sets = [f"robot.width={w}", f"robot.height={h}", *args.options]
-        argv = ["--worlds", args.world, "--attempts", str(args.attempts), "--jobs", "1"]
-        argv += ["--out", str(out)] + [x for s in sets for x in ("--set", s)]
-        commands[size] = "bridge-inspect eval " + " ".join(shlex.quote(p) for p in argv)
-        config = EvalConfig(
-            worlds=(args.world,),
-            attempts=args.attempts,
-            out=out,
-            jobs=1,
-            options=parse_options(sets),
-        )
         before = _load()
-        results = evaluate(config, command=commands[size])
+        commands[size], results = run_campaign(args.world, args.attempts, 1, args.out / size, sets)
         runs = results["worlds"][Path(args.world).stem]["runs"]
         missions = [mission_figures(Path(r["run"])) for r in runs]
         figs[size] = {

@@ -68,6 +68,34 @@ MOVING_MPS, TURNING_RADPS = 0.02, 0.05
 """What counts as driving and as turning in place (``executive.mission.time_budget``)."""
 
 
+def run_campaign(
+    world: str,
+    attempts: int,
+    jobs: int,
+    out: Path,
+    sets: list[str],
+    tree: str | None = None,
+    skip_done: bool = False,
+) -> tuple[str, dict[str, Any]]:
+    """One ``bridge-inspect eval`` campaign on ``world`` (attempt k with seed k) through the
+    same code as the command: the command line that repeats it, and its results (``results.json``
+    as a dict)."""
+    argv = ["--worlds", world, "--attempts", str(attempts), "--jobs", str(jobs), "--out", str(out)]
+    argv += (["--tree", tree] if tree else []) + [x for s in sets for x in ("--set", s)]
+    argv += ["--skip-done"] if skip_done else []
+    command = "bridge-inspect eval " + " ".join(shlex.quote(p) for p in argv)
+    config = EvalConfig(
+        worlds=(world,),
+        attempts=attempts,
+        out=out,
+        jobs=jobs,
+        tree=tree,
+        options=parse_options(sets),
+        skip_done=skip_done,
+    )
+    return command, evaluate(config, command=command)
+
+
 def _median(xs: list[float]) -> float | None:
     return float(statistics.median(xs)) if xs else None
 
@@ -282,24 +310,10 @@ def main() -> int:
     for name, (tree, settings) in CAMPAIGNS.items():
         if args.only and name != args.only:
             continue
-        out = args.out / name
-        sets = [*settings, *args.options]
-        argv = ["--worlds", args.world, "--attempts", str(args.attempts), "--jobs", str(args.jobs)]
-        argv += ["--out", str(out)] + (["--tree", tree] if tree else [])
-        argv += [x for s in sets for x in ("--set", s)] + (
-            ["--skip-done"] if args.skip_done else []
-        )
-        commands[name] = "bridge-inspect eval " + " ".join(shlex.quote(p) for p in argv)
-        config = EvalConfig(
-            worlds=(args.world,),
-            attempts=args.attempts,
-            out=out,
-            jobs=args.jobs,
-            tree=tree,
-            options=parse_options(sets),
-            skip_done=args.skip_done,
-        )
-        results = evaluate(config, command=commands[name])
+        commands[name], results = run_campaign(
+            args.world, args.attempts, args.jobs, args.out / name,
+            [*settings, *args.options], tree, args.skip_done,
+        )  # fmt: skip
         figs[name] = campaign_figures(results["worlds"][Path(args.world).stem])
     body = markdown(args.world, figs, commands)
     print(body)
