@@ -76,11 +76,15 @@ class DepthPoints:
         (``DenseParams.live_memory_frames``): the navigation grid's live obstacle layer."""
         self.last_labels = np.zeros(0, dtype=np.uint8)
         """(L,) the label of each ``last_xyz`` sample (its pixel's, in its frame)."""
-        self._recent: list[tuple[np.ndarray, np.ndarray]] = []
-        """The samples (and their labels) of earlier live frames the camera has not seen
-        through since, oldest first (one pair per frame)."""
-        self._current = (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8))
+        self._recent: tuple[np.ndarray, np.ndarray, np.ndarray]
+        """The samples, their labels and their frame's number of the earlier live frames that
+        the camera has not seen through since, oldest frame first (one array each, so that a
+        live frame projects them all at once)."""
+        self._frames = 0
+        """Earlier live frames with samples so far (the numbers in ``_recent``)."""
+        self._current: tuple[np.ndarray, np.ndarray]
         """The last live frame's own samples and labels."""
+        self._forget_live()
 
     def __len__(self) -> int:
         return self._n
@@ -153,25 +157,33 @@ class DepthPoints:
         through now, and ``last_xyz`` / ``last_labels`` become this frame's samples and what is
         left of the earlier ones."""
         keep = self.params.live_memory_frames
+        pts, lab, frame = self._recent
         if keep <= 0:
-            self._recent = []
+            pts, lab, frame = pts[:0], lab[:0], frame[:0]
         else:
-            if len(self._current[0]):
-                self._recent.append(self._current)
-            self._recent = self._recent[-keep:]
-            if depth is not None and np.all(np.isfinite(T)):
-                kept = []
-                for pts, lab in self._recent:
-                    unseen = self._unseen(pts, depth, T, K)
-                    if unseen.any():
-                        kept.append((pts[unseen], lab[unseen]))
-                self._recent = kept
+            cur_xyz, cur_lab = self._current
+            if len(cur_xyz):
+                self._frames += 1
+                pts = np.concatenate([pts, cur_xyz])
+                lab = np.concatenate([lab, cur_lab])
+                frame = np.concatenate([frame, np.full(len(cur_xyz), self._frames, np.int64)])
+            # the newest ``keep`` of the frames that still hold samples
+            numbers = np.unique(frame)
+            held = frame >= numbers[-keep] if len(numbers) > keep else np.ones(len(frame), bool)
+            if len(pts) and depth is not None and np.all(np.isfinite(T)):
+                held &= self._unseen(pts, depth, T, K)
+            pts, lab, frame = pts[held], lab[held], frame[held]
+        self._recent = (pts, lab, frame)
         # the structure overhead (a low beam or deck) is no floor obstacle to remember
         ground = ~np.isin(labels, OVERHEAD_LABELS)
         self._current = (xyz[ground], labels[ground])
-        layers = [(xyz, labels), *self._recent]
-        self.last_xyz = np.concatenate([x for x, _ in layers]) if self._recent else xyz
-        self.last_labels = np.concatenate([lab for _, lab in layers]) if self._recent else labels
+        self.last_xyz = np.concatenate([xyz, pts]) if len(pts) else xyz
+        self.last_labels = np.concatenate([labels, lab]) if len(pts) else labels
+
+    def _forget_live(self) -> None:
+        """No earlier live frame's samples, and no last frame, remembered."""
+        self._recent = (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8), np.zeros(0, np.int64))
+        self._current = (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8))
 
     def _unseen(
         self, xyz: np.ndarray, depth: np.ndarray, T: np.ndarray, K: CameraIntrinsics
@@ -215,7 +227,7 @@ class DepthPoints:
         """
         n = self._n
         if corrections:  # the live layer's memory lies in the map before the correction
-            self._recent, self._current = [], (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8))
+            self._forget_live()
         if n == 0 or not corrections:
             return 0
         kf = self._keyframe[:n]
@@ -243,7 +255,7 @@ class DepthPoints:
         ids that were in use, so that their votes can be dropped."""
         ids = self._base + np.arange(self._n, dtype=np.int64)
         # and the live layer's memory
-        self._recent, self._current = [], (np.zeros((0, 3)), np.zeros(0, dtype=np.uint8))
+        self._forget_live()
         self._index.clear()
         self._sum[:] = 0.0
         self._count[:] = 0
